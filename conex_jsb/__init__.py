@@ -1,0 +1,2 @@
+"""conex-jsb: a slung CONEX container for JSBSim."""
+__version__ = "0.1.0"
