@@ -1,0 +1,455 @@
+"""Typed configuration: TOML presets with unit-suffixed keys, overrides and validation.
+
+The schema is that of ``../shared/reference/reference_model.toml``: the same
+sections and keys, units in the key names. The effective configuration is the
+merge of
+
+1. every shared preset file in ``conex_jsb/presets/`` (``defaults.toml``,
+   ``tunnel.toml`` and the other section files),
+2. the chosen load preset (``conex-2k.toml`` or ``conex-4k.toml``), which
+   becomes the section ``[load]``,
+3. a user file (``--config FILE.toml``), a partial file in the same schema,
+4. programmatic overrides (dotted keys), e.g. ``{"rig.cable_length_ft": 15.0}``.
+
+The merged defaults *are* the schema: a key the defaults do not have is
+unknown; a value must have the type and shape of the default; bounds come from
+``_BOUNDS`` and from the unit suffix. Nothing here does I/O at import.
+"""
+
+from __future__ import annotations
+
+import copy
+import difflib
+import math
+import tomllib
+from dataclasses import dataclass
+from importlib import resources
+from pathlib import Path
+from typing import Any, Mapping
+
+import numpy as np
+
+LOAD_PRESETS = ("conex-2k", "conex-4k")
+_LOAD_PRESET_PREFIX = "conex-"
+
+INF = math.inf
+
+# (section.key) -> (low, high, low_inclusive, high_inclusive); keys absent here use the suffix rules.
+_BOUNDS: dict[str, tuple[float, float, bool, bool]] = {
+    "environment.rho_slug_ft3": (0.0, 0.01, False, True),
+    "environment.g_ft_s2": (0.0, 100.0, False, True),
+    "box.lift_points_ft": (-20.0, 20.0, True, True),
+    "load.cg_below_centre_ft": (-3.0, 3.0, True, True),
+    "rig.rear_hook_raise_in": (-120.0, 120.0, True, True),
+    "rig.cable_length_offset_ft": (-5.0, 5.0, True, True),
+    "cable.hysteresis_half_width": (0.0, 1.0, True, False),
+    "cable.bouc_wen_n": (1.0, 10.0, True, True),
+    "cable.bouc_wen_beta": (0.0, 1.0, True, True),
+    "cable.bouc_wen_gamma": (-1.0, 1.0, True, True),
+    "aero.unsteady_yaw.a2_s2_per_deg": (-INF, INF, False, False),
+    "aero.unsteady_yaw.a1_s_per_deg": (-INF, INF, False, False),
+    "aero.unsteady_yaw.a0_per_deg": (-INF, INF, False, False),
+    "aero.unsteady_yaw.b0": (1.0, 1.0, True, True),
+    "controllers.ach_lagged_roll.k_ft_per_rad": (-INF, INF, False, False),
+    "controllers.ach_lagged_roll.zeta": (0.0, 10.0, True, True),
+    "sim.dt_s": (1e-5, 0.1, True, True),
+    "sim.sample_rate_hz": (0.0, 10000.0, False, True),
+}
+# Suffixes of quantities that can never be negative (lengths, weights, times, areas, inertias, rates, stiffness).
+_NONNEGATIVE_SUFFIXES = ("_ft", "_in", "_lb", "_s", "_ft2", "_slug_ft2", "_slug_ft3", "_kt", "_hz",
+                         "_lb_ft", "_lb_s_ft", "_ft_s", "_rad_s", "_radps", "_fps", "_pct", "_rpm", "_s2")
+_STRICTLY_POSITIVE = ("box.length_ft", "box.width_ft", "box.height_ft", "load.weight_lb", "load.inertia_slug_ft2", "rig.hook_separation_in",
+                      "rig.cable_length_ft", "cable.linear_stiffness_lb_ft", "cable.bouc_wen_yield_strain_pct",
+                      "aero.unsteady_yaw.v_ref_kt", "aero.unsteady_yaw.b2_s2", "aero.unsteady_yaw.b1_s",
+                      "aero.unsteady_yaw.min_airspeed_kt", "actuator.fwd_hook.time_constant_s")
+_CHOICES: dict[str, tuple[str, ...]] = {
+    "cable.model": ("linear", "table", "hysteretic"),
+    "aero.model": ("static", "unsteady"),
+}
+# Keys that are not physical quantities and therefore carry no unit suffix.
+UNITLESS_OK = ("model", "enabled", "cd_x", "cd_y", "cd_z", "b0", "zeta", "kp", "ki",
+               "hysteresis_half_width", "bouc_wen_n", "bouc_wen_beta", "bouc_wen_gamma", "description")
+
+
+class ConfigError(ValueError):
+    """A configuration value is unknown, mistyped or out of range. The message names the key, value and range."""
+
+
+# ----------------------------------------------------------------------------------------------------------
+# Typed views of the sections the physics core uses.
+# ----------------------------------------------------------------------------------------------------------
+@dataclass(frozen=True)
+class Environment:
+    rho_slug_ft3: float
+    g_ft_s2: float
+
+
+@dataclass(frozen=True)
+class Box:
+    length_ft: float
+    width_ft: float
+    height_ft: float
+    lift_points_ft: np.ndarray  # (4, 3), from the box centre, L frame, cables 1..4
+
+
+@dataclass(frozen=True)
+class Load:
+    weight_lb: float
+    cg_below_centre_ft: float
+    inertia_slug_ft2: np.ndarray  # (Ixx, Iyy, Izz) about the c.g., L frame
+
+
+@dataclass(frozen=True)
+class Rig:
+    hook_separation_in: float
+    rear_hook_raise_in: float
+    cable_length_ft: float
+    cable_length_offset_ft: np.ndarray  # (4,)
+
+
+@dataclass(frozen=True)
+class Cable:
+    model: tuple[str, str, str, str]  # per cable 1..4
+    damping_lb_s_ft: float
+    linear_stiffness_lb_ft: float
+    table_strain_pct: np.ndarray
+    table_tension_lb: np.ndarray
+    hysteresis_half_width: float
+    bouc_wen_yield_strain_pct: float
+    bouc_wen_n: float
+    bouc_wen_beta: float
+    bouc_wen_gamma: float
+
+
+@dataclass(frozen=True)
+class UnsteadyYaw:
+    v_ref_kt: float
+    a2_s2_per_deg: float
+    a1_s_per_deg: float
+    a0_per_deg: float
+    b2_s2: float
+    b1_s: float
+    b0: float
+    min_airspeed_kt: float
+
+
+@dataclass(frozen=True)
+class Aero:
+    model: str
+    enabled: bool
+    area_x_ft2: float
+    area_y_ft2: float
+    area_z_ft2: float
+    cd_x: float
+    cd_y: float
+    cd_z: float
+    s_ref_ft2: float
+    l_ref_ft: float
+    unsteady_yaw: UnsteadyYaw
+
+
+@dataclass(frozen=True)
+class HookActuator:
+    time_constant_s: float
+    travel_limit_ft: float
+    rate_limit_ft_s: float
+
+
+@dataclass(frozen=True)
+class SimSettings:
+    dt_s: float
+    sample_rate_hz: float
+    max_distance_ft: float
+    max_rate_radps: float
+    max_speed_fps: float
+
+
+@dataclass(frozen=True)
+class Config:
+    """The effective configuration: typed views plus the validated tree (``tree``) in the preset schema."""
+
+    load_name: str
+    environment: Environment
+    box: Box
+    load: Load
+    rig: Rig
+    cable: Cable
+    aero: Aero
+    fwd_hook_actuator: HookActuator
+    sim: SimSettings
+    tree: Mapping[str, Any]
+
+    def section(self, dotted: str) -> dict[str, Any]:
+        """A copy of any section of the tree by dotted name, e.g. ``controllers.ach_lagged_roll``."""
+        node: Any = self.tree
+        for part in dotted.split("."):
+            if not isinstance(node, Mapping) or part not in node:
+                raise ConfigError(f"config section '{dotted}' does not exist")
+            node = node[part]
+        return copy.deepcopy(dict(node))
+
+    def to_dict(self) -> dict[str, Any]:
+        """The effective configuration in the schema of reference_model.toml (plain python types)."""
+        return copy.deepcopy(dict(self.tree))
+
+    def replace(self, overrides: Mapping[str, Any]) -> "Config":
+        """A new configuration with dotted-key overrides applied and validated."""
+        tree = copy.deepcopy(dict(self.tree))
+        _apply_overrides(tree, _defaults_tree(self.load_name), overrides, source="override")
+        return _build(self.load_name, tree)
+
+
+# ----------------------------------------------------------------------------------------------------------
+def _read_preset(name: str) -> dict[str, Any]:
+    text = resources.files("conex_jsb.presets").joinpath(name).read_text(encoding="utf-8")
+    return tomllib.loads(text)
+
+
+def preset_files() -> list[str]:
+    """Names of the shared preset files (all but the load presets), in merge order."""
+    names = sorted(p.name for p in resources.files("conex_jsb.presets").iterdir()
+                   if p.name.endswith(".toml") and not p.name.startswith(_LOAD_PRESET_PREFIX))
+    names.remove("defaults.toml")
+    return ["defaults.toml", *names]
+
+
+def _defaults_tree(load_name: str) -> dict[str, Any]:
+    if load_name not in LOAD_PRESETS:
+        raise ConfigError(f"load preset '{load_name}' is unknown; allowed: {', '.join(LOAD_PRESETS)}")
+    tree: dict[str, Any] = {}
+    for name in preset_files():
+        _deep_merge(tree, _read_preset(name))
+    tree["load"] = _read_preset(f"{load_name}.toml")["load"]
+    return tree
+
+
+def _deep_merge(into: dict[str, Any], new: Mapping[str, Any]) -> None:
+    for key, value in new.items():
+        if isinstance(value, Mapping) and isinstance(into.get(key), dict):
+            _deep_merge(into[key], value)
+        else:
+            into[key] = copy.deepcopy(value)
+
+
+def _flatten(tree: Mapping[str, Any], prefix: str = "") -> dict[str, Any]:
+    out: dict[str, Any] = {}
+    for key, value in tree.items():
+        dotted = f"{prefix}{key}"
+        if isinstance(value, Mapping):
+            out.update(_flatten(value, dotted + "."))
+        else:
+            out[dotted] = value
+    return out
+
+
+def _unknown_key_message(dotted: str, value: Any, known: Mapping[str, Any], source: str) -> str:
+    section, _, key = dotted.rpartition(".")
+    siblings = [k.rpartition(".")[2] for k in known if k.rpartition(".")[0] == section]
+    with_unit = [s for s in siblings if s.startswith(key + "_")]
+    if with_unit:
+        return (f"{source}: key '{dotted}' = {value!r} has no unit; the key carries its unit in its name: "
+                f"use '{section}.{with_unit[0]}'")
+    if section and not any(k.startswith(section + ".") for k in known):
+        sections = sorted({k.rpartition('.')[0] for k in known})
+        return f"{source}: section '[{section}]' (key '{dotted}') is unknown; known sections: {', '.join(sections)}"
+    close = difflib.get_close_matches(key, siblings, n=3)
+    hint = f"; did you mean {', '.join(repr(section + '.' + c) for c in close)}?" if close else ""
+    return f"{source}: key '{dotted}' = {value!r} is unknown in section '[{section}]'{hint}"
+
+
+def _check_number(dotted: str, value: Any, source: str) -> float:
+    if isinstance(value, bool) or not isinstance(value, (int, float)):
+        raise ConfigError(f"{source}: key '{dotted}' = {value!r} must be a number")
+    v = float(value)
+    if not math.isfinite(v):
+        raise ConfigError(f"{source}: key '{dotted}' = {value!r} must be a finite number")
+    if dotted in _BOUNDS:
+        lo, hi, lo_inc, hi_inc = _BOUNDS[dotted]
+    elif any(dotted.startswith(p) for p in _STRICTLY_POSITIVE):
+        lo, hi, lo_inc, hi_inc = 0.0, INF, False, False
+    elif dotted.endswith(_NONNEGATIVE_SUFFIXES):
+        lo, hi, lo_inc, hi_inc = 0.0, INF, True, False
+    else:
+        return v
+    ok_lo = v >= lo if lo_inc else v > lo
+    ok_hi = v <= hi if hi_inc else v < hi
+    if not (ok_lo and ok_hi):
+        rng = f"{'[' if lo_inc else '('}{lo:g}, {hi:g}{']' if hi_inc else ')'}"
+        raise ConfigError(f"{source}: key '{dotted}' = {value!r} is out of range; allowed: {rng}")
+    return v
+
+
+def _check_value(dotted: str, value: Any, default: Any, source: str) -> Any:
+    """Check ``value`` against the type/shape of ``default`` and the bounds of ``dotted``; return it normalised."""
+    if dotted in _CHOICES:
+        allowed = _CHOICES[dotted]
+        items = value if isinstance(value, list) else [value]
+        if isinstance(value, list) and len(value) != 4:
+            raise ConfigError(f"{source}: key '{dotted}' = {value!r} must be one name or a list of 4 (cables 1..4)")
+        for item in items:
+            if item not in allowed:
+                raise ConfigError(f"{source}: key '{dotted}' = {value!r}: '{item}' is not allowed; "
+                                  f"allowed: {', '.join(allowed)}")
+        return value
+    if isinstance(default, bool):
+        if not isinstance(value, bool):
+            raise ConfigError(f"{source}: key '{dotted}' = {value!r} must be true or false")
+        return value
+    if isinstance(default, str):
+        if not isinstance(value, str):
+            raise ConfigError(f"{source}: key '{dotted}' = {value!r} must be a string")
+        return value
+    if isinstance(default, list):
+        if not isinstance(value, list):
+            raise ConfigError(f"{source}: key '{dotted}' = {value!r} must be a list like {default!r}")
+        fixed_len = not dotted.startswith("cable.table_")
+        if fixed_len and len(value) != len(default):
+            raise ConfigError(f"{source}: key '{dotted}' = {value!r} must have {len(default)} elements")
+        proto = default[0] if default else 0.0
+        return [_check_value(f"{dotted}[{i}]", item, proto, source) if isinstance(proto, list)
+                else _check_number_elem(dotted, i, item, source) for i, item in enumerate(value)]
+    return _check_number(dotted, value, source)
+
+
+def _check_number_elem(dotted: str, index: int, item: Any, source: str) -> float:
+    base = dotted.split("[")[0]
+    try:
+        return _check_number(base, item, source)
+    except ConfigError as err:
+        raise ConfigError(str(err).replace(f"'{base}' = ", f"'{dotted}[{index}]' = ", 1)) from None
+
+
+def _apply_overrides(tree: dict[str, Any], defaults: Mapping[str, Any], overrides: Mapping[str, Any],
+                     source: str) -> None:
+    known = _flatten(defaults)
+    flat = _flatten(overrides)
+    for dotted, value in flat.items():
+        if dotted not in known:
+            raise ConfigError(_unknown_key_message(dotted, value, known, source))
+        checked = _check_value(dotted, value, known[dotted], source)
+        node = tree
+        parts = dotted.split(".")
+        for part in parts[:-1]:
+            node = node.setdefault(part, {})
+        node[parts[-1]] = checked
+
+
+def _validate_tree(tree: Mapping[str, Any], source: str) -> None:
+    for dotted, value in _flatten(tree).items():
+        _check_value(dotted, value, value, source)
+    strain = tree["cable"]["table_strain_pct"]
+    tension = tree["cable"]["table_tension_lb"]
+    if len(strain) != len(tension) or len(strain) < 2:
+        raise ConfigError(f"{source}: keys 'cable.table_strain_pct' ({len(strain)} points) and 'cable.table_tension_lb' "
+                          f"({len(tension)} points) must have the same length, at least 2")
+    if strain[0] != 0.0 or tension[0] != 0.0:
+        raise ConfigError(f"{source}: the cable table must start at (0 %, 0 lb); got "
+                          f"'cable.table_strain_pct[0]' = {strain[0]}, 'cable.table_tension_lb[0]' = {tension[0]}")
+    for i in range(1, len(strain)):
+        if strain[i] <= strain[i - 1]:
+            raise ConfigError(f"{source}: key 'cable.table_strain_pct[{i}]' = {strain[i]} must be greater than the "
+                              f"previous point {strain[i - 1]} (strictly increasing)")
+        if tension[i] < tension[i - 1]:
+            raise ConfigError(f"{source}: key 'cable.table_tension_lb[{i}]' = {tension[i]} must not be below the "
+                              f"previous point {tension[i - 1]} (non-decreasing)")
+    uy = tree["aero"]["unsteady_yaw"]
+    if uy["b1_s"] ** 2 < 0.0 or uy["b2_s2"] <= 0.0:
+        raise ConfigError(f"{source}: 'aero.unsteady_yaw.b2_s2' = {uy['b2_s2']} must be > 0 (a stable filter)")
+    bw_b, bw_g = tree["cable"]["bouc_wen_beta"], tree["cable"]["bouc_wen_gamma"]
+    if bw_b + bw_g <= 0.0:
+        raise ConfigError(f"{source}: 'cable.bouc_wen_beta' + 'cable.bouc_wen_gamma' = {bw_b + bw_g} must be > 0 "
+                          f"(a bounded hysteresis loop)")
+
+
+def _build(load_name: str, tree: dict[str, Any]) -> Config:
+    _validate_tree(tree, source="configuration")
+    arr = np.asarray
+    c, a, u = tree["cable"], tree["aero"], tree["aero"]["unsteady_yaw"]
+    model = c["model"] if isinstance(c["model"], list) else [c["model"]] * 4
+    return Config(
+        load_name=load_name,
+        environment=Environment(**tree["environment"]),
+        box=Box(tree["box"]["length_ft"], tree["box"]["width_ft"], tree["box"]["height_ft"],
+                arr(tree["box"]["lift_points_ft"], dtype=float)),
+        load=Load(tree["load"]["weight_lb"], tree["load"]["cg_below_centre_ft"],
+                  arr(tree["load"]["inertia_slug_ft2"], dtype=float)),
+        rig=Rig(tree["rig"]["hook_separation_in"], tree["rig"]["rear_hook_raise_in"], tree["rig"]["cable_length_ft"],
+                arr(tree["rig"]["cable_length_offset_ft"], dtype=float)),
+        cable=Cable(tuple(model), c["damping_lb_s_ft"], c["linear_stiffness_lb_ft"],
+                    arr(c["table_strain_pct"], dtype=float), arr(c["table_tension_lb"], dtype=float),
+                    c["hysteresis_half_width"], c["bouc_wen_yield_strain_pct"], c["bouc_wen_n"],
+                    c["bouc_wen_beta"], c["bouc_wen_gamma"]),
+        aero=Aero(a["model"], a["enabled"], a["area_x_ft2"], a["area_y_ft2"], a["area_z_ft2"], a["cd_x"], a["cd_y"],
+                  a["cd_z"], a["s_ref_ft2"], a["l_ref_ft"], UnsteadyYaw(**u)),
+        fwd_hook_actuator=HookActuator(**tree["actuator"]["fwd_hook"]),
+        sim=SimSettings(**tree["sim"]),
+        tree=tree,
+    )
+
+
+def read_config_file(path: str | Path) -> dict[str, Any]:
+    """Parse a partial configuration file; a TOML syntax error names the file and line."""
+    path = Path(path)
+    try:
+        with path.open("rb") as fh:
+            return tomllib.load(fh)
+    except FileNotFoundError:
+        raise ConfigError(f"config file '{path}' does not exist") from None
+    except tomllib.TOMLDecodeError as err:
+        raise ConfigError(f"config file '{path}': {err}") from None
+
+
+def load_config(load: str = "conex-2k", config_file: str | Path | None = None,
+                overrides: Mapping[str, Any] | None = None) -> Config:
+    """The effective configuration for a load preset, a partial TOML file and dotted-key overrides.
+
+    A ``[load]`` table in ``config_file`` overrides the chosen preset's values. A ``[run]`` table (the
+    measured-run sidecar's) is ignored here: it describes a run, not the model.
+    """
+    defaults = _defaults_tree(load)
+    tree = copy.deepcopy(defaults)
+    if config_file is not None:
+        user = read_config_file(config_file)
+        user.pop("run", None)
+        _apply_overrides(tree, defaults, user, source=f"config file '{config_file}'")
+    if overrides:
+        nested: dict[str, Any] = {}
+        for dotted, value in overrides.items():
+            node = nested
+            parts = dotted.split(".")
+            for part in parts[:-1]:
+                node = node.setdefault(part, {})
+            node[parts[-1]] = value
+        _apply_overrides(tree, defaults, nested, source="override")
+    return _build(load, tree)
+
+
+def to_toml(tree: Mapping[str, Any]) -> str:
+    """Serialise a configuration tree as TOML (the subset our schema uses: tables, numbers, strings, lists)."""
+    lines: list[str] = []
+
+    def fmt(v: Any) -> str:
+        if isinstance(v, bool):
+            return "true" if v else "false"
+        if isinstance(v, str):
+            return '"' + v.replace("\\", "\\\\").replace('"', '\\"') + '"'
+        if isinstance(v, (list, tuple, np.ndarray)):
+            return "[" + ", ".join(fmt(x) for x in v) + "]"
+        if isinstance(v, (int, np.integer)):
+            return str(int(v))
+        return repr(float(v))
+
+    def emit(node: Mapping[str, Any], name: str) -> None:
+        scalars = {k: v for k, v in node.items() if not isinstance(v, Mapping)}
+        tables = {k: v for k, v in node.items() if isinstance(v, Mapping)}
+        if name and scalars:
+            lines.append(f"[{name}]")
+        for k, v in scalars.items():
+            lines.append(f"{k} = {fmt(v)}")
+        if name and scalars:
+            lines.append("")
+        for k, v in tables.items():
+            emit(v, f"{name}.{k}" if name else k)
+
+    emit(tree, "")
+    return "\n".join(lines).rstrip() + "\n"

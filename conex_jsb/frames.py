@@ -1,0 +1,51 @@
+"""Rotations and frame changes (pure, numba-compiled).
+
+``dcm_l_to_e(psi, theta, phi)`` is R, mapping L (load body) vectors into E
+(inertial) for standard 3-2-1 Euler angles (MODEL.md "Frames").
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from numba import njit
+
+
+@njit(cache=True)
+def dcm_l_to_e(psi_rad, theta_rad, phi_rad):
+    """R (3x3): v_E = R @ v_L for Euler angles psi (yaw), theta (pitch), phi (roll), sequence 3-2-1."""
+    cps, sps = math.cos(psi_rad), math.sin(psi_rad)
+    cth, sth = math.cos(theta_rad), math.sin(theta_rad)
+    cph, sph = math.cos(phi_rad), math.sin(phi_rad)
+    r = np.empty((3, 3))
+    r[0, 0] = cth * cps
+    r[0, 1] = sph * sth * cps - cph * sps
+    r[0, 2] = cph * sth * cps + sph * sps
+    r[1, 0] = cth * sps
+    r[1, 1] = sph * sth * sps + cph * cps
+    r[1, 2] = cph * sth * sps - sph * cps
+    r[2, 0] = -sth
+    r[2, 1] = sph * cth
+    r[2, 2] = cph * cth
+    return r
+
+
+@njit(cache=True)
+def euler_rates_321(p, q, r, theta_rad, phi_rad):
+    """(psi_dot, theta_dot, phi_dot) in rad/s from body rates (p, q, r) in rad/s, 3-2-1 Euler angles."""
+    cph, sph = math.cos(phi_rad), math.sin(phi_rad)
+    cth = math.cos(theta_rad)
+    tth = math.tan(theta_rad)
+    phi_dot = p + (q * sph + r * cph) * tth
+    theta_dot = q * cph - r * sph
+    psi_dot = (q * sph + r * cph) / cth
+    return psi_dot, theta_dot, phi_dot
+
+
+def euler_from_dcm(r_l_to_e: np.ndarray) -> tuple[float, float, float]:
+    """(psi, theta, phi) in rad from R (L -> E), 3-2-1."""
+    theta = -math.asin(max(-1.0, min(1.0, r_l_to_e[2, 0])))
+    psi = math.atan2(r_l_to_e[1, 0], r_l_to_e[0, 0])
+    phi = math.atan2(r_l_to_e[2, 1], r_l_to_e[2, 2])
+    return psi, theta, phi

@@ -1,0 +1,108 @@
+"""Aerodynamics of the box (MODEL.md "Aerodynamics of the box"; paper eqs. 4-5).
+
+* cross-flow drag on each body axis at the box centre: ``F_i = -1/2 rho A_i C_i v_i |v_i|``;
+* static yaw moment ``N = qbar S l Cn(beta)``, ``Cn = (a0/2) sin(2 beta)``;
+* unsteady yaw moment: ``Cn = Cn_static(beta) + H(s) beta_deg`` with ``H = G - a0``, G the eq. (4) fit,
+  its coefficients scaled as ``a_k, b_k -> a_k, b_k (V_ref/V)^k`` (the corrected eq. 5).
+
+The filter ``H`` is realised with two states in controllable canonical form:
+``b2' x1'' + b1' x1' + x1 = beta_deg`` (x1 in deg, x2 = x1' in deg/s) and
+``dCn = D beta_deg - D x1 + E x2``, with ``D = (a2 - a0 b2)/b2`` (speed invariant) and
+``E = (a1' - a0 b1') - D b1'``. Its DC gain is zero, so trim needs no reference sideslip.
+"""
+
+from __future__ import annotations
+
+import math
+from typing import NamedTuple
+
+import numpy as np
+from numba import njit
+
+AERO_MODELS = {"static": 0, "unsteady": 1}
+
+
+class AeroParams(NamedTuple):
+    enabled: float              # 1.0 = on, 0.0 = no aerodynamic force or moment
+    unsteady: float             # 1.0 = eqs. (4)-(5), 0.0 = static yaw moment only
+    rho_slug_ft3: float
+    area_ft2: np.ndarray        # (A_x, A_y, A_z)
+    cd: np.ndarray              # (C_x, C_y, C_z)
+    s_ref_ft2: float
+    l_ref_ft: float
+    r_cp_l_ft: np.ndarray       # box centre from the c.g., L frame
+    a2_s2_per_deg: float
+    a1_s_per_deg: float
+    a0_per_deg: float
+    b2_s2: float
+    b1_s: float
+    v_ref_fps: float
+    v_min_fps: float            # the filter's time scaling is frozen below this airspeed
+
+
+@njit(cache=True)
+def yaw_filter_coefficients(airspeed_fps, ap):
+    """(b2', b1', D, E) of the unsteady yaw filter H(s) = G(s) - a0 at ``airspeed_fps`` (corrected eq. 5).
+
+    G(s) = (a2' s^2 + a1' s + a0)/(b2' s^2 + b1' s + 1), a_k' = a_k k^k, b_k' = b_k k^k, k = V_ref/V,
+    coefficients per deg of sideslip; H = D + (E s - D)/(b2' s^2 + b1' s + 1).
+    """
+    v = airspeed_fps if airspeed_fps > ap.v_min_fps else ap.v_min_fps
+    k = ap.v_ref_fps / v
+    b2 = ap.b2_s2 * k * k
+    b1 = ap.b1_s * k
+    a1 = ap.a1_s_per_deg * k
+    d = (ap.a2_s2_per_deg - ap.a0_per_deg * ap.b2_s2) / ap.b2_s2
+    e = (a1 - ap.a0_per_deg * b1) - d * b1
+    return b2, b1, d, e
+
+
+@njit(cache=True)
+def sideslip_rad(v_air_l_fps):
+    """beta = asin(v_a / V) in rad; 0 when the air speed is 0."""
+    vmag = math.sqrt(v_air_l_fps[0] ** 2 + v_air_l_fps[1] ** 2 + v_air_l_fps[2] ** 2)
+    if vmag < 1e-9:
+        return 0.0
+    s = v_air_l_fps[1] / vmag
+    return math.asin(s if s < 1.0 else 1.0) if s > -1.0 else -math.pi / 2
+
+
+@njit(cache=True)
+def box_aero(v_air_l_fps, airspeed_fps, x1_deg, x2_dps, ap, force_l_lb, moment_l_ftlb):
+    """Add the box's aerodynamic force (L, lb) and moment about the c.g. (L, ft lb) into the output arrays.
+
+    ``v_air_l_fps``: air-relative velocity of the box centre in L. Returns the filter state rates
+    (x1_dot [deg/s], x2_dot [deg/s^2]) and the yaw-moment coefficient Cn.
+    """
+    beta = sideslip_rad(v_air_l_fps)
+    beta_deg = beta * 180.0 / math.pi
+    b2, b1, d, e = yaw_filter_coefficients(airspeed_fps, ap)
+    x1_dot = x2_dps
+    x2_dot = (beta_deg - x1_deg - b1 * x2_dps) / b2
+    if ap.enabled == 0.0:
+        return x1_dot, x2_dot, 0.0
+    fx = -0.5 * ap.rho_slug_ft3 * ap.area_ft2[0] * ap.cd[0] * v_air_l_fps[0] * abs(v_air_l_fps[0])
+    fy = -0.5 * ap.rho_slug_ft3 * ap.area_ft2[1] * ap.cd[1] * v_air_l_fps[1] * abs(v_air_l_fps[1])
+    fz = -0.5 * ap.rho_slug_ft3 * ap.area_ft2[2] * ap.cd[2] * v_air_l_fps[2] * abs(v_air_l_fps[2])
+    rx, ry, rz = ap.r_cp_l_ft[0], ap.r_cp_l_ft[1], ap.r_cp_l_ft[2]
+    force_l_lb[0] += fx
+    force_l_lb[1] += fy
+    force_l_lb[2] += fz
+    moment_l_ftlb[0] += ry * fz - rz * fy
+    moment_l_ftlb[1] += rz * fx - rx * fz
+    moment_l_ftlb[2] += rx * fy - ry * fx
+    a0_per_rad = ap.a0_per_deg * 180.0 / math.pi
+    cn = 0.5 * a0_per_rad * math.sin(2.0 * beta)
+    if ap.unsteady != 0.0:
+        cn += d * beta_deg - d * x1_deg + e * x2_dps
+    qbar = 0.5 * ap.rho_slug_ft3 * (v_air_l_fps[0] ** 2 + v_air_l_fps[1] ** 2 + v_air_l_fps[2] ** 2)
+    moment_l_ftlb[2] += qbar * ap.s_ref_ft2 * ap.l_ref_ft * cn
+    return x1_dot, x2_dot, cn
+
+
+def yaw_transfer_function(airspeed_fps: float, ap: AeroParams, omega_rad_s: np.ndarray) -> np.ndarray:
+    """Linear Cn/beta_deg response of the simulated yaw model (static slope a0 plus the filter H) at j omega."""
+    b2, b1, d, e = yaw_filter_coefficients(airspeed_fps, ap)
+    s = 1j * np.asarray(omega_rad_s, dtype=float)
+    h = d + (e * s - d) / (b2 * s * s + b1 * s + 1.0)
+    return ap.a0_per_deg + (h if ap.unsteady else 0.0)

@@ -1,0 +1,385 @@
+"""The slung load assembled: ``f(t, x, u, params) -> xdot`` plus typed outputs, and the one state table.
+
+The system is the load (paper eq. 3 plus appended states) hanging from two hooks. Hooks move with the
+carrier (the tunnel frame, or an aircraft) at a constant velocity over one step, and the forward hook
+adds the lateral ACH displacement ``y_hook_fwd`` (an actuator state) along ``lat_axis_e``.
+
+Kernel arguments (numba): ``x`` state; ``t_rel_s`` time since the step began; ``y_cmd_ft`` ACH command;
+``airspeed_fps`` freestream airspeed (scales the unsteady filter); ``wind_e_fps`` air velocity in E;
+``hook_r0_e_ft`` (2, 3) hook positions at step start (forward, rear); ``hook_v_e_fps`` (2, 3) their velocity;
+``lat_axis_e`` (3,) the forward hook's travel direction in E; ``length_ft`` (4,) unstretched cable lengths.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from typing import NamedTuple
+
+import numpy as np
+from numba import njit
+
+from ..config import Config
+from ..frames import dcm_l_to_e
+from ..units import DEG_PER_RAD, kt_to_fps
+from .aero import AERO_MODELS, AeroParams, box_aero
+from .cables import CABLE_KINDS, CableParams, cable_tension
+from .rigid_body import rigid_body_derivs
+from .suspension import CABLE_HOOK, hook_force_angles
+
+
+@dataclass(frozen=True)
+class StateSpec:
+    name: str        # with its unit suffix, e.g. "phi_rad"
+    unit: str
+    scale: float     # typical magnitude: perturbation size for linearization, normalisation for plots
+    description: str
+
+
+# The one ordered state table. The first 12 are the paper's eq. (3).
+STATE_TABLE: tuple[StateSpec, ...] = (
+    StateSpec("p_radps", "radps", 0.05, "roll rate, L"),
+    StateSpec("q_radps", "radps", 0.05, "pitch rate, L"),
+    StateSpec("r_radps", "radps", 0.05, "yaw rate, L"),
+    StateSpec("psi_rad", "rad", 0.02, "yaw angle, 3-2-1"),
+    StateSpec("theta_rad", "rad", 0.02, "pitch angle, 3-2-1"),
+    StateSpec("phi_rad", "rad", 0.02, "roll angle, 3-2-1"),
+    StateSpec("u_fps", "fps", 0.2, "inertial velocity, L x"),
+    StateSpec("v_fps", "fps", 0.2, "inertial velocity, L y"),
+    StateSpec("w_fps", "fps", 0.2, "inertial velocity, L z"),
+    StateSpec("x_ft", "ft", 0.1, "c.g. position, E x"),
+    StateSpec("y_ft", "ft", 0.1, "c.g. position, E y"),
+    StateSpec("z_ft", "ft", 0.1, "c.g. position, E z"),
+    StateSpec("cn_x1_deg", "deg", 1.0, "unsteady yaw filter state (lagged sideslip)"),
+    StateSpec("cn_x2_dps", "dps", 5.0, "unsteady yaw filter state rate"),
+    StateSpec("bw_z1", "1", 0.05, "Bouc-Wen hysteresis state, cable 1"),
+    StateSpec("bw_z2", "1", 0.05, "Bouc-Wen hysteresis state, cable 2"),
+    StateSpec("bw_z3", "1", 0.05, "Bouc-Wen hysteresis state, cable 3"),
+    StateSpec("bw_z4", "1", 0.05, "Bouc-Wen hysteresis state, cable 4"),
+    StateSpec("y_hook_fwd_ft", "ft", 0.05, "forward hook lateral position (actuator state)"),
+)
+STATE_NAMES = tuple(s.name for s in STATE_TABLE)
+N_STATES = len(STATE_TABLE)
+N_RIGID = 12
+IX = {s.name: i for i, s in enumerate(STATE_TABLE)}
+I_CN, I_BW, I_HOOK = IX["cn_x1_deg"], IX["bw_z1"], IX["y_hook_fwd_ft"]
+
+# Outputs the tunnel measures, in internal units (rad, rad/s, lb, ft, ft/s, g), in this order.
+OUTPUT_NAMES = (
+    "airspeed_fps", "y_hook_fwd_ft", "y_cmd_ft", "phi_rad", "theta_rad", "psi_rad", "p_radps", "q_radps", "r_radps",
+    "tau_fwd_g", "tau_rear_g", "theta_fwd_rad", "phi_fwd_rad", "theta_rear_rad", "phi_rear_rad",
+    "T1_lb", "T2_lb", "T3_lb", "T4_lb", "x_ft", "y_ft", "z_ft", "u_fps", "v_fps", "w_fps",
+    "beta_rad", "cn", "Fx_fwd_lb", "Fy_fwd_lb", "Fz_fwd_lb", "Fx_rear_lb", "Fy_rear_lb", "Fz_rear_lb",
+)
+N_OUTPUTS = len(OUTPUT_NAMES)
+OX = {n: i for i, n in enumerate(OUTPUT_NAMES)}
+
+
+def active_states(cfg: Config) -> np.ndarray:
+    """Boolean mask of the states with dynamics in this configuration (others are constant and dropped
+    from linear models): the yaw filter only with unsteady aero, Bouc-Wen states only on hysteretic cables."""
+    mask = np.ones(N_STATES, dtype=bool)
+    unsteady = cfg.aero.enabled and cfg.aero.model == "unsteady"
+    mask[I_CN:I_CN + 2] = unsteady
+    for i, kind in enumerate(cfg.cable.model):
+        mask[I_BW + i] = kind == "hysteretic"
+    return mask
+
+
+class ActuatorParams(NamedTuple):
+    time_constant_s: float
+    travel_limit_ft: float
+    rate_limit_ft_s: float
+
+
+class KernelParams(NamedTuple):
+    mass_slug: float
+    g_ft_s2: float
+    inertia_slug_ft2: np.ndarray   # (3, 3) about the c.g., L
+    inertia_inv: np.ndarray
+    r_lift_l_ft: np.ndarray        # (4, 3) lift points from the c.g., L
+    cable_hook: np.ndarray         # (4,) hook index of each cable (0 forward, 1 rear)
+    cable: CableParams
+    aero: AeroParams
+    actuator: ActuatorParams
+
+
+def kernel_params(cfg: Config) -> KernelParams:
+    """Flatten a configuration into the numba kernel's parameters (internal units)."""
+    g = cfg.environment.g_ft_s2
+    mass = cfg.load.weight_lb / g
+    inertia = np.diag(cfg.load.inertia_slug_ft2).astype(float)
+    r_centre_l = np.array([0.0, 0.0, -cfg.load.cg_below_centre_ft])  # box centre above the c.g. (z down)
+    r_lift = cfg.box.lift_points_ft + r_centre_l
+    c = cfg.cable
+    cable = CableParams(
+        kind=np.array([CABLE_KINDS[m] for m in c.model], dtype=np.int64),
+        stiffness_lb_ft=float(c.linear_stiffness_lb_ft), damping_lb_s_ft=float(c.damping_lb_s_ft),
+        table_strain=c.table_strain_pct / 100.0, table_tension_lb=c.table_tension_lb.astype(float),
+        half_width=float(c.hysteresis_half_width), bw_yield_strain=c.bouc_wen_yield_strain_pct / 100.0,
+        bw_n=float(c.bouc_wen_n), bw_beta=float(c.bouc_wen_beta), bw_gamma=float(c.bouc_wen_gamma))
+    a, uy = cfg.aero, cfg.aero.unsteady_yaw
+    aero = AeroParams(
+        enabled=1.0 if a.enabled else 0.0, unsteady=float(AERO_MODELS[a.model]),
+        rho_slug_ft3=float(cfg.environment.rho_slug_ft3),
+        area_ft2=np.array([a.area_x_ft2, a.area_y_ft2, a.area_z_ft2], dtype=float),
+        cd=np.array([a.cd_x, a.cd_y, a.cd_z], dtype=float), s_ref_ft2=float(a.s_ref_ft2), l_ref_ft=float(a.l_ref_ft),
+        r_cp_l_ft=r_centre_l, a2_s2_per_deg=float(uy.a2_s2_per_deg), a1_s_per_deg=float(uy.a1_s_per_deg),
+        a0_per_deg=float(uy.a0_per_deg), b2_s2=float(uy.b2_s2), b1_s=float(uy.b1_s),
+        v_ref_fps=float(kt_to_fps(uy.v_ref_kt)), v_min_fps=float(kt_to_fps(uy.min_airspeed_kt)))
+    act = cfg.fwd_hook_actuator
+    return KernelParams(mass_slug=float(mass), g_ft_s2=float(g), inertia_slug_ft2=inertia,
+                        inertia_inv=np.linalg.inv(inertia), r_lift_l_ft=r_lift, cable_hook=CABLE_HOOK.copy(),
+                        cable=cable, aero=aero,
+                        actuator=ActuatorParams(float(act.time_constant_s), float(act.travel_limit_ft),
+                                                float(act.rate_limit_ft_s)))
+
+
+def cable_lengths_ft(cfg: Config) -> np.ndarray:
+    """Unstretched lengths of cables 1..4: the rig's length plus each cable's rigging offset."""
+    return cfg.rig.cable_length_ft + cfg.rig.cable_length_offset_ft
+
+
+@njit(cache=True)
+def actuator_rate(y_hook_ft, y_cmd_ft, ap):
+    """First-order lag toward the command clipped to the travel limit, then the rate limit [ft/s]."""
+    lim = ap.travel_limit_ft
+    target = y_cmd_ft if y_cmd_ft < lim else lim
+    target = target if target > -lim else -lim
+    rate = (target - y_hook_ft) / ap.time_constant_s
+    rl = ap.rate_limit_ft_s
+    return rate if -rl < rate < rl else (rl if rate > 0.0 else -rl)
+
+
+@njit(cache=True)
+def system_derivs(x, t_rel_s, y_cmd_ft, airspeed_fps, wind_e_fps, hook_r0_e_ft, hook_v_e_fps, lat_axis_e,
+                  length_ft, kp, xdot, tension_lb, hook_force_e_lb):
+    """d/dt of every state (into ``xdot``), cable tensions and hook forces (E, lb) at time ``t_rel_s``."""
+    rot = dcm_l_to_e(x[3], x[4], x[5])
+    p, q, r = x[0], x[1], x[2]
+    y_hook = x[I_HOOK]
+    y_hook_dot = actuator_rate(y_hook, y_cmd_ft, kp.actuator)
+    xdot[I_HOOK] = y_hook_dot
+    force_l = np.zeros(3)
+    moment_l = np.zeros(3)
+    # gravity
+    for i in range(3):
+        force_l[i] += kp.mass_slug * kp.g_ft_s2 * rot[2, i]
+    hook_force_e_lb[:, :] = 0.0
+    for c in range(4):
+        h = kp.cable_hook[c]
+        rl = kp.r_lift_l_ft[c]
+        # lift point velocity in L: v + omega x r
+        vlx = x[6] + q * rl[2] - r * rl[1]
+        vly = x[7] + r * rl[0] - p * rl[2]
+        vlz = x[8] + p * rl[1] - q * rl[0]
+        dx = np.empty(3)
+        dv = np.empty(3)
+        for i in range(3):
+            hook_pos = hook_r0_e_ft[h, i] + hook_v_e_fps[h, i] * t_rel_s
+            hook_vel = hook_v_e_fps[h, i]
+            if h == 0:
+                hook_pos += lat_axis_e[i] * y_hook
+                hook_vel += lat_axis_e[i] * y_hook_dot
+            lp = x[9 + i] + rot[i, 0] * rl[0] + rot[i, 1] * rl[1] + rot[i, 2] * rl[2]
+            vlp = rot[i, 0] * vlx + rot[i, 1] * vly + rot[i, 2] * vlz
+            dx[i] = lp - hook_pos
+            dv[i] = vlp - hook_vel
+        d = math.sqrt(dx[0] ** 2 + dx[1] ** 2 + dx[2] ** 2)
+        d_dot = (dx[0] * dv[0] + dx[1] * dv[1] + dx[2] * dv[2]) / d
+        t, z_dot = cable_tension(kp.cable.kind[c], d, d_dot, length_ft[c], x[I_BW + c], kp.cable)
+        xdot[I_BW + c] = z_dot
+        tension_lb[c] = t
+        # force on the hook: +T e (hook -> lift point); on the load: -T e, rotated into L
+        fe = np.empty(3)
+        for i in range(3):
+            fe[i] = t * dx[i] / d
+            hook_force_e_lb[h, i] += fe[i]
+        fl0 = -(rot[0, 0] * fe[0] + rot[1, 0] * fe[1] + rot[2, 0] * fe[2])
+        fl1 = -(rot[0, 1] * fe[0] + rot[1, 1] * fe[1] + rot[2, 1] * fe[2])
+        fl2 = -(rot[0, 2] * fe[0] + rot[1, 2] * fe[1] + rot[2, 2] * fe[2])
+        force_l[0] += fl0
+        force_l[1] += fl1
+        force_l[2] += fl2
+        moment_l[0] += rl[1] * fl2 - rl[2] * fl1
+        moment_l[1] += rl[2] * fl0 - rl[0] * fl2
+        moment_l[2] += rl[0] * fl1 - rl[1] * fl0
+    # air-relative velocity of the box centre, L: v + omega x r_cp - R^T w_E
+    rc = kp.aero.r_cp_l_ft
+    v_air = np.empty(3)
+    v_air[0] = x[6] + q * rc[2] - r * rc[1]
+    v_air[1] = x[7] + r * rc[0] - p * rc[2]
+    v_air[2] = x[8] + p * rc[1] - q * rc[0]
+    for i in range(3):
+        v_air[i] -= rot[0, i] * wind_e_fps[0] + rot[1, i] * wind_e_fps[1] + rot[2, i] * wind_e_fps[2]
+    x1_dot, x2_dot, cn = box_aero(v_air, airspeed_fps, x[I_CN], x[I_CN + 1], kp.aero, force_l, moment_l)
+    xdot[I_CN] = x1_dot
+    xdot[I_CN + 1] = x2_dot
+    rigid_body_derivs(x, force_l, moment_l, kp.mass_slug, kp.inertia_slug_ft2, kp.inertia_inv, xdot)
+    return cn, v_air
+
+
+@njit(cache=True)
+def system_outputs(x, y_cmd_ft, airspeed_fps, wind_e_fps, hook_r0_e_ft, hook_v_e_fps, lat_axis_e, length_ft, kp,
+                   out):
+    """Fill ``out`` (OUTPUT_NAMES order, internal units) with what a tunnel or flight test measures."""
+    xdot = np.zeros(x.shape[0])
+    tension = np.zeros(4)
+    fh = np.zeros((2, 3))
+    cn, v_air = system_derivs(x, 0.0, y_cmd_ft, airspeed_fps, wind_e_fps, hook_r0_e_ft, hook_v_e_fps, lat_axis_e,
+                              length_ft, kp, xdot, tension, fh)
+    weight = kp.mass_slug * kp.g_ft_s2
+    out[0] = airspeed_fps
+    out[1] = x[I_HOOK]
+    out[2] = y_cmd_ft
+    out[3] = x[5]
+    out[4] = x[4]
+    out[5] = x[3]
+    out[6] = x[0]
+    out[7] = x[1]
+    out[8] = x[2]
+    out[9] = math.sqrt(fh[0, 0] ** 2 + fh[0, 1] ** 2 + fh[0, 2] ** 2) / weight
+    out[10] = math.sqrt(fh[1, 0] ** 2 + fh[1, 1] ** 2 + fh[1, 2] ** 2) / weight
+    out[11], out[12] = hook_force_angles(fh[0, 0], fh[0, 1], fh[0, 2])
+    out[13], out[14] = hook_force_angles(fh[1, 0], fh[1, 1], fh[1, 2])
+    for c in range(4):
+        out[15 + c] = tension[c]
+    for i in range(3):
+        out[19 + i] = x[9 + i]
+        out[22 + i] = x[6 + i]
+    vmag = math.sqrt(v_air[0] ** 2 + v_air[1] ** 2 + v_air[2] ** 2)
+    out[25] = math.asin(max(-1.0, min(1.0, v_air[1] / vmag))) if vmag > 1e-9 else 0.0
+    out[26] = cn
+    for h in range(2):
+        for i in range(3):
+            out[27 + 3 * h + i] = fh[h, i]
+
+
+@njit(cache=True)
+def rk4_step(x, dt_s, y_cmd_ft, airspeed_fps, wind_e_fps, hook_r0_e_ft, hook_v_e_fps, lat_axis_e, length_ft, kp):
+    """One classical Runge-Kutta step; inputs held over the step, hooks moving at their constant velocity."""
+    n = x.shape[0]
+    k1, k2, k3, k4 = np.empty(n), np.empty(n), np.empty(n), np.empty(n)
+    tension = np.empty(4)
+    fh = np.empty((2, 3))
+    system_derivs(x, 0.0, y_cmd_ft, airspeed_fps, wind_e_fps, hook_r0_e_ft, hook_v_e_fps, lat_axis_e, length_ft,
+                  kp, k1, tension, fh)
+    xs = x + 0.5 * dt_s * k1
+    system_derivs(xs, 0.5 * dt_s, y_cmd_ft, airspeed_fps, wind_e_fps, hook_r0_e_ft, hook_v_e_fps, lat_axis_e,
+                  length_ft, kp, k2, tension, fh)
+    xs = x + 0.5 * dt_s * k2
+    system_derivs(xs, 0.5 * dt_s, y_cmd_ft, airspeed_fps, wind_e_fps, hook_r0_e_ft, hook_v_e_fps, lat_axis_e,
+                  length_ft, kp, k3, tension, fh)
+    xs = x + dt_s * k3
+    system_derivs(xs, dt_s, y_cmd_ft, airspeed_fps, wind_e_fps, hook_r0_e_ft, hook_v_e_fps, lat_axis_e, length_ft,
+                  kp, k4, tension, fh)
+    return x + (dt_s / 6.0) * (k1 + 2.0 * k2 + 2.0 * k3 + k4)
+
+
+@dataclass(frozen=True)
+class HookKinematics:
+    """Where the hooks are: positions at the start of a step and their velocity over it, in E."""
+
+    r0_e_ft: np.ndarray     # (2, 3) forward, rear
+    v_e_fps: np.ndarray     # (2, 3)
+    lat_axis_e: np.ndarray  # (3,) direction of the forward hook's lateral travel
+
+    @staticmethod
+    def fixed(r_e_ft: np.ndarray) -> "HookKinematics":
+        return HookKinematics(np.asarray(r_e_ft, dtype=float), np.zeros((2, 3)), np.array([0.0, 1.0, 0.0]))
+
+
+@dataclass(frozen=True)
+class Outputs:
+    """Typed outputs of one evaluation, internal units."""
+
+    values: np.ndarray
+
+    def __getitem__(self, name: str) -> float:
+        return float(self.values[OX[name]])
+
+    @property
+    def tension_lb(self) -> np.ndarray:
+        return self.values[OX["T1_lb"]:OX["T4_lb"] + 1].copy()
+
+    @property
+    def hook_force_e_lb(self) -> np.ndarray:
+        """(2, 3) force the cables exert on each hook (forward, rear), in E."""
+        return self.values[OX["Fx_fwd_lb"]:OX["Fz_rear_lb"] + 1].reshape(2, 3).copy()
+
+    def as_dict(self) -> dict[str, float]:
+        return {n: float(v) for n, v in zip(OUTPUT_NAMES, self.values)}
+
+
+class LoadModel:
+    """The slung CONEX as ``f(t, x, u, params)``: a thin typed wrapper over the numba kernel. No I/O.
+
+    ``u`` is ``(y_cmd_ft, airspeed_fps)``; the air moves at ``wind_e_fps`` (default: the tunnel's
+    ``(-airspeed, 0, 0)``); hooks default to the tunnel rig of ``cfg``.
+    """
+
+    state_table = STATE_TABLE
+
+    def __init__(self, cfg: Config, hooks: HookKinematics | None = None):
+        from .suspension import tunnel_hook_positions_e_ft
+        self.cfg = cfg
+        self.params = kernel_params(cfg)
+        self.length_ft = cable_lengths_ft(cfg)
+        self.hooks = hooks or HookKinematics.fixed(
+            tunnel_hook_positions_e_ft(cfg.rig.hook_separation_in, cfg.rig.rear_hook_raise_in))
+        self.weight_lb = cfg.load.weight_lb
+
+    @staticmethod
+    def tunnel_wind_e_fps(airspeed_fps: float) -> np.ndarray:
+        return np.array([-airspeed_fps, 0.0, 0.0])
+
+    def _wind(self, u, wind_e_fps):
+        return self.tunnel_wind_e_fps(u[1]) if wind_e_fps is None else np.asarray(wind_e_fps, dtype=float)
+
+    def derivatives(self, t: float, x: np.ndarray, u, wind_e_fps=None, length_ft=None) -> np.ndarray:
+        """xdot = f(t, x, u); ``t`` is time since the hooks' reference instant (they move at constant velocity)."""
+        xdot = np.zeros(N_STATES)
+        system_derivs(np.asarray(x, dtype=float), float(t), float(u[0]), float(u[1]), self._wind(u, wind_e_fps),
+                      self.hooks.r0_e_ft, self.hooks.v_e_fps, self.hooks.lat_axis_e,
+                      self.length_ft if length_ft is None else np.asarray(length_ft, float), self.params, xdot,
+                      np.zeros(4), np.zeros((2, 3)))
+        return xdot
+
+    def outputs(self, x: np.ndarray, u, wind_e_fps=None, length_ft=None) -> Outputs:
+        out = np.zeros(N_OUTPUTS)
+        system_outputs(np.asarray(x, dtype=float), float(u[0]), float(u[1]), self._wind(u, wind_e_fps),
+                       self.hooks.r0_e_ft, self.hooks.v_e_fps, self.hooks.lat_axis_e,
+                       self.length_ft if length_ft is None else np.asarray(length_ft, float), self.params, out)
+        return Outputs(out)
+
+    def step(self, x: np.ndarray, dt_s: float, u, wind_e_fps=None, length_ft=None, n_sub: int = 1) -> np.ndarray:
+        """Advance ``x`` by ``dt_s`` with ``n_sub`` RK4 sub-steps (hooks moving on at their velocity)."""
+        h = dt_s / n_sub
+        x = np.asarray(x, dtype=float)
+        wind = self._wind(u, wind_e_fps)
+        lengths = self.length_ft if length_ft is None else np.asarray(length_ft, float)
+        r0 = self.hooks.r0_e_ft
+        for k in range(n_sub):
+            x = rk4_step(x, h, float(u[0]), float(u[1]), wind, r0 + self.hooks.v_e_fps * (k * h),
+                         self.hooks.v_e_fps, self.hooks.lat_axis_e, lengths, self.params)
+        return x
+
+    def energy_ftlb(self, x: np.ndarray) -> float:
+        """Kinetic + gravitational + linear-cable elastic energy (for closed-form checks; fixed hooks)."""
+        from .cables import elastic_energy_linear
+        kp = self.params
+        omega = x[0:3]
+        ke = 0.5 * kp.mass_slug * float(x[6:9] @ x[6:9]) + 0.5 * float(omega @ kp.inertia_slug_ft2 @ omega)
+        pe = -kp.mass_slug * kp.g_ft_s2 * x[11]
+        rot = dcm_l_to_e(x[3], x[4], x[5])
+        for c in range(4):
+            hook = self.hooks.r0_e_ft[kp.cable_hook[c]].copy()
+            if kp.cable_hook[c] == 0:
+                hook += self.hooks.lat_axis_e * x[I_HOOK]
+            d = np.linalg.norm(x[9:12] + rot @ kp.r_lift_l_ft[c] - hook)
+            pe += elastic_energy_linear(d, self.length_ft[c], kp.cable.stiffness_lb_ft)
+        return ke + pe
+
+
+def deg(x_rad):
+    return x_rad * DEG_PER_RAD

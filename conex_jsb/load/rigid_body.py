@@ -1,0 +1,50 @@
+"""The load's rigid body: the paper's eqs. (1)-(2) plus the kinematics of its state (eq. 3).
+
+State order (eq. 3): p, q, r [rad/s, L]; psi, theta, phi [rad]; u, v, w [ft/s, inertial velocity in L];
+x, y, z [ft, c.g. in E].
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from numba import njit
+
+from ..frames import dcm_l_to_e, euler_rates_321
+
+
+@njit(cache=True)
+def rigid_body_derivs(x, force_l_lb, moment_l_ftlb, mass_slug, inertia_slug_ft2, inertia_inv, xdot):
+    """Write d/dt of the 12 rigid-body states into ``xdot[0:12]``.
+
+    eq. (1): a = F/m - omega x v; eq. (2): alpha = J^-1 (M - omega x J omega). ``force_l_lb`` and
+    ``moment_l_ftlb`` are the total external force and the moment about the c.g., both in L.
+    """
+    p, q, r = x[0], x[1], x[2]
+    psi, theta, phi = x[3], x[4], x[5]
+    u, v, w = x[6], x[7], x[8]
+    hx = inertia_slug_ft2[0, 0] * p + inertia_slug_ft2[0, 1] * q + inertia_slug_ft2[0, 2] * r
+    hy = inertia_slug_ft2[1, 0] * p + inertia_slug_ft2[1, 1] * q + inertia_slug_ft2[1, 2] * r
+    hz = inertia_slug_ft2[2, 0] * p + inertia_slug_ft2[2, 1] * q + inertia_slug_ft2[2, 2] * r
+    mx = moment_l_ftlb[0] - (q * hz - r * hy)
+    my = moment_l_ftlb[1] - (r * hx - p * hz)
+    mz = moment_l_ftlb[2] - (p * hy - q * hx)
+    xdot[0] = inertia_inv[0, 0] * mx + inertia_inv[0, 1] * my + inertia_inv[0, 2] * mz
+    xdot[1] = inertia_inv[1, 0] * mx + inertia_inv[1, 1] * my + inertia_inv[1, 2] * mz
+    xdot[2] = inertia_inv[2, 0] * mx + inertia_inv[2, 1] * my + inertia_inv[2, 2] * mz
+    psi_dot, theta_dot, phi_dot = euler_rates_321(p, q, r, theta, phi)
+    xdot[3] = psi_dot
+    xdot[4] = theta_dot
+    xdot[5] = phi_dot
+    xdot[6] = force_l_lb[0] / mass_slug - (q * w - r * v)
+    xdot[7] = force_l_lb[1] / mass_slug - (r * u - p * w)
+    xdot[8] = force_l_lb[2] / mass_slug - (p * v - q * u)
+    rot = dcm_l_to_e(psi, theta, phi)
+    for i in range(3):
+        xdot[9 + i] = rot[i, 0] * u + rot[i, 1] * v + rot[i, 2] * w
+
+
+def torque_free_derivs(x: np.ndarray, inertia_slug_ft2: np.ndarray, mass_slug: float = 1.0) -> np.ndarray:
+    """d/dt of the 12 rigid-body states with no force or moment (the NESC tumbling-brick case)."""
+    xdot = np.zeros(12)
+    rigid_body_derivs(x, np.zeros(3), np.zeros(3), mass_slug, inertia_slug_ft2, np.linalg.inv(inertia_slug_ft2), xdot)
+    return xdot

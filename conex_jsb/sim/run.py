@@ -1,0 +1,133 @@
+"""A tunnel run of the isolated load: from rest at the static equilibrium, with hook inputs and perturbations.
+
+The library entry point is :func:`simulate_tunnel`; it does no I/O. A diverging run raises
+:class:`SimulationDiverged`, which carries the time, the offending state and everything recorded so far.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+from typing import Callable, Mapping
+
+import numpy as np
+
+from ..config import Config
+from ..load.equilibrium import static_equilibrium
+from ..load.model import IX, N_OUTPUTS, N_STATES, OUTPUT_NAMES, STATE_NAMES, STATE_TABLE, LoadModel
+from ..units import to_internal, unit_kind
+from .inputs import AirspeedSchedule, HookInput
+from .integrate import NONFINITE, OK, run_tunnel_chunk
+
+TUNNEL_WIND_DIR_E = np.array([-1.0, 0.0, 0.0])  # the air moves along -x_E
+
+
+@dataclass
+class RunResult:
+    """What a run recorded: time [s], states (STATE_TABLE order) and outputs (OUTPUT_NAMES order), internal units."""
+
+    t_s: np.ndarray
+    states: np.ndarray
+    outputs: np.ndarray
+    cfg: Config
+    meta: dict = field(default_factory=dict)
+
+    def output(self, name: str) -> np.ndarray:
+        return self.outputs[:, OUTPUT_NAMES.index(name)]
+
+    def state(self, name: str) -> np.ndarray:
+        return self.states[:, STATE_NAMES.index(name)]
+
+
+class SimulationDiverged(RuntimeError):
+    """The run left the sane state space. ``t_s`` and ``state`` say where; ``partial`` holds what was recorded."""
+
+    def __init__(self, t_s: float, state: np.ndarray, reason: str, partial: RunResult):
+        self.t_s, self.state, self.reason, self.partial = t_s, state, reason, partial
+        worst = ", ".join(f"{n}={v:.6g}" for n, v in zip(STATE_NAMES, state))
+        super().__init__(f"simulation diverged at t = {t_s:.4f} s ({reason}); state: {worst}")
+
+
+def parse_perturbation(text: str) -> tuple[str, float]:
+    """``'psi_deg=3'`` -> (``'psi_rad'``, 0.05236): a state quantity, any allowed unit of its kind."""
+    if "=" not in text:
+        raise ValueError(f"perturbation '{text}' must read NAME_UNIT=VALUE, e.g. psi_deg=3")
+    key, _, value = text.partition("=")
+    quantity, _, unit = key.strip().rpartition("_")
+    states = {s.name.rpartition("_")[0]: s for s in STATE_TABLE if "_" in s.name}
+    if quantity not in states:
+        raise ValueError(f"perturbation '{text}': state '{quantity}' is unknown; allowed: "
+                         f"{', '.join(s.name for s in STATE_TABLE)}")
+    spec = states[quantity]
+    try:
+        kind = unit_kind(unit)
+    except ValueError as err:
+        raise ValueError(f"perturbation '{text}': {err}") from None
+    if kind != unit_kind(spec.unit):
+        raise ValueError(f"perturbation '{text}': unit '{unit}' is a {kind}, state '{spec.name}' needs a "
+                         f"{unit_kind(spec.unit)}")
+    try:
+        v = float(value)
+    except ValueError:
+        raise ValueError(f"perturbation '{text}': value '{value}' is not a number") from None
+    if not math.isfinite(v):
+        raise ValueError(f"perturbation '{text}': value must be finite")
+    return spec.name, float(to_internal(v, unit))
+
+
+def initial_state(model: LoadModel, airspeed_fps: float, perturb: Mapping[str, float] | None = None) -> np.ndarray:
+    """Rest at the static equilibrium for ``airspeed_fps``, plus additive perturbations by state name."""
+    x = static_equilibrium(model, airspeed_fps)
+    for name, value in (perturb or {}).items():
+        if name not in IX:
+            raise ValueError(f"perturbation of unknown state '{name}'; allowed: {', '.join(STATE_NAMES)}")
+        x[IX[name]] += value
+    return x
+
+
+def simulate_tunnel(cfg: Config, airspeed: AirspeedSchedule, duration_s: float, hook_input: HookInput | None = None,
+                    perturb: Mapping[str, float] | None = None, x0: np.ndarray | None = None,
+                    progress: Callable[[float], None] | None = None, chunk_s: float = 5.0) -> RunResult:
+    """Simulate the isolated load in the tunnel rig of ``cfg`` for ``duration_s``.
+
+    Step ``cfg.sim.dt_s``; records at ``cfg.sim.sample_rate_hz`` (which must divide the step rate).
+    ``progress(t_s)`` is called between chunks of ``chunk_s`` of simulated time.
+    """
+    if not (duration_s > 0 and math.isfinite(duration_s)):
+        raise ValueError(f"duration_s = {duration_s!r} must be a finite number > 0")
+    dt = cfg.sim.dt_s
+    record_every = max(1, int(round(1.0 / (cfg.sim.sample_rate_hz * dt))))
+    if abs(record_every * dt * cfg.sim.sample_rate_hz - 1.0) > 1e-6:
+        raise ValueError(f"sample rate {cfg.sim.sample_rate_hz} Hz is not a whole fraction of the step rate "
+                         f"{1 / dt:g} Hz (dt_s = {dt}); allowed: {1 / dt:g}/n Hz")
+    model = LoadModel(cfg)
+    hook_input = hook_input or HookInput()
+    n_steps = int(round(duration_s / dt))
+    t_steps = np.arange(n_steps + 1) * dt
+    y_cmd = hook_input(t_steps)
+    v_steps = airspeed(t_steps)
+    if x0 is None:
+        x0 = initial_state(model, float(v_steps[0]), perturb)
+    n_rec = n_steps // record_every + 1
+    states = np.full((n_rec, N_STATES), np.nan)
+    outputs = np.full((n_rec, N_OUTPUTS), np.nan)
+    guard = np.array([cfg.sim.max_distance_ft, cfg.sim.max_rate_radps, cfg.sim.max_speed_fps])
+    chunk = max(record_every, int(round(chunk_s / dt)) // record_every * record_every)
+    x, k, rec = np.asarray(x0, dtype=float), 0, 0
+    meta = {"dt_s": dt, "record_every": record_every, "status": "ok"}
+    while k < n_steps:
+        n = min(chunk, n_steps - k)
+        x, n_new, status, failed = run_tunnel_chunk(
+            x, k, n, dt, record_every, y_cmd, v_steps, TUNNEL_WIND_DIR_E, model.hooks.r0_e_ft,
+            model.hooks.lat_axis_e, model.length_ft, model.params, guard, states, outputs, rec)
+        rec += n_new
+        if status != OK:
+            t_fail = failed * dt
+            meta.update(status="diverged", t_fail_s=t_fail)
+            partial = RunResult(np.arange(rec) * record_every * dt, states[:rec], outputs[:rec], cfg, meta)
+            reason = "a state is not finite" if status == NONFINITE else "a state left the guard bounds"
+            raise SimulationDiverged(t_fail, x, reason, partial)
+        k += n
+        if progress is not None:
+            progress(k * dt)
+    return RunResult(np.arange(rec) * record_every * dt, states[:rec], outputs[:rec], cfg, meta)
