@@ -1,0 +1,302 @@
+"""The one module that knows JSBSim property names and their units.
+
+Everything else in conex_jsb talks to JSBSim through :class:`Fdm` and the logical names of
+:data:`PROPERTIES` (units in the names, e.g. ``u_b_fps``). Every write checks that the property exists
+in the loaded aircraft first and raises :class:`PropertyError` naming it otherwise.
+
+Frames: JSBSim body axes B (x fwd, y right, z down, origin at the c.g.); JSBSim's structural frame
+(inches, x aft, y right, z up) only for external-force locations; the inertial frame E of MODEL.md
+is the local NED frame, fixed to the Earth, at the point where the aircraft was when the coupling was
+attached (:meth:`Fdm.set_origin`).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Iterable
+
+import jsbsim
+import numpy as np
+
+from conex_jsb.frames import dcm_l_to_e
+
+PROJECT_ROOT = Path(__file__).resolve().parents[2]
+AIRCRAFT_PATH = PROJECT_ROOT / "aircraft"
+
+
+class PropertyError(KeyError):
+    """A JSBSim property is missing from the loaded aircraft, or a value for it is invalid."""
+
+    def __str__(self) -> str:  # KeyError quotes its message; show it plainly
+        return str(self.args[0])
+
+
+# logical name -> (JSBSim property, unit). The unit is JSBSim's and is also the logical name's suffix.
+PROPERTIES: dict[str, tuple[str, str]] = {
+    # state, body axes
+    "u_b_fps": ("velocities/u-fps", "ft/s"),
+    "v_b_fps": ("velocities/v-fps", "ft/s"),
+    "w_b_fps": ("velocities/w-fps", "ft/s"),
+    "p_b_radps": ("velocities/p-rad_sec", "rad/s"),
+    "q_b_radps": ("velocities/q-rad_sec", "rad/s"),
+    "r_b_radps": ("velocities/r-rad_sec", "rad/s"),
+    "phi_rad": ("attitude/phi-rad", "rad"),
+    "theta_rad": ("attitude/theta-rad", "rad"),
+    "psi_rad": ("attitude/psi-rad", "rad"),
+    "vt_fps": ("velocities/vt-fps", "ft/s"),
+    "vtrue_kt": ("velocities/vtrue-kts", "kt"),
+    "h_sl_ft": ("position/h-sl-ft", "ft"),
+    "lat_geod_rad": ("position/lat-geod-rad", "rad"),
+    "lon_rad": ("position/long-gc-rad", "rad"),
+    "ecef_x_ft": ("position/ecef-x-ft", "ft"),
+    "ecef_y_ft": ("position/ecef-y-ft", "ft"),
+    "ecef_z_ft": ("position/ecef-z-ft", "ft"),
+    "v_ecef_x_fps": ("velocities/ecef-x-fps", "ft/s"),
+    "v_ecef_y_fps": ("velocities/ecef-y-fps", "ft/s"),
+    "v_ecef_z_fps": ("velocities/ecef-z-fps", "ft/s"),
+    "v_north_fps": ("velocities/v-north-fps", "ft/s"),
+    "v_east_fps": ("velocities/v-east-fps", "ft/s"),
+    "v_down_fps": ("velocities/v-down-fps", "ft/s"),
+    "gamma_rad": ("flight-path/gamma-rad", "rad"),
+    # accelerations (body axes, relative to the Earth as JSBSim integrates them)
+    "udot_fps2": ("accelerations/udot-ft_sec2", "ft/s^2"),
+    "vdot_fps2": ("accelerations/vdot-ft_sec2", "ft/s^2"),
+    "wdot_fps2": ("accelerations/wdot-ft_sec2", "ft/s^2"),
+    "pdot_radps2": ("accelerations/pdot-rad_sec2", "rad/s^2"),
+    "qdot_radps2": ("accelerations/qdot-rad_sec2", "rad/s^2"),
+    "rdot_radps2": ("accelerations/rdot-rad_sec2", "rad/s^2"),
+    # body forces and moments
+    "F_ext_x_b_lb": ("forces/fbx-external-lbs", "lb"),
+    "F_ext_y_b_lb": ("forces/fby-external-lbs", "lb"),
+    "F_ext_z_b_lb": ("forces/fbz-external-lbs", "lb"),
+    "M_ext_l_b_lbft": ("moments/l-external-lbsft", "lb ft"),
+    "M_ext_m_b_lbft": ("moments/m-external-lbsft", "lb ft"),
+    "M_ext_n_b_lbft": ("moments/n-external-lbsft", "lb ft"),
+    "F_tot_x_b_lb": ("forces/fbx-total-lbs", "lb"),
+    "F_tot_y_b_lb": ("forces/fby-total-lbs", "lb"),
+    "F_tot_z_b_lb": ("forces/fbz-total-lbs", "lb"),
+    "mass_slug": ("inertia/mass-slugs", "slug"),
+    "weight_lb": ("inertia/weight-lbs", "lb"),
+    "cg_x_in": ("inertia/cg-x-in", "in"),
+    "cg_y_in": ("inertia/cg-y-in", "in"),
+    "cg_z_in": ("inertia/cg-z-in", "in"),
+    "rho_slug_ft3": ("atmosphere/rho-slugs_ft3", "slug/ft^3"),
+    "sim_time_s": ("simulation/sim-time-sec", "s"),
+    "dt_s": ("simulation/dt", "s"),
+    # initial conditions
+    "ic_u_b_fps": ("ic/u-fps", "ft/s"),
+    "ic_v_b_fps": ("ic/v-fps", "ft/s"),
+    "ic_w_b_fps": ("ic/w-fps", "ft/s"),
+    "ic_p_b_radps": ("ic/p-rad_sec", "rad/s"),
+    "ic_q_b_radps": ("ic/q-rad_sec", "rad/s"),
+    "ic_r_b_radps": ("ic/r-rad_sec", "rad/s"),
+    "ic_phi_rad": ("ic/phi-rad", "rad"),
+    "ic_theta_rad": ("ic/theta-rad", "rad"),
+    "ic_psi_rad": ("ic/psi-true-rad", "rad"),
+    "ic_h_sl_ft": ("ic/h-sl-ft", "ft"),
+    "ic_terrain_ft": ("ic/terrain-elevation-ft", "ft"),
+    "ic_lat_geod_deg": ("ic/lat-geod-deg", "deg"),
+    "ic_lon_deg": ("ic/long-gc-deg", "deg"),
+    # the CH-47 host's rotor controls (aircraft/ch47/systems/ch47_controls.xml)
+    "trim_collective_deg": ("fcs/ch47/trim/collective-deg", "deg"),
+    "trim_diff_collective_deg": ("fcs/ch47/trim/diff-collective-deg", "deg"),
+    "trim_lat_cyclic_deg": ("fcs/ch47/trim/lat-cyclic-deg", "deg"),
+    "trim_diff_lat_cyclic_deg": ("fcs/ch47/trim/diff-lat-cyclic-deg", "deg"),
+    "collective_deg": ("fcs/ch47/collective-deg", "deg"),
+    "diff_collective_deg": ("fcs/ch47/diff-collective-deg", "deg"),
+    "lat_cyclic_deg": ("fcs/ch47/lat-cyclic-deg", "deg"),
+    "diff_lat_cyclic_deg": ("fcs/ch47/diff-lat-cyclic-deg", "deg"),
+    "long_cyclic_deg": ("fcs/ch47/long-cyclic-deg", "deg"),
+    "thrust_fwd_lb": ("ch47/rotor-fwd/thrust-lbs", "lb"),
+    "thrust_aft_lb": ("ch47/rotor-aft/thrust-lbs", "lb"),
+    # autopilot (aircraft/ch47/systems/ch47_autopilot.xml)
+    "ap_engage": ("ap/ch47/engage", "-"),
+    "ap_airspeed_kt": ("ap/ch47/airspeed-setpoint-kt", "kt"),
+    "ap_altitude_ft": ("ap/ch47/altitude-setpoint-ft", "ft"),
+    "ap_heading_rad": ("ap/ch47/heading-setpoint-rad", "rad"),
+    "ap_theta_trim_rad": ("ap/ch47/theta-trim-rad", "rad"),
+    "ap_phi_trim_rad": ("ap/ch47/phi-trim-rad", "rad"),
+}
+
+TRIM_CONTROLS = ("trim_collective_deg", "trim_diff_collective_deg", "trim_lat_cyclic_deg",
+                 "trim_diff_lat_cyclic_deg")
+
+
+def hook_properties(force_name: str) -> dict[str, str]:
+    """JSBSim properties of one ``<external_reactions>`` force named ``force_name`` (frame BODY).
+
+    JSBSim applies ``magnitude * (x, y, z)`` in lb at ``location-{x,y,z}-in`` (structural frame).
+    """
+    base = f"external_reactions/{force_name}"
+    return {"magnitude_lb": f"{base}/magnitude", "dir_x": f"{base}/x", "dir_y": f"{base}/y",
+            "dir_z": f"{base}/z", "x_in": f"{base}/location-x-in", "y_in": f"{base}/location-y-in",
+            "z_in": f"{base}/location-z-in"}
+
+
+def _wgs84_ecef_to_ned(lat_rad: float, lon_rad: float) -> np.ndarray:
+    """Rotation matrix taking ECEF vectors to the local NED frame at (lat, lon)."""
+    sl, cl, so, co = math.sin(lat_rad), math.cos(lat_rad), math.sin(lon_rad), math.cos(lon_rad)
+    return np.array([[-sl * co, -sl * so, cl], [-so, co, 0.0], [-cl * co, -cl * so, -sl]])
+
+
+@dataclass
+class AirframeState:
+    """The airframe's state in the inertial frame E (local NED at the origin)."""
+
+    r_e_ft: np.ndarray        # c.g. position in E
+    v_e_fps: np.ndarray       # c.g. velocity relative to the Earth, in E
+    R_eb: np.ndarray          # body -> E rotation
+    omega_b_radps: np.ndarray  # body rate relative to the Earth, body axes
+    cg_struct_in: np.ndarray  # c.g. in the structural frame
+
+
+class Fdm:
+    """A JSBSim FGFDMExec with a checked property interface (logical names of :data:`PROPERTIES`)."""
+
+    def __init__(self, exec_: jsbsim.FGFDMExec):
+        self.exec = exec_
+        self._pm = exec_.get_property_manager()
+        self._origin: tuple[np.ndarray, np.ndarray] | None = None
+
+    # --- construction ---------------------------------------------------------------------------------
+    @classmethod
+    def load(cls, aircraft: str = "ch47", aircraft_path: Path | str | None = None, dt_s: float = 1.0 / 120.0,
+             root_dir: Path | str | None = None) -> "Fdm":
+        """Load an aircraft. ``aircraft_path=None`` uses this project's aircraft/ folder; pass
+        ``"jsbsim"`` for the aircraft shipped inside the jsbsim package."""
+        if not (0.0 < dt_s <= 0.1):
+            raise PropertyError(f"dt_s = {dt_s!r} is out of range; allowed: 0 < dt_s <= 0.1 s")
+        jsbsim.FGJSBBase().debug_lvl = 0
+        if aircraft_path == "jsbsim":
+            ex = jsbsim.FGFDMExec(None)
+        else:
+            ex = jsbsim.FGFDMExec(str(root_dir or PROJECT_ROOT), None)
+            ap = Path(aircraft_path) if aircraft_path is not None else AIRCRAFT_PATH
+            ex.set_aircraft_path(str(ap))
+            ex.set_systems_path(str(ap / aircraft / "systems"))
+            ex.set_engine_path(str(ap / aircraft / "Engines"))
+        ex.set_debug_level(0)
+        if not ex.load_model(aircraft):
+            raise PropertyError(f"JSBSim could not load aircraft '{aircraft}' from "
+                                f"'{aircraft_path or AIRCRAFT_PATH}'")
+        ex.set_dt(dt_s)
+        return cls(ex)
+
+    # --- checked access -------------------------------------------------------------------------------
+    def has(self, prop: str) -> bool:
+        return self._pm.hasNode(prop)
+
+    def _prop(self, name: str) -> str:
+        try:
+            return PROPERTIES[name][0]
+        except KeyError:
+            raise PropertyError(f"logical property '{name}' is unknown; known: {', '.join(PROPERTIES)}") from None
+
+    def require(self, props: Iterable[str]) -> None:
+        missing = [p for p in props if not self.has(p)]
+        if missing:
+            raise PropertyError(f"JSBSim property(ies) {', '.join(repr(m) for m in missing)} do not exist in "
+                                f"aircraft '{self.exec.get_model_name()}'")
+
+    def get(self, name: str) -> float:
+        return float(self.exec.get_property_value(self._prop(name)))
+
+    def set(self, name: str, value: float) -> None:
+        self.set_raw(self._prop(name), value)
+
+    def set_raw(self, prop: str, value: float) -> None:
+        if not self.has(prop):
+            raise PropertyError(f"JSBSim property '{prop}' does not exist in aircraft "
+                                f"'{self.exec.get_model_name()}'")
+        value = float(value)
+        if not math.isfinite(value):
+            raise PropertyError(f"value {value!r} for JSBSim property '{prop}' is not finite")
+        self.exec.set_property_value(prop, value)
+
+    def get_raw(self, prop: str) -> float:
+        if not self.has(prop):
+            raise PropertyError(f"JSBSim property '{prop}' does not exist in aircraft "
+                                f"'{self.exec.get_model_name()}'")
+        return float(self.exec.get_property_value(prop))
+
+    # --- stepping -------------------------------------------------------------------------------------
+    def run_ic(self) -> None:
+        if not self.exec.run_ic():
+            raise RuntimeError("JSBSim run_ic() failed")
+
+    def run(self) -> None:
+        if not self.exec.run():
+            raise RuntimeError("JSBSim run() returned false")
+
+    @property
+    def dt_s(self) -> float:
+        return float(self.exec.get_delta_t())
+
+    # --- composite reads ------------------------------------------------------------------------------
+    def accelerations(self) -> np.ndarray:
+        """(udot, vdot, wdot) ft/s^2 and (pdot, qdot, rdot) rad/s^2, body axes."""
+        return np.array([self.get(n) for n in ("udot_fps2", "vdot_fps2", "wdot_fps2",
+                                               "pdot_radps2", "qdot_radps2", "rdot_radps2")])
+
+    def external_body_force_moment(self) -> tuple[np.ndarray, np.ndarray]:
+        f = np.array([self.get(n) for n in ("F_ext_x_b_lb", "F_ext_y_b_lb", "F_ext_z_b_lb")])
+        m = np.array([self.get(n) for n in ("M_ext_l_b_lbft", "M_ext_m_b_lbft", "M_ext_n_b_lbft")])
+        return f, m
+
+    def set_origin(self) -> None:
+        """Fix the inertial frame E: the local NED frame at the aircraft's present position."""
+        r0 = np.array([self.get("ecef_x_ft"), self.get("ecef_y_ft"), self.get("ecef_z_ft")])
+        self._origin = (r0, _wgs84_ecef_to_ned(self.get("lat_geod_rad"), self.get("lon_rad")))
+
+    def airframe_state(self) -> AirframeState:
+        if self._origin is None:
+            self.set_origin()
+        r0, T_ne = self._origin
+        r_ecef = np.array([self.get("ecef_x_ft"), self.get("ecef_y_ft"), self.get("ecef_z_ft")])
+        v_ecef = np.array([self.get("v_ecef_x_fps"), self.get("v_ecef_y_fps"), self.get("v_ecef_z_fps")])
+        # body -> local NED here, local NED here -> ECEF, ECEF -> E
+        T_loc = _wgs84_ecef_to_ned(self.get("lat_geod_rad"), self.get("lon_rad"))
+        R_nb = dcm_l_to_e(self.get("psi_rad"), self.get("theta_rad"), self.get("phi_rad"))  # same 3-2-1 rotation, B -> NED
+        R_eb = T_ne @ T_loc.T @ R_nb
+        return AirframeState(
+            r_e_ft=T_ne @ (r_ecef - r0), v_e_fps=T_ne @ v_ecef, R_eb=R_eb,
+            omega_b_radps=np.array([self.get("p_b_radps"), self.get("q_b_radps"), self.get("r_b_radps")]),
+            cg_struct_in=np.array([self.get("cg_x_in"), self.get("cg_y_in"), self.get("cg_z_in")]),
+        )
+
+
+class HookForce:
+    """One cargo hook declared as a BODY-frame ``<external_reactions>`` force of any aircraft."""
+
+    def __init__(self, fdm: Fdm, force_name: str):
+        self.fdm, self.name = fdm, force_name
+        self.props = hook_properties(force_name)
+        fdm.require(self.props.values())
+
+    def location_struct_in(self) -> np.ndarray:
+        return np.array([self.fdm.get_raw(self.props[k]) for k in ("x_in", "y_in", "z_in")])
+
+    def set_location_y_in(self, y_in: float) -> None:
+        self.fdm.set_raw(self.props["y_in"], y_in)
+
+    def set_location_struct_in(self, xyz_in: Iterable[float]) -> None:
+        for k, v in zip(("x_in", "y_in", "z_in"), xyz_in):
+            self.fdm.set_raw(self.props[k], v)
+
+    def set_force_b_lb(self, F_b_lb: Iterable[float]) -> None:
+        """Apply a body-axis force (lb) at the hook: JSBSim's magnitude times a unit direction."""
+        F = np.asarray(list(F_b_lb), dtype=float)
+        if F.shape != (3,) or not np.all(np.isfinite(F)):
+            raise PropertyError(f"hook '{self.name}': F_b_lb = {F!r} must be 3 finite numbers (lb)")
+        mag = float(np.linalg.norm(F))
+        d = F / mag if mag > 0.0 else np.array([0.0, 0.0, 1.0])
+        self.fdm.set_raw(self.props["magnitude_lb"], mag)
+        for k, v in zip(("dir_x", "dir_y", "dir_z"), d):
+            self.fdm.set_raw(self.props[k], v)
+
+    def position_b_ft(self, cg_struct_in: np.ndarray) -> np.ndarray:
+        """The hook relative to the c.g. in body axes (ft)."""
+        d = self.location_struct_in() - cg_struct_in
+        return np.array([-d[0], d[1], -d[2]]) / 12.0
