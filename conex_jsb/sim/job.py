@@ -1,0 +1,76 @@
+"""The tunnel job behind ``conex-jsb tunnel``: run, then write the measured-run CSV and its sidecar."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Callable
+
+from .. import __version__
+from ..config import Config
+from ..load.model import OUTPUT_NAMES, STATE_NAMES
+from ..runfile import QUANTITIES, columns_from_internal, write_run
+from ..units import fps_to_kt, kt_to_fps
+from .inputs import AirspeedSchedule, HookInput
+from .run import RunResult, SimulationDiverged, simulate_tunnel
+
+
+@dataclass
+class TunnelJob:
+    cfg: Config
+    airspeed_kt: float
+    duration_s: float
+    airspeed_end_kt: float | None = None
+    hook_input: HookInput = field(default_factory=HookInput)
+    perturb: dict[str, float] = field(default_factory=dict)
+    description: str = ""
+
+    def schedule(self) -> AirspeedSchedule:
+        end = None if self.airspeed_end_kt is None else kt_to_fps(self.airspeed_end_kt)
+        return AirspeedSchedule(kt_to_fps(self.airspeed_kt), end, 0.0, self.duration_s)
+
+
+def channels_by_quantity(result: RunResult) -> dict:
+    """The run's channels keyed by MODEL.md quantity, internal units."""
+    out = {"t": result.t_s}
+    for i, name in enumerate(OUTPUT_NAMES):
+        quantity = name.rpartition("_")[0]
+        if quantity in QUANTITIES:
+            out[quantity] = result.outputs[:, i]
+    return out
+
+
+def sidecar_for(job: TunnelJob, result: RunResult, extra_run: dict | None = None) -> dict:
+    run = {
+        "description": job.description or f"conex-jsb tunnel run, {job.cfg.load_name} at {job.airspeed_kt:g} kt",
+        "load": job.cfg.load_name, "scale": 1, "airspeed_kt": float(job.airspeed_kt),
+        "duration_s": float(job.duration_s), "input": job.hook_input.kind,
+        "cable_model": list(job.cfg.cable.model), "aero_model": job.cfg.aero.model,
+        "generator": f"conex-jsb {__version__}", "status": result.meta.get("status", "ok"),
+    }
+    if job.airspeed_end_kt is not None:
+        run["airspeed_end_kt"] = float(job.airspeed_end_kt)
+    if job.perturb:
+        run["perturb"] = dict(job.perturb)
+    run.update(extra_run or {})
+    return {"run": run, **job.cfg.to_dict()}
+
+
+def run_tunnel_job(job: TunnelJob, out_csv: str | Path, progress: Callable[[float], None] | None = None
+                   ) -> RunResult:
+    """Simulate and write ``out_csv`` plus ``<stem>.toml``. On divergence the recorded part is still written
+    (sidecar ``run.status = "diverged"``, with the time and state) and the exception is re-raised."""
+    try:
+        result = simulate_tunnel(job.cfg, job.schedule(), job.duration_s, job.hook_input, job.perturb,
+                                 progress=progress)
+    except SimulationDiverged as err:
+        extra = {"status": "diverged", "t_fail_s": err.t_s, "fail_reason": err.reason,
+                 "fail_state": dict(zip(STATE_NAMES, map(float, err.state)))}
+        write_run(out_csv, columns_from_internal(channels_by_quantity(err.partial)),
+                  sidecar_for(job, err.partial, extra))
+        raise
+    write_run(out_csv, columns_from_internal(channels_by_quantity(result)), sidecar_for(job, result))
+    return result
+
+
+__all__ = ["TunnelJob", "run_tunnel_job", "channels_by_quantity", "fps_to_kt"]
