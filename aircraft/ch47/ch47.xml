@@ -66,8 +66,8 @@
     </contact>
   </ground_reactions>
 
-  <system file="ch47_controls"/>
   <system file="ch47_autopilot"/>
+  <system file="ch47_controls"/>
 
   <aerodynamics>
     <!-- ===== fwd rotor: hub at body (19.8333, 0.0000, -10.0000) ft from the c.g. (preset fwd_hub_station_in, geometry.fwd_hub_waterline_in, aft_hub_raise_ft); tip speed 706.858 ft/s (rotor_rpm, rotor_radius_ft); solidity 0.08499 (rotor_blades, rotor_chord_ft) ===== -->

@@ -1,0 +1,33 @@
+"""Fly the host: trim, then hold the trim with the JSBSim autopilot (aircraft/ch47/systems/ch47_autopilot.xml)."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from conex_jsb.host.properties import Fdm
+from conex_jsb.host.trim import TrimResult, trim
+from conex_jsb.units import fps_to_kt
+
+
+def engage_autopilot(fdm: Fdm, result: TrimResult, altitude_ft: float) -> None:
+    """Hold the trimmed airspeed, the altitude and the heading about the trim attitude."""
+    # the speed loop holds the forward (body-u) airspeed; hold the trimmed one
+    fdm.set("ap_airspeed_kt", fps_to_kt(fdm.get("u_b_fps")))
+    fdm.set("ap_altitude_ft", altitude_ft)
+    fdm.set("ap_heading_rad", math.radians(result.heading_deg))
+    fdm.set("ap_theta_trim_rad", math.radians(result.theta_deg))
+    fdm.set("ap_phi_trim_rad", math.radians(result.phi_deg))
+    fdm.set("ap_engage", 1.0)
+
+
+def trimmed_fdm(airspeed_kt: float, altitude_ft: float = 1000.0, heading_deg: float = 0.0,
+                hook_force_e_lb: np.ndarray | None = None, autopilot: bool = True,
+                dt_s: float = 1.0 / 120.0) -> tuple[Fdm, TrimResult]:
+    """A CH-47 host trimmed in level flight (optionally with a constant hook force), autopilot engaged."""
+    fdm = Fdm.load(dt_s=dt_s)
+    res = trim(fdm, airspeed_kt, 0.0, heading_deg, altitude_ft, hook_force_e_lb)
+    if autopilot:
+        engage_autopilot(fdm, res, altitude_ft)
+    return fdm, res
