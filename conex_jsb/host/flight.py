@@ -31,3 +31,24 @@ def trimmed_fdm(airspeed_kt: float, altitude_ft: float = 1000.0, heading_deg: fl
     if autopilot:
         engage_autopilot(fdm, res, altitude_ft)
     return fdm, res
+
+
+def fly_with_load(airspeed_kt: float, cfg=None, altitude_ft: float = 1000.0, heading_deg: float = 0.0,
+                  n_sub: int = 4, iterations: int = 3, dt_s: float = 1.0 / 120.0, autopilot: bool = True):
+    """Trim the host with the load hanging in its steady equilibrium (fixed-point iteration between the
+    aircraft trim and the load's equilibrium under the trimmed hooks), attach it, engage the autopilot.
+
+    Returns (fdm, trim result, SlungLoad)."""
+    from conex_jsb.host.coupling import SlungLoad
+
+    fdm = Fdm.load(dt_s=dt_s)
+    F_e = None
+    for _ in range(iterations):
+        res = trim(fdm, airspeed_kt, 0.0, heading_deg, altitude_ft, F_e)
+        load = SlungLoad.attach(fdm, cfg=cfg, n_sub=n_sub)
+        F_e = load.last_hook_force_e_lb
+    res = trim(fdm, airspeed_kt, 0.0, heading_deg, altitude_ft, F_e)
+    load = SlungLoad.attach(fdm, cfg=cfg, n_sub=n_sub)
+    if autopilot:
+        engage_autopilot(fdm, res, altitude_ft)
+    return fdm, res, load
