@@ -1,0 +1,79 @@
+"""``conex-jsb log export``: an MCAP log as the measured-run CSV + TOML sidecar
+of MODEL.md, so a logged run can feed the validation workflow."""
+from __future__ import annotations
+
+import csv
+import math
+from pathlib import Path
+from typing import Any, Mapping
+
+from ..sink import LOAD_COLUMNS
+from .reader import LogContents, load_log, run_config
+
+_SOURCES = ("/conex/load_state", "/conex/hook_forces", "/conex/cable_tensions")
+
+
+def _toml_value(v: Any) -> str:
+    if isinstance(v, bool):
+        return "true" if v else "false"
+    if isinstance(v, (int, float)):
+        return repr(float(v)) if isinstance(v, float) else str(v)
+    return '"' + str(v).replace("\\", "\\\\").replace('"', '\\"') + '"'
+
+
+def rows(c: LogContents) -> tuple[list[str], list[dict[str, float]]]:
+    by_time: dict[int, dict[str, float]] = {}
+    for topic in _SOURCES:
+        for _, log_ns, msg in c.iter_json(topic):
+            row = by_time.setdefault(log_ns, {})
+            for k, v in msg.items():
+                if k in LOAD_COLUMNS and v is not None:
+                    row[k] = float(v)
+    present = {k for r in by_time.values() for k in r}
+    columns = [k for k in LOAD_COLUMNS if k in present]
+    return columns, [by_time[t] for t in sorted(by_time)]
+
+
+def export(log: str | Path, csv_path: str | Path, description: str | None = None) -> dict[str, Any]:
+    """Write ``csv_path`` and its sidecar (same stem, .toml). Returns a summary.
+    A damaged log exports what it holds; the sidecar notes the damage."""
+    c = load_log(log)
+    columns, data = rows(c)
+    if not data:
+        raise ValueError(f"{log}: no load samples to export" + (f" ({c.problem})" if c.problem else ""))
+    csv_path = Path(csv_path)
+    with open(csv_path, "w", newline="") as f:
+        w = csv.writer(f)
+        w.writerow(columns)
+        for r in data:
+            w.writerow(["" if (v := r.get(k)) is None or not math.isfinite(v) else repr(v) for k in columns])
+    cfg = run_config(c)
+    sidecar = csv_path.with_suffix(".toml")
+    sidecar.write_text(_sidecar(cfg, data, description or f"exported from {Path(log).name}", c.problem))
+    return {"rows": len(data), "columns": columns, "sidecar": str(sidecar), "problem": c.problem}
+
+
+def _sidecar(cfg: Mapping[str, Any], data: list[dict[str, float]], description: str,
+             problem: str | None) -> str:
+    lines = ["# measured-run sidecar (MODEL.md), written by conex-jsb log export"]
+    if problem:
+        lines.append(f"# the log was damaged: {problem}")
+    lines.append("[run]")
+    lines.append(f"description = {_toml_value(description)}")
+    load = cfg.get("load_name") or cfg.get("preset") or cfg.get("load")
+    if isinstance(load, Mapping):
+        load = load.get("name") or load.get("preset")
+    if isinstance(load, str):
+        lines.append(f"load = {_toml_value(load)}")
+    lines.append("scale = 1")
+    airspeeds = [r["airspeed_kt"] for r in data if "airspeed_kt" in r and math.isfinite(r["airspeed_kt"])]
+    if airspeeds:
+        lines.append(f"airspeed_kt = {_toml_value(sum(airspeeds) / len(airspeeds))}")
+    rig = cfg.get("rig") if isinstance(cfg.get("rig"), Mapping) else {}
+    keys = [k for k in ("cable_length_ft", "hook_separation_in", "rear_hook_raise_in") if k in rig]
+    if keys:
+        lines.append("")
+        lines.append("[rig]")
+        for k in keys:
+            lines.append(f"{k} = {_toml_value(rig[k])}")
+    return "\n".join(lines) + "\n"

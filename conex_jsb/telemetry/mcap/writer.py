@@ -1,0 +1,284 @@
+"""McapSink: the run as an MCAP file that Foxglove opens, written as it goes.
+
+Crash safety: the open chunk is closed and the file flushed to the operating
+system at least every ``flush_interval_s`` of wall-clock time, by ``write``
+when it notices and by a timer thread when the simulation is busy elsewhere.
+A process killed with SIGKILL loses at most that much; ``conex-jsb log
+recover`` turns the remains into a well-formed file.
+"""
+from __future__ import annotations
+
+import json
+import math
+import threading
+import time
+from pathlib import Path
+from typing import Any, Mapping
+
+from mcap.writer import CompressionType, Writer
+
+from ... import units
+from ..settings import McapSettings, load_settings
+from ..sink import CONTROLLER_COLUMNS, EventDetector, has_aircraft, value
+from . import foxglove as fg
+from .schemas import CABLE_FIELDS, HOOK_FIELDS, LOAD_STATE_FIELDS, TOPICS, schema_bytes
+
+NS_PER_S = 1_000_000_000
+_COMPRESSION = {"zstd": CompressionType.ZSTD, "lz4": CompressionType.LZ4, "none": CompressionType.NONE}
+
+
+def _clean(v: Any) -> Any:
+    """JSON has no NaN or infinity: they become null."""
+    if isinstance(v, float) and not math.isfinite(v):
+        return None
+    return v
+
+
+def _jsonable(tree: Any) -> Any:
+    if isinstance(tree, Mapping):
+        return {str(k): _jsonable(v) for k, v in tree.items()}
+    if isinstance(tree, (list, tuple)):
+        return [_jsonable(v) for v in tree]
+    if hasattr(tree, "tolist"):
+        return _jsonable(tree.tolist())
+    if isinstance(tree, float):
+        return _clean(tree)
+    if isinstance(tree, (int, str, bool)) or tree is None:
+        return tree
+    return str(tree)
+
+
+def t_ns(t_s: float) -> int:
+    return int(round(t_s * NS_PER_S))
+
+
+class Geometry:
+    """What the scene needs from the run configuration (defaults: MODEL.md)."""
+
+    def __init__(self, meta: Mapping[str, Any]):
+        box = meta.get("box", {}) if isinstance(meta.get("box"), Mapping) else {}
+        rig = meta.get("rig", {}) if isinstance(meta.get("rig"), Mapping) else {}
+        load = meta.get("load", {}) if isinstance(meta.get("load"), Mapping) else {}
+        self.size_ft = (float(box.get("length_ft", 8.0)), float(box.get("width_ft", 6.0)),
+                        float(box.get("height_ft", 6.0)))
+        lp = box.get("lift_points_ft", [[-4, -3, -3], [-4, 3, -3], [4, 3, -3], [4, -3, -3]])
+        self.lift_points_ft = [tuple(float(c) for c in p) for p in (lp.tolist() if hasattr(lp, "tolist") else lp)]
+        self.cg_below_centre_ft = float(load.get("cg_below_centre_ft", 0.0))
+        self.weight_lb = float(load.get("weight_lb", 2000.0))
+        self.hook_sep_ft = float(rig.get("hook_separation_in", 160.0)) * units.FT_PER_IN
+        self.rear_raise_ft = float(rig.get("rear_hook_raise_in", 26.0)) * units.FT_PER_IN
+
+    def hooks_e(self, s: Mapping[str, float]):
+        """Forward and rear hook in E: from the sample when it carries them
+        (hook_fwd_x_ft ... hook_rear_z_ft, host flights), else the tunnel rig."""
+        if "hook_fwd_x_ft" in s:
+            return ((value(s, "hook_fwd_x_ft"), value(s, "hook_fwd_y_ft"), value(s, "hook_fwd_z_ft")),
+                    (value(s, "hook_rear_x_ft"), value(s, "hook_rear_y_ft"), value(s, "hook_rear_z_ft")))
+        return ((0.0, value(s, "y_hook_fwd_ft", 0.0) if "y_hook_fwd_ft" in s else 0.0, 0.0),
+                (-self.hook_sep_ft, 0.0, -self.rear_raise_ft))
+
+
+def _rot(phi: float, theta: float, psi: float):
+    from ... import frames
+
+    return frames.dcm_l_to_e(psi, theta, phi)
+
+
+class McapSink:
+    """Telemetry sink writing ``path`` (MCAP, JSON-encoded channels)."""
+
+    def __init__(self, path: str | Path, settings: McapSettings | None = None, slack_threshold_lb: float = 1.0,
+                 profile: str = ""):
+        self.path = Path(path)
+        self.settings = settings or load_settings().mcap
+        self._lock = threading.Lock()
+        self._writer: Writer | None = None
+        self._file = None
+        self._channels: dict[str, int] = {}
+        self._schemas: dict[str, int] = {}
+        self._seq: dict[str, int] = {}
+        self._detector = EventDetector(slack_threshold_lb)
+        self._last_flush = time.monotonic()
+        self._last_scene_t = -math.inf
+        self._last_heli_t = -math.inf
+        self._stop = threading.Event()
+        self._timer: threading.Thread | None = None
+        self._geom = Geometry({})
+        self._profile = profile
+        self.messages_written = 0
+
+    # -- plumbing ------------------------------------------------------------
+    def _channel(self, topic: str) -> int:
+        cid = self._channels.get(topic)
+        if cid is None:
+            name = TOPICS[topic]
+            sid = self._schemas.get(name)
+            if sid is None:
+                sid = self._schemas[name] = self._writer.register_schema(name, "jsonschema", schema_bytes(name))
+            cid = self._channels[topic] = self._writer.register_channel(topic, "json", sid)
+        return cid
+
+    def add(self, topic: str, log_ns: int, msg: Mapping[str, Any], publish_ns: int | None = None) -> None:
+        """Append one JSON message (caller holds no lock)."""
+        data = json.dumps(msg, separators=(",", ":"), allow_nan=False).encode()
+        with self._lock:
+            if self._writer is None:
+                raise RuntimeError(f"{self.path}: write after close")
+            seq = self._seq.get(topic, 0)
+            self._seq[topic] = seq + 1
+            self._writer.add_message(self._channel(topic), log_ns, data,
+                                     log_ns if publish_ns is None else publish_ns, seq)
+            self.messages_written += 1
+            self._maybe_flush_locked()
+
+    def _maybe_flush_locked(self, force: bool = False) -> None:
+        now = time.monotonic()
+        if force or now - self._last_flush >= self.settings.flush_interval_s:
+            self._writer.flush()      # closes the open chunk, writes it, flushes the file
+            self._last_flush = now
+
+    def _timer_loop(self) -> None:
+        period = self.settings.flush_interval_s
+        while not self._stop.wait(period / 4):
+            with self._lock:
+                if self._writer is not None:
+                    self._maybe_flush_locked()
+
+    # -- sink interface --------------------------------------------------------
+    def open(self, meta: Mapping[str, Any] | None = None) -> None:
+        meta = dict(meta or {})
+        self.path.parent.mkdir(parents=True, exist_ok=True)
+        self._file = open(self.path, "wb")
+        self._writer = Writer(self._file, chunk_size=self.settings.chunk_size_bytes,
+                              compression=_COMPRESSION[self.settings.compression])
+        self._writer.start(profile=self._profile, library="conex-jsb")
+        self._geom = Geometry(meta.get("config", meta))
+        from importlib.metadata import PackageNotFoundError, version
+
+        try:
+            ver = version("conex-jsb")
+        except PackageNotFoundError:
+            ver = "unknown"
+        cfg = _jsonable(meta)
+        with self._lock:
+            self._writer.add_metadata("run_config", {"json": json.dumps(cfg, allow_nan=False)})
+        self.add("/conex/run_config", 0, {"config": cfg, "conex_jsb_version": ver,
+                                          "wall_start_unix_ns": time.time_ns()})
+        with self._lock:
+            self._maybe_flush_locked(force=True)
+        self._timer = threading.Thread(target=self._timer_loop, name="mcap-flush", daemon=True)
+        self._timer.start()
+
+    def write(self, sample: Mapping[str, float]) -> None:
+        t = value(sample, "t_s", 0.0)
+        ns = t_ns(t)
+        f = lambda k: _clean(value(sample, k))  # noqa: E731
+        self.add("/conex/load_state", ns, {k: f(k) for k in LOAD_STATE_FIELDS})
+        self.add("/conex/hook_forces", ns, {k: f(k) for k in HOOK_FIELDS})
+        mask = self._detector.slack_mask(sample)
+        cab = {k: f(k) for k in CABLE_FIELDS}
+        cab["slack"] = [bool(mask & (1 << i)) for i in range(4)]
+        self.add("/conex/cable_tensions", ns, cab)
+        ctrl = {k: _clean(float(v)) for k, v in sample.items()
+                if k in CONTROLLER_COLUMNS or k.startswith(("ach_", "clc_"))}
+        if ctrl:
+            ctrl["t_s"] = t
+            self.add("/conex/controllers", ns, ctrl)
+        if has_aircraft(sample):
+            ac = {k: _clean(float(v)) for k, v in sample.items()
+                  if k.startswith("ac_") or k in ("lat_deg", "lon_deg", "alt_ft")}
+            ac["t_s"] = t
+            self.add("/conex/aircraft", ns, ac)
+        for kind, text in self._detector(sample):
+            self.event(t, kind, text)
+        if t - self._last_scene_t >= 1.0 / self.settings.scene_rate_hz * 0.999999:
+            self._last_scene_t = t
+            self._write_scene(sample, ns, mask)
+
+    def event(self, t_s: float, kind: str, text: str) -> None:
+        self.add("/conex/events", t_ns(t_s), {"t_s": float(t_s), "kind": kind if kind in
+                                               ("controller", "slack", "divergence", "run") else "other",
+                                               "text": str(text)})
+
+    def close(self) -> None:
+        self._stop.set()
+        if self._timer is not None:
+            self._timer.join(2.0)
+            self._timer = None
+        with self._lock:
+            if self._writer is not None:
+                self._writer.finish()
+                self._writer = None
+            if self._file is not None:
+                self._file.close()
+                self._file = None
+
+    # -- Foxglove scene ----------------------------------------------------------
+    def _write_scene(self, s: Mapping[str, float], ns: int, slack_mask: int) -> None:
+        g = self._geom
+        d = 1.0 / units.DEG_PER_RAD
+        phi, theta, psi = (value(s, "phi_deg", 0.0) * d, value(s, "theta_deg", 0.0) * d,
+                           value(s, "psi_deg", 0.0) * d)
+        cg = (value(s, "x_ft", 0.0), value(s, "y_ft", 0.0), value(s, "z_ft", 0.0))
+        if not all(math.isfinite(c) for c in (*cg, phi, theta, psi)):
+            return
+        self.add("/tf", ns, fg.frame_transform(ns, "world", "ned", (0, 0, 0), fg.NED_IN_WORLD))
+        self.add("/tf", ns, fg.frame_transform(ns, "ned", "load", cg, fg.quat_from_euler_321(phi, theta, psi)))
+        fwd, rear = g.hooks_e(s)
+        # the aircraft frame: given by the sample in a flight, else placed on the rig's hooks
+        if has_aircraft(s) and "ac_x_ft" in s:
+            ac_pos = (value(s, "ac_x_ft", 0.0), value(s, "ac_y_ft", 0.0), value(s, "ac_z_ft", 0.0))
+            ac_q = fg.quat_from_euler_321(value(s, "ac_phi_deg", 0.0) * d, value(s, "ac_theta_deg", 0.0) * d,
+                                          value(s, "ac_psi_deg", 0.0) * d)
+        else:
+            mid = tuple((a + b) / 2 for a, b in zip(fwd, rear))
+            ac_pos = (mid[0], 0.0, mid[2])
+            ac_q = fg.quat_from_euler_321(0.0, math.atan2(rear[2] - fwd[2], fwd[0] - rear[0]) * -1.0, 0.0)
+        self.add("/tf", ns, fg.frame_transform(ns, "ned", "aircraft", ac_pos, ac_q))
+
+        R = _rot(phi, theta, psi)
+        c_off = (0.0, 0.0, -g.cg_below_centre_ft)       # box centre from the c.g., L frame
+
+        def to_e(p_l):
+            rel = [p_l[i] + c_off[i] for i in range(3)]
+            return tuple(cg[i] + sum(R[i][j] * rel[j] for j in range(3)) for i in range(3))
+
+        lines = []
+        for i, lp in enumerate(g.lift_points_ft):
+            hook = rear if i < 2 else fwd              # cables 1, 2 rear; 3, 4 forward
+            tension = value(s, f"T{i + 1}_lb", 0.0)
+            if slack_mask & (1 << i) or not math.isfinite(tension):
+                col, thick = fg.color(0.6, 0.6, 0.6, 0.5), 0.05
+            else:
+                frac = max(0.0, min(1.0, tension / max(g.weight_lb, 1.0)))
+                col, thick = fg.color(frac, 1.0 - frac, 0.1, 1.0), 0.12
+            lines.append(fg.line([hook, to_e(lp)], col, thick))
+        container = fg.entity(ns, "load", "container", cubes=[{
+            "pose": fg.pose(c_off), "size": fg.vec(*g.size_ft), "color": fg.color(0.8, 0.55, 0.2, 0.9)}])
+        cables = fg.entity(ns, "ned", "cables", lines=lines, spheres=[
+            {"pose": fg.pose(h), "size": fg.vec(0.6, 0.6, 0.6), "color": fg.color(0.9, 0.9, 0.9, 1.0)}
+            for h in (fwd, rear)])
+        ents = [container, cables]
+        t = ns / NS_PER_S
+        if t - self._last_heli_t >= 1.0 or t < self._last_heli_t:   # static shape: once a second is enough
+            self._last_heli_t = t
+            ents.append(self._helicopter(ns))
+        self.add("/scene", ns, {"deletions": [], "entities": ents})
+
+    _HELI = None
+
+    def _helicopter(self, ns: int) -> dict:
+        """A schematic tandem-rotor outline in the aircraft frame (x fwd, y right, z down; ft):
+        fuselage plan and side view, two rotor discs. Origin between the hooks."""
+        if McapSink._HELI is None:
+            top = [(26, -6, -0.5), (26, 6, -0.5), (-25, 6, -0.5), (-25, -6, -0.5)]
+            side = [(26, 0, 0), (29, 0, -5), (26, 0, -11), (-19, 0, -12), (-25, 0, -17), (-28, 0, -17),
+                    (-25, 0, 0)]
+            McapSink._HELI = (top, side)
+        top, side = McapSink._HELI
+        grey = fg.color(0.3, 0.5, 0.35, 1.0)
+        discs = [{"pose": fg.pose((x, 0.0, z)), "size": fg.vec(60.0, 60.0, 0.3), "bottom_scale": 1.0,
+                  "top_scale": 1.0, "color": fg.color(0.5, 0.5, 0.5, 0.25)} for x, z in ((20.0, -15.0), (-20.0, -19.0))]
+        return fg.entity(ns, "aircraft", "helicopter", lines=[fg.line(top, grey, 0.2, kind=1),
+                                                               fg.line(side, grey, 0.2, kind=1)],
+                         cylinders=discs)

@@ -1,0 +1,136 @@
+"""Telemetry settings: the [telemetry.*] sections of presets/telemetry.toml,
+overridden by whatever the run's configuration carries under ``telemetry``."""
+from __future__ import annotations
+
+import copy
+import tomllib
+from dataclasses import dataclass, field
+from importlib import resources
+from typing import Any, Mapping
+
+MAVLINK_MESSAGES = (
+    "HEARTBEAT", "ATTITUDE", "GLOBAL_POSITION_INT", "VFR_HUD", "NAMED_VALUE_FLOAT",
+    "CONEX_LOAD_STATE", "CONEX_HOOK_FORCES", "CONEX_CABLE_TENSIONS", "CONEX_CONTROLLERS",
+)
+
+
+class TelemetryConfigError(ValueError):
+    """A telemetry setting is missing, unknown or out of range."""
+
+
+def preset_tree() -> dict[str, Any]:
+    text = resources.files("conex_jsb.presets").joinpath("telemetry.toml").read_text()
+    return tomllib.loads(text)["telemetry"]
+
+
+def _merge(into: dict, new: Mapping, where: str) -> None:
+    for key, value in new.items():
+        if key not in into:
+            raise TelemetryConfigError(
+                f"unknown telemetry setting {where}{key}; known: {', '.join(sorted(into))}")
+        if isinstance(into[key], dict):
+            if not isinstance(value, Mapping):
+                raise TelemetryConfigError(f"{where}{key} must be a table")
+            _merge(into[key], value, f"{where}{key}.")
+        else:
+            into[key] = value
+
+
+def _section_of(cfg: Any) -> Mapping[str, Any]:
+    """The ``telemetry`` table of a run configuration: a mapping, an object with
+    ``section(dotted)`` (conex_jsb.config.Config) or a ``telemetry`` attribute."""
+    if cfg is None:
+        return {}
+    if isinstance(cfg, Mapping):
+        return cfg.get("telemetry", cfg if "mavlink" in cfg or "mcap" in cfg else {})
+    section = getattr(cfg, "section", None)
+    if callable(section):
+        try:
+            return section("telemetry") or {}
+        except (KeyError, ValueError, LookupError):
+            return {}
+    tel = getattr(cfg, "telemetry", None)
+    if isinstance(tel, Mapping):
+        return tel
+    if tel is not None and hasattr(tel, "__dict__"):
+        return vars(tel)
+    return {}
+
+
+def _positive(name: str, value: Any) -> float:
+    if isinstance(value, bool) or not isinstance(value, (int, float)) or not value > 0:
+        raise TelemetryConfigError(f"telemetry.{name} must be a positive number, got {value!r}")
+    return float(value)
+
+
+@dataclass(frozen=True)
+class MavlinkSettings:
+    target: str
+    system_id: int
+    component_id: int
+    signing_key_file: str
+    signing_link_id: int
+    queue_depth: int
+    throttle_wall_clock: bool
+    slack_threshold_lb: float
+    origin_lat_deg: float
+    origin_lon_deg: float
+    origin_alt_ft: float
+    rates_hz: dict[str, float] = field(default_factory=dict)
+
+
+@dataclass(frozen=True)
+class McapSettings:
+    flush_interval_s: float
+    chunk_size_bytes: int
+    compression: str
+    scene_rate_hz: float
+
+
+@dataclass(frozen=True)
+class MonitorSettings:
+    listen: str
+    stale_link_s: float
+    hook_force_limit_g: float
+    lco_amplitude_limit_deg: float
+    lco_window_s: float
+    slack_threshold_lb: float
+    refresh_hz: float
+
+
+@dataclass(frozen=True)
+class TelemetrySettings:
+    mavlink: MavlinkSettings
+    mcap: McapSettings
+    monitor: MonitorSettings
+
+
+def load_settings(cfg: Any = None, overrides: Mapping[str, Any] | None = None) -> TelemetrySettings:
+    tree = copy.deepcopy(preset_tree())
+    _merge(tree, _section_of(cfg), "telemetry.")
+    if overrides:
+        _merge(tree, overrides, "telemetry.")
+    mv, mc, mo = dict(tree["mavlink"]), dict(tree["mcap"]), dict(tree["monitor"])
+    rates = dict(mv.pop("rates_hz"))
+    for name, hz in rates.items():
+        if name not in MAVLINK_MESSAGES:
+            raise TelemetryConfigError(
+                f"telemetry.mavlink.rates_hz.{name}: no such message; known: {', '.join(MAVLINK_MESSAGES)}")
+        _positive(f"mavlink.rates_hz.{name}", hz)
+    for key in ("system_id", "component_id"):
+        if not isinstance(mv[key], int) or not 1 <= mv[key] <= 255:
+            raise TelemetryConfigError(f"telemetry.mavlink.{key} must be an integer 1..255, got {mv[key]!r}")
+    if not isinstance(mv["queue_depth"], int) or mv["queue_depth"] < 1:
+        raise TelemetryConfigError(f"telemetry.mavlink.queue_depth must be a positive integer")
+    if mc["compression"] not in ("zstd", "lz4", "none"):
+        raise TelemetryConfigError(
+            f"telemetry.mcap.compression must be zstd, lz4 or none, got {mc['compression']!r}")
+    for key in ("flush_interval_s", "scene_rate_hz"):
+        _positive(f"mcap.{key}", mc[key])
+    for key in ("stale_link_s", "hook_force_limit_g", "lco_amplitude_limit_deg", "lco_window_s", "refresh_hz"):
+        _positive(f"monitor.{key}", mo[key])
+    return TelemetrySettings(
+        mavlink=MavlinkSettings(rates_hz={k: float(v) for k, v in rates.items()}, **mv),
+        mcap=McapSettings(**mc),
+        monitor=MonitorSettings(**mo),
+    )
