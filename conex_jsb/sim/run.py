@@ -53,8 +53,14 @@ def parse_perturbation(text: str) -> tuple[str, float]:
     if "=" not in text:
         raise ValueError(f"perturbation '{text}' must read NAME_UNIT=VALUE, e.g. psi_deg=3")
     key, _, value = text.partition("=")
-    quantity, _, unit = key.strip().rpartition("_")
-    states = {s.name.rpartition("_")[0]: s for s in STATE_TABLE if "_" in s.name}
+    key = key.strip()
+    unitless = {s.name: s for s in STATE_TABLE if s.unit == "1"}
+    if key in unitless:
+        return key, _parse_finite(text, value)
+    quantity, sep, unit = key.rpartition("_")
+    if not sep:
+        raise ValueError(f"perturbation '{text}': '{key}' has no unit; write NAME_UNIT=VALUE, e.g. psi_deg=3")
+    states = {s.name.rpartition("_")[0]: s for s in STATE_TABLE if s.unit != "1"}
     if quantity not in states:
         raise ValueError(f"perturbation '{text}': state '{quantity}' is unknown; allowed: "
                          f"{', '.join(s.name for s in STATE_TABLE)}")
@@ -66,13 +72,17 @@ def parse_perturbation(text: str) -> tuple[str, float]:
     if kind != unit_kind(spec.unit):
         raise ValueError(f"perturbation '{text}': unit '{unit}' is a {kind}, state '{spec.name}' needs a "
                          f"{unit_kind(spec.unit)}")
+    return spec.name, float(to_internal(_parse_finite(text, value), unit))
+
+
+def _parse_finite(text: str, value: str) -> float:
     try:
         v = float(value)
     except ValueError:
         raise ValueError(f"perturbation '{text}': value '{value}' is not a number") from None
     if not math.isfinite(v):
-        raise ValueError(f"perturbation '{text}': value must be finite")
-    return spec.name, float(to_internal(v, unit))
+        raise ValueError(f"perturbation '{text}': value {value} must be finite")
+    return v
 
 
 def initial_state(model: LoadModel, airspeed_fps: float, perturb: Mapping[str, float] | None = None) -> np.ndarray:

@@ -1,0 +1,72 @@
+"""The unsteady yaw moment filter against eq. (5) with the corrected coefficient scaling."""
+
+import numpy as np
+import pytest
+
+from conex_jsb.config import load_config
+from conex_jsb.load.aero import box_aero, yaw_transfer_function
+from conex_jsb.load.model import kernel_params
+from conex_jsb.units import kt_to_fps
+
+UY = load_config("conex-2k").aero.unsteady_yaw
+
+
+def corrected_eq5(omega, v_kt):
+    """Paper eq. (4) at V: every coefficient of s^k scaled by (V_ref/V)^k (MODEL.md's correction of eq. 5)."""
+    k = UY.v_ref_kt / v_kt
+    s = 1j * omega
+    num = UY.a2_s2_per_deg * k ** 2 * s ** 2 + UY.a1_s_per_deg * k * s + UY.a0_per_deg
+    den = UY.b2_s2 * k ** 2 * s ** 2 + UY.b1_s * k * s + UY.b0
+    return num / den
+
+
+def kernel_state_space(ap, v_fps):
+    """(A, B, C, D) of the filter as the simulation kernel evaluates it (exactly linear parts extracted)."""
+    def run(beta_deg, x1, x2, unsteady):
+        v_air = np.array([v_fps * np.cos(np.radians(beta_deg)), v_fps * np.sin(np.radians(beta_deg)), 0.0])
+        f, m = np.zeros(3), np.zeros(3)
+        x1d, x2d, cn = box_aero(v_air, v_fps, x1, x2, ap._replace(unsteady=unsteady), f, m)
+        return np.array([x1d, x2d]), cn
+
+    beta = 1.0
+    a = np.column_stack([run(0.0, 1.0, 0.0, 1.0)[0], run(0.0, 0.0, 1.0, 1.0)[0]])
+    b = run(beta, 0.0, 0.0, 1.0)[0] / beta
+    c = np.array([run(0.0, 1.0, 0.0, 1.0)[1], run(0.0, 0.0, 1.0, 1.0)[1]])
+    d = (run(beta, 0.0, 0.0, 1.0)[1] - run(beta, 0.0, 0.0, 0.0)[1]) / beta
+    return a, b, c, d
+
+
+@pytest.mark.parametrize("v_kt", [30.0, 60.0, 105.0])
+def test_unsteady_filter_matches_corrected_eq5(v_kt):
+    ap = kernel_params(load_config("conex-2k")).aero
+    omega = np.logspace(-2, 2, 200)
+    expected = corrected_eq5(omega, v_kt)
+    a, b, c, d = kernel_state_space(ap, kt_to_fps(v_kt))
+    h = np.array([c @ np.linalg.solve(1j * w * np.eye(2) - a, b) + d for w in omega])
+    simulated = UY.a0_per_deg + h  # the static curve's slope at beta = 0 is a0
+    assert np.max(np.abs(simulated - expected) / np.abs(expected)) < 1e-9
+    assert np.max(np.abs(yaw_transfer_function(kt_to_fps(v_kt), ap, omega) - expected) / np.abs(expected)) < 1e-9
+
+
+def test_filter_is_not_the_printed_eq5():
+    """The printed eq. (5) squares (a2 V_ref/V); at V != V_ref the corrected form differs from it."""
+    v_kt, omega = 105.0, np.array([3.0])
+    k = UY.v_ref_kt / v_kt
+    s = 1j * omega
+    printed = ((UY.a2_s2_per_deg * k) ** 2 * s ** 2 + UY.a1_s_per_deg * k * s + UY.a0_per_deg) / (
+        (UY.b2_s2 * k) ** 2 * s ** 2 + UY.b1_s * k * s + 1)
+    ap = kernel_params(load_config("conex-2k")).aero
+    assert abs(yaw_transfer_function(kt_to_fps(v_kt), ap, omega)[0] - printed[0]) > 1e-4
+
+
+def test_static_yaw_moment_is_weathercock_stable():
+    """Positive sideslip (air from the right) gives a positive (nose-right) yaw moment with a0 > 0."""
+    ap = kernel_params(load_config("conex-2k", overrides={"aero.model": "static"})).aero
+    v = 100.0
+    v_air = np.array([v * np.cos(0.1), v * np.sin(0.1), 0.0])
+    f, m = np.zeros(3), np.zeros(3)
+    _, _, cn = box_aero(v_air, v, 0.0, 0.0, ap, f, m)
+    a0_rad = np.degrees(UY.a0_per_deg)
+    assert cn == pytest.approx(0.5 * a0_rad * np.sin(0.2))
+    assert m[2] == pytest.approx(0.5 * ap.rho_slug_ft3 * v * v * ap.s_ref_ft2 * ap.l_ref_ft * cn)
+    assert f[1] < 0.0  # cross-flow drag opposes the side velocity
