@@ -79,7 +79,10 @@ def rhs_numpy(x, y_cmd_ft, airspeed_fps, hook_r_e_ft, length_ft, kp: KernelParam
         cn = 0.5 * np.degrees(ap.a0_per_deg) * np.sin(2 * beta)
         if ap.unsteady:
             cn += dd * beta_deg - dd * x1 + ee * x2
-        moment[2] += 0.5 * ap.rho_slug_ft3 * vmag ** 2 * ap.s_ref_ft2 * ap.l_ref_ft * cn
+        qsl = 0.5 * ap.rho_slug_ft3 * vmag ** 2 * ap.s_ref_ft2 * ap.l_ref_ft
+        moment[2] += qsl * cn
+        if vmag > ap.v_min_fps:
+            moment = moment + qsl * ap.rate_damping * omega * ap.l_ref_ft / (2 * vmag)
     j = kp.inertia_slug_ft2
     xdot[0:3] = kp.inertia_inv @ (moment - np.cross(omega, j @ omega))
     p, q, r = omega

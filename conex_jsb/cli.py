@@ -117,6 +117,9 @@ def build_parser() -> argparse.ArgumentParser:
     p_t.add_argument("--dt", type=float, default=None, help="integration step, s (default 0.01)")
     p_t.add_argument("--no-progress", action="store_true", help="no progress bar")
     p_t.set_defaults(func=_cmd_tunnel)
+
+    from .host.cli import add_fly_parser
+    add_fly_parser(sub)
     return parser
 
 

@@ -25,7 +25,7 @@ def kernel_state_space(ap, v_fps):
     def run(beta_deg, x1, x2, unsteady):
         v_air = np.array([v_fps * np.cos(np.radians(beta_deg)), v_fps * np.sin(np.radians(beta_deg)), 0.0])
         f, m = np.zeros(3), np.zeros(3)
-        x1d, x2d, cn = box_aero(v_air, v_fps, x1, x2, ap._replace(unsteady=unsteady), f, m)
+        x1d, x2d, cn = box_aero(v_air, v_fps, x1, x2, ap._replace(unsteady=unsteady), f, m, np.zeros(3))
         return np.array([x1d, x2d]), cn
 
     beta = 1.0
@@ -65,8 +65,22 @@ def test_static_yaw_moment_is_weathercock_stable():
     v = 100.0
     v_air = np.array([v * np.cos(0.1), v * np.sin(0.1), 0.0])
     f, m = np.zeros(3), np.zeros(3)
-    _, _, cn = box_aero(v_air, v, 0.0, 0.0, ap, f, m)
+    _, _, cn = box_aero(v_air, v, 0.0, 0.0, ap, f, m, np.zeros(3))
     a0_rad = np.degrees(UY.a0_per_deg)
     assert cn == pytest.approx(0.5 * a0_rad * np.sin(0.2))
     assert m[2] == pytest.approx(0.5 * ap.rho_slug_ft3 * v * v * ap.s_ref_ft2 * ap.l_ref_ft * cn)
     assert f[1] < 0.0  # cross-flow drag opposes the side velocity
+
+
+def test_rate_damping_is_absent_by_default_and_opposes_rotation():
+    cfg = load_config("conex-2k")
+    ap = kernel_params(cfg).aero
+    assert np.all(ap.rate_damping == 0.0)
+    damped = kernel_params(load_config("conex-2k", overrides={"aero.rate_damping_yaw_per_rad": -0.5})).aero
+    v_air = np.array([100.0, 0.0, 0.0])
+    omega = np.array([0.0, 0.0, 0.2])
+    m0, m1 = np.zeros(3), np.zeros(3)
+    box_aero(v_air, 100.0, 0.0, 0.0, ap, np.zeros(3), m0, omega)
+    box_aero(v_air, 100.0, 0.0, 0.0, damped, np.zeros(3), m1, omega)
+    qsl = 0.5 * ap.rho_slug_ft3 * 100.0 ** 2 * ap.s_ref_ft2 * ap.l_ref_ft
+    assert m1[2] - m0[2] == pytest.approx(qsl * -0.5 * 0.2 * ap.l_ref_ft / 200.0)

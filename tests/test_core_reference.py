@@ -19,7 +19,8 @@ from numpy_reference import rhs_numpy  # noqa: E402
 @pytest.mark.parametrize("load, cable, aero", [("conex-2k", "table", "unsteady"), ("conex-4k", "hysteretic", "unsteady"),
                                                ("conex-2k", "linear", "static")])
 def test_kernel_matches_numpy_reference(load, cable, aero):
-    cfg = load_config(load, overrides={"cable.model": cable, "aero.model": aero})
+    cfg = load_config(load, overrides={"cable.model": cable, "aero.model": aero,
+                                       "aero.rate_damping_yaw_per_rad": -0.3, "aero.rate_damping_roll_per_rad": -0.1})
     model = LoadModel(cfg)
     v = kt_to_fps(91.0)
     base = static_equilibrium(model, v)

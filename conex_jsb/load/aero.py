@@ -2,6 +2,7 @@
 
 * cross-flow drag on each body axis at the box centre: ``F_i = -1/2 rho A_i C_i v_i |v_i|``;
 * static yaw moment ``N = qbar S l Cn(beta)``, ``Cn = (a0/2) sin(2 beta)``;
+* optional aerodynamic rate damping (absent by default): ``M_i += qbar S l C_i omega_i l / (2 V)``;
 * unsteady yaw moment: ``Cn = Cn_static(beta) + H(s) beta_deg`` with ``H = G - a0``, G the eq. (4) fit,
   its coefficients scaled as ``a_k, b_k -> a_k, b_k (V_ref/V)^k`` (the corrected eq. 5).
 
@@ -38,6 +39,7 @@ class AeroParams(NamedTuple):
     b1_s: float
     v_ref_fps: float
     v_min_fps: float            # the filter's time scaling is frozen below this airspeed
+    rate_damping: np.ndarray    # (Cl_p, Cm_q, Cn_r) per rad of reduced rate omega l_ref / (2 V); 0 = absent
 
 
 @njit(cache=True)
@@ -68,7 +70,7 @@ def sideslip_rad(v_air_l_fps):
 
 
 @njit(cache=True)
-def box_aero(v_air_l_fps, airspeed_fps, x1_deg, x2_dps, ap, force_l_lb, moment_l_ftlb):
+def box_aero(v_air_l_fps, airspeed_fps, x1_deg, x2_dps, ap, force_l_lb, moment_l_ftlb, omega_l_radps):
     """Add the box's aerodynamic force (L, lb) and moment about the c.g. (L, ft lb) into the output arrays.
 
     ``v_air_l_fps``: air-relative velocity of the box centre in L. Returns the filter state rates
@@ -96,7 +98,13 @@ def box_aero(v_air_l_fps, airspeed_fps, x1_deg, x2_dps, ap, force_l_lb, moment_l
     if ap.unsteady != 0.0:
         cn += d * beta_deg - d * x1_deg + e * x2_dps
     qbar = 0.5 * ap.rho_slug_ft3 * (v_air_l_fps[0] ** 2 + v_air_l_fps[1] ** 2 + v_air_l_fps[2] ** 2)
-    moment_l_ftlb[2] += qbar * ap.s_ref_ft2 * ap.l_ref_ft * cn
+    qsl = qbar * ap.s_ref_ft2 * ap.l_ref_ft
+    moment_l_ftlb[2] += qsl * cn
+    vmag = math.sqrt(2.0 * qbar / ap.rho_slug_ft3)
+    if vmag > ap.v_min_fps:
+        half_l_over_v = 0.5 * ap.l_ref_ft / vmag
+        for i in range(3):
+            moment_l_ftlb[i] += qsl * ap.rate_damping[i] * omega_l_radps[i] * half_l_over_v
     return x1_dot, x2_dot, cn
 
 

@@ -126,7 +126,9 @@ def kernel_params(cfg: Config) -> KernelParams:
         cd=np.array([a.cd_x, a.cd_y, a.cd_z], dtype=float), s_ref_ft2=float(a.s_ref_ft2), l_ref_ft=float(a.l_ref_ft),
         r_cp_l_ft=r_centre_l, a2_s2_per_deg=float(uy.a2_s2_per_deg), a1_s_per_deg=float(uy.a1_s_per_deg),
         a0_per_deg=float(uy.a0_per_deg), b2_s2=float(uy.b2_s2), b1_s=float(uy.b1_s),
-        v_ref_fps=float(kt_to_fps(uy.v_ref_kt)), v_min_fps=float(kt_to_fps(uy.min_airspeed_kt)))
+        v_ref_fps=float(kt_to_fps(uy.v_ref_kt)), v_min_fps=float(kt_to_fps(uy.min_airspeed_kt)),
+        rate_damping=np.array([a.rate_damping_roll_per_rad, a.rate_damping_pitch_per_rad,
+                               a.rate_damping_yaw_per_rad], dtype=float))
     act = cfg.fwd_hook_actuator
     return KernelParams(mass_slug=float(mass), g_ft_s2=float(g), inertia_slug_ft2=inertia,
                         inertia_inv=np.linalg.inv(inertia), r_lift_l_ft=r_lift, cable_hook=CABLE_HOOK.copy(),
@@ -212,7 +214,7 @@ def system_derivs(x, t_rel_s, y_cmd_ft, airspeed_fps, wind_e_fps, hook_r0_e_ft, 
     v_air[2] = x[8] + p * rc[1] - q * rc[0]
     for i in range(3):
         v_air[i] -= rot[0, i] * wind_e_fps[0] + rot[1, i] * wind_e_fps[1] + rot[2, i] * wind_e_fps[2]
-    x1_dot, x2_dot, cn = box_aero(v_air, airspeed_fps, x[I_CN], x[I_CN + 1], kp.aero, force_l, moment_l)
+    x1_dot, x2_dot, cn = box_aero(v_air, airspeed_fps, x[I_CN], x[I_CN + 1], kp.aero, force_l, moment_l, x[0:3])
     xdot[I_CN] = x1_dot
     xdot[I_CN + 1] = x2_dot
     rigid_body_derivs(x, force_l, moment_l, kp.mass_slug, kp.inertia_slug_ft2, kp.inertia_inv, xdot)
