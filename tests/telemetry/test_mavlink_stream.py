@@ -1,0 +1,206 @@
+"""MavlinkSink over real UDP on 127.0.0.1, checked with pymavlink's mavutil."""
+import math
+import os
+import socket
+import threading
+import time
+
+import pytest
+from pymavlink import mavutil
+
+from conex_jsb.telemetry.mavlink import NAMED_VALUES, MavlinkSink, read_signing_key
+from conex_jsb.telemetry.mavlink.streamer import SigningKeyError, open_connection
+from conex_jsb.telemetry.settings import load_settings
+
+from telemetry_synth import synthetic_sample
+
+
+def unthrottled():
+    return load_settings(overrides={"mavlink": {"throttle_wall_clock": False}}).mavlink
+
+
+class Collector(threading.Thread):
+    """Reads a mavutil connection in the background until stopped."""
+
+    def __init__(self, conn):
+        super().__init__(daemon=True)
+        self.conn, self.msgs, self.stop = conn, [], threading.Event()
+
+    def run(self):
+        while not self.stop.is_set():
+            m = self.conn.recv_match(blocking=True, timeout=0.05)
+            if m is not None and m.get_type() != "BAD_DATA":
+                self.msgs.append(m)
+
+    def finish(self, linger_s=0.5):
+        time.sleep(linger_s)
+        self.stop.set()
+        self.join(2)
+        self.conn.close()
+        return self.msgs
+
+
+def stream(port, samples, settings=None, pace_s=0.0005, **kw):
+    sink = MavlinkSink(f"udpout:127.0.0.1:{port}", settings=settings or unthrottled(), **kw)
+    sink.open({})
+    for s in samples:
+        sink.write(s)
+        if pace_s:
+            time.sleep(pace_s)
+    time.sleep(0.3)
+    sink.close()
+    return sink
+
+
+def test_standard_messages_reach_a_common_dialect_receiver(udp_port):
+    rx = Collector(mavutil.mavlink_connection(f"udpin:127.0.0.1:{udp_port}", dialect="common"))
+    rx.start()
+    samples = [synthetic_sample(i / 100) for i in range(201)]       # 2 s of simulation at 100 Hz
+    stream(udp_port, samples)
+    msgs = rx.finish()
+    by = {}
+    for m in msgs:
+        by.setdefault(m.get_type(), []).append(m)
+    hb = by["HEARTBEAT"][0]
+    assert hb.type == mavutil.mavlink.MAV_TYPE_HELICOPTER
+    # rates follow simulation time: 2 s at 50 Hz -> 101 ATTITUDE (both ends), 10 Hz -> 21
+    assert len(by["ATTITUDE"]) == 101
+    assert len(by["GLOBAL_POSITION_INT"]) == 21 and len(by["VFR_HUD"]) == 21
+    att = by["ATTITUDE"][10]
+    s = samples[att.time_boot_ms // 10]
+    assert att.roll == pytest.approx(math.radians(s["phi_deg"]), abs=1e-6)
+    assert att.yaw == pytest.approx(math.radians(s["psi_deg"]), abs=1e-6)
+    hud = by["VFR_HUD"][0]
+    assert hud.airspeed == pytest.approx(60 * 1852 / 3600, rel=1e-4)
+    gpi = by["GLOBAL_POSITION_INT"][0]
+    cfg = unthrottled()
+    assert gpi.lat / 1e7 == pytest.approx(cfg.origin_lat_deg, abs=1e-4)
+    assert gpi.alt / 1000 == pytest.approx((cfg.origin_alt_ft - 19.0) * 0.3048, abs=0.01)
+    names = {m.name for m in by["NAMED_VALUE_FLOAT"]}
+    assert names == {n for n, col in NAMED_VALUES.items() if col in samples[0]}
+    assert all(len(n) <= 10 for n in names)
+    nv = next(m for m in by["NAMED_VALUE_FLOAT"] if m.name == "T3_lb")
+    assert nv.value == pytest.approx(520.0)
+    # a receiver that does not know the conex dialect sees its messages as unknown ids, not errors
+    assert any(m.get_type().startswith("UNKNOWN_431") for m in msgs)
+
+
+def conex_receiver(port, key=None):
+    conn = open_connection(f"udpin:127.0.0.1:{port}", 255, 190)
+    if key is not None:
+        conn.setup_signing(key, sign_outgoing=False, allow_unsigned_callback=None)
+    return conn
+
+
+def test_conex_messages_decode_with_mavutil_and_the_generated_dialect(udp_port):
+    rx = Collector(conex_receiver(udp_port))
+    rx.start()
+    samples = [synthetic_sample(i / 100, ach_on_after_s=0.5, rear_slack_after_s=0.8) for i in range(101)]
+    stream(udp_port, samples)
+    msgs = rx.finish()
+    load = [m for m in msgs if m.get_type() == "CONEX_LOAD_STATE"]
+    cab = [m for m in msgs if m.get_type() == "CONEX_CABLE_TENSIONS"]
+    ctl = [m for m in msgs if m.get_type() == "CONEX_CONTROLLERS"]
+    assert len(load) == 51
+    m = load[20]
+    s = samples[m.time_boot_ms // 10]
+    for f in ("phi_deg", "psi_deg", "p_dps", "x_ft", "z_ft", "airspeed_kt"):
+        assert getattr(m, f) == pytest.approx(s[f], rel=1e-5, abs=1e-5), f
+    assert cab[0].slack_mask == 0 and cab[-1].slack_mask == 0b0011          # cables 1, 2 went slack
+    assert ctl[0].ach_on == 0 and ctl[-1].ach_on == 1
+    texts = [m.text for m in msgs if m.get_type() == "STATUSTEXT"]
+    assert any("ACH on" in t for t in texts) and any("cable 1 slack" in t for t in texts)
+
+
+def test_signed_stream_accepted_with_the_key_and_rejected_without(tmp_path):
+    key = os.urandom(32)
+    good = tmp_path / "key.hex"
+    good.write_text(key.hex() + "\n")
+    assert read_signing_key(good) == key
+    samples = [synthetic_sample(i / 100) for i in range(51)]
+    p1, p2 = [socket.socket(socket.AF_INET, socket.SOCK_DGRAM) for _ in range(2)]
+    ports = []
+    for p in (p1, p2):
+        p.bind(("127.0.0.1", 0))
+        ports.append(p.getsockname()[1])
+        p.close()
+    right = Collector(conex_receiver(ports[0], key))
+    wrong = Collector(conex_receiver(ports[1], os.urandom(32)))
+    right.start(), wrong.start()
+    for port in ports:
+        stream(port, samples, signing_key_file=str(good))
+    ok, bad = right.finish(), wrong.finish()
+    assert sum(m.get_type() == "CONEX_LOAD_STATE" for m in ok) == 26
+    assert all(m.get_signed() for m in ok if hasattr(m, "get_signed"))
+    assert not [m for m in bad if m.get_type() != "BAD_DATA"], "a receiver with another key accepted messages"
+
+
+def test_bad_signing_key_file_is_a_clear_error(tmp_path):
+    f = tmp_path / "short.key"
+    f.write_bytes(b"too short")
+    with pytest.raises(SigningKeyError, match="expected 32 raw bytes or 64 hex digits"):
+        MavlinkSink("udpout:127.0.0.1:9", signing_key_file=str(f))
+    with pytest.raises(SigningKeyError, match="cannot read"):
+        read_signing_key(tmp_path / "missing.key")
+
+
+def _timed_writes(sink, samples):
+    worst, t0 = 0.0, time.perf_counter()
+    for s in samples:
+        a = time.perf_counter()
+        sink.write(s)
+        worst = max(worst, time.perf_counter() - a)
+    return worst, time.perf_counter() - t0
+
+
+def test_simulation_never_waits_on_the_network(udp_port):
+    """No ground station, then one that vanishes mid-run, then one that never
+    reads: write() stays cheap throughout and the stream goes on."""
+    samples = [synthetic_sample(i / 100) for i in range(3000)]
+    # 1. nobody listening
+    sink = MavlinkSink(f"udpout:127.0.0.1:{udp_port}", settings=unthrottled())
+    sink.open({})
+    worst_absent, total_absent = _timed_writes(sink, samples[:1000])
+    # 2. a receiver that appears, reads, then is stopped mid-run
+    rx = Collector(conex_receiver(udp_port))
+    rx.start()
+    time.sleep(0.1)
+    _timed_writes(sink, samples[1000:1500])
+    time.sleep(0.2)
+    got = rx.finish(linger_s=0.0)                   # socket closed: the ground station is gone
+    worst_gone, total_gone = _timed_writes(sink, samples[1500:2500])
+    # 3. a receiver that binds the port and never reads (its buffer fills)
+    deaf = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+    deaf.setsockopt(socket.SOL_SOCKET, socket.SO_RCVBUF, 4096)
+    deaf.bind(("127.0.0.1", udp_port))
+    worst_deaf, total_deaf = _timed_writes(sink, samples[2500:])
+    time.sleep(0.3)
+    sent_before_close = sink.stats.sent["CONEX_LOAD_STATE"]
+    t0 = time.perf_counter()
+    sink.close()
+    close_s = time.perf_counter() - t0
+    deaf.close()
+    assert any(m.get_type() == "CONEX_LOAD_STATE" for m in got), "the receiver heard nothing"
+    for worst in (worst_absent, worst_gone, worst_deaf):
+        assert worst < 0.02, f"a write() took {worst * 1e3:.1f} ms"
+    per_write = max(total_absent / 1000, total_gone / 1000, total_deaf / 500)
+    assert per_write < 1e-3, f"{per_write * 1e6:.0f} us per write()"
+    assert close_s < 1.5
+    # the sender kept going after the receiver vanished: everything due was handed to the socket
+    assert sent_before_close + sink.stats.dropped_queue_full // 2 >= 1000
+
+
+def test_wall_clock_throttle_caps_a_fast_run():
+    port = 9  # discard: nobody listens
+    s = load_settings().mavlink                     # throttle_wall_clock = true
+    sink = MavlinkSink(f"udpout:127.0.0.1:{port}", settings=s)
+    sink.open({})
+    t0 = time.monotonic()
+    i = 0
+    while time.monotonic() - t0 < 0.5:             # ~ hundreds of times real time
+        sink.write(synthetic_sample(i / 100))
+        i += 1
+    time.sleep(0.2)
+    sink.close()
+    assert i > 2000
+    assert sink.stats.sent["ATTITUDE"] <= 0.5 * 50 + 3
