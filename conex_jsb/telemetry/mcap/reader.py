@@ -47,6 +47,8 @@ class LogContents:
     problem: str | None = None       # what is wrong, naming the byte offset
     problem_offset: int | None = None
     records: int = 0                 # complete top-level records read
+    offsets: list = field(default_factory=list)   # (byte offset, record kind) of each top-level record
+    skipped: list = field(default_factory=list)   # (byte offset, why) of corrupt records skipped over
     good_bytes: int = 0              # length of the undamaged prefix
 
     def topic_of(self, msg: Message) -> str:
@@ -96,6 +98,9 @@ def load_log(path: str | Path) -> LogContents:
     c.good_bytes = off
     while True:
         if off + 9 > n:
+            if c.problem is not None:
+                c.problem += f"; and truncated at byte {off}"
+                return c
             if off == n:
                 c.problem = f"{p}: truncated at byte {off}: the file ends without a footer"
             else:
@@ -111,16 +116,24 @@ def load_log(path: str | Path) -> LogContents:
         except ValueError:
             name = f"opcode 0x{opcode:02x}"
         if end > n:
+            if c.problem is not None:
+                c.problem += f"; and truncated at byte {off}"
+                return c
             c.problem = (f"{p}: truncated at byte {off}: a {name} record of {length} bytes starts there "
                          f"but only {n - off - 9} bytes follow")
             c.problem_offset = off
             return c
+        c.offsets.append((off, name))
         try:
             recs = _decode_record(data[off:end])
         except Exception as exc:
-            c.problem = f"{p}: corrupt {name} record at byte {off}: {exc}"
-            c.problem_offset = off
-            return c
+            # the framing is intact (the length fits the file): skip this record, keep reading
+            why = f"corrupt {name} record at byte {off}: {type(exc).__name__}: {exc}"
+            c.skipped.append((off, why))
+            if c.problem is None:
+                c.problem, c.problem_offset = f"{p}: {why}", off
+            off = end
+            continue
         c.records += 1
         c.good_bytes = end
         for r in recs:
@@ -140,7 +153,7 @@ def load_log(path: str | Path) -> LogContents:
                 c.problem = f"{p}: truncated at byte {off}: the closing magic after the footer is missing"
                 c.problem_offset = off
                 return c
-            c.complete = True
+            c.complete = not c.skipped
             return c
 
 

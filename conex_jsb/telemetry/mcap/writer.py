@@ -118,6 +118,17 @@ class McapSink:
             cid = self._channels[topic] = self._writer.register_channel(topic, "json", sid)
         return cid
 
+    def register_topic(self, topic: str, schema_name: str, schema: Mapping[str, Any]) -> None:
+        """A channel beyond the standard ones (the monitor's raw MAVLink topics)."""
+        with self._lock:
+            if topic in self._channels or self._writer is None:
+                return
+            sid = self._schemas.get(schema_name)
+            if sid is None:
+                sid = self._schemas[schema_name] = self._writer.register_schema(
+                    schema_name, "jsonschema", json.dumps(schema).encode())
+            self._channels[topic] = self._writer.register_channel(topic, "json", sid)
+
     def add(self, topic: str, log_ns: int, msg: Mapping[str, Any], publish_ns: int | None = None) -> None:
         """Append one JSON message (caller holds no lock)."""
         data = json.dumps(msg, separators=(",", ":"), allow_nan=False).encode()

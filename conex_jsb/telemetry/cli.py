@@ -1,0 +1,170 @@
+"""Command-line pieces of the telemetry, for conex_jsb/cli.py to wire in:
+
+* ``add_telemetry_args(parser)``: ``--mavlink [URL]``, ``--mavlink-signing-key FILE``, ``--mcap FILE``
+  on ``tunnel``, ``fly`` and ``sweep``;
+* ``sinks_from_args(args, cfg)``: the sinks those options ask for;
+* ``add_monitor_parser(subparsers)``: ``conex-jsb monitor``;
+* ``add_log_parser(subparsers)``: ``conex-jsb log recover|export|info``.
+
+Each registered subcommand sets ``func`` (``args.func(args) -> int``).
+"""
+from __future__ import annotations
+
+import argparse
+import sys
+from pathlib import Path
+from typing import Any
+
+from .settings import TelemetryConfigError, load_settings
+from .sink import FanoutSink
+
+DEFAULT_TARGET = "udpout:127.0.0.1:14550"
+
+
+def add_telemetry_args(parser: argparse.ArgumentParser) -> None:
+    g = parser.add_argument_group("telemetry")
+    g.add_argument("--mavlink", metavar="URL", nargs="?", const=DEFAULT_TARGET, default=None,
+                   help=f"stream MAVLink 2 to URL (pymavlink form; default {DEFAULT_TARGET})")
+    g.add_argument("--mavlink-signing-key", metavar="FILE", default=None,
+                   help="sign MAVLink with the 32-byte key in FILE (raw or 64 hex digits)")
+    g.add_argument("--mcap", metavar="FILE", default=None, help="log the run to FILE (MCAP, for Foxglove)")
+
+
+def sinks_from_args(args: argparse.Namespace, cfg: Any = None, suffix: str | None = None) -> list:
+    """The telemetry sinks ``args`` asks for, configured from ``cfg``'s
+    ``telemetry`` section (presets/telemetry.toml when absent). ``suffix``
+    (e.g. "_60kt" in a sweep) is inserted before the MCAP file's extension."""
+    from .mavlink.streamer import MavlinkSink
+    from .mcap.writer import McapSink
+
+    settings = load_settings(cfg)
+    sinks: list = []
+    if getattr(args, "mcap", None):
+        path = Path(args.mcap)
+        if suffix:
+            path = path.with_name(path.stem + suffix + path.suffix)
+        sinks.append(McapSink(path, settings.mcap, slack_threshold_lb=settings.mavlink.slack_threshold_lb))
+    if getattr(args, "mavlink", None):
+        sinks.append(MavlinkSink(args.mavlink, settings.mavlink,
+                                 signing_key_file=getattr(args, "mavlink_signing_key", None)))
+    return sinks
+
+
+def fanout(sinks: list) -> FanoutSink:
+    return FanoutSink(sinks)
+
+
+# -- monitor ------------------------------------------------------------------
+
+def add_monitor_arguments(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--listen", metavar="URL", default=None,
+                   help="where to receive (pymavlink form; default udpin:127.0.0.1:14550)")
+    p.add_argument("--mcap", metavar="FILE", default=None, help="record what arrives to FILE (MCAP)")
+    p.add_argument("--duration-s", type=float, default=None, help="stop after this many seconds")
+    p.add_argument("--no-table", action="store_true", help="no live table (print a summary at the end)")
+    p.add_argument("--signing-key", metavar="FILE", default=None,
+                   help="accept only MAVLink signed with the key in FILE")
+    p.set_defaults(func=run_monitor)
+
+
+def add_monitor_parser(subparsers) -> argparse.ArgumentParser:
+    p = subparsers.add_parser("monitor", help="ground-station monitor: live table, alarms, MCAP recording",
+                              description="Receive a run's MAVLink stream, show it live, raise alarms.")
+    add_monitor_arguments(p)
+    return p
+
+
+def run_monitor(args: argparse.Namespace) -> int:
+    from .mavlink.streamer import SigningKeyError, read_signing_key
+    from .monitor import GroundMonitor
+
+    try:
+        key = read_signing_key(args.signing_key) if args.signing_key else None
+        mon = GroundMonitor(load_settings().monitor, mcap_path=args.mcap, signing_key=key)
+    except (SigningKeyError, TelemetryConfigError, OSError) as exc:
+        print(f"conex-jsb monitor: {exc}", file=sys.stderr)
+        return 2
+    mon.run(args.listen, duration_s=args.duration_s, show=not args.no_table)
+    st = mon.receiver.stats
+    print(f"received {st.good} good, {st.bad} bad, {st.lost} lost ({100 * st.loss_fraction:.2f} %), "
+          f"{st.duplicates} duplicate, {st.out_of_order} late; per message: {dict(st.per_message)}")
+    alarms = mon.alarms()
+    if alarms:
+        print("alarms at the end: " + "; ".join(alarms))
+    return 0
+
+
+# -- log ------------------------------------------------------------------------
+
+def add_log_parser(subparsers) -> argparse.ArgumentParser:
+    p = subparsers.add_parser("log", help="MCAP logs: recover a truncated one, export to CSV, summarise")
+    sub = p.add_subparsers(dest="log_command", required=True)
+    r = sub.add_parser("recover", help="salvage every complete record of a damaged log")
+    r.add_argument("broken")
+    r.add_argument("fixed")
+    r.set_defaults(func=_log_recover)
+    e = sub.add_parser("export", help="a log as the measured-run CSV + TOML sidecar (MODEL.md)")
+    e.add_argument("log")
+    e.add_argument("--out", required=True, metavar="CSV")
+    e.add_argument("--description", default=None)
+    e.set_defaults(func=_log_export)
+    i = sub.add_parser("info", help="channels and message counts; says where a log is damaged")
+    i.add_argument("log")
+    i.set_defaults(func=_log_info)
+    return p
+
+
+def _log_recover(args) -> int:
+    from .mcap.reader import McapLogError, recover
+
+    try:
+        rep = recover(args.broken, args.fixed)
+    except (McapLogError, OSError) as exc:
+        print(f"conex-jsb log recover: {exc}", file=sys.stderr)
+        return 2
+    print(f"{args.fixed}: {rep.messages} messages on {rep.channels} channels recovered"
+          + (f"; {rep.dropped_bytes} bytes dropped ({rep.problem})" if rep.problem else "; the log was intact"))
+    return 0
+
+
+def _log_export(args) -> int:
+    from .mcap.export import export
+
+    try:
+        out = export(args.log, args.out, args.description)
+    except (ValueError, OSError) as exc:
+        print(f"conex-jsb log export: {exc}", file=sys.stderr)
+        return 2
+    print(f"{args.out}: {out['rows']} rows, columns {','.join(out['columns'])}; sidecar {out['sidecar']}")
+    if out["problem"]:
+        print(f"warning: {out['problem']}", file=sys.stderr)
+    return 0
+
+
+def _log_info(args) -> int:
+    from .mcap.reader import load_log
+
+    try:
+        c = load_log(args.log)
+    except OSError as exc:
+        print(f"conex-jsb log info: {exc}", file=sys.stderr)
+        return 2
+    for cid, ch in sorted(c.channels.items()):
+        sch = c.schemas.get(ch.schema_id)
+        print(f"{ch.topic:28s} {sch.name if sch else '-':28s} {c.count(ch.topic):8d}")
+    print("complete" if c.complete else f"DAMAGED: {c.problem}")
+    return 0 if c.complete else 1
+
+
+def main(argv: list[str] | None = None) -> int:
+    """Standalone entry (``python -m conex_jsb.telemetry.cli``): monitor and log."""
+    ap = argparse.ArgumentParser(prog="conex-jsb")
+    sub = ap.add_subparsers(dest="command", required=True)
+    add_monitor_parser(sub)
+    add_log_parser(sub)
+    args = ap.parse_args(argv)
+    return args.func(args)
+
+
+if __name__ == "__main__":
+    sys.exit(main())
