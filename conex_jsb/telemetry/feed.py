@@ -1,0 +1,76 @@
+"""Feeding simulation output to telemetry sinks.
+
+The simulation records arrays (``RunResult``: ``t_s``, ``outputs`` in
+OUTPUT_NAMES order, internal units). ``columns_of`` turns them into the
+MODEL.md columns (``phi_deg`` ...), ``samples`` walks them row by row, and
+``Feeder`` hands rows to sinks, chunk by chunk as the simulation produces them,
+optionally paced to a multiple of real time (for watching a run live; pacing
+waits on the clock, never on the network)."""
+from __future__ import annotations
+
+import time
+from types import SimpleNamespace
+from typing import Any, Iterable, Iterator, Mapping
+
+import numpy as np
+
+
+def columns_of(t_s: np.ndarray, outputs: np.ndarray, extra: Mapping[str, np.ndarray] | None = None
+               ) -> dict[str, np.ndarray]:
+    """MODEL.md columns (units in the names) of a run's recorded outputs."""
+    from ..runfile import columns_from_internal
+    from ..sim.job import channels_by_quantity
+
+    cols = columns_from_internal(channels_by_quantity(SimpleNamespace(t_s=np.asarray(t_s), outputs=outputs)))
+    for k, v in (extra or {}).items():
+        cols[k] = np.asarray(v, dtype=float)
+    return cols
+
+
+def samples(columns: Mapping[str, np.ndarray]) -> Iterator[dict[str, float]]:
+    names = list(columns)
+    if not names:
+        return
+    rows = np.column_stack([np.asarray(columns[n], dtype=float) for n in names]).tolist()
+    for row in rows:
+        yield dict(zip(names, row))
+
+
+class Feeder:
+    """Sinks fed chunk by chunk: ``open(meta)``, ``chunk(t_s, outputs)`` as
+    often as the simulation has new rows, ``close()``."""
+
+    def __init__(self, sinks: Iterable[Any], realtime_factor: float | None = None):
+        from .sink import FanoutSink
+
+        self.sink = FanoutSink(sinks)
+        self.realtime_factor = realtime_factor
+        self._t0_wall: float | None = None
+        self.samples_written = 0
+
+    def open(self, meta: Mapping[str, Any]) -> None:
+        self.sink.open(meta)
+        self._t0_wall = time.monotonic()
+
+    def chunk(self, t_s: np.ndarray, outputs: np.ndarray, extra: Mapping[str, np.ndarray] | None = None) -> None:
+        self.rows(columns_of(t_s, outputs, extra))
+
+    def rows(self, columns: Mapping[str, np.ndarray]) -> None:
+        f = self.realtime_factor
+        for s in samples(columns):
+            if f:
+                ahead = s["t_s"] / f - (time.monotonic() - self._t0_wall)
+                if ahead > 0:
+                    time.sleep(ahead)
+            self.sink.write(s)
+            self.samples_written += 1
+
+    def event(self, t_s: float, kind: str, text: str) -> None:
+        self.sink.event(t_s, kind, text)
+
+    def close(self) -> None:
+        self.sink.close()
+
+    @property
+    def errors(self) -> list[str]:
+        return self.sink.errors

@@ -1,0 +1,65 @@
+"""End to end against a running simulation: the real tunnel model streams
+MAVLink (and logs MCAP) while it runs; the monitor receives over UDP on
+127.0.0.1 and is stopped mid-run; the simulation does not notice."""
+import subprocess
+import sys
+import threading
+import time
+from pathlib import Path
+
+import pytest
+
+from conex_jsb.telemetry.mcap.export import export
+from conex_jsb.telemetry.mcap.reader import open_log
+from conex_jsb.telemetry.monitor import GroundMonitor
+from conex_jsb.telemetry.settings import load_settings
+
+from telemetry_synth import free_udp_port
+
+ROOT = Path(__file__).resolve().parents[2]
+
+
+def run_sim(port, mcap, duration_s=12.0, realtime=6.0):
+    return subprocess.Popen(
+        [sys.executable, str(ROOT / "harness" / "stream_run.py"), "--duration", str(duration_s),
+         "--realtime", str(realtime), "--mavlink", f"udpout:127.0.0.1:{port}", "--mcap", str(mcap)],
+        stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, cwd=ROOT)
+
+
+def test_running_simulation_to_monitor_and_receiver_stopped_mid_run(tmp_path):
+    port = free_udp_port()
+    mon = GroundMonitor(load_settings().monitor, mcap_path=tmp_path / "received.mcap")
+    stop = threading.Event()
+    th = threading.Thread(target=mon.run, kwargs=dict(listen=f"udpin:127.0.0.1:{port}", show=False,
+                                                      stop=stop.is_set), daemon=True)
+    th.start()
+    t0 = time.monotonic()
+    sim = run_sim(port, tmp_path / "run.mcap")
+    # let it stream a while (50 Hz of wall clock: the default throttle), then the ground station goes away
+    deadline = time.monotonic() + 30
+    while mon.receiver.stats.per_message["CONEX_LOAD_STATE"] < 25 and time.monotonic() < deadline:
+        time.sleep(0.05)
+    stop.set()
+    th.join(5)
+    received_at_stop = mon.receiver.stats.per_message["CONEX_LOAD_STATE"]
+    out, err = sim.communicate(timeout=60)
+    wall = time.monotonic() - t0
+    assert sim.returncode == 0, err
+    assert "streamed 1201 samples" in out
+    assert received_at_stop >= 25
+    rate = mon.receiver.rates_hz()["CONEX_LOAD_STATE"]
+    assert 20 < rate < 80, f"{rate:.1f} Hz on the wire; 50 Hz configured"
+    assert mon.receiver.stats.bad == 0 and mon.receiver.stats.lost == 0
+    # 12 s at 6x real time is 2 s; start-up aside, a vanished receiver did not slow it
+    assert wall < 25, f"{wall:.1f} s"
+    # the load values on the wire are the simulation's
+    v = mon.values
+    assert 0.2 < v["tau_fwd_g"] < 2.0 and v["T3_lb"] > 0 and abs(v["phi_deg"]) < 30
+    # the simulation's MCAP log is whole, and exports to a measured run
+    log = open_log(tmp_path / "run.mcap")
+    assert log.count("/conex/load_state") == 1201
+    info = export(tmp_path / "run.mcap", tmp_path / "run.csv")
+    assert info["rows"] == 1201 and "tau_fwd_g" in info["columns"]
+    # what the monitor recorded before it stopped is whole too
+    rec = open_log(tmp_path / "received.mcap")
+    assert rec.count("/mavlink/CONEX_LOAD_STATE") == received_at_stop
