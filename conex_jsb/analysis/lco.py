@@ -1,0 +1,79 @@
+"""Limit-cycle analysis of a time history (paper Figs. 7-8).
+
+Over the steady part (the last ``window_s``): amplitude (half peak-to-peak about the mean) and frequency of
+phi, theta, psi; the roll-yaw relative phase at the LCO frequency from the cross-spectrum; whether pitch
+runs at twice the lateral frequency; the minimum rear-cable tension and the fraction of time any cable is slack.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+from scipy import signal
+
+from ..units import DEG_PER_RAD
+
+
+@dataclass
+class LcoResult:
+    window_s: tuple[float, float]
+    amplitude_deg: dict[str, float]
+    frequency_rad_s: dict[str, float]
+    lco_frequency_rad_s: float
+    roll_yaw_phase_deg: float
+    pitch_at_twice_lateral: bool
+    pitch_to_lateral_frequency_ratio: float
+    min_rear_tension_lb: float | None
+    slack_fraction: float | None
+
+    def as_dict(self) -> dict:
+        return {k: (list(v) if isinstance(v, tuple) else v) for k, v in self.__dict__.items()}
+
+
+def _dominant_frequency(t, y):
+    """Peak of the periodogram (Hann window, zero-padded x8, parabolic interpolation), rad/s."""
+    y = signal.detrend(y)
+    n = len(y)
+    fs = 1.0 / np.mean(np.diff(t))
+    spec = np.abs(np.fft.rfft(y * np.hanning(n), 8 * n))
+    f = np.fft.rfftfreq(8 * n, 1.0 / fs)
+    k = int(np.argmax(spec[1:])) + 1
+    if 1 <= k < len(spec) - 1:
+        a, b, c = np.log(spec[k - 1:k + 2] + 1e-300)
+        k = k + 0.5 * (a - c) / (a - 2 * b + c)
+    return float(2 * np.pi * k * (f[1] - f[0]))
+
+
+def lco_analysis(t_s: np.ndarray, channels: dict[str, np.ndarray], window_s: float = 30.0) -> LcoResult:
+    """LCO metrics of channels in internal units (``phi``, ``theta``, ``psi`` in rad; ``T1``..``T4`` in lb)."""
+    t_s = np.asarray(t_s, dtype=float)
+    missing = [q for q in ("phi", "theta", "psi") if q not in channels]
+    if missing:
+        raise ValueError(f"LCO analysis needs the channels phi, theta, psi; missing: {', '.join(missing)}")
+    t1 = t_s[-1]
+    t0 = max(t_s[0], t1 - window_s)
+    sel = t_s >= t0
+    if sel.sum() < 64:
+        raise ValueError(f"LCO window [{t0:.2f}, {t1:.2f}] s holds {sel.sum()} samples; need >= 64")
+    t = t_s[sel]
+    amp, freq = {}, {}
+    for q in ("phi", "theta", "psi"):
+        y = np.asarray(channels[q])[sel]
+        amp[q] = float(0.5 * np.ptp(y) * DEG_PER_RAD)
+        freq[q] = _dominant_frequency(t, y)
+    lateral = "psi" if amp["psi"] >= amp["phi"] else "phi"
+    w_lco = freq[lateral]
+    fs = 1.0 / np.mean(np.diff(t))
+    nper = min(len(t), int(fs * 2 * 2 * np.pi / max(w_lco, 1e-3) * 4))
+    f, gxy = signal.csd(channels["psi"][sel], channels["phi"][sel], fs, nperseg=nper, detrend="linear")
+    phase = float(np.degrees(np.angle(gxy[int(np.argmin(np.abs(2 * np.pi * f - w_lco)))])))
+    ratio = freq["theta"] / w_lco if w_lco > 0 else float("nan")
+    tensions = [np.asarray(channels[f"T{i}"])[sel] for i in range(1, 5) if f"T{i}" in channels]
+    if len(tensions) == 4:
+        min_rear = float(min(tensions[0].min(), tensions[1].min()))
+        slack = float(np.mean(np.any(np.vstack(tensions) <= 0.0, axis=0)))
+    else:
+        min_rear, slack = None, None
+    return LcoResult((float(t0), float(t1)), amp, freq, w_lco, phase, bool(abs(ratio - 2.0) < 0.15), float(ratio),
+                     min_rear, slack)

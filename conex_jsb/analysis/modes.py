@@ -1,0 +1,175 @@
+"""Modes of the linear model: eigenvalues, the paper's eigenvector weights (section 4.3) and mode names.
+
+Weights: each eigenvector is mapped to the paper's 20 outputs (12 states, 4 hook angles, 4 tensions) and
+normalised: angles by 1, rates by sqrt(g/l_cg), velocities by sqrt(g/l_cg) l_cg, positions by l_cg, hook angles
+by 1, tensions by the load weight; each element's magnitude is then divided by the absolute sum.
+``l_cg`` is the distance from the midpoint between the hooks to the load c.g.
+
+Names follow from the dominant weights (never from a frequency): the tension share marks cable stretching,
+the lateral-directional share versus the longitudinal share splits lateral from longitudinal, and the yaw
+share versus the lateral-translation share separates the roll-yaw mode from the lateral pendulum. Modes
+living mostly in appended states (yaw filter, actuator, hysteresis) are named after them.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from ..load.model import STATE_TABLE
+from .linearize import OUTPUTS, PAPER_OUTPUTS, LinearModel
+
+# Displacement-type elements of the weights (rates and velocities excluded: they grow with frequency).
+LATERAL = ("psi_rad", "phi_rad", "y_ft", "phi_fwd_rad", "phi_rear_rad")
+LONGITUDINAL = ("theta_rad", "x_ft", "z_ft", "theta_fwd_rad", "theta_rear_rad")
+TENSIONS = ("T1_lb", "T2_lb", "T3_lb", "T4_lb")
+APPENDED_NAMES = {"cn_x1_deg": "unsteady yaw aerodynamics", "cn_x2_dps": "unsteady yaw aerodynamics",
+                  "y_hook_fwd_ft": "hook actuator", "bw_z1": "cable hysteresis", "bw_z2": "cable hysteresis",
+                  "bw_z3": "cable hysteresis", "bw_z4": "cable hysteresis"}
+
+
+@dataclass
+class Mode:
+    name: str
+    eigenvalue: complex
+    weights: dict[str, float]        # the paper's normalised weights (sum 1) by output name
+    phases_deg: dict[str, float]     # phase of each element relative to the largest
+    appended_share: float            # participation of the appended states (yaw filter, actuator, hysteresis)
+    extra: dict = field(default_factory=dict)
+
+    @property
+    def real_rad_s(self) -> float:
+        return float(self.eigenvalue.real)
+
+    @property
+    def imag_rad_s(self) -> float:
+        return float(self.eigenvalue.imag)
+
+    @property
+    def frequency_rad_s(self) -> float:
+        return float(abs(self.eigenvalue))
+
+    @property
+    def damping(self) -> float:
+        w = abs(self.eigenvalue)
+        return float(-self.eigenvalue.real / w) if w > 0 else 0.0
+
+    def as_dict(self) -> dict:
+        return {"name": self.name, "real_rad_s": self.real_rad_s, "imag_rad_s": self.imag_rad_s,
+                "frequency_rad_s": self.frequency_rad_s, "damping": self.damping,
+                "weights": {k: round(v, 6) for k, v in self.weights.items()},
+                "phases_deg": {k: round(v, 3) for k, v in self.phases_deg.items()}}
+
+
+def l_cg_ft(lin: LinearModel) -> float:
+    """Distance from the midpoint between the hooks to the load c.g. at trim."""
+    hooks = lin.model.hooks.r0_e_ft
+    mid = 0.5 * (hooks[0] + hooks[1])
+    return float(np.linalg.norm(lin.x_trim[9:12] - mid))
+
+
+def normalisation(lin: LinearModel) -> np.ndarray:
+    """Divisors of the paper's 20 outputs (section 4.3)."""
+    g = lin.model.params.g_ft_s2
+    l_cg = l_cg_ft(lin)
+    w0 = math.sqrt(g / l_cg)
+    div = []
+    for name in PAPER_OUTPUTS:
+        if name.endswith("_radps"):
+            div.append(w0)
+        elif name.endswith("_fps"):
+            div.append(w0 * l_cg)
+        elif name.endswith("_ft"):
+            div.append(l_cg)
+        elif name.endswith("_lb"):
+            div.append(lin.model.weight_lb)
+        else:
+            div.append(1.0)
+    return np.array(div)
+
+
+def _share(weights: dict[str, float], names) -> float:
+    return sum(weights[n] for n in names)
+
+
+def name_mode(weights: dict[str, float], tensions: np.ndarray, appended_share: float,
+              appended_top: str | None) -> str:
+    """A mode's name from its dominant weights and its cable-tension pattern.
+
+    * mostly appended states (participation > 0.5): named after them;
+    * lateral vs longitudinal: the larger displacement share (the sling is symmetric in y, so modes split);
+    * swinging (displacement share above the tension share): the lateral one is the roll-yaw mode if yaw
+      outweighs lateral translation, else the lateral pendulum; the longitudinal one is the pendulum;
+    * tension-dominated: a lateral mode loading the diagonal pairs against each other (1 with 3, 2 with 4,
+      the paper's Fig. 14b) is roll-yaw coupled; one loading side against side is lateral cable stretching;
+      a longitudinal one is longitudinal cable stretching.
+    """
+    if appended_top is not None and appended_share > 0.5:
+        return APPENDED_NAMES.get(appended_top, appended_top)
+    lat, lon, ten = _share(weights, LATERAL), _share(weights, LONGITUDINAL), _share(weights, TENSIONS)
+    if lat >= lon:
+        if lat >= ten:
+            return "roll-yaw coupled" if weights["psi_rad"] > weights["y_ft"] else "lateral pendulum"
+        t1, t2, t3, t4 = tensions
+        diagonal, side = abs(t1 + t3 - t2 - t4), abs(t1 + t4 - t2 - t3)
+        return "roll-yaw coupled" if diagonal > side else "lateral cable stretching"
+    return "longitudinal pendulum" if lon >= ten else "longitudinal cable stretching"
+
+
+def participation(a: np.ndarray):
+    """Eigenvalues, right eigenvectors and participation factors |w_k v_k| (rows: modes, sum 1)."""
+    vals, vecs = np.linalg.eig(a)
+    left = np.linalg.inv(vecs)
+    pf = np.abs(left * vecs.T)
+    return vals, vecs, pf / pf.sum(axis=1, keepdims=True)
+
+
+def modes(lin: LinearModel, oscillatory_only: bool = False) -> list[Mode]:
+    """All modes (one per complex pair, upper half plane), sorted by frequency, highest first."""
+    c = lin.sys.C
+    vals, vecs, pf = participation(lin.sys.A)
+    paper_rows = [OUTPUTS.index(n) for n in PAPER_OUTPUTS]
+    tension_rows = [OUTPUTS.index(n) for n in TENSIONS]
+    div = normalisation(lin)
+    appended_idx = [k for k, i in enumerate(lin.state_index) if i >= 12]
+    out: list[Mode] = []
+    for k, (lam, vec) in enumerate(zip(vals, vecs.T)):
+        if lam.imag < -1e-9 or (oscillatory_only and abs(lam.imag) < 1e-9):
+            continue
+        y = (c[paper_rows] @ vec) / div
+        mag = np.abs(y)
+        total = mag.sum()
+        weights = {n: float(m / total) if total > 0 else 0.0 for n, m in zip(PAPER_OUTPUTS, mag)}
+        ref = y[int(np.argmax(mag))]
+        phases = {n: float(np.degrees(np.angle(v / ref))) if abs(v) > 0 else 0.0 for n, v in zip(PAPER_OUTPUTS, y)}
+        app_share = float(pf[k, appended_idx].sum()) if appended_idx else 0.0
+        app_top = STATE_TABLE[lin.state_index[appended_idx[int(np.argmax(pf[k, appended_idx]))]]].name \
+            if appended_idx else None
+        name = name_mode(weights, c[tension_rows] @ vec, app_share, app_top)
+        out.append(Mode(name, complex(lam), weights, phases, app_share))
+    out.sort(key=lambda m: -m.frequency_rad_s)
+    _number_repeats(out)
+    return out
+
+
+def _number_repeats(ms: list[Mode]) -> None:
+    """Repeated names get ordinal prefixes in order of decreasing frequency, as the paper's '2nd longitudinal'."""
+    seen: dict[str, int] = {}
+    for m in ms:
+        k = seen.get(m.name, 0) + 1
+        seen[m.name] = k
+        if k > 1:
+            m.name = f"{_ordinal(k)} {m.name}"
+
+
+def _ordinal(k: int) -> str:
+    return {2: "2nd", 3: "3rd"}.get(k, f"{k}th")
+
+
+def find_mode(ms: list[Mode], name: str) -> Mode:
+    for m in ms:
+        if m.name == name:
+            return m
+    raise KeyError(f"no mode named '{name}'; modes: {', '.join(m.name for m in ms)}")
