@@ -1,0 +1,151 @@
+"""The tunnel run with controllers in the loop: measure, command, step -- at every simulation step.
+
+Each step ``k``: the outputs at ``t_k`` (what a test measures) go to the controllers; the ACH command is
+added to the open-loop hook input and the cable-length controller sets the rear cables' unstretched
+length; both are held over the RK4 step to ``t_{k+1}``. No I/O: :func:`simulate_closed_loop` returns a
+:class:`ClosedLoopResult` (a :class:`RunResult` plus the controllers' internal signals at the recording
+rate) or raises :class:`SimulationDiverged` carrying what was recorded.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+from typing import Callable, Mapping
+
+import numpy as np
+
+from ..config import Config
+from ..control.blocks import CableLengthController, LaggedFeedbackACH
+from ..control.settings import AchSettings, CableLengthSettings
+from ..load.model import N_OUTPUTS, N_STATES, OUTPUT_NAMES, OX, LoadModel, rk4_step, system_outputs
+from .inputs import AirspeedSchedule, HookInput
+from .integrate import NONFINITE, OK, guard_status
+from .run import TUNNEL_WIND_DIR_E, RunResult, SimulationDiverged, initial_state
+
+REAR_CABLES = (0, 1)  # cables 1 and 2 hang from the rear hook
+
+
+@dataclass(frozen=True)
+class ControllerSet:
+    """Which controllers fly: an ACH (lagged roll or cable angle, or a scheduled one), a cable-length
+    controller, both or neither. Settings only; the blocks are built fresh for each run."""
+
+    ach: AchSettings | object | None = None     # AchSettings, or anything with make_block(dt_s, cfg)
+    cable_length: CableLengthSettings | None = None
+
+    def __bool__(self) -> bool:
+        return self.ach is not None or self.cable_length is not None
+
+    def describe(self) -> dict:
+        out: dict = {}
+        if self.ach is not None:
+            out["ach"] = _settings_dict(self.ach)
+        if self.cable_length is not None:
+            out["cable_length"] = _settings_dict(self.cable_length)
+        return out
+
+    def blocks(self, dt_s: float, cfg: Config):
+        ach = None
+        if isinstance(self.ach, AchSettings):
+            ach = LaggedFeedbackACH(self.ach, dt_s)
+        elif self.ach is not None:
+            ach = self.ach.make_block(dt_s, cfg)
+        clc = None if self.cable_length is None else CableLengthController(self.cable_length, dt_s,
+                                                                            cfg.load.weight_lb)
+        return ach, clc
+
+
+def _settings_dict(s) -> dict:
+    if hasattr(s, "describe"):
+        return s.describe()
+    return {k: v for k, v in s.__dict__.items() if v is not None}
+
+
+@dataclass
+class ClosedLoopResult(RunResult):
+    signals: dict = field(default_factory=dict)   # name (unit-suffixed) -> array at the recording rate
+
+    def signal(self, name: str) -> np.ndarray:
+        return self.signals[name]
+
+
+def simulate_closed_loop(cfg: Config, airspeed: AirspeedSchedule, duration_s: float, controllers: ControllerSet,
+                         hook_input: HookInput | None = None, perturb: Mapping[str, float] | None = None,
+                         x0: np.ndarray | None = None, progress: Callable[[float], None] | None = None,
+                         progress_every_s: float = 5.0) -> ClosedLoopResult:
+    """Simulate the isolated load in the tunnel rig with ``controllers`` in the loop (step ``cfg.sim.dt_s``,
+    recording at ``cfg.sim.sample_rate_hz``). Starts, like the open-loop run, at rest in the static
+    equilibrium plus ``perturb``."""
+    if not (duration_s > 0 and math.isfinite(duration_s)):
+        raise ValueError(f"duration_s = {duration_s!r} must be a finite number > 0")
+    dt = cfg.sim.dt_s
+    record_every = max(1, int(round(1.0 / (cfg.sim.sample_rate_hz * dt))))
+    if abs(record_every * dt * cfg.sim.sample_rate_hz - 1.0) > 1e-6:
+        raise ValueError(f"sample rate {cfg.sim.sample_rate_hz} Hz is not a whole fraction of the step rate "
+                         f"{1 / dt:g} Hz (dt_s = {dt}); allowed: {1 / dt:g}/n Hz")
+    model = LoadModel(cfg)
+    hook_input = hook_input or HookInput()
+    n_steps = int(round(duration_s / dt))
+    t_steps = np.arange(n_steps + 1) * dt
+    y_open = hook_input(t_steps)
+    v_steps = airspeed(t_steps)
+    x = initial_state(model, float(v_steps[0]), perturb) if x0 is None else np.array(x0, dtype=float)
+    ach, clc = controllers.blocks(dt, cfg)
+    n_rec = n_steps // record_every + 1
+    states = np.full((n_rec, N_STATES), np.nan)
+    outputs = np.full((n_rec, N_OUTPUTS), np.nan)
+    signal_names = [*(ach.signals() if ach else {}), *(clc.signals() if clc else {})]
+    if clc is not None:
+        signal_names += ["L1_ft", "L2_ft"]
+    signals = {n: np.full(n_rec, np.nan) for n in signal_names}
+    guard = np.array([cfg.sim.max_distance_ft, cfg.sim.max_rate_radps, cfg.sim.max_speed_fps])
+    lengths = model.length_ft.copy()
+    base_rear = lengths[list(REAR_CABLES)] - cfg.rig.cable_length_ft   # per-cable rigging offsets
+    r0, lat, kp = model.hooks.r0_e_ft, model.hooks.lat_axis_e, model.params
+    zero_v = np.zeros((2, 3))
+    out = np.empty(N_OUTPUTS)
+    meas: dict[str, float] = {}
+    meta = {"dt_s": dt, "record_every": record_every, "status": "ok", "controllers": controllers.describe()}
+    rec = 0
+    next_progress = progress_every_s
+    for k in range(n_steps + 1):
+        t = k * dt
+        v = float(v_steps[k])
+        wind = TUNNEL_WIND_DIR_E * v
+        system_outputs(x, float(y_open[k]), v, wind, r0, zero_v, lat, lengths, kp, out)
+        meas = dict(zip(OUTPUT_NAMES, out.tolist()))
+        meas["t_s"] = t
+        y_cmd = float(y_open[k])
+        if ach is not None:
+            y_cmd += ach.step(dt, meas)
+        if clc is not None:
+            rear = clc.step(dt, meas)
+            for j, c in enumerate(REAR_CABLES):
+                lengths[c] = rear + base_rear[j]
+        if k % record_every == 0 and rec < n_rec:
+            out[OX["y_cmd_ft"]] = y_cmd
+            states[rec], outputs[rec] = x, out
+            for block in (ach, clc):
+                if block is not None:
+                    for name, value in block.signals().items():
+                        signals[name][rec] = value
+            if clc is not None:
+                signals["L1_ft"][rec], signals["L2_ft"][rec] = lengths[0], lengths[1]
+            rec += 1
+        if k == n_steps:
+            break
+        x_new = rk4_step(x, dt, y_cmd, v, wind, r0, zero_v, lat, lengths, kp)
+        status = guard_status(x_new, guard)
+        if status != OK:
+            t_fail = (k + 1) * dt
+            meta.update(status="diverged", t_fail_s=t_fail)
+            partial = ClosedLoopResult(np.arange(rec) * record_every * dt, states[:rec], outputs[:rec], cfg, meta,
+                                       {n: a[:rec] for n, a in signals.items()})
+            reason = "a state is not finite" if status == NONFINITE else "a state left the guard bounds"
+            raise SimulationDiverged(t_fail, x_new, reason, partial)
+        x = x_new
+        if progress is not None and t + dt >= next_progress - 1e-9:
+            progress(t + dt)
+            next_progress += progress_every_s
+    return ClosedLoopResult(np.arange(rec) * record_every * dt, states[:rec], outputs[:rec], cfg, meta, signals)
