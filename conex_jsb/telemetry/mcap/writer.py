@@ -48,6 +48,17 @@ def _jsonable(tree: Any) -> Any:
     return str(tree)
 
 
+_ENCODE = json.JSONEncoder(separators=(",", ":"), allow_nan=True).encode
+
+
+def encode_json(msg: Mapping[str, Any]) -> bytes:
+    """Compact JSON; NaN and infinities (not JSON) become null."""
+    text = _ENCODE(msg)
+    if "NaN" in text or "Infinity" in text:
+        text = json.dumps(_jsonable(msg), separators=(",", ":"), allow_nan=False)
+    return text.encode()
+
+
 def t_ns(t_s: float) -> int:
     return int(round(t_s * NS_PER_S))
 
@@ -101,6 +112,7 @@ class McapSink:
         self._last_flush = time.monotonic()
         self._last_scene_t = -math.inf
         self._last_heli_t = -math.inf
+        self._key_cache: dict = {}
         self._stop = threading.Event()
         self._timer: threading.Thread | None = None
         self._geom = Geometry({})
@@ -131,7 +143,7 @@ class McapSink:
 
     def add(self, topic: str, log_ns: int, msg: Mapping[str, Any], publish_ns: int | None = None) -> None:
         """Append one JSON message (caller holds no lock)."""
-        data = json.dumps(msg, separators=(",", ":"), allow_nan=False).encode()
+        data = encode_json(msg)
         with self._lock:
             if self._writer is None:
                 raise RuntimeError(f"{self.path}: write after close")
@@ -180,24 +192,33 @@ class McapSink:
         self._timer = threading.Thread(target=self._timer_loop, name="mcap-flush", daemon=True)
         self._timer.start()
 
+    def _keys_for(self, sample: Mapping[str, float]) -> tuple[tuple[str, ...], tuple[str, ...]]:
+        """Controller and aircraft keys of this sample (cached per key set)."""
+        sig = (len(sample), next(reversed(sample), None)) if sample else (0, None)
+        cached = self._key_cache.get(sig)
+        if cached is None:
+            ctrl = tuple(k for k in sample if k in CONTROLLER_COLUMNS or k.startswith(("ach_", "clc_")))
+            ac = tuple(k for k in sample if k.startswith("ac_") or k in ("lat_deg", "lon_deg", "alt_ft"))
+            cached = self._key_cache[sig] = (ctrl, ac)
+        return cached
+
     def write(self, sample: Mapping[str, float]) -> None:
-        t = value(sample, "t_s", 0.0)
+        t = float(sample.get("t_s", 0.0))
         ns = t_ns(t)
-        f = lambda k: _clean(value(sample, k))  # noqa: E731
-        self.add("/conex/load_state", ns, {k: f(k) for k in LOAD_STATE_FIELDS})
-        self.add("/conex/hook_forces", ns, {k: f(k) for k in HOOK_FIELDS})
+        g = sample.get
+        self.add("/conex/load_state", ns, {k: g(k) for k in LOAD_STATE_FIELDS})
+        self.add("/conex/hook_forces", ns, {k: g(k) for k in HOOK_FIELDS})
         mask = self._detector.slack_mask(sample)
-        cab = {k: f(k) for k in CABLE_FIELDS}
-        cab["slack"] = [bool(mask & (1 << i)) for i in range(4)]
+        cab = {k: g(k) for k in CABLE_FIELDS}
+        cab["slack"] = [bool(mask & 1), bool(mask & 2), bool(mask & 4), bool(mask & 8)]
         self.add("/conex/cable_tensions", ns, cab)
-        ctrl = {k: _clean(float(v)) for k, v in sample.items()
-                if k in CONTROLLER_COLUMNS or k.startswith(("ach_", "clc_"))}
-        if ctrl:
+        ctrl_keys, ac_keys = self._keys_for(sample)
+        if ctrl_keys:
+            ctrl = {k: g(k) for k in ctrl_keys}
             ctrl["t_s"] = t
             self.add("/conex/controllers", ns, ctrl)
-        if has_aircraft(sample):
-            ac = {k: _clean(float(v)) for k, v in sample.items()
-                  if k.startswith("ac_") or k in ("lat_deg", "lon_deg", "alt_ft")}
+        if ac_keys:
+            ac = {k: g(k) for k in ac_keys}
             ac["t_s"] = t
             self.add("/conex/aircraft", ns, ac)
         for kind, text in self._detector(sample):
