@@ -14,7 +14,9 @@ import numpy as np
 
 from ..config import Config
 from ..load.equilibrium import static_equilibrium
-from ..load.model import OX, STATE_TABLE, LoadModel, active_states
+from numba import njit
+
+from ..load.model import N_OUTPUTS, OX, STATE_TABLE, LoadModel, active_states, system_derivs, system_outputs
 from ..units import kt_to_fps
 
 PAPER_OUTPUTS = ("p_radps", "q_radps", "r_radps", "psi_rad", "theta_rad", "phi_rad", "u_fps", "v_fps", "w_fps",
@@ -23,6 +25,7 @@ PAPER_OUTPUTS = ("p_radps", "q_radps", "r_radps", "psi_rad", "theta_rad", "phi_r
 EXTRA_OUTPUTS = ("tau_fwd_g", "tau_rear_g", "beta_rad", "y_hook_fwd_ft")
 OUTPUTS = PAPER_OUTPUTS + EXTRA_OUTPUTS
 INPUTS = ("y_cmd_ft",)
+OUTPUT_INDEX = np.array([OX[n] for n in OUTPUTS], dtype=np.int64)
 REL_STEP = 1e-3  # perturbation as a fraction of each state's table scale
 
 
@@ -44,28 +47,53 @@ class LinearModel:
 
 def _output_vector(model: LoadModel, x: np.ndarray, u) -> np.ndarray:
     o = model.outputs(x, u).values
-    return np.array([o[OX[name]] for name in OUTPUTS])
+    return o[OUTPUT_INDEX]
+
+
+@njit(cache=True)
+def _jacobian_kernel(x0, y_cmd, v, wind, r0, hv, lat, length, kp, keep, steps, out_index, u_step, a, b, c, d):
+    """Central differences of (xdot[keep], outputs[out_index]) in the kept states and in y_cmd."""
+    n = x0.shape[0]
+    xd_p, xd_m = np.empty(n), np.empty(n)
+    o_p, o_m = np.empty(N_OUTPUTS), np.empty(N_OUTPUTS)
+    t4, f23 = np.empty(4), np.empty((2, 3))
+    for col in range(keep.shape[0] + 1):
+        xp, xm = x0.copy(), x0.copy()
+        up, um = y_cmd, y_cmd
+        if col < keep.shape[0]:
+            h = steps[col]
+            xp[keep[col]] += h
+            xm[keep[col]] -= h
+        else:
+            h = u_step
+            up, um = y_cmd + h, y_cmd - h
+        system_derivs(xp, 0.0, up, v, wind, r0, hv, lat, length, kp, xd_p, t4, f23)
+        system_derivs(xm, 0.0, um, v, wind, r0, hv, lat, length, kp, xd_m, t4, f23)
+        system_outputs(xp, up, v, wind, r0, hv, lat, length, kp, o_p)
+        system_outputs(xm, um, v, wind, r0, hv, lat, length, kp, o_m)
+        for i in range(keep.shape[0]):
+            val = (xd_p[keep[i]] - xd_m[keep[i]]) / (2 * h)
+            if col < keep.shape[0]:
+                a[i, col] = val
+            else:
+                b[i, 0] = val
+        for i in range(out_index.shape[0]):
+            val = (o_p[out_index[i]] - o_m[out_index[i]]) / (2 * h)
+            if col < keep.shape[0]:
+                c[i, col] = val
+            else:
+                d[i, 0] = val
 
 
 def jacobians(model: LoadModel, x0: np.ndarray, u0: np.ndarray, keep: np.ndarray, rel_step: float = REL_STEP):
     """(A, B, C, D) by central differences; state j perturbed by ``rel_step * scale_j``, input by ``rel_step`` ft."""
-    n = len(keep)
-    scales = np.array([STATE_TABLE[i].scale for i in keep])
-    a = np.empty((n, n))
-    c = np.empty((len(OUTPUTS), n))
-    for col, (j, s) in enumerate(zip(keep, scales)):
-        h = rel_step * s
-        xp, xm = x0.copy(), x0.copy()
-        xp[j] += h
-        xm[j] -= h
-        a[:, col] = (model.derivatives(0.0, xp, u0)[keep] - model.derivatives(0.0, xm, u0)[keep]) / (2 * h)
-        c[:, col] = (_output_vector(model, xp, u0) - _output_vector(model, xm, u0)) / (2 * h)
-    h = rel_step
-    up, um = u0.copy(), u0.copy()
-    up[0] += h
-    um[0] -= h
-    b = ((model.derivatives(0.0, x0, up)[keep] - model.derivatives(0.0, x0, um)[keep]) / (2 * h))[:, None]
-    d = ((_output_vector(model, x0, up) - _output_vector(model, x0, um)) / (2 * h))[:, None]
+    n, m = len(keep), len(OUTPUTS)
+    steps = rel_step * np.array([STATE_TABLE[i].scale for i in keep])
+    a, b, c, d = np.empty((n, n)), np.empty((n, 1)), np.empty((m, n)), np.empty((m, 1))
+    h = model.hooks
+    _jacobian_kernel(np.asarray(x0, dtype=float), float(u0[0]), float(u0[1]), model.tunnel_wind_e_fps(u0[1]),
+                     h.r0_e_ft, h.v_e_fps, h.lat_axis_e, model.length_ft, model.params, np.asarray(keep, np.int64),
+                     steps, OUTPUT_INDEX, rel_step, a, b, c, d)
     return a, b, c, d
 
 
@@ -80,5 +108,5 @@ def linearize(cfg: Config, airspeed_kt: float, x_trim: np.ndarray | None = None,
     a, b, c, d = jacobians(model, x0, u0, keep, rel_step)
     names = [STATE_TABLE[i].name for i in keep]
     sys = control.ss(a, b, c, d, states=names, inputs=list(INPUTS), outputs=list(OUTPUTS),
-                     name=f"{cfg.load_name}@{airspeed_kt:g}kt")
+                     name=f"{cfg.load_name}_at_{airspeed_kt:g}kt".replace(".", "p"))
     return LinearModel(sys, x0, _output_vector(model, x0, u0), float(airspeed_kt), keep, model)

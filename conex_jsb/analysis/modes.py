@@ -141,9 +141,9 @@ def modes(lin: LinearModel, oscillatory_only: bool = False) -> list[Mode]:
         y = (c[paper_rows] @ vec) / div
         mag = np.abs(y)
         total = mag.sum()
-        weights = {n: float(m / total) if total > 0 else 0.0 for n, m in zip(PAPER_OUTPUTS, mag)}
+        weights = dict(zip(PAPER_OUTPUTS, (mag / total if total > 0 else mag * 0.0).tolist()))
         ref = y[int(np.argmax(mag))]
-        phases = {n: float(np.degrees(np.angle(v / ref))) if abs(v) > 0 else 0.0 for n, v in zip(PAPER_OUTPUTS, y)}
+        phases = dict(zip(PAPER_OUTPUTS, np.degrees(np.angle(y / ref)).tolist()))
         app_share = float(pf[k, appended_idx].sum()) if appended_idx else 0.0
         app_top = STATE_TABLE[lin.state_index[appended_idx[int(np.argmax(pf[k, appended_idx]))]]].name \
             if appended_idx else None

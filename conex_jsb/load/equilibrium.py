@@ -1,8 +1,9 @@
 """Static equilibrium of the load in its sling at a given airspeed (rest, aerodynamics included).
 
 Solved for the c.g. position and the attitude with all rates and velocities zero; the unsteady yaw
-filter sits at its steady state (x1 = beta, x2 = 0), Bouc-Wen states at zero (on the averaged curve).
-Speeds far from hover are reached by continuation in airspeed from the hanging guess.
+filter sits at its steady state (x1 = beta, x2 = 0, so it adds no moment), Bouc-Wen states at zero (on the
+averaged curve). A damped Newton iteration runs inside numba; speeds far from the guess are reached by
+continuation in airspeed, and scipy's Levenberg-Marquardt is the fallback.
 """
 
 from __future__ import annotations
@@ -10,16 +11,65 @@ from __future__ import annotations
 import math
 
 import numpy as np
+from numba import njit
 from scipy.optimize import least_squares
 
-from .model import I_CN, I_HOOK, IX, N_STATES, LoadModel
+from .model import I_CN, I_HOOK, IX, N_STATES, LoadModel, system_derivs
 
-_POSE = [IX["x_ft"], IX["y_ft"], IX["z_ft"], IX["psi_rad"], IX["theta_rad"], IX["phi_rad"]]
-_ACCEL = [IX["u_fps"], IX["v_fps"], IX["w_fps"], IX["p_radps"], IX["q_radps"], IX["r_radps"]]
+POSE = np.array([IX["x_ft"], IX["y_ft"], IX["z_ft"], IX["psi_rad"], IX["theta_rad"], IX["phi_rad"]])
+ACCEL = np.array([IX["u_fps"], IX["v_fps"], IX["w_fps"], IX["p_radps"], IX["q_radps"], IX["r_radps"]])
+POSE_STEP = np.array([1e-6, 1e-6, 1e-6, 1e-7, 1e-7, 1e-7])
 
 
 class EquilibriumError(RuntimeError):
     """No static equilibrium was found; the message gives the airspeed and the residual."""
+
+
+@njit(cache=True)
+def _residual(x, acc_scale, y_cmd, v, wind, r0, hv, lat, length, kp_static, out):
+    xdot = np.empty(x.shape[0])
+    system_derivs(x, 0.0, y_cmd, v, wind, r0, hv, lat, length, kp_static, xdot, np.empty(4), np.empty((2, 3)))
+    for i in range(6):
+        out[i] = xdot[ACCEL[i]] / acc_scale[i]
+
+
+@njit(cache=True)
+def _newton(x0, acc_scale, y_cmd, v, wind, r0, hv, lat, length, kp_static, max_iter, tol):
+    """Damped Newton on the 6 pose unknowns; returns (x, scaled residual norm)."""
+    x = x0.copy()
+    f = np.empty(6)
+    fp = np.empty(6)
+    jac = np.empty((6, 6))
+    _residual(x, acc_scale, y_cmd, v, wind, r0, hv, lat, length, kp_static, f)
+    norm = math.sqrt(np.sum(f * f))
+    for _ in range(max_iter):
+        if norm < tol:
+            break
+        for j in range(6):
+            xp = x.copy()
+            xp[POSE[j]] += POSE_STEP[j]
+            _residual(xp, acc_scale, y_cmd, v, wind, r0, hv, lat, length, kp_static, fp)
+            for i in range(6):
+                jac[i, j] = (fp[i] - f[i]) / POSE_STEP[j]
+        dx = np.linalg.solve(jac, -f)
+        step = 1.0
+        improved = False
+        for _ls in range(30):
+            xt = x.copy()
+            for j in range(6):
+                xt[POSE[j]] += step * dx[j]
+            _residual(xt, acc_scale, y_cmd, v, wind, r0, hv, lat, length, kp_static, fp)
+            nt = math.sqrt(np.sum(fp * fp))
+            if nt < norm:
+                x = xt
+                f[:] = fp
+                norm = nt
+                improved = True
+                break
+            step *= 0.5
+        if not improved:
+            break
+    return x, norm
 
 
 def hanging_guess(model: LoadModel) -> np.ndarray:
@@ -37,43 +87,54 @@ def hanging_guess(model: LoadModel) -> np.ndarray:
     return x
 
 
-def _residual_state(model: LoadModel, pose: np.ndarray, base: np.ndarray, u) -> np.ndarray:
-    x = base.copy()
-    x[_POSE] = pose
-    out = model.outputs(x, u)
-    x[I_CN] = math.degrees(out["beta_rad"])
-    x[I_CN + 1] = 0.0
+def _static_params(model: LoadModel):
+    kp = model.params
+    return kp._replace(aero=kp.aero._replace(unsteady=0.0))
+
+
+def _solve_one(model: LoadModel, x: np.ndarray, airspeed_fps: float, y_hook_ft: float, tol: float) -> np.ndarray:
+    kp_static = _static_params(model)
+    weight, mass = model.weight_lb, model.params.mass_slug
+    acc_scale = np.array([1, 1, 1, 0.1, 0.1, 0.1]) * weight / mass / 100.0
+    wind = model.tunnel_wind_e_fps(airspeed_fps)
+    h = model.hooks
+    args = (acc_scale, y_hook_ft, airspeed_fps, wind, h.r0_e_ft, h.v_e_fps, h.lat_axis_e, model.length_ft, kp_static)
+    x, norm = _newton(x, *args, 60, tol)
+    if not norm < tol:  # fall back on Levenberg-Marquardt
+        def resid(pose):
+            xs = x.copy()
+            xs[POSE] = pose
+            out = np.empty(6)
+            _residual(xs, *args, out)
+            return out
+        sol = least_squares(resid, x[POSE], x_scale=np.array([1, 1, 1, 0.05, 0.05, 0.05]), method="lm",
+                            xtol=1e-15, ftol=1e-15, gtol=1e-15)
+        x = x.copy()
+        x[POSE] = sol.x
     return x
 
 
 def static_equilibrium(model: LoadModel, airspeed_fps: float, y_hook_ft: float = 0.0,
-                       guess: np.ndarray | None = None, step_fps: float = 20.0, tol: float = 1e-9) -> np.ndarray:
+                       guess: np.ndarray | None = None, step_fps: float = 20.0, tol: float = 1e-10) -> np.ndarray:
     """The rest state (N_STATES,) at ``airspeed_fps`` with the forward hook held at ``y_hook_ft``.
 
     Raises :class:`EquilibriumError` naming the airspeed and residual if none is found.
     """
     if guess is None:
         x = hanging_guess(model)
-        x[I_HOOK] = y_hook_ft
         speeds = list(np.arange(0.0, airspeed_fps, step_fps)) + [airspeed_fps]
     else:
         x = np.array(guess, dtype=float)
         speeds = [airspeed_fps]
-    weight = model.weight_lb
-    mass = model.params.mass_slug
-    scale_acc = np.array([1, 1, 1, 0.1, 0.1, 0.1]) * weight / mass / 100.0
+    x[I_HOOK] = y_hook_ft
+    x[I_CN + 1] = 0.0
     for v in speeds:
         x[I_HOOK] = y_hook_ft
-        u = (y_hook_ft, float(v))
-
-        def resid(pose, x=x, u=u):
-            xs = _residual_state(model, pose, x, u)
-            return model.derivatives(0.0, xs, u)[_ACCEL] / scale_acc
-
-        sol = least_squares(resid, x[_POSE], x_scale=np.array([1, 1, 1, 0.05, 0.05, 0.05]), xtol=1e-14,
-                            ftol=1e-14, gtol=1e-14, method="lm")
-        x = _residual_state(model, sol.x, x, u)
-    res = np.abs(model.derivatives(0.0, x, (y_hook_ft, airspeed_fps))[_ACCEL])
+        x = _solve_one(model, x, float(v), y_hook_ft, tol)
+    x[I_CN] = math.degrees(model.outputs(x, (y_hook_ft, airspeed_fps))["beta_rad"])
+    x[I_CN + 1] = 0.0
+    res = np.abs(model.derivatives(0.0, x, (y_hook_ft, airspeed_fps))[ACCEL])
+    weight, mass = model.weight_lb, model.params.mass_slug
     if not np.all(np.isfinite(res)) or res[:3].max() > 1e-6 * weight / mass or res[3:].max() > 1e-6:
         raise EquilibriumError(f"no static equilibrium at airspeed {airspeed_fps:.3f} ft/s: residual "
                                f"accelerations {res[:3]} ft/s^2, {res[3:]} rad/s^2")
