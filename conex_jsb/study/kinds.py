@@ -1,0 +1,219 @@
+"""Run kinds: what one case of a study computes. :func:`run_task` is the unit of work a worker executes
+(a local process or a Dask worker): a list of cases in, one result row per case out. It never raises for
+a case: a bad parameter combination, a divergence or any other error becomes a row with its status and
+message."""
+
+from __future__ import annotations
+
+import math
+import time
+import traceback
+from collections import defaultdict
+from typing import Any
+
+import numpy as np
+
+from ..config import ConfigError
+from ..units import kt_to_fps
+from .metrics import CHANNELS, modal_metrics, static_slack_onset_kt, time_metrics
+from .spec import Case, Study
+
+STATUSES = ("ok", "diverged", "no_equilibrium", "error")
+
+
+def _row(study: Study, case: Case, status: str, error: str = "", t_fail_s: float = math.nan,
+         elapsed_s: float = math.nan, cfg=None, run: dict | None = None, metrics: dict | None = None) -> dict:
+    row: dict[str, Any] = {"case_id": case.case_id, "status": status, "error": error, "t_fail_s": t_fail_s,
+                           "elapsed_s": elapsed_s}
+    row.update(case.params)
+    row["weight_lb"] = float(cfg.load.weight_lb) if cfg is not None else math.nan
+    row["cable_length_ft"] = float(cfg.rig.cable_length_ft) if cfg is not None else math.nan
+    row["airspeed_kt"] = float(run["airspeed_kt"]) if run is not None else math.nan
+    for m in study.metric_names():
+        row[m] = (metrics or {}).get(m, "" if m == "min_damping_mode" else math.nan)
+    return row
+
+
+def _prepare(study: Study, case: Case):
+    """(cfg, run settings) or raises ConfigError/ValueError for a bad combination."""
+    cfg = study.case_config(case)
+    return cfg, study.case_run(case)
+
+
+def _perturbations(run: dict) -> dict[str, float]:
+    from ..sim.run import parse_perturbation
+    out: dict[str, float] = {}
+    for text_key, value in run.get("perturb", {}).items():
+        name, v = parse_perturbation(f"{text_key}={value}")
+        out[name] = out.get(name, 0.0) + v
+    return out
+
+
+# ----------------------------------------------------------------------------------------------------------
+def _tunnel_histories(cfg, run: dict):
+    from ..sim.inputs import AirspeedSchedule, HookInput
+    dt = cfg.sim.dt_s
+    n_steps = int(round(run["duration_s"] / dt))
+    record_every = int(round(1.0 / (run["sample_rate_hz"] * dt)))
+    if record_every < 1 or abs(record_every * dt * run["sample_rate_hz"] - 1.0) > 1e-6:
+        raise ValueError(f"run.sample_rate_hz = {run['sample_rate_hz']:g} is not a whole fraction of the step "
+                         f"rate {1 / dt:g} Hz (sim.dt_s = {dt}); allowed: {1 / dt:g}/n Hz")
+    t = np.arange(n_steps + 1) * dt
+    end = None if run["airspeed_end_kt"] is None else kt_to_fps(run["airspeed_end_kt"])
+    v = AirspeedSchedule(kt_to_fps(run["airspeed_kt"]), end, run["ramp_start_s"], run["ramp_end_s"])(t)
+    y = HookInput(kind=run["input"], **cfg.section("inputs"))(t)
+    return dt, n_steps, record_every, v, y
+
+
+def run_tunnel_cases(study: Study, cases: list[Case], threads: int | None = 1) -> list[dict]:
+    """Tunnel runs through the batch kernel, grouped by (dt, steps, recording interval)."""
+    from ..sim.batch import NO_EQUILIBRIUM, BatchRun, run_batch
+    rows: dict[int, dict] = {}
+    groups: dict[tuple, list] = defaultdict(list)
+    for case in cases:
+        try:
+            cfg, run = _prepare(study, case)
+            dt, n_steps, rec_every, v, y = _tunnel_histories(cfg, run)
+            perturb = _perturbations(run)
+        except (ConfigError, ValueError) as err:
+            rows[case.case_id] = _row(study, case, "error", str(err))
+            continue
+        groups[(dt, n_steps, rec_every)].append((case, cfg, run, BatchRun(cfg, v, y, perturb)))
+    for (dt, n_steps, rec_every), items in groups.items():
+        t0 = time.perf_counter()
+        try:
+            results = [run_batch([it[3] for it in items], dt, n_steps * dt, rec_every, CHANNELS, threads)]
+            index = [list(range(len(items)))]
+        except Exception:  # isolate the culprit: one by one
+            results, index = [], []
+            for k, it in enumerate(items):
+                try:
+                    results.append(run_batch([it[3]], dt, n_steps * dt, rec_every, CHANNELS, threads))
+                    index.append([k])
+                except Exception as err:  # noqa: BLE001 - recorded, not fatal
+                    case = it[0]
+                    rows[case.case_id] = _row(study, case, "error", _describe(err), cfg=it[1], run=it[2])
+        per_run = (time.perf_counter() - t0) / max(1, len(items))
+        for res, idx in zip(results, index):
+            for j, k in enumerate(idx):
+                case, cfg, run, _ = items[k]
+                st = int(res.status[j])
+                if st == NO_EQUILIBRIUM:
+                    rows[case.case_id] = _row(study, case, "no_equilibrium", res.errors[j], cfg=cfg, run=run,
+                                              elapsed_s=per_run)
+                    continue
+                if st != 0:
+                    rows[case.case_id] = _row(study, case, "diverged", res.errors[j], float(res.t_fail_s[j]),
+                                              per_run, cfg, run)
+                    continue
+                m = time_metrics(res.t_s, res.outputs[j], study.metrics)
+                t1 = time.perf_counter()
+                if "static_slack_onset_kt" in study.metric_names():
+                    m["static_slack_onset_kt"] = _safe(static_slack_onset_kt, cfg, study.metrics["slack_scan_max_kt"])
+                rows[case.case_id] = _row(study, case, "ok", "", math.nan, per_run + time.perf_counter() - t1, cfg,
+                                          run, m)
+    return [rows[c.case_id] for c in cases]
+
+
+def _safe(fn, *args) -> float:
+    try:
+        return fn(*args)
+    except Exception:  # noqa: BLE001 - a metric that cannot be computed is NaN
+        return math.nan
+
+
+def _describe(err: BaseException) -> str:
+    tb = traceback.extract_tb(err.__traceback__)
+    where = f" (at {tb[-1].filename.rsplit('/', 1)[-1]}:{tb[-1].lineno})" if tb else ""
+    return f"{type(err).__name__}: {err}{where}"
+
+
+def run_tunnel_one_by_one(study: Study, case: Case) -> dict:
+    """The reference path: one case through :func:`conex_jsb.sim.run.simulate_tunnel` (for tests/bench)."""
+    from ..load.model import OUTPUT_NAMES
+    from ..sim.inputs import AirspeedSchedule, HookInput
+    from ..sim.run import SimulationDiverged, simulate_tunnel
+    t0 = time.perf_counter()
+    try:
+        cfg, run = _prepare(study, case)
+        cfg = cfg.replace({"sim.sample_rate_hz": run["sample_rate_hz"]})
+        end = None if run["airspeed_end_kt"] is None else kt_to_fps(run["airspeed_end_kt"])
+        sched = AirspeedSchedule(kt_to_fps(run["airspeed_kt"]), end, run["ramp_start_s"], run["ramp_end_s"])
+        res = simulate_tunnel(cfg, sched, run["duration_s"], HookInput(kind=run["input"], **cfg.section("inputs")),
+                              _perturbations(run))
+    except SimulationDiverged as err:
+        return _row(study, case, "diverged", str(err).split(";")[0], err.t_s, time.perf_counter() - t0, cfg, run)
+    except (ConfigError, ValueError) as err:
+        return _row(study, case, "error", str(err))
+    rec = res.outputs[:, [OUTPUT_NAMES.index(c) for c in CHANNELS]]
+    m = time_metrics(res.t_s, rec, study.metrics)
+    if "static_slack_onset_kt" in study.metric_names():
+        m["static_slack_onset_kt"] = _safe(static_slack_onset_kt, cfg, study.metrics["slack_scan_max_kt"])
+    return _row(study, case, "ok", "", math.nan, time.perf_counter() - t0, cfg, run, m)
+
+
+# ----------------------------------------------------------------------------------------------------------
+def run_modal_case(study: Study, case: Case) -> dict:
+    t0 = time.perf_counter()
+    try:
+        cfg, run = _prepare(study, case)
+    except (ConfigError, ValueError) as err:
+        return _row(study, case, "error", str(err))
+    try:
+        m = modal_metrics(cfg, run["airspeed_kt"])
+        if "static_slack_onset_kt" in study.metric_names():
+            m["static_slack_onset_kt"] = _safe(static_slack_onset_kt, cfg, study.metrics["slack_scan_max_kt"])
+    except Exception as err:  # noqa: BLE001 - e.g. no equilibrium at this speed
+        from ..load.equilibrium import EquilibriumError
+        status = "no_equilibrium" if isinstance(err, EquilibriumError) else "error"
+        return _row(study, case, status, _describe(err), elapsed_s=time.perf_counter() - t0, cfg=cfg, run=run)
+    return _row(study, case, "ok", "", math.nan, time.perf_counter() - t0, cfg, run, m)
+
+
+def run_flight_case(study: Study, case: Case) -> dict:
+    """The load under the JSBSim CH-47 host, trimmed and held by the autopilot (conex_jsb.host.flight)."""
+    t0 = time.perf_counter()
+    try:
+        cfg, run = _prepare(study, case)
+        perturb = _perturbations(run)
+    except (ConfigError, ValueError) as err:
+        return _row(study, case, "error", str(err))
+    try:
+        from ..host.flight import fly_with_load
+        from ..load.model import OUTPUT_NAMES
+        fdm, _, sl = fly_with_load(run["airspeed_kt"], cfg=cfg, altitude_ft=run["altitude_ft"], n_sub=run["n_sub"])
+        if perturb:
+            sl.perturb(perturb)
+        n = int(round(run["duration_s"] / fdm.dt_s))
+        every = max(1, int(round(1.0 / (run["sample_rate_hz"] * fdm.dt_s))))
+        idx = [OUTPUT_NAMES.index(c) for c in CHANNELS]
+        t, rec = [], []
+        for k in range(n + 1):
+            if k % every == 0:
+                o = sl.outputs().values
+                t.append(k * fdm.dt_s)
+                rec.append(o[idx])
+            if k < n:
+                sl.step()
+                fdm.run()
+        rec = np.array(rec)
+        m = time_metrics(np.array(t), rec, study.metrics)
+    except FloatingPointError as err:
+        return _row(study, case, "diverged", str(err)[:300], elapsed_s=time.perf_counter() - t0, cfg=cfg, run=run)
+    except Exception as err:  # noqa: BLE001 - recorded, not fatal
+        return _row(study, case, "error", _describe(err), elapsed_s=time.perf_counter() - t0, cfg=cfg, run=run)
+    return _row(study, case, "ok", "", math.nan, time.perf_counter() - t0, cfg, run, m)
+
+
+def run_task(study: Study, cases: list[Case], threads: int | None = 1) -> list[dict]:
+    """Run ``cases`` of ``study``; one row per case, in order. The worker-side entry point."""
+    if study.kind == "tunnel":
+        return run_tunnel_cases(study, cases, threads)
+    fn = run_modal_case if study.kind == "modal" else run_flight_case
+    rows = []
+    for c in cases:
+        try:
+            rows.append(fn(study, c))
+        except Exception as err:  # noqa: BLE001 - belt and braces: never lose a task
+            rows.append(_row(study, c, "error", _describe(err)))
+    return rows

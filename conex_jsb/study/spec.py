@@ -1,0 +1,553 @@
+"""Study files: schema, validation and expansion into cases.
+
+A study is a TOML file (see docs/studies.md)::
+
+    [study]
+    name = "2k-clearance"
+    kind = "tunnel"              # tunnel | modal | flight
+    load = "conex-2k"            # load preset of the base configuration
+    config = "base.toml"         # optional partial configuration, relative to the study file
+    seed = 7                     # seeds the Monte Carlo draws
+    samples = 50                 # Monte Carlo draws per grid point (default 1)
+    batch_size = 16              # runs per task
+
+    [base]                       # overrides of the configuration, same schema as --config
+    cable.model = "table"
+
+    [run]                        # what one run does (keys depend on the kind)
+    duration_s = 60
+    airspeed_kt = 78
+    perturb = { psi_deg = 3 }
+
+    [grid]                       # every combination of these values
+    "load.weight_lb" = [2400, 4000]
+    "run.airspeed_kt" = [60, 80, 100]
+
+    [random]                     # Monte Carlo: one draw per sample from each distribution
+    "aero.cd_y" = { dist = "normal", mean = 1.05, std = 0.05 }
+
+    [metrics]
+    keep = ["lco_amplitude_deg", "min_rear_tension_lb", "peak_hook_force_g"]
+    window_s = 20
+
+A swept key is a configuration key (``section.key``, validated against the configuration schema), ``load``
+(the preset), ``run.KEY`` (a run setting) or ``run.perturb.NAME_UNIT`` (an initial perturbation). Every
+error names the key, the value and what is allowed.
+"""
+
+from __future__ import annotations
+
+import copy
+import hashlib
+import itertools
+import json
+import math
+import tomllib
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any, Mapping
+
+import numpy as np
+
+from ..config import LOAD_PRESETS, ConfigError, Config, load_config
+from ..sim.inputs import INPUT_KINDS
+
+KINDS = ("tunnel", "modal", "flight")
+DISTRIBUTIONS = {"uniform": ("low", "high"), "loguniform": ("low", "high"), "normal": ("mean", "std"),
+                 "choice": ("values",)}
+MAX_CASES = 1_000_000
+
+
+class StudyError(ConfigError):
+    """A study file is malformed: the message names the key, the value and what is allowed."""
+
+
+# ----------------------------------------------------------------------------------------------------------
+# The schema: (type, low, high, low_inclusive, high_inclusive) or choices; None = no bound.
+# ----------------------------------------------------------------------------------------------------------
+@dataclass(frozen=True)
+class Field:
+    kind: str                     # "float" | "int" | "str" | "bool" | "list" | "table"
+    default: Any = None
+    low: float | None = None
+    high: float | None = None
+    low_inc: bool = True
+    high_inc: bool = True
+    choices: tuple | None = None
+    required: bool = False
+    help: str = ""
+
+    def range_text(self) -> str:
+        if self.choices:
+            return ", ".join(map(str, self.choices))
+        lo = "-inf" if self.low is None else f"{self.low:g}"
+        hi = "inf" if self.high is None else f"{self.high:g}"
+        return f"{'[' if self.low_inc else '('}{lo}, {hi}{']' if self.high_inc else ')'}"
+
+
+STUDY_FIELDS = {
+    "name": Field("str", "study"),
+    "description": Field("str", ""),
+    "kind": Field("str", "tunnel", choices=KINDS),
+    "load": Field("str", "conex-2k", choices=LOAD_PRESETS),
+    "config": Field("str", ""),
+    "seed": Field("int", 0, 0, 2 ** 63 - 1),
+    "samples": Field("int", 1, 1, MAX_CASES),
+    "batch_size": Field("int", 16, 1, 4096),
+}
+RUN_FIELDS = {
+    "tunnel": {
+        "duration_s": Field("float", 60.0, 0.0, 3600.0, low_inc=False),
+        "airspeed_kt": Field("float", 78.0, 0.0, 250.0),
+        "airspeed_end_kt": Field("float", None, 0.0, 250.0),
+        "ramp_start_s": Field("float", 0.0, 0.0, 3600.0),
+        "ramp_end_s": Field("float", None, 0.0, 3600.0),
+        "input": Field("str", "none", choices=tuple(k for k in INPUT_KINDS if k != "csv")),
+        "perturb": Field("table", {}),
+        "sample_rate_hz": Field("float", 20.0, 0.0, 1000.0, low_inc=False),
+    },
+    "modal": {
+        "airspeed_kt": Field("float", 78.0, 0.0, 250.0),
+    },
+    "flight": {
+        "duration_s": Field("float", 10.0, 0.0, 3600.0, low_inc=False),
+        "airspeed_kt": Field("float", 60.0, 0.0, 150.0),
+        "altitude_ft": Field("float", 1000.0, 0.0, 20000.0),
+        "n_sub": Field("int", 4, 1, 1000),
+        "perturb": Field("table", {}),
+        "sample_rate_hz": Field("float", 20.0, 0.0, 120.0, low_inc=False),
+    },
+}
+METRICS = {
+    # name: (kinds that compute it, description)
+    "lco_psi_deg": (("tunnel", "flight"), "half peak-to-peak of psi over the last window_s"),
+    "lco_phi_deg": (("tunnel", "flight"), "half peak-to-peak of phi over the last window_s"),
+    "lco_amplitude_deg": (("tunnel", "flight"), "the larger of lco_psi_deg and lco_phi_deg"),
+    "min_rear_tension_lb": (("tunnel", "flight"), "minimum tension of cables 1, 2 (rear hook) after settle_s"),
+    "min_tension_lb": (("tunnel", "flight"), "minimum tension of any cable after settle_s"),
+    "peak_hook_force_g": (("tunnel", "flight"), "largest hook force magnitude (either hook) after settle_s"),
+    "slack_onset_kt": (("tunnel",), "airspeed when a cable first goes slack in the run (a ramp run); NaN if never"),
+    "static_slack_onset_kt": (("tunnel", "modal"), "airspeed where a rear cable goes slack in static equilibrium "
+                              "(analysis.trim.slack_airspeed_kt); NaN if taut up to slack_scan_max_kt"),
+    "min_damping": (("modal",), "smallest damping ratio of the oscillatory modes of the linear model (open loop)"),
+    "min_damping_mode": (("modal",), "the name of that mode"),
+    "max_real_rad_s": (("modal",), "largest real part of any eigenvalue (> 0: unstable)"),
+}
+METRIC_FIELDS = {
+    "keep": Field("list", None),
+    "window_s": Field("float", 20.0, 0.0, 3600.0, low_inc=False),
+    "settle_s": Field("float", 0.0, 0.0, 3600.0),
+    "slack_threshold_lb": Field("float", 0.0, 0.0, None),
+    "slack_scan_max_kt": Field("float", 200.0, 0.0, 250.0, low_inc=False),
+    "stable_amplitude_deg": Field("float", 1.0, 0.0, 90.0, low_inc=False),
+}
+DEFAULT_METRICS = {
+    "tunnel": ("lco_psi_deg", "lco_phi_deg", "lco_amplitude_deg", "min_rear_tension_lb", "peak_hook_force_g"),
+    "modal": ("min_damping", "min_damping_mode", "max_real_rad_s"),
+    "flight": ("lco_amplitude_deg", "min_rear_tension_lb", "peak_hook_force_g"),
+}
+# Columns every result row carries (effective values, whether swept or not), for the envelope plots.
+EFFECTIVE = ("weight_lb", "cable_length_ft", "airspeed_kt")
+
+
+def _check_field(where: str, key: str, value: Any, f: Field) -> Any:
+    dotted = f"{where}.{key}" if where else key
+    if f.kind == "table":
+        if not isinstance(value, Mapping):
+            raise StudyError(f"key '{dotted}' = {value!r} must be a table, e.g. {{ psi_deg = 3 }}")
+        return dict(value)
+    if f.kind == "list":
+        if not isinstance(value, list) or not all(isinstance(v, str) for v in value):
+            raise StudyError(f"key '{dotted}' = {value!r} must be a list of names")
+        return list(value)
+    if f.kind == "str":
+        if not isinstance(value, str):
+            raise StudyError(f"key '{dotted}' = {value!r} must be a string")
+        if f.choices and value not in f.choices:
+            raise StudyError(f"key '{dotted}' = {value!r} is not allowed; allowed: {f.range_text()}")
+        return value
+    if f.kind == "bool":
+        if not isinstance(value, bool):
+            raise StudyError(f"key '{dotted}' = {value!r} must be true or false")
+        return value
+    if isinstance(value, bool) or not isinstance(value, (int, float)):
+        raise StudyError(f"key '{dotted}' = {value!r} must be a number; allowed: {f.range_text()}")
+    if f.kind == "int" and not (isinstance(value, int) or float(value).is_integer()):
+        raise StudyError(f"key '{dotted}' = {value!r} must be an integer; allowed: {f.range_text()}")
+    v = float(value)
+    if not math.isfinite(v):
+        raise StudyError(f"key '{dotted}' = {value!r} must be finite; allowed: {f.range_text()}")
+    ok_lo = f.low is None or (v >= f.low if f.low_inc else v > f.low)
+    ok_hi = f.high is None or (v <= f.high if f.high_inc else v < f.high)
+    if not (ok_lo and ok_hi):
+        raise StudyError(f"key '{dotted}' = {value!r} is out of range; allowed: {f.range_text()}")
+    return int(v) if f.kind == "int" else v
+
+
+def _check_table(where: str, table: Any, fields: Mapping[str, Field]) -> dict[str, Any]:
+    if not isinstance(table, Mapping):
+        raise StudyError(f"section '[{where}]' = {table!r} must be a table")
+    out = {}
+    for key, value in table.items():
+        if key not in fields:
+            raise StudyError(f"key '{where}.{key}' = {value!r} is unknown; allowed keys in [{where}]: "
+                             f"{', '.join(fields)}")
+        out[key] = _check_field(where, key, value, fields[key])
+    for key, f in fields.items():
+        if key not in out:
+            if f.required:
+                raise StudyError(f"key '{where}.{key}' is missing; allowed: {f.range_text()}")
+            out[key] = copy.deepcopy(f.default)
+    return out
+
+
+# ----------------------------------------------------------------------------------------------------------
+@dataclass(frozen=True)
+class Param:
+    """One swept parameter: its key, its target (``load``, ``config``, ``run``, ``perturb``) and value type."""
+
+    key: str
+    target: str
+    name: str            # config dotted key, run key or perturbation NAME_UNIT
+    vtype: str           # "float" | "str" | "bool"
+
+
+@dataclass
+class Case:
+    case_id: int
+    params: dict[str, Any]
+
+
+@dataclass
+class Study:
+    """A validated study: base configuration pieces, run settings, parameters and metrics."""
+
+    name: str
+    description: str
+    kind: str
+    load: str
+    config_path: Path | None
+    seed: int
+    samples: int
+    batch_size: int
+    base: dict[str, Any]
+    run: dict[str, Any]
+    grid: dict[str, list]
+    random: dict[str, dict]
+    metrics: dict[str, Any]
+    params: list[Param]
+    config_text: str = ""
+    source: str = ""
+
+    # -- identity ---------------------------------------------------------------------------------------
+    def to_dict(self) -> dict[str, Any]:
+        """The validated study as plain data (what a worker needs; no paths that only exist here)."""
+        return {"study": {"name": self.name, "description": self.description, "kind": self.kind, "load": self.load,
+                          "seed": self.seed, "samples": self.samples, "batch_size": self.batch_size},
+                "config_text": self.config_text, "base": self.base, "run": self.run, "grid": self.grid,
+                "random": self.random, "metrics": self.metrics}
+
+    def fingerprint(self) -> str:
+        """A hash of everything that decides the results (not the study's name, description or batch size)."""
+        d = self.to_dict()
+        for k in ("name", "description", "batch_size"):
+            d["study"].pop(k)
+        return hashlib.sha256(json.dumps(d, sort_keys=True, default=str).encode()).hexdigest()[:16]
+
+    # -- expansion --------------------------------------------------------------------------------------
+    def cases(self) -> list[Case]:
+        """Every combination of the grid, times ``samples`` seeded draws of the random parameters.
+        Deterministic: the same study file gives the same cases on any machine."""
+        keys = list(self.grid)
+        combos = list(itertools.product(*(self.grid[k] for k in keys))) if keys else [()]
+        n = len(combos) * self.samples
+        rng = np.random.default_rng(self.seed)
+        draws = {k: _draw(rng, k, self.random[k], n) for k in sorted(self.random)}
+        out = []
+        for i in range(n):
+            params = dict(zip(keys, combos[i // self.samples]))
+            for k in sorted(self.random):
+                params[k] = draws[k][i]
+            out.append(Case(i, params))
+        return out
+
+    def n_cases(self) -> int:
+        n = self.samples
+        for v in self.grid.values():
+            n *= len(v)
+        return n
+
+    # -- one case ----------------------------------------------------------------------------------------
+    def case_config(self, case: Case) -> Config:
+        """The effective configuration of one case (raises ConfigError on a bad combination)."""
+        load = case.params.get("load", self.load)
+        overrides = {p.name: case.params[p.key] for p in self.params if p.target == "config"}
+        return _load_config_text(load, self.config_text, self.base, overrides)
+
+    def case_run(self, case: Case) -> dict[str, Any]:
+        """Run settings of one case (swept run keys and perturbations applied)."""
+        run = copy.deepcopy(self.run)
+        for p in self.params:
+            if p.target == "run":
+                run[p.name] = case.params[p.key]
+            elif p.target == "perturb":
+                run["perturb"][p.name] = case.params[p.key]
+        return run
+
+    def metric_names(self) -> list[str]:
+        return list(self.metrics["keep"])
+
+
+def _draw(rng: np.random.Generator, key: str, d: dict, n: int) -> list:
+    dist = d["dist"]
+    if dist == "uniform":
+        v = rng.uniform(d["low"], d["high"], n)
+    elif dist == "loguniform":
+        v = np.exp(rng.uniform(math.log(d["low"]), math.log(d["high"]), n))
+    elif dist == "normal":
+        v = rng.normal(d["mean"], d["std"], n)
+        lo, hi = d.get("low", -math.inf), d.get("high", math.inf)
+        bad = (v < lo) | (v > hi)
+        while bad.any():  # truncation by redrawing (deterministic for a given seed)
+            v[bad] = rng.normal(d["mean"], d["std"], int(bad.sum()))
+            bad = (v < lo) | (v > hi)
+    else:
+        idx = rng.integers(0, len(d["values"]), n)
+        return [d["values"][i] for i in idx]
+    return [float(x) for x in v]
+
+
+# ----------------------------------------------------------------------------------------------------------
+def _load_config_text(load: str, config_text: str, base: Mapping[str, Any], overrides: Mapping[str, Any]) -> Config:
+    """load_config with an optional partial configuration given as text (so workers need no shared files)."""
+    import tempfile
+    flat = dict(_flatten(base))
+    flat.update(overrides)
+    if not config_text:
+        return load_config(load, None, flat)
+    with tempfile.NamedTemporaryFile("w", suffix=".toml", delete=False) as fh:
+        fh.write(config_text)
+        path = fh.name
+    try:
+        return load_config(load, path, flat)
+    finally:
+        Path(path).unlink(missing_ok=True)
+
+
+def _flatten(tree: Mapping[str, Any], prefix: str = "") -> dict[str, Any]:
+    out: dict[str, Any] = {}
+    for k, v in tree.items():
+        if isinstance(v, Mapping):
+            out.update(_flatten(v, f"{prefix}{k}."))
+        else:
+            out[f"{prefix}{k}"] = v
+    return out
+
+
+def _classify(key: str, kind: str) -> tuple[str, str]:
+    if key == "load":
+        return "load", "load"
+    if key.startswith("run.perturb."):
+        if kind not in ("tunnel", "flight"):
+            raise StudyError(f"swept key '{key}': kind '{kind}' takes no perturbation")
+        return "perturb", key[len("run.perturb."):]
+    if key.startswith("run."):
+        name = key[4:]
+        if name not in RUN_FIELDS[kind] or name == "perturb":
+            raise StudyError(f"swept key '{key}' is unknown for kind '{kind}'; allowed run keys: "
+                             f"{', '.join('run.' + k for k in RUN_FIELDS[kind] if k != 'perturb')}, "
+                             f"run.perturb.NAME_UNIT")
+        return "run", name
+    return "config", key
+
+
+def _check_param_value(study_kind: str, key: str, target: str, name: str, value: Any, where: str, load: str,
+                       base: Mapping[str, Any]) -> None:
+    """Validate one value a parameter can take, with the configuration's or the run schema's rules."""
+    if target == "load":
+        if value not in LOAD_PRESETS:
+            raise StudyError(f"{where}: key 'load' value {value!r} is not allowed; allowed: {', '.join(LOAD_PRESETS)}")
+    elif target == "run":
+        _check_field("run", name, value, RUN_FIELDS[study_kind][name])
+    elif target == "perturb":
+        from ..sim.run import parse_perturbation
+        if isinstance(value, bool) or not isinstance(value, (int, float)):
+            raise StudyError(f"{where}: key '{key}' value {value!r} must be a number")
+        try:
+            parse_perturbation(f"{name}={value}")
+        except ValueError as err:
+            raise StudyError(f"{where}: key '{key}': {err}") from None
+    else:
+        try:
+            _load_config_text(load, "", base, {name: value})
+        except ConfigError as err:
+            raise StudyError(f"{where}: {str(err).replace('override: ', '')}") from None
+
+
+def parse_study(data: Mapping[str, Any], base_dir: Path | None = None, source: str = "study") -> Study:
+    """Validate a parsed study TOML (a mapping). Raises :class:`StudyError` naming key, value and range."""
+    try:
+        return _parse(data, base_dir or Path.cwd(), source)
+    except StudyError as err:
+        raise StudyError(f"{source}: {err}") from None
+
+
+def _parse(data: Mapping[str, Any], base_dir: Path, source: str) -> Study:
+    allowed = ("study", "base", "run", "grid", "random", "metrics")
+    for sec in data:
+        if sec not in allowed:
+            raise StudyError(f"section '[{sec}]' is unknown; allowed sections: {', '.join(allowed)}")
+    st = _check_table("study", data.get("study", {}), STUDY_FIELDS)
+    kind = st["kind"]
+    run = _check_table("run", data.get("run", {}), RUN_FIELDS[kind])
+    metrics = _check_table("metrics", data.get("metrics", {}), METRIC_FIELDS)
+    if metrics["keep"] is None:
+        metrics["keep"] = list(DEFAULT_METRICS[kind])
+    for m in metrics["keep"]:
+        if m not in METRICS:
+            raise StudyError(f"key 'metrics.keep' value {m!r} is unknown; allowed: {', '.join(METRICS)}")
+        if kind not in METRICS[m][0]:
+            raise StudyError(f"key 'metrics.keep' value {m!r} is not computed by kind '{kind}'; allowed for "
+                             f"'{kind}': {', '.join(k for k, v in METRICS.items() if kind in v[0])}")
+    if "perturb" in run:
+        from ..sim.run import parse_perturbation
+        for name, value in run["perturb"].items():
+            try:
+                parse_perturbation(f"{name}={value}")
+            except ValueError as err:
+                raise StudyError(f"key 'run.perturb.{name}': {err}") from None
+    if kind == "tunnel":
+        if run["ramp_end_s"] is None:
+            run["ramp_end_s"] = run["duration_s"]
+        if run["airspeed_end_kt"] is not None and run["ramp_end_s"] <= run["ramp_start_s"]:
+            raise StudyError(f"key 'run.ramp_end_s' = {run['ramp_end_s']} must be greater than 'run.ramp_start_s' = "
+                             f"{run['ramp_start_s']}")
+        if "slack_onset_kt" in metrics["keep"] and run["airspeed_end_kt"] is None:
+            raise StudyError("key 'metrics.keep' value 'slack_onset_kt' needs a ramp run: set 'run.airspeed_end_kt'"
+                             " (or keep 'static_slack_onset_kt', from the static equilibrium)")
+    config_path = None
+    if st["config"]:
+        config_path = (base_dir / st["config"]).resolve()
+        if not config_path.is_file():
+            raise StudyError(f"key 'study.config' = {st['config']!r}: file {config_path} does not exist")
+    config_text = config_path.read_text(encoding="utf-8") if config_path else ""
+    base = data.get("base", {})
+    if not isinstance(base, Mapping):
+        raise StudyError(f"section '[base]' = {base!r} must be a table of configuration overrides")
+    try:
+        _load_config_text(st["load"], config_text, base, {})
+    except ConfigError as err:
+        raise StudyError(f"[base]: {str(err).replace('override: ', '')}") from None
+
+    grid, random, params = {}, {}, []
+    g = data.get("grid", {})
+    r = data.get("random", {})
+    for sec, tab in (("grid", g), ("random", r)):
+        if not isinstance(tab, Mapping):
+            raise StudyError(f"section '[{sec}]' must be a table")
+    flat_g = _flatten_params(g)
+    flat_r = _flatten_params(r, leaf_tables=True)
+    both = set(flat_g) & set(flat_r)
+    if both:
+        raise StudyError(f"key '{sorted(both)[0]}' is both in [grid] and [random]; sweep it in one of them")
+    for key, values in flat_g.items():
+        target, name = _classify(key, kind)
+        if not isinstance(values, list) or not values:
+            raise StudyError(f"key 'grid.{key}' = {values!r} must be a non-empty list of values")
+        for v in values:
+            _check_param_value(kind, key, target, name, v, f"grid", st["load"], base)
+        grid[key] = list(values)
+        params.append(Param(key, target, name, _vtype(values[0])))
+    for key, d in flat_r.items():
+        target, name = _classify(key, kind)
+        random[key] = _check_dist(key, d, kind, target, name, st["load"], base)
+        params.append(Param(key, target, name, _vtype(random[key].get("values", [0.0])[0])))
+    if random and "seed" not in data.get("study", {}):
+        raise StudyError("key 'study.seed' is missing; a study with [random] parameters must be seeded "
+                         f"(allowed: {STUDY_FIELDS['seed'].range_text()})")
+    if not random and st["samples"] != 1:
+        raise StudyError(f"key 'study.samples' = {st['samples']} needs [random] parameters to draw; allowed "
+                         f"without them: 1")
+    study = Study(st["name"], st["description"], kind, st["load"], config_path, st["seed"], st["samples"],
+                  st["batch_size"], dict(base), run, grid, random, metrics, params, config_text)
+    if study.n_cases() > MAX_CASES:
+        raise StudyError(f"the study expands to {study.n_cases()} cases; allowed: at most {MAX_CASES}")
+    return study
+
+
+def _flatten_params(tab: Mapping[str, Any], prefix: str = "", leaf_tables: bool = False) -> dict[str, Any]:
+    """Keys may be quoted dotted strings or nested tables; a distribution table ({dist = ...}) is a leaf."""
+    out: dict[str, Any] = {}
+    for k, v in tab.items():
+        key = f"{prefix}{k}"
+        if isinstance(v, Mapping) and not (leaf_tables and "dist" in v):
+            out.update(_flatten_params(v, key + ".", leaf_tables))
+        else:
+            out[key] = v
+    return out
+
+
+def _vtype(v: Any) -> str:
+    return "bool" if isinstance(v, bool) else "str" if isinstance(v, str) else "float"
+
+
+def _check_dist(key: str, d: Any, kind: str, target: str, name: str, load: str, base) -> dict:
+    where = f"random.{key}"
+    if not isinstance(d, Mapping) or "dist" not in d:
+        raise StudyError(f"key '{where}' = {d!r} must be a table with 'dist' (allowed: {', '.join(DISTRIBUTIONS)})")
+    dist = d["dist"]
+    if dist not in DISTRIBUTIONS:
+        raise StudyError(f"key '{where}.dist' = {dist!r} is not allowed; allowed: {', '.join(DISTRIBUTIONS)}")
+    need = DISTRIBUTIONS[dist]
+    extra_ok = ("low", "high") if dist == "normal" else ()
+    for k in d:
+        if k != "dist" and k not in need and k not in extra_ok:
+            raise StudyError(f"key '{where}.{k}' is unknown for dist '{dist}'; allowed: "
+                             f"{', '.join(need + extra_ok)}")
+    for k in need:
+        if k not in d:
+            raise StudyError(f"key '{where}.{k}' is missing; dist '{dist}' needs {', '.join(need)}")
+    out = dict(d)
+    if dist == "choice":
+        if not isinstance(d["values"], list) or not d["values"]:
+            raise StudyError(f"key '{where}.values' = {d['values']!r} must be a non-empty list")
+        for v in d["values"]:
+            _check_param_value(kind, key, target, name, v, "random", load, base)
+        return out
+    if target == "load":
+        raise StudyError(f"key '{where}': the load preset takes dist 'choice' only")
+    for k in need + tuple(k for k in extra_ok if k in d):
+        v = d[k]
+        if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v):
+            raise StudyError(f"key '{where}.{k}' = {v!r} must be a finite number")
+        out[k] = float(v)
+    if dist in ("uniform", "loguniform"):
+        if not out["high"] > out["low"]:
+            raise StudyError(f"key '{where}.high' = {out['high']} must be greater than '{where}.low' = {out['low']}")
+        if dist == "loguniform" and out["low"] <= 0:
+            raise StudyError(f"key '{where}.low' = {out['low']} is out of range; allowed: (0, inf) for loguniform")
+        for k in ("low", "high"):
+            _check_param_value(kind, key, target, name, out[k], "random", load, base)
+    else:
+        if not out["std"] > 0:
+            raise StudyError(f"key '{where}.std' = {out['std']} is out of range; allowed: (0, inf)")
+        if "low" in out and "high" in out and not out["high"] > out["low"]:
+            raise StudyError(f"key '{where}.high' = {out['high']} must be greater than '{where}.low' = {out['low']}")
+        _check_param_value(kind, key, target, name, out["mean"], "random", load, base)
+    return out
+
+
+def load_study(path: str | Path) -> Study:
+    """Read and validate a study file. Raises :class:`StudyError` (a ConfigError) naming file, key and value."""
+    path = Path(path)
+    try:
+        text = path.read_text(encoding="utf-8")
+    except FileNotFoundError:
+        raise StudyError(f"study file '{path}' does not exist") from None
+    try:
+        data = tomllib.loads(text)
+    except tomllib.TOMLDecodeError as err:
+        raise StudyError(f"study file '{path}': {err}") from None
+    study = parse_study(data, path.resolve().parent, source=f"study file '{path}'")
+    study.source = text
+    return study
