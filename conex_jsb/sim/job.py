@@ -15,6 +15,11 @@ from .inputs import AirspeedSchedule, HookInput
 from .run import RunResult, SimulationDiverged, simulate_tunnel
 
 
+def _closed_loop():
+    from . import closed_loop  # imported on use: the open-loop path does not need the control package
+    return closed_loop
+
+
 @dataclass
 class TunnelJob:
     cfg: Config
@@ -24,6 +29,7 @@ class TunnelJob:
     hook_input: HookInput = field(default_factory=HookInput)
     perturb: dict[str, float] = field(default_factory=dict)
     description: str = ""
+    controllers: object | None = None   # a sim.closed_loop.ControllerSet: run with controllers in the loop
 
     def schedule(self) -> AirspeedSchedule:
         end = None if self.airspeed_end_kt is None else kt_to_fps(self.airspeed_end_kt)
@@ -40,6 +46,13 @@ def channels_by_quantity(result: RunResult) -> dict:
     return out
 
 
+def csv_columns(result: RunResult) -> dict:
+    """The CSV columns of a run: the MODEL.md quantities, then any controller signals (already unit-suffixed)."""
+    columns = columns_from_internal(channels_by_quantity(result))
+    columns.update(getattr(result, "signals", {}) or {})
+    return columns
+
+
 def sidecar_for(job: TunnelJob, result: RunResult, extra_run: dict | None = None) -> dict:
     run = {
         "description": job.description or f"conex-jsb tunnel run, {job.cfg.load_name} at {job.airspeed_kt:g} kt",
@@ -52,6 +65,8 @@ def sidecar_for(job: TunnelJob, result: RunResult, extra_run: dict | None = None
         run["airspeed_end_kt"] = float(job.airspeed_end_kt)
     if job.perturb:
         run["perturb"] = dict(job.perturb)
+    if job.controllers:
+        run["controllers"] = job.controllers.describe()
     run.update(extra_run or {})
     return {"run": run, **job.cfg.to_dict()}
 
@@ -61,15 +76,18 @@ def run_tunnel_job(job: TunnelJob, out_csv: str | Path, progress: Callable[[floa
     """Simulate and write ``out_csv`` plus ``<stem>.toml``. On divergence the recorded part is still written
     (sidecar ``run.status = "diverged"``, with the time and state) and the exception is re-raised."""
     try:
-        result = simulate_tunnel(job.cfg, job.schedule(), job.duration_s, job.hook_input, job.perturb,
-                                 progress=progress)
+        if job.controllers:
+            result = _closed_loop().simulate_closed_loop(job.cfg, job.schedule(), job.duration_s, job.controllers,
+                                                         job.hook_input, job.perturb, progress=progress)
+        else:
+            result = simulate_tunnel(job.cfg, job.schedule(), job.duration_s, job.hook_input, job.perturb,
+                                     progress=progress)
     except SimulationDiverged as err:
         extra = {"status": "diverged", "t_fail_s": err.t_s, "fail_reason": err.reason,
                  "fail_state": dict(zip(STATE_NAMES, map(float, err.state)))}
-        write_run(out_csv, columns_from_internal(channels_by_quantity(err.partial)),
-                  sidecar_for(job, err.partial, extra))
+        write_run(out_csv, csv_columns(err.partial), sidecar_for(job, err.partial, extra))
         raise
-    write_run(out_csv, columns_from_internal(channels_by_quantity(result)), sidecar_for(job, result))
+    write_run(out_csv, csv_columns(result), sidecar_for(job, result))
     return result
 
 
