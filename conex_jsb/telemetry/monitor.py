@@ -9,6 +9,7 @@ from __future__ import annotations
 import collections
 import math
 import select
+import socket
 import time
 from pathlib import Path
 from typing import Any, Callable
@@ -198,6 +199,11 @@ class GroundMonitor:
 
         conn = mavutil.mavlink_connection(listen or self.settings.listen, source_system=255, source_component=190)
         sock = getattr(conn, "port", None)
+        if isinstance(sock, socket.socket):
+            try:   # a bigger receive buffer rides out a busy moment of this process
+                sock.setsockopt(socket.SOL_SOCKET, socket.SO_RCVBUF, 1 << 22)
+            except OSError:
+                pass
         t_end = None if duration_s is None else time.monotonic() + duration_s
         live = None
         if show:

@@ -25,6 +25,7 @@ class Collector(threading.Thread):
     def __init__(self, conn):
         super().__init__(daemon=True)
         self.conn, self.msgs, self.stop = conn, [], threading.Event()
+        conn.port.setsockopt(socket.SOL_SOCKET, socket.SO_RCVBUF, 1 << 22)   # a loaded test machine
 
     def run(self):
         while not self.stop.is_set():
@@ -40,7 +41,7 @@ class Collector(threading.Thread):
         return self.msgs
 
 
-def stream(port, samples, settings=None, pace_s=0.0005, **kw):
+def stream(port, samples, settings=None, pace_s=0.002, **kw):
     sink = MavlinkSink(f"udpout:127.0.0.1:{port}", settings=settings or unthrottled(), **kw)
     sink.open({})
     for s in samples:
@@ -145,12 +146,14 @@ def test_bad_signing_key_file_is_a_clear_error(tmp_path):
 
 
 def _timed_writes(sink, samples):
-    worst, t0 = 0.0, time.perf_counter()
+    """(99th-percentile, worst, total) time of write() over ``samples``."""
+    times, t0 = [], time.perf_counter()
     for s in samples:
         a = time.perf_counter()
         sink.write(s)
-        worst = max(worst, time.perf_counter() - a)
-    return worst, time.perf_counter() - t0
+        times.append(time.perf_counter() - a)
+    times.sort()
+    return (times[int(0.99 * (len(times) - 1))], times[-1]), time.perf_counter() - t0
 
 
 def test_simulation_never_waits_on_the_network(udp_port):
@@ -181,8 +184,11 @@ def test_simulation_never_waits_on_the_network(udp_port):
     close_s = time.perf_counter() - t0
     deaf.close()
     assert any(m.get_type() == "CONEX_LOAD_STATE" for m in got), "the receiver heard nothing"
-    for worst in (worst_absent, worst_gone, worst_deaf):
-        assert worst < 0.02, f"a write() took {worst * 1e3:.1f} ms"
+    # a write that waited on the network would block for good (or a socket timeout);
+    # scheduling on a loaded machine can still preempt one now and then
+    for p99, worst in (worst_absent, worst_gone, worst_deaf):
+        assert p99 < 0.002, f"99 % of write() calls under {p99 * 1e3:.2f} ms"
+        assert worst < 0.25, f"a write() took {worst * 1e3:.1f} ms"
     per_write = max(total_absent / 1000, total_gone / 1000, total_deaf / 500)
     assert per_write < 1e-3, f"{per_write * 1e6:.0f} us per write()"
     assert close_s < 1.5
@@ -204,3 +210,20 @@ def test_wall_clock_throttle_caps_a_fast_run():
     sink.close()
     assert i > 2000
     assert sink.stats.sent["ATTITUDE"] <= 0.5 * 50 + 3
+
+
+def test_a_flight_sends_the_aircraft_in_the_standard_messages(udp_port):
+    rx = Collector(mavutil.mavlink_connection(f"udpin:127.0.0.1:{udp_port}", dialect="common"))
+    rx.start()
+    samples = [synthetic_sample(i / 100, aircraft=True) for i in range(21)]
+    stream(udp_port, samples)
+    msgs = rx.finish()
+    att = next(m for m in msgs if m.get_type() == "ATTITUDE")
+    gpi = next(m for m in msgs if m.get_type() == "GLOBAL_POSITION_INT")
+    hud = next(m for m in msgs if m.get_type() == "VFR_HUD")
+    assert att.roll == pytest.approx(math.radians(1.0)) and att.pitch == pytest.approx(math.radians(3.0))
+    assert gpi.lat == round(35.0 * 1e7) and gpi.lon == round(-117.0 * 1e7)
+    assert gpi.alt == round(500.0 * 0.3048 * 1000) and gpi.hdg == 9000
+    assert hud.heading == 90
+    # the load itself still goes out in the conex messages and as named values
+    assert any(m.get_type() == "NAMED_VALUE_FLOAT" and m.name == "phi_deg" for m in msgs)

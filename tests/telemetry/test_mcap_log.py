@@ -244,3 +244,19 @@ def test_export_writes_the_measured_run_csv_and_sidecar(tmp_path, log):
     assert side["run"]["load"] == "conex-2k" and side["run"]["scale"] == 1
     assert side["run"]["airspeed_kt"] == pytest.approx(60.0)
     assert side["rig"]["hook_separation_in"] == 160.0
+
+
+def test_chunks_reach_the_disk_while_the_simulation_is_busy(tmp_path):
+    """No write() for 1.5 s: the timer thread still closes the chunk, so a
+    reader sees the samples while the file is open."""
+    path = tmp_path / "open.mcap"
+    sink = McapSink(path)
+    sink.open(META)
+    for s in synthetic_run(0.5):
+        sink.write(s)
+    time.sleep(1.6)
+    c = load_log(path)                      # the file is still open: no footer yet
+    assert not c.complete and "truncated at byte" in c.problem
+    assert c.count("/conex/load_state") == 51
+    sink.close()
+    assert open_log(path).count("/conex/load_state") == 51
