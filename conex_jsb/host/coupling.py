@@ -16,6 +16,16 @@ RK4 sub-steps (hooks moving at their velocity), then write each hook's force, av
 (trapezoidal over the sub-steps, so the impulse matches the load's) and rotated into body axes, into
 JSBSim. The forward hook's lateral displacement (the load model's ACH actuator state) moves the JSBSim
 force's ``location-y-in``.
+
+The step-averaged force is the RK4-weighted mean of the hook forces at the RK4 stages, (k1 + 2 k2 + 2 k3 +
+k4) / 6 per sub-step: exactly the impulse the integrator gave the load, so the momentum the hooks exchange
+balances to round-off. The whole step (frames, hook kinematics, sub-steps, body-axis forces) is one numba
+call; the airframe is read and the hooks written through JSBSim property nodes bound (and checked to exist)
+at attach time.
+
+``lock_airframe=True`` holds the airframe to its trimmed flight: JSBSim receives the constant hook forces
+of the load's equilibrium at attach time instead of the swinging load's (one-way coupling). This is the
+"locked airframe" of the regression against the isolated tunnel load.
 """
 
 from __future__ import annotations
@@ -24,16 +34,101 @@ import math
 from dataclasses import dataclass
 
 import numpy as np
+from numba import njit
 
 from conex_jsb.config import Config, load_config
 from conex_jsb.frames import dcm_l_to_e
-from conex_jsb.host.properties import Fdm, HookForce
+from conex_jsb.host.properties import AIRFRAME_RAW, Fdm, HookForce
 from conex_jsb.load.equilibrium import static_equilibrium
-from conex_jsb.load.model import IX, HookKinematics, LoadModel
+from conex_jsb.load.model import IX, STATE_NAMES, HookKinematics, LoadModel, system_derivs
+
+N_RAW = len(AIRFRAME_RAW) + 6          # airframe state, then the two hooks' structural locations (in)
+N_WRITE = 9                            # fwd: |F|, ux, uy, uz; rear: |F|, ux, uy, uz; fwd location-y-in
+N_HOOK_STATE = IX["y_hook_fwd_ft"]    # the ACH actuator state
+Y_CMD_LIMIT_FT = 20.0                  # choice: reject absurd ACH commands (the actuator's own limit is config)
+
 
 def _rot_z(psi: float) -> np.ndarray:
     c, s = math.cos(psi), math.sin(psi)
     return np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
+
+
+@njit(cache=True)
+def _ecef_to_ned(lat, lon):
+    sl, cl, so, co = math.sin(lat), math.cos(lat), math.sin(lon), math.cos(lon)
+    t = np.empty((3, 3))
+    t[0, 0], t[0, 1], t[0, 2] = -sl * co, -sl * so, cl
+    t[1, 0], t[1, 1], t[1, 2] = -so, co, 0.0
+    t[2, 0], t[2, 1], t[2, 2] = -cl * co, -cl * so, -sl
+    return t
+
+
+@njit(cache=True)
+def hook_kinematics_kernel(raw, T_ne, r0_ecef_ft, y0_fwd_in, r_hook, v_hook, lat_axis, R_eb):
+    """From the raw airframe values (AIRFRAME_RAW order, then hook locations): each hook's position and
+    velocity in E (the forward hook without its ACH offset), the forward hook's lateral axis, body -> E."""
+    R_nb = dcm_l_to_e(raw[10], raw[9], raw[8])
+    R_eb[:, :] = T_ne @ _ecef_to_ned(raw[6], raw[7]).T @ R_nb
+    r_e = T_ne @ (raw[0:3] - r0_ecef_ft)
+    v_e = T_ne @ raw[3:6]
+    w = raw[11:14]
+    for h in range(2):
+        loc = raw[17 + 3 * h:20 + 3 * h]
+        rb = np.empty(3)
+        rb[0] = -(loc[0] - raw[14]) / 12.0
+        rb[1] = (loc[1] - raw[15]) / 12.0
+        rb[2] = -(loc[2] - raw[16]) / 12.0
+        if h == 0:
+            rb[1] -= (loc[1] - y0_fwd_in) / 12.0
+        wxr = np.empty(3)
+        wxr[0] = w[1] * rb[2] - w[2] * rb[1]
+        wxr[1] = w[2] * rb[0] - w[0] * rb[2]
+        wxr[2] = w[0] * rb[1] - w[1] * rb[0]
+        r_hook[h, :] = r_e + R_eb @ rb
+        v_hook[h, :] = v_e + R_eb @ wxr
+    lat_axis[:] = R_eb[:, 1]
+
+
+@njit(cache=True)
+def coupled_step_kernel(raw, x, n_sub, dt_s, y_cmd_ft, wind_e_fps, length_ft, kp, T_ne, r0_ecef_ft, y0_fwd_in,
+                        locked, F_lock_e_lb, r_hook, v_hook, lat_axis, F_avg_e_lb, out):
+    """One coupled step: hook kinematics from ``raw``, ``n_sub`` RK4 sub-steps of the load with the hooks
+    moving at their velocity, the RK4-weighted mean hook force over the step (E, into ``F_avg_e_lb``), and
+    into ``out`` what JSBSim receives (N_WRITE values). Returns the new load state; the hook free-stream
+    airspeed is ``out[9]``."""
+    R_eb = np.empty((3, 3))
+    hook_kinematics_kernel(raw, T_ne, r0_ecef_ft, y0_fwd_in, r_hook, v_hook, lat_axis, R_eb)
+    va = 0.5 * (v_hook[0] + v_hook[1]) - wind_e_fps
+    airspeed = math.sqrt(va[0] ** 2 + va[1] ** 2 + va[2] ** 2)
+    n = x.shape[0]
+    k1, k2, k3, k4 = np.empty(n), np.empty(n), np.empty(n), np.empty(n)
+    f1, f2, f3, f4 = np.empty((2, 3)), np.empty((2, 3)), np.empty((2, 3)), np.empty((2, 3))
+    tension = np.empty(4)
+    h = dt_s / n_sub
+    F_avg_e_lb[:, :] = 0.0
+    for k in range(n_sub):
+        r0 = r_hook + v_hook * (k * h)
+        system_derivs(x, 0.0, y_cmd_ft, airspeed, wind_e_fps, r0, v_hook, lat_axis, length_ft, kp, k1, tension, f1)
+        system_derivs(x + 0.5 * h * k1, 0.5 * h, y_cmd_ft, airspeed, wind_e_fps, r0, v_hook, lat_axis, length_ft,
+                      kp, k2, tension, f2)
+        system_derivs(x + 0.5 * h * k2, 0.5 * h, y_cmd_ft, airspeed, wind_e_fps, r0, v_hook, lat_axis, length_ft,
+                      kp, k3, tension, f3)
+        system_derivs(x + h * k3, h, y_cmd_ft, airspeed, wind_e_fps, r0, v_hook, lat_axis, length_ft, kp, k4,
+                      tension, f4)
+        x = x + (h / 6.0) * (k1 + 2.0 * k2 + 2.0 * k3 + k4)
+        F_avg_e_lb += (f1 + 2.0 * f2 + 2.0 * f3 + f4) / (6.0 * n_sub)
+    F_w = F_lock_e_lb if locked else F_avg_e_lb
+    for hk in range(2):
+        fb = R_eb.T @ F_w[hk]
+        mag = math.sqrt(fb[0] ** 2 + fb[1] ** 2 + fb[2] ** 2)
+        out[4 * hk] = mag
+        if mag > 0.0:
+            out[4 * hk + 1], out[4 * hk + 2], out[4 * hk + 3] = fb[0] / mag, fb[1] / mag, fb[2] / mag
+        else:
+            out[4 * hk + 1], out[4 * hk + 2], out[4 * hk + 3] = 0.0, 0.0, 1.0
+    out[8] = y0_fwd_in + 12.0 * (0.0 if locked else x[N_HOOK_STATE])
+    out[9] = airspeed
+    return x
 
 
 @dataclass
@@ -47,57 +142,70 @@ class SlungLoad:
     """The CONEX hanging from two hooks of a JSBSim aircraft."""
 
     def __init__(self, fdm: Fdm, hooks: tuple[str, str], cfg: Config, n_sub: int, x0: np.ndarray | None,
-                 wind_e_fps: np.ndarray | None):
+                 wind_e_fps: np.ndarray | None, lock_airframe: bool = False):
         if not (isinstance(n_sub, int) and 1 <= n_sub <= 1000):
             raise ValueError(f"n_sub = {n_sub!r} is out of range; allowed: integer 1 .. 1000")
         if len(hooks) != 2:
             raise ValueError(f"hooks = {hooks!r} must name two external forces: forward, then rear")
         self.fdm, self.cfg, self.n_sub = fdm, cfg, n_sub
+        self.lock_airframe = bool(lock_airframe)
         self.hooks = [HookForce(fdm, n) for n in hooks]
         self._y0_in = self.hooks[0].location_struct_in()[1]
         fdm.set_origin()
+        r0, T_ne = fdm._origin
+        self._r0_ecef, self._T_ne = np.array(r0, dtype=float), np.ascontiguousarray(T_ne, dtype=float)
+        self._read_nodes = fdm.logical_nodes(AIRFRAME_RAW) + self.hooks[0].location_nodes() \
+            + self.hooks[1].location_nodes()
+        self._write_nodes = self.hooks[0].force_nodes()[:4] + self.hooks[1].force_nodes()[:4] \
+            + self.hooks[0].force_nodes()[4:]
+        self._raw = np.empty(N_RAW)
+        self._out = np.empty(N_WRITE + 1)
+        self._r_hook, self._v_hook = np.empty((2, 3)), np.empty((2, 3))
+        self._lat, self._F_avg = np.empty(3), np.empty((2, 3))
         self.wind_e_fps = np.zeros(3) if wind_e_fps is None else np.asarray(wind_e_fps, dtype=float)
         hs = self.hook_state()
         self.model = LoadModel(cfg, HookKinematics(hs.r_e_ft, hs.v_e_fps, hs.lat_axis_e))
+        self.length_ft = self.model.length_ft.copy()   # unstretched cable lengths; a cable-length controller sets them
         self.x = self.equilibrium_state() if x0 is None else np.asarray(x0, dtype=float).copy()
         self.y_cmd_ft = 0.0
         self.time_s = 0.0
-        self.last_hook_force_e_lb = self.model.outputs(self.x, (0.0, self._airspeed_fps()), self.wind_e_fps
-                                                       ).hook_force_e_lb
+        self.airspeed_fps = self._hook_airspeed_fps(hs)
+        self.last_hook_force_e_lb = self.outputs().hook_force_e_lb
+        self.locked_hook_force_e_lb = self.last_hook_force_e_lb.copy()
         self.impulse_on_airframe_e_lbs = np.zeros(3)
-        self._write(self.last_hook_force_e_lb, self.fdm.airframe_state().R_eb)
+        self._write_slow(self.last_hook_force_e_lb)
 
     @classmethod
     def attach(cls, fdm: Fdm, hooks: tuple[str, str] = ("hook_fwd", "hook_aft"), cfg: Config | None = None,
-               n_sub: int = 4, x0: np.ndarray | None = None, wind_e_fps: np.ndarray | None = None) -> "SlungLoad":
+               n_sub: int = 4, x0: np.ndarray | None = None, wind_e_fps: np.ndarray | None = None,
+               lock_airframe: bool = False) -> "SlungLoad":
         """Hang the load from ``hooks`` of ``fdm`` (initialised, e.g. trimmed). ``x0`` defaults to the static
-        equilibrium in the sling at the aircraft's present velocity."""
-        return cls(fdm, tuple(hooks), cfg or load_config("conex-2k"), n_sub, x0, wind_e_fps)
+        equilibrium in the sling at the aircraft's present velocity. ``lock_airframe``: see the module doc."""
+        return cls(fdm, tuple(hooks), cfg or load_config("conex-2k"), n_sub, x0, wind_e_fps, lock_airframe)
 
     # --- kinematics -----------------------------------------------------------------------------------
-    def hook_state(self) -> HookState:
-        """Each hook's inertial position and velocity (E) from the airframe state."""
-        a = self.fdm.airframe_state()
-        r, v = np.empty((2, 3)), np.empty((2, 3))
-        for i, h in enumerate(self.hooks):
-            rb = h.position_b_ft(a.cg_struct_in)
-            if i == 0:  # the nominal forward hook: remove the ACH offset the load model adds itself
-                rb = rb - np.array([0.0, (h.location_struct_in()[1] - self._y0_in) / 12.0, 0.0])
-            r[i] = a.r_e_ft + a.R_eb @ rb
-            v[i] = a.v_e_fps + a.R_eb @ np.cross(a.omega_b_radps, rb)
-        return HookState(r, v, a.R_eb[:, 1].copy())
+    def _read_raw(self) -> np.ndarray:
+        raw = self._raw
+        for i, node in enumerate(self._read_nodes):
+            raw[i] = node.get_double_value()
+        return raw
 
-    def _airspeed_fps(self) -> float:
-        v_air = self.x[IX["u_fps"]:IX["w_fps"] + 1]
-        R = dcm_l_to_e(self.x[IX["psi_rad"]], self.x[IX["theta_rad"]], self.x[IX["phi_rad"]])
-        return float(np.linalg.norm(R @ v_air - self.wind_e_fps))
+    def hook_state(self) -> HookState:
+        """Each hook's inertial position and velocity (E) from the airframe state now."""
+        r, v, lat, R = np.empty((2, 3)), np.empty((2, 3)), np.empty(3), np.empty((3, 3))
+        hook_kinematics_kernel(self._read_raw(), self._T_ne, self._r0_ecef, self._y0_in, r, v, lat, R)
+        return HookState(r, v, lat)
+
+    def _hook_airspeed_fps(self, hs: HookState) -> float:
+        """The free-stream airspeed at the hooks (what the tunnel's airspeed is to the isolated load)."""
+        return float(np.linalg.norm(hs.v_e_fps.mean(axis=0) - self.wind_e_fps))
 
     def equilibrium_state(self) -> np.ndarray:
         """The load at rest relative to the hooks at the aircraft's present velocity (steady flight)."""
         hs = self.hook_state()
         v_air_e = hs.v_e_fps.mean(axis=0) - self.wind_e_fps
         V = float(np.linalg.norm(v_air_e))
-        psi = math.atan2(v_air_e[1], v_air_e[0]) if V > 1e-6 else 0.0
+        psi = math.atan2(v_air_e[1], v_air_e[0]) if V > 1e-3 else 0.0  # below 1e-3 ft/s: hover, box nose north
         Rz = _rot_z(psi)
         centre = hs.r_e_ft[0]
         rel_h = (Rz.T @ (hs.r_e_ft - centre).T).T       # hooks in a frame aligned with the air-relative path
@@ -111,45 +219,70 @@ class SlungLoad:
         x[IX["p_radps"]:IX["r_radps"] + 1] = 0.0
         return x
 
+    def perturb(self, deltas: dict[str, float]) -> None:
+        """Add ``deltas`` (state name -> value, internal units) to the load state, keeping the load's
+        inertial velocity: (u, v, w) are body components, so an attitude change alone would otherwise turn
+        the flight velocity with the box (in the tunnel, where the box is at rest, it makes no difference)."""
+        for name in deltas:
+            if name not in IX:
+                raise ValueError(f"perturbation of unknown state '{name}'; allowed: {', '.join(STATE_NAMES)}")
+        att = slice(IX["psi_rad"], IX["phi_rad"] + 1)
+        vel = slice(IX["u_fps"], IX["w_fps"] + 1)
+        v_e = dcm_l_to_e(*self.x[att]) @ self.x[vel]
+        for name, value in deltas.items():
+            self.x[IX[name]] += value
+        if not any(n in deltas for n in ("u_fps", "v_fps", "w_fps")):
+            self.x[vel] = dcm_l_to_e(*self.x[att]).T @ v_e
+
     # --- stepping -------------------------------------------------------------------------------------
-    def _write(self, F_e: np.ndarray, R_eb: np.ndarray) -> None:
+    def _write_slow(self, F_e: np.ndarray) -> None:
+        R_eb = self.fdm.airframe_state().R_eb
         for h, F in zip(self.hooks, F_e):
             h.set_force_b_lb(R_eb.T @ F)
-        self.hooks[0].set_location_y_in(self._y0_in + 12.0 * self.x[IX["y_hook_fwd_ft"]])
+        self.hooks[0].set_location_y_in(self._y0_in + (0.0 if self.lock_airframe else
+                                                       12.0 * self.x[IX["y_hook_fwd_ft"]]))
 
     def step(self, y_cmd_ft: float | None = None) -> np.ndarray:
         """Advance the load over the coming JSBSim step and write the hook forces; call before ``fdm.run()``.
         Returns the step-averaged hook forces (2, 3) in E (lb)."""
         if y_cmd_ft is not None:
-            if not (math.isfinite(y_cmd_ft) and abs(y_cmd_ft) <= 20.0):
-                raise ValueError(f"y_cmd_ft = {y_cmd_ft!r} is out of range; allowed: -20 .. 20 ft")
+            if not (math.isfinite(y_cmd_ft) and abs(y_cmd_ft) <= Y_CMD_LIMIT_FT):
+                raise ValueError(f"y_cmd_ft = {y_cmd_ft!r} is out of range; allowed: -{Y_CMD_LIMIT_FT:g} .. "
+                                 f"{Y_CMD_LIMIT_FT:g} ft")
             self.y_cmd_ft = float(y_cmd_ft)
         dt = self.fdm.dt_s
-        hs = self.hook_state()
-        a = self.fdm.airframe_state()
-        self.model.hooks = HookKinematics(hs.r_e_ft, hs.v_e_fps, hs.lat_axis_e)
-        h = dt / self.n_sub
-        u = (self.y_cmd_ft, self._airspeed_fps())
-        F_sum = 0.5 * self.model.outputs(self.x, u, self.wind_e_fps).hook_force_e_lb
-        r0 = hs.r_e_ft
-        for k in range(self.n_sub):
-            self.model.hooks = HookKinematics(r0 + hs.v_e_fps * (k * h), hs.v_e_fps, hs.lat_axis_e)
-            self.x = self.model.step(self.x, h, u, self.wind_e_fps)
-            self.model.hooks = HookKinematics(r0 + hs.v_e_fps * ((k + 1) * h), hs.v_e_fps, hs.lat_axis_e)
-            F = self.model.outputs(self.x, u, self.wind_e_fps).hook_force_e_lb
-            F_sum = F_sum + (F if k < self.n_sub - 1 else 0.5 * F)
-        F_avg = F_sum / self.n_sub
-        if not np.all(np.isfinite(self.x)):
-            raise FloatingPointError(f"slung-load state diverged at t = {self.time_s:.3f} s: {self.x}")
-        self._write(F_avg, a.R_eb)
-        self.last_hook_force_e_lb = F_avg
-        self.impulse_on_airframe_e_lbs += F_avg.sum(axis=0) * dt
+        out = self._out
+        x = coupled_step_kernel(self._read_raw(), self.x, self.n_sub, dt, self.y_cmd_ft, self.wind_e_fps,
+                                self.length_ft, self.model.params, self._T_ne, self._r0_ecef, self._y0_in,
+                                self.lock_airframe, self.locked_hook_force_e_lb, self._r_hook, self._v_hook,
+                                self._lat, self._F_avg, out)
+        if not np.isfinite(x).all():
+            raise FloatingPointError(f"slung-load state diverged at t = {self.time_s:.3f} s: {x}")
+        self.x = x
+        for node, value in zip(self._write_nodes, out[:N_WRITE]):
+            node.set_double_value(value)
+        self.airspeed_fps = out[N_WRITE]
         self.time_s += dt
-        return F_avg
+        F = self._F_avg.copy()
+        self.last_hook_force_e_lb = F
+        self.impulse_on_airframe_e_lbs += (self.locked_hook_force_e_lb if self.lock_airframe else F).sum(axis=0) * dt
+        self._hooks_dirty = True
+        return F
+
+    _hooks_dirty = False
+
+    def _sync_model_hooks(self) -> None:
+        """The model's hook kinematics at the end of the last step (for outputs())."""
+        if self._hooks_dirty:
+            dt = self.fdm.dt_s
+            self.model.hooks = HookKinematics(self._r_hook + self._v_hook * dt, self._v_hook.copy(),
+                                              self._lat.copy())
+            self._hooks_dirty = False
 
     def outputs(self):
         """The load model's measured quantities now (MODEL.md), internal units."""
-        return self.model.outputs(self.x, (self.y_cmd_ft, self._airspeed_fps()), self.wind_e_fps)
+        self._sync_model_hooks()
+        return self.model.outputs(self.x, (self.y_cmd_ft, self.airspeed_fps), self.wind_e_fps, self.length_ft)
 
     def momentum_e_lbs(self) -> np.ndarray:
         return self.model.params.mass_slug * (dcm_l_to_e(self.x[IX["psi_rad"]], self.x[IX["theta_rad"]],

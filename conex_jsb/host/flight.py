@@ -19,6 +19,10 @@ def engage_autopilot(fdm: Fdm, result: TrimResult, altitude_ft: float) -> None:
     fdm.set("ap_heading_rad", math.radians(result.heading_deg))
     fdm.set("ap_theta_trim_rad", math.radians(result.theta_deg))
     fdm.set("ap_phi_trim_rad", math.radians(result.phi_deg))
+    # Evaluate the autopilot once (dt = 0, still disengaged) with the new setpoints: JSBSim's PID integrates
+    # with Adams-Bashforth 2, so a stale previous input (e.g. an altitude error of -1000 ft from before the
+    # setpoints were written) would kick the integrators on the first step (0.02 deg of collective).
+    fdm.run_ic()
     fdm.set("ap_engage", 1.0)
 
 
@@ -34,9 +38,11 @@ def trimmed_fdm(airspeed_kt: float, altitude_ft: float = 1000.0, heading_deg: fl
 
 
 def fly_with_load(airspeed_kt: float, cfg=None, altitude_ft: float = 1000.0, heading_deg: float = 0.0,
-                  n_sub: int = 4, iterations: int = 3, dt_s: float = 1.0 / 120.0, autopilot: bool = True):
+                  n_sub: int = 4, iterations: int = 3, dt_s: float = 1.0 / 120.0, autopilot: bool = True,
+                  lock_airframe: bool = False):
     """Trim the host with the load hanging in its steady equilibrium (fixed-point iteration between the
     aircraft trim and the load's equilibrium under the trimmed hooks), attach it, engage the autopilot.
+    ``lock_airframe``: the airframe feels the constant trim hook forces (held to its trimmed flight).
 
     Returns (fdm, trim result, SlungLoad)."""
     from conex_jsb.host.coupling import SlungLoad
@@ -48,7 +54,7 @@ def fly_with_load(airspeed_kt: float, cfg=None, altitude_ft: float = 1000.0, hea
         load = SlungLoad.attach(fdm, cfg=cfg, n_sub=n_sub)
         F_e = load.last_hook_force_e_lb
     res = trim(fdm, airspeed_kt, 0.0, heading_deg, altitude_ft, F_e)
-    load = SlungLoad.attach(fdm, cfg=cfg, n_sub=n_sub)
+    load = SlungLoad.attach(fdm, cfg=cfg, n_sub=n_sub, lock_airframe=lock_airframe)
     if autopilot:
         engage_autopilot(fdm, res, altitude_ft)
     return fdm, res, load

@@ -120,6 +120,11 @@ PROPERTIES: dict[str, tuple[str, str]] = {
     "ap_phi_trim_rad": ("ap/ch47/phi-trim-rad", "rad"),
 }
 
+# the airframe state the coupling reads every step, in this order (conex_jsb.host.coupling's kernel layout)
+AIRFRAME_RAW = ("ecef_x_ft", "ecef_y_ft", "ecef_z_ft", "v_ecef_x_fps", "v_ecef_y_fps", "v_ecef_z_fps",
+                "lat_geod_rad", "lon_rad", "phi_rad", "theta_rad", "psi_rad", "p_b_radps", "q_b_radps",
+                "r_b_radps", "cg_x_in", "cg_y_in", "cg_z_in")
+
 TRIM_CONTROLS = ("trim_collective_deg", "trim_diff_collective_deg", "trim_lat_cyclic_deg",
                  "trim_diff_lat_cyclic_deg")
 
@@ -221,6 +226,17 @@ class Fdm:
                                 f"'{self.exec.get_model_name()}'")
         return float(self.exec.get_property_value(prop))
 
+    # --- bound access for the per-step hot path --------------------------------------------------------
+    def nodes(self, props: Iterable[str]) -> list:
+        """JSBSim property nodes of raw property names, checked to exist now (reads and writes through a node
+        then cost ~0.2 us instead of a name lookup per call)."""
+        props = list(props)
+        self.require(props)
+        return [self._pm.get_node(p) for p in props]
+
+    def logical_nodes(self, names: Iterable[str]) -> list:
+        return self.nodes(self._prop(n) for n in names)
+
     # --- stepping -------------------------------------------------------------------------------------
     def run_ic(self) -> None:
         if not self.exec.run_ic():
@@ -295,6 +311,14 @@ class HookForce:
         self.fdm.set_raw(self.props["magnitude_lb"], mag)
         for k, v in zip(("dir_x", "dir_y", "dir_z"), d):
             self.fdm.set_raw(self.props[k], v)
+
+    def location_nodes(self) -> list:
+        """Nodes of location-{x,y,z}-in (structural frame, in)."""
+        return self.fdm.nodes(self.props[k] for k in ("x_in", "y_in", "z_in"))
+
+    def force_nodes(self) -> list:
+        """Nodes of magnitude (lb), x, y, z (unit direction, body axes), location-y-in: what the coupling writes."""
+        return self.fdm.nodes(self.props[k] for k in ("magnitude_lb", "dir_x", "dir_y", "dir_z", "y_in"))
 
     def position_b_ft(self, cg_struct_in: np.ndarray) -> np.ndarray:
         """The hook relative to the c.g. in body axes (ft)."""
