@@ -118,7 +118,9 @@ def build_parser() -> argparse.ArgumentParser:
     p_t.add_argument("--no-progress", action="store_true", help="no progress bar")
     p_t.set_defaults(func=_cmd_tunnel)
 
+    from .analysis.cli import add_analysis_parsers
     from .host.cli import add_fly_parser
+    add_analysis_parsers(sub, _add_config_args)
     add_fly_parser(sub)
     return parser
 

@@ -5,10 +5,11 @@ normalised: angles by 1, rates by sqrt(g/l_cg), velocities by sqrt(g/l_cg) l_cg,
 by 1, tensions by the load weight; each element's magnitude is then divided by the absolute sum.
 ``l_cg`` is the distance from the midpoint between the hooks to the load c.g.
 
-Names follow from the dominant weights (never from a frequency): the tension share marks cable stretching,
-the lateral-directional share versus the longitudinal share splits lateral from longitudinal, and the yaw
-share versus the lateral-translation share separates the roll-yaw mode from the lateral pendulum. Modes
-living mostly in appended states (yaw filter, actuator, hysteresis) are named after them.
+Names follow from the mode shape (never from a frequency): the lateral-directional share of the weights
+versus the longitudinal share splits lateral from longitudinal; a mode that moves the lift points mostly
+along their cables is cable stretching; among swinging modes the yaw weight versus the lateral-translation
+weight separates the roll-yaw mode from the lateral pendulum. Modes living mostly in appended states (yaw
+filter, actuator, hysteresis; by participation factor) are named after them.
 """
 
 from __future__ import annotations
@@ -18,6 +19,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from ..frames import dcm_l_to_e
 from ..load.model import STATE_TABLE
 from .linearize import OUTPUTS, PAPER_OUTPUTS, LinearModel
 
@@ -59,6 +61,7 @@ class Mode:
     def as_dict(self) -> dict:
         return {"name": self.name, "real_rad_s": self.real_rad_s, "imag_rad_s": self.imag_rad_s,
                 "frequency_rad_s": self.frequency_rad_s, "damping": self.damping,
+                "stretch_ratio": self.extra.get("stretch_ratio"), "appended_participation": self.appended_share,
                 "weights": {k: round(v, 6) for k, v in self.weights.items()},
                 "phases_deg": {k: round(v, 3) for k, v in self.phases_deg.items()}}
 
@@ -94,28 +97,50 @@ def _share(weights: dict[str, float], names) -> float:
     return sum(weights[n] for n in names)
 
 
-def name_mode(weights: dict[str, float], tensions: np.ndarray, appended_share: float,
+def name_mode(weights: dict[str, float], stretch_ratio: float, appended_share: float,
               appended_top: str | None) -> str:
-    """A mode's name from its dominant weights and its cable-tension pattern.
+    """A mode's name from its dominant weights and how much it stretches the cables.
 
     * mostly appended states (participation > 0.5): named after them;
     * lateral vs longitudinal: the larger displacement share (the sling is symmetric in y, so modes split);
-    * swinging (displacement share above the tension share): the lateral one is the roll-yaw mode if yaw
-      outweighs lateral translation, else the lateral pendulum; the longitudinal one is the pendulum;
-    * tension-dominated: a lateral mode loading the diagonal pairs against each other (1 with 3, 2 with 4,
-      the paper's Fig. 14b) is roll-yaw coupled; one loading side against side is lateral cable stretching;
-      a longitudinal one is longitudinal cable stretching.
+    * cable stretching when more than half of the lift points' motion is along their cables
+      (``stretch_ratio`` > 0.5); otherwise a swinging mode: the lateral one is the roll-yaw mode when yaw
+      outweighs lateral translation, else the lateral pendulum; the longitudinal one is the pendulum.
     """
     if appended_top is not None and appended_share > 0.5:
         return APPENDED_NAMES.get(appended_top, appended_top)
-    lat, lon, ten = _share(weights, LATERAL), _share(weights, LONGITUDINAL), _share(weights, TENSIONS)
-    if lat >= lon:
-        if lat >= ten:
-            return "roll-yaw coupled" if weights["psi_rad"] > weights["y_ft"] else "lateral pendulum"
-        t1, t2, t3, t4 = tensions
-        diagonal, side = abs(t1 + t3 - t2 - t4), abs(t1 + t4 - t2 - t3)
-        return "roll-yaw coupled" if diagonal > side else "lateral cable stretching"
-    return "longitudinal pendulum" if lon >= ten else "longitudinal cable stretching"
+    lateral = _share(weights, LATERAL) >= _share(weights, LONGITUDINAL)
+    if stretch_ratio > 0.5:
+        return "lateral cable stretching" if lateral else "longitudinal cable stretching"
+    if lateral:
+        return "roll-yaw coupled" if weights["psi_rad"] > weights["y_ft"] else "lateral pendulum"
+    return "longitudinal pendulum"
+
+
+def lift_point_jacobian(lin: LinearModel) -> tuple[np.ndarray, np.ndarray]:
+    """(J, e): d(lift point positions, 4x3 flattened)/d(kept states) at trim, and the unit cable directions."""
+    model, x0 = lin.model, lin.x_trim
+
+    def lift_points(x):
+        return x[9:12] + model.params.r_lift_l_ft @ dcm_l_to_e(x[3], x[4], x[5]).T
+
+    jac = np.zeros((12, len(lin.state_index)))
+    for k, i in enumerate(lin.state_index):
+        if i < 12:
+            h = 1e-6
+            xp, xm = x0.copy(), x0.copy()
+            xp[i] += h
+            xm[i] -= h
+            jac[:, k] = ((lift_points(xp) - lift_points(xm)) / (2 * h)).ravel()
+    e = lift_points(x0) - model.hooks.r0_e_ft[model.params.cable_hook]
+    return jac, e / np.linalg.norm(e, axis=1)[:, None]
+
+
+def stretch_ratio(jac: np.ndarray, e: np.ndarray, vec: np.ndarray) -> float:
+    """Sum of |cable length change| over sum of |lift point displacement| for an eigenvector (0 to 1)."""
+    dr = (jac @ vec).reshape(4, 3)
+    total = np.linalg.norm(dr, axis=1).sum()
+    return float(np.abs(np.sum(e * dr, axis=1)).sum() / total) if total > 0 else 0.0
 
 
 def participation(a: np.ndarray):
@@ -131,7 +156,7 @@ def modes(lin: LinearModel, oscillatory_only: bool = False) -> list[Mode]:
     c = lin.sys.C
     vals, vecs, pf = participation(lin.sys.A)
     paper_rows = [OUTPUTS.index(n) for n in PAPER_OUTPUTS]
-    tension_rows = [OUTPUTS.index(n) for n in TENSIONS]
+    jac, e = lift_point_jacobian(lin)
     div = normalisation(lin)
     appended_idx = [k for k, i in enumerate(lin.state_index) if i >= 12]
     out: list[Mode] = []
@@ -147,8 +172,9 @@ def modes(lin: LinearModel, oscillatory_only: bool = False) -> list[Mode]:
         app_share = float(pf[k, appended_idx].sum()) if appended_idx else 0.0
         app_top = STATE_TABLE[lin.state_index[appended_idx[int(np.argmax(pf[k, appended_idx]))]]].name \
             if appended_idx else None
-        name = name_mode(weights, c[tension_rows] @ vec, app_share, app_top)
-        out.append(Mode(name, complex(lam), weights, phases, app_share))
+        sr = stretch_ratio(jac, e, vec)
+        name = name_mode(weights, sr, app_share, app_top)
+        out.append(Mode(name, complex(lam), weights, phases, app_share, {"stretch_ratio": sr}))
     out.sort(key=lambda m: -m.frequency_rad_s)
     _number_repeats(out)
     return out

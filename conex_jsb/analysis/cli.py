@@ -1,0 +1,208 @@
+"""Analysis subcommands: ``trim``, ``modes``, ``freqresp``, ``lco``, ``report`` (thin: parse, call, print)."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import numpy as np
+
+from ..units import from_internal
+
+
+def _json_default(o):
+    if isinstance(o, (np.floating, np.integer)):
+        return o.item()
+    if isinstance(o, np.ndarray):
+        return o.tolist()
+    raise TypeError(type(o))
+
+
+def _print_json(obj) -> None:
+    print(json.dumps(obj, indent=2, default=_json_default, allow_nan=True))
+
+
+def _cmd_trim(args) -> int:
+    from ..cli import _config_from
+    from .plots import plot_trim
+    from .trim import parse_range, slack_airspeed_kt, trim_sweep
+    cfg = _config_from(args)
+    speeds = parse_range(args.airspeeds)
+    if np.any(speeds < 0) or np.any(speeds > 400):
+        raise ValueError(f"--airspeeds {args.airspeeds}: airspeeds must lie in [0, 400] kt")
+    points = trim_sweep(cfg, speeds)
+    slack = slack_airspeed_kt(cfg)
+    records = [p.record() for p in points]
+    if args.plot:
+        plot_trim(records, args.plot, slack)
+    if args.json:
+        _print_json({"load": cfg.load_name, "trim": records, "slack_airspeed_kt": slack})
+        return 0
+    print(f"{'V kt':>6} {'tau_F g':>8} {'tau_R g':>8} {'th_F':>7} {'th_R':>7} {'T1 lb':>8} {'T3 lb':>8} {'theta':>7}")
+    for r in records:
+        print(f"{r['airspeed_kt']:6.1f} {r['tau_fwd_g']:8.3f} {r['tau_rear_g']:8.3f} {r['theta_fwd_deg']:7.2f} "
+              f"{r['theta_rear_deg']:7.2f} {r['T1_lb']:8.1f} {r['T3_lb']:8.1f} {r['theta_deg']:7.2f}")
+    print(f"rear cable slack at {slack:.2f} kt" if slack else "rear cables stay taut")
+    return 0
+
+
+def _cmd_modes(args) -> int:
+    from ..cli import _config_from
+    from .linearize import linearize
+    from .modes import modes
+    from .plots import plot_eigenvectors
+    cfg = _config_from(args)
+    if not (0 <= args.airspeed <= 400):
+        raise ValueError(f"--airspeed {args.airspeed}: allowed range [0, 400] kt")
+    lin = linearize(cfg, args.airspeed)
+    ms = modes(lin)
+    if args.plot:
+        chosen = [m for m in ms if m.name in ("lateral pendulum", "roll-yaw coupled")] or ms[:2]
+        plot_eigenvectors(chosen, args.plot)
+    if args.json:
+        _print_json({"load": cfg.load_name, "airspeed_kt": args.airspeed, "modes": [m.as_dict() for m in ms]})
+        return 0
+    for m in ms:
+        top = ", ".join(f"{k} {v:.2f}" for k, v in sorted(m.weights.items(), key=lambda kv: -kv[1])[:4])
+        print(f"{m.name:36s} {m.real_rad_s:9.4f} {m.imag_rad_s:+9.4f}j  zeta {m.damping:7.4f}   {top}")
+    return 0
+
+
+def _run_channel(run, name: str):
+    """A run's channel named ``quantity_unit`` (or bare quantity) -> (internal values, unit)."""
+    from ..runfile import QUANTITIES
+    quantity, _, unit = name.rpartition("_")
+    if quantity not in QUANTITIES:
+        quantity, unit = name, QUANTITIES.get(name, ("", ""))[1]
+    if quantity not in run.channels:
+        raise ValueError(f"channel '{name}' is not in {run.path}; it has: {', '.join(sorted(run.channels))}")
+    return run.channels[quantity], unit or QUANTITIES[quantity][1]
+
+
+def run_airspeed_kt(run) -> float:
+    from ..units import fps_to_kt
+    if run.has("airspeed"):
+        return float(fps_to_kt(np.mean(run.channels["airspeed"])))
+    v = run.sidecar.get("run", {}).get("airspeed_kt")
+    if v is None:
+        raise ValueError(f"{run.path}: no airspeed column and no run.airspeed_kt in the sidecar")
+    return float(v)
+
+
+def run_config(run):
+    """The configuration a run declares: its sidecar's load preset plus every section it overrides."""
+    from ..config import load_config
+    side = run.path.with_suffix(".toml")
+    load = run.sidecar.get("run", {}).get("load", "conex-2k")
+    return load_config(load, side if side.exists() else None)
+
+
+def _cmd_freqresp(args) -> int:
+    from ..runfile import read_run
+    from .freqresp import cifer_cost, frequency_response, model_response
+    from .linearize import linearize
+    from .plots import plot_frf
+    run = read_run(args.run)
+    u, u_unit = _run_channel(run, args.input)
+    y, y_unit = _run_channel(run, args.output)
+    frf = frequency_response(run.t_s, u, y)
+    # H in the named units: (y in its unit) / (u in its unit)
+    factor = float(from_internal(1.0, y_unit)) / float(from_internal(1.0, u_unit))
+    out = {"input": args.input, "output": args.output, "unit": f"{y_unit}/{u_unit}",
+           "omega_rad_s": frf.omega_rad_s, "magnitude_db": 20 * np.log10(np.abs(frf.h * factor)),
+           "phase_deg": frf.phase_deg, "coherence": frf.coherence}
+    model_h = None
+    if not args.no_model:
+        cfg = run_config(run)
+        v_kt = run_airspeed_kt(run)
+        lin = linearize(cfg, v_kt)
+        out_name = _internal_output_name(args.output)
+        model_h = model_response(lin.sys, out_name, frf.omega_rad_s)
+        out["model_airspeed_kt"] = v_kt
+        out["model_magnitude_db"] = 20 * np.log10(np.abs(model_h * factor))
+        out["model_phase_deg"] = np.degrees(np.unwrap(np.angle(model_h)))
+        out["cifer_cost_J"] = cifer_cost(frf, model_h)
+    if args.plot:
+        from ..analysis.freqresp import FrequencyResponse
+        plot_frf(FrequencyResponse(frf.omega_rad_s, frf.h * factor, frf.coherence),
+                 None if model_h is None else model_h * factor, args.plot, f"{args.output} / {args.input}",
+                 f"{y_unit}/{u_unit}")
+    if args.json:
+        _print_json(out)
+    else:
+        j = out.get("cifer_cost_J")
+        print(f"{args.output}/{args.input}: {len(frf.omega_rad_s)} points, coherence >= 0.6 at "
+              f"{int(np.sum(frf.coherence >= 0.6))}" + (f"; CIFER cost J = {j:.1f}" if j is not None else ""))
+    return 0
+
+
+def _internal_output_name(column: str) -> str:
+    from ..runfile import QUANTITIES
+    from .linearize import OUTPUTS
+    quantity = column.rpartition("_")[0] if column.rpartition("_")[0] in QUANTITIES else column
+    for name in OUTPUTS:
+        if name.rpartition("_")[0] == quantity:
+            return name
+    raise ValueError(f"the linear model has no output '{column}'; it has: {', '.join(OUTPUTS)}")
+
+
+def _cmd_lco(args) -> int:
+    from ..runfile import read_run
+    from .lco import lco_analysis
+    run = read_run(args.run)
+    res = lco_analysis(run.t_s, run.channels, args.window).as_dict()
+    if args.json:
+        _print_json(res)
+    else:
+        a = res["amplitude_deg"]
+        print(f"LCO over {res['window_s'][0]:.1f}-{res['window_s'][1]:.1f} s: psi {a['psi']:.2f} deg, phi {a['phi']:.2f}"
+              f" deg, theta {a['theta']:.2f} deg at {res['lco_frequency_rad_s']:.2f} rad/s; roll-yaw phase "
+              f"{res['roll_yaw_phase_deg']:.0f} deg; pitch at twice: {res['pitch_at_twice_lateral']}")
+    return 0
+
+
+def _cmd_report(args) -> int:
+    from ..cli import _config_from
+    from .report import write_report
+    cfg = _config_from(args)
+    path = write_report(cfg, Path(args.out), quick=args.quick)
+    print(f"wrote {path}")
+    return 0
+
+
+def add_analysis_parsers(sub, add_config_args) -> None:
+    p = sub.add_parser("trim", help="static equilibrium against airspeed (paper Fig. 6) and the slack airspeed")
+    add_config_args(p)
+    p.add_argument("--airspeeds", default="0:150:5", help="START:STOP:STEP or V1,V2,... in kt")
+    p.add_argument("--json", action="store_true")
+    p.add_argument("--plot", type=Path, default=None, help="write a Fig. 6 style plot (PNG)")
+    p.set_defaults(func=_cmd_trim)
+
+    p = sub.add_parser("modes", help="eigenvalues, damping, paper-normalised weights and mode names")
+    add_config_args(p)
+    p.add_argument("--airspeed", type=float, default=91.0, help="kt")
+    p.add_argument("--json", action="store_true")
+    p.add_argument("--plot", type=Path, default=None, help="eigenvector plot in the style of Fig. 14 (PNG)")
+    p.set_defaults(func=_cmd_modes)
+
+    p = sub.add_parser("freqresp", help="frequency response with coherence from a run (CSV + sidecar)")
+    p.add_argument("run", type=Path)
+    p.add_argument("--input", default="y_cmd", help="input channel, e.g. y_cmd or y_cmd_ft")
+    p.add_argument("--output", default="phi_deg", help="output channel with its unit, e.g. phi_deg")
+    p.add_argument("--no-model", action="store_true", help="do not overlay the linear model")
+    p.add_argument("--json", action="store_true")
+    p.add_argument("--plot", type=Path, default=None, help="Bode plot with coherence (PNG)")
+    p.set_defaults(func=_cmd_freqresp)
+
+    p = sub.add_parser("lco", help="limit-cycle amplitude, frequency and phase from a run")
+    p.add_argument("run", type=Path)
+    p.add_argument("--window", type=float, default=30.0, help="analyse the last WINDOW seconds")
+    p.add_argument("--json", action="store_true")
+    p.set_defaults(func=_cmd_lco)
+
+    p = sub.add_parser("report", help="reproduce the paper's results and write docs/paper-comparison.md")
+    add_config_args(p)
+    p.add_argument("--out", type=Path, default=Path("docs"))
+    p.add_argument("--quick", action="store_true", help="fewer and shorter nonlinear runs")
+    p.set_defaults(func=_cmd_report)
+

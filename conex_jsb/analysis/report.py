@@ -1,0 +1,204 @@
+"""``conex-jsb report``: the paper's results reproduced side by side (docs/paper-comparison.md + figures).
+
+Only the block between the markers below is rewritten, so sections other issues add to the same file stay.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+from scipy.optimize import brentq
+
+from .. import __version__
+from ..config import Config
+from ..sim.inputs import AirspeedSchedule, HookInput
+from ..sim.job import channels_by_quantity
+from ..sim.run import simulate_tunnel
+from ..units import kt_to_fps
+from .freqresp import cifer_cost, frequency_response, model_response
+from .lco import lco_analysis
+from .linearize import linearize
+from .modes import find_mode, modes
+from .plots import plot_eigenvectors, plot_frf, plot_locus, plot_lco, plot_trim
+from .sweep import locus_table, modal_sweep, onset_airspeed_kt
+from .trim import slack_airspeed_kt, trim_sweep
+
+BEGIN = "<!-- BEGIN conex-jsb report: isolated load (generated; edit conex_jsb/analysis/report.py instead) -->"
+END = "<!-- END conex-jsb report: isolated load -->"
+
+PAPER_TABLE2 = {  # paper Table 2, 91 kt, [real, imag] rad/s (paper_results.toml)
+    "lateral cable stretching": (-1.25, 19.9), "longitudinal cable stretching": (-0.677, 18.4),
+    "2nd longitudinal cable stretching": (-1.49, 9.88), "roll-yaw coupled": (0.342, 4.40),
+    "longitudinal pendulum": (-0.062, 2.04), "lateral pendulum": (0.003, 1.32),
+}
+
+
+@dataclass
+class Row:
+    quantity: str
+    paper: str
+    ours: str
+    difference: str
+    why: str
+
+
+def _pct(ours: float, paper: float) -> str:
+    return f"{100 * (ours - paper) / abs(paper):+.1f} %"
+
+
+def _drag_for_slack(cfg: Config, target_kt: float) -> float | None:
+    """The end-on and vertical drag coefficient (cd_x = cd_z) that would put rear-cable slack at ``target_kt``."""
+    def f(cd):
+        s = slack_airspeed_kt(cfg.replace({"aero.cd_x": cd, "aero.cd_z": cd}), v_max_kt=300.0)
+        return (s if s is not None else 300.0) - target_kt
+    lo = cfg.aero.cd_x
+    try:
+        return float(brentq(f, lo, 6.0, xtol=1e-3)) if f(lo) > 0 > f(6.0) else None
+    except ValueError:
+        return None
+
+
+def compute(cfg: Config, out_dir: Path, quick: bool = False) -> tuple[list[Row], dict]:
+    fig_dir = out_dir / "figures"
+    facts: dict = {}
+    rows: list[Row] = []
+
+    # Fig. 6: trim against airspeed, slack airspeed
+    trim = trim_sweep(cfg, np.arange(0.0, 150.0 + 1e-9, 5.0))
+    slack = slack_airspeed_kt(cfg)
+    recs = [p.record() for p in trim]
+    plot_trim(recs, fig_dir / "fig06_trim.png", slack)
+    facts["slack_kt"] = slack
+    d_theta_f = recs[-1]["theta_fwd_deg"] - recs[0]["theta_fwd_deg"]
+    cd_needed = _drag_for_slack(cfg, 105.0)
+    rows.append(Row("rear-cable slack airspeed (trim)", "105 kt (linear analysis), 104 kt (tunnel)",
+                    f"{slack:.1f} kt" if slack else "none below 250 kt",
+                    f"{slack - 105:+.1f} kt" if slack else "-",
+                    "Slack comes from the load trailing aft under drag. The drag coefficients are estimates "
+                    f"(cd = {cfg.aero.cd_x:g}, a bluff box); slack at 105 kt would need cd_x = cd_z = "
+                    f"{cd_needed:.2f}" if cd_needed else "Slack comes from drag; no cd in range moves it to 105 kt"))
+    rows.append(Row("theta_F change over 0-150 kt", "about 30 deg", f"{d_theta_f:.1f} deg",
+                    f"{d_theta_f - 30:+.1f} deg", "follows the same drag estimate as the slack speed"))
+    rows.append(Row("trim trend", "tau_F rises, tau_R falls; psi, phi near zero",
+                    f"tau_F {recs[0]['tau_fwd_g']:.2f} -> {recs[-1]['tau_fwd_g']:.2f} g, tau_R "
+                    f"{recs[0]['tau_rear_g']:.2f} -> {recs[-1]['tau_rear_g']:.2f} g, |psi|,|phi| < "
+                    f"{max(max(abs(r['psi_deg']), abs(r['phi_deg'])) for r in recs):.1g} deg", "same trend", "the sling is symmetric"))
+
+    # Fig. 15: modes against airspeed; Table 2 at 91 kt
+    sweep = modal_sweep(cfg, np.arange(0.0, 200.0 + 1e-9, 5.0))
+    plot_locus(locus_table(sweep), fig_dir / "fig15_root_locus.png", slack)
+    onset = onset_airspeed_kt(cfg, "roll-yaw coupled", sweep)
+    facts["roll_yaw_onset_kt"] = onset
+    rows.append(Row("roll-yaw mode turns unstable", "50 kt", f"{onset:.1f} kt" if onset else "never",
+                    f"{onset - 50:+.1f} kt" if onset else "-",
+                    "the unstable roll-yaw mode comes from the lag of the unsteady yaw moment (paper eqs. 4-5, "
+                    "paper data) against the sling's yaw stiffness, which depends on the estimated cable curve "
+                    "and damping"))
+    lin91 = linearize(cfg, 91.0)
+    m91 = modes(lin91)
+    plot_eigenvectors([find_mode(m91, n) for n in ("lateral pendulum", "roll-yaw coupled")],
+                      fig_dir / "fig14_eigenvectors_91kt.png")
+    for name, (re_p, im_p) in PAPER_TABLE2.items():
+        try:
+            m = find_mode(m91, name)
+        except KeyError:
+            rows.append(Row(f"{name}, 91 kt", f"{re_p} +- {im_p}i", "not found", "-", "no mode of that name"))
+            continue
+        why = {"lateral pendulum": "pendulum geometry (paper rigging); damping from aero and cables",
+               "longitudinal pendulum": "pendulum geometry; the trail angle follows the drag estimate",
+               "roll-yaw coupled": "see the onset row",
+               }.get(name, "cable stretching follows the slope of the estimated cable curve (paper Fig. 10 "
+                           "is not reproduced in the text) at the trim tensions")
+        rows.append(Row(f"{name}, 91 kt", f"{re_p} +- {im_p}i", f"{m.real_rad_s:.3f} +- {m.imag_rad_s:.2f}i",
+                        f"imag {_pct(m.imag_rad_s, im_p)}, real {m.real_rad_s - re_p:+.3f}", why))
+    facts["modes_91kt"] = {m.name: (m.real_rad_s, m.imag_rad_s) for m in m91}
+
+    # hover pendulum
+    hover = find_mode(modes(linearize(cfg, 0.0)), "lateral pendulum")
+    rows.append(Row("hover lateral pendulum", "stable, lightly damped; no LCO",
+                    f"{hover.real_rad_s:.4f} +- {hover.imag_rad_s:.3f}i (zeta {hover.damping:.4f})",
+                    "agrees" if hover.real_rad_s <= 0 else "unstable",
+                    "no aerodynamic damping in hover; only cable damping, which the pendulum barely strains"))
+
+    # Fig. 8: nonlinear LCO runs
+    speeds = [40.0, 65.0, 80.0, 100.0] if quick else [30.0, 40.0, 50.0, 65.0, 80.0, 91.0, 100.0, 105.0]
+    duration, window = (100.0, 30.0) if quick else (200.0, 40.0)
+    lco_cfg = cfg.replace({"sim.sample_rate_hz": 50.0})
+    lco_rows = []
+    for v in speeds:
+        run = simulate_tunnel(lco_cfg, AirspeedSchedule(kt_to_fps(v)), duration, perturb={"psi_rad": math.radians(3)})
+        res = lco_analysis(run.t_s, channels_by_quantity(run), window)
+        lco_rows.append({"airspeed_kt": v, **res.as_dict()})
+    plot_lco(lco_rows, fig_dir / "fig08_lco.png")
+    facts["lco"] = lco_rows
+    by_v = {r["airspeed_kt"]: r for r in lco_rows}
+    freqs = [r["lco_frequency_rad_s"] for r in lco_rows if r["amplitude_deg"]["psi"] > 1.0]
+    rows.append(Row("LCO frequency (nonlinear runs)", "2.5-4.5 rad/s",
+                    f"{min(freqs):.2f}-{max(freqs):.2f} rad/s" if freqs else "no LCO", "inside" if freqs and
+                    2.5 <= min(freqs) and max(freqs) <= 4.5 else "outside", "the roll-yaw mode's frequency"))
+    for v, psi_p, phi_p in ((80.0, 20, 15), (100.0, 27, 20)):
+        if v in by_v:
+            a = by_v[v]["amplitude_deg"]
+            rows.append(Row(f"LCO amplitude at {v:.0f} kt", f"psi {psi_p}, phi {phi_p} deg",
+                            f"psi {a['psi']:.1f}, phi {a['phi']:.1f} deg",
+                            f"psi {a['psi'] - psi_p:+.1f}, phi {a['phi'] - phi_p:+.1f} deg",
+                            "the LCO saturates where the diagonal cables go slack; its size depends on the "
+                            "estimated cable curve, damping and drag, and on the tunnel's cable hysteresis"))
+    r78 = by_v.get(80.0) or lco_rows[-1]
+    rows.append(Row("roll-yaw relative phase; pitch at twice the LCO frequency", "180 deg; yes (from 78 kt)",
+                    f"{r78['roll_yaw_phase_deg']:.0f} deg; {'yes' if r78['pitch_at_twice_lateral'] else 'no'} "
+                    f"(ratio {r78['pitch_to_lateral_frequency_ratio']:.2f})", "", ""))
+
+    # Fig. 13: frequency responses at 91 kt
+    sweep_in = HookInput("sweep", start_s=5.0, amplitude_ft=0.3, sweep_omega_start_rad_s=0.3,
+                         sweep_omega_end_rad_s=12.0, sweep_duration_s=120.0 if quick else 200.0)
+    run = simulate_tunnel(lco_cfg, AirspeedSchedule(kt_to_fps(91.0)), sweep_in.sweep_duration_s + 10.0, sweep_in)
+    for out_name in ("phi_rad", "psi_rad"):
+        frf = frequency_response(run.t_s, run.output("y_cmd_ft"), run.output(out_name))
+        hm = model_response(lin91.sys, out_name, frf.omega_rad_s)
+        j = cifer_cost(frf, hm)
+        q = out_name.split("_")[0]
+        plot_frf(frf, hm, fig_dir / f"fig13_{q}_over_ycmd_91kt.png", f"{q}_L / Y_cmd at 91 kt", "rad/ft")
+        near = (frf.omega_rad_s > 1.2) & (frf.omega_rad_s < 1.6)
+        coh = float(np.mean(frf.coherence[near])) if near.any() else float("nan")
+        rows.append(Row(f"{q}/Y_cmd coherence near the lateral pendulum (91 kt)", "well above 0.6",
+                        f"{coh:.2f} (CIFER J vs our linear model {j:.0f})", "",
+                        "the nonlinear response includes the LCO, which is not in the input's linear correlation"))
+    return rows, facts
+
+
+def render(rows: list[Row], cfg: Config) -> str:
+    lines = [BEGIN, "", f"## Isolated load (issue 3): {cfg.load_name}, conex-jsb {__version__}", "",
+             "Generated by `conex-jsb report --load " + cfg.load_name + " --out docs/`. Our model's estimated "
+             "values (provenance `estimate` in the presets) are not calibrated unless the preset says so.", "",
+             "| quantity | paper | ours | difference | why we differ |", "|---|---|---|---|---|"]
+    for r in rows:
+        lines.append(f"| {r.quantity} | {r.paper} | {r.ours} | {r.difference} | {r.why} |")
+    lines += ["", "Figures (redone by the project):", "",
+              "![Fig. 6](figures/fig06_trim.png)", "![Fig. 8](figures/fig08_lco.png)",
+              "![Fig. 13 phi](figures/fig13_phi_over_ycmd_91kt.png)",
+              "![Fig. 13 psi](figures/fig13_psi_over_ycmd_91kt.png)",
+              "![Fig. 14](figures/fig14_eigenvectors_91kt.png)", "![Fig. 15](figures/fig15_root_locus.png)", "",
+              END]
+    return "\n".join(lines) + "\n"
+
+
+def write_report(cfg: Config, out_dir: Path, quick: bool = False) -> Path:
+    out_dir.mkdir(parents=True, exist_ok=True)
+    rows, _ = compute(cfg, out_dir, quick)
+    block = render(rows, cfg)
+    path = out_dir / "paper-comparison.md"
+    text = path.read_text() if path.exists() else "# Paper comparison\n\n"
+    if BEGIN in text and END in text:
+        head, rest = text.split(BEGIN, 1)
+        tail = rest.split(END, 1)[1].lstrip("\n")
+        text = head + block + ("\n" + tail if tail else "")
+    else:
+        text = text.rstrip("\n") + "\n\n" + block
+    tmp = path.with_suffix(".md.part")
+    tmp.write_text(text)
+    tmp.replace(path)
+    return path
