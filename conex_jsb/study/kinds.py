@@ -73,10 +73,14 @@ def run_tunnel_cases(study: Study, cases: list[Case], threads: int | None = 1) -
     for case in cases:
         try:
             cfg, run = _prepare(study, case)
+        except (ConfigError, ValueError) as err:
+            rows[case.case_id] = _row(study, case, "error", str(err))
+            continue
+        try:
             dt, n_steps, rec_every, v, y = _tunnel_histories(cfg, run)
             perturb = _perturbations(run)
         except (ConfigError, ValueError) as err:
-            rows[case.case_id] = _row(study, case, "error", str(err))
+            rows[case.case_id] = _row(study, case, "error", str(err), cfg=cfg, run=run)
             continue
         groups[(dt, n_steps, rec_every)].append((case, cfg, run, BatchRun(cfg, v, y, perturb)))
     for (dt, n_steps, rec_every), items in groups.items():

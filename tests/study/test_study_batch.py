@@ -1,0 +1,72 @@
+"""The batch kernel is the core's model: same trajectories as simulate_tunnel run one by one, same
+equilibrium as static_equilibrium, same divergence verdicts; runs in a batch do not affect each other."""
+
+import numpy as np
+import pytest
+
+from conex_jsb.config import load_config
+from conex_jsb.load.equilibrium import static_equilibrium
+from conex_jsb.load.model import OUTPUT_NAMES, LoadModel
+from conex_jsb.sim.batch import BatchRun, batch_equilibrium, run_batch
+from conex_jsb.sim.inputs import AirspeedSchedule, HookInput
+from conex_jsb.sim.run import SimulationDiverged, simulate_tunnel
+from conex_jsb.units import kt_to_fps
+from helpers import assert_channels_close
+
+DUR, DT = 8.0, 0.01
+
+
+def _cases():
+    return [
+        (load_config("conex-2k"), AirspeedSchedule(kt_to_fps(78.0)), HookInput(), {"psi_rad": 0.05}),
+        (load_config("conex-4k", overrides={"rig.cable_length_ft": 12.0, "cable.model": "linear"}),
+         AirspeedSchedule(kt_to_fps(40.0), kt_to_fps(110.0), 0.0, DUR), HookInput(), {}),
+        (load_config("conex-2k", overrides={"cable.model": "hysteretic", "aero.model": "static"}),
+         AirspeedSchedule(kt_to_fps(91.0)), HookInput(kind="doublet", start_s=1.0, amplitude_ft=0.5), {"y_ft": 0.5}),
+    ]
+
+
+def test_batch_matches_one_by_one():
+    cases = _cases()
+    n = int(round(DUR / DT))
+    t = np.arange(n + 1) * DT
+    runs = [BatchRun(cfg, sch(t), inp(t), pert) for cfg, sch, inp, pert in cases]
+    res = run_batch(runs, DT, DUR, 1, OUTPUT_NAMES)
+    assert list(res.status) == [0, 0, 0]
+    for k, (cfg, sch, inp, pert) in enumerate(cases):
+        ref = simulate_tunnel(cfg, sch, DUR, inp, pert)
+        np.testing.assert_allclose(res.t_s, ref.t_s)
+        assert_channels_close({n_: res.outputs[k][:, i] for i, n_ in enumerate(OUTPUT_NAMES)},
+                              {n_: ref.outputs[:, i] for i, n_ in enumerate(OUTPUT_NAMES)},
+                              atol=1e-7, rtol=1e-7, what=f"batch run {k} vs simulate_tunnel")
+    # a run's result does not depend on its batch companions
+    alone = run_batch(runs[1:2], DT, DUR, 5, ("psi_rad", "T1_lb"))
+    np.testing.assert_array_equal(alone.outputs[0], res.outputs[1][::5][:, [OUTPUT_NAMES.index("psi_rad"),
+                                                                             OUTPUT_NAMES.index("T1_lb")]])
+
+
+def test_batch_equilibrium_is_static_equilibrium():
+    models = [LoadModel(load_config(p, overrides={"rig.cable_length_ft": L})) for p in ("conex-2k", "conex-4k")
+              for L in (12.0, 20.0)]
+    v = np.array([kt_to_fps(k) for k in (0.0, 60.0, 100.0, 130.0)])
+    xb = batch_equilibrium(models, v)
+    for m, vi, x in zip(models, v, xb):
+        np.testing.assert_allclose(x, static_equilibrium(m, vi), atol=1e-9)
+
+
+def test_divergence_is_reported_per_run_like_simulate_tunnel():
+    cfg_bad = load_config("conex-2k", overrides={"sim.max_rate_radps": 0.02})
+    cfg_ok = load_config("conex-2k")
+    n = int(round(DUR / DT))
+    v = np.full(n + 1, kt_to_fps(78.0))
+    runs = [BatchRun(cfg_ok, v, np.zeros(n + 1), {"psi_rad": 0.05}),
+            BatchRun(cfg_bad, v, np.zeros(n + 1), {"psi_rad": 0.05})]
+    res = run_batch(runs, DT, DUR, 10, ("psi_rad",))
+    assert list(res.status) == [0, 2]
+    with pytest.raises(SimulationDiverged) as info:
+        simulate_tunnel(cfg_bad, AirspeedSchedule(v[0]), DUR, perturb={"psi_rad": 0.05})
+    assert res.t_fail_s[1] == pytest.approx(info.value.t_s)
+    assert "diverged" in res.errors[1] and res.errors[0] == ""
+    assert np.isfinite(res.outputs[0]).all()
+    k_fail = int(res.t_fail_s[1] / DT) // 10
+    assert np.isnan(res.outputs[1][k_fail + 1:]).all()
