@@ -1,0 +1,60 @@
+"""The effect library: candidate corrections of the declared model, each "absent" by default.
+
+:func:`library` lists every effect that can act on a configuration and a run's channels. One module per
+effect kind; they share the interface of :mod:`conex_jsb.effects.base`.
+"""
+
+from __future__ import annotations
+
+from typing import Iterable, Mapping
+
+from .actuator_lag import ActuatorLag
+from .airspeed_calibration import AirspeedCalibration
+from .base import Applied, Effect, Parameter, apply_inputs, apply_model_effects, apply_sensors
+from .cable_curve import CableCurve
+from .cable_hysteresis import CableHysteresis
+from .cable_length import CableLengthMismatch
+from .cable_stiffness import CableStiffness
+from .cg_offset import CgOffset
+from .hook_position import HookSeparation, RearHookHeight
+from .inertia_scale import InertiaScale
+from .rate_damping import RateDamping
+from .sensor import SensorBias, SensorDelay, SensorScale
+from .unsteady_yaw import UnsteadyYaw
+
+# Output channels a sensor bias/scale candidate may be fitted to (inputs and positions are excluded:
+# positions and velocities are rarely measured directly, and a bias on an input is an input error).
+SENSOR_QUANTITIES = ("phi", "theta", "psi", "p", "q", "r", "tau_fwd", "tau_rear", "theta_fwd", "phi_fwd",
+                     "theta_rear", "phi_rear", "T1", "T2", "T3", "T4")
+
+
+def all_effects(channels: Iterable[str] = SENSOR_QUANTITIES) -> list[Effect]:
+    """Every effect of the library; sensor bias/scale once per quantity in ``channels``."""
+    out: list[Effect] = [
+        CableCurve(), CableStiffness(), CableHysteresis(), UnsteadyYaw(),
+        RateDamping(axis="roll"), RateDamping(axis="pitch"), RateDamping(axis="yaw"),
+        CgOffset(), InertiaScale(), RearHookHeight(), HookSeparation(),
+        CableLengthMismatch(pattern="left_minus_right"), CableLengthMismatch(pattern="rear_minus_front"),
+        ActuatorLag(), AirspeedCalibration(), SensorDelay(),
+    ]
+    qs = [q for q in SENSOR_QUANTITIES if q in set(channels)]
+    out += [SensorBias(quantity=q) for q in qs]
+    out += [SensorScale(quantity=q) for q in qs]
+    return out
+
+
+def library(cfg, channels: Mapping[str, object]) -> list[Effect]:
+    """The effects applicable to configuration ``cfg`` and a run with these measured ``channels``."""
+    return [e for e in all_effects(channels) if e.applicable(cfg, channels)]
+
+
+def by_name(name: str, channels: Iterable[str] = SENSOR_QUANTITIES) -> Effect:
+    for e in all_effects(channels):
+        if e.name == name:
+            return e
+    known = ", ".join(e.name for e in all_effects(channels))
+    raise KeyError(f"effect '{name}' is unknown; known: {known}")
+
+
+__all__ = ["Effect", "Parameter", "Applied", "library", "all_effects", "by_name", "apply_model_effects",
+           "apply_inputs", "apply_sensors", "SENSOR_QUANTITIES"]

@@ -1,0 +1,22 @@
+"""Airspeed calibration error: the recorded airspeed is ``(1 + error)`` times the true airspeed."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+from .base import Effect, Parameter
+
+
+@dataclass(frozen=True)
+class AirspeedCalibration(Effect):
+    name: str = "airspeed_calibration"
+    place: str = "input"
+    description: str = "recorded airspeed reads high (positive) or low by a fraction"
+    parameters: tuple = (Parameter("airspeed_scale_error", -0.3, 0.3, 0.0, 0.02,
+                                   "recorded = (1 + error) * true"),)
+
+    def transform_inputs(self, t_s, inputs, values):
+        (e,) = self.check(values)
+        out = dict(inputs)
+        out["airspeed"] = inputs["airspeed"] / (1.0 + e)
+        return out

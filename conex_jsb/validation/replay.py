@@ -1,0 +1,238 @@
+"""Replay: simulate the declared (or augmented) configuration with the run's own inputs.
+
+The forward hook follows the measured hook position when there is one (the command fed to the actuator is
+``y + tau dy/dt``, the inverse of its lag), else the measured command. The airspeed is the measured one.
+The initial state is estimated from the first samples: the rigid-body states that best explain the measured
+outputs and their slopes at the first instant, pulled toward the model's own static equilibrium where the
+channels say nothing. Pure computation; no I/O.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from typing import Mapping, Sequence
+
+import numpy as np
+from scipy.optimize import least_squares
+from scipy.signal import savgol_filter
+
+from ..config import Config
+from ..effects.base import Applied, apply_inputs, apply_model_effects, apply_sensors
+from ..load.equilibrium import EquilibriumError, static_equilibrium
+from ..load.model import N_OUTPUTS, N_RIGID, N_STATES, OUTPUT_NAMES, STATE_TABLE, LoadModel, system_derivs, system_outputs
+from ..runfile import QUANTITIES
+from ..sim.inputs import HookInput
+from ..sim.run import SimulationDiverged, simulate_tunnel
+
+# quantity -> index into the model's outputs
+OUTPUT_OF = {n.rpartition("_")[0] if n.rpartition("_")[0] in QUANTITIES else n: i for i, n in enumerate(OUTPUT_NAMES)}
+OUTPUT_OF = {q: i for q, i in OUTPUT_OF.items() if q in QUANTITIES}
+INPUTS = ("airspeed", "y_cmd", "y_hook_fwd")
+INIT_WINDOW_S = 0.5
+PRIOR_WEIGHT = 3.0   # prior on each rigid state: its STATE_TABLE scale about the model's equilibrium
+_STATE_SCALE = np.array([s.scale for s in STATE_TABLE[:N_RIGID]])
+
+
+class Tabulated:
+    """A time-tabulated signal usable as simulate_tunnel's airspeed schedule (called with step times)."""
+
+    def __init__(self, t_s: np.ndarray, values: np.ndarray):
+        self.t_s, self.values = np.asarray(t_s, float), np.asarray(values, float)
+
+    def __call__(self, t):
+        return np.interp(np.asarray(t, float), self.t_s, self.values)
+
+
+@dataclass
+class ReplayResult:
+    t_s: np.ndarray                   # the run's time grid
+    channels: dict[str, np.ndarray]   # predicted measured channels (after sensor effects), internal units
+    x0: np.ndarray
+    cfg: Config
+    diverged_at_s: float | None = None
+    raw: dict[str, np.ndarray] | None = None   # predicted channels before sensor effects
+
+
+def output_channels(channels: Mapping[str, np.ndarray], hook_driven: bool) -> list[str]:
+    """The measured channels the model predicts (inputs excluded)."""
+    skip = set(INPUTS)
+    return [q for q in channels if q in OUTPUT_OF and q not in skip]
+
+
+def noise_scale(y: np.ndarray, dt_s: float, window_s: float = 1.0) -> float:
+    """Rough per-channel noise level, coloured noise included: the rms of what a ``window_s`` quadratic
+    smoother leaves, floored."""
+    w = max(5, int(round(window_s / dt_s)) | 1)
+    if y.size <= w:
+        return float(np.std(y) + 1e-9)
+    r = y - savgol_filter(y, w, 2)
+    return float(max(np.std(r), 1e-6 * (np.ptp(y) + 1e-9), 1e-9))
+
+
+def _local_fit(t: np.ndarray, y: np.ndarray, window_s: float) -> tuple[float, float]:
+    m = t - t[0] <= window_s
+    tt, yy = t[m] - t[0], y[m]
+    if tt.size < 4:
+        return float(y[0]), 0.0
+    c = np.polyfit(tt, yy, 2)
+    return float(c[2]), float(c[1])
+
+
+def _rk4_lag_factor(dt_s: float, tau_s: float) -> float:
+    """One RK4 step of y' = (u - y)/tau with u held: y_next = a y + (1 - a) u."""
+    h = dt_s / tau_s
+    return 1.0 - h + h * h / 2.0 - h ** 3 / 6.0 + h ** 4 / 24.0
+
+
+def hook_command(t_rel: np.ndarray, channels: Mapping[str, np.ndarray], cfg: Config) -> tuple[np.ndarray, np.ndarray, str]:
+    """The command (on the simulation's step times) that makes the model's hook actuator reproduce the
+    measured hook position, or else the measured command; (step times, values, which).
+
+    The inverse is exact for the integrator: the measured position (lightly smoothed) is interpolated onto
+    the step times and ``u_k = (y_{k+1} - a y_k) / (1 - a)`` inverts one RK4 step of the first-order lag.
+    """
+    dt = cfg.sim.dt_s
+    t_steps = np.arange(int(round(t_rel[-1] / dt)) + 2) * dt
+    if "y_hook_fwd" in channels:
+        y = np.asarray(channels["y_hook_fwd"], float)
+        h = float(t_rel[1] - t_rel[0])
+        w = max(5, int(round(0.04 / h)) | 1)
+        if y.size > w:
+            y = savgol_filter(y, w, 2)
+        ys = np.interp(t_steps, t_rel, y)
+        a = _rk4_lag_factor(dt, cfg.fwd_hook_actuator.time_constant_s)
+        u = np.empty_like(ys)
+        u[:-1] = (ys[1:] - a * ys[:-1]) / (1.0 - a)
+        u[-1] = u[-2]
+        return t_steps, u, "y_hook_fwd"
+    if "y_cmd" in channels:
+        return t_steps, np.interp(t_steps, t_rel, np.asarray(channels["y_cmd"], float)), "y_cmd"
+    return t_steps, np.zeros_like(t_steps), "none"
+
+
+def smooth_airspeed(t_rel: np.ndarray, v: np.ndarray, window_s: float = 1.0) -> np.ndarray:
+    """The tunnel's airspeed changes slowly; a 1 s linear smoother keeps ramps and drops sensor noise."""
+    h = float(t_rel[1] - t_rel[0])
+    w = max(3, int(round(window_s / h)) | 1)
+    return savgol_filter(v, w, 1) if v.size > w else np.full_like(v, np.mean(v))
+
+
+def _undo_sensors(qs, y0, s0, sensors):
+    """Invert bias and scale-factor effects on the first-sample values (delays do not move a value)."""
+    y0, s0 = y0.copy(), s0.copy()
+    for a in reversed(sensors):
+        for j, q in enumerate(qs):
+            probe = a.effect.transform_outputs(np.zeros(1), {q: np.array([0.0, 1.0])[:1]}, np.asarray(a.values))
+            off = float(probe[q][0])
+            one = float(a.effect.transform_outputs(np.zeros(1), {q: np.array([1.0])}, np.asarray(a.values))[q][0])
+            gain = one - off
+            if gain != 0:
+                y0[j] = (y0[j] - off) / gain
+                s0[j] = s0[j] / gain
+    return y0, s0
+
+
+class Replayer:
+    """Replays one prepared run for any list of applied effects. Pure; caches the declared equilibrium."""
+
+    def __init__(self, t_s: np.ndarray, channels: Mapping[str, np.ndarray], cfg: Config):
+        self.t_s = np.asarray(t_s, float)
+        self.t_rel = self.t_s - self.t_s[0]
+        self.measured = {k: np.asarray(v, float) for k, v in channels.items()}
+        self.cfg = cfg
+        self.outputs = output_channels(self.measured, "y_hook_fwd" in self.measured)
+        dt = float(self.t_rel[1] - self.t_rel[0])
+        # noise of the first-instant values: the white part a 0.25 s smoother leaves, widened 3x for colour
+        self.sigma = {q: 3.0 * noise_scale(self.measured[q], dt, 0.25) for q in self.outputs}
+        self.init_value = {}
+        self.init_slope = {}
+        for q in self.outputs:
+            v, s = _local_fit(self.t_rel, self.measured[q], INIT_WINDOW_S)
+            self.init_value[q], self.init_slope[q] = v, s
+        self._eq_guess: np.ndarray | None = None
+        self._dz_guess: np.ndarray | None = None
+
+    # -- inputs --------------------------------------------------------------------------------------------
+    def inputs(self, applied: Sequence[Applied]) -> dict[str, np.ndarray]:
+        raw = {q: self.measured[q] for q in INPUTS if q in self.measured}
+        return apply_inputs(self.t_rel, raw, applied)
+
+    # -- initial state -------------------------------------------------------------------------------------
+    def initial_state(self, cfg: Config, applied: Sequence[Applied], y_cmd0: float, v0: float) -> np.ndarray:
+        model = LoadModel(cfg)
+        y_hook0 = float(self.measured.get("y_hook_fwd", [y_cmd0])[0])
+        try:
+            x_eq = static_equilibrium(model, v0, y_hook0, guess=self._eq_guess) if self._eq_guess is not None \
+                else static_equilibrium(model, v0, y_hook0)
+        except EquilibriumError:
+            x_eq = static_equilibrium(model, v0, y_hook0)
+        if self._eq_guess is None:
+            self._eq_guess = x_eq.copy()
+        qs = self.outputs
+        idx = np.array([OUTPUT_OF[q] for q in qs], dtype=int)
+        sig = np.array([self.sigma[q] for q in qs])
+        # slope noise: coloured noise moves a slope fitted over the window by about 2 sigma / window
+        sig_slope = 4.0 * sig / INIT_WINDOW_S
+        y0 = np.array([self.init_value[q] for q in qs])
+        s0 = np.array([self.init_slope[q] for q in qs])
+        sensors = [a for a in applied if a.effect.place == "sensor"]
+        if sensors:   # compare like with like: the measured start seen through the fitted sensor effects, undone
+            y0, s0 = _undo_sensors(qs, y0, s0, sensors)
+        hooks, kp, lengths = model.hooks, model.params, model.length_ft
+        wind = model.tunnel_wind_e_fps(v0)
+        out = np.zeros(N_OUTPUTS)
+        out2 = np.zeros(N_OUTPUTS)
+        xdot = np.zeros(N_STATES)
+        tension, fh = np.zeros(4), np.zeros((2, 3))
+        eps = 1e-4
+
+        def resid(dz):
+            x = x_eq.copy()
+            x[:N_RIGID] += dz * _STATE_SCALE
+            system_outputs(x, y_cmd0, v0, wind, hooks.r0_e_ft, hooks.v_e_fps, hooks.lat_axis_e, lengths, kp, out)
+            system_derivs(x, 0.0, y_cmd0, v0, wind, hooks.r0_e_ft, hooks.v_e_fps, hooks.lat_axis_e, lengths, kp,
+                          xdot, tension, fh)
+            system_outputs(x + eps * xdot, y_cmd0, v0, wind, hooks.r0_e_ft, hooks.v_e_fps, hooks.lat_axis_e,
+                           lengths, kp, out2)
+            v = out[idx]
+            s = (out2[idx] - v) / eps
+            return np.concatenate([(v - y0) / sig, (s - s0) / sig_slope, PRIOR_WEIGHT * dz])
+
+        sol = least_squares(resid, np.zeros(N_RIGID), method="lm", xtol=1e-10, ftol=1e-10, max_nfev=400)
+        x0 = x_eq.copy()
+        x0[:N_RIGID] += sol.x * _STATE_SCALE
+        return x0
+
+    # -- the replay ----------------------------------------------------------------------------------------
+    def run(self, applied: Sequence[Applied] = ()) -> ReplayResult:
+        cfg = apply_model_effects(self.cfg, applied)
+        inputs = self.inputs(applied)
+        t_steps, y_cmd, _ = hook_command(self.t_rel, inputs, cfg)
+        v = smooth_airspeed(self.t_rel, inputs["airspeed"])
+        x0 = self.initial_state(cfg, applied, float(y_cmd[0]), float(v[0]))
+        duration = float(self.t_rel[-1]) + cfg.sim.dt_s
+        hook = HookInput(kind="csv", table_t_s=t_steps, table_y_cmd_ft=y_cmd)
+        diverged = None
+        try:
+            res = simulate_tunnel(cfg, Tabulated(self.t_rel, v), duration, hook, x0=x0)
+        except SimulationDiverged as err:
+            res, diverged = err.partial, err.t_s
+        pred = {}
+        for q in self.outputs:
+            col = res.outputs[:, OUTPUT_OF[q]]
+            if res.t_s.size < 2:
+                pred[q] = np.full_like(self.t_rel, np.nan)
+                continue
+            vals = np.interp(self.t_rel, res.t_s, col)
+            if diverged is not None:
+                vals[self.t_rel > res.t_s[-1]] = np.nan
+            pred[q] = vals
+        raw = dict(pred)
+        pred = apply_sensors(self.t_rel, pred, applied)
+        return ReplayResult(self.t_s, pred, x0, cfg, diverged, raw)
+
+    def sensors_only(self, base: ReplayResult, applied: Sequence[Applied]) -> ReplayResult:
+        """The replay ``base`` seen through the sensor effects of ``applied`` (no new simulation)."""
+        pred = apply_sensors(self.t_rel, dict(base.raw), applied)
+        return ReplayResult(self.t_s, pred, base.x0, base.cfg, base.diverged_at_s, base.raw)

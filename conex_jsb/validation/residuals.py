@@ -1,0 +1,141 @@
+"""Residuals of a replay against a measured run: the "error" before and after augmentation. Pure.
+
+Per channel, time domain: NRMS (rms residual over the measured channel's standard deviation), Theil's
+inequality coefficient ``U = rms(e) / (rms(y) + rms(y_hat))`` (0 = perfect, 1 = no skill), trim offset
+(mean residual). Frequency domain (when the run has a hook input): the measured and replayed frequency
+responses from the hook to each channel with coherence, and CIFER's cost J over coherence >= 0.6 (from
+:mod:`conex_jsb.analysis.freqresp`). The residual's spectrum (Welch) with its dominant line, and its
+correlation with the inputs and measured channels. The effective sample count of a coloured residual is
+``N / tau_int`` with ``tau_int = 1 + 2 sum rho_k`` (its integrated autocorrelation time, in samples).
+"""
+
+from __future__ import annotations
+
+import math
+from typing import Mapping
+
+import numpy as np
+from scipy import signal
+
+from ..runfile import QUANTITIES
+from ..units import from_internal
+
+
+def display_name(q: str) -> str:
+    """Channel key of the report, in the unit the simulation writes: ``phi`` -> ``phi_deg``."""
+    return f"{q}_{QUANTITIES[q][1]}"
+
+
+def nrms(y: np.ndarray, y_hat: np.ndarray) -> float:
+    e = y - y_hat
+    s = float(np.std(y))
+    return float(np.sqrt(np.nanmean(e * e)) / s) if s > 0 else float("nan")
+
+
+def theil(y: np.ndarray, y_hat: np.ndarray) -> float:
+    e = y - y_hat
+    den = float(np.sqrt(np.nanmean(y * y)) + np.sqrt(np.nanmean(y_hat * y_hat)))
+    return float(np.sqrt(np.nanmean(e * e)) / den) if den > 0 else float("nan")
+
+
+def integrated_correlation_samples(e: np.ndarray) -> float:
+    """tau_int = 1 + 2 sum_k rho_k over the initial positive run of the autocorrelation (Geyer), >= 1."""
+    e = np.asarray(e, float)
+    e = e[np.isfinite(e)]
+    n = e.size
+    if n < 8:
+        return 1.0
+    e = e - e.mean()
+    f = np.fft.rfft(e, 2 * n)
+    acf = np.fft.irfft(f * np.conj(f))[:n]
+    if acf[0] <= 0:
+        return 1.0
+    rho = acf / acf[0]
+    tau = 1.0
+    for k in range(1, n // 2):
+        if rho[k] <= 0.0:
+            break
+        tau += 2.0 * rho[k]
+    return float(max(tau, 1.0))
+
+
+def effective_samples(e: np.ndarray) -> float:
+    n = int(np.sum(np.isfinite(e)))
+    return float(max(min(n, n / integrated_correlation_samples(e)), 2.0))
+
+
+def spectrum(t_s: np.ndarray, e: np.ndarray, band_max_rad_s: float) -> tuple[np.ndarray, np.ndarray]:
+    """(omega rad/s, one-sided PSD per rad/s) of a residual, Welch with 8 s Hann windows."""
+    dt = float(t_s[1] - t_s[0])
+    e = np.nan_to_num(np.asarray(e, float) - np.nanmean(e))
+    nper = int(min(e.size, max(64, round(8.0 / dt))))
+    f, pxx = signal.welch(e, 1.0 / dt, window="hann", nperseg=nper)
+    om = 2 * np.pi * f
+    keep = (om > 0) & (om <= band_max_rad_s)
+    return om[keep], pxx[keep] / (2 * np.pi)
+
+
+def dominant_line(om: np.ndarray, psd: np.ndarray) -> dict:
+    """The spectrum's largest value, its frequency, and its ratio to the median of the band."""
+    if om.size == 0:
+        return {"omega_rad_s": float("nan"), "peak_to_median": float("nan")}
+    i = int(np.argmax(psd))
+    med = float(np.median(psd))
+    return {"omega_rad_s": float(om[i]), "peak_to_median": float(psd[i] / med) if med > 0 else float("inf")}
+
+
+def correlations(e: np.ndarray, signals: Mapping[str, np.ndarray]) -> dict[str, float]:
+    """Zero-lag correlation coefficient of a residual with each signal (inputs and measured channels)."""
+    out = {}
+    ee = np.nan_to_num(e - np.nanmean(e))
+    se = float(np.std(ee))
+    for k, s in signals.items():
+        ss = np.asarray(s, float) - np.mean(s)
+        d = se * float(np.std(ss))
+        out[k] = float(np.mean(ee * ss) / d) if d > 0 else 0.0
+    return out
+
+
+def channel_errors(measured: Mapping[str, np.ndarray], predicted: Mapping[str, np.ndarray],
+                   channels) -> dict[str, dict[str, float]]:
+    """``{"phi_deg": {"nrms": ..., "theil": ..., "trim_offset_deg": ...}, ...}`` for the report."""
+    out = {}
+    for q in channels:
+        y, yh = measured[q], predicted[q]
+        unit = QUANTITIES[q][1]
+        off = float(np.nanmean(y - yh))
+        out[display_name(q)] = {"nrms": nrms(y, yh), "theil": theil(y, yh),
+                                f"trim_offset_{unit}": float(from_internal(off, unit))}
+    return out
+
+
+def frequency_errors(t_s: np.ndarray, u: np.ndarray | None, measured: Mapping[str, np.ndarray],
+                     predicted: Mapping[str, np.ndarray], channels) -> dict:
+    """Per channel: measured and replayed responses to the hook input, coherence, CIFER J (coherence >= 0.6).
+    Empty when there is no hook input with an excited band."""
+    from ..analysis.freqresp import cifer_cost, excited_band, frequency_response
+    if u is None or np.std(u) <= 0:
+        return {}
+    dt = float(t_s[1] - t_s[0])
+    try:
+        om = excited_band(np.asarray(u, float), 1.0 / dt, float(t_s[-1] - t_s[0]), n=60)
+    except ValueError:
+        return {}
+    out = {}
+    for q in channels:
+        try:
+            data = frequency_response(t_s, u, measured[q], om)
+            model = frequency_response(t_s, u, np.nan_to_num(predicted[q]), om)
+        except ValueError:
+            continue
+        j = cifer_cost(data, model.h)
+        out[display_name(q)] = {"cifer_j": None if not math.isfinite(j) else j,
+                                "omega_rad_s": om.tolist(),
+                                "measured": {"magnitude_db": _finite(data.magnitude_db), "phase_deg": _finite(data.phase_deg),
+                                             "coherence": _finite(data.coherence)},
+                                "replay": {"magnitude_db": _finite(model.magnitude_db), "phase_deg": _finite(model.phase_deg)}}
+    return out
+
+
+def _finite(a) -> list:
+    return [float(v) if np.isfinite(v) else None for v in np.asarray(a, float)]
