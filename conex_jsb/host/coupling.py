@@ -91,11 +91,12 @@ def hook_kinematics_kernel(raw, T_ne, r0_ecef_ft, y0_fwd_in, r_hook, v_hook, lat
 
 @njit(cache=True)
 def coupled_step_kernel(raw, x, n_sub, dt_s, y_cmd_ft, wind_e_fps, length_ft, kp, T_ne, r0_ecef_ft, y0_fwd_in,
-                        locked, F_lock_e_lb, r_hook, v_hook, lat_axis, F_avg_e_lb, out):
+                        locked, F_lock_e_lb, r_hook, v_hook, lat_axis, F_avg_e_lb, impulse_e_lbs, out):
     """One coupled step: hook kinematics from ``raw``, ``n_sub`` RK4 sub-steps of the load with the hooks
-    moving at their velocity, the RK4-weighted mean hook force over the step (E, into ``F_avg_e_lb``), and
-    into ``out`` what JSBSim receives (N_WRITE values). Returns the new load state; the hook free-stream
-    airspeed is ``out[9]``."""
+    moving at their velocity, the RK4-weighted mean hook force over the step (E, into ``F_avg_e_lb``; the
+    force on the airframe times dt added to ``impulse_e_lbs``), and into ``out`` what JSBSim receives
+    (N_WRITE values), then the hooks' free-stream airspeed and 1.0 if the new state is finite (else 0.0).
+    Returns the new load state."""
     R_eb = np.empty((3, 3))
     hook_kinematics_kernel(raw, T_ne, r0_ecef_ft, y0_fwd_in, r_hook, v_hook, lat_axis, R_eb)
     va = 0.5 * (v_hook[0] + v_hook[1]) - wind_e_fps
@@ -128,7 +129,23 @@ def coupled_step_kernel(raw, x, n_sub, dt_s, y_cmd_ft, wind_e_fps, length_ft, kp
             out[4 * hk + 1], out[4 * hk + 2], out[4 * hk + 3] = 0.0, 0.0, 1.0
     out[8] = y0_fwd_in + 12.0 * (0.0 if locked else x[N_HOOK_STATE])
     out[9] = airspeed
+    impulse_e_lbs += (F_w[0] + F_w[1]) * dt_s
+    finite = 1.0
+    for i in range(n):
+        if not math.isfinite(x[i]):
+            finite = 0.0
+    out[10] = finite
     return x
+
+
+def _entry_point(dispatcher, args):
+    """The compiled function for these argument types, called without numba's per-call type dispatch
+    (~15 us of the ~40 us a coupled step costs); the dispatcher itself if numba does not expose it."""
+    try:
+        from numba import typeof
+        return dispatcher.overloads[tuple(typeof(a) for a in args)].entry_point
+    except (AttributeError, KeyError, TypeError):
+        return dispatcher
 
 
 @dataclass
@@ -159,13 +176,14 @@ class SlungLoad:
         self._write_nodes = self.hooks[0].force_nodes()[:4] + self.hooks[1].force_nodes()[:4] \
             + self.hooks[0].force_nodes()[4:]
         self._raw = np.empty(N_RAW)
-        self._out = np.empty(N_WRITE + 1)
+        self._out = np.empty(N_WRITE + 2)
+        self._kernel = coupled_step_kernel      # replaced by the compiled entry point after the first step
         self._r_hook, self._v_hook = np.empty((2, 3)), np.empty((2, 3))
-        self._lat, self._F_avg = np.empty(3), np.empty((2, 3))
+        self._lat, self._F_avg = np.empty(3), np.zeros((2, 3))
         self.wind_e_fps = np.zeros(3) if wind_e_fps is None else np.asarray(wind_e_fps, dtype=float)
         hs = self.hook_state()
         self.model = LoadModel(cfg, HookKinematics(hs.r_e_ft, hs.v_e_fps, hs.lat_axis_e))
-        self.length_ft = self.model.length_ft.copy()   # unstretched cable lengths; a cable-length controller sets them
+        self._length_ft = self.model.length_ft.astype(float).copy()
         self.x = self.equilibrium_state() if x0 is None else np.asarray(x0, dtype=float).copy()
         self.y_cmd_ft = 0.0
         self.time_s = 0.0
@@ -182,6 +200,18 @@ class SlungLoad:
         """Hang the load from ``hooks`` of ``fdm`` (initialised, e.g. trimmed). ``x0`` defaults to the static
         equilibrium in the sling at the aircraft's present velocity. ``lock_airframe``: see the module doc."""
         return cls(fdm, tuple(hooks), cfg or load_config("conex-2k"), n_sub, x0, wind_e_fps, lock_airframe)
+
+    @property
+    def length_ft(self) -> np.ndarray:
+        """Unstretched lengths of cables 1..4 (ft); a cable-length controller sets them between steps."""
+        return self._length_ft
+
+    @length_ft.setter
+    def length_ft(self, value) -> None:
+        v = np.asarray(value, dtype=float)
+        if v.shape != (4,) or not np.all(np.isfinite(v)) or np.any(v <= 0.0):
+            raise ValueError(f"length_ft = {value!r} must be 4 finite positive lengths (ft), cables 1..4")
+        self._length_ft[:] = v
 
     # --- kinematics -----------------------------------------------------------------------------------
     def _read_raw(self) -> np.ndarray:
@@ -252,20 +282,21 @@ class SlungLoad:
             self.y_cmd_ft = float(y_cmd_ft)
         dt = self.fdm.dt_s
         out = self._out
-        x = coupled_step_kernel(self._read_raw(), self.x, self.n_sub, dt, self.y_cmd_ft, self.wind_e_fps,
-                                self.length_ft, self.model.params, self._T_ne, self._r0_ecef, self._y0_in,
-                                self.lock_airframe, self.locked_hook_force_e_lb, self._r_hook, self._v_hook,
-                                self._lat, self._F_avg, out)
-        if not np.isfinite(x).all():
+        args = (self._read_raw(), np.ascontiguousarray(self.x, dtype=float), self.n_sub, dt, self.y_cmd_ft, self.wind_e_fps, self._length_ft,
+                self.model.params, self._T_ne, self._r0_ecef, self._y0_in, self.lock_airframe,
+                self.locked_hook_force_e_lb, self._r_hook, self._v_hook, self._lat, self._F_avg,
+                self.impulse_on_airframe_e_lbs, out)
+        x = self._kernel(*args)
+        if self._kernel is coupled_step_kernel:
+            self._kernel = _entry_point(coupled_step_kernel, args)
+        if out[N_WRITE + 1] != 1.0:
             raise FloatingPointError(f"slung-load state diverged at t = {self.time_s:.3f} s: {x}")
         self.x = x
-        for node, value in zip(self._write_nodes, out[:N_WRITE]):
+        for node, value in zip(self._write_nodes, out[:N_WRITE].tolist()):
             node.set_double_value(value)
-        self.airspeed_fps = out[N_WRITE]
+        self.airspeed_fps = float(out[N_WRITE])
         self.time_s += dt
-        F = self._F_avg.copy()
-        self.last_hook_force_e_lb = F
-        self.impulse_on_airframe_e_lbs += (self.locked_hook_force_e_lb if self.lock_airframe else F).sum(axis=0) * dt
+        self.last_hook_force_e_lb = F = self._F_avg.copy()
         self._hooks_dirty = True
         return F
 
@@ -282,7 +313,7 @@ class SlungLoad:
     def outputs(self):
         """The load model's measured quantities now (MODEL.md), internal units."""
         self._sync_model_hooks()
-        return self.model.outputs(self.x, (self.y_cmd_ft, self.airspeed_fps), self.wind_e_fps, self.length_ft)
+        return self.model.outputs(self.x, (self.y_cmd_ft, self.airspeed_fps), self.wind_e_fps, self._length_ft)
 
     def momentum_e_lbs(self) -> np.ndarray:
         return self.model.params.mass_slug * (dcm_l_to_e(self.x[IX["psi_rad"]], self.x[IX["theta_rad"]],
