@@ -1,49 +1,82 @@
-"""The ``conex-jsb fly`` subcommand (registered by conex_jsb/cli.py through :func:`add_fly_parser`)."""
+"""The ``conex-jsb fly`` and ``conex-jsb sweep`` subcommands (registered by conex_jsb/cli.py through
+:func:`add_fly_parser` and :func:`add_sweep_parser`)."""
 
 from __future__ import annotations
 
 import argparse
 import csv
 import math
+import sys
 from pathlib import Path
 
+MAX_AIRSPEED_KT = 150.0     # the host's trimmed range this project checks (tests/host)
 
-def fly(airspeed_kt: float, duration_s: float, out: Path, load: str = "conex-2k", n_sub: int = 4) -> Path:
-    """Fly the CH-47 host trimmed at ``airspeed_kt`` with the load attached, autopilot on; write a CSV."""
+
+def _config_args(p: argparse.ArgumentParser) -> None:
+    from conex_jsb.cli import _add_config_args
+    from conex_jsb.control.cli import add_controller_args
+    _add_config_args(p)
+    add_controller_args(p)
+    p.add_argument("--n-sub", type=int, default=1,
+                   help="load RK4 sub-steps per JSBSim step (default 1: converged to < 0.01 %%, bench/bench_host.py)")
+
+
+def _setup(args):
+    from conex_jsb.cli import _config_from
+    from conex_jsb.control.cli import controllers_from_args
+    cfg = _config_from(args)
+    return cfg, controllers_from_args(args, cfg)
+
+
+def fly(airspeed_kt: float, duration_s: float, out: Path, cfg=None, controllers=None, n_sub: int = 1,
+        perturb: dict[str, float] | None = None) -> Path:
+    """Fly the CH-47 host trimmed at ``airspeed_kt`` with the load attached (its equilibrium plus ``perturb``,
+    state name -> value), autopilot on, the controllers (a ``ControllerSet`` or ``None``) in the loop; write
+    a CSV at 20 Hz."""
     from conex_jsb.config import load_config
-    from conex_jsb.host.flight import fly_with_load
+    from conex_jsb.host.flight import FlightLoop, fly_with_load
 
-    if not (0.0 <= airspeed_kt <= 150.0):
-        raise ValueError(f"--airspeed = {airspeed_kt} kt is out of range; allowed: 0 .. 150 kt")
+    if not (0.0 <= airspeed_kt <= MAX_AIRSPEED_KT):
+        raise ValueError(f"--airspeed = {airspeed_kt} kt is out of range; allowed: 0 .. {MAX_AIRSPEED_KT:g} kt")
     if not (0.0 < duration_s <= 3600.0):
         raise ValueError(f"--duration = {duration_s} s is out of range; allowed: 0 < duration <= 3600 s")
-    fdm, _, sl = fly_with_load(airspeed_kt, cfg=load_config(load), n_sub=n_sub)
+    cfg = cfg or load_config("conex-2k")
+    fdm, _, sl = fly_with_load(airspeed_kt, cfg=cfg, n_sub=n_sub)
+    sl.perturb(perturb or {})
+    loop = FlightLoop(fdm, sl, cfg, controllers)
     n = int(round(duration_s / fdm.dt_s))
     every = max(1, int(round(0.05 / fdm.dt_s)))
     out = Path(out)
+    signal_names = list(loop.signals())
     with out.open("w", newline="") as fh:
         w = csv.writer(fh)
         w.writerow(["t_s", "airspeed_kt", "altitude_ft", "theta_ac_deg", "phi_ac_deg", "psi_ac_deg",
                     "phi_deg", "theta_deg", "psi_deg", "tau_fwd_g", "tau_rear_g", "T1_lb", "T2_lb", "T3_lb",
-                    "T4_lb", "y_hook_fwd_ft"])
+                    "T4_lb", "y_cmd_ft", "y_hook_fwd_ft", "L1_ft", "L2_ft", *signal_names])
         for k in range(n + 1):
             if k % every == 0:
                 o = sl.outputs()
+                sig = loop.signals()
                 w.writerow([f"{fdm.get('sim_time_s'):.4f}", f"{fdm.get('vtrue_kt'):.4f}", f"{fdm.get('h_sl_ft'):.3f}",
                             *(f"{math.degrees(fdm.get(a)):.4f}" for a in ("theta_rad", "phi_rad", "psi_rad")),
                             *(f"{math.degrees(o[a]):.4f}" for a in ("phi_rad", "theta_rad", "psi_rad")),
                             f"{o['tau_fwd_g']:.5f}", f"{o['tau_rear_g']:.5f}",
-                            *(f"{v:.3f}" for v in o.tension_lb), f"{o['y_hook_fwd_ft']:.4f}"])
+                            *(f"{v:.3f}" for v in o.tension_lb), f"{loop.y_cmd_ft:.4f}", f"{o['y_hook_fwd_ft']:.4f}",
+                            f"{sl.length_ft[0]:.4f}", f"{sl.length_ft[1]:.4f}",
+                            *(f"{sig.get(s, float('nan')):.6g}" for s in signal_names)])
             if k < n:
-                sl.step()
-                fdm.run()
+                loop.step()
     return out
 
 
-def _run(args: argparse.Namespace) -> int:
-    if args.ach is not None or args.cable_length_control:
-        raise SystemExit("fly: --ach and --cable-length-control need the controller blocks, not wired yet")
-    path = fly(args.airspeed, args.duration, args.out, args.load, args.n_sub)
+def _run_fly(args: argparse.Namespace) -> int:
+    from conex_jsb.sim.run import parse_perturbation
+    cfg, controllers = _setup(args)
+    perturb: dict[str, float] = {}
+    for text in args.perturb:
+        name, value = parse_perturbation(text)
+        perturb[name] = perturb.get(name, 0.0) + value
+    path = fly(args.airspeed, args.duration, args.out, cfg, controllers, args.n_sub, perturb)
     print(f"wrote {path}")
     return 0
 
@@ -51,12 +84,94 @@ def _run(args: argparse.Namespace) -> int:
 def add_fly_parser(subparsers) -> argparse.ArgumentParser:
     """Register ``fly`` on an argparse subparsers object; the handler is ``args.func(args)``."""
     p = subparsers.add_parser("fly", help="fly the CH-47 host with the slung load (JSBSim)")
-    p.add_argument("--airspeed", type=float, default=80.0, help="trim true airspeed, kt (0..150)")
+    p.add_argument("--airspeed", type=float, default=80.0, help=f"trim true airspeed, kt (0..{MAX_AIRSPEED_KT:g})")
     p.add_argument("--duration", type=float, default=60.0, help="flight time, s")
     p.add_argument("--out", type=Path, default=Path("fly.csv"), help="output CSV")
-    p.add_argument("--load", default="conex-2k", help="load preset: conex-2k | conex-4k")
-    p.add_argument("--n-sub", type=int, default=4, help="load sub-steps per JSBSim step")
-    p.add_argument("--ach", default=None, help="ACH controller (not yet wired)")
-    p.add_argument("--cable-length-control", action="store_true", help="cable-length controller (not yet wired)")
-    p.set_defaults(func=_run)
+    p.add_argument("--perturb", action="append", default=[], metavar="NAME_UNIT=VALUE",
+                   help="initial load perturbation, repeatable, e.g. --perturb psi_deg=3 (inertial velocity kept)")
+    _config_args(p)
+    p.set_defaults(func=_run_fly)
+    return p
+
+
+# ----------------------------------------------------------------------------------------------------------
+def _speeds(args) -> list[float]:
+    if args.speeds:
+        speeds = list(args.speeds)
+    else:
+        lo, hi, step = args.range
+        if not (step > 0 and hi >= lo):
+            raise ValueError(f"--range {lo} {hi} {step}: need step > 0 and end >= start")
+        speeds = list(float(v) for v in __import__("numpy").arange(lo, hi + 1e-9, step))
+    bad = [v for v in speeds if not (0.0 <= v <= MAX_AIRSPEED_KT)]
+    if bad:
+        raise ValueError(f"airspeeds {bad} kt are out of range; allowed: 0 .. {MAX_AIRSPEED_KT:g} kt")
+    return speeds
+
+
+def _run_sweep(args: argparse.Namespace) -> int:
+    from conex_jsb.host.sweep import run_sweep, summary, write_report
+
+    cfg, controllers = _setup(args)
+    speeds = _speeds(args)
+    if not (0.0 < args.duration <= 3600.0):
+        raise ValueError(f"--duration = {args.duration} s is out of range; allowed: 0 < duration <= 3600 s")
+    passes = [None, controllers] if (args.both and controllers) else [controllers]
+    total = len(passes) * len(speeds) * args.duration
+    results = []
+    tty = sys.stderr.isatty() and not args.no_progress
+    from rich.progress import BarColumn, Progress, TextColumn, TimeElapsedColumn, TimeRemainingColumn
+    with Progress(TextColumn("{task.description}"), BarColumn(), TextColumn("{task.percentage:>5.1f} %"),
+                  TimeElapsedColumn(), TimeRemainingColumn(), disable=not tty, transient=False) as bar:
+        task = bar.add_task("sweep", total=total)
+        done = 0.0
+        for ctl in passes:
+            mode = "open loop" if not ctl else "closed loop"
+            for i, v in enumerate(speeds):
+                bar.update(task, description=f"{mode}: {v:5.1f} kt ({i + 1}/{len(speeds)})")
+
+                def progress(_i, _v, t, base=done):
+                    bar.update(task, completed=base + t)
+                r = run_sweep([v], args.duration, cfg, ctl, args.window, args.perturb_psi, args.n_sub, progress)[0]
+                results.append(r)
+                done += args.duration
+                bar.update(task, completed=done)
+                if not tty:
+                    print(f"[{len(results)}/{len(passes) * len(speeds)}] {r.mode:>10s} {v:6.1f} kt  "
+                          + (f"theta {r.theta_trim_deg:6.2f} deg  tau_fwd {r.tau_fwd_mean_g:.3f} g  tau_rear "
+                             f"{r.tau_rear_mean_g:.3f} g  psi amp {r.psi_amp_deg:5.2f} deg  rear min "
+                             f"{r.rear_min_tension_lb:7.1f} lb" if r.status == "ok" else r.status[:100]),
+                          flush=True)
+    meta = {"load": cfg.load_name, "duration_s": args.duration, "window_s": args.window,
+            "perturb_psi_deg": args.perturb_psi, "n_sub": args.n_sub, "speeds_kt": speeds,
+            "controllers": controllers.describe() if controllers else None, "aircraft": "ch47 (aircraft/ch47)"}
+    paths = write_report(results, args.out, meta)
+    for mode, s in summary(results).items():
+        slack = s["rear_cable_slack_speed_kt"]
+        print(f"{mode}: rear-cable slack speed "
+              + (f"{slack:.1f} kt" if slack is not None else "not reached") +
+              f"; largest LCO psi amplitude {s['max_psi_amp_deg']:.2f} deg"
+              + (f"; no result at {', '.join(s['failed'])} kt" if s["failed"] else ""))
+    print("wrote " + ", ".join(str(p) for p in paths))
+    return 0
+
+
+def add_sweep_parser(subparsers) -> argparse.ArgumentParser:
+    """Register ``sweep`` (the README's main job: a full-aircraft speed sweep of the CH-47 host with the
+    load) on an argparse subparsers object; the handler is ``args.func(args)``."""
+    p = subparsers.add_parser("sweep", help="full-aircraft speed sweep of the CH-47 host with the slung load")
+    g = p.add_mutually_exclusive_group()
+    g.add_argument("--speeds", type=float, nargs="+", default=None, metavar="KT", help="airspeeds, kt")
+    g.add_argument("--range", type=float, nargs=3, default=(0.0, MAX_AIRSPEED_KT, 10.0),
+                   metavar=("START", "END", "STEP"), help="airspeeds start end step, kt (default 0 150 10)")
+    p.add_argument("--duration", type=float, default=60.0, help="flight time per speed, s (default 60)")
+    p.add_argument("--window", type=float, default=None,
+                   help="measure over the last WINDOW s of each flight (default: the last third)")
+    p.add_argument("--perturb-psi", type=float, default=2.0, help="initial load yaw perturbation, deg")
+    p.add_argument("--both", action="store_true", help="with controllers: also fly the open loop, same speeds")
+    p.add_argument("--out", type=Path, default=Path("sweep.json"),
+                   help="report JSON; the CSV table and PNG plots are written beside it (same stem)")
+    p.add_argument("--no-progress", action="store_true", help="no progress bar")
+    _config_args(p)
+    p.set_defaults(func=_run_sweep)
     return p

@@ -58,3 +58,49 @@ def fly_with_load(airspeed_kt: float, cfg=None, altitude_ft: float = 1000.0, hea
     if autopilot:
         engage_autopilot(fdm, res, altitude_ft)
     return fdm, res, load
+
+
+REAR_CABLES = (0, 1)   # cables 1 and 2 hang from the rear hook (MODEL.md "Rigging")
+
+
+class FlightLoop:
+    """The coupled flight loop with the controllers (conex_jsb.control blocks) between load and aircraft.
+
+    Each JSBSim step: the load's measured quantities now (plus ``t_s``) go to the blocks; the ACH command
+    moves the forward hook, the cable-length controller sets the rear cables' unstretched length; then
+    ``load.step()`` and ``fdm.run()``. ``controllers`` is a ``conex_jsb.sim.closed_loop.ControllerSet`` or
+    ``None`` (open loop)."""
+
+    def __init__(self, fdm: Fdm, load, cfg, controllers=None):
+        self.fdm, self.load, self.cfg = fdm, load, cfg
+        self.ach, self.clc = controllers.blocks(fdm.dt_s, cfg) if controllers else (None, None)
+        self._base_rear = load.length_ft[list(REAR_CABLES)] - cfg.rig.cable_length_ft   # rigging offsets
+        self.t_s = 0.0
+        self.measurements: dict[str, float] = {}
+        self.y_cmd_ft = 0.0
+
+    def signals(self) -> dict[str, float]:
+        """The controllers' internal signals (unit-suffixed) after the last step."""
+        out: dict[str, float] = {}
+        for block in (self.ach, self.clc):
+            if block is not None:
+                out.update(block.signals())
+        return out
+
+    def step(self) -> None:
+        dt = self.fdm.dt_s
+        if self.ach is not None or self.clc is not None:
+            m = self.load.outputs().as_dict()
+            m["t_s"] = self.t_s
+            self.measurements = m
+            if self.ach is not None:
+                self.y_cmd_ft = self.ach.step(dt, m)
+            if self.clc is not None:
+                rear = self.clc.step(dt, m)
+                lengths = self.load.length_ft.copy()
+                for j, c in enumerate(REAR_CABLES):
+                    lengths[c] = rear + self._base_rear[j]
+                self.load.length_ft = lengths
+        self.load.step(y_cmd_ft=self.y_cmd_ft if self.ach is not None else None)
+        self.fdm.run()
+        self.t_s += dt

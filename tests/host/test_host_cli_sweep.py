@@ -1,29 +1,54 @@
 import argparse
 import csv
+import json
 import subprocess
 import sys
 from pathlib import Path
 
-from conex_jsb.host.cli import add_fly_parser
+from conex_jsb.host.cli import add_fly_parser, add_sweep_parser
 
 ROOT = Path(__file__).resolve().parents[2]
 
 
-def test_fly_writes_csv(tmp_path):
+def _parse(argv):
     ap = argparse.ArgumentParser()
-    add_fly_parser(ap.add_subparsers())
-    args = ap.parse_args(["fly", "--airspeed", "60", "--duration", "2", "--out", str(tmp_path / "f.csv")])
+    sub = ap.add_subparsers()
+    add_fly_parser(sub)
+    add_sweep_parser(sub)
+    return ap.parse_args(argv)
+
+
+def test_fly_writes_csv(tmp_path):
+    args = _parse(["fly", "--airspeed", "60", "--duration", "2", "--out", str(tmp_path / "f.csv")])
     assert args.func(args) == 0
     rows = list(csv.DictReader((tmp_path / "f.csv").open()))
     assert len(rows) >= 40 and abs(float(rows[-1]["airspeed_kt"]) - 60.0) < 1.0
     assert 0.3 < float(rows[-1]["tau_fwd_g"]) < 1.5
 
 
+def test_fly_with_ach_and_cable_length_control_moves_hook_and_rear_cables(tmp_path):
+    out = tmp_path / "c.csv"
+    args = _parse(["fly", "--airspeed", "90", "--duration", "3", "--out", str(out), "--ach", "lagged-roll",
+                   "--ach-on", "0", "--cable-length-control", "--clc-on", "0", "--perturb", "psi_deg=5"])
+    assert args.func(args) == 0
+    rows = list(csv.DictReader(out.open()))
+    assert max(abs(float(r["y_cmd_ft"])) for r in rows) > 1e-4          # the ACH commands the hook
+    assert "ach_y_cmd_ft" in rows[0] and "clc_length_rear_ft" in rows[0]
+    # tau_fwd > tau_rear at 90 kt: the controller shortens the rear cables
+    assert float(rows[-1]["L1_ft"]) < 16.0 and float(rows[-1]["L1_ft"]) == float(rows[-1]["L2_ft"])
+
+
 def test_sweep_two_speeds(tmp_path):
-    out = tmp_path / "s.csv"
+    out = tmp_path / "s.json"
     r = subprocess.run([sys.executable, str(ROOT / "harness" / "speed_sweep.py"), "--speeds", "0", "100",
                         "--duration", "2", "--out", str(out)], capture_output=True, text=True, timeout=300)
     assert r.returncode == 0, r.stderr
-    rows = list(csv.DictReader(out.open()))
-    assert [float(x["airspeed_kt"]) for x in rows] == [0.0, 100.0]
-    assert float(rows[1]["theta_trim_deg"]) < float(rows[0]["theta_trim_deg"])  # nose lowers with speed
+    doc = json.loads(out.read_text())
+    rows = doc["rows"]
+    assert [x["airspeed_kt"] for x in rows] == [0.0, 100.0]
+    assert rows[1]["theta_trim_deg"] < rows[0]["theta_trim_deg"]         # nose lowers with speed
+    assert rows[1]["tau_fwd_mean_g"] > rows[0]["tau_fwd_mean_g"]         # forward hook takes more with speed
+    assert rows[1]["tau_rear_mean_g"] < rows[0]["tau_rear_mean_g"]
+    assert "rear_cable_slack_speed_kt" in doc["summary"]["open loop"]
+    assert out.with_suffix(".csv").exists() and out.with_suffix(".png").stat().st_size > 10_000
+    assert "rear-cable slack speed" in r.stdout

@@ -1,0 +1,278 @@
+"""The full-aircraft speed sweep: at each airspeed, trim the CH-47 host with the CONEX hanging in its
+equilibrium, give the load a small yaw perturbation, fly ``duration_s`` on the autopilot (open loop, or with
+the controllers in the loop), and measure over the last ``window_s``:
+
+- aircraft trim attitude and controls;
+- hook forces (mean, forward maximum, rear minimum) in g, cable tensions;
+- LCO amplitudes (half peak-to-peak) of the load's psi, phi, theta and the roll-yaw frequency;
+- rear-cable slack: the fraction of the window with cable 1 or 2 slack, and its minimum tension;
+- hook usage: the ACH's largest and rms forward-hook displacement;
+- the airframe's own motion (roll, yaw, altitude amplitudes).
+
+The rear-cable slack speed is where the rear cables' minimum tension reaches zero: the first sweep speed at
+which a rear cable goes slack, linearly interpolated on the minimum rear tension from the speed before.
+
+No I/O here except :func:`write_report` (JSON, CSV, PNG). Used by ``conex-jsb sweep`` and
+harness/speed_sweep.py.
+"""
+
+from __future__ import annotations
+
+import csv
+import json
+import math
+from dataclasses import asdict, dataclass, field
+from pathlib import Path
+from typing import Callable, Sequence
+
+import numpy as np
+
+from conex_jsb.config import Config
+from conex_jsb.host.regression import amplitude, dominant_frequency_radps
+
+DEFAULT_SPEEDS_KT = tuple(float(v) for v in range(0, 151, 10))
+SLACK_TENSION_LB = 1e-6      # choice: a cable carrying less than this is slack (tension-only cables give exactly 0)
+
+
+@dataclass
+class SpeedResult:
+    airspeed_kt: float
+    mode: str                            # "open loop" or the controllers' names
+    theta_trim_deg: float
+    phi_trim_deg: float
+    controls_deg: dict[str, float]
+    long_cyclic_deg: float
+    tau_fwd_mean_g: float
+    tau_rear_mean_g: float
+    tau_fwd_max_g: float
+    tau_rear_min_g: float
+    theta_fwd_mean_deg: float
+    theta_rear_mean_deg: float
+    psi_amp_deg: float
+    phi_amp_deg: float
+    theta_amp_deg: float
+    lco_frequency_radps: float
+    rear_min_tension_lb: float
+    rear_slack_fraction: float
+    hook_max_ft: float
+    hook_rms_ft: float
+    aircraft_phi_amp_deg: float
+    aircraft_psi_amp_deg: float
+    aircraft_h_amp_ft: float
+    status: str = "ok"
+    extra: dict = field(default_factory=dict)
+
+    def flat(self) -> dict:
+        d = asdict(self)
+        d.pop("extra")
+        for k, v in d.pop("controls_deg").items():
+            d[k.removeprefix("trim_")] = v
+        return d
+
+
+def fly_one(airspeed_kt: float, duration_s: float, cfg: Config, controllers=None, window_s: float | None = None,
+            perturb_psi_deg: float = 2.0, n_sub: int = 1,
+            progress: Callable[[float], None] | None = None) -> SpeedResult:
+    """One trimmed coupled flight at ``airspeed_kt``."""
+    from conex_jsb.host.flight import FlightLoop, fly_with_load
+    from conex_jsb.host.properties import PropertyError
+    from conex_jsb.load.model import OUTPUT_NAMES
+
+    if not (0.0 <= airspeed_kt <= 150.0):
+        raise ValueError(f"airspeed {airspeed_kt} kt is out of range; allowed: 0 .. 150 kt")
+    if not (0.0 < duration_s <= 3600.0):
+        raise ValueError(f"duration {duration_s} s is out of range; allowed: 0 < duration <= 3600 s")
+    window_s = min(duration_s, window_s if window_s is not None else max(duration_s / 3.0, min(duration_s, 2.0)))
+    mode = "open loop" if not controllers else "+".join(
+        k for k, v in (("ach", controllers.ach), ("cable-length", controllers.cable_length)) if v is not None)
+    try:
+        fdm, res, sl = fly_with_load(airspeed_kt, cfg=cfg, n_sub=n_sub)
+    except PropertyError as err:      # e.g. the collective on its limit: the load's drag is too large
+        nan = float("nan")
+        return SpeedResult(float(airspeed_kt), mode, *([nan] * 2), {}, *([nan] * 18),
+                           status=f"no trim: {str(err)[:300]}")
+    sl.perturb({"psi_rad": math.radians(perturb_psi_deg)})
+    loop = FlightLoop(fdm, sl, cfg, controllers)
+    n = int(round(duration_s / fdm.dt_s))
+    n_win = max(2, int(round(window_s / fdm.dt_s)))
+    names = ("tau_fwd_g", "tau_rear_g", "theta_fwd_rad", "theta_rear_rad", "psi_rad", "phi_rad", "theta_rad",
+             "T1_lb", "T2_lb", "y_hook_fwd_ft")
+    idx = [OUTPUT_NAMES.index(c) for c in names]
+    rec = np.full((n_win, len(names)), np.nan)
+    ac = np.full((n_win, 3), np.nan)
+    status = "ok"
+    every = max(1, int(round(1.0 / fdm.dt_s)))
+    for k in range(n):
+        try:
+            loop.step()
+        except (FloatingPointError, RuntimeError) as err:
+            status = f"diverged at t = {loop.t_s:.2f} s: {err}"[:200]
+            break
+        j = k - (n - n_win)
+        if j >= 0:
+            rec[j] = sl.outputs().values[idx]
+            ac[j] = (fdm.get("phi_rad"), fdm.get("psi_rad"), fdm.get("h_sl_ft"))
+        if progress is not None and (k + 1) % every == 0:
+            progress((k + 1) * fdm.dt_s)
+    ok = ~np.isnan(rec[:, 0])
+    r = {c: rec[ok, i] for i, c in enumerate(names)}
+    t = np.arange(n_win)[ok] * fdm.dt_s
+    if ok.sum() < 2:
+        r = {c: np.array([np.nan, np.nan]) for c in names}
+        t = np.array([0.0, fdm.dt_s])
+    rear_min = np.minimum(r["T1_lb"], r["T2_lb"])
+    deg = math.degrees
+    psi_ac = np.unwrap(ac[ok, 1]) if ok.sum() >= 2 else np.array([np.nan, np.nan])
+    return SpeedResult(
+        airspeed_kt=float(airspeed_kt), mode=mode, theta_trim_deg=res.theta_deg, phi_trim_deg=res.phi_deg,
+        controls_deg=dict(res.controls_deg), long_cyclic_deg=res.long_cyclic_deg,
+        tau_fwd_mean_g=float(np.mean(r["tau_fwd_g"])), tau_rear_mean_g=float(np.mean(r["tau_rear_g"])),
+        tau_fwd_max_g=float(np.max(r["tau_fwd_g"])), tau_rear_min_g=float(np.min(r["tau_rear_g"])),
+        theta_fwd_mean_deg=deg(float(np.mean(r["theta_fwd_rad"]))),
+        theta_rear_mean_deg=deg(float(np.mean(r["theta_rear_rad"]))),
+        psi_amp_deg=deg(amplitude(r["psi_rad"])), phi_amp_deg=deg(amplitude(r["phi_rad"])),
+        theta_amp_deg=deg(amplitude(r["theta_rad"])),
+        lco_frequency_radps=dominant_frequency_radps(t, r["psi_rad"]),
+        rear_min_tension_lb=float(np.min(rear_min)),
+        rear_slack_fraction=float(np.mean(rear_min <= SLACK_TENSION_LB)),
+        hook_max_ft=float(np.max(np.abs(r["y_hook_fwd_ft"]))),
+        hook_rms_ft=float(np.sqrt(np.mean(r["y_hook_fwd_ft"] ** 2))),
+        aircraft_phi_amp_deg=deg(amplitude(ac[ok, 0])) if ok.sum() >= 2 else float("nan"),
+        aircraft_psi_amp_deg=deg(amplitude(psi_ac)),
+        aircraft_h_amp_ft=amplitude(ac[ok, 2]) if ok.sum() >= 2 else float("nan"),
+        status=status)
+
+
+def slack_speed_kt(results: Sequence[SpeedResult]) -> float | None:
+    """The airspeed at which a rear cable first goes slack (minimum rear tension reaches zero), linearly
+    interpolated between the last sweep speed without slack and the first with; ``None`` if none slackens."""
+    rs = sorted(results, key=lambda r: r.airspeed_kt)
+    for i, r in enumerate(rs):
+        if r.rear_min_tension_lb <= SLACK_TENSION_LB:
+            if i == 0:
+                return r.airspeed_kt
+            p = rs[i - 1]
+            t0 = p.rear_min_tension_lb
+            return float(p.airspeed_kt + (r.airspeed_kt - p.airspeed_kt) * t0 / (t0 - r.rear_min_tension_lb))
+    return None
+
+
+def run_sweep(speeds_kt: Sequence[float], duration_s: float, cfg: Config, controllers=None,
+              window_s: float | None = None, perturb_psi_deg: float = 2.0, n_sub: int = 1,
+              progress: Callable[[int, float, float], None] | None = None) -> list[SpeedResult]:
+    """``progress(index, airspeed_kt, simulated_s_at_this_speed)`` is called about once a simulated second."""
+    out = []
+    for i, v in enumerate(speeds_kt):
+        cb = (lambda t, i=i, v=v: progress(i, v, t)) if progress else None
+        out.append(fly_one(float(v), duration_s, cfg, controllers, window_s, perturb_psi_deg, n_sub, cb))
+    return out
+
+
+def summary(results: Sequence[SpeedResult]) -> dict:
+    by_mode: dict[str, list[SpeedResult]] = {}
+    for r in results:
+        by_mode.setdefault(r.mode, []).append(r)
+    def worst(attr, rs):
+        vals = [getattr(r, attr) for r in rs if math.isfinite(getattr(r, attr))]
+        return max(vals) if vals else float("nan")
+
+    return {m: {"rear_cable_slack_speed_kt": slack_speed_kt(rs),
+                "max_psi_amp_deg": worst("psi_amp_deg", rs), "max_phi_amp_deg": worst("phi_amp_deg", rs),
+                "max_tau_fwd_g": worst("tau_fwd_max_g", rs),
+                "failed": {str(r.airspeed_kt): r.status for r in rs if r.status != "ok"}}
+            for m, rs in by_mode.items()}
+
+
+def _json_safe(v):
+    if isinstance(v, float) and not math.isfinite(v):
+        return None
+    if isinstance(v, dict):
+        return {k: _json_safe(x) for k, x in v.items()}
+    if isinstance(v, list):
+        return [_json_safe(x) for x in v]
+    return v
+
+
+def write_report(results: Sequence[SpeedResult], out_json: Path, meta: dict | None = None) -> list[Path]:
+    """``out_json`` (rows, summary, meta), a CSV table and a PNG of plots beside it (same stem)."""
+    out_json = Path(out_json)
+    out_json.parent.mkdir(parents=True, exist_ok=True)
+    doc = {"meta": meta or {}, "summary": summary(results), "rows": [asdict(r) for r in results]}
+    out_json.write_text(json.dumps(_json_safe(doc), indent=2))
+    out_csv = out_json.with_suffix(".csv")
+    rows = [r.flat() for r in results]
+    fields = list(dict.fromkeys(k for row in rows for k in row))
+    with out_csv.open("w", newline="") as fh:
+        w = csv.DictWriter(fh, fieldnames=fields, restval="")
+        w.writeheader()
+        w.writerows(rows)
+    out_png = out_json.with_suffix(".png")
+    plot(results, out_png)
+    return [out_json, out_csv, out_png]
+
+
+def plot(results: Sequence[SpeedResult], out_png: Path) -> Path:
+    import matplotlib
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, axs = plt.subplots(2, 3, figsize=(15, 8.5), constrained_layout=True)
+    modes: dict[str, list[SpeedResult]] = {}
+    for r in results:
+        modes.setdefault(r.mode, []).append(r)
+    for mi, (mode, rs) in enumerate(modes.items()):
+        rs = sorted(rs, key=lambda r: r.airspeed_kt)
+        v = [r.airspeed_kt for r in rs]
+        ls = "-" if mi == 0 else "--"
+
+        def line(ax, attr, label, **kw):
+            ax.plot(v, [getattr(r, attr) for r in rs], ls, marker="o", ms=3,
+                    label=label if len(modes) == 1 else f"{label} ({mode})", **kw)
+
+        ax = axs[0, 0]
+        line(ax, "theta_trim_deg", "pitch")
+        line(ax, "phi_trim_deg", "roll")
+        for name in next((r.controls_deg for r in rs if r.controls_deg), {}):
+            ax.plot(v, [r.controls_deg.get(name, float("nan")) for r in rs], ls, ms=2,
+                    label=name.removeprefix("trim_") + ("" if len(modes) == 1 else f" ({mode})"))
+        line(ax, "long_cyclic_deg", "long_cyclic_deg")
+        ax.set_title("aircraft trim attitude and controls")
+        ax.set_ylabel("deg")
+        ax = axs[0, 1]
+        for attr in ("tau_fwd_mean_g", "tau_rear_mean_g", "tau_fwd_max_g", "tau_rear_min_g"):
+            line(ax, attr, attr)
+        ax.set_title("hook forces")
+        ax.set_ylabel("g (load weights)")
+        ax = axs[0, 2]
+        for attr in ("psi_amp_deg", "phi_amp_deg", "theta_amp_deg"):
+            line(ax, attr, attr)
+        ax.set_title("LCO amplitudes (half peak-to-peak)")
+        ax.set_ylabel("deg")
+        ax = axs[1, 0]
+        line(ax, "rear_min_tension_lb", "min rear-cable tension")
+        s = slack_speed_kt(rs)
+        if s is not None:
+            ax.axvline(s, color="r", ls=ls, lw=1, label=f"rear-cable slack at {s:.1f} kt ({mode})")
+        ax.set_title("rear-cable slack")
+        ax.set_ylabel("lb")
+        ax2 = ax.twinx()
+        ax2.plot(v, [r.rear_slack_fraction for r in rs], ls, color="gray", lw=1)
+        ax2.set_ylabel("fraction of window slack (gray)")
+        ax = axs[1, 1]
+        line(ax, "hook_max_ft", "max |Y|")
+        line(ax, "hook_rms_ft", "rms Y")
+        ax.set_title("forward (ACH) hook usage")
+        ax.set_ylabel("ft")
+        ax = axs[1, 2]
+        line(ax, "aircraft_phi_amp_deg", "aircraft roll amp")
+        line(ax, "aircraft_psi_amp_deg", "aircraft yaw amp")
+        line(ax, "lco_frequency_radps", "LCO frequency (rad/s)")
+        ax.set_title("airframe motion; roll-yaw frequency")
+    for ax in axs.flat:
+        ax.set_xlabel("airspeed, kt")
+        ax.grid(True, alpha=0.3)
+        ax.legend(fontsize=7)
+    fig.suptitle("CH-47 host with the slung CONEX: full-aircraft speed sweep")
+    fig.savefig(out_png, dpi=110)
+    plt.close(fig)
+    return Path(out_png)
