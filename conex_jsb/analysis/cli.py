@@ -7,7 +7,7 @@ from pathlib import Path
 
 import numpy as np
 
-from ..units import from_internal
+from ..units import from_internal, unit_kind
 
 
 def _json_default(o):
@@ -71,12 +71,16 @@ def _cmd_modes(args) -> int:
 def _run_channel(run, name: str):
     """A run's channel named ``quantity_unit`` (or bare quantity) -> (internal values, unit)."""
     from ..runfile import QUANTITIES
-    quantity, _, unit = name.rpartition("_")
-    if quantity not in QUANTITIES:
-        quantity, unit = name, QUANTITIES.get(name, ("", ""))[1]
+    if name in QUANTITIES:
+        quantity, unit = name, QUANTITIES[name][1]
+    else:
+        quantity, _, unit = name.rpartition("_")
+        if quantity not in QUANTITIES:
+            raise ValueError(f"channel '{name}' is not a MODEL.md quantity with a unit; e.g. phi_deg, y_cmd_ft")
+        unit_kind(unit)
     if quantity not in run.channels:
         raise ValueError(f"channel '{name}' is not in {run.path}; it has: {', '.join(sorted(run.channels))}")
-    return run.channels[quantity], unit or QUANTITIES[quantity][1]
+    return run.channels[quantity], unit
 
 
 def run_airspeed_kt(run) -> float:
@@ -139,7 +143,7 @@ def _cmd_freqresp(args) -> int:
 def _internal_output_name(column: str) -> str:
     from ..runfile import QUANTITIES
     from .linearize import OUTPUTS
-    quantity = column.rpartition("_")[0] if column.rpartition("_")[0] in QUANTITIES else column
+    quantity = column if column in QUANTITIES else column.rpartition("_")[0]
     for name in OUTPUTS:
         if name.rpartition("_")[0] == quantity:
             return name
