@@ -1,0 +1,213 @@
+"""Gain scheduling beyond the paper: (K, zeta, omega) of eq. (6) per airspeed from the linear model, and a
+scheduled ACH that interpolates between the designs. Pure: no I/O.
+
+A design at one airspeed maximises the smallest closed-loop damping ratio subject to
+- stability with the gain scaled by ``10^(+-gain_margin_floor_db / 20)`` (both gain margins at least the floor:
+  the plant is open-loop unstable, so K has a lower as well as an upper bound),
+- ``|phase margin| >= phase_margin_floor_deg`` at every gain crossover (read on a frequency grid),
+- a roll oscillation of ``disturbance_roll_rad`` at any frequency drives the hook within its travel and
+  rate limits: ``max |C(jw)| d <= travel`` and ``max w |C(jw)| d <= rate``.
+The search is Nelder-Mead (scipy) over log K, zeta, log omega from the paper's gains and a few other starts;
+the poles come from python-control's closed loop at every trial.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+
+import control
+import numpy as np
+from scipy.optimize import minimize
+
+from ..config import Config
+from .blocks import LaggedFeedbackACH, lagged_feedback_tf
+from .design import OSCILLATORY_IMAG_RAD_S, ach_plant, closed_loop, min_damping
+from .settings import AchSettings, DesignSettings, ach_settings, design_settings
+
+_GRID_RAD_S = np.logspace(-1.5, 1.7, 1500)
+_BOUNDS = {"k": (0.5, 200.0), "zeta": (0.1, 2.0), "omega": (0.5, 15.0)}
+
+
+def _c_jw(k, zeta, omega, washout, w):
+    s = 1j * w
+    return k * omega ** 2 * s / ((s + washout) * (s * s + 2 * zeta * omega * s + omega ** 2))
+
+
+def _soft_min_damping(poles: np.ndarray, sharpness: float = 60.0) -> float:
+    """A smooth lower bound of the smallest damping ratio (log-sum-exp), which also rewards raising the
+    next-weakest modes -- the plain minimum is flat wherever a mode the hook cannot reach sets it."""
+    osc = poles[poles.imag > OSCILLATORY_IMAG_RAD_S]
+    if osc.size == 0:
+        return 1.0
+    z = -osc.real / np.abs(osc)
+    return float(-np.log(np.sum(np.exp(-sharpness * (z - z.min())))) / sharpness + z.min())
+
+
+@dataclass
+class Evaluation:
+    k_ft_per_rad: float
+    zeta: float
+    omega_rad_s: float
+    min_damping_ratio: float
+    soft_min_damping: float
+    stable: bool
+    gain_margin_ok: bool
+    min_abs_phase_margin_deg: float
+    travel_ft: float
+    rate_ft_s: float
+    feasible: bool
+
+
+class DesignProblem:
+    """One airspeed's design problem on a fixed plant (its frequency response computed once)."""
+
+    def __init__(self, plant: control.StateSpace, base: AchSettings, floors: DesignSettings):
+        self.plant, self.base, self.floors = plant, base, floors
+        self.p_jw = np.asarray(plant(1j * _GRID_RAD_S)).reshape(-1)
+
+    def evaluate(self, k: float, zeta: float, omega: float) -> Evaluation:
+        f, b = self.floors, self.base
+        s = b.with_gains(k, zeta, omega)
+        poles = closed_loop(s, self.plant).poles()
+        stable = bool(np.all(poles.real < 0))
+        scale = 10 ** (f.gain_margin_floor_db / 20)
+        gm_ok = stable and all(np.all(closed_loop(b.with_gains(k * g, zeta, omega), self.plant).poles().real < 0)
+                               for g in (scale, 1 / scale))
+        c = _c_jw(k, zeta, omega, b.washout_rad_s, _GRID_RAD_S)
+        loop = c * self.p_jw
+        mag = np.abs(loop)
+        cross = np.nonzero(np.diff(np.sign(mag - 1.0)))[0]
+        pms = [(math.degrees(np.angle(-loop[i])) + 180.0) % 360.0 - 180.0 for i in cross]
+        min_pm = min((abs(p) for p in pms), default=180.0)
+        travel = float(np.max(np.abs(c)) * f.disturbance_roll_rad)
+        rate = float(np.max(np.abs(c) * _GRID_RAD_S) * f.disturbance_roll_rad)
+        feasible = (gm_ok and min_pm >= f.phase_margin_floor_deg and travel <= b.travel_limit_ft
+                    and rate <= b.rate_limit_ft_s)
+        return Evaluation(float(k), float(zeta), float(omega), min_damping(poles), _soft_min_damping(poles), stable,
+                          gm_ok, float(min_pm),
+                          travel, rate, feasible)
+
+    def _cost(self, z: np.ndarray) -> float:
+        k, zeta, omega = math.exp(z[0]), z[1], math.exp(z[2])
+        lo = [math.log(_BOUNDS["k"][0]), _BOUNDS["zeta"][0], math.log(_BOUNDS["omega"][0])]
+        hi = [math.log(_BOUNDS["k"][1]), _BOUNDS["zeta"][1], math.log(_BOUNDS["omega"][1])]
+        out = sum(max(0.0, l - v) + max(0.0, v - h) for v, l, h in zip(z, lo, hi))
+        if out > 0:
+            return 10.0 + out
+        e = self.evaluate(k, zeta, omega)
+        f, b = self.floors, self.base
+        penalty = (0.0 if e.gain_margin_ok else 1.0) \
+            + max(0.0, f.phase_margin_floor_deg - e.min_abs_phase_margin_deg) / 90.0 \
+            + max(0.0, e.travel_ft / b.travel_limit_ft - 1.0) + max(0.0, e.rate_ft_s / b.rate_limit_ft_s - 1.0)
+        return -e.soft_min_damping + 2.0 * penalty
+
+    def optimise(self, starts: list[tuple[float, float, float]]) -> Evaluation:
+        """Nelder-Mead from ``starts`` and from the two best points of a coarse grid."""
+        grid = [(k, z, w) for k in np.geomspace(2.0, 80.0, 8) for z in (0.3, 0.6, 0.9, 1.3)
+                for w in np.geomspace(1.5, 8.0, 6)]
+        seeds = sorted(grid, key=lambda g: self._cost(np.array([math.log(g[0]), g[1], math.log(g[2])])))[:2]
+        best = None
+        for k, zeta, omega in list(starts) + seeds:
+            r = minimize(self._cost, np.array([math.log(k), zeta, math.log(omega)]), method="Nelder-Mead",
+                         options={"xatol": 1e-3, "fatol": 1e-5, "maxiter": 400})
+            e = self.evaluate(math.exp(r.x[0]), r.x[1], math.exp(r.x[2]))
+            if best is None or (e.feasible, e.min_damping_ratio) > (best.feasible, best.min_damping_ratio):
+                best = e
+        return best
+
+
+@dataclass
+class GainSchedule:
+    """Designs per airspeed, and the paper's fixed gains evaluated on the same plants."""
+
+    measurement: str
+    airspeeds_kt: list[float]
+    designs: list[Evaluation]
+    fixed: list[Evaluation]
+    notes: list[str] = field(default_factory=list)
+
+    def gains_at(self, airspeed_kt: float) -> tuple[float, float, float]:
+        """(K, zeta, omega) interpolated linearly in airspeed (held beyond the ends)."""
+        v = self.airspeeds_kt
+        k = np.interp(airspeed_kt, v, [d.k_ft_per_rad for d in self.designs])
+        z = np.interp(airspeed_kt, v, [d.zeta for d in self.designs])
+        w = np.interp(airspeed_kt, v, [d.omega_rad_s for d in self.designs])
+        return float(k), float(z), float(w)
+
+    def table(self) -> list[dict]:
+        return [{"airspeed_kt": v, "paper_min_damping": f.min_damping_ratio, "paper_stable": f.stable,
+                 "schedule_min_damping": d.min_damping_ratio, "schedule_feasible": d.feasible,
+                 "k_ft_per_rad": d.k_ft_per_rad, "zeta": d.zeta, "omega_rad_s": d.omega_rad_s,
+                 "min_abs_phase_margin_deg": d.min_abs_phase_margin_deg}
+                for v, f, d in zip(self.airspeeds_kt, self.fixed, self.designs)]
+
+
+def design_schedule(cfg: Config, kind: str = "lagged-roll", airspeeds_kt=None, linear_models=None) -> GainSchedule:
+    """Design (K, zeta, omega) at each airspeed of ``[controllers.design].airspeeds_kt`` (or ``airspeeds_kt``)."""
+    from ..analysis.linearize import linearize
+    floors = design_settings(cfg)
+    base = ach_settings(cfg, kind)
+    speeds = list(airspeeds_kt or floors.airspeeds_kt)
+    designs, fixed = [], []
+    prev = None
+    for i, v in enumerate(speeds):
+        lm = linear_models[i] if linear_models is not None else linearize(cfg, v)
+        problem = DesignProblem(ach_plant(getattr(lm, "sys", lm), base.measurement), base, floors)
+        paper = problem.evaluate(base.k_ft_per_rad, base.zeta, base.omega_rad_s)
+        starts = [(base.k_ft_per_rad, base.zeta, base.omega_rad_s), (10.0, 0.5, 2.0), (40.0, 0.8, 5.0)]
+        if prev is not None:
+            starts.insert(0, (prev.k_ft_per_rad, prev.zeta, prev.omega_rad_s))
+        best = problem.optimise(starts)
+        if paper.feasible and paper.min_damping_ratio > best.min_damping_ratio:
+            best = paper        # never worse than the fixed gains where they are admissible
+        designs.append(best)
+        fixed.append(paper)
+        prev = best
+    return GainSchedule(base.measurement, speeds, designs, fixed)
+
+
+@dataclass(frozen=True)
+class ScheduledAchSettings:
+    """An ACH whose (K, zeta, omega) follow ``schedule`` with the measured airspeed; the rest of ``base``."""
+
+    base: AchSettings
+    schedule: GainSchedule
+
+    def describe(self) -> dict:
+        d = {k: v for k, v in self.base.__dict__.items() if v is not None and k not in
+             ("k_ft_per_rad", "zeta", "omega_rad_s")}
+        d["scheduled"] = True
+        d["airspeeds_kt"] = list(self.schedule.airspeeds_kt)
+        d["k_ft_per_rad"] = [e.k_ft_per_rad for e in self.schedule.designs]
+        d["zeta"] = [e.zeta for e in self.schedule.designs]
+        d["omega_rad_s"] = [e.omega_rad_s for e in self.schedule.designs]
+        return d
+
+    def make_block(self, dt_s: float, cfg: Config) -> "ScheduledACH":
+        return ScheduledACH(self, dt_s)
+
+
+class ScheduledACH(LaggedFeedbackACH):
+    """The lagged-feedback ACH with gains interpolated at the measured airspeed. The filter is
+    re-discretized when the airspeed has moved by ``resolution_kt`` since the last design point used;
+    its state (the same canonical realisation) carries over, so the command stays continuous."""
+
+    def __init__(self, settings: ScheduledAchSettings, dt_s: float, resolution_kt: float = 1.0):
+        self.scheduled = settings
+        self.resolution_kt = resolution_kt
+        self._v_kt: float | None = None
+        super().__init__(settings.base, dt_s)
+
+    def step(self, dt_s, measurements):
+        from ..units import fps_to_kt
+        v = float(fps_to_kt(measurements["airspeed_fps"]))
+        if self._v_kt is None or abs(v - self._v_kt) >= self.resolution_kt:
+            k, z, w = self.scheduled.schedule.gains_at(v)
+            self.settings = self.scheduled.base.with_gains(k, z, w)
+            x = self.filter.x.copy()
+            from .blocks import DiscreteLTI
+            self.filter = DiscreteLTI(lagged_feedback_tf(k, z, w, self.settings.washout_rad_s), dt_s)
+            self.filter.x = x
+            self._v_kt = v
+        return super().step(dt_s, measurements)
