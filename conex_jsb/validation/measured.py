@@ -82,7 +82,7 @@ def regularise_time(run: MeasuredRun, max_jitter: float = 0.01) -> tuple[np.ndar
             conflicting += int(np.sum(np.abs(v - merged[groups]) > 1e-12 * (1 + np.abs(v))))
             ch[k] = merged
         t = t[keep]
-        notes.append(f"{dup.size} duplicated time stamp(s) (first at row {int(dup[0]) + 3}, t = {t[0] if False else run.t_s[dup[0]]:g} s) "
+        notes.append(f"{dup.size} duplicated time stamp(s) (first at row {int(dup[0]) + 3}, t = {run.t_s[dup[0]]:g} s) "
                      f"merged by averaging" + (f"; {conflicting} value(s) differed between duplicates" if conflicting else ""))
     if t.size < 10:
         raise RunFileError(f"{run.path}: only {t.size} distinct time stamps; at least 10 are needed")

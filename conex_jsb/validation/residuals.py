@@ -76,12 +76,17 @@ def spectrum(t_s: np.ndarray, e: np.ndarray, band_max_rad_s: float) -> tuple[np.
 
 
 def dominant_line(om: np.ndarray, psd: np.ndarray) -> dict:
-    """The spectrum's largest value, its frequency, and its ratio to the median of the band."""
-    if om.size == 0:
+    """The spectrum's largest value, its frequency, and how far it stands above its neighbourhood: the ratio
+    to the median over [omega/2, 2 omega] without the +-25 % around the line (a smooth coloured-noise
+    spectrum gives a few; a periodic forcing or a limit cycle gives a sharp line far above)."""
+    if om.size < 8:
         return {"omega_rad_s": float("nan"), "peak_to_median": float("nan")}
     i = int(np.argmax(psd))
-    med = float(np.median(psd))
-    return {"omega_rad_s": float(om[i]), "peak_to_median": float(psd[i] / med) if med > 0 else float("inf")}
+    w = om[i]
+    near = (om >= w / 2) & (om <= 2 * w) & (np.abs(om - w) > 0.25 * w)
+    ref = psd[near] if np.sum(near) >= 3 else psd
+    med = float(np.median(ref))
+    return {"omega_rad_s": float(w), "peak_to_median": float(psd[i] / med) if med > 0 else float("inf")}
 
 
 def correlations(e: np.ndarray, signals: Mapping[str, np.ndarray]) -> dict[str, float]:

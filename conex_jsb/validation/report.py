@@ -1,0 +1,216 @@
+"""The validation report: error before and after, the effects added with uncertainty, the verdict.
+
+:func:`validate` is the library entry point (reads one run, attributes, returns the report dict);
+:func:`write_json` / :func:`write_html` put it on disk. The HTML shows time overlays, frequency-response
+overlays and the residual spectrum, before and after.
+"""
+
+from __future__ import annotations
+
+import base64
+import io
+import json
+import math
+from pathlib import Path
+from typing import Any, Mapping
+
+import numpy as np
+
+from ..units import from_internal
+from ..runfile import QUANTITIES
+from .attribution import Attribution, Settings, attribute
+from .measured import PreparedRun, prepare
+from .residuals import (channel_errors, correlations, display_name, dominant_line, frequency_errors,
+                        spectrum)
+
+NO_EFFECT = "no significant missing effect"
+
+
+def _residual_summary(run: PreparedRun, pred: Mapping[str, np.ndarray], channels, band: float, ratio: float) -> dict:
+    out = {}
+    signals = {k: v for k, v in run.channels.items()}
+    for q in channels:
+        e = run.channels[q] - pred[q]
+        om, psd = spectrum(run.t_s, e, band)
+        line = dominant_line(om, psd)
+        corr = correlations(e, {k: v for k, v in signals.items() if k != q})
+        top = sorted(corr.items(), key=lambda kv: -abs(kv[1]))[:3]
+        out[display_name(q)] = {"dominant_omega_rad_s": line["omega_rad_s"], "peak_to_median": line["peak_to_median"],
+                                "periodic": bool(line["peak_to_median"] >= ratio),
+                                "correlation_top": {display_name(k) if k in QUANTITIES else k: v for k, v in top}}
+    return out
+
+
+def _hook_signal(run: PreparedRun):
+    for q in ("y_hook_fwd", "y_cmd"):
+        if q in run.channels:
+            return run.channels[q]
+    return None
+
+
+def build_report(run: PreparedRun, att: Attribution) -> dict[str, Any]:
+    s = run.cfg.section("validation")
+    band, ratio = float(s["spectrum_band_max_rad_s"]), float(s["peak_to_median_ratio"])
+    channels = list(att.final.channels)
+    u = _hook_signal(run)
+    base_err = channel_errors(run.channels, att.baseline.channels, channels)
+    final_err = channel_errors(run.channels, att.final.channels, channels)
+    added = []
+    for step, unc in zip([st for st in att.steps if st.accepted is not None], att.uncertainty):
+        f = step.accepted
+        added.append({"name": f.name, "description": f.effect.description, "place": f.effect.place,
+                      "parameters": {unc["parameter"]: {"value": unc["value"], "std": unc["std"], "ci95": unc["ci95"]}},
+                      "improvement": {"likelihood_ratio": f.lr, "p_value": f.p_value, "aic": f.aic,
+                                      "rms_reduction": {display_name(q): r for q, r in f.rms_reduction.items()}},
+                      "uncertainty_note": (f"1-sigma from the output-error information with effective sample counts; "
+                                           f"residuals are coloured, which widens it by about "
+                                           f"{unc['colour_inflation']:.1f}x over a white-noise estimate"),
+                      "correlation": unc["correlation"]})
+    # a parameter's final value after the joint refit
+    for entry, a in zip(added, att.applied):
+        entry["parameters"][a.effect.parameters[0].name]["value"] = float(a.values[0])
+    steps = []
+    for i, st in enumerate(att.steps):
+        steps.append({"step": i + 1, "candidates": [
+            {"name": f.name, "parameters": f.effect.describe(f.values), "aic": f.aic, "likelihood_ratio": f.lr,
+             "p_value": f.p_value, "best_rms_reduction": max(f.rms_reduction.values()) if f.rms_reduction else 0.0,
+             "at_bound": f.at_bound, "decision": "added" if f.accepted else f.reason, "replays": f.evaluations}
+            for f in st.candidates]})
+    resid_before = _residual_summary(run, att.baseline.channels, channels, band, ratio)
+    resid_after = _residual_summary(run, att.final.channels, channels, band, ratio)
+    periodic = [k for k, v in resid_after.items() if v["periodic"]]
+    if not added and not periodic:
+        verdict = NO_EFFECT
+    elif not added:
+        w = np.median([resid_after[k]["dominant_omega_rad_s"] for k in periodic])
+        verdict = (f"{NO_EFFECT} from the library; an unexplained periodic residual remains near {w:.2f} rad/s "
+                   f"in {', '.join(periodic)}")
+    else:
+        parts = []
+        for e in added:
+            pars = ", ".join(f"{k} = {d['value']:.4g} +- {d['std']:.2g}" for k, d in e["parameters"].items())
+            parts.append(f"{e['name']} ({pars})")
+        names = ", ".join(parts)
+        verdict = f"missing effect(s) found: {names}"
+        if periodic:
+            w = np.median([resid_after[k]["dominant_omega_rad_s"] for k in periodic])
+            verdict += f"; an unexplained periodic residual remains near {w:.2f} rad/s in {', '.join(periodic)}"
+    return {
+        "run": str(run.source), "duration_s": run.duration_s, "notes": run.notes,
+        "declared": {"load": run.cfg.load_name, "cable_model": list(run.cfg.cable.model), "aero_model": run.cfg.aero.model},
+        "channels": [display_name(q) for q in channels],
+        "baseline": base_err, "effects_added": added, "final": final_err, "verdict": verdict,
+        "frequency": {"baseline": _strip_curves(frequency_errors(run.t_s, u, run.channels, att.baseline.channels, channels)),
+                      "final": _strip_curves(frequency_errors(run.t_s, u, run.channels, att.final.channels, channels))},
+        "residual": {"baseline": resid_before, "final": resid_after},
+        "effective_samples": {display_name(q): v for q, v in att.n_eff_final.items()},
+        "steps": steps,
+    }
+
+
+def _strip_curves(freq: dict) -> dict:
+    return {k: {"cifer_j": v["cifer_j"]} for k, v in freq.items()}
+
+
+def validate(path: str | Path, overrides: Mapping[str, Any] | None = None, effects=None, progress=None
+             ) -> tuple[dict[str, Any], PreparedRun, Attribution]:
+    """Read a measured run, replay, attribute, and build the report."""
+    run = prepare(path, overrides)
+    att = attribute(run.t_s, run.channels, run.cfg, Settings.from_config(run.cfg), effects, progress)
+    return build_report(run, att), run, att
+
+
+def _json_safe(o):
+    if isinstance(o, dict):
+        return {k: _json_safe(v) for k, v in o.items()}
+    if isinstance(o, (list, tuple)):
+        return [_json_safe(v) for v in o]
+    if isinstance(o, (float, np.floating)):
+        return float(o) if math.isfinite(o) else None
+    if isinstance(o, np.integer):
+        return int(o)
+    if isinstance(o, np.bool_):
+        return bool(o)
+    return o
+
+
+def write_json(report: Mapping[str, Any], path: str | Path) -> Path:
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    path.write_text(json.dumps(_json_safe(report), indent=2, allow_nan=False), encoding="utf-8")
+    return path
+
+
+def _png(fig) -> str:
+    buf = io.BytesIO()
+    fig.savefig(buf, format="png", dpi=80, bbox_inches="tight")
+    return base64.b64encode(buf.getvalue()).decode("ascii")
+
+
+def write_html(report: Mapping[str, Any], run: PreparedRun, att: Attribution, path: str | Path) -> Path:
+    import matplotlib
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    channels = list(att.final.channels)
+    band = float(run.cfg.section("validation")["spectrum_band_max_rad_s"])
+    imgs = []
+    t = run.t_s
+    fig, axes = plt.subplots(len(channels), 1, figsize=(10, 1.8 * len(channels)), sharex=True, squeeze=False)
+    for ax, q in zip(axes[:, 0], channels):
+        unit = QUANTITIES[q][1]
+        ax.plot(t, from_internal(run.channels[q], unit), "k", lw=0.8, label="measured")
+        ax.plot(t, from_internal(att.baseline.channels[q], unit), "r--", lw=0.8, label="declared model")
+        ax.plot(t, from_internal(att.final.channels[q], unit), "b", lw=0.8, label="augmented model")
+        ax.set_ylabel(display_name(q))
+    axes[0, 0].legend(loc="upper right", fontsize=7)
+    axes[-1, 0].set_xlabel("t [s]")
+    imgs.append(("Time histories", _png(fig)))
+    plt.close(fig)
+    fig, axes = plt.subplots(len(channels), 1, figsize=(10, 1.8 * len(channels)), sharex=True, squeeze=False)
+    for ax, q in zip(axes[:, 0], channels):
+        for pred, style, lab in ((att.baseline.channels, "r", "before"), (att.final.channels, "b", "after")):
+            om, psd = spectrum(t, run.channels[q] - pred[q], band)
+            ax.semilogy(om, psd, style, lw=0.8, label=lab)
+        ax.set_ylabel(display_name(q))
+    axes[0, 0].legend(fontsize=7)
+    axes[-1, 0].set_xlabel("omega [rad/s]")
+    imgs.append(("Residual spectrum, before and after", _png(fig)))
+    plt.close(fig)
+    u = _hook_signal(run)
+    if u is not None:
+        before = frequency_errors(t, u, run.channels, att.baseline.channels, channels)
+        after = frequency_errors(t, u, run.channels, att.final.channels, channels)
+        if after:
+            keys = list(after)[:6]
+            fig, axes = plt.subplots(3, len(keys), figsize=(3.2 * len(keys), 6), squeeze=False)
+            for j, k in enumerate(keys):
+                om = np.asarray(after[k]["omega_rad_s"])
+                f = lambda a: np.array([np.nan if v is None else v for v in a])
+                for r, key in enumerate(("magnitude_db", "phase_deg")):
+                    axes[r, j].semilogx(om, f(after[k]["measured"][key]), "k", label="measured")
+                    axes[r, j].semilogx(om, f(before[k]["replay"][key]), "r--", label="before")
+                    axes[r, j].semilogx(om, f(after[k]["replay"][key]), "b", label="after")
+                axes[2, j].semilogx(om, f(after[k]["measured"]["coherence"]), "k")
+                axes[2, j].axhline(0.6, color="g", lw=0.6)
+                axes[0, j].set_title(f"{k} / hook", fontsize=8)
+            axes[0, 0].legend(fontsize=6)
+            imgs.append(("Frequency responses (hook input), before and after", _png(fig)))
+            plt.close(fig)
+    rows = "".join(f"<tr><td>{k}</td><td>{v['nrms']:.3f}</td><td>{v['theil']:.3f}</td>"
+                   f"<td>{report['final'][k]['nrms']:.3f}</td><td>{report['final'][k]['theil']:.3f}</td></tr>"
+                   for k, v in report["baseline"].items())
+    eff = "".join(f"<li><b>{e['name']}</b>: " + ", ".join(f"{p} = {d['value']:.4g} &plusmn; {d['std']:.2g} (95 %: "
+                                                        f"{d['ci95'][0]:.4g} .. {d['ci95'][1]:.4g})"
+                                                        for p, d in e["parameters"].items()) + "</li>"
+                  for e in report["effects_added"]) or "<li>none</li>"
+    html = (f"<!doctype html><html><head><meta charset='utf-8'><title>conex-jsb validation</title></head><body>"
+            f"<h1>Validation of {run.source.name}</h1><p><b>Verdict:</b> {report['verdict']}</p>"
+            f"<p>Notes: {'; '.join(report['notes']) or 'none'}</p><h2>Effects added</h2><ul>{eff}</ul>"
+            f"<h2>Error per channel</h2><table border=1 cellpadding=3><tr><th>channel</th><th>NRMS before</th>"
+            f"<th>Theil before</th><th>NRMS after</th><th>Theil after</th></tr>{rows}</table>"
+            + "".join(f"<h2>{title}</h2><img src='data:image/png;base64,{b64}'/>" for title, b64 in imgs)
+            + "</body></html>")
+    path.write_text(html, encoding="utf-8")
+    return path
