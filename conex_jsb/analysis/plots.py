@@ -88,7 +88,7 @@ def plot_frf(frf, model_h: np.ndarray | None, path: str | Path, title: str, unit
 def plot_locus(table: dict, path: str | Path, slack_kt: float | None) -> Path:
     """Fig. 15: eigenvalues against airspeed, before and after rear-cable slack."""
     plt = _plt()
-    fig, ax = plt.subplots(1, 2, figsize=(12, 5), sharey=True)
+    fig, ax = plt.subplots(1, 2, figsize=(12, 5), sharey=True, layout="constrained")
     for name, rows in sorted(table.items()):
         a = np.array(rows)
         for k, sel in enumerate([a[:, 0] <= (slack_kt or 1e9), a[:, 0] > (slack_kt or 1e9)]):
@@ -108,7 +108,8 @@ def plot_locus(table: dict, path: str | Path, slack_kt: float | None) -> Path:
 def plot_eigenvectors(modes: list, path: str | Path, min_share: float = 0.05) -> Path:
     """Fig. 14: each mode's normalised eigenvector as arrows in the complex plane, longest = 1."""
     plt = _plt()
-    fig, axes = plt.subplots(1, len(modes), figsize=(5 * len(modes), 5), subplot_kw={"projection": "polar"})
+    fig, axes = plt.subplots(1, len(modes), figsize=(5 * len(modes), 5), subplot_kw={"projection": "polar"},
+                             layout="constrained")
     axes = np.atleast_1d(axes)
     for ax, m in zip(axes, modes):
         wmax = max(m.weights.values())
@@ -125,7 +126,8 @@ def plot_eigenvectors(modes: list, path: str | Path, min_share: float = 0.05) ->
 def _save(fig, path) -> Path:
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
-    fig.tight_layout()
+    if fig.get_layout_engine() is None:
+        fig.tight_layout()
     fig.savefig(path, dpi=110)
     import matplotlib.pyplot as plt
     plt.close(fig)
