@@ -29,10 +29,14 @@ def main(argv=None) -> int:
     add_telemetry_args(ap)
     args = ap.parse_args(argv)
     cfg = load_config(args.load)
+    sched = AirspeedSchedule(kt_to_fps(args.airspeed), None, 0.0, args.duration)
+    simulate_tunnel(cfg, sched, 2 * cfg.sim.dt_s)         # compile (or load) the kernel before streaming
+    import time
+
+    t_open = time.monotonic()
     feeder = Feeder(sinks_from_args(args, cfg), realtime_factor=args.realtime)
     feeder.open({"config": cfg.to_dict(), "load_name": cfg.load_name, "mode": "tunnel"})
     hook = HookInput(kind=args.input, **cfg.section("inputs"))
-    sched = AirspeedSchedule(kt_to_fps(args.airspeed), None, 0.0, args.duration)
     x0 = None
     t = 0.0
     try:
@@ -48,7 +52,7 @@ def main(argv=None) -> int:
         feeder.close()
     for e in feeder.errors:
         print(f"telemetry: {e}", file=sys.stderr)
-    print(f"streamed {feeder.samples_written} samples")
+    print(f"streamed {feeder.samples_written} samples in {time.monotonic() - t_open:.2f} s")
     return 0
 
 

@@ -1,6 +1,7 @@
 """End to end against a running simulation: the real tunnel model streams
 MAVLink (and logs MCAP) while it runs; the monitor receives over UDP on
 127.0.0.1 and is stopped mid-run; the simulation does not notice."""
+import re
 import subprocess
 import sys
 import threading
@@ -33,25 +34,25 @@ def test_running_simulation_to_monitor_and_receiver_stopped_mid_run(tmp_path):
     th = threading.Thread(target=mon.run, kwargs=dict(listen=f"udpin:127.0.0.1:{port}", show=False,
                                                       stop=stop.is_set), daemon=True)
     th.start()
-    t0 = time.monotonic()
     sim = run_sim(port, tmp_path / "run.mcap")
     # let it stream a while (50 Hz of wall clock: the default throttle), then the ground station goes away
-    deadline = time.monotonic() + 30
-    while mon.receiver.stats.per_message["CONEX_LOAD_STATE"] < 25 and time.monotonic() < deadline:
+    deadline = time.monotonic() + 180                      # a cold numba cache compiles first
+    while (mon.receiver.stats.per_message["CONEX_LOAD_STATE"] < 25 and time.monotonic() < deadline
+           and sim.poll() is None):
         time.sleep(0.05)
     stop.set()
     th.join(5)
     received_at_stop = mon.receiver.stats.per_message["CONEX_LOAD_STATE"]
-    out, err = sim.communicate(timeout=60)
-    wall = time.monotonic() - t0
+    out, err = sim.communicate(timeout=180)
     assert sim.returncode == 0, err
-    assert "streamed 1201 samples" in out
+    m = re.search(r"streamed 1201 samples in ([0-9.]+) s", out)
+    assert m, out
     assert received_at_stop >= 25
     rate = mon.receiver.rates_hz()["CONEX_LOAD_STATE"]
     assert 20 < rate < 80, f"{rate:.1f} Hz on the wire; 50 Hz configured"
     assert mon.receiver.stats.bad == 0 and mon.receiver.stats.lost == 0
-    # 12 s at 6x real time is 2 s; start-up aside, a vanished receiver did not slow it
-    assert wall < 25, f"{wall:.1f} s"
+    # 12 s at 6x real time is 2 s of streaming: the vanished receiver did not slow it
+    assert float(m.group(1)) < 2.0 + 3.0, out
     # the load values on the wire are the simulation's
     v = mon.values
     assert 0.2 < v["tau_fwd_g"] < 2.0 and v["T3_lb"] > 0 and abs(v["phi_deg"]) < 30

@@ -227,3 +227,9 @@ def test_a_flight_sends_the_aircraft_in_the_standard_messages(udp_port):
     assert hud.heading == 90
     # the load itself still goes out in the conex messages and as named values
     assert any(m.get_type() == "NAMED_VALUE_FLOAT" and m.name == "phi_deg" for m in msgs)
+
+
+@pytest.mark.parametrize("url", ["udpout:127.0.0.1", "serial:/dev/ttyS0", "udpout:127.0.0.1:99999", "14550"])
+def test_a_bad_target_is_refused_before_the_run(url):
+    with pytest.raises(ValueError, match="MAVLink target"):
+        MavlinkSink(url)

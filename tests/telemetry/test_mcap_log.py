@@ -125,7 +125,7 @@ CHILD = textwrap.dedent("""
     while True:                       # simulation time = wall time, 200 samples/s
         t = time.monotonic() - t0
         sink.write(synthetic_sample(t))
-        print(repr(t), flush=True)
+        print(repr(t), repr(time.monotonic()), flush=True)   # written at this (system-wide) clock
         time.sleep(0.005)
 """)
 
@@ -135,15 +135,19 @@ def test_sigkill_mid_run_loses_at_most_the_last_second(tmp_path):
     code = CHILD.format(tests=os.path.dirname(__file__), path=str(path))
     proc = subprocess.Popen([sys.executable, "-c", code], stdout=subprocess.PIPE, text=True)
     last = 0.0
+    written = []                                   # (t_s, monotonic time the write returned)
     t_start = time.monotonic()
     try:
-        while time.monotonic() - t_start < 30:
+        while time.monotonic() - t_start < 60:
             line = proc.stdout.readline()
             if not line:
                 break
-            last = float(line)
+            t, at = map(float, line.split())
+            written.append((t, at))
+            last = t
             if last >= 3.3:
                 break
+        killed_at = time.monotonic()
         os.kill(proc.pid, signal.SIGKILL)
     finally:
         proc.wait(10)
@@ -154,7 +158,11 @@ def test_sigkill_mid_run_loses_at_most_the_last_second(tmp_path):
         open_log(path)
     kept = [m["t_s"] for _, _, m in c.iter_json("/conex/load_state")]
     assert kept, "nothing survived the kill"
-    assert max(kept) >= last - 1.0 - 0.1, f"recorded up to {last:.2f} s, kept up to {max(kept):.2f} s"
+    # everything written more than a second (wall clock) before the kill is on disk
+    must_keep = [t for t, at in written if at < killed_at - 1.0 - 0.05]
+    assert must_keep, "the run was too short to tell"
+    assert max(kept) >= max(must_keep), (
+        f"written up to {last:.2f} s; a second before the kill {max(must_keep):.2f} s; kept {max(kept):.2f} s")
     fixed = tmp_path / "fixed.mcap"
     rep = recover(path, fixed)
     assert rep.messages == len(c.messages)
@@ -260,3 +268,16 @@ def test_chunks_reach_the_disk_while_the_simulation_is_busy(tmp_path):
     assert c.count("/conex/load_state") == 51
     sink.close()
     assert open_log(path).count("/conex/load_state") == 51
+
+
+def test_display_rotation_agrees_with_the_core_frames():
+    import numpy as np
+
+    from conex_jsb import frames
+    from conex_jsb.telemetry.mcap.foxglove import quat_from_euler_321, rotate
+
+    for phi, theta, psi in ((0.3, -0.2, 1.1), (-1.0, 0.7, -2.5), (0.0, 0.0, 0.0)):
+        R = frames.dcm_l_to_e(psi, theta, phi)
+        q = quat_from_euler_321(phi, theta, psi)
+        for v in ((1.0, 0.0, 0.0), (0.3, -2.0, 5.0)):
+            assert np.allclose(rotate(q, v), R @ np.array(v), atol=1e-12)

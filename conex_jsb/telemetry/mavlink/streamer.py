@@ -19,7 +19,8 @@ import time
 from pathlib import Path
 from typing import Any, Mapping
 
-from ... import frames, units
+from ... import units
+from ..mcap.foxglove import quat_from_euler_321, rotate
 from ..settings import MavlinkSettings, load_settings
 from ..sink import EventDetector, has_aircraft, value
 
@@ -62,6 +63,21 @@ def read_signing_key(path: str | Path) -> bytes:
             pass
     raise SigningKeyError(
         f"signing key file {p} holds {len(raw)} bytes; expected 32 raw bytes or 64 hex digits")
+
+
+_SCHEMES = ("udpout", "udpin", "udpbcast", "udp", "tcp", "tcpin")
+
+
+def check_target(url: str) -> str:
+    """Validate a mavutil URL of the network kinds without touching the network."""
+    scheme, sep, rest = url.partition(":")
+    if not sep or scheme not in _SCHEMES:
+        raise ValueError(f"MAVLink target {url!r}: expected one of {', '.join(s + ':HOST:PORT' for s in _SCHEMES)}"
+                         f" (e.g. udpout:127.0.0.1:14550)")
+    host, sep, port = rest.rpartition(":")
+    if not sep or not host or not port.isdigit() or not 0 < int(port) < 65536:
+        raise ValueError(f"MAVLink target {url!r}: expected {scheme}:HOST:PORT with a port 1..65535")
+    return url
 
 
 def _dialect():
@@ -107,7 +123,7 @@ class MavlinkSink:
                  signing_key_file: str | Path | None = None, rates_hz: Mapping[str, float] | None = None):
         s = settings or load_settings().mavlink
         self.settings = s
-        self.target = target or s.target
+        self.target = check_target(target or s.target)
         key_file = signing_key_file if signing_key_file is not None else s.signing_key_file
         self.signing_key = read_signing_key(key_file) if key_file else None
         rates = dict(s.rates_hz)
@@ -272,10 +288,9 @@ class MavlinkSink:
             return value(sm, "lat_deg", 0.0), value(sm, "lon_deg", 0.0), value(sm, "alt_ft", 0.0), vn, ve, vd, hdg
         x, y, z = value(sm, "x_ft", 0.0), value(sm, "y_ft", 0.0), value(sm, "z_ft", 0.0)
         r = 1.0 / units.DEG_PER_RAD
-        R = frames.dcm_l_to_e(value(sm, "psi_deg", 0.0) * r, value(sm, "theta_deg", 0.0) * r,
-                              value(sm, "phi_deg", 0.0) * r)
-        uvw = (value(sm, "u_fps", 0.0), value(sm, "v_fps", 0.0), value(sm, "w_fps", 0.0))
-        vn, ve, vd = (sum(R[i][j] * uvw[j] for j in range(3)) for i in range(3))
+        q = quat_from_euler_321(value(sm, "phi_deg", 0.0) * r, value(sm, "theta_deg", 0.0) * r,
+                                value(sm, "psi_deg", 0.0) * r)
+        vn, ve, vd = rotate(q, (value(sm, "u_fps", 0.0), value(sm, "v_fps", 0.0), value(sm, "w_fps", 0.0)))
         lat = s.origin_lat_deg + math.degrees(x / EARTH_RADIUS_FT)
         lon = s.origin_lon_deg + math.degrees(y / (EARTH_RADIUS_FT * math.cos(math.radians(s.origin_lat_deg))))
         return lat, lon, s.origin_alt_ft - z, vn, ve, vd, value(sm, "psi_deg", 0.0) % 360.0

@@ -187,6 +187,17 @@ def quat_from_euler_321(phi_rad: float, theta_rad: float, psi_rad: float) -> dic
             "y": cr * sp * cy + sr * cp * sy, "z": cr * cp * sy - sr * sp * cy}
 
 
+def rotate(q: dict, v) -> tuple[float, float, float]:
+    """v rotated by the unit quaternion q (L -> E for the load's attitude). Pure
+    Python on purpose: the telemetry path stays free of numba dispatch (and of
+    its first-call compile stall)."""
+    w, x, y, z = q["w"], q["x"], q["y"], q["z"]
+    vx, vy, vz = v
+    # t = 2 q_vec x v ; v' = v + w t + q_vec x t
+    tx, ty, tz = 2 * (y * vz - z * vy), 2 * (z * vx - x * vz), 2 * (x * vy - y * vx)
+    return (vx + w * tx + (y * tz - z * ty), vy + w * ty + (z * tx - x * tz), vz + w * tz + (x * ty - y * tx))
+
+
 IDENTITY = {"x": 0.0, "y": 0.0, "z": 0.0, "w": 1.0}
 #: world (z up, Foxglove's default) -> ned: half a turn about x.
 NED_IN_WORLD = {"x": 1.0, "y": 0.0, "z": 0.0, "w": 0.0}

@@ -89,12 +89,6 @@ class Geometry:
                 (-self.hook_sep_ft, 0.0, -self.rear_raise_ft))
 
 
-def _rot(phi: float, theta: float, psi: float):
-    from ... import frames
-
-    return frames.dcm_l_to_e(psi, theta, phi)
-
-
 class McapSink:
     """Telemetry sink writing ``path`` (MCAP, JSON-encoded channels)."""
 
@@ -255,7 +249,8 @@ class McapSink:
         if not all(math.isfinite(c) for c in (*cg, phi, theta, psi)):
             return
         self.add("/tf", ns, fg.frame_transform(ns, "world", "ned", (0, 0, 0), fg.NED_IN_WORLD))
-        self.add("/tf", ns, fg.frame_transform(ns, "ned", "load", cg, fg.quat_from_euler_321(phi, theta, psi)))
+        q_load = fg.quat_from_euler_321(phi, theta, psi)
+        self.add("/tf", ns, fg.frame_transform(ns, "ned", "load", cg, q_load))
         fwd, rear = g.hooks_e(s)
         # the aircraft frame: given by the sample in a flight, else placed on the rig's hooks
         if has_aircraft(s) and "ac_x_ft" in s:
@@ -268,12 +263,11 @@ class McapSink:
             ac_q = fg.quat_from_euler_321(0.0, math.atan2(rear[2] - fwd[2], fwd[0] - rear[0]) * -1.0, 0.0)
         self.add("/tf", ns, fg.frame_transform(ns, "ned", "aircraft", ac_pos, ac_q))
 
-        R = _rot(phi, theta, psi)
         c_off = (0.0, 0.0, -g.cg_below_centre_ft)       # box centre from the c.g., L frame
 
         def to_e(p_l):
-            rel = [p_l[i] + c_off[i] for i in range(3)]
-            return tuple(cg[i] + sum(R[i][j] * rel[j] for j in range(3)) for i in range(3))
+            r = fg.rotate(q_load, (p_l[0] + c_off[0], p_l[1] + c_off[1], p_l[2] + c_off[2]))
+            return (cg[0] + r[0], cg[1] + r[1], cg[2] + r[2])
 
         lines = []
         for i, lp in enumerate(g.lift_points_ft):
