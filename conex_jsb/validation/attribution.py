@@ -257,8 +257,18 @@ def uncertainty(problem: Problem, applied: list[Applied], final: ReplayResult, n
         for i in range(m):
             for j in range(m):
                 fisher[i, j] += w * float(np.nansum(sens[i][q] * sens[j][q]))
+    # The channels' residuals are correlated with each other (one mis-started mode shows in many channels):
+    # summing their information as if independent overcounts it by C / C_eff, C_eff the participation
+    # ratio of the residual correlation matrix across channels.
+    res = np.array([np.nan_to_num(problem.measured[q] - final.channels[q]) for q in problem.channels])
+    res = res - res.mean(axis=1, keepdims=True)
+    sd = res.std(axis=1)
+    res = res[sd > 0] / sd[sd > 0, None]
+    lam = np.clip(np.linalg.eigvalsh(res @ res.T / res.shape[1]), 0.0, None) if res.size else np.ones(1)
+    c_eff = float(lam.sum() ** 2 / max(float((lam ** 2).sum()), 1e-300))
+    channel_inflation = max(1.0, len(problem.channels) / max(c_eff, 1.0))
     try:
-        cov = np.linalg.inv(fisher)
+        cov = np.linalg.inv(fisher) * channel_inflation
     except np.linalg.LinAlgError:
         cov = np.full((m, m), np.inf)
     out = []
@@ -270,7 +280,8 @@ def uncertainty(problem: Problem, applied: list[Applied], final: ReplayResult, n
                 for j in range(m) if j != i and cov[i, i] > 0 and cov[j, j] > 0}
         out.append({"parameter": a.effect.parameters[0].name, "value": v, "std": sd,
                     "ci95": [v - 1.96 * sd, v + 1.96 * sd], "correlation": corr,
-                    "colour_inflation": float(math.sqrt(np.median(list(n_ratio.values()))))})
+                    "colour_inflation": float(math.sqrt(np.median(list(n_ratio.values())))),
+                    "channel_correlation_inflation": float(math.sqrt(channel_inflation))})
     return out
 
 
