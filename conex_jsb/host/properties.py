@@ -99,6 +99,13 @@ PROPERTIES: dict[str, tuple[str, str]] = {
     "ic_terrain_ft": ("ic/terrain-elevation-ft", "ft"),
     "ic_lat_geod_deg": ("ic/lat-geod-deg", "deg"),
     "ic_lon_deg": ("ic/long-gc-deg", "deg"),
+    "ic_vc_kt": ("ic/vc-kts", "kt"),
+    "ic_gamma_deg": ("ic/gamma-deg", "deg"),
+    # any aircraft with engines: -1 sets all running
+    "engines_running": ("propulsion/set-running", "-"),
+    # flaps of the shipped fixed-wing aircraft (JSBSim's conventional FCS names)
+    "flap_cmd_norm": ("fcs/flap-cmd-norm", "-"),
+    "flap_pos_norm": ("fcs/flap-pos-norm", "-"),
     # the CH-47 host's rotor controls (aircraft/ch47/systems/ch47_controls.xml)
     "trim_collective_deg": ("fcs/ch47/trim/collective-deg", "deg"),
     "trim_diff_collective_deg": ("fcs/ch47/trim/diff-collective-deg", "deg"),
@@ -168,9 +175,11 @@ class Fdm:
     # --- construction ---------------------------------------------------------------------------------
     @classmethod
     def load(cls, aircraft: str = "ch47", aircraft_path: Path | str | None = None, dt_s: float = 1.0 / 120.0,
-             root_dir: Path | str | None = None) -> "Fdm":
+             root_dir: Path | str | None = None, engine_path: Path | str | None = None,
+             systems_path: Path | str | None = None) -> "Fdm":
         """Load an aircraft. ``aircraft_path=None`` uses this project's aircraft/ folder; pass
-        ``"jsbsim"`` for the aircraft shipped inside the jsbsim package."""
+        ``"jsbsim"`` for the aircraft shipped inside the jsbsim package. ``engine_path``/``systems_path``
+        default to the aircraft's own ``Engines``/``systems`` folders."""
         if not (0.0 < dt_s <= 0.1):
             raise PropertyError(f"dt_s = {dt_s!r} is out of range; allowed: 0 < dt_s <= 0.1 s")
         jsbsim.FGJSBBase().debug_lvl = 0
@@ -180,8 +189,8 @@ class Fdm:
             ex = jsbsim.FGFDMExec(str(root_dir or PROJECT_ROOT), None)
             ap = Path(aircraft_path) if aircraft_path is not None else AIRCRAFT_PATH
             ex.set_aircraft_path(str(ap))
-            ex.set_systems_path(str(ap / aircraft / "systems"))
-            ex.set_engine_path(str(ap / aircraft / "Engines"))
+            ex.set_systems_path(str(systems_path or ap / aircraft / "systems"))
+            ex.set_engine_path(str(engine_path or ap / aircraft / "Engines"))
         ex.set_debug_level(0)
         if not ex.load_model(aircraft):
             raise PropertyError(f"JSBSim could not load aircraft '{aircraft}' from "
@@ -245,6 +254,13 @@ class Fdm:
     def run(self) -> None:
         if not self.exec.run():
             raise RuntimeError("JSBSim run() returned false")
+
+    def jsbsim_trim(self, mode: int = 1) -> None:
+        """JSBSim's own trim (mode 1: full longitudinal, for fixed-wing aircraft in steady flight)."""
+        try:
+            self.exec.do_trim(mode)
+        except Exception as err:  # jsbsim raises its TrimFailureException as a plain RuntimeError/Exception
+            raise PropertyError(f"JSBSim trim (mode {mode}) of '{self.exec.get_model_name()}' failed: {err}") from None
 
     @property
     def dt_s(self) -> float:

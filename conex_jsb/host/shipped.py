@@ -1,0 +1,128 @@
+"""Cargo hooks on an aircraft shipped inside the ``jsbsim`` package, for the coupling (SlungLoad) to use.
+
+The shipped aircraft files stay where pip put them. :func:`with_hooks` writes a wrapper aircraft folder in
+a work folder of your choice: the shipped aircraft's XML with two BODY-frame ``<force>``s added to its
+``<external_reactions>`` (created if absent), and symbolic links to the aircraft's other files; JSBSim's
+engine and systems paths point at the package's own ``engine`` and ``systems`` folders. Then::
+
+    fdm = with_hooks("737", tmp_dir, hooks_struct_in={"hook_fwd": (x1, 0, z), "hook_aft": (x2, 0, z)})
+    ...set initial conditions, fdm.jsbsim_trim()... (or trimmed_with_load, which does all of it)
+    load = SlungLoad.attach(fdm, hooks=("hook_fwd", "hook_aft"))
+    for _ in range(n):
+        load.step()
+        fdm.run()
+
+examples/attach_to_shipped_aircraft.py flies this; tests/host/test_host_shipped_aircraft.py checks it.
+"""
+
+from __future__ import annotations
+
+import xml.etree.ElementTree as ET
+from pathlib import Path
+
+import jsbsim
+
+from conex_jsb.host.properties import Fdm, PropertyError
+
+
+def package_root() -> Path:
+    return Path(jsbsim.get_default_root_dir())
+
+
+def shipped_cg_struct_in(aircraft: str) -> tuple[float, float, float]:
+    """The empty-weight c.g. the shipped aircraft's ``<mass_balance>`` declares, structural frame, in."""
+    root = ET.parse(package_root() / "aircraft" / aircraft / f"{aircraft}.xml").getroot()
+    loc = root.find("mass_balance/location[@name='CG']")
+    if loc is None:
+        raise PropertyError(f"shipped aircraft '{aircraft}' declares no mass_balance CG location")
+    unit = loc.get("unit", "IN").upper()
+    scale = {"IN": 1.0, "FT": 12.0, "M": 39.3700787}[unit]
+    return tuple(scale * float(loc.find(k).text) for k in ("x", "y", "z"))
+
+
+def default_hooks_struct_in(aircraft: str, separation_in: float = 160.0, below_cg_in: float = 60.0
+                            ) -> dict[str, tuple[float, float, float]]:
+    """Two hooks on the centre line, ``separation_in`` apart about the c.g. station, ``below_cg_in`` below it
+    (a CH-47's hooks are 160 in apart, MODEL.md): a demonstration rig, not a real installation."""
+    x, y, z = shipped_cg_struct_in(aircraft)
+    fwd, aft = DEFAULT_HOOK_NAMES
+    return {fwd: (x - separation_in / 2.0, 0.0, z - below_cg_in), aft: (x + separation_in / 2.0, 0.0, z - below_cg_in)}
+
+
+DEFAULT_HOOK_NAMES = ("hook_fwd", "hook_aft")
+
+
+def _force(name: str, xyz_in) -> ET.Element:
+    f = ET.Element("force", {"name": name, "frame": "BODY"})
+    loc = ET.SubElement(f, "location", {"unit": "IN"})
+    d = ET.SubElement(f, "direction")
+    for axis, v, dv in zip("xyz", xyz_in, (0.0, 0.0, 1.0)):
+        ET.SubElement(loc, axis).text = f"{float(v):.4f}"
+        ET.SubElement(d, axis).text = f"{dv:g}"
+    return f
+
+
+def write_wrapper(aircraft: str, work_dir: Path | str, hooks_struct_in: dict[str, tuple[float, float, float]]
+                  ) -> Path:
+    """Write ``work_dir/aircraft/<aircraft>/`` (see the module doc); returns the wrapper's aircraft folder."""
+    src_dir = package_root() / "aircraft" / aircraft
+    src = src_dir / f"{aircraft}.xml"
+    if not src.exists():
+        known = sorted(p.name for p in (package_root() / "aircraft").iterdir() if p.is_dir())
+        raise PropertyError(f"aircraft '{aircraft}' is not shipped in the jsbsim package; shipped: {', '.join(known)}")
+    tree = ET.parse(src)
+    root = tree.getroot()
+    ext = root.find("external_reactions")
+    if ext is None:
+        ext = ET.SubElement(root, "external_reactions")
+    taken = {f.get("name") for f in ext.findall("force")}
+    for name, xyz in hooks_struct_in.items():
+        if name in taken:
+            raise PropertyError(f"aircraft '{aircraft}' already declares an external force named '{name}'")
+        ext.append(_force(name, xyz))
+    dst_dir = Path(work_dir) / "aircraft" / aircraft
+    dst_dir.mkdir(parents=True, exist_ok=True)
+    for p in src_dir.iterdir():            # the aircraft's other files (systems, resets, ...) by link
+        link = dst_dir / p.name
+        if p.name != src.name and not link.exists():
+            link.symlink_to(p)
+    tree.write(dst_dir / f"{aircraft}.xml", encoding="utf-8", xml_declaration=True)
+    return dst_dir
+
+
+def with_hooks(aircraft: str, work_dir: Path | str, hooks_struct_in: dict | None = None,
+               dt_s: float = 1.0 / 120.0) -> Fdm:
+    """Load the shipped ``aircraft`` with cargo hooks (default :func:`default_hooks_struct_in`)."""
+    hooks = hooks_struct_in or default_hooks_struct_in(aircraft)
+    write_wrapper(aircraft, work_dir, hooks)
+    root = package_root()
+    return Fdm.load(aircraft, aircraft_path=Path(work_dir) / "aircraft", dt_s=dt_s, root_dir=root,
+                    engine_path=root / "engine", systems_path=root / "systems")
+
+
+def trimmed_with_load(aircraft: str, work_dir: Path, airspeed_kt: float, altitude_ft: float, cfg,
+                      flaps_norm: float = 1.0, iterations: int = 2):
+    """The shipped fixed-wing ``aircraft`` with the default hooks, trimmed by JSBSim (full trim) with the load
+    hanging in its equilibrium: trim, attach (equilibrium under the trimmed hooks, its forces written),
+    trim again with those forces, ``iterations`` times. Returns (fdm, SlungLoad)."""
+    from conex_jsb.host.coupling import SlungLoad
+
+    fdm = with_hooks(aircraft, work_dir)
+    if flaps_norm:                 # run the flap actuator out before trimming (the FCS state survives run_ic)
+        fdm.set("flap_cmd_norm", flaps_norm)
+        fdm.set("ic_h_sl_ft", altitude_ft)
+        fdm.set("ic_vc_kt", airspeed_kt)
+        fdm.run_ic()
+        for _ in range(int(round(10.0 / fdm.dt_s))):
+            fdm.run()
+    load = None
+    for _ in range(iterations + 1):
+        fdm.set("ic_h_sl_ft", altitude_ft)
+        fdm.set("ic_vc_kt", airspeed_kt)
+        fdm.set("ic_gamma_deg", 0.0)
+        fdm.run_ic()
+        fdm.set("engines_running", -1)
+        fdm.run_ic()
+        fdm.jsbsim_trim(1)         # with the hook forces of the last attach (none the first time) applied
+        load = SlungLoad.attach(fdm, hooks=DEFAULT_HOOK_NAMES, cfg=cfg, n_sub=1)  # equilibrium under the hooks
+    return fdm, load
