@@ -32,7 +32,8 @@ def _amplitude(result, name, t0, t1):
 # Measured on the calibrated model (cd_x = 2.22, rear cables slack at 105 kt); docs/paper-comparison.md explains.
 XFAIL_91 = pytest.mark.xfail(strict=True, reason=(
     "measured: psi 3.39 -> 2.46 deg (27 %), phi 3.61 -> 1.50 deg (58 %) 20-30 s after switch-on, growing again "
-    "later; on our linear model the paper's gains leave the roll-yaw mode unstable at 91 kt (min damping -0.066)"))
+    "later; on our linear model the paper's gains stabilise the roll-yaw mode but push the lateral pendulum "
+    "unstable at 91 kt (+0.098 +- 1.48j, min damping -0.066)"))
 XFAIL_105 = pytest.mark.xfail(strict=True, reason=(
     "measured: psi 40.1 -> 43.9 deg, phi 53.0 -> 65.5 deg; our rear cables are slack at 105 kt and the open-loop "
     "motion is a 40-50 deg chaotic swing the 3 ft hook cannot hold (paper Fig. 21 starts from a milder state)"))
