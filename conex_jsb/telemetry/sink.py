@@ -51,43 +51,55 @@ def has_aircraft(sample: Mapping[str, Any]) -> bool:
     return "lat_deg" in sample or any(k.startswith(AIRCRAFT_PREFIX) for k in sample)
 
 
+_TENSIONS = ("T1_lb", "T2_lb", "T3_lb", "T4_lb")
+_SWITCHES = (("ach_on", "ACH"), ("clc_on", "cable-length controller"))
+
+
 class EventDetector:
     """Turns sample-to-sample changes into events: a controller switched on or
     off, a cable went slack or took load again. Shared by the sinks so MAVLink
-    STATUSTEXT and the MCAP events channel say the same thing."""
+    STATUSTEXT and the MCAP events channel say the same thing. Called at every
+    sample, so it is kept lean."""
 
     def __init__(self, slack_threshold_lb: float = 1.0):
         self.slack_threshold_lb = slack_threshold_lb
         self._prev_on: dict[str, bool] = {}
-        self._prev_slack: dict[int, bool] = {}
+        self._prev_mask: int | None = None
+        self._present = 0
 
     def slack_mask(self, sample: Mapping[str, float]) -> int:
+        """Bit i set: cable i+1 at or below the threshold (NaN and absent: not slack)."""
+        thr = self.slack_threshold_lb
         mask = 0
-        for i in range(4):
-            t = value(sample, f"T{i + 1}_lb")
-            if not math.isnan(t) and t <= self.slack_threshold_lb:
-                mask |= 1 << i
+        bit = 1
+        for key in _TENSIONS:
+            t = sample.get(key)
+            if t is not None and t <= thr:      # NaN compares false
+                mask |= bit
+            bit <<= 1
         return mask
 
     def __call__(self, sample: Mapping[str, float]) -> list[tuple[str, str]]:
-        out: list[tuple[str, str]] = []
-        for key, label in (("ach_on", "ACH"), ("clc_on", "cable-length controller")):
-            if key in sample:
-                on = bool(value(sample, key, 0.0) >= 0.5)
+        out: list[tuple[str, str]] | None = None
+        for key, label in _SWITCHES:
+            v = sample.get(key)
+            if v is not None:
+                on = v >= 0.5
                 prev = self._prev_on.get(key)
                 if prev is not None and prev != on:
+                    out = out or []
                     out.append(("controller", f"{label} {'on' if on else 'off'}"))
                 self._prev_on[key] = on
         mask = self.slack_mask(sample)
-        for i in range(4):
-            if f"T{i + 1}_lb" not in sample:
-                continue
-            slack = bool(mask & (1 << i))
-            prev = self._prev_slack.get(i)
-            if prev is not None and prev != slack:
-                out.append(("slack", f"cable {i + 1} {'slack' if slack else 'taut'}"))
-            self._prev_slack[i] = slack
-        return out
+        prev = self._prev_mask
+        if prev is not None and mask != prev:
+            changed = mask ^ prev
+            for i in range(4):
+                if changed & (1 << i) and _TENSIONS[i] in sample:
+                    out = out or []
+                    out.append(("slack", f"cable {i + 1} {'slack' if mask & (1 << i) else 'taut'}"))
+        self._prev_mask = mask
+        return out or []
 
 
 class FanoutSink:
