@@ -147,9 +147,10 @@ def _run_sweep(args: argparse.Namespace) -> int:
             "controllers": controllers.describe() if controllers else None, "aircraft": "ch47 (aircraft/ch47)"}
     paths = write_report(results, args.out, meta)
     for mode, s in summary(results).items():
-        slack = s["rear_cable_slack_speed_kt"]
+        b = s["rear_cable_slack_bracket_kt"]
         print(f"{mode}: rear-cable slack speed "
-              + (f"{slack:.1f} kt" if slack is not None else "not reached") +
+              + ("not reached" if b is None else f"{b[1]:.1f} kt" + (f" (none at {b[0]:.1f} kt)" if b[0] is not None
+                                                                      else "")) +
               f"; largest LCO psi amplitude {s['max_psi_amp_deg']:.2f} deg"
               + (f"; no result at {', '.join(s['failed'])} kt" if s["failed"] else ""))
     print("wrote " + ", ".join(str(p) for p in paths))

@@ -9,8 +9,8 @@ the controllers in the loop), and measure over the last ``window_s``:
 - hook usage: the ACH's largest and rms forward-hook displacement;
 - the airframe's own motion (roll, yaw, altitude amplitudes).
 
-The rear-cable slack speed is where the rear cables' minimum tension reaches zero: the first sweep speed at
-which a rear cable goes slack, linearly interpolated on the minimum rear tension from the speed before.
+The rear-cable slack speed is the first sweep speed at which a rear cable goes slack during the window; the
+report also gives the bracket (the sweep speed before it, without slack).
 
 No I/O here except :func:`write_report` (JSON, CSV, PNG). Used by ``conex-jsb sweep`` and
 harness/speed_sweep.py.
@@ -143,18 +143,21 @@ def fly_one(airspeed_kt: float, duration_s: float, cfg: Config, controllers=None
         status=status)
 
 
-def slack_speed_kt(results: Sequence[SpeedResult]) -> float | None:
-    """The airspeed at which a rear cable first goes slack (minimum rear tension reaches zero), linearly
-    interpolated between the last sweep speed without slack and the first with; ``None`` if none slackens."""
-    rs = sorted(results, key=lambda r: r.airspeed_kt)
+def slack_bracket_kt(results: Sequence[SpeedResult]) -> tuple[float | None, float] | None:
+    """(last sweep speed below it without rear-cable slack, first sweep speed with a rear cable slack at some
+    time in the window); ``None`` if no rear cable slackens. (The minimum tension is clipped at zero, so
+    interpolating it would only return the upper speed: refine the sweep near the bracket instead.)"""
+    rs = sorted((r for r in results if math.isfinite(r.rear_min_tension_lb)), key=lambda r: r.airspeed_kt)
     for i, r in enumerate(rs):
         if r.rear_min_tension_lb <= SLACK_TENSION_LB:
-            if i == 0:
-                return r.airspeed_kt
-            p = rs[i - 1]
-            t0 = p.rear_min_tension_lb
-            return float(p.airspeed_kt + (r.airspeed_kt - p.airspeed_kt) * t0 / (t0 - r.rear_min_tension_lb))
+            return (rs[i - 1].airspeed_kt if i else None, r.airspeed_kt)
     return None
+
+
+def slack_speed_kt(results: Sequence[SpeedResult]) -> float | None:
+    """The rear-cable slack speed: the first sweep speed at which a rear cable goes slack; ``None`` if none."""
+    b = slack_bracket_kt(results)
+    return None if b is None else b[1]
 
 
 def run_sweep(speeds_kt: Sequence[float], duration_s: float, cfg: Config, controllers=None,
@@ -176,7 +179,7 @@ def summary(results: Sequence[SpeedResult]) -> dict:
         vals = [getattr(r, attr) for r in rs if math.isfinite(getattr(r, attr))]
         return max(vals) if vals else float("nan")
 
-    return {m: {"rear_cable_slack_speed_kt": slack_speed_kt(rs),
+    return {m: {"rear_cable_slack_speed_kt": slack_speed_kt(rs), "rear_cable_slack_bracket_kt": slack_bracket_kt(rs),
                 "max_psi_amp_deg": worst("psi_amp_deg", rs), "max_phi_amp_deg": worst("phi_amp_deg", rs),
                 "max_tau_fwd_g": worst("tau_fwd_max_g", rs),
                 "failed": {str(r.airspeed_kt): r.status for r in rs if r.status != "ok"}}
@@ -252,7 +255,7 @@ def plot(results: Sequence[SpeedResult], out_png: Path) -> Path:
         line(ax, "rear_min_tension_lb", "min rear-cable tension")
         s = slack_speed_kt(rs)
         if s is not None:
-            ax.axvline(s, color="r", ls=ls, lw=1, label=f"rear-cable slack at {s:.1f} kt ({mode})")
+            ax.axvline(s, color="r", ls=ls, lw=1, label=f"rear cable slack from {s:.0f} kt ({mode})")
         ax.set_title("rear-cable slack")
         ax.set_ylabel("lb")
         ax2 = ax.twinx()
