@@ -72,7 +72,9 @@ def _cmd_tunnel(args) -> int:
     for name, value in (("--airspeed", args.airspeed), ("--duration", args.duration)):
         if not (value >= 0 and value < 1e6):
             raise ConfigError(f"{name} = {value!r} is out of range; allowed: [0, 1e6)")
-    job = TunnelJob(cfg, args.airspeed, args.duration, args.airspeed_end, hook_input, perturb)
+    from .control.cli import controllers_from_args
+    job = TunnelJob(cfg, args.airspeed, args.duration, args.airspeed_end, hook_input, perturb,
+                    controllers=controllers_from_args(args, cfg))
     bar, progress = _progress_bar(args.duration, not args.no_progress and args.duration >= 30)
     try:
         if bar:
@@ -117,11 +119,16 @@ def build_parser() -> argparse.ArgumentParser:
     p_t.add_argument("--dt", type=float, default=None, help="integration step, s (default 0.01)")
     p_t.add_argument("--no-progress", action="store_true", help="no progress bar")
     p_t.set_defaults(func=_cmd_tunnel)
+    from .control.cli import add_controller_args, add_design_ach_parser
+    add_controller_args(p_t)
+    add_design_ach_parser(sub)
 
     from .analysis.cli import add_analysis_parsers
     from .host.cli import add_fly_parser
+    from .validation.cli import add_validate_parser
     add_analysis_parsers(sub, _add_config_args)
     add_fly_parser(sub)
+    add_validate_parser(sub)
     return parser
 
 
@@ -130,6 +137,9 @@ def main(argv: list[str] | None = None) -> int:
     args = parser.parse_args(argv)
     try:
         return args.func(args)
+    except BrokenPipeError:  # output piped into e.g. `head`
+        sys.stderr.close()
+        return 0
     except (ConfigError, ValueError) as err:
         print(f"conex-jsb {args.command}: error: {err}", file=sys.stderr)
         return 2

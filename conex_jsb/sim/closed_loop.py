@@ -9,7 +9,6 @@ rate) or raises :class:`SimulationDiverged` carrying what was recorded.
 
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass, field
 from typing import Callable, Mapping
 
@@ -21,7 +20,7 @@ from ..control.settings import AchSettings, CableLengthSettings
 from ..load.model import N_OUTPUTS, N_STATES, OUTPUT_NAMES, OX, LoadModel, rk4_step, system_outputs
 from .inputs import AirspeedSchedule, HookInput
 from .integrate import NONFINITE, OK, guard_status
-from .run import TUNNEL_WIND_DIR_E, RunResult, SimulationDiverged, initial_state
+from .run import TUNNEL_WIND_DIR_E, RunResult, SimulationDiverged, initial_state, step_and_record_every
 
 REAR_CABLES = (0, 1)  # cables 1 and 2 hang from the rear hook
 
@@ -77,13 +76,7 @@ def simulate_closed_loop(cfg: Config, airspeed: AirspeedSchedule, duration_s: fl
     """Simulate the isolated load in the tunnel rig with ``controllers`` in the loop (step ``cfg.sim.dt_s``,
     recording at ``cfg.sim.sample_rate_hz``). Starts, like the open-loop run, at rest in the static
     equilibrium plus ``perturb``."""
-    if not (duration_s > 0 and math.isfinite(duration_s)):
-        raise ValueError(f"duration_s = {duration_s!r} must be a finite number > 0")
-    dt = cfg.sim.dt_s
-    record_every = max(1, int(round(1.0 / (cfg.sim.sample_rate_hz * dt))))
-    if abs(record_every * dt * cfg.sim.sample_rate_hz - 1.0) > 1e-6:
-        raise ValueError(f"sample rate {cfg.sim.sample_rate_hz} Hz is not a whole fraction of the step rate "
-                         f"{1 / dt:g} Hz (dt_s = {dt}); allowed: {1 / dt:g}/n Hz")
+    dt, record_every = step_and_record_every(cfg, duration_s)
     model = LoadModel(cfg)
     hook_input = hook_input or HookInput()
     n_steps = int(round(duration_s / dt))

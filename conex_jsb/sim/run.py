@@ -95,6 +95,18 @@ def initial_state(model: LoadModel, airspeed_fps: float, perturb: Mapping[str, f
     return x
 
 
+def step_and_record_every(cfg: Config, duration_s: float) -> tuple[float, int]:
+    """(dt_s, steps per recorded sample); ValueError when the duration or sample rate cannot be honoured."""
+    if not (duration_s > 0 and math.isfinite(duration_s)):
+        raise ValueError(f"duration_s = {duration_s!r} must be a finite number > 0")
+    dt = cfg.sim.dt_s
+    record_every = max(1, int(round(1.0 / (cfg.sim.sample_rate_hz * dt))))
+    if abs(record_every * dt * cfg.sim.sample_rate_hz - 1.0) > 1e-6:
+        raise ValueError(f"sample rate {cfg.sim.sample_rate_hz} Hz is not a whole fraction of the step rate "
+                         f"{1 / dt:g} Hz (dt_s = {dt}); allowed: {1 / dt:g}/n Hz")
+    return dt, record_every
+
+
 def simulate_tunnel(cfg: Config, airspeed: AirspeedSchedule, duration_s: float, hook_input: HookInput | None = None,
                     perturb: Mapping[str, float] | None = None, x0: np.ndarray | None = None,
                     progress: Callable[[float], None] | None = None, chunk_s: float = 5.0) -> RunResult:
@@ -103,13 +115,7 @@ def simulate_tunnel(cfg: Config, airspeed: AirspeedSchedule, duration_s: float, 
     Step ``cfg.sim.dt_s``; records at ``cfg.sim.sample_rate_hz`` (which must divide the step rate).
     ``progress(t_s)`` is called between chunks of ``chunk_s`` of simulated time.
     """
-    if not (duration_s > 0 and math.isfinite(duration_s)):
-        raise ValueError(f"duration_s = {duration_s!r} must be a finite number > 0")
-    dt = cfg.sim.dt_s
-    record_every = max(1, int(round(1.0 / (cfg.sim.sample_rate_hz * dt))))
-    if abs(record_every * dt * cfg.sim.sample_rate_hz - 1.0) > 1e-6:
-        raise ValueError(f"sample rate {cfg.sim.sample_rate_hz} Hz is not a whole fraction of the step rate "
-                         f"{1 / dt:g} Hz (dt_s = {dt}); allowed: {1 / dt:g}/n Hz")
+    dt, record_every = step_and_record_every(cfg, duration_s)
     model = LoadModel(cfg)
     hook_input = hook_input or HookInput()
     n_steps = int(round(duration_s / dt))
