@@ -15,8 +15,7 @@ def main(argv=None) -> int:
     from conex_jsb.config import load_config
     from conex_jsb.sim.inputs import AirspeedSchedule, HookInput
     from conex_jsb.sim.run import simulate_tunnel
-    from conex_jsb.telemetry.cli import add_telemetry_args, sinks_from_args
-    from conex_jsb.telemetry.feed import Feeder
+    from conex_jsb.telemetry.cli import TelemetryError, add_telemetry_args, telemetry_session
     from conex_jsb.units import kt_to_fps
 
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
@@ -24,7 +23,6 @@ def main(argv=None) -> int:
     ap.add_argument("--airspeed", type=float, default=60.0, help="kt")
     ap.add_argument("--duration", type=float, default=30.0, help="s of simulation")
     ap.add_argument("--input", default="doublet")
-    ap.add_argument("--realtime", type=float, default=None, help="pace at this multiple of real time")
     ap.add_argument("--chunk", type=float, default=1.0, help="s of simulation per chunk streamed")
     add_telemetry_args(ap)
     args = ap.parse_args(argv)
@@ -34,25 +32,27 @@ def main(argv=None) -> int:
     import time
 
     t_open = time.monotonic()
-    feeder = Feeder(sinks_from_args(args, cfg), realtime_factor=args.realtime)
-    feeder.open({"config": cfg.to_dict(), "load_name": cfg.load_name, "mode": "tunnel"})
     hook = HookInput(kind=args.input, **cfg.section("inputs"))
-    x0 = None
-    t = 0.0
+    meta = {"config": cfg.to_dict(), "load_name": cfg.load_name, "mode": "tunnel"}
     try:
-        while t < args.duration - 1e-9:
-            span = min(args.chunk, args.duration - t)
-            shifted = lambda ts, h=hook, t0=t: h(np.asarray(ts) + t0)  # noqa: E731
-            r = simulate_tunnel(cfg, sched, span, hook_input=shifted, x0=x0)
-            keep = slice(1, None) if x0 is not None else slice(None)   # the first row repeats the last
-            feeder.chunk(r.t_s[keep] + t, r.outputs[keep])
-            x0 = r.states[-1]
-            t += span
-    finally:
-        feeder.close()
-    for e in feeder.errors:
-        print(f"telemetry: {e}", file=sys.stderr)
-    print(f"streamed {feeder.samples_written} samples in {time.monotonic() - t_open:.2f} s")
+        with telemetry_session(args, cfg, meta) as tel:
+            if tel is None:
+                print("no telemetry option given (--mavlink, --mcap)", file=sys.stderr)
+                return 2
+            x0, t = None, 0.0
+            while t < args.duration - 1e-9:
+                span = min(args.chunk, args.duration - t)
+                shifted = lambda ts, h=hook, t0=t: h(np.asarray(ts) + t0)  # noqa: E731
+                r = simulate_tunnel(cfg, sched, span, hook_input=shifted, x0=x0)
+                keep = slice(1, None) if x0 is not None else slice(None)   # the first row repeats the last
+                tel.chunk(r.t_s[keep] + t, r.outputs[keep])
+                x0 = r.states[-1]
+                t += span
+            n = tel.samples_written
+    except TelemetryError as exc:
+        print(f"stream_run: {exc}", file=sys.stderr)
+        return 2
+    print(f"streamed {n} samples in {time.monotonic() - t_open:.2f} s")
     return 0
 
 

@@ -11,9 +11,13 @@ Each registered subcommand sets ``func`` (``args.func(args) -> int``).
 from __future__ import annotations
 
 import argparse
+import contextlib
 import sys
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any, Iterator, Mapping
+
+if TYPE_CHECKING:
+    from .feed import Feeder
 
 from .settings import TelemetryConfigError, load_settings
 from .sink import FanoutSink
@@ -28,6 +32,8 @@ def add_telemetry_args(parser: argparse.ArgumentParser) -> None:
     g.add_argument("--mavlink-signing-key", metavar="FILE", default=None,
                    help="sign MAVLink with the 32-byte key in FILE (raw or 64 hex digits)")
     g.add_argument("--mcap", metavar="FILE", default=None, help="log the run to FILE (MCAP, for Foxglove)")
+    g.add_argument("--realtime", metavar="FACTOR", type=float, default=None,
+                   help="pace the telemetry at FACTOR x real time (1 = real time), to watch a run live")
 
 
 def sinks_from_args(args: argparse.Namespace, cfg: Any = None, suffix: str | None = None) -> list:
@@ -52,6 +58,50 @@ def sinks_from_args(args: argparse.Namespace, cfg: Any = None, suffix: str | Non
 
 def fanout(sinks: list) -> FanoutSink:
     return FanoutSink(sinks)
+
+
+class TelemetryError(ValueError):
+    """A telemetry option is unusable (bad URL, key file, setting); raised before the run starts."""
+
+
+@contextlib.contextmanager
+def telemetry_session(args: argparse.Namespace, cfg: Any, meta: Mapping[str, Any] | None = None,
+                      suffix: str | None = None) -> Iterator["Feeder | None"]:
+    """The telemetry of one run, or None when no telemetry option was given::
+
+        with telemetry_session(args, cfg, {"config": cfg.to_dict(), "load_name": cfg.load_name}) as tel:
+            ... tel.chunk(t_s, outputs) after each simulated chunk (or tel.sink.write(sample)) ...
+            ... tel.event(t_s, "divergence", text) ...
+
+    The log is closed (and MAVLink stopped) however the block ends, so a
+    diverged run keeps what was recorded. Bad options raise TelemetryError."""
+    from .feed import Feeder
+    from .mavlink.streamer import SigningKeyError
+
+    try:
+        sinks = sinks_from_args(args, cfg, suffix)
+    except (SigningKeyError, TelemetryConfigError, ValueError, OSError) as exc:
+        raise TelemetryError(str(exc)) from exc
+    if not sinks:
+        yield None
+        return
+    feeder = Feeder(sinks, realtime_factor=getattr(args, "realtime", None))
+    try:
+        feeder.open(dict(meta or {}))
+    except OSError as exc:
+        feeder.close()
+        raise TelemetryError(f"cannot open the telemetry outputs: {exc}") from exc
+    try:
+        yield feeder
+    except BaseException as exc:
+        t = getattr(exc, "t_s", None)
+        if isinstance(t, (int, float)):
+            feeder.event(float(t), "divergence", str(exc)[:200])
+        raise
+    finally:
+        feeder.close()
+        for e in feeder.errors:
+            print(f"telemetry: {e}", file=sys.stderr)
 
 
 # -- monitor ------------------------------------------------------------------

@@ -86,3 +86,29 @@ def test_monitor_script_runs_headless_and_rejects_a_bad_key(tmp_path, udp_port):
     r = subprocess.run([sys.executable, str(script), "--signing-key", str(key), "--duration-s", "0.1"],
                        capture_output=True, text=True, timeout=60, cwd=ROOT)
     assert r.returncode == 2 and "expected 32 raw bytes or 64 hex digits" in r.stderr
+
+
+def test_telemetry_session_keeps_the_log_when_the_run_diverges(tmp_path):
+    import numpy as np
+
+    from conex_jsb.telemetry.cli import TelemetryError, telemetry_session
+    from conex_jsb.telemetry.mcap.reader import open_log
+
+    class Diverged(RuntimeError):
+        t_s = 1.25
+
+    args = parser().parse_args(["tunnel", "--mcap", str(tmp_path / "d.mcap")])
+    with pytest.raises(Diverged):
+        with telemetry_session(args, None, {"load_name": "conex-2k"}) as tel:
+            for s in synthetic_run(1.25):
+                tel.sink.write(s)
+            raise Diverged("a state left the guard bounds")
+    log = open_log(tmp_path / "d.mcap")              # closed properly: complete
+    assert log.count("/conex/load_state") == 126
+    ev = [m for _, _, m in log.iter_json("/conex/events")]
+    assert ev[-1]["kind"] == "divergence" and ev[-1]["t_s"] == 1.25
+    with telemetry_session(parser().parse_args(["tunnel"]), None) as tel:
+        assert tel is None
+    with pytest.raises(TelemetryError, match="MAVLink target"):
+        with telemetry_session(parser().parse_args(["tunnel", "--mavlink", "udpout:nowhere"]), None):
+            pass

@@ -6,6 +6,7 @@ import subprocess
 import sys
 import threading
 import time
+import tomllib
 from pathlib import Path
 
 import pytest
@@ -61,6 +62,13 @@ def test_running_simulation_to_monitor_and_receiver_stopped_mid_run(tmp_path):
     assert log.count("/conex/load_state") == 1201
     info = export(tmp_path / "run.mcap", tmp_path / "run.csv")
     assert info["rows"] == 1201 and "tau_fwd_g" in info["columns"]
+    side = tomllib.loads((tmp_path / "run.toml").read_text())
+    assert side["run"]["load"] == "conex-2k" and side["rig"]["hook_separation_in"] == 160.0
+    # and reads back with the project's measured-run reader
+    from conex_jsb.runfile import read_run
+
+    run = read_run(tmp_path / "run.csv")
+    assert run.has("tau_fwd") and run.has("phi") and len(run.t_s) == 1201
     # what the monitor recorded before it stopped is whole too
     rec = open_log(tmp_path / "received.mcap")
     assert rec.count("/mavlink/CONEX_LOAD_STATE") == received_at_stop

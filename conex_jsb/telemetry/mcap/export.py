@@ -60,7 +60,8 @@ def _sidecar(cfg: Mapping[str, Any], data: list[dict[str, float]], description: 
         lines.append(f"# the log was damaged: {problem}")
     lines.append("[run]")
     lines.append(f"description = {_toml_value(description)}")
-    load = cfg.get("load_name") or cfg.get("preset") or cfg.get("load")
+    tree = cfg.get("config") if isinstance(cfg.get("config"), Mapping) else cfg   # meta = {"config": tree, ...}
+    load = cfg.get("load_name") or tree.get("load_name") or cfg.get("preset") or cfg.get("load")
     if isinstance(load, Mapping):
         load = load.get("name") or load.get("preset")
     if isinstance(load, str):
@@ -69,7 +70,7 @@ def _sidecar(cfg: Mapping[str, Any], data: list[dict[str, float]], description: 
     airspeeds = [r["airspeed_kt"] for r in data if "airspeed_kt" in r and math.isfinite(r["airspeed_kt"])]
     if airspeeds:
         lines.append(f"airspeed_kt = {_toml_value(sum(airspeeds) / len(airspeeds))}")
-    rig = cfg.get("rig") if isinstance(cfg.get("rig"), Mapping) else {}
+    rig = next((t["rig"] for t in (cfg, tree) if isinstance(t.get("rig"), Mapping)), {})
     keys = [k for k in ("cable_length_ft", "hook_separation_in", "rear_hook_raise_in") if k in rig]
     if keys:
         lines.append("")
