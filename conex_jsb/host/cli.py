@@ -58,7 +58,8 @@ def fly(airspeed_kt: float, duration_s: float, out: Path, cfg=None, controllers=
                 o = sl.outputs()
                 sig = loop.signals()
                 w.writerow([f"{fdm.get('sim_time_s'):.4f}", f"{fdm.get('vtrue_kt'):.4f}", f"{fdm.get('h_sl_ft'):.3f}",
-                            *(f"{math.degrees(fdm.get(a)):.4f}" for a in ("theta_rad", "phi_rad", "psi_rad")),
+                            *(f"{math.degrees(fdm.get(a)):.4f}" for a in ("theta_rad", "phi_rad")),
+                            f"{math.degrees(math.remainder(fdm.get('psi_rad'), 2.0 * math.pi)):.4f}",
                             *(f"{math.degrees(o[a]):.4f}" for a in ("phi_rad", "theta_rad", "psi_rad")),
                             f"{o['tau_fwd_g']:.5f}", f"{o['tau_rear_g']:.5f}",
                             *(f"{v:.3f}" for v in o.tension_lb), f"{loop.y_cmd_ft:.4f}", f"{o['y_hook_fwd_ft']:.4f}",
