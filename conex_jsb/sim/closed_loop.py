@@ -17,10 +17,10 @@ import numpy as np
 from ..config import Config
 from ..control.blocks import CableLengthController, LaggedFeedbackACH
 from ..control.settings import AchSettings, CableLengthSettings
-from ..load.model import N_OUTPUTS, N_STATES, OUTPUT_NAMES, OX, LoadModel, rk4_step, system_outputs
+from ..load.model import N_OUTPUTS, OUTPUT_NAMES, OX, rk4_step, system_outputs
 from .inputs import AirspeedSchedule, HookInput
 from .integrate import NONFINITE, OK, guard_status
-from .run import TUNNEL_WIND_DIR_E, RunResult, SimulationDiverged, initial_state, step_and_record_every
+from .run import TUNNEL_WIND_DIR_E, RunGrid, RunResult, SimulationDiverged
 
 REAR_CABLES = (0, 1)  # cables 1 and 2 hang from the rear hook
 
@@ -76,18 +76,11 @@ def simulate_closed_loop(cfg: Config, airspeed: AirspeedSchedule, duration_s: fl
     """Simulate the isolated load in the tunnel rig with ``controllers`` in the loop (step ``cfg.sim.dt_s``,
     recording at ``cfg.sim.sample_rate_hz``). Starts, like the open-loop run, at rest in the static
     equilibrium plus ``perturb``."""
-    dt, record_every = step_and_record_every(cfg, duration_s)
-    model = LoadModel(cfg)
-    hook_input = hook_input or HookInput()
-    n_steps = int(round(duration_s / dt))
-    t_steps = np.arange(n_steps + 1) * dt
-    y_open = hook_input(t_steps)
-    v_steps = airspeed(t_steps)
-    x = initial_state(model, float(v_steps[0]), perturb) if x0 is None else np.array(x0, dtype=float)
+    g = RunGrid.build(cfg, airspeed, duration_s, hook_input, perturb, x0)
+    model, dt, record_every, n_steps = g.model, g.dt_s, g.record_every, g.n_steps
+    y_open, v_steps, x, states, outputs = g.y_cmd_steps, g.airspeed_steps, g.x0, g.states, g.outputs
     ach, clc = controllers.blocks(dt, cfg)
-    n_rec = n_steps // record_every + 1
-    states = np.full((n_rec, N_STATES), np.nan)
-    outputs = np.full((n_rec, N_OUTPUTS), np.nan)
+    n_rec = states.shape[0]
     signal_names = [*(ach.signals() if ach else {}), *(clc.signals() if clc else {})]
     if clc is not None:
         signal_names += ["L1_ft", "L2_ft"]

@@ -107,6 +107,35 @@ def step_and_record_every(cfg: Config, duration_s: float) -> tuple[float, int]:
     return dt, record_every
 
 
+@dataclass
+class RunGrid:
+    """What every fixed-step run sets up: the model, the step grid, the inputs on it, the start and the records."""
+
+    model: LoadModel
+    dt_s: float
+    record_every: int
+    n_steps: int
+    y_cmd_steps: np.ndarray
+    airspeed_steps: np.ndarray
+    x0: np.ndarray
+    states: np.ndarray
+    outputs: np.ndarray
+
+    @staticmethod
+    def build(cfg: Config, airspeed: AirspeedSchedule, duration_s: float, hook_input: HookInput | None,
+              perturb: Mapping[str, float] | None, x0: np.ndarray | None) -> "RunGrid":
+        dt, record_every = step_and_record_every(cfg, duration_s)
+        model = LoadModel(cfg)
+        n_steps = int(round(duration_s / dt))
+        t_steps = np.arange(n_steps + 1) * dt
+        y_cmd = (hook_input or HookInput())(t_steps)
+        v_steps = airspeed(t_steps)
+        x_start = initial_state(model, float(v_steps[0]), perturb) if x0 is None else np.array(x0, dtype=float)
+        n_rec = n_steps // record_every + 1
+        return RunGrid(model, dt, record_every, n_steps, y_cmd, v_steps, x_start,
+                       np.full((n_rec, N_STATES), np.nan), np.full((n_rec, N_OUTPUTS), np.nan))
+
+
 def simulate_tunnel(cfg: Config, airspeed: AirspeedSchedule, duration_s: float, hook_input: HookInput | None = None,
                     perturb: Mapping[str, float] | None = None, x0: np.ndarray | None = None,
                     progress: Callable[[float], None] | None = None, chunk_s: float = 5.0) -> RunResult:
@@ -115,18 +144,9 @@ def simulate_tunnel(cfg: Config, airspeed: AirspeedSchedule, duration_s: float, 
     Step ``cfg.sim.dt_s``; records at ``cfg.sim.sample_rate_hz`` (which must divide the step rate).
     ``progress(t_s)`` is called between chunks of ``chunk_s`` of simulated time.
     """
-    dt, record_every = step_and_record_every(cfg, duration_s)
-    model = LoadModel(cfg)
-    hook_input = hook_input or HookInput()
-    n_steps = int(round(duration_s / dt))
-    t_steps = np.arange(n_steps + 1) * dt
-    y_cmd = hook_input(t_steps)
-    v_steps = airspeed(t_steps)
-    if x0 is None:
-        x0 = initial_state(model, float(v_steps[0]), perturb)
-    n_rec = n_steps // record_every + 1
-    states = np.full((n_rec, N_STATES), np.nan)
-    outputs = np.full((n_rec, N_OUTPUTS), np.nan)
+    g = RunGrid.build(cfg, airspeed, duration_s, hook_input, perturb, x0)
+    model, dt, record_every, n_steps = g.model, g.dt_s, g.record_every, g.n_steps
+    y_cmd, v_steps, x0, states, outputs = g.y_cmd_steps, g.airspeed_steps, g.x0, g.states, g.outputs
     guard = np.array([cfg.sim.max_distance_ft, cfg.sim.max_rate_radps, cfg.sim.max_speed_fps])
     chunk = max(record_every, int(round(chunk_s / dt)) // record_every * record_every)
     x, k, rec = np.asarray(x0, dtype=float), 0, 0
