@@ -1,12 +1,15 @@
 """Hang the 2K CONEX under an aircraft shipped inside the ``jsbsim`` PyPI package (default: the 737 with the 4K CONEX).
 
-    .venv/bin/python examples/attach_to_shipped_aircraft.py [--aircraft 737] [--airspeed 140] [--flaps 1] [--duration 20] [--load conex-4k]
+    .venv/bin/python examples/attach_to_shipped_aircraft.py [--aircraft 737] [--airspeed 140] [--flaps 1]
+        [--duration 20] [--load conex-4k]
 
 The plugin needs only two BODY-frame ``<external_reactions>`` forces on the aircraft. The shipped files
 stay in site-packages: conex_jsb.host.shipped writes a wrapper aircraft folder in a temporary directory
 (the shipped XML plus two hook forces, links to the rest) and points JSBSim at the package's engine and
 systems folders. The aircraft is trimmed by JSBSim's own trim with the load's equilibrium hook forces
 applied (iterated: trim -> load equilibrium under the trimmed hooks -> trim), then flown open loop.
+At 140 kt (the 737's slowest trim, full flaps) the CONEX is past its rear-cable slack speed: it hangs
+56 deg aft and swings into a large limit cycle within ~10 s, as the paper's load does above 104 kt.
 """
 
 from __future__ import annotations
@@ -30,7 +33,8 @@ def main(argv=None) -> int:
     ap.add_argument("--altitude", type=float, default=5000.0, help="ft")
     ap.add_argument("--duration", type=float, default=20.0, help="s")
     ap.add_argument("--load", default="conex-4k", help="load preset (the 4K CONEX hangs steadier at 140 kt)")
-    ap.add_argument("--flaps", type=float, default=1.0, help="flap command, 0..1 (the 737 trims at 140 kt with full flaps)")
+    ap.add_argument("--flaps", type=float, default=1.0,
+                    help="flap command, 0..1 (the 737 trims at 140 kt with full flaps)")
     a = ap.parse_args(argv)
     cfg = load_config(a.load)
     with tempfile.TemporaryDirectory() as tmp:

@@ -180,7 +180,9 @@ class SlungLoad:
         self._kernel = coupled_step_kernel      # replaced by the compiled entry point after the first step
         self._r_hook, self._v_hook = np.empty((2, 3)), np.empty((2, 3))
         self._lat, self._F_avg = np.empty(3), np.zeros((2, 3))
-        self.wind_e_fps = np.zeros(3) if wind_e_fps is None else np.asarray(wind_e_fps, dtype=float)
+        self._wind_e_fps = np.zeros(3)
+        if wind_e_fps is not None:
+            self.wind_e_fps = wind_e_fps
         hs = self.hook_state()
         self.model = LoadModel(cfg, HookKinematics(hs.r_e_ft, hs.v_e_fps, hs.lat_axis_e))
         self._length_ft = self.model.length_ft.astype(float).copy()
@@ -200,6 +202,18 @@ class SlungLoad:
         """Hang the load from ``hooks`` of ``fdm`` (initialised, e.g. trimmed). ``x0`` defaults to the static
         equilibrium in the sling at the aircraft's present velocity. ``lock_airframe``: see the module doc."""
         return cls(fdm, tuple(hooks), cfg or load_config("conex-2k"), n_sub, x0, wind_e_fps, lock_airframe)
+
+    @property
+    def wind_e_fps(self) -> np.ndarray:
+        """The wind (air velocity) in E, ft/s: the load's aerodynamics see the hooks' motion relative to it."""
+        return self._wind_e_fps
+
+    @wind_e_fps.setter
+    def wind_e_fps(self, value) -> None:
+        v = np.asarray(value, dtype=float)
+        if v.shape != (3,) or not np.all(np.isfinite(v)):
+            raise ValueError(f"wind_e_fps = {value!r} must be 3 finite numbers (ft/s, E frame)")
+        self._wind_e_fps[:] = v
 
     @property
     def length_ft(self) -> np.ndarray:
@@ -282,9 +296,9 @@ class SlungLoad:
             self.y_cmd_ft = float(y_cmd_ft)
         dt = self.fdm.dt_s
         out = self._out
-        args = (self._read_raw(), np.ascontiguousarray(self.x, dtype=float), self.n_sub, dt, self.y_cmd_ft, self.wind_e_fps, self._length_ft,
-                self.model.params, self._T_ne, self._r0_ecef, self._y0_in, self.lock_airframe,
-                self.locked_hook_force_e_lb, self._r_hook, self._v_hook, self._lat, self._F_avg,
+        args = (self._read_raw(), np.ascontiguousarray(self.x, dtype=float), self.n_sub, dt, float(self.y_cmd_ft),
+                self._wind_e_fps, self._length_ft, self.model.params, self._T_ne, self._r0_ecef, self._y0_in,
+                self.lock_airframe, self.locked_hook_force_e_lb, self._r_hook, self._v_hook, self._lat, self._F_avg,
                 self.impulse_on_airframe_e_lbs, out)
         x = self._kernel(*args)
         if self._kernel is coupled_step_kernel:
