@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import argparse
+import contextlib
 import json
 import sys
 from pathlib import Path
@@ -76,12 +77,14 @@ def _cmd_tunnel(args) -> int:
     job = TunnelJob(cfg, args.airspeed, args.duration, args.airspeed_end, hook_input, perturb,
                     controllers=controllers_from_args(args, cfg))
     bar, progress = _progress_bar(args.duration, not args.no_progress and args.duration >= 30)
+    from .telemetry.cli import TelemetryError, telemetry_session
+    meta = {"config": cfg.to_dict(), "load_name": cfg.load_name, "mode": "tunnel"}
     try:
-        if bar:
-            with bar:
-                result = run_tunnel_job(job, args.out, progress)
-        else:
-            result = run_tunnel_job(job, args.out, progress)
+        with telemetry_session(args, cfg, meta) as tel, (bar or contextlib.nullcontext()):
+            result = run_tunnel_job(job, args.out, progress, on_rows=tel.chunk if tel else None)
+    except TelemetryError as err:
+        print(f"conex-jsb tunnel: {err}", file=sys.stderr)
+        return 2
     except SimulationDiverged as err:
         print(f"conex-jsb tunnel: {err}\nconex-jsb tunnel: what was recorded is in {args.out}", file=sys.stderr)
         return 3
@@ -120,8 +123,12 @@ def build_parser() -> argparse.ArgumentParser:
     p_t.add_argument("--no-progress", action="store_true", help="no progress bar")
     p_t.set_defaults(func=_cmd_tunnel)
     from .control.cli import add_controller_args, add_design_ach_parser
+    from .telemetry.cli import add_log_parser, add_monitor_parser, add_telemetry_args
     add_controller_args(p_t)
+    add_telemetry_args(p_t)
     add_design_ach_parser(sub)
+    add_monitor_parser(sub)
+    add_log_parser(sub)
 
     from .analysis.cli import add_analysis_parsers
     from .host.cli import add_fly_parser

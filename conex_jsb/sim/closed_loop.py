@@ -72,7 +72,8 @@ class ClosedLoopResult(RunResult):
 def simulate_closed_loop(cfg: Config, airspeed: AirspeedSchedule, duration_s: float, controllers: ControllerSet,
                          hook_input: HookInput | None = None, perturb: Mapping[str, float] | None = None,
                          x0: np.ndarray | None = None, progress: Callable[[float], None] | None = None,
-                         progress_every_s: float = 5.0) -> ClosedLoopResult:
+                         progress_every_s: float = 5.0,
+                         on_rows: Callable[[np.ndarray, np.ndarray], None] | None = None) -> ClosedLoopResult:
     """Simulate the isolated load in the tunnel rig with ``controllers`` in the loop (step ``cfg.sim.dt_s``,
     recording at ``cfg.sim.sample_rate_hz``). Starts, like the open-loop run, at rest in the static
     equilibrium plus ``perturb``."""
@@ -94,7 +95,17 @@ def simulate_closed_loop(cfg: Config, airspeed: AirspeedSchedule, duration_s: fl
     meas: dict[str, float] = {}
     meta = {"dt_s": dt, "record_every": record_every, "status": "ok", "controllers": controllers.describe()}
     rec = 0
+    emitted = 0
+    if on_rows is not None:
+        progress_every_s = min(progress_every_s, 0.5)
     next_progress = progress_every_s
+
+    def emit():
+        nonlocal emitted
+        if on_rows is not None and rec > emitted:
+            on_rows(np.arange(emitted, rec) * record_every * dt, outputs[emitted:rec])
+            emitted = rec
+
     for k in range(n_steps + 1):
         t = k * dt
         v = float(v_steps[k])
@@ -129,9 +140,13 @@ def simulate_closed_loop(cfg: Config, airspeed: AirspeedSchedule, duration_s: fl
             partial = ClosedLoopResult(np.arange(rec) * record_every * dt, states[:rec], outputs[:rec], cfg, meta,
                                        {n: a[:rec] for n, a in signals.items()})
             reason = "a state is not finite" if status == NONFINITE else "a state left the guard bounds"
+            emit()
             raise SimulationDiverged(t_fail, x_new, reason, partial)
         x = x_new
-        if progress is not None and t + dt >= next_progress - 1e-9:
-            progress(t + dt)
+        if t + dt >= next_progress - 1e-9:
+            emit()
+            if progress is not None:
+                progress(t + dt)
             next_progress += progress_every_s
+    emit()
     return ClosedLoopResult(np.arange(rec) * record_every * dt, states[:rec], outputs[:rec], cfg, meta, signals)

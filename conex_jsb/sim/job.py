@@ -71,17 +71,18 @@ def sidecar_for(job: TunnelJob, result: RunResult, extra_run: dict | None = None
     return {"run": run, **job.cfg.to_dict()}
 
 
-def run_tunnel_job(job: TunnelJob, out_csv: str | Path, progress: Callable[[float], None] | None = None
-                   ) -> RunResult:
+def run_tunnel_job(job: TunnelJob, out_csv: str | Path, progress: Callable[[float], None] | None = None,
+                   on_rows: Callable | None = None) -> RunResult:
     """Simulate and write ``out_csv`` plus ``<stem>.toml``. On divergence the recorded part is still written
     (sidecar ``run.status = "diverged"``, with the time and state) and the exception is re-raised."""
     try:
         if job.controllers:
             result = _closed_loop().simulate_closed_loop(job.cfg, job.schedule(), job.duration_s, job.controllers,
-                                                         job.hook_input, job.perturb, progress=progress)
+                                                         job.hook_input, job.perturb, progress=progress,
+                                                         on_rows=on_rows)
         else:
             result = simulate_tunnel(job.cfg, job.schedule(), job.duration_s, job.hook_input, job.perturb,
-                                     progress=progress)
+                                     progress=progress, on_rows=on_rows)
     except SimulationDiverged as err:
         extra = {"status": "diverged", "t_fail_s": err.t_s, "fail_reason": err.reason,
                  "fail_state": dict(zip(STATE_NAMES, map(float, err.state)))}

@@ -138,12 +138,16 @@ class RunGrid:
 
 def simulate_tunnel(cfg: Config, airspeed: AirspeedSchedule, duration_s: float, hook_input: HookInput | None = None,
                     perturb: Mapping[str, float] | None = None, x0: np.ndarray | None = None,
-                    progress: Callable[[float], None] | None = None, chunk_s: float = 5.0) -> RunResult:
+                    progress: Callable[[float], None] | None = None, chunk_s: float = 5.0,
+                    on_rows: Callable[[np.ndarray, np.ndarray], None] | None = None) -> RunResult:
     """Simulate the isolated load in the tunnel rig of ``cfg`` for ``duration_s``.
 
     Step ``cfg.sim.dt_s``; records at ``cfg.sim.sample_rate_hz`` (which must divide the step rate).
-    ``progress(t_s)`` is called between chunks of ``chunk_s`` of simulated time.
+    ``progress(t_s)`` is called between chunks of ``chunk_s`` of simulated time; ``on_rows(t_s, outputs)``
+    (telemetry) gets each chunk's new records (OUTPUT_NAMES order, internal units), every 0.5 s at most.
     """
+    if on_rows is not None:
+        chunk_s = min(chunk_s, 0.5)
     g = RunGrid.build(cfg, airspeed, duration_s, hook_input, perturb, x0)
     model, dt, record_every, n_steps = g.model, g.dt_s, g.record_every, g.n_steps
     y_cmd, v_steps, x0, states, outputs = g.y_cmd_steps, g.airspeed_steps, g.x0, g.states, g.outputs
@@ -156,6 +160,8 @@ def simulate_tunnel(cfg: Config, airspeed: AirspeedSchedule, duration_s: float, 
         x, n_new, status, failed = run_tunnel_chunk(
             x, k, n, dt, record_every, y_cmd, v_steps, TUNNEL_WIND_DIR_E, model.hooks.r0_e_ft,
             model.hooks.lat_axis_e, model.length_ft, model.params, guard, states, outputs, rec)
+        if on_rows is not None and n_new:
+            on_rows(np.arange(rec, rec + n_new) * record_every * dt, outputs[rec:rec + n_new])
         rec += n_new
         if status != OK:
             t_fail = failed * dt
