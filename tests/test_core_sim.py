@@ -103,3 +103,22 @@ def test_step_size_convergence():
     for name in ("psi_rad", "phi_rad", "T1_lb"):
         a, b = runs[0.01].output(name), runs[0.0025].output(name)
         assert np.max(np.abs(a - b)) < 1e-3 * np.max(np.abs(b)) + 1e-9, name
+
+
+def test_cli_user_csv_hook_command(tmp_path):
+    """--input csv drives the hook with a user's command (any length unit), interpolated onto the step grid."""
+    cmd = tmp_path / "cmd.csv"
+    cmd.write_text("t_s,y_cmd_m\n0,0\n2,0\n2.5,0.3\n6,0.3\n")
+    out = tmp_path / "run.csv"
+    res = subprocess.run([CLI, "tunnel", "--airspeed", "20", "--duration", "6", "--input", "csv", "--input-csv",
+                          str(cmd), "--out", str(out)], capture_output=True, text=True)
+    assert res.returncode == 0, res.stderr
+    run = read_run(out)
+    y_cmd = run.channels["y_cmd"]
+    assert y_cmd[0] == 0.0 and y_cmd[-1] == pytest.approx(0.3 / 0.3048)
+    assert run.channels["y_hook_fwd"][-1] == pytest.approx(0.3 / 0.3048, rel=1e-3)  # the actuator followed
+    bad = tmp_path / "bad.csv"
+    bad.write_text("t_s,phi_deg\n0,0\n1,0\n")
+    res = subprocess.run([CLI, "tunnel", "--input", "csv", "--input-csv", str(bad), "--out", str(tmp_path / "x.csv")],
+                         capture_output=True, text=True)
+    assert res.returncode == 2 and "no y_cmd column" in res.stderr
