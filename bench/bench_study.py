@@ -53,7 +53,7 @@ def main() -> None:
     ap.add_argument("--duration", type=float, default=60.0, help="simulated seconds per run")
     ap.add_argument("--batch-size", type=int, default=16)
     ap.add_argument("--repeat", type=int, default=2)
-    ap.add_argument("--scaling-runs", type=int, default=96, help="runs for the 1 vs 2 worker comparison")
+    ap.add_argument("--scaling-runs", type=int, default=200, help="runs for the 1 vs 2 worker comparison")
     ap.add_argument("--dask", action="store_true", help="also measure on a dask.distributed LocalCluster")
     ap.add_argument("--target", action="store_true", help="time the 1000 x 60 s Monte Carlo on 2 workers")
     args = ap.parse_args()
@@ -64,7 +64,7 @@ def main() -> None:
     run_task(study, cases[:2])  # JIT compile / cache load: excluded
     run_tunnel_one_by_one(study, cases[0])
 
-    t_batch = t_one = float("inf")
+    t_batch = t_one = t_thr = float("inf")
     for _ in range(args.repeat):  # interleaved, best of: the machine may be shared
         t0 = time.perf_counter()
         rows = []
@@ -74,6 +74,10 @@ def main() -> None:
         t0 = time.perf_counter()
         ref = [run_tunnel_one_by_one(study, c) for c in cases]
         t_one = min(t_one, time.perf_counter() - t0)
+        t0 = time.perf_counter()
+        for i in range(0, len(cases), args.batch_size):
+            run_task(study, cases[i:i + args.batch_size], threads=2)
+        t_thr = min(t_thr, time.perf_counter() - t0)
     # tumbling runs (LCO > 45 deg) are chaotic: 1e-14 differences in the initial state grow to O(1) there
     bounded = [(a, b) for a, b in zip(rows, ref) if a["status"] == b["status"] == "ok"
                and b["lco_amplitude_deg"] < 45.0]
@@ -86,6 +90,9 @@ def main() -> None:
     print(f"  batch kernel (batches of {args.batch_size:3d})  : {t_batch:7.2f} s -> {args.runs / t_batch:7.2f} runs/s")
     print(f"  one by one (simulate_tunnel) : {t_one:7.2f} s -> {args.runs / t_one:7.2f} runs/s")
     print(f"  ratio batch / one-by-one     : {t_one / t_batch:7.2f}x   (best of {args.repeat}, interleaved)")
+    print(f"one worker owning 2 cores (batch kernel, numba threads = 2, prange over the runs):")
+    print(f"  batch kernel, 2 threads      : {t_thr:7.2f} s -> {args.runs / t_thr:7.2f} runs/s  "
+          f"({t_one / t_thr:.2f}x the one-by-one loop)")
     print(f"  agreement: worst LCO amplitude difference {worst:.2e} deg over the {len(bounded)} bounded runs "
           f"({n_ok - len(bounded)} tumbling runs are chaotic and excluded)")
 
