@@ -61,15 +61,17 @@ def _cmd_tunnel(args) -> int:
         name, value = parse_perturbation(text)
         perturb[name] = perturb.get(name, 0.0) + value
     inp = cfg.section("inputs")
-    hook_input = HookInput(kind=args.input, **inp)
-    if args.input == "csv":
+    if args.input != "csv":
+        hook_input = HookInput(kind=args.input, **inp)
+    else:
         from .runfile import read_run
         if args.input_csv is None:
             raise ConfigError("--input csv needs --input-csv FILE.csv (columns t_s and y_cmd_ft or y_cmd_m)")
         user = read_run(args.input_csv)
         if not user.has("y_cmd"):
             raise ConfigError(f"--input-csv {args.input_csv}: no y_cmd column (e.g. y_cmd_ft)")
-        hook_input = HookInput(kind="csv", table_t_s=user.t_s, table_y_cmd_ft=user.channels["y_cmd"])
+        hook_input = HookInput(kind="csv", start_s=inp["start_s"], table_t_s=user.t_s,
+                               table_y_cmd_ft=user.channels["y_cmd"])
     for name, value in (("--airspeed", args.airspeed), ("--duration", args.duration)):
         if not (value >= 0 and value < 1e6):
             raise ConfigError(f"{name} = {value!r} is out of range; allowed: [0, 1e6)")
