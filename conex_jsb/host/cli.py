@@ -110,15 +110,25 @@ def _speeds(args) -> list[float]:
     return speeds
 
 
+def _print_row(r, i: int, n: int) -> None:
+    print(f"[{i}/{n}] {r.mode:>10s} {r.airspeed_kt:6.1f} kt  "
+          + (f"theta {r.theta_trim_deg:6.2f} deg  tau_fwd {r.tau_fwd_mean_g:.3f} g  tau_rear "
+             f"{r.tau_rear_mean_g:.3f} g  psi amp {r.psi_amp_deg:5.2f} deg  rear min "
+             f"{r.rear_min_tension_lb:7.1f} lb" if r.status == "ok" else r.status[:100]), flush=True)
+
+
 def _run_sweep(args: argparse.Namespace) -> int:
     from conex_jsb.host.sweep import run_sweep, summary, write_report
 
     cfg, controllers = _setup(args)
     speeds = _speeds(args)
+    if args.ramp is not None and args.speeds:
+        raise ValueError("--ramp ramps over --range START END STEP, not --speeds")
     if not (0.0 < args.duration <= 3600.0):
         raise ValueError(f"--duration = {args.duration} s is out of range; allowed: 0 < duration <= 3600 s")
     passes = [None, controllers] if (args.both and controllers) else [controllers]
-    total = len(passes) * len(speeds) * args.duration
+    ramp_s = abs(speeds[-1] - speeds[0]) / args.ramp + 10.0 if args.ramp else 0.0   # + the end-speed hold
+    total = len(passes) * (ramp_s if args.ramp else len(speeds) * args.duration)
     results = []
     tty = sys.stderr.isatty() and not args.no_progress
     from rich.progress import BarColumn, Progress, TextColumn, TimeElapsedColumn, TimeRemainingColumn
@@ -128,6 +138,17 @@ def _run_sweep(args: argparse.Namespace) -> int:
         done = 0.0
         for ctl in passes:
             mode = "open loop" if not ctl else "closed loop"
+            if args.ramp:
+                from conex_jsb.host.sweep import fly_ramp
+                bar.update(task, description=f"{mode}: ramp {speeds[0]:g} -> {speeds[-1]:g} kt at {args.ramp:g} kt/s")
+                rs = fly_ramp(speeds[0], speeds[-1], args.ramp, cfg, ctl, args.range[2], args.perturb_psi, args.n_sub,
+                              lambda t, base=done: bar.update(task, completed=base + t))
+                done += ramp_s
+                results += rs
+                if not tty:
+                    for i, r in enumerate(rs):
+                        _print_row(r, i + 1, len(rs))
+                continue
             for i, v in enumerate(speeds):
                 bar.update(task, description=f"{mode}: {v:5.1f} kt ({i + 1}/{len(speeds)})")
 
@@ -138,12 +159,8 @@ def _run_sweep(args: argparse.Namespace) -> int:
                 done += args.duration
                 bar.update(task, completed=done)
                 if not tty:
-                    print(f"[{len(results)}/{len(passes) * len(speeds)}] {r.mode:>10s} {v:6.1f} kt  "
-                          + (f"theta {r.theta_trim_deg:6.2f} deg  tau_fwd {r.tau_fwd_mean_g:.3f} g  tau_rear "
-                             f"{r.tau_rear_mean_g:.3f} g  psi amp {r.psi_amp_deg:5.2f} deg  rear min "
-                             f"{r.rear_min_tension_lb:7.1f} lb" if r.status == "ok" else r.status[:100]),
-                          flush=True)
-    meta = {"load": cfg.load_name, "duration_s": args.duration, "window_s": args.window,
+                    _print_row(r, len(results), len(passes) * len(speeds))
+    meta = {"load": cfg.load_name, "duration_s": args.duration, "ramp_kt_per_s": args.ramp, "window_s": args.window,
             "perturb_psi_deg": args.perturb_psi, "n_sub": args.n_sub, "speeds_kt": speeds,
             "controllers": controllers.describe() if controllers else None, "aircraft": "ch47 (aircraft/ch47)"}
     paths = write_report(results, args.out, meta)
@@ -170,6 +187,9 @@ def add_sweep_parser(subparsers) -> argparse.ArgumentParser:
     p.add_argument("--window", type=float, default=None,
                    help="measure over the last WINDOW s of each flight (default: the last third)")
     p.add_argument("--perturb-psi", type=float, default=2.0, help="initial load yaw perturbation, deg")
+    p.add_argument("--ramp", type=float, default=None, metavar="KT_PER_S",
+                   help="one continuous flight ramping the airspeed over --range at this rate (kt/s), trims fed "
+                        "forward, one row per --range step; instead of a trimmed flight per speed")
     p.add_argument("--both", action="store_true", help="with controllers: also fly the open loop, same speeds")
     p.add_argument("--out", type=Path, default=Path("sweep.json"),
                    help="report JSON; the CSV table and PNG plots are written beside it (same stem)")

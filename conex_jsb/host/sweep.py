@@ -70,36 +70,90 @@ class SpeedResult:
         return d
 
 
+REC_NAMES = ("tau_fwd_g", "tau_rear_g", "theta_fwd_rad", "theta_rear_rad", "psi_rad", "phi_rad", "theta_rad",
+             "T1_lb", "T2_lb", "y_hook_fwd_ft")
+
+
+def _mode(controllers) -> str:
+    return "open loop" if not controllers else "+".join(
+        k for k, v in (("ach", controllers.ach), ("cable-length", controllers.cable_length)) if v is not None)
+
+
+def _no_trim(airspeed_kt: float, mode: str, err: Exception) -> SpeedResult:
+    nan = float("nan")
+    return SpeedResult(float(airspeed_kt), mode, *([nan] * 2), {}, *([nan] * 18), status=f"no trim: {str(err)[:300]}")
+
+
+class _Recorder:
+    """The load's and the airframe's measured quantities over a window, then the sweep row's statistics."""
+
+    def __init__(self, n: int):
+        from conex_jsb.load.model import OUTPUT_NAMES
+        self.idx = [OUTPUT_NAMES.index(c) for c in REC_NAMES]
+        self.rec = np.full((n, len(REC_NAMES)), np.nan)
+        self.ac = np.full((n, 3), np.nan)
+        self.j = 0
+
+    def add(self, fdm, sl) -> None:
+        if self.j < len(self.rec):
+            self.rec[self.j] = sl.outputs().values[self.idx]
+            self.ac[self.j] = (fdm.get("phi_rad"), fdm.get("psi_rad"), fdm.get("h_sl_ft"))
+            self.j += 1
+
+    def result(self, airspeed_kt: float, mode: str, trim, dt_s: float, status: str) -> SpeedResult:
+        ok = ~np.isnan(self.rec[:, 0])
+        r = {c: self.rec[ok, i] for i, c in enumerate(REC_NAMES)}
+        t = np.arange(len(self.rec))[ok] * dt_s
+        ac = self.ac[ok]
+        if ok.sum() < 2:
+            r = {c: np.array([np.nan, np.nan]) for c in REC_NAMES}
+            t, ac = np.array([0.0, dt_s]), np.full((2, 3), np.nan)
+        rear_min = np.minimum(r["T1_lb"], r["T2_lb"])
+        deg = math.degrees
+        return SpeedResult(
+            airspeed_kt=float(airspeed_kt), mode=mode, theta_trim_deg=trim.theta_deg, phi_trim_deg=trim.phi_deg,
+            controls_deg=dict(trim.controls_deg), long_cyclic_deg=trim.long_cyclic_deg,
+            tau_fwd_mean_g=float(np.mean(r["tau_fwd_g"])), tau_rear_mean_g=float(np.mean(r["tau_rear_g"])),
+            tau_fwd_max_g=float(np.max(r["tau_fwd_g"])), tau_rear_min_g=float(np.min(r["tau_rear_g"])),
+            theta_fwd_mean_deg=deg(float(np.mean(r["theta_fwd_rad"]))),
+            theta_rear_mean_deg=deg(float(np.mean(r["theta_rear_rad"]))),
+            psi_amp_deg=deg(amplitude(r["psi_rad"])), phi_amp_deg=deg(amplitude(r["phi_rad"])),
+            theta_amp_deg=deg(amplitude(r["theta_rad"])),
+            lco_frequency_radps=dominant_frequency_radps(t, r["psi_rad"]),
+            rear_min_tension_lb=float(np.min(rear_min)),
+            rear_slack_fraction=float(np.mean(rear_min <= SLACK_TENSION_LB)),
+            hook_max_ft=float(np.max(np.abs(r["y_hook_fwd_ft"]))),
+            hook_rms_ft=float(np.sqrt(np.mean(r["y_hook_fwd_ft"] ** 2))),
+            aircraft_phi_amp_deg=deg(amplitude(ac[:, 0])), aircraft_psi_amp_deg=deg(amplitude(np.unwrap(ac[:, 1]))),
+            aircraft_h_amp_ft=amplitude(ac[:, 2]), status=status)
+
+
+def _check(airspeed_kt: float, duration_s: float) -> None:
+    if not (0.0 <= airspeed_kt <= 150.0):
+        raise ValueError(f"airspeed {airspeed_kt} kt is out of range; allowed: 0 .. 150 kt")
+    if not (0.0 < duration_s <= 3600.0):
+        raise ValueError(f"duration {duration_s} s is out of range; allowed: 0 < duration <= 3600 s")
+
+
 def fly_one(airspeed_kt: float, duration_s: float, cfg: Config, controllers=None, window_s: float | None = None,
             perturb_psi_deg: float = 2.0, n_sub: int = 1,
             progress: Callable[[float], None] | None = None) -> SpeedResult:
     """One trimmed coupled flight at ``airspeed_kt``."""
     from conex_jsb.host.flight import FlightLoop, fly_with_load
     from conex_jsb.host.properties import PropertyError
-    from conex_jsb.load.model import OUTPUT_NAMES
 
-    if not (0.0 <= airspeed_kt <= 150.0):
-        raise ValueError(f"airspeed {airspeed_kt} kt is out of range; allowed: 0 .. 150 kt")
-    if not (0.0 < duration_s <= 3600.0):
-        raise ValueError(f"duration {duration_s} s is out of range; allowed: 0 < duration <= 3600 s")
+    _check(airspeed_kt, duration_s)
     window_s = min(duration_s, window_s if window_s is not None else max(duration_s / 3.0, min(duration_s, 2.0)))
-    mode = "open loop" if not controllers else "+".join(
-        k for k, v in (("ach", controllers.ach), ("cable-length", controllers.cable_length)) if v is not None)
+    mode = _mode(controllers)
     try:
         fdm, res, sl = fly_with_load(airspeed_kt, cfg=cfg, n_sub=n_sub)
     except PropertyError as err:      # e.g. the collective on its limit: the load's drag is too large
-        nan = float("nan")
-        return SpeedResult(float(airspeed_kt), mode, *([nan] * 2), {}, *([nan] * 18),
-                           status=f"no trim: {str(err)[:300]}")
+        return _no_trim(airspeed_kt, mode, err)
     sl.perturb({"psi_rad": math.radians(perturb_psi_deg)})
     loop = FlightLoop(fdm, sl, cfg, controllers)
     n = int(round(duration_s / fdm.dt_s))
     n_win = max(2, int(round(window_s / fdm.dt_s)))
-    names = ("tau_fwd_g", "tau_rear_g", "theta_fwd_rad", "theta_rear_rad", "psi_rad", "phi_rad", "theta_rad",
-             "T1_lb", "T2_lb", "y_hook_fwd_ft")
-    idx = [OUTPUT_NAMES.index(c) for c in names]
-    rec = np.full((n_win, len(names)), np.nan)
-    ac = np.full((n_win, 3), np.nan)
+    rec = _Recorder(n_win)
     status = "ok"
     every = max(1, int(round(1.0 / fdm.dt_s)))
     for k in range(n):
@@ -108,39 +162,82 @@ def fly_one(airspeed_kt: float, duration_s: float, cfg: Config, controllers=None
         except (FloatingPointError, RuntimeError) as err:
             status = f"diverged at t = {loop.t_s:.2f} s: {err}"[:200]
             break
-        j = k - (n - n_win)
-        if j >= 0:
-            rec[j] = sl.outputs().values[idx]
-            ac[j] = (fdm.get("phi_rad"), fdm.get("psi_rad"), fdm.get("h_sl_ft"))
+        if k >= n - n_win:
+            rec.add(fdm, sl)
         if progress is not None and (k + 1) % every == 0:
             progress((k + 1) * fdm.dt_s)
-    ok = ~np.isnan(rec[:, 0])
-    r = {c: rec[ok, i] for i, c in enumerate(names)}
-    t = np.arange(n_win)[ok] * fdm.dt_s
-    if ok.sum() < 2:
-        r = {c: np.array([np.nan, np.nan]) for c in names}
-        t = np.array([0.0, fdm.dt_s])
-    rear_min = np.minimum(r["T1_lb"], r["T2_lb"])
-    deg = math.degrees
-    psi_ac = np.unwrap(ac[ok, 1]) if ok.sum() >= 2 else np.array([np.nan, np.nan])
-    return SpeedResult(
-        airspeed_kt=float(airspeed_kt), mode=mode, theta_trim_deg=res.theta_deg, phi_trim_deg=res.phi_deg,
-        controls_deg=dict(res.controls_deg), long_cyclic_deg=res.long_cyclic_deg,
-        tau_fwd_mean_g=float(np.mean(r["tau_fwd_g"])), tau_rear_mean_g=float(np.mean(r["tau_rear_g"])),
-        tau_fwd_max_g=float(np.max(r["tau_fwd_g"])), tau_rear_min_g=float(np.min(r["tau_rear_g"])),
-        theta_fwd_mean_deg=deg(float(np.mean(r["theta_fwd_rad"]))),
-        theta_rear_mean_deg=deg(float(np.mean(r["theta_rear_rad"]))),
-        psi_amp_deg=deg(amplitude(r["psi_rad"])), phi_amp_deg=deg(amplitude(r["phi_rad"])),
-        theta_amp_deg=deg(amplitude(r["theta_rad"])),
-        lco_frequency_radps=dominant_frequency_radps(t, r["psi_rad"]),
-        rear_min_tension_lb=float(np.min(rear_min)),
-        rear_slack_fraction=float(np.mean(rear_min <= SLACK_TENSION_LB)),
-        hook_max_ft=float(np.max(np.abs(r["y_hook_fwd_ft"]))),
-        hook_rms_ft=float(np.sqrt(np.mean(r["y_hook_fwd_ft"] ** 2))),
-        aircraft_phi_amp_deg=deg(amplitude(ac[ok, 0])) if ok.sum() >= 2 else float("nan"),
-        aircraft_psi_amp_deg=deg(amplitude(psi_ac)),
-        aircraft_h_amp_ft=amplitude(ac[ok, 2]) if ok.sum() >= 2 else float("nan"),
-        status=status)
+    return rec.result(airspeed_kt, mode, res, fdm.dt_s, status)
+
+
+def fly_ramp(start_kt: float, end_kt: float, rate_kt_per_s: float, cfg: Config, controllers=None,
+             bin_kt: float = 10.0, perturb_psi_deg: float = 2.0, n_sub: int = 1,
+             progress: Callable[[float], None] | None = None) -> list[SpeedResult]:
+    """One continuous flight with the airspeed ramped slowly from ``start_kt`` to ``end_kt``.
+
+    The aircraft is trimmed with the load at the bin centres (every ``bin_kt``); in flight the autopilot's
+    speed setpoint moves at ``rate_kt_per_s`` and the trim controls, trim attitude and body-u setpoint are
+    fed forward, interpolated in the trim table at the commanded speed. One row per bin: the statistics of
+    the load and the airframe while the airspeed flown is within half a bin of its centre (the autopilot lags
+    the setpoint by about 1 kt per 0.1 kt/s of ramp rate)."""
+    from conex_jsb.host.flight import FlightLoop, fly_with_load
+    from conex_jsb.host.properties import TRIM_CONTROLS, PropertyError
+    from conex_jsb.units import fps_to_kt
+
+    if not (0.01 <= rate_kt_per_s <= 10.0):
+        raise ValueError(f"ramp rate {rate_kt_per_s} kt/s is out of range; allowed: 0.01 .. 10 kt/s")
+    if not (1.0 <= bin_kt <= 50.0):
+        raise ValueError(f"bin {bin_kt} kt is out of range; allowed: 1 .. 50 kt")
+    duration_s = abs(end_kt - start_kt) / rate_kt_per_s
+    _check(start_kt, duration_s)
+    _check(end_kt, duration_s)
+    mode = _mode(controllers) + " (ramp)"
+    sign = 1.0 if end_kt >= start_kt else -1.0
+    centres = list(np.arange(start_kt, end_kt + sign * 1e-9, sign * bin_kt))
+    table = []                                       # (kt, trim result, body-u kt) at each trimmable centre
+    rows: dict[float, SpeedResult] = {}
+    for v in centres:
+        try:
+            f, res, _ = fly_with_load(float(v), cfg=cfg, n_sub=n_sub, autopilot=False)
+            table.append((float(v), res, fps_to_kt(f.get("u_b_fps"))))
+        except PropertyError as err:
+            rows[float(v)] = _no_trim(v, mode, err)
+    if len(table) < 2:
+        raise ValueError(f"the ramp {start_kt} -> {end_kt} kt has fewer than two trimmable speeds")
+    kt = np.array([t[0] for t in table]) * sign
+    feed = {name: np.array([t[1].controls_deg[name] for t in table]) for name in TRIM_CONTROLS}
+    feed["ap_theta_trim_rad"] = np.radians([t[1].theta_deg for t in table])
+    feed["ap_phi_trim_rad"] = np.radians([t[1].phi_deg for t in table])
+    feed["ap_airspeed_kt"] = np.array([t[2] for t in table])
+    v_last = table[-1][0]
+    fdm, res0, sl = fly_with_load(table[0][0], cfg=cfg, n_sub=n_sub)
+    sl.perturb({"psi_rad": math.radians(perturb_psi_deg)})
+    loop = FlightLoop(fdm, sl, cfg, controllers)
+    settle_s = 10.0                                 # choice: hold the end speed so the last bin is flown
+    n = int(round((abs(v_last - table[0][0]) / rate_kt_per_s + settle_s) / fdm.dt_s))
+    per_bin = 2 * int(round(bin_kt / rate_kt_per_s / fdm.dt_s)) + 2   # room for a lagging, slower pass
+    recs = {t[0]: _Recorder(per_bin) for t in table}
+    status = "ok"
+    every = max(1, int(round(1.0 / fdm.dt_s)))
+    for k in range(n + 1):
+        v_cmd = table[0][0] + sign * min(rate_kt_per_s * k * fdm.dt_s, abs(v_last - table[0][0]))
+        for name, values in feed.items():
+            fdm.set(name, float(np.interp(sign * v_cmd, kt, values)))
+        v_now = fdm.get("vtrue_kt")                # bin by the airspeed flown, not the one commanded
+        centre = min(recs, key=lambda c: abs(c - v_now))
+        if abs(centre - v_now) <= 0.5 * bin_kt:
+            recs[centre].add(fdm, sl)
+        if k == n:
+            break
+        try:
+            loop.step()
+        except (FloatingPointError, RuntimeError) as err:
+            status = f"diverged at {v_cmd:.1f} kt (t = {loop.t_s:.2f} s): {err}"[:200]
+            break
+        if progress is not None and (k + 1) % every == 0:
+            progress((k + 1) * fdm.dt_s)
+    for v, res, _ in table:
+        rows[v] = recs[v].result(v, mode, res, fdm.dt_s, status if recs[v].j == 0 else "ok")
+    return [rows[float(v)] for v in centres]
 
 
 def slack_bracket_kt(results: Sequence[SpeedResult]) -> tuple[float | None, float] | None:

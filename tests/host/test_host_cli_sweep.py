@@ -52,3 +52,15 @@ def test_sweep_two_speeds(tmp_path):
     assert "rear_cable_slack_speed_kt" in doc["summary"]["open loop"]
     assert out.with_suffix(".csv").exists() and out.with_suffix(".png").stat().st_size > 10_000
     assert "rear-cable slack speed" in r.stdout
+
+
+def test_sweep_as_a_slow_ramp(tmp_path):
+    out = tmp_path / "r.json"
+    args = _parse(["sweep", "--range", "60", "70", "10", "--ramp", "2", "--out", str(out), "--no-progress"])
+    assert args.func(args) == 0
+    rows = json.loads(out.read_text())["rows"]
+    assert [r["airspeed_kt"] for r in rows] == [60.0, 70.0] and all(r["status"] == "ok" for r in rows)
+    assert rows[0]["mode"] == "open loop (ramp)"
+    # the forward hook takes more as the aircraft accelerates through the bins
+    assert rows[1]["tau_fwd_mean_g"] > rows[0]["tau_fwd_mean_g"] + 0.05
+    assert rows[1]["aircraft_h_amp_ft"] < 10.0         # the autopilot holds altitude through the ramp
