@@ -133,11 +133,12 @@ def build_parser() -> argparse.ArgumentParser:
     add_log_parser(sub)
 
     from .analysis.cli import add_analysis_parsers
-    from .host.cli import add_fly_parser
+    from .host.cli import add_fly_parser, add_sweep_parser
     from .study.cli import add_study_parser
     from .validation.cli import add_validate_parser
     add_analysis_parsers(sub, _add_config_args)
     add_fly_parser(sub)
+    add_sweep_parser(sub)
     add_validate_parser(sub)
     add_study_parser(sub)
     return parser
