@@ -196,8 +196,10 @@ def write_report(cfg: Config, out_dir: Path, quick: bool = False) -> Path:
         head, rest = text.split(BEGIN, 1)
         tail = rest.split(END, 1)[1].lstrip("\n")
         text = head + block + ("\n" + tail if tail else "")
-    else:
-        text = text.rstrip("\n") + "\n\n" + block
+    else:  # first time: right under the title, above the sections other issues keep here
+        lines = text.split("\n")
+        at = next((i + 1 for i, line in enumerate(lines) if line.startswith("# ")), 0)
+        text = "\n".join(lines[:at] + ["", block.rstrip("\n"), ""] + lines[at:])
     tmp = path.with_suffix(".md.part")
     tmp.write_text(text)
     tmp.replace(path)
