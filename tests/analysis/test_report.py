@@ -1,0 +1,21 @@
+"""`conex-jsb report`: the paper table and figures, written without disturbing other sections of the file."""
+
+from conex_jsb.analysis.report import BEGIN, END, write_report
+from conex_jsb.config import load_config
+
+
+def test_report_writes_table_and_figures_and_keeps_other_sections(tmp_path):
+    doc = tmp_path / "paper-comparison.md"
+    doc.write_text("# Paper comparison\n\n## Controllers (issue 4)\n\nkept text\n")
+    write_report(load_config("conex-2k"), tmp_path, quick=True)
+    text = doc.read_text()
+    assert "kept text" in text and text.index(BEGIN) < text.index("## Controllers")
+    table = text[text.index(BEGIN):text.index(END)]
+    for quantity in ("rear-cable slack airspeed", "roll-yaw mode turns unstable", "roll-yaw coupled, 91 kt",
+                     "lateral pendulum, 91 kt", "longitudinal pendulum, 91 kt", "cable stretching, 91 kt",
+                     "LCO frequency", "LCO amplitude at 80 kt", "LCO amplitude at 100 kt", "hover lateral pendulum"):
+        assert quantity in table, quantity
+    for fig in ("fig06_trim", "fig08_lco", "fig13_phi_over_ycmd_91kt", "fig14_eigenvectors_91kt", "fig15_root_locus"):
+        assert (tmp_path / "figures" / f"{fig}.png").stat().st_size > 10000
+    write_report(load_config("conex-2k"), tmp_path, quick=True)  # regenerating replaces, never duplicates
+    assert doc.read_text().count(BEGIN) == 1 and "kept text" in doc.read_text()
