@@ -47,9 +47,6 @@ def step_cost(steps: int, repeat: int) -> dict:
                 sl.step()
                 fdm.run()
             best[n] = min(best[n], _time_block(one, steps))
-    # the coupling alone (no fdm.run): SlungLoad.step's share
-    fdm, _, sl = coupled[4]
-    best["load_only_n4"] = min(_time_block(sl.step, steps) for _ in range(repeat))
     return best
 
 
@@ -95,7 +92,7 @@ def main() -> None:
     for n in N_SUBS:
         print(f"  coupled step, n_sub = {n} (h = {1000 / 120 / n:5.3f} ms) : {1e6 * best[n]:8.1f} us  -> "
               f"{best[n] / bare:5.2f}x bare")
-    print(f"  SlungLoad.step alone, n_sub = 4         : {1e6 * best['load_only_n4']:8.1f} us")
+    print(f"  the coupling's share at n_sub = 1       : {1e6 * (best[1] - bare):8.1f} us (coupled - bare)")
     print(f"\nsub-step convergence, free flight {a.duration:g} s from psi + 3 deg: max |x(n) - x(2n)| / max |x|")
     conv = convergence(a.duration)
     for n, (rel, ac_rel) in conv.items():

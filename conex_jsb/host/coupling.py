@@ -89,16 +89,29 @@ def hook_kinematics_kernel(raw, T_ne, r0_ecef_ft, y0_fwd_in, r_hook, v_hook, lat
     lat_axis[:] = R_eb[:, 1]
 
 
+# packed buffers of the hot path (fewer arguments to unbox per call): constants, then per-step work
+C_TNE, C_R0, C_Y0, C_LOCKED, C_FLOCK, C_WIND, N_CONST = 0, 9, 12, 13, 14, 20, 23
+W_RH, W_VH, W_LAT, W_FAVG, W_IMP, W_OUT = 0, 6, 12, 15, 21, 24
+N_WORK = W_OUT + N_WRITE + 2
+
+
 @njit(cache=True)
-def coupled_step_kernel(raw, x, n_sub, dt_s, y_cmd_ft, wind_e_fps, length_ft, kp, T_ne, r0_ecef_ft, y0_fwd_in,
-                        locked, F_lock_e_lb, r_hook, v_hook, lat_axis, F_avg_e_lb, impulse_e_lbs, out):
+def coupled_step_kernel(raw, x, n_sub, dt_s, y_cmd_ft, length_ft, kp, const, work):
     """One coupled step: hook kinematics from ``raw``, ``n_sub`` RK4 sub-steps of the load with the hooks
-    moving at their velocity, the RK4-weighted mean hook force over the step (E, into ``F_avg_e_lb``; the
-    force on the airframe times dt added to ``impulse_e_lbs``), and into ``out`` what JSBSim receives
-    (N_WRITE values), then the hooks' free-stream airspeed and 1.0 if the new state is finite (else 0.0).
+    moving at their velocity, the RK4-weighted mean hook force over the step (E), the force on the airframe
+    times dt added to the impulse, and what JSBSim receives (N_WRITE values), then the hooks' free-stream
+    airspeed and 1.0 if the new state is finite (else 0.0). ``const``/``work`` layouts: C_*, W_*.
     Returns the new load state."""
+    T_ne = const[C_TNE:C_TNE + 9].reshape((3, 3))
+    wind_e_fps = const[C_WIND:C_WIND + 3]
+    locked = const[C_LOCKED] != 0.0
+    r_hook = work[W_RH:W_RH + 6].reshape((2, 3))
+    v_hook = work[W_VH:W_VH + 6].reshape((2, 3))
+    lat_axis = work[W_LAT:W_LAT + 3]
+    F_avg_e_lb = work[W_FAVG:W_FAVG + 6].reshape((2, 3))
+    out = work[W_OUT:W_OUT + N_WRITE + 2]
     R_eb = np.empty((3, 3))
-    hook_kinematics_kernel(raw, T_ne, r0_ecef_ft, y0_fwd_in, r_hook, v_hook, lat_axis, R_eb)
+    hook_kinematics_kernel(raw, T_ne, const[C_R0:C_R0 + 3], const[C_Y0], r_hook, v_hook, lat_axis, R_eb)
     va = 0.5 * (v_hook[0] + v_hook[1]) - wind_e_fps
     airspeed = math.sqrt(va[0] ** 2 + va[1] ** 2 + va[2] ** 2)
     n = x.shape[0]
@@ -118,7 +131,7 @@ def coupled_step_kernel(raw, x, n_sub, dt_s, y_cmd_ft, wind_e_fps, length_ft, kp
                       tension, f4)
         x = x + (h / 6.0) * (k1 + 2.0 * k2 + 2.0 * k3 + k4)
         F_avg_e_lb += (f1 + 2.0 * f2 + 2.0 * f3 + f4) / (6.0 * n_sub)
-    F_w = F_lock_e_lb if locked else F_avg_e_lb
+    F_w = const[C_FLOCK:C_FLOCK + 6].reshape((2, 3)) if locked else F_avg_e_lb
     for hk in range(2):
         fb = R_eb.T @ F_w[hk]
         mag = math.sqrt(fb[0] ** 2 + fb[1] ** 2 + fb[2] ** 2)
@@ -127,9 +140,10 @@ def coupled_step_kernel(raw, x, n_sub, dt_s, y_cmd_ft, wind_e_fps, length_ft, kp
             out[4 * hk + 1], out[4 * hk + 2], out[4 * hk + 3] = fb[0] / mag, fb[1] / mag, fb[2] / mag
         else:
             out[4 * hk + 1], out[4 * hk + 2], out[4 * hk + 3] = 0.0, 0.0, 1.0
-    out[8] = y0_fwd_in + 12.0 * (0.0 if locked else x[N_HOOK_STATE])
+    out[8] = const[C_Y0] + 12.0 * (0.0 if locked else x[N_HOOK_STATE])
     out[9] = airspeed
-    impulse_e_lbs += (F_w[0] + F_w[1]) * dt_s
+    for i in range(3):
+        work[W_IMP + i] += (F_w[0, i] + F_w[1, i]) * dt_s
     finite = 1.0
     for i in range(n):
         if not math.isfinite(x[i]):
@@ -167,20 +181,29 @@ class SlungLoad:
         self.fdm, self.cfg, self.n_sub = fdm, cfg, n_sub
         self.lock_airframe = bool(lock_airframe)
         self.hooks = [HookForce(fdm, n) for n in hooks]
-        self._y0_in = self.hooks[0].location_struct_in()[1]
+        self._const, self._work = np.zeros(N_CONST), np.zeros(N_WORK)
+        c, w = self._const, self._work
+        self._y0_in = float(self.hooks[0].location_struct_in()[1])
+        c[C_Y0] = self._y0_in
+        c[C_LOCKED] = 1.0 if self.lock_airframe else 0.0
         fdm.set_origin()
         r0, T_ne = fdm._origin
-        self._r0_ecef, self._T_ne = np.array(r0, dtype=float), np.ascontiguousarray(T_ne, dtype=float)
+        self._T_ne, self._r0_ecef = c[C_TNE:C_TNE + 9].reshape(3, 3), c[C_R0:C_R0 + 3]
+        self._T_ne[:], self._r0_ecef[:] = T_ne, r0
+        self.locked_hook_force_e_lb = c[C_FLOCK:C_FLOCK + 6].reshape(2, 3)
+        self._wind_e_fps = c[C_WIND:C_WIND + 3]
+        self._r_hook, self._v_hook = w[W_RH:W_RH + 6].reshape(2, 3), w[W_VH:W_VH + 6].reshape(2, 3)
+        self._lat, self._F_avg = w[W_LAT:W_LAT + 3], w[W_FAVG:W_FAVG + 6].reshape(2, 3)
+        self.impulse_on_airframe_e_lbs = w[W_IMP:W_IMP + 3]     # lb s the hooks gave the airframe, E
+        self._out = w[W_OUT:]
         self._read_nodes = fdm.logical_nodes(AIRFRAME_RAW) + self.hooks[0].location_nodes() \
             + self.hooks[1].location_nodes()
         self._write_nodes = self.hooks[0].force_nodes()[:4] + self.hooks[1].force_nodes()[:4] \
             + self.hooks[0].force_nodes()[4:]
         self._raw = np.empty(N_RAW)
-        self._out = np.empty(N_WRITE + 2)
+        self._getters = [n.get_double_value for n in self._read_nodes]     # bound once: ~0.1 us a call saved
+        self._setters = [n.set_double_value for n in self._write_nodes]
         self._kernel = coupled_step_kernel      # replaced by the compiled entry point after the first step
-        self._r_hook, self._v_hook = np.empty((2, 3)), np.empty((2, 3))
-        self._lat, self._F_avg = np.empty(3), np.zeros((2, 3))
-        self._wind_e_fps = np.zeros(3)
         if wind_e_fps is not None:
             self.wind_e_fps = wind_e_fps
         hs = self.hook_state()
@@ -191,8 +214,7 @@ class SlungLoad:
         self.time_s = 0.0
         self.airspeed_fps = self._hook_airspeed_fps(hs)
         self.last_hook_force_e_lb = self.outputs().hook_force_e_lb
-        self.locked_hook_force_e_lb = self.last_hook_force_e_lb.copy()
-        self.impulse_on_airframe_e_lbs = np.zeros(3)
+        self.locked_hook_force_e_lb[:] = self.last_hook_force_e_lb
         self._write_slow(self.last_hook_force_e_lb)
 
     @classmethod
@@ -202,6 +224,18 @@ class SlungLoad:
         """Hang the load from ``hooks`` of ``fdm`` (initialised, e.g. trimmed). ``x0`` defaults to the static
         equilibrium in the sling at the aircraft's present velocity. ``lock_airframe``: see the module doc."""
         return cls(fdm, tuple(hooks), cfg or load_config("conex-2k"), n_sub, x0, wind_e_fps, lock_airframe)
+
+    @property
+    def x(self) -> np.ndarray:
+        """The load state (STATE_TABLE order, internal units); assigning converts to a float64 copy."""
+        return self._x
+
+    @x.setter
+    def x(self, value) -> None:
+        v = np.array(value, dtype=float)
+        if v.shape != (len(STATE_NAMES),):
+            raise ValueError(f"x must hold {len(STATE_NAMES)} states ({', '.join(STATE_NAMES)}), got shape {v.shape}")
+        self._x = v
 
     @property
     def wind_e_fps(self) -> np.ndarray:
@@ -229,10 +263,8 @@ class SlungLoad:
 
     # --- kinematics -----------------------------------------------------------------------------------
     def _read_raw(self) -> np.ndarray:
-        raw = self._raw
-        for i, node in enumerate(self._read_nodes):
-            raw[i] = node.get_double_value()
-        return raw
+        self._raw[:] = [g() for g in self._getters]
+        return self._raw
 
     def hook_state(self) -> HookState:
         """Each hook's inertial position and velocity (E) from the airframe state now."""
@@ -296,18 +328,16 @@ class SlungLoad:
             self.y_cmd_ft = float(y_cmd_ft)
         dt = self.fdm.dt_s
         out = self._out
-        args = (self._read_raw(), np.ascontiguousarray(self.x, dtype=float), self.n_sub, dt, float(self.y_cmd_ft),
-                self._wind_e_fps, self._length_ft, self.model.params, self._T_ne, self._r0_ecef, self._y0_in,
-                self.lock_airframe, self.locked_hook_force_e_lb, self._r_hook, self._v_hook, self._lat, self._F_avg,
-                self.impulse_on_airframe_e_lbs, out)
+        args = (self._read_raw(), self._x, self.n_sub, dt, float(self.y_cmd_ft), self._length_ft, self.model.params,
+                self._const, self._work)
         x = self._kernel(*args)
         if self._kernel is coupled_step_kernel:
             self._kernel = _entry_point(coupled_step_kernel, args)
         if out[N_WRITE + 1] != 1.0:
             raise FloatingPointError(f"slung-load state diverged at t = {self.time_s:.3f} s: {x}")
-        self.x = x
-        for node, value in zip(self._write_nodes, out[:N_WRITE].tolist()):
-            node.set_double_value(value)
+        self._x = x
+        for setter, value in zip(self._setters, out[:N_WRITE].tolist()):
+            setter(value)
         self.airspeed_fps = float(out[N_WRITE])
         self.time_s += dt
         self.last_hook_force_e_lb = F = self._F_avg.copy()
