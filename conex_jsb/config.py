@@ -66,9 +66,6 @@ _CHOICES: dict[str, tuple[str, ...]] = {
     "cable.model": ("linear", "table", "hysteretic"),
     "aero.model": ("static", "unsteady"),
 }
-# Keys that are not physical quantities and therefore carry no unit suffix.
-UNITLESS_OK = ("model", "enabled", "cd_x", "cd_y", "cd_z", "b0", "zeta", "kp", "ki",
-               "hysteresis_half_width", "bouc_wen_n", "bouc_wen_beta", "bouc_wen_gamma", "description")
 
 
 class ConfigError(ValueError):
@@ -355,9 +352,6 @@ def _validate_tree(tree: Mapping[str, Any], source: str) -> None:
         if tension[i] < tension[i - 1]:
             raise ConfigError(f"{source}: key 'cable.table_tension_lb[{i}]' = {tension[i]} must not be below the "
                               f"previous point {tension[i - 1]} (non-decreasing)")
-    uy = tree["aero"]["unsteady_yaw"]
-    if uy["b1_s"] ** 2 < 0.0 or uy["b2_s2"] <= 0.0:
-        raise ConfigError(f"{source}: 'aero.unsteady_yaw.b2_s2' = {uy['b2_s2']} must be > 0 (a stable filter)")
     bw_b, bw_g = tree["cable"]["bouc_wen_beta"], tree["cable"]["bouc_wen_gamma"]
     if bw_b + bw_g <= 0.0:
         raise ConfigError(f"{source}: 'cable.bouc_wen_beta' + 'cable.bouc_wen_gamma' = {bw_b + bw_g} must be > 0 "

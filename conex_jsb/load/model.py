@@ -21,7 +21,7 @@ from numba import njit
 
 from ..config import Config
 from ..frames import dcm_l_to_e
-from ..units import DEG_PER_RAD, kt_to_fps
+from ..units import kt_to_fps
 from .aero import AERO_MODELS, AeroParams, box_aero
 from .cables import CABLE_KINDS, CableParams, cable_tension
 from .rigid_body import rigid_body_derivs
@@ -382,6 +382,3 @@ class LoadModel:
             pe += elastic_energy_linear(d, self.length_ft[c], kp.cable.stiffness_lb_ft)
         return ke + pe
 
-
-def deg(x_rad):
-    return x_rad * DEG_PER_RAD
