@@ -183,7 +183,8 @@ def add_sweep_parser(subparsers) -> argparse.ArgumentParser:
     g.add_argument("--speeds", type=float, nargs="+", default=None, metavar="KT", help="airspeeds, kt")
     g.add_argument("--range", type=float, nargs=3, default=(0.0, MAX_AIRSPEED_KT, 10.0),
                    metavar=("START", "END", "STEP"), help="airspeeds start end step, kt (default 0 150 10)")
-    p.add_argument("--duration", type=float, default=60.0, help="flight time per speed, s (default 60)")
+    p.add_argument("--duration", type=float, default=150.0,
+                   help="flight time per speed, s (default 150: the LCO takes 60-100 s to grow from the perturbation)")
     p.add_argument("--window", type=float, default=None,
                    help="measure over the last WINDOW s of each flight (default: the last third)")
     p.add_argument("--perturb-psi", type=float, default=2.0, help="initial load yaw perturbation, deg")
