@@ -28,12 +28,9 @@ def columns_of(t_s: np.ndarray, outputs: np.ndarray, extra: Mapping[str, np.ndar
 
 
 def samples(columns: Mapping[str, np.ndarray]) -> Iterator[dict[str, float]]:
-    names = list(columns)
-    if not names:
-        return
-    rows = np.column_stack([np.asarray(columns[n], dtype=float) for n in names]).tolist()
-    for row in rows:
-        yield dict(zip(names, row))
+    from .sink import rows_of
+
+    return rows_of(columns)
 
 
 class Feeder:
@@ -56,7 +53,18 @@ class Feeder:
         self.rows(columns_of(t_s, outputs, extra))
 
     def rows(self, columns: Mapping[str, np.ndarray]) -> None:
+        """Unpaced, the whole chunk goes to the sinks at once (``write_columns``:
+        each sink picks with numpy the rows it needs); paced, row by row."""
         f = self.realtime_factor
+        if not f:
+            from .sink import n_rows
+
+            cols = {k: np.asarray(v, dtype=float) for k, v in columns.items()}
+            n = n_rows(cols)
+            if n:
+                self.sink.write_columns(cols)
+                self.samples_written += n
+            return
         for s in samples(columns):
             if f:
                 ahead = s["t_s"] / f - (time.monotonic() - self._t0_wall)

@@ -85,6 +85,7 @@ class McapSettings:
     chunk_size_bytes: int
     compression: str
     scene_rate_hz: float
+    rate_hz: float
 
 
 @dataclass(frozen=True)
@@ -127,6 +128,10 @@ def load_settings(cfg: Any = None, overrides: Mapping[str, Any] | None = None) -
             f"telemetry.mcap.compression must be zstd, lz4 or none, got {mc['compression']!r}")
     for key in ("flush_interval_s", "scene_rate_hz"):
         _positive(f"mcap.{key}", mc[key])
+    if isinstance(mc["rate_hz"], bool) or not isinstance(mc["rate_hz"], (int, float)) or mc["rate_hz"] < 0:
+        raise TelemetryConfigError(
+            f"telemetry.mcap.rate_hz must be 0 (every recorded sample) or a positive number, got {mc['rate_hz']!r}")
+    mc["rate_hz"] = float(mc["rate_hz"])
     for key in ("stale_link_s", "hook_force_limit_g", "lco_amplitude_limit_deg", "lco_window_s", "refresh_hz"):
         _positive(f"monitor.{key}", mo[key])
     return TelemetrySettings(

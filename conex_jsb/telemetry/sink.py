@@ -10,11 +10,20 @@ A run calls, in order::
 ``write`` must be cheap and must never block on I/O that another party
 controls (a ground station, the network): implementations copy what they need
 and return.
+
+A sink may also offer ``write_columns(columns)``: a whole chunk of samples at
+once, ``{column name: 1-d float array}`` (the same columns ``write`` gets as
+keys, one row per sample, ``t_s`` increasing). It must do exactly what
+``write`` of each row in turn would do, but decides with numpy which rows each
+output needs and touches only those (``FanoutSink.write_columns`` falls back to
+``write`` per row for sinks without it).
 """
 from __future__ import annotations
 
 import math
-from typing import Any, Iterable, Mapping, Protocol, runtime_checkable
+from typing import Any, Iterable, Iterator, Mapping, Protocol, runtime_checkable
+
+import numpy as np
 
 #: Columns every recorded sample carries (MODEL.md), in the order exports use.
 LOAD_COLUMNS = (
@@ -53,6 +62,33 @@ def has_aircraft(sample: Mapping[str, Any]) -> bool:
 
 _TENSIONS = ("T1_lb", "T2_lb", "T3_lb", "T4_lb")
 _SWITCHES = (("ach_on", "ACH"), ("clc_on", "cable-length controller"))
+
+
+def n_rows(columns: Mapping[str, Any]) -> int:
+    for v in columns.values():
+        return len(v)
+    return 0
+
+
+def rows_of(columns: Mapping[str, Any]) -> Iterator[dict[str, float]]:
+    """The samples (dicts) of a chunk of columns, row by row."""
+    names = list(columns)
+    if not names:
+        return
+    rows = np.column_stack([np.asarray(columns[n], dtype=float) for n in names]).tolist()
+    for row in rows:
+        yield dict(zip(names, row))
+
+
+def slack_masks(columns: Mapping[str, Any], n: int, threshold_lb: float) -> np.ndarray:
+    """Per row, bit i set: cable i+1 at or below the threshold (NaN and absent: not slack)."""
+    mask = np.zeros(n, dtype=np.int64)
+    for bit, key in enumerate(_TENSIONS):
+        t = columns.get(key)
+        if t is not None:
+            with np.errstate(invalid="ignore"):
+                mask |= (np.asarray(t, dtype=float) <= threshold_lb).astype(np.int64) << bit
+    return mask
 
 
 class EventDetector:
@@ -101,6 +137,36 @@ class EventDetector:
         self._prev_mask = mask
         return out or []
 
+    def chunk(self, columns: Mapping[str, Any], n: int, masks: np.ndarray | None = None
+              ) -> list[tuple[int, str, str]]:
+        """The events of a chunk of rows, as ``(row index, kind, text)`` in row
+        order: what calling the detector on each row in turn returns."""
+        if n == 0:
+            return []
+        out: list[tuple[int, int, str, str]] = []
+        for order, (key, label) in enumerate(_SWITCHES):
+            v = columns.get(key)
+            if v is None:
+                continue
+            with np.errstate(invalid="ignore"):
+                on = np.asarray(v, dtype=float) >= 0.5
+            prev = self._prev_on.get(key)
+            ext = np.concatenate(([on[0] if prev is None else prev], on))
+            for i in np.flatnonzero(ext[1:] != ext[:-1]).tolist():
+                out.append((i, order, "controller", f"{label} {'on' if on[i] else 'off'}"))
+            self._prev_on[key] = bool(on[-1])
+        mask = slack_masks(columns, n, self.slack_threshold_lb) if masks is None else masks
+        prev_m = self._prev_mask
+        ext_m = np.concatenate(([mask[0] if prev_m is None else prev_m], mask))
+        for i in np.flatnonzero(ext_m[1:] != ext_m[:-1]).tolist():
+            m, changed = int(ext_m[i + 1]), int(ext_m[i + 1] ^ ext_m[i])
+            for b in range(4):
+                if changed & (1 << b) and _TENSIONS[b] in columns:
+                    out.append((i, 2 + b, "slack", f"cable {b + 1} {'slack' if m & (1 << b) else 'taut'}"))
+        self._prev_mask = int(mask[-1])
+        out.sort(key=lambda e: (e[0], e[1]))
+        return [(i, kind, text) for i, _, kind, text in out]
+
 
 class FanoutSink:
     """Several sinks behind one: an error in one is reported once and does not
@@ -128,6 +194,28 @@ class FanoutSink:
 
     def write(self, sample: Mapping[str, float]) -> None:
         self._each("write", sample)
+
+    def write_columns(self, columns: Mapping[str, Any]) -> None:
+        """A chunk of samples: ``write_columns`` of the sinks that have it, else
+        ``write`` of each row."""
+        rows = None
+        for sink in list(self.sinks):
+            try:
+                wc = getattr(sink, "write_columns", None)
+                if wc is not None:
+                    wc(columns)
+                else:
+                    if rows is None:
+                        rows = list(rows_of(columns))
+                    for s in rows:
+                        sink.write(s)
+            except Exception as exc:  # a broken output must not end the run
+                self.errors.append(f"{type(sink).__name__}.write_columns: {exc}")
+                self.sinks.remove(sink)
+                try:
+                    sink.close()
+                except Exception:
+                    pass
 
     def event(self, t_s: float, kind: str, text: str) -> None:
         self._each("event", t_s, kind, text)

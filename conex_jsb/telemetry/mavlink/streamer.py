@@ -19,6 +19,8 @@ import time
 from pathlib import Path
 from typing import Any, Mapping
 
+import numpy as np
+
 from ... import units
 from ..mcap.foxglove import quat_from_euler_321, rotate
 from ..settings import MavlinkSettings, load_settings
@@ -130,9 +132,12 @@ class MavlinkSink:
         if rates_hz:
             rates.update(rates_hz)
         self.heartbeat_period_s = 1.0 / rates.pop("HEARTBEAT", 1.0)
-        self._periods = [(name, 1.0 / hz) for name, hz in rates.items()]
-        self._last_t = {name: -math.inf for name, _ in self._periods}
-        self._last_w = {name: -math.inf for name, _ in self._periods}
+        # messages of one rate are due together: one group per period,
+        # [period, names, last sim time sent, last wall time sent]
+        groups: dict[float, list] = {}
+        for name, hz in rates.items():
+            groups.setdefault(1.0 / hz, [1.0 / hz, [], -math.inf, -math.inf])[1].append(name)
+        self._groups = list(groups.values())
         self._queue: collections.deque = collections.deque(maxlen=s.queue_depth)
         self._wake = threading.Event()
         self._stop = threading.Event()
@@ -140,6 +145,11 @@ class MavlinkSink:
         self._detector = EventDetector(s.slack_threshold_lb)
         self.stats = MavlinkStats()
         self._conn = None
+
+    @property
+    def _periods(self) -> list[tuple[str, float]]:
+        """(message, period in s of simulation time)."""
+        return [(name, g[0]) for g in self._groups for name in g[1]]
 
     # -- simulation thread ------------------------------------------------
     def open(self, meta: Mapping[str, Any] | None = None) -> None:
@@ -158,19 +168,69 @@ class MavlinkSink:
         throttle = self.settings.throttle_wall_clock
         now = time.monotonic() if throttle else 0.0
         due = None
-        last_t, last_w = self._last_t, self._last_w
-        for name, period in self._periods:
-            if t - last_t[name] >= period * 0.999999 and (not throttle or now - last_w[name] >= period * 0.999):
-                last_t[name] = t
-                last_w[name] = now
+        for g in self._groups:
+            period = g[0]
+            if t - g[2] >= period * 0.999999 and (not throttle or now - g[3] >= period * 0.999):
+                g[2] = t
+                g[3] = now
                 if due is None:
-                    due = [name]
+                    due = list(g[1])
                 else:
-                    due.append(name)
+                    due.extend(g[1])
         for kind, text in self._detector(sample):
             self._enqueue(("event", t, kind, text))
         if due is not None:
             self._enqueue(("sample", due, dict(sample)))
+
+    def write_columns(self, columns: Mapping[str, Any]) -> None:
+        """A chunk of samples (see sink.py). Which rows each message needs is
+        decided on the time column alone; a sample dict is built only for
+        those rows. Unthrottled, that is what ``write`` of each row would
+        send. With the wall-clock throttle the chunk arrives at one wall-clock
+        instant, so each message is sent at most once per chunk, from its
+        newest row (the freshest state for the ground station)."""
+        t_col = columns.get("t_s")
+        if t_col is None or not len(t_col):
+            return
+        tl = np.asarray(t_col, dtype=float).tolist()
+        n = len(tl)
+        throttle = self.settings.throttle_wall_clock
+        now = time.monotonic() if throttle else 0.0
+        due_at: dict[int, list[str]] = {}
+        for g in self._groups:
+            period = g[0]
+            thr = period * 0.999999
+            if throttle:
+                if now - g[3] >= period * 0.999 and tl[-1] - g[2] >= thr:
+                    g[2], g[3] = tl[-1], now
+                    due_at.setdefault(n - 1, []).extend(g[1])
+                continue
+            last = g[2]
+            for i, ti in enumerate(tl):
+                if ti - last >= thr:
+                    last = ti
+                    due_at.setdefault(i, []).extend(g[1])
+            g[2] = last
+        events = self._detector.chunk(columns, n)
+        if not due_at and not events:
+            return
+        idx = sorted(due_at)
+        names = list(columns)
+        snap = {}
+        if idx:
+            sel = np.asarray(idx)
+            rows = np.column_stack([np.asarray(columns[k], dtype=float)[sel] for k in names]).tolist()
+            snap = dict(zip(idx, rows))
+        ev = iter(events)
+        e = next(ev, None)
+        for i in idx:
+            while e is not None and e[0] <= i:
+                self._enqueue(("event", tl[e[0]], e[1], e[2]))
+                e = next(ev, None)
+            self._enqueue(("sample", due_at[i], dict(zip(names, snap[i]))))
+        while e is not None:
+            self._enqueue(("event", tl[e[0]], e[1], e[2]))
+            e = next(ev, None)
 
     def event(self, t_s: float, kind: str, text: str) -> None:
         self._enqueue(("event", t_s, kind, text))

@@ -15,11 +15,12 @@ import time
 from pathlib import Path
 from typing import Any, Mapping
 
+import numpy as np
 from mcap.writer import CompressionType, Writer
 
 from ... import units
 from ..settings import McapSettings, load_settings
-from ..sink import CONTROLLER_COLUMNS, EventDetector, has_aircraft, value
+from ..sink import CONTROLLER_COLUMNS, EventDetector, has_aircraft, n_rows, rows_of, slack_masks, value
 from . import foxglove as fg
 from .schemas import CABLE_FIELDS, HOOK_FIELDS, LOAD_STATE_FIELDS, TOPICS, schema_bytes
 
@@ -63,6 +64,125 @@ def t_ns(t_s: float) -> int:
     return int(round(t_s * NS_PER_S))
 
 
+#: The MCAP Message record's fixed part: opcode, record length, channel id,
+#: sequence, log time, publish time (little endian, packed; the MCAP spec).
+_MSG_HEADER = np.dtype([("op", "u1"), ("len", "<u8"), ("channel", "<u2"), ("seq", "<u4"),
+                        ("log", "<u8"), ("pub", "<u8")])
+_OP_MESSAGE = 0x05
+
+
+class BulkWriter(Writer):
+    """The mcap library's Writer plus ``add_messages``: a whole batch of
+    messages appended to the open chunk in one go (records built with numpy,
+    joined once), with the same chunk, message-index and statistics
+    bookkeeping ``add_message`` does one message at a time. Relies on the
+    Writer's private state (mcap 1.x); the tests read every log back with the
+    mcap library's reader, so a change there shows."""
+
+    def add_messages(self, channel_ids: np.ndarray, log_ns: np.ndarray, datas: list[bytes],
+                     seqs: np.ndarray) -> None:
+        n = len(datas)
+        if n == 0:
+            return
+        cb = getattr(self, "_Writer__chunk_builder", None)
+        st = getattr(self, "_Writer__statistics", None)
+        if cb is None or st is None:          # no chunking: one at a time
+            for c, t, d, q in zip(channel_ids.tolist(), log_ns.tolist(), datas, seqs.tolist()):
+                self.add_message(c, t, d, t, q)
+            return
+        lens = np.fromiter(map(len, datas), dtype=np.int64, count=n)
+        hdr = np.empty(n, dtype=_MSG_HEADER)
+        hdr["op"] = _OP_MESSAGE
+        hdr["len"] = lens + 22
+        hdr["channel"] = channel_ids
+        hdr["seq"] = seqs
+        hdr["log"] = log_ns
+        hdr["pub"] = log_ns
+        hb = hdr.tobytes()
+        w = _MSG_HEADER.itemsize
+        parts: list[bytes] = [None] * (2 * n)  # type: ignore[list-item]
+        parts[0::2] = [hb[i:i + w] for i in range(0, n * w, w)]
+        parts[1::2] = datas
+        base = cb.record_writer.count
+        offsets = base + np.concatenate(([0], np.cumsum(lens + w)[:-1]))
+        t_min, t_max = int(log_ns.min()), int(log_ns.max())
+        if st.message_count == 0:
+            st.message_start_time = t_min
+        else:
+            st.message_start_time = min(t_min, st.message_start_time)
+        st.message_end_time = max(t_max, st.message_end_time)
+        st.message_count += n
+        if cb.num_messages == 0:
+            cb.message_start_time = t_min
+        else:
+            cb.message_start_time = min(cb.message_start_time, t_min)
+        cb.message_end_time = max(cb.message_end_time, t_max)
+        cb.num_messages += n
+        cl, tl, ol = channel_ids.tolist(), log_ns.tolist(), offsets.tolist()
+        from mcap.records import MessageIndex
+
+        for cid in set(cl):
+            cnt = cl.count(cid)
+            st.channel_message_counts[cid] += cnt
+            mi = cb.message_indices.get(cid)
+            if not mi:
+                mi = cb.message_indices[cid] = MessageIndex(channel_id=cid, records=[])
+            if cnt == n:
+                mi.records.extend(zip(tl, ol))
+            else:
+                mi.records.extend((t, o) for c, t, o in zip(cl, tl, ol) if c == cid)
+        cb.record_writer.write(b"".join(parts))
+        self._Writer__maybe_finalize_chunk()
+
+
+def _json_key(k: str) -> str:
+    return json.dumps(k).replace("%", "%%")
+
+
+class _FlatTemplate:
+    """A flat channel's JSON for a whole chunk of rows in one ``%`` formatting:
+    one template per row (``%r`` of a Python float is the JSON number ``json``
+    writes; absent columns are a constant null), rows separated by newlines
+    (never inside compact JSON), split once."""
+
+    def __init__(self, fields: tuple[str, ...], present, tail: str = ""):
+        parts, self.cols = [], []
+        for k in fields:
+            if k in present:
+                parts.append(f"{_json_key(k)}:%r")
+                self.cols.append(k)
+            else:
+                parts.append(f"{_json_key(k)}:null")
+        self.fields = fields
+        self.tail = tail
+        self.row = "{" + ",".join(parts) + tail + "}"
+
+    def encode(self, columns, sel: np.ndarray, extra_args: list | None = None,
+               slow=None) -> list[bytes]:
+        """``extra_args``: one more argument per row (the tail's %s); ``slow(i)``
+        the message of row i as a dict, for rows holding NaN or infinity
+        (not JSON: those go through ``encode_json``)."""
+        k = len(sel)
+        vals = np.column_stack([columns[c][sel] for c in self.cols]) if self.cols else np.zeros((k, 0))
+        rows = vals.tolist()
+        if extra_args is None:
+            flat = [v for r in rows for v in r]
+        else:
+            flat = []
+            for r, a in zip(rows, extra_args):
+                flat.extend(r)
+                flat.append(a)
+        datas = ("\n".join([self.row] * k) % tuple(flat)).encode().split(b"\n")
+        if self.cols:
+            bad = np.flatnonzero(~np.isfinite(vals).all(axis=1))
+            for j in bad.tolist():
+                datas[j] = encode_json(slow(j))
+        return datas
+
+
+_SLACK_JSON = ["[" + ",".join("true" if m & (1 << b) else "false" for b in range(4)) + "]" for m in range(16)]
+
+
 class Geometry:
     """What the scene needs from the run configuration (defaults: MODEL.md)."""
 
@@ -97,7 +217,7 @@ class McapSink:
         self.path = Path(path)
         self.settings = settings or load_settings().mcap
         self._lock = threading.Lock()
-        self._writer: Writer | None = None
+        self._writer: BulkWriter | None = None
         self._file = None
         self._channels: dict[str, int] = {}
         self._schemas: dict[str, int] = {}
@@ -106,6 +226,8 @@ class McapSink:
         self._last_flush = time.monotonic()
         self._last_scene_t = -math.inf
         self._last_heli_t = -math.inf
+        self._last_log_t = -math.inf
+        self._templates: dict = {}
         self._key_cache: dict = {}
         self._stop = threading.Event()
         self._timer: threading.Thread | None = None
@@ -166,7 +288,7 @@ class McapSink:
         meta = dict(meta or {})
         self.path.parent.mkdir(parents=True, exist_ok=True)
         self._file = open(self.path, "wb")
-        self._writer = Writer(self._file, chunk_size=self.settings.chunk_size_bytes,
+        self._writer = BulkWriter(self._file, chunk_size=self.settings.chunk_size_bytes,
                               compression=_COMPRESSION[self.settings.compression])
         self._writer.start(profile=self._profile, library="conex-jsb")
         self._geom = Geometry(meta.get("config", meta))
@@ -196,35 +318,149 @@ class McapSink:
             cached = self._key_cache[sig] = (ctrl, ac)
         return cached
 
+    def _log_due(self, t: float) -> bool:
+        """Whether the flat channels log the sample at ``t`` (``rate_hz``; 0 = every sample)."""
+        hz = self.settings.rate_hz
+        if not hz:
+            return True
+        if t - self._last_log_t >= 0.999999 / hz or t < self._last_log_t:
+            self._last_log_t = t
+            return True
+        return False
+
     def write(self, sample: Mapping[str, float]) -> None:
         t = float(sample.get("t_s", 0.0))
         ns = t_ns(t)
         g = sample.get
-        self.add("/conex/load_state", ns, {k: g(k) for k in LOAD_STATE_FIELDS})
-        self.add("/conex/hook_forces", ns, {k: g(k) for k in HOOK_FIELDS})
         mask = self._detector.slack_mask(sample)
-        cab = {k: g(k) for k in CABLE_FIELDS}
-        cab["slack"] = [bool(mask & 1), bool(mask & 2), bool(mask & 4), bool(mask & 8)]
-        self.add("/conex/cable_tensions", ns, cab)
-        ctrl_keys, ac_keys = self._keys_for(sample)
-        if ctrl_keys:
-            ctrl = {k: g(k) for k in ctrl_keys}
-            ctrl["t_s"] = t
-            self.add("/conex/controllers", ns, ctrl)
-        if ac_keys:
-            ac = {k: g(k) for k in ac_keys}
-            ac["t_s"] = t
-            self.add("/conex/aircraft", ns, ac)
+        if self._log_due(t):
+            self.add("/conex/load_state", ns, {k: g(k) for k in LOAD_STATE_FIELDS})
+            self.add("/conex/hook_forces", ns, {k: g(k) for k in HOOK_FIELDS})
+            cab = {k: g(k) for k in CABLE_FIELDS}
+            cab["slack"] = [bool(mask & 1), bool(mask & 2), bool(mask & 4), bool(mask & 8)]
+            self.add("/conex/cable_tensions", ns, cab)
+            ctrl_keys, ac_keys = self._keys_for(sample)
+            if ctrl_keys:
+                ctrl = {k: g(k) for k in ctrl_keys}
+                ctrl["t_s"] = t
+                self.add("/conex/controllers", ns, ctrl)
+            if ac_keys:
+                ac = {k: g(k) for k in ac_keys}
+                ac["t_s"] = t
+                self.add("/conex/aircraft", ns, ac)
         for kind, text in self._detector(sample):
             self.event(t, kind, text)
         if t - self._last_scene_t >= 1.0 / self.settings.scene_rate_hz * 0.999999:
             self._last_scene_t = t
-            self._write_scene(sample, ns, mask)
+            self._write_scene(sample, ns, mask, self.add)
+
+    def _template(self, topic: str, fields: tuple[str, ...], present, tail: str = "") -> _FlatTemplate:
+        key = (topic, fields, tuple(k for k in fields if k in present), tail)
+        tp = self._templates.get(key)
+        if tp is None:
+            tp = self._templates[key] = _FlatTemplate(fields, present, tail)
+        return tp
+
+    def write_columns(self, columns: Mapping[str, Any]) -> None:
+        """A chunk of samples (sink.py): the same messages ``write`` of each
+        row makes, but the flat channels' JSON is formatted for the whole
+        chunk at once and the messages go to the file in one batch."""
+        n = n_rows(columns)
+        if n == 0:
+            return
+        cols = {k: np.asarray(v, dtype=float) for k, v in columns.items()}
+        t = cols["t_s"] if "t_s" in cols else np.zeros(n)
+        tl = t.tolist()
+        ns = np.rint(t * NS_PER_S).astype(np.int64)
+        masks = slack_masks(cols, n, self._detector.slack_threshold_lb)
+        hz = self.settings.rate_hz
+        if hz:
+            keep, last, thr = [], self._last_log_t, 0.999999 / hz
+            for i, ti in enumerate(tl):
+                if ti - last >= thr or ti < last:
+                    last = ti
+                    keep.append(i)
+            self._last_log_t = last
+            sel = np.asarray(keep, dtype=np.int64)
+        else:
+            sel = np.arange(n)
+        batch: list[tuple[str, np.ndarray, list[bytes]]] = []   # (topic, log ns, data) in emission order
+        if len(sel):
+            sns, present = ns[sel], cols.keys()
+            tsel = t[sel].tolist()
+
+            def slow(fields, j, extra=None):
+                i = int(sel[j])
+                d = {k: (float(cols[k][i]) if k in cols else None) for k in fields}
+                d.update(extra or {})
+                return d
+
+            for topic, fields in (("/conex/load_state", LOAD_STATE_FIELDS), ("/conex/hook_forces", HOOK_FIELDS)):
+                tp = self._template(topic, fields, present)
+                batch.append((topic, sns, tp.encode(cols, sel, slow=lambda j, f=fields: slow(f, j))))
+            m_sel = masks[sel].tolist()
+            tp = self._template("/conex/cable_tensions", CABLE_FIELDS, present, ',"slack":%s')
+            batch.append(("/conex/cable_tensions", sns, tp.encode(
+                cols, sel, [_SLACK_JSON[m] for m in m_sel],
+                slow=lambda j: slow(CABLE_FIELDS, j, {"slack": [bool(m_sel[j] & (1 << b)) for b in range(4)]}))))
+            ctrl_keys, ac_keys = self._keys_for(cols)
+            for topic, keys in (("/conex/controllers", ctrl_keys), ("/conex/aircraft", ac_keys)):
+                if keys:
+                    tp = self._template(topic, keys, present, ',"t_s":%r')
+                    batch.append((topic, sns, tp.encode(
+                        cols, sel, tsel, slow=lambda j, f=keys: slow(f, j, {"t_s": tsel[j]}))))
+        pending: list[tuple[str, int, Mapping[str, Any]]] = []
+        for i, kind, text in self._detector.chunk(cols, n, masks):
+            pending.append(("/conex/events", int(ns[i]), self._event_msg(tl[i], kind, text)))
+        period = 1.0 / self.settings.scene_rate_hz * 0.999999
+        scene_rows, last = [], self._last_scene_t
+        for i, ti in enumerate(tl):
+            if ti - last >= period:
+                last = ti
+                scene_rows.append(i)
+        self._last_scene_t = last
+        if scene_rows:
+            names = list(cols)
+            sr = np.asarray(scene_rows)
+            vals = np.column_stack([cols[k][sr] for k in names]).tolist()
+            emit = lambda topic, log_ns, msg: pending.append((topic, log_ns, msg))  # noqa: E731
+            for i, row in zip(scene_rows, vals):
+                self._write_scene(dict(zip(names, row)), int(ns[i]), int(masks[i]), emit)
+        for topic, log_ns, msg in pending:
+            batch.append((topic, np.array([log_ns], dtype=np.int64), [encode_json(msg)]))
+        self._add_batch(batch)
+
+    def _add_batch(self, batch: list[tuple[str, np.ndarray, list[bytes]]]) -> None:
+        """Messages of several topics, each topic's in time order, to the file
+        in log-time order (ties: in the order given)."""
+        with self._lock:
+            if self._writer is None:
+                raise RuntimeError(f"{self.path}: write after close")
+            cids, seqs, datas = [], [], []
+            for topic, log_ns, d in batch:
+                k = len(d)
+                cids.append(np.full(k, self._channel(topic), dtype=np.int64))
+                s0 = self._seq.get(topic, 0)
+                self._seq[topic] = s0 + k
+                seqs.append(np.arange(s0, s0 + k, dtype=np.int64))
+                datas.extend(d)
+            if not datas:
+                return
+            log_ns = np.concatenate([b[1] for b in batch])
+            order = np.argsort(log_ns, kind="stable")
+            cid, seq = np.concatenate(cids)[order], np.concatenate(seqs)[order]
+            data = [datas[i] for i in order.tolist()]
+            self._writer.add_messages(cid, log_ns[order], data, seq)
+            self.messages_written += len(data)
+            self._maybe_flush_locked()
+
+    @staticmethod
+    def _event_msg(t_s: float, kind: str, text: str) -> dict:
+        return {"t_s": float(t_s), "kind": kind if kind in ("controller", "slack", "divergence", "run") else "other",
+                "text": str(text)}
 
     def event(self, t_s: float, kind: str, text: str) -> None:
-        self.add("/conex/events", t_ns(t_s), {"t_s": float(t_s), "kind": kind if kind in
-                                               ("controller", "slack", "divergence", "run") else "other",
-                                               "text": str(text)})
+        self.add("/conex/events", t_ns(t_s), self._event_msg(t_s, kind, text))
 
     def close(self) -> None:
         self._stop.set()
@@ -240,7 +476,8 @@ class McapSink:
                 self._file = None
 
     # -- Foxglove scene ----------------------------------------------------------
-    def _write_scene(self, s: Mapping[str, float], ns: int, slack_mask: int) -> None:
+    def _write_scene(self, s: Mapping[str, float], ns: int, slack_mask: int, emit) -> None:
+        """The /tf frames and the /scene of one sample, each through ``emit(topic, ns, msg)``."""
         g = self._geom
         d = 1.0 / units.DEG_PER_RAD
         phi, theta, psi = (value(s, "phi_deg", 0.0) * d, value(s, "theta_deg", 0.0) * d,
@@ -248,9 +485,9 @@ class McapSink:
         cg = (value(s, "x_ft", 0.0), value(s, "y_ft", 0.0), value(s, "z_ft", 0.0))
         if not all(math.isfinite(c) for c in (*cg, phi, theta, psi)):
             return
-        self.add("/tf", ns, fg.frame_transform(ns, "world", "ned", (0, 0, 0), fg.NED_IN_WORLD))
+        emit("/tf", ns, fg.frame_transform(ns, "world", "ned", (0, 0, 0), fg.NED_IN_WORLD))
         q_load = fg.quat_from_euler_321(phi, theta, psi)
-        self.add("/tf", ns, fg.frame_transform(ns, "ned", "load", cg, q_load))
+        emit("/tf", ns, fg.frame_transform(ns, "ned", "load", cg, q_load))
         fwd, rear = g.hooks_e(s)
         # the aircraft frame: given by the sample in a flight, else placed on the rig's hooks
         if has_aircraft(s) and "ac_x_ft" in s:
@@ -261,7 +498,7 @@ class McapSink:
             mid = tuple((a + b) / 2 for a, b in zip(fwd, rear))
             ac_pos = (mid[0], 0.0, mid[2])
             ac_q = fg.quat_from_euler_321(0.0, math.atan2(rear[2] - fwd[2], fwd[0] - rear[0]) * -1.0, 0.0)
-        self.add("/tf", ns, fg.frame_transform(ns, "ned", "aircraft", ac_pos, ac_q))
+        emit("/tf", ns, fg.frame_transform(ns, "ned", "aircraft", ac_pos, ac_q))
 
         c_off = (0.0, 0.0, -g.cg_below_centre_ft)       # box centre from the c.g., L frame
 
@@ -289,7 +526,7 @@ class McapSink:
         if t - self._last_heli_t >= 1.0 or t < self._last_heli_t:   # static shape: once a second is enough
             self._last_heli_t = t
             ents.append(self._helicopter(ns))
-        self.add("/scene", ns, {"deletions": [], "entities": ents})
+        emit("/scene", ns, {"deletions": [], "entities": ents})
 
     _HELI = None
 
