@@ -96,12 +96,14 @@ N_WORK = W_OUT + N_WRITE + 2
 
 
 @njit(cache=True)
-def coupled_step_kernel(raw, x, n_sub, dt_s, y_cmd_ft, length_ft, kp, const, work):
+def coupled_step_kernel(raw, x_io, n_sub, dt_s, y_cmd_ft, length_ft, kp, const, work):
     """One coupled step: hook kinematics from ``raw``, ``n_sub`` RK4 sub-steps of the load with the hooks
     moving at their velocity, the RK4-weighted mean hook force over the step (E), the force on the airframe
     times dt added to the impulse, and what JSBSim receives (N_WRITE values), then the hooks' free-stream
     airspeed and 1.0 if the new state is finite (else 0.0). ``const``/``work`` layouts: C_*, W_*.
-    Returns the new load state."""
+    The load state ``x_io`` is advanced in place (returning a new array would need numba to box it, which
+    fails through the compiled entry point of a cached function); returns the finite flag."""
+    x = x_io.copy()
     T_ne = const[C_TNE:C_TNE + 9].reshape((3, 3))
     wind_e_fps = const[C_WIND:C_WIND + 3]
     locked = const[C_LOCKED] != 0.0
@@ -149,7 +151,8 @@ def coupled_step_kernel(raw, x, n_sub, dt_s, y_cmd_ft, length_ft, kp, const, wor
         if not math.isfinite(x[i]):
             finite = 0.0
     out[10] = finite
-    return x
+    x_io[:] = x
+    return finite
 
 
 def _entry_point(dispatcher, args):
@@ -284,7 +287,9 @@ class SlungLoad:
         psi = math.atan2(v_air_e[1], v_air_e[0]) if V > 1e-3 else 0.0  # below 1e-3 ft/s: hover, box nose north
         Rz = _rot_z(psi)
         centre = hs.r_e_ft[0]
-        rel_h = (Rz.T @ (hs.r_e_ft - centre).T).T       # hooks in a frame aligned with the air-relative path
+        # hooks in a frame aligned with the air-relative path; C order (an F-order array is another numba
+        # specialisation of the core kernels)
+        rel_h = np.ascontiguousarray((Rz.T @ (hs.r_e_ft - centre).T).T)
         tunnel = LoadModel(self.cfg, HookKinematics.fixed(rel_h))
         xh = static_equilibrium(tunnel, V)
         x = xh.copy()
@@ -330,12 +335,14 @@ class SlungLoad:
         out = self._out
         args = (self._read_raw(), self._x, self.n_sub, dt, float(self.y_cmd_ft), self._length_ft, self.model.params,
                 self._const, self._work)
-        x = self._kernel(*args)
+        x_prev = self._x.copy()
+        finite = self._kernel(*args)
         if self._kernel is coupled_step_kernel:
             self._kernel = _entry_point(coupled_step_kernel, args)
-        if out[N_WRITE + 1] != 1.0:
-            raise FloatingPointError(f"slung-load state diverged at t = {self.time_s:.3f} s: {x}")
-        self._x = x
+        if finite != 1.0:
+            bad = self._x.copy()
+            self._x[:] = x_prev
+            raise FloatingPointError(f"slung-load state diverged at t = {self.time_s:.3f} s: {bad}")
         for setter, value in zip(self._setters, out[:N_WRITE].tolist()):
             setter(value)
         self.airspeed_fps = float(out[N_WRITE])
