@@ -352,7 +352,7 @@ class McapSink:
             self.event(t, kind, text)
         if t - self._last_scene_t >= 1.0 / self.settings.scene_rate_hz * 0.999999:
             self._last_scene_t = t
-            self._write_scene(sample, ns, mask, self.add)
+            self._write_scene(sample, ns, mask)
 
     def _template(self, topic: str, fields: tuple[str, ...], present, tail: str = "") -> _FlatTemplate:
         key = (topic, fields, tuple(k for k in fields if k in present), tail)
@@ -409,9 +409,9 @@ class McapSink:
                     tp = self._template(topic, keys, present, ',"t_s":%r')
                     batch.append((topic, sns, tp.encode(
                         cols, sel, tsel, slow=lambda j, f=keys: slow(f, j, {"t_s": tsel[j]}))))
-        pending: list[tuple[str, int, Mapping[str, Any]]] = []
+        pending: list[tuple[str, int, bytes]] = []
         for i, kind, text in self._detector.chunk(cols, n, masks):
-            pending.append(("/conex/events", int(ns[i]), self._event_msg(tl[i], kind, text)))
+            pending.append(("/conex/events", int(ns[i]), encode_json(self._event_msg(tl[i], kind, text))))
         period = 1.0 / self.settings.scene_rate_hz * 0.999999
         scene_rows, last = [], self._last_scene_t
         for i, ti in enumerate(tl):
@@ -423,11 +423,11 @@ class McapSink:
             names = list(cols)
             sr = np.asarray(scene_rows)
             vals = np.column_stack([cols[k][sr] for k in names]).tolist()
-            emit = lambda topic, log_ns, msg: pending.append((topic, log_ns, msg))  # noqa: E731
+            emit = lambda topic, log_ns, data: pending.append((topic, log_ns, data))  # noqa: E731
             for i, row in zip(scene_rows, vals):
                 self._write_scene(dict(zip(names, row)), int(ns[i]), int(masks[i]), emit)
-        for topic, log_ns, msg in pending:
-            batch.append((topic, np.array([log_ns], dtype=np.int64), [encode_json(msg)]))
+        for topic, log_ns, data in pending:
+            batch.append((topic, np.array([log_ns], dtype=np.int64), [data]))
         self._add_batch(batch)
 
     def _add_batch(self, batch: list[tuple[str, np.ndarray, list[bytes]]]) -> None:
@@ -476,18 +476,40 @@ class McapSink:
                 self._file = None
 
     # -- Foxglove scene ----------------------------------------------------------
-    def _write_scene(self, s: Mapping[str, float], ns: int, slack_mask: int, emit) -> None:
-        """The /tf frames and the /scene of one sample, each through ``emit(topic, ns, msg)``."""
+    def _write_scene(self, s: Mapping[str, float], ns: int, slack_mask: int, emit=None) -> list[tuple[str, bytes]]:
+        """The /tf frames and the /scene of one sample, as (topic, JSON) in
+        order; sent through ``emit(topic, ns, data)`` when given, else added."""
+        leaves = self._scene_leaves(s, slack_mask)
+        if leaves is None:
+            return []
+        t = ns / NS_PER_S
+        heli = t - self._last_heli_t >= 1.0 or t < self._last_heli_t   # static shape: once a second is enough
+        if heli:
+            self._last_heli_t = t
+        vals = leaves + [ns // NS_PER_S, ns % NS_PER_S]
+        if all(math.isfinite(v) for v in leaves):
+            out = [(topic, (tmpl % tuple([vals[k] for k in order])).encode())
+                   for topic, tmpl, order in self._scene_templates(len(leaves), heli)]
+        else:                                           # NaN is not JSON: the slow path makes it null
+            out = [(topic, encode_json(msg)) for topic, msg in self._scene_msgs(vals, heli)]
+        if emit is not None:
+            for topic, data in out:
+                emit(topic, ns, data)
+        else:
+            self._add_batch([(topic, np.array([ns], dtype=np.int64), [data]) for topic, data in out])
+        return out
+
+    def _scene_leaves(self, s: Mapping[str, float], slack_mask: int) -> list[float] | None:
+        """Every number of the scene that changes from sample to sample, in a
+        fixed order (``_scene_msgs`` places them); None when the load's pose is not finite."""
         g = self._geom
         d = 1.0 / units.DEG_PER_RAD
         phi, theta, psi = (value(s, "phi_deg", 0.0) * d, value(s, "theta_deg", 0.0) * d,
                            value(s, "psi_deg", 0.0) * d)
         cg = (value(s, "x_ft", 0.0), value(s, "y_ft", 0.0), value(s, "z_ft", 0.0))
         if not all(math.isfinite(c) for c in (*cg, phi, theta, psi)):
-            return
-        emit("/tf", ns, fg.frame_transform(ns, "world", "ned", (0, 0, 0), fg.NED_IN_WORLD))
+            return None
         q_load = fg.quat_from_euler_321(phi, theta, psi)
-        emit("/tf", ns, fg.frame_transform(ns, "ned", "load", cg, q_load))
         fwd, rear = g.hooks_e(s)
         # the aircraft frame: given by the sample in a flight, else placed on the rig's hooks
         if has_aircraft(s) and "ac_x_ft" in s:
@@ -498,35 +520,88 @@ class McapSink:
             mid = tuple((a + b) / 2 for a, b in zip(fwd, rear))
             ac_pos = (mid[0], 0.0, mid[2])
             ac_q = fg.quat_from_euler_321(0.0, math.atan2(rear[2] - fwd[2], fwd[0] - rear[0]) * -1.0, 0.0)
-        emit("/tf", ns, fg.frame_transform(ns, "ned", "aircraft", ac_pos, ac_q))
-
         c_off = (0.0, 0.0, -g.cg_below_centre_ft)       # box centre from the c.g., L frame
-
-        def to_e(p_l):
-            r = fg.rotate(q_load, (p_l[0] + c_off[0], p_l[1] + c_off[1], p_l[2] + c_off[2]))
-            return (cg[0] + r[0], cg[1] + r[1], cg[2] + r[2])
-
-        lines = []
+        L = [*cg, q_load["x"], q_load["y"], q_load["z"], q_load["w"],
+             *ac_pos, ac_q["x"], ac_q["y"], ac_q["z"], ac_q["w"]]
         for i, lp in enumerate(g.lift_points_ft):
             hook = rear if i < 2 else fwd              # cables 1, 2 rear; 3, 4 forward
+            r = fg.rotate(q_load, (lp[0] + c_off[0], lp[1] + c_off[1], lp[2] + c_off[2]))
             tension = value(s, f"T{i + 1}_lb", 0.0)
             if slack_mask & (1 << i) or not math.isfinite(tension):
-                col, thick = fg.color(0.6, 0.6, 0.6, 0.5), 0.05
+                col, thick = (0.6, 0.6, 0.6, 0.5), 0.05
             else:
                 frac = max(0.0, min(1.0, tension / max(g.weight_lb, 1.0)))
-                col, thick = fg.color(frac, 1.0 - frac, 0.1, 1.0), 0.12
-            lines.append(fg.line([hook, to_e(lp)], col, thick))
-        container = fg.entity(ns, "load", "container", cubes=[{
+                col, thick = (frac, 1.0 - frac, 0.1, 1.0), 0.12
+            L += [*hook, cg[0] + r[0], cg[1] + r[1], cg[2] + r[2], *col, thick]
+        L += [*fwd, *rear]
+        return [float(v) for v in L]
+
+    def _scene_msgs(self, vals: list, heli: bool) -> list[tuple[str, dict]]:
+        """The /tf and /scene messages from ``vals`` = the leaves + [sec, nsec]."""
+        g = self._geom
+        it = iter(vals)
+        nx = lambda k: [next(it) for _ in range(k)]  # noqa: E731
+        stamp = {"sec": vals[-2], "nsec": vals[-1]}
+
+        def tf(parent, child, trans, rot):
+            return {"timestamp": dict(stamp), "parent_frame_id": parent, "child_frame_id": child,
+                    "translation": fg.vec(*trans), "rotation": dict(rot)}
+
+        def quat():
+            x, y, z, w = nx(4)
+            return {"x": x, "y": y, "z": z, "w": w}
+
+        def ent(*a, **k):
+            e = fg.entity(0, *a, **k)
+            e["timestamp"] = dict(stamp)
+            return e
+
+        cg = nx(3)
+        q_load = quat()
+        ac_pos = nx(3)
+        ac_q = quat()
+        out = [("/tf", tf("world", "ned", (0, 0, 0), fg.NED_IN_WORLD)), ("/tf", tf("ned", "load", cg, q_load)),
+               ("/tf", tf("ned", "aircraft", ac_pos, ac_q))]
+        lines = []
+        for _ in g.lift_points_ft:
+            hook, end, col, (thick,) = nx(3), nx(3), nx(4), nx(1)
+            lines.append(fg.line([hook, end], fg.color(*col), thick))
+        fwd, rear = nx(3), nx(3)
+        c_off = (0.0, 0.0, -g.cg_below_centre_ft)
+        container = ent("load", "container", cubes=[{
             "pose": fg.pose(c_off), "size": fg.vec(*g.size_ft), "color": fg.color(0.8, 0.55, 0.2, 0.9)}])
-        cables = fg.entity(ns, "ned", "cables", lines=lines, spheres=[
+        cables = ent("ned", "cables", lines=lines, spheres=[
             {"pose": fg.pose(h), "size": fg.vec(0.6, 0.6, 0.6), "color": fg.color(0.9, 0.9, 0.9, 1.0)}
             for h in (fwd, rear)])
         ents = [container, cables]
-        t = ns / NS_PER_S
-        if t - self._last_heli_t >= 1.0 or t < self._last_heli_t:   # static shape: once a second is enough
-            self._last_heli_t = t
-            ents.append(self._helicopter(ns))
-        emit("/scene", ns, {"deletions": [], "entities": ents})
+        if heli:
+            h = self._helicopter(0)
+            h["timestamp"] = dict(stamp)
+            ents.append(h)
+        out.append(("/scene", {"deletions": [], "entities": ents}))
+        return out
+
+    _SENTINEL = 777_000_000
+
+    def _scene_templates(self, n_leaves: int, heli: bool) -> list[tuple[str, str, list[int]]]:
+        """(topic, %-template, which value goes in each %r) of the scene's
+        messages: the messages built once with sentinel numbers, JSON-encoded,
+        the sentinels replaced by %r. Per sample only the numbers are formatted."""
+        key = (n_leaves, heli)
+        cached = self._key_cache.get(("scene", key))
+        if cached is None:
+            import re
+
+            S = self._SENTINEL
+            vals = [S + k + 0.5 for k in range(n_leaves)] + [S + n_leaves, S + n_leaves + 1]
+            cached = []
+            pat = re.compile(r"7770\d{5}(?:\.5)?")
+            for topic, msg in self._scene_msgs(vals, heli):
+                text = encode_json(msg).decode().replace("%", "%%")
+                order = [int(m.group()[:9]) - S for m in pat.finditer(text)]
+                cached.append((topic, pat.sub("%r", text), order))
+            self._key_cache[("scene", key)] = cached
+        return cached
 
     _HELI = None
 
