@@ -42,6 +42,30 @@ from conex_jsb.host.properties import AIRFRAME_RAW, Fdm, HookForce
 from conex_jsb.load.equilibrium import static_equilibrium
 from conex_jsb.load.model import IX, STATE_NAMES, HookKinematics, LoadModel, system_derivs
 
+def _drop_stale_kernel_cache() -> None:
+    """numba's cache of this module's kernels holds the core kernels (conex_jsb/load, frames) compiled into
+    them, but numba only checks this file's timestamp: when the core's source changes, drop our cache
+    files so they are rebuilt against the new core (a stamp of the core's sources is kept beside them)."""
+    import hashlib
+    from pathlib import Path
+    here = Path(__file__).resolve()
+    core = sorted((here.parents[1] / "load").glob("*.py")) + [here.parents[1] / "frames.py"]
+    digest = hashlib.sha256(b"".join(p.read_bytes() for p in core)).hexdigest()
+    cache = here.parent / "__pycache__"
+    stamp = cache / "coupling.core-stamp"
+    try:
+        if stamp.exists() and stamp.read_text() == digest:
+            return
+        for f in cache.glob("coupling.*.nb[ic]"):
+            f.unlink(missing_ok=True)
+        cache.mkdir(exist_ok=True)
+        stamp.write_text(digest)
+    except OSError:          # a read-only install: numba then caches elsewhere or not at all
+        pass
+
+
+_drop_stale_kernel_cache()
+
 N_RAW = len(AIRFRAME_RAW) + 6          # airframe state, then the two hooks' structural locations (in)
 N_WRITE = 9                            # fwd: |F|, ux, uy, uz; rear: |F|, ux, uy, uz; fwd location-y-in
 N_HOOK_STATE = IX["y_hook_fwd_ft"]    # the ACH actuator state
