@@ -164,48 +164,49 @@ def system_derivs(x, t_rel_s, y_cmd_ft, airspeed_fps, wind_e_fps, hook_r0_e_ft, 
     xdot[I_HOOK] = y_hook_dot
     force_l = np.zeros(3)
     moment_l = np.zeros(3)
+    zero3 = np.zeros(3)
     # gravity
     for i in range(3):
         force_l[i] += kp.mass_slug * kp.g_ft_s2 * rot[2, i]
     hook_force_e_lb[:, :] = 0.0
     for c in range(4):
         h = kp.cable_hook[c]
-        rl = kp.r_lift_l_ft[c]
+        rl0, rl1, rl2 = kp.r_lift_l_ft[c, 0], kp.r_lift_l_ft[c, 1], kp.r_lift_l_ft[c, 2]
         # lift point velocity in L: v + omega x r
-        vlx = x[6] + q * rl[2] - r * rl[1]
-        vly = x[7] + r * rl[0] - p * rl[2]
-        vlz = x[8] + p * rl[1] - q * rl[0]
-        dx = np.empty(3)
-        dv = np.empty(3)
-        for i in range(3):
-            hook_pos = hook_r0_e_ft[h, i] + hook_v_e_fps[h, i] * t_rel_s
-            hook_vel = hook_v_e_fps[h, i]
-            if h == 0:
-                hook_pos += lat_axis_e[i] * y_hook
-                hook_vel += lat_axis_e[i] * y_hook_dot
-            lp = x[9 + i] + rot[i, 0] * rl[0] + rot[i, 1] * rl[1] + rot[i, 2] * rl[2]
-            vlp = rot[i, 0] * vlx + rot[i, 1] * vly + rot[i, 2] * vlz
-            dx[i] = lp - hook_pos
-            dv[i] = vlp - hook_vel
-        d = math.sqrt(dx[0] ** 2 + dx[1] ** 2 + dx[2] ** 2)
-        d_dot = (dx[0] * dv[0] + dx[1] * dv[1] + dx[2] * dv[2]) / d
+        vlx = x[6] + q * rl2 - r * rl1
+        vly = x[7] + r * rl0 - p * rl2
+        vlz = x[8] + p * rl1 - q * rl0
+        lat = lat_axis_e if h == 0 else zero3
+        yh, yhd = (y_hook, y_hook_dot) if h == 0 else (0.0, 0.0)
+        # hook -> lift point (dx) and its rate (dv), in E
+        dx0 = x[9] + rot[0, 0] * rl0 + rot[0, 1] * rl1 + rot[0, 2] * rl2 \
+            - (hook_r0_e_ft[h, 0] + hook_v_e_fps[h, 0] * t_rel_s + lat[0] * yh)
+        dx1 = x[10] + rot[1, 0] * rl0 + rot[1, 1] * rl1 + rot[1, 2] * rl2 \
+            - (hook_r0_e_ft[h, 1] + hook_v_e_fps[h, 1] * t_rel_s + lat[1] * yh)
+        dx2 = x[11] + rot[2, 0] * rl0 + rot[2, 1] * rl1 + rot[2, 2] * rl2 \
+            - (hook_r0_e_ft[h, 2] + hook_v_e_fps[h, 2] * t_rel_s + lat[2] * yh)
+        dv0 = rot[0, 0] * vlx + rot[0, 1] * vly + rot[0, 2] * vlz - (hook_v_e_fps[h, 0] + lat[0] * yhd)
+        dv1 = rot[1, 0] * vlx + rot[1, 1] * vly + rot[1, 2] * vlz - (hook_v_e_fps[h, 1] + lat[1] * yhd)
+        dv2 = rot[2, 0] * vlx + rot[2, 1] * vly + rot[2, 2] * vlz - (hook_v_e_fps[h, 2] + lat[2] * yhd)
+        d = math.sqrt(dx0 * dx0 + dx1 * dx1 + dx2 * dx2)
+        d_dot = (dx0 * dv0 + dx1 * dv1 + dx2 * dv2) / d
         t, z_dot = cable_tension(kp.cable.kind[c], d, d_dot, length_ft[c], x[I_BW + c], kp.cable)
         xdot[I_BW + c] = z_dot
         tension_lb[c] = t
         # force on the hook: +T e (hook -> lift point); on the load: -T e, rotated into L
-        fe = np.empty(3)
-        for i in range(3):
-            fe[i] = t * dx[i] / d
-            hook_force_e_lb[h, i] += fe[i]
-        fl0 = -(rot[0, 0] * fe[0] + rot[1, 0] * fe[1] + rot[2, 0] * fe[2])
-        fl1 = -(rot[0, 1] * fe[0] + rot[1, 1] * fe[1] + rot[2, 1] * fe[2])
-        fl2 = -(rot[0, 2] * fe[0] + rot[1, 2] * fe[1] + rot[2, 2] * fe[2])
+        fe0, fe1, fe2 = t * dx0 / d, t * dx1 / d, t * dx2 / d
+        hook_force_e_lb[h, 0] += fe0
+        hook_force_e_lb[h, 1] += fe1
+        hook_force_e_lb[h, 2] += fe2
+        fl0 = -(rot[0, 0] * fe0 + rot[1, 0] * fe1 + rot[2, 0] * fe2)
+        fl1 = -(rot[0, 1] * fe0 + rot[1, 1] * fe1 + rot[2, 1] * fe2)
+        fl2 = -(rot[0, 2] * fe0 + rot[1, 2] * fe1 + rot[2, 2] * fe2)
         force_l[0] += fl0
         force_l[1] += fl1
         force_l[2] += fl2
-        moment_l[0] += rl[1] * fl2 - rl[2] * fl1
-        moment_l[1] += rl[2] * fl0 - rl[0] * fl2
-        moment_l[2] += rl[0] * fl1 - rl[1] * fl0
+        moment_l[0] += rl1 * fl2 - rl2 * fl1
+        moment_l[1] += rl2 * fl0 - rl0 * fl2
+        moment_l[2] += rl0 * fl1 - rl1 * fl0
     # air-relative velocity of the box centre, L: v + omega x r_cp - R^T w_E
     rc = kp.aero.r_cp_l_ft
     v_air = np.empty(3)
