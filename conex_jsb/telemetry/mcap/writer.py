@@ -424,8 +424,9 @@ class McapSink:
             sr = np.asarray(scene_rows)
             vals = np.column_stack([cols[k][sr] for k in names]).tolist()
             emit = lambda topic, log_ns, data: pending.append((topic, log_ns, data))  # noqa: E731
+            ac = has_aircraft(cols)
             for i, row in zip(scene_rows, vals):
-                self._write_scene(dict(zip(names, row)), int(ns[i]), int(masks[i]), emit)
+                self._write_scene(dict(zip(names, row)), int(ns[i]), int(masks[i]), emit, ac)
         for topic, log_ns, data in pending:
             batch.append((topic, np.array([log_ns], dtype=np.int64), [data]))
         self._add_batch(batch)
@@ -476,10 +477,11 @@ class McapSink:
                 self._file = None
 
     # -- Foxglove scene ----------------------------------------------------------
-    def _write_scene(self, s: Mapping[str, float], ns: int, slack_mask: int, emit=None) -> list[tuple[str, bytes]]:
+    def _write_scene(self, s: Mapping[str, float], ns: int, slack_mask: int, emit=None,
+                     aircraft: bool | None = None) -> list[tuple[str, bytes]]:
         """The /tf frames and the /scene of one sample, as (topic, JSON) in
         order; sent through ``emit(topic, ns, data)`` when given, else added."""
-        leaves = self._scene_leaves(s, slack_mask)
+        leaves = self._scene_leaves(s, slack_mask, aircraft)
         if leaves is None:
             return []
         t = ns / NS_PER_S
@@ -487,7 +489,7 @@ class McapSink:
         if heli:
             self._last_heli_t = t
         vals = leaves + [ns // NS_PER_S, ns % NS_PER_S]
-        if all(math.isfinite(v) for v in leaves):
+        if math.isfinite(math.fsum(leaves)):            # NaN or an infinity anywhere shows in the sum
             out = [(topic, (tmpl % tuple([vals[k] for k in order])).encode())
                    for topic, tmpl, order in self._scene_templates(len(leaves), heli)]
         else:                                           # NaN is not JSON: the slow path makes it null
@@ -499,7 +501,8 @@ class McapSink:
             self._add_batch([(topic, np.array([ns], dtype=np.int64), [data]) for topic, data in out])
         return out
 
-    def _scene_leaves(self, s: Mapping[str, float], slack_mask: int) -> list[float] | None:
+    def _scene_leaves(self, s: Mapping[str, float], slack_mask: int, aircraft: bool | None = None
+                      ) -> list[float] | None:
         """Every number of the scene that changes from sample to sample, in a
         fixed order (``_scene_msgs`` places them); None when the load's pose is not finite."""
         g = self._geom
@@ -512,7 +515,7 @@ class McapSink:
         q_load = fg.quat_from_euler_321(phi, theta, psi)
         fwd, rear = g.hooks_e(s)
         # the aircraft frame: given by the sample in a flight, else placed on the rig's hooks
-        if has_aircraft(s) and "ac_x_ft" in s:
+        if (has_aircraft(s) if aircraft is None else aircraft) and "ac_x_ft" in s:
             ac_pos = (value(s, "ac_x_ft", 0.0), value(s, "ac_y_ft", 0.0), value(s, "ac_z_ft", 0.0))
             ac_q = fg.quat_from_euler_321(value(s, "ac_phi_deg", 0.0) * d, value(s, "ac_theta_deg", 0.0) * d,
                                           value(s, "ac_psi_deg", 0.0) * d)

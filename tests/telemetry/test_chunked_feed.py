@@ -1,0 +1,79 @@
+"""A whole chunk of columns (``write_columns``, what the simulation hands the
+telemetry) makes exactly what ``write`` of each row makes."""
+import numpy as np
+
+from conex_jsb.telemetry.mavlink import MavlinkSink
+from conex_jsb.telemetry.mcap.reader import open_log
+from conex_jsb.telemetry.mcap.writer import McapSink
+from conex_jsb.telemetry.settings import load_settings
+
+from telemetry_synth import synthetic_run
+
+
+def _samples():
+    s = synthetic_run(3.0, ach_on_after_s=1.0, rear_slack_after_s=2.0, aircraft=True)
+    s[50]["phi_deg"] = float("nan")                 # not JSON: written as null either way
+    s[60]["T3_lb"] = float("inf")
+    return s
+
+
+def _columns(samples):
+    return {k: np.array([s[k] for s in samples]) for k in samples[0]}
+
+
+def test_mcap_chunks_equal_rows_byte_for_byte(tmp_path):
+    samples = _samples()
+    cols = _columns(samples)
+    a, b = McapSink(tmp_path / "rows.mcap"), McapSink(tmp_path / "chunks.mcap")
+    a.open({})
+    for s in samples:
+        a.write(s)
+    a.close()
+    b.open({})
+    for lo in range(0, len(samples), 37):
+        b.write_columns({k: v[lo:lo + 37] for k, v in cols.items()})
+    b.close()
+    la, lb = open_log(a.path), open_log(b.path)
+    assert la.complete and lb.complete
+    for topic in ("/conex/load_state", "/conex/hook_forces", "/conex/cable_tensions", "/conex/controllers",
+                  "/conex/aircraft", "/conex/events", "/tf", "/scene"):
+        ra = [(m.log_time, m.sequence, m.data) for m in la.messages if la.channels[m.channel_id].topic == topic]
+        rb = [(m.log_time, m.sequence, m.data) for m in lb.messages if lb.channels[m.channel_id].topic == topic]
+        assert ra and ra == rb, topic
+
+
+def test_mcap_rate_setting_decimates_in_simulation_time(tmp_path):
+    st = load_settings(overrides={"mcap": {"rate_hz": 20.0}}).mcap
+    sink = McapSink(tmp_path / "r.mcap", st)
+    sink.open({})
+    sink.write_columns(_columns(synthetic_run(2.0)))
+    sink.close()
+    times = [m["t_s"] for _, _, m in open_log(sink.path).iter_json("/conex/load_state")]
+    assert len(times) == 41 and np.allclose(np.diff(times), 0.05)
+
+
+def test_mavlink_chunks_pick_the_rows_write_would():
+    st = load_settings(overrides={"mavlink": {"throttle_wall_clock": False}}).mavlink
+    samples = _samples()
+    queues = []
+    for chunked in (False, True):
+        sink = MavlinkSink("udpout:127.0.0.1:9", st)     # never opened: the queue is kept
+        sink._queue = __import__("collections").deque(maxlen=100000)
+        if chunked:
+            cols = _columns(samples)
+            for lo in range(0, len(samples), 50):
+                sink.write_columns({k: v[lo:lo + 50] for k, v in cols.items()})
+        else:
+            for s in samples:
+                sink.write(s)
+        queues.append([(i[0], sorted(i[1]), i[2]["t_s"]) if i[0] == "sample" else i for i in sink._queue])
+    assert queues[0] == queues[1]
+    assert sum(1 for q in queues[0] if q[0] == "sample") == 151       # 50 Hz over 3 s, both ends
+
+
+def test_throttled_mavlink_sends_a_chunk_at_most_once_per_message():
+    sink = MavlinkSink("udpout:127.0.0.1:9", load_settings().mavlink)
+    sink.write_columns(_columns(synthetic_run(1.0)))
+    sink.write_columns(_columns(synthetic_run(1.0)[1:]))       # same wall-clock instant
+    samples = [i for i in sink._queue if i[0] == "sample"]
+    assert len(samples) == 1 and samples[0][2]["t_s"] == 1.0     # the newest row
