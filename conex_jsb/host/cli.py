@@ -28,11 +28,31 @@ def _setup(args):
     return cfg, controllers_from_args(args, cfg)
 
 
+def telemetry_sample(fdm, o, loop, sl) -> dict[str, float]:
+    """One recorded flight row in the telemetry's names (MODEL.md load columns + ``ac_*`` aircraft state)."""
+    d = math.degrees
+    sample = {"t_s": fdm.get("sim_time_s"), "airspeed_kt": fdm.get("vtrue_kt"),
+              "phi_deg": d(o["phi_rad"]), "theta_deg": d(o["theta_rad"]), "psi_deg": d(o["psi_rad"]),
+              "p_dps": d(o["p_radps"]), "q_dps": d(o["q_radps"]), "r_dps": d(o["r_radps"]),
+              "tau_fwd_g": o["tau_fwd_g"], "tau_rear_g": o["tau_rear_g"],
+              "theta_fwd_deg": d(o["theta_fwd_rad"]), "phi_fwd_deg": d(o["phi_fwd_rad"]),
+              "theta_rear_deg": d(o["theta_rear_rad"]), "phi_rear_deg": d(o["phi_rear_rad"]),
+              "y_cmd_ft": loop.y_cmd_ft, "y_hook_fwd_ft": o["y_hook_fwd_ft"],
+              "lat_deg": d(fdm.get("lat_geod_rad")), "lon_deg": d(fdm.get("lon_rad")), "alt_ft": fdm.get("h_sl_ft"),
+              "ac_phi_deg": d(fdm.get("phi_rad")), "ac_theta_deg": d(fdm.get("theta_rad")),
+              "ac_psi_deg": d(math.remainder(fdm.get("psi_rad"), 2.0 * math.pi)),
+              "ac_airspeed_kt": fdm.get("vtrue_kt"), "ac_vs_fps": -fdm.get("v_down_fps"),
+              "ac_vn_fps": fdm.get("v_north_fps"), "ac_ve_fps": fdm.get("v_east_fps")}
+    for i, t in enumerate(o.tension_lb, start=1):
+        sample[f"T{i}_lb"] = float(t)
+    return sample
+
+
 def fly(airspeed_kt: float, duration_s: float, out: Path, cfg=None, controllers=None, n_sub: int = 1,
-        perturb: dict[str, float] | None = None) -> Path:
+        perturb: dict[str, float] | None = None, telemetry=None) -> Path:
     """Fly the CH-47 host trimmed at ``airspeed_kt`` with the load attached (its equilibrium plus ``perturb``,
     state name -> value), autopilot on, the controllers (a ``ControllerSet`` or ``None``) in the loop; write
-    a CSV at 20 Hz."""
+    a CSV at 20 Hz, and each recorded row to ``telemetry`` (a telemetry Feeder) when given."""
     from conex_jsb.config import load_config
     from conex_jsb.host.flight import FlightLoop, fly_with_load
 
@@ -65,6 +85,8 @@ def fly(airspeed_kt: float, duration_s: float, out: Path, cfg=None, controllers=
                             *(f"{v:.3f}" for v in o.tension_lb), f"{loop.y_cmd_ft:.4f}", f"{o['y_hook_fwd_ft']:.4f}",
                             f"{sl.length_ft[0]:.4f}", f"{sl.length_ft[1]:.4f}",
                             *(f"{sig.get(s, float('nan')):.6g}" for s in signal_names)])
+                if telemetry is not None:
+                    telemetry.sink.write(telemetry_sample(fdm, o, loop, sl))
             if k < n:
                 loop.step()
     return out
@@ -77,7 +99,14 @@ def _run_fly(args: argparse.Namespace) -> int:
     for text in args.perturb:
         name, value = parse_perturbation(text)
         perturb[name] = perturb.get(name, 0.0) + value
-    path = fly(args.airspeed, args.duration, args.out, cfg, controllers, args.n_sub, perturb)
+    from conex_jsb.telemetry.cli import TelemetryError, telemetry_session
+    meta = {"config": cfg.to_dict(), "load_name": cfg.load_name, "mode": "flight"}
+    try:
+        with telemetry_session(args, cfg, meta) as tel:
+            path = fly(args.airspeed, args.duration, args.out, cfg, controllers, args.n_sub, perturb, tel)
+    except TelemetryError as err:
+        print(f"conex-jsb fly: {err}", file=sys.stderr)
+        return 2
     print(f"wrote {path}")
     return 0
 
@@ -91,6 +120,8 @@ def add_fly_parser(subparsers) -> argparse.ArgumentParser:
     p.add_argument("--perturb", action="append", default=[], metavar="NAME_UNIT=VALUE",
                    help="initial load perturbation, repeatable, e.g. --perturb psi_deg=3 (inertial velocity kept)")
     _config_args(p)
+    from conex_jsb.telemetry.cli import add_telemetry_args
+    add_telemetry_args(p)
     p.set_defaults(func=_run_fly)
     return p
 
