@@ -28,33 +28,13 @@ def _setup(args):
     return cfg, controllers_from_args(args, cfg)
 
 
-def telemetry_sample(fdm, o, loop, sl) -> dict[str, float]:
-    """One recorded flight row in the telemetry's names (MODEL.md load columns + ``ac_*`` aircraft state)."""
-    d = math.degrees
-    sample = {"t_s": fdm.get("sim_time_s"), "airspeed_kt": fdm.get("vtrue_kt"),
-              "phi_deg": d(o["phi_rad"]), "theta_deg": d(o["theta_rad"]), "psi_deg": d(o["psi_rad"]),
-              "p_dps": d(o["p_radps"]), "q_dps": d(o["q_radps"]), "r_dps": d(o["r_radps"]),
-              "tau_fwd_g": o["tau_fwd_g"], "tau_rear_g": o["tau_rear_g"],
-              "theta_fwd_deg": d(o["theta_fwd_rad"]), "phi_fwd_deg": d(o["phi_fwd_rad"]),
-              "theta_rear_deg": d(o["theta_rear_rad"]), "phi_rear_deg": d(o["phi_rear_rad"]),
-              "y_cmd_ft": loop.y_cmd_ft, "y_hook_fwd_ft": o["y_hook_fwd_ft"],
-              "lat_deg": d(fdm.get("lat_geod_rad")), "lon_deg": d(fdm.get("lon_rad")), "alt_ft": fdm.get("h_sl_ft"),
-              "ac_phi_deg": d(fdm.get("phi_rad")), "ac_theta_deg": d(fdm.get("theta_rad")),
-              "ac_psi_deg": d(math.remainder(fdm.get("psi_rad"), 2.0 * math.pi)),
-              "ac_airspeed_kt": fdm.get("vtrue_kt"), "ac_vs_fps": -fdm.get("v_down_fps"),
-              "ac_vn_fps": fdm.get("v_north_fps"), "ac_ve_fps": fdm.get("v_east_fps")}
-    for i, t in enumerate(o.tension_lb, start=1):
-        sample[f"T{i}_lb"] = float(t)
-    return sample
-
-
 def fly(airspeed_kt: float, duration_s: float, out: Path, cfg=None, controllers=None, n_sub: int = 1,
         perturb: dict[str, float] | None = None, telemetry=None) -> Path:
     """Fly the CH-47 host trimmed at ``airspeed_kt`` with the load attached (its equilibrium plus ``perturb``,
     state name -> value), autopilot on, the controllers (a ``ControllerSet`` or ``None``) in the loop; write
     a CSV at 20 Hz, and each recorded row to ``telemetry`` (a telemetry Feeder) when given."""
     from conex_jsb.config import load_config
-    from conex_jsb.host.flight import FlightLoop, fly_with_load
+    from conex_jsb.host.flight import FlightLoop, fly_with_load, telemetry_sample
 
     if not (0.0 <= airspeed_kt <= MAX_AIRSPEED_KT):
         raise ValueError(f"--airspeed = {airspeed_kt} kt is out of range; allowed: 0 .. {MAX_AIRSPEED_KT:g} kt")
@@ -150,6 +130,7 @@ def _print_row(r, i: int, n: int) -> None:
 
 def _run_sweep(args: argparse.Namespace) -> int:
     from conex_jsb.host.sweep import run_sweep, summary, write_report
+    from conex_jsb.telemetry.cli import telemetry_session
 
     cfg, controllers = _setup(args)
     speeds = _speeds(args)
@@ -185,7 +166,11 @@ def _run_sweep(args: argparse.Namespace) -> int:
 
                 def progress(_i, _v, t, base=done):
                     bar.update(task, completed=base + t)
-                r = run_sweep([v], args.duration, cfg, ctl, args.window, args.perturb_psi, args.n_sub, progress)[0]
+                meta = {"config": cfg.to_dict(), "load_name": cfg.load_name, "mode": f"sweep {mode}"}
+                suffix = f"_{v:g}kt" + ("_closed" if ctl else "")
+                with telemetry_session(args, cfg, meta, suffix=suffix) as tel:
+                    r = run_sweep([v], args.duration, cfg, ctl, args.window, args.perturb_psi, args.n_sub, progress,
+                                  telemetry=tel)[0]
                 results.append(r)
                 done += args.duration
                 bar.update(task, completed=done)
@@ -227,5 +212,7 @@ def add_sweep_parser(subparsers) -> argparse.ArgumentParser:
                    help="report JSON; the CSV table and PNG plots are written beside it (same stem)")
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
     _config_args(p)
+    from conex_jsb.telemetry.cli import add_telemetry_args
+    add_telemetry_args(p)  # --mcap FILE writes FILE_<speed>kt.mcap per speed
     p.set_defaults(func=_run_sweep)
     return p

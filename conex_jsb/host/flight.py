@@ -104,3 +104,23 @@ class FlightLoop:
         self.load.step(y_cmd_ft=self.y_cmd_ft if self.ach is not None else None)
         self.fdm.run()
         self.t_s += dt
+
+
+def telemetry_sample(fdm, o, loop, sl) -> dict[str, float]:
+    """One recorded flight row in the telemetry's names (MODEL.md load columns + ``ac_*`` aircraft state)."""
+    d = math.degrees
+    sample = {"t_s": fdm.get("sim_time_s"), "airspeed_kt": fdm.get("vtrue_kt"),
+              "phi_deg": d(o["phi_rad"]), "theta_deg": d(o["theta_rad"]), "psi_deg": d(o["psi_rad"]),
+              "p_dps": d(o["p_radps"]), "q_dps": d(o["q_radps"]), "r_dps": d(o["r_radps"]),
+              "tau_fwd_g": o["tau_fwd_g"], "tau_rear_g": o["tau_rear_g"],
+              "theta_fwd_deg": d(o["theta_fwd_rad"]), "phi_fwd_deg": d(o["phi_fwd_rad"]),
+              "theta_rear_deg": d(o["theta_rear_rad"]), "phi_rear_deg": d(o["phi_rear_rad"]),
+              "y_cmd_ft": loop.y_cmd_ft, "y_hook_fwd_ft": o["y_hook_fwd_ft"],
+              "lat_deg": d(fdm.get("lat_geod_rad")), "lon_deg": d(fdm.get("lon_rad")), "alt_ft": fdm.get("h_sl_ft"),
+              "ac_phi_deg": d(fdm.get("phi_rad")), "ac_theta_deg": d(fdm.get("theta_rad")),
+              "ac_psi_deg": d(math.remainder(fdm.get("psi_rad"), 2.0 * math.pi)),
+              "ac_airspeed_kt": fdm.get("vtrue_kt"), "ac_vs_fps": -fdm.get("v_down_fps"),
+              "ac_vn_fps": fdm.get("v_north_fps"), "ac_ve_fps": fdm.get("v_east_fps")}
+    for i, t in enumerate(o.tension_lb, start=1):
+        sample[f"T{i}_lb"] = float(t)
+    return sample

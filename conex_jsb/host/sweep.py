@@ -137,9 +137,9 @@ def _check(airspeed_kt: float, duration_s: float) -> None:
 
 def fly_one(airspeed_kt: float, duration_s: float, cfg: Config, controllers=None, window_s: float | None = None,
             perturb_psi_deg: float = 2.0, n_sub: int = 1,
-            progress: Callable[[float], None] | None = None) -> SpeedResult:
-    """One trimmed coupled flight at ``airspeed_kt``."""
-    from conex_jsb.host.flight import FlightLoop, fly_with_load
+            progress: Callable[[float], None] | None = None, telemetry=None) -> SpeedResult:
+    """One trimmed coupled flight at ``airspeed_kt``; rows at 20 Hz go to ``telemetry`` (a Feeder) if given."""
+    from conex_jsb.host.flight import FlightLoop, fly_with_load, telemetry_sample
     from conex_jsb.host.properties import PropertyError
 
     _check(airspeed_kt, duration_s)
@@ -156,12 +156,15 @@ def fly_one(airspeed_kt: float, duration_s: float, cfg: Config, controllers=None
     rec = _Recorder(n_win)
     status = "ok"
     every = max(1, int(round(1.0 / fdm.dt_s)))
+    tel_every = max(1, int(round(0.05 / fdm.dt_s)))
     for k in range(n):
         try:
             loop.step()
         except (FloatingPointError, RuntimeError) as err:
             status = f"diverged at t = {loop.t_s:.2f} s: {err}"[:200]
             break
+        if telemetry is not None and k % tel_every == 0:
+            telemetry.sink.write(telemetry_sample(fdm, sl.outputs(), loop, sl))
         if k >= n - n_win:
             rec.add(fdm, sl)
         if progress is not None and (k + 1) % every == 0:
@@ -259,12 +262,12 @@ def slack_speed_kt(results: Sequence[SpeedResult]) -> float | None:
 
 def run_sweep(speeds_kt: Sequence[float], duration_s: float, cfg: Config, controllers=None,
               window_s: float | None = None, perturb_psi_deg: float = 2.0, n_sub: int = 1,
-              progress: Callable[[int, float, float], None] | None = None) -> list[SpeedResult]:
+              progress: Callable[[int, float, float], None] | None = None, telemetry=None) -> list[SpeedResult]:
     """``progress(index, airspeed_kt, simulated_s_at_this_speed)`` is called about once a simulated second."""
     out = []
     for i, v in enumerate(speeds_kt):
         cb = (lambda t, i=i, v=v: progress(i, v, t)) if progress else None
-        out.append(fly_one(float(v), duration_s, cfg, controllers, window_s, perturb_psi_deg, n_sub, cb))
+        out.append(fly_one(float(v), duration_s, cfg, controllers, window_s, perturb_psi_deg, n_sub, cb, telemetry))
     return out
 
 

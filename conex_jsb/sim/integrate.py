@@ -28,7 +28,7 @@ def guard_status(x, guard):
     return OK
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)
 def run_tunnel_chunk(x0, k0, n_steps, dt_s, record_every, y_cmd_steps, airspeed_steps, wind_dir_e, hook_r_e_ft,
                      lat_axis_e, length_ft, kp, guard, states_out, outputs_out, rec0):
     """Advance ``n_steps`` fixed steps from global step ``k0`` with fixed hooks and the air moving along
