@@ -92,12 +92,16 @@ def write_run(csv_path: str | Path, columns: Mapping[str, np.ndarray], sidecar: 
     return toml_path
 
 
+# quantity -> (CSV column, factor from internal units), computed once
+_WRITE_COLUMNS = {q: (f"{q}_{u}", float(from_internal(1.0, u))) for q, (_, u) in QUANTITIES.items()}
+
+
 def columns_from_internal(values: Mapping[str, np.ndarray]) -> dict[str, np.ndarray]:
     """Internal-unit channels (by quantity) -> CSV columns in the units the simulation writes."""
     out: dict[str, np.ndarray] = {}
-    for quantity, (_, unit) in QUANTITIES.items():
+    for quantity, (column, factor) in _WRITE_COLUMNS.items():
         if quantity in values:
-            out[f"{quantity}_{unit}"] = from_internal(np.asarray(values[quantity], dtype=float), unit)
+            out[column] = np.asarray(values[quantity], dtype=float) * factor
     return out
 
 

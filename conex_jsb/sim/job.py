@@ -36,13 +36,16 @@ class TunnelJob:
         return AirspeedSchedule(kt_to_fps(self.airspeed_kt), end, 0.0, self.duration_s)
 
 
+# (output index, MODEL.md quantity) of every output that is a measured quantity, in OUTPUT_NAMES order
+_QUANTITY_OUTPUTS = tuple((i, name.rpartition("_")[0]) for i, name in enumerate(OUTPUT_NAMES)
+                          if name.rpartition("_")[0] in QUANTITIES)
+
+
 def channels_by_quantity(result: RunResult) -> dict:
     """The run's channels keyed by MODEL.md quantity, internal units."""
     out = {"t": result.t_s}
-    for i, name in enumerate(OUTPUT_NAMES):
-        quantity = name.rpartition("_")[0]
-        if quantity in QUANTITIES:
-            out[quantity] = result.outputs[:, i]
+    for i, quantity in _QUANTITY_OUTPUTS:
+        out[quantity] = result.outputs[:, i]
     return out
 
 
