@@ -1,18 +1,39 @@
 """Attribution: which missing effect explains the residual? Stepwise output-error search over the library.
 
-For each candidate effect, its parameter is fitted by output error (a coarse grid over its bounds, then a
-bounded scalar search) against the run, with everything accepted so far held in. The fit cost is the
-negative log-likelihood of Gaussian residuals with an unknown variance per channel, counted with the
-channel's *effective* number of samples (residuals are coloured; see residuals.effective_samples):
+Each step has a *frame*, built from the current model (declared + accepted effects):
 
-    J = sum_c (n_eff_c / 2) ln(SSE_c / N)
+* channel weights ``w_c = 1 / sigma_c^2`` from the current residual (Gaussian, unknown variance per channel);
+* the initial state as a nuisance: the replay starts from the state estimated from the first samples, and
+  the output sensitivities to every initial-state component (one replay each) span a subspace that is
+  projected out of every residual of the step. The initial-state error is thus eliminated the same way, by
+  output error over the whole run, for the null model and for every candidate: a candidate is neither
+  rewarded nor penalised for moving the estimated start (it used to be: a 0.16 % inertia change "explained"
+  a mis-started transient on clean data).
 
-so ``LR = 2 (J_0 - J_1) = sum_c n_eff_c ln(SSE_0c / SSE_1c)`` is ~ chi2(k) when the candidate explains
-nothing. Candidates are ranked by AIC = 2 J + 2 k. The best is added when (a) its LR test passes at the
-false-alarm probability shared (Bonferroni) over all candidates of the step, (b) it cuts some channel's rms
-residual by at least ``min_rms_reduction_fraction``, and (c) its fit is not stuck on a bound. Then the
-search repeats until nothing passes. Parameter uncertainties come from the output-error Fisher information
-with the same n_eff weighting (the colour of the residual widens them by sqrt(N / n_eff)).
+For each candidate its parameter is fitted (grid over its bounds, then bounded Brent) on the projected,
+weighted cost ``C = sum_c w_c |P e_c|^2``. With ``r0``/``r1`` the projected weighted residuals of the null and
+the fit and ``d = r0 - r1`` the change the candidate makes, the colour-robust test statistic is
+
+    T = (d . r0)^2 / (N * LRV(s)),   s_t = sum_c d_c(t) r1_c(t)
+
+(LRV: long-run variance, residuals.long_run_variance). ``d . r0`` is what the candidate explains; ``N LRV(s)``
+is its variance under "explains nothing" when the residual is coloured in time *and* correlated across
+channels (a heteroscedasticity-and-autocorrelation-consistent score test; white independent residuals give
+the ordinary likelihood ratio), plus what an error of the measured airspeed's level (its own noise, an
+input: errors in variables) could make the candidate appear to explain. ``T ~ chi2(k)``, k = parameters (+ 1 for an effect that switches a model
+choice). Candidates are ranked by AIC: ``2k - sum_c n_eff_c ln(C0_c / C1_c)`` (Gaussian, unknown variance
+per channel, each channel's samples counted by their effective number). The best-ranked one that passes is
+added when
+(a) ``p < false_alarm_probability / candidates`` (Bonferroni), (b) it cuts the total weighted cost of the
+channels it acts on by at least ``min_cost_reduction_fraction`` (all channels for a model or input effect,
+its own for a sensor bias or scale), (c) its fit is not on a bound. Accepted effects are refitted jointly
+and the search repeats until nothing passes.
+
+Uncertainty: the sandwich ``G^-1 Omega G^-1``, ``G = J^T J`` from the projected weighted sensitivities J of
+the final fit and ``Omega`` the long-run covariance of the scores ``J_t^T r_t``: it is widened by the colour
+of the residuals and by their correlation across channels, as measured on this run, not assumed. The
+measured airspeed is an input with noise: the uncertainty of its level (long-run variance of its fit's
+residual) is propagated through the sensitivity of the outputs to it (errors in variables).
 Pure computation: candidates run in worker processes, no files.
 """
 
@@ -31,24 +52,31 @@ from scipy.optimize import minimize, minimize_scalar
 
 from ..config import Config
 from ..effects import library
-from ..effects.base import Applied, Effect
-from .replay import Replayer, ReplayResult
-from .residuals import effective_samples
+from ..effects.base import Applied, Effect, Parameter
+from ..load.model import I_HOOK, N_STATES, STATE_TABLE
+from .replay import Replayer, ReplayResult, smooth_airspeed
+from .residuals import effective_samples, long_run_variance
+
+# initial-state components treated as nuisance parameters (all but the hook actuator, which the measured
+# hook position drives); perturbation = this fraction of the state's typical scale
+NUISANCE_STATES = tuple(i for i in range(N_STATES) if i != I_HOOK)
+NUISANCE_STEP = 0.1
+_RANK_TOL = 1e-6
 
 
 @dataclass(frozen=True)
 class Settings:
     false_alarm_probability: float = 0.01
-    min_rms_reduction_fraction: float = 0.10
+    min_cost_reduction_fraction: float = 0.05
     max_effects_count: int = 4
-    grid_points_count: int = 7
-    local_iterations_count: int = 12
+    grid_points_count: int = 5
+    local_iterations_count: int = 8
     workers_count: int = 0
 
     @staticmethod
     def from_config(cfg: Config) -> "Settings":
         s = cfg.section("validation")
-        return Settings(float(s["false_alarm_probability"]), float(s["min_rms_reduction_fraction"]),
+        return Settings(float(s["false_alarm_probability"]), float(s["min_cost_reduction_fraction"]),
                         int(s["max_effects_count"]), int(s["grid_points_count"]), int(s["local_iterations_count"]),
                         int(s["workers_count"]))
 
@@ -57,13 +85,15 @@ class Settings:
 class Fit:
     effect: Effect
     values: tuple[float, ...]
-    cost: float                        # J at the fit
-    sse: dict[str, float]
+    cost: float                        # projected weighted cost C at the fit
+    channel_cost: dict[str, float]     # its per-channel parts
     evaluations: int
     at_bound: bool = False
-    lr: float = 0.0
+    lr: float = 0.0                    # the colour-robust statistic T
+    dof: int = 1
     p_value: float = 1.0
-    aic: float = math.inf
+    aic: float = math.inf              # 2k - T: colour-robust AIC relative to the step's null (lower is better)
+    cost_reduction: float = 0.0        # fraction of the weighted cost of the channels it acts on
     rms_reduction: dict[str, float] = field(default_factory=dict)
     accepted: bool = False
     reason: str = ""
@@ -73,61 +103,161 @@ class Fit:
         return self.effect.name
 
 
-def sse_of(measured: Mapping[str, np.ndarray], pred: Mapping[str, np.ndarray], channels) -> dict[str, float]:
-    out = {}
-    for q in channels:
-        e = measured[q] - pred[q]
-        out[q] = float(np.sum(e * e)) if np.all(np.isfinite(e)) else math.inf
-    return out
-
-
-def cost_of(sse: Mapping[str, float], n_eff: Mapping[str, float], n: int) -> float:
-    total = 0.0
-    for q, s in sse.items():
-        if not math.isfinite(s):
-            return math.inf
-        total += 0.5 * n_eff[q] * math.log(max(s, 1e-300) / n)
-    return total
-
-
 class Problem:
-    """One run's fitting problem, shared by the candidate fits (and sent to worker processes)."""
+    """One run's fitting problem, shared by the candidate fits (and inherited by worker processes)."""
 
     def __init__(self, t_s, channels, cfg: Config):
         self.replayer = Replayer(t_s, channels, cfg)
         self.measured = self.replayer.measured
         self.channels = self.replayer.outputs
         self.n = int(len(t_s))
+        self.y = np.column_stack([self.measured[q] for q in self.channels])    # N x C
 
-    def predict(self, applied: Sequence[Applied], base: ReplayResult | None = None) -> ReplayResult:
+    def predict(self, applied: Sequence[Applied], base: ReplayResult | None = None,
+                x0: np.ndarray | None = None) -> ReplayResult:
         if base is not None and applied and applied[-1].effect.place == "sensor":
             return self.replayer.sensors_only(base, applied)
-        return self.replayer.run(applied)
+        return self.replayer.run(applied, x0)
 
-    def sse(self, applied, base=None) -> dict[str, float]:
+    def prediction(self, applied, base=None, x0=None) -> np.ndarray | None:
+        """N x C predicted channels, or None when the candidate cannot be simulated (explains nothing)."""
         try:
-            return sse_of(self.measured, self.predict(applied, base).channels, self.channels)
-        except Exception:   # noqa: BLE001 - a candidate that cannot be simulated (no equilibrium) explains nothing
-            return {q: math.inf for q in self.channels}
+            res = self.predict(applied, base, x0)
+        except Exception:   # noqa: BLE001 - no equilibrium, a failed start: the candidate explains nothing
+            return None
+        p = np.column_stack([res.channels[q] for q in self.channels])
+        return p if np.all(np.isfinite(p)) else None
 
 
-def fit_candidate(problem: Problem, effect: Effect, accepted: Sequence[Applied], n_eff: Mapping[str, float],
+@dataclass(frozen=True)
+class _AirspeedLevel(Effect):
+    """Internal: a constant offset of the airspeed that drives the replay (its measurement uncertainty)."""
+    name: str = "airspeed_level"
+    place: str = "input"
+    parameters: tuple = (Parameter("offset_fps", -100.0, 100.0, 0.0, 0.1),)
+
+    def transform_inputs(self, t_s, inputs, values):
+        out = dict(inputs)
+        out["airspeed"] = out["airspeed"] + float(values[0])
+        return out
+
+
+def airspeed_level_variance(problem: Problem) -> float:
+    """Variance of the driving airspeed's level: the long-run variance of what its fit leaves, over N
+    (the mean of coloured noise is uncertain by far more than sigma^2 / N)."""
+    if "airspeed" not in problem.measured:
+        return 0.0
+    rp = problem.replayer
+    v = np.asarray(problem.measured["airspeed"], float)
+    e = v - smooth_airspeed(rp.t_rel, v, rp.airspeed_knot_s)
+    return long_run_variance(e) / max(e.size, 1)
+
+
+class Frame:
+    """One step's weights, initial-state nuisance subspace and null residual."""
+
+    def __init__(self, problem: Problem, applied: Sequence[Applied]):
+        self.channels = problem.channels
+        self.applied = list(applied)
+        self.base = problem.predict(applied)
+        pred0 = np.column_stack([self.base.channels[q] for q in self.channels])
+        if not np.all(np.isfinite(pred0)):
+            raise RuntimeError(f"the model {[a.name for a in applied] or 'declared'} cannot replay this run "
+                               f"(diverged at t = {self.base.diverged_at_s} s)")
+        e0 = problem.y - pred0
+        # sensitivities to the initial state, per unit of NUISANCE_STEP * scale
+        sens = []
+        for i in NUISANCE_STATES:
+            x0 = self.base.x0.copy()
+            x0[i] += NUISANCE_STEP * STATE_TABLE[i].scale
+            p = problem.prediction(applied, None, x0)
+            if p is not None:
+                d = p - pred0
+                if np.any(d != 0.0):
+                    sens.append((i, d))
+        self.w = 1.0 / np.maximum(np.mean(e0 * e0, axis=0), 1e-300)
+        for _ in range(2):   # weights from the projected residual (the start's error removed)
+            self._basis(sens)
+            r = self.project(e0 * np.sqrt(self.w))
+            self.w = self.w * problem.n / np.maximum(np.sum(r * r, axis=0), 1e-300)
+        self._basis(sens)
+        r_raw = e0 * np.sqrt(self.w)
+        self.r0 = self.project(r_raw)
+        self.c0 = np.sum(self.r0 * self.r0, axis=0)
+        self.n_eff = np.array([effective_samples(self.r0[:, j]) for j in range(self.r0.shape[1])])
+        self.n_eff_median = float(np.median(self.n_eff))
+        # the measured airspeed's level is uncertain (errors in variables): its output signature and variance
+        self.var_v = airspeed_level_variance(problem)
+        self.sv = None
+        if self.var_v > 0:
+            h = 0.3
+            pv = [problem.prediction(self.applied + [Applied(_AirspeedLevel(), (x,))], None, self.base.x0)
+                  for x in (h, -h)]
+            if pv[0] is not None and pv[1] is not None:
+                self.sv = self.project((pv[0] - pv[1]) / (2 * h) * np.sqrt(self.w))
+        # the initial-state correction the projection stands for (to replay the reported fits from it)
+        self.dx0 = np.zeros(N_STATES)
+        if self.q.shape[1]:
+            coef = self._v @ ((self.q.T @ r_raw.ravel()) / self._s)
+            for (i, _), c in zip(sens, coef):
+                self.dx0[i] = c * NUISANCE_STEP * STATE_TABLE[i].scale
+
+    def _basis(self, sens):
+        if not sens:
+            self.q, self._s, self._v = np.zeros((self.w.size, 0)), np.zeros(0), np.zeros((0, 0))
+            return
+        a = np.column_stack([(d * np.sqrt(self.w)).ravel() for _, d in sens])
+        u, s, vt = np.linalg.svd(a, full_matrices=False)
+        keep = s > _RANK_TOL * s[0]
+        self.q, self._s, self._v = u[:, keep], s[keep], vt[keep].T
+
+    def project(self, r: np.ndarray) -> np.ndarray:
+        """Remove the initial-state subspace from an N x C weighted residual."""
+        if not self.q.shape[1]:
+            return r
+        flat = r.ravel()
+        return (flat - self.q @ (self.q.T @ flat)).reshape(r.shape)
+
+    def residual(self, problem: Problem, pred: np.ndarray | None) -> np.ndarray | None:
+        return None if pred is None else self.project((problem.y - pred) * np.sqrt(self.w))
+
+
+def profile_cost(r: np.ndarray) -> float:
+    """Output-error cost with an unknown noise variance per channel (profile likelihood, up to a constant):
+    ``(N/2) sum_c ln |r_c|^2``. Each channel weighs by its own residual at the fit, so a channel that the
+    null model misses badly (and the frame weights therefore discount) still pins the parameter once fitted."""
+    c = np.sum(r * r, axis=0)
+    return 0.5 * r.shape[0] * float(np.sum(np.log(np.maximum(c, 1e-300))))
+
+
+def robust_statistic(r0: np.ndarray, r1: np.ndarray, sv: np.ndarray | None = None, var_v: float = 0.0) -> float:
+    """T = (d . r0)^2 / (N LRV(sum_c d_c r1_c) + (d . sv)^2 var_v), d = r0 - r1: ~ chi2(1) when the change
+    explains nothing. ``sv``: the output signature of an airspeed-level error of variance ``var_v`` (what a
+    candidate can appear to explain when the measured airspeed's level is off by its own noise)."""
+    d = r0 - r1
+    num = float(np.sum(d * r0))
+    if num <= 0.0 or float(np.sum(r0 * r0) - np.sum(r1 * r1)) <= 0.0:
+        return 0.0
+    var = r0.shape[0] * long_run_variance(np.sum(d * r1, axis=1))
+    if sv is not None and var_v > 0:
+        var += float(np.sum(d * sv)) ** 2 * var_v
+    return num * num / var if var > 0 else math.inf
+
+
+def fit_candidate(problem: Problem, frame: Frame, effect: Effect, accepted: Sequence[Applied],
                   base: ReplayResult | None, settings: Settings) -> Fit:
-    """Fit ``effect``'s single parameter (grid, then bounded Brent) with ``accepted`` held in."""
+    """Fit ``effect``'s single parameter (grid, then bounded Brent) with ``accepted`` held in; test it."""
     if effect.n_params != 1:
         raise NotImplementedError(f"effect '{effect.name}': only one-parameter effects are fitted")
     par = effect.parameters[0]
     lo, hi = par.lower, par.upper
-    n_eval = 0
-    cache: dict[float, tuple[float, dict]] = {}
+    cache: dict[float, tuple[float, np.ndarray | None]] = {}
 
     def J(v: float) -> float:
-        nonlocal n_eval
         v = float(min(max(v, lo), hi))
         if v not in cache:
-            n_eval += 1
-            sse = problem.sse(list(accepted) + [Applied(effect, (v,))], base)
-            cache[v] = (cost_of(sse, n_eff, problem.n), sse)
+            r = frame.residual(problem, problem.prediction(list(accepted) + [Applied(effect, (v,))], base))
+            cache[v] = (math.inf if r is None else profile_cost(r), r)
         return cache[v][0]
 
     grid = sorted(set(np.linspace(lo, hi, settings.grid_points_count).tolist() + [par.absent]))
@@ -140,27 +270,60 @@ def fit_candidate(problem: Problem, effect: Effect, accepted: Sequence[Applied],
     v_best = min(cache, key=lambda v: cache[v][0])
     span = hi - lo
     at_bound = (v_best - lo) < 1e-3 * span or (hi - v_best) < 1e-3 * span
-    return Fit(effect, (v_best,), cache[v_best][0], cache[v_best][1], n_eval, at_bound)
+    cost, r1 = cache[v_best]
+    fit = Fit(effect, (v_best,), cost, {}, len(cache), at_bound)
+    fit.dof = effect.n_params + (1 if effect.switch else 0)
+    if r1 is None:
+        fit.reason = "cannot be simulated over the whole run"
+        return fit
+    c1 = np.sum(r1 * r1, axis=0)
+    fit.channel_cost = dict(zip(problem.channels, c1.tolist()))
+    fit.rms_reduction = {q: 1.0 - math.sqrt(c1[j] / frame.c0[j]) if frame.c0[j] > 0 else 0.0
+                         for j, q in enumerate(problem.channels)}
+    acts = [j for j, q in enumerate(problem.channels) if not effect.channels or q in effect.channels]
+    c0s = float(np.sum(frame.c0[acts]))
+    fit.cost_reduction = 1.0 - float(np.sum(c1[acts])) / c0s if c0s > 0 else 0.0
+    # the test in the fit's own noise scale (each channel whitened by its residual at the fit)
+    rescale = np.sqrt(r1.shape[0] / np.maximum(c1, 1e-300))
+    fit.lr = robust_statistic(frame.r0 * rescale, r1 * rescale, None if frame.sv is None else frame.sv * rescale,
+                              frame.var_v)
+    fit.p_value = float(stats.chi2.sf(fit.lr, fit.dof)) if fit.lr > 0 else 1.0
+    # AIC relative to the null: Gaussian likelihood with an unknown variance per channel; the samples are
+    # counted by the step's median effective number (coloured residuals), the same for every candidate
+    gain = 0.5 * frame.n_eff_median * float(np.sum(np.log(frame.c0 / np.maximum(c1, 1e-300))))
+    fit.aic = 2.0 * fit.dof - 2.0 * gain
+    return fit
 
 
-# ---- worker processes ---------------------------------------------------------------------------------------
-_WORKER: dict = {}
+def _decide(fit: Fit, n_candidates: int, settings: Settings) -> None:
+    if fit.reason:
+        return
+    alpha = settings.false_alarm_probability / max(n_candidates, 1)
+    if fit.p_value >= alpha:
+        fit.reason = f"not significant (colour-robust p = {fit.p_value:.3g} >= {alpha:.3g})"
+    elif fit.cost_reduction < settings.min_cost_reduction_fraction:
+        fit.reason = (f"significant but small: cuts the weighted cost by {100 * fit.cost_reduction:.1f} % "
+                      f"< {100 * settings.min_cost_reduction_fraction:.0f} %")
+    elif fit.at_bound:
+        fit.reason = "fit stopped on a parameter bound: not a credible explanation"
+    else:
+        fit.reason = "passes"
 
 
-def _init_worker(t_s, channels, cfg):
-    _WORKER["problem"] = Problem(t_s, channels, cfg)
+# ---- worker processes: forked per step, they inherit the problem and the step's frame ---------------------
+_SHARED: dict = {}
 
 
 def _fit_in_worker(args):
-    effect, accepted, n_eff, settings, dz, eq = args
-    problem = _WORKER["problem"]
-    problem.replayer._dz_guess, problem.replayer._eq_guess = dz, eq
-    return fit_candidate(problem, effect, accepted, n_eff, None, settings)
+    effect, accepted, settings = args
+    return fit_candidate(_SHARED["problem"], _SHARED["frame"], effect, accepted, None, settings)
 
 
 def _worker_count(settings: Settings) -> int:
-    n = settings.workers_count or len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else os.cpu_count()
-    return max(1, int(n or 1))
+    if settings.workers_count:
+        return max(1, int(settings.workers_count))
+    n = len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else (os.cpu_count() or 1)
+    return max(1, int(n))
 
 
 @dataclass
@@ -176,42 +339,13 @@ class Attribution:
     steps: list[Step]
     applied: list[Applied]
     uncertainty: list[dict]            # per applied effect: {"std": ..., "ci95": [lo, hi], ...}
-    baseline: ReplayResult
-    final: ReplayResult
+    baseline: ReplayResult             # the declared model, from its output-error refined initial state
+    final: ReplayResult                # the augmented model, likewise
     n_eff_final: dict[str, float]
 
 
-def _score(fit: Fit, sse0: Mapping[str, float], n_eff: Mapping[str, float], n_candidates: int,
-           settings: Settings) -> None:
-    k = fit.effect.n_params
-    lr = 0.0
-    red = {}
-    for q, s0 in sse0.items():
-        s1 = fit.sse[q]
-        if not math.isfinite(s1):
-            lr = -math.inf
-            break
-        lr += n_eff[q] * math.log(max(s0, 1e-300) / max(s1, 1e-300))
-        red[q] = 1.0 - math.sqrt(s1 / s0) if s0 > 0 else 0.0
-    fit.lr = lr
-    fit.p_value = float(stats.chi2.sf(lr, k)) if math.isfinite(lr) and lr > 0 else 1.0
-    fit.aic = 2.0 * fit.cost + 2.0 * k
-    fit.rms_reduction = red
-    alpha = settings.false_alarm_probability / max(n_candidates, 1)
-    best_red = max(red.values()) if red else 0.0
-    if fit.p_value >= alpha:
-        fit.reason = f"not significant (p = {fit.p_value:.3g} >= {alpha:.3g})"
-    elif best_red < settings.min_rms_reduction_fraction:
-        fit.reason = (f"significant but small: best rms reduction {100 * best_red:.1f} % "
-                      f"< {100 * settings.min_rms_reduction_fraction:.0f} %")
-    elif fit.at_bound:
-        fit.reason = "fit stopped on a parameter bound: not a credible explanation"
-    else:
-        fit.reason = "passes"
-
-
-def _refine(problem: Problem, applied: list[Applied], n_eff, max_evals: int) -> list[Applied]:
-    """Joint refit of every accepted effect's parameter (Powell, bounded)."""
+def _refine(problem: Problem, frame: Frame, applied: list[Applied], max_evals: int) -> list[Applied]:
+    """Joint refit of every accepted effect's parameter (Powell, bounded) on the step's cost."""
     if len(applied) < 2:
         return applied
     lows = np.array([a.effect.parameters[0].lower for a in applied])
@@ -219,25 +353,41 @@ def _refine(problem: Problem, applied: list[Applied], n_eff, max_evals: int) -> 
     scale = np.array([a.effect.parameters[0].typical for a in applied])
     x0 = np.array([a.values[0] for a in applied])
 
-    def J(z):
+    def trial(z):
         v = np.clip(x0 + z * scale, lows, highs)
-        trial = [Applied(a.effect, (float(x),)) for a, x in zip(applied, v)]
-        return cost_of(problem.sse(trial), n_eff, problem.n)
+        return [Applied(a.effect, (float(x),)) for a, x in zip(applied, v)]
+
+    def J(z):
+        r = frame.residual(problem, problem.prediction(trial(z)))
+        return math.inf if r is None else profile_cost(r)
 
     res = minimize(J, np.zeros(len(applied)), method="Powell",
                    options={"maxfev": max_evals, "xtol": 1e-3, "ftol": 1e-6})
-    if res.fun <= J(np.zeros(len(applied))):
-        v = np.clip(x0 + res.x * scale, lows, highs)
-        return [Applied(a.effect, (float(x),)) for a, x in zip(applied, v)]
-    return applied
+    return trial(res.x) if res.fun <= J(np.zeros(len(applied))) else applied
 
 
-def uncertainty(problem: Problem, applied: list[Applied], final: ReplayResult, n_eff: Mapping[str, float]
-                ) -> list[dict]:
-    """1-sigma and 95 % intervals from the Fisher information of the n_eff-weighted output error."""
+def long_run_covariance(scores: np.ndarray) -> np.ndarray:
+    """m x m long-run covariance (per sample) of an N x m score series: Geyer's sum per direction, the
+    cross terms by polarisation of the normalised series, clipped to positive semi-definite."""
+    m = scores.shape[1]
+    sd = np.maximum(scores.std(axis=0), 1e-300)
+    z = scores / sd
+    om = np.empty((m, m))
+    for i in range(m):
+        om[i, i] = long_run_variance(z[:, i])
+        for j in range(i):
+            om[i, j] = om[j, i] = 0.25 * (long_run_variance(z[:, i] + z[:, j]) - long_run_variance(z[:, i] - z[:, j]))
+    lam, vec = np.linalg.eigh(om)
+    om = (vec * np.clip(lam, 0.0, None)) @ vec.T
+    return om * np.outer(sd, sd)
+
+
+def uncertainty(problem: Problem, frame: Frame, applied: list[Applied]) -> list[dict]:
+    """1-sigma and 95 % intervals: sandwich covariance with the residuals' measured colour, plus what the
+    uncertain level of the measured airspeed (an input: errors in variables) moves the estimate by."""
     if not applied:
         return []
-    sens = []
+    jac = []
     for i, a in enumerate(applied):
         p = a.effect.parameters[0]
         h = 0.05 * p.typical
@@ -245,44 +395,53 @@ def uncertainty(problem: Problem, applied: list[Applied], final: ReplayResult, n
         up, dn = min(v + h, p.upper), max(v - h, p.lower)
         preds = []
         for x in (up, dn):
-            trial = list(applied)
-            trial[i] = Applied(a.effect, (x,))
-            preds.append(problem.predict(trial).channels)
-        sens.append({q: (preds[0][q] - preds[1][q]) / (up - dn) for q in problem.channels})
+            tr = list(applied)
+            tr[i] = Applied(a.effect, (x,))
+            preds.append(problem.prediction(tr))
+        if preds[0] is None or preds[1] is None:
+            jac.append(np.full(frame.r0.shape, np.nan))
+            continue
+        jac.append(frame.project((preds[0] - preds[1]) / (up - dn) * np.sqrt(frame.w)))
     m = len(applied)
-    fisher = np.zeros((m, m))
-    sse = sse_of(problem.measured, final.channels, problem.channels)
-    for q in problem.channels:
-        w = n_eff[q] / max(sse[q], 1e-300)
-        for i in range(m):
-            for j in range(m):
-                fisher[i, j] += w * float(np.nansum(sens[i][q] * sens[j][q]))
-    # The channels' residuals are correlated with each other (one mis-started mode shows in many channels):
-    # summing their information as if independent overcounts it by C / C_eff, C_eff the participation
-    # ratio of the residual correlation matrix across channels.
-    res = np.array([np.nan_to_num(problem.measured[q] - final.channels[q]) for q in problem.channels])
-    res = res - res.mean(axis=1, keepdims=True)
-    sd = res.std(axis=1)
-    res = res[sd > 0] / sd[sd > 0, None]
-    lam = np.clip(np.linalg.eigvalsh(res @ res.T / res.shape[1]), 0.0, None) if res.size else np.ones(1)
-    c_eff = float(lam.sum() ** 2 / max(float((lam ** 2).sum()), 1e-300))
-    channel_inflation = max(1.0, len(problem.channels) / max(c_eff, 1.0))
-    try:
-        cov = np.linalg.inv(fisher) * channel_inflation
-    except np.linalg.LinAlgError:
-        cov = np.full((m, m), np.inf)
+    n = frame.r0.shape[0]
     out = []
-    n_ratio = {q: problem.n / n_eff[q] for q in problem.channels}
+    ok = all(np.all(np.isfinite(j)) for j in jac)
+    cov = np.full((m, m), np.inf)
+    white = np.full((m, m), np.inf)
+    if ok:
+        g = np.array([[float(np.sum(jac[i] * jac[j])) for j in range(m)] for i in range(m)])
+        scores = np.column_stack([np.sum(j * frame.r0, axis=1) for j in jac])
+        omega = n * long_run_covariance(scores)
+        if frame.sv is not None:
+            b = np.array([float(np.sum(j * frame.sv)) for j in jac])
+            omega = omega + np.outer(b, b) * frame.var_v
+        try:
+            gi = np.linalg.inv(g)
+            cov = gi @ omega @ gi
+            white = gi * float(np.sum(frame.r0 * frame.r0)) / (n * frame.r0.shape[1])
+        except np.linalg.LinAlgError:
+            pass
     for i, a in enumerate(applied):
         sd = float(math.sqrt(cov[i, i])) if np.isfinite(cov[i, i]) and cov[i, i] >= 0 else math.inf
+        sw = float(math.sqrt(white[i, i])) if np.isfinite(white[i, i]) and white[i, i] > 0 else math.nan
         v = a.values[0]
         corr = {applied[j].name: float(cov[i, j] / math.sqrt(cov[i, i] * cov[j, j]))
-                for j in range(m) if j != i and cov[i, i] > 0 and cov[j, j] > 0}
+                for j in range(m) if j != i and np.isfinite(cov[i, j]) and cov[i, i] > 0 and cov[j, j] > 0}
         out.append({"parameter": a.effect.parameters[0].name, "value": v, "std": sd,
                     "ci95": [v - 1.96 * sd, v + 1.96 * sd], "correlation": corr,
-                    "colour_inflation": float(math.sqrt(np.median(list(n_ratio.values())))),
-                    "channel_correlation_inflation": float(math.sqrt(channel_inflation))})
+                    "white_noise_std": sw, "colour_inflation": sd / sw if sw and math.isfinite(sw) else math.nan})
     return out
+
+
+def _refined_replay(problem: Problem, frame: Frame) -> ReplayResult:
+    """The frame's model replayed from its estimated start plus the output-error initial-state correction."""
+    try:
+        res = problem.predict(frame.applied, x0=frame.base.x0 + frame.dx0)
+    except Exception:   # noqa: BLE001 - keep the unrefined replay
+        return frame.base
+    if any(not np.all(np.isfinite(res.channels[q])) for q in problem.channels):
+        return frame.base
+    return res
 
 
 def attribute(t_s, channels: Mapping[str, np.ndarray], cfg: Config, settings: Settings | None = None,
@@ -291,51 +450,49 @@ def attribute(t_s, channels: Mapping[str, np.ndarray], cfg: Config, settings: Se
     settings = settings or Settings.from_config(cfg)
     problem = Problem(t_s, channels, cfg)
     applied: list[Applied] = []
-    baseline = problem.predict(applied)
-    current = baseline
     steps: list[Step] = []
     n_workers = _worker_count(settings)
-    pool = None
-    if n_workers > 1:
-        pool = ProcessPoolExecutor(n_workers, mp_context=mp.get_context("fork"), initializer=_init_worker,
-                                   initargs=(problem.replayer.t_s, channels, cfg))
-    try:
-        for _ in range(settings.max_effects_count):
-            sse0 = sse_of(problem.measured, current.channels, problem.channels)
-            n_eff = {q: effective_samples(problem.measured[q] - current.channels[q]) for q in problem.channels}
-            cost0 = cost_of(sse0, n_eff, problem.n)
-            cfg_now = current.cfg
-            done = {a.name for a in applied}
-            pool_cands = effects if effects is not None else library(cfg_now, problem.measured)
-            cands = [e for e in pool_cands if e.name not in done and e.applicable(cfg_now, problem.measured)]
-            sensor = [e for e in cands if e.place == "sensor"]
-            heavy = [e for e in cands if e.place != "sensor"]
-            fits = [fit_candidate(problem, e, applied, n_eff, current, settings) for e in sensor]
-            if pool is not None and heavy:
-                args = [(e, list(applied), n_eff, settings, problem.replayer._dz_guess, problem.replayer._eq_guess)
-                        for e in heavy]
-                fits += list(pool.map(_fit_in_worker, args))
-            else:
-                fits += [fit_candidate(problem, e, applied, n_eff, None, settings) for e in heavy]
-            for f in fits:
-                _score(f, sse0, n_eff, len(cands), settings)
-            fits.sort(key=lambda f: f.aic)
-            best = fits[0] if fits else None
-            chosen = best if best is not None and best.reason == "passes" else None
-            step = Step(fits, chosen, cost0, n_eff)
-            steps.append(step)
-            if progress:
-                progress(step)
-            if chosen is None:
-                break
-            chosen.accepted = True
-            applied.append(Applied(chosen.effect, chosen.values))
-            applied = _refine(problem, applied, n_eff, max_evals=12 * len(applied))
-            current = problem.predict(applied)
-    finally:
-        if pool is not None:
-            pool.shutdown()
-    final = current
-    n_eff_final = {q: effective_samples(problem.measured[q] - final.channels[q]) for q in problem.channels}
-    unc = uncertainty(problem, applied, final, n_eff_final)
+    frame = Frame(problem, applied)
+    baseline_frame = frame
+    for _ in range(settings.max_effects_count):
+        current = frame.base
+        n_eff = dict(zip(problem.channels, frame.n_eff.tolist()))
+        cfg_now = current.cfg
+        done = {a.name for a in applied}
+        pool_cands = effects if effects is not None else library(cfg_now, problem.measured)
+        cands = [e for e in pool_cands if e.name not in done and e.applicable(cfg_now, problem.measured)]
+        sensor = [e for e in cands if e.place == "sensor"]
+        heavy = [e for e in cands if e.place != "sensor"]
+        fits: list[Fit] = []
+        if n_workers > 1 and len(heavy) > 1:
+            _SHARED.update(problem=problem, frame=frame)
+            with ProcessPoolExecutor(n_workers, mp_context=mp.get_context("fork")) as pool:
+                futs = [pool.submit(_fit_in_worker, (e, list(applied), settings)) for e in heavy]
+                fits += [fit_candidate(problem, frame, e, applied, current, settings) for e in sensor]
+                fits += [f.result() for f in futs]
+            _SHARED.clear()
+        else:
+            fits += [fit_candidate(problem, frame, e, applied, current, settings) for e in sensor]
+            fits += [fit_candidate(problem, frame, e, applied, None, settings) for e in heavy]
+        for f in fits:
+            _decide(f, len(cands), settings)
+        fits.sort(key=lambda f: f.aic)
+        passing = [f for f in fits if f.reason == "passes"]
+        chosen = passing[0] if passing else None   # the best-ranked of those that pass all three tests
+        step = Step(fits, chosen, float(np.sum(frame.c0)), n_eff)
+        steps.append(step)
+        if progress:
+            progress(step)
+        if chosen is None:
+            break
+        chosen.accepted = True
+        applied.append(Applied(chosen.effect, chosen.values))
+        applied = _refine(problem, frame, applied, max_evals=12 * len(applied))
+        frame = Frame(problem, applied)
+    final_frame = frame
+    unc = uncertainty(problem, final_frame, applied)
+    baseline = _refined_replay(problem, baseline_frame)
+    final = _refined_replay(problem, final_frame) if applied else baseline
+    n_eff_final = {q: effective_samples(final_frame.r0[:, j] / math.sqrt(final_frame.w[j]))
+                   for j, q in enumerate(problem.channels)}
     return Attribution(steps, applied, unc, baseline, final, n_eff_final)

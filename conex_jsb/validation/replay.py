@@ -111,11 +111,38 @@ def hook_command(t_rel: np.ndarray, channels: Mapping[str, np.ndarray], cfg: Con
     return t_steps, np.zeros_like(t_steps), "none"
 
 
-def smooth_airspeed(t_rel: np.ndarray, v: np.ndarray, window_s: float = 1.0) -> np.ndarray:
-    """The tunnel's airspeed changes slowly; a 1 s linear smoother keeps ramps and drops sensor noise."""
-    h = float(t_rel[1] - t_rel[0])
-    w = max(3, int(round(window_s / h)) | 1)
-    return savgol_filter(v, w, 1) if v.size > w else np.full_like(v, np.mean(v))
+def smooth_airspeed(t_rel: np.ndarray, v: np.ndarray, min_knot_spacing_s: float = 0.5) -> np.ndarray:
+    """The airspeed that drives the replay: a continuous piecewise-linear fit to the measured one.
+
+    Its sensor noise would otherwise drive the replay (drag noise shows in theta and the tensions). The knot
+    spacing is chosen by BIC over T, T/2, T/4, ... down to ``min_knot_spacing_s``, every model's residual
+    counted with the effective sample count of the finest fit's residual (the noise is coloured): a constant tunnel speed gets a straight line, ramps and
+    set-point changes get knots where the data need them."""
+    from .residuals import effective_samples
+    v = np.asarray(v, float)
+    t = np.asarray(t_rel, float)
+    span = float(t[-1] - t[0])
+    if v.size < 8 or span <= 0:
+        return np.full_like(v, np.mean(v))
+    fits = []
+    k = 1
+    while True:
+        knots = np.linspace(t[0], t[-1], k + 1)
+        a = np.clip(1.0 - np.abs(t[:, None] - knots[None, :]) / (span / k), 0.0, None)   # hat functions
+        coef, *_ = np.linalg.lstsq(a, v, rcond=None)
+        fits.append((k + 1, a @ coef))
+        k *= 2
+        if span / k < min_knot_spacing_s or k + 1 > v.size // 4:
+            break
+    # one sample count for every model: the colour of the finest fit's residual (mostly sensor noise)
+    n_eff = effective_samples(v - fits[-1][1])
+    best, best_bic = None, math.inf
+    for m, fit in fits:
+        rss = float(np.sum((v - fit) ** 2))
+        bic = n_eff * math.log(max(rss, 1e-300) / v.size) + m * math.log(n_eff)
+        if bic < best_bic:
+            best, best_bic = fit, bic
+    return best
 
 
 def _undo_sensors(qs, y0, s0, sensors):
@@ -142,6 +169,7 @@ class Replayer:
         self.measured = {k: np.asarray(v, float) for k, v in channels.items()}
         self.cfg = cfg
         self.outputs = output_channels(self.measured, "y_hook_fwd" in self.measured)
+        self.airspeed_knot_s = float(cfg.section("validation").get("airspeed_min_knot_spacing_s", 0.5))
         dt = float(self.t_rel[1] - self.t_rel[0])
         # noise of the first-instant values: the white part a 0.25 s smoother leaves, widened 3x for colour
         self.sigma = {q: 3.0 * noise_scale(self.measured[q], dt, 0.25) for q in self.outputs}
@@ -205,12 +233,15 @@ class Replayer:
         return x0
 
     # -- the replay ----------------------------------------------------------------------------------------
-    def run(self, applied: Sequence[Applied] = ()) -> ReplayResult:
+    def run(self, applied: Sequence[Applied] = (), x0: np.ndarray | None = None) -> ReplayResult:
+        """Replay with ``applied`` effects, from ``x0`` when given, else from the state estimated from the
+        first samples (:meth:`initial_state`)."""
         cfg = apply_model_effects(self.cfg, applied)
         inputs = self.inputs(applied)
         t_steps, y_cmd, _ = hook_command(self.t_rel, inputs, cfg)
-        v = smooth_airspeed(self.t_rel, inputs["airspeed"])
-        x0 = self.initial_state(cfg, applied, float(y_cmd[0]), float(v[0]))
+        v = smooth_airspeed(self.t_rel, inputs["airspeed"], self.airspeed_knot_s)
+        x0 = self.initial_state(cfg, applied, float(y_cmd[0]), float(v[0])) if x0 is None \
+            else np.array(x0, dtype=float)
         duration = float(self.t_rel[-1]) + cfg.sim.dt_s
         hook = HookInput(kind="csv", table_t_s=t_steps, table_y_cmd_ft=y_cmd)
         diverged = None

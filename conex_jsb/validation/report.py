@@ -60,11 +60,13 @@ def build_report(run: PreparedRun, att: Attribution) -> dict[str, Any]:
         f = step.accepted
         added.append({"name": f.name, "description": f.effect.description, "place": f.effect.place,
                       "parameters": {unc["parameter"]: {"value": unc["value"], "std": unc["std"], "ci95": unc["ci95"]}},
-                      "improvement": {"likelihood_ratio": f.lr, "p_value": f.p_value, "aic": f.aic,
+                      "improvement": {"robust_statistic": f.lr, "dof": f.dof, "p_value": f.p_value, "aic": f.aic,
+                                      "weighted_cost_reduction": f.cost_reduction,
                                       "rms_reduction": {display_name(q): r for q, r in f.rms_reduction.items()}},
-                      "uncertainty_note": (f"1-sigma from the output-error information with effective sample counts; "
-                                           f"residuals are coloured, which widens it by about "
-                                           f"{unc['colour_inflation']:.1f}x over a white-noise estimate"),
+                      "uncertainty_note": (f"1-sigma from the sandwich covariance of the output-error fit, with the "
+                                           f"long-run (colour and cross-channel) covariance of the residuals "
+                                           f"measured on this run; {unc['colour_inflation']:.1f}x the white-noise "
+                                           f"estimate ({unc['white_noise_std']:.2g})"),
                       "correlation": unc["correlation"]})
     # a parameter's final value after the joint refit
     for entry, a in zip(added, att.applied):
@@ -72,8 +74,9 @@ def build_report(run: PreparedRun, att: Attribution) -> dict[str, Any]:
     steps = []
     for i, st in enumerate(att.steps):
         steps.append({"step": i + 1, "candidates": [
-            {"name": f.name, "parameters": f.effect.describe(f.values), "aic": f.aic, "likelihood_ratio": f.lr,
-             "p_value": f.p_value, "best_rms_reduction": max(f.rms_reduction.values()) if f.rms_reduction else 0.0,
+            {"name": f.name, "parameters": f.effect.describe(f.values), "aic": f.aic, "robust_statistic": f.lr,
+             "dof": f.dof, "p_value": f.p_value, "weighted_cost_reduction": f.cost_reduction,
+             "best_rms_reduction": max(f.rms_reduction.values()) if f.rms_reduction else 0.0,
              "at_bound": f.at_bound, "decision": "added" if f.accepted else f.reason, "replays": f.evaluations}
             for f in st.candidates]})
     resid_before = _residual_summary(run, att.baseline.channels, channels, band, ratio)

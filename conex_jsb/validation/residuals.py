@@ -6,7 +6,8 @@ inequality coefficient ``U = rms(e) / (rms(y) + rms(y_hat))`` (0 = perfect, 1 = 
 responses from the hook to each channel with coherence, and CIFER's cost J over coherence >= 0.6 (from
 :mod:`conex_jsb.analysis.freqresp`). The residual's spectrum (Welch) with its dominant line, and its
 correlation with the inputs and measured channels. The effective sample count of a coloured residual is
-``N / tau_int`` with ``tau_int = 1 + 2 sum rho_k`` (its integrated autocorrelation time, in samples).
+``N / tau_int`` with ``tau_int = 1 + 2 sum rho_k`` (its integrated autocorrelation time, in samples);
+:func:`long_run_variance` is the same sum for any series (the attribution's colour-robust statistics).
 """
 
 from __future__ import annotations
@@ -38,25 +39,38 @@ def theil(y: np.ndarray, y_hat: np.ndarray) -> float:
     return float(np.sqrt(np.nanmean(e * e)) / den) if den > 0 else float("nan")
 
 
+def long_run_variance(s: np.ndarray) -> float:
+    """``lim Var(sum s_t) / N`` of a stationary series (the spectral density at zero times 2 pi), per sample.
+
+    Geyer's initial positive sequence: ``-gamma_0 + 2 sum_m (gamma_2m + gamma_2m+1)`` over the pairs of
+    autocovariances while they stay positive. Positive; at least ``gamma_0 / N``. For an oscillatory
+    autocorrelation it stops at the first negative lobe, which errs on the large (conservative) side."""
+    s = np.asarray(s, float)
+    s = s[np.isfinite(s)]
+    n = s.size
+    if n < 8:
+        return float(np.var(s)) if n else 0.0
+    s = s - s.mean()
+    f = np.fft.rfft(s, 2 * n)
+    acov = np.fft.irfft(f * np.conj(f))[:n] / n
+    g0 = float(acov[0])
+    if g0 <= 0:
+        return 0.0
+    m = n // 2
+    pairs = acov[0:2 * m:2] + acov[1:2 * m:2]
+    stop = np.flatnonzero(pairs <= 0.0)
+    k = int(stop[0]) if stop.size else pairs.size
+    lrv = -g0 + 2.0 * float(np.sum(pairs[:k]))
+    return float(max(lrv, g0 / n))
+
+
 def integrated_correlation_samples(e: np.ndarray) -> float:
-    """tau_int = 1 + 2 sum_k rho_k over the initial positive run of the autocorrelation (Geyer), >= 1."""
+    """tau_int = (long-run variance) / variance, in samples (Geyer's initial positive sequence), >= 1."""
     e = np.asarray(e, float)
     e = e[np.isfinite(e)]
-    n = e.size
-    if n < 8:
+    if e.size < 8 or np.var(e) <= 0:
         return 1.0
-    e = e - e.mean()
-    f = np.fft.rfft(e, 2 * n)
-    acf = np.fft.irfft(f * np.conj(f))[:n]
-    if acf[0] <= 0:
-        return 1.0
-    rho = acf / acf[0]
-    tau = 1.0
-    for k in range(1, n // 2):
-        if rho[k] <= 0.0:
-            break
-        tau += 2.0 * rho[k]
-    return float(max(tau, 1.0))
+    return float(max(long_run_variance(e) / np.var(e), 1.0))
 
 
 def effective_samples(e: np.ndarray) -> float:

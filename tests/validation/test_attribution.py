@@ -59,9 +59,6 @@ def test_replay_reproduces_a_noise_free_run(tmp_path):
         assert nrms < 0.01, f"{q}: replay NRMS {nrms:.4f} on its own noise-free run"
 
 
-@pytest.mark.xfail(strict=True, reason="known defect: found and ranked first, NRMS cut > 70 %, but the fit "
-                   "(0.808 ft) sits ~2.3 sigma from the truth (0.8 ft): the reported uncertainty is too small "
-                   "or the estimate is biased (suspect: the noisy measured hook position driving the replay)")
 def test_rear_hook_higher_than_declared_is_found(tmp_path):
     p = make_run(tmp_path / "hook.csv", truth={"rig.rear_hook_raise_in": 26.0 + 0.8 * 12}, duration_s=20.0)
     run, att, rep = _attribute(p)
@@ -69,9 +66,6 @@ def test_rear_hook_higher_than_declared_is_found(tmp_path):
     assert len(rep["effects_added"]) == 1, rep["effects_added"]
 
 
-@pytest.mark.xfail(strict=True, reason="known defect: on this clean 20 s run inertia_scale = 1.0016 passes both "
-                   "tests (the estimated initial state moves with the candidate and changes a noise-dominated "
-                   "channel's residual by > 10 %); the practical-significance test must use all channels")
 def test_clean_data_adds_nothing(tmp_path):
     p = make_run(tmp_path / "clean.csv", duration_s=20.0, seed=7)
     run, att, rep = _attribute(p)
