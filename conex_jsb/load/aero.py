@@ -20,6 +20,8 @@ from typing import NamedTuple
 import numpy as np
 from numba import njit
 
+from .rigid_body import add_force_at
+
 AERO_MODELS = {"static": 0, "unsteady": 1}
 
 
@@ -86,13 +88,7 @@ def box_aero(v_air_l_fps, airspeed_fps, x1_deg, x2_dps, ap, force_l_lb, moment_l
     fx = -0.5 * ap.rho_slug_ft3 * ap.area_ft2[0] * ap.cd[0] * v_air_l_fps[0] * abs(v_air_l_fps[0])
     fy = -0.5 * ap.rho_slug_ft3 * ap.area_ft2[1] * ap.cd[1] * v_air_l_fps[1] * abs(v_air_l_fps[1])
     fz = -0.5 * ap.rho_slug_ft3 * ap.area_ft2[2] * ap.cd[2] * v_air_l_fps[2] * abs(v_air_l_fps[2])
-    rx, ry, rz = ap.r_cp_l_ft[0], ap.r_cp_l_ft[1], ap.r_cp_l_ft[2]
-    force_l_lb[0] += fx
-    force_l_lb[1] += fy
-    force_l_lb[2] += fz
-    moment_l_ftlb[0] += ry * fz - rz * fy
-    moment_l_ftlb[1] += rz * fx - rx * fz
-    moment_l_ftlb[2] += rx * fy - ry * fx
+    add_force_at(force_l_lb, moment_l_ftlb, ap.r_cp_l_ft[0], ap.r_cp_l_ft[1], ap.r_cp_l_ft[2], fx, fy, fz)
     a0_per_rad = ap.a0_per_deg * 180.0 / math.pi
     cn = 0.5 * a0_per_rad * math.sin(2.0 * beta)
     if ap.unsteady != 0.0:

@@ -24,7 +24,7 @@ from ..frames import dcm_l_to_e
 from ..units import kt_to_fps
 from .aero import AERO_MODELS, AeroParams, box_aero
 from .cables import CABLE_KINDS, CableParams, cable_tension
-from .rigid_body import rigid_body_derivs
+from .rigid_body import add_force_at, rigid_body_derivs
 from .suspension import CABLE_HOOK, hook_force_angles
 
 
@@ -201,12 +201,7 @@ def system_derivs(x, t_rel_s, y_cmd_ft, airspeed_fps, wind_e_fps, hook_r0_e_ft, 
         fl0 = -(rot[0, 0] * fe0 + rot[1, 0] * fe1 + rot[2, 0] * fe2)
         fl1 = -(rot[0, 1] * fe0 + rot[1, 1] * fe1 + rot[2, 1] * fe2)
         fl2 = -(rot[0, 2] * fe0 + rot[1, 2] * fe1 + rot[2, 2] * fe2)
-        force_l[0] += fl0
-        force_l[1] += fl1
-        force_l[2] += fl2
-        moment_l[0] += rl1 * fl2 - rl2 * fl1
-        moment_l[1] += rl2 * fl0 - rl0 * fl2
-        moment_l[2] += rl0 * fl1 - rl1 * fl0
+        add_force_at(force_l, moment_l, rl0, rl1, rl2, fl0, fl1, fl2)
     # air-relative velocity of the box centre, L: v + omega x r_cp - R^T w_E
     rc = kp.aero.r_cp_l_ft
     v_air = np.empty(3)

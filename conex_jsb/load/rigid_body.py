@@ -43,6 +43,17 @@ def rigid_body_derivs(x, force_l_lb, moment_l_ftlb, mass_slug, inertia_slug_ft2,
         xdot[9 + i] = rot[i, 0] * u + rot[i, 1] * v + rot[i, 2] * w
 
 
+@njit(cache=True, inline="always")
+def add_force_at(force_l_lb, moment_l_ftlb, rx, ry, rz, fx, fy, fz):
+    """Accumulate a force (L, lb) applied at (rx, ry, rz) ft from the c.g. into the force and the moment r x F."""
+    force_l_lb[0] += fx
+    force_l_lb[1] += fy
+    force_l_lb[2] += fz
+    moment_l_ftlb[0] += ry * fz - rz * fy
+    moment_l_ftlb[1] += rz * fx - rx * fz
+    moment_l_ftlb[2] += rx * fy - ry * fx
+
+
 def torque_free_derivs(x: np.ndarray, inertia_slug_ft2: np.ndarray, mass_slug: float = 1.0) -> np.ndarray:
     """d/dt of the 12 rigid-body states with no force or moment (the NESC tumbling-brick case)."""
     xdot = np.zeros(12)
