@@ -8,6 +8,7 @@ hook position. States are the active ones of the state table (constant states ar
 from __future__ import annotations
 
 from dataclasses import dataclass
+from functools import cached_property
 
 import control
 import numpy as np
@@ -31,18 +32,25 @@ REL_STEP = 1e-3  # perturbation as a fraction of each state's table scale
 
 @dataclass
 class LinearModel:
-    """A linearization with its operating point."""
+    """A linearization with its operating point; ``sys`` is the named python-control StateSpace."""
 
-    sys: control.StateSpace
+    abcd: tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]
     x_trim: np.ndarray          # full state (N_STATES,)
     y_trim: np.ndarray          # OUTPUTS at trim
     airspeed_kt: float
     state_index: np.ndarray     # indices into STATE_TABLE of the kept states
     model: LoadModel
+    name: str = "linear_model"
 
     @property
     def state_names(self) -> list[str]:
         return [STATE_TABLE[i].name for i in self.state_index]
+
+    @cached_property
+    def sys(self) -> control.StateSpace:
+        a, b, c, d = self.abcd
+        return control.ss(a, b, c, d, states=self.state_names, inputs=list(INPUTS), outputs=list(OUTPUTS),
+                          name=self.name)
 
 
 def _output_vector(model: LoadModel, x: np.ndarray, u) -> np.ndarray:
@@ -105,8 +113,6 @@ def linearize(cfg: Config, airspeed_kt: float, x_trim: np.ndarray | None = None,
     x0 = static_equilibrium(model, v) if x_trim is None else np.asarray(x_trim, dtype=float)
     u0 = np.array([x0[-1], v])  # the hook held where it is
     keep = np.nonzero(active_states(cfg))[0]
-    a, b, c, d = jacobians(model, x0, u0, keep, rel_step)
-    names = [STATE_TABLE[i].name for i in keep]
-    sys = control.ss(a, b, c, d, states=names, inputs=list(INPUTS), outputs=list(OUTPUTS),
-                     name=f"{cfg.load_name}_at_{airspeed_kt:g}kt".replace(".", "p"))
-    return LinearModel(sys, x0, _output_vector(model, x0, u0), float(airspeed_kt), keep, model)
+    abcd = jacobians(model, x0, u0, keep, rel_step)
+    name = f"{cfg.load_name}_at_{airspeed_kt:g}kt".replace(".", "p")
+    return LinearModel(abcd, x0, _output_vector(model, x0, u0), float(airspeed_kt), keep, model, name)

@@ -66,6 +66,9 @@ class Mode:
                 "phases_deg": {k: round(v, 3) for k, v in self.phases_deg.items()}}
 
 
+PAPER_ROWS = [OUTPUTS.index(n) for n in PAPER_OUTPUTS]
+
+
 def l_cg_ft(lin: LinearModel) -> float:
     """Distance from the midpoint between the hooks to the load c.g. at trim."""
     hooks = lin.model.hooks.r0_e_ft
@@ -118,29 +121,35 @@ def name_mode(weights: dict[str, float], stretch_ratio: float, appended_share: f
 
 
 def lift_point_jacobian(lin: LinearModel) -> tuple[np.ndarray, np.ndarray]:
-    """(J, e): d(lift point positions, 4x3 flattened)/d(kept states) at trim, and the unit cable directions."""
-    model, x0 = lin.model, lin.x_trim
+    """(J, e): d(lift point positions, 4x3 flattened)/d(kept states) at trim, and the unit cable directions.
 
-    def lift_points(x):
-        return x[9:12] + model.params.r_lift_l_ft @ dcm_l_to_e(x[3], x[4], x[5]).T
+    Only the c.g. position (identity) and the Euler angles (differenced rotation) move the lift points."""
+    model, x0 = lin.model, lin.x_trim
+    r_lift = model.params.r_lift_l_ft
+
+    def rotated(angles):
+        return r_lift @ dcm_l_to_e(angles[0], angles[1], angles[2]).T
 
     jac = np.zeros((12, len(lin.state_index)))
+    h = 1e-6
     for k, i in enumerate(lin.state_index):
-        if i < 12:
-            h = 1e-6
-            xp, xm = x0.copy(), x0.copy()
-            xp[i] += h
-            xm[i] -= h
-            jac[:, k] = ((lift_points(xp) - lift_points(xm)) / (2 * h)).ravel()
-    e = lift_points(x0) - model.hooks.r0_e_ft[model.params.cable_hook]
+        if 9 <= i < 12:
+            jac[i - 9::3, k] = 1.0
+        elif 3 <= i < 6:
+            ap, am = x0[3:6].copy(), x0[3:6].copy()
+            ap[i - 3] += h
+            am[i - 3] -= h
+            jac[:, k] = ((rotated(ap) - rotated(am)) / (2 * h)).ravel()
+    e = x0[9:12] + rotated(x0[3:6]) - model.hooks.r0_e_ft[model.params.cable_hook]
     return jac, e / np.linalg.norm(e, axis=1)[:, None]
 
 
-def stretch_ratio(jac: np.ndarray, e: np.ndarray, vec: np.ndarray) -> float:
-    """Sum of |cable length change| over sum of |lift point displacement| for an eigenvector (0 to 1)."""
-    dr = (jac @ vec).reshape(4, 3)
-    total = np.linalg.norm(dr, axis=1).sum()
-    return float(np.abs(np.sum(e * dr, axis=1)).sum() / total) if total > 0 else 0.0
+def stretch_ratios(jac: np.ndarray, e: np.ndarray, vecs: np.ndarray) -> np.ndarray:
+    """Per eigenvector (columns): sum |cable length change| / sum |lift point displacement| (0 to 1)."""
+    dr = (jac @ vecs).reshape(4, 3, -1)
+    total = np.linalg.norm(dr, axis=1).sum(axis=0)
+    along = np.abs(np.einsum("ci,cin->cn", e, dr)).sum(axis=0)
+    return np.where(total > 0, along / np.where(total > 0, total, 1.0), 0.0)
 
 
 def participation(a: np.ndarray):
@@ -153,28 +162,32 @@ def participation(a: np.ndarray):
 
 def modes(lin: LinearModel, oscillatory_only: bool = False) -> list[Mode]:
     """All modes (one per complex pair, upper half plane), sorted by frequency, highest first."""
-    c = lin.sys.C
-    vals, vecs, pf = participation(lin.sys.A)
-    paper_rows = [OUTPUTS.index(n) for n in PAPER_OUTPUTS]
+    a, _, c, _ = lin.abcd
+    vals, vecs, pf = participation(a)
+    paper_rows = PAPER_ROWS
     jac, e = lift_point_jacobian(lin)
-    div = normalisation(lin)
+    ratios = stretch_ratios(jac, e, vecs)
+    keep = vals.imag >= -1e-9
+    if oscillatory_only:
+        keep &= np.abs(vals.imag) >= 1e-9
+    cols = np.nonzero(keep)[0]
+    y = (c[paper_rows] @ vecs[:, cols]) / normalisation(lin)[:, None]   # (20, modes)
+    mag = np.abs(y)
+    total = mag.sum(axis=0)
+    weights_all = (mag / np.where(total > 0, total, 1.0)).T.tolist()
+    ref = y[np.argmax(mag, axis=0), np.arange(len(cols))]
+    phases_all = np.degrees(np.angle(y / ref)).T.tolist()
     appended_idx = [k for k, i in enumerate(lin.state_index) if i >= 12]
     out: list[Mode] = []
-    for k, (lam, vec) in enumerate(zip(vals, vecs.T)):
-        if lam.imag < -1e-9 or (oscillatory_only and abs(lam.imag) < 1e-9):
-            continue
-        y = (c[paper_rows] @ vec) / div
-        mag = np.abs(y)
-        total = mag.sum()
-        weights = dict(zip(PAPER_OUTPUTS, (mag / total if total > 0 else mag * 0.0).tolist()))
-        ref = y[int(np.argmax(mag))]
-        phases = dict(zip(PAPER_OUTPUTS, np.degrees(np.angle(y / ref)).tolist()))
+    for j, k in enumerate(cols):
+        weights = dict(zip(PAPER_OUTPUTS, weights_all[j]))
+        phases = dict(zip(PAPER_OUTPUTS, phases_all[j]))
         app_share = float(pf[k, appended_idx].sum()) if appended_idx else 0.0
         app_top = STATE_TABLE[lin.state_index[appended_idx[int(np.argmax(pf[k, appended_idx]))]]].name \
             if appended_idx else None
-        sr = stretch_ratio(jac, e, vec)
-        name = name_mode(weights, sr, app_share, app_top)
-        out.append(Mode(name, complex(lam), weights, phases, app_share, {"stretch_ratio": sr}))
+        sr = float(ratios[k])
+        out.append(Mode(name_mode(weights, sr, app_share, app_top), complex(vals[k]), weights, phases, app_share,
+                        {"stretch_ratio": sr}))
     out.sort(key=lambda m: -m.frequency_rad_s)
     _number_repeats(out)
     return out
