@@ -1,6 +1,7 @@
 """Hook actuator lag: the forward hook follows its command with a longer first-order lag than declared.
 
-Only visible when the replay is driven by the command (no measured hook position).
+Only visible when the replay is driven by the recorded command (``y_cmd``); the measured hook position
+drives only when no command was recorded, and then the lag is invisible.
 """
 
 from __future__ import annotations
@@ -19,7 +20,7 @@ class ActuatorLag(Effect):
                                    "added to actuator.fwd_hook.time_constant_s"),)
 
     def applicable(self, cfg, channels):
-        return "y_hook_fwd" not in channels and "y_cmd" in channels
+        return "y_cmd" in channels
 
     def overrides(self, cfg, values):
         (d,) = self.check(values)

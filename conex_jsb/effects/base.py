@@ -11,8 +11,8 @@ An effect acts in exactly one of three places, all pure (no I/O):
 
 Every parameter has a name with its unit suffix, bounds, and an ``absent`` value at which the effect changes
 nothing. ``applicable(cfg, channels)`` says whether the effect can act on this configuration and run (the
-unsteady-yaw effect cannot be added to a model that is already unsteady; the actuator lag is invisible when
-the hook position itself was measured and drives the replay).
+unsteady-yaw effect cannot be added to a model that is already unsteady; the actuator lag is visible only
+when the recorded command drives the replay).
 """
 
 from __future__ import annotations

@@ -1,7 +1,10 @@
 """Replay: simulate the declared (or augmented) configuration with the run's own inputs.
 
-The forward hook follows the measured hook position when there is one (the command fed to the actuator is
-``y + tau dy/dt``, the inverse of its lag), else the measured command. The airspeed is the measured one.
+The forward hook is driven by the recorded command through the model's own actuator when the run has one
+(``y_cmd``: a command is exact, the measured hook position is not, and its noise inside the sweep band would
+drive the replay, errors in variables); a hook-actuator lag then is the library effect ``actuator_lag``.
+Without a command, the measured hook position drives (the command fed to the actuator is ``y + tau dy/dt``,
+the inverse of its lag). The airspeed is the measured one.
 The initial state is estimated from the first samples: the rigid-body states that best explain the measured
 outputs and their slopes at the first instant, pulled toward the model's own static equilibrium where the
 channels say nothing. Pure computation; no I/O.
@@ -85,16 +88,28 @@ def _rk4_lag_factor(dt_s: float, tau_s: float) -> float:
     return 1.0 - h + h * h / 2.0 - h ** 3 / 6.0 + h ** 4 / 24.0
 
 
-def hook_command(t_rel: np.ndarray, channels: Mapping[str, np.ndarray], cfg: Config) -> tuple[np.ndarray, np.ndarray, str]:
-    """The command (on the simulation's step times) that makes the model's hook actuator reproduce the
-    measured hook position, or else the measured command; (step times, values, which).
+def hook_driver(channels: Mapping[str, object]) -> str:
+    """Which recorded signal drives the forward hook: ``y_cmd`` when recorded, else ``y_hook_fwd``, else none."""
+    for q in ("y_cmd", "y_hook_fwd"):
+        if q in channels:
+            return q
+    return "none"
 
-    The inverse is exact for the integrator: the measured position (lightly smoothed) is interpolated onto
+
+def hook_command(t_rel: np.ndarray, channels: Mapping[str, np.ndarray], cfg: Config) -> tuple[np.ndarray, np.ndarray, str]:
+    """The command on the simulation's step times; (step times, values, which).
+
+    The recorded command when there is one (the model's actuator, lag included, turns it into the hook
+    position). Else the command that makes the model's hook actuator reproduce the measured hook position:
+    the inverse is exact for the integrator, the measured position (lightly smoothed) is interpolated onto
     the step times and ``u_k = (y_{k+1} - a y_k) / (1 - a)`` inverts one RK4 step of the first-order lag.
     """
     dt = cfg.sim.dt_s
     t_steps = np.arange(int(round(t_rel[-1] / dt)) + 2) * dt
-    if "y_hook_fwd" in channels:
+    driver = hook_driver(channels)
+    if driver == "y_cmd":
+        return t_steps, np.interp(t_steps, t_rel, np.asarray(channels["y_cmd"], float)), "y_cmd"
+    if driver == "y_hook_fwd":
         y = np.asarray(channels["y_hook_fwd"], float)
         h = float(t_rel[1] - t_rel[0])
         w = max(5, int(round(0.04 / h)) | 1)
@@ -106,8 +121,6 @@ def hook_command(t_rel: np.ndarray, channels: Mapping[str, np.ndarray], cfg: Con
         u[:-1] = (ys[1:] - a * ys[:-1]) / (1.0 - a)
         u[-1] = u[-2]
         return t_steps, u, "y_hook_fwd"
-    if "y_cmd" in channels:
-        return t_steps, np.interp(t_steps, t_rel, np.asarray(channels["y_cmd"], float)), "y_cmd"
     return t_steps, np.zeros_like(t_steps), "none"
 
 
@@ -189,7 +202,8 @@ class Replayer:
     # -- initial state -------------------------------------------------------------------------------------
     def initial_state(self, cfg: Config, applied: Sequence[Applied], y_cmd0: float, v0: float) -> np.ndarray:
         model = LoadModel(cfg)
-        y_hook0 = float(self.measured.get("y_hook_fwd", [y_cmd0])[0])
+        # the hook at rest at its first position: the command's when the command drives (exact), else measured
+        y_hook0 = y_cmd0 if hook_driver(self.measured) != "y_hook_fwd" else float(self.measured["y_hook_fwd"][0])
         try:
             x_eq = static_equilibrium(model, v0, y_hook0, guess=self._eq_guess) if self._eq_guess is not None \
                 else static_equilibrium(model, v0, y_hook0)

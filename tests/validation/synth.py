@@ -1,6 +1,7 @@
 """Synthetic "measured" runs for the validation tests: the project's simulator with a hidden change of the
 truth (written here as plain config overrides or array transforms, independent of the effect library),
-plus coloured (AR(1)) sensor noise. The sidecar declares only the baseline."""
+plus coloured (AR(1)) sensor noise. The command ``y_cmd`` is recorded exactly (no sensor transform, no
+noise), as a rig records its own output. The sidecar declares only the baseline."""
 
 from __future__ import annotations
 
@@ -21,7 +22,7 @@ NOISE = {"phi": 0.05, "theta": 0.05, "psi": 0.05, "p": 0.1, "q": 0.1, "r": 0.1,
          "theta_fwd": 0.1, "phi_fwd": 0.1, "theta_rear": 0.1, "phi_rear": 0.1}
 NOISE = {k: np.radians(v) for k, v in NOISE.items()}
 NOISE.update({"tau_fwd": 0.003, "tau_rear": 0.003, "y_hook_fwd": 0.005, "airspeed": 0.3})
-RECORDED = ("airspeed", "y_hook_fwd", "phi", "theta", "psi", "p", "q", "r", "tau_fwd", "tau_rear",
+RECORDED = ("airspeed", "y_cmd", "y_hook_fwd", "phi", "theta", "psi", "p", "q", "r", "tau_fwd", "tau_rear",
             "theta_fwd", "phi_fwd", "theta_rear", "phi_rear")
 BASELINE = {"cable.model": "table", "aero.model": "static"}
 
@@ -56,12 +57,15 @@ def make_run(path: Path, *, truth: Mapping = {}, declared: Mapping = BASELINE, a
     t = ch.pop("t")
     ch = {k: v for k, v in ch.items() if k in recorded}
     ch["airspeed"] = ch["airspeed"] * airspeed_recorded_scale
+    # the command is the rig's own output, recorded exactly: no sensor transform, no noise
+    cmd = {"y_cmd": ch.pop("y_cmd")} if "y_cmd" in ch else {}
     if sensor is not None:
         ch = sensor(t, ch)
     rng = np.random.default_rng(seed)
     dt = float(t[1] - t[0])
     for k in ch:
         ch[k] = ch[k] + coloured_noise(t.size, dt, NOISE.get(k, 0.0) * noise_scale, corr_time_s, rng)
+    ch.update(cmd)
     cols = {"t_s": t, **columns_from_internal(ch)}
     side = {"run": {"description": "synthetic run", "load": "conex-2k", "scale": 1, "airspeed_kt": airspeed_kt}}
     for dotted, value in declared.items():

@@ -77,23 +77,18 @@ def _known(reason):
     return pytest.mark.xfail(strict=True, reason=f"measured (docs/validation.md, slow results): {reason}")
 
 
-# The hook position's measurement noise drives the replay (errors in variables): it biases dynamic parameters
-# by ~2-3 of the reported sigmas, which account for the residual colour and the airspeed level but not it.
-_EIV = "hook-noise errors in variables, not in the reported uncertainty"
-
-
 @slow
 @pytest.mark.parametrize("case", [
-    pytest.param("delay", marks=_known(f"found, cut 87 %, but 0.1493 +- 0.00033 s excludes 0.15 ({_EIV})")),
-    pytest.param("stiffness", marks=_known(f"found, cut 86 %, but 0.7020 +- 0.0008 excludes 0.7 ({_EIV})")),
-    pytest.param("yaw_damping", marks=_known("found, -1.994 +- 0.009 holds -2.0, but the mean NRMS cut over the "
-                                             "channels with baseline NRMS >= 0.3 is 49 %: those are noise-"
+    "delay",
+    "stiffness",
+    pytest.param("yaw_damping", marks=_known("found, -2.004 +- 0.0044 holds -2.0, but the mean NRMS cut over the "
+                                             "channels with baseline NRMS >= 0.3 is 50 %: those are noise-"
                                              "dominated (theta, q, theta_fwd/rear), the criterion cannot reach "
                                              "70 % there")),
-    pytest.param("cg", marks=_known("ranked first but 0.483 ft (truth 0.6), then three sensor bias/scale "
-                                    "effects added and a singular information matrix (sigma = inf)")),
-    pytest.param("inertia", marks=_known(f"found, cut 91 %, but 1.4015 +- 0.0004 excludes 1.4 and "
-                                         f"sensor_scale[r], [psi] added after it ({_EIV})")),
+    pytest.param("cg", marks=_known("ranked first but 0.483 ft (truth 0.6), then sensor_bias[theta], "
+                                    "[tau_rear], [tau_fwd] added and a singular information matrix "
+                                    "(sigma = inf)")),
+    "inertia",
     "airspeed",
 ])
 def test_library_effect_is_found(tmp_path, case):
@@ -128,9 +123,9 @@ def test_two_effects_at_once(tmp_path):
 
 
 @slow
-@pytest.mark.xfail(strict=True, reason="measured: cable_curve found first (table_tension_scale 0.98 +- 0.19), but the "
-                   "unsteady yaw aerodynamics is taken as rate_damping_yaw = +2.04 +- 0.02 (negative yaw damping), "
-                   "then a redundant cable_stiffness 1.01 +- 0.2; unsteady_yaw is never added")
+@pytest.mark.xfail(strict=True, reason="measured: cable_curve found first (table_tension_scale 0.98 +- 0.17), but the "
+                   "unsteady yaw aerodynamics is taken as rate_damping_yaw = +2.03 +- 0.016 (negative yaw "
+                   "damping), then a redundant cable_stiffness 1.01 +- 0.17; unsteady_yaw is never added")
 def test_paper_story(tmp_path):
     """Measured: table cables + unsteady yaw (LCO); declared: linear + static (the preliminary model)."""
     p = make_run(tmp_path / "paper.csv", truth={"cable.model": "table", "aero.model": "unsteady"},
@@ -142,8 +137,8 @@ def test_paper_story(tmp_path):
 
 @slow
 @pytest.mark.xfail(strict=True, reason="measured: nothing is claimed (good), but the verdict names no periodic "
-                   "line: the 0.06 side-wind gust leaves baseline NRMS at the clean-data level (phi 0.048, psi "
-                   "0.031), the test case is too weak to show")
+                   "line: the 0.06 side-wind gust leaves baseline NRMS at the clean-data level (phi 0.047, psi "
+                   "0.028), the test case is too weak to show")
 def test_effect_outside_the_library_is_not_claimed(tmp_path):
     """A periodic lateral gust (like vortex shedding) at 2.2 rad/s: no confident wrong effect, and the
     verdict names the unexplained line."""
