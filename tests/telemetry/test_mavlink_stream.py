@@ -185,11 +185,12 @@ def test_simulation_never_waits_on_the_network(udp_port):
     close_s = time.perf_counter() - t0
     deaf.close()
     assert any(m.get_type() == "CONEX_LOAD_STATE" for m in got), "the receiver heard nothing"
-    # a write that waited on the network would block for good (or a socket timeout);
-    # scheduling on a loaded machine can still preempt one now and then
+    # a write that waited on the network would block for good (or for a socket timeout, seconds): the
+    # bound on the single worst call is set by that failure mode, not by scheduling; a fresh-clone CI run
+    # saw one GC/scheduler pause of 279 ms, so 1 s. The 99th percentile carries the "cheap" promise.
     for p99, worst in (worst_absent, worst_gone, worst_deaf):
         assert p99 < 0.002, f"99 % of write() calls under {p99 * 1e3:.2f} ms"
-        assert worst < 0.25, f"a write() took {worst * 1e3:.1f} ms"
+        assert worst < 1.0, f"a write() took {worst * 1e3:.1f} ms"
     per_write = max(total_absent / 1000, total_gone / 1000, total_deaf / 500)
     assert per_write < 1e-3, f"{per_write * 1e6:.0f} us per write()"
     assert close_s < 1.5
