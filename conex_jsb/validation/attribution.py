@@ -57,8 +57,8 @@ from ..load.model import I_HOOK, N_STATES, STATE_TABLE
 from .replay import Replayer, ReplayResult, smooth_airspeed
 from .residuals import effective_samples, long_run_variance
 
-# initial-state components treated as nuisance parameters (all but the hook actuator, which the measured
-# hook position drives); perturbation = this fraction of the state's typical scale
+# initial-state components treated as nuisance parameters (all but the hook actuator, which the hook input -
+# command or measured position - drives); perturbation = this fraction of the state's typical scale
 NUISANCE_STATES = tuple(i for i in range(N_STATES) if i != I_HOOK)
 NUISANCE_STEP = 0.1
 _RANK_TOL = 1e-6
