@@ -145,6 +145,7 @@ class Aero:
     rate_damping_roll_per_rad: float
     rate_damping_pitch_per_rad: float
     rate_damping_yaw_per_rad: float
+    side_force_slope_per_rad: float
     unsteady_yaw: UnsteadyYaw
 
 
@@ -386,7 +387,8 @@ def _build(load_name: str, tree: dict[str, Any]) -> Config:
                     c["bouc_wen_beta"], c["bouc_wen_gamma"]),
         aero=Aero(a["model"], a["enabled"], a["area_x_ft2"], a["area_y_ft2"], a["area_z_ft2"], a["cd_x"], a["cd_y"],
                   a["cd_z"], a["s_ref_ft2"], a["l_ref_ft"], a["rate_damping_roll_per_rad"],
-                  a["rate_damping_pitch_per_rad"], a["rate_damping_yaw_per_rad"], UnsteadyYaw(**u)),
+                  a["rate_damping_pitch_per_rad"], a["rate_damping_yaw_per_rad"], a["side_force_slope_per_rad"],
+                  UnsteadyYaw(**u)),
         fwd_hook_actuator=HookActuator(**tree["actuator"]["fwd_hook"]),
         sim=SimSettings(**tree["sim"]),
         tree=tree,

@@ -7,6 +7,7 @@ from typing import Mapping
 import numpy as np
 
 DATA_DIR = __import__("pathlib").Path(__file__).resolve().parent / "data"
+ROOT = DATA_DIR.parent.parent
 
 
 def worst_deviations(actual: Mapping[str, np.ndarray], expected: Mapping[str, np.ndarray]) -> dict[str, tuple]:

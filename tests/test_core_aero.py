@@ -84,3 +84,35 @@ def test_rate_damping_is_absent_by_default_and_opposes_rotation():
     box_aero(v_air, 100.0, 0.0, 0.0, damped, np.zeros(3), m1, omega)
     qsl = 0.5 * ap.rho_slug_ft3 * 100.0 ** 2 * ap.s_ref_ft2 * ap.l_ref_ft
     assert m1[2] - m0[2] == pytest.approx(qsl * -0.5 * 0.2 * ap.l_ref_ft / 200.0)
+
+
+def test_side_force_slope_is_absent_by_default_and_linear_in_small_sideslip():
+    """MODEL.md's cross-flow drag has zero side-force slope at beta = 0; the optional CY_beta term adds
+    qbar S_ref CY_beta beta for small beta (opposing the side velocity when negative), nothing at 90 deg,
+    and acts at the box centre (a roll moment with the c.g. below it)."""
+    cfg = load_config("conex-2k")
+    ap = kernel_params(cfg).aero
+    assert ap.side_force_slope_per_rad == 0.0 and cfg.aero.side_force_slope_per_rad == 0.0
+    cy = -0.6
+    low_cg = {"load.cg_below_centre_ft": 0.5}         # the 2K's c.g. is at the centre; lower it to see the moment
+    ap = kernel_params(load_config("conex-2k", overrides=low_cg)).aero
+    sloped = kernel_params(load_config("conex-2k", overrides={**low_cg, "aero.side_force_slope_per_rad": cy})).aero
+    v = 150.0
+
+    def forces(params, beta_rad):
+        v_air = np.array([v * np.cos(beta_rad), v * np.sin(beta_rad), 0.0])
+        f, m = np.zeros(3), np.zeros(3)
+        box_aero(v_air, v, 0.0, 0.0, params, f, m, np.zeros(3))
+        return f, m
+
+    beta = 1e-3
+    f0, m0 = forces(ap, beta)
+    f1, m1 = forces(sloped, beta)
+    qbar = 0.5 * ap.rho_slug_ft3 * v * v
+    assert f0[1] == pytest.approx(-0.5 * ap.rho_slug_ft3 * ap.area_ft2[1] * ap.cd[1] * (v * beta) ** 2, rel=1e-3)
+    assert f1[1] - f0[1] == pytest.approx(qbar * ap.s_ref_ft2 * cy * beta, rel=1e-5)
+    dz_cp = ap.r_cp_l_ft[2]                       # box centre above the c.g.: negative z
+    assert dz_cp < 0 and m1[0] - m0[0] == pytest.approx(-dz_cp * (f1[1] - f0[1]), rel=1e-9)
+    f90a, _ = forces(ap, np.pi / 2)
+    f90b, _ = forces(sloped, np.pi / 2)
+    assert f90b[1] == pytest.approx(f90a[1], rel=1e-12)

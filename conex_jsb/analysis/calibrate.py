@@ -7,7 +7,10 @@ measured:
 * ``<mode>_<V>kt_imag_rad_s`` / ``<mode>_<V>kt_real_rad_s``: a mode's imaginary / real part (rad/s) at V kt
   (``<mode>`` is a mode name of :mod:`.modes` with ``_`` for spaces and ``-``, e.g. ``roll_yaw``,
   ``lateral_pendulum``; the first mode whose name starts with it);
-* ``rear_cable_slack_kt``: the airspeed where the first rear cable goes slack (kt).
+* ``rear_cable_slack_kt``: the airspeed where the first rear cable goes slack (kt);
+* ``ach_gain_margin_<V>kt_db`` / ``ach_phase_margin_<V>kt_deg``: the lagged-roll ACH's gain margin (dB) /
+  phase margin (deg) at V kt with the configuration's gains, python-control's pick (the smallest margins,
+  as MATLAB's ``margin`` reports them; :func:`conex_jsb.control.design.analyse_ach`).
 
 Other tables (onset speeds, bands) are not calibration targets and are listed as skipped. The fit is a
 bounded least squares over the chosen config keys; each residual is ``(model - target) / tolerance``, so the
@@ -32,6 +35,8 @@ from .modes import modes
 from .trim import slack_airspeed_kt
 
 _MODE_KEY = re.compile(r"^(?P<mode>[a-z0-9_]+?)_(?P<v>\d+(?:p\d+)?)kt_(?P<part>imag|real)_rad_s$")
+_MARGIN_KEY = re.compile(r"^ach_(?P<part>gain_margin|phase_margin)_(?P<v>\d+(?:p\d+)?)kt_(?P<unit>db|deg)$")
+_MARGIN_UNIT = {"gain_margin": "db", "phase_margin": "deg"}
 SLACK_KEY = "rear_cable_slack_kt"
 MISSING_PENALTY = 10.0      # residual (in tolerances) when a target's mode does not exist in the model
 
@@ -42,9 +47,10 @@ class Target:
     name: str
     value: float
     tolerance: float
-    mode: str | None = None          # mode-name prefix, ``_`` for spaces and dashes; None for the slack speed
+    mode: str | None = None          # mode-name prefix, ``_`` for spaces and dashes; "ach" for a margin;
+                                     # None for the slack speed
     airspeed_kt: float | None = None
-    part: str | None = None          # "imag" | "real"
+    part: str | None = None          # "imag" | "real" | "gain_margin" | "phase_margin"
 
 
 @dataclass
@@ -65,8 +71,12 @@ def parse_targets(tree: dict, source: str = "targets") -> TargetSet:
             skipped[name] = "no 'paper' value"
             continue
         m = _MODE_KEY.match(name)
-        if not (m or name == SLACK_KEY):
-            skipped[name] = "not a mode frequency/damping or the slack speed"
+        mm = _MARGIN_KEY.match(name)
+        if mm and mm["unit"] != _MARGIN_UNIT[mm["part"]]:
+            raise ValueError(f"{source}: [{name}]: a {mm['part'].replace('_', ' ')} is in "
+                             f"{_MARGIN_UNIT[mm['part']]} (name it ach_{mm['part']}_<V>kt_{_MARGIN_UNIT[mm['part']]})")
+        if not (m or mm or name == SLACK_KEY):
+            skipped[name] = "not a mode frequency/damping, an ACH margin or the slack speed"
             continue
         value = t["paper"]
         if not isinstance(value, (int, float)) or not math.isfinite(value):
@@ -81,31 +91,52 @@ def parse_targets(tree: dict, source: str = "targets") -> TargetSet:
             raise ValueError(f"{source}: [{name}] tolerance = {tol!r}: must be a finite number > 0")
         if m:
             out.append(Target(name, float(value), tol, m["mode"], float(m["v"].replace("p", ".")), m["part"]))
+        elif mm:
+            out.append(Target(name, float(value), tol, "ach", float(mm["v"].replace("p", ".")), mm["part"]))
         else:
             out.append(Target(name, float(value), tol))
     return TargetSet(out, skipped)
 
 
-def load_targets(path: str | Path) -> TargetSet:
-    path = Path(path)
-    try:
-        tree = tomllib.loads(path.read_text())
-    except (OSError, tomllib.TOMLDecodeError) as e:
-        raise ValueError(f"{path}: cannot read the targets: {e}") from e
-    return parse_targets(tree, str(path))
+def load_targets(*paths: str | Path) -> TargetSet:
+    """The targets of one or more files; a name in two files is an error naming both."""
+    out = TargetSet([])
+    origin: dict[str, Path] = {}
+    for path in map(Path, paths):
+        try:
+            tree = tomllib.loads(path.read_text())
+        except (OSError, tomllib.TOMLDecodeError) as e:
+            raise ValueError(f"{path}: cannot read the targets: {e}") from e
+        for name in tree:
+            if name in origin:
+                raise ValueError(f"{path}: [{name}] is already a target in {origin[name]}")
+            origin[name] = path
+        t = parse_targets(tree, str(path))
+        out.targets += t.targets
+        out.skipped.update(t.skipped)
+    return out
 
 
 def measure(cfg: Config, targets: list[Target]) -> dict[str, float]:
-    """The model's value of each target (NaN for a mode the model does not have at that airspeed)."""
+    """The model's value of each target (NaN for a mode the model does not have at that airspeed; an
+    infinite margin for a loop that never crosses)."""
+    from ..control.design import design_ach
     values: dict[str, float] = {}
+    linear: dict[float, object] = {}
     by_speed: dict[float, list] = {}
     for t in targets:
         if t.mode is None:
             v = slack_airspeed_kt(cfg)
             values[t.name] = math.inf if v is None else v
             continue
+        if t.airspeed_kt not in linear:
+            linear[t.airspeed_kt] = linearize(cfg, t.airspeed_kt)
+        if t.mode == "ach":
+            a = design_ach(cfg, t.airspeed_kt, linear=linear[t.airspeed_kt])
+            values[t.name] = a.gain_margin_db if t.part == "gain_margin" else a.phase_margin_deg
+            continue
         if t.airspeed_kt not in by_speed:
-            by_speed[t.airspeed_kt] = modes(linearize(cfg, t.airspeed_kt))
+            by_speed[t.airspeed_kt] = modes(linear[t.airspeed_kt])
         found = [m for m in by_speed[t.airspeed_kt] if _norm(m.name).startswith(t.mode)]
         if not found:
             values[t.name] = math.nan
@@ -178,9 +209,14 @@ class Calibration:
 
 def calibrate(cfg: Config, keys: list[str], bounds: list[tuple[float, float]], targets: list[Target],
               skipped: dict[str, str] | None = None, on_eval: Callable[[list[float], float], None] | None = None,
-              rel_step: float = 0.01) -> Calibration:
+              rel_step: float = 0.01, grid_points: int = 5) -> Calibration:
     """Fit the scalar config values ``keys`` (dotted, or ``key[i]`` for a list element) within ``bounds`` so the model meets ``targets`` in least squares
-    (residuals in tolerances). Starts from the values in ``cfg``."""
+    (residuals in tolerances).
+
+    The local fit starts from the best of the values in ``cfg`` and, for one or two keys, a grid of
+    ``grid_points`` per key across the bounds (a margin is python-control's pick among several crossovers, so
+    it jumps where the pick changes; a local fit from a flat side would not move). ``start`` in the result is
+    the values in ``cfg``."""
     if not targets:
         raise ValueError("no calibration targets (see conex_jsb.analysis.calibrate for the accepted names)")
     if len(bounds) != len(keys):
@@ -204,7 +240,14 @@ def calibrate(cfg: Config, keys: list[str], bounds: list[tuple[float, float]], t
         return r
 
     before = values_at(start)
-    sol = least_squares(fun, start, bounds=([b[0] for b in bounds], [b[1] for b in bounds]), diff_step=rel_step,
+    x0, best = start, float(np.sum(residuals(before, targets) ** 2))
+    if grid_points > 1 and len(keys) <= 2:
+        axes = [np.linspace(lo, hi, grid_points) for lo, hi in bounds]
+        for x in np.array(np.meshgrid(*axes, indexing="ij")).reshape(len(keys), -1).T:
+            c = float(np.sum(fun(x) ** 2))
+            if c < best:
+                x0, best = list(map(float, x)), c
+    sol = least_squares(fun, x0, bounds=([b[0] for b in bounds], [b[1] for b in bounds]), diff_step=rel_step,
                         xtol=1e-4, ftol=1e-6)
     fitted = list(map(float, sol.x))
     return Calibration(list(keys), start, fitted, targets, before, values_at(fitted), count[0], dict(skipped or {}))

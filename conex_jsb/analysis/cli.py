@@ -191,7 +191,7 @@ def _cmd_calibrate(args) -> int:
     from .calibrate import calibrate, load_targets
     cfg = _config_from(args)
     params = [_parse_param(p) for p in args.param]
-    tset = load_targets(args.targets)
+    tset = load_targets(*args.targets)
     with Progress(TextColumn("{task.description}"), transient=True, disable=args.json) as bar:
         task = bar.add_task("calibrating")
         cal = calibrate(cfg, [p[0] for p in params], [(p[1], p[2]) for p in params], tset.targets, tset.skipped,
@@ -247,7 +247,8 @@ def add_analysis_parsers(sub, add_config_args) -> None:
     add_config_args(p)
     p.add_argument("--param", action="append", required=True, metavar="KEY=LOW:HIGH",
                    help="a scalar config value to fit and its bounds; repeat for more")
-    p.add_argument("--targets", type=Path, required=True, help="targets TOML (format: tests/data/paper_targets.toml)")
+    p.add_argument("--targets", type=Path, action="append", required=True,
+                   help="targets TOML (format: tests/data/paper_targets.toml); repeat to fit several files at once")
     p.add_argument("--json", action="store_true")
     p.set_defaults(func=_cmd_calibrate)
 

@@ -3,6 +3,8 @@
 * cross-flow drag on each body axis at the box centre: ``F_i = -1/2 rho A_i C_i v_i |v_i|``;
 * static yaw moment ``N = qbar S l Cn(beta)``, ``Cn = (a0/2) sin(2 beta)``;
 * optional aerodynamic rate damping (absent by default): ``M_i += qbar S l C_i omega_i l / (2 V)``;
+* optional side-force slope (absent by default): ``F_y += 1/2 rho S CY_beta |u_a| v_a`` (``qbar S CY_beta beta``
+  for small beta; zero at beta = 90 deg, where the cross-flow term is the whole side force);
 * unsteady yaw moment: ``Cn = Cn_static(beta) + H(s) beta_deg`` with ``H = G - a0``, G the eq. (4) fit,
   its coefficients scaled as ``a_k, b_k -> a_k, b_k (V_ref/V)^k`` (the corrected eq. 5).
 
@@ -42,6 +44,7 @@ class AeroParams(NamedTuple):
     v_ref_fps: float
     v_min_fps: float            # the filter's time scaling is frozen below this airspeed
     rate_damping: np.ndarray    # (Cl_p, Cm_q, Cn_r) per rad of reduced rate omega l_ref / (2 V); 0 = absent
+    side_force_slope_per_rad: float  # CY_beta on S_ref: F_y += 1/2 rho S_ref CY_beta |u_a| v_a; 0 = absent
 
 
 @njit(cache=True)
@@ -87,6 +90,7 @@ def box_aero(v_air_l_fps, airspeed_fps, x1_deg, x2_dps, ap, force_l_lb, moment_l
         return x1_dot, x2_dot, 0.0
     fx = -0.5 * ap.rho_slug_ft3 * ap.area_ft2[0] * ap.cd[0] * v_air_l_fps[0] * abs(v_air_l_fps[0])
     fy = -0.5 * ap.rho_slug_ft3 * ap.area_ft2[1] * ap.cd[1] * v_air_l_fps[1] * abs(v_air_l_fps[1])
+    fy += 0.5 * ap.rho_slug_ft3 * ap.s_ref_ft2 * ap.side_force_slope_per_rad * abs(v_air_l_fps[0]) * v_air_l_fps[1]
     fz = -0.5 * ap.rho_slug_ft3 * ap.area_ft2[2] * ap.cd[2] * v_air_l_fps[2] * abs(v_air_l_fps[2])
     add_force_at(force_l_lb, moment_l_ftlb, ap.r_cp_l_ft[0], ap.r_cp_l_ft[1], ap.r_cp_l_ft[2], fx, fy, fz)
     a0_per_rad = ap.a0_per_deg * 180.0 / math.pi

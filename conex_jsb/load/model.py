@@ -128,7 +128,8 @@ def kernel_params(cfg: Config) -> KernelParams:
         a0_per_deg=float(uy.a0_per_deg), b2_s2=float(uy.b2_s2), b1_s=float(uy.b1_s),
         v_ref_fps=float(kt_to_fps(uy.v_ref_kt)), v_min_fps=float(kt_to_fps(uy.min_airspeed_kt)),
         rate_damping=np.array([a.rate_damping_roll_per_rad, a.rate_damping_pitch_per_rad,
-                               a.rate_damping_yaw_per_rad], dtype=float))
+                               a.rate_damping_yaw_per_rad], dtype=float),
+        side_force_slope_per_rad=float(a.side_force_slope_per_rad))
     act = cfg.fwd_hook_actuator
     return KernelParams(mass_slug=float(mass), g_ft_s2=float(g), inertia_slug_ft2=inertia,
                         inertia_inv=np.linalg.inv(inertia), r_lift_l_ft=r_lift, cable_hook=CABLE_HOOK.copy(),

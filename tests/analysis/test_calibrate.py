@@ -8,7 +8,7 @@ import pytest
 
 from conex_jsb.analysis.calibrate import Target, calibrate, measure, parse_targets
 from conex_jsb.config import load_config
-from helpers import DATA_DIR
+from helpers import DATA_DIR, ROOT
 
 
 def test_targets_file_parses_and_skips_what_is_not_a_target():
@@ -78,3 +78,45 @@ def test_list_elements_can_be_calibrated_and_bad_keys_are_named():
         _get(cfg, "load.inertia_slug_ft2[7]")
     with pytest.raises(ValueError, match="cable.model.*only scalar numeric"):
         _get(cfg, "cable.model")
+
+
+def test_ach_margin_targets_parse_and_a_wrong_unit_is_named(tmp_path):
+    from conex_jsb.analysis.calibrate import load_targets
+    tset = load_targets(DATA_DIR / "paper_ach_targets.toml", DATA_DIR / "paper_targets.toml")
+    names = {t.name: t for t in tset.targets}
+    gm = names["ach_gain_margin_91kt_db"]
+    assert (gm.mode, gm.airspeed_kt, gm.part, gm.value) == ("ach", 91.0, "gain_margin", 6.71)
+    assert names["ach_phase_margin_91kt_deg"].tolerance == pytest.approx(0.15 * 29.7)
+    assert "roll_yaw_91kt_imag_rad_s" in names                      # both files are read
+    with pytest.raises(ValueError, match=r"ach_gain_margin_91kt_deg.*in db"):
+        parse_targets({"ach_gain_margin_91kt_deg": {"paper": 6.0, "tolerance": 1.0}}, "t.toml")
+    dup = tmp_path / "dup.toml"
+    dup.write_text("[rear_cable_slack_kt]\npaper = 100.0\ntolerance = 5.0\n")
+    with pytest.raises(ValueError, match=r"dup.toml: \[rear_cable_slack_kt\] is already a target in .*paper_targets"):
+        load_targets(DATA_DIR / "paper_targets.toml", dup)
+
+
+def test_margins_measured_are_design_ach_s():
+    from conex_jsb.control.design import design_ach
+    cfg = load_config("conex-2k")
+    got = measure(cfg, [Target("ach_gain_margin_91kt_db", 0.0, 1.0, "ach", 91.0, "gain_margin"),
+                        Target("ach_phase_margin_91kt_deg", 0.0, 1.0, "ach", 91.0, "phase_margin")])
+    a = design_ach(cfg, 91.0)
+    assert got == {"ach_gain_margin_91kt_db": a.gain_margin_db, "ach_phase_margin_91kt_deg": a.phase_margin_deg}
+
+
+def test_side_force_fit_ships_what_the_calibration_gives():
+    """configs/side-force-fit.toml is the joint fit of the side-force slope and cd_x to the paper's ACH margins
+    and mode targets, rounded (the file says so). The margins jump where python-control's pick changes
+    crossover; the grid start finds the basin from the MODEL.md value 0."""
+    r = subprocess.run([sys.executable, "-m", "conex_jsb.cli", "calibrate",
+                        "--param", "aero.side_force_slope_per_rad=-2:0", "--param", "aero.cd_x=1.05:2.6",
+                        "--targets", str(DATA_DIR / "paper_ach_targets.toml"),
+                        "--targets", str(DATA_DIR / "paper_targets.toml"), "--json"], capture_output=True, text=True)
+    assert r.returncode == 0, r.stderr
+    out = json.loads(r.stdout)
+    shipped = load_config("conex-2k", config_file=ROOT / "configs" / "side-force-fit.toml")
+    for key in ("aero.side_force_slope_per_rad", "aero.cd_x"):
+        assert out["parameters"][key]["fitted"] == pytest.approx(shipped.value(key), abs=0.01), out["parameters"]
+    within = {row["target"]: row["within_after"] for row in out["targets"]}
+    assert within["ach_gain_margin_91kt_db"] and within["ach_phase_margin_91kt_deg"], out["targets"]

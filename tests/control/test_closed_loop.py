@@ -14,6 +14,7 @@ from conex_jsb.sim.inputs import AirspeedSchedule
 from conex_jsb.sim.job import TunnelJob, run_tunnel_job
 from conex_jsb.sim.run import simulate_tunnel
 from conex_jsb.units import kt_to_fps
+from helpers import ROOT
 
 PERTURB = {"psi_rad": 0.05}   # seed the LCO
 ON_S = 90.0                   # the open-loop LCO has settled by then at every speed below (checked)
@@ -33,11 +34,11 @@ def _amplitude(result, name, t0, t1):
 XFAIL_105 = pytest.mark.xfail(strict=True, reason=(
     "measured: psi 2.51 -> 3.04 deg (-21 %), phi 3.21 -> 1.90 deg (41 %) 20-30 s after switch-on; on our linear "
     "model the paper's gains leave the lateral pendulum unstable at 105 kt (min damping -0.064, paper: stable); "
-    "the gain schedule meets the acceptance there (test below)"))
+    "MODEL.md's cross-flow drag has no side force to first order in sideslip; with the side-force slope of "
+    "configs/side-force-fit.toml the paper's gains pass (test below), and so does the gain schedule"))
 
 
-@pytest.mark.parametrize("airspeed_kt", [65.0, 78.0, 91.0, pytest.param(105.0, marks=XFAIL_105)])
-def test_lagged_roll_ach_with_paper_gains_kills_the_lco(cfg, airspeed_kt):
+def _check_paper_gains_kill_the_lco(cfg, airspeed_kt):
     """Switched on after the LCO has developed, the paper's gains cut psi and phi amplitude >= 80 % in 30 s."""
     ach = ach_settings(cfg, "lagged-roll", on_s=ON_S)
     assert (ach.k_ft_per_rad, ach.zeta, ach.omega_rad_s) == (23.3, 0.64, 3.35)
@@ -56,6 +57,25 @@ def test_lagged_roll_ach_with_paper_gains_kills_the_lco(cfg, airspeed_kt):
     assert np.all(y[r.t_s < ON_S] == 0.0) and np.max(np.abs(y)) <= ach.travel_limit_ft
 
 
+@pytest.mark.parametrize("airspeed_kt", [65.0, 78.0, 91.0, pytest.param(105.0, marks=XFAIL_105)])
+def test_lagged_roll_ach_with_paper_gains_kills_the_lco(cfg, airspeed_kt):
+    """The issue's acceptance on the default 2K preset (MODEL.md's aerodynamics)."""
+    _check_paper_gains_kill_the_lco(cfg, airspeed_kt)
+
+
+@pytest.fixture(scope="module")
+def side_force_cfg():
+    return load_config("conex-2k", config_file=ROOT / "configs" / "side-force-fit.toml")
+
+
+@pytest.mark.parametrize("airspeed_kt", [65.0, 78.0, 91.0, 105.0])
+def test_with_the_side_force_slope_the_paper_gains_kill_the_lco_at_every_speed(side_force_cfg, airspeed_kt):
+    """The same acceptance with the one term MODEL.md's cross-flow drag lacks (configs/side-force-fit.toml: a
+    side-force slope, fitted to the paper's 91 kt margins, not to these runs): the paper's result at all four
+    speeds, 105 kt included (docs/paper-comparison.md, "Controllers")."""
+    _check_paper_gains_kill_the_lco(side_force_cfg, airspeed_kt)
+
+
 def test_scheduled_ach_kills_the_lco_where_the_paper_gains_do_not(cfg):
     """The gain schedule (beyond the paper) meets the acceptance at 105 kt, where the fixed gains fail."""
     from conex_jsb.control.schedule import ScheduledAchSettings, design_schedule
@@ -68,11 +88,13 @@ def test_scheduled_ach_kills_the_lco_where_the_paper_gains_do_not(cfg):
         assert 1 - after / before >= 0.80, f"{name}: {np.degrees(before):.2f} -> {np.degrees(after):.2f} deg"
 
 
-def test_cable_angle_ach_with_the_same_gains_does_not_stabilise(cfg):
+@pytest.mark.parametrize("which", ["default", "side-force fit"])
+def test_cable_angle_ach_with_the_same_gains_does_not_stabilise(cfg, side_force_cfg, which):
     """Paper section 5.1: in simulation the cable-angle feedback did not stabilise the load. Ours neither,
     with eq. (6)'s gains on phi_F (the single-point study's own gains are not in the paper)."""
-    ach = ach_settings(cfg, "cable-angle", on_s=40.0)
-    r = simulate_closed_loop(cfg, AirspeedSchedule(kt_to_fps(78.0)), 70.0, ControllerSet(ach=ach), perturb=PERTURB)
+    model = cfg if which == "default" else side_force_cfg
+    ach = ach_settings(model, "cable-angle", on_s=40.0)
+    r = simulate_closed_loop(model, AirspeedSchedule(kt_to_fps(78.0)), 70.0, ControllerSet(ach=ach), perturb=PERTURB)
     assert _amplitude(r, "psi_rad", 60, 70) > 0.8 * _amplitude(r, "psi_rad", 30, 40)
 
 
