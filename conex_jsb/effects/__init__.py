@@ -20,6 +20,7 @@ from .hook_position import HookSeparation, RearHookHeight
 from .inertia_scale import InertiaScale
 from .rate_damping import RateDamping
 from .sensor import SensorBias, SensorDelay, SensorScale
+from .side_force import SideForceSlope
 from .unsteady_yaw import UnsteadyYaw
 
 # Output channels a sensor bias/scale candidate may be fitted to (inputs and positions are excluded:
@@ -30,10 +31,11 @@ SENSOR_QUANTITIES = ("phi", "theta", "psi", "p", "q", "r", "tau_fwd", "tau_rear"
 
 def all_effects(channels: Iterable[str] = SENSOR_QUANTITIES, cfg=None) -> list[Effect]:
     """Every effect of the library; sensor bias/scale once per quantity in ``channels``. With ``cfg`` (the
-    declared configuration) the bounds that depend on it are set (rate damping: the physical total bound)."""
+    declared configuration) the bounds that depend on it are set (rate damping, side-force slope: the physical total bounds)."""
     damping = [RateDamping.bounded_by(cfg, a) if cfg is not None else RateDamping(axis=a) for a in ("roll", "pitch", "yaw")]
+    side_force = SideForceSlope.bounded_by(cfg) if cfg is not None else SideForceSlope()
     out: list[Effect] = [
-        CableCurve(), CableStiffness(), CableHysteresis(), UnsteadyYaw(), *damping,
+        CableCurve(), CableStiffness(), CableHysteresis(), UnsteadyYaw(), *damping, side_force,
         CgOffset(), InertiaScale(), RearHookHeight(), HookSeparation(),
         CableLengthMismatch(pattern="left_minus_right"), CableLengthMismatch(pattern="rear_minus_front"),
         ActuatorLag(), AirspeedCalibration(), SensorDelay(),

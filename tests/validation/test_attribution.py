@@ -100,6 +100,7 @@ def test_clean_data_adds_nothing(tmp_path):
     "scale",
     "cable_curve",
     "unsteady_yaw",
+    "side_force",
 ])
 def test_library_effect_is_found(tmp_path, case):
     sensor, truth, name, value, kw = None, {}, "", 0.0, {}
@@ -163,6 +164,11 @@ def test_library_effect_is_found(tmp_path, case):
     elif case == "unsteady_yaw":
         # alone: the paper's eqs. 4-5 with the paper's coefficients (gain 1) true, static yaw aerodynamics declared
         truth, name, value = {"aero.model": "unsteady"}, "unsteady_yaw", 1.0
+    elif case == "side_force":
+        # the side-force slope MODEL.md's cross-flow drag lacks, at the value fitted to the paper's ACH margins
+        # (configs/side-force-fit.toml, rounded); it grows with V, so at 78 kt like the other aerodynamic cases
+        truth, name, value = {"aero.side_force_slope_per_rad": -0.6}, "side_force_slope", -0.6
+        kw = {"airspeed_kt": 78.0}
     p = make_run(tmp_path / f"{case}.csv", truth=truth, sensor=sensor, duration_s=25.0, **kw)
     run, att, rep = _attribute(p)
     _check_found(rep, att, p, name, value)
