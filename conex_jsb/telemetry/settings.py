@@ -91,6 +91,7 @@ class McapSettings:
     flush_interval_s: float
     chunk_size_bytes: int
     compression: str
+    compression_level: int
     scene_rate_hz: float
     rate_hz: float
 
@@ -142,6 +143,10 @@ def load_settings(cfg: Any = None, overrides: Mapping[str, Any] | None = None) -
     if mc["compression"] not in ("zstd", "lz4", "none"):
         raise TelemetryConfigError(
             f"telemetry.mcap.compression must be zstd, lz4 or none, got {mc['compression']!r}")
+    lvl = mc["compression_level"]
+    if isinstance(lvl, bool) or not isinstance(lvl, int) or not -7 <= lvl <= 22:
+        raise TelemetryConfigError(f"telemetry.mcap.compression_level must be an integer -7..22 "
+                                   f"(zstd; lz4 uses 0..16), got {lvl!r}")
     for key in ("flush_interval_s", "scene_rate_hz"):
         _positive(f"mcap.{key}", mc[key])
     if isinstance(mc["rate_hz"], bool) or not isinstance(mc["rate_hz"], (int, float)) or mc["rate_hz"] < 0:

@@ -274,9 +274,8 @@ def _child(fan: FanoutSink, conn: Connection, result: Connection, max_batch_rows
         fan.close()
         for s in fan.sinks:
             states.append({k: getattr(s, k) for k in _STATE_ATTRS if hasattr(s, k)})
-        cpu = os.times()
         result.send_bytes(pickle.dumps({"errors": fan.errors, "states": states,
-                                        "cpu_s": cpu.user + cpu.system}))
+                                        "cpu_s": time.process_time()}))   # this process's, since the fork
         return 0
     except BaseException:
         try:

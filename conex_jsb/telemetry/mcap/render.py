@@ -29,151 +29,6 @@ _OP_MESSAGE = 0x05
 _I64 = np.int64
 
 
-class Tokens:
-    """Text pieces for the slots of k rows: ``buf`` and, per row and slot
-    column, where its text starts and how long it is (k x m)."""
-
-    def __init__(self, buf: bytes, starts: np.ndarray, lens: np.ndarray):
-        self.buf, self.starts, self.lens = buf, starts, lens
-
-    @classmethod
-    def numbers(cls, vals: np.ndarray) -> "Tokens":
-        """The JSON text of every number of a (k, m) float or int array."""
-        vals = np.ascontiguousarray(vals)
-        k, m = vals.shape
-        if k == 0 or m == 0:
-            z = np.zeros((k, m), dtype=_I64)
-            return cls(b"", z, z)
-        txt = orjson.dumps(vals, option=_OPT)          # [[a,b,...],[...]]
-        st = np.empty(k * m, dtype=_I64)
-        ln = np.empty(k * m, dtype=_I64)
-        _scan_numbers(np.frombuffer(txt, dtype=np.uint8), st, ln)
-        return cls(txt, st.reshape(k, m), ln.reshape(k, m))
-
-    @classmethod
-    def choices(cls, table: Sequence[bytes], index: np.ndarray) -> "Tokens":
-        """One column: per row the text ``table[index[row]]``."""
-        offs = np.cumsum([0] + [len(t) for t in table])
-        index = np.asarray(index, dtype=_I64)
-        return cls(b"".join(table), offs[:-1][index].reshape(-1, 1),
-                   np.diff(offs)[index].reshape(-1, 1))
-
-
-class RowTemplate:
-    """The messages one row makes: ``messages`` lists, per message, its text
-    as pieces, ``bytes`` (constant) or ``int`` (a slot: a column of the
-    tokens passed to ``render``)."""
-
-    def __init__(self, messages: Sequence[Sequence[bytes | int]]):
-        consts: list[bytes] = []
-        off = 0
-        layout: list[tuple[int, int, int]] = []       # (kind, a, b): 0 header j; 1 const (offset, len); 2 slot column
-        self.const_len = []                            # per message: its constant text's length
-        self.slots: list[list[int]] = []               # per message: its slot columns
-        for j, msg in enumerate(messages):
-            layout.append((0, j, HEADER_SIZE))
-            clen, slots, pending = 0, [], b""
-            for piece in msg:
-                if isinstance(piece, bytes):
-                    pending += piece
-                    continue
-                if pending:
-                    layout.append((1, off, len(pending)))
-                    consts.append(pending)
-                    off += len(pending)
-                    clen += len(pending)
-                    pending = b""
-                layout.append((2, int(piece), 0))
-                slots.append(int(piece))
-            if pending:
-                layout.append((1, off, len(pending)))
-                consts.append(pending)
-                off += len(pending)
-                clen += len(pending)
-            self.const_len.append(clen)
-            self.slots.append(slots)
-        self.consts = b"".join(consts)
-        self.kind = np.array([k for k, _, _ in layout])
-        self.a = np.array([a for _, a, _ in layout], dtype=_I64)
-        self.b = np.array([b for _, _, b in layout], dtype=_I64)
-        self.n_messages = len(messages)
-
-    def render(self, tokens: Sequence[Tokens], channel: Sequence[int], seq: np.ndarray,
-               log_ns: np.ndarray) -> tuple[bytes, np.ndarray]:
-        """The MCAP Message records of k rows (row by row, each row's messages
-        in template order) and each record's length (k x messages).
-        ``tokens`` side by side are the slot columns; ``seq`` is k x messages;
-        log time = publish time = ``log_ns`` (k)."""
-        k, q = len(log_ns), self.n_messages
-        bufs = [self.consts]
-        base = len(self.consts)
-        t_start, t_len = [], []
-        for tk in tokens:
-            t_start.append(tk.starts + base)
-            t_len.append(tk.lens)
-            bufs.append(tk.buf)
-            base += len(tk.buf)
-        t_start = np.hstack(t_start) if t_start else np.zeros((k, 0), dtype=_I64)
-        t_len = np.hstack(t_len) if t_len else np.zeros((k, 0), dtype=_I64)
-        data_len = np.empty((k, q), dtype=_I64)
-        for j in range(q):
-            s = self.slots[j]
-            data_len[:, j] = self.const_len[j] + (t_len[:, s].sum(axis=1) if s else 0)
-        hdr = np.empty((k, q), dtype=MSG_HEADER)
-        hdr["op"] = _OP_MESSAGE
-        hdr["len"] = data_len + (HEADER_SIZE - 9)      # the record length excludes opcode and length
-        hdr["channel"] = np.asarray(channel)[None, :]
-        hdr["seq"] = seq
-        hdr["log"] = np.asarray(log_ns)[:, None]
-        hdr["pub"] = hdr["log"]
-        bufs.append(hdr.tobytes())
-        out = np.empty(int(data_len.sum()) + k * q * HEADER_SIZE, dtype=np.uint8)
-        _assemble(self.kind, self.a, self.b, np.frombuffer(b"".join(bufs), dtype=np.uint8),
-                  np.ascontiguousarray(t_start), np.ascontiguousarray(t_len), base, q, out)
-        return out.tobytes(), data_len + HEADER_SIZE
-
-
-@numba.njit(cache=True, nogil=True)
-def _assemble(kind, a, b, buf, t_start, t_len, hdr_base, q, out):  # pragma: no cover - compiled
-    """Row by row, piece by piece: a header (``kind`` 0: message ``a``), a
-    constant (1: ``buf[a:a+b]``) or a slot (2: token column ``a``) into ``out``."""
-    o = numba.uint64(0)                   # unsigned: no negative-index wraparound per byte (6x faster)
-    for i in range(t_start.shape[0]):
-        for p in range(kind.shape[0]):
-            kd = kind[p]
-            if kd == 0:
-                s = numba.uint64(hdr_base + (i * q + a[p]) * 31)
-                n = numba.uint64(31)
-            elif kd == 1:
-                s = numba.uint64(a[p])
-                n = numba.uint64(b[p])
-            else:
-                s = numba.uint64(t_start[i, a[p]])
-                n = numba.uint64(t_len[i, a[p]])
-            for j in range(n):            # pieces are short: a byte loop beats slicing
-                out[o + j] = buf[s + j]
-            o += n
-
-
-@numba.njit(cache=True, nogil=True)
-def _scan_numbers(b, starts, lens):  # pragma: no cover - compiled
-    """Where each number of orjson's ``[[a,b],[c,d]]`` starts and how long it is."""
-    k = 0
-    start = numba.uint64(0)
-    inside = False
-    for i in range(numba.uint64(b.shape[0])):       # unsigned: no wraparound check per byte
-        c = b[i]
-        if c == 44 or c == 93 or c == 91:                # , ] [
-            if inside:
-                starts[k] = start
-                lens[k] = i - start
-                k += 1
-                inside = False
-        elif not inside:
-            start = i
-            inside = True
-
-
 @numba.njit(cache=True, nogil=True)
 def due_rows(t, last, thr, restart, keep):  # pragma: no cover - compiled
     """The rows a rate picks, the test of each row in turn: due when ``thr``
@@ -247,11 +102,244 @@ def scene_leaves(inp, masks, lift, c_off, weight_lb, own_aircraft, out, ok):  # 
         o[j], o[j + 1], o[j + 2], o[j + 3], o[j + 4], o[j + 5] = fx, fy, fz, bx, by, bz
 
 
+#: Special slots of an ``Layout`` message (besides numbers, >= 0).
+SLACK, SEC, NSEC = -1, -2, -3
+#: Piece kinds of a layout (``emit``).
+_START, _CONST, _NUM, _CHOICE, _SEC, _NSEC, _END = range(7)
+
+
+class Layout:
+    """The messages of one row for ``emit``: per message its channel id and
+    its text as pieces, ``bytes`` (constant), an ``int`` >= 0 (the row's
+    number of that index, as orjson writes it) or SLACK / SEC / NSEC (the
+    slack flags' JSON by the row's slack mask; the seconds and nanoseconds of
+    the row's log time). Several layouts share one constant buffer (``Layouts``)."""
+
+    def __init__(self, messages: Sequence[tuple[int, Sequence[bytes | int]]]):
+        self.messages = [(int(c), list(p)) for c, p in messages]
+        self.numbers = sum(1 for _, p in self.messages for x in p if isinstance(x, int) and x >= 0)
+        self.const_len = sum(len(x) for _, p in self.messages for x in p if isinstance(x, bytes))
+        self.slots = sum(1 for _, p in self.messages for x in p if isinstance(x, int))
+
+
+class Layouts:
+    """Layouts (at most three: the flat channels, the scene, the scene with
+    the helicopter) compiled into ``emit``'s piece arrays."""
+
+    def __init__(self, layouts: Sequence[Layout | None], choices: Sequence[bytes] = ()):
+        consts: list[bytes] = []
+        off = 0
+        kind: list[int] = []
+        a: list[int] = []
+        b: list[int] = []
+        bounds = []
+
+        def const(x: bytes) -> None:
+            nonlocal off
+            kind.append(_CONST)
+            a.append(off)
+            b.append(len(x))
+            consts.append(x)
+            off += len(x)
+
+        for lay in layouts:
+            start = len(kind)
+            for cid, pieces in (lay.messages if lay is not None else []):
+                kind.append(_START), a.append(cid), b.append(0)
+                pending = b""
+                for x in pieces:
+                    if isinstance(x, bytes):
+                        pending += x
+                        continue
+                    if pending:
+                        const(pending)
+                        pending = b""
+                    k = _NUM if x >= 0 else {SLACK: _CHOICE, SEC: _SEC, NSEC: _NSEC}[x]
+                    kind.append(k), a.append(max(x, 0)), b.append(0)
+                if pending:
+                    const(pending)
+                kind.append(_END), a.append(0), b.append(0)
+            bounds += [start, len(kind)]
+        bounds += [0, 0] * (3 - len(layouts))
+        ch_off = []
+        for x in choices:
+            ch_off.append(off)
+            consts.append(x)
+            off += len(x)
+        self.kind = np.array(kind, dtype=_I64)
+        self.a = np.array(a, dtype=_I64)
+        self.b = np.array(b, dtype=_I64)
+        self.bounds = np.array(bounds, dtype=_I64)
+        self.consts = np.frombuffer(b"".join(consts) or b"\0", dtype=np.uint8)
+        self.ch_off = np.array(ch_off or [0], dtype=_I64)
+        self.ch_len = np.array([len(x) for x in choices] or [0], dtype=_I64)
+        self.layouts = list(layouts)
+        self.max_choice = max([len(x) for x in choices] or [0])
+
+    def bound(self, rows_per_layout: Sequence[int]) -> int:
+        """Bytes the records of that many rows of each layout take at most."""
+        total = 0
+        for lay, k in zip(self.layouts, rows_per_layout):
+            if lay is not None and k:
+                per = lay.const_len + HEADER_SIZE * len(lay.messages) + 24 * lay.slots + self.max_choice
+                total += k * per
+        return total
+
+
+def numbers_text(vals: np.ndarray) -> np.ndarray:
+    """orjson's text of a (k, m) float matrix, ``[[a,b],[c,d]]`` (the
+    shortest round-trip form; NaN, infinities: null), as uint8."""
+    vals = np.ascontiguousarray(vals, dtype=float)
+    if vals.size == 0:
+        return np.frombuffer(b"[]", dtype=np.uint8)
+    return np.frombuffer(orjson.dumps(vals, option=_OPT), dtype=np.uint8)
+
+
+@numba.njit(cache=True, nogil=True, inline="always")
+def _put_u(out, o, v, nbytes):  # pragma: no cover - compiled
+    """``v`` little endian in ``nbytes`` bytes at ``out[o:]``."""
+    for j in range(nbytes):
+        out[o + j] = (v >> (8 * j)) & 0xFF
+
+
+@numba.njit(cache=True, nogil=True, inline="always")
+def _copy(out, o, src, s, n):  # pragma: no cover - compiled
+    """``src[s:s+n]`` to ``out[o:]``; returns the end. Unsigned indices: no
+    negative-index wraparound per byte (6x faster); pieces are short, so a
+    byte loop beats slicing."""
+    d = numba.uint64(o)
+    s = numba.uint64(s)
+    for j in range(numba.uint64(n)):
+        out[d + j] = src[s + j]
+    return o + n
+
+
+@numba.njit(cache=True, nogil=True, inline="always")
+def _put_int(out, o, v):  # pragma: no cover - compiled
+    """The decimal text of an int64 at ``out[o:]``; returns the end."""
+    if v < 0:
+        out[o] = 45
+        o += 1
+        v = -v
+    n = 1
+    w = v // 10
+    while w > 0:
+        w //= 10
+        n += 1
+    for j in range(n - 1, -1, -1):
+        out[o + j] = 48 + v % 10
+        v //= 10
+    return o + n
+
+
+@numba.njit(cache=True, nogil=True, inline="always")
+def _parse_row(txt, cur, m, tok_s, tok_l):  # pragma: no cover - compiled
+    """The next row's ``m`` numbers of an orjson matrix text, from ``cur``
+    (where each starts, how long it is); returns where the row ends."""
+    c = numba.uint64(cur)
+    for j in range(m):
+        x = txt[c]
+        while x == 44 or x == 91 or x == 93:          # , [ ]
+            c += numba.uint64(1)
+            x = txt[c]
+        s = c
+        while x != 44 and x != 93:
+            c += numba.uint64(1)
+            x = txt[c]
+        tok_s[j] = s
+        tok_l[j] = c - s
+    return numba.int64(c)
+
+
+@numba.njit(cache=True, nogil=True)
+def _emit_row(kind, a, b, lo, hi, consts, ch_off, ch_len, txt, tok_s, tok_l, mask, ns, seqc, out, o,
+              ix_ch, ix_log, ix_off, nix):  # pragma: no cover - compiled
+    """Pieces ``lo:hi`` of a layout for one row (see ``emit``)."""
+    start = o
+    sec = ns // 1000000000
+    nsec = ns - sec * 1000000000
+    for p in range(lo, hi):
+        kd = kind[p]
+        if kd == 1:                                   # a constant
+            o = _copy(out, o, consts, a[p], b[p])
+        elif kd == 2:                                 # a number
+            o = _copy(out, o, txt, tok_s[a[p]], tok_l[a[p]])
+        elif kd == 0:                                 # a message: its record header
+            cid = a[p]
+            start = o
+            out[o] = 5
+            _put_u(out, o + 9, cid, 2)
+            _put_u(out, o + 11, seqc[cid], 4)
+            seqc[cid] += 1
+            _put_u(out, o + 15, ns, 8)
+            _put_u(out, o + 23, ns, 8)
+            ix_ch[nix] = cid
+            ix_log[nix] = ns
+            ix_off[nix] = o
+            nix += 1
+            o += 31
+        elif kd == 6:                                 # its end: the record length
+            _put_u(out, start + 1, o - start - 9, 8)
+        elif kd == 3:                                 # the slack flags
+            o = _copy(out, o, consts, ch_off[mask], ch_len[mask])
+        elif kd == 4:
+            o = _put_int(out, o, sec)
+        else:
+            o = _put_int(out, o, nsec)
+    return o, nix
+
+
+@numba.njit(cache=True, nogil=True)
+def emit(kind, a, b, bounds, consts, ch_off, ch_len, ns, flat_row, scene_kind, mask, ftxt, m_flat, stxt,
+         m_scene, ev_ptr, ev_blob, ev_off, ev_len, ev_cid, seqc, out, o, ix_ch, ix_log,
+         ix_off):  # pragma: no cover - compiled
+    """The MCAP Message records of a chunk of rows into ``out`` from byte
+    ``o``, row by row as ``McapSink.write`` adds them: the flat channels
+    (``flat_row``: layout 0, numbers from ``ftxt``), the row's ready-made
+    event records (``ev_ptr``; their sequence numbers are filled in here),
+    the scene (``scene_kind`` 0 / 1: layout 1 / 2, numbers from ``stxt``).
+    Sequence numbers go on per channel in ``seqc``; each record's channel,
+    log time and offset go to ``ix_*``. Returns the end of the records and
+    the number of index entries."""
+    m = max(m_flat, m_scene, 1)
+    tok_s = np.empty(m, dtype=np.int64)
+    tok_l = np.empty(m, dtype=np.int64)
+    fcur = 0
+    scur = 0
+    nix = 0
+    for i in range(ns.shape[0]):
+        t = ns[i]
+        if flat_row[i]:
+            fcur = _parse_row(ftxt, fcur, m_flat, tok_s, tok_l)
+            o, nix = _emit_row(kind, a, b, bounds[0], bounds[1], consts, ch_off, ch_len, ftxt, tok_s, tok_l,
+                               mask[i], t, seqc, out, o, ix_ch, ix_log, ix_off, nix)
+        for e in range(ev_ptr[i], ev_ptr[i + 1]):
+            _put_u(ev_blob, ev_off[e] + 11, seqc[ev_cid], 4)
+            seqc[ev_cid] += 1
+            ix_ch[nix] = ev_cid
+            ix_log[nix] = t
+            ix_off[nix] = o
+            nix += 1
+            o = _copy(out, o, ev_blob, ev_off[e], ev_len[e])
+        sk = scene_kind[i]
+        if sk >= 0:
+            scur = _parse_row(stxt, scur, m_scene, tok_s, tok_l)
+            o, nix = _emit_row(kind, a, b, bounds[2 + 2 * sk], bounds[3 + 2 * sk], consts, ch_off, ch_len, stxt,
+                               tok_s, tok_l, mask[i], t, seqc, out, o, ix_ch, ix_log, ix_off, nix)
+    return o, nix
+
+
 def warm_up() -> None:
     """Compile (or load from numba's cache) the loops above, so a writer
     process forked afterwards has them ready."""
-    tmpl = RowTemplate([[b"{", 0, b"}"]])
-    tmpl.render([Tokens.numbers(np.zeros((1, 1)))], [1], np.zeros((1, 1), dtype=_I64), np.zeros(1, dtype=_I64))
+    lay = Layouts([Layout([(1, [b"{", 0, b",", SLACK, b",", SEC, b",", NSEC, b"}"])])], [b"x"])
+    z = np.zeros(2, dtype=_I64)
+    out = np.empty(lay.bound((1, 0, 0)) + 64, dtype=np.uint8)
+    emit(lay.kind, lay.a, lay.b, lay.bounds, lay.consts, lay.ch_off, lay.ch_len, np.zeros(1, dtype=_I64),
+         np.ones(1, dtype=np.bool_), np.full(1, -1, dtype=np.int8), np.zeros(1, dtype=_I64),
+         numbers_text(np.zeros((1, 1))), 1, numbers_text(np.zeros((1, 1))), 1, z, np.zeros(1, dtype=np.uint8),
+         z[:1], z[:1], 0, np.zeros(2, dtype=_I64), out, 0, np.empty(1, dtype=_I64), np.empty(1, dtype=_I64),
+         np.empty(1, dtype=_I64))
     due_rows(np.zeros(1), 0.0, 1.0, True, np.empty(1, dtype=_I64))
     scene_leaves(np.zeros((1, 22)), np.zeros(1, dtype=_I64), np.zeros((4, 3)), np.zeros(3), 1.0, False,
                  np.empty((1, 64)), np.empty(1, dtype=np.bool_))

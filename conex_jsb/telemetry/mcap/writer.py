@@ -18,20 +18,16 @@ from typing import Any, Mapping
 
 import numpy as np
 import orjson
-from mcap.records import MessageIndex
-from mcap.opcode import Opcode
-from mcap.writer import CompressionType, Writer
 
 from ... import units
 from ..settings import McapSettings, load_settings
 from ..sink import CONTROLLER_COLUMNS, EventDetector, has_aircraft, n_rows, slack_masks, value
 from . import foxglove as fg
 from . import render
-from .render import HEADER_SIZE
+from .chunkfile import McapFile
 from .schemas import CABLE_FIELDS, HOOK_FIELDS, LOAD_STATE_FIELDS, TOPICS, schema_bytes
 
 NS_PER_S = 1_000_000_000
-_COMPRESSION = {"zstd": CompressionType.ZSTD, "lz4": CompressionType.LZ4, "none": CompressionType.NONE}
 
 
 def _clean(v: Any) -> Any:
@@ -91,81 +87,14 @@ _SCENE_INPUTS = (
 )
 
 
-class _ArrayIndex(MessageIndex):
-    """A chunk's message index of one channel, kept as numpy (log time,
-    offset) blocks and written in one go (the library writes it number by number)."""
-
-    def __init__(self, channel_id: int, records: list | None = None):
-        super().__init__(channel_id=channel_id, records=list(records or []))
-        self.blocks: list[np.ndarray] = []
-
-    def append_block(self, log_ns: np.ndarray, offsets: np.ndarray) -> None:
-        if self.records:                      # single messages added before: keep the order
-            self.blocks.append(np.asarray(self.records, dtype="<u8").reshape(-1, 2))
-            self.records.clear()
-        self.blocks.append(np.column_stack((log_ns, offsets)).astype("<u8"))
-
-    def write(self, stream) -> None:
-        blocks = self.blocks + ([np.asarray(self.records, dtype="<u8").reshape(-1, 2)] if self.records else [])
-        body = b"".join(b.tobytes() for b in blocks)
-        stream.start_record(Opcode.MESSAGE_INDEX)
-        stream.write2(self.channel_id)
-        stream.write4(len(body))
-        stream.write(body)
-        stream.finish_record()
-
-
-class BulkWriter(Writer):
-    """The mcap library's Writer plus ``add_records``: ready-made Message
-    records (render.py) appended to the open chunk in one go, with the same
-    chunk, message-index and statistics bookkeeping ``add_message`` does one
-    message at a time. Relies on the Writer's private state (mcap 1.x); the
-    tests read every log back with the mcap library's reader, so a change
-    there shows."""
-
-    def add_records(self, data: bytes, channel_ids: np.ndarray, log_ns: np.ndarray, rec_lens: np.ndarray) -> None:
-        n = len(rec_lens)
-        if n == 0:
-            return
-        cb = getattr(self, "_Writer__chunk_builder", None)
-        st = getattr(self, "_Writer__statistics", None)
-        if cb is None or st is None:          # no chunking: one at a time
-            ends = np.cumsum(rec_lens).tolist()
-            for c, t, a, b in zip(channel_ids.tolist(), log_ns.tolist(), [0] + ends[:-1], ends):
-                rec = data[a:b]
-                self.add_message(c, t, rec[HEADER_SIZE:], t, int.from_bytes(rec[11:15], "little"))
-            return
-        offsets = cb.record_writer.count + np.cumsum(rec_lens) - rec_lens
-        t_min, t_max = int(log_ns.min()), int(log_ns.max())
-        if st.message_count == 0:
-            st.message_start_time = t_min
-        else:
-            st.message_start_time = min(t_min, st.message_start_time)
-        st.message_end_time = max(t_max, st.message_end_time)
-        st.message_count += n
-        if cb.num_messages == 0:
-            cb.message_start_time = t_min
-        else:
-            cb.message_start_time = min(cb.message_start_time, t_min)
-        cb.message_end_time = max(cb.message_end_time, t_max)
-        cb.num_messages += n
-        for cid in np.unique(channel_ids).tolist():
-            sel = channel_ids == cid
-            st.channel_message_counts[cid] += int(sel.sum())
-            mi = cb.message_indices.get(cid)
-            if not isinstance(mi, _ArrayIndex):
-                mi = cb.message_indices[cid] = _ArrayIndex(cid, mi.records if mi else None)
-            mi.append_block(log_ns[sel], offsets[sel])
-        cb.record_writer.write(data)
-        self._Writer__maybe_finalize_chunk()
-
-
 def _json_key(k: str) -> bytes:
     return json.dumps(k).encode()
 
 
 _SLACK_JSON = [("[" + ",".join("true" if m & (1 << b) else "false" for b in range(4)) + "]").encode()
                for m in range(16)]
+_NO_TEXT = np.zeros(1, dtype=np.uint8)
+_NO_EVENTS = (np.zeros(1, dtype=np.int64), np.zeros(1, dtype=np.int64))
 
 
 class Geometry:
@@ -202,11 +131,11 @@ class McapSink:
         self.path = Path(path)
         self.settings = settings or load_settings().mcap
         self._lock = threading.Lock()
-        self._writer: BulkWriter | None = None
+        self._writer: McapFile | None = None
         self._file = None
         self._channels: dict[str, int] = {}
         self._schemas: dict[str, int] = {}
-        self._seq: dict[str, int] = {}
+        self._seqc = np.zeros(8, dtype=np.int64)      # next sequence number, per channel id
         self._detector = EventDetector(slack_threshold_lb)
         self._last_flush = time.monotonic()
         self._last_scene_t = -math.inf
@@ -229,7 +158,12 @@ class McapSink:
             if sid is None:
                 sid = self._schemas[name] = self._writer.register_schema(name, "jsonschema", schema_bytes(name))
             cid = self._channels[topic] = self._writer.register_channel(topic, "json", sid)
+            self._grow_seq(cid)
         return cid
+
+    def _grow_seq(self, cid: int) -> None:
+        if cid >= len(self._seqc):
+            self._seqc = np.concatenate((self._seqc, np.zeros(cid + 8, dtype=np.int64)))
 
     def register_topic(self, topic: str, schema_name: str, schema: Mapping[str, Any]) -> None:
         """A channel beyond the standard ones (the monitor's raw MAVLink topics)."""
@@ -240,7 +174,8 @@ class McapSink:
             if sid is None:
                 sid = self._schemas[schema_name] = self._writer.register_schema(
                     schema_name, "jsonschema", json.dumps(schema).encode())
-            self._channels[topic] = self._writer.register_channel(topic, "json", sid)
+            self._channels[topic] = cid = self._writer.register_channel(topic, "json", sid)
+            self._grow_seq(cid)
 
     def add(self, topic: str, log_ns: int, msg: Mapping[str, Any], publish_ns: int | None = None) -> None:
         """Append one JSON message (caller holds no lock)."""
@@ -248,10 +183,10 @@ class McapSink:
         with self._lock:
             if self._writer is None:
                 raise RuntimeError(f"{self.path}: write after close")
-            seq = self._seq.get(topic, 0)
-            self._seq[topic] = seq + 1
-            self._writer.add_message(self._channel(topic), log_ns, data,
-                                     log_ns if publish_ns is None else publish_ns, seq)
+            cid = self._channel(topic)
+            seq = int(self._seqc[cid])
+            self._seqc[cid] = seq + 1
+            self._writer.add_message(cid, log_ns, data, log_ns if publish_ns is None else publish_ns, seq)
             self.messages_written += 1
             self._maybe_flush_locked()
 
@@ -276,8 +211,8 @@ class McapSink:
         meta = dict(meta or {})
         self.path.parent.mkdir(parents=True, exist_ok=True)
         self._file = open(self.path, "wb")
-        self._writer = BulkWriter(self._file, chunk_size=self.settings.chunk_size_bytes,
-                              compression=_COMPRESSION[self.settings.compression])
+        self._writer = McapFile(self._file, chunk_size=self.settings.chunk_size_bytes,
+                                compression=self.settings.compression, level=self.settings.compression_level)
         self._writer.start(profile=self._profile, library="conex-jsb")
         self._geom = Geometry(meta.get("config", meta))
         ver = _version()
@@ -362,12 +297,11 @@ class McapSink:
             self._last_scene_t = t
             self._write_scene(sample, ns, mask)
 
-    def _flat_template(self, keys_ctrl: tuple[str, ...], keys_ac: tuple[str, ...], present
-                       ) -> tuple[render.RowTemplate, list[str], list[str]]:
-        """The flat channels of one row as one template (cached per column
-        set): its slots, in order, are the float columns returned (the
-        ``t_s`` tails of controllers and aircraft use ``t``) and then the
-        slack choice; also the topics of its messages."""
+    def _flat_layout(self, keys_ctrl: tuple[str, ...], keys_ac: tuple[str, ...], present
+                     ) -> tuple[render.Layout, list[str]]:
+        """The flat channels of one row as one layout (cached per column
+        set): its numbers, in order, are the float columns returned (the
+        ``t_s`` tails of controllers and aircraft use ``t``); then the slack flags."""
         key = ("flat", keys_ctrl, keys_ac, tuple(k for k in LOAD_STATE_FIELDS + HOOK_FIELDS + CABLE_FIELDS
                                                  if k in present))
         cached = self._templates.get(key)
@@ -387,25 +321,44 @@ class McapSink:
                 out.append(slot(k) if k in present else b"null")
             return out + list(tail) + [b"}"]
 
-        msgs = [fields(LOAD_STATE_FIELDS), fields(HOOK_FIELDS)]
-        topics = ["/conex/load_state", "/conex/hook_forces"]
-        slack = [b',"slack":', -1]
-        msgs.append(fields(CABLE_FIELDS, slack))
-        topics.append("/conex/cable_tensions")
+        msgs = [("/conex/load_state", fields(LOAD_STATE_FIELDS)), ("/conex/hook_forces", fields(HOOK_FIELDS)),
+                ("/conex/cable_tensions", fields(CABLE_FIELDS, [b',"slack":', render.SLACK]))]
         for topic, keys in (("/conex/controllers", keys_ctrl), ("/conex/aircraft", keys_ac)):
             if keys:
-                msgs.append(fields(keys, [b',"t_s":', slot("\0t")]))
-                topics.append(topic)
-        n_num = len(cols)
-        msgs = [[n_num if p == -1 else p for p in m] for m in msgs]     # the slack choice after the numbers
-        cached = self._templates[key] = (render.RowTemplate(msgs), cols, topics)
+                msgs.append((topic, fields(keys, [b',"t_s":', slot("\0t")])))
+        cached = self._templates[key] = (render.Layout([(self._channel(tp), m) for tp, m in msgs]), cols)
+        return cached
+
+    def _scene_layout(self, n_leaves: int, heli: bool) -> render.Layout:
+        """``_scene_templates`` as a layout: leaf k is number k, then the stamp's sec and nsec."""
+        key = ("scene-layout", n_leaves, heli)
+        cached = self._templates.get(key)
+        if cached is None:
+            special = {n_leaves: render.SEC, n_leaves + 1: render.NSEC}
+            msgs = []
+            for topic, tmpl, order in self._scene_templates(n_leaves, heli):
+                pieces = [p.replace(b"%%", b"%") for p in tmpl.split(b"%b")]
+                msg: list = [pieces[0]]
+                for k, piece in zip(order, pieces[1:]):
+                    msg += [special.get(k, k), piece]
+                msgs.append((self._channel(topic), msg))
+            cached = self._templates[key] = render.Layout(msgs)
+        return cached
+
+    def _layouts(self, flat: render.Layout | None, n_leaves: int | None) -> render.Layouts:
+        key = ("layouts", id(flat), n_leaves)
+        cached = self._templates.get(key)
+        if cached is None:
+            scene = [None, None] if n_leaves is None else [self._scene_layout(n_leaves, h) for h in (False, True)]
+            cached = self._templates[key] = render.Layouts([flat] + scene, _SLACK_JSON)
         return cached
 
     def write_columns(self, columns: Mapping[str, Any]) -> None:
         """A chunk of samples (sink.py): the same messages ``write`` of each
         row makes (the same JSON values, formatted by orjson), rendered for
-        the whole chunk at once (render.py) and appended to the file as one
-        block of records."""
+        the whole chunk at once straight into the open MCAP chunk (render.py's
+        ``emit``: orjson formats the numbers of all rows in one call, one
+        compiled loop writes the records)."""
         n = n_rows(columns)
         if n == 0:
             return
@@ -419,25 +372,51 @@ class McapSink:
         with self._lock:
             if self._writer is None:
                 raise RuntimeError(f"{self.path}: write after close")
-            groups = []            # (records, record lengths k x q, channel ids q, rows k, priority q, log ns k)
+            flat, ftxt, m_flat = None, _NO_TEXT, 0
+            flat_row = np.zeros(n, dtype=np.bool_)
             if len(sel):
                 ctrl_keys, ac_keys = self._keys_for(cols)
-                tmpl, names, topics = self._flat_template(ctrl_keys, ac_keys, cols.keys())
-                vals = np.column_stack([t[sel] if c == "\0t" else cols[c][sel] for c in names])
-                groups.append(self._render(tmpl, topics, [render.Tokens.numbers(vals),
-                                                          render.Tokens.choices(_SLACK_JSON, masks[sel])],
-                                           sel, ns[sel], np.arange(len(topics))))
+                flat, names = self._flat_layout(ctrl_keys, ac_keys, cols.keys())
+                ftxt = render.numbers_text(np.column_stack([t[sel] if c == "\0t" else cols[c][sel] for c in names]))
+                m_flat = len(names)
+                flat_row[sel] = True
+            scene_kind = np.full(n, -1, dtype=np.int8)
+            stxt, m_scene, n_leaves, n_heli, n_scene = _NO_TEXT, 0, None, 0, 0
             if len(scene_rows):
-                groups.extend(self._scene_groups(cols, scene_rows, ns, masks))
+                leaves, ok = self._scene_leaf_matrix(cols, scene_rows, masks)
+                rows = scene_rows[ok]
+                heli = np.zeros(len(rows), dtype=np.int8)
+                for j, tj in enumerate((ns[rows] / NS_PER_S).tolist()):
+                    if tj - self._last_heli_t >= 1.0 or tj < self._last_heli_t:
+                        self._last_heli_t = tj
+                        heli[j] = 1
+                scene_kind[rows] = heli
+                m_scene = n_leaves = leaves.shape[1]
+                stxt = render.numbers_text(leaves[ok])
+                n_scene, n_heli = len(rows), int(heli.sum())
+            lay = self._layouts(flat, n_leaves)
+            ev_ptr = np.zeros(n + 1, dtype=np.int64)
+            ev_blob, (ev_off, ev_len), ev_cid = _NO_TEXT, _NO_EVENTS, 0
             if events:
-                cid = self._channel("/conex/events")
-                s0 = self._seq.get("/conex/events", 0)
-                self._seq["/conex/events"] = s0 + len(events)
-                ev_ns = ns[[i for i, _, _ in events]]
-                data, lens = render.records([cid] * len(events), range(s0, s0 + len(events)), ev_ns,
+                ev_cid = self._channel("/conex/events")
+                ev_rows = np.array([i for i, _, _ in events], dtype=np.int64)
+                data, lens = render.records([ev_cid] * len(events), [0] * len(events), ns[ev_rows],
                                             [encode_json(self._event_msg(t[i], kind, text)) for i, kind, text in events])
-                groups.append((data, lens[:, None], [cid], np.array([i for i, _, _ in events]), [10], ev_ns))
-            self._append_groups(groups)
+                ev_blob = np.frombuffer(data, dtype=np.uint8).copy()
+                ev_len = lens.astype(np.int64)
+                ev_off = np.cumsum(ev_len) - ev_len
+                ev_ptr = np.searchsorted(ev_rows, np.arange(n + 1)).astype(np.int64)
+            w = self._writer
+            n_msgs = sum(len(lo.messages) * k for lo, k in zip(lay.layouts, (len(sel), n_scene - n_heli, n_heli))
+                         if lo is not None) + len(events)
+            buf = w.reserve(lay.bound((len(sel), n_scene - n_heli, n_heli)) + len(ev_blob))
+            ix = np.empty((3, n_msgs), dtype=np.int64)
+            end, k = render.emit(lay.kind, lay.a, lay.b, lay.bounds, lay.consts, lay.ch_off, lay.ch_len, ns,
+                                 flat_row, scene_kind, masks, ftxt, m_flat, stxt, m_scene, ev_ptr, ev_blob,
+                                 ev_off, ev_len, ev_cid, self._seqc, buf, w.n, ix[0], ix[1], ix[2])
+            w.commit(end, ix[0, :k], ix[1, :k], ix[2, :k])
+            self.messages_written += k
+            self._maybe_flush_locked()
 
     def _due_rows(self, t: np.ndarray, attr: str, hz: float, what: str) -> np.ndarray:
         """Rows due at ``hz`` of simulation time (0: every row) after the last
@@ -452,70 +431,16 @@ class McapSink:
         setattr(self, attr, last)
         return keep[:k]
 
-    def _render(self, tmpl: render.RowTemplate, topics: list[str], tokens, rows: np.ndarray,
-                log_ns: np.ndarray, prio, ordinal: np.ndarray | None = None, n_rows_total: int | None = None):
-        """One group of records: ``tmpl`` for ``rows``; sequence numbers go on
-        per topic (a topic may appear several times in a row: /tf). When
-        groups of the same topics share a chunk, ``ordinal`` is each row's
-        place among all their ``n_rows_total`` rows."""
-        k = len(rows)
-        if ordinal is None:
-            ordinal, n_rows_total = np.arange(k), k
-        cids = [self._channel(tp) for tp in topics]
-        seq = np.empty((k, len(topics)), dtype=np.int64)
-        count: dict[str, int] = {}
-        for j, tp in enumerate(topics):
-            count[tp] = count.get(tp, 0) + 1
-        seen: dict[str, int] = {}
-        for j, tp in enumerate(topics):
-            r = seen.get(tp, 0)
-            seen[tp] = r + 1
-            seq[:, j] = self._seq.get(tp, 0) + ordinal * count[tp] + r
-        for tp, c in count.items():
-            self._seq[tp] = self._seq.get(tp, 0) + n_rows_total * c
-        data, lens = tmpl.render(tokens, cids, seq, log_ns)
-        return data, lens, cids, rows, prio, log_ns
-
-    def _append_groups(self, groups) -> None:
-        """Records of several groups to the file in row order (in a row: by
-        priority, as ``write`` emits them): one join of contiguous runs."""
-        if not groups:
-            return
-        parts = []
-        for gi, (data, lens, cids, rows, prio, log_ns) in enumerate(groups):
-            k, q = lens.shape
-            end = np.cumsum(lens.ravel())
-            parts.append((np.full(k * q, gi), end - lens.ravel(), lens.ravel(),
-                          np.repeat(rows, q), np.tile(np.asarray(prio), k),
-                          np.tile(np.asarray(cids, dtype=np.int64), k), np.repeat(log_ns, q)))
-        g, start, ln, row, pr, cid, lns = (np.concatenate(x) for x in zip(*parts))
-        order = np.lexsort((pr, row))
-        g, start, ln, cid, lns = g[order], start[order], ln[order], cid[order], lns[order]
-        brk = np.flatnonzero((g[1:] != g[:-1]) | (start[1:] != start[:-1] + ln[:-1])) + 1
-        run_a = np.concatenate(([0], brk))
-        cum = np.concatenate(([0], np.cumsum(ln)))
-        run_len = cum[np.concatenate((brk, [len(g)]))] - cum[run_a]
-        views = [memoryview(d[0]) for d in groups]
-        data = b"".join([views[gg][s:s + m] for gg, s, m in zip(g[run_a].tolist(), start[run_a].tolist(),
-                                                                run_len.tolist())])
-        self._writer.add_records(data, cid, lns, ln)
-        self.messages_written += len(ln)
-        self._maybe_flush_locked()
-
     def _add_many(self, items: list[tuple[str, int, bytes]]) -> None:
         """Ready-made messages (topic, log ns, JSON) to the file, in order."""
         with self._lock:
             if self._writer is None:
                 raise RuntimeError(f"{self.path}: write after close")
-            cids, seqs = [], []
-            for topic, _, _ in items:
-                cids.append(self._channel(topic))
-                s = self._seq.get(topic, 0)
-                self._seq[topic] = s + 1
-                seqs.append(s)
-            lns = np.array([ns for _, ns, _ in items], dtype=np.int64)
-            data, lens = render.records(cids, seqs, lns, [d for _, _, d in items])
-            self._writer.add_records(data, np.array(cids, dtype=np.int64), lns, lens)
+            for topic, ns, data in items:
+                cid = self._channel(topic)
+                seq = int(self._seqc[cid])
+                self._seqc[cid] = seq + 1
+                self._writer.add_message(cid, ns, data, ns, seq)
             self.messages_written += len(items)
             self._maybe_flush_locked()
 
@@ -561,43 +486,6 @@ class McapSink:
                 emit(topic, ns, data)
         else:
             self._add_many([(topic, ns, data) for topic, data in out])
-        return out
-
-    def _scene_groups(self, cols: Mapping[str, np.ndarray], rows: np.ndarray, ns: np.ndarray, masks: np.ndarray):
-        """The /tf frames and /scene of the scene rows, as record groups (with
-        and without the once-a-second helicopter): ``_write_scene`` of each row."""
-        leaves, ok = self._scene_leaf_matrix(cols, rows, masks)
-        rows, leaves = rows[ok], leaves[ok]
-        heli = np.zeros(len(rows), dtype=bool)
-        for j, t in enumerate((ns[rows] / NS_PER_S).tolist()):
-            if t - self._last_heli_t >= 1.0 or t < self._last_heli_t:
-                self._last_heli_t = t
-                heli[j] = True
-        out = []
-        seq0 = dict(self._seq)
-        for h in (False, True):
-            sel = rows[heli == h]
-            if not len(sel):
-                continue
-            key = ("scene-row", leaves.shape[1], h)
-            cached = self._templates.get(key)
-            if cached is None:
-                msgs, topics = [], []
-                for topic, tmpl, order in self._scene_templates(leaves.shape[1], h):
-                    pieces = [p.replace(b"%%", b"%") for p in tmpl.split(b"%b")]
-                    msg: list = [pieces[0]]
-                    for slot, piece in zip(order, pieces[1:]):
-                        msg += [slot, piece]
-                    msgs.append(msg)
-                    topics.append(topic)
-                cached = self._templates[key] = (render.RowTemplate(msgs), topics)
-            tmpl, topics = cached
-            lns = ns[sel]
-            tokens = [render.Tokens.numbers(leaves[heli == h]),
-                      render.Tokens.numbers(np.column_stack((lns // NS_PER_S, lns % NS_PER_S)))]
-            self._seq.update({tp: seq0.get(tp, 0) for tp in topics})
-            out.append(self._render(tmpl, topics, tokens, sel, lns, 20 + np.arange(len(topics)),
-                                    np.flatnonzero(heli == h), len(rows)))
         return out
 
     def _scene_leaf_matrix(self, cols: Mapping[str, np.ndarray], rows: np.ndarray, masks: np.ndarray
