@@ -27,8 +27,11 @@ once per batch, not per chunk; at the end the last batch is left to write.
 """
 from __future__ import annotations
 
+import gc
+import mmap
 import os
 import pickle
+import select
 import signal
 import sys
 import time
@@ -56,19 +59,24 @@ class ProcessSink:
     """``sinks`` behind one sink, run in a writer process (see the module)."""
 
     def __init__(self, sinks: Iterable[Any], max_batch_rows: int = 5000, batch_wait_s: float = 0.01,
-                 close_timeout_s: float = 30.0, pipe_bytes: int = 1 << 20):
+                 close_timeout_s: float = 30.0, pipe_bytes: int = 1 << 20, ring_bytes: int = 2 << 20):
         self.fan = FanoutSink(sinks)
         self.max_batch_rows = max_batch_rows
         self.batch_wait_s = batch_wait_s
         self.cpu_s: float | None = None           # the writer's CPU time, after close
         self.close_timeout_s = close_timeout_s
         self.pipe_bytes = pipe_bytes
+        self.ring_bytes = ring_bytes
+        self._ring: _Ring | None = None
+        self._ack: int | None = None              # the child's "ring space freed" wake-ups
         self._errors: list[str] = []
         self._conn: Connection | None = None
         self._result: Connection | None = None
         self._pid: int | None = None
-        self._buf: np.ndarray | None = None       # rows not sent yet: t_s | outputs | extra (see chunk)
-        self._rows = 0
+        self._rows = 0                            # rows of the batch not sent yet (see chunk)
+        self._buf_at = 0                          # where its outputs start in the ring (a position that only grows)
+        self._times: list[bytes] = []
+        self._extra: list[dict] = []
         self._shape: tuple = ()
         self._pending_since = 0.0
 
@@ -94,29 +102,43 @@ class ProcessSink:
                 pre()
         r, w = os.pipe()
         rr, rw = os.pipe()
+        ar, aw = os.pipe()
+        os.set_blocking(aw, False)                    # a wake-up never blocks the child
+        ring = _Ring.take(self.ring_bytes)
         try:
             import fcntl
 
             fcntl.fcntl(w, _F_SETPIPE_SZ, self.pipe_bytes)
         except (ImportError, OSError):
             pass                                      # the default capacity: the child just batches less
-        pid = os.fork()
+        gc.freeze()                                   # the child's collector leaves the inherited objects
+        try:                                          # alone: their pages stay shared, not copied
+            pid = os.fork()
+        except OSError:
+            gc.unfreeze()
+            raise
         if pid == 0:                                  # the writer
             code = 1
             try:
                 os.close(w)
                 os.close(rr)
+                os.close(ar)
                 for fd in _OPEN_PIPES:
                     try:
                         os.close(fd)
                     except OSError:
                         pass
+                _trim_heap()                          # the free heap, not shared: the simulation reuses it without copies
                 code = _child(self.fan, Connection(r, writable=False), Connection(rw, readable=False),
-                              self.max_batch_rows)
+                              self.max_batch_rows, ring, aw)
             finally:
                 os._exit(code)
+        gc.unfreeze()
         os.close(r)
         os.close(rw)
+        os.close(aw)
+        os.set_blocking(ar, False)
+        self._ring, self._ack = ring, ar
         for s in self.fan.sinks:
             detach = getattr(s, "detach", None)
             if detach is not None:
@@ -139,37 +161,79 @@ class ProcessSink:
 
     def chunk(self, t_s: np.ndarray, outputs: np.ndarray, extra: Mapping[str, np.ndarray] | None = None) -> None:
         """A chunk of the simulation's recorded rows, raw (``feed.columns_of``
-        runs in the child). Copied into the batch buffer, which goes into the
-        pipe when ``batch_wait_s`` has passed since its first row (or it holds
-        ``max_batch_rows``): one message, so the writer wakes once per batch."""
+        runs in the child). The output rows are copied straight into the ring
+        shared with the child (one contiguous copy; consecutive chunks of a
+        batch lie back to back there); the times (and extra columns) wait
+        here. When ``batch_wait_s`` has passed since the batch's first row (or
+        it holds ``max_batch_rows``) a small message through the pipe hands
+        the batch over, so the writer wakes once per batch. The rows never go
+        through the pipe (no copy into and out of the kernel); a chunk larger
+        than the ring does, the old way."""
         k = len(t_s)
         if not k or self._conn is None:
             return
         outputs = np.asarray(outputs, dtype=float).reshape(k, -1)
         keys = tuple(extra or ())
-        shape = (outputs.shape[1], keys)
-        if self._rows and (shape != self._shape or self._rows + k > len(self._buf)):
+        m = outputs.shape[1]
+        ring = self._ring
+        need = k * m * 8
+        if need > ring.size:
+            self._send_pending()
+            self._send(("chunk", np.array(t_s, dtype=float), m, {key: np.array(extra[key], dtype=float)
+                                                                 for key in keys}), np.ascontiguousarray(outputs))
+            return
+        shape = (m, keys)
+        if self._rows and (shape != self._shape or self._rows + k > self.max_batch_rows
+                           or not ring.fits(ring.head, need)):
             self._send_pending()
         if not self._rows:
-            width = 1 + outputs.shape[1] + len(keys)
-            if self._buf is None or self._buf.shape != (max(self.max_batch_rows, k), width):
-                self._buf = np.empty((max(self.max_batch_rows, k), width))
-            self._shape = shape
-            self._pending_since = time.monotonic()
-        b, r, m = self._buf, self._rows, outputs.shape[1]
-        b[r:r + k, 0] = t_s
-        b[r:r + k, 1:1 + m] = outputs
-        for j, key in enumerate(keys):
-            b[r:r + k, 1 + m + j] = extra[key]
-        self._rows = r + k
+            self._new_batch(shape, need)
+        if ring.head + need - ring.tail > ring.size:
+            if self._rows:                            # the child can free only what it was handed
+                self._send_pending()
+                self._new_batch(shape, need)
+            if not self._wait_for_room(ring.head + need):
+                return
+        ring.rows(ring.head, k, m)[:] = outputs
+        ring.head += need
+        self._times.append(np.asarray(t_s, dtype=float).tobytes())
+        if keys:
+            self._extra.append({key: np.array(extra[key], dtype=float) for key in keys})
+        self._rows += k
         if self._rows >= self.max_batch_rows or time.monotonic() - self._pending_since >= self.batch_wait_s:
             self._send_pending()
 
+    def _new_batch(self, shape: tuple, nbytes: int) -> None:
+        self._buf_at = self._ring.head = self._ring.start(self._ring.head, nbytes)
+        self._shape = shape
+        self._times, self._extra = [], []
+        self._pending_since = time.monotonic()
+
+    def _wait_for_room(self, end: int) -> bool:
+        """Until the child has read the ring up to ``end`` - ring size (it
+        writes a byte to the ack pipe each time it frees some); False when
+        the child is gone."""
+        ring = self._ring
+        while end - ring.tail > ring.size:
+            try:
+                select.select([self._ack], [], [], 1.0)
+                if not os.read(self._ack, 4096):      # end-of-file: the writer died
+                    raise OSError("the writer process ended")
+            except BlockingIOError:
+                pass
+            except OSError as exc:
+                self._errors.append(f"telemetry writer process: {exc}; its outputs stopped")
+                self._drop_pipe()
+                return False
+        return True
+
     def _send_pending(self) -> None:
-        """The batch: a small header, then its rows' bytes straight from the buffer."""
+        """The batch: its times and extra columns, and where its rows are in the ring."""
         if self._rows and self._conn is not None:
-            n, self._rows = self._rows, 0
-            self._send(("chunk", n, self._shape[0], self._shape[1]), self._buf[:n])
+            self._rows = 0
+            t = b"".join(self._times)                 # raw bytes pickle as a copy, no numpy reduce
+            extra = {key: np.concatenate([e[key] for e in self._extra]) for key in self._shape[1]}
+            self._send(("ring", t, self._shape[0], extra, self._buf_at, self._ring.head))
 
     def write_columns(self, columns: Mapping[str, Any]) -> None:
         if n_rows(columns):
@@ -185,6 +249,9 @@ class ProcessSink:
         self._send(("event", float(t_s), kind, text))
 
     def _drop_pipe(self) -> None:
+        if self._ack is not None:
+            os.close(self._ack)
+            self._ack = None
         if self._conn is not None:
             _OPEN_PIPES.discard(self._conn.fileno())
             try:
@@ -213,6 +280,7 @@ class ProcessSink:
             except ProcessLookupError:
                 pass
         if report is not None:                        # it is exiting: reap it without waiting here
+            self._ring.give_back()                    # it reads the ring no more
             import threading
 
             threading.Thread(target=os.waitpid, args=(self._pid, 0), name="writer-reaper", daemon=True).start()
@@ -220,6 +288,7 @@ class ProcessSink:
         else:
             _, status = os.waitpid(self._pid, 0)
             self._pid = None
+            self._ring.give_back()
         if report is None:
             why = (f"killed by signal {os.WTERMSIG(status)}" if os.WIFSIGNALED(status)
                    else f"exit status {os.WEXITSTATUS(status)}")
@@ -233,8 +302,10 @@ class ProcessSink:
                 setattr(sink, k, v)
 
 
-def _child(fan: FanoutSink, conn: Connection, result: Connection, max_batch_rows: int) -> int:
-    """The writer's loop: until end-of-file, take what waits in the pipe, write it."""
+def _child(fan: FanoutSink, conn: Connection, result: Connection, max_batch_rows: int, ring: "_Ring",
+           ack: int) -> int:
+    """The writer's loop: until end-of-file, take what waits in the pipe, write it;
+    then free the ring space it used and say so on ``ack``."""
     from .feed import columns_of
 
     signal.signal(signal.SIGINT, signal.SIG_IGN)      # Ctrl-C goes to the simulation; it closes us
@@ -250,19 +321,21 @@ def _child(fan: FanoutSink, conn: Connection, result: Connection, max_batch_rows
             items = []
             rows = 0
             try:
-                items.append(_receive(conn))
+                items.append(_receive(conn, ring))
                 while rows < max_batch_rows and conn.poll(0):
-                    items.append(_receive(conn))
+                    items.append(_receive(conn, ring))
                     if items[-1][0] == "chunk":
                         rows += len(items[-1][1])
             except EOFError:
                 eof = True
             for kind, group in _runs(items):
                 if kind == "chunk":
-                    a = np.concatenate([g[1] for g in group]) if len(group) > 1 else group[0][1]
-                    m, keys = group[0][2], group[0][3]
-                    fan.write_columns(columns_of(a[:, 0], a[:, 1:1 + m],
-                                                 {key: a[:, 1 + m + j] for j, key in enumerate(keys)}))
+                    if len(group) == 1:
+                        _, t, out, extra, _ = group[0]
+                    else:
+                        t, out = (np.concatenate([g[j] for g in group]) for j in (1, 2))
+                        extra = {key: np.concatenate([g[3][key] for g in group]) for key in group[0][3]}
+                    fan.write_columns(columns_of(t, out, extra))
                 else:
                     for g in group:
                         if kind == "columns":
@@ -271,6 +344,13 @@ def _child(fan: FanoutSink, conn: Connection, result: Connection, max_batch_rows
                             fan.write(g[1])
                         elif kind == "event":
                             fan.event(*g[1:])
+            freed = max((it[4] for it in items if it[0] == "chunk" and it[4] is not None), default=None)
+            if freed is not None:
+                ring.tail = freed
+                try:
+                    os.write(ack, b"x")
+                except (BlockingIOError, OSError):
+                    pass                              # the pipe is full (a wake-up is waiting) or the run is gone
         fan.close()
         for s in fan.sinks:
             states.append({k: getattr(s, k) for k in _STATE_ATTRS if hasattr(s, k)})
@@ -285,20 +365,87 @@ def _child(fan: FanoutSink, conn: Connection, result: Connection, max_batch_rows
         return 1
 
 
-def _receive(conn: Connection) -> tuple:
-    """One message; a chunk batch as ("chunk", rows (n x width), outputs' width, extra keys)."""
+def _trim_heap() -> None:
+    try:
+        import ctypes
+
+        ctypes.CDLL(None).malloc_trim(0)
+    except (OSError, AttributeError):
+        pass
+
+
+def _receive(conn: Connection, ring: "_Ring") -> tuple:
+    """One message; a batch of rows as ("chunk", times, outputs (n x m), extra
+    columns, the ring position its rows end at or None)."""
     item = pickle.loads(conn.recv_bytes())
     if item[0] == "chunk":
-        _, n, m, keys = item
-        item = ("chunk", np.frombuffer(conn.recv_bytes(), dtype=float).reshape(n, 1 + m + len(keys)), m, keys)
+        _, t, m, extra = item
+        item = ("chunk", t, np.frombuffer(conn.recv_bytes(), dtype=float).reshape(len(t), m), extra, None)
+    elif item[0] == "ring":
+        _, t, m, extra, at, end = item
+        t = np.frombuffer(t, dtype=float)
+        item = ("chunk", t, ring.rows(at, len(t), m), extra, end)
     return item
+
+
+class _Ring:
+    """Shared memory (an anonymous shared mapping made before the fork) for
+    the batches' rows: the simulation's side writes at ``head``, the child
+    frees up to ``tail`` (kept in the mapping's first 8 bytes). Positions only
+    grow; a batch never wraps (it starts at the next lap when it would)."""
+
+    _HEAD = 64
+    _free: list["_Ring"] = []             # rings whose writer has finished: reused (their pages are mapped already)
+
+    @classmethod
+    def take(cls, size: int) -> "_Ring":
+        for i, r in enumerate(cls._free):
+            if r.size == size:
+                r = cls._free.pop(i)
+                r.head = r.tail = 0
+                return r
+        return cls(size)
+
+    def give_back(self) -> None:
+        if self not in _Ring._free:
+            _Ring._free.append(self)
+
+    def __init__(self, size: int):
+        self.size = size
+        self._mm = mmap.mmap(-1, self._HEAD + size)
+        self._tail = np.frombuffer(self._mm, dtype=np.int64, count=1)
+        self.head = 0
+
+    @property
+    def tail(self) -> int:
+        return int(self._tail[0])
+
+    @tail.setter
+    def tail(self, v: int) -> None:
+        self._tail[0] = v
+
+    def fits(self, at: int, nbytes: int) -> bool:
+        """Whether ``nbytes`` from ``at`` stay within one lap."""
+        return at % self.size + nbytes <= self.size
+
+    def start(self, at: int, nbytes: int) -> int:
+        """Where a batch of at least ``nbytes`` starting at ``at`` goes."""
+        return at if self.fits(at, nbytes) else at + self.size - at % self.size
+
+    def rows(self, at: int, n: int, width: int) -> np.ndarray:
+        return np.frombuffer(self._mm, dtype=float, count=n * width,
+                             offset=self._HEAD + at % self.size).reshape(n, width)
+
+
+def _shape(item: tuple) -> tuple:
+    return item[2].shape[1], tuple(item[3])
 
 
 def _runs(items: list[tuple]):
     """Consecutive items of one kind (chunks of the same columns merge)."""
     group: list[tuple] = []
     for it in items:
-        if group and (it[0] != group[0][0] or (it[0] == "chunk" and it[2:] != group[0][2:])):
+        if group and (it[0] != group[0][0] or (it[0] == "chunk" and _shape(it) != _shape(group[0]))):
             yield group[0][0], group
             group = []
         group.append(it)
