@@ -128,7 +128,7 @@ class ProcessSink:
                         os.close(fd)
                     except OSError:
                         pass
-                _trim_heap()                          # the free heap, not shared: the simulation reuses it without copies
+                _own_heap()
                 code = _child(self.fan, Connection(r, writable=False), Connection(rw, readable=False),
                               self.max_batch_rows, ring, aw)
             finally:
@@ -365,11 +365,20 @@ def _child(fan: FanoutSink, conn: Connection, result: Connection, max_batch_rows
         return 1
 
 
-def _trim_heap() -> None:
+def _own_heap() -> None:
+    """In the child, at once: give the free heap it inherited back (glibc
+    ``malloc_trim``), so those pages are no longer shared and the simulation
+    reuses that memory without copy-on-write copies; then keep the child's
+    own large temporaries (a batch's text, columns, indexes: 0.1-5 MB each)
+    on its heap (``mallopt``: no mmap per allocation, no trimming), so each
+    batch reuses the last one's pages instead of faulting in fresh ones."""
     try:
         import ctypes
 
-        ctypes.CDLL(None).malloc_trim(0)
+        libc = ctypes.CDLL(None)
+        libc.malloc_trim(0)
+        libc.mallopt(-3, 32 << 20)                    # M_MMAP_THRESHOLD: its maximum, 32 MB
+        libc.mallopt(-1, 256 << 20)                   # M_TRIM_THRESHOLD
     except (OSError, AttributeError):
         pass
 

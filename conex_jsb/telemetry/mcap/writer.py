@@ -11,6 +11,8 @@ from __future__ import annotations
 import functools
 import json
 import math
+import os
+import stat
 import threading
 import time
 from pathlib import Path
@@ -51,6 +53,16 @@ def _jsonable(tree: Any) -> Any:
     return str(tree)
 
 
+def plain_json(tree: Any) -> Any:
+    """``_jsonable(tree)``, fast for the usual case: orjson's round trip
+    (numbers exact, NaN and infinities null, arrays lists, keys str); odd
+    values the tolerant way."""
+    try:
+        return orjson.loads(orjson.dumps(tree, option=orjson.OPT_SERIALIZE_NUMPY | orjson.OPT_NON_STR_KEYS))
+    except TypeError:
+        return _jsonable(tree)
+
+
 def encode_json(msg: Mapping[str, Any]) -> bytes:
     """Compact JSON (orjson: the same numbers ``json`` writes, shortest
     round trip); NaN and infinities (not JSON) become null."""
@@ -68,6 +80,26 @@ def _version() -> str:
         return version("conex-jsb")
     except PackageNotFoundError:
         return "unknown"
+
+
+def _set_aside(path: Path) -> Path | None:
+    """An old log at ``path`` (a plain file, one link) renamed to a hidden
+    name beside it, to be deleted later: truncating it where it is frees its
+    cached pages at once (up to ~6 ms for a 7 MB log), on the simulation's
+    time. None when there is none (or it cannot be moved: then ``open``
+    truncates it as usual)."""
+    try:
+        st = os.lstat(path)
+    except OSError:
+        return None
+    if not stat.S_ISREG(st.st_mode) or st.st_nlink != 1:
+        return None
+    aside = path.with_name(f".{path.name}.replaced-{os.getpid()}-{time.monotonic_ns()}")
+    try:
+        os.rename(path, aside)
+    except OSError:
+        return None
+    return aside
 
 
 def t_ns(t_s: float) -> int:
@@ -147,6 +179,7 @@ class McapSink:
         self._timer: threading.Thread | None = None
         self._geom = Geometry({})
         self._profile = profile
+        self._stale: Path | None = None
         self.messages_written = 0
 
     # -- plumbing ------------------------------------------------------------
@@ -210,13 +243,14 @@ class McapSink:
         writer process: worker.py)."""
         meta = dict(meta or {})
         self.path.parent.mkdir(parents=True, exist_ok=True)
+        self._stale = _set_aside(self.path)
         self._file = open(self.path, "wb")
         self._writer = McapFile(self._file, chunk_size=self.settings.chunk_size_bytes,
                                 compression=self.settings.compression, level=self.settings.compression_level)
         self._writer.start(profile=self._profile, library="conex-jsb")
         self._geom = Geometry(meta.get("config", meta))
         ver = _version()
-        cfg = _jsonable(meta)
+        cfg = plain_json(meta)
         with self._lock:
             self._writer.add_metadata("run_config", {"json": json.dumps(cfg, allow_nan=False)})
         self.add("/conex/run_config", 0, {"config": cfg, "conex_jsb_version": ver,
@@ -225,6 +259,14 @@ class McapSink:
             self._maybe_flush_locked(force=True)
         if threads:
             self.start_threads()
+
+    def _drop_stale(self) -> None:
+        if self._stale is not None:
+            try:
+                os.unlink(self._stale)
+            except OSError:
+                pass
+            self._stale = None
 
     @staticmethod
     def preload() -> None:
@@ -237,8 +279,12 @@ class McapSink:
         n_leaves = len(self._scene_leaves({}, 0, False))
         for heli in (False, True):
             self._scene_templates(n_leaves, heli)
+        with self._lock:
+            if self._writer is not None:
+                self._writer.warm()
 
     def start_threads(self) -> None:
+        self._drop_stale()                    # in a writer process: the old log's pages are freed there
         self._timer = threading.Thread(target=self._timer_loop, name="mcap-flush", daemon=True)
         self._timer.start()
 
@@ -464,6 +510,7 @@ class McapSink:
             if self._file is not None:
                 self._file.close()
                 self._file = None
+        self._drop_stale()
 
     # -- Foxglove scene ----------------------------------------------------------
     def _write_scene(self, s: Mapping[str, float], ns: int, slack_mask: int, emit=None,
