@@ -47,6 +47,8 @@ def test_settings_reject_bad_values_clearly():
         load_settings(overrides={"mcap": {"flush_s": 1}})
     with pytest.raises(TelemetryConfigError, match="compression"):
         load_settings(overrides={"mcap": {"compression": "gzip"}})
+    with pytest.raises(TelemetryConfigError, match="compression_level must be an integer"):
+        load_settings(overrides={"mcap": {"compression_level": 1.5}})
 
 
 def run_cli(*argv):

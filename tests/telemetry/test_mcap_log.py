@@ -281,3 +281,38 @@ def test_display_rotation_agrees_with_the_core_frames():
         q = quat_from_euler_321(phi, theta, psi)
         for v in ((1.0, 0.0, 0.0), (0.3, -2.0, 5.0)):
             assert np.allclose(rotate(q, v), R @ np.array(v), atol=1e-12)
+
+
+@pytest.mark.parametrize("compression, level", [("zstd", 1), ("zstd", 3), ("lz4", 0), ("none", 0)])
+def test_every_compression_reads_back_with_its_index(tmp_path, compression, level):
+    """The chunk writer (chunkfile.py) with each codec: the mcap library reads
+    the summary (statistics, chunk and message indexes) and, through the
+    indexes, every message in time order, the same as the file in order."""
+    from conex_jsb.telemetry.settings import load_settings
+
+    st = load_settings(overrides={"mcap": {"compression": compression, "compression_level": level,
+                                           "chunk_size_bytes": 30000}}).mcap
+    path = tmp_path / f"{compression}{level}.mcap"
+    sink = McapSink(path, st)
+    sink.open(META)
+    samples = synthetic_run(3.0, ach_on_after_s=1.0, rear_slack_after_s=2.0)
+    cols = {k: __import__("numpy").array([s[k] for s in samples]) for k in samples[0]}
+    for lo in range(0, len(samples), 64):
+        sink.write_columns({k: v[lo:lo + 64] for k, v in cols.items()})
+    sink.event(2.5, "divergence", "test")
+    sink.close()
+    c = open_log(path)
+    with open(path, "rb") as f:
+        reader = make_reader(f)
+        summary = reader.get_summary()
+        assert summary.statistics.message_count == len(c.messages) == sink.messages_written
+        assert len(summary.chunk_indexes) == summary.statistics.chunk_count >= 3
+        assert {ci.compression for ci in summary.chunk_indexes} == {"" if compression == "none" else compression}
+        by_index = [(ch.topic, m.log_time, m.sequence, m.data) for _, ch, m in reader.iter_messages(log_time_order=True)]
+    in_file = sorted(((c.topic_of(m), m.log_time, m.sequence, m.data) for m in c.messages), key=lambda x: x[1])
+    assert sorted(by_index, key=lambda x: (x[1], x[0], x[2])) == sorted(in_file, key=lambda x: (x[1], x[0], x[2]))
+    counts = summary.statistics.channel_message_counts
+    for cid, ch in summary.channels.items():
+        seqs = [m.sequence for m in c.messages if m.channel_id == cid]
+        assert counts[cid] == len(seqs) and seqs == list(range(len(seqs))), ch.topic
+    assert c.count("/conex/load_state") == len(samples)

@@ -78,6 +78,31 @@ def test_writer_process_writes_the_log_the_simulation_process_writes(tmp_path, c
     assert got >= min(200, sum(mav1.stats.sent.values()) // 2), got
 
 
+@pytest.mark.parametrize("ring_bytes", [40_000, 150_000], ids=["chunks_larger_than_the_ring", "small_ring"])
+def test_the_shared_ring_wraps_waits_and_falls_back_to_the_pipe(tmp_path, chunks, ring_bytes):
+    """A ring far smaller than the run: batches wrap to the next lap, the
+    simulation's side waits for the writer to free room, and a chunk larger
+    than the whole ring goes through the pipe; the log is the one written in
+    the simulation's process."""
+    cfg, rows = chunks
+    for process in (False, True):
+        mc = McapSink(tmp_path / f"r{int(process)}.mcap")
+        sink = ProcessSink([mc], ring_bytes=ring_bytes, batch_wait_s=0.0, max_batch_rows=250) if process else None
+        f = Feeder([mc], writer_process=False)
+        if sink is not None:
+            f.sink = sink
+        f.open({"config": cfg.to_dict()})
+        for t, o in rows:
+            for lo in range(0, len(t), 70):                 # uneven pieces: batches of several
+                f.chunk(t[lo:lo + 70], o[lo:lo + 70])
+        f.chunk(rows[-1][0] + 10.0, rows[-1][1])            # 400 rows: larger than a 40 kB ring
+        f.close()
+        assert not f.errors, f.errors
+    for topic in TOPICS[1:4] + TOPICS[5:]:
+        a, b = _messages(tmp_path / "r0.mcap", topic), _messages(tmp_path / "r1.mcap", topic)
+        assert a and a == b, topic
+
+
 class Receiver:
     """Counts MAVLink 2 datagrams arriving on a port, in a thread."""
 
