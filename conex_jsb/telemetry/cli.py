@@ -36,14 +36,15 @@ def add_telemetry_args(parser: argparse.ArgumentParser) -> None:
                    help="pace the telemetry at FACTOR x real time (1 = real time), to watch a run live")
 
 
-def sinks_from_args(args: argparse.Namespace, cfg: Any = None, suffix: str | None = None) -> list:
+def sinks_from_args(args: argparse.Namespace, cfg: Any = None, suffix: str | None = None,
+                    settings: Any = None) -> list:
     """The telemetry sinks ``args`` asks for, configured from ``cfg``'s
     ``telemetry`` section (presets/telemetry.toml when absent). ``suffix``
     (e.g. "_60kt" in a sweep) is inserted before the MCAP file's extension."""
     from .mavlink.streamer import MavlinkSink
     from .mcap.writer import McapSink
 
-    settings = load_settings(cfg)
+    settings = settings or load_settings(cfg)
     sinks: list = []
     if getattr(args, "mcap", None):
         path = Path(args.mcap)
@@ -79,13 +80,14 @@ def telemetry_session(args: argparse.Namespace, cfg: Any, meta: Mapping[str, Any
     from .mavlink.streamer import SigningKeyError
 
     try:
-        sinks = sinks_from_args(args, cfg, suffix)
+        settings = load_settings(cfg)
+        sinks = sinks_from_args(args, cfg, suffix, settings)
     except (SigningKeyError, TelemetryConfigError, ValueError, OSError) as exc:
         raise TelemetryError(str(exc)) from exc
     if not sinks:
         yield None
         return
-    writer = load_settings(cfg).writer
+    writer = settings.writer
     feeder = Feeder(sinks, realtime_factor=getattr(args, "realtime", None), writer_process=writer.process,
                     writer=writer)
     try:

@@ -169,13 +169,16 @@ class McapFile:
         if self.n > self.chunk_size:
             self.finalize_chunk()
 
-    def finalize_chunk(self) -> None:
-        """Compress the open chunk and write it and its message indexes."""
+    def finalize_chunk(self, uncompressed: bool = False) -> None:
+        """Compress the open chunk (``uncompressed``: store it as it is, e.g.
+        the small first one: no compressor state to set up) and write it and
+        its message indexes."""
         if self._c_msgs == 0:
             return
         raw = memoryview(self.buf)[:self.n]
-        data = self._compress(raw)
-        name = self._comp_name.encode()
+        comp_name = "" if uncompressed else self._comp_name
+        data = raw if uncompressed else self._compress(raw)
+        name = comp_name.encode()
         start = self._pos
         body_len = 8 + 8 + 8 + 4 + 4 + len(name) + 8 + len(data)
         self._write(_CHUNK_HEAD.pack(Opcode.CHUNK, body_len, self._c_start, self._c_end, self.n, crc32(raw))
@@ -203,7 +206,7 @@ class McapFile:
         self._chunk_indexes.append(ChunkIndex(
             message_start_time=self._c_start, message_end_time=self._c_end, chunk_start_offset=start,
             chunk_length=chunk_len, message_index_offsets=offsets, message_index_length=self._pos - ix_start,
-            compression=self._comp_name, compressed_size=len(data), uncompressed_size=self.n))
+            compression=comp_name, compressed_size=len(data), uncompressed_size=self.n))
         self.n = 0
         self._ix.clear()
         self._c_msgs = 0
@@ -213,9 +216,9 @@ class McapFile:
         self._metadata_indexes.append(MetadataIndex(offset=self._pos, length=len(rec), name=name))
         self._write(rec)
 
-    def flush(self) -> None:
+    def flush(self, uncompressed: bool = False) -> None:
         """The open chunk to the file, the file to the operating system."""
-        self.finalize_chunk()
+        self.finalize_chunk(uncompressed)
         self._f.flush()
 
     # -- the summary -----------------------------------------------------------

@@ -53,14 +53,14 @@ def _jsonable(tree: Any) -> Any:
     return str(tree)
 
 
-def plain_json(tree: Any) -> Any:
-    """``_jsonable(tree)``, fast for the usual case: orjson's round trip
-    (numbers exact, NaN and infinities null, arrays lists, keys str); odd
-    values the tolerant way."""
+def _config_json(tree: Any) -> bytes:
+    """Compact JSON of ``_jsonable(tree)``, straight from orjson in the usual
+    case (numbers exact, NaN and infinities null, arrays lists, keys str);
+    odd values the tolerant way."""
     try:
-        return orjson.loads(orjson.dumps(tree, option=orjson.OPT_SERIALIZE_NUMPY | orjson.OPT_NON_STR_KEYS))
+        return orjson.dumps(tree, option=orjson.OPT_SERIALIZE_NUMPY | orjson.OPT_NON_STR_KEYS)
     except TypeError:
-        return _jsonable(tree)
+        return orjson.dumps(_jsonable(tree))
 
 
 def encode_json(msg: Mapping[str, Any]) -> bytes:
@@ -249,14 +249,15 @@ class McapSink:
                                 compression=self.settings.compression, level=self.settings.compression_level)
         self._writer.start(profile=self._profile, library="conex-jsb")
         self._geom = Geometry(meta.get("config", meta))
-        ver = _version()
-        cfg = plain_json(meta)
+        cfg = _config_json(meta)
         with self._lock:
-            self._writer.add_metadata("run_config", {"json": json.dumps(cfg, allow_nan=False)})
-        self.add("/conex/run_config", 0, {"config": cfg, "conex_jsb_version": ver,
-                                          "wall_start_unix_ns": time.time_ns()})
+            self._writer.add_metadata("run_config", {"json": cfg.decode()})
+        # what encode_json makes of {"config": ..., "conex_jsb_version": ..., "wall_start_unix_ns": ...}
+        self._add_many([("/conex/run_config", 0, b'{"config":' + cfg + b',"conex_jsb_version":'
+                         + orjson.dumps(_version()) + b',"wall_start_unix_ns":' + str(time.time_ns()).encode() + b"}")])
         with self._lock:
-            self._maybe_flush_locked(force=True)
+            self._writer.flush(uncompressed=True)      # on disk at once; small: stored as it is
+            self._last_flush = time.monotonic()
         if threads:
             self.start_threads()
 
