@@ -307,7 +307,8 @@ def test_every_compression_reads_back_with_its_index(tmp_path, compression, leve
         summary = reader.get_summary()
         assert summary.statistics.message_count == len(c.messages) == sink.messages_written
         assert len(summary.chunk_indexes) == summary.statistics.chunk_count >= 3
-        assert {ci.compression for ci in summary.chunk_indexes} == {"" if compression == "none" else compression}
+        first, *rest = summary.chunk_indexes       # the first (header, run configuration) is stored as it is
+        assert first.compression == "" and {ci.compression for ci in rest} == {"" if compression == "none" else compression}
         by_index = [(ch.topic, m.log_time, m.sequence, m.data) for _, ch, m in reader.iter_messages(log_time_order=True)]
     in_file = sorted(((c.topic_of(m), m.log_time, m.sequence, m.data) for m in c.messages), key=lambda x: x[1])
     assert sorted(by_index, key=lambda x: (x[1], x[0], x[2])) == sorted(in_file, key=lambda x: (x[1], x[0], x[2]))
