@@ -7,7 +7,8 @@ main cases open the telemetry exactly as ``conex-jsb tunnel`` does
 (``telemetry_session``: its defaults, the writer process on). Each time is
 end to end: opening the outputs (forking the writer), the run, and closing
 them (the writer's last chunks, the MCAP file's index and footer, the MAVLink
-sender stopped, the writer process reaped).
+sender stopped, the writer process reaped). The load average before and after
+each table says how busy the machine was (the writer needs the second core).
 
     .venv/bin/python bench/bench_telemetry.py [--durations 60 600] [--repeat 3] [--rates]
 """
@@ -15,6 +16,7 @@ from __future__ import annotations
 
 import argparse
 import contextlib
+import os
 import tempfile
 import time
 from pathlib import Path
@@ -110,6 +112,7 @@ def main() -> None:
         cpu = {k: float("nan") for k in cs}
         ratios = []                                     # the target / off, repeat by repeat
         n = 0
+        load0 = os.getloadavg()[0]
         with tempfile.TemporaryDirectory() as tmp:
             for _ in range(args.repeat):
                 this = {}
@@ -120,7 +123,8 @@ def main() -> None:
                     this[name] = dt
                 ratios.append(this[TARGET] / this["off"])
         base = best["off"]
-        print(f"{duration:g} s of simulation, {n} samples at 100 Hz, best of {args.repeat}, end to end")
+        print(f"{duration:g} s of simulation, {n} samples at 100 Hz, best of {args.repeat}, end to end "
+              f"(load average {load0:.2f} -> {os.getloadavg()[0]:.2f})")
         print(f"  {'case':44s} {'wall s':>8s} {'vs off':>7s} {'us/sample':>10s} {'x real time':>12s}"
               f" {'writer CPU us/sample':>21s}")
         for name, dt in best.items():

@@ -79,7 +79,7 @@ class McapFile:
         self.channel_counts = np.zeros(8, dtype=np.int64)
         self.message_count = 0
         self._t_start = self._t_end = 0
-        self._chunk_indexes: list[ChunkIndex] = []
+        self._chunk_indexes: list[bytes] = []            # ChunkIndex records
         self._metadata_indexes: list[MetadataIndex] = []
 
     def warm(self) -> None:
@@ -203,10 +203,10 @@ class McapFile:
             parts.append(part)
             at += len(part)
         self._write(b"".join(parts))
-        self._chunk_indexes.append(ChunkIndex(
+        self._chunk_indexes.append(_record(ChunkIndex(       # serialised now, not at the end of the run
             message_start_time=self._c_start, message_end_time=self._c_end, chunk_start_offset=start,
             chunk_length=chunk_len, message_index_offsets=offsets, message_index_length=self._pos - ix_start,
-            compression=comp_name, compressed_size=len(data), uncompressed_size=self.n))
+            compression=comp_name, compressed_size=len(data), uncompressed_size=self.n)))
         self.n = 0
         self._ix.clear()
         self._c_msgs = 0
@@ -239,7 +239,10 @@ class McapFile:
                          (Opcode.ATTACHMENT_INDEX, []), (Opcode.METADATA_INDEX, self._metadata_indexes)):
             g = rb.count
             for r in recs:
-                r.write(rb)
+                if isinstance(r, bytes):
+                    rb.write(r)
+                else:
+                    r.write(rb)
             offsets.append(SummaryOffset(group_opcode=op, group_start=summary_start + g, group_length=rb.count - g))
         summary_offset_start = summary_start + rb.count
         for o in offsets:
