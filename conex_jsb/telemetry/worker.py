@@ -27,6 +27,7 @@ once per batch, not per chunk; at the end the last batch is left to write.
 """
 from __future__ import annotations
 
+import atexit
 import gc
 import mmap
 import os
@@ -49,6 +50,24 @@ _OPEN_PIPES: set[int] = set()
 _F_SETPIPE_SZ = 1031                      # Linux fcntl: pipe capacity
 #: What a sink's state after the run is made of (copied back from the child).
 _STATE_ATTRS = ("stats", "messages_written")
+
+
+#: Writer processes that reported and are exiting: reaped at the next open or
+#: close, and at exit (a zombie holds no memory meanwhile).
+_EXITING: list[int] = []
+
+
+def _reap(block: bool = False) -> None:
+    for pid in list(_EXITING):
+        try:
+            done, _ = os.waitpid(pid, 0 if block else os.WNOHANG)
+        except ChildProcessError:
+            done = pid
+        if done:
+            _EXITING.remove(pid)
+
+
+atexit.register(_reap, True)
 
 
 def available() -> bool:
@@ -90,6 +109,7 @@ class ProcessSink:
 
     # -- the simulation's process -----------------------------------------
     def open(self, meta: Mapping[str, Any]) -> None:
+        _reap()
         self.fan.open(meta, threads=False)            # files created here: errors show now
         if not self.fan.sinks:
             return
@@ -279,11 +299,9 @@ class ProcessSink:
                 os.kill(self._pid, signal.SIGKILL)    # no report in time: a hung writer ends here
             except ProcessLookupError:
                 pass
-        if report is not None:                        # it is exiting: reap it without waiting here
+        if report is not None:                        # it is exiting: reaped later, without waiting here
             self._ring.give_back()                    # it reads the ring no more
-            import threading
-
-            threading.Thread(target=os.waitpid, args=(self._pid, 0), name="writer-reaper", daemon=True).start()
+            _EXITING.append(self._pid)                # (a reaper thread took 0.2-3 ms just to start)
             self._pid = None
         else:
             _, status = os.waitpid(self._pid, 0)

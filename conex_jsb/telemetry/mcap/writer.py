@@ -500,10 +500,8 @@ class McapSink:
         self.add("/conex/events", t_ns(t_s), self._event_msg(t_s, kind, text))
 
     def close(self) -> None:
-        self._stop.set()
-        if self._timer is not None:
-            self._timer.join(2.0)
-            self._timer = None
+        self._stop.set()                      # the timer thread ends on its own (not waited for: joining
+        self._timer = None                    # a sleeping thread cost up to ms); the lock keeps it off the file
         with self._lock:
             if self._writer is not None:
                 self._writer.finish()
