@@ -424,7 +424,12 @@ class McapSink:
             if len(sel):
                 ctrl_keys, ac_keys = self._keys_for(cols)
                 flat, names = self._flat_layout(ctrl_keys, ac_keys, cols.keys())
-                ftxt = render.numbers_text(np.column_stack([t[sel] if c == "\0t" else cols[c][sel] for c in names]))
+                every = len(sel) == n                  # rate_hz = 0: no row picking, no copies per column
+                vals = np.empty((len(sel), len(names)))
+                for j, c in enumerate(names):
+                    col = t if c == "\0t" else cols[c]
+                    vals[:, j] = col if every else col[sel]
+                ftxt = render.numbers_text(vals)
                 m_flat = len(names)
                 flat_row[sel] = True
             scene_kind = np.full(n, -1, dtype=np.int8)
