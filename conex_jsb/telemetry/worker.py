@@ -1,14 +1,18 @@
 """The telemetry in a writer process, beside the simulation.
 
 ``ProcessSink`` runs sinks (MCAP, MAVLink) in a forked child. The simulation's
-process only copies each chunk of recorded rows, as it was recorded (times and
-the raw output array), into a pipe; the child turns it into columns, formats,
+process only copies each chunk of recorded rows, as it was recorded (the raw
+output array), into a ring of shared memory (``_Ring``: made before the fork,
+so both processes map it); the child turns the rows into columns, formats,
 compresses, writes and sends. On two cores the two run in parallel (the numba
 kernel holds the GIL, so a thread would not). Chunks travel in batches: the
-simulation's side keeps them ``batch_wait_s`` (or ``max_batch_rows``) and
-sends them as one message; a child that has fallen behind also takes all that
-waits in the pipe at once. So the writer wakes, and pays its costs per call,
-once per batch, not per chunk; at the end the last batch is left to write.
+simulation's side lets them gather in the ring for ``batch_wait_s`` (or
+``max_batch_rows``) and hands them over with one small message through a pipe
+(the batch's times and where its rows lie); a child that has fallen behind
+also takes all that waits at once. So the writer wakes, and pays its costs per
+call, once per batch, not per chunk; at the end the last batch is left to
+write. The child frees ring space once a batch is written and says so on a
+third pipe; the simulation's side waits for room only when the ring is full.
 
 * Errors surface where they did: the sinks are opened here, before the fork (a
   bad path or target fails ``open``), and every error the child meets comes
@@ -17,13 +21,16 @@ once per batch, not per chunk; at the end the last batch is left to write.
 * Crash safety: the child flushes the MCAP chunk every ``flush_interval_s`` as
   the sink always does (a chunk may wait ``batch_wait_s`` on the simulation's
   side before it is sent). When the simulation's process dies (even SIGKILL) the
-  child reads end-of-file, writes what it has and finishes the file (the
-  batch not yet sent, at most ``batch_wait_s``, is lost); when the
-  child is killed, the log loses at most the last ``flush_interval_s``.
+  child reads end-of-file, writes what it has (the ring outlives the
+  simulation's process) and finishes the file (the batch not yet handed over,
+  at most ``batch_wait_s``, is lost); when the child is killed, the log loses
+  at most the last ``flush_interval_s``.
 * The simulation never waits on the network: only the child touches sockets.
-  It may wait on the child when the child cannot keep up with it (the pipe is
+  It may wait on the child when the child cannot keep up with it (the ring is
   full): that is the time the log takes to write, and a run with MCAP on ends
   only when its log is written anyway.
+* Sinks must not keep the column arrays ``write_columns`` gets past the call:
+  they may be views of the ring, reused for later batches.
 """
 from __future__ import annotations
 

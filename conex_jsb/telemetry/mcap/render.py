@@ -1,13 +1,15 @@
 """Many JSON messages at once, straight into MCAP Message records.
 
-A *row template* is the text of one or more messages with numeric slots. For a
-whole chunk of rows it is filled in a few numpy operations and no Python
-object per number or per message: orjson formats every number of a value
-matrix in one call (the shortest text that reads back as the same double,
-like ``json``/``repr``; NaN and infinities become ``null``, as ``encode_json``
-makes them), numpy finds each number in that text, and one compiled loop (numba)
-copies the record headers, the template's constant text and the numbers into
-a single buffer: the messages' MCAP records, back to back.
+A *layout* is the text of the messages one row makes, with slots for numbers
+and a few other values (the slack flags, a stamp's seconds and nanoseconds).
+For a whole chunk of rows it is filled with no Python object per number or
+per message: orjson formats every number of a value matrix in one call (the
+shortest text that reads back as the same double, like ``json``/``repr``; NaN
+and infinities become ``null``, as ``encode_json`` makes them), and one
+compiled pass (numba, ``emit``) walks the rows, finds each row's numbers in
+that text and writes the record headers, the layouts' constant text and the
+numbers straight into the open chunk's buffer (chunkfile.py), noting each
+record's channel, time and offset for the message index.
 """
 from __future__ import annotations
 
