@@ -4,10 +4,12 @@ on_rows=feeder.chunk)``: a chunk of rows every 5 s of simulation), with the
 telemetry off, MAVLink 50 Hz only, MCAP only, and both, measured side by side
 in one run (interleaved, best of --repeat), for each --durations. The four
 main cases open the telemetry exactly as ``conex-jsb tunnel`` does
-(``telemetry_session``: its defaults, the writer process on). Each time is
-end to end: opening the outputs (forking the writer), the run, and closing
-them (the writer's last chunks, the MCAP file's index and footer, the MAVLink
-sender stopped, the writer process reaped). The load average before and after
+(``telemetry_session``: its defaults; for an open-loop tunnel run, the
+writer thread). The target is also run with the writer process (the default
+of host flights, whose simulation holds the GIL). Each time is end to end:
+opening the outputs (starting the writer thread or forking the writer
+process), the run, and closing them (the writer's last chunks, the MCAP
+file's index and footer, the MAVLink sender stopped, the writer ended). The load average before and after
 each table says how busy the machine was (the writer needs the second core).
 
     .venv/bin/python bench/bench_telemetry.py [--durations 60 600] [--repeat 3] [--rates]
@@ -53,12 +55,12 @@ def session(cfg, mavlink: str | None = None, mcap: Path | None = None):
     """What ``conex-jsb tunnel [--mavlink URL] [--mcap FILE]`` opens (telemetry.cli.telemetry_session)."""
     args = argparse.Namespace(mavlink=mavlink, mcap=str(mcap) if mcap else None, realtime=None,
                               mavlink_signing_key=None)
-    return lambda: telemetry_session(args, cfg, {"config": cfg.to_dict()})
+    return lambda: telemetry_session(args, cfg, {"config": cfg.to_dict()}, releases_gil=True)
 
 
 @contextlib.contextmanager
-def feeding(sinks, writer_process: bool):
-    feeder = Feeder(sinks, writer_process=writer_process)
+def feeding(sinks, mode: str):
+    feeder = Feeder(sinks, mode=mode)
     feeder.open({})
     try:
         yield feeder
@@ -71,7 +73,7 @@ TARGET = "MAVLink 50 Hz + MCAP (the target)"
 
 def cases(cfg, with_rates: bool, in_process: bool) -> dict:
     """name -> (tmp dir -> session factory). The first four are ``conex-jsb
-    tunnel`` with its defaults (the writer process on)."""
+    tunnel`` with its defaults (the writer thread)."""
     c = {
         "off": lambda d: session(cfg),
         "MAVLink 50 Hz only": lambda d: session(cfg, mavlink=DISCARD),
@@ -79,17 +81,19 @@ def cases(cfg, with_rates: bool, in_process: bool) -> dict:
         TARGET: lambda d: session(cfg, mavlink=DISCARD, mcap=d / "b.mcap"),
     }
     mav = load_settings().mavlink                      # 50 Hz, wall-clock throttled (the default)
+    c["MAVLink + MCAP, writer process (host flights' default)"] = lambda d: lambda: feeding(
+        [MavlinkSink(DISCARD, mav), McapSink(d / "p.mcap")], "process")
     if in_process:
-        c["MAVLink + MCAP, in the simulation's process"] = lambda d: lambda: feeding(
-            [MavlinkSink(DISCARD, mav), McapSink(d / "c.mcap")], False)
+        c["MAVLink + MCAP, in the simulation's thread"] = lambda d: lambda: feeding(
+            [MavlinkSink(DISCARD, mav), McapSink(d / "c.mcap")], "inline")
     if with_rates:
         mav_unthrottled = load_settings(overrides={"mavlink": {"throttle_wall_clock": False}}).mavlink
         c["MAVLink 50 Hz of sim time, unthrottled"] = lambda d: lambda: feeding(
-            [MavlinkSink(DISCARD, mav_unthrottled)], True)
+            [MavlinkSink(DISCARD, mav_unthrottled)], "thread")
         for hz in (50.0, 20.0, 10.0):
             st = load_settings(overrides={"mcap": {"rate_hz": hz}}).mcap
             c[f"MCAP only, rate_hz = {hz:g}"] = lambda d, st=st, hz=hz: lambda: feeding(
-                [McapSink(d / f"r{hz:g}.mcap", st)], True)
+                [McapSink(d / f"r{hz:g}.mcap", st)], "thread")
     return c
 
 
@@ -99,7 +103,7 @@ def main() -> None:
     ap.add_argument("--repeat", type=int, default=3)
     ap.add_argument("--rates", action="store_true", help="also MAVLink unthrottled and MCAP at 50/20/10 Hz")
     ap.add_argument("--in-process", action="store_true",
-                    help="also the target case with the writer process off ([telemetry.writer] process = false)")
+                    help="also the target case written in the simulation's thread ([telemetry.writer] mode = \"inline\")")
     args = ap.parse_args()
     cfg = load_config("conex-2k")
     with tempfile.TemporaryDirectory() as tmp:          # compile / warm caches

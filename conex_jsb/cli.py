@@ -82,7 +82,9 @@ def _cmd_tunnel(args) -> int:
     from .telemetry.cli import TelemetryError, telemetry_session
     meta = {"config": cfg.to_dict(), "load_name": cfg.load_name, "mode": "tunnel"}
     try:
-        with telemetry_session(args, cfg, meta) as tel, (bar or contextlib.nullcontext()):
+        # the open-loop run computes its chunks in a nogil numba kernel; controllers step in Python
+        with telemetry_session(args, cfg, meta, releases_gil=not job.controllers) as tel, \
+                (bar or contextlib.nullcontext()):
             result = run_tunnel_job(job, args.out, progress, on_rows=tel.chunk if tel else None)
     except TelemetryError as err:
         print(f"conex-jsb tunnel: {err}", file=sys.stderr)

@@ -67,7 +67,7 @@ class TelemetryError(ValueError):
 
 @contextlib.contextmanager
 def telemetry_session(args: argparse.Namespace, cfg: Any, meta: Mapping[str, Any] | None = None,
-                      suffix: str | None = None) -> Iterator["Feeder | None"]:
+                      suffix: str | None = None, releases_gil: bool = False) -> Iterator["Feeder | None"]:
     """The telemetry of one run, or None when no telemetry option was given::
 
         with telemetry_session(args, cfg, {"config": cfg.to_dict(), "load_name": cfg.load_name}) as tel:
@@ -75,7 +75,10 @@ def telemetry_session(args: argparse.Namespace, cfg: Any, meta: Mapping[str, Any
             ... tel.event(t_s, "divergence", text) ...
 
     The log is closed (and MAVLink stopped) however the block ends, so a
-    diverged run keeps what was recorded. Bad options raise TelemetryError."""
+    diverged run keeps what was recorded. Bad options raise TelemetryError.
+    ``releases_gil``: the simulation computes its chunks without the GIL (the
+    tunnel's numba kernel), so ``[telemetry.writer] mode = "auto"`` writes from
+    a thread; otherwise from a writer process."""
     from .feed import Feeder
     from .mavlink.streamer import SigningKeyError
 
@@ -88,8 +91,8 @@ def telemetry_session(args: argparse.Namespace, cfg: Any, meta: Mapping[str, Any
         yield None
         return
     writer = settings.writer
-    feeder = Feeder(sinks, realtime_factor=getattr(args, "realtime", None), writer_process=writer.process,
-                    writer=writer)
+    mode = writer.mode if writer.mode != "auto" else ("thread" if releases_gil else "process")
+    feeder = Feeder(sinks, realtime_factor=getattr(args, "realtime", None), mode=mode, writer=writer)
     try:
         feeder.open(dict(meta or {}))
     except OSError as exc:

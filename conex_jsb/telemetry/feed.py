@@ -43,21 +43,35 @@ class Feeder:
     """Sinks fed chunk by chunk: ``open(meta)``, ``chunk(t_s, outputs)`` as
     often as the simulation has new rows, ``close()``.
 
-    ``writer_process`` (unpaced runs, where fork exists): the sinks run in a
-    writer process beside the simulation (worker.py) and ``chunk`` only copies
-    the raw rows into its pipe; ``writer`` (WriterSettings) tunes it."""
+    ``mode`` (unpaced runs; ``[telemetry.writer] mode``, settings.WRITER_MODES
+    without ``auto``, which telemetry_session resolves): ``"thread"``, the sinks
+    run in a writer thread (threaded.py) and ``chunk`` only queues a copy of the
+    raw rows; ``"process"`` (where fork exists), in a writer process
+    (worker.py) and ``chunk`` copies the rows into its ring; ``"inline"``, in
+    the caller's thread. ``writer_process=True`` is ``mode="process"``.
+    ``writer`` (WriterSettings) tunes them."""
 
     def __init__(self, sinks: Iterable[Any], realtime_factor: float | None = None,
-                 writer_process: bool = False, writer: Any = None):
+                 writer_process: bool = False, writer: Any = None, mode: str | None = None):
         from . import worker
         from .sink import FanoutSink
+        from .threaded import ThreadSink
 
         self.realtime_factor = realtime_factor
-        if writer_process and not realtime_factor and worker.available():
+        mode = mode or ("process" if writer_process else "inline")
+        if mode not in ("thread", "process", "inline"):
+            raise ValueError(f"writer mode {mode!r}: expected thread, process or inline")
+        if realtime_factor:
+            mode = "inline"                     # paced: row by row against the clock, here
+        if mode == "process" and worker.available():
             kw = {} if writer is None else {"max_batch_rows": writer.max_batch_rows,
                                             "batch_wait_s": writer.batch_wait_s,
                                             "close_timeout_s": writer.close_timeout_s}
             self.sink = worker.ProcessSink(sinks, **kw)
+        elif mode == "thread":
+            kw = {} if writer is None else {"max_chunks": writer.queue_chunks,
+                                            "close_timeout_s": writer.close_timeout_s}
+            self.sink = ThreadSink(sinks, **kw)
         else:
             self.sink = FanoutSink(sinks)
         self._t0_wall: float | None = None
@@ -69,7 +83,7 @@ class Feeder:
 
     def chunk(self, t_s: np.ndarray, outputs: np.ndarray, extra: Mapping[str, np.ndarray] | None = None) -> None:
         raw = getattr(self.sink, "chunk", None)
-        if raw is not None:                   # a writer process: it makes the columns
+        if raw is not None:                   # a writer thread or process: it makes the columns
             raw(t_s, outputs, extra)
             self.samples_written += len(t_s)
             return

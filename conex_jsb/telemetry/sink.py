@@ -168,6 +168,22 @@ class EventDetector:
         return [(i, kind, text) for i, _, kind, text in out]
 
 
+class BesideSink:
+    """What a writer beside the simulation (thread or process) shares: its sinks behind a FanoutSink
+    ``fan``, and its own errors (``_errors``) reported after the sinks'."""
+
+    fan: "FanoutSink"
+    _errors: list[str]
+
+    @property
+    def sinks(self) -> list:
+        return self.fan.sinks
+
+    @property
+    def errors(self) -> list[str]:
+        return self.fan.errors + self._errors
+
+
 class FanoutSink:
     """Several sinks behind one: an error in one is reported once and does not
     stop the others (nor the run)."""

@@ -49,7 +49,7 @@ from typing import Any, Iterable, Mapping
 
 import numpy as np
 
-from .sink import FanoutSink, n_rows
+from .sink import BesideSink, FanoutSink, n_rows
 
 #: Write ends of the pipes of writer processes this process runs: a child
 #: closes them all, so each child sees end-of-file when its own parent goes.
@@ -81,7 +81,7 @@ def available() -> bool:
     return hasattr(os, "fork")
 
 
-class ProcessSink:
+class ProcessSink(BesideSink):
     """``sinks`` behind one sink, run in a writer process (see the module)."""
 
     def __init__(self, sinks: Iterable[Any], max_batch_rows: int = 5000, batch_wait_s: float = 0.01,
@@ -105,14 +105,6 @@ class ProcessSink:
         self._extra: list[dict] = []
         self._shape: tuple = ()
         self._pending_since = 0.0
-
-    @property
-    def sinks(self) -> list:
-        return self.fan.sinks
-
-    @property
-    def errors(self) -> list[str]:
-        return self.fan.errors + self._errors
 
     # -- the simulation's process -----------------------------------------
     def open(self, meta: Mapping[str, Any]) -> None:

@@ -228,7 +228,8 @@ def test_writer_killed_the_run_goes_on_and_the_log_loses_at_most_the_last_second
 
 
 @pytest.mark.parametrize("key, value, match", [
-    ("process", 1, "true or false"), ("max_batch_rows", 0, "positive integer"),
+    ("mode", "fork", r"telemetry.writer.mode must be one of auto, thread, process, inline, got 'fork'"),
+    ("queue_chunks", 0, "queue_chunks must be a positive integer"), ("max_batch_rows", 0, "positive integer"),
     ("batch_wait_s", 1.5, "below telemetry.mcap.flush_interval_s"), ("close_timeout_s", -1.0, "positive"),
 ])
 def test_writer_settings_are_checked(key, value, match):

@@ -1,0 +1,176 @@
+"""The writer thread (threaded.py), the default beside an open-loop tunnel run: the same log and MAVLink as
+writing in the simulation's thread, order kept, a failing sink dropped without ending the run, crash safety
+under SIGKILL (at most the last second lost), the session's choice of writer, and the run's tail handed over
+in shrinking chunks."""
+import argparse
+import os
+import signal
+import subprocess
+import sys
+import textwrap
+import time
+
+import numpy as np
+import pytest
+
+from conex_jsb.config import load_config
+from conex_jsb.sim.inputs import AirspeedSchedule
+from conex_jsb.sim.run import TAIL_CHUNK_S, simulate_tunnel
+from conex_jsb.telemetry.cli import telemetry_session
+from conex_jsb.telemetry.feed import Feeder
+from conex_jsb.telemetry.mavlink import MavlinkSink
+from conex_jsb.telemetry.mcap.reader import load_log, open_log
+from conex_jsb.telemetry.mcap.writer import McapSink
+from conex_jsb.telemetry.settings import load_settings
+from conex_jsb.telemetry.sink import FanoutSink
+from conex_jsb.telemetry.threaded import ThreadSink
+from conex_jsb.telemetry.worker import ProcessSink
+from conex_jsb.units import kt_to_fps
+
+from telemetry_synth import free_udp_port
+from test_writer_process import TOPICS, Receiver, _messages, chunks  # noqa: F401 (a fixture)
+
+
+def test_writer_thread_writes_the_log_and_mavlink_the_simulation_thread_writes(tmp_path, chunks):
+    cfg, rows = chunks
+    mav_st = load_settings(overrides={"mavlink": {"throttle_wall_clock": False}}).mavlink
+    got = {}
+    for mode in ("inline", "thread"):
+        port = free_udp_port()
+        rx = Receiver(port)
+        mav = MavlinkSink(f"udpout:127.0.0.1:{port}", mav_st)
+        mc = McapSink(tmp_path / f"{mode}.mcap")
+        f = Feeder([mc, mav], mode=mode)
+        assert isinstance(f.sink, ThreadSink) == (mode == "thread")
+        f.open({"config": cfg.to_dict()})
+        for i, (t, o) in enumerate(rows):
+            mine = o.copy()
+            f.chunk(t, mine)
+            mine[:] = np.nan                        # the caller may reuse its arrays at once
+            if i == 0:
+                f.event(float(t[-1]), "controller", "between chunks")   # order kept through the queue
+        f.event(float(rows[-1][0][-1]), "divergence", "test event")
+        f.close()
+        assert not f.errors, f.errors
+        got[mode] = (mc, mav, rx.stop())
+    for topic in TOPICS[1:]:
+        a, b = _messages(tmp_path / "inline.mcap", topic), _messages(tmp_path / "thread.mcap", topic)
+        assert a and a == b, topic
+    events = [m["text"] for _, _, m in open_log(tmp_path / "thread.mcap").iter_json("/conex/events")]
+    assert [e for e in events if e in ("between chunks", "test event")] == ["between chunks", "test event"], events
+    (mc0, mav0, _), (mc1, mav1, n_udp) = got["inline"], got["thread"]
+    n = sum(len(t) for t, _ in rows)
+    assert mc1.messages_written == mc0.messages_written > 3 * n
+    assert mav1.stats.sent == mav0.stats.sent and mav1.stats.sent["CONEX_LOAD_STATE"] == 201
+    assert n_udp >= min(200, sum(mav1.stats.sent.values()) // 2), n_udp
+
+
+class Broken:
+    """A sink that fails on its third chunk."""
+
+    def __init__(self):
+        self.n = 0
+
+    def open(self, meta):
+        pass
+
+    def write_columns(self, columns):
+        self.n += 1
+        if self.n == 3:
+            raise RuntimeError("disk full")
+
+    def event(self, *a):
+        pass
+
+    def close(self):
+        pass
+
+
+def test_a_failing_sink_is_dropped_and_reported_the_others_go_on(tmp_path, chunks):
+    cfg, rows = chunks
+    mc = McapSink(tmp_path / "ok.mcap")
+    f = Feeder([Broken(), mc], mode="thread")
+    f.open({"config": cfg.to_dict()})
+    for t, o in rows:
+        f.chunk(t, o)
+    f.close()
+    assert f.errors == ["Broken.write_columns: disk full"], f.errors
+    kept = [m["t_s"] for _, _, m in open_log(tmp_path / "ok.mcap").iter_json("/conex/load_state")]
+    assert len(kept) == sum(len(t) for t, _ in rows)
+
+
+CHILD = textwrap.dedent("""
+    import sys, time
+    import numpy as np
+    from conex_jsb.config import load_config
+    from conex_jsb.sim.inputs import AirspeedSchedule
+    from conex_jsb.sim.run import simulate_tunnel
+    from conex_jsb.telemetry.feed import Feeder
+    from conex_jsb.telemetry.mcap.writer import McapSink
+    from conex_jsb.units import kt_to_fps
+    cfg = load_config("conex-2k")
+    rows = []
+    simulate_tunnel(cfg, AirspeedSchedule(kt_to_fps(78.0), None, 0.0, 60.0), 60.0,
+                    on_rows=lambda t, o, extra=None: rows.append((t.copy(), o.copy())))
+    f = Feeder([McapSink({path!r})], mode="thread")
+    f.open({{"config": cfg.to_dict()}})
+    t0 = time.monotonic()
+    for t, o in rows:
+        for lo in range(0, len(t), 5):                 # 5 rows = 50 ms of simulation, paced to wall time
+            f.chunk(t[lo:lo + 5], o[lo:lo + 5])
+            print(repr(float(t[min(lo + 4, len(t) - 1)])), repr(time.monotonic()), flush=True)
+            time.sleep(max(0.0, t[min(lo + 4, len(t) - 1)] - (time.monotonic() - t0)))
+""")
+
+
+def test_sigkill_mid_run_loses_at_most_the_last_second(tmp_path):
+    path = tmp_path / "killed.mcap"
+    proc = subprocess.Popen([sys.executable, "-c", CHILD.format(path=str(path))], stdout=subprocess.PIPE, text=True)
+    sent = []
+    try:
+        t_start = time.monotonic()
+        while time.monotonic() - t_start < 90:
+            line = proc.stdout.readline()
+            if not line:
+                break
+            t, at = map(float, line.split())
+            sent.append((t, at))
+            if t >= 3.3:
+                break
+    finally:
+        killed_at = time.monotonic()
+        os.kill(proc.pid, signal.SIGKILL)
+        proc.wait(10)
+    assert sent and sent[-1][0] >= 3.3, "the child did not run"
+    c = load_log(path)
+    assert not c.complete
+    kept = [m["t_s"] for _, _, m in c.iter_json("/conex/load_state")]
+    must_keep = [t for t, at in sent if at < killed_at - 1.0 - 0.05]
+    assert kept and must_keep, "the run was too short to tell"
+    assert max(kept) >= max(must_keep), (
+        f"sent up to {sent[-1][0]:.2f} s; a second before the kill {max(must_keep):.2f} s; kept {max(kept):.2f} s")
+
+
+@pytest.mark.parametrize("mode, releases_gil, kind", [
+    ("auto", True, ThreadSink), ("auto", False, ProcessSink), ("thread", False, ThreadSink),
+    ("process", True, ProcessSink), ("inline", True, FanoutSink),
+])
+def test_the_session_picks_the_writer(tmp_path, mode, releases_gil, kind):
+    cfg = load_config("conex-2k", overrides={"telemetry.writer.mode": mode})
+    args = argparse.Namespace(mavlink=None, mcap=str(tmp_path / "s.mcap"), realtime=None, mavlink_signing_key=None)
+    with telemetry_session(args, cfg, {"config": cfg.to_dict()}, releases_gil=releases_gil) as f:
+        assert type(f.sink) is kind
+        simulate_tunnel(cfg, AirspeedSchedule(kt_to_fps(78.0), None, 0.0, 1.0), 1.0, on_rows=f.chunk)
+    assert len(list(open_log(tmp_path / "s.mcap").iter_json("/conex/load_state"))) == 101
+
+
+def test_the_runs_tail_is_handed_over_in_halving_chunks_with_the_same_result():
+    cfg = load_config("conex-2k")
+    sched = AirspeedSchedule(kt_to_fps(78.0), None, 0.0, 12.0)
+    sizes = []
+    fed = simulate_tunnel(cfg, sched, 12.0, on_rows=lambda t, o: sizes.append(len(t)))
+    plain = simulate_tunnel(cfg, sched, 12.0)
+    assert np.array_equal(fed.outputs, plain.outputs) and sum(sizes) == len(plain.t_s)
+    rate = cfg.sim.sample_rate_hz
+    assert sizes[:2] == [500, 500] and sizes[2:] == sorted(sizes[2:], reverse=True), sizes
+    assert sizes[-2] <= max(1, round(TAIL_CHUNK_S * rate)), sizes
