@@ -136,9 +136,6 @@ class RunGrid:
                        np.full((n_rec, N_STATES), np.nan), np.full((n_rec, N_OUTPUTS), np.nan))
 
 
-TAIL_CHUNK_S = 0.1     # the smallest chunk of a run's tail when rows are handed on (on_rows)
-
-
 def simulate_tunnel(cfg: Config, airspeed: AirspeedSchedule, duration_s: float, hook_input: HookInput | None = None,
                     perturb: Mapping[str, float] | None = None, x0: np.ndarray | None = None,
                     progress: Callable[[float], None] | None = None, chunk_s: float = 5.0,
@@ -149,9 +146,7 @@ def simulate_tunnel(cfg: Config, airspeed: AirspeedSchedule, duration_s: float, 
     ``progress(t_s)`` is called between chunks of ``chunk_s`` of simulated time; ``on_rows(t_s, outputs)``
     (telemetry) gets each chunk's new records (OUTPUT_NAMES order, internal units). A chunk of 5 s takes a
     few ms of wall time unpaced, and a paced feeder spreads its rows over wall time itself, so telemetry
-    needs no smaller chunks (0.5 s chunks cost about 6 % of the run in kernel calls). With ``on_rows`` the
-    last chunk is split in halves down to ``TAIL_CHUNK_S``: a writer beside the run (telemetry's writer
-    thread or process) is left with that little to write when the run ends, not a whole chunk (about 2 ms).
+    needs no smaller chunks (0.5 s chunks cost about 6 % of the run in kernel calls).
     """
     g = RunGrid.build(cfg, airspeed, duration_s, hook_input, perturb, x0)
     model, dt, record_every, n_steps = g.model, g.dt_s, g.record_every, g.n_steps
@@ -160,11 +155,8 @@ def simulate_tunnel(cfg: Config, airspeed: AirspeedSchedule, duration_s: float, 
     chunk = max(record_every, int(round(chunk_s / dt)) // record_every * record_every)
     x, k, rec = np.asarray(x0, dtype=float), 0, 0
     meta = {"dt_s": dt, "record_every": record_every, "status": "ok"}
-    tail = max(record_every, int(round(TAIL_CHUNK_S / dt)) // record_every * record_every)
     while k < n_steps:
         n = min(chunk, n_steps - k)
-        if on_rows is not None and n == n_steps - k and n > tail:
-            n = max(tail, (n // 2) // record_every * record_every)   # the tail halves: 2.5, 1.25, ... s
         x, n_new, status, failed = run_tunnel_chunk(
             x, k, n, dt, record_every, y_cmd, v_steps, TUNNEL_WIND_DIR_E, model.hooks.r0_e_ft,
             model.hooks.lat_axis_e, model.length_ft, model.params, guard, states, outputs, rec)

@@ -1,7 +1,6 @@
 """The writer thread (threaded.py), the default beside an open-loop tunnel run: the same log and MAVLink as
 writing in the simulation's thread, order kept, a failing sink dropped without ending the run, crash safety
-under SIGKILL (at most the last second lost), the session's choice of writer, and the run's tail handed over
-in shrinking chunks."""
+under SIGKILL (at most the last second lost), and the session's choice of writer."""
 import argparse
 import os
 import signal
@@ -15,7 +14,7 @@ import pytest
 
 from conex_jsb.config import load_config
 from conex_jsb.sim.inputs import AirspeedSchedule
-from conex_jsb.sim.run import TAIL_CHUNK_S, simulate_tunnel
+from conex_jsb.sim.run import simulate_tunnel
 from conex_jsb.telemetry.cli import telemetry_session
 from conex_jsb.telemetry.feed import Feeder
 from conex_jsb.telemetry.mavlink import MavlinkSink
@@ -162,15 +161,3 @@ def test_the_session_picks_the_writer(tmp_path, mode, releases_gil, kind):
         assert type(f.sink) is kind
         simulate_tunnel(cfg, AirspeedSchedule(kt_to_fps(78.0), None, 0.0, 1.0), 1.0, on_rows=f.chunk)
     assert len(list(open_log(tmp_path / "s.mcap").iter_json("/conex/load_state"))) == 101
-
-
-def test_the_runs_tail_is_handed_over_in_halving_chunks_with_the_same_result():
-    cfg = load_config("conex-2k")
-    sched = AirspeedSchedule(kt_to_fps(78.0), None, 0.0, 12.0)
-    sizes = []
-    fed = simulate_tunnel(cfg, sched, 12.0, on_rows=lambda t, o: sizes.append(len(t)))
-    plain = simulate_tunnel(cfg, sched, 12.0)
-    assert np.array_equal(fed.outputs, plain.outputs) and sum(sizes) == len(plain.t_s)
-    rate = cfg.sim.sample_rate_hz
-    assert sizes[:2] == [500, 500] and sizes[2:] == sorted(sizes[2:], reverse=True), sizes
-    assert sizes[-2] <= max(1, round(TAIL_CHUNK_S * rate)), sizes
