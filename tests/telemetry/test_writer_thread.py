@@ -91,7 +91,8 @@ def test_a_failing_sink_is_dropped_and_reported_the_others_go_on(tmp_path, chunk
     f = Feeder([Broken(), mc], mode="thread")
     f.open({"config": cfg.to_dict()})
     for t, o in rows:
-        f.chunk(t, o)
+        for lo in range(0, len(t), 100):            # 1 s pieces: the broken sink fails on the third
+            f.chunk(t[lo:lo + 100], o[lo:lo + 100])
     f.close()
     assert f.errors == ["Broken.write_columns: disk full"], f.errors
     kept = [m["t_s"] for _, _, m in open_log(tmp_path / "ok.mcap").iter_json("/conex/load_state")]
