@@ -48,17 +48,16 @@ class Feeder:
     run in a writer thread (threaded.py) and ``chunk`` only queues a copy of the
     raw rows; ``"process"`` (where fork exists), in a writer process
     (worker.py) and ``chunk`` copies the rows into its ring; ``"inline"``, in
-    the caller's thread. ``writer_process=True`` is ``mode="process"``.
+    the caller's thread.
     ``writer`` (WriterSettings) tunes them."""
 
     def __init__(self, sinks: Iterable[Any], realtime_factor: float | None = None,
-                 writer_process: bool = False, writer: Any = None, mode: str | None = None):
+                 writer: Any = None, mode: str = "inline"):
         from . import worker
         from .sink import FanoutSink
         from .threaded import ThreadSink
 
         self.realtime_factor = realtime_factor
-        mode = mode or ("process" if writer_process else "inline")
         if mode not in ("thread", "process", "inline"):
             raise ValueError(f"writer mode {mode!r}: expected thread, process or inline")
         if realtime_factor:

@@ -81,11 +81,15 @@ class ThreadSink(BesideSink):
             self.cpu_s = time.thread_time() - cpu0
 
     def _put(self, item) -> None:
-        if self._thread is None or not self._thread.is_alive():
-            if self._thread is not None and not self._errors:
-                self._errors.append("telemetry writer thread ended early; later output was dropped")
-            return
-        self._queue.put(item)
+        """Queue ``item``, waiting while the queue is full; dropped (and said once) if the thread has ended."""
+        while self._thread is not None and self._thread.is_alive():
+            try:
+                self._queue.put(item, timeout=0.1)
+                return
+            except queue.Full:
+                continue
+        if self._thread is not None and not self._errors:
+            self._errors.append("telemetry writer thread ended early; later output was dropped")
 
     def chunk(self, t_s: np.ndarray, outputs: np.ndarray, extra: Mapping[str, np.ndarray] | None = None) -> None:
         """A chunk of recorded rows as the simulation recorded them (copied: the caller may reuse its arrays)."""

@@ -1,5 +1,5 @@
-"""The writer process (worker.py): the same log as writing in the simulation's
-process, MAVLink sent from it over real UDP, and crash safety both ways: the
+"""The writer process (worker.py), and the writer thread beside it: the same log as writing in the
+simulation's thread, MAVLink sent from it over real UDP, and crash safety both ways: the
 simulation's process SIGKILLed (the writer finishes the file) and the writer
 SIGKILLed (the run goes on; the log loses at most the last second)."""
 import os
@@ -10,6 +10,7 @@ import sys
 import textwrap
 import time
 
+import numpy as np
 import pytest
 
 from conex_jsb.config import load_config
@@ -20,6 +21,8 @@ from conex_jsb.telemetry.mavlink import MavlinkSink
 from conex_jsb.telemetry.mcap.reader import load_log, open_log
 from conex_jsb.telemetry.mcap.writer import McapSink
 from conex_jsb.telemetry.settings import TelemetryConfigError, load_settings
+from conex_jsb.telemetry.sink import FanoutSink
+from conex_jsb.telemetry.threaded import ThreadSink
 from conex_jsb.telemetry.worker import ProcessSink
 from conex_jsb.units import kt_to_fps
 
@@ -46,36 +49,46 @@ def _messages(path, topic):
     return [(m.log_time, m.sequence, m.data) for m in c.messages if c.channels[m.channel_id].topic == topic]
 
 
-def test_writer_process_writes_the_log_the_simulation_process_writes(tmp_path, chunks):
+@pytest.mark.parametrize("mode", ["process", "thread"])
+def test_a_writer_beside_the_run_writes_the_log_and_mavlink_written_inline(tmp_path, chunks, mode):
+    """The writer process and the writer thread (threaded.py) against writing in the simulation's thread: the
+    same MCAP messages, the same MAVLink counts (and packets over real UDP), events in order between chunks,
+    and the caller free to reuse its arrays once ``chunk`` returns."""
     cfg, rows = chunks
     mav_st = load_settings(overrides={"mavlink": {"throttle_wall_clock": False}}).mavlink
-    feeders = {}
-    for process in (False, True):
+    got = {}
+    for m in ("inline", mode):
         port = free_udp_port()
         rx = Receiver(port)
         mav = MavlinkSink(f"udpout:127.0.0.1:{port}", mav_st)
-        mc = McapSink(tmp_path / f"p{int(process)}.mcap")
-        f = Feeder([mc, mav], writer_process=process)
-        assert isinstance(f.sink, ProcessSink) == process
+        mc = McapSink(tmp_path / f"{m}.mcap")
+        f = Feeder([mc, mav], mode=m)
+        assert isinstance(f.sink, {"inline": FanoutSink, "process": ProcessSink, "thread": ThreadSink}[m])
         f.open({"config": cfg.to_dict()})
-        for t, o in rows:
-            f.chunk(t, o)
+        for i, (t, o) in enumerate(rows):
+            mine = o.copy()
+            f.chunk(t, mine)
+            mine[:] = np.nan                        # the caller may reuse its arrays at once
+            if i == 0:
+                f.event(float(t[-1]), "controller", "after the first chunk")
         f.event(float(rows[-1][0][-1]), "divergence", "test event")
         f.close()
         assert not f.errors, f.errors
-        feeders[process] = (mc, mav, rx.stop())
+        got[m] = (mc, mav, rx.stop())
     for topic in TOPICS[1:]:
-        a, b = _messages(tmp_path / "p0.mcap", topic), _messages(tmp_path / "p1.mcap", topic)
+        a, b = _messages(tmp_path / "inline.mcap", topic), _messages(tmp_path / f"{mode}.mcap", topic)
         assert a and a == b, topic
+    events = [m["text"] for _, _, m in open_log(tmp_path / f"{mode}.mcap").iter_json("/conex/events")]
+    assert [e for e in events if e in ("after the first chunk", "test event")] == [
+        "after the first chunk", "test event"], events
     n = sum(len(t) for t, _ in rows)
-    assert len(_messages(tmp_path / "p1.mcap", "/conex/load_state")) == n
-    # the child's counters came back to the sinks the caller holds
-    (mc0, mav0, _), (mc1, mav1, got) = feeders[False], feeders[True]
+    assert len(_messages(tmp_path / f"{mode}.mcap", "/conex/load_state")) == n
+    # the writer's counters came back to the sinks the caller holds
+    (mc0, mav0, _), (mc1, mav1, n_udp) = got["inline"], got[mode]
     assert mc1.messages_written == mc0.messages_written > 3 * n
-    assert mav1.stats.sent["CONEX_LOAD_STATE"] == mav0.stats.sent["CONEX_LOAD_STATE"] == 201   # 50 Hz, 4 s
-    assert mav1.stats.sent == mav0.stats.sent
+    assert mav1.stats.sent == mav0.stats.sent and mav1.stats.sent["CONEX_LOAD_STATE"] == 201   # 50 Hz, 4 s
     # and the writer's packets arrived over UDP (a burst: the socket buffer may drop some)
-    assert got >= min(200, sum(mav1.stats.sent.values()) // 2), got
+    assert n_udp >= min(200, sum(mav1.stats.sent.values()) // 2), n_udp
 
 
 @pytest.mark.parametrize("ring_bytes", [40_000, 150_000], ids=["chunks_larger_than_the_ring", "small_ring"])
@@ -88,7 +101,7 @@ def test_the_shared_ring_wraps_waits_and_falls_back_to_the_pipe(tmp_path, chunks
     for process in (False, True):
         mc = McapSink(tmp_path / f"r{int(process)}.mcap")
         sink = ProcessSink([mc], ring_bytes=ring_bytes, batch_wait_s=0.0, max_batch_rows=250) if process else None
-        f = Feeder([mc], writer_process=False)
+        f = Feeder([mc])
         if sink is not None:
             f.sink = sink
         f.open({"config": cfg.to_dict()})
@@ -136,7 +149,7 @@ class Receiver:
 
 def test_a_bad_log_path_fails_at_open_and_no_writer_starts(tmp_path):
     (tmp_path / "file").write_text("x")
-    f = Feeder([McapSink(tmp_path / "file" / "run.mcap")], writer_process=True)
+    f = Feeder([McapSink(tmp_path / "file" / "run.mcap")], mode="process")
     f.open({})
     assert f.errors and "McapSink.open" in f.errors[0] and "file" in f.errors[0]
     assert f.sink._pid is None

@@ -1,6 +1,6 @@
-"""The writer thread (threaded.py), the default beside an open-loop tunnel run: the same log and MAVLink as
-writing in the simulation's thread, order kept, a failing sink dropped without ending the run, crash safety
-under SIGKILL (at most the last second lost), and the session's choice of writer."""
+"""The writer thread (threaded.py), the default beside an open-loop tunnel run: a failing sink dropped without
+ending the run, crash safety under SIGKILL (at most the last second lost), and the session's choice of writer.
+Its log and MAVLink against writing inline: test_writer_process.py (both writers)."""
 import argparse
 import os
 import signal
@@ -9,7 +9,6 @@ import sys
 import textwrap
 import time
 
-import numpy as np
 import pytest
 
 from conex_jsb.config import load_config
@@ -17,51 +16,14 @@ from conex_jsb.sim.inputs import AirspeedSchedule
 from conex_jsb.sim.run import simulate_tunnel
 from conex_jsb.telemetry.cli import telemetry_session
 from conex_jsb.telemetry.feed import Feeder
-from conex_jsb.telemetry.mavlink import MavlinkSink
 from conex_jsb.telemetry.mcap.reader import load_log, open_log
 from conex_jsb.telemetry.mcap.writer import McapSink
-from conex_jsb.telemetry.settings import load_settings
 from conex_jsb.telemetry.sink import FanoutSink
 from conex_jsb.telemetry.threaded import ThreadSink
 from conex_jsb.telemetry.worker import ProcessSink
 from conex_jsb.units import kt_to_fps
 
-from telemetry_synth import free_udp_port
-from test_writer_process import TOPICS, Receiver, _messages, chunks  # noqa: F401 (a fixture)
-
-
-def test_writer_thread_writes_the_log_and_mavlink_the_simulation_thread_writes(tmp_path, chunks):
-    cfg, rows = chunks
-    mav_st = load_settings(overrides={"mavlink": {"throttle_wall_clock": False}}).mavlink
-    got = {}
-    for mode in ("inline", "thread"):
-        port = free_udp_port()
-        rx = Receiver(port)
-        mav = MavlinkSink(f"udpout:127.0.0.1:{port}", mav_st)
-        mc = McapSink(tmp_path / f"{mode}.mcap")
-        f = Feeder([mc, mav], mode=mode)
-        assert isinstance(f.sink, ThreadSink) == (mode == "thread")
-        f.open({"config": cfg.to_dict()})
-        for i, (t, o) in enumerate(rows):
-            mine = o.copy()
-            f.chunk(t, mine)
-            mine[:] = np.nan                        # the caller may reuse its arrays at once
-            if i == 0:
-                f.event(float(t[-1]), "controller", "between chunks")   # order kept through the queue
-        f.event(float(rows[-1][0][-1]), "divergence", "test event")
-        f.close()
-        assert not f.errors, f.errors
-        got[mode] = (mc, mav, rx.stop())
-    for topic in TOPICS[1:]:
-        a, b = _messages(tmp_path / "inline.mcap", topic), _messages(tmp_path / "thread.mcap", topic)
-        assert a and a == b, topic
-    events = [m["text"] for _, _, m in open_log(tmp_path / "thread.mcap").iter_json("/conex/events")]
-    assert [e for e in events if e in ("between chunks", "test event")] == ["between chunks", "test event"], events
-    (mc0, mav0, _), (mc1, mav1, n_udp) = got["inline"], got["thread"]
-    n = sum(len(t) for t, _ in rows)
-    assert mc1.messages_written == mc0.messages_written > 3 * n
-    assert mav1.stats.sent == mav0.stats.sent and mav1.stats.sent["CONEX_LOAD_STATE"] == 201
-    assert n_udp >= min(200, sum(mav1.stats.sent.values()) // 2), n_udp
+from test_writer_process import chunks  # noqa: F401 (a fixture)
 
 
 class Broken:
