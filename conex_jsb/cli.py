@@ -1,14 +1,21 @@
-"""The ``conex-jsb`` command line: thin subcommands over the library, with progress on long work."""
+"""The ``conex-jsb`` command line: thin subcommands over the library, with progress on long work.
+
+An expected failure (bad input, a missing aircraft or file, an output that cannot be written, a trim that
+does not converge: the types of conex_jsb/errors.py) is one line on stderr naming its cause, exit 2; a
+diverged run exits 3 and keeps what it recorded. ``--debug`` shows the traceback instead.
+"""
 
 from __future__ import annotations
 
 import argparse
 import contextlib
 import json
+import os
 import sys
 from pathlib import Path
 
 from .config import LOAD_PRESETS, ConfigError, load_config
+from .errors import EXPECTED
 
 
 def _add_config_args(p: argparse.ArgumentParser) -> None:
@@ -19,6 +26,71 @@ def _add_config_args(p: argparse.ArgumentParser) -> None:
 
 def _config_from(args, overrides: dict | None = None):
     return load_config(args.load, args.config, overrides)
+
+
+def add_json_arg(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--json", action="store_true",
+                   help="print a JSON summary on stdout (what was written, samples, status, key results); "
+                        "messages go to stderr")
+
+
+_json_stdout: int | None = None    # while a --json command runs: the real stdout (fd 1 points to stderr)
+
+
+@contextlib.contextmanager
+def _stdout_for_json(enabled: bool):
+    """While a --json command runs, send everything else written to stdout (including what C libraries such
+    as JSBSim print) to stderr, so stdout carries only the JSON document of :func:`emit_json`."""
+    global _json_stdout
+    try:
+        real = sys.stdout.fileno() == 1
+    except (AttributeError, OSError, ValueError):   # a replaced sys.stdout (e.g. a test's capture)
+        real = False
+    if not (enabled and real):
+        yield
+        return
+    sys.stdout.flush()
+    _json_stdout = os.dup(1)
+    os.dup2(2, 1)
+    try:
+        yield
+    finally:
+        sys.stdout.flush()
+        os.dup2(_json_stdout, 1)
+        os.close(_json_stdout)
+        _json_stdout = None
+
+
+def emit_json(doc: dict) -> None:
+    """Print a command's ``--json`` summary on stdout: one JSON object, no NaN (non-finite numbers -> null)."""
+    from .outfile import json_safe
+    text = json.dumps(json_safe(doc), indent=2, allow_nan=False) + "\n"
+    sys.stdout.flush()
+    if _json_stdout is not None:
+        os.write(_json_stdout, text.encode())
+    else:
+        sys.stdout.write(text)
+        sys.stdout.flush()
+
+
+def say(args, text: str) -> None:
+    """A human message: stdout, or stderr when the command prints a JSON summary."""
+    print(text, file=sys.stderr if getattr(args, "json", False) is True else sys.stdout, flush=True)
+
+
+def run_summary(path: Path, status: str, window_s: float, **extra) -> dict:
+    """The ``--json`` summary of a measured run written to ``path`` (read back through runfile.read_run): the
+    files, samples, status, and the LCO (conex_jsb.analysis.lco) over the last ``window_s``."""
+    from .analysis.lco import lco_analysis
+    from .runfile import read_run
+    run = read_run(path)
+    out = {"status": status, "out": str(path), "sidecar": str(Path(path).with_suffix(".toml")),
+           "samples": int(len(run.t_s)), "t_end_s": float(run.t_s[-1]), **extra}
+    if len(run.t_s) >= 4:
+        lco = lco_analysis(run.t_s, run.channels, min(window_s, float(run.t_s[-1] - run.t_s[0]))).as_dict()
+        out["lco"] = {k: lco[k] for k in ("window_s", "amplitude_deg", "lco_frequency_rad_s", "min_rear_tension_lb",
+                                          "slack_fraction")}
+    return out
 
 
 def _cmd_config_show(args) -> int:
@@ -76,6 +148,8 @@ def _cmd_tunnel(args) -> int:
         if not (value >= 0 and value < 1e6):
             raise ConfigError(f"{name} = {value!r} is out of range; allowed: [0, 1e6)")
     from .control.cli import controllers_from_args
+    from .outfile import check_output
+    check_output(args.out)
     job = TunnelJob(cfg, args.airspeed, args.duration, args.airspeed_end, hook_input, perturb,
                     controllers=controllers_from_args(args, cfg))
     bar, progress = _progress_bar(args.duration, not args.no_progress and args.duration >= 30)
@@ -87,17 +161,27 @@ def _cmd_tunnel(args) -> int:
                 (bar or contextlib.nullcontext()):
             result = run_tunnel_job(job, args.out, progress, on_rows=tel.chunk if tel else None)
     except TelemetryError as err:
-        print(f"conex-jsb tunnel: {err}", file=sys.stderr)
+        print(f"conex-jsb tunnel: error: {err}", file=sys.stderr)
         return 2
     except SimulationDiverged as err:
         print(f"conex-jsb tunnel: {err}\nconex-jsb tunnel: what was recorded is in {args.out}", file=sys.stderr)
+        if args.json:
+            emit_json({"command": "tunnel", **run_summary(args.out, "diverged", 30.0, t_fail_s=err.t_s,
+                                                          reason=err.reason)})
         return 3
-    print(f"wrote {args.out} ({len(result.t_s)} samples) and {Path(args.out).with_suffix('.toml')}")
+    if args.json:
+        emit_json({"command": "tunnel", **run_summary(args.out, "ok", 30.0, airspeed_kt=args.airspeed,
+                                                      duration_s=args.duration, load=cfg.load_name)})
+    else:
+        print(f"wrote {args.out} ({len(result.t_s)} samples) and {Path(args.out).with_suffix('.toml')}")
     return 0
 
 
 def build_parser() -> argparse.ArgumentParser:
-    parser = argparse.ArgumentParser(prog="conex-jsb", description=__doc__)
+    parser = argparse.ArgumentParser(prog="conex-jsb", description=__doc__,
+                                     formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser.add_argument("--version", action="version", version=f"conex-jsb {_version()}")
+    parser.add_argument("--debug", action="store_true", help="show the traceback of a failure")
     sub = parser.add_subparsers(dest="command", required=True)
 
     p_cfg = sub.add_parser("config", help="show the effective configuration")
@@ -125,6 +209,7 @@ def build_parser() -> argparse.ArgumentParser:
     p_t.add_argument("--sample-rate", type=float, default=None, help="recording rate, Hz (default 100)")
     p_t.add_argument("--dt", type=float, default=None, help="integration step, s (default 0.01)")
     p_t.add_argument("--no-progress", action="store_true", help="no progress bar")
+    add_json_arg(p_t)
     p_t.set_defaults(func=_cmd_tunnel)
     from .control.cli import add_controller_args, add_design_ach_parser
     from .telemetry.cli import add_log_parser, add_monitor_parser, add_telemetry_args
@@ -146,16 +231,29 @@ def build_parser() -> argparse.ArgumentParser:
     return parser
 
 
+def _version() -> str:
+    from importlib.metadata import PackageNotFoundError, version
+    try:
+        return version("conex-jsb")
+    except PackageNotFoundError:     # run from a source tree that was never installed
+        from . import __version__
+        return f"{__version__} (not installed)"
+
+
 def main(argv: list[str] | None = None) -> int:
     parser = build_parser()
     args = parser.parse_args(argv)
     try:
-        return args.func(args)
+        with _stdout_for_json(getattr(args, "json", False) is True):
+            return args.func(args)
     except BrokenPipeError:  # output piped into e.g. `head`
         sys.stderr.close()
         return 0
-    except (ConfigError, ValueError) as err:
-        print(f"conex-jsb {args.command}: error: {err}", file=sys.stderr)
+    except EXPECTED as err:
+        if args.debug:
+            raise
+        message = " ".join(str(err).split()) or type(err).__name__     # one line, whatever the message holds
+        print(f"conex-jsb {args.command}: error: {message}", file=sys.stderr)
         return 2
 
 

@@ -29,6 +29,8 @@ from typing import Any, Mapping
 
 import numpy as np
 
+from .errors import ConfigError  # noqa: F401  (re-exported: the expected failures live in errors.py)
+
 LOAD_PRESETS = ("conex-2k", "conex-4k")
 _LOAD_PRESET_PREFIX = "conex-"
 
@@ -67,9 +69,6 @@ _CHOICES: dict[str, tuple[str, ...]] = {
     "aero.model": ("static", "unsteady"),
 }
 
-
-class ConfigError(ValueError):
-    """A configuration value is unknown, mistyped or out of range. The message names the key, value and range."""
 
 
 # ----------------------------------------------------------------------------------------------------------

@@ -32,16 +32,20 @@ class LcoResult:
 
 
 def _dominant_frequency(t, y):
-    """Peak of the periodogram (Hann window, zero-padded x8, parabolic interpolation), rad/s."""
+    """Peak of the periodogram (Hann window, zero-padded x8, parabolic interpolation), rad/s; NaN when ``y``
+    does not move (a run at rest has no frequency)."""
     y = signal.detrend(y)
     n = len(y)
     fs = 1.0 / np.mean(np.diff(t))
     spec = np.abs(np.fft.rfft(y * np.hanning(n), 8 * n))
     f = np.fft.rfftfreq(8 * n, 1.0 / fs)
+    if not np.any(spec[1:] > 1e-12 * max(1.0, float(np.max(np.abs(y))) * n)):
+        return float("nan")
     k = int(np.argmax(spec[1:])) + 1
     if 1 <= k < len(spec) - 1:
         a, b, c = np.log(spec[k - 1:k + 2] + 1e-300)
-        k = k + 0.5 * (a - c) / (a - 2 * b + c)
+        if a - 2 * b + c != 0.0:
+            k = k + 0.5 * (a - c) / (a - 2 * b + c)
     return float(2 * np.pi * k * (f[1] - f[0]))
 
 
@@ -65,9 +69,12 @@ def lco_analysis(t_s: np.ndarray, channels: dict[str, np.ndarray], window_s: flo
     lateral = "psi" if amp["psi"] >= amp["phi"] else "phi"
     w_lco = freq[lateral]
     fs = 1.0 / np.mean(np.diff(t))
-    nper = min(len(t), int(fs * 2 * 2 * np.pi / max(w_lco, 1e-3) * 4))
-    f, gxy = signal.csd(channels["psi"][sel], channels["phi"][sel], fs, nperseg=nper, detrend="linear")
-    phase = float(np.degrees(np.angle(gxy[int(np.argmin(np.abs(2 * np.pi * f - w_lco)))])))
+    if np.isfinite(w_lco):
+        nper = min(len(t), int(fs * 2 * 2 * np.pi / max(w_lco, 1e-3) * 4))
+        f, gxy = signal.csd(channels["psi"][sel], channels["phi"][sel], fs, nperseg=nper, detrend="linear")
+        phase = float(np.degrees(np.angle(gxy[int(np.argmin(np.abs(2 * np.pi * f - w_lco)))])))
+    else:                                   # no lateral motion: no LCO, no phase
+        phase = float("nan")
     ratio = freq["theta"] / w_lco if w_lco > 0 else float("nan")
     tensions = [np.asarray(channels[f"T{i}"])[sel] for i in range(1, 5) if f"T{i}" in channels]
     if len(tensions) == 4:

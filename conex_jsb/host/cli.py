@@ -4,8 +4,6 @@
 from __future__ import annotations
 
 import argparse
-import csv
-import math
 import sys
 from pathlib import Path
 
@@ -28,67 +26,123 @@ def _setup(args):
     return cfg, controllers_from_args(args, cfg)
 
 
-def fly(airspeed_kt: float, duration_s: float, out: Path, cfg=None, controllers=None, n_sub: int = 1,
-        perturb: dict[str, float] | None = None, telemetry=None) -> Path:
-    """Fly the CH-47 host trimmed at ``airspeed_kt`` with the load attached (its equilibrium plus ``perturb``,
-    state name -> value), autopilot on, the controllers (a ``ControllerSet`` or ``None``) in the loop; write
-    a CSV at 20 Hz, and each recorded row to ``telemetry`` (a telemetry Feeder) when given."""
+FLY_RATE_HZ = 20.0           # the recording rate of ``fly``
+
+
+class FlightDiverged(RuntimeError):
+    """A flight left the sane state space; what was recorded is in ``path`` (sidecar ``status = "diverged"``)."""
+
+    def __init__(self, t_s: float, reason: str, path: Path):
+        self.t_s, self.reason, self.path = t_s, reason, path
+        super().__init__(f"the flight diverged at t = {t_s:.2f} s ({reason}); what was recorded is in {path}")
+
+
+def prepare_flight(airspeed_kt: float, cfg=None, controllers=None, n_sub: int = 1,
+                   perturb: dict[str, float] | None = None):
+    """The CH-47 host trimmed at ``airspeed_kt`` with the load attached in its equilibrium plus ``perturb``
+    (state name -> value, internal units), autopilot on, ``controllers`` (a ``ControllerSet`` or ``None``)
+    in the loop: a ready ``FlightLoop``. Raises TrimError if the trim does not converge."""
     from conex_jsb.config import load_config
-    from conex_jsb.host.flight import FlightLoop, fly_with_load, telemetry_sample
+    from conex_jsb.host.flight import FlightLoop, fly_with_load
 
     if not (0.0 <= airspeed_kt <= MAX_AIRSPEED_KT):
         raise ValueError(f"--airspeed = {airspeed_kt} kt is out of range; allowed: 0 .. {MAX_AIRSPEED_KT:g} kt")
-    if not (0.0 < duration_s <= 3600.0):
-        raise ValueError(f"--duration = {duration_s} s is out of range; allowed: 0 < duration <= 3600 s")
     cfg = cfg or load_config("conex-2k")
     fdm, _, sl = fly_with_load(airspeed_kt, cfg=cfg, n_sub=n_sub)
     sl.perturb(perturb or {})
-    loop = FlightLoop(fdm, sl, cfg, controllers)
+    return FlightLoop(fdm, sl, cfg, controllers)
+
+
+def _check_duration(duration_s: float) -> None:
+    if not (0.0 < duration_s <= 3600.0):
+        raise ValueError(f"--duration = {duration_s} s is out of range; allowed: 0 < duration <= 3600 s")
+
+
+def fly(airspeed_kt: float, duration_s: float, out: Path, cfg=None, controllers=None, n_sub: int = 1,
+        perturb: dict[str, float] | None = None, telemetry=None, loop=None) -> Path:
+    """Fly the CH-47 host trimmed at ``airspeed_kt`` with the load attached (``prepare_flight``, or the
+    prepared ``loop``) for ``duration_s``; write the measured run ``out`` (CSV at 20 Hz, MODEL.md's columns in
+    the telemetry's names plus the aircraft's ``ac_*``, ``lat_deg``, ``lon_deg``, ``alt_ft``, the cable lengths
+    ``L1_ft``..``L4_ft`` and the controllers' signals) and its sidecar through ``runfile.write_run``, and each
+    row to ``telemetry`` (a telemetry Feeder) when given. Returns ``out``. A flight that diverges still writes
+    what it recorded (sidecar ``run.status = "diverged"``) and raises :class:`FlightDiverged`."""
+    from conex_jsb import __version__
+    from conex_jsb.host.flight import telemetry_sample
+    from conex_jsb.outfile import check_output
+    from conex_jsb.runfile import write_run
+
+    _check_duration(duration_s)
+    out = check_output(out)
+    if loop is None:
+        loop = prepare_flight(airspeed_kt, cfg, controllers, n_sub, perturb)
+    fdm, sl, cfg = loop.fdm, loop.load, loop.cfg
     n = int(round(duration_s / fdm.dt_s))
-    every = max(1, int(round(0.05 / fdm.dt_s)))
-    out = Path(out)
-    signal_names = list(loop.signals())
-    with out.open("w", newline="") as fh:
-        w = csv.writer(fh)
-        w.writerow(["t_s", "airspeed_kt", "altitude_ft", "theta_ac_deg", "phi_ac_deg", "psi_ac_deg",
-                    "phi_deg", "theta_deg", "psi_deg", "tau_fwd_g", "tau_rear_g", "T1_lb", "T2_lb", "T3_lb",
-                    "T4_lb", "y_cmd_ft", "y_hook_fwd_ft", "L1_ft", "L2_ft", *signal_names])
-        for k in range(n + 1):
-            if k % every == 0:
-                o = sl.outputs()
-                sig = loop.signals()
-                w.writerow([f"{fdm.get('sim_time_s'):.4f}", f"{fdm.get('vtrue_kt'):.4f}", f"{fdm.get('h_sl_ft'):.3f}",
-                            *(f"{math.degrees(fdm.get(a)):.4f}" for a in ("theta_rad", "phi_rad")),
-                            f"{math.degrees(math.remainder(fdm.get('psi_rad'), 2.0 * math.pi)):.4f}",
-                            *(f"{math.degrees(o[a]):.4f}" for a in ("phi_rad", "theta_rad", "psi_rad")),
-                            f"{o['tau_fwd_g']:.5f}", f"{o['tau_rear_g']:.5f}",
-                            *(f"{v:.3f}" for v in o.tension_lb), f"{loop.y_cmd_ft:.4f}", f"{o['y_hook_fwd_ft']:.4f}",
-                            f"{sl.length_ft[0]:.4f}", f"{sl.length_ft[1]:.4f}",
-                            *(f"{sig.get(s, float('nan')):.6g}" for s in signal_names)])
-                if telemetry is not None:
-                    telemetry.sink.write(telemetry_sample(fdm, o, loop, sl))
-            if k < n:
+    every = max(1, int(round(1.0 / FLY_RATE_HZ / fdm.dt_s)))
+    rows: list[dict[str, float]] = []
+    failure: tuple[float, str] | None = None
+    for k in range(n + 1):
+        if k % every == 0:
+            sample = telemetry_sample(fdm, sl.outputs(), loop, sl)
+            if telemetry is not None:
+                telemetry.sink.write(sample)
+            rows.append({**sample, **{f"L{i}_ft": float(v) for i, v in enumerate(sl.length_ft, start=1)},
+                         **loop.signals()})
+        if k < n:
+            try:
                 loop.step()
+            except (FloatingPointError, RuntimeError) as err:
+                failure = (loop.t_s, " ".join(str(err).split())[:300])
+                break
+    columns = {name: [r.get(name, 0.0) for r in rows] for name in dict.fromkeys(k for r in rows for k in r)}
+    run = {"description": f"conex-jsb fly: the CH-47 host with the {cfg.load_name} load at {airspeed_kt:g} kt",
+           "mode": "flight", "aircraft": "ch47", "load": cfg.load_name, "scale": 1, "airspeed_kt": float(airspeed_kt),
+           "duration_s": float(duration_s), "n_sub": int(sl.n_sub),
+           "generator": f"conex-jsb {__version__}", "status": "ok" if failure is None else "diverged"}
+    if perturb:
+        run["perturb"] = dict(perturb)
+    if loop.ach is not None or loop.clc is not None:
+        run["controllers"] = controllers.describe() if controllers else {}
+    if failure is not None:
+        run["t_fail_s"], run["fail_reason"] = failure
+    write_run(out, columns, {"run": run, **cfg.to_dict()})
+    if failure is not None:
+        raise FlightDiverged(failure[0], failure[1], out)
     return out
 
 
 def _run_fly(args: argparse.Namespace) -> int:
+    from conex_jsb.cli import emit_json, run_summary, say
+    from conex_jsb.outfile import check_output
     from conex_jsb.sim.run import parse_perturbation
+    from conex_jsb.telemetry.cli import TelemetryError, telemetry_session
+
     cfg, controllers = _setup(args)
     perturb: dict[str, float] = {}
     for text in args.perturb:
         name, value = parse_perturbation(text)
         perturb[name] = perturb.get(name, 0.0) + value
-    from conex_jsb.telemetry.cli import TelemetryError, telemetry_session
+    _check_duration(args.duration)
+    check_output(args.out)                  # before the trim: fail at once, leave nothing behind
+    if args.mcap:
+        check_output(args.mcap, "--mcap")
+    loop = prepare_flight(args.airspeed, cfg, controllers, args.n_sub, perturb)
     meta = {"config": cfg.to_dict(), "load_name": cfg.load_name, "mode": "flight"}
+    status = "ok"
     try:
-        with telemetry_session(args, cfg, meta) as tel:
-            path = fly(args.airspeed, args.duration, args.out, cfg, controllers, args.n_sub, perturb, tel)
+        with telemetry_session(args, cfg, meta) as tel:     # opened once the trim succeeded
+            path = fly(args.airspeed, args.duration, args.out, cfg, controllers, args.n_sub, perturb, tel, loop)
     except TelemetryError as err:
-        print(f"conex-jsb fly: {err}", file=sys.stderr)
+        print(f"conex-jsb fly: error: {err}", file=sys.stderr)
         return 2
-    print(f"wrote {path}")
-    return 0
+    except FlightDiverged as err:
+        print(f"conex-jsb fly: {err}", file=sys.stderr)
+        path, status = err.path, "diverged"
+    if args.json:
+        emit_json({"command": "fly", **run_summary(path, status, args.duration / 3.0, airspeed_kt=args.airspeed,
+                                                   duration_s=args.duration, load=cfg.load_name)})
+    elif status == "ok":
+        say(args, f"wrote {path} and {Path(path).with_suffix('.toml')}")
+    return 0 if status == "ok" else 3
 
 
 def add_fly_parser(subparsers) -> argparse.ArgumentParser:
@@ -96,11 +150,14 @@ def add_fly_parser(subparsers) -> argparse.ArgumentParser:
     p = subparsers.add_parser("fly", help="fly the CH-47 host with the slung load (JSBSim)")
     p.add_argument("--airspeed", type=float, default=80.0, help=f"trim true airspeed, kt (0..{MAX_AIRSPEED_KT:g})")
     p.add_argument("--duration", type=float, default=60.0, help="flight time, s")
-    p.add_argument("--out", type=Path, default=Path("fly.csv"), help="output CSV")
+    p.add_argument("--out", type=Path, default=Path("fly.csv"),
+                   help="output CSV in the measured-run format (sidecar TOML beside it)")
     p.add_argument("--perturb", action="append", default=[], metavar="NAME_UNIT=VALUE",
                    help="initial load perturbation, repeatable, e.g. --perturb psi_deg=3 (inertial velocity kept)")
     _config_args(p)
+    from conex_jsb.cli import add_json_arg
     from conex_jsb.telemetry.cli import add_telemetry_args
+    add_json_arg(p)
     add_telemetry_args(p)
     p.set_defaults(func=_run_fly)
     return p

@@ -20,13 +20,14 @@ from typing import Iterable
 import jsbsim
 import numpy as np
 
+from conex_jsb.errors import ExpectedFailure
 from conex_jsb.frames import dcm_l_to_e
 
 PROJECT_ROOT = Path(__file__).resolve().parents[2]
 AIRCRAFT_PATH = PROJECT_ROOT / "aircraft"
 
 
-class PropertyError(KeyError):
+class PropertyError(ExpectedFailure, KeyError):
     """A JSBSim property is missing from the loaded aircraft, or a value for it is invalid."""
 
     def __str__(self) -> str:  # KeyError quotes its message; show it plainly

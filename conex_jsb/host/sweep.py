@@ -18,6 +18,7 @@ harness/speed_sweep.py.
 
 from __future__ import annotations
 
+import contextlib
 import csv
 import json
 import math
@@ -28,6 +29,8 @@ from typing import Callable, Sequence
 import numpy as np
 
 from conex_jsb.config import Config
+from conex_jsb.errors import TrimError
+from conex_jsb.outfile import atomic_path, check_output, json_safe
 from conex_jsb.host.regression import amplitude, dominant_frequency_radps
 
 DEFAULT_SPEEDS_KT = tuple(float(v) for v in range(0, 151, 10))
@@ -59,13 +62,27 @@ class SpeedResult:
     aircraft_phi_amp_deg: float
     aircraft_psi_amp_deg: float
     aircraft_h_amp_ft: float
-    status: str = "ok"
+    status: str = "ok"                   # "ok", or why there is no result: "no trim", "diverged"
     extra: dict = field(default_factory=dict)
+    reason: str = ""                     # a failed speed: what went wrong, one line
 
-    def flat(self) -> dict:
+    @property
+    def ok(self) -> bool:
+        return self.status == "ok"
+
+    def report_row(self) -> dict:
+        """The row as reported: every measured value of a speed flown; only the speed, the mode, the status
+        and the reason of a failed one (its numbers are not results)."""
+        if not self.ok:
+            return {"airspeed_kt": self.airspeed_kt, "mode": self.mode, "status": self.status, "reason": self.reason}
         d = asdict(self)
         d.pop("extra")
-        for k, v in d.pop("controls_deg").items():
+        d.pop("reason")
+        return d
+
+    def flat(self) -> dict:
+        d = self.report_row()
+        for k, v in d.pop("controls_deg", {}).items():
             d[k.removeprefix("trim_")] = v
         return d
 
@@ -79,9 +96,11 @@ def _mode(controllers) -> str:
         k for k, v in (("ach", controllers.ach), ("cable-length", controllers.cable_length)) if v is not None)
 
 
-def _no_trim(airspeed_kt: float, mode: str, err: Exception) -> SpeedResult:
+def _failed(airspeed_kt: float, mode: str, status: str, reason: str) -> SpeedResult:
+    """A speed without a result (``status`` "no trim" or "diverged"); its numbers are NaN and never reported."""
     nan = float("nan")
-    return SpeedResult(float(airspeed_kt), mode, *([nan] * 2), {}, *([nan] * 18), status=f"no trim: {str(err)[:300]}")
+    return SpeedResult(float(airspeed_kt), mode, *([nan] * 2), {}, *([nan] * 18), status=status,
+                       reason=" ".join(str(reason).split())[:300])
 
 
 class _Recorder:
@@ -138,38 +157,39 @@ def _check(airspeed_kt: float, duration_s: float) -> None:
 def fly_one(airspeed_kt: float, duration_s: float, cfg: Config, controllers=None, window_s: float | None = None,
             perturb_psi_deg: float = 2.0, n_sub: int = 1,
             progress: Callable[[float], None] | None = None, telemetry=None) -> SpeedResult:
-    """One trimmed coupled flight at ``airspeed_kt``; rows at 20 Hz go to ``telemetry`` (a Feeder) if given."""
+    """One trimmed coupled flight at ``airspeed_kt``. Rows at 20 Hz go to ``telemetry`` if given: a Feeder, or
+    a function returning the context manager of one (opened only once the trim succeeded, so a speed that
+    cannot trim leaves no log). A trim that does not converge or a flight that diverges gives a failed row
+    (``status`` "no trim" / "diverged" with the ``reason``), not numbers."""
     from conex_jsb.host.flight import FlightLoop, fly_with_load, telemetry_sample
-    from conex_jsb.host.properties import PropertyError
 
     _check(airspeed_kt, duration_s)
     window_s = min(duration_s, window_s if window_s is not None else max(duration_s / 3.0, min(duration_s, 2.0)))
     mode = _mode(controllers)
     try:
         fdm, res, sl = fly_with_load(airspeed_kt, cfg=cfg, n_sub=n_sub)
-    except PropertyError as err:      # e.g. the collective on its limit: the load's drag is too large
-        return _no_trim(airspeed_kt, mode, err)
+    except TrimError as err:      # e.g. the collective on its limit: the load is too heavy or its drag too large
+        return _failed(airspeed_kt, mode, "no trim", err)
     sl.perturb({"psi_rad": math.radians(perturb_psi_deg)})
     loop = FlightLoop(fdm, sl, cfg, controllers)
     n = int(round(duration_s / fdm.dt_s))
     n_win = max(2, int(round(window_s / fdm.dt_s)))
     rec = _Recorder(n_win)
-    status = "ok"
     every = max(1, int(round(1.0 / fdm.dt_s)))
     tel_every = max(1, int(round(0.05 / fdm.dt_s)))
-    for k in range(n):
-        try:
-            loop.step()
-        except (FloatingPointError, RuntimeError) as err:
-            status = f"diverged at t = {loop.t_s:.2f} s: {err}"[:200]
-            break
-        if telemetry is not None and k % tel_every == 0:
-            telemetry.sink.write(telemetry_sample(fdm, sl.outputs(), loop, sl))
-        if k >= n - n_win:
-            rec.add(fdm, sl)
-        if progress is not None and (k + 1) % every == 0:
-            progress((k + 1) * fdm.dt_s)
-    return rec.result(airspeed_kt, mode, res, fdm.dt_s, status)
+    with telemetry() if callable(telemetry) else contextlib.nullcontext(telemetry) as tel:
+        for k in range(n):
+            try:
+                loop.step()
+            except (FloatingPointError, RuntimeError) as err:
+                return _failed(airspeed_kt, mode, "diverged", f"diverged at t = {loop.t_s:.2f} s: {err}")
+            if tel is not None and k % tel_every == 0:
+                tel.sink.write(telemetry_sample(fdm, sl.outputs(), loop, sl))
+            if k >= n - n_win:
+                rec.add(fdm, sl)
+            if progress is not None and (k + 1) % every == 0:
+                progress((k + 1) * fdm.dt_s)
+    return rec.result(airspeed_kt, mode, res, fdm.dt_s, "ok")
 
 
 def fly_ramp(start_kt: float, end_kt: float, rate_kt_per_s: float, cfg: Config, controllers=None,
@@ -183,7 +203,7 @@ def fly_ramp(start_kt: float, end_kt: float, rate_kt_per_s: float, cfg: Config, 
     the load and the airframe while the airspeed flown is within half a bin of its centre (the autopilot lags
     the setpoint by about 1 kt per 0.1 kt/s of ramp rate)."""
     from conex_jsb.host.flight import FlightLoop, fly_with_load
-    from conex_jsb.host.properties import TRIM_CONTROLS, PropertyError
+    from conex_jsb.host.properties import TRIM_CONTROLS
     from conex_jsb.units import fps_to_kt
 
     if not (0.01 <= rate_kt_per_s <= 10.0):
@@ -202,10 +222,11 @@ def fly_ramp(start_kt: float, end_kt: float, rate_kt_per_s: float, cfg: Config, 
         try:
             f, res, _ = fly_with_load(float(v), cfg=cfg, n_sub=n_sub, autopilot=False)
             table.append((float(v), res, fps_to_kt(f.get("u_b_fps"))))
-        except PropertyError as err:
-            rows[float(v)] = _no_trim(v, mode, err)
+        except TrimError as err:
+            rows[float(v)] = _failed(v, mode, "no trim", err)
     if len(table) < 2:
-        raise ValueError(f"the ramp {start_kt} -> {end_kt} kt has fewer than two trimmable speeds")
+        raise TrimError(f"the ramp {start_kt:g} -> {end_kt:g} kt has fewer than two trimmable speeds"
+                        + "".join(f"; {r.airspeed_kt:g} kt: {r.reason}" for r in list(rows.values())[:1]))
     kt = np.array([t[0] for t in table]) * sign
     feed = {name: np.array([t[1].controls_deg[name] for t in table]) for name in TRIM_CONTROLS}
     feed["ap_theta_trim_rad"] = np.radians([t[1].theta_deg for t in table])
@@ -219,7 +240,7 @@ def fly_ramp(start_kt: float, end_kt: float, rate_kt_per_s: float, cfg: Config, 
     n = int(round((abs(v_last - table[0][0]) / rate_kt_per_s + settle_s) / fdm.dt_s))
     per_bin = 2 * int(round(bin_kt / rate_kt_per_s / fdm.dt_s)) + 2   # room for a lagging, slower pass
     recs = {t[0]: _Recorder(per_bin) for t in table}
-    status = "ok"
+    failure = ""
     every = max(1, int(round(1.0 / fdm.dt_s)))
     for k in range(n + 1):
         v_cmd = table[0][0] + sign * min(rate_kt_per_s * k * fdm.dt_s, abs(v_last - table[0][0]))
@@ -234,12 +255,15 @@ def fly_ramp(start_kt: float, end_kt: float, rate_kt_per_s: float, cfg: Config, 
         try:
             loop.step()
         except (FloatingPointError, RuntimeError) as err:
-            status = f"diverged at {v_cmd:.1f} kt (t = {loop.t_s:.2f} s): {err}"[:200]
+            failure = f"diverged at {v_cmd:.1f} kt (t = {loop.t_s:.2f} s): {err}"
             break
         if progress is not None and (k + 1) % every == 0:
             progress((k + 1) * fdm.dt_s)
     for v, res, _ in table:
-        rows[v] = recs[v].result(v, mode, res, fdm.dt_s, status if recs[v].j == 0 else "ok")
+        # a bin flown (before the flight diverged) has its result; one not flown has none
+        rows[v] = (recs[v].result(v, mode, res, fdm.dt_s, "ok") if recs[v].j >= 2 else
+                   _failed(v, mode, "diverged", failure) if failure else
+                   _failed(v, mode, "not flown", f"the airspeed flown never came within {0.5 * bin_kt:g} kt of {v:g} kt"))
     return [rows[float(v)] for v in centres]
 
 
@@ -247,7 +271,7 @@ def slack_bracket_kt(results: Sequence[SpeedResult]) -> tuple[float | None, floa
     """(last sweep speed below it without rear-cable slack, first sweep speed with a rear cable slack at some
     time in the window); ``None`` if no rear cable slackens. (The minimum tension is clipped at zero, so
     interpolating it would only return the upper speed: refine the sweep near the bracket instead.)"""
-    rs = sorted((r for r in results if math.isfinite(r.rear_min_tension_lb)), key=lambda r: r.airspeed_kt)
+    rs = sorted((r for r in results if r.ok and math.isfinite(r.rear_min_tension_lb)), key=lambda r: r.airspeed_kt)
     for i, r in enumerate(rs):
         if r.rear_min_tension_lb <= SLACK_TENSION_LB:
             return (rs[i - 1].airspeed_kt if i else None, r.airspeed_kt)
@@ -271,46 +295,50 @@ def run_sweep(speeds_kt: Sequence[float], duration_s: float, cfg: Config, contro
     return out
 
 
-def summary(results: Sequence[SpeedResult]) -> dict:
-    by_mode: dict[str, list[SpeedResult]] = {}
+def by_mode(results: Sequence[SpeedResult]) -> dict[str, list[SpeedResult]]:
+    """The results grouped by mode, in the order the modes were flown, each sorted by airspeed."""
+    out: dict[str, list[SpeedResult]] = {}
     for r in results:
-        by_mode.setdefault(r.mode, []).append(r)
+        out.setdefault(r.mode, []).append(r)
+    return {m: sorted(rs, key=lambda r: r.airspeed_kt) for m, rs in out.items()}
+
+
+def failures(results: Sequence[SpeedResult]) -> list[SpeedResult]:
+    return [r for r in results if not r.ok]
+
+
+def summary(results: Sequence[SpeedResult]) -> dict:
+    """Per mode: the rear-cable slack speed and bracket, the largest LCO amplitudes and forward hook force
+    over the speeds flown (``None`` when no speed was), and the failed speeds with their reasons."""
     def worst(attr, rs):
-        vals = [getattr(r, attr) for r in rs if math.isfinite(getattr(r, attr))]
-        return max(vals) if vals else float("nan")
+        vals = [getattr(r, attr) for r in rs if r.ok and math.isfinite(getattr(r, attr))]
+        return max(vals) if vals else None
 
     return {m: {"rear_cable_slack_speed_kt": slack_speed_kt(rs), "rear_cable_slack_bracket_kt": slack_bracket_kt(rs),
                 "max_psi_amp_deg": worst("psi_amp_deg", rs), "max_phi_amp_deg": worst("phi_amp_deg", rs),
-                "max_tau_fwd_g": worst("tau_fwd_max_g", rs),
-                "failed": {str(r.airspeed_kt): r.status for r in rs if r.status != "ok"}}
-            for m, rs in by_mode.items()}
-
-
-def _json_safe(v):
-    if isinstance(v, float) and not math.isfinite(v):
-        return None
-    if isinstance(v, dict):
-        return {k: _json_safe(x) for k, x in v.items()}
-    if isinstance(v, list):
-        return [_json_safe(x) for x in v]
-    return v
+                "max_tau_fwd_g": worst("tau_fwd_max_g", rs), "max_hook_ft": worst("hook_max_ft", rs),
+                "speeds_flown_kt": [r.airspeed_kt for r in rs if r.ok],
+                "failed": {f"{r.airspeed_kt:g}": f"{r.status}: {r.reason}" for r in rs if not r.ok}}
+            for m, rs in by_mode(results).items()}
 
 
 def write_report(results: Sequence[SpeedResult], out_json: Path, meta: dict | None = None) -> list[Path]:
     """``out_json`` (rows, summary, meta), a CSV table and a PNG of plots beside it (same stem)."""
     out_json = Path(out_json)
-    out_json.parent.mkdir(parents=True, exist_ok=True)
-    doc = {"meta": meta or {}, "summary": summary(results), "rows": [asdict(r) for r in results]}
-    out_json.write_text(json.dumps(_json_safe(doc), indent=2))
-    out_csv = out_json.with_suffix(".csv")
-    rows = [r.flat() for r in results]
-    fields = list(dict.fromkeys(k for row in rows for k in row))
-    with out_csv.open("w", newline="") as fh:
+    check_output(out_json)
+    doc = {"meta": meta or {}, "summary": summary(results), "rows": [r.report_row() for r in results]}
+    out_csv, out_png = out_json.with_suffix(".csv"), out_json.with_suffix(".png")
+    rows = [{k: ("" if isinstance(v, float) and not math.isfinite(v) else v) for k, v in r.flat().items()}
+            for r in results]
+    fields = list(dict.fromkeys(k for row in sorted(rows, key=lambda row: "reason" in row) for k in row))
+    with atomic_path(out_json) as tmp:
+        tmp.write_text(json.dumps(json_safe(doc), indent=2, allow_nan=False))
+    with atomic_path(out_csv) as tmp, tmp.open("w", newline="") as fh:
         w = csv.DictWriter(fh, fieldnames=fields, restval="")
         w.writeheader()
         w.writerows(rows)
-    out_png = out_json.with_suffix(".png")
-    plot(results, out_png)
+    with atomic_path(out_png) as tmp:
+        plot(results, tmp)
     return [out_json, out_csv, out_png]
 
 

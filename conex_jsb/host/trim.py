@@ -17,8 +17,9 @@ from dataclasses import dataclass, field
 import numpy as np
 from scipy.optimize import least_squares
 
+from conex_jsb.errors import TrimError
 from conex_jsb.frames import dcm_l_to_e
-from conex_jsb.host.properties import TRIM_CONTROLS, Fdm, HookForce, PropertyError
+from conex_jsb.host.properties import TRIM_CONTROLS, Fdm, HookForce
 from conex_jsb.units import kt_to_fps
 
 G_FPS2 = 32.174  # only to express residuals in g (JSBSim's own gravity model acts in the dynamics)
@@ -111,8 +112,12 @@ def trim(fdm: Fdm, airspeed_kt: float, gamma_deg: float = 0.0, heading_deg: floa
     res = apply(sol.x)
     ok = bool(np.max(np.abs(res[:3])) < max(tol_g, 1e-3) and np.max(np.abs(res[3:])) < 1e-3)
     if not ok:
-        raise PropertyError(f"trim at airspeed_kt = {airspeed_kt}, gamma_deg = {gamma_deg} did not converge: "
-                            f"residual accelerations {res} (g, rad/s^2) at controls/attitude {sol.x}")
+        names = (*TRIM_CONTROLS, "theta_deg", "phi_deg")
+        limits = [f"{n} = {x:g} (limit {b:g})" for n, x, lo_b, hi_b in zip(names, sol.x, lo, hi)
+                  for b in (lo_b, hi_b) if abs(x - b) < 1e-6 * max(1.0, abs(b))]
+        raise TrimError(f"trim at {airspeed_kt:g} kt, flight path {gamma_deg:g} deg did not converge: largest "
+                        f"residual {np.max(np.abs(res[:3])):.3g} g / {np.max(np.abs(res[3:])):.3g} rad/s^2"
+                        + (f"; on its limit: {', '.join(limits)}" if limits else ""))
     return TrimResult(airspeed_kt, gamma_deg, heading_deg,
                       {n: float(v) for n, v in zip(TRIM_CONTROLS, sol.x[:4])},
                       float(sol.x[4]), float(sol.x[5]), res[:3], res[3:], ok, n_eval, F_e,

@@ -14,6 +14,7 @@ import numpy as np
 from numba import njit
 from scipy.optimize import least_squares
 
+from ..errors import TrimError
 from .model import I_CN, I_HOOK, IX, N_STATES, LoadModel, system_derivs
 
 POSE = np.array([IX["x_ft"], IX["y_ft"], IX["z_ft"], IX["psi_rad"], IX["theta_rad"], IX["phi_rad"]])
@@ -21,8 +22,9 @@ ACCEL = np.array([IX["u_fps"], IX["v_fps"], IX["w_fps"], IX["p_radps"], IX["q_ra
 POSE_STEP = np.array([1e-6, 1e-6, 1e-6, 1e-7, 1e-7, 1e-7])
 
 
-class EquilibriumError(RuntimeError):
-    """No static equilibrium was found; the message gives the airspeed and the residual."""
+class EquilibriumError(TrimError, RuntimeError):
+    """No static equilibrium was found; the message gives the airspeed and the residual (an expected
+    failure: a trim of the load that does not converge)."""
 
 
 @njit(cache=True)

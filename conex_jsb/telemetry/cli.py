@@ -45,11 +45,14 @@ def sinks_from_args(args: argparse.Namespace, cfg: Any = None, suffix: str | Non
     from .mcap.writer import McapSink
 
     settings = settings or load_settings(cfg)
+    from ..outfile import check_output
+
     sinks: list = []
     if getattr(args, "mcap", None):
         path = Path(args.mcap)
         if suffix:
             path = path.with_name(path.stem + suffix + path.suffix)
+        check_output(path, "--mcap")          # a missing folder is an error, never created
         sinks.append(McapSink(path, settings.mcap, slack_threshold_lb=settings.mavlink.slack_threshold_lb))
     if getattr(args, "mavlink", None):
         sinks.append(MavlinkSink(args.mavlink, settings.mavlink,
@@ -135,11 +138,14 @@ def run_monitor(args: argparse.Namespace) -> int:
     from .mavlink.streamer import SigningKeyError, read_signing_key
     from .monitor import GroundMonitor
 
+    from ..outfile import check_output
     try:
+        if args.mcap:
+            check_output(args.mcap, "--mcap")
         key = read_signing_key(args.signing_key) if args.signing_key else None
         mon = GroundMonitor(load_settings().monitor, mcap_path=args.mcap, signing_key=key)
     except (SigningKeyError, TelemetryConfigError, OSError) as exc:
-        print(f"conex-jsb monitor: {exc}", file=sys.stderr)
+        print(f"conex-jsb monitor: error: {exc}", file=sys.stderr)
         return 2
     mon.run(args.listen, duration_s=args.duration_s, show=not args.no_table)
     st = mon.receiver.stats

@@ -16,6 +16,7 @@ from typing import Any, Mapping
 
 import numpy as np
 
+from ..outfile import json_safe
 from ..units import from_internal
 from ..runfile import QUANTITIES
 from .attribution import Attribution, Settings, attribute
@@ -159,18 +160,7 @@ def validate(path: str | Path, overrides: Mapping[str, Any] | None = None, effec
     return build_report(run, att), run, att
 
 
-def _json_safe(o):
-    if isinstance(o, dict):
-        return {k: _json_safe(v) for k, v in o.items()}
-    if isinstance(o, (list, tuple)):
-        return [_json_safe(v) for v in o]
-    if isinstance(o, (float, np.floating)):
-        return float(o) if math.isfinite(o) else None
-    if isinstance(o, np.integer):
-        return int(o)
-    if isinstance(o, np.bool_):
-        return bool(o)
-    return o
+_json_safe = json_safe   # one implementation: conex_jsb.outfile
 
 
 def write_json(report: Mapping[str, Any], path: str | Path) -> Path:

@@ -241,8 +241,7 @@ class McapSink:
         """Create the file, write the header and the run configuration; with
         ``threads``, start the flush timer (else ``start_threads`` does, in a
         writer process: worker.py)."""
-        meta = dict(meta or {})
-        self.path.parent.mkdir(parents=True, exist_ok=True)
+        meta = dict(meta or {})      # the folder must exist: a log is never put into a folder made for it
         self._stale = _set_aside(self.path)
         self._file = open(self.path, "wb")
         self._writer = McapFile(self._file, chunk_size=self.settings.chunk_size_bytes,

@@ -1,0 +1,87 @@
+"""Output files of the commands: checked before a run starts, and put in place only complete.
+
+:func:`check_output` fails at once, naming the folder, when an output cannot be written (its folder
+missing, not a folder, or not writable): a run never computes for minutes and then loses its result,
+and no folder is created behind the user's back. :func:`atomic_path` writes to a temporary name in the
+same folder and renames it over the target only when the write completed, so no partial file is left.
+(Measured runs go through ``runfile.write_run``, which does the same for the CSV and its sidecar.)
+"""
+
+from __future__ import annotations
+
+import contextlib
+import math
+import os
+import tempfile
+from pathlib import Path
+from typing import Iterator
+
+from .errors import OutputError
+
+
+def check_output(path: str | Path, option: str = "--out") -> Path:
+    """``path`` as a Path if it can be written: its folder exists and is writable and ``path`` is not a
+    folder; else :class:`OutputError` naming ``option`` and the folder. The folder is never created."""
+    path = Path(path)
+    folder = path.parent if str(path.parent) else Path(".")
+    if not folder.is_dir():
+        what = "is not a folder" if folder.exists() else "does not exist"
+        raise OutputError(f"{option} {path}: the folder '{folder}' {what}; create it first")
+    if path.is_dir():
+        raise OutputError(f"{option} {path}: is a folder; give a file name")
+    _probe(folder, f"{option} {path}: the folder '{folder}'")
+    return path
+
+
+def _probe(folder: Path, what: str) -> None:
+    """Create and remove a file in ``folder`` (``os.access`` answers yes to root on read-only places)."""
+    try:
+        fd, tmp = tempfile.mkstemp(prefix=".conex-probe.", dir=folder)
+    except OSError as err:
+        raise OutputError(f"{what} is not writable ({err.strerror})") from None
+    os.close(fd)
+    os.unlink(tmp)
+
+
+def check_output_dir(path: str | Path, option: str = "--out") -> Path:
+    """A results folder ``path`` that may be created: its parent exists and is writable, or it exists as a
+    writable folder; else :class:`OutputError` naming ``option`` and the folder."""
+    path = Path(path)
+    if path.exists():
+        if not path.is_dir():
+            raise OutputError(f"{option} {path}: is a file, not a folder")
+        _probe(path, f"{option} {path}: the folder")
+        return path
+    check_output(path, option)
+    return path
+
+
+@contextlib.contextmanager
+def atomic_path(path: str | Path) -> Iterator[Path]:
+    """A temporary path beside ``path`` to write; renamed to ``path`` when the block ends without an
+    exception, removed otherwise."""
+    path = Path(path)
+    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".part" + path.suffix, dir=path.parent)
+    os.close(fd)
+    try:
+        yield Path(tmp)
+        os.replace(tmp, path)
+    except BaseException:
+        Path(tmp).unlink(missing_ok=True)
+        raise
+
+
+def json_safe(o):
+    """``o`` with numpy scalars and arrays as Python numbers and lists, non-finite numbers as ``None``
+    (a JSON document holds no NaN)."""
+    if isinstance(o, dict):
+        return {str(k): json_safe(v) for k, v in o.items()}
+    if isinstance(o, (list, tuple)):
+        return [json_safe(v) for v in o]
+    if hasattr(o, "tolist") and not isinstance(o, (str, bytes)):       # numpy arrays and scalars
+        return json_safe(o.tolist())
+    if isinstance(o, float):
+        return o if math.isfinite(o) else None
+    if isinstance(o, Path):
+        return str(o)
+    return o
