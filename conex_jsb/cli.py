@@ -86,11 +86,16 @@ def run_summary(path: Path, status: str, window_s: float, **extra) -> dict:
     run = read_run(path)
     out = {"status": status, "out": str(path), "sidecar": str(Path(path).with_suffix(".toml")),
            "samples": int(len(run.t_s)), "t_end_s": float(run.t_s[-1]), **extra}
-    if len(run.t_s) >= 4:
-        lco = lco_analysis(run.t_s, run.channels, min(window_s, float(run.t_s[-1] - run.t_s[0]))).as_dict()
+    out["lco"] = None                              # too short a run to tell
+    if len(run.t_s) >= LCO_MIN_SAMPLES:             # the window holds at least the samples the analysis needs
+        window_s = max(window_s, float(run.t_s[-1] - run.t_s[-LCO_MIN_SAMPLES]))
+        lco = lco_analysis(run.t_s, run.channels, window_s).as_dict()
         out["lco"] = {k: lco[k] for k in ("window_s", "amplitude_deg", "lco_frequency_rad_s", "min_rear_tension_lb",
                                           "slack_fraction")}
     return out
+
+
+LCO_MIN_SAMPLES = 64          # analysis.lco's least window
 
 
 def _cmd_config_show(args) -> int:
@@ -257,5 +262,6 @@ def main(argv: list[str] | None = None) -> int:
         return 2
 
 
-if __name__ == "__main__":
-    sys.exit(main())
+if __name__ == "__main__":   # python -m conex_jsb.cli: run the package's module, not this __main__ copy of it
+    from conex_jsb.cli import main as _main
+    sys.exit(_main())

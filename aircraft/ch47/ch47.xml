@@ -235,6 +235,11 @@
     <axis name="Z">
       <function name="aero/ch47/fuselage-z-lbs"><product><value>-250</value><property>atmosphere/rho-slugs_ft3</property><property>velocities/vt-fps</property><property>velocities/w-aero-fps</property></product></function>
     </axis>
+    <!-- no aerodynamic moments besides the rotors': the moment axes are named (body, as the forces) so that
+         JSBSim does not print that it chose them -->
+    <axis name="ROLL"/>
+    <axis name="PITCH"/>
+    <axis name="YAW"/>
   </aerodynamics>
 
   <external_reactions>

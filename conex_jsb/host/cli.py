@@ -8,6 +8,8 @@ import sys
 from pathlib import Path
 
 MAX_AIRSPEED_KT = 150.0     # the host's trimmed range this project checks (tests/host)
+DEFAULT_RANGE_KT = (0.0, MAX_AIRSPEED_KT, 10.0)   # the default sweep: 0, 10, ..., 150 kt
+DEFAULT_DURATION_S = 150.0  # per speed: the LCO takes 60-100 s to grow from the perturbation
 
 
 def _config_args(p: argparse.ArgumentParser) -> None:
@@ -179,14 +181,37 @@ def _speeds(args) -> list[float]:
 
 
 def _print_row(r, i: int, n: int) -> None:
-    print(f"[{i}/{n}] {r.mode:>10s} {r.airspeed_kt:6.1f} kt  "
+    print(f"[{i}/{n}] {r.mode:>18s} {r.airspeed_kt:6.1f} kt  "
           + (f"theta {r.theta_trim_deg:6.2f} deg  tau_fwd {r.tau_fwd_mean_g:.3f} g  tau_rear "
              f"{r.tau_rear_mean_g:.3f} g  psi amp {r.psi_amp_deg:5.2f} deg  rear min "
-             f"{r.rear_min_tension_lb:7.1f} lb" if r.status == "ok" else r.status[:100]), flush=True)
+             f"{r.rear_min_tension_lb:7.1f} lb  hook max {r.hook_max_ft:5.2f} ft" if r.ok
+             else f"FAILED ({r.status}): {r.reason[:160]}"), file=sys.stderr, flush=True)
+
+
+DEFAULT_ACH = "lagged-roll"   # the ACH of the default comparison: the paper's (eq. 6)
+
+
+def _passes(args, cfg, controllers) -> list:
+    """The controller sets the sweep flies, in order: the ones asked for (``--both``: after the open loop), or,
+    when none is asked for, the comparison open loop / ACH / ACH with cable-length control (``--open-loop``:
+    the open loop alone)."""
+    if controllers:
+        return [None, controllers] if args.both else [controllers]
+    if args.both:
+        raise ValueError("--both needs --ach KIND or --cable-length-control (the default sweep already flies the "
+                         "open loop beside the controllers)")
+    if args.open_loop:
+        return [None]
+    from conex_jsb.control.settings import ach_settings, cable_length_settings
+    from conex_jsb.sim.closed_loop import ControllerSet
+    ach = ach_settings(cfg, DEFAULT_ACH)
+    return [None, ControllerSet(ach=ach), ControllerSet(ach=ach, cable_length=cable_length_settings(cfg))]
 
 
 def _run_sweep(args: argparse.Namespace) -> int:
-    from conex_jsb.host.sweep import run_sweep, summary, write_report
+    from conex_jsb.cli import emit_json, say
+    from conex_jsb.host.sweep import _failed, _mode, failures, run_sweep, summary, write_report
+    from conex_jsb.outfile import check_output
     from conex_jsb.telemetry.cli import telemetry_session
 
     cfg, controllers = _setup(args)
@@ -195,10 +220,15 @@ def _run_sweep(args: argparse.Namespace) -> int:
         raise ValueError("--ramp ramps over --range START END STEP, not --speeds")
     if not (0.0 < args.duration <= 3600.0):
         raise ValueError(f"--duration = {args.duration} s is out of range; allowed: 0 < duration <= 3600 s")
-    passes = [None, controllers] if (args.both and controllers) else [controllers]
+    passes = _passes(args, cfg, controllers)
+    for path in (args.out, args.out.with_suffix(".csv"), args.out.with_suffix(".png")):
+        check_output(path)                     # before hours of flying: fail at once, naming the folder
+    if args.mcap:
+        check_output(args.mcap, "--mcap")
     ramp_s = abs(speeds[-1] - speeds[0]) / args.ramp + 10.0 if args.ramp else 0.0   # + the end-speed hold
     total = len(passes) * (ramp_s if args.ramp else len(speeds) * args.duration)
     results = []
+    no_trim: dict[float, str] = {}             # the trim does not depend on the controllers: fail it once
     tty = sys.stderr.isatty() and not args.no_progress
     from rich.progress import BarColumn, Progress, TextColumn, TimeElapsedColumn, TimeRemainingColumn
     with Progress(TextColumn("{task.description}"), BarColumn(), TextColumn("{task.percentage:>5.1f} %"),
@@ -206,7 +236,7 @@ def _run_sweep(args: argparse.Namespace) -> int:
         task = bar.add_task("sweep", total=total)
         done = 0.0
         for ctl in passes:
-            mode = "open loop" if not ctl else "closed loop"
+            mode = _mode(ctl)
             if args.ramp:
                 from conex_jsb.host.sweep import fly_ramp
                 bar.update(task, description=f"{mode}: ramp {speeds[0]:g} -> {speeds[-1]:g} kt at {args.ramp:g} kt/s")
@@ -224,52 +254,92 @@ def _run_sweep(args: argparse.Namespace) -> int:
                 def progress(_i, _v, t, base=done):
                     bar.update(task, completed=base + t)
                 meta = {"config": cfg.to_dict(), "load_name": cfg.load_name, "mode": f"sweep {mode}"}
-                suffix = f"_{v:g}kt" + ("_closed" if ctl else "")
-                with telemetry_session(args, cfg, meta, suffix=suffix) as tel:
+                suffix = f"_{v:g}kt" + ("" if not ctl else "_" + mode.replace(" + ", "+").replace(" ", "-").lower())
+                if v in no_trim:
+                    r = _failed(v, mode, "no trim", no_trim[v])
+                else:
                     r = run_sweep([v], args.duration, cfg, ctl, args.window, args.perturb_psi, args.n_sub, progress,
-                                  telemetry=tel)[0]
+                                  telemetry=lambda: telemetry_session(args, cfg, meta, suffix=suffix))[0]
+                    if r.status == "no trim":
+                        no_trim[v] = r.reason
                 results.append(r)
                 done += args.duration
                 bar.update(task, completed=done)
                 if not tty:
                     _print_row(r, len(results), len(passes) * len(speeds))
+    failed = failures(results)
+    for r in failed:
+        print(f"conex-jsb sweep: {r.mode} at {r.airspeed_kt:g} kt failed ({r.status}): {r.reason}", file=sys.stderr)
+    flown = [r for r in results if r.ok]
+    doc = {"command": "sweep", "summary": summary(results),
+           "failed": [{"mode": r.mode, "airspeed_kt": r.airspeed_kt, "status": r.status, "reason": r.reason}
+                      for r in failed]}
+    if not flown:
+        print(f"conex-jsb sweep: error: no speed has a result ({len(failed)} failed); nothing written",
+              file=sys.stderr)
+        if args.json:
+            emit_json({**doc, "status": "failed", "written": []})
+        return 2
     meta = {"load": cfg.load_name, "duration_s": args.duration, "ramp_kt_per_s": args.ramp, "window_s": args.window,
             "perturb_psi_deg": args.perturb_psi, "n_sub": args.n_sub, "speeds_kt": speeds,
-            "controllers": controllers.describe() if controllers else None, "aircraft": "ch47 (aircraft/ch47)"}
+            "modes": [_mode(c) for c in passes],
+            "controllers": {_mode(c): c.describe() for c in passes if c}, "aircraft": "ch47 (aircraft/ch47)"}
     paths = write_report(results, args.out, meta)
     for mode, s in summary(results).items():
         b = s["rear_cable_slack_bracket_kt"]
-        print(f"{mode}: rear-cable slack speed "
-              + ("not reached" if b is None else f"{b[1]:.1f} kt" + (f" (none at {b[0]:.1f} kt)" if b[0] is not None
-                                                                      else "")) +
-              f"; largest LCO psi amplitude {s['max_psi_amp_deg']:.2f} deg"
-              + (f"; no result at {', '.join(s['failed'])} kt" if s["failed"] else ""))
-    print("wrote " + ", ".join(str(p) for p in paths))
-    return 0
+        say(args, f"{mode}: rear-cable slack speed "
+            + ("not reached" if b is None else f"{b[1]:.1f} kt" + (f" (none at {b[0]:.1f} kt)" if b[0] is not None
+                                                                    else ""))
+            + (f"; largest LCO psi amplitude {s['max_psi_amp_deg']:.2f} deg" if s["max_psi_amp_deg"] is not None
+               else "")
+            + (f"; largest hook displacement {s['max_hook_ft']:.2f} ft" if mode != "open loop" and s["max_hook_ft"]
+               else "")
+            + (f"; no result at {', '.join(s['failed'])} kt" if s["failed"] else ""))
+    say(args, "wrote " + ", ".join(str(p) for p in paths))
+    if args.json:
+        emit_json({**doc, "status": "ok" if not failed else "some speeds failed",
+                   "written": [str(p) for p in paths], "speeds_kt": speeds, "modes": meta["modes"],
+                   "results": len(flown)})
+    return 0 if not failed else 4
 
 
 def add_sweep_parser(subparsers) -> argparse.ArgumentParser:
     """Register ``sweep`` (the README's main job: a full-aircraft speed sweep of the CH-47 host with the
-    load) on an argparse subparsers object; the handler is ``args.func(args)``."""
-    p = subparsers.add_parser("sweep", help="full-aircraft speed sweep of the CH-47 host with the slung load")
+    load, open loop against the controllers) on an argparse subparsers object; the handler is
+    ``args.func(args)``."""
+    p = subparsers.add_parser(
+        "sweep", help="full-aircraft speed sweep of the CH-47 host with the slung load: open loop, ACH, ACH + "
+                      "cable-length control",
+        description="Trim the CH-47 host with the load at each airspeed, fly it on the autopilot and measure the "
+                    "load's limit cycle, hook forces, rear-cable slack and hook usage. Without controller options "
+                    "the sweep compares the open loop, the ACH (lagged roll, paper eq. 6) and the ACH with the "
+                    "rear cable-length controller at the same speeds.",
+        epilog="exit status: 0 every speed has a result; 4 some speeds failed (listed on stderr, marked as failed "
+               "in the report, skipped in the plots); 2 bad input or no speed has a result (nothing written)")
     g = p.add_mutually_exclusive_group()
     g.add_argument("--speeds", type=float, nargs="+", default=None, metavar="KT", help="airspeeds, kt")
-    g.add_argument("--range", type=float, nargs=3, default=(0.0, MAX_AIRSPEED_KT, 10.0),
-                   metavar=("START", "END", "STEP"), help="airspeeds start end step, kt (default 0 150 10)")
-    p.add_argument("--duration", type=float, default=150.0,
-                   help="flight time per speed, s (default 150: the LCO takes 60-100 s to grow from the perturbation)")
+    g.add_argument("--range", type=float, nargs=3, default=DEFAULT_RANGE_KT,
+                   metavar=("START", "END", "STEP"),
+                   help="airspeeds start end step, kt (default {:g} {:g} {:g})".format(*DEFAULT_RANGE_KT))
+    p.add_argument("--duration", type=float, default=DEFAULT_DURATION_S,
+                   help="flight time per speed, s (default %(default)s: the LCO takes 60-100 s to grow from the "
+                        "perturbation)")
     p.add_argument("--window", type=float, default=None,
                    help="measure over the last WINDOW s of each flight (default: the last third)")
     p.add_argument("--perturb-psi", type=float, default=2.0, help="initial load yaw perturbation, deg")
     p.add_argument("--ramp", type=float, default=None, metavar="KT_PER_S",
                    help="one continuous flight ramping the airspeed over --range at this rate (kt/s), trims fed "
                         "forward, one row per --range step; instead of a trimmed flight per speed")
-    p.add_argument("--both", action="store_true", help="with controllers: also fly the open loop, same speeds")
+    m = p.add_mutually_exclusive_group()
+    m.add_argument("--both", action="store_true", help="with controller options: also fly the open loop, same speeds")
+    m.add_argument("--open-loop", action="store_true", help="fly the open loop only (no comparison)")
     p.add_argument("--out", type=Path, default=Path("sweep.json"),
                    help="report JSON; the CSV table and PNG plots are written beside it (same stem)")
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
     _config_args(p)
+    from conex_jsb.cli import add_json_arg
     from conex_jsb.telemetry.cli import add_telemetry_args
-    add_telemetry_args(p)  # --mcap FILE writes FILE_<speed>kt.mcap per speed
+    add_json_arg(p)
+    add_telemetry_args(p)  # --mcap FILE writes FILE_<speed>kt[_<mode>].mcap per speed
     p.set_defaults(func=_run_sweep)
     return p

@@ -92,8 +92,9 @@ REC_NAMES = ("tau_fwd_g", "tau_rear_g", "theta_fwd_rad", "theta_rear_rad", "psi_
 
 
 def _mode(controllers) -> str:
-    return "open loop" if not controllers else "+".join(
-        k for k, v in (("ach", controllers.ach), ("cable-length", controllers.cable_length)) if v is not None)
+    """The mode's name in the report: "open loop", "ACH", "cable length" or "ACH + cable length"."""
+    return "open loop" if not controllers else " + ".join(
+        k for k, v in (("ACH", controllers.ach), ("cable length", controllers.cable_length)) if v is not None)
 
 
 def _failed(airspeed_kt: float, mode: str, status: str, reason: str) -> SpeedResult:
@@ -342,68 +343,102 @@ def write_report(results: Sequence[SpeedResult], out_json: Path, meta: dict | No
     return [out_json, out_csv, out_png]
 
 
+MODE_COLORS = {"open loop": "tab:red", "ACH": "tab:blue", "ACH + cable length": "tab:green",
+               "cable length": "tab:purple"}
+TRIM_COLORS = ("black", "tab:orange", "tab:brown", "tab:gray", "tab:olive", "tab:cyan", "tab:pink")
+STYLES = ("-", "--", ":", "-.")
+MARKERS = ("o", "s", "^", "v")
+
+
 def plot(results: Sequence[SpeedResult], out_png: Path) -> Path:
+    """The sweep's plots: one colour per mode, one line style per quantity (the legend of each panel), the
+    failed speeds skipped and listed under the plots."""
     import matplotlib
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
+    from matplotlib.lines import Line2D
 
-    fig, axs = plt.subplots(2, 3, figsize=(15, 8.5), constrained_layout=True)
-    modes: dict[str, list[SpeedResult]] = {}
-    for r in results:
-        modes.setdefault(r.mode, []).append(r)
-    for mi, (mode, rs) in enumerate(modes.items()):
-        rs = sorted(rs, key=lambda r: r.airspeed_kt)
-        v = [r.airspeed_kt for r in rs]
-        ls = "-" if mi == 0 else "--"
+    modes = by_mode(results)
+    colors = {m: MODE_COLORS.get(m.removesuffix(" (ramp)"), f"C{i}") for i, m in enumerate(modes)}
+    fig, axs = plt.subplots(2, 3, figsize=(16, 9.5), constrained_layout=True)
 
-        def line(ax, attr, label, **kw):
-            ax.plot(v, [getattr(r, attr) for r in rs], ls, marker="o", ms=3,
-                    label=label if len(modes) == 1 else f"{label} ({mode})", **kw)
+    def panel(ax, quantities, title, ylabel, mode_names=None, twin=None):
+        """``quantities``: (attribute or function of a row, label, scale) drawn for each mode."""
+        for m in (mode_names or modes):
+            rs = [r for r in modes[m] if r.ok]
+            v = [r.airspeed_kt for r in rs]
+            for k, (attr, _, scale) in enumerate(quantities):
+                y = [(attr(r) if callable(attr) else getattr(r, attr)) * scale for r in rs]
+                (twin if twin is not None and k == len(quantities) - 1 else ax).plot(
+                    v, y, STYLES[k], marker=MARKERS[k], ms=3.5, lw=1.4, color=colors[m])
+        handles = [Line2D([], [], ls=STYLES[k], marker=MARKERS[k], ms=3.5, color="0.25", label=label)
+                   for k, (_, label, _) in enumerate(quantities)]
+        (twin if twin is not None else ax).legend(handles=handles, fontsize=8, loc="best", framealpha=0.9)  # on top
+        ax.set_title(title, fontsize=11)
+        ax.set_ylabel(ylabel)
 
-        ax = axs[0, 0]
-        line(ax, "theta_trim_deg", "pitch")
-        line(ax, "phi_trim_deg", "roll")
-        for name in next((r.controls_deg for r in rs if r.controls_deg), {}):
-            ax.plot(v, [r.controls_deg.get(name, float("nan")) for r in rs], ls, ms=2,
-                    label=name.removeprefix("trim_") + ("" if len(modes) == 1 else f" ({mode})"))
-        line(ax, "long_cyclic_deg", "long_cyclic_deg")
-        ax.set_title("aircraft trim attitude and controls")
-        ax.set_ylabel("deg")
-        ax = axs[0, 1]
-        for attr in ("tau_fwd_mean_g", "tau_rear_mean_g", "tau_fwd_max_g", "tau_rear_min_g"):
-            line(ax, attr, attr)
-        ax.set_title("hook forces")
-        ax.set_ylabel("g (load weights)")
-        ax = axs[0, 2]
-        for attr in ("psi_amp_deg", "phi_amp_deg", "theta_amp_deg"):
-            line(ax, attr, attr)
-        ax.set_title("LCO amplitudes (half peak-to-peak)")
-        ax.set_ylabel("deg")
-        ax = axs[1, 0]
-        line(ax, "rear_min_tension_lb", "min rear-cable tension")
+    first = next(iter(modes))
+    trim_rows = [r for r in modes[first] if r.ok]
+    ax = axs[0, 0]
+    v = [r.airspeed_kt for r in trim_rows]
+    names = list(next((r.controls_deg for r in trim_rows if r.controls_deg), {}))
+    series = [("pitch", [r.theta_trim_deg for r in trim_rows]), ("roll", [r.phi_trim_deg for r in trim_rows]),
+              ("long. cyclic", [r.long_cyclic_deg for r in trim_rows])]
+    series += [(n.removeprefix("trim_").removesuffix("_deg").replace("_", " "),
+                [r.controls_deg.get(n, float("nan")) for r in trim_rows]) for n in names]
+    for k, (label, y) in enumerate(series):      # colours apart from the modes'
+        ax.plot(v, y, STYLES[k % 2], marker=MARKERS[k % 4], ms=3, lw=1.3, color=TRIM_COLORS[k % len(TRIM_COLORS)],
+                label=label)
+    ax.legend(fontsize=8, ncol=2)
+    ax.set_title("aircraft trim attitude and controls\n(the same trim in every mode)", fontsize=11)
+    ax.set_ylabel("deg")
+
+    panel(axs[0, 1], [("tau_fwd_mean_g", "forward hook, mean", 1), ("tau_rear_mean_g", "rear hook, mean", 1),
+                      ("tau_fwd_max_g", "forward hook, max", 1), ("tau_rear_min_g", "rear hook, min", 1)],
+          "hook forces", "g (load weights)")
+    panel(axs[0, 2], [("psi_amp_deg", "yaw psi", 1), ("phi_amp_deg", "roll phi", 1), ("theta_amp_deg", "pitch theta", 1)],
+          "load LCO amplitude (half peak-to-peak)", "deg (linear to 10, then logarithmic)")
+    axs[0, 2].set_yscale("symlog", linthresh=10.0)     # a few deg and a spinning load (> 180 deg) both readable
+    axs[0, 2].set_ylim(bottom=0.0)
+    ax = axs[1, 0]
+    tw = ax.twinx()
+    panel(ax, [("rear_min_tension_lb", "min rear-cable tension (left)", 1),
+               ("rear_slack_fraction", "fraction of window slack (right)", 1)], "rear-cable slack", "lb", twin=tw)
+    tw.set_ylabel("fraction of the window")
+    tw.set_ylim(-0.05, 1.05)
+    for m, rs in modes.items():
         s = slack_speed_kt(rs)
         if s is not None:
-            ax.axvline(s, color="r", ls=ls, lw=1, label=f"rear cable slack from {s:.0f} kt ({mode})")
-        ax.set_title("rear-cable slack")
-        ax.set_ylabel("lb")
-        ax2 = ax.twinx()
-        ax2.plot(v, [r.rear_slack_fraction for r in rs], ls, color="gray", lw=1)
-        ax2.set_ylabel("fraction of window slack (gray)")
-        ax = axs[1, 1]
-        line(ax, "hook_max_ft", "max |Y|")
-        line(ax, "hook_rms_ft", "rms Y")
-        ax.set_title("forward (ACH) hook usage")
-        ax.set_ylabel("ft")
-        ax = axs[1, 2]
-        line(ax, "aircraft_phi_amp_deg", "aircraft roll amp")
-        line(ax, "aircraft_psi_amp_deg", "aircraft yaw amp")
-        line(ax, "lco_frequency_radps", "LCO frequency (rad/s)")
-        ax.set_title("airframe motion; roll-yaw frequency")
+            ax.axvline(s, color=colors[m], lw=0.8, alpha=0.6)
+    controlled = [m for m in modes if m != "open loop" and not m.startswith("open loop")]
+    ax = axs[1, 1]
+    if controlled:
+        panel(ax, [("hook_max_ft", "max |Y|", 1), ("hook_rms_ft", "rms Y", 1)],
+              "forward (ACH) hook displacement", "ft", mode_names=controlled)
+    else:
+        ax.set_title("forward (ACH) hook displacement", fontsize=11)
+        ax.text(0.5, 0.5, "open loop only: no hook controller flown\n(conex-jsb sweep without --open-loop "
+                          "compares the ACH)", ha="center", va="center", transform=ax.transAxes, fontsize=9)
+    ax = axs[1, 2]
+    tw2 = ax.twinx()
+    panel(ax, [("aircraft_phi_amp_deg", "aircraft roll amplitude (left)", 1),
+               ("aircraft_psi_amp_deg", "aircraft yaw amplitude (left)", 1),
+               ("lco_frequency_radps", "load LCO frequency (right)", 1)],
+          "airframe motion; load LCO frequency", "deg", twin=tw2)
+    tw2.set_ylabel("rad/s")
     for ax in axs.flat:
         ax.set_xlabel("airspeed, kt")
         ax.grid(True, alpha=0.3)
-        ax.legend(fontsize=7)
-    fig.suptitle("CH-47 host with the slung CONEX: full-aircraft speed sweep")
-    fig.savefig(out_png, dpi=110)
+    # the title is the modes' legend: one colour per mode across all panels
+    fig.legend(handles=[Line2D([], [], color=colors[m], lw=3, label=m) for m in modes], loc="outside upper center",
+               ncol=len(modes), fontsize=10, frameon=False, title_fontsize=13,
+               title="CH-47 host with the slung CONEX: full-aircraft speed sweep; colour = mode")
+    failed = failures(results)
+    if failed:
+        text = "no result, not plotted: " + "; ".join(f"{r.mode} {r.airspeed_kt:g} kt ({r.status})" for r in failed)
+        fig.get_layout_engine().set(rect=(0, 0.035, 1, 0.965))
+        fig.text(0.5, 0.005, text if len(text) < 240 else text[:237] + "...", ha="center", va="bottom",
+                 fontsize=9, color="tab:red")
+    fig.savefig(out_png, dpi=100, format="png")
     plt.close(fig)
     return Path(out_png)

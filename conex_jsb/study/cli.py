@@ -11,9 +11,30 @@ import sys
 from pathlib import Path
 
 
+def _metric_ranges(results: Path, study) -> dict:
+    """Each numeric metric's smallest and largest value over the cases that ran (``None`` if none did)."""
+    import math
+
+    import pyarrow.parquet as pq
+    table = pq.read_table(results)
+    ok = [s == "ok" for s in table.column("status").to_pylist()]
+    out = {}
+    for m in study.metric_names():
+        if m not in table.column_names:
+            continue
+        vals = [v for v, good in zip(table.column(m).to_pylist(), ok)
+                if good and isinstance(v, (int, float)) and math.isfinite(v)]
+        if vals or m != "min_damping_mode":
+            out[m] = {"min": min(vals), "max": max(vals)} if vals else None
+    return out
+
+
 def _run(args: argparse.Namespace) -> int:
+    from ..cli import emit_json, say
+    from ..outfile import check_output_dir
     from .spec import load_study
     study = load_study(args.study)
+    check_output_dir(args.out)
     if args.workers is not None and not (0 <= args.workers <= 1024):
         raise ValueError(f"--workers = {args.workers} is out of range; allowed: 0 .. 1024 (0 = this process)")
     if args.scheduler is not None and not args.scheduler.startswith(("tcp://", "tls://", "inproc://", "ucx://")):
@@ -23,15 +44,26 @@ def _run(args: argparse.Namespace) -> int:
         from .runner import run_study
         summary = run_study(study, out, scheduler=args.scheduler, workers=args.workers,
                             progress=not args.no_progress, retry_failed=args.retry_failed)
-        print(summary.text())
+        say(args, summary.text())
     results = out / "results.parquet"
+    plots = []
     if args.plot or args.plot_only:
         if not results.exists():
-            print(f"conex-jsb study: no results in {out} to plot", file=sys.stderr)
+            print(f"conex-jsb study: error: no results in {out} to plot", file=sys.stderr)
             return 2
         from .envelope import plot_study
         for p in plot_study(results, out / "plots", study.metrics["stable_amplitude_deg"], title=""):
-            print(f"wrote {p}")
+            plots.append(p)
+            say(args, f"wrote {p}")
+    if args.json:
+        doc = {"command": "study", "study": study.name, "kind": study.kind, "out": str(out), "plots": plots}
+        if not args.plot_only:
+            doc.update(status="ok" if summary.n_failed == 0 else "some cases failed", results=str(summary.results),
+                       cases=summary.n_cases, run=summary.n_run, resumed=summary.n_resumed, failed=summary.n_failed,
+                       elapsed_s=summary.elapsed_s, where=summary.where)
+        if results.exists():
+            doc["metrics"] = _metric_ranges(results, study)
+        emit_json(doc)
     return 0
 
 
@@ -50,5 +82,7 @@ def add_study_parser(subparsers) -> argparse.ArgumentParser:
     p.add_argument("--plot-only", action="store_true", help="only draw the plots of the stored results")
     p.add_argument("--retry-failed", action="store_true", help="rerun the cases stored as failed")
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
+    from ..cli import add_json_arg
+    add_json_arg(p)
     p.set_defaults(func=_run)
     return p
