@@ -32,6 +32,7 @@ def add_json_arg(p: argparse.ArgumentParser) -> None:
     p.add_argument("--json", action="store_true",
                    help="print a JSON summary on stdout (what was written, samples, status, key results); "
                         "messages go to stderr")
+    p.set_defaults(json_summary=True)     # main() keeps stdout for emit_json's document alone
 
 
 _json_stdout: int | None = None    # while a --json command runs: the real stdout (fd 1 points to stderr)
@@ -249,7 +250,7 @@ def main(argv: list[str] | None = None) -> int:
     parser = build_parser()
     args = parser.parse_args(argv)
     try:
-        with _stdout_for_json(getattr(args, "json", False) is True):
+        with _stdout_for_json(getattr(args, "json_summary", False) and args.json):
             return args.func(args)
     except BrokenPipeError:  # output piped into e.g. `head`
         sys.stderr.close()

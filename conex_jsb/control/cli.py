@@ -1,7 +1,7 @@
 """Command-line pieces for the controllers, for the top-level ``conex-jsb`` parser to wire in.
 
 - :func:`add_controller_args` adds ``--ach``, ``--ach-on``, ``--ach-off``, ``--cable-length-control``,
-  ``--clc-on``, ``--clc-off`` to a run subcommand (``tunnel``; later ``fly``);
+  ``--clc-on``, ``--clc-off`` to a run subcommand (``tunnel``, ``fly``, ``sweep``);
   :func:`controllers_from_args` turns them into a :class:`~conex_jsb.sim.closed_loop.ControllerSet`
   (or ``None`` when no controller is asked for).
 - :func:`add_design_ach_parser` adds ``design-ach``: margins, closed-loop poles and damping of the ACH
@@ -31,7 +31,7 @@ def _time_s(text: str) -> float:
 
 
 def add_controller_args(parser: argparse.ArgumentParser) -> None:
-    g = parser.add_argument_group("controllers (issue 4)")
+    g = parser.add_argument_group("controllers")
     g.add_argument("--ach", choices=tuple(ACH_KINDS), default=None,
                    help="active cargo hook in the loop: lagged roll-angle (paper eq. 6) or lagged cable-angle "
                         "feedback; gains from the config's [controllers.ach_*]")

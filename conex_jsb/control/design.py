@@ -1,6 +1,6 @@
 """Design helpers for the ACH on the linear model (python-control). Pure: no I/O.
 
-Conventions. The plant ``P(s) = m / Y_cmd`` is the SISO channel of the linearization (analysis issue)
+Conventions. The plant ``P(s) = m / Y_cmd`` is the SISO channel of the linearization (conex_jsb.analysis)
 from the hook command to the fed-back angle ``m`` (``phi_rad`` or ``phi_fwd_rad``), actuator lag included.
 The compensator ``C(s)`` is eq. (6) and the loop is closed in negative feedback, ``Y_cmd = -C m``, so the
 loop transfer function is ``L = C P`` and the closed-loop poles are the roots of ``1 + L = 0`` -- the

@@ -124,6 +124,9 @@ def add_monitor_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--no-table", action="store_true", help="no live table (print a summary at the end)")
     p.add_argument("--signing-key", metavar="FILE", default=None,
                    help="accept only MAVLink signed with the key in FILE")
+    p.add_argument("--config", type=Path, default=None, metavar="FILE.toml",
+                   help="partial configuration whose [telemetry.monitor] values (alarm thresholds, table rate) "
+                        "override the preset's")
     p.set_defaults(func=run_monitor)
 
 
@@ -138,12 +141,14 @@ def run_monitor(args: argparse.Namespace) -> int:
     from .mavlink.streamer import SigningKeyError, read_signing_key
     from .monitor import GroundMonitor
 
+    from ..config import load_config
     from ..outfile import check_output
     try:
         if args.mcap:
             check_output(args.mcap, "--mcap")
+        cfg = load_config(config_file=args.config) if getattr(args, "config", None) else None
         key = read_signing_key(args.signing_key) if args.signing_key else None
-        mon = GroundMonitor(load_settings().monitor, mcap_path=args.mcap, signing_key=key)
+        mon = GroundMonitor(load_settings(cfg).monitor, mcap_path=args.mcap, signing_key=key)
     except (SigningKeyError, TelemetryConfigError, OSError) as exc:
         print(f"conex-jsb monitor: error: {exc}", file=sys.stderr)
         return 2

@@ -6,7 +6,7 @@ from conex_jsb.config import load_config
 
 def test_report_writes_table_and_figures_and_keeps_other_sections(tmp_path):
     doc = tmp_path / "paper-comparison.md"
-    doc.write_text("# Paper comparison\n\n## Controllers (issue 4)\n\nkept text\n")
+    doc.write_text("# Paper comparison\n\n## Controllers\n\nkept text\n")
     write_report(load_config("conex-2k"), tmp_path, quick=True)
     text = doc.read_text()
     assert "kept text" in text and text.index(BEGIN) < text.index("## Controllers")

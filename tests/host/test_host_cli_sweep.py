@@ -41,7 +41,7 @@ def test_fly_with_ach_and_cable_length_control_moves_hook_and_rear_cables(tmp_pa
 def test_sweep_two_speeds(tmp_path):
     out = tmp_path / "s.json"
     r = subprocess.run([sys.executable, str(ROOT / "harness" / "speed_sweep.py"), "--speeds", "0", "100",
-                        "--duration", "2", "--out", str(out)], capture_output=True, text=True, timeout=300)
+                        "--duration", "2", "--open-loop", "--out", str(out)], capture_output=True, text=True, timeout=300)
     assert r.returncode == 0, r.stderr
     doc = json.loads(out.read_text())
     rows = doc["rows"]
@@ -56,7 +56,8 @@ def test_sweep_two_speeds(tmp_path):
 
 def test_sweep_as_a_slow_ramp(tmp_path):
     out = tmp_path / "r.json"
-    args = _parse(["sweep", "--range", "60", "70", "10", "--ramp", "2", "--out", str(out), "--no-progress"])
+    args = _parse(["sweep", "--range", "60", "70", "10", "--ramp", "2", "--out", str(out), "--no-progress",
+                   "--open-loop"])
     assert args.func(args) == 0
     rows = json.loads(out.read_text())["rows"]
     assert [r["airspeed_kt"] for r in rows] == [60.0, 70.0] and all(r["status"] == "ok" for r in rows)
@@ -64,3 +65,20 @@ def test_sweep_as_a_slow_ramp(tmp_path):
     # the forward hook takes more as the aircraft accelerates through the bins
     assert rows[1]["tau_fwd_mean_g"] > rows[0]["tau_fwd_mean_g"] + 0.05
     assert rows[1]["aircraft_h_amp_ft"] < 10.0         # the autopilot holds altitude through the ramp
+
+
+def test_default_sweep_compares_open_loop_ach_and_cable_length_control(tmp_path):
+    """The README's main job: without controller options, the same speeds open loop, with the ACH and with the
+    ACH plus the cable-length controller (switched on at their configured 30 s / 40 s), one report."""
+    out = tmp_path / "d.json"
+    args = _parse(["sweep", "--speeds", "80", "--duration", "45", "--window", "4", "--out", str(out),
+                   "--no-progress"])
+    assert args.func(args) == 0
+    doc = json.loads(out.read_text())
+    rows = {r["mode"]: r for r in doc["rows"]}
+    assert list(rows) == ["open loop", "ACH", "ACH + cable length"] == doc["meta"]["modes"]
+    assert rows["open loop"]["hook_max_ft"] == 0.0
+    assert rows["ACH"]["hook_max_ft"] > 0.01 and rows["ACH + cable length"]["hook_max_ft"] > 0.01   # the hook moves
+    # the cable-length controller raises the rear hook's share (tau_fwd > tau_rear at 80 kt)
+    assert rows["ACH + cable length"]["tau_rear_mean_g"] > rows["ACH"]["tau_rear_mean_g"] + 0.01
+    assert set(doc["summary"]) == set(rows)
