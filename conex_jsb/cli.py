@@ -183,8 +183,15 @@ def _cmd_tunnel(args) -> int:
     return 0
 
 
+DESCRIPTION = ("A CONEX cargo container in a dual-point sling under a CH-47-like tandem helicopter, for the JSBSim\n"
+               "simulator: the load in the wind tunnel and under the flying aircraft, its analysis and controllers.")
+EPILOG = ("exit status: 0 done; 2 bad input or a run that cannot start (one line on stderr naming the cause;\n"
+          "--debug shows the traceback); 3 a run diverged (what it recorded is kept); 4 a sweep in which some\n"
+          "speeds have no result")
+
+
 def build_parser() -> argparse.ArgumentParser:
-    parser = argparse.ArgumentParser(prog="conex-jsb", description=__doc__,
+    parser = argparse.ArgumentParser(prog="conex-jsb", description=DESCRIPTION, epilog=EPILOG,
                                      formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--version", action="version", version=f"conex-jsb {_version()}")
     parser.add_argument("--debug", action="store_true", help="show the traceback of a failure")

@@ -237,3 +237,17 @@ perturb = { psi_deg = 3 }
 keep = ["lco_amplitude_deg", "min_rear_tension_lb"]
 window_s = 2
 """
+
+
+def test_a_diverged_flight_exits_3_and_keeps_its_record(tmp_path):
+    """A load thrown at 100,000 ft/s: the flight stops where the state left the sane space, the recorded part
+    is a readable measured run with status "diverged"."""
+    r = conex("fly", "--airspeed", "60", "--duration", "3", "--out", "d.csv", "--perturb", "w_fps=100000", "--json",
+              cwd=tmp_path)
+    assert r.returncode == 3 and "Traceback" not in r.stderr
+    assert "diverged at t =" in r.stderr and "d.csv" in r.stderr
+    doc = json.loads(r.stdout)
+    assert doc["status"] == "diverged" and 0 < doc["samples"] < 61
+    run = read_run(tmp_path / "d.csv")
+    assert run.sidecar["run"]["status"] == "diverged" and 0 < run.sidecar["run"]["t_fail_s"] < 3.0
+    assert len(run.t_s) == doc["samples"]

@@ -22,10 +22,18 @@ def _print_json(obj) -> None:
     print(json.dumps(obj, indent=2, default=_json_default, allow_nan=True))
 
 
+def _check_plot(args) -> None:
+    """A --plot file that cannot be written fails before the work, naming its folder."""
+    if args.plot:
+        from ..outfile import check_output
+        check_output(args.plot, "--plot")
+
+
 def _cmd_trim(args) -> int:
     from ..cli import _config_from
     from .plots import plot_trim
     from .trim import parse_range, slack_airspeed_kt, trim_sweep
+    _check_plot(args)
     cfg = _config_from(args)
     speeds = parse_range(args.airspeeds)
     if np.any(speeds < 0) or np.any(speeds > 400):
@@ -51,6 +59,7 @@ def _cmd_modes(args) -> int:
     from .linearize import linearize
     from .modes import modes
     from .plots import plot_eigenvectors
+    _check_plot(args)
     cfg = _config_from(args)
     if not (0 <= args.airspeed <= 400):
         raise ValueError(f"--airspeed {args.airspeed}: allowed range [0, 400] kt")
@@ -106,6 +115,7 @@ def _cmd_freqresp(args) -> int:
     from .freqresp import cifer_cost, frequency_response, model_response
     from .linearize import linearize
     from .plots import plot_frf
+    _check_plot(args)
     run = read_run(args.run)
     u, u_unit = _run_channel(run, args.input)
     y, y_unit = _run_channel(run, args.output)
@@ -167,7 +177,9 @@ def _cmd_lco(args) -> int:
 
 def _cmd_report(args) -> int:
     from ..cli import _config_from
+    from ..outfile import check_output_dir
     from .report import write_report
+    check_output_dir(args.out)
     cfg = _config_from(args)
     path = write_report(cfg, Path(args.out), quick=args.quick)
     print(f"wrote {path}")

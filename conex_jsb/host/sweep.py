@@ -396,10 +396,13 @@ def plot(results: Sequence[SpeedResult], out_png: Path) -> Path:
     panel(axs[0, 1], [("tau_fwd_mean_g", "forward hook, mean", 1), ("tau_rear_mean_g", "rear hook, mean", 1),
                       ("tau_fwd_max_g", "forward hook, max", 1), ("tau_rear_min_g", "rear hook, min", 1)],
           "hook forces", "g (load weights)")
+    amps = [getattr(r, a) for r in results if r.ok for a in ("psi_amp_deg", "phi_amp_deg", "theta_amp_deg")]
+    wide = max((a for a in amps if math.isfinite(a)), default=0.0) > 30.0
     panel(axs[0, 2], [("psi_amp_deg", "yaw psi", 1), ("phi_amp_deg", "roll phi", 1), ("theta_amp_deg", "pitch theta", 1)],
-          "load LCO amplitude (half peak-to-peak)", "deg (linear to 10, then logarithmic)")
-    axs[0, 2].set_yscale("symlog", linthresh=10.0)     # a few deg and a spinning load (> 180 deg) both readable
-    axs[0, 2].set_ylim(bottom=0.0)
+          "load LCO amplitude (half peak-to-peak)", "deg (linear to 10, then logarithmic)" if wide else "deg")
+    if wide:      # a few deg and a load rolling over (> 180 deg) both readable
+        axs[0, 2].set_yscale("symlog", linthresh=10.0)
+        axs[0, 2].set_ylim(bottom=0.0)
     ax = axs[1, 0]
     tw = ax.twinx()
     panel(ax, [("rear_min_tension_lb", "min rear-cable tension (left)", 1),
@@ -419,6 +422,8 @@ def plot(results: Sequence[SpeedResult], out_png: Path) -> Path:
         ax.set_title("forward (ACH) hook displacement", fontsize=11)
         ax.text(0.5, 0.5, "open loop only: no hook controller flown\n(conex-jsb sweep without --open-loop "
                           "compares the ACH)", ha="center", va="center", transform=ax.transAxes, fontsize=9)
+        ax.set_xticks([])
+        ax.set_yticks([])
     ax = axs[1, 2]
     tw2 = ax.twinx()
     panel(ax, [("aircraft_phi_amp_deg", "aircraft roll amplitude (left)", 1),

@@ -38,6 +38,12 @@ def _cmd_validate(args) -> int:
         walk(tree, "")
         overrides = flat
     effects = [by_name(n.strip()) for n in args.effects.split(",")] if args.effects else None
+    from ..outfile import check_output, check_output_dir
+    if args.out is not None:
+        check_output_dir(args.out)
+    for option, path in (("--json", args.json), ("--html", args.html)):
+        if path is not None:
+            check_output(path, option)
 
     def progress(step):
         best = step.candidates[0] if step.candidates else None
