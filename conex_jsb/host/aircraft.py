@@ -300,6 +300,11 @@ def generate(host: Mapping[str, Any] | None = None) -> str:
     <axis name="Z">
       <function name="aero/ch47/fuselage-z-lbs">{aero_z}</function>
     </axis>
+    <!-- no aerodynamic moments besides the rotors': the moment axes are named (body, as the forces) so that
+         JSBSim does not print that it chose them -->
+    <axis name="ROLL"/>
+    <axis name="PITCH"/>
+    <axis name="YAW"/>
   </aerodynamics>
 
   <external_reactions>

@@ -8,7 +8,7 @@ import sys
 from pathlib import Path
 
 MAX_AIRSPEED_KT = 150.0     # the host's trimmed range this project checks (tests/host)
-DEFAULT_RANGE_KT = (0.0, MAX_AIRSPEED_KT, 10.0)   # the default sweep: 0, 10, ..., 150 kt
+DEFAULT_RANGE_KT = (0.0, MAX_AIRSPEED_KT, 10.0)   # the default sweep (README's main job): 0, 10, ..., 150 kt
 DEFAULT_DURATION_S = 150.0  # per speed: the LCO takes 60-100 s to grow from the perturbation
 
 
@@ -218,8 +218,7 @@ def _run_sweep(args: argparse.Namespace) -> int:
     speeds = _speeds(args)
     if args.ramp is not None and args.speeds:
         raise ValueError("--ramp ramps over --range START END STEP, not --speeds")
-    if not (0.0 < args.duration <= 3600.0):
-        raise ValueError(f"--duration = {args.duration} s is out of range; allowed: 0 < duration <= 3600 s")
+    _check_duration(args.duration)
     passes = _passes(args, cfg, controllers)
     for path in (args.out, args.out.with_suffix(".csv"), args.out.with_suffix(".png")):
         check_output(path)                     # before hours of flying: fail at once, naming the folder

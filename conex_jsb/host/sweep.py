@@ -33,7 +33,6 @@ from conex_jsb.errors import TrimError
 from conex_jsb.outfile import atomic_path, check_output, json_safe
 from conex_jsb.host.regression import amplitude, dominant_frequency_radps
 
-DEFAULT_SPEEDS_KT = tuple(float(v) for v in range(0, 151, 10))
 SLACK_TENSION_LB = 1e-6      # choice: a cable carrying less than this is slack (tension-only cables give exactly 0)
 
 
