@@ -23,7 +23,10 @@ import numpy as np
 from conex_jsb.frames import dcm_l_to_e
 
 PROJECT_ROOT = Path(__file__).resolve().parents[2]
-AIRCRAFT_PATH = PROJECT_ROOT / "aircraft"
+# the project's JSBSim aircraft folder: the copy a wheel (or ``pip install .``) carries inside the package
+# (setup.py copies the top-level aircraft/ there), else the checkout's top-level aircraft/ (editable install)
+_PACKAGED_AIRCRAFT = Path(__file__).resolve().parents[1] / "aircraft"
+AIRCRAFT_PATH = _PACKAGED_AIRCRAFT if _PACKAGED_AIRCRAFT.is_dir() else PROJECT_ROOT / "aircraft"
 
 
 class PropertyError(KeyError):
@@ -186,7 +189,7 @@ class Fdm:
         if aircraft_path == "jsbsim":
             ex = jsbsim.FGFDMExec(None)
         else:
-            ex = jsbsim.FGFDMExec(str(root_dir or PROJECT_ROOT), None)
+            ex = jsbsim.FGFDMExec(str(root_dir or AIRCRAFT_PATH.parent), None)
             ap = Path(aircraft_path) if aircraft_path is not None else AIRCRAFT_PATH
             ex.set_aircraft_path(str(ap))
             ex.set_systems_path(str(systems_path or ap / aircraft / "systems"))
