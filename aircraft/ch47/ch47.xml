@@ -7,8 +7,16 @@
             xsi:noNamespaceSchemaLocation="http://jsbsim.sourceforge.net/JSBSim.xsd">
   <fileheader>
     <author>conex-jsb</author>
+    <filecreationdate>2026-12-18</filecreationdate>
+    <version>conex-jsb 0.1.0</version>
+    <license>
+      <licenseName>none declared by the conex-jsb project (all rights reserved until it chooses one)</licenseName>
+      <licenseURL>https://choosealicense.com/no-permission/</licenseURL>
+    </license>
     <description>CH-47-like tandem-rotor helicopter host for the slung CONEX load</description>
     <note>Rotors: quasi-static blade-element/momentum model in JSBSim functions (docs/host.md).</note>
+    <note>Every number comes from conex_jsb/presets/ch47.toml, with its provenance there.</note>
+    <reference refID="paper" author="see paper.txt" title="Examination of dynamic characteristics of a CONEX container in dual point carriage from simulation and wind tunnel test" date="n/a"/>
   </fileheader>
 
   <metrics>

@@ -29,10 +29,12 @@ def _setup(args):
 
 
 def fly(airspeed_kt: float, duration_s: float, out: Path, cfg=None, controllers=None, n_sub: int = 1,
-        perturb: dict[str, float] | None = None, telemetry=None) -> Path:
+        perturb: dict[str, float] | None = None, telemetry=None, aircraft=None, flightgear: str | None = None) -> Path:
     """Fly the CH-47 host trimmed at ``airspeed_kt`` with the load attached (its equilibrium plus ``perturb``,
     state name -> value), autopilot on, the controllers (a ``ControllerSet`` or ``None``) in the loop; write
-    a CSV at 20 Hz, and each recorded row to ``telemetry`` (a telemetry Feeder) when given."""
+    a CSV at 20 Hz, and each recorded row to ``telemetry`` (a telemetry Feeder) when given. ``aircraft``: an
+    ``AircraftSpec`` (conex_jsb.host.flight) for another aircraft; ``flightgear``: ``HOST:PORT`` to stream
+    JSBSim's native FlightGear packets to."""
     from conex_jsb.config import load_config
     from conex_jsb.host.flight import FlightLoop, fly_with_load, telemetry_sample
 
@@ -41,7 +43,7 @@ def fly(airspeed_kt: float, duration_s: float, out: Path, cfg=None, controllers=
     if not (0.0 < duration_s <= 3600.0):
         raise ValueError(f"--duration = {duration_s} s is out of range; allowed: 0 < duration <= 3600 s")
     cfg = cfg or load_config("conex-2k")
-    fdm, _, sl = fly_with_load(airspeed_kt, cfg=cfg, n_sub=n_sub)
+    fdm, _, sl = fly_with_load(airspeed_kt, cfg=cfg, n_sub=n_sub, aircraft=aircraft, flightgear=flightgear)
     sl.perturb(perturb or {})
     loop = FlightLoop(fdm, sl, cfg, controllers)
     n = int(round(duration_s / fdm.dt_s))
@@ -83,12 +85,39 @@ def _run_fly(args: argparse.Namespace) -> int:
     meta = {"config": cfg.to_dict(), "load_name": cfg.load_name, "mode": "flight"}
     try:
         with telemetry_session(args, cfg, meta) as tel:
-            path = fly(args.airspeed, args.duration, args.out, cfg, controllers, args.n_sub, perturb, tel)
+            path = fly(args.airspeed, args.duration, args.out, cfg, controllers, args.n_sub, perturb, tel,
+                       aircraft=_aircraft_spec(args), flightgear=args.flightgear)
     except TelemetryError as err:
         print(f"conex-jsb fly: {err}", file=sys.stderr)
         return 2
     print(f"wrote {path}")
     return 0
+
+
+def _aircraft_spec(args):
+    """The ``AircraftSpec`` of --aircraft-dir/--aircraft/--hooks (``None``: the project's CH-47)."""
+    from conex_jsb.config import ConfigError
+    from conex_jsb.host.flight import AircraftSpec
+    if args.aircraft_dir is None:
+        if args.aircraft is not None or args.hooks is not None:
+            raise ConfigError("--aircraft and --hooks need --aircraft-dir DIR (the folder holding NAME/NAME.xml)")
+        return None
+    if args.aircraft is None:
+        raise ConfigError(f"--aircraft-dir {args.aircraft_dir} needs --aircraft NAME (DIR/NAME/NAME.xml)")
+    hooks = tuple(h.strip() for h in (args.hooks or ",".join(AircraftSpec.hooks)).split(","))
+    spec = AircraftSpec(args.aircraft, args.aircraft_dir, hooks)
+    from conex_jsb.host.shipped import check_folder
+    check_folder(spec.directory, spec.name, spec.hooks)
+    return spec
+
+
+def _host_port(text: str) -> str:
+    from conex_jsb.host.flightgear import flightgear_directive
+    try:
+        flightgear_directive(text)
+    except ValueError as err:
+        raise argparse.ArgumentTypeError(str(err)) from None
+    return text
 
 
 def add_fly_parser(subparsers) -> argparse.ArgumentParser:
@@ -99,6 +128,21 @@ def add_fly_parser(subparsers) -> argparse.ArgumentParser:
     p.add_argument("--out", type=Path, default=Path("fly.csv"), help="output CSV")
     p.add_argument("--perturb", action="append", default=[], metavar="NAME_UNIT=VALUE",
                    help="initial load perturbation, repeatable, e.g. --perturb psi_deg=3 (inertial velocity kept)")
+    p.add_argument("--aircraft-dir", type=Path, default=None, metavar="DIR",
+                   help="fly your own JSBSim aircraft instead of the CH-47: the folder holding NAME/NAME.xml "
+                        "(engines and systems from NAME/Engines, NAME/Systems, DIR/../engine, DIR/../systems, "
+                        "else the jsbsim package's); an aircraft with the CH-47's rotor controls is trimmed and "
+                        "flown on its autopilot, any other by JSBSim's trim (flaps out where it has them)")
+    p.add_argument("--aircraft", default=None, metavar="NAME", help="the aircraft in --aircraft-dir")
+    p.add_argument("--hooks", default=None, metavar="FWD,REAR",
+                   help="names of the two BODY-frame external_reactions forces the load hangs from "
+                        "(default hook_fwd,hook_aft)")
+    from conex_jsb.host.flightgear import FLIGHTGEAR_DEFAULT, FLIGHTGEAR_RATE_HZ
+    p.add_argument("--flightgear", nargs="?", const=FLIGHTGEAR_DEFAULT, default=None, type=_host_port,
+                   metavar="HOST:PORT",
+                   help=f"stream the aircraft to FlightGear (JSBSim's native FlightGear output, UDP, "
+                        f"{FLIGHTGEAR_RATE_HZ:g} Hz of simulated time; default {FLIGHTGEAR_DEFAULT}); run FlightGear "
+                        f"with --fdm=null --native-fdm=socket,in,{FLIGHTGEAR_RATE_HZ:g},,PORT,udp")
     _config_args(p)
     from conex_jsb.telemetry.cli import add_telemetry_args
     add_telemetry_args(p)

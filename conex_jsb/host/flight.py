@@ -3,10 +3,13 @@
 from __future__ import annotations
 
 import math
+from dataclasses import dataclass
+from pathlib import Path
 
 import numpy as np
 
-from conex_jsb.host.properties import Fdm
+from conex_jsb.host.aircraft import AIRCRAFT_NAME, HOOK_FORCE_NAMES
+from conex_jsb.host.properties import PROPERTIES, TRIM_CONTROLS, Fdm
 from conex_jsb.host.trim import TrimResult, trim
 from conex_jsb.units import fps_to_kt
 
@@ -37,26 +40,65 @@ def trimmed_fdm(airspeed_kt: float, altitude_ft: float = 1000.0, heading_deg: fl
     return fdm, res
 
 
+@dataclass(frozen=True)
+class AircraftSpec:
+    """Which JSBSim aircraft carries the load: ``name`` in ``directory`` (a folder holding NAME/NAME.xml;
+    ``None``: this project's aircraft folder), the load hanging from the two BODY-frame
+    ``<external_reactions>`` forces ``hooks`` (forward, rear)."""
+
+    name: str = AIRCRAFT_NAME
+    directory: Path | None = None
+    hooks: tuple[str, str] = HOOK_FORCE_NAMES
+
+    def load(self, dt_s: float = 1.0 / 120.0) -> Fdm:
+        if self.directory is None:
+            return Fdm.load(self.name, dt_s=dt_s)
+        from conex_jsb.host.shipped import load_folder
+        return load_folder(self.directory, self.name, self.hooks, dt_s)
+
+
+def _has_rotor_trim(fdm: Fdm) -> bool:
+    """The aircraft carries this project's CH-47 rotor controls (then the project's trim and autopilot fly it)."""
+    return all(fdm.has(PROPERTIES[n][0]) for n in TRIM_CONTROLS)
+
+
 def fly_with_load(airspeed_kt: float, cfg=None, altitude_ft: float = 1000.0, heading_deg: float = 0.0,
                   n_sub: int = 4, iterations: int = 3, dt_s: float = 1.0 / 120.0, autopilot: bool = True,
-                  lock_airframe: bool = False):
+                  lock_airframe: bool = False, aircraft: AircraftSpec | None = None, flightgear: str | None = None):
     """Trim the host with the load hanging in its steady equilibrium (fixed-point iteration between the
     aircraft trim and the load's equilibrium under the trimmed hooks), attach it, engage the autopilot.
     ``lock_airframe``: the airframe feels the constant trim hook forces (held to its trimmed flight).
+    ``aircraft``: another aircraft (default the project's CH-47). One with the CH-47's rotor controls is
+    trimmed by the project's trim and flown on its autopilot; any other by JSBSim's own trim
+    (conex_jsb.host.shipped.trim_with_load), flown by its own flight controls (``autopilot`` and
+    ``lock_airframe`` apply to the CH-47 kind only); its TrimResult is then ``None``. ``flightgear``:
+    ``HOST:PORT`` to stream JSBSim's native FlightGear packets to (conex_jsb.host.flightgear; set before the
+    trim, whose ``run_ic`` opens JSBSim's outputs).
 
     Returns (fdm, trim result, SlungLoad)."""
     from conex_jsb.host.coupling import SlungLoad
 
-    fdm = Fdm.load(dt_s=dt_s)
-    F_e = None
-    for _ in range(iterations):
-        res = trim(fdm, airspeed_kt, 0.0, heading_deg, altitude_ft, F_e)
-        load = SlungLoad.attach(fdm, cfg=cfg, n_sub=n_sub)
-        F_e = load.last_hook_force_e_lb
-    res = trim(fdm, airspeed_kt, 0.0, heading_deg, altitude_ft, F_e)
-    load = SlungLoad.attach(fdm, cfg=cfg, n_sub=n_sub, lock_airframe=lock_airframe)
-    if autopilot:
-        engage_autopilot(fdm, res, altitude_ft)
+    spec = aircraft or AircraftSpec()
+    fdm = spec.load(dt_s)
+    if flightgear:
+        from conex_jsb.host.flightgear import add_flightgear_output
+        add_flightgear_output(fdm, flightgear)
+        fdm.exec.disable_output()      # FlightGear sees the trimmed flight, not the trim's evaluations
+    if not _has_rotor_trim(fdm):
+        from conex_jsb.host.shipped import trim_with_load
+        res, load = None, trim_with_load(fdm, spec.hooks, airspeed_kt, altitude_ft, cfg, n_sub=n_sub)
+    else:
+        F_e = None
+        for _ in range(iterations):
+            res = trim(fdm, airspeed_kt, 0.0, heading_deg, altitude_ft, F_e, hooks=spec.hooks)
+            load = SlungLoad.attach(fdm, hooks=spec.hooks, cfg=cfg, n_sub=n_sub)
+            F_e = load.last_hook_force_e_lb
+        res = trim(fdm, airspeed_kt, 0.0, heading_deg, altitude_ft, F_e, hooks=spec.hooks)
+        load = SlungLoad.attach(fdm, hooks=spec.hooks, cfg=cfg, n_sub=n_sub, lock_airframe=lock_airframe)
+        if autopilot:
+            engage_autopilot(fdm, res, altitude_ft)
+    if flightgear:
+        fdm.exec.enable_output()
     return fdm, res, load
 
 

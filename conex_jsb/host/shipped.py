@@ -1,4 +1,5 @@
-"""Cargo hooks on an aircraft shipped inside the ``jsbsim`` package, for the coupling (SlungLoad) to use.
+"""Cargo hooks on any JSBSim aircraft: one shipped inside the ``jsbsim`` package, or one in a user's own
+aircraft folder, for the coupling (SlungLoad) to use.
 
 The shipped aircraft files stay where pip put them. :func:`with_hooks` writes a wrapper aircraft folder in
 a work folder of your choice: the shipped aircraft's XML with two BODY-frame ``<force>``s added to its
@@ -12,6 +13,9 @@ engine and systems paths point at the package's own ``engine`` and ``systems`` f
         load.step()
         fdm.run()
 
+A user's own folder (``DIR/NAME/NAME.xml`` declaring the two hook forces itself) is loaded as it is by
+:func:`load_folder`; :func:`trim_with_load` trims either kind with the load hanging in its equilibrium.
+
 examples/attach_to_shipped_aircraft.py flies this; tests/host/test_host_shipped_aircraft.py checks it.
 """
 
@@ -22,6 +26,7 @@ from pathlib import Path
 
 import jsbsim
 
+from conex_jsb.config import ConfigError
 from conex_jsb.host.properties import Fdm, PropertyError
 
 
@@ -100,29 +105,86 @@ def with_hooks(aircraft: str, work_dir: Path | str, hooks_struct_in: dict | None
                     engine_path=root / "engine", systems_path=root / "systems")
 
 
-def trimmed_with_load(aircraft: str, work_dir: Path, airspeed_kt: float, altitude_ft: float, cfg,
-                      flaps_norm: float = 1.0, iterations: int = 2):
-    """The shipped fixed-wing ``aircraft`` with the default hooks, trimmed by JSBSim (full trim) with the load
-    hanging in its equilibrium: trim, attach (equilibrium under the trimmed hooks, its forces written),
-    trim again with those forces, ``iterations`` times. Returns (fdm, SlungLoad)."""
-    from conex_jsb.host.coupling import SlungLoad
+def declared_forces(xml_path: Path) -> list[str]:
+    """The names of the ``<external_reactions>`` forces an aircraft file declares."""
+    root = ET.parse(xml_path).getroot()
+    return [f.get("name") for f in root.findall("external_reactions/force")]
 
-    fdm = with_hooks(aircraft, work_dir)
-    if flaps_norm:                 # run the flap actuator out before trimming (the FCS state survives run_ic)
-        fdm.set("flap_cmd_norm", flaps_norm)
+
+def _first_dir(*candidates: Path) -> Path:
+    return next((c for c in candidates if c.is_dir()), candidates[-1])
+
+
+def check_folder(aircraft_dir: Path | str, aircraft: str, hooks: tuple[str, str]) -> Path:
+    """``aircraft_dir/aircraft/aircraft.xml``, checked to exist and to declare both ``hooks`` as
+    ``<external_reactions>`` forces; a :class:`ConfigError` naming the value and what is allowed otherwise."""
+    d = Path(aircraft_dir)
+    if not d.is_dir():
+        raise ConfigError(f"--aircraft-dir {d}: no such folder (a JSBSim aircraft folder holding NAME/NAME.xml)")
+    xml = d / aircraft / f"{aircraft}.xml"
+    if not xml.is_file():
+        known = sorted(p.name for p in d.iterdir() if (p / f"{p.name}.xml").is_file())
+        raise ConfigError(f"--aircraft {aircraft}: no {xml}; aircraft in {d}: {', '.join(known) or 'none'}")
+    if len(hooks) != 2 or len(set(hooks)) != 2:
+        raise ConfigError(f"--hooks {','.join(hooks)}: need two different force names FWD,REAR")
+    try:
+        forces = declared_forces(xml)
+    except ET.ParseError as err:
+        raise ConfigError(f"--aircraft {aircraft}: {xml} is not valid XML: {err}") from None
+    missing = [h for h in hooks if h not in forces]
+    if missing:
+        raise ConfigError(f"--hooks {','.join(hooks)}: {xml} declares no external_reactions force "
+                          f"{', '.join(repr(m) for m in missing)}; declared: {', '.join(forces) or 'none'}")
+    return xml
+
+
+def load_folder(aircraft_dir: Path | str, aircraft: str, hooks: tuple[str, str], dt_s: float = 1.0 / 120.0) -> Fdm:
+    """Load ``aircraft`` from a user's JSBSim aircraft folder (:func:`check_folder`). Engines and systems: the
+    aircraft's own ``Engines``/``Systems`` (or ``systems``) folder, else JSBSim's root layout beside the folder
+    (``../engine``, ``../systems``), else the jsbsim package's (as for a wrapped shipped aircraft)."""
+    check_folder(aircraft_dir, aircraft, hooks)
+    d = Path(aircraft_dir).resolve()
+    own, pkg = d / aircraft, package_root()
+    engine = _first_dir(own / "Engines", own / "engine", d.parent / "engine", pkg / "engine")
+    systems = _first_dir(own / "Systems", own / "systems", d.parent / "systems", pkg / "systems")
+    root = d.parent if d.name == "aircraft" else pkg
+    return Fdm.load(aircraft, aircraft_path=d, dt_s=dt_s, root_dir=root, engine_path=engine, systems_path=systems)
+
+
+def trim_with_load(fdm: Fdm, hooks: tuple[str, str], airspeed_kt: float, altitude_ft: float, cfg,
+                   flaps_norm: float = 1.0, iterations: int = 2, n_sub: int = 1):
+    """Trim a fixed-wing ``fdm`` by JSBSim (full trim) with the load hanging from ``hooks`` in its equilibrium:
+    trim, attach (equilibrium under the trimmed hooks, its forces written), trim again with those forces,
+    ``iterations`` times. ``flaps_norm`` is commanded first where the aircraft has JSBSim's conventional flap
+    property. Returns the SlungLoad."""
+    from conex_jsb.host.coupling import SlungLoad
+    from conex_jsb.host.properties import PROPERTIES
+
+    if flaps_norm and fdm.has(PROPERTIES["flap_cmd_norm"][0]):
+        fdm.set("flap_cmd_norm", flaps_norm)   # run the flap actuator out before trimming (the FCS state survives run_ic)
         fdm.set("ic_h_sl_ft", altitude_ft)
         fdm.set("ic_vc_kt", airspeed_kt)
         fdm.run_ic()
         for _ in range(int(round(10.0 / fdm.dt_s))):
             fdm.run()
+        fdm.exec.set_sim_time(0.0)     # the flight's clock starts at the trim, not at the flap run-out
     load = None
     for _ in range(iterations + 1):
         fdm.set("ic_h_sl_ft", altitude_ft)
         fdm.set("ic_vc_kt", airspeed_kt)
         fdm.set("ic_gamma_deg", 0.0)
         fdm.run_ic()
-        fdm.set("engines_running", -1)
-        fdm.run_ic()
+        if fdm.has(PROPERTIES["engines_running"][0]):
+            fdm.set("engines_running", -1)
+            fdm.run_ic()
         fdm.jsbsim_trim(1)         # with the hook forces of the last attach (none the first time) applied
-        load = SlungLoad.attach(fdm, hooks=DEFAULT_HOOK_NAMES, cfg=cfg, n_sub=1)  # equilibrium under the hooks
-    return fdm, load
+        load = SlungLoad.attach(fdm, hooks=hooks, cfg=cfg, n_sub=n_sub)  # equilibrium under the hooks
+    return load
+
+
+def trimmed_with_load(aircraft: str, work_dir: Path, airspeed_kt: float, altitude_ft: float, cfg,
+                      flaps_norm: float = 1.0, iterations: int = 2):
+    """The shipped fixed-wing ``aircraft`` with the default hooks, trimmed with the load (:func:`trim_with_load`).
+    Returns (fdm, SlungLoad)."""
+    fdm = with_hooks(aircraft, work_dir)
+    return fdm, trim_with_load(fdm, DEFAULT_HOOK_NAMES, airspeed_kt, altitude_ft, cfg, flaps_norm, iterations)

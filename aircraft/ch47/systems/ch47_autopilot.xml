@@ -3,6 +3,18 @@
      Airspeed -> pitch attitude -> differential collective; altitude -> collective; side velocity -> roll
      -> lateral cyclic; heading -> differential lateral cyclic. Outputs are increments about the trim. -->
 <system name="ch47_autopilot">
+  <fileheader>
+    <author>conex-jsb</author>
+    <filecreationdate>2026-12-18</filecreationdate>
+    <version>conex-jsb 0.1.0</version>
+    <license>
+      <licenseName>none declared by the conex-jsb project (all rights reserved until it chooses one)</licenseName>
+      <licenseURL>https://choosealicense.com/no-permission/</licenseURL>
+    </license>
+    <description>CH-47 autopilot: airspeed, altitude and heading hold about the trim</description>
+    <note>Gains: [host.ch47.autopilot] of conex_jsb/presets/ch47.toml (tuning choices, not physics).</note>
+    <reference refID="paper" author="see paper.txt" title="Examination of dynamic characteristics of a CONEX container in dual point carriage from simulation and wind tunnel test" date="n/a"/>
+  </fileheader>
   <property value="0">ap/ch47/engage</property>
   <property value="0">ap/ch47/airspeed-setpoint-kt</property>
   <property value="0">ap/ch47/altitude-setpoint-ft</property>
