@@ -48,7 +48,6 @@ def add_controller_args(parser: argparse.ArgumentParser) -> None:
 
 def controllers_from_args(args: argparse.Namespace, cfg):
     """The ControllerSet the arguments ask for, or ``None`` (the open-loop path) if none."""
-    from ..sim.closed_loop import ControllerSet
     ach_kind = getattr(args, "ach", None)
     clc = getattr(args, "cable_length_control", False)
     for flag, attr, needs in (("--ach-on", "ach_on", ach_kind), ("--ach-off", "ach_off", ach_kind),
@@ -58,6 +57,7 @@ def controllers_from_args(args: argparse.Namespace, cfg):
             raise ConfigError(f"{flag} given without {other}")
     if not ach_kind and not clc:
         return None
+    from ..sim.closed_loop import ControllerSet  # python-control: only when a controller flies
     ach = ach_settings(cfg, ach_kind, args.ach_on, args.ach_off) if ach_kind else None
     cl = cable_length_settings(cfg, args.clc_on, args.clc_off) if clc else None
     return ControllerSet(ach=ach, cable_length=cl)

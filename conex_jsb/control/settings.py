@@ -13,7 +13,6 @@ from dataclasses import dataclass, replace
 from typing import Any, Mapping
 
 from ..config import Config, ConfigError
-from ..load.model import OUTPUT_NAMES
 
 ACH_KINDS = {"lagged-roll": "ach_lagged_roll", "cable-angle": "ach_cable_angle"}
 FORCE_UNITS = ("lb", "g")
@@ -71,6 +70,7 @@ class AchSettings:
         _number(s, vals, "washout_rad_s", 0.0, 1e3, lo_inclusive=False)
         _number(s, vals, "travel_limit_ft", 0.0, 100.0, lo_inclusive=False)
         _number(s, vals, "rate_limit_ft_s", 0.0, 1e3, lo_inclusive=False)
+        from ..load.model import OUTPUT_NAMES  # on use: registering the CLI's options needs no numba
         if self.measurement not in OUTPUT_NAMES or not self.measurement.endswith("_rad"):
             allowed = ", ".join(n for n in OUTPUT_NAMES if n.endswith("_rad"))
             raise ConfigError(f"key 'controllers.{s}.measurement' = {self.measurement!r} is not an angle output; "

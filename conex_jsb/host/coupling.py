@@ -42,10 +42,20 @@ from conex_jsb.host.properties import AIRFRAME_RAW, Fdm, HookForce
 from conex_jsb.load.equilibrium import static_equilibrium
 from conex_jsb.load.model import IX, STATE_NAMES, HookKinematics, LoadModel, system_derivs
 
+_kernel_cache_checked = False
+
+
 def _drop_stale_kernel_cache() -> None:
     """numba's cache of this module's kernels holds the core kernels (conex_jsb/load, frames) compiled into
     them, but numba only checks this file's timestamp: when the core's source changes, drop our cache
-    files so they are rebuilt against the new core (a stamp of the core's sources is kept beside them)."""
+    files so they are rebuilt against the new core (a stamp of the core's sources is kept beside them).
+
+    Run once per process before the first kernel call (numba reads its cache files at that call, not at
+    import), so importing this module has no side effect."""
+    global _kernel_cache_checked
+    if _kernel_cache_checked:
+        return
+    _kernel_cache_checked = True
     import hashlib
     from pathlib import Path
     here = Path(__file__).resolve()
@@ -63,8 +73,6 @@ def _drop_stale_kernel_cache() -> None:
     except OSError:          # a read-only install: numba then caches elsewhere or not at all
         pass
 
-
-_drop_stale_kernel_cache()
 
 N_RAW = len(AIRFRAME_RAW) + 6          # airframe state, then the two hooks' structural locations (in)
 N_WRITE = 9                            # fwd: |F|, ux, uy, uz; rear: |F|, ux, uy, uz; fwd location-y-in
@@ -205,6 +213,7 @@ class SlungLoad:
             raise ValueError(f"n_sub = {n_sub!r} is out of range; allowed: integer 1 .. 1000")
         if len(hooks) != 2:
             raise ValueError(f"hooks = {hooks!r} must name two external forces: forward, then rear")
+        _drop_stale_kernel_cache()     # before this module's kernels are first called (and their cache read)
         self.fdm, self.cfg, self.n_sub = fdm, cfg, n_sub
         self.lock_airframe = bool(lock_airframe)
         self.hooks = [HookForce(fdm, n) for n in hooks]

@@ -12,7 +12,6 @@ import math
 
 import numpy as np
 from numba import njit
-from scipy.optimize import least_squares
 
 from .model import I_CN, I_HOOK, IX, N_STATES, LoadModel, system_derivs
 
@@ -104,6 +103,7 @@ def _solve_one(model: LoadModel, x: np.ndarray, airspeed_fps: float, y_hook_ft: 
     except np.linalg.LinAlgError:       # a singular Jacobian (e.g. every cable slack at the guess)
         norm = math.inf
     if not norm < tol:  # fall back on Levenberg-Marquardt
+        from scipy.optimize import least_squares  # imported on use: the Newton iteration mostly suffices
         def resid(pose):
             xs = x.copy()
             xs[POSE] = pose

@@ -41,17 +41,16 @@ def sinks_from_args(args: argparse.Namespace, cfg: Any = None, suffix: str | Non
     """The telemetry sinks ``args`` asks for, configured from ``cfg``'s
     ``telemetry`` section (presets/telemetry.toml when absent). ``suffix``
     (e.g. "_60kt" in a sweep) is inserted before the MCAP file's extension."""
-    from .mavlink.streamer import MavlinkSink
-    from .mcap.writer import McapSink
-
     settings = settings or load_settings(cfg)
     sinks: list = []
     if getattr(args, "mcap", None):
+        from .mcap.writer import McapSink  # imported on use: a run without telemetry loads neither
         path = Path(args.mcap)
         if suffix:
             path = path.with_name(path.stem + suffix + path.suffix)
         sinks.append(McapSink(path, settings.mcap, slack_threshold_lb=settings.mavlink.slack_threshold_lb))
     if getattr(args, "mavlink", None):
+        from .mavlink.streamer import MavlinkSink
         sinks.append(MavlinkSink(args.mavlink, settings.mavlink,
                                  signing_key_file=getattr(args, "mavlink_signing_key", None)))
     return sinks
@@ -79,11 +78,17 @@ def telemetry_session(args: argparse.Namespace, cfg: Any, meta: Mapping[str, Any
     ``releases_gil``: the simulation computes its chunks without the GIL (the
     tunnel's numba kernel), so ``[telemetry.writer] mode = "auto"`` writes from
     a thread; otherwise from a writer process."""
+    try:
+        settings = load_settings(cfg)
+    except (TelemetryConfigError, ValueError) as exc:
+        raise TelemetryError(str(exc)) from exc
+    if not (getattr(args, "mcap", None) or getattr(args, "mavlink", None)):
+        yield None              # no telemetry asked for: its writers are neither imported nor set up
+        return
     from .feed import Feeder
     from .mavlink.streamer import SigningKeyError
 
     try:
-        settings = load_settings(cfg)
         sinks = sinks_from_args(args, cfg, suffix, settings)
     except (SigningKeyError, TelemetryConfigError, ValueError, OSError) as exc:
         raise TelemetryError(str(exc)) from exc

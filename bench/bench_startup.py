@@ -1,0 +1,91 @@
+"""Benchmark: how long a command takes to start. Wall time of whole processes, measured side by side in one
+run (the cases interleaved, each --repeat times; medians), ratios to the reference printed beside them:
+
+* reference: ``python -c "import numpy, numba, jsbsim"`` (what the simulation cannot do without);
+* numba's first call: the same plus the first call of one small kernel loaded from numba's disk cache
+  (numba sets up its typing and target registries at that call, and its BLAS check imports scipy.linalg):
+  the least any command that runs a numba kernel can take;
+* ``conex-jsb config show`` (no simulation: numpy and the presets only);
+* ``conex-jsb tunnel --duration 1 --out run.csv`` (the goal: at most 1.5x the reference).
+
+Every case runs once before timing (numba's cache filled). The load average before and after says how busy
+the machine was.
+
+    .venv/bin/python bench/bench_startup.py [--repeat 7]
+"""
+from __future__ import annotations
+
+import argparse
+import os
+import statistics
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+KERNEL = """from numba import njit
+
+
+@njit(cache=True)
+def kernel(x):
+    return x * 2.0 + 1.0
+"""
+
+
+def conex_jsb_exe() -> str:
+    exe = Path(sys.executable).with_name("conex-jsb")
+    return str(exe) if exe.exists() else "conex-jsb"
+
+
+def cases(tmp: Path) -> dict[str, list[str]]:
+    (tmp / "tiny_kernel.py").write_text(KERNEL)
+    py = sys.executable
+    return {
+        "reference: import numpy, numba, jsbsim": [py, "-c", "import numpy, numba, jsbsim"],
+        "numba's first call (one cached kernel)":
+            [py, "-c", f"import sys; sys.path.insert(0, {str(tmp)!r}); import numpy, numba, jsbsim, tiny_kernel; "
+                       "tiny_kernel.kernel(1.0)"],
+        "conex-jsb config show": [conex_jsb_exe(), "config", "show"],
+        "conex-jsb tunnel --duration 1": [conex_jsb_exe(), "tunnel", "--duration", "1", "--out",
+                                          str(tmp / "run.csv"), "--no-progress"],
+    }
+
+
+def wall_s(cmd: list[str]) -> float:
+    t0 = time.perf_counter()
+    subprocess.run(cmd, check=True, stdout=subprocess.DEVNULL)
+    return time.perf_counter() - t0
+
+
+def main() -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--repeat", type=int, default=7, help="timed runs of each case (default 7)")
+    args = ap.parse_args()
+    with tempfile.TemporaryDirectory() as d:
+        tmp = Path(d)
+        cs = cases(tmp)
+        for cmd in cs.values():      # warm-up: numba's cache, the OS's file cache
+            wall_s(cmd)
+        load0 = os.getloadavg()[0]
+        times: dict[str, list[float]] = {name: [] for name in cs}
+        for _ in range(args.repeat):
+            for name, cmd in cs.items():
+                times[name].append(wall_s(cmd))
+        load1 = os.getloadavg()[0]
+    med = {name: statistics.median(t) for name, t in times.items()}
+    ref = med["reference: import numpy, numba, jsbsim"]
+    floor = med["numba's first call (one cached kernel)"]
+    print(f"start-up, wall time of the whole process, median of {args.repeat} (interleaved) "
+          f"(load average {load0:.2f} -> {load1:.2f})")
+    print(f"{'case':42s} {'median s':>9s} {'min s':>7s} {'x reference':>12s} {'x numba call':>13s}")
+    for name, t in times.items():
+        print(f"{name:42s} {med[name]:9.3f} {min(t):7.3f} {med[name] / ref:11.2f}x {med[name] / floor:12.2f}x")
+    ratio = med["conex-jsb tunnel --duration 1"] / ref
+    print(f"tunnel --duration 1: {ratio:.2f}x the reference (goal <= 1.5x: {'met' if ratio <= 1.5 else 'missed'}); "
+          f"{med['conex-jsb tunnel --duration 1'] / floor:.2f}x numba's first call")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
