@@ -40,17 +40,19 @@ class FlightDiverged(RuntimeError):
 
 
 def prepare_flight(airspeed_kt: float, cfg=None, controllers=None, n_sub: int = 1,
-                   perturb: dict[str, float] | None = None):
+                   perturb: dict[str, float] | None = None, aircraft=None, flightgear: str | None = None):
     """The CH-47 host trimmed at ``airspeed_kt`` with the load attached in its equilibrium plus ``perturb``
     (state name -> value, internal units), autopilot on, ``controllers`` (a ``ControllerSet`` or ``None``)
-    in the loop: a ready ``FlightLoop``. Raises TrimError if the trim does not converge."""
+    in the loop: a ready ``FlightLoop``. ``aircraft``: an ``AircraftSpec`` (conex_jsb.host.flight) for another
+    aircraft; ``flightgear``: ``HOST:PORT`` to stream JSBSim's native FlightGear packets to. Raises TrimError if
+    the trim does not converge."""
     from conex_jsb.config import load_config
     from conex_jsb.host.flight import FlightLoop, fly_with_load
 
     if not (0.0 <= airspeed_kt <= MAX_AIRSPEED_KT):
         raise ValueError(f"--airspeed = {airspeed_kt} kt is out of range; allowed: 0 .. {MAX_AIRSPEED_KT:g} kt")
     cfg = cfg or load_config("conex-2k")
-    fdm, _, sl = fly_with_load(airspeed_kt, cfg=cfg, n_sub=n_sub)
+    fdm, _, sl = fly_with_load(airspeed_kt, cfg=cfg, n_sub=n_sub, aircraft=aircraft, flightgear=flightgear)
     sl.perturb(perturb or {})
     return FlightLoop(fdm, sl, cfg, controllers)
 
@@ -61,12 +63,14 @@ def _check_duration(duration_s: float) -> None:
 
 
 def fly(airspeed_kt: float, duration_s: float, out: Path, cfg=None, controllers=None, n_sub: int = 1,
-        perturb: dict[str, float] | None = None, telemetry=None, loop=None) -> Path:
+        perturb: dict[str, float] | None = None, telemetry=None, loop=None, aircraft=None,
+        flightgear: str | None = None) -> Path:
     """Fly the CH-47 host trimmed at ``airspeed_kt`` with the load attached (``prepare_flight``, or the
     prepared ``loop``) for ``duration_s``; write the measured run ``out`` (CSV at 20 Hz, MODEL.md's columns in
     the telemetry's names plus the aircraft's ``ac_*``, ``lat_deg``, ``lon_deg``, ``alt_ft``, the cable lengths
     ``L1_ft``..``L4_ft`` and the controllers' signals) and its sidecar through ``runfile.write_run``, and each
-    row to ``telemetry`` (a telemetry Feeder) when given. Returns ``out``. A flight that diverges still writes
+    row to ``telemetry`` (a telemetry Feeder) when given; ``aircraft``, ``flightgear`` as in
+    :func:`prepare_flight`. Returns ``out``. A flight that diverges still writes
     what it recorded (sidecar ``run.status = "diverged"``) and raises :class:`FlightDiverged`."""
     from conex_jsb import __version__
     from conex_jsb.host.flight import telemetry_sample
@@ -76,7 +80,7 @@ def fly(airspeed_kt: float, duration_s: float, out: Path, cfg=None, controllers=
     _check_duration(duration_s)
     out = check_output(out)
     if loop is None:
-        loop = prepare_flight(airspeed_kt, cfg, controllers, n_sub, perturb)
+        loop = prepare_flight(airspeed_kt, cfg, controllers, n_sub, perturb, aircraft, flightgear)
     fdm, sl, cfg = loop.fdm, loop.load, loop.cfg
     n = int(round(duration_s / fdm.dt_s))
     every = max(1, int(round(1.0 / FLY_RATE_HZ / fdm.dt_s)))
@@ -96,8 +100,9 @@ def fly(airspeed_kt: float, duration_s: float, out: Path, cfg=None, controllers=
                 failure = (loop.t_s, " ".join(str(err).split())[:300])
                 break
     columns = {name: [r.get(name, 0.0) for r in rows] for name in dict.fromkeys(k for r in rows for k in r)}
-    run = {"description": f"conex-jsb fly: the CH-47 host with the {cfg.load_name} load at {airspeed_kt:g} kt",
-           "mode": "flight", "aircraft": "ch47", "load": cfg.load_name, "scale": 1, "airspeed_kt": float(airspeed_kt),
+    name = fdm.exec.get_model_name() or "ch47"
+    run = {"description": f"conex-jsb fly: {name} with the {cfg.load_name} load at {airspeed_kt:g} kt",
+           "mode": "flight", "aircraft": name, "load": cfg.load_name, "scale": 1, "airspeed_kt": float(airspeed_kt),
            "duration_s": float(duration_s), "n_sub": int(sl.n_sub),
            "generator": f"conex-jsb {__version__}", "status": "ok" if failure is None else "diverged"}
     if perturb:
@@ -127,7 +132,8 @@ def _run_fly(args: argparse.Namespace) -> int:
     check_output(args.out)                  # before the trim: fail at once, leave nothing behind
     if args.mcap:
         check_output(args.mcap, "--mcap")
-    loop = prepare_flight(args.airspeed, cfg, controllers, args.n_sub, perturb)
+    loop = prepare_flight(args.airspeed, cfg, controllers, args.n_sub, perturb, _aircraft_spec(args),
+                          args.flightgear)
     meta = {"config": cfg.to_dict(), "load_name": cfg.load_name, "mode": "flight"}
     status = "ok"
     try:
@@ -147,6 +153,32 @@ def _run_fly(args: argparse.Namespace) -> int:
     return 0 if status == "ok" else 3
 
 
+def _aircraft_spec(args):
+    """The ``AircraftSpec`` of --aircraft-dir/--aircraft/--hooks (``None``: the project's CH-47)."""
+    from conex_jsb.config import ConfigError
+    from conex_jsb.host.flight import AircraftSpec
+    if args.aircraft_dir is None:
+        if args.aircraft is not None or args.hooks is not None:
+            raise ConfigError("--aircraft and --hooks need --aircraft-dir DIR (the folder holding NAME/NAME.xml)")
+        return None
+    if args.aircraft is None:
+        raise ConfigError(f"--aircraft-dir {args.aircraft_dir} needs --aircraft NAME (DIR/NAME/NAME.xml)")
+    hooks = tuple(h.strip() for h in (args.hooks or ",".join(AircraftSpec.hooks)).split(","))
+    spec = AircraftSpec(args.aircraft, args.aircraft_dir, hooks)
+    from conex_jsb.host.shipped import check_folder
+    check_folder(spec.directory, spec.name, spec.hooks)
+    return spec
+
+
+def _host_port(text: str) -> str:
+    from conex_jsb.host.flightgear import flightgear_directive
+    try:
+        flightgear_directive(text)
+    except ValueError as err:
+        raise argparse.ArgumentTypeError(str(err)) from None
+    return text
+
+
 def add_fly_parser(subparsers) -> argparse.ArgumentParser:
     """Register ``fly`` on an argparse subparsers object; the handler is ``args.func(args)``."""
     p = subparsers.add_parser("fly", help="fly the CH-47 host with the slung load (JSBSim)")
@@ -156,6 +188,21 @@ def add_fly_parser(subparsers) -> argparse.ArgumentParser:
                    help="output CSV in the measured-run format (sidecar TOML beside it)")
     p.add_argument("--perturb", action="append", default=[], metavar="NAME_UNIT=VALUE",
                    help="initial load perturbation, repeatable, e.g. --perturb psi_deg=3 (inertial velocity kept)")
+    p.add_argument("--aircraft-dir", type=Path, default=None, metavar="DIR",
+                   help="fly your own JSBSim aircraft instead of the CH-47: the folder holding NAME/NAME.xml "
+                        "(engines and systems from NAME/Engines, NAME/Systems, DIR/../engine, DIR/../systems, "
+                        "else the jsbsim package's); an aircraft with the CH-47's rotor controls is trimmed and "
+                        "flown on its autopilot, any other by JSBSim's trim (flaps out where it has them)")
+    p.add_argument("--aircraft", default=None, metavar="NAME", help="the aircraft in --aircraft-dir")
+    p.add_argument("--hooks", default=None, metavar="FWD,REAR",
+                   help="names of the two BODY-frame external_reactions forces the load hangs from "
+                        "(default hook_fwd,hook_aft)")
+    from conex_jsb.host.flightgear import FLIGHTGEAR_DEFAULT, FLIGHTGEAR_RATE_HZ
+    p.add_argument("--flightgear", nargs="?", const=FLIGHTGEAR_DEFAULT, default=None, type=_host_port,
+                   metavar="HOST:PORT",
+                   help=f"stream the aircraft to FlightGear (JSBSim's native FlightGear output, UDP, "
+                        f"{FLIGHTGEAR_RATE_HZ:g} Hz of simulated time; default {FLIGHTGEAR_DEFAULT}); run FlightGear "
+                        f"with --fdm=null --native-fdm=socket,in,{FLIGHTGEAR_RATE_HZ:g},,PORT,udp")
     _config_args(p)
     from conex_jsb.cli import add_json_arg
     from conex_jsb.telemetry.cli import add_telemetry_args
