@@ -112,6 +112,17 @@ def test_out_that_is_a_folder(tmp_path):
     one_error_line(r, "--out d", "folder")
 
 
+@pytest.mark.parametrize("folder, words", [("acdir", ("--aircraft nosuch", "acdir/nosuch/nosuch.xml")),
+                                           ("nodir", ("--aircraft-dir nodir", "no such folder"))])
+def test_missing_aircraft_is_one_line_and_leaves_nothing(tmp_path, folder, words):
+    (tmp_path / "acdir").mkdir()
+    r = conex("fly", "--aircraft-dir", folder, "--aircraft", "nosuch", "--duration", "1", "--out", "m.csv",
+              cwd=tmp_path)
+    assert r.returncode == 2
+    one_error_line(r, "conex-jsb fly: error:", *words)
+    assert files(tmp_path) == {"acdir"}
+
+
 def test_fly_trim_that_does_not_converge_is_one_line_and_leaves_nothing(tmp_path):
     (tmp_path / "heavy.toml").write_text(HEAVY)
     r = conex("fly", "--config", "heavy.toml", "--airspeed", "60", "--duration", "1", "--out", "f.csv",
