@@ -1,7 +1,8 @@
 """Build step of the wheel: copy the top-level ``aircraft/`` (the source of truth, JSBSim's folder layout)
-into the built package as ``conex_jsb/aircraft``, so that a wheel or ``pip install .`` carries the JSBSim
-aircraft the host commands load. All metadata is in pyproject.toml. An editable install keeps reading the
-checkout's ``aircraft/`` (conex_jsb.host.properties.AIRCRAFT_PATH)."""
+and ``scripts/`` into the built package as ``conex_jsb/aircraft`` and ``conex_jsb/scripts``, so that a wheel
+or ``pip install .`` carries the JSBSim aircraft the host commands load (and the installed package folder is
+a JSBSim root for the jsbsim executable). All metadata is in pyproject.toml. An editable install keeps
+reading the checkout's folders (conex_jsb.host.properties.AIRCRAFT_PATH)."""
 
 import shutil
 from pathlib import Path
@@ -17,9 +18,10 @@ class BuildPyWithAircraft(build_py):
         super().run()
         if getattr(self, "editable_mode", False):
             return
-        dst = Path(self.build_lib) / "conex_jsb" / "aircraft"
-        shutil.rmtree(dst, ignore_errors=True)
-        shutil.copytree(HERE / "aircraft", dst, ignore=shutil.ignore_patterns("__pycache__", "*.pyc"))
+        for name in ("aircraft", "scripts"):
+            dst = Path(self.build_lib) / "conex_jsb" / name
+            shutil.rmtree(dst, ignore_errors=True)
+            shutil.copytree(HERE / name, dst, ignore=shutil.ignore_patterns("__pycache__", "*.pyc", "*.csv"))
 
 
 setup(cmdclass={"build_py": BuildPyWithAircraft})

@@ -56,9 +56,10 @@ def wheel_venv(tmp_path_factory):
 def test_wheel_carries_the_aircraft(wheel_venv):
     wheel, *_ = wheel_venv
     names = set(zipfile.ZipFile(wheel).namelist())
-    for rel in ("ch47/ch47.xml", "ch47/systems/ch47_autopilot.xml", "ch47/systems/ch47_controls.xml"):
-        assert f"conex_jsb/aircraft/{rel}" in names
-        assert zipfile.ZipFile(wheel).read(f"conex_jsb/aircraft/{rel}") == (ROOT / "aircraft" / rel).read_bytes()
+    for rel in ("aircraft/ch47/ch47.xml", "aircraft/ch47/systems/ch47_autopilot.xml",
+                "aircraft/ch47/systems/ch47_controls.xml", "aircraft/ch47/ch47_60kt_init.xml", "scripts/ch47_60kt.xml"):
+        assert f"conex_jsb/{rel}" in names
+        assert zipfile.ZipFile(wheel).read(f"conex_jsb/{rel}") == (ROOT / rel).read_bytes()
 
 
 def test_wheel_fly(wheel_venv):
