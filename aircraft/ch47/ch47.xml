@@ -234,6 +234,7 @@
     </function>
 
     <!-- fuselage drag, body axes: F_i = -1/2 rho f_i V v_i (fuselage.drag_area_*_ft2) -->
+    <axis name="ROLL"/> <!-- no aerodynamic moments (the rotors' come from their hub forces); declares body moment axes -->
     <axis name="X">
       <function name="aero/ch47/fuselage-x-lbs"><product><value>-22.5</value><property>atmosphere/rho-slugs_ft3</property><property>velocities/vt-fps</property><property>velocities/u-aero-fps</property></product></function>
     </axis>

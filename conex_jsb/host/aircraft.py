@@ -313,6 +313,7 @@ def generate(host: Mapping[str, Any] | None = None) -> str:
   <aerodynamics>
 {_rotor_functions('fwd', h, geo, -1.0, +1.0)}{_rotor_functions('aft', h, geo, +1.0, -1.0)}
     <!-- fuselage drag, body axes: F_i = -1/2 rho f_i V v_i (fuselage.drag_area_*_ft2) -->
+    <axis name="ROLL"/> <!-- no aerodynamic moments (the rotors' come from their hub forces); declares body moment axes -->
     <axis name="X">
       <function name="aero/ch47/fuselage-x-lbs">{aero_x}</function>
     </axis>

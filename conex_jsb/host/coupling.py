@@ -38,6 +38,7 @@ from numba import njit
 
 from conex_jsb.config import Config, load_config
 from conex_jsb.frames import dcm_l_to_e
+from conex_jsb.host.aircraft import HOOK_FORCE_NAMES
 from conex_jsb.host.properties import AIRFRAME_RAW, Fdm, HookForce
 from conex_jsb.load.equilibrium import static_equilibrium
 from conex_jsb.load.model import IX, STATE_NAMES, HookKinematics, LoadModel, system_derivs
@@ -245,7 +246,7 @@ class SlungLoad:
         self._write_slow(self.last_hook_force_e_lb)
 
     @classmethod
-    def attach(cls, fdm: Fdm, hooks: tuple[str, str] = ("hook_fwd", "hook_aft"), cfg: Config | None = None,
+    def attach(cls, fdm: Fdm, hooks: tuple[str, str] = HOOK_FORCE_NAMES, cfg: Config | None = None,
                n_sub: int = 4, x0: np.ndarray | None = None, wind_e_fps: np.ndarray | None = None,
                lock_airframe: bool = False) -> "SlungLoad":
         """Hang the load from ``hooks`` of ``fdm`` (initialised, e.g. trimmed). ``x0`` defaults to the static

@@ -27,6 +27,7 @@ from pathlib import Path
 import jsbsim
 
 from conex_jsb.config import ConfigError
+from conex_jsb.host.aircraft import HOOK_FORCE_NAMES
 from conex_jsb.host.properties import Fdm, PropertyError
 
 
@@ -54,7 +55,7 @@ def default_hooks_struct_in(aircraft: str, separation_in: float = 160.0, below_c
     return {fwd: (x - separation_in / 2.0, 0.0, z - below_cg_in), aft: (x + separation_in / 2.0, 0.0, z - below_cg_in)}
 
 
-DEFAULT_HOOK_NAMES = ("hook_fwd", "hook_aft")
+DEFAULT_HOOK_NAMES = HOOK_FORCE_NAMES     # the names the project's CH-47 uses
 
 
 def _force(name: str, xyz_in) -> ET.Element:

@@ -18,6 +18,7 @@ import numpy as np
 from scipy.optimize import least_squares
 
 from conex_jsb.frames import dcm_l_to_e
+from conex_jsb.host.aircraft import HOOK_FORCE_NAMES
 from conex_jsb.host.properties import TRIM_CONTROLS, Fdm, HookForce, PropertyError
 from conex_jsb.units import kt_to_fps
 
@@ -75,7 +76,7 @@ def set_flight_condition(fdm: Fdm, airspeed_kt: float, gamma_deg: float, heading
 
 def trim(fdm: Fdm, airspeed_kt: float, gamma_deg: float = 0.0, heading_deg: float = 0.0,
          altitude_ft: float = 1000.0, hook_force_e_lb: np.ndarray | None = None,
-         hooks: tuple[str, str] = ("hook_fwd", "hook_aft"), tol_g: float = 1e-5) -> TrimResult:
+         hooks: tuple[str, str] = HOOK_FORCE_NAMES, tol_g: float = 1e-5) -> TrimResult:
     """Trim ``fdm`` (the CH-47 host) and leave it initialised at the trimmed state."""
     _check("airspeed_kt", airspeed_kt, *AIRSPEED_RANGE_KT, "kt")
     _check("gamma_deg", gamma_deg, *GAMMA_RANGE_DEG, "deg")
