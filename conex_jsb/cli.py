@@ -112,7 +112,7 @@ def build_parser() -> argparse.ArgumentParser:
     p_t.add_argument("--airspeed", type=float, default=78.0, help="full-scale airspeed, kt (ramp start)")
     p_t.add_argument("--airspeed-end", type=float, default=None, help="ramp the airspeed linearly to this, kt")
     p_t.add_argument("--duration", type=float, default=60.0, help="simulated time, s")
-    p_t.add_argument("--out", type=Path, default=Path("run.csv"), help="output CSV (sidecar TOML beside it)")
+    p_t.add_argument("--out", type=Path, default=Path("run.csv"), help="output run file, .csv or .parquet (sidecar TOML beside it)")
     p_t.add_argument("--cable", choices=("linear", "table", "hysteretic"), default=None,
                      help="cable model for all four cables (default: config, table)")
     p_t.add_argument("--aero", choices=("static", "unsteady"), default=None,

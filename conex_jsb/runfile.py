@@ -1,4 +1,5 @@
-"""Measured-run files (MODEL.md "Measured-run files"): a CSV of ``quantity_unit`` columns plus a TOML sidecar.
+"""Measured-run files (MODEL.md "Measured-run files"): a CSV (or Parquet file) of ``quantity_unit`` columns plus
+a TOML sidecar.
 
 The writer puts both files in place atomically (temporary name, then rename), so a reader never sees a
 partial file. The reader takes units from the column names, converts to internal units (ft, s, lb, rad,
@@ -15,7 +16,7 @@ import tempfile
 import tomllib
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any, Mapping
+from typing import Any, Callable, Mapping
 
 import numpy as np
 
@@ -63,32 +64,73 @@ def split_column(name: str) -> tuple[str, str]:
     return quantity, unit
 
 
-def _atomic_write(path: Path, text: str) -> None:
+#: The file formats of a measured run, by suffix: the same columns either way, the sidecar beside it.
+RUN_FORMATS = (".csv", ".parquet")
+
+# significant digits the CSV keeps: the round trip is exact to 5e-10 relative, far below any sensor
+CSV_DIGITS = 10
+
+
+def run_format(path: str | Path) -> str:
+    """``'.csv'`` or ``'.parquet'`` from the file name; ValueError naming the file otherwise."""
+    suffix = Path(path).suffix.lower()
+    if suffix not in RUN_FORMATS:
+        raise ValueError(f"{path}: a run file must end in {' or '.join(RUN_FORMATS)} (got '{Path(path).suffix}')")
+    return suffix
+
+
+def _umask() -> int:
+    mask = os.umask(0)
+    os.umask(mask)
+    return mask
+
+
+def _atomic_write(path: Path, data: str | bytes | Callable[[str], None]) -> None:
+    """Put ``path`` in place complete or not at all: ``data`` (text, bytes, or a function writing a file of
+    the name it is given) goes to a temporary name in the same folder, which is then renamed."""
     fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".part", dir=path.parent)
     try:
-        with os.fdopen(fd, "w", encoding="utf-8", newline="") as fh:
-            fh.write(text)
+        os.chmod(tmp, 0o666 & ~_umask())    # mkstemp makes it private; the run file gets the usual mode
+        if callable(data):
+            os.close(fd)
+            data(tmp)
+        else:
+            with os.fdopen(fd, "wb") as fh:
+                fh.write(data.encode("utf-8") if isinstance(data, str) else data)
         os.replace(tmp, path)
     except BaseException:
         Path(tmp).unlink(missing_ok=True)
         raise
 
 
-def write_run(csv_path: str | Path, columns: Mapping[str, np.ndarray], sidecar: Mapping[str, Any]) -> Path:
-    """Write ``columns`` (``quantity_unit`` -> values, already in that unit) and the sidecar ``<stem>.toml``.
+def _csv_bytes(names: list[str], data: np.ndarray) -> bytes:
+    from .numfmt import format_rows
+    return (",".join(names) + "\n").encode("ascii") + format_rows(data, CSV_DIGITS)
+
+
+def _write_parquet(names: list[str], data: np.ndarray) -> Callable[[str], None]:
+    import pyarrow as pa                # imported on use: CSV runs never load pyarrow
+    import pyarrow.parquet as pq
+    table = pa.table({n: data[:, i] for i, n in enumerate(names)})
+    return lambda tmp: pq.write_table(table, tmp)
+
+
+def write_run(path: str | Path, columns: Mapping[str, np.ndarray], sidecar: Mapping[str, Any]) -> Path:
+    """Write ``columns`` (``quantity_unit`` -> values, already in that unit) as ``path`` (``.csv``: values with
+    10 significant digits; ``.parquet``: float64) and the sidecar ``<stem>.toml``.
 
     Both files appear only complete. Returns the sidecar's path.
     """
-    csv_path = Path(csv_path)
+    path = Path(path)
+    fmt = run_format(path)
     names = list(columns)
     for name in names:
         split_column(name)
     data = np.column_stack([np.asarray(columns[n], dtype=float) for n in names])
-    lines = [",".join(names)]
-    lines += [",".join(f"{v:.10g}" for v in row) for row in data]
-    toml_path = csv_path.with_suffix(".toml")
+    payload = _csv_bytes(names, data) if fmt == ".csv" else _write_parquet(names, data)
+    toml_path = path.with_suffix(".toml")
     _atomic_write(toml_path, to_toml(dict(sidecar)))
-    _atomic_write(csv_path, "\n".join(lines) + "\n")
+    _atomic_write(path, payload)
     return toml_path
 
 
@@ -105,12 +147,75 @@ def columns_from_internal(values: Mapping[str, np.ndarray]) -> dict[str, np.ndar
     return out
 
 
-def read_run(csv_path: str | Path, sidecar_path: str | Path | None = None) -> MeasuredRun:
-    """Read a measured run (CSV + TOML sidecar); full scale and internal units on return."""
-    csv_path = Path(csv_path)
-    sidecar_path = Path(sidecar_path) if sidecar_path else csv_path.with_suffix(".toml")
-    if not csv_path.exists():
-        raise RunFileError(f"{csv_path}: file does not exist")
+def _read_csv(path: Path) -> tuple[list[str], np.ndarray]:
+    """Header and values of a measured-run CSV; RunFileError naming the row (file line) and column."""
+    text = path.read_text(encoding="utf-8")
+    rows = list(csv.reader(text.splitlines()))
+    if not rows:
+        raise RunFileError(f"{path}: the file is empty (no header row)")
+    header = [h.strip() for h in rows[0]]
+    _check_header(path, header, "row 1")
+    data = np.empty((len(rows) - 1, len(header)))
+    for r, row in enumerate(rows[1:], start=2):
+        if len(row) != len(header):
+            raise RunFileError(f"{path}: row {r}: {len(row)} fields, the header has {len(header)}")
+        for c, cell in enumerate(row):
+            try:
+                v = float(cell)
+            except ValueError:
+                raise RunFileError(f"{path}: row {r}, column {c + 1} ('{header[c]}'): '{cell}' is not a number") \
+                    from None
+            if not math.isfinite(v):
+                raise RunFileError(f"{path}: row {r}, column {c + 1} ('{header[c]}'): value {cell} is not finite")
+            data[r - 2, c] = v
+    return header, data
+
+
+def _read_parquet(path: Path) -> tuple[list[str], np.ndarray]:
+    """Header and values of a measured-run Parquet file; RunFileError naming the row (from 1) and column."""
+    import pyarrow as pa
+    import pyarrow.parquet as pq
+    try:
+        table = pq.read_table(path)
+    except (pa.ArrowException, OSError) as err:
+        first = str(err).strip().splitlines()[0] if str(err).strip() else type(err).__name__
+        raise RunFileError(f"{path}: not a readable Parquet file ({first})") from None
+    header = list(table.column_names)
+    _check_header(path, header, "header")
+    data = np.empty((table.num_rows, len(header)))
+    for c, name in enumerate(header):
+        col = table.column(c)
+        if not (pa.types.is_floating(col.type) or pa.types.is_integer(col.type)):
+            raise RunFileError(f"{path}: column {c + 1} ('{name}'): type {col.type} is not a number")
+        values = col.to_numpy(zero_copy_only=False).astype(float)   # nulls become NaN
+        bad = np.flatnonzero(~np.isfinite(values))
+        if bad.size:
+            r = int(bad[0])
+            what = "is empty" if col.null_count and col[r].as_py() is None else f"value {values[r]} is not finite"
+            raise RunFileError(f"{path}: row {r + 1}, column {c + 1} ('{name}'): {what}")
+        data[:, c] = values
+    return header, data
+
+
+def _check_header(path: Path, header: list[str], where: str) -> None:
+    for col, name in enumerate(header, start=1):
+        try:
+            split_column(name)
+        except ValueError as err:
+            raise RunFileError(f"{path}: {where}, column {col}: {err}") from None
+    if len(set(header)) != len(header):
+        dup = next(h for h in header if header.count(h) > 1)
+        raise RunFileError(f"{path}: {where}: column '{dup}' appears more than once")
+    if "t_s" not in header:
+        raise RunFileError(f"{path}: {where}: a time column 't_s' is required")
+
+
+def read_run(path: str | Path, sidecar_path: str | Path | None = None) -> MeasuredRun:
+    """Read a measured run (CSV or Parquet, + TOML sidecar); full scale and internal units on return."""
+    path = Path(path)
+    sidecar_path = Path(sidecar_path) if sidecar_path else path.with_suffix(".toml")
+    if not path.exists():
+        raise RunFileError(f"{path}: file does not exist")
     sidecar: dict[str, Any] = {}
     if sidecar_path.exists():
         try:
@@ -121,47 +226,22 @@ def read_run(csv_path: str | Path, sidecar_path: str | Path | None = None) -> Me
     if isinstance(scale, bool) or not isinstance(scale, (int, float)) or not (math.isfinite(scale) and scale >= 1):
         raise RunFileError(f"{sidecar_path}: key 'run.scale' = {scale!r} must be a number >= 1 "
                            f"(1 = full scale, 11 = the tunnel model)")
-    with csv_path.open(newline="", encoding="utf-8") as fh:
-        rows = list(csv.reader(fh))
-    if not rows:
-        raise RunFileError(f"{csv_path}: the file is empty (no header row)")
-    header = [h.strip() for h in rows[0]]
-    parsed: list[tuple[str, str]] = []
-    for col, name in enumerate(header, start=1):
-        try:
-            parsed.append(split_column(name))
-        except ValueError as err:
-            raise RunFileError(f"{csv_path}: row 1, column {col}: {err}") from None
-    if len(set(header)) != len(header):
-        dup = next(h for h in header if header.count(h) > 1)
-        raise RunFileError(f"{csv_path}: row 1: column '{dup}' appears more than once")
-    if ("t", "s") not in parsed:
-        raise RunFileError(f"{csv_path}: row 1: a time column 't_s' is required")
-    data = np.empty((len(rows) - 1, len(header)))
-    for r, row in enumerate(rows[1:], start=2):
-        if len(row) != len(header):
-            raise RunFileError(f"{csv_path}: row {r}: {len(row)} fields, the header has {len(header)}")
-        for c, cell in enumerate(row):
-            try:
-                v = float(cell)
-            except ValueError:
-                raise RunFileError(f"{csv_path}: row {r}, column {c + 1} ('{header[c]}'): '{cell}' is not a number") \
-                    from None
-            if not math.isfinite(v):
-                raise RunFileError(f"{csv_path}: row {r}, column {c + 1} ('{header[c]}'): value {cell} is not finite")
-            data[r - 2, c] = v
+    parquet = path.suffix.lower() == ".parquet"
+    header, data = (_read_parquet if parquet else _read_csv)(path)
+    where = "header" if parquet else "row 1"
     if data.shape[0] < 2:
-        raise RunFileError(f"{csv_path}: fewer than 2 data rows")
+        raise RunFileError(f"{path}: fewer than 2 data rows")
     channels: dict[str, np.ndarray] = {}
     extra: dict[str, np.ndarray] = {}
     units: dict[str, str] = {}
-    for c, (quantity, unit) in enumerate(parsed):
+    for c, name in enumerate(header):
+        quantity, unit = split_column(name)
         kind = unit_kind(unit)
         if quantity in QUANTITIES and QUANTITIES[quantity][0] != kind:
-            raise RunFileError(f"{csv_path}: row 1, column {c + 1} ('{header[c]}'): unit '{unit}' is a {kind}; "
+            raise RunFileError(f"{path}: {where}, column {c + 1} ('{name}'): unit '{unit}' is a {kind}; "
                                f"quantity '{quantity}' needs a {QUANTITIES[quantity][0]}")
         values = model_to_full(to_internal(data[:, c], unit), kind, scale)
         (channels if quantity in QUANTITIES else extra)[quantity] = values
         units[quantity] = unit
     t = channels.pop("t")
-    return MeasuredRun(csv_path, t, channels, sidecar, units, extra)
+    return MeasuredRun(path, t, channels, sidecar, units, extra)

@@ -74,3 +74,71 @@ def test_bad_csv_names_row_column_and_problem(tmp_path, text, expect):
     with pytest.raises(RunFileError) as err:
         read_run(tmp_path / "b.csv")
     assert expect in str(err.value)
+
+
+def test_parquet_round_trip_equals_the_csv_columns(tmp_path):
+    """The same columns written as CSV and as Parquet read back alike (Parquet exactly, CSV to its 10 digits)."""
+    cols = columns_from_internal(_synthetic(400))
+    sidecar = {"run": {"description": "both formats", "load": "conex-2k", "scale": 1}}
+    write_run(tmp_path / "r.csv", cols, sidecar)
+    write_run(tmp_path / "r.parquet", cols, sidecar)
+    a, b = read_run(tmp_path / "r.csv"), read_run(tmp_path / "r.parquet")
+    assert list(b.units.items()) == list(a.units.items())   # the same columns in the same order and units
+    assert b.sidecar == a.sidecar and b.channels.keys() == a.channels.keys()
+    assert_channels_close({"t": b.t_s, **b.channels}, {"t": a.t_s, **a.channels}, atol=1e-12, rtol=1e-9,
+                          what="Parquet vs CSV")
+    for name, values in cols.items():   # Parquet keeps float64 as written
+        q, _ = name.rpartition("_")[::2]
+        got = b.t_s if q == "t" else b.channels[q]
+        expect = to_internal(values, name.rpartition("_")[2])
+        assert np.array_equal(got, expect), name
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["r.csv", "r.parquet", "r.toml"]
+
+
+def test_csv_values_print_as_percent_10g(tmp_path):
+    """The CSV writer's numbers are what ``'%.10g' % v`` prints (exponents, signs, zeros, powers of ten)."""
+    specials = [0.0, -0.0, 1.0, -2.5e-5, 1e-4, 1e-5, 78.0, 0.1, 1e9, 1e10, 123456.789012345, -1e300, 5e-324,
+                1.7976931348623157e308, 9.99999999949]
+    rng = np.random.default_rng(11)
+    values = np.concatenate([specials, rng.normal(size=3000) * 10.0 ** rng.integers(-20, 20, 3000)])
+    write_run(tmp_path / "v.csv", {"t_s": np.arange(values.size), "phi_deg": values}, {"run": {"scale": 1}})
+    cells = [line.split(",")[1] for line in (tmp_path / "v.csv").read_text().splitlines()[1:]]
+    expect = ["%.10g" % v for v in values]
+    differ = [(c, e) for c, e in zip(cells, expect) if c != e]
+    assert not differ, f"{len(differ)} of {values.size} cells differ from %.10g, e.g. {differ[:3]}"
+
+
+def test_a_run_file_of_another_kind_is_refused(tmp_path):
+    with pytest.raises(ValueError, match=r"r\.txt: a run file must end in \.csv or \.parquet"):
+        write_run(tmp_path / "r.txt", {"t_s": np.arange(3.0)}, {})
+    assert list(tmp_path.iterdir()) == []
+
+
+@pytest.mark.parametrize("damage, expect", [
+    ("truncated", "not a readable Parquet file"),
+    ("text", "not a readable Parquet file"),
+    ("string column", "column 2 ('phi_deg'): type string is not a number"),
+    ("null", "row 2, column 2 ('phi_deg'): is empty"),
+    ("nan", "row 3, column 2 ('phi_deg'): value nan is not finite"),
+    ("no unit", "header, column 2: column 'phi' has no allowed unit suffix"),
+])
+def test_bad_parquet_is_one_line_naming_the_file(tmp_path, damage, expect):
+    import pyarrow as pa
+    import pyarrow.parquet as pq
+    path = tmp_path / "b.parquet"
+    good = pa.table({"t_s": [0.0, 0.1, 0.2], "phi_deg": [1.0, 2.0, 3.0]})
+    if damage == "truncated":
+        pq.write_table(good, path)
+        path.write_bytes(path.read_bytes()[:-20])
+    elif damage == "text":
+        path.write_text("t_s,phi_deg\n0,1\n")
+    else:
+        table = {"string column": pa.table({"t_s": [0.0, 0.1], "phi_deg": ["a", "b"]}),
+                 "null": pa.table({"t_s": [0.0, 0.1, 0.2], "phi_deg": [1.0, None, 3.0]}),
+                 "nan": pa.table({"t_s": [0.0, 0.1, 0.2], "phi_deg": [1.0, 2.0, float("nan")]}),
+                 "no unit": pa.table({"t_s": [0.0, 0.1], "phi": [1.0, 2.0]})}[damage]
+        pq.write_table(table, path)
+    with pytest.raises(RunFileError) as err:
+        read_run(path)
+    msg = str(err.value)
+    assert msg.startswith(f"{path}: ") and expect in msg and "\n" not in msg, msg

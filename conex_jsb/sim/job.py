@@ -1,4 +1,5 @@
-"""The tunnel job behind ``conex-jsb tunnel``: run, then write the measured-run CSV and its sidecar."""
+"""The tunnel job behind ``conex-jsb tunnel``: run, then write the measured-run file (CSV or Parquet) and its
+sidecar."""
 
 from __future__ import annotations
 
@@ -9,7 +10,7 @@ from typing import Callable
 from .. import __version__
 from ..config import Config
 from ..load.model import OUTPUT_NAMES, STATE_NAMES
-from ..runfile import QUANTITIES, columns_from_internal, write_run
+from ..runfile import QUANTITIES, columns_from_internal, run_format, write_run
 from ..units import fps_to_kt, kt_to_fps
 from .inputs import AirspeedSchedule, HookInput
 from .run import RunResult, SimulationDiverged, simulate_tunnel
@@ -76,8 +77,10 @@ def sidecar_for(job: TunnelJob, result: RunResult, extra_run: dict | None = None
 
 def run_tunnel_job(job: TunnelJob, out_csv: str | Path, progress: Callable[[float], None] | None = None,
                    on_rows: Callable | None = None) -> RunResult:
-    """Simulate and write ``out_csv`` plus ``<stem>.toml``. On divergence the recorded part is still written
-    (sidecar ``run.status = "diverged"``, with the time and state) and the exception is re-raised."""
+    """Simulate and write ``out_csv`` (``.csv`` or ``.parquet``) plus ``<stem>.toml``. On divergence the recorded
+    part is still written (sidecar ``run.status = "diverged"``, with the time and state) and the exception is
+    re-raised. A file name of another kind is a ValueError before anything runs."""
+    run_format(out_csv)
     try:
         if job.controllers:
             result = _closed_loop().simulate_closed_loop(job.cfg, job.schedule(), job.duration_s, job.controllers,
