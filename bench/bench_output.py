@@ -8,7 +8,7 @@ run costs. Measured side by side in one run:
 2. The ways to format the 600 s run's 60,001 x 26 values as CSV text, in this process (best of 3):
    Python's f-strings per value (the writer before), one ``%`` format per row, ``numpy.savetxt``,
    ``pyarrow.csv`` (plus its import, timed in a fresh process), and the numba formatter the writer uses
-   (``conex_jsb.numfmt``); and the Parquet writer.
+   (``conex_jsb.numfmt``); the Parquet writer; and ``read_run`` of the run as CSV and as Parquet.
 
 The load average before and after each table says how busy the machine was.
 
@@ -96,7 +96,7 @@ def best_s(f, n: int = 3) -> float:
 
 def writers() -> None:
     from conex_jsb.numfmt import format_rows
-    from conex_jsb.runfile import _write_parquet
+    from conex_jsb.runfile import _write_parquet, read_run, write_run
     cfg = load_config("conex-2k")
     job = TunnelJob(cfg, 78.0, 600.0)
     cols = csv_columns(simulate_tunnel(cfg, job.schedule(), 600.0))
@@ -129,6 +129,11 @@ def writers() -> None:
         "Parquet (pyarrow, float64)": (parquet, 3),
     }
     times = {name: best_s(f, n) for name, (f, n) in cases.items()}
+    with tempfile.TemporaryDirectory() as d:         # and reading the run back (runfile.read_run)
+        for fmt in ("csv", "parquet"):
+            path = Path(d) / f"r.{fmt}"
+            write_run(path, cols, {"run": {"scale": 1}})
+            times[f"read_run of the .{fmt}"] = best_s(lambda: read_run(path), 3)
     imp = []
     for _ in range(5):
         out = subprocess.run([sys.executable, "-c", "import time, numpy; t = time.perf_counter(); "

@@ -68,6 +68,8 @@ def test_model_scale_run_is_froude_scaled(tmp_path):
     ("t_s,phi_deg\n0,1\n0.1\n", "row 3: 1 fields, the header has 2"),
     ("phi_deg\n1\n2\n", "a time column 't_s' is required"),
     ("t_s,phi_deg\n0,1\n0.1,nan\n", "row 3, column 2 ('phi_deg'): value nan is not finite"),
+    ("t_s,phi_deg\n0,1\n\n0.2,3\n", "row 3: 0 fields, the header has 2"),
+    ("t_s,phi_deg\n0,1\n0.1,2,3\n0.2,3\n", "row 3: 3 fields, the header has 2"),
 ])
 def test_bad_csv_names_row_column_and_problem(tmp_path, text, expect):
     (tmp_path / "b.csv").write_text(text)
