@@ -12,7 +12,7 @@ from __future__ import annotations
 import csv
 import math
 import os
-import tempfile
+import secrets
 import tomllib
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -79,27 +79,27 @@ def run_format(path: str | Path) -> str:
     return suffix
 
 
-def _umask() -> int:
-    mask = os.umask(0)
-    os.umask(mask)
-    return mask
-
-
 def _atomic_write(path: Path, data: str | bytes | Callable[[str], None]) -> None:
     """Put ``path`` in place complete or not at all: ``data`` (text, bytes, or a function writing a file of
-    the name it is given) goes to a temporary name in the same folder, which is then renamed."""
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".part", dir=path.parent)
+    the name it is given) goes to a temporary name in the same folder, which is then renamed. The file gets
+    the usual mode (0666 less the umask), as an ordinary ``open`` would give it."""
+    while True:
+        tmp = path.parent / f".{path.name}.{secrets.token_hex(4)}.part"
+        try:
+            fd = os.open(tmp, os.O_WRONLY | os.O_CREAT | os.O_EXCL, 0o666)
+            break
+        except FileExistsError:
+            continue
     try:
-        os.chmod(tmp, 0o666 & ~_umask())    # mkstemp makes it private; the run file gets the usual mode
         if callable(data):
             os.close(fd)
-            data(tmp)
+            data(str(tmp))
         else:
             with os.fdopen(fd, "wb") as fh:
                 fh.write(data.encode("utf-8") if isinstance(data, str) else data)
         os.replace(tmp, path)
     except BaseException:
-        Path(tmp).unlink(missing_ok=True)
+        tmp.unlink(missing_ok=True)
         raise
 
 

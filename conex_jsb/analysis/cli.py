@@ -228,8 +228,8 @@ def add_analysis_parsers(sub, add_config_args) -> None:
     p.add_argument("--plot", type=Path, default=None, help="eigenvector plot in the style of Fig. 14 (PNG)")
     p.set_defaults(func=_cmd_modes)
 
-    p = sub.add_parser("freqresp", help="frequency response with coherence from a run (CSV + sidecar)")
-    p.add_argument("run", type=Path)
+    p = sub.add_parser("freqresp", help="frequency response with coherence from a run (CSV or Parquet + sidecar)")
+    p.add_argument("run", type=Path, help="the run: .csv or .parquet, its .toml sidecar beside it")
     p.add_argument("--input", default="y_cmd", help="input channel, e.g. y_cmd or y_cmd_ft")
     p.add_argument("--output", default="phi_deg", help="output channel with its unit, e.g. phi_deg")
     p.add_argument("--no-model", action="store_true", help="do not overlay the linear model")
@@ -238,7 +238,7 @@ def add_analysis_parsers(sub, add_config_args) -> None:
     p.set_defaults(func=_cmd_freqresp)
 
     p = sub.add_parser("lco", help="limit-cycle amplitude, frequency and phase from a run")
-    p.add_argument("run", type=Path)
+    p.add_argument("run", type=Path, help="the run: .csv or .parquet, its .toml sidecar beside it")
     p.add_argument("--window", type=float, default=30.0, help="analyse the last WINDOW seconds")
     p.add_argument("--json", action="store_true")
     p.set_defaults(func=_cmd_lco)

@@ -1,5 +1,11 @@
 """Parameter and Monte Carlo studies: study files, local / Dask runners, metrics, Parquet results, envelopes."""
 
-from .spec import Study, StudyError, load_study, parse_study
-
 __all__ = ["Study", "StudyError", "load_study", "parse_study"]
+
+
+def __getattr__(name: str):
+    # imported on use: registering the ``study`` subcommand (conex_jsb.study.cli) does not parse study files
+    if name in __all__:
+        from . import spec
+        return getattr(spec, name)
+    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")

@@ -12,7 +12,7 @@ def add_validate_parser(subparsers) -> argparse.ArgumentParser:
     from ..cli import _add_config_args
     p = subparsers.add_parser("validate", help="compare a measured run with the model; find missing effects")
     _add_config_args(p)
-    p.add_argument("run", type=Path, help="measured run: CSV with its TOML sidecar, or a conex MCAP log")
+    p.add_argument("run", type=Path, help="measured run: CSV or Parquet with its TOML sidecar, or a conex MCAP log")
     p.add_argument("--json", type=Path, default=None, metavar="REPORT.json", help="write the JSON report here")
     p.add_argument("--html", type=Path, default=None, metavar="REPORT.html", help="write the HTML report here")
     p.add_argument("--out", type=Path, default=None, metavar="DIR", help="write report.json and report.html into DIR")
