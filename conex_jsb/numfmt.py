@@ -29,7 +29,7 @@ _DIGIT_PAIRS = np.frombuffer("".join(f"{i:02d}" for i in range(100)).encode("asc
 _POW10_INT = np.array([10 ** k for k in range(19)], dtype=np.int64)
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def _put_int(out, pos, value, width):
     """Write the non-negative ``value`` as exactly ``width`` decimal digits (zero-padded) at ``pos``."""
     i = pos + width
@@ -44,7 +44,7 @@ def _put_int(out, pos, value, width):
     return pos + width
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def _put_word(out, pos, word):
     for c in word:
         out[pos] = c
@@ -56,7 +56,7 @@ def _put_word(out, pos, word):
 _POW10 = np.array([float(f"1e{k}") for k in range(-340, 341)])
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def _scaled(a, k):
     """``a * 10**k`` for |k| up to ~650 (in two factors beyond 10**±300, where one would overflow)."""
     if k > 300:
@@ -66,7 +66,7 @@ def _scaled(a, k):
     return a * _POW10[k + 340]
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def _put_g(out, pos, v, digits, nan_word, inf_word):
     """Write ``v`` as ``'%.{digits}g' % v`` writes it; returns the new position."""
     if v != v:
