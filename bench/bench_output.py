@@ -69,16 +69,20 @@ def whole_command(formats: list[str], repeat: int) -> None:
         load1 = os.getloadavg()[0]
         sizes = {fmt: (tmp / f"run{LONG_S:g}.{fmt}").stat().st_size / 1e6 for fmt in formats}
     med = {k: statistics.median(v) for k, v in t.items()}
+    low = {k: min(v) for k, v in t.items()}     # the least disturbed round of each (a shared machine)
     print(f"whole command 'conex-jsb tunnel --duration D --out run.FMT', medians of {repeat} interleaved "
           f"(load average {load0:.2f} -> {load1:.2f})")
-    print(f"{'case':24s} {'610 s run':>10s} {'10 s run':>9s} {'600 s of it':>12s} {'x real time':>12s} {'MB (610 s)':>10s}")
+    print(f"{'case':24s} {'610 s run':>10s} {'10 s run':>9s} {'600 s of it':>12s} {'x real time':>12s} "
+          f"{'(of minima)':>12s} {'MB (610 s)':>10s}")
     k = med["kernel alone 600 s"]
     for fmt in formats:
         long, short = med[f"{fmt} {LONG_S:g} s"], med[f"{fmt} {SHORT_S:g} s"]
         diff = long - short
+        diff_low = low[f"{fmt} {LONG_S:g} s"] - low[f"{fmt} {SHORT_S:g} s"]
         print(f"{'tunnel --out run.' + fmt:24s} {long:10.3f} {short:9.3f} {diff:12.3f} {600.0 / diff:11.0f}x "
-              f"{sizes[fmt]:10.1f}")
-    print(f"{'kernel alone (no file)':24s} {'':10s} {'':9s} {k:12.3f} {600.0 / k:11.0f}x")
+              f"{600.0 / diff_low:11.0f}x {sizes[fmt]:10.1f}")
+    print(f"{'kernel alone (no file)':24s} {'':10s} {'':9s} {k:12.3f} {600.0 / k:11.0f}x "
+          f"{600.0 / low['kernel alone 600 s']:11.0f}x")
     for fmt in formats:
         diff = med[f"{fmt} {LONG_S:g} s"] - med[f"{fmt} {SHORT_S:g} s"]
         print(f"{fmt}: {600.0 / diff:.0f}x real time (goal >= 300x: {'met' if 600.0 / diff >= 300 else 'missed'}); "
