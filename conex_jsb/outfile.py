@@ -1,20 +1,17 @@
-"""Output files of the commands: checked before a run starts, and put in place only complete.
+"""Output files of the commands: checked before a run starts.
 
 :func:`check_output` fails at once, naming the folder, when an output cannot be written (its folder
 missing, not a folder, or not writable): a run never computes for minutes and then loses its result,
-and no folder is created behind the user's back. :func:`atomic_path` writes to a temporary name in the
-same folder and renames it over the target only when the write completed, so no partial file is left.
-(Measured runs go through ``runfile.write_run``, which does the same for the CSV and its sidecar.)
+and no folder is created behind the user's back. Files are put in place complete or not at all by
+``runfile.atomic_write`` (measured runs by ``runfile.write_run``).
 """
 
 from __future__ import annotations
 
-import contextlib
 import math
 import os
 import tempfile
 from pathlib import Path
-from typing import Iterator
 
 from .errors import OutputError
 
@@ -54,21 +51,6 @@ def check_output_dir(path: str | Path, option: str = "--out") -> Path:
         return path
     check_output(path, option)
     return path
-
-
-@contextlib.contextmanager
-def atomic_path(path: str | Path) -> Iterator[Path]:
-    """A temporary path beside ``path`` to write; renamed to ``path`` when the block ends without an
-    exception, removed otherwise."""
-    path = Path(path)
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".part" + path.suffix, dir=path.parent)
-    os.close(fd)
-    try:
-        yield Path(tmp)
-        os.replace(tmp, path)
-    except BaseException:
-        Path(tmp).unlink(missing_ok=True)
-        raise
 
 
 def json_safe(o):

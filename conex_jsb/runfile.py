@@ -103,6 +103,9 @@ def _atomic_write(path: Path, data: str | bytes | Callable[[str], None]) -> None
         raise
 
 
+atomic_write = _atomic_write   # public: other outputs (the sweep report) are put in place the same way
+
+
 def _csv_bytes(names: list[str], data: np.ndarray) -> bytes:
     from .numfmt import format_rows
     return (",".join(names) + "\n").encode("ascii") + format_rows(data, CSV_DIGITS)

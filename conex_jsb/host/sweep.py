@@ -20,6 +20,7 @@ from __future__ import annotations
 
 import contextlib
 import csv
+import io
 import json
 import math
 from dataclasses import asdict, dataclass, field
@@ -30,8 +31,9 @@ import numpy as np
 
 from conex_jsb.config import Config
 from conex_jsb.errors import TrimError
-from conex_jsb.outfile import atomic_path, check_output, json_safe
 from conex_jsb.host.regression import amplitude, dominant_frequency_radps
+from conex_jsb.outfile import check_output, json_safe
+from conex_jsb.runfile import atomic_write
 
 SLACK_TENSION_LB = 1e-6      # choice: a cable carrying less than this is slack (tension-only cables give exactly 0)
 
@@ -331,14 +333,13 @@ def write_report(results: Sequence[SpeedResult], out_json: Path, meta: dict | No
     rows = [{k: ("" if isinstance(v, float) and not math.isfinite(v) else v) for k, v in r.flat().items()}
             for r in results]
     fields = list(dict.fromkeys(k for row in sorted(rows, key=lambda row: "reason" in row) for k in row))
-    with atomic_path(out_json) as tmp:
-        tmp.write_text(json.dumps(json_safe(doc), indent=2, allow_nan=False))
-    with atomic_path(out_csv) as tmp, tmp.open("w", newline="") as fh:
-        w = csv.DictWriter(fh, fieldnames=fields, restval="")
-        w.writeheader()
-        w.writerows(rows)
-    with atomic_path(out_png) as tmp:
-        plot(results, tmp)
+    table = io.StringIO(newline="")
+    w = csv.DictWriter(table, fieldnames=fields, restval="")
+    w.writeheader()
+    w.writerows(rows)
+    atomic_write(out_json, json.dumps(json_safe(doc), indent=2, allow_nan=False))
+    atomic_write(out_csv, table.getvalue())
+    atomic_write(out_png, lambda name: plot(results, name))
     return [out_json, out_csv, out_png]
 
 
