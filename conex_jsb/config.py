@@ -29,8 +29,13 @@ from typing import Any, Mapping
 
 import numpy as np
 
-LOAD_PRESETS = ("conex-2k", "conex-4k")
+LOAD_PRESETS = ("conex-2k", "conex-4k", "conex-2k-reference", "conex-4k-reference")
 _LOAD_PRESET_PREFIX = "conex-"
+# A "<load>-reference" preset is the load with the values as they were before the calibration of the shared
+# aerodynamic and cable estimates (MODEL.md: "the uncalibrated reference values stay available"): its own
+# ``<load>-reference.toml`` (the load section) over the shared ``conex-reference-model.toml``.
+REFERENCE_SUFFIX = "-reference"
+REFERENCE_MODEL_FILE = "conex-reference-model.toml"
 
 INF = math.inf
 
@@ -46,6 +51,11 @@ _BOUNDS: dict[str, tuple[float, float, bool, bool]] = {
     "cable.bouc_wen_n": (1.0, 10.0, True, True),
     "cable.bouc_wen_beta": (0.0, 1.0, True, True),
     "cable.bouc_wen_gamma": (-1.0, 1.0, True, True),
+    "cable.curve_exponent": (1.0, 4.0, True, True),          # MODEL.md: monotone and stiffening with strain
+    "aero.cd_x": (0.8, 2.5, True, True),                     # MODEL.md bounds of the drag coefficients
+    "aero.cd_y": (0.8, 2.5, True, True),
+    "aero.cd_z": (0.8, 2.5, True, True),
+    "aero.side_force_slope_per_rad": (-2.0, 0.0, True, True),  # MODEL.md: CY_beta in [-2, 0] per rad
     "aero.unsteady_yaw.a2_s2_per_deg": (-INF, INF, False, False),
     "aero.unsteady_yaw.a1_s_per_deg": (-INF, INF, False, False),
     "aero.unsteady_yaw.a0_per_deg": (-INF, INF, False, False),
@@ -60,12 +70,17 @@ _NONNEGATIVE_SUFFIXES = ("_ft", "_in", "_lb", "_s", "_ft2", "_slug_ft2", "_slug_
                          "_lb_ft", "_lb_s_ft", "_ft_s", "_rad_s", "_radps", "_fps", "_pct", "_rpm", "_s2")
 _STRICTLY_POSITIVE = ("box.length_ft", "box.width_ft", "box.height_ft", "load.weight_lb", "load.inertia_slug_ft2", "rig.hook_separation_in",
                       "rig.cable_length_ft", "cable.linear_stiffness_lb_ft", "cable.bouc_wen_yield_strain_pct",
+                      "cable.curve_tension_at_ref_lb", "cable.curve_reference_strain_pct",
                       "aero.unsteady_yaw.v_ref_kt", "aero.unsteady_yaw.b2_s2", "aero.unsteady_yaw.b1_s",
                       "aero.unsteady_yaw.min_airspeed_kt", "actuator.fwd_hook.time_constant_s")
 _CHOICES: dict[str, tuple[str, ...]] = {
     "cable.model": ("linear", "table", "hysteretic"),
     "aero.model": ("static", "unsteady"),
+    "aero.unsteady_yaw.scaling": ("consistent", "printed"),
+    "cable.curve": ("table", "power"),
 }
+# MODEL.md: the plausible reference dimensions of the yaw moment bound S_ref l_ref (ft^3).
+YAW_REFERENCE_PRODUCT_FT3 = (216.0, 384.0)
 
 
 class ConfigError(ValueError):
@@ -116,6 +131,7 @@ class Cable:
     bouc_wen_n: float
     bouc_wen_beta: float
     bouc_wen_gamma: float
+    curve: str = "table"        # "table": the points as given; "power": the points derived from the power curve
 
 
 @dataclass(frozen=True)
@@ -128,6 +144,7 @@ class UnsteadyYaw:
     b1_s: float
     b0: float
     min_airspeed_kt: float
+    scaling: str = "consistent"  # eq. (5): "consistent" (a_k, b_k (V_ref/V)^k) or "printed" ((a2 V_ref/V)^2 ...)
 
 
 @dataclass(frozen=True)
@@ -205,6 +222,7 @@ class Config:
         """A new configuration with dotted-key overrides applied and validated."""
         tree = copy.deepcopy(dict(self.tree))
         _apply_overrides(tree, _defaults_tree(self.load_name), overrides, source="override")
+        _derive(tree, set(_flatten(_nest(overrides))), source="override")
         return _build(self.load_name, tree)
 
 
@@ -228,8 +246,36 @@ def _defaults_tree(load_name: str) -> dict[str, Any]:
     tree: dict[str, Any] = {}
     for name in preset_files():
         _deep_merge(tree, _read_preset(name))
+    if load_name.endswith(REFERENCE_SUFFIX):
+        _deep_merge(tree, _read_preset(REFERENCE_MODEL_FILE))
     tree["load"] = _read_preset(f"{load_name}.toml")["load"]
     return tree
+
+
+def power_curve_tension_lb(strain_pct, tension_at_ref_lb: float, reference_strain_pct: float,
+                           exponent: float) -> list[float]:
+    """The stiffening cable curve family ``T = T_ref (eps / eps_ref)^n`` (n >= 1: monotone, stiffening; MODEL.md
+    "Cables") at the strains ``strain_pct`` (%), in lb. n = 1 is a linear spring; the reference table of
+    reference_model.toml is this family with T_ref = 652 lb at 3 %, n = 1.5."""
+    return [float(tension_at_ref_lb * (max(e, 0.0) / reference_strain_pct) ** exponent) for e in strain_pct]
+
+
+def _derive(tree: dict[str, Any], explicit: set[str], source: str) -> None:
+    """Values the configuration derives from others, written into the tree so that it shows the effective model
+    in MODEL.md's terms: with ``cable.curve = "power"`` the table's tensions come from the curve's parameters
+    (a tension set explicitly beside them must agree, or it is an error naming both)."""
+    c = tree["cable"]
+    if c.get("curve") != "power":
+        return
+    derived = power_curve_tension_lb(c["table_strain_pct"], c["curve_tension_at_ref_lb"],
+                                     c["curve_reference_strain_pct"], c["curve_exponent"])
+    given = c["table_tension_lb"]
+    if "cable.table_tension_lb" in explicit and (len(given) != len(derived) or
+                                                 not np.allclose(given, derived, rtol=1e-6, atol=1e-6)):
+        raise ConfigError(f"{source}: key 'cable.table_tension_lb' = {c['table_tension_lb']!r} disagrees with "
+                          f"cable.curve = 'power' (derived {[round(t, 3) for t in derived]}); set cable.curve = "
+                          f"'table' to give the points yourself")
+    c["table_tension_lb"] = derived
 
 
 def _deep_merge(into: dict[str, Any], new: Mapping[str, Any]) -> None:
@@ -361,6 +407,18 @@ def _validate_tree(tree: Mapping[str, Any], source: str) -> None:
         if tension[i] < tension[i - 1]:
             raise ConfigError(f"{source}: key 'cable.table_tension_lb[{i}]' = {tension[i]} must not be below the "
                               f"previous point {tension[i - 1]} (non-decreasing)")
+    slopes = np.diff(tension) / np.diff(strain)
+    for i in range(1, len(slopes)):
+        if tree["cable"].get("curve") == "power" and slopes[i] < slopes[i - 1] * (1.0 - 1e-9):
+            raise ConfigError(f"{source}: the power cable curve softens between {strain[i]} and {strain[i + 1]} % "
+                              f"(slope {slopes[i]:.4g} < {slopes[i - 1]:.4g} lb/%); MODEL.md allows only stiffening")
+    a = tree["aero"]
+    product = a["s_ref_ft2"] * a["l_ref_ft"]
+    lo, hi = YAW_REFERENCE_PRODUCT_FT3
+    if not lo * (1 - 1e-9) <= product <= hi * (1 + 1e-9):
+        raise ConfigError(f"{source}: 'aero.s_ref_ft2' * 'aero.l_ref_ft' = {a['s_ref_ft2']:g} * {a['l_ref_ft']:g} = "
+                          f"{product:g} ft^3 is out of range; allowed: [{lo:g}, {hi:g}] (MODEL.md, yaw-moment "
+                          f"reference dimensions)")
     bw_b, bw_g = tree["cable"]["bouc_wen_beta"], tree["cable"]["bouc_wen_gamma"]
     if bw_b + bw_g <= 0.0:
         raise ConfigError(f"{source}: 'cable.bouc_wen_beta' + 'cable.bouc_wen_gamma' = {bw_b + bw_g} must be > 0 "
@@ -384,7 +442,7 @@ def _build(load_name: str, tree: dict[str, Any]) -> Config:
         cable=Cable(tuple(model), c["damping_lb_s_ft"], c["linear_stiffness_lb_ft"],
                     arr(c["table_strain_pct"], dtype=float), arr(c["table_tension_lb"], dtype=float),
                     c["hysteresis_half_width"], c["bouc_wen_yield_strain_pct"], c["bouc_wen_n"],
-                    c["bouc_wen_beta"], c["bouc_wen_gamma"]),
+                    c["bouc_wen_beta"], c["bouc_wen_gamma"], c["curve"]),
         aero=Aero(a["model"], a["enabled"], a["area_x_ft2"], a["area_y_ft2"], a["area_z_ft2"], a["cd_x"], a["cd_y"],
                   a["cd_z"], a["s_ref_ft2"], a["l_ref_ft"], a["rate_damping_roll_per_rad"],
                   a["rate_damping_pitch_per_rad"], a["rate_damping_yaw_per_rad"], a["side_force_slope_per_rad"],
@@ -416,20 +474,36 @@ def load_config(load: str = "conex-2k", config_file: str | Path | None = None,
     """
     defaults = _defaults_tree(load)
     tree = copy.deepcopy(defaults)
+    explicit: set[str] = set()
+    source = "configuration"
     if config_file is not None:
         user = read_config_file(config_file)
         user.pop("run", None)
-        _apply_overrides(tree, defaults, user, source=f"config file '{config_file}'")
+        source = f"config file '{config_file}'"
+        _apply_overrides(tree, defaults, user, source=source)
+        explicit |= set(_flatten(user))
     if overrides:
-        nested: dict[str, Any] = {}
-        for dotted, value in overrides.items():
-            node = nested
-            parts = dotted.split(".")
-            for part in parts[:-1]:
-                node = node.setdefault(part, {})
-            node[parts[-1]] = value
+        nested = _nest(overrides)
         _apply_overrides(tree, defaults, nested, source="override")
+        explicit |= set(_flatten(nested))
+        source = "override" if config_file is None else source + " / override"
+    _derive(tree, explicit, source)
     return _build(load, tree)
+
+
+def _nest(overrides: Mapping[str, Any]) -> dict[str, Any]:
+    """Dotted keys (``aero.cd_x``) as a nested tree; nested tables pass through."""
+    nested: dict[str, Any] = {}
+    for dotted, value in overrides.items():
+        node = nested
+        parts = dotted.split(".")
+        for part in parts[:-1]:
+            node = node.setdefault(part, {})
+        if isinstance(value, Mapping) and isinstance(node.get(parts[-1]), dict):
+            _deep_merge(node[parts[-1]], value)
+        else:
+            node[parts[-1]] = value
+    return nested
 
 
 def to_toml(tree: Mapping[str, Any]) -> str:

@@ -116,3 +116,20 @@ def test_side_force_slope_is_absent_by_default_and_linear_in_small_sideslip():
     f90a, _ = forces(ap, np.pi / 2)
     f90b, _ = forces(sloped, np.pi / 2)
     assert f90b[1] == pytest.approx(f90a[1], rel=1e-12)
+
+
+def test_printed_eq5_squares_the_second_order_coefficients():
+    """eq. (5) as printed: a2' = (a2 k)^2, b2' = (b2 k)^2, a1' = a1 k, b1' = b1 k; consistent: a_k k^k."""
+    from conex_jsb.load.aero import yaw_filter_coefficients
+    cons = kernel_params(load_config("conex-2k", overrides={"aero.unsteady_yaw.scaling": "consistent"})).aero
+    prin = kernel_params(load_config("conex-2k", overrides={"aero.unsteady_yaw.scaling": "printed"})).aero
+    v = 2.0 * cons.v_ref_fps                        # k = 1/2
+    b2c, b1c, dc, _ = yaw_filter_coefficients(v, cons)
+    b2p, b1p, dp, _ = yaw_filter_coefficients(v, prin)
+    assert b2c == pytest.approx(UY.b2_s2 / 4) and b1c == pytest.approx(UY.b1_s / 2) == b1p
+    assert b2p == pytest.approx((UY.b2_s2 / 2) ** 2)
+    assert dp == pytest.approx(((UY.a2_s2_per_deg / 2) ** 2 - UY.a0_per_deg * b2p) / b2p)
+    assert dc == pytest.approx((UY.a2_s2_per_deg - UY.a0_per_deg * UY.b2_s2) / UY.b2_s2)
+    # both keep the static slope a0 at DC
+    for ap in (cons, prin):
+        assert yaw_transfer_function(v, ap, np.array([0.0]))[0].real == pytest.approx(UY.a0_per_deg)

@@ -6,12 +6,13 @@ import subprocess
 import sys
 from importlib import resources
 
+import numpy as np
 import pytest
 
 from conex_jsb.cli import main
 from conex_jsb.config import ConfigError, load_config
 
-PROVENANCE = re.compile(r"#.*\b(paper|public|estimate|choice)\b")
+PROVENANCE = re.compile(r"#.*\b(paper|public|estimate|choice|calibrated)\b")
 
 
 def _preset_lines():
@@ -94,3 +95,53 @@ def test_config_show_json_is_the_effective_schema(tmp_path):
     assert tree["aero"]["unsteady_yaw"]["b1_s"] == 0.2
     assert tree["rig"]["cable_length_ft"] == 16.0
     assert load_config("conex-4k", overrides={"aero.unsteady_yaw.b1_s": 0.2}).to_dict() == tree
+
+
+@pytest.mark.parametrize("override, words", [
+    ({"aero.side_force_slope_per_rad": 0.1}, ["'aero.side_force_slope_per_rad' = 0.1", "[-2, 0]"]),
+    ({"aero.side_force_slope_per_rad": -2.5}, ["'aero.side_force_slope_per_rad' = -2.5", "[-2, 0]"]),
+    ({"aero.l_ref_ft": 11.0}, ["'aero.s_ref_ft2' * 'aero.l_ref_ft'", "396", "[216, 384]"]),
+    ({"aero.s_ref_ft2": 36.0, "aero.l_ref_ft": 5.0}, ["180", "[216, 384]"]),
+    ({"aero.cd_y": 0.5}, ["'aero.cd_y' = 0.5", "[0.8, 2.5]"]),
+    ({"cable.curve_exponent": 0.9}, ["'cable.curve_exponent' = 0.9", "[1, 4]"]),
+    ({"cable.curve": "spline"}, ["'cable.curve'", "table, power"]),
+    ({"aero.unsteady_yaw.scaling": "squared"}, ["'aero.unsteady_yaw.scaling'", "consistent, printed"]),
+    ({"cable.curve": "power", "cable.table_tension_lb": [0.0, 1.0]}, ["'cable.table_tension_lb'", "disagrees"]),
+])
+def test_model_md_bounds_of_the_calibrated_estimates_are_one_line_errors(override, words):
+    with pytest.raises(ConfigError) as e:
+        load_config("conex-2k", overrides=override)
+    msg = str(e.value)
+    assert "\n" not in msg and all(w in msg for w in words), msg
+
+
+def test_power_cable_curve_is_shown_as_its_strain_tension_points():
+    """The stiffening family T = T_ref (eps/eps_ref)^n: the effective tree holds the points it gives (what
+    `config show --json` prints), monotone and stiffening; the reference table is the family at n = 1.5."""
+    ref = load_config("conex-2k-reference")
+    fam = load_config("conex-2k-reference", overrides={"cable.curve": "power", "cable.curve_tension_at_ref_lb": 652.2,
+                                                       "cable.curve_reference_strain_pct": 3.0,
+                                                       "cable.curve_exponent": 1.5})
+    np.testing.assert_allclose(fam.cable.table_tension_lb, ref.cable.table_tension_lb, rtol=2e-3)
+    stiff = fam.replace({"cable.curve_exponent": 2.0, "cable.curve_tension_at_ref_lb": 900.0})
+    t, e = np.array(stiff.to_dict()["cable"]["table_tension_lb"]), np.array(stiff.cable.table_strain_pct)
+    np.testing.assert_allclose(t, 900.0 * (e / 3.0) ** 2.0)
+    slope = np.diff(t) / np.diff(e)
+    assert np.all(np.diff(t) > 0) and np.all(np.diff(slope) > 0)
+    # the shown tree runs as a table model with the same numbers (an independent simulator needs only it)
+    again = load_config("conex-2k", overrides={"cable.curve": "table",
+                                               "cable.table_strain_pct": list(map(float, e)),
+                                               "cable.table_tension_lb": list(map(float, t))})
+    np.testing.assert_array_equal(again.cable.table_tension_lb, stiff.cable.table_tension_lb)
+
+
+def test_reference_presets_hold_the_uncalibrated_values():
+    for load in ("conex-2k", "conex-4k"):
+        ref = load_config(f"{load}-reference")
+        assert ref.load_name == f"{load}-reference"
+        assert ref.load.weight_lb == load_config(load).load.weight_lb
+        assert ref.aero.cd_x == 1.88 and ref.aero.side_force_slope_per_rad == 0.0
+        assert ref.aero.s_ref_ft2 * ref.aero.l_ref_ft == 288.0 and ref.cable.curve == "table"
+        assert ref.aero.unsteady_yaw.scaling == "consistent" and ref.cable.damping_lb_s_ft == 25.0
+        assert list(ref.cable.table_tension_lb) == [0.0, 44.4, 125.5, 355.0, 652.0, 1004.0, 1403.0, 1845.0, 2840.0,
+                                                    3969.0]

@@ -67,6 +67,9 @@ def parse_targets(tree: dict, source: str = "targets") -> TargetSet:
     """Targets from the parsed TOML ``tree``; a malformed entry is an error naming it."""
     out, skipped = [], {}
     for name, t in tree.items():
+        if isinstance(t, dict) and t.get("held_out"):
+            skipped[name] = "held out (never fitted): " + t.get("why", "")
+            continue
         if not isinstance(t, dict) or "paper" not in t:
             skipped[name] = "no 'paper' value"
             continue
@@ -98,8 +101,47 @@ def parse_targets(tree: dict, source: str = "targets") -> TargetSet:
     return TargetSet(out, skipped)
 
 
+_ORDINALS = {"second_": "2nd_", "third_": "3rd_"}
+
+
+def split_targets_tree(tree: dict, source: str = "targets") -> dict:
+    """The ``[targets]`` of a calibration split file (``tests/data/calibration_split.toml``) in the per-target
+    format of :func:`parse_targets`, and its ``[held_out]`` entries as skipped ones (never fitted).
+
+    A mode entry ``<mode>_<V>kt = {real, imag, aim_real, aim_imag_fraction}`` becomes two targets,
+    ``<mode>_<V>kt_real_rad_s`` (tolerance ``aim_real``) and ``..._imag_rad_s`` (tolerance ``aim_imag_fraction``
+    times |imag|); ``{value, aim}`` and ``{value, aim_fraction}`` become one. Weights are residual / aim, as
+    the split file says.
+    """
+    out: dict = {}
+    for name, t in tree.get("targets", {}).items():
+        if not isinstance(t, dict):
+            raise ValueError(f"{source}: [targets] {name} = {t!r}: must be a table")
+        mode = name
+        for word, short in _ORDINALS.items():
+            if mode.startswith(word):
+                mode = short + mode[len(word):]
+        if "real" in t or "imag" in t:
+            try:
+                out[f"{mode}_real_rad_s"] = {"paper": t["real"], "tolerance": t["aim_real"]}
+                out[f"{mode}_imag_rad_s"] = {"paper": t["imag"], "rel_tolerance": t["aim_imag_fraction"]}
+            except KeyError as e:
+                raise ValueError(f"{source}: [targets] {name} has no {e.args[0]!r} (a mode target has real, imag, "
+                                 f"aim_real, aim_imag_fraction)") from None
+        elif "value" in t and ("aim" in t or "aim_fraction" in t):
+            out[mode] = ({"paper": t["value"], "tolerance": t["aim"]} if "aim" in t
+                         else {"paper": t["value"], "rel_tolerance": t["aim_fraction"]})
+        else:
+            raise ValueError(f"{source}: [targets] {name} = {t!r}: expected real/imag/aim_real/aim_imag_fraction "
+                             f"or value with aim or aim_fraction")
+    for name, t in tree.get("held_out", {}).items():
+        out[name] = {"held_out": True, "why": t.get("why", "") if isinstance(t, dict) else ""}
+    return out
+
+
 def load_targets(*paths: str | Path) -> TargetSet:
-    """The targets of one or more files; a name in two files is an error naming both."""
+    """The targets of one or more files; a name in two files is an error naming both. A calibration split
+    file (a ``[targets]`` table) contributes its targets; its ``[held_out]`` entries are listed as skipped."""
     out = TargetSet([])
     origin: dict[str, Path] = {}
     for path in map(Path, paths):
@@ -107,6 +149,8 @@ def load_targets(*paths: str | Path) -> TargetSet:
             tree = tomllib.loads(path.read_text())
         except (OSError, tomllib.TOMLDecodeError) as e:
             raise ValueError(f"{path}: cannot read the targets: {e}") from e
+        if isinstance(tree.get("targets"), dict):
+            tree = split_targets_tree(tree, str(path))
         for name in tree:
             if name in origin:
                 raise ValueError(f"{path}: [{name}] is already a target in {origin[name]}")

@@ -27,4 +27,5 @@ class CableCurve(Effect):
 
     def overrides(self, cfg, values):
         (scale,) = self.check(values)
-        return {"cable.model": "table", "cable.table_tension_lb": [float(v) for v in cfg.cable.table_tension_lb * scale]}
+        return {"cable.model": "table", "cable.curve": "table",   # the effective points, scaled, given as a table
+                "cable.table_tension_lb": [float(v) for v in cfg.cable.table_tension_lb * scale]}

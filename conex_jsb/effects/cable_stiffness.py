@@ -24,4 +24,5 @@ class CableStiffness(Effect):
             out["cable.linear_stiffness_lb_ft"] = float(cfg.cable.linear_stiffness_lb_ft * scale)
         if any(m != "linear" for m in cfg.cable.model):
             out["cable.table_tension_lb"] = [float(v) for v in cfg.cable.table_tension_lb * scale]
+            out["cable.curve"] = "table"   # the effective points, scaled, given as a table
         return out

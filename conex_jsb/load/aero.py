@@ -6,7 +6,8 @@
 * optional side-force slope (absent by default): ``F_y += 1/2 rho S CY_beta |u_a| v_a`` (``qbar S CY_beta beta``
   for small beta; zero at beta = 90 deg, where the cross-flow term is the whole side force);
 * unsteady yaw moment: ``Cn = Cn_static(beta) + H(s) beta_deg`` with ``H = G - a0``, G the eq. (4) fit,
-  its coefficients scaled as ``a_k, b_k -> a_k, b_k (V_ref/V)^k`` (the corrected eq. 5).
+  its coefficients scaled as ``a_k, b_k -> a_k, b_k (V_ref/V)^k`` (the corrected eq. 5; ``aero.unsteady_yaw.scaling
+  = "printed"`` selects the printed form instead).
 
 The filter ``H`` is realised with two states in controllable canonical form:
 ``b2' x1'' + b1' x1' + x1 = beta_deg`` (x1 in deg, x2 = x1' in deg/s) and
@@ -45,21 +46,29 @@ class AeroParams(NamedTuple):
     v_min_fps: float            # the filter's time scaling is frozen below this airspeed
     rate_damping: np.ndarray    # (Cl_p, Cm_q, Cn_r) per rad of reduced rate omega l_ref / (2 V); 0 = absent
     side_force_slope_per_rad: float  # CY_beta on S_ref: F_y += 1/2 rho S_ref CY_beta |u_a| v_a; 0 = absent
+    printed_scaling: float = 0.0     # 1.0 = eq. (5) as printed ((a2 k)^2, (b2 k)^2); 0.0 = a_k k^k (MODEL.md)
 
 
 @njit(cache=True)
 def yaw_filter_coefficients(airspeed_fps, ap):
-    """(b2', b1', D, E) of the unsteady yaw filter H(s) = G(s) - a0 at ``airspeed_fps`` (corrected eq. 5).
+    """(b2', b1', D, E) of the unsteady yaw filter H(s) = G(s) - a0 at ``airspeed_fps`` (eq. 5).
 
-    G(s) = (a2' s^2 + a1' s + a0)/(b2' s^2 + b1' s + 1), a_k' = a_k k^k, b_k' = b_k k^k, k = V_ref/V,
-    coefficients per deg of sideslip; H = D + (E s - D)/(b2' s^2 + b1' s + 1).
+    G(s) = (a2' s^2 + a1' s + a0)/(b2' s^2 + b1' s + 1), k = V_ref/V, coefficients per deg of sideslip;
+    H = D + (E s - D)/(b2' s^2 + b1' s + 1), D = (a2' - a0 b2')/b2'. Scaling ``consistent`` (MODEL.md's default):
+    a_k' = a_k k^k, b_k' = b_k k^k (D is then speed invariant). Scaling ``printed`` (the paper's eq. 5 as
+    printed): a2' = (a2 k)^2, b2' = (b2 k)^2, a1' = a1 k, b1' = b1 k (dimensionally inconsistent; a2's sign is lost).
     """
     v = airspeed_fps if airspeed_fps > ap.v_min_fps else ap.v_min_fps
     k = ap.v_ref_fps / v
-    b2 = ap.b2_s2 * k * k
+    if ap.printed_scaling != 0.0:
+        b2 = (ap.b2_s2 * k) ** 2
+        a2 = (ap.a2_s2_per_deg * k) ** 2
+    else:
+        b2 = ap.b2_s2 * k * k
+        a2 = ap.a2_s2_per_deg * k * k
     b1 = ap.b1_s * k
     a1 = ap.a1_s_per_deg * k
-    d = (ap.a2_s2_per_deg - ap.a0_per_deg * ap.b2_s2) / ap.b2_s2
+    d = (a2 - ap.a0_per_deg * b2) / b2
     e = (a1 - ap.a0_per_deg * b1) - d * b1
     return b2, b1, d, e
 

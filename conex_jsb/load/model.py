@@ -129,7 +129,8 @@ def kernel_params(cfg: Config) -> KernelParams:
         v_ref_fps=float(kt_to_fps(uy.v_ref_kt)), v_min_fps=float(kt_to_fps(uy.min_airspeed_kt)),
         rate_damping=np.array([a.rate_damping_roll_per_rad, a.rate_damping_pitch_per_rad,
                                a.rate_damping_yaw_per_rad], dtype=float),
-        side_force_slope_per_rad=float(a.side_force_slope_per_rad))
+        side_force_slope_per_rad=float(a.side_force_slope_per_rad),
+        printed_scaling=1.0 if uy.scaling == "printed" else 0.0)
     act = cfg.fwd_hook_actuator
     return KernelParams(mass_slug=float(mass), g_ft_s2=float(g), inertia_slug_ft2=inertia,
                         inertia_inv=np.linalg.inv(inertia), r_lift_l_ft=r_lift, cable_hook=CABLE_HOOK.copy(),
