@@ -236,6 +236,14 @@ class Calibration:
     after: dict[str, float]
     evaluations: int
     skipped: dict[str, str]
+    bounds: list[tuple[float, float]] = field(default_factory=list)
+    local_fits: list[dict] = field(default_factory=list)      # each local stage: its start, end and cost
+    global_points: int = 0                                     # Latin hypercube points of the global stage
+    identifiability: dict = field(default_factory=dict)
+    seconds: float = 0.0
+    front: list = field(default_factory=list)                 # :func:`front` rows, when the spec asks for them
+    held_out: dict = field(default_factory=dict)              # the split files' [held_out] tables, as read
+    start_config: str = ""                                    # the preset the fit started from
 
     def cost(self, values: dict[str, float]) -> float:
         return float(np.sum(residuals(values, self.targets) ** 2))
@@ -245,22 +253,116 @@ class Calibration:
         for t in self.targets:
             b, a = self.before[t.name], self.after[t.name]
             rows.append({"target": t.name, "paper": t.value, "tolerance": t.tolerance, "before": b, "after": a,
+                         "within_before": bool(math.isfinite(b) and abs(b - t.value) <= t.tolerance),
                          "within_after": bool(math.isfinite(a) and abs(a - t.value) <= t.tolerance)})
-        return {"parameters": {k: {"start": s, "fitted": f} for k, s, f in zip(self.keys, self.start, self.fitted)},
-                "cost_before": self.cost(self.before), "cost_after": self.cost(self.after), "targets": rows,
-                "evaluations": self.evaluations, "skipped": self.skipped}
+        params = {}
+        for i, (k, s, f) in enumerate(zip(self.keys, self.start, self.fitted)):
+            params[k] = {"start": s, "fitted": f}
+            if self.bounds:
+                params[k]["bounds"] = list(self.bounds[i])
+        return {"parameters": params, "cost_before": self.cost(self.before), "cost_after": self.cost(self.after),
+                "targets": rows, "evaluations": self.evaluations, "skipped": self.skipped,
+                "global_points": self.global_points, "local_fits": self.local_fits,
+                "identifiability": self.identifiability, "seconds": self.seconds,
+                **({"front": self.front} if self.front else {}),
+                **({"held_out": self.held_out} if self.held_out else {}),
+                **({"start_config": self.start_config} if self.start_config else {})}
+
+
+def central_jacobian(fun: Callable[[np.ndarray], np.ndarray], u: np.ndarray, step: float = 0.01,
+                     jump_ratio: float = 5.0) -> tuple[np.ndarray, np.ndarray]:
+    """d residual / d u by central differences (``step`` of each parameter's range, one-sided at a bound), and a
+    mask of the entries whose one-sided slopes disagree by more than ``jump_ratio`` (a jump nearby, such as
+    python-control's margin pick changing crossover: no derivative there)."""
+    f0 = fun(u)
+    jac = np.zeros((len(f0), len(u)))
+    jumps = np.zeros_like(jac, dtype=bool)
+    for i in range(len(u)):
+        up, dn = u.copy(), u.copy()
+        up[i] = min(1.0, u[i] + step)
+        dn[i] = max(0.0, u[i] - step)
+        fu, fd = fun(up), fun(dn)
+        jac[:, i] = (fu - fd) / (up[i] - dn[i])
+        if up[i] > u[i] and dn[i] < u[i]:
+            a, b = (fu - f0) / (up[i] - u[i]), (f0 - fd) / (u[i] - dn[i])
+            big = np.maximum(np.abs(a), np.abs(b))
+            jumps[:, i] = (big > 1.0) & (big > jump_ratio * np.maximum(np.minimum(np.abs(a), np.abs(b)), 1e-12)) \
+                | (np.sign(a) != np.sign(b)) & (big > 1.0)
+    return jac, jumps
+
+
+def identifiability(jac: np.ndarray, keys: list[str], bounds: list[tuple[float, float]], x: np.ndarray,
+                    pinned_below: float = 0.1, free_above: float = 0.5, target_names: list[str] | None = None,
+                    jumps: np.ndarray | None = None) -> dict:
+    """What the targets say about each parameter, from the Jacobian of the residuals (in aims) at the optimum.
+
+    ``jac`` is d residual / d u with u each parameter's position across its bounds (0..1). The Gauss-Newton
+    covariance ``(J^T J)^-1`` gives each parameter's spread in units of its bound range for one aim of misfit
+    per target: below ``pinned_below`` the targets pin it, above ``free_above`` (or with no sensitivity) it is
+    free; correlations above 0.9 in size name the pairs the targets cannot tell apart. A parameter at a bound
+    whose gradient pushes it outward is marked ``at_bound`` (the bound, not the targets, holds it).
+    """
+    j = np.asarray(jac, dtype=float)
+    excluded = []
+    if jumps is not None and target_names is not None:
+        bad = np.any(jumps, axis=1)
+        excluded = [n for n, b in zip(target_names, bad) if b]
+        j = j[~bad]
+    jtj = j.T @ j
+    cov = np.linalg.pinv(jtj, rcond=1e-8)
+    sd = np.sqrt(np.clip(np.diag(cov), 0.0, None))
+    sens = np.linalg.norm(j, axis=0)
+    with np.errstate(invalid="ignore", divide="ignore"):
+        corr = cov / np.outer(sd, sd)
+    corr = np.nan_to_num(corr)
+    u = np.array([(xi - lo) / (hi - lo) for xi, (lo, hi) in zip(x, bounds)])
+    sv, vt = np.linalg.svd(j, full_matrices=False)[1:]
+    out_params = {}
+    for i, k in enumerate(keys):
+        at = "low" if u[i] < 1e-3 else "high" if u[i] > 1 - 1e-3 else None
+        if sens[i] < 0.05 or sd[i] > free_above:      # less than 1/20 of an aim over the whole range: free
+            verdict = "free"
+        elif sd[i] < pinned_below:
+            verdict = "pinned"
+        else:
+            verdict = "weak"
+        out_params[k] = {"sensitivity": float(sens[i]), "sd_of_range": float(sd[i]), "verdict": verdict,
+                         "at_bound": at}
+    pairs = [{"a": keys[a], "b": keys[b], "correlation": float(corr[a, b])}
+             for a in range(len(keys)) for b in range(a + 1, len(keys)) if abs(corr[a, b]) > 0.9]
+    weakest = vt[-1] if len(sv) == len(keys) else np.zeros(len(keys))
+    return {"parameters": out_params, "correlated_pairs": pairs, "singular_values": [float(v) for v in sv],
+            "weakest_direction": {k: float(w) for k, w in zip(keys, weakest) if abs(w) > 0.2},
+            "targets_without_derivative": excluded,
+            "sensitivity_by_target": None if target_names is None else {
+                n: {k: float(v) for k, v in zip(keys, row)} for n, row in zip(target_names, np.asarray(jac))},
+            "correlation": [[float(c) for c in row] for row in corr]}
 
 
 def calibrate(cfg: Config, keys: list[str], bounds: list[tuple[float, float]], targets: list[Target],
               skipped: dict[str, str] | None = None, on_eval: Callable[[list[float], float], None] | None = None,
-              rel_step: float = 0.01, grid_points: int = 5) -> Calibration:
-    """Fit the scalar config values ``keys`` (dotted, or ``key[i]`` for a list element) within ``bounds`` so the model meets ``targets`` in least squares
-    (residuals in tolerances).
+              rel_step: float = 0.01, grid_points: int = 5, starts: int = 0, local_starts: int = 1,
+              seed: int = 0, max_nfev: int | None = None, local_only: bool = False, method: str = "lhs",
+              de_maxiter: int = 20, de_popsize: int = 8, hold_free: bool = False) -> Calibration:
+    """Fit the scalar config values ``keys`` (dotted, or ``key[i]`` for a list element) within ``bounds`` so the
+    model meets ``targets`` in least squares (residuals in tolerances).
 
-    The local fit starts from the best of the values in ``cfg`` and, for one or two keys, a grid of
-    ``grid_points`` per key across the bounds (a margin is python-control's pick among several crossovers, so
-    it jumps where the pick changes; a local fit from a flat side would not move). ``start`` in the result is
-    the values in ``cfg``."""
+    Stages: a global stage, then local bounded least squares (scipy's trust-region reflective) in each
+    parameter's position across its bounds (steps of ``rel_step`` of the range). The global stage is ``starts``
+    points of a Latin hypercube over the bounds (seeded by ``seed``, so a rerun is identical) or, when
+    ``starts`` is 0 and there are one or two keys, a grid of ``grid_points`` per key (a margin is
+    python-control's pick among several crossovers, so it jumps where the pick changes; a local fit from a flat
+    side would not move). The local stage runs from the best ``local_starts`` of the global points and the
+    values in ``cfg``; the best end wins. ``method = "de"`` makes the global stage scipy's differential evolution
+    (seeded, ``de_maxiter`` generations of ``de_popsize`` x parameters members, one worker): it needs no
+    derivative, so it crosses the margins' jumps where a local fit stops; its best member then starts the local
+    stage. ``hold_free`` adds a last stage: the parameters the identifiability calls free go back to their
+    values in ``cfg`` (the targets say nothing about them, so they keep their prior estimate) and the others
+    are fitted again from the optimum. ``local_only`` skips the global stage (the final stage alone, from the
+    values in ``cfg``). ``start`` in the result is the values in ``cfg``; ``identifiability`` is
+    :func:`identifiability` at the optimum."""
+    import time
+    t0 = time.perf_counter()
     if not targets:
         raise ValueError("no calibration targets (see conex_jsb.analysis.calibrate for the accepted names)")
     if len(bounds) != len(keys):
@@ -271,27 +373,183 @@ def calibrate(cfg: Config, keys: list[str], bounds: list[tuple[float, float]], t
         if not lo < hi:
             raise ValueError(f"{k}: bounds [{lo}, {hi}] must satisfy lower < upper")
         start.append(float(min(max(v, lo), hi)))
+    lo_b = np.array([b[0] for b in bounds], dtype=float)
+    span = np.array([b[1] - b[0] for b in bounds], dtype=float)
     count = [0]
+
+    def to_x(u) -> np.ndarray:
+        return np.clip(lo_b + np.asarray(u, dtype=float) * span, lo_b, lo_b + span)
 
     def values_at(x) -> dict[str, float]:
         return measure(cfg.replace(_overrides(cfg, keys, x)), targets)
 
-    def fun(x):
+    def fun_x(x):
         count[0] += 1
-        r = residuals(values_at(x), targets)
+        try:
+            r = residuals(values_at(x), targets)
+        except (ValueError, RuntimeError, np.linalg.LinAlgError):   # no equilibrium / no linear model there
+            r = np.full(len(targets), MISSING_PENALTY)
         if on_eval:
             on_eval(list(map(float, x)), float(np.sum(r ** 2)))
         return r
 
     before = values_at(start)
-    x0, best = start, float(np.sum(residuals(before, targets) ** 2))
-    if grid_points > 1 and len(keys) <= 2:
-        axes = [np.linspace(lo, hi, grid_points) for lo, hi in bounds]
-        for x in np.array(np.meshgrid(*axes, indexing="ij")).reshape(len(keys), -1).T:
-            c = float(np.sum(fun(x) ** 2))
-            if c < best:
-                x0, best = list(map(float, x)), c
-    sol = least_squares(fun, x0, bounds=([b[0] for b in bounds], [b[1] for b in bounds]), diff_step=rel_step,
-                        xtol=1e-4, ftol=1e-6)
-    fitted = list(map(float, sol.x))
-    return Calibration(list(keys), start, fitted, targets, before, values_at(fitted), count[0], dict(skipped or {}))
+    u_start = (np.array(start) - lo_b) / span
+    candidates = [(float(np.sum(residuals(before, targets) ** 2)), u_start)]
+    n_global = 0
+    if not local_only and method == "de":
+        from scipy.optimize import differential_evolution
+        de = differential_evolution(lambda u: float(np.sum(fun_x(to_x(u)) ** 2)), [(0.0, 1.0)] * len(keys),
+                                    maxiter=de_maxiter, popsize=de_popsize, seed=seed, polish=False, tol=1e-6,
+                                    init="latinhypercube", x0=u_start, workers=1, updating="immediate")
+        candidates.append((float(de.fun), np.asarray(de.x)))
+        n_global = int(de.nfev)
+    elif not local_only:
+        if method != "lhs":
+            raise ValueError(f"calibration method {method!r} is unknown; allowed: lhs, de")
+        if starts > 0:
+            from scipy.stats import qmc
+            pts = qmc.LatinHypercube(d=len(keys), seed=seed).random(starts)
+        elif grid_points > 1 and len(keys) <= 2:
+            axes = [np.linspace(0.0, 1.0, grid_points) for _ in keys]
+            pts = np.array(np.meshgrid(*axes, indexing="ij")).reshape(len(keys), -1).T
+        else:
+            pts = np.zeros((0, len(keys)))
+        for u in pts:
+            candidates.append((float(np.sum(fun_x(to_x(u)) ** 2)), u))
+        n_global = len(pts)
+    # the start in cfg is always one local start; the best global points are the others
+    chosen = [candidates[0]] + sorted(candidates[1:], key=lambda c: c[0])[:max(0, local_starts - 1)]
+    if local_starts <= 1 and len(candidates) > 1:
+        chosen = [min(candidates, key=lambda c: c[0])]
+    fits, best = [], None
+    for c0, u0 in chosen:
+        sol = least_squares(lambda u: fun_x(to_x(u)), u0, bounds=(0.0, 1.0), diff_step=rel_step,
+                            xtol=1e-4, ftol=1e-6, max_nfev=max_nfev)
+        cost = float(np.sum(sol.fun ** 2))
+        fits.append({"start": list(map(float, to_x(u0))), "start_cost": c0, "fitted": list(map(float, to_x(sol.x))),
+                     "cost": cost, "evaluations": int(sol.nfev)})
+        if best is None or cost < best[0]:
+            best = (cost, sol)
+    sol = best[1]
+    u_best = np.asarray(sol.x, dtype=float)
+    names = [t.name for t in targets]
+    jac, jumps = central_jacobian(lambda u: fun_x(to_x(u)), u_best, step=rel_step)
+    ident = identifiability(jac, list(keys), list(bounds), to_x(u_best), target_names=names, jumps=jumps)
+    if hold_free and not local_only:
+        free = [i for i, k in enumerate(keys) if ident["parameters"][k]["verdict"] == "free"]
+        if free:
+            rest = [i for i in range(len(keys)) if i not in free]
+            u_held = u_best.copy()
+            u_held[free] = u_start[free]
+
+            def fun_rest(v):
+                u = u_held.copy()
+                u[rest] = v
+                return fun_x(to_x(u))
+            sol_r = least_squares(fun_rest, u_held[rest], bounds=(0.0, 1.0), diff_step=rel_step, xtol=1e-4,
+                                  ftol=1e-6, max_nfev=max_nfev)
+            u_best = u_held.copy()
+            u_best[rest] = sol_r.x
+            fits.append({"start": list(map(float, to_x(u_held))), "start_cost": float(np.sum(fun_x(to_x(u_held)) ** 2)),
+                         "fitted": list(map(float, to_x(u_best))), "cost": float(np.sum(sol_r.fun ** 2)),
+                         "evaluations": int(sol_r.nfev), "held_free": [keys[i] for i in free]})
+            jac, jumps = central_jacobian(lambda u: fun_x(to_x(u)), u_best, step=rel_step)
+            ident = identifiability(jac, list(keys), list(bounds), to_x(u_best), target_names=names, jumps=jumps)
+            ident["held_at_start"] = [keys[i] for i in free]
+    fitted = list(map(float, to_x(u_best)))
+    cal = Calibration(list(keys), start, fitted, targets, before, values_at(fitted), count[0], dict(skipped or {}),
+                      list(bounds), fits, n_global, ident)
+    cal.seconds = time.perf_counter() - t0
+    return cal
+
+
+@dataclass(frozen=True)
+class CalibrationSpec:
+    """A calibration declared in a TOML file (``configs/calibration.toml``): what to fit, in which bounds,
+    against which targets, with which fixed choices and which global stage."""
+    load: str
+    targets: list[Path]
+    keys: list[str]
+    bounds: list[tuple[float, float]]
+    fixed: dict
+    starts: int
+    local_starts: int
+    seed: int
+    max_nfev: int | None
+    path: Path
+    method: str = "lhs"
+    de_maxiter: int = 20
+    de_popsize: int = 8
+    hold_free: bool = False
+    front_target: str | None = None          # a target whose weight the front scales up
+    front_factors: tuple = ()
+
+
+def read_spec(path: str | Path) -> CalibrationSpec:
+    """The spec file; target paths are relative to it. An entry that is not [low, high] is an error naming it."""
+    path = Path(path)
+    try:
+        tree = tomllib.loads(path.read_text())
+    except (OSError, tomllib.TOMLDecodeError) as e:
+        raise ValueError(f"{path}: cannot read the calibration spec: {e}") from e
+    c = tree.get("calibration", {})
+    keys, bounds = [], []
+    for k, b in tree.get("parameters", {}).items():
+        if not (isinstance(b, list) and len(b) == 2 and all(isinstance(v, (int, float)) for v in b) and b[0] < b[1]):
+            raise ValueError(f"{path}: [parameters] {k!r} = {b!r}: expected [low, high] with low < high")
+        keys.append(k)
+        bounds.append((float(b[0]), float(b[1])))
+    if not keys:
+        raise ValueError(f"{path}: no [parameters] to fit")
+    targets = [path.parent / t for t in c.get("targets", [])]
+    if not targets:
+        raise ValueError(f"{path}: [calibration] targets = [...] is missing (target files, relative to the spec)")
+    mx = c.get("max_nfev")
+    return CalibrationSpec(str(c.get("load", "conex-2k")), targets, keys, bounds, dict(tree.get("fixed", {})),
+                           int(c.get("starts", 0)), int(c.get("local_starts", 1)), int(c.get("seed", 0)),
+                           None if mx is None else int(mx), path, str(c.get("method", "lhs")),
+                           int(c.get("de_maxiter", 20)), int(c.get("de_popsize", 8)), bool(c.get("hold_free", False)),
+                           tree.get("front", {}).get("target"), tuple(tree.get("front", {}).get("factors", ())))
+
+
+def run_spec(spec: CalibrationSpec, cfg: Config | None = None, on_eval=None, local_only: bool = False,
+             starts: int | None = None) -> Calibration:
+    """Run a spec from ``cfg`` (default: its ``load`` preset with its ``fixed`` values applied)."""
+    from ..config import load_config
+    if cfg is None:
+        cfg = load_config(spec.load, overrides=spec.fixed)
+    tset = load_targets(*spec.targets)
+    cal = calibrate(cfg, spec.keys, spec.bounds, tset.targets, tset.skipped, on_eval=on_eval,
+                     starts=spec.starts if starts is None else starts, local_starts=spec.local_starts,
+                     seed=spec.seed, max_nfev=spec.max_nfev, local_only=local_only, method=spec.method,
+                     de_maxiter=spec.de_maxiter, de_popsize=spec.de_popsize, hold_free=spec.hold_free)
+    for path in spec.targets:
+        cal.held_out.update(tomllib.loads(Path(path).read_text()).get("held_out", {}))
+    cal.start_config = cfg.load_name
+    if spec.front_target and not local_only:
+        import time
+        t0 = time.perf_counter()
+        cal.front = front(cfg, cal, spec.front_target, spec.front_factors)
+        cal.seconds += time.perf_counter() - t0
+    return cal
+
+
+def front(cfg: Config, cal: Calibration, target: str, factors) -> list[dict]:
+    """Which targets pull against ``target``: from the optimum of ``cal``, local fits with that target's aim
+    divided by each factor (its weight multiplied). Each row: the factor, the fitted values, every target's
+    value, the target's own residual and the cost of the others (in the original aims)."""
+    if target not in {t.name for t in cal.targets}:
+        raise ValueError(f"front: target {target!r} is not one of the calibration's targets")
+    rows = []
+    start = cfg.replace(_overrides(cfg, cal.keys, cal.fitted))
+    for f in factors:
+        weighted = [Target(t.name, t.value, t.tolerance / f if t.name == target else t.tolerance, t.mode,
+                           t.airspeed_kt, t.part) for t in cal.targets]
+        c = calibrate(start, cal.keys, cal.bounds, weighted, local_only=True)
+        r = residuals(c.after, cal.targets)
+        own = [i for i, t in enumerate(cal.targets) if t.name == target][0]
+        rows.append({"factor": float(f), "fitted": dict(zip(cal.keys, c.fitted)), "values": c.after,
+                     "residual": float(r[own]), "cost_of_others": float(np.sum(np.delete(r, own) ** 2)),
+                     "residuals": {t.name: float(x) for t, x in zip(cal.targets, r)}})
+    return rows

@@ -188,26 +188,56 @@ def _parse_param(text: str) -> tuple[str, float, float]:
 def _cmd_calibrate(args) -> int:
     from rich.progress import Progress, TextColumn
     from ..cli import _config_from
-    from .calibrate import calibrate, load_targets
-    cfg = _config_from(args)
-    params = [_parse_param(p) for p in args.param]
-    tset = load_targets(*args.targets)
+    from ..config import load_config
+    from .calibrate import calibrate, load_targets, read_spec, run_spec
+    spec = None
+    if args.spec is None and not args.param:
+        raise ValueError("calibrate: give --param KEY=LOW:HIGH (with --targets) or --spec FILE.toml")
     with Progress(TextColumn("{task.description}"), transient=True, disable=args.json) as bar:
         task = bar.add_task("calibrating")
-        cal = calibrate(cfg, [p[0] for p in params], [(p[1], p[2]) for p in params], tset.targets, tset.skipped,
-                        on_eval=lambda x, c: bar.update(task, description=f"evaluation: {x} cost {c:.4g}"))
+        n = [0]
+
+        def progress(x, c):
+            n[0] += 1
+            bar.update(task, description=f"evaluation {n[0]}: cost {c:.4g}")
+        if args.spec is not None:
+            spec = read_spec(args.spec)
+            cfg = None
+            if args.config is not None or args.load != "conex-2k":
+                cfg = load_config(args.load, args.config, overrides=spec.fixed)
+            cal = run_spec(spec, cfg, on_eval=progress, local_only=args.local_only, starts=args.starts)
+        else:
+            if not args.targets:
+                raise ValueError("calibrate: --param needs --targets FILE.toml")
+            cfg = _config_from(args)
+            params = [_parse_param(p) for p in args.param]
+            tset = load_targets(*args.targets)
+            cal = calibrate(cfg, [p[0] for p in params], [(p[1], p[2]) for p in params], tset.targets,
+                            tset.skipped, on_eval=progress, starts=args.starts or 0, local_only=args.local_only)
     out = cal.as_dict()
+    if args.out is not None:
+        args.out.write_text(json.dumps(out, indent=1, default=_json_default, allow_nan=True) + "\n")
     if args.json:
         _print_json(out)
         return 0
     for k, v in out["parameters"].items():
-        print(f"{k}: {v['start']:.6g} -> {v['fitted']:.6g}")
+        verdict = out["identifiability"].get("parameters", {}).get(k, {})
+        note = f"  [{verdict['verdict']}{', at ' + verdict['at_bound'] + ' bound' if verdict.get('at_bound') else ''}]" \
+            if verdict else ""
+        print(f"{k}: {v['start']:.6g} -> {v['fitted']:.6g}{note}")
     print(f"cost (sum of squared residuals in tolerances): {out['cost_before']:.4g} -> {out['cost_after']:.4g}"
-          f" ({out['evaluations']} evaluations)")
-    print(f"{'target':<40} {'paper':>9} {'tol':>7} {'before':>9} {'after':>9}  within")
+          f" ({out['evaluations']} evaluations, {out['seconds']:.0f} s)")
+    print(f"{'target':<48} {'paper':>9} {'tol':>7} {'before':>9} {'after':>9}  within")
     for r in out["targets"]:
-        print(f"{r['target']:<40} {r['paper']:9.4g} {r['tolerance']:7.3g} {r['before']:9.4g} {r['after']:9.4g}  "
+        print(f"{r['target']:<48} {r['paper']:9.4g} {r['tolerance']:7.3g} {r['before']:9.4g} {r['after']:9.4g}  "
               f"{'yes' if r['within_after'] else 'NO'}")
+    for pair in out["identifiability"].get("correlated_pairs", []):
+        print(f"correlated: {pair['a']} ~ {pair['b']} ({pair['correlation']:+.2f})")
+    for row in out.get("front", []):
+        worst = sorted(((abs(v), k) for k, v in row["residuals"].items()), reverse=True)[:3]
+        print(f"front: weight x{row['factor']:g} on {spec.front_target}: residual {row['residual']:+.2f} aims, "
+              f"others' cost {row['cost_of_others']:.3g}; worst: "
+              + ", ".join(f"{k} {row['residuals'][k]:+.2f}" for _, k in worst))
     for name, why in out["skipped"].items():
         print(f"skipped {name}: {why}")
     return 0
@@ -245,10 +275,18 @@ def add_analysis_parsers(sub, add_config_args) -> None:
 
     p = sub.add_parser("calibrate", help="fit estimated config values to reference targets (least squares)")
     add_config_args(p)
-    p.add_argument("--param", action="append", required=True, metavar="KEY=LOW:HIGH",
+    p.add_argument("--param", action="append", default=[], metavar="KEY=LOW:HIGH",
                    help="a scalar config value to fit and its bounds; repeat for more")
-    p.add_argument("--targets", type=Path, action="append", required=True,
-                   help="targets TOML (format: tests/data/paper_targets.toml); repeat to fit several files at once")
+    p.add_argument("--targets", type=Path, action="append", default=[],
+                   help="targets TOML (tests/data/paper_targets.toml's format, or a calibration split file's "
+                        "[targets]); repeat to fit several files at once")
+    p.add_argument("--spec", type=Path, default=None,
+                   help="a calibration spec (configs/calibration.toml): parameters, bounds, targets, global stage")
+    p.add_argument("--starts", type=int, default=None,
+                   help="Latin hypercube points of the global stage (default: the spec's, or a grid for 1-2 keys)")
+    p.add_argument("--local-only", action="store_true",
+                   help="only the final local stage, from the configuration's values (reproduces a shipped fit)")
+    p.add_argument("--out", type=Path, default=None, help="also write the result as JSON to this file")
     p.add_argument("--json", action="store_true")
     p.set_defaults(func=_cmd_calibrate)
 

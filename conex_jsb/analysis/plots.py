@@ -41,22 +41,38 @@ def plot_trim(records: list[dict], path: str | Path, slack_kt: float | None = No
     return _save(fig, path)
 
 
-def plot_lco(rows: list[dict], path: str | Path) -> Path:
-    """Fig. 8: LCO amplitudes of the Euler angles and the LCO frequency against airspeed."""
+def plot_lco(rows: list[dict], path: str | Path, reference_rows: list[dict] | None = None,
+             aim_fraction: float | None = None, band_rad_s: tuple[float, float] = (2.5, 4.5),
+             rows_4k: list[dict] | None = None) -> Path:
+    """Fig. 8: LCO amplitudes of the Euler angles and the LCO frequency against airspeed, with the paper's
+    80 and 100 kt tunnel points (with the aim as error bars when given) and its frequency band; optionally the
+    reference model's runs (dashed) and the 4K's points."""
     plt = _plt()
     v = [r["airspeed_kt"] for r in rows]
     fig, ax = plt.subplots(2, 1, figsize=(7, 6), sharex=True)
+    colours = {"psi": "C0", "phi": "C1", "theta": "C2"}
     for q in ("psi", "phi", "theta"):
-        ax[0].plot(v, [r["amplitude_deg"][q] for r in rows], "o-", label=f"{q}_L")
-    ax[0].plot([80, 100], [20, 27], "k^", label="paper psi (tunnel)")
-    ax[0].plot([80, 100], [15, 20], "kv", label="paper phi (tunnel)")
+        ax[0].plot(v, [r["amplitude_deg"][q] for r in rows], "o-", color=colours[q], label=f"{q}_L")
+        if reference_rows:
+            ax[0].plot([r["airspeed_kt"] for r in reference_rows], [r["amplitude_deg"][q] for r in reference_rows],
+                       "x--", color=colours[q], alpha=0.6, label=f"{q}_L, reference preset")
+    if rows_4k:
+        for q in ("psi", "phi"):
+            ax[0].plot([r["airspeed_kt"] for r in rows_4k], [r["amplitude_deg"][q] for r in rows_4k], "s",
+                       mfc="none", color=colours[q], label=f"{q}_L, 4K")
+    for vals, marker, name in (([20, 27], "k^", "paper psi (tunnel)"), ([15, 20], "kv", "paper phi (tunnel)")):
+        err = None if aim_fraction is None else [aim_fraction * x for x in vals]
+        ax[0].errorbar([80, 100], vals, yerr=err, fmt=marker, capsize=4, label=name)
     ax[0].set_ylabel("amplitude, deg")
     ax[1].plot(v, [r["lco_frequency_rad_s"] for r in rows], "o-", label="ours")
-    ax[1].axhspan(2.5, 4.5, color="0.85", label="paper range")
+    if reference_rows:
+        ax[1].plot([r["airspeed_kt"] for r in reference_rows], [r["lco_frequency_rad_s"] for r in reference_rows],
+                   "x--", alpha=0.6, label="reference preset")
+    ax[1].axhspan(*band_rad_s, color="0.85", label="paper range")
     ax[1].set_ylabel("LCO frequency, rad/s")
     ax[1].set_xlabel("airspeed, kt")
     for a in ax:
-        a.legend(fontsize=8)
+        a.legend(fontsize=7)
         a.grid(True, alpha=0.3)
     ax[0].set_title("LCO amplitude and frequency (cf. paper Fig. 8)")
     return _save(fig, path)

@@ -1,0 +1,163 @@
+"""The held-out checks of a calibration split file (``[held_out]`` of ``calibration_split.toml``): the paper's
+numbers a calibration never fits, measured on a model and judged by the file's aims.
+
+Each check returns a :class:`HeldOut` with the measured number(s), the aim and whether it is met. The nonlinear
+ones run tunnel simulations (full scale, the LCO seeded by a 3 deg yaw offset, as ``conex-jsb report`` does);
+``quick`` shortens them for the test suite.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from ..config import Config
+from ..sim.inputs import AirspeedSchedule, HookInput
+from ..sim.job import channels_by_quantity
+from ..sim.run import simulate_tunnel
+from ..units import kt_to_fps
+from .lco import lco_analysis
+
+LCO_PERTURB = {"psi_rad": math.radians(3.0)}
+ACH_PERTURB = {"psi_rad": 0.05}   # seeds the LCO before the ACH is switched on
+ACH_ON_S = 90.0                   # the open-loop LCO has settled by then at the paper's speeds
+
+
+@dataclass
+class HeldOut:
+    name: str
+    measured: dict            # the numbers, by what they are
+    paper: str                # the paper's number or band, as text
+    within: bool
+    detail: str = ""
+    extra: dict = field(default_factory=dict)
+
+    def as_dict(self) -> dict:
+        return {"name": self.name, "measured": self.measured, "paper": self.paper, "within": self.within,
+                "detail": self.detail, **({"extra": self.extra} if self.extra else {})}
+
+
+def lco_run(cfg: Config, airspeed_kt: float, duration_s: float = 200.0, window_s: float = 40.0) -> dict:
+    """Amplitudes (deg) and frequency (rad/s) of the open-loop LCO at ``airspeed_kt`` over the last window."""
+    run = simulate_tunnel(cfg.replace({"sim.sample_rate_hz": 50.0}), AirspeedSchedule(kt_to_fps(airspeed_kt)),
+                          duration_s, perturb=LCO_PERTURB)
+    return {"airspeed_kt": airspeed_kt, **lco_analysis(run.t_s, channels_by_quantity(run), window_s).as_dict()}
+
+
+def roll_yaw_onset(cfg: Config, spec: dict) -> HeldOut:
+    from .sweep import modal_sweep, onset_airspeed_kt
+    v = onset_airspeed_kt(cfg, "roll-yaw coupled", modal_sweep(cfg, np.arange(0.0, 150.0 + 1e-9, 5.0)))
+    ok = v is not None and abs(v - spec["value"]) <= spec["aim"]
+    return HeldOut("roll_yaw_onset_kt", {"onset_kt": v}, f"{spec['value']} +- {spec['aim']} kt", ok,
+                   "never unstable below 150 kt" if v is None else f"{v:.1f} kt")
+
+
+def lco_amplitude(name: str, row: dict, spec: dict) -> HeldOut:
+    a = row["amplitude_deg"]
+    f = spec["aim_fraction"]
+    ok = all(abs(a[q] - spec[q]) <= f * spec[q] for q in ("psi", "phi"))
+    return HeldOut(name, {"psi_deg": a["psi"], "phi_deg": a["phi"], "frequency_rad_s": row["lco_frequency_rad_s"]},
+                   f"psi {spec['psi']}, phi {spec['phi']} deg +- {100 * f:.0f} %", ok,
+                   f"psi {a['psi']:.1f}, phi {a['phi']:.1f} deg at {row['airspeed_kt']:.0f} kt")
+
+
+def lco_frequency(rows: list[dict], spec: dict, min_amplitude_deg: float = 1.0) -> HeldOut:
+    lco = [r for r in rows if max(r["amplitude_deg"]["psi"], r["amplitude_deg"]["phi"]) > min_amplitude_deg]
+    freqs = [r["lco_frequency_rad_s"] for r in lco]
+    ok = bool(freqs) and spec["low"] <= min(freqs) and max(freqs) <= spec["high"]
+    measured = {f"{r['airspeed_kt']:.0f}kt": r["lco_frequency_rad_s"] for r in lco}
+    return HeldOut("lco_frequency_rad_s", measured, f"{spec['low']}-{spec['high']} rad/s", ok,
+                   f"{min(freqs):.2f}-{max(freqs):.2f} rad/s over {len(freqs)} speeds with an LCO" if freqs
+                   else "no LCO above 1 deg")
+
+
+def theta_fwd_change(cfg: Config, spec: dict) -> HeldOut:
+    from .trim import trim_sweep
+    pts = trim_sweep(cfg, np.array([0.0, 105.0]))
+    recs = [p.record() for p in pts]
+    d = recs[-1]["theta_fwd_deg"] - recs[0]["theta_fwd_deg"]
+    return HeldOut("theta_fwd_change_0_105kt_deg", {"change_deg": d}, f"{spec['value']} +- {spec['aim']} deg",
+                   abs(d - spec["value"]) <= spec["aim"], f"{d:.1f} deg")
+
+
+def ach_cut(cfg: Config, airspeed_kt: float, on_s: float = ACH_ON_S, after_s: float = 30.0) -> dict:
+    """The paper's lagged-roll ACH (its gains, unscheduled) switched on at ``on_s`` into the developed LCO:
+    psi and phi amplitude 10 s before switch-on, 10 s before that (settled?) and 20-30 s after."""
+    from ..control.settings import ach_settings
+    from ..sim.closed_loop import ControllerSet, simulate_closed_loop
+    ach = ach_settings(cfg, "lagged-roll", on_s=on_s)
+    r = simulate_closed_loop(cfg, AirspeedSchedule(kt_to_fps(airspeed_kt)), on_s + after_s, ControllerSet(ach=ach),
+                             perturb=ACH_PERTURB)
+
+    def amp(name, t0, t1):
+        m = (r.t_s >= t0) & (r.t_s < t1)
+        return float(np.degrees(0.5 * np.ptp(r.output(name)[m])))
+    out = {"airspeed_kt": airspeed_kt, "gains": (ach.k_ft_per_rad, ach.zeta, ach.omega_rad_s),
+           "y_cmd_max_ft": float(np.max(np.abs(r.output("y_cmd_ft")))), "travel_limit_ft": ach.travel_limit_ft,
+           "y_cmd_before_on_ft": float(np.max(np.abs(r.output("y_cmd_ft")[r.t_s < on_s])))}
+    for q in ("psi", "phi"):
+        before, earlier = amp(f"{q}_rad", on_s - 10, on_s), amp(f"{q}_rad", on_s - 20, on_s - 10)
+        after = amp(f"{q}_rad", on_s + after_s - 10, on_s + after_s)
+        out[q] = {"earlier_deg": earlier, "before_deg": before, "after_deg": after,
+                  "cut": 1.0 - after / before if before > 0 else float("nan")}
+    return out
+
+
+def ach_acceptance(cuts: list[dict], spec: dict) -> HeldOut:
+    f = spec["min_cut_fraction"]
+    measured = {f"{c['airspeed_kt']:.0f}kt": min(c["psi"]["cut"], c["phi"]["cut"]) for c in cuts}
+    ok = all(v >= f for v in measured.values())
+    return HeldOut("ach_acceptance_kt", measured, f"cut >= {100 * f:.0f} % at {spec['speeds']} kt", ok,
+                   ", ".join(f"{k} {100 * v:.0f} %" for k, v in measured.items()))
+
+
+def conex_4k_ordering(rows_2k: dict[float, dict], rows_4k: dict[float, dict]) -> HeldOut:
+    measured, ok = {}, True
+    for v in (80.0, 100.0):
+        for q in ("psi", "phi"):
+            a2, a4 = rows_2k[v]["amplitude_deg"][q], rows_4k[v]["amplitude_deg"][q]
+            measured[f"{q}_{v:.0f}kt_4k_deg"], measured[f"{q}_{v:.0f}kt_2k_deg"] = a4, a2
+            ok = ok and a4 < a2
+    return HeldOut("conex_4k_ordering", measured, "4K amplitude below the 2K's at 80 and 100 kt", ok,
+                   "; ".join(f"{v:.0f} kt psi 4K {rows_4k[v]['amplitude_deg']['psi']:.1f} / 2K "
+                             f"{rows_2k[v]['amplitude_deg']['psi']:.1f}, phi 4K {rows_4k[v]['amplitude_deg']['phi']:.1f}"
+                             f" / 2K {rows_2k[v]['amplitude_deg']['phi']:.1f} deg" for v in (80.0, 100.0)))
+
+
+def coherence_at_lateral_pendulum(cfg: Config, spec: dict, sweep_s: float = 200.0) -> HeldOut:
+    from .freqresp import frequency_response
+    sweep_in = HookInput("sweep", start_s=5.0, amplitude_ft=0.3, sweep_omega_start_rad_s=0.3,
+                         sweep_omega_end_rad_s=12.0, sweep_duration_s=sweep_s)
+    run = simulate_tunnel(cfg.replace({"sim.sample_rate_hz": 50.0}), AirspeedSchedule(kt_to_fps(91.0)),
+                          sweep_s + 10.0, sweep_in)
+    frf = frequency_response(run.t_s, run.output("y_cmd_ft"), run.output("phi_rad"))
+    near = (frf.omega_rad_s > 1.2) & (frf.omega_rad_s < 1.6)
+    coh = float(np.mean(frf.coherence[near]))
+    return HeldOut("coherence_phi_ycmd_lateral_pendulum_91kt", {"coherence": coh}, f">= {spec['min']}",
+                   coh >= spec["min"], f"{coh:.2f} (1.2-1.6 rad/s)")
+
+
+LCO_SPEEDS_KT = (30.0, 40.0, 50.0, 65.0, 80.0, 91.0, 100.0, 105.0)
+
+
+def held_out_checks(cfg: Config, cfg_4k: Config, split: dict, lco_speeds_kt=LCO_SPEEDS_KT,
+                    quick: bool = False) -> tuple[list[HeldOut], dict]:
+    """Every ``[held_out]`` check of ``split`` (the parsed split file) on the 2K model ``cfg`` and the 4K model
+    ``cfg_4k`` (same aerodynamic and cable values). Returns the checks and the LCO rows (for the plot)."""
+    h = split["held_out"]
+    duration, window = (120.0, 30.0) if quick else (200.0, 40.0)
+    speeds = sorted(set(lco_speeds_kt) | {80.0, 100.0})
+    rows = {v: lco_run(cfg, v, duration, window) for v in speeds}
+    rows_4k = {v: lco_run(cfg_4k, v, duration, window) for v in (80.0, 100.0)}
+    checks = [roll_yaw_onset(cfg, h["roll_yaw_onset_kt"]),
+              lco_amplitude("lco_80kt_deg", rows[80.0], h["lco_80kt_deg"]),
+              lco_amplitude("lco_100kt_deg", rows[100.0], h["lco_100kt_deg"]),
+              lco_frequency(list(rows.values()), h["lco_frequency_rad_s"]),
+              theta_fwd_change(cfg, h["theta_fwd_change_0_105kt_deg"]),
+              ach_acceptance([ach_cut(cfg, v) for v in h["ach_acceptance_kt"]["speeds"]], h["ach_acceptance_kt"]),
+              conex_4k_ordering(rows, rows_4k),
+              coherence_at_lateral_pendulum(cfg, h["coherence_phi_ycmd_lateral_pendulum_91kt"],
+                                            120.0 if quick else 200.0)]
+    return checks, {"lco_2k": list(rows.values()), "lco_4k": list(rows_4k.values())}

@@ -1,0 +1,149 @@
+"""The calibrated defaults against calibration_split.toml: every target and every held-out number is a test
+with the file's aim; a miss is a strict xfail whose reason carries the measured number (docs/paper-comparison.md,
+"Calibration", explains each). The calibration itself is reproducible from the shipped values."""
+
+import json
+import tomllib
+
+import numpy as np
+import pytest
+
+from conex_jsb.analysis import heldout
+from conex_jsb.analysis.calibrate import _get, calibrate, load_targets, measure, read_spec
+from conex_jsb.config import load_config
+from helpers import DATA_DIR, ROOT
+
+SPLIT_FILE = DATA_DIR / "calibration_split.toml"
+SPLIT = tomllib.loads(SPLIT_FILE.read_text())
+HELD = SPLIT["held_out"]
+TARGETS = {t.name: t for t in load_targets(SPLIT_FILE).targets}
+SPEC = read_spec(ROOT / "configs" / "calibration.toml")
+SHIPPED = json.loads((ROOT / "docs" / "calibration.json").read_text())
+
+
+def test_the_split_copy_is_the_shared_file_when_it_is_there():
+    shared = ROOT.parent / "shared" / "reference" / "calibration_split.toml"
+    if not shared.exists():
+        pytest.skip("the shared reference directory is not beside this checkout (CI)")
+    assert tomllib.loads(shared.read_text()) == SPLIT
+
+
+def test_held_out_numbers_are_not_targets():
+    assert not set(HELD) & {n.rsplit("_real", 1)[0].rsplit("_imag", 1)[0] for n in TARGETS}
+    assert set(SPEC.targets) == {ROOT / "configs" / ".." / "tests" / "data" / "calibration_split.toml"}
+
+
+# ------------------------------------------------------------------------------------------------ targets
+@pytest.fixture(scope="module")
+def after():
+    return measure(load_config("conex-2k"), list(TARGETS.values()))
+
+
+TARGET_MISSES: dict[str, str] = {}   # filled below from the measured numbers (docs/paper-comparison.md)
+
+
+def _target_param(name):
+    reason = TARGET_MISSES.get(name)
+    return pytest.param(name, marks=pytest.mark.xfail(strict=True, reason=reason)) if reason else name
+
+
+def test_each_target_on_the_defaults_is_within_its_aim_or_listed(after):
+    """The list of misses is the measured one: nothing in it passes, nothing outside it fails."""
+    misses = {n for n, t in TARGETS.items() if not abs(after[n] - t.value) <= t.tolerance}
+    assert misses == set(TARGET_MISSES), {n: after[n] for n in misses ^ set(TARGET_MISSES)}
+
+
+@pytest.mark.parametrize("name", [_target_param(n) for n in TARGETS])
+def test_target(after, name):
+    t = TARGETS[name]
+    assert abs(after[name] - t.value) <= t.tolerance, f"{name}: {after[name]:.4g} (paper {t.value}, aim {t.tolerance:.3g})"
+
+
+# ------------------------------------------------------------------------------------------ reproducible
+def test_presets_hold_the_shipped_calibration_rounded():
+    cfg = load_config("conex-2k")
+    for key, p in SHIPPED["parameters"].items():
+        assert _get(cfg, key) == pytest.approx(p["fitted"], rel=5e-3), key
+    # the shared values are the 4K's too; its own inertia is its own estimate
+    c4 = load_config("conex-4k")
+    for key in SHIPPED["parameters"]:
+        if not key.startswith("load."):
+            assert _get(c4, key) == _get(cfg, key), key
+
+
+def test_calibration_final_stage_reruns_from_the_presets():
+    """The final (local) stage from the shipped values stays there and gives the shipped cost."""
+    cfg = load_config("conex-2k")
+    tset = load_targets(*SPEC.targets)
+    cal = calibrate(cfg, SPEC.keys, SPEC.bounds, tset.targets, local_only=True)
+    for key, lo_hi, fitted, start in zip(cal.keys, cal.bounds, cal.fitted, cal.start):
+        assert abs(fitted - start) <= 0.02 * (lo_hi[1] - lo_hi[0]), (key, start, fitted)
+    assert cal.cost(cal.after) <= cal.cost(cal.before) + 1e-9
+    assert cal.cost(cal.before) == pytest.approx(SHIPPED["cost_after"], rel=0.05, abs=0.2)
+
+
+# ------------------------------------------------------------------------------------------ held-out checks
+@pytest.fixture(scope="module")
+def lco_rows():
+    cfg, c4 = load_config("conex-2k"), load_config("conex-4k")
+    rows = {v: heldout.lco_run(cfg, v, 120.0, 30.0) for v in heldout.LCO_SPEEDS_KT}
+    rows_4k = {v: heldout.lco_run(c4, v, 120.0, 30.0) for v in (80.0, 100.0)}
+    return rows, rows_4k
+
+
+HELD_MISSES: dict[str, str] = {}     # filled below from the measured numbers
+
+
+def _held(name):
+    reason = HELD_MISSES.get(name)
+    return pytest.mark.xfail(strict=True, reason=reason) if reason else (lambda f: f)
+
+
+@_held("roll_yaw_onset_kt")
+def test_held_out_roll_yaw_onset():
+    c = heldout.roll_yaw_onset(load_config("conex-2k"), HELD["roll_yaw_onset_kt"])
+    assert c.within, c.detail
+
+
+@_held("lco_80kt_deg")
+def test_held_out_lco_80kt(lco_rows):
+    c = heldout.lco_amplitude("lco_80kt_deg", lco_rows[0][80.0], HELD["lco_80kt_deg"])
+    assert c.within, c.detail
+
+
+@_held("lco_100kt_deg")
+def test_held_out_lco_100kt(lco_rows):
+    c = heldout.lco_amplitude("lco_100kt_deg", lco_rows[0][100.0], HELD["lco_100kt_deg"])
+    assert c.within, c.detail
+
+
+@_held("lco_frequency_rad_s")
+def test_held_out_lco_frequency_band(lco_rows):
+    c = heldout.lco_frequency(list(lco_rows[0].values()), HELD["lco_frequency_rad_s"])
+    assert c.within, c.detail
+
+
+@_held("theta_fwd_change_0_105kt_deg")
+def test_held_out_theta_fwd_trend():
+    c = heldout.theta_fwd_change(load_config("conex-2k"), HELD["theta_fwd_change_0_105kt_deg"])
+    assert c.within, c.detail
+
+
+@_held("conex_4k_ordering")
+def test_held_out_4k_below_2k(lco_rows):
+    c = heldout.conex_4k_ordering(*lco_rows)
+    assert c.within, c.detail
+
+
+@_held("coherence_phi_ycmd_lateral_pendulum_91kt")
+def test_held_out_coherence_at_the_lateral_pendulum():
+    c = heldout.coherence_at_lateral_pendulum(load_config("conex-2k"),
+                                              HELD["coherence_phi_ycmd_lateral_pendulum_91kt"], 120.0)
+    assert c.within, c.detail
+
+
+def test_lco_runs_seed_and_settle(lco_rows):
+    """The held-out LCO numbers come from runs that really oscillate (the seed took) at the paper's speeds."""
+    rows, _ = lco_rows
+    assert max(rows[80.0]["amplitude_deg"]["psi"], rows[80.0]["amplitude_deg"]["phi"]) > 1.0
+    assert np.isfinite(rows[100.0]["lco_frequency_rad_s"])
