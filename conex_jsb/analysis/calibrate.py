@@ -270,10 +270,10 @@ class Calibration:
 
 
 def central_jacobian(fun: Callable[[np.ndarray], np.ndarray], u: np.ndarray, step: float = 0.01,
-                     jump_ratio: float = 5.0) -> tuple[np.ndarray, np.ndarray]:
+                     jump_ratio: float = 5.0, jump_aims: float = 1.0) -> tuple[np.ndarray, np.ndarray]:
     """d residual / d u by central differences (``step`` of each parameter's range, one-sided at a bound), and a
-    mask of the entries whose one-sided slopes disagree by more than ``jump_ratio`` (a jump nearby, such as
-    python-control's margin pick changing crossover: no derivative there)."""
+    mask of the entries with a jump nearby: one side's change exceeds ``jump_aims`` aims over the step and
+    ``jump_ratio`` times the other side's (python-control's margin pick changing crossover: no derivative)."""
     f0 = fun(u)
     jac = np.zeros((len(f0), len(u)))
     jumps = np.zeros_like(jac, dtype=bool)
@@ -284,10 +284,9 @@ def central_jacobian(fun: Callable[[np.ndarray], np.ndarray], u: np.ndarray, ste
         fu, fd = fun(up), fun(dn)
         jac[:, i] = (fu - fd) / (up[i] - dn[i])
         if up[i] > u[i] and dn[i] < u[i]:
-            a, b = (fu - f0) / (up[i] - u[i]), (f0 - fd) / (u[i] - dn[i])
-            big = np.maximum(np.abs(a), np.abs(b))
-            jumps[:, i] = (big > 1.0) & (big > jump_ratio * np.maximum(np.minimum(np.abs(a), np.abs(b)), 1e-12)) \
-                | (np.sign(a) != np.sign(b)) & (big > 1.0)
+            a, b = np.abs(fu - f0), np.abs(f0 - fd)
+            big = np.maximum(a, b)
+            jumps[:, i] = (big > jump_aims) & (big > jump_ratio * np.minimum(a, b))
     return jac, jumps
 
 
@@ -308,8 +307,12 @@ def identifiability(jac: np.ndarray, keys: list[str], bounds: list[tuple[float, 
         bad = np.any(jumps, axis=1)
         excluded = [n for n, b in zip(target_names, bad) if b]
         j = j[~bad]
-    jtj = j.T @ j
-    cov = np.linalg.pinv(jtj, rcond=1e-8)
+    # Gauss-Newton covariance with the singular values floored at 1e-3 aims per range: a direction the targets
+    # cannot see gets a spread of ~1000 ranges (free), instead of being dropped by a pseudo-inverse
+    _, s_all, vt_all = np.linalg.svd(j, full_matrices=True)
+    s_full = np.zeros(len(keys))
+    s_full[:len(s_all)] = s_all
+    cov = vt_all.T @ np.diag(1.0 / np.maximum(s_full, 1e-3) ** 2) @ vt_all
     sd = np.sqrt(np.clip(np.diag(cov), 0.0, None))
     sens = np.linalg.norm(j, axis=0)
     with np.errstate(invalid="ignore", divide="ignore"):
@@ -339,11 +342,25 @@ def identifiability(jac: np.ndarray, keys: list[str], bounds: list[tuple[float, 
             "correlation": [[float(c) for c in row] for row in corr]}
 
 
+def identify_at(cfg: Config, keys: list[str], bounds: list[tuple[float, float]], targets: list[Target],
+                x: list[float], rel_step: float = 0.01, fun_x: Callable | None = None) -> dict:
+    """:func:`identifiability` at the values ``x`` of ``keys`` (Jacobian by :func:`central_jacobian`)."""
+    lo = np.array([b[0] for b in bounds], dtype=float)
+    span = np.array([b[1] - b[0] for b in bounds], dtype=float)
+    if fun_x is None:
+        def fun_x(xx):
+            return residuals(measure(cfg.replace(_overrides(cfg, keys, xx)), targets), targets)
+    u = (np.asarray(x, dtype=float) - lo) / span
+    jac, jumps = central_jacobian(lambda uu: fun_x(np.clip(lo + uu * span, lo, lo + span)), u, step=rel_step)
+    return identifiability(jac, keys, bounds, np.asarray(x, dtype=float), target_names=[t.name for t in targets],
+                           jumps=jumps)
+
+
 def calibrate(cfg: Config, keys: list[str], bounds: list[tuple[float, float]], targets: list[Target],
               skipped: dict[str, str] | None = None, on_eval: Callable[[list[float], float], None] | None = None,
               rel_step: float = 0.01, grid_points: int = 5, starts: int = 0, local_starts: int = 1,
               seed: int = 0, max_nfev: int | None = None, local_only: bool = False, method: str = "lhs",
-              de_maxiter: int = 20, de_popsize: int = 8, hold_free: bool = False) -> Calibration:
+              de_maxiter: int = 20, de_popsize: int = 8) -> Calibration:
     """Fit the scalar config values ``keys`` (dotted, or ``key[i]`` for a list element) within ``bounds`` so the
     model meets ``targets`` in least squares (residuals in tolerances).
 
@@ -356,9 +373,7 @@ def calibrate(cfg: Config, keys: list[str], bounds: list[tuple[float, float]], t
     values in ``cfg``; the best end wins. ``method = "de"`` makes the global stage scipy's differential evolution
     (seeded, ``de_maxiter`` generations of ``de_popsize`` x parameters members, one worker): it needs no
     derivative, so it crosses the margins' jumps where a local fit stops; its best member then starts the local
-    stage. ``hold_free`` adds a last stage: the parameters the identifiability calls free go back to their
-    values in ``cfg`` (the targets say nothing about them, so they keep their prior estimate) and the others
-    are fitted again from the optimum. ``local_only`` skips the global stage (the final stage alone, from the
+    stage. ``local_only`` skips the global stage (the final stage alone, from the
     values in ``cfg``). ``start`` in the result is the values in ``cfg``; ``identifiability`` is
     :func:`identifiability` at the optimum."""
     import time
@@ -434,29 +449,7 @@ def calibrate(cfg: Config, keys: list[str], bounds: list[tuple[float, float]], t
     sol = best[1]
     u_best = np.asarray(sol.x, dtype=float)
     names = [t.name for t in targets]
-    jac, jumps = central_jacobian(lambda u: fun_x(to_x(u)), u_best, step=rel_step)
-    ident = identifiability(jac, list(keys), list(bounds), to_x(u_best), target_names=names, jumps=jumps)
-    if hold_free and not local_only:
-        free = [i for i, k in enumerate(keys) if ident["parameters"][k]["verdict"] == "free"]
-        if free:
-            rest = [i for i in range(len(keys)) if i not in free]
-            u_held = u_best.copy()
-            u_held[free] = u_start[free]
-
-            def fun_rest(v):
-                u = u_held.copy()
-                u[rest] = v
-                return fun_x(to_x(u))
-            sol_r = least_squares(fun_rest, u_held[rest], bounds=(0.0, 1.0), diff_step=rel_step, xtol=1e-4,
-                                  ftol=1e-6, max_nfev=max_nfev)
-            u_best = u_held.copy()
-            u_best[rest] = sol_r.x
-            fits.append({"start": list(map(float, to_x(u_held))), "start_cost": float(np.sum(fun_x(to_x(u_held)) ** 2)),
-                         "fitted": list(map(float, to_x(u_best))), "cost": float(np.sum(sol_r.fun ** 2)),
-                         "evaluations": int(sol_r.nfev), "held_free": [keys[i] for i in free]})
-            jac, jumps = central_jacobian(lambda u: fun_x(to_x(u)), u_best, step=rel_step)
-            ident = identifiability(jac, list(keys), list(bounds), to_x(u_best), target_names=names, jumps=jumps)
-            ident["held_at_start"] = [keys[i] for i in free]
+    ident = identify_at(cfg, list(keys), list(bounds), targets, list(to_x(u_best)), rel_step, fun_x)
     fitted = list(map(float, to_x(u_best)))
     cal = Calibration(list(keys), start, fitted, targets, before, values_at(fitted), count[0], dict(skipped or {}),
                       list(bounds), fits, n_global, ident)
@@ -481,7 +474,6 @@ class CalibrationSpec:
     method: str = "lhs"
     de_maxiter: int = 20
     de_popsize: int = 8
-    hold_free: bool = False
     front_target: str | None = None          # a target whose weight the front scales up
     front_factors: tuple = ()
 
@@ -509,7 +501,7 @@ def read_spec(path: str | Path) -> CalibrationSpec:
     return CalibrationSpec(str(c.get("load", "conex-2k")), targets, keys, bounds, dict(tree.get("fixed", {})),
                            int(c.get("starts", 0)), int(c.get("local_starts", 1)), int(c.get("seed", 0)),
                            None if mx is None else int(mx), path, str(c.get("method", "lhs")),
-                           int(c.get("de_maxiter", 20)), int(c.get("de_popsize", 8)), bool(c.get("hold_free", False)),
+                           int(c.get("de_maxiter", 20)), int(c.get("de_popsize", 8)),
                            tree.get("front", {}).get("target"), tuple(tree.get("front", {}).get("factors", ())))
 
 
@@ -523,7 +515,7 @@ def run_spec(spec: CalibrationSpec, cfg: Config | None = None, on_eval=None, loc
     cal = calibrate(cfg, spec.keys, spec.bounds, tset.targets, tset.skipped, on_eval=on_eval,
                      starts=spec.starts if starts is None else starts, local_starts=spec.local_starts,
                      seed=spec.seed, max_nfev=spec.max_nfev, local_only=local_only, method=spec.method,
-                     de_maxiter=spec.de_maxiter, de_popsize=spec.de_popsize, hold_free=spec.hold_free)
+                     de_maxiter=spec.de_maxiter, de_popsize=spec.de_popsize)
     for path in spec.targets:
         cal.held_out.update(tomllib.loads(Path(path).read_text()).get("held_out", {}))
     cal.start_config = cfg.load_name

@@ -45,7 +45,7 @@ def test_calibration_recovers_a_known_drag_coefficient():
     targets = [Target(t.name, got[t.name], t.tolerance, t.mode, t.airspeed_kt, t.part) for t in shape]
     cfg = load_config("conex-2k")
     assert cfg.value("aero.cd_x") != pytest.approx(1.5, abs=0.05)
-    cal = calibrate(cfg, ["aero.cd_x"], [(1.05, 2.6)], targets)
+    cal = calibrate(cfg, ["aero.cd_x"], [(1.05, 2.5)], targets)
     assert cal.fitted[0] == pytest.approx(1.5, abs=0.005), cal.as_dict()
     assert cal.as_dict()["cost_after"] < 1e-3 < cal.as_dict()["cost_before"]
 
@@ -57,14 +57,15 @@ def test_calibrate_cli_rejects_a_bad_parameter_spec():
 
 
 def test_calibrate_cli_json_on_the_paper_targets():
-    r = subprocess.run([sys.executable, "-m", "conex_jsb.cli", "calibrate", "--param", "aero.cd_x=1.05:2.6",
-                        "--targets", str(DATA_DIR / "paper_targets.toml"), "--json"], capture_output=True, text=True)
+    r = subprocess.run([sys.executable, "-m", "conex_jsb.cli", "calibrate", "--load", "conex-2k-reference",
+                        "--param", "aero.cd_x=1.05:2.5", "--targets", str(DATA_DIR / "paper_targets.toml"), "--json"],
+                       capture_output=True, text=True)
     assert r.returncode == 0, r.stderr
     out = json.loads(r.stdout)
     assert out["cost_after"] <= out["cost_before"]
     fitted = out["parameters"]["aero.cd_x"]["fitted"]
-    # the shipped default is this fit, rounded (conex_jsb/presets/defaults.toml says so)
-    assert fitted == pytest.approx(load_config("conex-2k").value("aero.cd_x"), abs=0.01)
+    # the reference preset's cd_x is this fit, rounded (conex_jsb/presets/conex-reference-model.toml says so)
+    assert fitted == pytest.approx(load_config("conex-2k-reference").value("aero.cd_x"), abs=0.01)
 
 
 def test_list_elements_can_be_calibrated_and_bad_keys_are_named():
@@ -109,14 +110,64 @@ def test_side_force_fit_ships_what_the_calibration_gives():
     """configs/side-force-fit.toml is the joint fit of the side-force slope and cd_x to the paper's ACH margins
     and mode targets, rounded (the file says so). The margins jump where python-control's pick changes
     crossover; the grid start finds the basin from the MODEL.md value 0."""
-    r = subprocess.run([sys.executable, "-m", "conex_jsb.cli", "calibrate",
-                        "--param", "aero.side_force_slope_per_rad=-2:0", "--param", "aero.cd_x=1.05:2.6",
+    r = subprocess.run([sys.executable, "-m", "conex_jsb.cli", "calibrate", "--load", "conex-2k-reference",
+                        "--param", "aero.side_force_slope_per_rad=-2:0", "--param", "aero.cd_x=1.05:2.5",
                         "--targets", str(DATA_DIR / "paper_ach_targets.toml"),
                         "--targets", str(DATA_DIR / "paper_targets.toml"), "--json"], capture_output=True, text=True)
     assert r.returncode == 0, r.stderr
     out = json.loads(r.stdout)
-    shipped = load_config("conex-2k", config_file=ROOT / "configs" / "side-force-fit.toml")
+    shipped = load_config("conex-2k-reference", config_file=ROOT / "configs" / "side-force-fit.toml")
     for key in ("aero.side_force_slope_per_rad", "aero.cd_x"):
         assert out["parameters"][key]["fitted"] == pytest.approx(shipped.value(key), abs=0.01), out["parameters"]
     within = {row["target"]: row["within_after"] for row in out["targets"]}
     assert within["ach_gain_margin_91kt_db"] and within["ach_phase_margin_91kt_deg"], out["targets"]
+
+
+def test_split_file_targets_carry_its_aims_and_hold_out_the_rest():
+    from conex_jsb.analysis.calibrate import load_targets
+    tset = load_targets(DATA_DIR / "calibration_split.toml")
+    names = {t.name: t for t in tset.targets}
+    ry = names["roll_yaw_91kt_real_rad_s"]
+    assert (ry.value, ry.tolerance, ry.mode, ry.airspeed_kt, ry.part) == (0.342, 0.10, "roll_yaw", 91.0, "real")
+    assert names["roll_yaw_91kt_imag_rad_s"].tolerance == pytest.approx(0.15 * 4.40)
+    assert names["2nd_longitudinal_cable_stretching_91kt_imag_rad_s"].mode == "2nd_longitudinal_cable_stretching"
+    assert names["rear_cable_slack_kt"].tolerance == 15 and names["ach_gain_margin_91kt_db"].tolerance == \
+        pytest.approx(0.15 * 6.71)
+    assert len(names) == 15
+    assert all(why.startswith("held out") for why in tset.skipped.values()) and "lco_80kt_deg" in tset.skipped
+
+
+def test_identifiability_names_pinned_free_and_correlated_parameters():
+    """Closed form: residuals r = J u with J's columns (a pinned parameter, a free one, two that only their sum
+    moves)."""
+    import numpy as np
+    from conex_jsb.analysis.calibrate import identifiability
+    jac = np.array([[0.0, 0.0, 1.0, 1.0], [0.0, 0.0, 2.0, 2.0001], [50.0, 0.0, 0.0, 0.0]])
+    out = identifiability(jac, ["a", "b", "c", "d"], [(0.0, 1.0)] * 4, np.array([0.5, 0.5, 0.5, 1.0]))
+    p = out["parameters"]
+    assert p["a"]["verdict"] == "pinned" and p["a"]["sd_of_range"] == pytest.approx(1 / 50)
+    assert p["b"]["verdict"] == "free" and p["d"]["at_bound"] == "high"
+    assert [(q["a"], q["b"]) for q in out["correlated_pairs"]] == [("c", "d")]
+    assert out["correlated_pairs"][0]["correlation"] < -0.9
+
+
+def test_spec_runs_a_seeded_global_stage_and_a_bad_spec_is_named(tmp_path):
+    from conex_jsb.analysis.calibrate import read_spec, run_spec
+    spec = tmp_path / "s.toml"
+    spec.write_text(f"""[calibration]
+load = "conex-2k-reference"
+targets = ["{(DATA_DIR / 'paper_targets.toml').as_posix()}"]
+method = "lhs"
+starts = 6
+local_starts = 2
+seed = 3
+[parameters]
+"aero.cd_x" = [1.05, 2.5]
+""")
+    a, b = run_spec(read_spec(spec)), run_spec(read_spec(spec))
+    assert a.fitted == b.fitted and a.global_points == 6 and len(a.local_fits) == 2
+    assert a.fitted[0] == pytest.approx(load_config("conex-2k-reference").aero.cd_x, abs=0.01)
+    bad = tmp_path / "bad.toml"
+    bad.write_text('[calibration]\ntargets = ["x.toml"]\n[parameters]\n"aero.cd_x" = [2.0, 1.0]\n')
+    with pytest.raises(ValueError, match=r"bad.toml: \[parameters\] 'aero.cd_x' = \[2.0, 1.0\].*low < high"):
+        read_spec(bad)

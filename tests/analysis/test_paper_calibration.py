@@ -39,7 +39,18 @@ def after():
     return measure(load_config("conex-2k"), list(TARGETS.values()))
 
 
-TARGET_MISSES: dict[str, str] = {}   # filled below from the measured numbers (docs/paper-comparison.md)
+# Measured on the calibrated default (docs/paper-comparison.md, "Calibration", says why each misses).
+TARGET_MISSES: dict[str, str] = {
+    "roll_yaw_91kt_real_rad_s": "measured 0.026 1/s (paper 0.342, aim 0.10): the best bounded fit trades it for "
+                                "the cable-stretching damping and the roll-yaw frequency (the front reaches 0.34 "
+                                "with zero cable damping, stretching modes undamped and roll-yaw at 6.1 rad/s)",
+    "lateral_pendulum_91kt_real_rad_s": "measured -0.0305 1/s (paper 0.003, aim 0.03): the side-force slope that "
+                                        "the ACH margins need damps the lateral pendulum",
+    "2nd_longitudinal_cable_stretching_91kt_real_rad_s": "measured -0.660 1/s (paper -1.49, aim 0.7)",
+    "2nd_longitudinal_cable_stretching_91kt_imag_rad_s": "measured 12.05 rad/s (paper 9.88, aim 1.98)",
+    "rear_cable_slack_kt": "measured 121.0 kt (paper 105, aim 15): cd_x is pulled down by the cable curve's "
+                           "stiffness (correlated) and the ACH margins",
+}
 
 
 def _target_param(name):
@@ -86,12 +97,23 @@ def test_calibration_final_stage_reruns_from_the_presets():
 @pytest.fixture(scope="module")
 def lco_rows():
     cfg, c4 = load_config("conex-2k"), load_config("conex-4k")
-    rows = {v: heldout.lco_run(cfg, v, 120.0, 30.0) for v in heldout.LCO_SPEEDS_KT}
-    rows_4k = {v: heldout.lco_run(c4, v, 120.0, 30.0) for v in (80.0, 100.0)}
+    # the report's runs (conex-jsb report, not --quick): 200 s, the last 40 s analysed
+    rows = {v: heldout.lco_run(cfg, v, 200.0, 40.0) for v in heldout.LCO_SPEEDS_KT}
+    rows_4k = {v: heldout.lco_run(c4, v, 200.0, 40.0) for v in (80.0, 100.0)}
     return rows, rows_4k
 
 
-HELD_MISSES: dict[str, str] = {}     # filled below from the measured numbers
+# Measured on the calibrated default; never fitted (docs/paper-comparison.md, "Calibration").
+HELD_MISSES: dict[str, str] = {
+    "roll_yaw_onset_kt": "measured 32.1 kt (paper 50, aim 10; reference preset 30.3): the roll-yaw mode is "
+                         "unstable from low speed but grows slowly (0.026 1/s at 91 kt)",
+    "lco_80kt_deg": "measured psi 3.9, phi 2.3 deg (paper 20 / 15 +- 35 %; reference preset 7.3 / 4.7): the "
+                    "stiffer calibrated cable curve and the side-force slope shrink the LCO",
+    "lco_100kt_deg": "measured psi 2.0, phi 1.6 deg (paper 27 / 20 +- 35 %; reference preset 3.5 / 3.9)",
+    "conex_4k_ordering": "measured 80 kt psi 4K 6.6 / 2K 3.9 deg, 100 kt psi 4K 4.4 / 2K 2.0 deg (phi 2.2 / 2.3, "
+                         "2.2 / 1.6): the 4K's LCO is the larger, the paper's the smaller",
+    "coherence_phi_ycmd_lateral_pendulum_91kt": "measured 0.42 (paper well above 0.6; reference preset 0.13)",
+}
 
 
 def _held(name):
@@ -138,7 +160,7 @@ def test_held_out_4k_below_2k(lco_rows):
 @_held("coherence_phi_ycmd_lateral_pendulum_91kt")
 def test_held_out_coherence_at_the_lateral_pendulum():
     c = heldout.coherence_at_lateral_pendulum(load_config("conex-2k"),
-                                              HELD["coherence_phi_ycmd_lateral_pendulum_91kt"], 120.0)
+                                              HELD["coherence_phi_ycmd_lateral_pendulum_91kt"], 200.0)
     assert c.within, c.detail
 
 

@@ -14,7 +14,8 @@ from conex_jsb.sim.inputs import AirspeedSchedule
 from conex_jsb.sim.job import TunnelJob, run_tunnel_job
 from conex_jsb.sim.run import simulate_tunnel
 from conex_jsb.units import kt_to_fps
-from helpers import ROOT
+from conex_jsb.analysis.heldout import ach_cut
+from helpers import DATA_DIR, ROOT
 
 PERTURB = {"psi_rad": 0.05}   # seed the LCO
 ON_S = 90.0                   # the open-loop LCO has settled by then at every speed below (checked)
@@ -30,49 +31,46 @@ def _amplitude(result, name, t0, t1):
     return 0.5 * np.ptp(result.output(name)[m])
 
 
-# Measured on the calibrated model (cd_x = 1.88, rear cables slack at 114 kt); docs/paper-comparison.md explains.
-XFAIL_105 = pytest.mark.xfail(strict=True, reason=(
-    "measured: psi 2.51 -> 3.04 deg (-21 %), phi 3.21 -> 1.90 deg (41 %) 20-30 s after switch-on; on our linear "
-    "model the paper's gains leave the lateral pendulum unstable at 105 kt (min damping -0.064, paper: stable); "
-    "MODEL.md's cross-flow drag has no side force to first order in sideslip; with the side-force slope of "
-    "configs/side-force-fit.toml the paper's gains pass (test below), and so does the gain schedule"))
+# The acceptance is a held-out check of the calibration (calibration_split.toml, ach_acceptance_kt): measured on
+# the calibrated default, never fitted. A miss is a strict xfail carrying the measured number.
+SPLIT_ACH = tomllib.loads((DATA_DIR / "calibration_split.toml").read_text())["held_out"]["ach_acceptance_kt"]
+ACH_MISSES: dict[float, str] = {}
 
 
 def _check_paper_gains_kill_the_lco(cfg, airspeed_kt):
-    """Switched on after the LCO has developed, the paper's gains cut psi and phi amplitude >= 80 % in 30 s."""
-    ach = ach_settings(cfg, "lagged-roll", on_s=ON_S)
-    assert (ach.k_ft_per_rad, ach.zeta, ach.omega_rad_s) == (23.3, 0.64, 3.35)
-    r = simulate_closed_loop(cfg, AirspeedSchedule(kt_to_fps(airspeed_kt)), ON_S + 30.0, ControllerSet(ach=ach),
-                             perturb=PERTURB)
-    for name in ("psi_rad", "phi_rad"):
-        before = _amplitude(r, name, ON_S - 10, ON_S)
-        earlier = _amplitude(r, name, ON_S - 20, ON_S - 10)
-        assert np.degrees(before) > 2.0 and abs(before / earlier - 1) < 0.05, (
-            f"{name}: the open-loop LCO has not settled ({np.degrees(earlier):.2f} -> {np.degrees(before):.2f} deg)")
-        after = _amplitude(r, name, ON_S + 20, ON_S + 30)
-        drop = 1 - after / before
-        assert drop >= 0.80, (f"{airspeed_kt} kt {name}: amplitude {np.degrees(before):.2f} -> "
-                              f"{np.degrees(after):.2f} deg, a drop of {100 * drop:.1f} % (< 80 %)")
-    y = r.output("y_cmd_ft")
-    assert np.all(y[r.t_s < ON_S] == 0.0) and np.max(np.abs(y)) <= ach.travel_limit_ft
+    """Switched on after the LCO has developed, the paper's gains cut psi and phi amplitude by at least the
+    split file's fraction (80 %) in 30 s (analysis/heldout.py, ach_cut)."""
+    c = ach_cut(cfg, airspeed_kt, on_s=ON_S)
+    assert c["gains"] == (23.3, 0.64, 3.35)
+    for q in ("psi", "phi"):
+        d = c[q]
+        assert d["before_deg"] > 2.0 and abs(d["before_deg"] / d["earlier_deg"] - 1) < 0.05, (
+            f"{q}: the open-loop LCO has not settled ({d['earlier_deg']:.2f} -> {d['before_deg']:.2f} deg)")
+        assert d["cut"] >= SPLIT_ACH["min_cut_fraction"], (
+            f"{airspeed_kt} kt {q}: amplitude {d['before_deg']:.2f} -> {d['after_deg']:.2f} deg, a drop of "
+            f"{100 * d['cut']:.1f} % (< {100 * SPLIT_ACH['min_cut_fraction']:.0f} %)")
+    assert c["y_cmd_before_on_ft"] == 0.0 and c["y_cmd_max_ft"] <= c["travel_limit_ft"]
 
 
-@pytest.mark.parametrize("airspeed_kt", [65.0, 78.0, 91.0, pytest.param(105.0, marks=XFAIL_105)])
+def _ach_param(v):
+    return pytest.param(v, marks=pytest.mark.xfail(strict=True, reason=ACH_MISSES[v])) if v in ACH_MISSES else v
+
+
+@pytest.mark.parametrize("airspeed_kt", [_ach_param(float(v)) for v in SPLIT_ACH["speeds"]])
 def test_lagged_roll_ach_with_paper_gains_kills_the_lco(cfg, airspeed_kt):
-    """The issue's acceptance on the default 2K preset (MODEL.md's aerodynamics)."""
+    """The controller acceptance on the calibrated default 2K preset (a held-out check of the calibration)."""
     _check_paper_gains_kill_the_lco(cfg, airspeed_kt)
 
 
 @pytest.fixture(scope="module")
 def side_force_cfg():
-    return load_config("conex-2k", config_file=ROOT / "configs" / "side-force-fit.toml")
+    return load_config("conex-2k-reference", config_file=ROOT / "configs" / "side-force-fit.toml")
 
 
 @pytest.mark.parametrize("airspeed_kt", [65.0, 78.0, 91.0, 105.0])
 def test_with_the_side_force_slope_the_paper_gains_kill_the_lco_at_every_speed(side_force_cfg, airspeed_kt):
-    """The same acceptance with the one term MODEL.md's cross-flow drag lacks (configs/side-force-fit.toml: a
-    side-force slope, fitted to the paper's 91 kt margins, not to these runs): the paper's result at all four
-    speeds, 105 kt included (docs/paper-comparison.md, "Controllers")."""
+    """The same acceptance on the reference preset with the side-force slope alone (configs/side-force-fit.toml:
+    fitted to the paper's 91 kt margins, not to these runs): the paper's result at all four speeds."""
     _check_paper_gains_kill_the_lco(side_force_cfg, airspeed_kt)
 
 
