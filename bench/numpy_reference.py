@@ -67,13 +67,18 @@ def rhs_numpy(x, y_cmd_ft, airspeed_fps, hook_r_e_ft, length_ft, kp: KernelParam
     beta = np.arcsin(v_air[1] / vmag) if vmag > 1e-9 else 0.0
     beta_deg = np.degrees(beta)
     k = ap.v_ref_fps / max(airspeed_fps, ap.v_min_fps)
-    b2, b1 = ap.b2_s2 * k * k, ap.b1_s * k
-    dd = (ap.a2_s2_per_deg - ap.a0_per_deg * ap.b2_s2) / ap.b2_s2
+    b1 = ap.b1_s * k
+    if ap.printed_scaling:   # eq. (5) as printed: the second-order coefficients times V_ref/V, squared
+        b2, a2 = (ap.b2_s2 * k) ** 2, (ap.a2_s2_per_deg * k) ** 2
+    else:                    # MODEL.md: a_k, b_k times (V_ref/V)^k
+        b2, a2 = ap.b2_s2 * k * k, ap.a2_s2_per_deg * k * k
+    dd = (a2 - ap.a0_per_deg * b2) / b2
     ee = (ap.a1_s_per_deg * k - ap.a0_per_deg * b1) - dd * b1
     x1, x2 = x[I_CN], x[I_CN + 1]
     xdot[I_CN], xdot[I_CN + 1] = x2, (beta_deg - x1 - b1 * x2) / b2
     if ap.enabled:
         f_aero = -0.5 * ap.rho_slug_ft3 * ap.area_ft2 * ap.cd * v_air * np.abs(v_air)
+        f_aero[1] += 0.5 * ap.rho_slug_ft3 * ap.s_ref_ft2 * ap.side_force_slope_per_rad * abs(v_air[0]) * v_air[1]
         force = force + f_aero
         moment = moment + np.cross(ap.r_cp_l_ft, f_aero)
         cn = 0.5 * np.degrees(ap.a0_per_deg) * np.sin(2 * beta)

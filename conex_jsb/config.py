@@ -262,10 +262,14 @@ def power_curve_tension_lb(strain_pct, tension_at_ref_lb: float, reference_strai
 
 def _derive(tree: dict[str, Any], explicit: set[str], source: str) -> None:
     """Values the configuration derives from others, written into the tree so that it shows the effective model
-    in MODEL.md's terms: with ``cable.curve = "power"`` the table's tensions come from the curve's parameters
-    (a tension set explicitly beside them must agree, or it is an error naming both)."""
+    in MODEL.md's terms: with ``cable.curve = "power"`` the table's tensions come from the curve's parameters.
+    Tensions given without naming the curve make it ``table`` (the points as given); tensions given beside an
+    explicit ``cable.curve = "power"`` must agree with it, or it is an error naming both."""
     c = tree["cable"]
     if c.get("curve") != "power":
+        return
+    if "cable.table_tension_lb" in explicit and "cable.curve" not in explicit:
+        c["curve"] = "table"      # a table given without naming the curve is the user's curve, as given
         return
     derived = power_curve_tension_lb(c["table_strain_pct"], c["curve_tension_at_ref_lb"],
                                      c["curve_reference_strain_pct"], c["curve_exponent"])

@@ -86,17 +86,20 @@ def test_rate_damping_is_absent_by_default_and_opposes_rotation():
     assert m1[2] - m0[2] == pytest.approx(qsl * -0.5 * 0.2 * ap.l_ref_ft / 200.0)
 
 
-def test_side_force_slope_is_absent_by_default_and_linear_in_small_sideslip():
-    """MODEL.md's cross-flow drag has zero side-force slope at beta = 0; the optional CY_beta term adds
-    qbar S_ref CY_beta beta for small beta (opposing the side velocity when negative), nothing at 90 deg,
-    and acts at the box centre (a roll moment with the c.g. below it)."""
-    cfg = load_config("conex-2k")
+def test_side_force_slope_is_absent_in_the_reference_preset_and_linear_in_small_sideslip():
+    """MODEL.md's cross-flow drag has zero side-force slope at beta = 0 (the reference preset keeps it absent;
+    the calibrated default carries one); the CY_beta term adds qbar S_ref CY_beta beta for small beta (opposing
+    the side velocity when negative), nothing at 90 deg, and acts at the box centre (a roll moment with the
+    c.g. below it)."""
+    cfg = load_config("conex-2k-reference")
     ap = kernel_params(cfg).aero
     assert ap.side_force_slope_per_rad == 0.0 and cfg.aero.side_force_slope_per_rad == 0.0
+    assert load_config("conex-2k").aero.side_force_slope_per_rad < 0.0
     cy = -0.6
     low_cg = {"load.cg_below_centre_ft": 0.5}         # the 2K's c.g. is at the centre; lower it to see the moment
-    ap = kernel_params(load_config("conex-2k", overrides=low_cg)).aero
-    sloped = kernel_params(load_config("conex-2k", overrides={**low_cg, "aero.side_force_slope_per_rad": cy})).aero
+    ap = kernel_params(load_config("conex-2k-reference", overrides=low_cg)).aero
+    sloped = kernel_params(load_config("conex-2k-reference",
+                                       overrides={**low_cg, "aero.side_force_slope_per_rad": cy})).aero
     v = 150.0
 
     def forces(params, beta_rad):

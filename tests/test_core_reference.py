@@ -16,10 +16,11 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "bench"))
 from numpy_reference import rhs_numpy  # noqa: E402
 
 
-@pytest.mark.parametrize("load, cable, aero", [("conex-2k", "table", "unsteady"), ("conex-4k", "hysteretic", "unsteady"),
-                                               ("conex-2k", "linear", "static")])
-def test_kernel_matches_numpy_reference(load, cable, aero):
-    cfg = load_config(load, overrides={"cable.model": cable, "aero.model": aero,
+@pytest.mark.parametrize("load, cable, aero, scaling", [
+    ("conex-2k", "table", "unsteady", "consistent"), ("conex-4k", "hysteretic", "unsteady", "consistent"),
+    ("conex-2k", "linear", "static", "consistent"), ("conex-2k-reference", "table", "unsteady", "printed")])
+def test_kernel_matches_numpy_reference(load, cable, aero, scaling):
+    cfg = load_config(load, overrides={"cable.model": cable, "aero.model": aero, "aero.unsteady_yaw.scaling": scaling,
                                        "aero.rate_damping_yaw_per_rad": -0.3, "aero.rate_damping_roll_per_rad": -0.1})
     model = LoadModel(cfg)
     v = kt_to_fps(91.0)
@@ -35,4 +36,4 @@ def test_kernel_matches_numpy_reference(load, cable, aero):
     got, want = np.array(got), np.array(want)
     assert np.abs(want).max() > 1.0
     assert_channels_close(dict(zip(STATE_NAMES, got.T)), dict(zip(STATE_NAMES, want.T)), atol=1e-9, rtol=1e-9,
-                          what=f"{load}/{cable}/{aero} xdot")
+                          what=f"{load}/{cable}/{aero}/{scaling} xdot")

@@ -23,6 +23,7 @@ from .lco import lco_analysis
 LCO_PERTURB = {"psi_rad": math.radians(3.0)}
 ACH_PERTURB = {"psi_rad": 0.05}   # seeds the LCO before the ACH is switched on
 ACH_ON_S = 90.0                   # the open-loop LCO has settled by then at the paper's speeds
+ACH_MIN_LCO_DEG = 2.0             # a cut is judged only on a developed LCO: psi and phi above this before switch-on
 
 
 @dataclass
@@ -106,11 +107,16 @@ def ach_cut(cfg: Config, airspeed_kt: float, on_s: float = ACH_ON_S, after_s: fl
 
 
 def ach_acceptance(cuts: list[dict], spec: dict) -> HeldOut:
+    """Met when at every speed the open-loop LCO is developed (psi and phi above ``ACH_MIN_LCO_DEG``) and the
+    paper's gains cut both by at least the split file's fraction."""
     f = spec["min_cut_fraction"]
     measured = {f"{c['airspeed_kt']:.0f}kt": min(c["psi"]["cut"], c["phi"]["cut"]) for c in cuts}
-    ok = all(v >= f for v in measured.values())
+    small = {f"{c['airspeed_kt']:.0f}kt": min(c["psi"]["before_deg"], c["phi"]["before_deg"]) for c in cuts}
+    ok = all(v >= f for v in measured.values()) and all(a > ACH_MIN_LCO_DEG for a in small.values())
     return HeldOut("ach_acceptance_kt", measured, f"cut >= {100 * f:.0f} % at {spec['speeds']} kt", ok,
-                   ", ".join(f"{k} {100 * v:.0f} %" for k, v in measured.items()))
+                   ", ".join(f"{k} {100 * v:.0f} %" + (f" (LCO only {small[k]:.1f} deg before: not judged)"
+                                                      if small[k] <= ACH_MIN_LCO_DEG else "")
+                             for k, v in measured.items()))
 
 
 def conex_4k_ordering(rows_2k: dict[float, dict], rows_4k: dict[float, dict]) -> HeldOut:

@@ -64,8 +64,9 @@ def compute(cfg: Config, out_dir: Path, quick: bool = False) -> tuple[list[Row],
     preset_cd_x = load_config(cfg.load_name).aero.cd_x
     if cfg.aero.cd_x == preset_cd_x:
         slack_why = (f"the load trails aft under drag; cd_x = {cfg.aero.cd_x:g} is calibrated (`conex-jsb calibrate`, "
-                     "preset provenance) to this speed and the 91 kt roll-yaw and pendulum frequencies together, "
-                     "weighted by their aims: a compromise, not a fit to this row alone")
+                     "preset provenance) jointly with the other estimates to this speed and the 91 kt modes and "
+                     "ACH margins, weighted by their aims: a compromise, not a fit to this row alone (see "
+                     "Calibration)")
     else:
         slack_why = (f"the load trails aft under drag; cd_x = {cfg.aero.cd_x:g} from the configuration given (the "
                      f"preset's calibrated value is {preset_cd_x:g})")
@@ -248,6 +249,9 @@ def render_calibration(cal: dict, measured: dict) -> str:
               + (("Correlated pairs (|r| > 0.9): " + "; ".join(f"`{q['a']}` ~ `{q['b']}` ({q['correlation']:+.2f})"
                                                            for q in pairs) + ". ") if pairs else "No pair is "
                  "correlated above 0.9. ")
+              + (("Weakest direction (the combination the targets see least): "
+                  + ", ".join(f"`{k}` {w:+.2f}" for k, w in cal["identifiability"]["weakest_direction"].items())
+                  + ". ") if cal["identifiability"].get("weakest_direction") else "")
               + (("Left out of the covariance (a jump nearby: python-control's margin pick changes crossover): "
                   + ", ".join(f"`{n}`" for n in nod) + ".") if nod else ""), "",
               "### Targets (fitted), before and after", "",

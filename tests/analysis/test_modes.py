@@ -86,20 +86,23 @@ def test_paper_longitudinal_pendulum_91kt(modes91):
     assert _within("longitudinal_pendulum_91kt_imag_rad_s", v), v
 
 
+@pytest.mark.xfail(strict=True, reason="measured: rear cables slack at 121.0 kt on the calibrated default (paper "
+                   "105, aim 15 kt; reference preset 114.1): a target of the joint calibration that the fit trades "
+                   "for the modes and ACH margins; see docs/paper-comparison.md, Calibration")
 def test_paper_rear_cable_slack(cfg):
     v = slack_airspeed_kt(cfg)
     assert v is not None and _within("rear_cable_slack_kt", v), v
 
 
-@pytest.mark.xfail(strict=True, reason="known gap, measured: our roll-yaw mode is 3.71 rad/s at 91 kt (-15.7 %, "
-                   "aim 15 %) after the cd_x calibration; see docs/paper-comparison.md")
 def test_paper_roll_yaw_frequency_91kt(modes91):
+    """4.23 rad/s on the calibrated default (the reference preset's 3.71 missed the 15 % aim)."""
     v = find_mode(modes91, "roll-yaw coupled").imag_rad_s
     assert _within("roll_yaw_91kt_imag_rad_s", v), v
 
 
-@pytest.mark.xfail(strict=True, reason="known gap, measured: our roll-yaw mode turns unstable at 30.3 kt "
-                   "(paper 50 kt, aim +-10 kt); see docs/paper-comparison.md")
+@pytest.mark.xfail(strict=True, reason="known gap, measured: our roll-yaw mode turns unstable at 32.1 kt on the "
+                   "calibrated default (reference preset 30.3; paper 50 kt, aim +-10 kt); a held-out number, "
+                   "see docs/paper-comparison.md, Calibration")
 def test_paper_roll_yaw_onset(cfg):
     sweep = modal_sweep(cfg, np.arange(0.0, 100.0 + 1e-9, 5.0))
     v = onset_airspeed_kt(cfg, "roll-yaw coupled", sweep)

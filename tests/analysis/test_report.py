@@ -19,3 +19,26 @@ def test_report_writes_table_and_figures_and_keeps_other_sections(tmp_path):
         assert (tmp_path / "figures" / f"{fig}.png").stat().st_size > 10000
     write_report(load_config("conex-2k"), tmp_path, quick=True)  # regenerating replaces, never duplicates
     assert doc.read_text().count(BEGIN) == 1 and "kept text" in doc.read_text()
+
+
+def test_report_writes_the_calibration_block_from_calibration_json(tmp_path):
+    """With the shipped calibration result beside it, the report adds every target and held-out number before
+    (reference presets) and after (defaults), the identifiability and the front, and the LCO plot."""
+    import json
+    import shutil
+    from conex_jsb.analysis.report import CAL_BEGIN, CAL_END
+    from helpers import ROOT
+    shutil.copy(ROOT / "docs" / "calibration.json", tmp_path / "calibration.json")
+    cal = json.loads((tmp_path / "calibration.json").read_text())
+    write_report(load_config("conex-2k"), tmp_path, quick=True)
+    text = (tmp_path / "paper-comparison.md").read_text()
+    block = text[text.index(CAL_BEGIN):text.index(CAL_END)]
+    assert text.index(END) < text.index(CAL_BEGIN)
+    for row in cal["targets"]:
+        assert f"| {row['target']} |" in block, row["target"]
+    for name in cal["held_out"]:
+        assert f"| {name} |" in block, name
+    for key in cal["parameters"]:
+        assert f"`{key}`" in block, key
+    assert "Which targets pull against the roll-yaw growth" in block and "nan" not in block.lower()
+    assert (tmp_path / "figures" / "calibration_lco.png").stat().st_size > 10000

@@ -14,7 +14,7 @@ from conex_jsb.sim.inputs import AirspeedSchedule
 from conex_jsb.sim.job import TunnelJob, run_tunnel_job
 from conex_jsb.sim.run import simulate_tunnel
 from conex_jsb.units import kt_to_fps
-from conex_jsb.analysis.heldout import ach_cut
+from conex_jsb.analysis.heldout import ACH_MIN_LCO_DEG, ach_cut
 from helpers import DATA_DIR, ROOT
 
 PERTURB = {"psi_rad": 0.05}   # seed the LCO
@@ -34,7 +34,10 @@ def _amplitude(result, name, t0, t1):
 # The acceptance is a held-out check of the calibration (calibration_split.toml, ach_acceptance_kt): measured on
 # the calibrated default, never fitted. A miss is a strict xfail carrying the measured number.
 SPLIT_ACH = tomllib.loads((DATA_DIR / "calibration_split.toml").read_text())["held_out"]["ach_acceptance_kt"]
-ACH_MISSES: dict[float, str] = {}
+ACH_MISSES: dict[float, str] = {
+    105.0: "measured: at 105 kt the calibrated default's open-loop LCO is only psi 1.72 deg, below the 2 deg a cut "
+           "is judged on (the paper's gains then cut it by 100 %; the reference preset's LCO there grew, -21 %)",
+}
 
 
 def _check_paper_gains_kill_the_lco(cfg, airspeed_kt):
@@ -44,7 +47,7 @@ def _check_paper_gains_kill_the_lco(cfg, airspeed_kt):
     assert c["gains"] == (23.3, 0.64, 3.35)
     for q in ("psi", "phi"):
         d = c[q]
-        assert d["before_deg"] > 2.0 and abs(d["before_deg"] / d["earlier_deg"] - 1) < 0.05, (
+        assert d["before_deg"] > ACH_MIN_LCO_DEG and abs(d["before_deg"] / d["earlier_deg"] - 1) < 0.05, (
             f"{q}: the open-loop LCO has not settled ({d['earlier_deg']:.2f} -> {d['before_deg']:.2f} deg)")
         assert d["cut"] >= SPLIT_ACH["min_cut_fraction"], (
             f"{airspeed_kt} kt {q}: amplitude {d['before_deg']:.2f} -> {d['after_deg']:.2f} deg, a drop of "
@@ -74,9 +77,11 @@ def test_with_the_side_force_slope_the_paper_gains_kill_the_lco_at_every_speed(s
     _check_paper_gains_kill_the_lco(side_force_cfg, airspeed_kt)
 
 
-def test_scheduled_ach_kills_the_lco_where_the_paper_gains_do_not(cfg):
-    """The gain schedule (beyond the paper) meets the acceptance at 105 kt, where the fixed gains fail."""
+def test_scheduled_ach_kills_the_lco_where_the_paper_gains_do_not():
+    """The gain schedule (beyond the paper) meets the acceptance at 105 kt on the reference preset, where the
+    fixed gains fail (-21 %, measured)."""
     from conex_jsb.control.schedule import ScheduledAchSettings, design_schedule
+    cfg = load_config("conex-2k-reference")
     schedule = design_schedule(cfg, airspeeds_kt=[91.0, 105.0])
     ach = ScheduledAchSettings(ach_settings(cfg, "lagged-roll", on_s=ON_S), schedule)
     r = simulate_closed_loop(cfg, AirspeedSchedule(kt_to_fps(105.0)), ON_S + 30.0, ControllerSet(ach=ach),

@@ -7,6 +7,8 @@ import math
 import numpy as np
 import pytest
 
+from conex_jsb.config import load_config
+
 from conex_jsb.host.regression import CHANNELS, amplitude, compare, dominant_frequency_radps
 from tests.helpers import assert_channels_close
 
@@ -24,7 +26,10 @@ def test_locked_trim_hook_forces_and_angles_match_tunnel():
 
 
 def test_locked_hover_pendulum_frequencies_match_tunnel():
-    c = compare(0.0, 16.0, {"x_ft": 0.5, "y_ft": 1.0})
+    """On the reference preset: on the calibrated default the 1 ft offset puts a 5.52 rad/s component (not the
+    pendulum) on top in phi_F (measured; coupled and tunnel still agree to 1e-5), so the pendulum check needs
+    the model it was written for."""
+    c = compare(0.0, 16.0, {"x_ft": 0.5, "y_ft": 1.0}, cfg=load_config("conex-2k-reference"))
     for ch in ("phi_fwd_rad", "theta_fwd_rad"):   # lateral and longitudinal pendulum
         fc = dominant_frequency_radps(c.t_s, c.coupled[ch])
         ft = dominant_frequency_radps(c.t_s, c.tunnel[ch])
