@@ -145,3 +145,10 @@ def test_reference_presets_hold_the_uncalibrated_values():
         assert ref.aero.unsteady_yaw.scaling == "consistent" and ref.cable.damping_lb_s_ft == 25.0
         assert list(ref.cable.table_tension_lb) == [0.0, 44.4, 125.5, 355.0, 652.0, 1004.0, 1403.0, 1845.0, 2840.0,
                                                     3969.0]
+
+
+def test_a_table_given_without_naming_the_curve_is_used_as_given():
+    pts = {"cable.table_strain_pct": [0.0, 1.0, 5.0], "cable.table_tension_lb": [0.0, 300.0, 2000.0]}
+    cfg = load_config("conex-2k", overrides=pts)
+    assert load_config("conex-2k").cable.curve == "power" and cfg.cable.curve == "table"
+    assert list(cfg.cable.table_tension_lb) == [0.0, 300.0, 2000.0]
