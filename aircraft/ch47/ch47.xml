@@ -7,8 +7,16 @@
             xsi:noNamespaceSchemaLocation="http://jsbsim.sourceforge.net/JSBSim.xsd">
   <fileheader>
     <author>conex-jsb</author>
+    <filecreationdate>2026-12-18</filecreationdate>
+    <version>conex-jsb 0.1.0</version>
+    <license>
+      <licenseName>none declared by the conex-jsb project (all rights reserved until it chooses one)</licenseName>
+      <licenseURL>https://choosealicense.com/no-permission/</licenseURL>
+    </license>
     <description>CH-47-like tandem-rotor helicopter host for the slung CONEX load</description>
     <note>Rotors: quasi-static blade-element/momentum model in JSBSim functions (docs/host.md).</note>
+    <note>Every number comes from conex_jsb/presets/ch47.toml, with its provenance there.</note>
+    <reference refID="paper" author="see paper.txt" title="Examination of dynamic characteristics of a CONEX container in dual point carriage from simulation and wind tunnel test" date="n/a"/>
   </fileheader>
 
   <metrics>
@@ -226,6 +234,7 @@
     </function>
 
     <!-- fuselage drag, body axes: F_i = -1/2 rho f_i V v_i (fuselage.drag_area_*_ft2) -->
+    <axis name="ROLL"/> <!-- no aerodynamic moments (the rotors' come from their hub forces); declares body moment axes -->
     <axis name="X">
       <function name="aero/ch47/fuselage-x-lbs"><product><value>-22.5</value><property>atmosphere/rho-slugs_ft3</property><property>velocities/vt-fps</property><property>velocities/u-aero-fps</property></product></function>
     </axis>
