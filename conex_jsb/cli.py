@@ -83,8 +83,15 @@ def run_summary(path: Path, status: str, window_s: float, **extra) -> dict:
     """The ``--json`` summary of a measured run written to ``path`` (read back through runfile.read_run): the
     files, samples, status, and the LCO (conex_jsb.analysis.lco) over the last ``window_s``."""
     from .analysis.lco import lco_analysis
-    from .runfile import read_run
-    run = read_run(path)
+    from .runfile import RunFileError, read_run
+    try:
+        run = read_run(path)
+    except RunFileError as err:
+        if status == "ok":
+            raise
+        # a run that diverged at once recorded too little to read back: say so, keep its status
+        return {"status": status, "out": str(path), "sidecar": str(Path(path).with_suffix(".toml")),
+                "samples": None, "lco": None, "note": " ".join(str(err).split()), **extra}
     out = {"status": status, "out": str(path), "sidecar": str(Path(path).with_suffix(".toml")),
            "samples": int(len(run.t_s)), "t_end_s": float(run.t_s[-1]), **extra}
     out["lco"] = None                              # too short a run to tell

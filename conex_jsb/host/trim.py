@@ -115,7 +115,7 @@ def trim(fdm: Fdm, airspeed_kt: float, gamma_deg: float = 0.0, heading_deg: floa
     if not ok:
         names = (*TRIM_CONTROLS, "theta_deg", "phi_deg")
         limits = [f"{n} = {x:g} (limit {b:g})" for n, x, lo_b, hi_b in zip(names, sol.x, lo, hi)
-                  for b in (lo_b, hi_b) if abs(x - b) < 1e-6 * max(1.0, abs(b))]
+                  for b in (lo_b, hi_b) if abs(x - b) < 1e-2]      # within 0.01 deg of a bound
         raise TrimError(f"trim at {airspeed_kt:g} kt, flight path {gamma_deg:g} deg did not converge: largest "
                         f"residual {np.max(np.abs(res[:3])):.3g} g / {np.max(np.abs(res[3:])):.3g} rad/s^2"
                         + (f"; on its limit: {', '.join(limits)}" if limits else ""))
