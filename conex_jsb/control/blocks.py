@@ -97,8 +97,27 @@ class LaggedFeedbackACH:
         self.settings = settings
         self.filter = DiscreteLTI(ach_tf(settings), dt_s)
         self.y_cmd_ft = 0.0
+        self.enabled: bool | None = None     # None: on/off by the settings' times; True/False: engaged by hand
         self._on = False
         self._last = {"u": 0.0, "raw": 0.0}
+
+    @property
+    def engaged(self) -> bool:
+        """On at the next step (by hand) or at the last one (by the times)."""
+        return self._on if self.enabled is None else self.enabled
+
+    def retune(self, settings: AchSettings) -> None:
+        """New gains or limits from the next step on. The filter is re-discretized; its state is kept when
+        the new realisation has the same dynamics (``A``, ``B``: a change of ``K`` only scales ``C``, ``D``),
+        else it restarts at rest under the last measurement (the command then moves at the rate limit)."""
+        new = DiscreteLTI(ach_tf(settings), self.filter.dt_s)
+        same = new.a.shape == self.filter.a.shape and np.allclose(new.a, self.filter.a, rtol=1e-12, atol=0.0) \
+            and np.allclose(new.b, self.filter.b, rtol=1e-12, atol=0.0)
+        if same:
+            new.x = self.filter.x.copy()
+        elif self._on:
+            new.reset_steady(self._last["u"])
+        self.settings, self.filter = settings, new
 
     def reset(self) -> None:
         self.y_cmd_ft, self._on = 0.0, False
@@ -109,7 +128,7 @@ class LaggedFeedbackACH:
         if abs(dt_s - self.filter.dt_s) > 1e-12 * max(1.0, dt_s):
             self.filter, self._on = DiscreteLTI(self.filter.tf_c, dt_s), False  # re-discretize at the new rate
         u = float(measurements[s.measurement])
-        on = _active(float(measurements["t_s"]), s.on_s, s.off_s)
+        on = _active(float(measurements["t_s"]), s.on_s, s.off_s) if self.enabled is None else self.enabled
         raw = 0.0
         if on:
             if not self._on:
@@ -152,8 +171,22 @@ class CableLengthController:
         self.integral_ft = 0.0
         self._e_prev: float | None = None
         self._started = False
+        self.enabled: bool | None = None     # None: on/off by the settings' times; True/False: engaged by hand
         self._on = False
         self._last = {"e": 0.0, "ef": 0.0}
+
+    @property
+    def engaged(self) -> bool:
+        return self._on if self.enabled is None else self.enabled
+
+    def retune(self, settings: CableLengthSettings) -> None:
+        """New gains or limits from the next step on; the integral is kept (it is a length, ft). A new
+        low-pass time constant restarts the filter at rest under the last force difference."""
+        if settings.lowpass_tau_s != self.settings.lowpass_tau_s:
+            self.lowpass = DiscreteLTI(control.tf([1.0], [settings.lowpass_tau_s, 1.0]), self.dt_s)
+            if self._started:
+                self.lowpass.reset_steady(self._last["e"])
+        self.settings = settings
 
     def _force_difference(self, m: Mapping[str, float]) -> float:
         d = float(m["tau_fwd_g"]) - float(m["tau_rear_g"])
@@ -169,7 +202,7 @@ class CableLengthController:
             self._started = True
         ef = self.lowpass.output(e)
         self.lowpass.x = self.lowpass.next_state(e)
-        on = _active(float(measurements["t_s"]), s.on_s, s.off_s)
+        on = _active(float(measurements["t_s"]), s.on_s, s.off_s) if self.enabled is None else self.enabled
         if on:
             if not self._on:
                 self.integral_ft, self._e_prev = 0.0, ef

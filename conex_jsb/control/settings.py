@@ -18,6 +18,41 @@ ACH_KINDS = {"lagged-roll": "ach_lagged_roll", "cable-angle": "ach_cable_angle"}
 FORCE_UNITS = ("lb", "g")
 
 
+@dataclass(frozen=True)
+class Bounds:
+    """The allowed range of one setting: ``[lo, hi]``, either end open when its flag says so."""
+
+    lo: float
+    hi: float
+    lo_inclusive: bool = True
+    hi_inclusive: bool = True
+
+    def __contains__(self, v: float) -> bool:
+        return ((v >= self.lo if self.lo_inclusive else v > self.lo)
+                and (v <= self.hi if self.hi_inclusive else v < self.hi))
+
+    def __str__(self) -> str:
+        return (f"{'[' if self.lo_inclusive else '('}{self.lo:g}, {self.hi:g}"
+                f"{']' if self.hi_inclusive else ')'}")
+
+
+#: The ranges the controllers accept (one source: the settings' checks and the ground station's parameters).
+ACH_BOUNDS = {
+    "k_ft_per_rad": Bounds(-1e4, 1e4),
+    "zeta": Bounds(0.0, 10.0, lo_inclusive=False),
+    "omega_rad_s": Bounds(0.0, 1e3, lo_inclusive=False),
+    "washout_rad_s": Bounds(0.0, 1e3, lo_inclusive=False),
+    "travel_limit_ft": Bounds(0.0, 100.0, lo_inclusive=False),
+    "rate_limit_ft_s": Bounds(0.0, 1e3, lo_inclusive=False),
+}
+CABLE_LENGTH_BOUNDS = {
+    "lowpass_tau_s": Bounds(0.0, 1e4, lo_inclusive=False),
+    "kp": Bounds(0.0, 10.0),
+    "ki": Bounds(0.0, 10.0),
+    "length_rate_limit_ft_s": Bounds(0.0, 1e3, lo_inclusive=False),
+}
+
+
 def _number(section: str, values: Mapping[str, Any], key: str, lo: float, hi: float,
             lo_inclusive: bool = True, hi_inclusive: bool = True) -> float:
     if key not in values:
@@ -25,11 +60,15 @@ def _number(section: str, values: Mapping[str, Any], key: str, lo: float, hi: fl
     v = values[key]
     if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v):
         raise ConfigError(f"key 'controllers.{section}.{key}' = {v!r} must be a finite number")
-    ok = (v >= lo if lo_inclusive else v > lo) and (v <= hi if hi_inclusive else v < hi)
-    if not ok:
-        rng = f"{'[' if lo_inclusive else '('}{lo:g}, {hi:g}{']' if hi_inclusive else ')'}"
-        raise ConfigError(f"key 'controllers.{section}.{key}' = {v!r} is out of range; allowed: {rng}")
+    b = Bounds(lo, hi, lo_inclusive, hi_inclusive)
+    if v not in b:
+        raise ConfigError(f"key 'controllers.{section}.{key}' = {v!r} is out of range; allowed: {b}")
     return float(v)
+
+
+def _bounded(section: str, values: Mapping[str, Any], bounds: Mapping[str, Bounds]) -> None:
+    for key, b in bounds.items():
+        _number(section, values, key, b.lo, b.hi, b.lo_inclusive, b.hi_inclusive)
 
 
 def check_times(name: str, on_s: float, off_s: float | None) -> None:
@@ -64,12 +103,7 @@ class AchSettings:
         vals = {"k_ft_per_rad": self.k_ft_per_rad, "zeta": self.zeta, "omega_rad_s": self.omega_rad_s,
                 "washout_rad_s": self.washout_rad_s, "travel_limit_ft": self.travel_limit_ft,
                 "rate_limit_ft_s": self.rate_limit_ft_s}
-        _number(s, vals, "k_ft_per_rad", -1e4, 1e4)
-        _number(s, vals, "zeta", 0.0, 10.0, lo_inclusive=False)
-        _number(s, vals, "omega_rad_s", 0.0, 1e3, lo_inclusive=False)
-        _number(s, vals, "washout_rad_s", 0.0, 1e3, lo_inclusive=False)
-        _number(s, vals, "travel_limit_ft", 0.0, 100.0, lo_inclusive=False)
-        _number(s, vals, "rate_limit_ft_s", 0.0, 1e3, lo_inclusive=False)
+        _bounded(s, vals, ACH_BOUNDS)
         from ..load.model import OUTPUT_NAMES  # on use: registering the CLI's options needs no numba
         if self.measurement not in OUTPUT_NAMES or not self.measurement.endswith("_rad"):
             allowed = ", ".join(n for n in OUTPUT_NAMES if n.endswith("_rad"))
@@ -99,13 +133,10 @@ class CableLengthSettings:
     def __post_init__(self):
         s = "cable_length"
         vals = self.__dict__
-        _number(s, vals, "lowpass_tau_s", 0.0, 1e4, lo_inclusive=False)
-        _number(s, vals, "kp", 0.0, 10.0)
-        _number(s, vals, "ki", 0.0, 10.0)
+        _bounded(s, vals, CABLE_LENGTH_BOUNDS)
         _number(s, vals, "min_length_ft", 0.0, 1e3, lo_inclusive=False)
         _number(s, vals, "max_length_ft", self.min_length_ft, 1e3, lo_inclusive=False)
         _number(s, vals, "reference_length_ft", self.min_length_ft, self.max_length_ft)
-        _number(s, vals, "length_rate_limit_ft_s", 0.0, 1e3, lo_inclusive=False)
         if self.force_unit not in FORCE_UNITS:
             raise ConfigError(f"key 'controllers.cable_length.force_unit' = {self.force_unit!r} is not allowed; "
                               f"allowed: {', '.join(FORCE_UNITS)}")

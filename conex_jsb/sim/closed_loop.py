@@ -16,6 +16,7 @@ import numpy as np
 
 from ..config import Config
 from ..control.blocks import CableLengthController, LaggedFeedbackACH
+from ..control.params import ControllerParameters
 from ..control.settings import AchSettings, CableLengthSettings
 from ..load.model import N_OUTPUTS, OUTPUT_NAMES, OX, rk4_step, system_outputs
 from .inputs import AirspeedSchedule, HookInput
@@ -73,14 +74,18 @@ def simulate_closed_loop(cfg: Config, airspeed: AirspeedSchedule, duration_s: fl
                          hook_input: HookInput | None = None, perturb: Mapping[str, float] | None = None,
                          x0: np.ndarray | None = None, progress: Callable[[float], None] | None = None,
                          progress_every_s: float = 5.0,
-                         on_rows: Callable[[np.ndarray, np.ndarray], None] | None = None) -> ClosedLoopResult:
+                         on_rows: Callable[[np.ndarray, np.ndarray], None] | None = None,
+                         on_control_step: Callable[[float, ControllerParameters], None] | None = None
+                         ) -> ClosedLoopResult:
     """Simulate the isolated load in the tunnel rig with ``controllers`` in the loop (step ``cfg.sim.dt_s``,
     recording at ``cfg.sim.sample_rate_hz``). Starts, like the open-loop run, at rest in the static
-    equilibrium plus ``perturb``."""
+    equilibrium plus ``perturb``. ``on_control_step(t_s, parameters)`` is called before every control step
+    (a ground station's parameter changes act from that step on); it must not block."""
     g = RunGrid.build(cfg, airspeed, duration_s, hook_input, perturb, x0)
     model, dt, record_every, n_steps = g.model, g.dt_s, g.record_every, g.n_steps
     y_open, v_steps, x, states, outputs = g.y_cmd_steps, g.airspeed_steps, g.x0, g.states, g.outputs
     ach, clc = controllers.blocks(dt, cfg)
+    parameters = ControllerParameters(ach, clc)
     n_rec = states.shape[0]
     signal_names = [*(ach.signals() if ach else {}), *(clc.signals() if clc else {})]
     if clc is not None:
@@ -113,6 +118,8 @@ def simulate_closed_loop(cfg: Config, airspeed: AirspeedSchedule, duration_s: fl
         system_outputs(x, float(y_open[k]), v, wind, r0, zero_v, lat, lengths, kp, out)
         meas = dict(zip(OUTPUT_NAMES, out.tolist()))
         meas["t_s"] = t
+        if on_control_step is not None:
+            on_control_step(t, parameters)
         y_cmd = float(y_open[k])
         if ach is not None:
             y_cmd += ach.step(dt, meas)

@@ -75,14 +75,15 @@ def sidecar_for(job: TunnelJob, result: RunResult, extra_run: dict | None = None
 
 
 def run_tunnel_job(job: TunnelJob, out_csv: str | Path, progress: Callable[[float], None] | None = None,
-                   on_rows: Callable | None = None) -> RunResult:
+                   on_rows: Callable | None = None, on_control_step: Callable | None = None) -> RunResult:
     """Simulate and write ``out_csv`` plus ``<stem>.toml``. On divergence the recorded part is still written
-    (sidecar ``run.status = "diverged"``, with the time and state) and the exception is re-raised."""
+    (sidecar ``run.status = "diverged"``, with the time and state) and the exception is re-raised.
+    ``on_control_step``: see :func:`~.closed_loop.simulate_closed_loop` (runs with controllers only)."""
     try:
         if job.controllers:
             result = _closed_loop().simulate_closed_loop(job.cfg, job.schedule(), job.duration_s, job.controllers,
                                                          job.hook_input, job.perturb, progress=progress,
-                                                         on_rows=on_rows)
+                                                         on_rows=on_rows, on_control_step=on_control_step)
         else:
             result = simulate_tunnel(job.cfg, job.schedule(), job.duration_s, job.hook_input, job.perturb,
                                      progress=progress, on_rows=on_rows)
