@@ -85,7 +85,8 @@ def _cmd_tunnel(args) -> int:
         # the open-loop run computes its chunks in a nogil numba kernel; controllers step in Python
         with telemetry_session(args, cfg, meta, releases_gil=not job.controllers) as tel, \
                 (bar or contextlib.nullcontext()):
-            result = run_tunnel_job(job, args.out, progress, on_rows=tel.chunk if tel else None)
+            result = run_tunnel_job(job, args.out, progress, on_rows=tel.chunk if tel else None,
+                                    on_control_step=tel.control_step if tel else None)
     except TelemetryError as err:
         print(f"conex-jsb tunnel: {err}", file=sys.stderr)
         return 2

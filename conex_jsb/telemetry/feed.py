@@ -73,12 +73,25 @@ class Feeder:
             self.sink = ThreadSink(sinks, **kw)
         else:
             self.sink = FanoutSink(sinks)
-        self._t0_wall: float | None = None
+        self._t0_paced: float | None = None
         self.samples_written = 0
+        self._mavlink = None
+        if realtime_factor:
+            from .mavlink.streamer import MavlinkSink
+            self._mavlink = next((s for s in self.sink.sinks if isinstance(s, MavlinkSink)), None)
+
+    @property
+    def control_step(self):
+        """``on_control_step`` for a paced run with MAVLink: a ground station's parameter sets act from the
+        next control step on (logged through this feeder's sinks). None otherwise: unpaced, the sinks see
+        one chunk at a time and a ground station could not follow."""
+        if self._mavlink is None:
+            return None
+        mav = self._mavlink
+        return lambda t_s, parameters: mav.control_step(t_s, parameters, self.event)
 
     def open(self, meta: Mapping[str, Any]) -> None:
         self.sink.open(meta)
-        self._t0_wall = time.monotonic()
 
     def chunk(self, t_s: np.ndarray, outputs: np.ndarray, extra: Mapping[str, np.ndarray] | None = None) -> None:
         raw = getattr(self.sink, "chunk", None)
@@ -103,7 +116,9 @@ class Feeder:
             return
         for s in samples(columns):
             if f:
-                ahead = s["t_s"] / f - (time.monotonic() - self._t0_wall)
+                if self._t0_paced is None:      # the clock starts at the first row, not at open (a first
+                    self._t0_paced = time.monotonic() - s["t_s"] / f   # chunk's set-up must not become a burst)
+                ahead = s["t_s"] / f - (time.monotonic() - self._t0_paced)
                 if ahead > 0:
                     time.sleep(ahead)
             self.sink.write(s)

@@ -36,8 +36,9 @@ CONTROLLER_COLUMNS = ("ach_cmd_ft", "ach_on", "clc_dL_ft", "clc_on")
 AIRCRAFT_PREFIX = "ac_"
 AIRCRAFT_COLUMNS = ("lat_deg", "lon_deg", "alt_ft")
 
-#: Event kinds the sinks know (others pass through as "other").
-EVENT_KINDS = ("controller", "slack", "divergence", "run", "other")
+#: Event kinds the sinks know (others pass through as "other"); "param": a ground station set a controller
+#: parameter (or was refused).
+EVENT_KINDS = ("controller", "slack", "divergence", "run", "param", "other")
 
 
 @runtime_checkable

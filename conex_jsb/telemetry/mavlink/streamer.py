@@ -9,6 +9,10 @@ falls behind, the oldest snapshots are dropped (counted in ``stats``); the
 socket is non-blocking, and send errors (no listener, vanished listener, full
 buffer) are swallowed and counted. Even opening the connection happens in the
 sender thread.
+
+The same thread reads what the ground station sends back (at most ``RECV_BUDGET`` datagrams per pass,
+garbage counted and dropped) and answers the parameter protocol for the controllers (params.py);
+SYS_STATUS goes out with the HEARTBEAT, at 1 Hz of wall-clock time.
 """
 from __future__ import annotations
 
@@ -25,6 +29,7 @@ from ... import units
 from ..mcap.foxglove import quat_from_euler_321, rotate
 from ..settings import MavlinkSettings, load_settings
 from ..sink import EventDetector, has_aircraft, value
+from .params import MAV_PARAM_TYPE_REAL32, ParamLink
 
 #: Values mirrored as NAMED_VALUE_FLOAT: MAVLink name (<= 10 chars) -> sample column.
 NAMED_VALUES: dict[str, str] = {
@@ -40,7 +45,10 @@ EARTH_RADIUS_FT = 6378137.0 * units.FT_PER_M
 MAV_TYPE_HELICOPTER = 4
 MAV_AUTOPILOT_GENERIC = 0
 MAV_STATE_ACTIVE = 4
-MAV_SEVERITY = {"divergence": 2, "slack": 4, "controller": 5, "run": 6, "other": 6}
+MAV_SEVERITY = {"divergence": 2, "slack": 4, "controller": 5, "param": 5, "run": 6, "other": 6}
+MAV_SEVERITY_WARNING = 4
+RECV_BUDGET = 64            # datagrams read per pass of the sender loop (a flood cannot starve the sending)
+POLL_S = 0.02               # the sender loop's longest wait: how soon a ground station's request is read
 
 
 class SigningKeyError(ValueError):
@@ -112,10 +120,13 @@ class MavlinkStats:
         self.dropped_queue_full = 0
         self.encode_errors = 0
         self.connect_error: str | None = None
+        self.received: collections.Counter[str] = collections.Counter()
+        self.bad_received = 0          # datagrams or bytes that are no MAVLink message (or fail the signature)
 
     def as_dict(self) -> dict[str, Any]:
         return {"sent": dict(self.sent), "dropped_queue_full": self.dropped_queue_full,
-                "encode_errors": self.encode_errors, "connect_error": self.connect_error}
+                "encode_errors": self.encode_errors, "connect_error": self.connect_error,
+                "received": dict(self.received), "bad_received": self.bad_received}
 
 
 class MavlinkSink:
@@ -144,6 +155,7 @@ class MavlinkSink:
         self._thread: threading.Thread | None = None
         self._detector = EventDetector(s.slack_threshold_lb)
         self.stats = MavlinkStats()
+        self.params = ParamLink(s.system_id, s.component_id)
         self._conn = None
 
     @property
@@ -247,6 +259,11 @@ class MavlinkSink:
     def event(self, t_s: float, kind: str, text: str) -> None:
         self._enqueue(("event", t_s, kind, text))
 
+    def control_step(self, t_s: float, parameters, log) -> None:
+        """Before a control step (simulation thread): apply the ground station's queued parameter sets
+        (``log(t_s, kind, text)`` records each, in the MCAP too) and echo them as PARAM_VALUE."""
+        self.params.control_step(t_s, parameters, log, lambda name: self._enqueue(("param_value", name)))
+
     def close(self, timeout_s: float = 1.0) -> None:
         """Stop the sender; what it has not sent within ``timeout_s`` is dropped."""
         if self._thread is None:
@@ -273,7 +290,9 @@ class MavlinkSink:
                 if now >= next_hb:
                     self._send(mav, "HEARTBEAT", mav.heartbeat_encode(
                         MAV_TYPE_HELICOPTER, MAV_AUTOPILOT_GENERIC, 0, 0, MAV_STATE_ACTIVE))
+                    self._send(mav, "SYS_STATUS", self._sys_status(mav))
                     next_hb = now + self.heartbeat_period_s
+                self._receive(mav)
                 while self._queue:
                     try:
                         item = self._queue.popleft()
@@ -284,22 +303,71 @@ class MavlinkSink:
                             for name in item[1]:
                                 for msg in self._encode(mav, name, item[2]):
                                     self._send(mav, name, msg)
+                        elif item[0] == "param_value":
+                            self._param_value(mav, item[1])
                         else:
                             _, t_s, kind, text = item
-                            sev = MAV_SEVERITY.get(kind, 6)
-                            txt = f"{kind}: {text}".encode()[:50]
-                            self._send(mav, "STATUSTEXT", mav.statustext_encode(sev, txt))
+                            self._statustext(mav, kind, text)
                     except Exception:
                         self.stats.encode_errors += 1
                 if self._stop.is_set():
                     return
-                self._wake.wait(max(0.0, min(0.2, next_hb - time.monotonic())))
+                self._wake.wait(max(0.0, min(POLL_S, next_hb - time.monotonic())))
                 self._wake.clear()
         finally:
             try:
                 self._conn.close()
             except Exception:
                 pass
+
+    def _statustext(self, mav, kind: str, text: str) -> None:
+        """A parameter event's text starts with the parameter's name: no kind prefix (50 characters)."""
+        sev = MAV_SEVERITY.get(kind, 6)
+        if kind == "param" and ("refused" in text or "no such parameter" in text):
+            sev = MAV_SEVERITY_WARNING
+        txt = (text if kind == "param" else f"{kind}: {text}").encode()[:50]
+        self._send(mav, "STATUSTEXT", mav.statustext_encode(sev, txt))
+
+    def _param_value(self, mav, name: str) -> None:
+        v, count, index = self.params.value_of(name)
+        self._send(mav, "PARAM_VALUE", mav.param_value_encode(name.encode(), v, MAV_PARAM_TYPE_REAL32, count, index))
+
+    def _sys_status(self, mav):
+        """No sensors, no battery (UINT16_MAX / -1: unknown); comm drops: the sender's queue overflows,
+        comm errors: undecodable datagrams received."""
+        st = self.stats
+        total = sum(st.sent.values()) + st.dropped_queue_full
+        drop = int(10000 * st.dropped_queue_full / total) if total else 0
+        return mav.sys_status_encode(0, 0, 0, 0, 65535, -1, -1, min(drop, 10000), min(st.bad_received, 65535),
+                                     0, 0, 0, 0)
+
+    def _receive(self, mav) -> None:
+        """Read what has arrived (non-blocking, at most RECV_BUDGET datagrams) and answer it."""
+        conn = self._conn
+        reply = lambda name: self._param_value(mav, name)  # noqa: E731
+        say = lambda sev, text: self._send(mav, "STATUSTEXT", mav.statustext_encode(sev, text.encode()[:50]))  # noqa: E731
+        for _ in range(RECV_BUDGET):
+            try:
+                data = conn.recv()
+            except OSError:
+                return
+            if not data:
+                return
+            try:
+                msgs = mav.parse_buffer(bytes(data) if isinstance(data, (bytes, bytearray)) else data.encode()) or []
+            except Exception:              # robust parsing should not raise; whatever does is garbage
+                self.stats.bad_received += 1
+                continue
+            for m in msgs:
+                kind = m.get_type()
+                if kind == "BAD_DATA" or kind.startswith("UNKNOWN_"):   # garbage can pass as an unknown id
+                    self.stats.bad_received += 1
+                    continue
+                self.stats.received[kind] += 1
+                try:
+                    self.params.receive(m, reply, say)
+                except Exception:
+                    self.stats.bad_received += 1
 
     def _send(self, mav, name: str, msg) -> None:
         mav.send(msg)            # mavudp.write swallows socket errors; the socket never blocks

@@ -3,6 +3,8 @@ from __future__ import annotations
 
 import json
 
+from ..sink import EVENT_KINDS
+
 _DESC = {
     "t_s": "simulation time since the run started, s",
     "airspeed_kt": "tunnel or flight airspeed, kt",
@@ -61,9 +63,10 @@ SCHEMAS: dict[str, dict] = {
                                  "lon_deg, alt_ft and ac_* channel of the sample",
                                  ("t_s", "lat_deg", "lon_deg", "alt_ft"), open_ended=True),
     "conex.Event": {"title": "conex.Event", "type": "object", "required": ["t_s", "kind", "text"],
-                    "description": "something happened: a controller switched, a cable went slack or taut, divergence",
+                    "description": "something happened: a controller switched, a cable went slack or taut, "
+                                   "divergence, a ground station set a controller parameter",
                     "properties": {"t_s": {"type": "number", "description": _DESC["t_s"]},
-                                   "kind": {"type": "string", "enum": ["controller", "slack", "divergence", "run", "other"]},
+                                   "kind": {"type": "string", "enum": list(EVENT_KINDS)},
                                    "text": {"type": "string"}}},
     "conex.LinkStats": {"title": "conex.LinkStats", "type": "object", "required": ["wall_s"],
                         "description": "ground-station monitor: link quality", "additionalProperties": True,

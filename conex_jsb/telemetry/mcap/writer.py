@@ -23,7 +23,7 @@ import orjson
 
 from ... import units
 from ..settings import McapSettings, load_settings
-from ..sink import CONTROLLER_COLUMNS, EventDetector, has_aircraft, n_rows, slack_masks, value
+from ..sink import CONTROLLER_COLUMNS, EVENT_KINDS, EventDetector, has_aircraft, n_rows, slack_masks, value
 from . import foxglove as fg
 from . import render
 from .chunkfile import McapFile
@@ -498,7 +498,7 @@ class McapSink:
 
     @staticmethod
     def _event_msg(t_s: float, kind: str, text: str) -> dict:
-        return {"t_s": float(t_s), "kind": kind if kind in ("controller", "slack", "divergence", "run") else "other",
+        return {"t_s": float(t_s), "kind": kind if kind in EVENT_KINDS else "other",
                 "text": str(text)}
 
     def event(self, t_s: float, kind: str, text: str) -> None:

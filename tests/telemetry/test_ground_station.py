@@ -1,0 +1,189 @@
+"""A ground station operates the controllers of a paced run through the user's command (`conex-jsb tunnel
+... --mavlink udpout:... --realtime F`): pymavlink's mavutil on real UDP on 127.0.0.1 lists the controller
+parameters, is refused an out-of-range gain, engages the ACH and watches the yaw LCO die in ATTITUDE;
+MAVProxy fetches the list; a flood of garbage datagrams changes nothing. The MCAP is read back with the
+mcap reader."""
+
+import json
+import math
+import os
+import shutil
+import socket
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+from mcap.reader import make_reader
+from pymavlink import mavutil
+
+CLI = shutil.which("conex-jsb") or str(Path(sys.executable).parent / "conex-jsb")
+MAVPROXY = shutil.which("mavproxy.py") or str(Path(sys.executable).parent / "mavproxy.py")
+NAMES = {"ACH_ENABLE", "ACH_K", "ACH_ZETA", "ACH_OMEGA", "CLC_ENABLE", "CLC_KP", "CLC_KI"}
+PACE = 5.0          # x real time: 80 simulated seconds in 16 s
+
+
+def _tunnel(tmp_path, port, duration_s, pace, *extra):
+    cmd = [CLI, "tunnel", "--airspeed", "78", "--duration", str(duration_s), "--perturb", "psi_deg=8",
+           "--ach", "lagged-roll", "--ach-on", "100000", "--cable-length-control", "--clc-on", "100000",
+           "--out", str(tmp_path / "run.csv"), "--no-progress", *extra]
+    if port is not None:
+        cmd += ["--mavlink", f"udpout:127.0.0.1:{port}", "--realtime", str(pace)]
+    return subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+
+
+class Station:
+    """The ground station's side: one mavutil connection, every ATTITUDE and STATUSTEXT kept."""
+
+    def __init__(self, port):
+        self.conn = mavutil.mavlink_connection(f"udpin:127.0.0.1:{port}", dialect="common", source_system=255)
+        self.conn.port.setsockopt(socket.SOL_SOCKET, socket.SO_RCVBUF, 1 << 22)   # a loaded test machine
+        self.attitude, self.texts, self.params, self.sys_status = [], [], {}, []
+
+    def wait(self, pred, timeout_s, what):
+        end = time.monotonic() + timeout_s
+        while time.monotonic() < end:
+            m = self.conn.recv_match(blocking=True, timeout=0.05)
+            if m is None or m.get_type() == "BAD_DATA":
+                continue
+            k = m.get_type()
+            if k == "ATTITUDE":
+                self.attitude.append((m.time_boot_ms / 1000.0, m.yaw))
+            elif k == "STATUSTEXT":
+                self.texts.append((m.severity, m.text))
+            elif k == "PARAM_VALUE":
+                self.params[m.param_id] = (m.param_value, m.param_count, m.param_index)
+            elif k == "SYS_STATUS":
+                self.sys_status.append((time.monotonic(), m))
+            if pred(m):
+                return m
+        raise AssertionError(f"timed out after {timeout_s} s waiting for {what}; "
+                             f"texts {self.texts[-5:]}, params {sorted(self.params)}")
+
+    def t_sim(self):
+        return self.attitude[-1][0] if self.attitude else -1.0
+
+    def yaw_amplitude_deg(self, t0, t1):
+        y = np.array([yaw for t, yaw in self.attitude if t0 <= t < t1])
+        assert len(y) > 20, (t0, t1, len(y))
+        return math.degrees(0.5 * np.ptp(y))
+
+    def set(self, name, value):
+        self.conn.mav.param_set_send(1, 1, name.encode(), value, mavutil.mavlink.MAV_PARAM_TYPE_REAL32)
+
+
+def test_ground_station_lists_refuses_and_engages_the_ach(tmp_path, udp_port):
+    st = Station(udp_port)
+    log = tmp_path / "run.mcap"
+    proc = _tunnel(tmp_path, udp_port, 80, PACE, "--mcap", str(log))
+    try:
+        st.wait(lambda m: m.get_type() == "HEARTBEAT", 30, "HEARTBEAT")
+        st.wait(lambda m: m.get_type() == "ATTITUDE", 10, "ATTITUDE")     # the simulation steps
+        st.conn.mav.param_request_list_send(1, 1)
+        st.wait(lambda m: len(st.params) and len(st.params) == next(iter(st.params.values()))[1], 10,
+                "every PARAM_VALUE")
+        assert NAMES <= set(st.params), sorted(st.params)
+        assert st.params["ACH_ENABLE"][0] == 0.0 and st.params["CLC_ENABLE"][0] == 0.0
+        assert sorted(i for _, _, i in st.params.values()) == list(range(len(st.params)))
+        k_old = st.params["ACH_K"][0]
+        assert abs(k_old) > 0
+        st.conn.mav.param_request_read_send(1, 1, b"ACH_ZETA", -1)
+        st.wait(lambda m: m.get_type() == "PARAM_VALUE" and m.param_id == "ACH_ZETA", 5, "ACH_ZETA")
+
+        # out of range: refused, named with its range, the old value echoed
+        st.params.pop("ACH_K")
+        st.set("ACH_K", 1e5)
+        st.wait(lambda m: m.get_type() == "STATUSTEXT" and m.text.startswith("ACH_K="), 5, "the refusal")
+        sev, text = st.texts[-1]
+        assert text == "ACH_K=100000 refused; allowed [-10000, 10000]", text
+        assert sev == mavutil.mavlink.MAV_SEVERITY_WARNING
+        st.wait(lambda m: m.get_type() == "PARAM_VALUE" and m.param_id == "ACH_K", 5, "ACH_K echo")
+        assert st.params["ACH_K"][0] == pytest.approx(k_old, rel=1e-6)
+
+        # let the LCO show (it has grown from the 8 deg start by 10 s), then engage the ACH
+        st.wait(lambda m: st.t_sim() >= 18.0, 30, "18 s of simulated time")
+        before = st.yaw_amplitude_deg(8.0, 18.0)
+        st.set("ACH_ENABLE", 1)
+        st.wait(lambda m: m.get_type() == "PARAM_VALUE" and m.param_id == "ACH_ENABLE", 5, "ACH_ENABLE echo")
+        t_on = st.t_sim()
+        assert st.params["ACH_ENABLE"][0] == 1.0
+        assert any(t == "ACH_ENABLE = 1 (was 0)" for _, t in st.texts), st.texts
+        st.wait(lambda m: st.t_sim() >= t_on + 60.0, 60, "60 s after engaging")
+        after = st.yaw_amplitude_deg(t_on + 50.0, t_on + 60.0)
+        assert before > 5.0, before
+        assert after <= 0.2 * before, f"yaw LCO {before:.2f} deg before, {after:.2f} deg 50-60 s after ACH_ENABLE"
+        # SYS_STATUS at 1 Hz of wall time
+        ts = [t for t, _ in st.sys_status]
+        assert len(ts) >= 10 and 0.8 < np.median(np.diff(ts)) < 1.2, np.diff(ts)
+        out, err = proc.communicate(timeout=60)
+        assert proc.returncode == 0, err
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+        st.conn.close()
+    with log.open("rb") as fh:
+        events = [json.loads(m.data) for _, ch, m in make_reader(fh).iter_messages(topics=["/conex/events"])]
+    params = [e["text"] for e in events if e["kind"] == "param"]
+    assert params == ["ACH_K=100000 refused; allowed [-10000, 10000]", "ACH_ENABLE = 1 (was 0)"], events
+
+
+def test_mavproxy_fetches_the_parameter_list(tmp_path, udp_port):
+    """MAVProxy (non-interactive, ``param fetch``) receives every controller parameter and saves them."""
+    sim = _tunnel(tmp_path, udp_port, 40, 2.0)
+    mpx = subprocess.Popen([MAVPROXY, f"--master=udpin:127.0.0.1:{udp_port}", "--non-interactive",
+                            f"--state-basedir={tmp_path}", "--default-modules=param", "--cmd=param fetch"],
+                           stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True, cwd=tmp_path)
+    parm = tmp_path / "mav.parm"
+    try:
+        end = time.monotonic() + 45
+        saved = {}
+        while time.monotonic() < end and mpx.poll() is None:
+            if parm.exists():
+                saved = dict(line.split() for line in parm.read_text().splitlines() if line.strip())
+                if NAMES <= set(saved):
+                    break
+            time.sleep(0.2)
+    finally:
+        for p in (mpx, sim):
+            if p.poll() is None:
+                p.terminate()
+        out = mpx.communicate(timeout=10)[0]
+        sim.communicate(timeout=10)
+    assert NAMES <= set(saved), f"MAVProxy saved {saved}; its output:\n{out}"
+    assert "Received 12 parameters" in out, out
+    assert float(saved["ACH_ENABLE"]) == 0.0 and float(saved["ACH_K"]) == pytest.approx(23.3, rel=1e-6)
+
+
+def test_a_flood_of_garbage_changes_nothing(tmp_path, udp_port):
+    """20,000 random datagrams (a third starting like a MAVLink 2 frame) at the simulation's MAVLink port while a paced run flies: the recorded run is
+    the one without telemetry to the last digit, ATTITUDE keeps coming, SYS_STATUS counts the garbage."""
+    (tmp_path / "ref").mkdir()
+    ref = _tunnel(tmp_path / "ref", None, 24, None, "--ach-on", "3")
+    st = Station(udp_port)
+    proc = _tunnel(tmp_path, udp_port, 24, 4.0, "--ach-on", "3")
+    rng = np.random.default_rng(1)
+    flood = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+    try:
+        st.wait(lambda m: m.get_type() == "ATTITUDE", 30, "ATTITUDE")
+        sim_addr = next(iter(st.conn.clients))
+        for i in range(20000):
+            junk = rng.integers(0, 256, int(rng.integers(1, 280)), dtype=np.uint8).tobytes()
+            if i % 3 == 0:
+                junk = b"\xfd" + junk           # looks like the start of a MAVLink 2 frame
+            flood.sendto(junk, sim_addr)
+        st.wait(lambda m: m.get_type() == "SYS_STATUS" and m.errors_comm > 0, 10, "SYS_STATUS counting the garbage")
+        n_after, t_end = len(st.attitude), time.monotonic() + 2.0
+        st.wait(lambda m: time.monotonic() > t_end, 5, "2 s more of the stream")
+        assert len(st.attitude) - n_after >= 70, len(st.attitude) - n_after   # 50 Hz of wall time went on
+        out, err = proc.communicate(timeout=60)
+        assert proc.returncode == 0, err
+    finally:
+        flood.close()
+        if proc.poll() is None:
+            proc.kill()
+        st.conn.close()
+    ref.communicate(timeout=60)
+    assert ref.returncode == 0
+    assert (tmp_path / "run.csv").read_bytes() == (tmp_path / "ref" / "run.csv").read_bytes()
