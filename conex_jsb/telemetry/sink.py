@@ -41,6 +41,11 @@ AIRCRAFT_COLUMNS = ("lat_deg", "lon_deg", "alt_ft")
 EVENT_KINDS = ("controller", "slack", "divergence", "run", "param", "other")
 
 
+def is_refusal(kind: str, text: str) -> bool:
+    """A ``param`` event that reports a refused set (shown as a warning: STATUSTEXT, foxglove.Log)."""
+    return kind == "param" and ("refused" in text or "no such parameter" in text)
+
+
 @runtime_checkable
 class TelemetrySink(Protocol):
     def open(self, meta: Mapping[str, Any]) -> None: ...

@@ -28,7 +28,7 @@ import numpy as np
 from ... import units
 from ..mcap.foxglove import quat_from_euler_321, rotate
 from ..settings import MavlinkSettings, load_settings
-from ..sink import EventDetector, has_aircraft, value
+from ..sink import EventDetector, has_aircraft, is_refusal, value
 from .params import MAV_PARAM_TYPE_REAL32, ParamLink
 
 #: Values mirrored as NAMED_VALUE_FLOAT: MAVLink name (<= 10 chars) -> sample column.
@@ -322,9 +322,7 @@ class MavlinkSink:
 
     def _statustext(self, mav, kind: str, text: str) -> None:
         """A parameter event's text starts with the parameter's name: no kind prefix (50 characters)."""
-        sev = MAV_SEVERITY.get(kind, 6)
-        if kind == "param" and ("refused" in text or "no such parameter" in text):
-            sev = MAV_SEVERITY_WARNING
+        sev = MAV_SEVERITY_WARNING if is_refusal(kind, text) else MAV_SEVERITY.get(kind, 6)
         txt = (text if kind == "param" else f"{kind}: {text}").encode()[:50]
         self._send(mav, "STATUSTEXT", mav.statustext_encode(sev, txt))
 

@@ -10,6 +10,8 @@ from __future__ import annotations
 import math
 from typing import Any
 
+from ..sink import is_refusal
+
 # -- schema building blocks ----------------------------------------------------
 
 
@@ -172,11 +174,36 @@ def scene_update_schema() -> dict:
         "entities": _array(entity, "Scene entities to add or replace")})
 
 
+#: foxglove.Log's levels (name, value)
+LOG_LEVELS = (("UNKNOWN", 0), ("DEBUG", 1), ("INFO", 2), ("WARNING", 3), ("ERROR", 4), ("FATAL", 5))
+#: the level of each event kind (sink.EVENT_KINDS); a refused parameter is a WARNING (log_message)
+EVENT_LEVEL = {"divergence": 4, "slack": 3, "controller": 2, "param": 2, "run": 2, "other": 2}
+
+
+def log_schema() -> dict:
+    return _obj("foxglove.Log", "A log message", {
+        "timestamp": _time("Timestamp of log message"),
+        "level": _enum("foxglove.LogLevel", "Log level", [
+            ("UNKNOWN", 0, "Unknown log level"), ("DEBUG", 1, "Debug log level"), ("INFO", 2, "Info log level"),
+            ("WARNING", 3, "Warning log level"), ("ERROR", 4, "Error log level"), ("FATAL", 5, "Fatal log level")]),
+        "message": {"type": "string", "description": "Log message"},
+        "name": {"type": "string", "description": "Process or node name"},
+        "file": {"type": "string", "description": "Filename"},
+        "line": {"type": "integer", "minimum": 0, "description": "Line number in the file"}})
+
+
 # -- message builders ----------------------------------------------------------
 
 
 def stamp(t_ns: int) -> dict:
     return {"sec": t_ns // 1_000_000_000, "nsec": t_ns % 1_000_000_000}
+
+
+def log_message(t_ns: int, kind: str, text: str) -> dict:
+    """An event (sink.EventDetector, a run's ``event``) as foxglove.Log; ``name`` carries the kind."""
+    level = 3 if is_refusal(kind, text) else EVENT_LEVEL.get(kind, 2)
+    return {"timestamp": stamp(t_ns), "level": level, "message": str(text), "name": f"conex/{kind}",
+            "file": "", "line": 0}
 
 
 def quat_from_euler_321(phi_rad: float, theta_rad: float, psi_rad: float) -> dict:

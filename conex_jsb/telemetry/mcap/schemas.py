@@ -82,7 +82,8 @@ def schema_bytes(name: str) -> bytes:
     from . import foxglove
 
     return json.dumps({"foxglove.FrameTransform": foxglove.frame_transform_schema,
-                       "foxglove.SceneUpdate": foxglove.scene_update_schema}[name]()).encode()
+                       "foxglove.SceneUpdate": foxglove.scene_update_schema,
+                       "foxglove.Log": foxglove.log_schema}[name]()).encode()
 
 
 #: topic -> schema name
@@ -94,6 +95,7 @@ TOPICS = {
     "/conex/controllers": "conex.Controllers",
     "/conex/aircraft": "conex.AircraftState",
     "/conex/events": "conex.Event",
+    "/log": "foxglove.Log",
     "/tf": "foxglove.FrameTransform",
     "/scene": "foxglove.SceneUpdate",
     "/monitor/link": "conex.LinkStats",

@@ -469,6 +469,8 @@ class McapSink:
             w.commit(end, ix[0, :k], ix[1, :k], ix[2, :k])
             self.messages_written += k
             self._maybe_flush_locked()
+        for i, kind, text in events:            # rare: the Log panel's copy goes the plain way
+            self.add("/log", int(ns[i]), fg.log_message(int(ns[i]), kind, text))
 
     def _due_rows(self, t: np.ndarray, attr: str, hz: float, what: str) -> np.ndarray:
         """Rows due at ``hz`` of simulation time (0: every row) after the last
@@ -502,7 +504,10 @@ class McapSink:
                 "text": str(text)}
 
     def event(self, t_s: float, kind: str, text: str) -> None:
-        self.add("/conex/events", t_ns(t_s), self._event_msg(t_s, kind, text))
+        """``/conex/events`` (conex.Event) and its copy for Foxglove's Log panel, ``/log`` (foxglove.Log)."""
+        ns = t_ns(t_s)
+        self.add("/conex/events", ns, self._event_msg(t_s, kind, text))
+        self.add("/log", ns, fg.log_message(ns, kind, text))
 
     def close(self) -> None:
         self._stop.set()                      # the timer thread ends on its own (not waited for: joining
