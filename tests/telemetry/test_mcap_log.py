@@ -96,10 +96,17 @@ def test_scene_draws_container_cables_and_helicopter(log):
     assert first["lines"][0]["thickness"] > last["lines"][0]["thickness"]
     assert last["lines"][0]["color"]["a"] < 1.0 and last["lines"][2]["color"]["a"] == 1.0
     cube = next(e for e in scenes[0]["entities"] if e["id"] == "container")["cubes"][0]
-    assert (cube["size"]["x"], cube["size"]["y"], cube["size"]["z"]) == (8.0, 6.0, 6.0)
+    # Foxglove's 3D panel works in metres: the 8 x 6 x 6 ft box is 2.44 x 1.83 x 1.83 m
+    assert (cube["size"]["x"], cube["size"]["y"], cube["size"]["z"]) == pytest.approx((2.4384, 1.8288, 1.8288),
+                                                                                     abs=1e-12)
     tfs = [m for _, _, m in c.iter_json("/tf")]
     assert {(t["parent_frame_id"], t["child_frame_id"]) for t in tfs} >= {
         ("world", "ned"), ("ned", "load"), ("ned", "aircraft")}
+    # the load's place in metres: the sample's x_ft, y_ft, z_ft times 0.3048
+    load_tf = next(t for t in tfs if t["child_frame_id"] == "load")
+    s0 = samples[0]
+    assert [load_tf["translation"][k] for k in "xyz"] == pytest.approx(
+        [0.3048 * s0[k] for k in ("x_ft", "y_ft", "z_ft")], rel=1e-12)
 
 
 def test_events_and_run_config(log):

@@ -119,6 +119,21 @@ _SCENE_INPUTS = (
 )
 
 
+#: Foxglove's 3D panel works in metres: the scene's lengths (computed in ft) are drawn in m.
+M_PER_FT = units.from_internal(1.0, "m")
+
+
+@functools.lru_cache(maxsize=8)
+def _length_leaves(n_leaves: int) -> np.ndarray:
+    """Which of the scene's leaves (``_scene_leaves``' order) are lengths: the c.g., the aircraft's place,
+    per cable the hook, the lift point and the thickness, the two hooks (not the quaternions, colours)."""
+    n_lift = (n_leaves - 20) // 11
+    mask = [True] * 3 + [False] * 4 + [True] * 3 + [False] * 4
+    mask += ([True] * 6 + [False] * 4 + [True]) * n_lift + [True] * 6
+    assert len(mask) == n_leaves
+    return np.array(mask)
+
+
 def _json_key(k: str) -> bytes:
     return json.dumps(k).encode()
 
@@ -529,6 +544,7 @@ class McapSink:
         leaves = self._scene_leaves(s, slack_mask, aircraft)
         if leaves is None:
             return []
+        leaves = [v * M_PER_FT if m else v for v, m in zip(leaves, _length_leaves(len(leaves)).tolist())]
         t = ns / NS_PER_S
         heli = t - self._last_heli_t >= 1.0 or t < self._last_heli_t   # static shape: once a second is enough
         if heli:
@@ -577,6 +593,7 @@ class McapSink:
         render.scene_leaves(inp, np.ascontiguousarray(masks[rows], dtype=np.int64), lift,
                             np.array([0.0, 0.0, -g.cg_below_centre_ft]), g.weight_lb,
                             bool(has_aircraft(cols) and "ac_x_ft" in cols), out, ok)
+        out[:, _length_leaves(out.shape[1])] *= M_PER_FT
         return out, ok
 
     def _scene_leaves(self, s: Mapping[str, float], slack_mask: int, aircraft: bool | None = None
@@ -648,11 +665,13 @@ class McapSink:
             hook, end, col, (thick,) = nx(3), nx(3), nx(4), nx(1)
             lines.append(fg.line([hook, end], fg.color(*col), thick))
         fwd, rear = nx(3), nx(3)
-        c_off = (0.0, 0.0, -g.cg_below_centre_ft)
+        m = M_PER_FT
+        c_off_m = (0.0, 0.0, -g.cg_below_centre_ft * m)
         container = ent("load", "container", cubes=[{
-            "pose": fg.pose(c_off), "size": fg.vec(*g.size_ft), "color": fg.color(0.8, 0.55, 0.2, 0.9)}])
+            "pose": fg.pose(c_off_m), "size": fg.vec(*(v * m for v in g.size_ft)),
+            "color": fg.color(0.8, 0.55, 0.2, 0.9)}])
         cables = ent("ned", "cables", lines=lines, spheres=[
-            {"pose": fg.pose(h), "size": fg.vec(0.6, 0.6, 0.6), "color": fg.color(0.9, 0.9, 0.9, 1.0)}
+            {"pose": fg.pose(h), "size": fg.vec(0.6 * m, 0.6 * m, 0.6 * m), "color": fg.color(0.9, 0.9, 0.9, 1.0)}
             for h in (fwd, rear)])
         ents = [container, cables]
         if heli:
@@ -687,7 +706,7 @@ class McapSink:
     _HELI = None
 
     def _helicopter(self, ns: int) -> dict:
-        """A schematic tandem-rotor outline in the aircraft frame (x fwd, y right, z down; ft):
+        """A schematic tandem-rotor outline in the aircraft frame (x fwd, y right, z down; given in ft, drawn in m):
         fuselage plan and side view, two rotor discs. Origin between the hooks."""
         if McapSink._HELI is None:
             top = [(26, -6, -0.5), (26, 6, -0.5), (-25, 6, -0.5), (-25, -6, -0.5)]
@@ -695,9 +714,11 @@ class McapSink:
                     (-25, 0, 0)]
             McapSink._HELI = (top, side)
         top, side = McapSink._HELI
+        m = M_PER_FT                                   # drawn in metres
+        top, side = ([tuple(c * m for c in p) for p in pts] for pts in (top, side))
         grey = fg.color(0.3, 0.5, 0.35, 1.0)
-        discs = [{"pose": fg.pose((x, 0.0, z)), "size": fg.vec(60.0, 60.0, 0.3), "bottom_scale": 1.0,
+        discs = [{"pose": fg.pose((x * m, 0.0, z * m)), "size": fg.vec(60.0 * m, 60.0 * m, 0.3 * m), "bottom_scale": 1.0,
                   "top_scale": 1.0, "color": fg.color(0.5, 0.5, 0.5, 0.25)} for x, z in ((20.0, -15.0), (-20.0, -19.0))]
-        return fg.entity(ns, "aircraft", "helicopter", lines=[fg.line(top, grey, 0.2, kind=1),
-                                                               fg.line(side, grey, 0.2, kind=1)],
+        return fg.entity(ns, "aircraft", "helicopter", lines=[fg.line(top, grey, 0.2 * m, kind=1),
+                                                               fg.line(side, grey, 0.2 * m, kind=1)],
                          cylinders=discs)
