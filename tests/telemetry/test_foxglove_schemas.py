@@ -5,7 +5,7 @@ import json
 
 import jsonschema
 import pytest
-from foxglove_schemas_protobuf import FrameTransform_pb2, Log_pb2, SceneUpdate_pb2
+from foxglove_schemas_protobuf import FrameTransform_pb2, LocationFix_pb2, Log_pb2, SceneUpdate_pb2
 from google.protobuf.descriptor import FieldDescriptor as FD
 from mcap.reader import make_reader
 
@@ -58,6 +58,7 @@ def _compare(js: dict, desc, where: str, out: list[str]) -> None:
 
 
 @pytest.mark.parametrize("name, desc", [("foxglove.Log", Log_pb2.Log.DESCRIPTOR),
+                                        ("foxglove.LocationFix", LocationFix_pb2.LocationFix.DESCRIPTOR),
                                         ("foxglove.FrameTransform", FrameTransform_pb2.FrameTransform.DESCRIPTOR),
                                         ("foxglove.SceneUpdate", SceneUpdate_pb2.SceneUpdate.DESCRIPTOR)])
 def test_schema_matches_foxglove_published_definition(name, desc):
@@ -101,3 +102,30 @@ def test_a_log_message_for_every_event(tmp_path):
     assert by_text["ACH_K=100000 refused; allowed [-10000, 10000]"][1]["level"] == 3
     t, m = by_text["ACH on"]
     assert t == m["timestamp"]["sec"] * 10**9 + m["timestamp"]["nsec"] == 1_000_000_000
+
+
+def test_a_flight_has_location_fixes_per_row_and_per_chunk(tmp_path):
+    """Samples with lat_deg/lon_deg/alt_ft (a host flight) give foxglove.LocationFix at the scene rate, the
+    same from write and from write_columns, altitude in metres."""
+    rows = synthetic_run(2.0, aircraft=True)
+    fixes = {}
+    for how in ("rows", "columns"):
+        path = tmp_path / f"{how}.mcap"
+        sink = McapSink(path)
+        sink.open({})
+        if how == "rows":
+            for s in rows:
+                sink.write(s)
+        else:
+            sink.write_columns({k: [s[k] for s in rows] for k in rows[0]})
+        sink.close()
+        with path.open("rb") as fh:
+            got = [(m.log_time, json.loads(m.data), json.loads(sc.data))
+                   for sc, _, m in make_reader(fh).iter_messages(topics=["/location"])]
+        for _, fix, schema in got:
+            jsonschema.validate(fix, schema)
+        fixes[how] = [(t, f) for t, f, _ in got]
+    assert len(fixes["rows"]) >= 20 and fixes["rows"] == fixes["columns"]
+    t, f = fixes["rows"][0]
+    assert (f["latitude"], f["longitude"]) == (rows[0]["lat_deg"], rows[0]["lon_deg"])
+    assert f["altitude"] == pytest.approx(rows[0]["alt_ft"] * 0.3048, rel=1e-12)

@@ -192,6 +192,31 @@ def log_schema() -> dict:
         "line": {"type": "integer", "minimum": 0, "description": "Line number in the file"}})
 
 
+def location_fix_schema() -> dict:
+    kv = _obj("foxglove.KeyValuePair", "A key with its associated value", {
+        "key": {"type": "string", "description": "Key"}, "value": {"type": "string", "description": "Value"}})
+    return _obj("foxglove.LocationFix", "A navigation satellite fix for any Global Navigation Satellite System", {
+        "timestamp": _time("Timestamp of the message"),
+        "frame_id": {"type": "string", "description": "Frame for the sensor; the latitude and longitude "
+                                                      "properties are at the origin of this frame"},
+        "latitude": _num("Latitude in degrees"),
+        "longitude": _num("Longitude in degrees"),
+        "altitude": _num("Altitude in meters"),
+        "position_covariance": {"type": "array", "items": {"type": "number"}, "minItems": 9, "maxItems": 9,
+                                "description": "Position covariance (m^2) in the ENU frame, row-major 3x3"},
+        "position_covariance_type": _enum("foxglove.PositionCovarianceType", "Type of covariance", [
+            ("UNKNOWN", 0, "Unknown position covariance type"),
+            ("APPROXIMATED", 1, "Position covariance is approximated"),
+            ("DIAGONAL_KNOWN", 2, "Position covariance is per-axis, so put it along the diagonal"),
+            ("KNOWN", 3, "Position covariance of the fix is known")]),
+        "heading": _num("Heading in degrees, clockwise from north (optional)"),
+        "velocity": _vector3("Velocity in the ENU frame, m/s (optional)"),
+        "color": _color("Color used to visualize the location (optional)"),
+        "metadata": _array(kv, "Additional user-provided metadata (optional)")},
+        required=["timestamp", "frame_id", "latitude", "longitude", "altitude", "position_covariance",
+                  "position_covariance_type"])
+
+
 # -- message builders ----------------------------------------------------------
 
 
@@ -204,6 +229,13 @@ def log_message(t_ns: int, kind: str, text: str) -> dict:
     level = 3 if is_refusal(kind, text) else EVENT_LEVEL.get(kind, 2)
     return {"timestamp": stamp(t_ns), "level": level, "message": str(text), "name": f"conex/{kind}",
             "file": "", "line": 0}
+
+
+def location_fix(t_ns: int, lat_deg: float, lon_deg: float, alt_m: float, heading_deg: float) -> dict:
+    """The aircraft's position for the Map panel; no covariance known (the simulation's own state)."""
+    return {"timestamp": stamp(t_ns), "frame_id": "aircraft", "latitude": float(lat_deg),
+            "longitude": float(lon_deg), "altitude": float(alt_m), "position_covariance": [0.0] * 9,
+            "position_covariance_type": 0, "heading": float(heading_deg) % 360.0}
 
 
 def quat_from_euler_321(phi_rad: float, theta_rad: float, psi_rad: float) -> dict:

@@ -83,7 +83,8 @@ def schema_bytes(name: str) -> bytes:
 
     return json.dumps({"foxglove.FrameTransform": foxglove.frame_transform_schema,
                        "foxglove.SceneUpdate": foxglove.scene_update_schema,
-                       "foxglove.Log": foxglove.log_schema}[name]()).encode()
+                       "foxglove.Log": foxglove.log_schema,
+                       "foxglove.LocationFix": foxglove.location_fix_schema}[name]()).encode()
 
 
 #: topic -> schema name
@@ -96,6 +97,7 @@ TOPICS = {
     "/conex/aircraft": "conex.AircraftState",
     "/conex/events": "conex.Event",
     "/log": "foxglove.Log",
+    "/location": "foxglove.LocationFix",
     "/tf": "foxglove.FrameTransform",
     "/scene": "foxglove.SceneUpdate",
     "/monitor/link": "conex.LinkStats",

@@ -358,6 +358,8 @@ class McapSink:
         if t - self._last_scene_t >= 1.0 / self.settings.scene_rate_hz * 0.999999:
             self._last_scene_t = t
             self._write_scene(sample, ns, mask)
+            if "lat_deg" in sample:
+                self._write_location(ns, sample)
 
     def _flat_layout(self, keys_ctrl: tuple[str, ...], keys_ac: tuple[str, ...], present
                      ) -> tuple[render.Layout, list[str]]:
@@ -486,6 +488,10 @@ class McapSink:
             self._maybe_flush_locked()
         for i, kind, text in events:            # rare: the Log panel's copy goes the plain way
             self.add("/log", int(ns[i]), fg.log_message(int(ns[i]), kind, text))
+        if "lat_deg" in cols and len(scene_rows):    # host flights: the Map panel's fix, at the scene rate
+            keys = [k for k in ("lat_deg", "lon_deg", "alt_ft", "ac_psi_deg") if k in cols]
+            for i in scene_rows.tolist():
+                self._write_location(int(ns[i]), {k: float(cols[k][i]) for k in keys})
 
     def _due_rows(self, t: np.ndarray, attr: str, hz: float, what: str) -> np.ndarray:
         """Rows due at ``hz`` of simulation time (0: every row) after the last
@@ -517,6 +523,12 @@ class McapSink:
     def _event_msg(t_s: float, kind: str, text: str) -> dict:
         return {"t_s": float(t_s), "kind": kind if kind in EVENT_KINDS else "other",
                 "text": str(text)}
+
+    def _write_location(self, ns: int, s: Mapping[str, float]) -> None:
+        lat, lon = value(s, "lat_deg"), value(s, "lon_deg")
+        if math.isfinite(lat) and math.isfinite(lon):
+            self.add("/location", ns, fg.location_fix(ns, lat, lon, value(s, "alt_ft", 0.0) * M_PER_FT,
+                                                      value(s, "ac_psi_deg", 0.0)))
 
     def event(self, t_s: float, kind: str, text: str) -> None:
         """``/conex/events`` (conex.Event) and its copy for Foxglove's Log panel, ``/log`` (foxglove.Log)."""
