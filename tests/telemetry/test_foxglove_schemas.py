@@ -129,3 +129,32 @@ def test_a_flight_has_location_fixes_per_row_and_per_chunk(tmp_path):
     t, f = fixes["rows"][0]
     assert (f["latitude"], f["longitude"]) == (rows[0]["lat_deg"], rows[0]["lon_deg"])
     assert f["altitude"] == pytest.approx(rows[0]["alt_ft"] * 0.3048, rel=1e-12)
+
+
+def test_the_shipped_layout_names_only_channels_and_fields_the_log_has():
+    """foxglove_layout.json (in the package): 3D on the scene following the load's frame, plots of
+    attitude, hook forces and tensions, the Log panel on /log, the map on /location; each plotted
+    path is a field of its topic's schema."""
+    from importlib import resources
+
+    from conex_jsb.telemetry.mcap.schemas import SCHEMAS
+
+    layout = json.loads(resources.files("conex_jsb.telemetry.mcap").joinpath("foxglove_layout.json").read_text())
+    panels = layout["configById"]
+    kinds = {pid.split("!")[0] for pid in panels}
+    assert {"3D", "Plot", "Log", "map"} <= kinds
+
+    def leaves(node):
+        return [node] if isinstance(node, str) else leaves(node["first"]) + leaves(node["second"])
+
+    assert sorted(leaves(layout["layout"])) == sorted(panels)      # every panel is placed, none twice
+    plotted = set()
+    for pid, cfg in panels.items():
+        for p in cfg.get("paths", []):
+            topic, _, field = p["value"].partition(".")
+            assert field in SCHEMAS[TOPICS[topic]]["properties"], p["value"]
+            plotted.add(field)
+    assert {"phi_deg", "theta_deg", "psi_deg", "tau_fwd_g", "tau_rear_g", "T1_lb", "T4_lb"} <= plotted
+    assert panels["Log!events"]["topicToRender"] == "/log" and TOPICS["/log"] == "foxglove.Log"
+    assert panels["3D!conex"]["followTf"] == "load" and panels["3D!conex"]["topics"]["/scene"]["visible"]
+    assert TOPICS[panels["map!flight"]["followTopic"]] == "foxglove.LocationFix"
