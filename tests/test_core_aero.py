@@ -86,17 +86,20 @@ def test_rate_damping_is_absent_by_default_and_opposes_rotation():
     assert m1[2] - m0[2] == pytest.approx(qsl * -0.5 * 0.2 * ap.l_ref_ft / 200.0)
 
 
-def test_side_force_slope_is_absent_by_default_and_linear_in_small_sideslip():
-    """MODEL.md's cross-flow drag has zero side-force slope at beta = 0; the optional CY_beta term adds
-    qbar S_ref CY_beta beta for small beta (opposing the side velocity when negative), nothing at 90 deg,
-    and acts at the box centre (a roll moment with the c.g. below it)."""
-    cfg = load_config("conex-2k")
+def test_side_force_slope_is_absent_in_the_reference_preset_and_linear_in_small_sideslip():
+    """MODEL.md's cross-flow drag has zero side-force slope at beta = 0 (the reference preset keeps it absent;
+    the calibrated default carries one); the CY_beta term adds qbar S_ref CY_beta beta for small beta (opposing
+    the side velocity when negative), nothing at 90 deg, and acts at the box centre (a roll moment with the
+    c.g. below it)."""
+    cfg = load_config("conex-2k-reference")
     ap = kernel_params(cfg).aero
     assert ap.side_force_slope_per_rad == 0.0 and cfg.aero.side_force_slope_per_rad == 0.0
+    assert load_config("conex-2k").aero.side_force_slope_per_rad < 0.0
     cy = -0.6
     low_cg = {"load.cg_below_centre_ft": 0.5}         # the 2K's c.g. is at the centre; lower it to see the moment
-    ap = kernel_params(load_config("conex-2k", overrides=low_cg)).aero
-    sloped = kernel_params(load_config("conex-2k", overrides={**low_cg, "aero.side_force_slope_per_rad": cy})).aero
+    ap = kernel_params(load_config("conex-2k-reference", overrides=low_cg)).aero
+    sloped = kernel_params(load_config("conex-2k-reference",
+                                       overrides={**low_cg, "aero.side_force_slope_per_rad": cy})).aero
     v = 150.0
 
     def forces(params, beta_rad):
@@ -116,3 +119,20 @@ def test_side_force_slope_is_absent_by_default_and_linear_in_small_sideslip():
     f90a, _ = forces(ap, np.pi / 2)
     f90b, _ = forces(sloped, np.pi / 2)
     assert f90b[1] == pytest.approx(f90a[1], rel=1e-12)
+
+
+def test_printed_eq5_squares_the_second_order_coefficients():
+    """eq. (5) as printed: a2' = (a2 k)^2, b2' = (b2 k)^2, a1' = a1 k, b1' = b1 k; consistent: a_k k^k."""
+    from conex_jsb.load.aero import yaw_filter_coefficients
+    cons = kernel_params(load_config("conex-2k", overrides={"aero.unsteady_yaw.scaling": "consistent"})).aero
+    prin = kernel_params(load_config("conex-2k", overrides={"aero.unsteady_yaw.scaling": "printed"})).aero
+    v = 2.0 * cons.v_ref_fps                        # k = 1/2
+    b2c, b1c, dc, _ = yaw_filter_coefficients(v, cons)
+    b2p, b1p, dp, _ = yaw_filter_coefficients(v, prin)
+    assert b2c == pytest.approx(UY.b2_s2 / 4) and b1c == pytest.approx(UY.b1_s / 2) == b1p
+    assert b2p == pytest.approx((UY.b2_s2 / 2) ** 2)
+    assert dp == pytest.approx(((UY.a2_s2_per_deg / 2) ** 2 - UY.a0_per_deg * b2p) / b2p)
+    assert dc == pytest.approx((UY.a2_s2_per_deg - UY.a0_per_deg * UY.b2_s2) / UY.b2_s2)
+    # both keep the static slope a0 at DC
+    for ap in (cons, prin):
+        assert yaw_transfer_function(v, ap, np.array([0.0]))[0].real == pytest.approx(UY.a0_per_deg)
