@@ -82,7 +82,8 @@ def test_a_new_gain_scales_the_command_and_keeps_the_filter_state(cfg):
 
 
 def test_engaging_by_hand_in_a_closed_loop_run_kills_the_lco(cfg):
-    """ACH_ENABLE = 1 at 20 s (the ACH's own on-time is never): the yaw LCO falls >= 80 % within 30 s."""
+    """ACH_ENABLE = 1 at 20 s (the ACH's own on-time is never): the settled yaw LCO (about 4 deg at 78 kt on
+    the calibrated model) falls >= 80 % within 30 s."""
     ach = ach_settings(cfg, "lagged-roll", on_s=1e6)
     calls = []
 
@@ -97,6 +98,7 @@ def test_engaging_by_hand_in_a_closed_loop_run_kills_the_lco(cfg):
     psi = r.output("psi_rad")
     before = 0.5 * np.ptp(psi[(r.t_s >= 10) & (r.t_s < 20)])
     after = 0.5 * np.ptp(psi[(r.t_s >= 40) & (r.t_s < 50)])
-    assert np.degrees(before) > 5.0
+    a1, a2 = (0.5 * np.ptp(psi[(r.t_s >= t0) & (r.t_s < t0 + 5)]) for t0 in (10, 15))
+    assert np.degrees(before) > 2.0 and abs(a2 / a1 - 1) < 0.1, (np.degrees(a1), np.degrees(a2))  # a settled LCO
     assert after <= 0.2 * before, (np.degrees(before), np.degrees(after))
     assert np.all(r.signal("ach_y_cmd_ft")[r.t_s < 20.0] == 0.0)

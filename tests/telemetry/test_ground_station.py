@@ -102,7 +102,7 @@ def test_ground_station_lists_refuses_and_engages_the_ach(tmp_path, udp_port):
         st.wait(lambda m: m.get_type() == "PARAM_VALUE" and m.param_id == "ACH_K", 5, "ACH_K echo")
         assert st.params["ACH_K"][0] == pytest.approx(k_old, rel=1e-6)
 
-        # let the LCO show (it has grown from the 8 deg start by 10 s), then engage the ACH
+        # let the LCO show (from the 8 deg start it has settled by about 10 s), then engage the ACH
         st.wait(lambda m: st.t_sim() >= 18.0, 30, "18 s of simulated time")
         before = st.yaw_amplitude_deg(8.0, 18.0)
         st.set("ACH_ENABLE", 1)
@@ -112,7 +112,8 @@ def test_ground_station_lists_refuses_and_engages_the_ach(tmp_path, udp_port):
         assert any(t == "ACH_ENABLE = 1 (was 0)" for _, t in st.texts), st.texts
         st.wait(lambda m: st.t_sim() >= t_on + 60.0, 60, "60 s after engaging")
         after = st.yaw_amplitude_deg(t_on + 50.0, t_on + 60.0)
-        assert before > 5.0, before
+        a1, a2 = st.yaw_amplitude_deg(8.0, 13.0), st.yaw_amplitude_deg(13.0, 18.0)
+        assert before > 2.0 and abs(a2 / a1 - 1) < 0.1, (a1, a2)       # a settled LCO, not the start's transient
         assert after <= 0.2 * before, f"yaw LCO {before:.2f} deg before, {after:.2f} deg 50-60 s after ACH_ENABLE"
         # SYS_STATUS at 1 Hz of wall time
         ts = [t for t, _ in st.sys_status]
