@@ -36,8 +36,14 @@ CONTROLLER_COLUMNS = ("ach_cmd_ft", "ach_on", "clc_dL_ft", "clc_on")
 AIRCRAFT_PREFIX = "ac_"
 AIRCRAFT_COLUMNS = ("lat_deg", "lon_deg", "alt_ft")
 
-#: Event kinds the sinks know (others pass through as "other").
-EVENT_KINDS = ("controller", "slack", "divergence", "run", "other")
+#: Event kinds the sinks know (others pass through as "other"); "param": a ground station set a controller
+#: parameter (or was refused).
+EVENT_KINDS = ("controller", "slack", "divergence", "run", "param", "other")
+
+
+def is_refusal(kind: str, text: str) -> bool:
+    """A ``param`` event that reports a refused set (shown as a warning: STATUSTEXT, foxglove.Log)."""
+    return kind == "param" and ("refused" in text or "no such parameter" in text)
 
 
 @runtime_checkable

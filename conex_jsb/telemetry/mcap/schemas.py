@@ -3,6 +3,8 @@ from __future__ import annotations
 
 import json
 
+from ..sink import EVENT_KINDS
+
 _DESC = {
     "t_s": "simulation time since the run started, s",
     "airspeed_kt": "tunnel or flight airspeed, kt",
@@ -61,9 +63,10 @@ SCHEMAS: dict[str, dict] = {
                                  "lon_deg, alt_ft and ac_* channel of the sample",
                                  ("t_s", "lat_deg", "lon_deg", "alt_ft"), open_ended=True),
     "conex.Event": {"title": "conex.Event", "type": "object", "required": ["t_s", "kind", "text"],
-                    "description": "something happened: a controller switched, a cable went slack or taut, divergence",
+                    "description": "something happened: a controller switched, a cable went slack or taut, "
+                                   "divergence, a ground station set a controller parameter",
                     "properties": {"t_s": {"type": "number", "description": _DESC["t_s"]},
-                                   "kind": {"type": "string", "enum": ["controller", "slack", "divergence", "run", "other"]},
+                                   "kind": {"type": "string", "enum": list(EVENT_KINDS)},
                                    "text": {"type": "string"}}},
     "conex.LinkStats": {"title": "conex.LinkStats", "type": "object", "required": ["wall_s"],
                         "description": "ground-station monitor: link quality", "additionalProperties": True,
@@ -79,7 +82,9 @@ def schema_bytes(name: str) -> bytes:
     from . import foxglove
 
     return json.dumps({"foxglove.FrameTransform": foxglove.frame_transform_schema,
-                       "foxglove.SceneUpdate": foxglove.scene_update_schema}[name]()).encode()
+                       "foxglove.SceneUpdate": foxglove.scene_update_schema,
+                       "foxglove.Log": foxglove.log_schema,
+                       "foxglove.LocationFix": foxglove.location_fix_schema}[name]()).encode()
 
 
 #: topic -> schema name
@@ -91,6 +96,8 @@ TOPICS = {
     "/conex/controllers": "conex.Controllers",
     "/conex/aircraft": "conex.AircraftState",
     "/conex/events": "conex.Event",
+    "/log": "foxglove.Log",
+    "/location": "foxglove.LocationFix",
     "/tf": "foxglove.FrameTransform",
     "/scene": "foxglove.SceneUpdate",
     "/monitor/link": "conex.LinkStats",

@@ -23,7 +23,7 @@ import orjson
 
 from ... import units
 from ..settings import McapSettings, load_settings
-from ..sink import CONTROLLER_COLUMNS, EventDetector, has_aircraft, n_rows, slack_masks, value
+from ..sink import CONTROLLER_COLUMNS, EVENT_KINDS, EventDetector, has_aircraft, n_rows, slack_masks, value
 from . import foxglove as fg
 from . import render
 from .chunkfile import McapFile
@@ -117,6 +117,21 @@ _SCENE_INPUTS = (
     ("ac_phi_deg", 0.0, True), ("ac_theta_deg", 0.0, True), ("ac_psi_deg", 0.0, True),
     ("T1_lb", 0.0, False), ("T2_lb", 0.0, False), ("T3_lb", 0.0, False), ("T4_lb", 0.0, False),
 )
+
+
+#: Foxglove's 3D panel works in metres: the scene's lengths (computed in ft) are drawn in m.
+M_PER_FT = units.from_internal(1.0, "m")
+
+
+@functools.lru_cache(maxsize=8)
+def _length_leaves(n_leaves: int) -> np.ndarray:
+    """Which of the scene's leaves (``_scene_leaves``' order) are lengths: the c.g., the aircraft's place,
+    per cable the hook, the lift point and the thickness, the two hooks (not the quaternions, colours)."""
+    n_lift = (n_leaves - 20) // 11
+    mask = [True] * 3 + [False] * 4 + [True] * 3 + [False] * 4
+    mask += ([True] * 6 + [False] * 4 + [True]) * n_lift + [True] * 6
+    assert len(mask) == n_leaves
+    return np.array(mask)
 
 
 def _json_key(k: str) -> bytes:
@@ -342,6 +357,8 @@ class McapSink:
         if t - self._last_scene_t >= 1.0 / self.settings.scene_rate_hz * 0.999999:
             self._last_scene_t = t
             self._write_scene(sample, ns, mask)
+            if "lat_deg" in sample:
+                self._write_location(ns, sample)
 
     def _flat_layout(self, keys_ctrl: tuple[str, ...], keys_ac: tuple[str, ...], present
                      ) -> tuple[render.Layout, list[str]]:
@@ -468,6 +485,12 @@ class McapSink:
             w.commit(end, ix[0, :k], ix[1, :k], ix[2, :k])
             self.messages_written += k
             self._maybe_flush_locked()
+        for i, kind, text in events:            # rare: the Log panel's copy goes the plain way
+            self.add("/log", int(ns[i]), fg.log_message(int(ns[i]), kind, text))
+        if "lat_deg" in cols and len(scene_rows):    # host flights: the Map panel's fix, at the scene rate
+            keys = [k for k in ("lat_deg", "lon_deg", "alt_ft", "ac_psi_deg") if k in cols]
+            for i in scene_rows.tolist():
+                self._write_location(int(ns[i]), {k: float(cols[k][i]) for k in keys})
 
     def _due_rows(self, t: np.ndarray, attr: str, hz: float, what: str) -> np.ndarray:
         """Rows due at ``hz`` of simulation time (0: every row) after the last
@@ -497,11 +520,20 @@ class McapSink:
 
     @staticmethod
     def _event_msg(t_s: float, kind: str, text: str) -> dict:
-        return {"t_s": float(t_s), "kind": kind if kind in ("controller", "slack", "divergence", "run") else "other",
+        return {"t_s": float(t_s), "kind": kind if kind in EVENT_KINDS else "other",
                 "text": str(text)}
 
+    def _write_location(self, ns: int, s: Mapping[str, float]) -> None:
+        lat, lon = value(s, "lat_deg"), value(s, "lon_deg")
+        if math.isfinite(lat) and math.isfinite(lon):
+            self.add("/location", ns, fg.location_fix(ns, lat, lon, value(s, "alt_ft", 0.0) * M_PER_FT,
+                                                      value(s, "ac_psi_deg", 0.0)))
+
     def event(self, t_s: float, kind: str, text: str) -> None:
-        self.add("/conex/events", t_ns(t_s), self._event_msg(t_s, kind, text))
+        """``/conex/events`` (conex.Event) and its copy for Foxglove's Log panel, ``/log`` (foxglove.Log)."""
+        ns = t_ns(t_s)
+        self.add("/conex/events", ns, self._event_msg(t_s, kind, text))
+        self.add("/log", ns, fg.log_message(ns, kind, text))
 
     def close(self) -> None:
         self._stop.set()                      # the timer thread ends on its own (not waited for: joining
@@ -523,6 +555,7 @@ class McapSink:
         leaves = self._scene_leaves(s, slack_mask, aircraft)
         if leaves is None:
             return []
+        leaves = [v * M_PER_FT if m else v for v, m in zip(leaves, _length_leaves(len(leaves)).tolist())]
         t = ns / NS_PER_S
         heli = t - self._last_heli_t >= 1.0 or t < self._last_heli_t   # static shape: once a second is enough
         if heli:
@@ -571,6 +604,7 @@ class McapSink:
         render.scene_leaves(inp, np.ascontiguousarray(masks[rows], dtype=np.int64), lift,
                             np.array([0.0, 0.0, -g.cg_below_centre_ft]), g.weight_lb,
                             bool(has_aircraft(cols) and "ac_x_ft" in cols), out, ok)
+        out[:, _length_leaves(out.shape[1])] *= M_PER_FT
         return out, ok
 
     def _scene_leaves(self, s: Mapping[str, float], slack_mask: int, aircraft: bool | None = None
@@ -642,11 +676,13 @@ class McapSink:
             hook, end, col, (thick,) = nx(3), nx(3), nx(4), nx(1)
             lines.append(fg.line([hook, end], fg.color(*col), thick))
         fwd, rear = nx(3), nx(3)
-        c_off = (0.0, 0.0, -g.cg_below_centre_ft)
+        m = M_PER_FT
+        c_off_m = (0.0, 0.0, -g.cg_below_centre_ft * m)
         container = ent("load", "container", cubes=[{
-            "pose": fg.pose(c_off), "size": fg.vec(*g.size_ft), "color": fg.color(0.8, 0.55, 0.2, 0.9)}])
+            "pose": fg.pose(c_off_m), "size": fg.vec(*(v * m for v in g.size_ft)),
+            "color": fg.color(0.8, 0.55, 0.2, 0.9)}])
         cables = ent("ned", "cables", lines=lines, spheres=[
-            {"pose": fg.pose(h), "size": fg.vec(0.6, 0.6, 0.6), "color": fg.color(0.9, 0.9, 0.9, 1.0)}
+            {"pose": fg.pose(h), "size": fg.vec(0.6 * m, 0.6 * m, 0.6 * m), "color": fg.color(0.9, 0.9, 0.9, 1.0)}
             for h in (fwd, rear)])
         ents = [container, cables]
         if heli:
@@ -681,7 +717,7 @@ class McapSink:
     _HELI = None
 
     def _helicopter(self, ns: int) -> dict:
-        """A schematic tandem-rotor outline in the aircraft frame (x fwd, y right, z down; ft):
+        """A schematic tandem-rotor outline in the aircraft frame (x fwd, y right, z down; given in ft, drawn in m):
         fuselage plan and side view, two rotor discs. Origin between the hooks."""
         if McapSink._HELI is None:
             top = [(26, -6, -0.5), (26, 6, -0.5), (-25, 6, -0.5), (-25, -6, -0.5)]
@@ -689,9 +725,11 @@ class McapSink:
                     (-25, 0, 0)]
             McapSink._HELI = (top, side)
         top, side = McapSink._HELI
+        m = M_PER_FT                                   # drawn in metres
+        top, side = ([tuple(c * m for c in p) for p in pts] for pts in (top, side))
         grey = fg.color(0.3, 0.5, 0.35, 1.0)
-        discs = [{"pose": fg.pose((x, 0.0, z)), "size": fg.vec(60.0, 60.0, 0.3), "bottom_scale": 1.0,
+        discs = [{"pose": fg.pose((x * m, 0.0, z * m)), "size": fg.vec(60.0 * m, 60.0 * m, 0.3 * m), "bottom_scale": 1.0,
                   "top_scale": 1.0, "color": fg.color(0.5, 0.5, 0.5, 0.25)} for x, z in ((20.0, -15.0), (-20.0, -19.0))]
-        return fg.entity(ns, "aircraft", "helicopter", lines=[fg.line(top, grey, 0.2, kind=1),
-                                                               fg.line(side, grey, 0.2, kind=1)],
+        return fg.entity(ns, "aircraft", "helicopter", lines=[fg.line(top, grey, 0.2 * m, kind=1),
+                                                               fg.line(side, grey, 0.2 * m, kind=1)],
                          cylinders=discs)
