@@ -276,6 +276,10 @@ def main(argv: list[str] | None = None) -> int:
         message = " ".join(str(err).split()) or type(err).__name__     # one line, whatever the message holds
         print(f"conex-jsb {args.command}: error: {message}", file=sys.stderr)
         return 2
+    finally:
+        # the interpreter's exit would walk numba's ~1e5 objects (~0.3 s, bench/bench_startup.py); frozen, it skips them
+        import gc
+        gc.freeze()
 
 
 if __name__ == "__main__":   # python -m conex_jsb.cli: run the package's module, not this __main__ copy of it
