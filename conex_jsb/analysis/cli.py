@@ -10,16 +10,15 @@ import numpy as np
 from ..units import from_internal, unit_kind
 
 
-def _json_default(o):
-    if isinstance(o, (np.floating, np.integer)):
-        return o.item()
-    if isinstance(o, np.ndarray):
-        return o.tolist()
-    raise TypeError(type(o))
+def _json_text(obj, indent: int = 2) -> str:
+    """A JSON document: numpy values as Python numbers, a number that is not finite (no oscillation, no
+    crossing) as null; JSON holds no NaN."""
+    from ..outfile import json_safe
+    return json.dumps(json_safe(obj), indent=indent, allow_nan=False)
 
 
 def _print_json(obj) -> None:
-    print(json.dumps(obj, indent=2, default=_json_default, allow_nan=True))
+    print(_json_text(obj))
 
 
 def _check_plot(args) -> None:
@@ -168,10 +167,14 @@ def _cmd_lco(args) -> int:
     if args.json:
         _print_json(res)
     else:
-        a = res["amplitude_deg"]
-        print(f"LCO over {res['window_s'][0]:.1f}-{res['window_s'][1]:.1f} s: psi {a['psi']:.2f} deg, phi {a['phi']:.2f}"
-              f" deg, theta {a['theta']:.2f} deg at {res['lco_frequency_rad_s']:.2f} rad/s; roll-yaw phase "
-              f"{res['roll_yaw_phase_deg']:.0f} deg; pitch at twice: {res['pitch_at_twice_lateral']}")
+        a, w_rad_s = res["amplitude_deg"], res["lco_frequency_rad_s"]
+        head = (f"LCO over {res['window_s'][0]:.1f}-{res['window_s'][1]:.1f} s: psi {a['psi']:.2f} deg, "
+                f"phi {a['phi']:.2f} deg, theta {a['theta']:.2f} deg")
+        if not np.isfinite(w_rad_s):
+            print(f"{head}; no oscillation in the window (no frequency, no roll-yaw phase)")
+        else:
+            print(f"{head} at {w_rad_s:.2f} rad/s; roll-yaw phase {res['roll_yaw_phase_deg']:.0f} deg; "
+                  f"pitch at twice: {res['pitch_at_twice_lateral']}")
     return 0
 
 
@@ -228,7 +231,7 @@ def _cmd_calibrate(args) -> int:
                             tset.skipped, on_eval=progress, starts=args.starts or 0, local_only=args.local_only)
     out = cal.as_dict()
     if args.out is not None:
-        args.out.write_text(json.dumps(out, indent=1, default=_json_default, allow_nan=True) + "\n")
+        args.out.write_text(_json_text(out, indent=1) + "\n")
     if args.json:
         _print_json(out)
         return 0

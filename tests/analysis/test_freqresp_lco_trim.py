@@ -152,3 +152,19 @@ def test_one_window_spectra_equal_scipy_welch_and_csd():
     _, gxy = signal.csd(u, y, **kw)
     np.testing.assert_allclose(h[1:], (gxy / gxx)[1:], rtol=1e-9)
     np.testing.assert_allclose(coh[1:], (np.abs(gxy) ** 2 / (gxx * gyy))[1:], rtol=1e-9)
+
+
+def test_lco_json_of_a_run_at_rest_has_no_nan(tmp_path, capsys):
+    """A run without oscillation has no LCO frequency: the JSON says null (strict JSON), never NaN."""
+    import json
+
+    from conex_jsb.cli import main
+    run = tmp_path / "rest.csv"
+    assert main(["tunnel", "--duration", "3", "--no-progress", "--out", str(run)]) == 0
+    capsys.readouterr()
+    assert main(["lco", str(run), "--json"]) == 0
+
+    def no_nan(text):
+        raise AssertionError(f"non-finite number {text} in the lco JSON")
+    res = json.loads(capsys.readouterr().out, parse_constant=no_nan)
+    assert res["lco_frequency_rad_s"] is None and res["amplitude_deg"]["psi"] == 0.0
