@@ -324,3 +324,13 @@ def test_every_compression_reads_back_with_its_index(tmp_path, compression, leve
         seqs = [m.sequence for m in c.messages if m.channel_id == cid]
         assert counts[cid] == len(seqs) and seqs == list(range(len(seqs))), ch.topic
     assert c.count("/conex/load_state") == len(samples)
+
+
+def test_log_export_refuses_a_suffix_it_does_not_write(tmp_path, capsys):
+    """``log export --out x.parquet`` is one line naming the path and what is allowed, before the log is read."""
+    from conex_jsb.cli import main
+    out = tmp_path / "run.parquet"
+    assert main(["log", "export", str(tmp_path / "missing.mcap"), "--out", str(out)]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "run.parquet" in err[0] and ".csv" in err[0]
+    assert not out.exists() and not out.with_suffix(".toml").exists()

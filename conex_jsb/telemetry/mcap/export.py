@@ -37,6 +37,10 @@ def rows(c: LogContents) -> tuple[list[str], list[dict[str, float]]]:
 def export(log: str | Path, csv_path: str | Path, description: str | None = None) -> dict[str, Any]:
     """Write ``csv_path`` and its sidecar (same stem, .toml). Returns a summary.
     A damaged log exports what it holds; the sidecar notes the damage."""
+    csv_path = Path(csv_path)
+    if csv_path.suffix.lower() != ".csv":
+        raise ValueError(f"--out {csv_path}: a log exports as CSV (the cells of a damaged log's partial rows stay "
+                         f"empty); allowed: a path ending in .csv")
     c = load_log(log)
     columns, data = rows(c)
     if not data:
