@@ -98,6 +98,10 @@ def telemetry_session(args: argparse.Namespace, cfg: Any, meta: Mapping[str, Any
     if not sinks:
         yield None
         return
+    if getattr(args, "mavlink", None) and getattr(args, "realtime", None) is None:
+        print("warning: --mavlink without --realtime: the run is not paced, so a ground station receives the "
+              "messages in bursts as fast as the simulation makes them (one set per simulated chunk of a tunnel "
+              "run); add --realtime 1 to watch it live", file=sys.stderr)
     writer = settings.writer
     mode = writer.mode if writer.mode != "auto" else ("thread" if releases_gil else "process")
     feeder = Feeder(sinks, realtime_factor=getattr(args, "realtime", None), mode=mode, writer=writer)

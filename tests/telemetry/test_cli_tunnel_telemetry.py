@@ -23,6 +23,7 @@ def test_cli_tunnel_streams_mavlink_and_logs_mcap(tmp_path, udp_port):
                           "--mcap", str(log), "--realtime", "3"], capture_output=True, text=True, timeout=120)
     msgs = rx.finish()
     assert res.returncode == 0, res.stderr
+    assert "warning: --mavlink" not in res.stderr      # paced: no burst warning
     kinds = {m.get_type() for m in msgs}
     assert {"HEARTBEAT", "ATTITUDE", "VFR_HUD", "NAMED_VALUE_FLOAT"} <= kinds, kinds
     hb = next(m for m in msgs if m.get_type() == "HEARTBEAT")
@@ -35,3 +36,12 @@ def test_cli_tunnel_streams_mavlink_and_logs_mcap(tmp_path, udp_port):
             topics[channel.topic] = topics.get(channel.topic, 0) + 1
     assert topics.get("/conex/load_state", 0) == 601  # 6 s at 100 Hz, every sample
     assert (tmp_path / "run.csv").exists()
+
+
+def test_cli_mavlink_without_realtime_warns_of_bursts(tmp_path, udp_port):
+    """Unpaced, the stream comes in bursts; the command says so on stderr (and still runs)."""
+    res = subprocess.run([CLI, "tunnel", "--duration", "1", "--out", str(tmp_path / "run.csv"),
+                          "--mavlink", f"udpout:127.0.0.1:{udp_port}"], capture_output=True, text=True, timeout=120)
+    assert res.returncode == 0, res.stderr
+    warnings = [line for line in res.stderr.splitlines() if line.startswith("warning:")]
+    assert len(warnings) == 1 and "--realtime" in warnings[0], res.stderr
