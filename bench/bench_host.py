@@ -5,7 +5,7 @@ sub-step convergence of a free coupled flight at 78 kt (the load swinging in its
     .venv/bin/python bench/bench_host.py [--steps 1000] [--repeat 5] [--duration 20]
 
 Bare step: the trimmed aircraft on its autopilot with constant hook forces (what the hooks carry in trim).
-Target (issue 5): coupled <= 3x bare, with halving the sub-step changing the result by < 0.1 %.
+Target: coupled <= 3x bare, with halving the sub-step changing the result by < 0.1 %.
 """
 
 from __future__ import annotations

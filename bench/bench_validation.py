@@ -1,4 +1,4 @@
-"""Benchmark: validating a 120 s measured run against the whole effect library (issue 7: at most 3 minutes on
+"""Benchmark: validating a 120 s measured run against the whole effect library (target: at most 3 minutes on
 2 cores) next to the cost of one replay of that run, measured side by side in one run.
 
 The run is synthetic (conex_jsb.validation.synthetic): the 2K CONEX at 40 kt under a 0.8-8 rad/s hook sweep,
@@ -24,7 +24,7 @@ from conex_jsb.validation.replay import Replayer
 from conex_jsb.validation.report import build_report
 from conex_jsb.validation.synthetic import make_run
 
-LIMIT_S = 180.0   # issue 7: a 120 s run against the whole library in at most 3 minutes on 2 cores
+LIMIT_S = 180.0   # target: a 120 s run against the whole library in at most 3 minutes on 2 cores
 
 
 def main() -> None:
