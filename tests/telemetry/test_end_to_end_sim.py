@@ -38,7 +38,7 @@ def test_running_simulation_to_monitor_and_receiver_stopped_mid_run(tmp_path):
     sim = run_sim(port, tmp_path / "run.mcap")
     # let it stream a while (50 Hz of wall clock: the default throttle), then the ground station goes away
     deadline = time.monotonic() + 180                      # a cold numba cache compiles first
-    while (mon.receiver.stats.per_message["CONEX_LOAD_STATE"] < 25 and time.monotonic() < deadline
+    while (mon.receiver.stats.per_message["CONEX_LOAD_STATE"] < 50 and time.monotonic() < deadline
            and sim.poll() is None):
         time.sleep(0.05)
     stop.set()
@@ -49,8 +49,11 @@ def test_running_simulation_to_monitor_and_receiver_stopped_mid_run(tmp_path):
     m = re.search(r"streamed 1201 samples in ([0-9.]+) s", out)
     assert m, out
     assert received_at_stop >= 25
+    # Unthrottled, 12 s of 100 Hz samples in 2 s of wall clock would be ~600 Hz on the
+    # wire. The sender thread can bunch a few queued messages when the machine is
+    # busy (CI measured 83 Hz over the first 25), so the bound is 2x the setting.
     rate = mon.receiver.rates_hz()["CONEX_LOAD_STATE"]
-    assert 20 < rate < 80, f"{rate:.1f} Hz on the wire; 50 Hz configured"
+    assert 20 < rate < 100, f"{rate:.1f} Hz on the wire; 50 Hz configured"
     assert mon.receiver.stats.bad == 0 and mon.receiver.stats.lost == 0
     # 12 s at 6x real time is 2 s of streaming: the vanished receiver did not slow it
     assert float(m.group(1)) < 2.0 + 3.0, out
