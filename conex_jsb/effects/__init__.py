@@ -19,7 +19,8 @@ from .cg_offset import CgOffset
 from .hook_position import HookSeparation, RearHookHeight
 from .inertia_scale import InertiaScale
 from .rate_damping import RateDamping
-from .sensor import SensorBias, SensorDelay, SensorScale
+from .instruments import DEFAULT_GROUPS, instrument_groups
+from .sensor import GroupSensor, SensorBias, SensorDelay, SensorScale, group_effects
 from .side_force import SideForceSlope
 from .unsteady_yaw import UnsteadyYaw
 
@@ -29,9 +30,13 @@ SENSOR_QUANTITIES = ("phi", "theta", "psi", "p", "q", "r", "tau_fwd", "tau_rear"
                      "theta_rear", "phi_rear", "T1", "T2", "T3", "T4")
 
 
-def all_effects(channels: Iterable[str] = SENSOR_QUANTITIES, cfg=None) -> list[Effect]:
-    """Every effect of the library; sensor bias/scale once per quantity in ``channels``. With ``cfg`` (the
-    declared configuration) the bounds that depend on it are set (rate damping, side-force slope: the physical total bounds)."""
+def all_effects(channels: Iterable[str] = SENSOR_QUANTITIES, cfg=None,
+                groups: Mapping[str, Iterable[str]] | None = None) -> list[Effect]:
+    """Every effect of the library; sensor bias/scale once per quantity in ``channels``, and delay / bias /
+    scale per instrument group (``groups``, default :data:`~conex_jsb.effects.instruments.DEFAULT_GROUPS`).
+    With ``cfg`` (the declared configuration) the bounds that depend on it are set (rate damping, side-force
+    slope: the physical total bounds)."""
+    channels = list(channels)
     damping = [RateDamping.bounded_by(cfg, a) if cfg is not None else RateDamping(axis=a) for a in ("roll", "pitch", "yaw")]
     side_force = SideForceSlope.bounded_by(cfg) if cfg is not None else SideForceSlope()
     out: list[Effect] = [
@@ -43,21 +48,29 @@ def all_effects(channels: Iterable[str] = SENSOR_QUANTITIES, cfg=None) -> list[E
     qs = [q for q in SENSOR_QUANTITIES if q in set(channels)]
     out += [SensorBias(quantity=q) for q in qs]
     out += [SensorScale(quantity=q) for q in qs]
+    out += group_effects(DEFAULT_GROUPS if groups is None else groups, channels)
     return out
 
 
-def library(cfg, channels: Mapping[str, object]) -> list[Effect]:
-    """The effects applicable to configuration ``cfg`` and a run with these measured ``channels``."""
-    return [e for e in all_effects(channels, cfg) if e.applicable(cfg, channels)]
+def library(cfg, channels: Mapping[str, object], groups: Mapping[str, Iterable[str]] | None = None) -> list[Effect]:
+    """The effects applicable to configuration ``cfg`` and a run with these measured ``channels`` (instrument
+    ``groups``: the run's, default by quantity)."""
+    return [e for e in all_effects(channels, cfg, groups) if e.applicable(cfg, channels)]
 
 
-def by_name(name: str, channels: Iterable[str] = SENSOR_QUANTITIES) -> Effect:
-    for e in all_effects(channels):
+_ALL_QUANTITIES = (*SENSOR_QUANTITIES, "airspeed", "y_hook_fwd")
+
+
+def by_name(name: str, channels: Iterable[str] = _ALL_QUANTITIES,
+            groups: Mapping[str, Iterable[str]] | None = None) -> Effect:
+    channels = list(channels)
+    for e in all_effects(channels, groups=groups):
         if e.name == name:
             return e
-    known = ", ".join(e.name for e in all_effects(channels))
-    raise KeyError(f"effect '{name}' is unknown; known: {known}")
+    known = ", ".join(e.name for e in all_effects(channels, groups=groups))
+    from ..errors import ConfigError
+    raise ConfigError(f"effect '{name}' is unknown; known: {known}")
 
 
 __all__ = ["Effect", "Parameter", "Applied", "library", "all_effects", "by_name", "apply_model_effects",
-           "apply_inputs", "apply_sensors", "SENSOR_QUANTITIES"]
+           "apply_inputs", "apply_sensors", "SENSOR_QUANTITIES", "DEFAULT_GROUPS", "instrument_groups", "GroupSensor"]

@@ -84,3 +84,105 @@ class SensorScale(Effect):
         if self.quantity in out:
             out[self.quantity] = out[self.quantity] * (1.0 + e)
         return out
+
+
+# ---- per instrument group (conex_jsb.effects.instruments) -------------------------------------------------
+_UNIT = {"angle": "rad", "angular_rate": "radps", "force_ratio": "g", "force": "lb", "length": "ft",
+         "velocity": "fps"}
+
+
+@dataclass(frozen=True)
+class GroupSensor(Effect):
+    """A delay, a bias or a scale-factor error shared by the channels of one instrument group.
+
+    Output groups (the load's IMU, load cells, gimbals) act on the simulated channels: recorded(t) =
+    (1 + scale) true(t - delay) + bias. Input groups (hook position, air data) record an input: the replay is
+    driven by the true input recovered from the recorded one, true(t) = (recorded(t + delay) - bias) / (1 + scale).
+    ``kind``: ``delay``, ``bias`` (one unit: the group's quantities share one kind) or ``scale``."""
+
+    group: str = "load_imu"
+    quantities: tuple[str, ...] = ("phi",)
+    kind: str = "delay"
+    input_group: bool = False
+
+    def __post_init__(self):
+        qs = tuple(self.quantities)
+        object.__setattr__(self, "name", f"sensor_{self.kind}[{self.group}]")
+        object.__setattr__(self, "place", "input" if self.input_group else "sensor")
+        object.__setattr__(self, "channels", () if self.input_group else qs)
+        what = ", ".join(qs)
+        if self.kind == "delay":
+            par = Parameter("delay_s", 0.0, 1.0, 0.0, 0.01, "recorded(t) = true(t - delay)")
+            desc = f"the {self.group} instrument ({what}) lags the physics by a fixed delay"
+        elif self.kind == "scale":
+            par = Parameter("scale_error", -0.5, 0.5, 0.0, 0.01, "recorded = (1 + error) * true")
+            desc = f"scale-factor error shared by the {self.group} instrument ({what})"
+        elif self.kind == "bias":
+            kinds = {_kind(q) for q in qs}
+            if len(kinds) != 1:
+                raise ValueError(f"group '{self.group}': a shared bias needs one kind of quantity, got {sorted(kinds)}")
+            (k,) = kinds
+            par = Parameter(f"bias_{_UNIT[k]}", -_BIAS_BOUND[k], _BIAS_BOUND[k], 0.0, _TYPICAL[k],
+                            "recorded = true + bias")
+            desc = f"constant offset shared by the {self.group} instrument ({what})"
+        else:
+            raise ValueError(f"group effect kind {self.kind!r}; allowed: delay, bias, scale")
+        object.__setattr__(self, "parameters", (par,))
+        object.__setattr__(self, "description", desc)
+
+    def applicable(self, cfg, channels):
+        present = [q for q in self.quantities if q in channels]
+        if not present:
+            return False
+        if "y_hook_fwd" in present and "y_cmd" in channels:
+            return False      # the recorded command drives the replay: the hook position sensor is not used
+        return True
+
+    def _apply(self, t_s, series, v, inverse):
+        t = np.asarray(t_s, dtype=float)
+        out = dict(series)
+        for q in self.quantities:
+            if q not in out:
+                continue
+            x = np.asarray(out[q], dtype=float)
+            if self.kind == "delay":
+                out[q] = np.interp(t + v if inverse else t - v, t, x) if x.size == t.size else x
+            elif self.kind == "scale":
+                out[q] = x / (1.0 + v) if inverse else x * (1.0 + v)
+            else:
+                out[q] = x - v if inverse else x + v
+        return out
+
+    def transform_outputs(self, t_s, outputs, values):
+        (v,) = self.check(values)
+        return outputs if self.input_group else self._apply(t_s, outputs, v, inverse=False)
+
+    def transform_inputs(self, t_s, inputs, values):
+        (v,) = self.check(values)
+        return self._apply(t_s, inputs, v, inverse=True) if self.input_group else inputs
+
+
+def group_effects(groups, channels) -> list[Effect]:
+    """The per-group sensor effects for the measured ``channels``: a delay for every group; a shared scale and
+    (one kind of quantity) a shared bias for output groups of two or more measured quantities (one quantity:
+    that is ``sensor_scale[q]`` / ``sensor_bias[q]``) and for the hook position; for the air data a delay and a
+    bias (its scale is ``airspeed_calibration``)."""
+    from .instruments import INPUT_QUANTITIES
+    out: list[Effect] = []
+    for name, qs in groups.items():
+        present = tuple(q for q in qs if q in channels)
+        if not present:
+            continue
+        is_input = present[0] in INPUT_QUANTITIES
+        out.append(GroupSensor(group=name, quantities=present, kind="delay", input_group=is_input))
+        one_kind = len({_kind(q) for q in present}) == 1
+        if is_input:
+            if one_kind:
+                out.append(GroupSensor(group=name, quantities=present, kind="bias", input_group=True))
+            if "airspeed" not in present:
+                out.append(GroupSensor(group=name, quantities=present, kind="scale", input_group=True))
+        elif len(present) >= 2:
+            out.append(GroupSensor(group=name, quantities=present, kind="scale"))
+            if one_kind:
+                out.append(GroupSensor(group=name, quantities=present, kind="bias"))
+    return out

@@ -546,14 +546,16 @@ def _refined_replay(problem: Problem, frame: Frame) -> ReplayResult:
 
 
 def attribute(t_s, channels: Mapping[str, np.ndarray], cfg: Config, settings: Settings | None = None,
-              effects: Sequence[Effect] | None = None, progress=None) -> Attribution:
-    """Stepwise attribution on one prepared run. ``effects`` restricts the library (default: all applicable)."""
+              effects: Sequence[Effect] | None = None, progress=None,
+              instruments: Mapping[str, Sequence[str]] | None = None) -> Attribution:
+    """Stepwise attribution on one prepared run. ``effects`` restricts the library (default: all applicable);
+    ``instruments``: the run's instrument groups (default by quantity, ``effects.instruments``)."""
     settings = settings or Settings.from_config(cfg)
     with single_blas_thread():
-        return _attribute(t_s, channels, cfg, settings, effects, progress)
+        return _attribute(t_s, channels, cfg, settings, effects, progress, instruments)
 
 
-def _attribute(t_s, channels, cfg: Config, settings: Settings, effects, progress) -> Attribution:
+def _attribute(t_s, channels, cfg: Config, settings: Settings, effects, progress, instruments=None) -> Attribution:
     problem = Problem(t_s, channels, cfg)
     applied: list[Applied] = []
     steps: list[Step] = []
@@ -565,7 +567,7 @@ def _attribute(t_s, channels, cfg: Config, settings: Settings, effects, progress
         n_eff = dict(zip(problem.channels, frame.n_eff.tolist()))
         cfg_now = current.cfg
         done = {a.name for a in applied}
-        lib = library(cfg_now, problem.measured)
+        lib = library(cfg_now, problem.measured, instruments)
         # a restricted list (``--effects``) gets the library's bounds for this configuration, by name
         pool_cands = lib if effects is None else [next((e for e in lib if e.name == x.name), x) for x in effects]
         cands = [e for e in pool_cands if e.name not in done and e.applicable(cfg_now, problem.measured)]

@@ -22,7 +22,6 @@ def add_validate_parser(subparsers) -> argparse.ArgumentParser:
 
 
 def _cmd_validate(args) -> int:
-    from ..effects import by_name
     from ..runfile import RunFileError
     from .report import validate, write_html, write_json
     overrides = None
@@ -37,7 +36,7 @@ def _cmd_validate(args) -> int:
                 walk(v, f"{prefix}{k}.") if isinstance(v, dict) else flat.__setitem__(f"{prefix}{k}", v)
         walk(tree, "")
         overrides = flat
-    effects = [by_name(n.strip()) for n in args.effects.split(",")] if args.effects else None
+    effects = [n.strip() for n in args.effects.split(",")] if args.effects else None
     from ..outfile import check_output, check_output_dir
     if args.out is not None:
         check_output_dir(args.out)

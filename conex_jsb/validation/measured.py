@@ -23,6 +23,16 @@ from ..runfile import MeasuredRun, RunFileError, read_run
 from ..units import kt_to_fps
 
 INPUT_QUANTITIES = ("airspeed", "y_cmd", "y_hook_fwd")
+# sidecar tables that are not configuration overrides: the run's description and its instrument groups
+SIDECAR_TABLES = ("run", "instruments")
+
+
+def declared_instruments(run: MeasuredRun, sidecar_path: Path | None = None) -> dict[str, tuple[str, ...]]:
+    """The run's instrument groups: the defaults by quantity with the sidecar's ``[instruments]`` applied
+    (:func:`conex_jsb.effects.instruments.instrument_groups`; a bad group is an error naming the sidecar)."""
+    from ..effects.instruments import instrument_groups
+    where = sidecar_path or Path(run.path).with_suffix(".toml")
+    return instrument_groups(run.sidecar.get("instruments"), str(where))
 
 
 @dataclass
@@ -35,6 +45,7 @@ class PreparedRun:
     cfg: Config
     sidecar: dict[str, Any]
     notes: list[str] = field(default_factory=list)
+    instruments: dict[str, tuple[str, ...]] = field(default_factory=dict)   # instrument group -> quantities
 
     @property
     def dt_s(self) -> float:
@@ -112,7 +123,7 @@ def declared_config(run: MeasuredRun, sidecar_path: Path | None = None,
     where = sidecar_path or Path(run.path).with_suffix(".toml")
     if load not in LOAD_PRESETS:
         raise ConfigError(f"{where}: key 'run.load' = {load!r} is not a load preset; allowed: {', '.join(LOAD_PRESETS)}")
-    tree = {k: v for k, v in side.items() if k != "run"}
+    tree = {k: v for k, v in side.items() if k not in SIDECAR_TABLES}
     flat: dict[str, Any] = {}
 
     def walk(node, prefix):
@@ -135,6 +146,7 @@ def prepare(path: str | Path, overrides: Mapping[str, Any] | None = None) -> Pre
     run = read_any(path)
     t, ch, notes = regularise_time(run)
     cfg = declared_config(run, overrides=overrides)
+    groups = declared_instruments(run)
     if "airspeed" not in ch:
         v_kt = run.sidecar.get("run", {}).get("airspeed_kt")
         if isinstance(v_kt, bool) or not isinstance(v_kt, (int, float)) or not math.isfinite(v_kt) or v_kt < 0:
@@ -147,4 +159,4 @@ def prepare(path: str | Path, overrides: Mapping[str, Any] | None = None) -> Pre
         raise RunFileError(f"{run.path}: no measured output channel (e.g. phi_deg, tau_fwd_g) to validate against")
     if "y_hook_fwd" not in ch and "y_cmd" not in ch:
         notes.append("no hook position or command column: the replay holds the forward hook at 0")
-    return PreparedRun(Path(path), t, ch, cfg, run.sidecar, notes)
+    return PreparedRun(Path(path), t, ch, cfg, run.sidecar, notes, groups)

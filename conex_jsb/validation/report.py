@@ -156,7 +156,11 @@ def validate(path: str | Path, overrides: Mapping[str, Any] | None = None, effec
              ) -> tuple[dict[str, Any], PreparedRun, Attribution]:
     """Read a measured run, replay, attribute, and build the report."""
     run = prepare(path, overrides)
-    att = attribute(run.t_s, run.channels, run.cfg, Settings.from_config(run.cfg), effects, progress)
+    if effects is not None:   # names resolve against this run's instrument groups
+        from ..effects import by_name
+        effects = [by_name(e, groups=run.instruments) if isinstance(e, str) else e for e in effects]
+    att = attribute(run.t_s, run.channels, run.cfg, Settings.from_config(run.cfg), effects, progress,
+                    run.instruments)
     return build_report(run, att), run, att
 
 
