@@ -377,6 +377,8 @@ class Attribution:
     n_eff_final: dict[str, float]
     frequency_curves: dict | None = None   # set by report.build_report (measured and replayed FRFs)
     removed: list[dict] = field(default_factory=list)   # accepted, then dropped by the backward check
+    proposed: list[dict] = field(default_factory=list)  # terms outside the library (proposal.py), best first
+    proposal_ranking: list[dict] = field(default_factory=list)
 
 
 def _refine(problem: Problem, frame: Frame, applied: list[Applied], max_evals: int) -> list[Applied]:
@@ -560,6 +562,9 @@ def _attribute(t_s, channels, cfg: Config, settings: Settings, effects, progress
     applied: list[Applied] = []
     steps: list[Step] = []
     n_workers = _worker_count(settings)
+    from .proposal import propose
+    band = float(cfg.section("validation").get("spectrum_band_max_rad_s", 30.0))
+    stand_in = None
     frame = Frame(problem, applied, n_workers)
     baseline_frame = frame
     for _ in range(settings.max_effects_count):
@@ -589,6 +594,15 @@ def _attribute(t_s, channels, cfg: Config, settings: Settings, effects, progress
         fits.sort(key=lambda f: f.aic)
         passing = [f for f in fits if f.reason == "passes"]
         chosen = passing[0] if passing else None   # the best-ranked of those that pass all three tests
+        if chosen is not None:
+            # a library effect must not stand in for a term outside it: a proposed term (same tests) that ranks
+            # better (AIC) than the chosen effect stops the search here; the term is reported, not added
+            prop = propose(problem, frame, settings, band)
+            if prop["terms"] and prop["aic"] < chosen.aic:
+                t0 = prop["terms"][0]
+                chosen.reason = (f"passes, but a term outside the library ranks better (AIC {prop['aic']:.1f} < "
+                                 f"{chosen.aic:.1f}): {t0.axis} = k {t0.regressor}; not added")
+                chosen, stand_in = None, prop
         step = Step(fits, chosen, float(np.sum(frame.c0)), n_eff)
         steps.append(step)
         if progress:
@@ -629,4 +643,7 @@ def _attribute(t_s, channels, cfg: Config, settings: Settings, effects, progress
     final = _refined_replay(problem, final_frame) if applied else baseline
     n_eff_final = {q: effective_samples(final_frame.r0[:, j] / math.sqrt(final_frame.w[j]))
                    for j, q in enumerate(problem.channels)}
-    return Attribution(steps, applied, unc, baseline, final, n_eff_final, removed=removed)
+    # the stand-in's proposal was made in this frame unless the backward check changed the model
+    prop = stand_in if stand_in is not None and not removed else propose(problem, final_frame, settings, band)
+    return Attribution(steps, applied, unc, baseline, final, n_eff_final, removed=removed,
+                       proposed=[t.as_dict() for t in prop["terms"]], proposal_ranking=prop["ranking"])

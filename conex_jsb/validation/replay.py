@@ -56,6 +56,8 @@ class ReplayResult:
     cfg: Config
     diverged_at_s: float | None = None
     raw: dict[str, np.ndarray] | None = None   # predicted channels before sensor effects
+    states: np.ndarray | None = None           # N x N_STATES on the run's grid (the model's trajectory)
+    drive: dict[str, np.ndarray] | None = None  # the inputs that drove it on the run's grid: y_cmd, airspeed
 
 
 def output_channels(channels: Mapping[str, np.ndarray], hook_driven: bool) -> list[str]:
@@ -304,9 +306,13 @@ class Replayer:
             pred[q] = vals
         raw = dict(pred)
         pred = apply_sensors(self.t_rel, pred, applied)
-        return ReplayResult(self.t_s, pred, x0, cfg, diverged, raw)
+        states = None
+        if res.t_s.size >= 2:
+            states = np.column_stack([np.interp(self.t_rel, res.t_s, res.states[:, i]) for i in range(res.states.shape[1])])
+        drive = {"y_cmd": np.interp(self.t_rel, t_steps, y_cmd), "airspeed": np.asarray(v, float)}
+        return ReplayResult(self.t_s, pred, x0, cfg, diverged, raw, states, drive)
 
     def sensors_only(self, base: ReplayResult, applied: Sequence[Applied]) -> ReplayResult:
         """The replay ``base`` seen through the sensor effects of ``applied`` (no new simulation)."""
         pred = apply_sensors(self.t_rel, dict(base.raw), applied)
-        return ReplayResult(self.t_s, pred, base.x0, base.cfg, base.diverged_at_s, base.raw)
+        return ReplayResult(self.t_s, pred, base.x0, base.cfg, base.diverged_at_s, base.raw, base.states, base.drive)

@@ -78,6 +78,32 @@ def lco_summary(run: PreparedRun, att: Attribution, window_s: float) -> dict | N
     return out
 
 
+def library_gaps(att: Attribution, min_cut: float) -> list[str]:
+    """Signs that the library does not hold the effect: a candidate that explains much but stops on a bound of
+    its parameter, a library effect that a proposed term outranks, several accepted effects that each explain
+    little, or several significant but small candidates at the last step."""
+    out = []
+    for i, st in enumerate(att.steps):
+        for f in st.candidates[:3]:
+            if f.reason.startswith("fit stopped on a parameter bound") and f.cost_reduction >= min_cut:
+                p = f.effect.parameters[0]
+                out.append(f"step {i + 1}: {f.name} would cut the weighted cost by {100 * f.cost_reduction:.0f} % but "
+                           f"stops on its bound ({p.name} = {f.values[0]:.4g}, allowed [{p.lower:g}, {p.upper:g}])")
+            elif f.reason.startswith("passes, but a term outside"):
+                out.append(f"step {i + 1}: {f.name} (cut {100 * f.cost_reduction:.0f} %) is outranked by a term "
+                           f"outside the library and was not added")
+    small = [st.accepted for st in att.steps if st.accepted is not None and st.accepted.cost_reduction < 2 * min_cut]
+    if len(small) >= 2:
+        out.append(f"{len(small)} accepted effects each cut less than {200 * min_cut:.0f} % "
+                   f"({', '.join(f.name for f in small)})")
+    if att.steps:
+        weak = [f for f in att.steps[-1].candidates if f.reason.startswith("significant but small")]
+        if len(weak) >= 3:
+            out.append(f"{len(weak)} candidates at the last step are significant but each explains little "
+                       f"({', '.join(f.name for f in weak[:4])})")
+    return out
+
+
 def build_report(run: PreparedRun, att: Attribution) -> dict[str, Any]:
     s = run.cfg.section("validation")
     band, alpha = float(s["spectrum_band_max_rad_s"]), float(s["false_alarm_probability"])
@@ -134,6 +160,21 @@ def build_report(run: PreparedRun, att: Attribution) -> dict[str, Any]:
         if periodic:
             w = np.median([resid_after[k]["dominant_omega_rad_s"] for k in periodic])
             verdict += f"; an unexplained periodic residual remains near {w:.2f} rad/s in {', '.join(periodic)}"
+    proposed = []
+    for t in att.proposed:
+        d = dict(t)
+        d["improvement"] = {display_name(q): v for q, v in t["improvement"].items()}
+        proposed.append(d)
+    signs = library_gaps(att, float(s["min_cost_reduction_fraction"]))
+    if proposed:
+        parts = []
+        for d in proposed:
+            c = d["coefficient"]
+            parts.append(f"{d['axis']} = ({c['value']:.4g} +- {c['std']:.2g}) {d['regressor']} (cuts the weighted cost "
+                         f"by {100 * d['weighted_cost_reduction']:.0f} %)")
+        verdict += "; proposed term(s) outside the library, not added to the model: " + "; ".join(parts)
+    if signs:
+        verdict += "; signs that the library does not hold the effect: " + "; ".join(signs)
     return {
         "run": str(run.source), "duration_s": run.duration_s, "notes": run.notes,
         "declared": {"load": run.cfg.load_name, "cable_model": list(run.cfg.cable.model), "aero_model": run.cfg.aero.model},
@@ -145,6 +186,9 @@ def build_report(run: PreparedRun, att: Attribution) -> dict[str, Any]:
         "lco": lco_summary(run, att, float(s.get("lco_window_s", 8.0))),
         "effective_samples": {display_name(q): v for q, v in att.n_eff_final.items()},
         "steps": steps,
+        "proposed_terms": proposed,
+        "proposal_ranking": att.proposal_ranking,
+        "library_gaps": signs,
     }
 
 

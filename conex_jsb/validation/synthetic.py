@@ -154,3 +154,51 @@ def periodic_side_wind(amplitude: float, omega_rad_s: float) -> Callable:
         return RunResult(t, st, out, cfg)
 
     return run
+
+
+def external_load(load_fn: Callable) -> Callable:
+    """A ``wind`` for :func:`make_run`: the tunnel run with an extra force and moment on the load that the model
+    does not hold (an effect outside the library), integrated here by its own classical RK4 loop over the
+    kernel's derivative (inputs held over each step, as the project's stepper does).
+
+    ``load_fn(t_s, x) -> (force_l_lb (3,), moment_l_ftlb (3,))`` in load body axes about the c.g.; the rigid
+    body's equations are linear in the applied force: u' += F / m, omega' += J^-1 M (paper eqs. 1-2)."""
+
+    def run(cfg, v_fps, duration_s, hook):
+        from ..load.model import N_OUTPUTS, LoadModel, system_derivs, system_outputs
+        from ..sim.run import RunResult, initial_state
+        model = LoadModel(cfg)
+        kp, hooks, lengths = model.params, model.hooks, model.length_ft
+        dt = cfg.sim.dt_s
+        n = int(round(duration_s / dt))
+        t = np.arange(n + 1) * dt
+        y = hook(t)
+        wind = np.array([-v_fps, 0.0, 0.0])
+        zero_v = np.zeros((2, 3))
+        tension, fh = np.empty(4), np.empty((2, 3))
+
+        def f(x, tt, u):
+            xd = np.zeros_like(x)
+            system_derivs(x, 0.0, u, v_fps, wind, hooks.r0_e_ft, zero_v, hooks.lat_axis_e, lengths, kp, xd, tension, fh)
+            force, moment = load_fn(tt, x)
+            xd[6:9] += np.asarray(force, float) / kp.mass_slug
+            xd[0:3] += kp.inertia_inv @ np.asarray(moment, float)
+            return xd
+
+        x = initial_state(model, v_fps)
+        st, out = np.zeros((n + 1, x.size)), np.zeros((n + 1, N_OUTPUTS))
+        o = np.empty(N_OUTPUTS)
+        for k in range(n + 1):
+            system_outputs(x, y[k], v_fps, wind, hooks.r0_e_ft, zero_v, hooks.lat_axis_e, lengths, kp, o)
+            st[k], out[k] = x, o
+            if k == n:
+                break
+            tk = t[k]
+            k1 = f(x, tk, y[k])
+            k2 = f(x + 0.5 * dt * k1, tk + 0.5 * dt, y[k])
+            k3 = f(x + 0.5 * dt * k2, tk + 0.5 * dt, y[k])
+            k4 = f(x + dt * k3, tk + dt, y[k])
+            x = x + (dt / 6.0) * (k1 + 2 * k2 + 2 * k3 + k4)
+        return RunResult(t, st, out, cfg)
+
+    return run

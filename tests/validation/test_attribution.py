@@ -78,6 +78,7 @@ def test_clean_data_adds_nothing(tmp_path):
     p = make_run(tmp_path / "clean.csv", duration_s=20.0, seed=7)
     run, att, rep = _attribute(p)
     assert rep["effects_added"] == [], [c["name"] for c in rep["effects_added"]]
+    assert rep["proposed_terms"] == [], rep["proposed_terms"]
     assert rep["verdict"].startswith(NO_EFFECT)
 
 

@@ -1,0 +1,489 @@
+"""Beyond the library: propose a force or moment term on the load for a structured residual the library leaves.
+
+After the stepwise search, the residual of the augmented model may still hold structure no library effect
+explains (a quadratic damping, a periodic gust). This module proposes a term ``k g(t)`` acting on the load
+along one body axis (``Fx``, ``Fy``, ``Fz`` lb; ``L``, ``M``, ``N`` ft lb about the c.g., load body axes L)
+from a dictionary of physically meaningful regressors ``g`` evaluated on the model's own trajectory:
+
+* sideslip ``beta`` and its rate ``d(beta)/dt``; body rates ``p, q, r`` and ``p*|p|, q*|q|, r*|r|``;
+* air-relative velocities of the box centre ``u_air, v_air, w_air`` (L, ft/s);
+* cable strains ``strain(i) = d_i / l_i - 1`` and slack indicators ``slack(i) = [strain(i) <= 0]``;
+* a sinusoid ``sin(w t + phase)`` at each periodic line detected in the residual (sine and cosine fitted
+  together; ``w`` refined on a zero-padded periodogram).
+
+The output response to a term is linear in ``k`` for a small term: along the replayed trajectory the
+variational equations ``dx' = A(t) dx + B_a g(t)``, ``dy = C(t) dx`` (A, C by central differences of the
+kernel's ``system_derivs`` / ``system_outputs``, B from the rigid-body equations 1-2: ``u' += F / m``,
+``omega' += J^-1 M``) are discretised exactly per sample (zero-order hold, matrix exponential). The sensitivity of
+every (regressor, axis) column is then weighted and projected like the attribution's residuals (the frame's
+channel weights; the initial-state subspace removed), and a sparse regression (orthogonal matching pursuit)
+picks at most ``MAX_TERMS`` columns, each passing the attribution's tests: the colour-robust score test at
+``false_alarm_probability`` / (number of columns) and a cut of the weighted cost by ``min_cost_reduction_fraction``.
+
+A proposal is never added to the model: it is reported (``proposed_terms``), best first, with its coefficient's
+interval (sandwich with the residuals' long-run covariance) and the error before and after per channel
+(``improvement``: the linearised prediction, projected residual NRMS).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+
+import numpy as np
+from scipy import stats
+
+from numba import njit
+
+from ..effects.base import apply_sensors
+from ..load.model import N_OUTPUTS, N_STATES, OUTPUT_NAMES, STATE_TABLE, LoadModel, system_derivs, system_outputs
+from .residuals import dominant_line, periodogram
+
+AXES = ("Fx", "Fy", "Fz", "L", "M", "N")
+AXIS_UNIT = {"Fx": "lb", "Fy": "lb", "Fz": "lb", "L": "ftlb", "M": "ftlb", "N": "ftlb"}
+MAX_TERMS = 3              # choice: at most this many proposed terms
+NONLINEAR_CANDIDATES = 4   # choice: the best of the linear screening refitted on the forced replay
+NONLINEAR_ITERATIONS = 4   # choice: chord iterations of that refit (each one forced replay)
+_FD = 1e-3                 # central-difference step, fraction of each state's typical scale
+_BETA = OUTPUT_NAMES.index("beta_rad")
+
+
+@dataclass
+class Term:
+    regressor: str
+    axis: str
+    coefficient: float
+    std: float
+    columns: int
+    cost_reduction: float
+    p_value: float
+    statistic: float
+    frequency_rad_s: float | None = None
+    phase_rad: float | None = None
+    improvement: dict = field(default_factory=dict)
+
+    def as_dict(self) -> dict:
+        unit = AXIS_UNIT[self.axis]
+        d = {"regressor": self.regressor, "axis": self.axis,
+             "expression": f"{self.axis} = {self.coefficient:.4g} {self.regressor}",
+             "coefficient": {"value": self.coefficient, "std": self.std,
+                             "ci95": [self.coefficient - 1.96 * self.std, self.coefficient + 1.96 * self.std],
+                             "unit": f"{unit} per unit of the regressor (internal units: rad, rad/s, ft/s)"},
+             "robust_statistic": self.statistic, "dof": self.columns, "p_value": self.p_value,
+             "weighted_cost_reduction": self.cost_reduction, "improvement": self.improvement,
+             "status": "proposal: not added to the model"}
+        if self.frequency_rad_s is not None:
+            d["frequency_rad_s"] = self.frequency_rad_s
+            d["phase_rad"] = self.phase_rad
+        return d
+
+
+def _rotation_l_to_e(psi, theta, phi):
+    """(N, 3, 3) 3-2-1 direction cosines, L -> E."""
+    cps, sps, cth, sth, cph, sph = np.cos(psi), np.sin(psi), np.cos(theta), np.sin(theta), np.cos(phi), np.sin(phi)
+    r = np.empty(psi.shape + (3, 3))
+    r[:, 0, 0], r[:, 0, 1], r[:, 0, 2] = cth * cps, sph * sth * cps - cph * sps, cph * sth * cps + sph * sps
+    r[:, 1, 0], r[:, 1, 1], r[:, 1, 2] = cth * sps, sph * sth * sps + cph * cps, cph * sth * sps - sph * cps
+    r[:, 2, 0], r[:, 2, 1], r[:, 2, 2] = -sth, sph * cth, cph * cth
+    return r
+
+
+def cable_strains(model: LoadModel, states: np.ndarray) -> np.ndarray:
+    """(N, 4) strain of cables 1..4 along a trajectory: lift point - hook distance over the unstretched length."""
+    kp, hooks = model.params, model.hooks
+    rot = _rotation_l_to_e(states[:, 3], states[:, 4], states[:, 5])
+    out = np.empty((states.shape[0], 4))
+    for c in range(4):
+        h = int(kp.cable_hook[c])
+        lift = states[:, 9:12] + rot @ kp.r_lift_l_ft[c]
+        hook = hooks.r0_e_ft[h] + (np.outer(states[:, -1], hooks.lat_axis_e) if h == 0 else 0.0)
+        out[:, c] = np.linalg.norm(lift - hook, axis=1) / model.length_ft[c] - 1.0
+    return out
+
+
+@njit(cache=True)
+def _trajectory_jacobians(x_all, y_cmd, v, hook_r0, lat, lengths, kp, hstep, rows, a_out, c_out, v_air, beta):
+    """Central-difference state and output Jacobians of the kernel along a trajectory (tunnel wind)."""
+    n, ns = x_all.shape
+    zero_v = np.zeros((2, 3))
+    xd, xd2 = np.empty(ns), np.empty(ns)
+    tension, fh = np.empty(4), np.empty((2, 3))
+    o1, o2 = np.empty(N_OUTPUTS), np.empty(N_OUTPUTS)
+    wind = np.zeros(3)
+    for k in range(n):
+        x = x_all[k].copy()
+        wind[0] = -v[k]
+        _, va = system_derivs(x, 0.0, y_cmd[k], v[k], wind, hook_r0, zero_v, lat, lengths, kp, xd, tension, fh)
+        v_air[k, :] = va
+        system_outputs(x, y_cmd[k], v[k], wind, hook_r0, zero_v, lat, lengths, kp, o1)
+        beta[k] = o1[_BETA]
+        for i in range(ns):
+            x0 = x[i]
+            x[i] = x0 + hstep[i]
+            system_derivs(x, 0.0, y_cmd[k], v[k], wind, hook_r0, zero_v, lat, lengths, kp, xd, tension, fh)
+            system_outputs(x, y_cmd[k], v[k], wind, hook_r0, zero_v, lat, lengths, kp, o1)
+            x[i] = x0 - hstep[i]
+            system_derivs(x, 0.0, y_cmd[k], v[k], wind, hook_r0, zero_v, lat, lengths, kp, xd2, tension, fh)
+            system_outputs(x, y_cmd[k], v[k], wind, hook_r0, zero_v, lat, lengths, kp, o2)
+            x[i] = x0
+            for j in range(ns):
+                a_out[k, j, i] = (xd[j] - xd2[j]) / (2.0 * hstep[i])
+            for j in range(rows.shape[0]):
+                c_out[k, j, i] = (o1[rows[j]] - o2[rows[j]]) / (2.0 * hstep[i])
+
+
+@njit(cache=True)
+def forced_run(x0, dt, y_cmd_steps, v_steps, force_steps, hook_r0, lat, lengths, kp, outputs_out):
+    """The tunnel run with an extra force and moment on the load, ``force_steps`` (n, 6): Fx, Fy, Fz [lb], L, M,
+    N [ft lb], load body axes, held over each step like the inputs. Classical RK4 over the kernel's
+    ``system_derivs``; the rigid body is linear in the applied force (paper eqs. 1-2: u' += F / m,
+    omega' += J^-1 M). The core's stepper has no external-force input; this loop adds one for the proposal's
+    fit only. Fills ``outputs_out`` (n, N_OUTPUTS); returns False when the state leaves the finite numbers."""
+    n = y_cmd_steps.shape[0]
+    ns = x0.shape[0]
+    zero_v = np.zeros((2, 3))
+    tension, fh = np.empty(4), np.empty((2, 3))
+    k1, k2, k3, k4 = np.empty(ns), np.empty(ns), np.empty(ns), np.empty(ns)
+    wind = np.zeros(3)
+    x = x0.copy()
+    out = np.empty(N_OUTPUTS)
+    for k in range(n):
+        wind[0] = -v_steps[k]
+        system_outputs(x, y_cmd_steps[k], v_steps[k], wind, hook_r0, zero_v, lat, lengths, kp, out)
+        outputs_out[k, :] = out
+        if k == n - 1:
+            break
+        u, vv, f = y_cmd_steps[k], v_steps[k], force_steps[k]
+        for stage in range(4):
+            if stage == 0:
+                xs = x
+            elif stage == 1:
+                xs = x + 0.5 * dt * k1
+            elif stage == 2:
+                xs = x + 0.5 * dt * k2
+            else:
+                xs = x + dt * k3
+            kk = k1 if stage == 0 else (k2 if stage == 1 else (k3 if stage == 2 else k4))
+            system_derivs(xs, 0.0, u, vv, wind, hook_r0, zero_v, lat, lengths, kp, kk, tension, fh)
+            for i in range(3):
+                kk[6 + i] += f[i] / kp.mass_slug
+                kk[i] += kp.inertia_inv[i, 0] * f[3] + kp.inertia_inv[i, 1] * f[4] + kp.inertia_inv[i, 2] * f[5]
+        x = x + (dt / 6.0) * (k1 + 2.0 * k2 + 2.0 * k3 + k4)
+        if not np.all(np.isfinite(x)):
+            return False
+    return True
+
+
+def expm_batch(m: np.ndarray, order: int = 12) -> np.ndarray:
+    """Matrix exponentials of a stack (k, n, n): scaling and squaring with a Taylor series (all at once;
+    scipy's expm per matrix cost 6.5 ms each, 16 s for a 25 s run)."""
+    norm = float(np.max(np.sum(np.abs(m), axis=2))) if m.size else 0.0
+    sq = max(0, int(math.ceil(math.log2(norm / 0.25)))) if norm > 0.25 else 0
+    a = m / (2.0 ** sq)
+    term = np.broadcast_to(np.eye(m.shape[1]), m.shape).copy()
+    out = term.copy()
+    for k in range(1, order + 1):
+        term = term @ a / k
+        out += term
+    for _ in range(sq):
+        out = out @ out
+    return out
+
+
+class Linearisation:
+    """The replayed trajectory's variational model: per-sample transition and input matrices and output rows."""
+
+    def __init__(self, base, channels, output_index):
+        model = LoadModel(base.cfg)
+        self.model = model
+        kp, hooks, lengths = model.params, model.hooks, model.length_ft
+        x_all, drive = base.states, base.drive
+        t = base.t_s - base.t_s[0]
+        n = t.size
+        dt = float(t[1] - t[0])
+        rows = np.array([output_index[q] for q in channels], dtype=np.int64)
+        hstep = _FD * np.array([s.scale for s in STATE_TABLE])
+        b = np.zeros((N_STATES, 6))
+        b[6:9, 0:3] = np.eye(3) / kp.mass_slug
+        b[0:3, 3:6] = kp.inertia_inv
+        a_all = np.empty((n, N_STATES, N_STATES))
+        self.c = np.empty((n, rows.size, N_STATES))
+        self.v_air = np.empty((n, 3))
+        self.beta = np.empty(n)
+        _trajectory_jacobians(np.ascontiguousarray(x_all, float), np.asarray(drive["y_cmd"], float),
+                              np.asarray(drive["airspeed"], float), hooks.r0_e_ft, hooks.lat_axis_e, lengths, kp,
+                              hstep, rows, a_all, self.c, self.v_air, self.beta)
+        big = np.zeros((n, N_STATES + 6, N_STATES + 6))
+        big[:, :N_STATES, :N_STATES] = a_all * dt
+        big[:, :N_STATES, N_STATES:] = b * dt
+        e = expm_batch(big)   # exact zero-order-hold discretisation per sample
+        self.phi, self.gam = e[:, :N_STATES, :N_STATES], e[:, :N_STATES, N_STATES:]
+        self.t, self.dt, self.states = t, dt, x_all
+
+    def response(self, g: np.ndarray) -> np.ndarray:
+        """(6, m, N, C) output response to ``g`` (N x m regressor columns) applied on each of the six axes."""
+        n, m = g.shape
+        out = np.empty((6, m, n, self.c.shape[1]))
+        dx = np.zeros((6, N_STATES, m))
+        for k in range(n):
+            out[:, :, k, :] = np.einsum("cs,asm->amc", self.c[k], dx)
+            dx = np.einsum("st,atm->asm", self.phi[k], dx) + self.gam[k].T[:, :, None] * g[k][None, None, :]
+        return out
+
+
+def regressors(lin: Linearisation, measured=None) -> dict[str, np.ndarray]:
+    """The dictionary (name -> N samples, internal units) on the model's trajectory; constant columns dropped.
+    The body rates are the measured ones where the run has them (the true motion, not the model's, which
+    differs by the very effect sought; their sensor noise is small against the motion)."""
+    x = lin.states
+    measured = measured or {}
+    out = {"beta": lin.beta, "d(beta)/dt": np.gradient(lin.beta, lin.dt)}
+    rates = {n: np.asarray(measured[n], float) if n in measured else x[:, i] for i, n in enumerate(("p", "q", "r"))}
+    for n in ("p", "q", "r"):
+        out[n] = rates[n]
+    for n in ("p", "q", "r"):
+        out[f"{n}*|{n}|"] = rates[n] * np.abs(rates[n])
+    for i, n in enumerate(("u_air", "v_air", "w_air")):
+        out[n] = lin.v_air[:, i]
+    strain = cable_strains(lin.model, x)
+    for c in range(4):
+        out[f"strain({c + 1})"] = strain[:, c]
+        out[f"slack({c + 1})"] = (strain[:, c] <= 0.0).astype(float)
+    return {k: v for k, v in out.items() if np.ptp(v) > 1e-12 * (1.0 + np.max(np.abs(v)))}
+
+
+def residual_lines(t_s, resid: np.ndarray, band: float, alpha: float) -> list[float]:
+    """Frequencies [rad/s] of the periodic lines of the N x C residual (whole-record Hann periodogram, the
+    report's line test per channel), each refined on an 8x zero-padded periodogram of
+    the channels' normalised sum of power."""
+    lines = []
+    for j in range(resid.shape[1]):
+        om, psd, lobe = periodogram(t_s, resid[:, j], band)
+        lines.append((dominant_line(om, psd, lobe), lobe))
+    # a candidate generator, not the verdict's test: Bonferroni over one channel's bins (the report's test over
+    # every channel's bins saturates: a 167-fold line on a 25 s record has p = 2e-5 against its 1e-5); the
+    # sinusoid then passes the proposal's own tests or is not proposed
+    hits = [(ln["omega_rad_s"], lobe) for ln, lobe in lines if ln["p_value"] < alpha / max(ln["tests"], 1)
+            and math.isfinite(ln["omega_rad_s"])]
+    if not hits:
+        return []
+    n = resid.shape[0]
+    dt = float(t_s[1] - t_s[0])
+    win = np.hanning(n)[:, None]
+    nfft = 8 * n
+    spec = np.abs(np.fft.rfft((resid - resid.mean(axis=0)) * win, nfft, axis=0)) ** 2
+    spec = np.sum(spec / np.maximum(spec.sum(axis=0), 1e-300), axis=1)
+    om = 2 * np.pi * np.fft.rfftfreq(nfft, dt)
+    out: list[float] = []
+    for w0, lobe in sorted(hits):
+        sel = np.abs(om - w0) <= lobe
+        w = float(om[sel][np.argmax(spec[sel])]) if np.any(sel) else float(w0)
+        if all(abs(w - o) > lobe for o in out):
+            out.append(w)
+    return out
+
+
+class ForcedReplay:
+    """The frame's model replayed with an extra force/moment series on the load (``forced_run``), from the
+    frame's start, through its sensor effects: N x C predicted channels."""
+
+    def __init__(self, problem, frame):
+        from .replay import OUTPUT_OF, hook_command
+        rp, base = problem.replayer, frame.base
+        self.problem, self.frame = problem, frame
+        self.cfg = base.cfg
+        self.model = LoadModel(base.cfg)
+        inputs = rp.inputs(frame.applied)
+        self.t_steps, self.y_cmd, _ = hook_command(rp.t_rel, inputs, base.cfg)
+        self.v_steps = np.interp(self.t_steps, rp.t_rel, rp.driving_airspeed(inputs["airspeed"]))
+        self.t_rel = rp.t_rel
+        self.idx = [OUTPUT_OF[q] for q in problem.channels]
+        self.sensors = [a for a in frame.applied if a.effect.place == "sensor"]
+
+    def predict(self, force: np.ndarray) -> np.ndarray | None:
+        """``force`` (N, 6) on the run's grid -> N x C channels, or None when the run diverges."""
+        f = np.column_stack([np.interp(self.t_steps, self.t_rel, force[:, i]) for i in range(6)])
+        out = np.empty((self.t_steps.size, N_OUTPUTS))
+        m = self.model
+        ok = forced_run(np.asarray(self.frame.base.x0, float), float(self.cfg.sim.dt_s), self.y_cmd, self.v_steps, f,
+                        m.hooks.r0_e_ft, m.hooks.lat_axis_e, m.length_ft, m.params, out)
+        if not ok:
+            return None
+        pred = {q: np.interp(self.t_rel, self.t_steps, out[:, i]) for q, i in zip(self.problem.channels, self.idx)}
+        if self.sensors:
+            pred = apply_sensors(self.t_rel, pred, self.sensors)
+        p = np.column_stack([pred[q] for q in self.problem.channels])
+        return p if np.all(np.isfinite(p)) else None
+
+
+def _robust(r0, r1, rescale):
+    from .attribution import robust_statistic
+    return robust_statistic(r0 * rescale, r1 * rescale)
+
+
+@dataclass
+class _Group:
+    regressor: str
+    axis: int
+    g: np.ndarray           # (N, m) regressor columns
+    z: np.ndarray           # (m, N, C) weighted, projected linear sensitivity
+    omega: float | None
+
+
+def propose(problem, frame, settings, band_rad_s: float = 30.0, max_terms: int = MAX_TERMS) -> dict:
+    """Proposed terms for the frame's residual (best first), the columns' single-term ranking (linear
+    screening), and ``aic``: the first term's AIC relative to the frame's null, on the attribution's scale."""
+    from .attribution import long_run_covariance, profile_cost
+    from .replay import OUTPUT_OF
+    empty = {"terms": [], "ranking": [], "aic": math.inf}
+    base = frame.base
+    if base.states is None or base.drive is None:
+        return empty
+    lin = Linearisation(base, problem.channels, OUTPUT_OF)
+    r0 = frame.r0
+    n, nc = r0.shape
+    sw = np.sqrt(frame.w)
+    sensors = [a for a in frame.applied if a.effect.place == "sensor"]
+
+    def weighted(resp):   # (6, m, N, C) raw -> sensed, weighted, projected
+        out = np.empty_like(resp)
+        for a in range(resp.shape[0]):
+            for j in range(resp.shape[1]):
+                s_ = resp[a, j]
+                if sensors:
+                    d = {q: s_[:, i] for i, q in enumerate(problem.channels)}
+                    z = {q: np.zeros(n) for q in problem.channels}
+                    sd, sz = apply_sensors(lin.t, d, sensors), apply_sensors(lin.t, z, sensors)
+                    s_ = np.column_stack([sd[q] - sz[q] for q in problem.channels])
+                out[a, j] = frame.project(s_ * sw)
+        return out
+
+    groups: list[_Group] = []
+    regs = regressors(lin, problem.measured)
+    names = list(regs)
+    if names:
+        gm = np.column_stack([regs[k] for k in names])
+        z = weighted(lin.response(gm))
+        for a in range(6):
+            for j, name in enumerate(names):
+                groups.append(_Group(name, a, gm[:, j:j + 1], z[a, j][None], None))
+    alpha = settings.false_alarm_probability
+    for w in residual_lines(lin.t, r0 / sw, band_rad_s, alpha):
+        gm = np.column_stack([np.sin(w * lin.t), np.cos(w * lin.t)])
+        z = weighted(lin.response(gm))
+        for a in range(6):
+            groups.append(_Group(f"sin({w:.3g} t)", a, gm, z[a], w))
+    if not groups:
+        return empty
+    alpha_g = alpha / len(groups)
+    c0 = float(np.sum(r0 * r0))
+
+    def lin_fit(cols, r):
+        a = np.column_stack([zz.reshape(zz.shape[0], -1).T for zz in cols])
+        coef, *_ = np.linalg.lstsq(a, r.ravel(), rcond=None)
+        return coef, (r.ravel() - a @ coef).reshape(n, nc)
+
+    screen = sorted(((c0 - float(np.sum(lin_fit([g.z], r0)[1] ** 2)), i) for i, g in enumerate(groups)), reverse=True)
+    ranking = [{"regressor": groups[i].regressor, "axis": AXES[groups[i].axis], "weighted_cost_reduction": g_ / c0}
+               for g_, i in screen[:8]]
+    fr = ForcedReplay(problem, frame)
+
+    def force_of(sel, coefs):
+        f = np.zeros((n, 6))
+        pos = 0
+        for gi in sel:
+            g = groups[gi]
+            m = g.g.shape[1]
+            f[:, g.axis] += g.g @ coefs[pos:pos + m]
+            pos += m
+        return f
+
+    def nonlinear_fit(sel, coef):
+        """Chord iterations (the linear sensitivities as the Jacobian) on the forced replay's residual."""
+        a = np.column_stack([zz.reshape(zz.shape[0], -1).T for zz in (groups[i].z for i in sel)])
+        best = None
+        for _ in range(NONLINEAR_ITERATIONS):
+            r = frame.residual(problem, fr.predict(force_of(sel, coef)))
+            if r is None:
+                break
+            cost = profile_cost(r)
+            if best is not None and cost >= best[0]:
+                break
+            best = (cost, coef.copy(), r)
+            coef = coef + np.linalg.lstsq(a, r.ravel(), rcond=None)[0]
+        return best
+
+    chosen: list[int] = []
+    coef_all = np.zeros(0)
+    current = r0
+    terms: list[Term] = []
+    aic_first = math.inf
+    for _ in range(max_terms):
+        c_now = float(np.sum(current * current))
+        scr = []
+        for i, g in enumerate(groups):
+            if i in chosen:
+                continue
+            coef, r1 = lin_fit([groups[k].z for k in chosen] + [g.z], r0)
+            scr.append((float(np.sum(r1 * r1)), i, coef))
+        scr.sort(key=lambda x: x[0])
+        best = None
+        for _, i, coef in scr[:NONLINEAR_CANDIDATES]:
+            res = nonlinear_fit(chosen + [i], coef)
+            if res is not None and (best is None or res[0] < best[0][0]):
+                best = (res, i)
+        if best is None:
+            break
+        (cost, coef, r1), i = best
+        c1 = np.sum(r1 * r1, axis=0)
+        rescale = np.sqrt(n / np.maximum(c1, 1e-300))
+        stat = _robust(current, r1, rescale)
+        dof = groups[i].g.shape[1]
+        p = float(stats.chi2.sf(stat, dof)) if stat > 0 else 1.0
+        cut = 1.0 - float(np.sum(c1)) / c_now if c_now > 0 else 0.0
+        if p >= alpha_g or cut < settings.min_cost_reduction_fraction:
+            break
+        if not chosen:
+            gain_ll = 0.5 * frame.n_eff_median * float(np.sum(np.log(frame.c0 / np.maximum(c1, 1e-300))))
+            aic_first = 2.0 * dof - 2.0 * gain_ll
+        chosen.append(i)
+        coef_all, current = coef, r1
+        g = groups[i]
+        terms.append(Term(g.regressor, AXES[g.axis], 0.0, math.inf, dof, cut, p, stat, g.omega))
+    if not terms:
+        return {**empty, "ranking": ranking}
+    # sandwich covariance of the joint fit: G^-1 Omega G^-1 (linear sensitivities), Omega from the scores'
+    # long-run covariance at the nonlinear fit's residual
+    a = np.column_stack([zz.reshape(zz.shape[0], -1).T for zz in (groups[i].z for i in chosen)])
+    cols = a.reshape(n, nc, -1)
+    scores = np.einsum("ncm,nc->nm", cols, current)
+    try:
+        gi_ = np.linalg.inv(a.T @ a)
+        cov = gi_ @ (n * long_run_covariance(scores)) @ gi_
+    except np.linalg.LinAlgError:
+        cov = np.full((a.shape[1], a.shape[1]), np.inf)
+    y_std = {q: float(np.std(problem.measured[q])) for q in problem.channels}
+    pos = 0
+    for term, k in zip(terms, chosen):
+        m = term.columns
+        c, cv = coef_all[pos:pos + m], cov[pos:pos + m, pos:pos + m]
+        if m == 1:
+            term.coefficient, term.std = float(c[0]), float(math.sqrt(max(cv[0, 0], 0.0)))
+        else:   # a sin + b cos = A sin(w t + phase)
+            amp = float(math.hypot(c[0], c[1]))
+            jac = c / max(amp, 1e-300)
+            term.coefficient, term.std = amp, float(math.sqrt(max(jac @ cv @ jac, 0.0)))
+            term.phase_rad = float(math.atan2(c[1], c[0]))
+        pos += m
+    # the channels' error before (the library's model) and after the proposed terms (forced replay), with the
+    # frame's initial-state elimination
+    after = current / sw
+    before = r0 / sw
+    imp = {}
+    for j, q in enumerate(problem.channels):
+        if y_std[q] > 0:
+            imp[q] = {"nrms_before": float(np.sqrt(np.mean(before[:, j] ** 2))) / y_std[q],
+                      "nrms_after": float(np.sqrt(np.mean(after[:, j] ** 2))) / y_std[q]}
+    for term in terms:
+        term.improvement = imp
+    return {"terms": terms, "aic": aic_first, "ranking": ranking}
