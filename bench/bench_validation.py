@@ -1,4 +1,5 @@
-"""Benchmark: validating a 120 s measured run against the whole effect library (target: at most 3 minutes on
+"""Benchmark: validating a 120 s measured run against the whole effect library, the per-instrument sensor
+effects and the search for terms outside the library included (target: at most 3 minutes on
 2 cores) next to the cost of one replay of that run, measured side by side in one run.
 
 The run is synthetic (conex_jsb.validation.synthetic): the 2K CONEX at 40 kt under a 0.8-8 rad/s hook sweep,
@@ -75,7 +76,8 @@ def main() -> None:
           f"  ({counts.get('steps', 0)} steps, {counts.get('candidates', 0)} candidate fits, "
           f"{counts.get('replays', 0)} candidate evaluations)")
     print(f"  ratio validation / one replay                           : {t_val / t_replay:8.0f}")
-    print(f"  added: {[e['name'] for e in rep['effects_added']]}; verdict: {rep['verdict']}")
+    print(f"  added: {[e['name'] for e in rep['effects_added']]}; proposed outside the library: "
+          f"{[t['expression'] for t in rep['proposed_terms']]}; verdict: {rep['verdict']}")
     print(f"  target <= {LIMIT_S:.0f} s on 2 cores: {'met' if t_val <= LIMIT_S else 'NOT met'} ({t_val:.1f} s)")
     if prof:
         pstats.Stats(prof).sort_stats("cumulative").print_stats(25)

@@ -62,6 +62,10 @@ from .residuals import effective_samples, long_run_variance
 NUISANCE_STATES = tuple(i for i in range(N_STATES) if i != I_HOOK)
 NUISANCE_STEP = 0.1
 _RANK_TOL = 1e-6
+# a proposed term outside the library replaces a passing library effect only when it ranks better by this much
+# (AIC; > 10: "essentially no support" for the worse model, Burnham & Anderson): a term equivalent to the
+# effect (N = k r for a linear yaw damping) ties within noise and the library effect is kept. choice
+STAND_IN_AIC_MARGIN = 10.0
 
 
 @dataclass(frozen=True)
@@ -597,8 +601,9 @@ def _attribute(t_s, channels, cfg: Config, settings: Settings, effects, progress
         if chosen is not None:
             # a library effect must not stand in for a term outside it: a proposed term (same tests) that ranks
             # better (AIC) than the chosen effect stops the search here; the term is reported, not added
-            prop = propose(problem, frame, settings, band)
-            if prop["terms"] and prop["aic"] < chosen.aic:
+            prop = propose(problem, frame, settings, band, max_terms=1)
+            if prop["terms"] and prop["aic"] < chosen.aic - STAND_IN_AIC_MARGIN:
+                prop = propose(problem, frame, settings, band)   # the full proposal, in this (final) frame
                 t0 = prop["terms"][0]
                 chosen.reason = (f"passes, but a term outside the library ranks better (AIC {prop['aic']:.1f} < "
                                  f"{chosen.aic:.1f}): {t0.axis} = k {t0.regressor}; not added")

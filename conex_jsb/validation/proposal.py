@@ -222,13 +222,34 @@ class Linearisation:
 
     def response(self, g: np.ndarray) -> np.ndarray:
         """(6, m, N, C) output response to ``g`` (N x m regressor columns) applied on each of the six axes."""
-        n, m = g.shape
-        out = np.empty((6, m, n, self.c.shape[1]))
-        dx = np.zeros((6, N_STATES, m))
-        for k in range(n):
-            out[:, :, k, :] = np.einsum("cs,asm->amc", self.c[k], dx)
-            dx = np.einsum("st,atm->asm", self.phi[k], dx) + self.gam[k].T[:, :, None] * g[k][None, None, :]
+        g = np.ascontiguousarray(g, float)
+        out = np.empty((6, g.shape[1], g.shape[0], self.c.shape[1]))
+        _propagate(self.phi, self.gam, self.c, g, out)
         return out
+
+
+@njit(cache=True)
+def _propagate(phi, gam, c, g, out):
+    """dx_{k+1} = phi_k dx_k + gam_k[:, a] g_k, y_k = c_k dx_k, from dx_0 = 0, for every axis a and column."""
+    n, ns = phi.shape[0], phi.shape[1]
+    m, nc = g.shape[1], c.shape[1]
+    for a in range(6):
+        for j in range(m):
+            dx = np.zeros(ns)
+            nxt = np.empty(ns)
+            for k in range(n):
+                for i in range(nc):
+                    acc = 0.0
+                    for s_ in range(ns):
+                        acc += c[k, i, s_] * dx[s_]
+                    out[a, j, k, i] = acc
+                gk = g[k, j]
+                for i in range(ns):
+                    acc = gam[k, i, a] * gk
+                    for s_ in range(ns):
+                        acc += phi[k, i, s_] * dx[s_]
+                    nxt[i] = acc
+                dx[:] = nxt
 
 
 def regressors(lin: Linearisation, measured=None) -> dict[str, np.ndarray]:

@@ -42,11 +42,41 @@ def _residual_summary(run: PreparedRun, pred: Mapping[str, np.ndarray], channels
         line = lines[q]
         corr = correlations(e, {k: v for k, v in signals.items() if k != q})
         top = sorted(corr.items(), key=lambda kv: -abs(kv[1]))[:3]
+        size = line_size(run.t_s, e, run.channels[q], line["omega_rad_s"])
+        unit = QUANTITIES[q][1]
         out[display_name(q)] = {"dominant_omega_rad_s": line["omega_rad_s"], "peak_to_median": line["peak_to_median"],
                                 "line_p_value": line["p_value"],
+                                "line_rms": float(from_internal(size["rms"], unit)), "line_unit": unit,
+                                "line_share_of_residual_variance": size["share_residual"],
+                                "line_share_of_channel_variance": size["share_channel"],
                                 "periodic": bool(line["p_value"] < alpha / tests),
                                 "correlation_top": {display_name(k) if k in QUANTITIES else k: v for k, v in top}}
     return out
+
+
+def line_size(t_s, e: np.ndarray, y: np.ndarray, omega_rad_s: float) -> dict:
+    """A residual line's size: the rms of the sinusoid at ``omega_rad_s`` fitted to the residual ``e`` (least
+    squares, sine and cosine), and its share of the residual's and of the measured channel's variance."""
+    nan = {"rms": float("nan"), "share_residual": float("nan"), "share_channel": float("nan")}
+    if not (omega_rad_s is not None and math.isfinite(omega_rad_s)):
+        return nan
+    tt = np.asarray(t_s, float) - float(t_s[0])
+    a = np.column_stack([np.sin(omega_rad_s * tt), np.cos(omega_rad_s * tt), np.ones_like(tt)])
+    c, *_ = np.linalg.lstsq(a, e, rcond=None)
+    fit = a[:, :2] @ c[:2]
+    var_l = float(np.mean(fit * fit))
+    var_e, var_y = float(np.var(e)), float(np.var(y))
+    return {"rms": math.sqrt(var_l), "share_residual": var_l / var_e if var_e > 0 else float("nan"),
+            "share_channel": var_l / var_y if var_y > 0 else float("nan")}
+
+
+def _line_phrase(resid: Mapping[str, dict], periodic: list[str]) -> str:
+    """'largest: psi_deg 0.1 deg rms, 0.03 % of the channel's variance, 40 % of its residual's'."""
+    k = max(periodic, key=lambda c: resid[c]["line_share_of_channel_variance"]
+            if math.isfinite(resid[c]["line_share_of_channel_variance"]) else -1.0)
+    d = resid[k]
+    return (f" (largest: {k} {d['line_rms']:.3g} {d['line_unit']} rms, {100 * d['line_share_of_channel_variance']:.2g} % "
+            f"of the channel's variance, {100 * d['line_share_of_residual_variance']:.2g} % of its residual's)")
 
 
 def _hook_signal(run: PreparedRun):
@@ -149,7 +179,7 @@ def build_report(run: PreparedRun, att: Attribution) -> dict[str, Any]:
     elif not added:
         w = np.median([resid_after[k]["dominant_omega_rad_s"] for k in periodic])
         verdict = (f"{NO_EFFECT} from the library; an unexplained periodic residual remains near {w:.2f} rad/s "
-                   f"in {', '.join(periodic)}")
+                   f"in {', '.join(periodic)}" + _line_phrase(resid_after, periodic))
     else:
         parts = []
         for e in added:
@@ -159,7 +189,7 @@ def build_report(run: PreparedRun, att: Attribution) -> dict[str, Any]:
         verdict = f"missing effect(s) found: {names}"
         if periodic:
             w = np.median([resid_after[k]["dominant_omega_rad_s"] for k in periodic])
-            verdict += f"; an unexplained periodic residual remains near {w:.2f} rad/s in {', '.join(periodic)}"
+            verdict += f"; an unexplained periodic residual remains near {w:.2f} rad/s in {', '.join(periodic)}" + _line_phrase(resid_after, periodic)
     proposed = []
     for t in att.proposed:
         d = dict(t)
@@ -286,9 +316,30 @@ def write_html(report: Mapping[str, Any], run: PreparedRun, att: Attribution, pa
                                                         f"{d['ci95'][0]:.4g} .. {d['ci95'][1]:.4g})"
                                                         for p, d in e["parameters"].items()) + "</li>"
                   for e in report["effects_added"]) or "<li>none</li>"
+    prop = "".join(f"<li><b>{d['axis']} = k {d['regressor']}</b>: k = {d['coefficient']['value']:.4g} &plusmn; "
+                   f"{d['coefficient']['std']:.2g} {d['coefficient']['unit'].split(' ')[0]} (95 %: "
+                   f"{d['coefficient']['ci95'][0]:.4g} .. {d['coefficient']['ci95'][1]:.4g}); cuts the weighted cost "
+                   f"by {100 * d['weighted_cost_reduction']:.0f} %; <i>a proposal, not added to the model</i></li>"
+                   for d in report.get("proposed_terms", [])) or "<li>none</li>"
+    gaps = "".join(f"<li>{g}</li>" for g in report.get("library_gaps", [])) or "<li>none</li>"
+    cand = ""
+    if report["steps"]:
+        cand = "".join(f"<tr><td>{c['name']}</td><td>{c['aic']:.1f}</td><td>{100 * c['weighted_cost_reduction']:.1f} %</td>"
+                       f"<td>{c['p_value']:.3g}</td><td>{c['decision']}</td></tr>" for c in report["steps"][0]["candidates"][:10])
+    lines = "".join(f"<tr><td>{k}</td><td>{v['dominant_omega_rad_s']:.3g}</td><td>{v['line_p_value']:.2g}</td>"
+                    f"<td>{v['line_rms']:.3g} {v['line_unit']}</td><td>{100 * v['line_share_of_channel_variance']:.2g} %</td>"
+                    f"<td>{100 * v['line_share_of_residual_variance']:.2g} %</td><td>{'yes' if v['periodic'] else 'no'}</td></tr>"
+                    for k, v in report["residual"]["final"].items())
     html = (f"<!doctype html><html><head><meta charset='utf-8'><title>conex-jsb validation</title></head><body>"
             f"<h1>Validation of {run.source.name}</h1><p><b>Verdict:</b> {report['verdict']}</p>"
             f"<p>Notes: {'; '.join(report['notes']) or 'none'}</p><h2>Effects added</h2><ul>{eff}</ul>"
+            f"<h2>Proposed terms outside the library</h2><ul>{prop}</ul>"
+            f"<h2>Signs that the library does not hold the effect</h2><ul>{gaps}</ul>"
+            f"<h2>Ranked candidates (first step)</h2><table border=1 cellpadding=3><tr><th>effect</th><th>AIC</th>"
+            f"<th>weighted cost cut</th><th>p</th><th>decision</th></tr>{cand}</table>"
+            f"<h2>Residual lines after (size)</h2><table border=1 cellpadding=3><tr><th>channel</th><th>omega rad/s</th>"
+            f"<th>p</th><th>rms</th><th>share of channel variance</th><th>share of residual variance</th>"
+            f"<th>periodic</th></tr>{lines}</table>"
             f"<h2>Error per channel</h2><table border=1 cellpadding=3><tr><th>channel</th><th>NRMS before</th>"
             f"<th>Theil before</th><th>NRMS after</th><th>Theil after</th></tr>{rows}</table>"
             + "".join(f"<h2>{title}</h2><img src='data:image/png;base64,{b64}'/>" for title, b64 in imgs)

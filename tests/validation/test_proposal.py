@@ -6,20 +6,23 @@ kernel's derivative with the extra force or moment), driven by the effective con
 
 from __future__ import annotations
 
+import json
+
 import numpy as np
 
 from synth import make_run
 from conex_jsb.validation.attribution import Settings, attribute
 from conex_jsb.validation.measured import prepare
-from conex_jsb.validation.report import NO_EFFECT, build_report
+from conex_jsb.validation.report import NO_EFFECT, build_report, line_size, write_html, write_json
 from conex_jsb.validation.residuals import display_name
 from conex_jsb.validation.synthetic import external_load
 
 
-def _validate(path):
+def _validate(path, with_run=False):
     run = prepare(path)
     att = attribute(run.t_s, run.channels, run.cfg, Settings.from_config(run.cfg), instruments=run.instruments)
-    return att, build_report(run, att)
+    rep = build_report(run, att)
+    return (att, rep, run) if with_run else (att, rep)
 
 
 def _halved(rep, syn):
@@ -67,10 +70,16 @@ def test_periodic_gust_is_proposed_as_a_sinusoid(tmp_path):
     omega, amp = 2.2, 50.0
     p = make_run(tmp_path / "gust.csv", duration_s=20.0,
                  wind=external_load(lambda t, x: (np.array([0.0, amp * np.sin(omega * t), 0.0]), np.zeros(3))))
-    att, rep = _validate(p)
+    att, rep, run = _validate(p, with_run=True)
     terms = rep["proposed_terms"]
     assert terms, (rep["verdict"], rep["proposal_ranking"])
     first = terms[0]
+    # the report a test engineer reads: the proposal in the JSON (strict) and in the HTML
+    write_json(rep, tmp_path / "report.json")
+    back = json.loads((tmp_path / "report.json").read_text())
+    assert back["proposed_terms"][0]["axis"] == "Fy" and back["proposed_terms"][0]["frequency_rad_s"] > 0
+    html = write_html(rep, run, att, tmp_path / "report.html").read_text()
+    assert "Proposed terms outside the library" in html and first["regressor"] in html and "not added" in html
     print(f"\ngust: {first['expression']} +- {first['coefficient']['std']:.3g} at {first['frequency_rad_s']:.4f} rad/s")
     assert first["axis"] == "Fy" and first["regressor"].startswith("sin("), first
     assert abs(first["frequency_rad_s"] - omega) <= 0.02, first["frequency_rad_s"]
@@ -84,3 +93,16 @@ def test_clean_run_proposes_nothing(tmp_path):
     att, rep = _validate(p)
     assert rep["proposed_terms"] == [], rep["proposed_terms"]
     assert rep["effects_added"] == [] and rep["verdict"].startswith(NO_EFFECT), rep["verdict"]
+
+
+def test_a_residual_line_is_sized():
+    """A 0.1-amplitude sinusoid at 3.7 rad/s on white noise of rms 0.2, on a signal of rms 2: its rms is
+    0.1 / sqrt(2), its share of the residual's variance 0.005 / (0.005 + 0.04), of the channel's 0.005 / 4."""
+    rng = np.random.default_rng(5)
+    t = np.arange(0, 60, 0.01)
+    e = 0.1 * np.sin(3.7 * t + 0.4) + 0.2 * rng.standard_normal(t.size)
+    y = 2.0 * np.sqrt(2) * np.sin(0.9 * t)
+    d = line_size(t, e, y, 3.7)
+    assert abs(d["rms"] - 0.1 / np.sqrt(2)) < 0.004, d
+    assert abs(d["share_residual"] - 0.005 / 0.045) < 0.01, d
+    assert abs(d["share_channel"] - 0.005 / 4.0) < 2e-4, d
