@@ -41,7 +41,7 @@ from conex_jsb.frames import dcm_l_to_e
 from conex_jsb.host.aircraft import HOOK_FORCE_NAMES
 from conex_jsb.host.properties import AIRFRAME_RAW, Fdm, HookForce
 from conex_jsb.load.equilibrium import static_equilibrium
-from conex_jsb.load.model import IX, STATE_NAMES, HookKinematics, LoadModel, system_derivs
+from conex_jsb.load.model import IX, STATE_NAMES, HookKinematics, LoadModel, rk4_step_inplace, rk4_work
 
 _kernel_cache_checked = False
 
@@ -150,22 +150,13 @@ def coupled_step_kernel(raw, x_io, n_sub, dt_s, y_cmd_ft, length_ft, kp, const, 
     va = 0.5 * (v_hook[0] + v_hook[1]) - wind_e_fps
     airspeed = math.sqrt(va[0] ** 2 + va[1] ** 2 + va[2] ** 2)
     n = x.shape[0]
-    k1, k2, k3, k4 = np.empty(n), np.empty(n), np.empty(n), np.empty(n)
-    f1, f2, f3, f4 = np.empty((2, 3)), np.empty((2, 3)), np.empty((2, 3)), np.empty((2, 3))
-    tension = np.empty(4)
+    rk4 = rk4_work(n)
     h = dt_s / n_sub
     F_avg_e_lb[:, :] = 0.0
     for k in range(n_sub):
         r0 = r_hook + v_hook * (k * h)
-        system_derivs(x, 0.0, y_cmd_ft, airspeed, wind_e_fps, r0, v_hook, lat_axis, length_ft, kp, k1, tension, f1)
-        system_derivs(x + 0.5 * h * k1, 0.5 * h, y_cmd_ft, airspeed, wind_e_fps, r0, v_hook, lat_axis, length_ft,
-                      kp, k2, tension, f2)
-        system_derivs(x + 0.5 * h * k2, 0.5 * h, y_cmd_ft, airspeed, wind_e_fps, r0, v_hook, lat_axis, length_ft,
-                      kp, k3, tension, f3)
-        system_derivs(x + h * k3, h, y_cmd_ft, airspeed, wind_e_fps, r0, v_hook, lat_axis, length_ft, kp, k4,
-                      tension, f4)
-        x = x + (h / 6.0) * (k1 + 2.0 * k2 + 2.0 * k3 + k4)
-        F_avg_e_lb += (f1 + 2.0 * f2 + 2.0 * f3 + f4) / (6.0 * n_sub)
+        rk4_step_inplace(x, h, y_cmd_ft, airspeed, wind_e_fps, r0, v_hook, lat_axis, length_ft, kp, rk4)
+        F_avg_e_lb += rk4.hook_force_sum_e_lb / (6.0 * n_sub)
     F_w = const[C_FLOCK:C_FLOCK + 6].reshape((2, 3)) if locked else F_avg_e_lb
     for hk in range(2):
         fb = R_eb.T @ F_w[hk]

@@ -74,6 +74,32 @@ OUTPUT_NAMES = (
 N_OUTPUTS = len(OUTPUT_NAMES)
 OX = {n: i for i, n in enumerate(OUTPUT_NAMES)}
 
+# Indices the kernels use, looked up by name in the tables above (never kept by hand); a block of
+# consecutive entries is checked to be consecutive.
+def _block(table, names):
+    first = table[names[0]]
+    if [table[n] for n in names] != list(range(first, first + len(names))):
+        raise AssertionError(f"{names} must be consecutive")
+    return first
+
+
+X_RATES = _block(IX, ("p_radps", "q_radps", "r_radps"))
+X_VELOCITY = _block(IX, ("u_fps", "v_fps", "w_fps"))
+X_POSITION = _block(IX, ("x_ft", "y_ft", "z_ft"))
+X_PSI, X_THETA, X_PHI = IX["psi_rad"], IX["theta_rad"], IX["phi_rad"]
+X_ATTITUDE = (X_PHI, X_THETA, X_PSI)
+O_AIRSPEED, O_Y_HOOK, O_Y_CMD = OX["airspeed_fps"], OX["y_hook_fwd_ft"], OX["y_cmd_ft"]
+O_ATTITUDE = (OX["phi_rad"], OX["theta_rad"], OX["psi_rad"])
+O_RATES = _block(OX, ("p_radps", "q_radps", "r_radps"))
+O_TAU_FWD, O_TAU_REAR = OX["tau_fwd_g"], OX["tau_rear_g"]
+O_THETA_FWD, O_PHI_FWD, O_THETA_REAR, O_PHI_REAR = (OX["theta_fwd_rad"], OX["phi_fwd_rad"], OX["theta_rear_rad"],
+                                                    OX["phi_rear_rad"])
+O_TENSION = _block(OX, ("T1_lb", "T2_lb", "T3_lb", "T4_lb"))
+O_POSITION = _block(OX, ("x_ft", "y_ft", "z_ft"))
+O_VELOCITY = _block(OX, ("u_fps", "v_fps", "w_fps"))
+O_BETA, O_CN = OX["beta_rad"], OX["cn"]
+O_HOOK_FORCE = _block(OX, ("Fx_fwd_lb", "Fy_fwd_lb", "Fz_fwd_lb", "Fx_rear_lb", "Fy_rear_lb", "Fz_rear_lb"))
+
 
 def active_states(cfg: Config) -> np.ndarray:
     """Boolean mask of the states with dynamics in this configuration (others are constant and dropped
@@ -159,8 +185,8 @@ def actuator_rate(y_hook_ft, y_cmd_ft, ap):
 def system_derivs(x, t_rel_s, y_cmd_ft, airspeed_fps, wind_e_fps, hook_r0_e_ft, hook_v_e_fps, lat_axis_e,
                   length_ft, kp, xdot, tension_lb, hook_force_e_lb):
     """d/dt of every state (into ``xdot``), cable tensions and hook forces (E, lb) at time ``t_rel_s``."""
-    rot = dcm_l_to_e(x[3], x[4], x[5])
-    p, q, r = x[0], x[1], x[2]
+    rot = dcm_l_to_e(x[X_PSI], x[X_THETA], x[X_PHI])
+    p, q, r = x[X_RATES], x[X_RATES + 1], x[X_RATES + 2]
     y_hook = x[I_HOOK]
     y_hook_dot = actuator_rate(y_hook, y_cmd_ft, kp.actuator)
     xdot[I_HOOK] = y_hook_dot
@@ -175,17 +201,17 @@ def system_derivs(x, t_rel_s, y_cmd_ft, airspeed_fps, wind_e_fps, hook_r0_e_ft, 
         h = kp.cable_hook[c]
         rl0, rl1, rl2 = kp.r_lift_l_ft[c, 0], kp.r_lift_l_ft[c, 1], kp.r_lift_l_ft[c, 2]
         # lift point velocity in L: v + omega x r
-        vlx = x[6] + q * rl2 - r * rl1
-        vly = x[7] + r * rl0 - p * rl2
-        vlz = x[8] + p * rl1 - q * rl0
+        vlx = x[X_VELOCITY] + q * rl2 - r * rl1
+        vly = x[X_VELOCITY + 1] + r * rl0 - p * rl2
+        vlz = x[X_VELOCITY + 2] + p * rl1 - q * rl0
         lat = lat_axis_e if h == 0 else zero3
         yh, yhd = (y_hook, y_hook_dot) if h == 0 else (0.0, 0.0)
         # hook -> lift point (dx) and its rate (dv), in E
-        dx0 = x[9] + rot[0, 0] * rl0 + rot[0, 1] * rl1 + rot[0, 2] * rl2 \
+        dx0 = x[X_POSITION] + rot[0, 0] * rl0 + rot[0, 1] * rl1 + rot[0, 2] * rl2 \
             - (hook_r0_e_ft[h, 0] + hook_v_e_fps[h, 0] * t_rel_s + lat[0] * yh)
-        dx1 = x[10] + rot[1, 0] * rl0 + rot[1, 1] * rl1 + rot[1, 2] * rl2 \
+        dx1 = x[X_POSITION + 1] + rot[1, 0] * rl0 + rot[1, 1] * rl1 + rot[1, 2] * rl2 \
             - (hook_r0_e_ft[h, 1] + hook_v_e_fps[h, 1] * t_rel_s + lat[1] * yh)
-        dx2 = x[11] + rot[2, 0] * rl0 + rot[2, 1] * rl1 + rot[2, 2] * rl2 \
+        dx2 = x[X_POSITION + 2] + rot[2, 0] * rl0 + rot[2, 1] * rl1 + rot[2, 2] * rl2 \
             - (hook_r0_e_ft[h, 2] + hook_v_e_fps[h, 2] * t_rel_s + lat[2] * yh)
         dv0 = rot[0, 0] * vlx + rot[0, 1] * vly + rot[0, 2] * vlz - (hook_v_e_fps[h, 0] + lat[0] * yhd)
         dv1 = rot[1, 0] * vlx + rot[1, 1] * vly + rot[1, 2] * vlz - (hook_v_e_fps[h, 1] + lat[1] * yhd)
@@ -207,12 +233,13 @@ def system_derivs(x, t_rel_s, y_cmd_ft, airspeed_fps, wind_e_fps, hook_r0_e_ft, 
     # air-relative velocity of the box centre, L: v + omega x r_cp - R^T w_E
     rc = kp.aero.r_cp_l_ft
     v_air = np.empty(3)
-    v_air[0] = x[6] + q * rc[2] - r * rc[1]
-    v_air[1] = x[7] + r * rc[0] - p * rc[2]
-    v_air[2] = x[8] + p * rc[1] - q * rc[0]
+    v_air[0] = x[X_VELOCITY] + q * rc[2] - r * rc[1]
+    v_air[1] = x[X_VELOCITY + 1] + r * rc[0] - p * rc[2]
+    v_air[2] = x[X_VELOCITY + 2] + p * rc[1] - q * rc[0]
     for i in range(3):
         v_air[i] -= rot[0, i] * wind_e_fps[0] + rot[1, i] * wind_e_fps[1] + rot[2, i] * wind_e_fps[2]
-    x1_dot, x2_dot, cn = box_aero(v_air, airspeed_fps, x[I_CN], x[I_CN + 1], kp.aero, force_l, moment_l, x[0:3])
+    x1_dot, x2_dot, cn = box_aero(v_air, airspeed_fps, x[I_CN], x[I_CN + 1], kp.aero, force_l, moment_l,
+                                  x[X_RATES:X_RATES + 3])
     xdot[I_CN] = x1_dot
     xdot[I_CN + 1] = x2_dot
     rigid_body_derivs(x, force_l, moment_l, kp.mass_slug, kp.inertia_slug_ft2, kp.inertia_inv, xdot)
@@ -229,51 +256,91 @@ def system_outputs(x, y_cmd_ft, airspeed_fps, wind_e_fps, hook_r0_e_ft, hook_v_e
     cn, v_air = system_derivs(x, 0.0, y_cmd_ft, airspeed_fps, wind_e_fps, hook_r0_e_ft, hook_v_e_fps, lat_axis_e,
                               length_ft, kp, xdot, tension, fh)
     weight = kp.mass_slug * kp.g_ft_s2
-    out[0] = airspeed_fps
-    out[1] = x[I_HOOK]
-    out[2] = y_cmd_ft
-    out[3] = x[5]
-    out[4] = x[4]
-    out[5] = x[3]
-    out[6] = x[0]
-    out[7] = x[1]
-    out[8] = x[2]
-    out[9] = math.sqrt(fh[0, 0] ** 2 + fh[0, 1] ** 2 + fh[0, 2] ** 2) / weight
-    out[10] = math.sqrt(fh[1, 0] ** 2 + fh[1, 1] ** 2 + fh[1, 2] ** 2) / weight
-    out[11], out[12] = hook_force_angles(fh[0, 0], fh[0, 1], fh[0, 2])
-    out[13], out[14] = hook_force_angles(fh[1, 0], fh[1, 1], fh[1, 2])
-    for c in range(4):
-        out[15 + c] = tension[c]
+    out[O_AIRSPEED] = airspeed_fps
+    out[O_Y_HOOK] = x[I_HOOK]
+    out[O_Y_CMD] = y_cmd_ft
     for i in range(3):
-        out[19 + i] = x[9 + i]
-        out[22 + i] = x[6 + i]
+        out[O_ATTITUDE[i]] = x[X_ATTITUDE[i]]
+        out[O_RATES + i] = x[X_RATES + i]
+    out[O_TAU_FWD] = math.sqrt(fh[0, 0] ** 2 + fh[0, 1] ** 2 + fh[0, 2] ** 2) / weight
+    out[O_TAU_REAR] = math.sqrt(fh[1, 0] ** 2 + fh[1, 1] ** 2 + fh[1, 2] ** 2) / weight
+    out[O_THETA_FWD], out[O_PHI_FWD] = hook_force_angles(fh[0, 0], fh[0, 1], fh[0, 2])
+    out[O_THETA_REAR], out[O_PHI_REAR] = hook_force_angles(fh[1, 0], fh[1, 1], fh[1, 2])
+    for c in range(4):
+        out[O_TENSION + c] = tension[c]
+    for i in range(3):
+        out[O_POSITION + i] = x[X_POSITION + i]
+        out[O_VELOCITY + i] = x[X_VELOCITY + i]
     vmag = math.sqrt(v_air[0] ** 2 + v_air[1] ** 2 + v_air[2] ** 2)
-    out[25] = math.asin(max(-1.0, min(1.0, v_air[1] / vmag))) if vmag > 1e-9 else 0.0
-    out[26] = cn
+    out[O_BETA] = math.asin(max(-1.0, min(1.0, v_air[1] / vmag))) if vmag > 1e-9 else 0.0
+    out[O_CN] = cn
     for h in range(2):
         for i in range(3):
-            out[27 + 3 * h + i] = fh[h, i]
+            out[O_HOOK_FORCE + 3 * h + i] = fh[h, i]
+
+
+class Rk4Work(NamedTuple):
+    """Scratch of one RK4 step (allocated once per run, not per step)."""
+
+    k1: np.ndarray                 # (N_STATES,) stage derivatives
+    k2: np.ndarray
+    k3: np.ndarray
+    k4: np.ndarray
+    xs: np.ndarray                 # (N_STATES,) stage state
+    tension_lb: np.ndarray         # (4,) cable tensions at the last stage
+    stage_force_e_lb: np.ndarray   # (2, 3) hook forces at the stage being evaluated
+    hook_force_sum_e_lb: np.ndarray  # (2, 3) RK4-weighted sum f1 + 2 f2 + 2 f3 + f4 of the stages' hook forces
+
+
+@njit(cache=True)
+def rk4_work(n):
+    return Rk4Work(np.empty(n), np.empty(n), np.empty(n), np.empty(n), np.empty(n), np.empty(4), np.empty((2, 3)),
+                   np.empty((2, 3)))
+
+
+@njit(cache=True)
+def _stage(x, t_rel_s, y_cmd_ft, airspeed_fps, wind_e_fps, hook_r0_e_ft, hook_v_e_fps, lat_axis_e, length_ft, kp,
+           xdot, w, weight):
+    system_derivs(x, t_rel_s, y_cmd_ft, airspeed_fps, wind_e_fps, hook_r0_e_ft, hook_v_e_fps, lat_axis_e,
+                  length_ft, kp, xdot, w.tension_lb, w.stage_force_e_lb)
+    for h in range(2):
+        for i in range(3):
+            w.hook_force_sum_e_lb[h, i] += weight * w.stage_force_e_lb[h, i]
+
+
+@njit(cache=True)
+def rk4_step_inplace(x, dt_s, y_cmd_ft, airspeed_fps, wind_e_fps, hook_r0_e_ft, hook_v_e_fps, lat_axis_e, length_ft,
+                     kp, w):
+    """The one classical Runge-Kutta step of the load: ``x`` advanced by ``dt_s`` in place, inputs held over
+    the step, hooks moving at their constant velocity from ``hook_r0_e_ft``. ``w``: :class:`Rk4Work`; its
+    ``hook_force_sum_e_lb`` receives f1 + 2 f2 + 2 f3 + f4 (times dt/6: the impulse the hooks gave the load)."""
+    n = x.shape[0]
+    w.hook_force_sum_e_lb[:, :] = 0.0
+    _stage(x, 0.0, y_cmd_ft, airspeed_fps, wind_e_fps, hook_r0_e_ft, hook_v_e_fps, lat_axis_e, length_ft, kp,
+           w.k1, w, 1.0)
+    for i in range(n):
+        w.xs[i] = x[i] + 0.5 * dt_s * w.k1[i]
+    _stage(w.xs, 0.5 * dt_s, y_cmd_ft, airspeed_fps, wind_e_fps, hook_r0_e_ft, hook_v_e_fps, lat_axis_e, length_ft,
+           kp, w.k2, w, 2.0)
+    for i in range(n):
+        w.xs[i] = x[i] + 0.5 * dt_s * w.k2[i]
+    _stage(w.xs, 0.5 * dt_s, y_cmd_ft, airspeed_fps, wind_e_fps, hook_r0_e_ft, hook_v_e_fps, lat_axis_e, length_ft,
+           kp, w.k3, w, 2.0)
+    for i in range(n):
+        w.xs[i] = x[i] + dt_s * w.k3[i]
+    _stage(w.xs, dt_s, y_cmd_ft, airspeed_fps, wind_e_fps, hook_r0_e_ft, hook_v_e_fps, lat_axis_e, length_ft, kp,
+           w.k4, w, 1.0)
+    for i in range(n):
+        x[i] = x[i] + (dt_s / 6.0) * (w.k1[i] + 2.0 * w.k2[i] + 2.0 * w.k3[i] + w.k4[i])
 
 
 @njit(cache=True)
 def rk4_step(x, dt_s, y_cmd_ft, airspeed_fps, wind_e_fps, hook_r0_e_ft, hook_v_e_fps, lat_axis_e, length_ft, kp):
-    """One classical Runge-Kutta step; inputs held over the step, hooks moving at their constant velocity."""
-    n = x.shape[0]
-    k1, k2, k3, k4 = np.empty(n), np.empty(n), np.empty(n), np.empty(n)
-    tension = np.empty(4)
-    fh = np.empty((2, 3))
-    system_derivs(x, 0.0, y_cmd_ft, airspeed_fps, wind_e_fps, hook_r0_e_ft, hook_v_e_fps, lat_axis_e, length_ft,
-                  kp, k1, tension, fh)
-    xs = x + 0.5 * dt_s * k1
-    system_derivs(xs, 0.5 * dt_s, y_cmd_ft, airspeed_fps, wind_e_fps, hook_r0_e_ft, hook_v_e_fps, lat_axis_e,
-                  length_ft, kp, k2, tension, fh)
-    xs = x + 0.5 * dt_s * k2
-    system_derivs(xs, 0.5 * dt_s, y_cmd_ft, airspeed_fps, wind_e_fps, hook_r0_e_ft, hook_v_e_fps, lat_axis_e,
-                  length_ft, kp, k3, tension, fh)
-    xs = x + dt_s * k3
-    system_derivs(xs, dt_s, y_cmd_ft, airspeed_fps, wind_e_fps, hook_r0_e_ft, hook_v_e_fps, lat_axis_e, length_ft,
-                  kp, k4, tension, fh)
-    return x + (dt_s / 6.0) * (k1 + 2.0 * k2 + 2.0 * k3 + k4)
+    """:func:`rk4_step_inplace` on a copy: returns the new state."""
+    x_new = x.copy()
+    rk4_step_inplace(x_new, dt_s, y_cmd_ft, airspeed_fps, wind_e_fps, hook_r0_e_ft, hook_v_e_fps, lat_axis_e,
+                     length_ft, kp, rk4_work(x.shape[0]))
+    return x_new
 
 
 @dataclass(frozen=True)

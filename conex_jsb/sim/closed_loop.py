@@ -18,9 +18,9 @@ from ..config import Config
 from ..control.blocks import CableLengthController, LaggedFeedbackACH
 from ..control.params import ControllerParameters
 from ..control.settings import AchSettings, CableLengthSettings
-from ..load.model import N_OUTPUTS, OUTPUT_NAMES, OX, rk4_step, system_outputs
+from ..load.model import N_OUTPUTS, OUTPUT_NAMES, OX, system_outputs
 from .inputs import AirspeedSchedule, HookInput
-from .integrate import NONFINITE, OK, guard_status
+from .integrate import NO_STATES, NONFINITE, OK, advance
 from .run import TUNNEL_WIND_DIR_E, RunGrid, RunResult, SimulationDiverged
 
 REAR_CABLES = (0, 1)  # cables 1 and 2 hang from the rear hook
@@ -97,6 +97,7 @@ def simulate_closed_loop(cfg: Config, airspeed: AirspeedSchedule, duration_s: fl
     r0, lat, kp = model.hooks.r0_e_ft, model.hooks.lat_axis_e, model.params
     zero_v = np.zeros((2, 3))
     out = np.empty(N_OUTPUTS)
+    y_step, no_idx, no_rows = np.empty(1), np.empty(0, dtype=np.int64), np.empty((0, 0))
     meas: dict[str, float] = {}
     meta = {"dt_s": dt, "record_every": record_every, "status": "ok", "controllers": controllers.describe()}
     rec = 0
@@ -139,8 +140,9 @@ def simulate_closed_loop(cfg: Config, airspeed: AirspeedSchedule, duration_s: fl
             rec += 1
         if k == n_steps:
             break
-        x_new = rk4_step(x, dt, y_cmd, v, wind, r0, zero_v, lat, lengths, kp)
-        status = guard_status(x_new, guard)
+        y_step[0] = y_cmd
+        _, status, _ = advance(x, 0, 1, dt, 1, y_step, v_steps[k:k + 1], TUNNEL_WIND_DIR_E, r0, lat, lengths, kp,
+                               guard, no_idx, NO_STATES, no_rows, 0)
         if status != OK:
             t_fail = (k + 1) * dt
             meta.update(status="diverged", t_fail_s=t_fail)
@@ -148,8 +150,7 @@ def simulate_closed_loop(cfg: Config, airspeed: AirspeedSchedule, duration_s: fl
                                        {n: a[:rec] for n, a in signals.items()})
             reason = "a state is not finite" if status == NONFINITE else "a state left the guard bounds"
             emit()
-            raise SimulationDiverged(t_fail, x_new, reason, partial)
-        x = x_new
+            raise SimulationDiverged(t_fail, x, reason, partial)
         if t + dt >= next_progress - 1e-9:
             emit()
             if progress is not None:

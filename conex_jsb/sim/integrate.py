@@ -1,4 +1,6 @@
-"""Deterministic fixed-step RK4 integration of the slung load with a divergence guard (numba)."""
+"""The one fixed-step loop of the load: RK4 steps (:func:`conex_jsb.load.model.rk4_step_inplace`) with
+recording and a divergence guard (numba). Tunnel runs call it in chunks, the batch once per run, the
+closed loop once per step with its controllers in between."""
 
 from __future__ import annotations
 
@@ -7,9 +9,16 @@ import math
 import numpy as np
 from numba import njit
 
-from ..load.model import N_OUTPUTS, rk4_step, system_outputs
+from ..load.model import N_OUTPUTS, X_POSITION, X_RATES, X_VELOCITY, rk4_step_inplace, rk4_work, system_outputs
 
 OK, NONFINITE, OUT_OF_BOUNDS = 0, 1, 2
+ALL_OUTPUTS = np.arange(N_OUTPUTS)
+NO_STATES = np.empty((0, 0))
+
+
+@njit(cache=True)
+def _norm3(x, i):
+    return math.sqrt(x[i] ** 2 + x[i + 1] ** 2 + x[i + 2] ** 2)
 
 
 @njit(cache=True)
@@ -19,39 +28,56 @@ def guard_status(x, guard):
     for i in range(x.shape[0]):
         if not math.isfinite(x[i]):
             return NONFINITE
-    if math.sqrt(x[9] ** 2 + x[10] ** 2 + x[11] ** 2) > guard[0]:
+    if _norm3(x, X_POSITION) > guard[0]:
         return OUT_OF_BOUNDS
-    if math.sqrt(x[0] ** 2 + x[1] ** 2 + x[2] ** 2) > guard[1]:
+    if _norm3(x, X_RATES) > guard[1]:
         return OUT_OF_BOUNDS
-    if math.sqrt(x[6] ** 2 + x[7] ** 2 + x[8] ** 2) > guard[2]:
+    if _norm3(x, X_VELOCITY) > guard[2]:
         return OUT_OF_BOUNDS
     return OK
 
 
 @njit(cache=True, nogil=True)
-def run_tunnel_chunk(x0, k0, n_steps, dt_s, record_every, y_cmd_steps, airspeed_steps, wind_dir_e, hook_r_e_ft,
-                     lat_axis_e, length_ft, kp, guard, states_out, outputs_out, rec0):
-    """Advance ``n_steps`` fixed steps from global step ``k0`` with fixed hooks and the air moving along
-    ``wind_dir_e`` at ``airspeed_steps[k]``. Records (state, outputs) at every ``record_every``-th global step
-    into row ``rec0`` onward. Returns (x, n_recorded, status, failed_step)."""
-    x = x0.copy()
+def advance(x, k0, n_steps, dt_s, record_every, y_cmd_steps, airspeed_steps, wind_dir_e, hook_r_e_ft, lat_axis_e,
+            length_ft, kp, guard, out_idx, states_out, outputs_out, rec0):
+    """Advance ``x`` in place by ``n_steps`` fixed steps from global step ``k0``, fixed hooks, the air moving
+    along ``wind_dir_e`` at ``airspeed_steps[k]``, hook command ``y_cmd_steps[k]`` held over step ``k``.
+    At every ``record_every``-th global step records outputs ``out_idx`` into ``outputs_out`` (and the state
+    into ``states_out`` if it has rows) from row ``rec0`` on; the last global step (of ``y_cmd_steps``) is
+    recorded when reached. Returns (n_recorded, status, failed_step)."""
     zero_v = np.zeros((2, 3))
     out = np.empty(N_OUTPUTS)
+    wind = np.empty(3)
+    work = rk4_work(x.shape[0])
     rec = rec0
+    last = y_cmd_steps.shape[0] - 1
     for j in range(n_steps + 1):
         k = k0 + j
         v = airspeed_steps[k]
-        wind = wind_dir_e * v
-        if k % record_every == 0 and rec < states_out.shape[0] and (j < n_steps or k == y_cmd_steps.shape[0] - 1):
+        for i in range(3):
+            wind[i] = wind_dir_e[i] * v
+        if k % record_every == 0 and rec < outputs_out.shape[0] and (j < n_steps or k == last):
             system_outputs(x, y_cmd_steps[k], v, wind, hook_r_e_ft, zero_v, lat_axis_e, length_ft, kp, out)
-            states_out[rec, :] = x
-            outputs_out[rec, :] = out
+            for i in range(out_idx.shape[0]):
+                outputs_out[rec, i] = out[out_idx[i]]
+            if states_out.shape[0] > 0:
+                states_out[rec, :] = x
             rec += 1
         if j == n_steps:
             break
-        x_new = rk4_step(x, dt_s, y_cmd_steps[k], v, wind, hook_r_e_ft, zero_v, lat_axis_e, length_ft, kp)
-        status = guard_status(x_new, guard)
+        rk4_step_inplace(x, dt_s, y_cmd_steps[k], v, wind, hook_r_e_ft, zero_v, lat_axis_e, length_ft, kp, work)
+        status = guard_status(x, guard)
         if status != OK:
-            return x_new, rec - rec0, status, k + 1
-        x = x_new
-    return x, rec - rec0, OK, -1
+            return rec - rec0, status, k + 1
+    return rec - rec0, OK, -1
+
+
+def run_tunnel_chunk(x0, k0, n_steps, dt_s, record_every, y_cmd_steps, airspeed_steps, wind_dir_e, hook_r_e_ft,
+                     lat_axis_e, length_ft, kp, guard, states_out, outputs_out, rec0):
+    """:func:`advance` from a copy of ``x0`` recording every state and output. Returns (x, n_recorded, status,
+    failed_step); after a failure ``x`` is the offending state."""
+    x = np.array(x0, dtype=float)
+    n_rec, status, failed = advance(x, k0, n_steps, dt_s, record_every, y_cmd_steps, airspeed_steps, wind_dir_e,
+                                    hook_r_e_ft, lat_axis_e, length_ft, kp, guard, ALL_OUTPUTS, states_out,
+                                    outputs_out, rec0)
+    return x, n_rec, status, failed

@@ -1,13 +1,12 @@
-"""The batch kernel is the core's model: same trajectories as simulate_tunnel run one by one, same
-equilibrium as static_equilibrium, same divergence verdicts; runs in a batch do not affect each other."""
+"""The batch path is the one-by-one path over many runs: the same trajectories as simulate_tunnel (to 1e-12:
+same equilibrium, same stepper), the same divergence verdicts; runs in a batch do not affect each other."""
 
 import numpy as np
 import pytest
 
 from conex_jsb.config import load_config
-from conex_jsb.load.equilibrium import static_equilibrium
-from conex_jsb.load.model import OUTPUT_NAMES, LoadModel
-from conex_jsb.sim.batch import BatchRun, batch_equilibrium, run_batch
+from conex_jsb.load.model import OUTPUT_NAMES
+from conex_jsb.sim.batch import BatchRun, run_batch
 from conex_jsb.sim.inputs import AirspeedSchedule, HookInput
 from conex_jsb.sim.run import SimulationDiverged, simulate_tunnel
 from conex_jsb.units import kt_to_fps
@@ -38,20 +37,11 @@ def test_batch_matches_one_by_one():
         np.testing.assert_allclose(res.t_s, ref.t_s)
         assert_channels_close({n_: res.outputs[k][:, i] for i, n_ in enumerate(OUTPUT_NAMES)},
                               {n_: ref.outputs[:, i] for i, n_ in enumerate(OUTPUT_NAMES)},
-                              atol=1e-7, rtol=1e-7, what=f"batch run {k} vs simulate_tunnel")
+                              atol=1e-12, rtol=1e-12, what=f"batch run {k} vs simulate_tunnel")
     # a run's result does not depend on its batch companions
     alone = run_batch(runs[1:2], DT, DUR, 5, ("psi_rad", "T1_lb"))
     np.testing.assert_array_equal(alone.outputs[0], res.outputs[1][::5][:, [OUTPUT_NAMES.index("psi_rad"),
                                                                              OUTPUT_NAMES.index("T1_lb")]])
-
-
-def test_batch_equilibrium_is_static_equilibrium():
-    models = [LoadModel(load_config(p, overrides={"rig.cable_length_ft": L})) for p in ("conex-2k", "conex-4k")
-              for L in (12.0, 20.0)]
-    v = np.array([kt_to_fps(k) for k in (0.0, 60.0, 100.0, 130.0)])
-    xb = batch_equilibrium(models, v)
-    for m, vi, x in zip(models, v, xb):
-        np.testing.assert_allclose(x, static_equilibrium(m, vi), atol=1e-9)
 
 
 def test_divergence_is_reported_per_run_like_simulate_tunnel():
