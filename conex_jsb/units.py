@@ -15,7 +15,8 @@ FT_PER_M = 1.0 / 0.3048
 LB_PER_N = 0.224808943099710
 FPS_PER_KT = 1852.0 / 0.3048 / 3600.0
 DEG_PER_RAD = 180.0 / math.pi
-FT_PER_IN = 1.0 / 12.0
+IN_PER_FT = 12.0
+FT_PER_IN = 1.0 / IN_PER_FT
 
 # suffix -> (quantity kind, factor that turns the value into internal units)
 _SUFFIX: dict[str, tuple[str, float]] = {

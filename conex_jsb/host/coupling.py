@@ -19,9 +19,9 @@ force's ``location-y-in``.
 
 The step-averaged force is the RK4-weighted mean of the hook forces at the RK4 stages, (k1 + 2 k2 + 2 k3 +
 k4) / 6 per sub-step: exactly the impulse the integrator gave the load, so the momentum the hooks exchange
-balances to round-off. The whole step (frames, hook kinematics, sub-steps, body-axis forces) is one numba
-call; the airframe is read and the hooks written through JSBSim property nodes bound (and checked to exist)
-at attach time.
+balances to round-off. The whole step (frames, hook kinematics, sub-steps of the load's one RK4 step,
+body-axis forces) is one numba call on named buffers (:class:`CoupledBuffers`); the airframe is read and
+the hooks written through JSBSim property nodes bound (and checked to exist) at attach time.
 
 ``lock_airframe=True`` holds the airframe to its trimmed flight: JSBSim receives the constant hook forces
 of the load's equilibrium at attach time instead of the swinging load's (one-way coupling). This is the
@@ -34,51 +34,33 @@ import math
 from dataclasses import dataclass
 
 import numpy as np
-from numba import njit
+from numba import njit, types
+from numba.experimental import structref
 
 from conex_jsb.config import Config, load_config
 from conex_jsb.frames import dcm_l_to_e
 from conex_jsb.host.aircraft import HOOK_FORCE_NAMES
 from conex_jsb.host.properties import AIRFRAME_RAW, Fdm, HookForce
 from conex_jsb.load.equilibrium import static_equilibrium
-from conex_jsb.load.model import IX, STATE_NAMES, HookKinematics, LoadModel, rk4_step_inplace, rk4_work
+from conex_jsb.load.model import IX, STATE_NAMES, HookKinematics, LoadModel, rk4_step_inplace
+from conex_jsb.units import IN_PER_FT
 
-_kernel_cache_checked = False
-
-
-def _drop_stale_kernel_cache() -> None:
-    """numba's cache of this module's kernels holds the core kernels (conex_jsb/load, frames) compiled into
-    them, but numba only checks this file's timestamp: when the core's source changes, drop our cache
-    files so they are rebuilt against the new core (a stamp of the core's sources is kept beside them).
-
-    Run once per process before the first kernel call (numba reads its cache files at that call, not at
-    import), so importing this module has no side effect."""
-    global _kernel_cache_checked
-    if _kernel_cache_checked:
-        return
-    _kernel_cache_checked = True
-    import hashlib
-    from pathlib import Path
-    here = Path(__file__).resolve()
-    core = sorted((here.parents[1] / "load").glob("*.py")) + [here.parents[1] / "frames.py"]
-    digest = hashlib.sha256(b"".join(p.read_bytes() for p in core)).hexdigest()
-    cache = here.parent / "__pycache__"
-    stamp = cache / "coupling.core-stamp"
-    try:
-        if stamp.exists() and stamp.read_text() == digest:
-            return
-        for f in cache.glob("coupling.*.nb[ic]"):
-            f.unlink(missing_ok=True)
-        cache.mkdir(exist_ok=True)
-        stamp.write_text(digest)
-    except OSError:          # a read-only install: numba then caches elsewhere or not at all
-        pass
-
-
-N_RAW = len(AIRFRAME_RAW) + 6          # airframe state, then the two hooks' structural locations (in)
-N_WRITE = 9                            # fwd: |F|, ux, uy, uz; rear: |F|, ux, uy, uz; fwd location-y-in
+HOOK_LOCATION_RAW = ("fwd_x_in", "fwd_y_in", "fwd_z_in", "rear_x_in", "rear_y_in", "rear_z_in")
+RAW_NAMES = AIRFRAME_RAW + HOOK_LOCATION_RAW   # what a step reads: the airframe, then the hooks' locations
+RX = {n: i for i, n in enumerate(RAW_NAMES)}
+N_RAW = len(RAW_NAMES)
+WRITE_NAMES = ("fwd_magnitude_lb", "fwd_dir_x", "fwd_dir_y", "fwd_dir_z",
+               "rear_magnitude_lb", "rear_dir_x", "rear_dir_y", "rear_dir_z", "fwd_y_in")   # what a step writes
+N_WRITE = len(WRITE_NAMES)
+W_FWD_Y_IN = WRITE_NAMES.index("fwd_y_in")
 N_HOOK_STATE = IX["y_hook_fwd_ft"]    # the ACH actuator state
 Y_CMD_LIMIT_FT = 20.0                  # choice: reject absurd ACH commands (the actuator's own limit is config)
+R_ECEF, R_V_ECEF, R_OMEGA_B = RX["ecef_x_ft"], RX["v_ecef_x_fps"], RX["p_b_radps"]
+R_LAT, R_LON, R_PHI, R_THETA, R_PSI = RX["lat_geod_rad"], RX["lon_rad"], RX["phi_rad"], RX["theta_rad"], RX["psi_rad"]
+R_CG, R_HOOK = RX["cg_x_in"], RX["fwd_x_in"]
+if [RX[n] for n in ("ecef_z_ft", "v_ecef_z_fps", "r_b_radps", "cg_z_in", "rear_z_in")] != \
+        [R_ECEF + 2, R_V_ECEF + 2, R_OMEGA_B + 2, R_CG + 2, R_HOOK + 5]:
+    raise AssertionError("the raw vectors of RAW_NAMES must be consecutive")
 
 
 def _rot_z(psi: float) -> np.ndarray:
@@ -100,19 +82,20 @@ def _ecef_to_ned(lat, lon):
 def hook_kinematics_kernel(raw, T_ne, r0_ecef_ft, y0_fwd_in, r_hook, v_hook, lat_axis, R_eb):
     """From the raw airframe values (AIRFRAME_RAW order, then hook locations): each hook's position and
     velocity in E (the forward hook without its ACH offset), the forward hook's lateral axis, body -> E."""
-    R_nb = dcm_l_to_e(raw[10], raw[9], raw[8])
-    R_eb[:, :] = T_ne @ _ecef_to_ned(raw[6], raw[7]).T @ R_nb
-    r_e = T_ne @ (raw[0:3] - r0_ecef_ft)
-    v_e = T_ne @ raw[3:6]
-    w = raw[11:14]
+    R_nb = dcm_l_to_e(raw[R_PSI], raw[R_THETA], raw[R_PHI])
+    R_eb[:, :] = T_ne @ _ecef_to_ned(raw[R_LAT], raw[R_LON]).T @ R_nb
+    r_e = T_ne @ (raw[R_ECEF:R_ECEF + 3] - r0_ecef_ft)
+    v_e = T_ne @ raw[R_V_ECEF:R_V_ECEF + 3]
+    w = raw[R_OMEGA_B:R_OMEGA_B + 3]
+    cg = raw[R_CG:R_CG + 3]
     for h in range(2):
-        loc = raw[17 + 3 * h:20 + 3 * h]
-        rb = np.empty(3)
-        rb[0] = -(loc[0] - raw[14]) / 12.0
-        rb[1] = (loc[1] - raw[15]) / 12.0
-        rb[2] = -(loc[2] - raw[16]) / 12.0
+        loc = raw[R_HOOK + 3 * h:R_HOOK + 3 * h + 3]
+        rb = np.empty(3)    # structural (x aft, y right, z up; in) -> body (x fwd, y right, z down; ft)
+        rb[0] = -(loc[0] - cg[0]) / IN_PER_FT
+        rb[1] = (loc[1] - cg[1]) / IN_PER_FT
+        rb[2] = -(loc[2] - cg[2]) / IN_PER_FT
         if h == 0:
-            rb[1] -= (loc[1] - y0_fwd_in) / 12.0
+            rb[1] -= (loc[1] - y0_fwd_in) / IN_PER_FT
         wxr = np.empty(3)
         wxr[0] = w[1] * rb[2] - w[2] * rb[1]
         wxr[1] = w[2] * rb[0] - w[0] * rb[2]
@@ -122,42 +105,63 @@ def hook_kinematics_kernel(raw, T_ne, r0_ecef_ft, y0_fwd_in, r_hook, v_hook, lat
     lat_axis[:] = R_eb[:, 1]
 
 
-# packed buffers of the hot path (fewer arguments to unbox per call): constants, then per-step work
-C_TNE, C_R0, C_Y0, C_LOCKED, C_FLOCK, C_WIND, N_CONST = 0, 9, 12, 13, 14, 20, 23
-W_RH, W_VH, W_LAT, W_FAVG, W_IMP, W_OUT = 0, 6, 12, 15, 21, 24
-N_WORK = W_OUT + N_WRITE + 2
+@structref.register
+class CoupledBuffersType(types.StructRef):
+    def preprocess_fields(self, fields):
+        return tuple((name, types.unliteral(typ)) for name, typ in fields)
+
+
+class CoupledBuffers(structref.StructRefProxy):
+    """What one coupled step reads and writes, by name (numba structref: the step's kernel call unboxes one
+    object, about 6 us, where the load parameters as a NamedTuple cost about 38 us a call). Its arrays are
+    the caller's: the kernel writes into them, the caller reads them.
+
+    kp (KernelParams); x (N_STATES,) load state; length_ft (4,); raw (N_RAW,) RAW_NAMES; T_ne (3, 3) ECEF ->
+    E; r0_ecef_ft (3,) origin of E; y0_fwd_in forward hook's structural y at attach; locked (bool);
+    F_lock_e_lb (2, 3) forces written when locked; wind_e_fps (3,); n_sub; out: r_hook_e_ft, v_hook_e_fps
+    (2, 3) hooks at the step's start, lat_axis_e (3,), F_avg_e_lb (2, 3) step-mean hook forces, impulse_e_lbs
+    (3,) accumulated impulse on the airframe, write (N_WRITE,) WRITE_NAMES."""
+
+
+structref.define_proxy(CoupledBuffers, CoupledBuffersType,
+                       ["kp", "x", "length_ft", "raw", "T_ne", "r0_ecef_ft", "y0_fwd_in", "locked", "F_lock_e_lb",
+                        "wind_e_fps", "n_sub", "r_hook_e_ft", "v_hook_e_fps", "lat_axis_e", "F_avg_e_lb",
+                        "impulse_e_lbs", "write"])
 
 
 @njit(cache=True)
-def coupled_step_kernel(raw, x_io, n_sub, dt_s, y_cmd_ft, length_ft, kp, const, work):
-    """One coupled step: hook kinematics from ``raw``, ``n_sub`` RK4 sub-steps of the load with the hooks
-    moving at their velocity, the RK4-weighted mean hook force over the step (E), the force on the airframe
-    times dt added to the impulse, and what JSBSim receives (N_WRITE values), then the hooks' free-stream
-    airspeed and 1.0 if the new state is finite (else 0.0). ``const``/``work`` layouts: C_*, W_*.
-    The load state ``x_io`` is advanced in place (returning a new array would need numba to box it, which
-    fails through the compiled entry point of a cached function); returns the finite flag."""
-    x = x_io.copy()
-    T_ne = const[C_TNE:C_TNE + 9].reshape((3, 3))
-    wind_e_fps = const[C_WIND:C_WIND + 3]
-    locked = const[C_LOCKED] != 0.0
-    r_hook = work[W_RH:W_RH + 6].reshape((2, 3))
-    v_hook = work[W_VH:W_VH + 6].reshape((2, 3))
-    lat_axis = work[W_LAT:W_LAT + 3]
-    F_avg_e_lb = work[W_FAVG:W_FAVG + 6].reshape((2, 3))
-    out = work[W_OUT:W_OUT + N_WRITE + 2]
+def _new_buffers(kp, x, length_ft, raw, T_ne, r0_ecef_ft, y0_fwd_in, locked, F_lock_e_lb, wind_e_fps, n_sub,
+                 r_hook_e_ft, v_hook_e_fps, lat_axis_e, F_avg_e_lb, impulse_e_lbs, write):
+    """A :class:`CoupledBuffers` built in compiled code (cached; the proxy's own constructor compiles anew in
+    every process, about 3 s)."""
+    return CoupledBuffers(kp, x, length_ft, raw, T_ne, r0_ecef_ft, y0_fwd_in, locked, F_lock_e_lb, wind_e_fps,
+                          n_sub, r_hook_e_ft, v_hook_e_fps, lat_axis_e, F_avg_e_lb, impulse_e_lbs, write)
+
+
+@njit(cache=True)
+def coupled_step_kernel(b, dt_s, y_cmd_ft):
+    """One coupled step on the buffers ``b`` (:class:`CoupledBuffers`): hook kinematics from ``b.raw``,
+    ``b.n_sub`` RK4 sub-steps of the load (the hooks moving at their velocity), the RK4-weighted mean hook
+    force over the step (E), the force on the airframe times dt added to the impulse, and what JSBSim
+    receives. ``b.x`` is advanced in place. Returns (the state is finite, the hooks' free-stream airspeed)."""
     R_eb = np.empty((3, 3))
-    hook_kinematics_kernel(raw, T_ne, const[C_R0:C_R0 + 3], const[C_Y0], r_hook, v_hook, lat_axis, R_eb)
-    va = 0.5 * (v_hook[0] + v_hook[1]) - wind_e_fps
+    hook_kinematics_kernel(b.raw, b.T_ne, b.r0_ecef_ft, b.y0_fwd_in, b.r_hook_e_ft, b.v_hook_e_fps, b.lat_axis_e,
+                           R_eb)
+    v_hook = b.v_hook_e_fps
+    va = 0.5 * (v_hook[0] + v_hook[1]) - b.wind_e_fps
     airspeed = math.sqrt(va[0] ** 2 + va[1] ** 2 + va[2] ** 2)
-    n = x.shape[0]
-    rk4 = rk4_work(n)
+    x = b.x
+    force_sum = np.empty((2, 3))
+    n_sub, kp, wind, lat, length = b.n_sub, b.kp, b.wind_e_fps, b.lat_axis_e, b.length_ft
     h = dt_s / n_sub
-    F_avg_e_lb[:, :] = 0.0
+    F_avg = b.F_avg_e_lb
+    F_avg[:, :] = 0.0
     for k in range(n_sub):
-        r0 = r_hook + v_hook * (k * h)
-        rk4_step_inplace(x, h, y_cmd_ft, airspeed, wind_e_fps, r0, v_hook, lat_axis, length_ft, kp, rk4)
-        F_avg_e_lb += rk4.hook_force_sum_e_lb / (6.0 * n_sub)
-    F_w = const[C_FLOCK:C_FLOCK + 6].reshape((2, 3)) if locked else F_avg_e_lb
+        r0 = b.r_hook_e_ft + v_hook * (k * h)
+        rk4_step_inplace(x, h, y_cmd_ft, airspeed, wind, r0, v_hook, lat, length, kp, force_sum)
+        F_avg += force_sum / (6.0 * n_sub)
+    F_w = b.F_lock_e_lb if b.locked else F_avg
+    out = b.write
     for hk in range(2):
         fb = R_eb.T @ F_w[hk]
         mag = math.sqrt(fb[0] ** 2 + fb[1] ** 2 + fb[2] ** 2)
@@ -166,27 +170,14 @@ def coupled_step_kernel(raw, x_io, n_sub, dt_s, y_cmd_ft, length_ft, kp, const, 
             out[4 * hk + 1], out[4 * hk + 2], out[4 * hk + 3] = fb[0] / mag, fb[1] / mag, fb[2] / mag
         else:
             out[4 * hk + 1], out[4 * hk + 2], out[4 * hk + 3] = 0.0, 0.0, 1.0
-    out[8] = const[C_Y0] + 12.0 * (0.0 if locked else x[N_HOOK_STATE])
-    out[9] = airspeed
+    out[W_FWD_Y_IN] = b.y0_fwd_in + IN_PER_FT * (0.0 if b.locked else x[N_HOOK_STATE])
     for i in range(3):
-        work[W_IMP + i] += (F_w[0, i] + F_w[1, i]) * dt_s
-    finite = 1.0
-    for i in range(n):
+        b.impulse_e_lbs[i] += (F_w[0, i] + F_w[1, i]) * dt_s
+    finite = True
+    for i in range(x.shape[0]):
         if not math.isfinite(x[i]):
-            finite = 0.0
-    out[10] = finite
-    x_io[:] = x
-    return finite
-
-
-def _entry_point(dispatcher, args):
-    """The compiled function for these argument types, called without numba's per-call type dispatch
-    (~15 us of the ~40 us a coupled step costs); the dispatcher itself if numba does not expose it."""
-    try:
-        from numba import typeof
-        return dispatcher.overloads[tuple(typeof(a) for a in args)].entry_point
-    except (AttributeError, KeyError, TypeError):
-        return dispatcher
+            finite = False
+    return finite, airspeed
 
 
 @dataclass
@@ -205,25 +196,18 @@ class SlungLoad:
             raise ValueError(f"n_sub = {n_sub!r} is out of range; allowed: integer 1 .. 1000")
         if len(hooks) != 2:
             raise ValueError(f"hooks = {hooks!r} must name two external forces: forward, then rear")
-        _drop_stale_kernel_cache()     # before this module's kernels are first called (and their cache read)
         self.fdm, self.cfg, self.n_sub = fdm, cfg, n_sub
         self.lock_airframe = bool(lock_airframe)
         self.hooks = [HookForce(fdm, n) for n in hooks]
-        self._const, self._work = np.zeros(N_CONST), np.zeros(N_WORK)
-        c, w = self._const, self._work
         self._y0_in = float(self.hooks[0].location_struct_in()[1])
-        c[C_Y0] = self._y0_in
-        c[C_LOCKED] = 1.0 if self.lock_airframe else 0.0
-        fdm.set_origin()
-        r0, T_ne = fdm._origin
-        self._T_ne, self._r0_ecef = c[C_TNE:C_TNE + 9].reshape(3, 3), c[C_R0:C_R0 + 3]
-        self._T_ne[:], self._r0_ecef[:] = T_ne, r0
-        self.locked_hook_force_e_lb = c[C_FLOCK:C_FLOCK + 6].reshape(2, 3)
-        self._wind_e_fps = c[C_WIND:C_WIND + 3]
-        self._r_hook, self._v_hook = w[W_RH:W_RH + 6].reshape(2, 3), w[W_VH:W_VH + 6].reshape(2, 3)
-        self._lat, self._F_avg = w[W_LAT:W_LAT + 3], w[W_FAVG:W_FAVG + 6].reshape(2, 3)
-        self.impulse_on_airframe_e_lbs = w[W_IMP:W_IMP + 3]     # lb s the hooks gave the airframe, E
-        self._out = w[W_OUT:]
+        r0_ecef, T_ne = fdm.set_origin()
+        self._T_ne, self._r0_ecef = np.array(T_ne, dtype=float), np.array(r0_ecef, dtype=float)
+        self.locked_hook_force_e_lb = np.zeros((2, 3))
+        self._wind_e_fps = np.zeros(3)
+        self._r_hook, self._v_hook, self._lat, self._F_avg = np.zeros((2, 3)), np.zeros((2, 3)), np.zeros(3), \
+            np.zeros((2, 3))
+        self.impulse_on_airframe_e_lbs = np.zeros(3)     # lb s the hooks gave the airframe, E
+        self._write = np.zeros(N_WRITE)
         self._read_nodes = fdm.logical_nodes(AIRFRAME_RAW) + self.hooks[0].location_nodes() \
             + self.hooks[1].location_nodes()
         self._write_nodes = self.hooks[0].force_nodes()[:4] + self.hooks[1].force_nodes()[:4] \
@@ -231,19 +215,23 @@ class SlungLoad:
         self._raw = np.empty(N_RAW)
         self._getters = [n.get_double_value for n in self._read_nodes]     # bound once: ~0.1 us a call saved
         self._setters = [n.set_double_value for n in self._write_nodes]
-        self._kernel = coupled_step_kernel      # replaced by the compiled entry point after the first step
         if wind_e_fps is not None:
             self.wind_e_fps = wind_e_fps
         hs = self.hook_state()
         self.model = LoadModel(cfg, HookKinematics(hs.r_e_ft, hs.v_e_fps, hs.lat_axis_e))
         self._length_ft = self.model.length_ft.astype(float).copy()
-        self.x = self.equilibrium_state() if x0 is None else np.asarray(x0, dtype=float).copy()
+        self._x = np.zeros(len(STATE_NAMES))
+        self.x = self.equilibrium_state() if x0 is None else x0
         self.y_cmd_ft = 0.0
         self.time_s = 0.0
         self.airspeed_fps = self._hook_airspeed_fps(hs)
         self.last_hook_force_e_lb = self.outputs().hook_force_e_lb
         self.locked_hook_force_e_lb[:] = self.last_hook_force_e_lb
         self._write_slow(self.last_hook_force_e_lb)
+        self._buffers = _new_buffers(
+            self.model.params, self._x, self._length_ft, self._raw, self._T_ne, self._r0_ecef, self._y0_in,
+            self.lock_airframe, self.locked_hook_force_e_lb, self._wind_e_fps, self.n_sub, self._r_hook,
+            self._v_hook, self._lat, self._F_avg, self.impulse_on_airframe_e_lbs, self._write)
 
     @classmethod
     def attach(cls, fdm: Fdm, hooks: tuple[str, str] = HOOK_FORCE_NAMES, cfg: Config | None = None,
@@ -255,7 +243,7 @@ class SlungLoad:
 
     @property
     def x(self) -> np.ndarray:
-        """The load state (STATE_TABLE order, internal units); assigning converts to a float64 copy."""
+        """The load state (STATE_TABLE order, internal units); assigning copies the values in."""
         return self._x
 
     @x.setter
@@ -263,7 +251,7 @@ class SlungLoad:
         v = np.array(value, dtype=float)
         if v.shape != (len(STATE_NAMES),):
             raise ValueError(f"x must hold {len(STATE_NAMES)} states ({', '.join(STATE_NAMES)}), got shape {v.shape}")
-        self._x = v
+        self._x[:] = v        # in place: the coupled step's buffers hold this array
 
     @property
     def wind_e_fps(self) -> np.ndarray:
@@ -346,7 +334,7 @@ class SlungLoad:
         for h, F in zip(self.hooks, F_e):
             h.set_force_b_lb(R_eb.T @ F)
         self.hooks[0].set_location_y_in(self._y0_in + (0.0 if self.lock_airframe else
-                                                       12.0 * self.x[IX["y_hook_fwd_ft"]]))
+                                                       IN_PER_FT * self.x[IX["y_hook_fwd_ft"]]))
 
     def step(self, y_cmd_ft: float | None = None) -> np.ndarray:
         """Advance the load over the coming JSBSim step and write the hook forces; call before ``fdm.run()``.
@@ -357,20 +345,16 @@ class SlungLoad:
                                  f"{Y_CMD_LIMIT_FT:g} ft")
             self.y_cmd_ft = float(y_cmd_ft)
         dt = self.fdm.dt_s
-        out = self._out
-        args = (self._read_raw(), self._x, self.n_sub, dt, float(self.y_cmd_ft), self._length_ft, self.model.params,
-                self._const, self._work)
+        self._read_raw()
         x_prev = self._x.copy()
-        finite = self._kernel(*args)
-        if self._kernel is coupled_step_kernel:
-            self._kernel = _entry_point(coupled_step_kernel, args)
-        if finite != 1.0:
+        finite, airspeed = coupled_step_kernel(self._buffers, dt, float(self.y_cmd_ft))
+        if not finite:
             bad = self._x.copy()
             self._x[:] = x_prev
             raise FloatingPointError(f"slung-load state diverged at t = {self.time_s:.3f} s: {bad}")
-        for setter, value in zip(self._setters, out[:N_WRITE].tolist()):
+        for setter, value in zip(self._setters, self._write.tolist()):
             setter(value)
-        self.airspeed_fps = float(out[N_WRITE])
+        self.airspeed_fps = float(airspeed)
         self.time_s += dt
         self.last_hook_force_e_lb = F = self._F_avg.copy()
         self._hooks_dirty = True

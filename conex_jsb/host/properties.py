@@ -281,10 +281,12 @@ class Fdm:
         m = np.array([self.get(n) for n in ("M_ext_l_b_lbft", "M_ext_m_b_lbft", "M_ext_n_b_lbft")])
         return f, m
 
-    def set_origin(self) -> None:
-        """Fix the inertial frame E: the local NED frame at the aircraft's present position."""
+    def set_origin(self) -> tuple[np.ndarray, np.ndarray]:
+        """Fix the inertial frame E: the local NED frame at the aircraft's present position. Returns its
+        origin (ECEF, ft) and the rotation ECEF -> E."""
         r0 = np.array([self.get("ecef_x_ft"), self.get("ecef_y_ft"), self.get("ecef_z_ft")])
         self._origin = (r0, _wgs84_ecef_to_ned(self.get("lat_geod_rad"), self.get("lon_rad")))
+        return self._origin
 
     def airframe_state(self) -> AirframeState:
         if self._origin is None:

@@ -9,7 +9,7 @@ import math
 import numpy as np
 from numba import njit
 
-from ..load.model import N_OUTPUTS, X_POSITION, X_RATES, X_VELOCITY, rk4_step_inplace, rk4_work, system_outputs
+from ..load.model import N_OUTPUTS, X_POSITION, X_RATES, X_VELOCITY, rk4_step_inplace, system_outputs
 
 OK, NONFINITE, OUT_OF_BOUNDS = 0, 1, 2
 ALL_OUTPUTS = np.arange(N_OUTPUTS)
@@ -48,7 +48,7 @@ def advance(x, k0, n_steps, dt_s, record_every, y_cmd_steps, airspeed_steps, win
     zero_v = np.zeros((2, 3))
     out = np.empty(N_OUTPUTS)
     wind = np.empty(3)
-    work = rk4_work(x.shape[0])
+    hook_force_sum = np.empty((2, 3))
     rec = rec0
     last = y_cmd_steps.shape[0] - 1
     for j in range(n_steps + 1):
@@ -65,7 +65,7 @@ def advance(x, k0, n_steps, dt_s, record_every, y_cmd_steps, airspeed_steps, win
             rec += 1
         if j == n_steps:
             break
-        rk4_step_inplace(x, dt_s, y_cmd_steps[k], v, wind, hook_r_e_ft, zero_v, lat_axis_e, length_ft, kp, work)
+        rk4_step_inplace(x, dt_s, y_cmd_steps[k], v, wind, hook_r_e_ft, zero_v, lat_axis_e, length_ft, kp, hook_force_sum)
         status = guard_status(x, guard)
         if status != OK:
             return rec - rec0, status, k + 1
