@@ -63,22 +63,22 @@ def main() -> None:
     cases = _cases(a.runs)
     one_by_one(cases[:1], 1.0)           # JIT compile / cache load: excluded
     batch(cases[:1], 1.0)
-    t_one = t_batch = float("inf")
+    t_one = t_batch = c_one = c_batch = float("inf")
     for _ in range(a.repeat):            # interleaved: the machine may be shared
-        t0 = time.perf_counter()
+        t0, c0 = time.perf_counter(), time.process_time()
         ref = one_by_one(cases, a.duration)
-        t_one = min(t_one, time.perf_counter() - t0)
-        t0 = time.perf_counter()
+        t_one, c_one = min(t_one, time.perf_counter() - t0), min(c_one, time.process_time() - c0)
+        t0, c0 = time.perf_counter(), time.process_time()
         res = batch(cases, a.duration)
-        t_batch = min(t_batch, time.perf_counter() - t0)
+        t_batch, c_batch = min(t_batch, time.perf_counter() - t0), min(c_batch, time.process_time() - c0)
     ok = [i for i in range(a.runs) if res.status[i] == 0]
     dev = max((float(np.max(np.abs(res.outputs[i] - ref[i]) / np.maximum(1.0, np.abs(ref[i])))) for i in ok),
               default=float("nan"))
     print(f"{a.runs} tunnel runs of {a.duration:g} s, one core, best of {a.repeat} interleaved; {len(ok)} ok")
     print(f"  one by one (simulate_tunnel) : {t_one:7.2f} s -> {a.runs / t_one:7.2f} runs/s")
     print(f"  batch (run_batch)            : {t_batch:7.2f} s -> {a.runs / t_batch:7.2f} runs/s")
-    print(f"  ratio batch / one-by-one     : {t_one / t_batch:7.2f}x  (goal >= 3x: "
-          f"{'met' if t_one / t_batch >= 3.0 else 'NOT met'})")
+    print(f"  ratio batch / one-by-one     : {t_one / t_batch:7.2f}x wall, {c_one / c_batch:.2f}x CPU time "
+          f"({c_one:.2f} s / {c_batch:.2f} s; goal >= 3x: {'met' if t_one / t_batch >= 3.0 else 'NOT met'})")
     print(f"  worst trajectory difference  : {dev:.2e} (|a - b| / max(1, |b|), {len(CHANNELS)} channels, 20 Hz)")
 
 
