@@ -118,30 +118,30 @@ class CoupledBuffers(structref.StructRefProxy):
 
     kp (KernelParams); x (N_STATES,) load state; length_ft (4,); raw (N_RAW,) RAW_NAMES; T_ne (3, 3) ECEF ->
     E; r0_ecef_ft (3,) origin of E; y0_fwd_in forward hook's structural y at attach; locked (bool);
-    F_lock_e_lb (2, 3) forces written when locked; wind_e_fps (3,); n_sub; out: r_hook_e_ft, v_hook_e_fps
+    F_lock_e_lb (2, 3) forces written when locked; wind_e_fps (3,); out: r_hook_e_ft, v_hook_e_fps
     (2, 3) hooks at the step's start, lat_axis_e (3,), F_avg_e_lb (2, 3) step-mean hook forces, impulse_e_lbs
     (3,) accumulated impulse on the airframe, write (N_WRITE,) WRITE_NAMES."""
 
 
 structref.define_proxy(CoupledBuffers, CoupledBuffersType,
                        ["kp", "x", "length_ft", "raw", "T_ne", "r0_ecef_ft", "y0_fwd_in", "locked", "F_lock_e_lb",
-                        "wind_e_fps", "n_sub", "r_hook_e_ft", "v_hook_e_fps", "lat_axis_e", "F_avg_e_lb",
+                        "wind_e_fps", "r_hook_e_ft", "v_hook_e_fps", "lat_axis_e", "F_avg_e_lb",
                         "impulse_e_lbs", "write"])
 
 
 @njit(cache=True)
-def _new_buffers(kp, x, length_ft, raw, T_ne, r0_ecef_ft, y0_fwd_in, locked, F_lock_e_lb, wind_e_fps, n_sub,
+def _new_buffers(kp, x, length_ft, raw, T_ne, r0_ecef_ft, y0_fwd_in, locked, F_lock_e_lb, wind_e_fps,
                  r_hook_e_ft, v_hook_e_fps, lat_axis_e, F_avg_e_lb, impulse_e_lbs, write):
     """A :class:`CoupledBuffers` built in compiled code (cached; the proxy's own constructor compiles anew in
     every process, about 3 s)."""
     return CoupledBuffers(kp, x, length_ft, raw, T_ne, r0_ecef_ft, y0_fwd_in, locked, F_lock_e_lb, wind_e_fps,
-                          n_sub, r_hook_e_ft, v_hook_e_fps, lat_axis_e, F_avg_e_lb, impulse_e_lbs, write)
+                          r_hook_e_ft, v_hook_e_fps, lat_axis_e, F_avg_e_lb, impulse_e_lbs, write)
 
 
 @njit(cache=True)
-def coupled_step_kernel(b, dt_s, y_cmd_ft):
+def coupled_step_kernel(b, dt_s, y_cmd_ft, n_sub):
     """One coupled step on the buffers ``b`` (:class:`CoupledBuffers`): hook kinematics from ``b.raw``,
-    ``b.n_sub`` RK4 sub-steps of the load (the hooks moving at their velocity), the RK4-weighted mean hook
+    ``n_sub`` RK4 sub-steps of the load (the hooks moving at their velocity), the RK4-weighted mean hook
     force over the step (E), the force on the airframe times dt added to the impulse, and what JSBSim
     receives. ``b.x`` is advanced in place. Returns (the state is finite, the hooks' free-stream airspeed)."""
     R_eb = np.empty((3, 3))
@@ -152,7 +152,7 @@ def coupled_step_kernel(b, dt_s, y_cmd_ft):
     airspeed = math.sqrt(va[0] ** 2 + va[1] ** 2 + va[2] ** 2)
     x = b.x
     force_sum = np.empty((2, 3))
-    n_sub, kp, wind, lat, length = b.n_sub, b.kp, b.wind_e_fps, b.lat_axis_e, b.length_ft
+    kp, wind, lat, length = b.kp, b.wind_e_fps, b.lat_axis_e, b.length_ft
     h = dt_s / n_sub
     F_avg = b.F_avg_e_lb
     F_avg[:, :] = 0.0
@@ -230,7 +230,7 @@ class SlungLoad:
         self._write_slow(self.last_hook_force_e_lb)
         self._buffers = _new_buffers(
             self.model.params, self._x, self._length_ft, self._raw, self._T_ne, self._r0_ecef, self._y0_in,
-            self.lock_airframe, self.locked_hook_force_e_lb, self._wind_e_fps, self.n_sub, self._r_hook,
+            self.lock_airframe, self.locked_hook_force_e_lb, self._wind_e_fps, self._r_hook,
             self._v_hook, self._lat, self._F_avg, self.impulse_on_airframe_e_lbs, self._write)
 
     @classmethod
@@ -347,7 +347,7 @@ class SlungLoad:
         dt = self.fdm.dt_s
         self._read_raw()
         x_prev = self._x.copy()
-        finite, airspeed = coupled_step_kernel(self._buffers, dt, float(self.y_cmd_ft))
+        finite, airspeed = coupled_step_kernel(self._buffers, dt, float(self.y_cmd_ft), self.n_sub)
         if not finite:
             bad = self._x.copy()
             self._x[:] = x_prev
