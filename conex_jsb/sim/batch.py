@@ -25,18 +25,34 @@ from .integrate import advance
 from .run import TUNNEL_WIND_DIR_E
 
 
+@njit(cache=True)
+def _run_one(i, x0, n_steps, dt, record_every, y_cmd, v_steps, wind_dir, hook_r, lat, length, params, guard, out_idx,
+             rec_out, status, failed_step):
+    """Run ``i`` of the batch from ``x0[i]`` through the one stepping loop
+    (:func:`conex_jsb.sim.integrate.advance`), in place: ``x0[i]`` ends as its final state."""
+    _, s, f = advance(x0[i], 0, n_steps, dt, record_every, y_cmd[i], v_steps[i], wind_dir, hook_r[i], lat, length[i],
+                      params[i], guard[i], out_idx, np.empty((0, 0)), rec_out[i], 0)
+    status[i] = s
+    failed_step[i] = f
+
+
 @njit(cache=True, parallel=True)
 def run_batch_kernel(x0, n_steps, dt, record_every, y_cmd, v_steps, wind_dir, hook_r, lat, length, params, guard,
                      out_idx, rec_out, status, failed_step):
-    """Advance every run ``i`` of the batch from ``x0[i]`` with the one stepping loop
-    (:func:`conex_jsb.sim.integrate.advance`), in place: ``x0`` holds the final states."""
-    no_states = np.empty((0, 0))
+    """Every run of the batch, ``prange`` over the runs (numba's threads)."""
     for k in prange(x0.shape[0]):
-        i = np.int64(k)
-        _, s, f = advance(x0[i], 0, n_steps, dt, record_every, y_cmd[i], v_steps[i], wind_dir, hook_r[i], lat,
-                          length[i], params[i], guard[i], out_idx, no_states, rec_out[i], 0)
-        status[i] = s
-        failed_step[i] = f
+        _run_one(np.int64(k), x0, n_steps, dt, record_every, y_cmd, v_steps, wind_dir, hook_r, lat, length, params,
+                 guard, out_idx, rec_out, status, failed_step)
+
+
+@njit(cache=True)
+def run_batch_serial(x0, n_steps, dt, record_every, y_cmd, v_steps, wind_dir, hook_r, lat, length, params, guard,
+                     out_idx, rec_out, status, failed_step):
+    """Every run of the batch in turn: on one thread ~14 % less CPU time than the ``prange`` kernel (measured,
+    16 x 60 s runs: 0.94 s vs 1.08 s)."""
+    for i in range(x0.shape[0]):
+        _run_one(i, x0, n_steps, dt, record_every, y_cmd, v_steps, wind_dir, hook_r, lat, length, params, guard,
+                 out_idx, rec_out, status, failed_step)
 
 
 def batch_equilibrium(models: list[LoadModel], airspeed_fps: np.ndarray) -> np.ndarray:
@@ -101,17 +117,13 @@ def run_batch(runs: list[BatchRun], dt_s: float, duration_s: float, record_every
         for name in r.perturb:
             if name not in IX:
                 raise ValueError(f"perturbation of unknown state '{name}'")
-    try:
-        x0[:] = batch_equilibrium(models, v0)
-        ok = list(range(n))
-    except EquilibriumError:
-        for i, m in enumerate(models):  # one by one, to find which ones have none
-            try:
-                x0[i] = batch_equilibrium([m], v0[i:i + 1])[0]
-                ok.append(i)
-            except EquilibriumError as err:
-                status[i] = NO_EQUILIBRIUM
-                errors[i] = str(err)
+    for i, m in enumerate(models):
+        try:
+            x0[i] = static_equilibrium(m, float(v0[i]))
+            ok.append(i)
+        except EquilibriumError as err:
+            status[i] = NO_EQUILIBRIUM
+            errors[i] = str(err)
     for i in ok:
         for name, value in runs[i].perturb.items():
             x0[i, IX[name]] += value
@@ -124,18 +136,21 @@ def run_batch(runs: list[BatchRun], dt_s: float, duration_s: float, record_every
         st, fs = np.zeros(len(sel), dtype=np.int64), np.full(len(sel), -1, dtype=np.int64)
         guard = np.array([[models[i].cfg.sim.max_distance_ft, models[i].cfg.sim.max_rate_radps,
                            models[i].cfg.sim.max_speed_fps] for i in ok])
-        prev = numba.get_num_threads()
-        if threads is not None:
-            numba.set_num_threads(max(1, min(threads, numba.config.NUMBA_NUM_THREADS)))
-        try:
-            run_batch_kernel(xs, n_steps, dt_s, record_every,
-                             np.stack([runs[i].y_cmd_steps_ft for i in ok]).astype(float),
-                             np.stack([runs[i].airspeed_steps_fps for i in ok]).astype(float),
-                             TUNNEL_WIND_DIR_E, np.stack([models[i].hooks.r0_e_ft for i in ok]),
-                             models[0].hooks.lat_axis_e, np.stack([models[i].length_ft for i in ok]),
-                             _typed_params([models[i] for i in ok]), guard, out_idx, rec_ok, st, fs)
-        finally:
-            numba.set_num_threads(prev)
+        args = (xs, n_steps, dt_s, record_every, np.stack([runs[i].y_cmd_steps_ft for i in ok]).astype(float),
+                np.stack([runs[i].airspeed_steps_fps for i in ok]).astype(float), TUNNEL_WIND_DIR_E,
+                np.stack([models[i].hooks.r0_e_ft for i in ok]), models[0].hooks.lat_axis_e,
+                np.stack([models[i].length_ft for i in ok]), _typed_params([models[i] for i in ok]), guard, out_idx,
+                rec_ok, st, fs)
+        if threads == 1:
+            run_batch_serial(*args)
+        else:
+            prev = numba.get_num_threads()
+            if threads is not None:
+                numba.set_num_threads(max(1, min(threads, numba.config.NUMBA_NUM_THREADS)))
+            try:
+                run_batch_kernel(*args)
+            finally:
+                numba.set_num_threads(prev)
         x0[sel], rec[sel], status[sel], failed[sel] = xs, rec_ok, st, fs
     t_fail = np.where(failed >= 0, failed * dt_s, np.nan)
     for i in range(n):
