@@ -10,121 +10,22 @@ from __future__ import annotations
 import argparse
 import contextlib
 import json
-import os
 import sys
 from pathlib import Path
 
-from .config import LOAD_PRESETS, ConfigError, load_config
+from .cliutil import add_config_args, add_json_arg, config_from, emit_json, progress_bar, stdout_for_json
+from .config import ConfigError
 from .errors import EXPECTED
 
 
-def _add_config_args(p: argparse.ArgumentParser) -> None:
-    p.add_argument("--load", default="conex-2k", choices=LOAD_PRESETS, help="load preset (default conex-2k)")
-    p.add_argument("--config", type=Path, default=None, metavar="FILE.toml",
-                   help="partial configuration whose values override the preset's")
-
-
-def _config_from(args, overrides: dict | None = None):
-    return load_config(args.load, args.config, overrides)
-
-
-def add_json_arg(p: argparse.ArgumentParser) -> None:
-    p.add_argument("--json", action="store_true",
-                   help="print a JSON summary on stdout (what was written, samples, status, key results); "
-                        "messages go to stderr")
-    p.set_defaults(json_summary=True)     # main() keeps stdout for emit_json's document alone
-
-
-_json_stdout: int | None = None    # while a --json command runs: the real stdout (fd 1 points to stderr)
-
-
-@contextlib.contextmanager
-def _stdout_for_json(enabled: bool):
-    """While a --json command runs, send everything else written to stdout (including what C libraries such
-    as JSBSim print) to stderr, so stdout carries only the JSON document of :func:`emit_json`."""
-    global _json_stdout
-    try:
-        real = sys.stdout.fileno() == 1
-    except (AttributeError, OSError, ValueError):   # a replaced sys.stdout (e.g. a test's capture)
-        real = False
-    if not (enabled and real):
-        yield
-        return
-    sys.stdout.flush()
-    _json_stdout = os.dup(1)
-    os.dup2(2, 1)
-    try:
-        yield
-    finally:
-        sys.stdout.flush()
-        os.dup2(_json_stdout, 1)
-        os.close(_json_stdout)
-        _json_stdout = None
-
-
-def emit_json(doc: dict) -> None:
-    """Print a command's ``--json`` summary on stdout: one JSON object, no NaN (non-finite numbers -> null)."""
-    from .outfile import json_safe
-    text = json.dumps(json_safe(doc), indent=2, allow_nan=False) + "\n"
-    sys.stdout.flush()
-    if _json_stdout is not None:
-        os.write(_json_stdout, text.encode())
-    else:
-        sys.stdout.write(text)
-        sys.stdout.flush()
-
-
-def say(args, text: str) -> None:
-    """A human message: stdout, or stderr when the command prints a JSON summary."""
-    print(text, file=sys.stderr if getattr(args, "json", False) is True else sys.stdout, flush=True)
-
-
-def run_summary(path: Path, status: str, window_s: float, **extra) -> dict:
-    """The ``--json`` summary of a measured run written to ``path`` (read back through runfile.read_run): the
-    files, samples, status, and the LCO (conex_jsb.analysis.lco) over the last ``window_s``."""
-    from .analysis.lco import lco_analysis
-    from .runfile import RunFileError, read_run
-    try:
-        run = read_run(path)
-    except RunFileError as err:
-        if status == "ok":
-            raise
-        # a run that diverged at once recorded too little to read back: say so, keep its status
-        return {"status": status, "out": str(path), "sidecar": str(Path(path).with_suffix(".toml")),
-                "samples": None, "lco": None, "note": " ".join(str(err).split()), **extra}
-    out = {"status": status, "out": str(path), "sidecar": str(Path(path).with_suffix(".toml")),
-           "samples": int(len(run.t_s)), "t_end_s": float(run.t_s[-1]), **extra}
-    out["lco"] = None                              # too short a run to tell
-    if len(run.t_s) >= LCO_MIN_SAMPLES:             # the window holds at least the samples the analysis needs
-        window_s = max(window_s, float(run.t_s[-1] - run.t_s[-LCO_MIN_SAMPLES]))
-        lco = lco_analysis(run.t_s, run.channels, window_s).as_dict()
-        out["lco"] = {k: lco[k] for k in ("window_s", "amplitude_deg", "lco_frequency_rad_s", "min_rear_tension_lb",
-                                          "slack_fraction")}
-    return out
-
-
-LCO_MIN_SAMPLES = 64          # analysis.lco's least window
-
-
 def _cmd_config_show(args) -> int:
-    cfg = _config_from(args)
+    cfg = config_from(args)
     if args.json:
         print(json.dumps(cfg.to_dict(), indent=2))
     else:
-        from .config import to_toml
+        from .schema import to_toml
         print(to_toml(cfg.to_dict()), end="")
     return 0
-
-
-def _progress_bar(total_s: float, enabled: bool):
-    """A rich progress bar over simulated seconds when stderr is a terminal; else a no-op."""
-    if not enabled or not sys.stderr.isatty():
-        return None, None
-    from rich.progress import BarColumn, Progress, TextColumn, TimeRemainingColumn
-    bar = Progress(TextColumn("simulating"), BarColumn(), TextColumn("{task.completed:.0f}/{task.total:.0f} s"),
-                   TimeRemainingColumn(), transient=True)
-    task = bar.add_task("run", total=total_s)
-    return bar, (lambda t: bar.update(task, completed=t))
 
 
 def _cmd_tunnel(args) -> int:
@@ -140,7 +41,7 @@ def _cmd_tunnel(args) -> int:
         overrides["sim.dt_s"] = args.dt
     if args.sample_rate is not None:
         overrides["sim.sample_rate_hz"] = args.sample_rate
-    cfg = _config_from(args, overrides)
+    cfg = config_from(args, overrides)
     perturb: dict[str, float] = {}
     for text in args.perturb:
         name, value = parse_perturbation(text)
@@ -160,12 +61,13 @@ def _cmd_tunnel(args) -> int:
     for name, value in (("--airspeed", args.airspeed), ("--duration", args.duration)):
         if not (value >= 0 and value < 1e6):
             raise ConfigError(f"{name} = {value!r} is out of range; allowed: [0, 1e6)")
+    from .analysis.summary import run_summary
     from .control.cli import controllers_from_args
     from .outfile import check_output
     check_output(args.out)
     job = TunnelJob(cfg, args.airspeed, args.duration, args.airspeed_end, hook_input, perturb,
                     controllers=controllers_from_args(args, cfg))
-    bar, progress = _progress_bar(args.duration, not args.no_progress and args.duration >= 30)
+    bar, progress = progress_bar(args.duration, not args.no_progress and args.duration >= 30)
     from .telemetry.cli import TelemetryError, telemetry_session
     meta = {"config": cfg.to_dict(), "load_name": cfg.load_name, "mode": "tunnel"}
     try:
@@ -208,12 +110,12 @@ def build_parser() -> argparse.ArgumentParser:
     p_cfg = sub.add_parser("config", help="show the effective configuration")
     cfg_sub = p_cfg.add_subparsers(dest="config_command", required=True)
     p_show = cfg_sub.add_parser("show", help="print the effective configuration in the preset schema")
-    _add_config_args(p_show)
+    add_config_args(p_show)
     p_show.add_argument("--json", action="store_true", help="JSON instead of TOML")
     p_show.set_defaults(func=_cmd_config_show)
 
     p_t = sub.add_parser("tunnel", help="simulate the isolated load in the wind tunnel rig")
-    _add_config_args(p_t)
+    add_config_args(p_t)
     p_t.add_argument("--airspeed", type=float, default=78.0, help="full-scale airspeed, kt (ramp start)")
     p_t.add_argument("--airspeed-end", type=float, default=None, help="ramp the airspeed linearly to this, kt")
     p_t.add_argument("--duration", type=float, default=60.0, help="simulated time, s")
@@ -244,7 +146,7 @@ def build_parser() -> argparse.ArgumentParser:
     from .host.cli import add_fly_parser, add_sweep_parser
     from .study.cli import add_study_parser
     from .validation.cli import add_validate_parser
-    add_analysis_parsers(sub, _add_config_args)
+    add_analysis_parsers(sub, add_config_args)
     add_fly_parser(sub)
     add_sweep_parser(sub)
     add_validate_parser(sub)
@@ -265,7 +167,7 @@ def main(argv: list[str] | None = None) -> int:
     parser = build_parser()
     args = parser.parse_args(argv)
     try:
-        with _stdout_for_json(getattr(args, "json_summary", False) and args.json):
+        with stdout_for_json(getattr(args, "json_summary", False) and args.json):
             return args.func(args)
     except BrokenPipeError:  # output piped into e.g. `head`
         sys.stderr.close()

@@ -29,11 +29,11 @@ def _check_plot(args) -> None:
 
 
 def _cmd_trim(args) -> int:
-    from ..cli import _config_from
+    from ..cliutil import config_from
     from .plots import plot_trim
     from .trim import parse_range, slack_airspeed_kt, trim_sweep
     _check_plot(args)
-    cfg = _config_from(args)
+    cfg = config_from(args)
     speeds = parse_range(args.airspeeds)
     if np.any(speeds < 0) or np.any(speeds > 400):
         raise ValueError(f"--airspeeds {args.airspeeds}: airspeeds must lie in [0, 400] kt")
@@ -54,12 +54,12 @@ def _cmd_trim(args) -> int:
 
 
 def _cmd_modes(args) -> int:
-    from ..cli import _config_from
+    from ..cliutil import config_from
     from .linearize import linearize
     from .modes import modes
     from .plots import plot_eigenvectors
     _check_plot(args)
-    cfg = _config_from(args)
+    cfg = config_from(args)
     if not (0 <= args.airspeed <= 400):
         raise ValueError(f"--airspeed {args.airspeed}: allowed range [0, 400] kt")
     lin = linearize(cfg, args.airspeed)
@@ -179,11 +179,11 @@ def _cmd_lco(args) -> int:
 
 
 def _cmd_report(args) -> int:
-    from ..cli import _config_from
+    from ..cliutil import config_from
     from ..outfile import check_output_dir
     from .report import write_report
     check_output_dir(args.out)
-    cfg = _config_from(args)
+    cfg = config_from(args)
     path = write_report(cfg, Path(args.out), quick=args.quick)
     print(f"wrote {path}")
     return 0
@@ -202,7 +202,7 @@ def _parse_param(text: str) -> tuple[str, float, float]:
 
 def _cmd_calibrate(args) -> int:
     from rich.progress import Progress, TextColumn
-    from ..cli import _config_from
+    from ..cliutil import config_from
     from ..config import load_config
     from .calibrate import calibrate, load_targets, read_spec, run_spec
     spec = None
@@ -224,7 +224,7 @@ def _cmd_calibrate(args) -> int:
         else:
             if not args.targets:
                 raise ValueError("calibrate: --param needs --targets FILE.toml")
-            cfg = _config_from(args)
+            cfg = config_from(args)
             params = [_parse_param(p) for p in args.param]
             tset = load_targets(*args.targets)
             cal = calibrate(cfg, [p[0] for p in params], [(p[1], p[2]) for p in params], tset.targets,

@@ -13,18 +13,18 @@ DEFAULT_DURATION_S = 150.0  # per speed: the LCO takes 60-100 s to grow from the
 
 
 def _config_args(p: argparse.ArgumentParser) -> None:
-    from conex_jsb.cli import _add_config_args
+    from ..cliutil import add_config_args
     from conex_jsb.control.cli import add_controller_args
-    _add_config_args(p)
+    add_config_args(p)
     add_controller_args(p)
     p.add_argument("--n-sub", type=int, default=1,
                    help="load RK4 sub-steps per JSBSim step (default 1: converged to < 0.01 %%, bench/bench_host.py)")
 
 
 def _setup(args):
-    from conex_jsb.cli import _config_from
+    from ..cliutil import config_from
     from conex_jsb.control.cli import controllers_from_args
-    cfg = _config_from(args)
+    cfg = config_from(args)
     return cfg, controllers_from_args(args, cfg)
 
 
@@ -118,7 +118,8 @@ def fly(airspeed_kt: float, duration_s: float, out: Path, cfg=None, controllers=
 
 
 def _run_fly(args: argparse.Namespace) -> int:
-    from conex_jsb.cli import emit_json, run_summary, say
+    from ..analysis.summary import run_summary
+    from ..cliutil import emit_json, say
     from conex_jsb.outfile import check_output
     from conex_jsb.sim.run import parse_perturbation
     from conex_jsb.telemetry.cli import TelemetryError, telemetry_session
@@ -204,7 +205,7 @@ def add_fly_parser(subparsers) -> argparse.ArgumentParser:
                         f"{FLIGHTGEAR_RATE_HZ:g} Hz of simulated time; default {FLIGHTGEAR_DEFAULT}); run FlightGear "
                         f"with --fdm=null --native-fdm=socket,in,{FLIGHTGEAR_RATE_HZ:g},,PORT,udp")
     _config_args(p)
-    from conex_jsb.cli import add_json_arg
+    from ..cliutil import add_json_arg
     from conex_jsb.telemetry.cli import add_telemetry_args
     add_json_arg(p)
     add_telemetry_args(p)
@@ -256,7 +257,7 @@ def _passes(args, cfg, controllers) -> list:
 
 
 def _run_sweep(args: argparse.Namespace) -> int:
-    from conex_jsb.cli import emit_json, say
+    from ..cliutil import emit_json, say
     from conex_jsb.host.sweep import _failed, _mode, failures, run_sweep, summary, write_report
     from conex_jsb.outfile import check_output
     from conex_jsb.telemetry.cli import telemetry_session
@@ -383,7 +384,7 @@ def add_sweep_parser(subparsers) -> argparse.ArgumentParser:
                    help="report JSON; the CSV table and PNG plots are written beside it (same stem)")
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
     _config_args(p)
-    from conex_jsb.cli import add_json_arg
+    from ..cliutil import add_json_arg
     from conex_jsb.telemetry.cli import add_telemetry_args
     add_json_arg(p)
     add_telemetry_args(p)  # --mcap FILE writes FILE_<speed>kt[_<mode>].mcap per speed

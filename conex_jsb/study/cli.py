@@ -30,7 +30,7 @@ def _metric_ranges(results: Path, study) -> dict:
 
 
 def _run(args: argparse.Namespace) -> int:
-    from ..cli import emit_json, say
+    from ..cliutil import emit_json, say
     from ..outfile import check_output_dir
     from .spec import load_study
     study = load_study(args.study)
@@ -82,7 +82,7 @@ def add_study_parser(subparsers) -> argparse.ArgumentParser:
     p.add_argument("--plot-only", action="store_true", help="only draw the plots of the stored results")
     p.add_argument("--retry-failed", action="store_true", help="rerun the cases stored as failed")
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
-    from ..cli import add_json_arg
+    from ..cliutil import add_json_arg
     add_json_arg(p)
     p.set_defaults(func=_run)
     return p

@@ -9,9 +9,9 @@ from pathlib import Path
 
 
 def add_validate_parser(subparsers) -> argparse.ArgumentParser:
-    from ..cli import _add_config_args
+    from ..cliutil import add_config_args
     p = subparsers.add_parser("validate", help="compare a measured run with the model; find missing effects")
-    _add_config_args(p)
+    add_config_args(p)
     p.add_argument("run", type=Path, help="measured run: CSV or Parquet with its TOML sidecar, or a conex MCAP log")
     p.add_argument("--json", type=Path, default=None, metavar="REPORT.json", help="write the JSON report here")
     p.add_argument("--html", type=Path, default=None, metavar="REPORT.html", help="write the HTML report here")

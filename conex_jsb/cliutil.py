@@ -1,0 +1,88 @@
+"""What every ``conex-jsb`` subcommand shares: the configuration options, the ``--json`` summary on a clean
+stdout, human messages and the progress bar. Below every command module (conex_jsb/cli.py and the
+subpackages' ``cli.py`` import it; it imports none of them), so the command layer has no import cycle.
+"""
+
+from __future__ import annotations
+
+import argparse
+import contextlib
+import json
+import os
+import sys
+from pathlib import Path
+
+from .config import LOAD_PRESETS, load_config
+
+
+def add_config_args(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--load", default="conex-2k", choices=LOAD_PRESETS, help="load preset (default conex-2k)")
+    p.add_argument("--config", type=Path, default=None, metavar="FILE.toml",
+                   help="partial configuration whose values override the preset's")
+
+
+def config_from(args, overrides: dict | None = None):
+    """The effective configuration of a command's ``--load``/``--config`` and dotted-key ``overrides``."""
+    return load_config(args.load, args.config, overrides)
+
+
+def add_json_arg(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--json", action="store_true",
+                   help="print a JSON summary on stdout (what was written, samples, status, key results); "
+                        "messages go to stderr")
+    p.set_defaults(json_summary=True)     # main() keeps stdout for emit_json's document alone
+
+
+_json_stdout: int | None = None    # while a --json command runs: the real stdout (fd 1 points to stderr)
+
+
+@contextlib.contextmanager
+def stdout_for_json(enabled: bool):
+    """While a --json command runs, send everything else written to stdout (including what C libraries such
+    as JSBSim print) to stderr, so stdout carries only the JSON document of :func:`emit_json`."""
+    global _json_stdout
+    try:
+        real = sys.stdout.fileno() == 1
+    except (AttributeError, OSError, ValueError):   # a replaced sys.stdout (e.g. a test's capture)
+        real = False
+    if not (enabled and real):
+        yield
+        return
+    sys.stdout.flush()
+    _json_stdout = os.dup(1)
+    os.dup2(2, 1)
+    try:
+        yield
+    finally:
+        sys.stdout.flush()
+        os.dup2(_json_stdout, 1)
+        os.close(_json_stdout)
+        _json_stdout = None
+
+
+def emit_json(doc: dict) -> None:
+    """Print a command's ``--json`` summary on stdout: one JSON object, no NaN (non-finite numbers -> null)."""
+    from .outfile import json_safe
+    text = json.dumps(json_safe(doc), indent=2, allow_nan=False) + "\n"
+    sys.stdout.flush()
+    if _json_stdout is not None:
+        os.write(_json_stdout, text.encode())
+    else:
+        sys.stdout.write(text)
+        sys.stdout.flush()
+
+
+def say(args, text: str) -> None:
+    """A human message: stdout, or stderr when the command prints a JSON summary."""
+    print(text, file=sys.stderr if getattr(args, "json", False) is True else sys.stdout, flush=True)
+
+
+def progress_bar(total_s: float, enabled: bool):
+    """A rich progress bar over simulated seconds when stderr is a terminal; else a no-op."""
+    if not enabled or not sys.stderr.isatty():
+        return None, None
+    from rich.progress import BarColumn, Progress, TextColumn, TimeRemainingColumn
+    bar = Progress(TextColumn("simulating"), BarColumn(), TextColumn("{task.completed:.0f}/{task.total:.0f} s"),
+                   TimeRemainingColumn(), transient=True)
+    task = bar.add_task("run", total=total_s)
+    return bar, (lambda t: bar.update(task, completed=t))
