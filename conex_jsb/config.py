@@ -19,8 +19,7 @@ unknown; a value must have the type and shape of the default; bounds come from
 from __future__ import annotations
 
 import copy
-import difflib
-import math
+import functools
 import tomllib
 from dataclasses import dataclass
 from importlib import resources
@@ -29,7 +28,9 @@ from typing import Any, Mapping
 
 import numpy as np
 
+from . import schema
 from .errors import ConfigError  # noqa: F401  (re-exported: the expected failures live in errors.py)
+from .schema import INF, NONNEGATIVE, POSITIVE, Field, Range
 
 LOAD_PRESETS = ("conex-2k", "conex-4k", "conex-2k-reference", "conex-4k-reference")
 _LOAD_PRESET_PREFIX = "conex-"
@@ -38,8 +39,6 @@ _LOAD_PRESET_PREFIX = "conex-"
 # ``<load>-reference.toml`` (the load section) over the shared ``conex-reference-model.toml``.
 REFERENCE_SUFFIX = "-reference"
 REFERENCE_MODEL_FILE = "conex-reference-model.toml"
-
-INF = math.inf
 
 # (section.key) -> (low, high, low_inclusive, high_inclusive); keys absent here use the suffix rules.
 _BOUNDS: dict[str, tuple[float, float, bool, bool]] = {
@@ -239,12 +238,29 @@ def preset_files() -> list[str]:
     return ["defaults.toml", *names]
 
 
-def _defaults_tree(load_name: str) -> dict[str, Any]:
-    if load_name not in LOAD_PRESETS:
-        raise ConfigError(f"load preset '{load_name}' is unknown; allowed: {', '.join(LOAD_PRESETS)}")
+@functools.lru_cache(maxsize=1)
+def _shared_presets() -> dict[str, Any]:
+    """The shared preset files merged (parsed once per process; callers copy)."""
     tree: dict[str, Any] = {}
     for name in preset_files():
         _deep_merge(tree, _read_preset(name))
+    return tree
+
+
+def preset_section(dotted: str) -> dict[str, Any]:
+    """A copy of a section of the shared presets, e.g. ``telemetry`` (the values before any user file)."""
+    node: Any = _shared_presets()
+    for part in dotted.split("."):
+        if not isinstance(node, Mapping) or part not in node:
+            raise ConfigError(f"config section '{dotted}' does not exist")
+        node = node[part]
+    return copy.deepcopy(dict(node))
+
+
+def _defaults_tree(load_name: str) -> dict[str, Any]:
+    if load_name not in LOAD_PRESETS:
+        raise ConfigError(f"load preset '{load_name}' is unknown; allowed: {', '.join(LOAD_PRESETS)}")
+    tree: dict[str, Any] = copy.deepcopy(_shared_presets())
     if load_name.endswith(REFERENCE_SUFFIX):
         _deep_merge(tree, _read_preset(REFERENCE_MODEL_FILE))
     tree["load"] = _read_preset(f"{load_name}.toml")["load"]
@@ -289,92 +305,40 @@ def _deep_merge(into: dict[str, Any], new: Mapping[str, Any]) -> None:
             into[key] = copy.deepcopy(value)
 
 
-def _flatten(tree: Mapping[str, Any], prefix: str = "") -> dict[str, Any]:
-    out: dict[str, Any] = {}
-    for key, value in tree.items():
-        dotted = f"{prefix}{key}"
-        if isinstance(value, Mapping):
-            out.update(_flatten(value, dotted + "."))
-        else:
-            out[dotted] = value
-    return out
+_flatten = schema.flatten
 
 
-def _unknown_key_message(dotted: str, value: Any, known: Mapping[str, Any], source: str) -> str:
-    section, _, key = dotted.rpartition(".")
-    siblings = [k.rpartition(".")[2] for k in known if k.rpartition(".")[0] == section]
-    with_unit = [s for s in siblings if s.startswith(key + "_")]
-    if with_unit:
-        return (f"{source}: key '{dotted}' = {value!r} has no unit; the key carries its unit in its name: "
-                f"use '{section}.{with_unit[0]}'")
-    if section and not any(k.startswith(section + ".") for k in known):
-        sections = sorted({k.rpartition('.')[0] for k in known})
-        return f"{source}: section '[{section}]' (key '{dotted}') is unknown; known sections: {', '.join(sections)}"
-    close = difflib.get_close_matches(key, siblings, n=3)
-    hint = f"; did you mean {', '.join(repr(section + '.' + c) for c in close)}?" if close else ""
-    return f"{source}: key '{dotted}' = {value!r} is unknown in section '[{section}]'{hint}"
-
-
-def _check_number(dotted: str, value: Any, source: str) -> float:
-    if isinstance(value, bool) or not isinstance(value, (int, float)):
-        raise ConfigError(f"{source}: key '{dotted}' = {value!r} must be a number")
-    v = float(value)
-    if not math.isfinite(v):
-        raise ConfigError(f"{source}: key '{dotted}' = {value!r} must be a finite number")
+def _field(dotted: str, default: Any) -> Field:
+    """The schema of one key: the kind and shape of its default, the range of ``_BOUNDS``, the strictly positive
+    keys or the unit suffix, the choices of ``_CHOICES``."""
+    if dotted in _CHOICES:
+        return Field("str", default, choices=_CHOICES[dotted])
+    if isinstance(default, bool):
+        return Field("bool", default)
+    if isinstance(default, str):
+        return Field("str", default)
+    if isinstance(default, list):
+        proto = default[0] if default else 0.0
+        return Field("list", default, item=_field(dotted, proto),
+                     length=None if dotted.startswith("cable.table_") else len(default))
     if dotted in _BOUNDS:
-        lo, hi, lo_inc, hi_inc = _BOUNDS[dotted]
+        rng = Range(*_BOUNDS[dotted])
     elif any(dotted.startswith(p) for p in _STRICTLY_POSITIVE):
-        lo, hi, lo_inc, hi_inc = 0.0, INF, False, False
+        rng = POSITIVE
     elif dotted.endswith(_NONNEGATIVE_SUFFIXES):
-        lo, hi, lo_inc, hi_inc = 0.0, INF, True, False
+        rng = NONNEGATIVE
     else:
-        return v
-    ok_lo = v >= lo if lo_inc else v > lo
-    ok_hi = v <= hi if hi_inc else v < hi
-    if not (ok_lo and ok_hi):
-        rng = f"{'[' if lo_inc else '('}{lo:g}, {hi:g}{']' if hi_inc else ')'}"
-        raise ConfigError(f"{source}: key '{dotted}' = {value!r} is out of range; allowed: {rng}")
-    return v
+        rng = schema.ANY
+    return Field("number", default, range=rng)
 
 
 def _check_value(dotted: str, value: Any, default: Any, source: str) -> Any:
-    """Check ``value`` against the type/shape of ``default`` and the bounds of ``dotted``; return it normalised."""
-    if dotted in _CHOICES:
-        allowed = _CHOICES[dotted]
-        items = value if isinstance(value, list) else [value]
-        if isinstance(value, list) and len(value) != 4:
-            raise ConfigError(f"{source}: key '{dotted}' = {value!r} must be one name or a list of 4 (cables 1..4)")
-        for item in items:
-            if item not in allowed:
-                raise ConfigError(f"{source}: key '{dotted}' = {value!r}: '{item}' is not allowed; "
-                                  f"allowed: {', '.join(allowed)}")
-        return value
-    if isinstance(default, bool):
-        if not isinstance(value, bool):
-            raise ConfigError(f"{source}: key '{dotted}' = {value!r} must be true or false")
-        return value
-    if isinstance(default, str):
-        if not isinstance(value, str):
-            raise ConfigError(f"{source}: key '{dotted}' = {value!r} must be a string")
-        return value
-    if isinstance(default, list):
-        if not isinstance(value, list):
-            raise ConfigError(f"{source}: key '{dotted}' = {value!r} must be a list like {default!r}")
-        fixed_len = not dotted.startswith("cable.table_")
-        if fixed_len and len(value) != len(default):
-            raise ConfigError(f"{source}: key '{dotted}' = {value!r} must have {len(default)} elements")
-        proto = default[0] if default else 0.0
-        return [_check_value(f"{dotted}[{i}]", item, proto, source) if isinstance(proto, list)
-                else _check_number_elem(dotted, i, item, source) for i, item in enumerate(value)]
-    return _check_number(dotted, value, source)
-
-
-def _check_number_elem(dotted: str, index: int, item: Any, source: str) -> float:
-    base = dotted.split("[")[0]
-    try:
-        return _check_number(base, item, source)
-    except ConfigError as err:
-        raise ConfigError(str(err).replace(f"'{base}' = ", f"'{dotted}[{index}]' = ", 1)) from None
+    """Check ``value`` against the type/shape of ``default`` and the bounds of ``dotted``; return it normalised.
+    A choice key of the cables (``cable.model``) takes one name or a list of 4 (cables 1..4)."""
+    field = _field(dotted, default[0] if dotted in _CHOICES and isinstance(default, list) else default)
+    if dotted in _CHOICES and isinstance(value, list):
+        field = Field("list", value, item=field, length=4)
+    return schema.check(dotted, value, field, source)
 
 
 def _apply_overrides(tree: dict[str, Any], defaults: Mapping[str, Any], overrides: Mapping[str, Any],
@@ -383,7 +347,7 @@ def _apply_overrides(tree: dict[str, Any], defaults: Mapping[str, Any], override
     flat = _flatten(overrides)
     for dotted, value in flat.items():
         if dotted not in known:
-            raise ConfigError(_unknown_key_message(dotted, value, known, source))
+            raise schema.unknown(dotted, value, known, source)
         checked = _check_value(dotted, value, known[dotted], source)
         node = tree
         parts = dotted.split(".")
@@ -458,14 +422,7 @@ def _build(load_name: str, tree: dict[str, Any]) -> Config:
 
 def read_config_file(path: str | Path) -> dict[str, Any]:
     """Parse a partial configuration file; a TOML syntax error names the file and line."""
-    path = Path(path)
-    try:
-        with path.open("rb") as fh:
-            return tomllib.load(fh)
-    except FileNotFoundError:
-        raise ConfigError(f"config file '{path}' does not exist") from None
-    except tomllib.TOMLDecodeError as err:
-        raise ConfigError(f"config file '{path}': {err}") from None
+    return schema.read_toml(path, "config file")
 
 
 def load_config(load: str = "conex-2k", config_file: str | Path | None = None,
@@ -507,34 +464,3 @@ def _nest(overrides: Mapping[str, Any]) -> dict[str, Any]:
         else:
             node[parts[-1]] = value
     return nested
-
-
-def to_toml(tree: Mapping[str, Any]) -> str:
-    """Serialise a configuration tree as TOML (the subset our schema uses: tables, numbers, strings, lists)."""
-    lines: list[str] = []
-
-    def fmt(v: Any) -> str:
-        if isinstance(v, bool):
-            return "true" if v else "false"
-        if isinstance(v, str):
-            return '"' + v.replace("\\", "\\\\").replace('"', '\\"') + '"'
-        if isinstance(v, (list, tuple, np.ndarray)):
-            return "[" + ", ".join(fmt(x) for x in v) + "]"
-        if isinstance(v, (int, np.integer)):
-            return str(int(v))
-        return repr(float(v))
-
-    def emit(node: Mapping[str, Any], name: str) -> None:
-        scalars = {k: v for k, v in node.items() if not isinstance(v, Mapping)}
-        tables = {k: v for k, v in node.items() if isinstance(v, Mapping)}
-        if name and scalars:
-            lines.append(f"[{name}]")
-        for k, v in scalars.items():
-            lines.append(f"{k} = {fmt(v)}")
-        if name and scalars:
-            lines.append("")
-        for k, v in tables.items():
-            emit(v, f"{name}.{k}" if name else k)
-
-    emit(tree, "")
-    return "\n".join(lines).rstrip() + "\n"

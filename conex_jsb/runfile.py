@@ -20,7 +20,7 @@ from typing import Any, Callable, Mapping
 
 import numpy as np
 
-from .config import to_toml
+from .schema import to_toml
 from .units import ALLOWED_UNITS, from_internal, model_to_full, to_internal, unit_kind
 
 # quantity -> (kind, unit written by the simulation)

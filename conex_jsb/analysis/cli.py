@@ -7,7 +7,7 @@ from pathlib import Path
 
 import numpy as np
 
-from ..units import from_internal, unit_kind
+from ..units import DEG_PER_RAD, from_internal, unit_kind
 
 
 def _json_text(obj, indent: int = 2) -> str:
@@ -133,7 +133,7 @@ def _cmd_freqresp(args) -> int:
         model_h = model_response(lin.sys, out_name, frf.omega_rad_s)
         out["model_airspeed_kt"] = v_kt
         out["model_magnitude_db"] = 20 * np.log10(np.abs(model_h * factor))
-        out["model_phase_deg"] = np.degrees(np.unwrap(np.angle(model_h)))
+        out["model_phase_deg"] = np.unwrap(np.angle(model_h)) * DEG_PER_RAD
         out["cifer_cost_J"] = cifer_cost(frf, model_h)
     if args.plot:
         from ..analysis.freqresp import FrequencyResponse

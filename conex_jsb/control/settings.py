@@ -8,33 +8,16 @@ length range that is not empty) and names the key, the value and the allowed ran
 
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass, replace
 from typing import Any, Mapping
 
 from ..config import Config, ConfigError
+from ..schema import NONNEGATIVE, Field, Range, check, error, missing
 
 ACH_KINDS = {"lagged-roll": "ach_lagged_roll", "cable-angle": "ach_cable_angle"}
 FORCE_UNITS = ("lb", "g")
 
-
-@dataclass(frozen=True)
-class Bounds:
-    """The allowed range of one setting: ``[lo, hi]``, either end open when its flag says so."""
-
-    lo: float
-    hi: float
-    lo_inclusive: bool = True
-    hi_inclusive: bool = True
-
-    def __contains__(self, v: float) -> bool:
-        return ((v >= self.lo if self.lo_inclusive else v > self.lo)
-                and (v <= self.hi if self.hi_inclusive else v < self.hi))
-
-    def __str__(self) -> str:
-        return (f"{'[' if self.lo_inclusive else '('}{self.lo:g}, {self.hi:g}"
-                f"{']' if self.hi_inclusive else ')'}")
-
+Bounds = Range      # the allowed range of one setting (the ground station's parameters use the same)
 
 #: The ranges the controllers accept (one source: the settings' checks and the ground station's parameters).
 ACH_BOUNDS = {
@@ -51,32 +34,36 @@ CABLE_LENGTH_BOUNDS = {
     "ki": Bounds(0.0, 10.0),
     "length_rate_limit_ft_s": Bounds(0.0, 1e3, lo_inclusive=False),
 }
+LENGTH = Bounds(0.0, 1e3, lo_inclusive=False)
+ACH_FIELDS = {**{k: Field("number", range=b) for k, b in ACH_BOUNDS.items()},
+              "measurement": Field("str"), "on_s": Field("number", range=NONNEGATIVE)}
+CABLE_LENGTH_FIELDS = {**{k: Field("number", range=b) for k, b in CABLE_LENGTH_BOUNDS.items()},
+                       "reference_length_ft": Field("number", range=LENGTH),
+                       "min_length_ft": Field("number", range=LENGTH), "max_length_ft": Field("number", range=LENGTH),
+                       "force_unit": Field("str", choices=FORCE_UNITS), "on_s": Field("number", range=NONNEGATIVE)}
+DESIGN_FIELDS = {"gain_margin_floor_db": Field("number", range=Bounds(0.0, 60.0)),
+                 "phase_margin_floor_deg": Field("number", range=Bounds(0.0, 90.0)),
+                 "disturbance_roll_rad": Field("number", range=Bounds(0.0, 1.0, lo_inclusive=False)),
+                 "airspeeds_kt": Field("list", item=Field("number", range=Bounds(0.0, 250.0)))}
 
 
-def _number(section: str, values: Mapping[str, Any], key: str, lo: float, hi: float,
-            lo_inclusive: bool = True, hi_inclusive: bool = True) -> float:
-    if key not in values:
-        raise ConfigError(f"key 'controllers.{section}.{key}' is missing")
-    v = values[key]
-    if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v):
-        raise ConfigError(f"key 'controllers.{section}.{key}' = {v!r} must be a finite number")
-    b = Bounds(lo, hi, lo_inclusive, hi_inclusive)
-    if v not in b:
-        raise ConfigError(f"key 'controllers.{section}.{key}' = {v!r} is out of range; allowed: {b}")
-    return float(v)
-
-
-def _bounded(section: str, values: Mapping[str, Any], bounds: Mapping[str, Bounds]) -> None:
-    for key, b in bounds.items():
-        _number(section, values, key, b.lo, b.hi, b.lo_inclusive, b.hi_inclusive)
+def _checked(section: str, values: Mapping[str, Any], fields: Mapping[str, Field]) -> dict[str, Any]:
+    """The keys of ``fields`` in ``values`` (the section ``[controllers.<section>]``), each checked."""
+    out = {}
+    for key, f in fields.items():
+        dotted = f"controllers.{section}.{key}"
+        if key not in values:
+            raise missing(dotted, f)
+        out[key] = check(dotted, values[key], f)
+    return out
 
 
 def check_times(name: str, on_s: float, off_s: float | None) -> None:
     """An on-time >= 0 and an off-time after it (or none)."""
-    if not (math.isfinite(on_s) and on_s >= 0.0):
-        raise ConfigError(f"{name} on-time on_s = {on_s!r} is out of range; allowed: [0, inf)")
+    check(f"controllers.{name}.on_s", on_s, Field("number", range=NONNEGATIVE))
     if off_s is not None and not (off_s > on_s):
-        raise ConfigError(f"{name} off-time off_s = {off_s!r} must be later than on_s = {on_s!r}")
+        raise error(f"controllers.{name}.off_s", off_s, f"must be later than on_s = {on_s!r}",
+                    str(Bounds(on_s, float("inf"), lo_inclusive=False)))
 
 
 @dataclass(frozen=True)
@@ -95,20 +82,16 @@ class AchSettings:
     travel_limit_ft: float
     rate_limit_ft_s: float
     measurement: str
-    on_s: float = 0.0
-    off_s: float | None = None
+    on_s: float
+    off_s: float | None = None     # None: flies to the end of the run
 
     def __post_init__(self):
         s = self.name
-        vals = {"k_ft_per_rad": self.k_ft_per_rad, "zeta": self.zeta, "omega_rad_s": self.omega_rad_s,
-                "washout_rad_s": self.washout_rad_s, "travel_limit_ft": self.travel_limit_ft,
-                "rate_limit_ft_s": self.rate_limit_ft_s}
-        _bounded(s, vals, ACH_BOUNDS)
+        _checked(s, self.__dict__, ACH_FIELDS)
         from ..load.model import OUTPUT_NAMES  # on use: registering the CLI's options needs no numba
         if self.measurement not in OUTPUT_NAMES or not self.measurement.endswith("_rad"):
-            allowed = ", ".join(n for n in OUTPUT_NAMES if n.endswith("_rad"))
-            raise ConfigError(f"key 'controllers.{s}.measurement' = {self.measurement!r} is not an angle output; "
-                              f"allowed: {allowed}")
+            raise error(f"controllers.{s}.measurement", self.measurement, "is not an angle output",
+                        ", ".join(n for n in OUTPUT_NAMES if n.endswith("_rad")))
         check_times(s, self.on_s, self.off_s)
 
     def with_gains(self, k_ft_per_rad: float, zeta: float, omega_rad_s: float) -> "AchSettings":
@@ -126,20 +109,17 @@ class CableLengthSettings:
     min_length_ft: float
     max_length_ft: float
     length_rate_limit_ft_s: float
-    force_unit: str = "lb"
-    on_s: float = 0.0
-    off_s: float | None = None
+    force_unit: str
+    on_s: float
+    off_s: float | None = None     # None: flies to the end of the run
 
     def __post_init__(self):
         s = "cable_length"
-        vals = self.__dict__
-        _bounded(s, vals, CABLE_LENGTH_BOUNDS)
-        _number(s, vals, "min_length_ft", 0.0, 1e3, lo_inclusive=False)
-        _number(s, vals, "max_length_ft", self.min_length_ft, 1e3, lo_inclusive=False)
-        _number(s, vals, "reference_length_ft", self.min_length_ft, self.max_length_ft)
-        if self.force_unit not in FORCE_UNITS:
-            raise ConfigError(f"key 'controllers.cable_length.force_unit' = {self.force_unit!r} is not allowed; "
-                              f"allowed: {', '.join(FORCE_UNITS)}")
+        _checked(s, self.__dict__, CABLE_LENGTH_FIELDS)
+        lo = self.min_length_ft
+        check(f"controllers.{s}.max_length_ft", self.max_length_ft, Field("number", range=Bounds(lo, 1e3, False)))
+        check(f"controllers.{s}.reference_length_ft", self.reference_length_ft,
+              Field("number", range=Bounds(lo, self.max_length_ft)))
         check_times(s, self.on_s, self.off_s)
 
 
@@ -157,31 +137,23 @@ def ach_settings(cfg: Config, kind: str = "lagged-roll", on_s: float | None = No
     if kind not in ACH_KINDS:
         raise ConfigError(f"ACH kind '{kind}' is unknown; allowed: {', '.join(ACH_KINDS)}")
     sec = ACH_KINDS[kind]
-    v = cfg.section(f"controllers.{sec}")
-    keys = ("k_ft_per_rad", "zeta", "omega_rad_s", "washout_rad_s", "travel_limit_ft", "rate_limit_ft_s")
-    for key in keys + ("on_s",):
-        _number(sec, v, key, -math.inf, math.inf)
-    return AchSettings(sec, *(float(v[k]) for k in keys), measurement=str(v["measurement"]),
-                       on_s=float(v["on_s"] if on_s is None else on_s), off_s=off_s)
+    v = _checked(sec, cfg.section(f"controllers.{sec}"), ACH_FIELDS)
+    if on_s is not None:
+        v["on_s"] = float(on_s)
+    return AchSettings(sec, **v, off_s=off_s)
 
 
 def cable_length_settings(cfg: Config, on_s: float | None = None, off_s: float | None = None) -> CableLengthSettings:
-    v = cfg.section("controllers.cable_length")
-    keys = ("lowpass_tau_s", "kp", "ki", "reference_length_ft", "min_length_ft", "max_length_ft",
-            "length_rate_limit_ft_s")
-    for key in keys + ("on_s",):
-        _number("cable_length", v, key, -math.inf, math.inf)
-    return CableLengthSettings(*(float(v[k]) for k in keys), force_unit=str(v["force_unit"]),
-                               on_s=float(v["on_s"] if on_s is None else on_s), off_s=off_s)
+    v = _checked("cable_length", cfg.section("controllers.cable_length"), CABLE_LENGTH_FIELDS)
+    if on_s is not None:
+        v["on_s"] = float(on_s)
+    return CableLengthSettings(**v, off_s=off_s)
 
 
 def design_settings(cfg: Config) -> DesignSettings:
-    v = cfg.section("controllers.design")
-    gm = _number("design", v, "gain_margin_floor_db", 0.0, 60.0)
-    pm = _number("design", v, "phase_margin_floor_deg", 0.0, 90.0)
-    dist = _number("design", v, "disturbance_roll_rad", 0.0, 1.0, lo_inclusive=False)
-    speeds = tuple(float(s) for s in v["airspeeds_kt"])
+    v = _checked("design", cfg.section("controllers.design"), DESIGN_FIELDS)
+    speeds = tuple(v["airspeeds_kt"])
     if len(speeds) < 2 or any(b <= a for a, b in zip(speeds, speeds[1:])):
-        raise ConfigError(f"key 'controllers.design.airspeeds_kt' = {list(speeds)!r} must hold at least 2 "
-                          f"strictly increasing airspeeds")
-    return DesignSettings(gm, pm, dist, speeds)
+        raise error("controllers.design.airspeeds_kt", list(speeds), "is not allowed",
+                    "at least 2 strictly increasing airspeeds")
+    return DesignSettings(v["gain_margin_floor_db"], v["phase_margin_floor_deg"], v["disturbance_roll_rad"], speeds)

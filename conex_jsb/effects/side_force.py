@@ -11,6 +11,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
+from ..config import preset_section
 from .base import Effect, Parameter
 
 KEY = "side_force_slope_per_rad"
@@ -19,20 +20,29 @@ KEY = "side_force_slope_per_rad"
 @dataclass(frozen=True)
 class SideForceSlope(Effect):
     place: str = "model"
-    upper_per_rad: float = 3.0    # upper bound of the added value (library(): from the declared slope)
+    upper_per_rad: float | None = None   # upper bound of the added value; None: the shipped presets' (bounded_by)
 
     def __post_init__(self):
         object.__setattr__(self, "name", "side_force_slope")
         object.__setattr__(self, "description", "aerodynamic side-force slope CY_beta (per rad, on S_ref)")
-        object.__setattr__(self, "parameters", (Parameter(f"d_{KEY}", -3.0, float(self.upper_per_rad), 0.0, 0.1,
+        object.__setattr__(self, "parameters", (Parameter(f"d_{KEY}", -3.0, self._upper(), 0.0, 0.1,
                                                           "added to the declared slope"),))
+
+    def _upper(self) -> float:
+        if self.upper_per_rad is not None:
+            return float(self.upper_per_rad)
+        return upper_bound(preset_section("validation"), preset_section("aero")[KEY])
 
     @staticmethod
     def bounded_by(cfg) -> "SideForceSlope":
         """The effect with its upper bound from the declared slope and the physical total bound."""
-        max_total = float(cfg.section("validation").get("side_force_slope_total_max_per_rad", 3.0))
-        return SideForceSlope(upper_per_rad=max(max_total - float(getattr(cfg.aero, KEY)), 0.0))
+        return SideForceSlope(upper_per_rad=upper_bound(cfg.section("validation"), getattr(cfg.aero, KEY)))
 
     def overrides(self, cfg, values):
         (d,) = self.check(values)
         return {f"aero.{KEY}": float(getattr(cfg.aero, KEY) + d)}
+
+
+def upper_bound(validation: dict, declared_per_rad: float) -> float:
+    """``max(validation.side_force_slope_total_max_per_rad - declared, 0)``: the added value's upper bound."""
+    return max(float(validation["side_force_slope_total_max_per_rad"]) - float(declared_per_rad), 0.0)

@@ -42,7 +42,6 @@ import hashlib
 import itertools
 import json
 import math
-import tomllib
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, Mapping
@@ -50,6 +49,7 @@ from typing import Any, Mapping
 import numpy as np
 
 from ..config import LOAD_PRESETS, ConfigError, Config, load_config
+from ..schema import INF, Field, Range, check, check_table, flatten, read_toml
 from ..sim.inputs import INPUT_KINDS
 
 KINDS = ("tunnel", "modal", "flight")
@@ -63,26 +63,14 @@ class StudyError(ConfigError):
 
 
 # ----------------------------------------------------------------------------------------------------------
-# The schema: (type, low, high, low_inclusive, high_inclusive) or choices; None = no bound.
+# The schema (conex_jsb.schema): kind, default, range or choices of every key.
 # ----------------------------------------------------------------------------------------------------------
-@dataclass(frozen=True)
-class Field:
-    kind: str                     # "float" | "int" | "str" | "bool" | "list" | "table"
-    default: Any = None
-    low: float | None = None
-    high: float | None = None
-    low_inc: bool = True
-    high_inc: bool = True
-    choices: tuple | None = None
-    required: bool = False
-    help: str = ""
+def _num(default, low=-INF, high=INF, low_inc=True, high_inc=True, kind="number") -> Field:
+    return Field(kind, default, range=Range(low, high, low_inc, high_inc))
 
-    def range_text(self) -> str:
-        if self.choices:
-            return ", ".join(map(str, self.choices))
-        lo = "-inf" if self.low is None else f"{self.low:g}"
-        hi = "inf" if self.high is None else f"{self.high:g}"
-        return f"{'[' if self.low_inc else '('}{lo}, {hi}{']' if self.high_inc else ')'}"
+
+def _int(default, low, high) -> Field:
+    return _num(default, low, high, kind="int")
 
 
 STUDY_FIELDS = {
@@ -91,31 +79,31 @@ STUDY_FIELDS = {
     "kind": Field("str", "tunnel", choices=KINDS),
     "load": Field("str", "conex-2k", choices=LOAD_PRESETS),
     "config": Field("str", ""),
-    "seed": Field("int", 0, 0, 2 ** 63 - 1),
-    "samples": Field("int", 1, 1, MAX_CASES),
-    "batch_size": Field("int", 16, 1, 4096),
+    "seed": _int(0, 0, 2 ** 63 - 1),
+    "samples": _int(1, 1, MAX_CASES),
+    "batch_size": _int(16, 1, 4096),
 }
 RUN_FIELDS = {
     "tunnel": {
-        "duration_s": Field("float", 60.0, 0.0, 3600.0, low_inc=False),
-        "airspeed_kt": Field("float", 78.0, 0.0, 250.0),
-        "airspeed_end_kt": Field("float", None, 0.0, 250.0),
-        "ramp_start_s": Field("float", 0.0, 0.0, 3600.0),
-        "ramp_end_s": Field("float", None, 0.0, 3600.0),
+        "duration_s": _num(60.0, 0.0, 3600.0, low_inc=False),
+        "airspeed_kt": _num(78.0, 0.0, 250.0),
+        "airspeed_end_kt": _num(None, 0.0, 250.0),
+        "ramp_start_s": _num(0.0, 0.0, 3600.0),
+        "ramp_end_s": _num(None, 0.0, 3600.0),
         "input": Field("str", "none", choices=tuple(k for k in INPUT_KINDS if k != "csv")),
         "perturb": Field("table", {}),
-        "sample_rate_hz": Field("float", 20.0, 0.0, 1000.0, low_inc=False),
+        "sample_rate_hz": _num(20.0, 0.0, 1000.0, low_inc=False),
     },
     "modal": {
-        "airspeed_kt": Field("float", 78.0, 0.0, 250.0),
+        "airspeed_kt": _num(78.0, 0.0, 250.0),
     },
     "flight": {
-        "duration_s": Field("float", 10.0, 0.0, 3600.0, low_inc=False),
-        "airspeed_kt": Field("float", 60.0, 0.0, 150.0),
-        "altitude_ft": Field("float", 1000.0, 0.0, 20000.0),
-        "n_sub": Field("int", 4, 1, 1000),
+        "duration_s": _num(10.0, 0.0, 3600.0, low_inc=False),
+        "airspeed_kt": _num(60.0, 0.0, 150.0),
+        "altitude_ft": _num(1000.0, 0.0, 20000.0),
+        "n_sub": _int(4, 1, 1000),
         "perturb": Field("table", {}),
-        "sample_rate_hz": Field("float", 20.0, 0.0, 120.0, low_inc=False),
+        "sample_rate_hz": _num(20.0, 0.0, 120.0, low_inc=False),
     },
 }
 METRICS = {
@@ -134,12 +122,12 @@ METRICS = {
     "max_real_rad_s": (("modal",), "largest real part of any eigenvalue (> 0: unstable)"),
 }
 METRIC_FIELDS = {
-    "keep": Field("list", None),
-    "window_s": Field("float", 20.0, 0.0, 3600.0, low_inc=False),
-    "settle_s": Field("float", 0.0, 0.0, 3600.0),
-    "slack_threshold_lb": Field("float", 0.0, 0.0, None),
-    "slack_scan_max_kt": Field("float", 200.0, 0.0, 250.0, low_inc=False),
-    "stable_amplitude_deg": Field("float", 1.0, 0.0, 90.0, low_inc=False),
+    "keep": Field("names", None),
+    "window_s": _num(20.0, 0.0, 3600.0, low_inc=False),
+    "settle_s": _num(0.0, 0.0, 3600.0),
+    "slack_threshold_lb": _num(0.0, 0.0),
+    "slack_scan_max_kt": _num(200.0, 0.0, 250.0, low_inc=False),
+    "stable_amplitude_deg": _num(1.0, 0.0, 90.0, low_inc=False),
 }
 DEFAULT_METRICS = {
     "tunnel": ("lco_psi_deg", "lco_phi_deg", "lco_amplitude_deg", "min_rear_tension_lb", "peak_hook_force_g"),
@@ -151,54 +139,11 @@ EFFECTIVE = ("weight_lb", "cable_length_ft", "airspeed_kt")
 
 
 def _check_field(where: str, key: str, value: Any, f: Field) -> Any:
-    dotted = f"{where}.{key}" if where else key
-    if f.kind == "table":
-        if not isinstance(value, Mapping):
-            raise StudyError(f"key '{dotted}' = {value!r} must be a table, e.g. {{ psi_deg = 3 }}")
-        return dict(value)
-    if f.kind == "list":
-        if not isinstance(value, list) or not all(isinstance(v, str) for v in value):
-            raise StudyError(f"key '{dotted}' = {value!r} must be a list of names")
-        return list(value)
-    if f.kind == "str":
-        if not isinstance(value, str):
-            raise StudyError(f"key '{dotted}' = {value!r} must be a string")
-        if f.choices and value not in f.choices:
-            raise StudyError(f"key '{dotted}' = {value!r} is not allowed; allowed: {f.range_text()}")
-        return value
-    if f.kind == "bool":
-        if not isinstance(value, bool):
-            raise StudyError(f"key '{dotted}' = {value!r} must be true or false")
-        return value
-    if isinstance(value, bool) or not isinstance(value, (int, float)):
-        raise StudyError(f"key '{dotted}' = {value!r} must be a number; allowed: {f.range_text()}")
-    if f.kind == "int" and not (isinstance(value, int) or float(value).is_integer()):
-        raise StudyError(f"key '{dotted}' = {value!r} must be an integer; allowed: {f.range_text()}")
-    v = float(value)
-    if not math.isfinite(v):
-        raise StudyError(f"key '{dotted}' = {value!r} must be finite; allowed: {f.range_text()}")
-    ok_lo = f.low is None or (v >= f.low if f.low_inc else v > f.low)
-    ok_hi = f.high is None or (v <= f.high if f.high_inc else v < f.high)
-    if not (ok_lo and ok_hi):
-        raise StudyError(f"key '{dotted}' = {value!r} is out of range; allowed: {f.range_text()}")
-    return int(v) if f.kind == "int" else v
+    return check(f"{where}.{key}" if where else key, value, f, cls=StudyError)
 
 
 def _check_table(where: str, table: Any, fields: Mapping[str, Field]) -> dict[str, Any]:
-    if not isinstance(table, Mapping):
-        raise StudyError(f"section '[{where}]' = {table!r} must be a table")
-    out = {}
-    for key, value in table.items():
-        if key not in fields:
-            raise StudyError(f"key '{where}.{key}' = {value!r} is unknown; allowed keys in [{where}]: "
-                             f"{', '.join(fields)}")
-        out[key] = _check_field(where, key, value, fields[key])
-    for key, f in fields.items():
-        if key not in out:
-            if f.required:
-                raise StudyError(f"key '{where}.{key}' is missing; allowed: {f.range_text()}")
-            out[key] = copy.deepcopy(f.default)
-    return out
+    return check_table(where, table, fields, cls=StudyError)
 
 
 # ----------------------------------------------------------------------------------------------------------
@@ -321,7 +266,7 @@ def _draw(rng: np.random.Generator, key: str, d: dict, n: int) -> list:
 def _load_config_text(load: str, config_text: str, base: Mapping[str, Any], overrides: Mapping[str, Any]) -> Config:
     """load_config with an optional partial configuration given as text (so workers need no shared files)."""
     import tempfile
-    flat = dict(_flatten(base))
+    flat = dict(flatten(base))
     flat.update(overrides)
     if not config_text:
         return load_config(load, None, flat)
@@ -332,16 +277,6 @@ def _load_config_text(load: str, config_text: str, base: Mapping[str, Any], over
         return load_config(load, path, flat)
     finally:
         Path(path).unlink(missing_ok=True)
-
-
-def _flatten(tree: Mapping[str, Any], prefix: str = "") -> dict[str, Any]:
-    out: dict[str, Any] = {}
-    for k, v in tree.items():
-        if isinstance(v, Mapping):
-            out.update(_flatten(v, f"{prefix}{k}."))
-        else:
-            out[f"{prefix}{k}"] = v
-    return out
 
 
 def _classify(key: str, kind: str) -> tuple[str, str]:
@@ -464,7 +399,7 @@ def _parse(data: Mapping[str, Any], base_dir: Path, source: str) -> Study:
         params.append(Param(key, target, name, _vtype(random[key].get("values", [0.0])[0])))
     if random and "seed" not in data.get("study", {}):
         raise StudyError("key 'study.seed' is missing; a study with [random] parameters must be seeded "
-                         f"(allowed: {STUDY_FIELDS['seed'].range_text()})")
+                         f"(allowed: {STUDY_FIELDS['seed'].allowed()})")
     if not random and st["samples"] != 1:
         raise StudyError(f"key 'study.samples' = {st['samples']} needs [random] parameters to draw; allowed "
                          f"without them: 1")
@@ -475,16 +410,9 @@ def _parse(data: Mapping[str, Any], base_dir: Path, source: str) -> Study:
     return study
 
 
-def _flatten_params(tab: Mapping[str, Any], prefix: str = "", leaf_tables: bool = False) -> dict[str, Any]:
+def _flatten_params(tab: Mapping[str, Any], leaf_tables: bool = False) -> dict[str, Any]:
     """Keys may be quoted dotted strings or nested tables; a distribution table ({dist = ...}) is a leaf."""
-    out: dict[str, Any] = {}
-    for k, v in tab.items():
-        key = f"{prefix}{k}"
-        if isinstance(v, Mapping) and not (leaf_tables and "dist" in v):
-            out.update(_flatten_params(v, key + ".", leaf_tables))
-        else:
-            out[key] = v
-    return out
+    return flatten(tab, leaf=(lambda v: "dist" in v) if leaf_tables else (lambda v: False))
 
 
 def _vtype(v: Any) -> str:
@@ -540,14 +468,7 @@ def _check_dist(key: str, d: Any, kind: str, target: str, name: str, load: str, 
 def load_study(path: str | Path) -> Study:
     """Read and validate a study file. Raises :class:`StudyError` (a ConfigError) naming file, key and value."""
     path = Path(path)
-    try:
-        text = path.read_text(encoding="utf-8")
-    except FileNotFoundError:
-        raise StudyError(f"study file '{path}' does not exist") from None
-    try:
-        data = tomllib.loads(text)
-    except tomllib.TOMLDecodeError as err:
-        raise StudyError(f"study file '{path}': {err}") from None
+    data = read_toml(path, "study file", StudyError)
     study = parse_study(data, path.resolve().parent, source=f"study file '{path}'")
-    study.source = text
+    study.source = path.read_text(encoding="utf-8")
     return study

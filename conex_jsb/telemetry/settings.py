@@ -1,13 +1,15 @@
-"""Telemetry settings: the [telemetry.*] sections of presets/telemetry.toml,
-overridden by whatever the run's configuration carries under ``telemetry``."""
+"""Telemetry settings: the ``[telemetry.*]`` sections of the configuration (their values in
+presets/telemetry.toml, merged by conex_jsb.config like every preset), checked by the one schema
+(conex_jsb.schema) and overridden by whatever the run's configuration carries under ``telemetry``."""
 from __future__ import annotations
 
 import copy
-import functools
-import tomllib
 from dataclasses import dataclass, field
-from importlib import resources
 from typing import Any, Mapping
+
+from ..config import preset_section
+from ..errors import ConfigError
+from ..schema import NONNEGATIVE, POSITIVE, Field, Range, check, check_table, error, flatten, unknown
 
 MAVLINK_MESSAGES = (
     "HEARTBEAT", "ATTITUDE", "GLOBAL_POSITION_INT", "VFR_HUD", "NAMED_VALUE_FLOAT",
@@ -15,30 +17,23 @@ MAVLINK_MESSAGES = (
 )
 
 
-class TelemetryConfigError(ValueError):
+class TelemetryConfigError(ConfigError):
     """A telemetry setting is missing, unknown or out of range."""
 
 
-@functools.lru_cache(maxsize=1)
-def _parsed_preset() -> dict[str, Any]:
-    text = resources.files("conex_jsb.presets").joinpath("telemetry.toml").read_text()
-    return tomllib.loads(text)["telemetry"]
-
-
 def preset_tree() -> dict[str, Any]:
-    """The shipped telemetry preset (a fresh copy; the file is parsed once per process)."""
-    return copy.deepcopy(_parsed_preset())
+    """The shipped telemetry preset (a fresh copy of the merged presets' ``[telemetry]``)."""
+    return preset_section("telemetry")
 
 
-def _merge(into: dict, new: Mapping, where: str) -> None:
+def _merge(into: dict, new: Mapping, where: str, known: list[str]) -> None:
     for key, value in new.items():
         if key not in into:
-            raise TelemetryConfigError(
-                f"unknown telemetry setting {where}{key}; known: {', '.join(sorted(into))}")
+            raise unknown(f"{where}{key}", value, known, cls=TelemetryConfigError)
         if isinstance(into[key], dict):
             if not isinstance(value, Mapping):
-                raise TelemetryConfigError(f"{where}{key} must be a table")
-            _merge(into[key], value, f"{where}{key}.")
+                raise error(f"{where}{key}", value, "must be a table", cls=TelemetryConfigError)
+            _merge(into[key], value, f"{where}{key}.", known)
         else:
             into[key] = value
 
@@ -62,12 +57,6 @@ def _section_of(cfg: Any) -> Mapping[str, Any]:
     if tel is not None and hasattr(tel, "__dict__"):
         return vars(tel)
     return {}
-
-
-def _positive(name: str, value: Any) -> float:
-    if isinstance(value, bool) or not isinstance(value, (int, float)) or not value > 0:
-        raise TelemetryConfigError(f"telemetry.{name} must be a positive number, got {value!r}")
-    return float(value)
 
 
 @dataclass(frozen=True)
@@ -130,56 +119,51 @@ class TelemetrySettings:
     writer: WriterSettings
 
 
+PORT_ID = Field("int", range=Range(1, 255))
+COUNT = Field("int", range=Range(1, float("inf")))
+SECONDS = Field("number", range=POSITIVE)
+FIELDS = {
+    "mavlink": {"target": Field("str"), "system_id": PORT_ID, "component_id": PORT_ID,
+                "signing_key_file": Field("str"), "signing_link_id": Field("int", range=Range(0, 255)),
+                "queue_depth": COUNT, "throttle_wall_clock": Field("bool"),
+                "slack_threshold_lb": Field("number", range=NONNEGATIVE),
+                "origin_lat_deg": Field("number", range=Range(-90.0, 90.0)),
+                "origin_lon_deg": Field("number", range=Range(-180.0, 180.0)),
+                "origin_alt_ft": Field("number"), "rates_hz": Field("table")},
+    "mcap": {"flush_interval_s": SECONDS, "chunk_size_bytes": COUNT,
+             "compression": Field("str", choices=("zstd", "lz4", "none")),
+             "compression_level": Field("int", range=Range(-7, 22)),     # zstd's; lz4 uses 0..16
+             "rate_hz": Field("number", range=NONNEGATIVE),              # 0: every recorded sample
+             "scene_rate_hz": SECONDS},
+    "monitor": {"listen": Field("str"), "stale_link_s": SECONDS, "hook_force_limit_g": SECONDS,
+                "lco_amplitude_limit_deg": SECONDS, "lco_window_s": SECONDS,
+                "slack_threshold_lb": Field("number", range=NONNEGATIVE), "refresh_hz": SECONDS},
+    "writer": {"mode": Field("str", choices=WRITER_MODES), "max_batch_rows": COUNT, "queue_chunks": COUNT,
+               "batch_wait_s": Field("number", range=NONNEGATIVE), "close_timeout_s": SECONDS},
+}
+RATE = Field("number", range=POSITIVE)
+
+
 def load_settings(cfg: Any = None, overrides: Mapping[str, Any] | None = None) -> TelemetrySettings:
-    tree = copy.deepcopy(preset_tree())
-    _merge(tree, _section_of(cfg), "telemetry.")
+    """The telemetry settings of ``cfg`` (a Config, a mapping, or None: the presets') with ``overrides``
+    (a tree in the schema of ``[telemetry]``)."""
+    tree = preset_tree()
+    known = list(flatten(tree, "telemetry."))
+    _merge(tree, _section_of(cfg), "telemetry.", known)
     if overrides:
-        _merge(tree, overrides, "telemetry.")
-    mv, mc, mo, wr = dict(tree["mavlink"]), dict(tree["mcap"]), dict(tree["monitor"]), dict(tree["writer"])
-    rates = dict(mv.pop("rates_hz"))
-    for name, hz in rates.items():
-        if name not in MAVLINK_MESSAGES:
-            raise TelemetryConfigError(
-                f"telemetry.mavlink.rates_hz.{name}: no such message; known: {', '.join(MAVLINK_MESSAGES)}")
-        _positive(f"mavlink.rates_hz.{name}", hz)
-    for key in ("system_id", "component_id"):
-        if not isinstance(mv[key], int) or not 1 <= mv[key] <= 255:
-            raise TelemetryConfigError(f"telemetry.mavlink.{key} must be an integer 1..255, got {mv[key]!r}")
-    if not isinstance(mv["queue_depth"], int) or mv["queue_depth"] < 1:
-        raise TelemetryConfigError(f"telemetry.mavlink.queue_depth must be a positive integer")
-    if mc["compression"] not in ("zstd", "lz4", "none"):
-        raise TelemetryConfigError(
-            f"telemetry.mcap.compression must be zstd, lz4 or none, got {mc['compression']!r}")
-    lvl = mc["compression_level"]
-    if isinstance(lvl, bool) or not isinstance(lvl, int) or not -7 <= lvl <= 22:
-        raise TelemetryConfigError(f"telemetry.mcap.compression_level must be an integer -7..22 "
-                                   f"(zstd; lz4 uses 0..16), got {lvl!r}")
-    for key in ("flush_interval_s", "scene_rate_hz"):
-        _positive(f"mcap.{key}", mc[key])
-    if isinstance(mc["rate_hz"], bool) or not isinstance(mc["rate_hz"], (int, float)) or mc["rate_hz"] < 0:
-        raise TelemetryConfigError(
-            f"telemetry.mcap.rate_hz must be 0 (every recorded sample) or a positive number, got {mc['rate_hz']!r}")
-    mc["rate_hz"] = float(mc["rate_hz"])
-    for key in ("stale_link_s", "hook_force_limit_g", "lco_amplitude_limit_deg", "lco_window_s", "refresh_hz"):
-        _positive(f"monitor.{key}", mo[key])
-    if wr["mode"] not in WRITER_MODES:
-        raise TelemetryConfigError(f"telemetry.writer.mode must be one of {', '.join(WRITER_MODES)}, "
-                                   f"got {wr['mode']!r}")
-    if isinstance(wr["queue_chunks"], bool) or not isinstance(wr["queue_chunks"], int) or wr["queue_chunks"] < 1:
-        raise TelemetryConfigError(
-            f"telemetry.writer.queue_chunks must be a positive integer, got {wr['queue_chunks']!r}")
-    if isinstance(wr["max_batch_rows"], bool) or not isinstance(wr["max_batch_rows"], int) or wr["max_batch_rows"] < 1:
-        raise TelemetryConfigError(
-            f"telemetry.writer.max_batch_rows must be a positive integer, got {wr['max_batch_rows']!r}")
-    wr["close_timeout_s"] = _positive("writer.close_timeout_s", wr["close_timeout_s"])
-    if isinstance(wr["batch_wait_s"], bool) or not isinstance(wr["batch_wait_s"], (int, float)) or not (
-            0 <= wr["batch_wait_s"] < mc["flush_interval_s"]):
-        raise TelemetryConfigError(f"telemetry.writer.batch_wait_s must be >= 0 and below "
-                                   f"telemetry.mcap.flush_interval_s, got {wr['batch_wait_s']!r}")
-    wr["batch_wait_s"] = float(wr["batch_wait_s"])
+        _merge(tree, copy.deepcopy(dict(overrides)), "telemetry.", known)
+    sec = {name: check_table(f"telemetry.{name}", tree[name], fields, cls=TelemetryConfigError, defaults=False)
+           for name, fields in FIELDS.items()}
+    rates = {m: check(f"telemetry.mavlink.rates_hz.{m}", hz, RATE, cls=TelemetryConfigError)
+             for m, hz in sec["mavlink"].pop("rates_hz").items()}
+    wr, mc = sec["writer"], sec["mcap"]
+    if not wr["batch_wait_s"] < mc["flush_interval_s"]:
+        raise error("telemetry.writer.batch_wait_s", wr["batch_wait_s"], "is out of range",
+                    f"{Range(0.0, mc['flush_interval_s'], hi_inclusive=False)} (below telemetry.mcap.flush_interval_s)",
+                    cls=TelemetryConfigError)
     return TelemetrySettings(
         writer=WriterSettings(**wr),
-        mavlink=MavlinkSettings(rates_hz={k: float(v) for k, v in rates.items()}, **mv),
+        mavlink=MavlinkSettings(rates_hz=rates, **sec["mavlink"]),
         mcap=McapSettings(**mc),
-        monitor=MonitorSettings(**mo),
+        monitor=MonitorSettings(**sec["monitor"]),
     )

@@ -66,12 +66,14 @@ _RANK_TOL = 1e-6
 
 @dataclass(frozen=True)
 class Settings:
-    false_alarm_probability: float = 0.01
-    min_cost_reduction_fraction: float = 0.05
-    max_effects_count: int = 4
-    grid_points_count: int = 5
-    local_iterations_count: int = 8
-    workers_count: int = 0
+    """The ``[validation]`` section's search settings (values and provenance in presets/validation.toml)."""
+
+    false_alarm_probability: float
+    min_cost_reduction_fraction: float
+    max_effects_count: int
+    grid_points_count: int
+    local_iterations_count: int
+    workers_count: int
 
     @staticmethod
     def from_config(cfg: Config) -> "Settings":

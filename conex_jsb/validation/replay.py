@@ -197,7 +197,7 @@ class Replayer:
         self.measured = {k: np.asarray(v, float) for k, v in channels.items()}
         self.cfg = cfg
         self.outputs = output_channels(self.measured, "y_hook_fwd" in self.measured)
-        self.airspeed_knot_s = float(cfg.section("validation").get("airspeed_min_knot_spacing_s", 0.5))
+        self.airspeed_knot_s = float(cfg.value("validation.airspeed_min_knot_spacing_s"))
         dt = float(self.t_rel[1] - self.t_rel[0])
         # noise of the first-instant values: the white part a 0.25 s smoother leaves, widened 3x for colour
         self.sigma = {q: 3.0 * noise_scale(self.measured[q], dt, 0.25) for q in self.outputs}

@@ -142,7 +142,7 @@ def build_report(run: PreparedRun, att: Attribution) -> dict[str, Any]:
         "verdict": verdict,
         "frequency": {k: _strip_curves(v) for k, v in freq.items()},
         "residual": {"baseline": resid_before, "final": resid_after},
-        "lco": lco_summary(run, att, float(s.get("lco_window_s", 8.0))),
+        "lco": lco_summary(run, att, float(s["lco_window_s"])),
         "effective_samples": {display_name(q): v for q, v in att.n_eff_final.items()},
         "steps": steps,
     }

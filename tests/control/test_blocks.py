@@ -143,6 +143,6 @@ def test_config_errors_for_controller_sections(cfg):
     assert "'lagged-pitch'" in str(err.value) and "lagged-roll, cable-angle" in str(err.value)
     with pytest.raises(ConfigError) as err:
         ach_settings(cfg, on_s=5.0, off_s=2.0)
-    assert "off_s = 2.0 must be later than on_s = 5.0" in str(err.value)
+    assert "'controllers.ach_lagged_roll.off_s' = 2.0 must be later than on_s = 5.0; allowed: (5, inf)" in str(err.value)
     with pytest.raises(ValueError, match="dt_s = 0"):
         LaggedFeedbackACH(ach_settings(cfg), 0.0)

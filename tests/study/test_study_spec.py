@@ -57,7 +57,7 @@ def test_fingerprint_ignores_name_but_not_values(tmp_path):
 @pytest.mark.parametrize("edit, expect", [
     (("duration_s = 10", "duration_s = -1"), ["run.duration_s", "-1", "(0, 3600]"]),
     (("duration_s = 10", "duration_s = \"long\""), ["run.duration_s", "'long'", "number"]),
-    (("duration_s = 10", "duraton_s = 10"), ["run.duraton_s", "allowed keys", "duration_s"]),
+    (("duration_s = 10", "duraton_s = 10"), ["run.duraton_s", "did you mean 'run.duration_s'", "allowed in [run]"]),
     (('name = "t"', 'name = "t"\nkind = "wind"'), ["study.kind", "'wind'", "tunnel, modal, flight"]),
     (("samples = 3", "samples = 0"), ["study.samples", "0", "[1,"]),
     (("[60, 80]", "[60, 300]"), ["run.airspeed_kt", "300", "[0, 250]"]),

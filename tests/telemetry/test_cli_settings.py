@@ -39,15 +39,15 @@ def test_flags_make_sinks():
 
 
 def test_settings_reject_bad_values_clearly():
-    with pytest.raises(TelemetryConfigError, match="unknown telemetry setting telemetry.mavlink.rates_hz.ATTITUDES; known: ATTITUDE"):
+    with pytest.raises(TelemetryConfigError, match=r"key 'telemetry.mavlink.rates_hz.ATTITUDES' = 5.0 is unknown \(did you mean 'telemetry.mavlink.rates_hz.ATTITUDE'\?\)"):
         load_settings({"telemetry": {"mavlink": {"rates_hz": {"ATTITUDES": 5.0}}}})
-    with pytest.raises(TelemetryConfigError, match="positive number"):
+    with pytest.raises(TelemetryConfigError, match=r"'telemetry.mavlink.rates_hz.ATTITUDE' = 0 is out of range; allowed: \(0, inf\)"):
         load_settings(overrides={"mavlink": {"rates_hz": {"ATTITUDE": 0}}})
-    with pytest.raises(TelemetryConfigError, match="unknown telemetry setting telemetry.mcap.flush_s"):
+    with pytest.raises(TelemetryConfigError, match=r"'telemetry.mcap.flush_s' = 1 is unknown \(did you mean 'telemetry.mcap.flush_interval_s'\?\)"):
         load_settings(overrides={"mcap": {"flush_s": 1}})
-    with pytest.raises(TelemetryConfigError, match="compression"):
+    with pytest.raises(TelemetryConfigError, match="'telemetry.mcap.compression' = 'gzip' is not allowed; allowed: zstd, lz4, none"):
         load_settings(overrides={"mcap": {"compression": "gzip"}})
-    with pytest.raises(TelemetryConfigError, match="compression_level must be an integer"):
+    with pytest.raises(TelemetryConfigError, match=r"'telemetry.mcap.compression_level' = 1.5 must be an integer; allowed: integers in \[-7, 22\]"):
         load_settings(overrides={"mcap": {"compression_level": 1.5}})
 
 

@@ -241,9 +241,11 @@ def test_writer_killed_the_run_goes_on_and_the_log_loses_at_most_the_last_second
 
 
 @pytest.mark.parametrize("key, value, match", [
-    ("mode", "fork", r"telemetry.writer.mode must be one of auto, thread, process, inline, got 'fork'"),
-    ("queue_chunks", 0, "queue_chunks must be a positive integer"), ("max_batch_rows", 0, "positive integer"),
-    ("batch_wait_s", 1.5, "below telemetry.mcap.flush_interval_s"), ("close_timeout_s", -1.0, "positive"),
+    ("mode", "fork", r"'telemetry.writer.mode' = 'fork' is not allowed; allowed: auto, thread, process, inline"),
+    ("queue_chunks", 0, r"'telemetry.writer.queue_chunks' = 0 is out of range; allowed: integers in \[1, inf\)"),
+    ("max_batch_rows", 0, r"'telemetry.writer.max_batch_rows' = 0 is out of range"),
+    ("batch_wait_s", 1.5, r"allowed: \[0, 1\) \(below telemetry.mcap.flush_interval_s\)"),
+    ("close_timeout_s", -1.0, r"'telemetry.writer.close_timeout_s' = -1.0 is out of range; allowed: \(0, inf\)"),
 ])
 def test_writer_settings_are_checked(key, value, match):
     with pytest.raises(TelemetryConfigError, match=match):
