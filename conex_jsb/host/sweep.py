@@ -12,8 +12,7 @@ the controllers in the loop), and measure over the last ``window_s``:
 The rear-cable slack speed is the first sweep speed at which a rear cable goes slack during the window; the
 report also gives the bracket (the sweep speed before it, without slack).
 
-No I/O here except :func:`write_report` (JSON, CSV, PNG). Used by ``conex-jsb sweep`` and
-harness/speed_sweep.py.
+No I/O here except :func:`write_report` (JSON, CSV, PNG). Used by ``conex-jsb sweep``.
 """
 
 from __future__ import annotations

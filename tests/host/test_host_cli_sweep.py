@@ -3,11 +3,8 @@ import csv
 import json
 import subprocess
 import sys
-from pathlib import Path
 
 from conex_jsb.host.cli import add_fly_parser, add_sweep_parser
-
-ROOT = Path(__file__).resolve().parents[2]
 
 
 def _parse(argv):
@@ -40,7 +37,7 @@ def test_fly_with_ach_and_cable_length_control_moves_hook_and_rear_cables(tmp_pa
 
 def test_sweep_two_speeds(tmp_path):
     out = tmp_path / "s.json"
-    r = subprocess.run([sys.executable, str(ROOT / "harness" / "speed_sweep.py"), "--speeds", "0", "100",
+    r = subprocess.run([sys.executable, "-m", "conex_jsb.cli", "sweep", "--speeds", "0", "100",
                         "--duration", "2", "--open-loop", "--out", str(out)], capture_output=True, text=True, timeout=300)
     assert r.returncode == 0, r.stderr
     doc = json.loads(out.read_text())

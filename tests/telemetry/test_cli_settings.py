@@ -76,16 +76,16 @@ def test_log_commands(tmp_path):
     assert r.returncode == 2 and "nope.mcap" in r.stderr
 
 
-def test_monitor_script_runs_headless_and_rejects_a_bad_key(tmp_path, udp_port):
-    script = ROOT / "harness" / "gcs_monitor.py"
-    r = subprocess.run([sys.executable, str(script), "--listen", f"udpin:127.0.0.1:{udp_port}",
+def test_monitor_command_runs_headless_and_rejects_a_bad_key(tmp_path, udp_port):
+    monitor = [sys.executable, "-m", "conex_jsb.cli", "monitor"]
+    r = subprocess.run([*monitor, "--listen", f"udpin:127.0.0.1:{udp_port}",
                         "--duration-s", "0.5", "--no-table", "--mcap", str(tmp_path / "m.mcap")],
                        capture_output=True, text=True, timeout=60, cwd=ROOT)
     assert r.returncode == 0, r.stderr
     assert "received 0 good" in r.stdout and "STALE LINK" in r.stdout
     key = tmp_path / "k"
     key.write_text("not a key")
-    r = subprocess.run([sys.executable, str(script), "--signing-key", str(key), "--duration-s", "0.1"],
+    r = subprocess.run([*monitor, "--signing-key", str(key), "--duration-s", "0.1"],
                        capture_output=True, text=True, timeout=60, cwd=ROOT)
     assert r.returncode == 2 and "expected 32 raw bytes or 64 hex digits" in r.stderr
 

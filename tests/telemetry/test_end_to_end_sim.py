@@ -22,9 +22,11 @@ ROOT = Path(__file__).resolve().parents[2]
 
 
 def run_sim(port, mcap, duration_s=12.0, realtime=6.0):
+    """``conex-jsb tunnel`` streaming MAVLink and logging MCAP while it runs, paced to ``realtime``."""
     return subprocess.Popen(
-        [sys.executable, str(ROOT / "harness" / "stream_run.py"), "--duration", str(duration_s),
-         "--realtime", str(realtime), "--mavlink", f"udpout:127.0.0.1:{port}", "--mcap", str(mcap)],
+        [sys.executable, "-m", "conex_jsb.cli", "tunnel", "--airspeed", "60", "--input", "doublet",
+         "--duration", str(duration_s), "--realtime", str(realtime), "--mavlink", f"udpout:127.0.0.1:{port}",
+         "--mcap", str(mcap), "--out", str(Path(mcap).with_name("sim.csv")), "--no-progress"],
         stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, cwd=ROOT)
 
 
@@ -38,25 +40,31 @@ def test_running_simulation_to_monitor_and_receiver_stopped_mid_run(tmp_path):
     sim = run_sim(port, tmp_path / "run.mcap")
     # let it stream a while (50 Hz of wall clock: the default throttle), then the ground station goes away
     deadline = time.monotonic() + 180                      # a cold numba cache compiles first
+    t_first = None                                         # wall clock of the first load state received
     while (mon.receiver.stats.per_message["CONEX_LOAD_STATE"] < 50 and time.monotonic() < deadline
            and sim.poll() is None):
-        time.sleep(0.05)
+        if t_first is None and mon.receiver.stats.per_message["CONEX_LOAD_STATE"] > 0:
+            t_first = time.monotonic()
+        time.sleep(0.02)
     stop.set()
     th.join(5)
     received_at_stop = mon.receiver.stats.per_message["CONEX_LOAD_STATE"]
+    while sim.poll() is None and time.monotonic() < deadline:
+        time.sleep(0.02)
+    t_end = time.monotonic()
     out, err = sim.communicate(timeout=180)
     assert sim.returncode == 0, err
-    m = re.search(r"streamed 1201 samples in ([0-9.]+) s", out)
-    assert m, out
-    assert received_at_stop >= 25
+    assert re.search(r"wrote \S+sim.csv \(1201 samples\)", out), out
+    assert t_first is not None and received_at_stop >= 25
     # Unthrottled, 12 s of 100 Hz samples in 2 s of wall clock would be ~600 Hz on the
     # wire. The sender thread can bunch a few queued messages when the machine is
     # busy (CI measured 83 Hz over the first 25), so the bound is 2x the setting.
     rate = mon.receiver.rates_hz()["CONEX_LOAD_STATE"]
     assert 20 < rate < 100, f"{rate:.1f} Hz on the wire; 50 Hz configured"
     assert mon.receiver.stats.bad == 0 and mon.receiver.stats.lost == 0
-    # 12 s at 6x real time is 2 s of streaming: the vanished receiver did not slow it
-    assert float(m.group(1)) < 2.0 + 3.0, out
+    # 12 s at 6x real time is 2 s of streaming (first message to the end of the process): the vanished
+    # receiver did not slow it
+    assert t_end - t_first < 2.0 + 3.0, f"{t_end - t_first:.2f} s from the first message to the end"
     # the load values on the wire are the simulation's
     v = mon.values
     assert 0.2 < v["tau_fwd_g"] < 2.0 and v["T3_lb"] > 0 and abs(v["phi_deg"]) < 30
