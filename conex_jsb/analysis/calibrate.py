@@ -30,7 +30,7 @@ import numpy as np
 from scipy.optimize import least_squares
 
 from ..config import Config
-from .linearize import linearize
+from ..load.linearize import linearize
 from .modes import modes
 from .trim import slack_airspeed_kt
 

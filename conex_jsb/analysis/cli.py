@@ -55,7 +55,7 @@ def _cmd_trim(args) -> int:
 
 def _cmd_modes(args) -> int:
     from ..cliutil import config_from
-    from .linearize import linearize
+    from ..load.linearize import linearize
     from .modes import modes
     from .plots import plot_eigenvectors
     _check_plot(args)
@@ -112,7 +112,7 @@ def run_config(run):
 def _cmd_freqresp(args) -> int:
     from ..runfile import read_run
     from .freqresp import cifer_cost, frequency_response, model_response
-    from .linearize import linearize
+    from ..load.linearize import linearize
     from .plots import plot_frf
     _check_plot(args)
     run = read_run(args.run)
@@ -151,7 +151,7 @@ def _cmd_freqresp(args) -> int:
 
 def _internal_output_name(column: str) -> str:
     from ..runfile import QUANTITIES
-    from .linearize import OUTPUTS
+    from ..load.linearize import OUTPUTS
     quantity = column if column in QUANTITIES else column.rpartition("_")[0]
     for name in OUTPUTS:
         if name.rpartition("_")[0] == quantity:

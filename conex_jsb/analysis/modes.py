@@ -21,7 +21,7 @@ import numpy as np
 
 from ..frames import dcm_l_to_e
 from ..load.model import STATE_TABLE
-from .linearize import OUTPUTS, PAPER_OUTPUTS, LinearModel
+from ..load.linearize import OUTPUTS, PAPER_OUTPUTS, LinearModel
 
 # Displacement-type elements of the weights (rates and velocities excluded: they grow with frequency).
 LATERAL = ("psi_rad", "phi_rad", "y_ft", "phi_fwd_rad", "phi_rear_rad")

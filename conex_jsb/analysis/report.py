@@ -19,7 +19,7 @@ from ..sim.run import simulate_tunnel
 from ..units import kt_to_fps
 from .freqresp import cifer_cost, frequency_response, model_response
 from .lco import lco_analysis
-from .linearize import linearize
+from ..load.linearize import linearize
 from .modes import find_mode, modes
 from .plots import plot_eigenvectors, plot_frf, plot_locus, plot_lco, plot_trim
 from .sweep import locus_table, modal_sweep, onset_airspeed_kt

@@ -9,7 +9,7 @@ from scipy.optimize import brentq
 
 from ..config import Config
 from ..load.model import LoadModel
-from .linearize import linearize
+from ..load.linearize import linearize
 from .modes import Mode, find_mode, modes
 from .trim import trim_sweep
 

@@ -2,7 +2,7 @@
 
 - :func:`add_controller_args` adds ``--ach``, ``--ach-on``, ``--ach-off``, ``--cable-length-control``,
   ``--clc-on``, ``--clc-off`` to a run subcommand (``tunnel``, ``fly``, ``sweep``);
-  :func:`controllers_from_args` turns them into a :class:`~conex_jsb.sim.closed_loop.ControllerSet`
+  :func:`controllers_from_args` turns them into a :class:`~conex_jsb.control.settings.ControllerSet`
   (or ``None`` when no controller is asked for).
 - :func:`add_design_ach_parser` adds ``design-ach``: margins, closed-loop poles and damping of the ACH
   at one airspeed, as text or ``--json``.
@@ -57,7 +57,7 @@ def controllers_from_args(args: argparse.Namespace, cfg):
             raise ConfigError(f"{flag} given without {other}")
     if not ach_kind and not clc:
         return None
-    from ..sim.closed_loop import ControllerSet  # python-control: only when a controller flies
+    from .settings import ControllerSet
     ach = ach_settings(cfg, ach_kind, args.ach_on, args.ach_off) if ach_kind else None
     cl = cable_length_settings(cfg, args.clc_on, args.clc_off) if clc else None
     return ControllerSet(ach=ach, cable_length=cl)

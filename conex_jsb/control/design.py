@@ -142,7 +142,7 @@ def root_locus(settings: AchSettings, plant: control.StateSpace, gains_ft_per_ra
 def design_ach(cfg: Config, airspeed_kt: float, kind: str = "lagged-roll", settings: AchSettings | None = None,
                linear=None) -> AchAnalysis:
     """Linearize at ``airspeed_kt`` (unless ``linear`` is given) and analyse the ACH of ``kind``."""
-    from ..analysis.linearize import linearize
+    from ..load.linearize import linearize
     settings = settings or ach_settings(cfg, kind)
     lm = linear if linear is not None else linearize(cfg, airspeed_kt)
     sys = getattr(lm, "sys", lm)

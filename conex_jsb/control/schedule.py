@@ -145,7 +145,7 @@ class GainSchedule:
 
 def design_schedule(cfg: Config, kind: str = "lagged-roll", airspeeds_kt=None, linear_models=None) -> GainSchedule:
     """Design (K, zeta, omega) at each airspeed of ``[controllers.design].airspeeds_kt`` (or ``airspeeds_kt``)."""
-    from ..analysis.linearize import linearize
+    from ..load.linearize import linearize
     floors = design_settings(cfg)
     base = ach_settings(cfg, kind)
     speeds = list(airspeeds_kt or floors.airspeeds_kt)

@@ -157,3 +157,41 @@ def design_settings(cfg: Config) -> DesignSettings:
         raise error("controllers.design.airspeeds_kt", list(speeds), "is not allowed",
                     "at least 2 strictly increasing airspeeds")
     return DesignSettings(v["gain_margin_floor_db"], v["phase_margin_floor_deg"], v["disturbance_roll_rad"], speeds)
+
+
+@dataclass(frozen=True)
+class ControllerSet:
+    """Which controllers fly: an ACH (lagged roll or cable angle, or a scheduled one), a cable-length
+    controller, both or neither. Settings only; the blocks are built fresh for each run."""
+
+    ach: AchSettings | object | None = None     # AchSettings, or anything with make_block(dt_s, cfg)
+    cable_length: CableLengthSettings | None = None
+
+    def __bool__(self) -> bool:
+        return self.ach is not None or self.cable_length is not None
+
+    def describe(self) -> dict:
+        out: dict = {}
+        if self.ach is not None:
+            out["ach"] = _settings_dict(self.ach)
+        if self.cable_length is not None:
+            out["cable_length"] = _settings_dict(self.cable_length)
+        return out
+
+    def blocks(self, dt_s: float, cfg: Config):
+        """Fresh controller blocks for a run of step ``dt_s`` (python-control: imported on use)."""
+        from .blocks import CableLengthController, LaggedFeedbackACH
+        ach = None
+        if isinstance(self.ach, AchSettings):
+            ach = LaggedFeedbackACH(self.ach, dt_s)
+        elif self.ach is not None:
+            ach = self.ach.make_block(dt_s, cfg)
+        clc = None if self.cable_length is None else CableLengthController(self.cable_length, dt_s,
+                                                                            cfg.load.weight_lb)
+        return ach, clc
+
+
+def _settings_dict(s) -> dict:
+    if hasattr(s, "describe"):
+        return s.describe()
+    return {k: v for k, v in s.__dict__.items() if v is not None}

@@ -15,51 +15,14 @@ from typing import Callable, Mapping
 import numpy as np
 
 from ..config import Config
-from ..control.blocks import CableLengthController, LaggedFeedbackACH
 from ..control.params import ControllerParameters
-from ..control.settings import AchSettings, CableLengthSettings
+from ..control.settings import ControllerSet
 from ..load.model import N_OUTPUTS, OUTPUT_NAMES, OX, rk4_step, system_outputs
 from .inputs import AirspeedSchedule, HookInput
 from .integrate import NONFINITE, OK, guard_status
 from .run import TUNNEL_WIND_DIR_E, RunGrid, RunResult, SimulationDiverged
 
 REAR_CABLES = (0, 1)  # cables 1 and 2 hang from the rear hook
-
-
-@dataclass(frozen=True)
-class ControllerSet:
-    """Which controllers fly: an ACH (lagged roll or cable angle, or a scheduled one), a cable-length
-    controller, both or neither. Settings only; the blocks are built fresh for each run."""
-
-    ach: AchSettings | object | None = None     # AchSettings, or anything with make_block(dt_s, cfg)
-    cable_length: CableLengthSettings | None = None
-
-    def __bool__(self) -> bool:
-        return self.ach is not None or self.cable_length is not None
-
-    def describe(self) -> dict:
-        out: dict = {}
-        if self.ach is not None:
-            out["ach"] = _settings_dict(self.ach)
-        if self.cable_length is not None:
-            out["cable_length"] = _settings_dict(self.cable_length)
-        return out
-
-    def blocks(self, dt_s: float, cfg: Config):
-        ach = None
-        if isinstance(self.ach, AchSettings):
-            ach = LaggedFeedbackACH(self.ach, dt_s)
-        elif self.ach is not None:
-            ach = self.ach.make_block(dt_s, cfg)
-        clc = None if self.cable_length is None else CableLengthController(self.cable_length, dt_s,
-                                                                            cfg.load.weight_lb)
-        return ach, clc
-
-
-def _settings_dict(s) -> dict:
-    if hasattr(s, "describe"):
-        return s.describe()
-    return {k: v for k, v in s.__dict__.items() if v is not None}
 
 
 @dataclass

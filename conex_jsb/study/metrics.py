@@ -61,7 +61,7 @@ def modal_metrics(cfg, airspeed_kt: float) -> dict:
     """Open-loop modal metrics of the linear model about the static equilibrium at ``airspeed_kt``.
 
     Closed-loop damping needs the ACH controller blocks (conex_jsb.control) wired into the linear model."""
-    from ..analysis.linearize import linearize
+    from ..load.linearize import linearize
     from ..analysis.modes import modes
     ms = modes(linearize(cfg, airspeed_kt))
     osc = [m for m in ms if abs(m.imag_rad_s) > 1e-9]

@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 
 from conex_jsb.config import load_config
-from conex_jsb.analysis.linearize import OUTPUTS, PAPER_OUTPUTS, jacobians, linearize
+from conex_jsb.load.linearize import OUTPUTS, PAPER_OUTPUTS, jacobians, linearize
 from conex_jsb.frames import dcm_l_to_e
 from conex_jsb.load.model import IX, STATE_TABLE
 from conex_jsb.sim.inputs import AirspeedSchedule, HookInput

@@ -6,7 +6,7 @@ import tomllib
 import numpy as np
 import pytest
 
-from conex_jsb.analysis.linearize import OUTPUTS, PAPER_OUTPUTS, linearize
+from conex_jsb.load.linearize import OUTPUTS, PAPER_OUTPUTS, linearize
 from conex_jsb.analysis.modes import find_mode, l_cg_ft, modes
 from conex_jsb.analysis.sweep import modal_sweep, onset_airspeed_kt
 from conex_jsb.analysis.trim import slack_airspeed_kt

@@ -6,7 +6,7 @@ import json
 import numpy as np
 import pytest
 
-from conex_jsb.analysis.linearize import linearize
+from conex_jsb.load.linearize import linearize
 from conex_jsb.config import load_config
 from conex_jsb.control.cli import main as control_main
 from conex_jsb.control.design import ach_plant, analyse_ach, root_locus

@@ -14,10 +14,10 @@ import control
 import numpy as np
 
 from ..config import Config
-from ..load.equilibrium import static_equilibrium
+from .equilibrium import static_equilibrium
 from numba import njit
 
-from ..load.model import N_OUTPUTS, OX, STATE_TABLE, LoadModel, active_states, system_derivs, system_outputs
+from .model import N_OUTPUTS, OX, STATE_TABLE, LoadModel, active_states, system_derivs, system_outputs
 from ..units import kt_to_fps
 
 PAPER_OUTPUTS = ("p_radps", "q_radps", "r_radps", "psi_rad", "theta_rad", "phi_rad", "u_fps", "v_fps", "w_fps",

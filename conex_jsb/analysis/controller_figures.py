@@ -1,6 +1,6 @@
 """Figures for docs/controllers.md: the paper's Fig. 23 case (150 kt) and the 91 kt switch-on.
 
-``python -m conex_jsb.control.figures OUT_DIR`` writes ``controllers_150kt.png`` and ``controllers_91kt.png``
+``python -m conex_jsb.analysis.controller_figures OUT_DIR`` writes ``controllers_150kt.png`` and ``controllers_91kt.png``
 and prints the amplitudes it measured. (Plotting and files live here, outside the controller blocks.)
 """
 
@@ -15,7 +15,7 @@ from ..config import load_config
 from ..sim.closed_loop import ControllerSet, simulate_closed_loop
 from ..sim.inputs import AirspeedSchedule
 from ..units import kt_to_fps
-from .settings import ach_settings, cable_length_settings
+from ..control.settings import ach_settings, cable_length_settings
 
 OMEGA_RAISED_150KT_RAD_S = 4.0   # the paper's "slightly raised" lag frequency is not given; our choice
 
@@ -33,7 +33,7 @@ def case_150kt(cfg, duration_s=160.0, clc_on_s=40.0, ach_on_s=100.0):
 
 
 def case_91kt(cfg, duration_s=150.0, on_s=90.0, schedule=None):
-    from .schedule import ScheduledAchSettings
+    from ..control.schedule import ScheduledAchSettings
     runs = {}
     base = ach_settings(cfg, "lagged-roll", on_s=on_s)
     runs["paper gains"] = simulate_closed_loop(cfg, AirspeedSchedule(kt_to_fps(91.0)), duration_s,
@@ -49,7 +49,7 @@ def main(argv=None) -> int:
     import matplotlib
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
-    from .schedule import design_schedule
+    from ..control.schedule import design_schedule
     out = Path((argv or sys.argv[1:] or ["docs"])[0])
     cfg = load_config("conex-2k")
     r = case_150kt(cfg)
