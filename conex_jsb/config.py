@@ -61,8 +61,6 @@ _BOUNDS: dict[str, tuple[float, float, bool, bool]] = {
     "aero.unsteady_yaw.a1_s_per_deg": (-INF, INF, False, False),
     "aero.unsteady_yaw.a0_per_deg": (-INF, INF, False, False),
     "aero.unsteady_yaw.b0": (1.0, 1.0, True, True),
-    "controllers.ach_lagged_roll.k_ft_per_rad": (-INF, INF, False, False),
-    "controllers.ach_lagged_roll.zeta": (0.0, 10.0, True, True),
     "sim.dt_s": (1e-5, 0.1, True, True),
     "sim.sample_rate_hz": (0.0, 10000.0, False, True),
 }
@@ -338,7 +336,10 @@ def _check_value(dotted: str, value: Any, default: Any, source: str) -> Any:
     field = _field(dotted, default[0] if dotted in _CHOICES and isinstance(default, list) else default)
     if dotted in _CHOICES and isinstance(value, list):
         field = Field("list", value, item=field, length=4)
-    return schema.check(dotted, value, field, source)
+    checked = schema.check(dotted, value, field, source)
+    if isinstance(value, int) and isinstance(default, int) and not isinstance(value, bool):
+        return value              # an integer setting (an id, a count) stays an integer
+    return checked
 
 
 def _apply_overrides(tree: dict[str, Any], defaults: Mapping[str, Any], overrides: Mapping[str, Any],

@@ -1,0 +1,100 @@
+"""One schema, one error format, for the four kinds of settings file: a partial configuration (the presets'
+schema), its controller sections, its telemetry sections and a study file. Each error kind is checked on
+each file kind: the message names the key and the value, says what is wrong, and gives the allowed range or
+choices, or the nearest known key."""
+
+import re
+
+import pytest
+
+from conex_jsb.config import load_config
+from conex_jsb.control.settings import ach_settings, cable_length_settings
+from conex_jsb.errors import ConfigError
+from conex_jsb.schema import Field, Range, check
+from conex_jsb.study.spec import load_study
+from conex_jsb.telemetry.settings import load_settings
+
+STUDY = '[study]\nname = "t"\nkind = "tunnel"\n\n[run]\n'
+
+
+def _config(path):
+    return load_config("conex-2k", path)
+
+
+def _controllers(path):
+    cfg = load_config("conex-2k", path)
+    return ach_settings(cfg), cable_length_settings(cfg)
+
+
+def _telemetry(path):
+    return load_settings(load_config("conex-2k", path))
+
+
+def _study(path):
+    return load_study(path)
+
+
+KINDS = {"preset": ("", _config), "controllers": ("", _controllers), "telemetry": ("", _telemetry),
+         "study": (STUDY, _study)}
+
+# file kind -> error kind -> (TOML text, key, value, what the message says after the value)
+CASES = {
+    "preset": {
+        "unknown": ("[rig]\ncable_lenght_ft = 15.0\n", "rig.cable_lenght_ft", 15.0,
+                    "is unknown (did you mean 'rig.cable_length_ft', 'rig.cable_length_offset_ft'?)"),
+        "type": ('[rig]\ncable_length_ft = "long"\n', "rig.cable_length_ft", "long",
+                 "must be a number; allowed: (0, inf)"),
+        "range": ("[aero]\ncd_x = 3.0\n", "aero.cd_x", 3.0, "is out of range; allowed: [0.8, 2.5]"),
+        "choice": ('[cable]\nmodel = "rope"\n', "cable.model", "rope",
+                   "is not allowed; allowed: linear, table, hysteretic"),
+    },
+    "controllers": {
+        "unknown": ("[controllers.cable_length]\nkpp = 0.1\n", "controllers.cable_length.kpp", 0.1,
+                    "is unknown (did you mean 'controllers.cable_length.kp'?)"),
+        "type": ('[controllers.ach_lagged_roll]\nzeta = "low"\n', "controllers.ach_lagged_roll.zeta", "low",
+                 "must be a number"),
+        "range": ("[controllers.ach_lagged_roll]\nzeta = 20.0\n", "controllers.ach_lagged_roll.zeta", 20.0,
+                  "is out of range; allowed: (0, 10]"),
+        "choice": ('[controllers.cable_length]\nforce_unit = "kg"\n', "controllers.cable_length.force_unit", "kg",
+                   "is not allowed; allowed: lb, g"),
+    },
+    "telemetry": {
+        "unknown": ("[telemetry.mcap]\nflush_s = 1.0\n", "telemetry.mcap.flush_s", 1.0,
+                    "is unknown (did you mean 'telemetry.mcap.flush_interval_s'?)"),
+        "type": ('[telemetry.mavlink]\nthrottle_wall_clock = "yes"\n', "telemetry.mavlink.throttle_wall_clock",
+                 "yes", "must be true or false; allowed: true, false"),
+        "range": ("[telemetry.mavlink]\nsystem_id = 300\n", "telemetry.mavlink.system_id", 300,
+                  "is out of range; allowed: integers in [1, 255]"),
+        "choice": ('[telemetry.mcap]\ncompression = "gzip"\n', "telemetry.mcap.compression", "gzip",
+                   "is not allowed; allowed: zstd, lz4, none"),
+    },
+    "study": {
+        "unknown": ("duraton_s = 10\n", "run.duraton_s", 10, "is unknown (did you mean 'run.duration_s'?)"),
+        "type": ('duration_s = "long"\n', "run.duration_s", "long", "must be a number; allowed: (0, 3600]"),
+        "range": ("duration_s = -1\n", "run.duration_s", -1, "is out of range; allowed: (0, 3600]"),
+        "choice": ('input = "square"\n', "run.input", "square", "is not allowed; allowed: none, step, doublet, sweep"),
+    },
+}
+
+
+@pytest.mark.parametrize("error", ["unknown", "type", "range", "choice"])
+@pytest.mark.parametrize("kind", list(KINDS))
+def test_each_error_kind_on_each_file_kind(tmp_path, kind, error):
+    head, load = KINDS[kind]
+    text, key, value, says = CASES[kind][error]
+    path = tmp_path / f"{kind}.toml"
+    path.write_text(head + text)
+    with pytest.raises(ConfigError) as err:
+        load(path)
+    msg = str(err.value)
+    assert "\n" not in msg
+    assert f"key '{key}' = {value!r} {says}" in msg, msg
+
+
+def test_the_range_text_says_which_ends_are_open():
+    assert [str(r) for r in (Range(0, 1), Range(0, 1, False, False), Range(1), Range())] == \
+        ["[0, 1]", "(0, 1)", "[1, inf)", "(-inf, inf)"]
+    with pytest.raises(ConfigError, match=re.escape("key 'n' = 1.5 must be an integer; allowed: integers in [0, 9]")):
+        check("n", 1.5, Field("int", range=Range(0, 9)))
+    with pytest.raises(ConfigError, match=re.escape("key 'x' = nan must be a finite number")):
+        check("x", float("nan"), Field("number"))
