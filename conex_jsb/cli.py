@@ -14,7 +14,7 @@ import sys
 from pathlib import Path
 
 from .cliutil import add_config_args, add_json_arg, config_from, emit_json, progress_bar, stdout_for_json
-from .config import ConfigError
+from .config import CHOICES, ConfigError
 from .errors import EXPECTED
 
 
@@ -101,6 +101,7 @@ EPILOG = ("exit status: 0 done; 2 bad input or a run that cannot start (one line
 
 
 def build_parser() -> argparse.ArgumentParser:
+    from .sim.inputs import INPUT_KINDS
     parser = argparse.ArgumentParser(prog="conex-jsb", description=DESCRIPTION, epilog=EPILOG,
                                      formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--version", action="version", version=f"conex-jsb {_version()}")
@@ -120,17 +121,17 @@ def build_parser() -> argparse.ArgumentParser:
     p_t.add_argument("--airspeed-end", type=float, default=None, help="ramp the airspeed linearly to this, kt")
     p_t.add_argument("--duration", type=float, default=60.0, help="simulated time, s")
     p_t.add_argument("--out", type=Path, default=Path("run.csv"), help="output run file, .csv or .parquet (sidecar TOML beside it)")
-    p_t.add_argument("--cable", choices=("linear", "table", "hysteretic"), default=None,
-                     help="cable model for all four cables (default: config, table)")
-    p_t.add_argument("--aero", choices=("static", "unsteady"), default=None,
-                     help="yaw aerodynamics (default: config, unsteady)")
-    p_t.add_argument("--input", choices=("none", "step", "doublet", "sweep", "csv"), default="none",
+    p_t.add_argument("--cable", choices=CHOICES["cable.model"], default=None,
+                     help="cable model for all four cables (default: the configuration's cable.model)")
+    p_t.add_argument("--aero", choices=CHOICES["aero.model"], default=None,
+                     help="yaw aerodynamics (default: the configuration's aero.model)")
+    p_t.add_argument("--input", choices=INPUT_KINDS, default="none",
                      help="forward hook input; parameters in the config's [inputs]")
     p_t.add_argument("--input-csv", type=Path, default=None, help="user command for --input csv")
     p_t.add_argument("--perturb", action="append", default=[], metavar="NAME_UNIT=VALUE",
                      help="initial perturbation, repeatable, e.g. --perturb psi_deg=3 --perturb y_ft=1")
-    p_t.add_argument("--sample-rate", type=float, default=None, help="recording rate, Hz (default 100)")
-    p_t.add_argument("--dt", type=float, default=None, help="integration step, s (default 0.01)")
+    p_t.add_argument("--sample-rate", type=float, default=None, help="recording rate, Hz (default: the configuration's sim.sample_rate_hz)")
+    p_t.add_argument("--dt", type=float, default=None, help="integration step, s (default: the configuration's sim.dt_s)")
     p_t.add_argument("--no-progress", action="store_true", help="no progress bar")
     add_json_arg(p_t)
     p_t.set_defaults(func=_cmd_tunnel)

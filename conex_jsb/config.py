@@ -12,7 +12,7 @@ merge of
 4. programmatic overrides (dotted keys), e.g. ``{"rig.cable_length_ft": 15.0}``.
 
 The merged defaults *are* the schema: a key the defaults do not have is
-unknown; a value must have the type and shape of the default; bounds come from
+unknown; a value must have the type and shape of the default (conex_jsb.schema checks it); bounds come from
 ``_BOUNDS`` and from the unit suffix. Nothing here does I/O at import.
 """
 
@@ -72,7 +72,7 @@ _STRICTLY_POSITIVE = ("box.length_ft", "box.width_ft", "box.height_ft", "load.we
                       "cable.curve_tension_at_ref_lb", "cable.curve_reference_strain_pct",
                       "aero.unsteady_yaw.v_ref_kt", "aero.unsteady_yaw.b2_s2", "aero.unsteady_yaw.b1_s",
                       "aero.unsteady_yaw.min_airspeed_kt", "actuator.fwd_hook.time_constant_s")
-_CHOICES: dict[str, tuple[str, ...]] = {
+CHOICES: dict[str, tuple[str, ...]] = {
     "cable.model": ("linear", "table", "hysteretic"),
     "aero.model": ("static", "unsteady"),
     "aero.unsteady_yaw.scaling": ("consistent", "printed"),
@@ -308,9 +308,9 @@ _flatten = schema.flatten
 
 def _field(dotted: str, default: Any) -> Field:
     """The schema of one key: the kind and shape of its default, the range of ``_BOUNDS``, the strictly positive
-    keys or the unit suffix, the choices of ``_CHOICES``."""
-    if dotted in _CHOICES:
-        return Field("str", default, choices=_CHOICES[dotted])
+    keys or the unit suffix, the choices of ``CHOICES``."""
+    if dotted in CHOICES:
+        return Field("str", default, choices=CHOICES[dotted])
     if isinstance(default, bool):
         return Field("bool", default)
     if isinstance(default, str):
@@ -333,8 +333,8 @@ def _field(dotted: str, default: Any) -> Field:
 def _check_value(dotted: str, value: Any, default: Any, source: str) -> Any:
     """Check ``value`` against the type/shape of ``default`` and the bounds of ``dotted``; return it normalised.
     A choice key of the cables (``cable.model``) takes one name or a list of 4 (cables 1..4)."""
-    field = _field(dotted, default[0] if dotted in _CHOICES and isinstance(default, list) else default)
-    if dotted in _CHOICES and isinstance(value, list):
+    field = _field(dotted, default[0] if dotted in CHOICES and isinstance(default, list) else default)
+    if dotted in CHOICES and isinstance(value, list):
         field = Field("list", value, item=field, length=4)
     checked = schema.check(dotted, value, field, source)
     if isinstance(value, int) and isinstance(default, int) and not isinstance(value, bool):
