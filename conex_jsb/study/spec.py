@@ -49,7 +49,7 @@ from typing import Any, Mapping
 import numpy as np
 
 from ..config import LOAD_PRESETS, ConfigError, Config, load_config
-from ..schema import INF, Field, Range, check, check_table, flatten, read_toml
+from ..schema import INF, POSITIVE, Field, Range, check, check_table, flatten, read_toml, unknown
 from ..sim.inputs import INPUT_KINDS
 
 KINDS = ("tunnel", "modal", "flight")
@@ -301,13 +301,12 @@ def _check_param_value(study_kind: str, key: str, target: str, name: str, value:
     """Validate one value a parameter can take, with the configuration's or the run schema's rules."""
     if target == "load":
         if value not in LOAD_PRESETS:
-            raise StudyError(f"{where}: key 'load' value {value!r} is not allowed; allowed: {', '.join(LOAD_PRESETS)}")
+            check(f"{where}.load", value, STUDY_FIELDS["load"], cls=StudyError)
     elif target == "run":
         _check_field("run", name, value, RUN_FIELDS[study_kind][name])
     elif target == "perturb":
         from ..sim.run import parse_perturbation
-        if isinstance(value, bool) or not isinstance(value, (int, float)):
-            raise StudyError(f"{where}: key '{key}' value {value!r} must be a number")
+        check(f"{where}.{key}", value, Field("number"), cls=StudyError)
         try:
             parse_perturbation(f"{name}={value}")
         except ValueError as err:
@@ -338,9 +337,8 @@ def _parse(data: Mapping[str, Any], base_dir: Path, source: str) -> Study:
     metrics = _check_table("metrics", data.get("metrics", {}), METRIC_FIELDS)
     if metrics["keep"] is None:
         metrics["keep"] = list(DEFAULT_METRICS[kind])
+    check("metrics.keep", metrics["keep"], Field("names", choices=tuple(METRICS)), cls=StudyError)
     for m in metrics["keep"]:
-        if m not in METRICS:
-            raise StudyError(f"key 'metrics.keep' value {m!r} is unknown; allowed: {', '.join(METRICS)}")
         if kind not in METRICS[m][0]:
             raise StudyError(f"key 'metrics.keep' value {m!r} is not computed by kind '{kind}'; allowed for "
                              f"'{kind}': {', '.join(k for k, v in METRICS.items() if kind in v[0])}")
@@ -423,15 +421,13 @@ def _check_dist(key: str, d: Any, kind: str, target: str, name: str, load: str, 
     where = f"random.{key}"
     if not isinstance(d, Mapping) or "dist" not in d:
         raise StudyError(f"key '{where}' = {d!r} must be a table with 'dist' (allowed: {', '.join(DISTRIBUTIONS)})")
-    dist = d["dist"]
-    if dist not in DISTRIBUTIONS:
-        raise StudyError(f"key '{where}.dist' = {dist!r} is not allowed; allowed: {', '.join(DISTRIBUTIONS)}")
+    dist = check(f"{where}.dist", d["dist"], Field("str", choices=tuple(DISTRIBUTIONS)), cls=StudyError)
     need = DISTRIBUTIONS[dist]
     extra_ok = ("low", "high") if dist == "normal" else ()
+    known = [f"{where}.{k}" for k in ("dist", *need, *extra_ok)]
     for k in d:
-        if k != "dist" and k not in need and k not in extra_ok:
-            raise StudyError(f"key '{where}.{k}' is unknown for dist '{dist}'; allowed: "
-                             f"{', '.join(need + extra_ok)}")
+        if f"{where}.{k}" not in known:
+            raise unknown(f"{where}.{k}", d[k], known, cls=StudyError)
     for k in need:
         if k not in d:
             raise StudyError(f"key '{where}.{k}' is missing; dist '{dist}' needs {', '.join(need)}")
@@ -445,20 +441,16 @@ def _check_dist(key: str, d: Any, kind: str, target: str, name: str, load: str, 
     if target == "load":
         raise StudyError(f"key '{where}': the load preset takes dist 'choice' only")
     for k in need + tuple(k for k in extra_ok if k in d):
-        v = d[k]
-        if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v):
-            raise StudyError(f"key '{where}.{k}' = {v!r} must be a finite number")
-        out[k] = float(v)
+        out[k] = check(f"{where}.{k}", d[k], Field("number"), cls=StudyError)
     if dist in ("uniform", "loguniform"):
         if not out["high"] > out["low"]:
             raise StudyError(f"key '{where}.high' = {out['high']} must be greater than '{where}.low' = {out['low']}")
-        if dist == "loguniform" and out["low"] <= 0:
-            raise StudyError(f"key '{where}.low' = {out['low']} is out of range; allowed: (0, inf) for loguniform")
+        if dist == "loguniform":
+            check(f"{where}.low", out["low"], Field("number", range=POSITIVE), cls=StudyError)
         for k in ("low", "high"):
             _check_param_value(kind, key, target, name, out[k], "random", load, base)
     else:
-        if not out["std"] > 0:
-            raise StudyError(f"key '{where}.std' = {out['std']} is out of range; allowed: (0, inf)")
+        check(f"{where}.std", out["std"], Field("number", range=POSITIVE), cls=StudyError)
         if "low" in out and "high" in out and not out["high"] > out["low"]:
             raise StudyError(f"key '{where}.high' = {out['high']} must be greater than '{where}.low' = {out['low']}")
         _check_param_value(kind, key, target, name, out["mean"], "random", load, base)
