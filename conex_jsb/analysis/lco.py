@@ -14,6 +14,8 @@ from scipy import signal
 
 from ..units import DEG_PER_RAD
 
+MIN_WINDOW_SAMPLES = 64     # the least samples an LCO window may hold
+
 
 @dataclass
 class LcoResult:
@@ -58,8 +60,8 @@ def lco_analysis(t_s: np.ndarray, channels: dict[str, np.ndarray], window_s: flo
     t1 = t_s[-1]
     t0 = max(t_s[0], t1 - window_s)
     sel = t_s >= t0
-    if sel.sum() < 64:
-        raise ValueError(f"LCO window [{t0:.2f}, {t1:.2f}] s holds {sel.sum()} samples; need >= 64")
+    if sel.sum() < MIN_WINDOW_SAMPLES:
+        raise ValueError(f"LCO window [{t0:.2f}, {t1:.2f}] s holds {sel.sum()} samples; need >= {MIN_WINDOW_SAMPLES}")
     t = t_s[sel]
     amp, freq = {}, {}
     for q in ("phi", "theta", "psi"):
