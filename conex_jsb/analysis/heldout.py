@@ -24,6 +24,15 @@ LCO_PERTURB = {"psi_rad": math.radians(3.0)}
 ACH_PERTURB = {"psi_rad": 0.05}   # seeds the LCO before the ACH is switched on
 ACH_ON_S = 90.0                   # the open-loop LCO has settled by then at the paper's speeds
 ACH_MIN_LCO_DEG = 2.0             # a cut is judged only on a developed LCO: psi and phi above this before switch-on
+PRINTED_EQ5_DT_S = 0.002          # RK4 step for eq. (5) as printed: its filter has a fast real pole, -1/(b2' ...)
+                                  # ~ -770 1/s at 80 kt and ~ -1000 1/s at 105 kt; RK4 is stable for |lambda dt| < 2.78,
+                                  # so the default 0.01 s diverges at once (measured: at 0.04 s of an 80 kt run)
+
+
+def printed_eq5(cfg: Config) -> Config:
+    """``cfg`` with the unsteady yaw moment in eq. (5)'s printed form (``aero.unsteady_yaw.scaling = "printed"``),
+    integrated with a step its fast filter pole allows (``PRINTED_EQ5_DT_S``): the held-out checks of that form."""
+    return cfg.replace({"aero.unsteady_yaw.scaling": "printed", "sim.dt_s": min(cfg.sim.dt_s, PRINTED_EQ5_DT_S)})
 
 
 @dataclass

@@ -193,13 +193,15 @@ def _fmt(v, digits: int = 3) -> str:
 
 
 def compute_calibration(cal: dict, out_dir: Path, quick: bool = False) -> dict:
-    """Each target and held-out number on the reference presets (before) and the defaults (after)."""
+    """Each target and held-out number on the reference presets (before), the defaults (after) and the defaults
+    with eq. (5) as printed (printed; MODEL.md: offered for comparison)."""
     from .calibrate import Target, measure
-    from .heldout import held_out_checks
+    from .heldout import held_out_checks, printed_eq5
     from .plots import plot_lco
     targets = [Target(r["target"], r["paper"], r["tolerance"], *_target_fields(r["target"])) for r in cal["targets"]]
     cfgs = {"before": (load_config("conex-2k-reference"), load_config("conex-4k-reference")),
-            "after": (load_config("conex-2k"), load_config("conex-4k"))}
+            "after": (load_config("conex-2k"), load_config("conex-4k")),
+            "printed": (printed_eq5(load_config("conex-2k")), printed_eq5(load_config("conex-4k")))}
     out: dict = {"targets": {}, "held_out": {}, "lco": {}}
     for when, (c2, c4) in cfgs.items():
         out["targets"][when] = measure(c2, targets)
@@ -211,6 +213,11 @@ def compute_calibration(cal: dict, out_dir: Path, quick: bool = False) -> dict:
              band_rad_s=(cal["held_out"]["lco_frequency_rad_s"]["low"], cal["held_out"]["lco_frequency_rad_s"]["high"]),
              rows_4k=out["lco"]["after"]["lco_4k"])
     return out
+
+
+def printed_dt_s() -> float:
+    from .heldout import PRINTED_EQ5_DT_S
+    return PRINTED_EQ5_DT_S
 
 
 def _target_fields(name: str):
@@ -255,18 +262,31 @@ def render_calibration(cal: dict, measured: dict) -> str:
               + (("Left out of the covariance (a jump nearby: python-control's margin pick changes crossover): "
                   + ", ".join(f"`{n}`" for n in nod) + ".") if nod else ""), "",
               "### Targets (fitted), before and after", "",
-              "| target | paper | aim | before | after | within aim (after) |", "|---|---|---|---|---|---|"]
+              "| target | paper | aim | before | after | within aim (after) |"
+              + (" eq. (5) as printed (after) |" if "printed" in measured["targets"] else ""),
+              "|---|---|---|---|---|---|" + ("---|" if "printed" in measured["targets"] else "")]
     for r in cal["targets"]:
         b, a = measured["targets"]["before"][r["target"]], measured["targets"]["after"][r["target"]]
         ok = math.isfinite(a) and abs(a - r["paper"]) <= r["tolerance"]
+        p = measured["targets"].get("printed", {}).get(r["target"])
         lines.append(f"| {r['target']} | {r['paper']:g} | {r['tolerance']:.3g} | {_fmt(b)} | {_fmt(a)} | "
-                     f"{'yes' if ok else '**no**'} |")
+                     f"{'yes' if ok else '**no**'} |" + ("" if p is None else f" {_fmt(p)} |"))
+    printed = measured["held_out"].get("printed")
     lines += ["", "### Held-out checks (never fitted), before and after", "",
-              "| check | paper (aim) | before | after | within (after) |", "|---|---|---|---|---|"]
+              "| check | paper (aim) | before | after | within (after) |"
+              + (" eq. (5) as printed (after) |" if printed else ""),
+              "|---|---|---|---|---|" + ("---|" if printed else "")]
     after = {c.name: c for c in measured["held_out"]["after"]}
+    pr = {c.name: c for c in printed} if printed else {}
     for c in measured["held_out"]["before"]:
         a = after[c.name]
-        lines.append(f"| {c.name} | {c.paper} | {c.detail} | {a.detail} | {'yes' if a.within else '**no**'} |")
+        lines.append(f"| {c.name} | {c.paper} | {c.detail} | {a.detail} | {'yes' if a.within else '**no**'} |"
+                     + (f" {pr[c.name].detail} ({'within' if pr[c.name].within else '**miss**'}) |" if pr else ""))
+    if printed:
+        lines += ["", "The last column: the defaults with `aero.unsteady_yaw.scaling = \"printed\"` (the paper's eq. 5 as "
+                  "printed, MODEL.md's comparison option; its targets' cost in the calibration was indistinguishable), "
+                  f"run with a {1000 * printed_dt_s():.0f} ms step: its filter has a fast real pole (about -770 1/s at "
+                  "80 kt) that the default 10 ms step cannot integrate."]
     lines += ["", "![LCO against airspeed](figures/calibration_lco.png)", ""]
     if cal.get("front"):
         lines += ["### Which targets pull against the roll-yaw growth", "",
