@@ -87,9 +87,11 @@ def compute(cfg: Config, out_dir: Path, quick: bool = False) -> tuple[list[Row],
     facts["roll_yaw_onset_kt"] = onset
     rows.append(Row("roll-yaw mode turns unstable", "50 kt", f"{onset:.1f} kt" if onset else "never",
                     f"{onset - 50:+.1f} kt" if onset else "-",
-                    "the unstable roll-yaw mode comes from the lag of the unsteady yaw moment (paper eqs. 4-5, "
-                    "paper data) against the sling's yaw stiffness, which depends on the estimated cable curve "
-                    "and damping"))
+                    "the lag of the unsteady yaw moment (paper eqs. 4-5, paper data) is the only destabilising "
+                    "term (with the static moment alone the mode is damped), and ours is too small and nearly flat "
+                    "in speed; what settles it: ref. [5]'s time base, or a forced yaw oscillation in the tunnel "
+                    "(the yaw moment's phase against psi at 1-5 rad/s); see \"Why the paper's limit cycle is "
+                    "missed\""))
     lin91 = linearize(cfg, 91.0)
     m91 = modes(lin91)
     plot_eigenvectors([find_mode(m91, n) for n in ("lateral pendulum", "roll-yaw coupled")],
@@ -138,8 +140,11 @@ def compute(cfg: Config, out_dir: Path, quick: bool = False) -> tuple[list[Row],
             rows.append(Row(f"LCO amplitude at {v:.0f} kt", f"psi {psi_p}, phi {phi_p} deg",
                             f"psi {a['psi']:.1f}, phi {a['phi']:.1f} deg",
                             f"psi {a['psi'] - psi_p:+.1f}, phi {a['phi'] - phi_p:+.1f} deg",
-                            "the LCO saturates where the diagonal cables go slack; its size depends on the "
-                            "estimated cable curve, damping and drag, and on the tunnel's cable hysteresis"))
+                            "the cycle saturates where the rear cable pair collapses, so it follows the rear "
+                            "cables' trim tension and falls with airspeed where the tunnel's rises; what settles "
+                            "it: T1..T4 through the 80 kt cycle at >= 200 Hz with psi (the tension swing per "
+                            "degree of yaw) and the data of the paper's Fig. 10; see \"Why the paper's limit "
+                            "cycle is missed\""))
     r78 = by_v.get(80.0) or lco_rows[-1]
     rows.append(Row("roll-yaw relative phase; pitch at twice the LCO frequency", "180 deg; yes (from 78 kt)",
                     f"{r78['roll_yaw_phase_deg']:.0f} deg; {'yes' if r78['pitch_at_twice_lateral'] else 'no'} "
