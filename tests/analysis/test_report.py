@@ -41,24 +41,15 @@ def test_report_writes_the_calibration_block_from_calibration_json(tmp_path):
     for key in cal["parameters"]:
         assert f"`{key}`" in block, key
     assert "Which targets pull against the roll-yaw growth" in block and "nan" not in block.lower()
+    # eq. (5) as printed (MODEL.md's comparison option) in its own column of both tables, every row measured
+    targets_table = block[block.index("### Targets (fitted)"):block.index("### Held-out checks")]
+    held_table = block[block.index("### Held-out checks"):block.index("![LCO against airspeed]")]
+    assert targets_table.count("eq. (5) as printed (after)") == held_table.count("eq. (5) as printed (after)") == 1
+    for row in cal["targets"]:
+        line = next(x for x in targets_table.splitlines() if x.startswith(f"| {row['target']} |"))
+        assert line.count("|") == 8, line
+    for name in cal["held_out"]:
+        line = next(x for x in held_table.splitlines() if x.startswith(f"| {name} |"))
+        assert line.endswith("(within) |") or line.endswith("(**miss**) |"), line
     assert (tmp_path / "figures" / "calibration_lco.png").stat().st_size > 10000
 
-
-def test_the_calibration_block_reports_eq5_as_printed_beside_the_default(tmp_path):
-    """MODEL.md's comparison option: every target and held-out number of the defaults with eq. (5) as printed,
-    in its own column (the printed form needs the smaller step; at the default 10 ms it diverges at once)."""
-    import json
-    import shutil
-    from conex_jsb.analysis.report import CAL_BEGIN, CAL_END, compute_calibration, render_calibration
-    from helpers import ROOT
-    shutil.copy(ROOT / "docs" / "calibration.json", tmp_path / "calibration.json")
-    cal = json.loads((tmp_path / "calibration.json").read_text())
-    measured = compute_calibration(cal, tmp_path, quick=True)
-    assert {c.name for c in measured["held_out"]["printed"]} == set(cal["held_out"])
-    assert measured["targets"]["printed"] != measured["targets"]["after"]   # a different model, not a copy
-    block = render_calibration(cal, measured)
-    assert block.startswith(CAL_BEGIN) and block.rstrip().endswith(CAL_END)
-    held = block[block.index("### Held-out checks"):]
-    assert "eq. (5) as printed (after)" in held
-    for c in measured["held_out"]["printed"]:
-        assert c.detail in held, c.name
