@@ -41,4 +41,15 @@ def test_report_writes_the_calibration_block_from_calibration_json(tmp_path):
     for key in cal["parameters"]:
         assert f"`{key}`" in block, key
     assert "Which targets pull against the roll-yaw growth" in block and "nan" not in block.lower()
+    # eq. (5) as printed (MODEL.md's comparison option) in its own column of both tables, every row measured
+    targets_table = block[block.index("### Targets (fitted)"):block.index("### Held-out checks")]
+    held_table = block[block.index("### Held-out checks"):block.index("![LCO against airspeed]")]
+    assert targets_table.count("eq. (5) as printed (after)") == held_table.count("eq. (5) as printed (after)") == 1
+    for row in cal["targets"]:
+        line = next(x for x in targets_table.splitlines() if x.startswith(f"| {row['target']} |"))
+        assert line.count("|") == 8, line
+    for name in cal["held_out"]:
+        line = next(x for x in held_table.splitlines() if x.startswith(f"| {name} |"))
+        assert line.endswith("(within) |") or line.endswith("(**miss**) |"), line
     assert (tmp_path / "figures" / "calibration_lco.png").stat().st_size > 10000
+
