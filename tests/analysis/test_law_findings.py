@@ -6,7 +6,7 @@ import math
 import pytest
 
 from conex_jsb.analysis.heldout import PRINTED_EQ5_DT_S, lco_run, printed_eq5
-from conex_jsb.analysis.linearize import linearize
+from conex_jsb.load.linearize import linearize
 from conex_jsb.analysis.modes import find_mode, modes
 from conex_jsb.config import load_config
 from conex_jsb.sim.run import SimulationDiverged
