@@ -7,7 +7,7 @@ from pathlib import Path
 
 import numpy as np
 
-from ..units import from_internal, unit_kind
+from ..units import DEG_PER_RAD, from_internal, unit_kind
 
 
 def _json_text(obj, indent: int = 2) -> str:
@@ -29,11 +29,11 @@ def _check_plot(args) -> None:
 
 
 def _cmd_trim(args) -> int:
-    from ..cli import _config_from
+    from ..cliutil import config_from
     from .plots import plot_trim
     from .trim import parse_range, slack_airspeed_kt, trim_sweep
     _check_plot(args)
-    cfg = _config_from(args)
+    cfg = config_from(args)
     speeds = parse_range(args.airspeeds)
     if np.any(speeds < 0) or np.any(speeds > 400):
         raise ValueError(f"--airspeeds {args.airspeeds}: airspeeds must lie in [0, 400] kt")
@@ -54,12 +54,12 @@ def _cmd_trim(args) -> int:
 
 
 def _cmd_modes(args) -> int:
-    from ..cli import _config_from
-    from .linearize import linearize
+    from ..cliutil import config_from
+    from ..load.linearize import linearize
     from .modes import modes
     from .plots import plot_eigenvectors
     _check_plot(args)
-    cfg = _config_from(args)
+    cfg = config_from(args)
     if not (0 <= args.airspeed <= 400):
         raise ValueError(f"--airspeed {args.airspeed}: allowed range [0, 400] kt")
     lin = linearize(cfg, args.airspeed)
@@ -112,7 +112,7 @@ def run_config(run):
 def _cmd_freqresp(args) -> int:
     from ..runfile import read_run
     from .freqresp import cifer_cost, frequency_response, model_response
-    from .linearize import linearize
+    from ..load.linearize import linearize
     from .plots import plot_frf
     _check_plot(args)
     run = read_run(args.run)
@@ -133,7 +133,7 @@ def _cmd_freqresp(args) -> int:
         model_h = model_response(lin.sys, out_name, frf.omega_rad_s)
         out["model_airspeed_kt"] = v_kt
         out["model_magnitude_db"] = 20 * np.log10(np.abs(model_h * factor))
-        out["model_phase_deg"] = np.degrees(np.unwrap(np.angle(model_h)))
+        out["model_phase_deg"] = np.unwrap(np.angle(model_h)) * DEG_PER_RAD
         out["cifer_cost_J"] = cifer_cost(frf, model_h)
     if args.plot:
         from ..analysis.freqresp import FrequencyResponse
@@ -151,7 +151,7 @@ def _cmd_freqresp(args) -> int:
 
 def _internal_output_name(column: str) -> str:
     from ..runfile import QUANTITIES
-    from .linearize import OUTPUTS
+    from ..load.linearize import OUTPUTS
     quantity = column if column in QUANTITIES else column.rpartition("_")[0]
     for name in OUTPUTS:
         if name.rpartition("_")[0] == quantity:
@@ -179,11 +179,11 @@ def _cmd_lco(args) -> int:
 
 
 def _cmd_report(args) -> int:
-    from ..cli import _config_from
+    from ..cliutil import config_from
     from ..outfile import check_output_dir
     from .report import write_report
     check_output_dir(args.out)
-    cfg = _config_from(args)
+    cfg = config_from(args)
     path = write_report(cfg, Path(args.out), quick=args.quick)
     print(f"wrote {path}")
     return 0
@@ -202,7 +202,7 @@ def _parse_param(text: str) -> tuple[str, float, float]:
 
 def _cmd_calibrate(args) -> int:
     from rich.progress import Progress, TextColumn
-    from ..cli import _config_from
+    from ..cliutil import config_from
     from ..config import load_config
     from .calibrate import calibrate, load_targets, read_spec, run_spec
     spec = None
@@ -224,7 +224,7 @@ def _cmd_calibrate(args) -> int:
         else:
             if not args.targets:
                 raise ValueError("calibrate: --param needs --targets FILE.toml")
-            cfg = _config_from(args)
+            cfg = config_from(args)
             params = [_parse_param(p) for p in args.param]
             tset = load_targets(*args.targets)
             cal = calibrate(cfg, [p[0] for p in params], [(p[1], p[2]) for p in params], tset.targets,
