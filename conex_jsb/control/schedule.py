@@ -22,7 +22,7 @@ from scipy.optimize import minimize
 
 from ..config import Config
 from .blocks import LaggedFeedbackACH, lagged_feedback_tf
-from .design import OSCILLATORY_IMAG_RAD_S, ach_plant, closed_loop, min_damping
+from .design import OSCILLATORY_IMAG_RAD_S, ach_plant, min_damping
 from .settings import AchSettings, DesignSettings, ach_settings, design_settings
 
 _GRID_RAD_S = np.logspace(-1.5, 1.7, 1500)
@@ -59,21 +59,66 @@ class Evaluation:
     feasible: bool
 
 
-class DesignProblem:
-    """One airspeed's design problem on a fixed plant (its frequency response computed once)."""
+UNREACHABLE_RESIDUE = 1e-6   # an open-loop mode whose residue in y_cmd -> measurement is below this fraction of
+                             # the largest one is out of the hook's reach (e.g. the longitudinal modes of a
+                             # symmetric trim: 1e-9 and below in the coupled model, the lateral ones 1e-3..1)
 
-    def __init__(self, plant: control.StateSpace, base: AchSettings, floors: DesignSettings):
+
+def _eq6_realization(k: float, zeta: float, omega: float, washout: float):
+    """Eq. (6) in controllable canonical form (A, B, C): ``K w^2 s / (s^3 + d2 s^2 + d1 s + d0)``, strictly
+    proper. Built directly: python-control's tf -> ss conversion and feedback cost ~6 ms per closed loop on the
+    ~30-state coupled model, this path ~1.4 ms (the poles agree: tests/control)."""
+    d = np.polymul([1.0, washout], [1.0, 2.0 * zeta * omega, omega * omega])
+    a = np.zeros((3, 3))
+    a[0, :] = -d[1:]
+    a[1, 0] = a[2, 1] = 1.0
+    return a, np.array([[1.0], [0.0], [0.0]]), np.array([[0.0, k * omega * omega, 0.0]])
+
+
+class DesignProblem:
+    """One airspeed's design problem on a fixed plant (its frequency response computed once).
+
+    ``reachable_only``: the damping objective ignores the closed-loop poles that sit on open-loop modes the
+    hook cannot reach (residue below ``UNREACHABLE_RESIDUE``); stability still counts every pole."""
+
+    def __init__(self, plant: control.StateSpace, base: AchSettings, floors: DesignSettings,
+                 reachable_only: bool = False):
         self.plant, self.base, self.floors = plant, base, floors
         self.p_jw = np.asarray(plant(1j * _GRID_RAD_S)).reshape(-1)
+        self._abcd = tuple(np.asarray(m, float) for m in (plant.A, plant.B, plant.C, plant.D))
+        self.unreachable = np.array([], complex)
+        if reachable_only:
+            a, b, c, _ = self._abcd
+            lam, v = np.linalg.eig(a)
+            res = np.abs((c @ v).ravel() * (np.linalg.solve(v, b)).ravel())
+            self.unreachable = lam[res < UNREACHABLE_RESIDUE * res.max()]
+
+    def closed_loop_poles(self, k: float, zeta: float, omega: float) -> np.ndarray:
+        """Poles of ``1 + C P = 0`` (negative feedback, as design.closed_loop)."""
+        a, b, c, d = self._abcd
+        ac, bc, cc = _eq6_realization(k, zeta, omega, self.base.washout_rad_s)
+        # u = -cc xc (eq. 6 is strictly proper); y = c x + d u drives the compensator
+        a_cl = np.block([[a, -b @ cc], [bc @ c, ac - bc @ d @ cc]])
+        return np.linalg.eigvals(a_cl)
+
+    def _objective_poles(self, poles: np.ndarray) -> np.ndarray:
+        if self.unreachable.size == 0:
+            return poles
+        keep = np.ones(poles.size, bool)
+        for lam in self.unreachable:
+            dist = np.where(keep, np.abs(poles - lam), np.inf)
+            j = int(np.argmin(dist))
+            if dist[j] <= 1e-4 * (1.0 + abs(lam)):
+                keep[j] = False
+        return poles[keep]
 
     def evaluate(self, k: float, zeta: float, omega: float) -> Evaluation:
         f, b = self.floors, self.base
-        s = b.with_gains(k, zeta, omega)
-        poles = closed_loop(s, self.plant).poles()
+        poles = self.closed_loop_poles(k, zeta, omega)
         stable = bool(np.all(poles.real < 0))
         scale = 10 ** (f.gain_margin_floor_db / 20)
-        gm_ok = stable and all(np.all(closed_loop(b.with_gains(k * g, zeta, omega), self.plant).poles().real < 0)
-                               for g in (scale, 1 / scale))
+        gm_ok = stable and all(np.all(self.closed_loop_poles(k * g, zeta, omega).real < 0) for g in (scale, 1 / scale))
+        poles = self._objective_poles(poles)
         c = _c_jw(k, zeta, omega, b.washout_rad_s, _GRID_RAD_S)
         loop = c * self.p_jw
         mag = np.abs(loop)
@@ -143,8 +188,11 @@ class GainSchedule:
                 for v, f, d in zip(self.airspeeds_kt, self.fixed, self.designs)]
 
 
-def design_schedule(cfg: Config, kind: str = "lagged-roll", airspeeds_kt=None, linear_models=None) -> GainSchedule:
-    """Design (K, zeta, omega) at each airspeed of ``[controllers.design].airspeeds_kt`` (or ``airspeeds_kt``)."""
+def design_schedule(cfg: Config, kind: str = "lagged-roll", airspeeds_kt=None, linear_models=None,
+                    reachable_only: bool = False, progress=None) -> GainSchedule:
+    """Design (K, zeta, omega) at each airspeed of ``[controllers.design].airspeeds_kt`` (or ``airspeeds_kt``).
+    ``linear_models``: one per airspeed (anything with ``.sys``, or a StateSpace); ``reachable_only``: see
+    DesignProblem; ``progress(i, n)`` after each airspeed."""
     from ..analysis.linearize import linearize
     floors = design_settings(cfg)
     base = ach_settings(cfg, kind)
@@ -153,7 +201,7 @@ def design_schedule(cfg: Config, kind: str = "lagged-roll", airspeeds_kt=None, l
     prev = None
     for i, v in enumerate(speeds):
         lm = linear_models[i] if linear_models is not None else linearize(cfg, v)
-        problem = DesignProblem(ach_plant(getattr(lm, "sys", lm), base.measurement), base, floors)
+        problem = DesignProblem(ach_plant(getattr(lm, "sys", lm), base.measurement), base, floors, reachable_only)
         paper = problem.evaluate(base.k_ft_per_rad, base.zeta, base.omega_rad_s)
         starts = [(base.k_ft_per_rad, base.zeta, base.omega_rad_s), (10.0, 0.5, 2.0), (40.0, 0.8, 5.0)]
         if prev is not None:
@@ -164,6 +212,8 @@ def design_schedule(cfg: Config, kind: str = "lagged-roll", airspeeds_kt=None, l
         designs.append(best)
         fixed.append(paper)
         prev = best
+        if progress is not None:
+            progress(i + 1, len(speeds))
     return GainSchedule(base.measurement, speeds, designs, fixed)
 
 
@@ -211,3 +261,60 @@ class ScheduledACH(LaggedFeedbackACH):
             self.filter.x = x
             self._v_kt = v
         return super().step(dt_s, measurements)
+
+
+# ------------------------------------------------------------------------------------------------------
+# The flight schedule stored in the configuration ([controllers.ach_flight])
+# ------------------------------------------------------------------------------------------------------
+FLIGHT_SECTION = "ach_flight"
+
+
+@dataclass(frozen=True)
+class Gains:
+    """One breakpoint of a stored schedule (what ScheduledACH and describe() read of an Evaluation)."""
+
+    k_ft_per_rad: float
+    zeta: float
+    omega_rad_s: float
+
+
+def flight_schedule(cfg: Config) -> GainSchedule:
+    """The gain schedule designed on the coupled aircraft + load (``[controllers.ach_flight]``): eq. (6) gains
+    per airspeed, checked against the same ranges as a single ACH's."""
+    from ..config import ConfigError
+    from .settings import ACH_BOUNDS, ACH_KINDS
+    sec = cfg.section(f"controllers.{FLIGHT_SECTION}")
+    key = f"controllers.{FLIGHT_SECTION}"
+    kind = sec.get("structure")
+    if kind not in ACH_KINDS:
+        raise ConfigError(f"key '{key}.structure' = {kind!r} is not allowed; allowed: {', '.join(ACH_KINDS)}")
+    speeds = sec.get("airspeeds_kt")
+    if not isinstance(speeds, list) or len(speeds) < 2 or any(
+            not isinstance(v, (int, float)) or isinstance(v, bool) for v in speeds) \
+            or any(b <= a for a, b in zip(speeds, speeds[1:])):
+        raise ConfigError(f"key '{key}.airspeeds_kt' = {speeds!r} must hold at least 2 strictly increasing airspeeds")
+    cols = {}
+    for name in ("k_ft_per_rad", "zeta", "omega_rad_s"):
+        vals = sec.get(name)
+        if not isinstance(vals, list) or len(vals) != len(speeds):
+            raise ConfigError(f"key '{key}.{name}' = {vals!r} must hold one value per airspeed ({len(speeds)})")
+        for i, v in enumerate(vals):
+            if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v) \
+                    or v not in ACH_BOUNDS[name]:
+                raise ConfigError(f"key '{key}.{name}[{i}]' = {v!r} is out of range; allowed: {ACH_BOUNDS[name]}")
+        cols[name] = [float(v) for v in vals]
+    designs = [Gains(k, z, w) for k, z, w in zip(cols["k_ft_per_rad"], cols["zeta"], cols["omega_rad_s"])]
+    measurement = ach_settings(cfg, kind).measurement
+    return GainSchedule(measurement, [float(v) for v in speeds], designs, [],
+                        [f"structure {kind}: eq. (6) on {measurement}"])
+
+
+def flight_schedule_settings(cfg: Config, on_s: float | None = None, off_s: float | None = None
+                             ) -> ScheduledAchSettings:
+    """The flight ACH: ``[controllers.ach_flight]``'s schedule on the structure and limits of its ``structure``
+    ACH (``[controllers.ach_lagged_roll]``: measurement, wash-out, travel and rate limits, on-time)."""
+    sched = flight_schedule(cfg)
+    kind = cfg.section(f"controllers.{FLIGHT_SECTION}")["structure"]
+    base = ach_settings(cfg, kind, on_s, off_s)
+    k, z, w = sched.gains_at(sched.airspeeds_kt[0])
+    return ScheduledAchSettings(base.with_gains(k, z, w), sched)

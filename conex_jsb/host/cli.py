@@ -16,7 +16,7 @@ def _config_args(p: argparse.ArgumentParser) -> None:
     from conex_jsb.cli import _add_config_args
     from conex_jsb.control.cli import add_controller_args
     _add_config_args(p)
-    add_controller_args(p)
+    add_controller_args(p, flight=True)
     p.add_argument("--n-sub", type=int, default=1,
                    help="load RK4 sub-steps per JSBSim step (default 1: converged to < 0.01 %%, bench/bench_host.py)")
 
@@ -235,7 +235,6 @@ def _print_row(r, i: int, n: int) -> None:
              else f"FAILED ({r.status}): {r.reason[:160]}"), file=sys.stderr, flush=True)
 
 
-DEFAULT_ACH = "lagged-roll"   # the ACH of the default comparison: the paper's (eq. 6)
 
 
 def _passes(args, cfg, controllers) -> list:
@@ -249,9 +248,10 @@ def _passes(args, cfg, controllers) -> list:
                          "open loop beside the controllers)")
     if args.open_loop:
         return [None]
-    from conex_jsb.control.settings import ach_settings, cable_length_settings
+    from conex_jsb.control.schedule import flight_schedule_settings
+    from conex_jsb.control.settings import cable_length_settings
     from conex_jsb.sim.closed_loop import ControllerSet
-    ach = ach_settings(cfg, DEFAULT_ACH)
+    ach = flight_schedule_settings(cfg)
     return [None, ControllerSet(ach=ach), ControllerSet(ach=ach, cable_length=cable_length_settings(cfg))]
 
 
