@@ -126,10 +126,11 @@ def bode_figure(settings, model, path, isolated_settings=None):
     for label, sys, s, color in curves:
         resp = np.asarray(loop_tf(s, ach_plant(sys, s.measurement))(1j * w)).reshape(-1)
         a1.semilogx(w, 20 * np.log10(np.abs(resp)), color=color, label=label)
-        a2.semilogx(w, np.degrees(np.unwrap(np.angle(resp))), color=color)
+        a2.semilogx(w, np.mod(np.degrees(np.angle(resp)), 360.0) - 360.0, ".", ms=1.5, color=color)  # (-360, 0]
     a1.axhline(0.0, color="0.6", lw=0.8)
     a1.set_ylabel("|L|, dB")
-    a2.set_ylabel("phase L, deg")
+    a2.set_ylabel("phase L, deg (mod 360)")
+    a2.axhline(-180.0, color="0.6", lw=0.8)
     a2.set_xlabel("frequency, rad/s")
     a1.set_title(f"ACH loop at {model.airspeed_kt:g} kt: K = {settings.k_ft_per_rad:.1f} ft/rad, "
                  f"zeta = {settings.zeta:.2f}, omega = {settings.omega_rad_s:.2f} rad/s", fontsize=10)
