@@ -82,3 +82,22 @@ def test_default_sweep_compares_open_loop_ach_and_cable_length_control(tmp_path)
     # the cable-length controller raises the rear hook's share (tau_fwd > tau_rear at 80 kt)
     assert rows["ACH + cable length"]["tau_rear_mean_g"] > rows["ACH"]["tau_rear_mean_g"] + 0.01
     assert set(doc["summary"]) == set(rows)
+
+
+def test_fly_ach_alone_flies_the_flight_schedule_and_by_name_the_paper_gains(tmp_path):
+    """``--ach`` alone: the schedule designed on the coupled aircraft + load ([controllers.ach_flight]); the
+    tunnel's fixed gains stay available by name. Both commands run and their sidecars say which flew."""
+    import tomllib
+    for extra, scheduled in ((["--ach"], True), (["--ach", "lagged-roll"], False)):
+        out = tmp_path / f"{'s' if scheduled else 'p'}.csv"
+        args = _parse(["fly", "--airspeed", "80", "--duration", "2", "--out", str(out), *extra, "--ach-on", "0",
+                       "--perturb", "psi_deg=3"])
+        assert args.func(args) == 0
+        ach = tomllib.loads(out.with_suffix(".toml").read_text())["run"]["controllers"]["ach"]
+        assert ach.get("scheduled", False) is scheduled
+        if scheduled:
+            assert ach["airspeeds_kt"][0] == 40.0 and len(ach["k_ft_per_rad"]) == len(ach["airspeeds_kt"])
+        else:
+            assert ach["k_ft_per_rad"] == 23.3
+        rows = list(csv.DictReader(out.open()))
+        assert max(abs(float(r["y_cmd_ft"])) for r in rows) > 1e-4
