@@ -4,7 +4,8 @@
   ``--clc-on``, ``--clc-off`` to a run subcommand (``tunnel``, ``fly``, ``sweep``);
   :func:`controllers_from_args` turns them into a :class:`~conex_jsb.sim.closed_loop.ControllerSet`
   (or ``None`` when no controller is asked for).
-- :func:`add_design_ach_parser` adds ``design-ach``: margins, closed-loop poles and damping of the ACH
+- :func:`add_design_ach_parser` adds ``design-ach``: margins, closed-loop poles and damping of the ACH (``--flight``:
+  on the coupled aircraft + load, root locus and Bode plots, ``--schedule`` the flight gain schedule)
   at one airspeed, as text or ``--json``.
 """
 

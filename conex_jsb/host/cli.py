@@ -358,8 +358,8 @@ def add_sweep_parser(subparsers) -> argparse.ArgumentParser:
                       "cable-length control",
         description="Trim the CH-47 host with the load at each airspeed, fly it on the autopilot and measure the "
                     "load's limit cycle, hook forces, rear-cable slack and hook usage. Without controller options "
-                    "the sweep compares the open loop, the ACH (lagged roll, paper eq. 6) and the ACH with the "
-                    "rear cable-length controller at the same speeds.",
+                    "the sweep compares the open loop, the ACH (eq. 6 scheduled on the coupled aircraft + load) "
+                    "and the ACH with the rear cable-length controller at the same speeds.",
         epilog="exit status: 0 every speed has a result; 4 some speeds failed (listed on stderr, marked as failed "
                "in the report, skipped in the plots); 2 bad input or no speed has a result (nothing written)")
     g = p.add_mutually_exclusive_group()
