@@ -193,7 +193,7 @@ def design_schedule(cfg: Config, kind: str = "lagged-roll", airspeeds_kt=None, l
     """Design (K, zeta, omega) at each airspeed of ``[controllers.design].airspeeds_kt`` (or ``airspeeds_kt``).
     ``linear_models``: one per airspeed (anything with ``.sys``, or a StateSpace); ``reachable_only``: see
     DesignProblem; ``progress(i, n)`` after each airspeed."""
-    from ..analysis.linearize import linearize
+    from ..load.linearize import linearize
     floors = design_settings(cfg)
     base = ach_settings(cfg, kind)
     speeds = list(airspeeds_kt or floors.airspeeds_kt)

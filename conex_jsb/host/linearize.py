@@ -18,7 +18,7 @@
   trim value (the airframe then moves only by its own dynamics, the load rides on it: the load block is then
   the isolated load's, in a moving frame).
 
-Outputs: the isolated model's (conex_jsb.analysis.linearize.OUTPUTS) followed by the aircraft's states.
+Outputs: the isolated model's (conex_jsb.load.linearize.OUTPUTS) followed by the aircraft's states.
 """
 
 from __future__ import annotations
@@ -30,7 +30,7 @@ from functools import cached_property
 import control
 import numpy as np
 
-from conex_jsb.analysis.linearize import INPUTS, OUTPUTS as LOAD_OUTPUTS, OUTPUT_INDEX, REL_STEP
+from conex_jsb.load.linearize import INPUTS, OUTPUTS as LOAD_OUTPUTS, OUTPUT_INDEX, REL_STEP
 from conex_jsb.load.model import N_OUTPUTS, N_STATES, STATE_TABLE, active_states, system_derivs, system_outputs
 
 AC_STATES = ("ac_x_ft", "ac_y_ft", "ac_z_ft", "ac_u_fps", "ac_v_fps", "ac_w_fps", "ac_p_radps", "ac_q_radps",
@@ -313,10 +313,10 @@ def linearize_coupled(fdm, load, airspeed_kt: float, lock_airframe: bool = False
 
 
 def isolated_at_flight_geometry(load, airspeed_kt: float):
-    """The isolated-load linearization (conex_jsb.analysis.linearize) with the hooks where the trimmed aircraft
+    """The isolated-load linearization (conex_jsb.load.linearize) with the hooks where the trimmed aircraft
     holds them (relative positions in a frame along the air-relative flight path, at rest, the tunnel's wind):
     what the coupled model's load block must reduce to when the airframe is locked."""
-    from conex_jsb.analysis.linearize import linearize
+    from conex_jsb.load.linearize import linearize
     from conex_jsb.load.model import HookKinematics, LoadModel
     hs = load.hook_state()
     v_air = hs.v_e_fps.mean(axis=0) - np.asarray(load.wind_e_fps, float)

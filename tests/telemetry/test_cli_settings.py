@@ -39,15 +39,15 @@ def test_flags_make_sinks():
 
 
 def test_settings_reject_bad_values_clearly():
-    with pytest.raises(TelemetryConfigError, match="unknown telemetry setting telemetry.mavlink.rates_hz.ATTITUDES; known: ATTITUDE"):
+    with pytest.raises(TelemetryConfigError, match=r"key 'telemetry.mavlink.rates_hz.ATTITUDES' = 5.0 is unknown \(did you mean 'telemetry.mavlink.rates_hz.ATTITUDE'\?\)"):
         load_settings({"telemetry": {"mavlink": {"rates_hz": {"ATTITUDES": 5.0}}}})
-    with pytest.raises(TelemetryConfigError, match="positive number"):
+    with pytest.raises(TelemetryConfigError, match=r"'telemetry.mavlink.rates_hz.ATTITUDE' = 0 is out of range; allowed: \(0, inf\)"):
         load_settings(overrides={"mavlink": {"rates_hz": {"ATTITUDE": 0}}})
-    with pytest.raises(TelemetryConfigError, match="unknown telemetry setting telemetry.mcap.flush_s"):
+    with pytest.raises(TelemetryConfigError, match=r"'telemetry.mcap.flush_s' = 1 is unknown \(did you mean 'telemetry.mcap.flush_interval_s'\?\)"):
         load_settings(overrides={"mcap": {"flush_s": 1}})
-    with pytest.raises(TelemetryConfigError, match="compression"):
+    with pytest.raises(TelemetryConfigError, match="'telemetry.mcap.compression' = 'gzip' is not allowed; allowed: zstd, lz4, none"):
         load_settings(overrides={"mcap": {"compression": "gzip"}})
-    with pytest.raises(TelemetryConfigError, match="compression_level must be an integer"):
+    with pytest.raises(TelemetryConfigError, match=r"'telemetry.mcap.compression_level' = 1.5 must be an integer; allowed: integers in \[-7, 22\]"):
         load_settings(overrides={"mcap": {"compression_level": 1.5}})
 
 
@@ -76,16 +76,16 @@ def test_log_commands(tmp_path):
     assert r.returncode == 2 and "nope.mcap" in r.stderr
 
 
-def test_monitor_script_runs_headless_and_rejects_a_bad_key(tmp_path, udp_port):
-    script = ROOT / "harness" / "gcs_monitor.py"
-    r = subprocess.run([sys.executable, str(script), "--listen", f"udpin:127.0.0.1:{udp_port}",
+def test_monitor_command_runs_headless_and_rejects_a_bad_key(tmp_path, udp_port):
+    monitor = [sys.executable, "-m", "conex_jsb.cli", "monitor"]
+    r = subprocess.run([*monitor, "--listen", f"udpin:127.0.0.1:{udp_port}",
                         "--duration-s", "0.5", "--no-table", "--mcap", str(tmp_path / "m.mcap")],
                        capture_output=True, text=True, timeout=60, cwd=ROOT)
     assert r.returncode == 0, r.stderr
     assert "received 0 good" in r.stdout and "STALE LINK" in r.stdout
     key = tmp_path / "k"
     key.write_text("not a key")
-    r = subprocess.run([sys.executable, str(script), "--signing-key", str(key), "--duration-s", "0.1"],
+    r = subprocess.run([*monitor, "--signing-key", str(key), "--duration-s", "0.1"],
                        capture_output=True, text=True, timeout=60, cwd=ROOT)
     assert r.returncode == 2 and "expected 32 raw bytes or 64 hex digits" in r.stderr
 
