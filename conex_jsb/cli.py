@@ -135,7 +135,8 @@ def build_parser() -> argparse.ArgumentParser:
     p_t.add_argument("--no-progress", action="store_true", help="no progress bar")
     add_json_arg(p_t)
     p_t.set_defaults(func=_cmd_tunnel)
-    from .control.cli import add_controller_args, add_design_ach_parser
+    from .control.cli import add_controller_args
+    from .host.design_cli import add_design_ach_parser
     from .telemetry.cli import add_log_parser, add_monitor_parser, add_telemetry_args
     add_controller_args(p_t)
     add_telemetry_args(p_t)

@@ -8,7 +8,7 @@ import pytest
 
 from conex_jsb.load.linearize import linearize
 from conex_jsb.config import ConfigError, load_config
-from conex_jsb.control.cli import main as control_main
+from conex_jsb.cli import main as control_main
 from conex_jsb.control.design import ach_plant, closed_loop
 from conex_jsb.control.schedule import DesignProblem, flight_schedule, flight_schedule_settings
 from conex_jsb.control.settings import ach_settings, design_settings
