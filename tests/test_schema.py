@@ -1,5 +1,5 @@
-"""One schema, one error format, for the four kinds of settings file: a partial configuration (the presets'
-schema), its controller sections, its telemetry sections and a study file. Each error kind is checked on
+"""One schema, one error format, for the five kinds of settings file: a partial configuration (the presets'
+schema), its controller sections, its telemetry sections, a study file and a calibration spec. Each error kind is checked on
 each file kind: the message names the key and the value, says what is wrong, and gives the allowed range or
 choices, or the nearest known key."""
 
@@ -7,6 +7,7 @@ import re
 
 import pytest
 
+from conex_jsb.analysis.calibrate import read_spec
 from conex_jsb.config import load_config
 from conex_jsb.control.settings import ach_settings, cable_length_settings
 from conex_jsb.errors import ConfigError
@@ -15,6 +16,7 @@ from conex_jsb.study.spec import load_study
 from conex_jsb.telemetry.settings import load_settings
 
 STUDY = '[study]\nname = "t"\nkind = "tunnel"\n\n[run]\n'
+CALIBRATION = '[parameters]\n"aero.cd_x" = [0.8, 2.5]\n\n[calibration]\ntargets = ["split.toml"]\n'
 
 
 def _config(path):
@@ -35,7 +37,7 @@ def _study(path):
 
 
 KINDS = {"preset": ("", _config), "controllers": ("", _controllers), "telemetry": ("", _telemetry),
-         "study": (STUDY, _study)}
+         "study": (STUDY, _study), "calibration": (CALIBRATION, read_spec)}
 
 # file kind -> error kind -> (TOML text, key, value, what the message says after the value)
 CASES = {
@@ -73,6 +75,13 @@ CASES = {
         "type": ('duration_s = "long"\n', "run.duration_s", "long", "must be a number; allowed: (0, 3600]"),
         "range": ("duration_s = -1\n", "run.duration_s", -1, "is out of range; allowed: (0, 3600]"),
         "choice": ('input = "square"\n', "run.input", "square", "is not allowed; allowed: none, step, doublet, sweep"),
+    },
+    "calibration": {
+        "unknown": ("local_start = 2\n", "calibration.local_start", 2,
+                    "is unknown (did you mean 'calibration.local_starts'"),
+        "type": ('starts = "many"\n', "calibration.starts", "many", "must be a number; allowed: integers in [0, inf)"),
+        "range": ("local_starts = 0\n", "calibration.local_starts", 0, "is out of range; allowed: integers in [1, inf)"),
+        "choice": ('method = "simplex"\n', "calibration.method", "simplex", "is not allowed; allowed: lhs, de"),
     },
 }
 

@@ -29,8 +29,9 @@ from typing import Callable
 import numpy as np
 from scipy.optimize import least_squares
 
-from ..config import Config
+from ..config import LOAD_PRESETS, Config
 from ..load.linearize import linearize
+from ..schema import INF, POSITIVE, Field, Range, check, check_table, error, read_toml
 from .modes import modes
 from .trim import slack_airspeed_kt
 
@@ -356,11 +357,32 @@ def identify_at(cfg: Config, keys: list[str], bounds: list[tuple[float, float]],
                            jumps=jumps)
 
 
+# The calibration spec's schema (conex_jsb.schema): kind, default, range or choices of every key. The
+# defaults here are also :func:`calibrate`'s.
+CALIBRATION_FIELDS = {
+    "load": Field("str", "conex-2k", choices=LOAD_PRESETS),
+    "targets": Field("names", required=True),
+    "method": Field("str", "lhs", choices=("lhs", "de")),
+    "starts": Field("int", 0, range=Range(0, INF)),
+    "local_starts": Field("int", 1, range=Range(1, INF)),
+    "seed": Field("int", 0, range=Range(0, 2 ** 32 - 1)),
+    "max_nfev": Field("int", None, range=Range(1, INF)),
+    "de_maxiter": Field("int", 20, range=Range(1, INF)),
+    "de_popsize": Field("int", 8, range=Range(1, INF)),
+}
+FRONT_FIELDS = {"target": Field("str", None), "factors": Field("list", [], item=Field("number", range=POSITIVE))}
+SPEC_FIELDS = {"calibration": Field("table", {}), "fixed": Field("table", {}), "parameters": Field("table", {}),
+               "front": Field("table", {})}
+BOUNDS = Field("list", length=2, item=Field("number"))
+_D = {k: f.default for k, f in CALIBRATION_FIELDS.items()}
+
+
 def calibrate(cfg: Config, keys: list[str], bounds: list[tuple[float, float]], targets: list[Target],
               skipped: dict[str, str] | None = None, on_eval: Callable[[list[float], float], None] | None = None,
-              rel_step: float = 0.01, grid_points: int = 5, starts: int = 0, local_starts: int = 1,
-              seed: int = 0, max_nfev: int | None = None, local_only: bool = False, method: str = "lhs",
-              de_maxiter: int = 20, de_popsize: int = 8) -> Calibration:
+              rel_step: float = 0.01, grid_points: int = 5, starts: int = _D["starts"],
+              local_starts: int = _D["local_starts"], seed: int = _D["seed"], max_nfev: int | None = _D["max_nfev"],
+              local_only: bool = False, method: str = _D["method"], de_maxiter: int = _D["de_maxiter"],
+              de_popsize: int = _D["de_popsize"]) -> Calibration:
     """Fit the scalar config values ``keys`` (dotted, or ``key[i]`` for a list element) within ``bounds`` so the
     model meets ``targets`` in least squares (residuals in tolerances).
 
@@ -471,38 +493,37 @@ class CalibrationSpec:
     seed: int
     max_nfev: int | None
     path: Path
-    method: str = "lhs"
-    de_maxiter: int = 20
-    de_popsize: int = 8
-    front_target: str | None = None          # a target whose weight the front scales up
-    front_factors: tuple = ()
+    method: str
+    de_maxiter: int
+    de_popsize: int
+    front_target: str | None                 # a target whose weight the front scales up
+    front_factors: tuple
 
 
 def read_spec(path: str | Path) -> CalibrationSpec:
-    """The spec file; target paths are relative to it. An entry that is not [low, high] is an error naming it."""
+    """The spec file, checked against :data:`CALIBRATION_FIELDS` (one-line :class:`~conex_jsb.errors.ConfigError`
+    naming the key, the value and what is allowed); target paths are relative to it."""
     path = Path(path)
-    try:
-        tree = tomllib.loads(path.read_text())
-    except (OSError, tomllib.TOMLDecodeError) as e:
-        raise ValueError(f"{path}: cannot read the calibration spec: {e}") from e
-    c = tree.get("calibration", {})
+    src = str(path)
+    tree = check_table("", read_toml(path, "calibration spec"), SPEC_FIELDS, src)
+    c = check_table("calibration", tree["calibration"], CALIBRATION_FIELDS, src)
+    fr = check_table("front", tree["front"], FRONT_FIELDS, src)
     keys, bounds = [], []
-    for k, b in tree.get("parameters", {}).items():
-        if not (isinstance(b, list) and len(b) == 2 and all(isinstance(v, (int, float)) for v in b) and b[0] < b[1]):
-            raise ValueError(f"{path}: [parameters] {k!r} = {b!r}: expected [low, high] with low < high")
+    for k, b in tree["parameters"].items():
+        lo, hi = check(f"parameters.{k}", b, BOUNDS, src)
+        if not lo < hi:
+            raise error(f"parameters.{k}", b, "must have low < high", "[low, high] with low < high", src)
         keys.append(k)
-        bounds.append((float(b[0]), float(b[1])))
+        bounds.append((lo, hi))
     if not keys:
-        raise ValueError(f"{path}: no [parameters] to fit")
-    targets = [path.parent / t for t in c.get("targets", [])]
-    if not targets:
-        raise ValueError(f"{path}: [calibration] targets = [...] is missing (target files, relative to the spec)")
-    mx = c.get("max_nfev")
-    return CalibrationSpec(str(c.get("load", "conex-2k")), targets, keys, bounds, dict(tree.get("fixed", {})),
-                           int(c.get("starts", 0)), int(c.get("local_starts", 1)), int(c.get("seed", 0)),
-                           None if mx is None else int(mx), path, str(c.get("method", "lhs")),
-                           int(c.get("de_maxiter", 20)), int(c.get("de_popsize", 8)),
-                           tree.get("front", {}).get("target"), tuple(tree.get("front", {}).get("factors", ())))
+        raise error("parameters", tree["parameters"], "names no parameter to fit",
+                    'a table of key = [low, high], e.g. "aero.cd_x" = [0.8, 2.5]', src)
+    if not c["targets"]:
+        raise error("calibration.targets", c["targets"], "names no target file",
+                    "a list of target files, relative to the spec", src)
+    return CalibrationSpec(c["load"], [path.parent / t for t in c["targets"]], keys, bounds, tree["fixed"],
+                           c["starts"], c["local_starts"], c["seed"], c["max_nfev"], path, c["method"],
+                           c["de_maxiter"], c["de_popsize"], fr["target"], tuple(fr["factors"]))
 
 
 def run_spec(spec: CalibrationSpec, cfg: Config | None = None, on_eval=None, local_only: bool = False,

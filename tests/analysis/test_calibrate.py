@@ -169,5 +169,5 @@ seed = 3
     assert a.fitted[0] == pytest.approx(load_config("conex-2k-reference").aero.cd_x, abs=0.01)
     bad = tmp_path / "bad.toml"
     bad.write_text('[calibration]\ntargets = ["x.toml"]\n[parameters]\n"aero.cd_x" = [2.0, 1.0]\n')
-    with pytest.raises(ValueError, match=r"bad.toml: \[parameters\] 'aero.cd_x' = \[2.0, 1.0\].*low < high"):
+    with pytest.raises(ValueError, match=r"bad.toml: key 'parameters.aero.cd_x' = \[2.0, 1.0\] must have low < high"):
         read_spec(bad)
