@@ -15,7 +15,9 @@ FT_PER_M = 1.0 / 0.3048
 LB_PER_N = 0.224808943099710
 FPS_PER_KT = 1852.0 / 0.3048 / 3600.0
 DEG_PER_RAD = 180.0 / math.pi
-FT_PER_IN = 1.0 / 12.0
+RAD_PER_DEG = math.pi / 180.0       # the factor math.radians and np.radians multiply by (not 1 / DEG_PER_RAD)
+IN_PER_FT = 12.0
+FT_PER_IN = 1.0 / IN_PER_FT
 
 # suffix -> (quantity kind, factor that turns the value into internal units)
 _SUFFIX: dict[str, tuple[str, float]] = {
@@ -62,6 +64,29 @@ def from_internal(value, unit: str):
     unit_kind(unit)
     f = _SUFFIX[unit][1]
     return np.asarray(value, dtype=float) / f if not np.isscalar(value) else value / f
+
+
+def rad_to_deg(x):
+    """Radians to degrees: ``x * DEG_PER_RAD``, the product math.degrees and np.degrees take (bit-identical).
+    A scalar gives a float, a list or array an array."""
+    return float(x) * DEG_PER_RAD if np.isscalar(x) else np.asarray(x, dtype=float) * DEG_PER_RAD
+
+
+def deg_to_rad(x):
+    """Degrees to radians: ``x * RAD_PER_DEG``, the product math.radians and np.radians take (bit-identical).
+    A scalar gives a float, a list or array an array."""
+    return float(x) * RAD_PER_DEG if np.isscalar(x) else np.asarray(x, dtype=float) * RAD_PER_DEG
+
+
+def in_to_ft(x_in):
+    """Inches to feet: ``x_in / 12`` (a division, as the JSBSim structural frame's inches were always turned
+    into feet here; bit-identical to it)."""
+    return x_in / IN_PER_FT
+
+
+def ft_to_in(x_ft):
+    """Feet to inches: ``x_ft * 12`` (bit-identical to it)."""
+    return x_ft * IN_PER_FT
 
 
 def kt_to_fps(v_kt):

@@ -14,7 +14,7 @@ import numpy as np
 from ..config import load_config
 from ..sim.closed_loop import ControllerSet, simulate_closed_loop
 from ..sim.inputs import AirspeedSchedule
-from ..units import kt_to_fps
+from ..units import kt_to_fps, rad_to_deg
 from ..control.settings import ach_settings, cable_length_settings
 
 OMEGA_RAISED_150KT_RAD_S = 4.0   # the paper's "slightly raised" lag frequency is not given; our choice
@@ -22,7 +22,7 @@ OMEGA_RAISED_150KT_RAD_S = 4.0   # the paper's "slightly raised" lag frequency i
 
 def amplitude_deg(result, name, t0, t1):
     m = (result.t_s >= t0) & (result.t_s < t1)
-    return float(np.degrees(0.5 * np.ptp(result.output(name)[m])))
+    return float(rad_to_deg(0.5 * np.ptp(result.output(name)[m])))
 
 
 def case_150kt(cfg, duration_s=160.0, clc_on_s=40.0, ach_on_s=100.0):
@@ -55,7 +55,7 @@ def main(argv=None) -> int:
     r = case_150kt(cfg)
     fig, ax = plt.subplots(4, 1, figsize=(8, 9), sharex=True)
     for n in ("psi_rad", "phi_rad", "theta_rad"):
-        ax[0].plot(r.t_s, np.degrees(r.output(n)), lw=0.7, label=n.split("_")[0])
+        ax[0].plot(r.t_s, rad_to_deg(r.output(n)), lw=0.7, label=n.split("_")[0])
     ax[0].set_ylabel("attitude, deg")
     ax[0].legend(loc="upper right")
     ax[1].plot(r.t_s, r.output("tau_fwd_g"), lw=0.7, label="tau_fwd")
@@ -82,8 +82,8 @@ def main(argv=None) -> int:
     runs = case_91kt(cfg, schedule=design_schedule(cfg, airspeeds_kt=[78.0, 91.0, 105.0]))
     fig, ax = plt.subplots(3, 1, figsize=(8, 7), sharex=True)
     for label, run in runs.items():
-        ax[0].plot(run.t_s, np.degrees(run.output("psi_rad")), lw=0.7, label=label)
-        ax[1].plot(run.t_s, np.degrees(run.output("phi_rad")), lw=0.7, label=label)
+        ax[0].plot(run.t_s, rad_to_deg(run.output("psi_rad")), lw=0.7, label=label)
+        ax[1].plot(run.t_s, rad_to_deg(run.output("phi_rad")), lw=0.7, label=label)
         ax[2].plot(run.t_s, run.output("y_cmd_ft"), lw=0.7, label=label)
     for a, lab in zip(ax, ("psi, deg", "phi, deg", "Y_cmd, ft")):
         a.set_ylabel(lab)

@@ -17,6 +17,8 @@ from dataclasses import dataclass
 import numpy as np
 from scipy import signal
 
+from ..units import rad_to_deg
+
 COHERENCE_MIN = 0.6
 
 
@@ -32,7 +34,7 @@ class FrequencyResponse:
 
     @property
     def phase_deg(self) -> np.ndarray:
-        return np.degrees(np.unwrap(np.angle(self.h)))
+        return rad_to_deg(np.unwrap(np.angle(self.h)))
 
     def as_dict(self) -> dict:
         return {"omega_rad_s": self.omega_rad_s.tolist(), "magnitude_db": self.magnitude_db.tolist(),
@@ -126,7 +128,7 @@ def cifer_cost(data: FrequencyResponse, model_h: np.ndarray, coherence_min: floa
         return float("nan")
     hd, hm = data.h[sel], np.asarray(model_h)[sel]
     mag_err = 20 * np.log10(np.abs(hd)) - 20 * np.log10(np.abs(hm))
-    ph_err = np.degrees(np.angle(hd / hm))
+    ph_err = rad_to_deg(np.angle(hd / hm))
     w_g = (1.58 * (1 - np.exp(-data.coherence[sel] ** 2))) ** 2
     return float(20.0 / sel.sum() * np.sum(w_g * (mag_err ** 2 + 0.01745 * ph_err ** 2)))
 

@@ -8,7 +8,6 @@ ones run tunnel simulations (full scale, the LCO seeded by a 3 deg yaw offset, a
 
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -17,10 +16,10 @@ from ..config import Config
 from ..sim.inputs import AirspeedSchedule, HookInput
 from ..sim.job import channels_by_quantity
 from ..sim.run import simulate_tunnel
-from ..units import kt_to_fps
+from ..units import deg_to_rad, kt_to_fps, rad_to_deg
 from .lco import lco_analysis
 
-LCO_PERTURB = {"psi_rad": math.radians(3.0)}
+LCO_PERTURB = {"psi_rad": deg_to_rad(3.0)}
 ACH_PERTURB = {"psi_rad": 0.05}   # seeds the LCO before the ACH is switched on
 ACH_ON_S = 90.0                   # the open-loop LCO has settled by then at the paper's speeds
 ACH_MIN_LCO_DEG = 2.0             # a cut is judged only on a developed LCO: psi and phi above this before switch-on
@@ -103,7 +102,7 @@ def ach_cut(cfg: Config, airspeed_kt: float, on_s: float = ACH_ON_S, after_s: fl
 
     def amp(name, t0, t1):
         m = (r.t_s >= t0) & (r.t_s < t1)
-        return float(np.degrees(0.5 * np.ptp(r.output(name)[m])))
+        return float(rad_to_deg(0.5 * np.ptp(r.output(name)[m])))
     out = {"airspeed_kt": airspeed_kt, "gains": (ach.k_ft_per_rad, ach.zeta, ach.omega_rad_s),
            "y_cmd_max_ft": float(np.max(np.abs(r.output("y_cmd_ft")))), "travel_limit_ft": ach.travel_limit_ft,
            "y_cmd_before_on_ft": float(np.max(np.abs(r.output("y_cmd_ft")[r.t_s < on_s])))}

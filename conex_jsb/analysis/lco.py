@@ -12,7 +12,7 @@ from dataclasses import dataclass
 import numpy as np
 from scipy import signal
 
-from ..units import DEG_PER_RAD
+from ..units import DEG_PER_RAD, rad_to_deg
 
 MIN_WINDOW_SAMPLES = 64     # the least samples an LCO window may hold
 
@@ -74,7 +74,7 @@ def lco_analysis(t_s: np.ndarray, channels: dict[str, np.ndarray], window_s: flo
     if np.isfinite(w_lco):
         nper = min(len(t), int(fs * 2 * 2 * np.pi / max(w_lco, 1e-3) * 4))
         f, gxy = signal.csd(channels["psi"][sel], channels["phi"][sel], fs, nperseg=nper, detrend="linear")
-        phase = float(np.degrees(np.angle(gxy[int(np.argmin(np.abs(2 * np.pi * f - w_lco)))])))
+        phase = float(rad_to_deg(np.angle(gxy[int(np.argmin(np.abs(2 * np.pi * f - w_lco)))])))
     else:                                   # no lateral motion: no LCO, no phase
         phase = float("nan")
     ratio = freq["theta"] / w_lco if w_lco > 0 else float("nan")

@@ -22,6 +22,7 @@ import numpy as np
 from ..frames import dcm_l_to_e
 from ..load.model import STATE_TABLE
 from ..load.linearize import OUTPUTS, PAPER_OUTPUTS, LinearModel
+from ..units import rad_to_deg
 
 # Displacement-type elements of the weights (rates and velocities excluded: they grow with frequency).
 LATERAL = ("psi_rad", "phi_rad", "y_ft", "phi_fwd_rad", "phi_rear_rad")
@@ -176,7 +177,7 @@ def modes(lin: LinearModel, oscillatory_only: bool = False) -> list[Mode]:
     total = mag.sum(axis=0)
     weights_all = (mag / np.where(total > 0, total, 1.0)).T.tolist()
     ref = y[np.argmax(mag, axis=0), np.arange(len(cols))]
-    phases_all = np.degrees(np.angle(y / ref)).T.tolist()
+    phases_all = rad_to_deg(np.angle(y / ref)).T.tolist()
     appended_idx = [k for k, i in enumerate(lin.state_index) if i >= 12]
     out: list[Mode] = []
     for j, k in enumerate(cols):

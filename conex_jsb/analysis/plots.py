@@ -6,6 +6,8 @@ from pathlib import Path
 
 import numpy as np
 
+from ..units import deg_to_rad, rad_to_deg
+
 
 def _plt():
     import matplotlib
@@ -87,7 +89,7 @@ def plot_frf(frf, model_h: np.ndarray | None, path: str | Path, title: str, unit
     ax[1].semilogx(w, frf.phase_deg, label="from time data")
     if model_h is not None:
         ax[0].semilogx(w, 20 * np.log10(np.abs(model_h)), "--", label="linear model")
-        ax[1].semilogx(w, np.degrees(np.unwrap(np.angle(model_h))), "--", label="linear model")
+        ax[1].semilogx(w, rad_to_deg(np.unwrap(np.angle(model_h))), "--", label="linear model")
     ax[2].semilogx(w, frf.coherence)
     ax[2].axhline(0.6, color="k", ls=":")
     ax[0].set_ylabel(f"|H|, dB ({unit})")
@@ -131,7 +133,7 @@ def plot_eigenvectors(modes: list, path: str | Path, min_share: float = 0.05) ->
         wmax = max(m.weights.values())
         for name, w in m.weights.items():
             if w >= min_share * sum(m.weights.values()):
-                th = np.radians(m.phases_deg[name])
+                th = deg_to_rad(m.phases_deg[name])
                 ax.annotate("", xy=(th, w / wmax), xytext=(0, 0), arrowprops=dict(arrowstyle="->"))
                 ax.text(th, w / wmax * 1.08, name, fontsize=7)
         ax.set_rmax(1.2)

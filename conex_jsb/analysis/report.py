@@ -16,7 +16,7 @@ from ..config import Config, load_config
 from ..sim.inputs import AirspeedSchedule, HookInput
 from ..sim.job import channels_by_quantity
 from ..sim.run import simulate_tunnel
-from ..units import kt_to_fps
+from ..units import deg_to_rad, kt_to_fps
 from .freqresp import cifer_cost, frequency_response, model_response
 from .lco import lco_analysis
 from ..load.linearize import linearize
@@ -124,7 +124,7 @@ def compute(cfg: Config, out_dir: Path, quick: bool = False) -> tuple[list[Row],
     lco_cfg = cfg.replace({"sim.sample_rate_hz": 50.0})
     lco_rows = []
     for v in speeds:
-        run = simulate_tunnel(lco_cfg, AirspeedSchedule(kt_to_fps(v)), duration, perturb={"psi_rad": math.radians(3)})
+        run = simulate_tunnel(lco_cfg, AirspeedSchedule(kt_to_fps(v)), duration, perturb={"psi_rad": deg_to_rad(3)})
         res = lco_analysis(run.t_s, channels_by_quantity(run), window)
         lco_rows.append({"airspeed_kt": v, **res.as_dict()})
     plot_lco(lco_rows, fig_dir / "fig08_lco.png")

@@ -23,6 +23,7 @@ from typing import Any, Mapping
 
 from conex_jsb import __version__
 from conex_jsb.config import load_config
+from conex_jsb.units import DEG_PER_RAD, RAD_PER_DEG, deg_to_rad, ft_to_in, in_to_ft
 
 AIRCRAFT_NAME = "ch47"
 PROJECT_ROOT = Path(__file__).resolve().parents[2]
@@ -69,8 +70,8 @@ class Ch47Geometry:
 
     def body_ft(self, p_in: tuple[float, float, float]) -> tuple[float, float, float]:
         """A structural point relative to the c.g. in body axes (ft; x fwd, y right, z down)."""
-        return ((self.cg_in[0] - p_in[0]) / 12.0, (p_in[1] - self.cg_in[1]) / 12.0,
-                (self.cg_in[2] - p_in[2]) / 12.0)
+        return (in_to_ft(self.cg_in[0] - p_in[0]), in_to_ft(p_in[1] - self.cg_in[1]),
+                in_to_ft(self.cg_in[2] - p_in[2]))
 
 
 def host_section(host: Mapping[str, Any] | None = None) -> dict[str, Any]:
@@ -87,7 +88,7 @@ def geometry(host: Mapping[str, Any] | None = None) -> Ch47Geometry:
     return Ch47Geometry(
         cg_in=(h["cg_station_in"], 0.0, g["cg_waterline_in"]),
         fwd_hub_in=(h["fwd_hub_station_in"], 0.0, wl_fwd_hub),
-        aft_hub_in=(h["aft_hub_station_in"], 0.0, wl_fwd_hub + 12.0 * h["aft_hub_raise_ft"]),
+        aft_hub_in=(h["aft_hub_station_in"], 0.0, wl_fwd_hub + ft_to_in(h["aft_hub_raise_ft"])),
         fwd_hook_in=(h["fwd_hook_station_in"], 0.0, g["hook_waterline_in"]),
         aft_hook_in=(h["aft_hook_station_in"], 0.0, g["hook_waterline_in"]),
     )
@@ -120,17 +121,17 @@ def _rotor_functions(tag: str, h: Mapping[str, Any], geo: Ch47Geometry, sign_dco
     area = math.pi * radius ** 2
     sigma = h["rotor_blades"] * h["rotor_chord_ft"] / (math.pi * radius)
     k_ct = r["lift_curve_slope_per_rad"] * sigma / 2.0
-    twist = math.radians(r["blade_twist_deg"])
+    twist = deg_to_rad(r["blade_twist_deg"])
     # Momentum-theory hover inflow of one rotor carrying half the gross weight at sea level (the
     # linearisation point of the induced inflow: lambda_i = C_T / (2 sqrt(mu^2 + lambda_ref^2))).
     ct_ref = 0.5 * h["gross_weight_lb"] / (0.0023769 * area * vtip ** 2)
     lam_ref = math.sqrt(ct_ref / 2.0)
     hub = geo.fwd_hub_in if tag == "fwd" else geo.aft_hub_in
     xh, yh, zh = geo.body_ft(hub)
-    tilt = math.radians(h["fwd_shaft_tilt_deg"] if tag == "fwd" else h["aft_shaft_tilt_deg"])
+    tilt = deg_to_rad(h["fwd_shaft_tilt_deg"] if tag == "fwd" else h["aft_shaft_tilt_deg"])
     lag = 16.0 / (r["lock_number"] * omega)
     pre = f"ch47/rotor-{tag}"
-    d2r = math.pi / 180.0
+    d2r = RAD_PER_DEG
     out = [f"    <!-- ===== {tag} rotor: hub at body ({xh:.4f}, {yh:.4f}, {zh:.4f}) ft from the c.g. "
            f"(preset {tag}_hub_station_in, geometry.fwd_hub_waterline_in, aft_hub_raise_ft);"
            f" tip speed {vtip:.3f} ft/s (rotor_rpm, rotor_radius_ft); solidity {sigma:.5f}"
@@ -404,7 +405,7 @@ def generate_autopilot(host: Mapping[str, Any] | None = None) -> str:
     heading-setpoint-rad; trim attitude: ap/ch47/theta-trim-rad, phi-trim-rad.
     """
     a = host_section(host)["autopilot"]
-    r2d = 180.0 / math.pi
+    r2d = DEG_PER_RAD
     A = "ap/ch47"
     body = []
     # longitudinal: airspeed -> pitch attitude command -> differential collective

@@ -11,7 +11,7 @@ import numpy as np
 from conex_jsb.host.aircraft import AIRCRAFT_NAME, HOOK_FORCE_NAMES
 from conex_jsb.host.properties import PROPERTIES, TRIM_CONTROLS, Fdm
 from conex_jsb.host.trim import TrimResult, trim
-from conex_jsb.units import fps_to_kt
+from conex_jsb.units import deg_to_rad, fps_to_kt, rad_to_deg
 
 
 def engage_autopilot(fdm: Fdm, result: TrimResult, altitude_ft: float) -> None:
@@ -19,9 +19,9 @@ def engage_autopilot(fdm: Fdm, result: TrimResult, altitude_ft: float) -> None:
     # the speed loop holds the forward (body-u) airspeed; hold the trimmed one
     fdm.set("ap_airspeed_kt", fps_to_kt(fdm.get("u_b_fps")))
     fdm.set("ap_altitude_ft", altitude_ft)
-    fdm.set("ap_heading_rad", math.radians(result.heading_deg))
-    fdm.set("ap_theta_trim_rad", math.radians(result.theta_deg))
-    fdm.set("ap_phi_trim_rad", math.radians(result.phi_deg))
+    fdm.set("ap_heading_rad", deg_to_rad(result.heading_deg))
+    fdm.set("ap_theta_trim_rad", deg_to_rad(result.theta_deg))
+    fdm.set("ap_phi_trim_rad", deg_to_rad(result.phi_deg))
     # Evaluate the autopilot once (dt = 0, still disengaged) with the new setpoints: JSBSim's PID integrates
     # with Adams-Bashforth 2, so a stale previous input (e.g. an altitude error of -1000 ft from before the
     # setpoints were written) would kick the integrators on the first step (0.02 deg of collective).
@@ -150,7 +150,7 @@ class FlightLoop:
 
 def telemetry_sample(fdm, o, loop, sl) -> dict[str, float]:
     """One recorded flight row in the telemetry's names (MODEL.md load columns + ``ac_*`` aircraft state)."""
-    d = math.degrees
+    d = rad_to_deg
     sample = {"t_s": fdm.get("sim_time_s"), "airspeed_kt": fdm.get("vtrue_kt"),
               "phi_deg": d(o["phi_rad"]), "theta_deg": d(o["theta_rad"]), "psi_deg": d(o["psi_rad"]),
               "p_dps": d(o["p_radps"]), "q_dps": d(o["q_radps"]), "r_dps": d(o["r_radps"]),

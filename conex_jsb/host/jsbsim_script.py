@@ -56,13 +56,12 @@ class TrimmedSetup:
 def trimmed_setup(airspeed_kt: float = SCRIPT_AIRSPEED_KT, altitude_ft: float = SCRIPT_ALTITUDE_FT,
                   heading_deg: float = SCRIPT_HEADING_DEG) -> TrimmedSetup:
     """Trim the CH-47 (no load) as the library does, engage its autopilot, and read back what was set."""
-    import math
-
     from conex_jsb.host.flight import trimmed_fdm
     from conex_jsb.host.properties import PROPERTIES
+    from conex_jsb.units import rad_to_deg
 
     fdm, _ = trimmed_fdm(airspeed_kt, altitude_ft, heading_deg, dt_s=SCRIPT_DT_S)
-    d = math.degrees
+    d = rad_to_deg
     ic = {"ubody": (fdm.get("ic_u_b_fps"), "FT/SEC"), "vbody": (fdm.get("ic_v_b_fps"), "FT/SEC"),
           "wbody": (fdm.get("ic_w_b_fps"), "FT/SEC"),
           "phi": (d(fdm.get("ic_phi_rad")), "DEG"), "theta": (d(fdm.get("ic_theta_rad")), "DEG"),

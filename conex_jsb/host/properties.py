@@ -22,6 +22,7 @@ import numpy as np
 
 from conex_jsb.errors import ExpectedFailure
 from conex_jsb.frames import dcm_l_to_e
+from conex_jsb.units import in_to_ft
 
 PROJECT_ROOT = Path(__file__).resolve().parents[2]
 # the project's JSBSim aircraft folder: the copy a wheel (or ``pip install .``) carries inside the package
@@ -343,4 +344,4 @@ class HookForce:
     def position_b_ft(self, cg_struct_in: np.ndarray) -> np.ndarray:
         """The hook relative to the c.g. in body axes (ft)."""
         d = self.location_struct_in() - cg_struct_in
-        return np.array([-d[0], d[1], -d[2]]) / 12.0
+        return in_to_ft(np.array([-d[0], d[1], -d[2]]))

@@ -23,6 +23,7 @@ from conex_jsb.config import Config, load_config
 from conex_jsb.load.model import OUTPUT_NAMES
 from conex_jsb.sim.inputs import AirspeedSchedule
 from conex_jsb.sim.run import simulate_tunnel
+from conex_jsb.units import deg_to_rad, ft_to_in, rad_to_deg
 
 # the channels compared (MODEL.md "Measured quantities"; internal units)
 CHANNELS = ("tau_fwd_g", "tau_rear_g", "theta_fwd_rad", "phi_fwd_rad", "theta_rear_rad", "phi_rear_rad",
@@ -68,7 +69,7 @@ def compare(airspeed_kt: float, duration_s: float, perturb: dict[str, float] | N
     fdm, _, sl = fly_with_load(airspeed_kt, cfg=cfg, n_sub=n_sub, lock_airframe=lock_airframe)
     hs = sl.hook_state()
     d = hs.r_e_ft[1] - hs.r_e_ft[0]
-    sep_in, raise_in = 12.0 * math.hypot(d[0], d[1]), -12.0 * d[2]
+    sep_in, raise_in = ft_to_in(math.hypot(d[0], d[1])), -ft_to_in(d[2])
     V = sl.airspeed_fps
     dt = fdm.dt_s
     tcfg = cfg.replace({"rig.hook_separation_in": sep_in, "rig.rear_hook_raise_in": raise_in, "sim.dt_s": dt,
@@ -97,9 +98,9 @@ def _summary(c: Comparison, t_from_s: float) -> dict[str, dict[str, float]]:
     out = {}
     for name, series in (("coupled", c.coupled), ("tunnel", c.tunnel)):
         out[name] = {
-            "psi_amp_deg": math.degrees(amplitude(series["psi_rad"][m])),
-            "phi_amp_deg": math.degrees(amplitude(series["phi_rad"][m])),
-            "theta_amp_deg": math.degrees(amplitude(series["theta_rad"][m])),
+            "psi_amp_deg": rad_to_deg(amplitude(series["psi_rad"][m])),
+            "phi_amp_deg": rad_to_deg(amplitude(series["phi_rad"][m])),
+            "theta_amp_deg": rad_to_deg(amplitude(series["theta_rad"][m])),
             "psi_freq_radps": dominant_frequency_radps(c.t_s[m], series["psi_rad"][m]),
             "phi_fwd_freq_radps": dominant_frequency_radps(c.t_s[m], series["phi_fwd_rad"][m]),
             "theta_fwd_freq_radps": dominant_frequency_radps(c.t_s[m], series["theta_fwd_rad"][m]),
@@ -118,7 +119,7 @@ def main(argv=None) -> int:
         ("trim, 78 kt (no perturbation)", 78.0, {}, 10.0, 0.0),
         ("hover, lateral pendulum (y +1 ft)", 0.0, {"y_ft": 1.0}, 30.0, 0.0),
         ("hover, longitudinal pendulum (x +1 ft)", 0.0, {"x_ft": 1.0}, 30.0, 0.0),
-        ("LCO, 78 kt (psi +3 deg)", 78.0, {"psi_rad": math.radians(3.0)}, a.duration, a.duration - 30.0),
+        ("LCO, 78 kt (psi +3 deg)", 78.0, {"psi_rad": deg_to_rad(3.0)}, a.duration, a.duration - 30.0),
     ]
     for title, v, pert, dur, t_from in cases:
         for locked in (True, False):
@@ -136,7 +137,7 @@ def main(argv=None) -> int:
             if not locked:
                 m = c.t_s >= t_from
                 print("  aircraft motion (from t = %.0f s): " % t_from + ", ".join(
-                    f"{k} amp {math.degrees(amplitude(v[m])) if k.endswith('rad') else amplitude(v[m]):.4f}"
+                    f"{k} amp {rad_to_deg(amplitude(v[m])) if k.endswith('rad') else amplitude(v[m]):.4f}"
                     + (" deg" if k.endswith("rad") else " ft") for k, v in c.aircraft.items()))
     return 0
 

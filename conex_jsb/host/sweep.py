@@ -33,6 +33,7 @@ from conex_jsb.errors import TrimError
 from conex_jsb.host.regression import amplitude, dominant_frequency_radps
 from conex_jsb.outfile import check_output, json_safe
 from conex_jsb.runfile import atomic_write
+from conex_jsb.units import deg_to_rad, rad_to_deg
 
 SLACK_TENSION_LB = 1e-6      # choice: a cable carrying less than this is slack (tension-only cables give exactly 0)
 
@@ -129,7 +130,7 @@ class _Recorder:
             r = {c: np.array([np.nan, np.nan]) for c in REC_NAMES}
             t, ac = np.array([0.0, dt_s]), np.full((2, 3), np.nan)
         rear_min = np.minimum(r["T1_lb"], r["T2_lb"])
-        deg = math.degrees
+        deg = rad_to_deg
         return SpeedResult(
             airspeed_kt=float(airspeed_kt), mode=mode, theta_trim_deg=trim.theta_deg, phi_trim_deg=trim.phi_deg,
             controls_deg=dict(trim.controls_deg), long_cyclic_deg=trim.long_cyclic_deg,
@@ -171,7 +172,7 @@ def fly_one(airspeed_kt: float, duration_s: float, cfg: Config, controllers=None
         fdm, res, sl = fly_with_load(airspeed_kt, cfg=cfg, n_sub=n_sub)
     except TrimError as err:      # e.g. the collective on its limit: the load is too heavy or its drag too large
         return _failed(airspeed_kt, mode, "no trim", err)
-    sl.perturb({"psi_rad": math.radians(perturb_psi_deg)})
+    sl.perturb({"psi_rad": deg_to_rad(perturb_psi_deg)})
     loop = FlightLoop(fdm, sl, cfg, controllers)
     n = int(round(duration_s / fdm.dt_s))
     n_win = max(2, int(round(window_s / fdm.dt_s)))
@@ -230,12 +231,12 @@ def fly_ramp(start_kt: float, end_kt: float, rate_kt_per_s: float, cfg: Config, 
                         + "".join(f"; {r.airspeed_kt:g} kt: {r.reason}" for r in list(rows.values())[:1]))
     kt = np.array([t[0] for t in table]) * sign
     feed = {name: np.array([t[1].controls_deg[name] for t in table]) for name in TRIM_CONTROLS}
-    feed["ap_theta_trim_rad"] = np.radians([t[1].theta_deg for t in table])
-    feed["ap_phi_trim_rad"] = np.radians([t[1].phi_deg for t in table])
+    feed["ap_theta_trim_rad"] = deg_to_rad([t[1].theta_deg for t in table])
+    feed["ap_phi_trim_rad"] = deg_to_rad([t[1].phi_deg for t in table])
     feed["ap_airspeed_kt"] = np.array([t[2] for t in table])
     v_last = table[-1][0]
     fdm, res0, sl = fly_with_load(table[0][0], cfg=cfg, n_sub=n_sub)
-    sl.perturb({"psi_rad": math.radians(perturb_psi_deg)})
+    sl.perturb({"psi_rad": deg_to_rad(perturb_psi_deg)})
     loop = FlightLoop(fdm, sl, cfg, controllers)
     settle_s = 10.0                                 # choice: hold the end speed so the last bin is flown
     n = int(round((abs(v_last - table[0][0]) / rate_kt_per_s + settle_s) / fdm.dt_s))

@@ -21,7 +21,7 @@ from conex_jsb.errors import TrimError
 from conex_jsb.frames import dcm_l_to_e
 from conex_jsb.host.aircraft import HOOK_FORCE_NAMES
 from conex_jsb.host.properties import TRIM_CONTROLS, Fdm, HookForce
-from conex_jsb.units import kt_to_fps
+from conex_jsb.units import deg_to_rad, kt_to_fps
 
 G_FPS2 = 32.174  # only to express residuals in g (JSBSim's own gravity model acts in the dynamics)
 
@@ -65,7 +65,7 @@ def set_flight_condition(fdm: Fdm, airspeed_kt: float, gamma_deg: float, heading
                          theta_rad: float, phi_rad: float, altitude_ft: float) -> None:
     """Initial conditions for a straight flight path at zero sideslip with the given attitude."""
     V = kt_to_fps(airspeed_kt)
-    g, psi = math.radians(gamma_deg), math.radians(heading_deg)
+    g, psi = deg_to_rad(gamma_deg), deg_to_rad(heading_deg)
     v_ned = V * np.array([math.cos(g) * math.cos(psi), math.cos(g) * math.sin(psi), -math.sin(g)])
     R_nb = dcm_l_to_e(psi, theta_rad, phi_rad)
     u, v, w = R_nb.T @ v_ned
@@ -86,7 +86,7 @@ def trim(fdm: Fdm, airspeed_kt: float, gamma_deg: float = 0.0, heading_deg: floa
     if F_e.shape != (2, 3) or not np.all(np.isfinite(F_e)):
         raise ValueError(f"hook_force_e_lb = {F_e!r} must be a finite 2x3 array (lb, forward then rear hook, E)")
     hook_objs = [HookForce(fdm, n) for n in hooks]
-    psi = math.radians(heading_deg)
+    psi = deg_to_rad(heading_deg)
     n_eval = 0
 
     def apply(x: np.ndarray) -> np.ndarray:
@@ -94,7 +94,7 @@ def trim(fdm: Fdm, airspeed_kt: float, gamma_deg: float = 0.0, heading_deg: floa
         n_eval += 1
         for name, val in zip(TRIM_CONTROLS, x[:4]):
             fdm.set(name, val)
-        theta, phi = math.radians(x[4]), math.radians(x[5])
+        theta, phi = deg_to_rad(x[4]), deg_to_rad(x[5])
         set_flight_condition(fdm, airspeed_kt, gamma_deg, heading_deg, theta, phi, altitude_ft)
         R_eb = dcm_l_to_e(psi, theta, phi)  # E is the local NED frame here
         for h, F in zip(hook_objs, F_e):

@@ -10,6 +10,8 @@ import math
 import numpy as np
 from numba import njit
 
+from ..units import in_to_ft
+
 FWD, REAR = 0, 1
 CABLE_HOOK = np.array([REAR, REAR, FWD, FWD], dtype=np.int64)
 
@@ -22,4 +24,4 @@ def hook_force_angles(fx, fy, fz):
 
 def tunnel_hook_positions_e_ft(hook_separation_in: float, rear_hook_raise_in: float) -> np.ndarray:
     """(2, 3) nominal hook positions in the tunnel frame E: forward hook at the origin, rear hook aft and raised."""
-    return np.array([[0.0, 0.0, 0.0], [-hook_separation_in / 12.0, 0.0, -rear_hook_raise_in / 12.0]])
+    return np.array([[0.0, 0.0, 0.0], [-in_to_ft(hook_separation_in), 0.0, -in_to_ft(rear_hook_raise_in)]])
