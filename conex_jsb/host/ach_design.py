@@ -16,6 +16,7 @@ from typing import Callable, Sequence
 import numpy as np
 
 from conex_jsb.config import Config
+from conex_jsb.units import rad_to_deg
 
 
 def flight_models(cfg: Config, airspeeds_kt: Sequence[float], progress: Callable[[int, int], None] | None = None):
@@ -126,7 +127,7 @@ def bode_figure(settings, model, path, isolated_settings=None):
     for label, sys, s, color in curves:
         resp = np.asarray(loop_tf(s, ach_plant(sys, s.measurement))(1j * w)).reshape(-1)
         a1.semilogx(w, 20 * np.log10(np.abs(resp)), color=color, label=label)
-        a2.semilogx(w, np.mod(np.degrees(np.angle(resp)), 360.0) - 360.0, ".", ms=1.5, color=color)  # (-360, 0]
+        a2.semilogx(w, np.mod(rad_to_deg(np.angle(resp)), 360.0) - 360.0, ".", ms=1.5, color=color)  # (-360, 0]
     a1.axhline(0.0, color="0.6", lw=0.8)
     a1.set_ylabel("|L|, dB")
     a2.set_ylabel("phase L, deg (mod 360)")

@@ -32,6 +32,7 @@ import numpy as np
 
 from conex_jsb.load.linearize import INPUTS, OUTPUTS as LOAD_OUTPUTS, OUTPUT_INDEX, REL_STEP
 from conex_jsb.load.model import N_OUTPUTS, N_STATES, STATE_TABLE, active_states, system_derivs, system_outputs
+from conex_jsb.units import ft_to_in, rad_to_deg
 
 AC_STATES = ("ac_x_ft", "ac_y_ft", "ac_z_ft", "ac_u_fps", "ac_v_fps", "ac_w_fps", "ac_p_radps", "ac_q_radps",
              "ac_r_radps", "ac_phi_rad", "ac_theta_rad", "ac_psi_rad")
@@ -139,12 +140,12 @@ class _Evaluator:
         f = fdm
         a0 = f.airframe_state()
         self.r0_e = a0.r_e_ft.copy()
-        self.lat0_deg = math.degrees(f.get("lat_geod_rad"))
-        self.lon0_deg = math.degrees(f.get("lon_rad"))
+        self.lat0_deg = rad_to_deg(f.get("lat_geod_rad"))
+        self.lon0_deg = rad_to_deg(f.get("lon_rad"))
         self.h0_ft = f.get("h_sl_ft")
         self.ac0 = self.read_aircraft()
         self.x_load0 = load.x.copy()
-        self.y0_in = load.hooks[0].location_struct_in()[1] - 12.0 * self.x_load0[-1]
+        self.y0_in = load.hooks[0].location_struct_in()[1] - ft_to_in(self.x_load0[-1])
         self.F_trim_e = load.last_hook_force_e_lb.copy()
         self.setpoints0 = {p[3]: f.get(p[3]) for p in AUTOPILOT_PIDS}
         ap = host_section()["autopilot"]
@@ -211,7 +212,7 @@ class _Evaluator:
         R_eb = f.airframe_state().R_eb
         for h, F in zip(load.hooks, F_e):
             h.set_force_b_lb(R_eb.T @ F)
-        load.hooks[0].set_location_y_in(self.y0_in + (0.0 if self.lock else 12.0 * x_load[-1]))
+        load.hooks[0].set_location_y_in(self.y0_in + (0.0 if self.lock else ft_to_in(x_load[-1])))
         f.run_ic()
         f.run_ic()      # run_ic evaluates the systems before the auxiliary values of the new state: twice
         a = f.airframe_state()
