@@ -14,11 +14,7 @@ PACKAGE = Path(__file__).resolve().parents[1] / "conex_jsb"
 GENERATED = {"telemetry/mavlink/conex_dialect.py"}          # pymavlink's generated dialect (text, not code)
 
 ALLOWED = {
-    "host/coupling.py",
     "load/aero.py",
-    "load/equilibrium.py",
-    "sim/batch.py",
-    "control/schedule.py",
     "telemetry/mavlink/streamer.py",
     "validation/synthetic.py",
 }

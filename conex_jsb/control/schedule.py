@@ -21,6 +21,7 @@ import numpy as np
 from scipy.optimize import minimize
 
 from ..config import Config
+from ..units import rad_to_deg
 from .blocks import LaggedFeedbackACH, lagged_feedback_tf
 from .design import OSCILLATORY_IMAG_RAD_S, ach_plant, min_damping
 from .settings import AchSettings, DesignSettings, ach_settings, design_settings
@@ -123,7 +124,7 @@ class DesignProblem:
         loop = c * self.p_jw
         mag = np.abs(loop)
         cross = np.nonzero(np.diff(np.sign(mag - 1.0)))[0]
-        pms = [(math.degrees(np.angle(-loop[i])) + 180.0) % 360.0 - 180.0 for i in cross]
+        pms = [(rad_to_deg(np.angle(-loop[i])) + 180.0) % 360.0 - 180.0 for i in cross]
         min_pm = min((abs(p) for p in pms), default=180.0)
         travel = float(np.max(np.abs(c)) * f.disturbance_roll_rad)
         rate = float(np.max(np.abs(c) * _GRID_RAD_S) * f.disturbance_roll_rad)

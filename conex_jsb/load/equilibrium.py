@@ -14,6 +14,7 @@ import numpy as np
 from numba import njit
 
 from ..errors import TrimError
+from ..units import rad_to_deg
 from .model import I_CN, I_HOOK, IX, N_STATES, LoadModel, system_derivs
 
 POSE = np.array([IX["x_ft"], IX["y_ft"], IX["z_ft"], IX["psi_rad"], IX["theta_rad"], IX["phi_rad"]])
@@ -136,7 +137,7 @@ def static_equilibrium(model: LoadModel, airspeed_fps: float, y_hook_ft: float =
     for v in speeds:
         x[I_HOOK] = y_hook_ft
         x = _solve_one(model, x, float(v), y_hook_ft, tol)
-    x[I_CN] = math.degrees(model.outputs(x, (y_hook_ft, airspeed_fps))["beta_rad"])
+    x[I_CN] = rad_to_deg(model.outputs(x, (y_hook_ft, airspeed_fps))["beta_rad"])
     x[I_CN + 1] = 0.0
     res = np.abs(model.derivatives(0.0, x, (y_hook_ft, airspeed_fps))[ACCEL])
     weight, mass = model.weight_lb, model.params.mass_slug
