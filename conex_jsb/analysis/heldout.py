@@ -8,7 +8,6 @@ ones run tunnel simulations (full scale, the LCO seeded by a 3 deg yaw offset, a
 
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -17,13 +16,22 @@ from ..config import Config
 from ..sim.inputs import AirspeedSchedule, HookInput
 from ..sim.job import channels_by_quantity
 from ..sim.run import simulate_tunnel
-from ..units import kt_to_fps
+from ..units import deg_to_rad, kt_to_fps, rad_to_deg
 from .lco import lco_analysis
 
-LCO_PERTURB = {"psi_rad": math.radians(3.0)}
+LCO_PERTURB = {"psi_rad": deg_to_rad(3.0)}
 ACH_PERTURB = {"psi_rad": 0.05}   # seeds the LCO before the ACH is switched on
 ACH_ON_S = 90.0                   # the open-loop LCO has settled by then at the paper's speeds
 ACH_MIN_LCO_DEG = 2.0             # a cut is judged only on a developed LCO: psi and phi above this before switch-on
+PRINTED_EQ5_DT_S = 0.002          # RK4 step for eq. (5) as printed: its filter has a fast real pole, -1/(b2' ...)
+                                  # ~ -770 1/s at 80 kt and ~ -1000 1/s at 105 kt; RK4 is stable for |lambda dt| < 2.78,
+                                  # so the default 0.01 s diverges at once (measured: at 0.04 s of an 80 kt run)
+
+
+def printed_eq5(cfg: Config) -> Config:
+    """``cfg`` with the unsteady yaw moment in eq. (5)'s printed form (``aero.unsteady_yaw.scaling = "printed"``),
+    integrated with a step its fast filter pole allows (``PRINTED_EQ5_DT_S``): the held-out checks of that form."""
+    return cfg.replace({"aero.unsteady_yaw.scaling": "printed", "sim.dt_s": min(cfg.sim.dt_s, PRINTED_EQ5_DT_S)})
 
 
 @dataclass
@@ -94,7 +102,7 @@ def ach_cut(cfg: Config, airspeed_kt: float, on_s: float = ACH_ON_S, after_s: fl
 
     def amp(name, t0, t1):
         m = (r.t_s >= t0) & (r.t_s < t1)
-        return float(np.degrees(0.5 * np.ptp(r.output(name)[m])))
+        return float(rad_to_deg(0.5 * np.ptp(r.output(name)[m])))
     out = {"airspeed_kt": airspeed_kt, "gains": (ach.k_ft_per_rad, ach.zeta, ach.omega_rad_s),
            "y_cmd_max_ft": float(np.max(np.abs(r.output("y_cmd_ft")))), "travel_limit_ft": ach.travel_limit_ft,
            "y_cmd_before_on_ft": float(np.max(np.abs(r.output("y_cmd_ft")[r.t_s < on_s])))}

@@ -16,10 +16,10 @@ from ..config import Config, load_config
 from ..sim.inputs import AirspeedSchedule, HookInput
 from ..sim.job import channels_by_quantity
 from ..sim.run import simulate_tunnel
-from ..units import kt_to_fps
+from ..units import deg_to_rad, kt_to_fps
 from .freqresp import cifer_cost, frequency_response, model_response
 from .lco import lco_analysis
-from .linearize import linearize
+from ..load.linearize import linearize
 from .modes import find_mode, modes
 from .plots import plot_eigenvectors, plot_frf, plot_locus, plot_lco, plot_trim
 from .sweep import locus_table, modal_sweep, onset_airspeed_kt
@@ -87,9 +87,11 @@ def compute(cfg: Config, out_dir: Path, quick: bool = False) -> tuple[list[Row],
     facts["roll_yaw_onset_kt"] = onset
     rows.append(Row("roll-yaw mode turns unstable", "50 kt", f"{onset:.1f} kt" if onset else "never",
                     f"{onset - 50:+.1f} kt" if onset else "-",
-                    "the unstable roll-yaw mode comes from the lag of the unsteady yaw moment (paper eqs. 4-5, "
-                    "paper data) against the sling's yaw stiffness, which depends on the estimated cable curve "
-                    "and damping"))
+                    "the lag of the unsteady yaw moment (paper eqs. 4-5, paper data) is the only destabilising "
+                    "term (with the static moment alone the mode is damped), and ours is too small and nearly flat "
+                    "in speed; what settles it: ref. [5]'s time base, or a forced yaw oscillation in the tunnel "
+                    "(the yaw moment's phase against psi at 1-5 rad/s); see \"Why the paper's limit cycle is "
+                    "missed\""))
     lin91 = linearize(cfg, 91.0)
     m91 = modes(lin91)
     plot_eigenvectors([find_mode(m91, n) for n in ("lateral pendulum", "roll-yaw coupled")],
@@ -122,7 +124,7 @@ def compute(cfg: Config, out_dir: Path, quick: bool = False) -> tuple[list[Row],
     lco_cfg = cfg.replace({"sim.sample_rate_hz": 50.0})
     lco_rows = []
     for v in speeds:
-        run = simulate_tunnel(lco_cfg, AirspeedSchedule(kt_to_fps(v)), duration, perturb={"psi_rad": math.radians(3)})
+        run = simulate_tunnel(lco_cfg, AirspeedSchedule(kt_to_fps(v)), duration, perturb={"psi_rad": deg_to_rad(3)})
         res = lco_analysis(run.t_s, channels_by_quantity(run), window)
         lco_rows.append({"airspeed_kt": v, **res.as_dict()})
     plot_lco(lco_rows, fig_dir / "fig08_lco.png")
@@ -138,8 +140,11 @@ def compute(cfg: Config, out_dir: Path, quick: bool = False) -> tuple[list[Row],
             rows.append(Row(f"LCO amplitude at {v:.0f} kt", f"psi {psi_p}, phi {phi_p} deg",
                             f"psi {a['psi']:.1f}, phi {a['phi']:.1f} deg",
                             f"psi {a['psi'] - psi_p:+.1f}, phi {a['phi'] - phi_p:+.1f} deg",
-                            "the LCO saturates where the diagonal cables go slack; its size depends on the "
-                            "estimated cable curve, damping and drag, and on the tunnel's cable hysteresis"))
+                            "the cycle saturates where the rear cable pair collapses, so it follows the rear "
+                            "cables' trim tension and falls with airspeed where the tunnel's rises; what settles "
+                            "it: T1..T4 through the 80 kt cycle at >= 200 Hz with psi (the tension swing per "
+                            "degree of yaw) and the data of the paper's Fig. 10; see \"Why the paper's limit "
+                            "cycle is missed\""))
     r78 = by_v.get(80.0) or lco_rows[-1]
     rows.append(Row("roll-yaw relative phase; pitch at twice the LCO frequency", "180 deg; yes (from 78 kt)",
                     f"{r78['roll_yaw_phase_deg']:.0f} deg; {'yes' if r78['pitch_at_twice_lateral'] else 'no'} "
@@ -193,13 +198,15 @@ def _fmt(v, digits: int = 3) -> str:
 
 
 def compute_calibration(cal: dict, out_dir: Path, quick: bool = False) -> dict:
-    """Each target and held-out number on the reference presets (before) and the defaults (after)."""
+    """Each target and held-out number on the reference presets (before), the defaults (after) and the defaults
+    with eq. (5) as printed (printed; MODEL.md: offered for comparison)."""
     from .calibrate import Target, measure
-    from .heldout import held_out_checks
+    from .heldout import held_out_checks, printed_eq5
     from .plots import plot_lco
     targets = [Target(r["target"], r["paper"], r["tolerance"], *_target_fields(r["target"])) for r in cal["targets"]]
     cfgs = {"before": (load_config("conex-2k-reference"), load_config("conex-4k-reference")),
-            "after": (load_config("conex-2k"), load_config("conex-4k"))}
+            "after": (load_config("conex-2k"), load_config("conex-4k")),
+            "printed": (printed_eq5(load_config("conex-2k")), printed_eq5(load_config("conex-4k")))}
     out: dict = {"targets": {}, "held_out": {}, "lco": {}}
     for when, (c2, c4) in cfgs.items():
         out["targets"][when] = measure(c2, targets)
@@ -211,6 +218,11 @@ def compute_calibration(cal: dict, out_dir: Path, quick: bool = False) -> dict:
              band_rad_s=(cal["held_out"]["lco_frequency_rad_s"]["low"], cal["held_out"]["lco_frequency_rad_s"]["high"]),
              rows_4k=out["lco"]["after"]["lco_4k"])
     return out
+
+
+def printed_dt_s() -> float:
+    from .heldout import PRINTED_EQ5_DT_S
+    return PRINTED_EQ5_DT_S
 
 
 def _target_fields(name: str):
@@ -255,18 +267,31 @@ def render_calibration(cal: dict, measured: dict) -> str:
               + (("Left out of the covariance (a jump nearby: python-control's margin pick changes crossover): "
                   + ", ".join(f"`{n}`" for n in nod) + ".") if nod else ""), "",
               "### Targets (fitted), before and after", "",
-              "| target | paper | aim | before | after | within aim (after) |", "|---|---|---|---|---|---|"]
+              "| target | paper | aim | before | after | within aim (after) |"
+              + (" eq. (5) as printed (after) |" if "printed" in measured["targets"] else ""),
+              "|---|---|---|---|---|---|" + ("---|" if "printed" in measured["targets"] else "")]
     for r in cal["targets"]:
         b, a = measured["targets"]["before"][r["target"]], measured["targets"]["after"][r["target"]]
         ok = math.isfinite(a) and abs(a - r["paper"]) <= r["tolerance"]
+        p = measured["targets"].get("printed", {}).get(r["target"])
         lines.append(f"| {r['target']} | {r['paper']:g} | {r['tolerance']:.3g} | {_fmt(b)} | {_fmt(a)} | "
-                     f"{'yes' if ok else '**no**'} |")
+                     f"{'yes' if ok else '**no**'} |" + ("" if p is None else f" {_fmt(p)} |"))
+    printed = measured["held_out"].get("printed")
     lines += ["", "### Held-out checks (never fitted), before and after", "",
-              "| check | paper (aim) | before | after | within (after) |", "|---|---|---|---|---|"]
+              "| check | paper (aim) | before | after | within (after) |"
+              + (" eq. (5) as printed (after) |" if printed else ""),
+              "|---|---|---|---|---|" + ("---|" if printed else "")]
     after = {c.name: c for c in measured["held_out"]["after"]}
+    pr = {c.name: c for c in printed} if printed else {}
     for c in measured["held_out"]["before"]:
         a = after[c.name]
-        lines.append(f"| {c.name} | {c.paper} | {c.detail} | {a.detail} | {'yes' if a.within else '**no**'} |")
+        lines.append(f"| {c.name} | {c.paper} | {c.detail} | {a.detail} | {'yes' if a.within else '**no**'} |"
+                     + (f" {pr[c.name].detail} ({'within' if pr[c.name].within else '**miss**'}) |" if pr else ""))
+    if printed:
+        lines += ["", "The last column: the defaults with `aero.unsteady_yaw.scaling = \"printed\"` (the paper's eq. 5 as "
+                  "printed, MODEL.md's comparison option; its targets' cost in the calibration was indistinguishable), "
+                  f"run with a {1000 * printed_dt_s():.0f} ms step: its filter has a fast real pole (about -770 1/s at "
+                  "80 kt) that the default 10 ms step cannot integrate."]
     lines += ["", "![LCO against airspeed](figures/calibration_lco.png)", ""]
     if cal.get("front"):
         lines += ["### Which targets pull against the roll-yaw growth", "",
