@@ -569,7 +569,7 @@ def _attribute(t_s, channels, cfg: Config, settings: Settings, effects, progress
     steps: list[Step] = []
     n_workers = _worker_count(settings)
     from .proposal import propose
-    band = float(cfg.section("validation").get("spectrum_band_max_rad_s", 30.0))
+    band = float(cfg.value("validation.spectrum_band_max_rad_s"))
     stand_in = None
     frame = Frame(problem, applied, n_workers)
     baseline_frame = frame

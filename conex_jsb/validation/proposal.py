@@ -36,7 +36,7 @@ from scipy import stats
 from numba import njit
 
 from ..effects.base import apply_sensors
-from ..load.model import N_OUTPUTS, N_STATES, OUTPUT_NAMES, STATE_TABLE, LoadModel, system_derivs, system_outputs
+from ..load.model import I_HOOK, N_OUTPUTS, N_STATES, OUTPUT_NAMES, STATE_TABLE, LoadModel, system_derivs, system_outputs
 from .residuals import dominant_line, periodogram
 
 AXES = ("Fx", "Fy", "Fz", "L", "M", "N")
@@ -96,7 +96,7 @@ def cable_strains(model: LoadModel, states: np.ndarray) -> np.ndarray:
     for c in range(4):
         h = int(kp.cable_hook[c])
         lift = states[:, 9:12] + rot @ kp.r_lift_l_ft[c]
-        hook = hooks.r0_e_ft[h] + (np.outer(states[:, -1], hooks.lat_axis_e) if h == 0 else 0.0)
+        hook = hooks.r0_e_ft[h] + (np.outer(states[:, I_HOOK], hooks.lat_axis_e) if h == 0 else 0.0)
         out[:, c] = np.linalg.norm(lift - hook, axis=1) / model.length_ft[c] - 1.0
     return out
 
