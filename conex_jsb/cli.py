@@ -169,8 +169,7 @@ def _cmd_tunnel(args) -> int:
     from .telemetry.cli import TelemetryError, telemetry_session
     meta = {"config": cfg.to_dict(), "load_name": cfg.load_name, "mode": "tunnel"}
     try:
-        # the open-loop run computes its chunks in a nogil numba kernel; controllers step in Python
-        with telemetry_session(args, cfg, meta, releases_gil=not job.controllers) as tel, \
+        with telemetry_session(args, cfg, meta) as tel, \
                 (bar or contextlib.nullcontext()):
             result = run_tunnel_job(job, args.out, progress, on_rows=tel.chunk if tel else None,
                                     on_control_step=tel.control_step if tel else None)

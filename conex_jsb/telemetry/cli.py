@@ -1,7 +1,7 @@
 """Command-line pieces of the telemetry, for conex_jsb/cli.py to wire in:
 
-* ``add_telemetry_args(parser)``: ``--mavlink [URL]``, ``--mavlink-signing-key FILE``, ``--mcap FILE``
-  on ``tunnel``, ``fly`` and ``sweep``;
+* ``add_telemetry_args(parser)``: ``--mavlink [URL]``, ``--mavlink-signing-key FILE``, ``--mcap FILE``,
+  ``--realtime FACTOR``, ``--foxglove [HOST:PORT]`` on ``tunnel``, ``fly`` and ``sweep``;
 * ``sinks_from_args(args, cfg)``: the sinks those options ask for;
 * ``add_monitor_parser(subparsers)``: ``conex-jsb monitor``;
 * ``add_log_parser(subparsers)``: ``conex-jsb log recover|export|info``.
@@ -20,9 +20,9 @@ if TYPE_CHECKING:
     from .feed import Feeder
 
 from .settings import TelemetryConfigError, load_settings
-from .sink import FanoutSink
 
 DEFAULT_TARGET = "udpout:127.0.0.1:14550"
+DEFAULT_LIVE = "127.0.0.1:8765"
 
 
 def add_telemetry_args(parser: argparse.ArgumentParser) -> None:
@@ -34,6 +34,9 @@ def add_telemetry_args(parser: argparse.ArgumentParser) -> None:
     g.add_argument("--mcap", metavar="FILE", default=None, help="log the run to FILE (MCAP, for Foxglove)")
     g.add_argument("--realtime", metavar="FACTOR", type=float, default=None,
                    help="pace the telemetry at FACTOR x real time (1 = real time), to watch a run live")
+    g.add_argument("--foxglove", metavar="HOST:PORT", nargs="?", const=DEFAULT_LIVE, default=None,
+                   help=f"with --realtime: serve the log's channels live to the Foxglove app (WebSocket, "
+                        f"default {DEFAULT_LIVE})")
 
 
 def sinks_from_args(args: argparse.Namespace, cfg: Any = None, suffix: str | None = None,
@@ -45,22 +48,28 @@ def sinks_from_args(args: argparse.Namespace, cfg: Any = None, suffix: str | Non
     from ..outfile import check_output
 
     sinks: list = []
-    if getattr(args, "mcap", None):
+    live = getattr(args, "foxglove", None)
+    if live and not getattr(args, "realtime", None):
+        raise ValueError(f"--foxglove {live} needs --realtime FACTOR: an unpaced run is over before a viewer sees it")
+    if getattr(args, "mcap", None) or live:
         from .mcap.writer import McapSink  # imported on use: a run without telemetry loads neither
-        path = Path(args.mcap)
-        if suffix:
-            path = path.with_name(path.stem + suffix + path.suffix)
-        check_output(path, "--mcap")          # a missing folder is an error, never created
-        sinks.append(McapSink(path, settings.mcap, slack_threshold_lb=settings.mavlink.slack_threshold_lb))
+        path = None
+        if getattr(args, "mcap", None):
+            path = Path(args.mcap)
+            if suffix:
+                path = path.with_name(path.stem + suffix + path.suffix)
+            check_output(path, "--mcap")          # a missing folder is an error, never created
+        if live:
+            from .mcap.live import LiveServer, parse_address
+            parse_address(live)
+            live = LiveServer(live)
+            print(f"serving the run live for Foxglove at ws://{live.address}", file=sys.stderr, flush=True)
+        sinks.append(McapSink(path, settings.mcap, slack_threshold_lb=settings.mavlink.slack_threshold_lb, live=live))
     if getattr(args, "mavlink", None):
         from .mavlink.streamer import MavlinkSink
         sinks.append(MavlinkSink(args.mavlink, settings.mavlink,
                                  signing_key_file=getattr(args, "mavlink_signing_key", None)))
     return sinks
-
-
-def fanout(sinks: list) -> FanoutSink:
-    return FanoutSink(sinks)
 
 
 class TelemetryError(ValueError):
@@ -69,7 +78,7 @@ class TelemetryError(ValueError):
 
 @contextlib.contextmanager
 def telemetry_session(args: argparse.Namespace, cfg: Any, meta: Mapping[str, Any] | None = None,
-                      suffix: str | None = None, releases_gil: bool = False) -> Iterator["Feeder | None"]:
+                      suffix: str | None = None) -> Iterator["Feeder | None"]:
     """The telemetry of one run, or None when no telemetry option was given::
 
         with telemetry_session(args, cfg, {"config": cfg.to_dict(), "load_name": cfg.load_name}) as tel:
@@ -77,15 +86,13 @@ def telemetry_session(args: argparse.Namespace, cfg: Any, meta: Mapping[str, Any
             ... tel.event(t_s, "divergence", text) ...
 
     The log is closed (and MAVLink stopped) however the block ends, so a
-    diverged run keeps what was recorded. Bad options raise TelemetryError.
-    ``releases_gil``: the simulation computes its chunks without the GIL (the
-    tunnel's numba kernel), so ``[telemetry.writer] mode = "auto"`` writes from
-    a thread; otherwise from a writer process."""
+    diverged run keeps what was recorded. Bad options raise TelemetryError. The outputs are written from
+    one writer thread (feed.py)."""
     try:
         settings = load_settings(cfg)
     except (TelemetryConfigError, ValueError) as exc:
         raise TelemetryError(str(exc)) from exc
-    if not (getattr(args, "mcap", None) or getattr(args, "mavlink", None)):
+    if not (getattr(args, "mcap", None) or getattr(args, "mavlink", None) or getattr(args, "foxglove", None)):
         yield None              # no telemetry asked for: its writers are neither imported nor set up
         return
     from .feed import Feeder
@@ -93,7 +100,7 @@ def telemetry_session(args: argparse.Namespace, cfg: Any, meta: Mapping[str, Any
 
     try:
         sinks = sinks_from_args(args, cfg, suffix, settings)
-    except (SigningKeyError, TelemetryConfigError, ValueError, OSError) as exc:
+    except (SigningKeyError, TelemetryConfigError, ValueError, OSError, RuntimeError) as exc:
         raise TelemetryError(str(exc)) from exc
     if not sinks:
         yield None
@@ -102,9 +109,7 @@ def telemetry_session(args: argparse.Namespace, cfg: Any, meta: Mapping[str, Any
         print("warning: --mavlink without --realtime: the run is not paced, so a ground station receives the "
               "messages in bursts as fast as the simulation makes them (one set per simulated chunk of a tunnel "
               "run); add --realtime 1 to watch it live", file=sys.stderr)
-    writer = settings.writer
-    mode = writer.mode if writer.mode != "auto" else ("thread" if releases_gil else "process")
-    feeder = Feeder(sinks, realtime_factor=getattr(args, "realtime", None), mode=mode, writer=writer)
+    feeder = Feeder(sinks, realtime_factor=getattr(args, "realtime", None), writer=settings.writer)
     try:
         feeder.open(dict(meta or {}))
     except OSError as exc:

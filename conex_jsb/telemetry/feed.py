@@ -1,18 +1,39 @@
-"""Feeding simulation output to telemetry sinks.
+"""Feeding simulation output to telemetry sinks, from a writer thread.
 
-The simulation records arrays (``RunResult``: ``t_s``, ``outputs`` in
-OUTPUT_NAMES order, internal units). ``columns_of`` turns them into the
-MODEL.md columns (``phi_deg`` ...), ``samples`` walks them row by row, and
-``Feeder`` hands rows to sinks, chunk by chunk as the simulation produces them,
-optionally paced to a multiple of real time (for watching a run live; pacing
-waits on the clock, never on the network)."""
+The simulation records arrays (``RunResult``: ``t_s``, ``outputs`` in OUTPUT_NAMES order, internal units).
+``columns_of`` turns them into the MODEL.md columns (``phi_deg`` ...). ``Feeder`` hands them to the sinks
+(MCAP, MAVLink) through one writer thread (``WriterThread``), chunk by chunk as the simulation produces
+them, optionally paced to a multiple of real time (for watching a run live; pacing waits on the clock,
+never on the network).
+
+The writer thread is the one writer mode. Beside the tunnel's numba kernel (``nogil=True``) it renders
+(numba, ``nogil``), compresses (zstd releases the GIL) and writes one chunk while the next is computed;
+beside a JSBSim host flight (which holds the GIL) its work is small against the flight's (20 Hz rows).
+
+* Errors surface where they belong: the sinks are opened in the caller's thread (a bad path or target fails
+  at once); a failing sink is dropped and reported in ``errors``, the run goes on; a writer thread that
+  ended (killed by an error of its own) is reported, later output dropped, the run goes on.
+* Order: chunks and events go through one queue, so the log holds them in the simulation's order.
+* Crash safety: the MCAP sink flushes every ``flush_interval_s``; the queue is bounded (``queue_chunks``),
+  a simulation that outruns its writer waits for room, so a SIGKILL loses the unflushed second plus the
+  few chunks queued.
+"""
 from __future__ import annotations
 
+import queue
+import threading
 import time
 from types import SimpleNamespace
-from typing import Any, Iterable, Iterator, Mapping
+from typing import Any, Iterable, Mapping
 
 import numpy as np
+
+from .sink import ColumnsSink, FanoutSink, n_rows
+
+_STOP = object()
+#: Paced, the rows due within this much wall time go to the sinks together (half the period of the fastest
+#: MAVLink message, ATTITUDE at 50 Hz, so its wall-clock throttle never skips a due message).
+FRAME_S = 0.01
 
 
 def columns_of(t_s: np.ndarray, outputs: np.ndarray, extra: Mapping[str, np.ndarray] | None = None
@@ -27,58 +48,99 @@ def columns_of(t_s: np.ndarray, outputs: np.ndarray, extra: Mapping[str, np.ndar
     return cols
 
 
-def preload() -> None:
-    """Import what ``columns_of`` needs (before a writer process forks)."""
-    from ..runfile import columns_from_internal  # noqa: F401
-    from ..sim.job import channels_by_quantity  # noqa: F401
+class WriterThread(ColumnsSink):
+    """``sinks`` behind one sink, written from a thread (see the module)."""
 
+    def __init__(self, sinks: Iterable[Any], max_chunks: int = 4, close_timeout_s: float = 30.0):
+        self.fan = FanoutSink(sinks)
+        self.close_timeout_s = close_timeout_s
+        self.cpu_s: float | None = None            # the writer thread's CPU time, after close
+        self._queue: queue.Queue = queue.Queue(maxsize=max_chunks)
+        self._thread: threading.Thread | None = None
+        self._errors: list[str] = []
 
-def samples(columns: Mapping[str, np.ndarray]) -> Iterator[dict[str, float]]:
-    from .sink import rows_of
+    @property
+    def sinks(self) -> list:
+        return self.fan.sinks
 
-    return rows_of(columns)
+    @property
+    def errors(self) -> list[str]:
+        return self.fan.errors + self._errors
+
+    def open(self, meta: Mapping[str, Any]) -> None:
+        self.fan.open(meta)
+        self._thread = threading.Thread(target=self._run, name="telemetry-writer", daemon=True)
+        self._thread.start()
+
+    def _run(self) -> None:
+        cpu0 = time.thread_time()
+        try:
+            while (item := self._queue.get()) is not _STOP:
+                kind, args = item
+                if kind == "chunk":
+                    self.fan.write_columns(columns_of(*args))
+                elif kind == "columns":
+                    self.fan.write_columns(args)
+                else:
+                    self.fan.event(*args)
+        except BaseException as exc:               # not a sink's error (FanoutSink keeps those): the thread's own
+            self._errors.append(f"telemetry writer thread: {type(exc).__name__}: {exc}")
+        finally:
+            self.cpu_s = time.thread_time() - cpu0
+
+    def _put(self, item) -> None:
+        """Queue ``item``, waiting while the queue is full; dropped (and said once) if the thread has ended."""
+        while self._thread is not None and self._thread.is_alive():
+            try:
+                self._queue.put(item, timeout=0.1)
+                return
+            except queue.Full:
+                continue
+        if self._thread is not None and not any("ended early" in e for e in self._errors):
+            self._errors.append("telemetry writer thread ended early; later output was dropped")
+
+    def chunk(self, t_s: np.ndarray, outputs: np.ndarray, extra: Mapping[str, np.ndarray] | None = None) -> None:
+        """A chunk of recorded rows as the simulation recorded them (copied: the caller may reuse its arrays)."""
+        extra = None if extra is None else {k: np.array(v, dtype=float) for k, v in extra.items()}
+        self._put(("chunk", (np.array(t_s, dtype=float), np.array(outputs, dtype=float), extra)))
+
+    def write_columns(self, columns: Mapping[str, Any]) -> None:
+        self._put(("columns", {k: np.array(v, dtype=float) for k, v in columns.items()}))
+
+    def event(self, t_s: float, kind: str, text: str) -> None:
+        self._put(("event", (t_s, kind, text)))
+
+    def close(self) -> None:
+        """End of input: the thread writes what is queued; then the sinks close (files finished, MAVLink
+        stopped). Waits at most ``close_timeout_s`` for the thread."""
+        if self._thread is None:
+            return
+        if self._thread.is_alive():
+            try:
+                self._queue.put(_STOP, timeout=self.close_timeout_s)
+            except queue.Full:
+                pass
+            self._thread.join(self.close_timeout_s)
+        if self._thread.is_alive():
+            self._errors.append(f"telemetry writer thread still busy after {self.close_timeout_s:g} s; "
+                                "the log holds what it flushed")
+        self._thread = None
+        self.fan.close()
 
 
 class Feeder:
-    """Sinks fed chunk by chunk: ``open(meta)``, ``chunk(t_s, outputs)`` as
-    often as the simulation has new rows, ``close()``.
+    """Sinks fed chunk by chunk: ``open(meta)``, ``chunk(t_s, outputs)`` as often as the simulation has new
+    rows (or ``sink.write(sample)`` per row), ``close()``. ``realtime_factor``: rows are handed over when the
+    wall clock reaches their time / factor. ``writer`` (WriterSettings) tunes the writer thread."""
 
-    ``mode`` (unpaced runs; ``[telemetry.writer] mode``, settings.WRITER_MODES
-    without ``auto``, which telemetry_session resolves): ``"thread"``, the sinks
-    run in a writer thread (threaded.py) and ``chunk`` only queues a copy of the
-    raw rows; ``"process"`` (where fork exists), in a writer process
-    (worker.py) and ``chunk`` copies the rows into its ring; ``"inline"``, in
-    the caller's thread.
-    ``writer`` (WriterSettings) tunes them."""
-
-    def __init__(self, sinks: Iterable[Any], realtime_factor: float | None = None,
-                 writer: Any = None, mode: str = "inline"):
-        from . import worker
-        from .sink import FanoutSink
-        from .threaded import ThreadSink
-
+    def __init__(self, sinks: Iterable[Any], realtime_factor: float | None = None, writer: Any = None):
+        sinks = list(sinks)
+        kw = {} if writer is None else {"max_chunks": writer.queue_chunks, "close_timeout_s": writer.close_timeout_s}
+        self.sink = WriterThread(sinks, **kw)
         self.realtime_factor = realtime_factor
-        if mode not in ("thread", "process", "inline"):
-            raise ValueError(f"writer mode {mode!r}: expected thread, process or inline")
-        if realtime_factor:
-            mode = "inline"                     # paced: row by row against the clock, here
-        if mode == "process" and worker.available():
-            kw = {} if writer is None else {"max_batch_rows": writer.max_batch_rows,
-                                            "batch_wait_s": writer.batch_wait_s,
-                                            "close_timeout_s": writer.close_timeout_s}
-            self.sink = worker.ProcessSink(sinks, **kw)
-        elif mode == "thread":
-            kw = {} if writer is None else {"max_chunks": writer.queue_chunks,
-                                            "close_timeout_s": writer.close_timeout_s}
-            self.sink = ThreadSink(sinks, **kw)
-        else:
-            self.sink = FanoutSink(sinks)
         self._t0_paced: float | None = None
         self.samples_written = 0
-        self._mavlink = None
-        if realtime_factor:
-            from .mavlink.streamer import MavlinkSink
-            self._mavlink = next((s for s in self.sink.sinks if isinstance(s, MavlinkSink)), None)
+        self._mavlink = next((s for s in sinks if hasattr(s, "control_step")), None) if realtime_factor else None
 
     @property
     def control_step(self):
@@ -94,35 +156,35 @@ class Feeder:
         self.sink.open(meta)
 
     def chunk(self, t_s: np.ndarray, outputs: np.ndarray, extra: Mapping[str, np.ndarray] | None = None) -> None:
-        raw = getattr(self.sink, "chunk", None)
-        if raw is not None:                   # a writer thread or process: it makes the columns
-            raw(t_s, outputs, extra)
+        if not self.realtime_factor:                   # the writer thread makes the columns
+            self.sink.chunk(t_s, outputs, extra)
             self.samples_written += len(t_s)
             return
         self.rows(columns_of(t_s, outputs, extra))
 
     def rows(self, columns: Mapping[str, np.ndarray]) -> None:
-        """Unpaced, the whole chunk goes to the sinks at once (``write_columns``:
-        each sink picks with numpy the rows it needs); paced, row by row."""
+        """Unpaced, the whole chunk at once; paced, the rows that fall within each ``FRAME_S`` of wall
+        time together, when the wall clock reaches the first of them."""
         f = self.realtime_factor
+        n = n_rows(columns)
         if not f:
-            from .sink import n_rows
-
-            cols = {k: np.asarray(v, dtype=float) for k, v in columns.items()}
-            n = n_rows(cols)
             if n:
-                self.sink.write_columns(cols)
+                self.sink.write_columns(columns)
                 self.samples_written += n
             return
-        for s in samples(columns):
-            if f:
-                if self._t0_paced is None:      # the clock starts at the first row, not at open (a first
-                    self._t0_paced = time.monotonic() - s["t_s"] / f   # chunk's set-up must not become a burst)
-                ahead = s["t_s"] / f - (time.monotonic() - self._t0_paced)
-                if ahead > 0:
-                    time.sleep(ahead)
-            self.sink.write(s)
-            self.samples_written += 1
+        cols = {k: np.asarray(v, dtype=float) for k, v in columns.items()}
+        t = cols["t_s"]
+        i = 0
+        while i < n:
+            if self._t0_paced is None:      # the clock starts at the first row, not at open (a first
+                self._t0_paced = time.monotonic() - t[i] / f   # chunk's set-up must not become a burst)
+            ahead = t[i] / f - (time.monotonic() - self._t0_paced)
+            if ahead > 0:
+                time.sleep(ahead)
+            j = max(i + 1, int(np.searchsorted(t, (time.monotonic() - self._t0_paced + FRAME_S) * f, "right")))
+            self.sink.write_columns({k: v[i:j] for k, v in cols.items()})
+            self.samples_written += j - i
+            i = j
 
     def event(self, t_s: float, kind: str, text: str) -> None:
         self.sink.event(t_s, kind, text)

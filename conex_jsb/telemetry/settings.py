@@ -107,18 +107,10 @@ class MonitorSettings:
     refresh_hz: float
 
 
-#: Where the telemetry is written: ``auto`` = a writer thread beside a simulation that releases the GIL (the
-#: tunnel's numba kernel), a writer process beside one that holds it (a JSBSim host flight); ``thread``,
-#: ``process`` or ``inline`` (in the simulation's own thread) for every run. Paced runs write inline.
-WRITER_MODES = ("auto", "thread", "process", "inline")
-
-
 @dataclass(frozen=True)
 class WriterSettings:
-    mode: str                   # one of WRITER_MODES
-    max_batch_rows: int
+    """The writer thread (feed.py): chunks waiting for it at most, how long closing waits for it."""
     queue_chunks: int
-    batch_wait_s: float
     close_timeout_s: float
 
 
@@ -162,21 +154,10 @@ def load_settings(cfg: Any = None, overrides: Mapping[str, Any] | None = None) -
     mc["rate_hz"] = float(mc["rate_hz"])
     for key in ("stale_link_s", "hook_force_limit_g", "lco_amplitude_limit_deg", "lco_window_s", "refresh_hz"):
         _positive(f"monitor.{key}", mo[key])
-    if wr["mode"] not in WRITER_MODES:
-        raise TelemetryConfigError(f"telemetry.writer.mode must be one of {', '.join(WRITER_MODES)}, "
-                                   f"got {wr['mode']!r}")
     if isinstance(wr["queue_chunks"], bool) or not isinstance(wr["queue_chunks"], int) or wr["queue_chunks"] < 1:
         raise TelemetryConfigError(
             f"telemetry.writer.queue_chunks must be a positive integer, got {wr['queue_chunks']!r}")
-    if isinstance(wr["max_batch_rows"], bool) or not isinstance(wr["max_batch_rows"], int) or wr["max_batch_rows"] < 1:
-        raise TelemetryConfigError(
-            f"telemetry.writer.max_batch_rows must be a positive integer, got {wr['max_batch_rows']!r}")
     wr["close_timeout_s"] = _positive("writer.close_timeout_s", wr["close_timeout_s"])
-    if isinstance(wr["batch_wait_s"], bool) or not isinstance(wr["batch_wait_s"], (int, float)) or not (
-            0 <= wr["batch_wait_s"] < mc["flush_interval_s"]):
-        raise TelemetryConfigError(f"telemetry.writer.batch_wait_s must be >= 0 and below "
-                                   f"telemetry.mcap.flush_interval_s, got {wr['batch_wait_s']!r}")
-    wr["batch_wait_s"] = float(wr["batch_wait_s"])
     return TelemetrySettings(
         writer=WriterSettings(**wr),
         mavlink=MavlinkSettings(rates_hz={k: float(v) for k, v in rates.items()}, **mv),

@@ -11,17 +11,14 @@ A run calls, in order::
 controls (a ground station, the network): implementations copy what they need
 and return.
 
-A sink may also offer ``write_columns(columns)``: a whole chunk of samples at
-once, ``{column name: 1-d float array}`` (the same columns ``write`` gets as
-keys, one row per sample, ``t_s`` increasing). It must do exactly what
-``write`` of each row in turn would do, but decides with numpy which rows each
-output needs and touches only those (``FanoutSink.write_columns`` falls back to
-``write`` per row for sinks without it).
+Every sink writes through one path, ``write_columns(columns)``: a chunk of samples,
+``{column name: 1-d float array}`` (one row per sample, ``t_s`` increasing); it decides with numpy which
+rows each output needs and touches only those. ``write(sample)`` is a chunk of one row (``ColumnsSink``).
 """
 from __future__ import annotations
 
 import math
-from typing import Any, Iterable, Iterator, Mapping, Protocol, runtime_checkable
+from typing import Any, Iterable, Mapping, Protocol, runtime_checkable
 
 import numpy as np
 
@@ -49,7 +46,7 @@ def is_refusal(kind: str, text: str) -> bool:
 @runtime_checkable
 class TelemetrySink(Protocol):
     def open(self, meta: Mapping[str, Any]) -> None: ...
-    def write(self, sample: Mapping[str, float]) -> None: ...
+    def write_columns(self, columns: Mapping[str, Any]) -> None: ...
     def event(self, t_s: float, kind: str, text: str) -> None: ...
     def close(self) -> None: ...
 
@@ -76,14 +73,10 @@ def n_rows(columns: Mapping[str, Any]) -> int:
     return 0
 
 
-def rows_of(columns: Mapping[str, Any]) -> Iterator[dict[str, float]]:
-    """The samples (dicts) of a chunk of columns, row by row."""
-    names = list(columns)
-    if not names:
-        return
-    rows = np.column_stack([np.asarray(columns[n], dtype=float) for n in names]).tolist()
-    for row in rows:
-        yield dict(zip(names, row))
+def one_row(sample: Mapping[str, Any]) -> dict[str, np.ndarray]:
+    """One sample as a chunk of one row (``write`` is ``write_columns`` of it)."""
+    values = np.fromiter(sample.values(), dtype=float, count=len(sample)).reshape(-1, 1)
+    return dict(zip(sample, values))
 
 
 def slack_masks(columns: Mapping[str, Any], n: int, threshold_lb: float) -> np.ndarray:
@@ -91,62 +84,30 @@ def slack_masks(columns: Mapping[str, Any], n: int, threshold_lb: float) -> np.n
     mask = np.zeros(n, dtype=np.int64)
     for bit, key in enumerate(_TENSIONS):
         t = columns.get(key)
-        if t is not None:
-            with np.errstate(invalid="ignore"):
-                mask |= (np.asarray(t, dtype=float) <= threshold_lb).astype(np.int64) << bit
+        if t is not None:                                     # NaN compares false, without a warning
+            mask |= (np.asarray(t, dtype=float) <= threshold_lb).astype(np.int64) << bit
     return mask
 
 
+class ColumnsSink:
+    """A sink whose one writing path is ``write_columns``; ``write`` of a sample is a chunk of one row."""
+
+    def write(self, sample: Mapping[str, float]) -> None:
+        self.write_columns(one_row(sample))
+
+
 class EventDetector:
-    """Turns sample-to-sample changes into events: a controller switched on or
-    off, a cable went slack or took load again. Shared by the sinks so MAVLink
-    STATUSTEXT and the MCAP events channel say the same thing. Called at every
-    sample, so it is kept lean."""
+    """Turns row-to-row changes into events: a controller switched on or off, a cable went slack or took
+    load again. Shared by the sinks so MAVLink STATUSTEXT and the MCAP events channel say the same thing."""
 
     def __init__(self, slack_threshold_lb: float = 1.0):
         self.slack_threshold_lb = slack_threshold_lb
         self._prev_on: dict[str, bool] = {}
         self._prev_mask: int | None = None
-        self._present = 0
-
-    def slack_mask(self, sample: Mapping[str, float]) -> int:
-        """Bit i set: cable i+1 at or below the threshold (NaN and absent: not slack)."""
-        thr = self.slack_threshold_lb
-        mask = 0
-        bit = 1
-        for key in _TENSIONS:
-            t = sample.get(key)
-            if t is not None and t <= thr:      # NaN compares false
-                mask |= bit
-            bit <<= 1
-        return mask
-
-    def __call__(self, sample: Mapping[str, float]) -> list[tuple[str, str]]:
-        out: list[tuple[str, str]] | None = None
-        for key, label in _SWITCHES:
-            v = sample.get(key)
-            if v is not None:
-                on = v >= 0.5
-                prev = self._prev_on.get(key)
-                if prev is not None and prev != on:
-                    out = out or []
-                    out.append(("controller", f"{label} {'on' if on else 'off'}"))
-                self._prev_on[key] = on
-        mask = self.slack_mask(sample)
-        prev = self._prev_mask
-        if prev is not None and mask != prev:
-            changed = mask ^ prev
-            for i in range(4):
-                if changed & (1 << i) and _TENSIONS[i] in sample:
-                    out = out or []
-                    out.append(("slack", f"cable {i + 1} {'slack' if mask & (1 << i) else 'taut'}"))
-        self._prev_mask = mask
-        return out or []
 
     def chunk(self, columns: Mapping[str, Any], n: int, masks: np.ndarray | None = None
               ) -> list[tuple[int, str, str]]:
-        """The events of a chunk of rows, as ``(row index, kind, text)`` in row
-        order: what calling the detector on each row in turn returns."""
+        """The events of a chunk of rows, as ``(row index, kind, text)`` in row order."""
         if n == 0:
             return []
         out: list[tuple[int, int, str, str]] = []
@@ -154,8 +115,7 @@ class EventDetector:
             v = columns.get(key)
             if v is None:
                 continue
-            with np.errstate(invalid="ignore"):
-                on = np.asarray(v, dtype=float) >= 0.5
+            on = np.asarray(v, dtype=float) >= 0.5
             prev = self._prev_on.get(key)
             ext = np.concatenate(([on[0] if prev is None else prev], on))
             for i in np.flatnonzero(ext[1:] != ext[:-1]).tolist():
@@ -174,37 +134,18 @@ class EventDetector:
         return [(i, kind, text) for i, _, kind, text in out]
 
 
-class BesideSink:
-    """What a writer beside the simulation (thread or process) shares: its sinks behind a FanoutSink
-    ``fan``, and its own errors (``_errors``) reported after the sinks'."""
-
-    fan: "FanoutSink"
-    _errors: list[str]
-
-    @property
-    def sinks(self) -> list:
-        return self.fan.sinks
-
-    @property
-    def errors(self) -> list[str]:
-        return self.fan.errors + self._errors
-
-
-class FanoutSink:
-    """Several sinks behind one: an error in one is reported once and does not
-    stop the others (nor the run)."""
+class FanoutSink(ColumnsSink):
+    """Several sinks behind one: an error in one is reported once, that sink is closed and dropped, and the
+    others (and the run) go on."""
 
     def __init__(self, sinks: Iterable[TelemetrySink]):
         self.sinks = list(sinks)
         self.errors: list[str] = []
 
-    def _each(self, method: str, *args: Any, **kw: Any) -> None:
+    def _each(self, method: str, *args: Any) -> None:
         for sink in list(self.sinks):
             try:
-                fn = getattr(sink, method, None)
-                if fn is None and method == "start_threads":
-                    continue
-                fn(*args, **kw)
+                getattr(sink, method)(*args)
             except Exception as exc:  # a broken output must not end the run
                 self.errors.append(f"{type(sink).__name__}.{method}: {exc}")
                 if method != "close":
@@ -214,41 +155,11 @@ class FanoutSink:
                     except Exception:
                         pass
 
-    def open(self, meta: Mapping[str, Any], threads: bool = True) -> None:
-        """``threads=False``: open without starting the sinks' threads
-        (worker.py starts them in the writer process: ``start_threads``)."""
-        if threads:
-            self._each("open", meta)
-        else:
-            self._each("open", meta, threads=False)
-
-    def start_threads(self) -> None:
-        self._each("start_threads")
-
-    def write(self, sample: Mapping[str, float]) -> None:
-        self._each("write", sample)
+    def open(self, meta: Mapping[str, Any]) -> None:
+        self._each("open", meta)
 
     def write_columns(self, columns: Mapping[str, Any]) -> None:
-        """A chunk of samples: ``write_columns`` of the sinks that have it, else
-        ``write`` of each row."""
-        rows = None
-        for sink in list(self.sinks):
-            try:
-                wc = getattr(sink, "write_columns", None)
-                if wc is not None:
-                    wc(columns)
-                else:
-                    if rows is None:
-                        rows = list(rows_of(columns))
-                    for s in rows:
-                        sink.write(s)
-            except Exception as exc:  # a broken output must not end the run
-                self.errors.append(f"{type(sink).__name__}.write_columns: {exc}")
-                self.sinks.remove(sink)
-                try:
-                    sink.close()
-                except Exception:
-                    pass
+        self._each("write_columns", columns)
 
     def event(self, t_s: float, kind: str, text: str) -> None:
         self._each("event", t_s, kind, text)

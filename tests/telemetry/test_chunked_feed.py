@@ -1,6 +1,8 @@
-"""A whole chunk of columns (``write_columns``, what the simulation hands the
-telemetry) makes exactly what ``write`` of each row makes (MCAP: the same
-bytes; the chunk path renders with numpy and orjson, the row path per message)."""
+"""Where the chunks of a run are cut changes nothing: one row at a time (``write``, a chunk of one row) and
+chunks of any length make the same MCAP bytes per channel and the same MAVLink picks (the sinks' state
+across chunks: sequence numbers, rates, the helicopter's once a second, events)."""
+import time
+
 import numpy as np
 import pytest
 
@@ -8,6 +10,7 @@ from conex_jsb.telemetry.mavlink import MavlinkSink
 from conex_jsb.telemetry.mcap.reader import open_log
 from conex_jsb.telemetry.mcap.writer import McapSink
 from conex_jsb.telemetry.settings import load_settings
+from conex_jsb.telemetry.sink import one_row
 
 from telemetry_synth import synthetic_run
 
@@ -64,25 +67,25 @@ def test_mcap_rate_setting_decimates_in_simulation_time(tmp_path):
 def test_mavlink_chunks_pick_the_rows_write_would():
     st = load_settings(overrides={"mavlink": {"throttle_wall_clock": False}}).mavlink
     samples = _samples()
-    queues = []
+    picks = []
     for chunked in (False, True):
-        sink = MavlinkSink("udpout:127.0.0.1:9", st)     # never opened: the queue is kept
-        sink._queue = __import__("collections").deque(maxlen=100000)
+        sink = MavlinkSink("udpout:127.0.0.1:9", st)     # never opened: what the sender would send
         if chunked:
             cols = _columns(samples)
-            for lo in range(0, len(samples), 50):
-                sink.write_columns({k: v[lo:lo + 50] for k, v in cols.items()})
+            items = [it for lo in range(0, len(samples), 50)
+                     for it in sink._pick({k: v[lo:lo + 50] for k, v in cols.items()}, 0.0)]
         else:
-            for s in samples:
-                sink.write(s)
-        queues.append([(i[0], sorted(i[1]), i[2]["t_s"]) if i[0] == "sample" else i for i in sink._queue])
-    assert queues[0] == queues[1]
-    assert sum(1 for q in queues[0] if q[0] == "sample") == 151       # 50 Hz over 3 s, both ends
+            items = [it for s in samples for it in sink._pick(one_row(s), 0.0)]
+        picks.append([(i[0], sorted(i[1]), i[2]["t_s"]) if i[0] == "sample" else i for i in items])
+    assert picks[0] == picks[1]
+    assert sum(1 for q in picks[0] if q[0] == "sample") == 151       # 50 Hz over 3 s, both ends
+    assert [q[3] for q in picks[0] if q[0] == "event"] == ["ACH on", "cable 1 slack", "cable 2 slack"]
 
 
 def test_throttled_mavlink_sends_a_chunk_at_most_once_per_message():
     sink = MavlinkSink("udpout:127.0.0.1:9", load_settings().mavlink)
-    sink.write_columns(_columns(synthetic_run(1.0)))
-    sink.write_columns(_columns(synthetic_run(1.0)[1:]))       # same wall-clock instant
-    samples = [i for i in sink._queue if i[0] == "sample"]
+    now = time.monotonic()
+    items = sink._pick(_columns(synthetic_run(1.0)), now)
+    items += sink._pick(_columns(synthetic_run(1.0)[1:]), now)       # same wall-clock instant
+    samples = [i for i in items if i[0] == "sample"]
     assert len(samples) == 1 and samples[0][2]["t_s"] == 1.0     # the newest row

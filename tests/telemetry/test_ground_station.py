@@ -99,17 +99,18 @@ def test_ground_station_lists_refuses_and_engages_the_ach(tmp_path, udp_port):
         sev, text = st.texts[-1]
         assert text == "ACH_K=100000 refused; allowed [-10000, 10000]", text
         assert sev == mavutil.mavlink.MAV_SEVERITY_WARNING
-        st.wait(lambda m: m.get_type() == "PARAM_VALUE" and m.param_id == "ACH_K", 5, "ACH_K echo")
+        st.wait(lambda m: "ACH_K" in st.params, 5, "ACH_K echo")       # (it may come before the text)
         assert st.params["ACH_K"][0] == pytest.approx(k_old, rel=1e-6)
 
         # let the LCO show (from the 8 deg start it has settled by about 10 s), then engage the ACH
         st.wait(lambda m: st.t_sim() >= 18.0, 30, "18 s of simulated time")
         before = st.yaw_amplitude_deg(8.0, 18.0)
+        st.params.pop("ACH_ENABLE")
         st.set("ACH_ENABLE", 1)
-        st.wait(lambda m: m.get_type() == "PARAM_VALUE" and m.param_id == "ACH_ENABLE", 5, "ACH_ENABLE echo")
+        st.wait(lambda m: "ACH_ENABLE" in st.params, 5, "ACH_ENABLE echo")
         t_on = st.t_sim()
         assert st.params["ACH_ENABLE"][0] == 1.0
-        assert any(t == "ACH_ENABLE = 1 (was 0)" for _, t in st.texts), st.texts
+        st.wait(lambda m: any(t == "ACH_ENABLE = 1 (was 0)" for _, t in st.texts), 5, "the set's STATUSTEXT")
         st.wait(lambda m: st.t_sim() >= t_on + 60.0, 60, "60 s after engaging")
         after = st.yaw_amplitude_deg(t_on + 50.0, t_on + 60.0)
         a1, a2 = st.yaw_amplitude_deg(8.0, 13.0), st.yaw_amplitude_deg(13.0, 18.0)

@@ -128,9 +128,11 @@ CHILD = textwrap.dedent("""
     from conex_jsb.telemetry.mcap.writer import McapSink
     sink = McapSink({path!r})
     sink.open({{}})
+    sink.write(synthetic_sample(0.0))  # the compiled loops loaded (or compiled, in a fresh clone) first
+    print(repr(0.0), repr(time.monotonic()), flush=True)
     t0 = time.monotonic()
     while True:                       # simulation time = wall time, 200 samples/s
-        t = time.monotonic() - t0
+        t = time.monotonic() - t0 + 0.005
         sink.write(synthetic_sample(t))
         print(repr(t), repr(time.monotonic()), flush=True)   # written at this (system-wide) clock
         time.sleep(0.005)
@@ -281,13 +283,14 @@ def test_display_rotation_agrees_with_the_core_frames():
     import numpy as np
 
     from conex_jsb import frames
-    from conex_jsb.telemetry.mcap.foxglove import quat_from_euler_321, rotate
+    from conex_jsb.telemetry.mcap.render import quat_from_euler_321, rotate
 
     for phi, theta, psi in ((0.3, -0.2, 1.1), (-1.0, 0.7, -2.5), (0.0, 0.0, 0.0)):
         R = frames.dcm_l_to_e(psi, theta, phi)
-        q = quat_from_euler_321(phi, theta, psi)
-        for v in ((1.0, 0.0, 0.0), (0.3, -2.0, 5.0)):
-            assert np.allclose(rotate(q, v), R @ np.array(v), atol=1e-12)
+        for quat, rot in ((quat_from_euler_321, rotate), (quat_from_euler_321.py_func, rotate.py_func)):
+            q = quat(phi, theta, psi)
+            for v in ((1.0, 0.0, 0.0), (0.3, -2.0, 5.0)):
+                assert np.allclose(rot(*q, *v), R @ np.array(v), atol=1e-12)
 
 
 @pytest.mark.parametrize("compression, level", [("zstd", 1), ("zstd", 3), ("lz4", 0), ("none", 0)])

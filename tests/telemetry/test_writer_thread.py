@@ -1,6 +1,6 @@
-"""The writer thread (threaded.py), the default beside an open-loop tunnel run: a failing sink dropped without
-ending the run, crash safety under SIGKILL (at most the last second lost), and the session's choice of writer.
-Its log and MAVLink against writing inline: test_writer_process.py (both writers)."""
+"""The writer thread (feed.py), the one writer mode: a failing sink dropped without ending the run, a killed
+writer thread reported while the run goes on, crash safety under SIGKILL (at most the last second lost), a
+bad log path failing at open, the writer settings checked."""
 import argparse
 import os
 import signal
@@ -18,12 +18,18 @@ from conex_jsb.telemetry.cli import telemetry_session
 from conex_jsb.telemetry.feed import Feeder
 from conex_jsb.telemetry.mcap.reader import load_log, open_log
 from conex_jsb.telemetry.mcap.writer import McapSink
-from conex_jsb.telemetry.sink import FanoutSink
-from conex_jsb.telemetry.threaded import ThreadSink
-from conex_jsb.telemetry.worker import ProcessSink
+from conex_jsb.telemetry.settings import TelemetryConfigError, load_settings
 from conex_jsb.units import kt_to_fps
 
-from test_writer_process import chunks  # noqa: F401 (a fixture)
+
+@pytest.fixture(scope="module")
+def chunks():
+    """A real tunnel run's chunks, as the simulation hands them to on_rows."""
+    cfg = load_config("conex-2k")
+    out = []
+    simulate_tunnel(cfg, AirspeedSchedule(kt_to_fps(78.0), None, 0.0, 4.0), 4.0,
+                    on_rows=lambda t, o, extra=None: out.append((t.copy(), o.copy())))
+    return cfg, out
 
 
 class Broken:
@@ -50,7 +56,7 @@ class Broken:
 def test_a_failing_sink_is_dropped_and_reported_the_others_go_on(tmp_path, chunks):
     cfg, rows = chunks
     mc = McapSink(tmp_path / "ok.mcap")
-    f = Feeder([Broken(), mc], mode="thread")
+    f = Feeder([Broken(), mc])
     f.open({"config": cfg.to_dict()})
     for t, o in rows:
         for lo in range(0, len(t), 100):            # 1 s pieces: the broken sink fails on the third
@@ -74,7 +80,7 @@ CHILD = textwrap.dedent("""
     rows = []
     simulate_tunnel(cfg, AirspeedSchedule(kt_to_fps(78.0), None, 0.0, 60.0), 60.0,
                     on_rows=lambda t, o, extra=None: rows.append((t.copy(), o.copy())))
-    f = Feeder([McapSink({path!r})], mode="thread")
+    f = Feeder([McapSink({path!r})])
     f.open({{"config": cfg.to_dict()}})
     t0 = time.monotonic()
     for t, o in rows:
@@ -113,14 +119,52 @@ def test_sigkill_mid_run_loses_at_most_the_last_second(tmp_path):
         f"sent up to {sent[-1][0]:.2f} s; a second before the kill {max(must_keep):.2f} s; kept {max(kept):.2f} s")
 
 
-@pytest.mark.parametrize("mode, releases_gil, kind", [
-    ("auto", True, ThreadSink), ("auto", False, ProcessSink), ("thread", False, ThreadSink),
-    ("process", True, ProcessSink), ("inline", True, FanoutSink),
+def _kill_thread(thread) -> None:
+    """End a running thread from outside (an asynchronous exception, raised in it at its next bytecode)."""
+    import ctypes
+
+    n = ctypes.pythonapi.PyThreadState_SetAsyncExc(ctypes.c_ulong(thread.ident), ctypes.py_object(SystemExit))
+    assert n == 1
+
+
+def test_writer_killed_the_run_goes_on_reports_it_and_keeps_the_log(tmp_path):
+    """The writer thread is killed during a real tunnel run: the simulation runs to its end, the end reports
+    the writer's death, and the log (finished when the outputs close) holds what was written before."""
+    cfg = load_config("conex-2k")
+    path = tmp_path / "writer_killed.mcap"
+    args = argparse.Namespace(mavlink=None, mcap=str(path), realtime=None, mavlink_signing_key=None)
+    handed = []
+    with telemetry_session(args, cfg, {"config": cfg.to_dict()}) as f:
+        def on_rows(t, o, extra=None):
+            if len(handed) == 2:                       # two chunks handed over and written
+                deadline = time.monotonic() + 30
+                while f.sink._queue.qsize() and time.monotonic() < deadline:
+                    time.sleep(0.01)
+                time.sleep(0.05)
+                _kill_thread(f.sink._thread)          # raised when the thread wakes for this chunk
+            handed.append(float(t[-1]))
+            f.chunk(t, o, extra)
+        r = simulate_tunnel(cfg, AirspeedSchedule(kt_to_fps(78.0), None, 0.0, 30.0), 30.0, on_rows=on_rows)
+        errors = f.errors
+    assert r.t_s[-1] == pytest.approx(30.0)           # the simulation ran on to its end
+    assert any("writer thread: SystemExit" in e for e in errors), errors
+    assert any("ended early; later output was dropped" in e for e in errors), errors
+    kept = [m["t_s"] for _, _, m in open_log(path).iter_json("/conex/load_state")]
+    assert handed[1] <= max(kept) <= handed[2] and len(kept) == len(set(kept))
+
+
+def test_a_bad_log_path_fails_at_open_and_no_writer_starts(tmp_path):
+    (tmp_path / "file").write_text("x")
+    f = Feeder([McapSink(tmp_path / "file" / "run.mcap")])
+    f.open({})
+    assert f.errors and "McapSink.open" in f.errors[0] and "file" in f.errors[0]
+    f.close()
+
+
+@pytest.mark.parametrize("key, value, match", [
+    ("queue_chunks", 0, "queue_chunks must be a positive integer"), ("close_timeout_s", -1.0, "positive"),
+    ("mode", "process", "unknown telemetry setting telemetry.writer.mode"),
 ])
-def test_the_session_picks_the_writer(tmp_path, mode, releases_gil, kind):
-    cfg = load_config("conex-2k", overrides={"telemetry.writer.mode": mode})
-    args = argparse.Namespace(mavlink=None, mcap=str(tmp_path / "s.mcap"), realtime=None, mavlink_signing_key=None)
-    with telemetry_session(args, cfg, {"config": cfg.to_dict()}, releases_gil=releases_gil) as f:
-        assert type(f.sink) is kind
-        simulate_tunnel(cfg, AirspeedSchedule(kt_to_fps(78.0), None, 0.0, 1.0), 1.0, on_rows=f.chunk)
-    assert len(list(open_log(tmp_path / "s.mcap").iter_json("/conex/load_state"))) == 101
+def test_writer_settings_are_checked(key, value, match):
+    with pytest.raises(TelemetryConfigError, match=match):
+        load_settings(overrides={"writer": {key: value}})

@@ -26,9 +26,9 @@ from typing import Any, Mapping
 import numpy as np
 
 from ... import units
-from ..mcap.foxglove import quat_from_euler_321, rotate
+from ..mcap.render import quat_from_euler_321, rotate
 from ..settings import MavlinkSettings, load_settings
-from ..sink import EventDetector, has_aircraft, is_refusal, value
+from ..sink import ColumnsSink, EventDetector, has_aircraft, is_refusal, one_row, slack_masks, value
 from .params import MAV_PARAM_TYPE_REAL32, ParamLink
 
 #: Values mirrored as NAMED_VALUE_FLOAT: MAVLink name (<= 10 chars) -> sample column.
@@ -129,7 +129,7 @@ class MavlinkStats:
                 "received": dict(self.received), "bad_received": self.bad_received}
 
 
-class MavlinkSink:
+class MavlinkSink(ColumnsSink):
     """Telemetry sink that streams MAVLink 2 to ``target`` (a mavutil URL)."""
 
     def __init__(self, target: str | None = None, settings: MavlinkSettings | None = None,
@@ -164,20 +164,8 @@ class MavlinkSink:
         return [(name, g[0]) for g in self._groups for name in g[1]]
 
     # -- simulation thread ------------------------------------------------
-    def open(self, meta: Mapping[str, Any] | None = None, threads: bool = True) -> None:
-        """``threads=False``: the sender starts later (``start_threads``, in a writer process)."""
+    def open(self, meta: Mapping[str, Any] | None = None) -> None:
         self._meta = dict(meta or {})
-        if threads:
-            self.start_threads()
-
-    def preload(self) -> None:
-        """Import pymavlink and the dialect (before a writer process forks:
-        once per process, not in every writer)."""
-        from pymavlink import mavutil  # noqa: F401
-
-        _dialect()
-
-    def start_threads(self) -> None:
         self._thread = threading.Thread(target=self._run, name="mavlink-sender", daemon=True)
         self._thread.start()
 
@@ -187,39 +175,24 @@ class MavlinkSink:
         self._queue.append(item)
         self._wake.set()
 
-    def write(self, sample: Mapping[str, float]) -> None:
-        t = sample.get("t_s", 0.0)
-        throttle = self.settings.throttle_wall_clock
-        now = time.monotonic() if throttle else 0.0
-        due = None
-        for g in self._groups:
-            period = g[0]
-            if t - g[2] >= period * 0.999999 and (not throttle or now - g[3] >= period * 0.999):
-                g[2] = t
-                g[3] = now
-                if due is None:
-                    due = list(g[1])
-                else:
-                    due.extend(g[1])
-        for kind, text in self._detector(sample):
-            self._enqueue(("event", t, kind, text))
-        if due is not None:
-            self._enqueue(("sample", due, dict(sample)))
-
     def write_columns(self, columns: Mapping[str, Any]) -> None:
-        """A chunk of samples (see sink.py). Which rows each message needs is
-        decided on the time column alone; a sample dict is built only for
-        those rows. Unthrottled, that is what ``write`` of each row would
-        send. With the wall-clock throttle the chunk arrives at one wall-clock
+        """A chunk of samples (see sink.py; not changed by the caller afterwards): queued as it is, with its
+        wall-clock arrival time; the sender thread picks the rows (``_pick``)."""
+        self._enqueue(("columns", columns, time.monotonic()))
+
+    def _pick(self, columns: Mapping[str, Any], now: float) -> list[tuple]:
+        """What a chunk sends, in row order: ``("sample", message names, row)`` and ``("event", t, kind, text)``.
+        Which rows each message needs is decided on the time column alone; a sample dict is built only for
+        those rows. With the wall-clock throttle the chunk arrives at one wall-clock
         instant, so each message is sent at most once per chunk, from its
         newest row (the freshest state for the ground station)."""
         t_col = columns.get("t_s")
         if t_col is None or not len(t_col):
-            return
+            return []
         tl = np.asarray(t_col, dtype=float).tolist()
         n = len(tl)
         throttle = self.settings.throttle_wall_clock
-        now = time.monotonic() if throttle else 0.0
+        out: list[tuple] = []
         due_at: dict[int, list[str]] = {}
         for g in self._groups:
             period = g[0]
@@ -237,7 +210,7 @@ class MavlinkSink:
             g[2] = last
         events = self._detector.chunk(columns, n)
         if not due_at and not events:
-            return
+            return out
         idx = sorted(due_at)
         names = list(columns)
         snap = {}
@@ -249,12 +222,13 @@ class MavlinkSink:
         e = next(ev, None)
         for i in idx:
             while e is not None and e[0] <= i:
-                self._enqueue(("event", tl[e[0]], e[1], e[2]))
+                out.append(("event", tl[e[0]], e[1], e[2]))
                 e = next(ev, None)
-            self._enqueue(("sample", due_at[i], dict(zip(names, snap[i]))))
+            out.append(("sample", due_at[i], dict(zip(names, snap[i]))))
         while e is not None:
-            self._enqueue(("event", tl[e[0]], e[1], e[2]))
+            out.append(("event", tl[e[0]], e[1], e[2]))
             e = next(ev, None)
+        return out
 
     def event(self, t_s: float, kind: str, text: str) -> None:
         self._enqueue(("event", t_s, kind, text))
@@ -298,18 +272,18 @@ class MavlinkSink:
                         item = self._queue.popleft()
                     except IndexError:
                         break
-                    try:
-                        if item[0] == "sample":
-                            for name in item[1]:
-                                for msg in self._encode(mav, name, item[2]):
-                                    self._send(mav, name, msg)
-                        elif item[0] == "param_value":
-                            self._param_value(mav, item[1])
-                        else:
-                            _, t_s, kind, text = item
-                            self._statustext(mav, kind, text)
-                    except Exception:
-                        self.stats.encode_errors += 1
+                    for it in (self._pick(item[1], item[2]) if item[0] == "columns" else [item]):
+                        try:
+                            if it[0] == "sample":
+                                for name in it[1]:
+                                    for msg in self._encode(mav, name, it[2]):
+                                        self._send(mav, name, msg)
+                            elif it[0] == "param_value":
+                                self._param_value(mav, it[1])
+                            else:
+                                self._statustext(mav, it[2], it[3])
+                        except Exception:
+                            self.stats.encode_errors += 1
                 if self._stop.is_set():
                     return
                 self._wake.wait(max(0.0, min(POLL_S, next_hb - time.monotonic())))
@@ -383,8 +357,8 @@ class MavlinkSink:
                                                f("phi_fwd_deg"), f("theta_rear_deg"), f("phi_rear_deg"),
                                                f("y_hook_fwd_ft"), f("y_cmd_ft"))
         elif name == "CONEX_CABLE_TENSIONS":
-            yield mav.conex_cable_tensions_encode(ms, f("T1_lb"), f("T2_lb"), f("T3_lb"), f("T4_lb"),
-                                                  self._detector.slack_mask(sm))
+            yield mav.conex_cable_tensions_encode(ms, f("T1_lb"), f("T2_lb"), f("T3_lb"), f("T4_lb"), int(
+                slack_masks(one_row(sm), 1, self._detector.slack_threshold_lb)[0]))
         elif name == "CONEX_CONTROLLERS":
             if any(k in sm for k in ("ach_cmd_ft", "ach_on", "clc_dL_ft", "clc_on")):
                 yield mav.conex_controllers_encode(ms, f("ach_cmd_ft"), f("clc_dL_ft"),
@@ -426,9 +400,9 @@ class MavlinkSink:
             return value(sm, "lat_deg", 0.0), value(sm, "lon_deg", 0.0), value(sm, "alt_ft", 0.0), vn, ve, vd, hdg
         x, y, z = value(sm, "x_ft", 0.0), value(sm, "y_ft", 0.0), value(sm, "z_ft", 0.0)
         r = 1.0 / units.DEG_PER_RAD
-        q = quat_from_euler_321(value(sm, "phi_deg", 0.0) * r, value(sm, "theta_deg", 0.0) * r,
-                                value(sm, "psi_deg", 0.0) * r)
-        vn, ve, vd = rotate(q, (value(sm, "u_fps", 0.0), value(sm, "v_fps", 0.0), value(sm, "w_fps", 0.0)))
+        q = quat_from_euler_321.py_func(value(sm, "phi_deg", 0.0) * r, value(sm, "theta_deg", 0.0) * r,
+                                        value(sm, "psi_deg", 0.0) * r)
+        vn, ve, vd = rotate.py_func(*q, value(sm, "u_fps", 0.0), value(sm, "v_fps", 0.0), value(sm, "w_fps", 0.0))
         lat = s.origin_lat_deg + math.degrees(x / EARTH_RADIUS_FT)
         lon = s.origin_lon_deg + math.degrees(y / (EARTH_RADIUS_FT * math.cos(math.radians(s.origin_lat_deg))))
         return lat, lon, s.origin_alt_ft - z, vn, ve, vd, value(sm, "psi_deg", 0.0) % 360.0

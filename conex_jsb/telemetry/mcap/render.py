@@ -22,12 +22,8 @@ import orjson
 
 _OPT = orjson.OPT_SERIALIZE_NUMPY
 
-#: The MCAP Message record's fixed part: opcode, record length, channel id,
-#: sequence, log time, publish time (little endian, packed; the MCAP spec).
-MSG_HEADER = np.dtype([("op", "u1"), ("len", "<u8"), ("channel", "<u2"), ("seq", "<u4"),
-                       ("log", "<u8"), ("pub", "<u8")])
-HEADER_SIZE = MSG_HEADER.itemsize
-_OP_MESSAGE = 0x05
+#: The MCAP Message record's fixed part: opcode, record length, channel id, sequence, log time, publish time.
+HEADER_SIZE = 1 + 8 + 2 + 4 + 8 + 8
 _I64 = np.int64
 
 
@@ -47,8 +43,9 @@ def due_rows(t, last, thr, restart, keep):  # pragma: no cover - compiled
 
 
 @numba.njit(cache=True, nogil=True)
-def _quat(phi, theta, psi):  # pragma: no cover - compiled
-    """foxglove.quat_from_euler_321, the same operations: (x, y, z, w)."""
+def quat_from_euler_321(phi, theta, psi):  # pragma: no cover - compiled
+    """The unit quaternion (x, y, z, w) of 3-2-1 Euler angles (rad): L -> E for the load's attitude.
+    Pure Python through ``quat_from_euler_321.py_func`` (the MAVLink sender: no numba dispatch there)."""
     cr, sr = math.cos(phi / 2), math.sin(phi / 2)
     cp, sp = math.cos(theta / 2), math.sin(theta / 2)
     cy, sy = math.cos(psi / 2), math.sin(psi / 2)
@@ -57,23 +54,31 @@ def _quat(phi, theta, psi):  # pragma: no cover - compiled
 
 
 @numba.njit(cache=True, nogil=True)
+def rotate(qx, qy, qz, qw, vx, vy, vz):  # pragma: no cover - compiled
+    """(vx, vy, vz) rotated by the unit quaternion (pure Python as ``rotate.py_func``)."""
+    tx, ty, tz = 2 * (qy * vz - qz * vy), 2 * (qz * vx - qx * vz), 2 * (qx * vy - qy * vx)
+    return vx + qw * tx + (qy * tz - qz * ty), vy + qw * ty + (qz * tx - qx * tz), vz + qw * tz + (qx * ty - qy * tx)
+
+
+@numba.njit(cache=True, nogil=True)
 def scene_leaves(inp, masks, lift, c_off, weight_lb, own_aircraft, out, ok):  # pragma: no cover - compiled
-    """McapSink._scene_leaves for each row of ``inp`` (writer.py's
-    _SCENE_INPUTS: attitude in rad, c.g., hooks, aircraft pose, tensions), the
-    same operations in the same order, into ``out``; ``ok``: the pose is finite."""
+    """The scene's changing numbers for each row of ``inp`` (writer.py's _SCENE_INPUTS: attitude in rad,
+    c.g., hooks, aircraft pose, tensions) into ``out``, in the order McapSink._scene_msgs places them
+    (c.g., load quaternion, aircraft place and quaternion, per cable hook, lift point, colour, thickness,
+    the two hooks); ``ok``: the pose is finite."""
     for i in range(inp.shape[0]):
         r = inp[i]
         x0, y0, z0 = r[3], r[4], r[5]
         ok[i] = (math.isfinite(x0) and math.isfinite(y0) and math.isfinite(z0) and math.isfinite(r[0])
                  and math.isfinite(r[1]) and math.isfinite(r[2]))
-        qx, qy, qz, qw = _quat(r[0], r[1], r[2])
+        qx, qy, qz, qw = quat_from_euler_321(r[0], r[1], r[2])
         fx, fy, fz, bx, by, bz = r[6], r[7], r[8], r[9], r[10], r[11]
         if own_aircraft:
             ax, ay, az = r[12], r[13], r[14]
-            aqx, aqy, aqz, aqw = _quat(r[15], r[16], r[17])
+            aqx, aqy, aqz, aqw = quat_from_euler_321(r[15], r[16], r[17])
         else:
             ax, ay, az = (fx + bx) / 2, 0.0, (fz + bz) / 2
-            aqx, aqy, aqz, aqw = _quat(0.0, math.atan2(bz - fz, fx - bx) * -1.0, 0.0)
+            aqx, aqy, aqz, aqw = quat_from_euler_321(0.0, math.atan2(bz - fz, fx - bx) * -1.0, 0.0)
         o = out[i]
         o[0], o[1], o[2], o[3], o[4], o[5], o[6] = x0, y0, z0, qx, qy, qz, qw
         o[7], o[8], o[9], o[10], o[11], o[12], o[13] = ax, ay, az, aqx, aqy, aqz, aqw
@@ -84,11 +89,7 @@ def scene_leaves(inp, masks, lift, c_off, weight_lb, own_aircraft, out, ok):  # 
                 hx, hy, hz = bx, by, bz
             else:
                 hx, hy, hz = fx, fy, fz
-            vx, vy, vz = lift[c, 0] + c_off[0], lift[c, 1] + c_off[1], lift[c, 2] + c_off[2]
-            tx, ty, tz = 2 * (qy * vz - qz * vy), 2 * (qz * vx - qx * vz), 2 * (qx * vy - qy * vx)
-            rx = vx + qw * tx + (qy * tz - qz * ty)
-            ry = vy + qw * ty + (qz * tx - qx * tz)
-            rz = vz + qw * tz + (qx * ty - qy * tx)
+            rx, ry, rz = rotate(qx, qy, qz, qw, lift[c, 0] + c_off[0], lift[c, 1] + c_off[1], lift[c, 2] + c_off[2])
             tension = r[18 + c] if c < 4 else 0.0
             o[j], o[j + 1], o[j + 2], o[j + 3], o[j + 4], o[j + 5] = hx, hy, hz, x0 + rx, y0 + ry, z0 + rz
             if (masks[i] >> c) & 1 or not math.isfinite(tension):
@@ -108,6 +109,35 @@ def scene_leaves(inp, masks, lift, c_off, weight_lb, own_aircraft, out, ok):  # 
 SLACK, SEC, NSEC = -1, -2, -3
 #: Piece kinds of a layout (``emit``).
 _START, _CONST, _NUM, _CHOICE, _SEC, _NSEC, _END = range(7)
+
+
+class Slot(int):
+    """A slot in a message tree (``pieces``): the row's number of that index, or SLACK / SEC / NSEC."""
+
+
+def pieces(tree) -> list:
+    """A message tree (dicts, lists, scalars, ``Slot``) as ``Layout`` pieces: its JSON text (orjson's, as
+    ``encode_json`` writes it) with the slots left open."""
+    out: list = []
+
+    def walk(x) -> None:
+        if isinstance(x, Slot):
+            out.append(int(x))
+        elif isinstance(x, dict):
+            for i, (k, v) in enumerate(x.items()):
+                out.append((b"," if i else b"{") + orjson.dumps(k) + b":")
+                walk(v)
+            out.append(b"}" if x else b"{}")
+        elif isinstance(x, (list, tuple)):
+            for i, v in enumerate(x):
+                out.append(b"," if i else b"[")
+                walk(v)
+            out.append(b"]" if x else b"[]")
+        else:
+            out.append(orjson.dumps(x))
+
+    walk(tree)
+    return out
 
 
 class Layout:
@@ -293,13 +323,10 @@ def _emit_row(kind, a, b, lo, hi, consts, ch_off, ch_len, txt, tok_s, tok_l, mas
 
 @numba.njit(cache=True, nogil=True)
 def emit(kind, a, b, bounds, consts, ch_off, ch_len, ns, flat_row, scene_kind, mask, ftxt, m_flat, stxt,
-         m_scene, ev_ptr, ev_blob, ev_off, ev_len, ev_cid, seqc, out, o, ix_ch, ix_log,
-         ix_off):  # pragma: no cover - compiled
+         m_scene, seqc, out, o, ix_ch, ix_log, ix_off):  # pragma: no cover - compiled
     """The MCAP Message records of a chunk of rows into ``out`` from byte
-    ``o``, row by row as ``McapSink.write`` adds them: the flat channels
-    (``flat_row``: layout 0, numbers from ``ftxt``), the row's ready-made
-    event records (``ev_ptr``; their sequence numbers are filled in here),
-    the scene (``scene_kind`` 0 / 1: layout 1 / 2, numbers from ``stxt``).
+    ``o``, row by row: the flat channels
+    (``flat_row``: layout 0, numbers from ``ftxt``), then the scene (``scene_kind`` 0 / 1: layout 1 / 2, numbers from ``stxt``).
     Sequence numbers go on per channel in ``seqc``; each record's channel,
     log time and offset go to ``ix_*``. Returns the end of the records and
     the number of index entries."""
@@ -315,50 +342,9 @@ def emit(kind, a, b, bounds, consts, ch_off, ch_len, ns, flat_row, scene_kind, m
             fcur = _parse_row(ftxt, fcur, m_flat, tok_s, tok_l)
             o, nix = _emit_row(kind, a, b, bounds[0], bounds[1], consts, ch_off, ch_len, ftxt, tok_s, tok_l,
                                mask[i], t, seqc, out, o, ix_ch, ix_log, ix_off, nix)
-        for e in range(ev_ptr[i], ev_ptr[i + 1]):
-            _put_u(ev_blob, ev_off[e] + 11, seqc[ev_cid], 4)
-            seqc[ev_cid] += 1
-            ix_ch[nix] = ev_cid
-            ix_log[nix] = t
-            ix_off[nix] = o
-            nix += 1
-            o = _copy(out, o, ev_blob, ev_off[e], ev_len[e])
         sk = scene_kind[i]
         if sk >= 0:
             scur = _parse_row(stxt, scur, m_scene, tok_s, tok_l)
             o, nix = _emit_row(kind, a, b, bounds[2 + 2 * sk], bounds[3 + 2 * sk], consts, ch_off, ch_len, stxt,
                                tok_s, tok_l, mask[i], t, seqc, out, o, ix_ch, ix_log, ix_off, nix)
     return o, nix
-
-
-def warm_up() -> None:
-    """Compile (or load from numba's cache) the loops above, so a writer
-    process forked afterwards has them ready."""
-    lay = Layouts([Layout([(1, [b"{", 0, b",", SLACK, b",", SEC, b",", NSEC, b"}"])])], [b"x"])
-    z = np.zeros(2, dtype=_I64)
-    out = np.empty(lay.bound((1, 0, 0)) + 64, dtype=np.uint8)
-    emit(lay.kind, lay.a, lay.b, lay.bounds, lay.consts, lay.ch_off, lay.ch_len, np.zeros(1, dtype=_I64),
-         np.ones(1, dtype=np.bool_), np.full(1, -1, dtype=np.int8), np.zeros(1, dtype=_I64),
-         numbers_text(np.zeros((1, 1))), 1, numbers_text(np.zeros((1, 1))), 1, z, np.zeros(1, dtype=np.uint8),
-         z[:1], z[:1], 0, np.zeros(2, dtype=_I64), out, 0, np.empty(1, dtype=_I64), np.empty(1, dtype=_I64),
-         np.empty(1, dtype=_I64))
-    due_rows(np.zeros(1), 0.0, 1.0, True, np.empty(1, dtype=_I64))
-    scene_leaves(np.zeros((1, 22)), np.zeros(1, dtype=_I64), np.zeros((4, 3)), np.zeros(3), 1.0, False,
-                 np.empty((1, 64)), np.empty(1, dtype=np.bool_))
-
-
-def records(channel: Sequence[int], seq: Sequence[int], log_ns: Sequence[int], datas: Sequence[bytes]
-            ) -> tuple[bytes, np.ndarray]:
-    """MCAP Message records of ready-made messages (few: events), and their lengths."""
-    n = len(datas)
-    lens = np.fromiter(map(len, datas), dtype=_I64, count=n)
-    hdr = np.empty(n, dtype=MSG_HEADER)
-    hdr["op"] = _OP_MESSAGE
-    hdr["len"] = lens + (HEADER_SIZE - 9)
-    hdr["channel"], hdr["seq"], hdr["log"], hdr["pub"] = channel, seq, log_ns, log_ns
-    hb = hdr.tobytes()
-    parts: list[bytes] = []
-    for i, d in enumerate(datas):
-        parts.append(hb[i * HEADER_SIZE:(i + 1) * HEADER_SIZE])
-        parts.append(d)
-    return b"".join(parts), lens + HEADER_SIZE

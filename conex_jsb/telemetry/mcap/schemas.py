@@ -79,12 +79,9 @@ SCHEMAS: dict[str, dict] = {
 def schema_bytes(name: str) -> bytes:
     if name in SCHEMAS:
         return json.dumps(SCHEMAS[name]).encode()
-    from . import foxglove
+    from .foxglove import json_schema
 
-    return json.dumps({"foxglove.FrameTransform": foxglove.frame_transform_schema,
-                       "foxglove.SceneUpdate": foxglove.scene_update_schema,
-                       "foxglove.Log": foxglove.log_schema,
-                       "foxglove.LocationFix": foxglove.location_fix_schema}[name]()).encode()
+    return json.dumps(json_schema(name)).encode()
 
 
 #: topic -> schema name

@@ -1,7 +1,7 @@
 """McapSink: the run as an MCAP file that Foxglove opens, written as it goes.
 
 Crash safety: the open chunk is closed and the file flushed to the operating
-system at least every ``flush_interval_s`` of wall-clock time, by ``write``
+system at least every ``flush_interval_s`` of wall-clock time, by ``write_columns``
 when it notices and by a timer thread when the simulation is busy elsewhere.
 A process killed with SIGKILL loses at most that much; ``conex-jsb log
 recover`` turns the remains into a well-formed file.
@@ -22,8 +22,9 @@ import numpy as np
 import orjson
 
 from ... import units
+from ...outfile import json_safe
 from ..settings import McapSettings, load_settings
-from ..sink import CONTROLLER_COLUMNS, EVENT_KINDS, EventDetector, has_aircraft, n_rows, slack_masks, value
+from ..sink import CONTROLLER_COLUMNS, EVENT_KINDS, ColumnsSink, EventDetector, has_aircraft, n_rows, slack_masks
 from . import foxglove as fg
 from . import render
 from .chunkfile import McapFile
@@ -32,35 +33,13 @@ from .schemas import CABLE_FIELDS, HOOK_FIELDS, LOAD_STATE_FIELDS, TOPICS, schem
 NS_PER_S = 1_000_000_000
 
 
-def _clean(v: Any) -> Any:
-    """JSON has no NaN or infinity: they become null."""
-    if isinstance(v, float) and not math.isfinite(v):
-        return None
-    return v
-
-
-def _jsonable(tree: Any) -> Any:
-    if isinstance(tree, Mapping):
-        return {str(k): _jsonable(v) for k, v in tree.items()}
-    if isinstance(tree, (list, tuple)):
-        return [_jsonable(v) for v in tree]
-    if hasattr(tree, "tolist"):
-        return _jsonable(tree.tolist())
-    if isinstance(tree, float):
-        return _clean(tree)
-    if isinstance(tree, (int, str, bool)) or tree is None:
-        return tree
-    return str(tree)
-
-
 def _config_json(tree: Any) -> bytes:
-    """Compact JSON of ``_jsonable(tree)``, straight from orjson in the usual
-    case (numbers exact, NaN and infinities null, arrays lists, keys str);
-    odd values the tolerant way."""
+    """Compact JSON of a run configuration, straight from orjson in the usual case (numbers exact, NaN and
+    infinities null, arrays lists, keys str); odd values the tolerant way."""
     try:
         return orjson.dumps(tree, option=orjson.OPT_SERIALIZE_NUMPY | orjson.OPT_NON_STR_KEYS)
     except TypeError:
-        return orjson.dumps(_jsonable(tree))
+        return orjson.dumps(json_safe(tree), default=str)
 
 
 def encode_json(msg: Mapping[str, Any]) -> bytes:
@@ -69,7 +48,7 @@ def encode_json(msg: Mapping[str, Any]) -> bytes:
     try:
         return orjson.dumps(msg, option=orjson.OPT_SERIALIZE_NUMPY)
     except TypeError:                     # odd keys or values: the tolerant way
-        return json.dumps(_jsonable(msg), separators=(",", ":"), allow_nan=False).encode()
+        return orjson.dumps(json_safe(msg), default=str)
 
 
 @functools.lru_cache(maxsize=1)
@@ -134,14 +113,9 @@ def _length_leaves(n_leaves: int) -> np.ndarray:
     return np.array(mask)
 
 
-def _json_key(k: str) -> bytes:
-    return json.dumps(k).encode()
-
-
 _SLACK_JSON = [("[" + ",".join("true" if m & (1 << b) else "false" for b in range(4)) + "]").encode()
                for m in range(16)]
 _NO_TEXT = np.zeros(1, dtype=np.uint8)
-_NO_EVENTS = (np.zeros(1, dtype=np.int64), np.zeros(1, dtype=np.int64))
 
 
 class Geometry:
@@ -160,22 +134,14 @@ class Geometry:
         self.hook_sep_ft = float(rig.get("hook_separation_in", 160.0)) * units.FT_PER_IN
         self.rear_raise_ft = float(rig.get("rear_hook_raise_in", 26.0)) * units.FT_PER_IN
 
-    def hooks_e(self, s: Mapping[str, float]):
-        """Forward and rear hook in E: from the sample when it carries them
-        (hook_fwd_x_ft ... hook_rear_z_ft, host flights), else the tunnel rig."""
-        if "hook_fwd_x_ft" in s:
-            return ((value(s, "hook_fwd_x_ft"), value(s, "hook_fwd_y_ft"), value(s, "hook_fwd_z_ft")),
-                    (value(s, "hook_rear_x_ft"), value(s, "hook_rear_y_ft"), value(s, "hook_rear_z_ft")))
-        return ((0.0, value(s, "y_hook_fwd_ft", 0.0) if "y_hook_fwd_ft" in s else 0.0, 0.0),
-                (-self.hook_sep_ft, 0.0, -self.rear_raise_ft))
 
+class McapSink(ColumnsSink):
+    """Telemetry sink writing ``path`` (MCAP, JSON-encoded channels) and, with ``live`` (live.LiveServer),
+    serving every message live; ``path`` None: live only (the file goes to the null device)."""
 
-class McapSink:
-    """Telemetry sink writing ``path`` (MCAP, JSON-encoded channels)."""
-
-    def __init__(self, path: str | Path, settings: McapSettings | None = None, slack_threshold_lb: float = 1.0,
-                 profile: str = ""):
-        self.path = Path(path)
+    def __init__(self, path: str | Path | None, settings: McapSettings | None = None, slack_threshold_lb: float = 1.0,
+                 profile: str = "", live: Any = None):
+        self.path = Path(os.devnull if path is None else path)
         self.settings = settings or load_settings().mcap
         self._lock = threading.Lock()
         self._writer: McapFile | None = None
@@ -196,6 +162,7 @@ class McapSink:
         self._profile = profile
         self._stale: Path | None = None
         self.messages_written = 0
+        self.live = live                              # a live.LiveServer: every message also served live
 
     # -- plumbing ------------------------------------------------------------
     def _channel(self, topic: str) -> int:
@@ -227,7 +194,9 @@ class McapSink:
 
     def add(self, topic: str, log_ns: int, msg: Mapping[str, Any], publish_ns: int | None = None) -> None:
         """Append one JSON message (caller holds no lock)."""
-        data = encode_json(msg)
+        self._add_raw(topic, log_ns, encode_json(msg), publish_ns)
+
+    def _add_raw(self, topic: str, log_ns: int, data: bytes, publish_ns: int | None = None) -> None:
         with self._lock:
             if self._writer is None:
                 raise RuntimeError(f"{self.path}: write after close")
@@ -237,6 +206,8 @@ class McapSink:
             self._writer.add_message(cid, log_ns, data, log_ns if publish_ns is None else publish_ns, seq)
             self.messages_written += 1
             self._maybe_flush_locked()
+        if self.live is not None:
+            self.live.log(topic, log_ns, data)
 
     def _maybe_flush_locked(self, force: bool = False) -> None:
         now = time.monotonic()
@@ -245,6 +216,7 @@ class McapSink:
             self._last_flush = now
 
     def _timer_loop(self) -> None:
+        self._drop_stale()                    # the old log's pages are freed here, not on the simulation's time
         period = self.settings.flush_interval_s
         while not self._stop.wait(period / 4):
             with self._lock:
@@ -252,12 +224,10 @@ class McapSink:
                     self._maybe_flush_locked()
 
     # -- sink interface --------------------------------------------------------
-    def open(self, meta: Mapping[str, Any] | None = None, threads: bool = True) -> None:
-        """Create the file, write the header and the run configuration; with
-        ``threads``, start the flush timer (else ``start_threads`` does, in a
-        writer process: worker.py)."""
+    def open(self, meta: Mapping[str, Any] | None = None) -> None:
+        """Create the file, write the header and the run configuration, start the flush timer."""
         meta = dict(meta or {})      # the folder must exist: a log is never put into a folder made for it
-        self._stale = _set_aside(self.path)
+        self._stale = _set_aside(self.path)       # None for the null device (not a regular file)
         self._file = open(self.path, "wb")
         self._writer = McapFile(self._file, chunk_size=self.settings.chunk_size_bytes,
                                 compression=self.settings.compression, level=self.settings.compression_level)
@@ -267,13 +237,13 @@ class McapSink:
         with self._lock:
             self._writer.add_metadata("run_config", {"json": cfg.decode()})
         # what encode_json makes of {"config": ..., "conex_jsb_version": ..., "wall_start_unix_ns": ...}
-        self._add_many([("/conex/run_config", 0, b'{"config":' + cfg + b',"conex_jsb_version":'
-                         + orjson.dumps(_version()) + b',"wall_start_unix_ns":' + str(time.time_ns()).encode() + b"}")])
+        self._add_raw("/conex/run_config", 0, b'{"config":' + cfg + b',"conex_jsb_version":' + orjson.dumps(_version())
+                      + b',"wall_start_unix_ns":' + str(time.time_ns()).encode() + b"}")
         with self._lock:
             self._writer.flush(uncompressed=True)      # on disk at once; small: stored as it is
             self._last_flush = time.monotonic()
-        if threads:
-            self.start_threads()
+        self._timer = threading.Thread(target=self._timer_loop, name="mcap-flush", daemon=True)
+        self._timer.start()
 
     def _drop_stale(self) -> None:
         if self._stale is not None:
@@ -282,35 +252,6 @@ class McapSink:
             except OSError:
                 pass
             self._stale = None
-
-    @staticmethod
-    def preload() -> None:
-        """The compiled loops of write_columns, ready before a writer process forks."""
-        render.warm_up()
-
-    def warm(self) -> None:
-        """Build the scene's templates now (a writer process does this while
-        the simulation runs, not at its first chunk)."""
-        n_leaves = len(self._scene_leaves({}, 0, False))
-        for heli in (False, True):
-            self._scene_templates(n_leaves, heli)
-        with self._lock:
-            if self._writer is not None:
-                self._writer.warm()
-
-    def start_threads(self) -> None:
-        self._drop_stale()                    # in a writer process: the old log's pages are freed there
-        self._timer = threading.Thread(target=self._timer_loop, name="mcap-flush", daemon=True)
-        self._timer.start()
-
-    def detach(self) -> None:
-        """Forget the open file in this process (a forked writer process owns
-        it and finishes it): nothing more is written from here."""
-        with self._lock:
-            self._writer = None
-            if self._file is not None:
-                self._file.close()            # flushed at open: nothing buffered to write twice
-                self._file = None
 
     def _keys_for(self, sample: Mapping[str, float]) -> tuple[tuple[str, ...], tuple[str, ...]]:
         """Controller and aircraft keys of this sample (cached per key set)."""
@@ -321,44 +262,6 @@ class McapSink:
             ac = tuple(k for k in sample if k.startswith("ac_") or k in ("lat_deg", "lon_deg", "alt_ft"))
             cached = self._key_cache[sig] = (ctrl, ac)
         return cached
-
-    def _log_due(self, t: float) -> bool:
-        """Whether the flat channels log the sample at ``t`` (``rate_hz``; 0 = every sample)."""
-        hz = self.settings.rate_hz
-        if not hz:
-            return True
-        if t - self._last_log_t >= 0.999999 / hz or t < self._last_log_t:
-            self._last_log_t = t
-            return True
-        return False
-
-    def write(self, sample: Mapping[str, float]) -> None:
-        t = float(sample.get("t_s", 0.0))
-        ns = t_ns(t)
-        g = sample.get
-        mask = self._detector.slack_mask(sample)
-        if self._log_due(t):
-            self.add("/conex/load_state", ns, {k: g(k) for k in LOAD_STATE_FIELDS})
-            self.add("/conex/hook_forces", ns, {k: g(k) for k in HOOK_FIELDS})
-            cab = {k: g(k) for k in CABLE_FIELDS}
-            cab["slack"] = [bool(mask & 1), bool(mask & 2), bool(mask & 4), bool(mask & 8)]
-            self.add("/conex/cable_tensions", ns, cab)
-            ctrl_keys, ac_keys = self._keys_for(sample)
-            if ctrl_keys:
-                ctrl = {k: g(k) for k in ctrl_keys}
-                ctrl["t_s"] = t
-                self.add("/conex/controllers", ns, ctrl)
-            if ac_keys:
-                ac = {k: g(k) for k in ac_keys}
-                ac["t_s"] = t
-                self.add("/conex/aircraft", ns, ac)
-        for kind, text in self._detector(sample):
-            self.event(t, kind, text)
-        if t - self._last_scene_t >= 1.0 / self.settings.scene_rate_hz * 0.999999:
-            self._last_scene_t = t
-            self._write_scene(sample, ns, mask)
-            if "lat_deg" in sample:
-                self._write_location(ns, sample)
 
     def _flat_layout(self, keys_ctrl: tuple[str, ...], keys_ac: tuple[str, ...], present
                      ) -> tuple[render.Layout, list[str]]:
@@ -372,40 +275,30 @@ class McapSink:
             return cached
         cols: list[str] = []
 
-        def slot(name: str) -> int:
+        def slot(name: str) -> render.Slot:
             if name not in cols:
                 cols.append(name)
-            return cols.index(name)
+            return render.Slot(cols.index(name))
 
-        def fields(names, tail=()) -> list:
-            out: list = [b"{"]
-            for i, k in enumerate(names):
-                out.append((b"," if i else b"") + _json_key(k) + b":")
-                out.append(slot(k) if k in present else b"null")
-            return out + list(tail) + [b"}"]
+        def fields(names, **tail) -> list:
+            return render.pieces({**{k: slot(k) if k in present else None for k in names}, **tail})
 
         msgs = [("/conex/load_state", fields(LOAD_STATE_FIELDS)), ("/conex/hook_forces", fields(HOOK_FIELDS)),
-                ("/conex/cable_tensions", fields(CABLE_FIELDS, [b',"slack":', render.SLACK]))]
+                ("/conex/cable_tensions", fields(CABLE_FIELDS, slack=render.Slot(render.SLACK)))]
         for topic, keys in (("/conex/controllers", keys_ctrl), ("/conex/aircraft", keys_ac)):
             if keys:
-                msgs.append((topic, fields(keys, [b',"t_s":', slot("\0t")])))
+                msgs.append((topic, fields(keys, t_s=slot("\0t"))))
         cached = self._templates[key] = (render.Layout([(self._channel(tp), m) for tp, m in msgs]), cols)
         return cached
 
     def _scene_layout(self, n_leaves: int, heli: bool) -> render.Layout:
-        """``_scene_templates`` as a layout: leaf k is number k, then the stamp's sec and nsec."""
+        """The scene's messages as a layout: leaf k is number k, then the stamp's sec and nsec."""
         key = ("scene-layout", n_leaves, heli)
         cached = self._templates.get(key)
         if cached is None:
-            special = {n_leaves: render.SEC, n_leaves + 1: render.NSEC}
-            msgs = []
-            for topic, tmpl, order in self._scene_templates(n_leaves, heli):
-                pieces = [p.replace(b"%%", b"%") for p in tmpl.split(b"%b")]
-                msg: list = [pieces[0]]
-                for k, piece in zip(order, pieces[1:]):
-                    msg += [special.get(k, k), piece]
-                msgs.append((self._channel(topic), msg))
-            cached = self._templates[key] = render.Layout(msgs)
+            vals = [render.Slot(k) for k in range(n_leaves)] + [render.Slot(render.SEC), render.Slot(render.NSEC)]
+            cached = self._templates[key] = render.Layout(
+                [(self._channel(topic), render.pieces(msg)) for topic, msg in self._scene_msgs(vals, heli)])
         return cached
 
     def _layouts(self, flat: render.Layout | None, n_leaves: int | None) -> render.Layouts:
@@ -417,11 +310,9 @@ class McapSink:
         return cached
 
     def write_columns(self, columns: Mapping[str, Any]) -> None:
-        """A chunk of samples (sink.py): the same messages ``write`` of each
-        row makes (the same JSON values, formatted by orjson), rendered for
-        the whole chunk at once straight into the open MCAP chunk (render.py's
-        ``emit``: orjson formats the numbers of all rows in one call, one
-        compiled loop writes the records)."""
+        """A chunk of samples (sink.py), rendered at once straight into the open MCAP chunk (render.py's
+        ``emit``: orjson formats the numbers of all rows in one call, one compiled loop writes the records);
+        the events of the chunk follow its rows."""
         n = n_rows(columns)
         if n == 0:
             return
@@ -463,34 +354,30 @@ class McapSink:
                 stxt = render.numbers_text(leaves[ok])
                 n_scene, n_heli = len(rows), int(heli.sum())
             lay = self._layouts(flat, n_leaves)
-            ev_ptr = np.zeros(n + 1, dtype=np.int64)
-            ev_blob, (ev_off, ev_len), ev_cid = _NO_TEXT, _NO_EVENTS, 0
-            if events:
-                ev_cid = self._channel("/conex/events")
-                ev_rows = np.array([i for i, _, _ in events], dtype=np.int64)
-                data, lens = render.records([ev_cid] * len(events), [0] * len(events), ns[ev_rows],
-                                            [encode_json(self._event_msg(t[i], kind, text)) for i, kind, text in events])
-                ev_blob = np.frombuffer(data, dtype=np.uint8).copy()
-                ev_len = lens.astype(np.int64)
-                ev_off = np.cumsum(ev_len) - ev_len
-                ev_ptr = np.searchsorted(ev_rows, np.arange(n + 1)).astype(np.int64)
             w = self._writer
             n_msgs = sum(len(lo.messages) * k for lo, k in zip(lay.layouts, (len(sel), n_scene - n_heli, n_heli))
-                         if lo is not None) + len(events)
-            buf = w.reserve(lay.bound((len(sel), n_scene - n_heli, n_heli)) + len(ev_blob))
+                         if lo is not None)
+            buf = w.reserve(lay.bound((len(sel), n_scene - n_heli, n_heli)))
             ix = np.empty((3, n_msgs), dtype=np.int64)
             end, k = render.emit(lay.kind, lay.a, lay.b, lay.bounds, lay.consts, lay.ch_off, lay.ch_len, ns,
-                                 flat_row, scene_kind, masks, ftxt, m_flat, stxt, m_scene, ev_ptr, ev_blob,
-                                 ev_off, ev_len, ev_cid, self._seqc, buf, w.n, ix[0], ix[1], ix[2])
+                                 flat_row, scene_kind, masks, ftxt, m_flat, stxt, m_scene, self._seqc, buf, w.n,
+                                 ix[0], ix[1], ix[2])
+            if self.live is not None:           # the same records, served live: message data after each header
+                topic = {c: tp for tp, c in self._channels.items()}
+                bounds = np.append(ix[2, :k], end).tolist()
+                for j, (c, t_ns_) in enumerate(zip(ix[0, :k].tolist(), ix[1, :k].tolist())):
+                    self.live.log(topic[c], t_ns_, buf[bounds[j] + render.HEADER_SIZE:bounds[j + 1]].tobytes())
             w.commit(end, ix[0, :k], ix[1, :k], ix[2, :k])
             self.messages_written += k
             self._maybe_flush_locked()
-        for i, kind, text in events:            # rare: the Log panel's copy goes the plain way
-            self.add("/log", int(ns[i]), fg.log_message(int(ns[i]), kind, text))
+        for i, kind, text in events:            # rare: the plain way, after the chunk's rows
+            self.event(float(t[i]), kind, text)
         if "lat_deg" in cols and len(scene_rows):    # host flights: the Map panel's fix, at the scene rate
-            keys = [k for k in ("lat_deg", "lon_deg", "alt_ft", "ac_psi_deg") if k in cols]
             for i in scene_rows.tolist():
-                self._write_location(int(ns[i]), {k: float(cols[k][i]) for k in keys})
+                lat, lon = float(cols["lat_deg"][i]), float(cols["lon_deg"][i])
+                if math.isfinite(lat) and math.isfinite(lon):
+                    alt, psi = (float(cols[k][i]) if k in cols else 0.0 for k in ("alt_ft", "ac_psi_deg"))
+                    self.add("/location", int(ns[i]), fg.location_fix(int(ns[i]), lat, lon, alt * M_PER_FT, psi))
 
     def _due_rows(self, t: np.ndarray, attr: str, hz: float, what: str) -> np.ndarray:
         """Rows due at ``hz`` of simulation time (0: every row) after the last
@@ -505,29 +392,10 @@ class McapSink:
         setattr(self, attr, last)
         return keep[:k]
 
-    def _add_many(self, items: list[tuple[str, int, bytes]]) -> None:
-        """Ready-made messages (topic, log ns, JSON) to the file, in order."""
-        with self._lock:
-            if self._writer is None:
-                raise RuntimeError(f"{self.path}: write after close")
-            for topic, ns, data in items:
-                cid = self._channel(topic)
-                seq = int(self._seqc[cid])
-                self._seqc[cid] = seq + 1
-                self._writer.add_message(cid, ns, data, ns, seq)
-            self.messages_written += len(items)
-            self._maybe_flush_locked()
-
     @staticmethod
     def _event_msg(t_s: float, kind: str, text: str) -> dict:
         return {"t_s": float(t_s), "kind": kind if kind in EVENT_KINDS else "other",
                 "text": str(text)}
-
-    def _write_location(self, ns: int, s: Mapping[str, float]) -> None:
-        lat, lon = value(s, "lat_deg"), value(s, "lon_deg")
-        if math.isfinite(lat) and math.isfinite(lon):
-            self.add("/location", ns, fg.location_fix(ns, lat, lon, value(s, "alt_ft", 0.0) * M_PER_FT,
-                                                      value(s, "ac_psi_deg", 0.0)))
 
     def event(self, t_s: float, kind: str, text: str) -> None:
         """``/conex/events`` (conex.Event) and its copy for Foxglove's Log panel, ``/log`` (foxglove.Log)."""
@@ -546,30 +414,9 @@ class McapSink:
                 self._file.close()
                 self._file = None
         self._drop_stale()
-
-    # -- Foxglove scene ----------------------------------------------------------
-    def _write_scene(self, s: Mapping[str, float], ns: int, slack_mask: int, emit=None,
-                     aircraft: bool | None = None) -> list[tuple[str, bytes]]:
-        """The /tf frames and the /scene of one sample, as (topic, JSON) in
-        order; sent through ``emit(topic, ns, data)`` when given, else added."""
-        leaves = self._scene_leaves(s, slack_mask, aircraft)
-        if leaves is None:
-            return []
-        leaves = [v * M_PER_FT if m else v for v, m in zip(leaves, _length_leaves(len(leaves)).tolist())]
-        t = ns / NS_PER_S
-        heli = t - self._last_heli_t >= 1.0 or t < self._last_heli_t   # static shape: once a second is enough
-        if heli:
-            self._last_heli_t = t
-        # the numbers as orjson writes them (NaN, infinities: null), as write_columns renders them
-        toks = orjson.dumps(leaves + [ns // NS_PER_S, ns % NS_PER_S])[1:-1].split(b",")
-        out = [(topic, tmpl % tuple([toks[k] for k in order]))
-               for topic, tmpl, order in self._scene_templates(len(leaves), heli)]
-        if emit is not None:
-            for topic, data in out:
-                emit(topic, ns, data)
-        else:
-            self._add_many([(topic, ns, data) for topic, data in out])
-        return out
+        if self.live is not None:
+            self.live.close()
+            self.live = None
 
     def _scene_leaf_matrix(self, cols: Mapping[str, np.ndarray], rows: np.ndarray, masks: np.ndarray
                            ) -> tuple[np.ndarray, np.ndarray]:
@@ -606,44 +453,6 @@ class McapSink:
                             bool(has_aircraft(cols) and "ac_x_ft" in cols), out, ok)
         out[:, _length_leaves(out.shape[1])] *= M_PER_FT
         return out, ok
-
-    def _scene_leaves(self, s: Mapping[str, float], slack_mask: int, aircraft: bool | None = None
-                      ) -> list[float] | None:
-        """Every number of the scene that changes from sample to sample, in a
-        fixed order (``_scene_msgs`` places them); None when the load's pose is not finite."""
-        g = self._geom
-        d = 1.0 / units.DEG_PER_RAD
-        phi, theta, psi = (value(s, "phi_deg", 0.0) * d, value(s, "theta_deg", 0.0) * d,
-                           value(s, "psi_deg", 0.0) * d)
-        cg = (value(s, "x_ft", 0.0), value(s, "y_ft", 0.0), value(s, "z_ft", 0.0))
-        if not all(math.isfinite(c) for c in (*cg, phi, theta, psi)):
-            return None
-        q_load = fg.quat_from_euler_321(phi, theta, psi)
-        fwd, rear = g.hooks_e(s)
-        # the aircraft frame: given by the sample in a flight, else placed on the rig's hooks
-        if (has_aircraft(s) if aircraft is None else aircraft) and "ac_x_ft" in s:
-            ac_pos = (value(s, "ac_x_ft", 0.0), value(s, "ac_y_ft", 0.0), value(s, "ac_z_ft", 0.0))
-            ac_q = fg.quat_from_euler_321(value(s, "ac_phi_deg", 0.0) * d, value(s, "ac_theta_deg", 0.0) * d,
-                                          value(s, "ac_psi_deg", 0.0) * d)
-        else:
-            mid = tuple((a + b) / 2 for a, b in zip(fwd, rear))
-            ac_pos = (mid[0], 0.0, mid[2])
-            ac_q = fg.quat_from_euler_321(0.0, math.atan2(rear[2] - fwd[2], fwd[0] - rear[0]) * -1.0, 0.0)
-        c_off = (0.0, 0.0, -g.cg_below_centre_ft)       # box centre from the c.g., L frame
-        L = [*cg, q_load["x"], q_load["y"], q_load["z"], q_load["w"],
-             *ac_pos, ac_q["x"], ac_q["y"], ac_q["z"], ac_q["w"]]
-        for i, lp in enumerate(g.lift_points_ft):
-            hook = rear if i < 2 else fwd              # cables 1, 2 rear; 3, 4 forward
-            r = fg.rotate(q_load, (lp[0] + c_off[0], lp[1] + c_off[1], lp[2] + c_off[2]))
-            tension = value(s, f"T{i + 1}_lb", 0.0)
-            if slack_mask & (1 << i) or not math.isfinite(tension):
-                col, thick = (0.6, 0.6, 0.6, 0.5), 0.05
-            else:
-                frac = max(0.0, min(1.0, tension / max(g.weight_lb, 1.0)))
-                col, thick = (frac, 1.0 - frac, 0.1, 1.0), 0.12
-            L += [*hook, cg[0] + r[0], cg[1] + r[1], cg[2] + r[2], *col, thick]
-        L += [*fwd, *rear]
-        return [float(v) for v in L]
 
     def _scene_msgs(self, vals: list, heli: bool) -> list[tuple[str, dict]]:
         """The /tf and /scene messages from ``vals`` = the leaves + [sec, nsec]."""
@@ -691,28 +500,6 @@ class McapSink:
             ents.append(h)
         out.append(("/scene", {"deletions": [], "entities": ents}))
         return out
-
-    _SENTINEL = 777_000_000
-
-    def _scene_templates(self, n_leaves: int, heli: bool) -> list[tuple[str, bytes, list[int]]]:
-        """(topic, %-template, which value goes in each %b) of the scene's
-        messages: the messages built once with sentinel numbers, JSON-encoded,
-        the sentinels replaced by %b. Per sample only the numbers are formatted."""
-        key = (n_leaves, heli)
-        cached = self._key_cache.get(("scene", key))
-        if cached is None:
-            import re
-
-            S = self._SENTINEL
-            vals = [S + k + 0.5 for k in range(n_leaves)] + [S + n_leaves, S + n_leaves + 1]
-            cached = []
-            pat = re.compile(rb"7770\d{5}(?:\.5)?")
-            for topic, msg in self._scene_msgs(vals, heli):
-                text = encode_json(msg).replace(b"%", b"%%")
-                order = [int(m.group()[:9]) - S for m in pat.finditer(text)]
-                cached.append((topic, pat.sub(b"%b", text), order))
-            self._key_cache[("scene", key)] = cached
-        return cached
 
     _HELI = None
 
