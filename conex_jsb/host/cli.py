@@ -86,11 +86,13 @@ def fly(airspeed_kt: float, duration_s: float, out: Path, cfg=None, controllers=
     every = max(1, int(round(1.0 / FLY_RATE_HZ / fdm.dt_s)))
     rows: list[dict[str, float]] = []
     failure: tuple[float, str] | None = None
+    if telemetry is not None:
+        loop.on_control_step = telemetry.control_step      # a paced flight answers a ground station's sets
     for k in range(n + 1):
         if k % every == 0:
             sample = telemetry_sample(fdm, sl.outputs(), loop, sl)
             if telemetry is not None:
-                telemetry.sink.write(sample)
+                telemetry.write(sample)                      # paced with --realtime
             rows.append({**sample, **{f"L{i}_ft": float(v) for i, v in enumerate(sl.length_ft, start=1)},
                          **loop.signals()})
         if k < n:

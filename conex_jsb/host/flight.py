@@ -8,6 +8,7 @@ from pathlib import Path
 
 import numpy as np
 
+from conex_jsb.control.params import ControllerParameters
 from conex_jsb.host.aircraft import AIRCRAFT_NAME, HOOK_FORCE_NAMES
 from conex_jsb.host.properties import PROPERTIES, TRIM_CONTROLS, Fdm
 from conex_jsb.host.trim import TrimResult, trim
@@ -120,6 +121,10 @@ class FlightLoop:
         self.t_s = 0.0
         self.measurements: dict[str, float] = {}
         self.y_cmd_ft = 0.0
+        #: called as ``on_control_step(t_s, parameters)`` before each control step (a ground station's
+        #: parameter sets act there: telemetry Feeder.control_step); ``parameters`` names the blocks' settings
+        self.on_control_step = None
+        self.parameters = ControllerParameters(self.ach, self.clc)
 
     def signals(self) -> dict[str, float]:
         """The controllers' internal signals (unit-suffixed) after the last step."""
@@ -132,6 +137,8 @@ class FlightLoop:
     def step(self) -> None:
         dt = self.fdm.dt_s
         if self.ach is not None or self.clc is not None:
+            if self.on_control_step is not None:
+                self.on_control_step(self.t_s, self.parameters)
             m = self.load.outputs().as_dict()
             m["t_s"] = self.t_s
             self.measurements = m

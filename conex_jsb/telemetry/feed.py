@@ -28,7 +28,7 @@ from typing import Any, Iterable, Mapping
 
 import numpy as np
 
-from .sink import ColumnsSink, FanoutSink, n_rows
+from .sink import ColumnsSink, FanoutSink, n_rows, one_row
 
 _STOP = object()
 #: Paced, the rows due within this much wall time go to the sinks together (half the period of the fastest
@@ -130,7 +130,7 @@ class WriterThread(ColumnsSink):
 
 class Feeder:
     """Sinks fed chunk by chunk: ``open(meta)``, ``chunk(t_s, outputs)`` as often as the simulation has new
-    rows (or ``sink.write(sample)`` per row), ``close()``. ``realtime_factor``: rows are handed over when the
+    rows (or ``write(sample)`` per row), ``close()``. ``realtime_factor``: rows are handed over when the
     wall clock reaches their time / factor. ``writer`` (WriterSettings) tunes the writer thread."""
 
     def __init__(self, sinks: Iterable[Any], realtime_factor: float | None = None, writer: Any = None):
@@ -185,6 +185,10 @@ class Feeder:
             self.sink.write_columns({k: v[i:j] for k, v in cols.items()})
             self.samples_written += j - i
             i = j
+
+    def write(self, sample: Mapping[str, float]) -> None:
+        """One recorded row (a host flight's), paced like a chunk's."""
+        self.rows(one_row(sample))
 
     def event(self, t_s: float, kind: str, text: str) -> None:
         self.sink.event(t_s, kind, text)

@@ -189,3 +189,44 @@ def test_a_flood_of_garbage_changes_nothing(tmp_path, udp_port):
     ref.communicate(timeout=60)
     assert ref.returncode == 0
     assert (tmp_path / "run.csv").read_bytes() == (tmp_path / "ref" / "run.csv").read_bytes()
+
+
+def test_a_paced_host_flight_answers_the_parameter_protocol(tmp_path, udp_port):
+    """``conex-jsb fly --realtime ... --mavlink``: the JSBSim flight lists its controller parameters, refuses an
+    out-of-range gain, and engages the ACH from the ground station at its next control step (the flight's
+    recorded forward-hook command leaves 0 when the set arrives; the MCAP logs both events)."""
+    st = Station(udp_port)
+    log, out = tmp_path / "fly.mcap", tmp_path / "fly.csv"
+    proc = subprocess.Popen([CLI, "fly", "--airspeed", "60", "--duration", "30", "--ach", "lagged-roll",
+                             "--ach-on", "100000", "--out", str(out), "--mcap", str(log),
+                             "--mavlink", f"udpout:127.0.0.1:{udp_port}", "--realtime", "2"],
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    try:
+        st.wait(lambda m: m.get_type() == "ATTITUDE", 90, "ATTITUDE")         # trimmed and flying
+        st.conn.mav.param_request_list_send(1, 1)
+        st.wait(lambda m: len(st.params) and len(st.params) == next(iter(st.params.values()))[1], 10,
+                "every PARAM_VALUE")
+        assert {"ACH_ENABLE", "ACH_K", "ACH_ZETA", "ACH_OMEGA"} <= set(st.params), sorted(st.params)
+        assert st.params["ACH_ENABLE"][0] == 0.0
+        st.set("ACH_K", -1e6)
+        st.wait(lambda m: any(t.startswith("ACH_K=-1e+06 refused") for _, t in st.texts), 10, "the refusal")
+        st.params.pop("ACH_ENABLE")
+        st.set("ACH_ENABLE", 1)
+        st.wait(lambda m: "ACH_ENABLE" in st.params, 10, "ACH_ENABLE echo")
+        t_set = st.t_sim()
+        assert st.params["ACH_ENABLE"][0] == 1.0
+        _, err = proc.communicate(timeout=120)
+        assert proc.returncode == 0, err
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+        st.conn.close()
+    from conex_jsb.runfile import read_run
+    run = read_run(out)
+    t, y_cmd = run.t_s, run.channels["y_cmd"]                      # the ACH's forward-hook command
+    t_on = t[np.argmax(y_cmd != 0.0)]
+    assert not np.any(y_cmd[t < t_set - 1.0]) and np.all(y_cmd[t > t_set + 1.0] != 0.0), (t_on, t_set)
+    with log.open("rb") as fh:
+        events = [json.loads(m.data) for _, ch, m in make_reader(fh).iter_messages(topics=["/conex/events"])]
+    params = [e["text"] for e in events if e["kind"] == "param"]
+    assert params == ["ACH_K=-1e+06 refused; allowed [-10000, 10000]", "ACH_ENABLE = 1 (was 0)"], events
