@@ -2,7 +2,6 @@
 server; a real WebSocket client speaking foxglove.websocket.v1 (advertise -> subscribe -> binary message
 data) receives the scene and the plotted channels, the same JSON as the log."""
 import json
-import os
 import struct
 import subprocess
 import sys
