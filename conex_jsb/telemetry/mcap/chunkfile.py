@@ -82,12 +82,6 @@ class McapFile:
         self._chunk_indexes: list[bytes] = []            # ChunkIndex records
         self._metadata_indexes: list[MetadataIndex] = []
 
-    def warm(self) -> None:
-        """Fault in the chunk buffer's pages and let the compressor allocate
-        its state now (a writer process does this while the simulation runs)."""
-        self.buf[self.n:] = 0
-        self._compress(memoryview(self.buf)[:1 << 16])
-
     # -- the data section ----------------------------------------------------
     def _write(self, data) -> None:
         self._f.write(data)
