@@ -181,7 +181,7 @@ class Feeder:
             ahead = t[i] / f - (time.monotonic() - self._t0_paced)
             if ahead > 0:
                 time.sleep(ahead)
-            j = max(i + 1, int(np.searchsorted(t, (time.monotonic() - self._t0_paced + FRAME_S) * f, "right")))
+            j = max(i + 1, int(np.searchsorted(t, t[i] + FRAME_S * f, "left")))    # one frame, late or not
             self.sink.write_columns({k: v[i:j] for k, v in cols.items()})
             self.samples_written += j - i
             i = j

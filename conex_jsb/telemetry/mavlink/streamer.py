@@ -165,6 +165,11 @@ class MavlinkSink(ColumnsSink):
 
     # -- simulation thread ------------------------------------------------
     def open(self, meta: Mapping[str, Any] | None = None) -> None:
+        """Import pymavlink and the dialect here (seconds on a busy machine, once per process: not in the
+        sender thread, where they would hold up the first messages of a paced run), start the sender."""
+        from pymavlink import mavutil  # noqa: F401
+
+        _dialect()
         self._meta = dict(meta or {})
         self._thread = threading.Thread(target=self._run, name="mavlink-sender", daemon=True)
         self._thread.start()

@@ -348,3 +348,17 @@ def emit(kind, a, b, bounds, consts, ch_off, ch_len, ns, flat_row, scene_kind, m
             o, nix = _emit_row(kind, a, b, bounds[2 + 2 * sk], bounds[3 + 2 * sk], consts, ch_off, ch_len, stxt,
                                tok_s, tok_l, mask[i], t, seqc, out, o, ix_ch, ix_log, ix_off, nix)
     return o, nix
+
+
+def warm_up() -> None:
+    """Load (or compile, once per machine) the loops above now, at open: not at the first chunk of a paced
+    run, where the seconds it takes would hold up the live stream."""
+    lay = Layouts([Layout([(1, [b"{", 0, b",", SLACK, b",", SEC, b",", NSEC, b"}"])])], [b"x"])
+    i1 = np.zeros(1, dtype=_I64)
+    emit(lay.kind, lay.a, lay.b, lay.bounds, lay.consts, lay.ch_off, lay.ch_len, i1, np.ones(1, dtype=np.bool_),
+         np.full(1, -1, dtype=np.int8), i1, numbers_text(np.zeros((1, 1))), 1, numbers_text(np.zeros((1, 1))), 1,
+         np.zeros(2, dtype=_I64), np.empty(lay.bound((1, 0, 0)) + 64, dtype=np.uint8), 0, np.empty(1, dtype=_I64),
+         np.empty(1, dtype=_I64), np.empty(1, dtype=_I64))
+    due_rows(np.zeros(1), 0.0, 1.0, True, np.empty(1, dtype=_I64))
+    scene_leaves(np.zeros((1, 22)), i1, np.zeros((4, 3)), np.zeros(3), 1.0, False, np.empty((1, 64)),
+                 np.empty(1, dtype=np.bool_))

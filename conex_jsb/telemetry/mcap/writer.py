@@ -227,6 +227,7 @@ class McapSink(ColumnsSink):
     def open(self, meta: Mapping[str, Any] | None = None) -> None:
         """Create the file, write the header and the run configuration, start the flush timer."""
         meta = dict(meta or {})      # the folder must exist: a log is never put into a folder made for it
+        render.warm_up()
         self._stale = _set_aside(self.path)       # None for the null device (not a regular file)
         self._file = open(self.path, "wb")
         self._writer = McapFile(self._file, chunk_size=self.settings.chunk_size_bytes,
