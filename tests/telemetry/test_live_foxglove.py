@@ -8,8 +8,10 @@ import sys
 import time
 
 import pytest
+from websockets.exceptions import ConnectionClosed
 from websockets.sync.client import connect
 
+WANTED = ("/scene", "/tf", "/conex/load_state", "/conex/cable_tensions")
 CLI = [sys.executable, "-c", "import sys; from conex_jsb.cli import main; sys.exit(main())"]
 
 
@@ -33,13 +35,26 @@ def test_a_websocket_client_receives_live_scene_and_plot_messages(tmp_path):
             assert ws.subprotocol in ("foxglove.sdk.v1", "foxglove.websocket.v1")
             channels, subscribed = {}, {}
             deadline = time.monotonic() + 90
-            while time.monotonic() < deadline and not all(len(got.get(t, [])) >= 5 for t in
-                                                          ("/scene", "/tf", "/conex/load_state", "/conex/cable_tensions")):
-                frame = ws.recv(timeout=30)
+            statuses, resubscribed = [], time.monotonic()
+            while time.monotonic() < deadline and not all(len(got.get(t, [])) >= 5 for t in WANTED):
+                if time.monotonic() - resubscribed > 2.0:      # a subscription the server lost in a race
+                    resubscribed = time.monotonic()
+                    again = [c for c in channels.values() if c["topic"] not in got]
+                    for c in again:
+                        subscribed[len(subscribed) + 1] = c
+                    if again:
+                        ws.send(json.dumps({"op": "subscribe", "subscriptions": [
+                            {"id": sid, "channelId": c["id"]} for sid, c in subscribed.items() if c in again]}))
+                try:
+                    frame = ws.recv(timeout=30)
+                except ConnectionClosed:
+                    break
                 if isinstance(frame, str):
                     msg = json.loads(frame)
-                    if msg["op"] == "advertise":
-                        new = [c for c in msg["channels"] if c["id"] not in channels]
+                    if msg["op"] == "status":
+                        statuses.append(msg["message"])
+                    if msg["op"] == "advertise":                 # subscribe to what is checked below
+                        new = [c for c in msg["channels"] if c["id"] not in channels and c["topic"] in WANTED]
                         for c in new:
                             channels[c["id"]] = c
                             subscribed[len(subscribed) + 1] = c
@@ -55,6 +70,8 @@ def test_a_websocket_client_receives_live_scene_and_plot_messages(tmp_path):
     finally:
         proc.kill()
         proc.wait(30)
+    counts = {t: len(v) for t, v in got.items()}
+    assert all(counts.get(t, 0) >= 5 for t in WANTED), (counts, statuses)
     assert channels and {c["encoding"] for c in channels.values()} == {"json"}
     by_topic = {c["topic"]: c for c in channels.values()}
     assert by_topic["/scene"]["schemaName"] == "foxglove.SceneUpdate"

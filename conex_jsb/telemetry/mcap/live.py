@@ -22,7 +22,9 @@ class LiveServer:
         host, port = parse_address(address)
         self._fg = foxglove
         self.context = foxglove.Context()
-        self.server = foxglove.start_server(name="conex-jsb", host=host, port=port, context=self.context)
+        # a viewer that falls behind keeps up to 10 s of a 100 Hz run's messages queued before it is dropped
+        self.server = foxglove.start_server(name="conex-jsb", host=host, port=port, context=self.context,
+                                            message_backlog_size=10_000)
         self.address = f"{host}:{self.server.port}"
         self._channels: dict = {}
 
