@@ -162,8 +162,9 @@ def test_a_bad_log_path_fails_at_open_and_no_writer_starts(tmp_path):
 
 
 @pytest.mark.parametrize("key, value, match", [
-    ("queue_chunks", 0, "queue_chunks must be a positive integer"), ("close_timeout_s", -1.0, "positive"),
-    ("mode", "process", "unknown telemetry setting telemetry.writer.mode"),
+    ("queue_chunks", 0, r"'telemetry.writer.queue_chunks' = 0 is out of range; allowed: integers in \[1, inf\)"),
+    ("close_timeout_s", -1.0, r"'telemetry.writer.close_timeout_s' = -1.0 is out of range; allowed: \(0, inf\)"),
+    ("mode", "process", "telemetry.writer.mode"),
 ])
 def test_writer_settings_are_checked(key, value, match):
     with pytest.raises(TelemetryConfigError, match=match):
