@@ -204,7 +204,9 @@ class MavlinkSink(ColumnsSink):
             thr = period * 0.999999
             if throttle:
                 if now - g[3] >= period * 0.999 and tl[-1] - g[2] >= thr:
-                    g[2], g[3] = tl[-1], now
+                    # the next send is due a period after this one was (not after it happened): chunks that
+                    # arrive every few ms (paced frames) keep the rate, not the rate minus their spacing
+                    g[2], g[3] = tl[-1], (g[3] + period if now - g[3] < 2 * period else now)
                     due_at.setdefault(n - 1, []).extend(g[1])
                 continue
             last = g[2]
