@@ -16,7 +16,7 @@ def _config_args(p: argparse.ArgumentParser) -> None:
     from ..cliutil import add_config_args
     from conex_jsb.control.cli import add_controller_args
     add_config_args(p)
-    add_controller_args(p)
+    add_controller_args(p, flight=True)
     p.add_argument("--n-sub", type=int, default=1,
                    help="load RK4 sub-steps per JSBSim step (default 1: converged to < 0.01 %%, bench/bench_host.py)")
 
@@ -238,7 +238,6 @@ def _print_row(r, i: int, n: int) -> None:
              else f"FAILED ({r.status}): {r.reason[:160]}"), file=sys.stderr, flush=True)
 
 
-DEFAULT_ACH = "lagged-roll"   # the ACH of the default comparison: the paper's (eq. 6)
 
 
 def _passes(args, cfg, controllers) -> list:
@@ -252,9 +251,10 @@ def _passes(args, cfg, controllers) -> list:
                          "open loop beside the controllers)")
     if args.open_loop:
         return [None]
-    from conex_jsb.control.settings import ach_settings, cable_length_settings
-    from conex_jsb.sim.closed_loop import ControllerSet
-    ach = ach_settings(cfg, DEFAULT_ACH)
+    from conex_jsb.control.schedule import flight_schedule_settings
+    from conex_jsb.control.settings import cable_length_settings
+    from conex_jsb.control.settings import ControllerSet
+    ach = flight_schedule_settings(cfg)
     return [None, ControllerSet(ach=ach), ControllerSet(ach=ach, cable_length=cable_length_settings(cfg))]
 
 
@@ -361,8 +361,8 @@ def add_sweep_parser(subparsers) -> argparse.ArgumentParser:
                       "cable-length control",
         description="Trim the CH-47 host with the load at each airspeed, fly it on the autopilot and measure the "
                     "load's limit cycle, hook forces, rear-cable slack and hook usage. Without controller options "
-                    "the sweep compares the open loop, the ACH (lagged roll, paper eq. 6) and the ACH with the "
-                    "rear cable-length controller at the same speeds.",
+                    "the sweep compares the open loop, the ACH (eq. 6 scheduled on the coupled aircraft + load) "
+                    "and the ACH with the rear cable-length controller at the same speeds.",
         epilog="exit status: 0 every speed has a result; 4 some speeds failed (listed on stderr, marked as failed "
                "in the report, skipped in the plots); 2 bad input or no speed has a result (nothing written)")
     g = p.add_mutually_exclusive_group()

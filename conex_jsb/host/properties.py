@@ -22,6 +22,7 @@ import numpy as np
 
 from conex_jsb.errors import ExpectedFailure
 from conex_jsb.frames import dcm_l_to_e
+from conex_jsb.units import in_to_ft
 
 PROJECT_ROOT = Path(__file__).resolve().parents[2]
 # the project's JSBSim aircraft folder: the copy a wheel (or ``pip install .``) carries inside the package
@@ -281,10 +282,12 @@ class Fdm:
         m = np.array([self.get(n) for n in ("M_ext_l_b_lbft", "M_ext_m_b_lbft", "M_ext_n_b_lbft")])
         return f, m
 
-    def set_origin(self) -> None:
-        """Fix the inertial frame E: the local NED frame at the aircraft's present position."""
+    def set_origin(self) -> tuple[np.ndarray, np.ndarray]:
+        """Fix the inertial frame E: the local NED frame at the aircraft's present position. Returns its
+        origin (ECEF, ft) and the rotation ECEF -> E."""
         r0 = np.array([self.get("ecef_x_ft"), self.get("ecef_y_ft"), self.get("ecef_z_ft")])
         self._origin = (r0, _wgs84_ecef_to_ned(self.get("lat_geod_rad"), self.get("lon_rad")))
+        return self._origin
 
     def airframe_state(self) -> AirframeState:
         if self._origin is None:
@@ -343,4 +346,4 @@ class HookForce:
     def position_b_ft(self, cg_struct_in: np.ndarray) -> np.ndarray:
         """The hook relative to the c.g. in body axes (ft)."""
         d = self.location_struct_in() - cg_struct_in
-        return np.array([-d[0], d[1], -d[2]]) / 12.0
+        return in_to_ft(np.array([-d[0], d[1], -d[2]]))
