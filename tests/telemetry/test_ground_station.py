@@ -162,9 +162,10 @@ def test_a_flood_of_garbage_changes_nothing(tmp_path, udp_port):
     """20,000 random datagrams (a third starting like a MAVLink 2 frame) at the simulation's MAVLink port while a paced run flies: the recorded run is
     the one without telemetry to the last digit, ATTITUDE keeps coming, SYS_STATUS counts the garbage."""
     (tmp_path / "ref").mkdir()
-    ref = _tunnel(tmp_path / "ref", None, 24, None, "--ach-on", "3")
+    ref = _tunnel(tmp_path / "ref", None, 40, None, "--ach-on", "3")
     st = Station(udp_port)
-    proc = _tunnel(tmp_path, udp_port, 24, 4.0, "--ach-on", "3")
+    # 40 s at 4x real time: 10 s of wall clock, room for the flood, a SYS_STATUS and 2 s more on a busy machine
+    proc = _tunnel(tmp_path, udp_port, 40, 4.0, "--ach-on", "3")
     rng = np.random.default_rng(1)
     flood = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
     try:
@@ -197,7 +198,7 @@ def test_a_paced_host_flight_answers_the_parameter_protocol(tmp_path, udp_port):
     recorded forward-hook command leaves 0 when the set arrives; the MCAP logs both events)."""
     st = Station(udp_port)
     log, out = tmp_path / "fly.mcap", tmp_path / "fly.csv"
-    proc = subprocess.Popen([CLI, "fly", "--airspeed", "60", "--duration", "30", "--ach", "lagged-roll",
+    proc = subprocess.Popen([CLI, "fly", "--airspeed", "60", "--duration", "60", "--ach", "lagged-roll",
                              "--ach-on", "100000", "--out", str(out), "--mcap", str(log),
                              "--mavlink", f"udpout:127.0.0.1:{udp_port}", "--realtime", "2"],
                             stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
