@@ -96,18 +96,10 @@ class MonitorSettings:
     refresh_hz: float
 
 
-#: Where the telemetry is written: ``auto`` = a writer thread beside a simulation that releases the GIL (the
-#: tunnel's numba kernel), a writer process beside one that holds it (a JSBSim host flight); ``thread``,
-#: ``process`` or ``inline`` (in the simulation's own thread) for every run. Paced runs write inline.
-WRITER_MODES = ("auto", "thread", "process", "inline")
-
-
 @dataclass(frozen=True)
 class WriterSettings:
-    mode: str                   # one of WRITER_MODES
-    max_batch_rows: int
+    """The writer thread (feed.py): chunks waiting for it at most, how long closing waits for it."""
     queue_chunks: int
-    batch_wait_s: float
     close_timeout_s: float
 
 
@@ -138,8 +130,7 @@ FIELDS = {
     "monitor": {"listen": Field("str"), "stale_link_s": SECONDS, "hook_force_limit_g": SECONDS,
                 "lco_amplitude_limit_deg": SECONDS, "lco_window_s": SECONDS,
                 "slack_threshold_lb": Field("number", range=NONNEGATIVE), "refresh_hz": SECONDS},
-    "writer": {"mode": Field("str", choices=WRITER_MODES), "max_batch_rows": COUNT, "queue_chunks": COUNT,
-               "batch_wait_s": Field("number", range=NONNEGATIVE), "close_timeout_s": SECONDS},
+    "writer": {"queue_chunks": COUNT, "close_timeout_s": SECONDS},
 }
 RATE = Field("number", range=POSITIVE)
 
@@ -156,14 +147,9 @@ def load_settings(cfg: Any = None, overrides: Mapping[str, Any] | None = None) -
            for name, fields in FIELDS.items()}
     rates = {m: check(f"telemetry.mavlink.rates_hz.{m}", hz, RATE, cls=TelemetryConfigError)
              for m, hz in sec["mavlink"].pop("rates_hz").items()}
-    wr, mc = sec["writer"], sec["mcap"]
-    if not wr["batch_wait_s"] < mc["flush_interval_s"]:
-        raise error("telemetry.writer.batch_wait_s", wr["batch_wait_s"], "is out of range",
-                    f"{Range(0.0, mc['flush_interval_s'], hi_inclusive=False)} (below telemetry.mcap.flush_interval_s)",
-                    cls=TelemetryConfigError)
     return TelemetrySettings(
-        writer=WriterSettings(**wr),
+        writer=WriterSettings(**sec["writer"]),
         mavlink=MavlinkSettings(rates_hz=rates, **sec["mavlink"]),
-        mcap=McapSettings(**mc),
+        mcap=McapSettings(**sec["mcap"]),
         monitor=MonitorSettings(**sec["monitor"]),
     )
