@@ -12,7 +12,7 @@ import pytest
 from conex_jsb.config import load_config
 from conex_jsb.control.schedule import flight_schedule_settings
 from conex_jsb.host.sweep import fly_one
-from conex_jsb.control.settings import ControllerSet
+from conex_jsb.control.settings import ControllerSet, cable_length_settings
 
 DURATION_S, WINDOW_S, ACH_ON_S = 60.0, 15.0, 15.0
 RATIO, FLOOR_DEG = 0.20, 1.0     # the requirement: psi LCO <= 20 % of the open loop's, or below 1 deg
@@ -54,3 +54,34 @@ def test_flight_schedule_removes_the_lco_in_the_full_aircraft_loop(airspeed_kt):
     assert travel < ach.base.travel_limit_ft and rate < ach.base.rate_limit_ft_s
     # the aircraft is not shaken harder than in the open loop
     assert closed.aircraft_phi_amp_deg <= open_loop.aircraft_phi_amp_deg + 0.01
+
+
+CLC_DURATION_S, CLC_ON_S = 100.0, 25.0     # the cable-length controller 10 s after the ACH, as in the sweep (30, 40 s)
+
+
+def test_cable_length_control_is_no_worse_than_the_ach_alone_at_110_kt():
+    """At 110 kt the cable-length controller shortens the rear cables onto their stop (the hook forces stay
+    ~2000 lb apart there); the 110 kt breakpoint is designed at that operating point. With the ACH switched on
+    into the swinging load and the rear cables re-trimmed 10 s later, the load settles as with the ACH alone
+    (the design at 16 ft locked the hook into a 13.5 deg limit cycle on its stops). ~40-60 s (2 flights)."""
+    cfg = load_config("conex-2k")
+    ach = flight_schedule_settings(cfg, on_s=ACH_ON_S)
+    clc = cable_length_settings(cfg, on_s=CLC_ON_S)
+    rows_alone, rows = _Rows(), _Rows()
+    alone = fly_one(110.0, CLC_DURATION_S, cfg, ControllerSet(ach=ach), WINDOW_S, telemetry=rows_alone)
+    both = fly_one(110.0, CLC_DURATION_S, cfg, ControllerSet(ach=ach, cable_length=clc), WINDOW_S, telemetry=rows)
+    assert alone.ok and both.ok
+    t = np.array([r["t_s"] for r in rows.rows])
+    win = t >= CLC_DURATION_S - WINDOW_S
+    y = np.array([r["y_hook_fwd_ft"] for r in rows.rows])
+    rear_g = np.mean([r["tau_rear_g"] for r in rows.rows if r["t_s"] >= CLC_DURATION_S - WINDOW_S])
+    rear_alone_g = np.mean([r["tau_rear_g"] for r in rows_alone.rows if r["t_s"] >= CLC_DURATION_S - WINDOW_S])
+    rate = np.abs(np.diff(y) / np.diff(t))[win[1:]]
+    print(f"110 kt: psi LCO ACH {alone.psi_amp_deg:.4f} deg, ACH + cable length {both.psi_amp_deg:.4f} deg; rear "
+          f"hook {rear_alone_g:.3f} -> {rear_g:.3f} g; over the window hook travel {np.max(np.abs(y[win])):.3f} ft, rate "
+          f"{np.max(rate):.3f} ft/s; whole flight {np.max(np.abs(y)):.2f} ft")
+    # the controller really shortened the rear cables (else the operating point was not flown): 0.02 -> 0.23 g
+    assert rear_g > 2.0 * rear_alone_g
+    assert both.psi_amp_deg <= max(alone.psi_amp_deg, RATIO * FLOOR_DEG)
+    # settled: the hook is off its limits over the measurement window
+    assert np.max(np.abs(y[win])) < ach.base.travel_limit_ft and np.max(rate) < ach.base.rate_limit_ft_s
