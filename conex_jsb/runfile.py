@@ -34,7 +34,13 @@ QUANTITIES: dict[str, tuple[str, str]] = {
     "T1": ("force", "lb"), "T2": ("force", "lb"), "T3": ("force", "lb"), "T4": ("force", "lb"),
     "x": ("length", "ft"), "y": ("length", "ft"), "z": ("length", "ft"),
     "u": ("velocity", "fps"), "v": ("velocity", "fps"), "w": ("velocity", "fps"),
+    # a flight: the aircraft (B) c.g. position and velocity in E, attitude of B relative to E, body rates
+    "ac_x": ("length", "ft"), "ac_y": ("length", "ft"), "ac_z": ("length", "ft"),
+    "ac_vx": ("velocity", "fps"), "ac_vy": ("velocity", "fps"), "ac_vz": ("velocity", "fps"),
+    "ac_phi": ("angle", "deg"), "ac_theta": ("angle", "deg"), "ac_psi": ("angle", "deg"),
+    "ac_p": ("angular_rate", "dps"), "ac_q": ("angular_rate", "dps"), "ac_r": ("angular_rate", "dps"),
 }
+AIRCRAFT_QUANTITIES = tuple(q for q in QUANTITIES if q.startswith("ac_"))
 
 
 class RunFileError(ValueError):
@@ -104,6 +110,13 @@ def _atomic_write(path: Path, data: str | bytes | Callable[[str], None]) -> None
 
 
 atomic_write = _atomic_write   # public: other outputs (the sweep report) are put in place the same way
+
+
+def aircraft_columns(state: Mapping[str, float]) -> dict[str, float]:
+    """The aircraft quantities (internal units, by quantity) as CSV columns in the units the simulation
+    writes."""
+    return {f"{q}_{QUANTITIES[q][1]}": float(from_internal(state[q], QUANTITIES[q][1])) for q in AIRCRAFT_QUANTITIES
+            if q in state}
 
 
 def _csv_bytes(names: list[str], data: np.ndarray) -> bytes:

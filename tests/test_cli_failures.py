@@ -17,7 +17,7 @@ from pathlib import Path
 
 import pytest
 
-from conex_jsb.runfile import read_run
+from conex_jsb.runfile import AIRCRAFT_QUANTITIES, read_run
 
 HEAVY = "[load]\nweight_lb = 90000.0\n"      # far beyond the CH-47's lift: no trim at any speed
 
@@ -224,7 +224,11 @@ def test_fly_csv_reads_back_through_the_run_reader_with_its_sidecar(tmp_path):
     for q in ("phi", "theta", "psi", "p", "q", "r", "tau_fwd", "tau_rear", "T1", "T4", "y_cmd", "y_hook_fwd",
               "airspeed"):
         assert run.has(q), q
-    assert {"ac_phi", "ac_theta", "ac_psi", "alt", "L1", "ach_y_cmd"} <= set(run.extra)
+    assert {"alt", "L1", "ach_y_cmd"} <= set(run.extra)
+    # the aircraft's motion (MODEL.md's aircraft columns) and the hook stations: a flight replays from it
+    for q in AIRCRAFT_QUANTITIES + ("x", "y", "z", "u", "v", "w"):
+        assert run.has(q), q
+    assert len(run.sidecar["aircraft"]["hook_fwd_b_ft"]) == 3 and len(run.sidecar["aircraft"]["hook_rear_b_ft"]) == 3
     assert len(run.t_s) == 41 and abs(run.t_s[-1] - 2.0) < 1e-9
     assert abs(run.channels["airspeed"][-1] - 80.0 * 1.6878099) < 2.0          # ft/s, internal
     header = (tmp_path / "f.csv").read_text().splitlines()[0].split(",")

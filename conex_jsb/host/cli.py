@@ -29,6 +29,7 @@ def _setup(args):
 
 
 FLY_RATE_HZ = 20.0           # the recording rate of ``fly``
+LOAD_CG_COLUMNS = ("x_ft", "y_ft", "z_ft", "u_fps", "v_fps", "w_fps")   # the load c.g. (E) and velocity (L)
 
 
 class FlightDiverged(RuntimeError):
@@ -75,7 +76,7 @@ def fly(airspeed_kt: float, duration_s: float, out: Path, cfg=None, controllers=
     from conex_jsb import __version__
     from conex_jsb.host.flight import telemetry_sample
     from conex_jsb.outfile import check_output
-    from conex_jsb.runfile import write_run
+    from conex_jsb.runfile import aircraft_columns, write_run
 
     _check_duration(duration_s)
     out = check_output(out)
@@ -90,11 +91,12 @@ def fly(airspeed_kt: float, duration_s: float, out: Path, cfg=None, controllers=
         loop.on_control_step = telemetry.control_step      # a paced flight answers a ground station's sets
     for k in range(n + 1):
         if k % every == 0:
-            sample = telemetry_sample(fdm, sl.outputs(), loop, sl)
+            o = sl.outputs()
+            sample = telemetry_sample(fdm, o, loop, sl)
             if telemetry is not None:
                 telemetry.write(sample)                      # paced with --realtime
-            rows.append({**sample, **{f"L{i}_ft": float(v) for i, v in enumerate(sl.length_ft, start=1)},
-                         **loop.signals()})
+            rows.append({**sample, **{n: o[n] for n in LOAD_CG_COLUMNS}, **aircraft_columns(sl.aircraft_state_e()),
+                         **{f"L{i}_ft": float(v) for i, v in enumerate(sl.length_ft, start=1)}, **loop.signals()})
         if k < n:
             try:
                 loop.step()
@@ -113,7 +115,9 @@ def fly(airspeed_kt: float, duration_s: float, out: Path, cfg=None, controllers=
         run["controllers"] = controllers.describe() if controllers else {}
     if failure is not None:
         run["t_fail_s"], run["fail_reason"] = failure
-    write_run(out, columns, {"run": run, **cfg.to_dict()})
+    stations = sl.hook_stations_b_ft()
+    aircraft = {"hook_fwd_b_ft": [float(v) for v in stations[0]], "hook_rear_b_ft": [float(v) for v in stations[1]]}
+    write_run(out, columns, {"run": run, "aircraft": aircraft, **cfg.to_dict()})
     if failure is not None:
         raise FlightDiverged(failure[0], failure[1], out)
     return out

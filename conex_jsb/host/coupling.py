@@ -41,7 +41,7 @@ from conex_jsb.config import Config, load_config
 from conex_jsb.frames import dcm_l_to_e
 from conex_jsb.host.aircraft import HOOK_FORCE_NAMES
 from conex_jsb.host.properties import AIRFRAME_RAW, Fdm, HookForce
-from conex_jsb.load.equilibrium import static_equilibrium
+from conex_jsb.load.equilibrium import equilibrium_under_hooks
 from conex_jsb.load.model import IX, STATE_NAMES, HookKinematics, LoadModel, rk4_step_inplace
 from conex_jsb.units import IN_PER_FT
 
@@ -61,11 +61,6 @@ R_CG, R_HOOK = RX["cg_x_in"], RX["fwd_x_in"]
 if [RX[n] for n in ("ecef_z_ft", "v_ecef_z_fps", "r_b_radps", "cg_z_in", "rear_z_in")] != \
         [R_ECEF + 2, R_V_ECEF + 2, R_OMEGA_B + 2, R_CG + 2, R_HOOK + 5]:
     raise AssertionError("the raw vectors of RAW_NAMES must be consecutive")
-
-
-def _rot_z(psi: float) -> np.ndarray:
-    c, s = math.cos(psi), math.sin(psi)
-    return np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
 
 
 @njit(cache=True)
@@ -288,6 +283,35 @@ class SlungLoad:
         hook_kinematics_kernel(self._read_raw(), self._T_ne, self._r0_ecef, self._y0_in, r, v, lat, R)
         return HookState(r, v, lat)
 
+    def aircraft_state_e(self) -> dict[str, float]:
+        """The airframe now in the measured-run format's aircraft quantities (internal units): c.g. position
+        ``ac_x..ac_z`` and velocity ``ac_vx..ac_vz`` in E, attitude of B relative to E ``ac_phi, ac_theta,
+        ac_psi`` (3-2-1), body rates ``ac_p, ac_q, ac_r``."""
+        from conex_jsb.frames import euler_from_dcm
+        raw = self._read_raw()
+        r, v, lat, R = np.empty((2, 3)), np.empty((2, 3)), np.empty(3), np.empty((3, 3))
+        hook_kinematics_kernel(raw, self._T_ne, self._r0_ecef, self._y0_in, r, v, lat, R)
+        r_e = self._T_ne @ (raw[R_ECEF:R_ECEF + 3] - self._r0_ecef)
+        v_e = self._T_ne @ raw[R_V_ECEF:R_V_ECEF + 3]
+        psi, theta, phi = euler_from_dcm(R)
+        out = {f"ac_{a}": float(r_e[i]) for i, a in enumerate("xyz")}
+        out.update({f"ac_v{a}": float(v_e[i]) for i, a in enumerate("xyz")})
+        out.update(ac_phi=phi, ac_theta=theta, ac_psi=psi)
+        out.update({f"ac_{a}": float(raw[R_OMEGA_B + i]) for i, a in enumerate("pqr")})
+        return out
+
+    def hook_stations_b_ft(self) -> np.ndarray:
+        """(2, 3) forward and rear hook stations from the aircraft c.g. now, body axes B (ft; the forward hook
+        at its zero-command lateral position)."""
+        raw = self._read_raw()
+        cg = raw[R_CG:R_CG + 3]
+        st = np.empty((2, 3))
+        for h in range(2):
+            loc = raw[R_HOOK + 3 * h:R_HOOK + 3 * h + 3]
+            st[h] = [-(loc[0] - cg[0]) / IN_PER_FT, ((self._y0_in if h == 0 else loc[1]) - cg[1]) / IN_PER_FT,
+                     -(loc[2] - cg[2]) / IN_PER_FT]
+        return st
+
     def _hook_airspeed_fps(self, hs: HookState) -> float:
         """The free-stream airspeed at the hooks (what the tunnel's airspeed is to the isolated load)."""
         return float(np.linalg.norm(hs.v_e_fps.mean(axis=0) - self.wind_e_fps))
@@ -295,23 +319,7 @@ class SlungLoad:
     def equilibrium_state(self) -> np.ndarray:
         """The load at rest relative to the hooks at the aircraft's present velocity (steady flight)."""
         hs = self.hook_state()
-        v_air_e = hs.v_e_fps.mean(axis=0) - self.wind_e_fps
-        V = float(np.linalg.norm(v_air_e))
-        psi = math.atan2(v_air_e[1], v_air_e[0]) if V > 1e-3 else 0.0  # below 1e-3 ft/s: hover, box nose north
-        Rz = _rot_z(psi)
-        centre = hs.r_e_ft[0]
-        # hooks in a frame aligned with the air-relative path; C order (an F-order array is another numba
-        # specialisation of the core kernels)
-        rel_h = np.ascontiguousarray((Rz.T @ (hs.r_e_ft - centre).T).T)
-        tunnel = LoadModel(self.cfg, HookKinematics.fixed(rel_h))
-        xh = static_equilibrium(tunnel, V)
-        x = xh.copy()
-        x[IX["psi_rad"]] += psi
-        x[IX["x_ft"]:IX["z_ft"] + 1] = centre + Rz @ xh[IX["x_ft"]:IX["z_ft"] + 1]
-        R = dcm_l_to_e(x[IX["psi_rad"]], x[IX["theta_rad"]], x[IX["phi_rad"]])
-        x[IX["u_fps"]:IX["w_fps"] + 1] = R.T @ hs.v_e_fps.mean(axis=0)
-        x[IX["p_radps"]:IX["r_radps"] + 1] = 0.0
-        return x
+        return equilibrium_under_hooks(self.cfg, hs.r_e_ft, hs.v_e_fps, self.wind_e_fps)
 
     def perturb(self, deltas: dict[str, float]) -> None:
         """Add ``deltas`` (state name -> value, internal units) to the load state, keeping the load's

@@ -145,3 +145,32 @@ def static_equilibrium(model: LoadModel, airspeed_fps: float, y_hook_ft: float =
         raise EquilibriumError(f"no static equilibrium at airspeed {airspeed_fps:.3f} ft/s: residual "
                                f"accelerations {res[:3]} ft/s^2, {res[3:]} rad/s^2")
     return x
+
+
+def equilibrium_under_hooks(cfg, r_hook_e_ft: np.ndarray, v_hook_e_fps: np.ndarray,
+                            wind_e_fps: np.ndarray, y_hook_ft: float = 0.0) -> np.ndarray:
+    """The load at rest relative to hooks at ``r_hook_e_ft`` (2, 3) moving at their mean velocity
+    ``v_hook_e_fps`` (2, 3) through air moving at ``wind_e_fps`` (E, ft, ft/s): steady flight. Solved as
+    the tunnel equilibrium in a frame aligned with the air-relative path, then rotated and translated into
+    E; the load's inertial velocity is the hooks' mean velocity. Below 1e-3 ft/s (hover) the box faces
+    north. Raises :class:`EquilibriumError` when none is found."""
+    from ..frames import dcm_l_to_e
+    from .model import HookKinematics
+    r_hook_e_ft = np.asarray(r_hook_e_ft, float)
+    v_mean = np.asarray(v_hook_e_fps, float).mean(axis=0)
+    v_air_e = v_mean - np.asarray(wind_e_fps, float)
+    V = float(np.linalg.norm(v_air_e))
+    psi = math.atan2(v_air_e[1], v_air_e[0]) if V > 1e-3 else 0.0
+    c, s = math.cos(psi), math.sin(psi)
+    Rz = np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
+    centre = r_hook_e_ft[0]
+    # C order (an F-order array is another numba specialisation of the core kernels)
+    rel_h = np.ascontiguousarray((Rz.T @ (r_hook_e_ft - centre).T).T)
+    xh = static_equilibrium(LoadModel(cfg, HookKinematics.fixed(rel_h)), V, y_hook_ft)
+    x = xh.copy()
+    x[IX["psi_rad"]] += psi
+    x[IX["x_ft"]:IX["z_ft"] + 1] = centre + Rz @ xh[IX["x_ft"]:IX["z_ft"] + 1]
+    R = dcm_l_to_e(x[IX["psi_rad"]], x[IX["theta_rad"]], x[IX["phi_rad"]])
+    x[IX["u_fps"]:IX["w_fps"] + 1] = R.T @ v_mean
+    x[IX["p_radps"]:IX["r_radps"] + 1] = 0.0
+    return x

@@ -39,8 +39,11 @@ def guard_status(x, guard):
 
 @njit(cache=True, nogil=True)
 def advance(x, k0, n_steps, dt_s, record_every, y_cmd_steps, airspeed_steps, wind_dir_e, hook_r_e_ft, lat_axis_e,
-            length_ft, kp, guard, out_idx, states_out, outputs_out, rec0):
-    """Advance ``x`` in place by ``n_steps`` fixed steps from global step ``k0``, fixed hooks, the air moving
+            length_ft, kp, guard, out_idx, states_out, outputs_out, rec0, hook_r_steps=None, hook_v_steps=None,
+            lat_axis_steps=None):
+    """Advance ``x`` in place by ``n_steps`` fixed steps from global step ``k0``, fixed hooks (or, when
+    ``hook_r_steps`` / ``hook_v_steps`` (K, 2, 3) and ``lat_axis_steps`` (K, 3) are given, hooks at
+    ``hook_r_steps[k]`` moving at ``hook_v_steps[k]`` over step ``k``, E: a flight's measured hooks), the air moving
     along ``wind_dir_e`` at ``airspeed_steps[k]``, hook command ``y_cmd_steps[k]`` held over step ``k``.
     At every ``record_every``-th global step records outputs ``out_idx`` into ``outputs_out`` (and the state
     into ``states_out`` if it has rows) from row ``rec0`` on; the last global step (of ``y_cmd_steps``) is
@@ -51,13 +54,16 @@ def advance(x, k0, n_steps, dt_s, record_every, y_cmd_steps, airspeed_steps, win
     hook_force_sum = np.empty((2, 3))
     rec = rec0
     last = y_cmd_steps.shape[0] - 1
+    hook_r, hook_v, lat = hook_r_e_ft, zero_v, lat_axis_e
     for j in range(n_steps + 1):
         k = k0 + j
+        if hook_r_steps is not None:
+            hook_r, hook_v, lat = hook_r_steps[k], hook_v_steps[k], lat_axis_steps[k]
         v = airspeed_steps[k]
         for i in range(3):
             wind[i] = wind_dir_e[i] * v
         if k % record_every == 0 and rec < outputs_out.shape[0] and (j < n_steps or k == last):
-            system_outputs(x, y_cmd_steps[k], v, wind, hook_r_e_ft, zero_v, lat_axis_e, length_ft, kp, out)
+            system_outputs(x, y_cmd_steps[k], v, wind, hook_r, hook_v, lat, length_ft, kp, out)
             for i in range(out_idx.shape[0]):
                 outputs_out[rec, i] = out[out_idx[i]]
             if states_out.shape[0] > 0:
@@ -65,7 +71,7 @@ def advance(x, k0, n_steps, dt_s, record_every, y_cmd_steps, airspeed_steps, win
             rec += 1
         if j == n_steps:
             break
-        rk4_step_inplace(x, dt_s, y_cmd_steps[k], v, wind, hook_r_e_ft, zero_v, lat_axis_e, length_ft, kp, hook_force_sum)
+        rk4_step_inplace(x, dt_s, y_cmd_steps[k], v, wind, hook_r, hook_v, lat, length_ft, kp, hook_force_sum)
         status = guard_status(x, guard)
         if status != OK:
             return rec - rec0, status, k + 1

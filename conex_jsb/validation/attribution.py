@@ -112,8 +112,8 @@ class Fit:
 class Problem:
     """One run's fitting problem, shared by the candidate fits (and inherited by worker processes)."""
 
-    def __init__(self, t_s, channels, cfg: Config):
-        self.replayer = Replayer(t_s, channels, cfg)
+    def __init__(self, t_s, channels, cfg: Config, hook_stations_b_ft=None):
+        self.replayer = Replayer(t_s, channels, cfg, hook_stations_b_ft)
         self.measured = self.replayer.measured
         self.channels = self.replayer.outputs
         self.n = int(len(t_s))
@@ -555,16 +555,18 @@ def _refined_replay(problem: Problem, frame: Frame) -> ReplayResult:
 
 def attribute(t_s, channels: Mapping[str, np.ndarray], cfg: Config, settings: Settings | None = None,
               effects: Sequence[Effect] | None = None, progress=None,
-              instruments: Mapping[str, Sequence[str]] | None = None) -> Attribution:
+              instruments: Mapping[str, Sequence[str]] | None = None, hook_stations_b_ft=None) -> Attribution:
     """Stepwise attribution on one prepared run. ``effects`` restricts the library (default: all applicable);
-    ``instruments``: the run's instrument groups (default by quantity, ``effects.instruments``)."""
+    ``instruments``: the run's instrument groups (default by quantity, ``effects.instruments``);
+    ``hook_stations_b_ft``: a flight's hook stations (the recorded aircraft motion drives the hooks)."""
     settings = settings or Settings.from_config(cfg)
     with single_blas_thread():
-        return _attribute(t_s, channels, cfg, settings, effects, progress, instruments)
+        return _attribute(t_s, channels, cfg, settings, effects, progress, instruments, hook_stations_b_ft)
 
 
-def _attribute(t_s, channels, cfg: Config, settings: Settings, effects, progress, instruments=None) -> Attribution:
-    problem = Problem(t_s, channels, cfg)
+def _attribute(t_s, channels, cfg: Config, settings: Settings, effects, progress, instruments=None,
+               hook_stations_b_ft=None) -> Attribution:
+    problem = Problem(t_s, channels, cfg, hook_stations_b_ft)
     applied: list[Applied] = []
     steps: list[Step] = []
     n_workers = _worker_count(settings)

@@ -19,12 +19,13 @@ from typing import Any, Mapping
 import numpy as np
 
 from ..config import LOAD_PRESETS, Config, ConfigError, load_config
-from ..runfile import MeasuredRun, RunFileError, read_run
+from ..runfile import AIRCRAFT_QUANTITIES, QUANTITIES, MeasuredRun, RunFileError, read_run
 from ..units import kt_to_fps
 
-INPUT_QUANTITIES = ("airspeed", "y_cmd", "y_hook_fwd")
+INPUT_QUANTITIES = ("airspeed", "y_cmd", "y_hook_fwd") + AIRCRAFT_QUANTITIES
 # sidecar tables that are not configuration overrides: the run's description and its instrument groups
-SIDECAR_TABLES = ("run", "instruments")
+SIDECAR_TABLES = ("run", "instruments", "aircraft")
+STATION_KEYS = ("hook_fwd_b_ft", "hook_rear_b_ft")   # [aircraft]: hook stations from the aircraft c.g., body axes
 
 
 def declared_instruments(run: MeasuredRun, sidecar_path: Path | None = None) -> dict[str, tuple[str, ...]]:
@@ -46,6 +47,7 @@ class PreparedRun:
     sidecar: dict[str, Any]
     notes: list[str] = field(default_factory=list)
     instruments: dict[str, tuple[str, ...]] = field(default_factory=dict)   # instrument group -> quantities
+    hook_stations_b_ft: np.ndarray | None = None   # (2, 3) a flight's hook stations (sidecar [aircraft])
 
     @property
     def dt_s(self) -> float:
@@ -154,9 +156,37 @@ def prepare(path: str | Path, overrides: Mapping[str, Any] | None = None) -> Pre
                                f"'run.airspeed_kt' (got {v_kt!r})")
         ch["airspeed"] = np.full_like(t, kt_to_fps(float(v_kt)))
         notes.append(f"no airspeed column: constant {float(v_kt):g} kt from the sidecar")
+    stations = declared_stations(run, ch)
+    if stations is not None:
+        notes.append("flight: the recorded aircraft motion drives the hooks (stations from the sidecar's [aircraft])")
     outputs = [q for q in ch if q not in INPUT_QUANTITIES]
     if not outputs:
         raise RunFileError(f"{run.path}: no measured output channel (e.g. phi_deg, tau_fwd_g) to validate against")
     if "y_hook_fwd" not in ch and "y_cmd" not in ch:
         notes.append("no hook position or command column: the replay holds the forward hook at 0")
-    return PreparedRun(Path(path), t, ch, cfg, run.sidecar, notes, groups)
+    return PreparedRun(Path(path), t, ch, cfg, run.sidecar, notes, groups, stations)
+
+
+def declared_stations(run: MeasuredRun, channels: Mapping[str, np.ndarray]) -> np.ndarray | None:
+    """A flight's hook stations (2, 3) from the sidecar's ``[aircraft]`` table, or None for a tunnel run (no
+    aircraft column). Aircraft columns without the full set, or without valid stations, are an error naming
+    what is missing."""
+    present = [q for q in AIRCRAFT_QUANTITIES if q in channels]
+    if not present:
+        return None
+    where = Path(run.path).with_suffix(".toml")
+    missing = [q for q in AIRCRAFT_QUANTITIES if q not in channels]
+    if missing:
+        raise RunFileError(f"{run.path}: a flight run needs every aircraft column; missing: {', '.join(missing)} "
+                           f"(e.g. {missing[0]}_{QUANTITIES[missing[0]][1]})")
+    table = run.sidecar.get("aircraft", {})
+    rows = []
+    for key in STATION_KEYS:
+        v = table.get(key) if isinstance(table, Mapping) else None
+        ok = isinstance(v, list) and len(v) == 3 and all(isinstance(c, (int, float)) and not isinstance(c, bool)
+                                                          and math.isfinite(c) for c in v)
+        if not ok:
+            raise RunFileError(f"{where}: key 'aircraft.{key}' = {v!r} must be 3 finite numbers (ft, aircraft "
+                               f"body axes from its c.g.: x forward, y right, z down)")
+        rows.append([float(c) for c in v])
+    return np.array(rows)

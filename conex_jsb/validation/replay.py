@@ -23,16 +23,16 @@ from scipy.signal import savgol_filter
 
 from ..config import Config
 from ..effects.base import Applied, apply_inputs, apply_model_effects, apply_sensors
-from ..load.equilibrium import EquilibriumError, static_equilibrium
+from ..load.equilibrium import EquilibriumError, equilibrium_under_hooks, static_equilibrium
 from ..load.model import N_OUTPUTS, N_RIGID, N_STATES, OUTPUT_NAMES, STATE_TABLE, LoadModel, system_derivs, system_outputs
-from ..runfile import QUANTITIES
+from ..runfile import AIRCRAFT_QUANTITIES, QUANTITIES
 from ..sim.inputs import HookInput
 from ..sim.run import SimulationDiverged, simulate_tunnel
 
 # quantity -> index into the model's outputs
 OUTPUT_OF = {n.rpartition("_")[0] if n.rpartition("_")[0] in QUANTITIES else n: i for i, n in enumerate(OUTPUT_NAMES)}
 OUTPUT_OF = {q: i for q, i in OUTPUT_OF.items() if q in QUANTITIES}
-INPUTS = ("airspeed", "y_cmd", "y_hook_fwd")
+INPUTS = ("airspeed", "y_cmd", "y_hook_fwd") + AIRCRAFT_QUANTITIES
 INIT_WINDOW_S = 0.5
 PRIOR_WEIGHT = 3.0   # prior on each rigid state: its STATE_TABLE scale about the model's equilibrium
 _STATE_SCALE = np.array([s.scale for s in STATE_TABLE[:N_RIGID]])
@@ -190,10 +190,56 @@ def _undo_sensors(qs, y0, s0, sensors):
     return y0, s0
 
 
-class Replayer:
-    """Replays one prepared run for any list of applied effects. Pure; caches the declared equilibrium."""
+@dataclass(frozen=True)
+class FlightHooks:
+    """A flight's measured hook motion on the replay's step times (E): positions at each step's start
+    ``r_e_ft`` (K, 2, 3), their velocity over the step ``v_e_fps`` (K, 2, 3), the forward hook's lateral axis
+    (aircraft body y) ``lat_axis_e`` (K, 3), and the hooks' free-stream airspeed ``airspeed_fps`` (K,)."""
 
-    def __init__(self, t_s: np.ndarray, channels: Mapping[str, np.ndarray], cfg: Config):
+    r_e_ft: np.ndarray
+    v_e_fps: np.ndarray
+    lat_axis_e: np.ndarray
+    airspeed_fps: np.ndarray
+    wind_e_fps: np.ndarray
+
+
+def flight_hooks(t_rel: np.ndarray, channels: Mapping[str, np.ndarray], stations_b_ft: np.ndarray,
+                 t_steps: np.ndarray, wind_e_fps: np.ndarray | None = None) -> FlightHooks:
+    """Each hook's position and velocity in E on ``t_steps`` from the recorded aircraft motion: the c.g.
+    position as a cubic Hermite spline through the recorded positions and velocities, the attitude (3-2-1,
+    yaw unwrapped) and body rates as cubic splines; hook h at ``r + R_eb s_h``, moving at
+    ``v + R_eb (omega x s_h)`` with ``s_h`` its station (``stations_b_ft`` (2, 3), body axes from the c.g.)."""
+    from scipy.interpolate import CubicHermiteSpline, CubicSpline
+    from ..frames import dcm_l_to_e
+    t = np.asarray(t_rel, float)
+    tt = np.clip(t_steps, t[0], t[-1])
+    col = lambda q: np.asarray(channels[q], float)
+    r = np.column_stack([CubicHermiteSpline(t, col(f"ac_{a}"), col(f"ac_v{a}"))(tt) for a in "xyz"])
+    v = np.column_stack([CubicHermiteSpline(t, col(f"ac_{a}"), col(f"ac_v{a}")).derivative()(tt) for a in "xyz"])
+    att = [CubicSpline(t, np.unwrap(col(f"ac_{a}")) if a == "psi" else col(f"ac_{a}"))(tt)
+           for a in ("psi", "theta", "phi")]
+    w = np.column_stack([CubicSpline(t, col(f"ac_{a}"))(tt) for a in "pqr"])
+    s = np.asarray(stations_b_ft, float)
+    k = tt.size
+    r_h, v_h, lat = np.empty((k, 2, 3)), np.empty((k, 2, 3)), np.empty((k, 3))
+    for i in range(k):
+        R = dcm_l_to_e(att[0][i], att[1][i], att[2][i])
+        for h in range(2):
+            r_h[i, h] = r[i] + R @ s[h]
+            v_h[i, h] = v[i] + R @ np.cross(w[i], s[h])
+        lat[i] = R[:, 1]
+    wind = np.zeros(3) if wind_e_fps is None else np.asarray(wind_e_fps, float)
+    airspeed = np.linalg.norm(v_h.mean(axis=1) - wind, axis=1)
+    return FlightHooks(r_h, v_h, lat, airspeed, wind)
+
+
+class Replayer:
+    """Replays one prepared run for any list of applied effects. Pure; caches the declared equilibrium.
+    ``hook_stations_b_ft`` (2, 3): a flight, whose recorded aircraft motion (MODEL.md's aircraft columns)
+    drives the hooks through :func:`flight_hooks`; None: the tunnel's fixed hooks."""
+
+    def __init__(self, t_s: np.ndarray, channels: Mapping[str, np.ndarray], cfg: Config,
+                 hook_stations_b_ft: np.ndarray | None = None):
         self.t_s = np.asarray(t_s, float)
         self.t_rel = self.t_s - self.t_s[0]
         self.measured = {k: np.asarray(v, float) for k, v in channels.items()}
@@ -211,6 +257,11 @@ class Replayer:
         self._eq_guess: np.ndarray | None = None
         self._dz_guess: np.ndarray | None = None
         self._airspeed_fits: dict[bytes, np.ndarray] = {}
+        self.flight: FlightHooks | None = None
+        if hook_stations_b_ft is not None:
+            dt_sim = cfg.sim.dt_s
+            t_steps = np.arange(int(round(self.t_rel[-1] / dt_sim)) + 2) * dt_sim
+            self.flight = flight_hooks(self.t_rel, self.measured, hook_stations_b_ft, t_steps)
 
     def driving_airspeed(self, v: np.ndarray) -> np.ndarray:
         """The piecewise-linear airspeed fit that drives the replay, cached per input series (the fit is the
@@ -233,6 +284,17 @@ class Replayer:
         model = LoadModel(cfg)
         # the hook at rest at its first position: the command's when the command drives (exact), else measured
         y_hook0 = y_cmd0 if hook_driver(self.measured) != "y_hook_fwd" else float(self.measured["y_hook_fwd"][0])
+        if self.flight is not None:
+            f = self.flight
+            r0, hv, lat, wind, v0 = f.r_e_ft[0], f.v_e_fps[0], f.lat_axis_e[0], f.wind_e_fps, float(f.airspeed_fps[0])
+            x_eq = equilibrium_under_hooks(cfg, r0, hv, wind, y_hook0)
+        else:
+            r0, hv, lat, wind = model.hooks.r0_e_ft, model.hooks.v_e_fps, model.hooks.lat_axis_e, \
+                model.tunnel_wind_e_fps(v0)
+            x_eq = self._tunnel_equilibrium(model, v0, y_hook0)
+        return self._fit_start(x_eq, applied, y_cmd0, v0, wind, r0, hv, lat, model)
+
+    def _tunnel_equilibrium(self, model: LoadModel, v0: float, y_hook0: float) -> np.ndarray:
         try:
             x_eq = static_equilibrium(model, v0, y_hook0, guess=self._eq_guess) if self._eq_guess is not None \
                 else static_equilibrium(model, v0, y_hook0)
@@ -242,6 +304,9 @@ class Replayer:
             x_eq = static_equilibrium(model, v0, y_hook0)
         if self._eq_guess is None:
             self._eq_guess = x_eq.copy()
+        return x_eq
+
+    def _fit_start(self, x_eq, applied, y_cmd0, v0, wind, r0, hv, lat, model) -> np.ndarray:
         qs = self.outputs
         idx = np.array([OUTPUT_OF[q] for q in qs], dtype=int)
         sig = np.array([self.sigma[q] for q in qs])
@@ -252,8 +317,7 @@ class Replayer:
         sensors = [a for a in applied if a.effect.place == "sensor"]
         if sensors:   # compare like with like: the measured start seen through the fitted sensor effects, undone
             y0, s0 = _undo_sensors(qs, y0, s0, sensors)
-        hooks, kp, lengths = model.hooks, model.params, model.length_ft
-        wind = model.tunnel_wind_e_fps(v0)
+        kp, lengths = model.params, model.length_ft
         out = np.zeros(N_OUTPUTS)
         out2 = np.zeros(N_OUTPUTS)
         xdot = np.zeros(N_STATES)
@@ -263,11 +327,9 @@ class Replayer:
         def resid(dz):
             x = x_eq.copy()
             x[:N_RIGID] += dz * _STATE_SCALE
-            system_outputs(x, y_cmd0, v0, wind, hooks.r0_e_ft, hooks.v_e_fps, hooks.lat_axis_e, lengths, kp, out)
-            system_derivs(x, 0.0, y_cmd0, v0, wind, hooks.r0_e_ft, hooks.v_e_fps, hooks.lat_axis_e, lengths, kp,
-                          xdot, tension, fh)
-            system_outputs(x + eps * xdot, y_cmd0, v0, wind, hooks.r0_e_ft, hooks.v_e_fps, hooks.lat_axis_e,
-                           lengths, kp, out2)
+            system_outputs(x, y_cmd0, v0, wind, r0, hv, lat, lengths, kp, out)
+            system_derivs(x, 0.0, y_cmd0, v0, wind, r0, hv, lat, lengths, kp, xdot, tension, fh)
+            system_outputs(x + eps * xdot, y_cmd0, v0, wind, r0 + eps * hv, hv, lat, lengths, kp, out2)
             v = out[idx]
             s = (out2[idx] - v) / eps
             return np.concatenate([(v - y0) / sig, (s - s0) / sig_slope, PRIOR_WEIGHT * dz])
@@ -290,10 +352,13 @@ class Replayer:
         duration = float(self.t_rel[-1]) + cfg.sim.dt_s
         hook = HookInput(kind="csv", table_t_s=t_steps, table_y_cmd_ft=y_cmd)
         diverged = None
-        try:
-            res = simulate_tunnel(cfg, Tabulated(self.t_rel, v), duration, hook, x0=x0)
-        except SimulationDiverged as err:
-            res, diverged = err.partial, err.t_s
+        if self.flight is not None:
+            res, diverged = self._fly(cfg, t_steps, y_cmd, x0)
+        else:
+            try:
+                res = simulate_tunnel(cfg, Tabulated(self.t_rel, v), duration, hook, x0=x0)
+            except SimulationDiverged as err:
+                res, diverged = err.partial, err.t_s
         pred = {}
         for q in self.outputs:
             col = res.outputs[:, OUTPUT_OF[q]]
@@ -311,6 +376,26 @@ class Replayer:
             states = np.column_stack([np.interp(self.t_rel, res.t_s, res.states[:, i]) for i in range(res.states.shape[1])])
         drive = {"y_cmd": np.interp(self.t_rel, t_steps, y_cmd), "airspeed": np.asarray(v, float)}
         return ReplayResult(self.t_s, pred, x0, cfg, diverged, raw, states, drive)
+
+    def _fly(self, cfg: Config, t_steps: np.ndarray, y_cmd: np.ndarray, x0: np.ndarray):
+        """The load under the flight's measured hooks: the core's fixed-step loop (sim.integrate.advance)
+        with per-step hook positions, velocities and lateral axes, every step recorded. Returns (a result
+        with ``t_s``, ``outputs``, ``states``; the time it diverged, or None)."""
+        from types import SimpleNamespace
+        from ..sim.integrate import ALL_OUTPUTS, OK, advance
+        f = self.flight
+        model = LoadModel(cfg)
+        dt = cfg.sim.dt_s
+        k = t_steps.size
+        # the guard: rates and speeds relative to the aircraft; positions are unbounded in E (the flight moves)
+        guard = np.array([math.inf, cfg.sim.max_rate_radps, cfg.sim.max_speed_fps + float(np.max(f.airspeed_fps))])
+        states, outputs = np.empty((k, N_STATES)), np.empty((k, N_OUTPUTS))
+        x = np.array(x0, dtype=float)
+        n_rec, status, failed = advance(x, 0, k - 1, dt, 1, np.ascontiguousarray(y_cmd, float), f.airspeed_fps,
+                                        np.zeros(3), f.r_e_ft[0], f.lat_axis_e[0], model.length_ft, model.params,
+                                        guard, ALL_OUTPUTS, states, outputs, 0, f.r_e_ft, f.v_e_fps, f.lat_axis_e)
+        res = SimpleNamespace(t_s=t_steps[:n_rec], outputs=outputs[:n_rec], states=states[:n_rec])
+        return res, (None if status == OK else float(failed * dt))
 
     def sensors_only(self, base: ReplayResult, applied: Sequence[Applied]) -> ReplayResult:
         """The replay ``base`` seen through the sensor effects of ``applied`` (no new simulation)."""

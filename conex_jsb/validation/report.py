@@ -234,7 +234,7 @@ def validate(path: str | Path, overrides: Mapping[str, Any] | None = None, effec
         from ..effects import by_name
         effects = [by_name(e, groups=run.instruments) if isinstance(e, str) else e for e in effects]
     att = attribute(run.t_s, run.channels, run.cfg, Settings.from_config(run.cfg), effects, progress,
-                    run.instruments)
+                    run.instruments, run.hook_stations_b_ft)
     return build_report(run, att), run, att
 
 

@@ -1,0 +1,71 @@
+"""Flight-test data: a measured run of a host flight (the aircraft's motion plus the load's channels) replays
+with the recorded hook motion driving the load, and goes through the same attribution."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from synth import NOISE, coloured_noise
+from conex_jsb.effects.instruments import DEFAULT_GROUPS
+from conex_jsb.load.model import IX, N_STATES
+from conex_jsb.runfile import AIRCRAFT_QUANTITIES, QUANTITIES, columns_from_internal, read_run, write_run
+from conex_jsb.validation.attribution import Settings, attribute
+from conex_jsb.validation.measured import prepare
+from conex_jsb.validation.replay import Replayer
+from conex_jsb.validation.report import build_report
+
+AIRSPEED_KT = 60.0
+FLIGHT_S = 23.0
+SKIP_S = 3.0      # the record starts mid-swing, as a flight-test record does (not at the release's impulse)
+LOAD_CG = ("x", "y", "z", "u", "v", "w")
+RIGID = {"p": "p_radps", "q": "q_radps", "r": "r_radps", "psi": "psi_rad", "theta": "theta_rad", "phi": "phi_rad",
+         "u": "u_fps", "v": "v_fps", "w": "w_fps", "x": "x_ft", "y": "y_ft", "z": "z_ft"}
+
+
+@pytest.fixture(scope="module")
+def flight(tmp_path_factory):
+    """A CH-47 flight at 60 kt with the load released swinging (lateral velocity and yaw rate), written by
+    ``fly`` and read back: time, channels (internal units), sidecar."""
+    from conex_jsb.host.cli import fly
+    out = fly(AIRSPEED_KT, FLIGHT_S, tmp_path_factory.mktemp("flight") / "flight.csv",
+              perturb={"v_fps": 4.0, "r_radps": float(np.radians(3.0))})
+    run = read_run(out)
+    return run.t_s, run.channels, run.sidecar
+
+
+def _from(t, ch, t0):
+    keep = t >= t0 - 1e-9
+    return t[keep] - t[keep][0], {q: v[keep] for q, v in ch.items()}
+
+
+def _write(path, t, channels, sidecar):
+    cols = {"t_s": t, **columns_from_internal(channels)}
+    write_run(path, cols, sidecar)
+    return path
+
+
+def test_replay_of_a_clean_flight_reproduces_its_load_channels(flight, tmp_path):
+    """The recorded aircraft motion, interpolated, moves the hooks: started from the flight's own load state at
+    release (the aerodynamic and cable filter states then at rest, so the recorded rigid states are all of it),
+    the replay reproduces every load channel of the flight (the flight ran at JSBSim's 1/120 s step, the
+    replay at the model's own step from 20 Hz aircraft samples)."""
+    t, ch, side = flight
+    run = prepare(_write(tmp_path / "clean.csv", t, ch, side))
+    assert run.hook_stations_b_ft is not None
+    rp = Replayer(run.t_s, run.channels, run.cfg, run.hook_stations_b_ft)
+    x0 = np.zeros(N_STATES)
+    for q, n in RIGID.items():
+        x0[IX[n]] = run.channels[q][0]
+    x0[IX["y_hook_fwd_ft"]] = run.channels["y_hook_fwd"][0]
+    res = rp.run(x0=x0)
+    assert res.diverged_at_s is None
+    worst = {}
+    for q in rp.outputs:
+        e = res.channels[q] - run.channels[q]
+        worst[q] = (float(np.max(np.abs(e))), float(np.sqrt(np.mean(e * e)) / np.std(run.channels[q])))
+    print("\nflight replay, worst deviation (internal units) and NRMS per channel:")
+    for q, (w, n) in worst.items():
+        print(f"  {q:11s} worst {w:.3g}  nrms {100 * n:.3f} %")
+    bad = {q: v for q, v in worst.items() if not v[1] < 0.01}
+    assert not bad, f"channels replayed above 1 % NRMS: {bad}"
