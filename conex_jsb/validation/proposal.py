@@ -360,6 +360,8 @@ def propose(problem, frame, settings, band_rad_s: float = 30.0, max_terms: int =
     base = frame.base
     if base.states is None or base.drive is None:
         return empty
+    if getattr(problem.replayer, "flight", None) is not None:   # the linearisation holds the tunnel's fixed hooks
+        return empty
     lin = Linearisation(base, problem.channels, OUTPUT_OF)
     r0 = frame.r0
     n, nc = r0.shape

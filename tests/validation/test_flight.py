@@ -6,19 +6,13 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from synth import NOISE, coloured_noise
-from conex_jsb.effects.instruments import DEFAULT_GROUPS
 from conex_jsb.load.model import IX, N_STATES
-from conex_jsb.runfile import AIRCRAFT_QUANTITIES, QUANTITIES, columns_from_internal, read_run, write_run
-from conex_jsb.validation.attribution import Settings, attribute
+from conex_jsb.runfile import columns_from_internal, read_run, write_run
 from conex_jsb.validation.measured import prepare
 from conex_jsb.validation.replay import Replayer
-from conex_jsb.validation.report import build_report
 
 AIRSPEED_KT = 60.0
 FLIGHT_S = 23.0
-SKIP_S = 3.0      # the record starts mid-swing, as a flight-test record does (not at the release's impulse)
-LOAD_CG = ("x", "y", "z", "u", "v", "w")
 RIGID = {"p": "p_radps", "q": "q_radps", "r": "r_radps", "psi": "psi_rad", "theta": "theta_rad", "phi": "phi_rad",
          "u": "u_fps", "v": "v_fps", "w": "w_fps", "x": "x_ft", "y": "y_ft", "z": "z_ft"}
 
@@ -32,11 +26,6 @@ def flight(tmp_path_factory):
               perturb={"v_fps": 4.0, "r_radps": float(np.radians(3.0))})
     run = read_run(out)
     return run.t_s, run.channels, run.sidecar
-
-
-def _from(t, ch, t0):
-    keep = t >= t0 - 1e-9
-    return t[keep] - t[keep][0], {q: v[keep] for q, v in ch.items()}
 
 
 def _write(path, t, channels, sidecar):
