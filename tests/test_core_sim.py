@@ -10,7 +10,7 @@ import numpy as np
 import pytest
 
 from conex_jsb.config import load_config
-from conex_jsb.runfile import QUANTITIES, read_run
+from conex_jsb.runfile import AIRCRAFT_QUANTITIES, QUANTITIES, read_run
 from conex_jsb.sim.inputs import AirspeedSchedule, HookInput
 from conex_jsb.sim.job import TunnelJob, run_tunnel_job
 from conex_jsb.sim.run import SimulationDiverged, parse_perturbation, simulate_tunnel
@@ -26,7 +26,7 @@ def test_cli_tunnel_writes_model_md_run(tmp_path):
                           "--cable", "hysteretic", "--sample-rate", "50"], capture_output=True, text=True)
     assert res.returncode == 0, res.stderr
     header = out.read_text().splitlines()[0].split(",")
-    assert header == [f"{q}_{u}" for q, (_, u) in QUANTITIES.items()]
+    assert header == [f"{q}_{u}" for q, (_, u) in QUANTITIES.items() if q not in AIRCRAFT_QUANTITIES]   # a tunnel: no aircraft
     run = read_run(out)
     assert len(run.t_s) == 20 * 50 + 1 and run.t_s[1] == pytest.approx(0.02)
     assert run.channels["psi"][0] == pytest.approx(math.radians(3.0) + 0.0, abs=1e-9)
