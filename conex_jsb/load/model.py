@@ -7,7 +7,10 @@ adds the lateral ACH displacement ``y_hook_fwd`` (an actuator state) along ``lat
 Kernel arguments (numba): ``x`` state; ``t_rel_s`` time since the step began; ``y_cmd_ft`` ACH command;
 ``airspeed_fps`` freestream airspeed (scales the unsteady filter); ``wind_e_fps`` air velocity in E;
 ``hook_r0_e_ft`` (2, 3) hook positions at step start (forward, rear); ``hook_v_e_fps`` (2, 3) their velocity;
-``lat_axis_e`` (3,) the forward hook's travel direction in E; ``length_ft`` (4,) unstretched cable lengths.
+``lat_axis_e`` (3,) the forward hook's travel direction in E; ``length_ft`` (4,) unstretched cable lengths;
+``ext_force_l`` (optional, default none) an external generalised force on the load: (6,) Fx, Fy, Fz [lb] at the
+c.g. and L, M, N [ft lb] about it, load body axes L, added to the forces of paper eqs. (1)-(2). Left out, the
+branch is pruned at compile time (no cost).
 """
 
 from __future__ import annotations
@@ -21,6 +24,7 @@ from numba import njit
 
 from ..config import Config
 from ..frames import dcm_l_to_e
+from ..kernel_cache import ensure_fresh
 from ..units import kt_to_fps
 from .aero import AERO_MODELS, AeroParams, box_aero
 from .cables import CABLE_KINDS, CableParams, cable_tension
@@ -131,7 +135,9 @@ class KernelParams(NamedTuple):
 
 
 def kernel_params(cfg: Config) -> KernelParams:
-    """Flatten a configuration into the numba kernel's parameters (internal units)."""
+    """Flatten a configuration into the numba kernel's parameters (internal units). Every kernel run starts
+    here, so it is where numba's cache is checked against the kernel sources (:func:`ensure_fresh`)."""
+    ensure_fresh()
     g = cfg.environment.g_ft_s2
     mass = cfg.load.weight_lb / g
     inertia = np.diag(cfg.load.inertia_slug_ft2).astype(float)
@@ -183,8 +189,9 @@ def actuator_rate(y_hook_ft, y_cmd_ft, ap):
 
 @njit(cache=True)
 def system_derivs(x, t_rel_s, y_cmd_ft, airspeed_fps, wind_e_fps, hook_r0_e_ft, hook_v_e_fps, lat_axis_e,
-                  length_ft, kp, xdot, tension_lb, hook_force_e_lb):
-    """d/dt of every state (into ``xdot``), cable tensions and hook forces (E, lb) at time ``t_rel_s``."""
+                  length_ft, kp, xdot, tension_lb, hook_force_e_lb, ext_force_l=None):
+    """d/dt of every state (into ``xdot``), cable tensions and hook forces (E, lb) at time ``t_rel_s``;
+    ``ext_force_l`` (6,) an optional external force and moment on the load (L, see the module docstring)."""
     rot = dcm_l_to_e(x[X_PSI], x[X_THETA], x[X_PHI])
     p, q, r = x[X_RATES], x[X_RATES + 1], x[X_RATES + 2]
     y_hook = x[I_HOOK]
@@ -242,6 +249,10 @@ def system_derivs(x, t_rel_s, y_cmd_ft, airspeed_fps, wind_e_fps, hook_r0_e_ft, 
                                   x[X_RATES:X_RATES + 3])
     xdot[I_CN] = x1_dot
     xdot[I_CN + 1] = x2_dot
+    if ext_force_l is not None:
+        for i in range(3):
+            force_l[i] += ext_force_l[i]
+            moment_l[i] += ext_force_l[3 + i]
     rigid_body_derivs(x, force_l, moment_l, kp.mass_slug, kp.inertia_slug_ft2, kp.inertia_inv, xdot)
     return cn, v_air
 
@@ -281,9 +292,10 @@ def system_outputs(x, y_cmd_ft, airspeed_fps, wind_e_fps, hook_r0_e_ft, hook_v_e
 
 @njit(cache=True)
 def rk4_step_inplace(x, dt_s, y_cmd_ft, airspeed_fps, wind_e_fps, hook_r0_e_ft, hook_v_e_fps, lat_axis_e, length_ft,
-                     kp, hook_force_sum_e_lb):
-    """The one classical Runge-Kutta step of the load: ``x`` advanced by ``dt_s`` in place, inputs held over
-    the step, hooks moving at their constant velocity from ``hook_r0_e_ft``. ``hook_force_sum_e_lb`` (2, 3)
+                     kp, hook_force_sum_e_lb, ext_force_l=None):
+    """The one classical Runge-Kutta step of the load: ``x`` advanced by ``dt_s`` in place, inputs (and the
+    optional external force ``ext_force_l``, (6,) L, see :func:`system_derivs`) held over the step, hooks moving
+    at their constant velocity from ``hook_r0_e_ft``. ``hook_force_sum_e_lb`` (2, 3)
     receives f1 + 2 f2 + 2 f3 + f4 of the stages' hook forces (E, lb; times dt/6 it is the impulse the hooks
     gave the load). Stage temporaries are array expressions: measured ~20 % faster than loops into
     preallocated scratch (numba allocates small arrays cheaply; the loops through a scratch structure
@@ -293,13 +305,13 @@ def rk4_step_inplace(x, dt_s, y_cmd_ft, airspeed_fps, wind_e_fps, hook_r0_e_ft, 
     tension = np.empty(4)
     f1, f2, f3, f4 = np.empty((2, 3)), np.empty((2, 3)), np.empty((2, 3)), np.empty((2, 3))
     system_derivs(x, 0.0, y_cmd_ft, airspeed_fps, wind_e_fps, hook_r0_e_ft, hook_v_e_fps, lat_axis_e, length_ft,
-                  kp, k1, tension, f1)
+                  kp, k1, tension, f1, ext_force_l)
     system_derivs(x + 0.5 * dt_s * k1, 0.5 * dt_s, y_cmd_ft, airspeed_fps, wind_e_fps, hook_r0_e_ft, hook_v_e_fps,
-                  lat_axis_e, length_ft, kp, k2, tension, f2)
+                  lat_axis_e, length_ft, kp, k2, tension, f2, ext_force_l)
     system_derivs(x + 0.5 * dt_s * k2, 0.5 * dt_s, y_cmd_ft, airspeed_fps, wind_e_fps, hook_r0_e_ft, hook_v_e_fps,
-                  lat_axis_e, length_ft, kp, k3, tension, f3)
+                  lat_axis_e, length_ft, kp, k3, tension, f3, ext_force_l)
     system_derivs(x + dt_s * k3, dt_s, y_cmd_ft, airspeed_fps, wind_e_fps, hook_r0_e_ft, hook_v_e_fps, lat_axis_e,
-                  length_ft, kp, k4, tension, f4)
+                  length_ft, kp, k4, tension, f4, ext_force_l)
     hook_force_sum_e_lb[:, :] = f1 + 2.0 * f2 + 2.0 * f3 + f4
     x[:] = x + (dt_s / 6.0) * (k1 + 2.0 * k2 + 2.0 * k3 + k4)
 

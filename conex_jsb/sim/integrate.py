@@ -39,12 +39,14 @@ def guard_status(x, guard):
 
 @njit(cache=True, nogil=True)
 def advance(x, k0, n_steps, dt_s, record_every, y_cmd_steps, airspeed_steps, wind_dir_e, hook_r_e_ft, lat_axis_e,
-            length_ft, kp, guard, out_idx, states_out, outputs_out, rec0):
+            length_ft, kp, guard, out_idx, states_out, outputs_out, rec0, force_steps=None):
     """Advance ``x`` in place by ``n_steps`` fixed steps from global step ``k0``, fixed hooks, the air moving
     along ``wind_dir_e`` at ``airspeed_steps[k]``, hook command ``y_cmd_steps[k]`` held over step ``k``.
     At every ``record_every``-th global step records outputs ``out_idx`` into ``outputs_out`` (and the state
     into ``states_out`` if it has rows) from row ``rec0`` on; the last global step (of ``y_cmd_steps``) is
-    recorded when reached. Returns (n_recorded, status, failed_step)."""
+    recorded when reached. ``force_steps`` (optional, (n, 6)): an external force and moment on the load held over
+    step ``k`` (Fx, Fy, Fz lb; L, M, N ft lb; load body axes, see :func:`conex_jsb.load.model.system_derivs`);
+    left out, it is compiled away. Returns (n_recorded, status, failed_step)."""
     zero_v = np.zeros((2, 3))
     out = np.empty(N_OUTPUTS)
     wind = np.empty(3)
@@ -65,7 +67,12 @@ def advance(x, k0, n_steps, dt_s, record_every, y_cmd_steps, airspeed_steps, win
             rec += 1
         if j == n_steps:
             break
-        rk4_step_inplace(x, dt_s, y_cmd_steps[k], v, wind, hook_r_e_ft, zero_v, lat_axis_e, length_ft, kp, hook_force_sum)
+        if force_steps is None:
+            rk4_step_inplace(x, dt_s, y_cmd_steps[k], v, wind, hook_r_e_ft, zero_v, lat_axis_e, length_ft, kp,
+                             hook_force_sum)
+        else:
+            rk4_step_inplace(x, dt_s, y_cmd_steps[k], v, wind, hook_r_e_ft, zero_v, lat_axis_e, length_ft, kp,
+                             hook_force_sum, force_steps[k])
         status = guard_status(x, guard)
         if status != OK:
             return rec - rec0, status, k + 1

@@ -37,6 +37,7 @@ from numba import njit
 
 from ..effects.base import apply_sensors
 from ..load.model import I_HOOK, N_OUTPUTS, N_STATES, OUTPUT_NAMES, STATE_TABLE, LoadModel, system_derivs, system_outputs
+from ..sim.integrate import ALL_OUTPUTS, NO_STATES, OK, advance
 from .residuals import dominant_line, periodogram
 
 AXES = ("Fx", "Fy", "Fz", "L", "M", "N")
@@ -132,46 +133,20 @@ def _trajectory_jacobians(x_all, y_cmd, v, hook_r0, lat, lengths, kp, hstep, row
                 c_out[k, j, i] = (o1[rows[j]] - o2[rows[j]]) / (2.0 * hstep[i])
 
 
-@njit(cache=True)
-def forced_run(x0, dt, y_cmd_steps, v_steps, force_steps, hook_r0, lat, lengths, kp, outputs_out):
+_NO_GUARD = np.full(3, np.inf)   # the forced replay stops only on non-finite states
+_TUNNEL_WIND_DIR_E = np.array([-1.0, 0.0, 0.0])
+
+
+def forced_run(x0, dt, y_cmd_steps, v_steps, force_steps, hook_r0, lat, lengths, kp, outputs_out) -> bool:
     """The tunnel run with an extra force and moment on the load, ``force_steps`` (n, 6): Fx, Fy, Fz [lb], L, M,
-    N [ft lb], load body axes, held over each step like the inputs. Classical RK4 over the kernel's
-    ``system_derivs``; the rigid body is linear in the applied force (paper eqs. 1-2: u' += F / m,
-    omega' += J^-1 M). The core's stepper has no external-force input; this loop adds one for the proposal's
-    fit only. Fills ``outputs_out`` (n, N_OUTPUTS); returns False when the state leaves the finite numbers."""
+    N [ft lb], load body axes, held over each step like the inputs: the core's one stepping loop
+    (:func:`conex_jsb.sim.integrate.advance`) with its external-force input (paper eqs. 1-2). Fills
+    ``outputs_out`` (n, N_OUTPUTS); returns False when the state leaves the finite numbers."""
+    x = np.array(x0, dtype=float)
     n = y_cmd_steps.shape[0]
-    ns = x0.shape[0]
-    zero_v = np.zeros((2, 3))
-    tension, fh = np.empty(4), np.empty((2, 3))
-    k1, k2, k3, k4 = np.empty(ns), np.empty(ns), np.empty(ns), np.empty(ns)
-    wind = np.zeros(3)
-    x = x0.copy()
-    out = np.empty(N_OUTPUTS)
-    for k in range(n):
-        wind[0] = -v_steps[k]
-        system_outputs(x, y_cmd_steps[k], v_steps[k], wind, hook_r0, zero_v, lat, lengths, kp, out)
-        outputs_out[k, :] = out
-        if k == n - 1:
-            break
-        u, vv, f = y_cmd_steps[k], v_steps[k], force_steps[k]
-        for stage in range(4):
-            if stage == 0:
-                xs = x
-            elif stage == 1:
-                xs = x + 0.5 * dt * k1
-            elif stage == 2:
-                xs = x + 0.5 * dt * k2
-            else:
-                xs = x + dt * k3
-            kk = k1 if stage == 0 else (k2 if stage == 1 else (k3 if stage == 2 else k4))
-            system_derivs(xs, 0.0, u, vv, wind, hook_r0, zero_v, lat, lengths, kp, kk, tension, fh)
-            for i in range(3):
-                kk[6 + i] += f[i] / kp.mass_slug
-                kk[i] += kp.inertia_inv[i, 0] * f[3] + kp.inertia_inv[i, 1] * f[4] + kp.inertia_inv[i, 2] * f[5]
-        x = x + (dt / 6.0) * (k1 + 2.0 * k2 + 2.0 * k3 + k4)
-        if not np.all(np.isfinite(x)):
-            return False
-    return True
+    _, status, _ = advance(x, 0, n - 1, dt, 1, y_cmd_steps, v_steps, _TUNNEL_WIND_DIR_E, hook_r0, lat, lengths, kp,
+                           _NO_GUARD, ALL_OUTPUTS, NO_STATES, outputs_out, 0, np.ascontiguousarray(force_steps, float))
+    return status == OK
 
 
 def expm_batch(m: np.ndarray, order: int = 12) -> np.ndarray:
