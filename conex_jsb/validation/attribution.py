@@ -55,6 +55,7 @@ from ..effects import library
 from ..effects.base import Applied, Effect, Parameter
 from ..load.model import I_HOOK, N_STATES, STATE_TABLE
 from .replay import Replayer, ReplayResult, smooth_airspeed
+from .intervals import sandwich
 from .residuals import effective_samples, long_run_variance
 
 # initial-state components treated as nuisance parameters (all but the hook actuator, which the hook input -
@@ -489,55 +490,38 @@ def _settle(problem: Problem, applied: list[Applied], n_workers: int,
     return applied, frame
 
 
-def long_run_covariance(scores: np.ndarray) -> np.ndarray:
-    """m x m long-run covariance (per sample) of an N x m score series: Geyer's sum per direction, the
-    cross terms by polarisation of the normalised series, clipped to positive semi-definite."""
-    m = scores.shape[1]
-    sd = np.maximum(scores.std(axis=0), 1e-300)
-    z = scores / sd
-    om = np.empty((m, m))
-    for i in range(m):
-        om[i, i] = long_run_variance(z[:, i])
-        for j in range(i):
-            om[i, j] = om[j, i] = 0.25 * (long_run_variance(z[:, i] + z[:, j]) - long_run_variance(z[:, i] - z[:, j]))
-    lam, vec = np.linalg.eigh(om)
-    om = (vec * np.clip(lam, 0.0, None)) @ vec.T
-    return om * np.outer(sd, sd)
-
-
 def uncertainty(problem: Problem, frame: Frame, applied: list[Applied]) -> list[dict]:
-    """1-sigma and 95 % intervals: sandwich covariance with the residuals' measured colour, plus what the
-    uncertain level of the measured airspeed (an input: errors in variables) moves the estimate by."""
+    """1-sigma and 95 % intervals (intervals.sandwich: the wider of the HAC and the time-block sandwich), plus
+    what the uncertain level of the measured airspeed (an input: errors in variables) moves the estimate by.
+    ``hac_std`` is the colour-robust standard error the backward Wald check uses (the search's own statistic)."""
     if not applied:
         return []
     jac = _jacobian(problem, frame, applied)
     m = len(applied)
-    n = frame.r0.shape[0]
-    out = []
     ok = jac is not None and all(np.all(np.isfinite(j)) for j in jac)
-    cov = np.full((m, m), np.inf)
-    white = np.full((m, m), np.inf)
+    inf = np.full((m, m), np.inf)
+    cov = hac = blk = white = inf
     if ok:
-        g = np.array([[float(np.sum(jac[i] * jac[j])) for j in range(m)] for i in range(m)])
-        scores = np.column_stack([np.sum(j * frame.r0, axis=1) for j in jac])
-        omega = n * long_run_covariance(scores)
+        extra = None
         if frame.sv is not None:
             b = np.array([float(np.sum(j * frame.sv)) for j in jac])
-            omega = omega + np.outer(b, b) * frame.var_v
-        try:
-            gi = np.linalg.inv(g)
-            cov = gi @ omega @ gi
-            white = gi * float(np.sum(frame.r0 * frame.r0)) / (n * frame.r0.shape[1])
-        except np.linalg.LinAlgError:
-            pass
+            extra = np.outer(b, b) * frame.var_v
+        iv = sandwich(np.stack(jac, axis=-1), frame.r0, extra)
+        cov, hac, blk, white = iv.cov, iv.hac, iv.block, iv.white
+
+    def sd_of(c, i):
+        return float(math.sqrt(c[i, i])) if np.isfinite(c[i, i]) and c[i, i] >= 0 else math.inf
+
+    out = []
     for i, a in enumerate(applied):
-        sd = float(math.sqrt(cov[i, i])) if np.isfinite(cov[i, i]) and cov[i, i] >= 0 else math.inf
+        sd = sd_of(cov, i)
         sw = float(math.sqrt(white[i, i])) if np.isfinite(white[i, i]) and white[i, i] > 0 else math.nan
         v = a.values[0]
         corr = {applied[j].name: float(cov[i, j] / math.sqrt(cov[i, i] * cov[j, j]))
                 for j in range(m) if j != i and np.isfinite(cov[i, j]) and cov[i, i] > 0 and cov[j, j] > 0}
         out.append({"parameter": a.effect.parameters[0].name, "value": v, "std": sd,
                     "ci95": [v - 1.96 * sd, v + 1.96 * sd], "correlation": corr,
+                    "hac_std": sd_of(hac, i), "block_std": sd_of(blk, i),
                     "white_noise_std": sw, "colour_inflation": sd / sw if sw and math.isfinite(sw) else math.nan})
     return out
 
@@ -629,18 +613,18 @@ def _attribute(t_s, channels, cfg: Config, settings: Settings, effects, progress
     while applied:
         worst = None
         for i, (a, u) in enumerate(zip(applied, unc)):
-            if a.effect.switch or not math.isfinite(u["std"]) or u["std"] <= 0:
+            if a.effect.switch or not math.isfinite(u["hac_std"]) or u["hac_std"] <= 0:
                 continue
             st = next(st for st in steps if st.accepted is not None and st.accepted.name == a.name)
             alpha = settings.false_alarm_probability / max(len(st.candidates), 1)
-            z = abs(a.values[0] - a.effect.parameters[0].absent) / u["std"]
+            z = abs(a.values[0] - a.effect.parameters[0].absent) / u["hac_std"]
             if z < stats.norm.isf(alpha / 2) and (worst is None or z < worst[1]):
                 worst = (i, z, alpha)
         if worst is None:
             break
         i, z, alpha = worst
         a = applied.pop(i)
-        removed.append({"name": a.name, "value": float(a.values[0]), "std": float(unc[i]["std"]), "z": float(z),
+        removed.append({"name": a.name, "value": float(a.values[0]), "std": float(unc[i]["hac_std"]), "z": float(z),
                         "reason": f"after the joint refit {a.effect.parameters[0].name} = {a.values[0]:.4g} is "
                                   f"{z:.2f} sigma from absent (Wald p >= {alpha:.3g}): removed"})
         applied, frame = _settle(problem, applied, n_workers)

@@ -354,7 +354,8 @@ class _Group:
 def propose(problem, frame, settings, band_rad_s: float = 30.0, max_terms: int = MAX_TERMS) -> dict:
     """Proposed terms for the frame's residual (best first), the columns' single-term ranking (linear
     screening), and ``aic``: the first term's AIC relative to the frame's null, on the attribution's scale."""
-    from .attribution import long_run_covariance, profile_cost
+    from .attribution import profile_cost
+    from .intervals import sandwich
     from .replay import OUTPUT_OF
     empty = {"terms": [], "ranking": [], "aic": math.inf}
     base = frame.base
@@ -473,16 +474,10 @@ def propose(problem, frame, settings, band_rad_s: float = 30.0, max_terms: int =
         terms.append(Term(g.regressor, AXES[g.axis], 0.0, math.inf, dof, cut, p, stat, g.omega))
     if not terms:
         return {**empty, "ranking": ranking}
-    # sandwich covariance of the joint fit: G^-1 Omega G^-1 (linear sensitivities), Omega from the scores'
-    # long-run covariance at the nonlinear fit's residual
+    # intervals of the joint fit (intervals.sandwich, the same as the library effects'), linear sensitivities at
+    # the nonlinear fit's residual
     a = np.column_stack([zz.reshape(zz.shape[0], -1).T for zz in (groups[i].z for i in chosen)])
-    cols = a.reshape(n, nc, -1)
-    scores = np.einsum("ncm,nc->nm", cols, current)
-    try:
-        gi_ = np.linalg.inv(a.T @ a)
-        cov = gi_ @ (n * long_run_covariance(scores)) @ gi_
-    except np.linalg.LinAlgError:
-        cov = np.full((a.shape[1], a.shape[1]), np.inf)
+    cov = sandwich(a.reshape(n, nc, -1), current).cov
     y_std = {q: float(np.std(problem.measured[q])) for q in problem.channels}
     pos = 0
     for term, k in zip(terms, chosen):
