@@ -40,3 +40,30 @@ def test_intervals_cover_a_linear_fit_under_coloured_correlated_noise():
     print(f"\nlinear fit, 300 seeds: white-noise interval covers {100 * white:.1f} %, reported {100 * covered:.1f} %")
     assert white < 0.8, f"the white-noise interval covers {100 * white:.1f} %: the case is not coloured enough to test"
     assert covered >= 0.90, f"the 95 % interval covers the truth in only {100 * covered:.1f} % of 300 runs"
+
+
+@slow
+@pytest.mark.parametrize("case", ["rear_hook_height", "cg_offset"])
+def test_intervals_cover_the_attributions_fit_over_noise_seeds(tmp_path, case):
+    """The attribution's joint refit of the right effect (its own frame, _settle) and its reported 95 % interval,
+    on the generator's 20 s runs with coloured sensor noise, seeds 1-20: covered in >= 90 % of runs."""
+    from conex_jsb.effects import library
+    from conex_jsb.effects.base import Applied
+    from conex_jsb.validation.attribution import Problem, _settle, uncertainty
+    from conex_jsb.validation.measured import prepare
+    from conex_jsb.validation.synthetic import make_run
+
+    truth_cfg, truth = {"rear_hook_height": ({"rig.rear_hook_raise_in": 26.0 + 0.8 * 12}, 0.8),
+                        "cg_offset": ({"load.cg_below_centre_ft": 0.7}, 0.7)}[case]
+    rows = []
+    for seed in range(1, 21):
+        run = prepare(make_run(tmp_path / f"{seed}.csv", truth=truth_cfg, duration_s=20.0, seed=seed))
+        problem = Problem(run.t_s, run.channels, run.cfg)
+        effect = next(e for e in library(run.cfg, problem.measured) if e.name == case)
+        applied, frame = _settle(problem, [Applied(effect, (truth,))], 1)
+        (u,) = uncertainty(problem, frame, applied)
+        rows.append((u["value"], u["ci95"][0] <= truth <= u["ci95"][1], 1.96 * u["hac_std"]))
+        print(f"{case} seed {seed}: {u['value']:.5f} +- {u['std']:.2g} (hac {u['hac_std']:.2g}), "
+              f"covered {rows[-1][1]}, hac-only covered {abs(u['value'] - truth) <= rows[-1][2]}")
+    covered = np.mean([r[1] for r in rows])
+    assert covered >= 0.90, f"{case}: the 95 % interval covers the truth {truth} in {100 * covered:.0f} % of 20 runs"
