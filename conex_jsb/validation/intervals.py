@@ -34,8 +34,8 @@ from .residuals import long_run_variance
 # number of contiguous time blocks of the block (cluster) sandwich. Few long blocks are what the fixed-K theory
 # asks for (each block long against the residual's correlation, which for a misfit model follows the load's
 # 1-4 s periods, not the 0.15 s sensor colour), paid for by the t(K-1) quantile (t(3) = 3.18). Measured on the
-# synthetic generator's 20 s runs (hidden c.g. offset, coloured noise): 8 blocks covered the truth in 9 of 11
-# seeds, 4 blocks in 10 of 11 (docs/validation.md, "Intervals: coverage over noise seeds"). choice
+# synthetic generator's 20 s runs (hidden c.g. offset, coloured noise): 8 blocks covered the truth in 18 of 20
+# seeds, 4 blocks in 19 of 20 (docs/validation.md, "Intervals: coverage over noise seeds"). choice
 BLOCKS_COUNT = 4
 
 
