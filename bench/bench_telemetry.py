@@ -15,6 +15,7 @@ from __future__ import annotations
 
 import argparse
 import contextlib
+import math
 import os
 import tempfile
 import time
@@ -121,8 +122,9 @@ def main() -> None:
         print(f"  {'case':44s} {'wall s':>8s} {'vs off':>7s} {'us/sample':>10s} {'x real time':>12s}"
               f" {'writer CPU us/sample':>21s}")
         for name, dt in best.items():
+            writer = "no writer" if math.isnan(cpu[name]) else f"{cpu[name] / n * 1e6:.1f}"
             print(f"  {name:44s} {dt:8.3f} {dt / base:7.3f} {(dt - base) / n * 1e6:10.1f} {duration / dt:12.0f}"
-                  f" {cpu[name] / n * 1e6:21.1f}")
+                  f" {writer:>21s}")
         ratio = best[TARGET] / base
         print(f"  target / off in each repeat: {', '.join(f'{r:.3f}' for r in ratios)}")
         verdicts.append(f"{duration:g} s: {ratio:.3f} ({'met' if ratio <= 1.15 else 'missed'})")
