@@ -17,22 +17,14 @@ import os
 import time
 from pathlib import Path
 
-import numpy as np
 
 from conex_jsb.analysis.calibrate import load_targets, measure, read_spec, run_spec
 from conex_jsb.config import load_config
 
+from bench_analysis import best_of   # bench/ is on the path when run as a script
+
 SPEC = Path(__file__).resolve().parent.parent / "configs" / "calibration.toml"
 BUDGET_S = 30 * 60.0
-
-
-def best_of(fn, n=3):
-    best = np.inf
-    for _ in range(n):
-        t0 = time.perf_counter()
-        fn()
-        best = min(best, time.perf_counter() - t0)
-    return best
 
 
 def main() -> None:
@@ -44,7 +36,7 @@ def main() -> None:
     start = load_config(spec.load, overrides=spec.fixed)
     measure(start, targets)   # compile / load the numba caches
     load0 = os.getloadavg()[0]
-    t_eval = best_of(lambda: measure(start, targets))
+    t_eval = best_of(lambda: measure(start, targets), 3)
     t0 = time.perf_counter()
     if args.local:
         cal = run_spec(spec, cfg=load_config("conex-2k", overrides=spec.fixed), local_only=True)
