@@ -67,6 +67,10 @@ _RANK_TOL = 1e-6
 # (AIC; > 10: "essentially no support" for the worse model, Burnham & Anderson): a term equivalent to the
 # effect (N = k r for a linear yaw damping) ties within noise and the library effect is kept. choice
 STAND_IN_AIC_MARGIN = 10.0
+# a flight's start: Gauss-Newton rounds of the output-error start fit, stopped when no nuisance state moves by
+# more than this fraction of its scale (the projection's own perturbation is NUISANCE_STEP). choice
+START_ROUNDS = 4
+START_TOLERANCE = 0.05
 
 
 @dataclass(frozen=True)
@@ -166,6 +170,29 @@ class Frame:
     def __init__(self, problem: Problem, applied: Sequence[Applied], n_workers: int = 1):
         self.channels = problem.channels
         self.applied = list(applied)
+        # a flight record starts mid-motion: the first-instant estimate holds the aerodynamic filter states at
+        # rest, where they are not (3 s into a swing the lagged sideslip was -1.26 deg against 0.02 at rest,
+        # and at rest they left 11-92 % NRMS on a clean flight). The start is then fitted by output error
+        # over the whole run (Gauss-Newton on the projection's own sensitivities, every nuisance state), and
+        # the fitted correction joins every candidate's estimated start (Replayer.start_correction)
+        rp = problem.replayer
+        rounds = START_ROUNDS if rp.flight is not None else 1
+        self._build(problem, n_workers)
+        for _ in range(rounds - 1):
+            z = np.array([abs(self.dx0[i]) / STATE_TABLE[i].scale for i in NUISANCE_STATES])
+            if not np.any(z > START_TOLERANCE):
+                break
+            before = rp.start_correction
+            rp.start_correction = before + self.dx0
+            try:
+                self._build(problem, n_workers)
+            except RuntimeError:   # the step left the model's reach: keep the last start that replayed
+                rp.start_correction = before
+                self._build(problem, n_workers)
+                break
+
+    def _build(self, problem: Problem, n_workers: int) -> None:
+        applied = self.applied
         self.base = problem.predict(applied)
         pred0 = np.column_stack([self.base.channels[q] for q in self.channels])
         if not np.all(np.isfinite(pred0)):
@@ -386,6 +413,7 @@ class Attribution:
     removed: list[dict] = field(default_factory=list)   # accepted, then dropped by the backward check
     proposed: list[dict] = field(default_factory=list)  # terms outside the library (proposal.py), best first
     proposal_ranking: list[dict] = field(default_factory=list)
+    proposal_note: str = ""            # why terms outside the library were not searched (a flight run), if so
 
 
 def _refine(problem: Problem, frame: Frame, applied: list[Applied], max_evals: int) -> list[Applied]:
@@ -639,4 +667,5 @@ def _attribute(t_s, channels, cfg: Config, settings: Settings, effects, progress
     # the stand-in's proposal was made in this frame unless the backward check changed the model
     prop = stand_in if stand_in is not None and not removed else propose(problem, final_frame, settings, band)
     return Attribution(steps, applied, unc, baseline, final, n_eff_final, removed=removed,
-                       proposed=[t.as_dict() for t in prop["terms"]], proposal_ranking=prop["ranking"])
+                       proposed=[t.as_dict() for t in prop["terms"]], proposal_ranking=prop["ranking"],
+                       proposal_note=prop.get("note", ""))

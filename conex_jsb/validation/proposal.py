@@ -47,6 +47,9 @@ NONLINEAR_CANDIDATES = 4   # choice: the best of the linear screening refitted o
 NONLINEAR_ITERATIONS = 4   # choice: chord iterations of that refit (each one forced replay)
 _FD = 1e-3                 # central-difference step, fraction of each state's typical scale
 _BETA = OUTPUT_NAMES.index("beta_rad")
+# said in the verdict of every flight run: its variational model and forced replay hold the tunnel's fixed hooks
+FLIGHT_NOTE = ("terms outside the library were not searched: proposals are made on tunnel runs only (their "
+               "linearisation holds the hooks fixed, a flight's move)")
 
 
 @dataclass
@@ -338,7 +341,7 @@ def propose(problem, frame, settings, band_rad_s: float = 30.0, max_terms: int =
     if base.states is None or base.drive is None:
         return empty
     if getattr(problem.replayer, "flight", None) is not None:   # the linearisation holds the tunnel's fixed hooks
-        return empty
+        return {**empty, "note": FLIGHT_NOTE}
     lin = Linearisation(base, problem.channels, OUTPUT_OF)
     r0 = frame.r0
     n, nc = r0.shape

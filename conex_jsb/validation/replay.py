@@ -258,6 +258,9 @@ class Replayer:
         self._dz_guess: np.ndarray | None = None
         self._airspeed_fits: dict[bytes, np.ndarray] = {}
         self.flight: FlightHooks | None = None
+        # added to every estimated start: the output-error start correction of the attribution's current model
+        # (attribution.Frame; a flight starts mid-motion, its aerodynamic filter states not at rest)
+        self.start_correction = np.zeros(N_STATES)
         if hook_stations_b_ft is not None:
             dt_sim = cfg.sim.dt_s
             t_steps = np.arange(int(round(self.t_rel[-1] / dt_sim)) + 2) * dt_sim
@@ -292,7 +295,7 @@ class Replayer:
             r0, hv, lat, wind = model.hooks.r0_e_ft, model.hooks.v_e_fps, model.hooks.lat_axis_e, \
                 model.tunnel_wind_e_fps(v0)
             x_eq = self._tunnel_equilibrium(model, v0, y_hook0)
-        return self._fit_start(x_eq, applied, y_cmd0, v0, wind, r0, hv, lat, model)
+        return self._fit_start(x_eq, applied, y_cmd0, v0, wind, r0, hv, lat, model) + self.start_correction
 
     def _tunnel_equilibrium(self, model: LoadModel, v0: float, y_hook0: float) -> np.ndarray:
         try:

@@ -202,3 +202,55 @@ def external_load(load_fn: Callable) -> Callable:
         return RunResult(t, st, out, cfg)
 
     return run
+
+
+# the aircraft's recorded motion, a GPS/INS solution: 1-sigma and correlation time of the velocity and body-rate
+# errors (ft/s, rad/s; coloured); the position and attitude errors are their integrals (an inertial solution is
+# self-consistent: a position that jitters against its own velocity is no instrument's output). estimate: a
+# tactical-grade IMU (angle random walk ~0.1 deg/sqrt(h), ~0.0075 deg/s over 20 Hz) blended with GPS; the
+# attitude then wanders by ~0.013 deg and the position by ~0.02 ft over a 20 s record
+AIRCRAFT_NOISE = {"velocity": (0.005, 0.5), "rate": (float(np.radians(0.005)), 0.15)}
+
+
+def flight_run(path: Path, *, airspeed_kt: float = 60.0, duration_s: float = 20.0, start_s: float = 3.0,
+               perturb: Mapping[str, float] | None = None, sensor: Callable | None = None,
+               noise_scale: float = 1.0, aircraft_noise_scale: float = 1.0, corr_time_s: float = 0.15, seed: int = 1,
+               flight=None) -> Path:
+    """A host flight test as a measured run: the CH-47 with the load flown by ``conex-jsb fly`` (its own
+    configuration, the effective one, declared in the sidecar it writes), the record cut to
+    [``start_s``, ``start_s + duration_s``] (a record that starts mid-swing, the load's filter states not at
+    rest), the channels a flight test records (the tunnel's :data:`RECORDED` plus the aircraft's motion; not
+    the load's c.g.), ``sensor(t, ch)`` transforming the load's true outputs, then coloured noise: the load's
+    as :func:`make_run`, the aircraft's :data:`AIRCRAFT_NOISE` times ``aircraft_noise_scale``. ``flight``: an
+    already flown ``runfile.MeasuredRun`` to cut (else one is flown, ``perturb`` as ``fly``'s). Writes ``path``
+    and its sidecar."""
+    from ..host.cli import fly
+    from ..runfile import AIRCRAFT_QUANTITIES, read_run
+    path = Path(path)
+    if flight is None:
+        raw = path.with_name(path.stem + "-flown.csv")
+        flight = read_run(fly(airspeed_kt, start_s + duration_s + 0.1, raw,
+                              perturb=dict(perturb or {"v_fps": 4.0, "r_radps": float(np.radians(3.0))})))
+    t = np.asarray(flight.t_s, float)
+    ch = {k: np.asarray(v, float) for k, v in flight.channels.items() if k in RECORDED or k in AIRCRAFT_QUANTITIES}
+    if sensor is not None:   # on the whole flight: a lagging instrument's first recorded samples are of before
+        ch.update(sensor(t, {k: v for k, v in ch.items() if k in RECORDED and k not in INPUTS}))
+    keep = (t >= start_s - 1e-9) & (t <= start_s + duration_s + 1e-9)
+    t = t[keep]
+    ch = {k: v[keep] for k, v in ch.items()}
+    rng = np.random.default_rng(seed)
+    dt = float(t[1] - t[0])
+    for k in ch:
+        if k == "y_cmd" or k in AIRCRAFT_QUANTITIES:   # the controller's own output is recorded exactly; the
+            continue                                    # aircraft's errors follow
+        ch[k] = ch[k] + coloured_noise(t.size, dt, NOISE.get(k, 0.0) * noise_scale, corr_time_s, rng)
+    for rate, angle, kind in (("vx", "x", "velocity"), ("vy", "y", "velocity"), ("vz", "z", "velocity"),
+                              ("p", "phi", "rate"), ("q", "theta", "rate"), ("r", "psi", "rate")):
+        sigma, tc = AIRCRAFT_NOISE[kind]
+        e = coloured_noise(t.size, dt, sigma * aircraft_noise_scale, tc, rng)
+        ch[f"ac_{rate}"] = ch[f"ac_{rate}"] + e
+        ch[f"ac_{angle}"] = ch[f"ac_{angle}"] + np.concatenate([[0.0], np.cumsum(0.5 * (e[1:] + e[:-1]) * dt)])
+    side = dict(flight.sidecar)
+    side["run"] = {**side.get("run", {}), "description": f"host flight from {start_s:g} s, synthetic sensors"}
+    write_run(path, {"t_s": t, **columns_from_internal(ch)}, side)
+    return path
