@@ -58,3 +58,34 @@ def test_replay_of_a_clean_flight_reproduces_its_load_channels(flight, tmp_path)
         print(f"  {q:11s} worst {w:.3g}  nrms {100 * n:.3f} %")
     bad = {q: v for q, v in worst.items() if not v[1] < 0.01}
     assert not bad, f"channels replayed above 1 % NRMS: {bad}"
+
+
+def test_a_flight_recorded_mid_swing_starts_right_after_the_output_error_start_fit(flight, tmp_path):
+    """Recorded from 3 s into the swing the load's unsteady-yaw filter is not at rest (the first-instant start
+    holds it there): the attribution's frame fits the start by output error over the run, every state but the
+    hook's, and the clean flight's replay then leaves each channel's residual at the noise added (aircraft
+    motion exact here: its errors are an input's, not the start's). Proposals say they were not searched."""
+    from conex_jsb.runfile import MeasuredRun
+    from conex_jsb.validation.attribution import Frame, Problem, Settings
+    from conex_jsb.validation.proposal import FLIGHT_NOTE, propose
+    from conex_jsb.validation.synthetic import NOISE, flight_run
+    t, ch, side = flight
+    flown = MeasuredRun(tmp_path / "flown.csv", t, ch, side)
+    run = prepare(flight_run(tmp_path / "mid.csv", duration_s=FLIGHT_S - 3.5, start_s=3.0, flight=flown,
+                             aircraft_noise_scale=0.0))
+    pr = Problem(run.t_s, run.channels, run.cfg, run.hook_stations_b_ft)
+    first = pr.replayer.run()
+    frame = Frame(pr, [], 2)
+
+    def ratio(res):
+        return {q: float(np.sqrt(np.mean((res.channels[q] - run.channels[q]) ** 2)) / NOISE[q]) for q in pr.channels}
+
+    before, after = ratio(first), ratio(frame.base)
+    print("\nresidual rms / noise, first-instant start -> fitted start:")
+    for q in pr.channels:
+        print(f"  {q:11s} {before[q]:8.2f} -> {after[q]:5.2f}")
+    assert max(before.values()) > 3.0, before   # the first-instant start is off (the check can fail)
+    bad = {q: round(v, 2) for q, v in after.items() if not v < 1.25}
+    assert not bad, f"channels above 1.25 x the noise after the start fit: {bad}"
+    prop = propose(pr, frame, Settings.from_config(run.cfg))
+    assert prop["terms"] == [] and prop["note"] == FLIGHT_NOTE
