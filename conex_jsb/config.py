@@ -261,8 +261,51 @@ def _defaults_tree(load_name: str) -> dict[str, Any]:
     tree: dict[str, Any] = copy.deepcopy(_shared_presets())
     if load_name.endswith(REFERENCE_SUFFIX):
         _deep_merge(tree, _read_preset(REFERENCE_MODEL_FILE))
-    tree["load"] = _read_preset(f"{load_name}.toml")["load"]
+    tree["load"] = _load_section(load_name, tree)
     return tree
+
+
+def _load_section(load_name: str, tree: Mapping[str, Any]) -> dict[str, Any]:
+    """The ``[load]`` section of a load preset. A preset with a ``[ballast]`` table is the container of another
+    load preset (``ballast.of``) with ballast added: its c.g. and inertia are derived by :func:`ballasted_load`
+    from that preset's, so they follow it (the ballast weighs the difference of the two weights)."""
+    preset = _read_preset(f"{load_name}.toml")
+    load = dict(preset["load"])
+    b = preset.get("ballast")
+    if b is None:
+        return load
+    base = _read_preset(f"{b['of']}.toml")["load"]
+    ballast_lb = load["weight_lb"] - base["weight_lb"]
+    box = tree["box"]
+    if not (ballast_lb > 0.0 and 0.0 < b["thickness_ft"] <= box["height_ft"]):
+        raise ConfigError(f"load preset '{load_name}': ballast of {ballast_lb:g} lb, 'ballast.thickness_ft' = "
+                          f"{b['thickness_ft']!r}; allowed: a positive weight and a thickness in (0, "
+                          f"{box['height_ft']:g}] ft")
+    load.update(ballasted_load(base, ballast_lb, b["thickness_ft"], box["length_ft"], box["width_ft"],
+                               box["height_ft"], tree["environment"]["g_ft_s2"]))
+    return load
+
+
+def ballasted_load(base: Mapping[str, Any], ballast_lb: float, thickness_ft: float, length_ft: float,
+                   width_ft: float, height_ft: float, g_ft_s2: float) -> dict[str, Any]:
+    """Weight, c.g. and inertia of a container (``base``: ``weight_lb``, ``cg_below_centre_ft``, principal
+    ``inertia_slug_ft2`` about its c.g., L frame) with a uniform ballast slab ``thickness_ft`` thick covering
+    its ``length_ft`` x ``width_ft`` floor at the bottom face (``height_ft / 2`` below the box centre).
+
+    The new c.g. is the weighted mean of the two on the z_L axis; each inertia is moved to it by the parallel-axis
+    shift (``m d^2`` about x and y, none about z: both c.g.s lie on the centre line); the slab adds
+    ``m (a^2 + b^2) / 12`` about its own centre. Units: lb, ft, slug ft^2."""
+    m0, mb = base["weight_lb"] / g_ft_s2, ballast_lb / g_ft_s2
+    z0 = base["cg_below_centre_ft"]
+    zb = 0.5 * (height_ft - thickness_ft)
+    zc = (m0 * z0 + mb * zb) / (m0 + mb)
+    shift = m0 * (z0 - zc) ** 2 + mb * (zb - zc) ** 2
+    ixx, iyy, izz = base["inertia_slug_ft2"]
+    h2 = thickness_ft ** 2
+    return {"weight_lb": base["weight_lb"] + ballast_lb, "cg_below_centre_ft": zc,
+            "inertia_slug_ft2": [ixx + mb * (width_ft ** 2 + h2) / 12.0 + shift,
+                                 iyy + mb * (length_ft ** 2 + h2) / 12.0 + shift,
+                                 izz + mb * (length_ft ** 2 + width_ft ** 2) / 12.0]}
 
 
 def power_curve_tension_lb(strain_pct, tension_at_ref_lb: float, reference_strain_pct: float,

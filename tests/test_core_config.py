@@ -152,3 +152,27 @@ def test_a_table_given_without_naming_the_curve_is_used_as_given():
     cfg = load_config("conex-2k", overrides=pts)
     assert load_config("conex-2k").cable.curve == "power" and cfg.cable.curve == "table"
     assert list(cfg.cable.table_tension_lb) == [0.0, 300.0, 2000.0]
+
+
+def test_4k_is_the_calibrated_2k_with_a_ballast_slab():
+    """The 4K's c.g. and inertia follow the 2K preset: a point cloud of the slab plus the 2K's own inertia,
+    summed about the combined c.g. without the parallel-axis formula, gives the same numbers."""
+    c2, c4 = load_config("conex-2k"), load_config("conex-4k")
+    g, box = c2.environment.g_ft_s2, c2.box
+    m0, mb = c2.load.weight_lb / g, (c4.load.weight_lb - c2.load.weight_lb) / g
+    h = 0.085                                               # conex-4k.toml's ballast.thickness_ft
+    n = 40
+    ax = [(np.arange(n) + 0.5) / n - 0.5]
+    x, y, z = np.meshgrid(ax[0] * box.length_ft, ax[0] * box.width_ft, box.height_ft / 2 - h + (ax[0] + 0.5) * h)
+    pts = np.stack([x.ravel(), y.ravel(), z.ravel()], axis=1)
+    w = mb / len(pts)
+    z0 = c2.load.cg_below_centre_ft
+    zc = (m0 * z0 + mb * pts[:, 2].mean()) / (m0 + mb)
+    assert c4.load.cg_below_centre_ft == pytest.approx(zc, rel=1e-9)
+    d = pts - [0.0, 0.0, zc]
+    slab = w * np.array([np.sum(d[:, 1] ** 2 + d[:, 2] ** 2), np.sum(d[:, 0] ** 2 + d[:, 2] ** 2),
+                         np.sum(d[:, 0] ** 2 + d[:, 1] ** 2)])
+    body = c2.load.inertia_slug_ft2 + m0 * (z0 - zc) ** 2 * np.array([1.0, 1.0, 0.0])
+    np.testing.assert_allclose(c4.load.inertia_slug_ft2, body + slab, rtol=1e-3)
+    assert np.all(c4.load.inertia_slug_ft2 > c2.load.inertia_slug_ft2)   # ballast never lowers an inertia
+    assert load_config("conex-4k-reference").load.inertia_slug_ft2.tolist() == [1190.0, 1550.0, 1450.0]
