@@ -110,8 +110,9 @@ HELD_MISSES: dict[str, str] = {
     "lco_80kt_deg": "measured psi 3.9, phi 2.3 deg (paper 20 / 15 +- 35 %; reference preset 7.3 / 4.7): the "
                     "stiffer calibrated cable curve and the side-force slope shrink the LCO",
     "lco_100kt_deg": "measured psi 2.0, phi 1.6 deg (paper 27 / 20 +- 35 %; reference preset 3.5 / 3.9)",
-    "conex_4k_ordering": "measured 80 kt psi 4K 6.6 / 2K 3.9 deg, 100 kt psi 4K 4.4 / 2K 2.0 deg (phi 2.2 / 2.3, "
-                         "2.2 / 1.6): the 4K's LCO is the larger, the paper's the smaller",
+    "conex_4k_ordering": "measured 80 kt psi 4K 8.4 / 2K 3.9 deg, 100 kt psi 4K 6.4 / 2K 2.0 deg (phi 2.9 / 2.3, "
+                         "3.3 / 1.6; 4K inertia from the 2K plus ballast; before, with the earlier 4K estimate: "
+                         "psi 6.6 and 4.4): the 4K's LCO is the larger, the paper's the smaller",
     "coherence_phi_ycmd_lateral_pendulum_91kt": "measured 0.42 (paper well above 0.6; reference preset 0.13)",
 }
 
