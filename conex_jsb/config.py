@@ -53,6 +53,8 @@ _BOUNDS: dict[str, tuple[float, float, bool, bool]] = {
     "cable.bouc_wen_beta": (0.0, 1.0, True, True),
     "cable.bouc_wen_gamma": (-1.0, 1.0, True, True),
     "cable.curve_exponent": (1.0, 4.0, True, True),          # MODEL.md: monotone and stiffening with strain
+    "cable.curve_toe_tension_lb": (0.0, 2000.0, False, True),  # the soft toe ends below the trim tensions
+    "cable.curve_toe_strain_pct": (0.0, 5.0, True, True),    # 5 % of a 16 ft leg: 0.8 ft of added stretch
     "aero.cd_x": (0.8, 2.5, True, True),                     # MODEL.md bounds of the drag coefficients
     "aero.cd_y": (0.8, 2.5, True, True),
     "aero.cd_z": (0.8, 2.5, True, True),
@@ -76,7 +78,7 @@ CHOICES: dict[str, tuple[str, ...]] = {
     "cable.model": ("linear", "table", "hysteretic"),
     "aero.model": ("static", "unsteady"),
     "aero.unsteady_yaw.scaling": ("consistent", "printed"),
-    "cable.curve": ("table", "power"),
+    "cable.curve": ("table", "power", "power-toe"),
 }
 # MODEL.md: the plausible reference dimensions of the yaw moment bound S_ref l_ref (ft^3).
 YAW_REFERENCE_PRODUCT_FT3 = (216.0, 384.0)
@@ -127,7 +129,7 @@ class Cable:
     bouc_wen_n: float
     bouc_wen_beta: float
     bouc_wen_gamma: float
-    curve: str = "table"        # "table": the points as given; "power": the points derived from the power curve
+    curve: str = "table"        # "table": the points as given; "power" / "power-toe": the points derived from the family
 
 
 @dataclass(frozen=True)
@@ -316,16 +318,52 @@ def power_curve_tension_lb(strain_pct, tension_at_ref_lb: float, reference_strai
     return [float(tension_at_ref_lb * (max(e, 0.0) / reference_strain_pct) ** exponent) for e in strain_pct]
 
 
+TOE_POINTS = 16   # points of the soft toe in the derived table (denser toward its end, where it turns stiff)
+
+
+def power_toe_curve_points(base_strain_pct, tension_at_ref_lb: float, reference_strain_pct: float, exponent: float,
+                           toe_tension_lb: float, toe_strain_pct: float) -> tuple[list[float], list[float]]:
+    """(strain %, tension lb) points of the power family with a soft toe: below ``toe_tension_lb`` the curve is
+    ``T_toe (eps / eps_j)^n_toe``, above it the power curve ``T_ref ((eps - d) / eps_ref)^n`` moved by the toe
+    strain ``d`` = ``toe_strain_pct``. Slope and tension are continuous at the join ``eps_j = e_p + d`` (``e_p``
+    the power curve's strain at ``T_toe``) when ``n_toe = n (1 + d / e_p)``; with ``n_toe >= n >= 1`` the curve is
+    monotone and stiffens everywhere (MODEL.md "Cables"). Above the toe the slope at a given tension is the power
+    curve's, so cables whose trim tensions lie above ``T_toe`` keep their trim slope; ``d`` is the stretch the toe
+    adds between slack and those tensions. ``d = 0`` is the power curve. The power branch is sampled at the
+    strains ``base_strain_pct`` above ``e_p`` (moved by ``d``), the toe at ``TOE_POINTS`` points."""
+    e_p = reference_strain_pct * (toe_tension_lb / tension_at_ref_lb) ** (1.0 / exponent)
+    n_toe = exponent * (1.0 + toe_strain_pct / e_p)
+    e_j = e_p + toe_strain_pct
+    u = [1.0 - (1.0 - k / TOE_POINTS) ** 2 for k in range(TOE_POINTS + 1)]
+    upper = [float(e) for e in base_strain_pct if e > e_p * (1.0 + 1e-9)]
+    strain = [e_j * x for x in u] + [e + toe_strain_pct for e in upper]
+    tension = [toe_tension_lb * x ** n_toe for x in u] + power_curve_tension_lb(upper, tension_at_ref_lb,
+                                                                                 reference_strain_pct, exponent)
+    return strain, tension
+
+
 def _derive(tree: dict[str, Any], explicit: set[str], source: str) -> None:
     """Values the configuration derives from others, written into the tree so that it shows the effective model
-    in MODEL.md's terms: with ``cable.curve = "power"`` the table's tensions come from the curve's parameters.
-    Tensions given without naming the curve make it ``table`` (the points as given); tensions given beside an
-    explicit ``cable.curve = "power"`` must agree with it, or it is an error naming both."""
+    in MODEL.md's terms: with ``cable.curve = "power"`` the table's tensions come from the curve's parameters,
+    with ``"power-toe"`` its strains and tensions (:func:`power_toe_curve_points`). Points given without naming
+    the curve make it ``table`` (the points as given); tensions given beside an explicit ``cable.curve = "power"``
+    must agree with it, and any point beside an explicit ``"power-toe"`` is an error naming the key."""
     c = tree["cable"]
-    if c.get("curve") != "power":
+    if c.get("curve") not in ("power", "power-toe"):
         return
-    if "cable.table_tension_lb" in explicit and "cable.curve" not in explicit:
+    table_keys = {"cable.table_tension_lb"} | ({"cable.table_strain_pct"} if c["curve"] == "power-toe" else set())
+    if table_keys & explicit and "cable.curve" not in explicit:
         c["curve"] = "table"      # a table given without naming the curve is the user's curve, as given
+        return
+    if c["curve"] == "power-toe":
+        given = [k for k in ("cable.table_strain_pct", "cable.table_tension_lb") if k in explicit]
+        if given:
+            raise ConfigError(f"{source}: key '{given[0]}' is given beside cable.curve = 'power-toe', which derives "
+                              f"the points from its parameters; set cable.curve = 'table' to give them yourself")
+        # the power branch at the shipped strain grid (not the tree's, which holds the derived points)
+        c["table_strain_pct"], c["table_tension_lb"] = power_toe_curve_points(
+            _shared_presets()["cable"]["table_strain_pct"], c["curve_tension_at_ref_lb"],
+            c["curve_reference_strain_pct"], c["curve_exponent"], c["curve_toe_tension_lb"], c["curve_toe_strain_pct"])
         return
     derived = power_curve_tension_lb(c["table_strain_pct"], c["curve_tension_at_ref_lb"],
                                      c["curve_reference_strain_pct"], c["curve_exponent"])
@@ -420,8 +458,8 @@ def _validate_tree(tree: Mapping[str, Any], source: str) -> None:
                               f"previous point {tension[i - 1]} (non-decreasing)")
     slopes = np.diff(tension) / np.diff(strain)
     for i in range(1, len(slopes)):
-        if tree["cable"].get("curve") == "power" and slopes[i] < slopes[i - 1] * (1.0 - 1e-9):
-            raise ConfigError(f"{source}: the power cable curve softens between {strain[i]} and {strain[i + 1]} % "
+        if tree["cable"].get("curve") in ("power", "power-toe") and slopes[i] < slopes[i - 1] * (1.0 - 1e-9):
+            raise ConfigError(f"{source}: the {tree['cable']['curve']} cable curve softens between {strain[i]} and {strain[i + 1]} % "
                               f"(slope {slopes[i]:.4g} < {slopes[i - 1]:.4g} lb/%); MODEL.md allows only stiffening")
     a = tree["aero"]
     product = a["s_ref_ft2"] * a["l_ref_ft"]

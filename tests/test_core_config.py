@@ -176,3 +176,49 @@ def test_4k_is_the_calibrated_2k_with_a_ballast_slab():
     np.testing.assert_allclose(c4.load.inertia_slug_ft2, body + slab, rtol=1e-3)
     assert np.all(c4.load.inertia_slug_ft2 > c2.load.inertia_slug_ft2)   # ballast never lowers an inertia
     assert load_config("conex-4k-reference").load.inertia_slug_ft2.tolist() == [1190.0, 1550.0, 1450.0]
+
+
+TOE = {"cable.curve": "power-toe", "cable.curve_toe_tension_lb": 100.0, "cable.curve_toe_strain_pct": 2.0}
+
+
+def test_power_toe_cable_curve_keeps_the_power_curve_above_its_toe():
+    """The soft toe: below T_toe a steeper power of strain, above it the default power curve moved by the toe
+    strain (same slope at a given tension), slope continuous at the join, monotone and stiffening; `config show`
+    holds its strain/tension points, and they run as a table with the same numbers."""
+    base = load_config("conex-2k")
+    toe = load_config("conex-2k", overrides=TOE)
+    c = base.cable
+    e, t = np.array(toe.to_dict()["cable"]["table_strain_pct"]), np.array(toe.to_dict()["cable"]["table_tension_lb"])
+    np.testing.assert_array_equal(e, toe.cable.table_strain_pct)
+    t_ref, e_ref, n = (base.value(f"cable.{k}") for k in ("curve_tension_at_ref_lb", "curve_reference_strain_pct",
+                                                        "curve_exponent"))
+    upper = t > 100.0 + 1e-9
+    np.testing.assert_allclose(t[upper], t_ref * ((e[upper] - 2.0) / e_ref) ** n, rtol=1e-12)
+    # the default's points at and above 1 % (106.8 lb: below every trim tension at 80-100 kt) reappear 2 % later
+    above = c.table_strain_pct >= 1.0
+    np.testing.assert_allclose(t[-above.sum():], c.table_tension_lb[above], rtol=1e-12)
+    np.testing.assert_allclose(e[-above.sum():], c.table_strain_pct[above] + 2.0, rtol=1e-12)
+    slope = np.diff(t) / np.diff(e)
+    assert np.all(np.diff(t) > 0) and np.all(np.diff(slope) > -1e-9 * slope[1:])
+    j = int(np.argmin(np.abs(t - 100.0)))                   # the join: chords on both sides near the power slope
+    e_p = e_ref * (100.0 / t_ref) ** (1 / n)
+    assert slope[j - 1] == pytest.approx(n * 100.0 / e_p, rel=0.05) and slope[j] >= slope[j - 1]
+    assert toe.replace({"aero.cd_x": 1.7}).cable.table_strain_pct.tolist() == e.tolist()   # derived once, stable
+    zero = load_config("conex-2k", overrides={**TOE, "cable.curve_toe_strain_pct": 0.0})
+    np.testing.assert_allclose(zero.cable.table_tension_lb,
+                               t_ref * (zero.cable.table_strain_pct / e_ref) ** n, rtol=1e-12)   # no toe: the power
+    again = load_config("conex-2k", overrides={"cable.curve": "table", "cable.table_strain_pct": e.tolist(),
+                                               "cable.table_tension_lb": t.tolist()})
+    np.testing.assert_array_equal(again.cable.table_tension_lb, toe.cable.table_tension_lb)
+
+
+@pytest.mark.parametrize("override, words", [
+    ({**TOE, "cable.curve_toe_strain_pct": 6.0}, ["'cable.curve_toe_strain_pct' = 6.0", "[0, 5]"]),
+    ({**TOE, "cable.curve_toe_tension_lb": 0.0}, ["'cable.curve_toe_tension_lb' = 0.0", "(0, 2000]"]),
+    ({**TOE, "cable.table_strain_pct": [0.0, 1.0]}, ["'cable.table_strain_pct'", "power-toe"]),
+])
+def test_power_toe_bad_values_are_one_line_errors(override, words):
+    with pytest.raises(ConfigError) as e:
+        load_config("conex-2k", overrides=override)
+    msg = str(e.value)
+    assert "\n" not in msg and all(w in msg for w in words), msg
