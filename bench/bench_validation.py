@@ -7,6 +7,9 @@ hook sweep, with one undeclared effect (the rear hook 0.8 ft higher than declare
 Flight: the CH-47 host at 60 kt with the load swinging (``synthetic.flight_run``: recorded from 3 s on, the
 aircraft's motion driving the hooks), the load's IMU lagging 0.1 s, coloured sensor noise.
 
+Measured once (flight, 120 s, 2 workers, load average 6.8 -> 3.1): 1933 s, target not met; see
+docs/validation.md, "Attribution on a flight".
+
     .venv/bin/python bench/bench_validation.py [--case both|tunnel|flight] [--duration 120] [--workers 0] [--profile]
 """
 
