@@ -9,7 +9,8 @@ run (the cases interleaved, each --repeat times; medians), ratios to the referen
 * ``conex-jsb tunnel --duration 1 --out run.csv`` (the goal: at most 1.5x the reference).
 
 Every case runs once before timing (numba's cache filled). The load average before and after says how busy
-the machine was.
+the machine was; on a busy machine the CPU time of each process (user + system, its children included) is the
+steadier measure, printed beside the wall time.
 
     .venv/bin/python bench/bench_startup.py [--repeat 7]
 """
@@ -17,6 +18,7 @@ from __future__ import annotations
 
 import argparse
 import os
+import resource
 import statistics
 import subprocess
 import sys
@@ -52,10 +54,16 @@ def cases(tmp: Path) -> dict[str, list[str]]:
     }
 
 
-def wall_s(cmd: list[str]) -> float:
-    t0 = time.perf_counter()
+def _children_cpu_s() -> float:
+    r = resource.getrusage(resource.RUSAGE_CHILDREN)
+    return r.ru_utime + r.ru_stime
+
+
+def wall_s(cmd: list[str]) -> tuple[float, float]:
+    """(wall time, CPU time) of one run of ``cmd``."""
+    c0, t0 = _children_cpu_s(), time.perf_counter()
     subprocess.run(cmd, check=True, stdout=subprocess.DEVNULL)
-    return time.perf_counter() - t0
+    return time.perf_counter() - t0, _children_cpu_s() - c0
 
 
 def main() -> int:
@@ -69,21 +77,30 @@ def main() -> int:
             wall_s(cmd)
         load0 = os.getloadavg()[0]
         times: dict[str, list[float]] = {name: [] for name in cs}
+        cpu: dict[str, list[float]] = {name: [] for name in cs}
         for _ in range(args.repeat):
             for name, cmd in cs.items():
-                times[name].append(wall_s(cmd))
+                w, c = wall_s(cmd)
+                times[name].append(w)
+                cpu[name].append(c)
         load1 = os.getloadavg()[0]
     med = {name: statistics.median(t) for name, t in times.items()}
-    ref = med["reference: import numpy, numba, jsbsim"]
-    floor = med["numba's first call (one cached kernel)"]
-    print(f"start-up, wall time of the whole process, median of {args.repeat} (interleaved) "
+    med_cpu = {name: statistics.median(t) for name, t in cpu.items()}
+    ref_name, floor_name, tunnel = ("reference: import numpy, numba, jsbsim", "numba's first call (one cached kernel)",
+                                    "conex-jsb tunnel --duration 1")
+    ref, floor = med[ref_name], med[floor_name]
+    print(f"start-up of the whole process, median of {args.repeat} (interleaved) "
           f"(load average {load0:.2f} -> {load1:.2f})")
-    print(f"{'case':42s} {'median s':>9s} {'min s':>7s} {'x reference':>12s} {'x numba call':>13s}")
+    print(f"{'case':42s} {'wall s':>7s} {'min s':>7s} {'x ref':>7s} {'x numba':>8s} {'CPU s':>7s} {'x ref':>7s} "
+          f"{'x numba':>8s}")
     for name, t in times.items():
-        print(f"{name:42s} {med[name]:9.3f} {min(t):7.3f} {med[name] / ref:11.2f}x {med[name] / floor:12.2f}x")
-    ratio = med["conex-jsb tunnel --duration 1"] / ref
+        print(f"{name:42s} {med[name]:7.3f} {min(t):7.3f} {med[name] / ref:6.2f}x {med[name] / floor:7.2f}x "
+              f"{med_cpu[name]:7.3f} {med_cpu[name] / med_cpu[ref_name]:6.2f}x "
+              f"{med_cpu[name] / med_cpu[floor_name]:7.2f}x")
+    ratio = med[tunnel] / ref
     print(f"tunnel --duration 1: {ratio:.2f}x the reference (goal <= 1.5x: {'met' if ratio <= 1.5 else 'missed'}); "
-          f"{med['conex-jsb tunnel --duration 1'] / floor:.2f}x numba's first call")
+          f"{med[tunnel] / floor:.2f}x numba's first call; CPU time {med_cpu[tunnel] / med_cpu[ref_name]:.2f}x / "
+          f"{med_cpu[tunnel] / med_cpu[floor_name]:.2f}x")
     return 0
 
 

@@ -5,7 +5,7 @@ import numpy as np
 
 from conex_jsb.config import load_config
 from conex_jsb.load.equilibrium import static_equilibrium
-from conex_jsb.load.model import IX, N_STATES, OUTPUT_NAMES, STATE_NAMES, LoadModel, system_derivs
+from conex_jsb.load.model import IX, N_STATES, OUTPUT_NAMES, STATE_NAMES, LoadForces, LoadModel, system_derivs
 from conex_jsb.units import kt_to_fps
 
 
@@ -23,8 +23,7 @@ def test_outputs_read_the_states_and_forces_they_are_named_after():
         assert out[name] == x[IX[name]], name
     assert out["y_cmd_ft"] == y_cmd and out["airspeed_fps"] == v
     tension, fh = np.zeros(4), np.zeros((2, 3))
-    system_derivs(x, 0.0, y_cmd, v, model.tunnel_wind_e_fps(v), model.hooks.r0_e_ft, model.hooks.v_e_fps,
-                  model.hooks.lat_axis_e, model.length_ft, model.params, np.zeros(N_STATES), tension, fh)
+    system_derivs(x, 0.0, model.inputs((y_cmd, v)), model.params, np.zeros(N_STATES), LoadForces(tension, fh))
     np.testing.assert_array_equal(out.tension_lb, tension)
     np.testing.assert_array_equal(out.hook_force_e_lb, fh)
     np.testing.assert_allclose([out["tau_fwd_g"], out["tau_rear_g"]], np.linalg.norm(fh, axis=1) / model.weight_lb,

@@ -42,7 +42,7 @@ from conex_jsb.frames import dcm_l_to_e
 from conex_jsb.host.aircraft import HOOK_FORCE_NAMES
 from conex_jsb.host.properties import AIRFRAME_RAW, Fdm, HookForce
 from conex_jsb.load.equilibrium import equilibrium_under_hooks
-from conex_jsb.load.model import IX, STATE_NAMES, HookKinematics, LoadModel, rk4_step_inplace
+from conex_jsb.load.model import IX, STATE_NAMES, HookKinematics, LoadInputs, LoadModel, rk4_step_inplace
 from conex_jsb.units import IN_PER_FT
 
 HOOK_LOCATION_RAW = ("fwd_x_in", "fwd_y_in", "fwd_z_in", "rear_x_in", "rear_y_in", "rear_z_in")
@@ -153,7 +153,7 @@ def coupled_step_kernel(b, dt_s, y_cmd_ft, n_sub):
     F_avg[:, :] = 0.0
     for k in range(n_sub):
         r0 = b.r_hook_e_ft + v_hook * (k * h)
-        rk4_step_inplace(x, h, y_cmd_ft, airspeed, wind, r0, v_hook, lat, length, kp, force_sum)
+        rk4_step_inplace(x, h, LoadInputs(y_cmd_ft, airspeed, wind, r0, v_hook, lat, length), kp, force_sum)
         F_avg += force_sum / (6.0 * n_sub)
     F_w = b.F_lock_e_lb if b.locked else F_avg
     out = b.write

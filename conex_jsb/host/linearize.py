@@ -31,7 +31,8 @@ import control
 import numpy as np
 
 from conex_jsb.load.linearize import INPUTS, OUTPUTS as LOAD_OUTPUTS, OUTPUT_INDEX, REL_STEP
-from conex_jsb.load.model import N_OUTPUTS, N_STATES, STATE_TABLE, active_states, system_derivs, system_outputs
+from conex_jsb.load.model import (N_OUTPUTS, N_STATES, STATE_TABLE, LoadForces, LoadInputs, active_states, system_derivs,
+                                  system_outputs)
 from conex_jsb.units import ft_to_in, rad_to_deg
 
 AC_STATES = ("ac_x_ft", "ac_y_ft", "ac_z_ft", "ac_u_fps", "ac_v_fps", "ac_w_fps", "ac_p_radps", "ac_q_radps",
@@ -205,9 +206,10 @@ class _Evaluator:
         r0 = np.ascontiguousarray(hs.r_e_ft)
         v0 = np.ascontiguousarray(hs.v_e_fps)
         lat = np.ascontiguousarray(hs.lat_axis_e)
-        system_derivs(x_load, 0.0, y_cmd_ft, airspeed, wind, r0, v0, lat, length, kp, xd, t4, f23)
+        u = LoadInputs(float(y_cmd_ft), airspeed, wind, r0, v0, lat, length)
+        system_derivs(x_load, 0.0, u, kp, xd, LoadForces(t4, f23))
         out = np.zeros(N_OUTPUTS)
-        system_outputs(x_load, y_cmd_ft, airspeed, wind, r0, v0, lat, length, kp, out)
+        system_outputs(x_load, u, kp, out)
         F_e = self.F_trim_e if self.lock else f23
         R_eb = f.airframe_state().R_eb
         for h, F in zip(load.hooks, F_e):

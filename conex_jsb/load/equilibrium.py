@@ -15,7 +15,7 @@ from numba import njit
 
 from ..errors import TrimError
 from ..units import rad_to_deg
-from .model import I_CN, I_HOOK, IX, N_STATES, LoadModel, system_derivs
+from .model import I_CN, I_HOOK, IX, N_STATES, LoadForces, LoadModel, system_derivs
 
 POSE = np.array([IX["x_ft"], IX["y_ft"], IX["z_ft"], IX["psi_rad"], IX["theta_rad"], IX["phi_rad"]])
 ACCEL = np.array([IX["u_fps"], IX["v_fps"], IX["w_fps"], IX["p_radps"], IX["q_radps"], IX["r_radps"]])
@@ -28,21 +28,21 @@ class EquilibriumError(TrimError, RuntimeError):
 
 
 @njit(cache=True)
-def _residual(x, acc_scale, y_cmd, v, wind, r0, hv, lat, length, kp_static, out):
+def _residual(x, acc_scale, u, kp_static, out):
     xdot = np.empty(x.shape[0])
-    system_derivs(x, 0.0, y_cmd, v, wind, r0, hv, lat, length, kp_static, xdot, np.empty(4), np.empty((2, 3)))
+    system_derivs(x, 0.0, u, kp_static, xdot, LoadForces(np.empty(4), np.empty((2, 3))))
     for i in range(6):
         out[i] = xdot[ACCEL[i]] / acc_scale[i]
 
 
 @njit(cache=True)
-def _newton(x0, acc_scale, y_cmd, v, wind, r0, hv, lat, length, kp_static, max_iter, tol):
+def _newton(x0, acc_scale, u, kp_static, max_iter, tol):
     """Damped Newton on the 6 pose unknowns; returns (x, scaled residual norm)."""
     x = x0.copy()
     f = np.empty(6)
     fp = np.empty(6)
     jac = np.empty((6, 6))
-    _residual(x, acc_scale, y_cmd, v, wind, r0, hv, lat, length, kp_static, f)
+    _residual(x, acc_scale, u, kp_static, f)
     norm = math.sqrt(np.sum(f * f))
     for _ in range(max_iter):
         if norm < tol:
@@ -50,7 +50,7 @@ def _newton(x0, acc_scale, y_cmd, v, wind, r0, hv, lat, length, kp_static, max_i
         for j in range(6):
             xp = x.copy()
             xp[POSE[j]] += POSE_STEP[j]
-            _residual(xp, acc_scale, y_cmd, v, wind, r0, hv, lat, length, kp_static, fp)
+            _residual(xp, acc_scale, u, kp_static, fp)
             for i in range(6):
                 jac[i, j] = (fp[i] - f[i]) / POSE_STEP[j]
         dx = np.linalg.solve(jac, -f)
@@ -60,7 +60,7 @@ def _newton(x0, acc_scale, y_cmd, v, wind, r0, hv, lat, length, kp_static, max_i
             xt = x.copy()
             for j in range(6):
                 xt[POSE[j]] += step * dx[j]
-            _residual(xt, acc_scale, y_cmd, v, wind, r0, hv, lat, length, kp_static, fp)
+            _residual(xt, acc_scale, u, kp_static, fp)
             nt = math.sqrt(np.sum(fp * fp))
             if nt < norm:
                 x = xt
@@ -98,9 +98,7 @@ def _solve_one(model: LoadModel, x: np.ndarray, airspeed_fps: float, y_hook_ft: 
     kp_static = _static_params(model)
     weight, mass = model.weight_lb, model.params.mass_slug
     acc_scale = np.array([1, 1, 1, 0.1, 0.1, 0.1]) * weight / mass / 100.0
-    wind = model.tunnel_wind_e_fps(airspeed_fps)
-    h = model.hooks
-    args = (acc_scale, y_hook_ft, airspeed_fps, wind, h.r0_e_ft, h.v_e_fps, h.lat_axis_e, model.length_ft, kp_static)
+    args = (acc_scale, model.inputs((y_hook_ft, airspeed_fps)), kp_static)
     try:
         x, norm = _newton(x, *args, 60, tol)
     except np.linalg.LinAlgError:       # a singular Jacobian (e.g. every cable slack at the guess)

@@ -17,7 +17,8 @@ from ..config import Config
 from .equilibrium import static_equilibrium
 from numba import njit
 
-from .model import N_OUTPUTS, OX, STATE_TABLE, LoadModel, active_states, system_derivs, system_outputs
+from .model import (N_OUTPUTS, OX, STATE_TABLE, LoadForces, LoadInputs, LoadModel, active_states, system_derivs,
+                    system_outputs)
 from ..units import kt_to_fps
 
 PAPER_OUTPUTS = ("p_radps", "q_radps", "r_radps", "psi_rad", "theta_rad", "phi_rad", "u_fps", "v_fps", "w_fps",
@@ -59,12 +60,14 @@ def _output_vector(model: LoadModel, x: np.ndarray, u) -> np.ndarray:
 
 
 @njit(cache=True)
-def _jacobian_kernel(x0, y_cmd, v, wind, r0, hv, lat, length, kp, keep, steps, out_index, u_step, a, b, c, d):
-    """Central differences of (xdot[keep], outputs[out_index]) in the kept states and in y_cmd."""
+def _jacobian_kernel(x0, u0, kp, keep, steps, out_index, u_step, a, b, c, d):
+    """Central differences of (xdot[keep], outputs[out_index]) in the kept states and in the command
+    ``u0.y_cmd_ft`` (``u0`` a :class:`~conex_jsb.load.model.LoadInputs`)."""
     n = x0.shape[0]
     xd_p, xd_m = np.empty(n), np.empty(n)
     o_p, o_m = np.empty(N_OUTPUTS), np.empty(N_OUTPUTS)
-    t4, f23 = np.empty(4), np.empty((2, 3))
+    forces = LoadForces(np.empty(4), np.empty((2, 3)))
+    y_cmd = u0.y_cmd_ft
     for col in range(keep.shape[0] + 1):
         xp, xm = x0.copy(), x0.copy()
         up, um = y_cmd, y_cmd
@@ -75,10 +78,14 @@ def _jacobian_kernel(x0, y_cmd, v, wind, r0, hv, lat, length, kp, keep, steps, o
         else:
             h = u_step
             up, um = y_cmd + h, y_cmd - h
-        system_derivs(xp, 0.0, up, v, wind, r0, hv, lat, length, kp, xd_p, t4, f23)
-        system_derivs(xm, 0.0, um, v, wind, r0, hv, lat, length, kp, xd_m, t4, f23)
-        system_outputs(xp, up, v, wind, r0, hv, lat, length, kp, o_p)
-        system_outputs(xm, um, v, wind, r0, hv, lat, length, kp, o_m)
+        u_p = LoadInputs(up, u0.airspeed_fps, u0.wind_e_fps, u0.hook_r0_e_ft, u0.hook_v_e_fps, u0.lat_axis_e,
+                         u0.length_ft)
+        u_m = LoadInputs(um, u0.airspeed_fps, u0.wind_e_fps, u0.hook_r0_e_ft, u0.hook_v_e_fps, u0.lat_axis_e,
+                         u0.length_ft)
+        system_derivs(xp, 0.0, u_p, kp, xd_p, forces)
+        system_derivs(xm, 0.0, u_m, kp, xd_m, forces)
+        system_outputs(xp, u_p, kp, o_p)
+        system_outputs(xm, u_m, kp, o_m)
         for i in range(keep.shape[0]):
             val = (xd_p[keep[i]] - xd_m[keep[i]]) / (2 * h)
             if col < keep.shape[0]:
@@ -98,9 +105,7 @@ def jacobians(model: LoadModel, x0: np.ndarray, u0: np.ndarray, keep: np.ndarray
     n, m = len(keep), len(OUTPUTS)
     steps = rel_step * np.array([STATE_TABLE[i].scale for i in keep])
     a, b, c, d = np.empty((n, n)), np.empty((n, 1)), np.empty((m, n)), np.empty((m, 1))
-    h = model.hooks
-    _jacobian_kernel(np.asarray(x0, dtype=float), float(u0[0]), float(u0[1]), model.tunnel_wind_e_fps(u0[1]),
-                     h.r0_e_ft, h.v_e_fps, h.lat_axis_e, model.length_ft, model.params, np.asarray(keep, np.int64),
+    _jacobian_kernel(np.asarray(x0, dtype=float), model.inputs(u0), model.params, np.asarray(keep, np.int64),
                      steps, OUTPUT_INDEX, rel_step, a, b, c, d)
     return a, b, c, d
 

@@ -4,13 +4,20 @@ The system is the load (paper eq. 3 plus appended states) hanging from two hooks
 carrier (the tunnel frame, or an aircraft) at a constant velocity over one step, and the forward hook
 adds the lateral ACH displacement ``y_hook_fwd`` (an actuator state) along ``lat_axis_e``.
 
-Kernel arguments (numba): ``x`` state; ``t_rel_s`` time since the step began; ``y_cmd_ft`` ACH command;
-``airspeed_fps`` freestream airspeed (scales the unsteady filter); ``wind_e_fps`` air velocity in E;
-``hook_r0_e_ft`` (2, 3) hook positions at step start (forward, rear); ``hook_v_e_fps`` (2, 3) their velocity;
-``lat_axis_e`` (3,) the forward hook's travel direction in E; ``length_ft`` (4,) unstretched cable lengths;
-``ext_force_l`` (optional, default none) an external generalised force on the load: (6,) Fx, Fy, Fz [lb] at the
-c.g. and L, M, N [ft lb] about it, load body axes L, added to the forces of paper eqs. (1)-(2). Left out, the
-branch is pruned at compile time (no cost).
+Kernel arguments (numba), by name: ``x`` the state; ``t_rel_s`` time since the step began; ``u``
+(:class:`LoadInputs`) what drives the load over a step: the ACH command ``y_cmd_ft``, the freestream
+``airspeed_fps`` (scales the unsteady filter), the air velocity ``wind_e_fps`` in E, the hooks' positions at the
+step's start ``hook_r0_e_ft`` (2, 3) (forward, rear) and velocity ``hook_v_e_fps`` (2, 3), the forward hook's
+travel direction ``lat_axis_e`` (3,) in E and the unstretched cable lengths ``length_ft`` (4,); ``kp``
+(:class:`KernelParams`) the load's parameters; results go into ``xdot`` and ``forces`` (:class:`LoadForces`:
+cable tensions and hook forces). ``ext_force_l`` (optional, default none) an external generalised force on the
+load: (6,) Fx, Fy, Fz [lb] at the c.g. and L, M, N [ft lb] about it, load body axes L, added to the forces of
+paper eqs. (1)-(2). Left out, the branch is pruned at compile time (no cost).
+
+Both structures are NamedTuples: inside numba a value (no allocation when the stepping loop builds one per
+step, field access compiled away); from Python one call with them costs what the positional arguments cost
+(measured 34 us against 37 us, nearly all of it unboxing ``kp``), where a structref built per call costs 44 us
+plus a factory kernel to load at start-up.
 """
 
 from __future__ import annotations
@@ -134,6 +141,29 @@ class KernelParams(NamedTuple):
     actuator: ActuatorParams
 
 
+class LoadInputs(NamedTuple):
+    """What drives the load over one step (module docstring): held over the step, the hooks moving on at
+    ``hook_v_e_fps`` from ``hook_r0_e_ft``. Internal units, E frame."""
+    y_cmd_ft: float
+    airspeed_fps: float
+    wind_e_fps: np.ndarray     # (3,)
+    hook_r0_e_ft: np.ndarray   # (2, 3) forward, rear
+    hook_v_e_fps: np.ndarray   # (2, 3)
+    lat_axis_e: np.ndarray     # (3,)
+    length_ft: np.ndarray      # (4,) cables 1..4
+
+
+class LoadForces(NamedTuple):
+    """What :func:`system_derivs` computes beside ``xdot``: cable tensions and the force on each hook."""
+    tension_lb: np.ndarray       # (4,) cables 1..4
+    hook_force_e_lb: np.ndarray  # (2, 3) forward, rear; E
+
+    @staticmethod
+    def empty() -> "LoadForces":
+        """Buffers for one evaluation (from Python; in numba write ``LoadForces(np.empty(4), np.empty((2, 3)))``)."""
+        return LoadForces(np.empty(4), np.empty((2, 3)))
+
+
 def kernel_params(cfg: Config) -> KernelParams:
     """Flatten a configuration into the numba kernel's parameters (internal units). Every kernel run starts
     here, so it is where numba's cache is checked against the kernel sources (:func:`ensure_fresh`)."""
@@ -188,10 +218,14 @@ def actuator_rate(y_hook_ft, y_cmd_ft, ap):
 
 
 @njit(cache=True)
-def system_derivs(x, t_rel_s, y_cmd_ft, airspeed_fps, wind_e_fps, hook_r0_e_ft, hook_v_e_fps, lat_axis_e,
-                  length_ft, kp, xdot, tension_lb, hook_force_e_lb, ext_force_l=None):
-    """d/dt of every state (into ``xdot``), cable tensions and hook forces (E, lb) at time ``t_rel_s``;
-    ``ext_force_l`` (6,) an optional external force and moment on the load (L, see the module docstring)."""
+def system_derivs(x, t_rel_s, u, kp, xdot, forces, ext_force_l=None):
+    """d/dt of every state (into ``xdot``), cable tensions and hook forces (E, lb; into ``forces``, a
+    :class:`LoadForces`) at time ``t_rel_s`` under the inputs ``u`` (:class:`LoadInputs`); ``ext_force_l`` (6,)
+    an optional external force and moment on the load (L, see the module docstring)."""
+    y_cmd_ft, airspeed_fps, wind_e_fps, lat_axis_e, length_ft = u.y_cmd_ft, u.airspeed_fps, u.wind_e_fps, \
+        u.lat_axis_e, u.length_ft
+    hook_r0_e_ft, hook_v_e_fps = u.hook_r0_e_ft, u.hook_v_e_fps
+    tension_lb, hook_force_e_lb = forces.tension_lb, forces.hook_force_e_lb
     rot = dcm_l_to_e(x[X_PSI], x[X_THETA], x[X_PHI])
     p, q, r = x[X_RATES], x[X_RATES + 1], x[X_RATES + 2]
     y_hook = x[I_HOOK]
@@ -258,14 +292,14 @@ def system_derivs(x, t_rel_s, y_cmd_ft, airspeed_fps, wind_e_fps, hook_r0_e_ft, 
 
 
 @njit(cache=True)
-def system_outputs(x, y_cmd_ft, airspeed_fps, wind_e_fps, hook_r0_e_ft, hook_v_e_fps, lat_axis_e, length_ft, kp,
-                   out):
-    """Fill ``out`` (OUTPUT_NAMES order, internal units) with what a tunnel or flight test measures."""
+def system_outputs(x, u, kp, out):
+    """Fill ``out`` (OUTPUT_NAMES order, internal units) with what a tunnel or flight test measures in the
+    state ``x`` under the inputs ``u`` (:class:`LoadInputs`)."""
     xdot = np.zeros(x.shape[0])
     tension = np.zeros(4)
     fh = np.zeros((2, 3))
-    cn, v_air = system_derivs(x, 0.0, y_cmd_ft, airspeed_fps, wind_e_fps, hook_r0_e_ft, hook_v_e_fps, lat_axis_e,
-                              length_ft, kp, xdot, tension, fh)
+    cn, v_air = system_derivs(x, 0.0, u, kp, xdot, LoadForces(tension, fh))
+    y_cmd_ft, airspeed_fps = u.y_cmd_ft, u.airspeed_fps
     weight = kp.mass_slug * kp.g_ft_s2
     out[O_AIRSPEED] = airspeed_fps
     out[O_Y_HOOK] = x[I_HOOK]
@@ -291,37 +325,31 @@ def system_outputs(x, y_cmd_ft, airspeed_fps, wind_e_fps, hook_r0_e_ft, hook_v_e
 
 
 @njit(cache=True)
-def rk4_step_inplace(x, dt_s, y_cmd_ft, airspeed_fps, wind_e_fps, hook_r0_e_ft, hook_v_e_fps, lat_axis_e, length_ft,
-                     kp, hook_force_sum_e_lb, ext_force_l=None):
-    """The one classical Runge-Kutta step of the load: ``x`` advanced by ``dt_s`` in place, inputs (and the
-    optional external force ``ext_force_l``, (6,) L, see :func:`system_derivs`) held over the step, hooks moving
-    at their constant velocity from ``hook_r0_e_ft``. ``hook_force_sum_e_lb`` (2, 3)
-    receives f1 + 2 f2 + 2 f3 + f4 of the stages' hook forces (E, lb; times dt/6 it is the impulse the hooks
-    gave the load). Stage temporaries are array expressions: measured ~20 % faster than loops into
+def rk4_step_inplace(x, dt_s, u, kp, hook_force_sum_e_lb, ext_force_l=None):
+    """The one classical Runge-Kutta step of the load: ``x`` advanced by ``dt_s`` in place, the inputs ``u``
+    (:class:`LoadInputs`; and the optional external force ``ext_force_l``, (6,) L, see :func:`system_derivs`)
+    held over the step, hooks moving at their constant velocity from ``u.hook_r0_e_ft``. ``hook_force_sum_e_lb``
+    (2, 3) receives f1 + 2 f2 + 2 f3 + f4 of the stages' hook forces (E, lb; times dt/6 it is the impulse the
+    hooks gave the load). Stage temporaries are array expressions: measured ~20 % faster than loops into
     preallocated scratch (numba allocates small arrays cheaply; the loops through a scratch structure
     defeated its optimisation)."""
     n = x.shape[0]
     k1, k2, k3, k4 = np.empty(n), np.empty(n), np.empty(n), np.empty(n)
     tension = np.empty(4)
     f1, f2, f3, f4 = np.empty((2, 3)), np.empty((2, 3)), np.empty((2, 3)), np.empty((2, 3))
-    system_derivs(x, 0.0, y_cmd_ft, airspeed_fps, wind_e_fps, hook_r0_e_ft, hook_v_e_fps, lat_axis_e, length_ft,
-                  kp, k1, tension, f1, ext_force_l)
-    system_derivs(x + 0.5 * dt_s * k1, 0.5 * dt_s, y_cmd_ft, airspeed_fps, wind_e_fps, hook_r0_e_ft, hook_v_e_fps,
-                  lat_axis_e, length_ft, kp, k2, tension, f2, ext_force_l)
-    system_derivs(x + 0.5 * dt_s * k2, 0.5 * dt_s, y_cmd_ft, airspeed_fps, wind_e_fps, hook_r0_e_ft, hook_v_e_fps,
-                  lat_axis_e, length_ft, kp, k3, tension, f3, ext_force_l)
-    system_derivs(x + dt_s * k3, dt_s, y_cmd_ft, airspeed_fps, wind_e_fps, hook_r0_e_ft, hook_v_e_fps, lat_axis_e,
-                  length_ft, kp, k4, tension, f4, ext_force_l)
+    system_derivs(x, 0.0, u, kp, k1, LoadForces(tension, f1), ext_force_l)
+    system_derivs(x + 0.5 * dt_s * k1, 0.5 * dt_s, u, kp, k2, LoadForces(tension, f2), ext_force_l)
+    system_derivs(x + 0.5 * dt_s * k2, 0.5 * dt_s, u, kp, k3, LoadForces(tension, f3), ext_force_l)
+    system_derivs(x + dt_s * k3, dt_s, u, kp, k4, LoadForces(tension, f4), ext_force_l)
     hook_force_sum_e_lb[:, :] = f1 + 2.0 * f2 + 2.0 * f3 + f4
     x[:] = x + (dt_s / 6.0) * (k1 + 2.0 * k2 + 2.0 * k3 + k4)
 
 
 @njit(cache=True)
-def rk4_step(x, dt_s, y_cmd_ft, airspeed_fps, wind_e_fps, hook_r0_e_ft, hook_v_e_fps, lat_axis_e, length_ft, kp):
+def rk4_step(x, dt_s, u, kp):
     """:func:`rk4_step_inplace` on a copy: returns the new state."""
     x_new = x.copy()
-    rk4_step_inplace(x_new, dt_s, y_cmd_ft, airspeed_fps, wind_e_fps, hook_r0_e_ft, hook_v_e_fps, lat_axis_e,
-                     length_ft, kp, np.empty((2, 3)))
+    rk4_step_inplace(x_new, dt_s, u, kp, np.empty((2, 3)))
     return x_new
 
 
@@ -385,32 +413,33 @@ class LoadModel:
     def _wind(self, u, wind_e_fps):
         return self.tunnel_wind_e_fps(u[1]) if wind_e_fps is None else np.asarray(wind_e_fps, dtype=float)
 
+    def inputs(self, u, wind_e_fps=None, length_ft=None, hooks: "HookKinematics | None" = None) -> LoadInputs:
+        """The kernel's :class:`LoadInputs` for ``u = (y_cmd_ft, airspeed_fps)`` on this model's hooks (or
+        ``hooks``), cables and wind (defaults as in the class docstring)."""
+        h = self.hooks if hooks is None else hooks
+        return LoadInputs(float(u[0]), float(u[1]), self._wind(u, wind_e_fps), h.r0_e_ft, h.v_e_fps, h.lat_axis_e,
+                          self.length_ft if length_ft is None else np.asarray(length_ft, float))
+
     def derivatives(self, t: float, x: np.ndarray, u, wind_e_fps=None, length_ft=None) -> np.ndarray:
         """xdot = f(t, x, u); ``t`` is time since the hooks' reference instant (they move at constant velocity)."""
         xdot = np.zeros(N_STATES)
-        system_derivs(np.asarray(x, dtype=float), float(t), float(u[0]), float(u[1]), self._wind(u, wind_e_fps),
-                      self.hooks.r0_e_ft, self.hooks.v_e_fps, self.hooks.lat_axis_e,
-                      self.length_ft if length_ft is None else np.asarray(length_ft, float), self.params, xdot,
-                      np.zeros(4), np.zeros((2, 3)))
+        system_derivs(np.asarray(x, dtype=float), float(t), self.inputs(u, wind_e_fps, length_ft), self.params,
+                      xdot, LoadForces.empty())
         return xdot
 
     def outputs(self, x: np.ndarray, u, wind_e_fps=None, length_ft=None) -> Outputs:
         out = np.zeros(N_OUTPUTS)
-        system_outputs(np.asarray(x, dtype=float), float(u[0]), float(u[1]), self._wind(u, wind_e_fps),
-                       self.hooks.r0_e_ft, self.hooks.v_e_fps, self.hooks.lat_axis_e,
-                       self.length_ft if length_ft is None else np.asarray(length_ft, float), self.params, out)
+        system_outputs(np.asarray(x, dtype=float), self.inputs(u, wind_e_fps, length_ft), self.params, out)
         return Outputs(out)
 
     def step(self, x: np.ndarray, dt_s: float, u, wind_e_fps=None, length_ft=None, n_sub: int = 1) -> np.ndarray:
         """Advance ``x`` by ``dt_s`` with ``n_sub`` RK4 sub-steps (hooks moving on at their velocity)."""
         h = dt_s / n_sub
         x = np.asarray(x, dtype=float)
-        wind = self._wind(u, wind_e_fps)
-        lengths = self.length_ft if length_ft is None else np.asarray(length_ft, float)
-        r0 = self.hooks.r0_e_ft
+        hk = self.hooks
         for k in range(n_sub):
-            x = rk4_step(x, h, float(u[0]), float(u[1]), wind, r0 + self.hooks.v_e_fps * (k * h),
-                         self.hooks.v_e_fps, self.hooks.lat_axis_e, lengths, self.params)
+            moved = HookKinematics(hk.r0_e_ft + hk.v_e_fps * (k * h), hk.v_e_fps, hk.lat_axis_e)
+            x = rk4_step(x, h, self.inputs(u, wind_e_fps, length_ft, moved), self.params)
         return x
 
     def energy_ftlb(self, x: np.ndarray) -> float:

@@ -17,7 +17,7 @@ import numpy as np
 from ..config import Config
 from ..control.params import ControllerParameters
 from ..control.settings import ControllerSet
-from ..load.model import N_OUTPUTS, OUTPUT_NAMES, OX, system_outputs
+from ..load.model import N_OUTPUTS, OUTPUT_NAMES, OX, LoadInputs, system_outputs
 from .inputs import AirspeedSchedule, HookInput
 from .integrate import NO_STATES, NONFINITE, OK, advance
 from .run import TUNNEL_WIND_DIR_E, RunGrid, RunResult, SimulationDiverged
@@ -79,7 +79,7 @@ def simulate_closed_loop(cfg: Config, airspeed: AirspeedSchedule, duration_s: fl
         t = k * dt
         v = float(v_steps[k])
         wind = TUNNEL_WIND_DIR_E * v
-        system_outputs(x, float(y_open[k]), v, wind, r0, zero_v, lat, lengths, kp, out)
+        system_outputs(x, LoadInputs(float(y_open[k]), v, wind, r0, zero_v, lat, lengths), kp, out)
         meas = dict(zip(OUTPUT_NAMES, out.tolist()))
         meas["t_s"] = t
         if on_control_step is not None:

@@ -9,7 +9,7 @@ import math
 import numpy as np
 from numba import njit
 
-from ..load.model import N_OUTPUTS, X_POSITION, X_RATES, X_VELOCITY, rk4_step_inplace, system_outputs
+from ..load.model import N_OUTPUTS, X_POSITION, X_RATES, X_VELOCITY, LoadInputs, rk4_step_inplace, system_outputs
 
 OK, NONFINITE, OUT_OF_BOUNDS = 0, 1, 2
 ALL_OUTPUTS = np.arange(N_OUTPUTS)
@@ -64,8 +64,9 @@ def advance(x, k0, n_steps, dt_s, record_every, y_cmd_steps, airspeed_steps, win
         v = airspeed_steps[k]
         for i in range(3):
             wind[i] = wind_dir_e[i] * v
+        u = LoadInputs(y_cmd_steps[k], v, wind, hook_r, hook_v, lat, length_ft)
         if k % record_every == 0 and rec < outputs_out.shape[0] and (j < n_steps or k == last):
-            system_outputs(x, y_cmd_steps[k], v, wind, hook_r, hook_v, lat, length_ft, kp, out)
+            system_outputs(x, u, kp, out)
             for i in range(out_idx.shape[0]):
                 outputs_out[rec, i] = out[out_idx[i]]
             if states_out.shape[0] > 0:
@@ -74,10 +75,9 @@ def advance(x, k0, n_steps, dt_s, record_every, y_cmd_steps, airspeed_steps, win
         if j == n_steps:
             break
         if force_steps is None:
-            rk4_step_inplace(x, dt_s, y_cmd_steps[k], v, wind, hook_r, hook_v, lat, length_ft, kp, hook_force_sum)
+            rk4_step_inplace(x, dt_s, u, kp, hook_force_sum)
         else:
-            rk4_step_inplace(x, dt_s, y_cmd_steps[k], v, wind, hook_r, hook_v, lat, length_ft, kp, hook_force_sum,
-                             force_steps[k])
+            rk4_step_inplace(x, dt_s, u, kp, hook_force_sum, force_steps[k])
         status = guard_status(x, guard)
         if status != OK:
             return rec - rec0, status, k + 1

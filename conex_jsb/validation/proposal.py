@@ -36,7 +36,8 @@ from scipy import stats
 from numba import njit
 
 from ..effects.base import apply_sensors
-from ..load.model import I_HOOK, N_OUTPUTS, N_STATES, OUTPUT_NAMES, STATE_TABLE, LoadModel, system_derivs, system_outputs
+from ..load.model import (I_HOOK, N_OUTPUTS, N_STATES, OUTPUT_NAMES, STATE_TABLE, LoadForces, LoadInputs, LoadModel,
+                          system_derivs, system_outputs)
 from ..sim.integrate import ALL_OUTPUTS, NO_STATES, OK, advance
 from .residuals import dominant_line, periodogram
 
@@ -108,24 +109,25 @@ def _trajectory_jacobians(x_all, y_cmd, v, hook_r0, lat, lengths, kp, hstep, row
     n, ns = x_all.shape
     zero_v = np.zeros((2, 3))
     xd, xd2 = np.empty(ns), np.empty(ns)
-    tension, fh = np.empty(4), np.empty((2, 3))
+    forces = LoadForces(np.empty(4), np.empty((2, 3)))
     o1, o2 = np.empty(N_OUTPUTS), np.empty(N_OUTPUTS)
     wind = np.zeros(3)
     for k in range(n):
         x = x_all[k].copy()
         wind[0] = -v[k]
-        _, va = system_derivs(x, 0.0, y_cmd[k], v[k], wind, hook_r0, zero_v, lat, lengths, kp, xd, tension, fh)
+        u = LoadInputs(y_cmd[k], v[k], wind, hook_r0, zero_v, lat, lengths)
+        _, va = system_derivs(x, 0.0, u, kp, xd, forces)
         v_air[k, :] = va
-        system_outputs(x, y_cmd[k], v[k], wind, hook_r0, zero_v, lat, lengths, kp, o1)
+        system_outputs(x, u, kp, o1)
         beta[k] = o1[_BETA]
         for i in range(ns):
             x0 = x[i]
             x[i] = x0 + hstep[i]
-            system_derivs(x, 0.0, y_cmd[k], v[k], wind, hook_r0, zero_v, lat, lengths, kp, xd, tension, fh)
-            system_outputs(x, y_cmd[k], v[k], wind, hook_r0, zero_v, lat, lengths, kp, o1)
+            system_derivs(x, 0.0, u, kp, xd, forces)
+            system_outputs(x, u, kp, o1)
             x[i] = x0 - hstep[i]
-            system_derivs(x, 0.0, y_cmd[k], v[k], wind, hook_r0, zero_v, lat, lengths, kp, xd2, tension, fh)
-            system_outputs(x, y_cmd[k], v[k], wind, hook_r0, zero_v, lat, lengths, kp, o2)
+            system_derivs(x, 0.0, u, kp, xd2, forces)
+            system_outputs(x, u, kp, o2)
             x[i] = x0
             for j in range(ns):
                 a_out[k, j, i] = (xd[j] - xd2[j]) / (2.0 * hstep[i])

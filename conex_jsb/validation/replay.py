@@ -24,7 +24,8 @@ from scipy.signal import savgol_filter
 from ..config import Config
 from ..effects.base import Applied, apply_inputs, apply_model_effects, apply_sensors
 from ..load.equilibrium import EquilibriumError, equilibrium_under_hooks, static_equilibrium
-from ..load.model import N_OUTPUTS, N_RIGID, N_STATES, OUTPUT_NAMES, STATE_TABLE, LoadModel, system_derivs, system_outputs
+from ..load.model import (N_OUTPUTS, N_RIGID, N_STATES, OUTPUT_NAMES, STATE_TABLE, LoadForces, LoadInputs, LoadModel,
+                          system_derivs, system_outputs)
 from ..runfile import AIRCRAFT_QUANTITIES, QUANTITIES
 from ..sim.inputs import HookInput
 from ..sim.run import SimulationDiverged, simulate_tunnel
@@ -323,13 +324,15 @@ class Replayer:
         xdot = np.zeros(N_STATES)
         tension, fh = np.zeros(4), np.zeros((2, 3))
         eps = 1e-4
+        u = LoadInputs(y_cmd0, v0, wind, r0, hv, lat, lengths)
+        u_ahead, forces = u._replace(hook_r0_e_ft=r0 + eps * hv), LoadForces(tension, fh)
 
         def resid(dz):
             x = x_eq.copy()
             x[:N_RIGID] += dz * _STATE_SCALE
-            system_outputs(x, y_cmd0, v0, wind, r0, hv, lat, lengths, kp, out)
-            system_derivs(x, 0.0, y_cmd0, v0, wind, r0, hv, lat, lengths, kp, xdot, tension, fh)
-            system_outputs(x + eps * xdot, y_cmd0, v0, wind, r0 + eps * hv, hv, lat, lengths, kp, out2)
+            system_outputs(x, u, kp, out)
+            system_derivs(x, 0.0, u, kp, xdot, forces)
+            system_outputs(x + eps * xdot, u_ahead, kp, out2)
             v = out[idx]
             s = (out2[idx] - v) / eps
             return np.concatenate([(v - y0) / sig, (s - s0) / sig_slope, PRIOR_WEIGHT * dz])

@@ -165,7 +165,7 @@ def external_load(load_fn: Callable) -> Callable:
     body's equations are linear in the applied force: u' += F / m, omega' += J^-1 M (paper eqs. 1-2)."""
 
     def run(cfg, v_fps, duration_s, hook):
-        from ..load.model import N_OUTPUTS, LoadModel, system_derivs, system_outputs
+        from ..load.model import N_OUTPUTS, LoadForces, LoadInputs, LoadModel, system_derivs, system_outputs
         from ..sim.run import RunResult, initial_state
         model = LoadModel(cfg)
         kp, hooks, lengths = model.params, model.hooks, model.length_ft
@@ -179,7 +179,8 @@ def external_load(load_fn: Callable) -> Callable:
 
         def f(x, tt, u):
             xd = np.zeros_like(x)
-            system_derivs(x, 0.0, u, v_fps, wind, hooks.r0_e_ft, zero_v, hooks.lat_axis_e, lengths, kp, xd, tension, fh)
+            system_derivs(x, 0.0, LoadInputs(u, v_fps, wind, hooks.r0_e_ft, zero_v, hooks.lat_axis_e, lengths), kp, xd,
+                          LoadForces(tension, fh))
             force, moment = load_fn(tt, x)
             xd[6:9] += np.asarray(force, float) / kp.mass_slug
             xd[0:3] += kp.inertia_inv @ np.asarray(moment, float)
@@ -189,7 +190,7 @@ def external_load(load_fn: Callable) -> Callable:
         st, out = np.zeros((n + 1, x.size)), np.zeros((n + 1, N_OUTPUTS))
         o = np.empty(N_OUTPUTS)
         for k in range(n + 1):
-            system_outputs(x, y[k], v_fps, wind, hooks.r0_e_ft, zero_v, hooks.lat_axis_e, lengths, kp, o)
+            system_outputs(x, LoadInputs(y[k], v_fps, wind, hooks.r0_e_ft, zero_v, hooks.lat_axis_e, lengths), kp, o)
             st[k], out[k] = x, o
             if k == n:
                 break
