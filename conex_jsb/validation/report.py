@@ -79,11 +79,14 @@ def _line_phrase(resid: Mapping[str, dict], periodic: list[str]) -> str:
             f"of the channel's variance, {100 * d['line_share_of_residual_variance']:.2g} % of its residual's)")
 
 
+def _input_name(run: PreparedRun) -> str | None:
+    """The run's hook input: the measured forward hook position, else the command; None without either."""
+    return next((q for q in ("y_hook_fwd", "y_cmd") if q in run.channels), None)
+
+
 def _hook_signal(run: PreparedRun):
-    for q in ("y_hook_fwd", "y_cmd"):
-        if q in run.channels:
-            return run.channels[q]
-    return None
+    q = _input_name(run)
+    return None if q is None else run.channels[q]
 
 
 def lco_summary(run: PreparedRun, att: Attribution, window_s: float) -> dict | None:
@@ -248,101 +251,271 @@ def write_json(report: Mapping[str, Any], path: str | Path) -> Path:
     return path
 
 
-def _png(fig) -> str:
-    buf = io.BytesIO()
-    fig.savefig(buf, format="png", dpi=80, bbox_inches="tight")
-    return base64.b64encode(buf.getvalue()).decode("ascii")
+# ---------------------------------------------------------------------------------------------------------------
+# The HTML report: one self-contained file (figures embedded as base64 PNG, conex_jsb.validation.figures)
+
+_CSS = ("body{font-family:sans-serif;max-width:1300px;margin:1em auto;padding:0 1em;color:#222}"
+        "p.verdict{font-size:1.15em;background:#eef3fb;border-left:5px solid #2a5db0;padding:.6em .8em}"
+        "table{border-collapse:collapse;margin:.4em 0 1em}td,th{border:1px solid #bbb;padding:2px 6px;"
+        "font-size:.9em;text-align:right}td:first-child,th:first-child{text-align:left}th{background:#f0f0f0}"
+        "td.text{text-align:left}.grid{display:flex;flex-wrap:wrap;gap:6px}img{max-width:100%}"
+        "h2{border-bottom:1px solid #ccc;margin-top:1.6em}.note{color:#555;font-size:.9em}")
+
+
+def _f(v, spec: str = ".3g", missing: str = "n/a") -> str:
+    """A number for the HTML; ``missing`` (never 'nan') when it is absent or not finite."""
+    if v is None or isinstance(v, bool) or not isinstance(v, (int, float, np.floating, np.integer)):
+        return missing
+    return format(float(v), spec) if math.isfinite(float(v)) else missing
+
+
+def _p(v) -> str:
+    """A p-value; one that underflows to 0 reads '< 1e-300'."""
+    return "&lt; 1e-300" if v == 0 else _f(v, ".2g")
+
+
+def _pct(v, spec: str = ".1f", missing: str = "n/a") -> str:
+    s = _f(None if v is None else 100.0 * float(v), spec, missing)
+    return s if s == missing else f"{s} %"
+
+
+def _esc(s) -> str:
+    import html
+    return html.escape(str(s))
+
+
+def _table(head: list[str], rows: list[list[str]], text_cols: tuple[int, ...] = ()) -> str:
+    """``rows`` hold HTML already escaped (numbers from _f)."""
+    h = "".join(f"<th>{_esc(c)}</th>" for c in head)
+    body = "".join("<tr>" + "".join(f"<td class='text'>{c}</td>" if j in text_cols else f"<td>{c}</td>"
+                                    for j, c in enumerate(r)) + "</tr>" for r in rows)
+    return f"<table><tr>{h}</tr>{body}</table>"
+
+
+def _img(png: bytes, alt: str) -> str:
+    return f"<img alt='{_esc(alt)}' src='data:image/png;base64,{base64.b64encode(png).decode('ascii')}'/>"
+
+
+def missing_channels(run: PreparedRun) -> list[str]:
+    """The load's channels MODEL.md names that this run does not record (no data: not compared)."""
+    from .replay import OUTPUT_OF, output_channels
+    expected = output_channels(dict.fromkeys(OUTPUT_OF), False)
+    return [display_name(q) for q in expected if q not in run.channels]
+
+
+def _run_section(report: Mapping[str, Any], run: PreparedRun, att: Attribution, u_name: str | None) -> str:
+    decl = report["declared"]
+    missing = missing_channels(run)
+    items = [f"source: {_esc(run.source.name)}; {_f(report['duration_s'], '.1f')} s, {run.t_s.size} samples "
+             f"every {_f(run.dt_s, '.3g')} s",
+             f"declared: load {_esc(decl['load'])}, cable model {_esc(', '.join(map(str, decl['cable_model'])))}, "
+             f"aero model {_esc(decl['aero_model'])}",
+             f"input: {_esc(display_name(u_name)) if u_name else 'none recorded (no hook position or command)'}",
+             f"channels compared ({len(report['channels'])}): {_esc(', '.join(report['channels']))}",
+             "channels with no data (not recorded, not compared): " + (_esc(", ".join(missing)) if missing else "none")]
+    for key, res in (("declared", att.baseline), ("augmented", att.final)):
+        if res.diverged_at_s is not None:
+            items.append(f"the {key} model's replay diverged at t = {_f(res.diverged_at_s, '.2f')} s: its "
+                         f"channels are blank after that")
+    items += [f"note: {_esc(n)}" for n in report["notes"]]
+    return "<h2>Run</h2><ul>" + "".join(f"<li>{i}</li>" for i in items) + "</ul>"
+
+
+def _error_section(report: Mapping[str, Any]) -> str:
+    rows = []
+    freq = report.get("frequency", {})
+    for k, b in report["baseline"].items():
+        a = report["final"][k]
+        off = next((n for n in b if n.startswith("trim_offset_")), None)
+        unit = off.rpartition("_")[2] if off else ""
+        fb, fa = freq.get("baseline", {}).get(k, {}), freq.get("final", {}).get(k, {})
+        rows.append([_esc(k), _f(b["nrms"]), _f(a["nrms"]), _f(b["theil"]), _f(a["theil"]),
+                     f"{_f(b.get(off))} {unit}" if off else "n/a", f"{_f(a.get(off))} {unit}" if off else "n/a",
+                     _f(fb.get("cifer_j"), ".0f"), _f(fa.get("cifer_j"), ".0f")])
+    return ("<h2>Error per channel, before (declared model) and after (augmented model)</h2>"
+            + _table(["channel", "NRMS before", "NRMS after", "Theil before", "Theil after", "trim offset before",
+                      "trim offset after", "CIFER J before", "CIFER J after"], rows)
+            + "<p class='note'>NRMS: rms residual / standard deviation of the measured channel; Theil's U: 0 perfect, "
+              "1 no skill; CIFER J over the frequencies with coherence >= 0.6 (n/a: no hook input or no coherent "
+              "point).</p>")
+
+
+def _effects_section(report: Mapping[str, Any]) -> tuple[str, list[tuple[str, float, float, float, str]]]:
+    rows, bars = [], []
+    for e in report["effects_added"]:
+        imp = e["improvement"]
+        for p, d in e["parameters"].items():
+            lo, hi = d["ci95"]
+            rows.append([f"<b>{_esc(e['name'])}</b>", _esc(e["description"]), _esc(p), _f(d["value"], ".5g"),
+                         _f(d["std"], ".2g"), f"[{_f(lo, '.5g')}, {_f(hi, '.5g')}]", _p(imp["p_value"]),
+                         _f(imp["aic"], ".1f"), _pct(imp["weighted_cost_reduction"])])
+            if all(math.isfinite(float(x)) for x in (d["value"], lo, hi)):
+                bars.append((f"{e['name']}\n{p}", float(d["value"]), float(lo), float(hi), p))
+    out = "<h2>Effects added, with their intervals</h2>"
+    if rows:
+        out += _table(["effect", "description", "parameter", "value", "1-sigma", "95 % interval", "p", "AIC",
+                       "weighted cost cut"], rows, (1,))
+        out += ("<p class='note'>The interval is from the sandwich covariance of the output-error fit with the "
+                "long-run (colour and cross-channel) covariance of the residuals measured on this run.</p>")
+        out += "".join(f"<p class='note'>{_esc(e['name'])}: {_esc(e['uncertainty_note'])}</p>"
+                       for e in report["effects_added"])
+    else:
+        out += "<p>none: no library effect passed the tests</p>"
+    if report.get("effects_removed"):
+        out += "<p>Accepted, then dropped by the backward check: " + _esc(", ".join(
+            str(r.get("name", r)) if isinstance(r, Mapping) else str(r) for r in report["effects_removed"])) + "</p>"
+    return out, bars
+
+
+def _proposal_section(report: Mapping[str, Any]) -> str:
+    rows = []
+    for d in report.get("proposed_terms", []):
+        c = d["coefficient"]
+        lo, hi = c["ci95"]
+        imp = "; ".join(f"{_esc(k)} {_f(v.get('nrms_before'))} -> {_f(v.get('nrms_after'))}"
+                        for k, v in d.get("improvement", {}).items())
+        rows.append([f"<b>{_esc(d['axis'])} = k {_esc(d['regressor'])}</b>", _f(c["value"], ".4g"), _f(c["std"], ".2g"),
+                     f"[{_f(lo, '.4g')}, {_f(hi, '.4g')}]", _esc(c["unit"].split(" ")[0]),
+                     _f(d.get("frequency_rad_s"), ".3f", "-"), _p(d.get("p_value")),
+                     _pct(d["weighted_cost_reduction"], ".0f"), imp or "n/a"])
+    out = "<h2>Proposed terms outside the library</h2>"
+    if rows:
+        out += ("<p><i>Proposals, not added to the model</i>: a force or moment on the load (load body axes) "
+                "fitted to the residual the library leaves; NRMS of the affected channels before -> after the "
+                "term.</p>" + _table(["term", "k", "1-sigma", "95 % interval", "unit", "omega rad/s", "p",
+                                      "weighted cost cut", "NRMS before -> after"], rows, (8,)))
+    else:
+        out += "<p>none</p>"
+    gaps = report.get("library_gaps", [])
+    out += "<h2>Signs that the library does not hold the effect</h2>"
+    out += ("<ul>" + "".join(f"<li>{_esc(g)}</li>" for g in gaps) + "</ul>") if gaps else "<p>none</p>"
+    return out
+
+
+CANDIDATES_SHOWN = 12   # per step in the table; the rest folded
+
+
+def _candidates_section(report: Mapping[str, Any]) -> str:
+    out = ("<h2>Ranked candidates</h2><p class='note'>Per step of the search, best first: AIC = 2k - T (the "
+           "colour-robust statistic T relative to the step's model, lower is better), the cut of the weighted "
+           "cost, p of T, and the decision.</p>")
+    if not report["steps"]:
+        return out + "<p>no search step was run</p>"
+    for st in report["steps"]:
+        rows = []
+        for i, c in enumerate(st["candidates"]):
+            pars = ", ".join(f"{_esc(k)} = {_f(v, '.4g')}" for k, v in c["parameters"].items())
+            rows.append([str(i + 1), f"<b>{_esc(c['name'])}</b>" if c["decision"] == "added" else _esc(c["name"]),
+                         pars, _f(c["aic"], ".1f"), f"{_f(c['robust_statistic'], '.1f')} ({c['dof']})",
+                         _p(c["p_value"]), _pct(c["weighted_cost_reduction"]),
+                         _pct(c["best_rms_reduction"]), _esc(c["decision"])])
+        head = ["rank", "effect", "fitted values", "AIC", "T (dof)", "p", "weighted cost cut", "best channel rms cut",
+                "decision"]
+        out += f"<h3>Step {st['step']}</h3>" + _table(head, rows[:CANDIDATES_SHOWN], (1, 2, 8))
+        if len(rows) > CANDIDATES_SHOWN:
+            out += (f"<details><summary>{len(rows) - CANDIDATES_SHOWN} more candidates</summary>"
+                    + _table(head, rows[CANDIDATES_SHOWN:], (1, 2, 8)) + "</details>")
+    return out
+
+
+def _lines_section(report: Mapping[str, Any]) -> str:
+    rows = []
+    before = report["residual"]["baseline"]
+    for k, v in report["residual"]["final"].items():
+        b = before.get(k, {})
+        rows.append([_esc(k), _f(b.get("dominant_omega_rad_s"), ".3g"), f"{_f(b.get('line_rms'))} {_esc(b.get('line_unit', ''))}",
+                     _pct(b.get("line_share_of_channel_variance"), ".2g"),
+                     _f(v["dominant_omega_rad_s"], ".3g"), _p(v["line_p_value"]),
+                     f"{_f(v['line_rms'])} {_esc(v['line_unit'])}", _pct(v["line_share_of_channel_variance"], ".2g"),
+                     _pct(v["line_share_of_residual_variance"], ".2g"), "<b>yes</b>" if v["periodic"] else "no"])
+    return ("<h2>Residual lines, sized</h2><p class='note'>Per channel, the most line-like bin of the residual's "
+            "periodogram; its size is the rms of the sinusoid fitted there, and its share of the measured "
+            "channel's and of the residual's variance. 'periodic': significant at the false-alarm probability "
+            "shared over every bin tested (n/a: the record is too short to test a line).</p>"
+            + _table(["channel", "before: omega rad/s", "before: rms", "before: share of channel", "after: omega rad/s",
+                      "after: p", "after: rms", "after: share of channel", "after: share of residual", "periodic after"],
+                     rows))
+
+
+def _lco_section(report: Mapping[str, Any]) -> str:
+    lco = report.get("lco")
+    if not lco:
+        return ""
+    rows = []
+    for key, label in (("measured", "measured"), ("baseline", "declared model"), ("final", "augmented model")):
+        d = lco.get(key, {})
+        amp = d.get("amplitude_deg", {})
+        rows.append([label] + [_f(amp.get(k), ".3g") for k in ("phi_deg", "theta_deg", "psi_deg")]
+                    + [_f(d.get("frequency_rad_s"), ".3g"), _f(d.get("roll_yaw_phase_deg"), ".0f")])
+    return (f"<h2>Limit cycle over the last {_f(lco['window_s'], '.0f')} s</h2>"
+            + _table(["", "phi amplitude deg", "theta amplitude deg", "psi amplitude deg", "frequency rad/s",
+                      "roll-yaw phase deg"], rows)
+            + f"<p class='note'>input constant over the window: {'yes' if lco.get('input_free') else 'no'}</p>")
+
+
+def html_report(report: Mapping[str, Any], run: PreparedRun, att: Attribution) -> str:
+    """The report as one HTML document: the verdict first, then the run, the errors, the effects with their
+    intervals, proposals and gaps, the ranked candidates, the residual lines, per-channel figures and the
+    frequency responses (figures: conex_jsb.validation.figures)."""
+    from . import figures
+    channels = list(att.final.channels)
+    band = float(run.cfg.section("validation")["spectrum_band_max_rad_s"])
+    t = run.t_s
+    u_name = _input_name(run)
+    effects, bars = _effects_section(report)
+    if bars:
+        effects += _img(figures.interval_figure(bars), "fitted effects with their 95 % intervals")
+    parts = [f"<p class='verdict' id='verdict'><b>Verdict:</b> {_esc(report['verdict'])}.</p>",
+             _run_section(report, run, att, u_name), _error_section(report), effects, _proposal_section(report),
+             _candidates_section(report), _lines_section(report), _lco_section(report)]
+    # per channel: measured against before / after, the residual, its spectrum
+    parts.append("<h2>Channels: measured against the model before and after</h2>")
+    missing = missing_channels(run)
+    if missing:
+        parts.append(f"<p>No data (not recorded): {_esc(', '.join(missing))}.</p>")
+    resid_after = report["residual"]["final"]
+    for q in channels:
+        k = display_name(q)
+        line = resid_after.get(k, {})
+        omega = line.get("dominant_omega_rad_s") if line.get("periodic") else None
+        png = figures.channel_figure(t, q, run.channels[q], att.baseline.channels[q], att.final.channels[q], band,
+                                     {"before": report["baseline"][k], "after": report["final"][k]}, omega)
+        parts.append(f"<div class='channel' id='channel-{_esc(k)}'>{_img(png, f'{k}: measured, model before and after, residual')}</div>")
+    # frequency responses, or spectra when the run has no input
+    curves = att.frequency_curves
+    if u_name is not None and curves is None:
+        cache: dict = {}
+        curves = {key: frequency_errors(t, run.channels[u_name], run.channels, res.channels, channels, cache)
+                  for key, res in (("baseline", att.baseline), ("final", att.final))}
+    if u_name is not None and curves and curves.get("final"):
+        parts.append(f"<h2>Frequency responses to {_esc(display_name(u_name))}: measured against the model</h2>"
+                     "<p class='note'>Measured: H1 = G_uy / G_uu with coherence g^2 (composite Welch windows), solid "
+                     "where g^2 >= 0.6, grey elsewhere; the model's response is the same estimate from its replay "
+                     "driven by the same input, before (dashed) and after; J: CIFER's cost against the measured "
+                     "response.</p><div class='grid'>")
+        for k, after in curves["final"].items():
+            q = next(c for c in channels if display_name(c) == k)
+            parts.append(f"<div class='frf' id='frf-{_esc(k)}'>"
+                         + _img(figures.frequency_figure(q, u_name, curves["baseline"][k], after), f"{k} frequency response")
+                         + "</div>")
+        parts.append("</div>")
+    else:
+        why = ("the run has no input (no hook position or command column)" if u_name is None
+               else f"the input {display_name(u_name)} has no excited frequency band")
+        parts.append(f"<h2>Spectra: measured against the model</h2><p>No frequency response: {_esc(why)}. The "
+                     "spectra of the measured channels and of the model's replays before and after are shown "
+                     "instead.</p><div class='grid'>")
+        for q in channels:
+            png = figures.spectra_figure(t, q, run.channels[q], att.baseline.channels[q], att.final.channels[q], band)
+            parts.append(f"<div class='frf' id='spectrum-{_esc(display_name(q))}'>{_img(png, f'{display_name(q)} spectra')}</div>")
+        parts.append("</div>")
+    return ("<!doctype html><html><head><meta charset='utf-8'><title>conex-jsb validation: "
+            f"{_esc(run.source.name)}</title><style>{_CSS}</style></head><body>"
+            f"<h1>Validation of {_esc(run.source.name)}</h1>" + "".join(parts) + "</body></html>")
 
 
 def write_html(report: Mapping[str, Any], run: PreparedRun, att: Attribution, path: str | Path) -> Path:
-    import matplotlib
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
-    channels = list(att.final.channels)
-    band = float(run.cfg.section("validation")["spectrum_band_max_rad_s"])
-    imgs = []
-    t = run.t_s
-    fig, axes = plt.subplots(len(channels), 1, figsize=(10, 1.8 * len(channels)), sharex=True, squeeze=False)
-    for ax, q in zip(axes[:, 0], channels):
-        unit = QUANTITIES[q][1]
-        ax.plot(t, from_internal(run.channels[q], unit), "k", lw=0.8, label="measured")
-        ax.plot(t, from_internal(att.baseline.channels[q], unit), "r--", lw=0.8, label="declared model")
-        ax.plot(t, from_internal(att.final.channels[q], unit), "b", lw=0.8, label="augmented model")
-        ax.set_ylabel(display_name(q))
-    axes[0, 0].legend(loc="upper right", fontsize=7)
-    axes[-1, 0].set_xlabel("t [s]")
-    imgs.append(("Time histories", _png(fig)))
-    plt.close(fig)
-    fig, axes = plt.subplots(len(channels), 1, figsize=(10, 1.8 * len(channels)), sharex=True, squeeze=False)
-    for ax, q in zip(axes[:, 0], channels):
-        for pred, style, lab in ((att.baseline.channels, "r", "before"), (att.final.channels, "b", "after")):
-            om, psd = spectrum(t, run.channels[q] - pred[q], band)
-            ax.semilogy(om, psd, style, lw=0.8, label=lab)
-        ax.set_ylabel(display_name(q))
-    axes[0, 0].legend(fontsize=7)
-    axes[-1, 0].set_xlabel("omega [rad/s]")
-    imgs.append(("Residual spectrum, before and after", _png(fig)))
-    plt.close(fig)
-    u = _hook_signal(run)
-    if u is not None:
-        curves = att.frequency_curves
-        if curves is None:
-            cache: dict = {}
-            curves = {k: frequency_errors(t, u, run.channels, pred.channels, channels, cache)
-                      for k, pred in (("baseline", att.baseline), ("final", att.final))}
-        before, after = curves["baseline"], curves["final"]
-        if after:
-            keys = list(after)[:6]
-            fig, axes = plt.subplots(3, len(keys), figsize=(3.2 * len(keys), 6), squeeze=False)
-            for j, k in enumerate(keys):
-                om = np.asarray(after[k]["omega_rad_s"])
-                f = lambda a: np.array([np.nan if v is None else v for v in a])
-                for r, key in enumerate(("magnitude_db", "phase_deg")):
-                    axes[r, j].semilogx(om, f(after[k]["measured"][key]), "k", label="measured")
-                    axes[r, j].semilogx(om, f(before[k]["replay"][key]), "r--", label="before")
-                    axes[r, j].semilogx(om, f(after[k]["replay"][key]), "b", label="after")
-                axes[2, j].semilogx(om, f(after[k]["measured"]["coherence"]), "k")
-                axes[2, j].axhline(0.6, color="g", lw=0.6)
-                axes[0, j].set_title(f"{k} / hook", fontsize=8)
-            axes[0, 0].legend(fontsize=6)
-            imgs.append(("Frequency responses (hook input), before and after", _png(fig)))
-            plt.close(fig)
-    rows = "".join(f"<tr><td>{k}</td><td>{v['nrms']:.3f}</td><td>{v['theil']:.3f}</td>"
-                   f"<td>{report['final'][k]['nrms']:.3f}</td><td>{report['final'][k]['theil']:.3f}</td></tr>"
-                   for k, v in report["baseline"].items())
-    eff = "".join(f"<li><b>{e['name']}</b>: " + ", ".join(f"{p} = {d['value']:.4g} &plusmn; {d['std']:.2g} (95 %: "
-                                                        f"{d['ci95'][0]:.4g} .. {d['ci95'][1]:.4g})"
-                                                        for p, d in e["parameters"].items()) + "</li>"
-                  for e in report["effects_added"]) or "<li>none</li>"
-    prop = "".join(f"<li><b>{d['axis']} = k {d['regressor']}</b>: k = {d['coefficient']['value']:.4g} &plusmn; "
-                   f"{d['coefficient']['std']:.2g} {d['coefficient']['unit'].split(' ')[0]} (95 %: "
-                   f"{d['coefficient']['ci95'][0]:.4g} .. {d['coefficient']['ci95'][1]:.4g}); cuts the weighted cost "
-                   f"by {100 * d['weighted_cost_reduction']:.0f} %; <i>a proposal, not added to the model</i></li>"
-                   for d in report.get("proposed_terms", [])) or "<li>none</li>"
-    gaps = "".join(f"<li>{g}</li>" for g in report.get("library_gaps", [])) or "<li>none</li>"
-    cand = ""
-    if report["steps"]:
-        cand = "".join(f"<tr><td>{c['name']}</td><td>{c['aic']:.1f}</td><td>{100 * c['weighted_cost_reduction']:.1f} %</td>"
-                       f"<td>{c['p_value']:.3g}</td><td>{c['decision']}</td></tr>" for c in report["steps"][0]["candidates"][:10])
-    lines = "".join(f"<tr><td>{k}</td><td>{v['dominant_omega_rad_s']:.3g}</td><td>{v['line_p_value']:.2g}</td>"
-                    f"<td>{v['line_rms']:.3g} {v['line_unit']}</td><td>{100 * v['line_share_of_channel_variance']:.2g} %</td>"
-                    f"<td>{100 * v['line_share_of_residual_variance']:.2g} %</td><td>{'yes' if v['periodic'] else 'no'}</td></tr>"
-                    for k, v in report["residual"]["final"].items())
-    html = (f"<!doctype html><html><head><meta charset='utf-8'><title>conex-jsb validation</title></head><body>"
-            f"<h1>Validation of {run.source.name}</h1><p><b>Verdict:</b> {report['verdict']}</p>"
-            f"<p>Notes: {'; '.join(report['notes']) or 'none'}</p><h2>Effects added</h2><ul>{eff}</ul>"
-            f"<h2>Proposed terms outside the library</h2><ul>{prop}</ul>"
-            f"<h2>Signs that the library does not hold the effect</h2><ul>{gaps}</ul>"
-            f"<h2>Ranked candidates (first step)</h2><table border=1 cellpadding=3><tr><th>effect</th><th>AIC</th>"
-            f"<th>weighted cost cut</th><th>p</th><th>decision</th></tr>{cand}</table>"
-            f"<h2>Residual lines after (size)</h2><table border=1 cellpadding=3><tr><th>channel</th><th>omega rad/s</th>"
-            f"<th>p</th><th>rms</th><th>share of channel variance</th><th>share of residual variance</th>"
-            f"<th>periodic</th></tr>{lines}</table>"
-            f"<h2>Error per channel</h2><table border=1 cellpadding=3><tr><th>channel</th><th>NRMS before</th>"
-            f"<th>Theil before</th><th>NRMS after</th><th>Theil after</th></tr>{rows}</table>"
-            + "".join(f"<h2>{title}</h2><img src='data:image/png;base64,{b64}'/>" for title, b64 in imgs)
-            + "</body></html>")
-    path.write_text(html, encoding="utf-8")
+    path.write_text(html_report(report, run, att), encoding="utf-8")
     return path
