@@ -53,13 +53,33 @@ def title_of(q: str) -> str:
     return f"{LABELS.get(q, q)} ({display_name(q)})"
 
 
-def _plain_log(axis) -> None:
-    """Plain tick labels on a log axis ('0.5', '2', '1e-05'): quicker to lay out than mathtext, and easier to
-    read; minor ticks unlabelled."""
-    from matplotlib.ticker import FuncFormatter, LogLocator, NullFormatter
-    axis.set_major_locator(LogLocator(base=10.0, subs=(1.0, 2.0, 5.0), numticks=12))
+DECADES_SHOWN = 7   # choice: a spectrum's axis spans at most this many decades below its peak
+
+
+def _plain_log(axis, lo: float, hi: float) -> None:
+    """Plain tick labels on a log axis over [lo, hi] ('0.5', '2', '1e-05'): quicker to lay out than mathtext,
+    and easier to read; 1-2-5 ticks over up to 2 decades, decades (every other one beyond 6) otherwise."""
+    from matplotlib.ticker import FixedLocator, FuncFormatter, NullFormatter, NullLocator
+    a, b = np.floor(np.log10(lo)), np.ceil(np.log10(hi))
+    subs = (1.0, 2.0, 5.0) if b - a <= 2 else (1.0,)
+    step = 1 if b - a <= 6 else 2
+    ticks = [m * 10.0 ** e for e in np.arange(a, b + 1, step) for m in subs]
+    axis.set_major_locator(FixedLocator([v for v in ticks if lo <= v <= hi]))
     axis.set_major_formatter(FuncFormatter(lambda v, _: f"{v:g}"))
+    axis.set_minor_locator(NullLocator())   # minor ticks cost a third of a figure's drawing; the grid is major
     axis.set_minor_formatter(NullFormatter())
+
+
+def _log_limits(ax, which: str, values: list[np.ndarray]) -> None:
+    """Limits of a log axis from the positive finite ``values``: the largest, down to DECADES_SHOWN below it."""
+    v = np.concatenate([np.asarray(x, float).ravel() for x in values]) if values else np.array([])
+    v = v[np.isfinite(v) & (v > 0)]
+    if not v.size:
+        return
+    hi = float(v.max()) * 1.5
+    lo = max(float(v.min()) / 1.5, hi * 10.0 ** -DECADES_SHOWN)
+    (ax.set_ylim if which == "y" else ax.set_xlim)(lo, hi)
+    _plain_log(ax.yaxis if which == "y" else ax.xaxis, lo, hi)
 
 
 def png_bytes(fig) -> bytes:
@@ -92,16 +112,16 @@ def channel_figure(t: np.ndarray, q: str, measured: np.ndarray, before: np.ndarr
     eb, ea = y - yb, y - ya
     fig = plt.figure(figsize=(12.5, 4.4))
     gs = fig.add_gridspec(2, 3, width_ratios=(3.0, 1.5, 1.6), hspace=0.08, wspace=0.28,
-                          left=0.06, right=0.99, top=0.86, bottom=0.12)
+                          left=0.075, right=0.99, top=0.86, bottom=0.12)
     a_full = fig.add_subplot(gs[0, 0])
     a_zoom = fig.add_subplot(gs[0, 1])
     r_full = fig.add_subplot(gs[1, 0], sharex=a_full)
     r_zoom = fig.add_subplot(gs[1, 1], sharex=a_zoom)
     a_psd = fig.add_subplot(gs[:, 2])
-    t0, t1 = _zoom_window(t, eb, ZOOM_S)
+    t0, t1 = _zoom_window(t, eb, min(ZOOM_S, 0.25 * float(t[-1] - t[0])))
     sel = (t >= t0) & (t <= t1)
     for ax, rx, m in ((a_full, r_full, slice(None)), (a_zoom, r_zoom, sel)):
-        ax.plot(t[m], y[m], color=MEASURED[0], lw=0.9, label=MEASURED[1])
+        ax.plot(t[m], y[m], color=MEASURED[0], lw=1.8, alpha=0.55, label=MEASURED[1])
         ax.plot(t[m], yb[m], color=BEFORE[0], lw=0.8, ls="--", label=BEFORE[1])
         ax.plot(t[m], ya[m], color=AFTER[0], lw=0.8, label=AFTER[1])
         rx.plot(t[m], eb[m], color=BEFORE[0], lw=0.7, label="residual before")
@@ -113,27 +133,27 @@ def channel_figure(t: np.ndarray, q: str, measured: np.ndarray, before: np.ndarr
         rx.set_xlabel("time t [s]")
     a_zoom.set_xlim(t0, t1)
     a_full.set_ylabel(f"{q} [{unit}]")
-    r_full.set_ylabel(f"measured - model\n[{unit}]")
+    r_full.set_ylabel(f"residual\n[{unit}]")
     a_full.set_title("whole record", fontsize=9)
-    a_zoom.set_title(f"zoom: {t0:.0f}-{t1:.0f} s (largest residual before)", fontsize=9)
+    a_zoom.set_title(f"zoom: {t0:.3g}-{t1:.3g} s (largest residual before)", fontsize=9)
     a_full.legend(loc="upper right", fontsize=7, ncol=3, framealpha=0.8)
     r_full.legend(loc="upper right", fontsize=7, ncol=2, framealpha=0.8)
-    plotted = False
+    shown = []
     for e, (colour, label) in ((eb, ("tab:red", "residual before")), (ea, ("tab:blue", "residual after"))):
         if np.all(np.isfinite(e)) and np.ptp(e) > 0:
             om, psd = spectrum(t, e, band_max_rad_s)
             if om.size and np.any(psd > 0):
                 a_psd.semilogy(om, np.where(psd > 0, psd, np.nan), color=colour, lw=0.9, label=label)
-                plotted = True
+                shown.append(psd)
     if line_omega_rad_s is not None and np.isfinite(line_omega_rad_s):
         a_psd.axvline(line_omega_rad_s, color="tab:purple", ls=":", lw=1.0,
                       label=f"periodic line after, {line_omega_rad_s:.2f} rad/s")
-    _plain_log(a_psd.yaxis)
+    _log_limits(a_psd, "y", shown)
     a_psd.set_xlabel("frequency omega [rad/s]")
     a_psd.set_ylabel(f"residual PSD [{unit}^2 / (rad/s)]")
     a_psd.set_title("residual spectrum (Welch, 8 s windows)", fontsize=9)
-    a_psd.grid(True, which="both", alpha=0.3)
-    if plotted:
+    a_psd.grid(True, alpha=0.3)
+    if shown:
         a_psd.legend(fontsize=7, loc="upper right")
     head = title_of(q)
     if errors:
@@ -190,8 +210,8 @@ def frequency_figure(q: str, input_q: str, before: Mapping, after: Mapping) -> b
     ax[2].set_ylabel("coherence g^2")
     ax[2].set_xlabel("frequency omega [rad/s]")
     for a in ax:
-        a.grid(True, which="both", alpha=0.3)
-    _plain_log(ax[2].xaxis)
+        a.grid(True, alpha=0.3)
+    _plain_log(ax[2].xaxis, float(om.min()), float(om.max()))
     ax[0].legend(fontsize=7, loc="best")
     ax[2].legend(fontsize=7, loc="lower left")
     ax[0].set_title(f"{display_name(q)} / {display_name(input_q)}", fontsize=10)
@@ -205,32 +225,34 @@ def spectra_figure(t: np.ndarray, q: str, measured: np.ndarray, before: np.ndarr
     plt = _plt()
     unit = unit_of(q)
     fig, ax = plt.subplots(figsize=(4.6, 3.4))
+    shown = []
     for series, (colour, label), ls in ((measured, MEASURED, "-"), (before, BEFORE, "--"), (after, AFTER, "-")):
         s = from_internal(np.asarray(series, float), unit)
         if np.all(np.isfinite(s)) and np.ptp(s) > 0:
             om, psd = spectrum(t, s, band_max_rad_s)
             ax.semilogy(om, np.where(psd > 0, psd, np.nan), color=colour, ls=ls, lw=1.0, label=label.split(":")[0])
-    _plain_log(ax.yaxis)
+            shown.append(psd)
+    _log_limits(ax, "y", shown)
     ax.set_xlabel("frequency omega [rad/s]")
     ax.set_ylabel(f"PSD [{unit}^2 / (rad/s)]")
     ax.set_title(f"spectrum of {display_name(q)}", fontsize=10)
-    ax.grid(True, which="both", alpha=0.3)
+    ax.grid(True, alpha=0.3)
     ax.legend(fontsize=7)
     fig.subplots_adjust(left=0.2, right=0.97, top=0.9, bottom=0.14)
     return png_bytes(fig)
 
 
 def interval_figure(rows: Sequence[tuple[str, float, float, float, str]]) -> bytes:
-    """Each fitted effect's value with its 95 % interval, one row per parameter, scaled to its own interval
-    (``rows``: label, value, ci95 low, ci95 high, unit text)."""
+    """Each fitted effect's value with its 95 % interval, one row per parameter, each axis scaled to its own
+    interval, zero marked when it is near (``rows``: label, value, ci95 low, ci95 high, parameter name)."""
     plt = _plt()
     fig, axes = plt.subplots(len(rows), 1, figsize=(7.0, 0.9 + 0.75 * len(rows)), squeeze=False)
     for ax, (label, v, lo, hi, unit) in zip(axes[:, 0], rows):
         ax.errorbar([v], [0], xerr=[[v - lo], [hi - v]], fmt="o", color="tab:blue", capsize=6, lw=1.5)
-        half = max(hi - lo, 1e-12 * max(abs(v), 1.0))
-        ax.set_xlim(min(lo, 0.0 if lo > 0 and v < 4 * half else lo) - 0.4 * half,
-                    max(hi, 0.0 if hi < 0 and -v < 4 * half else hi) + 0.4 * half)
-        ax.axvline(0.0, color="0.5", lw=0.6)
+        w = max(hi - lo, 1e-12 * max(abs(v), 1.0))
+        if lo - 0.6 * w <= 0.0 <= hi + 0.6 * w:
+            ax.axvline(0.0, color="0.5", lw=0.6)
+        ax.set_xlim(lo - 0.6 * w, hi + 0.6 * w)
         ax.set_yticks([])
         ax.set_ylabel(label, rotation=0, ha="right", va="center", fontsize=8)
         ax.set_xlabel(f"{unit}: {v:.4g}, 95 % interval [{lo:.4g}, {hi:.4g}]", fontsize=8)
