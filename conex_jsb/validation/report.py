@@ -473,6 +473,10 @@ def html_report(report: Mapping[str, Any], run: PreparedRun, att: Attribution) -
     missing = missing_channels(run)
     if missing:
         parts.append(f"<p>No data (not recorded): {_esc(', '.join(missing))}.</p>")
+    if not report["effects_added"]:
+        parts.append("<p class='note'>No library effect was added: the augmented model is the declared one (after "
+                     "= before below)" + ("; the proposed terms' effect on the error is in their table" if
+                                          report.get("proposed_terms") else "") + ".</p>")
     resid_after = report["residual"]["final"]
     for q in channels:
         k = display_name(q)
