@@ -35,6 +35,13 @@ def _is_pi(node) -> bool:
     return isinstance(node, ast.Attribute) and node.attr == "pi"
 
 
+def _second_moment(node) -> bool:
+    """``m (a^2 + b^2) / 12``: a uniform box's moment of inertia, a shape factor rather than inches."""
+    return (isinstance(node.op, ast.Div) and _is_number(node.right, 12)
+            and any(isinstance(n, ast.BinOp) and isinstance(n.op, ast.Pow) and _is_number(n.right, 2)
+                    for n in ast.walk(node.left)))
+
+
 def conversions(tree: ast.AST) -> list[tuple[int, str]]:
     """(line, what) of every unit conversion written out in a module's syntax tree."""
     hits = []
@@ -43,7 +50,8 @@ def conversions(tree: ast.AST) -> list[tuple[int, str]]:
                 and node.value.id in MODULES):
             hits.append((node.lineno, f"{node.value.id}.{node.attr}"))
         elif isinstance(node, ast.BinOp) and isinstance(node.op, (ast.Mult, ast.Div)):
-            if _is_number(node.left, 12) or _is_number(node.right, 12):
+            if ((_is_number(node.left, 12) or _is_number(node.right, 12))
+                    and not _second_moment(node)):
                 hits.append((node.lineno, "a factor 12 (inches/feet)"))
             inside = list(ast.walk(node))
             if (any(_is_number(n, 180) for n in inside) and any(map(_is_pi, inside))
@@ -88,6 +96,7 @@ g = math.pi / 180.0
 h = v * 1.6878098571011957
 k = x_m / 0.3048
 ok = 2.0 * math.pi * f_hz / 12.5 + 360.0 % 180.0
+box = m * (a ** 2 + b ** 2) / 12.0
 """
     lines = {line for line, _ in conversions(ast.parse(src))}
     assert lines == set(range(2, 11)), sorted(lines)
