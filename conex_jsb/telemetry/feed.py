@@ -1,22 +1,13 @@
-"""Feeding simulation output to telemetry sinks, from a writer thread.
+"""Feeding simulation output to the telemetry sinks through one writer thread, the one writer mode.
 
-The simulation records arrays (``RunResult``: ``t_s``, ``outputs`` in OUTPUT_NAMES order, internal units).
-``columns_of`` turns them into the MODEL.md columns (``phi_deg`` ...). ``Feeder`` hands them to the sinks
-(MCAP, MAVLink) through one writer thread (``WriterThread``), chunk by chunk as the simulation produces
-them, optionally paced to a multiple of real time (for watching a run live; pacing waits on the clock,
-never on the network).
-
-The writer thread is the one writer mode. Beside the tunnel's numba kernel (``nogil=True``) it renders
-(numba, ``nogil``), compresses (zstd releases the GIL) and writes one chunk while the next is computed;
-beside a JSBSim host flight (which holds the GIL) its work is small against the flight's (20 Hz rows).
-
-* Errors surface where they belong: the sinks are opened in the caller's thread (a bad path or target fails
-  at once); a failing sink is dropped and reported in ``errors``, the run goes on; a writer thread that
-  ended (killed by an error of its own) is reported, later output dropped, the run goes on.
-* Order: chunks and events go through one queue, so the log holds them in the simulation's order.
-* Crash safety: the MCAP sink flushes every ``flush_interval_s``; the queue is bounded (``queue_chunks``),
-  a simulation that outruns its writer waits for room, so a SIGKILL loses the unflushed second plus the
-  few chunks queued.
+``columns_of`` turns a run's recorded arrays (``t_s``, ``outputs`` in OUTPUT_NAMES order, internal units) into
+MODEL.md columns. ``Feeder`` hands them, chunk by chunk as the simulation produces them, optionally paced to a
+multiple of real time (waiting on the clock, never on the network), to a ``WriterThread`` that feeds the sinks:
+beside the tunnel's numba kernel (``nogil``) it renders (numba, ``nogil``), compresses (zstd releases the GIL)
+and writes one chunk while the next is computed. Sinks open in the caller's thread (a bad path fails at once);
+a failing sink is dropped and reported in ``errors``, as is a writer thread that ended, and the run goes on.
+Chunks and events share one bounded queue (``queue_chunks``): the log keeps the simulation's order, and a
+simulation that outruns its writer waits for room, so a SIGKILL loses the unflushed second plus the chunks queued.
 """
 from __future__ import annotations
 
@@ -58,10 +49,6 @@ class WriterThread(ColumnsSink):
         self._queue: queue.Queue = queue.Queue(maxsize=max_chunks)
         self._thread: threading.Thread | None = None
         self._errors: list[str] = []
-
-    @property
-    def sinks(self) -> list:
-        return self.fan.sinks
 
     @property
     def errors(self) -> list[str]:
@@ -139,7 +126,6 @@ class Feeder:
         self.sink = WriterThread(sinks, **kw)
         self.realtime_factor = realtime_factor
         self._t0_paced: float | None = None
-        self.samples_written = 0
         self._mavlink = next((s for s in sinks if hasattr(s, "control_step")), None) if realtime_factor else None
 
     @property
@@ -158,9 +144,8 @@ class Feeder:
     def chunk(self, t_s: np.ndarray, outputs: np.ndarray, extra: Mapping[str, np.ndarray] | None = None) -> None:
         if not self.realtime_factor:                   # the writer thread makes the columns
             self.sink.chunk(t_s, outputs, extra)
-            self.samples_written += len(t_s)
-            return
-        self.rows(columns_of(t_s, outputs, extra))
+        else:
+            self.rows(columns_of(t_s, outputs, extra))
 
     def rows(self, columns: Mapping[str, np.ndarray]) -> None:
         """Unpaced, the whole chunk at once; paced, the rows that fall within each ``FRAME_S`` of wall
@@ -170,7 +155,6 @@ class Feeder:
         if not f:
             if n:
                 self.sink.write_columns(columns)
-                self.samples_written += n
             return
         cols = {k: np.asarray(v, dtype=float) for k, v in columns.items()}
         t = cols["t_s"]
@@ -183,7 +167,6 @@ class Feeder:
                 time.sleep(ahead)
             j = max(i + 1, int(np.searchsorted(t, t[i] + FRAME_S * f, "left")))    # one frame, late or not
             self.sink.write_columns({k: v[i:j] for k, v in cols.items()})
-            self.samples_written += j - i
             i = j
 
     def write(self, sample: Mapping[str, float]) -> None:

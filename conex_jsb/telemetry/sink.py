@@ -1,24 +1,13 @@
-"""The telemetry sink interface between the simulation and its outputs.
-
-A run calls, in order::
-
-    sink.open(meta)            # once: the run configuration (JSON-able mapping)
-    sink.write(sample)         # at each recorded sample: MODEL.md column names -> float
-    sink.event(t_s, kind, text)  # optional, any time: divergence, a controller switched ...
-    sink.close()               # once; safe to call twice
-
-``write`` must be cheap and must never block on I/O that another party
-controls (a ground station, the network): implementations copy what they need
-and return.
-
-Every sink writes through one path, ``write_columns(columns)``: a chunk of samples,
-``{column name: 1-d float array}`` (one row per sample, ``t_s`` increasing); it decides with numpy which
-rows each output needs and touches only those. ``write(sample)`` is a chunk of one row (``ColumnsSink``).
+"""The telemetry sink interface between the simulation and its outputs: ``open(meta)`` once (the run
+configuration, a JSON-able mapping), ``write_columns(columns)`` per chunk of recorded samples (``{MODEL.md
+column name: 1-d float array}``, ``t_s`` increasing; ``write(sample)`` is a chunk of one row), ``event(t_s,
+kind, text)`` at any time, ``close()`` once (safe twice). Writing never blocks on I/O another party controls
+(a ground station, the network): a sink copies what it needs and returns.
 """
 from __future__ import annotations
 
 import math
-from typing import Any, Iterable, Mapping, Protocol, runtime_checkable
+from typing import Any, Iterable, Mapping
 
 import numpy as np
 
@@ -30,8 +19,6 @@ LOAD_COLUMNS = (
     "x_ft", "y_ft", "z_ft", "u_fps", "v_fps", "w_fps",
 )
 CONTROLLER_COLUMNS = ("ach_cmd_ft", "ach_on", "clc_dL_ft", "clc_on")
-AIRCRAFT_PREFIX = "ac_"
-AIRCRAFT_COLUMNS = ("lat_deg", "lon_deg", "alt_ft")
 
 #: Event kinds the sinks know (others pass through as "other"); "param": a ground station set a controller
 #: parameter (or was refused).
@@ -43,14 +30,6 @@ def is_refusal(kind: str, text: str) -> bool:
     return kind == "param" and ("refused" in text or "no such parameter" in text)
 
 
-@runtime_checkable
-class TelemetrySink(Protocol):
-    def open(self, meta: Mapping[str, Any]) -> None: ...
-    def write_columns(self, columns: Mapping[str, Any]) -> None: ...
-    def event(self, t_s: float, kind: str, text: str) -> None: ...
-    def close(self) -> None: ...
-
-
 def value(sample: Mapping[str, float], key: str, default: float = math.nan) -> float:
     v = sample.get(key, default)
     try:
@@ -60,7 +39,7 @@ def value(sample: Mapping[str, float], key: str, default: float = math.nan) -> f
 
 
 def has_aircraft(sample: Mapping[str, Any]) -> bool:
-    return "lat_deg" in sample or any(k.startswith(AIRCRAFT_PREFIX) for k in sample)
+    return "lat_deg" in sample or any(k.startswith("ac_") for k in sample)
 
 
 _TENSIONS = ("T1_lb", "T2_lb", "T3_lb", "T4_lb")
@@ -138,7 +117,7 @@ class FanoutSink(ColumnsSink):
     """Several sinks behind one: an error in one is reported once, that sink is closed and dropped, and the
     others (and the run) go on."""
 
-    def __init__(self, sinks: Iterable[TelemetrySink]):
+    def __init__(self, sinks: Iterable[Any]):
         self.sinks = list(sinks)
         self.errors: list[str] = []
 

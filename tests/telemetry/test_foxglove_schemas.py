@@ -10,7 +10,7 @@ from google.protobuf.descriptor import FieldDescriptor as FD
 from mcap.reader import make_reader
 
 from conex_jsb.telemetry.mcap import foxglove as fg
-from conex_jsb.telemetry.mcap.schemas import TOPICS, schema_bytes
+from conex_jsb.telemetry.mcap.foxglove import TOPICS, schema_bytes
 from conex_jsb.telemetry.mcap.writer import McapSink
 
 from telemetry_synth import synthetic_run
@@ -137,7 +137,7 @@ def test_the_shipped_layout_names_only_channels_and_fields_the_log_has():
     path is a field of its topic's schema."""
     from importlib import resources
 
-    from conex_jsb.telemetry.mcap.schemas import SCHEMAS
+    from conex_jsb.telemetry.mcap.foxglove import SCHEMAS
 
     layout = json.loads(resources.files("conex_jsb.telemetry.mcap").joinpath("foxglove_layout.json").read_text())
     panels = layout["configById"]

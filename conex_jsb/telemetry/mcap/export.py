@@ -7,18 +7,12 @@ import math
 from pathlib import Path
 from typing import Any, Mapping
 
+import tomli_w
+
 from ..sink import LOAD_COLUMNS
 from .reader import LogContents, load_log, run_config
 
 _SOURCES = ("/conex/load_state", "/conex/hook_forces", "/conex/cable_tensions")
-
-
-def _toml_value(v: Any) -> str:
-    if isinstance(v, bool):
-        return "true" if v else "false"
-    if isinstance(v, (int, float)):
-        return repr(float(v)) if isinstance(v, float) else str(v)
-    return '"' + str(v).replace("\\", "\\\\").replace('"', '\\"') + '"'
 
 
 def rows(c: LogContents) -> tuple[list[str], list[dict[str, float]]]:
@@ -45,7 +39,6 @@ def export(log: str | Path, csv_path: str | Path, description: str | None = None
     columns, data = rows(c)
     if not data:
         raise ValueError(f"{log}: no load samples to export" + (f" ({c.problem})" if c.problem else ""))
-    csv_path = Path(csv_path)
     with open(csv_path, "w", newline="") as f:
         w = csv.writer(f)
         w.writerow(columns)
@@ -59,26 +52,15 @@ def export(log: str | Path, csv_path: str | Path, description: str | None = None
 
 def _sidecar(cfg: Mapping[str, Any], data: list[dict[str, float]], description: str,
              problem: str | None) -> str:
-    lines = ["# measured-run sidecar (MODEL.md), written by conex-jsb log export"]
-    if problem:
-        lines.append(f"# the log was damaged: {problem}")
-    lines.append("[run]")
-    lines.append(f"description = {_toml_value(description)}")
     tree = cfg.get("config") if isinstance(cfg.get("config"), Mapping) else cfg   # meta = {"config": tree, ...}
     load = cfg.get("load_name") or tree.get("load_name") or cfg.get("preset") or cfg.get("load")
     if isinstance(load, Mapping):
         load = load.get("name") or load.get("preset")
-    if isinstance(load, str):
-        lines.append(f"load = {_toml_value(load)}")
-    lines.append("scale = 1")
     airspeeds = [r["airspeed_kt"] for r in data if "airspeed_kt" in r and math.isfinite(r["airspeed_kt"])]
-    if airspeeds:
-        lines.append(f"airspeed_kt = {_toml_value(sum(airspeeds) / len(airspeeds))}")
+    run = {"description": description, **({"load": load} if isinstance(load, str) else {}), "scale": 1,
+           **({"airspeed_kt": sum(airspeeds) / len(airspeeds)} if airspeeds else {})}
     rig = next((t["rig"] for t in (cfg, tree) if isinstance(t.get("rig"), Mapping)), {})
-    keys = [k for k in ("cable_length_ft", "hook_separation_in", "rear_hook_raise_in") if k in rig]
-    if keys:
-        lines.append("")
-        lines.append("[rig]")
-        for k in keys:
-            lines.append(f"{k} = {_toml_value(rig[k])}")
-    return "\n".join(lines) + "\n"
+    rig = {k: rig[k] for k in ("cable_length_ft", "hook_separation_in", "rear_hook_raise_in") if k in rig}
+    return ("# measured-run sidecar (MODEL.md), written by conex-jsb log export\n"
+            + (f"# the log was damaged: {problem}\n" if problem else "")
+            + tomli_w.dumps({"run": run, **({"rig": rig} if rig else {})}))

@@ -3,7 +3,7 @@ Foxglove app speaks). McapSink hands it every message it writes, the same JSON b
 schema, stamped with the simulation time (ns)."""
 from __future__ import annotations
 
-from .schemas import TOPICS, schema_bytes
+from .foxglove import TOPICS, schema_bytes
 
 def parse_address(text: str) -> tuple[str, int]:
     """``HOST:PORT`` (port 0: any free one) for ``--foxglove``; a bad one is a ValueError naming it."""

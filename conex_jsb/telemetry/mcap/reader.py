@@ -1,11 +1,6 @@
-"""Reading conex MCAP logs back, including damaged ones.
-
-The top-level framing (opcode, 8-byte length, body) is walked here so that the
-byte offset of a problem is known exactly; every complete record is decoded
-by the mcap library's own record reader (chunk CRCs checked). A truncated or
-corrupt file yields everything before the damage plus a precise description
-of it; ``recover`` writes that salvage out as a well-formed MCAP file.
-"""
+"""Reading conex MCAP logs back, including damaged ones: everything before the damage plus where it is
+(the mcap library's readers stop at the first damage and do not say where); ``recover`` writes that salvage
+as a well-formed MCAP file (the mcap library's Writer)."""
 from __future__ import annotations
 
 import io
@@ -17,7 +12,7 @@ from typing import Any, Iterator
 
 from mcap.exceptions import EndOfFile
 from mcap.opcode import Opcode
-from mcap.records import Channel, Chunk, DataEnd, Footer, Header, Message, Metadata, Schema
+from mcap.records import Channel, Header, Message, Metadata, Schema
 from mcap.stream_reader import StreamReader
 
 MAGIC = b"\x89MCAP0\r\n"
@@ -59,100 +54,68 @@ class LogContents:
         """(topic, log_time_ns, decoded message) for JSON channels, in file order."""
         for m in self.messages:
             ch = self.channels.get(m.channel_id)
-            if ch is None or ch.message_encoding != "json":
-                continue
-            if topic is not None and ch.topic != topic:
-                continue
-            yield ch.topic, m.log_time, json.loads(m.data)
+            if ch is not None and ch.message_encoding == "json" and topic in (None, ch.topic):
+                yield ch.topic, m.log_time, json.loads(m.data)
 
     def count(self, topic: str) -> int:
         ids = {cid for cid, ch in self.channels.items() if ch.topic == topic}
         return sum(1 for m in self.messages if m.channel_id in ids)
 
-
-def _decode_record(raw: bytes) -> list:
-    """Decode one complete top-level record (bytes from its opcode on) with the
-    mcap library; a chunk yields the records inside it."""
-    reader = StreamReader(io.BytesIO(raw), skip_magic=True, validate_crcs=True)
-    out = []
-    try:
-        for rec in reader.records:
-            out.append(rec)
-    except EndOfFile:
-        pass
-    return out
+    def _fail(self, off: int, why: str) -> "LogContents":
+        """Note the damage at byte ``off`` (after a corrupt record skipped: "and truncated there")."""
+        if self.problem is not None:
+            self.problem += f"; and truncated at byte {off}"
+        else:
+            self.problem, self.problem_offset = f"{self.path}: {why}", off
+        return self
 
 
 def load_log(path: str | Path) -> LogContents:
-    """Read everything readable; never raises for damage (see ``problem``)."""
-    p = Path(path)
-    data = p.read_bytes()
-    c = LogContents(path=p)
+    """Read everything readable; never raises for damage (see ``problem``). Each complete top-level record
+    (opcode, 8-byte length, body: walked here, so the byte offset of a problem is known) is decoded by the
+    mcap library's record reader, chunk CRCs checked; a corrupt one is skipped by its length."""
+    c = LogContents(path=Path(path))
+    data = c.path.read_bytes()
     n = len(data)
-    if n < len(MAGIC) or data[:len(MAGIC)] != MAGIC:
-        c.problem = (f"{p}: not an MCAP file (the first 8 bytes are not the MCAP magic)"
-                     if n >= len(MAGIC) else f"{p}: truncated at byte {n}: shorter than the MCAP magic")
-        c.problem_offset = 0
-        return c
-    off = len(MAGIC)
-    c.good_bytes = off
+    if data[:len(MAGIC)] != MAGIC:
+        return c._fail(0, "not an MCAP file (the first 8 bytes are not the MCAP magic)" if n >= len(MAGIC)
+                       else f"truncated at byte {n}: shorter than the MCAP magic")
+    off = c.good_bytes = len(MAGIC)
     while True:
         if off + 9 > n:
-            if c.problem is not None:
-                c.problem += f"; and truncated at byte {off}"
-                return c
-            if off == n:
-                c.problem = f"{p}: truncated at byte {off}: the file ends without a footer"
-            else:
-                c.problem = (f"{p}: truncated at byte {off}: an incomplete record header "
-                             f"({n - off} of 9 bytes)")
-            c.problem_offset = off
-            return c
-        opcode = data[off]
-        (length,) = struct.unpack_from("<Q", data, off + 1)
+            return c._fail(off, f"truncated at byte {off}: " + ("the file ends without a footer" if off == n else
+                                                                f"an incomplete record header ({n - off} of 9 bytes)"))
+        opcode, (length,) = data[off], struct.unpack_from("<Q", data, off + 1)
         end = off + 9 + length
-        try:
-            name = Opcode(opcode).name
-        except ValueError:
-            name = f"opcode 0x{opcode:02x}"
+        name = Opcode(opcode).name if opcode in Opcode._value2member_map_ else f"opcode 0x{opcode:02x}"
         if end > n:
-            if c.problem is not None:
-                c.problem += f"; and truncated at byte {off}"
-                return c
-            c.problem = (f"{p}: truncated at byte {off}: a {name} record of {length} bytes starts there "
-                         f"but only {n - off - 9} bytes follow")
-            c.problem_offset = off
-            return c
+            return c._fail(off, f"truncated at byte {off}: a {name} record of {length} bytes starts there "
+                                f"but only {n - off - 9} bytes follow")
         c.offsets.append((off, name))
+        recs = []
         try:
-            recs = _decode_record(data[off:end])
-        except Exception as exc:
-            # the framing is intact (the length fits the file): skip this record, keep reading
+            for r in StreamReader(io.BytesIO(data[off:end]), skip_magic=True, validate_crcs=True).records:
+                recs.append(r)
+        except EndOfFile:
+            pass
+        except Exception as exc:      # the framing is intact (the length fits the file): skip it, read on
             why = f"corrupt {name} record at byte {off}: {type(exc).__name__}: {exc}"
             c.skipped.append((off, why))
             if c.problem is None:
-                c.problem, c.problem_offset = f"{p}: {why}", off
+                c.problem, c.problem_offset = f"{c.path}: {why}", off
             off = end
             continue
-        c.records += 1
-        c.good_bytes = end
+        c.records, c.good_bytes, off = c.records + 1, end, end
         for r in recs:
             if isinstance(r, Header):
                 c.header = r
-            elif isinstance(r, Schema):
-                c.schemas[r.id] = r
-            elif isinstance(r, Channel):
-                c.channels[r.id] = r
-            elif isinstance(r, Message):
-                c.messages.append(r)
-            elif isinstance(r, Metadata):
-                c.metadata.append(r)
-        off = end
+            elif isinstance(r, (Schema, Channel)):
+                (c.schemas if isinstance(r, Schema) else c.channels)[r.id] = r
+            elif isinstance(r, (Message, Metadata)):
+                (c.messages if isinstance(r, Message) else c.metadata).append(r)
         if opcode == Opcode.FOOTER:
             if data[off:off + len(MAGIC)] != MAGIC:
-                c.problem = f"{p}: truncated at byte {off}: the closing magic after the footer is missing"
-                c.problem_offset = off
-                return c
+                return c._fail(off, f"truncated at byte {off}: the closing magic after the footer is missing")
             c.complete = not c.skipped
             return c
 
@@ -184,26 +147,20 @@ def recover(src: str | Path, dst: str | Path) -> RecoverReport:
     c = load_log(src)
     if c.header is None:
         raise McapLogError(f"nothing to recover: {c.problem or 'no header record'}", c)
-    total = Path(src).stat().st_size
     with open(dst, "wb") as f:
         w = Writer(f)
         w.start(profile=c.header.profile, library=c.header.library or "conex-jsb")
-        sid_map, cid_map = {}, {}
-        for sid, s in c.schemas.items():
-            sid_map[sid] = w.register_schema(s.name, s.encoding, s.data)
-        for cid, ch in c.channels.items():
-            cid_map[cid] = w.register_channel(ch.topic, ch.message_encoding, sid_map.get(ch.schema_id, 0),
-                                              dict(ch.metadata))
+        sids = {sid: w.register_schema(s.name, s.encoding, s.data) for sid, s in c.schemas.items()}
+        cids = {cid: w.register_channel(ch.topic, ch.message_encoding, sids.get(ch.schema_id, 0), dict(ch.metadata))
+                for cid, ch in c.channels.items()}
         for md in c.metadata:
             w.add_metadata(md.name, dict(md.metadata))
-        kept = 0
-        for m in c.messages:
-            if m.channel_id in cid_map:
-                w.add_message(cid_map[m.channel_id], m.log_time, m.data, m.publish_time, m.sequence)
-                kept += 1
+        kept = [m for m in c.messages if m.channel_id in cids]
+        for m in kept:
+            w.add_message(cids[m.channel_id], m.log_time, m.data, m.publish_time, m.sequence)
         w.finish()
-    return RecoverReport(messages=kept, channels=len(cid_map), schemas=len(sid_map), problem=c.problem,
-                         dropped_bytes=total - c.good_bytes if not c.complete else 0)
+    return RecoverReport(messages=len(kept), channels=len(cids), schemas=len(sids), problem=c.problem,
+                         dropped_bytes=0 if c.complete else Path(src).stat().st_size - c.good_bytes)
 
 
 def run_config(c: LogContents) -> dict[str, Any]:
