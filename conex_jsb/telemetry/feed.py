@@ -19,7 +19,7 @@ from typing import Any, Iterable, Mapping
 
 import numpy as np
 
-from .sink import ColumnsSink, FanoutSink, n_rows, one_row
+from .sink import ColumnsSink, n_rows, one_row
 
 _STOP = object()
 #: Paced, the rows due within this much wall time go to the sinks together (half the period of the fastest
@@ -40,22 +40,32 @@ def columns_of(t_s: np.ndarray, outputs: np.ndarray, extra: Mapping[str, np.ndar
 
 
 class WriterThread(ColumnsSink):
-    """``sinks`` behind one sink, written from a thread (see the module)."""
+    """``sinks`` behind one sink, written from a thread (see the module). An error in one sink is reported
+    once, that sink is closed and dropped, and the others (and the run) go on."""
 
     def __init__(self, sinks: Iterable[Any], max_chunks: int = 4, close_timeout_s: float = 30.0):
-        self.fan = FanoutSink(sinks)
+        self.sinks = list(sinks)
         self.close_timeout_s = close_timeout_s
         self.cpu_s: float | None = None            # the writer thread's CPU time, after close
         self._queue: queue.Queue = queue.Queue(maxsize=max_chunks)
         self._thread: threading.Thread | None = None
-        self._errors: list[str] = []
+        self.errors: list[str] = []
 
-    @property
-    def errors(self) -> list[str]:
-        return self.fan.errors + self._errors
+    def _each(self, method: str, *args: Any) -> None:
+        for sink in list(self.sinks):
+            try:
+                getattr(sink, method)(*args)
+            except Exception as exc:  # a broken output must not end the run
+                self.errors.append(f"{type(sink).__name__}.{method}: {exc}")
+                if method != "close":
+                    self.sinks.remove(sink)
+                    try:
+                        sink.close()
+                    except Exception:
+                        pass
 
     def open(self, meta: Mapping[str, Any]) -> None:
-        self.fan.open(meta)
+        self._each("open", meta)
         self._thread = threading.Thread(target=self._run, name="telemetry-writer", daemon=True)
         self._thread.start()
 
@@ -63,15 +73,10 @@ class WriterThread(ColumnsSink):
         cpu0 = time.thread_time()
         try:
             while (item := self._queue.get()) is not _STOP:
-                kind, args = item
-                if kind == "chunk":
-                    self.fan.write_columns(columns_of(*args))
-                elif kind == "columns":
-                    self.fan.write_columns(args)
-                else:
-                    self.fan.event(*args)
-        except BaseException as exc:               # not a sink's error (FanoutSink keeps those): the thread's own
-            self._errors.append(f"telemetry writer thread: {type(exc).__name__}: {exc}")
+                method, *args = item
+                self._each(*(("write_columns", columns_of(*args)) if method == "chunk" else item))
+        except BaseException as exc:               # not a sink's error (_each keeps those): the thread's own
+            self.errors.append(f"telemetry writer thread: {type(exc).__name__}: {exc}")
         finally:
             self.cpu_s = time.thread_time() - cpu0
 
@@ -83,19 +88,19 @@ class WriterThread(ColumnsSink):
                 return
             except queue.Full:
                 continue
-        if self._thread is not None and not any("ended early" in e for e in self._errors):
-            self._errors.append("telemetry writer thread ended early; later output was dropped")
+        if self._thread is not None and not any("ended early" in e for e in self.errors):
+            self.errors.append("telemetry writer thread ended early; later output was dropped")
 
     def chunk(self, t_s: np.ndarray, outputs: np.ndarray, extra: Mapping[str, np.ndarray] | None = None) -> None:
         """A chunk of recorded rows as the simulation recorded them (copied: the caller may reuse its arrays)."""
         extra = None if extra is None else {k: np.array(v, dtype=float) for k, v in extra.items()}
-        self._put(("chunk", (np.array(t_s, dtype=float), np.array(outputs, dtype=float), extra)))
+        self._put(("chunk", np.array(t_s, dtype=float), np.array(outputs, dtype=float), extra))
 
     def write_columns(self, columns: Mapping[str, Any]) -> None:
-        self._put(("columns", {k: np.array(v, dtype=float) for k, v in columns.items()}))
+        self._put(("write_columns", {k: np.array(v, dtype=float) for k, v in columns.items()}))
 
     def event(self, t_s: float, kind: str, text: str) -> None:
-        self._put(("event", (t_s, kind, text)))
+        self._put(("event", t_s, kind, text))
 
     def close(self) -> None:
         """End of input: the thread writes what is queued; then the sinks close (files finished, MAVLink
@@ -109,10 +114,10 @@ class WriterThread(ColumnsSink):
                 pass
             self._thread.join(self.close_timeout_s)
         if self._thread.is_alive():
-            self._errors.append(f"telemetry writer thread still busy after {self.close_timeout_s:g} s; "
-                                "the log holds what it flushed")
+            self.errors.append(f"telemetry writer thread still busy after {self.close_timeout_s:g} s; "
+                               "the log holds what it flushed")
         self._thread = None
-        self.fan.close()
+        self._each("close")
 
 
 class Feeder:
@@ -133,10 +138,8 @@ class Feeder:
         """``on_control_step`` for a paced run with MAVLink: a ground station's parameter sets act from the
         next control step on (logged through this feeder's sinks). None otherwise: unpaced, the sinks see
         one chunk at a time and a ground station could not follow."""
-        if self._mavlink is None:
-            return None
         mav = self._mavlink
-        return lambda t_s, parameters: mav.control_step(t_s, parameters, self.event)
+        return None if mav is None else lambda t_s, parameters: mav.control_step(t_s, parameters, self.event)
 
     def open(self, meta: Mapping[str, Any]) -> None:
         self.sink.open(meta)
@@ -150,12 +153,9 @@ class Feeder:
     def rows(self, columns: Mapping[str, np.ndarray]) -> None:
         """Unpaced, the whole chunk at once; paced, the rows that fall within each ``FRAME_S`` of wall
         time together, when the wall clock reaches the first of them."""
-        f = self.realtime_factor
-        n = n_rows(columns)
+        f, n = self.realtime_factor, n_rows(columns)
         if not f:
-            if n:
-                self.sink.write_columns(columns)
-            return
+            return self.sink.write_columns(columns) if n else None
         cols = {k: np.asarray(v, dtype=float) for k, v in columns.items()}
         t = cols["t_s"]
         i = 0

@@ -7,7 +7,7 @@ kind, text)`` at any time, ``close()`` once (safe twice). Writing never blocks o
 from __future__ import annotations
 
 import math
-from typing import Any, Iterable, Mapping
+from typing import Any, Mapping
 
 import numpy as np
 
@@ -111,37 +111,3 @@ class EventDetector:
         self._prev_mask = int(mask[-1])
         out.sort(key=lambda e: (e[0], e[1]))
         return [(i, kind, text) for i, _, kind, text in out]
-
-
-class FanoutSink(ColumnsSink):
-    """Several sinks behind one: an error in one is reported once, that sink is closed and dropped, and the
-    others (and the run) go on."""
-
-    def __init__(self, sinks: Iterable[Any]):
-        self.sinks = list(sinks)
-        self.errors: list[str] = []
-
-    def _each(self, method: str, *args: Any) -> None:
-        for sink in list(self.sinks):
-            try:
-                getattr(sink, method)(*args)
-            except Exception as exc:  # a broken output must not end the run
-                self.errors.append(f"{type(sink).__name__}.{method}: {exc}")
-                if method != "close":
-                    self.sinks.remove(sink)
-                    try:
-                        sink.close()
-                    except Exception:
-                        pass
-
-    def open(self, meta: Mapping[str, Any]) -> None:
-        self._each("open", meta)
-
-    def write_columns(self, columns: Mapping[str, Any]) -> None:
-        self._each("write_columns", columns)
-
-    def event(self, t_s: float, kind: str, text: str) -> None:
-        self._each("event", t_s, kind, text)
-
-    def close(self) -> None:
-        self._each("close")

@@ -137,7 +137,7 @@ def test_the_shipped_layout_names_only_channels_and_fields_the_log_has():
     path is a field of its topic's schema."""
     from importlib import resources
 
-    from conex_jsb.telemetry.mcap.foxglove import SCHEMAS
+    from conex_jsb.telemetry.mcap.foxglove import schema
 
     layout = json.loads(resources.files("conex_jsb.telemetry.mcap").joinpath("foxglove_layout.json").read_text())
     panels = layout["configById"]
@@ -152,7 +152,7 @@ def test_the_shipped_layout_names_only_channels_and_fields_the_log_has():
     for pid, cfg in panels.items():
         for p in cfg.get("paths", []):
             topic, _, field = p["value"].partition(".")
-            assert field in SCHEMAS[TOPICS[topic]]["properties"], p["value"]
+            assert field in schema(TOPICS[topic])["properties"], p["value"]
             plotted.add(field)
     assert {"phi_deg", "theta_deg", "psi_deg", "tau_fwd_g", "tau_rear_g", "T1_lb", "T4_lb"} <= plotted
     assert panels["Log!events"]["topicToRender"] == "/log" and TOPICS["/log"] == "foxglove.Log"

@@ -56,7 +56,7 @@ class McapFile:
         self._ix: list[tuple[np.ndarray, np.ndarray, np.ndarray]] = []   # (channel, log ns, offset) blocks
         self.schemas: dict[int, Schema] = {}
         self.channels: dict[int, Channel] = {}
-        self.channel_counts = np.zeros(8, dtype=np.int64)
+        self.channel_counts = np.zeros(8, dtype=np.int64)   # per channel id: messages so far, the next sequence
         self.message_count = 0
         self._t = [2 ** 64, 0, 2 ** 64, 0]               # first and last log time: of the file, of the chunk
         self._chunk_indexes: list[bytes] = []            # ChunkIndex records
@@ -99,18 +99,19 @@ class McapFile:
         self._append(_record(c))
         return cid
 
-    def add_message(self, channel_id: int, log_time: int, data: bytes, publish_time: int, sequence: int = 0) -> None:
-        off = self._append(_MSG_HEAD.pack(Opcode.MESSAGE, 22 + len(data), channel_id, sequence & 0xFFFFFFFF,
+    def add_message(self, channel_id: int, log_time: int, data: bytes, publish_time: int) -> None:
+        seq = int(self.channel_counts[channel_id])
+        self.channel_counts[channel_id] = seq + 1
+        off = self._append(_MSG_HEAD.pack(Opcode.MESSAGE, 22 + len(data), channel_id, seq & 0xFFFFFFFF,
                                           log_time, publish_time) + data)
         self.commit(self.n, *(np.array([x], dtype=np.int64) for x in (channel_id, log_time, off)))
 
     def commit(self, n_end: int, channel: np.ndarray, log_ns: np.ndarray, offsets: np.ndarray) -> None:
         """Records rendered into ``buf[n:n_end]`` (messages of ``channel``, ``log_ns`` at ``offsets`` in the
-        chunk, in file order) join the chunk."""
+        chunk, in file order; counted in ``channel_counts`` by the renderer) join the chunk."""
         self.n = n_end
         if len(channel):
             self._ix.append((channel, log_ns, offsets))
-            self.channel_counts += np.bincount(channel, minlength=len(self.channel_counts))
             self.message_count += len(channel)
             lo, hi = int(log_ns.min()), int(log_ns.max())
             self._t = [min(self._t[0], lo), max(self._t[1], hi), min(self._t[2], lo), max(self._t[3], hi)]

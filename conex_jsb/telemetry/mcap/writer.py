@@ -26,7 +26,7 @@ from ..sink import CONTROLLER_COLUMNS, EVENT_KINDS, ColumnsSink, EventDetector, 
 from . import foxglove as fg
 from . import render
 from .chunkfile import McapFile
-from .foxglove import CABLE_FIELDS, HOOK_FIELDS, LOAD_STATE_FIELDS, TOPICS, schema_bytes
+from .foxglove import TOPICS, dialect_fields, schema_bytes
 from .render import NSEC, SEC, SLACK, Slot
 
 NS_PER_S = 1_000_000_000
@@ -95,7 +95,6 @@ class McapSink(ColumnsSink):
         self._file = None
         self._channels: dict[str, int] = {}
         self._schemas: dict[str, int] = {}
-        self._seqc = np.zeros(8, dtype=np.int64)      # next sequence number, per channel id
         self._detector = EventDetector(slack_threshold_lb)
         self._last_flush = time.monotonic()
         self._last = [-math.inf, -math.inf]          # the last row picked for the flat channels, the scene
@@ -116,8 +115,6 @@ class McapSink(ColumnsSink):
             if sid is None:
                 sid = self._schemas[name] = self._writer.register_schema(name, "jsonschema", schema or schema_bytes(name))
             cid = self._channels[topic] = self._writer.register_channel(topic, "json", sid)
-            if cid >= len(self._seqc):
-                self._seqc = np.concatenate((self._seqc, np.zeros(cid + 8, dtype=np.int64)))
         return cid
 
     def register_topic(self, topic: str, schema_name: str, schema: Mapping[str, Any]) -> None:
@@ -134,10 +131,7 @@ class McapSink(ColumnsSink):
         with self._lock:
             if self._writer is None:
                 raise RuntimeError(f"{self.path}: write after close")
-            cid = self._channel(topic)
-            seq = int(self._seqc[cid])
-            self._seqc[cid] = seq + 1
-            self._writer.add_message(cid, log_ns, data, log_ns if publish_ns is None else publish_ns, seq)
+            self._writer.add_message(self._channel(topic), log_ns, data, log_ns if publish_ns is None else publish_ns)
             self.messages_written += 1
             self._maybe_flush_locked()
         if self.live is not None:
@@ -187,8 +181,9 @@ class McapSink(ColumnsSink):
             def fields(names, **tail) -> dict:
                 return {**{k: Slot(k) if k in cols else None for k in names}, **tail}
 
-            msgs = [("/conex/load_state", fields(LOAD_STATE_FIELDS)), ("/conex/hook_forces", fields(HOOK_FIELDS)),
-                    ("/conex/cable_tensions", fields(CABLE_FIELDS, slack=Slot(SLACK)))]
+            msgs = [(tp, fields(dialect_fields(m)[1], **tail)) for tp, m, tail in (
+                ("/conex/load_state", "CONEX_LOAD_STATE", {}), ("/conex/hook_forces", "CONEX_HOOK_FORCES", {}),
+                ("/conex/cable_tensions", "CONEX_CABLE_TENSIONS", {"slack": Slot(SLACK)}))]
             msgs += [(topic, fields(keys, t_s=Slot("t_s"))) for topic, keys in
                      (("/conex/controllers", ctrl), ("/conex/aircraft", ac)) if keys]
             lay = self._layouts[key] = render.Layouts(
@@ -234,7 +229,7 @@ class McapSink(ColumnsSink):
             txt = np.concatenate(texts)
             end, k = render.emit(lay.kind, lay.a, lay.b, lay.bounds, lay.consts, lay.ch_off, lay.ch_len, ns, which,
                                  masks, txt, np.array([0, len(texts[0])]), np.array([len(n) for n in lay.names]),
-                                 self._seqc, buf, w.n, ix)
+                                 w.channel_counts, buf, w.n, ix)
             if self.live is not None:           # the same records, served live: message data after each header
                 topic = {c: tp for tp, c in self._channels.items()}
                 bounds = np.append(ix[2, :k], end).tolist()
@@ -345,7 +340,7 @@ class McapSink(ColumnsSink):
                     "pose": fg.pose((0.0, 0.0, -g.cg_below_centre_ft * m)), "size": fg.vec(*(v * m for v in g.size_ft)),
                     "color": fg.color(0.8, 0.55, 0.2, 0.9)}]),
                 ent("ned", "cables", lines=lines, spheres=[
-                    {"pose": {"position": _xyz(h), "orientation": dict(fg.IDENTITY)},
+                    {"pose": fg.pose(_xyz(h)),
                      "size": fg.vec(0.6 * m, 0.6 * m, 0.6 * m), "color": fg.color(0.9, 0.9, 0.9, 1.0)}
                     for h in ("fwd_", "rear_")])]
         if heli:     # a schematic tandem-rotor outline in the aircraft frame (x fwd, z down), origin between the hooks
