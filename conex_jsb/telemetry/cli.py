@@ -60,7 +60,7 @@ def sinks_from_args(args: argparse.Namespace, cfg: Any = None, suffix: str | Non
                 path = path.with_name(path.stem + suffix + path.suffix)
             check_output(path, "--mcap")          # a missing folder is an error, never created
         if live:
-            from .mcap.live import LiveServer, parse_address
+            from .mcap.foxglove import LiveServer, parse_address
             parse_address(live)
             live = LiveServer(live)
             print(f"serving the run live for Foxglove at ws://{live.address}", file=sys.stderr, flush=True)

@@ -15,7 +15,7 @@ from mcap.opcode import Opcode
 from mcap.records import Channel, Header, Message, Metadata, Schema
 from mcap.stream_reader import StreamReader
 
-MAGIC = b"\x89MCAP0\r\n"
+from .chunkfile import MAGIC
 
 
 class McapLogError(Exception):
@@ -41,7 +41,6 @@ class LogContents:
     complete: bool = False           # footer and closing magic present, nothing damaged
     problem: str | None = None       # what is wrong, naming the byte offset
     problem_offset: int | None = None
-    records: int = 0                 # complete top-level records read
     offsets: list = field(default_factory=list)   # (byte offset, record kind) of each top-level record
     skipped: list = field(default_factory=list)   # (byte offset, why) of corrupt records skipped over
     good_bytes: int = 0              # length of the undamaged prefix
@@ -105,7 +104,7 @@ def load_log(path: str | Path) -> LogContents:
                 c.problem, c.problem_offset = f"{c.path}: {why}", off
             off = end
             continue
-        c.records, c.good_bytes, off = c.records + 1, end, end
+        c.good_bytes = off = end
         for r in recs:
             if isinstance(r, Header):
                 c.header = r

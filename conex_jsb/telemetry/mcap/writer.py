@@ -7,7 +7,6 @@ turns the remains into a well-formed file.
 """
 from __future__ import annotations
 
-import functools
 import json
 import math
 import os
@@ -19,7 +18,7 @@ from typing import Any, Mapping
 import numpy as np
 import orjson
 
-from ... import units
+from ... import __version__, units
 from ...outfile import json_safe
 from ..settings import McapSettings, load_settings
 from ..sink import CONTROLLER_COLUMNS, EVENT_KINDS, ColumnsSink, EventDetector, has_aircraft, n_rows, slack_masks
@@ -43,16 +42,6 @@ def encode_json(msg: Any) -> bytes:
         return orjson.dumps(msg, option=orjson.OPT_SERIALIZE_NUMPY | orjson.OPT_NON_STR_KEYS)
     except TypeError:
         return orjson.dumps(json_safe(msg), default=str)
-
-
-@functools.lru_cache(maxsize=1)
-def _version() -> str:
-    from importlib.metadata import PackageNotFoundError, version
-
-    try:
-        return version("conex-jsb")
-    except PackageNotFoundError:
-        return "unknown"
 
 
 def t_ns(t_s: float) -> int:
@@ -83,7 +72,7 @@ def _quat(prefix: str) -> dict:
 
 
 class McapSink(ColumnsSink):
-    """Telemetry sink writing ``path`` (MCAP, JSON-encoded channels) and, with ``live`` (live.LiveServer),
+    """Telemetry sink writing ``path`` (MCAP, JSON-encoded channels) and, with ``live`` (foxglove.LiveServer),
     serving every message live; ``path`` None: live only (the file goes to the null device)."""
 
     def __init__(self, path: str | Path | None, settings: McapSettings | None = None, slack_threshold_lb: float = 1.0,
@@ -104,7 +93,7 @@ class McapSink(ColumnsSink):
         self._geom = Geometry({})
         self._profile = profile
         self.messages_written = 0
-        self.live = live                              # a live.LiveServer: every message also served live
+        self.live = live                              # a foxglove.LiveServer: every message also served live
 
     # -- plumbing ------------------------------------------------------------
     def _channel(self, topic: str, schema_name: str | None = None, schema: bytes | None = None) -> int:
@@ -164,7 +153,7 @@ class McapSink(ColumnsSink):
         with self._lock:
             self._writer.add_metadata("run_config", {"json": cfg.decode()})
         # what encode_json makes of {"config": ..., "conex_jsb_version": ..., "wall_start_unix_ns": ...}
-        self._add_raw("/conex/run_config", 0, b'{"config":' + cfg + b',"conex_jsb_version":' + orjson.dumps(_version())
+        self._add_raw("/conex/run_config", 0, b'{"config":' + cfg + b',"conex_jsb_version":' + orjson.dumps(__version__)
                       + b',"wall_start_unix_ns":' + str(time.time_ns()).encode() + b"}")
         with self._lock:
             self._writer.flush(uncompressed=True)      # on disk at once; small: stored as it is
