@@ -1,7 +1,7 @@
 """Many JSON messages at once, straight into MCAP Message records.
 
 A *layout* is the text of the messages one row makes, built once from the message trees themselves, with
-``Slot`` leaves naming a column (or the slack flags, a stamp's seconds and nanoseconds). For a chunk of rows
+``slot`` leaves naming a column (or the slack flags, a stamp's seconds and nanoseconds). For a chunk of rows
 orjson formats every number of the value matrix in one call (the shortest text that reads back as the same
 double; NaN and infinities ``null``, as ``encode_json`` makes them), and one compiled pass (``emit``) writes
 the record headers, the constant text and the numbers straight into the open chunk's buffer (chunkfile.py),
@@ -11,6 +11,7 @@ writer and ~12 us a sample for the same formatting with bytes templates in Pytho
 """
 from __future__ import annotations
 
+import re
 from typing import Sequence
 
 import numba
@@ -19,9 +20,7 @@ import orjson
 
 #: The MCAP Message record's fixed part: opcode, record length, channel id, sequence, log time, publish time.
 HEADER_SIZE = 1 + 8 + 2 + 4 + 8 + 8
-SLACK, SEC, NSEC = "\0slack", "\0sec", "\0nsec"
 _START, _CONST, _NUM, _CHOICE, _SEC, _NSEC, _END = range(7)
-_KIND = {SLACK: _CHOICE, SEC: _SEC, NSEC: _NSEC}
 
 
 def quat_from_euler_321(phi, theta, psi):
@@ -38,27 +37,14 @@ def rotate(qx, qy, qz, qw, vx, vy, vz):
     return vx + qw * tx + (qy * tz - qz * ty), vy + qw * ty + (qz * tx - qx * tz), vz + qw * tz + (qx * ty - qy * tx)
 
 
-class Slot(str):
-    """A leaf of a message tree filled per row: the row's value of that column, or SLACK / SEC / NSEC."""
+def slot(name: str) -> str:
+    """A leaf of a message tree filled per row: the row's value of column ``name``, or SLACK / SEC / NSEC."""
+    return f"\0{name}\0"
 
 
-def pieces(tree, out: list) -> list:
-    """A message tree (dicts, lists, scalars, ``Slot``) as its JSON text (orjson's) with the slots left open."""
-    if isinstance(tree, Slot):
-        out.append(tree)
-    elif isinstance(tree, dict):
-        for i, (k, v) in enumerate(tree.items()):
-            out.append((b"," if i else b"{") + orjson.dumps(k) + b":")
-            pieces(v, out)
-        out.append(b"}" if tree else b"{}")
-    elif isinstance(tree, (list, tuple)):
-        for i, v in enumerate(tree):
-            out.append(b"," if i else b"[")
-            pieces(v, out)
-        out.append(b"]" if tree else b"[]")
-    else:
-        out.append(orjson.dumps(tree))
-    return out
+SLACK, SEC, NSEC = slot("!slack"), slot("!sec"), slot("!nsec")
+_KIND = {SLACK: _CHOICE, SEC: _SEC, NSEC: _NSEC}
+_SLOT = re.compile(rb'"\\u0000(.*?)\\u0000"')        # a slot in orjson's text
 
 
 class Layouts:
@@ -74,19 +60,16 @@ class Layouts:
             for cid, tree in lay:
                 kind.append(_START), a.append(cid), b.append(0)
                 size += HEADER_SIZE + max(len(x) for x in choices)
-                pending = b""
-                for x in pieces(tree, []) + [b""]:
-                    if isinstance(x, bytes) and x:
-                        pending += x
-                        continue
-                    if pending:
-                        kind.append(_CONST), a.append(off), b.append(len(pending))
-                        consts.append(pending)
-                        off, size, pending = off + len(pending), size + len(pending), b""
-                    if isinstance(x, Slot):
-                        if x not in _KIND and x not in names:
-                            names.append(x)
-                        kind.append(_KIND.get(x, _NUM)), a.append(names.index(x) if x in names else 0), b.append(0)
+                for j, x in enumerate(_SLOT.split(orjson.dumps(tree))):    # constant text and slots in turn
+                    if j % 2 == 0 and x:
+                        kind.append(_CONST), a.append(off), b.append(len(x))
+                        consts.append(x)
+                        off, size = off + len(x), size + len(x)
+                    elif j % 2:
+                        name, special = x.decode(), _KIND.get(slot(x.decode()))
+                        if special is None and name not in names:
+                            names.append(name)
+                        kind.append(special or _NUM), a.append(0 if special else names.index(name)), b.append(0)
                         size += 24
                 kind.append(_END), a.append(0), b.append(0)
             self.bounds += [start, len(kind)]
@@ -205,7 +188,7 @@ def emit(kind, a, b, bounds, consts, ch_off, ch_len, ns, which, mask, txt, cur, 
 def warm_up() -> None:
     """Load (or compile, once per machine) ``emit`` now, at open: not at the first chunk of a paced run,
     where the seconds it takes would hold up the live stream."""
-    lay = Layouts([[(1, {"a": Slot("x"), "b": Slot(SLACK), "c": Slot(SEC), "d": Slot(NSEC)})]], [b"x"])
+    lay = Layouts([[(1, {"a": slot("x"), "b": SLACK, "c": SEC, "d": NSEC})]], [b"x"])
     i1 = np.zeros(1, dtype=np.int64)
     emit(lay.kind, lay.a, lay.b, lay.bounds, lay.consts, lay.ch_off, lay.ch_len, i1, np.array([[0, -1]]), i1,
          numbers_text(np.zeros((1, 1))), np.zeros(2, dtype=np.int64), np.array([1, 0, 0]), np.zeros(2, dtype=np.int64),

@@ -26,13 +26,13 @@ from . import foxglove as fg
 from . import render
 from .chunkfile import McapFile
 from .foxglove import TOPICS, dialect_fields, schema_bytes
-from .render import NSEC, SEC, SLACK, Slot
+from .render import NSEC, SEC, SLACK, slot
 
 NS_PER_S = 1_000_000_000
 #: Foxglove's 3D panel works in metres: the scene's lengths (MODEL.md: ft) are drawn in m.
 M_PER_FT = units.from_internal(1.0, "m")
 _SLACK_JSON = [orjson.dumps([bool(m >> b & 1) for b in range(4)]) for m in range(16)]
-_STAMP = {"sec": Slot(SEC), "nsec": Slot(NSEC)}
+_STAMP = {"sec": SEC, "nsec": NSEC}
 
 
 def encode_json(msg: Any) -> bytes:
@@ -64,11 +64,11 @@ class Geometry:
 
 
 def _xyz(prefix: str) -> dict:
-    return fg.vec(*(Slot(prefix + a) for a in "xyz"))
+    return fg.vec(*(slot(prefix + a) for a in "xyz"))
 
 
 def _quat(prefix: str) -> dict:
-    return {a: Slot(prefix + a) for a in "xyzw"}
+    return {a: slot(prefix + a) for a in "xyzw"}
 
 
 class McapSink(ColumnsSink):
@@ -168,12 +168,12 @@ class McapSink(ColumnsSink):
             ac = [k for k in cols if k.startswith("ac_") or k in ("lat_deg", "lon_deg", "alt_ft")]
 
             def fields(names, **tail) -> dict:
-                return {**{k: Slot(k) if k in cols else None for k in names}, **tail}
+                return {**{k: slot(k) if k in cols else None for k in names}, **tail}
 
             msgs = [(tp, fields(dialect_fields(m)[1], **tail)) for tp, m, tail in (
                 ("/conex/load_state", "CONEX_LOAD_STATE", {}), ("/conex/hook_forces", "CONEX_HOOK_FORCES", {}),
-                ("/conex/cable_tensions", "CONEX_CABLE_TENSIONS", {"slack": Slot(SLACK)}))]
-            msgs += [(topic, fields(keys, t_s=Slot("t_s"))) for topic, keys in
+                ("/conex/cable_tensions", "CONEX_CABLE_TENSIONS", {"slack": SLACK}))]
+            msgs += [(topic, fields(keys, t_s=slot("t_s"))) for topic, keys in
                      (("/conex/controllers", ctrl), ("/conex/aircraft", ac)) if keys]
             lay = self._layouts[key] = render.Layouts(
                 [[(self._channel(tp), m) for tp, m in ms] for ms in (msgs, self._scene_msgs(False),
@@ -324,7 +324,7 @@ class McapSink(ColumnsSink):
             return {**fg.entity(0, *a, **k), "timestamp": dict(_STAMP)}
 
         lines = [fg.line([_xyz("rear_" if c < 2 else "fwd_"), _xyz(f"c{c}_end_")],
-                         {a: Slot(f"c{c}_{a}") for a in "rgba"}, Slot(f"c{c}_w")) for c in range(len(g.lift_points_ft))]
+                         {a: slot(f"c{c}_{a}") for a in "rgba"}, slot(f"c{c}_w")) for c in range(len(g.lift_points_ft))]
         ents = [ent("load", "container", cubes=[{
                     "pose": fg.pose((0.0, 0.0, -g.cg_below_centre_ft * m)), "size": fg.vec(*(v * m for v in g.size_ft)),
                     "color": fg.color(0.8, 0.55, 0.2, 0.9)}]),
