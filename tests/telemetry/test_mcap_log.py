@@ -287,9 +287,10 @@ def test_display_rotation_agrees_with_the_core_frames():
 
     for phi, theta, psi in ((0.3, -0.2, 1.1), (-1.0, 0.7, -2.5), (0.0, 0.0, 0.0)):
         R = frames.dcm_l_to_e(psi, theta, phi)
-        q = quat_from_euler_321(phi, theta, psi)
-        for v in ((1.0, 0.0, 0.0), (0.3, -2.0, 5.0)):
-            assert np.allclose(rotate(*q, *v), R @ np.array(v), atol=1e-12)
+        for quat, rot in ((quat_from_euler_321, rotate), (quat_from_euler_321.py_func, rotate.py_func)):
+            q = quat(phi, theta, psi)
+            for v in ((1.0, 0.0, 0.0), (0.3, -2.0, 5.0)):
+                assert np.allclose(rot(*q, *v), R @ np.array(v), atol=1e-12)
 
 
 @pytest.mark.parametrize("compression, level", [("zstd", 1), ("zstd", 3), ("lz4", 0), ("none", 0)])

@@ -407,9 +407,9 @@ class MavlinkSink(ColumnsSink):
             return value(sm, "lat_deg", 0.0), value(sm, "lon_deg", 0.0), value(sm, "alt_ft", 0.0), vn, ve, vd, hdg
         x, y, z = value(sm, "x_ft", 0.0), value(sm, "y_ft", 0.0), value(sm, "z_ft", 0.0)
         r = 1.0 / units.DEG_PER_RAD
-        q = quat_from_euler_321(value(sm, "phi_deg", 0.0) * r, value(sm, "theta_deg", 0.0) * r,
-                                value(sm, "psi_deg", 0.0) * r)
-        vn, ve, vd = rotate(*q, value(sm, "u_fps", 0.0), value(sm, "v_fps", 0.0), value(sm, "w_fps", 0.0))
+        q = quat_from_euler_321.py_func(value(sm, "phi_deg", 0.0) * r, value(sm, "theta_deg", 0.0) * r,
+                                        value(sm, "psi_deg", 0.0) * r)
+        vn, ve, vd = rotate.py_func(*q, value(sm, "u_fps", 0.0), value(sm, "v_fps", 0.0), value(sm, "w_fps", 0.0))
         lat = s.origin_lat_deg + math.degrees(x / EARTH_RADIUS_FT)
         lon = s.origin_lon_deg + math.degrees(y / (EARTH_RADIUS_FT * math.cos(math.radians(s.origin_lat_deg))))
         return lat, lon, s.origin_alt_ft - z, vn, ve, vd, value(sm, "psi_deg", 0.0) % 360.0

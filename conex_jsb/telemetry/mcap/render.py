@@ -11,6 +11,7 @@ writer and ~12 us a sample for the same formatting with bytes templates in Pytho
 """
 from __future__ import annotations
 
+import math
 import re
 from typing import Sequence
 
@@ -23,18 +24,54 @@ HEADER_SIZE = 1 + 8 + 2 + 4 + 8 + 8
 _START, _CONST, _NUM, _CHOICE, _SEC, _NSEC, _END = range(7)
 
 
-def quat_from_euler_321(phi, theta, psi):
-    """The unit quaternion (x, y, z, w) of 3-2-1 Euler angles (rad; floats or arrays): L -> E for the load."""
-    cr, sr, cp, sp, cy, sy = np.cos(phi / 2), np.sin(phi / 2), np.cos(theta / 2), np.sin(theta / 2), \
-        np.cos(psi / 2), np.sin(psi / 2)
+@numba.njit(cache=True, nogil=True)
+def quat_from_euler_321(phi, theta, psi):  # pragma: no cover - compiled
+    """The unit quaternion (x, y, z, w) of 3-2-1 Euler angles (rad): L -> E for the load's attitude."""
+    cr, sr, cp, sp = math.cos(phi / 2), math.sin(phi / 2), math.cos(theta / 2), math.sin(theta / 2)
+    cy, sy = math.cos(psi / 2), math.sin(psi / 2)
     return (sr * cp * cy - cr * sp * sy, cr * sp * cy + sr * cp * sy, cr * cp * sy - sr * sp * cy,
             cr * cp * cy + sr * sp * sy)
 
 
-def rotate(qx, qy, qz, qw, vx, vy, vz):
-    """(vx, vy, vz) rotated by the unit quaternion (floats or arrays)."""
+@numba.njit(cache=True, nogil=True)
+def rotate(qx, qy, qz, qw, vx, vy, vz):  # pragma: no cover - compiled
+    """(vx, vy, vz) rotated by the unit quaternion."""
     tx, ty, tz = 2 * (qy * vz - qz * vy), 2 * (qz * vx - qx * vz), 2 * (qx * vy - qy * vx)
     return vx + qw * tx + (qy * tz - qz * ty), vy + qw * ty + (qz * tx - qx * tz), vz + qw * tz + (qx * ty - qy * tx)
+
+
+@numba.njit(cache=True, nogil=True)
+def scene_rows(inp, masks, lift, weight_lb, own_aircraft, m, out):  # pragma: no cover - compiled
+    """The scene's numbers, lengths in m (``m`` per ft), for each row of ``inp`` (writer.py's SCENE_INPUTS:
+    load attitude (rad), c.g., forward and rear hook, aircraft place, attitude (rad), tensions; ft, lb) into
+    ``out`` in the order of writer.py's ``_scene_values`` names: c.g., load quaternion, aircraft place and
+    quaternion, the two hooks, each cable's lift point (``lift``: in L about the c.g.), each cable's colour
+    (green -> red with tension, grey when slack) and width."""
+    nc = lift.shape[0]
+    for i in range(inp.shape[0]):
+        r, o = inp[i], out[i]
+        qx, qy, qz, qw = quat_from_euler_321(r[0], r[1], r[2])
+        fx, fy, fz, bx, by, bz = r[6], r[7], r[8], r[9], r[10], r[11]
+        if own_aircraft:
+            ax, ay, az = r[12], r[13], r[14]
+            aqx, aqy, aqz, aqw = quat_from_euler_321(r[15], r[16], r[17])
+        else:                                          # on the rig's hooks, pitched along them
+            ax, ay, az = (fx + bx) / 2, 0.0, (fz + bz) / 2
+            aqx, aqy, aqz, aqw = quat_from_euler_321(0.0, math.atan2(bz - fz, fx - bx) * -1.0, 0.0)
+        o[0], o[1], o[2], o[3], o[4], o[5], o[6] = r[3] * m, r[4] * m, r[5] * m, qx, qy, qz, qw
+        o[7], o[8], o[9], o[10], o[11], o[12], o[13] = ax * m, ay * m, az * m, aqx, aqy, aqz, aqw
+        o[14], o[15], o[16], o[17], o[18], o[19] = fx * m, fy * m, fz * m, bx * m, by * m, bz * m
+        for c in range(nc):
+            rx, ry, rz = rotate(qx, qy, qz, qw, lift[c, 0], lift[c, 1], lift[c, 2])
+            j = 20 + 3 * c
+            o[j], o[j + 1], o[j + 2] = (r[3] + rx) * m, (r[4] + ry) * m, (r[5] + rz) * m
+            tension = r[18 + c] if c < 4 else 0.0
+            j = 20 + 3 * nc + 5 * c
+            if (masks[i] >> c) & 1 or not math.isfinite(tension):
+                o[j], o[j + 1], o[j + 2], o[j + 3], o[j + 4] = 0.6, 0.6, 0.6, 0.5, 0.05 * m
+            else:
+                f = min(max(tension / max(weight_lb, 1.0), 0.0), 1.0)
+                o[j], o[j + 1], o[j + 2], o[j + 3], o[j + 4] = f, 1.0 - f, 0.1, 1.0, 0.12 * m
 
 
 def slot(name: str) -> str:
@@ -186,10 +223,11 @@ def emit(kind, a, b, bounds, consts, ch_off, ch_len, ns, which, mask, txt, cur, 
 
 
 def warm_up() -> None:
-    """Load (or compile, once per machine) ``emit`` now, at open: not at the first chunk of a paced run,
+    """Load (or compile, once per machine) the loops above now, at open: not at the first chunk of a paced run,
     where the seconds it takes would hold up the live stream."""
     lay = Layouts([[(1, {"a": slot("x"), "b": SLACK, "c": SEC, "d": NSEC})]], [b"x"])
     i1 = np.zeros(1, dtype=np.int64)
     emit(lay.kind, lay.a, lay.b, lay.bounds, lay.consts, lay.ch_off, lay.ch_len, i1, np.array([[0, -1]]), i1,
          numbers_text(np.zeros((1, 1))), np.zeros(2, dtype=np.int64), np.array([1, 0, 0]), np.zeros(2, dtype=np.int64),
          np.empty(lay.bound((1,)) + 64, dtype=np.uint8), 0, np.empty((3, 1), dtype=np.int64))
+    scene_rows(np.zeros((1, 22)), i1, np.zeros((4, 3)), 1.0, False, 1.0, np.empty((1, 60)))

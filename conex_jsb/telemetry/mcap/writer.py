@@ -33,6 +33,10 @@ NS_PER_S = 1_000_000_000
 M_PER_FT = units.from_internal(1.0, "m")
 _SLACK_JSON = [orjson.dumps([bool(m >> b & 1) for b in range(4)]) for m in range(16)]
 _STAMP = {"sec": SEC, "nsec": NSEC}
+#: render.scene_rows' inputs per row (the rear hook's are the rig's in a tunnel run)
+SCENE_INPUTS = ("phi_deg", "theta_deg", "psi_deg", "x_ft", "y_ft", "z_ft", "hook_fwd_x_ft", "y_hook_fwd_ft",
+                "hook_fwd_z_ft", "hook_rear_x_ft", "hook_rear_y_ft", "hook_rear_z_ft", "ac_x_ft", "ac_y_ft", "ac_z_ft",
+                "ac_phi_deg", "ac_theta_deg", "ac_psi_deg", "T1_lb", "T2_lb", "T3_lb", "T4_lb")
 
 
 def encode_json(msg: Any) -> bytes:
@@ -203,13 +207,14 @@ class McapSink(ColumnsSink):
             texts = [render.numbers_text(vals if len(flat) == n else vals[flat])]
             rows = np.zeros(0, dtype=np.int64)
             if len(scene):
-                values, ok = self._scene_values(cols, scene, masks)
+                values, names, ok = self._scene_values(cols, scene, masks)
                 rows = scene[ok]
                 for i, tj in zip(rows.tolist(), (ns[rows] / NS_PER_S).tolist()):
                     heli = tj - self._last_heli_t >= 1.0 or tj < self._last_heli_t
                     self._last_heli_t = tj if heli else self._last_heli_t
                     which[i, 1] = 1 + heli
-                texts.append(render.numbers_text(np.column_stack([values[k][ok] for k in lay.names[1]])))
+                at = {name: j for j, name in enumerate(names)}
+                texts.append(render.numbers_text(values[ok][:, [at[name] for name in lay.names[1]]]))
             n_heli = int((which[:, 1] == 2).sum())
             counts = (len(flat), len(rows) - n_heli, n_heli)
             w = self._writer
@@ -270,47 +275,25 @@ class McapSink(ColumnsSink):
             self.live = None
 
     def _scene_values(self, cols: Mapping[str, np.ndarray], rows: np.ndarray, masks: np.ndarray
-                      ) -> tuple[dict[str, np.ndarray], np.ndarray]:
-        """The scene's numbers (``_scene_msgs``' slots, lengths in m) for ``rows``, and which rows have a finite
-        pose (the others draw no scene)."""
-        g, k, m, d = self._geom, len(rows), M_PER_FT, 1.0 / units.DEG_PER_RAD
-
-        def col(name: str, default: float = 0.0) -> np.ndarray:
-            c = cols.get(name)
-            return np.full(k, default) if c is None else c[rows]
-
-        att = [col(f"{a}_deg") * d for a in ("phi", "theta", "psi")]
-        pos = [col(f"{a}_ft") for a in "xyz"]
-        ok = np.isfinite(np.array(att + pos)).all(axis=0)
-        q = render.quat_from_euler_321(*att)
-        if "hook_fwd_x_ft" in cols:                  # the hooks from the sample (host flights)
-            fwd, rear = ([col(f"hook_{h}_{a}_ft", math.nan) for a in "xyz"] for h in ("fwd", "rear"))
-        else:                                        # the tunnel rig
-            zero = np.zeros(k)
-            fwd, rear = [zero, col("y_hook_fwd_ft"), zero], [zero - g.hook_sep_ft, zero, zero - g.rear_raise_ft]
-        if has_aircraft(cols) and "ac_x_ft" in cols:
-            ac = [col(f"ac_{a}_ft") for a in "xyz"]
-            aq = render.quat_from_euler_321(*(col(f"ac_{a}_deg") * d for a in ("phi", "theta", "psi")))
-        else:
-            ac = [(fwd[0] + rear[0]) / 2, np.zeros(k), (fwd[2] + rear[2]) / 2]
-            aq = render.quat_from_euler_321(np.zeros(k), np.arctan2(rear[2] - fwd[2], fwd[0] - rear[0]) * -1.0,
-                                            np.zeros(k))
-        v = {}
-        for name, xyz, scale in (("cg_", pos, m), ("q_", q, 1.0), ("ac_", ac, m), ("aq_", aq, 1.0),
-                                 ("fwd_", fwd, m), ("rear_", rear, m)):
-            v.update({name + a: c * scale for a, c in zip("xyzw", xyz)})
-        wmax = max(g.weight_lb, 1.0)
-        for c, lp in enumerate(g.lift_points_ft):
-            r = render.rotate(*q, lp[0] + 0.0, lp[1] + 0.0, lp[2] - g.cg_below_centre_ft)
-            v.update({f"c{c}_end_{a}": (p + e) * m for a, p, e in zip("xyz", pos, r)})
-            tension = col(f"T{c + 1}_lb") if c < 4 else np.zeros(k)
-            slack = ((masks[rows] >> c) & 1).astype(bool) | ~np.isfinite(tension)
-            with np.errstate(invalid="ignore"):
-                f = np.clip(tension / wmax, 0.0, 1.0)
-            for a, on, off in (("r", f, 0.6), ("g", 1.0 - f, 0.6), ("b", 0.1, 0.6), ("a", 1.0, 0.5),
-                               ("w", 0.12 * m, 0.05 * m)):
-                v[f"c{c}_{a}"] = np.where(slack, off, on)
-        return v, ok
+                      ) -> tuple[np.ndarray, list[str], np.ndarray]:
+        """The scene's numbers for ``rows`` (k x n, lengths in m; render.scene_rows), the slot of each column
+        (``_scene_msgs``), and which rows have a finite pose (the others draw no scene)."""
+        g, k, host = self._geom, len(rows), "hook_fwd_x_ft" in cols     # host flights: the hooks from the sample
+        inp = np.empty((k, len(SCENE_INPUTS)))
+        for j, name in enumerate(SCENE_INPUTS):
+            name = "hook_fwd_y_ft" if host and name == "y_hook_fwd_ft" else name
+            inp[:, j] = cols[name][rows] if name in cols else (math.nan if host and name.startswith("hook") else 0.0)
+        if not host:                                 # the tunnel rig
+            inp[:, 9:12] = (-g.hook_sep_ft, 0.0, -g.rear_raise_ft)
+        inp[:, [0, 1, 2, 15, 16, 17]] *= 1.0 / units.DEG_PER_RAD
+        lift = np.array(g.lift_points_ft, dtype=float).reshape(-1, 3) + [0.0, 0.0, -g.cg_below_centre_ft]
+        out = np.empty((k, 20 + 8 * len(lift)))
+        render.scene_rows(inp, masks[rows], lift, g.weight_lb, bool(has_aircraft(cols) and "ac_x_ft" in cols),
+                          M_PER_FT, out)
+        names = [f"{p}{a}" for p, n in (("cg_", 3), ("q_", 4), ("ac_", 3), ("aq_", 4), ("fwd_", 3), ("rear_", 3))
+                 for a in "xyzw"[:n]]
+        names += [f"c{c}_end_{a}" for c in range(len(lift)) for a in "xyz"]
+        return out, names + [f"c{c}_{a}" for c in range(len(lift)) for a in "rgbaw"], np.isfinite(inp[:, :6]).all(1)
 
     def _scene_msgs(self, heli: bool) -> list[tuple[str, dict]]:
         """The /tf and /scene messages of a row, their numbers as slots (``_scene_values``)."""
