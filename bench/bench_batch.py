@@ -6,6 +6,14 @@ in one run (interleaved, best of ``--repeat``), and how far apart their trajecto
 Both paths run the same cases (2K/4K CONEX, 12-20 ft sling, 40-130 kt, psi + 3 deg) from the same static
 equilibrium with the same stepper: ``run_batch`` (all runs in one compiled call, 20 Hz records of the metric
 channels) against ``simulate_tunnel`` per run (every output at 20 Hz). Goal: batch >= 3x one-by-one.
+
+Why the goal is not met (measured): both paths spend ~96 % of their time in the same RK4 steps, so the batch
+can only save the rest (1.03-1.05x). More needs the steps of several runs in one SIMD instruction (AVX2 holds
+4 doubles), and the one derivative does not vectorise across runs: stepping 16 runs in lockstep (steps outer,
+runs inner, the same ``rk4_step_inplace``) took 0.95x the time of run by run, its machine code holding 10
+packed against 461 scalar double instructions. The derivative's per-cable model branch, slack test, table
+search and scalar calls (sqrt, asin, pow) keep LLVM from vectorising the loop over runs; lanes across runs
+would need the derivative written on arrays of runs, a second implementation of the physics.
 """
 
 from __future__ import annotations

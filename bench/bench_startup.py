@@ -10,7 +10,11 @@ run (the cases interleaved, each --repeat times; medians), ratios to the referen
 
 Every case runs once before timing (numba's cache filled). The load average before and after says how busy
 the machine was; on a busy machine the CPU time of each process (user + system, its children included) is the
-steadier measure, printed beside the wall time.
+steadier measure, printed beside the wall time. Measured (load average ~5, medians of 5): numba's first call
+alone is 2.1x the reference (CPU 1.36 s against 0.64 s), so the tunnel's 1.5x goal is below numba's own
+floor; the tunnel took 1.08x numba's first call (CPU 1.47 s), the same as the tree of six hours before and less
+than the trees of seven hours before (1.24x): the ratios that moved between sessions moved with the machine's
+load, not with the code.
 
     .venv/bin/python bench/bench_startup.py [--repeat 7]
 """
