@@ -11,10 +11,11 @@ run (the cases interleaved, each --repeat times; medians), ratios to the referen
 Every case runs once before timing (numba's cache filled). The load average before and after says how busy
 the machine was; on a busy machine the CPU time of each process (user + system, its children included) is the
 steadier measure, printed beside the wall time. Measured (load average ~5, medians of 5): numba's first call
-alone is 2.1x the reference (CPU 1.36 s against 0.64 s), so the tunnel's 1.5x goal is below numba's own
-floor; the tunnel took 1.08x numba's first call (CPU 1.47 s), as did the code before the
-stepper's last merges (c060382) and less than at the start-up work itself (f826170: 1.24x, 1.68 s): ratios that moved between
-measurements moved with the machine's load, not with the code.
+alone is 2.1x the reference (CPU 1.36 s against 0.64 s), so the tunnel's 1.5x goal is below numba's own floor;
+the tunnel took 1.08x numba's first call (CPU 1.47 s), as did the code before the stepper's last merges
+(c060382) and less than at the start-up work itself (f826170: 1.24x, 1.68 s): ratios that moved between
+measurements moved with the machine's load, not with the code (two runs of the same two trees, minutes apart:
+1.68 / 1.79 s, then 1.90 / 1.71 s CPU: medians move by 0.1-0.2 s on a shared machine).
 
     .venv/bin/python bench/bench_startup.py [--repeat 7]
 """
