@@ -4,7 +4,6 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
-import numpy as np
 from scipy.optimize import brentq
 
 from ..config import Config
@@ -59,8 +58,3 @@ def locus_table(sweep: list[ModalPoint]) -> dict[str, list[tuple[float, float, f
         for m in p.modes:
             table.setdefault(m.name, []).append((p.airspeed_kt, m.real_rad_s, m.imag_rad_s))
     return table
-
-
-def as_arrays(rows: list[tuple[float, float, float]]):
-    a = np.array(rows)
-    return a[:, 0], a[:, 1], a[:, 2]

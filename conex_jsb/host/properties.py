@@ -320,10 +320,6 @@ class HookForce:
     def set_location_y_in(self, y_in: float) -> None:
         self.fdm.set_raw(self.props["y_in"], y_in)
 
-    def set_location_struct_in(self, xyz_in: Iterable[float]) -> None:
-        for k, v in zip(("x_in", "y_in", "z_in"), xyz_in):
-            self.fdm.set_raw(self.props[k], v)
-
     def set_force_b_lb(self, F_b_lb: Iterable[float]) -> None:
         """Apply a body-axis force (lb) at the hook: JSBSim's magnitude times a unit direction."""
         F = np.asarray(list(F_b_lb), dtype=float)

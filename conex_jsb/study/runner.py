@@ -14,7 +14,7 @@ import time
 from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any, Callable, Iterable
+from typing import Any, Callable
 
 from .kinds import _describe, _row, run_task
 from .spec import Case, Study
@@ -52,33 +52,27 @@ def _local_task(study: Study, cases: list[Case]) -> list[dict]:
 
 
 class _Progress:
-    """A rich progress bar with the running failure count (a no-op when disabled or not a terminal)."""
+    """A rich progress bar with the running failure count (drawn only when enabled and on a terminal)."""
 
     def __init__(self, total: int, done: int, failed: int, enabled: bool, label: str):
-        self.enabled = enabled and sys.stderr.isatty()
+        from rich.console import Console
+        from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn, TimeRemainingColumn
         self.failed = failed
-        if self.enabled:
-            from rich.console import Console
-            from rich.progress import (BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn,
-                                       TimeRemainingColumn)
-            self.bar = Progress(TextColumn(label), BarColumn(), MofNCompleteColumn(),
-                                TextColumn("[red]{task.fields[failed]} failed"), TimeElapsedColumn(),
-                                TimeRemainingColumn(), console=Console(stderr=True))
-            self.task = self.bar.add_task("study", total=total, completed=done, failed=failed)
+        self.bar = Progress(TextColumn(label), BarColumn(), MofNCompleteColumn(),
+                            TextColumn("[red]{task.fields[failed]} failed"), TimeElapsedColumn(), TimeRemainingColumn(),
+                            console=Console(stderr=True), disable=not (enabled and sys.stderr.isatty()))
+        self.task = self.bar.add_task("study", total=total, completed=done, failed=failed)
 
     def __enter__(self):
-        if self.enabled:
-            self.bar.__enter__()
+        self.bar.__enter__()
         return self
 
     def __exit__(self, *exc):
-        if self.enabled:
-            self.bar.__exit__(*exc)
+        self.bar.__exit__(*exc)
 
     def advance(self, rows: list[dict]) -> None:
         self.failed += sum(r["status"] != "ok" for r in rows)
-        if self.enabled:
-            self.bar.update(self.task, advance=len(rows), failed=self.failed)
+        self.bar.update(self.task, advance=len(rows), failed=self.failed)
 
 
 def run_study(study: Study, out_dir: str | Path, scheduler: Any = None, workers: int | None = None,
@@ -93,8 +87,7 @@ def run_study(study: Study, out_dir: str | Path, scheduler: Any = None, workers:
     store = ResultStore(out_dir, study)
     done = store.open()
     cases = study.cases()
-    keep_failed = not retry_failed
-    pending = [c for c in cases if c.case_id not in done or (not keep_failed and done[c.case_id] != "ok")]
+    pending = [c for c in cases if c.case_id not in done or (retry_failed and done[c.case_id] != "ok")]
     n_resumed = len(cases) - len(pending)
     pending_ids = {c.case_id for c in pending}
     failed_before = sum(1 for cid, st in done.items() if st != "ok" and cid not in pending_ids)
@@ -168,7 +161,3 @@ def _run_dask(study: Study, tasks: list[list[Case]], scheduler: Any, finish) -> 
     finally:
         if own:
             client.close()
-
-
-def iter_rows(out_dir: str | Path, study: Study) -> Iterable[dict]:
-    return ResultStore(out_dir, study).read_rows()

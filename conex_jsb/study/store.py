@@ -14,13 +14,13 @@ Layout of ``OUT/``::
 from __future__ import annotations
 
 import json
-import os
 import uuid
 from pathlib import Path
 
 import pyarrow as pa
 import pyarrow.parquet as pq
 
+from ..runfile import atomic_write
 from .spec import EFFECTIVE, Study, StudyError
 
 FIXED = (("case_id", pa.int64()), ("status", pa.string()), ("error", pa.string()), ("t_fail_s", pa.float64()),
@@ -61,11 +61,11 @@ class ResultStore:
                                  f"fingerprint {old.get('fingerprint')}; this one is {fp}): use a new --out "
                                  f"directory, or delete {self.dir} to start over")
         else:
-            _atomic_write_text(meta_path, json.dumps({"name": self.study.name, "fingerprint": fp,
-                                                      "kind": self.study.kind, "n_cases": self.study.n_cases(),
-                                                      "columns": self.schema.names}, indent=2))
+            atomic_write(meta_path, json.dumps({"name": self.study.name, "fingerprint": fp, "kind": self.study.kind,
+                                                "n_cases": self.study.n_cases(), "columns": self.schema.names},
+                                               indent=2))
             if self.study.source:
-                _atomic_write_text(self.dir / "study.toml", self.study.source)
+                atomic_write(self.dir / "study.toml", self.study.source)
         return {int(r["case_id"]): r["status"] for r in self.read_rows()}
 
     def write(self, rows: list[dict]) -> Path:
@@ -73,9 +73,7 @@ class ResultStore:
         table = pa.Table.from_pylist([{n: r.get(n) for n in self.schema.names} for r in rows], schema=self.schema)
         ids = [r["case_id"] for r in rows]
         path = self.parts / f"part-{min(ids):07d}-{max(ids):07d}-{uuid.uuid4().hex[:8]}.parquet"
-        tmp = path.with_suffix(".parquet.tmp")
-        pq.write_table(table, tmp)
-        os.replace(tmp, path)
+        atomic_write(path, lambda tmp: pq.write_table(table, tmp))
         return path
 
     def read_table(self) -> pa.Table:
@@ -83,26 +81,15 @@ class ResultStore:
         files = sorted(self.parts.glob("part-*.parquet"), key=lambda p: p.stat().st_mtime_ns)
         if not files:
             return self.schema.empty_table()
-        tables = [pq.read_table(f, schema=self.schema) for f in files]
-        table = pa.concat_tables(tables)
-        rows = {}
-        for i, cid in enumerate(table.column("case_id").to_pylist()):
-            rows[cid] = i  # later files win
-        keep = sorted(rows.values(), key=lambda i: table.column("case_id")[i].as_py())
-        return table.take(pa.array(keep, type=pa.int64()))
+        table = pa.concat_tables([pq.read_table(f, schema=self.schema) for f in files])
+        last = {cid: i for i, cid in enumerate(table.column("case_id").to_pylist())}   # later files win
+        return table.take(pa.array([last[cid] for cid in sorted(last)], type=pa.int64()))
 
     def read_rows(self) -> list[dict]:
         return self.read_table().to_pylist()
 
     def consolidate(self) -> Path:
         path = self.dir / "results.parquet"
-        tmp = path.with_suffix(".parquet.tmp")
-        pq.write_table(self.read_table(), tmp)
-        os.replace(tmp, path)
+        table = self.read_table()
+        atomic_write(path, lambda tmp: pq.write_table(table, tmp))
         return path
-
-
-def _atomic_write_text(path: Path, text: str) -> None:
-    tmp = path.with_suffix(path.suffix + ".tmp")
-    tmp.write_text(text, encoding="utf-8")
-    os.replace(tmp, path)
