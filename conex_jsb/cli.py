@@ -13,7 +13,8 @@ import json
 import sys
 from pathlib import Path
 
-from .cliutil import add_config_args, add_json_arg, config_from, emit_json, progress_bar, stdout_for_json
+from .cliutil import (add_config_args, add_json_arg, config_from, emit_json, perturbations, progress_bar,
+                      stdout_for_json)
 from .config import CHOICES, ConfigError
 from .errors import EXPECTED
 
@@ -31,7 +32,7 @@ def _cmd_config_show(args) -> int:
 def _cmd_tunnel(args) -> int:
     from .sim.inputs import HookInput
     from .sim.job import TunnelJob, run_tunnel_job
-    from .sim.run import SimulationDiverged, parse_perturbation
+    from .sim.run import SimulationDiverged
     overrides = {}
     if args.cable:
         overrides["cable.model"] = args.cable
@@ -42,10 +43,7 @@ def _cmd_tunnel(args) -> int:
     if args.sample_rate is not None:
         overrides["sim.sample_rate_hz"] = args.sample_rate
     cfg = config_from(args, overrides)
-    perturb: dict[str, float] = {}
-    for text in args.perturb:
-        name, value = parse_perturbation(text)
-        perturb[name] = perturb.get(name, 0.0) + value
+    perturb = perturbations(args.perturb)
     inp = cfg.section("inputs")
     if args.input != "csv":
         hook_input = HookInput(kind=args.input, **inp)
@@ -147,7 +145,7 @@ def build_parser() -> argparse.ArgumentParser:
     from .host.cli import add_fly_parser, add_sweep_parser
     from .study.cli import add_study_parser
     from .validation.cli import add_validate_parser
-    add_analysis_parsers(sub, add_config_args)
+    add_analysis_parsers(sub)
     add_fly_parser(sub)
     add_sweep_parser(sub)
     add_validate_parser(sub)

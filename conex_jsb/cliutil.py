@@ -26,6 +26,16 @@ def config_from(args, overrides: dict | None = None):
     return load_config(args.load, args.config, overrides)
 
 
+def perturbations(texts) -> dict[str, float]:
+    """``NAME_UNIT=VALUE`` texts (:func:`conex_jsb.sim.run.parse_perturbation`) summed by state, internal units."""
+    from .sim.run import parse_perturbation
+    out: dict[str, float] = {}
+    for text in texts:
+        name, value = parse_perturbation(text)
+        out[name] = out.get(name, 0.0) + value
+    return out
+
+
 def add_json_arg(p: argparse.ArgumentParser) -> None:
     p.add_argument("--json", action="store_true",
                    help="print a JSON summary on stdout (what was written, samples, status, key results); "

@@ -7,18 +7,8 @@ from pathlib import Path
 
 import numpy as np
 
+from ..cliutil import add_config_args, config_from, emit_json
 from ..units import DEG_PER_RAD, from_internal, unit_kind
-
-
-def _json_text(obj, indent: int = 2) -> str:
-    """A JSON document: numpy values as Python numbers, a number that is not finite (no oscillation, no
-    crossing) as null; JSON holds no NaN."""
-    from ..outfile import json_safe
-    return json.dumps(json_safe(obj), indent=indent, allow_nan=False)
-
-
-def _print_json(obj) -> None:
-    print(_json_text(obj))
 
 
 def _check_plot(args) -> None:
@@ -29,7 +19,6 @@ def _check_plot(args) -> None:
 
 
 def _cmd_trim(args) -> int:
-    from ..cliutil import config_from
     from .plots import plot_trim
     from .trim import parse_range, slack_airspeed_kt, trim_sweep
     _check_plot(args)
@@ -43,7 +32,7 @@ def _cmd_trim(args) -> int:
     if args.plot:
         plot_trim(records, args.plot, slack)
     if args.json:
-        _print_json({"load": cfg.load_name, "trim": records, "slack_airspeed_kt": slack})
+        emit_json({"load": cfg.load_name, "trim": records, "slack_airspeed_kt": slack})
         return 0
     print(f"{'V kt':>6} {'tau_F g':>8} {'tau_R g':>8} {'th_F':>7} {'th_R':>7} {'T1 lb':>8} {'T3 lb':>8} {'theta':>7}")
     for r in records:
@@ -54,7 +43,6 @@ def _cmd_trim(args) -> int:
 
 
 def _cmd_modes(args) -> int:
-    from ..cliutil import config_from
     from ..load.linearize import linearize
     from .modes import modes
     from .plots import plot_eigenvectors
@@ -68,7 +56,7 @@ def _cmd_modes(args) -> int:
         chosen = [m for m in ms if m.name in ("lateral pendulum", "roll-yaw coupled")] or ms[:2]
         plot_eigenvectors(chosen, args.plot)
     if args.json:
-        _print_json({"load": cfg.load_name, "airspeed_kt": args.airspeed, "modes": [m.as_dict() for m in ms]})
+        emit_json({"load": cfg.load_name, "airspeed_kt": args.airspeed, "modes": [m.as_dict() for m in ms]})
         return 0
     for m in ms:
         top = ", ".join(f"{k} {v:.2f}" for k, v in sorted(m.weights.items(), key=lambda kv: -kv[1])[:4])
@@ -141,7 +129,7 @@ def _cmd_freqresp(args) -> int:
                  None if model_h is None else model_h * factor, args.plot, f"{args.output} / {args.input}",
                  f"{y_unit}/{u_unit}")
     if args.json:
-        _print_json(out)
+        emit_json(out)
     else:
         j = out.get("cifer_cost_J")
         print(f"{args.output}/{args.input}: {len(frf.omega_rad_s)} points, coherence >= 0.6 at "
@@ -165,7 +153,7 @@ def _cmd_lco(args) -> int:
     run = read_run(args.run)
     res = lco_analysis(run.t_s, run.channels, args.window).as_dict()
     if args.json:
-        _print_json(res)
+        emit_json(res)
     else:
         a, w_rad_s = res["amplitude_deg"], res["lco_frequency_rad_s"]
         head = (f"LCO over {res['window_s'][0]:.1f}-{res['window_s'][1]:.1f} s: psi {a['psi']:.2f} deg, "
@@ -179,7 +167,6 @@ def _cmd_lco(args) -> int:
 
 
 def _cmd_report(args) -> int:
-    from ..cliutil import config_from
     from ..outfile import check_output_dir
     from .report import write_report
     check_output_dir(args.out)
@@ -202,7 +189,6 @@ def _parse_param(text: str) -> tuple[str, float, float]:
 
 def _cmd_calibrate(args) -> int:
     from rich.progress import Progress, TextColumn
-    from ..cliutil import config_from
     from ..config import load_config
     from .calibrate import calibrate, load_targets, read_spec, run_spec
     spec = None
@@ -231,9 +217,10 @@ def _cmd_calibrate(args) -> int:
                             tset.skipped, on_eval=progress, starts=args.starts or 0, local_only=args.local_only)
     out = cal.as_dict()
     if args.out is not None:
-        args.out.write_text(_json_text(out, indent=1) + "\n")
+        from ..outfile import json_safe           # JSON holds no NaN: a number that is not finite is null
+        args.out.write_text(json.dumps(json_safe(out), indent=1, allow_nan=False) + "\n")
     if args.json:
-        _print_json(out)
+        emit_json(out)
         return 0
     for k, v in out["parameters"].items():
         verdict = out["identifiability"].get("parameters", {}).get(k, {})
@@ -258,7 +245,7 @@ def _cmd_calibrate(args) -> int:
     return 0
 
 
-def add_analysis_parsers(sub, add_config_args) -> None:
+def add_analysis_parsers(sub) -> None:
     p = sub.add_parser("trim", help="static equilibrium against airspeed (paper Fig. 6) and the slack airspeed")
     add_config_args(p)
     p.add_argument("--airspeeds", default="0:150:5", help="START:STOP:STEP or V1,V2,... in kt")

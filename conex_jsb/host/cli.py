@@ -125,16 +125,12 @@ def fly(airspeed_kt: float, duration_s: float, out: Path, cfg=None, controllers=
 
 def _run_fly(args: argparse.Namespace) -> int:
     from ..analysis.summary import run_summary
-    from ..cliutil import emit_json, say
+    from ..cliutil import emit_json, perturbations, say
     from conex_jsb.outfile import check_output
-    from conex_jsb.sim.run import parse_perturbation
     from conex_jsb.telemetry.cli import TelemetryError, telemetry_session
 
     cfg, controllers = _setup(args)
-    perturb: dict[str, float] = {}
-    for text in args.perturb:
-        name, value = parse_perturbation(text)
-        perturb[name] = perturb.get(name, 0.0) + value
+    perturb = perturbations(args.perturb)
     _check_duration(args.duration)
     check_output(args.out)                  # before the trim: fail at once, leave nothing behind
     if args.mcap:

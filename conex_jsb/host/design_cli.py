@@ -9,13 +9,14 @@ import json
 import sys
 from pathlib import Path
 
-from ..config import LOAD_PRESETS, ConfigError, load_config
+from ..cliutil import add_config_args, config_from
+from ..config import ConfigError
 from ..control.cli import print_analysis
 from ..control.settings import ACH_KINDS, ach_settings
 
 
 def _cmd_design_ach(args) -> int:
-    cfg = load_config(args.load, args.config)
+    cfg = config_from(args)
     if not (args.airspeed >= 0 and args.airspeed < 400):
         raise ConfigError(f"--airspeed = {args.airspeed!r} is out of range; allowed: [0, 400) kt")
     if args.schedule and not args.flight:
@@ -90,9 +91,7 @@ def _flight_schedule(args, cfg) -> int:
 
 def add_design_ach_parser(subparsers) -> argparse.ArgumentParser:
     p = subparsers.add_parser("design-ach", help="ACH margins, closed-loop poles and damping on the linear model")
-    p.add_argument("--load", default="conex-2k", choices=LOAD_PRESETS, help="load preset (default conex-2k)")
-    p.add_argument("--config", type=Path, default=None, metavar="FILE.toml",
-                   help="partial configuration whose values override the preset's")
+    add_config_args(p)
     p.add_argument("--airspeed", type=float, default=91.0, help="airspeed of the linear model, kt (default 91)")
     p.add_argument("--ach", choices=tuple(ACH_KINDS), default="lagged-roll", help="which ACH (default lagged-roll)")
     p.add_argument("--k", type=float, default=None, metavar="FT_PER_RAD", help="gain K (default: config)")

@@ -41,12 +41,8 @@ def _prepare(study: Study, case: Case):
 
 
 def _perturbations(run: dict) -> dict[str, float]:
-    from ..sim.run import parse_perturbation
-    out: dict[str, float] = {}
-    for text_key, value in run.get("perturb", {}).items():
-        name, v = parse_perturbation(f"{text_key}={value}")
-        out[name] = out.get(name, 0.0) + v
-    return out
+    from ..cliutil import perturbations
+    return perturbations(f"{name}={value}" for name, value in run.get("perturb", {}).items())
 
 
 # ----------------------------------------------------------------------------------------------------------

@@ -305,17 +305,21 @@ def _check_param_value(study_kind: str, key: str, target: str, name: str, value:
     elif target == "run":
         _check_field("run", name, value, RUN_FIELDS[study_kind][name])
     elif target == "perturb":
-        from ..sim.run import parse_perturbation
         check(f"{where}.{key}", value, Field("number"), cls=StudyError)
-        try:
-            parse_perturbation(f"{name}={value}")
-        except ValueError as err:
-            raise StudyError(f"{where}: key '{key}': {err}") from None
+        _check_perturbation(name, value, f"{where}: key '{key}'")
     else:
         try:
             _load_config_text(load, "", base, {name: value})
         except ConfigError as err:
             raise StudyError(f"{where}: {str(err).replace('override: ', '')}") from None
+
+
+def _check_perturbation(name: str, value: Any, label: str) -> None:
+    from ..sim.run import parse_perturbation
+    try:
+        parse_perturbation(f"{name}={value}")
+    except ValueError as err:
+        raise StudyError(f"{label}: {err}") from None
 
 
 def parse_study(data: Mapping[str, Any], base_dir: Path | None = None, source: str = "study") -> Study:
@@ -342,13 +346,8 @@ def _parse(data: Mapping[str, Any], base_dir: Path, source: str) -> Study:
         if kind not in METRICS[m][0]:
             raise StudyError(f"key 'metrics.keep' value {m!r} is not computed by kind '{kind}'; allowed for "
                              f"'{kind}': {', '.join(k for k, v in METRICS.items() if kind in v[0])}")
-    if "perturb" in run:
-        from ..sim.run import parse_perturbation
-        for name, value in run["perturb"].items():
-            try:
-                parse_perturbation(f"{name}={value}")
-            except ValueError as err:
-                raise StudyError(f"key 'run.perturb.{name}': {err}") from None
+    for name, value in run.get("perturb", {}).items():
+        _check_perturbation(name, value, f"key 'run.perturb.{name}'")
     if kind == "tunnel":
         if run["ramp_end_s"] is None:
             run["ramp_end_s"] = run["duration_s"]
