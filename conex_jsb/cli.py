@@ -33,16 +33,9 @@ def _cmd_tunnel(args) -> int:
     from .sim.inputs import HookInput
     from .sim.job import TunnelJob, run_tunnel_job
     from .sim.run import SimulationDiverged
-    overrides = {}
-    if args.cable:
-        overrides["cable.model"] = args.cable
-    if args.aero:
-        overrides["aero.model"] = args.aero
-    if args.dt is not None:
-        overrides["sim.dt_s"] = args.dt
-    if args.sample_rate is not None:
-        overrides["sim.sample_rate_hz"] = args.sample_rate
-    cfg = config_from(args, overrides)
+    given = {"cable.model": args.cable, "aero.model": args.aero, "sim.dt_s": args.dt,
+             "sim.sample_rate_hz": args.sample_rate}
+    cfg = config_from(args, {k: v for k, v in given.items() if v is not None})
     perturb = perturbations(args.perturb)
     inp = cfg.section("inputs")
     if args.input != "csv":

@@ -195,12 +195,7 @@ class Config:
 
     def section(self, dotted: str) -> dict[str, Any]:
         """A copy of any section of the tree by dotted name, e.g. ``controllers.ach_lagged_roll``."""
-        node: Any = self.tree
-        for part in dotted.split("."):
-            if not isinstance(node, Mapping) or part not in node:
-                raise ConfigError(f"config section '{dotted}' does not exist")
-            node = node[part]
-        return copy.deepcopy(dict(node))
+        return _section(self.tree, dotted)
 
     def value(self, dotted: str) -> Any:
         """One value of the tree by dotted key, e.g. ``aero.cd_x``."""
@@ -218,7 +213,7 @@ class Config:
         """A new configuration with dotted-key overrides applied and validated."""
         tree = copy.deepcopy(dict(self.tree))
         _apply_overrides(tree, _defaults_tree(self.load_name), overrides, source="override")
-        _derive(tree, set(_flatten(_nest(overrides))), source="override")
+        _derive(tree, set(schema.flatten(_nest(overrides))), source="override")
         return _build(self.load_name, tree)
 
 
@@ -247,7 +242,11 @@ def _shared_presets() -> dict[str, Any]:
 
 def preset_section(dotted: str) -> dict[str, Any]:
     """A copy of a section of the shared presets, e.g. ``telemetry`` (the values before any user file)."""
-    node: Any = _shared_presets()
+    return _section(_shared_presets(), dotted)
+
+
+def _section(tree: Mapping[str, Any], dotted: str) -> dict[str, Any]:
+    node: Any = tree
     for part in dotted.split("."):
         if not isinstance(node, Mapping) or part not in node:
             raise ConfigError(f"config section '{dotted}' does not exist")
@@ -303,8 +302,6 @@ def _deep_merge(into: dict[str, Any], new: Mapping[str, Any]) -> None:
             into[key] = copy.deepcopy(value)
 
 
-_flatten = schema.flatten
-
 
 def _field(dotted: str, default: Any) -> Field:
     """The schema of one key: the kind and shape of its default, the range of ``_BOUNDS``, the strictly positive
@@ -344,21 +341,17 @@ def _check_value(dotted: str, value: Any, default: Any, source: str) -> Any:
 
 def _apply_overrides(tree: dict[str, Any], defaults: Mapping[str, Any], overrides: Mapping[str, Any],
                      source: str) -> None:
-    known = _flatten(defaults)
-    flat = _flatten(overrides)
+    known = schema.flatten(defaults)
+    flat = schema.flatten(overrides)
     for dotted, value in flat.items():
         if dotted not in known:
             raise schema.unknown(dotted, value, known, source)
-        checked = _check_value(dotted, value, known[dotted], source)
-        node = tree
-        parts = dotted.split(".")
-        for part in parts[:-1]:
-            node = node.setdefault(part, {})
-        node[parts[-1]] = checked
+        node, key = _parent(tree, dotted)
+        node[key] = _check_value(dotted, value, known[dotted], source)
 
 
 def _validate_tree(tree: Mapping[str, Any], source: str) -> None:
-    for dotted, value in _flatten(tree).items():
+    for dotted, value in schema.flatten(tree).items():
         _check_value(dotted, value, value, source)
     strain = tree["cable"]["table_strain_pct"]
     tension = tree["cable"]["table_tension_lb"]
@@ -442,11 +435,11 @@ def load_config(load: str = "conex-2k", config_file: str | Path | None = None,
         user.pop("run", None)
         source = f"config file '{config_file}'"
         _apply_overrides(tree, defaults, user, source=source)
-        explicit |= set(_flatten(user))
+        explicit |= set(schema.flatten(user))
     if overrides:
         nested = _nest(overrides)
         _apply_overrides(tree, defaults, nested, source="override")
-        explicit |= set(_flatten(nested))
+        explicit |= set(schema.flatten(nested))
         source = "override" if config_file is None else source + " / override"
     _derive(tree, explicit, source)
     return _build(load, tree)
@@ -456,12 +449,17 @@ def _nest(overrides: Mapping[str, Any]) -> dict[str, Any]:
     """Dotted keys (``aero.cd_x``) as a nested tree; nested tables pass through."""
     nested: dict[str, Any] = {}
     for dotted, value in overrides.items():
-        node = nested
-        parts = dotted.split(".")
-        for part in parts[:-1]:
-            node = node.setdefault(part, {})
-        if isinstance(value, Mapping) and isinstance(node.get(parts[-1]), dict):
-            _deep_merge(node[parts[-1]], value)
+        node, key = _parent(nested, dotted)
+        if isinstance(value, Mapping) and isinstance(node.get(key), dict):
+            _deep_merge(node[key], value)
         else:
-            node[parts[-1]] = value
+            node[key] = value
     return nested
+
+
+def _parent(tree: dict[str, Any], dotted: str) -> tuple[dict[str, Any], str]:
+    """The table holding the dotted key (its tables created on the way) and the key's last part."""
+    *path, key = dotted.split(".")
+    for part in path:
+        tree = tree.setdefault(part, {})
+    return tree, key

@@ -85,7 +85,7 @@ def run_format(path: str | Path) -> str:
     return suffix
 
 
-def _atomic_write(path: Path, data: str | bytes | Callable[[str], None]) -> None:
+def atomic_write(path: Path, data: str | bytes | Callable[[str], None]) -> None:
     """Put ``path`` in place complete or not at all: ``data`` (text, bytes, or a function writing a file of
     the name it is given) goes to a temporary name in the same folder, which is then renamed. The file gets
     the usual mode (0666 less the umask), as an ordinary ``open`` would give it."""
@@ -107,9 +107,6 @@ def _atomic_write(path: Path, data: str | bytes | Callable[[str], None]) -> None
     except BaseException:
         tmp.unlink(missing_ok=True)
         raise
-
-
-atomic_write = _atomic_write   # public: other outputs (the sweep report) are put in place the same way
 
 
 def aircraft_columns(state: Mapping[str, float]) -> dict[str, float]:
@@ -145,8 +142,8 @@ def write_run(path: str | Path, columns: Mapping[str, np.ndarray], sidecar: Mapp
     data = np.column_stack([np.asarray(columns[n], dtype=float) for n in names])
     payload = _csv_bytes(names, data) if fmt == ".csv" else _write_parquet(names, data)
     toml_path = path.with_suffix(".toml")
-    _atomic_write(toml_path, to_toml(dict(sidecar)))
-    _atomic_write(path, payload)
+    atomic_write(toml_path, to_toml(dict(sidecar)))
+    atomic_write(path, payload)
     return toml_path
 
 

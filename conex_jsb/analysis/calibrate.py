@@ -470,7 +470,6 @@ def calibrate(cfg: Config, keys: list[str], bounds: list[tuple[float, float]], t
             best = (cost, sol)
     sol = best[1]
     u_best = np.asarray(sol.x, dtype=float)
-    names = [t.name for t in targets]
     ident = identify_at(cfg, list(keys), list(bounds), targets, list(to_x(u_best)), rel_step, fun_x)
     fitted = list(map(float, to_x(u_best)))
     cal = Calibration(list(keys), start, fitted, targets, before, values_at(fitted), count[0], dict(skipped or {}),
@@ -488,14 +487,8 @@ class CalibrationSpec:
     keys: list[str]
     bounds: list[tuple[float, float]]
     fixed: dict
-    starts: int
-    local_starts: int
-    seed: int
-    max_nfev: int | None
     path: Path
-    method: str
-    de_maxiter: int
-    de_popsize: int
+    stages: dict                             # calibrate()'s keywords of CALIBRATION_FIELDS: starts, method, seed, ...
     front_target: str | None                 # a target whose weight the front scales up
     front_factors: tuple
 
@@ -521,9 +514,9 @@ def read_spec(path: str | Path) -> CalibrationSpec:
     if not c["targets"]:
         raise error("calibration.targets", c["targets"], "names no target file",
                     "a list of target files, relative to the spec", src)
-    return CalibrationSpec(c["load"], [path.parent / t for t in c["targets"]], keys, bounds, tree["fixed"],
-                           c["starts"], c["local_starts"], c["seed"], c["max_nfev"], path, c["method"],
-                           c["de_maxiter"], c["de_popsize"], fr["target"], tuple(fr["factors"]))
+    stages = {k: v for k, v in c.items() if k not in ("load", "targets")}
+    return CalibrationSpec(c["load"], [path.parent / t for t in c["targets"]], keys, bounds, tree["fixed"], path,
+                           stages, fr["target"], tuple(fr["factors"]))
 
 
 def run_spec(spec: CalibrationSpec, cfg: Config | None = None, on_eval=None, local_only: bool = False,
@@ -533,10 +526,9 @@ def run_spec(spec: CalibrationSpec, cfg: Config | None = None, on_eval=None, loc
     if cfg is None:
         cfg = load_config(spec.load, overrides=spec.fixed)
     tset = load_targets(*spec.targets)
-    cal = calibrate(cfg, spec.keys, spec.bounds, tset.targets, tset.skipped, on_eval=on_eval,
-                     starts=spec.starts if starts is None else starts, local_starts=spec.local_starts,
-                     seed=spec.seed, max_nfev=spec.max_nfev, local_only=local_only, method=spec.method,
-                     de_maxiter=spec.de_maxiter, de_popsize=spec.de_popsize)
+    stages = {**spec.stages, **({} if starts is None else {"starts": starts})}
+    cal = calibrate(cfg, spec.keys, spec.bounds, tset.targets, tset.skipped, on_eval=on_eval, local_only=local_only,
+                    **stages)
     for path in spec.targets:
         cal.held_out.update(tomllib.loads(Path(path).read_text()).get("held_out", {}))
     cal.start_config = cfg.load_name

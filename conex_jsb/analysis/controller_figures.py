@@ -9,20 +9,14 @@ from __future__ import annotations
 import sys
 from pathlib import Path
 
-import numpy as np
-
 from ..config import load_config
 from ..sim.closed_loop import ControllerSet, simulate_closed_loop
 from ..sim.inputs import AirspeedSchedule
 from ..units import kt_to_fps, rad_to_deg
 from ..control.settings import ach_settings, cable_length_settings
+from .heldout import amplitude_deg
 
 OMEGA_RAISED_150KT_RAD_S = 4.0   # the paper's "slightly raised" lag frequency is not given; our choice
-
-
-def amplitude_deg(result, name, t0, t1):
-    m = (result.t_s >= t0) & (result.t_s < t1)
-    return float(rad_to_deg(0.5 * np.ptp(result.output(name)[m])))
 
 
 def case_150kt(cfg, duration_s=160.0, clc_on_s=40.0, ach_on_s=100.0):

@@ -55,6 +55,20 @@ def lco_run(cfg: Config, airspeed_kt: float, duration_s: float = 200.0, window_s
     return {"airspeed_kt": airspeed_kt, **lco_analysis(run.t_s, channels_by_quantity(run), window_s).as_dict()}
 
 
+def amplitude_deg(result, name: str, t0_s: float, t1_s: float) -> float:
+    """Half the peak-to-peak (deg) of a run's output ``name`` (rad) over ``t0_s <= t < t1_s``."""
+    m = (result.t_s >= t0_s) & (result.t_s < t1_s)
+    return float(rad_to_deg(0.5 * np.ptp(result.output(name)[m])))
+
+
+def sweep_run_91kt(cfg: Config, sweep_s: float = 200.0):
+    """A 50 Hz tunnel run at 91 kt under paper Fig. 13's hook sweep (0.3 ft, 0.3-12 rad/s over ``sweep_s``)."""
+    sweep_in = HookInput("sweep", start_s=5.0, amplitude_ft=0.3, sweep_omega_start_rad_s=0.3,
+                         sweep_omega_end_rad_s=12.0, sweep_duration_s=sweep_s)
+    return simulate_tunnel(cfg.replace({"sim.sample_rate_hz": 50.0}), AirspeedSchedule(kt_to_fps(91.0)),
+                           sweep_s + 10.0, sweep_in)
+
+
 def roll_yaw_onset(cfg: Config, spec: dict) -> HeldOut:
     from .sweep import modal_sweep, onset_airspeed_kt
     v = onset_airspeed_kt(cfg, "roll-yaw coupled", modal_sweep(cfg, np.arange(0.0, 150.0 + 1e-9, 5.0)))
@@ -99,16 +113,13 @@ def ach_cut(cfg: Config, airspeed_kt: float, on_s: float = ACH_ON_S, after_s: fl
     ach = ach_settings(cfg, "lagged-roll", on_s=on_s)
     r = simulate_closed_loop(cfg, AirspeedSchedule(kt_to_fps(airspeed_kt)), on_s + after_s, ControllerSet(ach=ach),
                              perturb=ACH_PERTURB)
-
-    def amp(name, t0, t1):
-        m = (r.t_s >= t0) & (r.t_s < t1)
-        return float(rad_to_deg(0.5 * np.ptp(r.output(name)[m])))
     out = {"airspeed_kt": airspeed_kt, "gains": (ach.k_ft_per_rad, ach.zeta, ach.omega_rad_s),
            "y_cmd_max_ft": float(np.max(np.abs(r.output("y_cmd_ft")))), "travel_limit_ft": ach.travel_limit_ft,
            "y_cmd_before_on_ft": float(np.max(np.abs(r.output("y_cmd_ft")[r.t_s < on_s])))}
     for q in ("psi", "phi"):
-        before, earlier = amp(f"{q}_rad", on_s - 10, on_s), amp(f"{q}_rad", on_s - 20, on_s - 10)
-        after = amp(f"{q}_rad", on_s + after_s - 10, on_s + after_s)
+        before = amplitude_deg(r, f"{q}_rad", on_s - 10, on_s)
+        earlier = amplitude_deg(r, f"{q}_rad", on_s - 20, on_s - 10)
+        after = amplitude_deg(r, f"{q}_rad", on_s + after_s - 10, on_s + after_s)
         out[q] = {"earlier_deg": earlier, "before_deg": before, "after_deg": after,
                   "cut": 1.0 - after / before if before > 0 else float("nan")}
     return out
@@ -142,10 +153,7 @@ def conex_4k_ordering(rows_2k: dict[float, dict], rows_4k: dict[float, dict]) ->
 
 def coherence_at_lateral_pendulum(cfg: Config, spec: dict, sweep_s: float = 200.0) -> HeldOut:
     from .freqresp import frequency_response
-    sweep_in = HookInput("sweep", start_s=5.0, amplitude_ft=0.3, sweep_omega_start_rad_s=0.3,
-                         sweep_omega_end_rad_s=12.0, sweep_duration_s=sweep_s)
-    run = simulate_tunnel(cfg.replace({"sim.sample_rate_hz": 50.0}), AirspeedSchedule(kt_to_fps(91.0)),
-                          sweep_s + 10.0, sweep_in)
+    run = sweep_run_91kt(cfg, sweep_s)
     frf = frequency_response(run.t_s, run.output("y_cmd_ft"), run.output("phi_rad"))
     near = (frf.omega_rad_s > 1.2) & (frf.omega_rad_s < 1.6)
     coh = float(np.mean(frf.coherence[near]))
@@ -156,13 +164,12 @@ def coherence_at_lateral_pendulum(cfg: Config, spec: dict, sweep_s: float = 200.
 LCO_SPEEDS_KT = (30.0, 40.0, 50.0, 65.0, 80.0, 91.0, 100.0, 105.0)
 
 
-def held_out_checks(cfg: Config, cfg_4k: Config, split: dict, lco_speeds_kt=LCO_SPEEDS_KT,
-                    quick: bool = False) -> tuple[list[HeldOut], dict]:
+def held_out_checks(cfg: Config, cfg_4k: Config, split: dict, quick: bool = False) -> tuple[list[HeldOut], dict]:
     """Every ``[held_out]`` check of ``split`` (the parsed split file) on the 2K model ``cfg`` and the 4K model
     ``cfg_4k`` (same aerodynamic and cable values). Returns the checks and the LCO rows (for the plot)."""
     h = split["held_out"]
     duration, window = (120.0, 30.0) if quick else (200.0, 40.0)
-    speeds = sorted(set(lco_speeds_kt) | {80.0, 100.0})
+    speeds = sorted(set(LCO_SPEEDS_KT) | {80.0, 100.0})
     rows = {v: lco_run(cfg, v, duration, window) for v in speeds}
     rows_4k = {v: lco_run(cfg_4k, v, duration, window) for v in (80.0, 100.0)}
     checks = [roll_yaw_onset(cfg, h["roll_yaw_onset_kt"]),

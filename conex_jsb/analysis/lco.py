@@ -7,6 +7,7 @@ runs at twice the lateral frequency; the minimum rear-cable tension and the frac
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import numpy as np
@@ -31,6 +32,13 @@ class LcoResult:
 
     def as_dict(self) -> dict:
         return {k: (list(v) if isinstance(v, tuple) else v) for k, v in self.__dict__.items()}
+
+
+def half_peak_to_peak(y: np.ndarray) -> float:
+    """The amplitude of an oscillation: half the peak-to-peak of the finite values of ``y``; NaN if none."""
+    y = np.asarray(y, dtype=float)
+    y = y[np.isfinite(y)]
+    return float(0.5 * np.ptp(y)) if y.size else math.nan
 
 
 def _dominant_frequency(t, y):

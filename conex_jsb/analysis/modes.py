@@ -161,18 +161,14 @@ def participation(a: np.ndarray):
     return vals, vecs, pf / pf.sum(axis=1, keepdims=True)
 
 
-def modes(lin: LinearModel, oscillatory_only: bool = False) -> list[Mode]:
+def modes(lin: LinearModel) -> list[Mode]:
     """All modes (one per complex pair, upper half plane), sorted by frequency, highest first."""
     a, _, c, _ = lin.abcd
     vals, vecs, pf = participation(a)
-    paper_rows = PAPER_ROWS
     jac, e = lift_point_jacobian(lin)
     ratios = stretch_ratios(jac, e, vecs)
-    keep = vals.imag >= -1e-9
-    if oscillatory_only:
-        keep &= np.abs(vals.imag) >= 1e-9
-    cols = np.nonzero(keep)[0]
-    y = (c[paper_rows] @ vecs[:, cols]) / normalisation(lin)[:, None]   # (20, modes)
+    cols = np.nonzero(vals.imag >= -1e-9)[0]
+    y = (c[PAPER_ROWS] @ vecs[:, cols]) / normalisation(lin)[:, None]   # (20, modes)
     mag = np.abs(y)
     total = mag.sum(axis=0)
     weights_all = (mag / np.where(total > 0, total, 1.0)).T.tolist()
@@ -194,6 +190,9 @@ def modes(lin: LinearModel, oscillatory_only: bool = False) -> list[Mode]:
     return out
 
 
+_ORDINALS = {2: "2nd", 3: "3rd"}
+
+
 def _number_repeats(ms: list[Mode]) -> None:
     """Repeated names get ordinal prefixes in order of decreasing frequency, as the paper's '2nd longitudinal'."""
     seen: dict[str, int] = {}
@@ -201,11 +200,7 @@ def _number_repeats(ms: list[Mode]) -> None:
         k = seen.get(m.name, 0) + 1
         seen[m.name] = k
         if k > 1:
-            m.name = f"{_ordinal(k)} {m.name}"
-
-
-def _ordinal(k: int) -> str:
-    return {2: "2nd", 3: "3rd"}.get(k, f"{k}th")
+            m.name = f"{_ORDINALS.get(k, f'{k}th')} {m.name}"
 
 
 def find_mode(ms: list[Mode], name: str) -> Mode:

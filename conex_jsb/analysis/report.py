@@ -13,12 +13,8 @@ import numpy as np
 
 from .. import __version__
 from ..config import Config, load_config
-from ..sim.inputs import AirspeedSchedule, HookInput
-from ..sim.job import channels_by_quantity
-from ..sim.run import simulate_tunnel
-from ..units import deg_to_rad, kt_to_fps
 from .freqresp import cifer_cost, frequency_response, model_response
-from .lco import lco_analysis
+from .heldout import PRINTED_EQ5_DT_S, held_out_checks, lco_run, printed_eq5, sweep_run_91kt
 from ..load.linearize import linearize
 from .modes import find_mode, modes
 from .plots import plot_eigenvectors, plot_frf, plot_locus, plot_lco, plot_trim
@@ -121,12 +117,7 @@ def compute(cfg: Config, out_dir: Path, quick: bool = False) -> tuple[list[Row],
     # Fig. 8: nonlinear LCO runs
     speeds = [40.0, 65.0, 80.0, 100.0] if quick else [30.0, 40.0, 50.0, 65.0, 80.0, 91.0, 100.0, 105.0]
     duration, window = (100.0, 30.0) if quick else (200.0, 40.0)
-    lco_cfg = cfg.replace({"sim.sample_rate_hz": 50.0})
-    lco_rows = []
-    for v in speeds:
-        run = simulate_tunnel(lco_cfg, AirspeedSchedule(kt_to_fps(v)), duration, perturb={"psi_rad": deg_to_rad(3)})
-        res = lco_analysis(run.t_s, channels_by_quantity(run), window)
-        lco_rows.append({"airspeed_kt": v, **res.as_dict()})
+    lco_rows = [lco_run(cfg, v, duration, window) for v in speeds]
     plot_lco(lco_rows, fig_dir / "fig08_lco.png")
     facts["lco"] = lco_rows
     by_v = {r["airspeed_kt"]: r for r in lco_rows}
@@ -151,9 +142,7 @@ def compute(cfg: Config, out_dir: Path, quick: bool = False) -> tuple[list[Row],
                     f"(ratio {r78['pitch_to_lateral_frequency_ratio']:.2f})", "", ""))
 
     # Fig. 13: frequency responses at 91 kt
-    sweep_in = HookInput("sweep", start_s=5.0, amplitude_ft=0.3, sweep_omega_start_rad_s=0.3,
-                         sweep_omega_end_rad_s=12.0, sweep_duration_s=120.0 if quick else 200.0)
-    run = simulate_tunnel(lco_cfg, AirspeedSchedule(kt_to_fps(91.0)), sweep_in.sweep_duration_s + 10.0, sweep_in)
+    run = sweep_run_91kt(cfg, 120.0 if quick else 200.0)
     for out_name in ("phi_rad", "psi_rad"):
         frf = frequency_response(run.t_s, run.output("y_cmd_ft"), run.output(out_name))
         hm = model_response(lin91.sys, out_name, frf.omega_rad_s)
@@ -200,10 +189,9 @@ def _fmt(v, digits: int = 3) -> str:
 def compute_calibration(cal: dict, out_dir: Path, quick: bool = False) -> dict:
     """Each target and held-out number on the reference presets (before), the defaults (after) and the defaults
     with eq. (5) as printed (printed; MODEL.md: offered for comparison)."""
-    from .calibrate import Target, measure
-    from .heldout import held_out_checks, printed_eq5
-    from .plots import plot_lco
-    targets = [Target(r["target"], r["paper"], r["tolerance"], *_target_fields(r["target"])) for r in cal["targets"]]
+    from .calibrate import measure, parse_targets
+    targets = parse_targets({r["target"]: {"paper": r["paper"], "tolerance": r["tolerance"]}
+                             for r in cal["targets"]}).targets
     cfgs = {"before": (load_config("conex-2k-reference"), load_config("conex-4k-reference")),
             "after": (load_config("conex-2k"), load_config("conex-4k")),
             "printed": (printed_eq5(load_config("conex-2k")), printed_eq5(load_config("conex-4k")))}
@@ -218,17 +206,6 @@ def compute_calibration(cal: dict, out_dir: Path, quick: bool = False) -> dict:
              band_rad_s=(cal["held_out"]["lco_frequency_rad_s"]["low"], cal["held_out"]["lco_frequency_rad_s"]["high"]),
              rows_4k=out["lco"]["after"]["lco_4k"])
     return out
-
-
-def printed_dt_s() -> float:
-    from .heldout import PRINTED_EQ5_DT_S
-    return PRINTED_EQ5_DT_S
-
-
-def _target_fields(name: str):
-    from .calibrate import parse_targets
-    t = parse_targets({name: {"paper": 1.0, "tolerance": 1.0}}).targets[0]
-    return t.mode, t.airspeed_kt, t.part
 
 
 def render_calibration(cal: dict, measured: dict) -> str:
@@ -290,7 +267,7 @@ def render_calibration(cal: dict, measured: dict) -> str:
     if printed:
         lines += ["", "The last column: the defaults with `aero.unsteady_yaw.scaling = \"printed\"` (the paper's eq. 5 as "
                   "printed, MODEL.md's comparison option; its targets' cost in the calibration was indistinguishable), "
-                  f"run with a {1000 * printed_dt_s():.0f} ms step: its filter has a fast real pole (about -770 1/s at "
+                  f"run with a {1000 * PRINTED_EQ5_DT_S:.0f} ms step: its filter has a fast real pole (about -770 1/s at "
                   "80 kt) that the default 10 ms step cannot integrate."]
     lines += ["", "![LCO against airspeed](figures/calibration_lco.png)", ""]
     if cal.get("front"):
@@ -322,7 +299,7 @@ def _replace_block(text: str, begin: str, end: str, block: str, after: str | Non
     return "\n".join(lines[:at] + ["", block.rstrip("\n"), ""] + lines[at:])
 
 
-def write_report(cfg: Config, out_dir: Path, quick: bool = False, calibration: bool = True) -> Path:
+def write_report(cfg: Config, out_dir: Path, quick: bool = False) -> Path:
     """Write the isolated-load block for ``cfg`` and, when ``out_dir`` holds ``calibration.json``, the
     calibration block (targets and held-out checks on the reference presets and the defaults)."""
     import json
@@ -333,7 +310,7 @@ def write_report(cfg: Config, out_dir: Path, quick: bool = False, calibration: b
     text = path.read_text() if path.exists() else "# Paper comparison\n\n"
     text = _replace_block(text, BEGIN, END, block)
     cal_path = out_dir / CALIBRATION_FILE
-    if calibration and cal_path.exists():
+    if cal_path.exists():
         cal = json.loads(cal_path.read_text())
         text = _replace_block(text, CAL_BEGIN, CAL_END,
                               render_calibration(cal, compute_calibration(cal, out_dir, quick)), after=END)

@@ -74,12 +74,26 @@ def _clip(v: float, lo: float, hi: float) -> float:
     return lo if v < lo else hi if v > hi else v
 
 
-def _active(t_s: float, on_s: float, off_s: float | None) -> bool:
-    return t_s >= on_s - 1e-9 and (off_s is None or t_s < off_s - 1e-9)
+class _Switched:
+    """A block on and off by its settings' ``on_s``/``off_s`` (``enabled`` None) or engaged by hand (True/False)."""
+
+    enabled: bool | None = None
+    _on = False
+
+    @property
+    def engaged(self) -> bool:
+        """On at the next step (by hand) or at the last one (by the times)."""
+        return self._on if self.enabled is None else self.enabled
+
+    def _switch(self, t_s: float) -> bool:
+        s = self.settings
+        if self.enabled is not None:
+            return self.enabled
+        return t_s >= s.on_s - 1e-9 and (s.off_s is None or t_s < s.off_s - 1e-9)
 
 
 # ------------------------------------------------------------------------------------------------------
-class LaggedFeedbackACH:
+class LaggedFeedbackACH(_Switched):
     """The active cargo hook: ``Y_cmd = -C(s) m``, ``C`` eq. (6), ``m`` = ``settings.measurement``.
 
     Negative feedback, as the paper's root locus and margins (``1 + C P = 0``) imply; with MODEL.md's signs
@@ -97,14 +111,7 @@ class LaggedFeedbackACH:
         self.settings = settings
         self.filter = DiscreteLTI(ach_tf(settings), dt_s)
         self.y_cmd_ft = 0.0
-        self.enabled: bool | None = None     # None: on/off by the settings' times; True/False: engaged by hand
-        self._on = False
         self._last = {"u": 0.0, "raw": 0.0}
-
-    @property
-    def engaged(self) -> bool:
-        """On at the next step (by hand) or at the last one (by the times)."""
-        return self._on if self.enabled is None else self.enabled
 
     def retune(self, settings: AchSettings) -> None:
         """New gains or limits from the next step on. The filter is re-discretized; its state is kept when
@@ -128,7 +135,7 @@ class LaggedFeedbackACH:
         if abs(dt_s - self.filter.dt_s) > 1e-12 * max(1.0, dt_s):
             self.filter, self._on = DiscreteLTI(self.filter.tf_c, dt_s), False  # re-discretize at the new rate
         u = float(measurements[s.measurement])
-        on = _active(float(measurements["t_s"]), s.on_s, s.off_s) if self.enabled is None else self.enabled
+        on = self._switch(float(measurements["t_s"]))
         raw = 0.0
         if on:
             if not self._on:
@@ -150,7 +157,7 @@ class LaggedFeedbackACH:
                 "ach_y_cmd_ft": self.y_cmd_ft}
 
 
-class CableLengthController:
+class CableLengthController(_Switched):
     """Paper Fig. 22: ``e = tau_fwd - tau_rear`` (lb, or g), low-pass ``1/(tau s + 1)``, PI, and the rear
     cables' unstretched length ``L = L_ref - (KP e_f + KI int e_f)`` within [min, max] at the winch rate.
 
@@ -171,13 +178,7 @@ class CableLengthController:
         self.integral_ft = 0.0
         self._e_prev: float | None = None
         self._started = False
-        self.enabled: bool | None = None     # None: on/off by the settings' times; True/False: engaged by hand
-        self._on = False
         self._last = {"e": 0.0, "ef": 0.0}
-
-    @property
-    def engaged(self) -> bool:
-        return self._on if self.enabled is None else self.enabled
 
     def retune(self, settings: CableLengthSettings) -> None:
         """New gains or limits from the next step on; the integral is kept (it is a length, ft). A new
@@ -202,7 +203,7 @@ class CableLengthController:
             self._started = True
         ef = self.lowpass.output(e)
         self.lowpass.x = self.lowpass.next_state(e)
-        on = _active(float(measurements["t_s"]), s.on_s, s.off_s) if self.enabled is None else self.enabled
+        on = self._switch(float(measurements["t_s"]))
         if on:
             if not self._on:
                 self.integral_ft, self._e_prev = 0.0, ef

@@ -48,8 +48,7 @@ AUTOPILOT_PIDS = (
      "heading_integral_per_s"),
 )
 AP_STATES = tuple(p[0] for p in AUTOPILOT_PIDS)
-AC_OUTPUTS = AC_STATES
-OUTPUTS = tuple(LOAD_OUTPUTS) + AC_OUTPUTS
+OUTPUTS = tuple(LOAD_OUTPUTS) + AC_STATES       # the aircraft's outputs are its states
 _EULER_RATES = ("velocities/phidot-rad_sec", "velocities/thetadot-rad_sec", "velocities/psidot-rad_sec")
 AC_REL_STEP = 1e-2     # aircraft perturbation as a fraction of AC_SCALES (JSBSim's IC round trip is ~1e-12)
 
@@ -192,7 +191,6 @@ class _Evaluator:
 
     def __call__(self, ac: np.ndarray, x_load: np.ndarray, y_cmd_ft: float):
         """(ac actually set, X_dot over ac + load, outputs (N_OUTPUTS of the load), autopilot errors)."""
-        from conex_jsb.frames import dcm_l_to_e  # noqa: F401  (frames already loaded by the coupling)
         f, load = self.fdm, self.load
         ac_set = self.set_aircraft(ac)
         hs = load.hook_state()

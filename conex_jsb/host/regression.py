@@ -19,6 +19,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from conex_jsb.analysis.lco import half_peak_to_peak as amplitude
 from conex_jsb.config import Config, load_config
 from conex_jsb.load.model import OUTPUT_NAMES
 from conex_jsb.sim.inputs import AirspeedSchedule
@@ -52,11 +53,6 @@ def dominant_frequency_radps(t_s: np.ndarray, y: np.ndarray) -> float:
         return float("nan")
     tc = t_s[i] - z[i] * (t_s[i + 1] - t_s[i]) / (z[i + 1] - z[i])
     return float(2.0 * math.pi * (len(tc) - 1) / (tc[-1] - tc[0]))
-
-
-def amplitude(y: np.ndarray) -> float:
-    """Half the peak-to-peak."""
-    return float(0.5 * (np.max(y) - np.min(y)))
 
 
 def compare(airspeed_kt: float, duration_s: float, perturb: dict[str, float] | None = None,

@@ -30,7 +30,8 @@ import numpy as np
 
 from conex_jsb.config import Config
 from conex_jsb.errors import TrimError
-from conex_jsb.host.regression import amplitude, dominant_frequency_radps
+from conex_jsb.analysis.lco import half_peak_to_peak as amplitude
+from conex_jsb.host.regression import dominant_frequency_radps
 from conex_jsb.outfile import check_output, json_safe
 from conex_jsb.runfile import atomic_write
 from conex_jsb.units import deg_to_rad, rad_to_deg

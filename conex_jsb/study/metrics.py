@@ -9,16 +9,12 @@ import math
 
 import numpy as np
 
+from ..analysis.lco import half_peak_to_peak
 from ..units import DEG_PER_RAD, fps_to_kt
 
 # The channels a time-domain run records for its metrics (OUTPUT_NAMES of conex_jsb.load.model).
 CHANNELS = ("airspeed_fps", "psi_rad", "phi_rad", "T1_lb", "T2_lb", "T3_lb", "T4_lb", "tau_fwd_g", "tau_rear_g")
 _C = {n: i for i, n in enumerate(CHANNELS)}
-
-
-def half_peak_to_peak(y: np.ndarray) -> float:
-    y = y[np.isfinite(y)]
-    return float(0.5 * np.ptp(y)) if y.size else math.nan
 
 
 def time_metrics(t_s: np.ndarray, rec: np.ndarray, metrics: dict) -> dict[str, float]:

@@ -1,34 +1,10 @@
 """Study files: schema, validation and expansion into cases.
 
-A study is a TOML file (see docs/studies.md)::
-
-    [study]
-    name = "2k-clearance"
-    kind = "tunnel"              # tunnel | modal | flight
-    load = "conex-2k"            # load preset of the base configuration
-    config = "base.toml"         # optional partial configuration, relative to the study file
-    seed = 7                     # seeds the Monte Carlo draws
-    samples = 50                 # Monte Carlo draws per grid point (default 1)
-    batch_size = 16              # runs per task
-
-    [base]                       # overrides of the configuration, same schema as --config
-    cable.model = "table"
-
-    [run]                        # what one run does (keys depend on the kind)
-    duration_s = 60
-    airspeed_kt = 78
-    perturb = { psi_deg = 3 }
-
-    [grid]                       # every combination of these values
-    "load.weight_lb" = [2400, 4000]
-    "run.airspeed_kt" = [60, 80, 100]
-
-    [random]                     # Monte Carlo: one draw per sample from each distribution
-    "aero.cd_y" = { dist = "normal", mean = 1.05, std = 0.05 }
-
-    [metrics]
-    keep = ["lco_amplitude_deg", "min_rear_tension_lb", "peak_hook_force_g"]
-    window_s = 20
+A study is a TOML file with the sections ``[study]`` (name, kind ``tunnel | modal | flight``, load preset,
+optional partial configuration, seed, samples, batch size), ``[base]`` (configuration overrides), ``[run]``
+(what one run does: the keys of :data:`RUN_FIELDS` for its kind), ``[grid]`` (every combination of these
+values), ``[random]`` (Monte Carlo distributions, :data:`DISTRIBUTIONS`) and ``[metrics]``; docs/studies.md
+shows an annotated example. The schema below (conex_jsb.schema fields) is the reference for keys and defaults.
 
 A swept key is a configuration key (``section.key``, validated against the configuration schema), ``load``
 (the preset), ``run.KEY`` (a run setting) or ``run.perturb.NAME_UNIT`` (an initial perturbation). Every
@@ -136,10 +112,6 @@ DEFAULT_METRICS = {
 }
 # Columns every result row carries (effective values, whether swept or not), for the envelope plots.
 EFFECTIVE = ("weight_lb", "cable_length_ft", "airspeed_kt")
-
-
-def _check_field(where: str, key: str, value: Any, f: Field) -> Any:
-    return check(f"{where}.{key}" if where else key, value, f, cls=StudyError)
 
 
 def _check_table(where: str, table: Any, fields: Mapping[str, Field]) -> dict[str, Any]:
@@ -303,7 +275,7 @@ def _check_param_value(study_kind: str, key: str, target: str, name: str, value:
         if value not in LOAD_PRESETS:
             check(f"{where}.load", value, STUDY_FIELDS["load"], cls=StudyError)
     elif target == "run":
-        _check_field("run", name, value, RUN_FIELDS[study_kind][name])
+        check(f"run.{name}", value, RUN_FIELDS[study_kind][name], cls=StudyError)
     elif target == "perturb":
         check(f"{where}.{key}", value, Field("number"), cls=StudyError)
         _check_perturbation(name, value, f"{where}: key '{key}'")
