@@ -99,7 +99,7 @@ def run_config(run):
 
 def _cmd_freqresp(args) -> int:
     from ..runfile import read_run
-    from .freqresp import cifer_cost, frequency_response, model_response
+    from .freqresp import FrequencyResponse, cifer_cost, frequency_response, model_response
     from ..load.linearize import linearize
     from .plots import plot_frf
     _check_plot(args)
@@ -124,7 +124,6 @@ def _cmd_freqresp(args) -> int:
         out["model_phase_deg"] = np.unwrap(np.angle(model_h)) * DEG_PER_RAD
         out["cifer_cost_J"] = cifer_cost(frf, model_h)
     if args.plot:
-        from ..analysis.freqresp import FrequencyResponse
         plot_frf(FrequencyResponse(frf.omega_rad_s, frf.h * factor, frf.coherence),
                  None if model_h is None else model_h * factor, args.plot, f"{args.output} / {args.input}",
                  f"{y_unit}/{u_unit}")

@@ -171,12 +171,8 @@ class ControllerSet:
         return self.ach is not None or self.cable_length is not None
 
     def describe(self) -> dict:
-        out: dict = {}
-        if self.ach is not None:
-            out["ach"] = _settings_dict(self.ach)
-        if self.cable_length is not None:
-            out["cable_length"] = _settings_dict(self.cable_length)
-        return out
+        return {k: _settings_dict(s) for k, s in (("ach", self.ach), ("cable_length", self.cable_length))
+                if s is not None}
 
     def blocks(self, dt_s: float, cfg: Config):
         """Fresh controller blocks for a run of step ``dt_s`` (python-control: imported on use)."""
