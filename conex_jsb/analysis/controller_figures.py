@@ -15,6 +15,7 @@ from ..sim.inputs import AirspeedSchedule
 from ..units import kt_to_fps, rad_to_deg
 from ..control.settings import ach_settings, cable_length_settings
 from .heldout import amplitude_deg
+from .plots import pyplot, save_figure
 
 OMEGA_RAISED_150KT_RAD_S = 4.0   # the paper's "slightly raised" lag frequency is not given; our choice
 
@@ -40,9 +41,7 @@ def case_91kt(cfg, duration_s=150.0, on_s=90.0, schedule=None):
 
 
 def main(argv=None) -> int:
-    import matplotlib
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
+    plt = pyplot()
     from ..control.schedule import design_schedule
     out = Path((argv or sys.argv[1:] or ["docs"])[0])
     cfg = load_config("conex-2k")
@@ -65,8 +64,7 @@ def main(argv=None) -> int:
         a.axvline(40, color="k", ls=":", lw=0.8)
         a.axvline(100, color="k", ls="--", lw=0.8)
     fig.suptitle("2K CONEX at 150 kt: cable-length control on at 40 s, ACH (omega 4.0) on at 100 s")
-    fig.tight_layout()
-    fig.savefig(out / "controllers_150kt.png", dpi=110)
+    save_figure(fig, out / "controllers_150kt.png")
     for t0 in (30, 90, 150):
         print(f"150 kt [{t0}-{t0 + 10}] s: psi {amplitude_deg(r, 'psi_rad', t0, t0 + 10):.2f} deg, "
               f"phi {amplitude_deg(r, 'phi_rad', t0, t0 + 10):.2f} deg, "
@@ -85,8 +83,7 @@ def main(argv=None) -> int:
     ax[0].legend(loc="upper right")
     ax[2].set_xlabel("t, s")
     fig.suptitle("2K CONEX at 91 kt: lagged-roll ACH on at 90 s")
-    fig.tight_layout()
-    fig.savefig(out / "controllers_91kt.png", dpi=110)
+    save_figure(fig, out / "controllers_91kt.png")
     return 0
 
 

@@ -9,7 +9,8 @@ import numpy as np
 from ..units import deg_to_rad, rad_to_deg
 
 
-def _plt():
+def pyplot():
+    """matplotlib's pyplot on the Agg backend (files only, no display), imported on use."""
     import matplotlib
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
@@ -18,7 +19,7 @@ def _plt():
 
 def plot_trim(records: list[dict], path: str | Path, slack_kt: float | None = None) -> Path:
     """Fig. 6: hook force magnitudes, direction angles and load attitude against airspeed."""
-    plt = _plt()
+    plt = pyplot()
     v = [r["airspeed_kt"] for r in records]
     fig, ax = plt.subplots(4, 1, figsize=(7, 10), sharex=True)
     ax[0].plot(v, [r["tau_fwd_g"] for r in records], label="tau_F")
@@ -40,7 +41,7 @@ def plot_trim(records: list[dict], path: str | Path, slack_kt: float | None = No
         a.legend(loc="best", fontsize=8)
         a.grid(True, alpha=0.3)
     ax[0].set_title("Trim of the isolated load (cf. paper Fig. 6)")
-    return _save(fig, path)
+    return save_figure(fig, path)
 
 
 def plot_lco(rows: list[dict], path: str | Path, reference_rows: list[dict] | None = None,
@@ -49,7 +50,7 @@ def plot_lco(rows: list[dict], path: str | Path, reference_rows: list[dict] | No
     """Fig. 8: LCO amplitudes of the Euler angles and the LCO frequency against airspeed, with the paper's
     80 and 100 kt tunnel points (with the aim as error bars when given) and its frequency band; optionally the
     reference model's runs (dashed) and the 4K's points."""
-    plt = _plt()
+    plt = pyplot()
     v = [r["airspeed_kt"] for r in rows]
     fig, ax = plt.subplots(2, 1, figsize=(7, 6), sharex=True)
     colours = {"psi": "C0", "phi": "C1", "theta": "C2"}
@@ -77,12 +78,12 @@ def plot_lco(rows: list[dict], path: str | Path, reference_rows: list[dict] | No
         a.legend(fontsize=7)
         a.grid(True, alpha=0.3)
     ax[0].set_title("LCO amplitude and frequency (cf. paper Fig. 8)")
-    return _save(fig, path)
+    return save_figure(fig, path)
 
 
 def plot_frf(frf, model_h: np.ndarray | None, path: str | Path, title: str, unit: str) -> Path:
     """Fig. 13: magnitude, phase and coherence of an estimated response, with the linear model's overlaid."""
-    plt = _plt()
+    plt = pyplot()
     fig, ax = plt.subplots(3, 1, figsize=(7, 8), sharex=True)
     w = frf.omega_rad_s
     ax[0].semilogx(w, frf.magnitude_db, label="from time data")
@@ -100,12 +101,12 @@ def plot_frf(frf, model_h: np.ndarray | None, path: str | Path, title: str, unit
     for a in ax:
         a.grid(True, which="both", alpha=0.3)
     ax[0].legend(fontsize=8)
-    return _save(fig, path)
+    return save_figure(fig, path)
 
 
 def plot_locus(table: dict, path: str | Path, slack_kt: float | None) -> Path:
     """Fig. 15: eigenvalues against airspeed, before and after rear-cable slack."""
-    plt = _plt()
+    plt = pyplot()
     fig, ax = plt.subplots(1, 2, figsize=(12, 5), sharey=True, layout="constrained")
     for name, rows in sorted(table.items()):
         a = np.array(rows)
@@ -120,12 +121,12 @@ def plot_locus(table: dict, path: str | Path, slack_kt: float | None) -> Path:
         ax[k].grid(True, alpha=0.3)
     ax[0].set_ylabel("imag, rad/s")
     fig.colorbar(sc, ax=ax, label="airspeed, kt")
-    return _save(fig, path)
+    return save_figure(fig, path)
 
 
 def plot_eigenvectors(modes: list, path: str | Path, min_share: float = 0.05) -> Path:
     """Fig. 14: each mode's normalised eigenvector as arrows in the complex plane, longest = 1."""
-    plt = _plt()
+    plt = pyplot()
     fig, axes = plt.subplots(1, len(modes), figsize=(5 * len(modes), 5), subplot_kw={"projection": "polar"},
                              layout="constrained")
     axes = np.atleast_1d(axes)
@@ -138,10 +139,11 @@ def plot_eigenvectors(modes: list, path: str | Path, min_share: float = 0.05) ->
                 ax.text(th, w / wmax * 1.08, name, fontsize=7)
         ax.set_rmax(1.2)
         ax.set_title(f"{m.name}\n{m.real_rad_s:.3f} {m.imag_rad_s:+.2f}j rad/s", fontsize=9)
-    return _save(fig, path)
+    return save_figure(fig, path)
 
 
-def _save(fig, path) -> Path:
+def save_figure(fig, path) -> Path:
+    """Write ``fig`` to ``path`` (folders made; tight layout unless it has a layout engine), 110 dpi; close it."""
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
     if fig.get_layout_engine() is None:

@@ -15,6 +15,7 @@ from typing import Callable, Sequence
 
 import numpy as np
 
+from conex_jsb.analysis.plots import pyplot, save_figure
 from conex_jsb.config import Config
 from conex_jsb.units import rad_to_deg
 
@@ -81,9 +82,7 @@ def schedule_toml(schedule, kind: str = "lagged-roll") -> str:
 
 def root_locus_figure(settings, model, path, gains_ft_per_rad=None):
     """Root locus of eq. (6) over K (zeta, omega of ``settings``) on the coupled plant, written to ``path``."""
-    import matplotlib
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
+    plt = pyplot()
     from conex_jsb.control.design import ach_plant, root_locus
     plant = ach_plant(model.design_sys, settings.measurement)
     gains = np.geomspace(0.5, 200.0, 120) if gains_ft_per_rad is None else np.asarray(gains_ft_per_rad)
@@ -106,17 +105,12 @@ def root_locus_figure(settings, model, path, gains_ft_per_rad=None):
                  f"(zeta = {settings.zeta:.2f}, omega = {settings.omega_rad_s:.2f} rad/s)", fontsize=10)
     fig.colorbar(sc, ax=ax, label="log10 K (ft/rad)")
     ax.legend(loc="upper left")
-    fig.tight_layout()
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
-    return path
+    return save_figure(fig, path)
 
 
 def bode_figure(settings, model, path, isolated_settings=None):
     """Bode plot of the loop L = C P at the model's airspeed, coupled plant beside the isolated load's."""
-    import matplotlib
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
+    plt = pyplot()
     from conex_jsb.control.design import ach_plant, loop_tf
     w = np.logspace(-1.5, 1.6, 600)
     fig, (a1, a2) = plt.subplots(2, 1, figsize=(7.5, 6.0), sharex=True)
@@ -136,7 +130,4 @@ def bode_figure(settings, model, path, isolated_settings=None):
     a1.set_title(f"ACH loop at {model.airspeed_kt:g} kt: K = {settings.k_ft_per_rad:.1f} ft/rad, "
                  f"zeta = {settings.zeta:.2f}, omega = {settings.omega_rad_s:.2f} rad/s", fontsize=10)
     a1.legend()
-    fig.tight_layout()
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
-    return path
+    return save_figure(fig, path)

@@ -31,6 +31,7 @@ import numpy as np
 from conex_jsb.config import Config
 from conex_jsb.errors import TrimError
 from conex_jsb.analysis.lco import half_peak_to_peak as amplitude
+from conex_jsb.analysis.plots import pyplot
 from conex_jsb.host.regression import dominant_frequency_radps
 from conex_jsb.outfile import check_output, json_safe
 from conex_jsb.runfile import atomic_write
@@ -354,10 +355,8 @@ MARKERS = ("o", "s", "^", "v")
 def plot(results: Sequence[SpeedResult], out_png: Path) -> Path:
     """The sweep's plots: one colour per mode, one line style per quantity (the legend of each panel), the
     failed speeds skipped and listed under the plots."""
-    import matplotlib
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
     from matplotlib.lines import Line2D
+    plt = pyplot()
 
     modes = by_mode(results)
     colors = {m: MODE_COLORS.get(m.removesuffix(" (ramp)"), f"C{i}") for i, m in enumerate(modes)}

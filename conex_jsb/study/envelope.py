@@ -17,6 +17,8 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
+from ..analysis.plots import pyplot
+
 MAX_PANELS = 6
 
 
@@ -48,9 +50,7 @@ def _lengths(df: pd.DataFrame) -> list[float]:
 
 def plot_study(results: str | Path | pd.DataFrame, out_dir: str | Path, threshold_deg: float = 1.0,
                title: str = "") -> list[Path]:
-    import matplotlib
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
+    plt = pyplot()
 
     df = pd.read_parquet(results) if not isinstance(results, pd.DataFrame) else results.copy()
     out = Path(out_dir)
