@@ -304,12 +304,9 @@ def ballasted_load(base: Mapping[str, Any], ballast_lb: float, thickness_ft: flo
     ixx, iyy, izz = base["inertia_slug_ft2"]
     h2 = thickness_ft ** 2
     return {"weight_lb": base["weight_lb"] + ballast_lb, "cg_below_centre_ft": zc,
-            "inertia_slug_ft2": [ixx + mb * (width_ft ** 2 + h2) / _PLATE + shift,
-                                 iyy + mb * (length_ft ** 2 + h2) / _PLATE + shift,
-                                 izz + mb * (length_ft ** 2 + width_ft ** 2) / _PLATE]}
-
-
-_PLATE = 12.0     # a uniform rectangular block about its centre: I = m (a^2 + b^2) / 12 (not inches per foot)
+            "inertia_slug_ft2": [ixx + mb * (width_ft ** 2 + h2) / 12.0 + shift,
+                                 iyy + mb * (length_ft ** 2 + h2) / 12.0 + shift,
+                                 izz + mb * (length_ft ** 2 + width_ft ** 2) / 12.0]}
 
 
 def power_curve_tension_lb(strain_pct, tension_at_ref_lb: float, reference_strain_pct: float,
