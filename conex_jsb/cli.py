@@ -59,16 +59,13 @@ def _cmd_tunnel(args) -> int:
     job = TunnelJob(cfg, args.airspeed, args.duration, args.airspeed_end, hook_input, perturb,
                     controllers=controllers_from_args(args, cfg))
     bar, progress = progress_bar(args.duration, not args.no_progress and args.duration >= 30)
-    from .telemetry.cli import TelemetryError, telemetry_session
+    from .telemetry.cli import telemetry_session
     meta = {"config": cfg.to_dict(), "load_name": cfg.load_name, "mode": "tunnel"}
     try:
         with telemetry_session(args, cfg, meta) as tel, \
                 (bar or contextlib.nullcontext()):
             result = run_tunnel_job(job, args.out, progress, on_rows=tel.chunk if tel else None,
                                     on_control_step=tel.control_step if tel else None)
-    except TelemetryError as err:
-        print(f"conex-jsb tunnel: error: {err}", file=sys.stderr)
-        return 2
     except SimulationDiverged as err:
         print(f"conex-jsb tunnel: {err}\nconex-jsb tunnel: what was recorded is in {args.out}", file=sys.stderr)
         if args.json:

@@ -127,7 +127,7 @@ def _run_fly(args: argparse.Namespace) -> int:
     from ..analysis.summary import run_summary
     from ..cliutil import emit_json, perturbations, say
     from conex_jsb.outfile import check_output
-    from conex_jsb.telemetry.cli import TelemetryError, telemetry_session
+    from conex_jsb.telemetry.cli import telemetry_session
 
     cfg, controllers = _setup(args)
     perturb = perturbations(args.perturb)
@@ -142,9 +142,6 @@ def _run_fly(args: argparse.Namespace) -> int:
     try:
         with telemetry_session(args, cfg, meta) as tel:     # opened once the trim succeeded
             path = fly(args.airspeed, args.duration, args.out, cfg, controllers, args.n_sub, perturb, tel, loop)
-    except TelemetryError as err:
-        print(f"conex-jsb fly: error: {err}", file=sys.stderr)
-        return 2
     except FlightDiverged as err:
         print(f"conex-jsb fly: {err}", file=sys.stderr)
         path, status = err.path, "diverged"

@@ -4,14 +4,8 @@ aircraft folder, for the coupling (SlungLoad) to use.
 The shipped aircraft files stay where pip put them. :func:`with_hooks` writes a wrapper aircraft folder in
 a work folder of your choice: the shipped aircraft's XML with two BODY-frame ``<force>``s added to its
 ``<external_reactions>`` (created if absent), and symbolic links to the aircraft's other files; JSBSim's
-engine and systems paths point at the package's own ``engine`` and ``systems`` folders. Then::
-
-    fdm = with_hooks("737", tmp_dir, hooks_struct_in={"hook_fwd": (x1, 0, z), "hook_aft": (x2, 0, z)})
-    ...set initial conditions, fdm.jsbsim_trim()... (or trimmed_with_load, which does all of it)
-    load = SlungLoad.attach(fdm, hooks=("hook_fwd", "hook_aft"))
-    for _ in range(n):
-        load.step()
-        fdm.run()
+engine and systems paths point at the package's own ``engine`` and ``systems`` folders. Then trim it
+(:func:`trimmed_with_load` does all of it), attach ``SlungLoad`` to the two hooks and step both.
 
 A user's own folder (``DIR/NAME/NAME.xml`` declaring the two hook forces itself) is loaded as it is by
 :func:`load_folder`; :func:`trim_with_load` trims either kind with the load hanging in its equilibrium.
