@@ -76,15 +76,6 @@ def controllers_from_args(args: argparse.Namespace, cfg):
 
 
 # ------------------------------------------------------------------------------------------------------
-def _fmt_poles(poles, damping) -> list[str]:
-    out = []
-    for (re, im), z in zip(poles, damping):
-        if im < 0:
-            continue
-        out.append(f"  {re:9.4f} {'+-' if im > 0 else '  '} {abs(im):7.4f}j   zeta = {z:7.4f}")
-    return out
-
-
 def print_analysis(a, header: str) -> None:
     print(header)
     print(f"gain margin  {a.gain_margin_db:8.2f} dB  at {a.gain_margin_freq_rad_s:.3f} rad/s (python-control's pick; "
@@ -95,6 +86,8 @@ def print_analysis(a, header: str) -> None:
     for p, w in zip(a.all_phase_margins_deg, a.all_phase_margin_freqs_rad_s):
         print(f"  gain crossover  {w:7.3f} rad/s: phase margin {p:8.2f} deg")
     print(f"closed loop {'stable' if a.stable else 'UNSTABLE'}; minimum damping ratio {a.min_damping_ratio:.4f}")
-    print("\n".join(_fmt_poles(a.closed_loop_poles, a.closed_loop_damping)))
+    for (re, im), z in zip(a.closed_loop_poles, a.closed_loop_damping):
+        if im >= 0:                                  # one line per conjugate pair
+            print(f"  {re:9.4f} {'+-' if im > 0 else '  '} {abs(im):7.4f}j   zeta = {z:7.4f}")
     for note in a.notes:
         print(f"note: {note}")

@@ -24,6 +24,7 @@ Outputs: the isolated model's (conex_jsb.load.linearize.OUTPUTS) followed by the
 from __future__ import annotations
 
 import math
+from collections import Counter
 from dataclasses import dataclass, field
 from functools import cached_property
 
@@ -370,13 +371,10 @@ def coupled_modes(lm: CoupledLinearModel) -> list[CoupledMode]:
             name = "aircraft " + "-".join(words)
         out.append(CoupledMode(name, owner, lam, share, top))
     out.sort(key=lambda m: -m.frequency_rad_s)
-    seen: dict[str, int] = {}
-    for m in out:
-        seen[m.name] = seen.get(m.name, 0) + 1
-    count: dict[str, int] = {}
-    for m in out:
+    seen, count = Counter(m.name for m in out), Counter()
+    for m in out:                                    # repeated names numbered (1), (2), ...
         if seen[m.name] > 1:
-            count[m.name] = count.get(m.name, 0) + 1
+            count[m.name] += 1
             m.name = f"{m.name} ({count[m.name]})"
     return out
 

@@ -34,12 +34,6 @@ def _row(study: Study, case: Case, status: str, error: str = "", t_fail_s: float
     return row
 
 
-def _prepare(study: Study, case: Case):
-    """(cfg, run settings) or raises ConfigError/ValueError for a bad combination."""
-    cfg = study.case_config(case)
-    return cfg, study.case_run(case)
-
-
 def _perturbations(run: dict) -> dict[str, float]:
     from ..cliutil import perturbations
     return perturbations(f"{name}={value}" for name, value in run.get("perturb", {}).items())
@@ -68,7 +62,7 @@ def run_tunnel_cases(study: Study, cases: list[Case], threads: int | None = 1) -
     groups: dict[tuple, list] = defaultdict(list)
     for case in cases:
         try:
-            cfg, run = _prepare(study, case)
+            cfg, run = study.case_config(case), study.case_run(case)
         except (ConfigError, ValueError) as err:
             rows[case.case_id] = _row(study, case, "error", str(err))
             continue
@@ -135,7 +129,7 @@ def run_tunnel_one_by_one(study: Study, case: Case) -> dict:
     from ..sim.run import SimulationDiverged, simulate_tunnel
     t0 = time.perf_counter()
     try:
-        cfg, run = _prepare(study, case)
+        cfg, run = study.case_config(case), study.case_run(case)
         cfg = cfg.replace({"sim.sample_rate_hz": run["sample_rate_hz"]})
         end = None if run["airspeed_end_kt"] is None else kt_to_fps(run["airspeed_end_kt"])
         sched = AirspeedSchedule(kt_to_fps(run["airspeed_kt"]), end, run["ramp_start_s"], run["ramp_end_s"])
@@ -156,7 +150,7 @@ def run_tunnel_one_by_one(study: Study, case: Case) -> dict:
 def run_modal_case(study: Study, case: Case) -> dict:
     t0 = time.perf_counter()
     try:
-        cfg, run = _prepare(study, case)
+        cfg, run = study.case_config(case), study.case_run(case)
     except (ConfigError, ValueError) as err:
         return _row(study, case, "error", str(err))
     try:
@@ -174,7 +168,7 @@ def run_flight_case(study: Study, case: Case) -> dict:
     """The load under the JSBSim CH-47 host, trimmed and held by the autopilot (conex_jsb.host.flight)."""
     t0 = time.perf_counter()
     try:
-        cfg, run = _prepare(study, case)
+        cfg, run = study.case_config(case), study.case_run(case)
         perturb = _perturbations(run)
     except (ConfigError, ValueError) as err:
         return _row(study, case, "error", str(err))
