@@ -1,8 +1,6 @@
 """Where the chunks of a run are cut changes nothing: one row at a time (``write``, a chunk of one row) and
 chunks of any length make the same MCAP bytes per channel and the same MAVLink picks (the sinks' state
 across chunks: sequence numbers, rates, the helicopter's once a second, events)."""
-import time
-
 import numpy as np
 import pytest
 
@@ -73,19 +71,19 @@ def test_mavlink_chunks_pick_the_rows_write_would():
         if chunked:
             cols = _columns(samples)
             items = [it for lo in range(0, len(samples), 50)
-                     for it in sink._pick({k: v[lo:lo + 50] for k, v in cols.items()}, 0.0)]
+                     for it in sink._pick({k: v[lo:lo + 50] for k, v in cols.items()})]
         else:
-            items = [it for s in samples for it in sink._pick(one_row(s), 0.0)]
-        picks.append([(i[0], sorted(i[1]), i[2]["t_s"]) if i[0] == "sample" else i for i in items])
+            items = [it for s in samples for it in sink._pick(one_row(s))]
+        picks.append([(i[0], i[1], i[2]["t_s"], i[2]["slack_mask"]) if i[0] == "sample" else i for i in items])
     assert picks[0] == picks[1]
-    assert sum(1 for q in picks[0] if q[0] == "sample") == 151       # 50 Hz over 3 s, both ends
+    att = [q for q in picks[0] if q[:2] == ("sample", ["ATTITUDE"])]
+    assert len(att) == 151 and att[-1][3] == 0b0011                   # 50 Hz over 3 s, both ends; 1, 2 slack
+    assert sum(1 for q in picks[0] if q[:2] == ("sample", ["VFR_HUD"])) == 31
     assert [q[3] for q in picks[0] if q[0] == "event"] == ["ACH on", "cable 1 slack", "cable 2 slack"]
 
 
-def test_throttled_mavlink_sends_a_chunk_at_most_once_per_message():
+def test_throttled_mavlink_keeps_each_rates_newest_row():
     sink = MavlinkSink("udpout:127.0.0.1:9", load_settings().mavlink)
-    now = time.monotonic()
-    items = sink._pick(_columns(synthetic_run(1.0)), now)
-    items += sink._pick(_columns(synthetic_run(1.0)[1:]), now)       # same wall-clock instant
-    samples = [i for i in items if i[0] == "sample"]
-    assert len(samples) == 1 and samples[0][2]["t_s"] == 1.0     # the newest row
+    items = sink._pick(_columns(synthetic_run(1.0)))
+    rates = [i for i in items if i[0] == "rate"]
+    assert len(rates) == len(sink._rates) and {i[2]["t_s"] for i in rates} == {1.0}     # the newest row

@@ -56,11 +56,13 @@ def test_running_simulation_to_monitor_and_receiver_stopped_mid_run(tmp_path):
     assert sim.returncode == 0, err
     assert re.search(r"wrote \S+sim.csv \(1201 samples\)", out), out
     assert t_first is not None and received_at_stop >= 25
-    # Unthrottled, 12 s of 100 Hz samples in 2 s of wall clock would be ~600 Hz on the
-    # wire. The sender thread can bunch a few queued messages when the machine is
-    # busy (CI measured 83 Hz over the first 25), so the bound is 2x the setting.
+    # Unthrottled, 12 s of 100 Hz samples in 2 s of wall clock would be ~600 Hz on the wire. Throttled, the
+    # sender sends a message once per slot of a 20 ms wall-clock grid (a late send may catch up by less than
+    # a slot), so n >= 50 arrivals span at least (n - 2) slots: at most 50 * 49 / 48 = 51 Hz; the monitor (a
+    # thread of this busy process) may read the first arrivals up to 0.1 s late, which shortens the span it
+    # measures: 49 / 0.86 s = 57 Hz. Hence 60.
     rate = mon.receiver.rates_hz()["CONEX_LOAD_STATE"]
-    assert 20 < rate < 100, f"{rate:.1f} Hz on the wire; 50 Hz configured"
+    assert 20 < rate < 60, f"{rate:.1f} Hz on the wire; 50 Hz configured"
     assert mon.receiver.stats.bad == 0 and mon.receiver.stats.lost == 0
     # 12 s at 6x real time is 2 s of streaming (first message to the end of the process): the vanished
     # receiver did not slow it

@@ -78,7 +78,7 @@ def test_standard_messages_reach_a_common_dialect_receiver(udp_port):
     assert gpi.lat / 1e7 == pytest.approx(cfg.origin_lat_deg, abs=1e-4)
     assert gpi.alt / 1000 == pytest.approx((cfg.origin_alt_ft - 19.0) * 0.3048, abs=0.01)
     names = {m.name for m in by["NAMED_VALUE_FLOAT"]}
-    assert names == {n for n, col in NAMED_VALUES.items() if col in samples[0]}
+    assert names == {n for n in NAMED_VALUES if n in samples[0]}
     assert all(len(n) <= 10 for n in names)
     nv = next(m for m in by["NAMED_VALUE_FLOAT"] if m.name == "T3_lb")
     assert nv.value == pytest.approx(520.0)
