@@ -2,9 +2,8 @@
 
 * ``add_telemetry_args(parser)``: ``--mavlink [URL]``, ``--mavlink-signing-key FILE``, ``--mcap FILE``,
   ``--realtime FACTOR``, ``--foxglove [HOST:PORT]`` on ``tunnel``, ``fly`` and ``sweep``;
-* ``sinks_from_args(args, cfg)``: the sinks those options ask for;
-* ``add_monitor_parser(subparsers)``: ``conex-jsb monitor``;
-* ``add_log_parser(subparsers)``: ``conex-jsb log recover|export|info``.
+* ``telemetry_session(args, cfg, meta)``: the outputs those options ask for, around one run;
+* ``add_monitor_parser(subparsers)``: ``conex-jsb monitor``; ``add_log_parser(subparsers)``: ``conex-jsb log``.
 
 Each registered subcommand sets ``func`` (``args.func(args) -> int``).
 """
@@ -28,7 +27,8 @@ DEFAULT_LIVE = "127.0.0.1:8765"
 def add_telemetry_args(parser: argparse.ArgumentParser) -> None:
     g = parser.add_argument_group("telemetry")
     g.add_argument("--mavlink", metavar="URL", nargs="?", const=DEFAULT_TARGET, default=None,
-                   help=f"stream MAVLink 2 to URL (pymavlink form; default {DEFAULT_TARGET})")
+                   help=f"stream MAVLink 2 to URL (pymavlink form; default {DEFAULT_TARGET}); a ground station "
+                        "can read and set the controllers' parameters (with --realtime)")
     g.add_argument("--mavlink-signing-key", metavar="FILE", default=None,
                    help="sign MAVLink with the 32-byte key in FILE (raw or 64 hex digits)")
     g.add_argument("--mcap", metavar="FILE", default=None, help="log the run to FILE (MCAP, for Foxglove)")
@@ -41,23 +41,21 @@ def add_telemetry_args(parser: argparse.ArgumentParser) -> None:
 
 def sinks_from_args(args: argparse.Namespace, cfg: Any = None, suffix: str | None = None,
                     settings: Any = None) -> list:
-    """The telemetry sinks ``args`` asks for, configured from ``cfg``'s
-    ``telemetry`` section (presets/telemetry.toml when absent). ``suffix``
-    (e.g. "_60kt" in a sweep) is inserted before the MCAP file's extension."""
+    """The telemetry sinks ``args`` asks for, configured from ``cfg``'s ``telemetry`` section (the presets'
+    when absent). ``suffix`` (e.g. "_60kt" in a sweep) is inserted before the MCAP file's extension."""
     settings = settings or load_settings(cfg)
     from ..outfile import check_output
 
     sinks: list = []
-    live = getattr(args, "foxglove", None)
+    mcap, live = getattr(args, "mcap", None), getattr(args, "foxglove", None)
     if live and not getattr(args, "realtime", None):
         raise ValueError(f"--foxglove {live} needs --realtime FACTOR: an unpaced run is over before a viewer sees it")
-    if getattr(args, "mcap", None) or live:
+    if mcap or live:
         from .mcap.writer import McapSink  # imported on use: a run without telemetry loads neither
         path = None
-        if getattr(args, "mcap", None):
-            path = Path(args.mcap)
-            if suffix:
-                path = path.with_name(path.stem + suffix + path.suffix)
+        if mcap:
+            path = Path(mcap)
+            path = path.with_name(path.stem + (suffix or "") + path.suffix)
             check_output(path, "--mcap")          # a missing folder is an error, never created
         if live:
             from .mcap.live import LiveServer, parse_address
@@ -85,36 +83,25 @@ def telemetry_session(args: argparse.Namespace, cfg: Any, meta: Mapping[str, Any
             ... tel.chunk(t_s, outputs) after each simulated chunk (or tel.sink.write(sample)) ...
             ... tel.event(t_s, "divergence", text) ...
 
-    The log is closed (and MAVLink stopped) however the block ends, so a
-    diverged run keeps what was recorded. Bad options raise TelemetryError. The outputs are written from
-    one writer thread (feed.py)."""
-    try:
-        settings = load_settings(cfg)
-    except (TelemetryConfigError, ValueError) as exc:
-        raise TelemetryError(str(exc)) from exc
+    The outputs are written from one writer thread (feed.py) and closed however the block ends, so a
+    diverged run keeps what was recorded. Bad options raise TelemetryError."""
     if not (getattr(args, "mcap", None) or getattr(args, "mavlink", None) or getattr(args, "foxglove", None)):
         yield None              # no telemetry asked for: its writers are neither imported nor set up
         return
     from .feed import Feeder
-    from .mavlink.streamer import SigningKeyError
 
     try:
+        settings = load_settings(cfg)
         sinks = sinks_from_args(args, cfg, suffix, settings)
-    except (SigningKeyError, TelemetryConfigError, ValueError, OSError, RuntimeError) as exc:
-        raise TelemetryError(str(exc)) from exc
-    if not sinks:
-        yield None
-        return
+        feeder = Feeder(sinks, realtime_factor=getattr(args, "realtime", None), writer=settings.writer)
+        feeder.open(dict(meta or {}))
+    except (TelemetryConfigError, ValueError, OSError, RuntimeError) as exc:   # SigningKeyError is a ValueError
+        raise TelemetryError(str(exc) if not isinstance(exc, OSError) else
+                             f"cannot open the telemetry outputs: {exc}") from exc
     if getattr(args, "mavlink", None) and getattr(args, "realtime", None) is None:
         print("warning: --mavlink without --realtime: the run is not paced, so a ground station receives the "
               "messages in bursts as fast as the simulation makes them (one set per simulated chunk of a tunnel "
-              "run); add --realtime 1 to watch it live", file=sys.stderr)
-    feeder = Feeder(sinks, realtime_factor=getattr(args, "realtime", None), writer=settings.writer)
-    try:
-        feeder.open(dict(meta or {}))
-    except OSError as exc:
-        feeder.close()
-        raise TelemetryError(f"cannot open the telemetry outputs: {exc}") from exc
+              "run) and cannot set parameters; add --realtime 1 to watch it live", file=sys.stderr)
     try:
         yield feeder
     except BaseException as exc:
@@ -128,9 +115,20 @@ def telemetry_session(args: argparse.Namespace, cfg: Any, meta: Mapping[str, Any
             print(f"telemetry: {e}", file=sys.stderr)
 
 
-# -- monitor ------------------------------------------------------------------
+def _guarded(command: str, fn) -> Any:
+    """``args.func`` that runs ``fn(args)`` and turns a bad input (OSError, ValueError) into one line, exit 2."""
+    def run(args) -> int:
+        try:
+            return fn(args)
+        except (OSError, ValueError) as exc:
+            print(f"conex-jsb {command}: error: {exc}", file=sys.stderr)
+            return 2
+    return run
 
-def add_monitor_arguments(p: argparse.ArgumentParser) -> None:
+
+def add_monitor_parser(subparsers) -> argparse.ArgumentParser:
+    p = subparsers.add_parser("monitor", help="ground-station monitor: live table, alarms, MCAP recording",
+                              description="Receive a run's MAVLink stream, show it live, raise alarms.")
     p.add_argument("--listen", metavar="URL", default=None,
                    help="where to receive (pymavlink form; default udpin:127.0.0.1:14550)")
     p.add_argument("--mcap", metavar="FILE", default=None, help="record what arrives to FILE (MCAP)")
@@ -141,31 +139,21 @@ def add_monitor_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--config", type=Path, default=None, metavar="FILE.toml",
                    help="partial configuration whose [telemetry.monitor] values (alarm thresholds, table rate) "
                         "override the preset's")
-    p.set_defaults(func=run_monitor)
-
-
-def add_monitor_parser(subparsers) -> argparse.ArgumentParser:
-    p = subparsers.add_parser("monitor", help="ground-station monitor: live table, alarms, MCAP recording",
-                              description="Receive a run's MAVLink stream, show it live, raise alarms.")
-    add_monitor_arguments(p)
+    p.set_defaults(func=_guarded("monitor", _monitor))
     return p
 
 
-def run_monitor(args: argparse.Namespace) -> int:
-    from .mavlink.streamer import SigningKeyError, read_signing_key
-    from .monitor import GroundMonitor
-
+def _monitor(args: argparse.Namespace) -> int:
     from ..config import load_config
     from ..outfile import check_output
-    try:
-        if args.mcap:
-            check_output(args.mcap, "--mcap")
-        cfg = load_config(config_file=args.config) if getattr(args, "config", None) else None
-        key = read_signing_key(args.signing_key) if args.signing_key else None
-        mon = GroundMonitor(load_settings(cfg).monitor, mcap_path=args.mcap, signing_key=key)
-    except (SigningKeyError, TelemetryConfigError, OSError) as exc:
-        print(f"conex-jsb monitor: error: {exc}", file=sys.stderr)
-        return 2
+    from .mavlink.streamer import read_signing_key
+    from .monitor import GroundMonitor
+
+    if args.mcap:
+        check_output(args.mcap, "--mcap")
+    cfg = load_config(config_file=args.config) if args.config else None
+    key = read_signing_key(args.signing_key) if args.signing_key else None
+    mon = GroundMonitor(load_settings(cfg).monitor, mcap_path=args.mcap, signing_key=key)
     mon.run(args.listen, duration_s=args.duration_s, show=not args.no_table)
     st = mon.receiver.stats
     print(f"received {st.good} good, {st.bad} bad, {st.lost} lost ({100 * st.loss_fraction:.2f} %), "
@@ -176,23 +164,21 @@ def run_monitor(args: argparse.Namespace) -> int:
     return 0
 
 
-# -- log ------------------------------------------------------------------------
-
 def add_log_parser(subparsers) -> argparse.ArgumentParser:
     p = subparsers.add_parser("log", help="MCAP logs: recover a truncated one, export to CSV, summarise")
     sub = p.add_subparsers(dest="log_command", required=True)
     r = sub.add_parser("recover", help="salvage every complete record of a damaged log")
     r.add_argument("broken")
     r.add_argument("fixed")
-    r.set_defaults(func=_log_recover)
+    r.set_defaults(func=_guarded("log recover", _log_recover))
     e = sub.add_parser("export", help="a log as the measured-run CSV + TOML sidecar (MODEL.md)")
     e.add_argument("log")
     e.add_argument("--out", required=True, metavar="CSV")
     e.add_argument("--description", default=None)
-    e.set_defaults(func=_log_export)
+    e.set_defaults(func=_guarded("log export", _log_export))
     i = sub.add_parser("info", help="channels and message counts; says where a log is damaged")
     i.add_argument("log")
-    i.set_defaults(func=_log_info)
+    i.set_defaults(func=_guarded("log info", _log_info))
     return p
 
 
@@ -201,9 +187,8 @@ def _log_recover(args) -> int:
 
     try:
         rep = recover(args.broken, args.fixed)
-    except (McapLogError, OSError) as exc:
-        print(f"conex-jsb log recover: {exc}", file=sys.stderr)
-        return 2
+    except McapLogError as exc:          # not a log at all
+        raise ValueError(str(exc)) from exc
     print(f"{args.fixed}: {rep.messages} messages on {rep.channels} channels recovered"
           + (f"; {rep.dropped_bytes} bytes dropped ({rep.problem})" if rep.problem else "; the log was intact"))
     return 0
@@ -212,11 +197,7 @@ def _log_recover(args) -> int:
 def _log_export(args) -> int:
     from .mcap.export import export
 
-    try:
-        out = export(args.log, args.out, args.description)
-    except (ValueError, OSError) as exc:
-        print(f"conex-jsb log export: {exc}", file=sys.stderr)
-        return 2
+    out = export(args.log, args.out, args.description)
     print(f"{args.out}: {out['rows']} rows, columns {','.join(out['columns'])}; sidecar {out['sidecar']}")
     if out["problem"]:
         print(f"warning: {out['problem']}", file=sys.stderr)
@@ -226,27 +207,9 @@ def _log_export(args) -> int:
 def _log_info(args) -> int:
     from .mcap.reader import load_log
 
-    try:
-        c = load_log(args.log)
-    except OSError as exc:
-        print(f"conex-jsb log info: {exc}", file=sys.stderr)
-        return 2
+    c = load_log(args.log)
     for cid, ch in sorted(c.channels.items()):
         sch = c.schemas.get(ch.schema_id)
         print(f"{ch.topic:28s} {sch.name if sch else '-':28s} {c.count(ch.topic):8d}")
     print("complete" if c.complete else f"DAMAGED: {c.problem}")
     return 0 if c.complete else 1
-
-
-def main(argv: list[str] | None = None) -> int:
-    """Standalone entry (``python -m conex_jsb.telemetry.cli``): monitor and log."""
-    ap = argparse.ArgumentParser(prog="conex-jsb")
-    sub = ap.add_subparsers(dest="command", required=True)
-    add_monitor_parser(sub)
-    add_log_parser(sub)
-    args = ap.parse_args(argv)
-    return args.func(args)
-
-
-if __name__ == "__main__":
-    sys.exit(main())

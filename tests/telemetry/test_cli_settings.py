@@ -52,7 +52,7 @@ def test_settings_reject_bad_values_clearly():
 
 
 def run_cli(*argv):
-    return subprocess.run([sys.executable, "-m", "conex_jsb.telemetry.cli", *argv], capture_output=True,
+    return subprocess.run([sys.executable, "-m", "conex_jsb.cli", *argv], capture_output=True,
                           text=True, cwd=ROOT, timeout=60)
 
 
