@@ -8,7 +8,7 @@ import time
 import pytest
 from pymavlink import mavutil
 
-from conex_jsb.telemetry.mavlink import NAMED_VALUES, MavlinkSink, read_signing_key
+from conex_jsb.telemetry.mavlink.streamer import NAMED_VALUES, MavlinkSink, read_signing_key
 from conex_jsb.telemetry.mavlink.streamer import SigningKeyError, open_connection
 from conex_jsb.telemetry.settings import load_settings
 
