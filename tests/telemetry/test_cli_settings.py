@@ -34,7 +34,7 @@ def test_flags_make_sinks():
     assert sinks[0].path.name == "x_60kt.mcap"
     args = parser().parse_args(["tunnel", "--mavlink", "udpout:127.0.0.1:15000"])
     (s,) = sinks_from_args(args, {"telemetry": {"mavlink": {"rates_hz": {"ATTITUDE": 20.0}}}})
-    assert s.target == "udpout:127.0.0.1:15000" and dict(s._periods)["ATTITUDE"] == pytest.approx(0.05)
+    assert s.target == "udpout:127.0.0.1:15000" and any(r.period_s == pytest.approx(0.05) and "ATTITUDE" in r.names for r in s._rates)
     assert sinks_from_args(parser().parse_args(["tunnel"]), None) == []
 
 

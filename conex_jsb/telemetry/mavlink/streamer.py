@@ -1,17 +1,14 @@
 """MavlinkSink: stream the simulation as MAVLink 2 without ever waiting on the network.
 
-``write_columns`` (the simulation's or the telemetry writer's thread) only appends the chunk to a bounded
-deque. A daemon sender thread owns the socket and the encoder: it picks the rows each message needs, one
-every period of simulation time (``rates_hz``), and sends them. With ``throttle_wall_clock`` each message rate is also paced on the wire:
-a message holds its newest picked row, sent at most once per slot of a wall-clock grid of its period, so a
-busy moment never bunches queued messages and a run faster than real time never floods the ground station.
-Without it every picked row is queued (at most ``queue_depth`` messages; the oldest is dropped and counted)
-and sent at once. Events, STATUSTEXT and PARAM_VALUE always go through that queue.
-
-The sender also emits HEARTBEAT and SYS_STATUS at 1 Hz of wall time, reads what the ground station sends
-(non-blocking, at most ``RECV_BUDGET`` datagrams per pass, garbage counted in SYS_STATUS's ``errors_comm``)
-and answers the parameter protocol (params.py). Socket errors are swallowed by mavutil; a connection that
-cannot be opened is reported in ``stats.connect_error`` and the run goes on.
+``write_columns`` only appends the chunk to a bounded deque. A daemon sender thread owns the socket and the
+encoder: it picks the rows each message needs, one every period of simulation time (``rates_hz``). With
+``throttle_wall_clock`` each rate is also paced on the wire: it holds its newest picked row, sent once per slot
+of a wall-clock grid of its period, so a busy moment never bunches messages and a run faster than real time
+never floods the ground station. Without it every picked row is queued (``queue_depth`` messages; the oldest
+is dropped and counted) and sent at once. Events, STATUSTEXT and PARAM_VALUE always go through that queue.
+The sender also sends HEARTBEAT and SYS_STATUS at 1 Hz of wall time and answers the parameter protocol for
+the controllers (``control_step``, ``_answer``), reading at most ``RECV_BUDGET`` datagrams per pass (garbage
+counted in SYS_STATUS).
 """
 from __future__ import annotations
 
@@ -29,7 +26,6 @@ from ... import units
 from ...frames import dcm_l_to_e
 from ..settings import MavlinkSettings, load_settings
 from ..sink import CONTROLLER_COLUMNS, ColumnsSink, EventDetector, has_aircraft, is_refusal, slack_masks, value
-from .params import MAV_PARAM_TYPE_REAL32, ParamLink
 
 #: Columns mirrored as NAMED_VALUE_FLOAT under their own names (<= 10 characters).
 NAMED_VALUES = ("phi_deg", "theta_deg", "psi_deg", "tau_fwd_g", "tau_rear_g", "T1_lb", "T2_lb", "T3_lb", "T4_lb",
@@ -41,6 +37,8 @@ EARTH_RADIUS_FT = 6378137.0 * units.FT_PER_M
 MAV_TYPE_HELICOPTER, MAV_AUTOPILOT_GENERIC, MAV_STATE_ACTIVE = 4, 0, 4
 MAV_SEVERITY = {"divergence": 2, "slack": 4, "controller": 5, "param": 5}      # others: 6, info
 MAV_SEVERITY_WARNING = 4
+MAV_PARAM_TYPE_REAL32 = 9
+PARAM_REQUESTS = ("PARAM_REQUEST_LIST", "PARAM_REQUEST_READ", "PARAM_SET")
 RECV_BUDGET = 64            # datagrams read per pass of the sender loop (a flood cannot starve the sending)
 POLL_S = 0.02               # the sender loop's longest wait: how soon a ground station's request is read
 _SCHEMES = ("udpout", "udpin", "udpbcast", "udp", "tcp", "tcpin")
@@ -56,14 +54,9 @@ def read_signing_key(path: str | Path) -> bytes:
         raw = Path(path).read_bytes()
     except OSError as exc:
         raise SigningKeyError(f"cannot read signing key file {path}: {exc.strerror}") from exc
-    text = raw.decode("ascii", errors="replace").strip()
-    if len(raw) == 32:
-        return raw
-    try:
-        if len(text) == 64:
-            return bytes.fromhex(text)
-    except ValueError:
-        pass
+    digits = raw.strip()
+    if len(raw) == 32 or (len(digits) == 64 and all(c in b"0123456789abcdefABCDEF" for c in digits)):
+        return raw if len(raw) == 32 else bytes.fromhex(digits.decode())
     raise SigningKeyError(f"signing key file {path} holds {len(raw)} bytes; expected 32 raw bytes or 64 hex digits")
 
 
@@ -141,18 +134,15 @@ class MavlinkSink(ColumnsSink):
         self._thread: threading.Thread | None = None
         self._detector = EventDetector(s.slack_threshold_lb)
         self.stats = MavlinkStats()
-        self.params = ParamLink(s.system_id, s.component_id)
-
-    @property
-    def _periods(self) -> list[tuple[str, float]]:
-        """(message, period in s)."""
-        return [(name, r.period_s) for r in self._rates for name in r.names]
+        self._param_sets: collections.deque = collections.deque(maxlen=64)   # (name, value): station -> simulation
+        self._param_names: tuple[str, ...] | None = None                    # published by the simulation
+        self._param_values: dict[str, float] = {}
+        self._next_publish_s = 0.0
 
     def open(self, meta: Mapping[str, Any] | None = None) -> None:
-        """Import pymavlink and the dialect here (seconds on a busy machine: not in the sender thread, where
-        they would hold up the first messages of a paced run), start the sender."""
+        """Import pymavlink and the dialect (seconds on a busy machine: not in the sender thread, where they
+        would hold up a paced run's first messages), start the sender."""
         from pymavlink import mavutil  # noqa: F401
-
         self._messages = {n: getattr(_dialect(), f"MAVLink_{n.lower()}_message") for n in CONEX_MESSAGES}
         self._thread = threading.Thread(target=self._run, name="mavlink-sender", daemon=True)
         self._thread.start()
@@ -210,9 +200,26 @@ class MavlinkSink(ColumnsSink):
         self._enqueue(("event", t_s, kind, text))
 
     def control_step(self, t_s: float, parameters, log) -> None:
-        """Before a control step (simulation thread): apply the ground station's queued parameter sets
-        (``log(t_s, kind, text)`` records each, in the MCAP too) and echo them as PARAM_VALUE."""
-        self.params.control_step(t_s, parameters, log, lambda name: self._enqueue(("param_value", name)))
+        """Before a control step (simulation thread): publish the controllers' parameters (``parameters``:
+        control.params.ControllerParameters; every 0.1 s of simulation time, so an *_ENABLE also follows the
+        controllers' own on/off times), apply the ground station's queued PARAM_SETs (a refused one keeps the
+        old value), log each (``log(t_s, "param", text)``: MCAP event and STATUSTEXT), echo it as PARAM_VALUE."""
+        if self._param_names is None or t_s >= self._next_publish_s:
+            self._param_values, self._param_names = parameters.values(), tuple(parameters.names())
+            self._next_publish_s = t_s + 0.1
+        from ...control.params import ParameterError
+
+        while self._param_sets:
+            name, v = self._param_sets.popleft()
+            try:
+                old, new = parameters.set(name, v)
+                text = f"{name} = {new:g} (was {old:g})"
+            except ParameterError as exc:
+                text = str(exc)
+            self._param_values = parameters.values()
+            log(t_s, "param", text)
+            if name in self._param_values:
+                self._enqueue(("param_value", name))
 
     def close(self, timeout_s: float = 1.0) -> None:
         """Stop the sender; what it has not sent within ``timeout_s`` is dropped."""
@@ -274,9 +281,10 @@ class MavlinkSink(ColumnsSink):
                     for msg in self._encode(mav, name, item[2]):
                         self._send(mav, name, msg)
             elif item[0] == "param_value":
-                v, count, index = self.params.value_of(item[1])
-                self._send(mav, "PARAM_VALUE", mav.param_value_encode(item[1].encode(), v, MAV_PARAM_TYPE_REAL32,
-                                                                      count, index))
+                names = self._param_names
+                self._send(mav, "PARAM_VALUE", mav.param_value_encode(
+                    item[1].encode(), self._param_values[item[1]], MAV_PARAM_TYPE_REAL32, len(names),
+                    names.index(item[1])))
             else:       # a parameter event's text starts with the parameter's name: no kind prefix
                 _, _, kind, text = item
                 sev = MAV_SEVERITY_WARNING if is_refusal(kind, text) else MAV_SEVERITY.get(kind, 6)
@@ -291,8 +299,7 @@ class MavlinkSink(ColumnsSink):
         """No sensors, no battery (UINT16_MAX / -1: unknown); drop_rate_comm: messages the sender's queue
         dropped, in 0.01 % of those queued; errors_comm: undecodable datagrams received."""
         st = self.stats
-        total = sum(st.sent.values()) + st.dropped
-        drop = int(10000 * st.dropped / total) if total else 0
+        drop = int(10000 * st.dropped / max(1, sum(st.sent.values()) + st.dropped))
         return mav.sys_status_encode(0, 0, 0, 0, 65535, -1, -1, drop, min(st.bad_received, 65535), 0, 0, 0, 0)
 
     def _receive(self, mav) -> None:
@@ -302,7 +309,7 @@ class MavlinkSink(ColumnsSink):
                 data = self._conn.recv()
                 if not data:
                     return
-                msgs = mav.parse_buffer(bytes(data) if not isinstance(data, str) else data.encode()) or []
+                msgs = mav.parse_buffer(bytes(data)) or []
             except OSError:
                 return
             except Exception:              # robust parsing should not raise; whatever does is garbage
@@ -314,10 +321,26 @@ class MavlinkSink(ColumnsSink):
                     continue
                 self.stats.received[kind] += 1
                 try:
-                    self.params.receive(m, lambda name: self._send_item(mav, ("param_value", name)),
-                                        lambda sev, text: self._say(mav, sev, text))
+                    self._answer(mav, m)
                 except Exception:
                     self.stats.bad_received += 1
+
+    def _answer(self, mav, msg) -> None:
+        """PARAM_REQUEST_LIST and _READ answered with PARAM_VALUE from the values the simulation last
+        published; a PARAM_SET queued for the next control step. For another system or component: ignored."""
+        kind, names, s = msg.get_type(), self._param_names, self.settings
+        if kind not in PARAM_REQUESTS or getattr(msg, "target_system", 0) not in (0, s.system_id) \
+                or getattr(msg, "target_component", 0) not in (0, s.component_id):
+            return
+        if names is None:
+            self._say(mav, MAV_SEVERITY_WARNING, "no controller parameters: none flies yet")
+        elif kind == "PARAM_SET":
+            self._param_sets.append((str(msg.param_id), float(msg.param_value)))
+        else:
+            i = int(msg.param_index) if kind == "PARAM_REQUEST_READ" else -1
+            for name in names if kind == "PARAM_REQUEST_LIST" else [names[i] if 0 <= i < len(names) else msg.param_id]:
+                if name in self._param_values:
+                    self._send_item(mav, ("param_value", name))
 
     def _send(self, mav, name: str, msg) -> None:
         mav.send(msg)            # mavudp.write swallows socket errors; the socket never blocks
