@@ -1,12 +1,7 @@
-"""Command-line pieces of the telemetry, for conex_jsb/cli.py to wire in:
-
-* ``add_telemetry_args(parser)``: ``--mavlink [URL]``, ``--mavlink-signing-key FILE``, ``--mcap FILE``,
-  ``--realtime FACTOR``, ``--foxglove [HOST:PORT]`` on ``tunnel``, ``fly`` and ``sweep``;
-* ``telemetry_session(args, cfg, meta)``: the outputs those options ask for, around one run;
-* ``add_monitor_parser(subparsers)``: ``conex-jsb monitor``; ``add_log_parser(subparsers)``: ``conex-jsb log``.
-
-Each registered subcommand sets ``func`` (``args.func(args) -> int``).
-"""
+"""Command-line pieces of the telemetry, for conex_jsb/cli.py to wire in: ``add_telemetry_args`` (``--mavlink``,
+``--mcap``, ``--realtime``, ``--foxglove`` ... on ``tunnel``, ``fly`` and ``sweep``), ``telemetry_session`` (the
+outputs they ask for, around one run), ``add_monitor_parser`` (``conex-jsb monitor``) and ``add_log_parser``
+(``conex-jsb log``); each subcommand sets ``func`` (``args.func(args) -> int``)."""
 from __future__ import annotations
 
 import argparse
@@ -77,14 +72,9 @@ class TelemetryError(ValueError):
 @contextlib.contextmanager
 def telemetry_session(args: argparse.Namespace, cfg: Any, meta: Mapping[str, Any] | None = None,
                       suffix: str | None = None) -> Iterator["Feeder | None"]:
-    """The telemetry of one run, or None when no telemetry option was given::
-
-        with telemetry_session(args, cfg, {"config": cfg.to_dict(), "load_name": cfg.load_name}) as tel:
-            ... tel.chunk(t_s, outputs) after each simulated chunk (or tel.sink.write(sample)) ...
-            ... tel.event(t_s, "divergence", text) ...
-
-    The outputs are written from one writer thread (feed.py) and closed however the block ends, so a
-    diverged run keeps what was recorded. Bad options raise TelemetryError."""
+    """The telemetry of one run (a feed.Feeder: ``tel.chunk(t_s, outputs)`` after each simulated chunk,
+    ``tel.event(t_s, kind, text)``), or None when no telemetry option was given. The outputs are closed
+    however the block ends, so a diverged run keeps what was recorded. Bad options raise TelemetryError."""
     if not (getattr(args, "mcap", None) or getattr(args, "mavlink", None) or getattr(args, "foxglove", None)):
         yield None              # no telemetry asked for: its writers are neither imported nor set up
         return
@@ -96,8 +86,7 @@ def telemetry_session(args: argparse.Namespace, cfg: Any, meta: Mapping[str, Any
         feeder = Feeder(sinks, realtime_factor=getattr(args, "realtime", None), writer=settings.writer)
         feeder.open(dict(meta or {}))
     except (TelemetryConfigError, ValueError, OSError, RuntimeError) as exc:   # SigningKeyError is a ValueError
-        raise TelemetryError(str(exc) if not isinstance(exc, OSError) else
-                             f"cannot open the telemetry outputs: {exc}") from exc
+        raise TelemetryError(str(exc)) from exc
     if getattr(args, "mavlink", None) and getattr(args, "realtime", None) is None:
         print("warning: --mavlink without --realtime: the run is not paced, so a ground station receives the "
               "messages in bursts as fast as the simulation makes them (one set per simulated chunk of a tunnel "
@@ -167,18 +156,17 @@ def _monitor(args: argparse.Namespace) -> int:
 def add_log_parser(subparsers) -> argparse.ArgumentParser:
     p = subparsers.add_parser("log", help="MCAP logs: recover a truncated one, export to CSV, summarise")
     sub = p.add_subparsers(dest="log_command", required=True)
-    r = sub.add_parser("recover", help="salvage every complete record of a damaged log")
-    r.add_argument("broken")
-    r.add_argument("fixed")
-    r.set_defaults(func=_guarded("log recover", _log_recover))
-    e = sub.add_parser("export", help="a log as the measured-run CSV + TOML sidecar (MODEL.md)")
-    e.add_argument("log")
-    e.add_argument("--out", required=True, metavar="CSV")
-    e.add_argument("--description", default=None)
-    e.set_defaults(func=_guarded("log export", _log_export))
-    i = sub.add_parser("info", help="channels and message counts; says where a log is damaged")
-    i.add_argument("log")
-    i.set_defaults(func=_guarded("log info", _log_info))
+    for name, fn, what, args in (
+            ("recover", _log_recover, "salvage every complete record of a damaged log", ("broken", "fixed")),
+            ("export", _log_export, "a log as the measured-run CSV + TOML sidecar (MODEL.md)", ("log",)),
+            ("info", _log_info, "channels and message counts; says where a log is damaged", ("log",))):
+        q = sub.add_parser(name, help=what)
+        for a in args:
+            q.add_argument(a)
+        if name == "export":
+            q.add_argument("--out", required=True, metavar="CSV")
+            q.add_argument("--description", default=None)
+        q.set_defaults(func=_guarded(f"log {name}", fn))
     return p
 
 

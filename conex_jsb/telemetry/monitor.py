@@ -20,14 +20,6 @@ from .mavlink.receiver import LinkReceiver
 from .mavlink.streamer import CONEX_MESSAGES, _dialect
 from .settings import MonitorSettings, load_settings
 
-#: Table rows: (label, columns).
-GROUPS = (("attitude", ("phi_deg", "theta_deg", "psi_deg", "p_dps", "q_dps", "r_dps")),
-          ("hooks", ("tau_fwd_g", "tau_rear_g", "theta_fwd_deg", "phi_fwd_deg", "theta_rear_deg", "phi_rear_deg",
-                     "y_hook_fwd_ft", "y_cmd_ft")),
-          ("cables", ("T1_lb", "T2_lb", "T3_lb", "T4_lb")),
-          ("controllers", ("ach_cmd_ft", "ach_on", "clc_dL_ft", "clc_on")))
-
-
 class GroundMonitor:
     """State, alarms and recording of the monitor. ``handle_datagram`` is the whole receive path; ``run``
     adds a mavutil socket and the live table."""
@@ -136,8 +128,8 @@ class GroundMonitor:
 
         v, st = self.values, self.receiver.stats
         t = Table("group", "values", title=f"conex-jsb monitor  t = {v.get('t_s', math.nan):.2f} s")
-        for label, keys in GROUPS:
-            t.add_row(label, "  ".join(f"{k} {v[k]:8.2f}" for k in keys if k in v))
+        for name, keys in self.fields.items():          # one row per conex message
+            t.add_row(name[6:].lower().replace("_", " "), "  ".join(f"{k} {v[k]:8.2f}" for k in keys if k in v))
         t.add_row("link", f"good {st.good}  bad {st.bad}  lost {st.lost} ({100 * st.loss_fraction:.1f} %)  "
                           f"dup {st.duplicates}  late {st.out_of_order}")
         t.add_row("rates Hz", "  ".join(f"{k} {r:.1f}" for k, r in sorted(self.receiver.rates_hz().items())))

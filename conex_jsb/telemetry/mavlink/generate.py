@@ -3,13 +3,10 @@
 The generated module ``conex_dialect.py`` is committed beside ``conex.xml``; a stamp file records the
 SHA-256 of the XML and the pymavlink version whose ``common.xml`` went into it.
 ``tests/telemetry/test_dialect.py`` regenerates it and fails when the XML and the committed module differ.
-
-    python -m conex_jsb.telemetry.mavlink.generate          # rewrite the module
-    python -m conex_jsb.telemetry.mavlink.generate --check  # exit 1 if out of date
+Rewrite both with ``python -m conex_jsb.telemetry.mavlink.generate``.
 """
 from __future__ import annotations
 
-import argparse
 import hashlib
 import json
 import shutil
@@ -49,14 +46,8 @@ def generate(output: Path, xml: Path = XML_PATH) -> str:
     return text
 
 
-def main(argv: list[str] | None = None) -> int:
-    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--check", action="store_true", help="only check; exit 1 when out of date")
-    if ap.parse_args(argv).check:
-        with tempfile.TemporaryDirectory() as tmp:
-            same = MODULE_PATH.exists() and MODULE_PATH.read_text() == generate(Path(tmp) / "conex_dialect.py")
-        print("up to date" if same else f"{MODULE_PATH} differs from mavgen's output of {XML_PATH}")
-        return 0 if same else 1
+def main() -> int:
+    """Rewrite the module and its stamp (``test_dialect`` checks them against mavgen's output)."""
     generate(MODULE_PATH)
     STAMP_PATH.write_text(json.dumps({"xml_sha256": xml_sha256(), "pymavlink_version": version("pymavlink")},
                                      indent=2) + "\n")

@@ -26,6 +26,7 @@ from ... import units
 from ...frames import dcm_l_to_e
 from ..settings import MavlinkSettings, load_settings
 from ..sink import CONTROLLER_COLUMNS, ColumnsSink, EventDetector, has_aircraft, is_refusal, slack_masks, value
+from .receiver import LinkReceiver
 
 #: Columns mirrored as NAMED_VALUE_FLOAT under their own names (<= 10 characters).
 NAMED_VALUES = ("phi_deg", "theta_deg", "psi_deg", "tau_fwd_g", "tau_rear_g", "T1_lb", "T2_lb", "T3_lb", "T4_lb",
@@ -98,8 +99,6 @@ class MavlinkStats:
     dropped: int = 0               # messages the full queue pushed out (SYS_STATUS drop_rate_comm)
     encode_errors: int = 0
     connect_error: str | None = None
-    received: collections.Counter = field(default_factory=collections.Counter)
-    bad_received: int = 0          # datagrams that are no MAVLink message, or fail the signature
 
 
 @dataclass
@@ -144,6 +143,7 @@ class MavlinkSink(ColumnsSink):
         would hold up a paced run's first messages), start the sender."""
         from pymavlink import mavutil  # noqa: F401
         self._messages = {n: getattr(_dialect(), f"MAVLink_{n.lower()}_message") for n in CONEX_MESSAGES}
+        self._rx = LinkReceiver(self.signing_key, allow_unsigned=True)     # what the ground station sends
         self._thread = threading.Thread(target=self._run, name="mavlink-sender", daemon=True)
         self._thread.start()
 
@@ -300,30 +300,23 @@ class MavlinkSink(ColumnsSink):
         dropped, in 0.01 % of those queued; errors_comm: undecodable datagrams received."""
         st = self.stats
         drop = int(10000 * st.dropped / max(1, sum(st.sent.values()) + st.dropped))
-        return mav.sys_status_encode(0, 0, 0, 0, 65535, -1, -1, drop, min(st.bad_received, 65535), 0, 0, 0, 0)
+        return mav.sys_status_encode(0, 0, 0, 0, 65535, -1, -1, drop, min(self._rx.stats.bad, 65535), 0, 0, 0, 0)
 
     def _receive(self, mav) -> None:
-        """Read what has arrived (non-blocking, at most RECV_BUDGET datagrams) and answer it."""
+        """Read what has arrived (non-blocking, at most RECV_BUDGET datagrams; the monitor's receive path counts
+        the garbage) and answer it."""
         for _ in range(RECV_BUDGET):
             try:
                 data = self._conn.recv()
-                if not data:
-                    return
-                msgs = mav.parse_buffer(bytes(data)) or []
             except OSError:
                 return
-            except Exception:              # robust parsing should not raise; whatever does is garbage
-                msgs = [None]
-            for m in msgs:
-                kind = m.get_type() if m is not None else "BAD_DATA"
-                if kind == "BAD_DATA" or kind.startswith("UNKNOWN_"):   # garbage can pass as an unknown id
-                    self.stats.bad_received += 1
-                    continue
-                self.stats.received[kind] += 1
+            if not data:
+                return
+            for m in self._rx.feed(bytes(data)):
                 try:
                     self._answer(mav, m)
                 except Exception:
-                    self.stats.bad_received += 1
+                    self._rx.stats.bad += 1
 
     def _answer(self, mav, msg) -> None:
         """PARAM_REQUEST_LIST and _READ answered with PARAM_VALUE from the values the simulation last
