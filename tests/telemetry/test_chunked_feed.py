@@ -63,18 +63,19 @@ def test_mcap_rate_setting_decimates_in_simulation_time(tmp_path):
 
 
 def test_mavlink_chunks_pick_the_rows_write_would():
-    st = load_settings(overrides={"mavlink": {"throttle_wall_clock": False}}).mavlink
+    st = load_settings(overrides={"mavlink": {"throttle_wall_clock": False, "queue_depth": 100000}}).mavlink
     samples = _samples()
     picks = []
     for chunked in (False, True):
         sink = MavlinkSink("udpout:127.0.0.1:9", st)     # never opened: what the sender would send
         if chunked:
             cols = _columns(samples)
-            items = [it for lo in range(0, len(samples), 50)
-                     for it in sink._pick({k: v[lo:lo + 50] for k, v in cols.items()})]
+            for lo in range(0, len(samples), 50):
+                sink._pick({k: v[lo:lo + 50] for k, v in cols.items()})
         else:
-            items = [it for s in samples for it in sink._pick(one_row(s))]
-        picks.append([(i[0], i[1], i[2]["t_s"], i[2]["slack_mask"]) if i[0] == "sample" else i for i in items])
+            for s in samples:
+                sink._pick(one_row(s))
+        picks.append([(i[0], i[1], i[2]["t_s"], i[2]["slack_mask"]) if i[0] == "sample" else i for i in sink._queue])
     assert picks[0] == picks[1]
     att = [q for q in picks[0] if q[:2] == ("sample", ["ATTITUDE"])]
     assert len(att) == 151 and att[-1][3] == 0b0011                   # 50 Hz over 3 s, both ends; 1, 2 slack
@@ -84,6 +85,6 @@ def test_mavlink_chunks_pick_the_rows_write_would():
 
 def test_throttled_mavlink_keeps_each_rates_newest_row():
     sink = MavlinkSink("udpout:127.0.0.1:9", load_settings().mavlink)
-    items = sink._pick(_columns(synthetic_run(1.0)))
-    rates = [i for i in items if i[0] == "rate"]
-    assert len(rates) == len(sink._rates) and {i[2]["t_s"] for i in rates} == {1.0}     # the newest row
+    sink._pick(_columns(synthetic_run(1.0)))
+    assert len(sink._newest) == len(sink._rates) and {r["t_s"] for r in sink._newest.values()} == {1.0}
+    assert not sink._queue                                           # no event in this chunk

@@ -16,8 +16,9 @@ import collections
 import math
 import threading
 import time
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from pathlib import Path
+from types import SimpleNamespace
 from typing import Any, Mapping
 
 import numpy as np
@@ -35,14 +36,10 @@ CONEX_MESSAGES = ("CONEX_LOAD_STATE", "CONEX_HOOK_FORCES", "CONEX_CABLE_TENSIONS
 M_PER_FT = 1.0 / units.FT_PER_M
 RAD_PER_DEG = 1.0 / units.DEG_PER_RAD
 EARTH_RADIUS_FT = 6378137.0 * units.FT_PER_M
-MAV_TYPE_HELICOPTER, MAV_AUTOPILOT_GENERIC, MAV_STATE_ACTIVE = 4, 0, 4
 MAV_SEVERITY = {"divergence": 2, "slack": 4, "controller": 5, "param": 5}      # others: 6, info
-MAV_SEVERITY_WARNING = 4
-MAV_PARAM_TYPE_REAL32 = 9
-PARAM_REQUESTS = ("PARAM_REQUEST_LIST", "PARAM_REQUEST_READ", "PARAM_SET")
+MAV_SEVERITY_WARNING, MAV_PARAM_TYPE_REAL32 = 4, 9
 RECV_BUDGET = 64            # datagrams read per pass of the sender loop (a flood cannot starve the sending)
 POLL_S = 0.02               # the sender loop's longest wait: how soon a ground station's request is read
-_SCHEMES = ("udpout", "udpin", "udpbcast", "udp", "tcp", "tcpin")
 
 
 class SigningKeyError(ValueError):
@@ -63,10 +60,11 @@ def read_signing_key(path: str | Path) -> bytes:
 
 def check_target(url: str) -> str:
     """A mavutil URL of the network kinds (SCHEME:HOST:PORT), checked without touching the network."""
+    schemes = ("udpout", "udpin", "udpbcast", "udp", "tcp", "tcpin")
     scheme, _, rest = url.partition(":")
     host, _, port = rest.rpartition(":")
-    if scheme not in _SCHEMES or not host or not port.isdigit() or not 0 < int(port) < 65536:
-        raise ValueError(f"MAVLink target {url!r}: expected SCHEME:HOST:PORT, a scheme of {', '.join(_SCHEMES)} and "
+    if scheme not in schemes or not host or not port.isdigit() or not 0 < int(port) < 65536:
+        raise ValueError(f"MAVLink target {url!r}: expected SCHEME:HOST:PORT, a scheme of {', '.join(schemes)} and "
                          f"a port 1..65535 (e.g. udpout:127.0.0.1:14550)")
     return url
 
@@ -91,14 +89,6 @@ def open_connection(url: str, system_id: int, component_id: int, signing_key: by
     if signing_key is not None:
         conn.setup_signing(signing_key, sign_outgoing=True, link_id=link_id, allow_unsigned_callback=lambda *_: True)
     return conn
-
-
-@dataclass
-class MavlinkStats:
-    sent: collections.Counter = field(default_factory=collections.Counter)
-    dropped: int = 0               # messages the full queue pushed out (SYS_STATUS drop_rate_comm)
-    encode_errors: int = 0
-    connect_error: str | None = None
 
 
 @dataclass
@@ -132,7 +122,8 @@ class MavlinkSink(ColumnsSink):
         self._wake, self._stop = threading.Event(), threading.Event()
         self._thread: threading.Thread | None = None
         self._detector = EventDetector(s.slack_threshold_lb)
-        self.stats = MavlinkStats()
+        # dropped: messages the full queue pushed out (SYS_STATUS drop_rate_comm)
+        self.stats = SimpleNamespace(sent=collections.Counter(), dropped=0, encode_errors=0, connect_error=None)
         self._param_sets: collections.deque = collections.deque(maxlen=64)   # (name, value): station -> simulation
         self._param_names: tuple[str, ...] | None = None                    # published by the simulation
         self._param_values: dict[str, float] = {}
@@ -164,37 +155,33 @@ class MavlinkSink(ColumnsSink):
         self._chunks.append(columns)
         self._wake.set()
 
-    def _pick(self, columns: Mapping[str, Any]) -> list[tuple]:
-        """In row order: ``("event", t_s, kind, text)`` and, per message due, ``("sample", [name], row)``
-        or, throttled, ``("rate", rate index, row)`` for each rate's newest due row only (it replaces the
-        rate's row not yet sent). Rows are due one period of simulation time apart; a row dict is built
-        only for the rows sent."""
-        t_col = columns.get("t_s")
-        if t_col is None or not len(t_col):
-            return []
-        tl = np.asarray(t_col, dtype=float).tolist()
-        throttle = self.settings.throttle_wall_clock
-        due: list[tuple[int, int]] = []
+    def _pick(self, columns: Mapping[str, Any]) -> None:
+        """The chunk's events and, per message due, its row, queued in row order; throttled, each rate's newest
+        due row is kept in ``_newest`` instead (replacing one not yet sent). Rows are due one period of
+        simulation time apart; a row dict is built only for the rows sent."""
+        tl = np.asarray(columns.get("t_s", ()), dtype=float).tolist()
+        throttle, due = self.settings.throttle_wall_clock, []
         for k, r in enumerate(self._rates):
-            thr, last, mine = r.period_s * 0.999999, r.last_t_s, []
+            mine = []
             for i, ti in enumerate(tl):
-                if ti - last >= thr:
-                    last = ti
+                if ti - r.last_t_s >= r.period_s * 0.999999:
+                    r.last_t_s = ti
                     mine.append(i)
-            r.last_t_s = last
             due += [(i, k) for i in (mine[-1:] if throttle else mine)]
         masks = slack_masks(columns, len(tl), self._detector.slack_threshold_lb)
-        out = [(i, "event", tl[i], kind, text) for i, kind, text in self._detector.chunk(columns, len(tl), masks)]
+        items = [(i, 0, ("event", tl[i], kind, text)) for i, kind, text in self._detector.chunk(columns, len(tl), masks)]
         if due:
-            names = list(columns)
-            sel = np.asarray(sorted({i for i, _ in due}))
-            rows = dict(zip(sel.tolist(), np.column_stack(
-                [np.asarray(columns[k], dtype=float)[sel] for k in names] + [masks[sel]]).tolist()))
+            names, sel = list(columns), sorted({i for i, _ in due})
+            rows = dict(zip(sel, np.column_stack([np.asarray(columns[k], dtype=float)[sel] for k in names]
+                                                 + [masks[sel]]).tolist()))
             names.append("slack_mask")
-            out += [(i, "rate", k, dict(zip(names, rows[i]))) for i, k in due] if throttle else [
-                (i, "sample", [n], dict(zip(names, rows[i]))) for i, k in due for n in self._rates[k].names]
-        out.sort(key=lambda e: (e[0], e[1] != "event"))
-        return [e[1:] for e in out]
+            for i, k in due:
+                if throttle:
+                    self._newest[k] = dict(zip(names, rows[i]))
+                else:
+                    items += [(i, 1, ("sample", [n], dict(zip(names, rows[i])))) for n in self._rates[k].names]
+        for *_, item in sorted(items, key=lambda e: e[:2]):
+            self._enqueue(item)
 
     def event(self, t_s: float, kind: str, text: str) -> None:
         self._enqueue(("event", t_s, kind, text))
@@ -243,17 +230,12 @@ class MavlinkSink(ColumnsSink):
             while True:
                 now = time.monotonic()
                 if now >= next_hb:
-                    self._send(mav, "HEARTBEAT", mav.heartbeat_encode(
-                        MAV_TYPE_HELICOPTER, MAV_AUTOPILOT_GENERIC, 0, 0, MAV_STATE_ACTIVE))
+                    self._send(mav, "HEARTBEAT", mav.heartbeat_encode(4, 0, 0, 0, 4))   # helicopter, generic, active
                     self._send(mav, "SYS_STATUS", self._sys_status(mav))
                     next_hb = now + self.heartbeat_period_s
                 self._receive(mav)
                 while self._chunks:
-                    for item in self._pick(self._chunks.popleft()):
-                        if item[0] == "rate":
-                            self._newest[item[1]] = item[2]
-                        else:
-                            self._enqueue(item)
+                    self._pick(self._chunks.popleft())
                 wait = next_hb - now
                 for k, r in enumerate(self._rates):      # paced on the wire: one send per slot of the grid
                     if k not in self._newest:
@@ -322,8 +304,9 @@ class MavlinkSink(ColumnsSink):
         """PARAM_REQUEST_LIST and _READ answered with PARAM_VALUE from the values the simulation last
         published; a PARAM_SET queued for the next control step. For another system or component: ignored."""
         kind, names, s = msg.get_type(), self._param_names, self.settings
-        if kind not in PARAM_REQUESTS or getattr(msg, "target_system", 0) not in (0, s.system_id) \
-                or getattr(msg, "target_component", 0) not in (0, s.component_id):
+        if kind not in ("PARAM_REQUEST_LIST", "PARAM_REQUEST_READ", "PARAM_SET") \
+                or (getattr(msg, "target_system", 0), getattr(msg, "target_component", 0)) not in \
+                ((0, 0), (s.system_id, 0), (0, s.component_id), (s.system_id, s.component_id)):
             return
         if names is None:
             self._say(mav, MAV_SEVERITY_WARNING, "no controller parameters: none flies yet")
