@@ -27,7 +27,7 @@ class Param:
 
     @property
     def allowed(self) -> str:
-        return "0 or 1" if self.field is None else str(self.bounds)
+        return "0 or 1" if self.bounds is SWITCH else str(self.bounds)
 
 
 PARAMS = (
@@ -38,6 +38,8 @@ PARAMS = (
     Param("ACH_WASHOUT", "ach", "washout_rad_s", ACH_BOUNDS["washout_rad_s"], "rad/s"),
     Param("ACH_TRAVEL", "ach", "travel_limit_ft", ACH_BOUNDS["travel_limit_ft"], "ft"),
     Param("ACH_RATE", "ach", "rate_limit_ft_s", ACH_BOUNDS["rate_limit_ft_s"], "ft/s"),
+    # a gain-scheduled ACH only: 1 its gains follow the schedule; a set of ACH_K/ZETA/OMEGA makes it 0 (they hold)
+    Param("ACH_SCHED", "ach", "follow_schedule", SWITCH, "0/1"),
     Param("CLC_ENABLE", "clc", None, SWITCH, "0/1"),
     Param("CLC_KP", "clc", "kp", CABLE_LENGTH_BOUNDS["kp"], "ft/force unit"),
     Param("CLC_KI", "clc", "ki", CABLE_LENGTH_BOUNDS["ki"], "ft/(force unit s)"),
@@ -61,7 +63,8 @@ class ControllerParameters:
 
     def __init__(self, ach=None, clc=None):
         self._blocks = {"ach": ach, "clc": clc}
-        self.params = tuple(p for p in PARAMS if hasattr(self._blocks[p.block], "retune"))
+        self.params = tuple(p for p in PARAMS if hasattr(self._blocks[p.block], "retune") and (
+            p.field is None or p.bounds is not SWITCH or hasattr(self._blocks[p.block], p.field)))
         self._by_name = {p.name: p for p in self.params}
 
     def names(self) -> list[str]:
@@ -79,7 +82,7 @@ class ControllerParameters:
         block = self._blocks[p.block]
         if p.field is None:
             return 1.0 if block.engaged else 0.0
-        return float(getattr(block.settings, p.field))
+        return float(getattr(block if p.bounds is SWITCH else block.settings, p.field))
 
     def values(self) -> dict[str, float]:
         return {p.name: self.get(p.name) for p in self.params}
@@ -89,11 +92,13 @@ class ControllerParameters:
         p = self.param(name)
         old = self.get(name)
         v = float(value)
-        if not math.isfinite(v) or v not in p.bounds or (p.field is None and v not in (0.0, 1.0)):
+        if not math.isfinite(v) or v not in p.bounds or (p.bounds is SWITCH and v not in (0.0, 1.0)):
             raise ParameterError(f"{name}={v:g} refused; allowed {p.allowed}")
         block = self._blocks[p.block]
         if p.field is None:
             block.enabled = v == 1.0
+        elif p.bounds is SWITCH:
+            setattr(block, p.field, v == 1.0)
         else:
             block.retune(replace(block.settings, **{p.field: v}))
         return old, self.get(name)

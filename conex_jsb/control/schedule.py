@@ -242,20 +242,30 @@ class ScheduledAchSettings:
 class ScheduledACH(LaggedFeedbackACH):
     """The lagged-feedback ACH with gains interpolated at the measured airspeed. The filter is
     re-discretized when the airspeed has moved by ``resolution_kt`` since the last design point used;
-    its state (the same canonical realisation) carries over, so the command stays continuous."""
+    its state (the same canonical realisation) carries over, so the command stays continuous. Gains a ground
+    station sets (``retune``) hold, overriding the schedule, until ``follow_schedule`` is set again."""
 
     def __init__(self, settings: ScheduledAchSettings, dt_s: float, resolution_kt: float = 1.0):
         self.scheduled = settings
         self.resolution_kt = resolution_kt
         self._v_kt: float | None = None
+        self.follow_schedule = True
         super().__init__(settings.base, dt_s)
+
+    def retune(self, settings: AchSettings) -> None:
+        if (settings.k_ft_per_rad, settings.zeta, settings.omega_rad_s) != (
+                self.settings.k_ft_per_rad, self.settings.zeta, self.settings.omega_rad_s):
+            self.follow_schedule = False
+        super().retune(settings)
 
     def step(self, dt_s, measurements):
         from ..units import fps_to_kt
         v = float(fps_to_kt(measurements["airspeed_fps"]))
-        if self._v_kt is None or abs(v - self._v_kt) >= self.resolution_kt:
+        if not self.follow_schedule:
+            self._v_kt = None                          # followed again: the schedule's gains at once
+        elif self._v_kt is None or abs(v - self._v_kt) >= self.resolution_kt:
             k, z, w = self.scheduled.schedule.gains_at(v)
-            self.settings = self.scheduled.base.with_gains(k, z, w)
+            self.settings = self.settings.with_gains(k, z, w)     # other settings as a ground station left them
             x = self.filter.x.copy()
             from .blocks import DiscreteLTI
             self.filter = DiscreteLTI(lagged_feedback_tf(k, z, w, self.settings.washout_rad_s), dt_s)

@@ -39,7 +39,8 @@ def test_names_are_ardupilot_style_and_values_are_the_settings(params, cfg):
     assert v["ACH_ENABLE"] == 0.0 and v["CLC_ENABLE"] == 0.0
 
 
-@pytest.mark.parametrize("param", [q for q in PARAMS if q.field is not None], ids=lambda q: q.name)
+@pytest.mark.parametrize("param", [q for q in PARAMS if q.field is not None and q.allowed != "0 or 1"],
+                         ids=lambda q: q.name)
 def test_the_range_is_the_settings_own(params, param):
     """Just outside the parameter's range the settings themselves refuse the value (one source of bounds)."""
     p, ach, clc = params
