@@ -144,9 +144,7 @@ def _monitor(args: argparse.Namespace) -> int:
     key = read_signing_key(args.signing_key) if args.signing_key else None
     mon = GroundMonitor(load_settings(cfg).monitor, mcap_path=args.mcap, signing_key=key)
     mon.run(args.listen, duration_s=args.duration_s, show=not args.no_table)
-    st = mon.receiver.stats
-    print(f"received {st.good} good, {st.bad} bad, {st.lost} lost ({100 * st.loss_fraction:.2f} %), "
-          f"{st.duplicates} duplicate, {st.out_of_order} late; per message: {dict(st.per_message)}")
+    print(f"{mon.receiver.stats.summary()}; per message: {dict(mon.receiver.stats.per_message)}")
     alarms = mon.alarms()
     if alarms:
         print("alarms at the end: " + "; ".join(alarms))

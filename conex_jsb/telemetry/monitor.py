@@ -90,10 +90,8 @@ class GroundMonitor:
             return
         self._last_link_log = now
         st = self.receiver.stats
-        self._sink.add("/monitor/link", time.time_ns(), {
-            "wall_s": now, "good": st.good, "bad": st.bad, "lost": st.lost, "loss_fraction": st.loss_fraction,
-            "duplicates": st.duplicates, "out_of_order": st.out_of_order,
-            "bad_reasons": dict(st.bad_reasons), "rates_hz": self.receiver.rates_hz()})
+        self._sink.add("/monitor/link", time.time_ns(), {"wall_s": now, **asdict(st), "loss_fraction": st.loss_fraction,
+                                                         "rates_hz": self.receiver.rates_hz()})
 
     def close(self) -> None:
         self.receiver.flush()
@@ -130,8 +128,7 @@ class GroundMonitor:
         t = Table("group", "values", title=f"conex-jsb monitor  t = {v.get('t_s', math.nan):.2f} s")
         for name, keys in self.fields.items():          # one row per conex message
             t.add_row(name[6:].lower().replace("_", " "), "  ".join(f"{k} {v[k]:8.2f}" for k in keys if k in v))
-        t.add_row("link", f"good {st.good}  bad {st.bad}  lost {st.lost} ({100 * st.loss_fraction:.1f} %)  "
-                          f"dup {st.duplicates}  late {st.out_of_order}")
+        t.add_row("link", st.summary())
         t.add_row("rates Hz", "  ".join(f"{k} {r:.1f}" for k, r in sorted(self.receiver.rates_hz().items())))
         t.add_row("alarms", "; ".join(self.alarms()) or "none")
         if self.statustext:

@@ -41,6 +41,10 @@ class LinkStats:
     def loss_fraction(self) -> float:
         return self.lost / (self.received + self.lost) if self.received + self.lost else 0.0
 
+    def summary(self) -> str:
+        return (f"received {self.good} good, {self.bad} bad, {self.lost} lost ({100 * self.loss_fraction:.2f} %), "
+                f"{self.duplicates} duplicate, {self.out_of_order} late")
+
 
 class LinkReceiver:
     """Decode MAVLink datagrams with the conex dialect (pymavlink's generated decoder, including MAVLink 2
