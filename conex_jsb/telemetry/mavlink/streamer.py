@@ -234,8 +234,11 @@ class MavlinkSink(ColumnsSink):
                     self._send(mav, "SYS_STATUS", self._sys_status(mav))
                     next_hb = now + self.heartbeat_period_s
                 self._receive(mav)
-                while self._chunks:
-                    self._pick(self._chunks.popleft())
+                if self._chunks:         # the backlog as one chunk: one pick, whatever the chunks' number
+                    batch = [self._chunks.popleft() for _ in range(len(self._chunks))]
+                    same = all(c.keys() == batch[0].keys() for c in batch)
+                    for c in [{k: np.concatenate([c[k] for c in batch]) for k in batch[0]}] if same else batch:
+                        self._pick(c)
                 wait = next_hb - now
                 for k, r in enumerate(self._rates):      # paced on the wire: one send per slot of the grid
                     if k not in self._newest:
