@@ -1,22 +1,13 @@
-"""Feeding simulation output to telemetry sinks, from a writer thread.
+"""Feeding simulation output to the telemetry sinks through one writer thread, the one writer mode.
 
-The simulation records arrays (``RunResult``: ``t_s``, ``outputs`` in OUTPUT_NAMES order, internal units).
-``columns_of`` turns them into the MODEL.md columns (``phi_deg`` ...). ``Feeder`` hands them to the sinks
-(MCAP, MAVLink) through one writer thread (``WriterThread``), chunk by chunk as the simulation produces
-them, optionally paced to a multiple of real time (for watching a run live; pacing waits on the clock,
-never on the network).
-
-The writer thread is the one writer mode. Beside the tunnel's numba kernel (``nogil=True``) it renders
-(numba, ``nogil``), compresses (zstd releases the GIL) and writes one chunk while the next is computed;
-beside a JSBSim host flight (which holds the GIL) its work is small against the flight's (20 Hz rows).
-
-* Errors surface where they belong: the sinks are opened in the caller's thread (a bad path or target fails
-  at once); a failing sink is dropped and reported in ``errors``, the run goes on; a writer thread that
-  ended (killed by an error of its own) is reported, later output dropped, the run goes on.
-* Order: chunks and events go through one queue, so the log holds them in the simulation's order.
-* Crash safety: the MCAP sink flushes every ``flush_interval_s``; the queue is bounded (``queue_chunks``),
-  a simulation that outruns its writer waits for room, so a SIGKILL loses the unflushed second plus the
-  few chunks queued.
+``columns_of`` turns a run's recorded arrays (``t_s``, ``outputs`` in OUTPUT_NAMES order, internal units) into
+MODEL.md columns. ``Feeder`` hands them, chunk by chunk as the simulation produces them, optionally paced to a
+multiple of real time (waiting on the clock, never on the network), to a ``WriterThread`` that feeds the sinks:
+beside the tunnel's numba kernel (``nogil``) it renders (numba, ``nogil``), compresses (zstd releases the GIL)
+and writes one chunk while the next is computed. Sinks open in the caller's thread (a bad path fails at once);
+a failing sink is dropped and reported in ``errors``, as is a writer thread that ended, and the run goes on.
+Chunks and events share one bounded queue (``queue_chunks``): the log keeps the simulation's order, and a
+simulation that outruns its writer waits for room, so a SIGKILL loses the unflushed second plus the chunks queued.
 """
 from __future__ import annotations
 
@@ -28,7 +19,7 @@ from typing import Any, Iterable, Mapping
 
 import numpy as np
 
-from .sink import ColumnsSink, FanoutSink, n_rows, one_row
+from .sink import ColumnsSink, n_rows, one_row
 
 _STOP = object()
 #: Paced, the rows due within this much wall time go to the sinks together (half the period of the fastest
@@ -49,26 +40,32 @@ def columns_of(t_s: np.ndarray, outputs: np.ndarray, extra: Mapping[str, np.ndar
 
 
 class WriterThread(ColumnsSink):
-    """``sinks`` behind one sink, written from a thread (see the module)."""
+    """``sinks`` behind one sink, written from a thread (see the module). An error in one sink is reported
+    once, that sink is closed and dropped, and the others (and the run) go on."""
 
     def __init__(self, sinks: Iterable[Any], max_chunks: int = 4, close_timeout_s: float = 30.0):
-        self.fan = FanoutSink(sinks)
+        self.sinks = list(sinks)
         self.close_timeout_s = close_timeout_s
         self.cpu_s: float | None = None            # the writer thread's CPU time, after close
         self._queue: queue.Queue = queue.Queue(maxsize=max_chunks)
         self._thread: threading.Thread | None = None
-        self._errors: list[str] = []
+        self.errors: list[str] = []
 
-    @property
-    def sinks(self) -> list:
-        return self.fan.sinks
-
-    @property
-    def errors(self) -> list[str]:
-        return self.fan.errors + self._errors
+    def _each(self, method: str, *args: Any) -> None:
+        for sink in list(self.sinks):
+            try:
+                getattr(sink, method)(*args)
+            except Exception as exc:  # a broken output must not end the run
+                self.errors.append(f"{type(sink).__name__}.{method}: {exc}")
+                if method != "close":
+                    self.sinks.remove(sink)
+                    try:
+                        sink.close()
+                    except Exception:
+                        pass
 
     def open(self, meta: Mapping[str, Any]) -> None:
-        self.fan.open(meta)
+        self._each("open", meta)
         self._thread = threading.Thread(target=self._run, name="telemetry-writer", daemon=True)
         self._thread.start()
 
@@ -76,15 +73,10 @@ class WriterThread(ColumnsSink):
         cpu0 = time.thread_time()
         try:
             while (item := self._queue.get()) is not _STOP:
-                kind, args = item
-                if kind == "chunk":
-                    self.fan.write_columns(columns_of(*args))
-                elif kind == "columns":
-                    self.fan.write_columns(args)
-                else:
-                    self.fan.event(*args)
-        except BaseException as exc:               # not a sink's error (FanoutSink keeps those): the thread's own
-            self._errors.append(f"telemetry writer thread: {type(exc).__name__}: {exc}")
+                method, *args = item
+                self._each(*(("write_columns", columns_of(*args)) if method == "chunk" else item))
+        except BaseException as exc:               # not a sink's error (_each keeps those): the thread's own
+            self.errors.append(f"telemetry writer thread: {type(exc).__name__}: {exc}")
         finally:
             self.cpu_s = time.thread_time() - cpu0
 
@@ -96,19 +88,19 @@ class WriterThread(ColumnsSink):
                 return
             except queue.Full:
                 continue
-        if self._thread is not None and not any("ended early" in e for e in self._errors):
-            self._errors.append("telemetry writer thread ended early; later output was dropped")
+        if self._thread is not None and not any("ended early" in e for e in self.errors):
+            self.errors.append("telemetry writer thread ended early; later output was dropped")
 
     def chunk(self, t_s: np.ndarray, outputs: np.ndarray, extra: Mapping[str, np.ndarray] | None = None) -> None:
         """A chunk of recorded rows as the simulation recorded them (copied: the caller may reuse its arrays)."""
         extra = None if extra is None else {k: np.array(v, dtype=float) for k, v in extra.items()}
-        self._put(("chunk", (np.array(t_s, dtype=float), np.array(outputs, dtype=float), extra)))
+        self._put(("chunk", np.array(t_s, dtype=float), np.array(outputs, dtype=float), extra))
 
     def write_columns(self, columns: Mapping[str, Any]) -> None:
-        self._put(("columns", {k: np.array(v, dtype=float) for k, v in columns.items()}))
+        self._put(("write_columns", {k: np.array(v, dtype=float) for k, v in columns.items()}))
 
     def event(self, t_s: float, kind: str, text: str) -> None:
-        self._put(("event", (t_s, kind, text)))
+        self._put(("event", t_s, kind, text))
 
     def close(self) -> None:
         """End of input: the thread writes what is queued; then the sinks close (files finished, MAVLink
@@ -122,10 +114,10 @@ class WriterThread(ColumnsSink):
                 pass
             self._thread.join(self.close_timeout_s)
         if self._thread.is_alive():
-            self._errors.append(f"telemetry writer thread still busy after {self.close_timeout_s:g} s; "
-                                "the log holds what it flushed")
+            self.errors.append(f"telemetry writer thread still busy after {self.close_timeout_s:g} s; "
+                               "the log holds what it flushed")
         self._thread = None
-        self.fan.close()
+        self._each("close")
 
 
 class Feeder:
@@ -139,7 +131,6 @@ class Feeder:
         self.sink = WriterThread(sinks, **kw)
         self.realtime_factor = realtime_factor
         self._t0_paced: float | None = None
-        self.samples_written = 0
         self._mavlink = next((s for s in sinks if hasattr(s, "control_step")), None) if realtime_factor else None
 
     @property
@@ -147,10 +138,8 @@ class Feeder:
         """``on_control_step`` for a paced run with MAVLink: a ground station's parameter sets act from the
         next control step on (logged through this feeder's sinks). None otherwise: unpaced, the sinks see
         one chunk at a time and a ground station could not follow."""
-        if self._mavlink is None:
-            return None
         mav = self._mavlink
-        return lambda t_s, parameters: mav.control_step(t_s, parameters, self.event)
+        return None if mav is None else lambda t_s, parameters: mav.control_step(t_s, parameters, self.event)
 
     def open(self, meta: Mapping[str, Any]) -> None:
         self.sink.open(meta)
@@ -158,20 +147,15 @@ class Feeder:
     def chunk(self, t_s: np.ndarray, outputs: np.ndarray, extra: Mapping[str, np.ndarray] | None = None) -> None:
         if not self.realtime_factor:                   # the writer thread makes the columns
             self.sink.chunk(t_s, outputs, extra)
-            self.samples_written += len(t_s)
-            return
-        self.rows(columns_of(t_s, outputs, extra))
+        else:
+            self.rows(columns_of(t_s, outputs, extra))
 
     def rows(self, columns: Mapping[str, np.ndarray]) -> None:
         """Unpaced, the whole chunk at once; paced, the rows that fall within each ``FRAME_S`` of wall
         time together, when the wall clock reaches the first of them."""
-        f = self.realtime_factor
-        n = n_rows(columns)
+        f, n = self.realtime_factor, n_rows(columns)
         if not f:
-            if n:
-                self.sink.write_columns(columns)
-                self.samples_written += n
-            return
+            return self.sink.write_columns(columns) if n else None
         cols = {k: np.asarray(v, dtype=float) for k, v in columns.items()}
         t = cols["t_s"]
         i = 0
@@ -183,7 +167,6 @@ class Feeder:
                 time.sleep(ahead)
             j = max(i + 1, int(np.searchsorted(t, t[i] + FRAME_S * f, "left")))    # one frame, late or not
             self.sink.write_columns({k: v[i:j] for k, v in cols.items()})
-            self.samples_written += j - i
             i = j
 
     def write(self, sample: Mapping[str, float]) -> None:
