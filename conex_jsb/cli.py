@@ -13,7 +13,8 @@ import json
 import sys
 from pathlib import Path
 
-from .cliutil import add_config_args, add_json_arg, config_from, emit_json, progress_bar, stdout_for_json
+from .cliutil import (add_config_args, add_json_arg, config_from, emit_json, perturbations, progress_bar,
+                      stdout_for_json)
 from .config import CHOICES, ConfigError
 from .errors import EXPECTED
 
@@ -31,21 +32,11 @@ def _cmd_config_show(args) -> int:
 def _cmd_tunnel(args) -> int:
     from .sim.inputs import HookInput
     from .sim.job import TunnelJob, run_tunnel_job
-    from .sim.run import SimulationDiverged, parse_perturbation
-    overrides = {}
-    if args.cable:
-        overrides["cable.model"] = args.cable
-    if args.aero:
-        overrides["aero.model"] = args.aero
-    if args.dt is not None:
-        overrides["sim.dt_s"] = args.dt
-    if args.sample_rate is not None:
-        overrides["sim.sample_rate_hz"] = args.sample_rate
-    cfg = config_from(args, overrides)
-    perturb: dict[str, float] = {}
-    for text in args.perturb:
-        name, value = parse_perturbation(text)
-        perturb[name] = perturb.get(name, 0.0) + value
+    from .sim.run import SimulationDiverged
+    given = {"cable.model": args.cable, "aero.model": args.aero, "sim.dt_s": args.dt,
+             "sim.sample_rate_hz": args.sample_rate}
+    cfg = config_from(args, {k: v for k, v in given.items() if v is not None})
+    perturb = perturbations(args.perturb)
     inp = cfg.section("inputs")
     if args.input != "csv":
         hook_input = HookInput(kind=args.input, **inp)
@@ -68,16 +59,13 @@ def _cmd_tunnel(args) -> int:
     job = TunnelJob(cfg, args.airspeed, args.duration, args.airspeed_end, hook_input, perturb,
                     controllers=controllers_from_args(args, cfg))
     bar, progress = progress_bar(args.duration, not args.no_progress and args.duration >= 30)
-    from .telemetry.cli import TelemetryError, telemetry_session
+    from .telemetry.cli import telemetry_session
     meta = {"config": cfg.to_dict(), "load_name": cfg.load_name, "mode": "tunnel"}
     try:
         with telemetry_session(args, cfg, meta) as tel, \
                 (bar or contextlib.nullcontext()):
             result = run_tunnel_job(job, args.out, progress, on_rows=tel.chunk if tel else None,
                                     on_control_step=tel.control_step if tel else None)
-    except TelemetryError as err:
-        print(f"conex-jsb tunnel: error: {err}", file=sys.stderr)
-        return 2
     except SimulationDiverged as err:
         print(f"conex-jsb tunnel: {err}\nconex-jsb tunnel: what was recorded is in {args.out}", file=sys.stderr)
         if args.json:
@@ -147,7 +135,7 @@ def build_parser() -> argparse.ArgumentParser:
     from .host.cli import add_fly_parser, add_sweep_parser
     from .study.cli import add_study_parser
     from .validation.cli import add_validate_parser
-    add_analysis_parsers(sub, add_config_args)
+    add_analysis_parsers(sub)
     add_fly_parser(sub)
     add_sweep_parser(sub)
     add_validate_parser(sub)

@@ -24,6 +24,7 @@ Outputs: the isolated model's (conex_jsb.load.linearize.OUTPUTS) followed by the
 from __future__ import annotations
 
 import math
+from collections import Counter
 from dataclasses import dataclass, field
 from functools import cached_property
 
@@ -49,8 +50,7 @@ AUTOPILOT_PIDS = (
      "heading_integral_per_s"),
 )
 AP_STATES = tuple(p[0] for p in AUTOPILOT_PIDS)
-AC_OUTPUTS = AC_STATES
-OUTPUTS = tuple(LOAD_OUTPUTS) + AC_OUTPUTS
+OUTPUTS = tuple(LOAD_OUTPUTS) + AC_STATES       # the aircraft's outputs are its states
 _EULER_RATES = ("velocities/phidot-rad_sec", "velocities/thetadot-rad_sec", "velocities/psidot-rad_sec")
 AC_REL_STEP = 1e-2     # aircraft perturbation as a fraction of AC_SCALES (JSBSim's IC round trip is ~1e-12)
 
@@ -193,7 +193,6 @@ class _Evaluator:
 
     def __call__(self, ac: np.ndarray, x_load: np.ndarray, y_cmd_ft: float):
         """(ac actually set, X_dot over ac + load, outputs (N_OUTPUTS of the load), autopilot errors)."""
-        from conex_jsb.frames import dcm_l_to_e  # noqa: F401  (frames already loaded by the coupling)
         f, load = self.fdm, self.load
         ac_set = self.set_aircraft(ac)
         hs = load.hook_state()
@@ -374,13 +373,10 @@ def coupled_modes(lm: CoupledLinearModel) -> list[CoupledMode]:
             name = "aircraft " + "-".join(words)
         out.append(CoupledMode(name, owner, lam, share, top))
     out.sort(key=lambda m: -m.frequency_rad_s)
-    seen: dict[str, int] = {}
-    for m in out:
-        seen[m.name] = seen.get(m.name, 0) + 1
-    count: dict[str, int] = {}
-    for m in out:
+    seen, count = Counter(m.name for m in out), Counter()
+    for m in out:                                    # repeated names numbered (1), (2), ...
         if seen[m.name] > 1:
-            count[m.name] = count.get(m.name, 0) + 1
+            count[m.name] += 1
             m.name = f"{m.name} ({count[m.name]})"
     return out
 
