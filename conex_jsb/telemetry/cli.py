@@ -169,12 +169,9 @@ def add_log_parser(subparsers) -> argparse.ArgumentParser:
 
 
 def _log_recover(args) -> int:
-    from .mcap.reader import McapLogError, recover
+    from .mcap.reader import recover
 
-    try:
-        rep = recover(args.broken, args.fixed)
-    except McapLogError as exc:          # not a log at all
-        raise ValueError(str(exc)) from exc
+    rep = recover(args.broken, args.fixed)         # not a log at all: McapLogError, a ValueError
     print(f"{args.fixed}: {rep.messages} messages on {rep.channels} channels recovered"
           + (f"; {rep.dropped_bytes} bytes dropped ({rep.problem})" if rep.problem else "; the log was intact"))
     return 0

@@ -18,8 +18,9 @@ from mcap.stream_reader import StreamReader
 from .chunkfile import MAGIC
 
 
-class McapLogError(Exception):
-    """A log could not be read whole. ``contents`` holds what was salvaged."""
+class McapLogError(ValueError):
+    """A log could not be read whole (a bad input: the commands report it in one line). ``contents`` holds
+    what was salvaged."""
 
     def __init__(self, message: str, contents: "LogContents | None" = None):
         super().__init__(message)
