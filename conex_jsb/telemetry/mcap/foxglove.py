@@ -94,8 +94,8 @@ def line(points, col: dict, thickness: float, kind: int = 2) -> dict:
             "points": [p if isinstance(p, dict) else vec(*p) for p in points], "color": col, "colors": [], "indices": []}
 
 
-def entity(t_ns: int, frame_id: str, ident: str, **prims: Any) -> dict:
-    e = {"timestamp": stamp(t_ns), "frame_id": frame_id, "id": ident,
+def entity(timestamp: dict, frame_id: str, ident: str, **prims: Any) -> dict:
+    e = {"timestamp": timestamp, "frame_id": frame_id, "id": ident,
          "lifetime": {"sec": 0, "nsec": 0}, "frame_locked": True, "metadata": []}
     for key in ("arrows", "cubes", "spheres", "cylinders", "lines", "triangles", "texts", "models"):
         e[key] = list(prims.get(key, []))

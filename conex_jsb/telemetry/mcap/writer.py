@@ -300,18 +300,15 @@ class McapSink(ColumnsSink):
         g, m = self._geom, M_PER_FT
 
         def tf(parent, child, trans, rot):
-            return ("/tf", {"timestamp": dict(_STAMP), "parent_frame_id": parent, "child_frame_id": child,
+            return ("/tf", {"timestamp": _STAMP, "parent_frame_id": parent, "child_frame_id": child,
                             "translation": trans, "rotation": dict(rot)})
-
-        def ent(*a, **k):
-            return {**fg.entity(0, *a, **k), "timestamp": dict(_STAMP)}
 
         lines = [fg.line([_xyz("rear_" if c < 2 else "fwd_"), _xyz(f"c{c}_end_")],
                          {a: slot(f"c{c}_{a}") for a in "rgba"}, slot(f"c{c}_w")) for c in range(len(g.lift_points_ft))]
-        ents = [ent("load", "container", cubes=[{
+        ents = [fg.entity(_STAMP, "load", "container", cubes=[{
                     "pose": fg.pose((0.0, 0.0, -g.cg_below_centre_ft * m)), "size": fg.vec(*(v * m for v in g.size_ft)),
                     "color": fg.color(0.8, 0.55, 0.2, 0.9)}]),
-                ent("ned", "cables", lines=lines, spheres=[
+                fg.entity(_STAMP, "ned", "cables", lines=lines, spheres=[
                     {"pose": fg.pose(_xyz(h)),
                      "size": fg.vec(0.6 * m, 0.6 * m, 0.6 * m), "color": fg.color(0.9, 0.9, 0.9, 1.0)}
                     for h in ("fwd_", "rear_")])]
@@ -322,7 +319,7 @@ class McapSink(ColumnsSink):
             discs = [{"pose": fg.pose((x * m, 0.0, z * m)), "size": fg.vec(60.0 * m, 60.0 * m, 0.3 * m),
                       "bottom_scale": 1.0, "top_scale": 1.0, "color": fg.color(0.5, 0.5, 0.5, 0.25)}
                      for x, z in ((20.0, -15.0), (-20.0, -19.0))]
-            ents.append(ent("aircraft", "helicopter", cylinders=discs, lines=[
+            ents.append(fg.entity(_STAMP, "aircraft", "helicopter", cylinders=discs, lines=[
                 fg.line([tuple(c * m for c in p) for p in pts], grey, 0.2 * m, kind=1) for pts in (top, side)]))
         return [tf("world", "ned", fg.vec(0, 0, 0), fg.NED_IN_WORLD), tf("ned", "load", _xyz("cg_"), _quat("q_")),
                 tf("ned", "aircraft", _xyz("ac_"), _quat("aq_")), ("/scene", {"deletions": [], "entities": ents})]
