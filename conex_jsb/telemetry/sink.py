@@ -20,14 +20,17 @@ LOAD_COLUMNS = (
 )
 CONTROLLER_COLUMNS = ("ach_cmd_ft", "ach_on", "clc_dL_ft", "clc_on")
 
-#: Event kinds the sinks know (others pass through as "other"); "param": a ground station set a controller
-#: parameter (or was refused).
-EVENT_KINDS = ("controller", "slack", "divergence", "run", "param", "other")
+#: Event kinds the sinks know (others pass through as "other"), each with its MAVLink STATUSTEXT severity and
+#: foxglove.Log level; "param": a ground station set a controller parameter (or was refused).
+EVENT_KINDS = {"controller": (5, 2), "slack": (4, 3), "divergence": (2, 4), "run": (6, 2), "param": (5, 2),
+               "other": (6, 2)}
 
 
-def is_refusal(kind: str, text: str) -> bool:
-    """A ``param`` event that reports a refused set (shown as a warning: STATUSTEXT, foxglove.Log)."""
-    return kind == "param" and ("refused" in text or "no such parameter" in text)
+def event_levels(kind: str, text: str) -> tuple[int, int]:
+    """(MAV_SEVERITY, foxglove.Log level) of an event; a refused parameter set is a warning in both."""
+    if kind == "param" and ("refused" in text or "no such parameter" in text):
+        return 4, 3
+    return EVENT_KINDS.get(kind, EVENT_KINDS["other"])
 
 
 def value(sample: Mapping[str, float], key: str, default: float = math.nan) -> float:

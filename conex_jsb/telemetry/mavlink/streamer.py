@@ -26,7 +26,7 @@ import numpy as np
 from ... import units
 from ...frames import dcm_l_to_e
 from ..settings import MavlinkSettings, load_settings
-from ..sink import CONTROLLER_COLUMNS, ColumnsSink, EventDetector, has_aircraft, is_refusal, slack_masks, value
+from ..sink import CONTROLLER_COLUMNS, ColumnsSink, EventDetector, event_levels, has_aircraft, slack_masks, value
 from .receiver import LinkReceiver
 
 #: Columns mirrored as NAMED_VALUE_FLOAT under their own names (<= 10 characters).
@@ -36,7 +36,6 @@ CONEX_MESSAGES = ("CONEX_LOAD_STATE", "CONEX_HOOK_FORCES", "CONEX_CABLE_TENSIONS
 M_PER_FT = 1.0 / units.FT_PER_M
 RAD_PER_DEG = 1.0 / units.DEG_PER_RAD
 EARTH_RADIUS_FT = 6378137.0 * units.FT_PER_M
-MAV_SEVERITY = {"divergence": 2, "slack": 4, "controller": 5, "param": 5}      # others: 6, info
 MAV_SEVERITY_WARNING, MAV_PARAM_TYPE_REAL32 = 4, 9
 RECV_BUDGET = 64            # datagrams read per pass of the sender loop (a flood cannot starve the sending)
 POLL_S = 0.02               # the sender loop's longest wait: how soon a ground station's request is read
@@ -272,8 +271,7 @@ class MavlinkSink(ColumnsSink):
                     names.index(item[1])))
             else:       # a parameter event's text starts with the parameter's name: no kind prefix
                 _, _, kind, text = item
-                sev = MAV_SEVERITY_WARNING if is_refusal(kind, text) else MAV_SEVERITY.get(kind, 6)
-                self._say(mav, sev, text if kind == "param" else f"{kind}: {text}")
+                self._say(mav, event_levels(kind, text)[0], text if kind == "param" else f"{kind}: {text}")
         except Exception:
             self.stats.encode_errors += 1
 

@@ -10,7 +10,7 @@ from pathlib import Path
 from typing import Any
 from xml.etree import ElementTree
 
-from ..sink import EVENT_KINDS, is_refusal
+from ..sink import EVENT_KINDS, event_levels
 
 def _field(f, item: bool = False) -> dict:
     """The JSON schema of one protobuf field (``item``: of one item of a repeated field) as Foxglove's JSON
@@ -50,18 +50,13 @@ def json_schema(name: str) -> dict:
     return _message(pool.FindMessageTypeByName(name))
 
 
-#: the level of each event kind (sink.EVENT_KINDS); a refused parameter is a WARNING (log_message)
-EVENT_LEVEL = {"divergence": 4, "slack": 3, "controller": 2, "param": 2, "run": 2, "other": 2}
-
-
 def stamp(t_ns: int) -> dict:
     return {"sec": t_ns // 1_000_000_000, "nsec": t_ns % 1_000_000_000}
 
 
 def log_message(t_ns: int, kind: str, text: str) -> dict:
     """An event (sink.EventDetector, a run's ``event``) as foxglove.Log; ``name`` carries the kind."""
-    level = 3 if is_refusal(kind, text) else EVENT_LEVEL.get(kind, 2)
-    return {"timestamp": stamp(t_ns), "level": level, "message": str(text), "name": f"conex/{kind}",
+    return {"timestamp": stamp(t_ns), "level": event_levels(kind, text)[1], "message": str(text), "name": f"conex/{kind}",
             "file": "", "line": 0}
 
 
