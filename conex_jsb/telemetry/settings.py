@@ -38,16 +38,9 @@ FIELDS = {
     "writer": {"queue_chunks": COUNT, "close_timeout_s": SECONDS},   # feed.py's writer thread
 }
 RATE = Field("number", range=POSITIVE)      # each of mavlink.rates_hz, Hz
-MavlinkSettings, McapSettings, MonitorSettings, WriterSettings = (
-    make_dataclass(f"{name.title()}Settings", list(FIELDS[name]), frozen=True) for name in FIELDS)
+SECTIONS = {name: make_dataclass(f"{name.title()}Settings", list(FIELDS[name]), frozen=True) for name in FIELDS}
+MavlinkSettings, McapSettings, MonitorSettings, WriterSettings = SECTIONS.values()
 TelemetrySettings = make_dataclass("TelemetrySettings", list(FIELDS), frozen=True)
-
-
-def _section_of(cfg: Any) -> Mapping[str, Any]:
-    """The ``telemetry`` table of a run configuration (a conex_jsb.config.Config or a mapping)."""
-    if cfg is None:
-        return {}
-    return cfg.get("telemetry", {}) if isinstance(cfg, Mapping) else cfg.section("telemetry")
 
 
 def load_settings(cfg: Any = None, overrides: Mapping[str, Any] | None = None) -> TelemetrySettings:
@@ -55,7 +48,8 @@ def load_settings(cfg: Any = None, overrides: Mapping[str, Any] | None = None) -
     (a tree in the schema of ``[telemetry]``)."""
     tree = preset_section("telemetry")
     known = flatten(tree, "telemetry.")
-    for dotted, v in [*flatten(_section_of(cfg), "telemetry.").items(), *flatten(overrides or {}, "telemetry.").items()]:
+    ours = {} if cfg is None else cfg.get("telemetry", {}) if isinstance(cfg, Mapping) else cfg.section("telemetry")
+    for dotted, v in [*flatten(ours, "telemetry.").items(), *flatten(overrides or {}, "telemetry.").items()]:
         if dotted not in known:
             raise unknown(dotted, v, known, cls=TelemetryConfigError)
         *path, key = dotted.split(".")[1:]
@@ -67,5 +61,4 @@ def load_settings(cfg: Any = None, overrides: Mapping[str, Any] | None = None) -
            for name, fields in FIELDS.items()}
     sec["mavlink"]["rates_hz"] = {m: check(f"telemetry.mavlink.rates_hz.{m}", hz, RATE, cls=TelemetryConfigError)
                                   for m, hz in sec["mavlink"]["rates_hz"].items()}
-    return TelemetrySettings(*(cls(**sec[name]) for name, cls in zip(FIELDS, (
-        MavlinkSettings, McapSettings, MonitorSettings, WriterSettings))))
+    return TelemetrySettings(**{name: cls(**sec[name]) for name, cls in SECTIONS.items()})
