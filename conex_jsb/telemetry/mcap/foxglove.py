@@ -56,8 +56,8 @@ def stamp(t_ns: int) -> dict:
 
 def log_message(t_ns: int, kind: str, text: str) -> dict:
     """An event (sink.EventDetector, a run's ``event``) as foxglove.Log; ``name`` carries the kind."""
-    return {"timestamp": stamp(t_ns), "level": event_levels(kind, text)[1], "message": str(text), "name": f"conex/{kind}",
-            "file": "", "line": 0}
+    return {"timestamp": stamp(t_ns), "level": event_levels(kind, text)[1], "message": str(text),
+            "name": f"conex/{kind}", "file": "", "line": 0}
 
 
 def location_fix(t_ns: int, lat_deg: float, lon_deg: float, alt_m: float, heading_deg: float) -> dict:

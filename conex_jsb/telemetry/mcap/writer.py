@@ -48,10 +48,6 @@ def encode_json(msg: Any) -> bytes:
         return orjson.dumps(json_safe(msg), default=str)
 
 
-def t_ns(t_s: float) -> int:
-    return int(round(t_s * NS_PER_S))
-
-
 class Geometry:
     """What the scene needs from the run configuration (defaults: MODEL.md)."""
 
@@ -256,7 +252,7 @@ class McapSink(ColumnsSink):
 
     def event(self, t_s: float, kind: str, text: str) -> None:
         """``/conex/events`` (conex.Event) and its copy for Foxglove's Log panel, ``/log`` (foxglove.Log)."""
-        ns = t_ns(t_s)
+        ns = int(round(t_s * NS_PER_S))
         self.add("/conex/events", ns, {"t_s": float(t_s), "kind": kind if kind in EVENT_KINDS else "other",
                                        "text": str(text)})
         self.add("/log", ns, fg.log_message(ns, kind, text))
