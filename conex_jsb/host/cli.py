@@ -125,16 +125,12 @@ def fly(airspeed_kt: float, duration_s: float, out: Path, cfg=None, controllers=
 
 def _run_fly(args: argparse.Namespace) -> int:
     from ..analysis.summary import run_summary
-    from ..cliutil import emit_json, say
+    from ..cliutil import emit_json, perturbations, say
     from conex_jsb.outfile import check_output
-    from conex_jsb.sim.run import parse_perturbation
-    from conex_jsb.telemetry.cli import TelemetryError, telemetry_session
+    from conex_jsb.telemetry.cli import telemetry_session
 
     cfg, controllers = _setup(args)
-    perturb: dict[str, float] = {}
-    for text in args.perturb:
-        name, value = parse_perturbation(text)
-        perturb[name] = perturb.get(name, 0.0) + value
+    perturb = perturbations(args.perturb)
     _check_duration(args.duration)
     check_output(args.out)                  # before the trim: fail at once, leave nothing behind
     if args.mcap:
@@ -146,9 +142,6 @@ def _run_fly(args: argparse.Namespace) -> int:
     try:
         with telemetry_session(args, cfg, meta) as tel:     # opened once the trim succeeded
             path = fly(args.airspeed, args.duration, args.out, cfg, controllers, args.n_sub, perturb, tel, loop)
-    except TelemetryError as err:
-        print(f"conex-jsb fly: error: {err}", file=sys.stderr)
-        return 2
     except FlightDiverged as err:
         print(f"conex-jsb fly: {err}", file=sys.stderr)
         path, status = err.path, "diverged"
@@ -256,8 +249,7 @@ def _passes(args, cfg, controllers) -> list:
     if args.open_loop:
         return [None]
     from conex_jsb.control.schedule import flight_schedule_settings
-    from conex_jsb.control.settings import cable_length_settings
-    from conex_jsb.control.settings import ControllerSet
+    from conex_jsb.control.settings import ControllerSet, cable_length_settings
     ach = flight_schedule_settings(cfg)
     return [None, ControllerSet(ach=ach), ControllerSet(ach=ach, cable_length=cable_length_settings(cfg))]
 
