@@ -172,7 +172,7 @@ class Frame:
         self.applied = list(applied)
         # a flight record starts mid-motion: the first-instant estimate holds the aerodynamic filter states at
         # rest, where they are not (3 s into a swing the lagged sideslip was -1.26 deg against 0.02 at rest,
-        # and at rest they left 11-92 % NRMS on a clean flight). The start is then fitted by output error
+        # and at rest they left 1-92 % NRMS on a clean flight). The start is then fitted by output error
         # over the whole run (Gauss-Newton on the projection's own sensitivities, every nuisance state), and
         # the fitted correction joins every candidate's estimated start (Replayer.start_correction)
         rp = problem.replayer
