@@ -3,10 +3,7 @@ effective configuration) with an undeclared instrument effect and sensor noise, 
 
 from __future__ import annotations
 
-import os
-
 import numpy as np
-import pytest
 
 from conex_jsb.effects.instruments import DEFAULT_GROUPS
 from conex_jsb.validation.attribution import Settings, attribute
@@ -17,12 +14,9 @@ from conex_jsb.validation.synthetic import flight_run
 
 IMU = DEFAULT_GROUPS["load_imu"]
 LAG_S = 0.1
-RECORD_S = 20.0
-# minutes on 2 cores (the attribution of a 20 s flight took 156-280 s on the loaded machine): the suite's slow set
-slow = pytest.mark.skipif(not os.environ.get("CONEX_SLOW_VALIDATION"), reason="set CONEX_SLOW_VALIDATION=1")
+RECORD_S = 20.0   # 42 s for the whole test at load average 1.5 on 2 cores (356 s at 5-8, beside a benchmark)
 
 
-@slow
 def test_a_flight_with_the_load_imu_lagging_is_attributed_to_that_delay(tmp_path):
     """The load's IMU (attitude and rates) lags by 0.1 s on a flight recorded from 3 s into the load's swing
     (its aerodynamic filter states not at rest), coloured noise on the load's channels and GPS/INS-grade errors
