@@ -161,10 +161,11 @@ def _check(airspeed_kt: float, duration_s: float) -> None:
 def fly_one(airspeed_kt: float, duration_s: float, cfg: Config, controllers=None, window_s: float | None = None,
             perturb_psi_deg: float = 2.0, n_sub: int = 1,
             progress: Callable[[float], None] | None = None, telemetry=None) -> SpeedResult:
-    """One trimmed coupled flight at ``airspeed_kt``. Rows at 20 Hz go to ``telemetry`` if given: a Feeder, or
-    a function returning the context manager of one (opened only once the trim succeeded, so a speed that
-    cannot trim leaves no log). A trim that does not converge or a flight that diverges gives a failed row
-    (``status`` "no trim" / "diverged" with the ``reason``), not numbers."""
+    """One trimmed coupled flight at ``airspeed_kt``. Rows at 20 Hz go to ``telemetry``'s ``write`` if given
+    (paced when the Feeder is, as with ``--realtime``): a Feeder, or a function returning the context manager
+    of one (opened only once the trim succeeded, so a speed that cannot trim leaves no log). A trim that does
+    not converge or a flight that diverges gives a failed row (``status`` "no trim" / "diverged" with the
+    ``reason``), not numbers."""
     from conex_jsb.host.flight import FlightLoop, fly_with_load, telemetry_sample
 
     _check(airspeed_kt, duration_s)
@@ -182,13 +183,15 @@ def fly_one(airspeed_kt: float, duration_s: float, cfg: Config, controllers=None
     every = max(1, int(round(1.0 / fdm.dt_s)))
     tel_every = max(1, int(round(0.05 / fdm.dt_s)))
     with telemetry() if callable(telemetry) else contextlib.nullcontext(telemetry) as tel:
+        if tel is not None:
+            loop.on_control_step = getattr(tel, "control_step", None)   # paced: a ground station's sets act
         for k in range(n):
             try:
                 loop.step()
             except (FloatingPointError, RuntimeError) as err:
                 return _failed(airspeed_kt, mode, "diverged", f"diverged at t = {loop.t_s:.2f} s: {err}")
             if tel is not None and k % tel_every == 0:
-                tel.sink.write(telemetry_sample(fdm, sl.outputs(), loop, sl))
+                tel.write(telemetry_sample(fdm, sl.outputs(), loop, sl))      # paced with --realtime
             if k >= n - n_win:
                 rec.add(fdm, sl)
             if progress is not None and (k + 1) % every == 0:

@@ -98,3 +98,43 @@ def test_fly_ach_alone_flies_the_flight_schedule_and_by_name_the_paper_gains(tmp
             assert ach["k_ft_per_rad"] == 23.3
         rows = list(csv.DictReader(out.open()))
         assert max(abs(float(r["y_cmd_ft"])) for r in rows) > 1e-4
+
+
+class _WallClock:
+    """A sink that notes the wall time each batch of rows reaches it."""
+
+    def __init__(self):
+        self.arrivals = []      # (first row's t_s, wall time)
+
+    def open(self, meta):
+        pass
+
+    def write_columns(self, columns):
+        import time
+        self.arrivals.append((float(columns["t_s"][0]), time.monotonic()))
+
+    def event(self, t_s, kind, text):
+        pass
+
+    def close(self):
+        pass
+
+
+def test_sweep_flights_are_paced_with_realtime():
+    """``sweep --realtime`` paces each flight's telemetry like ``fly`` does: rows reach the sinks when the wall
+    clock reaches their time (here 2 s of flight at 1x real time), not as fast as the flight is computed."""
+    from conex_jsb.config import load_config
+    from conex_jsb.host.sweep import fly_one
+    from conex_jsb.telemetry.feed import Feeder
+
+    sink = _WallClock()
+    feeder = Feeder([sink], realtime_factor=1.0)
+    feeder.open({})
+    try:
+        res = fly_one(60.0, 2.0, load_config("conex-2k"), None, telemetry=feeder)
+    finally:
+        feeder.close()
+    assert res.ok and len(sink.arrivals) >= 30
+    (t0, w0), (t1, w1) = sink.arrivals[0], sink.arrivals[-1]
+    assert t1 - t0 > 1.8
+    assert w1 - w0 >= 0.95 * (t1 - t0), f"{t1 - t0:.2f} s of rows arrived within {w1 - w0:.2f} s of wall time"

@@ -19,11 +19,10 @@ RATIO, FLOOR_DEG = 0.20, 1.0     # the requirement: psi LCO <= 20 % of the open 
 
 
 class _Rows:
-    """Collects the flight's 20 Hz telemetry rows (fly_one writes them to ``.sink``)."""
+    """Collects the flight's 20 Hz telemetry rows (fly_one calls ``write`` per row)."""
 
     def __init__(self):
         self.rows = []
-        self.sink = self
 
     def write(self, sample):
         self.rows.append(dict(sample))
