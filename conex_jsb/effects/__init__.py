@@ -17,6 +17,7 @@ from .cable_length import CableLengthMismatch
 from .cable_stiffness import CableStiffness
 from .cg_offset import CgOffset
 from .hook_position import HookSeparation, RearHookHeight
+from .hook_station import RearHookStation
 from .inertia_scale import InertiaScale
 from .rate_damping import RateDamping
 from .instruments import DEFAULT_GROUPS, instrument_groups
@@ -42,6 +43,7 @@ def all_effects(channels: Iterable[str] = SENSOR_QUANTITIES, cfg=None,
     out: list[Effect] = [
         CableCurve(), CableStiffness(), CableHysteresis(), UnsteadyYaw(), *damping, side_force,
         CgOffset(), InertiaScale(), RearHookHeight(), HookSeparation(),
+        RearHookStation(axis="x"), RearHookStation(axis="z"),
         CableLengthMismatch(pattern="left_minus_right"), CableLengthMismatch(pattern="rear_minus_front"),
         ActuatorLag(), AirspeedCalibration(), SensorDelay(),
     ]

@@ -23,6 +23,7 @@ from scipy.signal import savgol_filter
 
 from ..config import Config
 from ..effects.base import Applied, apply_inputs, apply_model_effects, apply_sensors
+from ..effects.hook_station import STATIONS
 from ..load.equilibrium import EquilibriumError, equilibrium_under_hooks, static_equilibrium
 from ..load.model import (N_OUTPUTS, N_RIGID, N_STATES, OUTPUT_NAMES, STATE_TABLE, LoadForces, LoadInputs, LoadModel,
                           system_derivs, system_outputs)
@@ -262,10 +263,23 @@ class Replayer:
         # added to every estimated start: the output-error start correction of the attribution's current model
         # (attribution.Frame; a flight starts mid-motion, its aerodynamic filter states not at rest)
         self.start_correction = np.zeros(N_STATES)
-        if hook_stations_b_ft is not None:
-            dt_sim = cfg.sim.dt_s
+        self.stations_b_ft = None if hook_stations_b_ft is None else np.array(hook_stations_b_ft, dtype=float)
+        self._flights: dict[bytes, FlightHooks] = {}
+        if self.stations_b_ft is not None:
+            self.flight = self.flight_for(self.stations_b_ft)
+
+    def flight_for(self, stations_b_ft: np.ndarray) -> FlightHooks:
+        """The flight's hook motion for these hook stations (the declared ones, or a station effect's),
+        cached per stations."""
+        key = np.ascontiguousarray(stations_b_ft, float).tobytes()
+        f = self._flights.get(key)
+        if f is None:
+            if len(self._flights) > 64:
+                self._flights.clear()
+            dt_sim = self.cfg.sim.dt_s
             t_steps = np.arange(int(round(self.t_rel[-1] / dt_sim)) + 2) * dt_sim
-            self.flight = flight_hooks(self.t_rel, self.measured, hook_stations_b_ft, t_steps)
+            f = self._flights[key] = flight_hooks(self.t_rel, self.measured, stations_b_ft, t_steps)
+        return f
 
     def driving_airspeed(self, v: np.ndarray) -> np.ndarray:
         """The piecewise-linear airspeed fit that drives the replay, cached per input series (the fit is the
@@ -281,15 +295,19 @@ class Replayer:
     # -- inputs --------------------------------------------------------------------------------------------
     def inputs(self, applied: Sequence[Applied]) -> dict[str, np.ndarray]:
         raw = {q: self.measured[q] for q in INPUTS if q in self.measured}
+        if self.stations_b_ft is not None:   # a flight's declared hook stations drive it too
+            raw[STATIONS] = self.stations_b_ft
         return apply_inputs(self.t_rel, raw, applied)
 
     # -- initial state -------------------------------------------------------------------------------------
-    def initial_state(self, cfg: Config, applied: Sequence[Applied], y_cmd0: float, v0: float) -> np.ndarray:
+    def initial_state(self, cfg: Config, applied: Sequence[Applied], y_cmd0: float, v0: float,
+                      flight: FlightHooks | None = None) -> np.ndarray:
+        """``flight``: the hook motion of a flight (default: its declared stations')."""
         model = LoadModel(cfg)
         # the hook at rest at its first position: the command's when the command drives (exact), else measured
         y_hook0 = y_cmd0 if hook_driver(self.measured) != "y_hook_fwd" else float(self.measured["y_hook_fwd"][0])
         if self.flight is not None:
-            f = self.flight
+            f = self.flight if flight is None else flight
             r0, hv, lat, wind, v0 = f.r_e_ft[0], f.v_e_fps[0], f.lat_axis_e[0], f.wind_e_fps, float(f.airspeed_fps[0])
             x_eq = equilibrium_under_hooks(cfg, r0, hv, wind, y_hook0)
         else:
@@ -353,13 +371,14 @@ class Replayer:
         inputs = self.inputs(applied)
         t_steps, y_cmd, _ = hook_command(self.t_rel, inputs, cfg)
         v = self.driving_airspeed(inputs["airspeed"])
-        x0 = self.initial_state(cfg, applied, float(y_cmd[0]), float(v[0])) if x0 is None \
+        flight = None if self.flight is None else self.flight_for(inputs[STATIONS])
+        x0 = self.initial_state(cfg, applied, float(y_cmd[0]), float(v[0]), flight) if x0 is None \
             else np.array(x0, dtype=float)
         duration = float(self.t_rel[-1]) + cfg.sim.dt_s
         hook = HookInput(kind="csv", table_t_s=t_steps, table_y_cmd_ft=y_cmd)
         diverged = None
         if self.flight is not None:
-            res, diverged = self._fly(cfg, t_steps, y_cmd, x0)
+            res, diverged = self._fly(cfg, t_steps, y_cmd, x0, flight)
         else:
             try:
                 res = simulate_tunnel(cfg, Tabulated(self.t_rel, v), duration, hook, x0=x0)
@@ -383,13 +402,12 @@ class Replayer:
         drive = {"y_cmd": np.interp(self.t_rel, t_steps, y_cmd), "airspeed": np.asarray(v, float)}
         return ReplayResult(self.t_s, pred, x0, cfg, diverged, raw, states, drive)
 
-    def _fly(self, cfg: Config, t_steps: np.ndarray, y_cmd: np.ndarray, x0: np.ndarray):
+    def _fly(self, cfg: Config, t_steps: np.ndarray, y_cmd: np.ndarray, x0: np.ndarray, f: FlightHooks):
         """The load under the flight's measured hooks: the core's fixed-step loop (sim.integrate.advance)
         with per-step hook positions, velocities and lateral axes, every step recorded. Returns (a result
         with ``t_s``, ``outputs``, ``states``; the time it diverged, or None)."""
         from types import SimpleNamespace
         from ..sim.integrate import ALL_OUTPUTS, OK, advance
-        f = self.flight
         model = LoadModel(cfg)
         dt = cfg.sim.dt_s
         k = t_steps.size

@@ -15,7 +15,7 @@ from __future__ import annotations
 import os
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Callable, Mapping
+from typing import Callable, Mapping, Sequence
 
 import numpy as np
 
@@ -216,15 +216,17 @@ AIRCRAFT_NOISE = {"velocity": (0.005, 0.5), "rate": (float(np.radians(0.005)), 0
 def flight_run(path: Path, *, airspeed_kt: float = 60.0, duration_s: float = 20.0, start_s: float = 3.0,
                perturb: Mapping[str, float] | None = None, sensor: Callable | None = None,
                noise_scale: float = 1.0, aircraft_noise_scale: float = 1.0, corr_time_s: float = 0.15, seed: int = 1,
-               flight=None) -> Path:
+               flight=None, rear_hook_declared_offset_b_ft: Sequence[float] | None = None) -> Path:
     """A host flight test as a measured run: the CH-47 with the load flown by ``conex-jsb fly`` (its own
     configuration, the effective one, declared in the sidecar it writes), the record cut to
     [``start_s``, ``start_s + duration_s``] (a record that starts mid-swing, the load's filter states not at
     rest), the channels a flight test records (the tunnel's :data:`RECORDED` plus the aircraft's motion; not
     the load's c.g.), ``sensor(t, ch)`` transforming the load's true outputs, then coloured noise: the load's
     as :func:`make_run`, the aircraft's :data:`AIRCRAFT_NOISE` times ``aircraft_noise_scale``. ``flight``: an
-    already flown ``runfile.MeasuredRun`` to cut (else one is flown, ``perturb`` as ``fly``'s). Writes ``path``
-    and its sidecar."""
+    already flown ``runfile.MeasuredRun`` to cut (else one is flown, ``perturb`` as ``fly``'s).
+    ``rear_hook_declared_offset_b_ft`` (x, y, z body axes, ft): the sidecar declares the rear hook's station this
+    far from where it was flown (the effect ``rear_hook_station`` is then minus this). Writes ``path`` and its
+    sidecar."""
     from ..host.cli import fly
     from ..runfile import AIRCRAFT_QUANTITIES, read_run
     path = Path(path)
@@ -253,5 +255,10 @@ def flight_run(path: Path, *, airspeed_kt: float = 60.0, duration_s: float = 20.
         ch[f"ac_{angle}"] = ch[f"ac_{angle}"] + np.concatenate([[0.0], np.cumsum(0.5 * (e[1:] + e[:-1]) * dt)])
     side = dict(flight.sidecar)
     side["run"] = {**side.get("run", {}), "description": f"host flight from {start_s:g} s, synthetic sensors"}
+    if rear_hook_declared_offset_b_ft is not None:
+        aircraft = dict(side["aircraft"])
+        aircraft["hook_rear_b_ft"] = [float(a + d) for a, d in zip(aircraft["hook_rear_b_ft"],
+                                                                   rear_hook_declared_offset_b_ft)]
+        side["aircraft"] = aircraft
     write_run(path, {"t_s": t, **columns_from_internal(ch)}, side)
     return path

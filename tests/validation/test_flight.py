@@ -89,3 +89,28 @@ def test_a_flight_recorded_mid_swing_starts_right_after_the_output_error_start_f
     assert not bad, f"channels above 1.25 x the noise after the start fit: {bad}"
     prop = propose(pr, frame, Settings.from_config(run.cfg))
     assert prop["terms"] == [] and prop["note"] == FLIGHT_NOTE
+
+
+def test_a_rear_hook_station_offset_moves_the_flights_rear_hook_by_that_much_in_body_axes(flight, tmp_path):
+    """On a flight the library holds the rear hook's station offset (body x, z) in place of the tunnel's fixed-
+    hook offsets, which have nothing to act on there; applied, it moves the rear hook by R_eb ds at every step
+    and the forward hook not at all."""
+    from conex_jsb.effects import Applied, library
+    from conex_jsb.effects.hook_station import STATIONS, RearHookStation
+    from conex_jsb.frames import dcm_l_to_e
+    t, ch, side = flight
+    run = prepare(_write(tmp_path / "clean.csv", t, ch, side))
+    names = {e.name for e in library(run.cfg, run.channels)}
+    assert {"rear_hook_station[x]", "rear_hook_station[z]"} <= names, names
+    assert not names & {"rear_hook_height", "hook_separation"}, names
+    rp = Replayer(run.t_s, run.channels, run.cfg, run.hook_stations_b_ft)
+    for axis, ds in (("x", np.array([-0.5, 0.0, 0.0])), ("z", np.array([0.0, 0.0, -0.3]))):
+        stations = rp.inputs([Applied(RearHookStation(axis=axis), (float(ds[0] + ds[2]),))])[STATIONS]
+        assert np.allclose(stations - run.hook_stations_b_ft, [np.zeros(3), ds]), stations
+        moved, declared = rp.flight_for(stations), rp.flight
+        assert np.allclose(moved.r_e_ft[:, 0], declared.r_e_ft[:, 0])
+        for i in (0, len(moved.r_e_ft) // 2, len(moved.r_e_ft) - 1):
+            tt = min(i * run.cfg.sim.dt_s, float(run.t_s[-1] - run.t_s[0]))
+            R = dcm_l_to_e(*(np.interp(tt, run.t_s - run.t_s[0], np.unwrap(run.channels[f"ac_{a}"]) if a == "psi"
+                                       else run.channels[f"ac_{a}"]) for a in ("psi", "theta", "phi")))
+            assert np.allclose(moved.r_e_ft[i, 1] - declared.r_e_ft[i, 1], R @ ds, atol=2e-3), (axis, i)
