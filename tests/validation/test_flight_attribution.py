@@ -1,11 +1,14 @@
 """Flight-test data through the attribution: a host flight (the CH-47 flown by ``conex-jsb fly`` with its
-effective configuration) with an undeclared instrument effect and sensor noise, recorded from mid-swing."""
+effective configuration) recorded from mid-swing with sensor noise, clean or with one undeclared effect (an
+instrument's lag). The flight is flown once; each test cuts it."""
 
 from __future__ import annotations
 
 import numpy as np
+import pytest
 
 from conex_jsb.effects.instruments import DEFAULT_GROUPS
+from conex_jsb.runfile import read_run
 from conex_jsb.validation.attribution import Settings, attribute
 from conex_jsb.validation.measured import prepare
 from conex_jsb.validation.proposal import FLIGHT_NOTE
@@ -14,29 +17,53 @@ from conex_jsb.validation.synthetic import flight_run
 
 IMU = DEFAULT_GROUPS["load_imu"]
 LAG_S = 0.1
-RECORD_S = 20.0   # 42 s for the whole test at load average 1.5 on 2 cores (356 s at 5-8, beside a benchmark)
+RECORD_S = 20.0   # 42 s for the IMU test at load average 1.5 on 2 cores (356 s at 5-8, beside a benchmark)
+START_S = 3.0
 
 
-def test_a_flight_with_the_load_imu_lagging_is_attributed_to_that_delay(tmp_path):
-    """The load's IMU (attitude and rates) lags by 0.1 s on a flight recorded from 3 s into the load's swing
-    (its aerodynamic filter states not at rest), coloured noise on the load's channels and GPS/INS-grade errors
-    on the aircraft's: that instrument's delay is ranked first and the only effect added, its 95 % interval
-    holds the truth, and the verdict says that terms outside the library were not searched."""
-    lag = lambda t, ch: {k: np.interp(t - LAG_S, t, v) if k in IMU else v for k, v in ch.items()}
-    run = prepare(flight_run(tmp_path / "flight.csv", duration_s=RECORD_S, start_s=3.0, sensor=lag))
+@pytest.fixture(scope="module")
+def clean(tmp_path_factory):
+    """The clean flight's measured run (its flown record beside it, ``clean-flown.csv``)."""
+    return flight_run(tmp_path_factory.mktemp("flight") / "clean.csv", duration_s=RECORD_S, start_s=START_S)
+
+
+def _attribute(path, label):
+    run = prepare(path)
     assert run.hook_stations_b_ft is not None
     att = attribute(run.t_s, run.channels, run.cfg, Settings.from_config(run.cfg), instruments=run.instruments,
                     hook_stations_b_ft=run.hook_stations_b_ft)
     rep = build_report(run, att)
     ranked = [(c.name, round(c.aic, 1)) for c in att.steps[0].candidates[:4]]
     added = [e["name"] for e in rep["effects_added"]]
-    print(f"\nflight, load IMU lag {LAG_S} s: ranked {ranked}; added {added}; {rep['verdict']}")
+    print(f"\nflight, {label}: ranked {ranked}; added {added}; {rep['verdict']}")
     for q, before in rep["baseline"].items():
         print(f"  {q:14s} nrms before {100 * before['nrms']:7.2f} %  after {100 * rep['final'][q]['nrms']:7.2f} %")
-    assert ranked[0][0] == "sensor_delay[load_imu]", ranked
-    assert added == ["sensor_delay[load_imu]"], added
+    assert FLIGHT_NOTE in rep["verdict"] and rep["proposed_terms"] == []
+    return ranked, added, rep
+
+
+def _within(rep, truth):
     (par,) = rep["effects_added"][0]["parameters"].values()
     lo, hi = par["ci95"]
-    assert lo <= LAG_S <= hi, \
-        f"delay {par['value']:.5g} +- {par['std']:.2g}: truth {LAG_S} outside [{lo:.5g}, {hi:.5g}]"
-    assert FLIGHT_NOTE in rep["verdict"] and rep["proposed_terms"] == []
+    assert lo <= truth <= hi, f"{par['value']:.5g} +- {par['std']:.2g}: truth {truth} outside [{lo:.5g}, {hi:.5g}]"
+
+
+def test_a_clean_flight_adds_nothing(clean):
+    """The same flight with nothing undeclared (load noise, GPS/INS-grade aircraft errors): no effect added."""
+    _, added, rep = _attribute(clean, "clean")
+    assert added == [], added
+
+
+def test_a_flight_with_the_load_imu_lagging_is_attributed_to_that_delay(clean, tmp_path):
+    """The load's IMU (attitude and rates) lags by 0.1 s on a flight recorded from 3 s into the load's swing
+    (its aerodynamic filter states not at rest), coloured noise on the load's channels and GPS/INS-grade errors
+    on the aircraft's: that instrument's delay is ranked first and the only effect added, its 95 % interval
+    holds the truth, and the verdict says that terms outside the library were not searched."""
+    lag = lambda t, ch: {k: np.interp(t - LAG_S, t, v) if k in IMU else v for k, v in ch.items()}
+    flown = read_run(clean.with_name("clean-flown.csv"))
+    ranked, added, rep = _attribute(flight_run(tmp_path / "flight.csv", duration_s=RECORD_S, start_s=START_S,
+                                               sensor=lag, flight=flown), f"load IMU lag {LAG_S} s")
+    assert ranked[0][0] == "sensor_delay[load_imu]", ranked
+    assert added == ["sensor_delay[load_imu]"], added
+    _within(rep, LAG_S)
+
