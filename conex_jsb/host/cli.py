@@ -18,7 +18,7 @@ def _config_args(p: argparse.ArgumentParser) -> None:
     add_config_args(p)
     add_controller_args(p, flight=True)
     p.add_argument("--n-sub", type=int, default=1,
-                   help="load RK4 sub-steps per JSBSim step (default 1: converged to < 0.01 %%, bench/bench_host.py)")
+                   help="load RK4 sub-steps per JSBSim step (default 1: within 0.013 %% of 2 sub-steps on the default load, bench/bench_host.py)")
 
 
 def _setup(args):
@@ -266,6 +266,11 @@ def _run_sweep(args: argparse.Namespace) -> int:
         raise ValueError("--ramp ramps over --range START END STEP, not --speeds")
     _check_duration(args.duration)
     passes = _passes(args, cfg, controllers)
+    if not args.ramp:
+        from conex_jsb.host.sweep import late_controllers
+        for text in dict.fromkeys(t for ctl in passes for t in late_controllers(ctl, args.duration, args.window)):
+            print(f"warning: {text}; fly longer (--duration) or switch it on earlier (--ach-on / --clc-on with "
+                  "--ach / --cable-length-control)", file=sys.stderr)
     for path in (args.out, args.out.with_suffix(".csv"), args.out.with_suffix(".png")):
         check_output(path)                     # before hours of flying: fail at once, naming the folder
     if args.mcap:

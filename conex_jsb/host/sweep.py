@@ -94,6 +94,28 @@ REC_NAMES = ("tau_fwd_g", "tau_rear_g", "theta_fwd_rad", "theta_rear_rad", "psi_
              "T1_lb", "T2_lb", "y_hook_fwd_ft")
 
 
+def measuring_window_s(duration_s: float, window_s: float | None = None) -> float:
+    """The last ``window_s`` seconds of a flight, where its statistics are taken (default: the last third, at
+    least 2 s, at most the flight), s."""
+    return min(duration_s, window_s if window_s is not None else max(duration_s / 3.0, min(duration_s, 2.0)))
+
+
+def late_controllers(controllers, duration_s: float, window_s: float | None = None) -> list[str]:
+    """One sentence for each controller of ``controllers`` that is still off when a flight of ``duration_s``
+    starts its measuring window: its rows would measure the open loop, or a mix, under its name."""
+    if not controllers:
+        return []
+    start_s = duration_s - measuring_window_s(duration_s, window_s)
+    out = []
+    for name, st in (("the ACH", controllers.ach), ("the cable-length controller", controllers.cable_length)):
+        on_s = getattr(st, "on_s", getattr(getattr(st, "base", None), "on_s", None))
+        if on_s is not None and on_s > start_s:
+            out.append(f"{name} switches on at {on_s:g} s, after the measuring window starts at {start_s:g} s "
+                       f"of a {duration_s:g} s flight: its '{_mode(controllers)}' rows measure "
+                       + ("the open loop" if on_s >= duration_s else "a mix of open and closed loop"))
+    return out
+
+
 def _mode(controllers) -> str:
     """The mode's name in the report: "open loop", "ACH", "cable length" or "ACH + cable length"."""
     return "open loop" if not controllers else " + ".join(
@@ -169,7 +191,7 @@ def fly_one(airspeed_kt: float, duration_s: float, cfg: Config, controllers=None
     from conex_jsb.host.flight import FlightLoop, fly_with_load, telemetry_sample
 
     _check(airspeed_kt, duration_s)
-    window_s = min(duration_s, window_s if window_s is not None else max(duration_s / 3.0, min(duration_s, 2.0)))
+    window_s = measuring_window_s(duration_s, window_s)
     mode = _mode(controllers)
     try:
         fdm, res, sl = fly_with_load(airspeed_kt, cfg=cfg, n_sub=n_sub)

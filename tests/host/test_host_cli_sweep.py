@@ -138,3 +138,27 @@ def test_sweep_flights_are_paced_with_realtime():
     (t0, w0), (t1, w1) = sink.arrivals[0], sink.arrivals[-1]
     assert t1 - t0 > 1.8
     assert w1 - w0 >= 0.95 * (t1 - t0), f"{t1 - t0:.2f} s of rows arrived within {w1 - w0:.2f} s of wall time"
+
+
+def test_a_sweep_shorter_than_the_controllers_on_time_says_so(tmp_path, capsys):
+    """A flight whose measuring window starts before a controller switches on measures the open loop (or a mix)
+    under the controller's name: the sweep warns, naming the controller, its on-time and the window."""
+    from conex_jsb.config import load_config
+    from conex_jsb.control.schedule import flight_schedule_settings
+    from conex_jsb.control.settings import ControllerSet, cable_length_settings
+    from conex_jsb.host.sweep import late_controllers
+
+    cfg = load_config("conex-2k")
+    both = ControllerSet(ach=flight_schedule_settings(cfg, on_s=30.0), cable_length=cable_length_settings(cfg, 40.0))
+    assert late_controllers(both, 150.0) == [] and late_controllers(None, 5.0) == []
+    short = late_controllers(both, 20.0)
+    assert len(short) == 2 and "at 30 s" in short[0] and short[0].endswith("the open loop")
+    assert "at 40 s" in short[1]
+    mixed = late_controllers(ControllerSet(ach=flight_schedule_settings(cfg, on_s=30.0)), 40.0, 15.0)
+    assert len(mixed) == 1 and "starts at 25 s" in mixed[0] and mixed[0].endswith("open and closed loop")
+
+    args = _parse(["sweep", "--speeds", "60", "--duration", "2", "--ach", "lagged-roll", "--out",
+                   str(tmp_path / "s.json"), "--no-progress"])
+    assert args.func(args) == 0
+    err = capsys.readouterr().err
+    assert "warning: the ACH switches on at" in err and "rows measure the open loop" in err
