@@ -71,6 +71,11 @@ STAND_IN_AIC_MARGIN = 10.0
 # more than this fraction of its scale (the projection's own perturbation is NUISANCE_STEP). choice
 START_ROUNDS = 4
 START_TOLERANCE = 0.05
+# a flight's start is fitted for the step's model and carried over to every candidate; a candidate that
+# changes the swing (a hook station: the roll-yaw frequency) replays from it far off (0.5 ft rear station:
+# psi 111 % NRMS from the declared model's start, 7.9 % from its own). The best-ranked candidates of a step
+# are therefore refitted from their own fitted start (a frame build each, ~18 s on a 20 s flight). cost choice
+OWN_START_REFITS = 2
 
 
 @dataclass(frozen=True)
@@ -492,6 +497,34 @@ def _jacobian(problem: Problem, frame: Frame, applied: list[Applied]) -> list[np
     return jac
 
 
+def _own_start_refits(problem: Problem, frame: Frame, fits: list[Fit], accepted: list[Applied],
+                      settings: Settings, n_workers: int) -> list[Fit]:
+    """A flight's best-ranked candidates (``fits`` sorted by AIC, the first :data:`OWN_START_REFITS` that
+    replayed) refitted from their own start: the start fitted for the step's model with the candidate in at its
+    first fit's value, then the candidate's parameter refitted from there, tested against the step's frame (its
+    null residual and weights) as every other candidate. The step's start is restored after."""
+    rp = problem.replayer
+    saved = rp.start_correction.copy()
+    out = list(fits)
+    done = 0
+    for i, f in enumerate(fits):
+        if done >= OWN_START_REFITS:
+            break
+        if f.reason:
+            continue
+        done += 1
+        try:
+            Frame(problem, list(accepted) + [Applied(f.effect, f.values)], n_workers)   # sets rp.start_correction
+            g = fit_candidate(problem, frame, f.effect, accepted, None, settings)
+        except RuntimeError:   # the candidate cannot replay from its own start: keep the first fit
+            g = None
+        finally:
+            rp.start_correction = saved.copy()
+        if g is not None and not g.reason and g.aic < f.aic:
+            out[i] = g
+    return out
+
+
 def _settle(problem: Problem, applied: list[Applied], n_workers: int,
             rounds: int = 3) -> tuple[list[Applied], Frame]:
     """The frame of the model ``applied`` makes, and the accepted parameters refitted in it.
@@ -609,6 +642,9 @@ def _attribute(t_s, channels, cfg: Config, settings: Settings, effects, progress
         else:
             fits += [fit_candidate(problem, frame, e, applied, current, settings) for e in sensor]
             fits += [fit_candidate(problem, frame, e, applied, None, settings) for e in heavy]
+        fits.sort(key=lambda f: f.aic)
+        if problem.replayer.flight is not None:
+            fits = _own_start_refits(problem, frame, fits, applied, settings, n_workers)
         for f in fits:
             _decide(f, len(cands), settings)
         fits.sort(key=lambda f: f.aic)

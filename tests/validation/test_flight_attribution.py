@@ -1,6 +1,6 @@
 """Flight-test data through the attribution: a host flight (the CH-47 flown by ``conex-jsb fly`` with its
 effective configuration) recorded from mid-swing with sensor noise, clean or with one undeclared effect (an
-instrument's lag). The flight is flown once; each test cuts it."""
+instrument's lag; the rear hook's station on the aircraft). The flight is flown once; each test cuts it."""
 
 from __future__ import annotations
 
@@ -17,8 +17,9 @@ from conex_jsb.validation.synthetic import flight_run
 
 IMU = DEFAULT_GROUPS["load_imu"]
 LAG_S = 0.1
-RECORD_S = 20.0   # 42 s for the IMU test at load average 1.5 on 2 cores (356 s at 5-8, beside a benchmark)
+RECORD_S = 20.0   # the three tests: 481 s together at load average 9 on 2 cores (the IMU test alone was 42 s at 1.5)
 START_S = 3.0
+AFT_FT = 0.5      # the rear hook flown this far aft of its declared station
 
 
 @pytest.fixture(scope="module")
@@ -67,3 +68,15 @@ def test_a_flight_with_the_load_imu_lagging_is_attributed_to_that_delay(clean, t
     assert added == ["sensor_delay[load_imu]"], added
     _within(rep, LAG_S)
 
+
+
+def test_a_flight_whose_rear_hook_sits_aft_of_its_declared_station_is_attributed_to_that_offset(clean, tmp_path):
+    """The sidecar declares the rear hook 0.5 ft forward of where it was flown: the station offset along body
+    x is ranked first and the only effect added, its 95 % interval holds -0.5 ft."""
+    flown = read_run(clean.with_name("clean-flown.csv"))
+    path = flight_run(tmp_path / "flight.csv", duration_s=RECORD_S, start_s=START_S, flight=flown,
+                      rear_hook_declared_offset_b_ft=(AFT_FT, 0.0, 0.0))
+    ranked, added, rep = _attribute(path, f"rear hook {AFT_FT} ft aft of its declared station")
+    assert ranked[0][0] == "rear_hook_station[x]", ranked
+    assert added == ["rear_hook_station[x]"], added
+    _within(rep, -AFT_FT)
