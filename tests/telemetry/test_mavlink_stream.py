@@ -145,15 +145,22 @@ def test_bad_signing_key_file_is_a_clear_error(tmp_path):
         read_signing_key(tmp_path / "missing.key")
 
 
-def _timed_writes(sink, samples):
-    """(99th-percentile, worst, total) time of write() over ``samples``."""
-    times, t0 = [], time.perf_counter()
+def _timed_writes(sink, samples, control):
+    """(99th-percentile, worst) time of write() over ``samples``, the total, and the 99th percentile of the same
+    writes to ``control`` (a sink never opened: no sender, no socket), each timed right after its twin: the
+    scheduling and GIL pauses a loaded machine gives one, it gives the other."""
+    times, ctrl, t0 = [], [], time.perf_counter()
     for s in samples:
         a = time.perf_counter()
         sink.write(s)
-        times.append(time.perf_counter() - a)
+        b = time.perf_counter()
+        control.write(s)
+        times.append(b - a)
+        ctrl.append(time.perf_counter() - b)
+    total = time.perf_counter() - t0 - sum(ctrl)
     times.sort()
-    return (times[int(0.99 * (len(times) - 1))], times[-1]), time.perf_counter() - t0
+    ctrl.sort()
+    return (times[int(0.99 * (len(times) - 1))], times[-1], ctrl[int(0.99 * (len(ctrl) - 1))]), total
 
 
 def test_simulation_never_waits_on_the_network(udp_port):
@@ -163,21 +170,22 @@ def test_simulation_never_waits_on_the_network(udp_port):
     # 1. nobody listening
     sink = MavlinkSink(f"udpout:127.0.0.1:{udp_port}", settings=unthrottled())
     sink.open({})
-    worst_absent, total_absent = _timed_writes(sink, samples[:1000])
+    control = MavlinkSink(f"udpout:127.0.0.1:{udp_port}", settings=unthrottled())     # never opened
+    worst_absent, total_absent = _timed_writes(sink, samples[:1000], control)
     # 2. a receiver that appears, reads, then is stopped mid-run
     rx = Collector(conex_receiver(udp_port))
     rx.start()
     time.sleep(0.1)
-    _timed_writes(sink, samples[1000:1500])
+    _timed_writes(sink, samples[1000:1500], control)
     time.sleep(0.2)
     got = rx.finish(linger_s=0.0)                   # socket closed: the ground station is gone
     sent_when_gone = sink.stats.sent["CONEX_LOAD_STATE"]
-    worst_gone, total_gone = _timed_writes(sink, samples[1500:2500])
+    worst_gone, total_gone = _timed_writes(sink, samples[1500:2500], control)
     # 3. a receiver that binds the port and never reads (its buffer fills)
     deaf = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
     deaf.setsockopt(socket.SOL_SOCKET, socket.SO_RCVBUF, 4096)
     deaf.bind(("127.0.0.1", udp_port))
-    worst_deaf, total_deaf = _timed_writes(sink, samples[2500:])
+    worst_deaf, total_deaf = _timed_writes(sink, samples[2500:], control)
     time.sleep(0.3)
     sent_before_close = sink.stats.sent["CONEX_LOAD_STATE"]
     t0 = time.perf_counter()
@@ -187,9 +195,12 @@ def test_simulation_never_waits_on_the_network(udp_port):
     assert any(m.get_type() == "CONEX_LOAD_STATE" for m in got), "the receiver heard nothing"
     # a write that waited on the network would block for good (or for a socket timeout, seconds): the
     # bound on the single worst call is set by that failure mode, not by scheduling; a fresh-clone CI run
-    # saw one GC/scheduler pause of 279 ms, so 1 s. The 99th percentile carries the "cheap" promise.
-    for p99, worst in (worst_absent, worst_gone, worst_deaf):
-        assert p99 < 0.002, f"99 % of write() calls under {p99 * 1e3:.2f} ms"
+    # saw one GC/scheduler pause of 279 ms, so 1 s. The 99th percentile carries the "cheap" promise, as
+    # the excess over the same writes to a sink with no sender and no socket, timed in turn with them: a
+    # loaded machine's pauses (a p99 of 4.3 ms seen beside six other engineers' work) fall on both alike.
+    for p99, worst, p99_control in (worst_absent, worst_gone, worst_deaf):
+        assert p99 - p99_control < 0.002, \
+            f"99 % of write() calls under {p99 * 1e3:.2f} ms, {p99_control * 1e3:.2f} ms with no network behind"
         assert worst < 1.0, f"a write() took {worst * 1e3:.1f} ms"
     per_write = max(total_absent / 1000, total_gone / 1000, total_deaf / 500)
     assert per_write < 1e-3, f"{per_write * 1e6:.0f} us per write()"
