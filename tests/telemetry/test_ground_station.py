@@ -23,6 +23,7 @@ CLI = shutil.which("conex-jsb") or str(Path(sys.executable).parent / "conex-jsb"
 MAVPROXY = shutil.which("mavproxy.py") or str(Path(sys.executable).parent / "mavproxy.py")
 NAMES = {"ACH_ENABLE", "ACH_K", "ACH_ZETA", "ACH_OMEGA", "CLC_ENABLE", "CLC_KP", "CLC_KI"}
 PACE = 5.0          # x real time: 80 simulated seconds in 16 s
+SIM_S = 5.0         # simulated seconds a paced run's answer to a ground station may take (next control step)
 
 
 def _tunnel(tmp_path, port, duration_s, pace, *extra):
@@ -61,6 +62,51 @@ class Station:
                 return m
         raise AssertionError(f"timed out after {timeout_s} s waiting for {what}; "
                              f"texts {self.texts[-5:]}, params {sorted(self.params)}")
+
+    def first_after_start_up(self, kind, run, twin, timeout_s, hung_s=600):
+        """The first ``kind`` message of ``run``, ``timeout_s`` counted from the end of its start-up (imports,
+        numba's cached kernels, the equilibrium: 4 s on a quiet machine, 24 s at load 10), which ``twin`` (the
+        same run started with it, unpaced and without telemetry) shows by finishing. A run that ends first fails;
+        ``hung_s`` only keeps a hung start-up (neither run finishing) from hanging the suite."""
+        t_ready, t_hung = None, time.monotonic() + hung_s
+        while time.monotonic() < t_hung:
+            try:
+                return self.wait(lambda m: m.get_type() == kind, 0.5, kind)
+            except AssertionError:
+                pass
+            if run.poll() is not None:
+                raise AssertionError(f"the run ended (exit {run.returncode}) without {kind}: {run.stderr.read()}")
+            if t_ready is None and twin.poll() is not None:
+                t_ready = time.monotonic()
+            if t_ready is not None and time.monotonic() - t_ready > timeout_s:
+                raise AssertionError(f"no {kind} {timeout_s} s after the unpaced twin run had finished")
+        raise AssertionError(f"neither the run nor its unpaced twin finished its start-up in {hung_s} s")
+
+    def wait_sim(self, pred, sim_s, run, what, hung_s=600):
+        """Wait for ``pred`` while the simulation advances at most ``sim_s`` seconds past the last ATTITUDE seen
+        now (its time_boot_ms): a loaded machine stretches the wall time a set takes, not the simulated time (a
+        set acts at the next control step). Fails when the run ends first; ``hung_s`` only keeps a stalled run
+        from hanging the suite."""
+        t_limit, end = self.t_sim() + sim_s, time.monotonic() + hung_s
+        while time.monotonic() < end:
+            try:
+                m = self.wait(lambda m: pred(m) or self.t_sim() > t_limit, 0.5, what)
+            except AssertionError:
+                if run.poll() is not None:
+                    raise AssertionError(f"the run ended (exit {run.returncode}) without {what}; "
+                                         f"texts {self.texts[-5:]}, params {sorted(self.params)}") from None
+                continue
+            if pred(m):
+                return m
+            raise AssertionError(f"{what} not seen within {sim_s} s of simulated time (ATTITUDE at {self.t_sim():.2f} s, "
+                                 f"limit {t_limit:.2f} s); texts {self.texts[-5:]}, params {sorted(self.params)}")
+        raise AssertionError(f"{what} not seen and the run still going after {hung_s} s")
+
+    def attitude_hz(self, window_s):
+        """ATTITUDE messages per second of wall time over the next ``window_s``."""
+        n0, t0 = len(self.attitude), time.monotonic()
+        self.wait(lambda m: time.monotonic() > t0 + window_s, window_s + 5, f"{window_s} s of the stream")
+        return (len(self.attitude) - n0) / (time.monotonic() - t0)
 
     def t_sim(self):
         return self.attitude[-1][0] if self.attitude else -1.0
@@ -164,22 +210,22 @@ def test_a_flood_of_garbage_changes_nothing(tmp_path, udp_port):
     (tmp_path / "ref").mkdir()
     ref = _tunnel(tmp_path / "ref", None, 40, None, "--ach-on", "3")
     st = Station(udp_port)
-    # 40 s at 4x real time: 10 s of wall clock, room for the flood, a SYS_STATUS and 2 s more on a busy machine
+    # 40 s at 4x real time: 10 s of wall clock, room for 1 s of the stream, the flood (1-2 s), a SYS_STATUS and 2 s
+    # more on a busy machine
     proc = _tunnel(tmp_path, udp_port, 40, 4.0, "--ach-on", "3")
-    rng = np.random.default_rng(1)
+    rng = np.random.default_rng(1)          # the garbage made while the run starts up, not while it flies
+    junk = [rng.integers(0, 256, int(rng.integers(1, 280)), dtype=np.uint8).tobytes() for _ in range(20000)]
+    junk[::3] = [b"\xfd" + j for j in junk[::3]]           # looks like the start of a MAVLink 2 frame
     flood = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
     try:
-        st.wait(lambda m: m.get_type() == "ATTITUDE", 30, "ATTITUDE")
+        st.first_after_start_up("ATTITUDE", proc, ref, 30)
         sim_addr = next(iter(st.conn.clients))
-        for i in range(20000):
-            junk = rng.integers(0, 256, int(rng.integers(1, 280)), dtype=np.uint8).tobytes()
-            if i % 3 == 0:
-                junk = b"\xfd" + junk           # looks like the start of a MAVLink 2 frame
-            flood.sendto(junk, sim_addr)
+        before_hz = st.attitude_hz(1.0)     # the stream on this machine now (a loaded one paces fewer slots)
+        for j in junk:
+            flood.sendto(j, sim_addr)
         st.wait(lambda m: m.get_type() == "SYS_STATUS" and m.errors_comm > 0, 10, "SYS_STATUS counting the garbage")
-        n_after, t_end = len(st.attitude), time.monotonic() + 2.0
-        st.wait(lambda m: time.monotonic() > t_end, 5, "2 s more of the stream")
-        assert len(st.attitude) - n_after >= 70, len(st.attitude) - n_after   # 50 Hz of wall time went on
+        after_hz = st.attitude_hz(2.0)
+        assert after_hz >= 0.7 * before_hz, f"ATTITUDE at {after_hz:.1f} Hz after the flood, {before_hz:.1f} Hz before"
         out, err = proc.communicate(timeout=60)
         assert proc.returncode == 0, err
     finally:
@@ -205,15 +251,17 @@ def test_a_paced_host_flight_answers_the_parameter_protocol(tmp_path, udp_port):
     try:
         st.wait(lambda m: m.get_type() == "ATTITUDE", 90, "ATTITUDE")         # trimmed and flying
         st.conn.mav.param_request_list_send(1, 1)
-        st.wait(lambda m: len(st.params) and len(st.params) == next(iter(st.params.values()))[1], 10,
-                "every PARAM_VALUE")
+        # the answers within SIM_S of simulated time (2.5 s of wall at 2x; 0.02-0.13 s measured)
+        st.wait_sim(lambda m: len(st.params) and len(st.params) == next(iter(st.params.values()))[1], SIM_S, proc,
+                    "every PARAM_VALUE")
         assert {"ACH_ENABLE", "ACH_K", "ACH_ZETA", "ACH_OMEGA"} <= set(st.params), sorted(st.params)
         assert st.params["ACH_ENABLE"][0] == 0.0
         st.set("ACH_K", -1e6)
-        st.wait(lambda m: any(t.startswith("ACH_K=-1e+06 refused") for _, t in st.texts), 10, "the refusal")
+        st.wait_sim(lambda m: any(t.startswith("ACH_K=-1e+06 refused") for _, t in st.texts), SIM_S, proc,
+                    "the refusal")
         st.params.pop("ACH_ENABLE")
         st.set("ACH_ENABLE", 1)
-        st.wait(lambda m: "ACH_ENABLE" in st.params, 10, "ACH_ENABLE echo")
+        st.wait_sim(lambda m: "ACH_ENABLE" in st.params, SIM_S, proc, "ACH_ENABLE echo")
         t_set = st.t_sim()
         assert st.params["ACH_ENABLE"][0] == 1.0
         _, err = proc.communicate(timeout=120)
