@@ -14,7 +14,9 @@ from a dictionary of physically meaningful regressors ``g`` evaluated on the mod
 The output response to a term is linear in ``k`` for a small term: along the replayed trajectory the
 variational equations ``dx' = A(t) dx + B_a g(t)``, ``dy = C(t) dx`` (A, C by central differences of the
 kernel's ``system_derivs`` / ``system_outputs``, B from the rigid-body equations 1-2: ``u' += F / m``,
-``omega' += J^-1 M``) are discretised exactly per sample (zero-order hold, matrix exponential). The sensitivity of
+``omega' += J^-1 M``; the inputs per sample: the tunnel's fixed hooks and wind, or on a flight the measured hooks'
+positions, velocities and lateral axis in still air, so the air-relative velocity and the cable strains hold the
+aircraft's motion) are discretised exactly per sample (zero-order hold, matrix exponential). The sensitivity of
 every (regressor, axis) column is then weighted and projected like the attribution's residuals (the frame's
 channel weights; the initial-state subspace removed), and a sparse regression (orthogonal matching pursuit)
 picks at most ``MAX_TERMS`` columns, each passing the attribution's tests: the colour-robust score test at
@@ -48,9 +50,6 @@ NONLINEAR_CANDIDATES = 4   # choice: the best of the linear screening refitted o
 NONLINEAR_ITERATIONS = 4   # choice: chord iterations of that refit (each one forced replay)
 _FD = 1e-3                 # central-difference step, fraction of each state's typical scale
 _BETA = OUTPUT_NAMES.index("beta_rad")
-# said in the verdict of every flight run: its variational model and forced replay hold the tunnel's fixed hooks
-FLIGHT_NOTE = ("terms outside the library were not searched: proposals are made on tunnel runs only (their "
-               "linearisation holds the hooks fixed, a flight's move)")
 
 
 @dataclass
@@ -93,32 +92,37 @@ def _rotation_l_to_e(psi, theta, phi):
     return r
 
 
-def cable_strains(model: LoadModel, states: np.ndarray) -> np.ndarray:
-    """(N, 4) strain of cables 1..4 along a trajectory: lift point - hook distance over the unstretched length."""
+def cable_strains(model: LoadModel, states: np.ndarray, hook_r_e_ft: np.ndarray | None = None,
+                  lat_axis_e: np.ndarray | None = None) -> np.ndarray:
+    """(N, 4) strain of cables 1..4 along a trajectory: lift point - hook distance over the unstretched length.
+    ``hook_r_e_ft`` (N, 2, 3) and ``lat_axis_e`` (N, 3): a flight's hooks per sample (E); None: the tunnel's."""
     kp, hooks = model.params, model.hooks
+    n = states.shape[0]
+    hook_r = np.broadcast_to(hooks.r0_e_ft, (n, 2, 3)) if hook_r_e_ft is None else hook_r_e_ft
+    lat = np.broadcast_to(hooks.lat_axis_e, (n, 3)) if lat_axis_e is None else lat_axis_e
     rot = _rotation_l_to_e(states[:, 3], states[:, 4], states[:, 5])
-    out = np.empty((states.shape[0], 4))
+    out = np.empty((n, 4))
     for c in range(4):
         h = int(kp.cable_hook[c])
         lift = states[:, 9:12] + rot @ kp.r_lift_l_ft[c]
-        hook = hooks.r0_e_ft[h] + (np.outer(states[:, I_HOOK], hooks.lat_axis_e) if h == 0 else 0.0)
+        hook = hook_r[:, h] + (states[:, I_HOOK, None] * lat if h == 0 else 0.0)
         out[:, c] = np.linalg.norm(lift - hook, axis=1) / model.length_ft[c] - 1.0
     return out
 
 
 @njit(cache=True)
-def _trajectory_jacobians(x_all, y_cmd, v, hook_r0, lat, lengths, kp, hstep, rows, a_out, c_out, v_air, beta):
-    """Central-difference state and output Jacobians of the kernel along a trajectory (tunnel wind)."""
+def _trajectory_jacobians(x_all, y_cmd, v, wind, hook_r, hook_v, lat, lengths, kp, hstep, rows, a_out, c_out, v_air,
+                          beta):
+    """Central-difference state and output Jacobians of the kernel along a trajectory, the inputs per sample:
+    airspeed ``v`` (N,), wind ``wind`` (N, 3), hooks at ``hook_r`` (N, 2, 3) moving at ``hook_v`` (N, 2, 3),
+    lateral axis ``lat`` (N, 3) (E; the tunnel's fixed hooks or a flight's measured ones)."""
     n, ns = x_all.shape
-    zero_v = np.zeros((2, 3))
     xd, xd2 = np.empty(ns), np.empty(ns)
     forces = LoadForces(np.empty(4), np.empty((2, 3)))
     o1, o2 = np.empty(N_OUTPUTS), np.empty(N_OUTPUTS)
-    wind = np.zeros(3)
     for k in range(n):
         x = x_all[k].copy()
-        wind[0] = -v[k]
-        u = LoadInputs(y_cmd[k], v[k], wind, hook_r0, zero_v, lat, lengths)
+        u = LoadInputs(y_cmd[k], v[k], wind[k], hook_r[k], hook_v[k], lat[k], lengths)
         _, va = system_derivs(x, 0.0, u, kp, xd, forces)
         v_air[k, :] = va
         system_outputs(x, u, kp, o1)
@@ -142,16 +146,24 @@ _NO_GUARD = np.full(3, np.inf)   # the forced replay stops only on non-finite st
 _TUNNEL_WIND_DIR_E = np.array([-1.0, 0.0, 0.0])
 
 
-def forced_run(x0, dt, y_cmd_steps, v_steps, force_steps, hook_r0, lat, lengths, kp, outputs_out) -> bool:
-    """The tunnel run with an extra force and moment on the load, ``force_steps`` (n, 6): Fx, Fy, Fz [lb], L, M,
+def forced_run(x0, dt, y_cmd_steps, v_steps, force_steps, hook_r0, lat, lengths, kp, outputs_out,
+               flight=None) -> bool:
+    """The run with an extra force and moment on the load, ``force_steps`` (n, 6): Fx, Fy, Fz [lb], L, M,
     N [ft lb], load body axes, held over each step like the inputs: the core's one stepping loop
-    (:func:`conex_jsb.sim.integrate.advance`) with its external-force input (paper eqs. 1-2). Fills
-    ``outputs_out`` (n, N_OUTPUTS); returns False when the state leaves the finite numbers."""
+    (:func:`conex_jsb.sim.integrate.advance`) with its external-force input (paper eqs. 1-2). The tunnel's fixed
+    hooks ``hook_r0``, ``lat`` in its wind, or ``flight`` (``replay.FlightHooks`` on the step times): the
+    measured hooks per step in still air, as the flight replay. Fills ``outputs_out`` (n, N_OUTPUTS); returns
+    False when the state leaves the finite numbers."""
     x = np.array(x0, dtype=float)
     n = y_cmd_steps.shape[0]
-    _, status, _ = advance(x, 0, n - 1, dt, 1, y_cmd_steps, v_steps, _TUNNEL_WIND_DIR_E, hook_r0, lat, lengths, kp,
-                           _NO_GUARD, ALL_OUTPUTS, NO_STATES, outputs_out, 0, None, None, None,
-                           np.ascontiguousarray(force_steps, float))
+    f = np.ascontiguousarray(force_steps, float)
+    if flight is None:
+        _, status, _ = advance(x, 0, n - 1, dt, 1, y_cmd_steps, v_steps, _TUNNEL_WIND_DIR_E, hook_r0, lat, lengths,
+                               kp, _NO_GUARD, ALL_OUTPUTS, NO_STATES, outputs_out, 0, None, None, None, f)
+    else:
+        _, status, _ = advance(x, 0, n - 1, dt, 1, y_cmd_steps, v_steps, np.zeros(3), flight.r_e_ft[0],
+                               flight.lat_axis_e[0], lengths, kp, _NO_GUARD, ALL_OUTPUTS, NO_STATES, outputs_out, 0,
+                               flight.r_e_ft, flight.v_e_fps, flight.lat_axis_e, f)
     return status == OK
 
 
@@ -174,7 +186,7 @@ def expm_batch(m: np.ndarray, order: int = 12) -> np.ndarray:
 class Linearisation:
     """The replayed trajectory's variational model: per-sample transition and input matrices and output rows."""
 
-    def __init__(self, base, channels, output_index):
+    def __init__(self, base, channels, output_index, flight=None):
         model = LoadModel(base.cfg)
         self.model = model
         kp, hooks, lengths = model.params, model.hooks, model.length_ft
@@ -191,8 +203,21 @@ class Linearisation:
         self.c = np.empty((n, rows.size, N_STATES))
         self.v_air = np.empty((n, 3))
         self.beta = np.empty(n)
+        if flight is None:   # the tunnel: fixed hooks, the air along -x at the driving airspeed
+            v = np.asarray(drive["airspeed"], float)
+            wind = np.outer(-v, [1.0, 0.0, 0.0])
+            self.hook_r = np.ascontiguousarray(np.broadcast_to(hooks.r0_e_ft, (n, 2, 3)))
+            hook_v = np.zeros((n, 2, 3))
+            self.lat = np.ascontiguousarray(np.broadcast_to(hooks.lat_axis_e, (n, 3)))
+        else:                # a flight: the measured hooks (on the step times) at the run's samples, still air
+            ts = np.arange(flight.r_e_ft.shape[0]) * float(base.cfg.sim.dt_s)
+            on_run = lambda a: np.stack([np.interp(t, ts, c) for c in a.reshape(a.shape[0], -1).T],
+                                        axis=1).reshape((n,) + a.shape[1:])
+            v = np.interp(t, ts, flight.airspeed_fps)
+            wind = np.zeros((n, 3))
+            self.hook_r, hook_v, self.lat = on_run(flight.r_e_ft), on_run(flight.v_e_fps), on_run(flight.lat_axis_e)
         _trajectory_jacobians(np.ascontiguousarray(x_all, float), np.asarray(drive["y_cmd"], float),
-                              np.asarray(drive["airspeed"], float), hooks.r0_e_ft, hooks.lat_axis_e, lengths, kp,
+                              np.ascontiguousarray(v), wind, self.hook_r, hook_v, self.lat, lengths, kp,
                               hstep, rows, a_all, self.c, self.v_air, self.beta)
         big = np.zeros((n, N_STATES + 6, N_STATES + 6))
         big[:, :N_STATES, :N_STATES] = a_all * dt
@@ -247,7 +272,7 @@ def regressors(lin: Linearisation, measured=None) -> dict[str, np.ndarray]:
         out[f"{n}*|{n}|"] = rates[n] * np.abs(rates[n])
     for i, n in enumerate(("u_air", "v_air", "w_air")):
         out[n] = lin.v_air[:, i]
-    strain = cable_strains(lin.model, x)
+    strain = cable_strains(lin.model, x, lin.hook_r, lin.lat)
     for c in range(4):
         out[f"strain({c + 1})"] = strain[:, c]
         out[f"slack({c + 1})"] = (strain[:, c] <= 0.0).astype(float)
@@ -297,7 +322,9 @@ class ForcedReplay:
         self.model = LoadModel(base.cfg)
         inputs = rp.inputs(frame.applied)
         self.t_steps, self.y_cmd, _ = hook_command(rp.t_rel, inputs, base.cfg)
-        self.v_steps = np.interp(self.t_steps, rp.t_rel, rp.driving_airspeed(inputs["airspeed"]))
+        self.flight = rp.flight
+        self.v_steps = np.interp(self.t_steps, rp.t_rel, rp.driving_airspeed(inputs["airspeed"])) \
+            if rp.flight is None else rp.flight.airspeed_fps
         self.t_rel = rp.t_rel
         self.idx = [OUTPUT_OF[q] for q in problem.channels]
         self.sensors = [a for a in frame.applied if a.effect.place == "sensor"]
@@ -308,7 +335,7 @@ class ForcedReplay:
         out = np.empty((self.t_steps.size, N_OUTPUTS))
         m = self.model
         ok = forced_run(np.asarray(self.frame.base.x0, float), float(self.cfg.sim.dt_s), self.y_cmd, self.v_steps, f,
-                        m.hooks.r0_e_ft, m.hooks.lat_axis_e, m.length_ft, m.params, out)
+                        m.hooks.r0_e_ft, m.hooks.lat_axis_e, m.length_ft, m.params, out, self.flight)
         if not ok:
             return None
         pred = {q: np.interp(self.t_rel, self.t_steps, out[:, i]) for q, i in zip(self.problem.channels, self.idx)}
@@ -342,9 +369,7 @@ def propose(problem, frame, settings, band_rad_s: float = 30.0, max_terms: int =
     base = frame.base
     if base.states is None or base.drive is None:
         return empty
-    if getattr(problem.replayer, "flight", None) is not None:   # the linearisation holds the tunnel's fixed hooks
-        return {**empty, "note": FLIGHT_NOTE}
-    lin = Linearisation(base, problem.channels, OUTPUT_OF)
+    lin = Linearisation(base, problem.channels, OUTPUT_OF, getattr(problem.replayer, "flight", None))
     r0 = frame.r0
     n, nc = r0.shape
     sw = np.sqrt(frame.w)

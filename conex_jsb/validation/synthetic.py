@@ -216,15 +216,16 @@ AIRCRAFT_NOISE = {"velocity": (0.005, 0.5), "rate": (float(np.radians(0.005)), 0
 def flight_run(path: Path, *, airspeed_kt: float = 60.0, duration_s: float = 20.0, start_s: float = 3.0,
                perturb: Mapping[str, float] | None = None, sensor: Callable | None = None,
                noise_scale: float = 1.0, aircraft_noise_scale: float = 1.0, corr_time_s: float = 0.15, seed: int = 1,
-               flight=None) -> Path:
+               flight=None, load_fn: Callable | None = None) -> Path:
     """A host flight test as a measured run: the CH-47 with the load flown by ``conex-jsb fly`` (its own
     configuration, the effective one, declared in the sidecar it writes), the record cut to
     [``start_s``, ``start_s + duration_s``] (a record that starts mid-swing, the load's filter states not at
     rest), the channels a flight test records (the tunnel's :data:`RECORDED` plus the aircraft's motion; not
     the load's c.g.), ``sensor(t, ch)`` transforming the load's true outputs, then coloured noise: the load's
     as :func:`make_run`, the aircraft's :data:`AIRCRAFT_NOISE` times ``aircraft_noise_scale``. ``flight``: an
-    already flown ``runfile.MeasuredRun`` to cut (else one is flown, ``perturb`` as ``fly``'s). Writes ``path``
-    and its sidecar."""
+    already flown ``runfile.MeasuredRun`` to cut (else one is flown, ``perturb`` as ``fly``'s). ``load_fn``: an
+    extra force and moment on the load (as :func:`external_load`'s): the load's channels are then those of
+    :func:`load_under_flown_hooks`. Writes ``path`` and its sidecar."""
     from ..host.cli import fly
     from ..runfile import AIRCRAFT_QUANTITIES, read_run
     path = Path(path)
@@ -234,6 +235,8 @@ def flight_run(path: Path, *, airspeed_kt: float = 60.0, duration_s: float = 20.
                               perturb=dict(perturb or {"v_fps": 4.0, "r_radps": float(np.radians(3.0))})))
     t = np.asarray(flight.t_s, float)
     ch = {k: np.asarray(v, float) for k, v in flight.channels.items() if k in RECORDED or k in AIRCRAFT_QUANTITIES}
+    if load_fn is not None:
+        ch.update(load_under_flown_hooks(flight, load_fn))
     if sensor is not None:   # on the whole flight: a lagging instrument's first recorded samples are of before
         ch.update(sensor(t, {k: v for k, v in ch.items() if k in RECORDED and k not in INPUTS}))
     keep = (t >= start_s - 1e-9) & (t <= start_s + duration_s + 1e-9)
@@ -255,3 +258,60 @@ def flight_run(path: Path, *, airspeed_kt: float = 60.0, duration_s: float = 20.
     side["run"] = {**side.get("run", {}), "description": f"host flight from {start_s:g} s, synthetic sensors"}
     write_run(path, {"t_s": t, **columns_from_internal(ch)}, side)
     return path
+
+
+def load_under_flown_hooks(flight, load_fn: Callable) -> dict[str, np.ndarray]:
+    """The load's recorded channels (internal units, on the flight's samples) of the load re-flown under the
+    flight's hooks with an extra force and moment ``load_fn(t_s, x) -> (force_l_lb (3,), moment_l_ftlb (3,))``
+    on it (load body axes about the c.g.; an effect outside the library): this generator's own classical RK4
+    loop over the kernel's derivative, as :func:`external_load`'s, from the load's state at release (the
+    record's first sample, filter states at rest), the hooks moving as the recorded aircraft motion moves them
+    (interpolated as the flight replay does, ``replay.flight_hooks``), the forward hook driven by the recorded
+    command. The aircraft's motion is the flown one (the extra load's reaction on it is not fed back)."""
+    from ..load.model import IX, N_OUTPUTS, N_STATES, LoadForces, LoadInputs, LoadModel, system_derivs, system_outputs
+    from .measured import declared_config, declared_stations
+    from .replay import OUTPUT_OF, flight_hooks
+    cfg = declared_config(flight)
+    model = LoadModel(cfg)
+    kp, lengths = model.params, model.length_ft
+    dt = cfg.sim.dt_s
+    t_rec = np.asarray(flight.t_s, float) - float(flight.t_s[0])
+    ch = {k: np.asarray(v, float) for k, v in flight.channels.items()}
+    n = int(round(t_rec[-1] / dt))
+    t = np.arange(n + 1) * dt
+    hooks = flight_hooks(t_rec, ch, declared_stations(flight, ch), t)
+    y = np.interp(t, t_rec, ch["y_cmd" if "y_cmd" in ch else "y_hook_fwd"])
+    zero = np.zeros(3)
+    tension, fh = np.empty(4), np.empty((2, 3))
+
+    def inputs(k):
+        return LoadInputs(y[k], hooks.airspeed_fps[k], zero, hooks.r_e_ft[k], hooks.v_e_fps[k], hooks.lat_axis_e[k],
+                          lengths)
+
+    def f(x, k, tau):
+        xd = np.zeros_like(x)
+        system_derivs(x, tau, inputs(k), kp, xd, LoadForces(tension, fh))
+        force, moment = load_fn(t[k] + tau, x)
+        xd[6:9] += np.asarray(force, float) / kp.mass_slug
+        xd[0:3] += kp.inertia_inv @ np.asarray(moment, float)
+        return xd
+
+    x = np.zeros(N_STATES)
+    for q, name in {"p": "p_radps", "q": "q_radps", "r": "r_radps", "psi": "psi_rad", "theta": "theta_rad",
+                    "phi": "phi_rad", "u": "u_fps", "v": "v_fps", "w": "w_fps", "x": "x_ft", "y": "y_ft",
+                    "z": "z_ft", "y_hook_fwd": "y_hook_fwd_ft"}.items():
+        x[IX[name]] = ch[q][0]
+    out = np.zeros((n + 1, N_OUTPUTS))
+    o = np.empty(N_OUTPUTS)
+    for k in range(n + 1):
+        system_outputs(x, inputs(k), kp, o)
+        out[k] = o
+        if k == n:
+            break
+        k1 = f(x, k, 0.0)
+        k2 = f(x + 0.5 * dt * k1, k, 0.5 * dt)
+        k3 = f(x + 0.5 * dt * k2, k, 0.5 * dt)
+        k4 = f(x + dt * k3, k, dt)
+        x = x + (dt / 6.0) * (k1 + 2 * k2 + 2 * k3 + k4)
+    return {q: np.interp(t_rec, t, out[:, i]) for q, i in OUTPUT_OF.items()
+            if q in RECORDED and q not in ("airspeed", "y_cmd") and q in ch}

@@ -64,10 +64,10 @@ def test_a_flight_recorded_mid_swing_starts_right_after_the_output_error_start_f
     """Recorded from 3 s into the swing the load's unsteady-yaw filter is not at rest (the first-instant start
     holds it there): the attribution's frame fits the start by output error over the run, every state but the
     hook's, and the clean flight's replay then leaves each channel's residual at the noise added (aircraft
-    motion exact here: its errors are an input's, not the start's). Proposals say they were not searched."""
+    motion exact here: its errors are an input's, not the start's), and nothing outside the library is proposed."""
     from conex_jsb.runfile import MeasuredRun
     from conex_jsb.validation.attribution import Frame, Problem, Settings
-    from conex_jsb.validation.proposal import FLIGHT_NOTE, propose
+    from conex_jsb.validation.proposal import propose
     from conex_jsb.validation.synthetic import NOISE, flight_run
     t, ch, side = flight
     flown = MeasuredRun(tmp_path / "flown.csv", t, ch, side)
@@ -88,4 +88,4 @@ def test_a_flight_recorded_mid_swing_starts_right_after_the_output_error_start_f
     bad = {q: round(v, 2) for q, v in after.items() if not v < 1.25}
     assert not bad, f"channels above 1.25 x the noise after the start fit: {bad}"
     prop = propose(pr, frame, Settings.from_config(run.cfg))
-    assert prop["terms"] == [] and prop["note"] == FLIGHT_NOTE
+    assert prop["terms"] == [], [t.as_dict()["expression"] for t in prop["terms"]]

@@ -8,7 +8,6 @@ import numpy as np
 from conex_jsb.effects.instruments import DEFAULT_GROUPS
 from conex_jsb.validation.attribution import Settings, attribute
 from conex_jsb.validation.measured import prepare
-from conex_jsb.validation.proposal import FLIGHT_NOTE
 from conex_jsb.validation.report import build_report
 from conex_jsb.validation.synthetic import flight_run
 
@@ -21,7 +20,7 @@ def test_a_flight_with_the_load_imu_lagging_is_attributed_to_that_delay(tmp_path
     """The load's IMU (attitude and rates) lags by 0.1 s on a flight recorded from 3 s into the load's swing
     (its aerodynamic filter states not at rest), coloured noise on the load's channels and GPS/INS-grade errors
     on the aircraft's: that instrument's delay is ranked first and the only effect added, its 95 % interval
-    holds the truth, and the verdict says that terms outside the library were not searched."""
+    holds the truth, and nothing outside the library is proposed."""
     lag = lambda t, ch: {k: np.interp(t - LAG_S, t, v) if k in IMU else v for k, v in ch.items()}
     run = prepare(flight_run(tmp_path / "flight.csv", duration_s=RECORD_S, start_s=3.0, sensor=lag))
     assert run.hook_stations_b_ft is not None
@@ -39,4 +38,4 @@ def test_a_flight_with_the_load_imu_lagging_is_attributed_to_that_delay(tmp_path
     lo, hi = par["ci95"]
     assert lo <= LAG_S <= hi, \
         f"delay {par['value']:.5g} +- {par['std']:.2g}: truth {LAG_S} outside [{lo:.5g}, {hi:.5g}]"
-    assert FLIGHT_NOTE in rep["verdict"] and rep["proposed_terms"] == []
+    assert rep["proposed_terms"] == [], [t["expression"] for t in rep["proposed_terms"]]
