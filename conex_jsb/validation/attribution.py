@@ -413,7 +413,6 @@ class Attribution:
     removed: list[dict] = field(default_factory=list)   # accepted, then dropped by the backward check
     proposed: list[dict] = field(default_factory=list)  # terms outside the library (proposal.py), best first
     proposal_ranking: list[dict] = field(default_factory=list)
-    proposal_note: str = ""            # why terms outside the library were not searched (a flight run), if so
 
 
 def _refine(problem: Problem, frame: Frame, applied: list[Applied], max_evals: int) -> list[Applied]:
@@ -667,5 +666,4 @@ def _attribute(t_s, channels, cfg: Config, settings: Settings, effects, progress
     # the stand-in's proposal was made in this frame unless the backward check changed the model
     prop = stand_in if stand_in is not None and not removed else propose(problem, final_frame, settings, band)
     return Attribution(steps, applied, unc, baseline, final, n_eff_final, removed=removed,
-                       proposed=[t.as_dict() for t in prop["terms"]], proposal_ranking=prop["ranking"],
-                       proposal_note=prop.get("note", ""))
+                       proposed=[t.as_dict() for t in prop["terms"]], proposal_ranking=prop["ranking"])

@@ -208,8 +208,6 @@ def build_report(run: PreparedRun, att: Attribution) -> dict[str, Any]:
         verdict += "; proposed term(s) outside the library, not added to the model: " + "; ".join(parts)
     if signs:
         verdict += "; signs that the library does not hold the effect: " + "; ".join(signs)
-    if att.proposal_note:
-        verdict += "; " + att.proposal_note
     return {
         "run": str(run.source), "duration_s": run.duration_s, "notes": run.notes,
         "declared": {"load": run.cfg.load_name, "cable_model": list(run.cfg.cable.model), "aero_model": run.cfg.aero.model},
