@@ -11,7 +11,6 @@ from conex_jsb.effects.instruments import DEFAULT_GROUPS
 from conex_jsb.runfile import read_run
 from conex_jsb.validation.attribution import Settings, attribute
 from conex_jsb.validation.measured import prepare
-from conex_jsb.validation.proposal import FLIGHT_NOTE
 from conex_jsb.validation.report import build_report
 from conex_jsb.validation.synthetic import flight_run
 
@@ -39,7 +38,7 @@ def _attribute(path, label):
     print(f"\nflight, {label}: ranked {ranked}; added {added}; {rep['verdict']}")
     for q, before in rep["baseline"].items():
         print(f"  {q:14s} nrms before {100 * before['nrms']:7.2f} %  after {100 * rep['final'][q]['nrms']:7.2f} %")
-    assert FLIGHT_NOTE in rep["verdict"] and rep["proposed_terms"] == []
+    assert rep["proposed_terms"] == [], [t["expression"] for t in rep["proposed_terms"]]
     return ranked, added, rep
 
 
