@@ -315,6 +315,7 @@ class ForcedReplay:
     frame's start, through its sensor effects: N x C predicted channels."""
 
     def __init__(self, problem, frame):
+        from ..effects.hook_station import STATIONS
         from .replay import OUTPUT_OF, hook_command
         rp, base = problem.replayer, frame.base
         self.problem, self.frame = problem, frame
@@ -322,9 +323,9 @@ class ForcedReplay:
         self.model = LoadModel(base.cfg)
         inputs = rp.inputs(frame.applied)
         self.t_steps, self.y_cmd, _ = hook_command(rp.t_rel, inputs, base.cfg)
-        self.flight = rp.flight
+        self.flight = None if rp.flight is None else rp.flight_for(inputs[STATIONS])   # a station effect's too
         self.v_steps = np.interp(self.t_steps, rp.t_rel, rp.driving_airspeed(inputs["airspeed"])) \
-            if rp.flight is None else rp.flight.airspeed_fps
+            if rp.flight is None else self.flight.airspeed_fps
         self.t_rel = rp.t_rel
         self.idx = [OUTPUT_OF[q] for q in problem.channels]
         self.sensors = [a for a in frame.applied if a.effect.place == "sensor"]
