@@ -54,7 +54,7 @@ from ..config import Config
 from ..effects import library
 from ..effects.base import Applied, Effect, Parameter
 from ..load.model import I_HOOK, N_STATES, STATE_TABLE
-from .replay import Replayer, ReplayResult, smooth_airspeed
+from .replay import Replayer, ReplayResult, flight_window_s, smooth_airspeed
 from .intervals import sandwich
 from .residuals import effective_samples, long_run_variance
 
@@ -123,7 +123,11 @@ class Problem:
     """One run's fitting problem, shared by the candidate fits (and inherited by worker processes)."""
 
     def __init__(self, t_s, channels, cfg: Config, hook_stations_b_ft=None):
-        self.replayer = Replayer(t_s, channels, cfg, hook_stations_b_ft)
+        # a flight is replayed in windows of a few swing periods, each with its own start (multiple shooting;
+        # replay.WINDOW_PERIODS says why)
+        t = np.asarray(t_s, float)
+        window_s = None if hook_stations_b_ft is None else flight_window_s(t - t[0], channels)
+        self.replayer = Replayer(t_s, channels, cfg, hook_stations_b_ft, window_s)
         self.measured = self.replayer.measured
         self.channels = self.replayer.outputs
         self.n = int(len(t_s))
@@ -184,17 +188,23 @@ class Frame:
         rounds = START_ROUNDS if rp.flight is not None else 1
         self._build(problem, n_workers)
         for _ in range(rounds - 1):
-            z = np.array([abs(self.dx0[i]) / STATE_TABLE[i].scale for i in NUISANCE_STATES])
+            scale = np.array([STATE_TABLE[i].scale for i in NUISANCE_STATES])
+            z = np.abs(self.dx0_windows[:, list(NUISANCE_STATES)]) / scale
             if not np.any(z > START_TOLERANCE):
                 break
-            before = rp.start_correction
-            rp.start_correction = before + self.dx0
+            before = (rp.start_correction, rp.window_starts, rp.window_ref_eq)
+            rp.start_correction = before[0] + self.dx0
+            if self.windowed:   # the later windows' starts, absolute, for this model's rest state
+                rp.window_starts = self.base.starts[1:] + self.dx0_windows[1:]
+                rp.window_ref_eq = self.base.x_eq.copy()
             try:
                 self._build(problem, n_workers)
             except RuntimeError:   # the step left the model's reach: keep the last start that replayed
-                rp.start_correction = before
+                rp.start_correction, rp.window_starts, rp.window_ref_eq = before
                 self._build(problem, n_workers)
                 break
+        if self.windowed and rp.window_starts is None:   # the candidates replay the later windows from here
+            rp.window_starts, rp.window_ref_eq = self.base.starts[1:].copy(), self.base.x_eq.copy()
 
     def _build(self, problem: Problem, n_workers: int) -> None:
         applied = self.applied
@@ -204,19 +214,26 @@ class Frame:
             raise RuntimeError(f"the model {[a.name for a in applied] or 'declared'} cannot replay this run "
                                f"(diverged at t = {self.base.diverged_at_s} s)")
         e0 = problem.y - pred0
-        # sensitivities to the initial state, per unit of NUISANCE_STEP * scale (independent replays: parallel)
+        # sensitivities to the initial state, per unit of NUISANCE_STEP * scale (independent replays: parallel).
+        # A windowed flight: one replay per state perturbs it in every window at once; the windows replay
+        # independently, so each window's part of the change is that window's own start sensitivity
+        windows = problem.replayer.windows
+        self.windowed = len(windows) > 1
         starts = []
         for i in NUISANCE_STATES:
-            x0 = self.base.x0.copy()
-            x0[i] += NUISANCE_STEP * STATE_TABLE[i].scale
+            x0 = self.start_states(np.zeros_like(self.base.starts))
+            x0[..., i] += NUISANCE_STEP * STATE_TABLE[i].scale
             starts.append(x0)
         preds = _map(_predict_in_worker, [(applied, x0) for x0 in starts], n_workers, problem=problem)
-        sens = []
+        sens = []   # (window, state, N x C sensitivity, zero outside the window)
         for i, p in zip(NUISANCE_STATES, preds):
             if p is not None:
                 d = p - pred0
-                if np.any(d != 0.0):
-                    sens.append((i, d))
+                for w, (i0, i1) in enumerate(windows):
+                    dw = d if not self.windowed else np.where((np.arange(d.shape[0]) >= i0)[:, None]
+                                                              & (np.arange(d.shape[0]) < i1)[:, None], d, 0.0)
+                    if np.any(dw != 0.0):
+                        sens.append((w, i, dw))
         self.w = 1.0 / np.maximum(np.mean(e0 * e0, axis=0), 1e-300)
         for _ in range(2):   # weights from the projected residual (the start's error removed)
             self._basis(sens)
@@ -233,22 +250,29 @@ class Frame:
         self.sv = None
         if self.var_v > 0:
             h = 0.3
-            pv = [problem.prediction(self.applied + [Applied(_AirspeedLevel(), (x,))], None, self.base.x0)
-                  for x in (h, -h)]
+            pv = [problem.prediction(self.applied + [Applied(_AirspeedLevel(), (x,))], None,
+                                     self.start_states(np.zeros_like(self.base.starts))) for x in (h, -h)]
             if pv[0] is not None and pv[1] is not None:
                 self.sv = self.project((pv[0] - pv[1]) / (2 * h) * np.sqrt(self.w))
         # the initial-state correction the projection stands for (to replay the reported fits from it)
-        self.dx0 = np.zeros(N_STATES)
+        self.dx0_windows = np.zeros((len(windows), N_STATES))
         if self.q.shape[1]:
             coef = self._v @ ((self.q.T @ r_raw.ravel()) / self._s)
-            for (i, _), c in zip(sens, coef):
-                self.dx0[i] = c * NUISANCE_STEP * STATE_TABLE[i].scale
+            for (w, i, _), c in zip(sens, coef):
+                self.dx0_windows[w, i] = c * NUISANCE_STEP * STATE_TABLE[i].scale
+        self.dx0 = self.dx0_windows[0]
+
+    def start_states(self, dx0: np.ndarray) -> np.ndarray:
+        """The replay's start moved by ``dx0`` (K, N_STATES): every window's (K, N_STATES) when windowed, else
+        the one start (N_STATES,)."""
+        x = self.base.starts + dx0
+        return x if self.windowed else x[0]
 
     def _basis(self, sens):
         if not sens:
             self.q, self._s, self._v = np.zeros((self.w.size, 0)), np.zeros(0), np.zeros((0, 0))
             return
-        a = np.column_stack([(d * np.sqrt(self.w)).ravel() for _, d in sens])
+        a = np.column_stack([(d * np.sqrt(self.w)).ravel() for *_, d in sens])
         u, s, vt = np.linalg.svd(a, full_matrices=False)
         keep = s > _RANK_TOL * s[0]
         self.q, self._s, self._v = u[:, keep], s[keep], vt[keep].T
@@ -503,7 +527,7 @@ def _own_start_refits(problem: Problem, frame: Frame, fits: list[Fit], accepted:
     first fit's value, then the candidate's parameter refitted from there, tested against the step's frame (its
     null residual and weights) as every other candidate. The step's start is restored after."""
     rp = problem.replayer
-    saved = rp.start_correction.copy()
+    saved = (rp.start_correction.copy(), rp.window_starts, rp.window_ref_eq)
     out = list(fits)
     done = 0
     for i, f in enumerate(fits):
@@ -518,7 +542,7 @@ def _own_start_refits(problem: Problem, frame: Frame, fits: list[Fit], accepted:
         except RuntimeError:   # the candidate cannot replay from its own start: keep the first fit
             g = None
         finally:
-            rp.start_correction = saved.copy()
+            rp.start_correction, rp.window_starts, rp.window_ref_eq = saved[0].copy(), saved[1], saved[2]
         if g is not None and not g.reason and g.aic < f.aic:
             out[i] = g
     return out
@@ -589,7 +613,7 @@ def uncertainty(problem: Problem, frame: Frame, applied: list[Applied]) -> list[
 def _refined_replay(problem: Problem, frame: Frame) -> ReplayResult:
     """The frame's model replayed from its estimated start plus the output-error initial-state correction."""
     try:
-        res = problem.predict(frame.applied, x0=frame.base.x0 + frame.dx0)
+        res = problem.predict(frame.applied, x0=frame.start_states(frame.dx0_windows))
     except Exception:   # noqa: BLE001 - keep the unrefined replay
         return frame.base
     if any(not np.all(np.isfinite(res.channels[q])) for q in problem.channels):

@@ -60,6 +60,16 @@ class ReplayResult:
     raw: dict[str, np.ndarray] | None = None   # predicted channels before sensor effects
     states: np.ndarray | None = None           # N x N_STATES on the run's grid (the model's trajectory)
     drive: dict[str, np.ndarray] | None = None  # the inputs that drove it on the run's grid: y_cmd, airspeed
+    # a flight replayed in windows (multiple shooting, Replayer(window_s=...)): every window's start (K, N_STATES),
+    # the first being ``x0``; and the model's rest state under the first sample's hooks, which the later
+    # windows' carried starts follow from one model to the next (Replayer.window_starts)
+    window_x0: np.ndarray | None = None
+    x_eq: np.ndarray | None = None
+
+    @property
+    def starts(self) -> np.ndarray:
+        """(K, N_STATES): every window's start (one row when the replay is not windowed)."""
+        return np.atleast_2d(self.x0) if self.window_x0 is None else self.window_x0
 
 
 def output_channels(channels: Mapping[str, np.ndarray], hook_driven: bool) -> list[str]:
@@ -235,13 +245,62 @@ def flight_hooks(t_rel: np.ndarray, channels: Mapping[str, np.ndarray], stations
     return FlightHooks(r_h, v_h, lat, airspeed, wind)
 
 
+# a long flight is replayed in windows of this many periods of the load's roll-yaw swing, each from its own start
+# (multiple shooting). Output error over one long run of a growing, near limit-cycle swing is phase-sensitive:
+# a model whose swing frequency is off by d omega drifts d omega t out of phase, and over a 120 s record (84
+# periods at 4.4 rad/s) the cost surface was rough enough that the search added inertia_scale 2.30 and two
+# gimbal biases instead of the IMU delay; the 20 s records (14 periods) were attributed right from one start.
+# 12 periods (17 s at 4.4 rad/s) keeps each window inside what one start was shown to handle, and the window's
+# 17 start states cost ~0.5 % of its 4000 samples x channels. choice
+WINDOW_PERIODS = 12.0
+_SWING_BAND_RAD_S = (1.0, 12.0)   # where the roll-yaw swing's spectral peak is looked for (choice)
+
+
+def swing_period_s(t_rel: np.ndarray, channels: Mapping[str, np.ndarray]) -> float | None:
+    """The period of the load's roll-yaw swing: the spectral peak (Hann periodogram) of the measured yaw rate
+    ``r`` (else roll rate ``p``) within :data:`_SWING_BAND_RAD_S`; None without either channel."""
+    q = next((c for c in ("r", "p") if c in channels), None)
+    if q is None or len(t_rel) < 16:
+        return None
+    y = np.asarray(channels[q], float)
+    dt = float(t_rel[1] - t_rel[0])
+    spec = np.abs(np.fft.rfft((y - y.mean()) * np.hanning(y.size), 4 * y.size)) ** 2
+    om = 2 * np.pi * np.fft.rfftfreq(4 * y.size, dt)
+    sel = (om >= _SWING_BAND_RAD_S[0]) & (om <= _SWING_BAND_RAD_S[1])
+    if not np.any(sel) or not np.any(spec[sel] > 0):
+        return None
+    return float(2 * np.pi / om[sel][np.argmax(spec[sel])])
+
+
+def flight_window_s(t_rel: np.ndarray, channels: Mapping[str, np.ndarray]) -> float | None:
+    """The window length of a flight's multiple-shooting replay: :data:`WINDOW_PERIODS` swing periods
+    (:func:`swing_period_s`); None (one window) when no swing is found."""
+    period = swing_period_s(t_rel, channels)
+    return None if period is None else WINDOW_PERIODS * period
+
+
+def window_bounds(n: int, t_rel: np.ndarray, window_s: float | None) -> list[tuple[int, int]]:
+    """Sample ranges [i0, i1) of ``floor(T / window_s)`` equal windows (at least one), so each is at least
+    ``window_s`` long."""
+    span = float(t_rel[-1] - t_rel[0])
+    k = 1 if not window_s or window_s <= 0 else max(1, int(span // window_s))
+    edges = np.round(np.linspace(0, n, k + 1)).astype(int)
+    return [(int(a), int(b)) for a, b in zip(edges[:-1], edges[1:])]
+
+
 class Replayer:
     """Replays one prepared run for any list of applied effects. Pure; caches the declared equilibrium.
     ``hook_stations_b_ft`` (2, 3): a flight, whose recorded aircraft motion (MODEL.md's aircraft columns)
-    drives the hooks through :func:`flight_hooks`; None: the tunnel's fixed hooks."""
+    drives the hooks through :func:`flight_hooks`; None: the tunnel's fixed hooks. ``window_s`` (a flight only):
+    replay in windows at least this long (:func:`window_bounds`), each from its own start (multiple shooting):
+    the first from the estimated start plus :attr:`start_correction`, every later one from
+    :attr:`window_starts` (absolute, fitted by the attribution's frame) moved by how far the replayed model's
+    rest state under the first sample's hooks lies from the model they were fitted for (a hook station or a
+    cable length moves the load's place under the hooks); before any is fitted, from the first-instant
+    estimate at the window's own start."""
 
     def __init__(self, t_s: np.ndarray, channels: Mapping[str, np.ndarray], cfg: Config,
-                 hook_stations_b_ft: np.ndarray | None = None):
+                 hook_stations_b_ft: np.ndarray | None = None, window_s: float | None = None):
         self.t_s = np.asarray(t_s, float)
         self.t_rel = self.t_s - self.t_s[0]
         self.measured = {k: np.asarray(v, float) for k, v in channels.items()}
@@ -267,6 +326,10 @@ class Replayer:
         self._flights: dict[bytes, FlightHooks] = {}
         if self.stations_b_ft is not None:
             self.flight = self.flight_for(self.stations_b_ft)
+        self.windows = window_bounds(self.t_rel.size, self.t_rel, window_s if self.flight is not None else None)
+        # the later windows' fitted starts (K - 1, N_STATES) and the rest state of the model they were fitted for
+        self.window_starts: np.ndarray | None = None
+        self.window_ref_eq: np.ndarray | None = None
 
     def flight_for(self, stations_b_ft: np.ndarray) -> FlightHooks:
         """The flight's hook motion for these hook stations (the declared ones, or a station effect's),
@@ -303,18 +366,26 @@ class Replayer:
     def initial_state(self, cfg: Config, applied: Sequence[Applied], y_cmd0: float, v0: float,
                       flight: FlightHooks | None = None) -> np.ndarray:
         """``flight``: the hook motion of a flight (default: its declared stations')."""
+        return self._start(cfg, applied, y_cmd0, v0, flight)[0]
+
+    def _start(self, cfg: Config, applied: Sequence[Applied], y_cmd0: float, v0: float,
+               flight: FlightHooks | None = None, i0: int = 0) -> tuple[np.ndarray, np.ndarray]:
+        """(estimated start at sample ``i0`` (plus the start correction at 0), the rest state there)."""
         model = LoadModel(cfg)
         # the hook at rest at its first position: the command's when the command drives (exact), else measured
         y_hook0 = y_cmd0 if hook_driver(self.measured) != "y_hook_fwd" else float(self.measured["y_hook_fwd"][0])
         if self.flight is not None:
             f = self.flight if flight is None else flight
-            r0, hv, lat, wind, v0 = f.r_e_ft[0], f.v_e_fps[0], f.lat_axis_e[0], f.wind_e_fps, float(f.airspeed_fps[0])
+            k = int(round(self.t_rel[i0] / cfg.sim.dt_s))
+            r0, hv, lat, wind, v0 = f.r_e_ft[k], f.v_e_fps[k], f.lat_axis_e[k], f.wind_e_fps, float(f.airspeed_fps[k])
             x_eq = equilibrium_under_hooks(cfg, r0, hv, wind, y_hook0)
         else:
             r0, hv, lat, wind = model.hooks.r0_e_ft, model.hooks.v_e_fps, model.hooks.lat_axis_e, \
                 model.tunnel_wind_e_fps(v0)
             x_eq = self._tunnel_equilibrium(model, v0, y_hook0)
-        return self._fit_start(x_eq, applied, y_cmd0, v0, wind, r0, hv, lat, model) + self.start_correction
+        if i0:
+            return self._fit_start(x_eq, applied, y_cmd0, v0, wind, r0, hv, lat, model, i0), x_eq
+        return self._fit_start(x_eq, applied, y_cmd0, v0, wind, r0, hv, lat, model) + self.start_correction, x_eq
 
     def _tunnel_equilibrium(self, model: LoadModel, v0: float, y_hook0: float) -> np.ndarray:
         try:
@@ -328,14 +399,20 @@ class Replayer:
             self._eq_guess = x_eq.copy()
         return x_eq
 
-    def _fit_start(self, x_eq, applied, y_cmd0, v0, wind, r0, hv, lat, model) -> np.ndarray:
+    def _fit_start(self, x_eq, applied, y_cmd0, v0, wind, r0, hv, lat, model, i0: int = 0) -> np.ndarray:
+        """The rigid states that best explain the measured values and slopes at sample ``i0`` (the first
+        instant of the record, or of a window), pulled toward ``x_eq``."""
         qs = self.outputs
         idx = np.array([OUTPUT_OF[q] for q in qs], dtype=int)
         sig = np.array([self.sigma[q] for q in qs])
         # slope noise: coloured noise moves a slope fitted over the window by about 2 sigma / window
         sig_slope = 4.0 * sig / INIT_WINDOW_S
-        y0 = np.array([self.init_value[q] for q in qs])
-        s0 = np.array([self.init_slope[q] for q in qs])
+        if i0:
+            fits = [_local_fit(self.t_rel[i0:], self.measured[q][i0:], INIT_WINDOW_S) for q in qs]
+            y0, s0 = np.array([v for v, _ in fits]), np.array([d for _, d in fits])
+        else:
+            y0 = np.array([self.init_value[q] for q in qs])
+            s0 = np.array([self.init_slope[q] for q in qs])
         sensors = [a for a in applied if a.effect.place == "sensor"]
         if sensors:   # compare like with like: the measured start seen through the fitted sensor effects, undone
             y0, s0 = _undo_sensors(qs, y0, s0, sensors)
@@ -366,46 +443,91 @@ class Replayer:
     # -- the replay ----------------------------------------------------------------------------------------
     def run(self, applied: Sequence[Applied] = (), x0: np.ndarray | None = None) -> ReplayResult:
         """Replay with ``applied`` effects, from ``x0`` when given, else from the state estimated from the
-        first samples (:meth:`initial_state`)."""
+        first samples (:meth:`initial_state`). A windowed flight: ``x0`` (K, N_STATES) gives every window's
+        start, a single state the first window's (the later ones then as without ``x0``)."""
         cfg = apply_model_effects(self.cfg, applied)
         inputs = self.inputs(applied)
         t_steps, y_cmd, _ = hook_command(self.t_rel, inputs, cfg)
         v = self.driving_airspeed(inputs["airspeed"])
         flight = None if self.flight is None else self.flight_for(inputs[STATIONS])
-        x0 = self.initial_state(cfg, applied, float(y_cmd[0]), float(v[0]), flight) if x0 is None \
-            else np.array(x0, dtype=float)
+        windowed = len(self.windows) > 1
+        x_eq = None
+        given = None if x0 is None else np.array(x0, dtype=float)
+        if given is not None and given.ndim == 2:
+            starts = given
+        else:
+            if given is None or windowed:
+                est, x_eq = self._start(cfg, applied, float(y_cmd[0]), float(v[0]), flight)
+                x0 = est if given is None else given
+            else:
+                x0 = given
+            starts = np.atleast_2d(x0)
+            if windowed:
+                starts = np.vstack([x0, self._later_starts(cfg, applied, y_cmd, v, flight, x_eq)])
         duration = float(self.t_rel[-1]) + cfg.sim.dt_s
         hook = HookInput(kind="csv", table_t_s=t_steps, table_y_cmd_ft=y_cmd)
         diverged = None
         if self.flight is not None:
-            res, diverged = self._fly(cfg, t_steps, y_cmd, x0, flight)
+            res, diverged = self._fly(cfg, t_steps, y_cmd, starts, flight)
         else:
             try:
-                res = simulate_tunnel(cfg, Tabulated(self.t_rel, v), duration, hook, x0=x0)
+                res = simulate_tunnel(cfg, Tabulated(self.t_rel, v), duration, hook, x0=starts[0])
             except SimulationDiverged as err:
                 res, diverged = err.partial, err.t_s
         pred = {}
-        for q in self.outputs:
-            col = res.outputs[:, OUTPUT_OF[q]]
-            if res.t_s.size < 2:
-                pred[q] = np.full_like(self.t_rel, np.nan)
-                continue
-            vals = np.interp(self.t_rel, res.t_s, col)
-            if diverged is not None:
-                vals[self.t_rel > res.t_s[-1]] = np.nan
-            pred[q] = vals
-        raw = dict(pred)
-        pred = apply_sensors(self.t_rel, pred, applied)
         states = None
         if res.t_s.size >= 2:
-            states = np.column_stack([np.interp(self.t_rel, res.t_s, res.states[:, i]) for i in range(res.states.shape[1])])
+            cols = [res.outputs[:, OUTPUT_OF[q]] for q in self.outputs]
+            on_grid = self._on_grid(res, np.column_stack(cols + [res.states]))
+            if diverged is not None:
+                on_grid[self.t_rel > diverged - 1e-9] = np.nan
+            pred = {q: on_grid[:, j] for j, q in enumerate(self.outputs)}
+            states = on_grid[:, len(cols):]
+            if diverged is not None:   # the states as far as they were replayed
+                states = states if np.all(np.isfinite(states[0])) else None
+        else:
+            pred = {q: np.full_like(self.t_rel, np.nan) for q in self.outputs}
+        raw = dict(pred)
+        pred = apply_sensors(self.t_rel, pred, applied)
         drive = {"y_cmd": np.interp(self.t_rel, t_steps, y_cmd), "airspeed": np.asarray(v, float)}
-        return ReplayResult(self.t_s, pred, x0, cfg, diverged, raw, states, drive)
+        return ReplayResult(self.t_s, pred, starts[0].copy(), cfg, diverged, raw, states, drive,
+                            starts if windowed else None, x_eq)
 
-    def _fly(self, cfg: Config, t_steps: np.ndarray, y_cmd: np.ndarray, x0: np.ndarray, f: FlightHooks):
+    def _on_grid(self, res, values: np.ndarray) -> np.ndarray:
+        """``values`` (rows on ``res.t_s``) on the run's grid, each window from its own steps."""
+        out = np.empty((self.t_rel.size, values.shape[1]))
+        ok = np.isfinite(values[:, 0])
+        for i0, i1 in self.windows:
+            t = self.t_rel[i0:i1]
+            sel = ok & (res.t_s >= t[0] - 1e-9) & (res.t_s <= t[-1] + 1e-9)
+            if np.count_nonzero(sel) < 2:
+                out[i0:i1] = np.nan
+                continue
+            ts = res.t_s[sel]
+            for j in range(values.shape[1]):
+                out[i0:i1, j] = np.interp(t, ts, values[sel, j])
+            out[i0:i1][t > ts[-1] + 1e-9] = np.nan
+        return out
+
+    def _later_starts(self, cfg, applied, y_cmd, v, flight, x_eq) -> np.ndarray:
+        """The starts of the windows after the first (K - 1, N_STATES): the fitted ones (:attr:`window_starts`)
+        moved by this model's rest state's difference from theirs, or before any is fitted the first-instant
+        estimate at each window's own start."""
+        if self.window_starts is not None:
+            return self.window_starts + (x_eq - self.window_ref_eq)
+        dt = cfg.sim.dt_s
+        out = []
+        for i0, _ in self.windows[1:]:
+            k = int(round(self.t_rel[i0] / dt))
+            out.append(self._start(cfg, applied, float(y_cmd[k]), float(v[i0]), flight, i0)[0])
+        return np.array(out)
+
+    def _fly(self, cfg: Config, t_steps: np.ndarray, y_cmd: np.ndarray, starts: np.ndarray, f: FlightHooks):
         """The load under the flight's measured hooks: the core's fixed-step loop (sim.integrate.advance)
-        with per-step hook positions, velocities and lateral axes, every step recorded. Returns (a result
-        with ``t_s``, ``outputs``, ``states``; the time it diverged, or None)."""
+        with per-step hook positions, velocities and lateral axes, every step recorded; each window from its
+        own start (``starts`` (K, N_STATES), one row per :attr:`windows`). Returns (a result with ``t_s``,
+        ``outputs``, ``states`` on the step times, NaN where no window replayed; the time it diverged, or
+        None)."""
         from types import SimpleNamespace
         from ..sim.integrate import ALL_OUTPUTS, OK, advance
         model = LoadModel(cfg)
@@ -413,15 +535,27 @@ class Replayer:
         k = t_steps.size
         # the guard: rates and speeds relative to the aircraft; positions are unbounded in E (the flight moves)
         guard = np.array([math.inf, cfg.sim.max_rate_radps, cfg.sim.max_speed_fps + float(np.max(f.airspeed_fps))])
-        states, outputs = np.empty((k, N_STATES)), np.empty((k, N_OUTPUTS))
-        x = np.array(x0, dtype=float)
-        n_rec, status, failed = advance(x, 0, k - 1, dt, 1, np.ascontiguousarray(y_cmd, float), f.airspeed_fps,
-                                        np.zeros(3), f.r_e_ft[0], f.lat_axis_e[0], model.length_ft, model.params,
-                                        guard, ALL_OUTPUTS, states, outputs, 0, f.r_e_ft, f.v_e_fps, f.lat_axis_e)
-        res = SimpleNamespace(t_s=t_steps[:n_rec], outputs=outputs[:n_rec], states=states[:n_rec])
-        return res, (None if status == OK else float(failed * dt))
+        states, outputs = np.full((k, N_STATES), np.nan), np.full((k, N_OUTPUTS), np.nan)
+        y_cmd = np.ascontiguousarray(y_cmd, float)
+        last = len(self.windows) - 1
+        for w, ((i0, i1), x0) in enumerate(zip(self.windows, starts)):
+            k0 = int(round(self.t_rel[i0] / dt))
+            # advance records a window's steps k0..k1 by running one step past k1 (the record's last step is
+            # recorded when reached)
+            n_steps = k - 1 - k0 if w == last else int(round(self.t_rel[i1 - 1] / dt)) + 1 - k0
+            x = np.array(x0, dtype=float)
+            n_rec, status, failed = advance(x, k0, n_steps, dt, 1, y_cmd, f.airspeed_fps, np.zeros(3), f.r_e_ft[k0],
+                                            f.lat_axis_e[k0], model.length_ft, model.params, guard, ALL_OUTPUTS,
+                                            states, outputs, k0, f.r_e_ft, f.v_e_fps, f.lat_axis_e)
+            if status != OK:
+                n = k0 + n_rec
+                states[n:], outputs[n:] = np.nan, np.nan
+                res = SimpleNamespace(t_s=t_steps[:n], outputs=outputs[:n], states=states[:n])
+                return res, float(failed * dt)
+        return SimpleNamespace(t_s=t_steps, outputs=outputs, states=states), None
 
     def sensors_only(self, base: ReplayResult, applied: Sequence[Applied]) -> ReplayResult:
         """The replay ``base`` seen through the sensor effects of ``applied`` (no new simulation)."""
         pred = apply_sensors(self.t_rel, dict(base.raw), applied)
-        return ReplayResult(self.t_s, pred, base.x0, base.cfg, base.diverged_at_s, base.raw, base.states, base.drive)
+        return ReplayResult(self.t_s, pred, base.x0, base.cfg, base.diverged_at_s, base.raw, base.states, base.drive,
+                            base.window_x0, base.x_eq)
