@@ -69,6 +69,8 @@ def measure(case: str, duration_s: float, workers: int | None, profile: bool) ->
             counts["steps"] += 1
             counts["replays"] = counts.get("replays", 0) + sum(f.evaluations for f in step.candidates)
             counts["candidates"] = counts.get("candidates", 0) + len(step.candidates)
+            print(f"  step {counts['steps']} done at {time.perf_counter() - t0:7.1f} s (load {os.getloadavg()[0]:.1f}): "
+                  f"{step.accepted.name if step.accepted else 'nothing'} added", flush=True)
 
         prof = cProfile.Profile() if profile else None
         load0 = os.getloadavg()

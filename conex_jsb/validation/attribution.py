@@ -76,6 +76,19 @@ START_TOLERANCE = 0.05
 # psi 111 % NRMS from the declared model's start, 7.9 % from its own). The best-ranked candidates of a step
 # are therefore refitted from their own fitted start (a frame build each, ~18 s on a 20 s flight). cost choice
 OWN_START_REFITS = 2
+# a flight replayed in this many windows or more screens its model and input candidates (each a new replay per
+# evaluation) on a third of the windows (at least two, spread over the record after the first, whose start
+# estimate costs as much as two windows' replay), and fits the SCREEN_KEEP best-ranked of them on the whole
+# record from the screened value (a 120 s flight: 3564 evaluations of ~0.5-1 s had taken 1933 s). cost choice
+SCREEN_WINDOWS_MIN = 4
+SCREEN_KEEP = 3
+
+
+def screen_windows(k: int) -> list[int] | None:
+    """The windows a flight's model candidates are screened on (None: fitted on the whole record)."""
+    if k < SCREEN_WINDOWS_MIN:
+        return None
+    return sorted({int(i) for i in np.round(np.linspace(1, k - 1, max(2, k // 3)))})
 
 
 @dataclass(frozen=True)
@@ -134,15 +147,16 @@ class Problem:
         self.y = np.column_stack([self.measured[q] for q in self.channels])    # N x C
 
     def predict(self, applied: Sequence[Applied], base: ReplayResult | None = None,
-                x0: np.ndarray | None = None) -> ReplayResult:
+                x0: np.ndarray | None = None, only=None, outside: ReplayResult | None = None) -> ReplayResult:
         if base is not None and applied and applied[-1].effect.place == "sensor":
             return self.replayer.sensors_only(base, applied)
-        return self.replayer.run(applied, x0)
+        return self.replayer.run(applied, x0, only, outside)
 
-    def prediction(self, applied, base=None, x0=None) -> np.ndarray | None:
-        """N x C predicted channels, or None when the candidate cannot be simulated (explains nothing)."""
+    def prediction(self, applied, base=None, x0=None, only=None, outside=None) -> np.ndarray | None:
+        """N x C predicted channels, or None when the candidate cannot be simulated (explains nothing).
+        ``only``: replay just these windows of a windowed flight, ``outside`` (a replay) standing elsewhere."""
         try:
-            res = self.predict(applied, base, x0)
+            res = self.predict(applied, base, x0, only, outside)
         except Exception:   # noqa: BLE001 - no equilibrium, a failed start: the candidate explains nothing
             return None
         p = np.column_stack([res.channels[q] for q in self.channels])
@@ -246,7 +260,8 @@ class Frame:
         self.n_eff = np.array([effective_samples(self.r0[:, j]) for j in range(self.r0.shape[1])])
         self.n_eff_median = float(np.median(self.n_eff))
         # the measured airspeed's level is uncertain (errors in variables): its output signature and variance
-        self.var_v = airspeed_level_variance(problem)
+        # (a flight's replay is driven by the hooks' speed, not the airspeed column: nothing to propagate)
+        self.var_v = airspeed_level_variance(problem) if problem.replayer.flight is None else 0.0
         self.sv = None
         if self.var_v > 0:
             h = 0.3
@@ -311,8 +326,11 @@ def robust_statistic(r0: np.ndarray, r1: np.ndarray, sv: np.ndarray | None = Non
 
 
 def fit_candidate(problem: Problem, frame: Frame, effect: Effect, accepted: Sequence[Applied],
-                  base: ReplayResult | None, settings: Settings) -> Fit:
-    """Fit ``effect``'s single parameter (grid, then bounded Brent) with ``accepted`` held in; test it."""
+                  base: ReplayResult | None, settings: Settings, only: Sequence[int] | None = None,
+                  around: float | None = None) -> Fit:
+    """Fit ``effect``'s single parameter (grid, then bounded Brent) with ``accepted`` held in; test it.
+    ``only``: on these windows of a windowed flight (the null model's replay elsewhere: screening);
+    ``around``: from this value (a screened one), the grid then its two neighbours one grid spacing away."""
     if effect.n_params != 1:
         raise NotImplementedError(f"effect '{effect.name}': only one-parameter effects are fitted")
     par = effect.parameters[0]
@@ -322,15 +340,22 @@ def fit_candidate(problem: Problem, frame: Frame, effect: Effect, accepted: Sequ
     def J(v: float) -> float:
         v = float(min(max(v, lo), hi))
         if v not in cache:
-            r = frame.residual(problem, problem.prediction(list(accepted) + [Applied(effect, (v,))], base))
+            r = frame.residual(problem, problem.prediction(list(accepted) + [Applied(effect, (v,))], base,
+                                                           None, only, None if only is None else frame.base))
             cache[v] = (math.inf if r is None else profile_cost(r), r)
         return cache[v][0]
 
-    grid = sorted(set(np.linspace(lo, hi, settings.grid_points_count).tolist() + [par.absent]))
+    if around is None:
+        grid = sorted(set(np.linspace(lo, hi, settings.grid_points_count).tolist() + [par.absent]))
+    else:
+        h = (hi - lo) / max(settings.grid_points_count - 1, 1)
+        grid = sorted({max(lo, around - h), float(around), min(hi, around + h)})
     costs = [J(v) for v in grid]
     i = int(np.argmin(costs))
     a, b = grid[max(i - 1, 0)], grid[min(i + 1, len(grid) - 1)]
-    if math.isfinite(costs[i]) and b > a:
+    # an effect that moves nothing on this run (the airspeed's on a flight, whose hooks' speed drives) has one
+    # cost everywhere: nothing to search
+    if math.isfinite(costs[i]) and b > a and max(costs) > min(costs):
         minimize_scalar(J, bounds=(a, b), method="bounded",
                         options={"xatol": par.typical * 1e-3, "maxiter": settings.local_iterations_count})
     v_best = min(cache, key=lambda v: cache[v][0])
@@ -381,8 +406,26 @@ _SHARED: dict = {}
 
 
 def _fit_in_worker(args):
-    effect, accepted, settings = args
-    return fit_candidate(_SHARED["problem"], _SHARED["frame"], effect, accepted, None, settings)
+    effect, accepted, settings, only, around = args
+    return fit_candidate(_SHARED["problem"], _SHARED["frame"], effect, accepted, None, settings, only, around)
+
+
+def _fit_heavy(problem: Problem, frame: Frame, jobs: list[tuple], n_workers: int,
+               meanwhile=lambda: []) -> tuple[list, list[Fit]]:
+    """Model and input candidates (each evaluation a replay): ``jobs`` of (effect, accepted, settings, only,
+    around), over the worker processes, ``meanwhile()`` run in this one as they work. Returns (what
+    ``meanwhile`` returned, the fits)."""
+    _SHARED.update(problem=problem, frame=frame)
+    try:
+        if n_workers > 1 and len(jobs) > 1:
+            with ProcessPoolExecutor(n_workers, mp_context=mp.get_context("fork")) as pool:
+                futs = [pool.submit(_fit_in_worker, j) for j in jobs]
+                extra = meanwhile()
+                return extra, [f.result() for f in futs]
+        extra = meanwhile()
+        return extra, [_fit_in_worker(j) for j in jobs]
+    finally:
+        _SHARED.clear()
 
 
 def _predict_in_worker(args):
@@ -442,6 +485,8 @@ class Attribution:
     removed: list[dict] = field(default_factory=list)   # accepted, then dropped by the backward check
     proposed: list[dict] = field(default_factory=list)  # terms outside the library (proposal.py), best first
     proposal_ranking: list[dict] = field(default_factory=list)
+    # the replay's windows (s from the record's start; one unless a long flight: multiple shooting)
+    windows_s: list[tuple[float, float]] = field(default_factory=list)
 
 
 def _refine(problem: Problem, frame: Frame, applied: list[Applied], max_evals: int) -> list[Applied]:
@@ -654,17 +699,23 @@ def _attribute(t_s, channels, cfg: Config, settings: Settings, effects, progress
         cands = [e for e in pool_cands if e.name not in done and e.applicable(cfg_now, problem.measured)]
         sensor = [e for e in cands if e.place == "sensor"]
         heavy = [e for e in cands if e.place != "sensor"]
-        fits: list[Fit] = []
-        if n_workers > 1 and len(heavy) > 1:
-            _SHARED.update(problem=problem, frame=frame)
-            with ProcessPoolExecutor(n_workers, mp_context=mp.get_context("fork")) as pool:
-                futs = [pool.submit(_fit_in_worker, (e, list(applied), settings)) for e in heavy]
-                fits += [fit_candidate(problem, frame, e, applied, current, settings) for e in sensor]
-                fits += [f.result() for f in futs]
-            _SHARED.clear()
-        else:
-            fits += [fit_candidate(problem, frame, e, applied, current, settings) for e in sensor]
-            fits += [fit_candidate(problem, frame, e, applied, None, settings) for e in heavy]
+        only = screen_windows(len(problem.replayer.windows))
+        fits, heavy_fits = _fit_heavy(problem, frame, [(e, list(applied), settings, only, None) for e in heavy],
+                                      n_workers, lambda: [fit_candidate(problem, frame, e, applied, current, settings)
+                                                          for e in sensor])
+        if only is not None:   # screened on a part of the record: the best fitted on all of it, the rest say so
+            heavy_fits.sort(key=lambda f: f.aic)
+            best = [f for f in heavy_fits if not f.reason][:SCREEN_KEEP]
+            kept = {id(f) for f in best}
+            _, full = _fit_heavy(problem, frame, [(f.effect, list(applied), settings, None, f.values[0])
+                                                  for f in best], n_workers)
+            for f in heavy_fits:
+                if id(f) not in kept and not f.reason:
+                    f.reason = (f"screened on windows {', '.join(str(w + 1) for w in only)} of "
+                                f"{len(problem.replayer.windows)} (AIC there {f.aic:.1f}): not among the "
+                                f"{SCREEN_KEEP} best, not fitted on the whole record")
+            heavy_fits = [f for f in heavy_fits if id(f) not in kept] + full
+        fits += heavy_fits
         fits.sort(key=lambda f: f.aic)
         if problem.replayer.flight is not None:
             fits = _own_start_refits(problem, frame, fits, applied, settings, n_workers)
@@ -725,5 +776,8 @@ def _attribute(t_s, channels, cfg: Config, settings: Settings, effects, progress
                    for j, q in enumerate(problem.channels)}
     # the stand-in's proposal was made in this frame unless the backward check changed the model
     prop = stand_in if stand_in is not None and not removed else propose(problem, final_frame, settings, band)
+    t = problem.replayer.t_rel
+    windows_s = [(float(t[i0]), float(t[i1 - 1])) for i0, i1 in problem.replayer.windows]
     return Attribution(steps, applied, unc, baseline, final, n_eff_final, removed=removed,
-                       proposed=[t.as_dict() for t in prop["terms"]], proposal_ranking=prop["ranking"])
+                       proposed=[t.as_dict() for t in prop["terms"]], proposal_ranking=prop["ranking"],
+                       windows_s=windows_s)

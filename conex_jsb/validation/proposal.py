@@ -30,6 +30,7 @@ interval (sandwich with the residuals' long-run covariance) and the error before
 from __future__ import annotations
 
 import math
+from types import SimpleNamespace
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -147,13 +148,14 @@ _TUNNEL_WIND_DIR_E = np.array([-1.0, 0.0, 0.0])
 
 
 def forced_run(x0, dt, y_cmd_steps, v_steps, force_steps, hook_r0, lat, lengths, kp, outputs_out,
-               flight=None) -> bool:
+               flight=None, k0: int = 0, k_end: int | None = None) -> bool:
     """The run with an extra force and moment on the load, ``force_steps`` (n, 6): Fx, Fy, Fz [lb], L, M,
     N [ft lb], load body axes, held over each step like the inputs: the core's one stepping loop
     (:func:`conex_jsb.sim.integrate.advance`) with its external-force input (paper eqs. 1-2). The tunnel's fixed
     hooks ``hook_r0``, ``lat`` in its wind, or ``flight`` (``replay.FlightHooks`` on the step times): the
-    measured hooks per step in still air, as the flight replay. Fills ``outputs_out`` (n, N_OUTPUTS); returns
-    False when the state leaves the finite numbers."""
+    measured hooks per step in still air, as the flight replay. Fills ``outputs_out`` (n, N_OUTPUTS) (a flight's
+    window: rows ``k0`` to ``k_end``, from ``x0`` at step ``k0``); returns False when the state leaves the finite
+    numbers."""
     x = np.array(x0, dtype=float)
     n = y_cmd_steps.shape[0]
     f = np.ascontiguousarray(force_steps, float)
@@ -161,9 +163,10 @@ def forced_run(x0, dt, y_cmd_steps, v_steps, force_steps, hook_r0, lat, lengths,
         _, status, _ = advance(x, 0, n - 1, dt, 1, y_cmd_steps, v_steps, _TUNNEL_WIND_DIR_E, hook_r0, lat, lengths,
                                kp, _NO_GUARD, ALL_OUTPUTS, NO_STATES, outputs_out, 0, None, None, None, f)
     else:
-        _, status, _ = advance(x, 0, n - 1, dt, 1, y_cmd_steps, v_steps, np.zeros(3), flight.r_e_ft[0],
-                               flight.lat_axis_e[0], lengths, kp, _NO_GUARD, ALL_OUTPUTS, NO_STATES, outputs_out, 0,
-                               flight.r_e_ft, flight.v_e_fps, flight.lat_axis_e, f)
+        k_end = n - 1 if k_end is None else k_end
+        _, status, _ = advance(x, k0, k_end - k0, dt, 1, y_cmd_steps, v_steps, np.zeros(3), flight.r_e_ft[k0],
+                               flight.lat_axis_e[k0], lengths, kp, _NO_GUARD, ALL_OUTPUTS, NO_STATES, outputs_out,
+                               k0, flight.r_e_ft, flight.v_e_fps, flight.lat_axis_e, f)
     return status == OK
 
 
@@ -333,13 +336,18 @@ class ForcedReplay:
     def predict(self, force: np.ndarray) -> np.ndarray | None:
         """``force`` (N, 6) on the run's grid -> N x C channels, or None when the run diverges."""
         f = np.column_stack([np.interp(self.t_steps, self.t_rel, force[:, i]) for i in range(6)])
-        out = np.empty((self.t_steps.size, N_OUTPUTS))
+        out = np.full((self.t_steps.size, N_OUTPUTS), np.nan)
         m = self.model
-        ok = forced_run(np.asarray(self.frame.base.x0, float), float(self.cfg.sim.dt_s), self.y_cmd, self.v_steps, f,
-                        m.hooks.r0_e_ft, m.hooks.lat_axis_e, m.length_ft, m.params, out, self.flight)
-        if not ok:
-            return None
-        pred = {q: np.interp(self.t_rel, self.t_steps, out[:, i]) for q, i in zip(self.problem.channels, self.idx)}
+        rp, dt = self.problem.replayer, float(self.cfg.sim.dt_s)
+        windows, last = rp.windows, self.t_steps.size - 1
+        for w, ((i0, i1), x0) in enumerate(zip(windows, self.frame.base.starts)):   # a long flight: per window
+            k0 = int(round(self.t_rel[i0] / dt))
+            k_end = last if w == len(windows) - 1 else int(round(self.t_rel[i1 - 1] / dt)) + 1
+            if not forced_run(np.asarray(x0, float), dt, self.y_cmd, self.v_steps, f, m.hooks.r0_e_ft,
+                              m.hooks.lat_axis_e, m.length_ft, m.params, out, self.flight, k0, k_end):
+                return None
+        on_grid = rp.on_grid_of(SimpleNamespace(t_s=self.t_steps), out[:, self.idx])
+        pred = {q: on_grid[:, j] for j, q in enumerate(self.problem.channels)}
         if self.sensors:
             pred = apply_sensors(self.t_rel, pred, self.sensors)
         p = np.column_stack([pred[q] for q in self.problem.channels])

@@ -330,6 +330,7 @@ class Replayer:
         # the later windows' fitted starts (K - 1, N_STATES) and the rest state of the model they were fitted for
         self.window_starts: np.ndarray | None = None
         self.window_ref_eq: np.ndarray | None = None
+        self._raw_replays: dict[bytes, ReplayResult] = {}
 
     def flight_for(self, stations_b_ft: np.ndarray) -> FlightHooks:
         """The flight's hook motion for these hook stations (the declared ones, or a station effect's),
@@ -369,8 +370,9 @@ class Replayer:
         return self._start(cfg, applied, y_cmd0, v0, flight)[0]
 
     def _start(self, cfg: Config, applied: Sequence[Applied], y_cmd0: float, v0: float,
-               flight: FlightHooks | None = None, i0: int = 0) -> tuple[np.ndarray, np.ndarray]:
-        """(estimated start at sample ``i0`` (plus the start correction at 0), the rest state there)."""
+               flight: FlightHooks | None = None, i0: int = 0, estimate: bool = True) -> tuple[np.ndarray, np.ndarray]:
+        """(estimated start at sample ``i0`` (plus the start correction at 0), the rest state there);
+        ``estimate`` False: the rest state twice (no start needed, only the rest state)."""
         model = LoadModel(cfg)
         # the hook at rest at its first position: the command's when the command drives (exact), else measured
         y_hook0 = y_cmd0 if hook_driver(self.measured) != "y_hook_fwd" else float(self.measured["y_hook_fwd"][0])
@@ -383,6 +385,8 @@ class Replayer:
             r0, hv, lat, wind = model.hooks.r0_e_ft, model.hooks.v_e_fps, model.hooks.lat_axis_e, \
                 model.tunnel_wind_e_fps(v0)
             x_eq = self._tunnel_equilibrium(model, v0, y_hook0)
+        if not estimate:
+            return x_eq, x_eq
         if i0:
             return self._fit_start(x_eq, applied, y_cmd0, v0, wind, r0, hv, lat, model, i0), x_eq
         return self._fit_start(x_eq, applied, y_cmd0, v0, wind, r0, hv, lat, model) + self.start_correction, x_eq
@@ -441,10 +445,44 @@ class Replayer:
         return x0
 
     # -- the replay ----------------------------------------------------------------------------------------
-    def run(self, applied: Sequence[Applied] = (), x0: np.ndarray | None = None) -> ReplayResult:
+    def run(self, applied: Sequence[Applied] = (), x0: np.ndarray | None = None,
+            only: Sequence[int] | None = None, outside: ReplayResult | None = None) -> ReplayResult:
         """Replay with ``applied`` effects, from ``x0`` when given, else from the state estimated from the
         first samples (:meth:`initial_state`). A windowed flight: ``x0`` (K, N_STATES) gives every window's
-        start, a single state the first window's (the later ones then as without ``x0``)."""
+        start, a single state the first window's (the later ones then as without ``x0``); ``only``: replay
+        just these windows, the others' channels (before the sensor effects) taken from ``outside`` (else NaN):
+        the attribution's screening. A replay that differs from one already made only in sensor effects that
+        leave the start estimate alone (delays) is that replay seen through them (cached: a joint refit of an
+        instrument's delay replayed the same trajectory at every evaluation)."""
+        key = self._raw_key(applied) if x0 is None and only is None else None
+        hit = None if key is None else self._raw_replays.get(key)
+        if hit is not None:
+            return self.sensors_only(hit, applied)
+        res = self._run(applied, x0, only, outside)
+        if key is not None:
+            if len(self._raw_replays) >= 8:
+                self._raw_replays.pop(next(iter(self._raw_replays)))
+            self._raw_replays[key] = res
+        return res
+
+    def _raw_key(self, applied: Sequence[Applied]) -> bytes | None:
+        """The cache key of the trajectory ``applied`` replays from the current starts, None when a sensor effect
+        moves the start estimate (a bias or scale: the first-instant values are seen through it)."""
+        sensors = [a for a in applied if a.effect.place == "sensor"]
+        if sensors:
+            qs = self.outputs
+            y0 = np.array([self.init_value[q] for q in qs])
+            s0 = np.array([self.init_slope[q] for q in qs])
+            y1, s1 = _undo_sensors(qs, y0, s0, sensors)
+            if not (np.array_equal(y0, y1) and np.array_equal(s0, s1)):
+                return None
+        parts = [repr([(a.name, tuple(float(v) for v in a.values)) for a in applied if a.effect.place != "sensor"])
+                 .encode(), self.start_correction.tobytes()]
+        if self.window_starts is not None:
+            parts += [self.window_starts.tobytes(), self.window_ref_eq.tobytes()]
+        return b"|".join(parts)
+
+    def _run(self, applied, x0, only, outside) -> ReplayResult:
         cfg = apply_model_effects(self.cfg, applied)
         inputs = self.inputs(applied)
         t_steps, y_cmd, _ = hook_command(self.t_rel, inputs, cfg)
@@ -457,7 +495,8 @@ class Replayer:
             starts = given
         else:
             if given is None or windowed:
-                est, x_eq = self._start(cfg, applied, float(y_cmd[0]), float(v[0]), flight)
+                est, x_eq = self._start(cfg, applied, float(y_cmd[0]), float(v[0]), flight,
+                                        estimate=only is None or 0 in only)
                 x0 = est if given is None else given
             else:
                 x0 = given
@@ -468,7 +507,7 @@ class Replayer:
         hook = HookInput(kind="csv", table_t_s=t_steps, table_y_cmd_ft=y_cmd)
         diverged = None
         if self.flight is not None:
-            res, diverged = self._fly(cfg, t_steps, y_cmd, starts, flight)
+            res, diverged = self._fly(cfg, t_steps, y_cmd, starts, flight, only)
         else:
             try:
                 res = simulate_tunnel(cfg, Tabulated(self.t_rel, v), duration, hook, x0=starts[0])
@@ -478,35 +517,41 @@ class Replayer:
         states = None
         if res.t_s.size >= 2:
             cols = [res.outputs[:, OUTPUT_OF[q]] for q in self.outputs]
-            on_grid = self._on_grid(res, np.column_stack(cols + [res.states]))
+            on_grid = self.on_grid_of(res, np.column_stack(cols + [res.states]))
             if diverged is not None:
-                on_grid[self.t_rel > diverged - 1e-9] = np.nan
+                on_grid[self.t_rel > min(diverged, float(res.t_s[-1])) + 1e-9] = np.nan
             pred = {q: on_grid[:, j] for j, q in enumerate(self.outputs)}
             states = on_grid[:, len(cols):]
             if diverged is not None:   # the states as far as they were replayed
                 states = states if np.all(np.isfinite(states[0])) else None
         else:
             pred = {q: np.full_like(self.t_rel, np.nan) for q in self.outputs}
+        if only is not None and outside is not None:
+            keep = np.zeros(self.t_rel.size, bool)
+            for w in only:
+                keep[self.windows[w][0]:self.windows[w][1]] = True
+            pred = {q: np.where(keep, v, outside.raw[q]) for q, v in pred.items()}
         raw = dict(pred)
         pred = apply_sensors(self.t_rel, pred, applied)
         drive = {"y_cmd": np.interp(self.t_rel, t_steps, y_cmd), "airspeed": np.asarray(v, float)}
         return ReplayResult(self.t_s, pred, starts[0].copy(), cfg, diverged, raw, states, drive,
                             starts if windowed else None, x_eq)
 
-    def _on_grid(self, res, values: np.ndarray) -> np.ndarray:
-        """``values`` (rows on ``res.t_s``) on the run's grid, each window from its own steps."""
-        out = np.empty((self.t_rel.size, values.shape[1]))
+    def on_grid_of(self, res, values: np.ndarray) -> np.ndarray:
+        """``values`` (rows on ``res.t_s``) on the run's grid, each window from its own steps (the steps from its
+        first sample to before the next window's)."""
+        if len(self.windows) == 1:
+            return np.column_stack([np.interp(self.t_rel, res.t_s, values[:, j]) for j in range(values.shape[1])])
+        out = np.full((self.t_rel.size, values.shape[1]), np.nan)
         ok = np.isfinite(values[:, 0])
-        for i0, i1 in self.windows:
+        for w, (i0, i1) in enumerate(self.windows):
             t = self.t_rel[i0:i1]
-            sel = ok & (res.t_s >= t[0] - 1e-9) & (res.t_s <= t[-1] + 1e-9)
-            if np.count_nonzero(sel) < 2:
-                out[i0:i1] = np.nan
-                continue
-            ts = res.t_s[sel]
-            for j in range(values.shape[1]):
-                out[i0:i1, j] = np.interp(t, ts, values[sel, j])
-            out[i0:i1][t > ts[-1] + 1e-9] = np.nan
+            sel = ok & (res.t_s >= t[0] - 1e-6)
+            if i1 < self.t_rel.size:
+                sel &= res.t_s < self.t_rel[i1] - 1e-6
+            if np.count_nonzero(sel) >= 2:
+                out[i0:i1] = np.column_stack([np.interp(t, res.t_s[sel], values[sel, j])
+                                              for j in range(values.shape[1])])
         return out
 
     def _later_starts(self, cfg, applied, y_cmd, v, flight, x_eq) -> np.ndarray:
@@ -522,7 +567,8 @@ class Replayer:
             out.append(self._start(cfg, applied, float(y_cmd[k]), float(v[i0]), flight, i0)[0])
         return np.array(out)
 
-    def _fly(self, cfg: Config, t_steps: np.ndarray, y_cmd: np.ndarray, starts: np.ndarray, f: FlightHooks):
+    def _fly(self, cfg: Config, t_steps: np.ndarray, y_cmd: np.ndarray, starts: np.ndarray, f: FlightHooks,
+             only: Sequence[int] | None = None):
         """The load under the flight's measured hooks: the core's fixed-step loop (sim.integrate.advance)
         with per-step hook positions, velocities and lateral axes, every step recorded; each window from its
         own start (``starts`` (K, N_STATES), one row per :attr:`windows`). Returns (a result with ``t_s``,
@@ -539,6 +585,8 @@ class Replayer:
         y_cmd = np.ascontiguousarray(y_cmd, float)
         last = len(self.windows) - 1
         for w, ((i0, i1), x0) in enumerate(zip(self.windows, starts)):
+            if only is not None and w not in only:
+                continue
             k0 = int(round(self.t_rel[i0] / dt))
             # advance records a window's steps k0..k1 by running one step past k1 (the record's last step is
             # recorded when reached)

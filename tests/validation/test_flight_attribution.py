@@ -27,11 +27,12 @@ def clean(tmp_path_factory):
     return flight_run(tmp_path_factory.mktemp("flight") / "clean.csv", duration_s=RECORD_S, start_s=START_S)
 
 
-def _attribute(path, label):
+def _attribute(path, label, windows_count=1):
     run = prepare(path)
     assert run.hook_stations_b_ft is not None
     att = attribute(run.t_s, run.channels, run.cfg, Settings.from_config(run.cfg), instruments=run.instruments,
                     hook_stations_b_ft=run.hook_stations_b_ft)
+    assert len(att.windows_s) == windows_count, att.windows_s
     rep = build_report(run, att)
     ranked = [(c.name, round(c.aic, 1)) for c in att.steps[0].candidates[:4]]
     added = [e["name"] for e in rep["effects_added"]]
@@ -79,3 +80,16 @@ def test_a_flight_whose_rear_hook_sits_aft_of_its_declared_station_is_attributed
     assert ranked[0][0] == "rear_hook_station[x]", ranked
     assert added == ["rear_hook_station[x]"], added
     _within(rep, -AFT_FT)
+
+
+def test_a_40_s_flight_with_the_load_imu_lagging_is_replayed_in_windows_and_attributed_to_that_delay(tmp_path):
+    """A 40 s record of the swinging load (its roll-yaw swing at 4.4 rad/s: two windows of 12 periods, each
+    replayed from its own fitted start) with the load's IMU lagging 0.1 s: that delay is ranked first and the only
+    effect added, its 95 % interval holds 0.1 s. (Replayed in one piece from one start, the candidates fitted
+    from the declared model's start, the same record had the load cells' delay 0.233 s added.)"""
+    lag = lambda t, ch: {k: np.interp(t - LAG_S, t, v) if k in IMU else v for k, v in ch.items()}
+    path = flight_run(tmp_path / "flight40.csv", duration_s=2 * RECORD_S, start_s=START_S, sensor=lag)
+    ranked, added, rep = _attribute(path, f"40 s, load IMU lag {LAG_S} s", windows_count=2)
+    assert ranked[0][0] == "sensor_delay[load_imu]", ranked
+    assert added == ["sensor_delay[load_imu]"], added
+    _within(rep, LAG_S)
