@@ -7,8 +7,10 @@ hook sweep, with one undeclared effect (the rear hook 0.8 ft higher than declare
 Flight: the CH-47 host at 60 kt with the load swinging (``synthetic.flight_run``: recorded from 3 s on, the
 aircraft's motion driving the hooks), the load's IMU lagging 0.1 s, coloured sensor noise.
 
-Measured once (flight, 120 s, 2 workers, load average 6.8 -> 3.1): 1933 s, target not met; see
-docs/validation.md, "Attribution on a flight".
+Flight, 120 s, 2 workers, measured once each (docs/validation.md, "Attribution on a flight"): replayed in one
+piece, 1933 s at load average 6.8 -> 3.1, wrong (inertia_scale 2.30 and two gimbal biases added). In six 20 s
+windows each from its own start, candidates screened on two: sensor_delay[load_imu] added first (step 1 done
+at 324 s, load 5.7), then sensor_bias[theta] (step 2 at 1016 s, load 6.4); target not shown under that load.
 
     .venv/bin/python bench/bench_validation.py [--case both|tunnel|flight] [--duration 120] [--workers 0] [--profile]
 """

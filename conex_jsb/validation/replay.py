@@ -251,7 +251,7 @@ def flight_hooks(t_rel: np.ndarray, channels: Mapping[str, np.ndarray], stations
 # periods at 4.4 rad/s) the cost surface was rough enough that the search added inertia_scale 2.30 and two
 # gimbal biases instead of the IMU delay; the 20 s records (14 periods) were attributed right from one start.
 # 12 periods (17 s at 4.4 rad/s) keeps each window inside what one start was shown to handle, and the window's
-# 17 start states cost ~0.5 % of its 4000 samples x channels. choice
+# 17 start states cost ~0.4 % of its 400 samples x 12 channels (20 Hz). choice
 WINDOW_PERIODS = 12.0
 _SWING_BAND_RAD_S = (1.0, 12.0)   # where the roll-yaw swing's spectral peak is looked for (choice)
 
