@@ -8,7 +8,7 @@ from pathlib import Path
 import numpy as np
 
 from ..cliutil import add_config_args, config_from, emit_json
-from ..units import DEG_PER_RAD, from_internal, unit_kind
+from ..units import from_internal, unit_kind
 
 
 def _check_plot(args) -> None:
@@ -109,8 +109,9 @@ def _cmd_freqresp(args) -> int:
     frf = frequency_response(run.t_s, u, y)
     # H in the named units: (y in its unit) / (u in its unit)
     factor = float(from_internal(1.0, y_unit)) / float(from_internal(1.0, u_unit))
+    shown = FrequencyResponse(frf.omega_rad_s, frf.h * factor, frf.coherence)
     out = {"input": args.input, "output": args.output, "unit": f"{y_unit}/{u_unit}",
-           "omega_rad_s": frf.omega_rad_s, "magnitude_db": 20 * np.log10(np.abs(frf.h * factor)),
+           "omega_rad_s": frf.omega_rad_s, "magnitude_db": shown.magnitude_db,
            "phase_deg": frf.phase_deg, "coherence": frf.coherence}
     model_h = None
     if not args.no_model:
@@ -121,11 +122,10 @@ def _cmd_freqresp(args) -> int:
         model_h = model_response(lin.sys, out_name, frf.omega_rad_s)
         out["model_airspeed_kt"] = v_kt
         out["model_magnitude_db"] = 20 * np.log10(np.abs(model_h * factor))
-        out["model_phase_deg"] = np.unwrap(np.angle(model_h)) * DEG_PER_RAD
+        out["model_phase_deg"] = FrequencyResponse(frf.omega_rad_s, model_h, frf.coherence).phase_deg
         out["cifer_cost_J"] = cifer_cost(frf, model_h)
     if args.plot:
-        plot_frf(FrequencyResponse(frf.omega_rad_s, frf.h * factor, frf.coherence),
-                 None if model_h is None else model_h * factor, args.plot, f"{args.output} / {args.input}",
+        plot_frf(shown, None if model_h is None else model_h * factor, args.plot, f"{args.output} / {args.input}",
                  f"{y_unit}/{u_unit}")
     if args.json:
         emit_json(out)

@@ -36,10 +36,6 @@ class FrequencyResponse:
     def phase_deg(self) -> np.ndarray:
         return rad_to_deg(np.unwrap(np.angle(self.h)))
 
-    def as_dict(self) -> dict:
-        return {"omega_rad_s": self.omega_rad_s.tolist(), "magnitude_db": self.magnitude_db.tolist(),
-                "phase_deg": self.phase_deg.tolist(), "coherence": self.coherence.tolist()}
-
 
 def _detrend_linear(x: np.ndarray) -> np.ndarray:
     """Remove each segment's least-squares line (segments along the last axis), in closed form: the same
@@ -80,9 +76,8 @@ def excited_band(u: np.ndarray, fs_hz: float, duration_s: float, n: int = 120, f
     return np.logspace(np.log10(band.min()), np.log10(min(band.max(), np.pi * fs_hz)), n)
 
 
-def frequency_response(t_s: np.ndarray, u: np.ndarray, y: np.ndarray, omega_rad_s: np.ndarray | None = None,
-                       windows_s: tuple[float, ...] | None = None) -> FrequencyResponse:
-    """Composite-window estimate of y/u from uniformly sampled data."""
+def frequency_response(t_s: np.ndarray, u: np.ndarray, y: np.ndarray) -> FrequencyResponse:
+    """Composite-window estimate of y/u from uniformly sampled data, on a log grid over the excited band."""
     t_s, u, y = (np.asarray(a, dtype=float) for a in (t_s, u, y))
     if not (len(t_s) == len(u) == len(y)) or len(t_s) < 64:
         raise ValueError(f"frequency response needs equal-length series of >= 64 samples; got {len(t_s)}, "
@@ -92,10 +87,8 @@ def frequency_response(t_s: np.ndarray, u: np.ndarray, y: np.ndarray, omega_rad_
         raise ValueError("frequency response needs uniformly increasing time stamps; resample first")
     fs = 1.0 / dt.mean()
     duration = t_s[-1] - t_s[0]
-    if windows_s is None:
-        windows_s = tuple(w for w in (duration / 2, duration / 4, duration / 8, duration / 16, 8.0) if w >= 4.0)
-    if omega_rad_s is None:
-        omega_rad_s = excited_band(u, fs, duration)
+    windows_s = tuple(w for w in (duration / 2, duration / 4, duration / 8, duration / 16, 8.0) if w >= 4.0)
+    omega_rad_s = excited_band(u, fs, duration)
     num = np.zeros(len(omega_rad_s), dtype=complex)
     den = np.zeros(len(omega_rad_s))
     coh_acc = np.zeros(len(omega_rad_s))
@@ -118,12 +111,12 @@ def frequency_response(t_s: np.ndarray, u: np.ndarray, y: np.ndarray, omega_rad_
     ok = den > 0
     h = np.where(ok, num / np.where(ok, den, 1), np.nan)
     coh = np.where(ok, coh_acc / np.where(ok, den, 1), 0.0)
-    return FrequencyResponse(np.asarray(omega_rad_s, dtype=float), h, coh)
+    return FrequencyResponse(omega_rad_s, h, coh)
 
 
-def cifer_cost(data: FrequencyResponse, model_h: np.ndarray, coherence_min: float = COHERENCE_MIN) -> float:
+def cifer_cost(data: FrequencyResponse, model_h: np.ndarray) -> float:
     """CIFER's J between measured ``data`` and a model response at the same frequencies (nan if no point)."""
-    sel = (data.coherence >= coherence_min) & np.isfinite(data.h)
+    sel = (data.coherence >= COHERENCE_MIN) & np.isfinite(data.h)
     if not np.any(sel):
         return float("nan")
     hd, hm = data.h[sel], np.asarray(model_h)[sel]
@@ -133,10 +126,6 @@ def cifer_cost(data: FrequencyResponse, model_h: np.ndarray, coherence_min: floa
     return float(20.0 / sel.sum() * np.sum(w_g * (mag_err ** 2 + 0.01745 * ph_err ** 2)))
 
 
-def model_response(sys, output: str, omega_rad_s: np.ndarray, input_name: str = "y_cmd_ft") -> np.ndarray:
-    """A python-control StateSpace's complex response of ``output`` to ``input_name`` at ``omega_rad_s``."""
-    i = list(sys.input_labels).index(input_name)
-    o = list(sys.output_labels).index(output)
-    a, b, c, d = sys.A, sys.B[:, i], sys.C[o], sys.D[o, i]
-    eye = np.eye(a.shape[0])
-    return np.array([c @ np.linalg.solve(1j * w * eye - a, b) + d for w in omega_rad_s])
+def model_response(sys, output: str, omega_rad_s: np.ndarray) -> np.ndarray:
+    """A python-control StateSpace's complex response of ``output`` to ``y_cmd_ft`` at ``omega_rad_s``."""
+    return np.asarray(sys[output, "y_cmd_ft"](1j * np.asarray(omega_rad_s))).reshape(-1)

@@ -8,7 +8,7 @@ ones run tunnel simulations (full scale, the LCO seeded by a 3 deg yaw offset, a
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 
 import numpy as np
 
@@ -41,11 +41,6 @@ class HeldOut:
     paper: str                # the paper's number or band, as text
     within: bool
     detail: str = ""
-    extra: dict = field(default_factory=dict)
-
-    def as_dict(self) -> dict:
-        return {"name": self.name, "measured": self.measured, "paper": self.paper, "within": self.within,
-                "detail": self.detail, **({"extra": self.extra} if self.extra else {})}
 
 
 def lco_run(cfg: Config, airspeed_kt: float, duration_s: float = 200.0, window_s: float = 40.0) -> dict:

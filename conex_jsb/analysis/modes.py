@@ -15,7 +15,7 @@ filter, actuator, hysteresis; by participation factor) are named after them.
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 
 import numpy as np
 
@@ -40,7 +40,7 @@ class Mode:
     weights: dict[str, float]        # the paper's normalised weights (sum 1) by output name
     phases_deg: dict[str, float]     # phase of each element relative to the largest
     appended_share: float            # participation of the appended states (yaw filter, actuator, hysteresis)
-    extra: dict = field(default_factory=dict)
+    stretch_ratio: float             # cable length change per lift point displacement (stretch_ratios)
 
     @property
     def real_rad_s(self) -> float:
@@ -62,7 +62,7 @@ class Mode:
     def as_dict(self) -> dict:
         return {"name": self.name, "real_rad_s": self.real_rad_s, "imag_rad_s": self.imag_rad_s,
                 "frequency_rad_s": self.frequency_rad_s, "damping": self.damping,
-                "stretch_ratio": self.extra.get("stretch_ratio"), "appended_participation": self.appended_share,
+                "stretch_ratio": self.stretch_ratio, "appended_participation": self.appended_share,
                 "weights": {k: round(v, 6) for k, v in self.weights.items()},
                 "phases_deg": {k: round(v, 3) for k, v in self.phases_deg.items()}}
 
@@ -183,8 +183,7 @@ def modes(lin: LinearModel) -> list[Mode]:
         app_top = STATE_TABLE[lin.state_index[appended_idx[int(np.argmax(pf[k, appended_idx]))]]].name \
             if appended_idx else None
         sr = float(ratios[k])
-        out.append(Mode(name_mode(weights, sr, app_share, app_top), complex(vals[k]), weights, phases, app_share,
-                        {"stretch_ratio": sr}))
+        out.append(Mode(name_mode(weights, sr, app_share, app_top), complex(vals[k]), weights, phases, app_share, sr))
     out.sort(key=lambda m: -m.frequency_rad_s)
     _number_repeats(out)
     return out

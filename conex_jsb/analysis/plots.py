@@ -22,15 +22,10 @@ def plot_trim(records: list[dict], path: str | Path, slack_kt: float | None = No
     plt = pyplot()
     v = [r["airspeed_kt"] for r in records]
     fig, ax = plt.subplots(4, 1, figsize=(7, 10), sharex=True)
-    ax[0].plot(v, [r["tau_fwd_g"] for r in records], label="tau_F")
-    ax[0].plot(v, [r["tau_rear_g"] for r in records], label="tau_R")
-    ax[0].set_ylabel("hook force, g")
-    ax[1].plot(v, [r["theta_fwd_deg"] for r in records], label="theta_F")
-    ax[1].plot(v, [r["theta_rear_deg"] for r in records], label="theta_R")
-    ax[1].set_ylabel("deg")
-    ax[2].plot(v, [r["phi_fwd_deg"] for r in records], label="phi_F")
-    ax[2].plot(v, [r["phi_rear_deg"] for r in records], label="phi_R")
-    ax[2].set_ylabel("deg")
+    for a, (q, unit, ylabel) in zip(ax, (("tau", "g", "hook force, g"), ("theta", "deg", "deg"), ("phi", "deg", "deg"))):
+        for end, tag in (("fwd", "F"), ("rear", "R")):
+            a.plot(v, [r[f"{q}_{end}_{unit}"] for r in records], label=f"{q}_{tag}")
+        a.set_ylabel(ylabel)
     for q in ("psi", "phi", "theta"):
         ax[3].plot(v, [r[f"{q}_deg"] for r in records], label=f"{q}_L")
     ax[3].set_ylabel("deg")

@@ -75,10 +75,10 @@ def trim_sweep(cfg: Config, airspeeds_kt) -> list[TrimPoint]:
     return points
 
 
-def slack_airspeed_kt(cfg: Config, points: list[TrimPoint] | None = None, v_max_kt: float = 250.0) -> float | None:
+def slack_airspeed_kt(cfg: Config, v_max_kt: float = 250.0) -> float | None:
     """The airspeed where the first rear cable's strain reaches zero; None if it stays taut up to ``v_max_kt``."""
     model = LoadModel(cfg)
-    points = points or trim_sweep(cfg, np.arange(0.0, v_max_kt + 1e-9, 10.0))
+    points = trim_sweep(cfg, np.arange(0.0, v_max_kt + 1e-9, 10.0))
     for lo, hi in zip(points[:-1], points[1:]):
         if lo.rear_strain_min > 0.0 >= hi.rear_strain_min:
             cache = {lo.airspeed_kt: lo.x}

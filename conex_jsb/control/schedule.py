@@ -28,6 +28,7 @@ from .settings import AchSettings, DesignSettings, ach_settings, design_settings
 
 _GRID_RAD_S = np.logspace(-1.5, 1.7, 1500)
 _BOUNDS = {"k": (0.5, 200.0), "zeta": (0.1, 2.0), "omega": (0.5, 15.0)}
+GAIN_NAMES = ("k_ft_per_rad", "zeta", "omega_rad_s")      # eq. (6)'s K, zeta, omega
 
 
 def _c_jw(k, zeta, omega, washout, w):
@@ -175,11 +176,9 @@ class GainSchedule:
 
     def gains_at(self, airspeed_kt: float) -> tuple[float, float, float]:
         """(K, zeta, omega) interpolated linearly in airspeed (held beyond the ends)."""
-        v = self.airspeeds_kt
-        k = np.interp(airspeed_kt, v, [d.k_ft_per_rad for d in self.designs])
-        z = np.interp(airspeed_kt, v, [d.zeta for d in self.designs])
-        w = np.interp(airspeed_kt, v, [d.omega_rad_s for d in self.designs])
-        return float(k), float(z), float(w)
+        k, z, w = (float(np.interp(airspeed_kt, self.airspeeds_kt, [getattr(d, n) for d in self.designs]))
+                   for n in GAIN_NAMES)
+        return k, z, w
 
     def table(self) -> list[dict]:
         return [{"airspeed_kt": v, "paper_min_damping": f.min_damping_ratio, "paper_stable": f.stable,
@@ -226,13 +225,10 @@ class ScheduledAchSettings:
     schedule: GainSchedule
 
     def describe(self) -> dict:
-        d = {k: v for k, v in self.base.__dict__.items() if v is not None and k not in
-             ("k_ft_per_rad", "zeta", "omega_rad_s")}
+        d = {k: v for k, v in self.base.__dict__.items() if v is not None and k not in GAIN_NAMES}
         d["scheduled"] = True
         d["airspeeds_kt"] = list(self.schedule.airspeeds_kt)
-        d["k_ft_per_rad"] = [e.k_ft_per_rad for e in self.schedule.designs]
-        d["zeta"] = [e.zeta for e in self.schedule.designs]
-        d["omega_rad_s"] = [e.omega_rad_s for e in self.schedule.designs]
+        d.update({n: [getattr(e, n) for e in self.schedule.designs] for n in GAIN_NAMES})
         return d
 
     def make_block(self, dt_s: float, cfg: Config) -> "ScheduledACH":
@@ -305,7 +301,7 @@ def flight_schedule(cfg: Config) -> GainSchedule:
             or any(b <= a for a, b in zip(speeds, speeds[1:])):
         raise ConfigError(f"key '{key}.airspeeds_kt' = {speeds!r} must hold at least 2 strictly increasing airspeeds")
     cols = {}
-    for name in ("k_ft_per_rad", "zeta", "omega_rad_s"):
+    for name in GAIN_NAMES:
         vals = sec.get(name)
         if not isinstance(vals, list) or len(vals) != len(speeds):
             raise ConfigError(f"key '{key}.{name}' = {vals!r} must hold one value per airspeed ({len(speeds)})")

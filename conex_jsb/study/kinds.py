@@ -18,8 +18,6 @@ from ..units import kt_to_fps
 from .metrics import CHANNELS, modal_metrics, static_slack_onset_kt, time_metrics
 from .spec import Case, Study
 
-STATUSES = ("ok", "diverged", "no_equilibrium", "error")
-
 
 def _row(study: Study, case: Case, status: str, error: str = "", t_fail_s: float = math.nan,
          elapsed_s: float = math.nan, cfg=None, run: dict | None = None, metrics: dict | None = None) -> dict:
@@ -32,6 +30,13 @@ def _row(study: Study, case: Case, status: str, error: str = "", t_fail_s: float
     for m in study.metric_names():
         row[m] = (metrics or {}).get(m, "" if m == "min_damping_mode" else math.nan)
     return row
+
+
+def _with_static_slack(study: Study, cfg, m: dict) -> dict:
+    """``m`` with ``static_slack_onset_kt`` when the study keeps it (NaN where it cannot be computed)."""
+    if "static_slack_onset_kt" in study.metric_names():
+        m["static_slack_onset_kt"] = _safe(static_slack_onset_kt, cfg, study.metrics["slack_scan_max_kt"])
+    return m
 
 
 def _perturbations(run: dict) -> dict[str, float]:
@@ -101,9 +106,8 @@ def run_tunnel_cases(study: Study, cases: list[Case], threads: int | None = 1) -
                                               per_run, cfg, run)
                     continue
                 m = time_metrics(res.t_s, res.outputs[j], study.metrics)
-                t1 = time.perf_counter()
-                if "static_slack_onset_kt" in study.metric_names():
-                    m["static_slack_onset_kt"] = _safe(static_slack_onset_kt, cfg, study.metrics["slack_scan_max_kt"])
+                t1 = time.perf_counter()            # the run's share of the batch, plus its static slack scan
+                m = _with_static_slack(study, cfg, m)
                 rows[case.case_id] = _row(study, case, "ok", "", math.nan, per_run + time.perf_counter() - t1, cfg,
                                           run, m)
     return [rows[c.case_id] for c in cases]
@@ -140,9 +144,7 @@ def run_tunnel_one_by_one(study: Study, case: Case) -> dict:
     except (ConfigError, ValueError) as err:
         return _row(study, case, "error", str(err))
     rec = res.outputs[:, [OUTPUT_NAMES.index(c) for c in CHANNELS]]
-    m = time_metrics(res.t_s, rec, study.metrics)
-    if "static_slack_onset_kt" in study.metric_names():
-        m["static_slack_onset_kt"] = _safe(static_slack_onset_kt, cfg, study.metrics["slack_scan_max_kt"])
+    m = _with_static_slack(study, cfg, time_metrics(res.t_s, rec, study.metrics))
     return _row(study, case, "ok", "", math.nan, time.perf_counter() - t0, cfg, run, m)
 
 
@@ -154,9 +156,7 @@ def run_modal_case(study: Study, case: Case) -> dict:
     except (ConfigError, ValueError) as err:
         return _row(study, case, "error", str(err))
     try:
-        m = modal_metrics(cfg, run["airspeed_kt"])
-        if "static_slack_onset_kt" in study.metric_names():
-            m["static_slack_onset_kt"] = _safe(static_slack_onset_kt, cfg, study.metrics["slack_scan_max_kt"])
+        m = _with_static_slack(study, cfg, modal_metrics(cfg, run["airspeed_kt"]))
     except Exception as err:  # noqa: BLE001 - e.g. no equilibrium at this speed
         from ..load.equilibrium import EquilibriumError
         status = "no_equilibrium" if isinstance(err, EquilibriumError) else "error"

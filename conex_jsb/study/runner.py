@@ -119,11 +119,16 @@ def run_study(study: Study, out_dir: str | Path, scheduler: Any = None, workers:
                         time.perf_counter() - t0, where)
 
 
+def _failed(study: Study, cases: list[Case], err: BaseException) -> list[dict]:
+    """The rows of a task that died (recorded, not fatal)."""
+    return [_row(study, c, "error", f"task failed: {_describe(err)}") for c in cases]
+
+
 def _guarded(study: Study, cases: list[Case]) -> list[dict]:
     try:
-        return run_task(study, cases, threads=1)
+        return _local_task(study, cases)
     except Exception as err:  # noqa: BLE001 - a task that died is recorded, not fatal
-        return [_row(study, c, "error", f"task failed: {_describe(err)}") for c in cases]
+        return _failed(study, cases, err)
 
 
 def _run_pool(study: Study, tasks: list[list[Case]], n: int, finish) -> None:
@@ -138,7 +143,7 @@ def _run_pool(study: Study, tasks: list[list[Case]], n: int, finish) -> None:
                 try:
                     rows = f.result()
                 except Exception as err:  # noqa: BLE001 - e.g. a worker process died
-                    rows = [_row(study, c, "error", f"task failed: {_describe(err)}") for c in t]
+                    rows = _failed(study, t, err)
                 finish(rows)
 
 
@@ -154,7 +159,7 @@ def _run_dask(study: Study, tasks: list[list[Case]], scheduler: Any, finish) -> 
             try:
                 rows = f.result()
             except Exception as err:  # noqa: BLE001 - a worker lost or a task errored
-                rows = [_row(study, c, "error", f"task failed: {_describe(err)}") for c in origin[f.key]]
+                rows = _failed(study, origin[f.key], err)
             finish(rows)
             f.release()
         return f"Dask cluster {client.scheduler.address} ({n_workers} workers)"
