@@ -27,17 +27,13 @@ def case_150kt(cfg, duration_s=160.0, clc_on_s=40.0, ach_on_s=100.0):
     return simulate_closed_loop(cfg, AirspeedSchedule(kt_to_fps(150.0)), duration_s, ctl, perturb={"psi_rad": 0.05})
 
 
-def case_91kt(cfg, duration_s=150.0, on_s=90.0, schedule=None):
+def case_91kt(cfg, schedule, duration_s=150.0, on_s=90.0):
+    """The paper's gains and ``schedule`` (a GainSchedule), each switched on at ``on_s`` into the 91 kt LCO."""
     from ..control.schedule import ScheduledAchSettings
-    runs = {}
     base = ach_settings(cfg, "lagged-roll", on_s=on_s)
-    runs["paper gains"] = simulate_closed_loop(cfg, AirspeedSchedule(kt_to_fps(91.0)), duration_s,
-                                               ControllerSet(ach=base), perturb={"psi_rad": 0.05})
-    if schedule is not None:
-        runs["schedule"] = simulate_closed_loop(cfg, AirspeedSchedule(kt_to_fps(91.0)), duration_s,
-                                                ControllerSet(ach=ScheduledAchSettings(base, schedule)),
-                                                perturb={"psi_rad": 0.05})
-    return runs
+    return {label: simulate_closed_loop(cfg, AirspeedSchedule(kt_to_fps(91.0)), duration_s, ControllerSet(ach=ach),
+                                        perturb={"psi_rad": 0.05})
+            for label, ach in (("paper gains", base), ("schedule", ScheduledAchSettings(base, schedule)))}
 
 
 def main(argv=None) -> int:
@@ -71,7 +67,7 @@ def main(argv=None) -> int:
               f"tau_fwd {r.output('tau_fwd_g')[(r.t_s >= t0) & (r.t_s < t0 + 10)].mean():.3f} g, "
               f"tau_rear {r.output('tau_rear_g')[(r.t_s >= t0) & (r.t_s < t0 + 10)].mean():.3f} g, "
               f"L0_rear {r.signal('clc_length_rear_ft')[(r.t_s >= t0) & (r.t_s < t0 + 10)].mean():.2f} ft")
-    runs = case_91kt(cfg, schedule=design_schedule(cfg, airspeeds_kt=[78.0, 91.0, 105.0]))
+    runs = case_91kt(cfg, design_schedule(cfg, airspeeds_kt=[78.0, 91.0, 105.0]))
     fig, ax = plt.subplots(3, 1, figsize=(8, 7), sharex=True)
     for label, run in runs.items():
         ax[0].plot(run.t_s, rad_to_deg(run.output("psi_rad")), lw=0.7, label=label)

@@ -82,23 +82,8 @@ def normalisation(lin: LinearModel) -> np.ndarray:
     g = lin.model.params.g_ft_s2
     l_cg = l_cg_ft(lin)
     w0 = math.sqrt(g / l_cg)
-    div = []
-    for name in PAPER_OUTPUTS:
-        if name.endswith("_radps"):
-            div.append(w0)
-        elif name.endswith("_fps"):
-            div.append(w0 * l_cg)
-        elif name.endswith("_ft"):
-            div.append(l_cg)
-        elif name.endswith("_lb"):
-            div.append(lin.model.weight_lb)
-        else:
-            div.append(1.0)
-    return np.array(div)
-
-
-def _share(weights: dict[str, float], names) -> float:
-    return sum(weights[n] for n in names)
+    by_unit = {"radps": w0, "fps": w0 * l_cg, "ft": l_cg, "lb": lin.model.weight_lb}   # angles: 1
+    return np.array([by_unit.get(name.rpartition("_")[2], 1.0) for name in PAPER_OUTPUTS])
 
 
 def name_mode(weights: dict[str, float], stretch_ratio: float, appended_share: float,
@@ -113,7 +98,7 @@ def name_mode(weights: dict[str, float], stretch_ratio: float, appended_share: f
     """
     if appended_top is not None and appended_share > 0.5:
         return APPENDED_NAMES.get(appended_top, appended_top)
-    lateral = _share(weights, LATERAL) >= _share(weights, LONGITUDINAL)
+    lateral = sum(weights[n] for n in LATERAL) >= sum(weights[n] for n in LONGITUDINAL)
     if stretch_ratio > 0.5:
         return "lateral cable stretching" if lateral else "longitudinal cable stretching"
     if lateral:

@@ -137,13 +137,14 @@ def plot_eigenvectors(modes: list, path: str | Path, min_share: float = 0.05) ->
     return save_figure(fig, path)
 
 
-def save_figure(fig, path) -> Path:
-    """Write ``fig`` to ``path`` (folders made; tight layout unless it has a layout engine), 110 dpi; close it."""
+def save_figure(fig, path, bbox_inches: str | None = None) -> Path:
+    """Write ``fig`` to ``path`` (folders made), 110 dpi, and close it; tight layout unless it has a layout
+    engine or is cropped to ``bbox_inches`` (matplotlib's savefig option)."""
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
-    if fig.get_layout_engine() is None:
+    if fig.get_layout_engine() is None and bbox_inches is None:
         fig.tight_layout()
-    fig.savefig(path, dpi=110)
+    fig.savefig(path, dpi=110, bbox_inches=bbox_inches)
     import matplotlib.pyplot as plt
     plt.close(fig)
     return path

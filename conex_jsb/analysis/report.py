@@ -44,9 +44,9 @@ def _pct(ours: float, paper: float) -> str:
     return f"{100 * (ours - paper) / abs(paper):+.1f} %"
 
 
-def compute(cfg: Config, out_dir: Path, quick: bool = False) -> tuple[list[Row], dict]:
+def compute(cfg: Config, out_dir: Path, quick: bool = False) -> list[Row]:
+    """The isolated-load rows (paper against ours), the figures written into ``out_dir/figures``."""
     fig_dir = out_dir / "figures"
-    facts: dict = {}
     rows: list[Row] = []
 
     # Fig. 6: trim against airspeed, slack airspeed
@@ -54,7 +54,6 @@ def compute(cfg: Config, out_dir: Path, quick: bool = False) -> tuple[list[Row],
     slack = slack_airspeed_kt(cfg)
     recs = [p.record() for p in trim]
     plot_trim(recs, fig_dir / "fig06_trim.png", slack)
-    facts["slack_kt"] = slack
     tested = [r for r in recs if r["airspeed_kt"] <= 105.0]  # the tunnel's range
     d_theta_f = tested[-1]["theta_fwd_deg"] - tested[0]["theta_fwd_deg"]
     preset_cd_x = load_config(cfg.load_name).aero.cd_x
@@ -80,7 +79,6 @@ def compute(cfg: Config, out_dir: Path, quick: bool = False) -> tuple[list[Row],
     sweep = modal_sweep(cfg, np.arange(0.0, 200.0 + 1e-9, 5.0))
     plot_locus(locus_table(sweep), fig_dir / "fig15_root_locus.png", slack)
     onset = onset_airspeed_kt(cfg, "roll-yaw coupled", sweep)
-    facts["roll_yaw_onset_kt"] = onset
     rows.append(Row("roll-yaw mode turns unstable", "50 kt", f"{onset:.1f} kt" if onset else "never",
                     f"{onset - 50:+.1f} kt" if onset else "-",
                     "the lag of the unsteady yaw moment (paper eqs. 4-5, paper data) is the only destabilising "
@@ -105,7 +103,6 @@ def compute(cfg: Config, out_dir: Path, quick: bool = False) -> tuple[list[Row],
                            "is not reproduced in the text) at the trim tensions")
         rows.append(Row(f"{name}, 91 kt", f"{re_p} +- {im_p}i", f"{m.real_rad_s:.3f} +- {m.imag_rad_s:.2f}i",
                         f"imag {_pct(m.imag_rad_s, im_p)}, real {m.real_rad_s - re_p:+.3f}", why))
-    facts["modes_91kt"] = {m.name: (m.real_rad_s, m.imag_rad_s) for m in m91}
 
     # hover pendulum
     hover = find_mode(modes(linearize(cfg, 0.0)), "lateral pendulum")
@@ -119,7 +116,6 @@ def compute(cfg: Config, out_dir: Path, quick: bool = False) -> tuple[list[Row],
     duration, window = (100.0, 30.0) if quick else (200.0, 40.0)
     lco_rows = [lco_run(cfg, v, duration, window) for v in speeds]
     plot_lco(lco_rows, fig_dir / "fig08_lco.png")
-    facts["lco"] = lco_rows
     by_v = {r["airspeed_kt"]: r for r in lco_rows}
     freqs = [r["lco_frequency_rad_s"] for r in lco_rows if r["amplitude_deg"]["psi"] > 1.0]
     rows.append(Row("LCO frequency (nonlinear runs)", "2.5-4.5 rad/s",
@@ -154,7 +150,7 @@ def compute(cfg: Config, out_dir: Path, quick: bool = False) -> tuple[list[Row],
         rows.append(Row(f"{q}/Y_cmd coherence near the lateral pendulum (91 kt)", "well above 0.6",
                         f"{coh:.2f} (CIFER J vs our linear model {j:.0f})", "",
                         "the nonlinear response includes the LCO, which is not in the input's linear correlation"))
-    return rows, facts
+    return rows
 
 
 def render(rows: list[Row], cfg: Config) -> str:
@@ -304,8 +300,7 @@ def write_report(cfg: Config, out_dir: Path, quick: bool = False) -> Path:
     calibration block (targets and held-out checks on the reference presets and the defaults)."""
     import json
     out_dir.mkdir(parents=True, exist_ok=True)
-    rows, _ = compute(cfg, out_dir, quick)
-    block = render(rows, cfg)
+    block = render(compute(cfg, out_dir, quick), cfg)
     path = out_dir / "paper-comparison.md"
     text = path.read_text() if path.exists() else "# Paper comparison\n\n"
     text = _replace_block(text, BEGIN, END, block)

@@ -30,10 +30,6 @@ def modal_sweep(cfg: Config, airspeeds_kt) -> list[ModalPoint]:
     return points
 
 
-def mode_real_part(cfg: Config, name: str, airspeed_kt: float, model: LoadModel | None = None) -> float:
-    return find_mode(modes(linearize(cfg, airspeed_kt, model=model)), name).real_rad_s
-
-
 def onset_airspeed_kt(cfg: Config, name: str, sweep: list[ModalPoint]) -> float | None:
     """The lowest airspeed where mode ``name`` crosses into the right half plane (Brent's method between the
     sweep's grid points); None if it never does on the sweep."""
@@ -46,7 +42,8 @@ def onset_airspeed_kt(cfg: Config, name: str, sweep: list[ModalPoint]) -> float 
             prev = None
             continue
         if prev is not None and prev[1] < 0.0 <= re:
-            return float(brentq(lambda v: mode_real_part(cfg, name, v, model), prev[0], p.airspeed_kt, xtol=1e-4))
+            return float(brentq(lambda v: find_mode(modes(linearize(cfg, v, model=model)), name).real_rad_s,
+                                prev[0], p.airspeed_kt, xtol=1e-4))
         prev = (p.airspeed_kt, re)
     return None
 

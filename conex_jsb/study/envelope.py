@@ -17,7 +17,7 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
-from ..analysis.plots import pyplot
+from ..analysis.plots import pyplot, save_figure
 
 MAX_PANELS = 6
 
@@ -69,7 +69,7 @@ def plot_study(results: str | Path | pd.DataFrame, out_dir: str | Path, threshol
         ax.set_title(title or f"stable-speed envelope (LCO amplitude < {threshold_deg:g} deg)")
         ax.grid(True, alpha=0.3)
         ax.legend()
-        written.append(_save(fig, out / "stable_envelope.png"))
+        written.append(save_figure(fig, out / "stable_envelope.png", bbox_inches="tight"))
         tab.to_csv(out / "stable_envelope.csv", index=False)
 
     if "lco_amplitude_deg" in df:
@@ -93,7 +93,7 @@ def plot_study(results: str | Path | pd.DataFrame, out_dir: str | Path, threshol
         if sc is not None:
             fig.colorbar(sc, ax=axes[0].tolist(), label="LCO amplitude [deg]")
         fig.suptitle(title or "LCO amplitude")
-        written.append(_save(fig, out / "lco_map.png"))
+        written.append(save_figure(fig, out / "lco_map.png", bbox_inches="tight"))
 
     slack_cols = [c for c in ("static_slack_onset_kt", "slack_onset_kt") if c in df]
     if slack_cols:
@@ -109,12 +109,6 @@ def plot_study(results: str | Path | pd.DataFrame, out_dir: str | Path, threshol
         ax.set_title(title or "rear-cable slack-onset airspeed")
         ax.grid(True, alpha=0.3)
         ax.legend()
-        written.append(_save(fig, out / "slack_onset.png"))
+        written.append(save_figure(fig, out / "slack_onset.png", bbox_inches="tight"))
     return written
 
-
-def _save(fig, path: Path) -> Path:
-    import matplotlib.pyplot as plt
-    fig.savefig(path, dpi=110, bbox_inches="tight")
-    plt.close(fig)
-    return path
