@@ -413,18 +413,14 @@ def _check_dist(key: str, d: Any, kind: str, target: str, name: str, load: str, 
         raise StudyError(f"key '{where}': the load preset takes dist 'choice' only")
     for k in need + tuple(k for k in extra_ok if k in d):
         out[k] = check(f"{where}.{k}", d[k], Field("number"), cls=StudyError)
-    if dist in ("uniform", "loguniform"):
-        if not out["high"] > out["low"]:
-            raise StudyError(f"key '{where}.high' = {out['high']} must be greater than '{where}.low' = {out['low']}")
-        if dist == "loguniform":
-            check(f"{where}.low", out["low"], Field("number", range=POSITIVE), cls=StudyError)
-        for k in ("low", "high"):
-            _check_param_value(kind, key, target, name, out[k], "random", load, base)
-    else:
+    if dist == "normal":
         check(f"{where}.std", out["std"], Field("number", range=POSITIVE), cls=StudyError)
-        if "low" in out and "high" in out and not out["high"] > out["low"]:
-            raise StudyError(f"key '{where}.high' = {out['high']} must be greater than '{where}.low' = {out['low']}")
-        _check_param_value(kind, key, target, name, out["mean"], "random", load, base)
+    if "low" in out and "high" in out and not out["high"] > out["low"]:     # a normal's truncation is optional
+        raise StudyError(f"key '{where}.high' = {out['high']} must be greater than '{where}.low' = {out['low']}")
+    if dist == "loguniform":
+        check(f"{where}.low", out["low"], Field("number", range=POSITIVE), cls=StudyError)
+    for k in ("mean",) if dist == "normal" else ("low", "high"):
+        _check_param_value(kind, key, target, name, out[k], "random", load, base)
     return out
 
 
