@@ -1,5 +1,6 @@
-"""One schema, one error format, for the five kinds of settings file: a partial configuration (the presets'
-schema), its controller sections, its telemetry sections, a study file and a calibration spec. Each error kind is checked on
+"""One schema, one error format, for the six kinds of settings file: a partial configuration (the presets'
+schema), its controller sections, its stored flight gain schedule, its telemetry sections, a study file and a
+calibration spec. Each error kind is checked on
 each file kind: the message names the key and the value, says what is wrong, and gives the allowed range or
 choices, or the nearest known key."""
 
@@ -9,6 +10,7 @@ import pytest
 
 from conex_jsb.analysis.calibrate import read_spec
 from conex_jsb.config import load_config
+from conex_jsb.control.schedule import flight_schedule
 from conex_jsb.control.settings import ach_settings, cable_length_settings
 from conex_jsb.errors import ConfigError
 from conex_jsb.schema import Field, Range, check
@@ -16,6 +18,7 @@ from conex_jsb.study.spec import load_study
 from conex_jsb.telemetry.settings import load_settings
 
 STUDY = '[study]\nname = "t"\nkind = "tunnel"\n\n[run]\n'
+SCHEDULE = "[controllers.ach_flight]\n"
 CALIBRATION = '[parameters]\n"aero.cd_x" = [0.8, 2.5]\n\n[calibration]\ntargets = ["split.toml"]\n'
 
 
@@ -28,6 +31,10 @@ def _controllers(path):
     return ach_settings(cfg), cable_length_settings(cfg)
 
 
+def _schedule(path):
+    return flight_schedule(load_config("conex-2k", path))
+
+
 def _telemetry(path):
     return load_settings(load_config("conex-2k", path))
 
@@ -36,7 +43,7 @@ def _study(path):
     return load_study(path)
 
 
-KINDS = {"preset": ("", _config), "controllers": ("", _controllers), "telemetry": ("", _telemetry),
+KINDS = {"preset": ("", _config), "controllers": ("", _controllers), "schedule": (SCHEDULE, _schedule), "telemetry": ("", _telemetry),
          "study": (STUDY, _study), "calibration": (CALIBRATION, read_spec)}
 
 # file kind -> error kind -> (TOML text, key, value, what the message says after the value)
@@ -59,6 +66,16 @@ CASES = {
                   "is out of range; allowed: (0, 10]"),
         "choice": ('[controllers.cable_length]\nforce_unit = "kg"\n', "controllers.cable_length.force_unit", "kg",
                    "is not allowed; allowed: lb, g"),
+    },
+    "schedule": {
+        "unknown": ("zetta = [1.0, 1.0, 1.0, 1.0, 1.0, 1.0, 1.0, 1.0]\n", "controllers.ach_flight.zetta",
+                    [1.0] * 8, "is unknown (did you mean 'controllers.ach_flight.zeta'?)"),
+        "type": ('zeta = [1.0, "low", 1.0, 1.0, 1.0, 1.0, 1.0, 1.0]\n', "controllers.ach_flight.zeta[1]", "low",
+                 "must be a number"),
+        "range": ("omega_rad_s = [3.0, 3.0, 3.0, 3.0, 3.0, 3.0, 3.0, 2000.0]\n", "controllers.ach_flight.omega_rad_s[7]",
+                  2000.0, "is out of range; allowed: (0, 1000]"),
+        "choice": ('structure = "pid"\n', "controllers.ach_flight.structure", "pid",
+                   "is not allowed; allowed: lagged-roll, cable-angle"),
     },
     "telemetry": {
         "unknown": ("[telemetry.mcap]\nflush_s = 1.0\n", "telemetry.mcap.flush_s", 1.0,

@@ -21,6 +21,7 @@ import numpy as np
 from scipy.optimize import minimize
 
 from ..config import Config
+from ..schema import Field, check_table, error
 from ..units import rad_to_deg
 from .blocks import LaggedFeedbackACH, lagged_feedback_tf
 from .design import OSCILLATORY_IMAG_RAD_S, ach_plant, min_damping
@@ -287,33 +288,22 @@ class Gains:
 
 def flight_schedule(cfg: Config) -> GainSchedule:
     """The gain schedule designed on the coupled aircraft + load (``[controllers.ach_flight]``): eq. (6) gains
-    per airspeed, checked against the same ranges as a single ACH's."""
-    from ..config import ConfigError
-    from .settings import ACH_BOUNDS, ACH_KINDS
-    sec = cfg.section(f"controllers.{FLIGHT_SECTION}")
-    key = f"controllers.{FLIGHT_SECTION}"
-    kind = sec.get("structure")
-    if kind not in ACH_KINDS:
-        raise ConfigError(f"key '{key}.structure' = {kind!r} is not allowed; allowed: {', '.join(ACH_KINDS)}")
-    speeds = sec.get("airspeeds_kt")
-    if not isinstance(speeds, list) or len(speeds) < 2 or any(
-            not isinstance(v, (int, float)) or isinstance(v, bool) for v in speeds) \
-            or any(b <= a for a, b in zip(speeds, speeds[1:])):
-        raise ConfigError(f"key '{key}.airspeeds_kt' = {speeds!r} must hold at least 2 strictly increasing airspeeds")
-    cols = {}
-    for name in GAIN_NAMES:
-        vals = sec.get(name)
-        if not isinstance(vals, list) or len(vals) != len(speeds):
-            raise ConfigError(f"key '{key}.{name}' = {vals!r} must hold one value per airspeed ({len(speeds)})")
-        for i, v in enumerate(vals):
-            if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v) \
-                    or v not in ACH_BOUNDS[name]:
-                raise ConfigError(f"key '{key}.{name}[{i}]' = {v!r} is out of range; allowed: {ACH_BOUNDS[name]}")
-        cols[name] = [float(v) for v in vals]
-    designs = [Gains(k, z, w) for k, z, w in zip(cols["k_ft_per_rad"], cols["zeta"], cols["omega_rad_s"])]
-    measurement = ach_settings(cfg, kind).measurement
-    return GainSchedule(measurement, [float(v) for v in speeds], designs, [],
-                        [f"structure {kind}: eq. (6) on {measurement}"])
+    per airspeed, each checked against a single ACH's range, at strictly increasing airspeeds."""
+    from .settings import ACH_FIELDS, ACH_KINDS, DESIGN_FIELDS
+    where = f"controllers.{FLIGHT_SECTION}"
+    sec = cfg.section(where)
+    head = {"structure": Field("str", choices=tuple(ACH_KINDS), required=True),
+            "airspeeds_kt": DESIGN_FIELDS["airspeeds_kt"]}
+    v = check_table(where, {k: sec[k] for k in head if k in sec}, head)
+    speeds = v["airspeeds_kt"]
+    if len(speeds) < 2 or any(b <= a for a, b in zip(speeds, speeds[1:])):
+        raise error(f"{where}.airspeeds_kt", speeds, "must be at least 2 strictly increasing airspeeds",
+                    head["airspeeds_kt"].allowed())
+    gains = {n: Field("list", item=ACH_FIELDS[n], length=len(speeds), required=True) for n in GAIN_NAMES}
+    cols = check_table(where, {k: sec[k] for k in gains if k in sec}, gains)
+    designs = [Gains(*g) for g in zip(*(cols[n] for n in GAIN_NAMES))]
+    measurement = ach_settings(cfg, v["structure"]).measurement
+    return GainSchedule(measurement, speeds, designs, [], [f"structure {v['structure']}: eq. (6) on {measurement}"])
 
 
 def flight_schedule_settings(cfg: Config, on_s: float | None = None, off_s: float | None = None

@@ -2,6 +2,7 @@
 reachable-mode objective, the stored flight schedule's checks, and design-ach --flight on the coupled model."""
 
 import json
+import re
 
 import numpy as np
 import pytest
@@ -51,8 +52,14 @@ def test_flight_schedule_is_read_and_checked(cfg):
     k0 = sched.designs[0].k_ft_per_rad
     assert sched.gains_at(0.0)[0] == k0                            # held below the first breakpoint
     bad = cfg.replace({"controllers.ach_flight.zeta": [0.0] * len(sched.airspeeds_kt)})
-    with pytest.raises(ConfigError, match=r"controllers.ach_flight.zeta\[0\]' = 0.0 is out of range"):
+    with pytest.raises(ConfigError, match=re.escape("key 'controllers.ach_flight.zeta[0]' = 0.0 is out of range; "
+                                                    "allowed: (0, 10]")):
         flight_schedule(bad)
+    slow = [50.0] + sched.airspeeds_kt[1:]                         # 50, 50, ...: not strictly increasing
+    with pytest.raises(ConfigError, match=re.escape(f"key 'controllers.ach_flight.airspeeds_kt' = {slow!r} must be "
+                                                    "at least 2 strictly increasing airspeeds; allowed: a list of "
+                                                    "numbers, each [0, 250]")):
+        flight_schedule(cfg.replace({"controllers.ach_flight.airspeeds_kt": slow}))
     with pytest.raises(ConfigError, match="controllers.ach_flight.k_ft_per_rad"):   # the config layer: list length
         flight_schedule(cfg.replace({"controllers.ach_flight.k_ft_per_rad": [1.0]}))
 
