@@ -495,24 +495,28 @@ def _build(load_name: str, tree: dict[str, Any]) -> Config:
     )
 
 
-def read_config_file(path: str | Path) -> dict[str, Any]:
-    """Parse a partial configuration file; a TOML syntax error names the file and line."""
-    return schema.read_toml(path, "config file")
+def read_config_file(path: str | Path, text: str | None = None) -> dict[str, Any]:
+    """Parse a partial configuration file (or its ``text``, named ``path``); a TOML syntax error names the file
+    and line."""
+    return schema.read_toml(path, "config file", text=text)
 
 
 def load_config(load: str = "conex-2k", config_file: str | Path | None = None,
-                overrides: Mapping[str, Any] | None = None) -> Config:
+                overrides: Mapping[str, Any] | None = None, config_text: str | None = None) -> Config:
     """The effective configuration for a load preset, a partial TOML file and dotted-key overrides.
 
     A ``[load]`` table in ``config_file`` overrides the chosen preset's values. A ``[run]`` table (the
-    measured-run sidecar's) is ignored here: it describes a run, not the model.
+    measured-run sidecar's) is ignored here: it describes a run, not the model. ``config_text``: the partial
+    configuration as TOML text instead of a file (``config_file``, if given, names it in errors).
     """
     defaults = _defaults_tree(load)
     tree = copy.deepcopy(defaults)
     explicit: set[str] = set()
     source = "configuration"
+    if config_text is not None and config_file is None:
+        config_file = "<text>"
     if config_file is not None:
-        user = read_config_file(config_file)
+        user = read_config_file(config_file, config_text)
         user.pop("run", None)
         source = f"config file '{config_file}'"
         _apply_overrides(tree, defaults, user, source=source)

@@ -196,10 +196,14 @@ def flatten(tree: Mapping[str, Any], prefix: str = "", leaf=lambda v: False) -> 
     return out
 
 
-def read_toml(path: str | Path, what: str = "config file", cls: type[ConfigError] = ConfigError) -> dict[str, Any]:
-    """A TOML file parsed; a missing file or a syntax error is one line naming the file (and the line)."""
+def read_toml(path: str | Path, what: str = "config file", cls: type[ConfigError] = ConfigError,
+              text: str | None = None) -> dict[str, Any]:
+    """A TOML file parsed (or ``text``, its contents, which ``path`` then only names); a missing file or a syntax
+    error is one line naming the file (and the line)."""
     path = Path(path)
     try:
+        if text is not None:
+            return tomllib.loads(text)
         with path.open("rb") as fh:
             return tomllib.load(fh)
     except FileNotFoundError:

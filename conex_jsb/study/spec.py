@@ -25,7 +25,7 @@ from typing import Any, Mapping
 import numpy as np
 
 from ..config import LOAD_PRESETS, ConfigError, Config, load_config
-from ..schema import INF, POSITIVE, Field, Range, check, check_table, flatten, read_toml, unknown
+from ..schema import INF, POSITIVE, Field, Range, check, check_table, error, flatten, read_toml, unknown
 from ..sim.inputs import INPUT_KINDS
 
 KINDS = ("tunnel", "modal", "flight")
@@ -235,20 +235,13 @@ def _draw(rng: np.random.Generator, key: str, d: dict, n: int) -> list:
 
 
 # ----------------------------------------------------------------------------------------------------------
-def _load_config_text(load: str, config_text: str, base: Mapping[str, Any], overrides: Mapping[str, Any]) -> Config:
-    """load_config with an optional partial configuration given as text (so workers need no shared files)."""
-    import tempfile
+def _load_config_text(load: str, config_text: str, base: Mapping[str, Any], overrides: Mapping[str, Any],
+                      name: str = "study.config") -> Config:
+    """load_config with an optional partial configuration given as text (so workers need no shared files), named
+    ``name`` in its errors."""
     flat = dict(flatten(base))
     flat.update(overrides)
-    if not config_text:
-        return load_config(load, None, flat)
-    with tempfile.NamedTemporaryFile("w", suffix=".toml", delete=False) as fh:
-        fh.write(config_text)
-        path = fh.name
-    try:
-        return load_config(load, path, flat)
-    finally:
-        Path(path).unlink(missing_ok=True)
+    return load_config(load, name if config_text else None, flat, config_text or None)
 
 
 def _classify(key: str, kind: str) -> tuple[str, str]:
@@ -323,9 +316,8 @@ def _parse(data: Mapping[str, Any], base_dir: Path, source: str) -> Study:
     if kind == "tunnel":
         if run["ramp_end_s"] is None:
             run["ramp_end_s"] = run["duration_s"]
-        if run["airspeed_end_kt"] is not None and run["ramp_end_s"] <= run["ramp_start_s"]:
-            raise StudyError(f"key 'run.ramp_end_s' = {run['ramp_end_s']} must be greater than 'run.ramp_start_s' = "
-                             f"{run['ramp_start_s']}")
+        if run["airspeed_end_kt"] is not None:
+            _check_after("run.ramp_end_s", run["ramp_end_s"], "run.ramp_start_s", run["ramp_start_s"])
         if "slack_onset_kt" in metrics["keep"] and run["airspeed_end_kt"] is None:
             raise StudyError("key 'metrics.keep' value 'slack_onset_kt' needs a ramp run: set 'run.airspeed_end_kt'"
                              " (or keep 'static_slack_onset_kt', from the static equilibrium)")
@@ -336,19 +328,18 @@ def _parse(data: Mapping[str, Any], base_dir: Path, source: str) -> Study:
             raise StudyError(f"key 'study.config' = {st['config']!r}: file {config_path} does not exist")
     config_text = config_path.read_text(encoding="utf-8") if config_path else ""
     base = data.get("base", {})
-    if not isinstance(base, Mapping):
-        raise StudyError(f"section '[base]' = {base!r} must be a table of configuration overrides")
+    check("base", base, Field("table"), cls=StudyError)
     try:
-        _load_config_text(st["load"], config_text, base, {})
+        _load_config_text(st["load"], config_text, base, {}, st["config"])
     except ConfigError as err:
-        raise StudyError(f"[base]: {str(err).replace('override: ', '')}") from None
+        msg = str(err)
+        raise StudyError(msg if msg.startswith("config file") else f"[base]: {msg.replace('override: ', '')}") from None
 
     grid, random, params = {}, {}, []
     g = data.get("grid", {})
     r = data.get("random", {})
     for sec, tab in (("grid", g), ("random", r)):
-        if not isinstance(tab, Mapping):
-            raise StudyError(f"section '[{sec}]' must be a table")
+        check(sec, tab, Field("table"), cls=StudyError)
     flat_g = _flatten_params(g)
     flat_r = _flatten_params(r, leaf_tables=True)
     both = set(flat_g) & set(flat_r)
@@ -357,7 +348,7 @@ def _parse(data: Mapping[str, Any], base_dir: Path, source: str) -> Study:
     for key, values in flat_g.items():
         target, name = _classify(key, kind)
         if not isinstance(values, list) or not values:
-            raise StudyError(f"key 'grid.{key}' = {values!r} must be a non-empty list of values")
+            raise error(f"grid.{key}", values, "must be a non-empty list", "a list of one value or more", cls=StudyError)
         for v in values:
             _check_param_value(kind, key, target, name, v, f"grid", st["load"], base)
         grid[key] = list(values)
@@ -379,6 +370,13 @@ def _parse(data: Mapping[str, Any], base_dir: Path, source: str) -> Study:
     return study
 
 
+def _check_after(key: str, value: float, other: str, bound: float) -> None:
+    """``key`` = ``value`` must be greater than ``other`` = ``bound`` (a ramp's end, a distribution's high)."""
+    if not value > bound:
+        raise error(key, value, f"must be greater than '{other}' = {bound!r}", str(Range(bound, INF, False)),
+                    cls=StudyError)
+
+
 def _flatten_params(tab: Mapping[str, Any], leaf_tables: bool = False) -> dict[str, Any]:
     """Keys may be quoted dotted strings or nested tables; a distribution table ({dist = ...}) is a leaf."""
     return flatten(tab, leaf=(lambda v: "dist" in v) if leaf_tables else (lambda v: False))
@@ -391,7 +389,7 @@ def _vtype(v: Any) -> str:
 def _check_dist(key: str, d: Any, kind: str, target: str, name: str, load: str, base) -> dict:
     where = f"random.{key}"
     if not isinstance(d, Mapping) or "dist" not in d:
-        raise StudyError(f"key '{where}' = {d!r} must be a table with 'dist' (allowed: {', '.join(DISTRIBUTIONS)})")
+        raise error(where, d, "must be a table with 'dist'", f"dist = {', '.join(DISTRIBUTIONS)}", cls=StudyError)
     dist = check(f"{where}.dist", d["dist"], Field("str", choices=tuple(DISTRIBUTIONS)), cls=StudyError)
     need = DISTRIBUTIONS[dist]
     extra_ok = ("low", "high") if dist == "normal" else ()
@@ -405,7 +403,8 @@ def _check_dist(key: str, d: Any, kind: str, target: str, name: str, load: str, 
     out = dict(d)
     if dist == "choice":
         if not isinstance(d["values"], list) or not d["values"]:
-            raise StudyError(f"key '{where}.values' = {d['values']!r} must be a non-empty list")
+            raise error(f"{where}.values", d["values"], "must be a non-empty list", "a list of one value or more",
+                        cls=StudyError)
         for v in d["values"]:
             _check_param_value(kind, key, target, name, v, "random", load, base)
         return out
@@ -415,8 +414,8 @@ def _check_dist(key: str, d: Any, kind: str, target: str, name: str, load: str, 
         out[k] = check(f"{where}.{k}", d[k], Field("number"), cls=StudyError)
     if dist == "normal":
         check(f"{where}.std", out["std"], Field("number", range=POSITIVE), cls=StudyError)
-    if "low" in out and "high" in out and not out["high"] > out["low"]:     # a normal's truncation is optional
-        raise StudyError(f"key '{where}.high' = {out['high']} must be greater than '{where}.low' = {out['low']}")
+    if "low" in out and "high" in out:     # a normal's truncation is optional
+        _check_after(f"{where}.high", out["high"], f"{where}.low", out["low"])
     if dist == "loguniform":
         check(f"{where}.low", out["low"], Field("number", range=POSITIVE), cls=StudyError)
     for k in ("mean",) if dist == "normal" else ("low", "high"):

@@ -1,5 +1,6 @@
 """Study files are validated like any config: every error names the key, the value and what is allowed."""
 
+import re
 import textwrap
 
 import pytest
@@ -64,8 +65,11 @@ def test_fingerprint_ignores_name_but_not_values(tmp_path):
     (("[12.0, 16.0]", "[12.0, -16.0]"), ["rig.cable_length_ft", "-16", "allowed"]),
     (('"rig.cable_length_ft"', '"rig.cable_lenght_ft"'), ["rig.cable_lenght_ft", "unknown", "cable_length_ft"]),
     (('dist = "uniform"', 'dist = "gauss"'), ["load.weight_lb.dist", "'gauss'", "uniform, loguniform, normal"]),
-    (("low = 2000, high = 4000", "low = 4000, high = 2000"), ["load.weight_lb.high", "greater"]),
+    (("low = 2000, high = 4000", "low = 4000, high = 2000"), ["load.weight_lb.high' = 2000.0 must be greater than", "(4000, inf)"]),
     (("low = 2000, high = 4000", "low = -2000, high = 4000"), ["load.weight_lb", "-2000", "allowed"]),
+    (("duration_s = 10", "duration_s = 10\nairspeed_end_kt = 90\nramp_start_s = 8\nramp_end_s = 5"),
+     ["run.ramp_end_s' = 5.0 must be greater than 'run.ramp_start_s' = 8.0", "(8, inf)"]),
+    (('"run.airspeed_kt" = [60, 80]', '"run.airspeed_kt" = []'), ["grid.run.airspeed_kt' = []", "non-empty list"]),
     (("seed = 1\n", ""), ["study.seed", "missing"]),
     (("psi_deg", "psi_furlong"), ["run.perturb.psi_furlong", "unit"]),
     (("[random]", "[metrics]\nkeep = [\"min_damping\"]\n[random]"), ["metrics.keep", "'min_damping'", "tunnel"]),
@@ -101,6 +105,13 @@ def test_config_file_and_base_overrides(tmp_path):
         _study(tmp_path, '[study]\nconfig = "nothere.toml"\n')
     with pytest.raises(StudyError, match=r"\[base\].*cable.model.*'rope'"):
         _study(tmp_path, '[base.cable]\nmodel = "rope"\n')
+    (tmp_path / "bad.toml").write_text("[aero]\ncd_x = 9.0\n")    # read as text: the error names the file
+    with pytest.raises(StudyError, match=re.escape("config file 'bad.toml': key 'aero.cd_x' = 9.0 is out of range; "
+                                                   "allowed: [0.8, 2.5]")):
+        _study(tmp_path, '[study]\nconfig = "bad.toml"\n')
+    (tmp_path / "bad.toml").write_text("[aero\n")
+    with pytest.raises(StudyError, match=re.escape("config file 'bad.toml': Expected ']'")):
+        _study(tmp_path, '[study]\nconfig = "bad.toml"\n')
 
 
 def test_parse_study_from_mapping():
