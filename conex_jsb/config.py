@@ -1,24 +1,18 @@
 """Typed configuration: TOML presets with unit-suffixed keys, overrides and validation.
 
-The schema is that of ``../shared/reference/reference_model.toml``: the same
-sections and keys, units in the key names. The effective configuration is the
-merge of
+The schema is that of ``../shared/reference/reference_model.toml`` (same sections and keys, units in the key
+names). The effective configuration merges (1) the shared preset files in ``conex_jsb/presets/``
+(``defaults.toml``, ``tunnel.toml``, ...), (2) the chosen load preset (``conex-2k.toml`` ...) as ``[load]``,
+(3) a partial user file (``--config FILE.toml``), (4) dotted-key overrides (``{"rig.cable_length_ft": 15.0}``).
 
-1. every shared preset file in ``conex_jsb/presets/`` (``defaults.toml``,
-   ``tunnel.toml`` and the other section files),
-2. the chosen load preset (``conex-2k.toml`` or ``conex-4k.toml``), which
-   becomes the section ``[load]``,
-3. a user file (``--config FILE.toml``), a partial file in the same schema,
-4. programmatic overrides (dotted keys), e.g. ``{"rig.cable_length_ft": 15.0}``.
-
-The merged defaults *are* the schema: a key the defaults do not have is
-unknown; a value must have the type and shape of the default (conex_jsb.schema checks it); bounds come from
-``_BOUNDS`` and from the unit suffix. Nothing here does I/O at import.
+The merged defaults *are* the schema: a key they lack is unknown; a value must have the type and shape of the
+default (conex_jsb.schema checks it); bounds come from ``_BOUNDS`` and the unit suffix. No I/O at import.
 """
 
 from __future__ import annotations
 
 import copy
+import dataclasses
 import functools
 import tomllib
 from dataclasses import dataclass
@@ -84,7 +78,6 @@ CHOICES: dict[str, tuple[str, ...]] = {
 YAW_REFERENCE_PRODUCT_FT3 = (216.0, 384.0)
 
 
-
 # ----------------------------------------------------------------------------------------------------------
 # Typed views of the sections the physics core uses.
 # ----------------------------------------------------------------------------------------------------------
@@ -129,7 +122,7 @@ class Cable:
     bouc_wen_n: float
     bouc_wen_beta: float
     bouc_wen_gamma: float
-    curve: str = "table"        # "table": the points as given; "power" / "power-toe": the points derived from the family
+    curve: str                  # "table": the points as given; "power" / "power-toe": the points derived from the family
 
 
 @dataclass(frozen=True)
@@ -142,7 +135,7 @@ class UnsteadyYaw:
     b1_s: float
     b0: float
     min_airspeed_kt: float
-    scaling: str = "consistent"  # eq. (5): "consistent" (a_k, b_k (V_ref/V)^k) or "printed" ((a2 V_ref/V)^2 ...)
+    scaling: str                 # eq. (5): "consistent" (a_k, b_k (V_ref/V)^k) or "printed" ((a2 V_ref/V)^2 ...)
 
 
 @dataclass(frozen=True)
@@ -383,7 +376,6 @@ def _deep_merge(into: dict[str, Any], new: Mapping[str, Any]) -> None:
             into[key] = copy.deepcopy(value)
 
 
-
 def _field(dotted: str, default: Any) -> Field:
     """The schema of one key: the kind and shape of its default, the range of ``_BOUNDS``, the strictly positive
     keys or the unit suffix, the choices of ``CHOICES``."""
@@ -467,32 +459,23 @@ def _validate_tree(tree: Mapping[str, Any], source: str) -> None:
                           f"(a bounded hysteresis loop)")
 
 
+def _view(cls, section: Mapping[str, Any], **given: Any):
+    """A typed view of a tree section: its keys that are fields of ``cls``, lists as float arrays."""
+    names = {f.name for f in dataclasses.fields(cls)} - set(given)
+    return cls(**given, **{k: np.asarray(v, dtype=float) if isinstance(v, list) else v
+                           for k, v in section.items() if k in names})
+
+
 def _build(load_name: str, tree: dict[str, Any]) -> Config:
     _validate_tree(tree, source="configuration")
-    arr = np.asarray
-    c, a, u = tree["cable"], tree["aero"], tree["aero"]["unsteady_yaw"]
+    c, a = tree["cable"], tree["aero"]
     model = c["model"] if isinstance(c["model"], list) else [c["model"]] * 4
     return Config(
-        load_name=load_name,
-        environment=Environment(**tree["environment"]),
-        box=Box(tree["box"]["length_ft"], tree["box"]["width_ft"], tree["box"]["height_ft"],
-                arr(tree["box"]["lift_points_ft"], dtype=float)),
-        load=Load(tree["load"]["weight_lb"], tree["load"]["cg_below_centre_ft"],
-                  arr(tree["load"]["inertia_slug_ft2"], dtype=float)),
-        rig=Rig(tree["rig"]["hook_separation_in"], tree["rig"]["rear_hook_raise_in"], tree["rig"]["cable_length_ft"],
-                arr(tree["rig"]["cable_length_offset_ft"], dtype=float)),
-        cable=Cable(tuple(model), c["damping_lb_s_ft"], c["linear_stiffness_lb_ft"],
-                    arr(c["table_strain_pct"], dtype=float), arr(c["table_tension_lb"], dtype=float),
-                    c["hysteresis_half_width"], c["bouc_wen_yield_strain_pct"], c["bouc_wen_n"],
-                    c["bouc_wen_beta"], c["bouc_wen_gamma"], c["curve"]),
-        aero=Aero(a["model"], a["enabled"], a["area_x_ft2"], a["area_y_ft2"], a["area_z_ft2"], a["cd_x"], a["cd_y"],
-                  a["cd_z"], a["s_ref_ft2"], a["l_ref_ft"], a["rate_damping_roll_per_rad"],
-                  a["rate_damping_pitch_per_rad"], a["rate_damping_yaw_per_rad"], a["side_force_slope_per_rad"],
-                  UnsteadyYaw(**u)),
-        fwd_hook_actuator=HookActuator(**tree["actuator"]["fwd_hook"]),
-        sim=SimSettings(**tree["sim"]),
-        tree=tree,
-    )
+        load_name=load_name, environment=_view(Environment, tree["environment"]), box=_view(Box, tree["box"]),
+        load=_view(Load, tree["load"]), rig=_view(Rig, tree["rig"]), cable=_view(Cable, c, model=tuple(model)),
+        aero=_view(Aero, a, unsteady_yaw=_view(UnsteadyYaw, a["unsteady_yaw"])),
+        fwd_hook_actuator=_view(HookActuator, tree["actuator"]["fwd_hook"]), sim=_view(SimSettings, tree["sim"]),
+        tree=tree)
 
 
 def read_config_file(path: str | Path) -> dict[str, Any]:

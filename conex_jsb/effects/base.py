@@ -24,9 +24,6 @@ import numpy as np
 
 from ..config import Config
 
-PLACES = ("model", "input", "sensor")
-
-
 @dataclass(frozen=True)
 class Parameter:
     name: str            # with its unit suffix, e.g. "rear_hook_raise_offset_ft"

@@ -15,7 +15,7 @@ name redefines it. The command ``y_cmd`` is the rig's own output, recorded exact
 from __future__ import annotations
 
 import re
-from typing import Any, Iterable, Mapping
+from typing import Any, Mapping
 
 from ..errors import ConfigError
 
@@ -76,9 +76,3 @@ def instrument_groups(declared: Mapping[str, Any] | None = None, where: str = "s
     out.update({name: tuple(qs) for name, qs in declared.items()})
     return out
 
-
-def group_of(quantity: str, groups: Mapping[str, Iterable[str]]) -> str | None:
-    for name, qs in groups.items():
-        if quantity in qs:
-            return name
-    return None

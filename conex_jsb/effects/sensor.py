@@ -14,6 +14,8 @@ from .base import Effect, Parameter
 # Typical magnitudes per quantity kind (internal units) for grid spacing and finite differences.
 _TYPICAL = {"angle": 0.002, "angular_rate": 0.002, "force_ratio": 0.005, "force": 5.0, "length": 0.02,
             "velocity": 0.02}
+_UNIT = {"angle": "rad", "angular_rate": "radps", "force_ratio": "g", "force": "lb", "length": "ft",
+         "velocity": "fps"}
 _BIAS_BOUND = {"angle": 0.35, "angular_rate": 0.35, "force_ratio": 0.5, "force": 500.0, "length": 5.0,
                "velocity": 5.0}
 
@@ -37,37 +39,41 @@ def _kind(quantity: str) -> str:
 
 
 @dataclass(frozen=True)
-class SensorBias(Effect):
+class _OneChannel(Effect):
+    """A sensor effect on the recorded ``quantity`` alone: ``_record(true, value)``."""
+
     quantity: str = "phi"
     place: str = "sensor"
-
-    def __post_init__(self):
-        kind = _kind(self.quantity)
-        unit = {"angle": "rad", "angular_rate": "radps", "force_ratio": "g", "force": "lb", "length": "ft",
-                "velocity": "fps"}[kind]
-        b = _BIAS_BOUND[kind]
-        object.__setattr__(self, "name", f"sensor_bias[{self.quantity}]")
-        object.__setattr__(self, "description", f"constant offset of the recorded {self.quantity}")
-        object.__setattr__(self, "channels", (self.quantity,))
-        object.__setattr__(self, "parameters", (Parameter(f"bias_{unit}", -b, b, 0.0, _TYPICAL[kind],
-                                                          "recorded = true + bias"),))
 
     def applicable(self, cfg, channels):
         return self.quantity in channels
 
     def transform_outputs(self, t_s, outputs, values):
-        (b,) = self.check(values)
+        (v,) = self.check(values)
         out = dict(outputs)
         if self.quantity in out:
-            out[self.quantity] = out[self.quantity] + b
+            out[self.quantity] = self._record(out[self.quantity], v)
         return out
 
 
 @dataclass(frozen=True)
-class SensorScale(Effect):
-    quantity: str = "phi"
-    place: str = "sensor"
+class SensorBias(_OneChannel):
+    def __post_init__(self):
+        kind = _kind(self.quantity)
+        b = _BIAS_BOUND[kind]
+        object.__setattr__(self, "name", f"sensor_bias[{self.quantity}]")
+        object.__setattr__(self, "description", f"constant offset of the recorded {self.quantity}")
+        object.__setattr__(self, "channels", (self.quantity,))
+        object.__setattr__(self, "parameters", (Parameter(f"bias_{_UNIT[kind]}", -b, b, 0.0, _TYPICAL[kind],
+                                                          "recorded = true + bias"),))
 
+    @staticmethod
+    def _record(true, b):
+        return true + b
+
+
+@dataclass(frozen=True)
+class SensorScale(_OneChannel):
     def __post_init__(self):
         object.__setattr__(self, "name", f"sensor_scale[{self.quantity}]")
         object.__setattr__(self, "description", f"scale-factor error of the recorded {self.quantity}")
@@ -75,20 +81,12 @@ class SensorScale(Effect):
         object.__setattr__(self, "parameters", (Parameter("scale_error", -0.5, 0.5, 0.0, 0.01,
                                                           "recorded = (1 + error) * true"),))
 
-    def applicable(self, cfg, channels):
-        return self.quantity in channels
-
-    def transform_outputs(self, t_s, outputs, values):
-        (e,) = self.check(values)
-        out = dict(outputs)
-        if self.quantity in out:
-            out[self.quantity] = out[self.quantity] * (1.0 + e)
-        return out
+    @staticmethod
+    def _record(true, e):
+        return true * (1.0 + e)
 
 
 # ---- per instrument group (conex_jsb.effects.instruments) -------------------------------------------------
-_UNIT = {"angle": "rad", "angular_rate": "radps", "force_ratio": "g", "force": "lb", "length": "ft",
-         "velocity": "fps"}
 
 
 @dataclass(frozen=True)

@@ -1,23 +1,18 @@
 """The slung load assembled: ``f(t, x, u, params) -> xdot`` plus typed outputs, and the one state table.
 
-The system is the load (paper eq. 3 plus appended states) hanging from two hooks. Hooks move with the
-carrier (the tunnel frame, or an aircraft) at a constant velocity over one step, and the forward hook
-adds the lateral ACH displacement ``y_hook_fwd`` (an actuator state) along ``lat_axis_e``.
+The system is the load (paper eq. 3 plus appended states) hanging from two hooks that move with the carrier
+(the tunnel frame, or an aircraft) at constant velocity over one step; the forward hook adds the lateral ACH
+displacement ``y_hook_fwd`` (an actuator state) along ``lat_axis_e``.
 
 Kernel arguments (numba), by name: ``x`` the state; ``t_rel_s`` time since the step began; ``u``
-(:class:`LoadInputs`) what drives the load over a step: the ACH command ``y_cmd_ft``, the freestream
-``airspeed_fps`` (scales the unsteady filter), the air velocity ``wind_e_fps`` in E, the hooks' positions at the
-step's start ``hook_r0_e_ft`` (2, 3) (forward, rear) and velocity ``hook_v_e_fps`` (2, 3), the forward hook's
-travel direction ``lat_axis_e`` (3,) in E and the unstretched cable lengths ``length_ft`` (4,); ``kp``
-(:class:`KernelParams`) the load's parameters; results go into ``xdot`` and ``forces`` (:class:`LoadForces`:
-cable tensions and hook forces). ``ext_force_l`` (optional, default none) an external generalised force on the
-load: (6,) Fx, Fy, Fz [lb] at the c.g. and L, M, N [ft lb] about it, load body axes L, added to the forces of
-paper eqs. (1)-(2). Left out, the branch is pruned at compile time (no cost).
+(:class:`LoadInputs`) what drives the load over the step; ``kp`` (:class:`KernelParams`) its parameters;
+results into ``xdot`` and ``forces`` (:class:`LoadForces`). ``ext_force_l`` (optional) an external generalised
+force (6,): Fx, Fy, Fz [lb] at the c.g. and L, M, N [ft lb] about it, load axes L, added to paper eqs. (1)-(2);
+left out, the branch is pruned at compile time.
 
-Both structures are NamedTuples: inside numba a value (no allocation when the stepping loop builds one per
-step, field access compiled away); from Python one call with them costs what the positional arguments cost
-(measured 34 us against 37 us, nearly all of it unboxing ``kp``), where a structref built per call costs 44 us
-plus a factory kernel to load at start-up.
+The structures are NamedTuples: inside numba a value (no allocation per step, field access compiled away);
+from Python a call costs what positional arguments cost (measured 34 us against 37 us; a structref built per
+call 44 us plus a factory kernel to load at start-up).
 """
 
 from __future__ import annotations
@@ -345,14 +340,6 @@ def rk4_step_inplace(x, dt_s, u, kp, hook_force_sum_e_lb, ext_force_l=None):
     x[:] = x + (dt_s / 6.0) * (k1 + 2.0 * k2 + 2.0 * k3 + k4)
 
 
-@njit(cache=True)
-def rk4_step(x, dt_s, u, kp):
-    """:func:`rk4_step_inplace` on a copy: returns the new state."""
-    x_new = x.copy()
-    rk4_step_inplace(x_new, dt_s, u, kp, np.empty((2, 3)))
-    return x_new
-
-
 @dataclass(frozen=True)
 class HookKinematics:
     """Where the hooks are: positions at the start of a step and their velocity over it, in E."""
@@ -431,16 +418,6 @@ class LoadModel:
         out = np.zeros(N_OUTPUTS)
         system_outputs(np.asarray(x, dtype=float), self.inputs(u, wind_e_fps, length_ft), self.params, out)
         return Outputs(out)
-
-    def step(self, x: np.ndarray, dt_s: float, u, wind_e_fps=None, length_ft=None, n_sub: int = 1) -> np.ndarray:
-        """Advance ``x`` by ``dt_s`` with ``n_sub`` RK4 sub-steps (hooks moving on at their velocity)."""
-        h = dt_s / n_sub
-        x = np.asarray(x, dtype=float)
-        hk = self.hooks
-        for k in range(n_sub):
-            moved = HookKinematics(hk.r0_e_ft + hk.v_e_fps * (k * h), hk.v_e_fps, hk.lat_axis_e)
-            x = rk4_step(x, h, self.inputs(u, wind_e_fps, length_ft, moved), self.params)
-        return x
 
     def energy_ftlb(self, x: np.ndarray) -> float:
         """Kinetic + gravitational + linear-cable elastic energy (for closed-form checks; fixed hooks)."""

@@ -6,7 +6,6 @@ x, y, z [ft, c.g. in E].
 
 from __future__ import annotations
 
-import numpy as np
 from numba import njit
 
 from ..frames import dcm_l_to_e, euler_rates_321
@@ -53,9 +52,3 @@ def add_force_at(force_l_lb, moment_l_ftlb, rx, ry, rz, fx, fy, fz):
     moment_l_ftlb[1] += rz * fx - rx * fz
     moment_l_ftlb[2] += rx * fy - ry * fx
 
-
-def torque_free_derivs(x: np.ndarray, inertia_slug_ft2: np.ndarray, mass_slug: float = 1.0) -> np.ndarray:
-    """d/dt of the 12 rigid-body states with no force or moment (the NESC tumbling-brick case)."""
-    xdot = np.zeros(12)
-    rigid_body_derivs(x, np.zeros(3), np.zeros(3), mass_slug, inertia_slug_ft2, np.linalg.inv(inertia_slug_ft2), xdot)
-    return xdot

@@ -21,7 +21,7 @@ from numba.typed import List
 from ..config import Config
 from ..load.equilibrium import EquilibriumError, static_equilibrium
 from ..load.model import IX, N_STATES, LoadModel
-from .integrate import advance
+from .integrate import REASONS, advance, guard_bounds
 from .run import TUNNEL_WIND_DIR_E
 
 
@@ -53,12 +53,6 @@ def run_batch_serial(x0, n_steps, dt, record_every, y_cmd, v_steps, wind_dir, ho
     for i in range(x0.shape[0]):
         _run_one(i, x0, n_steps, dt, record_every, y_cmd, v_steps, wind_dir, hook_r, lat, length, params, guard,
                  out_idx, rec_out, status, failed_step)
-
-
-def batch_equilibrium(models: list[LoadModel], airspeed_fps: np.ndarray) -> np.ndarray:
-    """Rest states (n, N_STATES) of ``models`` at ``airspeed_fps``: :func:`static_equilibrium` of each
-    (raises :class:`EquilibriumError` if one has none)."""
-    return np.stack([static_equilibrium(m, float(v)) for m, v in zip(models, np.asarray(airspeed_fps, float))])
 
 
 def _typed_params(models: list[LoadModel]) -> List:
@@ -113,10 +107,9 @@ def run_batch(runs: list[BatchRun], dt_s: float, duration_s: float, record_every
     errors = [""] * n
     status = np.zeros(n, dtype=np.int64)
     ok = []
-    for i, (m, r) in enumerate(zip(models, runs)):
-        for name in r.perturb:
-            if name not in IX:
-                raise ValueError(f"perturbation of unknown state '{name}'")
+    for name in (n_ for r in runs for n_ in r.perturb):
+        if name not in IX:
+            raise ValueError(f"perturbation of unknown state '{name}'")
     for i, m in enumerate(models):
         try:
             x0[i] = static_equilibrium(m, float(v0[i]))
@@ -134,8 +127,7 @@ def run_batch(runs: list[BatchRun], dt_s: float, duration_s: float, record_every
         xs = np.ascontiguousarray(x0[sel])
         rec_ok = np.full((len(sel), n_rec, len(out_idx)), np.nan)
         st, fs = np.zeros(len(sel), dtype=np.int64), np.full(len(sel), -1, dtype=np.int64)
-        guard = np.array([[models[i].cfg.sim.max_distance_ft, models[i].cfg.sim.max_rate_radps,
-                           models[i].cfg.sim.max_speed_fps] for i in ok])
+        guard = np.stack([guard_bounds(models[i].cfg.sim) for i in ok])
         args = (xs, n_steps, dt_s, record_every, np.stack([runs[i].y_cmd_steps_ft for i in ok]).astype(float),
                 np.stack([runs[i].airspeed_steps_fps for i in ok]).astype(float), TUNNEL_WIND_DIR_E,
                 np.stack([models[i].hooks.r0_e_ft for i in ok]), models[0].hooks.lat_axis_e,
@@ -155,6 +147,5 @@ def run_batch(runs: list[BatchRun], dt_s: float, duration_s: float, record_every
     t_fail = np.where(failed >= 0, failed * dt_s, np.nan)
     for i in range(n):
         if status[i] > 0:
-            errors[i] = (f"simulation diverged at t = {t_fail[i]:.4f} s ("
-                         f"{'a state is not finite' if status[i] == 1 else 'a state left the guard bounds'})")
+            errors[i] = f"simulation diverged at t = {t_fail[i]:.4f} s ({REASONS[status[i]]})"
     return BatchResult(np.arange(n_rec) * record_every * dt_s, rec, tuple(output_names), status, t_fail, x0, errors)

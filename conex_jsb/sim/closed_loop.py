@@ -19,7 +19,7 @@ from ..control.params import ControllerParameters
 from ..control.settings import ControllerSet
 from ..load.model import N_OUTPUTS, OUTPUT_NAMES, OX, LoadInputs, system_outputs
 from .inputs import AirspeedSchedule, HookInput
-from .integrate import NO_STATES, NONFINITE, OK, advance
+from .integrate import NO_STATES, OK, REASONS, advance, guard_bounds
 from .run import TUNNEL_WIND_DIR_E, RunGrid, RunResult, SimulationDiverged
 
 REAR_CABLES = (0, 1)  # cables 1 and 2 hang from the rear hook
@@ -54,7 +54,7 @@ def simulate_closed_loop(cfg: Config, airspeed: AirspeedSchedule, duration_s: fl
     if clc is not None:
         signal_names += ["L1_ft", "L2_ft"]
     signals = {n: np.full(n_rec, np.nan) for n in signal_names}
-    guard = np.array([cfg.sim.max_distance_ft, cfg.sim.max_rate_radps, cfg.sim.max_speed_fps])
+    guard = guard_bounds(cfg.sim)
     lengths = model.length_ft.copy()
     base_rear = lengths[list(REAR_CABLES)] - cfg.rig.cable_length_ft   # per-cable rigging offsets
     r0, lat, kp = model.hooks.r0_e_ft, model.hooks.lat_axis_e, model.params
@@ -111,9 +111,8 @@ def simulate_closed_loop(cfg: Config, airspeed: AirspeedSchedule, duration_s: fl
             meta.update(status="diverged", t_fail_s=t_fail)
             partial = ClosedLoopResult(np.arange(rec) * record_every * dt, states[:rec], outputs[:rec], cfg, meta,
                                        {n: a[:rec] for n, a in signals.items()})
-            reason = "a state is not finite" if status == NONFINITE else "a state left the guard bounds"
             emit()
-            raise SimulationDiverged(t_fail, x, reason, partial)
+            raise SimulationDiverged(t_fail, x, REASONS[status], partial)
         if t + dt >= next_progress - 1e-9:
             emit()
             if progress is not None:

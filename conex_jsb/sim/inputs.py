@@ -6,24 +6,31 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from ..config import preset_section
+
 INPUT_KINDS = ("none", "step", "doublet", "sweep", "csv")
 
 
 @dataclass(frozen=True)
 class HookInput:
-    """A forward-hook lateral command. ``kind`` one of INPUT_KINDS; times in s, amplitude in ft."""
+    """A forward-hook lateral command. ``kind`` one of INPUT_KINDS; times in s, amplitude in ft. A shape value
+    left at None is the preset's (``[inputs]`` of defaults.toml)."""
 
     kind: str = "none"
-    start_s: float = 5.0
-    amplitude_ft: float = 0.5
-    doublet_width_s: float = 2.0
-    sweep_omega_start_rad_s: float = 0.3
-    sweep_omega_end_rad_s: float = 12.0
-    sweep_duration_s: float = 90.0
+    start_s: float | None = None
+    amplitude_ft: float | None = None
+    doublet_width_s: float | None = None
+    sweep_omega_start_rad_s: float | None = None
+    sweep_omega_end_rad_s: float | None = None
+    sweep_duration_s: float | None = None
     table_t_s: np.ndarray | None = None      # kind "csv": samples of a user command
     table_y_cmd_ft: np.ndarray | None = None
 
     def __post_init__(self):
+        preset = preset_section("inputs")
+        for name in preset:
+            if getattr(self, name) is None:
+                object.__setattr__(self, name, preset[name])
         if self.kind not in INPUT_KINDS:
             raise ValueError(f"input kind '{self.kind}' is unknown; allowed: {', '.join(INPUT_KINDS)}")
         if self.kind == "csv" and (self.table_t_s is None or self.table_y_cmd_ft is None):

@@ -12,8 +12,14 @@ from numba import njit
 from ..load.model import N_OUTPUTS, X_POSITION, X_RATES, X_VELOCITY, LoadInputs, rk4_step_inplace, system_outputs
 
 OK, NONFINITE, OUT_OF_BOUNDS = 0, 1, 2
+REASONS = {NONFINITE: "a state is not finite", OUT_OF_BOUNDS: "a state left the guard bounds"}
 ALL_OUTPUTS = np.arange(N_OUTPUTS)
 NO_STATES = np.empty((0, 0))
+
+
+def guard_bounds(sim) -> np.ndarray:
+    """The divergence guard of ``cfg.sim``: (max |r_cg| ft, max |omega| rad/s, max |v| ft/s)."""
+    return np.array([sim.max_distance_ft, sim.max_rate_radps, sim.max_speed_fps])
 
 
 @njit(cache=True)

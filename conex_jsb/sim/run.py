@@ -17,7 +17,7 @@ from ..load.equilibrium import static_equilibrium
 from ..load.model import IX, N_OUTPUTS, N_STATES, OUTPUT_NAMES, STATE_NAMES, STATE_TABLE, LoadModel
 from ..units import to_internal, unit_kind
 from .inputs import AirspeedSchedule, HookInput
-from .integrate import NONFINITE, OK, run_tunnel_chunk
+from .integrate import OK, REASONS, guard_bounds, run_tunnel_chunk
 
 TUNNEL_WIND_DIR_E = np.array([-1.0, 0.0, 0.0])  # the air moves along -x_E
 
@@ -151,7 +151,7 @@ def simulate_tunnel(cfg: Config, airspeed: AirspeedSchedule, duration_s: float, 
     g = RunGrid.build(cfg, airspeed, duration_s, hook_input, perturb, x0)
     model, dt, record_every, n_steps = g.model, g.dt_s, g.record_every, g.n_steps
     y_cmd, v_steps, x0, states, outputs = g.y_cmd_steps, g.airspeed_steps, g.x0, g.states, g.outputs
-    guard = np.array([cfg.sim.max_distance_ft, cfg.sim.max_rate_radps, cfg.sim.max_speed_fps])
+    guard = guard_bounds(cfg.sim)
     chunk = max(record_every, int(round(chunk_s / dt)) // record_every * record_every)
     x, k, rec = np.asarray(x0, dtype=float), 0, 0
     meta = {"dt_s": dt, "record_every": record_every, "status": "ok"}
@@ -167,8 +167,7 @@ def simulate_tunnel(cfg: Config, airspeed: AirspeedSchedule, duration_s: float, 
             t_fail = failed * dt
             meta.update(status="diverged", t_fail_s=t_fail)
             partial = RunResult(np.arange(rec) * record_every * dt, states[:rec], outputs[:rec], cfg, meta)
-            reason = "a state is not finite" if status == NONFINITE else "a state left the guard bounds"
-            raise SimulationDiverged(t_fail, x, reason, partial)
+            raise SimulationDiverged(t_fail, x, REASONS[status], partial)
         k += n
         if progress is not None:
             progress(k * dt)
