@@ -17,8 +17,8 @@ from ..config import Config
 from .equilibrium import static_equilibrium
 from numba import njit
 
-from .model import (N_OUTPUTS, OX, STATE_TABLE, LoadForces, LoadInputs, LoadModel, active_states, system_derivs,
-                    system_outputs)
+from .model import (I_HOOK, N_OUTPUTS, OX, STATE_TABLE, LoadForces, LoadInputs, LoadModel, active_states,
+                    system_derivs, system_outputs)
 from ..units import kt_to_fps
 
 PAPER_OUTPUTS = ("p_radps", "q_radps", "r_radps", "psi_rad", "theta_rad", "phi_rad", "u_fps", "v_fps", "w_fps",
@@ -116,7 +116,7 @@ def linearize(cfg: Config, airspeed_kt: float, x_trim: np.ndarray | None = None,
     model = model or LoadModel(cfg)
     v = kt_to_fps(airspeed_kt)
     x0 = static_equilibrium(model, v) if x_trim is None else np.asarray(x_trim, dtype=float)
-    u0 = np.array([x0[-1], v])  # the hook held where it is
+    u0 = np.array([x0[I_HOOK], v])  # the hook held where it is
     keep = np.nonzero(active_states(cfg))[0]
     abcd = jacobians(model, x0, u0, keep, rel_step)
     name = f"{cfg.load_name}_at_{airspeed_kt:g}kt".replace(".", "p")
