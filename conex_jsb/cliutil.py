@@ -12,11 +12,11 @@ import os
 import sys
 from pathlib import Path
 
-from .config import LOAD_PRESETS, load_config
+from .config import DEFAULT_LOAD, LOAD_PRESETS, load_config
 
 
 def add_config_args(p: argparse.ArgumentParser) -> None:
-    p.add_argument("--load", default="conex-2k", choices=LOAD_PRESETS, help="load preset (default conex-2k)")
+    p.add_argument("--load", default=DEFAULT_LOAD, choices=LOAD_PRESETS, help=f"load preset (default {DEFAULT_LOAD})")
     p.add_argument("--config", type=Path, default=None, metavar="FILE.toml",
                    help="partial configuration whose values override the preset's")
 

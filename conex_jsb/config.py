@@ -27,6 +27,7 @@ from .errors import ConfigError  # noqa: F401  (re-exported: the expected failur
 from .schema import INF, NONNEGATIVE, POSITIVE, Field, Range
 
 LOAD_PRESETS = ("conex-2k", "conex-4k", "conex-2k-reference", "conex-4k-reference")
+DEFAULT_LOAD = LOAD_PRESETS[0]
 _LOAD_PRESET_PREFIX = "conex-"
 # A "<load>-reference" preset is the load with the values as they were before the calibration of the shared
 # aerodynamic and cable estimates (MODEL.md: "the uncalibrated reference values stay available"): its own
@@ -483,7 +484,7 @@ def read_config_file(path: str | Path) -> dict[str, Any]:
     return schema.read_toml(path, "config file")
 
 
-def load_config(load: str = "conex-2k", config_file: str | Path | None = None,
+def load_config(load: str = DEFAULT_LOAD, config_file: str | Path | None = None,
                 overrides: Mapping[str, Any] | None = None) -> Config:
     """The effective configuration for a load preset, a partial TOML file and dotted-key overrides.
 

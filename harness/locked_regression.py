@@ -16,7 +16,7 @@ from pathlib import Path
 
 import numpy as np
 
-from conex_jsb.config import load_config
+from conex_jsb.config import DEFAULT_LOAD, load_config
 from conex_jsb.host.regression import CHANNELS, compare
 from conex_jsb.schema import read_toml
 from conex_jsb.sim.run import parse_perturbation
@@ -56,7 +56,7 @@ def main(argv=None) -> int:
         if args.case and case["name"] not in args.case:
             continue
         perturb = dict(parse_perturbation(f"{k}={v}") for k, v in case["perturb"].items())
-        c = compare(case["airspeed_kt"], case["duration_s"], perturb, cfg=load_config(case.get("load", "conex-2k")),
+        c = compare(case["airspeed_kt"], case["duration_s"], perturb, cfg=load_config(case.get("load", DEFAULT_LOAD)),
                     n_sub=args.n_sub)
         rows, ok = table(c, case["tolerance"])
         print(f"\n{case['name']}: {case['airspeed_kt']:g} kt, {case['duration_s']:g} s, perturbation "

@@ -30,7 +30,7 @@ from ..kernel_cache import ensure_fresh
 from ..units import kt_to_fps
 from .aero import AERO_MODELS, AeroParams, box_aero
 from .cables import CABLE_KINDS, CableParams, cable_tension
-from .rigid_body import add_force_at, rigid_body_derivs
+from .rigid_body import RIGID_STATES, add_force_at, rigid_body_derivs
 from .suspension import CABLE_HOOK, hook_force_angles
 
 
@@ -66,7 +66,9 @@ STATE_TABLE: tuple[StateSpec, ...] = (
 )
 STATE_NAMES = tuple(s.name for s in STATE_TABLE)
 N_STATES = len(STATE_TABLE)
-N_RIGID = 12
+N_RIGID = len(RIGID_STATES)
+if STATE_NAMES[:N_RIGID] != RIGID_STATES:
+    raise AssertionError("STATE_TABLE must begin with rigid_body.RIGID_STATES, in that order")
 IX = {s.name: i for i, s in enumerate(STATE_TABLE)}
 I_CN, I_BW, I_HOOK = IX["cn_x1_deg"], IX["bw_z1"], IX["y_hook_fwd_ft"]
 

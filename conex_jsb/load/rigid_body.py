@@ -10,6 +10,10 @@ from numba import njit
 
 from ..frames import dcm_l_to_e, euler_rates_321
 
+# the state order these kernels index by position (eq. 3); load/model.py's STATE_TABLE is checked against it
+RIGID_STATES = ("p_radps", "q_radps", "r_radps", "psi_rad", "theta_rad", "phi_rad", "u_fps", "v_fps", "w_fps",
+                "x_ft", "y_ft", "z_ft")
+
 
 @njit(cache=True)
 def rigid_body_derivs(x, force_l_lb, moment_l_ftlb, mass_slug, inertia_slug_ft2, inertia_inv, xdot):
