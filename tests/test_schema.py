@@ -1,14 +1,14 @@
-"""One schema, one error format, for the six kinds of settings file: a partial configuration (the presets'
-schema), its controller sections, its stored flight gain schedule, its telemetry sections, a study file and a
-calibration spec. Each error kind is checked on
-each file kind: the message names the key and the value, says what is wrong, and gives the allowed range or
+"""One schema, one error format, for the eight kinds of settings file: a partial configuration (the presets'
+schema), its controller sections, its stored flight gain schedule, its telemetry sections, a study file, a
+calibration spec, a calibration-targets file and a calibration split file's targets. Each error kind is checked
+on each file kind that has it (a targets file has no choice key): the message names the key and the value, says what is wrong, and gives the allowed range or
 choices, or the nearest known key."""
 
 import re
 
 import pytest
 
-from conex_jsb.analysis.calibrate import read_spec
+from conex_jsb.analysis.calibrate import load_targets, read_spec
 from conex_jsb.config import load_config
 from conex_jsb.control.schedule import flight_schedule
 from conex_jsb.control.settings import ach_settings, cable_length_settings
@@ -19,6 +19,8 @@ from conex_jsb.telemetry.settings import load_settings
 
 STUDY = '[study]\nname = "t"\nkind = "tunnel"\n\n[run]\n'
 SCHEDULE = "[controllers.ach_flight]\n"
+TARGET = "[roll_yaw_91kt_imag_rad_s]\npaper = 4.40\n"
+SPLIT = "[targets.rear_cable_slack_kt]\nvalue = 105.0\n"
 CALIBRATION = '[parameters]\n"aero.cd_x" = [0.8, 2.5]\n\n[calibration]\ntargets = ["split.toml"]\n'
 
 
@@ -44,7 +46,8 @@ def _study(path):
 
 
 KINDS = {"preset": ("", _config), "controllers": ("", _controllers), "schedule": (SCHEDULE, _schedule), "telemetry": ("", _telemetry),
-         "study": (STUDY, _study), "calibration": (CALIBRATION, read_spec)}
+         "study": (STUDY, _study), "calibration": (CALIBRATION, read_spec),
+         "targets": (TARGET, load_targets), "split": (SPLIT, load_targets)}
 
 # file kind -> error kind -> (TOML text, key, value, what the message says after the value)
 CASES = {
@@ -100,11 +103,24 @@ CASES = {
         "range": ("local_starts = 0\n", "calibration.local_starts", 0, "is out of range; allowed: integers in [1, inf)"),
         "choice": ('method = "simplex"\n', "calibration.method", "simplex", "is not allowed; allowed: lhs, de"),
     },
+    "targets": {
+        "unknown": ("rel_tolerence = 0.15\n", "roll_yaw_91kt_imag_rad_s.rel_tolerence", 0.15,
+                    "is unknown (did you mean 'roll_yaw_91kt_imag_rad_s.rel_tolerance'"),
+        "type": ('tolerance = "wide"\n', "roll_yaw_91kt_imag_rad_s.tolerance", "wide",
+                 "must be a number; allowed: (0, inf)"),
+        "range": ("rel_tolerance = -0.15\n", "roll_yaw_91kt_imag_rad_s.rel_tolerance", -0.15,
+                  "is out of range; allowed: (0, inf)"),
+    },
+    "split": {
+        "unknown": ("aim_fractoin = 0.15\n", "targets.rear_cable_slack_kt.aim_fractoin", 0.15,
+                    "is unknown (did you mean 'targets.rear_cable_slack_kt.aim_fraction'"),
+        "type": ('aim = "wide"\n', "targets.rear_cable_slack_kt.aim", "wide", "must be a number; allowed: (0, inf)"),
+        "range": ("aim = 0.0\n", "targets.rear_cable_slack_kt.aim", 0.0, "is out of range; allowed: (0, inf)"),
+    },
 }
 
 
-@pytest.mark.parametrize("error", ["unknown", "type", "range", "choice"])
-@pytest.mark.parametrize("kind", list(KINDS))
+@pytest.mark.parametrize("kind, error", [(kind, error) for kind in KINDS for error in CASES[kind]])
 def test_each_error_kind_on_each_file_kind(tmp_path, kind, error):
     head, load = KINDS[kind]
     text, key, value, says = CASES[kind][error]

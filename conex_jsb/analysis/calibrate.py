@@ -64,35 +64,52 @@ def _norm(name: str) -> str:
     return re.sub(r"[^a-z0-9]+", "_", name.lower())
 
 
+# One target table of a targets file (``tests/data/paper_targets.toml``); ``rel_tolerance`` wins over
+# ``tolerance`` when both are given, and a tolerance is in the target's unit.
+TARGET_FIELDS = {"paper": Field("number"), "tolerance": Field("number", range=POSITIVE),
+                 "rel_tolerance": Field("number", range=POSITIVE), "held_out": Field("bool"), "why": Field("str")}
+# One entry of a calibration split file's ``[targets]``: a mode (real, imag and their aims) or a value and its aim.
+SPLIT_FIELDS = {"real": Field("number"), "imag": Field("number"), "aim_real": Field("number", range=POSITIVE),
+                "aim_imag_fraction": Field("number", range=POSITIVE), "value": Field("number"),
+                "aim": Field("number", range=POSITIVE), "aim_fraction": Field("number", range=POSITIVE)}
+_MODE_SPLIT_KEYS = ("real", "imag", "aim_real", "aim_imag_fraction")
+
+
 def parse_targets(tree: dict, source: str = "targets") -> TargetSet:
-    """Targets from the parsed TOML ``tree``; a malformed entry is an error naming it."""
+    """Targets from the parsed TOML ``tree``, each target table checked against :data:`TARGET_FIELDS`; a
+    malformed entry is a one-line :class:`~conex_jsb.errors.ConfigError` naming the key, value and range."""
     out, skipped = [], {}
     for name, t in tree.items():
         if isinstance(t, dict) and t.get("held_out"):
             skipped[name] = "held out (never fitted): " + t.get("why", "")
             continue
+        m = _MODE_KEY.match(name)
+        mm = _MARGIN_KEY.match(name)
+        is_target = bool(m or mm or name == SLACK_KEY)
+        if is_target and isinstance(t, dict):
+            t = check_table(name, t, TARGET_FIELDS, source, defaults=False)
         if not isinstance(t, dict) or "paper" not in t:
             skipped[name] = "no 'paper' value"
             continue
-        m = _MODE_KEY.match(name)
-        mm = _MARGIN_KEY.match(name)
         if mm and mm["unit"] != _MARGIN_UNIT[mm["part"]]:
-            raise ValueError(f"{source}: [{name}]: a {mm['part'].replace('_', ' ')} is in "
-                             f"{_MARGIN_UNIT[mm['part']]} (name it ach_{mm['part']}_<V>kt_{_MARGIN_UNIT[mm['part']]})")
-        if not (m or mm or name == SLACK_KEY):
+            unit = _MARGIN_UNIT[mm["part"]]
+            raise error(name, t, f"names a {mm['part'].replace('_', ' ')} in {mm['unit']}, which is in {unit} "
+                        f"(did you mean 'ach_{mm['part']}_{mm['v']}kt_{unit}'?)", f"ach_{mm['part']}_<V>kt_{unit}",
+                        source)
+        if not is_target:
             skipped[name] = "not a mode frequency/damping, an ACH margin or the slack speed"
             continue
         value = t["paper"]
-        if not isinstance(value, (int, float)) or not math.isfinite(value):
-            raise ValueError(f"{source}: [{name}] paper = {value!r}: must be a finite number")
         if "rel_tolerance" in t:
-            tol = float(t["rel_tolerance"]) * abs(value)
+            tol = t["rel_tolerance"] * abs(value)
+            if not tol > 0:
+                raise error(f"{name}.rel_tolerance", t["rel_tolerance"], f"times |paper| = {abs(value)!r} is no "
+                            "tolerance", "a 'tolerance' in (0, inf) when paper = 0", source)
         elif "tolerance" in t:
-            tol = float(t["tolerance"])
+            tol = t["tolerance"]
         else:
-            raise ValueError(f"{source}: [{name}] has no 'tolerance' or 'rel_tolerance' (allowed: a number > 0)")
-        if not (tol > 0 and math.isfinite(tol)):
-            raise ValueError(f"{source}: [{name}] tolerance = {tol!r}: must be a finite number > 0")
+            raise error(name, t, "has no 'tolerance' or 'rel_tolerance'",
+                        f"tolerance {POSITIVE} or rel_tolerance {POSITIVE}", source)
         if m:
             out.append(Target(name, float(value), tol, m["mode"], float(m["v"].replace("p", ".")), m["part"]))
         elif mm:
@@ -107,7 +124,8 @@ _ORDINALS = {"second_": "2nd_", "third_": "3rd_"}
 
 def split_targets_tree(tree: dict, source: str = "targets") -> dict:
     """The ``[targets]`` of a calibration split file (``tests/data/calibration_split.toml``) in the per-target
-    format of :func:`parse_targets`, and its ``[held_out]`` entries as skipped ones (never fitted).
+    format of :func:`parse_targets`, and its ``[held_out]`` entries as skipped ones (never fitted). Each entry
+    is checked against :data:`SPLIT_FIELDS`.
 
     A mode entry ``<mode>_<V>kt = {real, imag, aim_real, aim_imag_fraction}`` becomes two targets,
     ``<mode>_<V>kt_real_rad_s`` (tolerance ``aim_real``) and ``..._imag_rad_s`` (tolerance ``aim_imag_fraction``
@@ -116,25 +134,24 @@ def split_targets_tree(tree: dict, source: str = "targets") -> dict:
     """
     out: dict = {}
     for name, t in tree.get("targets", {}).items():
-        if not isinstance(t, dict):
-            raise ValueError(f"{source}: [targets] {name} = {t!r}: must be a table")
+        t = check_table(f"targets.{name}", t, SPLIT_FIELDS, source, defaults=False)
         mode = name
         for word, short in _ORDINALS.items():
             if mode.startswith(word):
                 mode = short + mode[len(word):]
         if "real" in t or "imag" in t:
-            try:
-                out[f"{mode}_real_rad_s"] = {"paper": t["real"], "tolerance": t["aim_real"]}
-                out[f"{mode}_imag_rad_s"] = {"paper": t["imag"], "rel_tolerance": t["aim_imag_fraction"]}
-            except KeyError as e:
-                raise ValueError(f"{source}: [targets] {name} has no {e.args[0]!r} (a mode target has real, imag, "
-                                 f"aim_real, aim_imag_fraction)") from None
+            for key in _MODE_SPLIT_KEYS:
+                if key not in t:
+                    raise error(f"targets.{name}", t, f"has no '{key}'", "a mode target has " +
+                                ", ".join(_MODE_SPLIT_KEYS), source)
+            out[f"{mode}_real_rad_s"] = {"paper": t["real"], "tolerance": t["aim_real"]}
+            out[f"{mode}_imag_rad_s"] = {"paper": t["imag"], "rel_tolerance": t["aim_imag_fraction"]}
         elif "value" in t and ("aim" in t or "aim_fraction" in t):
             out[mode] = ({"paper": t["value"], "tolerance": t["aim"]} if "aim" in t
                          else {"paper": t["value"], "rel_tolerance": t["aim_fraction"]})
         else:
-            raise ValueError(f"{source}: [targets] {name} = {t!r}: expected real/imag/aim_real/aim_imag_fraction "
-                             f"or value with aim or aim_fraction")
+            raise error(f"targets.{name}", t, "is neither a mode nor a value target",
+                        f"{', '.join(_MODE_SPLIT_KEYS)}; or value with aim or aim_fraction", source)
     for name, t in tree.get("held_out", {}).items():
         out[name] = {"held_out": True, "why": t.get("why", "") if isinstance(t, dict) else ""}
     return out
@@ -146,10 +163,7 @@ def load_targets(*paths: str | Path) -> TargetSet:
     out = TargetSet([])
     origin: dict[str, Path] = {}
     for path in map(Path, paths):
-        try:
-            tree = tomllib.loads(path.read_text())
-        except (OSError, tomllib.TOMLDecodeError) as e:
-            raise ValueError(f"{path}: cannot read the targets: {e}") from e
+        tree = read_toml(path, "targets file")
         if isinstance(tree.get("targets"), dict):
             tree = split_targets_tree(tree, str(path))
         for name in tree:

@@ -1,13 +1,15 @@
 """Calibration: target parsing (errors name the entry), recovery of a known value, the CLI contract."""
 
 import json
+import re
 import subprocess
 import sys
 
 import pytest
 
-from conex_jsb.analysis.calibrate import Target, calibrate, measure, parse_targets
+from conex_jsb.analysis.calibrate import Target, calibrate, load_targets, measure, parse_targets
 from conex_jsb.config import load_config
+from conex_jsb.errors import ConfigError
 from helpers import DATA_DIR, ROOT
 
 
@@ -24,16 +26,35 @@ def test_targets_file_parses_and_skips_what_is_not_a_target():
     assert set(tset.skipped) == {"roll_yaw_onset_kt", "lco_frequency_rad_s"}
 
 
-@pytest.mark.parametrize("entry, words", [
-    ({"paper": 4.4}, ["lateral_pendulum_91kt_imag_rad_s", "tolerance"]),
-    ({"paper": 4.4, "tolerance": -1.0}, ["lateral_pendulum_91kt_imag_rad_s", "-1.0", "> 0"]),
-    ({"paper": float("nan"), "tolerance": 1.0}, ["lateral_pendulum_91kt_imag_rad_s", "finite"]),
+K = "lateral_pendulum_91kt_imag_rad_s"
+
+
+@pytest.mark.parametrize("entry, says", [
+    ({"paper": 4.4}, f"key '{K}' = {{'paper': 4.4}} has no 'tolerance' or 'rel_tolerance'; "
+                     "allowed: tolerance (0, inf) or rel_tolerance (0, inf)"),
+    ({"paper": 4.4, "tolerance": -1.0}, f"key '{K}.tolerance' = -1.0 is out of range; allowed: (0, inf)"),
+    ({"paper": float("nan"), "tolerance": 1.0}, f"key '{K}.paper' = nan must be a finite number"),
+    ({"paper": 0.0, "rel_tolerance": 0.1}, f"key '{K}.rel_tolerance' = 0.1 times |paper| = 0.0 is no tolerance; "
+                                           "allowed: a 'tolerance' in (0, inf) when paper = 0"),
+    ({"paper": 4.4, "tolerence": 0.1}, f"key '{K}.tolerence' = 0.1 is unknown (did you mean '{K}.tolerance'"),
 ])
-def test_bad_target_is_named(entry, words):
-    with pytest.raises(ValueError) as e:
-        parse_targets({"lateral_pendulum_91kt_imag_rad_s": entry}, "t.toml")
-    for w in words:
-        assert w in str(e.value), str(e.value)
+def test_bad_target_is_named(entry, says):
+    with pytest.raises(ConfigError) as e:
+        parse_targets({K: entry}, "t.toml")
+    assert str(e.value).startswith(f"t.toml: {says}"), str(e.value)
+
+
+def test_split_file_entries_are_checked_with_their_own_keys(tmp_path):
+    bad = tmp_path / "split.toml"
+    bad.write_text("[targets]\nroll_yaw_91kt = { real = 0.3, imag = 4.4, aim_real = 0.1 }\n")
+    with pytest.raises(ConfigError, match=re.escape(
+            "split.toml: key 'targets.roll_yaw_91kt' = {'real': 0.3, 'imag': 4.4, 'aim_real': 0.1} has no "
+            "'aim_imag_fraction'; allowed: a mode target has real, imag, aim_real, aim_imag_fraction")):
+        load_targets(bad)
+    bad.write_text("[targets]\nrear_cable_slack_kt = { value = 105, aim = 0 }\n")
+    with pytest.raises(ConfigError, match=re.escape(
+            "split.toml: key 'targets.rear_cable_slack_kt.aim' = 0 is out of range; allowed: (0, inf)")):
+        load_targets(bad)
 
 
 def test_calibration_recovers_a_known_drag_coefficient():
