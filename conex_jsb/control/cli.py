@@ -11,20 +11,22 @@
 from __future__ import annotations
 
 import argparse
-import math
 
 from ..config import ConfigError
-from .settings import ACH_KINDS, ach_settings, cable_length_settings
+from ..schema import check
+from .settings import ACH_FIELDS, ACH_KINDS, ach_settings, cable_length_settings
 
 
-def _time_s(text: str) -> float:
-    try:
-        v = float(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"'{text}' is not a number of seconds") from None
-    if not (math.isfinite(v) and v >= 0.0):
-        raise argparse.ArgumentTypeError(f"{text} is out of range; allowed: [0, inf) s")
-    return v
+def _time_s(flag: str):
+    """The argparse type of a switch time ``flag``, s: checked against the settings' own ``on_s`` field, the
+    error in the one schema format (``key '--ach-on' = -1.0 is out of range; allowed: [0, inf)``)."""
+    def parse(text: str) -> float:
+        try:
+            value: float | str = float(text)
+        except ValueError:
+            value = text
+        return check(flag, value, ACH_FIELDS["on_s"], cls=argparse.ArgumentTypeError)
+    return parse
 
 
 FLIGHT_ACH = "flight"   # the gain schedule designed on the coupled aircraft + load ([controllers.ach_flight])
@@ -43,14 +45,15 @@ def add_controller_args(parser: argparse.ArgumentParser, flight: bool = False) -
         g.add_argument("--ach", choices=tuple(ACH_KINDS), default=None,
                        help="active cargo hook in the loop: lagged roll-angle (paper eq. 6) or lagged cable-angle "
                             "feedback; gains from the config's [controllers.ach_*]")
-    g.add_argument("--ach-on", type=_time_s, default=None, metavar="S",
+    g.add_argument("--ach-on", type=_time_s("--ach-on"), default=None, metavar="S",
                    help="ACH switch-on time, s (default: the config's on_s)")
-    g.add_argument("--ach-off", type=_time_s, default=None, metavar="S", help="ACH switch-off time, s (default: never)")
+    g.add_argument("--ach-off", type=_time_s("--ach-off"), default=None, metavar="S",
+                   help="ACH switch-off time, s (default: never)")
     g.add_argument("--cable-length-control", action="store_true",
                    help="rear cable-length PI controller (paper Fig. 22) in the loop")
-    g.add_argument("--clc-on", type=_time_s, default=None, metavar="S",
+    g.add_argument("--clc-on", type=_time_s("--clc-on"), default=None, metavar="S",
                    help="cable-length controller switch-on time, s (default: the config's on_s)")
-    g.add_argument("--clc-off", type=_time_s, default=None, metavar="S",
+    g.add_argument("--clc-off", type=_time_s("--clc-off"), default=None, metavar="S",
                    help="cable-length controller switch-off time, s (default: never)")
 
 
