@@ -165,44 +165,54 @@ def external_load(load_fn: Callable) -> Callable:
     body's equations are linear in the applied force: u' += F / m, omega' += J^-1 M (paper eqs. 1-2)."""
 
     def run(cfg, v_fps, duration_s, hook):
-        from ..load.model import N_OUTPUTS, LoadForces, LoadInputs, LoadModel, system_derivs, system_outputs
+        from ..load.model import LoadInputs, LoadModel
         from ..sim.run import RunResult, initial_state
         model = LoadModel(cfg)
-        kp, hooks, lengths = model.params, model.hooks, model.length_ft
-        dt = cfg.sim.dt_s
-        n = int(round(duration_s / dt))
-        t = np.arange(n + 1) * dt
-        y = hook(t)
-        wind = np.array([-v_fps, 0.0, 0.0])
-        zero_v = np.zeros((2, 3))
-        tension, fh = np.empty(4), np.empty((2, 3))
-
-        def f(x, tt, u):
-            xd = np.zeros_like(x)
-            system_derivs(x, 0.0, LoadInputs(u, v_fps, wind, hooks.r0_e_ft, zero_v, hooks.lat_axis_e, lengths), kp, xd,
-                          LoadForces(tension, fh))
-            force, moment = load_fn(tt, x)
-            xd[6:9] += np.asarray(force, float) / kp.mass_slug
-            xd[0:3] += kp.inertia_inv @ np.asarray(moment, float)
-            return xd
-
-        x = initial_state(model, v_fps)
-        st, out = np.zeros((n + 1, x.size)), np.zeros((n + 1, N_OUTPUTS))
-        o = np.empty(N_OUTPUTS)
-        for k in range(n + 1):
-            system_outputs(x, LoadInputs(y[k], v_fps, wind, hooks.r0_e_ft, zero_v, hooks.lat_axis_e, lengths), kp, o)
-            st[k], out[k] = x, o
-            if k == n:
-                break
-            tk = t[k]
-            k1 = f(x, tk, y[k])
-            k2 = f(x + 0.5 * dt * k1, tk + 0.5 * dt, y[k])
-            k3 = f(x + 0.5 * dt * k2, tk + 0.5 * dt, y[k])
-            k4 = f(x + dt * k3, tk + dt, y[k])
-            x = x + (dt / 6.0) * (k1 + 2 * k2 + 2 * k3 + k4)
+        hooks, dt = model.hooks, cfg.sim.dt_s
+        t = np.arange(int(round(duration_s / dt)) + 1) * dt
+        y, wind, zero_v = hook(t), np.array([-v_fps, 0.0, 0.0]), np.zeros((2, 3))
+        st, out = _rk4_with_extra_load(
+            initial_state(model, v_fps), t, dt,
+            lambda k: LoadInputs(y[k], v_fps, wind, hooks.r0_e_ft, zero_v, hooks.lat_axis_e, model.length_ft),
+            model.params, load_fn)
         return RunResult(t, st, out, cfg)
 
     return run
+
+
+def _rk4_with_extra_load(x, t_s, dt_s, inputs: Callable, kp, load_fn: Callable) -> tuple[np.ndarray, np.ndarray]:
+    """States and outputs (internal units) on the step times ``t_s`` from the state ``x`` at ``t_s[0]``: this
+    generator's own classical RK4 loop over the kernel's derivative with the extra force and moment
+    ``load_fn(t_s, x) -> (force_l_lb (3,), moment_l_ftlb (3,))`` (load body axes about the c.g.) evaluated at
+    every stage's state and time; ``inputs(k)`` (:class:`~conex_jsb.load.model.LoadInputs`) held over step k.
+    The rigid body's equations are linear in the applied force: u' += F / m, omega' += J^-1 M (paper eqs. 1-2).
+    Its own loop, not the kernel's ``rk4_step_inplace``: that holds an external force over the step, this one
+    depends on the state."""
+    from ..load.model import N_OUTPUTS, LoadForces, system_derivs, system_outputs
+    tension, fh = np.empty(4), np.empty((2, 3))
+
+    def f(x, k, u, tau):
+        xd = np.zeros_like(x)
+        system_derivs(x, tau, u, kp, xd, LoadForces(tension, fh))
+        force, moment = load_fn(t_s[k] + tau, x)
+        xd[6:9] += np.asarray(force, float) / kp.mass_slug
+        xd[0:3] += kp.inertia_inv @ np.asarray(moment, float)
+        return xd
+
+    n = t_s.size - 1
+    st, out = np.zeros((n + 1, x.size)), np.zeros((n + 1, N_OUTPUTS))
+    for k in range(n + 1):
+        u = inputs(k)
+        system_outputs(x, u, kp, out[k])
+        st[k] = x
+        if k == n:
+            break
+        k1 = f(x, k, u, 0.0)
+        k2 = f(x + 0.5 * dt_s * k1, k, u, 0.5 * dt_s)
+        k3 = f(x + 0.5 * dt_s * k2, k, u, 0.5 * dt_s)
+        k4 = f(x + dt_s * k3, k, u, dt_s)
+        x = x + (dt_s / 6.0) * (k1 + 2 * k2 + 2 * k3 + k4)
+    return st, out
 
 
 # the aircraft's recorded motion, a GPS/INS solution: 1-sigma and correlation time of the velocity and body-rate
@@ -276,50 +286,26 @@ def load_under_flown_hooks(flight, load_fn: Callable) -> dict[str, np.ndarray]:
     record's first sample, filter states at rest), the hooks moving as the recorded aircraft motion moves them
     (interpolated as the flight replay does, ``replay.flight_hooks``), the forward hook driven by the recorded
     command. The aircraft's motion is the flown one (the extra load's reaction on it is not fed back)."""
-    from ..load.model import IX, N_OUTPUTS, N_STATES, LoadForces, LoadInputs, LoadModel, system_derivs, system_outputs
+    from ..load.model import IX, N_STATES, LoadInputs, LoadModel
     from .measured import declared_config, declared_stations
     from .replay import OUTPUT_OF, flight_hooks
     cfg = declared_config(flight)
     model = LoadModel(cfg)
-    kp, lengths = model.params, model.length_ft
     dt = cfg.sim.dt_s
     t_rec = np.asarray(flight.t_s, float) - float(flight.t_s[0])
     ch = {k: np.asarray(v, float) for k, v in flight.channels.items()}
-    n = int(round(t_rec[-1] / dt))
-    t = np.arange(n + 1) * dt
+    t = np.arange(int(round(t_rec[-1] / dt)) + 1) * dt
     hooks = flight_hooks(t_rec, ch, declared_stations(flight, ch), t)
     y = np.interp(t, t_rec, ch["y_cmd" if "y_cmd" in ch else "y_hook_fwd"])
     zero = np.zeros(3)
-    tension, fh = np.empty(4), np.empty((2, 3))
-
-    def inputs(k):
-        return LoadInputs(y[k], hooks.airspeed_fps[k], zero, hooks.r_e_ft[k], hooks.v_e_fps[k], hooks.lat_axis_e[k],
-                          lengths)
-
-    def f(x, k, tau):
-        xd = np.zeros_like(x)
-        system_derivs(x, tau, inputs(k), kp, xd, LoadForces(tension, fh))
-        force, moment = load_fn(t[k] + tau, x)
-        xd[6:9] += np.asarray(force, float) / kp.mass_slug
-        xd[0:3] += kp.inertia_inv @ np.asarray(moment, float)
-        return xd
-
     x = np.zeros(N_STATES)
     for q, name in {"p": "p_radps", "q": "q_radps", "r": "r_radps", "psi": "psi_rad", "theta": "theta_rad",
                     "phi": "phi_rad", "u": "u_fps", "v": "v_fps", "w": "w_fps", "x": "x_ft", "y": "y_ft",
                     "z": "z_ft", "y_hook_fwd": "y_hook_fwd_ft"}.items():
         x[IX[name]] = ch[q][0]
-    out = np.zeros((n + 1, N_OUTPUTS))
-    o = np.empty(N_OUTPUTS)
-    for k in range(n + 1):
-        system_outputs(x, inputs(k), kp, o)
-        out[k] = o
-        if k == n:
-            break
-        k1 = f(x, k, 0.0)
-        k2 = f(x + 0.5 * dt * k1, k, 0.5 * dt)
-        k3 = f(x + 0.5 * dt * k2, k, 0.5 * dt)
-        k4 = f(x + dt * k3, k, dt)
-        x = x + (dt / 6.0) * (k1 + 2 * k2 + 2 * k3 + k4)
+    _, out = _rk4_with_extra_load(
+        x, t, dt, lambda k: LoadInputs(y[k], hooks.airspeed_fps[k], zero, hooks.r_e_ft[k], hooks.v_e_fps[k],
+                                       hooks.lat_axis_e[k], model.length_ft),
+        model.params, load_fn)
     return {q: np.interp(t_rec, t, out[:, i]) for q, i in OUTPUT_OF.items()
             if q in RECORDED and q not in ("airspeed", "y_cmd") and q in ch}
