@@ -260,3 +260,38 @@ def interval_figure(rows: Sequence[tuple[str, float, float, float, str]]) -> byt
     axes[0, 0].set_title("fitted effects: value and 95 % interval", fontsize=10)
     fig.tight_layout(pad=0.4)
     return png_bytes(fig)
+
+
+WITHOUT_TERM, WITH_TERM = ("tab:red", "model without the term"), ("tab:green", "model with the proposed term")
+
+
+def proposal_figure(t: np.ndarray, rows: Sequence[tuple[str, np.ndarray, np.ndarray, np.ndarray]],
+                    title: str) -> bytes:
+    """A proposed term's effect, one row per channel (``rows``: quantity, measured, model without the term, model
+    with it; internal units): the time histories over the whole record and the residuals without and with."""
+    plt = _plt()
+    height_in = 0.9 + 1.9 * len(rows)
+    fig, axes = plt.subplots(len(rows), 2, figsize=(12.5, height_in), squeeze=False, sharex=True,
+                             gridspec_kw={"width_ratios": (2.0, 1.0)})
+    for (q, measured, without, with_), (ax, rx) in zip(rows, axes):
+        unit = unit_of(q)
+        y, y0, y1 = (from_internal(np.asarray(a, float), unit) for a in (measured, without, with_))
+        ax.plot(t, y, color=MEASURED[0], lw=1.8, alpha=0.55, label=MEASURED[1])
+        ax.plot(t, y0, color=WITHOUT_TERM[0], lw=0.8, ls="--", label=WITHOUT_TERM[1])
+        ax.plot(t, y1, color=WITH_TERM[0], lw=0.8, label=WITH_TERM[1])
+        rx.plot(t, y - y0, color=WITHOUT_TERM[0], lw=0.7, label="residual without")
+        rx.plot(t, y - y1, color=WITH_TERM[0], lw=0.7, label="residual with")
+        rx.axhline(0.0, color="0.5", lw=0.5)
+        ax.set_ylabel(f"{display_name(q)}\n[{unit}]", fontsize=8)
+        for a in (ax, rx):
+            a.grid(True, alpha=0.3)
+    axes[0, 0].legend(loc="upper right", fontsize=7, ncol=3, framealpha=0.8)
+    axes[0, 1].legend(loc="upper right", fontsize=7, ncol=2, framealpha=0.8)
+    axes[0, 0].set_title("measured and the model, whole record", fontsize=9)
+    axes[0, 1].set_title("residual", fontsize=9)
+    for a in axes[-1]:
+        a.set_xlabel("time t [s]")
+    fig.suptitle(title, fontsize=10, x=0.06, ha="left")
+    fig.subplots_adjust(left=0.075, right=0.99, top=1 - 0.8 / height_in, bottom=0.5 / height_in, hspace=0.12,
+                        wspace=0.12)   # fixed margins: tight_layout took 2.1 s CPU, this 1.2
+    return png_bytes(fig)

@@ -50,6 +50,7 @@ NONLINEAR_CANDIDATES = 4   # choice: the best of the linear screening refitted o
 NONLINEAR_ITERATIONS = 4   # choice: chord iterations of that refit (each one forced replay)
 _FD = 1e-3                 # central-difference step, fraction of each state's typical scale
 _BETA = OUTPUT_NAMES.index("beta_rad")
+TRAJECTORY = "forced_replay"   # a term's key (in memory, not in the JSON report) for Term.trajectory
 
 
 @dataclass
@@ -65,6 +66,10 @@ class Term:
     frequency_rad_s: float | None = None
     phase_rad: float | None = None
     improvement: dict = field(default_factory=dict)
+    # the forced refit's trajectory with this term (and the ones before it), and the model before it: N x C
+    # channels (internal units, through the frame's sensors), the frame's initial state eliminated as in
+    # ``improvement``; in memory only (the HTML report's figures), not in the JSON
+    trajectory: dict | None = None
 
     def as_dict(self) -> dict:
         unit = AXIS_UNIT[self.axis]
@@ -79,6 +84,8 @@ class Term:
         if self.frequency_rad_s is not None:
             d["frequency_rad_s"] = self.frequency_rad_s
             d["phase_rad"] = self.phase_rad
+        if self.trajectory is not None:
+            d[TRAJECTORY] = self.trajectory
         return d
 
 
@@ -478,9 +485,11 @@ def propose(problem, frame, settings, band_rad_s: float = 30.0, max_terms: int =
             gain_ll = 0.5 * frame.n_eff_median * float(np.sum(np.log(frame.c0 / np.maximum(c1, 1e-300))))
             aic_first = 2.0 * dof - 2.0 * gain_ll
         chosen.append(i)
-        coef_all, current = coef, r1
         g = groups[i]
-        terms.append(Term(g.regressor, AXES[g.axis], 0.0, math.inf, dof, cut, p, stat, g.omega))
+        # the model before and with the term, the initial state eliminated: measured - residual
+        traj = {"channels": list(problem.channels), "without": problem.y - current / sw, "with": problem.y - r1 / sw}
+        coef_all, current = coef, r1
+        terms.append(Term(g.regressor, AXES[g.axis], 0.0, math.inf, dof, cut, p, stat, g.omega, trajectory=traj))
     if not terms:
         return {**empty, "ranking": ranking}
     # intervals of the joint fit (intervals.sandwich, the same as the library effects'), linear sensitivities at

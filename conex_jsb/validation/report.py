@@ -21,6 +21,7 @@ from ..units import from_internal
 from ..runfile import QUANTITIES
 from .attribution import Attribution, Settings, attribute
 from .measured import PreparedRun, prepare
+from .proposal import TRAJECTORY
 from .residuals import (channel_errors, correlations, display_name, dominant_line, frequency_errors, periodogram,
                         spectrum)
 
@@ -195,7 +196,7 @@ def build_report(run: PreparedRun, att: Attribution) -> dict[str, Any]:
             verdict += f"; an unexplained periodic residual remains near {w:.2f} rad/s in {', '.join(periodic)}" + _line_phrase(resid_after, periodic)
     proposed = []
     for t in att.proposed:
-        d = dict(t)
+        d = {k: v for k, v in t.items() if k != TRAJECTORY}   # the trajectories are for the HTML's figures
         d["improvement"] = {display_name(q): v for q, v in t["improvement"].items()}
         proposed.append(d)
     signs = library_gaps(att, float(s["min_cost_reduction_fraction"]))
@@ -367,7 +368,7 @@ def _effects_section(report: Mapping[str, Any]) -> tuple[str, list[tuple[str, fl
     return out, bars
 
 
-def _proposal_section(report: Mapping[str, Any]) -> str:
+def _proposal_section(report: Mapping[str, Any], figures_html: str = "") -> str:
     rows = []
     for d in report.get("proposed_terms", []):
         c = d["coefficient"]
@@ -383,13 +384,55 @@ def _proposal_section(report: Mapping[str, Any]) -> str:
         out += ("<p><i>Proposals, not added to the model</i>: a force or moment on the load (load body axes) "
                 "fitted to the residual the library leaves; NRMS of the affected channels before -> after the "
                 "term.</p>" + _table(["term", "k", "1-sigma", "95 % interval", "unit", "omega rad/s", "p",
-                                      "weighted cost cut", "NRMS before -> after"], rows, (8,)))
+                                      "weighted cost cut", "NRMS before -> after"], rows, (8,))
+                + figures_html)
     else:
         out += "<p>none</p>"
     gaps = report.get("library_gaps", [])
     out += "<h2>Signs that the library does not hold the effect</h2>"
     out += ("<ul>" + "".join(f"<li>{_esc(g)}</li>" for g in gaps) + "</ul>") if gaps else "<p>none</p>"
     return out
+
+
+PROPOSAL_CHANNELS_MAX = 6    # choice: a proposed term's figure shows at most this many channels,
+PROPOSAL_CHANNEL_CUT = 0.2   # those whose rms error the term cuts by at least this fraction (else the best one)
+
+
+def _proposal_rows(run: PreparedRun, traj: Mapping[str, Any]) -> list[tuple[str, np.ndarray, np.ndarray, np.ndarray]]:
+    """The channels a proposed term affects, largest cut of the rms error first: (quantity, measured, model
+    without the term, model with it)."""
+    cuts = []
+    for j, q in enumerate(traj["channels"]):
+        y = run.channels[q]
+        e0, e1 = (float(np.sqrt(np.mean((y - traj[k][:, j]) ** 2))) for k in ("without", "with"))
+        cuts.append((1.0 - e1 / e0 if e0 > 0 else 0.0, j, q))
+    cuts.sort(reverse=True)
+    shown = [c for c in cuts if c[0] >= PROPOSAL_CHANNEL_CUT][:PROPOSAL_CHANNELS_MAX] or cuts[:1]
+    return [(q, run.channels[q], traj["without"][:, j], traj["with"][:, j]) for _, j, q in shown]
+
+
+def _proposal_figures(report: Mapping[str, Any], run: PreparedRun, att: Attribution) -> str:
+    """Per proposed term, the channels it affects: measured, the model without it, the model with it (the
+    forced refit's trajectory), each with the initial state eliminated as in the term's NRMS."""
+    from . import figures
+    out = []
+    for i, (d, t) in enumerate(zip(report.get("proposed_terms", []), att.proposed)):
+        traj = t.get(TRAJECTORY)
+        if traj is None:
+            continue
+        rows = _proposal_rows(run, traj)
+        term = f"{d['axis']} = {d['coefficient']['value']:.4g} {d['regressor']}"
+        png = figures.proposal_figure(run.t_s, rows, f"proposed term {i + 1}: {term} (a proposal, not added to "
+                                                     f"the model)")
+        names = ", ".join(display_name(q) for q, *_ in rows)
+        out.append(f"<div class='proposal' id='proposal-{i + 1}'>"
+                   + _img(png, f"proposed term {i + 1}: measured, model without and with the term")
+                   + f"<p class='note'><b>A proposal, not added to the model</b>: {_esc(term)} on the channels it "
+                     f"affects most ({_esc(names)}): measured, the model without the term"
+                   + (" (with the terms proposed before it)" if i else " (the augmented model)")
+                   + ", and with it (its forced replay at the fitted coefficient); both with the initial state "
+                     "eliminated as in the table's NRMS.</p></div>")
+    return "".join(out)
 
 
 CANDIDATES_SHOWN = 12   # per step in the table; the rest folded
@@ -466,7 +509,8 @@ def html_report(report: Mapping[str, Any], run: PreparedRun, att: Attribution) -
     if bars:
         effects += _img(figures.interval_figure(bars), "fitted effects with their 95 % intervals")
     parts = [f"<p class='verdict' id='verdict'><b>Verdict:</b> {_esc(report['verdict'])}.</p>",
-             _run_section(report, run, att, u_name), _error_section(report), effects, _proposal_section(report),
+             _run_section(report, run, att, u_name), _error_section(report), effects,
+             _proposal_section(report, _proposal_figures(report, run, att)),
              _candidates_section(report), _lines_section(report), _lco_section(report)]
     # per channel: measured against before / after, the residual, its spectrum
     parts.append("<h2>Channels: measured against the model before and after</h2>")

@@ -11,6 +11,7 @@ import json
 import numpy as np
 
 from synth import make_run
+from test_validation_html_report import _check_no_nan, _parse, png_size
 from conex_jsb.validation.attribution import Settings, attribute
 from conex_jsb.validation.measured import prepare
 from conex_jsb.validation.report import NO_EFFECT, build_report, line_size, write_html, write_json
@@ -78,8 +79,20 @@ def test_periodic_gust_is_proposed_as_a_sinusoid(tmp_path):
     write_json(rep, tmp_path / "report.json")
     back = json.loads((tmp_path / "report.json").read_text())
     assert back["proposed_terms"][0]["axis"] == "Fy" and back["proposed_terms"][0]["frequency_rad_s"] > 0
-    html = write_html(rep, run, att, tmp_path / "report.html").read_text()
+    html, doc = _parse(write_html(rep, run, att, tmp_path / "report.html"))
     assert "Proposed terms outside the library" in html and first["regressor"] in html and "not added" in html
+    # per proposed term, a figure of the channels it affects: measured, model without and with the term (the
+    # forced refit's trajectory, finite everywhere), captioned as a proposal; no trajectory in the JSON
+    assert "forced_replay" not in back["proposed_terms"][0]
+    traj = att.proposed[0]["forced_replay"]
+    assert all(np.all(np.isfinite(traj[k])) for k in ("without", "with"))
+    for i in range(1, len(terms) + 1):
+        (png,) = doc.images.get(f"proposal-{i}", [])
+        w, h = png_size(png)
+        assert w >= 600 and h >= 200 and len(png) > 5000, (i, w, h, len(png))
+    caption = next(el[2] for el in doc.elements if el[0] == "div" and el[1].get("id") == "proposal-1")
+    assert "A proposal, not added to the model" in caption and "phi_deg" in caption, caption
+    _check_no_nan(html)
     print(f"\ngust: {first['expression']} +- {first['coefficient']['std']:.3g} at {first['frequency_rad_s']:.4f} rad/s")
     assert first["axis"] == "Fy" and first["regressor"].startswith("sin("), first
     assert abs(first["frequency_rad_s"] - omega) <= 0.02, first["frequency_rad_s"]
