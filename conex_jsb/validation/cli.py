@@ -27,15 +27,10 @@ def _cmd_validate(args) -> int:
     overrides = None
     if args.config is not None:
         from ..config import read_config_file
+        from ..schema import flatten
         tree = read_config_file(args.config)
         tree.pop("run", None)
-        flat = {}
-
-        def walk(node, prefix):
-            for k, v in node.items():
-                walk(v, f"{prefix}{k}.") if isinstance(v, dict) else flat.__setitem__(f"{prefix}{k}", v)
-        walk(tree, "")
-        overrides = flat
+        overrides = flatten(tree)
     effects = [n.strip() for n in args.effects.split(",")] if args.effects else None
     from ..outfile import check_output, check_output_dir
     if args.out is not None:

@@ -102,6 +102,18 @@ def _zoom_window(t: np.ndarray, e_before: np.ndarray, width_s: float) -> tuple[f
     return float(t[i]), float(t[min(i + n, t.size - 1)])
 
 
+def _histories(ax, rx, t, y, before, after) -> None:
+    """Measured ``y`` against two models on ``ax`` (the first dashed) and their residuals on ``rx``; ``before``,
+    ``after``: (model, (colour, label), residual's label)."""
+    ax.plot(t, y, color=MEASURED[0], lw=1.8, alpha=0.55, label=MEASURED[1])
+    for (model, (colour, label), res_label), ls in ((before, "--"), (after, "-")):
+        ax.plot(t, model, color=colour, lw=0.8, ls=ls, label=label)
+        rx.plot(t, y - model, color=colour, lw=0.7, label=res_label)
+    rx.axhline(0.0, color="0.5", lw=0.5)
+    for a in (ax, rx):
+        a.grid(True, alpha=0.3)
+
+
 def channel_figure(t: np.ndarray, q: str, measured: np.ndarray, before: np.ndarray, after: np.ndarray,
                    band_max_rad_s: float, errors: Mapping[str, Mapping[str, float]] | None = None,
                    line_omega_rad_s: float | None = None) -> bytes:
@@ -121,14 +133,7 @@ def channel_figure(t: np.ndarray, q: str, measured: np.ndarray, before: np.ndarr
     t0, t1 = _zoom_window(t, eb, min(ZOOM_S, 0.25 * float(t[-1] - t[0])))
     sel = (t >= t0) & (t <= t1)
     for ax, rx, m in ((a_full, r_full, slice(None)), (a_zoom, r_zoom, sel)):
-        ax.plot(t[m], y[m], color=MEASURED[0], lw=1.8, alpha=0.55, label=MEASURED[1])
-        ax.plot(t[m], yb[m], color=BEFORE[0], lw=0.8, ls="--", label=BEFORE[1])
-        ax.plot(t[m], ya[m], color=AFTER[0], lw=0.8, label=AFTER[1])
-        rx.plot(t[m], eb[m], color=BEFORE[0], lw=0.7, label="residual before")
-        rx.plot(t[m], ea[m], color=AFTER[0], lw=0.7, label="residual after")
-        rx.axhline(0.0, color="0.5", lw=0.5)
-        for a in (ax, rx):
-            a.grid(True, alpha=0.3)
+        _histories(ax, rx, t[m], y[m], (yb[m], BEFORE, "residual before"), (ya[m], AFTER, "residual after"))
         ax.tick_params(labelbottom=False)
         rx.set_xlabel("time t [s]")
     a_zoom.set_xlim(t0, t1)
@@ -276,15 +281,8 @@ def proposal_figure(t: np.ndarray, rows: Sequence[tuple[str, np.ndarray, np.ndar
     for (q, measured, without, with_), (ax, rx) in zip(rows, axes):
         unit = unit_of(q)
         y, y0, y1 = (from_internal(np.asarray(a, float), unit) for a in (measured, without, with_))
-        ax.plot(t, y, color=MEASURED[0], lw=1.8, alpha=0.55, label=MEASURED[1])
-        ax.plot(t, y0, color=WITHOUT_TERM[0], lw=0.8, ls="--", label=WITHOUT_TERM[1])
-        ax.plot(t, y1, color=WITH_TERM[0], lw=0.8, label=WITH_TERM[1])
-        rx.plot(t, y - y0, color=WITHOUT_TERM[0], lw=0.7, label="residual without")
-        rx.plot(t, y - y1, color=WITH_TERM[0], lw=0.7, label="residual with")
-        rx.axhline(0.0, color="0.5", lw=0.5)
+        _histories(ax, rx, t, y, (y0, WITHOUT_TERM, "residual without"), (y1, WITH_TERM, "residual with"))
         ax.set_ylabel(f"{display_name(q)}\n[{unit}]", fontsize=8)
-        for a in (ax, rx):
-            a.grid(True, alpha=0.3)
     axes[0, 0].legend(loc="upper right", fontsize=7, ncol=3, framealpha=0.8)
     axes[0, 1].legend(loc="upper right", fontsize=7, ncol=2, framealpha=0.8)
     axes[0, 0].set_title("measured and the model, whole record", fontsize=9)

@@ -23,7 +23,6 @@ uncertain; on stationary noise alone the HAC is the tighter, better-determined o
 
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass
 
 import numpy as np
@@ -73,10 +72,6 @@ class Intervals:
     white: np.ndarray            # white, channel-independent noise (the naive least-squares covariance)
     half_width_95: np.ndarray    # per parameter
     blocks: int
-
-    def std(self, i: int) -> float:
-        v = self.cov[i, i]
-        return float(math.sqrt(v)) if np.isfinite(v) and v >= 0 else math.inf
 
 
 def sandwich(jac: np.ndarray, r: np.ndarray, extra_omega: np.ndarray | None = None,

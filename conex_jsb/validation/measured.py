@@ -20,6 +20,7 @@ import numpy as np
 
 from ..config import LOAD_PRESETS, Config, ConfigError, load_config
 from ..runfile import AIRCRAFT_QUANTITIES, QUANTITIES, MeasuredRun, RunFileError, read_run
+from ..schema import flatten
 from ..units import kt_to_fps
 
 INPUT_QUANTITIES = ("airspeed", "y_cmd", "y_hook_fwd") + AIRCRAFT_QUANTITIES
@@ -125,18 +126,8 @@ def declared_config(run: MeasuredRun, sidecar_path: Path | None = None,
     where = sidecar_path or Path(run.path).with_suffix(".toml")
     if load not in LOAD_PRESETS:
         raise ConfigError(f"{where}: key 'run.load' = {load!r} is not a load preset; allowed: {', '.join(LOAD_PRESETS)}")
-    tree = {k: v for k, v in side.items() if k not in SIDECAR_TABLES}
-    flat: dict[str, Any] = {}
-
-    def walk(node, prefix):
-        for k, v in node.items():
-            if isinstance(v, Mapping):
-                walk(v, f"{prefix}{k}.")
-            else:
-                flat[f"{prefix}{k}"] = v
-    walk(tree, "")
     try:
-        cfg = load_config(load, overrides=flat)
+        cfg = load_config(load, overrides=flatten({k: v for k, v in side.items() if k not in SIDECAR_TABLES}))
     except ConfigError as err:
         raise ConfigError(f"{where}: {err}") from None
     return cfg.replace(dict(overrides)) if overrides else cfg

@@ -24,7 +24,8 @@ picks at most ``MAX_TERMS`` columns, each passing the attribution's tests: the c
 
 A proposal is never added to the model: it is reported (``proposed_terms``), best first, with its coefficient's
 interval (sandwich with the residuals' long-run covariance) and the error before and after per channel
-(``improvement``: the linearised prediction, projected residual NRMS).
+(``improvement``: the forced replay's residual, the initial state eliminated, as NRMS; ``trajectory``: that replay
+and the model before the term, for the HTML report's figures).
 """
 
 from __future__ import annotations
@@ -416,8 +417,11 @@ def propose(problem, frame, settings, band_rad_s: float = 30.0, max_terms: int =
     alpha_g = alpha / len(groups)
     c0 = float(np.sum(r0 * r0))
 
+    def design(zs):   # the groups' (m, N, C) sensitivities as (N C) x (sum m) columns
+        return np.column_stack([zz.reshape(zz.shape[0], -1).T for zz in zs])
+
     def lin_fit(cols, r):
-        a = np.column_stack([zz.reshape(zz.shape[0], -1).T for zz in cols])
+        a = design(cols)
         coef, *_ = np.linalg.lstsq(a, r.ravel(), rcond=None)
         return coef, (r.ravel() - a @ coef).reshape(n, nc)
 
@@ -438,7 +442,7 @@ def propose(problem, frame, settings, band_rad_s: float = 30.0, max_terms: int =
 
     def nonlinear_fit(sel, coef):
         """Chord iterations (the linear sensitivities as the Jacobian) on the forced replay's residual."""
-        a = np.column_stack([zz.reshape(zz.shape[0], -1).T for zz in (groups[i].z for i in sel)])
+        a = design([groups[i].z for i in sel])
         best = None
         for _ in range(NONLINEAR_ITERATIONS):
             r = frame.residual(problem, fr.predict(force_of(sel, coef)))
@@ -494,7 +498,7 @@ def propose(problem, frame, settings, band_rad_s: float = 30.0, max_terms: int =
         return {**empty, "ranking": ranking}
     # intervals of the joint fit (intervals.sandwich, the same as the library effects'), linear sensitivities at
     # the nonlinear fit's residual
-    a = np.column_stack([zz.reshape(zz.shape[0], -1).T for zz in (groups[i].z for i in chosen)])
+    a = design([groups[i].z for i in chosen])
     cov = sandwich(a.reshape(n, nc, -1), current).cov
     y_std = {q: float(np.std(problem.measured[q])) for q in problem.channels}
     pos = 0

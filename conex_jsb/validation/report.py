@@ -32,16 +32,13 @@ def _residual_summary(run: PreparedRun, pred: Mapping[str, np.ndarray], channels
     """Per channel: the residual's most line-like periodogram bin, its p-value, and whether it is periodic at
     the false-alarm probability ``alpha`` shared (Bonferroni) over every bin tested on every channel."""
     out, lines = {}, {}
-    signals = {k: v for k, v in run.channels.items()}
-    for q in channels:
-        e = run.channels[q] - pred[q]
-        om, psd, lobe = periodogram(run.t_s, e, band)
-        lines[q] = dominant_line(om, psd, lobe)
+    resid = {q: run.channels[q] - pred[q] for q in channels}
+    for q, e in resid.items():
+        lines[q] = dominant_line(*periodogram(run.t_s, e, band))
     tests = max(sum(v["tests"] for v in lines.values()), 1)
-    for q in channels:
-        e = run.channels[q] - pred[q]
+    for q, e in resid.items():
         line = lines[q]
-        corr = correlations(e, {k: v for k, v in signals.items() if k != q})
+        corr = correlations(e, {k: v for k, v in run.channels.items() if k != q})
         top = sorted(corr.items(), key=lambda kv: -abs(kv[1]))[:3]
         size = line_size(run.t_s, e, run.channels[q], line["omega_rad_s"])
         unit = QUANTITIES[q][1]
@@ -83,11 +80,6 @@ def _line_phrase(resid: Mapping[str, dict], periodic: list[str]) -> str:
 def _input_name(run: PreparedRun) -> str | None:
     """The run's hook input: the measured forward hook position, else the command; None without either."""
     return next((q for q in ("y_hook_fwd", "y_cmd") if q in run.channels), None)
-
-
-def _hook_signal(run: PreparedRun):
-    q = _input_name(run)
-    return None if q is None else run.channels[q]
 
 
 def lco_summary(run: PreparedRun, att: Attribution, window_s: float) -> dict | None:
@@ -142,7 +134,7 @@ def build_report(run: PreparedRun, att: Attribution) -> dict[str, Any]:
     s = run.cfg.section("validation")
     band, alpha = float(s["spectrum_band_max_rad_s"]), float(s["false_alarm_probability"])
     channels = list(att.final.channels)
-    u = _hook_signal(run)
+    u = run.channels.get(_input_name(run))   # None without an input
     base_err = channel_errors(run.channels, att.baseline.channels, channels)
     final_err = channel_errors(run.channels, att.final.channels, channels)
     added = []
@@ -150,7 +142,8 @@ def build_report(run: PreparedRun, att: Attribution) -> dict[str, Any]:
     for a, unc in zip(att.applied, att.uncertainty):
         f = accepted[a.name]
         added.append({"name": f.name, "description": f.effect.description, "place": f.effect.place,
-                      "parameters": {unc["parameter"]: {"value": unc["value"], "std": unc["std"], "ci95": unc["ci95"]}},
+                      "parameters": {unc["parameter"]: {"value": float(unc["value"]), "std": unc["std"],
+                                                        "ci95": unc["ci95"]}},   # the joint refit's value
                       "improvement": {"robust_statistic": f.lr, "dof": f.dof, "p_value": f.p_value, "aic": f.aic,
                                       "weighted_cost_reduction": f.cost_reduction,
                                       "rms_reduction": {display_name(q): r for q, r in f.rms_reduction.items()}},
@@ -159,9 +152,6 @@ def build_report(run: PreparedRun, att: Attribution) -> dict[str, Any]:
                                            f"measured on this run; {unc['colour_inflation']:.1f}x the white-noise "
                                            f"estimate ({unc['white_noise_std']:.2g})"),
                       "correlation": unc["correlation"]})
-    # a parameter's final value after the joint refit
-    for entry, a in zip(added, att.applied):
-        entry["parameters"][a.effect.parameters[0].name]["value"] = float(a.values[0])
     steps = []
     for i, st in enumerate(att.steps):
         steps.append({"step": i + 1, "candidates": [
@@ -178,22 +168,16 @@ def build_report(run: PreparedRun, att: Attribution) -> dict[str, Any]:
     resid_before = _residual_summary(run, att.baseline.channels, channels, band, alpha)
     resid_after = _residual_summary(run, att.final.channels, channels, band, alpha)
     periodic = [k for k, v in resid_after.items() if v["periodic"]]
-    if not added and not periodic:
-        verdict = NO_EFFECT
-    elif not added:
-        w = np.median([resid_after[k]["dominant_omega_rad_s"] for k in periodic])
-        verdict = (f"{NO_EFFECT} from the library; an unexplained periodic residual remains near {w:.2f} rad/s "
-                   f"in {', '.join(periodic)}" + _line_phrase(resid_after, periodic))
+    if added:
+        verdict = "missing effect(s) found: " + ", ".join(
+            f"{e['name']} (" + ", ".join(f"{k} = {d['value']:.4g} +- {d['std']:.2g}" for k, d in e["parameters"].items())
+            + ")" for e in added)
     else:
-        parts = []
-        for e in added:
-            pars = ", ".join(f"{k} = {d['value']:.4g} +- {d['std']:.2g}" for k, d in e["parameters"].items())
-            parts.append(f"{e['name']} ({pars})")
-        names = ", ".join(parts)
-        verdict = f"missing effect(s) found: {names}"
-        if periodic:
-            w = np.median([resid_after[k]["dominant_omega_rad_s"] for k in periodic])
-            verdict += f"; an unexplained periodic residual remains near {w:.2f} rad/s in {', '.join(periodic)}" + _line_phrase(resid_after, periodic)
+        verdict = NO_EFFECT + (" from the library" if periodic else "")
+    if periodic:
+        w = np.median([resid_after[k]["dominant_omega_rad_s"] for k in periodic])
+        verdict += (f"; an unexplained periodic residual remains near {w:.2f} rad/s in {', '.join(periodic)}"
+                    + _line_phrase(resid_after, periodic))
     proposed = []
     for t in att.proposed:
         d = {k: v for k, v in t.items() if k != TRAJECTORY}   # the trajectories are for the HTML's figures
