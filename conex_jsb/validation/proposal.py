@@ -378,7 +378,9 @@ def propose(problem, frame, settings, band_rad_s: float = 30.0, max_terms: int =
     base = frame.base
     if base.states is None or base.drive is None:
         return empty
-    lin = Linearisation(base, problem.channels, OUTPUT_OF, getattr(problem.replayer, "flight", None))
+    fr = ForcedReplay(problem, frame)
+    # on a flight both take the hook motion of the model's own stations (a station effect's too)
+    lin = Linearisation(base, problem.channels, OUTPUT_OF, fr.flight)
     r0 = frame.r0
     n, nc = r0.shape
     sw = np.sqrt(frame.w)
@@ -428,7 +430,6 @@ def propose(problem, frame, settings, band_rad_s: float = 30.0, max_terms: int =
     screen = sorted(((c0 - float(np.sum(lin_fit([g.z], r0)[1] ** 2)), i) for i, g in enumerate(groups)), reverse=True)
     ranking = [{"regressor": groups[i].regressor, "axis": AXES[groups[i].axis], "weighted_cost_reduction": g_ / c0}
                for g_, i in screen[:8]]
-    fr = ForcedReplay(problem, frame)
 
     def force_of(sel, coefs):
         f = np.zeros((n, 6))
