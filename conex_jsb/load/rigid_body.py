@@ -6,10 +6,13 @@ x, y, z [ft, c.g. in E].
 
 from __future__ import annotations
 
-import numpy as np
 from numba import njit
 
 from ..frames import dcm_l_to_e, euler_rates_321
+
+# the state order these kernels index by position (eq. 3); load/model.py's STATE_TABLE is checked against it
+RIGID_STATES = ("p_radps", "q_radps", "r_radps", "psi_rad", "theta_rad", "phi_rad", "u_fps", "v_fps", "w_fps",
+                "x_ft", "y_ft", "z_ft")
 
 
 @njit(cache=True)
@@ -53,9 +56,3 @@ def add_force_at(force_l_lb, moment_l_ftlb, rx, ry, rz, fx, fy, fz):
     moment_l_ftlb[1] += rz * fx - rx * fz
     moment_l_ftlb[2] += rx * fy - ry * fx
 
-
-def torque_free_derivs(x: np.ndarray, inertia_slug_ft2: np.ndarray, mass_slug: float = 1.0) -> np.ndarray:
-    """d/dt of the 12 rigid-body states with no force or moment (the NESC tumbling-brick case)."""
-    xdot = np.zeros(12)
-    rigid_body_derivs(x, np.zeros(3), np.zeros(3), mass_slug, inertia_slug_ft2, np.linalg.inv(inertia_slug_ft2), xdot)
-    return xdot
