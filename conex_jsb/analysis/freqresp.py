@@ -76,8 +76,10 @@ def excited_band(u: np.ndarray, fs_hz: float, duration_s: float, n: int = 120, f
     return np.logspace(np.log10(band.min()), np.log10(min(band.max(), np.pi * fs_hz)), n)
 
 
-def frequency_response(t_s: np.ndarray, u: np.ndarray, y: np.ndarray) -> FrequencyResponse:
-    """Composite-window estimate of y/u from uniformly sampled data, on a log grid over the excited band."""
+def frequency_response(t_s: np.ndarray, u: np.ndarray, y: np.ndarray,
+                       omega_rad_s: np.ndarray | None = None) -> FrequencyResponse:
+    """Composite-window estimate of y/u from uniformly sampled data, at ``omega_rad_s`` (default: a log grid
+    over the excited band; the validation report passes its own, shared by the measured and replayed runs)."""
     t_s, u, y = (np.asarray(a, dtype=float) for a in (t_s, u, y))
     if not (len(t_s) == len(u) == len(y)) or len(t_s) < 64:
         raise ValueError(f"frequency response needs equal-length series of >= 64 samples; got {len(t_s)}, "
@@ -88,7 +90,7 @@ def frequency_response(t_s: np.ndarray, u: np.ndarray, y: np.ndarray) -> Frequen
     fs = 1.0 / dt.mean()
     duration = t_s[-1] - t_s[0]
     windows_s = tuple(w for w in (duration / 2, duration / 4, duration / 8, duration / 16, 8.0) if w >= 4.0)
-    omega_rad_s = excited_band(u, fs, duration)
+    omega_rad_s = excited_band(u, fs, duration) if omega_rad_s is None else np.asarray(omega_rad_s, float)
     num = np.zeros(len(omega_rad_s), dtype=complex)
     den = np.zeros(len(omega_rad_s))
     coh_acc = np.zeros(len(omega_rad_s))
