@@ -26,9 +26,10 @@ from .settings import AchSettings, CableLengthSettings
 # ------------------------------------------------------------------------------------------------------
 # Continuous transfer functions (python-control)
 # ------------------------------------------------------------------------------------------------------
-def lagged_feedback_tf(k_ft_per_rad: float, zeta: float, omega_rad_s: float, washout_rad_s: float = 0.1
+def lagged_feedback_tf(k_ft_per_rad: float, zeta: float, omega_rad_s: float, washout_rad_s: float
                        ) -> control.TransferFunction:
-    """Eq. (6): ``K w^2 s / ((s + w_wo)(s^2 + 2 zeta w s + w^2))``, ft per rad of the measured angle."""
+    """Eq. (6): ``K w^2 s / ((s + w_wo)(s^2 + 2 zeta w s + w^2))``, ft per rad of the measured angle; the
+    wash-out ``w_wo`` (rad/s) comes from the controller's settings (``controllers.*.washout_rad_s``)."""
     w = omega_rad_s
     den = np.polymul([1.0, washout_rad_s], [1.0, 2.0 * zeta * w, w * w])
     return control.tf([k_ft_per_rad * w * w, 0.0], den)

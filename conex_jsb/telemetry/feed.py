@@ -19,6 +19,7 @@ from typing import Any, Iterable, Mapping
 
 import numpy as np
 
+from .settings import load_settings
 from .sink import ColumnsSink, n_rows, one_row
 
 _STOP = object()
@@ -41,13 +42,15 @@ def columns_of(t_s: np.ndarray, outputs: np.ndarray, extra: Mapping[str, np.ndar
 
 class WriterThread(ColumnsSink):
     """``sinks`` behind one sink, written from a thread (see the module). An error in one sink is reported
-    once, that sink is closed and dropped, and the others (and the run) go on."""
+    once, that sink is closed and dropped, and the others (and the run) go on. ``writer`` (WriterSettings;
+    None: the presets' ``[telemetry.writer]``) sets the queue's length and the wait at close."""
 
-    def __init__(self, sinks: Iterable[Any], max_chunks: int = 4, close_timeout_s: float = 30.0):
+    def __init__(self, sinks: Iterable[Any], writer: Any = None):
+        writer = writer or load_settings().writer
         self.sinks = list(sinks)
-        self.close_timeout_s = close_timeout_s
+        self.close_timeout_s = writer.close_timeout_s
         self.cpu_s: float | None = None            # the writer thread's CPU time, after close
-        self._queue: queue.Queue = queue.Queue(maxsize=max_chunks)
+        self._queue: queue.Queue = queue.Queue(maxsize=writer.queue_chunks)
         self._thread: threading.Thread | None = None
         self.errors: list[str] = []
 
@@ -127,8 +130,7 @@ class Feeder:
 
     def __init__(self, sinks: Iterable[Any], realtime_factor: float | None = None, writer: Any = None):
         sinks = list(sinks)
-        kw = {} if writer is None else {"max_chunks": writer.queue_chunks, "close_timeout_s": writer.close_timeout_s}
-        self.sink = WriterThread(sinks, **kw)
+        self.sink = WriterThread(sinks, writer)
         self.realtime_factor = realtime_factor
         self._t0_paced: float | None = None
         self._mavlink = next((s for s in sinks if hasattr(s, "control_step")), None) if realtime_factor else None

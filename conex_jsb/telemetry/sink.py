@@ -82,7 +82,7 @@ class EventDetector:
     """Turns row-to-row changes into events: a controller switched on or off, a cable went slack or took
     load again. Shared by the sinks so MAVLink STATUSTEXT and the MCAP events channel say the same thing."""
 
-    def __init__(self, slack_threshold_lb: float = 1.0):
+    def __init__(self, slack_threshold_lb: float):
         self.slack_threshold_lb = slack_threshold_lb
         self._prev_on: dict[str, bool] = {}
         self._prev_mask: int | None = None

@@ -146,3 +146,13 @@ def test_config_errors_for_controller_sections(cfg):
     assert "'controllers.ach_lagged_roll.off_s' = 2.0 must be later than on_s = 5.0; allowed: (5, inf)" in str(err.value)
     with pytest.raises(ValueError, match="dt_s = 0"):
         LaggedFeedbackACH(ach_settings(cfg), 0.0)
+
+
+@pytest.mark.parametrize("kind", ["lagged-roll", "cable-angle"])
+def test_washout_comes_from_the_configuration(kind):
+    """The wash-out pole of eq. (6) is the configuration's: a changed value reaches the block's filter."""
+    section = {"lagged-roll": "ach_lagged_roll", "cable-angle": "ach_cable_angle"}[kind]
+    cfg = load_config("conex-2k", overrides={f"controllers.{section}.washout_rad_s": 0.37})
+    block = LaggedFeedbackACH(ach_settings(cfg, kind, on_s=0.0), DT)
+    poles = np.roots(np.asarray(block.filter.tf_c.den[0][0], float))
+    assert np.min(np.abs(poles + 0.37)) < 1e-9, f"poles {poles}: none at the configured wash-out -0.37 rad/s"

@@ -15,9 +15,11 @@ from conex_jsb.config import load_config
 from conex_jsb.sim.inputs import AirspeedSchedule
 from conex_jsb.sim.run import simulate_tunnel
 from conex_jsb.telemetry.cli import telemetry_session
-from conex_jsb.telemetry.feed import Feeder
+from conex_jsb.telemetry.feed import Feeder, WriterThread
 from conex_jsb.telemetry.mcap.reader import load_log, open_log
-from conex_jsb.telemetry.mcap.writer import McapSink
+from conex_jsb.telemetry import settings as telemetry_settings
+from conex_jsb.telemetry.mcap import writer as mcap_writer
+from conex_jsb.telemetry.mcap.writer import Geometry, McapSink
 from conex_jsb.telemetry.settings import TelemetryConfigError, load_settings
 from conex_jsb.units import kt_to_fps
 
@@ -169,3 +171,36 @@ def test_a_bad_log_path_fails_at_open_and_no_writer_starts(tmp_path):
 def test_writer_settings_are_checked(key, value, match):
     with pytest.raises(TelemetryConfigError, match=match):
         load_settings(overrides={"writer": {key: value}})
+
+
+def test_without_settings_the_writer_and_the_sink_take_the_presets(monkeypatch, tmp_path):
+    """No settings given: the writer thread's queue and close wait and the MCAP sink's slack threshold and
+    rates are the presets' (changed here), not numbers of their own."""
+    real = telemetry_settings.preset_section
+
+    def changed(dotted):
+        tree = real(dotted)
+        tree["writer"].update(queue_chunks=7, close_timeout_s=12.5)
+        tree["mavlink"]["slack_threshold_lb"] = 3.25
+        tree["mcap"]["scene_rate_hz"] = 2.0
+        return tree
+
+    monkeypatch.setattr(telemetry_settings, "preset_section", changed)
+    for w in (WriterThread([]), Feeder([]).sink):
+        assert (w._queue.maxsize, w.close_timeout_s) == (7, 12.5)
+    sink = McapSink(tmp_path / "x.mcap")
+    assert (sink._detector.slack_threshold_lb, sink.settings.scene_rate_hz) == (3.25, 2.0)
+
+
+def test_the_scene_geometry_a_run_does_not_give_is_the_default_load_presets(monkeypatch):
+    monkeypatch.setattr(mcap_writer, "DEFAULT_LOAD", "conex-4k")
+    mcap_writer._preset_geometry.cache_clear()
+    try:
+        cfg = load_config("conex-4k")
+        g = Geometry({"box": {"height_ft": 7.0}})
+        assert g.weight_lb == cfg.value("load.weight_lb") == 4400.0
+        assert g.size_ft == (cfg.value("box.length_ft"), cfg.value("box.width_ft"), 7.0)
+        assert g.hook_sep_ft == pytest.approx(cfg.value("rig.hook_separation_in") / 12.0)
+        assert g.lift_points_ft == [tuple(p) for p in cfg.value("box.lift_points_ft")]
+    finally:
+        mcap_writer._preset_geometry.cache_clear()

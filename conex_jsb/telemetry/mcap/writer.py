@@ -7,6 +7,7 @@ turns the remains into a well-formed file.
 """
 from __future__ import annotations
 
+import functools
 import json
 import math
 import os
@@ -19,6 +20,7 @@ import numpy as np
 import orjson
 
 from ... import __version__, units
+from ...config import DEFAULT_LOAD, load_config
 from ...outfile import json_safe
 from ..settings import McapSettings, load_settings
 from ..sink import CONTROLLER_COLUMNS, EVENT_KINDS, ColumnsSink, EventDetector, has_aircraft, n_rows, slack_masks
@@ -48,19 +50,27 @@ def encode_json(msg: Any) -> bytes:
         return orjson.dumps(json_safe(msg), default=str)
 
 
+@functools.lru_cache(maxsize=1)
+def _preset_geometry() -> dict[str, dict[str, Any]]:
+    """The ``box``, ``rig`` and ``load`` sections of the default load preset's configuration."""
+    cfg = load_config(DEFAULT_LOAD)
+    return {k: cfg.section(k) for k in ("box", "rig", "load")}
+
+
 class Geometry:
-    """What the scene needs from the run configuration (defaults: MODEL.md)."""
+    """What the scene needs from the run configuration; a key the run's configuration lacks is the default
+    load preset's (``config.DEFAULT_LOAD``)."""
 
     def __init__(self, meta: Mapping[str, Any]):
-        box, rig, load = (meta.get(k) if isinstance(meta.get(k), Mapping) else {} for k in ("box", "rig", "load"))
-        self.size_ft = tuple(float(box.get(f"{k}_ft", d)) for k, d in (("length", 8.0), ("width", 6.0),
-                                                                        ("height", 6.0)))
-        lp = box.get("lift_points_ft", [[-4, -3, -3], [-4, 3, -3], [4, 3, -3], [4, -3, -3]])
+        box, rig, load = ({**d, **(meta[k] if isinstance(meta.get(k), Mapping) else {})}
+                          for k, d in _preset_geometry().items())
+        self.size_ft = tuple(float(box[f"{k}_ft"]) for k in ("length", "width", "height"))
+        lp = box["lift_points_ft"]
         self.lift_points_ft = [tuple(float(c) for c in p) for p in (lp.tolist() if hasattr(lp, "tolist") else lp)]
-        self.cg_below_centre_ft = float(load.get("cg_below_centre_ft", 0.0))
-        self.weight_lb = float(load.get("weight_lb", 2000.0))
-        self.hook_sep_ft = float(rig.get("hook_separation_in", 160.0)) * units.FT_PER_IN
-        self.rear_raise_ft = float(rig.get("rear_hook_raise_in", 26.0)) * units.FT_PER_IN
+        self.cg_below_centre_ft = float(load["cg_below_centre_ft"])
+        self.weight_lb = float(load["weight_lb"])
+        self.hook_sep_ft = float(rig["hook_separation_in"]) * units.FT_PER_IN
+        self.rear_raise_ft = float(rig["rear_hook_raise_in"]) * units.FT_PER_IN
 
 
 def _xyz(prefix: str) -> dict:
@@ -75,10 +85,15 @@ class McapSink(ColumnsSink):
     """Telemetry sink writing ``path`` (MCAP, JSON-encoded channels) and, with ``live`` (foxglove.LiveServer),
     serving every message live; ``path`` None: live only (the file goes to the null device)."""
 
-    def __init__(self, path: str | Path | None, settings: McapSettings | None = None, slack_threshold_lb: float = 1.0,
-                 profile: str = "", live: Any = None):
+    def __init__(self, path: str | Path | None, settings: McapSettings | None = None,
+                 slack_threshold_lb: float | None = None, profile: str = "", live: Any = None):
+        """``settings`` None: the presets' ``[telemetry.mcap]``; ``slack_threshold_lb`` None: the presets'
+        ``telemetry.mavlink.slack_threshold_lb`` (the events channel then says what MAVLink says)."""
+        preset = load_settings() if settings is None or slack_threshold_lb is None else None
+        if slack_threshold_lb is None:
+            slack_threshold_lb = preset.mavlink.slack_threshold_lb
         self.path = Path(os.devnull if path is None else path)
-        self.settings = settings or load_settings().mcap
+        self.settings = settings or preset.mcap
         self._lock = threading.Lock()
         self._writer: McapFile | None = None
         self._file = None
