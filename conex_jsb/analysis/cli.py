@@ -91,9 +91,9 @@ def run_airspeed_kt(run) -> float:
 
 def run_config(run):
     """The configuration a run declares: its sidecar's load preset plus every section it overrides."""
-    from ..config import load_config
+    from ..config import DEFAULT_LOAD, load_config
     side = run.path.with_suffix(".toml")
-    load = run.sidecar.get("run", {}).get("load", "conex-2k")
+    load = run.sidecar.get("run", {}).get("load", DEFAULT_LOAD)
     return load_config(load, side if side.exists() else None)
 
 
@@ -188,7 +188,7 @@ def _parse_param(text: str) -> tuple[str, float, float]:
 
 def _cmd_calibrate(args) -> int:
     from rich.progress import Progress, TextColumn
-    from ..config import load_config
+    from ..config import DEFAULT_LOAD, load_config
     from .calibrate import calibrate, load_targets, read_spec, run_spec
     spec = None
     if args.spec is None and not args.param:
@@ -203,7 +203,7 @@ def _cmd_calibrate(args) -> int:
         if args.spec is not None:
             spec = read_spec(args.spec)
             cfg = None
-            if args.config is not None or args.load != "conex-2k":
+            if args.config is not None or args.load != DEFAULT_LOAD:
                 cfg = load_config(args.load, args.config, overrides=spec.fixed)
             cal = run_spec(spec, cfg, on_eval=progress, local_only=args.local_only, starts=args.starts)
         else:

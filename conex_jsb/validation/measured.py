@@ -18,7 +18,7 @@ from typing import Any, Mapping
 
 import numpy as np
 
-from ..config import LOAD_PRESETS, Config, ConfigError, load_config
+from ..config import DEFAULT_LOAD, LOAD_PRESETS, Config, ConfigError, load_config
 from ..runfile import AIRCRAFT_QUANTITIES, QUANTITIES, MeasuredRun, RunFileError, read_run
 from ..units import kt_to_fps
 
@@ -121,7 +121,7 @@ def declared_config(run: MeasuredRun, sidecar_path: Path | None = None,
                     overrides: Mapping[str, Any] | None = None) -> Config:
     """The configuration the sidecar declares: ``run.load`` selects the preset, every other table overrides it."""
     side = run.sidecar
-    load = side.get("run", {}).get("load", "conex-2k")
+    load = side.get("run", {}).get("load", DEFAULT_LOAD)
     where = sidecar_path or Path(run.path).with_suffix(".toml")
     if load not in LOAD_PRESETS:
         raise ConfigError(f"{where}: key 'run.load' = {load!r} is not a load preset; allowed: {', '.join(LOAD_PRESETS)}")

@@ -41,6 +41,7 @@ from ..effects.base import apply_sensors
 from ..load.model import (I_HOOK, N_OUTPUTS, N_STATES, OUTPUT_NAMES, STATE_TABLE, LoadForces, LoadInputs, LoadModel,
                           system_derivs, system_outputs)
 from ..sim.integrate import ALL_OUTPUTS, NO_STATES, OK, advance
+from ..sim.run import TUNNEL_WIND_DIR_E as _TUNNEL_WIND_DIR_E
 from .residuals import dominant_line, periodogram
 
 AXES = ("Fx", "Fy", "Fz", "L", "M", "N")
@@ -143,7 +144,6 @@ def _trajectory_jacobians(x_all, y_cmd, v, wind, hook_r, hook_v, lat, lengths, k
 
 
 _NO_GUARD = np.full(3, np.inf)   # the forced replay stops only on non-finite states
-_TUNNEL_WIND_DIR_E = np.array([-1.0, 0.0, 0.0])
 
 
 def forced_run(x0, dt, y_cmd_steps, v_steps, force_steps, hook_r0, lat, lengths, kp, outputs_out,

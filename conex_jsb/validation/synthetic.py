@@ -134,7 +134,7 @@ def periodic_side_wind(amplitude: float, omega_rad_s: float) -> Callable:
 
     def run(cfg, v_fps, duration_s, hook):
         from ..load.model import N_OUTPUTS, N_STATES, LoadModel
-        from ..sim.integrate import run_tunnel_chunk
+        from ..sim.integrate import guard_bounds, run_tunnel_chunk
         from ..sim.run import RunResult, initial_state
         model = LoadModel(cfg)
         dt = cfg.sim.dt_s
@@ -143,7 +143,7 @@ def periodic_side_wind(amplitude: float, omega_rad_s: float) -> Callable:
         y, vs = hook(t), np.full(n + 1, v_fps)
         st, out = np.zeros((n + 1, N_STATES)), np.zeros((n + 1, N_OUTPUTS))
         x = initial_state(model, v_fps)
-        guard = np.array([cfg.sim.max_distance_ft, cfg.sim.max_rate_radps, cfg.sim.max_speed_fps])
+        guard = guard_bounds(cfg.sim)
         k = 0
         while k < n:
             m = min(5, n - k)
