@@ -20,18 +20,7 @@ from conex_jsb.config import Config
 from conex_jsb.units import rad_to_deg
 
 
-def flight_models(cfg: Config, airspeeds_kt: Sequence[float], progress: Callable[[int, int], None] | None = None):
-    """The coupled linear model at each airspeed (trim with the load, then linearize: ~1-2 s each)."""
-    from conex_jsb.host.linearize import linearize_flight
-    out = []
-    for i, v in enumerate(airspeeds_kt):
-        out.append(linearize_flight(float(v), cfg))
-        if progress is not None:
-            progress(i + 1, len(airspeeds_kt))
-    return out
-
-
-def design_ach_flight(cfg: Config, airspeed_kt: float, settings=None, kind: str = "lagged-roll", model=None):
+def design_ach_flight(cfg: Config, airspeed_kt: float, settings=None, kind: str = "lagged-roll"):
     """Margins and closed-loop poles (conex_jsb.control.design.AchAnalysis) of ``settings`` (default: the flight
     schedule's gains at ``airspeed_kt``) on the coupled model; returns (analysis, coupled model)."""
     from conex_jsb.control.design import design_ach
@@ -40,20 +29,24 @@ def design_ach_flight(cfg: Config, airspeed_kt: float, settings=None, kind: str 
     if settings is None:
         sched = flight_schedule_settings(cfg)
         settings = sched.base.with_gains(*sched.schedule.gains_at(airspeed_kt))
-    lm = model if model is not None else linearize_flight(float(airspeed_kt), cfg)
+    lm = linearize_flight(float(airspeed_kt), cfg)
     a = design_ach(cfg, airspeed_kt, kind, settings=settings, linear=lm.design_sys)
     a.notes.append("plant: coupled aircraft + autopilot + load, y_cmd_ft -> " + settings.measurement)
     return a, lm
 
 
 def design_flight_schedule(cfg: Config, airspeeds_kt: Sequence[float] | None = None, kind: str = "lagged-roll",
-                           progress: Callable[[str, int, int], None] | None = None, models=None):
+                           progress: Callable[[str, int, int], None] | None = None):
     """(K, zeta, omega) of eq. (6) per airspeed on the coupled models (default breakpoints: the stored flight
     schedule's). Returns (GainSchedule, the coupled models)."""
     from conex_jsb.control.schedule import design_schedule, flight_schedule
+    from conex_jsb.host.linearize import linearize_flight
     speeds = list(airspeeds_kt) if airspeeds_kt is not None else flight_schedule(cfg).airspeeds_kt
-    if models is None:
-        models = flight_models(cfg, speeds, None if progress is None else lambda i, n: progress("linearize", i, n))
+    models = []
+    for i, v in enumerate(speeds):        # trim with the load, then linearize: ~1-2 s each
+        models.append(linearize_flight(float(v), cfg))
+        if progress is not None:
+            progress("linearize", i + 1, len(speeds))
     sched = design_schedule(cfg, kind, speeds, [m.design_sys for m in models], reachable_only=True,
                             progress=None if progress is None else lambda i, n: progress("design", i, n))
     return sched, models
@@ -80,12 +73,12 @@ def schedule_toml(schedule, kind: str = "lagged-roll") -> str:
             f"omega_rad_s = {fmt([e.omega_rad_s for e in d], 3)}\n")
 
 
-def root_locus_figure(settings, model, path, gains_ft_per_rad=None):
+def root_locus_figure(settings, model, path):
     """Root locus of eq. (6) over K (zeta, omega of ``settings``) on the coupled plant, written to ``path``."""
     plt = pyplot()
     from conex_jsb.control.design import ach_plant, root_locus
     plant = ach_plant(model.design_sys, settings.measurement)
-    gains = np.geomspace(0.5, 200.0, 120) if gains_ft_per_rad is None else np.asarray(gains_ft_per_rad)
+    gains = np.geomspace(0.5, 200.0, 120)
     rl = root_locus(settings, plant, gains)
     fig, ax = plt.subplots(figsize=(7.5, 5.5))
     sc = None
@@ -108,7 +101,7 @@ def root_locus_figure(settings, model, path, gains_ft_per_rad=None):
     return save_figure(fig, path)
 
 
-def bode_figure(settings, model, path, isolated_settings=None):
+def bode_figure(settings, model, path):
     """Bode plot of the loop L = C P at the model's airspeed, coupled plant beside the isolated load's."""
     plt = pyplot()
     from conex_jsb.control.design import ach_plant, loop_tf
@@ -116,8 +109,7 @@ def bode_figure(settings, model, path, isolated_settings=None):
     fig, (a1, a2) = plt.subplots(2, 1, figsize=(7.5, 6.0), sharex=True)
     curves = [("coupled aircraft + load", model.design_sys, settings, "tab:blue")]
     if model.isolated is not None:
-        curves.append(("isolated load (flight hook geometry)", model.isolated.sys, isolated_settings or settings,
-                       "tab:orange"))
+        curves.append(("isolated load (flight hook geometry)", model.isolated.sys, settings, "tab:orange"))
     for label, sys, s, color in curves:
         resp = np.asarray(loop_tf(s, ach_plant(sys, s.measurement))(1j * w)).reshape(-1)
         a1.semilogx(w, 20 * np.log10(np.abs(resp)), color=color, label=label)

@@ -235,8 +235,6 @@ def _print_row(r, i: int, n: int) -> None:
              else f"FAILED ({r.status}): {r.reason[:160]}"), file=sys.stderr, flush=True)
 
 
-
-
 def _passes(args, cfg, controllers) -> list:
     """The controller sets the sweep flies, in order: the ones asked for (``--both``: after the open loop), or,
     when none is asked for, the comparison open loop / ACH / ACH with cable-length control (``--open-loop``:
@@ -256,7 +254,7 @@ def _passes(args, cfg, controllers) -> list:
 
 def _run_sweep(args: argparse.Namespace) -> int:
     from ..cliutil import emit_json, say
-    from conex_jsb.host.sweep import _failed, _mode, failures, run_sweep, summary, write_report
+    from conex_jsb.host.sweep import _failed, _mode, failures, fly_one, summary, write_report
     from conex_jsb.outfile import check_output
     from conex_jsb.telemetry.cli import telemetry_session
 
@@ -300,16 +298,14 @@ def _run_sweep(args: argparse.Namespace) -> int:
                 continue
             for i, v in enumerate(speeds):
                 bar.update(task, description=f"{mode}: {v:5.1f} kt ({i + 1}/{len(speeds)})")
-
-                def progress(_i, _v, t, base=done):
-                    bar.update(task, completed=base + t)
                 meta = {"config": cfg.to_dict(), "load_name": cfg.load_name, "mode": f"sweep {mode}"}
                 suffix = f"_{v:g}kt" + ("" if not ctl else "_" + mode.replace(" + ", "+").replace(" ", "-").lower())
                 if v in no_trim:
                     r = _failed(v, mode, "no trim", no_trim[v])
                 else:
-                    r = run_sweep([v], args.duration, cfg, ctl, args.window, args.perturb_psi, args.n_sub, progress,
-                                  telemetry=lambda: telemetry_session(args, cfg, meta, suffix=suffix))[0]
+                    r = fly_one(float(v), args.duration, cfg, ctl, args.window, args.perturb_psi, args.n_sub,
+                                lambda t, base=done: bar.update(task, completed=base + t),
+                                telemetry=lambda: telemetry_session(args, cfg, meta, suffix=suffix))
                     if r.status == "no trim":
                         no_trim[v] = r.reason
                 results.append(r)

@@ -43,7 +43,7 @@ from conex_jsb.host.aircraft import HOOK_FORCE_NAMES
 from conex_jsb.host.properties import AIRFRAME_RAW, Fdm, HookForce
 from conex_jsb.load.equilibrium import equilibrium_under_hooks
 from conex_jsb.load.model import IX, STATE_NAMES, HookKinematics, LoadInputs, LoadModel, rk4_step_inplace
-from conex_jsb.units import IN_PER_FT
+from conex_jsb.units import IN_PER_FT, ft_to_in
 
 HOOK_LOCATION_RAW = ("fwd_x_in", "fwd_y_in", "fwd_z_in", "rear_x_in", "rear_y_in", "rear_z_in")
 RAW_NAMES = AIRFRAME_RAW + HOOK_LOCATION_RAW   # what a step reads: the airframe, then the hooks' locations
@@ -219,10 +219,10 @@ class SlungLoad:
         self.x = self.equilibrium_state() if x0 is None else x0
         self.y_cmd_ft = 0.0
         self.time_s = 0.0
-        self.airspeed_fps = self._hook_airspeed_fps(hs)
+        self.airspeed_fps = self.hook_airspeed_fps(hs)
         self.last_hook_force_e_lb = self.outputs().hook_force_e_lb
         self.locked_hook_force_e_lb[:] = self.last_hook_force_e_lb
-        self._write_slow(self.last_hook_force_e_lb)
+        self.write_hook_forces(self.last_hook_force_e_lb, 0.0 if lock_airframe else self.x[IX["y_hook_fwd_ft"]])
         self._buffers = _new_buffers(
             self.model.params, self._x, self._length_ft, self._raw, self._T_ne, self._r0_ecef, self._y0_in,
             self.lock_airframe, self.locked_hook_force_e_lb, self._wind_e_fps, self._r_hook,
@@ -312,7 +312,7 @@ class SlungLoad:
                      -(loc[2] - cg[2]) / IN_PER_FT]
         return st
 
-    def _hook_airspeed_fps(self, hs: HookState) -> float:
+    def hook_airspeed_fps(self, hs: HookState) -> float:
         """The free-stream airspeed at the hooks (what the tunnel's airspeed is to the isolated load)."""
         return float(np.linalg.norm(hs.v_e_fps.mean(axis=0) - self.wind_e_fps))
 
@@ -337,12 +337,13 @@ class SlungLoad:
             self.x[vel] = dcm_l_to_e(*self.x[att]).T @ v_e
 
     # --- stepping -------------------------------------------------------------------------------------
-    def _write_slow(self, F_e: np.ndarray) -> None:
+    def write_hook_forces(self, F_e_lb: np.ndarray, y_hook_fwd_ft: float) -> None:
+        """Write the hook forces (2, 3) given in E (lb) and the forward hook's lateral offset (ft) into JSBSim
+        by property name (outside the coupled step's bound nodes)."""
         R_eb = self.fdm.airframe_state().R_eb
-        for h, F in zip(self.hooks, F_e):
+        for h, F in zip(self.hooks, F_e_lb):
             h.set_force_b_lb(R_eb.T @ F)
-        self.hooks[0].set_location_y_in(self._y0_in + (0.0 if self.lock_airframe else
-                                                       IN_PER_FT * self.x[IX["y_hook_fwd_ft"]]))
+        self.hooks[0].set_location_y_in(self._y0_in + ft_to_in(y_hook_fwd_ft))
 
     def step(self, y_cmd_ft: float | None = None) -> np.ndarray:
         """Advance the load over the coming JSBSim step and write the hook forces; call before ``fdm.run()``.

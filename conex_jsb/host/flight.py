@@ -6,8 +6,6 @@ import math
 from dataclasses import dataclass
 from pathlib import Path
 
-import numpy as np
-
 from conex_jsb.control.params import ControllerParameters
 from conex_jsb.host.aircraft import AIRCRAFT_NAME, HOOK_FORCE_NAMES
 from conex_jsb.host.properties import PROPERTIES, TRIM_CONTROLS, Fdm
@@ -30,12 +28,11 @@ def engage_autopilot(fdm: Fdm, result: TrimResult, altitude_ft: float) -> None:
     fdm.set("ap_engage", 1.0)
 
 
-def trimmed_fdm(airspeed_kt: float, altitude_ft: float = 1000.0, heading_deg: float = 0.0,
-                hook_force_e_lb: np.ndarray | None = None, autopilot: bool = True,
+def trimmed_fdm(airspeed_kt: float, altitude_ft: float = 1000.0, heading_deg: float = 0.0, autopilot: bool = True,
                 dt_s: float = 1.0 / 120.0) -> tuple[Fdm, TrimResult]:
-    """A CH-47 host trimmed in level flight (optionally with a constant hook force), autopilot engaged."""
+    """A CH-47 host trimmed in level flight without the load, autopilot engaged."""
     fdm = Fdm.load(dt_s=dt_s)
-    res = trim(fdm, airspeed_kt, 0.0, heading_deg, altitude_ft, hook_force_e_lb)
+    res = trim(fdm, airspeed_kt, 0.0, heading_deg, altitude_ft)
     if autopilot:
         engage_autopilot(fdm, res, altitude_ft)
     return fdm, res

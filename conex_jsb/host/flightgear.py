@@ -9,7 +9,7 @@ FLIGHTGEAR_DEFAULT = "127.0.0.1:5550"   # FlightGear's --native-fdm=socket,in,RA
 FLIGHTGEAR_RATE_HZ = 60.0
 
 
-def flightgear_directive(host_port: str, rate_hz: float = FLIGHTGEAR_RATE_HZ) -> str:
+def flightgear_directive(host_port: str) -> str:
     """A JSBSim output directive for its native FlightGear output (FGOutputFG, the FGNetFDM packet over UDP)
     to ``HOST:PORT``; FlightGear receives it with ``--fdm=null --native-fdm=socket,in,RATE,,PORT,udp``."""
     from conex_jsb.config import ConfigError
@@ -18,14 +18,14 @@ def flightgear_directive(host_port: str, rate_hz: float = FLIGHTGEAR_RATE_HZ) ->
         raise ConfigError(f"--flightgear {host_port!r}: expected HOST:PORT with a port 1..65535, "
                           f"e.g. {FLIGHTGEAR_DEFAULT}")
     return (f'<?xml version="1.0"?>\n<output name="{host}" type="FLIGHTGEAR" protocol="UDP" port="{int(port)}"'
-            f' rate="{rate_hz:g}"/>\n')
+            f' rate="{FLIGHTGEAR_RATE_HZ:g}"/>\n')
 
 
-def add_flightgear_output(fdm, host_port: str, rate_hz: float = FLIGHTGEAR_RATE_HZ) -> None:
+def add_flightgear_output(fdm, host_port: str) -> None:
     """Stream the flight to FlightGear at ``HOST:PORT`` (:func:`flightgear_directive`). JSBSim reads the
     directive file at once; its next ``run_ic`` opens the socket (so call this before the trim)."""
     import tempfile
-    text = flightgear_directive(host_port, rate_hz)
+    text = flightgear_directive(host_port)
     with tempfile.TemporaryDirectory() as tmp:
         path = Path(tmp) / "flightgear_output.xml"
         path.write_text(text, encoding="utf-8")

@@ -53,14 +53,13 @@ class TrimmedSetup:
     settings: dict[str, tuple[float, str]]
 
 
-def trimmed_setup(airspeed_kt: float = SCRIPT_AIRSPEED_KT, altitude_ft: float = SCRIPT_ALTITUDE_FT,
-                  heading_deg: float = SCRIPT_HEADING_DEG) -> TrimmedSetup:
+def trimmed_setup() -> TrimmedSetup:
     """Trim the CH-47 (no load) as the library does, engage its autopilot, and read back what was set."""
     from conex_jsb.host.flight import trimmed_fdm
     from conex_jsb.host.properties import PROPERTIES
     from conex_jsb.units import rad_to_deg
 
-    fdm, _ = trimmed_fdm(airspeed_kt, altitude_ft, heading_deg, dt_s=SCRIPT_DT_S)
+    fdm, _ = trimmed_fdm(SCRIPT_AIRSPEED_KT, SCRIPT_ALTITUDE_FT, SCRIPT_HEADING_DEG, dt_s=SCRIPT_DT_S)
     d = rad_to_deg
     ic = {"ubody": (fdm.get("ic_u_b_fps"), "FT/SEC"), "vbody": (fdm.get("ic_v_b_fps"), "FT/SEC"),
           "wbody": (fdm.get("ic_w_b_fps"), "FT/SEC"),
@@ -131,14 +130,13 @@ def generate_script(setup: TrimmedSetup) -> str:
 """
 
 
-def write(init_path: Path = INIT_PATH, script_path: Path = SCRIPT_PATH,
-          setup: TrimmedSetup | None = None) -> list[Path]:
+def write() -> list[Path]:
     """Trim and write the initialization file and the script (read the aircraft files as they are now)."""
-    setup = setup or trimmed_setup()
-    script_path.parent.mkdir(parents=True, exist_ok=True)
-    init_path.write_text(generate_initfile(setup), encoding="utf-8")
-    script_path.write_text(generate_script(setup), encoding="utf-8")
-    return [init_path, script_path]
+    setup = trimmed_setup()
+    SCRIPT_PATH.parent.mkdir(parents=True, exist_ok=True)
+    INIT_PATH.write_text(generate_initfile(setup), encoding="utf-8")
+    SCRIPT_PATH.write_text(generate_script(setup), encoding="utf-8")
+    return [INIT_PATH, SCRIPT_PATH]
 
 
 if __name__ == "__main__":  # pragma: no cover

@@ -32,9 +32,9 @@ import control
 import numpy as np
 
 from conex_jsb.load.linearize import INPUTS, OUTPUTS as LOAD_OUTPUTS, OUTPUT_INDEX, REL_STEP
-from conex_jsb.load.model import (N_OUTPUTS, N_STATES, STATE_TABLE, LoadForces, LoadInputs, active_states, system_derivs,
-                                  system_outputs)
-from conex_jsb.units import ft_to_in, rad_to_deg
+from conex_jsb.load.model import (IX, N_OUTPUTS, N_STATES, STATE_TABLE, LoadForces, LoadInputs, active_states,
+                                  system_derivs, system_outputs)
+from conex_jsb.units import rad_to_deg
 
 AC_STATES = ("ac_x_ft", "ac_y_ft", "ac_z_ft", "ac_u_fps", "ac_v_fps", "ac_w_fps", "ac_p_radps", "ac_q_radps",
              "ac_r_radps", "ac_phi_rad", "ac_theta_rad", "ac_psi_rad")
@@ -96,7 +96,7 @@ class CoupledLinearModel:
         ti = np.linalg.inv(t)
         a2, b2, c2 = t @ a @ ti, t @ b, c @ ti
         drop = [names.index("ac_x_ft"), names.index("ac_y_ft")]
-        scale = np.max(np.abs(a2)) 
+        scale = np.max(np.abs(a2))
         if np.max(np.abs(a2[:, drop])) > 1e-6 * scale:
             raise RuntimeError(f"{self.name}: the dynamics depend on the absolute position "
                                f"(largest term {np.max(np.abs(a2[:, drop])):.3g}); cannot drop it")
@@ -146,7 +146,6 @@ class _Evaluator:
         self.h0_ft = f.get("h_sl_ft")
         self.ac0 = self.read_aircraft()
         self.x_load0 = load.x.copy()
-        self.y0_in = load.hooks[0].location_struct_in()[1] - ft_to_in(self.x_load0[-1])
         self.F_trim_e = load.last_hook_force_e_lb.copy()
         self.setpoints0 = {p[3]: f.get(p[3]) for p in AUTOPILOT_PIDS}
         ap = host_section()["autopilot"]
@@ -166,10 +165,8 @@ class _Evaluator:
         f.set("ic_lat_geod_deg", lat_deg)
         f.set("ic_lon_deg", lon_deg)
         f.set("ic_h_sl_ft", self.h0_ft - (ac[2] - self.ac0[2]))
-        for name, val in zip(("ic_phi_rad", "ic_theta_rad", "ic_psi_rad"), ac[9:12]):
-            f.set(name, val)
-        for name, val in zip(("ic_u_b_fps", "ic_v_b_fps", "ic_w_b_fps", "ic_p_b_radps", "ic_q_b_radps",
-                              "ic_r_b_radps"), ac[3:9]):
+        for name, val in zip(("ic_phi_rad", "ic_theta_rad", "ic_psi_rad", "ic_u_b_fps", "ic_v_b_fps", "ic_w_b_fps",
+                              "ic_p_b_radps", "ic_q_b_radps", "ic_r_b_radps"), (*ac[9:12], *ac[3:9])):
             f.set(name, val)
 
     def _position_scale(self) -> np.ndarray:
@@ -196,24 +193,12 @@ class _Evaluator:
         f, load = self.fdm, self.load
         ac_set = self.set_aircraft(ac)
         hs = load.hook_state()
-        wind = np.asarray(load.wind_e_fps, float)
-        airspeed = float(np.linalg.norm(hs.v_e_fps.mean(axis=0) - wind))
-        xd = np.zeros(N_STATES)
-        t4, f23 = np.zeros(4), np.zeros((2, 3))
-        length = np.asarray(load.length_ft, float)
-        kp = load.model.params
-        r0 = np.ascontiguousarray(hs.r_e_ft)
-        v0 = np.ascontiguousarray(hs.v_e_fps)
-        lat = np.ascontiguousarray(hs.lat_axis_e)
-        u = LoadInputs(float(y_cmd_ft), airspeed, wind, r0, v0, lat, length)
-        system_derivs(x_load, 0.0, u, kp, xd, LoadForces(t4, f23))
-        out = np.zeros(N_OUTPUTS)
-        system_outputs(x_load, u, kp, out)
-        F_e = self.F_trim_e if self.lock else f23
-        R_eb = f.airframe_state().R_eb
-        for h, F in zip(load.hooks, F_e):
-            h.set_force_b_lb(R_eb.T @ F)
-        load.hooks[0].set_location_y_in(self.y0_in + (0.0 if self.lock else ft_to_in(x_load[-1])))
+        u = LoadInputs(float(y_cmd_ft), load.hook_airspeed_fps(hs), load.wind_e_fps, hs.r_e_ft, hs.v_e_fps,
+                       hs.lat_axis_e, load.length_ft)
+        xd, f23, out = np.zeros(N_STATES), np.zeros((2, 3)), np.zeros(N_OUTPUTS)
+        system_derivs(x_load, 0.0, u, load.model.params, xd, LoadForces(np.zeros(4), f23))
+        system_outputs(x_load, u, load.model.params, out)
+        load.write_hook_forces(self.F_trim_e if self.lock else f23, 0.0 if self.lock else x_load[IX["y_hook_fwd_ft"]])
         f.run_ic()
         f.run_ic()      # run_ic evaluates the systems before the auxiliary values of the new state: twice
         a = f.airframe_state()
@@ -234,8 +219,7 @@ def _rows(ev: _Evaluator, ac_dot, xd, out, errors) -> tuple[np.ndarray, np.ndarr
     return xdot, out[OUTPUT_INDEX]
 
 
-def linearize_coupled(fdm, load, airspeed_kt: float, lock_airframe: bool = False,
-                      rel_step: float = REL_STEP, ac_rel_step: float = AC_REL_STEP) -> CoupledLinearModel:
+def linearize_coupled(fdm, load, airspeed_kt: float, lock_airframe: bool = False) -> CoupledLinearModel:
     """The coupled linear model about the present (trimmed) state of ``fdm`` with ``load`` attached
     (conex_jsb.host.flight.fly_with_load). JSBSim is left initialised at that state again afterwards."""
     import time
@@ -263,7 +247,7 @@ def linearize_coupled(fdm, load, airspeed_kt: float, lock_airframe: bool = False
     # aircraft columns (divided by the step JSBSim actually took: read back)
     notes: list[str] = []
     for j in range(n_ac):
-        h = ac_rel_step * AC_SCALES[j]
+        h = AC_REL_STEP * AC_SCALES[j]
         ap_, am_ = ac0.copy(), ac0.copy()
         ap_[j] += h
         am_[j] -= h
@@ -291,7 +275,7 @@ def linearize_coupled(fdm, load, airspeed_kt: float, lock_airframe: bool = False
             raise RuntimeError(f"autopilot PID '{pid_prop}' did not respond to its set-point '{sp_name}'")
         A[:n_ac, n_ac + k] = df[:n_ac] / dpid[0]
     # load columns
-    steps = rel_step * np.array([STATE_TABLE[i].scale for i in keep])
+    steps = REL_STEP * np.array([STATE_TABLE[i].scale for i in keep])
     for c, i in enumerate(keep):
         xp, xm = xl0.copy(), xl0.copy()
         xp[i] += steps[c]
@@ -299,8 +283,8 @@ def linearize_coupled(fdm, load, airspeed_kt: float, lock_airframe: bool = False
         df, dy, ds = central(lambda: ev(ac0, xp, u0), lambda: ev(ac0, xm, u0))
         A[:, n_ac + n_ap + c] = df / steps[c]
         C[:, n_ac + n_ap + c] = np.concatenate([dy, ds]) / steps[c]
-    df, dy, ds = central(lambda: ev(ac0, xl0, u0 + rel_step), lambda: ev(ac0, xl0, u0 - rel_step))
-    B[:, 0], D[:, 0] = df / rel_step, np.concatenate([dy, ds]) / rel_step
+    df, dy, ds = central(lambda: ev(ac0, xl0, u0 + REL_STEP), lambda: ev(ac0, xl0, u0 - REL_STEP))
+    B[:, 0], D[:, 0] = df / REL_STEP, np.concatenate([dy, ds]) / REL_STEP
     C[len(LOAD_OUTPUTS):, :] = 0.0
     C[len(LOAD_OUTPUTS):, :n_ac] = np.eye(n_ac)      # the aircraft outputs are its states
     D[len(LOAD_OUTPUTS):, 0] = 0.0
@@ -381,10 +365,10 @@ def coupled_modes(lm: CoupledLinearModel) -> list[CoupledMode]:
     return out
 
 
-def linearize_flight(airspeed_kt: float, cfg=None, lock_airframe: bool = False, **fly_kw) -> CoupledLinearModel:
+def linearize_flight(airspeed_kt: float, cfg=None, lock_airframe: bool = False) -> CoupledLinearModel:
     """Trim the host with the load at ``airspeed_kt`` (conex_jsb.host.flight.fly_with_load), then linearize."""
     from conex_jsb.config import load_config
     from conex_jsb.host.flight import fly_with_load
     cfg = cfg or load_config("conex-2k")
-    fdm, _res, load = fly_with_load(airspeed_kt, cfg, **fly_kw)
+    fdm, _res, load = fly_with_load(airspeed_kt, cfg)
     return linearize_coupled(fdm, load, airspeed_kt, lock_airframe)

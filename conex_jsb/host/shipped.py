@@ -40,16 +40,12 @@ def shipped_cg_struct_in(aircraft: str) -> tuple[float, float, float]:
     return tuple(scale * float(loc.find(k).text) for k in ("x", "y", "z"))
 
 
-def default_hooks_struct_in(aircraft: str, separation_in: float = 160.0, below_cg_in: float = 60.0
-                            ) -> dict[str, tuple[float, float, float]]:
-    """Two hooks on the centre line, ``separation_in`` apart about the c.g. station, ``below_cg_in`` below it
-    (a CH-47's hooks are 160 in apart, MODEL.md): a demonstration rig, not a real installation."""
+def default_hooks_struct_in(aircraft: str) -> dict[str, tuple[float, float, float]]:
+    """Two hooks on the centre line, 160 in apart about the c.g. station (a CH-47's, MODEL.md), 60 in below it,
+    named as the project's CH-47 names them: a demonstration rig, not a real installation."""
     x, y, z = shipped_cg_struct_in(aircraft)
-    fwd, aft = DEFAULT_HOOK_NAMES
-    return {fwd: (x - separation_in / 2.0, 0.0, z - below_cg_in), aft: (x + separation_in / 2.0, 0.0, z - below_cg_in)}
-
-
-DEFAULT_HOOK_NAMES = HOOK_FORCE_NAMES     # the names the project's CH-47 uses
+    fwd, aft = HOOK_FORCE_NAMES
+    return {fwd: (x - 160.0 / 2.0, 0.0, z - 60.0), aft: (x + 160.0 / 2.0, 0.0, z - 60.0)}
 
 
 def _force(name: str, xyz_in) -> ET.Element:
@@ -90,20 +86,12 @@ def write_wrapper(aircraft: str, work_dir: Path | str, hooks_struct_in: dict[str
     return dst_dir
 
 
-def with_hooks(aircraft: str, work_dir: Path | str, hooks_struct_in: dict | None = None,
-               dt_s: float = 1.0 / 120.0) -> Fdm:
-    """Load the shipped ``aircraft`` with cargo hooks (default :func:`default_hooks_struct_in`)."""
-    hooks = hooks_struct_in or default_hooks_struct_in(aircraft)
-    write_wrapper(aircraft, work_dir, hooks)
+def with_hooks(aircraft: str, work_dir: Path | str) -> Fdm:
+    """Load the shipped ``aircraft`` with the cargo hooks of :func:`default_hooks_struct_in`."""
+    write_wrapper(aircraft, work_dir, default_hooks_struct_in(aircraft))
     root = package_root()
-    return Fdm.load(aircraft, aircraft_path=Path(work_dir) / "aircraft", dt_s=dt_s, root_dir=root,
+    return Fdm.load(aircraft, aircraft_path=Path(work_dir) / "aircraft", root_dir=root,
                     engine_path=root / "engine", systems_path=root / "systems")
-
-
-def declared_forces(xml_path: Path) -> list[str]:
-    """The names of the ``<external_reactions>`` forces an aircraft file declares."""
-    root = ET.parse(xml_path).getroot()
-    return [f.get("name") for f in root.findall("external_reactions/force")]
 
 
 def _first_dir(*candidates: Path) -> Path:
@@ -123,7 +111,7 @@ def check_folder(aircraft_dir: Path | str, aircraft: str, hooks: tuple[str, str]
     if len(hooks) != 2 or len(set(hooks)) != 2:
         raise ConfigError(f"--hooks {','.join(hooks)}: need two different force names FWD,REAR")
     try:
-        forces = declared_forces(xml)
+        forces = [f.get("name") for f in ET.parse(xml).getroot().findall("external_reactions/force")]
     except ET.ParseError as err:
         raise ConfigError(f"--aircraft {aircraft}: {xml} is not valid XML: {err}") from None
     missing = [h for h in hooks if h not in forces]
@@ -182,4 +170,4 @@ def trimmed_with_load(aircraft: str, work_dir: Path, airspeed_kt: float, altitud
     """The shipped fixed-wing ``aircraft`` with the default hooks, trimmed with the load (:func:`trim_with_load`).
     Returns (fdm, SlungLoad)."""
     fdm = with_hooks(aircraft, work_dir)
-    return fdm, trim_with_load(fdm, DEFAULT_HOOK_NAMES, airspeed_kt, altitude_ft, cfg, flaps_norm, iterations)
+    return fdm, trim_with_load(fdm, HOOK_FORCE_NAMES, airspeed_kt, altitude_ft, cfg, flaps_norm, iterations)

@@ -183,11 +183,11 @@ def _check(airspeed_kt: float, duration_s: float) -> None:
 def fly_one(airspeed_kt: float, duration_s: float, cfg: Config, controllers=None, window_s: float | None = None,
             perturb_psi_deg: float = 2.0, n_sub: int = 1,
             progress: Callable[[float], None] | None = None, telemetry=None) -> SpeedResult:
-    """One trimmed coupled flight at ``airspeed_kt``. Rows at 20 Hz go to ``telemetry``'s ``write`` if given
-    (paced when the Feeder is, as with ``--realtime``): a Feeder, or a function returning the context manager
-    of one (opened only once the trim succeeded, so a speed that cannot trim leaves no log). A trim that does
-    not converge or a flight that diverges gives a failed row (``status`` "no trim" / "diverged" with the
-    ``reason``), not numbers."""
+    """One trimmed coupled flight at ``airspeed_kt``; ``progress(simulated_s)`` about once a simulated second.
+    Rows at 20 Hz go to ``telemetry``'s ``write`` if given (paced when the Feeder is, as with ``--realtime``): a
+    Feeder, or a function returning the context manager of one (opened only once the trim succeeded, so a speed
+    that cannot trim leaves no log). A trim that does not converge or a flight that diverges gives a failed row
+    (``status`` "no trim" / "diverged" with the ``reason``), not numbers."""
     from conex_jsb.host.flight import FlightLoop, fly_with_load, telemetry_sample
 
     _check(airspeed_kt, duration_s)
@@ -311,17 +311,6 @@ def slack_speed_kt(results: Sequence[SpeedResult]) -> float | None:
     """The rear-cable slack speed: the first sweep speed at which a rear cable goes slack; ``None`` if none."""
     b = slack_bracket_kt(results)
     return None if b is None else b[1]
-
-
-def run_sweep(speeds_kt: Sequence[float], duration_s: float, cfg: Config, controllers=None,
-              window_s: float | None = None, perturb_psi_deg: float = 2.0, n_sub: int = 1,
-              progress: Callable[[int, float, float], None] | None = None, telemetry=None) -> list[SpeedResult]:
-    """``progress(index, airspeed_kt, simulated_s_at_this_speed)`` is called about once a simulated second."""
-    out = []
-    for i, v in enumerate(speeds_kt):
-        cb = (lambda t, i=i, v=v: progress(i, v, t)) if progress else None
-        out.append(fly_one(float(v), duration_s, cfg, controllers, window_s, perturb_psi_deg, n_sub, cb, telemetry))
-    return out
 
 
 def by_mode(results: Sequence[SpeedResult]) -> dict[str, list[SpeedResult]]:

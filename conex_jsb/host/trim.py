@@ -77,7 +77,7 @@ def set_flight_condition(fdm: Fdm, airspeed_kt: float, gamma_deg: float, heading
 
 def trim(fdm: Fdm, airspeed_kt: float, gamma_deg: float = 0.0, heading_deg: float = 0.0,
          altitude_ft: float = 1000.0, hook_force_e_lb: np.ndarray | None = None,
-         hooks: tuple[str, str] = HOOK_FORCE_NAMES, tol_g: float = 1e-5) -> TrimResult:
+         hooks: tuple[str, str] = HOOK_FORCE_NAMES) -> TrimResult:
     """Trim ``fdm`` (the CH-47 host) and leave it initialised at the trimmed state."""
     _check("airspeed_kt", airspeed_kt, *AIRSPEED_RANGE_KT, "kt")
     _check("gamma_deg", gamma_deg, *GAMMA_RANGE_DEG, "deg")
@@ -111,7 +111,7 @@ def trim(fdm: Fdm, airspeed_kt: float, gamma_deg: float = 0.0, heading_deg: floa
     sol = least_squares(apply, x0, bounds=(lo, hi), xtol=1e-12, ftol=1e-14, gtol=1e-14, x_scale=1.0,
                         diff_step=1e-6, max_nfev=200)
     res = apply(sol.x)
-    ok = bool(np.max(np.abs(res[:3])) < max(tol_g, 1e-3) and np.max(np.abs(res[3:])) < 1e-3)
+    ok = bool(np.max(np.abs(res[:3])) < 1e-3 and np.max(np.abs(res[3:])) < 1e-3)    # g, rad/s^2
     if not ok:
         names = (*TRIM_CONTROLS, "theta_deg", "phi_deg")
         limits = [f"{n} = {x:g} (limit {b:g})" for n, x, lo_b, hi_b in zip(names, sol.x, lo, hi)
