@@ -6,12 +6,9 @@ its provenance (paper/public/estimate) is the comment beside that key. Run::
 
     python -m conex_jsb.host.aircraft          # rewrites aircraft/ch47/ (and scripts/, conex_jsb.host.jsbsim_script)
 
-The test suite checks that the committed XML equals what this module generates.
-
-The rotor model (see docs/host.md) is a quasi-static blade-element/momentum model written as JSBSim
+The rotor model (docs/host.md) is a quasi-static blade-element/momentum model written as JSBSim
 ``<function>``s in the ``<aerodynamics>`` section; each rotor's body-axis force components act at its
-hub through ``<external_reactions>`` forces, so JSBSim itself computes the moments r x F. JSBSim's
-FGRotor was tried first; docs/host.md records why it was not kept.
+hub through ``<external_reactions>`` forces, so JSBSim itself computes the moments r x F.
 """
 
 from __future__ import annotations
@@ -27,8 +24,7 @@ from conex_jsb.units import DEG_PER_RAD, RAD_PER_DEG, deg_to_rad, ft_to_in, in_t
 
 AIRCRAFT_NAME = "ch47"
 PROJECT_ROOT = Path(__file__).resolve().parents[2]
-AIRCRAFT_DIR = PROJECT_ROOT / "aircraft"
-XML_PATH = AIRCRAFT_DIR / AIRCRAFT_NAME / f"{AIRCRAFT_NAME}.xml"
+XML_PATH = PROJECT_ROOT / "aircraft" / AIRCRAFT_NAME / f"{AIRCRAFT_NAME}.xml"
 
 # Names of the external forces the hooks use (the coupling looks them up by these names).
 HOOK_FORCE_NAMES = ("hook_fwd", "hook_aft")
@@ -43,10 +39,10 @@ PAPER_TITLE = ("Examination of dynamic characteristics of a CONEX container in d
                "simulation and wind tunnel test")
 
 
-def fileheader(description: str, *notes: str, indent: str = "  ") -> str:
+def fileheader(description: str, *notes: str) -> str:
     """A JSBSim ``<fileheader>``: author, creation date, version, license, description, notes, the paper."""
-    i2 = indent + "  "
-    lines = [f"{indent}<fileheader>", f"{i2}<author>conex-jsb</author>",
+    i2 = "    "
+    lines = ["  <fileheader>", f"{i2}<author>conex-jsb</author>",
              f"{i2}<filecreationdate>{FILE_CREATION_DATE}</filecreationdate>",
              f"{i2}<version>conex-jsb {__version__}</version>",
              f"{i2}<license>", f"{i2}  <licenseName>{LICENSE_NAME}</licenseName>",
@@ -54,7 +50,7 @@ def fileheader(description: str, *notes: str, indent: str = "  ") -> str:
              f"{i2}<description>{description}</description>",
              *(f"{i2}<note>{n}</note>" for n in notes),
              f'{i2}<reference refID="paper" author="see paper.txt" title="{PAPER_TITLE}" date="n/a"/>',
-             f"{indent}</fileheader>"]
+             "  </fileheader>"]
     return "\n".join(lines) + "\n"
 
 

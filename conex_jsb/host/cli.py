@@ -12,13 +12,19 @@ DEFAULT_RANGE_KT = (0.0, MAX_AIRSPEED_KT, 10.0)   # the default sweep (README's 
 DEFAULT_DURATION_S = 150.0  # per speed: the LCO takes 60-100 s to grow from the perturbation
 
 
-def _config_args(p: argparse.ArgumentParser) -> None:
-    from ..cliutil import add_config_args
+def _common_args(p: argparse.ArgumentParser, func) -> None:
+    """The options ``fly`` and ``sweep`` share (config, controllers, sub-steps, JSON, telemetry); ``func`` handles
+    the parsed arguments. With ``sweep``, --mcap FILE writes FILE_<speed>kt[_<mode>].mcap per speed."""
+    from ..cliutil import add_config_args, add_json_arg
     from conex_jsb.control.cli import add_controller_args
+    from conex_jsb.telemetry.cli import add_telemetry_args
     add_config_args(p)
     add_controller_args(p, flight=True)
     p.add_argument("--n-sub", type=int, default=1,
                    help="load RK4 sub-steps per JSBSim step (default 1: within 0.013 %% of 2 sub-steps on the default load, bench/bench_host.py)")
+    add_json_arg(p)
+    add_telemetry_args(p)
+    p.set_defaults(func=func)
 
 
 def _setup(args):
@@ -64,14 +70,12 @@ def _check_duration(duration_s: float) -> None:
 
 
 def fly(airspeed_kt: float, duration_s: float, out: Path, cfg=None, controllers=None, n_sub: int = 1,
-        perturb: dict[str, float] | None = None, telemetry=None, loop=None, aircraft=None,
-        flightgear: str | None = None) -> Path:
+        perturb: dict[str, float] | None = None, telemetry=None, loop=None) -> Path:
     """Fly the CH-47 host trimmed at ``airspeed_kt`` with the load attached (``prepare_flight``, or the
     prepared ``loop``) for ``duration_s``; write the measured run ``out`` (CSV at 20 Hz, MODEL.md's columns in
     the telemetry's names plus the aircraft's ``ac_*``, ``lat_deg``, ``lon_deg``, ``alt_ft``, the cable lengths
     ``L1_ft``..``L4_ft`` and the controllers' signals) and its sidecar through ``runfile.write_run``, and each
-    row to ``telemetry`` (a telemetry Feeder) when given; ``aircraft``, ``flightgear`` as in
-    :func:`prepare_flight`. Returns ``out``. A flight that diverges still writes
+    row to ``telemetry`` (a telemetry Feeder) when given. Returns ``out``. A flight that diverges still writes
     what it recorded (sidecar ``run.status = "diverged"``) and raises :class:`FlightDiverged`."""
     from conex_jsb import __version__
     from conex_jsb.host.flight import telemetry_sample
@@ -81,7 +85,7 @@ def fly(airspeed_kt: float, duration_s: float, out: Path, cfg=None, controllers=
     _check_duration(duration_s)
     out = check_output(out)
     if loop is None:
-        loop = prepare_flight(airspeed_kt, cfg, controllers, n_sub, perturb, aircraft, flightgear)
+        loop = prepare_flight(airspeed_kt, cfg, controllers, n_sub, perturb)
     fdm, sl, cfg = loop.fdm, loop.load, loop.cfg
     n = int(round(duration_s / fdm.dt_s))
     every = max(1, int(round(1.0 / FLY_RATE_HZ / fdm.dt_s)))
@@ -203,12 +207,7 @@ def add_fly_parser(subparsers) -> argparse.ArgumentParser:
                    help=f"stream the aircraft to FlightGear (JSBSim's native FlightGear output, UDP, "
                         f"{FLIGHTGEAR_RATE_HZ:g} Hz of simulated time; default {FLIGHTGEAR_DEFAULT}); run FlightGear "
                         f"with --fdm=null --native-fdm=socket,in,{FLIGHTGEAR_RATE_HZ:g},,PORT,udp")
-    _config_args(p)
-    from ..cliutil import add_json_arg
-    from conex_jsb.telemetry.cli import add_telemetry_args
-    add_json_arg(p)
-    add_telemetry_args(p)
-    p.set_defaults(func=_run_fly)
+    _common_args(p, _run_fly)
     return p
 
 
@@ -382,10 +381,5 @@ def add_sweep_parser(subparsers) -> argparse.ArgumentParser:
     p.add_argument("--out", type=Path, default=Path("sweep.json"),
                    help="report JSON; the CSV table and PNG plots are written beside it (same stem)")
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
-    _config_args(p)
-    from ..cliutil import add_json_arg
-    from conex_jsb.telemetry.cli import add_telemetry_args
-    add_json_arg(p)
-    add_telemetry_args(p)  # --mcap FILE writes FILE_<speed>kt[_<mode>].mcap per speed
-    p.set_defaults(func=_run_sweep)
+    _common_args(p, _run_sweep)
     return p

@@ -10,22 +10,17 @@ Usage::
         load.step()                              # advance the load over the coming JSBSim step, write hook forces
         fdm.run()
 
-Each :meth:`SlungLoad.step`: read the airframe state, compute each hook's position and velocity in the
-inertial frame E (local NED at attach time), advance the load over one JSBSim step with ``n_sub``
-RK4 sub-steps (hooks moving at their velocity), then write each hook's force, averaged over the step
-(trapezoidal over the sub-steps, so the impulse matches the load's) and rotated into body axes, into
-JSBSim. The forward hook's lateral displacement (the load model's ACH actuator state) moves the JSBSim
-force's ``location-y-in``.
+Each :meth:`SlungLoad.step` is one numba call on named buffers (:class:`CoupledBuffers`): the airframe state
+(read through JSBSim property nodes bound and checked at attach), each hook's position and velocity in the
+inertial frame E (local NED at attach time), ``n_sub`` RK4 sub-steps of the load over the JSBSim step (hooks
+moving at their velocity), then each hook's force in body axes written into JSBSim: the RK4-weighted mean of
+the stage forces, (k1 + 2 k2 + 2 k3 + k4) / 6 per sub-step, exactly the impulse the integrator gave the load,
+so the momentum the hooks exchange balances to round-off. The forward hook's lateral displacement (the load
+model's ACH actuator state) moves the force's ``location-y-in``.
 
-The step-averaged force is the RK4-weighted mean of the hook forces at the RK4 stages, (k1 + 2 k2 + 2 k3 +
-k4) / 6 per sub-step: exactly the impulse the integrator gave the load, so the momentum the hooks exchange
-balances to round-off. The whole step (frames, hook kinematics, sub-steps of the load's one RK4 step,
-body-axis forces) is one numba call on named buffers (:class:`CoupledBuffers`); the airframe is read and
-the hooks written through JSBSim property nodes bound (and checked to exist) at attach time.
-
-``lock_airframe=True`` holds the airframe to its trimmed flight: JSBSim receives the constant hook forces
-of the load's equilibrium at attach time instead of the swinging load's (one-way coupling). This is the
-"locked airframe" of the regression against the isolated tunnel load.
+``lock_airframe=True`` holds the airframe to its trimmed flight: JSBSim receives the constant hook forces of
+the load's equilibrium at attach time instead of the swinging load's (one-way coupling), the "locked
+airframe" of the regression against the isolated tunnel load.
 """
 
 from __future__ import annotations
@@ -38,9 +33,9 @@ from numba import njit, types
 from numba.experimental import structref
 
 from conex_jsb.config import Config, load_config
-from conex_jsb.frames import dcm_l_to_e
+from conex_jsb.frames import dcm_l_to_e, euler_from_dcm
 from conex_jsb.host.aircraft import HOOK_FORCE_NAMES
-from conex_jsb.host.properties import AIRFRAME_RAW, Fdm, HookForce
+from conex_jsb.host.properties import AIRFRAME_RAW, Fdm, HookForce, ecef_to_ned
 from conex_jsb.load.equilibrium import equilibrium_under_hooks
 from conex_jsb.load.model import IX, STATE_NAMES, HookKinematics, LoadInputs, LoadModel, rk4_step_inplace
 from conex_jsb.units import IN_PER_FT, ft_to_in
@@ -64,21 +59,11 @@ if [RX[n] for n in ("ecef_z_ft", "v_ecef_z_fps", "r_b_radps", "cg_z_in", "rear_z
 
 
 @njit(cache=True)
-def _ecef_to_ned(lat, lon):
-    sl, cl, so, co = math.sin(lat), math.cos(lat), math.sin(lon), math.cos(lon)
-    t = np.empty((3, 3))
-    t[0, 0], t[0, 1], t[0, 2] = -sl * co, -sl * so, cl
-    t[1, 0], t[1, 1], t[1, 2] = -so, co, 0.0
-    t[2, 0], t[2, 1], t[2, 2] = -cl * co, -cl * so, -sl
-    return t
-
-
-@njit(cache=True)
 def hook_kinematics_kernel(raw, T_ne, r0_ecef_ft, y0_fwd_in, r_hook, v_hook, lat_axis, R_eb):
     """From the raw airframe values (AIRFRAME_RAW order, then hook locations): each hook's position and
     velocity in E (the forward hook without its ACH offset), the forward hook's lateral axis, body -> E."""
     R_nb = dcm_l_to_e(raw[R_PSI], raw[R_THETA], raw[R_PHI])
-    R_eb[:, :] = T_ne @ _ecef_to_ned(raw[R_LAT], raw[R_LON]).T @ R_nb
+    R_eb[:, :] = T_ne @ ecef_to_ned(raw[R_LAT], raw[R_LON]).T @ R_nb
     r_e = T_ne @ (raw[R_ECEF:R_ECEF + 3] - r0_ecef_ft)
     v_e = T_ne @ raw[R_V_ECEF:R_V_ECEF + 3]
     w = raw[R_OMEGA_B:R_OMEGA_B + 3]
@@ -175,6 +160,18 @@ def coupled_step_kernel(b, dt_s, y_cmd_ft, n_sub):
     return finite, airspeed
 
 
+def _buffer_property(attr: str, shape: tuple[int, ...], valid, message: str, doc: str) -> property:
+    """A property over the array ``attr`` that the coupled step's buffers hold: assigning checks the shape and
+    ``valid(values)`` (else a ValueError, ``message`` formatted with the value and its shape) and copies the
+    values in place. ``doc``: what it is, with units and frame."""
+    def fset(self, value) -> None:
+        v = np.array(value, dtype=float)
+        if v.shape != shape or not valid(v):
+            raise ValueError(message.format(value=value, shape=v.shape))
+        getattr(self, attr)[:] = v
+    return property(lambda self: getattr(self, attr), fset, doc=doc + " Assigning copies the values in.")
+
+
 @dataclass
 class HookState:
     r_e_ft: np.ndarray      # (2, 3) nominal hook positions (forward hook without its ACH offset)
@@ -185,8 +182,7 @@ class HookState:
 class SlungLoad:
     """The CONEX hanging from two hooks of a JSBSim aircraft."""
 
-    def __init__(self, fdm: Fdm, hooks: tuple[str, str], cfg: Config, n_sub: int, x0: np.ndarray | None,
-                 wind_e_fps: np.ndarray | None, lock_airframe: bool = False):
+    def __init__(self, fdm: Fdm, hooks: tuple[str, str], cfg: Config, n_sub: int, lock_airframe: bool = False):
         if not (isinstance(n_sub, int) and 1 <= n_sub <= 1000):
             raise ValueError(f"n_sub = {n_sub!r} is out of range; allowed: integer 1 .. 1000")
         if len(hooks) != 2:
@@ -203,20 +199,18 @@ class SlungLoad:
             np.zeros((2, 3))
         self.impulse_on_airframe_e_lbs = np.zeros(3)     # lb s the hooks gave the airframe, E
         self._write = np.zeros(N_WRITE)
-        self._read_nodes = fdm.logical_nodes(AIRFRAME_RAW) + self.hooks[0].location_nodes() \
-            + self.hooks[1].location_nodes()
-        self._write_nodes = self.hooks[0].force_nodes()[:4] + self.hooks[1].force_nodes()[:4] \
-            + self.hooks[0].force_nodes()[4:]
+        loc, force = ("x_in", "y_in", "z_in"), ("magnitude_lb", "dir_x", "dir_y", "dir_z")
+        h0, h1 = self.hooks
+        self._read_nodes = fdm.logical_nodes(AIRFRAME_RAW) + h0.nodes(*loc) + h1.nodes(*loc)    # RAW_NAMES
+        self._write_nodes = h0.nodes(*force) + h1.nodes(*force) + h0.nodes("y_in")            # WRITE_NAMES
         self._raw = np.empty(N_RAW)
         self._getters = [n.get_double_value for n in self._read_nodes]     # bound once: ~0.1 us a call saved
         self._setters = [n.set_double_value for n in self._write_nodes]
-        if wind_e_fps is not None:
-            self.wind_e_fps = wind_e_fps
         hs = self.hook_state()
         self.model = LoadModel(cfg, HookKinematics(hs.r_e_ft, hs.v_e_fps, hs.lat_axis_e))
         self._length_ft = self.model.length_ft.astype(float).copy()
         self._x = np.zeros(len(STATE_NAMES))
-        self.x = self.equilibrium_state() if x0 is None else x0
+        self.x = self.equilibrium_state()
         self.y_cmd_ft = 0.0
         self.time_s = 0.0
         self.airspeed_fps = self.hook_airspeed_fps(hs)
@@ -230,67 +224,43 @@ class SlungLoad:
 
     @classmethod
     def attach(cls, fdm: Fdm, hooks: tuple[str, str] = HOOK_FORCE_NAMES, cfg: Config | None = None,
-               n_sub: int = 4, x0: np.ndarray | None = None, wind_e_fps: np.ndarray | None = None,
-               lock_airframe: bool = False) -> "SlungLoad":
-        """Hang the load from ``hooks`` of ``fdm`` (initialised, e.g. trimmed). ``x0`` defaults to the static
-        equilibrium in the sling at the aircraft's present velocity. ``lock_airframe``: see the module doc."""
-        return cls(fdm, tuple(hooks), cfg or load_config("conex-2k"), n_sub, x0, wind_e_fps, lock_airframe)
+               n_sub: int = 4, lock_airframe: bool = False) -> "SlungLoad":
+        """Hang the load from ``hooks`` of ``fdm`` (initialised, e.g. trimmed) in its static equilibrium in the
+        sling at the aircraft's present velocity. ``lock_airframe``: see the module doc."""
+        return cls(fdm, tuple(hooks), cfg or load_config("conex-2k"), n_sub, lock_airframe)
 
-    @property
-    def x(self) -> np.ndarray:
-        """The load state (STATE_TABLE order, internal units); assigning copies the values in."""
-        return self._x
-
-    @x.setter
-    def x(self, value) -> None:
-        v = np.array(value, dtype=float)
-        if v.shape != (len(STATE_NAMES),):
-            raise ValueError(f"x must hold {len(STATE_NAMES)} states ({', '.join(STATE_NAMES)}), got shape {v.shape}")
-        self._x[:] = v        # in place: the coupled step's buffers hold this array
-
-    @property
-    def wind_e_fps(self) -> np.ndarray:
-        """The wind (air velocity) in E, ft/s: the load's aerodynamics see the hooks' motion relative to it."""
-        return self._wind_e_fps
-
-    @wind_e_fps.setter
-    def wind_e_fps(self, value) -> None:
-        v = np.asarray(value, dtype=float)
-        if v.shape != (3,) or not np.all(np.isfinite(v)):
-            raise ValueError(f"wind_e_fps = {value!r} must be 3 finite numbers (ft/s, E frame)")
-        self._wind_e_fps[:] = v
-
-    @property
-    def length_ft(self) -> np.ndarray:
-        """Unstretched lengths of cables 1..4 (ft); a cable-length controller sets them between steps."""
-        return self._length_ft
-
-    @length_ft.setter
-    def length_ft(self, value) -> None:
-        v = np.asarray(value, dtype=float)
-        if v.shape != (4,) or not np.all(np.isfinite(v)) or np.any(v <= 0.0):
-            raise ValueError(f"length_ft = {value!r} must be 4 finite positive lengths (ft), cables 1..4")
-        self._length_ft[:] = v
+    x = _buffer_property("_x", (len(STATE_NAMES),), lambda v: True,
+                         f"x must hold {len(STATE_NAMES)} states ({', '.join(STATE_NAMES)}), got shape {{shape}}",
+                         "The load state (STATE_TABLE order, internal units).")
+    wind_e_fps = _buffer_property("_wind_e_fps", (3,), lambda v: np.all(np.isfinite(v)),
+                                  "wind_e_fps = {value!r} must be 3 finite numbers (ft/s, E frame)",
+                                  "The wind (air velocity) in E, ft/s: the load's aerodynamics see the hooks' "
+                                  "motion relative to it.")
+    length_ft = _buffer_property("_length_ft", (4,), lambda v: np.all(np.isfinite(v)) and not np.any(v <= 0.0),
+                                 "length_ft = {value!r} must be 4 finite positive lengths (ft), cables 1..4",
+                                 "Unstretched lengths of cables 1..4 (ft); a cable-length controller sets them "
+                                 "between steps.")
 
     # --- kinematics -----------------------------------------------------------------------------------
     def _read_raw(self) -> np.ndarray:
         self._raw[:] = [g() for g in self._getters]
         return self._raw
 
+    def _kinematics(self):
+        """(raw values, hook positions, hook velocities, lateral axis, body -> E) now (hook_kinematics_kernel)."""
+        raw, r, v, lat, R = self._read_raw(), np.empty((2, 3)), np.empty((2, 3)), np.empty(3), np.empty((3, 3))
+        hook_kinematics_kernel(raw, self._T_ne, self._r0_ecef, self._y0_in, r, v, lat, R)
+        return raw, r, v, lat, R
+
     def hook_state(self) -> HookState:
         """Each hook's inertial position and velocity (E) from the airframe state now."""
-        r, v, lat, R = np.empty((2, 3)), np.empty((2, 3)), np.empty(3), np.empty((3, 3))
-        hook_kinematics_kernel(self._read_raw(), self._T_ne, self._r0_ecef, self._y0_in, r, v, lat, R)
-        return HookState(r, v, lat)
+        return HookState(*self._kinematics()[1:4])
 
     def aircraft_state_e(self) -> dict[str, float]:
         """The airframe now in the measured-run format's aircraft quantities (internal units): c.g. position
         ``ac_x..ac_z`` and velocity ``ac_vx..ac_vz`` in E, attitude of B relative to E ``ac_phi, ac_theta,
         ac_psi`` (3-2-1), body rates ``ac_p, ac_q, ac_r``."""
-        from conex_jsb.frames import euler_from_dcm
-        raw = self._read_raw()
-        r, v, lat, R = np.empty((2, 3)), np.empty((2, 3)), np.empty(3), np.empty((3, 3))
-        hook_kinematics_kernel(raw, self._T_ne, self._r0_ecef, self._y0_in, r, v, lat, R)
+        raw, *_, R = self._kinematics()
         r_e = self._T_ne @ (raw[R_ECEF:R_ECEF + 3] - self._r0_ecef)
         v_e = self._T_ne @ raw[R_V_ECEF:R_V_ECEF + 3]
         psi, theta, phi = euler_from_dcm(R)

@@ -10,8 +10,7 @@ sets the trimmed rotor controls and the autopilot's set-points at t = 0 (exactly
 autopilot a few steps later (its integrators are held until then, as in the library), flies for
 :data:`SCRIPT_END_S` and writes a CSV through an ``<output>`` element. The aircraft flies without the load.
 
-``python -m conex_jsb.host.aircraft`` regenerates these with the aircraft files; the test suite checks that
-the committed files equal what this module generates and that the jsbsim executable holds the trim.
+``python -m conex_jsb.host.aircraft`` regenerates these with the aircraft files.
 """
 
 from __future__ import annotations
@@ -20,6 +19,8 @@ from dataclasses import dataclass
 from pathlib import Path
 
 from conex_jsb.host.aircraft import AIRCRAFT_NAME, PROJECT_ROOT, XML_PATH
+from conex_jsb.host.properties import PROPERTIES
+from conex_jsb.units import rad_to_deg
 
 SCRIPT_AIRSPEED_KT = 60.0
 SCRIPT_ALTITUDE_FT = 1000.0
@@ -56,8 +57,6 @@ class TrimmedSetup:
 def trimmed_setup() -> TrimmedSetup:
     """Trim the CH-47 (no load) as the library does, engage its autopilot, and read back what was set."""
     from conex_jsb.host.flight import trimmed_fdm
-    from conex_jsb.host.properties import PROPERTIES
-    from conex_jsb.units import rad_to_deg
 
     fdm, _ = trimmed_fdm(SCRIPT_AIRSPEED_KT, SCRIPT_ALTITUDE_FT, SCRIPT_HEADING_DEG, dt_s=SCRIPT_DT_S)
     d = rad_to_deg
@@ -92,8 +91,6 @@ def generate_initfile(setup: TrimmedSetup) -> str:
 
 
 def generate_script(setup: TrimmedSetup) -> str:
-    from conex_jsb.host.properties import PROPERTIES
-
     sets = "".join(f'      <set name="{p}" value="{_num(v, 8)}"/> <!-- {n} -->\n'
                    for p, (v, n) in setup.settings.items())
     outs = "".join(f"    <property>{PROPERTIES[n][0]}</property>\n" for n in OUTPUTS)

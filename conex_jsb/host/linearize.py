@@ -24,6 +24,7 @@ Outputs: the isolated model's (conex_jsb.load.linearize.OUTPUTS) followed by the
 from __future__ import annotations
 
 import math
+import time
 from collections import Counter
 from dataclasses import dataclass, field
 from functools import cached_property
@@ -31,9 +32,10 @@ from functools import cached_property
 import control
 import numpy as np
 
-from conex_jsb.load.linearize import INPUTS, OUTPUTS as LOAD_OUTPUTS, OUTPUT_INDEX, REL_STEP
-from conex_jsb.load.model import (IX, N_OUTPUTS, N_STATES, STATE_TABLE, LoadForces, LoadInputs, active_states,
-                                  system_derivs, system_outputs)
+from conex_jsb.host.aircraft import host_section
+from conex_jsb.load.linearize import INPUTS, OUTPUTS as LOAD_OUTPUTS, OUTPUT_INDEX, REL_STEP, linearize
+from conex_jsb.load.model import (IX, N_OUTPUTS, N_STATES, STATE_TABLE, HookKinematics, LoadForces, LoadInputs,
+                                  LoadModel, active_states, system_derivs, system_outputs)
 from conex_jsb.units import rad_to_deg
 
 AC_STATES = ("ac_x_ft", "ac_y_ft", "ac_z_ft", "ac_u_fps", "ac_v_fps", "ac_w_fps", "ac_p_radps", "ac_q_radps",
@@ -66,7 +68,6 @@ class CoupledLinearModel:
     y_trim: np.ndarray
     airspeed_kt: float
     lock_airframe: bool
-    load_state_index: np.ndarray     # indices into STATE_TABLE of the kept load states
     isolated: object = None          # the isolated-load LinearModel at the same hook geometry
     seconds: float = 0.0
     name: str = "coupled"
@@ -135,7 +136,6 @@ class _Evaluator:
     """F(X, u) -> (X_dot, Y) of the coupled system at one perturbed state, through JSBSim and the core."""
 
     def __init__(self, fdm, load, lock_airframe: bool):
-        from conex_jsb.host.aircraft import host_section
         self.fdm, self.load, self.lock = fdm, load, lock_airframe
         self.keep = np.nonzero(active_states(load.model.cfg))[0]
         f = fdm
@@ -156,7 +156,7 @@ class _Evaluator:
     def read_aircraft(self) -> np.ndarray:
         a = self.fdm.airframe_state()
         f = self.fdm
-        return np.concatenate([a.r_e_ft, [f.get("u_b_fps"), f.get("v_b_fps"), f.get("w_b_fps")], a.omega_b_radps,
+        return np.concatenate([a.r_e_ft, f.vector("u_b_fps", "v_b_fps", "w_b_fps"), a.omega_b_radps,
                                [f.get("phi_rad"), f.get("theta_rad"),
                                 math.remainder(f.get("psi_rad"), 2.0 * math.pi)]])
 
@@ -222,7 +222,6 @@ def _rows(ev: _Evaluator, ac_dot, xd, out, errors) -> tuple[np.ndarray, np.ndarr
 def linearize_coupled(fdm, load, airspeed_kt: float, lock_airframe: bool = False) -> CoupledLinearModel:
     """The coupled linear model about the present (trimmed) state of ``fdm`` with ``load`` attached
     (conex_jsb.host.flight.fly_with_load). JSBSim is left initialised at that state again afterwards."""
-    import time
     t0 = time.perf_counter()
     ev = _Evaluator(fdm, load, lock_airframe)
     keep = ev.keep
@@ -233,8 +232,8 @@ def linearize_coupled(fdm, load, airspeed_kt: float, lock_airframe: bool = False
     A, B, C, D = np.zeros((n, n)), np.zeros((n, 1)), np.zeros((n_y, n)), np.zeros((n_y, 1))
     ac_ref, acd0, xd0, out0, err0 = ev(ac0, xl0, u0)
     x_trim = np.concatenate([ac_ref, np.zeros(n_ap), xl0[keep]])
-    xdot0, yl0 = _rows(ev, acd0, xd0, out0, err0)
-    y_trim = np.concatenate([yl0, ac_ref])
+    y_trim = np.concatenate([_rows(ev, acd0, xd0, out0, err0)[1], ac_ref])
+    n_yl = len(LOAD_OUTPUTS)          # the load's outputs; the aircraft's (its states) are set at the end
 
     def central(plus, minus):
         """Half the difference of the evaluations ``plus()`` and ``minus()`` in the order + - - +: JSBSim's
@@ -258,8 +257,7 @@ def linearize_coupled(fdm, load, airspeed_kt: float, lock_airframe: bool = False
         if not (0.99 < hh / h < 1.01) or np.max(np.abs(held)) > 1e-3:
             notes.append(f"{AC_STATES[j]}: JSBSim held a step of {hh:.4g} for {h:.4g}, cross terms up to "
                          f"{np.max(np.abs(held)):.2g}")
-        A[:, j] = df / hh
-        C[:, j] = np.concatenate([dy, ds]) / hh
+        A[:, j], C[:n_yl, j] = df / hh, dy / hh
     # autopilot integrators: move each set-point; d(X_dot)/d(PID output) from the change it causes
     for k, (name, pid_prop, _err, sp_name, step, _ki) in enumerate(AUTOPILOT_PIDS):
         def at(sgn):
@@ -281,18 +279,15 @@ def linearize_coupled(fdm, load, airspeed_kt: float, lock_airframe: bool = False
         xp[i] += steps[c]
         xm[i] -= steps[c]
         df, dy, ds = central(lambda: ev(ac0, xp, u0), lambda: ev(ac0, xm, u0))
-        A[:, n_ac + n_ap + c] = df / steps[c]
-        C[:, n_ac + n_ap + c] = np.concatenate([dy, ds]) / steps[c]
+        A[:, n_ac + n_ap + c], C[:n_yl, n_ac + n_ap + c] = df / steps[c], dy / steps[c]
     df, dy, ds = central(lambda: ev(ac0, xl0, u0 + REL_STEP), lambda: ev(ac0, xl0, u0 - REL_STEP))
-    B[:, 0], D[:, 0] = df / REL_STEP, np.concatenate([dy, ds]) / REL_STEP
-    C[len(LOAD_OUTPUTS):, :] = 0.0
-    C[len(LOAD_OUTPUTS):, :n_ac] = np.eye(n_ac)      # the aircraft outputs are its states
-    D[len(LOAD_OUTPUTS):, 0] = 0.0
+    B[:, 0], D[:n_yl, 0] = df / REL_STEP, dy / REL_STEP
+    C[n_yl:, :n_ac] = np.eye(n_ac)      # the aircraft outputs are its states
     ev.restore()
     names = list(AC_STATES) + list(AP_STATES) + [STATE_TABLE[i].name for i in keep]
     name = f"coupled_{load.model.cfg.load_name}_at_{airspeed_kt:g}kt{'_locked' if lock_airframe else ''}"
     lm = CoupledLinearModel((A, B, C, D), names, n_ac + n_ap, x_trim, y_trim, float(airspeed_kt), lock_airframe,
-                            keep, isolated=isolated_at_flight_geometry(load, airspeed_kt),
+                            isolated=isolated_at_flight_geometry(load, airspeed_kt),
                             name=name.replace(".", "p"), notes=notes)
     lm.seconds = time.perf_counter() - t0
     return lm
@@ -302,8 +297,6 @@ def isolated_at_flight_geometry(load, airspeed_kt: float):
     """The isolated-load linearization (conex_jsb.load.linearize) with the hooks where the trimmed aircraft
     holds them (relative positions in a frame along the air-relative flight path, at rest, the tunnel's wind):
     what the coupled model's load block must reduce to when the airframe is locked."""
-    from conex_jsb.load.linearize import linearize
-    from conex_jsb.load.model import HookKinematics, LoadModel
     hs = load.hook_state()
     v_air = hs.v_e_fps.mean(axis=0) - np.asarray(load.wind_e_fps, float)
     psi = math.atan2(v_air[1], v_air[0])

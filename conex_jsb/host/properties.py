@@ -19,6 +19,7 @@ from typing import Iterable
 
 import jsbsim
 import numpy as np
+from numba import njit
 
 from conex_jsb.errors import ExpectedFailure
 from conex_jsb.frames import dcm_l_to_e
@@ -50,7 +51,6 @@ PROPERTIES: dict[str, tuple[str, str]] = {
     "phi_rad": ("attitude/phi-rad", "rad"),
     "theta_rad": ("attitude/theta-rad", "rad"),
     "psi_rad": ("attitude/psi-rad", "rad"),
-    "vt_fps": ("velocities/vt-fps", "ft/s"),
     "vtrue_kt": ("velocities/vtrue-kts", "kt"),
     "h_sl_ft": ("position/h-sl-ft", "ft"),
     "lat_geod_rad": ("position/lat-geod-rad", "rad"),
@@ -79,17 +79,11 @@ PROPERTIES: dict[str, tuple[str, str]] = {
     "M_ext_l_b_lbft": ("moments/l-external-lbsft", "lb ft"),
     "M_ext_m_b_lbft": ("moments/m-external-lbsft", "lb ft"),
     "M_ext_n_b_lbft": ("moments/n-external-lbsft", "lb ft"),
-    "F_tot_x_b_lb": ("forces/fbx-total-lbs", "lb"),
-    "F_tot_y_b_lb": ("forces/fby-total-lbs", "lb"),
-    "F_tot_z_b_lb": ("forces/fbz-total-lbs", "lb"),
-    "mass_slug": ("inertia/mass-slugs", "slug"),
     "weight_lb": ("inertia/weight-lbs", "lb"),
     "cg_x_in": ("inertia/cg-x-in", "in"),
     "cg_y_in": ("inertia/cg-y-in", "in"),
     "cg_z_in": ("inertia/cg-z-in", "in"),
-    "rho_slug_ft3": ("atmosphere/rho-slugs_ft3", "slug/ft^3"),
     "sim_time_s": ("simulation/sim-time-sec", "s"),
-    "dt_s": ("simulation/dt", "s"),
     # initial conditions
     "ic_u_b_fps": ("ic/u-fps", "ft/s"),
     "ic_v_b_fps": ("ic/v-fps", "ft/s"),
@@ -108,9 +102,8 @@ PROPERTIES: dict[str, tuple[str, str]] = {
     "ic_gamma_deg": ("ic/gamma-deg", "deg"),
     # any aircraft with engines: -1 sets all running
     "engines_running": ("propulsion/set-running", "-"),
-    # flaps of the shipped fixed-wing aircraft (JSBSim's conventional FCS names)
+    # flaps of the shipped fixed-wing aircraft (JSBSim's conventional FCS name)
     "flap_cmd_norm": ("fcs/flap-cmd-norm", "-"),
-    "flap_pos_norm": ("fcs/flap-pos-norm", "-"),
     # the CH-47 host's rotor controls (aircraft/ch47/systems/ch47_controls.xml)
     "trim_collective_deg": ("fcs/ch47/trim/collective-deg", "deg"),
     "trim_diff_collective_deg": ("fcs/ch47/trim/diff-collective-deg", "deg"),
@@ -152,8 +145,9 @@ def hook_properties(force_name: str) -> dict[str, str]:
             "z_in": f"{base}/location-z-in"}
 
 
-def _wgs84_ecef_to_ned(lat_rad: float, lon_rad: float) -> np.ndarray:
-    """Rotation matrix taking ECEF vectors to the local NED frame at (lat, lon)."""
+@njit(cache=True)
+def ecef_to_ned(lat_rad: float, lon_rad: float) -> np.ndarray:
+    """Rotation matrix taking ECEF vectors to the local NED frame at geodetic latitude and longitude (rad)."""
     sl, cl, so, co = math.sin(lat_rad), math.cos(lat_rad), math.sin(lon_rad), math.cos(lon_rad)
     return np.array([[-sl * co, -sl * so, cl], [-so, co, 0.0], [-cl * co, -cl * so, -sl]])
 
@@ -225,20 +219,24 @@ class Fdm:
     def set(self, name: str, value: float) -> None:
         self.set_raw(self._prop(name), value)
 
-    def set_raw(self, prop: str, value: float) -> None:
+    def _checked(self, prop: str) -> str:
         if not self.has(prop):
-            raise PropertyError(f"JSBSim property '{prop}' does not exist in aircraft "
-                                f"'{self.exec.get_model_name()}'")
+            raise PropertyError(f"JSBSim property '{prop}' does not exist in aircraft '{self.exec.get_model_name()}'")
+        return prop
+
+    def set_raw(self, prop: str, value: float) -> None:
+        self._checked(prop)
         value = float(value)
         if not math.isfinite(value):
             raise PropertyError(f"value {value!r} for JSBSim property '{prop}' is not finite")
         self.exec.set_property_value(prop, value)
 
     def get_raw(self, prop: str) -> float:
-        if not self.has(prop):
-            raise PropertyError(f"JSBSim property '{prop}' does not exist in aircraft "
-                                f"'{self.exec.get_model_name()}'")
-        return float(self.exec.get_property_value(prop))
+        return float(self.exec.get_property_value(self._checked(prop)))
+
+    def vector(self, *names: str) -> np.ndarray:
+        """The values of logical properties ``names``, as an array."""
+        return np.array([self.get(n) for n in names])
 
     # --- bound access for the per-step hot path --------------------------------------------------------
     def nodes(self, props: Iterable[str]) -> list:
@@ -274,36 +272,33 @@ class Fdm:
     # --- composite reads ------------------------------------------------------------------------------
     def accelerations(self) -> np.ndarray:
         """(udot, vdot, wdot) ft/s^2 and (pdot, qdot, rdot) rad/s^2, body axes."""
-        return np.array([self.get(n) for n in ("udot_fps2", "vdot_fps2", "wdot_fps2",
-                                               "pdot_radps2", "qdot_radps2", "rdot_radps2")])
+        return self.vector("udot_fps2", "vdot_fps2", "wdot_fps2", "pdot_radps2", "qdot_radps2", "rdot_radps2")
 
     def external_body_force_moment(self) -> tuple[np.ndarray, np.ndarray]:
-        f = np.array([self.get(n) for n in ("F_ext_x_b_lb", "F_ext_y_b_lb", "F_ext_z_b_lb")])
-        m = np.array([self.get(n) for n in ("M_ext_l_b_lbft", "M_ext_m_b_lbft", "M_ext_n_b_lbft")])
-        return f, m
+        """JSBSim's external force (lb) and moment (lb ft) about the c.g., body axes."""
+        return (self.vector("F_ext_x_b_lb", "F_ext_y_b_lb", "F_ext_z_b_lb"),
+                self.vector("M_ext_l_b_lbft", "M_ext_m_b_lbft", "M_ext_n_b_lbft"))
 
     def set_origin(self) -> tuple[np.ndarray, np.ndarray]:
         """Fix the inertial frame E: the local NED frame at the aircraft's present position. Returns its
         origin (ECEF, ft) and the rotation ECEF -> E."""
-        r0 = np.array([self.get("ecef_x_ft"), self.get("ecef_y_ft"), self.get("ecef_z_ft")])
-        self._origin = (r0, _wgs84_ecef_to_ned(self.get("lat_geod_rad"), self.get("lon_rad")))
+        self._origin = (self.vector("ecef_x_ft", "ecef_y_ft", "ecef_z_ft"), ecef_to_ned(self.get("lat_geod_rad"), self.get("lon_rad")))
         return self._origin
 
     def airframe_state(self) -> AirframeState:
         if self._origin is None:
             self.set_origin()
         r0, T_ne = self._origin
-        r_ecef = np.array([self.get("ecef_x_ft"), self.get("ecef_y_ft"), self.get("ecef_z_ft")])
-        v_ecef = np.array([self.get("v_ecef_x_fps"), self.get("v_ecef_y_fps"), self.get("v_ecef_z_fps")])
+        r_ecef = self.vector("ecef_x_ft", "ecef_y_ft", "ecef_z_ft")
+        v_ecef = self.vector("v_ecef_x_fps", "v_ecef_y_fps", "v_ecef_z_fps")
         # body -> local NED here, local NED here -> ECEF, ECEF -> E
-        T_loc = _wgs84_ecef_to_ned(self.get("lat_geod_rad"), self.get("lon_rad"))
+        T_loc = ecef_to_ned(self.get("lat_geod_rad"), self.get("lon_rad"))
         R_nb = dcm_l_to_e(self.get("psi_rad"), self.get("theta_rad"), self.get("phi_rad"))  # same 3-2-1 rotation, B -> NED
         R_eb = T_ne @ T_loc.T @ R_nb
         return AirframeState(
             r_e_ft=T_ne @ (r_ecef - r0), v_e_fps=T_ne @ v_ecef, R_eb=R_eb,
-            omega_b_radps=np.array([self.get("p_b_radps"), self.get("q_b_radps"), self.get("r_b_radps")]),
-            cg_struct_in=np.array([self.get("cg_x_in"), self.get("cg_y_in"), self.get("cg_z_in")]),
-        )
+            omega_b_radps=self.vector("p_b_radps", "q_b_radps", "r_b_radps"),
+            cg_struct_in=self.vector("cg_x_in", "cg_y_in", "cg_z_in"))
 
 
 class HookForce:
@@ -331,13 +326,9 @@ class HookForce:
         for k, v in zip(("dir_x", "dir_y", "dir_z"), d):
             self.fdm.set_raw(self.props[k], v)
 
-    def location_nodes(self) -> list:
-        """Nodes of location-{x,y,z}-in (structural frame, in)."""
-        return self.fdm.nodes(self.props[k] for k in ("x_in", "y_in", "z_in"))
-
-    def force_nodes(self) -> list:
-        """Nodes of magnitude (lb), x, y, z (unit direction, body axes), location-y-in: what the coupling writes."""
-        return self.fdm.nodes(self.props[k] for k in ("magnitude_lb", "dir_x", "dir_y", "dir_z", "y_in"))
+    def nodes(self, *keys: str) -> list:
+        """Property nodes of ``keys`` of :func:`hook_properties` (e.g. ``"magnitude_lb"``, ``"y_in"``)."""
+        return self.fdm.nodes(self.props[k] for k in keys)
 
     def position_b_ft(self, cg_struct_in: np.ndarray) -> np.ndarray:
         """The hook relative to the c.g. in body axes (ft)."""

@@ -22,7 +22,7 @@ import jsbsim
 
 from conex_jsb.config import ConfigError
 from conex_jsb.host.aircraft import HOOK_FORCE_NAMES
-from conex_jsb.host.properties import Fdm, PropertyError
+from conex_jsb.host.properties import PROPERTIES, Fdm, PropertyError
 
 
 def package_root() -> Path:
@@ -141,7 +141,6 @@ def trim_with_load(fdm: Fdm, hooks: tuple[str, str], airspeed_kt: float, altitud
     ``iterations`` times. ``flaps_norm`` is commanded first where the aircraft has JSBSim's conventional flap
     property. Returns the SlungLoad."""
     from conex_jsb.host.coupling import SlungLoad
-    from conex_jsb.host.properties import PROPERTIES
 
     if flaps_norm and fdm.has(PROPERTIES["flap_cmd_norm"][0]):
         fdm.set("flap_cmd_norm", flaps_norm)   # run the flap actuator out before trimming (the FCS state survives run_ic)

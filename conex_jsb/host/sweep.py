@@ -22,7 +22,7 @@ import csv
 import io
 import json
 import math
-from dataclasses import asdict, dataclass, field
+from dataclasses import asdict, dataclass
 from pathlib import Path
 from typing import Callable, Sequence
 
@@ -35,7 +35,8 @@ from conex_jsb.analysis.plots import pyplot
 from conex_jsb.host.regression import dominant_frequency_radps
 from conex_jsb.outfile import check_output, json_safe
 from conex_jsb.runfile import atomic_write
-from conex_jsb.units import deg_to_rad, rad_to_deg
+from conex_jsb.load.model import OUTPUT_NAMES
+from conex_jsb.units import deg_to_rad, fps_to_kt, rad_to_deg
 
 SLACK_TENSION_LB = 1e-6      # choice: a cable carrying less than this is slack (tension-only cables give exactly 0)
 
@@ -66,7 +67,6 @@ class SpeedResult:
     aircraft_psi_amp_deg: float
     aircraft_h_amp_ft: float
     status: str = "ok"                   # "ok", or why there is no result: "no trim", "diverged"
-    extra: dict = field(default_factory=dict)
     reason: str = ""                     # a failed speed: what went wrong, one line
 
     @property
@@ -79,7 +79,6 @@ class SpeedResult:
         if not self.ok:
             return {"airspeed_kt": self.airspeed_kt, "mode": self.mode, "status": self.status, "reason": self.reason}
         d = asdict(self)
-        d.pop("extra")
         d.pop("reason")
         return d
 
@@ -133,7 +132,6 @@ class _Recorder:
     """The load's and the airframe's measured quantities over a window, then the sweep row's statistics."""
 
     def __init__(self, n: int):
-        from conex_jsb.load.model import OUTPUT_NAMES
         self.idx = [OUTPUT_NAMES.index(c) for c in REC_NAMES]
         self.rec = np.full((n, len(REC_NAMES)), np.nan)
         self.ac = np.full((n, 3), np.nan)
@@ -233,7 +231,6 @@ def fly_ramp(start_kt: float, end_kt: float, rate_kt_per_s: float, cfg: Config, 
     the setpoint by about 1 kt per 0.1 kt/s of ramp rate)."""
     from conex_jsb.host.flight import FlightLoop, fly_with_load
     from conex_jsb.host.properties import TRIM_CONTROLS
-    from conex_jsb.units import fps_to_kt
 
     if not (0.01 <= rate_kt_per_s <= 10.0):
         raise ValueError(f"ramp rate {rate_kt_per_s} kt/s is out of range; allowed: 0.01 .. 10 kt/s")
