@@ -87,12 +87,11 @@ def fly_with_load(airspeed_kt: float, cfg=None, altitude_ft: float = 1000.0, hea
         res, load = None, trim_with_load(fdm, spec.hooks, airspeed_kt, altitude_ft, cfg, n_sub=n_sub)
     else:
         F_e = None
-        for _ in range(iterations):
+        for i in range(iterations + 1):       # the last attach is the one flown
             res = trim(fdm, airspeed_kt, 0.0, heading_deg, altitude_ft, F_e, hooks=spec.hooks)
-            load = SlungLoad.attach(fdm, hooks=spec.hooks, cfg=cfg, n_sub=n_sub)
+            load = SlungLoad.attach(fdm, hooks=spec.hooks, cfg=cfg, n_sub=n_sub,
+                                    lock_airframe=lock_airframe and i == iterations)
             F_e = load.last_hook_force_e_lb
-        res = trim(fdm, airspeed_kt, 0.0, heading_deg, altitude_ft, F_e, hooks=spec.hooks)
-        load = SlungLoad.attach(fdm, hooks=spec.hooks, cfg=cfg, n_sub=n_sub, lock_airframe=lock_airframe)
         if autopilot:
             engage_autopilot(fdm, res, altitude_ft)
     if flightgear:
