@@ -149,7 +149,11 @@ def hook_properties(force_name: str) -> dict[str, str]:
 def ecef_to_ned(lat_rad: float, lon_rad: float) -> np.ndarray:
     """Rotation matrix taking ECEF vectors to the local NED frame at geodetic latitude and longitude (rad)."""
     sl, cl, so, co = math.sin(lat_rad), math.cos(lat_rad), math.sin(lon_rad), math.cos(lon_rad)
-    return np.array([[-sl * co, -sl * so, cl], [-so, co, 0.0], [-cl * co, -cl * so, -sl]])
+    t = np.empty((3, 3))        # element by element: a nested-list np.array allocates lists in compiled code
+    t[0, 0], t[0, 1], t[0, 2] = -sl * co, -sl * so, cl
+    t[1, 0], t[1, 1], t[1, 2] = -so, co, 0.0
+    t[2, 0], t[2, 1], t[2, 2] = -cl * co, -cl * so, -sl
+    return t
 
 
 @dataclass
