@@ -15,7 +15,7 @@ filter, actuator, hysteresis; by participation factor) are named after them.
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 
 import numpy as np
 
@@ -40,7 +40,7 @@ class Mode:
     weights: dict[str, float]        # the paper's normalised weights (sum 1) by output name
     phases_deg: dict[str, float]     # phase of each element relative to the largest
     appended_share: float            # participation of the appended states (yaw filter, actuator, hysteresis)
-    extra: dict = field(default_factory=dict)
+    stretch_ratio: float             # cable length change per lift point displacement (stretch_ratios)
 
     @property
     def real_rad_s(self) -> float:
@@ -62,7 +62,7 @@ class Mode:
     def as_dict(self) -> dict:
         return {"name": self.name, "real_rad_s": self.real_rad_s, "imag_rad_s": self.imag_rad_s,
                 "frequency_rad_s": self.frequency_rad_s, "damping": self.damping,
-                "stretch_ratio": self.extra.get("stretch_ratio"), "appended_participation": self.appended_share,
+                "stretch_ratio": self.stretch_ratio, "appended_participation": self.appended_share,
                 "weights": {k: round(v, 6) for k, v in self.weights.items()},
                 "phases_deg": {k: round(v, 3) for k, v in self.phases_deg.items()}}
 
@@ -82,23 +82,8 @@ def normalisation(lin: LinearModel) -> np.ndarray:
     g = lin.model.params.g_ft_s2
     l_cg = l_cg_ft(lin)
     w0 = math.sqrt(g / l_cg)
-    div = []
-    for name in PAPER_OUTPUTS:
-        if name.endswith("_radps"):
-            div.append(w0)
-        elif name.endswith("_fps"):
-            div.append(w0 * l_cg)
-        elif name.endswith("_ft"):
-            div.append(l_cg)
-        elif name.endswith("_lb"):
-            div.append(lin.model.weight_lb)
-        else:
-            div.append(1.0)
-    return np.array(div)
-
-
-def _share(weights: dict[str, float], names) -> float:
-    return sum(weights[n] for n in names)
+    by_unit = {"radps": w0, "fps": w0 * l_cg, "ft": l_cg, "lb": lin.model.weight_lb}   # angles: 1
+    return np.array([by_unit.get(name.rpartition("_")[2], 1.0) for name in PAPER_OUTPUTS])
 
 
 def name_mode(weights: dict[str, float], stretch_ratio: float, appended_share: float,
@@ -113,7 +98,7 @@ def name_mode(weights: dict[str, float], stretch_ratio: float, appended_share: f
     """
     if appended_top is not None and appended_share > 0.5:
         return APPENDED_NAMES.get(appended_top, appended_top)
-    lateral = _share(weights, LATERAL) >= _share(weights, LONGITUDINAL)
+    lateral = sum(weights[n] for n in LATERAL) >= sum(weights[n] for n in LONGITUDINAL)
     if stretch_ratio > 0.5:
         return "lateral cable stretching" if lateral else "longitudinal cable stretching"
     if lateral:
@@ -183,8 +168,7 @@ def modes(lin: LinearModel) -> list[Mode]:
         app_top = STATE_TABLE[lin.state_index[appended_idx[int(np.argmax(pf[k, appended_idx]))]]].name \
             if appended_idx else None
         sr = float(ratios[k])
-        out.append(Mode(name_mode(weights, sr, app_share, app_top), complex(vals[k]), weights, phases, app_share,
-                        {"stretch_ratio": sr}))
+        out.append(Mode(name_mode(weights, sr, app_share, app_top), complex(vals[k]), weights, phases, app_share, sr))
     out.sort(key=lambda m: -m.frequency_rad_s)
     _number_repeats(out)
     return out
