@@ -21,6 +21,7 @@ from ..units import from_internal
 from ..runfile import QUANTITIES
 from .attribution import Attribution, Settings, attribute
 from .measured import PreparedRun, prepare
+from .proposal import TRAJECTORY
 from .residuals import (channel_errors, correlations, display_name, dominant_line, frequency_errors, periodogram,
                         spectrum)
 
@@ -31,16 +32,13 @@ def _residual_summary(run: PreparedRun, pred: Mapping[str, np.ndarray], channels
     """Per channel: the residual's most line-like periodogram bin, its p-value, and whether it is periodic at
     the false-alarm probability ``alpha`` shared (Bonferroni) over every bin tested on every channel."""
     out, lines = {}, {}
-    signals = {k: v for k, v in run.channels.items()}
-    for q in channels:
-        e = run.channels[q] - pred[q]
-        om, psd, lobe = periodogram(run.t_s, e, band)
-        lines[q] = dominant_line(om, psd, lobe)
+    resid = {q: run.channels[q] - pred[q] for q in channels}
+    for q, e in resid.items():
+        lines[q] = dominant_line(*periodogram(run.t_s, e, band))
     tests = max(sum(v["tests"] for v in lines.values()), 1)
-    for q in channels:
-        e = run.channels[q] - pred[q]
+    for q, e in resid.items():
         line = lines[q]
-        corr = correlations(e, {k: v for k, v in signals.items() if k != q})
+        corr = correlations(e, {k: v for k, v in run.channels.items() if k != q})
         top = sorted(corr.items(), key=lambda kv: -abs(kv[1]))[:3]
         size = line_size(run.t_s, e, run.channels[q], line["omega_rad_s"])
         unit = QUANTITIES[q][1]
@@ -82,11 +80,6 @@ def _line_phrase(resid: Mapping[str, dict], periodic: list[str]) -> str:
 def _input_name(run: PreparedRun) -> str | None:
     """The run's hook input: the measured forward hook position, else the command; None without either."""
     return next((q for q in ("y_hook_fwd", "y_cmd") if q in run.channels), None)
-
-
-def _hook_signal(run: PreparedRun):
-    q = _input_name(run)
-    return None if q is None else run.channels[q]
 
 
 def lco_summary(run: PreparedRun, att: Attribution, window_s: float) -> dict | None:
@@ -141,7 +134,7 @@ def build_report(run: PreparedRun, att: Attribution) -> dict[str, Any]:
     s = run.cfg.section("validation")
     band, alpha = float(s["spectrum_band_max_rad_s"]), float(s["false_alarm_probability"])
     channels = list(att.final.channels)
-    u = _hook_signal(run)
+    u = run.channels.get(_input_name(run))   # None without an input
     base_err = channel_errors(run.channels, att.baseline.channels, channels)
     final_err = channel_errors(run.channels, att.final.channels, channels)
     added = []
@@ -149,7 +142,8 @@ def build_report(run: PreparedRun, att: Attribution) -> dict[str, Any]:
     for a, unc in zip(att.applied, att.uncertainty):
         f = accepted[a.name]
         added.append({"name": f.name, "description": f.effect.description, "place": f.effect.place,
-                      "parameters": {unc["parameter"]: {"value": unc["value"], "std": unc["std"], "ci95": unc["ci95"]}},
+                      "parameters": {unc["parameter"]: {"value": float(unc["value"]), "std": unc["std"],
+                                                        "ci95": unc["ci95"]}},   # the joint refit's value
                       "improvement": {"robust_statistic": f.lr, "dof": f.dof, "p_value": f.p_value, "aic": f.aic,
                                       "weighted_cost_reduction": f.cost_reduction,
                                       "rms_reduction": {display_name(q): r for q, r in f.rms_reduction.items()}},
@@ -158,9 +152,6 @@ def build_report(run: PreparedRun, att: Attribution) -> dict[str, Any]:
                                            f"measured on this run; {unc['colour_inflation']:.1f}x the white-noise "
                                            f"estimate ({unc['white_noise_std']:.2g})"),
                       "correlation": unc["correlation"]})
-    # a parameter's final value after the joint refit
-    for entry, a in zip(added, att.applied):
-        entry["parameters"][a.effect.parameters[0].name]["value"] = float(a.values[0])
     steps = []
     for i, st in enumerate(att.steps):
         steps.append({"step": i + 1, "candidates": [
@@ -177,25 +168,19 @@ def build_report(run: PreparedRun, att: Attribution) -> dict[str, Any]:
     resid_before = _residual_summary(run, att.baseline.channels, channels, band, alpha)
     resid_after = _residual_summary(run, att.final.channels, channels, band, alpha)
     periodic = [k for k, v in resid_after.items() if v["periodic"]]
-    if not added and not periodic:
-        verdict = NO_EFFECT
-    elif not added:
-        w = np.median([resid_after[k]["dominant_omega_rad_s"] for k in periodic])
-        verdict = (f"{NO_EFFECT} from the library; an unexplained periodic residual remains near {w:.2f} rad/s "
-                   f"in {', '.join(periodic)}" + _line_phrase(resid_after, periodic))
+    if added:
+        verdict = "missing effect(s) found: " + ", ".join(
+            f"{e['name']} (" + ", ".join(f"{k} = {d['value']:.4g} +- {d['std']:.2g}" for k, d in e["parameters"].items())
+            + ")" for e in added)
     else:
-        parts = []
-        for e in added:
-            pars = ", ".join(f"{k} = {d['value']:.4g} +- {d['std']:.2g}" for k, d in e["parameters"].items())
-            parts.append(f"{e['name']} ({pars})")
-        names = ", ".join(parts)
-        verdict = f"missing effect(s) found: {names}"
-        if periodic:
-            w = np.median([resid_after[k]["dominant_omega_rad_s"] for k in periodic])
-            verdict += f"; an unexplained periodic residual remains near {w:.2f} rad/s in {', '.join(periodic)}" + _line_phrase(resid_after, periodic)
+        verdict = NO_EFFECT + (" from the library" if periodic else "")
+    if periodic:
+        w = np.median([resid_after[k]["dominant_omega_rad_s"] for k in periodic])
+        verdict += (f"; an unexplained periodic residual remains near {w:.2f} rad/s in {', '.join(periodic)}"
+                    + _line_phrase(resid_after, periodic))
     proposed = []
     for t in att.proposed:
-        d = dict(t)
+        d = {k: v for k, v in t.items() if k != TRAJECTORY}   # the trajectories are for the HTML's figures
         d["improvement"] = {display_name(q): v for q, v in t["improvement"].items()}
         proposed.append(d)
     signs = library_gaps(att, float(s["min_cost_reduction_fraction"]))
@@ -367,7 +352,7 @@ def _effects_section(report: Mapping[str, Any]) -> tuple[str, list[tuple[str, fl
     return out, bars
 
 
-def _proposal_section(report: Mapping[str, Any]) -> str:
+def _proposal_section(report: Mapping[str, Any], figures_html: str = "") -> str:
     rows = []
     for d in report.get("proposed_terms", []):
         c = d["coefficient"]
@@ -383,13 +368,55 @@ def _proposal_section(report: Mapping[str, Any]) -> str:
         out += ("<p><i>Proposals, not added to the model</i>: a force or moment on the load (load body axes) "
                 "fitted to the residual the library leaves; NRMS of the affected channels before -> after the "
                 "term.</p>" + _table(["term", "k", "1-sigma", "95 % interval", "unit", "omega rad/s", "p",
-                                      "weighted cost cut", "NRMS before -> after"], rows, (8,)))
+                                      "weighted cost cut", "NRMS before -> after"], rows, (8,))
+                + figures_html)
     else:
         out += "<p>none</p>"
     gaps = report.get("library_gaps", [])
     out += "<h2>Signs that the library does not hold the effect</h2>"
     out += ("<ul>" + "".join(f"<li>{_esc(g)}</li>" for g in gaps) + "</ul>") if gaps else "<p>none</p>"
     return out
+
+
+PROPOSAL_CHANNELS_MAX = 6    # choice: a proposed term's figure shows at most this many channels,
+PROPOSAL_CHANNEL_CUT = 0.2   # those whose rms error the term cuts by at least this fraction (else the best one)
+
+
+def _proposal_rows(run: PreparedRun, traj: Mapping[str, Any]) -> list[tuple[str, np.ndarray, np.ndarray, np.ndarray]]:
+    """The channels a proposed term affects, largest cut of the rms error first: (quantity, measured, model
+    without the term, model with it)."""
+    cuts = []
+    for j, q in enumerate(traj["channels"]):
+        y = run.channels[q]
+        e0, e1 = (float(np.sqrt(np.mean((y - traj[k][:, j]) ** 2))) for k in ("without", "with"))
+        cuts.append((1.0 - e1 / e0 if e0 > 0 else 0.0, j, q))
+    cuts.sort(reverse=True)
+    shown = [c for c in cuts if c[0] >= PROPOSAL_CHANNEL_CUT][:PROPOSAL_CHANNELS_MAX] or cuts[:1]
+    return [(q, run.channels[q], traj["without"][:, j], traj["with"][:, j]) for _, j, q in shown]
+
+
+def _proposal_figures(report: Mapping[str, Any], run: PreparedRun, att: Attribution) -> str:
+    """Per proposed term, the channels it affects: measured, the model without it, the model with it (the
+    forced refit's trajectory), each with the initial state eliminated as in the term's NRMS."""
+    from . import figures
+    out = []
+    for i, (d, t) in enumerate(zip(report.get("proposed_terms", []), att.proposed)):
+        traj = t.get(TRAJECTORY)
+        if traj is None:
+            continue
+        rows = _proposal_rows(run, traj)
+        term = f"{d['axis']} = {d['coefficient']['value']:.4g} {d['regressor']}"
+        png = figures.proposal_figure(run.t_s, rows, f"proposed term {i + 1}: {term} (a proposal, not added to "
+                                                     f"the model)")
+        names = ", ".join(display_name(q) for q, *_ in rows)
+        out.append(f"<div class='proposal' id='proposal-{i + 1}'>"
+                   + _img(png, f"proposed term {i + 1}: measured, model without and with the term")
+                   + f"<p class='note'><b>A proposal, not added to the model</b>: {_esc(term)} on the channels it "
+                     f"affects most ({_esc(names)}): measured, the model without the term"
+                   + (" (with the terms proposed before it)" if i else " (the augmented model)")
+                   + ", and with it (its forced replay at the fitted coefficient); both with the initial state "
+                     "eliminated as in the table's NRMS.</p></div>")
+    return "".join(out)
 
 
 CANDIDATES_SHOWN = 12   # per step in the table; the rest folded
@@ -466,7 +493,8 @@ def html_report(report: Mapping[str, Any], run: PreparedRun, att: Attribution) -
     if bars:
         effects += _img(figures.interval_figure(bars), "fitted effects with their 95 % intervals")
     parts = [f"<p class='verdict' id='verdict'><b>Verdict:</b> {_esc(report['verdict'])}.</p>",
-             _run_section(report, run, att, u_name), _error_section(report), effects, _proposal_section(report),
+             _run_section(report, run, att, u_name), _error_section(report), effects,
+             _proposal_section(report, _proposal_figures(report, run, att)),
              _candidates_section(report), _lines_section(report), _lco_section(report)]
     # per channel: measured against before / after, the residual, its spectrum
     parts.append("<h2>Channels: measured against the model before and after</h2>")
