@@ -21,6 +21,7 @@ import numpy as np
 from scipy.optimize import minimize
 
 from ..config import Config
+from ..schema import Field, check_table, error
 from ..units import rad_to_deg
 from .blocks import LaggedFeedbackACH, lagged_feedback_tf
 from .design import OSCILLATORY_IMAG_RAD_S, ach_plant, min_damping
@@ -28,6 +29,7 @@ from .settings import AchSettings, DesignSettings, ach_settings, design_settings
 
 _GRID_RAD_S = np.logspace(-1.5, 1.7, 1500)
 _BOUNDS = {"k": (0.5, 200.0), "zeta": (0.1, 2.0), "omega": (0.5, 15.0)}
+GAIN_NAMES = ("k_ft_per_rad", "zeta", "omega_rad_s")      # eq. (6)'s K, zeta, omega
 
 
 def _c_jw(k, zeta, omega, washout, w):
@@ -175,11 +177,9 @@ class GainSchedule:
 
     def gains_at(self, airspeed_kt: float) -> tuple[float, float, float]:
         """(K, zeta, omega) interpolated linearly in airspeed (held beyond the ends)."""
-        v = self.airspeeds_kt
-        k = np.interp(airspeed_kt, v, [d.k_ft_per_rad for d in self.designs])
-        z = np.interp(airspeed_kt, v, [d.zeta for d in self.designs])
-        w = np.interp(airspeed_kt, v, [d.omega_rad_s for d in self.designs])
-        return float(k), float(z), float(w)
+        k, z, w = (float(np.interp(airspeed_kt, self.airspeeds_kt, [getattr(d, n) for d in self.designs]))
+                   for n in GAIN_NAMES)
+        return k, z, w
 
     def table(self) -> list[dict]:
         return [{"airspeed_kt": v, "paper_min_damping": f.min_damping_ratio, "paper_stable": f.stable,
@@ -226,13 +226,10 @@ class ScheduledAchSettings:
     schedule: GainSchedule
 
     def describe(self) -> dict:
-        d = {k: v for k, v in self.base.__dict__.items() if v is not None and k not in
-             ("k_ft_per_rad", "zeta", "omega_rad_s")}
+        d = {k: v for k, v in self.base.__dict__.items() if v is not None and k not in GAIN_NAMES}
         d["scheduled"] = True
         d["airspeeds_kt"] = list(self.schedule.airspeeds_kt)
-        d["k_ft_per_rad"] = [e.k_ft_per_rad for e in self.schedule.designs]
-        d["zeta"] = [e.zeta for e in self.schedule.designs]
-        d["omega_rad_s"] = [e.omega_rad_s for e in self.schedule.designs]
+        d.update({n: [getattr(e, n) for e in self.schedule.designs] for n in GAIN_NAMES})
         return d
 
     def make_block(self, dt_s: float, cfg: Config) -> "ScheduledACH":
@@ -291,33 +288,22 @@ class Gains:
 
 def flight_schedule(cfg: Config) -> GainSchedule:
     """The gain schedule designed on the coupled aircraft + load (``[controllers.ach_flight]``): eq. (6) gains
-    per airspeed, checked against the same ranges as a single ACH's."""
-    from ..config import ConfigError
-    from .settings import ACH_BOUNDS, ACH_KINDS
-    sec = cfg.section(f"controllers.{FLIGHT_SECTION}")
-    key = f"controllers.{FLIGHT_SECTION}"
-    kind = sec.get("structure")
-    if kind not in ACH_KINDS:
-        raise ConfigError(f"key '{key}.structure' = {kind!r} is not allowed; allowed: {', '.join(ACH_KINDS)}")
-    speeds = sec.get("airspeeds_kt")
-    if not isinstance(speeds, list) or len(speeds) < 2 or any(
-            not isinstance(v, (int, float)) or isinstance(v, bool) for v in speeds) \
-            or any(b <= a for a, b in zip(speeds, speeds[1:])):
-        raise ConfigError(f"key '{key}.airspeeds_kt' = {speeds!r} must hold at least 2 strictly increasing airspeeds")
-    cols = {}
-    for name in ("k_ft_per_rad", "zeta", "omega_rad_s"):
-        vals = sec.get(name)
-        if not isinstance(vals, list) or len(vals) != len(speeds):
-            raise ConfigError(f"key '{key}.{name}' = {vals!r} must hold one value per airspeed ({len(speeds)})")
-        for i, v in enumerate(vals):
-            if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v) \
-                    or v not in ACH_BOUNDS[name]:
-                raise ConfigError(f"key '{key}.{name}[{i}]' = {v!r} is out of range; allowed: {ACH_BOUNDS[name]}")
-        cols[name] = [float(v) for v in vals]
-    designs = [Gains(k, z, w) for k, z, w in zip(cols["k_ft_per_rad"], cols["zeta"], cols["omega_rad_s"])]
-    measurement = ach_settings(cfg, kind).measurement
-    return GainSchedule(measurement, [float(v) for v in speeds], designs, [],
-                        [f"structure {kind}: eq. (6) on {measurement}"])
+    per airspeed, each checked against a single ACH's range, at strictly increasing airspeeds."""
+    from .settings import ACH_FIELDS, ACH_KINDS, DESIGN_FIELDS
+    where = f"controllers.{FLIGHT_SECTION}"
+    sec = cfg.section(where)
+    head = {"structure": Field("str", choices=tuple(ACH_KINDS), required=True),
+            "airspeeds_kt": DESIGN_FIELDS["airspeeds_kt"]}
+    v = check_table(where, {k: sec[k] for k in head if k in sec}, head)
+    speeds = v["airspeeds_kt"]
+    if len(speeds) < 2 or any(b <= a for a, b in zip(speeds, speeds[1:])):
+        raise error(f"{where}.airspeeds_kt", speeds, "must be at least 2 strictly increasing airspeeds",
+                    head["airspeeds_kt"].allowed())
+    gains = {n: Field("list", item=ACH_FIELDS[n], length=len(speeds), required=True) for n in GAIN_NAMES}
+    cols = check_table(where, {k: sec[k] for k in gains if k in sec}, gains)
+    designs = [Gains(*g) for g in zip(*(cols[n] for n in GAIN_NAMES))]
+    measurement = ach_settings(cfg, v["structure"]).measurement
+    return GainSchedule(measurement, speeds, designs, [], [f"structure {v['structure']}: eq. (6) on {measurement}"])
 
 
 def flight_schedule_settings(cfg: Config, on_s: float | None = None, off_s: float | None = None

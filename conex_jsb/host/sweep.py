@@ -22,7 +22,7 @@ import csv
 import io
 import json
 import math
-from dataclasses import asdict, dataclass, field
+from dataclasses import asdict, dataclass
 from pathlib import Path
 from typing import Callable, Sequence
 
@@ -35,7 +35,8 @@ from conex_jsb.analysis.plots import pyplot
 from conex_jsb.host.regression import dominant_frequency_radps
 from conex_jsb.outfile import check_output, json_safe
 from conex_jsb.runfile import atomic_write
-from conex_jsb.units import deg_to_rad, rad_to_deg
+from conex_jsb.load.model import OUTPUT_NAMES
+from conex_jsb.units import deg_to_rad, fps_to_kt, rad_to_deg
 
 SLACK_TENSION_LB = 1e-6      # choice: a cable carrying less than this is slack (tension-only cables give exactly 0)
 
@@ -66,7 +67,6 @@ class SpeedResult:
     aircraft_psi_amp_deg: float
     aircraft_h_amp_ft: float
     status: str = "ok"                   # "ok", or why there is no result: "no trim", "diverged"
-    extra: dict = field(default_factory=dict)
     reason: str = ""                     # a failed speed: what went wrong, one line
 
     @property
@@ -79,7 +79,6 @@ class SpeedResult:
         if not self.ok:
             return {"airspeed_kt": self.airspeed_kt, "mode": self.mode, "status": self.status, "reason": self.reason}
         d = asdict(self)
-        d.pop("extra")
         d.pop("reason")
         return d
 
@@ -133,7 +132,6 @@ class _Recorder:
     """The load's and the airframe's measured quantities over a window, then the sweep row's statistics."""
 
     def __init__(self, n: int):
-        from conex_jsb.load.model import OUTPUT_NAMES
         self.idx = [OUTPUT_NAMES.index(c) for c in REC_NAMES]
         self.rec = np.full((n, len(REC_NAMES)), np.nan)
         self.ac = np.full((n, 3), np.nan)
@@ -183,11 +181,11 @@ def _check(airspeed_kt: float, duration_s: float) -> None:
 def fly_one(airspeed_kt: float, duration_s: float, cfg: Config, controllers=None, window_s: float | None = None,
             perturb_psi_deg: float = 2.0, n_sub: int = 1,
             progress: Callable[[float], None] | None = None, telemetry=None) -> SpeedResult:
-    """One trimmed coupled flight at ``airspeed_kt``. Rows at 20 Hz go to ``telemetry``'s ``write`` if given
-    (paced when the Feeder is, as with ``--realtime``): a Feeder, or a function returning the context manager
-    of one (opened only once the trim succeeded, so a speed that cannot trim leaves no log). A trim that does
-    not converge or a flight that diverges gives a failed row (``status`` "no trim" / "diverged" with the
-    ``reason``), not numbers."""
+    """One trimmed coupled flight at ``airspeed_kt``; ``progress(simulated_s)`` about once a simulated second.
+    Rows at 20 Hz go to ``telemetry``'s ``write`` if given (paced when the Feeder is, as with ``--realtime``): a
+    Feeder, or a function returning the context manager of one (opened only once the trim succeeded, so a speed
+    that cannot trim leaves no log). A trim that does not converge or a flight that diverges gives a failed row
+    (``status`` "no trim" / "diverged" with the ``reason``), not numbers."""
     from conex_jsb.host.flight import FlightLoop, fly_with_load, telemetry_sample
 
     _check(airspeed_kt, duration_s)
@@ -233,7 +231,6 @@ def fly_ramp(start_kt: float, end_kt: float, rate_kt_per_s: float, cfg: Config, 
     the setpoint by about 1 kt per 0.1 kt/s of ramp rate)."""
     from conex_jsb.host.flight import FlightLoop, fly_with_load
     from conex_jsb.host.properties import TRIM_CONTROLS
-    from conex_jsb.units import fps_to_kt
 
     if not (0.01 <= rate_kt_per_s <= 10.0):
         raise ValueError(f"ramp rate {rate_kt_per_s} kt/s is out of range; allowed: 0.01 .. 10 kt/s")
@@ -311,17 +308,6 @@ def slack_speed_kt(results: Sequence[SpeedResult]) -> float | None:
     """The rear-cable slack speed: the first sweep speed at which a rear cable goes slack; ``None`` if none."""
     b = slack_bracket_kt(results)
     return None if b is None else b[1]
-
-
-def run_sweep(speeds_kt: Sequence[float], duration_s: float, cfg: Config, controllers=None,
-              window_s: float | None = None, perturb_psi_deg: float = 2.0, n_sub: int = 1,
-              progress: Callable[[int, float, float], None] | None = None, telemetry=None) -> list[SpeedResult]:
-    """``progress(index, airspeed_kt, simulated_s_at_this_speed)`` is called about once a simulated second."""
-    out = []
-    for i, v in enumerate(speeds_kt):
-        cb = (lambda t, i=i, v=v: progress(i, v, t)) if progress else None
-        out.append(fly_one(float(v), duration_s, cfg, controllers, window_s, perturb_psi_deg, n_sub, cb, telemetry))
-    return out
 
 
 def by_mode(results: Sequence[SpeedResult]) -> dict[str, list[SpeedResult]]:

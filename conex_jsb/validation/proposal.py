@@ -24,7 +24,8 @@ picks at most ``MAX_TERMS`` columns, each passing the attribution's tests: the c
 
 A proposal is never added to the model: it is reported (``proposed_terms``), best first, with its coefficient's
 interval (sandwich with the residuals' long-run covariance) and the error before and after per channel
-(``improvement``: the linearised prediction, projected residual NRMS).
+(``improvement``: the forced replay's residual, the initial state eliminated, as NRMS; ``trajectory``: that replay
+and the model before the term, for the HTML report's figures).
 """
 
 from __future__ import annotations
@@ -42,6 +43,7 @@ from ..effects.base import apply_sensors
 from ..load.model import (I_HOOK, N_OUTPUTS, N_STATES, OUTPUT_NAMES, STATE_TABLE, LoadForces, LoadInputs, LoadModel,
                           system_derivs, system_outputs)
 from ..sim.integrate import ALL_OUTPUTS, NO_STATES, OK, advance
+from ..sim.run import TUNNEL_WIND_DIR_E as _TUNNEL_WIND_DIR_E
 from .residuals import dominant_line, periodogram
 
 AXES = ("Fx", "Fy", "Fz", "L", "M", "N")
@@ -51,6 +53,7 @@ NONLINEAR_CANDIDATES = 4   # choice: the best of the linear screening refitted o
 NONLINEAR_ITERATIONS = 4   # choice: chord iterations of that refit (each one forced replay)
 _FD = 1e-3                 # central-difference step, fraction of each state's typical scale
 _BETA = OUTPUT_NAMES.index("beta_rad")
+TRAJECTORY = "forced_replay"   # a term's key (in memory, not in the JSON report) for Term.trajectory
 
 
 @dataclass
@@ -66,6 +69,10 @@ class Term:
     frequency_rad_s: float | None = None
     phase_rad: float | None = None
     improvement: dict = field(default_factory=dict)
+    # the forced refit's trajectory with this term (and the ones before it), and the model before it: N x C
+    # channels (internal units, through the frame's sensors), the frame's initial state eliminated as in
+    # ``improvement``; in memory only (the HTML report's figures), not in the JSON
+    trajectory: dict | None = None
 
     def as_dict(self) -> dict:
         unit = AXIS_UNIT[self.axis]
@@ -80,6 +87,8 @@ class Term:
         if self.frequency_rad_s is not None:
             d["frequency_rad_s"] = self.frequency_rad_s
             d["phase_rad"] = self.phase_rad
+        if self.trajectory is not None:
+            d[TRAJECTORY] = self.trajectory
         return d
 
 
@@ -144,7 +153,6 @@ def _trajectory_jacobians(x_all, y_cmd, v, wind, hook_r, hook_v, lat, lengths, k
 
 
 _NO_GUARD = np.full(3, np.inf)   # the forced replay stops only on non-finite states
-_TUNNEL_WIND_DIR_E = np.array([-1.0, 0.0, 0.0])
 
 
 def forced_run(x0, dt, y_cmd_steps, v_steps, force_steps, hook_r0, lat, lengths, kp, outputs_out,
@@ -378,7 +386,9 @@ def propose(problem, frame, settings, band_rad_s: float = 30.0, max_terms: int =
     base = frame.base
     if base.states is None or base.drive is None:
         return empty
-    lin = Linearisation(base, problem.channels, OUTPUT_OF, getattr(problem.replayer, "flight", None))
+    fr = ForcedReplay(problem, frame)
+    # on a flight both take the hook motion of the model's own stations (a station effect's too)
+    lin = Linearisation(base, problem.channels, OUTPUT_OF, fr.flight)
     r0 = frame.r0
     n, nc = r0.shape
     sw = np.sqrt(frame.w)
@@ -417,15 +427,17 @@ def propose(problem, frame, settings, band_rad_s: float = 30.0, max_terms: int =
     alpha_g = alpha / len(groups)
     c0 = float(np.sum(r0 * r0))
 
+    def design(zs):   # the groups' (m, N, C) sensitivities as (N C) x (sum m) columns
+        return np.column_stack([zz.reshape(zz.shape[0], -1).T for zz in zs])
+
     def lin_fit(cols, r):
-        a = np.column_stack([zz.reshape(zz.shape[0], -1).T for zz in cols])
+        a = design(cols)
         coef, *_ = np.linalg.lstsq(a, r.ravel(), rcond=None)
         return coef, (r.ravel() - a @ coef).reshape(n, nc)
 
     screen = sorted(((c0 - float(np.sum(lin_fit([g.z], r0)[1] ** 2)), i) for i, g in enumerate(groups)), reverse=True)
     ranking = [{"regressor": groups[i].regressor, "axis": AXES[groups[i].axis], "weighted_cost_reduction": g_ / c0}
                for g_, i in screen[:8]]
-    fr = ForcedReplay(problem, frame)
 
     def force_of(sel, coefs):
         f = np.zeros((n, 6))
@@ -439,7 +451,7 @@ def propose(problem, frame, settings, band_rad_s: float = 30.0, max_terms: int =
 
     def nonlinear_fit(sel, coef):
         """Chord iterations (the linear sensitivities as the Jacobian) on the forced replay's residual."""
-        a = np.column_stack([zz.reshape(zz.shape[0], -1).T for zz in (groups[i].z for i in sel)])
+        a = design([groups[i].z for i in sel])
         best = None
         for _ in range(NONLINEAR_ITERATIONS):
             r = frame.residual(problem, fr.predict(force_of(sel, coef)))
@@ -486,14 +498,16 @@ def propose(problem, frame, settings, band_rad_s: float = 30.0, max_terms: int =
             gain_ll = 0.5 * frame.n_eff_median * float(np.sum(np.log(frame.c0 / np.maximum(c1, 1e-300))))
             aic_first = 2.0 * dof - 2.0 * gain_ll
         chosen.append(i)
-        coef_all, current = coef, r1
         g = groups[i]
-        terms.append(Term(g.regressor, AXES[g.axis], 0.0, math.inf, dof, cut, p, stat, g.omega))
+        # the model before and with the term, the initial state eliminated: measured - residual
+        traj = {"channels": list(problem.channels), "without": problem.y - current / sw, "with": problem.y - r1 / sw}
+        coef_all, current = coef, r1
+        terms.append(Term(g.regressor, AXES[g.axis], 0.0, math.inf, dof, cut, p, stat, g.omega, trajectory=traj))
     if not terms:
         return {**empty, "ranking": ranking}
     # intervals of the joint fit (intervals.sandwich, the same as the library effects'), linear sensitivities at
     # the nonlinear fit's residual
-    a = np.column_stack([zz.reshape(zz.shape[0], -1).T for zz in (groups[i].z for i in chosen)])
+    a = design([groups[i].z for i in chosen])
     cov = sandwich(a.reshape(n, nc, -1), current).cov
     y_std = {q: float(np.std(problem.measured[q])) for q in problem.channels}
     pos = 0
