@@ -58,7 +58,8 @@ def measure(case: str, duration_s: float, workers: int | None, profile: bool) ->
         t_make = time.perf_counter() - t0
         rp = Replayer(run.t_s, run.channels, run.cfg, run.hook_stations_b_ft)
         rp.run()   # compile / load caches, the declared equilibrium
-        t_replay = best_of(lambda: rp.run(), 3)
+        # a fresh replayer each time: a replayer returns a replay it has already made from its cache
+        t_replay = best_of(lambda: Replayer(run.t_s, run.channels, run.cfg, run.hook_stations_b_ft).run(), 3)
         x0 = rp.run().x0
         t_replay_x0 = best_of(lambda: rp.run(x0=x0), 3)
         settings = Settings.from_config(run.cfg)
@@ -92,7 +93,7 @@ def measure(case: str, duration_s: float, workers: int | None, profile: bool) ->
           f"{n_workers} worker process(es), {os.cpu_count()} cores; load average {load0[0]:.1f} before, "
           f"{load1[0]:.1f} after (1 min)")
     print(f"  measured run written                                    : {t_make:8.2f} s")
-    print(f"  one replay (incl. the initial-state estimate)           : {t_replay * 1e3:8.1f} ms")
+    print(f"  one replay (a new replayer, the initial-state estimate) : {t_replay * 1e3:8.1f} ms")
     print(f"  one replay from a given initial state                   : {t_replay_x0 * 1e3:8.1f} ms")
     print(f"  validation against the whole library (attribute+report) : {t_val:8.2f} s"
           f"  ({counts.get('steps', 0)} steps, {counts.get('candidates', 0)} candidate fits, "

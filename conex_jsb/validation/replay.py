@@ -19,9 +19,12 @@ from typing import Mapping, Sequence
 import numpy as np
 from scipy.linalg import solve_banded
 from scipy.optimize import least_squares
+from numba import njit
 from scipy.signal import savgol_filter
 
 from ..config import Config
+from ..frames import dcm_l_to_e
+from ..kernel_cache import ensure_fresh
 from ..effects.base import Applied, apply_inputs, apply_model_effects, apply_sensors
 from ..effects.hook_station import STATIONS
 from ..load.equilibrium import EquilibriumError, equilibrium_under_hooks, static_equilibrium
@@ -215,6 +218,26 @@ class FlightHooks:
     wind_e_fps: np.ndarray
 
 
+@njit(cache=True)
+def _hooks_on_steps(r_e_ft, v_e_fps, psi_rad, theta_rad, phi_rad, w_b_rps, stations_b_ft):
+    """Hooks' positions r + R s_h and velocities v + R (omega x s_h) in E, and the body y axis in E, per step
+    (R from :func:`frames.dcm_l_to_e`); compiled: a new station is rebuilt for every candidate that moves one."""
+    k, n_hooks = r_e_ft.shape[0], stations_b_ft.shape[0]
+    r_h, v_h, lat = np.empty((k, n_hooks, 3)), np.empty((k, n_hooks, 3)), np.empty((k, 3))
+    for i in range(k):
+        R = dcm_l_to_e(psi_rad[i], theta_rad[i], phi_rad[i])
+        p, q, rr = w_b_rps[i, 0], w_b_rps[i, 1], w_b_rps[i, 2]
+        for h in range(n_hooks):
+            sx, sy, sz = stations_b_ft[h, 0], stations_b_ft[h, 1], stations_b_ft[h, 2]
+            cx, cy, cz = q * sz - rr * sy, rr * sx - p * sz, p * sy - q * sx
+            for j in range(3):
+                r_h[i, h, j] = r_e_ft[i, j] + (R[j, 0] * sx + R[j, 1] * sy + R[j, 2] * sz)
+                v_h[i, h, j] = v_e_fps[i, j] + (R[j, 0] * cx + R[j, 1] * cy + R[j, 2] * cz)
+        for j in range(3):
+            lat[i, j] = R[j, 1]
+    return r_h, v_h, lat
+
+
 def flight_hooks(t_rel: np.ndarray, channels: Mapping[str, np.ndarray], stations_b_ft: np.ndarray,
                  t_steps: np.ndarray, wind_e_fps: np.ndarray | None = None) -> FlightHooks:
     """Each hook's position and velocity in E on ``t_steps`` from the recorded aircraft motion: the c.g.
@@ -222,7 +245,6 @@ def flight_hooks(t_rel: np.ndarray, channels: Mapping[str, np.ndarray], stations
     yaw unwrapped) and body rates as cubic splines; hook h at ``r + R_eb s_h``, moving at
     ``v + R_eb (omega x s_h)`` with ``s_h`` its station (``stations_b_ft`` (2, 3), body axes from the c.g.)."""
     from scipy.interpolate import CubicHermiteSpline, CubicSpline
-    from ..frames import dcm_l_to_e
     t = np.asarray(t_rel, float)
     tt = np.clip(t_steps, t[0], t[-1])
     col = lambda q: np.asarray(channels[q], float)
@@ -231,15 +253,8 @@ def flight_hooks(t_rel: np.ndarray, channels: Mapping[str, np.ndarray], stations
     att = [CubicSpline(t, np.unwrap(col(f"ac_{a}")) if a == "psi" else col(f"ac_{a}"))(tt)
            for a in ("psi", "theta", "phi")]
     w = np.column_stack([CubicSpline(t, col(f"ac_{a}"))(tt) for a in "pqr"])
-    s = np.asarray(stations_b_ft, float)
-    k = tt.size
-    r_h, v_h, lat = np.empty((k, 2, 3)), np.empty((k, 2, 3)), np.empty((k, 3))
-    for i in range(k):
-        R = dcm_l_to_e(att[0][i], att[1][i], att[2][i])
-        for h in range(2):
-            r_h[i, h] = r[i] + R @ s[h]
-            v_h[i, h] = v[i] + R @ np.cross(w[i], s[h])
-        lat[i] = R[:, 1]
+    ensure_fresh()
+    r_h, v_h, lat = _hooks_on_steps(r, v, att[0], att[1], att[2], w, np.asarray(stations_b_ft, float))
     wind = np.zeros(3) if wind_e_fps is None else np.asarray(wind_e_fps, float)
     airspeed = np.linalg.norm(v_h.mean(axis=1) - wind, axis=1)
     return FlightHooks(r_h, v_h, lat, airspeed, wind)
