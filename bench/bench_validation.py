@@ -10,7 +10,11 @@ aircraft's motion driving the hooks), the load's IMU lagging 0.1 s, coloured sen
 Flight, 120 s, 2 workers, measured once each (docs/validation.md, "Attribution on a flight"): replayed in one
 piece, 1933 s at load average 6.8 -> 3.1, wrong (inertia_scale 2.30 and two gimbal biases added). In six 20 s
 windows each from its own start, candidates screened on two: sensor_delay[load_imu] added first (step 1 done
-at 324 s, load 5.7), then sensor_bias[theta] (step 2 at 1016 s, load 6.4); target not shown under that load.
+at 324 s, load 5.7), then sensor_bias[theta] (step 2 at 1016 s, load 6.4). With the hook motion
+compiled: 338.8 s at load 0.2 -> 1.5 (3 steps, 144 candidate fits, 2339 evaluations; one replay 203 ms, ratio 1668),
+sensor_delay[load_imu] 0.09915 +- 0.00087 s and sensor_bias[theta] 0.00055 rad (the aircraft's pitch wander):
+target missed by 13 %. Tunnel, same session, 2 workers: 186.2 s at load 1.4 -> 2.4 (99 fits, 1789 evaluations;
+the previous main 202.6 s beside it at 1.7 -> 3.1): over the 180 s target on the shared machine.
 
     .venv/bin/python bench/bench_validation.py [--case both|tunnel|flight] [--duration 120] [--workers 0] [--profile]
 """
