@@ -37,7 +37,8 @@ from conex_jsb.frames import dcm_l_to_e, euler_from_dcm
 from conex_jsb.host.aircraft import HOOK_FORCE_NAMES
 from conex_jsb.host.properties import AIRFRAME_RAW, Fdm, HookForce, ecef_to_ned
 from conex_jsb.load.equilibrium import equilibrium_under_hooks
-from conex_jsb.load.model import IX, STATE_NAMES, HookKinematics, LoadInputs, LoadModel, rk4_step_inplace
+from conex_jsb.load.model import IX, STATE_NAMES, HookKinematics, LoadModel
+from conex_jsb.sim.integrate import OK, advance
 from conex_jsb.units import IN_PER_FT, ft_to_in
 
 HOOK_LOCATION_RAW = ("fwd_x_in", "fwd_y_in", "fwd_z_in", "rear_x_in", "rear_y_in", "rear_z_in")
@@ -48,6 +49,8 @@ WRITE_NAMES = ("fwd_magnitude_lb", "fwd_dir_x", "fwd_dir_y", "fwd_dir_z",
                "rear_magnitude_lb", "rear_dir_x", "rear_dir_y", "rear_dir_z", "fwd_y_in")   # what a step writes
 N_WRITE = len(WRITE_NAMES)
 W_FWD_Y_IN = WRITE_NAMES.index("fwd_y_in")
+W_MAGNITUDE_LB = tuple(WRITE_NAMES.index(f"{h}_magnitude_lb") for h in ("fwd", "rear"))   # per hook
+W_DIR = tuple(WRITE_NAMES.index(f"{h}_dir_x") for h in ("fwd", "rear"))                   # then dir_y, dir_z
 N_HOOK_STATE = IX["y_hook_fwd_ft"]    # the ACH actuator state
 Y_CMD_LIMIT_FT = 20.0                  # choice: reject absurd ACH commands (the actuator's own limit is config)
 R_ECEF, R_V_ECEF, R_OMEGA_B = RX["ecef_x_ft"], RX["v_ecef_x_fps"], RX["p_b_radps"]
@@ -56,6 +59,8 @@ R_CG, R_HOOK = RX["cg_x_in"], RX["fwd_x_in"]
 if [RX[n] for n in ("ecef_z_ft", "v_ecef_z_fps", "r_b_radps", "cg_z_in", "rear_z_in")] != \
         [R_ECEF + 2, R_V_ECEF + 2, R_OMEGA_B + 2, R_CG + 2, R_HOOK + 5]:
     raise AssertionError("the raw vectors of RAW_NAMES must be consecutive")
+if [WRITE_NAMES.index(f"{h}_dir_z") for h in ("fwd", "rear")] != [i + 2 for i in W_DIR]:
+    raise AssertionError("each hook's force direction in WRITE_NAMES must be consecutive (x, y, z)")
 
 
 @njit(cache=True)
@@ -123,41 +128,31 @@ def coupled_step_kernel(b, dt_s, y_cmd_ft, n_sub):
     """One coupled step on the buffers ``b`` (:class:`CoupledBuffers`): hook kinematics from ``b.raw``,
     ``n_sub`` RK4 sub-steps of the load (the hooks moving at their velocity), the RK4-weighted mean hook
     force over the step (E), the force on the airframe times dt added to the impulse, and what JSBSim
-    receives. ``b.x`` is advanced in place. Returns (the state is finite, the hooks' free-stream airspeed)."""
+    receives: the sub-steps are the load's one stepping loop (conex_jsb.sim.integrate.advance) with the hooks
+    moving. ``b.x`` is advanced in place. Returns (the state stayed finite, the hooks' free-stream airspeed)."""
     R_eb = np.empty((3, 3))
     hook_kinematics_kernel(b.raw, b.T_ne, b.r0_ecef_ft, b.y0_fwd_in, b.r_hook_e_ft, b.v_hook_e_fps, b.lat_axis_e,
                            R_eb)
     v_hook = b.v_hook_e_fps
     va = 0.5 * (v_hook[0] + v_hook[1]) - b.wind_e_fps
     airspeed = math.sqrt(va[0] ** 2 + va[1] ** 2 + va[2] ** 2)
-    x = b.x
-    force_sum = np.empty((2, 3))
-    kp, wind, lat, length = b.kp, b.wind_e_fps, b.lat_axis_e, b.length_ft
-    h = dt_s / n_sub
-    F_avg = b.F_avg_e_lb
-    F_avg[:, :] = 0.0
-    for k in range(n_sub):
-        r0 = b.r_hook_e_ft + v_hook * (k * h)
-        rk4_step_inplace(x, h, LoadInputs(y_cmd_ft, airspeed, wind, r0, v_hook, lat, length), kp, force_sum)
-        F_avg += force_sum / (6.0 * n_sub)
-    F_w = b.F_lock_e_lb if b.locked else F_avg
+    x, wind = b.x, b.wind_e_fps
+    steps_y, steps_v = np.full(n_sub + 1, y_cmd_ft), np.full(n_sub + 1, airspeed)
+    _, status, _ = advance(x, 0, n_sub, dt_s / n_sub, 1, steps_y, steps_v, wind, b.r_hook_e_ft, b.lat_axis_e,
+                           b.length_ft, b.kp, np.full(3, np.inf), np.empty(0, dtype=np.int64), np.empty((0, 0)),
+                           np.empty((0, 0)), 0, hook_v_e_fps=v_hook, wind_e_fps=wind, hook_force_mean_out=b.F_avg_e_lb)
+    F_w = b.F_lock_e_lb if b.locked else b.F_avg_e_lb
     out = b.write
     for hk in range(2):
         fb = R_eb.T @ F_w[hk]
         mag = math.sqrt(fb[0] ** 2 + fb[1] ** 2 + fb[2] ** 2)
-        out[4 * hk] = mag
-        if mag > 0.0:
-            out[4 * hk + 1], out[4 * hk + 2], out[4 * hk + 3] = fb[0] / mag, fb[1] / mag, fb[2] / mag
-        else:
-            out[4 * hk + 1], out[4 * hk + 2], out[4 * hk + 3] = 0.0, 0.0, 1.0
+        out[W_MAGNITUDE_LB[hk]] = mag
+        for i in range(3):
+            out[W_DIR[hk] + i] = fb[i] / mag if mag > 0.0 else (1.0 if i == 2 else 0.0)
     out[W_FWD_Y_IN] = b.y0_fwd_in + IN_PER_FT * (0.0 if b.locked else x[N_HOOK_STATE])
     for i in range(3):
         b.impulse_e_lbs[i] += (F_w[0, i] + F_w[1, i]) * dt_s
-    finite = True
-    for i in range(x.shape[0]):
-        if not math.isfinite(x[i]):
-            finite = False
-    return finite, airspeed
+    return status == OK, airspeed
 
 
 def _buffer_property(attr: str, shape: tuple[int, ...], valid, message: str, doc: str) -> property:

@@ -40,6 +40,11 @@ from conex_jsb.units import rad_to_deg
 
 AC_STATES = ("ac_x_ft", "ac_y_ft", "ac_z_ft", "ac_u_fps", "ac_v_fps", "ac_w_fps", "ac_p_radps", "ac_q_radps",
              "ac_r_radps", "ac_phi_rad", "ac_theta_rad", "ac_psi_rad")
+AC_IX = {n: i for i, n in enumerate(AC_STATES)}
+# the aircraft state as JSBSim's initial conditions, in the order they are written (attitude first)
+AC_IC_NAMES = {"ac_phi_rad": "ic_phi_rad", "ac_theta_rad": "ic_theta_rad", "ac_psi_rad": "ic_psi_rad",
+               "ac_u_fps": "ic_u_b_fps", "ac_v_fps": "ic_v_b_fps", "ac_w_fps": "ic_w_b_fps",
+               "ac_p_radps": "ic_p_b_radps", "ac_q_radps": "ic_q_b_radps", "ac_r_radps": "ic_r_b_radps"}
 AC_SCALES = (0.1, 0.1, 0.1, 0.2, 0.2, 0.2, 0.05, 0.05, 0.05, 0.02, 0.02, 0.02)   # as the load's state table
 # the autopilot's PIDs: (state name, PID output property, error property, set-point logical name,
 #                        set-point step, integral-gain key of [host.ch47.autopilot])
@@ -164,10 +169,10 @@ class _Evaluator:
         f = self.fdm
         f.set("ic_lat_geod_deg", lat_deg)
         f.set("ic_lon_deg", lon_deg)
-        f.set("ic_h_sl_ft", self.h0_ft - (ac[2] - self.ac0[2]))
-        for name, val in zip(("ic_phi_rad", "ic_theta_rad", "ic_psi_rad", "ic_u_b_fps", "ic_v_b_fps", "ic_w_b_fps",
-                              "ic_p_b_radps", "ic_q_b_radps", "ic_r_b_radps"), (*ac[9:12], *ac[3:9])):
-            f.set(name, val)
+        z = AC_IX["ac_z_ft"]
+        f.set("ic_h_sl_ft", self.h0_ft - (ac[z] - self.ac0[z]))
+        for name, ic in AC_IC_NAMES.items():
+            f.set(ic, ac[AC_IX[name]])
 
     def _position_scale(self) -> np.ndarray:
         d = 1e-5
@@ -183,7 +188,8 @@ class _Evaluator:
 
     def set_aircraft(self, ac: np.ndarray) -> np.ndarray:
         """Write the aircraft state; returns the state JSBSim actually holds (read back)."""
-        dn, de = ac[0] - self.ac0[0], ac[1] - self.ac0[1]
+        n, e = AC_IX["ac_x_ft"], AC_IX["ac_y_ft"]
+        dn, de = ac[n] - self.ac0[n], ac[e] - self.ac0[e]
         self._set_ic(ac, self.lat0_deg + dn / self.ft_per_deg[0], self.lon0_deg + de / self.ft_per_deg[1])
         self.fdm.run_ic()
         return self.read_aircraft()

@@ -1,6 +1,7 @@
 """The one fixed-step loop of the load: RK4 steps (:func:`conex_jsb.load.model.rk4_step_inplace`) with
 recording and a divergence guard (numba). Tunnel runs call it in chunks, the batch once per run, the
-closed loop once per step with its controllers in between."""
+closed loop once per step with its controllers in between, the JSBSim coupling once per JSBSim step (its
+sub-steps, the hooks moving: conex_jsb.host.coupling.coupled_step_kernel)."""
 
 from __future__ import annotations
 
@@ -46,7 +47,7 @@ def guard_status(x, guard):
 @njit(cache=True, nogil=True)
 def advance(x, k0, n_steps, dt_s, record_every, y_cmd_steps, airspeed_steps, wind_dir_e, hook_r_e_ft, lat_axis_e,
             length_ft, kp, guard, out_idx, states_out, outputs_out, rec0, hook_r_steps=None, hook_v_steps=None,
-            lat_axis_steps=None, force_steps=None):
+            lat_axis_steps=None, force_steps=None, hook_v_e_fps=None, wind_e_fps=None, hook_force_mean_out=None):
     """Advance ``x`` in place by ``n_steps`` fixed steps from global step ``k0``, fixed hooks (or, when
     ``hook_r_steps`` / ``hook_v_steps`` (K, 2, 3) and ``lat_axis_steps`` (K, 3) are given, hooks at
     ``hook_r_steps[k]`` moving at ``hook_v_steps[k]`` over step ``k``, E: a flight's measured hooks), the air moving
@@ -55,21 +56,37 @@ def advance(x, k0, n_steps, dt_s, record_every, y_cmd_steps, airspeed_steps, win
     into ``states_out`` if it has rows) from row ``rec0`` on; the last global step (of ``y_cmd_steps``) is
     recorded when reached. ``force_steps`` (optional, (n, 6)): an external force and moment on the load held over
     step ``k`` (Fx, Fy, Fz lb; L, M, N ft lb; load body axes, see :func:`conex_jsb.load.model.system_derivs`);
-    left out, it is compiled away. Returns (n_recorded, status, failed_step)."""
+    left out, it is compiled away. The JSBSim coupling's stage (conex_jsb.host.coupling): ``hook_v_e_fps`` (2, 3)
+    moves the fixed hooks at that velocity (E, ft/s; at ``hook_r_e_ft + hook_v_e_fps * j * dt_s`` over the
+    run's step ``j``), ``wind_e_fps`` (3,) is the wind in E (ft/s) in place of ``wind_dir_e`` times the
+    airspeed, and ``hook_force_mean_out`` (2, 3) receives the RK4-weighted mean hook force over the run (E, lb:
+    (k1 + 2 k2 + 2 k3 + k4) / 6 a step, averaged over the steps). Returns (n_recorded, status, failed_step)."""
     zero_v = np.zeros((2, 3))
     out = np.empty(N_OUTPUTS)
-    wind = np.empty(3)
+    if wind_e_fps is None:
+        wind = np.empty(3)
+    else:
+        wind = wind_e_fps
     hook_force_sum = np.empty((2, 3))
     rec = rec0
     last = y_cmd_steps.shape[0] - 1
     hook_r, hook_v, lat = hook_r_e_ft, zero_v, lat_axis_e
+    if hook_v_e_fps is not None:
+        hook_r, hook_v = np.empty((2, 3)), hook_v_e_fps
+    if hook_force_mean_out is not None:
+        hook_force_mean_out[:, :] = 0.0
     for j in range(n_steps + 1):
         k = k0 + j
         if hook_r_steps is not None:
             hook_r, hook_v, lat = hook_r_steps[k], hook_v_steps[k], lat_axis_steps[k]
+        elif hook_v_e_fps is not None:
+            for h in range(2):
+                for i in range(3):
+                    hook_r[h, i] = hook_r_e_ft[h, i] + hook_v_e_fps[h, i] * (j * dt_s)
         v = airspeed_steps[k]
-        for i in range(3):
-            wind[i] = wind_dir_e[i] * v
+        if wind_e_fps is None:
+            for i in range(3):
+                wind[i] = wind_dir_e[i] * v
         u = LoadInputs(y_cmd_steps[k], v, wind, hook_r, hook_v, lat, length_ft)
         if k % record_every == 0 and rec < outputs_out.shape[0] and (j < n_steps or k == last):
             system_outputs(x, u, kp, out)
@@ -84,6 +101,10 @@ def advance(x, k0, n_steps, dt_s, record_every, y_cmd_steps, airspeed_steps, win
             rk4_step_inplace(x, dt_s, u, kp, hook_force_sum)
         else:
             rk4_step_inplace(x, dt_s, u, kp, hook_force_sum, force_steps[k])
+        if hook_force_mean_out is not None:
+            for h in range(2):
+                for i in range(3):
+                    hook_force_mean_out[h, i] += hook_force_sum[h, i] / (6.0 * n_steps)
         status = guard_status(x, guard)
         if status != OK:
             return rec - rec0, status, k + 1
