@@ -90,10 +90,10 @@ def fly(airspeed_kt: float, duration_s: float, out: Path, cfg=None, controllers=
     n = int(round(duration_s / fdm.dt_s))
     every = max(1, int(round(1.0 / FLY_RATE_HZ / fdm.dt_s)))
     rows: list[dict[str, float]] = []
-    failure: tuple[float, str] | None = None
     if telemetry is not None:
         loop.on_control_step = telemetry.control_step      # a paced flight answers a ground station's sets
-    for k in range(n + 1):
+
+    def record(k: int) -> None:
         if k % every == 0:
             o = sl.outputs()
             sample = telemetry_sample(fdm, o, loop, sl)
@@ -101,12 +101,9 @@ def fly(airspeed_kt: float, duration_s: float, out: Path, cfg=None, controllers=
                 telemetry.write(sample)                      # paced with --realtime
             rows.append({**sample, **{n: o[n] for n in LOAD_CG_COLUMNS}, **aircraft_columns(sl.aircraft_state_e()),
                          **{f"L{i}_ft": float(v) for i, v in enumerate(sl.length_ft, start=1)}, **loop.signals()})
-        if k < n:
-            try:
-                loop.step()
-            except (FloatingPointError, RuntimeError) as err:
-                failure = (loop.t_s, " ".join(str(err).split())[:300])
-                break
+
+    stopped = loop.run(n, record)
+    failure = None if stopped is None else (stopped.t_s, stopped.reason())
     columns = {name: [r.get(name, 0.0) for r in rows] for name in dict.fromkeys(k for r in rows for k in r)}
     name = fdm.exec.get_model_name() or "ch47"
     run = {"description": f"conex-jsb fly: {name} with the {cfg.load_name} load at {airspeed_kt:g} kt",

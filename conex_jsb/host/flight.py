@@ -5,6 +5,7 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 from pathlib import Path
+from typing import Callable
 
 from conex_jsb.control.params import ControllerParameters
 from conex_jsb.host.aircraft import AIRCRAFT_NAME, HOOK_FORCE_NAMES
@@ -149,6 +150,39 @@ class FlightLoop:
         self.load.step(y_cmd_ft=self.y_cmd_ft if self.ach is not None else None)
         self.fdm.run()
         self.t_s += dt
+
+    def run(self, n_steps: int, on_sample: Callable[[int], None] | None = None,
+            progress: Callable[[float], None] | None = None, progress_every_s: float = 1.0) -> StepFailure | None:
+        """The flight loop: ``n_steps`` steps, ``on_sample(k)`` at the state before step ``k`` (``k = n_steps``:
+        the state after the last), ``progress(simulated_s)`` every ``progress_every_s`` of simulated time.
+        Stops at the first step whose load diverges or whose JSBSim run fails, and returns it (``None`` if
+        every step was flown)."""
+        every = max(1, int(round(progress_every_s / self.fdm.dt_s)))
+        for k in range(n_steps + 1):
+            if on_sample is not None:
+                on_sample(k)
+            if k == n_steps:
+                break
+            try:
+                self.step()
+            except (FloatingPointError, RuntimeError) as err:
+                return StepFailure(self.t_s, err)
+            if progress is not None and (k + 1) % every == 0:
+                progress((k + 1) * self.fdm.dt_s)
+        return None
+
+
+@dataclass(frozen=True)
+class StepFailure:
+    """The step a flight stopped at: the flight time it failed at (s) and why (the load diverged:
+    FloatingPointError; JSBSim failed: RuntimeError)."""
+
+    t_s: float
+    error: Exception
+
+    def reason(self) -> str:
+        """The error in one line of at most 300 characters."""
+        return " ".join(str(self.error).split())[:300]
 
 
 def telemetry_sample(fdm, o, loop, sl) -> dict[str, float]:

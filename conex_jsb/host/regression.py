@@ -58,7 +58,7 @@ def dominant_frequency_radps(t_s: np.ndarray, y: np.ndarray) -> float:
 def compare(airspeed_kt: float, duration_s: float, perturb: dict[str, float] | None = None,
             cfg: Config | None = None, n_sub: int = 4, lock_airframe: bool = True) -> Comparison:
     """Fly the coupled system (airframe locked or free) and the tunnel, from the same perturbed equilibrium."""
-    from conex_jsb.host.flight import fly_with_load
+    from conex_jsb.host.flight import FlightLoop, fly_with_load
 
     cfg = cfg or load_config("conex-2k")
     perturb = dict(perturb or {})
@@ -75,12 +75,14 @@ def compare(airspeed_kt: float, duration_s: float, perturb: dict[str, float] | N
     n = len(tun.t_s)
     rec = np.empty((n, len(OUTPUT_NAMES)))
     ac = np.empty((n, 4))
-    for k in range(n):
+
+    def record(k: int) -> None:
         rec[k] = sl.outputs().values
         ac[k] = [fdm.get("phi_rad"), fdm.get("theta_rad"), fdm.get("psi_rad"), fdm.get("h_sl_ft")]
-        if k < n - 1:
-            sl.step()
-            fdm.run()
+
+    stopped = FlightLoop(fdm, sl, cfg).run(n - 1, record)       # open loop: load.step(), fdm.run()
+    if stopped is not None:
+        raise stopped.error
     coupled = {c: rec[:, OUTPUT_NAMES.index(c)] for c in CHANNELS}
     tunnel = {c: tun.output(c) for c in CHANNELS}
     psi = np.unwrap(ac[:, 2])

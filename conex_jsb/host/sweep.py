@@ -200,22 +200,20 @@ def fly_one(airspeed_kt: float, duration_s: float, cfg: Config, controllers=None
     n = int(round(duration_s / fdm.dt_s))
     n_win = max(2, int(round(window_s / fdm.dt_s)))
     rec = _Recorder(n_win)
-    every = max(1, int(round(1.0 / fdm.dt_s)))
     tel_every = max(1, int(round(0.05 / fdm.dt_s)))
     with telemetry() if callable(telemetry) else contextlib.nullcontext(telemetry) as tel:
         if tel is not None:
             loop.on_control_step = getattr(tel, "control_step", None)   # paced: a ground station's sets act
-        for k in range(n):
-            try:
-                loop.step()
-            except (FloatingPointError, RuntimeError) as err:
-                return _failed(airspeed_kt, mode, "diverged", f"diverged at t = {loop.t_s:.2f} s: {err}")
-            if tel is not None and k % tel_every == 0:
+
+        def sample(k: int) -> None:          # after step k - 1
+            if k > 0 and tel is not None and (k - 1) % tel_every == 0:
                 tel.write(telemetry_sample(fdm, sl.outputs(), loop, sl))      # paced with --realtime
-            if k >= n - n_win:
+            if k > 0 and k - 1 >= n - n_win:
                 rec.add(fdm, sl)
-            if progress is not None and (k + 1) % every == 0:
-                progress((k + 1) * fdm.dt_s)
+
+        stopped = loop.run(n, sample, progress)
+        if stopped is not None:
+            return _failed(airspeed_kt, mode, "diverged", f"diverged at t = {stopped.t_s:.2f} s: {stopped.error}")
     return rec.result(airspeed_kt, mode, res, fdm.dt_s, "ok")
 
 
@@ -266,9 +264,10 @@ def fly_ramp(start_kt: float, end_kt: float, rate_kt_per_s: float, cfg: Config, 
     n = int(round((abs(v_last - table[0][0]) / rate_kt_per_s + settle_s) / fdm.dt_s))
     per_bin = 2 * int(round(bin_kt / rate_kt_per_s / fdm.dt_s)) + 2   # room for a lagging, slower pass
     recs = {t[0]: _Recorder(per_bin) for t in table}
-    failure = ""
-    every = max(1, int(round(1.0 / fdm.dt_s)))
-    for k in range(n + 1):
+    v_cmd = table[0][0]
+
+    def feed_forward(k: int) -> None:             # the ramp's set-points, then the bin's record
+        nonlocal v_cmd
         v_cmd = table[0][0] + sign * min(rate_kt_per_s * k * fdm.dt_s, abs(v_last - table[0][0]))
         for name, values in feed.items():
             fdm.set(name, float(np.interp(sign * v_cmd, kt, values)))
@@ -276,15 +275,9 @@ def fly_ramp(start_kt: float, end_kt: float, rate_kt_per_s: float, cfg: Config, 
         centre = min(recs, key=lambda c: abs(c - v_now))
         if abs(centre - v_now) <= 0.5 * bin_kt:
             recs[centre].add(fdm, sl)
-        if k == n:
-            break
-        try:
-            loop.step()
-        except (FloatingPointError, RuntimeError) as err:
-            failure = f"diverged at {v_cmd:.1f} kt (t = {loop.t_s:.2f} s): {err}"
-            break
-        if progress is not None and (k + 1) % every == 0:
-            progress((k + 1) * fdm.dt_s)
+
+    stopped = loop.run(n, feed_forward, progress)
+    failure = "" if stopped is None else f"diverged at {v_cmd:.1f} kt (t = {stopped.t_s:.2f} s): {stopped.error}"
     for v, res, _ in table:
         # a bin flown (before the flight diverged) has its result; one not flown has none
         rows[v] = (recs[v].result(v, mode, res, fdm.dt_s, "ok") if recs[v].j >= 2 else
