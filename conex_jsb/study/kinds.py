@@ -173,25 +173,23 @@ def run_flight_case(study: Study, case: Case) -> dict:
     except (ConfigError, ValueError) as err:
         return _row(study, case, "error", str(err))
     try:
-        from ..host.flight import fly_with_load
+        from ..host.flight import FlightLoop, fly_with_load
         from ..load.model import OUTPUT_NAMES
         fdm, _, sl = fly_with_load(run["airspeed_kt"], cfg=cfg, altitude_ft=run["altitude_ft"], n_sub=run["n_sub"])
         if perturb:
             sl.perturb(perturb)
-        n = int(round(run["duration_s"] / fdm.dt_s))
         every = max(1, int(round(1.0 / (run["sample_rate_hz"] * fdm.dt_s))))
         idx = [OUTPUT_NAMES.index(c) for c in CHANNELS]
         t, rec = [], []
-        for k in range(n + 1):
+
+        def record(k: int) -> None:
             if k % every == 0:
-                o = sl.outputs().values
                 t.append(k * fdm.dt_s)
-                rec.append(o[idx])
-            if k < n:
-                sl.step()
-                fdm.run()
-        rec = np.array(rec)
-        m = time_metrics(np.array(t), rec, study.metrics)
+                rec.append(sl.outputs().values[idx])
+        stopped = FlightLoop(fdm, sl, cfg).run(int(round(run["duration_s"] / fdm.dt_s)), record)
+        if stopped is not None:
+            raise stopped.error
+        m = time_metrics(np.array(t), np.array(rec), study.metrics)
     except FloatingPointError as err:
         return _row(study, case, "diverged", str(err)[:300], elapsed_s=time.perf_counter() - t0, cfg=cfg, run=run)
     except Exception as err:  # noqa: BLE001 - recorded, not fatal

@@ -88,3 +88,13 @@ def test_flight_kind_tiny():
     (row,) = run_task(s, s.cases())
     assert row["status"] == "ok", row["error"]
     assert 0.5 < row["peak_hook_force_g"] < 3.0 and row["min_rear_tension_lb"] >= 0.0
+
+
+def test_flight_kind_diverged_case_is_a_diverged_row():
+    s = parse_study({"study": {"kind": "flight"},
+                     "run": {"duration_s": 1.0, "airspeed_kt": 60.0, "perturb": {"r_dps": 1e156}},  # overflows at once
+                     "metrics": {"keep": ["lco_amplitude_deg", "peak_hook_force_g"], "window_s": 0.5}})
+    (row,) = run_task(s, s.cases())
+    assert row["status"] == "diverged", row["error"]
+    assert row["error"].startswith("slung-load state diverged at t = 0.000 s") and len(row["error"]) <= 300
+    assert np.isnan(row["lco_amplitude_deg"]) and np.isnan(row["peak_hook_force_g"])
