@@ -17,7 +17,7 @@ import time
 import numpy as np
 
 from conex_jsb.config import load_config
-from conex_jsb.host.flight import fly_with_load
+from conex_jsb.host.flight import FlightLoop, fly_with_load
 from conex_jsb.load.model import OUTPUT_NAMES
 
 AIRSPEED_KT = 78.0
@@ -43,6 +43,7 @@ def step_cost(steps: int, repeat: int) -> dict:
     for _ in range(repeat):
         best["bare"] = min(best["bare"], _time_block(bare_fdm.run, steps))
         for n, (fdm, _, sl) in coupled.items():
+            # the bare coupled step, not FlightLoop.run: its per-step callback and controller checks would be timed
             def one(fdm=fdm, sl=sl):
                 sl.step()
                 fdm.run()
@@ -50,23 +51,31 @@ def step_cost(steps: int, repeat: int) -> dict:
     return best
 
 
+CHANNELS = ("tau_fwd_g", "tau_rear_g", "psi_rad", "phi_rad", "theta_fwd_rad", "phi_fwd_rad")
+
+
+def free_flight(n_sub: int, duration_s: float) -> tuple[np.ndarray, np.ndarray]:
+    """The coupled flight (FlightLoop, open loop) from a 3 deg yaw perturbation: the load's CHANNELS and the
+    aircraft's phi_rad after each step."""
+    fdm, _, sl = fly_with_load(AIRSPEED_KT, n_sub=n_sub)
+    sl.perturb({"psi_rad": math.radians(3.0)})
+    steps = int(round(duration_s / fdm.dt_s))
+    rec, ac = np.empty((steps, len(CHANNELS))), np.empty(steps)
+
+    def record(k: int) -> None:
+        if k > 0:
+            o = sl.outputs()
+            rec[k - 1] = [o[c] for c in CHANNELS]
+            ac[k - 1] = fdm.get("phi_rad")
+    stopped = FlightLoop(fdm, sl, sl.cfg).run(steps, record)
+    if stopped is not None:
+        raise stopped.error
+    return rec, ac
+
+
 def convergence(duration_s: float) -> dict:
     """Free coupled flight from a 3 deg yaw perturbation; each n_sub against twice as many sub-steps."""
-    channels = ("tau_fwd_g", "tau_rear_g", "psi_rad", "phi_rad", "theta_fwd_rad", "phi_fwd_rad")
-    runs = {}
-    for n in N_SUBS + (16,):
-        fdm, _, sl = fly_with_load(AIRSPEED_KT, n_sub=n)
-        sl.perturb({"psi_rad": math.radians(3.0)})
-        steps = int(round(duration_s / fdm.dt_s))
-        rec = np.empty((steps, len(channels)))
-        ac = np.empty(steps)
-        for k in range(steps):
-            sl.step()
-            fdm.run()
-            o = sl.outputs()
-            rec[k] = [o[c] for c in channels]
-            ac[k] = fdm.get("phi_rad")
-        runs[n] = (rec, ac)
+    runs = {n: free_flight(n, duration_s) for n in N_SUBS + (16,)}
     out = {}
     for n in N_SUBS:
         a, b = runs[n][0], runs[2 * n if 2 * n in runs else 16][0]
@@ -74,7 +83,7 @@ def convergence(duration_s: float) -> dict:
         rel = np.abs(a - b).max(axis=0) / scale
         ac_rel = np.abs(runs[n][1] - runs[2 * n if 2 * n in runs else 16][1]).max() / \
             max(np.abs(runs[16][1]).max(), 1e-12)
-        out[n] = ({c: float(r) for c, r in zip(channels, rel)}, float(ac_rel))
+        out[n] = ({c: float(r) for c, r in zip(CHANNELS, rel)}, float(ac_rel))
     return out
 
 
