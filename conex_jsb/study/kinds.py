@@ -187,6 +187,9 @@ def run_flight_case(study: Study, case: Case) -> dict:
                 t.append(k * fdm.dt_s)
                 rec.append(sl.outputs().values[idx])
         stopped = FlightLoop(fdm, sl, cfg).run(int(round(run["duration_s"] / fdm.dt_s)), record)
+        if stopped is not None and isinstance(stopped.error, FloatingPointError):
+            return _row(study, case, "diverged", str(stopped.error)[:300], stopped.t_s,
+                        time.perf_counter() - t0, cfg, run)
         if stopped is not None:
             raise stopped.error
         m = time_metrics(np.array(t), np.array(rec), study.metrics)

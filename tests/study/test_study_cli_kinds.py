@@ -98,3 +98,4 @@ def test_flight_kind_diverged_case_is_a_diverged_row():
     assert row["status"] == "diverged", row["error"]
     assert row["error"].startswith("slung-load state diverged at t = 0.000 s") and len(row["error"]) <= 300
     assert np.isnan(row["lco_amplitude_deg"]) and np.isnan(row["peak_hook_force_g"])
+    assert abs(row["t_fail_s"] - float(row["error"].split("t = ")[1].split(" s")[0])) < 1e-3   # the flight time it failed at
