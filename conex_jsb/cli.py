@@ -17,6 +17,7 @@ from .cliutil import (add_config_args, add_json_arg, config_from, emit_json, per
                       stdout_for_json)
 from .config import CHOICES, ConfigError
 from .errors import EXPECTED
+from .schema import LOAD_AIRSPEED, check
 
 
 def _cmd_config_show(args) -> int:
@@ -49,9 +50,11 @@ def _cmd_tunnel(args) -> int:
             raise ConfigError(f"--input-csv {args.input_csv}: no y_cmd column (e.g. y_cmd_ft)")
         hook_input = HookInput(kind="csv", start_s=inp["start_s"], table_t_s=user.t_s,
                                table_y_cmd_ft=user.channels["y_cmd"])
-    for name, value in (("--airspeed", args.airspeed), ("--duration", args.duration)):
-        if not (value >= 0 and value < 1e6):
-            raise ConfigError(f"{name} = {value!r} is out of range; allowed: [0, 1e6)")
+    for name, value in (("--airspeed", args.airspeed), ("--airspeed-end", args.airspeed_end)):
+        if value is not None:
+            check(name, value, LOAD_AIRSPEED)
+    if not (args.duration >= 0 and args.duration < 1e6):
+        raise ConfigError(f"--duration = {args.duration!r} is out of range; allowed: [0, 1e6)")
     from .analysis.summary import run_summary
     from .control.cli import controllers_from_args
     from .outfile import check_output

@@ -24,7 +24,7 @@ import numpy as np
 
 from . import schema
 from .errors import ConfigError  # noqa: F401  (re-exported: the expected failures live in errors.py)
-from .schema import INF, NONNEGATIVE, POSITIVE, Field, Range
+from .schema import INF, NONNEGATIVE, POSITIVE, Field, Range, Rule
 
 LOAD_PRESETS = ("conex-2k", "conex-4k", "conex-2k-reference", "conex-4k-reference")
 DEFAULT_LOAD = LOAD_PRESETS[0]
@@ -77,6 +77,22 @@ CHOICES: dict[str, tuple[str, ...]] = {
 }
 # MODEL.md: the plausible reference dimensions of the yaw moment bound S_ref l_ref (ft^3).
 YAW_REFERENCE_PRODUCT_FT3 = (216.0, 384.0)
+# The cable table's columns: at least 2 points, strain strictly increasing, tension non-decreasing.
+TABLE_ORDER = {"cable.table_strain_pct": "increasing", "cable.table_tension_lb": "nondecreasing"}
+_ORIGIN = Field("number", range=Range(0.0, 0.0), note="the cable table starts at (0 %, 0 lb)")
+# Rules across keys, checked on every configuration (conex_jsb.schema.Rule).
+RULES = (
+    Rule("len(cable.table_tension_lb) - len(cable.table_strain_pct)",
+         ("cable.table_strain_pct", "cable.table_tension_lb"), lambda s, t: len(t) - len(s),
+         Field("int", range=Range(0.0, 0.0), note="one tension per strain point")),
+    Rule("cable.table_strain_pct[0]", ("cable.table_strain_pct",), lambda s: s[0], _ORIGIN),
+    Rule("cable.table_tension_lb[0]", ("cable.table_tension_lb",), lambda t: t[0], _ORIGIN),
+    Rule("aero.s_ref_ft2 * aero.l_ref_ft", ("aero.s_ref_ft2", "aero.l_ref_ft"), lambda s, l: s * l,
+         Field("number", range=Range(YAW_REFERENCE_PRODUCT_FT3[0] * (1 - 1e-9), YAW_REFERENCE_PRODUCT_FT3[1] * (1 + 1e-9)),
+               note="ft^3; MODEL.md, yaw-moment reference dimensions")),
+    Rule("cable.bouc_wen_beta + cable.bouc_wen_gamma", ("cable.bouc_wen_beta", "cable.bouc_wen_gamma"),
+         lambda b, g: b + g, Field("number", range=POSITIVE, note="a bounded hysteresis loop")),
+)
 
 
 # ----------------------------------------------------------------------------------------------------------
@@ -388,8 +404,9 @@ def _field(dotted: str, default: Any) -> Field:
         return Field("str", default)
     if isinstance(default, list):
         proto = default[0] if default else 0.0
-        return Field("list", default, item=_field(dotted, proto),
-                     length=None if dotted.startswith("cable.table_") else len(default))
+        table = dotted in TABLE_ORDER
+        return Field("list", default, item=_field(dotted, proto), length=None if table else len(default),
+                     min_length=2 if table else 0, order=TABLE_ORDER.get(dotted, ""))
     if dotted in _BOUNDS:
         rng = Range(*_BOUNDS[dotted])
     elif any(dotted.startswith(p) for p in _STRICTLY_POSITIVE):
@@ -427,37 +444,13 @@ def _apply_overrides(tree: dict[str, Any], defaults: Mapping[str, Any], override
 def _validate_tree(tree: Mapping[str, Any], source: str) -> None:
     for dotted, value in schema.flatten(tree).items():
         _check_value(dotted, value, value, source)
-    strain = tree["cable"]["table_strain_pct"]
-    tension = tree["cable"]["table_tension_lb"]
-    if len(strain) != len(tension) or len(strain) < 2:
-        raise ConfigError(f"{source}: keys 'cable.table_strain_pct' ({len(strain)} points) and 'cable.table_tension_lb' "
-                          f"({len(tension)} points) must have the same length, at least 2")
-    if strain[0] != 0.0 or tension[0] != 0.0:
-        raise ConfigError(f"{source}: the cable table must start at (0 %, 0 lb); got "
-                          f"'cable.table_strain_pct[0]' = {strain[0]}, 'cable.table_tension_lb[0]' = {tension[0]}")
-    for i in range(1, len(strain)):
-        if strain[i] <= strain[i - 1]:
-            raise ConfigError(f"{source}: key 'cable.table_strain_pct[{i}]' = {strain[i]} must be greater than the "
-                              f"previous point {strain[i - 1]} (strictly increasing)")
-        if tension[i] < tension[i - 1]:
-            raise ConfigError(f"{source}: key 'cable.table_tension_lb[{i}]' = {tension[i]} must not be below the "
-                              f"previous point {tension[i - 1]} (non-decreasing)")
+    schema.check_rules(schema.flatten(tree), RULES, source)
+    strain, tension = tree["cable"]["table_strain_pct"], tree["cable"]["table_tension_lb"]
     slopes = np.diff(tension) / np.diff(strain)
     for i in range(1, len(slopes)):
         if tree["cable"].get("curve") in ("power", "power-toe") and slopes[i] < slopes[i - 1] * (1.0 - 1e-9):
             raise ConfigError(f"{source}: the {tree['cable']['curve']} cable curve softens between {strain[i]} and {strain[i + 1]} % "
                               f"(slope {slopes[i]:.4g} < {slopes[i - 1]:.4g} lb/%); MODEL.md allows only stiffening")
-    a = tree["aero"]
-    product = a["s_ref_ft2"] * a["l_ref_ft"]
-    lo, hi = YAW_REFERENCE_PRODUCT_FT3
-    if not lo * (1 - 1e-9) <= product <= hi * (1 + 1e-9):
-        raise ConfigError(f"{source}: 'aero.s_ref_ft2' * 'aero.l_ref_ft' = {a['s_ref_ft2']:g} * {a['l_ref_ft']:g} = "
-                          f"{product:g} ft^3 is out of range; allowed: [{lo:g}, {hi:g}] (MODEL.md, yaw-moment "
-                          f"reference dimensions)")
-    bw_b, bw_g = tree["cable"]["bouc_wen_beta"], tree["cable"]["bouc_wen_gamma"]
-    if bw_b + bw_g <= 0.0:
-        raise ConfigError(f"{source}: 'cable.bouc_wen_beta' + 'cable.bouc_wen_gamma' = {bw_b + bw_g} must be > 0 "
-                          f"(a bounded hysteresis loop)")
 
 
 def _view(cls, section: Mapping[str, Any], **given: Any):

@@ -18,7 +18,7 @@ import math
 import tomllib
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any, Iterable, Mapping
+from typing import Any, Callable, Iterable, Mapping
 
 from .errors import ConfigError
 
@@ -46,13 +46,21 @@ class Range:
 ANY = Range()
 POSITIVE = Range(0.0, INF, lo_inclusive=False)
 NONNEGATIVE = Range(0.0, INF)
+# The airspeed envelopes, kt, every command line and file checks against (one place each):
+# the load model alone (tunnel, linear model, static slack scan): the paper analyses it over 0-200 kt (Fig. 15);
+# 250 kt is the top of analysis.trim's slack scan.
+LOAD_AIRSPEED_KT = Range(0.0, 250.0)
+# the CH-47 host with the load (fly, sweep, flight studies, design on the coupled model): measured, the host trims
+# with the default load at 150 kt (residual 6e-9 g) and does not at 160 kt (TrimError, residual 0.023 g).
+FLIGHT_AIRSPEED_KT = Range(0.0, 150.0)
 
 
 @dataclass(frozen=True)
 class Field:
     """What one key holds. ``kind``: ``number``, ``int``, ``str``, ``bool``, ``list`` (of ``item``, ``length``
-    elements when given), ``table`` (any mapping) or ``names`` (a list of strings). ``choices`` restricts a
-    string; ``range`` a number."""
+    elements when given, at least ``min_length``, ``order`` ``increasing`` (strictly) or ``nondecreasing``),
+    ``table`` (any mapping) or ``names`` (a list of strings). ``choices`` restricts a string; ``range`` a number;
+    ``note`` says why (appended to what is allowed)."""
 
     kind: str
     default: Any = None
@@ -61,8 +69,14 @@ class Field:
     required: bool = False
     item: "Field | None" = None
     length: int | None = None
+    min_length: int = 0
+    order: str = ""
+    note: str = ""
 
     def allowed(self) -> str:
+        return self._allowed() + (f" ({self.note})" if self.note else "")
+
+    def _allowed(self) -> str:
         if self.choices:
             return ", ".join(map(str, self.choices))
         if self.kind in ("number", "int"):
@@ -70,10 +84,15 @@ class Field:
         if self.kind == "bool":
             return "true, false"
         if self.kind == "list" and self.item is not None:
-            n = f"{self.length} " if self.length else ""
-            return f"a list of {n}{self.item.kind}s, each {self.item.allowed()}"
+            n = f"{self.length} " if self.length else f"at least {self.min_length} " if self.min_length else ""
+            order = {"increasing": ", strictly increasing", "nondecreasing": ", non-decreasing"}.get(self.order, "")
+            return f"a list of {n}{self.item.kind}s, each {self.item.allowed()}{order}"
         return {"str": "a string", "table": "a table", "names": "a list of names", "list": "a list"}.get(
             self.kind, self.kind)
+
+
+LOAD_AIRSPEED = Field("number", range=LOAD_AIRSPEED_KT)       # an airspeed of the load model alone, kt
+FLIGHT_AIRSPEED = Field("number", range=FLIGHT_AIRSPEED_KT)   # an airspeed of the host with the load, kt
 
 
 def error(dotted: str, value: Any, problem: str, allowed: str | None = None, source: str = "",
@@ -139,8 +158,15 @@ def check(dotted: str, value: Any, field: Field, source: str = "", cls: type[Con
             raise bad("must be a list")
         if field.length is not None and len(value) != field.length:
             raise bad(f"must have {field.length} elements")
+        if len(value) < field.min_length:
+            raise bad(f"must have at least {field.min_length} elements")
         item = field.item or Field("number")
-        return [check(f"{dotted}[{i}]", v, item, source, cls) for i, v in enumerate(value)]
+        out = [check(f"{dotted}[{i}]", v, item, source, cls) for i, v in enumerate(value)]
+        for i in range(1, len(out)) if field.order else ():
+            if out[i] < out[i - 1] or (out[i] == out[i - 1] and field.order == "increasing"):
+                raise error(f"{dotted}[{i}]", value[i], f"must be {'above' if field.order == 'increasing' else 'at least'}"
+                            f" the previous element {value[i - 1]!r}", field.allowed(), source, cls)
+        return out
     if kind == "str":
         if not isinstance(value, str):
             raise bad("must be a string")
@@ -161,6 +187,27 @@ def check(dotted: str, value: Any, field: Field, source: str = "", cls: type[Con
     if v not in field.range:
         raise bad("is out of range")
     return int(v) if kind == "int" else v
+
+
+@dataclass(frozen=True)
+class Rule:
+    """A rule across keys: ``value`` of the keys' values, named ``name`` in the error (e.g. ``'aero.s_ref_ft2 *
+    aero.l_ref_ft'``), checked against ``field`` like any key. ``when``: only when it holds of the values."""
+
+    name: str
+    keys: tuple[str, ...]
+    value: Callable[..., Any]
+    field: Field
+    when: Callable[..., bool] = lambda *values: True
+
+
+def check_rules(flat: Mapping[str, Any], rules: Iterable[Rule], source: str = "",
+                cls: type[ConfigError] = ConfigError) -> None:
+    """Each rule on ``flat`` (dotted key -> value), in order; the first that fails raises in the one format."""
+    for r in rules:
+        values = [flat[k] for k in r.keys]
+        if r.when(*values):
+            check(r.name, r.value(*values), r.field, source, cls)
 
 
 def check_table(where: str, table: Any, fields: Mapping[str, Field], source: str = "",

@@ -100,7 +100,7 @@ def test_config_show_json_is_the_effective_schema(tmp_path):
 @pytest.mark.parametrize("override, words", [
     ({"aero.side_force_slope_per_rad": 0.1}, ["'aero.side_force_slope_per_rad' = 0.1", "[-2, 0]"]),
     ({"aero.side_force_slope_per_rad": -2.5}, ["'aero.side_force_slope_per_rad' = -2.5", "[-2, 0]"]),
-    ({"aero.l_ref_ft": 11.0}, ["'aero.s_ref_ft2' * 'aero.l_ref_ft'", "396", "[216, 384]"]),
+    ({"aero.l_ref_ft": 11.0}, ["'aero.s_ref_ft2 * aero.l_ref_ft' = 396.0", "[216, 384]"]),
     ({"aero.s_ref_ft2": 36.0, "aero.l_ref_ft": 5.0}, ["180", "[216, 384]"]),
     ({"aero.cd_y": 0.5}, ["'aero.cd_y' = 0.5", "[0.8, 2.5]"]),
     ({"cable.curve_exponent": 0.9}, ["'cable.curve_exponent' = 0.9", "[1, 4]"]),

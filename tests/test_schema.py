@@ -13,7 +13,8 @@ from conex_jsb.config import load_config
 from conex_jsb.control.schedule import flight_schedule
 from conex_jsb.control.settings import ach_settings, cable_length_settings
 from conex_jsb.errors import ConfigError
-from conex_jsb.schema import Field, Range, check
+from conex_jsb.cli import main
+from conex_jsb.schema import FLIGHT_AIRSPEED, LOAD_AIRSPEED, Field, Range, Rule, check, check_rules
 from conex_jsb.study.spec import load_study
 from conex_jsb.telemetry.settings import load_settings
 
@@ -59,6 +60,11 @@ CASES = {
         "range": ("[aero]\ncd_x = 3.0\n", "aero.cd_x", 3.0, "is out of range; allowed: [0.8, 2.5]"),
         "choice": ('[cable]\nmodel = "rope"\n', "cable.model", "rope",
                    "is not allowed; allowed: linear, table, hysteretic"),
+        "order": ("[cable]\ntable_strain_pct = [0.0, 2.0, 1.0]\ntable_tension_lb = [0.0, 1.0, 2.0]\n",
+                  "cable.table_strain_pct[2]", 1.0, "must be above the previous element 2.0; allowed: a list of at "
+                  "least 2 numbers, each [0, inf), strictly increasing"),
+        "rule": ("[cable]\nbouc_wen_beta = 0.2\nbouc_wen_gamma = -0.5\n", "cable.bouc_wen_beta + cable.bouc_wen_gamma",
+                 -0.3, "is out of range; allowed: (0, inf) (a bounded hysteresis loop)"),
     },
     "controllers": {
         "unknown": ("[controllers.cable_length]\nkpp = 0.1\n", "controllers.cable_length.kpp", 0.1,
@@ -140,3 +146,42 @@ def test_the_range_text_says_which_ends_are_open():
         check("n", 1.5, Field("int", range=Range(0, 9)))
     with pytest.raises(ConfigError, match=re.escape("key 'x' = nan must be a finite number")):
         check("x", float("nan"), Field("number"))
+    with pytest.raises(ConfigError, match=re.escape("key 'v[2]' = 1.0 must be at least the previous element 2.0; "
+                                                    "allowed: a list of numbers, each (-inf, inf), non-decreasing")):
+        check("v", [0.0, 2.0, 1.0], Field("list", order="nondecreasing", item=Field("number")))
+    assert check("v", [0.0, 2.0, 2.0], Field("list", order="nondecreasing", item=Field("number"))) == [0.0, 2.0, 2.0]
+    with pytest.raises(ConfigError, match=re.escape("key 'v' = [1.0] must have at least 2 elements")):
+        check("v", [1.0], Field("list", min_length=2, item=Field("number")))
+
+
+def test_a_rule_across_keys_is_checked_like_a_key_and_only_when_it_applies():
+    rule = Rule("a * b", ("a", "b"), lambda a, b: a * b, Field("number", range=Range(1, 2), note="why"),
+                when=lambda a, b: a > 0)
+    check_rules({"a": 1.0, "b": 1.5}, [rule])
+    check_rules({"a": -1.0, "b": 9.0}, [rule])                      # does not apply
+    with pytest.raises(ConfigError, match=re.escape("f.toml: key 'a * b' = 9.0 is out of range; allowed: [1, 2] (why)")):
+        check_rules({"a": 1.0, "b": 9.0}, [rule], "f.toml")
+
+
+# Every command's airspeed check: the one format, the schema's envelope (the load alone or the host with it), exit 2.
+@pytest.mark.parametrize("argv, says", [
+    (["fly", "--airspeed", "151"], "key '--airspeed' = 151.0 is out of range; allowed: [0, 150]"),
+    (["sweep", "--speeds", "50", "160"], "key '--speeds[1]' = 160.0 is out of range; allowed: [0, 150]"),
+    (["sweep", "--range", "0", "200", "50"], "key '--range[4]' = 200.0 is out of range; allowed: [0, 150]"),
+    (["design-ach", "--airspeed", "-5"], "key '--airspeed' = -5.0 is out of range; allowed: [0, 250]"),
+    (["design-ach", "--flight", "--airspeed", "170"], "key '--airspeed' = 170.0 is out of range; allowed: [0, 150]"),
+    (["design-ach", "--flight", "--schedule", "--speeds", "60", "50"],
+     "key '--speeds[1]' = 50.0 must be above the previous element 60.0; allowed: a list of at least 2 numbers, "
+     "each [0, 150], strictly increasing"),
+    (["trim", "--airspeeds", "0:300:100"], "key '--airspeeds[3]' = 300.0 is out of range; allowed: [0, 250]"),
+    (["modes", "--airspeed", "nan"], "key '--airspeed' = nan must be a finite number; allowed: [0, 250]"),
+    (["tunnel", "--airspeed", "78", "--airspeed-end", "251"],
+     "key '--airspeed-end' = 251.0 is out of range; allowed: [0, 250]"),
+])
+def test_every_command_checks_its_airspeed_against_the_schema(tmp_path, capsys, argv, says):
+    assert (LOAD_AIRSPEED.range.hi, FLIGHT_AIRSPEED.range.hi) == (250.0, 150.0)
+    out = ["--out", str(tmp_path / ("o.json" if argv[0] == "sweep" else "o.csv"))] if argv[0] in ("fly", "sweep", "tunnel") else []
+    assert main(argv + out) == 2
+    err = capsys.readouterr().err.strip()
+    assert err == f"conex-jsb {argv[0]}: error: {says}", err
+    assert list(tmp_path.iterdir()) == []

@@ -8,6 +8,7 @@ from pathlib import Path
 import numpy as np
 
 from ..cliutil import add_config_args, config_from, emit_json
+from ..schema import LOAD_AIRSPEED, Field, check
 from ..units import from_internal, unit_kind
 
 
@@ -23,9 +24,7 @@ def _cmd_trim(args) -> int:
     from .trim import parse_range, slack_airspeed_kt, trim_sweep
     _check_plot(args)
     cfg = config_from(args)
-    speeds = parse_range(args.airspeeds)
-    if np.any(speeds < 0) or np.any(speeds > 400):
-        raise ValueError(f"--airspeeds {args.airspeeds}: airspeeds must lie in [0, 400] kt")
+    speeds = np.asarray(check("--airspeeds", parse_range(args.airspeeds).tolist(), Field("list", item=LOAD_AIRSPEED)))
     points = trim_sweep(cfg, speeds)
     slack = slack_airspeed_kt(cfg)
     records = [p.record() for p in points]
@@ -48,8 +47,7 @@ def _cmd_modes(args) -> int:
     from .plots import plot_eigenvectors
     _check_plot(args)
     cfg = config_from(args)
-    if not (0 <= args.airspeed <= 400):
-        raise ValueError(f"--airspeed {args.airspeed}: allowed range [0, 400] kt")
+    check("--airspeed", args.airspeed, LOAD_AIRSPEED)
     lin = linearize(cfg, args.airspeed)
     ms = modes(lin)
     if args.plot:

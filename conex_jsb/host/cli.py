@@ -7,8 +7,9 @@ import argparse
 import sys
 from pathlib import Path
 
-MAX_AIRSPEED_KT = 150.0     # the host's trimmed range this project checks (tests/host)
-DEFAULT_RANGE_KT = (0.0, MAX_AIRSPEED_KT, 10.0)   # the default sweep (README's main job): 0, 10, ..., 150 kt
+from ..schema import FLIGHT_AIRSPEED, Field, check
+
+DEFAULT_RANGE_KT = (0.0, FLIGHT_AIRSPEED.range.hi, 10.0)   # the default sweep (README's main job): 0, 10, ..., 150 kt
 DEFAULT_DURATION_S = 150.0  # per speed: the LCO takes 60-100 s to grow from the perturbation
 
 
@@ -56,8 +57,7 @@ def prepare_flight(airspeed_kt: float, cfg=None, controllers=None, n_sub: int = 
     from conex_jsb.config import load_config
     from conex_jsb.host.flight import FlightLoop, fly_with_load
 
-    if not (0.0 <= airspeed_kt <= MAX_AIRSPEED_KT):
-        raise ValueError(f"--airspeed = {airspeed_kt} kt is out of range; allowed: 0 .. {MAX_AIRSPEED_KT:g} kt")
+    check("--airspeed", airspeed_kt, FLIGHT_AIRSPEED)
     cfg = cfg or load_config("conex-2k")
     fdm, _, sl = fly_with_load(airspeed_kt, cfg=cfg, n_sub=n_sub, aircraft=aircraft, flightgear=flightgear)
     sl.perturb(perturb or {})
@@ -186,7 +186,7 @@ def _host_port(text: str) -> str:
 def add_fly_parser(subparsers) -> argparse.ArgumentParser:
     """Register ``fly`` on an argparse subparsers object; the handler is ``args.func(args)``."""
     p = subparsers.add_parser("fly", help="fly the CH-47 host with the slung load (JSBSim)")
-    p.add_argument("--airspeed", type=float, default=80.0, help=f"trim true airspeed, kt (0..{MAX_AIRSPEED_KT:g})")
+    p.add_argument("--airspeed", type=float, default=80.0, help=f"trim true airspeed, kt {FLIGHT_AIRSPEED.allowed()}")
     p.add_argument("--duration", type=float, default=60.0, help="flight time, s")
     p.add_argument("--out", type=Path, default=Path("fly.csv"),
                    help="output CSV in the measured-run format (sidecar TOML beside it)")
@@ -220,10 +220,7 @@ def _speeds(args) -> list[float]:
         if not (step > 0 and hi >= lo):
             raise ValueError(f"--range {lo} {hi} {step}: need step > 0 and end >= start")
         speeds = list(float(v) for v in __import__("numpy").arange(lo, hi + 1e-9, step))
-    bad = [v for v in speeds if not (0.0 <= v <= MAX_AIRSPEED_KT)]
-    if bad:
-        raise ValueError(f"airspeeds {bad} kt are out of range; allowed: 0 .. {MAX_AIRSPEED_KT:g} kt")
-    return speeds
+    return check("--speeds" if args.speeds else "--range", speeds, Field("list", item=FLIGHT_AIRSPEED))
 
 
 def _print_row(r, i: int, n: int) -> None:

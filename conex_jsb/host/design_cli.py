@@ -13,12 +13,15 @@ from ..cliutil import add_config_args, config_from
 from ..config import ConfigError
 from ..control.cli import print_analysis
 from ..control.settings import ACH_KINDS, ach_settings
+from ..schema import FLIGHT_AIRSPEED, LOAD_AIRSPEED, Field, check
 
 
 def _cmd_design_ach(args) -> int:
     cfg = config_from(args)
-    if not (args.airspeed >= 0 and args.airspeed < 400):
-        raise ConfigError(f"--airspeed = {args.airspeed!r} is out of range; allowed: [0, 400) kt")
+    airspeed = FLIGHT_AIRSPEED if args.flight else LOAD_AIRSPEED   # the coupled model's trim envelope, or the load's
+    check("--airspeed", args.airspeed, airspeed)
+    if args.speeds is not None:
+        check("--speeds", args.speeds, Field("list", item=airspeed, min_length=2, order="increasing"))
     if args.schedule and not args.flight:
         raise ConfigError("--schedule needs --flight (the tunnel schedule: conex_jsb.control.schedule.design_schedule)")
     if args.plots is not None and not args.flight:
@@ -65,8 +68,6 @@ def _cmd_design_ach(args) -> int:
 def _flight_schedule(args, cfg) -> int:
     from .ach_design import design_flight_schedule, schedule_toml
     speeds = args.speeds
-    if speeds is not None and (len(speeds) < 2 or any(b <= a for a, b in zip(speeds, speeds[1:]))):
-        raise ConfigError(f"--speeds = {speeds!r} must hold at least 2 strictly increasing airspeeds")
     from rich.progress import Progress
     with Progress(transient=True, disable=args.json) as bar:
         tasks = {}
@@ -92,7 +93,8 @@ def _flight_schedule(args, cfg) -> int:
 def add_design_ach_parser(subparsers) -> argparse.ArgumentParser:
     p = subparsers.add_parser("design-ach", help="ACH margins, closed-loop poles and damping on the linear model")
     add_config_args(p)
-    p.add_argument("--airspeed", type=float, default=91.0, help="airspeed of the linear model, kt (default 91)")
+    p.add_argument("--airspeed", type=float, default=91.0, help=f"airspeed of the linear model, kt (default 91; {LOAD_AIRSPEED.allowed()}, "
+                                                              f"with --flight {FLIGHT_AIRSPEED.allowed()})")
     p.add_argument("--ach", choices=tuple(ACH_KINDS), default="lagged-roll", help="which ACH (default lagged-roll)")
     p.add_argument("--k", type=float, default=None, metavar="FT_PER_RAD", help="gain K (default: config)")
     p.add_argument("--zeta", type=float, default=None, help="lag damping ratio (default: config)")

@@ -35,6 +35,7 @@ from conex_jsb.analysis.plots import pyplot
 from conex_jsb.host.regression import dominant_frequency_radps
 from conex_jsb.outfile import check_output, json_safe
 from conex_jsb.runfile import atomic_write
+from conex_jsb.schema import FLIGHT_AIRSPEED, check
 from conex_jsb.load.model import OUTPUT_NAMES
 from conex_jsb.units import deg_to_rad, fps_to_kt, rad_to_deg
 
@@ -172,8 +173,7 @@ class _Recorder:
 
 
 def _check(airspeed_kt: float, duration_s: float) -> None:
-    if not (0.0 <= airspeed_kt <= 150.0):
-        raise ValueError(f"airspeed {airspeed_kt} kt is out of range; allowed: 0 .. 150 kt")
+    check("airspeed_kt", airspeed_kt, FLIGHT_AIRSPEED)
     if not (0.0 < duration_s <= 3600.0):
         raise ValueError(f"duration {duration_s} s is out of range; allowed: 0 < duration <= 3600 s")
 

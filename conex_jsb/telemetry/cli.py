@@ -126,7 +126,8 @@ def add_monitor_parser(subparsers) -> argparse.ArgumentParser:
     p.add_argument("--signing-key", metavar="FILE", default=None,
                    help="accept only MAVLink signed with the key in FILE")
     p.add_argument("--config", type=Path, default=None, metavar="FILE.toml",
-                   help="partial configuration whose [telemetry.monitor] values (alarm thresholds, table rate) "
+                   help="partial configuration whose [telemetry.monitor] values (alarm thresholds, table rate; the "
+                        "slack threshold: [telemetry.mavlink]) "
                         "override the preset's")
     p.set_defaults(func=_guarded("monitor", _monitor))
     return p
@@ -142,7 +143,9 @@ def _monitor(args: argparse.Namespace) -> int:
         check_output(args.mcap, "--mcap")
     cfg = load_config(config_file=args.config) if args.config else None
     key = read_signing_key(args.signing_key) if args.signing_key else None
-    mon = GroundMonitor(load_settings(cfg).monitor, mcap_path=args.mcap, signing_key=key)
+    settings = load_settings(cfg)
+    mon = GroundMonitor(settings.monitor, mcap_path=args.mcap, signing_key=key,
+                        slack_threshold_lb=settings.mavlink.slack_threshold_lb)
     mon.run(args.listen, duration_s=args.duration_s, show=not args.no_table)
     print(f"{mon.receiver.stats.summary()}; per message: {dict(mon.receiver.stats.per_message)}")
     alarms = mon.alarms()

@@ -14,7 +14,7 @@ import socket
 import time
 from dataclasses import asdict
 from pathlib import Path
-from typing import Any, Callable
+from typing import Callable
 
 from .mavlink.receiver import LinkReceiver
 from .mavlink.streamer import CONEX_MESSAGES, _dialect
@@ -25,8 +25,12 @@ class GroundMonitor:
     adds a mavutil socket and the live table."""
 
     def __init__(self, settings: MonitorSettings | None = None, mcap_path: str | Path | None = None,
-                 signing_key: bytes | None = None, clock: Callable[[], float] = time.monotonic):
+                 signing_key: bytes | None = None, clock: Callable[[], float] = time.monotonic,
+                 slack_threshold_lb: float | None = None):
+        """``slack_threshold_lb`` None: the presets' ``telemetry.mavlink.slack_threshold_lb`` (the stream's own)."""
         self.settings = settings or load_settings().monitor
+        self.slack_threshold_lb = (load_settings().mavlink.slack_threshold_lb if slack_threshold_lb is None
+                                   else slack_threshold_lb)
         self.clock = clock
         self.receiver = LinkReceiver(signing_key=signing_key, clock=clock)
         self.fields = {n: [f for f in getattr(_dialect(), f"MAVLink_{n.lower()}_message").fieldnames[1:]
@@ -40,7 +44,7 @@ class GroundMonitor:
         if mcap_path is not None:
             from .mcap.writer import McapSink
 
-            self._sink = McapSink(mcap_path, slack_threshold_lb=self.settings.slack_threshold_lb,
+            self._sink = McapSink(mcap_path, slack_threshold_lb=self.slack_threshold_lb,
                                   profile="conex-monitor")
             self._sink.open({"monitor": asdict(self.settings)})
 
@@ -113,7 +117,7 @@ class GroundMonitor:
         if last is None or self.clock() - last > s.stale_link_s:
             out.append("STALE LINK" + ("" if last is None else f": nothing for {self.clock() - last:.1f} s"))
         out += [f"REAR CABLE SLACK: {c[:2]} = {v[c]:.0f} lb" for c in ("T1_lb", "T2_lb")
-                if c in v and v[c] <= s.slack_threshold_lb]
+                if c in v and v[c] <= self.slack_threshold_lb]
         out += [f"HOOK FORCE: {h} = {v[h]:.2f} g > {s.hook_force_limit_g:g} g" for h in ("tau_fwd_g", "tau_rear_g")
                 if h in v and v[h] > s.hook_force_limit_g]
         amp = self.lco_amplitude_deg()

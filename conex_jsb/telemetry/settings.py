@@ -33,8 +33,7 @@ FIELDS = {
              "rate_hz": Field("number", range=NONNEGATIVE),              # 0: every recorded sample
              "scene_rate_hz": SECONDS},
     "monitor": {"listen": Field("str"), "stale_link_s": SECONDS, "hook_force_limit_g": SECONDS,
-                "lco_amplitude_limit_deg": SECONDS, "lco_window_s": SECONDS,
-                "slack_threshold_lb": Field("number", range=NONNEGATIVE), "refresh_hz": SECONDS},
+                "lco_amplitude_limit_deg": SECONDS, "lco_window_s": SECONDS, "refresh_hz": SECONDS},
     "writer": {"queue_chunks": COUNT, "close_timeout_s": SECONDS},   # feed.py's writer thread
 }
 RATE = Field("number", range=POSITIVE)      # each of mavlink.rates_hz, Hz

@@ -8,7 +8,6 @@ overlays and the residual spectrum, before and after.
 from __future__ import annotations
 
 import base64
-import io
 import json
 import math
 from pathlib import Path
@@ -22,8 +21,7 @@ from ..runfile import QUANTITIES
 from .attribution import Attribution, Settings, attribute
 from .measured import PreparedRun, prepare
 from .proposal import TRAJECTORY
-from .residuals import (channel_errors, correlations, display_name, dominant_line, frequency_errors, periodogram,
-                        spectrum)
+from .residuals import channel_errors, correlations, display_name, dominant_line, frequency_errors, periodogram
 
 NO_EFFECT = "no significant missing effect"
 

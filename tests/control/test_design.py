@@ -49,7 +49,7 @@ def test_design_ach_cli_json(cfg, capsys):
 
 def test_design_ach_cli_error_names_the_value(capsys):
     assert control_main(["design-ach", "--airspeed", "-5"]) == 2
-    assert "--airspeed = -5.0 is out of range; allowed: [0, 400) kt" in capsys.readouterr().err
+    assert "key '--airspeed' = -5.0 is out of range; allowed: [0, 250]" in capsys.readouterr().err
 
 
 def test_schedule_is_never_worse_than_the_paper_gains():

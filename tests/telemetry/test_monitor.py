@@ -81,6 +81,21 @@ def test_hook_force_alarm():
     assert not any(a.startswith("HOOK FORCE") for a in mon.alarms())
 
 
+def test_rear_slack_alarm_uses_the_streams_one_threshold():
+    """One slack threshold (telemetry.mavlink.slack_threshold_lb): the monitor's alarm by default, a run's
+    configuration reaches it, and [telemetry.monitor] has no second one."""
+    assert GroundMonitor(SETTINGS.monitor).slack_threshold_lb == load_settings().mavlink.slack_threshold_lb == 1.0
+    s = load_settings(overrides={"mavlink": {"slack_threshold_lb": 10.0}})
+    mon = GroundMonitor(s.monitor, slack_threshold_lb=s.mavlink.slack_threshold_lb)
+    mon.values.update({"T1_lb": 5.0, "T2_lb": 300.0})
+    assert [a for a in mon.alarms() if a.startswith("REAR CABLE SLACK")] == ["REAR CABLE SLACK: T1 = 5 lb"]
+    preset = GroundMonitor(s.monitor)                       # the presets' 1.0 lb: 5 lb is taut
+    preset.values.update(mon.values)
+    assert not any(a.startswith("REAR CABLE SLACK") for a in preset.alarms())
+    with pytest.raises(ValueError, match=r"key 'telemetry.monitor.slack_threshold_lb' = 2.0 is unknown"):
+        load_settings(overrides={"monitor": {"slack_threshold_lb": 2.0}})
+
+
 def test_bad_datagrams_on_the_wire_are_counted_and_good_ones_decoded(udp_port):
     import socket
 
