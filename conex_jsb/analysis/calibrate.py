@@ -221,10 +221,9 @@ def _get(cfg: Config, key: str) -> float:
     v = cfg.value(m["key"]) if m else cfg.value(key)
     if m:
         if not isinstance(v, list) or int(m["i"]) >= len(v):
-            raise ValueError(f"{key}: {m['key']} = {v!r} has no element {m['i']}")
+            raise error(m["key"], v, f"has no element {m['i']}")
         v = v[int(m["i"])]
-    if not isinstance(v, (int, float)) or isinstance(v, bool):
-        raise ValueError(f"{key} = {v!r}: only scalar numeric values can be calibrated")
+    check(key, v, Field("number", note="only numbers can be calibrated"))
     return float(v)
 
 

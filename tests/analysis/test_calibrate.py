@@ -96,9 +96,10 @@ def test_list_elements_can_be_calibrated_and_bad_keys_are_named():
     over = _overrides(cfg, ["load.inertia_slug_ft2[2]", "load.inertia_slug_ft2[0]"], [700.0, 600.0])
     assert over == {"load.inertia_slug_ft2": [600.0, cfg.load.inertia_slug_ft2[1], 700.0]}
     assert cfg.replace(over).load.inertia_slug_ft2[2] == 700.0
-    with pytest.raises(ValueError, match=r"load.inertia_slug_ft2\[7\].*no element 7"):
+    with pytest.raises(ValueError, match=re.escape(
+            f"key 'load.inertia_slug_ft2' = {cfg.value('load.inertia_slug_ft2')!r} has no element 7")):
         _get(cfg, "load.inertia_slug_ft2[7]")
-    with pytest.raises(ValueError, match="cable.model.*only scalar numeric"):
+    with pytest.raises(ValueError, match=r"key 'cable.model' = 'table' must be a number; .*only numbers can be calibrated"):
         _get(cfg, "cable.model")
 
 
