@@ -12,7 +12,7 @@ from dataclasses import dataclass, replace
 from typing import Any, Mapping
 
 from ..config import Config, ConfigError
-from ..schema import NONNEGATIVE, Field, Range, check, error, missing
+from ..schema import LOAD_AIRSPEED, NONNEGATIVE, Field, Range, check, error, missing
 
 ACH_KINDS = {"lagged-roll": "ach_lagged_roll", "cable-angle": "ach_cable_angle"}
 FORCE_UNITS = ("lb", "g")
@@ -44,7 +44,7 @@ CABLE_LENGTH_FIELDS = {**{k: Field("number", range=b) for k, b in CABLE_LENGTH_B
 DESIGN_FIELDS = {"gain_margin_floor_db": Field("number", range=Bounds(0.0, 60.0)),
                  "phase_margin_floor_deg": Field("number", range=Bounds(0.0, 90.0)),
                  "disturbance_roll_rad": Field("number", range=Bounds(0.0, 1.0, lo_inclusive=False)),
-                 "airspeeds_kt": Field("list", item=Field("number", range=Bounds(0.0, 250.0)))}
+                 "airspeeds_kt": Field("list", item=LOAD_AIRSPEED)}
 
 
 def _checked(section: str, values: Mapping[str, Any], fields: Mapping[str, Field]) -> dict[str, Any]:

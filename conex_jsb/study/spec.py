@@ -25,7 +25,8 @@ from typing import Any, Mapping
 import numpy as np
 
 from ..config import LOAD_PRESETS, ConfigError, Config, load_config
-from ..schema import INF, POSITIVE, Field, Range, check, check_table, error, flatten, read_toml, unknown
+from ..schema import (FLIGHT_AIRSPEED_KT, INF, LOAD_AIRSPEED_KT, POSITIVE, Field, Range, check, check_table, error,
+                      flatten, read_toml, unknown)
 from ..sim.inputs import INPUT_KINDS
 
 KINDS = ("tunnel", "modal", "flight")
@@ -62,8 +63,8 @@ STUDY_FIELDS = {
 RUN_FIELDS = {
     "tunnel": {
         "duration_s": _num(60.0, 0.0, 3600.0, low_inc=False),
-        "airspeed_kt": _num(78.0, 0.0, 250.0),
-        "airspeed_end_kt": _num(None, 0.0, 250.0),
+        "airspeed_kt": Field("number", 78.0, range=LOAD_AIRSPEED_KT),
+        "airspeed_end_kt": Field("number", None, range=LOAD_AIRSPEED_KT),
         "ramp_start_s": _num(0.0, 0.0, 3600.0),
         "ramp_end_s": _num(None, 0.0, 3600.0),
         "input": Field("str", "none", choices=tuple(k for k in INPUT_KINDS if k != "csv")),
@@ -71,11 +72,11 @@ RUN_FIELDS = {
         "sample_rate_hz": _num(20.0, 0.0, 1000.0, low_inc=False),
     },
     "modal": {
-        "airspeed_kt": _num(78.0, 0.0, 250.0),
+        "airspeed_kt": Field("number", 78.0, range=LOAD_AIRSPEED_KT),
     },
     "flight": {
         "duration_s": _num(10.0, 0.0, 3600.0, low_inc=False),
-        "airspeed_kt": _num(60.0, 0.0, 150.0),
+        "airspeed_kt": Field("number", 60.0, range=FLIGHT_AIRSPEED_KT),
         "altitude_ft": _num(1000.0, 0.0, 20000.0),
         "n_sub": _int(4, 1, 1000),
         "perturb": Field("table", {}),
@@ -102,7 +103,7 @@ METRIC_FIELDS = {
     "window_s": _num(20.0, 0.0, 3600.0, low_inc=False),
     "settle_s": _num(0.0, 0.0, 3600.0),
     "slack_threshold_lb": _num(0.0, 0.0),
-    "slack_scan_max_kt": _num(200.0, 0.0, 250.0, low_inc=False),
+    "slack_scan_max_kt": _num(200.0, 0.0, LOAD_AIRSPEED_KT.hi, low_inc=False),
     "stable_amplitude_deg": _num(1.0, 0.0, 90.0, low_inc=False),
 }
 DEFAULT_METRICS = {
