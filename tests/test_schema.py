@@ -168,6 +168,7 @@ def test_a_rule_across_keys_is_checked_like_a_key_and_only_when_it_applies():
     (["fly", "--airspeed", "151"], "key '--airspeed' = 151.0 is out of range; allowed: [0, 150]"),
     (["sweep", "--speeds", "50", "160"], "key '--speeds[1]' = 160.0 is out of range; allowed: [0, 150]"),
     (["sweep", "--range", "0", "200", "50"], "key '--range[4]' = 200.0 is out of range; allowed: [0, 150]"),
+    (["sweep", "--range", "40", "60", "10", "--ramp", "0"], "key '--ramp' = 0.0 is out of range; allowed: [0.01, 10]"),
     (["design-ach", "--airspeed", "-5"], "key '--airspeed' = -5.0 is out of range; allowed: [0, 250]"),
     (["design-ach", "--flight", "--airspeed", "170"], "key '--airspeed' = 170.0 is out of range; allowed: [0, 150]"),
     (["design-ach", "--flight", "--schedule", "--speeds", "60", "50"],

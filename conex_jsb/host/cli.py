@@ -250,7 +250,7 @@ def _passes(args, cfg, controllers) -> list:
 
 def _run_sweep(args: argparse.Namespace) -> int:
     from ..cliutil import emit_json, say
-    from conex_jsb.host.sweep import _failed, _mode, failures, fly_one, summary, write_report
+    from conex_jsb.host.sweep import RAMP_RATE, _failed, _mode, failures, fly_one, summary, write_report
     from conex_jsb.outfile import check_output
     from conex_jsb.telemetry.cli import telemetry_session
 
@@ -258,6 +258,8 @@ def _run_sweep(args: argparse.Namespace) -> int:
     speeds = _speeds(args)
     if args.ramp is not None and args.speeds:
         raise ValueError("--ramp ramps over --range START END STEP, not --speeds")
+    if args.ramp is not None:
+        check("--ramp", args.ramp, RAMP_RATE)        # 0 would otherwise mean no ramp
     _check_duration(args.duration)
     passes = _passes(args, cfg, controllers)
     if not args.ramp:

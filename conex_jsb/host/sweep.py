@@ -35,7 +35,7 @@ from conex_jsb.analysis.plots import pyplot
 from conex_jsb.host.regression import dominant_frequency_radps
 from conex_jsb.outfile import check_output, json_safe
 from conex_jsb.runfile import atomic_write
-from conex_jsb.schema import FLIGHT_AIRSPEED, check
+from conex_jsb.schema import FLIGHT_AIRSPEED, Field, Range, check
 from conex_jsb.load.model import OUTPUT_NAMES
 from conex_jsb.units import deg_to_rad, fps_to_kt, rad_to_deg
 
@@ -172,6 +172,9 @@ class _Recorder:
             aircraft_h_amp_ft=amplitude(ac[:, 2]), status=status)
 
 
+RAMP_RATE = Field("number", range=Range(0.01, 10.0))   # kt/s: the autopilot lags ~1 kt per 0.1 kt/s (fly_ramp)
+
+
 def _check(airspeed_kt: float, duration_s: float) -> None:
     check("airspeed_kt", airspeed_kt, FLIGHT_AIRSPEED)
     if not (0.0 < duration_s <= 3600.0):
@@ -232,8 +235,7 @@ def fly_ramp(start_kt: float, end_kt: float, rate_kt_per_s: float, cfg: Config, 
     from conex_jsb.host.flight import FlightLoop, fly_with_load
     from conex_jsb.host.properties import TRIM_CONTROLS
 
-    if not (0.01 <= rate_kt_per_s <= 10.0):
-        raise ValueError(f"ramp rate {rate_kt_per_s} kt/s is out of range; allowed: 0.01 .. 10 kt/s")
+    check("rate_kt_per_s", rate_kt_per_s, RAMP_RATE)
     if not (1.0 <= bin_kt <= 50.0):
         raise ValueError(f"bin {bin_kt} kt is out of range; allowed: 1 .. 50 kt")
     duration_s = abs(end_kt - start_kt) / rate_kt_per_s
