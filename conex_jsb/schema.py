@@ -91,8 +91,8 @@ class Field:
             self.kind, self.kind)
 
 
-LOAD_AIRSPEED = Field("number", range=LOAD_AIRSPEED_KT)       # an airspeed of the load model alone, kt
-FLIGHT_AIRSPEED = Field("number", range=FLIGHT_AIRSPEED_KT)   # an airspeed of the host with the load, kt
+LOAD_AIRSPEED = Field("number", range=LOAD_AIRSPEED_KT, note="kt, the load model's range")
+FLIGHT_AIRSPEED = Field("number", range=FLIGHT_AIRSPEED_KT, note="kt, the host's trim envelope with the load")
 
 
 def error(dotted: str, value: Any, problem: str, allowed: str | None = None, source: str = "",

@@ -165,19 +165,19 @@ def test_a_rule_across_keys_is_checked_like_a_key_and_only_when_it_applies():
 
 # Every command's airspeed check: the one format, the schema's envelope (the load alone or the host with it), exit 2.
 @pytest.mark.parametrize("argv, says", [
-    (["fly", "--airspeed", "151"], "key '--airspeed' = 151.0 is out of range; allowed: [0, 150]"),
-    (["sweep", "--speeds", "50", "160"], "key '--speeds[1]' = 160.0 is out of range; allowed: [0, 150]"),
-    (["sweep", "--range", "0", "200", "50"], "key '--range[4]' = 200.0 is out of range; allowed: [0, 150]"),
+    (["fly", "--airspeed", "151"], "key '--airspeed' = 151.0 is out of range; allowed: [0, 150] (kt, the host's trim envelope with the load)"),
+    (["sweep", "--speeds", "50", "160"], "key '--speeds[1]' = 160.0 is out of range; allowed: [0, 150] (kt, the host's trim envelope with the load)"),
+    (["sweep", "--range", "0", "200", "50"], "key '--range[4]' = 200.0 is out of range; allowed: [0, 150] (kt, the host's trim envelope with the load)"),
     (["sweep", "--range", "40", "60", "10", "--ramp", "0"], "key '--ramp' = 0.0 is out of range; allowed: [0.01, 10]"),
-    (["design-ach", "--airspeed", "-5"], "key '--airspeed' = -5.0 is out of range; allowed: [0, 250]"),
-    (["design-ach", "--flight", "--airspeed", "170"], "key '--airspeed' = 170.0 is out of range; allowed: [0, 150]"),
+    (["design-ach", "--airspeed", "-5"], "key '--airspeed' = -5.0 is out of range; allowed: [0, 250] (kt, the load model's range)"),
+    (["design-ach", "--flight", "--airspeed", "170"], "key '--airspeed' = 170.0 is out of range; allowed: [0, 150] (kt, the host's trim envelope with the load)"),
     (["design-ach", "--flight", "--schedule", "--speeds", "60", "50"],
      "key '--speeds[1]' = 50.0 must be above the previous element 60.0; allowed: a list of at least 2 numbers, "
-     "each [0, 150], strictly increasing"),
-    (["trim", "--airspeeds", "0:300:100"], "key '--airspeeds[3]' = 300.0 is out of range; allowed: [0, 250]"),
-    (["modes", "--airspeed", "nan"], "key '--airspeed' = nan must be a finite number; allowed: [0, 250]"),
+     "each [0, 150] (kt, the host's trim envelope with the load), strictly increasing"),
+    (["trim", "--airspeeds", "0:300:100"], "key '--airspeeds[3]' = 300.0 is out of range; allowed: [0, 250] (kt, the load model's range)"),
+    (["modes", "--airspeed", "nan"], "key '--airspeed' = nan must be a finite number; allowed: [0, 250] (kt, the load model's range)"),
     (["tunnel", "--airspeed", "78", "--airspeed-end", "251"],
-     "key '--airspeed-end' = 251.0 is out of range; allowed: [0, 250]"),
+     "key '--airspeed-end' = 251.0 is out of range; allowed: [0, 250] (kt, the load model's range)"),
 ])
 def test_every_command_checks_its_airspeed_against_the_schema(tmp_path, capsys, argv, says):
     assert (LOAD_AIRSPEED.range.hi, FLIGHT_AIRSPEED.range.hi) == (250.0, 150.0)

@@ -183,7 +183,7 @@ def _host_port(text: str) -> str:
 def add_fly_parser(subparsers) -> argparse.ArgumentParser:
     """Register ``fly`` on an argparse subparsers object; the handler is ``args.func(args)``."""
     p = subparsers.add_parser("fly", help="fly the CH-47 host with the slung load (JSBSim)")
-    p.add_argument("--airspeed", type=float, default=80.0, help=f"trim true airspeed, kt {FLIGHT_AIRSPEED.allowed()}")
+    p.add_argument("--airspeed", type=float, default=80.0, help=f"trim true airspeed {FLIGHT_AIRSPEED.allowed()}")
     p.add_argument("--duration", type=float, default=60.0, help="flight time, s")
     p.add_argument("--out", type=Path, default=Path("fly.csv"),
                    help="output CSV in the measured-run format (sidecar TOML beside it)")

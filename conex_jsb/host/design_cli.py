@@ -93,7 +93,7 @@ def _flight_schedule(args, cfg) -> int:
 def add_design_ach_parser(subparsers) -> argparse.ArgumentParser:
     p = subparsers.add_parser("design-ach", help="ACH margins, closed-loop poles and damping on the linear model")
     add_config_args(p)
-    p.add_argument("--airspeed", type=float, default=91.0, help=f"airspeed of the linear model, kt (default 91; {LOAD_AIRSPEED.allowed()}, "
+    p.add_argument("--airspeed", type=float, default=91.0, help=f"airspeed of the linear model (default 91 kt; {LOAD_AIRSPEED.allowed()}, "
                                                               f"with --flight {FLIGHT_AIRSPEED.allowed()})")
     p.add_argument("--ach", choices=tuple(ACH_KINDS), default="lagged-roll", help="which ACH (default lagged-roll)")
     p.add_argument("--k", type=float, default=None, metavar="FT_PER_RAD", help="gain K (default: config)")
