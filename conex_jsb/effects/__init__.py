@@ -21,6 +21,7 @@ from .hook_station import RearHookStation
 from .inertia_scale import InertiaScale
 from .rate_damping import RateDamping
 from .instruments import DEFAULT_GROUPS, instrument_groups
+from ..runfile import AIRCRAFT_QUANTITIES
 from .sensor import GroupSensor, SensorBias, SensorDelay, SensorScale, group_effects
 from .side_force import SideForceSlope
 from .unsteady_yaw import UnsteadyYaw
@@ -60,7 +61,7 @@ def library(cfg, channels: Mapping[str, object], groups: Mapping[str, Iterable[s
     return [e for e in all_effects(channels, cfg, groups) if e.applicable(cfg, channels)]
 
 
-_ALL_QUANTITIES = (*SENSOR_QUANTITIES, "airspeed", "y_hook_fwd")
+_ALL_QUANTITIES = (*SENSOR_QUANTITIES, "airspeed", "y_hook_fwd", *AIRCRAFT_QUANTITIES)
 
 
 def by_name(name: str, channels: Iterable[str] = _ALL_QUANTITIES,

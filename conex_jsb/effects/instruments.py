@@ -2,7 +2,9 @@
 
 A real acquisition system records the load's attitude and rates from one inertial unit, the hook forces and
 cable tensions from load cells, the hook-force angles from gimbals, the hook position from its own sensor
-and the airspeed from an air-data probe, each with its own latency and calibration. The default groups are
+and the airspeed from an air-data probe, each with its own latency and calibration; on a flight the aircraft's
+motion (MODEL.md's aircraft columns) is the aircraft's GPS/INS solution, an input of the replay (it places the
+hooks). The default groups are
 by quantity (:data:`DEFAULT_GROUPS`); a run's sidecar may declare others in an ``[instruments]`` table::
 
     [instruments]
@@ -18,6 +20,7 @@ import re
 from typing import Any, Mapping
 
 from ..errors import ConfigError
+from ..runfile import AIRCRAFT_QUANTITIES as _AIRCRAFT
 
 # the instruments of a slung-load test rig, by what they record (MODEL.md quantity names)
 DEFAULT_GROUPS: dict[str, tuple[str, ...]] = {
@@ -26,11 +29,19 @@ DEFAULT_GROUPS: dict[str, tuple[str, ...]] = {
     "hook_gimbals": ("theta_fwd", "phi_fwd", "theta_rear", "phi_rear"),
     "hook_position": ("y_hook_fwd",),
     "air_data": ("airspeed",),
+    "aircraft_ins": _AIRCRAFT,
 }
 # quantities that drive the replay (an instrument error there is an input error) and those no group may hold
-INPUT_QUANTITIES = ("airspeed", "y_hook_fwd")
+INPUT_QUANTITIES = ("airspeed", "y_hook_fwd", *_AIRCRAFT)
 UNGROUPED = ("t", "y_cmd")
 _NAME = re.compile(r"^[a-z][a-z0-9_]*$")
+
+
+def is_flight(channels) -> bool:
+    """A flight record: the aircraft's motion drives the hooks (MODEL.md's aircraft columns, runfile's
+    ``AIRCRAFT_QUANTITIES``). On a flight the load's airspeed is the hooks' speed through the air and the
+    recorded airspeed drives nothing (replay.flight_hooks)."""
+    return any(q in _AIRCRAFT for q in channels)
 
 
 def groupable_quantities() -> tuple[str, ...]:
@@ -66,6 +77,11 @@ def instrument_groups(declared: Mapping[str, Any] | None = None, where: str = "s
         if len(kinds) > 1:
             raise ConfigError(f"{label}: mixes measured inputs ({', '.join(q for q in qs if q in INPUT_QUANTITIES)}) "
                               f"with outputs; an input's sensor error is an input error, give it its own group")
+        ac = [q for q in qs if q in _AIRCRAFT]
+        if ac and len(ac) != len(qs):
+            raise ConfigError(f"{label}: mixes the aircraft's motion ({', '.join(ac)}: its GPS/INS solution) with "
+                              f"{', '.join(q for q in qs if q not in _AIRCRAFT)}; group aircraft quantities only "
+                              f"with each other")
     out: dict[str, tuple[str, ...]] = {}
     for name, qs in groups.items():
         if name in declared:

@@ -334,7 +334,7 @@ class ForcedReplay:
         self.model = LoadModel(base.cfg)
         inputs = rp.inputs(frame.applied)
         self.t_steps, self.y_cmd, _ = hook_command(rp.t_rel, inputs, base.cfg)
-        self.flight = None if rp.flight is None else rp.flight_for(inputs[STATIONS])   # a station effect's too
+        self.flight = None if rp.flight is None else rp.flight_for(inputs[STATIONS], inputs)   # a station or aircraft-INS effect's too
         self.v_steps = np.interp(self.t_steps, rp.t_rel, rp.driving_airspeed(inputs["airspeed"])) \
             if rp.flight is None else self.flight.airspeed_fps
         self.t_rel = rp.t_rel

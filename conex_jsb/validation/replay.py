@@ -347,17 +347,21 @@ class Replayer:
         self.window_ref_eq: np.ndarray | None = None
         self._raw_replays: dict[bytes, ReplayResult] = {}
 
-    def flight_for(self, stations_b_ft: np.ndarray) -> FlightHooks:
-        """The flight's hook motion for these hook stations (the declared ones, or a station effect's),
-        cached per stations."""
-        key = np.ascontiguousarray(stations_b_ft, float).tobytes()
+    def flight_for(self, stations_b_ft: np.ndarray, aircraft: Mapping[str, np.ndarray] | None = None) -> FlightHooks:
+        """The flight's hook motion for these hook stations (the declared ones, or a station effect's) and the
+        aircraft's motion ``aircraft`` (the inputs: the recorded one, or as an aircraft-INS effect corrects it;
+        default the recorded), cached per stations and corrected motion."""
+        ac = {q: self.measured[q] if aircraft is None or q not in aircraft else np.asarray(aircraft[q], float)
+              for q in AIRCRAFT_QUANTITIES}
+        key = b"|".join([np.ascontiguousarray(stations_b_ft, float).tobytes()] +
+                        [b"" if ac[q] is self.measured[q] else ac[q].tobytes() for q in AIRCRAFT_QUANTITIES])
         f = self._flights.get(key)
         if f is None:
             if len(self._flights) > 64:
                 self._flights.clear()
             dt_sim = self.cfg.sim.dt_s
             t_steps = np.arange(int(round(self.t_rel[-1] / dt_sim)) + 2) * dt_sim
-            f = self._flights[key] = flight_hooks(self.t_rel, self.measured, stations_b_ft, t_steps)
+            f = self._flights[key] = flight_hooks(self.t_rel, ac, stations_b_ft, t_steps)
         return f
 
     def driving_airspeed(self, v: np.ndarray) -> np.ndarray:
@@ -502,7 +506,7 @@ class Replayer:
         inputs = self.inputs(applied)
         t_steps, y_cmd, _ = hook_command(self.t_rel, inputs, cfg)
         v = self.driving_airspeed(inputs["airspeed"])
-        flight = None if self.flight is None else self.flight_for(inputs[STATIONS])
+        flight = None if self.flight is None else self.flight_for(inputs[STATIONS], inputs)
         windowed = len(self.windows) > 1
         x_eq = None
         given = None if x0 is None else np.array(x0, dtype=float)

@@ -227,7 +227,8 @@ def flight_run(path: Path, *, airspeed_kt: float = 60.0, duration_s: float = 20.
                perturb: Mapping[str, float] | None = None, sensor: Callable | None = None,
                noise_scale: float = 1.0, aircraft_noise_scale: float = 1.0, corr_time_s: float = 0.15, seed: int = 1,
                flight=None, load_fn: Callable | None = None,
-               rear_hook_declared_offset_b_ft: Sequence[float] | None = None) -> Path:
+               rear_hook_declared_offset_b_ft: Sequence[float] | None = None,
+               aircraft_bias: Mapping[str, float] | None = None) -> Path:
     """A host flight test as a measured run: the CH-47 with the load flown by ``conex-jsb fly`` (its own
     configuration, the effective one, declared in the sidecar it writes), the record cut to
     [``start_s``, ``start_s + duration_s``] (a record that starts mid-swing, the load's filter states not at
@@ -238,7 +239,9 @@ def flight_run(path: Path, *, airspeed_kt: float = 60.0, duration_s: float = 20.
     extra force and moment on the load (as :func:`external_load`'s): the load's channels are then those of
     :func:`load_under_flown_hooks`. ``rear_hook_declared_offset_b_ft``
     (x, y, z body axes, ft): the sidecar declares the rear hook's station this far from where it was flown (the
-    effect ``rear_hook_station`` is then minus this). Writes ``path`` and its sidecar."""
+    effect ``rear_hook_station`` is then minus this). ``aircraft_bias``: aircraft quantity -> a constant added
+    to its recorded column (internal units, e.g. ``{"ac_theta": 0.0035}``: the GPS/INS pitch reads 0.2 deg high;
+    recorded = flown + bias + its coloured error). Writes ``path`` and its sidecar."""
     from ..host.cli import fly
     from ..runfile import AIRCRAFT_QUANTITIES, read_run
     path = Path(path)
@@ -267,6 +270,10 @@ def flight_run(path: Path, *, airspeed_kt: float = 60.0, duration_s: float = 20.
         e = coloured_noise(t.size, dt, sigma * aircraft_noise_scale, tc, rng)
         ch[f"ac_{rate}"] = ch[f"ac_{rate}"] + e
         ch[f"ac_{angle}"] = ch[f"ac_{angle}"] + np.concatenate([[0.0], np.cumsum(0.5 * (e[1:] + e[:-1]) * dt)])
+    for q, b in (aircraft_bias or {}).items():
+        if q not in AIRCRAFT_QUANTITIES:
+            raise ValueError(f"aircraft_bias: '{q}' is not an aircraft quantity; allowed: {', '.join(AIRCRAFT_QUANTITIES)}")
+        ch[q] = ch[q] + float(b)
     side = dict(flight.sidecar)
     side["run"] = {**side.get("run", {}), "description": f"host flight from {start_s:g} s, synthetic sensors"}
     if rear_hook_declared_offset_b_ft is not None:
