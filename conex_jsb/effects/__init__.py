@@ -51,7 +51,7 @@ def all_effects(channels: Iterable[str] = SENSOR_QUANTITIES, cfg=None,
     qs = [q for q in SENSOR_QUANTITIES if q in set(channels)]
     out += [SensorBias(quantity=q) for q in qs]
     out += [SensorScale(quantity=q) for q in qs]
-    out += group_effects(DEFAULT_GROUPS if groups is None else groups, channels)
+    out += group_effects(DEFAULT_GROUPS if groups is None else groups, channels, cfg)
     return out
 
 

@@ -79,11 +79,14 @@ class _OneChannel(Effect):
 @dataclass(frozen=True)
 class SensorBias(_OneChannel):
     """``recorded = true + bias``. On an input (e.g. the aircraft's attitude ``ac_theta`` on a flight, which
-    places the hooks) the replay is driven by ``recorded - bias``."""
+    places the hooks) the replay is driven by ``recorded - bias``. ``bound``: the bias's bound (internal
+    units; default by the quantity's kind)."""
+
+    bound: float | None = None
 
     def __post_init__(self):
         kind = _kind(self.quantity)
-        b = _BIAS_BOUND[kind]
+        b = _BIAS_BOUND[kind] if self.bound is None else float(self.bound)
         is_input = _is_input(self.quantity)
         object.__setattr__(self, "name", f"sensor_bias[{self.quantity}]")
         if self.quantity in _AIRCRAFT_AXIS:
@@ -204,13 +207,21 @@ class GroupSensor(Effect):
         return self._apply(t_s, inputs, v, inverse=True) if self.input_group else inputs
 
 
-def group_effects(groups, channels) -> list[Effect]:
+def aircraft_attitude_bias_bound_rad(cfg) -> float | None:
+    """The aircraft attitude bias's bound, ``validation.aircraft_attitude_bias_max_deg`` (rad); None without
+    ``cfg`` (the angle's generic bound)."""
+    from ..units import deg_to_rad
+    return None if cfg is None else float(deg_to_rad(float(cfg.value("validation.aircraft_attitude_bias_max_deg"))))
+
+
+def group_effects(groups, channels, cfg=None) -> list[Effect]:
     """The per-group sensor effects for the measured ``channels``: a delay for every group; a shared scale and
     (one kind of quantity) a shared bias for output groups of two or more measured quantities (one quantity:
     that is ``sensor_scale[q]`` / ``sensor_bias[q]``) and for the hook position; for the air data a delay and a
     bias (its scale is ``airspeed_calibration``); for the aircraft's GPS/INS (a flight's aircraft columns) a
     delay and a bias per attitude angle, ``sensor_bias[ac_phi]`` etc. (angles of different axes share no bias;
-    a position or velocity bias only moves the whole flight)."""
+    a position or velocity bias only moves the whole flight; bounded by the declared configuration ``cfg``'s
+    :func:`aircraft_attitude_bias_bound_rad`)."""
     out: list[Effect] = []
     for name, qs in groups.items():
         present = tuple(q for q in qs if q in channels)
@@ -220,7 +231,8 @@ def group_effects(groups, channels) -> list[Effect]:
         out.append(GroupSensor(group=name, quantities=present, kind="delay", input_group=is_input))
         one_kind = len({_kind(q) for q in present}) == 1
         if any(q.startswith("ac_") for q in present):   # the aircraft's motion (instruments: never mixed)
-            out += [SensorBias(quantity=q) for q in _AIRCRAFT_AXIS if q in present]
+            bound = aircraft_attitude_bias_bound_rad(cfg)
+            out += [SensorBias(quantity=q, bound=bound) for q in _AIRCRAFT_AXIS if q in present]
         elif is_input:
             if one_kind:
                 out.append(GroupSensor(group=name, quantities=present, kind="bias", input_group=True))

@@ -19,7 +19,7 @@ import numpy as np
 from ..outfile import json_safe
 from ..units import from_internal
 from ..runfile import QUANTITIES
-from .attribution import Attribution, Settings, attribute
+from .attribution import STAND_IN_AIC_MARGIN, Attribution, Settings, attribute
 from .measured import PreparedRun, prepare
 from .proposal import TRAJECTORY
 from .residuals import (channel_errors, correlations, display_name, dominant_line, frequency_errors, periodogram,
@@ -130,6 +130,15 @@ def library_gaps(att: Attribution, min_cut: float) -> list[str]:
     return out
 
 
+def _rivals(step) -> list[dict[str, Any]]:
+    """The step's other candidates that pass every test and rank within ``STAND_IN_AIC_MARGIN`` of the one added
+    (AIC): the record holds about as much support for them (e.g. on a steady flight a constant aircraft pitch
+    error and a rear hook station higher or lower tilt the hook line alike)."""
+    best = step.accepted
+    return [{"name": f.name, "parameters": f.effect.describe(f.values), "aic": f.aic} for f in step.candidates
+            if f is not best and f.reason == "passes" and f.aic - best.aic < STAND_IN_AIC_MARGIN]
+
+
 def build_report(run: PreparedRun, att: Attribution) -> dict[str, Any]:
     s = run.cfg.section("validation")
     band, alpha = float(s["spectrum_band_max_rad_s"]), float(s["false_alarm_probability"])
@@ -139,9 +148,11 @@ def build_report(run: PreparedRun, att: Attribution) -> dict[str, Any]:
     final_err = channel_errors(run.channels, att.final.channels, channels)
     added = []
     accepted = {st.accepted.name: st.accepted for st in att.steps if st.accepted is not None}
+    rivals = {st.accepted.name: _rivals(st) for st in att.steps if st.accepted is not None}
     for a, unc in zip(att.applied, att.uncertainty):
         f = accepted[a.name]
         added.append({"name": f.name, "description": f.effect.description, "place": f.effect.place,
+                      "about_as_well_explained_by": rivals[a.name],
                       "parameters": {unc["parameter"]: {"value": float(unc["value"]), "std": unc["std"],
                                                         "ci95": unc["ci95"]}},   # the joint refit's value
                       "improvement": {"robust_statistic": f.lr, "dof": f.dof, "p_value": f.p_value, "aic": f.aic,
@@ -172,6 +183,11 @@ def build_report(run: PreparedRun, att: Attribution) -> dict[str, Any]:
         verdict = "missing effect(s) found: " + ", ".join(
             f"{e['name']} (" + ", ".join(f"{k} = {d['value']:.4g} +- {d['std']:.2g}" for k, d in e["parameters"].items())
             + ")" for e in added)
+        for e in added:
+            if e["about_as_well_explained_by"]:
+                verdict += (f"; {e['name']} is about as well explained on this record by "
+                            + ", ".join(f"{r['name']} (AIC {r['aic']:.1f} against {e['improvement']['aic']:.1f})"
+                                        for r in e["about_as_well_explained_by"]) + ": the record does not tell them apart")
     else:
         verdict = NO_EFFECT + (" from the library" if periodic else "")
     if periodic:

@@ -39,6 +39,11 @@ def test_declared_group_takes_its_quantities_from_the_defaults():
     ({"phi": ["phi"]}, ["'phi'", "quantity's name"]),
     ({"mixed": ["airspeed", "phi"]}, ["mixed", "inputs"]),
     ({"cmd": ["y_cmd"]}, ["cmd", "'y_cmd'"]),
+    # the aircraft's motion (a flight's GPS/INS solution) is an input: not with the load's outputs, nor with
+    # another input
+    ({"nav": ["ac_theta", "theta"]}, ["nav", "inputs", "ac_theta"]),
+    ({"nav": ["ac_theta", "airspeed"]}, ["nav", "aircraft", "ac_theta", "airspeed"]),
+    ({"ins": ["ac_theta", "ac_alpha"]}, ["ins", "'ac_alpha'", "allowed"]),
 ])
 def test_bad_group_declaration_names_it(table, words):
     with pytest.raises(ConfigError) as err:
@@ -64,15 +69,17 @@ def test_library_holds_per_group_effects():
     assert not any("hook_position" in n for n in names)
 
 
-def test_bad_group_in_a_sidecar_fails_the_command_in_one_line(tmp_path):
+@pytest.mark.parametrize("group, words", [('imu2 = ["phi", "p_dps"]', ["imu2", "'p_dps'"]),
+                                          ('ins = ["ac_theta", "theta"]', ["ins", "ac_theta", "inputs"])])
+def test_bad_group_in_a_sidecar_fails_the_command_in_one_line(tmp_path, group, words):
     p = make_run(tmp_path / "bad.csv", duration_s=3.0)
     side = p.path.with_suffix(".toml")
-    side.write_text(side.read_text() + '\n[instruments]\nimu2 = ["phi", "p_dps"]\n')
+    side.write_text(side.read_text() + f'\n[instruments]\n{group}\n')
     proc = subprocess.run([sys.executable, "-m", "conex_jsb.cli", "validate", str(p.path)], capture_output=True,
                           text=True, timeout=300)
     assert proc.returncode != 0
     lines = proc.stderr.strip().splitlines()
-    assert len(lines) == 1 and "imu2" in lines[0] and "'p_dps'" in lines[0] and "bad.toml" in lines[0], proc.stderr
+    assert len(lines) == 1 and "bad.toml" in lines[0] and all(w in lines[0] for w in words), proc.stderr
 
 
 def test_only_the_load_imu_lagging_is_attributed_to_its_delay(tmp_path):
