@@ -39,11 +39,12 @@ Pure computation: candidates run in worker processes, no files.
 
 from __future__ import annotations
 
+import copy
 import math
 import multiprocessing as mp
 import os
 from concurrent.futures import ProcessPoolExecutor
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, fields
 from typing import Mapping, Sequence
 
 import numpy as np
@@ -67,26 +68,12 @@ _RANK_TOL = 1e-6
 # (AIC; > 10: "essentially no support" for the worse model, Burnham & Anderson): a term equivalent to the
 # effect (N = k r for a linear yaw damping) ties within noise and the library effect is kept. choice
 STAND_IN_AIC_MARGIN = 10.0
-# a flight's start: Gauss-Newton rounds of the output-error start fit, stopped when no nuisance state moves by
-# more than this fraction of its scale (the projection's own perturbation is NUISANCE_STEP). choice
-START_ROUNDS = 4
-START_TOLERANCE = 0.05
-# a flight's start is fitted for the step's model and carried over to every candidate; a candidate that
-# changes the swing (a hook station: the roll-yaw frequency) replays from it far off (0.5 ft rear station:
-# psi 111 % NRMS from the declared model's start, 7.9 % from its own). The best-ranked candidates of a step
-# are therefore refitted from their own fitted start (a frame build each, ~18 s on a 20 s flight). cost choice
-OWN_START_REFITS = 2
-# a flight replayed in this many windows or more screens its model and input candidates (each a new replay per
-# evaluation) on a third of the windows (at least two, spread over the record after the first, whose start
-# estimate costs as much as two windows' replay), and fits the SCREEN_KEEP best-ranked of them on the whole
-# record from the screened value (a 120 s flight: 3564 evaluations of ~0.5-1 s had taken 1933 s). cost choice
-SCREEN_WINDOWS_MIN = 4
-SCREEN_KEEP = 3
 
 
-def screen_windows(k: int) -> list[int] | None:
-    """The windows a flight's model candidates are screened on (None: fitted on the whole record)."""
-    if k < SCREEN_WINDOWS_MIN:
+def screen_windows(k: int, settings: "Settings") -> list[int] | None:
+    """The windows a flight's model candidates are screened on (None: fitted on the whole record): with
+    ``flight_screen_windows_min_count`` windows or more, a third of them (at least two), spread after the first."""
+    if k < settings.flight_screen_windows_min_count:
         return None
     return sorted({int(i) for i in np.round(np.linspace(1, k - 1, max(2, k // 3)))})
 
@@ -101,13 +88,19 @@ class Settings:
     grid_points_count: int
     local_iterations_count: int
     workers_count: int
+    # a flight: its windows (multiple shooting), the screening of its candidates, its start fit
+    flight_window_swing_periods: float
+    flight_screen_windows_min_count: int
+    flight_screen_keep_count: int
+    flight_own_start_refits_count: int
+    flight_start_rounds_count: int
+    flight_start_tolerance_probability: float
 
     @staticmethod
     def from_config(cfg: Config) -> "Settings":
         s = cfg.section("validation")
-        return Settings(float(s["false_alarm_probability"]), float(s["min_cost_reduction_fraction"]),
-                        int(s["max_effects_count"]), int(s["grid_points_count"]), int(s["local_iterations_count"]),
-                        int(s["workers_count"]))
+        kind = {"float": float, "int": int}
+        return Settings(**{f.name: kind[f.type](s[f.name]) for f in fields(Settings)})
 
 
 @dataclass
@@ -135,11 +128,13 @@ class Fit:
 class Problem:
     """One run's fitting problem, shared by the candidate fits (and inherited by worker processes)."""
 
-    def __init__(self, t_s, channels, cfg: Config, hook_stations_b_ft=None):
+    def __init__(self, t_s, channels, cfg: Config, hook_stations_b_ft=None, settings: "Settings | None" = None):
         # a flight is replayed in windows of a few swing periods, each with its own start (multiple shooting;
-        # replay.WINDOW_PERIODS says why)
+        # presets/validation.toml's flight_window_swing_periods says why)
+        self.settings = settings or Settings.from_config(cfg)
         t = np.asarray(t_s, float)
-        window_s = None if hook_stations_b_ft is None else flight_window_s(t - t[0], channels)
+        window_s = None if hook_stations_b_ft is None else flight_window_s(
+            t - t[0], channels, self.settings.flight_window_swing_periods)
         self.replayer = Replayer(t_s, channels, cfg, hook_stations_b_ft, window_s)
         self.measured = self.replayer.measured
         self.channels = self.replayer.outputs
@@ -197,24 +192,23 @@ class Frame:
         # rest, where they are not (3 s into a swing the lagged sideslip was -1.26 deg against 0.02 at rest,
         # and at rest they left 1-92 % NRMS on a clean flight). The start is then fitted by output error
         # over the whole run (Gauss-Newton on the projection's own sensitivities, every nuisance state), and
-        # the fitted correction joins every candidate's estimated start (Replayer.start_correction)
+        # the fitted correction joins every candidate's estimated start (Replayer.start_correction); it stops
+        # when the next correction would explain no more than noise (chi2 on the subspace's rank), at most
+        # flight_start_rounds_count builds
         rp = problem.replayer
-        rounds = START_ROUNDS if rp.flight is not None else 1
+        rounds = problem.settings.flight_start_rounds_count if rp.flight is not None else 1
         self._build(problem, n_workers)
         for _ in range(rounds - 1):
-            scale = np.array([STATE_TABLE[i].scale for i in NUISANCE_STATES])
-            z = np.abs(self.dx0_windows[:, list(NUISANCE_STATES)]) / scale
-            if not np.any(z > START_TOLERANCE):
-                break
-            before = (rp.start_correction, rp.window_starts, rp.window_ref_eq)
-            rp.start_correction = before[0] + self.dx0
-            if self.windowed:   # the later windows' starts, absolute, for this model's rest state
-                rp.window_starts = self.base.starts[1:] + self.dx0_windows[1:]
-                rp.window_ref_eq = self.base.x_eq.copy()
+            if self.start_excess <= stats.chi2.isf(problem.settings.flight_start_tolerance_probability, self.rank):
+                break   # what the next correction would explain is noise
             try:
-                self._build(problem, n_workers)
+                with rp.starts_kept(on_error_only=True):
+                    rp.start_correction = rp.start_correction + self.dx0
+                    if self.windowed:   # the later windows' starts, absolute, for this model's rest state
+                        rp.window_starts = self.base.starts[1:] + self.dx0_windows[1:]
+                        rp.window_ref_eq = self.base.x_eq.copy()
+                    self._build(problem, n_workers)
             except RuntimeError:   # the step left the model's reach: keep the last start that replayed
-                rp.start_correction, rp.window_starts, rp.window_ref_eq = before
                 self._build(problem, n_workers)
                 break
         if self.windowed and rp.window_starts is None:   # the candidates replay the later windows from here
@@ -231,7 +225,7 @@ class Frame:
         # sensitivities to the initial state, per unit of NUISANCE_STEP * scale (independent replays: parallel).
         # A windowed flight: one replay per state perturbs it in every window at once; the windows replay
         # independently, so each window's part of the change is that window's own start sensitivity
-        windows = problem.replayer.windows
+        windows = self._windows = problem.replayer.windows
         self.windowed = len(windows) > 1
         starts = []
         for i in NUISANCE_STATES:
@@ -239,13 +233,12 @@ class Frame:
             x0[..., i] += NUISANCE_STEP * STATE_TABLE[i].scale
             starts.append(x0)
         preds = _map(_predict_in_worker, [(applied, x0) for x0 in starts], n_workers, problem=problem)
-        sens = []   # (window, state, N x C sensitivity, zero outside the window)
+        sens = []   # (window, state, its sensitivity on the window's samples (n_w x C), zero elsewhere)
         for i, p in zip(NUISANCE_STATES, preds):
             if p is not None:
                 d = p - pred0
                 for w, (i0, i1) in enumerate(windows):
-                    dw = d if not self.windowed else np.where((np.arange(d.shape[0]) >= i0)[:, None]
-                                                              & (np.arange(d.shape[0]) < i1)[:, None], d, 0.0)
+                    dw = d[i0:i1]
                     if np.any(dw != 0.0):
                         sens.append((w, i, dw))
         self.w = 1.0 / np.maximum(np.mean(e0 * e0, axis=0), 1e-300)
@@ -254,11 +247,7 @@ class Frame:
             r = self.project(e0 * np.sqrt(self.w))
             self.w = self.w * problem.n / np.maximum(np.sum(r * r, axis=0), 1e-300)
         self._basis(sens)
-        r_raw = e0 * np.sqrt(self.w)
-        self.r0 = self.project(r_raw)
-        self.c0 = np.sum(self.r0 * self.r0, axis=0)
-        self.n_eff = np.array([effective_samples(self.r0[:, j]) for j in range(self.r0.shape[1])])
-        self.n_eff_median = float(np.median(self.n_eff))
+        self._null(problem, e0)
         # the measured airspeed's level is uncertain (errors in variables): its output signature and variance
         # (a flight's replay is driven by the hooks' speed, not the airspeed column: nothing to propagate)
         self.var_v = airspeed_level_variance(problem) if problem.replayer.flight is None else 0.0
@@ -269,13 +258,39 @@ class Frame:
                                      self.start_states(np.zeros_like(self.base.starts))) for x in (h, -h)]
             if pv[0] is not None and pv[1] is not None:
                 self.sv = self.project((pv[0] - pv[1]) / (2 * h) * np.sqrt(self.w))
+
+    def _null(self, problem: Problem, e0: np.ndarray) -> None:
+        """The null residual ``e0`` (N x C, measured - replayed) weighted and projected, its per-channel cost and
+        effective samples, and the initial-state correction the projection stands for."""
+        r_raw = e0 * np.sqrt(self.w)
+        self.r0 = self.project(r_raw)
+        self.c0 = np.sum(self.r0 * self.r0, axis=0)
+        self.n_eff = np.array([effective_samples(self.r0[:, j]) for j in range(self.r0.shape[1])])
+        self.n_eff_median = float(np.median(self.n_eff))
+        # the weighted cost the start correction removes, in units of what noise alone would (the colour: N /
+        # N_eff): ~ chi2(rank) when the start is right, the start fit's stopping test
+        self.start_excess = float(np.sum(r_raw * r_raw) - np.sum(self.c0)) * self.n_eff_median / problem.n
         # the initial-state correction the projection stands for (to replay the reported fits from it)
-        self.dx0_windows = np.zeros((len(windows), N_STATES))
-        if self.q.shape[1]:
-            coef = self._v @ ((self.q.T @ r_raw.ravel()) / self._s)
-            for (w, i, _), c in zip(sens, coef):
+        self.dx0_windows = np.zeros((len(self._windows), N_STATES))
+        flat = r_raw.ravel()
+        for lo, hi, u, sv, v, w, states in self._blocks:
+            coef = v @ ((u.T @ flat[lo:hi]) / sv)
+            for i, c in zip(states, coef):
                 self.dx0_windows[w, i] = c * NUISANCE_STEP * STATE_TABLE[i].scale
         self.dx0 = self.dx0_windows[0]
+
+    def moved_to(self, problem: Problem, applied: Sequence[Applied]) -> "Frame":
+        """This frame (weights, initial-state subspace, starts) with the null residual of ``applied``, the same
+        effects at other values (one replay, no new frame build)."""
+        new = copy.copy(self)
+        new.applied = list(applied)
+        new.base = problem.predict(new.applied)
+        pred0 = np.column_stack([new.base.channels[q] for q in self.channels])
+        if not np.all(np.isfinite(pred0)):
+            raise RuntimeError(f"the model {[a.name for a in applied]} cannot replay this run "
+                               f"(diverged at t = {new.base.diverged_at_s} s)")
+        new._null(problem, problem.y - pred0)
+        return new
 
     def start_states(self, dx0: np.ndarray) -> np.ndarray:
         """The replay's start moved by ``dx0`` (K, N_STATES): every window's (K, N_STATES) when windowed, else
@@ -284,20 +299,34 @@ class Frame:
         return x if self.windowed else x[0]
 
     def _basis(self, sens):
-        if not sens:
-            self.q, self._s, self._v = np.zeros((self.w.size, 0)), np.zeros(0), np.zeros((0, 0))
-            return
-        a = np.column_stack([(d * np.sqrt(self.w)).ravel() for *_, d in sens])
-        u, s, vt = np.linalg.svd(a, full_matrices=False)
-        keep = s > _RANK_TOL * s[0]
-        self.q, self._s, self._v = u[:, keep], s[keep], vt[keep].T
+        """The initial-state subspace, one orthonormal basis per window: a window's samples change only with its
+        own start, so the weighted sensitivity matrix is block-diagonal and its SVD is the windows' own (the
+        rank cut relative to the largest singular value of all)."""
+        c = self.w.size
+        blocks = []
+        for w, (i0, i1) in enumerate(self._windows):
+            cols = [(i, d) for ww, i, d in sens if ww == w]
+            if cols:
+                a = np.column_stack([(d * np.sqrt(self.w)).ravel() for _, d in cols])
+                u, sv, vt = np.linalg.svd(a, full_matrices=False)
+                blocks.append((i0 * c, i1 * c, u, sv, vt.T, w, [i for i, _ in cols]))
+        top = max((float(b[3][0]) for b in blocks), default=0.0)
+        self._blocks = []
+        for lo, hi, u, sv, v, w, states in blocks:
+            keep = sv > _RANK_TOL * top
+            if np.any(keep):   # (flat rows lo:hi, basis, singular values, right vectors, window, its states)
+                self._blocks.append((lo, hi, u[:, keep], sv[keep], v[:, keep], w, states))
+        self.rank = sum(b[2].shape[1] for b in self._blocks)
 
     def project(self, r: np.ndarray) -> np.ndarray:
         """Remove the initial-state subspace from an N x C weighted residual."""
-        if not self.q.shape[1]:
+        if not self._blocks:
             return r
-        flat = r.ravel()
-        return (flat - self.q @ (self.q.T @ flat)).reshape(r.shape)
+        out = np.array(r, dtype=float).ravel()
+        for lo, hi, u, *_ in self._blocks:
+            seg = out[lo:hi]
+            seg -= u @ (u.T @ seg)
+        return out.reshape(r.shape)
 
     def residual(self, problem: Problem, pred: np.ndarray | None) -> np.ndarray | None:
         return None if pred is None else self.project((problem.y - pred) * np.sqrt(self.w))
@@ -567,27 +596,25 @@ def _jacobian(problem: Problem, frame: Frame, applied: list[Applied]) -> list[np
 
 def _own_start_refits(problem: Problem, frame: Frame, fits: list[Fit], accepted: list[Applied],
                       settings: Settings, n_workers: int) -> list[Fit]:
-    """A flight's best-ranked candidates (``fits`` sorted by AIC, the first :data:`OWN_START_REFITS` that
-    replayed) refitted from their own start: the start fitted for the step's model with the candidate in at its
+    """A flight's best-ranked candidates (``fits`` sorted by AIC, the first ``flight_own_start_refits_count``
+    that replayed) refitted from their own start: the start fitted for the step's model with the candidate in at its
     first fit's value, then the candidate's parameter refitted from there, tested against the step's frame (its
     null residual and weights) as every other candidate. The step's start is restored after."""
     rp = problem.replayer
-    saved = (rp.start_correction.copy(), rp.window_starts, rp.window_ref_eq)
     out = list(fits)
     done = 0
     for i, f in enumerate(fits):
-        if done >= OWN_START_REFITS:
+        if done >= settings.flight_own_start_refits_count:
             break
         if f.reason:
             continue
         done += 1
         try:
-            Frame(problem, list(accepted) + [Applied(f.effect, f.values)], n_workers)   # sets rp.start_correction
-            g = fit_candidate(problem, frame, f.effect, accepted, None, settings)
+            with rp.starts_kept():
+                Frame(problem, list(accepted) + [Applied(f.effect, f.values)], n_workers)   # sets the starts
+                g = fit_candidate(problem, frame, f.effect, accepted, None, settings)
         except RuntimeError:   # the candidate cannot replay from its own start: keep the first fit
             g = None
-        finally:
-            rp.start_correction, rp.window_starts, rp.window_ref_eq = saved[0].copy(), saved[1], saved[2]
         if g is not None and not g.reason and g.aic < f.aic:
             out[i] = g
     return out
@@ -605,13 +632,20 @@ def _settle(problem: Problem, applied: list[Applied], n_workers: int,
     1.00). The frame is rebuilt at the refitted values (its null residual is the next step's and the
     uncertainty's), and the refit repeated there until the values stay within the refit's tolerance (at most
     ``rounds``): the frame's start estimate depends on the model, and in the paper story the cost minimum of
-    the frame rebuilt after one refit sat a sigma away from that refit's values."""
+    the frame rebuilt after one refit sat a sigma away from that refit's values. On a flight, whose frame
+    build fits the start (several rounds of replays), a refit that moved no value by more than its 1-sigma
+    keeps the frame, its null residual replayed at the refitted values (:meth:`Frame.moved_to`)."""
     frame = Frame(problem, applied, n_workers)
     for _ in range(rounds):
         refit = _refine(problem, frame, applied, max_evals=60 * len(applied))
         moved = any(abs(b.values[0] - a.values[0]) > 1e-3 * a.effect.parameters[0].typical
                     for a, b in zip(applied, refit))
         if [a.values for a in refit] != [a.values for a in applied]:
+            if problem.replayer.flight is not None:
+                near = frame.moved_to(problem, refit)
+                sd = [u["std"] for u in uncertainty(problem, near, refit)]
+                if all(abs(b.values[0] - a.values[0]) <= e for a, b, e in zip(applied, refit, sd)):
+                    return refit, near
             frame = Frame(problem, refit, n_workers)
         applied = refit
         if not moved:
@@ -679,7 +713,7 @@ def attribute(t_s, channels: Mapping[str, np.ndarray], cfg: Config, settings: Se
 
 def _attribute(t_s, channels, cfg: Config, settings: Settings, effects, progress, instruments=None,
                hook_stations_b_ft=None) -> Attribution:
-    problem = Problem(t_s, channels, cfg, hook_stations_b_ft)
+    problem = Problem(t_s, channels, cfg, hook_stations_b_ft, settings)
     applied: list[Applied] = []
     steps: list[Step] = []
     n_workers = _worker_count(settings)
@@ -699,13 +733,13 @@ def _attribute(t_s, channels, cfg: Config, settings: Settings, effects, progress
         cands = [e for e in pool_cands if e.name not in done and e.applicable(cfg_now, problem.measured)]
         sensor = [e for e in cands if e.place == "sensor"]
         heavy = [e for e in cands if e.place != "sensor"]
-        only = screen_windows(len(problem.replayer.windows))
+        only = screen_windows(len(problem.replayer.windows), settings)
         fits, heavy_fits = _fit_heavy(problem, frame, [(e, list(applied), settings, only, None) for e in heavy],
                                       n_workers, lambda: [fit_candidate(problem, frame, e, applied, current, settings)
                                                           for e in sensor])
         if only is not None:   # screened on a part of the record: the best fitted on all of it, the rest say so
             heavy_fits.sort(key=lambda f: f.aic)
-            best = [f for f in heavy_fits if not f.reason][:SCREEN_KEEP]
+            best = [f for f in heavy_fits if not f.reason][:settings.flight_screen_keep_count]
             kept = {id(f) for f in best}
             _, full = _fit_heavy(problem, frame, [(f.effect, list(applied), settings, None, f.values[0])
                                                   for f in best], n_workers)
@@ -713,7 +747,7 @@ def _attribute(t_s, channels, cfg: Config, settings: Settings, effects, progress
                 if id(f) not in kept and not f.reason:
                     f.reason = (f"screened on windows {', '.join(str(w + 1) for w in only)} of "
                                 f"{len(problem.replayer.windows)} (AIC there {f.aic:.1f}): not among the "
-                                f"{SCREEN_KEEP} best, not fitted on the whole record")
+                                f"{settings.flight_screen_keep_count} best, not fitted on the whole record")
             heavy_fits = [f for f in heavy_fits if id(f) not in kept] + full
         fits += heavy_fits
         fits.sort(key=lambda f: f.aic)

@@ -13,13 +13,14 @@ channels say nothing. Pure computation; no I/O.
 from __future__ import annotations
 
 import math
+from contextlib import contextmanager
 from dataclasses import dataclass
 from typing import Mapping, Sequence
 
 import numpy as np
+from numba import njit
 from scipy.linalg import solve_banded
 from scipy.optimize import least_squares
-from numba import njit
 from scipy.signal import savgol_filter
 
 from ..config import Config
@@ -33,6 +34,7 @@ from ..load.model import (N_OUTPUTS, N_RIGID, N_STATES, OUTPUT_NAMES, STATE_TABL
 from ..runfile import AIRCRAFT_QUANTITIES, QUANTITIES
 from ..sim.inputs import HookInput
 from ..sim.run import SimulationDiverged, simulate_tunnel
+from .residuals import dominant_line, effective_samples, periodogram
 
 # quantity -> index into the model's outputs
 OUTPUT_OF = {n.rpartition("_")[0] if n.rpartition("_")[0] in QUANTITIES else n: i for i, n in enumerate(OUTPUT_NAMES)}
@@ -166,7 +168,6 @@ def smooth_airspeed(t_rel: np.ndarray, v: np.ndarray, min_knot_spacing_s: float 
     spacing is chosen by BIC over T, T/2, T/4, ... down to ``min_knot_spacing_s``, every model's residual
     counted with the effective sample count of the finest fit's residual (the noise is coloured): a constant tunnel speed gets a straight line, ramps and
     set-point changes get knots where the data need them."""
-    from .residuals import effective_samples
     v = np.asarray(v, float)
     t = np.asarray(t_rel, float)
     span = float(t[-1] - t[0])
@@ -260,38 +261,28 @@ def flight_hooks(t_rel: np.ndarray, channels: Mapping[str, np.ndarray], stations
     return FlightHooks(r_h, v_h, lat, airspeed, wind)
 
 
-# a long flight is replayed in windows of this many periods of the load's roll-yaw swing, each from its own start
-# (multiple shooting). Output error over one long run of a growing, near limit-cycle swing is phase-sensitive:
-# a model whose swing frequency is off by d omega drifts d omega t out of phase, and over a 120 s record (84
-# periods at 4.4 rad/s) the cost surface was rough enough that the search added inertia_scale 2.30 and two
-# gimbal biases instead of the IMU delay; the 20 s records (14 periods) were attributed right from one start.
-# 12 periods (17 s at 4.4 rad/s) keeps each window inside what one start was shown to handle, and the window's
-# 17 start states cost ~0.4 % of its 400 samples x 12 channels (20 Hz). choice
-WINDOW_PERIODS = 12.0
 _SWING_BAND_RAD_S = (1.0, 12.0)   # where the roll-yaw swing's spectral peak is looked for (choice)
 
 
 def swing_period_s(t_rel: np.ndarray, channels: Mapping[str, np.ndarray]) -> float | None:
-    """The period of the load's roll-yaw swing: the spectral peak (Hann periodogram) of the measured yaw rate
-    ``r`` (else roll rate ``p``) within :data:`_SWING_BAND_RAD_S`; None without either channel."""
+    """The period of the load's roll-yaw swing: the dominant line (:func:`residuals.dominant_line`, the most
+    line-like bin of the whole record's Hann periodogram) of the measured yaw rate ``r`` (else roll rate ``p``)
+    within :data:`_SWING_BAND_RAD_S`; None without either channel or a line there."""
     q = next((c for c in ("r", "p") if c in channels), None)
     if q is None or len(t_rel) < 16:
         return None
-    y = np.asarray(channels[q], float)
-    dt = float(t_rel[1] - t_rel[0])
-    spec = np.abs(np.fft.rfft((y - y.mean()) * np.hanning(y.size), 4 * y.size)) ** 2
-    om = 2 * np.pi * np.fft.rfftfreq(4 * y.size, dt)
-    sel = (om >= _SWING_BAND_RAD_S[0]) & (om <= _SWING_BAND_RAD_S[1])
-    if not np.any(sel) or not np.any(spec[sel] > 0):
-        return None
-    return float(2 * np.pi / om[sel][np.argmax(spec[sel])])
+    om, psd, lobe = periodogram(np.asarray(t_rel, float), np.asarray(channels[q], float), _SWING_BAND_RAD_S[1])
+    sel = om >= _SWING_BAND_RAD_S[0]
+    omega = dominant_line(om[sel], psd[sel], lobe)["omega_rad_s"]
+    return float(2 * np.pi / omega) if math.isfinite(omega) and omega > 0 else None
 
 
-def flight_window_s(t_rel: np.ndarray, channels: Mapping[str, np.ndarray]) -> float | None:
-    """The window length of a flight's multiple-shooting replay: :data:`WINDOW_PERIODS` swing periods
-    (:func:`swing_period_s`); None (one window) when no swing is found."""
+def flight_window_s(t_rel: np.ndarray, channels: Mapping[str, np.ndarray], periods: float) -> float | None:
+    """The window length of a flight's multiple-shooting replay: ``periods`` swing periods
+    (:func:`swing_period_s`; the attribution's ``flight_window_swing_periods``); None (one window) when no
+    swing is found."""
     period = swing_period_s(t_rel, channels)
-    return None if period is None else WINDOW_PERIODS * period
+    return None if period is None else periods * period
 
 
 def window_bounds(n: int, t_rel: np.ndarray, window_s: float | None) -> list[tuple[int, int]]:
@@ -371,6 +362,19 @@ class Replayer:
             fit = self._airspeed_fits[key] = smooth_airspeed(self.t_rel, v, self.airspeed_knot_s)
         return fit
 
+    @contextmanager
+    def starts_kept(self, on_error_only: bool = False):
+        """Context: the fitted starts (:attr:`start_correction`, :attr:`window_starts`, :attr:`window_ref_eq`) as
+        on entry restored on exit; ``on_error_only``: only when the block raises (a trial start that failed)."""
+        saved = (self.start_correction.copy(), self.window_starts, self.window_ref_eq)
+        try:
+            yield
+        except BaseException:
+            self.start_correction, self.window_starts, self.window_ref_eq = saved
+            raise
+        if not on_error_only:
+            self.start_correction, self.window_starts, self.window_ref_eq = saved
+
     # -- inputs --------------------------------------------------------------------------------------------
     def inputs(self, applied: Sequence[Applied]) -> dict[str, np.ndarray]:
         raw = {q: self.measured[q] for q in INPUTS if q in self.measured}
@@ -384,10 +388,22 @@ class Replayer:
         """``flight``: the hook motion of a flight (default: its declared stations')."""
         return self._start(cfg, applied, y_cmd0, v0, flight)[0]
 
+    def rest_state(self, cfg: Config, y_cmd0: float, v0: float, flight: FlightHooks | None = None,
+                   i0: int = 0) -> np.ndarray:
+        """The model's rest state under the hooks at sample ``i0`` (a flight's: ``flight``, default its declared
+        stations'; a tunnel's at airspeed ``v0``)."""
+        return self._rest(cfg, y_cmd0, v0, flight, i0)[0]
+
     def _start(self, cfg: Config, applied: Sequence[Applied], y_cmd0: float, v0: float,
-               flight: FlightHooks | None = None, i0: int = 0, estimate: bool = True) -> tuple[np.ndarray, np.ndarray]:
-        """(estimated start at sample ``i0`` (plus the start correction at 0), the rest state there);
-        ``estimate`` False: the rest state twice (no start needed, only the rest state)."""
+               flight: FlightHooks | None = None, i0: int = 0) -> tuple[np.ndarray, np.ndarray]:
+        """(estimated start at sample ``i0`` (plus the start correction at 0), the rest state there)."""
+        x_eq, model, (r0, hv, lat, wind, v0) = self._rest(cfg, y_cmd0, v0, flight, i0)
+        if i0:
+            return self._fit_start(x_eq, applied, y_cmd0, v0, wind, r0, hv, lat, model, i0), x_eq
+        return self._fit_start(x_eq, applied, y_cmd0, v0, wind, r0, hv, lat, model) + self.start_correction, x_eq
+
+    def _rest(self, cfg: Config, y_cmd0: float, v0: float, flight: FlightHooks | None, i0: int):
+        """(rest state, the model, the hooks at sample ``i0``: (r0, hv, lat, wind, v0))."""
         model = LoadModel(cfg)
         # the hook at rest at its first position: the command's when the command drives (exact), else measured
         y_hook0 = y_cmd0 if hook_driver(self.measured) != "y_hook_fwd" else float(self.measured["y_hook_fwd"][0])
@@ -400,11 +416,7 @@ class Replayer:
             r0, hv, lat, wind = model.hooks.r0_e_ft, model.hooks.v_e_fps, model.hooks.lat_axis_e, \
                 model.tunnel_wind_e_fps(v0)
             x_eq = self._tunnel_equilibrium(model, v0, y_hook0)
-        if not estimate:
-            return x_eq, x_eq
-        if i0:
-            return self._fit_start(x_eq, applied, y_cmd0, v0, wind, r0, hv, lat, model, i0), x_eq
-        return self._fit_start(x_eq, applied, y_cmd0, v0, wind, r0, hv, lat, model) + self.start_correction, x_eq
+        return x_eq, model, (r0, hv, lat, wind, v0)
 
     def _tunnel_equilibrium(self, model: LoadModel, v0: float, y_hook0: float) -> np.ndarray:
         try:
@@ -510,8 +522,10 @@ class Replayer:
             starts = given
         else:
             if given is None or windowed:
-                est, x_eq = self._start(cfg, applied, float(y_cmd[0]), float(v[0]), flight,
-                                        estimate=only is None or 0 in only)
+                if only is None or 0 in only:
+                    est, x_eq = self._start(cfg, applied, float(y_cmd[0]), float(v[0]), flight)
+                else:   # the first window is not replayed: its rest state alone places the later windows' starts
+                    est = x_eq = self.rest_state(cfg, float(y_cmd[0]), float(v[0]), flight)
                 x0 = est if given is None else given
             else:
                 x0 = given

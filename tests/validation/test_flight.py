@@ -114,3 +114,28 @@ def test_a_rear_hook_station_offset_moves_the_flights_rear_hook_by_that_much_in_
             R = dcm_l_to_e(*(np.interp(tt, run.t_s - run.t_s[0], np.unwrap(run.channels[f"ac_{a}"]) if a == "psi"
                                        else run.channels[f"ac_{a}"]) for a in ("psi", "theta", "phi")))
             assert np.allclose(moved.r_e_ft[i, 1] - declared.r_e_ft[i, 1], R @ ds, atol=2e-3), (axis, i)
+
+
+def test_the_per_window_start_basis_projects_as_the_whole_records_svd():
+    """A windowed flight's initial-state sensitivities are block-diagonal (a window's samples change only with its
+    own start): the per-window SVD bases project a residual exactly as the SVD of the whole N C x (states x
+    windows) matrix, the rank cut (relative to the largest singular value of all) included."""
+    from conex_jsb.validation.attribution import Frame
+    rng = np.random.default_rng(4)
+    n, c, k = 90, 3, 3
+    windows = [(0, 30), (30, 60), (60, 90)]
+    frame = object.__new__(Frame)
+    frame._windows, frame.w = windows, rng.uniform(0.5, 2.0, c)
+    sens = [(w, i, rng.normal(size=(i1 - i0, c)) * (1e-9 if i == 4 else 1.0))   # one state without signal
+            for w, (i0, i1) in enumerate(windows) for i in range(5)]
+    frame._basis(sens)
+    dense = np.zeros((n * c, len(sens)))
+    for j, (w, _, d) in enumerate(sens):
+        i0, i1 = windows[w]
+        dense[i0 * c:i1 * c, j] = (d * np.sqrt(frame.w)).ravel()
+    u, s, _ = np.linalg.svd(dense, full_matrices=False)
+    q = u[:, s > 1e-6 * s[0]]
+    r = rng.normal(size=(n, c))
+    want = (r.ravel() - q @ (q.T @ r.ravel())).reshape(n, c)
+    assert frame.rank == q.shape[1] == 12
+    np.testing.assert_allclose(frame.project(r), want, atol=1e-12)
