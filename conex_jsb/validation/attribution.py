@@ -199,8 +199,9 @@ class Frame:
         rounds = problem.settings.flight_start_rounds_count if rp.flight is not None else 1
         self._build(problem, n_workers)
         for _ in range(rounds - 1):
-            if self.start_excess <= stats.chi2.isf(problem.settings.flight_start_tolerance_probability, self.rank):
-                break   # what the next correction would explain is noise
+            alpha = problem.settings.flight_start_tolerance_probability
+            if self.start_excess <= stats.chi2.isf(alpha, self.rank) and abs(self.start_gain) <= stats.chi2.isf(alpha, 1):
+                break   # what the next correction would explain is noise, and the last one changed the fit by less
             try:
                 with rp.starts_kept(on_error_only=True):
                     rp.start_correction = rp.start_correction + self.dx0
@@ -222,6 +223,12 @@ class Frame:
             raise RuntimeError(f"the model {[a.name for a in applied] or 'declared'} cannot replay this run "
                                f"(diverged at t = {self.base.diverged_at_s} s)")
         e0 = problem.y - pred0
+        # what the last start correction changed beyond its linear part: the projected cost in the previous
+        # build's weights and subspace, before and after (colour-scaled as start_excess; none at the first)
+        self.start_gain = math.inf
+        if getattr(self, "c0", None) is not None:
+            r = self.project(e0 * np.sqrt(self.w))
+            self.start_gain = (float(np.sum(self.c0)) - float(np.sum(r * r))) * self.n_eff_median / problem.n
         # sensitivities to the initial state, per unit of NUISANCE_STEP * scale (independent replays: parallel).
         # A windowed flight: one replay per state perturbs it in every window at once; the windows replay
         # independently, so each window's part of the change is that window's own start sensitivity

@@ -139,3 +139,21 @@ def test_the_per_window_start_basis_projects_as_the_whole_records_svd():
     want = (r.ravel() - q @ (q.T @ r.ravel())).reshape(n, c)
     assert frame.rank == q.shape[1] == 12
     np.testing.assert_allclose(frame.project(r), want, atol=1e-12)
+
+
+def test_the_replayers_fitted_starts_are_restored_after_a_trial():
+    """``Replayer.starts_kept``: the fitted starts as on entry come back on exit (a candidate's own-start refit),
+    or only when the block fails (``on_error_only``: a start-fit round that left the model's reach)."""
+    rp = object.__new__(Replayer)
+    rp.start_correction, rp.window_starts, rp.window_ref_eq = np.zeros(N_STATES), None, None
+    with rp.starts_kept():
+        rp.start_correction = rp.start_correction + 1.0
+        rp.window_starts = np.ones((2, N_STATES))
+    assert not rp.start_correction.any() and rp.window_starts is None
+    with rp.starts_kept(on_error_only=True):
+        rp.start_correction = rp.start_correction + 2.0
+    assert np.all(rp.start_correction == 2.0)
+    with pytest.raises(RuntimeError), rp.starts_kept(on_error_only=True):
+        rp.start_correction = rp.start_correction + 3.0
+        raise RuntimeError("diverged")
+    assert np.all(rp.start_correction == 2.0)
