@@ -13,8 +13,11 @@ windows each from its own start, candidates screened on two: sensor_delay[load_i
 at 324 s, load 5.7), then sensor_bias[theta] (step 2 at 1016 s, load 6.4). With the hook motion
 compiled: 338.8 s at load 0.2 -> 1.5 (3 steps, 144 candidate fits, 2339 evaluations; one replay 203 ms, ratio 1668),
 sensor_delay[load_imu] 0.09915 +- 0.00087 s and sensor_bias[theta] 0.00055 rad (the aircraft's pitch wander):
-target missed by 13 %. Tunnel, same session, 2 workers: 186.2 s at load 1.4 -> 2.4 (99 fits, 1789 evaluations;
-the previous main 202.6 s beside it at 1.7 -> 3.1): over the 180 s target on the shared machine.
+target missed by 13 %. With the start fit stopped when its next correction explains only noise, the start
+basis's SVD per window and ``_settle`` keeping a frame the refit barely moved: 107.1 s at load 1.4 (3 steps, 147
+fits, 2524 evaluations; the previous main 208.1 s beside it on the quiet machine), the same two effects added
+(0.09859 +- 0.0012 s). Tunnel, same session: 68.8 s at load 0.2 -> 1.4 (99 fits, 1789 evaluations; 186.2 s
+once at load 1.4 -> 2.4 on the shared machine).
 
     .venv/bin/python bench/bench_validation.py [--case both|tunnel|flight] [--duration 120] [--workers 0] [--profile]
 """
