@@ -1,7 +1,8 @@
 """Rotations and frame changes (pure, numba-compiled).
 
 ``dcm_l_to_e(psi, theta, phi)`` is R, mapping L (load body) vectors into E
-(inertial) for standard 3-2-1 Euler angles (MODEL.md "Frames").
+(inertial) for standard 3-2-1 Euler angles (MODEL.md "Frames"); ``structural_to_body`` places a point of
+JSBSim's structural frame in the aircraft's body axes.
 """
 
 from __future__ import annotations
@@ -29,6 +30,17 @@ def dcm_l_to_e(psi_rad, theta_rad, phi_rad):
     r[2, 1] = sph * cth
     r[2, 2] = cph * cth
     return r
+
+
+@njit(cache=True)
+def structural_to_body(p_struct, cg_struct, out):
+    """A point ``p_struct`` of JSBSim's structural frame (x aft, y right, z up) relative to the c.g.
+    ``cg_struct`` (same frame) in JSBSim's body axes B (x fwd, y right, z down), in the structural frame's
+    unit (in: :func:`conex_jsb.units.in_to_ft` turns it into ft); written into ``out`` (3,) and returned."""
+    out[0] = cg_struct[0] - p_struct[0]
+    out[1] = p_struct[1] - cg_struct[1]
+    out[2] = cg_struct[2] - p_struct[2]
+    return out
 
 
 @njit(cache=True)

@@ -53,6 +53,9 @@ LOAD_AIRSPEED_KT = Range(0.0, 250.0)
 # the CH-47 host with the load (fly, sweep, flight studies, design on the coupled model): measured, the host trims
 # with the default load at 150 kt (residual 6e-9 g) and does not at 160 kt (TrimError, residual 0.023 g).
 FLIGHT_AIRSPEED_KT = Range(0.0, 150.0)
+# the bare CH-47 host (host.trim, the hook forces given, no load model): measured, it trims at 190 kt and does not
+# at 195 kt (TrimError, residual 0.0028 g)
+HOST_AIRSPEED_KT = Range(0.0, 190.0)
 
 
 @dataclass(frozen=True)
@@ -93,6 +96,7 @@ class Field:
 
 LOAD_AIRSPEED = Field("number", range=LOAD_AIRSPEED_KT, note="kt, the load model's range")
 FLIGHT_AIRSPEED = Field("number", range=FLIGHT_AIRSPEED_KT, note="kt, the host's trim envelope with the load")
+HOST_AIRSPEED = Field("number", range=HOST_AIRSPEED_KT, note="kt, the bare host's trim envelope")
 
 
 def error(dotted: str, value: Any, problem: str, allowed: str | None = None, source: str = "",

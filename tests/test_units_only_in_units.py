@@ -2,10 +2,7 @@
 and constants. The scan (ast) flags math/numpy's degrees, radians, deg2rad, rad2deg (called or not), a
 multiplication or division by 12 (inches and feet), a product or quotient of 180 and pi, and the literal
 factors of knots, metres, nautical miles and newtons, also rounded to five digits (1.6878, 57.296). A failure
-lists every hit as file:line.
-
-ALLOWED names the modules other work is changing at the moment; each still holds such a conversion. When one
-is cleaned up the test says so: take it off the list then, so the list only shrinks."""
+lists every hit as file:line."""
 
 import ast
 import math
@@ -13,13 +10,6 @@ from pathlib import Path
 
 PACKAGE = Path(__file__).resolve().parents[1] / "conex_jsb"
 GENERATED = {"telemetry/mavlink/conex_dialect.py"}          # pymavlink's generated dialect (text, not code)
-
-ALLOWED = {
-    "host/aircraft.py",
-    "load/aero.py",
-    "telemetry/mavlink/streamer.py",
-    "validation/synthetic.py",
-}
 
 CONVERTERS = {"degrees", "radians", "deg2rad", "rad2deg"}
 MODULES = {"math", "np", "numpy"}
@@ -79,11 +69,8 @@ def _scan() -> dict[str, list[tuple[int, str]]]:
 
 def test_unit_conversions_only_in_units_py():
     found = _scan()
-    new = {f: h for f, h in found.items() if f not in ALLOWED}
-    assert not new, "unit conversions outside conex_jsb/units.py (use its functions and constants):\n" + "\n".join(
-        f"  {f}:{line}: {what}" for f, hits in new.items() for line, what in hits)
-    clean = sorted(ALLOWED - set(found))
-    assert not clean, f"no unit conversion left in {clean}: take them off ALLOWED"
+    assert not found, "unit conversions outside conex_jsb/units.py (use its functions and constants):\n" + "\n".join(
+        f"  {f}:{line}: {what}" for f, hits in found.items() for line, what in hits)
 
 
 def test_the_scan_sees_each_kind_of_conversion():

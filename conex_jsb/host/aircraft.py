@@ -18,9 +18,12 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, Mapping
 
+import numpy as np
+
 from conex_jsb import __version__
 from conex_jsb.config import load_config
-from conex_jsb.units import DEG_PER_RAD, RAD_PER_DEG, deg_to_rad, ft_to_in, in_to_ft
+from conex_jsb.frames import structural_to_body
+from conex_jsb.units import DEG_PER_RAD, RAD_PER_DEG, deg_to_rad, fps_to_kt, ft_to_in, in_to_ft
 
 AIRCRAFT_NAME = "ch47"
 PROJECT_ROOT = Path(__file__).resolve().parents[2]
@@ -66,8 +69,8 @@ class Ch47Geometry:
 
     def body_ft(self, p_in: tuple[float, float, float]) -> tuple[float, float, float]:
         """A structural point relative to the c.g. in body axes (ft; x fwd, y right, z down)."""
-        return (in_to_ft(self.cg_in[0] - p_in[0]), in_to_ft(p_in[1] - self.cg_in[1]),
-                in_to_ft(self.cg_in[2] - p_in[2]))
+        x, y, z = in_to_ft(structural_to_body.py_func(np.array(p_in, float), np.array(self.cg_in, float), np.empty(3)))
+        return float(x), float(y), float(z)
 
 
 def host_section(host: Mapping[str, Any] | None = None) -> dict[str, Any]:
@@ -408,7 +411,7 @@ def generate_autopilot(host: Mapping[str, Any] | None = None) -> str:
       </fcs_function>
 """)
     # signed forward airspeed (body u), so that the loop also holds hover and slow flight
-    body.append(_gain(f"{A}/u-kt", "velocities/u-aero-fps", 3600.0 / 6076.11549, "forward airspeed, kt"))
+    body.append(_gain(f"{A}/u-kt", "velocities/u-aero-fps", fps_to_kt(1.0), "forward airspeed, kt"))
     body.append(_summer(f"{A}/speed-error-kt", f"{A}/u-kt", f"-{A}/airspeed-setpoint-kt"))
     body.append(_pid(f"{A}/pitch-offset-deg", f"{A}/speed-error-kt", a["speed_to_pitch_deg_per_kt"],
                      a["speed_integral_deg_per_kt_s"], "autopilot.speed_to_pitch_deg_per_kt, speed_integral_deg_per_kt_s",

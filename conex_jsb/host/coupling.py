@@ -33,13 +33,13 @@ from numba import njit, types
 from numba.experimental import structref
 
 from conex_jsb.config import Config, load_config
-from conex_jsb.frames import dcm_l_to_e, euler_from_dcm
+from conex_jsb.frames import dcm_l_to_e, euler_from_dcm, structural_to_body
 from conex_jsb.host.aircraft import HOOK_FORCE_NAMES
 from conex_jsb.host.properties import AIRFRAME_RAW, Fdm, HookForce, ecef_to_ned
 from conex_jsb.load.equilibrium import equilibrium_under_hooks
 from conex_jsb.load.model import IX, STATE_NAMES, HookKinematics, LoadModel
 from conex_jsb.sim.integrate import OK, advance
-from conex_jsb.units import IN_PER_FT, ft_to_in
+from conex_jsb.units import IN_PER_FT, ft_to_in, in_to_ft
 
 HOOK_LOCATION_RAW = ("fwd_x_in", "fwd_y_in", "fwd_z_in", "rear_x_in", "rear_y_in", "rear_z_in")
 RAW_NAMES = AIRFRAME_RAW + HOOK_LOCATION_RAW   # what a step reads: the airframe, then the hooks' locations
@@ -75,10 +75,8 @@ def hook_kinematics_kernel(raw, T_ne, r0_ecef_ft, y0_fwd_in, r_hook, v_hook, lat
     cg = raw[R_CG:R_CG + 3]
     for h in range(2):
         loc = raw[R_HOOK + 3 * h:R_HOOK + 3 * h + 3]
-        rb = np.empty(3)    # structural (x aft, y right, z up; in) -> body (x fwd, y right, z down; ft)
-        rb[0] = -(loc[0] - cg[0]) / IN_PER_FT
-        rb[1] = (loc[1] - cg[1]) / IN_PER_FT
-        rb[2] = -(loc[2] - cg[2]) / IN_PER_FT
+        rb = structural_to_body(loc, cg, np.empty(3))
+        rb /= IN_PER_FT
         if h == 0:
             rb[1] -= (loc[1] - y0_fwd_in) / IN_PER_FT
         wxr = np.empty(3)
@@ -273,8 +271,10 @@ class SlungLoad:
         st = np.empty((2, 3))
         for h in range(2):
             loc = raw[R_HOOK + 3 * h:R_HOOK + 3 * h + 3]
-            st[h] = [-(loc[0] - cg[0]) / IN_PER_FT, ((self._y0_in if h == 0 else loc[1]) - cg[1]) / IN_PER_FT,
-                     -(loc[2] - cg[2]) / IN_PER_FT]
+            at = loc.copy()
+            if h == 0:
+                at[1] = self._y0_in   # the forward hook at its zero-command lateral position
+            st[h] = in_to_ft(structural_to_body(at, cg, np.empty(3)))
         return st
 
     def hook_airspeed_fps(self, hs: HookState) -> float:

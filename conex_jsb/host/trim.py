@@ -21,13 +21,15 @@ from conex_jsb.errors import TrimError
 from conex_jsb.frames import dcm_l_to_e
 from conex_jsb.host.aircraft import HOOK_FORCE_NAMES
 from conex_jsb.host.properties import TRIM_CONTROLS, Fdm, HookForce
+from conex_jsb.schema import HOST_AIRSPEED, Field, Range, check
 from conex_jsb.units import deg_to_rad, kt_to_fps
 
 G_FPS2 = 32.174  # only to express residuals in g (JSBSim's own gravity model acts in the dynamics)
 
-# ranges the trim accepts, with the reason
-AIRSPEED_RANGE_KT = (0.0, 200.0)
-GAMMA_RANGE_DEG = (-20.0, 20.0)
+# what the trim accepts: the bare host's airspeed envelope, a flight path within 20 deg, a heading within a turn
+TRIM_INPUTS = {"airspeed_kt": HOST_AIRSPEED,
+               "gamma_deg": Field("number", range=Range(-20.0, 20.0), note="deg"),
+               "heading_deg": Field("number", range=Range(-360.0, 360.0), note="deg")}
 
 
 @dataclass
@@ -54,13 +56,6 @@ class TrimResult:
         return float(np.max(np.abs(self.residual_radps2)))
 
 
-def _check(name: str, value: float, lo: float, hi: float, unit: str) -> float:
-    value = float(value)
-    if not (math.isfinite(value) and lo <= value <= hi):
-        raise ValueError(f"{name} = {value!r} {unit} is out of range; allowed: {lo} .. {hi} {unit}")
-    return value
-
-
 def set_flight_condition(fdm: Fdm, airspeed_kt: float, gamma_deg: float, heading_deg: float,
                          theta_rad: float, phi_rad: float, altitude_ft: float) -> None:
     """Initial conditions for a straight flight path at zero sideslip with the given attitude."""
@@ -79,9 +74,8 @@ def trim(fdm: Fdm, airspeed_kt: float, gamma_deg: float = 0.0, heading_deg: floa
          altitude_ft: float = 1000.0, hook_force_e_lb: np.ndarray | None = None,
          hooks: tuple[str, str] = HOOK_FORCE_NAMES) -> TrimResult:
     """Trim ``fdm`` (the CH-47 host) and leave it initialised at the trimmed state."""
-    _check("airspeed_kt", airspeed_kt, *AIRSPEED_RANGE_KT, "kt")
-    _check("gamma_deg", gamma_deg, *GAMMA_RANGE_DEG, "deg")
-    _check("heading_deg", heading_deg, -360.0, 360.0, "deg")
+    for name, value in (("airspeed_kt", airspeed_kt), ("gamma_deg", gamma_deg), ("heading_deg", heading_deg)):
+        check(name, value, TRIM_INPUTS[name])
     F_e = np.zeros((2, 3)) if hook_force_e_lb is None else np.asarray(hook_force_e_lb, dtype=float)
     if F_e.shape != (2, 3) or not np.all(np.isfinite(F_e)):
         raise ValueError(f"hook_force_e_lb = {F_e!r} must be a finite 2x3 array (lb, forward then rear hook, E)")

@@ -23,6 +23,7 @@ from typing import NamedTuple
 import numpy as np
 from numba import njit
 
+from ..units import DEG_PER_RAD
 from .rigid_body import add_force_at
 
 AERO_MODELS = {"static": 0, "unsteady": 1}
@@ -91,7 +92,7 @@ def box_aero(v_air_l_fps, airspeed_fps, x1_deg, x2_dps, ap, force_l_lb, moment_l
     (x1_dot [deg/s], x2_dot [deg/s^2]) and the yaw-moment coefficient Cn.
     """
     beta = sideslip_rad(v_air_l_fps)
-    beta_deg = beta * 180.0 / math.pi
+    beta_deg = beta * DEG_PER_RAD
     b2, b1, d, e = yaw_filter_coefficients(airspeed_fps, ap)
     x1_dot = x2_dps
     x2_dot = (beta_deg - x1_deg - b1 * x2_dps) / b2
@@ -102,7 +103,7 @@ def box_aero(v_air_l_fps, airspeed_fps, x1_deg, x2_dps, ap, force_l_lb, moment_l
     fy += 0.5 * ap.rho_slug_ft3 * ap.s_ref_ft2 * ap.side_force_slope_per_rad * abs(v_air_l_fps[0]) * v_air_l_fps[1]
     fz = -0.5 * ap.rho_slug_ft3 * ap.area_ft2[2] * ap.cd[2] * v_air_l_fps[2] * abs(v_air_l_fps[2])
     add_force_at(force_l_lb, moment_l_ftlb, ap.r_cp_l_ft[0], ap.r_cp_l_ft[1], ap.r_cp_l_ft[2], fx, fy, fz)
-    a0_per_rad = ap.a0_per_deg * 180.0 / math.pi
+    a0_per_rad = ap.a0_per_deg * DEG_PER_RAD
     cn = 0.5 * a0_per_rad * math.sin(2.0 * beta)
     if ap.unsteady != 0.0:
         cn += d * beta_deg - d * x1_deg + e * x2_dps

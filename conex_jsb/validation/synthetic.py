@@ -24,12 +24,12 @@ from ..runfile import columns_from_internal, write_run
 from ..sim.inputs import AirspeedSchedule, HookInput
 from ..sim.job import channels_by_quantity
 from ..sim.run import simulate_tunnel
-from ..units import kt_to_fps
+from ..units import deg_to_rad, kt_to_fps
 
 # 1-sigma of the coloured noise per quantity, internal units (rad, rad/s, g, lb, ft)
 NOISE = {"phi": 0.05, "theta": 0.05, "psi": 0.05, "p": 0.1, "q": 0.1, "r": 0.1,
          "theta_fwd": 0.1, "phi_fwd": 0.1, "theta_rear": 0.1, "phi_rear": 0.1}
-NOISE = {k: float(np.radians(v)) for k, v in NOISE.items()}
+NOISE = {k: deg_to_rad(v) for k, v in NOISE.items()}
 NOISE.update({"tau_fwd": 0.003, "tau_rear": 0.003, "y_hook_fwd": 0.005, "airspeed": 0.3})
 RECORDED = ("airspeed", "y_cmd", "y_hook_fwd", "phi", "theta", "psi", "p", "q", "r", "tau_fwd", "tau_rear",
             "theta_fwd", "phi_fwd", "theta_rear", "phi_rear")
@@ -220,7 +220,7 @@ def _rk4_with_extra_load(x, t_s, dt_s, inputs: Callable, kp, load_fn: Callable) 
 # self-consistent: a position that jitters against its own velocity is no instrument's output). estimate: a
 # tactical-grade IMU (angle random walk ~0.1 deg/sqrt(h), ~0.0075 deg/s over 20 Hz) blended with GPS; the
 # attitude then wanders by ~0.013 deg and the position by ~0.02 ft over a 20 s record
-AIRCRAFT_NOISE = {"velocity": (0.005, 0.5), "rate": (float(np.radians(0.005)), 0.15)}
+AIRCRAFT_NOISE = {"velocity": (0.005, 0.5), "rate": (deg_to_rad(0.005), 0.15)}
 
 
 def flight_run(path: Path, *, airspeed_kt: float = 60.0, duration_s: float = 20.0, start_s: float = 3.0,
@@ -248,7 +248,7 @@ def flight_run(path: Path, *, airspeed_kt: float = 60.0, duration_s: float = 20.
     if flight is None:
         raw = path.with_name(path.stem + "-flown.csv")
         flight = read_run(fly(airspeed_kt, start_s + duration_s + 0.1, raw,
-                              perturb=dict(perturb or {"v_fps": 4.0, "r_radps": float(np.radians(3.0))})))
+                              perturb=dict(perturb or {"v_fps": 4.0, "r_radps": deg_to_rad(3.0)})))
     t = np.asarray(flight.t_s, float)
     ch = {k: np.asarray(v, float) for k, v in flight.channels.items() if k in RECORDED or k in AIRCRAFT_QUANTITIES}
     if load_fn is not None:

@@ -43,8 +43,10 @@ def test_trim_with_hook_force_and_climb(fdm):
 
 
 def test_trim_rejects_bad_input(fdm):
-    with pytest.raises(ValueError, match=r"airspeed_kt = 250.0 kt is out of range; allowed: 0.0 .. 200.0"):
+    with pytest.raises(ValueError, match=r"'airspeed_kt' = 250.0 is out of range; allowed: \[0, 190\] \(kt, the bare host's trim envelope\)"):
         trim(fdm, 250.0)
+    with pytest.raises(ValueError, match=r"'gamma_deg' = nan must be a finite number; allowed: \[-20, 20\] \(deg\)"):
+        trim(fdm, 50.0, gamma_deg=float("nan"))
     with pytest.raises(ValueError, match="hook_force_e_lb"):
         trim(fdm, 50.0, hook_force_e_lb=np.zeros(3))
 

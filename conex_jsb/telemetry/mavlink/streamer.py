@@ -362,9 +362,9 @@ class MavlinkSink(ColumnsSink):
                     value(sm, "ac_psi_deg", 0.0) % 360.0)
         euler = [value(sm, k, 0.0) * RAD_PER_DEG for k in ("psi_deg", "theta_deg", "phi_deg")]
         vn, ve, vd = dcm_l_to_e.py_func(*euler) @ [value(sm, k, 0.0) for k in ("u_fps", "v_fps", "w_fps")]
-        lat = s.origin_lat_deg + math.degrees(value(sm, "x_ft", 0.0) / EARTH_RADIUS_FT)
-        lon = s.origin_lon_deg + math.degrees(value(sm, "y_ft", 0.0) / (
-            EARTH_RADIUS_FT * math.cos(math.radians(s.origin_lat_deg))))
+        lat = s.origin_lat_deg + units.rad_to_deg(value(sm, "x_ft", 0.0) / EARTH_RADIUS_FT)
+        lon = s.origin_lon_deg + units.rad_to_deg(value(sm, "y_ft", 0.0) / (
+            EARTH_RADIUS_FT * math.cos(units.deg_to_rad(s.origin_lat_deg))))
         return lat, lon, s.origin_alt_ft - value(sm, "z_ft", 0.0), vn, ve, vd, value(sm, "psi_deg", 0.0) % 360.0
 
 
