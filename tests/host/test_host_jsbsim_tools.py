@@ -3,6 +3,7 @@ in the jsbsim executable and hold the trim; fly --flightgear sends FGNetFDM pack
 
 import csv
 import math
+import re
 import shutil
 import socket
 import struct
@@ -10,6 +11,8 @@ import subprocess
 import sys
 import threading
 from pathlib import Path
+
+import pytest
 
 from conex_jsb.host import jsbsim_script
 from conex_jsb.host.aircraft import PROJECT_ROOT
@@ -21,11 +24,38 @@ def _jsbsim() -> str:
     return str(BIN / "jsbsim") if (BIN / "jsbsim").exists() else shutil.which("jsbsim")
 
 
+# the trim's values agree to ~1e-8 across numpy/scipy releases and machines (a fresh install moved the script's
+# differential collective from -0.70629339 to -0.70629338 deg); a changed model moves them by far more
+_DECIMAL = re.compile(r"-?\d+\.\d+")
+TRIM_ATOL = 1e-6   # in the file's units (deg, ft, ft/s)
+
+
+def _assert_generated(path: Path, generated: str) -> None:
+    """``path`` holds ``generated``: the same text, its decimal numbers within TRIM_ATOL (the worst named)."""
+    committed = path.read_text()
+    hint = "regenerate: python -m conex_jsb.host.aircraft"
+    assert _DECIMAL.split(committed) == _DECIMAL.split(generated), f"{path.name}: text differs ({hint})"
+    pairs = [(float(a), float(b)) for a, b in zip(_DECIMAL.findall(committed), _DECIMAL.findall(generated))]
+    worst = max(pairs, key=lambda ab: abs(ab[0] - ab[1]))
+    assert abs(worst[0] - worst[1]) <= TRIM_ATOL, (f"{path.name}: committed {worst[0]!r}, generated {worst[1]!r} "
+                                                  f"(|difference| > {TRIM_ATOL}; {hint})")
+
+
 def test_generated_initfile_and_script_are_committed():
-    """The committed files are what the trim generates now (regenerate: python -m conex_jsb.host.aircraft)."""
+    """The committed files are what the trim generates now, to the trim's reproducibility across library
+    releases (regenerate: python -m conex_jsb.host.aircraft)."""
     setup = jsbsim_script.trimmed_setup()
-    assert jsbsim_script.INIT_PATH.read_text() == jsbsim_script.generate_initfile(setup)
-    assert jsbsim_script.SCRIPT_PATH.read_text() == jsbsim_script.generate_script(setup)
+    _assert_generated(jsbsim_script.INIT_PATH, jsbsim_script.generate_initfile(setup))
+    _assert_generated(jsbsim_script.SCRIPT_PATH, jsbsim_script.generate_script(setup))
+
+
+def test_a_changed_trim_value_fails_the_committed_check(tmp_path):
+    """The check can fail: a number off by 1e-5 is named with both values."""
+    path = tmp_path / "script.xml"
+    path.write_text('<set value="-0.70629339"/> <set value="1.5"/>')
+    _assert_generated(path, '<set value="-0.70629338"/> <set value="1.5"/>')
+    with pytest.raises(AssertionError, match="committed -0.70629339, generated -0.70628339"):
+        _assert_generated(path, '<set value="-0.70628339"/> <set value="1.5"/>')
 
 
 def test_jsbsim_executable_flies_the_script_on_the_autopilot(tmp_path):
