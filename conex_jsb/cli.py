@@ -17,7 +17,7 @@ from .cliutil import (add_config_args, add_json_arg, config_from, emit_json, per
                       stdout_for_json)
 from .config import CHOICES, ConfigError
 from .errors import EXPECTED
-from .schema import LOAD_AIRSPEED, check
+from .schema import LOAD_AIRSPEED, TUNNEL_DURATION, check
 
 
 def _cmd_config_show(args) -> int:
@@ -53,8 +53,7 @@ def _cmd_tunnel(args) -> int:
     for name, value in (("--airspeed", args.airspeed), ("--airspeed-end", args.airspeed_end)):
         if value is not None:
             check(name, value, LOAD_AIRSPEED)
-    if not (args.duration >= 0 and args.duration < 1e6):
-        raise ConfigError(f"--duration = {args.duration!r} is out of range; allowed: [0, 1e6)")
+    check("--duration", args.duration, TUNNEL_DURATION)
     from .analysis.summary import run_summary
     from .control.cli import controllers_from_args
     from .outfile import check_output

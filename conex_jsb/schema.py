@@ -97,6 +97,10 @@ class Field:
 LOAD_AIRSPEED = Field("number", range=LOAD_AIRSPEED_KT, note="kt, the load model's range")
 FLIGHT_AIRSPEED = Field("number", range=FLIGHT_AIRSPEED_KT, note="kt, the host's trim envelope with the load")
 HOST_AIRSPEED = Field("number", range=HOST_AIRSPEED_KT, note="kt, the bare host's trim envelope")
+# run lengths, s (choices): a coupled flight up to an hour of flight time (fly, sweep, ramps); a tunnel run any
+# length short of 1e6 s (zero: the start alone)
+FLIGHT_DURATION = Field("number", range=Range(0.0, 3600.0, lo_inclusive=False), note="s")
+TUNNEL_DURATION = Field("number", range=Range(0.0, 1e6, hi_inclusive=False), note="s")
 
 
 def error(dotted: str, value: Any, problem: str, allowed: str | None = None, source: str = "",

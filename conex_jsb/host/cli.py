@@ -7,7 +7,7 @@ import argparse
 import sys
 from pathlib import Path
 
-from ..schema import FLIGHT_AIRSPEED, Field, check
+from ..schema import FLIGHT_AIRSPEED, FLIGHT_DURATION, Field, check
 
 DEFAULT_RANGE_KT = (0.0, FLIGHT_AIRSPEED.range.hi, 10.0)   # the default sweep (README's main job): 0, 10, ..., 150 kt
 DEFAULT_DURATION_S = 150.0  # per speed: the LCO takes 60-100 s to grow from the perturbation
@@ -64,11 +64,6 @@ def prepare_flight(airspeed_kt: float, cfg=None, controllers=None, n_sub: int = 
     return FlightLoop(fdm, sl, cfg, controllers)
 
 
-def _check_duration(duration_s: float) -> None:
-    if not (0.0 < duration_s <= 3600.0):
-        raise ValueError(f"--duration = {duration_s} s is out of range; allowed: 0 < duration <= 3600 s")
-
-
 def fly(airspeed_kt: float, duration_s: float, out: Path, cfg=None, controllers=None, n_sub: int = 1,
         perturb: dict[str, float] | None = None, telemetry=None, loop=None) -> Path:
     """Fly the CH-47 host trimmed at ``airspeed_kt`` with the load attached (``prepare_flight``, or the
@@ -82,7 +77,7 @@ def fly(airspeed_kt: float, duration_s: float, out: Path, cfg=None, controllers=
     from conex_jsb.outfile import check_output
     from conex_jsb.runfile import aircraft_columns, write_run
 
-    _check_duration(duration_s)
+    check("--duration", duration_s, FLIGHT_DURATION)
     out = check_output(out)
     if loop is None:
         loop = prepare_flight(airspeed_kt, cfg, controllers, n_sub, perturb)
@@ -132,7 +127,7 @@ def _run_fly(args: argparse.Namespace) -> int:
 
     cfg, controllers = _setup(args)
     perturb = perturbations(args.perturb)
-    _check_duration(args.duration)
+    check("--duration", args.duration, FLIGHT_DURATION)
     check_output(args.out)                  # before the trim: fail at once, leave nothing behind
     if args.mcap:
         check_output(args.mcap, "--mcap")
@@ -257,7 +252,7 @@ def _run_sweep(args: argparse.Namespace) -> int:
         raise ValueError("--ramp ramps over --range START END STEP, not --speeds")
     if args.ramp is not None:
         check("--ramp", args.ramp, RAMP_RATE)        # 0 would otherwise mean no ramp
-    _check_duration(args.duration)
+    check("--duration", args.duration, FLIGHT_DURATION)
     passes = _passes(args, cfg, controllers)
     if not args.ramp:
         from conex_jsb.host.sweep import late_controllers

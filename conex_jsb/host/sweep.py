@@ -35,7 +35,7 @@ from conex_jsb.analysis.plots import pyplot
 from conex_jsb.host.regression import dominant_frequency_radps
 from conex_jsb.outfile import check_output, json_safe
 from conex_jsb.runfile import atomic_write
-from conex_jsb.schema import FLIGHT_AIRSPEED, Field, Range, check
+from conex_jsb.schema import FLIGHT_AIRSPEED, FLIGHT_DURATION, Field, Range, check
 from conex_jsb.load.model import OUTPUT_NAMES
 from conex_jsb.units import deg_to_rad, fps_to_kt, rad_to_deg
 
@@ -177,8 +177,7 @@ RAMP_RATE = Field("number", range=Range(0.01, 10.0))   # kt/s: the autopilot lag
 
 def _check(airspeed_kt: float, duration_s: float) -> None:
     check("airspeed_kt", airspeed_kt, FLIGHT_AIRSPEED)
-    if not (0.0 < duration_s <= 3600.0):
-        raise ValueError(f"duration {duration_s} s is out of range; allowed: 0 < duration <= 3600 s")
+    check("duration_s", duration_s, FLIGHT_DURATION)
 
 
 def fly_one(airspeed_kt: float, duration_s: float, cfg: Config, controllers=None, window_s: float | None = None,
