@@ -37,6 +37,22 @@ UNGROUPED = ("t", "y_cmd")
 _NAME = re.compile(r"^[a-z][a-z0-9_]*$")
 
 
+# the unit of each quantity kind's resolution key (presets/validation.toml: instrument_resolution_<kind>_<unit>)
+_RESOLUTION_UNIT = {"angle": "deg", "angular_rate": "dps", "force_ratio": "g", "force": "lb", "length": "ft",
+                    "velocity": "fps"}
+
+
+def resolution(cfg, quantity: str) -> float:
+    """The smallest change of ``quantity`` (MODEL.md name) its instrument resolves, internal units: the
+    configuration's ``validation.instrument_resolution_<kind>_<unit>``. Below it a residual or an effect's
+    signature is no evidence of anything."""
+    from ..runfile import QUANTITIES
+    from ..units import to_internal
+    kind = QUANTITIES[quantity][0]
+    unit = _RESOLUTION_UNIT[kind]
+    return float(to_internal(float(cfg.value(f"validation.instrument_resolution_{kind}_{unit}")), unit))
+
+
 def is_flight(channels) -> bool:
     """A flight record: the aircraft's motion drives the hooks (MODEL.md's aircraft columns, runfile's
     ``AIRCRAFT_QUANTITIES``). On a flight the load's airspeed is the hooks' speed through the air and the

@@ -26,7 +26,9 @@ per channel, each channel's samples counted by their effective number). The best
 added when
 (a) ``p < false_alarm_probability / candidates`` (Bonferroni), (b) it cuts the total weighted cost of the
 channels it acts on by at least ``min_cost_reduction_fraction`` (all channels for a model or input effect,
-its own for a sensor bias or scale), (c) its fit is not on a bound. Accepted effects are refitted jointly
+its own for a sensor bias or scale), (c) its fit is not on a bound, (d) it changes some channel by at least
+what that channel's instrument resolves (``instrument_resolution_*``: a record without noise otherwise "finds"
+its numerical residue). Accepted effects are refitted jointly
 and the search repeats until nothing passes.
 
 Uncertainty: the sandwich ``G^-1 Omega G^-1``, ``G = J^T J`` from the projected weighted sensitivities J of
@@ -54,6 +56,7 @@ from scipy.optimize import minimize, minimize_scalar
 from ..config import Config
 from ..effects import library
 from ..effects.base import Applied, Effect, Parameter
+from ..effects.instruments import resolution
 from ..load.model import I_HOOK, N_STATES, STATE_TABLE
 from .replay import Replayer, ReplayResult, flight_window_s, smooth_airspeed
 from .intervals import sandwich
@@ -117,6 +120,8 @@ class Fit:
     aic: float = math.inf              # 2k - T: colour-robust AIC relative to the step's null (lower is better)
     cost_reduction: float = 0.0        # fraction of the weighted cost of the channels it acts on
     rms_reduction: dict[str, float] = field(default_factory=dict)
+    # the channel it changes most for its instrument: (quantity, rms change (internal units), over resolution)
+    visible: tuple[str, float, float] | None = None
     accepted: bool = False
     reason: str = ""
 
@@ -140,6 +145,7 @@ class Problem:
         self.channels = self.replayer.outputs
         self.n = int(len(t_s))
         self.y = np.column_stack([self.measured[q] for q in self.channels])    # N x C
+        self.resolution = np.array([resolution(cfg, q) for q in self.channels])   # per channel, internal units
 
     def predict(self, applied: Sequence[Applied], base: ReplayResult | None = None,
                 x0: np.ndarray | None = None, only=None, outside: ReplayResult | None = None) -> ReplayResult:
@@ -410,6 +416,11 @@ def fit_candidate(problem: Problem, frame: Frame, effect: Effect, accepted: Sequ
     acts = [j for j, q in enumerate(problem.channels) if not effect.channels or q in effect.channels]
     c0s = float(np.sum(frame.c0[acts]))
     fit.cost_reduction = 1.0 - float(np.sum(c1[acts])) / c0s if c0s > 0 else 0.0
+    # what it changes in each channel's own units (the weights undone) against that channel's resolution
+    change = np.sqrt(np.mean((frame.r0 - r1) ** 2, axis=0) / frame.w)
+    ratio = change / np.maximum(problem.resolution, 1e-300)
+    j = int(np.argmax(ratio))
+    fit.visible = (problem.channels[j], float(change[j]), float(ratio[j]))
     # the test in the fit's own noise scale (each channel whitened by its residual at the fit)
     rescale = np.sqrt(r1.shape[0] / np.maximum(c1, 1e-300))
     fit.lr = robust_statistic(frame.r0 * rescale, r1 * rescale, None if frame.sv is None else frame.sv * rescale,
@@ -428,6 +439,9 @@ def _decide(fit: Fit, n_candidates: int, settings: Settings) -> None:
     alpha = settings.false_alarm_probability / max(n_candidates, 1)
     if fit.p_value >= alpha:
         fit.reason = f"not significant (colour-robust p = {fit.p_value:.3g} >= {alpha:.3g})"
+    elif fit.visible is not None and fit.visible[2] < 1.0:
+        fit.reason = (f"below the instruments' resolution: changes no channel by more than its instrument "
+                      f"resolves (at most {fit.visible[0]}, {fit.visible[2]:.2g} of its resolution)")
     elif fit.cost_reduction < settings.min_cost_reduction_fraction:
         fit.reason = (f"significant but small: cuts the weighted cost by {100 * fit.cost_reduction:.1f} % "
                       f"< {100 * settings.min_cost_reduction_fraction:.0f} %")

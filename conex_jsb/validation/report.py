@@ -15,6 +15,7 @@ from typing import Any, Mapping
 
 import numpy as np
 
+from ..effects.instruments import resolution
 from ..outfile import json_safe
 from ..units import from_internal
 from ..runfile import QUANTITIES
@@ -28,7 +29,8 @@ NO_EFFECT = "no significant missing effect"
 
 def _residual_summary(run: PreparedRun, pred: Mapping[str, np.ndarray], channels, band: float, alpha: float) -> dict:
     """Per channel: the residual's most line-like periodogram bin, its p-value, and whether it is periodic at
-    the false-alarm probability ``alpha`` shared (Bonferroni) over every bin tested on every channel."""
+    the false-alarm probability ``alpha`` shared (Bonferroni) over every bin tested on every channel and at
+    least as large as the channel's instrument resolves (a smaller line is no finding)."""
     out, lines = {}, {}
     resid = {q: run.channels[q] - pred[q] for q in channels}
     for q, e in resid.items():
@@ -40,12 +42,14 @@ def _residual_summary(run: PreparedRun, pred: Mapping[str, np.ndarray], channels
         top = sorted(corr.items(), key=lambda kv: -abs(kv[1]))[:3]
         size = line_size(run.t_s, e, run.channels[q], line["omega_rad_s"])
         unit = QUANTITIES[q][1]
+        resolved = bool(size["rms"] >= resolution(run.cfg, q)) if math.isfinite(size["rms"]) else False
         out[display_name(q)] = {"dominant_omega_rad_s": line["omega_rad_s"], "peak_to_median": line["peak_to_median"],
                                 "line_p_value": line["p_value"],
                                 "line_rms": float(from_internal(size["rms"], unit)), "line_unit": unit,
                                 "line_share_of_residual_variance": size["share_residual"],
                                 "line_share_of_channel_variance": size["share_channel"],
-                                "periodic": bool(line["p_value"] < alpha / tests),
+                                "line_resolved": resolved,
+                                "periodic": bool(line["p_value"] < alpha / tests) and resolved,
                                 "correlation_top": {display_name(k) if k in QUANTITIES else k: v for k, v in top}}
     return out
 
@@ -472,7 +476,8 @@ def _lines_section(report: Mapping[str, Any]) -> str:
     return ("<h2>Residual lines, sized</h2><p class='note'>Per channel, the most line-like bin of the residual's "
             "periodogram; its size is the rms of the sinusoid fitted there, and its share of the measured "
             "channel's and of the residual's variance. 'periodic': significant at the false-alarm probability "
-            "shared over every bin tested (n/a: the record is too short to test a line).</p>"
+            "shared over every bin tested and at least the channel's instrument resolution (n/a: the record is "
+            "too short to test a line).</p>"
             + _table(["channel", "before: omega rad/s", "before: rms", "before: share of channel", "after: omega rad/s",
                       "after: p", "after: rms", "after: share of channel", "after: share of residual", "periodic after"],
                      rows))
