@@ -15,7 +15,7 @@ from typing import Any, Mapping
 
 import numpy as np
 
-from ..effects.instruments import resolution
+from ..effects.instruments import is_flight, resolution
 from ..outfile import json_safe
 from ..units import from_internal
 from ..runfile import QUANTITIES
@@ -306,6 +306,16 @@ def missing_channels(run: PreparedRun) -> list[str]:
     return [display_name(q) for q in expected if q not in run.channels]
 
 
+def _input_text(run: PreparedRun, u_name: str | None) -> str:
+    """What drives the replay: on a flight the aircraft's recorded motion (and the forward hook's position),
+    in a tunnel the hook position or command."""
+    hook = _esc(display_name(u_name)) if u_name else None
+    if is_flight(run.channels):
+        return "input: the aircraft's recorded motion (its ac_ columns) moves the hooks" + (
+            f"; forward hook {hook}" if hook else "")
+    return f"input: {hook}" if hook else "input: none recorded (no hook position or command)"
+
+
 def _run_section(report: Mapping[str, Any], run: PreparedRun, att: Attribution, u_name: str | None) -> str:
     decl = report["declared"]
     missing = missing_channels(run)
@@ -313,7 +323,7 @@ def _run_section(report: Mapping[str, Any], run: PreparedRun, att: Attribution, 
              f"every {_f(run.dt_s, '.3g')} s",
              f"declared: load {_esc(decl['load'])}, cable model {_esc(', '.join(map(str, decl['cable_model'])))}, "
              f"aero model {_esc(decl['aero_model'])}",
-             f"input: {_esc(display_name(u_name)) if u_name else 'none recorded (no hook position or command)'}",
+             _input_text(run, u_name),
              f"channels compared ({len(report['channels'])}): {_esc(', '.join(report['channels']))}",
              "channels with no data (not recorded, not compared): " + (_esc(", ".join(missing)) if missing else "none")]
     for key, res in (("declared", att.baseline), ("augmented", att.final)):
