@@ -70,6 +70,20 @@ def line_size(t_s, e: np.ndarray, y: np.ndarray, omega_rad_s: float) -> dict:
             "share_channel": var_l / var_y if var_y > 0 else float("nan")}
 
 
+def line_groups(omega_rad_s: Mapping[str, float], lobe_rad_s: float) -> list[tuple[float, list[str]]]:
+    """Channels grouped by their residual line's frequency: lines within ``lobe_rad_s`` of the group's lowest
+    (the Hann main lobe's half-width, 2 bins) are one line. (median frequency, channels) per group, the group of
+    most channels first."""
+    groups: list[list[str]] = []
+    for k in sorted(omega_rad_s, key=omega_rad_s.get):
+        if groups and omega_rad_s[k] - omega_rad_s[groups[-1][0]] <= lobe_rad_s:
+            groups[-1].append(k)
+        else:
+            groups.append([k])
+    out = [(float(np.median([omega_rad_s[k] for k in g])), [k for k in omega_rad_s if k in g]) for g in groups]
+    return sorted(out, key=lambda wg: -len(wg[1]))
+
+
 def _line_phrase(resid: Mapping[str, dict], periodic: list[str]) -> str:
     """'largest: psi_deg 0.1 deg rms, 0.03 % of the channel's variance, 40 % of its residual's'."""
     k = max(periodic, key=lambda c: resid[c]["line_share_of_channel_variance"]
@@ -193,8 +207,10 @@ def build_report(run: PreparedRun, att: Attribution) -> dict[str, Any]:
     else:
         verdict = NO_EFFECT + (" from the library" if periodic else "")
     if periodic:
-        w = np.median([resid_after[k]["dominant_omega_rad_s"] for k in periodic])
-        verdict += (f"; an unexplained periodic residual remains near {w:.2f} rad/s in {', '.join(periodic)}"
+        groups = line_groups({k: resid_after[k]["dominant_omega_rad_s"] for k in periodic},
+                             2.0 * 2.0 * math.pi / max(float(run.t_s[-1] - run.t_s[0]), 1e-9))
+        verdict += ("; an unexplained periodic residual remains "
+                    + "; ".join(f"near {w:.2f} rad/s in {', '.join(ks)}" for w, ks in groups)
                     + _line_phrase(resid_after, periodic))
     proposed = []
     for t in att.proposed:
