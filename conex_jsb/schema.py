@@ -200,22 +200,19 @@ def check(dotted: str, value: Any, field: Field, source: str = "", cls: type[Con
 @dataclass(frozen=True)
 class Rule:
     """A rule across keys: ``value`` of the keys' values, named ``name`` in the error (e.g. ``'aero.s_ref_ft2 *
-    aero.l_ref_ft'``), checked against ``field`` like any key. ``when``: only when it holds of the values."""
+    aero.l_ref_ft'``), checked against ``field`` like any key."""
 
     name: str
     keys: tuple[str, ...]
     value: Callable[..., Any]
     field: Field
-    when: Callable[..., bool] = lambda *values: True
 
 
 def check_rules(flat: Mapping[str, Any], rules: Iterable[Rule], source: str = "",
                 cls: type[ConfigError] = ConfigError) -> None:
     """Each rule on ``flat`` (dotted key -> value), in order; the first that fails raises in the one format."""
     for r in rules:
-        values = [flat[k] for k in r.keys]
-        if r.when(*values):
-            check(r.name, r.value(*values), r.field, source, cls)
+        check(r.name, r.value(*(flat[k] for k in r.keys)), r.field, source, cls)
 
 
 def check_table(where: str, table: Any, fields: Mapping[str, Field], source: str = "",

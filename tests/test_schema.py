@@ -154,11 +154,9 @@ def test_the_range_text_says_which_ends_are_open():
         check("v", [1.0], Field("list", min_length=2, item=Field("number")))
 
 
-def test_a_rule_across_keys_is_checked_like_a_key_and_only_when_it_applies():
-    rule = Rule("a * b", ("a", "b"), lambda a, b: a * b, Field("number", range=Range(1, 2), note="why"),
-                when=lambda a, b: a > 0)
+def test_a_rule_across_keys_is_checked_like_a_key():
+    rule = Rule("a * b", ("a", "b"), lambda a, b: a * b, Field("number", range=Range(1, 2), note="why"))
     check_rules({"a": 1.0, "b": 1.5}, [rule])
-    check_rules({"a": -1.0, "b": 9.0}, [rule])                      # does not apply
     with pytest.raises(ConfigError, match=re.escape("f.toml: key 'a * b' = 9.0 is out of range; allowed: [1, 2] (why)")):
         check_rules({"a": 1.0, "b": 9.0}, [rule], "f.toml")
 
@@ -168,7 +166,7 @@ def test_a_rule_across_keys_is_checked_like_a_key_and_only_when_it_applies():
     (["fly", "--airspeed", "151"], "key '--airspeed' = 151.0 is out of range; allowed: [0, 150] (kt, the host's trim envelope with the load)"),
     (["sweep", "--speeds", "50", "160"], "key '--speeds[1]' = 160.0 is out of range; allowed: [0, 150] (kt, the host's trim envelope with the load)"),
     (["sweep", "--range", "0", "200", "50"], "key '--range[4]' = 200.0 is out of range; allowed: [0, 150] (kt, the host's trim envelope with the load)"),
-    (["sweep", "--range", "40", "60", "10", "--ramp", "0"], "key '--ramp' = 0.0 is out of range; allowed: [0.01, 10]"),
+    (["sweep", "--range", "40", "60", "10", "--ramp", "0"], "key '--ramp' = 0.0 is out of range; allowed: [0.01, 10] (kt/s)"),
     (["design-ach", "--airspeed", "-5"], "key '--airspeed' = -5.0 is out of range; allowed: [0, 250] (kt, the load model's range)"),
     (["design-ach", "--flight", "--airspeed", "170"], "key '--airspeed' = 170.0 is out of range; allowed: [0, 150] (kt, the host's trim envelope with the load)"),
     (["design-ach", "--flight", "--schedule", "--speeds", "60", "50"],

@@ -21,6 +21,8 @@ from typing import Any, Mapping
 
 from ..errors import ConfigError
 from ..runfile import AIRCRAFT_QUANTITIES as _AIRCRAFT
+from ..runfile import QUANTITIES
+from ..units import to_internal
 
 # the instruments of a slung-load test rig, by what they record (MODEL.md quantity names)
 DEFAULT_GROUPS: dict[str, tuple[str, ...]] = {
@@ -46,8 +48,6 @@ def resolution(cfg, quantity: str) -> float:
     """The smallest change of ``quantity`` (MODEL.md name) its instrument resolves, internal units: the
     configuration's ``validation.instrument_resolution_<kind>_<unit>``. Below it a residual or an effect's
     signature is no evidence of anything."""
-    from ..runfile import QUANTITIES
-    from ..units import to_internal
     kind = QUANTITIES[quantity][0]
     unit = _RESOLUTION_UNIT[kind]
     return float(to_internal(float(cfg.value(f"validation.instrument_resolution_{kind}_{unit}")), unit))
@@ -61,7 +61,6 @@ def is_flight(channels) -> bool:
 
 
 def groupable_quantities() -> tuple[str, ...]:
-    from ..runfile import QUANTITIES
     return tuple(q for q in QUANTITIES if q not in UNGROUPED)
 
 

@@ -172,7 +172,8 @@ class _Recorder:
             aircraft_h_amp_ft=amplitude(ac[:, 2]), status=status)
 
 
-RAMP_RATE = Field("number", range=Range(0.01, 10.0))   # kt/s: the autopilot lags ~1 kt per 0.1 kt/s (fly_ramp)
+RAMP_RATE = Field("number", range=Range(0.01, 10.0), note="kt/s")   # the autopilot lags ~1 kt per 0.1 kt/s (fly_ramp)
+RAMP_BIN = Field("number", range=Range(1.0, 50.0), note="kt")       # the ramp's speed bins (fly_ramp)
 
 
 def _check(airspeed_kt: float, duration_s: float) -> None:
@@ -233,8 +234,7 @@ def fly_ramp(start_kt: float, end_kt: float, rate_kt_per_s: float, cfg: Config, 
     from conex_jsb.host.properties import TRIM_CONTROLS
 
     check("rate_kt_per_s", rate_kt_per_s, RAMP_RATE)
-    if not (1.0 <= bin_kt <= 50.0):
-        raise ValueError(f"bin {bin_kt} kt is out of range; allowed: 1 .. 50 kt")
+    check("bin_kt", bin_kt, RAMP_BIN)
     duration_s = abs(end_kt - start_kt) / rate_kt_per_s
     _check(start_kt, duration_s)
     _check(end_kt, duration_s)

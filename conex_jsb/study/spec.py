@@ -25,7 +25,7 @@ from typing import Any, Mapping
 import numpy as np
 
 from ..config import LOAD_PRESETS, ConfigError, Config, load_config
-from ..schema import (FLIGHT_AIRSPEED_KT, INF, LOAD_AIRSPEED_KT, POSITIVE, Field, Range, check, check_table, error,
+from ..schema import (FLIGHT_AIRSPEED_KT, FLIGHT_DURATION, INF, LOAD_AIRSPEED_KT, POSITIVE, Field, Range, check, check_table, error,
                       flatten, read_toml, unknown)
 from ..sim.inputs import INPUT_KINDS
 
@@ -75,7 +75,7 @@ RUN_FIELDS = {
         "airspeed_kt": Field("number", 78.0, range=LOAD_AIRSPEED_KT),
     },
     "flight": {
-        "duration_s": _num(10.0, 0.0, 3600.0, low_inc=False),
+        "duration_s": Field("number", 10.0, range=FLIGHT_DURATION.range),
         "airspeed_kt": Field("number", 60.0, range=FLIGHT_AIRSPEED_KT),
         "altitude_ft": _num(1000.0, 0.0, 20000.0),
         "n_sub": _int(4, 1, 1000),

@@ -122,7 +122,7 @@ def test_the_per_window_start_basis_projects_as_the_whole_records_svd():
     windows) matrix, the rank cut (relative to the largest singular value of all) included."""
     from conex_jsb.validation.attribution import Frame
     rng = np.random.default_rng(4)
-    n, c, k = 90, 3, 3
+    n, c = 90, 3
     windows = [(0, 30), (30, 60), (60, 90)]
     frame = object.__new__(Frame)
     frame._windows, frame.w = windows, rng.uniform(0.5, 2.0, c)
