@@ -12,6 +12,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from ..runfile import QUANTITIES
+from ..units import deg_to_rad
 from .base import Effect, Parameter
 from .instruments import INPUT_QUANTITIES, is_flight
 
@@ -38,7 +40,6 @@ class SensorDelay(Effect):
 
 
 def _kind(quantity: str) -> str:
-    from ..runfile import QUANTITIES
     return QUANTITIES[quantity][0]
 
 
@@ -210,7 +211,6 @@ class GroupSensor(Effect):
 def aircraft_attitude_bias_bound_rad(cfg) -> float | None:
     """The aircraft attitude bias's bound, ``validation.aircraft_attitude_bias_max_deg`` (rad); None without
     ``cfg`` (the angle's generic bound)."""
-    from ..units import deg_to_rad
     return None if cfg is None else float(deg_to_rad(float(cfg.value("validation.aircraft_attitude_bias_max_deg"))))
 
 

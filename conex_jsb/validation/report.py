@@ -22,7 +22,8 @@ from ..runfile import QUANTITIES
 from .attribution import STAND_IN_AIC_MARGIN, Attribution, Settings, attribute
 from .measured import PreparedRun, prepare
 from .proposal import TRAJECTORY
-from .residuals import channel_errors, correlations, display_name, dominant_line, frequency_errors, periodogram
+from .residuals import (channel_errors, correlations, display_name, dominant_line, frequency_errors, main_lobe_rad_s,
+                        periodogram)
 
 NO_EFFECT = "no significant missing effect"
 
@@ -207,8 +208,7 @@ def build_report(run: PreparedRun, att: Attribution) -> dict[str, Any]:
     else:
         verdict = NO_EFFECT + (" from the library" if periodic else "")
     if periodic:
-        groups = line_groups({k: resid_after[k]["dominant_omega_rad_s"] for k in periodic},
-                             2.0 * 2.0 * math.pi / max(float(run.t_s[-1] - run.t_s[0]), 1e-9))
+        groups = line_groups({k: resid_after[k]["dominant_omega_rad_s"] for k in periodic}, main_lobe_rad_s(run.t_s))
         verdict += ("; an unexplained periodic residual remains "
                     + "; ".join(f"near {w:.2f} rad/s in {', '.join(ks)}" for w, ks in groups)
                     + _line_phrase(resid_after, periodic))

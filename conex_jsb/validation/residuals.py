@@ -89,6 +89,12 @@ def spectrum(t_s: np.ndarray, e: np.ndarray, band_max_rad_s: float) -> tuple[np.
     return om[keep], pxx[keep] / (2 * np.pi)
 
 
+def main_lobe_rad_s(t_s: np.ndarray) -> float:
+    """The Hann window's main-lobe half-width over the whole record ``t_s`` (rad/s): +-2 bins of its periodogram;
+    lines closer than this are one line."""
+    return 2.0 * 2 * np.pi / (len(t_s) * float(t_s[1] - t_s[0]))
+
+
 def periodogram(t_s: np.ndarray, e: np.ndarray, band_max_rad_s: float) -> tuple[np.ndarray, np.ndarray, float]:
     """(omega rad/s, one-sided PSD per rad/s, Hann main-lobe half-width rad/s) of the whole record: the
     finest resolution the run allows, for line detection (a line's power grows with the record, the noise
@@ -98,8 +104,7 @@ def periodogram(t_s: np.ndarray, e: np.ndarray, band_max_rad_s: float) -> tuple[
     f, pxx = signal.periodogram(e, 1.0 / dt, window="hann")
     om = 2 * np.pi * f
     keep = (om > 0) & (om <= band_max_rad_s)
-    lobe = 2.0 * 2 * np.pi / (e.size * dt)   # Hann: the main lobe spans +-2 bins
-    return om[keep], pxx[keep] / (2 * np.pi), lobe
+    return om[keep], pxx[keep] / (2 * np.pi), main_lobe_rad_s(t_s)
 
 
 # Hann window: equivalent noise bandwidth 1.5 bins, so neighbouring periodogram bins are correlated; the
