@@ -11,7 +11,7 @@ import pytest
 from conex_jsb.effects import library
 from conex_jsb.effects.base import Applied
 from conex_jsb.runfile import read_run
-from conex_jsb.validation.attribution import Settings, attribute
+from conex_jsb.validation.attribution import STAND_IN_AIC_MARGIN, Frame, Problem, Settings, attribute, fit_candidate
 from conex_jsb.validation.measured import prepare
 from conex_jsb.validation.replay import Replayer
 from conex_jsb.validation.report import build_report
@@ -93,13 +93,19 @@ def test_a_flight_whose_aircraft_pitch_reads_high_is_attributed_to_the_hook_line
     On a steady flight a constant pitch error turns both hook stations about the c.g.: to first order the rear
     hook ``(x_fwd - x_rear) dtheta`` lower relative to the forward one (and both shifted alike, which moves the
     load with them), which is ``rear_hook_station[z]`` at ``-(x_fwd - x_rear) dtheta``. So the first-ranked
-    effect is the aircraft INS's pitch bias or that station offset (on seed 1 the INS's; seed 2 ranked the
-    station 0.7 AIC ahead), the only effect added, its 95 % interval holding the truth in its own terms; the other
-    is named in the verdict as explaining the record about as well, with the equivalent value; the load IMU's
-    ``sensor_bias[theta]`` (which moves theta alone) is neither added nor a rival."""
+    effect is the aircraft INS's pitch bias or that station offset, the only effect added, its 95 % interval
+    holding the truth in its own terms; the load IMU's ``sensor_bias[theta]`` (which moves theta alone) is
+    neither added nor a rival, and ranks far behind.
+
+    Which of the two equivalent effects ranks first, and whether the other is fitted close enough in the
+    step's shared start to be named as a rival, is a near tie (1-2 AIC): it moves with the numerical library
+    versions, so it is not asserted. What is decidable is the equivalence itself: each of the two, fitted from
+    its own start (as the attribution refits its best-ranked candidates), explains the record within
+    ``STAND_IN_AIC_MARGIN`` of the other, at its equivalent value."""
     run = prepare(flight_run(tmp_path / "pitch.csv", duration_s=RECORD_S, start_s=START_S, flight=flown,
                              aircraft_bias={"ac_theta": PITCH_BIAS_RAD}))
-    att = attribute(run.t_s, run.channels, run.cfg, Settings.from_config(run.cfg), instruments=run.instruments,
+    settings = Settings.from_config(run.cfg)
+    att = attribute(run.t_s, run.channels, run.cfg, settings, instruments=run.instruments,
                     hook_stations_b_ft=run.hook_stations_b_ft)
     rep = build_report(run, att)
     ranked = [(c.name, round(c.aic, 1)) for c in att.steps[0].candidates[:4]]
@@ -117,11 +123,22 @@ def test_a_flight_whose_aircraft_pitch_reads_high_is_attributed_to_the_hook_line
     lo, hi = par["ci95"]
     assert lo <= truth[first] <= hi, f"{par['value']:.5g} +- {par['std']:.2g}: truth {truth[first]:.5g} " \
                                      f"outside [{lo:.5g}, {hi:.5g}]"
-    (other,) = set(truth) - {first}
     rivals = {r["name"]: r for r in rep["effects_added"][0]["about_as_well_explained_by"]}
-    assert other in rivals and other in rep["verdict"], rep["verdict"]
-    (value,) = rivals[other]["parameters"].values()
-    assert abs(value - truth[other]) < 0.1 * abs(truth[other]), (other, value, truth[other])
     assert "sensor_bias[theta]" not in rivals, rivals
     imu = next(c for c in att.steps[0].candidates if c.name == "sensor_bias[theta]")
     assert imu.aic - att.steps[0].candidates[0].aic > 50, (imu.aic, ranked)
+    # the equivalence, each fitted from its own start in the step's frame
+    problem = Problem(run.t_s, run.channels, run.cfg, run.hook_stations_b_ft, settings)
+    frame = Frame(problem, [])
+    lib = {e.name: e for e in library(run.cfg, problem.measured, run.instruments)}
+    own = {}
+    for name, value in truth.items():
+        with problem.replayer.starts_kept():
+            Frame(problem, [Applied(lib[name], (value,))])   # sets the starts for the model with it in
+            own[name] = fit_candidate(problem, frame, lib[name], [], None, settings)
+    print("  from their own starts:", {n: (f"{f.values[0]:.5g}", round(f.aic, 1)) for n, f in own.items()})
+    aics = [f.aic for f in own.values()]
+    assert max(aics) - min(aics) < STAND_IN_AIC_MARGIN, own
+    for name, f in own.items():
+        assert abs(f.values[0] - truth[name]) < 0.1 * abs(truth[name]), (name, f.values[0], truth[name])
+    assert imu.aic - max(aics) > 50, (imu.aic, aics)
