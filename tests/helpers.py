@@ -2,12 +2,23 @@
 
 from __future__ import annotations
 
+import shutil
+import sys
+from pathlib import Path
 from typing import Mapping
 
 import numpy as np
+import pytest
 
-DATA_DIR = __import__("pathlib").Path(__file__).resolve().parent / "data"
+DATA_DIR = Path(__file__).resolve().parent / "data"
 ROOT = DATA_DIR.parent.parent
+
+# MAVProxy, the ground station the interop tests talk to: the `interop` extra, which CI installs and `[test]` does
+# not (its map and video stack is most of an install's size)
+MAVPROXY = shutil.which("mavproxy.py") or str(Path(sys.executable).parent / "mavproxy.py")
+needs_mavproxy = pytest.mark.skipif(not Path(MAVPROXY).exists(),
+                                    reason="MAVProxy is not installed: it is the 'interop' extra "
+                                           "(pip install -e '.[test,interop]'; CI installs it)")
 
 
 def worst_deviations(actual: Mapping[str, np.ndarray], expected: Mapping[str, np.ndarray]) -> dict[str, tuple]:

@@ -262,7 +262,7 @@ def render_calibration(cal: dict, measured: dict) -> str:
                      + (f" {pr[c.name].detail} ({'within' if pr[c.name].within else '**miss**'}) |" if pr else ""))
     if printed:
         lines += ["", "The last column: the defaults with `aero.unsteady_yaw.scaling = \"printed\"` (the paper's eq. 5 as "
-                  "printed, MODEL.md's comparison option; its targets' cost in the calibration was indistinguishable), "
+                  "printed, model.md's comparison option; its targets' cost in the calibration was indistinguishable), "
                   f"run with a {1000 * PRINTED_EQ5_DT_S:.0f} ms step: its filter has a fast real pole (about -770 1/s at "
                   "80 kt) that the default 10 ms step cannot integrate."]
     lines += ["", "![LCO against airspeed](figures/calibration_lco.png)", ""]

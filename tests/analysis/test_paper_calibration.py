@@ -2,7 +2,9 @@
 with the file's aim; a miss is a strict xfail whose reason carries the measured number (docs/paper-comparison.md,
 "Calibration", explains each). The calibration itself is reproducible from the shipped values."""
 
+import hashlib
 import json
+import re
 import tomllib
 
 import numpy as np
@@ -21,11 +23,15 @@ SPEC = read_spec(ROOT / "configs" / "calibration.toml")
 SHIPPED = json.loads((ROOT / "docs" / "calibration.json").read_text())
 
 
-def test_the_split_copy_is_the_shared_file_when_it_is_there():
+def test_the_split_copy_is_the_reference_file_unchanged():
+    """The copy carries the reference file's sha256 in its header; the part below the header still has it (and
+    so does the team's reference file, where a checkout has it beside it)."""
+    *header, body = SPLIT_FILE.read_bytes().split(b"\n", 3)
+    recorded = header[2].decode().lstrip("# ").strip()
+    assert re.fullmatch(r"[0-9a-f]{64}", recorded), header
+    assert hashlib.sha256(body).hexdigest() == recorded
     shared = ROOT.parent / "shared" / "reference" / "calibration_split.toml"
-    if not shared.exists():
-        pytest.skip("the shared reference directory is not beside this checkout (CI)")
-    assert tomllib.loads(shared.read_text()) == SPLIT
+    assert not shared.exists() or hashlib.sha256(shared.read_bytes()).hexdigest() == recorded
 
 
 def test_held_out_numbers_are_not_targets():

@@ -19,8 +19,9 @@ import pytest
 from mcap.reader import make_reader
 from pymavlink import mavutil
 
+from helpers import MAVPROXY, needs_mavproxy
+
 CLI = shutil.which("conex-jsb") or str(Path(sys.executable).parent / "conex-jsb")
-MAVPROXY = shutil.which("mavproxy.py") or str(Path(sys.executable).parent / "mavproxy.py")
 NAMES = {"ACH_ENABLE", "ACH_K", "ACH_ZETA", "ACH_OMEGA", "CLC_ENABLE", "CLC_KP", "CLC_KI"}
 PACE = 5.0          # x real time: 80 simulated seconds in 16 s
 SIM_S = 5.0         # simulated seconds a paced run's answer to a ground station may take (next control step)
@@ -177,6 +178,7 @@ def test_ground_station_lists_refuses_and_engages_the_ach(tmp_path, udp_port):
     assert params == ["ACH_K=100000 refused; allowed [-10000, 10000]", "ACH_ENABLE = 1 (was 0)"], events
 
 
+@needs_mavproxy
 def test_mavproxy_fetches_the_parameter_list(tmp_path, udp_port):
     """MAVProxy (non-interactive, ``param fetch``) receives every controller parameter and saves them."""
     sim = _tunnel(tmp_path, udp_port, 40, 2.0)

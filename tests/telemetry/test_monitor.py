@@ -1,11 +1,9 @@
 """The ground-station monitor end to end over real UDP on 127.0.0.1, directly
 and through MAVProxy (a ground station nobody on this team wrote)."""
-import shutil
 import subprocess
 import sys
 import threading
 import time
-from pathlib import Path
 
 import pytest
 
@@ -14,6 +12,7 @@ from conex_jsb.telemetry.mcap.reader import open_log
 from conex_jsb.telemetry.monitor import GroundMonitor
 from conex_jsb.telemetry.settings import load_settings
 
+from helpers import MAVPROXY, needs_mavproxy
 from telemetry_synth import free_udp_port, synthetic_sample
 
 SETTINGS = load_settings(overrides={"mavlink": {"throttle_wall_clock": False},
@@ -112,10 +111,7 @@ def test_bad_datagrams_on_the_wire_are_counted_and_good_ones_decoded(udp_port):
     assert st.per_message["CONEX_LOAD_STATE"] == 26        # 0.5 s at 50 Hz
 
 
-MAVPROXY = shutil.which("mavproxy.py") or str(Path(sys.executable).parent / "mavproxy.py")
-
-
-@pytest.mark.skipif(not Path(MAVPROXY).exists(), reason="MAVProxy is not installed (pip install .[test])")
+@needs_mavproxy
 def test_mavproxy_relays_the_stream_to_the_monitor(tmp_path):
     p_in, p_out = free_udp_port(), free_udp_port()
     proxy = subprocess.Popen([sys.executable, MAVPROXY, f"--master=udpin:127.0.0.1:{p_in}",
