@@ -1,0 +1,115 @@
+"""The README as a user reads it: its tour runs and prints what it says; its measured blocks are what the committed
+results render to (``conex_jsb.docblocks``), and those results agree with a fresh run; it cites nothing outside
+the repository.
+
+The tour runs once per module, every command as the README gives it (the durations there are already short),
+in one temporary folder, in order."""
+
+import json
+import os
+import re
+import shutil
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import pytest
+
+from conex_jsb.docblocks import FILES, SWEEP_FILE, TIMINGS_FILE, parse_tour, rendered, within_last_digit
+from helpers import ROOT
+
+CLI = shutil.which("conex-jsb") or str(Path(sys.executable).parent / "conex-jsb")
+README = (ROOT / "README.md").read_text()
+TOUR = parse_tour(README)
+
+
+@pytest.fixture(scope="module")
+def tour(tmp_path_factory):
+    """Each tour step's (exit code, stdout + stderr, wall s), and the folder the tour ran in."""
+    here = tmp_path_factory.mktemp("tour")
+    out = []
+    for step in TOUR:
+        t0 = time.perf_counter()
+        res = subprocess.run([CLI, *step.argv[1:]], cwd=here, capture_output=True, text=True,
+                             env={**os.environ, "COLUMNS": "200"})
+        out.append((res.returncode, res.stdout + res.stderr, time.perf_counter() - t0))
+    return out, here
+
+
+def test_the_tour_is_a_list_of_conex_jsb_commands_each_with_what_it_prints():
+    assert len(TOUR) >= 8
+    for step in TOUR:
+        assert step.argv[0] == "conex-jsb" and step.prints, step
+
+
+@pytest.mark.parametrize("i", range(len(TOUR)), ids=[" ".join(s.argv[1:3]) for s in TOUR])
+def test_every_tour_command_exits_0_and_prints_what_the_readme_says(tour, i):
+    code, output, _ = tour[0][i]
+    step = TOUR[i]
+    assert code == 0, f"{' '.join(step.argv)} exited {code}:\n{output[-2000:]}"
+    missing = step.matches(output)
+    assert missing is None, f"{' '.join(step.argv)} does not print {missing!r}; it printed:\n{output[-3000:]}"
+
+
+def test_the_generated_blocks_are_what_the_committed_results_render_to():
+    for path, text in rendered(ROOT).items():
+        assert (ROOT / path).read_text() == text, f"{path} is stale: run python -m conex_jsb.docblocks"
+    assert set(FILES) == {Path("README.md"), Path("docs/host.md")}
+
+
+def test_the_committed_sweep_agrees_with_a_fresh_flight_at_the_precision_the_docs_print(tour):
+    """The tour's one-speed sweep (60 kt, open loop) flies the default sweep's 60 kt flight again; the committed
+    report's numbers that the README and docs/host.md print (two decimals) must agree to their last digit."""
+    _, here = tour
+    fresh = [r for r in json.loads((here / "sweep60.json").read_text())["rows"] if r["mode"] == "open loop"]
+    committed = {(r["mode"], r["airspeed_kt"]): r for r in json.loads((ROOT / SWEEP_FILE).read_text())["rows"]}
+    assert len(fresh) == 1 and fresh[0]["airspeed_kt"] == 60.0
+    old = committed[("open loop", 60.0)]
+    for key in ("psi_amp_deg", "phi_amp_deg", "theta_trim_deg", "rear_slack_fraction", "hook_max_ft"):
+        assert abs(fresh[0][key] - old[key]) <= 0.01, (key, fresh[0][key], old[key])
+
+
+def test_every_tour_command_has_a_measured_time():
+    timed = {c["command"] for c in json.loads((ROOT / TIMINGS_FILE).read_text())["commands"]}
+    assert {" ".join(s.argv) for s in TOUR} | {"conex-jsb sweep"} == timed
+
+
+def test_the_readme_and_docs_cite_nothing_outside_the_repository():
+    outside = re.compile(r"MODEL\.md|reference_model\.toml|ARCHITECTURE|shared/reference|\.\./shared")
+    for path in [ROOT / "README.md", *sorted((ROOT / "docs").glob("*.md"))]:
+        hits = [f"{path.name}:{n}" for n, line in enumerate(path.read_text().splitlines(), 1) if outside.search(line)]
+        assert not hits, f"cites a file outside the repository: {hits}"
+
+
+# The README's paper-results paragraph quotes what tour commands print: (README pattern, the tour command whose
+# output has it, output pattern), each pattern capturing the same numbers in the same order.
+QUOTED = [
+    (r"roll-yaw frequency (\S+) rad/s", "conex-jsb modes", r"roll-yaw coupled\s+\S+\s+\+(\S+)j"),
+    (r"roll-yaw growth \((\S+) 1/s", "conex-jsb modes", r"roll-yaw coupled\s+(\S+)\s"),
+    (r"cable-stretching modes \((\S+) / (\S+) rad/s", "conex-jsb modes",
+     r"(?m)^lateral cable stretching\s+\S+\s+\+(\S+)j[\s\S]*^longitudinal cable stretching\s+\S+\s+\+(\S+)j"),
+    (r"ACH margins at 91 kt \((\S+) dB / (\S+) deg", "conex-jsb design-ach",
+     r"gain margin\s+(\S+) dB[\s\S]*?phase margin\s+(\S+) deg"),
+    (r"the slack speed \((\S+) kt, paper 105", "conex-jsb trim", r"rear cable slack at (\S+) kt"),
+]
+
+
+@pytest.mark.parametrize("readme_pattern, command, output_pattern", QUOTED, ids=[q[0][:30] for q in QUOTED])
+def test_the_readme_quotes_the_paper_results_as_a_fresh_tour_prints_them(tour, readme_pattern, command,
+                                                                          output_pattern):
+    text = re.sub(r"\s+", " ", README)
+    quoted = re.search(readme_pattern, text)
+    assert quoted, f"the README no longer says {readme_pattern!r}"
+    i = next(i for i, s in enumerate(TOUR) if " ".join(s.argv).startswith(command))
+    printed = re.search(output_pattern, tour[0][i][1])
+    assert printed, f"{command} no longer prints {output_pattern!r}"
+    for q, p in zip(quoted.groups(), printed.groups()):
+        assert within_last_digit(q.rstrip(".,"), float(p)), (readme_pattern, q, p)
+
+
+def test_the_readme_quotes_the_calibration_cost_of_the_committed_calibration():
+    cal = json.loads((ROOT / "docs" / "calibration.json").read_text())
+    quoted = re.search(r"cost (\S+) -> (\S+) \(sum of squared", re.sub(r"\s+", " ", README))
+    assert quoted and within_last_digit(quoted[1], cal["cost_before"]) and within_last_digit(quoted[2],
+                                                                                               cal["cost_after"])
