@@ -450,7 +450,7 @@ def _validate_tree(tree: Mapping[str, Any], source: str) -> None:
     for i in range(1, len(slopes)):
         if tree["cable"].get("curve") in ("power", "power-toe") and slopes[i] < slopes[i - 1] * (1.0 - 1e-9):
             raise ConfigError(f"{source}: the {tree['cable']['curve']} cable curve softens between {strain[i]} and {strain[i + 1]} % "
-                              f"(slope {slopes[i]:.4g} < {slopes[i - 1]:.4g} lb/%); MODEL.md allows only stiffening")
+                              f"(slope {slopes[i]:.4g} < {slopes[i - 1]:.4g} lb/%); the model allows only stiffening curves (docs/model.md)")
 
 
 def _view(cls, section: Mapping[str, Any], **given: Any):

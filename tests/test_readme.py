@@ -5,6 +5,7 @@ the repository.
 The tour runs once per module, every command as the README gives it (the durations there are already short),
 in one temporary folder, in order."""
 
+import argparse
 import json
 import os
 import re
@@ -113,3 +114,36 @@ def test_the_readme_quotes_the_calibration_cost_of_the_committed_calibration():
     quoted = re.search(r"cost (\S+) -> (\S+) \(sum of squared", re.sub(r"\s+", " ", README))
     assert quoted and within_last_digit(quoted[1], cal["cost_before"]) and within_last_digit(quoted[2],
                                                                                                cal["cost_after"])
+
+
+def _subcommands(parser) -> dict[str, set[str]]:
+    """'tunnel' / 'config show' / ... -> the option strings its parser accepts (the global ones included)."""
+    out: dict[str, set[str]] = {}
+    common = {o for a in parser._actions for o in a.option_strings}
+
+    def walk(p, prefix):
+        subs = [a for a in p._actions if isinstance(a, argparse._SubParsersAction)]
+        options = {o for a in p._actions for o in a.option_strings}
+        if prefix:
+            out[prefix] = options | common
+        for action in subs:
+            for name, sub in action.choices.items():
+                walk(sub, f"{prefix} {name}".strip())
+    walk(parser, "")
+    return out
+
+
+def test_every_option_the_readme_commands_table_names_is_an_option_of_its_command():
+    from conex_jsb.cli import build_parser
+    commands = _subcommands(build_parser())
+    table = README.split("## Commands", 1)[1].split("\n## ", 1)[0]
+    rows = [line for line in table.splitlines() if line.startswith("| `conex-jsb")]
+    assert len(rows) >= 12
+    for row in rows:
+        first = row.split(" | ")[0]
+        named = [max((c for c in commands if re.match(rf"conex-jsb {c}(\s|$)", cmd)), key=len, default=None)
+                 for cmd in re.findall(r"`(conex-jsb [^`]*)`", first)]
+        assert named and None not in named, f"a command the CLI does not have: {first}"
+        accepted = set().union(*(commands[c] for c in named))
+        unknown = sorted(set(re.findall(r"(?<![\w-])--[a-z][a-z0-9-]*", row)) - accepted)
+        assert not unknown, f"{named}: the README names options the command does not take: {unknown}"

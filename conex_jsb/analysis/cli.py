@@ -70,7 +70,7 @@ def _run_channel(run, name: str):
     else:
         quantity, _, unit = name.rpartition("_")
         if quantity not in QUANTITIES:
-            raise ValueError(f"channel '{name}' is not a MODEL.md quantity with a unit; e.g. phi_deg, y_cmd_ft")
+            raise ValueError(f"channel '{name}' is not a run quantity with a unit (docs/model.md); e.g. phi_deg, y_cmd_ft")
         unit_kind(unit)
     if quantity not in run.channels:
         raise ValueError(f"channel '{name}' is not in {run.path}; it has: {', '.join(sorted(run.channels))}")
