@@ -147,3 +147,43 @@ def test_every_option_the_readme_commands_table_names_is_an_option_of_its_comman
         accepted = set().union(*(commands[c] for c in named))
         unknown = sorted(set(re.findall(r"(?<![\w-])--[a-z][a-z0-9-]*", row)) - accepted)
         assert not unknown, f"{named}: the README names options the command does not take: {unknown}"
+
+
+def _report_rows(heading: str) -> dict[str, list[str]]:
+    """The rows (name -> cells) of the table under ``heading`` in docs/paper-comparison.md's calibration block,
+    which `conex-jsb report` generates."""
+    text = (ROOT / "docs" / "paper-comparison.md").read_text().split(heading, 1)[1].split("\n###", 1)[0]
+    rows = [[c.strip() for c in line.strip("|").split("|")] for line in text.splitlines() if line.startswith("| ")]
+    return {r[0]: r for r in rows[1:]}
+
+
+TARGETS, HELD = "### Targets (fitted), before and after", "### Held-out checks (never fitted), before and after"
+# (README pattern, table, row, column index, cell pattern): targets columns are name, paper, aim, before (3), after
+# (4), within; held-out ones name, paper, before (2), after (3), within. Both patterns capture one number.
+REPORTED = [
+    (r"paper 4\.40; reference preset (\S+)\)", TARGETS, "roll_yaw_91kt_imag_rad_s", 3, r"(\S+)"),
+    (r"paper 19\.9 / 18\.4; reference (\S+) /", TARGETS, "lateral_cable_stretching_91kt_imag_rad_s", 3, r"(\S+)"),
+    (r"paper 19\.9 / 18\.4; reference \S+ / (\S+)\)", TARGETS, "longitudinal_cable_stretching_91kt_imag_rad_s", 3,
+     r"(\S+)"),
+    (r"cut the 105 kt cycle by (\S+) %", HELD, "ach_acceptance_kt", 3, r"105kt (\S+) %"),
+    (r"that cycle is only (\S+) deg", HELD, "ach_acceptance_kt", 3, r"LCO only (\S+) deg"),
+    (r"theta_F changes (\S+) deg", HELD, "theta_fwd_change_0_105kt_deg", 3, r"(\S+) deg"),
+    (r"\(80 kt psi (\S+) deg, paper 20\)", HELD, "lco_80kt_deg", 3, r"psi (\S+),"),
+    (r"onset is (\S+) kt \(paper 50\)", HELD, "roll_yaw_onset_kt", 3, r"(\S+) kt"),
+]
+
+
+@pytest.mark.parametrize("readme_pattern, table, row, column, cell_pattern", REPORTED, ids=[r[2] for r in REPORTED])
+def test_the_readme_quotes_the_paper_comparison_as_conex_jsb_report_generated_it(readme_pattern, table, row, column,
+                                                                                  cell_pattern):
+    quoted = re.search(readme_pattern, re.sub(r"\s+", " ", README))
+    assert quoted, f"the README no longer says {readme_pattern!r}"
+    cell = re.search(cell_pattern, _report_rows(table)[row][column])
+    assert cell, (row, _report_rows(table)[row][column])
+    assert within_last_digit(quoted[1], float(cell[1])), (readme_pattern, quoted[1], cell[1])
+
+
+def test_the_readme_counts_the_targets_within_their_aims_as_the_report_does():
+    quoted = re.search(r"(\d+) of (\d+) within their aims", re.sub(r"\s+", " ", README))
+    rows = _report_rows(TARGETS)
+    assert quoted and (int(quoted[1]), int(quoted[2])) == (sum(r[5] == "yes" for r in rows.values()), len(rows))
