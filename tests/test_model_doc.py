@@ -13,7 +13,7 @@ from pathlib import Path
 import pytest
 
 from conex_jsb.control.settings import FORCE_UNITS
-from conex_jsb.load.model import STATE_NAMES
+from conex_jsb.load.model import OUTPUT_NAMES, STATE_NAMES
 from conex_jsb.runfile import QUANTITIES
 from conex_jsb.units import ALLOWED_UNITS
 from conex_jsb.validation.measured import SIDECAR_TABLES, STATION_KEYS
@@ -68,6 +68,8 @@ def test_the_registries_quantities_units_and_states_are_in_the_model_document():
     assert not _missing(columns), f"quantities (runfile.QUANTITIES) not documented: {_missing(columns)}"
     assert not _missing(ALLOWED_UNITS), f"units (units.ALLOWED_UNITS) not documented: {_missing(ALLOWED_UNITS)}"
     assert not _missing(STATE_NAMES), f"states (load.model.STATE_TABLE) not documented: {_missing(STATE_NAMES)}"
+    others = [n for n in OUTPUT_NAMES if n.rpartition("_")[0] not in QUANTITIES]
+    assert not _missing(others), f"model outputs (load.model.OUTPUT_NAMES) not documented: {_missing(others)}"
     clc = [f"clc_force_diff{f}_{u}" for u in FORCE_UNITS for f in ("", "_filt")]
     assert not _missing(clc), f"cable-length signals in each force unit not documented: {_missing(clc)}"
     tables = [f"[{t}]" for t in SIDECAR_TABLES]
