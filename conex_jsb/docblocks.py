@@ -14,7 +14,6 @@ markers is generated: edit this module, never the block.
 from __future__ import annotations
 
 import json
-import math
 import re
 import shlex
 import sys
