@@ -21,6 +21,7 @@ import control
 import numpy as np
 
 from .settings import AchSettings, CableLengthSettings
+from .signals import ACH_COMMAND, ACH_ON, CLC_LENGTH, CLC_ON
 
 
 # ------------------------------------------------------------------------------------------------------
@@ -80,6 +81,11 @@ class _Switched:
 
     enabled: bool | None = None
     _on = False
+    on_signal = ""              # the name of its on flag (control/signals.py)
+
+    def switch_signal(self) -> dict[str, float]:
+        """The on flag after the last step: ``{on_signal: 1.0 or 0.0}`` (telemetry only: no unit, no CSV column)."""
+        return {self.on_signal: 1.0 if self._on else 0.0}
 
     @property
     def engaged(self) -> bool:
@@ -107,6 +113,7 @@ class LaggedFeedbackACH(_Switched):
     """
 
     command_name = "y_cmd_ft"
+    on_signal = ACH_ON
 
     def __init__(self, settings: AchSettings, dt_s: float):
         self.settings = settings
@@ -155,7 +162,7 @@ class LaggedFeedbackACH(_Switched):
     def signals(self) -> dict[str, float]:
         unit = self.settings.measurement.rpartition("_")[2]
         return {f"ach_input_{unit}": self._last["u"], "ach_y_raw_ft": self._last["raw"],
-                "ach_y_cmd_ft": self.y_cmd_ft}
+                ACH_COMMAND: self.y_cmd_ft}
 
 
 class CableLengthController(_Switched):
@@ -169,6 +176,7 @@ class CableLengthController(_Switched):
     """
 
     command_name = "length_rear_ft"
+    on_signal = CLC_ON
 
     def __init__(self, settings: CableLengthSettings, dt_s: float, weight_lb: float):
         self.settings = settings
@@ -226,4 +234,4 @@ class CableLengthController(_Switched):
     def signals(self) -> dict[str, float]:
         u = self.settings.force_unit
         return {f"clc_force_diff_{u}": self._last["e"], f"clc_force_diff_filt_{u}": self._last["ef"],
-                "clc_integral_ft": self.integral_ft, "clc_length_rear_ft": self.length_ft}
+                "clc_integral_ft": self.integral_ft, CLC_LENGTH: self.length_ft}

@@ -93,7 +93,7 @@ def fly(airspeed_kt: float, duration_s: float, out: Path, cfg=None, controllers=
             o = sl.outputs()
             sample = telemetry_sample(fdm, o, loop, sl)
             if telemetry is not None:
-                telemetry.write(sample)                      # paced with --realtime
+                telemetry.write({**sample, **loop.telemetry_signals()})      # paced with --realtime
             rows.append({**sample, **{n: o[n] for n in LOAD_CG_COLUMNS}, **aircraft_columns(sl.aircraft_state_e()),
                          **{f"L{i}_ft": float(v) for i, v in enumerate(sl.length_ft, start=1)}, **loop.signals()})
 

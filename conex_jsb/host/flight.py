@@ -131,6 +131,11 @@ class FlightLoop:
                 out.update(block.signals())
         return out
 
+    def telemetry_signals(self) -> dict[str, float]:
+        """The controllers' signals and on flags (control/signals.py) for the telemetry."""
+        return {**self.signals(), **{k: v for b in (self.ach, self.clc) if b is not None
+                                     for k, v in b.switch_signal().items()}}
+
     def step(self) -> None:
         dt = self.fdm.dt_s
         if self.ach is not None or self.clc is not None:

@@ -4,7 +4,8 @@ Each step ``k``: the outputs at ``t_k`` (what a test measures) go to the control
 added to the open-loop hook input and the cable-length controller sets the rear cables' unstretched
 length; both are held over the RK4 step to ``t_{k+1}``. No I/O: :func:`simulate_closed_loop` returns a
 :class:`ClosedLoopResult` (a :class:`RunResult` plus the controllers' internal signals at the recording
-rate) or raises :class:`SimulationDiverged` carrying what was recorded.
+rate) or raises :class:`SimulationDiverged` carrying what was recorded. ``on_rows`` also gets the
+controllers' signals and on flags (control/signals.py) of the rows it is handed, for the telemetry.
 """
 
 from __future__ import annotations
@@ -37,7 +38,7 @@ def simulate_closed_loop(cfg: Config, airspeed: AirspeedSchedule, duration_s: fl
                          hook_input: HookInput | None = None, perturb: Mapping[str, float] | None = None,
                          x0: np.ndarray | None = None, progress: Callable[[float], None] | None = None,
                          progress_every_s: float = 5.0,
-                         on_rows: Callable[[np.ndarray, np.ndarray], None] | None = None,
+                         on_rows: Callable[[np.ndarray, np.ndarray, dict], None] | None = None,
                          on_control_step: Callable[[float, ControllerParameters], None] | None = None
                          ) -> ClosedLoopResult:
     """Simulate the isolated load in the tunnel rig with ``controllers`` in the loop (step ``cfg.sim.dt_s``,
@@ -54,6 +55,8 @@ def simulate_closed_loop(cfg: Config, airspeed: AirspeedSchedule, duration_s: fl
     if clc is not None:
         signal_names += ["L1_ft", "L2_ft"]
     signals = {n: np.full(n_rec, np.nan) for n in signal_names}
+    blocks = [b for b in (ach, clc) if b is not None]
+    switches = {b.on_signal: np.zeros(n_rec) for b in blocks}     # telemetry only (no unit: not CSV columns)
     guard = guard_bounds(cfg.sim)
     lengths = model.length_ft.copy()
     base_rear = lengths[list(REAR_CABLES)] - cfg.rig.cable_length_ft   # per-cable rigging offsets
@@ -72,7 +75,8 @@ def simulate_closed_loop(cfg: Config, airspeed: AirspeedSchedule, duration_s: fl
     def emit():
         nonlocal emitted
         if on_rows is not None and rec > emitted:
-            on_rows(np.arange(emitted, rec) * record_every * dt, outputs[emitted:rec])
+            on_rows(np.arange(emitted, rec) * record_every * dt, outputs[emitted:rec],
+                    {n: a[emitted:rec] for d in (signals, switches) for n, a in d.items()})
             emitted = rec
 
     for k in range(n_steps + 1):
@@ -94,10 +98,10 @@ def simulate_closed_loop(cfg: Config, airspeed: AirspeedSchedule, duration_s: fl
         if k % record_every == 0 and rec < n_rec:
             out[OX["y_cmd_ft"]] = y_cmd
             states[rec], outputs[rec] = x, out
-            for block in (ach, clc):
-                if block is not None:
-                    for name, value in block.signals().items():
-                        signals[name][rec] = value
+            for block in blocks:
+                for name, value in block.signals().items():
+                    signals[name][rec] = value
+                switches[block.on_signal][rec] = block.switch_signal()[block.on_signal]
             if clc is not None:
                 signals["L1_ft"][rec], signals["L2_ft"][rec] = lengths[0], lengths[1]
             rec += 1

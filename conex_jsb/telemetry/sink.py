@@ -11,6 +11,8 @@ from typing import Any, Mapping
 
 import numpy as np
 
+from ..control.signals import SWITCHES, TELEMETRY_SIGNALS
+
 #: Columns every recorded sample carries (MODEL.md), in the order exports use.
 LOAD_COLUMNS = (
     "t_s", "airspeed_kt", "y_hook_fwd_ft", "y_cmd_ft", "phi_deg", "theta_deg", "psi_deg",
@@ -18,7 +20,8 @@ LOAD_COLUMNS = (
     "theta_rear_deg", "phi_rear_deg", "T1_lb", "T2_lb", "T3_lb", "T4_lb",
     "x_ft", "y_ft", "z_ft", "u_fps", "v_fps", "w_fps",
 )
-CONTROLLER_COLUMNS = ("ach_cmd_ft", "ach_on", "clc_dL_ft", "clc_on")
+#: The controller signals of CONEX_CONTROLLERS (control/signals.py: one list for every output).
+CONTROLLER_COLUMNS = TELEMETRY_SIGNALS
 
 #: Event kinds the sinks know (others pass through as "other"), each with its MAVLink STATUSTEXT severity and
 #: foxglove.Log level; "param": a ground station set a controller parameter (or was refused).
@@ -46,7 +49,6 @@ def has_aircraft(sample: Mapping[str, Any]) -> bool:
 
 
 _TENSIONS = ("T1_lb", "T2_lb", "T3_lb", "T4_lb")
-_SWITCHES = (("ach_on", "ACH"), ("clc_on", "cable-length controller"))
 
 
 def n_rows(columns: Mapping[str, Any]) -> int:
@@ -93,7 +95,7 @@ class EventDetector:
         if n == 0:
             return []
         out: list[tuple[int, int, str, str]] = []
-        for order, (key, label) in enumerate(_SWITCHES):
+        for order, (key, label) in enumerate(SWITCHES):
             v = columns.get(key)
             if v is None:
                 continue

@@ -24,7 +24,7 @@ def synthetic_sample(t_s: float, lco_amp_deg: float = 3.0, rear_slack_after_s: f
     }
     if ach_on_after_s is not None:
         s["ach_on"] = 1.0 if t_s >= ach_on_after_s else 0.0
-        s["ach_cmd_ft"] = 0.05 * phi if t_s >= ach_on_after_s else 0.0
+        s["ach_y_cmd_ft"] = 0.05 * phi if t_s >= ach_on_after_s else 0.0
     if aircraft:
         s.update({"lat_deg": 35.0 + 1e-6 * t_s, "lon_deg": -117.0, "alt_ft": 500.0, "ac_phi_deg": 1.0,
                   "ac_theta_deg": 3.0, "ac_psi_deg": 90.0, "ac_airspeed_kt": 60.0, "ac_vs_fps": 0.0})

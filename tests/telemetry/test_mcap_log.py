@@ -251,7 +251,7 @@ def test_export_writes_the_measured_run_csv_and_sidecar(tmp_path, log):
     out = tmp_path / "run.csv"
     info = export(path, out)
     header = out.read_text().splitlines()[0].split(",")
-    assert header[0] == "t_s" and set(header) <= set(LOAD_COLUMNS)
+    assert header[0] == "t_s" and set(header) <= set(LOAD_COLUMNS) | {"ach_y_cmd_ft"}   # the log's controller
     assert {"phi_deg", "psi_deg", "tau_fwd_g", "T1_lb", "y_cmd_ft"} <= set(header)
     rows = out.read_text().splitlines()[1:]
     assert len(rows) == len(samples) == info["rows"]

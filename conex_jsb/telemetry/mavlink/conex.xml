@@ -61,8 +61,8 @@
     <message id="43103" name="CONEX_CONTROLLERS">
       <description>State of the active cargo hook (ACH) and cable-length controller (CLC).</description>
       <field type="uint32_t" name="time_boot_ms" units="ms">Simulation time since the run started.</field>
-      <field type="float" name="ach_cmd_ft">ACH lateral hook command, ft.</field>
-      <field type="float" name="clc_dL_ft">Cable-length controller length change, ft.</field>
+      <field type="float" name="ach_y_cmd_ft">ACH lateral hook command, ft.</field>
+      <field type="float" name="clc_length_rear_ft">Rear cables' unstretched length the cable-length controller commands, ft.</field>
       <field type="uint8_t" name="ach_on">1 when the ACH is engaged.</field>
       <field type="uint8_t" name="clc_on">1 when the cable-length controller is engaged.</field>
     </message>

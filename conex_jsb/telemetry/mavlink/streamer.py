@@ -29,9 +29,10 @@ from ..settings import MavlinkSettings, load_settings
 from ..sink import CONTROLLER_COLUMNS, ColumnsSink, EventDetector, event_levels, has_aircraft, slack_masks, value
 from .receiver import LinkReceiver
 
-#: Columns mirrored as NAMED_VALUE_FLOAT under their own names (<= 10 characters).
+#: Columns mirrored as NAMED_VALUE_FLOAT under their own names (<= 10 characters; the ACH's command is in
+#: y_cmd_ft, the hook command, and under its own name in CONEX_CONTROLLERS).
 NAMED_VALUES = ("phi_deg", "theta_deg", "psi_deg", "tau_fwd_g", "tau_rear_g", "T1_lb", "T2_lb", "T3_lb", "T4_lb",
-                "y_cmd_ft", "ach_cmd_ft")
+                "y_cmd_ft")
 CONEX_MESSAGES = ("CONEX_LOAD_STATE", "CONEX_HOOK_FORCES", "CONEX_CABLE_TENSIONS", "CONEX_CONTROLLERS")
 M_PER_FT = 1.0 / units.FT_PER_M
 RAD_PER_DEG = 1.0 / units.DEG_PER_RAD

@@ -9,22 +9,35 @@ from typing import Any, Mapping
 
 import tomli_w
 
+from ...runfile import split_column
 from ..sink import LOAD_COLUMNS
 from .reader import LogContents, load_log, run_config
 
-_SOURCES = ("/conex/load_state", "/conex/hook_forces", "/conex/cable_tensions")
+_SOURCES = ("/conex/load_state", "/conex/hook_forces", "/conex/cable_tensions", "/conex/controllers")
+
+
+def _exported(name: str) -> bool:
+    """A MODEL.md load column, or a controller signal with a unit (the CSV's; the on flags have none)."""
+    if name in LOAD_COLUMNS:
+        return True
+    try:
+        return name.startswith(("ach_", "clc_")) and bool(split_column(name))
+    except ValueError:
+        return False
 
 
 def rows(c: LogContents) -> tuple[list[str], list[dict[str, float]]]:
+    """The load's columns (LOAD_COLUMNS order), then the controllers' signals as the simulation named them."""
     by_time: dict[int, dict[str, float]] = {}
+    names: dict[str, None] = {}
     for topic in _SOURCES:
         for _, log_ns, msg in c.iter_json(topic):
             row = by_time.setdefault(log_ns, {})
             for k, v in msg.items():
-                if k in LOAD_COLUMNS and v is not None:
+                if v is not None and _exported(k):
                     row[k] = float(v)
-    present = {k for r in by_time.values() for k in r}
-    columns = [k for k in LOAD_COLUMNS if k in present]
+                    names[k] = None
+    columns = [k for k in LOAD_COLUMNS if k in names] + [k for k in names if k not in LOAD_COLUMNS]
     return columns, [by_time[t] for t in sorted(by_time)]
 
 
