@@ -134,6 +134,9 @@ class Feeder:
         self.realtime_factor = realtime_factor
         self._t0_paced: float | None = None
         self._mavlink = next((s for s in sinks if hasattr(s, "control_step")), None) if realtime_factor else None
+        for s in sinks:               # a sink's own events (MAVLink: a refused command) reach every sink
+            if hasattr(s, "events_to"):
+                s.events_to = self.event
 
     @property
     def control_step(self):

@@ -24,9 +24,10 @@ LOAD_COLUMNS = (
 CONTROLLER_COLUMNS = TELEMETRY_SIGNALS
 
 #: Event kinds the sinks know (others pass through as "other"), each with its MAVLink STATUSTEXT severity and
-#: foxglove.Log level; "param": a ground station set a controller parameter (or was refused).
+#: foxglove.Log level; "param": a ground station set a controller parameter (or was refused); "link": a
+#: ground station's command refused for its signature.
 EVENT_KINDS = {"controller": (5, 2), "slack": (4, 3), "divergence": (2, 4), "run": (6, 2), "param": (5, 2),
-               "other": (6, 2)}
+               "link": (4, 3), "other": (6, 2)}
 
 
 def event_levels(kind: str, text: str) -> tuple[int, int]:

@@ -14,6 +14,12 @@ import time
 from dataclasses import dataclass, field
 
 MAX_PACKET = 10 + 255 + 2 + 13        # MAVLink 2 header, payload, CRC, signature
+SIGNING_EPOCH_UNIX_S = 1420070400     # 2015-01-01 UTC, MAVLink 2 signing's time origin
+
+
+def signing_timestamp() -> int:
+    """Now as a MAVLink 2 signing timestamp: 10 us units since 2015-01-01 UTC (the protocol's epoch)."""
+    return int((time.time() - SIGNING_EPOCH_UNIX_S) * 100_000)
 
 
 def packet_length(buf: bytes, i: int) -> int | None:
@@ -50,15 +56,20 @@ class LinkReceiver:
     """Decode MAVLink datagrams with the conex dialect (pymavlink's generated decoder, including MAVLink 2
     signature checks when a key is given)."""
 
-    def __init__(self, signing_key: bytes | None = None, allow_unsigned: bool = False,
+    def __init__(self, signing_key: bytes | None = None, allow_unsigned=False,
                  rate_window_s: float = 5.0, clock=time.monotonic):
+        """``allow_unsigned`` (with a key): True, unsigned or wrongly signed messages are delivered too; a
+        callable ``(mav, msg_id) -> bool`` decides per message (pymavlink's ``allow_unsigned_callback``). A
+        signed stream must start within a minute of the wall clock now (an old recording replayed is refused)."""
         from .streamer import _dialect
 
         self.mav = _dialect().MAVLink(None, srcSystem=255, srcComponent=190)
         if signing_key is not None:
             self.mav.signing.secret_key = signing_key
             self.mav.signing.sign_outgoing = False
-            self.mav.signing.allow_unsigned_callback = (lambda *_: True) if allow_unsigned else None
+            self.mav.signing.timestamp = signing_timestamp()
+            self.mav.signing.allow_unsigned_callback = allow_unsigned if callable(allow_unsigned) else \
+                (lambda *_: True) if allow_unsigned else None
         self.stats = LinkStats()
         self._pending = b""
         self._last: dict[tuple[int, int], tuple[int, bytes]] = {}     # source -> (sequence, packet)

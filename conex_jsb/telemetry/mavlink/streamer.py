@@ -8,7 +8,9 @@ never floods the ground station. Without it every picked row is queued (``queue_
 is dropped and counted) and sent at once. Events, STATUSTEXT and PARAM_VALUE always go through that queue.
 The sender also sends HEARTBEAT and SYS_STATUS at 1 Hz of wall time and answers the parameter protocol for
 the controllers (``control_step``, ``_answer``), reading at most ``RECV_BUDGET`` datagrams per pass (garbage
-counted in SYS_STATUS).
+counted in SYS_STATUS). With a signing key, the link is closed to commands: a PARAM_SET, COMMAND_LONG or
+COMMAND_INT without a valid signature is refused, never applied, counted (SYS_STATUS ``errors_count1``)
+and reported (a ``link`` event: STATUSTEXT, the MCAP's events); without a key the link is open.
 """
 from __future__ import annotations
 
@@ -40,6 +42,8 @@ EARTH_RADIUS_FT = 6378137.0 * units.FT_PER_M
 MAV_SEVERITY_WARNING, MAV_PARAM_TYPE_REAL32 = 4, 9
 RECV_BUDGET = 64            # datagrams read per pass of the sender loop (a flood cannot starve the sending)
 POLL_S = 0.02               # the sender loop's longest wait: how soon a ground station's request is read
+#: What a ground station may change: with a signing key, only correctly signed
+COMMANDS = ("PARAM_SET", "COMMAND_LONG", "COMMAND_INT")
 
 
 class SigningKeyError(ValueError):
@@ -123,7 +127,14 @@ class MavlinkSink(ColumnsSink):
         self._thread: threading.Thread | None = None
         self._detector = EventDetector(s.slack_threshold_lb)
         # dropped: messages the full queue pushed out (SYS_STATUS drop_rate_comm)
-        self.stats = SimpleNamespace(sent=collections.Counter(), dropped=0, encode_errors=0, connect_error=None)
+        # refused: commands refused for their signature
+        self.stats = SimpleNamespace(sent=collections.Counter(), dropped=0, encode_errors=0, connect_error=None,
+                                     refused=0)
+        self._refusals: collections.deque = collections.deque(maxlen=64)    # texts to report
+        self._badsig = 0                        # the receiver's count of bad signatures, when last looked at
+        self._t_s = 0.0                         # the newest simulation time seen (a refusal's event time)
+        #: where the sink's own events go (a Feeder's ``event``: every sink logs them); None: this sink only
+        self.events_to = None
         self._param_sets: collections.deque = collections.deque(maxlen=64)   # (name, value): station -> simulation
         self._param_names: tuple[str, ...] | None = None                    # published by the simulation
         self._param_values: dict[str, float] = {}
@@ -134,9 +145,22 @@ class MavlinkSink(ColumnsSink):
         would hold up a paced run's first messages), start the sender."""
         from pymavlink import mavutil  # noqa: F401
         self._messages = {n: getattr(_dialect(), f"MAVLink_{n.lower()}_message") for n in CONEX_MESSAGES}
-        self._rx = LinkReceiver(self.signing_key, allow_unsigned=True)     # what the ground station sends
+        self._commands = {getattr(_dialect(), f"MAVLINK_MSG_ID_{n}"): n for n in COMMANDS}
+        self._rx = LinkReceiver(self.signing_key, allow_unsigned=self._allow_unsigned)   # the station's messages
         self._thread = threading.Thread(target=self._run, name="mavlink-sender", daemon=True)
         self._thread.start()
+
+    def _allow_unsigned(self, mav, msg_id: int) -> bool:
+        """pymavlink's verdict on a message without a valid signature (a key is set): a command is refused
+        (counted, its refusal queued for ``_receive`` to report); anything else (a station's HEARTBEAT, a
+        parameter read) is let through."""
+        bad, self._badsig = mav.signing.badsig_count > self._badsig, mav.signing.badsig_count
+        name = self._commands.get(msg_id)
+        if name is None:
+            return True
+        self.stats.refused += 1
+        self._refusals.append(f"{name} refused: {'wrong signature' if bad else 'unsigned'}")
+        return False
 
     def _enqueue(self, item: tuple) -> None:
         if len(self._queue) == self._queue.maxlen:
@@ -160,6 +184,7 @@ class MavlinkSink(ColumnsSink):
         due row is kept in ``_newest`` instead (replacing one not yet sent). Rows are due one period of
         simulation time apart; a row dict is built only for the rows sent."""
         tl = np.asarray(columns.get("t_s", ()), dtype=float).tolist()
+        self._t_s = tl[-1] if tl else self._t_s
         throttle, due = self.settings.throttle_wall_clock, []
         for k, r in enumerate(self._rates):
             mine = []
@@ -281,10 +306,12 @@ class MavlinkSink(ColumnsSink):
 
     def _sys_status(self, mav):
         """No sensors, no battery (UINT16_MAX / -1: unknown); drop_rate_comm: messages the sender's queue
-        dropped, in 0.01 % of those queued; errors_comm: undecodable datagrams received."""
+        dropped, in 0.01 % of those queued; errors_comm: undecodable datagrams received; errors_count1:
+        commands refused for their signature."""
         st = self.stats
         drop = int(10000 * st.dropped / max(1, sum(st.sent.values()) + st.dropped))
-        return mav.sys_status_encode(0, 0, 0, 0, 65535, -1, -1, drop, min(self._rx.stats.bad, 65535), 0, 0, 0, 0)
+        return mav.sys_status_encode(0, 0, 0, 0, 65535, -1, -1, drop, min(self._rx.stats.bad, 65535),
+                                     min(st.refused, 65535), 0, 0, 0)
 
     def _receive(self, mav) -> None:
         """Read what has arrived (non-blocking, at most RECV_BUDGET datagrams; the monitor's receive path counts
@@ -301,6 +328,8 @@ class MavlinkSink(ColumnsSink):
                     self._answer(mav, m)
                 except Exception:
                     self._rx.stats.bad += 1
+            while self._refusals:
+                (self.events_to or self.event)(self._t_s, "link", self._refusals.popleft())
 
     def _answer(self, mav, msg) -> None:
         """PARAM_REQUEST_LIST and _READ answered with PARAM_VALUE from the values the simulation last

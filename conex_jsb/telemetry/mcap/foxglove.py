@@ -137,7 +137,8 @@ def schema(name: str) -> dict:
         "conex.AircraftState": _flat("conex.AircraftState", None, open_ended=True),
         "conex.Event": {"title": "conex.Event", "type": "object", "required": ["t_s", "kind", "text"],
                         "description": "something happened: a controller switched, a cable went slack or taut, "
-                                       "divergence, a ground station set a controller parameter",
+                                       "divergence, a ground station set a controller parameter, a ground "
+                                       "station's command refused for its signature (link)",
                         "properties": {"t_s": {"type": "number", "description": "simulation time [s]"},
                                        "kind": {"type": "string", "enum": list(EVENT_KINDS)},
                                        "text": {"type": "string"}}},
