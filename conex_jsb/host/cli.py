@@ -48,18 +48,20 @@ class FlightDiverged(RuntimeError):
 
 
 def prepare_flight(airspeed_kt: float, cfg=None, controllers=None, n_sub: int = 1,
-                   perturb: dict[str, float] | None = None, aircraft=None, flightgear: str | None = None):
+                   perturb: dict[str, float] | None = None, aircraft=None, flightgear: str | None = None,
+                   origin: tuple[float, float] | None = None):
     """The CH-47 host trimmed at ``airspeed_kt`` with the load attached in its equilibrium plus ``perturb``
     (state name -> value, internal units), autopilot on, ``controllers`` (a ``ControllerSet`` or ``None``)
     in the loop: a ready ``FlightLoop``. ``aircraft``: an ``AircraftSpec`` (conex_jsb.host.flight) for another
-    aircraft; ``flightgear``: ``HOST:PORT`` to stream JSBSim's native FlightGear packets to. Raises TrimError if
-    the trim does not converge."""
+    aircraft; ``flightgear``: ``HOST:PORT`` to stream JSBSim's native FlightGear packets to; ``origin``: the
+    start's (latitude, longitude), deg. Raises TrimError if the trim does not converge."""
     from conex_jsb.config import load_config
     from conex_jsb.host.flight import FlightLoop, fly_with_load
 
     check("--airspeed", airspeed_kt, FLIGHT_AIRSPEED)
     cfg = cfg or load_config("conex-2k")
-    fdm, _, sl = fly_with_load(airspeed_kt, cfg=cfg, n_sub=n_sub, aircraft=aircraft, flightgear=flightgear)
+    fdm, _, sl = fly_with_load(airspeed_kt, cfg=cfg, n_sub=n_sub, aircraft=aircraft, flightgear=flightgear,
+                               origin=origin)
     sl.perturb(perturb or {})
     return FlightLoop(fdm, sl, cfg, controllers)
 
@@ -73,7 +75,7 @@ def fly(airspeed_kt: float, duration_s: float, out: Path, cfg=None, controllers=
     row to ``telemetry`` (a telemetry Feeder) when given. Returns ``out``. A flight that diverges still writes
     what it recorded (sidecar ``run.status = "diverged"``) and raises :class:`FlightDiverged`."""
     from conex_jsb import __version__
-    from conex_jsb.host.flight import telemetry_sample
+    from conex_jsb.host.flight import telemetry_row, telemetry_sample
     from conex_jsb.outfile import check_output
     from conex_jsb.runfile import aircraft_columns, write_run
 
@@ -93,7 +95,7 @@ def fly(airspeed_kt: float, duration_s: float, out: Path, cfg=None, controllers=
             o = sl.outputs()
             sample = telemetry_sample(fdm, o, loop, sl)
             if telemetry is not None:
-                telemetry.write({**sample, **loop.telemetry_signals()})      # paced with --realtime
+                telemetry.write(telemetry_row(fdm, o, loop, sl))       # paced with --realtime
             rows.append({**sample, **{n: o[n] for n in LOAD_CG_COLUMNS}, **aircraft_columns(sl.aircraft_state_e()),
                          **{f"L{i}_ft": float(v) for i, v in enumerate(sl.length_ft, start=1)}, **loop.signals()})
 
@@ -123,7 +125,7 @@ def _run_fly(args: argparse.Namespace) -> int:
     from ..analysis.summary import run_summary
     from ..cliutil import emit_json, perturbations, say
     from conex_jsb.outfile import check_output
-    from conex_jsb.telemetry.cli import telemetry_session
+    from conex_jsb.telemetry.cli import run_origin, telemetry_session
 
     cfg, controllers = _setup(args)
     perturb = perturbations(args.perturb)
@@ -132,7 +134,7 @@ def _run_fly(args: argparse.Namespace) -> int:
     if args.mcap:
         check_output(args.mcap, "--mcap")
     loop = prepare_flight(args.airspeed, cfg, controllers, args.n_sub, perturb, _aircraft_spec(args),
-                          args.flightgear)
+                          args.flightgear, run_origin(args, cfg)[:2])
     meta = {"config": cfg.to_dict(), "load_name": cfg.load_name, "mode": "flight"}
     status = "ok"
     try:
@@ -244,7 +246,7 @@ def _run_sweep(args: argparse.Namespace) -> int:
     from ..cliutil import emit_json, say
     from conex_jsb.host.sweep import RAMP_RATE, _failed, _mode, failures, fly_one, summary, write_report
     from conex_jsb.outfile import check_output
-    from conex_jsb.telemetry.cli import telemetry_session
+    from conex_jsb.telemetry.cli import run_origin, telemetry_session
 
     cfg, controllers = _setup(args)
     speeds = _speeds(args)
@@ -295,7 +297,8 @@ def _run_sweep(args: argparse.Namespace) -> int:
                 else:
                     r = fly_one(float(v), args.duration, cfg, ctl, args.window, args.perturb_psi, args.n_sub,
                                 lambda t, base=done: bar.update(task, completed=base + t),
-                                telemetry=lambda: telemetry_session(args, cfg, meta, suffix=suffix))
+                                telemetry=lambda: telemetry_session(args, cfg, meta, suffix=suffix),
+                                origin=run_origin(args, cfg)[:2])
                     if r.status == "no trim":
                         no_trim[v] = r.reason
                 results.append(r)

@@ -63,7 +63,8 @@ def _has_rotor_trim(fdm: Fdm) -> bool:
 
 def fly_with_load(airspeed_kt: float, cfg=None, altitude_ft: float = 1000.0, heading_deg: float = 0.0,
                   n_sub: int = 4, iterations: int = 3, dt_s: float = 1.0 / 120.0, autopilot: bool = True,
-                  lock_airframe: bool = False, aircraft: AircraftSpec | None = None, flightgear: str | None = None):
+                  lock_airframe: bool = False, aircraft: AircraftSpec | None = None, flightgear: str | None = None,
+                  origin: tuple[float, float] | None = None):
     """Trim the host with the load hanging in its steady equilibrium (fixed-point iteration between the
     aircraft trim and the load's equilibrium under the trimmed hooks), attach it, engage the autopilot.
     ``lock_airframe``: the airframe feels the constant trim hook forces (held to its trimmed flight).
@@ -72,13 +73,17 @@ def fly_with_load(airspeed_kt: float, cfg=None, altitude_ft: float = 1000.0, hea
     (conex_jsb.host.shipped.trim_with_load), flown by its own flight controls (``autopilot`` and
     ``lock_airframe`` apply to the CH-47 kind only); its TrimResult is then ``None``. ``flightgear``:
     ``HOST:PORT`` to stream JSBSim's native FlightGear packets to (conex_jsb.host.flightgear; set before the
-    trim, whose ``run_ic`` opens JSBSim's outputs).
+    trim, whose ``run_ic`` opens JSBSim's outputs). ``origin``: (latitude, longitude) in deg where the flight
+    starts (None: JSBSim's default, 0, 0).
 
     Returns (fdm, trim result, SlungLoad)."""
     from conex_jsb.host.coupling import SlungLoad
 
     spec = aircraft or AircraftSpec()
     fdm = spec.load(dt_s)
+    if origin is not None:
+        fdm.set("ic_lat_geod_deg", float(origin[0]))
+        fdm.set("ic_lon_deg", float(origin[1]))
     if flightgear:
         from conex_jsb.host.flightgear import add_flightgear_output
         add_flightgear_output(fdm, flightgear)
@@ -131,10 +136,6 @@ class FlightLoop:
                 out.update(block.signals())
         return out
 
-    def telemetry_signals(self) -> dict[str, float]:
-        """The controllers' signals and on flags (control/signals.py) for the telemetry."""
-        return {**self.signals(), **{k: v for b in (self.ach, self.clc) if b is not None
-                                     for k, v in b.switch_signal().items()}}
 
     def step(self) -> None:
         dt = self.fdm.dt_s
@@ -208,3 +209,23 @@ def telemetry_sample(fdm, o, loop, sl) -> dict[str, float]:
     for i, t in enumerate(o.tension_lb, start=1):
         sample[f"T{i}_lb"] = float(t)
     return sample
+
+
+def telemetry_row(fdm, o, loop, sl) -> dict[str, float]:
+    """A flight row for the telemetry: :func:`telemetry_sample` plus what the sinks carry beyond the CSV's
+    sample: the load's c.g. (E, ft) and velocity (L, ft/s), the aircraft's c.g. (E, ft), both hooks where
+    they are (E, ft; the forward one with its ACH offset along the lateral axis), so that the scene moves with
+    the flight, and the controllers' signals and on flags (control/signals.py)."""
+    hs = sl.hook_state()
+    fwd = hs.r_e_ft[0] + hs.lat_axis_e * o["y_hook_fwd_ft"]
+    ac = sl.aircraft_state_e()
+    row = telemetry_sample(fdm, o, loop, sl)
+    row.update({k: o[k] for k in ("x_ft", "y_ft", "z_ft", "u_fps", "v_fps", "w_fps")})
+    row.update({f"ac_{a}_ft": ac[f"ac_{a}"] for a in "xyz"})
+    row.update({f"hook_{h}_{a}_ft": float(p[i]) for h, p in (("fwd", fwd), ("rear", hs.r_e_ft[1]))
+                for i, a in enumerate("xyz")})
+    row.update(loop.signals())
+    for block in (loop.ach, loop.clc):
+        if block is not None:
+            row.update(block.switch_signal())
+    return row

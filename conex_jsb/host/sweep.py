@@ -183,19 +183,21 @@ def _check(airspeed_kt: float, duration_s: float) -> None:
 
 def fly_one(airspeed_kt: float, duration_s: float, cfg: Config, controllers=None, window_s: float | None = None,
             perturb_psi_deg: float = 2.0, n_sub: int = 1,
-            progress: Callable[[float], None] | None = None, telemetry=None) -> SpeedResult:
+            progress: Callable[[float], None] | None = None, telemetry=None,
+            origin: tuple[float, float] | None = None) -> SpeedResult:
     """One trimmed coupled flight at ``airspeed_kt``; ``progress(simulated_s)`` about once a simulated second.
     Rows at 20 Hz go to ``telemetry``'s ``write`` if given (paced when the Feeder is, as with ``--realtime``): a
     Feeder, or a function returning the context manager of one (opened only once the trim succeeded, so a speed
     that cannot trim leaves no log). A trim that does not converge or a flight that diverges gives a failed row
-    (``status`` "no trim" / "diverged" with the ``reason``), not numbers."""
-    from conex_jsb.host.flight import FlightLoop, fly_with_load, telemetry_sample
+    (``status`` "no trim" / "diverged" with the ``reason``), not numbers. ``origin``: the start's (latitude,
+    longitude), deg (fly_with_load)."""
+    from conex_jsb.host.flight import FlightLoop, fly_with_load, telemetry_row
 
     _check(airspeed_kt, duration_s)
     window_s = measuring_window_s(duration_s, window_s)
     mode = _mode(controllers)
     try:
-        fdm, res, sl = fly_with_load(airspeed_kt, cfg=cfg, n_sub=n_sub)
+        fdm, res, sl = fly_with_load(airspeed_kt, cfg=cfg, n_sub=n_sub, origin=origin)
     except TrimError as err:      # e.g. the collective on its limit: the load is too heavy or its drag too large
         return _failed(airspeed_kt, mode, "no trim", err)
     sl.perturb({"psi_rad": deg_to_rad(perturb_psi_deg)})
@@ -210,7 +212,7 @@ def fly_one(airspeed_kt: float, duration_s: float, cfg: Config, controllers=None
 
         def sample(k: int) -> None:          # after step k - 1
             if k > 0 and tel is not None and (k - 1) % tel_every == 0:
-                tel.write(telemetry_sample(fdm, sl.outputs(), loop, sl))      # paced with --realtime
+                tel.write(telemetry_row(fdm, sl.outputs(), loop, sl))      # paced with --realtime
             if k > 0 and k - 1 >= n - n_win:
                 rec.add(fdm, sl)
 

@@ -29,9 +29,44 @@ def add_telemetry_args(parser: argparse.ArgumentParser) -> None:
     g.add_argument("--mcap", metavar="FILE", default=None, help="log the run to FILE (MCAP, for Foxglove)")
     g.add_argument("--realtime", metavar="FACTOR", type=float, default=None,
                    help="pace the telemetry at FACTOR x real time (1 = real time), to watch a run live")
+    g.add_argument("--origin", metavar="LAT,LON,ALT_FT", type=parse_origin, default=None,
+                   help="where the run takes place: latitude and longitude (deg) and altitude above mean sea "
+                        "level (ft). A flight starts there (JSBSim, FlightGear, GLOBAL_POSITION_INT, the Map "
+                        "panel; ALT_FT is home, for relative altitudes); a tunnel run's load hangs there. "
+                        "Default: [telemetry.mavlink] origin_* (Moffett Federal Airfield)")
     g.add_argument("--foxglove", metavar="HOST:PORT", nargs="?", const=DEFAULT_LIVE, default=None,
                    help=f"with --realtime: serve the log's channels live to the Foxglove app (WebSocket, "
                         f"default {DEFAULT_LIVE})")
+
+
+def parse_origin(text: str) -> tuple[float, float, float]:
+    """``LAT,LON,ALT_FT`` for ``--origin``, checked by the settings' schema (one line naming what is allowed)."""
+    import math
+
+    parts = text.split(",")
+    try:
+        lat, lon, alt = (float(p) for p in parts)
+        if not math.isfinite(alt):
+            raise ValueError
+        load_settings(overrides=_origin_tree((lat, lon, alt)))
+    except (ValueError, TelemetryConfigError) as exc:
+        raise argparse.ArgumentTypeError(f"{text!r}: expected LAT,LON,ALT_FT: latitude -90..90 deg, longitude "
+                                         f"-180..180 deg, a finite altitude in ft (e.g. 37.4161,-122.0492,32)"
+                                         + (f" ({exc})" if isinstance(exc, TelemetryConfigError) else "")) from None
+    return lat, lon, alt
+
+
+def _origin_tree(origin: tuple[float, float, float] | None) -> dict:
+    if origin is None:
+        return {}
+    return {"mavlink": dict(zip(("origin_lat_deg", "origin_lon_deg", "origin_alt_ft"), origin))}
+
+
+def run_origin(args: argparse.Namespace, cfg: Any = None) -> tuple[float, float, float]:
+    """(latitude deg, longitude deg, altitude ft) of the run: ``--origin``, else the configuration's
+    ``[telemetry.mavlink]`` origin."""
+    s = load_settings(cfg, _origin_tree(getattr(args, "origin", None))).mavlink
+    return s.origin_lat_deg, s.origin_lon_deg, s.origin_alt_ft
 
 
 def sinks_from_args(args: argparse.Namespace, cfg: Any = None, suffix: str | None = None,
@@ -81,7 +116,7 @@ def telemetry_session(args: argparse.Namespace, cfg: Any, meta: Mapping[str, Any
     from .feed import Feeder
 
     try:
-        settings = load_settings(cfg)
+        settings = load_settings(cfg, _origin_tree(getattr(args, "origin", None)))
         sinks = sinks_from_args(args, cfg, suffix, settings)
         feeder = Feeder(sinks, realtime_factor=getattr(args, "realtime", None), writer=settings.writer)
         feeder.open(dict(meta or {}))

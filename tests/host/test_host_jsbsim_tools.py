@@ -83,7 +83,9 @@ FGNETFDM_VERSION = 24   # JSBSim's net_fdm.hxx (FG_NET_FDM_VERSION); network byt
 
 def test_fly_flightgear_sends_fgnetfdm_packets(tmp_path):
     """A real UDP socket on 127.0.0.1 receives JSBSim's native FlightGear packets from `conex-jsb fly
-    --flightgear`: version, position near the trimmed start (lat/lon 0, 1000 ft), moving north at 60 kt."""
+    --flightgear`: version, position near the trimmed start (the run's origin, 1000 ft), moving north at 60 kt."""
+    from conex_jsb.telemetry.settings import load_settings
+    origin = load_settings().mavlink
     sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
     sock.bind(("127.0.0.1", 0))
     sock.settimeout(1.0)
@@ -113,7 +115,9 @@ def test_fly_flightgear_sends_fgnetfdm_packets(tmp_path):
     decoded = [struct.unpack(">IIddd", p[:32]) + struct.unpack(">ffff", p[32:48]) for p in packets]
     for version, _pad, lon, lat, alt_m, agl_m, phi, theta, psi in decoded:
         assert version == FGNETFDM_VERSION
-        assert abs(lon) < 1e-4 and 0.0 <= lat < 1e-4 and abs(alt_m - 304.8) < 3.0 and abs(agl_m - alt_m) < 1e-3
+        lat0, lon0 = math.radians(origin.origin_lat_deg), math.radians(origin.origin_lon_deg)
+        assert abs(lon - lon0) < 1e-4 and 0.0 <= lat - lat0 < 1e-4 and abs(alt_m - 304.8) < 3.0
+        assert abs(agl_m - alt_m) < 0.01          # terrain at sea level (JSBSim: 2 mm apart off the equator)
         assert abs(math.degrees(phi)) < 5.0 and abs(math.degrees(theta)) < 15.0
     # heading north at ~60 kt: latitude grows by about 2 s * 101 ft/s over the Earth's radius
     dlat_ft = (decoded[-1][3] - decoded[0][3]) * 20.9e6
