@@ -91,6 +91,8 @@ def fly(airspeed_kt: float, duration_s: float, out: Path, cfg=None, controllers=
         loop.on_control_step = telemetry.control_step      # a paced flight answers a ground station's sets
 
     def record(k: int) -> None:
+        if telemetry is not None:
+            telemetry.pace(k * fdm.dt_s)                     # every step: FlightGear's packets too
         if k % every == 0:
             o = sl.outputs()
             sample = telemetry_sample(fdm, o, loop, sl)

@@ -28,7 +28,8 @@ def add_telemetry_args(parser: argparse.ArgumentParser) -> None:
                    help="sign MAVLink with the 32-byte key in FILE (raw or 64 hex digits)")
     g.add_argument("--mcap", metavar="FILE", default=None, help="log the run to FILE (MCAP, for Foxglove)")
     g.add_argument("--realtime", metavar="FACTOR", type=float, default=None,
-                   help="pace the telemetry at FACTOR x real time (1 = real time), to watch a run live")
+                   help="pace every live output (MAVLink, Foxglove, a flight's FlightGear stream) at FACTOR x real "
+                        "time (1 = real time), to watch a run live")
     g.add_argument("--origin", metavar="LAT,LON,ALT_FT", type=parse_origin, default=None,
                    help="where the run takes place: latitude and longitude (deg) and altitude above mean sea "
                         "level (ft). A flight starts there (JSBSim, FlightGear, GLOBAL_POSITION_INT, the Map "
@@ -110,7 +111,11 @@ def telemetry_session(args: argparse.Namespace, cfg: Any, meta: Mapping[str, Any
     """The telemetry of one run (a feed.Feeder: ``tel.chunk(t_s, outputs)`` after each simulated chunk,
     ``tel.event(t_s, kind, text)``), or None when no telemetry option was given. The outputs are closed
     however the block ends, so a diverged run keeps what was recorded. Bad options raise TelemetryError."""
-    if not (getattr(args, "mcap", None) or getattr(args, "mavlink", None) or getattr(args, "foxglove", None)):
+    if getattr(args, "flightgear", None) and not getattr(args, "realtime", None):
+        print(f"warning: --flightgear without --realtime: FlightGear receives the flight as fast as it is computed "
+              f"(many times real time); add --realtime 1 to watch it", file=sys.stderr)
+    if not (getattr(args, "mcap", None) or getattr(args, "mavlink", None) or getattr(args, "foxglove", None)
+            or getattr(args, "realtime", None)):
         yield None              # no telemetry asked for: its writers are neither imported nor set up
         return
     from .feed import Feeder

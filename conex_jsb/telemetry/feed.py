@@ -26,6 +26,8 @@ _STOP = object()
 #: Paced, the rows due within this much wall time go to the sinks together (half the period of the fastest
 #: MAVLink message, ATTITUDE at 50 Hz, so its wall-clock throttle never skips a due message).
 FRAME_S = 0.01
+#: Paced, a simulation this far behind the wall clock restarts the clock rather than catch up in a burst.
+LATE_S = 0.1
 
 
 def columns_of(t_s: np.ndarray, outputs: np.ndarray, extra: Mapping[str, np.ndarray] | None = None
@@ -165,14 +167,26 @@ class Feeder:
         t = cols["t_s"]
         i = 0
         while i < n:
-            if self._t0_paced is None:      # the clock starts at the first row, not at open (a first
-                self._t0_paced = time.monotonic() - t[i] / f   # chunk's set-up must not become a burst)
-            ahead = t[i] / f - (time.monotonic() - self._t0_paced)
-            if ahead > 0:
-                time.sleep(ahead)
+            self.pace(float(t[i]))
             j = max(i + 1, int(np.searchsorted(t, t[i] + FRAME_S * f, "left")))    # one frame, late or not
             self.sink.write_columns({k: v[i:j] for k, v in cols.items()})
             i = j
+
+    def pace(self, t_s: float) -> None:
+        """Paced, wait until the wall clock reaches simulation time ``t_s`` / factor. The clock starts at the
+        first time paced, not at open, and starts again when the simulation falls more than ``LATE_S``
+        behind it (a slow first step, a busy machine): what was late is never caught up in a burst. A flight
+        paces each step with it, so the outputs that leave the simulation itself (JSBSim's FlightGear
+        packets) keep the same pace as the sinks."""
+        f = self.realtime_factor
+        if not f:
+            return
+        now = time.monotonic()
+        if self._t0_paced is None or now - self._t0_paced - t_s / f > LATE_S:
+            self._t0_paced = now - t_s / f
+        ahead = t_s / f - (now - self._t0_paced)
+        if ahead > 0:
+            time.sleep(ahead)
 
     def write(self, sample: Mapping[str, float]) -> None:
         """One recorded row (a host flight's), paced like a chunk's."""
