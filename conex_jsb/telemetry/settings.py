@@ -24,6 +24,7 @@ FIELDS = {
                 "signing_key_file": Field("str"), "signing_link_id": Field("int", range=Range(0, 255)),
                 "queue_depth": COUNT, "throttle_wall_clock": Field("bool"),
                 "slack_threshold_lb": Field("number", range=NONNEGATIVE),
+                "slack_statustext_interval_s": Field("number", range=NONNEGATIVE),
                 "origin_lat_deg": Field("number", range=Range(-90.0, 90.0)),
                 "origin_lon_deg": Field("number", range=Range(-180.0, 180.0)),
                 "origin_alt_ft": Field("number"), "rates_hz": Field("table")},

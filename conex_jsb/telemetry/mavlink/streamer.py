@@ -6,8 +6,11 @@ encoder: it picks the rows each message needs, one every period of simulation ti
 of a wall-clock grid of its period, so a busy moment never bunches messages and a run faster than real time
 never floods the ground station. Without it every picked row is queued (``queue_depth`` messages; the oldest
 is dropped and counted) and sent at once. Events, STATUSTEXT and PARAM_VALUE always go through that queue.
-The sender also sends HEARTBEAT and SYS_STATUS at 1 Hz of wall time and answers the parameter protocol for
-the controllers (``control_step``, ``_answer``), reading at most ``RECV_BUDGET`` datagrams per pass (garbage
+The sender also sends HEARTBEAT and SYS_STATUS at 1 Hz of wall time, from the run's first sample or its
+controllers' parameters on (so the parameter list is there from the first HEARTBEAT), answers the parameter
+protocol for the controllers (``control_step``, ``_answer``) and every COMMAND_LONG / COMMAND_INT with a
+COMMAND_ACK (AUTOPILOT_VERSION on request: what the vehicle does, so a ground station stops asking for
+missions and FTP), and says at most one slack/taut STATUSTEXT per ``slack_statustext_interval_s``, reading at most ``RECV_BUDGET`` datagrams per pass (garbage
 counted in SYS_STATUS). With a signing key, the link is closed to commands: a PARAM_SET, COMMAND_LONG or
 COMMAND_INT without a valid signature is refused, never applied, counted (SYS_STATUS ``errors_count1``)
 and reported (a ``link`` event: STATUSTEXT, the MCAP's events); without a key the link is open.
@@ -16,6 +19,7 @@ from __future__ import annotations
 
 import collections
 import math
+import struct
 import threading
 import time
 from dataclasses import dataclass
@@ -44,6 +48,9 @@ RECV_BUDGET = 64            # datagrams read per pass of the sender loop (a floo
 POLL_S = 0.02               # the sender loop's longest wait: how soon a ground station's request is read
 #: What a ground station may change: with a signing key, only correctly signed
 COMMANDS = ("PARAM_SET", "COMMAND_LONG", "COMMAND_INT")
+MAV_RESULT_ACCEPTED, MAV_RESULT_UNSUPPORTED = 0, 3
+#: MAVLink FTP (FILE_TRANSFER_PROTOCOL's payload): its header, the NAK opcode and the "unknown command" error
+FTP_HEADER, FTP_NAK, FTP_ERR_UNKNOWN_COMMAND, FTP_PAYLOAD_BYTES = struct.Struct("<HBBBBBBI"), 129, 7, 251
 
 
 class SigningKeyError(ValueError):
@@ -135,6 +142,8 @@ class MavlinkSink(ColumnsSink):
         self._t_s = 0.0                         # the newest simulation time seen (a refusal's event time)
         #: where the sink's own events go (a Feeder's ``event``: every sink logs them); None: this sink only
         self.events_to = None
+        self._live = threading.Event()          # a sample or the parameters arrived: the vehicle is there
+        self._slack_said_s, self._slack_held = -math.inf, 0    # the last slack STATUSTEXT, those held since
         self._param_sets: collections.deque = collections.deque(maxlen=64)   # (name, value): station -> simulation
         self._param_names: tuple[str, ...] | None = None                    # published by the simulation
         self._param_values: dict[str, float] = {}
@@ -177,6 +186,7 @@ class MavlinkSink(ColumnsSink):
             self.stats.dropped += sum(len(r.names) * min(len(t), int((t[-1] - t[0]) / r.period_s) + 1)
                                       for r in self._rates) if len(t) else 0
         self._chunks.append(columns)
+        self._live.set()
         self._wake.set()
 
     def _pick(self, columns: Mapping[str, Any]) -> None:
@@ -219,6 +229,7 @@ class MavlinkSink(ColumnsSink):
         if self._param_names is None or t_s >= self._next_publish_s:
             self._param_values, self._param_names = parameters.values(), tuple(parameters.names())
             self._next_publish_s = t_s + 0.1
+            self._live.set()
         from ...control.params import ParameterError
 
         while self._param_sets:
@@ -254,7 +265,7 @@ class MavlinkSink(ColumnsSink):
         try:
             while True:
                 now = time.monotonic()
-                if now >= next_hb:
+                if now >= next_hb and self._live.is_set():
                     self._send(mav, "HEARTBEAT", mav.heartbeat_encode(4, 0, 0, 0, 4))   # helicopter, generic, active
                     self._send(mav, "SYS_STATUS", self._sys_status(mav))
                     next_hb = now + self.heartbeat_period_s
@@ -296,7 +307,13 @@ class MavlinkSink(ColumnsSink):
                     item[1].encode(), self._param_values[item[1]], MAV_PARAM_TYPE_REAL32, len(names),
                     names.index(item[1])))
             else:       # a parameter event's text starts with the parameter's name: no kind prefix
-                _, _, kind, text = item
+                _, t_s, kind, text = item
+                if kind == "slack":
+                    if self._slack_said_s <= t_s < self._slack_said_s + self.settings.slack_statustext_interval_s:
+                        self._slack_held += 1      # the MCAP keeps every one; the message pane one per interval
+                        return
+                    text += f" (+{self._slack_held} more)" if self._slack_held else ""
+                    self._slack_said_s, self._slack_held = t_s, 0
                 self._say(mav, event_levels(kind, text)[0], text if kind == "param" else f"{kind}: {text}")
         except Exception:
             self.stats.encode_errors += 1
@@ -305,13 +322,45 @@ class MavlinkSink(ColumnsSink):
         self._send(mav, "STATUSTEXT", mav.statustext_encode(severity, text.encode()[:50]))
 
     def _sys_status(self, mav):
-        """No sensors, no battery (UINT16_MAX / -1: unknown); drop_rate_comm: messages the sender's queue
-        dropped, in 0.01 % of those queued; errors_comm: undecodable datagrams received; errors_count1:
-        commands refused for their signature."""
+        """No sensor present or enabled, none failed (health: a set bit is no error, so every bit of
+        MAV_SYS_STATUS_SENSOR is set: a ground station sees no fence breach and no sensor failure); no battery
+        (UINT16_MAX / -1: unknown); drop_rate_comm: messages the sender's queue dropped, in 0.01 % of those
+        queued; errors_comm: undecodable datagrams received; errors_count1: commands refused for their
+        signature."""
         st = self.stats
         drop = int(10000 * st.dropped / max(1, sum(st.sent.values()) + st.dropped))
-        return mav.sys_status_encode(0, 0, 0, 0, 65535, -1, -1, drop, min(self._rx.stats.bad, 65535),
+        healthy = sum(b for b, e in _dialect().enums["MAV_SYS_STATUS_SENSOR"].items()
+                      if not e.name.endswith(("ENUM_END", "EXTENSION_USED")))
+        return mav.sys_status_encode(0, 0, healthy, 0, 65535, -1, -1, drop, min(self._rx.stats.bad, 65535),
                                      min(st.refused, 65535), 0, 0, 0)
+
+    def _command(self, mav, msg) -> None:
+        """A COMMAND_LONG or COMMAND_INT answered with COMMAND_ACK: MAV_CMD_REQUEST_MESSAGE of
+        AUTOPILOT_VERSION and MAV_CMD_REQUEST_AUTOPILOT_CAPABILITIES accepted and answered with
+        AUTOPILOT_VERSION; anything else MAV_RESULT_UNSUPPORTED (the vehicle flies no missions, takes no
+        commands: its controllers are set through parameters)."""
+        d, cmd = _dialect(), int(msg.command)
+        wanted = cmd == d.MAV_CMD_REQUEST_AUTOPILOT_CAPABILITIES or (
+            cmd == d.MAV_CMD_REQUEST_MESSAGE and int(msg.param1) == d.MAVLINK_MSG_ID_AUTOPILOT_VERSION)
+        self._send(mav, "COMMAND_ACK", mav.command_ack_encode(
+            cmd, MAV_RESULT_ACCEPTED if wanted else MAV_RESULT_UNSUPPORTED, 0, 0, msg.get_srcSystem(),
+            msg.get_srcComponent()))
+        if wanted:
+            self._send(mav, "AUTOPILOT_VERSION", self._autopilot_version(mav))
+
+    def _autopilot_version(self, mav):
+        """What the vehicle does: MAVLink 2, COMMAND_INT, the parameter protocol (values as C casts to float:
+        every parameter is a REAL32); no missions, fence, rally points, FTP or offboard control. The
+        software version is conex-jsb's (major, minor, patch; an official release type)."""
+        from ... import __version__
+
+        d = _dialect()
+        caps = d.MAV_PROTOCOL_CAPABILITY_MAVLINK2 | d.MAV_PROTOCOL_CAPABILITY_COMMAND_INT | \
+            d.MAV_PROTOCOL_CAPABILITY_PARAM_ENCODE_C_CAST
+        parts = [int(p) if p.isdigit() else 0 for p in (__version__.split("+")[0].split(".") + ["0"] * 3)[:3]]
+        sw = (min(parts[0], 255) << 24) | (min(parts[1], 255) << 16) | (min(parts[2], 255) << 8) | \
+            d.FIRMWARE_VERSION_TYPE_OFFICIAL
+        return mav.autopilot_version_encode(caps, sw, 0, 0, 0, [0] * 8, [0] * 8, [0] * 8, 0, 0, 0)
 
     def _receive(self, mav) -> None:
         """Read what has arrived (non-blocking, at most RECV_BUDGET datagrams; the monitor's receive path counts
@@ -333,14 +382,25 @@ class MavlinkSink(ColumnsSink):
 
     def _answer(self, mav, msg) -> None:
         """PARAM_REQUEST_LIST and _READ answered with PARAM_VALUE from the values the simulation last
-        published; a PARAM_SET queued for the next control step. For another system or component: ignored."""
+        published; a PARAM_SET queued for the next control step; a command acknowledged (``_command``).
+        For another system or component: ignored."""
         kind, names, s = msg.get_type(), self._param_names, self.settings
-        if kind not in ("PARAM_REQUEST_LIST", "PARAM_REQUEST_READ", "PARAM_SET") \
+        if kind not in ("PARAM_REQUEST_LIST", "PARAM_REQUEST_READ", "PARAM_SET", "COMMAND_LONG", "COMMAND_INT",
+                        "FILE_TRANSFER_PROTOCOL") \
                 or (getattr(msg, "target_system", 0), getattr(msg, "target_component", 0)) not in \
                 ((0, 0), (s.system_id, 0), (0, s.component_id), (s.system_id, s.component_id)):
             return
-        if names is None:
-            self._say(mav, MAV_SEVERITY_WARNING, "no controller parameters: none flies yet")
+        if kind.startswith("COMMAND"):
+            self._command(mav, msg)
+        elif kind == "FILE_TRANSFER_PROTOCOL":      # no files here: every request refused at once (a ground
+            seq, session, opcode = FTP_HEADER.unpack_from(bytes(msg.payload))[:3]   # station then asks for
+            nak = FTP_HEADER.pack((seq + 1) % 65536, session, FTP_NAK, 1, opcode, 0, 0, 0)   # parameters the
+            payload = list(nak) + [FTP_ERR_UNKNOWN_COMMAND] + [0] * (FTP_PAYLOAD_BYTES - len(nak) - 1)  # plain way)
+            self._send(mav, "FILE_TRANSFER_PROTOCOL", mav.file_transfer_protocol_encode(
+                0, msg.get_srcSystem(), msg.get_srcComponent(), payload))
+        elif names is None:
+            self._say(mav, MAV_SEVERITY_WARNING, "no controller parameters in this run" if self._live.is_set()
+                      else "no controller parameters: none flies yet")
         elif kind == "PARAM_SET":
             self._param_sets.append((str(msg.param_id), float(msg.param_value)))
         else:

@@ -179,20 +179,37 @@ def parse_address(text: str) -> tuple[str, int]:
     return host, int(port)
 
 
+#: Topics whose last message a viewer gets when it subscribes, however late it connects (latched).
+LATCHED = ("/conex/run_config",)
+
+
 class LiveServer:
-    """A foxglove-sdk WebSocket server in its own context (so nothing else logged in the process shows)."""
+    """A foxglove-sdk WebSocket server in its own context (so nothing else logged in the process shows).
+    The server speaks the subprotocol ``foxglove.sdk.v1`` (foxglove-sdk 0.30 refuses the older
+    ``foxglove.websocket.v1`` and has no option to accept it). The run configuration is latched: a viewer
+    that subscribes to ``/conex/run_config`` at any time gets it (logged again on that channel)."""
 
     def __init__(self, address: str):
         import foxglove
+        from foxglove.websocket import ServerListener
 
         host, port = parse_address(address)
         self._fg = foxglove
         self.context = foxglove.Context()
+        self._channels: dict = {}
+        self._latched: dict[str, tuple[int, bytes]] = {}
+        live = self
+
+        class Latch(ServerListener):
+            def on_subscribe(self, client, channel) -> None:      # foxglove-sdk's thread
+                held, ch = live._latched.get(channel.topic), live._channels.get(channel.topic)
+                if held is not None and ch is not None:
+                    ch.log(held[1], log_time=held[0])
+
         # a viewer that falls behind keeps up to 10 s of a 100 Hz run's messages queued before it is dropped
         self.server = foxglove.start_server(name="conex-jsb", host=host, port=port, context=self.context,
-                                            message_backlog_size=10_000)
+                                            message_backlog_size=10_000, server_listener=Latch())
         self.address = f"{host}:{self.server.port}"
-        self._channels: dict = {}
 
     def log(self, topic: str, log_ns: int, data: bytes) -> None:
         ch = self._channels.get(topic)
@@ -201,6 +218,8 @@ class LiveServer:
             schema = self._fg.Schema(name=name, encoding="jsonschema", data=schema_bytes(name))
             ch = self._channels[topic] = self._fg.Channel(topic, message_encoding="json", schema=schema,
                                                           context=self.context)
+        if topic in LATCHED:
+            self._latched[topic] = (int(log_ns), bytes(data))
         ch.log(data, log_time=int(log_ns))
 
     def close(self) -> None:
