@@ -283,7 +283,7 @@ def _run_sweep(args: argparse.Namespace) -> int:
                 from conex_jsb.host.sweep import fly_ramp
                 bar.update(task, description=f"{mode}: ramp {speeds[0]:g} -> {speeds[-1]:g} kt at {args.ramp:g} kt/s")
                 rs = fly_ramp(speeds[0], speeds[-1], args.ramp, cfg, ctl, args.range[2], args.perturb_psi, args.n_sub,
-                              lambda t, base=done: bar.update(task, completed=base + t))
+                              lambda t, base=done: bar.update(task, completed=base + t), run_origin(args, cfg)[:2])
                 done += ramp_s
                 results += rs
                 if not tty:

@@ -224,14 +224,15 @@ def fly_one(airspeed_kt: float, duration_s: float, cfg: Config, controllers=None
 
 def fly_ramp(start_kt: float, end_kt: float, rate_kt_per_s: float, cfg: Config, controllers=None,
              bin_kt: float = 10.0, perturb_psi_deg: float = 2.0, n_sub: int = 1,
-             progress: Callable[[float], None] | None = None) -> list[SpeedResult]:
+             progress: Callable[[float], None] | None = None,
+             origin: tuple[float, float] | None = None) -> list[SpeedResult]:
     """One continuous flight with the airspeed ramped slowly from ``start_kt`` to ``end_kt``.
 
     The aircraft is trimmed with the load at the bin centres (every ``bin_kt``); in flight the autopilot's
     speed setpoint moves at ``rate_kt_per_s`` and the trim controls, trim attitude and body-u setpoint are
     fed forward, interpolated in the trim table at the commanded speed. One row per bin: the statistics of
     the load and the airframe while the airspeed flown is within half a bin of its centre (the autopilot lags
-    the setpoint by about 1 kt per 0.1 kt/s of ramp rate)."""
+    the setpoint by about 1 kt per 0.1 kt/s of ramp rate). ``origin``: the start's (latitude, longitude), deg."""
     from conex_jsb.host.flight import FlightLoop, fly_with_load
     from conex_jsb.host.properties import TRIM_CONTROLS
 
@@ -247,7 +248,7 @@ def fly_ramp(start_kt: float, end_kt: float, rate_kt_per_s: float, cfg: Config, 
     rows: dict[float, SpeedResult] = {}
     for v in centres:
         try:
-            f, res, _ = fly_with_load(float(v), cfg=cfg, n_sub=n_sub, autopilot=False)
+            f, res, _ = fly_with_load(float(v), cfg=cfg, n_sub=n_sub, autopilot=False, origin=origin)
             table.append((float(v), res, fps_to_kt(f.get("u_b_fps"))))
         except TrimError as err:
             rows[float(v)] = _failed(v, mode, "no trim", err)
@@ -260,7 +261,7 @@ def fly_ramp(start_kt: float, end_kt: float, rate_kt_per_s: float, cfg: Config, 
     feed["ap_phi_trim_rad"] = deg_to_rad([t[1].phi_deg for t in table])
     feed["ap_airspeed_kt"] = np.array([t[2] for t in table])
     v_last = table[-1][0]
-    fdm, res0, sl = fly_with_load(table[0][0], cfg=cfg, n_sub=n_sub)
+    fdm, res0, sl = fly_with_load(table[0][0], cfg=cfg, n_sub=n_sub, origin=origin)
     sl.perturb({"psi_rad": deg_to_rad(perturb_psi_deg)})
     loop = FlightLoop(fdm, sl, cfg, controllers)
     settle_s = 10.0                                 # choice: hold the end speed so the last bin is flown

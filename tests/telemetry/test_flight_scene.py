@@ -66,3 +66,11 @@ def test_load_state_is_filled_and_the_map_starts_at_the_origin(flight):
     assert first["x_ft"] == pytest.approx(run["x_ft"][0], rel=1e-9)
     fix = next(m for _, _, m in log.iter_json("/location"))
     assert (fix["latitude"], fix["longitude"]) == pytest.approx(ORIGIN[:2], abs=1e-7)
+
+
+def test_a_bad_origin_is_refused_naming_the_option(tmp_path):
+    res = subprocess.run([CLI, "tunnel", "--duration", "1", "--out", str(tmp_path / "r.csv"), "--origin", "95,0,0"],
+                         capture_output=True, text=True, timeout=120)
+    assert res.returncode == 2
+    last = res.stderr.strip().splitlines()[-1]
+    assert "--origin" in last and "'95,0,0'" in last and "-90..90" in last, res.stderr
