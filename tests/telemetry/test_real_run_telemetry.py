@@ -16,6 +16,7 @@ from test_mavlink_stream import Collector, conex_receiver
 from telemetry_synth import free_udp_port
 
 ACH_ON_S, CLC_ON_S = 5.0, 6.0
+ORIGIN = (47.4647, 8.5492, 1416.0)          # --origin: where the tunnel's E sits
 
 
 def read_csv(path):
@@ -33,7 +34,8 @@ def tunnel_run(tmp_path_factory):
     res = subprocess.run([CLI, "tunnel", "--duration", "8", "--perturb", "phi_deg=3", "--ach", "lagged-roll",
                           "--ach-on", str(ACH_ON_S), "--cable-length-control", "--clc-on", str(CLC_ON_S),
                           "--out", str(tmp / "run.csv"), "--mavlink", f"udpout:127.0.0.1:{port}",
-                          "--mcap", str(tmp / "run.mcap"), "--realtime", "4"],
+                          "--mcap", str(tmp / "run.mcap"), "--realtime", "4",
+                          "--origin", ",".join(map(str, ORIGIN))],
                          capture_output=True, text=True, timeout=300)
     msgs = rx.finish()
     assert res.returncode == 0, res.stderr
@@ -83,3 +85,12 @@ def test_log_export_returns_the_controller_columns_of_the_csv(tunnel_run):
         assert exported[col] == pytest.approx(run[col], rel=1e-9, abs=1e-12), col
     assert "ach_on" not in exported           # a flag has no unit: not a column of a measured run
     assert all(math.isfinite(v) for v in exported["t_s"])
+
+
+def test_ground_stations_draw_the_tunnel_at_the_origin_given(tunnel_run):
+    _, run, msgs = tunnel_run
+    gpi = [m for m in msgs if m.get_type() == "GLOBAL_POSITION_INT"]
+    assert gpi
+    for m in gpi:            # the load hangs within a few ft of E's origin: 1e-4 deg is ~10 m
+        assert (m.lat / 1e7, m.lon / 1e7) == pytest.approx(ORIGIN[:2], abs=1e-4)
+        assert m.relative_alt / 1000 == pytest.approx(-run["z_ft"][0] * 0.3048, abs=2.0)
