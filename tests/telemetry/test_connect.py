@@ -4,6 +4,7 @@ HEARTBEAT on, COMMAND_LONG acknowledged, AUTOPILOT_VERSION stating what the vehi
 failed sensor, the slack/taut STATUSTEXTs rate-limited while the MCAP keeps every event."""
 import socket
 import subprocess
+import threading
 import time
 
 import pytest
@@ -98,13 +99,21 @@ def test_mavproxy_connects_without_ftp_timeout_or_fence_breach(tmp_path):
     mpx = subprocess.Popen([MAVPROXY, f"--master=udpin:127.0.0.1:{port}", "--non-interactive",
                             f"--state-basedir={tmp_path}"], stdout=subprocess.PIPE, stderr=subprocess.STDOUT,
                            text=True, cwd=tmp_path)
+    lines = []
+    reader = threading.Thread(target=lambda: lines.extend(iter(mpx.stdout.readline, "")), daemon=True)
+    reader.start()
     try:
-        time.sleep(15)
+        end = time.monotonic() + 60
+        while time.monotonic() < end and not any("Received 12 parameters" in x for x in lines):
+            time.sleep(0.2)
+        time.sleep(2.0)                 # a fence or FTP complaint would follow the first SYS_STATUS / request
     finally:
         for p in (mpx, sim):
             p.terminate()
-        out = mpx.communicate(timeout=20)[0]
+        mpx.wait(20)
         sim.communicate(timeout=20)
+        reader.join(5)
+    out = "".join(lines)
     assert "Detected vehicle 1:1" in out and "Received 12 parameters" in out, out
     low = out.lower()
     assert "fence breach" not in low and "timed out" not in low, out

@@ -1,6 +1,7 @@
-"""A viewer that connects to a paced `conex-jsb tunnel --foxglove` seconds after the run started (a real
-WebSocket client on 127.0.0.1, subscribing to each channel the moment it is advertised, never again) gets the
-run configuration (latched) and the load's state, with no "unknown channel" from the server."""
+"""Viewers of a paced `conex-jsb tunnel --foxglove` (a real WebSocket client on 127.0.0.1, subscribing to each
+channel the moment it is advertised, never again): one that connects as soon as the server is up and one that
+connects seconds into the run both get the run configuration (latched) and the load's state, with no
+"unknown channel" from the server."""
 import json
 import struct
 import time
@@ -40,7 +41,7 @@ def test_a_late_viewer_gets_the_run_configuration_and_live_data(tmp_path):
             line = proc.stderr.readline()
             assert line or proc.poll() is None, proc.stderr.read()
         url = line.strip().split()[-1]
-        view(url, lambda got: "/conex/load_state" in got, 120)        # the run is under way
+        early, early_statuses = view(url, lambda got: "/conex/load_state" in got, 120)   # from the start
         time.sleep(2.0)
         got, statuses = view(url, lambda got: "/conex/run_config" in got and len(got.get("/conex/load_state", [])) >= 5)
     finally:
@@ -50,4 +51,5 @@ def test_a_late_viewer_gets_the_run_configuration_and_live_data(tmp_path):
     assert got["/conex/run_config"][0]["config"]["mode"] == "tunnel"           # the run's meta (cli.py)
     assert len(got.get("/conex/load_state", [])) >= 5
     assert got["/conex/load_state"][0]["t_s"] > 2.0                   # it came late: the run was under way
-    assert not [s for s in statuses if "nknown" in s], statuses
+    assert not [s for s in statuses + early_statuses if "nknown" in s], (statuses, early_statuses)
+    assert "/conex/run_config" in early and early["/conex/load_state"][0]["t_s"] < got["/conex/load_state"][0]["t_s"]

@@ -10,8 +10,9 @@ The sender also sends HEARTBEAT and SYS_STATUS at 1 Hz of wall time, from the ru
 controllers' parameters on (so the parameter list is there from the first HEARTBEAT), answers the parameter
 protocol for the controllers (``control_step``, ``_answer``) and every COMMAND_LONG / COMMAND_INT with a
 COMMAND_ACK (AUTOPILOT_VERSION on request: what the vehicle does, so a ground station stops asking for
-missions and FTP), and says at most one slack/taut STATUSTEXT per ``slack_statustext_interval_s``, reading at most ``RECV_BUDGET`` datagrams per pass (garbage
-counted in SYS_STATUS). With a signing key, the link is closed to commands: a PARAM_SET, COMMAND_LONG or
+missions and FTP), refuses FTP at once, and says at most one slack/taut STATUSTEXT per
+``slack_statustext_interval_s``; it reads at most ``RECV_BUDGET`` datagrams per pass (garbage counted in
+SYS_STATUS). With a signing key, the link is closed to commands: a PARAM_SET, COMMAND_LONG or
 COMMAND_INT without a valid signature is refused, never applied, counted (SYS_STATUS ``errors_count1``)
 and reported (a ``link`` event: STATUSTEXT, the MCAP's events); without a key the link is open.
 """
@@ -46,7 +47,7 @@ EARTH_RADIUS_FT = 6378137.0 * units.FT_PER_M
 MAV_SEVERITY_WARNING, MAV_PARAM_TYPE_REAL32 = 4, 9
 RECV_BUDGET = 64            # datagrams read per pass of the sender loop (a flood cannot starve the sending)
 POLL_S = 0.02               # the sender loop's longest wait: how soon a ground station's request is read
-#: What a ground station may change: with a signing key, only correctly signed
+#: The messages that change something (with a signing key, only correctly signed ones are accepted)
 COMMANDS = ("PARAM_SET", "COMMAND_LONG", "COMMAND_INT")
 MAV_RESULT_ACCEPTED, MAV_RESULT_UNSUPPORTED = 0, 3
 #: MAVLink FTP (FILE_TRANSFER_PROTOCOL's payload): its header, the NAK opcode and the "unknown command" error
@@ -362,6 +363,16 @@ class MavlinkSink(ColumnsSink):
             d.FIRMWARE_VERSION_TYPE_OFFICIAL
         return mav.autopilot_version_encode(caps, sw, 0, 0, 0, [0] * 8, [0] * 8, [0] * 8, 0, 0, 0)
 
+    def _refuse_ftp(self, mav, msg) -> None:
+        """No files here: an FTP request is answered at once with a NAK (unknown command), so a ground station
+        that tries FTP first (MAVProxy's parameter download) falls back to the parameter protocol instead of
+        waiting for its timeout."""
+        seq, session, opcode = FTP_HEADER.unpack_from(bytes(msg.payload))[:3]
+        nak = FTP_HEADER.pack((seq + 1) % 65536, session, FTP_NAK, 1, opcode, 0, 0, 0)
+        payload = list(nak) + [FTP_ERR_UNKNOWN_COMMAND] + [0] * (FTP_PAYLOAD_BYTES - len(nak) - 1)
+        self._send(mav, "FILE_TRANSFER_PROTOCOL", mav.file_transfer_protocol_encode(
+            0, msg.get_srcSystem(), msg.get_srcComponent(), payload))
+
     def _receive(self, mav) -> None:
         """Read what has arrived (non-blocking, at most RECV_BUDGET datagrams; the monitor's receive path counts
         the garbage) and answer it."""
@@ -392,12 +403,8 @@ class MavlinkSink(ColumnsSink):
             return
         if kind.startswith("COMMAND"):
             self._command(mav, msg)
-        elif kind == "FILE_TRANSFER_PROTOCOL":      # no files here: every request refused at once (a ground
-            seq, session, opcode = FTP_HEADER.unpack_from(bytes(msg.payload))[:3]   # station then asks for
-            nak = FTP_HEADER.pack((seq + 1) % 65536, session, FTP_NAK, 1, opcode, 0, 0, 0)   # parameters the
-            payload = list(nak) + [FTP_ERR_UNKNOWN_COMMAND] + [0] * (FTP_PAYLOAD_BYTES - len(nak) - 1)  # plain way)
-            self._send(mav, "FILE_TRANSFER_PROTOCOL", mav.file_transfer_protocol_encode(
-                0, msg.get_srcSystem(), msg.get_srcComponent(), payload))
+        elif kind == "FILE_TRANSFER_PROTOCOL":
+            self._refuse_ftp(mav, msg)
         elif names is None:
             self._say(mav, MAV_SEVERITY_WARNING, "no controller parameters in this run" if self._live.is_set()
                       else "no controller parameters: none flies yet")

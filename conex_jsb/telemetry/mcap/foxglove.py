@@ -181,13 +181,17 @@ def parse_address(text: str) -> tuple[str, int]:
 
 #: Topics whose last message a viewer gets when it subscribes, however late it connects (latched).
 LATCHED = ("/conex/run_config",)
+#: Topics only the ground-station monitor's log has (never served live).
+MONITOR_TOPICS = ("/monitor/link",)
 
 
 class LiveServer:
     """A foxglove-sdk WebSocket server in its own context (so nothing else logged in the process shows).
     The server speaks the subprotocol ``foxglove.sdk.v1`` (foxglove-sdk 0.30 refuses the older
-    ``foxglove.websocket.v1`` and has no option to accept it). The run configuration is latched: a viewer
-    that subscribes to ``/conex/run_config`` at any time gets it (logged again on that channel)."""
+    ``foxglove.websocket.v1`` and has no option to accept it). Every channel a run may log is made before
+    the server takes its first viewer (a subscription sent the moment a channel made later is advertised
+    can meet "Unknown channel ID"). The run configuration is latched: a viewer that subscribes to
+    ``/conex/run_config`` at any time gets it (logged again on that channel)."""
 
     def __init__(self, address: str):
         import foxglove
@@ -210,14 +214,14 @@ class LiveServer:
         self.server = foxglove.start_server(name="conex-jsb", host=host, port=port, context=self.context,
                                             message_backlog_size=10_000, server_listener=Latch())
         self.address = f"{host}:{self.server.port}"
+        for topic, name in TOPICS.items():
+            if topic not in MONITOR_TOPICS:
+                schema = self._fg.Schema(name=name, encoding="jsonschema", data=schema_bytes(name))
+                self._channels[topic] = self._fg.Channel(topic, message_encoding="json", schema=schema,
+                                                         context=self.context)
 
     def log(self, topic: str, log_ns: int, data: bytes) -> None:
-        ch = self._channels.get(topic)
-        if ch is None:
-            name = TOPICS[topic]
-            schema = self._fg.Schema(name=name, encoding="jsonschema", data=schema_bytes(name))
-            ch = self._channels[topic] = self._fg.Channel(topic, message_encoding="json", schema=schema,
-                                                          context=self.context)
+        ch = self._channels[topic]
         if topic in LATCHED:
             self._latched[topic] = (int(log_ns), bytes(data))
         ch.log(data, log_time=int(log_ns))
