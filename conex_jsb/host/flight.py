@@ -136,7 +136,6 @@ class FlightLoop:
                 out.update(block.signals())
         return out
 
-
     def step(self) -> None:
         dt = self.fdm.dt_s
         if self.ach is not None or self.clc is not None:
