@@ -93,7 +93,9 @@ def sinks_from_args(args: argparse.Namespace, cfg: Any = None, suffix: str | Non
             parse_address(live)
             live = LiveServer(live)
             print(f"serving the run live for Foxglove at ws://{live.address}", file=sys.stderr, flush=True)
-        sinks.append(McapSink(path, settings.mcap, slack_threshold_lb=settings.mavlink.slack_threshold_lb, live=live))
+        m = settings.mavlink
+        sinks.append(McapSink(path, settings.mcap, slack_threshold_lb=m.slack_threshold_lb, live=live,
+                              origin=(m.origin_lat_deg, m.origin_lon_deg, m.origin_alt_ft)))
     if getattr(args, "mavlink", None):
         from .mavlink.streamer import MavlinkSink
         sinks.append(MavlinkSink(args.mavlink, settings.mavlink,

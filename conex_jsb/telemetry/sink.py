@@ -11,6 +11,7 @@ from typing import Any, Mapping
 
 import numpy as np
 
+from .. import units
 from ..control.signals import SWITCHES, TELEMETRY_SIGNALS
 
 #: Columns every recorded sample carries (MODEL.md), in the order exports use.
@@ -43,6 +44,18 @@ def value(sample: Mapping[str, float], key: str, default: float = math.nan) -> f
         return float(v)
     except (TypeError, ValueError):
         return default
+
+
+EARTH_RADIUS_FT = 6378137.0 * units.FT_PER_M     # WGS-84's equatorial radius
+
+
+def place(x_ft, y_ft, z_ft, origin: tuple[float, float, float]):
+    """(latitude deg, longitude deg, altitude ft) of a point of E (x north, y east, z down; ft; scalars or
+    arrays) with E's origin at ``origin`` (latitude deg, longitude deg, altitude ft): flat about the origin,
+    as a tunnel run's load stays within feet of it."""
+    lat0, lon0, alt0 = origin
+    return (lat0 + units.rad_to_deg(x_ft / EARTH_RADIUS_FT),
+            lon0 + units.rad_to_deg(y_ft / (EARTH_RADIUS_FT * math.cos(units.deg_to_rad(lat0)))), alt0 - z_ft)
 
 
 def has_aircraft(sample: Mapping[str, Any]) -> bool:

@@ -94,3 +94,13 @@ def test_ground_stations_draw_the_tunnel_at_the_origin_given(tunnel_run):
     for m in gpi:            # the load hangs within a few ft of E's origin: 1e-4 deg is ~10 m
         assert (m.lat / 1e7, m.lon / 1e7) == pytest.approx(ORIGIN[:2], abs=1e-4)
         assert m.relative_alt / 1000 == pytest.approx(-run["z_ft"][0] * 0.3048, abs=2.0)
+
+
+def test_the_map_panel_shows_the_tunnel_at_the_origin_given(tunnel_run):
+    tmp, run, _ = tunnel_run
+    fixes = [m for _, _, m in load_log(tmp / "run.mcap").iter_json("/location")]
+    assert len(fixes) >= 70                                         # the scene's 10 Hz over 8 s
+    for f in fixes:
+        assert (f["latitude"], f["longitude"]) == pytest.approx(ORIGIN[:2], abs=1e-4)
+    north_m = run["x_ft"][0] * 0.3048                               # the load's c.g., E's x: north of the origin
+    assert fixes[0]["latitude"] == pytest.approx(ORIGIN[0] + math.degrees(north_m / 6378137.0), abs=1e-9)

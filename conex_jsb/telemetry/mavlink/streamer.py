@@ -33,7 +33,8 @@ import numpy as np
 from ... import units
 from ...frames import dcm_l_to_e
 from ..settings import MavlinkSettings, load_settings
-from ..sink import CONTROLLER_COLUMNS, ColumnsSink, EventDetector, event_levels, has_aircraft, slack_masks, value
+from ..sink import (CONTROLLER_COLUMNS, ColumnsSink, EventDetector, event_levels, has_aircraft, place, slack_masks,
+                    value)
 from .receiver import LinkReceiver
 
 #: Columns mirrored as NAMED_VALUE_FLOAT under their own names (<= 10 characters; the ACH's command is in
@@ -43,7 +44,6 @@ NAMED_VALUES = ("phi_deg", "theta_deg", "psi_deg", "tau_fwd_g", "tau_rear_g", "T
 CONEX_MESSAGES = ("CONEX_LOAD_STATE", "CONEX_HOOK_FORCES", "CONEX_CABLE_TENSIONS", "CONEX_CONTROLLERS")
 M_PER_FT = 1.0 / units.FT_PER_M
 RAD_PER_DEG = 1.0 / units.DEG_PER_RAD
-EARTH_RADIUS_FT = 6378137.0 * units.FT_PER_M
 MAV_SEVERITY_WARNING, MAV_PARAM_TYPE_REAL32 = 4, 9
 RECV_BUDGET = 64            # datagrams read per pass of the sender loop (a flood cannot starve the sending)
 POLL_S = 0.02               # the sender loop's longest wait: how soon a ground station's request is read
@@ -459,10 +459,9 @@ class MavlinkSink(ColumnsSink):
                     value(sm, "ac_psi_deg", 0.0) % 360.0)
         euler = [value(sm, k, 0.0) * RAD_PER_DEG for k in ("psi_deg", "theta_deg", "phi_deg")]
         vn, ve, vd = dcm_l_to_e.py_func(*euler) @ [value(sm, k, 0.0) for k in ("u_fps", "v_fps", "w_fps")]
-        lat = s.origin_lat_deg + units.rad_to_deg(value(sm, "x_ft", 0.0) / EARTH_RADIUS_FT)
-        lon = s.origin_lon_deg + units.rad_to_deg(value(sm, "y_ft", 0.0) / (
-            EARTH_RADIUS_FT * math.cos(units.deg_to_rad(s.origin_lat_deg))))
-        return lat, lon, s.origin_alt_ft - value(sm, "z_ft", 0.0), vn, ve, vd, value(sm, "psi_deg", 0.0) % 360.0
+        lat, lon, alt = place(*(value(sm, k, 0.0) for k in ("x_ft", "y_ft", "z_ft")),
+                              (s.origin_lat_deg, s.origin_lon_deg, s.origin_alt_ft))
+        return lat, lon, alt, vn, ve, vd, value(sm, "psi_deg", 0.0) % 360.0
 
 
 def _i16(v: float) -> int:

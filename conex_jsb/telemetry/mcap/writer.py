@@ -23,7 +23,7 @@ from ... import __version__, units
 from ...config import DEFAULT_LOAD, load_config
 from ...outfile import json_safe
 from ..settings import McapSettings, load_settings
-from ..sink import CONTROLLER_COLUMNS, EVENT_KINDS, ColumnsSink, EventDetector, has_aircraft, n_rows, slack_masks
+from ..sink import CONTROLLER_COLUMNS, EVENT_KINDS, ColumnsSink, EventDetector, has_aircraft, n_rows, place, slack_masks
 from . import foxglove as fg
 from . import render
 from .chunkfile import McapFile
@@ -83,10 +83,12 @@ def _quat(prefix: str) -> dict:
 
 class McapSink(ColumnsSink):
     """Telemetry sink writing ``path`` (MCAP, JSON-encoded channels) and, with ``live`` (foxglove.LiveServer),
-    serving every message live; ``path`` None: live only (the file goes to the null device)."""
+    serving every message live; ``path`` None: live only (the file goes to the null device). ``origin``
+    (latitude deg, longitude deg, altitude ft of E's origin): a tunnel run's load on the Map panel too."""
 
     def __init__(self, path: str | Path | None, settings: McapSettings | None = None,
-                 slack_threshold_lb: float | None = None, profile: str = "", live: Any = None):
+                 slack_threshold_lb: float | None = None, profile: str = "", live: Any = None,
+                 origin: tuple[float, float, float] | None = None):
         """``settings`` None: the presets' ``[telemetry.mcap]``; ``slack_threshold_lb`` None: the presets'
         ``telemetry.mavlink.slack_threshold_lb`` (the events channel then says what MAVLink says)."""
         preset = load_settings() if settings is None or slack_threshold_lb is None else None
@@ -109,6 +111,7 @@ class McapSink(ColumnsSink):
         self._profile = profile
         self.messages_written = 0
         self.live = live                              # a foxglove.LiveServer: every message also served live
+        self.origin = origin
 
     # -- plumbing ------------------------------------------------------------
     def _channel(self, topic: str, schema_name: str | None = None, schema: bytes | None = None) -> int:
@@ -245,12 +248,16 @@ class McapSink(ColumnsSink):
             self._maybe_flush_locked()
         for i, kind, text in events:            # rare: the plain way, after the chunk's rows
             self.event(float(t[i]), kind, text)
-        if "lat_deg" in cols:                   # host flights: the Map panel's fix, at the scene rate
-            for i in scene.tolist():
-                lat, lon = float(cols["lat_deg"][i]), float(cols["lon_deg"][i])
-                if math.isfinite(lat) and math.isfinite(lon):
-                    alt, psi = (float(cols[k][i]) if k in cols else 0.0 for k in ("alt_ft", "ac_psi_deg"))
-                    self.add("/location", int(ns[i]), fg.location_fix(int(ns[i]), lat, lon, alt * M_PER_FT, psi))
+        if "lat_deg" in cols:                   # the Map panel's fix, at the scene rate: a flight's aircraft,
+            fix = [cols["lat_deg"], cols["lon_deg"], *(cols.get(k, np.zeros(n)) for k in ("alt_ft", "ac_psi_deg"))]
+        elif self.origin is not None and "x_ft" in cols:        # a tunnel run's load, E placed at the origin
+            fix = [*place(cols["x_ft"], cols["y_ft"], cols["z_ft"], self.origin), cols.get("psi_deg", np.zeros(n))]
+        else:
+            fix = None
+        for i in scene.tolist() if fix is not None else ():
+            lat, lon, alt, psi = (float(c[i]) for c in fix)
+            if math.isfinite(lat) and math.isfinite(lon):
+                self.add("/location", int(ns[i]), fg.location_fix(int(ns[i]), lat, lon, alt * M_PER_FT, psi))
 
     def _due(self, t: np.ndarray, which: int, hz: float) -> np.ndarray:
         """Rows due at ``hz`` of simulation time (0: every row) after the last one picked (``_last[which]``,
