@@ -99,7 +99,7 @@ def test_ground_stations_draw_the_tunnel_at_the_origin_given(tunnel_run):
 def test_the_map_panel_shows_the_tunnel_at_the_origin_given(tunnel_run):
     tmp, run, _ = tunnel_run
     fixes = [m for _, _, m in load_log(tmp / "run.mcap").iter_json("/location")]
-    assert len(fixes) >= 70                                         # the scene's 10 Hz over 8 s
+    assert len(fixes) >= 8                                          # once a second over 8 s
     for f in fixes:
         assert (f["latitude"], f["longitude"]) == pytest.approx(ORIGIN[:2], abs=1e-4)
     north_m = run["x_ft"][0] * 0.3048                               # the load's c.g., E's x: north of the origin

@@ -248,13 +248,13 @@ class McapSink(ColumnsSink):
             self._maybe_flush_locked()
         for i, kind, text in events:            # rare: the plain way, after the chunk's rows
             self.event(float(t[i]), kind, text)
-        if "lat_deg" in cols:                   # the Map panel's fix, at the scene rate: a flight's aircraft,
+        fix, at = None, scene.tolist()          # the Map panel's fix: a flight's aircraft at the scene rate,
+        if "lat_deg" in cols:
             fix = [cols["lat_deg"], cols["lon_deg"], *(cols.get(k, np.zeros(n)) for k in ("alt_ft", "ac_psi_deg"))]
-        elif self.origin is not None and "x_ft" in cols:        # a tunnel run's load, E placed at the origin
+        elif self.origin is not None and "x_ft" in cols:    # a tunnel run's load (E at the origin) once a second
             fix = [*place(cols["x_ft"], cols["y_ft"], cols["z_ft"], self.origin), cols.get("psi_deg", np.zeros(n))]
-        else:
-            fix = None
-        for i in scene.tolist() if fix is not None else ():
+            at = np.flatnonzero(which[:, 1] == 2).tolist()  # (the helicopter's rows: it stays within feet)
+        for i in at if fix is not None else ():
             lat, lon, alt, psi = (float(c[i]) for c in fix)
             if math.isfinite(lat) and math.isfinite(lon):
                 self.add("/location", int(ns[i]), fg.location_fix(int(ns[i]), lat, lon, alt * M_PER_FT, psi))
