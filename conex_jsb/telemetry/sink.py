@@ -11,6 +11,9 @@ from typing import Any, Mapping
 
 import numpy as np
 
+from .. import units
+from ..control.signals import SWITCHES, TELEMETRY_SIGNALS
+
 #: Columns every recorded sample carries (MODEL.md), in the order exports use.
 LOAD_COLUMNS = (
     "t_s", "airspeed_kt", "y_hook_fwd_ft", "y_cmd_ft", "phi_deg", "theta_deg", "psi_deg",
@@ -18,12 +21,14 @@ LOAD_COLUMNS = (
     "theta_rear_deg", "phi_rear_deg", "T1_lb", "T2_lb", "T3_lb", "T4_lb",
     "x_ft", "y_ft", "z_ft", "u_fps", "v_fps", "w_fps",
 )
-CONTROLLER_COLUMNS = ("ach_cmd_ft", "ach_on", "clc_dL_ft", "clc_on")
+#: The controller signals of CONEX_CONTROLLERS (control/signals.py: one list for every output).
+CONTROLLER_COLUMNS = TELEMETRY_SIGNALS
 
 #: Event kinds the sinks know (others pass through as "other"), each with its MAVLink STATUSTEXT severity and
-#: foxglove.Log level; "param": a ground station set a controller parameter (or was refused).
+#: foxglove.Log level; "param": a ground station set a controller parameter (or was refused); "link": a
+#: ground station's command refused for its signature.
 EVENT_KINDS = {"controller": (5, 2), "slack": (4, 3), "divergence": (2, 4), "run": (6, 2), "param": (5, 2),
-               "other": (6, 2)}
+               "link": (4, 3), "other": (6, 2)}
 
 
 def event_levels(kind: str, text: str) -> tuple[int, int]:
@@ -41,12 +46,23 @@ def value(sample: Mapping[str, float], key: str, default: float = math.nan) -> f
         return default
 
 
+EARTH_RADIUS_FT = 6378137.0 * units.FT_PER_M     # WGS-84's equatorial radius
+
+
+def place(x_ft, y_ft, z_ft, origin: tuple[float, float, float]):
+    """(latitude deg, longitude deg, altitude ft) of a point of E (x north, y east, z down; ft; scalars or
+    arrays) with E's origin at ``origin`` (latitude deg, longitude deg, altitude ft): flat about the origin,
+    as a tunnel run's load stays within feet of it."""
+    lat0, lon0, alt0 = origin
+    return (lat0 + units.rad_to_deg(x_ft / EARTH_RADIUS_FT),
+            lon0 + units.rad_to_deg(y_ft / (EARTH_RADIUS_FT * math.cos(units.deg_to_rad(lat0)))), alt0 - z_ft)
+
+
 def has_aircraft(sample: Mapping[str, Any]) -> bool:
     return "lat_deg" in sample or any(k.startswith("ac_") for k in sample)
 
 
 _TENSIONS = ("T1_lb", "T2_lb", "T3_lb", "T4_lb")
-_SWITCHES = (("ach_on", "ACH"), ("clc_on", "cable-length controller"))
 
 
 def n_rows(columns: Mapping[str, Any]) -> int:
@@ -93,7 +109,7 @@ class EventDetector:
         if n == 0:
             return []
         out: list[tuple[int, int, str, str]] = []
-        for order, (key, label) in enumerate(_SWITCHES):
+        for order, (key, label) in enumerate(SWITCHES):
             v = columns.get(key)
             if v is None:
                 continue

@@ -6,14 +6,21 @@ encoder: it picks the rows each message needs, one every period of simulation ti
 of a wall-clock grid of its period, so a busy moment never bunches messages and a run faster than real time
 never floods the ground station. Without it every picked row is queued (``queue_depth`` messages; the oldest
 is dropped and counted) and sent at once. Events, STATUSTEXT and PARAM_VALUE always go through that queue.
-The sender also sends HEARTBEAT and SYS_STATUS at 1 Hz of wall time and answers the parameter protocol for
-the controllers (``control_step``, ``_answer``), reading at most ``RECV_BUDGET`` datagrams per pass (garbage
-counted in SYS_STATUS).
+The sender also sends HEARTBEAT and SYS_STATUS at 1 Hz of wall time, from the run's first sample or its
+controllers' parameters on (so the parameter list is there from the first HEARTBEAT), answers the parameter
+protocol for the controllers (``control_step``, ``_answer``) and every COMMAND_LONG / COMMAND_INT with a
+COMMAND_ACK (AUTOPILOT_VERSION on request: what the vehicle does, so a ground station stops asking for
+missions and FTP), refuses FTP at once, and says at most one slack/taut STATUSTEXT per
+``slack_statustext_interval_s``; it reads at most ``RECV_BUDGET`` datagrams per pass (garbage counted in
+SYS_STATUS). With a signing key, the link is closed to commands: a PARAM_SET, COMMAND_LONG or
+COMMAND_INT without a valid signature is refused, never applied, counted (SYS_STATUS ``errors_count1``)
+and reported (a ``link`` event: STATUSTEXT, the MCAP's events); without a key the link is open.
 """
 from __future__ import annotations
 
 import collections
 import math
+import struct
 import threading
 import time
 from dataclasses import dataclass
@@ -26,19 +33,25 @@ import numpy as np
 from ... import units
 from ...frames import dcm_l_to_e
 from ..settings import MavlinkSettings, load_settings
-from ..sink import CONTROLLER_COLUMNS, ColumnsSink, EventDetector, event_levels, has_aircraft, slack_masks, value
+from ..sink import (CONTROLLER_COLUMNS, ColumnsSink, EventDetector, event_levels, has_aircraft, place, slack_masks,
+                    value)
 from .receiver import LinkReceiver
 
-#: Columns mirrored as NAMED_VALUE_FLOAT under their own names (<= 10 characters).
+#: Columns mirrored as NAMED_VALUE_FLOAT under their own names (<= 10 characters; the ACH's command is in
+#: y_cmd_ft, the hook command, and under its own name in CONEX_CONTROLLERS).
 NAMED_VALUES = ("phi_deg", "theta_deg", "psi_deg", "tau_fwd_g", "tau_rear_g", "T1_lb", "T2_lb", "T3_lb", "T4_lb",
-                "y_cmd_ft", "ach_cmd_ft")
+                "y_cmd_ft")
 CONEX_MESSAGES = ("CONEX_LOAD_STATE", "CONEX_HOOK_FORCES", "CONEX_CABLE_TENSIONS", "CONEX_CONTROLLERS")
 M_PER_FT = 1.0 / units.FT_PER_M
 RAD_PER_DEG = 1.0 / units.DEG_PER_RAD
-EARTH_RADIUS_FT = 6378137.0 * units.FT_PER_M
 MAV_SEVERITY_WARNING, MAV_PARAM_TYPE_REAL32 = 4, 9
 RECV_BUDGET = 64            # datagrams read per pass of the sender loop (a flood cannot starve the sending)
 POLL_S = 0.02               # the sender loop's longest wait: how soon a ground station's request is read
+#: The messages that change something (with a signing key, only correctly signed ones are accepted)
+COMMANDS = ("PARAM_SET", "COMMAND_LONG", "COMMAND_INT")
+MAV_RESULT_ACCEPTED, MAV_RESULT_UNSUPPORTED = 0, 3
+#: MAVLink FTP (FILE_TRANSFER_PROTOCOL's payload): its header, the NAK opcode and the "unknown command" error
+FTP_HEADER, FTP_NAK, FTP_ERR_UNKNOWN_COMMAND, FTP_PAYLOAD_BYTES = struct.Struct("<HBBBBBBI"), 129, 7, 251
 
 
 class SigningKeyError(ValueError):
@@ -122,7 +135,16 @@ class MavlinkSink(ColumnsSink):
         self._thread: threading.Thread | None = None
         self._detector = EventDetector(s.slack_threshold_lb)
         # dropped: messages the full queue pushed out (SYS_STATUS drop_rate_comm)
-        self.stats = SimpleNamespace(sent=collections.Counter(), dropped=0, encode_errors=0, connect_error=None)
+        # refused: commands refused for their signature
+        self.stats = SimpleNamespace(sent=collections.Counter(), dropped=0, encode_errors=0, connect_error=None,
+                                     refused=0)
+        self._refusals: collections.deque = collections.deque(maxlen=64)    # texts to report
+        self._badsig = 0                        # the receiver's count of bad signatures, when last looked at
+        self._t_s = 0.0                         # the newest simulation time seen (a refusal's event time)
+        #: where the sink's own events go (a Feeder's ``event``: every sink logs them); None: this sink only
+        self.events_to = None
+        self._live = threading.Event()          # a sample or the parameters arrived: the vehicle is there
+        self._slack_said_s, self._slack_held = -math.inf, 0    # the last slack STATUSTEXT, those held since
         self._param_sets: collections.deque = collections.deque(maxlen=64)   # (name, value): station -> simulation
         self._param_names: tuple[str, ...] | None = None                    # published by the simulation
         self._param_values: dict[str, float] = {}
@@ -133,9 +155,22 @@ class MavlinkSink(ColumnsSink):
         would hold up a paced run's first messages), start the sender."""
         from pymavlink import mavutil  # noqa: F401
         self._messages = {n: getattr(_dialect(), f"MAVLink_{n.lower()}_message") for n in CONEX_MESSAGES}
-        self._rx = LinkReceiver(self.signing_key, allow_unsigned=True)     # what the ground station sends
+        self._commands = {getattr(_dialect(), f"MAVLINK_MSG_ID_{n}"): n for n in COMMANDS}
+        self._rx = LinkReceiver(self.signing_key, allow_unsigned=self._allow_unsigned)   # the station's messages
         self._thread = threading.Thread(target=self._run, name="mavlink-sender", daemon=True)
         self._thread.start()
+
+    def _allow_unsigned(self, mav, msg_id: int) -> bool:
+        """pymavlink's verdict on a message without a valid signature (a key is set): a command is refused
+        (counted, its refusal queued for ``_receive`` to report); anything else (a station's HEARTBEAT, a
+        parameter read) is let through."""
+        bad, self._badsig = mav.signing.badsig_count > self._badsig, mav.signing.badsig_count
+        name = self._commands.get(msg_id)
+        if name is None:
+            return True
+        self.stats.refused += 1
+        self._refusals.append(f"{name} refused: {'wrong signature' if bad else 'unsigned'}")
+        return False
 
     def _enqueue(self, item: tuple) -> None:
         if len(self._queue) == self._queue.maxlen:
@@ -152,6 +187,7 @@ class MavlinkSink(ColumnsSink):
             self.stats.dropped += sum(len(r.names) * min(len(t), int((t[-1] - t[0]) / r.period_s) + 1)
                                       for r in self._rates) if len(t) else 0
         self._chunks.append(columns)
+        self._live.set()
         self._wake.set()
 
     def _pick(self, columns: Mapping[str, Any]) -> None:
@@ -159,6 +195,7 @@ class MavlinkSink(ColumnsSink):
         due row is kept in ``_newest`` instead (replacing one not yet sent). Rows are due one period of
         simulation time apart; a row dict is built only for the rows sent."""
         tl = np.asarray(columns.get("t_s", ()), dtype=float).tolist()
+        self._t_s = tl[-1] if tl else self._t_s
         throttle, due = self.settings.throttle_wall_clock, []
         for k, r in enumerate(self._rates):
             mine = []
@@ -193,6 +230,7 @@ class MavlinkSink(ColumnsSink):
         if self._param_names is None or t_s >= self._next_publish_s:
             self._param_values, self._param_names = parameters.values(), tuple(parameters.names())
             self._next_publish_s = t_s + 0.1
+            self._live.set()
         from ...control.params import ParameterError
 
         while self._param_sets:
@@ -228,7 +266,7 @@ class MavlinkSink(ColumnsSink):
         try:
             while True:
                 now = time.monotonic()
-                if now >= next_hb:
+                if now >= next_hb and self._live.is_set():
                     self._send(mav, "HEARTBEAT", mav.heartbeat_encode(4, 0, 0, 0, 4))   # helicopter, generic, active
                     self._send(mav, "SYS_STATUS", self._sys_status(mav))
                     next_hb = now + self.heartbeat_period_s
@@ -270,7 +308,13 @@ class MavlinkSink(ColumnsSink):
                     item[1].encode(), self._param_values[item[1]], MAV_PARAM_TYPE_REAL32, len(names),
                     names.index(item[1])))
             else:       # a parameter event's text starts with the parameter's name: no kind prefix
-                _, _, kind, text = item
+                _, t_s, kind, text = item
+                if kind == "slack":
+                    if self._slack_said_s <= t_s < self._slack_said_s + self.settings.slack_statustext_interval_s:
+                        self._slack_held += 1      # the MCAP keeps every one; the message pane one per interval
+                        return
+                    text += f" (+{self._slack_held} more)" if self._slack_held else ""
+                    self._slack_said_s, self._slack_held = t_s, 0
                 self._say(mav, event_levels(kind, text)[0], text if kind == "param" else f"{kind}: {text}")
         except Exception:
             self.stats.encode_errors += 1
@@ -279,11 +323,55 @@ class MavlinkSink(ColumnsSink):
         self._send(mav, "STATUSTEXT", mav.statustext_encode(severity, text.encode()[:50]))
 
     def _sys_status(self, mav):
-        """No sensors, no battery (UINT16_MAX / -1: unknown); drop_rate_comm: messages the sender's queue
-        dropped, in 0.01 % of those queued; errors_comm: undecodable datagrams received."""
+        """No sensor present or enabled, none failed (health: a set bit is no error, so every bit of
+        MAV_SYS_STATUS_SENSOR is set: a ground station sees no fence breach and no sensor failure); no battery
+        (UINT16_MAX / -1: unknown); drop_rate_comm: messages the sender's queue dropped, in 0.01 % of those
+        queued; errors_comm: undecodable datagrams received; errors_count1: commands refused for their
+        signature."""
         st = self.stats
         drop = int(10000 * st.dropped / max(1, sum(st.sent.values()) + st.dropped))
-        return mav.sys_status_encode(0, 0, 0, 0, 65535, -1, -1, drop, min(self._rx.stats.bad, 65535), 0, 0, 0, 0)
+        healthy = sum(b for b, e in _dialect().enums["MAV_SYS_STATUS_SENSOR"].items()
+                      if not e.name.endswith(("ENUM_END", "EXTENSION_USED")))
+        return mav.sys_status_encode(0, 0, healthy, 0, 65535, -1, -1, drop, min(self._rx.stats.bad, 65535),
+                                     min(st.refused, 65535), 0, 0, 0)
+
+    def _command(self, mav, msg) -> None:
+        """A COMMAND_LONG or COMMAND_INT answered with COMMAND_ACK: MAV_CMD_REQUEST_MESSAGE of
+        AUTOPILOT_VERSION and MAV_CMD_REQUEST_AUTOPILOT_CAPABILITIES accepted and answered with
+        AUTOPILOT_VERSION; anything else MAV_RESULT_UNSUPPORTED (the vehicle flies no missions, takes no
+        commands: its controllers are set through parameters)."""
+        d, cmd = _dialect(), int(msg.command)
+        wanted = cmd == d.MAV_CMD_REQUEST_AUTOPILOT_CAPABILITIES or (
+            cmd == d.MAV_CMD_REQUEST_MESSAGE and int(msg.param1) == d.MAVLINK_MSG_ID_AUTOPILOT_VERSION)
+        self._send(mav, "COMMAND_ACK", mav.command_ack_encode(
+            cmd, MAV_RESULT_ACCEPTED if wanted else MAV_RESULT_UNSUPPORTED, 0, 0, msg.get_srcSystem(),
+            msg.get_srcComponent()))
+        if wanted:
+            self._send(mav, "AUTOPILOT_VERSION", self._autopilot_version(mav))
+
+    def _autopilot_version(self, mav):
+        """What the vehicle does: MAVLink 2, COMMAND_INT, the parameter protocol (values as C casts to float:
+        every parameter is a REAL32); no missions, fence, rally points, FTP or offboard control. The
+        software version is conex-jsb's (major, minor, patch; an official release type)."""
+        from ... import __version__
+
+        d = _dialect()
+        caps = d.MAV_PROTOCOL_CAPABILITY_MAVLINK2 | d.MAV_PROTOCOL_CAPABILITY_COMMAND_INT | \
+            d.MAV_PROTOCOL_CAPABILITY_PARAM_ENCODE_C_CAST
+        parts = [int(p) if p.isdigit() else 0 for p in (__version__.split("+")[0].split(".") + ["0"] * 3)[:3]]
+        sw = (min(parts[0], 255) << 24) | (min(parts[1], 255) << 16) | (min(parts[2], 255) << 8) | \
+            d.FIRMWARE_VERSION_TYPE_OFFICIAL
+        return mav.autopilot_version_encode(caps, sw, 0, 0, 0, [0] * 8, [0] * 8, [0] * 8, 0, 0, 0)
+
+    def _refuse_ftp(self, mav, msg) -> None:
+        """No files here: an FTP request is answered at once with a NAK (unknown command), so a ground station
+        that tries FTP first (MAVProxy's parameter download) falls back to the parameter protocol instead of
+        waiting for its timeout."""
+        seq, session, opcode = FTP_HEADER.unpack_from(bytes(msg.payload))[:3]
+        nak = FTP_HEADER.pack((seq + 1) % 65536, session, FTP_NAK, 1, opcode, 0, 0, 0)
+        payload = list(nak) + [FTP_ERR_UNKNOWN_COMMAND] + [0] * (FTP_PAYLOAD_BYTES - len(nak) - 1)
+        self._send(mav, "FILE_TRANSFER_PROTOCOL", mav.file_transfer_protocol_encode(
+            0, msg.get_srcSystem(), msg.get_srcComponent(), payload))
 
     def _receive(self, mav) -> None:
         """Read what has arrived (non-blocking, at most RECV_BUDGET datagrams; the monitor's receive path counts
@@ -300,17 +388,26 @@ class MavlinkSink(ColumnsSink):
                     self._answer(mav, m)
                 except Exception:
                     self._rx.stats.bad += 1
+            while self._refusals:
+                (self.events_to or self.event)(self._t_s, "link", self._refusals.popleft())
 
     def _answer(self, mav, msg) -> None:
         """PARAM_REQUEST_LIST and _READ answered with PARAM_VALUE from the values the simulation last
-        published; a PARAM_SET queued for the next control step. For another system or component: ignored."""
+        published; a PARAM_SET queued for the next control step; a command acknowledged (``_command``).
+        For another system or component: ignored."""
         kind, names, s = msg.get_type(), self._param_names, self.settings
-        if kind not in ("PARAM_REQUEST_LIST", "PARAM_REQUEST_READ", "PARAM_SET") \
+        if kind not in ("PARAM_REQUEST_LIST", "PARAM_REQUEST_READ", "PARAM_SET", "COMMAND_LONG", "COMMAND_INT",
+                        "FILE_TRANSFER_PROTOCOL") \
                 or (getattr(msg, "target_system", 0), getattr(msg, "target_component", 0)) not in \
                 ((0, 0), (s.system_id, 0), (0, s.component_id), (s.system_id, s.component_id)):
             return
-        if names is None:
-            self._say(mav, MAV_SEVERITY_WARNING, "no controller parameters: none flies yet")
+        if kind.startswith("COMMAND"):
+            self._command(mav, msg)
+        elif kind == "FILE_TRANSFER_PROTOCOL":
+            self._refuse_ftp(mav, msg)
+        elif names is None:
+            self._say(mav, MAV_SEVERITY_WARNING, "no controller parameters in this run" if self._live.is_set()
+                      else "no controller parameters: none flies yet")
         elif kind == "PARAM_SET":
             self._param_sets.append((str(msg.param_id), float(msg.param_value)))
         else:
@@ -362,10 +459,9 @@ class MavlinkSink(ColumnsSink):
                     value(sm, "ac_psi_deg", 0.0) % 360.0)
         euler = [value(sm, k, 0.0) * RAD_PER_DEG for k in ("psi_deg", "theta_deg", "phi_deg")]
         vn, ve, vd = dcm_l_to_e.py_func(*euler) @ [value(sm, k, 0.0) for k in ("u_fps", "v_fps", "w_fps")]
-        lat = s.origin_lat_deg + units.rad_to_deg(value(sm, "x_ft", 0.0) / EARTH_RADIUS_FT)
-        lon = s.origin_lon_deg + units.rad_to_deg(value(sm, "y_ft", 0.0) / (
-            EARTH_RADIUS_FT * math.cos(units.deg_to_rad(s.origin_lat_deg))))
-        return lat, lon, s.origin_alt_ft - value(sm, "z_ft", 0.0), vn, ve, vd, value(sm, "psi_deg", 0.0) % 360.0
+        lat, lon, alt = place(*(value(sm, k, 0.0) for k in ("x_ft", "y_ft", "z_ft")),
+                              (s.origin_lat_deg, s.origin_lon_deg, s.origin_alt_ft))
+        return lat, lon, alt, vn, ve, vd, value(sm, "psi_deg", 0.0) % 360.0
 
 
 def _i16(v: float) -> int:
