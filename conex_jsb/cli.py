@@ -13,7 +13,7 @@ import json
 import sys
 from pathlib import Path
 
-from .cliutil import (add_config_args, add_json_arg, config_from, emit_json, perturbations, progress_bar,
+from .cliutil import (Parser, add_config_args, add_json_arg, config_from, emit_json, perturbations, progress_bar,
                       stdout_for_json)
 from .config import CHOICES, ConfigError
 from .errors import EXPECTED
@@ -91,8 +91,8 @@ EPILOG = ("exit status: 0 done; 2 bad input or a run that cannot start (one line
 
 def build_parser() -> argparse.ArgumentParser:
     from .sim.inputs import INPUT_KINDS
-    parser = argparse.ArgumentParser(prog="conex-jsb", description=DESCRIPTION, epilog=EPILOG,
-                                     formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser = Parser(prog="conex-jsb", description=DESCRIPTION, epilog=EPILOG,
+                    formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--version", action="version", version=f"conex-jsb {_version()}")
     parser.add_argument("--debug", action="store_true", help="show the traceback of a failure")
     sub = parser.add_subparsers(dest="command", required=True)

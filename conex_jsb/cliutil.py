@@ -15,6 +15,16 @@ from pathlib import Path
 from .config import DEFAULT_LOAD, LOAD_PRESETS, load_config
 
 
+class Parser(argparse.ArgumentParser):
+    """The parser of ``conex-jsb`` and, through ``add_subparsers`` (which builds subparsers of its parent's
+    class), of every subcommand: a bad choice, number or missing argument is one line on stderr naming the
+    option, the value and what is allowed, with a pointer to ``--help`` instead of the usage block; exit 2."""
+
+    def error(self, message: str):
+        text = " ".join(message.split())        # one line, whatever argparse's message holds
+        self.exit(2, f"{self.prog}: error: {text} (see '{self.prog} --help')\n")
+
+
 def add_config_args(p: argparse.ArgumentParser) -> None:
     p.add_argument("--load", default=DEFAULT_LOAD, choices=LOAD_PRESETS, help=f"load preset (default {DEFAULT_LOAD})")
     p.add_argument("--config", type=Path, default=None, metavar="FILE.toml",

@@ -98,9 +98,9 @@ LOAD_AIRSPEED = Field("number", range=LOAD_AIRSPEED_KT, note="kt, the load model
 FLIGHT_AIRSPEED = Field("number", range=FLIGHT_AIRSPEED_KT, note="kt, the host's trim envelope with the load")
 HOST_AIRSPEED = Field("number", range=HOST_AIRSPEED_KT, note="kt, the bare host's trim envelope")
 # run lengths, s (choices): a coupled flight up to an hour of flight time (fly, sweep, ramps); a tunnel run any
-# length short of 1e6 s (zero: the start alone)
+# length short of 1e6 s; neither zero (a run records at least one step: sim.run refuses duration_s = 0)
 FLIGHT_DURATION = Field("number", range=Range(0.0, 3600.0, lo_inclusive=False), note="s")
-TUNNEL_DURATION = Field("number", range=Range(0.0, 1e6, hi_inclusive=False), note="s")
+TUNNEL_DURATION = Field("number", range=Range(0.0, 1e6, lo_inclusive=False, hi_inclusive=False), note="s")
 
 
 def error(dotted: str, value: Any, problem: str, allowed: str | None = None, source: str = "",

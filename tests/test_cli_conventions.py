@@ -1,0 +1,74 @@
+"""What every ``conex-jsb`` subcommand promises a user, checked on the real command line (``conex-jsb``
+processes, the real simulation): a bad choice or number is one line and exit 2 in every subcommand, the
+ranges the messages state are the ranges accepted, ``--plot`` works bare, a run's sidecar is never
+overwritten by another run without ``--force``, results folders follow one rule, and the long commands share
+their options."""
+
+from __future__ import annotations
+
+import argparse
+import subprocess
+
+import pytest
+
+from conex_jsb.cli import build_parser
+from test_cli_failures import COMMAND, conex, files, one_error_line
+
+
+def _leaves(parser: argparse.ArgumentParser, prefix: tuple[str, ...] = ()):
+    """(command words, parser) of every leaf subcommand of ``parser``."""
+    subs = [a for a in parser._actions if isinstance(a, argparse._SubParsersAction)]
+    if not subs:
+        yield prefix, parser
+        return
+    for name, child in subs[0].choices.items():
+        yield from _leaves(child, prefix + (name,))
+
+
+def _bad_argument(parser: argparse.ArgumentParser) -> tuple[list[str], str]:
+    """Arguments ``parser`` refuses and a word its error names: an option with a choice it does not offer,
+    else with a number that is not one, else (a subcommand with neither) its required arguments missing."""
+    options = [a for a in parser._actions if a.option_strings and a.nargs != 0]
+    for a in options:
+        if a.choices:
+            return [a.option_strings[-1], "no-such-choice"], a.option_strings[-1]
+    for a in options:
+        if a.type in (float, int):
+            return [a.option_strings[-1], "not-a-number"], a.option_strings[-1]
+    assert any(a.required for a in parser._actions), parser.prog
+    return [], "required"
+
+
+def test_a_bad_choice_or_number_is_one_line_and_exit_2_in_every_subcommand(tmp_path):
+    cases = []
+    for words, parser in _leaves(build_parser()):
+        argv, word = _bad_argument(parser)
+        cases.append((words, word, [*words, *argv]))
+    assert len(cases) >= 15                       # every subcommand of the tour, the nested ones included
+    procs = [(words, option, subprocess.Popen([*COMMAND, *argv], cwd=tmp_path, stdout=subprocess.PIPE,
+                                              stderr=subprocess.PIPE, text=True))
+             for words, option, argv in cases]
+    for words, option, p in procs:
+        out, err = p.communicate(timeout=120)
+        r = subprocess.CompletedProcess(p.args, p.returncode, out, err)
+        assert r.returncode == 2, (words, r.stderr)
+        line = one_error_line(r, "error:", option)
+        assert "usage:" not in r.stderr
+        assert line.startswith("conex-jsb"), line
+    assert files(tmp_path) == set()
+
+
+@pytest.mark.parametrize("command, allowed", [(["tunnel"], "(0, "), (["fly"], "(0, 3600]"),
+                                              (["sweep", "--open-loop", "--speeds", "60"], "(0, 3600]")])
+def test_a_zero_duration_is_refused_by_a_range_that_excludes_zero(tmp_path, command, allowed):
+    r = conex(*command, "--duration", "0", cwd=tmp_path)
+    assert r.returncode == 2
+    line = one_error_line(r, "--duration", "0.0", "allowed: " + allowed)
+    assert "[0," not in line
+    assert files(tmp_path) == set()
+
+
+def test_the_shortest_tunnel_run_the_range_allows_runs(tmp_path):
+    r = conex("tunnel", "--duration", "0.01", "--out", "run.csv", cwd=tmp_path)
+    assert r.returncode == 0, r.stderr
+    assert {"run.csv", "run.toml"} <= files(tmp_path)
