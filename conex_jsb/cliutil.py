@@ -53,6 +53,33 @@ def add_json_arg(p: argparse.ArgumentParser) -> None:
     p.set_defaults(json_summary=True)     # main() keeps stdout for emit_json's document alone
 
 
+PLOT_FORMATS = (".png", ".pdf", ".svg", ".jpg", ".jpeg")      # what matplotlib writes, by the name's suffix
+
+
+def add_plot_arg(p: argparse.ArgumentParser, what: str, default: str) -> None:
+    """``--plot [FILE]``: ``what`` (a figure) into FILE, or bare into ``default`` (a name, or a pattern with
+    ``{stem}``: the name of the run the command reads, beside it); resolved by :func:`plot_path`."""
+    p.add_argument("--plot", type=Path, nargs="?", const=default, default=None, metavar="FILE.png",
+                   help=f"{what}; bare: {default.replace('{stem}', 'RUN')}")
+
+
+def plot_path(args, beside: Path | None = None) -> Path | None:
+    """The checked file of ``--plot`` (``None`` when not asked for): the bare option's default name filled
+    in beside ``beside`` (the run read), a name that is no image refused (``--plot RUN.csv`` before the run
+    would take the run for the figure), the folder checked as every output's (:func:`check_output`)."""
+    from .errors import OutputError
+    from .outfile import check_output
+    if args.plot is None:
+        return None
+    plot = Path(args.plot)
+    if "{stem}" in str(plot):
+        plot = (beside.parent if beside else Path(".")) / str(plot).format(stem=beside.stem if beside else "plot")
+    if plot.suffix.lower() not in PLOT_FORMATS:
+        raise OutputError(f"--plot {plot}: not a figure name; allowed: {', '.join(PLOT_FORMATS)} "
+                          "(bare --plot goes after the positional arguments)")
+    return check_output(plot, "--plot")
+
+
 _json_stdout: int | None = None    # while a --json command runs: the real stdout (fd 1 points to stderr)
 
 

@@ -72,3 +72,46 @@ def test_the_shortest_tunnel_run_the_range_allows_runs(tmp_path):
     r = conex("tunnel", "--duration", "0.01", "--out", "run.csv", cwd=tmp_path)
     assert r.returncode == 0, r.stderr
     assert {"run.csv", "run.toml"} <= files(tmp_path)
+
+
+@pytest.fixture(scope="module")
+def swept_run(tmp_path_factory):
+    """A tunnel run with the hook's frequency sweep: what ``freqresp`` reads."""
+    folder = tmp_path_factory.mktemp("swept")
+    r = conex("tunnel", "--input", "sweep", "--duration", "60", "--out", "run.csv", cwd=folder)
+    assert r.returncode == 0, r.stderr
+    return folder / "run.csv"
+
+
+def test_a_bare_plot_writes_its_default_file_and_says_where(swept_run):
+    folder = swept_run.parent
+    for argv, name in ((["freqresp", "run.csv", "--plot"], "run_freqresp.png"),
+                       (["trim", "--airspeeds", "60,80", "--plot"], "trim.png"),
+                       (["modes", "--plot"], "modes.png")):
+        r = conex(*argv, cwd=folder)
+        assert r.returncode == 0, r.stderr
+        assert (folder / name).stat().st_size > 0
+        assert f"wrote {name}" in r.stdout, r.stdout
+
+
+def test_a_plot_name_that_is_no_figure_is_one_line(swept_run):
+    r = conex("freqresp", "--plot", "run.csv", "run.csv", cwd=swept_run.parent)
+    assert r.returncode == 2
+    one_error_line(r, "--plot run.csv", "not a figure name", ".png")
+
+
+def test_freqresp_says_what_its_cost_means_and_keeps_model_and_data_phase_on_one_branch(swept_run):
+    import json
+
+    import numpy as np
+
+    from conex_jsb.analysis.freqresp import CIFER_J_GOOD, CIFER_J_VERY_GOOD
+    folder = swept_run.parent
+    doc = json.loads(conex("freqresp", "run.csv", "--json", cwd=folder).stdout)       # roll: its phase near 180 deg
+    text = conex("freqresp", "run.csv", cwd=folder).stdout
+    j = doc["cifer_cost_J"]
+    word = "very good" if j <= CIFER_J_VERY_GOOD else "good" if j <= CIFER_J_GOOD else "poor"
+    assert f"J = {j:.1f}" in text and f": {word} (" in text, text
+    coherent = np.array(doc["coherence"]) >= 0.6
+    gap = np.abs(np.array(doc["phase_deg"]) - np.array(doc["model_phase_deg"]))[coherent]
+    assert np.median(gap) < 180.0                   # one branch: never 360 deg apart

@@ -7,29 +7,22 @@ from pathlib import Path
 
 import numpy as np
 
-from ..cliutil import add_config_args, config_from, emit_json
+from ..cliutil import add_config_args, add_plot_arg, config_from, emit_json, plot_path, say
 from ..schema import LOAD_AIRSPEED, Field, check
 from ..units import from_internal, unit_kind
-
-
-def _check_plot(args) -> None:
-    """A --plot file that cannot be written fails before the work, naming its folder."""
-    if args.plot:
-        from ..outfile import check_output
-        check_output(args.plot, "--plot")
 
 
 def _cmd_trim(args) -> int:
     from .plots import plot_trim
     from .trim import parse_range, slack_airspeed_kt, trim_sweep
-    _check_plot(args)
+    plot = plot_path(args)          # a --plot file that cannot be written fails before the work
     cfg = config_from(args)
     speeds = np.asarray(check("--airspeeds", parse_range(args.airspeeds).tolist(), Field("list", item=LOAD_AIRSPEED)))
     points = trim_sweep(cfg, speeds)
     slack = slack_airspeed_kt(cfg)
     records = [p.record() for p in points]
-    if args.plot:
-        plot_trim(records, args.plot, slack)
+    if plot:
+        say(args, f"wrote {plot_trim(records, plot, slack)}")
     if args.json:
         emit_json({"load": cfg.load_name, "trim": records, "slack_airspeed_kt": slack})
         return 0
@@ -45,14 +38,14 @@ def _cmd_modes(args) -> int:
     from ..load.linearize import linearize
     from .modes import modes
     from .plots import plot_eigenvectors
-    _check_plot(args)
+    plot = plot_path(args)
     cfg = config_from(args)
     check("--airspeed", args.airspeed, LOAD_AIRSPEED)
     lin = linearize(cfg, args.airspeed)
     ms = modes(lin)
-    if args.plot:
+    if plot:
         chosen = [m for m in ms if m.name in ("lateral pendulum", "roll-yaw coupled")] or ms[:2]
-        plot_eigenvectors(chosen, args.plot)
+        say(args, f"wrote {plot_eigenvectors(chosen, plot)}")
     if args.json:
         emit_json({"load": cfg.load_name, "airspeed_kt": args.airspeed, "modes": [m.as_dict() for m in ms]})
         return 0
@@ -97,10 +90,11 @@ def run_config(run):
 
 def _cmd_freqresp(args) -> int:
     from ..runfile import read_run
-    from .freqresp import FrequencyResponse, cifer_cost, frequency_response, model_response
+    from .freqresp import (COHERENCE_MIN, FrequencyResponse, align_phase_deg, cifer_cost, cifer_verdict,
+                           frequency_response, model_response)
     from ..load.linearize import linearize
     from .plots import plot_frf
-    _check_plot(args)
+    plot = plot_path(args, Path(args.run))
     run = read_run(args.run)
     u, u_unit = _run_channel(run, args.input)
     y, y_unit = _run_channel(run, args.output)
@@ -120,17 +114,21 @@ def _cmd_freqresp(args) -> int:
         model_h = model_response(lin.sys, out_name, frf.omega_rad_s)
         out["model_airspeed_kt"] = v_kt
         out["model_magnitude_db"] = 20 * np.log10(np.abs(model_h * factor))
-        out["model_phase_deg"] = FrequencyResponse(frf.omega_rad_s, model_h, frf.coherence).phase_deg
+        out["model_phase_deg"] = align_phase_deg(frf.phase_deg, FrequencyResponse(
+            frf.omega_rad_s, model_h, frf.coherence).phase_deg, frf.coherence >= COHERENCE_MIN)
         out["cifer_cost_J"] = cifer_cost(frf, model_h)
-    if args.plot:
-        plot_frf(shown, None if model_h is None else model_h * factor, args.plot, f"{args.output} / {args.input}",
-                 f"{y_unit}/{u_unit}")
+        out["cifer_verdict"] = cifer_verdict(out["cifer_cost_J"])
+    if plot:
+        say(args, "wrote " + str(plot_frf(shown, None if model_h is None else model_h * factor, plot,
+                                          f"{args.output} / {args.input}", f"{y_unit}/{u_unit}")))
     if args.json:
         emit_json(out)
     else:
         j = out.get("cifer_cost_J")
-        print(f"{args.output}/{args.input}: {len(frf.omega_rad_s)} points, coherence >= 0.6 at "
-              f"{int(np.sum(frf.coherence >= 0.6))}" + (f"; CIFER cost J = {j:.1f}" if j is not None else ""))
+        print(f"{args.output}/{args.input}: {len(frf.omega_rad_s)} points, coherence >= {COHERENCE_MIN:g} at "
+              f"{int(np.sum(frf.coherence >= COHERENCE_MIN))}"
+              + (f"; CIFER cost J = {j:.1f} against the linear model at {out['model_airspeed_kt']:g} kt: "
+                 f"{out['cifer_verdict']}" if j is not None else ""))
     return 0
 
 
@@ -247,14 +245,14 @@ def add_analysis_parsers(sub) -> None:
     add_config_args(p)
     p.add_argument("--airspeeds", default="0:150:5", help="START:STOP:STEP or V1,V2,... in kt")
     p.add_argument("--json", action="store_true")
-    p.add_argument("--plot", type=Path, default=None, help="write a Fig. 6 style plot (PNG)")
+    add_plot_arg(p, "write a Fig. 6 style plot", "trim.png")
     p.set_defaults(func=_cmd_trim)
 
     p = sub.add_parser("modes", help="eigenvalues, damping, paper-normalised weights and mode names")
     add_config_args(p)
     p.add_argument("--airspeed", type=float, default=91.0, help="kt")
     p.add_argument("--json", action="store_true")
-    p.add_argument("--plot", type=Path, default=None, help="eigenvector plot in the style of Fig. 14 (PNG)")
+    add_plot_arg(p, "eigenvector plot in the style of Fig. 14", "modes.png")
     p.set_defaults(func=_cmd_modes)
 
     p = sub.add_parser("freqresp", help="frequency response with coherence from a run (CSV or Parquet + sidecar)")
@@ -263,7 +261,7 @@ def add_analysis_parsers(sub) -> None:
     p.add_argument("--output", default="phi_deg", help="output channel with its unit, e.g. phi_deg")
     p.add_argument("--no-model", action="store_true", help="do not overlay the linear model")
     p.add_argument("--json", action="store_true")
-    p.add_argument("--plot", type=Path, default=None, help="Bode plot with coherence (PNG)")
+    add_plot_arg(p, "Bode plot with coherence", "{stem}_freqresp.png")
     p.set_defaults(func=_cmd_freqresp)
 
     p = sub.add_parser("lco", help="limit-cycle amplitude, frequency and phase from a run")

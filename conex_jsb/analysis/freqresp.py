@@ -128,6 +128,33 @@ def cifer_cost(data: FrequencyResponse, model_h: np.ndarray) -> float:
     return float(20.0 / sel.sum() * np.sum(w_g * (mag_err ** 2 + 0.01745 * ph_err ** 2)))
 
 
+# CIFER's guidelines for the cost J (Tischler & Remple, Aircraft and Rotorcraft System Identification, 2nd ed.,
+# 2012, ch. 11): J <= 100 an acceptable model for flight dynamics, J <= 50 nearly indistinguishable from the data
+CIFER_J_GOOD = 100.0
+CIFER_J_VERY_GOOD = 50.0
+
+
+def cifer_verdict(j: float) -> str:
+    """What CIFER's cost ``j`` says of the model's fit (the guidelines above)."""
+    if not np.isfinite(j):
+        return "no coherent point to judge"
+    if j <= CIFER_J_VERY_GOOD:
+        return f"very good (J <= {CIFER_J_VERY_GOOD:g}: nearly indistinguishable from the data, Tischler)"
+    if j <= CIFER_J_GOOD:
+        return f"good (J <= {CIFER_J_GOOD:g}: acceptable for flight dynamics, Tischler)"
+    return f"poor (J > {CIFER_J_GOOD:g}: the model misses the data, Tischler's acceptable is J <= {CIFER_J_GOOD:g})"
+
+
+def align_phase_deg(ref: np.ndarray, ph: np.ndarray, ok: np.ndarray) -> np.ndarray:
+    """``ph`` shifted by the multiple of 360 deg that brings it closest to ``ref`` over the points ``ok``: two
+    unwrapped phases on the same branch (each unwrapped from its own start may differ by 360 deg)."""
+    good = ok & np.isfinite(ref) & np.isfinite(ph)
+    if not np.any(good):
+        return ph
+    k = np.round(np.median(ref[good] - ph[good]) / 360.0)
+    return ph + 360.0 * k
+
+
 def model_response(sys, output: str, omega_rad_s: np.ndarray) -> np.ndarray:
     """A python-control StateSpace's complex response of ``output`` to ``y_cmd_ft`` at ``omega_rad_s``."""
     return np.asarray(sys[output, "y_cmd_ft"](1j * np.asarray(omega_rad_s))).reshape(-1)

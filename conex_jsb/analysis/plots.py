@@ -84,8 +84,10 @@ def plot_frf(frf, model_h: np.ndarray | None, path: str | Path, title: str, unit
     ax[0].semilogx(w, frf.magnitude_db, label="from time data")
     ax[1].semilogx(w, frf.phase_deg, label="from time data")
     if model_h is not None:
+        from .freqresp import COHERENCE_MIN, align_phase_deg
         ax[0].semilogx(w, 20 * np.log10(np.abs(model_h)), "--", label="linear model")
-        ax[1].semilogx(w, rad_to_deg(np.unwrap(np.angle(model_h))), "--", label="linear model")
+        ph = align_phase_deg(frf.phase_deg, rad_to_deg(np.unwrap(np.angle(model_h))), frf.coherence >= COHERENCE_MIN)
+        ax[1].semilogx(w, ph, "--", label="linear model")     # on the data's branch, not 360 deg away
     ax[2].semilogx(w, frf.coherence)
     ax[2].axhline(0.6, color="k", ls=":")
     ax[0].set_ylabel(f"|H|, dB ({unit})")

@@ -17,7 +17,7 @@ from typing import Mapping, Sequence
 
 import numpy as np
 
-from ..analysis.freqresp import COHERENCE_MIN
+from ..analysis.freqresp import COHERENCE_MIN, align_phase_deg
 from ..runfile import QUANTITIES
 from ..units import from_internal
 from .residuals import display_name, spectrum
@@ -170,15 +170,6 @@ def channel_figure(t: np.ndarray, q: str, measured: np.ndarray, before: np.ndarr
     return png_bytes(fig)
 
 
-def _align_phase(ref: np.ndarray, ph: np.ndarray, ok: np.ndarray) -> np.ndarray:
-    """``ph`` shifted by the multiple of 360 deg that brings it closest to ``ref`` over the points ``ok``."""
-    good = ok & np.isfinite(ref) & np.isfinite(ph)
-    if not np.any(good):
-        return ph
-    k = np.round(np.median(ref[good] - ph[good]) / 360.0)
-    return ph + 360.0 * k
-
-
 def _arr(v: Sequence) -> np.ndarray:
     return np.array([np.nan if x is None else x for x in v], dtype=float)
 
@@ -202,7 +193,7 @@ def frequency_figure(q: str, input_q: str, before: Mapping, after: Mapping) -> b
     ax[1].semilogx(om, np.where(ok, ph_m, np.nan), color=MEASURED[0], lw=1.3)
     for curve, (colour, label), ls in ((before, BEFORE, "--"), (after, AFTER, "-")):
         mag = _arr(curve["replay"]["magnitude_db"]) + gain_db
-        ph = _align_phase(ph_m, _arr(curve["replay"]["phase_deg"]), ok)
+        ph = align_phase_deg(ph_m, _arr(curve["replay"]["phase_deg"]), ok)
         j = curve.get("cifer_j")
         lab = label.split(":")[0] + (f" (J = {j:.0f})" if j is not None and np.isfinite(j) else "")
         ax[0].semilogx(om, mag, color=colour, ls=ls, lw=1.0, label=lab)
