@@ -17,6 +17,7 @@ from .cliutil import (Parser, add_config_args, add_json_arg, config_from, emit_j
                       stdout_for_json)
 from .config import CHOICES, ConfigError
 from .errors import EXPECTED
+from .outfile import add_force_arg
 from .schema import LOAD_AIRSPEED, TUNNEL_DURATION, check
 
 
@@ -56,8 +57,8 @@ def _cmd_tunnel(args) -> int:
     check("--duration", args.duration, TUNNEL_DURATION)
     from .analysis.summary import run_summary
     from .control.cli import controllers_from_args
-    from .outfile import check_output
-    check_output(args.out)
+    from .outfile import check_run_output
+    check_run_output(args.out, args.force)
     job = TunnelJob(cfg, args.airspeed, args.duration, args.airspeed_end, hook_input, perturb,
                     controllers=controllers_from_args(args, cfg))
     bar, progress = progress_bar(args.duration, not args.no_progress and args.duration >= 30)
@@ -122,6 +123,7 @@ def build_parser() -> argparse.ArgumentParser:
     p_t.add_argument("--sample-rate", type=float, default=None, help="recording rate, Hz (default: the configuration's sim.sample_rate_hz)")
     p_t.add_argument("--dt", type=float, default=None, help="integration step, s (default: the configuration's sim.dt_s)")
     p_t.add_argument("--no-progress", action="store_true", help="no progress bar")
+    add_force_arg(p_t)
     add_json_arg(p_t)
     p_t.set_defaults(func=_cmd_tunnel)
     from .control.cli import add_controller_args

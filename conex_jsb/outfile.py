@@ -30,6 +30,28 @@ def check_output(path: str | Path, option: str = "--out") -> Path:
     return path
 
 
+def check_run_output(path: str | Path, force: bool = False, option: str = "--out") -> Path:
+    """A measured run's ``path`` (:func:`check_output`) whose sidecar ``<stem>.toml`` is not another run's:
+    ``run.parquet`` beside an existing ``run.csv`` would overwrite that run's sidecar, leaving ``run.csv``
+    described by the new run's configuration. Refused with :class:`OutputError` unless ``force``; rewriting
+    the same run file (its own sidecar) is allowed."""
+    from .runfile import RUN_FORMATS
+    path = check_output(path, option)
+    sidecar = path.with_suffix(".toml")
+    others = [path.with_suffix(s) for s in RUN_FORMATS if s != path.suffix.lower()]
+    owner = next((o for o in others if o.exists()), None)
+    if owner is not None and sidecar.exists() and not force:
+        raise OutputError(f"{option} {path}: its sidecar {sidecar} is the sidecar of the run {owner}; give "
+                          "another name, or --force to overwrite it")
+    return path
+
+
+def add_force_arg(p) -> None:
+    """``--force``: a run may overwrite the sidecar of another run of the same name (:func:`check_run_output`)."""
+    p.add_argument("--force", action="store_true",
+                   help="overwrite the sidecar TOML of another run of the same name (run.csv beside run.parquet)")
+
+
 def _probe(folder: Path, what: str) -> None:
     """Create and remove a file in ``folder`` (``os.access`` answers yes to root on read-only places)."""
     try:

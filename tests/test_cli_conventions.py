@@ -12,7 +12,7 @@ import subprocess
 import pytest
 
 from conex_jsb.cli import build_parser
-from test_cli_failures import COMMAND, conex, files, one_error_line
+from test_cli_failures import COMMAND, STUDY, conex, files, one_error_line
 
 
 def _leaves(parser: argparse.ArgumentParser, prefix: tuple[str, ...] = ()):
@@ -115,3 +115,31 @@ def test_freqresp_says_what_its_cost_means_and_keeps_model_and_data_phase_on_one
     coherent = np.array(doc["coherence"]) >= 0.6
     gap = np.abs(np.array(doc["phase_deg"]) - np.array(doc["model_phase_deg"]))[coherent]
     assert np.median(gap) < 180.0                   # one branch: never 360 deg apart
+
+
+def test_a_run_never_overwrites_another_runs_sidecar_without_force(tmp_path):
+    assert conex("tunnel", "--duration", "1", "--out", "run.csv", cwd=tmp_path).returncode == 0
+    sidecar = (tmp_path / "run.toml").read_text()
+    r = conex("tunnel", "--duration", "1", "--airspeed", "60", "--out", "run.parquet", cwd=tmp_path)
+    assert r.returncode == 2
+    one_error_line(r, "--out run.parquet", "run.toml", "run.csv", "--force")
+    assert (tmp_path / "run.toml").read_text() == sidecar and not (tmp_path / "run.parquet").exists()
+    r = conex("tunnel", "--duration", "1", "--out", "run.csv", cwd=tmp_path)       # the same run again: its own
+    assert r.returncode == 0, r.stderr
+    r = conex("tunnel", "--duration", "1", "--airspeed", "60", "--out", "run.parquet", "--force", cwd=tmp_path)
+    assert r.returncode == 0, r.stderr
+    assert "airspeed_kt = 60.0" in (tmp_path / "run.toml").read_text()
+
+
+@pytest.mark.parametrize("command", [["study", "study.toml", "--out"], ["report", "--quick", "--out"],
+                                     ["validate", "run.csv", "--out"],
+                                     ["design-ach", "--flight", "--plots"]])
+def test_a_results_folder_is_created_only_inside_an_existing_folder(tmp_path, command):
+    """A command whose option names a results folder creates that folder (the study test of test_cli_failures
+    writes into a new ``res``), never its parents; a file option never creates one (test_cli_failures)."""
+    (tmp_path / "study.toml").write_text(STUDY)
+    (tmp_path / "run.csv").write_text("t_s,phi_deg\n0,0\n")
+    r = conex(*command, "no/such", cwd=tmp_path)
+    assert r.returncode == 2
+    one_error_line(r, command[-1], "'no'", "does not exist")
+    assert files(tmp_path) == {"study.toml", "run.csv"}

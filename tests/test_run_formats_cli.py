@@ -25,7 +25,7 @@ def _cli(*argv):
 def test_tunnel_parquet_run_reads_like_its_csv_and_lco_accepts_it(tmp_path):
     for suffix in (".csv", ".parquet"):
         _cli("tunnel", "--airspeed", "100", "--duration", "40", "--perturb", "psi_deg=3", "--no-progress",
-             "--out", tmp_path / f"run{suffix}")
+             "--out", tmp_path / f"run{suffix}", *(["--force"] if suffix == ".parquet" else []))   # one sidecar
     csv_run, pq_run = read_run(tmp_path / "run.csv"), read_run(tmp_path / "run.parquet")
     assert pq_run.units == csv_run.units and pq_run.sidecar["run"]["load"] == "conex-2k"
     lco = {s: json.loads(_cli("lco", tmp_path / f"run{s}", "--json").stdout) for s in (".csv", ".parquet")}

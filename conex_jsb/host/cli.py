@@ -122,13 +122,13 @@ def fly(airspeed_kt: float, duration_s: float, out: Path, cfg=None, controllers=
 def _run_fly(args: argparse.Namespace) -> int:
     from ..analysis.summary import run_summary
     from ..cliutil import emit_json, perturbations, say
-    from conex_jsb.outfile import check_output
+    from conex_jsb.outfile import check_output, check_run_output
     from conex_jsb.telemetry.cli import telemetry_session
 
     cfg, controllers = _setup(args)
     perturb = perturbations(args.perturb)
     check("--duration", args.duration, FLIGHT_DURATION)
-    check_output(args.out)                  # before the trim: fail at once, leave nothing behind
+    check_run_output(args.out, args.force)  # before the trim: fail at once, leave nothing behind
     if args.mcap:
         check_output(args.mcap, "--mcap")
     loop = prepare_flight(args.airspeed, cfg, controllers, args.n_sub, perturb, _aircraft_spec(args),
@@ -182,6 +182,8 @@ def add_fly_parser(subparsers) -> argparse.ArgumentParser:
     p.add_argument("--duration", type=float, default=60.0, help="flight time, s")
     p.add_argument("--out", type=Path, default=Path("fly.csv"),
                    help="output CSV in the measured-run format (sidecar TOML beside it)")
+    from conex_jsb.outfile import add_force_arg
+    add_force_arg(p)
     p.add_argument("--perturb", action="append", default=[], metavar="NAME_UNIT=VALUE",
                    help="initial load perturbation, repeatable, e.g. --perturb psi_deg=3 (inertial velocity kept)")
     p.add_argument("--aircraft-dir", type=Path, default=None, metavar="DIR",

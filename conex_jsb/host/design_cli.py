@@ -26,6 +26,9 @@ def _cmd_design_ach(args) -> int:
         raise ConfigError("--schedule needs --flight (the tunnel schedule: conex_jsb.control.schedule.design_schedule)")
     if args.plots is not None and not args.flight:
         raise ConfigError("--plots needs --flight")
+    if args.plots is not None:
+        from ..outfile import check_output_dir
+        check_output_dir(args.plots, "--plots")        # a results folder: created, its parent never
     if args.flight and args.schedule:
         return _flight_schedule(args, cfg)
     s = ach_settings(cfg, args.ach)
@@ -40,7 +43,7 @@ def _cmd_design_ach(args) -> int:
         a, lm = design_ach_flight(cfg, args.airspeed, settings=s, kind=args.ach)
         modes = [m.as_dict() for m in lm.modes()]
         if args.plots is not None:
-            args.plots.mkdir(parents=True, exist_ok=True)
+            args.plots.mkdir(exist_ok=True)
             tag = f"{args.airspeed:g}kt".replace(".", "p")
             for f in (root_locus_figure(s, lm, args.plots / f"ach_flight_root_locus_{tag}.png"),
                       bode_figure(s, lm, args.plots / f"ach_flight_bode_{tag}.png")):

@@ -167,6 +167,8 @@ def add_log_parser(subparsers) -> argparse.ArgumentParser:
         if name == "export":
             q.add_argument("--out", required=True, metavar="CSV")
             q.add_argument("--description", default=None)
+            from ..outfile import add_force_arg
+            add_force_arg(q)
         q.set_defaults(func=_guarded(f"log {name}", fn))
     return p
 
@@ -181,8 +183,10 @@ def _log_recover(args) -> int:
 
 
 def _log_export(args) -> int:
+    from ..outfile import check_run_output
     from .mcap.export import export
 
+    check_run_output(args.out, args.force)
     out = export(args.log, args.out, args.description)
     print(f"{args.out}: {out['rows']} rows, columns {','.join(out['columns'])}; sidecar {out['sidecar']}")
     if out["problem"]:
