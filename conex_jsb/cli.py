@@ -13,8 +13,8 @@ import json
 import sys
 from pathlib import Path
 
-from .cliutil import (Parser, add_config_args, add_json_arg, config_from, emit_json, perturbations, progress_bar,
-                      stdout_for_json)
+from .cliutil import (Parser, add_config_args, add_long_command_args, config_from, emit_json, perturbations,
+                      progress_bar, stdout_for_json, wrote)
 from .config import CHOICES, ConfigError
 from .errors import EXPECTED
 from .outfile import add_force_arg
@@ -75,11 +75,13 @@ def _cmd_tunnel(args) -> int:
             emit_json({"command": "tunnel", **run_summary(args.out, "diverged", 30.0, t_fail_s=err.t_s,
                                                           reason=err.reason)})
         return 3
+    written = [Path(args.out), Path(args.out).with_suffix(".toml")] + ([Path(args.mcap)] if args.mcap else [])
     if args.json:
         emit_json({"command": "tunnel", **run_summary(args.out, "ok", 30.0, airspeed_kt=args.airspeed,
-                                                      duration_s=args.duration, load=cfg.load_name)})
+                                                      duration_s=args.duration, load=cfg.load_name,
+                                                      written=written)})
     else:
-        print(f"wrote {args.out} ({len(result.t_s)} samples) and {Path(args.out).with_suffix('.toml')}")
+        print(f"{wrote(written)} ({len(result.t_s)} samples)")
     return 0
 
 
@@ -122,9 +124,8 @@ def build_parser() -> argparse.ArgumentParser:
                      help="initial perturbation, repeatable, e.g. --perturb psi_deg=3 --perturb y_ft=1")
     p_t.add_argument("--sample-rate", type=float, default=None, help="recording rate, Hz (default: the configuration's sim.sample_rate_hz)")
     p_t.add_argument("--dt", type=float, default=None, help="integration step, s (default: the configuration's sim.dt_s)")
-    p_t.add_argument("--no-progress", action="store_true", help="no progress bar")
     add_force_arg(p_t)
-    add_json_arg(p_t)
+    add_long_command_args(p_t)
     p_t.set_defaults(func=_cmd_tunnel)
     from .control.cli import add_controller_args
     from .host.design_cli import add_design_ach_parser

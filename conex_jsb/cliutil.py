@@ -46,6 +46,19 @@ def perturbations(texts) -> dict[str, float]:
     return out
 
 
+def add_long_command_args(p: argparse.ArgumentParser) -> None:
+    """What every long command (a run, a sweep, a study, a validation, a calibration) takes: ``--no-progress``
+    (no progress bar or progress messages) and ``--json`` (:func:`add_json_arg`)."""
+    p.add_argument("--no-progress", action="store_true", help="no progress bar or progress messages")
+    add_json_arg(p)
+
+
+def wrote(paths) -> str:
+    """The line a command prints after writing ``paths`` (every file it wrote, in order): ``wrote a, b and c``."""
+    names = [str(p) for p in paths]
+    return "wrote " + (", ".join(names[:-1]) + " and " + names[-1] if len(names) > 1 else "".join(names))
+
+
 def add_json_arg(p: argparse.ArgumentParser) -> None:
     p.add_argument("--json", action="store_true",
                    help="print a JSON summary on stdout (what was written, samples, status, key results); "

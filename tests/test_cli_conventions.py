@@ -143,3 +143,68 @@ def test_a_results_folder_is_created_only_inside_an_existing_folder(tmp_path, co
     assert r.returncode == 2
     one_error_line(r, command[-1], "'no'", "does not exist")
     assert files(tmp_path) == {"study.toml", "run.csv"}
+
+
+@pytest.fixture(scope="module")
+def own_run(tmp_path_factory):
+    """A noise-free tunnel run the model made itself: most of its channels never move."""
+    folder = tmp_path_factory.mktemp("own")
+    r = conex("tunnel", "--duration", "10", "--out", "run.csv", cwd=folder)
+    assert r.returncode == 0, r.stderr
+    return folder / "run.csv"
+
+
+def test_validate_prints_its_verdict_and_a_table_and_nrms_means_something_on_still_channels(own_run):
+    import json
+    folder = own_run.parent
+    r = conex("validate", "run.csv", "--effects", "rate_damping_yaw", "--json", "report.json", "--no-progress",
+              cwd=folder)
+    assert r.returncode == 0, r.stderr
+    report = json.loads((folder / "report.json").read_text())
+    lines = r.stdout.splitlines()
+    assert lines[0] == report["verdict"]
+    assert lines[1].split()[:3] == ["channel", "NRMS", "before"]
+    rows = {ln.split()[0]: ln.split() for ln in lines[2:] if ln.split() and ln.split()[0] in report["baseline"]}
+    assert set(rows) == set(report["baseline"])                 # every channel, one row each
+    assert "wrote report.json" in r.stdout and r.stderr.strip() == ""    # --no-progress: no step messages
+    for ch, err in report["baseline"].items():                 # the model replays its own noise-free run
+        assert err["nrms"] is not None and err["nrms"] < 0.01, (ch, err)     # (was 2.8e5 on tau_fwd_g: std ~ 0)
+        assert err["theil"] < 0.01, (ch, err)                             # (was 1.0 where both sit at 0)
+
+
+def test_validate_json_bare_is_the_report_on_stdout(own_run):
+    import json
+    r = conex("validate", "run.csv", "--effects", "rate_damping_yaw", "--json", cwd=own_run.parent)
+    assert r.returncode == 0, r.stderr
+    doc = json.loads(r.stdout)
+    assert {"verdict", "baseline", "final", "effects_added"} <= set(doc)
+
+
+LONG_COMMANDS = ("tunnel", "fly", "sweep", "study", "validate", "calibrate")
+
+
+def test_every_long_command_takes_no_progress_and_json():
+    leaves = {" ".join(words): parser for words, parser in _leaves(build_parser())}
+    for name in LONG_COMMANDS:
+        options = {o for a in leaves[name]._actions for o in a.option_strings}
+        assert {"--no-progress", "--json"} <= options, name
+
+
+@pytest.mark.parametrize("command", [["tunnel", "--duration", "2"], ["fly", "--airspeed", "60", "--duration", "1"]])
+def test_the_wrote_line_and_the_json_summary_list_every_file_written_with_the_mcap(tmp_path, command):
+    import json
+    r = conex(*command, "--out", "a.csv", "--mcap", "a.mcap", "--no-progress", cwd=tmp_path)
+    assert r.returncode == 0, r.stderr
+    assert r.stdout.splitlines()[-1].startswith("wrote a.csv, a.toml and a.mcap"), r.stdout
+    r = conex(*command, "--out", "b.csv", "--mcap", "b.mcap", "--no-progress", "--json", cwd=tmp_path)
+    assert r.returncode == 0, r.stderr
+    assert json.loads(r.stdout)["written"] == ["b.csv", "b.toml", "b.mcap"]
+    assert {"a.csv", "a.toml", "a.mcap", "b.csv", "b.toml", "b.mcap"} == files(tmp_path)
+
+
+def test_a_sweeps_wrote_line_lists_its_per_speed_logs(tmp_path):
+    r = conex("sweep", "--speeds", "60", "--duration", "1", "--open-loop", "--no-progress", "--out", "s.json",
+              "--mcap", "s.mcap", cwd=tmp_path)
+    assert r.returncode == 0, r.stderr
+    assert r.stdout.splitlines()[-1] == "wrote s.json, s.csv, s.png and s_60kt.mcap", r.stdout
+    assert (tmp_path / "s_60kt.mcap").stat().st_size > 0

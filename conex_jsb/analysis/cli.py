@@ -7,7 +7,7 @@ from pathlib import Path
 
 import numpy as np
 
-from ..cliutil import add_config_args, add_plot_arg, config_from, emit_json, plot_path, say
+from ..cliutil import add_config_args, add_long_command_args, add_plot_arg, config_from, emit_json, plot_path, say
 from ..schema import LOAD_AIRSPEED, Field, check
 from ..units import from_internal, unit_kind
 
@@ -189,7 +189,7 @@ def _cmd_calibrate(args) -> int:
     spec = None
     if args.spec is None and not args.param:
         raise ValueError("calibrate: give --param KEY=LOW:HIGH (with --targets) or --spec FILE.toml")
-    with Progress(TextColumn("{task.description}"), transient=True, disable=args.json) as bar:
+    with Progress(TextColumn("{task.description}"), transient=True, disable=args.json or args.no_progress) as bar:
         task = bar.add_task("calibrating")
         n = [0]
 
@@ -284,7 +284,7 @@ def add_analysis_parsers(sub) -> None:
     p.add_argument("--local-only", action="store_true",
                    help="only the final local stage, from the configuration's values (reproduces a shipped fit)")
     p.add_argument("--out", type=Path, default=None, help="also write the result as JSON to this file")
-    p.add_argument("--json", action="store_true")
+    add_long_command_args(p)
     p.set_defaults(func=_cmd_calibrate)
 
     p = sub.add_parser("report", help="reproduce the paper's results and write docs/paper-comparison.md")

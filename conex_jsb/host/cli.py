@@ -14,16 +14,17 @@ DEFAULT_DURATION_S = 150.0  # per speed: the LCO takes 60-100 s to grow from the
 
 
 def _common_args(p: argparse.ArgumentParser, func) -> None:
-    """The options ``fly`` and ``sweep`` share (config, controllers, sub-steps, JSON, telemetry); ``func`` handles
-    the parsed arguments. With ``sweep``, --mcap FILE writes FILE_<speed>kt[_<mode>].mcap per speed."""
-    from ..cliutil import add_config_args, add_json_arg
+    """The options ``fly`` and ``sweep`` share (config, controllers, sub-steps, progress and JSON, telemetry);
+    ``func`` handles the parsed arguments. With ``sweep``, --mcap FILE writes FILE_<speed>kt[_<mode>].mcap per
+    speed."""
+    from ..cliutil import add_config_args, add_long_command_args
     from conex_jsb.control.cli import add_controller_args
     from conex_jsb.telemetry.cli import add_telemetry_args
     add_config_args(p)
     add_controller_args(p, flight=True)
     p.add_argument("--n-sub", type=int, default=1,
                    help="load RK4 sub-steps per JSBSim step (default 1: within 0.013 %% of 2 sub-steps on the default load, bench/bench_host.py)")
-    add_json_arg(p)
+    add_long_command_args(p)
     add_telemetry_args(p)
     p.set_defaults(func=func)
 
@@ -65,12 +66,13 @@ def prepare_flight(airspeed_kt: float, cfg=None, controllers=None, n_sub: int = 
 
 
 def fly(airspeed_kt: float, duration_s: float, out: Path, cfg=None, controllers=None, n_sub: int = 1,
-        perturb: dict[str, float] | None = None, telemetry=None, loop=None) -> Path:
+        perturb: dict[str, float] | None = None, telemetry=None, loop=None, progress=None) -> Path:
     """Fly the CH-47 host trimmed at ``airspeed_kt`` with the load attached (``prepare_flight``, or the
     prepared ``loop``) for ``duration_s``; write the measured run ``out`` (CSV at 20 Hz, MODEL.md's columns in
     the telemetry's names plus the aircraft's ``ac_*``, ``lat_deg``, ``lon_deg``, ``alt_ft``, the cable lengths
     ``L1_ft``..``L4_ft`` and the controllers' signals) and its sidecar through ``runfile.write_run``, and each
-    row to ``telemetry`` (a telemetry Feeder) when given. Returns ``out``. A flight that diverges still writes
+    row to ``telemetry`` (a telemetry Feeder) when given, the simulated time, s, to ``progress`` at each row.
+    Returns ``out``. A flight that diverges still writes
     what it recorded (sidecar ``run.status = "diverged"``) and raises :class:`FlightDiverged`."""
     from conex_jsb import __version__
     from conex_jsb.host.flight import telemetry_sample
@@ -96,6 +98,8 @@ def fly(airspeed_kt: float, duration_s: float, out: Path, cfg=None, controllers=
                 telemetry.write(sample)                      # paced with --realtime
             rows.append({**sample, **{n: o[n] for n in LOAD_CG_COLUMNS}, **aircraft_columns(sl.aircraft_state_e()),
                          **{f"L{i}_ft": float(v) for i, v in enumerate(sl.length_ft, start=1)}, **loop.signals()})
+            if progress is not None:
+                progress(k * fdm.dt_s)
 
     stopped = loop.run(n, record)
     failure = None if stopped is None else (stopped.t_s, stopped.reason())
@@ -121,7 +125,9 @@ def fly(airspeed_kt: float, duration_s: float, out: Path, cfg=None, controllers=
 
 def _run_fly(args: argparse.Namespace) -> int:
     from ..analysis.summary import run_summary
-    from ..cliutil import emit_json, perturbations, say
+    import contextlib
+
+    from ..cliutil import emit_json, perturbations, progress_bar, say, wrote
     from conex_jsb.outfile import check_output, check_run_output
     from conex_jsb.telemetry.cli import telemetry_session
 
@@ -135,17 +141,20 @@ def _run_fly(args: argparse.Namespace) -> int:
                           args.flightgear)
     meta = {"config": cfg.to_dict(), "load_name": cfg.load_name, "mode": "flight"}
     status = "ok"
+    bar, progress = progress_bar(args.duration, not args.no_progress)
     try:
-        with telemetry_session(args, cfg, meta) as tel:     # opened once the trim succeeded
-            path = fly(args.airspeed, args.duration, args.out, cfg, controllers, args.n_sub, perturb, tel, loop)
+        with telemetry_session(args, cfg, meta) as tel, (bar or contextlib.nullcontext()):   # after the trim
+            path = fly(args.airspeed, args.duration, args.out, cfg, controllers, args.n_sub, perturb, tel, loop,
+                       progress)
     except FlightDiverged as err:
         print(f"conex-jsb fly: {err}", file=sys.stderr)
         path, status = err.path, "diverged"
+    written = [Path(path), Path(path).with_suffix(".toml")] + ([Path(args.mcap)] if args.mcap else [])
     if args.json:
         emit_json({"command": "fly", **run_summary(path, status, args.duration / 3.0, airspeed_kt=args.airspeed,
-                                                   duration_s=args.duration, load=cfg.load_name)})
+                                                   duration_s=args.duration, load=cfg.load_name, written=written)})
     elif status == "ok":
-        say(args, f"wrote {path} and {Path(path).with_suffix('.toml')}")
+        say(args, wrote(written))
     return 0 if status == "ok" else 3
 
 
@@ -243,10 +252,10 @@ def _passes(args, cfg, controllers) -> list:
 
 
 def _run_sweep(args: argparse.Namespace) -> int:
-    from ..cliutil import emit_json, say
+    from ..cliutil import emit_json, say, wrote
     from conex_jsb.host.sweep import RAMP_RATE, _failed, _mode, failures, fly_one, summary, write_report
     from conex_jsb.outfile import check_output
-    from conex_jsb.telemetry.cli import telemetry_session
+    from conex_jsb.telemetry.cli import mcap_path, telemetry_session
 
     cfg, controllers = _setup(args)
     speeds = _speeds(args)
@@ -268,6 +277,7 @@ def _run_sweep(args: argparse.Namespace) -> int:
     ramp_s = abs(speeds[-1] - speeds[0]) / args.ramp + 10.0 if args.ramp else 0.0   # + the end-speed hold
     total = len(passes) * (ramp_s if args.ramp else len(speeds) * args.duration)
     results = []
+    mcaps: list[Path] = []                     # the per-speed logs of --mcap
     no_trim: dict[float, str] = {}             # the trim does not depend on the controllers: fail it once
     tty = sys.stderr.isatty() and not args.no_progress
     from rich.progress import BarColumn, Progress, TextColumn, TimeElapsedColumn, TimeRemainingColumn
@@ -300,6 +310,8 @@ def _run_sweep(args: argparse.Namespace) -> int:
                                 telemetry=lambda: telemetry_session(args, cfg, meta, suffix=suffix))
                     if r.status == "no trim":
                         no_trim[v] = r.reason
+                    if args.mcap and mcap_path(args.mcap, suffix).exists():
+                        mcaps.append(mcap_path(args.mcap, suffix))
                 results.append(r)
                 done += args.duration
                 bar.update(task, completed=done)
@@ -322,7 +334,7 @@ def _run_sweep(args: argparse.Namespace) -> int:
             "perturb_psi_deg": args.perturb_psi, "n_sub": args.n_sub, "speeds_kt": speeds,
             "modes": [_mode(c) for c in passes],
             "controllers": {_mode(c): c.describe() for c in passes if c}, "aircraft": "ch47 (aircraft/ch47)"}
-    paths = write_report(results, args.out, meta)
+    paths = list(write_report(results, args.out, meta)) + mcaps
     for mode, s in summary(results).items():
         b = s["rear_cable_slack_bracket_kt"]
         say(args, f"{mode}: rear-cable slack speed "
@@ -333,7 +345,7 @@ def _run_sweep(args: argparse.Namespace) -> int:
             + (f"; largest hook displacement {s['max_hook_ft']:.2f} ft" if mode != "open loop" and s["max_hook_ft"]
                else "")
             + (f"; no result at {', '.join(s['failed'])} kt" if s["failed"] else ""))
-    say(args, "wrote " + ", ".join(str(p) for p in paths))
+    say(args, wrote(paths))
     if args.json:
         emit_json({**doc, "status": "ok" if not failed else "some speeds failed",
                    "written": [str(p) for p in paths], "speeds_kt": speeds, "modes": meta["modes"],
@@ -373,6 +385,5 @@ def add_sweep_parser(subparsers) -> argparse.ArgumentParser:
     m.add_argument("--open-loop", action="store_true", help="fly the open loop only (no comparison)")
     p.add_argument("--out", type=Path, default=Path("sweep.json"),
                    help="report JSON; the CSV table and PNG plots are written beside it (same stem)")
-    p.add_argument("--no-progress", action="store_true", help="no progress bar")
     _common_args(p, _run_sweep)
     return p

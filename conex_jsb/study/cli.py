@@ -81,8 +81,7 @@ def add_study_parser(subparsers) -> argparse.ArgumentParser:
     p.add_argument("--plot", action="store_true", help="draw the clearance plots into OUT/plots/")
     p.add_argument("--plot-only", action="store_true", help="only draw the plots of the stored results")
     p.add_argument("--retry-failed", action="store_true", help="rerun the cases stored as failed")
-    p.add_argument("--no-progress", action="store_true", help="no progress bar")
-    from ..cliutil import add_json_arg
-    add_json_arg(p)
+    from ..cliutil import add_long_command_args
+    add_long_command_args(p)
     p.set_defaults(func=_run)
     return p

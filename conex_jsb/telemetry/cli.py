@@ -34,6 +34,12 @@ def add_telemetry_args(parser: argparse.ArgumentParser) -> None:
                         f"default {DEFAULT_LIVE})")
 
 
+def mcap_path(mcap: str | Path, suffix: str | None = None) -> Path:
+    """The MCAP file of one run for ``--mcap FILE``: ``suffix`` (e.g. "_60kt" in a sweep) before its extension."""
+    path = Path(mcap)
+    return path.with_name(path.stem + (suffix or "") + path.suffix)
+
+
 def sinks_from_args(args: argparse.Namespace, cfg: Any = None, suffix: str | None = None,
                     settings: Any = None) -> list:
     """The telemetry sinks ``args`` asks for, configured from ``cfg``'s ``telemetry`` section (the presets'
@@ -49,8 +55,7 @@ def sinks_from_args(args: argparse.Namespace, cfg: Any = None, suffix: str | Non
         from .mcap.writer import McapSink  # imported on use: a run without telemetry loads neither
         path = None
         if mcap:
-            path = Path(mcap)
-            path = path.with_name(path.stem + (suffix or "") + path.suffix)
+            path = mcap_path(mcap, suffix)
             check_output(path, "--mcap")          # a missing folder is an error, never created
         if live:
             from .mcap.foxglove import LiveServer, parse_address

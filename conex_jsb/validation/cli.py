@@ -13,16 +13,21 @@ def add_validate_parser(subparsers) -> argparse.ArgumentParser:
     p = subparsers.add_parser("validate", help="compare a measured run with the model; find missing effects")
     add_config_args(p)
     p.add_argument("run", type=Path, help="measured run: CSV or Parquet with its TOML sidecar, or a conex MCAP log")
-    p.add_argument("--json", type=Path, default=None, metavar="REPORT.json", help="write the JSON report here")
+    p.add_argument("--json", nargs="?", const=STDOUT, default=None, metavar="REPORT.json",
+                   help="the JSON report: bare on stdout instead of the verdict and the table, or into REPORT.json")
     p.add_argument("--html", type=Path, default=None, metavar="REPORT.html", help="write the HTML report here")
     p.add_argument("--out", type=Path, default=None, metavar="DIR", help="write report.json and report.html into DIR")
     p.add_argument("--effects", default=None, help="comma-separated effect names to consider (default: the library)")
+    p.add_argument("--no-progress", action="store_true", help="no progress messages (each step's best candidate)")
     p.set_defaults(func=_cmd_validate)
     return p
 
 
+STDOUT = "-"         # ``--json`` bare: the report on stdout
+
+
 def _cmd_validate(args) -> int:
-    from ..runfile import RunFileError
+    from ..cliutil import emit_json, say, stdout_for_json, wrote
     from .report import validate, write_html, write_json
     overrides = None
     if args.config is not None:
@@ -35,31 +40,49 @@ def _cmd_validate(args) -> int:
     from ..outfile import check_output, check_output_dir
     if args.out is not None:
         check_output_dir(args.out)
-    for option, path in (("--json", args.json), ("--html", args.html)):
+    json_path = None if args.json in (None, STDOUT) else Path(args.json)
+    for option, path in (("--json", json_path), ("--html", args.html)):
         if path is not None:
             check_output(path, option)
 
     def progress(step):
         best = step.candidates[0] if step.candidates else None
-        if best is not None:
+        if best is not None and not args.no_progress:
             print(f"step: best {best.name} ({best.reason})", file=sys.stderr)
-    try:
+    with stdout_for_json(args.json == STDOUT):        # stdout: the JSON document alone
         report, run, att = validate(args.run, overrides, effects, progress)
-    except RunFileError as err:
-        print(f"conex-jsb validate: error: {err}", file=sys.stderr)
-        return 2
-    json_path, html_path = args.json, args.html
-    if args.out is not None:
-        json_path = json_path or args.out / "report.json"
-        html_path = html_path or args.out / "report.html"
-    if json_path:
-        write_json(report, json_path)
-    if html_path:
-        write_html(report, run, att, html_path)
-    if not json_path:
-        from .report import _json_safe
-        print(json.dumps(_json_safe({k: report[k] for k in ("baseline", "effects_added", "final", "verdict")}),
-                         indent=2))
-    else:
-        print(report["verdict"])
+        html_path = args.html
+        if args.out is not None:
+            json_path = json_path or args.out / "report.json"
+            html_path = html_path or args.out / "report.html"
+        written = []
+        if json_path:
+            written.append(write_json(report, json_path))
+        if html_path:
+            written.append(write_html(report, run, att, html_path))
+        if args.json == STDOUT:
+            emit_json(report)
+            if written:
+                print(wrote(written), file=sys.stderr)
+            return 0
+    print(report["verdict"])
+    print(summary_table(report))
+    if written:
+        say(args, wrote(written))
     return 0
+
+
+def summary_table(report) -> str:
+    """The per-channel errors of ``report`` before and after the effects it added, as a text table."""
+    from .report import number_text as fmt
+    head = f"{'channel':<16} {'NRMS before':>11} {'NRMS after':>11} {'Theil after':>11} {'trim offset after':>20}"
+    lines = [head]
+    for ch, before in report["baseline"].items():
+        after = report["final"][ch]
+        off_key = next(k for k in after if k.startswith("trim_offset_"))
+        unit = off_key.rpartition("_")[2]
+        lines.append(f"{ch:<16} {fmt(before['nrms']):>11} {fmt(after['nrms']):>11} {fmt(after['theil']):>11} "
+                     f"{fmt(after[off_key]) + ' ' + unit:>20}")
+    lines.append("NRMS: rms residual over the channel's standard deviation (or its instrument resolution, where it "
+                 "moves less; 0 perfect); Theil's U: 0 perfect, 1 no skill; --json for the whole report")
+    return "\n".join(lines)

@@ -161,8 +161,9 @@ def build_report(run: PreparedRun, att: Attribution) -> dict[str, Any]:
     band, alpha = float(s["spectrum_band_max_rad_s"]), float(s["false_alarm_probability"])
     channels = list(att.final.channels)
     u = run.channels.get(_input_name(run))   # None without an input
-    base_err = channel_errors(run.channels, att.baseline.channels, channels)
-    final_err = channel_errors(run.channels, att.final.channels, channels)
+    floor = {q: resolution(run.cfg, q) for q in channels}      # a channel that never moves: NRMS over this
+    base_err = channel_errors(run.channels, att.baseline.channels, channels, floor)
+    final_err = channel_errors(run.channels, att.final.channels, channels, floor)
     added = []
     accepted = {st.accepted.name: st.accepted for st in att.steps if st.accepted is not None}
     rivals = {st.accepted.name: _rivals(st) for st in att.steps if st.accepted is not None}
@@ -281,11 +282,14 @@ _CSS = ("body{font-family:sans-serif;max-width:1300px;margin:1em auto;padding:0 
         "h2{border-bottom:1px solid #ccc;margin-top:1.6em}.note{color:#555;font-size:.9em}")
 
 
-def _f(v, spec: str = ".3g", missing: str = "n/a") -> str:
-    """A number for the HTML; ``missing`` (never 'nan') when it is absent or not finite."""
+def number_text(v, spec: str = ".3g", missing: str = "n/a") -> str:
+    """A number for the HTML and the command's table; ``missing`` (never 'nan') when absent or not finite."""
     if v is None or isinstance(v, bool) or not isinstance(v, (int, float, np.floating, np.integer)):
         return missing
     return format(float(v), spec) if math.isfinite(float(v)) else missing
+
+
+_f = number_text
 
 
 def _p(v) -> str:
@@ -364,7 +368,8 @@ def _error_section(report: Mapping[str, Any]) -> str:
     return ("<h2>Error per channel, before (declared model) and after (augmented model)</h2>"
             + _table(["channel", "NRMS before", "NRMS after", "Theil before", "Theil after", "trim offset before",
                       "trim offset after", "CIFER J before", "CIFER J after"], rows)
-            + "<p class='note'>NRMS: rms residual / standard deviation of the measured channel; Theil's U: 0 perfect, "
+            + "<p class='note'>NRMS: rms residual / standard deviation of the measured channel (or its "
+              "instrument resolution, where it moves less); Theil's U: 0 perfect, "
               "1 no skill; CIFER J over the frequencies with coherence >= 0.6 (n/a: no hook input or no coherent "
               "point).</p>")
 

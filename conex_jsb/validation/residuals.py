@@ -1,8 +1,10 @@
 """Residuals of a replay against a measured run: the "error" before and after augmentation. Pure.
 
-Per channel, time domain: NRMS (rms residual over the measured channel's standard deviation), Theil's
-inequality coefficient ``U = rms(e) / (rms(y) + rms(y_hat))`` (0 = perfect, 1 = no skill), trim offset
-(mean residual). Frequency domain (when the run has a hook input): the measured and replayed frequency
+Per channel, time domain: NRMS (rms residual over the measured channel's standard deviation, or over its
+instrument resolution where the channel moves less: a channel that never moves has a standard deviation of
+~0, and a residual of 1e-10 over it would read as an NRMS of 1e5), Theil's inequality coefficient
+``U = rms(e) / (rms(y) + rms(y_hat))`` (0 = perfect, 1 = no skill; its denominator held to the resolution
+alike), trim offset (mean residual). Frequency domain (when the run has a hook input): the measured and replayed frequency
 responses from the hook to each channel with coherence, and CIFER's cost J over coherence >= 0.6 (from
 :mod:`conex_jsb.analysis.freqresp`). The residual's spectrum (Welch) with its dominant line, and its
 correlation with the inputs and measured channels. The effective sample count of a coloured residual is
@@ -27,15 +29,17 @@ def display_name(q: str) -> str:
     return f"{q}_{QUANTITIES[q][1]}"
 
 
-def nrms(y: np.ndarray, y_hat: np.ndarray) -> float:
+def nrms(y: np.ndarray, y_hat: np.ndarray, floor: float = 0.0) -> float:
+    """rms(y - y_hat) / max(std(y), ``floor``) (``floor``: the channel's instrument resolution, same units)."""
     e = y - y_hat
-    s = float(np.std(y))
+    s = max(float(np.std(y)), floor)
     return float(np.sqrt(np.nanmean(e * e)) / s) if s > 0 else float("nan")
 
 
-def theil(y: np.ndarray, y_hat: np.ndarray) -> float:
+def theil(y: np.ndarray, y_hat: np.ndarray, floor: float = 0.0) -> float:
+    """rms(e) / max(rms(y) + rms(y_hat), ``floor``): two channels that both sit at 0 agree (U ~ 0), not U = 1."""
     e = y - y_hat
-    den = float(np.sqrt(np.nanmean(y * y)) + np.sqrt(np.nanmean(y_hat * y_hat)))
+    den = max(float(np.sqrt(np.nanmean(y * y)) + np.sqrt(np.nanmean(y_hat * y_hat))), floor)
     return float(np.sqrt(np.nanmean(e * e)) / den) if den > 0 else float("nan")
 
 
@@ -169,14 +173,16 @@ def correlations(e: np.ndarray, signals: Mapping[str, np.ndarray]) -> dict[str, 
 
 
 def channel_errors(measured: Mapping[str, np.ndarray], predicted: Mapping[str, np.ndarray],
-                   channels) -> dict[str, dict[str, float]]:
-    """``{"phi_deg": {"nrms": ..., "theil": ..., "trim_offset_deg": ...}, ...}`` for the report."""
+                   channels, floor: Mapping[str, float] | None = None) -> dict[str, dict[str, float]]:
+    """``{"phi_deg": {"nrms": ..., "theil": ..., "trim_offset_deg": ...}, ...}`` for the report; ``floor``:
+    each channel's instrument resolution (internal units), below which its motion is no motion."""
     out = {}
     for q in channels:
         y, yh = measured[q], predicted[q]
         unit = QUANTITIES[q][1]
         off = float(np.nanmean(y - yh))
-        out[display_name(q)] = {"nrms": nrms(y, yh), "theil": theil(y, yh),
+        f = float((floor or {}).get(q, 0.0))
+        out[display_name(q)] = {"nrms": nrms(y, yh, f), "theil": theil(y, yh, f),
                                 f"trim_offset_{unit}": float(from_internal(off, unit))}
     return out
 
