@@ -208,3 +208,24 @@ def test_a_sweeps_wrote_line_lists_its_per_speed_logs(tmp_path):
     assert r.returncode == 0, r.stderr
     assert r.stdout.splitlines()[-1] == "wrote s.json, s.csv, s.png and s_60kt.mcap", r.stdout
     assert (tmp_path / "s_60kt.mcap").stat().st_size > 0
+
+
+def test_modes_prints_a_header_with_units_and_flags_exactly_the_unstable_modes(tmp_path):
+    import json
+    doc = json.loads(conex("modes", "--airspeed", "91", "--json", cwd=tmp_path).stdout)
+    lines = conex("modes", "--airspeed", "91", cwd=tmp_path).stdout.splitlines()
+    assert "rad/s" in lines[0] and lines[1].split()[:4] == ["mode", "real_rad_s", "imag_rad_s", "zeta"]
+    rows = lines[2:2 + len(doc["modes"])]
+    for m, row in zip(doc["modes"], rows):
+        assert row.startswith(m["name"]), (m["name"], row)
+        assert ("UNSTABLE" in row) == (m["real_rad_s"] > 0), row
+    unstable = [m["name"] for m in doc["modes"] if m["real_rad_s"] > 0]
+    assert lines[-1] == ("every mode is stable" if not unstable
+                         else "unstable (real part > 0: grows from any disturbance): " + ", ".join(unstable))
+
+
+def test_trim_columns_carry_their_units(tmp_path):
+    from conex_jsb.runfile import ALLOWED_UNITS
+    lines = conex("trim", "--airspeeds", "0,60", cwd=tmp_path).stdout.splitlines()
+    header = next(ln for ln in lines if ln.split()[0] == "airspeed_kt").split()
+    assert all(name.rpartition("_")[2] in ALLOWED_UNITS for name in header), header

@@ -26,10 +26,13 @@ def _cmd_trim(args) -> int:
     if args.json:
         emit_json({"load": cfg.load_name, "trim": records, "slack_airspeed_kt": slack})
         return 0
-    print(f"{'V kt':>6} {'tau_F g':>8} {'tau_R g':>8} {'th_F':>7} {'th_R':>7} {'T1 lb':>8} {'T3 lb':>8} {'theta':>7}")
+    print(f"{cfg.load_name}: static equilibrium (hook force ratios g, cable angles and load pitch deg, "
+          "cable tensions lb)")
+    print(f"{'airspeed_kt':>11} {'tau_fwd_g':>9} {'tau_rear_g':>10} {'theta_fwd_deg':>13} {'theta_rear_deg':>14} "
+          f"{'T1_lb':>8} {'T3_lb':>8} {'theta_deg':>9}")
     for r in records:
-        print(f"{r['airspeed_kt']:6.1f} {r['tau_fwd_g']:8.3f} {r['tau_rear_g']:8.3f} {r['theta_fwd_deg']:7.2f} "
-              f"{r['theta_rear_deg']:7.2f} {r['T1_lb']:8.1f} {r['T3_lb']:8.1f} {r['theta_deg']:7.2f}")
+        print(f"{r['airspeed_kt']:11.1f} {r['tau_fwd_g']:9.3f} {r['tau_rear_g']:10.3f} {r['theta_fwd_deg']:13.2f} "
+              f"{r['theta_rear_deg']:14.2f} {r['T1_lb']:8.1f} {r['T3_lb']:8.1f} {r['theta_deg']:9.2f}")
     print(f"rear cable slack at {slack:.2f} kt" if slack else "rear cables stay taut")
     return 0
 
@@ -49,9 +52,16 @@ def _cmd_modes(args) -> int:
     if args.json:
         emit_json({"load": cfg.load_name, "airspeed_kt": args.airspeed, "modes": [m.as_dict() for m in ms]})
         return 0
+    unstable = [m.name for m in ms if m.real_rad_s > 0]
+    print(f"{cfg.load_name} at {args.airspeed:g} kt: {len(ms)} modes, highest frequency first; eigenvalue "
+          "real + imag j, rad/s; zeta: damping ratio; the four largest paper-normalised eigenvector weights")
+    print(f"{'mode':36s} {'real_rad_s':>10} {'imag_rad_s':>11}  {'zeta':>7}  {'stability':9s}  largest weights")
     for m in ms:
         top = ", ".join(f"{k} {v:.2f}" for k, v in sorted(m.weights.items(), key=lambda kv: -kv[1])[:4])
-        print(f"{m.name:36s} {m.real_rad_s:9.4f} {m.imag_rad_s:+9.4f}j  zeta {m.damping:7.4f}   {top}")
+        flag = "UNSTABLE" if m.real_rad_s > 0 else "stable"
+        print(f"{m.name:36s} {m.real_rad_s:10.4f} {m.imag_rad_s:+10.4f}j  {m.damping:7.4f}  {flag:9s}  {top}")
+    print(f"unstable (real part > 0: grows from any disturbance): {', '.join(unstable)}" if unstable
+          else "every mode is stable")
     return 0
 
 
