@@ -229,3 +229,26 @@ def test_trim_columns_carry_their_units(tmp_path):
     lines = conex("trim", "--airspeeds", "0,60", cwd=tmp_path).stdout.splitlines()
     header = next(ln for ln in lines if ln.split()[0] == "airspeed_kt").split()
     assert all(name.rpartition("_")[2] in ALLOWED_UNITS for name in header), header
+
+
+def test_lcos_default_window_on_a_controlled_run_starts_once_the_controller_has_settled(tmp_path):
+    import json
+
+    from conex_jsb.config import load_config
+    settling_s = load_config("conex-2k").value("controllers.design.settling_s")
+    r = conex("tunnel", "--duration", "60", "--perturb", "psi_deg=3", "--ach", "lagged-roll", "--ach-on", "30",
+              "--out", "ach.csv", cwd=tmp_path)
+    assert r.returncode == 0, r.stderr
+    r = conex("lco", "ach.csv", "--json", cwd=tmp_path)
+    assert r.returncode == 0, r.stderr
+    settled = json.loads(r.stdout)
+    assert settled["window_s"] == pytest.approx([30.0 + settling_s, 60.0])
+    assert "controllers.design.settling_s" in r.stderr           # says why the window is shorter
+    across = json.loads(conex("lco", "ach.csv", "--window", "30", "--json", cwd=tmp_path).stdout)
+    # across the switch-on the open-loop cycle and its decay read as a 3.4 deg 'LCO'; settled, it is gone
+    assert settled["amplitude_deg"]["psi"] < 0.1 * across["amplitude_deg"]["psi"]
+    r = conex("tunnel", "--duration", "40", "--ach", "lagged-roll", "--ach-on", "30", "--out", "short.csv",
+              cwd=tmp_path)
+    r = conex("lco", "short.csv", cwd=tmp_path)
+    assert r.returncode == 2
+    one_error_line(r, "short.csv", "30 s", "settling_s", "--window")
