@@ -252,3 +252,43 @@ def test_lcos_default_window_on_a_controlled_run_starts_once_the_controller_has_
     r = conex("lco", "short.csv", cwd=tmp_path)
     assert r.returncode == 2
     one_error_line(r, "short.csv", "30 s", "settling_s", "--window")
+
+
+@pytest.fixture(scope="module")
+def short_sweep(tmp_path_factory):
+    """The rows of a real short sweep at 60 kt, open loop (the perturbation swinging) and with the ACH on from
+    the start (the swing damped out), read back from its JSON report."""
+    import json
+
+    from conex_jsb.host.sweep import SpeedResult
+    folder = tmp_path_factory.mktemp("sweep")
+    r = conex("sweep", "--speeds", "60", "--duration", "30", "--ach", "--ach-on", "0", "--both", "--no-progress",
+              "--out", "s.json", cwd=folder)
+    assert r.returncode == 0, r.stderr
+    return [SpeedResult.from_row(row) for row in json.loads((folder / "s.json").read_text())["rows"]]
+
+
+def test_the_sweep_figures_legends_sit_off_the_data_and_a_frequency_only_where_the_load_oscillates(short_sweep):
+    import numpy as np
+
+    from conex_jsb.config import load_config
+    from conex_jsb.host.sweep import by_mode, figure, oscillates
+    cfg = load_config("conex-2k")
+    fig = figure(short_sweep, cfg)
+    fig.canvas.draw()
+    legends = 0
+    for ax in fig.axes:
+        leg = ax.get_legend()
+        if leg is not None:
+            legends += 1
+            assert not leg.get_window_extent().overlaps(ax.get_window_extent()), ax.get_title()
+    assert legends == 6                                          # one per panel
+    lines = [ln for ax in fig.axes for ln in ax.get_lines() if ax.get_ylabel() == "rad/s"]   # one per mode, in order
+    modes = by_mode(short_sweep)
+    assert len(lines) == len(modes) == 2
+    resolution_deg = cfg.value("validation.instrument_resolution_angle_deg")
+    drawn = [bool(np.isfinite(float(y))) for ln in lines for y in ln.get_ydata()]
+    expected = [oscillates(r, resolution_deg, cfg.sim.tumble_yaw_deg) and bool(np.isfinite(r.lco_frequency_radps))
+                for rs in modes.values() for r in rs]
+    assert drawn == expected, [(r.mode, r.psi_amp_deg, r.lco_frequency_radps) for r in short_sweep]
+    assert expected[0]                                           # the open loop swings: its frequency is drawn

@@ -334,7 +334,7 @@ def _run_sweep(args: argparse.Namespace) -> int:
             "perturb_psi_deg": args.perturb_psi, "n_sub": args.n_sub, "speeds_kt": speeds,
             "modes": [_mode(c) for c in passes],
             "controllers": {_mode(c): c.describe() for c in passes if c}, "aircraft": "ch47 (aircraft/ch47)"}
-    paths = list(write_report(results, args.out, meta)) + mcaps
+    paths = list(write_report(results, args.out, meta, cfg)) + mcaps
     for mode, s in summary(results).items():
         b = s["rear_cable_slack_bracket_kt"]
         say(args, f"{mode}: rear-cable slack speed "

@@ -83,6 +83,13 @@ class SpeedResult:
         d.pop("reason")
         return d
 
+    @classmethod
+    def from_row(cls, row: dict) -> "SpeedResult":
+        """The result a report row (:meth:`report_row`, read back from a sweep's JSON report) was made of."""
+        if row.get("status", "ok") != "ok":
+            return _failed(row["airspeed_kt"], row["mode"], row["status"], row.get("reason", ""))
+        return cls(**{k: float("nan") if v is None else v for k, v in row.items()})   # JSON holds no NaN
+
     def flat(self) -> dict:
         d = self.report_row()
         for k, v in d.pop("controls_deg", {}).items():
@@ -331,8 +338,10 @@ def summary(results: Sequence[SpeedResult]) -> dict:
             for m, rs in by_mode(results).items()}
 
 
-def write_report(results: Sequence[SpeedResult], out_json: Path, meta: dict | None = None) -> list[Path]:
-    """``out_json`` (rows, summary, meta), a CSV table and a PNG of plots beside it (same stem)."""
+def write_report(results: Sequence[SpeedResult], out_json: Path, meta: dict | None = None,
+                 cfg: Config | None = None) -> list[Path]:
+    """``out_json`` (rows, summary, meta), a CSV table and a PNG of plots beside it (same stem); ``cfg``: the
+    configuration flown (the plot's tumble and resolution thresholds, :func:`plot`)."""
     out_json = Path(out_json)
     check_output(out_json)
     doc = {"meta": meta or {}, "summary": summary(results), "rows": [r.report_row() for r in results]}
@@ -346,7 +355,7 @@ def write_report(results: Sequence[SpeedResult], out_json: Path, meta: dict | No
     w.writerows(rows)
     atomic_write(out_json, json.dumps(json_safe(doc), indent=2, allow_nan=False))
     atomic_write(out_csv, table.getvalue())
-    atomic_write(out_png, lambda name: plot(results, name))
+    atomic_write(out_png, lambda name: plot(results, name, cfg))
     return [out_json, out_csv, out_png]
 
 
@@ -354,18 +363,60 @@ MODE_COLORS = {"open loop": "tab:red", "ACH": "tab:blue", "ACH + cable length": 
                "cable length": "tab:purple"}
 TRIM_COLORS = ("black", "tab:orange", "tab:brown", "tab:gray", "tab:olive", "tab:cyan", "tab:pink")
 STYLES = ("-", "--", ":", "-.")
+TUMBLE_BAND = 4.0      # the amplitude panel's top, in tumble limits: the band above the limit holds the tumbles' marks
 MARKERS = ("o", "s", "^", "v")
 
 
-def plot(results: Sequence[SpeedResult], out_png: Path) -> Path:
-    """The sweep's plots: one colour per mode, one line style per quantity (the legend of each panel), the
-    failed speeds skipped and listed under the plots."""
+def tumbled(r: SpeedResult, tumble_deg: float) -> bool:
+    """The load tumbled in the row's window: an attitude swung beyond ``tumble_deg`` (``sim.tumble_yaw_deg``:
+    past it the inverted-V sling's cables would cross; in roll or pitch the box is on its side or end). Its
+    half peak-to-peak is then no limit cycle's amplitude (it read 368 deg in roll at 150 kt with the ACH)."""
+    return r.ok and max(r.psi_amp_deg, r.phi_amp_deg, r.theta_amp_deg) > tumble_deg
+
+
+def oscillates(r: SpeedResult, resolution_deg: float, tumble_deg: float) -> bool:
+    """The load oscillates in the row's window: it swings in yaw by at least what an attitude instrument
+    resolves (``validation.instrument_resolution_angle_deg``) and does not tumble; only then does its
+    dominant yaw frequency name a limit cycle's frequency."""
+    return r.ok and r.psi_amp_deg >= resolution_deg and not tumbled(r, tumble_deg)
+
+
+def plot(results: Sequence[SpeedResult], out_png: Path, cfg: Config | None = None) -> Path:
+    """:func:`figure` of ``results`` written to ``out_png``."""
+    fig = figure(results, cfg)
+    fig.savefig(out_png, dpi=100, format="png")
+    pyplot().close(fig)
+    return Path(out_png)
+
+
+def figure(results: Sequence[SpeedResult], cfg: Config | None = None):
+    """The sweep's plots (a matplotlib Figure): one colour per mode, one line style per quantity (the legend of each panel, below
+    it, off the data), the failed speeds skipped and listed under the plots. A tumble (:func:`tumbled`) is a
+    marker along the top of the amplitude panel, never an amplitude; the LCO frequency is drawn only where the
+    load oscillates (:func:`oscillates`). ``cfg``: the configuration flown (default: the default load's)."""
     from matplotlib.lines import Line2D
+
+    from conex_jsb.config import DEFAULT_LOAD, load_config
     plt = pyplot()
+    cfg = cfg or load_config(DEFAULT_LOAD)
+    tumble_deg = float(cfg.sim.tumble_yaw_deg)
+    resolution_deg = float(cfg.value("validation.instrument_resolution_angle_deg"))
+    nan = float("nan")
+
+    def amplitude_of(attr):
+        return lambda r: nan if tumbled(r, tumble_deg) else getattr(r, attr)
+
+    def lco_frequency(r):
+        return r.lco_frequency_radps if oscillates(r, resolution_deg, tumble_deg) else nan
 
     modes = by_mode(results)
     colors = {m: MODE_COLORS.get(m.removesuffix(" (ramp)"), f"C{i}") for i, m in enumerate(modes)}
-    fig, axs = plt.subplots(2, 3, figsize=(16, 9.5), constrained_layout=True)
+    fig, axs = plt.subplots(2, 3, figsize=(16, 10.5), constrained_layout=True)
+
+    def legend_below(ax, handles, ncol=2):
+        """The panel's legend under its x axis: never over its data."""
+        ax.legend(handles=handles, fontsize=8, ncol=ncol, loc="upper center", bbox_to_anchor=(0.5, -0.13),
+                  frameon=False)
 
     def panel(ax, quantities, title, ylabel, mode_names=None, twin=None):
         """``quantities``: (attribute or function of a row, label, scale) drawn for each mode."""
@@ -378,7 +429,7 @@ def plot(results: Sequence[SpeedResult], out_png: Path) -> Path:
                     v, y, STYLES[k], marker=MARKERS[k], ms=3.5, lw=1.4, color=colors[m])
         handles = [Line2D([], [], ls=STYLES[k], marker=MARKERS[k], ms=3.5, color="0.25", label=label)
                    for k, (_, label, _) in enumerate(quantities)]
-        (twin if twin is not None else ax).legend(handles=handles, fontsize=8, loc="best", framealpha=0.9)  # on top
+        legend_below(ax, handles)
         ax.set_title(title, fontsize=11)
         ax.set_ylabel(ylabel)
 
@@ -394,20 +445,33 @@ def plot(results: Sequence[SpeedResult], out_png: Path) -> Path:
     for k, (label, y) in enumerate(series):      # colours apart from the modes'
         ax.plot(v, y, STYLES[k % 2], marker=MARKERS[k % 4], ms=3, lw=1.3, color=TRIM_COLORS[k % len(TRIM_COLORS)],
                 label=label)
-    ax.legend(fontsize=8, ncol=2)
+    legend_below(ax, ax.get_legend_handles_labels()[0], ncol=4)
     ax.set_title("aircraft trim attitude and controls\n(the same trim in every mode)", fontsize=11)
     ax.set_ylabel("deg")
 
     panel(axs[0, 1], [("tau_fwd_mean_g", "forward hook, mean", 1), ("tau_rear_mean_g", "rear hook, mean", 1),
                       ("tau_fwd_max_g", "forward hook, max", 1), ("tau_rear_min_g", "rear hook, min", 1)],
           "hook forces", "g (load weights)")
-    amps = [getattr(r, a) for r in results if r.ok for a in ("psi_amp_deg", "phi_amp_deg", "theta_amp_deg")]
-    wide = max((a for a in amps if math.isfinite(a)), default=0.0) > 30.0
-    panel(axs[0, 2], [("psi_amp_deg", "yaw psi", 1), ("phi_amp_deg", "roll phi", 1), ("theta_amp_deg", "pitch theta", 1)],
+    amps = [getattr(r, a) for r in results if r.ok and not tumbled(r, tumble_deg)
+            for a in ("psi_amp_deg", "phi_amp_deg", "theta_amp_deg")]
+    tumbles = {m: [r.airspeed_kt for r in rs if tumbled(r, tumble_deg)] for m, rs in modes.items()}
+    wide = max((a for a in amps if math.isfinite(a)), default=0.0) > 30.0 or any(tumbles.values())
+    ax = axs[0, 2]
+    panel(ax, [(amplitude_of("psi_amp_deg"), "yaw psi", 1), (amplitude_of("phi_amp_deg"), "roll phi", 1),
+               (amplitude_of("theta_amp_deg"), "pitch theta", 1)],
           "load LCO amplitude (half peak-to-peak)", "deg (linear to 10, then logarithmic)" if wide else "deg")
-    if wide:      # a few deg and a load rolling over (> 180 deg) both readable
-        axs[0, 2].set_yscale("symlog", linthresh=10.0)
-        axs[0, 2].set_ylim(bottom=0.0)
+    if wide:      # a few deg and a swing of tens of degrees both readable
+        ax.set_yscale("symlog", linthresh=10.0)
+        ax.set_ylim(bottom=0.0)
+    if any(tumbles.values()):
+        # no amplitude reaches the tumble limit (beyond it a row is a tumble): above it, a band of markers, a row
+        # per mode, in axes height (a position, not a value)
+        ax.set_ylim(0.0, TUMBLE_BAND * tumble_deg)
+        ax.axhline(tumble_deg, color="0.4", ls=(0, (4, 3)), lw=0.9)
+        ax.text(0.01, 0.985, f"X: the load tumbled (an attitude beyond {tumble_deg:g} deg, the dashed line): "
+                             "no amplitude", transform=ax.transAxes, fontsize=8, va="top")
+        for k, (m, v) in enumerate((m, v) for m, v in tumbles.items() if v):
+            ax.plot(v, [0.92 - 0.045 * k] * len(v), "X", ms=7, color=colors[m], transform=ax.get_xaxis_transform())
     ax = axs[1, 0]
     tw = ax.twinx()
     panel(ax, [("rear_min_tension_lb", "min rear-cable tension (left)", 1),
@@ -433,7 +497,7 @@ def plot(results: Sequence[SpeedResult], out_png: Path) -> Path:
     tw2 = ax.twinx()
     panel(ax, [("aircraft_phi_amp_deg", "aircraft roll amplitude (left)", 1),
                ("aircraft_psi_amp_deg", "aircraft yaw amplitude (left)", 1),
-               ("lco_frequency_radps", "load LCO frequency (right)", 1)],
+               (lco_frequency, "load LCO frequency (right; where the load oscillates)", 1)],
           "airframe motion; load LCO frequency", "deg", twin=tw2)
     tw2.set_ylabel("rad/s")
     for ax in axs.flat:
@@ -449,6 +513,4 @@ def plot(results: Sequence[SpeedResult], out_png: Path) -> Path:
         fig.get_layout_engine().set(rect=(0, 0.035, 1, 0.965))
         fig.text(0.5, 0.005, text if len(text) < 240 else text[:237] + "...", ha="center", va="bottom",
                  fontsize=9, color="tab:red")
-    fig.savefig(out_png, dpi=100, format="png")
-    plt.close(fig)
-    return Path(out_png)
+    return fig
