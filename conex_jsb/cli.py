@@ -81,7 +81,7 @@ def _cmd_tunnel(args) -> int:
                                                       duration_s=args.duration, load=cfg.load_name,
                                                       written=written)})
     else:
-        print(f"{wrote(written)} ({len(result.t_s)} samples)")
+        print(wrote([f"{args.out} ({len(result.t_s)} samples)", *written[1:]]))
     return 0
 
 

@@ -195,7 +195,8 @@ def test_the_wrote_line_and_the_json_summary_list_every_file_written_with_the_mc
     import json
     r = conex(*command, "--out", "a.csv", "--mcap", "a.mcap", "--no-progress", cwd=tmp_path)
     assert r.returncode == 0, r.stderr
-    assert r.stdout.splitlines()[-1].startswith("wrote a.csv, a.toml and a.mcap"), r.stdout
+    import re
+    assert re.fullmatch(r"wrote a\.csv( \(\d+ samples\))?, a\.toml and a\.mcap", r.stdout.splitlines()[-1]), r.stdout
     r = conex(*command, "--out", "b.csv", "--mcap", "b.mcap", "--no-progress", "--json", cwd=tmp_path)
     assert r.returncode == 0, r.stderr
     assert json.loads(r.stdout)["written"] == ["b.csv", "b.toml", "b.mcap"]
