@@ -238,8 +238,9 @@ def test_lcos_default_window_on_a_controlled_run_starts_once_the_controller_has_
     from conex_jsb.config import load_config
     settling_s = load_config("conex-2k").value("controllers.design.settling_s")
     r = conex("tunnel", "--duration", "60", "--perturb", "psi_deg=3", "--ach", "lagged-roll", "--ach-on", "30",
-              "--out", "ach.csv", cwd=tmp_path)
+              "--out", "ach.csv", "--json", cwd=tmp_path)
     assert r.returncode == 0, r.stderr
+    assert json.loads(r.stdout)["lco"]["window_s"] == pytest.approx([30.0 + settling_s, 60.0])   # the summary's too
     r = conex("lco", "ach.csv", "--json", cwd=tmp_path)
     assert r.returncode == 0, r.stderr
     settled = json.loads(r.stdout)

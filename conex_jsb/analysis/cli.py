@@ -8,8 +8,9 @@ from pathlib import Path
 import numpy as np
 
 from ..cliutil import add_config_args, add_long_command_args, add_plot_arg, config_from, emit_json, plot_path, say
-from ..schema import LOAD_AIRSPEED, NONNEGATIVE, Field, check
+from ..schema import LOAD_AIRSPEED, Field, check
 from ..units import from_internal, unit_kind
+from .summary import LCO_WINDOW_S, run_config, settled_window_s
 
 
 def _cmd_trim(args) -> int:
@@ -90,14 +91,6 @@ def run_airspeed_kt(run) -> float:
     return float(v)
 
 
-def run_config(run):
-    """The configuration a run declares: its sidecar's load preset plus every section it overrides."""
-    from ..config import DEFAULT_LOAD, load_config
-    side = run.path.with_suffix(".toml")
-    load = run.sidecar.get("run", {}).get("load", DEFAULT_LOAD)
-    return load_config(load, side if side.exists() else None)
-
-
 def _cmd_freqresp(args) -> int:
     from ..runfile import read_run
     from .freqresp import (COHERENCE_MIN, FrequencyResponse, align_phase_deg, cifer_cost, cifer_verdict,
@@ -150,34 +143,6 @@ def _internal_output_name(column: str) -> str:
         if name.rpartition("_")[0] == quantity:
             return name
     raise ValueError(f"the linear model has no output '{column}'; it has: {', '.join(OUTPUTS)}")
-
-
-LCO_WINDOW_S = 30.0     # lco's default window: the run's last 30 s (about 20 periods of the tunnel LCO)
-
-
-def settled_window_s(run, window_s: float = LCO_WINDOW_S) -> tuple[float, str | None]:
-    """The last ``window_s`` of ``run``, cut to start once its controllers have settled: after the last
-    switch-on or switch-off its sidecar declares (``run.controllers.*.on_s``/``off_s``) plus the
-    configuration's ``controllers.design.settling_s`` (a window over the switch-on transient would report it
-    as a limit cycle). Returns the window, s, and a note saying why it is shorter (``None`` if it is not);
-    ValueError when the run ends before its controllers settle."""
-    t_end = float(run.t_s[-1])
-    controllers = run.sidecar.get("run", {}).get("controllers", {})
-    switches = [float(c[k]) for c in controllers.values() if isinstance(c, dict) for k in ("on_s", "off_s")
-                if isinstance(c.get(k), (int, float)) and c[k] < t_end]
-    if not switches:
-        return window_s, None
-    settle_s = check("controllers.design.settling_s", run_config(run).value("controllers.design.settling_s"),
-                     Field("number", range=NONNEGATIVE))
-    start = max(switches) + settle_s
-    if start >= t_end:
-        raise ValueError(f"{run.path}: its last controller switch is at {max(switches):g} s and the run settles "
-                         f"{settle_s:g} s later (controllers.design.settling_s), after its end at {t_end:g} s: no "
-                         "settled window; run longer or give --window S")
-    if t_end - start >= window_s:
-        return window_s, None
-    return t_end - start, (f"the window starts {settle_s:g} s after the last controller switch at "
-                           f"{max(switches):g} s (controllers.design.settling_s)")
 
 
 def _cmd_lco(args) -> int:
