@@ -225,11 +225,21 @@ def test_modes_prints_a_header_with_units_and_flags_exactly_the_unstable_modes(t
                          else "unstable (real part > 0: grows from any disturbance): " + ", ".join(unstable))
 
 
-def test_trim_columns_carry_their_units(tmp_path):
+def test_trim_columns_carry_their_units_and_each_speed_names_its_unstable_modes(tmp_path):
+    import json
+
     from conex_jsb.runfile import ALLOWED_UNITS
     lines = conex("trim", "--airspeeds", "0,60", cwd=tmp_path).stdout.splitlines()
-    header = next(ln for ln in lines if ln.split()[0] == "airspeed_kt").split()
+    at = next(i for i, ln in enumerate(lines) if ln.split()[0] == "airspeed_kt")
+    header = lines[at].split(" unstable modes")[0].split()
+    assert lines[at].endswith("unstable modes")
     assert all(name.rpartition("_")[2] in ALLOWED_UNITS for name in header), header
+    doc = json.loads(conex("trim", "--airspeeds", "0,60", "--json", cwd=tmp_path).stdout)
+    modes_60 = json.loads(conex("modes", "--airspeed", "60", "--json", cwd=tmp_path).stdout)["modes"]
+    assert doc["trim"][1]["unstable_modes"] == [m["name"] for m in modes_60 if m["unstable"]]
+    for rec, row in zip(doc["trim"], lines[at + 1:at + 3]):
+        shown = row.split(None, 8)[8]
+        assert shown == (", ".join(rec["unstable_modes"]).upper() or "-"), row
 
 
 def test_lcos_default_window_on_a_controlled_run_starts_once_the_controller_has_settled(tmp_path):

@@ -19,21 +19,25 @@ def _cmd_trim(args) -> int:
     plot = plot_path(args)          # a --plot file that cannot be written fails before the work
     cfg = config_from(args)
     speeds = np.asarray(check("--airspeeds", parse_range(args.airspeeds).tolist(), Field("list", item=LOAD_AIRSPEED)))
+    from ..load.linearize import linearize
+    from .modes import modes
     points = trim_sweep(cfg, speeds)
     slack = slack_airspeed_kt(cfg)
-    records = [p.record() for p in points]
+    records = [{**p.record(), "unstable_modes": [m.name for m in modes(linearize(cfg, p.airspeed_kt)) if m.unstable]}
+               for p in points]        # the linear model about each equilibrium: which of its modes grow
     if plot:
         say(args, f"wrote {plot_trim(records, plot, slack)}")
     if args.json:
         emit_json({"load": cfg.load_name, "trim": records, "slack_airspeed_kt": slack})
         return 0
     print(f"{cfg.load_name}: static equilibrium (hook force ratios g, cable angles and load pitch deg, "
-          "cable tensions lb)")
+          "cable tensions lb) and the linear model's unstable modes about it")
     print(f"{'airspeed_kt':>11} {'tau_fwd_g':>9} {'tau_rear_g':>10} {'theta_fwd_deg':>13} {'theta_rear_deg':>14} "
-          f"{'T1_lb':>8} {'T3_lb':>8} {'theta_deg':>9}")
+          f"{'T1_lb':>8} {'T3_lb':>8} {'theta_deg':>9}  unstable modes")
     for r in records:
         print(f"{r['airspeed_kt']:11.1f} {r['tau_fwd_g']:9.3f} {r['tau_rear_g']:10.3f} {r['theta_fwd_deg']:13.2f} "
-              f"{r['theta_rear_deg']:14.2f} {r['T1_lb']:8.1f} {r['T3_lb']:8.1f} {r['theta_deg']:9.2f}")
+              f"{r['theta_rear_deg']:14.2f} {r['T1_lb']:8.1f} {r['T3_lb']:8.1f} {r['theta_deg']:9.2f}  "
+              + (", ".join(r["unstable_modes"]).upper() or "-"))
     print(f"rear cable slack at {slack:.2f} kt" if slack else "rear cables stay taut")
     return 0
 
@@ -53,13 +57,13 @@ def _cmd_modes(args) -> int:
     if args.json:
         emit_json({"load": cfg.load_name, "airspeed_kt": args.airspeed, "modes": [m.as_dict() for m in ms]})
         return 0
-    unstable = [m.name for m in ms if m.real_rad_s > 0]
+    unstable = [m.name for m in ms if m.unstable]
     print(f"{cfg.load_name} at {args.airspeed:g} kt: {len(ms)} modes, highest frequency first; eigenvalue "
           "real + imag j, rad/s; zeta: damping ratio; the four largest paper-normalised eigenvector weights")
     print(f"{'mode':36s} {'real_rad_s':>10} {'imag_rad_s':>11}  {'zeta':>7}  {'stability':9s}  largest weights")
     for m in ms:
         top = ", ".join(f"{k} {v:.2f}" for k, v in sorted(m.weights.items(), key=lambda kv: -kv[1])[:4])
-        flag = "UNSTABLE" if m.real_rad_s > 0 else "stable"
+        flag = "UNSTABLE" if m.unstable else "stable"
         print(f"{m.name:36s} {m.real_rad_s:10.4f} {m.imag_rad_s:+10.4f}j  {m.damping:7.4f}  {flag:9s}  {top}")
     print(f"unstable (real part > 0: grows from any disturbance): {', '.join(unstable)}" if unstable
           else "every mode is stable")

@@ -59,9 +59,14 @@ class Mode:
         w = abs(self.eigenvalue)
         return float(-self.eigenvalue.real / w) if w > 0 else 0.0
 
+    @property
+    def unstable(self) -> bool:
+        """The mode grows from any disturbance (its eigenvalue's real part > 0)."""
+        return self.real_rad_s > 0
+
     def as_dict(self) -> dict:
         return {"name": self.name, "real_rad_s": self.real_rad_s, "imag_rad_s": self.imag_rad_s,
-                "frequency_rad_s": self.frequency_rad_s, "damping": self.damping,
+                "frequency_rad_s": self.frequency_rad_s, "damping": self.damping, "unstable": self.unstable,
                 "stretch_ratio": self.stretch_ratio, "appended_participation": self.appended_share,
                 "weights": {k: round(v, 6) for k, v in self.weights.items()},
                 "phases_deg": {k: round(v, 3) for k, v in self.phases_deg.items()}}
