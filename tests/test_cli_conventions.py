@@ -131,6 +131,14 @@ def test_a_run_never_overwrites_another_runs_sidecar_without_force(tmp_path):
     assert "airspeed_kt = 60.0" in (tmp_path / "run.toml").read_text()
 
 
+def test_a_file_option_of_a_long_command_fails_before_the_work_and_creates_no_folder(tmp_path):
+    r = conex("calibrate", "--param", "aero.cd_x=1.05:2.6", "--targets", "t.toml", "--out", "no/fit.json",
+              cwd=tmp_path)
+    assert r.returncode == 2
+    one_error_line(r, "--out", "'no'", "does not exist")
+    assert files(tmp_path) == set()
+
+
 @pytest.mark.parametrize("command", [["study", "study.toml", "--out"], ["report", "--quick", "--out"],
                                      ["validate", "run.csv", "--out"],
                                      ["design-ach", "--flight", "--plots"]])

@@ -199,6 +199,9 @@ def _cmd_calibrate(args) -> int:
     spec = None
     if args.spec is None and not args.param:
         raise ValueError("calibrate: give --param KEY=LOW:HIGH (with --targets) or --spec FILE.toml")
+    if args.out is not None:
+        from ..outfile import check_output
+        check_output(args.out)             # before the fit: a missing folder is one line, never created
     with Progress(TextColumn("{task.description}"), transient=True, disable=args.json or args.no_progress) as bar:
         task = bar.add_task("calibrating")
         n = [0]
