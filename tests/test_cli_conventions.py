@@ -15,6 +15,17 @@ from conex_jsb.cli import build_parser
 from test_cli_failures import COMMAND, STUDY, conex, files, one_error_line
 
 
+def conex_all(*argvs, cwd) -> list[subprocess.CompletedProcess]:
+    """Independent ``conex-jsb`` commands run at once (each a real process), their results in order."""
+    procs = [subprocess.Popen([*COMMAND, *argv], cwd=cwd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+             for argv in argvs]
+    out = []
+    for p in procs:
+        stdout, stderr = p.communicate(timeout=600)
+        out.append(subprocess.CompletedProcess(p.args, p.returncode, stdout, stderr))
+    return out
+
+
 def _leaves(parser: argparse.ArgumentParser, prefix: tuple[str, ...] = ()):
     """(command words, parser) of every leaf subcommand of ``parser``."""
     subs = [a for a in parser._actions if isinstance(a, argparse._SubParsersAction)]
@@ -45,12 +56,7 @@ def test_a_bad_choice_or_number_is_one_line_and_exit_2_in_every_subcommand(tmp_p
         argv, word = _bad_argument(parser)
         cases.append((words, word, [*words, *argv]))
     assert len(cases) >= 15                       # every subcommand of the tour, the nested ones included
-    procs = [(words, option, subprocess.Popen([*COMMAND, *argv], cwd=tmp_path, stdout=subprocess.PIPE,
-                                              stderr=subprocess.PIPE, text=True))
-             for words, option, argv in cases]
-    for words, option, p in procs:
-        out, err = p.communicate(timeout=120)
-        r = subprocess.CompletedProcess(p.args, p.returncode, out, err)
+    for (words, option, _), r in zip(cases, conex_all(*(argv for _, _, argv in cases), cwd=tmp_path)):
         assert r.returncode == 2, (words, r.stderr)
         line = one_error_line(r, "error:", option)
         assert "usage:" not in r.stderr
@@ -85,10 +91,9 @@ def swept_run(tmp_path_factory):
 
 def test_a_bare_plot_writes_its_default_file_and_says_where(swept_run):
     folder = swept_run.parent
-    for argv, name in ((["freqresp", "run.csv", "--plot"], "run_freqresp.png"),
-                       (["trim", "--airspeeds", "60,80", "--plot"], "trim.png"),
-                       (["modes", "--plot"], "modes.png")):
-        r = conex(*argv, cwd=folder)
+    cases = ((["freqresp", "run.csv", "--plot"], "run_freqresp.png"),
+             (["trim", "--airspeeds", "60,80", "--plot"], "trim.png"), (["modes", "--plot"], "modes.png"))
+    for (_, name), r in zip(cases, conex_all(*(argv for argv, _ in cases), cwd=folder)):
         assert r.returncode == 0, r.stderr
         assert (folder / name).stat().st_size > 0
         assert f"wrote {name}" in r.stdout, r.stdout
@@ -107,8 +112,8 @@ def test_freqresp_says_what_its_cost_means_and_keeps_model_and_data_phase_on_one
 
     from conex_jsb.analysis.freqresp import CIFER_J_GOOD, CIFER_J_VERY_GOOD
     folder = swept_run.parent
-    doc = json.loads(conex("freqresp", "run.csv", "--json", cwd=folder).stdout)       # roll: its phase near 180 deg
-    text = conex("freqresp", "run.csv", cwd=folder).stdout
+    as_json, as_text = conex_all(["freqresp", "run.csv", "--json"], ["freqresp", "run.csv"], cwd=folder)
+    doc, text = json.loads(as_json.stdout), as_text.stdout            # roll: its phase near 180 deg
     j = doc["cifer_cost_J"]
     word = "very good" if j <= CIFER_J_VERY_GOOD else "good" if j <= CIFER_J_GOOD else "poor"
     assert f"J = {j:.1f}" in text and f": {word} (" in text, text
@@ -221,8 +226,8 @@ def test_a_sweeps_wrote_line_lists_its_per_speed_logs(tmp_path):
 
 def test_modes_prints_a_header_with_units_and_flags_exactly_the_unstable_modes(tmp_path):
     import json
-    doc = json.loads(conex("modes", "--airspeed", "91", "--json", cwd=tmp_path).stdout)
-    lines = conex("modes", "--airspeed", "91", cwd=tmp_path).stdout.splitlines()
+    as_json, as_text = conex_all(["modes", "--airspeed", "91", "--json"], ["modes", "--airspeed", "91"], cwd=tmp_path)
+    doc, lines = json.loads(as_json.stdout), as_text.stdout.splitlines()
     assert "rad/s" in lines[0] and lines[1].split()[:4] == ["mode", "real_rad_s", "imag_rad_s", "zeta"]
     rows = lines[2:2 + len(doc["modes"])]
     for m, row in zip(doc["modes"], rows):
@@ -237,13 +242,14 @@ def test_trim_columns_carry_their_units_and_each_speed_names_its_unstable_modes(
     import json
 
     from conex_jsb.runfile import ALLOWED_UNITS
-    lines = conex("trim", "--airspeeds", "0,60", cwd=tmp_path).stdout.splitlines()
+    text, as_json, modes = conex_all(["trim", "--airspeeds", "0,60"], ["trim", "--airspeeds", "0,60", "--json"],
+                                     ["modes", "--airspeed", "60", "--json"], cwd=tmp_path)
+    lines = text.stdout.splitlines()
     at = next(i for i, ln in enumerate(lines) if ln.split()[0] == "airspeed_kt")
     header = lines[at].split(" unstable modes")[0].split()
     assert lines[at].endswith("unstable modes")
     assert all(name.rpartition("_")[2] in ALLOWED_UNITS for name in header), header
-    doc = json.loads(conex("trim", "--airspeeds", "0,60", "--json", cwd=tmp_path).stdout)
-    modes_60 = json.loads(conex("modes", "--airspeed", "60", "--json", cwd=tmp_path).stdout)["modes"]
+    doc, modes_60 = json.loads(as_json.stdout), json.loads(modes.stdout)["modes"]
     assert doc["trim"][1]["unstable_modes"] == [m["name"] for m in modes_60 if m["unstable"]]
     for rec, row in zip(doc["trim"], lines[at + 1:at + 3]):
         shown = row.split(None, 8)[8]
@@ -259,12 +265,12 @@ def test_lcos_default_window_on_a_controlled_run_starts_once_the_controller_has_
               "--out", "ach.csv", "--json", cwd=tmp_path)
     assert r.returncode == 0, r.stderr
     assert json.loads(r.stdout)["lco"]["window_s"] == pytest.approx([30.0 + settling_s, 60.0])   # the summary's too
-    r = conex("lco", "ach.csv", "--json", cwd=tmp_path)
+    r, wide = conex_all(["lco", "ach.csv", "--json"], ["lco", "ach.csv", "--window", "30", "--json"], cwd=tmp_path)
     assert r.returncode == 0, r.stderr
     settled = json.loads(r.stdout)
     assert settled["window_s"] == pytest.approx([30.0 + settling_s, 60.0])
     assert "controllers.design.settling_s" in r.stderr           # says why the window is shorter
-    across = json.loads(conex("lco", "ach.csv", "--window", "30", "--json", cwd=tmp_path).stdout)
+    across = json.loads(wide.stdout)
     # across the switch-on the open-loop cycle and its decay read as a 3.4 deg 'LCO'; settled, it is gone
     assert settled["amplitude_deg"]["psi"] < 0.1 * across["amplitude_deg"]["psi"]
     r = conex("tunnel", "--duration", "40", "--ach", "lagged-roll", "--ach-on", "30", "--out", "short.csv",
