@@ -480,6 +480,24 @@ def read_config_file(path: str | Path, text: str | None = None) -> dict[str, Any
     return schema.read_toml(path, "config file", text=text)
 
 
+# the tables of a measured-run sidecar that are not configuration: the run's description, its instrument
+# groups and the aircraft's hook stations (MODEL.md "Measured-run files")
+SIDECAR_TABLES = ("run", "instruments", "aircraft")
+
+
+def sidecar_config(sidecar: Mapping[str, Any], where: str | Path) -> "Config":
+    """The configuration a run's ``sidecar`` (its TOML, read) declares: ``run.load`` selects the preset, every
+    table but :data:`SIDECAR_TABLES` overrides it; an error names the sidecar ``where``."""
+    load = sidecar.get("run", {}).get("load", DEFAULT_LOAD)
+    if load not in LOAD_PRESETS:
+        raise ConfigError(f"{where}: key 'run.load' = {load!r} is not a load preset; allowed: {', '.join(LOAD_PRESETS)}")
+    try:
+        return load_config(load, overrides=schema.flatten({k: v for k, v in sidecar.items()
+                                                           if k not in SIDECAR_TABLES}))
+    except ConfigError as err:
+        raise ConfigError(f"{where}: {err}") from None
+
+
 def load_config(load: str = DEFAULT_LOAD, config_file: str | Path | None = None,
                 overrides: Mapping[str, Any] | None = None, config_text: str | None = None) -> Config:
     """The effective configuration for a load preset, a partial TOML file and dotted-key overrides.

@@ -318,3 +318,18 @@ def test_the_sweep_figures_legends_sit_off_the_data_and_a_frequency_only_where_t
                 for rs in modes.values() for r in rs]
     assert drawn == expected, [(r.mode, r.psi_amp_deg, r.lco_frequency_radps) for r in short_sweep]
     assert expected[0]                                           # the open loop swings: its frequency is drawn
+
+
+def test_a_controlled_flights_lco_reads_its_configuration_from_the_flight_sidecar(tmp_path):
+    """A flight's sidecar holds an [aircraft] table beside the configuration: the settled window is found."""
+    import json
+
+    from conex_jsb.config import load_config
+    settling_s = load_config("conex-2k").value("controllers.design.settling_s")
+    r = conex("fly", "--airspeed", "60", "--duration", "30", "--ach", "--ach-on", "2", "--out", "f.csv", "--json",
+              cwd=tmp_path)
+    assert r.returncode == 0, r.stderr
+    assert json.loads(r.stdout)["lco"]["window_s"][0] == pytest.approx(2.0 + settling_s)
+    r = conex("lco", "f.csv", "--json", cwd=tmp_path)
+    assert r.returncode == 0, r.stderr
+    assert json.loads(r.stdout)["window_s"][0] == pytest.approx(2.0 + settling_s)

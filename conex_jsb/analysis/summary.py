@@ -10,11 +10,10 @@ from ..schema import NONNEGATIVE, Field, check
 
 
 def run_config(run):
-    """The configuration a run declares: its sidecar's load preset plus every section it overrides."""
-    from ..config import DEFAULT_LOAD, load_config
-    side = run.path.with_suffix(".toml")
-    load = run.sidecar.get("run", {}).get("load", DEFAULT_LOAD)
-    return load_config(load, side if side.exists() else None)
+    """The configuration a run declares: its sidecar's load preset plus every section it overrides
+    (:func:`conex_jsb.config.sidecar_config`)."""
+    from ..config import sidecar_config
+    return sidecar_config(run.sidecar, run.path.with_suffix(".toml"))
 
 
 LCO_WINDOW_S = 30.0     # lco's default window: the run's last 30 s (about 20 periods of the tunnel LCO)

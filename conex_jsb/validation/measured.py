@@ -18,14 +18,11 @@ from typing import Any, Mapping
 
 import numpy as np
 
-from ..config import DEFAULT_LOAD, LOAD_PRESETS, Config, ConfigError, load_config
+from ..config import Config, sidecar_config
 from ..runfile import AIRCRAFT_QUANTITIES, QUANTITIES, MeasuredRun, RunFileError, read_run
-from ..schema import flatten
 from ..units import kt_to_fps
 
 INPUT_QUANTITIES = ("airspeed", "y_cmd", "y_hook_fwd") + AIRCRAFT_QUANTITIES
-# sidecar tables that are not configuration overrides: the run's description and its instrument groups
-SIDECAR_TABLES = ("run", "instruments", "aircraft")
 STATION_KEYS = ("hook_fwd_b_ft", "hook_rear_b_ft")   # [aircraft]: hook stations from the aircraft c.g., body axes
 
 
@@ -121,15 +118,7 @@ def regularise_time(run: MeasuredRun, max_jitter: float = 0.01) -> tuple[np.ndar
 def declared_config(run: MeasuredRun, sidecar_path: Path | None = None,
                     overrides: Mapping[str, Any] | None = None) -> Config:
     """The configuration the sidecar declares: ``run.load`` selects the preset, every other table overrides it."""
-    side = run.sidecar
-    load = side.get("run", {}).get("load", DEFAULT_LOAD)
-    where = sidecar_path or Path(run.path).with_suffix(".toml")
-    if load not in LOAD_PRESETS:
-        raise ConfigError(f"{where}: key 'run.load' = {load!r} is not a load preset; allowed: {', '.join(LOAD_PRESETS)}")
-    try:
-        cfg = load_config(load, overrides=flatten({k: v for k, v in side.items() if k not in SIDECAR_TABLES}))
-    except ConfigError as err:
-        raise ConfigError(f"{where}: {err}") from None
+    cfg = sidecar_config(run.sidecar, sidecar_path or Path(run.path).with_suffix(".toml"))
     return cfg.replace(dict(overrides)) if overrides else cfg
 
 
