@@ -228,7 +228,7 @@ def test_modes_prints_a_header_with_units_and_flags_exactly_the_unstable_modes(t
     import json
     as_json, as_text = conex_all(["modes", "--airspeed", "91", "--json"], ["modes", "--airspeed", "91"], cwd=tmp_path)
     doc, lines = json.loads(as_json.stdout), as_text.stdout.splitlines()
-    assert "rad/s" in lines[0] and lines[1].split()[:4] == ["mode", "real_rad_s", "imag_rad_s", "zeta"]
+    assert "rad/s" in lines[0] and lines[1].split()[:5] == ["mode", "real_rad_s", "imag_rad_s", "zeta", "stability"]
     rows = lines[2:2 + len(doc["modes"])]
     for m, row in zip(doc["modes"], rows):
         assert row.startswith(m["name"]), (m["name"], row)

@@ -60,11 +60,11 @@ def _cmd_modes(args) -> int:
     unstable = [m.name for m in ms if m.unstable]
     print(f"{cfg.load_name} at {args.airspeed:g} kt: {len(ms)} modes, highest frequency first; eigenvalue "
           "real + imag j, rad/s; zeta: damping ratio; the four largest paper-normalised eigenvector weights")
-    print(f"{'mode':36s} {'real_rad_s':>10} {'imag_rad_s':>11}  {'zeta':>7}  {'stability':9s}  largest weights")
+    print(f"{'mode':36s} {'real_rad_s':>10} {'imag_rad_s':>11}  {'zeta':>12}  {'stability':9s}  largest weights")
     for m in ms:
         top = ", ".join(f"{k} {v:.2f}" for k, v in sorted(m.weights.items(), key=lambda kv: -kv[1])[:4])
         flag = "UNSTABLE" if m.unstable else "stable"
-        print(f"{m.name:36s} {m.real_rad_s:10.4f} {m.imag_rad_s:+10.4f}j  {m.damping:7.4f}  {flag:9s}  {top}")
+        print(f"{m.name:36s} {m.real_rad_s:10.4f} {m.imag_rad_s:+10.4f}j  zeta {m.damping:7.4f}  {flag:9s}  {top}")
     print(f"unstable (real part > 0: grows from any disturbance): {', '.join(unstable)}" if unstable
           else "every mode is stable")
     return 0
