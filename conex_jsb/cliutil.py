@@ -15,6 +15,16 @@ from pathlib import Path
 from .config import DEFAULT_LOAD, LOAD_PRESETS, load_config
 
 
+class Parser(argparse.ArgumentParser):
+    """The parser of ``conex-jsb`` and, through ``add_subparsers`` (which builds subparsers of its parent's
+    class), of every subcommand: a bad choice, number or missing argument is one line on stderr naming the
+    option, the value and what is allowed, with a pointer to ``--help`` instead of the usage block; exit 2."""
+
+    def error(self, message: str):
+        text = " ".join(message.split())        # one line, whatever argparse's message holds
+        self.exit(2, f"{self.prog}: error: {text} (see '{self.prog} --help')\n")
+
+
 def add_config_args(p: argparse.ArgumentParser) -> None:
     p.add_argument("--load", default=DEFAULT_LOAD, choices=LOAD_PRESETS, help=f"load preset (default {DEFAULT_LOAD})")
     p.add_argument("--config", type=Path, default=None, metavar="FILE.toml",
@@ -36,11 +46,51 @@ def perturbations(texts) -> dict[str, float]:
     return out
 
 
+def add_long_command_args(p: argparse.ArgumentParser) -> None:
+    """What every long command (a run, a sweep, a study, a validation, a calibration) takes: ``--no-progress``
+    (no progress bar or progress messages) and ``--json`` (:func:`add_json_arg`)."""
+    p.add_argument("--no-progress", action="store_true", help="no progress bar or progress messages")
+    add_json_arg(p)
+
+
+def wrote(paths) -> str:
+    """The line a command prints after writing ``paths`` (every file it wrote, in order): ``wrote a, b and c``."""
+    names = [str(p) for p in paths]
+    return "wrote " + (", ".join(names[:-1]) + " and " + names[-1] if len(names) > 1 else "".join(names))
+
+
 def add_json_arg(p: argparse.ArgumentParser) -> None:
     p.add_argument("--json", action="store_true",
                    help="print a JSON summary on stdout (what was written, samples, status, key results); "
                         "messages go to stderr")
     p.set_defaults(json_summary=True)     # main() keeps stdout for emit_json's document alone
+
+
+PLOT_FORMATS = (".png", ".pdf", ".svg", ".jpg", ".jpeg")      # what matplotlib writes, by the name's suffix
+
+
+def add_plot_arg(p: argparse.ArgumentParser, what: str, default: str) -> None:
+    """``--plot [FILE]``: ``what`` (a figure) into FILE, or bare into ``default`` (a name, or a pattern with
+    ``{stem}``: the name of the run the command reads, beside it); resolved by :func:`plot_path`."""
+    p.add_argument("--plot", type=Path, nargs="?", const=default, default=None, metavar="FILE.png",
+                   help=f"{what}; bare: {default.replace('{stem}', 'RUN')}")
+
+
+def plot_path(args, beside: Path | None = None) -> Path | None:
+    """The checked file of ``--plot`` (``None`` when not asked for): the bare option's default name filled
+    in beside ``beside`` (the run read), a name that is no image refused (``--plot RUN.csv`` before the run
+    would take the run for the figure), the folder checked as every output's (:func:`check_output`)."""
+    from .errors import OutputError
+    from .outfile import check_output
+    if args.plot is None:
+        return None
+    plot = Path(args.plot)
+    if "{stem}" in str(plot):
+        plot = (beside.parent if beside else Path(".")) / str(plot).format(stem=beside.stem if beside else "plot")
+    if plot.suffix.lower() not in PLOT_FORMATS:
+        raise OutputError(f"--plot {plot}: not a figure name; allowed: {', '.join(PLOT_FORMATS)} "
+                          "(bare --plot goes after the positional arguments)")
+    return check_output(plot, "--plot")
 
 
 _json_stdout: int | None = None    # while a --json command runs: the real stdout (fd 1 points to stderr)

@@ -60,6 +60,7 @@ _BOUNDS: dict[str, tuple[float, float, bool, bool]] = {
     "aero.unsteady_yaw.b0": (1.0, 1.0, True, True),
     "sim.dt_s": (1e-5, 0.1, True, True),
     "sim.sample_rate_hz": (0.0, 10000.0, False, True),
+    "sim.tumble_yaw_deg": (0.0, 180.0, False, True),
 }
 # Suffixes of quantities that can never be negative (lengths, weights, times, areas, inertias, rates, stiffness).
 _NONNEGATIVE_SUFFIXES = ("_ft", "_in", "_lb", "_s", "_ft2", "_slug_ft2", "_slug_ft3", "_kt", "_hz",
@@ -188,6 +189,7 @@ class SimSettings:
     max_distance_ft: float
     max_rate_radps: float
     max_speed_fps: float
+    tumble_yaw_deg: float        # a tunnel run is marked "tumbled" beyond this yaw from trim
 
 
 @dataclass(frozen=True)
@@ -476,6 +478,24 @@ def read_config_file(path: str | Path, text: str | None = None) -> dict[str, Any
     """Parse a partial configuration file (or its ``text``, named ``path``); a TOML syntax error names the file
     and line."""
     return schema.read_toml(path, "config file", text=text)
+
+
+# the tables of a measured-run sidecar that are not configuration: the run's description, its instrument
+# groups and the aircraft's hook stations (MODEL.md "Measured-run files")
+SIDECAR_TABLES = ("run", "instruments", "aircraft")
+
+
+def sidecar_config(sidecar: Mapping[str, Any], where: str | Path) -> "Config":
+    """The configuration a run's ``sidecar`` (its TOML, read) declares: ``run.load`` selects the preset, every
+    table but :data:`SIDECAR_TABLES` overrides it; an error names the sidecar ``where``."""
+    load = sidecar.get("run", {}).get("load", DEFAULT_LOAD)
+    if load not in LOAD_PRESETS:
+        raise ConfigError(f"{where}: key 'run.load' = {load!r} is not a load preset; allowed: {', '.join(LOAD_PRESETS)}")
+    try:
+        return load_config(load, overrides=schema.flatten({k: v for k, v in sidecar.items()
+                                                           if k not in SIDECAR_TABLES}))
+    except ConfigError as err:
+        raise ConfigError(f"{where}: {err}") from None
 
 
 def load_config(load: str = DEFAULT_LOAD, config_file: str | Path | None = None,

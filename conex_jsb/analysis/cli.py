@@ -7,36 +7,37 @@ from pathlib import Path
 
 import numpy as np
 
-from ..cliutil import add_config_args, config_from, emit_json
+from ..cliutil import add_config_args, add_long_command_args, add_plot_arg, config_from, emit_json, plot_path, say
 from ..schema import LOAD_AIRSPEED, Field, check
 from ..units import from_internal, unit_kind
-
-
-def _check_plot(args) -> None:
-    """A --plot file that cannot be written fails before the work, naming its folder."""
-    if args.plot:
-        from ..outfile import check_output
-        check_output(args.plot, "--plot")
+from .summary import LCO_WINDOW_S, run_config, settled_window_s
 
 
 def _cmd_trim(args) -> int:
     from .plots import plot_trim
     from .trim import parse_range, slack_airspeed_kt, trim_sweep
-    _check_plot(args)
+    plot = plot_path(args)          # a --plot file that cannot be written fails before the work
     cfg = config_from(args)
     speeds = np.asarray(check("--airspeeds", parse_range(args.airspeeds).tolist(), Field("list", item=LOAD_AIRSPEED)))
+    from ..load.linearize import linearize
+    from .modes import modes
     points = trim_sweep(cfg, speeds)
     slack = slack_airspeed_kt(cfg)
-    records = [p.record() for p in points]
-    if args.plot:
-        plot_trim(records, args.plot, slack)
+    records = [{**p.record(), "unstable_modes": [m.name for m in modes(linearize(cfg, p.airspeed_kt)) if m.unstable]}
+               for p in points]        # the linear model about each equilibrium: which of its modes grow
+    if plot:
+        say(args, f"wrote {plot_trim(records, plot, slack)}")
     if args.json:
         emit_json({"load": cfg.load_name, "trim": records, "slack_airspeed_kt": slack})
         return 0
-    print(f"{'V kt':>6} {'tau_F g':>8} {'tau_R g':>8} {'th_F':>7} {'th_R':>7} {'T1 lb':>8} {'T3 lb':>8} {'theta':>7}")
+    print(f"{cfg.load_name}: static equilibrium (hook force ratios g, cable angles and load pitch deg, "
+          "cable tensions lb) and the linear model's unstable modes about it")
+    print(f"{'airspeed_kt':>11} {'tau_fwd_g':>9} {'tau_rear_g':>10} {'theta_fwd_deg':>13} {'theta_rear_deg':>14} "
+          f"{'T1_lb':>8} {'T3_lb':>8} {'theta_deg':>9}  unstable modes")
     for r in records:
-        print(f"{r['airspeed_kt']:6.1f} {r['tau_fwd_g']:8.3f} {r['tau_rear_g']:8.3f} {r['theta_fwd_deg']:7.2f} "
-              f"{r['theta_rear_deg']:7.2f} {r['T1_lb']:8.1f} {r['T3_lb']:8.1f} {r['theta_deg']:7.2f}")
+        print(f"{r['airspeed_kt']:11.1f} {r['tau_fwd_g']:9.3f} {r['tau_rear_g']:10.3f} {r['theta_fwd_deg']:13.2f} "
+              f"{r['theta_rear_deg']:14.2f} {r['T1_lb']:8.1f} {r['T3_lb']:8.1f} {r['theta_deg']:9.2f}  "
+              + (", ".join(r["unstable_modes"]).upper() or "-"))
     print(f"rear cable slack at {slack:.2f} kt" if slack else "rear cables stay taut")
     return 0
 
@@ -45,20 +46,27 @@ def _cmd_modes(args) -> int:
     from ..load.linearize import linearize
     from .modes import modes
     from .plots import plot_eigenvectors
-    _check_plot(args)
+    plot = plot_path(args)
     cfg = config_from(args)
     check("--airspeed", args.airspeed, LOAD_AIRSPEED)
     lin = linearize(cfg, args.airspeed)
     ms = modes(lin)
-    if args.plot:
+    if plot:
         chosen = [m for m in ms if m.name in ("lateral pendulum", "roll-yaw coupled")] or ms[:2]
-        plot_eigenvectors(chosen, args.plot)
+        say(args, f"wrote {plot_eigenvectors(chosen, plot)}")
     if args.json:
         emit_json({"load": cfg.load_name, "airspeed_kt": args.airspeed, "modes": [m.as_dict() for m in ms]})
         return 0
+    unstable = [m.name for m in ms if m.unstable]
+    print(f"{cfg.load_name} at {args.airspeed:g} kt: {len(ms)} modes, highest frequency first; eigenvalue "
+          "real + imag j, rad/s; zeta: damping ratio; the four largest paper-normalised eigenvector weights")
+    print(f"{'mode':36s} {'real_rad_s':>10} {'imag_rad_s':>11}  {'zeta':>12}  {'stability':9s}  largest weights")
     for m in ms:
         top = ", ".join(f"{k} {v:.2f}" for k, v in sorted(m.weights.items(), key=lambda kv: -kv[1])[:4])
-        print(f"{m.name:36s} {m.real_rad_s:9.4f} {m.imag_rad_s:+9.4f}j  zeta {m.damping:7.4f}   {top}")
+        flag = "UNSTABLE" if m.unstable else "stable"
+        print(f"{m.name:36s} {m.real_rad_s:10.4f} {m.imag_rad_s:+10.4f}j  zeta {m.damping:7.4f}  {flag:9s}  {top}")
+    print(f"unstable (real part > 0: grows from any disturbance): {', '.join(unstable)}" if unstable
+          else "every mode is stable")
     return 0
 
 
@@ -87,20 +95,13 @@ def run_airspeed_kt(run) -> float:
     return float(v)
 
 
-def run_config(run):
-    """The configuration a run declares: its sidecar's load preset plus every section it overrides."""
-    from ..config import DEFAULT_LOAD, load_config
-    side = run.path.with_suffix(".toml")
-    load = run.sidecar.get("run", {}).get("load", DEFAULT_LOAD)
-    return load_config(load, side if side.exists() else None)
-
-
 def _cmd_freqresp(args) -> int:
     from ..runfile import read_run
-    from .freqresp import FrequencyResponse, cifer_cost, frequency_response, model_response
+    from .freqresp import (COHERENCE_MIN, FrequencyResponse, align_phase_deg, cifer_cost, cifer_verdict,
+                           frequency_response, model_response)
     from ..load.linearize import linearize
     from .plots import plot_frf
-    _check_plot(args)
+    plot = plot_path(args, Path(args.run))
     run = read_run(args.run)
     u, u_unit = _run_channel(run, args.input)
     y, y_unit = _run_channel(run, args.output)
@@ -120,17 +121,21 @@ def _cmd_freqresp(args) -> int:
         model_h = model_response(lin.sys, out_name, frf.omega_rad_s)
         out["model_airspeed_kt"] = v_kt
         out["model_magnitude_db"] = 20 * np.log10(np.abs(model_h * factor))
-        out["model_phase_deg"] = FrequencyResponse(frf.omega_rad_s, model_h, frf.coherence).phase_deg
+        out["model_phase_deg"] = align_phase_deg(frf.phase_deg, FrequencyResponse(
+            frf.omega_rad_s, model_h, frf.coherence).phase_deg, frf.coherence >= COHERENCE_MIN)
         out["cifer_cost_J"] = cifer_cost(frf, model_h)
-    if args.plot:
-        plot_frf(shown, None if model_h is None else model_h * factor, args.plot, f"{args.output} / {args.input}",
-                 f"{y_unit}/{u_unit}")
+        out["cifer_verdict"] = cifer_verdict(out["cifer_cost_J"])
+    if plot:
+        say(args, "wrote " + str(plot_frf(shown, None if model_h is None else model_h * factor, plot,
+                                          f"{args.output} / {args.input}", f"{y_unit}/{u_unit}")))
     if args.json:
         emit_json(out)
     else:
         j = out.get("cifer_cost_J")
-        print(f"{args.output}/{args.input}: {len(frf.omega_rad_s)} points, coherence >= 0.6 at "
-              f"{int(np.sum(frf.coherence >= 0.6))}" + (f"; CIFER cost J = {j:.1f}" if j is not None else ""))
+        print(f"{args.output}/{args.input}: {len(frf.omega_rad_s)} points, coherence >= {COHERENCE_MIN:g} at "
+              f"{int(np.sum(frf.coherence >= COHERENCE_MIN))}"
+              + (f"; CIFER cost J = {j:.1f} against the linear model at {out['model_airspeed_kt']:g} kt: "
+                 f"{out['cifer_verdict']}" if j is not None else ""))
     return 0
 
 
@@ -148,7 +153,10 @@ def _cmd_lco(args) -> int:
     from ..runfile import read_run
     from .lco import lco_analysis
     run = read_run(args.run)
-    res = lco_analysis(run.t_s, run.channels, args.window).as_dict()
+    window_s, note = (args.window, None) if args.window is not None else settled_window_s(run)
+    res = lco_analysis(run.t_s, run.channels, window_s).as_dict()
+    if note:
+        say(args, f"note: {note}")
     if args.json:
         emit_json(res)
     else:
@@ -191,7 +199,10 @@ def _cmd_calibrate(args) -> int:
     spec = None
     if args.spec is None and not args.param:
         raise ValueError("calibrate: give --param KEY=LOW:HIGH (with --targets) or --spec FILE.toml")
-    with Progress(TextColumn("{task.description}"), transient=True, disable=args.json) as bar:
+    if args.out is not None:
+        from ..outfile import check_output
+        check_output(args.out)             # before the fit: a missing folder is one line, never created
+    with Progress(TextColumn("{task.description}"), transient=True, disable=args.json or args.no_progress) as bar:
         task = bar.add_task("calibrating")
         n = [0]
 
@@ -247,14 +258,14 @@ def add_analysis_parsers(sub) -> None:
     add_config_args(p)
     p.add_argument("--airspeeds", default="0:150:5", help="START:STOP:STEP or V1,V2,... in kt")
     p.add_argument("--json", action="store_true")
-    p.add_argument("--plot", type=Path, default=None, help="write a Fig. 6 style plot (PNG)")
+    add_plot_arg(p, "write a Fig. 6 style plot", "trim.png")
     p.set_defaults(func=_cmd_trim)
 
     p = sub.add_parser("modes", help="eigenvalues, damping, paper-normalised weights and mode names")
     add_config_args(p)
     p.add_argument("--airspeed", type=float, default=91.0, help="kt")
     p.add_argument("--json", action="store_true")
-    p.add_argument("--plot", type=Path, default=None, help="eigenvector plot in the style of Fig. 14 (PNG)")
+    add_plot_arg(p, "eigenvector plot in the style of Fig. 14", "modes.png")
     p.set_defaults(func=_cmd_modes)
 
     p = sub.add_parser("freqresp", help="frequency response with coherence from a run (CSV or Parquet + sidecar)")
@@ -263,12 +274,14 @@ def add_analysis_parsers(sub) -> None:
     p.add_argument("--output", default="phi_deg", help="output channel with its unit, e.g. phi_deg")
     p.add_argument("--no-model", action="store_true", help="do not overlay the linear model")
     p.add_argument("--json", action="store_true")
-    p.add_argument("--plot", type=Path, default=None, help="Bode plot with coherence (PNG)")
+    add_plot_arg(p, "Bode plot with coherence", "{stem}_freqresp.png")
     p.set_defaults(func=_cmd_freqresp)
 
     p = sub.add_parser("lco", help="limit-cycle amplitude, frequency and phase from a run")
     p.add_argument("run", type=Path, help="the run: .csv or .parquet, its .toml sidecar beside it")
-    p.add_argument("--window", type=float, default=30.0, help="analyse the last WINDOW seconds")
+    p.add_argument("--window", type=float, default=None,
+                   help=f"analyse the last WINDOW seconds (default {LCO_WINDOW_S:g}, cut to start once the run's "
+                        "controllers have settled: controllers.design.settling_s after the last switch)")
     p.add_argument("--json", action="store_true")
     p.set_defaults(func=_cmd_lco)
 
@@ -286,7 +299,7 @@ def add_analysis_parsers(sub) -> None:
     p.add_argument("--local-only", action="store_true",
                    help="only the final local stage, from the configuration's values (reproduces a shipped fit)")
     p.add_argument("--out", type=Path, default=None, help="also write the result as JSON to this file")
-    p.add_argument("--json", action="store_true")
+    add_long_command_args(p)
     p.set_defaults(func=_cmd_calibrate)
 
     p = sub.add_parser("report", help="reproduce the paper's results and write docs/paper-comparison.md")

@@ -70,6 +70,12 @@ def run_origin(args: argparse.Namespace, cfg: Any = None) -> tuple[float, float,
     return s.origin_lat_deg, s.origin_lon_deg, s.origin_alt_ft
 
 
+def mcap_path(mcap: str | Path, suffix: str | None = None) -> Path:
+    """The MCAP file of one run for ``--mcap FILE``: ``suffix`` (e.g. "_60kt" in a sweep) before its extension."""
+    path = Path(mcap)
+    return path.with_name(path.stem + (suffix or "") + path.suffix)
+
+
 def sinks_from_args(args: argparse.Namespace, cfg: Any = None, suffix: str | None = None,
                     settings: Any = None) -> list:
     """The telemetry sinks ``args`` asks for, configured from ``cfg``'s ``telemetry`` section (the presets'
@@ -85,8 +91,7 @@ def sinks_from_args(args: argparse.Namespace, cfg: Any = None, suffix: str | Non
         from .mcap.writer import McapSink  # imported on use: a run without telemetry loads neither
         path = None
         if mcap:
-            path = Path(mcap)
-            path = path.with_name(path.stem + (suffix or "") + path.suffix)
+            path = mcap_path(mcap, suffix)
             check_output(path, "--mcap")          # a missing folder is an error, never created
         if live:
             from .mcap.foxglove import LiveServer, parse_address
@@ -209,6 +214,8 @@ def add_log_parser(subparsers) -> argparse.ArgumentParser:
         if name == "export":
             q.add_argument("--out", required=True, metavar="CSV")
             q.add_argument("--description", default=None)
+            from ..outfile import add_force_arg
+            add_force_arg(q)
         q.set_defaults(func=_guarded(f"log {name}", fn))
     return p
 
@@ -223,8 +230,10 @@ def _log_recover(args) -> int:
 
 
 def _log_export(args) -> int:
+    from ..outfile import check_run_output
     from .mcap.export import export
 
+    check_run_output(args.out, args.force)
     out = export(args.log, args.out, args.description)
     print(f"{args.out}: {out['rows']} rows, columns {','.join(out['columns'])}; sidecar {out['sidecar']}")
     if out["problem"]:
