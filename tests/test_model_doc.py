@@ -16,7 +16,8 @@ from conex_jsb.control.settings import FORCE_UNITS
 from conex_jsb.load.model import OUTPUT_NAMES, STATE_NAMES
 from conex_jsb.runfile import QUANTITIES
 from conex_jsb.units import ALLOWED_UNITS
-from conex_jsb.validation.measured import SIDECAR_TABLES, STATION_KEYS
+from conex_jsb.config import SIDECAR_TABLES
+from conex_jsb.validation.measured import STATION_KEYS
 from helpers import ROOT
 
 CLI = shutil.which("conex-jsb") or str(Path(sys.executable).parent / "conex-jsb")
