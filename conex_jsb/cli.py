@@ -74,11 +74,15 @@ def _cmd_tunnel(args) -> int:
             emit_json({"command": "tunnel", **run_summary(args.out, "diverged", 30.0, t_fail_s=err.t_s,
                                                           reason=err.reason)})
         return 3
+    status = result.meta["status"]
+    tumble = {k: result.meta[k] for k in ("t_tumble_s", "verdict")} if status == "tumbled" else {}
     if args.json:
-        emit_json({"command": "tunnel", **run_summary(args.out, "ok", 30.0, airspeed_kt=args.airspeed,
-                                                      duration_s=args.duration, load=cfg.load_name)})
+        emit_json({"command": "tunnel", **run_summary(args.out, status, 30.0, airspeed_kt=args.airspeed,
+                                                      duration_s=args.duration, load=cfg.load_name, **tumble)})
     else:
         print(f"wrote {args.out} ({len(result.t_s)} samples) and {Path(args.out).with_suffix('.toml')}")
+        if tumble:
+            print(f"the load {tumble['verdict']}: no limit cycle is read from this run")
     return 0
 
 

@@ -60,6 +60,7 @@ _BOUNDS: dict[str, tuple[float, float, bool, bool]] = {
     "aero.unsteady_yaw.b0": (1.0, 1.0, True, True),
     "sim.dt_s": (1e-5, 0.1, True, True),
     "sim.sample_rate_hz": (0.0, 10000.0, False, True),
+    "sim.tumble_yaw_deg": (0.0, 180.0, False, True),
 }
 # Suffixes of quantities that can never be negative (lengths, weights, times, areas, inertias, rates, stiffness).
 _NONNEGATIVE_SUFFIXES = ("_ft", "_in", "_lb", "_s", "_ft2", "_slug_ft2", "_slug_ft3", "_kt", "_hz",
@@ -188,6 +189,7 @@ class SimSettings:
     max_distance_ft: float
     max_rate_radps: float
     max_speed_fps: float
+    tumble_yaw_deg: float        # a tunnel run is marked "tumbled" beyond this yaw from trim
 
 
 @dataclass(frozen=True)

@@ -146,8 +146,15 @@ def _internal_output_name(column: str) -> str:
 
 def _cmd_lco(args) -> int:
     from ..runfile import read_run
-    from .lco import lco_analysis
+    from .lco import lco_analysis, run_tumble
     run = read_run(args.run)
+    tumble = run_tumble(run, run_config(run).sim.tumble_yaw_deg)
+    if tumble is not None:                  # a tumble is a result, never an amplitude
+        if args.json:
+            emit_json({"status": "tumbled", **tumble})
+        else:
+            print(f"no limit cycle: the load {tumble['verdict']}")
+        return 0
     res = lco_analysis(run.t_s, run.channels, args.window).as_dict()
     if args.json:
         emit_json(res)

@@ -3,6 +3,7 @@
 Over the steady part (the last ``window_s``): amplitude (half peak-to-peak about the mean) and frequency of
 phi, theta, psi; the roll-yaw relative phase at the LCO frequency from the cross-spectrum; whether pitch
 runs at twice the lateral frequency; the minimum rear-cable tension and the fraction of time any cable is slack.
+A run in which the load tumbled (:func:`run_tumble`) has no limit cycle: it reports the time it tumbled instead.
 """
 
 from __future__ import annotations
@@ -13,9 +14,28 @@ from dataclasses import dataclass
 import numpy as np
 from scipy import signal
 
-from ..units import DEG_PER_RAD, rad_to_deg
+from ..units import DEG_PER_RAD, deg_to_rad, rad_to_deg
 
 MIN_WINDOW_SAMPLES = 64     # the least samples an LCO window may hold
+
+
+def run_tumble(run, tumble_yaw_deg: float) -> dict | None:
+    """``{"t_tumble_s", "verdict"}`` of a recorded run (a conex_jsb.runfile run) whose load tumbled, else None:
+    its sidecar's ``run.status = "tumbled"`` (a simulated run stops there), or, for a record without that
+    verdict, the first sample yawed beyond ``tumble_yaw_deg`` from the record's first yaw (the tumble criterion
+    of conex_jsb.sim.integrate)."""
+    from ..sim.integrate import first_tumble_index, tumble_verdict
+    side = run.sidecar.get("run", {})
+    if side.get("status") == "tumbled":
+        return {"t_tumble_s": float(side["t_tumble_s"]), "verdict": str(side["verdict"])}
+    if side.get("mode") == "flight" or not all(q in run.channels for q in ("psi", "theta", "phi")) \
+            or not len(run.t_s):
+        return None
+    psi, theta, phi = (np.ascontiguousarray(run.channels[q], dtype=float) for q in ("psi", "theta", "phi"))
+    i = first_tumble_index(psi, theta, phi, float(psi[0]), float(deg_to_rad(tumble_yaw_deg)))
+    if i < 0:
+        return None
+    return {"t_tumble_s": float(run.t_s[i]), "verdict": tumble_verdict(float(run.t_s[i]))}
 
 
 @dataclass

@@ -6,7 +6,8 @@ hook positions, airspeed and hook-command histories and initial state. Each run 
 of :func:`conex_jsb.sim.integrate.advance` from :func:`conex_jsb.load.equilibrium.static_equilibrium`, so a
 batch run is the run of :func:`conex_jsb.sim.run.simulate_tunnel`, step for step; the batch saves the
 Python between chunks, records only the outputs the metrics need and may use several threads.
-A run that trips the divergence guard stops there (status and step reported), the others go on.
+A run that trips the divergence guard stops there (status and step reported), the others go on; a run whose
+load tumbles (yaws beyond ``sim.tumble_yaw_deg`` from trim) goes on, its ``t_tumble_s`` reported.
 """
 
 from __future__ import annotations
@@ -21,7 +22,7 @@ from numba.typed import List
 from ..config import Config
 from ..load.equilibrium import EquilibriumError, static_equilibrium
 from ..load.model import IX, N_STATES, LoadModel
-from .integrate import REASONS, advance, guard_bounds
+from .integrate import REASONS, advance, guard_bounds, tumble_time_s, tumble_verdict
 from .run import TUNNEL_WIND_DIR_E
 
 
@@ -81,10 +82,12 @@ class BatchResult:
     status: np.ndarray               # (n_runs,) 0 ok, 1 non-finite, 2 out of bounds, -1 no equilibrium
     t_fail_s: np.ndarray             # (n_runs,) NaN where ok
     final_states: np.ndarray         # (n_runs, N_STATES)
-    errors: list                     # (n_runs,) error text or ""
+    errors: list                     # (n_runs,) error text, the verdict of a tumble, or ""
+    t_tumble_s: np.ndarray           # (n_runs,) when the load tumbled (a run that went on); NaN where it did not
 
 
 NO_EQUILIBRIUM = -1
+ATTITUDE = ("psi_rad", "theta_rad", "phi_rad")    # tumble_time_s's order
 
 
 def run_batch(runs: list[BatchRun], dt_s: float, duration_s: float, record_every: int,
@@ -97,7 +100,9 @@ def run_batch(runs: list[BatchRun], dt_s: float, duration_s: float, record_every
     n = len(runs)
     n_steps = int(round(duration_s / dt_s))
     n_rec = n_steps // record_every + 1
-    out_idx = np.array([OUTPUT_NAMES.index(o) for o in output_names], dtype=np.int64)
+    # the attitude is recorded too, for the tumble verdict (conex_jsb.sim.integrate.tumble_time_s)
+    recorded = tuple(output_names) + tuple(a for a in ATTITUDE if a not in output_names)
+    out_idx = np.array([OUTPUT_NAMES.index(o) for o in recorded], dtype=np.int64)
     models = [LoadModel(r.cfg) for r in runs]
     for r in runs:
         if r.airspeed_steps_fps.shape != (n_steps + 1,) or r.y_cmd_steps_ft.shape != (n_steps + 1,):
@@ -117,6 +122,7 @@ def run_batch(runs: list[BatchRun], dt_s: float, duration_s: float, record_every
         except EquilibriumError as err:
             status[i] = NO_EQUILIBRIUM
             errors[i] = str(err)
+    psi_trim = x0[:, IX["psi_rad"]].copy()
     for i in ok:
         for name, value in runs[i].perturb.items():
             x0[i, IX[name]] += value
@@ -145,7 +151,16 @@ def run_batch(runs: list[BatchRun], dt_s: float, duration_s: float, record_every
                 numba.set_num_threads(prev)
         x0[sel], rec[sel], status[sel], failed[sel] = xs, rec_ok, st, fs
     t_fail = np.where(failed >= 0, failed * dt_s, np.nan)
+    t_rec = np.arange(n_rec) * record_every * dt_s
+    t_tumble = np.full(n, np.nan)
+    col = {a: recorded.index(a) for a in ATTITUDE}
     for i in range(n):
         if status[i] > 0:
             errors[i] = f"simulation diverged at t = {t_fail[i]:.4f} s ({REASONS[status[i]]})"
-    return BatchResult(np.arange(n_rec) * record_every * dt_s, rec, tuple(output_names), status, t_fail, x0, errors)
+        elif status[i] == 0:
+            t = tumble_time_s(t_rec, *(rec[i, :, col[a]] for a in ATTITUDE), psi_trim[i],
+                              runs[i].cfg.sim.tumble_yaw_deg)
+            if t is not None:
+                t_tumble[i], errors[i] = t, tumble_verdict(t)
+    return BatchResult(t_rec, rec[:, :, :len(output_names)], tuple(output_names), status, t_fail, x0, errors,
+                       t_tumble)

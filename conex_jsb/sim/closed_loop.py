@@ -119,4 +119,6 @@ def simulate_closed_loop(cfg: Config, airspeed: AirspeedSchedule, duration_s: fl
                 progress(t + dt)
             next_progress += progress_every_s
     emit()
-    return ClosedLoopResult(np.arange(rec) * record_every * dt, states[:rec], outputs[:rec], cfg, meta, signals)
+    t_rec = np.arange(rec) * record_every * dt
+    meta.update(g.tumble_meta(cfg, t_rec, states[:rec]))
+    return ClosedLoopResult(t_rec, states[:rec], outputs[:rec], cfg, meta, signals)

@@ -11,9 +11,11 @@ import numpy as np
 from numba import njit
 
 from ..load.model import N_OUTPUTS, X_POSITION, X_RATES, X_VELOCITY, LoadInputs, rk4_step_inplace, system_outputs
+from ..units import deg_to_rad
 
 OK, NONFINITE, OUT_OF_BOUNDS = 0, 1, 2
 REASONS = {NONFINITE: "a state is not finite", OUT_OF_BOUNDS: "a state left the guard bounds"}
+TUMBLE_REASON = "the load yawed beyond sim.tumble_yaw_deg from trim"
 ALL_OUTPUTS = np.arange(N_OUTPUTS)
 NO_STATES = np.empty((0, 0))
 
@@ -23,9 +25,41 @@ def guard_bounds(sim) -> np.ndarray:
     return np.array([sim.max_distance_ft, sim.max_rate_radps, sim.max_speed_fps])
 
 
+def tumble_verdict(t_s: float) -> str:
+    """What a run whose load tumbled at ``t_s`` reports in place of a limit cycle (CLI, study rows, lco)."""
+    return f"tumbled at t = {t_s:.2f} s ({TUMBLE_REASON})"
+
+
+def tumble_time_s(t_s, psi_rad, theta_rad, phi_rad, psi_trim_rad: float, tumble_yaw_deg: float) -> float | None:
+    """The first recorded time (s) at which the load is :func:`yawed_beyond` ``tumble_yaw_deg`` from the trim's
+    ``psi_trim_rad``; None if it never is. A tumble is a result: the run goes on, marked "tumbled" with this time;
+    a run that then leaves the sane state space is diverged as any other."""
+    i = first_tumble_index(*(np.ascontiguousarray(a, dtype=float) for a in (psi_rad, theta_rad, phi_rad)),
+                           float(psi_trim_rad), float(deg_to_rad(tumble_yaw_deg)))
+    return None if i < 0 else float(t_s[i])
+
+
 @njit(cache=True)
 def _norm3(x, i):
     return math.sqrt(x[i] ** 2 + x[i + 1] ** 2 + x[i + 2] ** 2)
+
+
+@njit(cache=True)
+def yawed_beyond(psi_rad, theta_rad, phi_rad, psi_trim_rad, limit_rad):
+    """The tumble criterion: the load, still upright (roll and pitch within ``limit_rad`` of level), has yawed
+    (3-2-1, rad, integrated without wrapping) more than ``limit_rad`` from the trim's ``psi_trim_rad``: past 90 deg
+    the inverted-V sling's front and rear cables would cross. A box rolled or pitched over is no tumble under the
+    cables but a run going wrong (a numerical blow-up spins it about every axis): the divergence guard judges it."""
+    return abs(psi_rad - psi_trim_rad) > limit_rad and abs(theta_rad) < limit_rad and abs(phi_rad) < limit_rad
+
+
+@njit(cache=True)
+def first_tumble_index(psi_rad, theta_rad, phi_rad, psi_trim_rad, limit_rad):
+    """The first index of the records (rad) at which the load is :func:`yawed_beyond` the limit; -1 if none."""
+    for i in range(psi_rad.shape[0]):
+        if yawed_beyond(psi_rad[i], theta_rad[i], phi_rad[i], psi_trim_rad, limit_rad):
+            return i
+    return -1
 
 
 @njit(cache=True)

@@ -65,6 +65,8 @@ def sidecar_for(job: TunnelJob, result: RunResult, extra_run: dict | None = None
         "cable_model": list(job.cfg.cable.model), "aero_model": job.cfg.aero.model,
         "generator": f"conex-jsb {__version__}", "status": result.meta.get("status", "ok"),
     }
+    if run["status"] == "tumbled":            # a result, with its time (conex_jsb.sim.run.tumbled)
+        run.update(t_tumble_s=result.meta["t_tumble_s"], verdict=result.meta["verdict"])
     if job.airspeed_end_kt is not None:
         run["airspeed_end_kt"] = float(job.airspeed_end_kt)
     if job.perturb:
@@ -79,7 +81,8 @@ def run_tunnel_job(job: TunnelJob, out_csv: str | Path, progress: Callable[[floa
                    on_rows: Callable | None = None, on_control_step: Callable | None = None) -> RunResult:
     """Simulate and write ``out_csv`` (``.csv`` or ``.parquet``) plus ``<stem>.toml``. On divergence the recorded
     part is still written (sidecar ``run.status = "diverged"``, with the time and state) and the exception is
-    re-raised. A file name of another kind is a ValueError before anything runs.
+    re-raised. A run whose load tumbled is written as far as it ran (sidecar ``run.status = "tumbled"``,
+    ``t_tumble_s``, ``verdict``). A file name of another kind is a ValueError before anything runs.
     ``on_control_step``: see :func:`~.closed_loop.simulate_closed_loop` (runs with controllers only)."""
     run_format(out_csv)
     try:

@@ -1,7 +1,8 @@
 """A tunnel run of the isolated load: from rest at the static equilibrium, with hook inputs and perturbations.
 
 The library entry point is :func:`simulate_tunnel`; it does no I/O. A diverging run raises
-:class:`SimulationDiverged`, which carries the time, the offending state and everything recorded so far.
+:class:`SimulationDiverged`, which carries the time, the offending state and everything recorded so far; a run in
+which the load tumbles (yaws beyond ``sim.tumble_yaw_deg`` from trim) says so, with the time, in its ``meta``.
 """
 
 from __future__ import annotations
@@ -17,7 +18,7 @@ from ..load.equilibrium import static_equilibrium
 from ..load.model import IX, N_OUTPUTS, N_STATES, OUTPUT_NAMES, STATE_NAMES, STATE_TABLE, LoadModel
 from ..units import to_internal, unit_kind
 from .inputs import AirspeedSchedule, HookInput
-from .integrate import OK, REASONS, guard_bounds, run_tunnel_chunk
+from .integrate import OK, REASONS, guard_bounds, run_tunnel_chunk, tumble_time_s, tumble_verdict
 
 TUNNEL_WIND_DIR_E = np.array([-1.0, 0.0, 0.0])  # the air moves along -x_E
 
@@ -46,6 +47,12 @@ class SimulationDiverged(RuntimeError):
         self.t_s, self.state, self.reason, self.partial = t_s, state, reason, partial
         worst = ", ".join(f"{n}={v:.6g}" for n, v in zip(STATE_NAMES, state))
         super().__init__(f"simulation diverged at t = {t_s:.4f} s ({reason}); state: {worst}")
+
+
+def tumbled(t_s: float) -> dict:
+    """The run metadata of a run whose load tumbled at ``t_s`` (status "tumbled", a result: no limit-cycle amplitude
+    is read from it)."""
+    return {"status": "tumbled", "t_tumble_s": float(t_s), "verdict": tumble_verdict(t_s)}
 
 
 def parse_perturbation(text: str) -> tuple[str, float]:
@@ -87,7 +94,12 @@ def _parse_finite(text: str, value: str) -> float:
 
 def initial_state(model: LoadModel, airspeed_fps: float, perturb: Mapping[str, float] | None = None) -> np.ndarray:
     """Rest at the static equilibrium for ``airspeed_fps``, plus additive perturbations by state name."""
-    x = static_equilibrium(model, airspeed_fps)
+    return perturbed(static_equilibrium(model, airspeed_fps), perturb)
+
+
+def perturbed(x_trim: np.ndarray, perturb: Mapping[str, float] | None) -> np.ndarray:
+    """A copy of ``x_trim`` plus additive perturbations by state name."""
+    x = np.array(x_trim, dtype=float)
     for name, value in (perturb or {}).items():
         if name not in IX:
             raise ValueError(f"perturbation of unknown state '{name}'; allowed: {', '.join(STATE_NAMES)}")
@@ -120,6 +132,13 @@ class RunGrid:
     x0: np.ndarray
     states: np.ndarray
     outputs: np.ndarray
+    psi_trim_rad: float         # the start's yaw before any perturbation: the tumble check's reference
+
+    def tumble_meta(self, cfg: Config, t_s: np.ndarray, states: np.ndarray) -> dict:
+        """:func:`tumbled` of the recorded ``states`` (STATE_TABLE order) when the load tumbled, else {}."""
+        t = tumble_time_s(t_s, states[:, IX["psi_rad"]], states[:, IX["theta_rad"]], states[:, IX["phi_rad"]],
+                          self.psi_trim_rad, cfg.sim.tumble_yaw_deg)
+        return {} if t is None else tumbled(t)
 
     @staticmethod
     def build(cfg: Config, airspeed: AirspeedSchedule, duration_s: float, hook_input: HookInput | None,
@@ -130,10 +149,12 @@ class RunGrid:
         t_steps = np.arange(n_steps + 1) * dt
         y_cmd = (hook_input or HookInput())(t_steps)
         v_steps = airspeed(t_steps)
-        x_start = initial_state(model, float(v_steps[0]), perturb) if x0 is None else np.array(x0, dtype=float)
+        x_trim = static_equilibrium(model, float(v_steps[0])) if x0 is None else np.array(x0, dtype=float)
+        x_start = perturbed(x_trim, perturb) if x0 is None else x_trim
         n_rec = n_steps // record_every + 1
         return RunGrid(model, dt, record_every, n_steps, y_cmd, v_steps, x_start,
-                       np.full((n_rec, N_STATES), np.nan), np.full((n_rec, N_OUTPUTS), np.nan))
+                       np.full((n_rec, N_STATES), np.nan), np.full((n_rec, N_OUTPUTS), np.nan),
+                       float(x_trim[IX["psi_rad"]]))
 
 
 def simulate_tunnel(cfg: Config, airspeed: AirspeedSchedule, duration_s: float, hook_input: HookInput | None = None,
@@ -147,6 +168,8 @@ def simulate_tunnel(cfg: Config, airspeed: AirspeedSchedule, duration_s: float, 
     (telemetry) gets each chunk's new records (OUTPUT_NAMES order, internal units). A chunk of 5 s takes a
     few ms of wall time unpaced, and a paced feeder spreads its rows over wall time itself, so telemetry
     needs no smaller chunks (0.5 s chunks cost about 6 % of the run in kernel calls).
+    A load that yaws beyond ``cfg.sim.tumble_yaw_deg`` from trim (upright) tumbled: the run goes on, and its
+    ``meta`` says status "tumbled" and ``t_tumble_s`` (:func:`tumbled`).
     """
     g = RunGrid.build(cfg, airspeed, duration_s, hook_input, perturb, x0)
     model, dt, record_every, n_steps = g.model, g.dt_s, g.record_every, g.n_steps
@@ -171,4 +194,6 @@ def simulate_tunnel(cfg: Config, airspeed: AirspeedSchedule, duration_s: float, 
         k += n
         if progress is not None:
             progress(k * dt)
-    return RunResult(np.arange(rec) * record_every * dt, states[:rec], outputs[:rec], cfg, meta)
+    t_rec = np.arange(rec) * record_every * dt
+    meta.update(g.tumble_meta(cfg, t_rec, states[:rec]))
+    return RunResult(t_rec, states[:rec], outputs[:rec], cfg, meta)

@@ -80,11 +80,17 @@ def plot_study(results: str | Path | pd.DataFrame, out_dir: str | Path, threshol
         sc = None
         for ax, L in zip(axes[0], lengths or [None]):
             g = ok if L is None else ok[ok["cable_length_ft"] == L]
-            bad = df[(df["status"] != "ok") & ((df["cable_length_ft"] == L) if L is not None else True)]
+            here = df[(df["cable_length_ft"] == L) if L is not None else np.full(len(df), True)]
             sc = ax.scatter(g["airspeed_kt"], g["weight_lb"], c=g["lco_amplitude_deg"], cmap="viridis", vmin=0,
                             vmax=max(vmax, 1e-6), s=60, marker="s")
+            # a tumble is a result with no amplitude; other failures have no result
+            tumbled, bad = here[here["status"] == "tumbled"], here[~here["status"].isin(("ok", "tumbled"))]
+            if len(tumbled):
+                ax.scatter(tumbled["airspeed_kt"], tumbled["weight_lb"], marker="v", color="black", s=60,
+                           label="tumbled")
             if len(bad):
                 ax.scatter(bad["airspeed_kt"], bad["weight_lb"], marker="x", color="red", s=50, label="failed")
+            if len(tumbled) or len(bad):
                 ax.legend(loc="upper left")
             ax.set_xlabel("airspeed [kt]")
             ax.set_title(f"sling {L:g} ft" if L is not None else "")

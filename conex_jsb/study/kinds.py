@@ -105,6 +105,10 @@ def run_tunnel_cases(study: Study, cases: list[Case], threads: int | None = 1) -
                     rows[case.case_id] = _row(study, case, "diverged", res.errors[j], float(res.t_fail_s[j]),
                                               per_run, cfg, run)
                     continue
+                if np.isfinite(res.t_tumble_s[j]):   # a tumble is a result, with its time; never an amplitude
+                    rows[case.case_id] = _row(study, case, "tumbled", res.errors[j], float(res.t_tumble_s[j]),
+                                              per_run, cfg, run)
+                    continue
                 m = time_metrics(res.t_s, res.outputs[j], study.metrics)
                 t1 = time.perf_counter()            # the run's share of the batch, plus its static slack scan
                 m = _with_static_slack(study, cfg, m)
@@ -130,6 +134,7 @@ def run_tunnel_one_by_one(study: Study, case: Case) -> dict:
     """The reference path: one case through :func:`conex_jsb.sim.run.simulate_tunnel` (for tests/bench)."""
     from ..load.model import OUTPUT_NAMES
     from ..sim.inputs import AirspeedSchedule, HookInput
+    from ..sim.integrate import tumble_verdict
     from ..sim.run import SimulationDiverged, simulate_tunnel
     t0 = time.perf_counter()
     try:
@@ -143,6 +148,9 @@ def run_tunnel_one_by_one(study: Study, case: Case) -> dict:
         return _row(study, case, "diverged", str(err).split(";")[0], err.t_s, time.perf_counter() - t0, cfg, run)
     except (ConfigError, ValueError) as err:
         return _row(study, case, "error", str(err))
+    if res.meta["status"] == "tumbled":
+        t = res.meta["t_tumble_s"]
+        return _row(study, case, "tumbled", tumble_verdict(t), t, time.perf_counter() - t0, cfg, run)
     rec = res.outputs[:, [OUTPUT_NAMES.index(c) for c in CHANNELS]]
     m = _with_static_slack(study, cfg, time_metrics(res.t_s, rec, study.metrics))
     return _row(study, case, "ok", "", math.nan, time.perf_counter() - t0, cfg, run, m)
