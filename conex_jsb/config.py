@@ -58,6 +58,8 @@ _BOUNDS: dict[str, tuple[float, float, bool, bool]] = {
     "aero.unsteady_yaw.a1_s_per_deg": (-INF, INF, False, False),
     "aero.unsteady_yaw.a0_per_deg": (-INF, INF, False, False),
     "aero.unsteady_yaw.b0": (1.0, 1.0, True, True),
+    "aero.unsteady_yaw.model_scale_n": (1.0, 100.0, True, True),
+    "aero.unsteady_yaw.increment_max_fraction": (0.0, 1.0, False, True),  # MODEL.md: within the static curve's range
     "sim.dt_s": (1e-5, 0.1, True, True),
     "sim.sample_rate_hz": (0.0, 10000.0, False, True),
     "sim.tumble_yaw_deg": (0.0, 180.0, False, True),
@@ -74,6 +76,9 @@ CHOICES: dict[str, tuple[str, ...]] = {
     "cable.model": ("linear", "table", "hysteretic"),
     "aero.model": ("static", "unsteady"),
     "aero.unsteady_yaw.scaling": ("consistent", "printed"),
+    "aero.unsteady_yaw.time_base": ("full-scale", "model-scale"),
+    "aero.unsteady_yaw.law": ("linear", "saturated"),
+    "aero.unsteady_yaw.filter_input": ("sideslip", "static-shape"),
     "cable.curve": ("table", "power", "power-toe"),
 }
 # MODEL.md: the plausible reference dimensions of the yaw moment bound S_ref l_ref (ft^3).
@@ -154,6 +159,11 @@ class UnsteadyYaw:
     b0: float
     min_airspeed_kt: float
     scaling: str                 # eq. (5): "consistent" (a_k, b_k (V_ref/V)^k) or "printed" ((a2 V_ref/V)^2 ...)
+    time_base: str               # Table 1's seconds: "full-scale" or "model-scale" (MODEL.md, "Time base of Table 1")
+    model_scale_n: float         # the tunnel model's Froude scale N (model-scale time base: times sqrt(N) longer)
+    law: str                     # the increment at large amplitude: "linear" (eqs. 4-5) or "saturated"
+    filter_input: str            # the filter's input: "sideslip" (beta, deg) or "static-shape" (Cn_static / a0, deg)
+    increment_max_fraction: float  # law "saturated": dCn_max over the static curve's peak a0/2 per rad
 
 
 @dataclass(frozen=True)

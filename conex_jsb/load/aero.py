@@ -7,11 +7,16 @@
   for small beta; zero at beta = 90 deg, where the cross-flow term is the whole side force);
 * unsteady yaw moment: ``Cn = Cn_static(beta) + H(s) beta_deg`` with ``H = G - a0``, G the eq. (4) fit,
   its coefficients scaled as ``a_k, b_k -> a_k, b_k (V_ref/V)^k`` (the corrected eq. 5; ``aero.unsteady_yaw.scaling
-  = "printed"`` selects the printed form instead).
+  = "printed"`` selects the printed form instead), V_ref times sqrt(N) when Table 1 is read in model-scale seconds
+  (``time_base = "model-scale"``);
+* at large amplitude (MODEL.md, "Large-amplitude unsteady yaw"; docs/calibration.md states the formulas): the
+  filter's input ``u`` is beta (deg) or, with ``filter_input = "static-shape"``, ``Cn_static(beta) / a0`` (deg);
+  the increment is ``H(s) u`` (law ``linear``) or ``dCn_max tanh(H(s) u / dCn_max)`` (law ``saturated``,
+  ``dCn_max = increment_max_fraction a0/2``). Both equal eqs. (4)-(5) to first order.
 
 The filter ``H`` is realised with two states in controllable canonical form:
-``b2' x1'' + b1' x1' + x1 = beta_deg`` (x1 in deg, x2 = x1' in deg/s) and
-``dCn = D beta_deg - D x1 + E x2``, with ``D = (a2 - a0 b2)/b2`` (speed invariant) and
+``b2' x1'' + b1' x1' + x1 = u`` (x1 in deg, x2 = x1' in deg/s) and
+``dCn = D u - D x1 + E x2``, with ``D = (a2 - a0 b2)/b2`` (speed invariant) and
 ``E = (a1' - a0 b1') - D b1'``. Its DC gain is zero, so trim needs no reference sideslip.
 """
 
@@ -23,7 +28,7 @@ from typing import NamedTuple
 import numpy as np
 from numba import njit
 
-from ..units import DEG_PER_RAD
+from ..units import DEG_PER_RAD, froude_factor
 from .rigid_body import add_force_at
 
 AERO_MODELS = {"static": 0, "unsteady": 1}
@@ -48,6 +53,21 @@ class AeroParams(NamedTuple):
     rate_damping: np.ndarray    # (Cl_p, Cm_q, Cn_r) per rad of reduced rate omega l_ref / (2 V); 0 = absent
     side_force_slope_per_rad: float  # CY_beta on S_ref: F_y += 1/2 rho S_ref CY_beta |u_a| v_a; 0 = absent
     printed_scaling: float = 0.0     # 1.0 = eq. (5) as printed ((a2 k)^2, (b2 k)^2); 0.0 = a_k k^k (MODEL.md)
+    shape_input: float = 0.0         # 1.0 = the filter driven by Cn_static(beta) / a0 (deg); 0.0 = by beta (deg)
+    increment_max: float = 0.0       # dCn_max of the saturated law, dCn_max tanh(dCn / dCn_max); 0.0 = linear
+
+
+def time_base_factor(uy) -> float:
+    """How much longer Table 1's time constants are at full scale under ``uy.time_base`` (an
+    ``aero.unsteady_yaw`` view): 1 for "full-scale"; the Froude time factor sqrt(N) for "model-scale" (MODEL.md,
+    "Time base of Table 1": the same as identifying the coefficients at V_ref sqrt(N))."""
+    return froude_factor("time", uy.model_scale_n) if uy.time_base == "model-scale" else 1.0
+
+
+def increment_max(uy) -> float:
+    """dCn_max of the saturated law: ``increment_max_fraction`` of the static curve's peak ``a0/2`` (a0 per rad),
+    so the unsteady increment never exceeds the static curve's range (MODEL.md, "Large-amplitude unsteady yaw")."""
+    return float(uy.increment_max_fraction * 0.5 * abs(uy.a0_per_deg) * DEG_PER_RAD)
 
 
 @njit(cache=True)
@@ -75,6 +95,16 @@ def yaw_filter_coefficients(airspeed_fps, ap):
 
 
 @njit(cache=True)
+def unsteady_increment(dcn_linear, dcn_max):
+    """The unsteady yaw increment at large amplitude: eqs. (4)-(5)'s ``dcn_linear`` itself when ``dcn_max`` is 0
+    (law "linear"), else ``dcn_max tanh(dcn_linear / dcn_max)`` (law "saturated": equal to first order, odd, never
+    larger than ``dcn_max``)."""
+    if dcn_max == 0.0:
+        return dcn_linear
+    return dcn_max * math.tanh(dcn_linear / dcn_max)
+
+
+@njit(cache=True)
 def sideslip_rad(v_air_l_fps):
     """beta = asin(v_a / V) in rad; 0 when the air speed is 0."""
     vmag = math.sqrt(v_air_l_fps[0] ** 2 + v_air_l_fps[1] ** 2 + v_air_l_fps[2] ** 2)
@@ -92,10 +122,11 @@ def box_aero(v_air_l_fps, airspeed_fps, x1_deg, x2_dps, ap, force_l_lb, moment_l
     (x1_dot [deg/s], x2_dot [deg/s^2]) and the yaw-moment coefficient Cn.
     """
     beta = sideslip_rad(v_air_l_fps)
-    beta_deg = beta * DEG_PER_RAD
+    # the filter's input, deg: beta, or the static curve's shape Cn_static / a0 = sin(2 beta) / 2 (equal to first order)
+    u_deg = 0.5 * math.sin(2.0 * beta) * DEG_PER_RAD if ap.shape_input != 0.0 else beta * DEG_PER_RAD
     b2, b1, d, e = yaw_filter_coefficients(airspeed_fps, ap)
     x1_dot = x2_dps
-    x2_dot = (beta_deg - x1_deg - b1 * x2_dps) / b2
+    x2_dot = (u_deg - x1_deg - b1 * x2_dps) / b2
     if ap.enabled == 0.0:
         return x1_dot, x2_dot, 0.0
     fx = -0.5 * ap.rho_slug_ft3 * ap.area_ft2[0] * ap.cd[0] * v_air_l_fps[0] * abs(v_air_l_fps[0])
@@ -106,7 +137,7 @@ def box_aero(v_air_l_fps, airspeed_fps, x1_deg, x2_dps, ap, force_l_lb, moment_l
     a0_per_rad = ap.a0_per_deg * DEG_PER_RAD
     cn = 0.5 * a0_per_rad * math.sin(2.0 * beta)
     if ap.unsteady != 0.0:
-        cn += d * beta_deg - d * x1_deg + e * x2_dps
+        cn += unsteady_increment(d * u_deg - d * x1_deg + e * x2_dps, ap.increment_max)
     qbar = 0.5 * ap.rho_slug_ft3 * (v_air_l_fps[0] ** 2 + v_air_l_fps[1] ** 2 + v_air_l_fps[2] ** 2)
     qsl = qbar * ap.s_ref_ft2 * ap.l_ref_ft
     moment_l_ftlb[2] += qsl * cn

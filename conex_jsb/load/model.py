@@ -28,7 +28,7 @@ from ..config import Config
 from ..frames import dcm_l_to_e
 from ..kernel_cache import ensure_fresh
 from ..units import kt_to_fps
-from .aero import AERO_MODELS, AeroParams, box_aero
+from .aero import AERO_MODELS, AeroParams, box_aero, increment_max, time_base_factor
 from .cables import CABLE_KINDS, CableParams, cable_tension
 from .rigid_body import RIGID_STATES, add_force_at, rigid_body_derivs
 from .suspension import CABLE_HOOK, hook_force_angles
@@ -185,11 +185,14 @@ def kernel_params(cfg: Config) -> KernelParams:
         cd=np.array([a.cd_x, a.cd_y, a.cd_z], dtype=float), s_ref_ft2=float(a.s_ref_ft2), l_ref_ft=float(a.l_ref_ft),
         r_cp_l_ft=r_centre_l, a2_s2_per_deg=float(uy.a2_s2_per_deg), a1_s_per_deg=float(uy.a1_s_per_deg),
         a0_per_deg=float(uy.a0_per_deg), b2_s2=float(uy.b2_s2), b1_s=float(uy.b1_s),
-        v_ref_fps=float(kt_to_fps(uy.v_ref_kt)), v_min_fps=float(kt_to_fps(uy.min_airspeed_kt)),
+        v_ref_fps=float(kt_to_fps(uy.v_ref_kt) * time_base_factor(uy)),
+        v_min_fps=float(kt_to_fps(uy.min_airspeed_kt)),
         rate_damping=np.array([a.rate_damping_roll_per_rad, a.rate_damping_pitch_per_rad,
                                a.rate_damping_yaw_per_rad], dtype=float),
         side_force_slope_per_rad=float(a.side_force_slope_per_rad),
-        printed_scaling=1.0 if uy.scaling == "printed" else 0.0)
+        printed_scaling=1.0 if uy.scaling == "printed" else 0.0,
+        shape_input=1.0 if uy.filter_input == "static-shape" else 0.0,
+        increment_max=increment_max(uy) if uy.law == "saturated" else 0.0)
     act = cfg.fwd_hook_actuator
     return KernelParams(mass_slug=float(mass), g_ft_s2=float(g), inertia_slug_ft2=inertia,
                         inertia_inv=np.linalg.inv(inertia), r_lift_l_ft=r_lift, cable_hook=CABLE_HOOK.copy(),
