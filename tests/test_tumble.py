@@ -101,3 +101,13 @@ def test_a_study_row_says_tumbled():
     assert 0.0 < fast["t_fail_s"] < 20.0 and math.isnan(fast["lco_amplitude_deg"])
     ref = run_tunnel_one_by_one(s, s.cases()[1])
     assert ref["status"] == "tumbled" and ref["t_fail_s"] == pytest.approx(fast["t_fail_s"])
+
+
+def test_a_flight_sweep_row_says_tumbled():
+    """The flight's criterion: the load's yaw relative to the aircraft's heading. With the limit lowered below the
+    2 deg perturbation the load is beyond it at the first step: the row is "tumbled" with the time, no numbers."""
+    from conex_jsb.host.sweep import fly_one
+    row = fly_one(60.0, 1.0, load_config("conex-2k", overrides={"sim.tumble_yaw_deg": 1.0}), None)
+    assert row.status == "tumbled" and row.reason.startswith("tumbled at t = 0.0")
+    assert row.report_row() == {"airspeed_kt": 60.0, "mode": "open loop", "status": "tumbled", "reason": row.reason}
+    assert fly_one(60.0, 1.0, load_config("conex-2k"), None).status == "ok"     # 2 deg is no tumble at 90

@@ -36,7 +36,8 @@ from conex_jsb.host.regression import dominant_frequency_radps
 from conex_jsb.outfile import check_output, json_safe
 from conex_jsb.runfile import atomic_write
 from conex_jsb.schema import FLIGHT_AIRSPEED, FLIGHT_DURATION, Field, Range, check
-from conex_jsb.load.model import OUTPUT_NAMES
+from conex_jsb.load.model import IX, OUTPUT_NAMES
+from conex_jsb.sim.integrate import tumble_verdict, yawed_beyond
 from conex_jsb.units import deg_to_rad, fps_to_kt, rad_to_deg
 
 SLACK_TENSION_LB = 1e-6      # choice: a cable carrying less than this is slack (tension-only cables give exactly 0)
@@ -67,7 +68,7 @@ class SpeedResult:
     aircraft_phi_amp_deg: float
     aircraft_psi_amp_deg: float
     aircraft_h_amp_ft: float
-    status: str = "ok"                   # "ok", or why there is no result: "no trim", "diverged"
+    status: str = "ok"                   # "ok", or why there is no amplitude: "no trim", "diverged", "tumbled"
     reason: str = ""                     # a failed speed: what went wrong, one line
 
     @property
@@ -123,10 +124,32 @@ def _mode(controllers) -> str:
 
 
 def _failed(airspeed_kt: float, mode: str, status: str, reason: str) -> SpeedResult:
-    """A speed without a result (``status`` "no trim" or "diverged"); its numbers are NaN and never reported."""
+    """A speed without a result (``status`` "no trim" or "diverged") or whose load tumbled (``status``
+    "tumbled": the reason says when); its numbers are NaN and never reported."""
     nan = float("nan")
     return SpeedResult(float(airspeed_kt), mode, *([nan] * 2), {}, *([nan] * 18), status=status,
                        reason=" ".join(str(reason).split())[:300])
+
+
+class _TumbleWatch:
+    """Whether the load tumbled in a flight: its yaw relative to the aircraft's heading, upright, more than
+    ``tumble_yaw_deg`` from the trim's (the tunnel's criterion, :func:`conex_jsb.sim.integrate.yawed_beyond`, in
+    the aircraft's heading: a turn is no tumble). ``t_s``: the first flight time it did, or None."""
+
+    def __init__(self, fdm, sl, tumble_yaw_deg: float):
+        self.fdm, self.sl, self.limit_rad = fdm, sl, float(deg_to_rad(tumble_yaw_deg))
+        self.t_s: float | None = None
+        self.rel0 = self._relative_yaw()
+
+    def _relative_yaw(self) -> float:
+        d = self.sl.x[IX["psi_rad"]] - self.fdm.get("psi_rad")
+        return math.remainder(d, 2.0 * math.pi)       # wrapped to [-pi, pi]: the aircraft's heading is wrapped
+
+    def check(self, t_s: float) -> None:
+        if self.t_s is None:
+            rel = self.rel0 + math.remainder(self._relative_yaw() - self.rel0, 2.0 * math.pi)
+            if yawed_beyond(rel, self.sl.x[IX["theta_rad"]], self.sl.x[IX["phi_rad"]], self.rel0, self.limit_rad):
+                self.t_s = t_s
 
 
 class _Recorder:
@@ -188,7 +211,8 @@ def fly_one(airspeed_kt: float, duration_s: float, cfg: Config, controllers=None
     Rows at 20 Hz go to ``telemetry``'s ``write`` if given (paced when the Feeder is, as with ``--realtime``): a
     Feeder, or a function returning the context manager of one (opened only once the trim succeeded, so a speed
     that cannot trim leaves no log). A trim that does not converge or a flight that diverges gives a failed row
-    (``status`` "no trim" / "diverged" with the ``reason``), not numbers."""
+    (``status`` "no trim" / "diverged" with the ``reason``), not numbers; so does a load that tumbles (``status``
+    "tumbled", the reason its time: :class:`_TumbleWatch`)."""
     from conex_jsb.host.flight import FlightLoop, fly_with_load, telemetry_sample
 
     _check(airspeed_kt, duration_s)
@@ -198,6 +222,7 @@ def fly_one(airspeed_kt: float, duration_s: float, cfg: Config, controllers=None
         fdm, res, sl = fly_with_load(airspeed_kt, cfg=cfg, n_sub=n_sub)
     except TrimError as err:      # e.g. the collective on its limit: the load is too heavy or its drag too large
         return _failed(airspeed_kt, mode, "no trim", err)
+    watch = _TumbleWatch(fdm, sl, cfg.sim.tumble_yaw_deg)      # the trim's relative yaw, before the perturbation
     sl.perturb({"psi_rad": deg_to_rad(perturb_psi_deg)})
     loop = FlightLoop(fdm, sl, cfg, controllers)
     n = int(round(duration_s / fdm.dt_s))
@@ -213,10 +238,14 @@ def fly_one(airspeed_kt: float, duration_s: float, cfg: Config, controllers=None
                 tel.write(telemetry_sample(fdm, sl.outputs(), loop, sl))      # paced with --realtime
             if k > 0 and k - 1 >= n - n_win:
                 rec.add(fdm, sl)
+            if k > 0:
+                watch.check(k * fdm.dt_s)
 
         stopped = loop.run(n, sample, progress)
         if stopped is not None:
             return _failed(airspeed_kt, mode, "diverged", f"diverged at t = {stopped.t_s:.2f} s: {stopped.error}")
+    if watch.t_s is not None:                 # a tumble is a result, never an amplitude: the row says when
+        return _failed(airspeed_kt, mode, "tumbled", tumble_verdict(watch.t_s))
     return rec.result(airspeed_kt, mode, res, fdm.dt_s, "ok")
 
 

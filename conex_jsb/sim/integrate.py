@@ -46,11 +46,12 @@ def _norm3(x, i):
 
 @njit(cache=True)
 def yawed_beyond(psi_rad, theta_rad, phi_rad, psi_trim_rad, limit_rad):
-    """The tumble criterion: the load, still upright (roll and pitch within ``limit_rad`` of level), has yawed
-    (3-2-1, rad, integrated without wrapping) more than ``limit_rad`` from the trim's ``psi_trim_rad``: past 90 deg
-    the inverted-V sling's front and rear cables would cross. A box rolled or pitched over is no tumble under the
-    cables but a run going wrong (a numerical blow-up spins it about every axis): the divergence guard judges it."""
-    return abs(psi_rad - psi_trim_rad) > limit_rad and abs(theta_rad) < limit_rad and abs(phi_rad) < limit_rad
+    """The tumble criterion: the load, still upright (roll and pitch within 90 deg of level), has yawed (3-2-1, rad,
+    integrated without wrapping) more than ``limit_rad`` from the trim's ``psi_trim_rad``: past 90 deg the inverted-V
+    sling's front and rear cables would cross. A box rolled or pitched over is no tumble under the cables but a run
+    going wrong (a numerical blow-up spins it about every axis): the divergence guard judges it."""
+    upright = abs(theta_rad) < 0.5 * math.pi and abs(phi_rad) < 0.5 * math.pi
+    return upright and abs(psi_rad - psi_trim_rad) > limit_rad
 
 
 @njit(cache=True)
