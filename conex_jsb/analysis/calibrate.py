@@ -11,6 +11,10 @@ measured:
 * ``ach_gain_margin_<V>kt_db`` / ``ach_phase_margin_<V>kt_deg``: the lagged-roll ACH's gain margin (dB) /
   phase margin (deg) at V kt with the configuration's gains, python-control's pick (the smallest margins,
   as MATLAB's ``margin`` reports them; :func:`conex_jsb.control.design.analyse_ach`).
+* ``lco_<V>kt_psi_deg`` / ``lco_<V>kt_phi_deg``: the tunnel's limit-cycle amplitude (half peak-to-peak, deg) at
+  V kt, a nonlinear target: a tunnel run from rest at the static equilibrium plus :data:`LCO_PERTURB_PSI_DEG`,
+  :data:`LCO_DURATION_S` long, its last :data:`LCO_WINDOW_S` analysed (:func:`.lco.lco_analysis`); a run whose
+  load tumbles or diverges has no amplitude (the residual is :data:`MISSING_PENALTY`).
 
 Other tables (onset speeds, bands) are not calibration targets and are listed as skipped. The fit is a
 bounded least squares over the chosen config keys; each residual is ``(model - target) / tolerance``, so the
@@ -38,8 +42,16 @@ from .trim import slack_airspeed_kt
 _MODE_KEY = re.compile(r"^(?P<mode>[a-z0-9_]+?)_(?P<v>\d+(?:p\d+)?)kt_(?P<part>imag|real)_rad_s$")
 _MARGIN_KEY = re.compile(r"^ach_(?P<part>gain_margin|phase_margin)_(?P<v>\d+(?:p\d+)?)kt_(?P<unit>db|deg)$")
 _MARGIN_UNIT = {"gain_margin": "db", "phase_margin": "deg"}
+_LCO_KEY = re.compile(r"^lco_(?P<v>\d+(?:p\d+)?)kt_(?P<part>psi|phi)_deg$")
 SLACK_KEY = "rear_cable_slack_kt"
 MISSING_PENALTY = 10.0      # residual (in tolerances) when a target's mode does not exist in the model
+# The nonlinear target's measurement (the protocol of the paper's Fig. 2 comparison in docs/calibration.md: a small
+# yaw disturbance, long enough for the cycle to settle): choices, not fitted.
+LCO_PERTURB_PSI_DEG = 2.0   # choice: the initial yaw perturbation
+LCO_DURATION_S = 150.0      # choice: the run's length
+LCO_WINDOW_S = 30.0         # choice: the last part analysed
+LCO_RECORD_EVERY = 5        # choice: steps per recorded sample (20 Hz at dt 0.01 s: the peaks of a 4 rad/s cycle
+                            # within 0.3 %)
 
 
 @dataclass(frozen=True)
@@ -48,10 +60,10 @@ class Target:
     name: str
     value: float
     tolerance: float
-    mode: str | None = None          # mode-name prefix, ``_`` for spaces and dashes; "ach" for a margin;
-                                     # None for the slack speed
+    mode: str | None = None          # mode-name prefix, ``_`` for spaces and dashes; "ach" for a margin; "lco"
+                                     # for a limit-cycle amplitude; None for the slack speed
     airspeed_kt: float | None = None
-    part: str | None = None          # "imag" | "real" | "gain_margin" | "phase_margin"
+    part: str | None = None          # "imag" | "real" | "gain_margin" | "phase_margin" | "psi" | "phi"
 
 
 @dataclass
@@ -71,7 +83,8 @@ TARGET_FIELDS = {"paper": Field("number"), "tolerance": Field("number", range=PO
 # One entry of a calibration split file's ``[targets]``: a mode (real, imag and their aims) or a value and its aim.
 SPLIT_FIELDS = {"real": Field("number"), "imag": Field("number"), "aim_real": Field("number", range=POSITIVE),
                 "aim_imag_fraction": Field("number", range=POSITIVE), "value": Field("number"),
-                "aim": Field("number", range=POSITIVE), "aim_fraction": Field("number", range=POSITIVE)}
+                "aim": Field("number", range=POSITIVE), "aim_fraction": Field("number", range=POSITIVE),
+                "psi": Field("number", range=POSITIVE), "phi": Field("number", range=POSITIVE)}
 _MODE_SPLIT_KEYS = ("real", "imag", "aim_real", "aim_imag_fraction")
 
 
@@ -85,7 +98,8 @@ def parse_targets(tree: dict, source: str = "targets") -> TargetSet:
             continue
         m = _MODE_KEY.match(name)
         mm = _MARGIN_KEY.match(name)
-        is_target = bool(m or mm or name == SLACK_KEY)
+        ml = _LCO_KEY.match(name)
+        is_target = bool(m or mm or ml or name == SLACK_KEY)
         if is_target and isinstance(t, dict):
             t = check_table(name, t, TARGET_FIELDS, source, defaults=False)
         if not isinstance(t, dict) or "paper" not in t:
@@ -97,7 +111,7 @@ def parse_targets(tree: dict, source: str = "targets") -> TargetSet:
                         f"(did you mean 'ach_{mm['part']}_{mm['v']}kt_{unit}'?)", f"ach_{mm['part']}_<V>kt_{unit}",
                         source)
         if not is_target:
-            skipped[name] = "not a mode frequency/damping, an ACH margin or the slack speed"
+            skipped[name] = "not a mode frequency/damping, an ACH margin, an LCO amplitude or the slack speed"
             continue
         value = t["paper"]
         if "rel_tolerance" in t:
@@ -114,6 +128,8 @@ def parse_targets(tree: dict, source: str = "targets") -> TargetSet:
             out.append(Target(name, float(value), tol, m["mode"], float(m["v"].replace("p", ".")), m["part"]))
         elif mm:
             out.append(Target(name, float(value), tol, "ach", float(mm["v"].replace("p", ".")), mm["part"]))
+        elif ml:
+            out.append(Target(name, float(value), tol, "lco", float(ml["v"].replace("p", ".")), ml["part"]))
         else:
             out.append(Target(name, float(value), tol))
     return TargetSet(out, skipped)
@@ -129,8 +145,9 @@ def split_targets_tree(tree: dict, source: str = "targets") -> dict:
 
     A mode entry ``<mode>_<V>kt = {real, imag, aim_real, aim_imag_fraction}`` becomes two targets,
     ``<mode>_<V>kt_real_rad_s`` (tolerance ``aim_real``) and ``..._imag_rad_s`` (tolerance ``aim_imag_fraction``
-    times |imag|); ``{value, aim}`` and ``{value, aim_fraction}`` become one. Weights are residual / aim, as
-    the split file says.
+    times |imag|); ``{value, aim}`` and ``{value, aim_fraction}`` become one; an LCO amplitude
+    ``lco_<V>kt_deg = {psi, phi, aim_fraction}`` becomes ``lco_<V>kt_psi_deg`` and ``lco_<V>kt_phi_deg``. Weights
+    are residual / aim, as the split file says.
     """
     out: dict = {}
     for name, t in tree.get("targets", {}).items():
@@ -146,6 +163,11 @@ def split_targets_tree(tree: dict, source: str = "targets") -> dict:
                                 ", ".join(_MODE_SPLIT_KEYS), source)
             out[f"{mode}_real_rad_s"] = {"paper": t["real"], "tolerance": t["aim_real"]}
             out[f"{mode}_imag_rad_s"] = {"paper": t["imag"], "rel_tolerance": t["aim_imag_fraction"]}
+        elif ("psi" in t or "phi" in t) and "aim_fraction" in t and mode.endswith("kt_deg"):
+            for axis in ("psi", "phi"):             # an LCO amplitude: lco_<V>kt_deg = {psi, phi, aim_fraction}
+                if axis in t:
+                    out[f"{mode.removesuffix('_deg')}_{axis}_deg"] = {"paper": t[axis],
+                                                                      "rel_tolerance": t["aim_fraction"]}
         elif "value" in t and ("aim" in t or "aim_fraction" in t):
             out[mode] = ({"paper": t["value"], "tolerance": t["aim"]} if "aim" in t
                          else {"paper": t["value"], "rel_tolerance": t["aim_fraction"]})
@@ -183,10 +205,15 @@ def measure(cfg: Config, targets: list[Target]) -> dict[str, float]:
     values: dict[str, float] = {}
     linear: dict[float, object] = {}
     by_speed: dict[float, list] = {}
+    lco_speeds = sorted({t.airspeed_kt for t in targets if t.mode == "lco"})
+    amplitudes = lco_amplitudes_deg(cfg, lco_speeds) if lco_speeds else {}
     for t in targets:
         if t.mode is None:
             v = slack_airspeed_kt(cfg)
             values[t.name] = math.inf if v is None else v
+            continue
+        if t.mode == "lco":
+            values[t.name] = amplitudes[t.airspeed_kt][t.part]
             continue
         if t.airspeed_kt not in linear:
             linear[t.airspeed_kt] = linearize(cfg, t.airspeed_kt)
@@ -202,6 +229,30 @@ def measure(cfg: Config, targets: list[Target]) -> dict[str, float]:
         else:
             values[t.name] = found[0].imag_rad_s if t.part == "imag" else found[0].real_rad_s
     return values
+
+
+def lco_amplitudes_deg(cfg: Config, speeds_kt: list[float]) -> dict[float, dict[str, float]]:
+    """The tunnel's LCO amplitude (deg) of psi and phi at each of ``speeds_kt``: one batch of tunnel runs (the
+    protocol of :data:`LCO_DURATION_S` and its neighbours); NaN for a run that tumbled, diverged or found no
+    equilibrium (a tumble is never an amplitude)."""
+    from ..sim.batch import BatchRun, run_batch
+    from ..units import deg_to_rad, kt_to_fps
+    from .lco import lco_analysis
+    dt = cfg.sim.dt_s
+    n = int(round(LCO_DURATION_S / dt))
+    names = ("psi_rad", "theta_rad", "phi_rad")
+    runs = [BatchRun(cfg, np.full(n + 1, kt_to_fps(v)), np.zeros(n + 1), {"psi_rad": deg_to_rad(LCO_PERTURB_PSI_DEG)})
+            for v in speeds_kt]
+    res = run_batch(runs, dt, LCO_DURATION_S, LCO_RECORD_EVERY, names)
+    out = {}
+    for j, v in enumerate(speeds_kt):
+        if res.status[j] != 0 or np.isfinite(res.t_tumble_s[j]):
+            out[v] = {"psi": math.nan, "phi": math.nan}
+            continue
+        amp = lco_analysis(res.t_s, {q.rpartition("_")[0]: res.outputs[j][:, i] for i, q in enumerate(names)},
+                           LCO_WINDOW_S).amplitude_deg
+        out[v] = {"psi": amp["psi"], "phi": amp["phi"]}
+    return out
 
 
 def residuals(values: dict[str, float], targets: list[Target]) -> np.ndarray:
