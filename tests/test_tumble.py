@@ -111,3 +111,14 @@ def test_a_flight_sweep_row_says_tumbled():
     assert row.status == "tumbled" and row.reason.startswith("tumbled at t = 0.0")
     assert row.report_row() == {"airspeed_kt": 60.0, "mode": "open loop", "status": "tumbled", "reason": row.reason}
     assert fly_one(60.0, 1.0, load_config("conex-2k"), None).status == "ok"     # 2 deg is no tumble at 90
+
+
+def test_the_reports_lco_rows_and_held_out_checks_say_tumbled():
+    from conex_jsb.analysis.heldout import lco_amplitude, lco_frequency, lco_run
+    cfg = load_config("conex-2k", config_file=MODEL_SCALE)
+    row = lco_run(cfg, 80.0, DURATION_S, 5.0)
+    assert row["status"] == "tumbled" and 0.0 < row["t_tumble_s"] < DURATION_S
+    check = lco_amplitude("lco_80kt_deg", row, {"psi": 20, "phi": 15, "aim_fraction": 0.35})
+    assert not check.within and check.detail == f"tumbled at t = {row['t_tumble_s']:.1f} s at 80 kt"
+    assert check.measured == {"t_tumble_s": row["t_tumble_s"]}
+    assert lco_frequency([row], {"low": 2.5, "high": 4.5}).detail == "no LCO above 1 deg"

@@ -44,10 +44,26 @@ class HeldOut:
 
 
 def lco_run(cfg: Config, airspeed_kt: float, duration_s: float = 200.0, window_s: float = 40.0) -> dict:
-    """Amplitudes (deg) and frequency (rad/s) of the open-loop LCO at ``airspeed_kt`` over the last window."""
+    """Amplitudes (deg) and frequency (rad/s) of the open-loop LCO at ``airspeed_kt`` over the last window, with
+    ``status`` "ok"; a run whose load tumbled has ``status`` "tumbled", its ``t_tumble_s`` and ``verdict``, and no
+    amplitude (NaN, never reported: :func:`lco_text`)."""
     run = simulate_tunnel(cfg.replace({"sim.sample_rate_hz": 50.0}), AirspeedSchedule(kt_to_fps(airspeed_kt)),
                           duration_s, perturb=LCO_PERTURB)
-    return {"airspeed_kt": airspeed_kt, **lco_analysis(run.t_s, channels_by_quantity(run), window_s).as_dict()}
+    row = {"airspeed_kt": airspeed_kt, "status": run.meta["status"],
+           **lco_analysis(run.t_s, channels_by_quantity(run), window_s).as_dict()}
+    if row["status"] == "tumbled":
+        nan = float("nan")
+        row.update(t_tumble_s=run.meta["t_tumble_s"], verdict=run.meta["verdict"], lco_frequency_rad_s=nan,
+                   amplitude_deg={q: nan for q in row["amplitude_deg"]})
+    return row
+
+
+def lco_text(row: dict) -> str:
+    """An LCO row as reported: its psi and phi amplitudes, or that the load tumbled and when."""
+    if row.get("status") == "tumbled":
+        return f"tumbled at t = {row['t_tumble_s']:.1f} s"
+    a = row["amplitude_deg"]
+    return f"psi {a['psi']:.1f}, phi {a['phi']:.1f} deg"
 
 
 def amplitude_deg(result, name: str, t0_s: float, t1_s: float) -> float:
@@ -75,14 +91,16 @@ def roll_yaw_onset(cfg: Config, spec: dict) -> HeldOut:
 def lco_amplitude(name: str, row: dict, spec: dict) -> HeldOut:
     a = row["amplitude_deg"]
     f = spec["aim_fraction"]
-    ok = all(abs(a[q] - spec[q]) <= f * spec[q] for q in ("psi", "phi"))
-    return HeldOut(name, {"psi_deg": a["psi"], "phi_deg": a["phi"], "frequency_rad_s": row["lco_frequency_rad_s"]},
-                   f"psi {spec['psi']}, phi {spec['phi']} deg +- {100 * f:.0f} %", ok,
-                   f"psi {a['psi']:.1f}, phi {a['phi']:.1f} deg at {row['airspeed_kt']:.0f} kt")
+    ok = all(abs(a[q] - spec[q]) <= f * spec[q] for q in ("psi", "phi"))      # a tumble (NaN) is never within
+    measured = ({"t_tumble_s": row["t_tumble_s"]} if row.get("status") == "tumbled" else
+                {"psi_deg": a["psi"], "phi_deg": a["phi"], "frequency_rad_s": row["lco_frequency_rad_s"]})
+    return HeldOut(name, measured, f"psi {spec['psi']}, phi {spec['phi']} deg +- {100 * f:.0f} %", ok,
+                   f"{lco_text(row)} at {row['airspeed_kt']:.0f} kt")
 
 
 def lco_frequency(rows: list[dict], spec: dict, min_amplitude_deg: float = 1.0) -> HeldOut:
-    lco = [r for r in rows if max(r["amplitude_deg"]["psi"], r["amplitude_deg"]["phi"]) > min_amplitude_deg]
+    lco = [r for r in rows if r.get("status") != "tumbled"
+           and max(r["amplitude_deg"]["psi"], r["amplitude_deg"]["phi"]) > min_amplitude_deg]
     freqs = [r["lco_frequency_rad_s"] for r in lco]
     ok = bool(freqs) and spec["low"] <= min(freqs) and max(freqs) <= spec["high"]
     measured = {f"{r['airspeed_kt']:.0f}kt": r["lco_frequency_rad_s"] for r in lco}
@@ -139,11 +157,15 @@ def conex_4k_ordering(rows_2k: dict[float, dict], rows_4k: dict[float, dict]) ->
         for q in ("psi", "phi"):
             a2, a4 = rows_2k[v]["amplitude_deg"][q], rows_4k[v]["amplitude_deg"][q]
             measured[f"{q}_{v:.0f}kt_4k_deg"], measured[f"{q}_{v:.0f}kt_2k_deg"] = a4, a2
-            ok = ok and a4 < a2
+            ok = ok and a4 < a2                     # a tumble (NaN) orders nothing
     return HeldOut("conex_4k_ordering", measured, "4K amplitude below the 2K's at 80 and 100 kt", ok,
-                   "; ".join(f"{v:.0f} kt psi 4K {rows_4k[v]['amplitude_deg']['psi']:.1f} / 2K "
-                             f"{rows_2k[v]['amplitude_deg']['psi']:.1f}, phi 4K {rows_4k[v]['amplitude_deg']['phi']:.1f}"
-                             f" / 2K {rows_2k[v]['amplitude_deg']['phi']:.1f} deg" for v in (80.0, 100.0)))
+                   "; ".join(f"{v:.0f} kt psi 4K {_amp(rows_4k[v], 'psi')} / 2K {_amp(rows_2k[v], 'psi')}, phi 4K "
+                             f"{_amp(rows_4k[v], 'phi')} / 2K {_amp(rows_2k[v], 'phi')} deg" for v in (80.0, 100.0)))
+
+
+def _amp(row: dict, q: str) -> str:
+    """One axis's amplitude (deg, one decimal) of an LCO row, or "tumbled"."""
+    return "tumbled" if row.get("status") == "tumbled" else f"{row['amplitude_deg'][q]:.1f}"
 
 
 def coherence_at_lateral_pendulum(cfg: Config, spec: dict, sweep_s: float = 200.0) -> HeldOut:

@@ -14,7 +14,7 @@ import numpy as np
 from .. import __version__
 from ..config import Config, load_config
 from .freqresp import cifer_cost, frequency_response, model_response
-from .heldout import PRINTED_EQ5_DT_S, held_out_checks, lco_run, printed_eq5, sweep_run_91kt
+from .heldout import PRINTED_EQ5_DT_S, held_out_checks, lco_run, lco_text, printed_eq5, sweep_run_91kt
 from ..load.linearize import linearize
 from .modes import find_mode, modes
 from .plots import plot_eigenvectors, plot_frf, plot_locus, plot_lco, plot_trim
@@ -124,9 +124,9 @@ def compute(cfg: Config, out_dir: Path, quick: bool = False) -> list[Row]:
     for v, psi_p, phi_p in ((80.0, 20, 15), (100.0, 27, 20)):
         if v in by_v:
             a = by_v[v]["amplitude_deg"]
-            rows.append(Row(f"LCO amplitude at {v:.0f} kt", f"psi {psi_p}, phi {phi_p} deg",
-                            f"psi {a['psi']:.1f}, phi {a['phi']:.1f} deg",
-                            f"psi {a['psi'] - psi_p:+.1f}, phi {a['phi'] - phi_p:+.1f} deg",
+            tumbled = by_v[v]["status"] == "tumbled"
+            rows.append(Row(f"LCO amplitude at {v:.0f} kt", f"psi {psi_p}, phi {phi_p} deg", lco_text(by_v[v]),
+                            "no cycle" if tumbled else f"psi {a['psi'] - psi_p:+.1f}, phi {a['phi'] - phi_p:+.1f} deg",
                             "the cycle saturates where the rear cable pair collapses, so it follows the rear "
                             "cables' trim tension and falls with airspeed where the tunnel's rises; what settles "
                             "it: T1..T4 through the 80 kt cycle at >= 200 Hz with psi (the tension swing per "
