@@ -8,8 +8,9 @@ slack, or the time the load tumbled. One batch (conex_jsb.sim.batch) runs every 
     PYTHONPATH=. .venv/bin/python bench/bench_yaw_laws.py --speeds 80 --duration 100 --threads 2
     PYTHONPATH=. .venv/bin/python bench/bench_yaw_laws.py --fraction 0.7528 --only fitted --speeds 50,60,70,80,90,100
     PYTHONPATH=. .venv/bin/python bench/bench_yaw_laws.py --fraction 0.7528 --only fitted --load conex-4k --speeds 80,100
-    PYTHONPATH=. .venv/bin/python bench/bench_yaw_laws.py --calibration docs/calibration-revised.json --only fit \
-        --speeds 50,60,70,80,90,100          # a joint fit's held-out picture (its spec beside: --spec)
+    PYTHONPATH=. .venv/bin/python bench/bench_yaw_laws.py --calibration docs/calibration-revised-model-scale.json \
+        --config configs/unsteady-yaw-model-scale-seconds.toml --only fit --speeds 50,60,70,80,90,100
+                                             # a joint fit's held-out picture (its spec: --spec)
 
 With ``--calibration``, the variant is the spec's start with its fixed choices and the fitted values; on another
 ``--load`` (the 4K) only the aerodynamic and cable values are taken (the paper's comparison: the same aerodynamic and
@@ -50,15 +51,16 @@ CHANNELS = ("psi_rad", "theta_rad", "phi_rad", "T1_lb", "T2_lb", "T3_lb", "T4_lb
 ROLL_YAW = "roll-yaw coupled"
 
 
-def fitted_config(spec_path: str, result_path: str, load: str | None = None):
+def fitted_config(spec_path: str, result_path: str, load: str | None = None, config_file: str | None = None):
     """The configuration a calibration result describes: the spec's start preset (or ``load``: then the fitted
-    ``load.*`` values are left out) with the spec's fixed choices and the fitted values."""
+    ``load.*`` values are left out) with ``config_file`` (the one the calibration was run with), the spec's fixed
+    choices and the fitted values."""
     import json
     from conex_jsb.analysis.calibrate import _overrides, read_spec
     spec = read_spec(spec_path)
     fitted = {k: v["fitted"] for k, v in json.loads(open(result_path).read())["parameters"].items()
               if load is None or not k.startswith("load.")}
-    cfg = load_config(load or spec.load, overrides=spec.fixed)
+    cfg = load_config(load or spec.load, config_file, overrides=spec.fixed)
     return cfg.replace(_overrides(cfg, list(fitted), list(fitted.values())))
 
 
@@ -103,6 +105,7 @@ def main() -> None:
     ap.add_argument("--load", default="conex-2k", help="load preset")
     ap.add_argument("--calibration", default=None, help="add the variant 'joint fit': a calibrate --out JSON")
     ap.add_argument("--spec", default="configs/calibration-revised.toml", help="that calibration's spec")
+    ap.add_argument("--config", default=None, help="the --config file that calibration was run with")
     args = ap.parse_args()
     speeds = [float(s) for s in args.speeds.split(",")]
     variants = dict(VARIANTS)
@@ -111,7 +114,8 @@ def main() -> None:
             **MODEL_SCALE, "aero.unsteady_yaw.law": "saturated", "aero.unsteady_yaw.increment_max_fraction": args.fraction}
     cfgs = {k: load_config(args.load, overrides=v) for k, v in variants.items() if not args.only or args.only in k}
     if args.calibration is not None:
-        cfgs["joint fit"] = fitted_config(args.spec, args.calibration, None if args.load == "conex-2k" else args.load)
+        cfgs["joint fit"] = fitted_config(args.spec, args.calibration, None if args.load == "conex-2k" else args.load,
+                                          args.config)
     t0, load0 = time.perf_counter(), os.getloadavg()[0]
     tun = tunnel_numbers(cfgs, speeds, args.duration, args.window, args.threads)
     print(f"| variant | roll-yaw 91 kt | onset kt | " + " | ".join(f"{v:g} kt psi / phi deg (w rad/s, slack)"
