@@ -2,13 +2,16 @@
 two targets with the split's aims, measured by a tunnel run inside the fit; a run that tumbles has no amplitude and
 costs the missing-target penalty."""
 
+import json
 import math
 
 import numpy as np
+import pytest
 
-from conex_jsb.analysis.calibrate import (MISSING_PENALTY, lco_amplitudes_deg, measure, parse_targets, residuals,
-                                          split_targets_tree)
+from conex_jsb.analysis.calibrate import (MISSING_PENALTY, _overrides, lco_amplitudes_deg, load_targets, measure,
+                                          parse_targets, read_spec, residuals, split_targets_tree)
 from conex_jsb.config import load_config
+from helpers import ROOT
 
 MODEL_SCALE = {"aero.unsteady_yaw.time_base": "model-scale"}
 
@@ -35,3 +38,21 @@ def test_a_tumbling_run_costs_the_penalty_and_the_bounded_law_gives_a_cycle():
                                                  "aero.unsteady_yaw.increment_max_fraction": 0.5})
     amp = lco_amplitudes_deg(bounded, [80.0])[80.0]
     assert 5.0 < amp["phi"] < amp["psi"] < 90.0
+
+
+@pytest.mark.parametrize("result, config", [("calibration-revised-model-scale.json",
+                                             "unsteady-yaw-model-scale-seconds.toml"),
+                                            ("calibration-revised-full-scale.json", None)])
+def test_the_revised_joint_fits_in_the_docs_are_what_their_spec_gives(result, config):
+    """docs/calibration.md's joint fits: their spec's start, fixed choices and fitted values give the targets' values
+    the JSON reports (one evaluation with its tunnel run: the shipped numbers come from the command, not by hand)."""
+    spec = read_spec(ROOT / "configs" / "calibration-revised.toml")
+    doc = json.loads((ROOT / "docs" / result).read_text())
+    cfg = load_config(spec.load, None if config is None else ROOT / "configs" / config, overrides=spec.fixed)
+    keys = list(doc["parameters"])
+    cfg = cfg.replace(_overrides(cfg, keys, [doc["parameters"][k]["fitted"] for k in keys]))
+    targets = load_targets(*spec.targets).targets
+    assert [t.name for t in targets] == [r["target"] for r in doc["targets"]]
+    values = measure(cfg, targets)
+    for row in doc["targets"]:
+        assert values[row["target"]] == pytest.approx(row["after"], rel=1e-6, abs=1e-9), row["target"]
