@@ -122,3 +122,10 @@ def test_the_reports_lco_rows_and_held_out_checks_say_tumbled():
     assert not check.within and check.detail == f"tumbled at t = {row['t_tumble_s']:.1f} s at 80 kt"
     assert check.measured == {"t_tumble_s": row["t_tumble_s"]}
     assert lco_frequency([row], {"low": 2.5, "high": 4.5}).detail == "no LCO above 1 deg"
+
+
+def test_a_ramp_flight_says_tumbled_from_the_bin_it_tumbled_in():
+    from conex_jsb.host.sweep import fly_ramp
+    rows = fly_ramp(60.0, 70.0, 2.0, load_config("conex-2k", overrides={"sim.tumble_yaw_deg": 1.0}))
+    assert [r.status for r in rows] == ["tumbled", "tumbled"]
+    assert rows[0].reason.startswith("tumbled at t = 0.0") and rows[0].reason.endswith("kt")

@@ -134,6 +134,7 @@ def compute(cfg: Config, out_dir: Path, quick: bool = False) -> list[Row]:
                             "cycle is missed\""))
     r78 = by_v.get(80.0) or lco_rows[-1]
     rows.append(Row("roll-yaw relative phase; pitch at twice the LCO frequency", "180 deg; yes (from 78 kt)",
+                    lco_text(r78) if r78["status"] == "tumbled" else
                     f"{r78['roll_yaw_phase_deg']:.0f} deg; {'yes' if r78['pitch_at_twice_lateral'] else 'no'} "
                     f"(ratio {r78['pitch_to_lateral_frequency_ratio']:.2f})", "", ""))
 

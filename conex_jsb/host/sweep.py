@@ -258,7 +258,8 @@ def fly_ramp(start_kt: float, end_kt: float, rate_kt_per_s: float, cfg: Config, 
     speed setpoint moves at ``rate_kt_per_s`` and the trim controls, trim attitude and body-u setpoint are
     fed forward, interpolated in the trim table at the commanded speed. One row per bin: the statistics of
     the load and the airframe while the airspeed flown is within half a bin of its centre (the autopilot lags
-    the setpoint by about 1 kt per 0.1 kt/s of ramp rate)."""
+    the setpoint by about 1 kt per 0.1 kt/s of ramp rate). From the bin in which the load tumbles
+    (:class:`_TumbleWatch`) on, each bin's row is "tumbled" with the time and the airspeed flown."""
     from conex_jsb.host.flight import FlightLoop, fly_with_load
     from conex_jsb.host.properties import TRIM_CONTROLS
 
@@ -288,6 +289,7 @@ def fly_ramp(start_kt: float, end_kt: float, rate_kt_per_s: float, cfg: Config, 
     feed["ap_airspeed_kt"] = np.array([t[2] for t in table])
     v_last = table[-1][0]
     fdm, res0, sl = fly_with_load(table[0][0], cfg=cfg, n_sub=n_sub)
+    watch = _TumbleWatch(fdm, sl, cfg.sim.tumble_yaw_deg)
     sl.perturb({"psi_rad": deg_to_rad(perturb_psi_deg)})
     loop = FlightLoop(fdm, sl, cfg, controllers)
     settle_s = 10.0                                 # choice: hold the end speed so the last bin is flown
@@ -295,6 +297,7 @@ def fly_ramp(start_kt: float, end_kt: float, rate_kt_per_s: float, cfg: Config, 
     per_bin = 2 * int(round(bin_kt / rate_kt_per_s / fdm.dt_s)) + 2   # room for a lagging, slower pass
     recs = {t[0]: _Recorder(per_bin) for t in table}
     v_cmd = table[0][0]
+    tumbled_at: list = []                          # (bin centre, airspeed flown kt) when the load tumbled
 
     def feed_forward(k: int) -> None:             # the ramp's set-points, then the bin's record
         nonlocal v_cmd
@@ -305,11 +308,19 @@ def fly_ramp(start_kt: float, end_kt: float, rate_kt_per_s: float, cfg: Config, 
         centre = min(recs, key=lambda c: abs(c - v_now))
         if abs(centre - v_now) <= 0.5 * bin_kt:
             recs[centre].add(fdm, sl)
+        if k > 0 and not tumbled_at:
+            watch.check(k * fdm.dt_s)
+            if watch.t_s is not None:
+                tumbled_at.append((centre, v_now))
 
     stopped = loop.run(n, feed_forward, progress)
     failure = "" if stopped is None else f"diverged at {v_cmd:.1f} kt (t = {stopped.t_s:.2f} s): {stopped.error}"
     for v, res, _ in table:
-        # a bin flown (before the flight diverged) has its result; one not flown has none
+        # a bin flown (before the flight diverged) has its result; one not flown has none; from the bin in which
+        # the load tumbled on, each bin says so (a tumble is a result, never an amplitude)
+        if tumbled_at and sign * (v - tumbled_at[0][0]) >= 0:
+            rows[v] = _failed(v, mode, "tumbled", f"{tumble_verdict(watch.t_s)} at {tumbled_at[0][1]:.1f} kt")
+            continue
         rows[v] = (recs[v].result(v, mode, res, fdm.dt_s, "ok") if recs[v].j >= 2 else
                    _failed(v, mode, "diverged", failure) if failure else
                    _failed(v, mode, "not flown", f"the airspeed flown never came within {0.5 * bin_kt:g} kt of {v:g} kt"))
