@@ -47,7 +47,8 @@ def settled_window_s(run, window_s: float = LCO_WINDOW_S) -> tuple[float, str | 
 def run_summary(path: Path, status: str, window_s: float, **extra) -> dict:
     """The ``--json`` summary of a measured run written to ``path`` (read back through runfile.read_run): the
     files, samples, status, and the LCO (conex_jsb.analysis.lco) over the last ``window_s``, cut to start once
-    the run's controllers have settled (:func:`settled_window_s`; none, with a note, if they never do)."""
+    the run's controllers have settled (:func:`settled_window_s`; none, with a note, if they never do); a run
+    whose load tumbled (``status`` "tumbled", its time and verdict in ``extra``) has no LCO: ``lco`` is null."""
     from ..runfile import RunFileError, read_run
     from .lco import MIN_WINDOW_SAMPLES, lco_analysis
     try:
@@ -61,6 +62,8 @@ def run_summary(path: Path, status: str, window_s: float, **extra) -> dict:
     out = {"status": status, "out": str(path), "sidecar": str(Path(path).with_suffix(".toml")),
            "samples": int(len(run.t_s)), "t_end_s": float(run.t_s[-1]), **extra}
     out["lco"] = None                              # too short a run to tell
+    if status == "tumbled":                        # a tumble is a result, never an amplitude
+        return out
     try:
         window_s, _ = settled_window_s(run, window_s)
     except ValueError as err:                      # the run ends before its controllers settle: no LCO to tell
