@@ -61,12 +61,27 @@ def _taut(rows: dict[float, dict], slack_kt: float | None) -> list[float]:
 
 
 def _slack_region(doc: dict, rows: dict[str, dict[float, dict]], modes) -> list[dict]:
+    """The flown (not tumbled) speeds at or above each mode's first rear-cable slack."""
     region = [r for m in modes for v, r in rows[m].items() if _slack_kt(doc, m) is not None and v >= _slack_kt(doc, m)]
     mostly = [r["rear_slack_fraction"] >= MOSTLY for r in region]
     if not all(mostly):
         raise ValueError("a speed at or above its mode's slack speed has its rear cables taut most of the window: "
                          "the generated wording no longer fits the sweep; rewrite conex_jsb/docblocks.py")
     return region
+
+
+def _tumbled(doc: dict) -> dict[str, list[float]]:
+    """Per mode, the speeds whose load tumbled (the row's own ``status``, the sweep's criterion: the load's yaw
+    from the aircraft's heading past ``sim.tumble_yaw_deg``): a tumble is a result, never an amplitude."""
+    out: dict[str, list[float]] = {}
+    for r in doc["rows"]:
+        if r.get("status") == "tumbled":
+            out.setdefault(r["mode"], []).append(float(r["airspeed_kt"]))
+    return {m: sorted(v) for m, v in out.items()}
+
+
+def _speeds(v: list[float]) -> str:
+    return ", ".join(_kt(x) for x in v)
 
 
 def sweep_paragraph(doc: dict) -> str:
@@ -119,11 +134,15 @@ def sweep_paragraph(doc: dict) -> str:
         fr = [r["rear_slack_fraction"] for r in region]
         parts.append(
             f"At and above each mode's slack speed the rear cables are slack {100 * min(fr):.0f}-{100 * max(fr):.0f} % "
-            f"of the window and the load tumbles (docs/host.md's table marks those speeds 'tumble': a tumble has no "
-            f"amplitude)"
+            f"of the window"
             + (f"; the controlled modes' hook sits at {min(r['hook_max_ft'] for r in controlled):.2f}-"
                f"{max(r['hook_max_ft'] for r in controlled):.2f} ft of its {travel:g} ft travel" if controlled else "")
             + ".")
+    tumbled = _tumbled(doc)
+    if tumbled:
+        parts.append("The load tumbles (yaws past 90 deg from the aircraft's heading, where the sling's cables would "
+                     "cross; no amplitude is read) at " + "; ".join(f"{_speeds(tumbled[m])} kt {m}" for m in
+                                                                    (OPEN, ACH, BOTH) if m in tumbled) + ".")
     return " ".join(parts)
 
 
@@ -135,11 +154,11 @@ def sweep_table(doc: dict) -> str:
     lines = ["| kt | psi open loop | psi ACH | psi ACH + CL | slack open loop | slack ACH | slack ACH + CL | hook ACH | "
              "hook ACH + CL |", "|---|---|---|---|---|---|---|---|---|"]
 
-    tumbling = {(r["mode"], float(r["airspeed_kt"])) for r in _slack_region(doc, rows, (OPEN, ACH, BOTH))}
+    tumbling = {(m, v) for m, vs in _tumbled(doc).items() for v in vs}
 
     def cell(m, v, key, fmt):
         r = rows.get(m, {}).get(v)
-        return fmt(r[key]) if r is not None else "failed"
+        return fmt(r[key]) if r is not None else "-" if (m, v) in tumbling else "failed"
 
     def psi(m, v):
         return "tumble" if (m, v) in tumbling else cell(m, v, "psi_amp_deg", _amp)
