@@ -16,7 +16,7 @@ import numpy as np
 from ..config import ConfigError
 from ..units import kt_to_fps
 from .metrics import CHANNELS, modal_metrics, static_slack_onset_kt, time_metrics
-from .spec import Case, Study
+from .spec import CONTROL_MODES, Case, Study
 
 
 def _row(study: Study, case: Case, status: str, error: str = "", t_fail_s: float = math.nan,
@@ -39,6 +39,27 @@ def _with_static_slack(study: Study, cfg, m: dict) -> dict:
     return m
 
 
+def flown_kt(run: dict, key: str = "airspeed_kt") -> float:
+    """The airspeed the load flies at, kt: the run's (indicated) ``key`` plus its ``airspeed_error_kt``."""
+    v = run[key] + run.get("airspeed_error_kt", 0.0)
+    if v < 0.0:
+        raise ValueError(f"run.{key} + run.airspeed_error_kt = {v:g} kt is below zero; allowed: at least 0 kt")
+    return v
+
+
+def controllers_for(study: Study, cfg, run: dict):
+    """The controllers ``run.control`` puts in the loop (a control.settings.ControllerSet), or None (open loop):
+    the ACH is the tunnel's lagged-roll ACH or, in flight, the schedule designed on the coupled aircraft."""
+    mode = run.get("control", CONTROL_MODES[0])
+    if mode == CONTROL_MODES[0]:
+        return None
+    from argparse import Namespace
+
+    from ..control.cli import FLIGHT_ACH, controllers_from_args
+    return controllers_from_args(Namespace(ach=FLIGHT_ACH if study.kind == "flight" else "lagged-roll",
+                                           cable_length_control=mode == "ach+cable-length"), cfg)
+
+
 def _perturbations(run: dict) -> dict[str, float]:
     from ..cliutil import perturbations
     return perturbations(f"{name}={value}" for name, value in run.get("perturb", {}).items())
@@ -54,14 +75,15 @@ def _tunnel_histories(cfg, run: dict):
         raise ValueError(f"run.sample_rate_hz = {run['sample_rate_hz']:g} is not a whole fraction of the step "
                          f"rate {1 / dt:g} Hz (sim.dt_s = {dt}); allowed: {1 / dt:g}/n Hz")
     t = np.arange(n_steps + 1) * dt
-    end = None if run["airspeed_end_kt"] is None else kt_to_fps(run["airspeed_end_kt"])
-    v = AirspeedSchedule(kt_to_fps(run["airspeed_kt"]), end, run["ramp_start_s"], run["ramp_end_s"])(t)
+    end = None if run["airspeed_end_kt"] is None else kt_to_fps(flown_kt(run, "airspeed_end_kt"))
+    v = AirspeedSchedule(kt_to_fps(flown_kt(run)), end, run["ramp_start_s"], run["ramp_end_s"])(t)
     y = HookInput(kind=run["input"], **cfg.section("inputs"))(t)
     return dt, n_steps, record_every, v, y
 
 
 def run_tunnel_cases(study: Study, cases: list[Case], threads: int | None = 1) -> list[dict]:
-    """Tunnel runs through the batch kernel, grouped by (dt, steps, recording interval)."""
+    """Tunnel runs through the batch kernel, grouped by (dt, steps, recording interval); runs with controllers
+    one by one (the closed loop steps the controllers between RK4 steps)."""
     from ..sim.batch import NO_EQUILIBRIUM, BatchRun, run_batch
     rows: dict[int, dict] = {}
     groups: dict[tuple, list] = defaultdict(list)
@@ -70,6 +92,9 @@ def run_tunnel_cases(study: Study, cases: list[Case], threads: int | None = 1) -
             cfg, run = study.case_config(case), study.case_run(case)
         except (ConfigError, ValueError) as err:
             rows[case.case_id] = _row(study, case, "error", str(err))
+            continue
+        if run["control"] != CONTROL_MODES[0]:     # controllers in the loop: the batch kernel runs none
+            rows[case.case_id] = run_tunnel_one_by_one(study, case)
             continue
         try:
             dt, n_steps, rec_every, v, y = _tunnel_histories(cfg, run)
@@ -127,7 +152,8 @@ def _describe(err: BaseException) -> str:
 
 
 def run_tunnel_one_by_one(study: Study, case: Case) -> dict:
-    """The reference path: one case through :func:`conex_jsb.sim.run.simulate_tunnel` (for tests/bench)."""
+    """One case through :func:`conex_jsb.sim.run.simulate_tunnel` (the batch kernel's reference, for tests and
+    bench) or, with controllers in the loop (``run.control``), :func:`conex_jsb.sim.closed_loop.simulate_closed_loop`."""
     from ..load.model import OUTPUT_NAMES
     from ..sim.inputs import AirspeedSchedule, HookInput
     from ..sim.run import SimulationDiverged, simulate_tunnel
@@ -135,10 +161,15 @@ def run_tunnel_one_by_one(study: Study, case: Case) -> dict:
     try:
         cfg, run = study.case_config(case), study.case_run(case)
         cfg = cfg.replace({"sim.sample_rate_hz": run["sample_rate_hz"]})
-        end = None if run["airspeed_end_kt"] is None else kt_to_fps(run["airspeed_end_kt"])
-        sched = AirspeedSchedule(kt_to_fps(run["airspeed_kt"]), end, run["ramp_start_s"], run["ramp_end_s"])
-        res = simulate_tunnel(cfg, sched, run["duration_s"], HookInput(kind=run["input"], **cfg.section("inputs")),
-                              _perturbations(run))
+        end = None if run["airspeed_end_kt"] is None else kt_to_fps(flown_kt(run, "airspeed_end_kt"))
+        sched = AirspeedSchedule(kt_to_fps(flown_kt(run)), end, run["ramp_start_s"], run["ramp_end_s"])
+        hook = HookInput(kind=run["input"], **cfg.section("inputs"))
+        controllers = controllers_for(study, cfg, run)
+        if controllers:
+            from ..sim.closed_loop import simulate_closed_loop
+            res = simulate_closed_loop(cfg, sched, run["duration_s"], controllers, hook, _perturbations(run))
+        else:
+            res = simulate_tunnel(cfg, sched, run["duration_s"], hook, _perturbations(run))
     except SimulationDiverged as err:
         return _row(study, case, "diverged", str(err).split(";")[0], err.t_s, time.perf_counter() - t0, cfg, run)
     except (ConfigError, ValueError) as err:
@@ -175,7 +206,8 @@ def run_flight_case(study: Study, case: Case) -> dict:
     try:
         from ..host.flight import FlightLoop, fly_with_load
         from ..load.model import OUTPUT_NAMES
-        fdm, _, sl = fly_with_load(run["airspeed_kt"], cfg=cfg, altitude_ft=run["altitude_ft"], n_sub=run["n_sub"])
+        controllers = controllers_for(study, cfg, run)
+        fdm, _, sl = fly_with_load(flown_kt(run), cfg=cfg, altitude_ft=run["altitude_ft"], n_sub=run["n_sub"])
         if perturb:
             sl.perturb(perturb)
         every = max(1, int(round(1.0 / (run["sample_rate_hz"] * fdm.dt_s))))
@@ -185,8 +217,12 @@ def run_flight_case(study: Study, case: Case) -> dict:
         def record(k: int) -> None:
             if k % every == 0:
                 t.append(k * fdm.dt_s)
-                rec.append(sl.outputs().values[idx])
-        stopped = FlightLoop(fdm, sl, cfg).run(int(round(run["duration_s"] / fdm.dt_s)), record)
+                values = sl.outputs().values[idx]
+                values[hook] = loop.y_cmd_ft      # the ACH's command (the load's y_cmd is the open-loop input)
+                rec.append(values)
+        loop = FlightLoop(fdm, sl, cfg, controllers)
+        hook = CHANNELS.index("y_cmd_ft")
+        stopped = loop.run(int(round(run["duration_s"] / fdm.dt_s)), record)
         if stopped is not None and isinstance(stopped.error, FloatingPointError):
             return _row(study, case, "diverged", str(stopped.error)[:300], stopped.t_s,
                         time.perf_counter() - t0, cfg, run)

@@ -13,7 +13,8 @@ from ..analysis.lco import half_peak_to_peak
 from ..units import DEG_PER_RAD, fps_to_kt
 
 # The channels a time-domain run records for its metrics (OUTPUT_NAMES of conex_jsb.load.model).
-CHANNELS = ("airspeed_fps", "psi_rad", "phi_rad", "T1_lb", "T2_lb", "T3_lb", "T4_lb", "tau_fwd_g", "tau_rear_g")
+CHANNELS = ("airspeed_fps", "psi_rad", "phi_rad", "T1_lb", "T2_lb", "T3_lb", "T4_lb", "tau_fwd_g", "tau_rear_g",
+            "y_cmd_ft")
 _C = {n: i for i, n in enumerate(CHANNELS)}
 
 
@@ -23,6 +24,11 @@ def time_metrics(t_s: np.ndarray, rec: np.ndarray, metrics: dict) -> dict[str, f
     - lco_psi_deg / lco_phi_deg: half peak-to-peak over the last ``window_s`` (LCO amplitude);
     - lco_amplitude_deg: the larger of the two;
     - min_rear_tension_lb, min_tension_lb, peak_hook_force_g: over ``t >= settle_s``;
+    - peak_tension_lb: the largest tension of any cable after ``settle_s`` (against the sling's rated load);
+    - rear_slack_fraction: the fraction of the samples after ``settle_s`` with a rear cable (1 or 2) at or below
+      ``slack_threshold_lb``;
+    - peak_hook_travel_ft / peak_hook_rate_fps: the largest forward hook command ``|y_cmd|`` after ``settle_s``
+      and its largest rate (finite differences between samples), against the actuator's travel and rate;
     - slack_onset_kt: airspeed at the first sample (``t >= settle_s``) with a cable at or below
       ``slack_threshold_lb``; NaN if none.
     """
@@ -40,7 +46,14 @@ def time_metrics(t_s: np.ndarray, rec: np.ndarray, metrics: dict) -> dict[str, f
         "min_rear_tension_lb": float(np.min(tens[:, :2])) if tens.size else math.nan,
         "min_tension_lb": float(np.min(tens)) if tens.size else math.nan,
         "peak_hook_force_g": float(np.max(hook)) if hook.size else math.nan,
+        "peak_tension_lb": float(np.max(tens)) if tens.size else math.nan,
+        "rear_slack_fraction": (float(np.mean(np.min(tens[:, :2], axis=1) <= metrics["slack_threshold_lb"]))
+                                if tens.size else math.nan),
     }
+    y = rec[after][:, _C["y_cmd_ft"]]
+    out["peak_hook_travel_ft"] = float(np.max(np.abs(y))) if y.size else math.nan
+    out["peak_hook_rate_fps"] = (float(np.max(np.abs(np.diff(y) / np.diff(t_s[after])))) if y.size > 1
+                                 else math.nan)
     slack = np.nonzero(np.min(tens, axis=1) <= metrics["slack_threshold_lb"])[0] if tens.size else []
     out["slack_onset_kt"] = float(fps_to_kt(rec[after][slack[0], _C["airspeed_fps"]])) if len(slack) else math.nan
     return out

@@ -77,8 +77,10 @@ class _Progress:
 
 def run_study(study: Study, out_dir: str | Path, scheduler: Any = None, workers: int | None = None,
               progress: bool = True, retry_failed: bool = False,
-              on_rows: Callable[[list[dict]], None] | None = None) -> StudySummary:
-    """Run every unfinished case of ``study`` and store the rows under ``out_dir``.
+              on_rows: Callable[[list[dict]], None] | None = None, cases: list[Case] | None = None,
+              label: str = "") -> StudySummary:
+    """Run every unfinished case of ``study`` (or of ``cases``, a part of them: a sequential clearance's next
+    round) and store the rows under ``out_dir``; ``label`` names the progress bar (default: the study's name).
 
     ``scheduler``: None (local), a ``tcp://HOST:PORT`` address or a ``distributed.Client``.
     ``workers``: local processes (default: the CPU count); 0 runs in this process. Ignored with Dask.
@@ -86,14 +88,14 @@ def run_study(study: Study, out_dir: str | Path, scheduler: Any = None, workers:
     t0 = time.perf_counter()
     store = ResultStore(out_dir, study)
     done = store.open()
-    cases = study.cases()
+    cases = study.cases() if cases is None else cases
     pending = [c for c in cases if c.case_id not in done or (retry_failed and done[c.case_id] != "ok")]
     n_resumed = len(cases) - len(pending)
     pending_ids = {c.case_id for c in pending}
     failed_before = sum(1 for cid, st in done.items() if st != "ok" and cid not in pending_ids)
     tasks = chunks(pending, study.batch_size)
     n_run = 0
-    with _Progress(len(cases), n_resumed, failed_before, progress, f"study {study.name}") as bar:
+    with _Progress(len(cases), n_resumed, failed_before, progress, label or f"study {study.name}") as bar:
         def finish(rows: list[dict]) -> None:
             nonlocal n_run
             store.write(rows)
@@ -113,8 +115,8 @@ def run_study(study: Study, out_dir: str | Path, scheduler: Any = None, workers:
             where = f"{n} local worker process{'es' if n > 1 else ''}"
             _run_pool(study, tasks, n, finish)
     results = store.consolidate()
-    rows = store.read_rows()
-    n_failed = sum(r["status"] != "ok" for r in rows)
+    ids = {c.case_id for c in cases}
+    n_failed = sum(r["status"] != "ok" for r in store.read_rows() if r["case_id"] in ids)
     return StudySummary(Path(out_dir), results, len(cases), n_run, n_resumed, n_failed,
                         time.perf_counter() - t0, where)
 

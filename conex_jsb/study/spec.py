@@ -18,7 +18,7 @@ import hashlib
 import itertools
 import json
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Mapping
 
@@ -33,6 +33,10 @@ KINDS = ("tunnel", "modal", "flight")
 DISTRIBUTIONS = {"uniform": ("low", "high"), "loguniform": ("low", "high"), "normal": ("mean", "std"),
                  "choice": ("values",)}
 MAX_CASES = 1_000_000
+# Who flies the load (``run.control``): nobody, the active cargo hook (the tunnel's lagged-roll ACH of paper
+# eq. 6; in flight the gain schedule designed on the coupled aircraft), or the ACH and the rear cable-length
+# controller (paper Fig. 22). Gains and on-times: the configuration's [controllers.*].
+CONTROL_MODES = ("open-loop", "ach", "ach+cable-length")
 
 
 class StudyError(ConfigError):
@@ -70,6 +74,8 @@ RUN_FIELDS = {
         "input": Field("str", "none", choices=tuple(k for k in INPUT_KINDS if k != "csv")),
         "perturb": Field("table", {}),
         "sample_rate_hz": _num(20.0, 0.0, 1000.0, low_inc=False),
+        "control": Field("str", "open-loop", choices=CONTROL_MODES),
+        "airspeed_error_kt": _num(0.0, -LOAD_AIRSPEED_KT.hi, LOAD_AIRSPEED_KT.hi),
     },
     "modal": {
         "airspeed_kt": Field("number", 78.0, range=LOAD_AIRSPEED_KT),
@@ -81,6 +87,8 @@ RUN_FIELDS = {
         "n_sub": _int(4, 1, 1000),
         "perturb": Field("table", {}),
         "sample_rate_hz": _num(20.0, 0.0, 120.0, low_inc=False),
+        "control": Field("str", "open-loop", choices=CONTROL_MODES),
+        "airspeed_error_kt": _num(0.0, -FLIGHT_AIRSPEED_KT.hi, FLIGHT_AIRSPEED_KT.hi),
     },
 }
 METRICS = {
@@ -91,6 +99,11 @@ METRICS = {
     "min_rear_tension_lb": (("tunnel", "flight"), "minimum tension of cables 1, 2 (rear hook) after settle_s"),
     "min_tension_lb": (("tunnel", "flight"), "minimum tension of any cable after settle_s"),
     "peak_hook_force_g": (("tunnel", "flight"), "largest hook force magnitude (either hook) after settle_s"),
+    "peak_tension_lb": (("tunnel", "flight"), "largest tension of any cable after settle_s"),
+    "rear_slack_fraction": (("tunnel", "flight"), "fraction of the samples after settle_s with a rear cable at or "
+                            "below slack_threshold_lb"),
+    "peak_hook_travel_ft": (("tunnel", "flight"), "largest forward hook command |y_cmd| after settle_s"),
+    "peak_hook_rate_fps": (("tunnel", "flight"), "largest rate of the forward hook command after settle_s"),
     "slack_onset_kt": (("tunnel",), "airspeed when a cable first goes slack in the run (a ramp run); NaN if never"),
     "static_slack_onset_kt": (("tunnel", "modal"), "airspeed where a rear cable goes slack in static equilibrium "
                               "(analysis.trim.slack_airspeed_kt); NaN if taut up to slack_scan_max_kt"),
@@ -156,6 +169,9 @@ class Study:
     params: list[Param]
     config_text: str = ""
     source: str = ""
+    # explicit draws (a clearance's quasi-random samples): key -> ``samples`` values, sample j the same at every
+    # grid point (common random numbers); a key here is one of ``params``
+    draws: dict[str, list] = field(default_factory=dict)
 
     # -- identity ---------------------------------------------------------------------------------------
     def to_dict(self) -> dict[str, Any]:
@@ -163,7 +179,7 @@ class Study:
         return {"study": {"name": self.name, "description": self.description, "kind": self.kind, "load": self.load,
                           "seed": self.seed, "samples": self.samples, "batch_size": self.batch_size},
                 "config_text": self.config_text, "base": self.base, "run": self.run, "grid": self.grid,
-                "random": self.random, "metrics": self.metrics}
+                "random": self.random, "metrics": self.metrics, **({"draws": self.draws} if self.draws else {})}
 
     def fingerprint(self) -> str:
         """A hash of everything that decides the results (not the study's name, description or batch size)."""
@@ -186,6 +202,8 @@ class Study:
             params = dict(zip(keys, combos[i // self.samples]))
             for k in sorted(self.random):
                 params[k] = draws[k][i]
+            for k, v in self.draws.items():
+                params[k] = v[i % self.samples]
             out.append(Case(i, params))
         return out
 
