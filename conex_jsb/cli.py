@@ -142,6 +142,8 @@ def build_parser() -> argparse.ArgumentParser:
     add_sweep_parser(sub)
     add_validate_parser(sub)
     add_study_parser(sub)
+    from .clearance.cli import add_clearance_parser
+    add_clearance_parser(sub)
     return parser
 
 

@@ -418,6 +418,15 @@ def _field(dotted: str, default: Any) -> Field:
     return Field("number", default, range=rng)
 
 
+def key_field(dotted: str, load: str = DEFAULT_LOAD) -> Field:
+    """The schema of one configuration key of ``load`` (kind, range, choices): what a value may be, e.g. the
+    support a distribution over the key must stay in. An unknown key is a ConfigError naming the nearest."""
+    known = schema.flatten(_defaults_tree(load))
+    if dotted not in known:
+        raise schema.unknown(dotted, None, known)
+    return _field(dotted, known[dotted])
+
+
 def _check_value(dotted: str, value: Any, default: Any, source: str) -> Any:
     """Check ``value`` against the type/shape of ``default`` and the bounds of ``dotted``; return it normalised.
     A choice key of the cables (``cable.model``) takes one name or a list of 4 (cables 1..4)."""

@@ -29,16 +29,21 @@ def _metric_ranges(results: Path, study) -> dict:
     return out
 
 
+def check_runner_args(args: argparse.Namespace) -> None:
+    """``--workers`` and ``--scheduler`` (of study and clearance) in range, or a ValueError naming the flag."""
+    if args.workers is not None and not (0 <= args.workers <= 1024):
+        raise ValueError(f"--workers = {args.workers} is out of range; allowed: 0 .. 1024 (0 = this process)")
+    if args.scheduler is not None and not args.scheduler.startswith(("tcp://", "tls://", "inproc://", "ucx://")):
+        raise ValueError(f"--scheduler = {args.scheduler!r} must be a Dask scheduler address like tcp://HOST:8786")
+
+
 def _run(args: argparse.Namespace) -> int:
     from ..cliutil import emit_json, say
     from ..outfile import check_output_dir
     from .spec import load_study
     study = load_study(args.study)
     check_output_dir(args.out)
-    if args.workers is not None and not (0 <= args.workers <= 1024):
-        raise ValueError(f"--workers = {args.workers} is out of range; allowed: 0 .. 1024 (0 = this process)")
-    if args.scheduler is not None and not args.scheduler.startswith(("tcp://", "tls://", "inproc://", "ucx://")):
-        raise ValueError(f"--scheduler = {args.scheduler!r} must be a Dask scheduler address like tcp://HOST:8786")
+    check_runner_args(args)
     out = Path(args.out)
     if not args.plot_only:
         from .runner import run_study
@@ -74,15 +79,20 @@ def add_study_parser(subparsers) -> argparse.ArgumentParser:
     p.add_argument("study", type=Path, help="study file (TOML); see docs/studies.md")
     p.add_argument("--out", type=Path, default=Path("results"),
                    help="results directory (Parquet); rerunning resumes where it stopped")
+    add_runner_args(p)
+    p.add_argument("--plot", action="store_true", help="draw the clearance plots into OUT/plots/")
+    p.add_argument("--plot-only", action="store_true", help="only draw the plots of the stored results")
+    p.add_argument("--retry-failed", action="store_true", help="rerun the cases stored as failed")
+    p.set_defaults(func=_run)
+    return p
+
+
+def add_runner_args(p: argparse.ArgumentParser) -> None:
+    """Where the runs run (``--scheduler``, ``--workers``), ``--no-progress`` and ``--json``: study and clearance."""
     p.add_argument("--scheduler", default=None, metavar="tcp://HOST:PORT",
                    help="run on this Dask distributed scheduler instead of a local process pool")
     p.add_argument("--workers", type=int, default=None,
                    help="local worker processes (default: CPU count; 0 = in this process)")
-    p.add_argument("--plot", action="store_true", help="draw the clearance plots into OUT/plots/")
-    p.add_argument("--plot-only", action="store_true", help="only draw the plots of the stored results")
-    p.add_argument("--retry-failed", action="store_true", help="rerun the cases stored as failed")
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
     from ..cliutil import add_json_arg
     add_json_arg(p)
-    p.set_defaults(func=_run)
-    return p

@@ -22,6 +22,13 @@ from ..analysis.plots import pyplot, save_figure
 MAX_PANELS = 6
 
 
+def cleared_to(speeds_kt, ok) -> float:
+    """The highest of ``speeds_kt`` (ascending) that is ``ok`` together with every slower one; NaN if the slowest
+    is not (the one rule of a speed envelope: a speed is cleared only if every slower tested speed is)."""
+    upto = np.cumprod(np.asarray(ok, dtype=bool)).astype(bool)
+    return float(np.asarray(speeds_kt, dtype=float)[upto].max()) if upto.any() else math.nan
+
+
 def stable_speed_table(df: pd.DataFrame, threshold_deg: float) -> pd.DataFrame:
     """Per (weight_lb, cable_length_ft): ``stable_to_kt``, the highest tested airspeed below which every tested
     speed is stable (NaN if the lowest is not), and ``tested_to_kt``, the highest tested speed."""
@@ -31,9 +38,7 @@ def stable_speed_table(df: pd.DataFrame, threshold_deg: float) -> pd.DataFrame:
         stable = (g["status"] == "ok") & (g["lco_amplitude_deg"] < threshold_deg)
         # a speed is cleared if it and every slower tested speed are stable
         by_speed = stable.groupby(g["airspeed_kt"]).all()
-        cleared = by_speed.cumprod().astype(bool)
-        top = by_speed.index[cleared.values].max() if cleared.any() else math.nan
-        rows.append({"weight_lb": w, "cable_length_ft": L, "stable_to_kt": top,
+        rows.append({"weight_lb": w, "cable_length_ft": L, "stable_to_kt": cleared_to(by_speed.index, by_speed.values),
                      "tested_to_kt": float(g["airspeed_kt"].max())})
     return pd.DataFrame(rows)
 

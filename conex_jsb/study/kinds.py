@@ -57,7 +57,8 @@ def controllers_for(study: Study, cfg, run: dict):
 
     from ..control.cli import FLIGHT_ACH, controllers_from_args
     return controllers_from_args(Namespace(ach=FLIGHT_ACH if study.kind == "flight" else "lagged-roll",
-                                           cable_length_control=mode == "ach+cable-length"), cfg)
+                                           cable_length_control=mode == "ach+cable-length", ach_on=None,
+                                           ach_off=None, clc_on=None, clc_off=None), cfg)
 
 
 def _perturbations(run: dict) -> dict[str, float]:
