@@ -92,7 +92,7 @@ def correlation_matrix(rep: dict, carried: list[dict], given: str) -> np.ndarray
     m = len(names)
     corr = np.eye(m)
     cov = rep.get("covariance")
-    if cov:
+    if cov and all(isinstance(x, (int, float)) for row in cov["matrix"] for x in row):
         idx = {n: i for i, n in enumerate(cov["effects"])}
         mat = np.asarray(cov["matrix"], dtype=float)
         for a in range(m):

@@ -31,9 +31,9 @@ from typing import Any, Mapping
 import numpy as np
 
 from ..config import LOAD_PRESETS, ConfigError, key_field
-from ..schema import (FLIGHT_AIRSPEED, INF, LOAD_AIRSPEED, POSITIVE, Field, Range, check, check_table, error,
+from ..schema import (FLIGHT_AIRSPEED, INF, LOAD_AIRSPEED, Field, Range, check, check_table, error,
                       read_toml, unknown)
-from ..study.spec import (CONTROL_MODES, DISTRIBUTIONS, METRIC_FIELDS, METRICS, RUN_FIELDS, Param, Study,
+from ..study.spec import (CONTROL_MODES, DISTRIBUTIONS, METRICS, RUN_FIELDS, Param, Study,
                           StudyError, _check_dist, _classify, parse_study)
 from ..units import ALLOWED_UNITS, from_internal, to_internal, unit_kind
 
@@ -44,6 +44,8 @@ REPORT_UNCERTAINTY = ("correlated", "independent", "fixed")
 # provenance of a limit or a distribution: the project's kinds (presets/*.toml), then free text
 PROVENANCE_KINDS = ("paper", "public", "estimate", "calibrated", "choice", "measured")
 DIMENSIONLESS = "1"      # the unit of a fraction
+# an untruncated normal must hold this many sigmas within its key's range (beyond: 1.2e-15 of its mass)
+NORMAL_TAIL_SIGMA = 8.0
 
 
 class ClearanceError(StudyError):
@@ -217,20 +219,22 @@ def _uncertain(key: str, d: Any, kind: str, load: str, base: Mapping[str, Any]) 
     if target == "load":
         raise ClearanceError(f"key '{where}': the load preset is not an uncertain value; clear each load")
     dist = {k: v for k, v in d.items() if k != "provenance"}
+    rng = _support(key, target, name, kind, load)
+    for end in ("low", "high", "mean"):      # the distribution within the key's range, named by its own key
+        v = dist.get(end)
+        if isinstance(v, (int, float)) and not isinstance(v, bool) and v not in rng:
+            raise error(f"{where}.{end}", v, f"is outside the range of '{key}'", str(rng), cls=ClearanceError)
     try:
         out = _check_dist(key, dist, kind, target, name, load, base)
     except StudyError as err:
         raise ClearanceError(str(err).replace("key 'random.", "key 'uncertain.")
                              .replace("random: ", "uncertain: ")) from None
-    rng = _support(key, target, name, kind, load)
-    if out["dist"] == "normal":          # the normal's tails must stay within the key's range
-        for end, bound, ok in (("low", rng.lo, rng.lo == -INF), ("high", rng.hi, rng.hi == INF)):
-            if not ok and end not in out:
+    if out["dist"] == "normal":          # the normal's tails (NORMAL_TAIL_SIGMA) must stay within the key's range
+        reach = NORMAL_TAIL_SIGMA * out["std"]
+        for end, inside in (("low", out["mean"] - reach in rng), ("high", out["mean"] + reach in rng)):
+            if not inside and end not in out:
                 raise ClearanceError(f"key '{where}.{end}' is missing: a normal distribution reaches beyond "
                                      f"'{key}''s range {rng}; truncate it within the range")
-    for end in ("low", "high"):
-        if end in out and out[end] not in rng:
-            raise error(f"{where}.{end}", out[end], f"is outside the range of '{key}'", str(rng), cls=ClearanceError)
     unit = key.rpartition("_")[2] if "_" in key.rpartition(".")[2] else ""
     return Uncertain(key, out, prov, "spec", unit, (rng.lo, rng.hi))
 
@@ -378,12 +382,9 @@ def _parse(data: Mapping[str, Any], base_dir: Path, source: str) -> Clearance:
 
 def _draws(study: Study, uncertain: list[Uncertain], values: np.ndarray, effects: list, kind: str
            ) -> tuple[dict[str, list], list[Param]]:
-    """The study's explicit draws: each spec key's values as drawn; the report's effects turned into the
-    configuration overrides they make at each sample's values (conex_jsb.effects): an override the same in
-    every sample joins the study's [base], one that varies is drawn. ``effects``: (effect, column of
-    ``uncertain`` or None, value when fixed)."""
-    from ..schema import flatten
-    from ..study.spec import _load_config_text
+    """The study's explicit draws and the parameters they set: each spec key's values as drawn; each report
+    effect's parameter as drawn (or fixed), applied by the run to its case's configuration (Param target
+    ``effect``). ``effects``: (effect, column of ``uncertain`` or None, value when fixed)."""
     draws: dict[str, list] = {}
     params = list(study.params)
     for i, q in enumerate(uncertain):
@@ -391,29 +392,10 @@ def _draws(study: Study, uncertain: list[Uncertain], values: np.ndarray, effects
             draws[q.key] = [v if isinstance(v, str) else float(v) for v in values[:, i]]
             target, name = _classify(q.key, kind)
             params.append(Param(q.key, target, name, "str" if isinstance(values[0, i], str) else "float"))
-    if not effects:
-        return draws, params
-    from ..effects import Applied, apply_model_effects
-    base_cfg = _load_config_text(study.load, study.config_text, study.base, {})
-    before = flatten(base_cfg.to_dict())
-    per_sample = []
-    for j in range(values.shape[0]):
-        applied = [Applied(e, (float(fixed if col is None else values[j, col]),)) for e, col, fixed in effects]
-        after = flatten(apply_model_effects(base_cfg, applied).to_dict())
-        per_sample.append({k: v for k, v in after.items() if before.get(k) != v})
-    names = ", ".join(e.name for e, _, _ in effects)
-    for k in sorted({k for ov in per_sample for k in ov}):
-        vals = [ov.get(k, before[k]) for ov in per_sample]
-        if k in draws:
-            raise ClearanceError(f"key 'uncertain.{k}' is also set by the report's effects ({names}); drop one")
-        if all(v == vals[0] for v in vals):
-            study.base = {**study.base, k: vals[0]}
-            continue
-        if not all(isinstance(v, (int, float)) for v in vals):
-            raise ClearanceError(f"key 'clearance.report_uncertainty': the report's effects ({names}) make '{k}' a "
-                                 f"varying table; allowed for them: 'fixed'")
-        draws[k] = [float(v) for v in vals]
-        params.append(Param(k, "config", k, "float"))
+    for e, col, fixed in effects:
+        key = f"{e.name}.{e.parameters[0].name}"
+        draws[key] = [float(fixed)] * values.shape[0] if col is None else [float(v) for v in values[:, col]]
+        params.append(Param(key, "effect", e.name, "float"))
     return draws, params
 
 

@@ -135,7 +135,8 @@ def _check_table(where: str, table: Any, fields: Mapping[str, Field]) -> dict[st
 # ----------------------------------------------------------------------------------------------------------
 @dataclass(frozen=True)
 class Param:
-    """One swept parameter: its key, its target (``load``, ``config``, ``run``, ``perturb``) and value type."""
+    """One swept parameter: its key, its target (``load``, ``config``, ``run``, ``perturb``, or ``effect``: a
+    model effect of conex_jsb.effects named ``name``, its one parameter set to the value) and value type."""
 
     key: str
     target: str
@@ -218,7 +219,13 @@ class Study:
         """The effective configuration of one case (raises ConfigError on a bad combination)."""
         load = case.params.get("load", self.load)
         overrides = {p.name: case.params[p.key] for p in self.params if p.target == "config"}
-        return _load_config_text(load, self.config_text, self.base, overrides)
+        cfg = _load_config_text(load, self.config_text, self.base, overrides)
+        effects = [(p.name, case.params[p.key]) for p in self.params if p.target == "effect"]
+        if effects:      # a validation report's fitted effects at this case's values (conex_jsb.effects)
+            from ..effects import Applied, all_effects, apply_model_effects
+            library = {e.name: e for e in all_effects(cfg=cfg)}
+            cfg = apply_model_effects(cfg, [Applied(library[name], (float(v),)) for name, v in effects])
+        return cfg
 
     def case_run(self, case: Case) -> dict[str, Any]:
         """Run settings of one case (swept run keys and perturbations applied)."""

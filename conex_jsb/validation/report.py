@@ -244,6 +244,18 @@ def build_report(run: PreparedRun, att: Attribution) -> dict[str, Any]:
     }
 
 
+def _covariance(added: list[dict]) -> dict | None:
+    """The joint covariance of the added effects' parameters (their 1-sigmas and correlations), for what
+    carries the fit's uncertainty on (a clearance draws them jointly from it); None when nothing was added."""
+    if not added:
+        return None
+    names = [e["name"] for e in added]
+    sd = [next(iter(e["parameters"].values()))["std"] for e in added]
+    matrix = [[sd[i] * sd[j] * (1.0 if i == j else added[i]["correlation"].get(names[j], 0.0))
+               for j in range(len(added))] for i in range(len(added))]
+    return {"effects": names, "parameters": [next(iter(e["parameters"])) for e in added], "matrix": matrix}
+
+
 def _strip_curves(freq: dict) -> dict:
     return {k: {"cifer_j": v["cifer_j"]} for k, v in freq.items()}
 

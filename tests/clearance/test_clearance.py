@@ -1,0 +1,309 @@
+"""The clearance: deterministic envelopes equal the sweep's first exceedance, a closed-form exceedance
+probability inside its interval, a validation report's covariance carried into the samples, identical rows in
+this process and on Dask, a SIGKILLed clearance resumed without losing or redoing a finished run, and bad
+clearance files refused in one line naming the key (exit 2)."""
+
+import json
+import os
+import signal
+import subprocess
+import sys
+import textwrap
+import time
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+import pytest
+from scipy.stats import norm
+
+from conex_jsb.cli import main
+from conex_jsb.clearance.outputs import write_outputs
+from conex_jsb.clearance.run import run_clearance
+from conex_jsb.clearance.spec import ClearanceError, load_clearance
+from conex_jsb.study.envelope import stable_speed_table
+from conex_jsb.study.runner import run_study
+from conex_jsb.study.spec import load_study
+from conex_jsb.units import ft_to_in
+
+ROOT = Path(__file__).resolve().parents[2]
+VOLATILE = ["elapsed_s"]
+
+SWEEP_RUN = """
+duration_s = 12
+perturb = { psi_deg = 2 }
+"""
+SPEEDS = [40, 70, 100, 130, 160]
+LIMIT_DEG = 5.0
+
+
+def _write(tmp_path: Path, name: str, text: str) -> Path:
+    p = tmp_path / name
+    p.write_text(textwrap.dedent(text))
+    return p
+
+
+def test_no_uncertainty_gives_the_sweeps_first_exceedance(tmp_path):
+    spec = _write(tmp_path, "det.toml", f"""
+        [clearance]
+        name = "deterministic"
+        airspeeds_kt = {SPEEDS}
+        [run]
+        {SWEEP_RUN}
+        [metrics]
+        window_s = 5
+        [criteria.lco_amplitude_deg]
+        limit = {LIMIT_DEG}
+        unit = "deg"
+        provenance = "estimate: the test's limit"
+        """)
+    study = _write(tmp_path, "sweep.toml", f"""
+        [study]
+        name = "sweep"
+        [run]
+        {SWEEP_RUN}
+        [grid]
+        "run.airspeed_kt" = {SPEEDS}
+        [metrics]
+        keep = ["lco_amplitude_deg"]
+        window_s = 5
+        """)
+    run_study(load_study(study), tmp_path / "sweep", workers=0, progress=False)
+    sweep = pd.read_parquet(tmp_path / "sweep" / "results.parquet")
+    stable_to = float(stable_speed_table(sweep, LIMIT_DEG)["stable_to_kt"].iloc[0])
+    exceeds = (sweep["status"] != "ok") | (sweep["lco_amplitude_deg"] >= LIMIT_DEG)
+    assert exceeds.any() and not exceeds.all()       # the setup has a boundary inside the tested speeds
+
+    cl = load_clearance(spec)
+    summary = run_clearance(cl, tmp_path / "cl", workers=0, progress=False)
+    (b,) = summary.envelope.boundary
+    assert b["cleared_kt"] == stable_to
+    pts = summary.envelope.points.sort_values("run.airspeed_kt")
+    assert list(pts["n"]) == [1] * len(SPEEDS)     # one run decides a deterministic point
+    np.testing.assert_array_equal(pts["p"].to_numpy(), exceeds.to_numpy(float))
+    np.testing.assert_array_equal(pts["high"].to_numpy(), pts["low"].to_numpy())
+    runs = pd.read_parquet(tmp_path / "cl" / "results.parquet")
+    np.testing.assert_allclose(runs["lco_amplitude_deg"], sweep["lco_amplitude_deg"], rtol=1e-12)
+    files = write_outputs(cl, summary)
+    md = (tmp_path / "cl" / "clearance.md").read_text()
+    assert md.splitlines()[0] == (f"This container, on this sling, may be flown to {stable_to:g} kt open loop, "
+                                  f"at 95 % confidence.")
+    doc = json.loads((tmp_path / "cl" / "clearance.json").read_text())
+    assert doc["cleared_kt"] == {"open-loop": stable_to}
+    assert all(f.exists() for f in files)
+
+
+def test_exceedance_probability_in_closed_form_lies_in_its_interval(tmp_path):
+    """An airspeed indication error e ~ N(0, sigma): the load flies at v + e, and its rear cables are slack
+    in the static equilibrium (a short run from rest there) exactly when v + e is above the static slack speed
+    v0, so P(slack at v) = Phi((v - v0) / sigma)."""
+    from conex_jsb.analysis.trim import slack_airspeed_kt
+    from conex_jsb.config import load_config
+    v0 = slack_airspeed_kt(load_config("conex-2k"))
+    sigma = 4.0
+    speeds = [round(v0 + d, 3) for d in (-6.0, -2.0, 0.5, 2.0, 6.0)]
+    spec = _write(tmp_path, "slack.toml", f"""
+        [clearance]
+        name = "slack"
+        airspeeds_kt = {speeds}
+        samples_min = 32
+        samples_max = 32
+        batch_size = 32
+        seed = 5
+        [run]
+        duration_s = 1
+        [metrics]
+        window_s = 1
+        [criteria.rear_slack_fraction]
+        limit = 0.0
+        unit = "1"
+        provenance = "choice: any slack"
+        [uncertain."run.airspeed_error_kt"]
+        dist = "normal"
+        mean = 0.0
+        std = {sigma}
+        provenance = "estimate: the test's indication error"
+        """)
+    summary = run_clearance(load_clearance(spec), tmp_path / "out", workers=0, progress=False)
+    pts = summary.envelope.points.sort_values("run.airspeed_kt")
+    truth = norm.cdf((pts["run.airspeed_kt"].to_numpy() - v0) / sigma)
+    assert (pts["n"] == 32).all()
+    assert np.all(pts["low"].to_numpy() <= truth) and np.all(truth <= pts["high"].to_numpy()), (
+        list(zip(pts["p"], truth)))
+    assert not summary.envelope.failures or all(f["status"] == "no_equilibrium" for f in summary.envelope.failures)
+
+
+def _report(tmp_path: Path, rho: float, load: str = "conex-2k") -> Path:
+    """A validation report's effects (the fields conex_jsb.validation.report.build_report writes) and their
+    joint covariance (report._covariance, the report's own code)."""
+    from conex_jsb.validation.report import _covariance, write_json
+    sd = {"cg_offset": 0.1, "rear_hook_height": 0.2}
+    par = {"cg_offset": "cg_offset_down_ft", "rear_hook_height": "rear_hook_raise_offset_ft"}
+    value = {"cg_offset": 0.3, "rear_hook_height": -0.4}
+    added = [{"name": n, "place": "model", "parameters": {par[n]: {"value": value[n], "std": sd[n],
+                                                                   "ci95": [value[n] - 1.96 * sd[n], value[n] + 1.96 * sd[n]]}},
+              "correlation": {o: rho for o in sd if o != n}} for n in sd]
+    from conex_jsb.config import load_config
+    cfg = load_config("conex-2k")
+    rep = {"run": "flight-test.csv",
+           "declared": {"load": load, "cable_model": list(cfg.cable.model), "aero_model": cfg.aero.model},
+           "effects_added": added, "covariance": _covariance(added)}
+    return write_json(rep, tmp_path / f"report-{load}-{rho}.json")
+
+
+def _report_spec(tmp_path: Path, how: str, report: Path) -> Path:
+    return _write(tmp_path, f"rep-{how}.toml", f"""
+        [clearance]
+        name = "report"
+        airspeeds_kt = [80]
+        report = "{report.name}"
+        report_uncertainty = "{how}"
+        samples_min = 256
+        samples_max = 256
+        seed = 9
+        [criteria.lco_amplitude_deg]
+        limit = 2
+        unit = "deg"
+        provenance = "estimate: the test's limit"
+        """)
+
+
+def test_a_reports_covariance_is_carried(tmp_path):
+    from conex_jsb.config import load_config
+    cfg = load_config("conex-2k")
+    rep = _report(tmp_path, 0.8)
+    corr = load_clearance(_report_spec(tmp_path, "correlated", rep))
+    ind = load_clearance(_report_spec(tmp_path, "independent", rep))
+    for cl, rho in ((corr, 0.8), (ind, 0.0)):
+        x = cl.samples.astype(float)
+        np.testing.assert_allclose(x.std(axis=0), [0.1, 0.2], rtol=0.05)
+        assert abs(np.corrcoef(x.T)[0, 1] - rho) < 0.05
+        np.testing.assert_allclose(x.mean(axis=0), [0.3, -0.4], atol=0.01)
+        # the configuration a run flies: the effects' overrides at its sample's values
+        cases = cl.study.cases()
+        for case in (cases[0], cases[7], cases[200]):
+            j = case.case_id % cl.study.samples
+            run_cfg = cl.study.case_config(case)
+            assert run_cfg.load.cg_below_centre_ft - cfg.load.cg_below_centre_ft == pytest.approx(x[j, 0], abs=1e-12)
+            assert run_cfg.rig.rear_hook_raise_in - cfg.rig.rear_hook_raise_in == pytest.approx(ft_to_in(x[j, 1]), abs=1e-9)
+    # the spread of what depends on both: var(a/sa + b/sb) = 2 (1 + rho)
+    spread = {n: np.var(c.samples[:, 0].astype(float) / 0.1 + c.samples[:, 1].astype(float) / 0.2)
+              for n, c in (("corr", corr), ("ind", ind))}
+    assert spread["corr"] == pytest.approx(3.6, rel=0.1) and spread["ind"] == pytest.approx(2.0, rel=0.1)
+
+
+SMALL = """
+    [clearance]
+    name = "small"
+    airspeeds_kt = [80, 120]
+    control = ["open-loop", "ach"]
+    samples_min = 4
+    samples_max = 8
+    batch_size = {batch}
+    seed = 3
+    [base]
+    "controllers.ach_lagged_roll.on_s" = 0.0
+    [run]
+    duration_s = 6
+    perturb = {{ psi_deg = 2 }}
+    [metrics]
+    window_s = 3
+    [criteria.lco_amplitude_deg]
+    limit = 3.0
+    unit = "deg"
+    provenance = "estimate: the test's limit"
+    [criteria.peak_hook_travel_ft]
+    limit = 2.5
+    unit = "ft"
+    provenance = "estimate: the test's hook travel"
+    [uncertain."aero.cd_y"]
+    dist = "uniform"
+    low = 0.9
+    high = 1.3
+    provenance = "estimate: the test's range"
+    """
+
+
+@pytest.fixture(scope="module")
+def small_inproc(tmp_path_factory):
+    d = tmp_path_factory.mktemp("small")
+    cl = load_clearance(_write(d, "small.toml", SMALL.format(batch=4)))
+    summary = run_clearance(cl, d / "out", workers=0, progress=False)
+    return cl, summary, pd.read_parquet(d / "out" / "results.parquet").drop(columns=VOLATILE)
+
+
+def test_dask_gives_the_rows_of_this_process(small_inproc, tmp_path):
+    from distributed import Client, LocalCluster
+    cl, summary, rows = small_inproc
+    assert set(rows["run.control"]) == {"open-loop", "ach"} and (rows["status"] == "ok").any()
+    with LocalCluster(n_workers=2, threads_per_worker=1, processes=False, dashboard_address=None,
+                      silence_logs=40) as cluster, Client(cluster) as client:
+        dask = run_clearance(cl, tmp_path, scheduler=client, progress=False)
+    assert "Dask cluster" in dask.where and dask.n_run == summary.n_run
+    pd.testing.assert_frame_equal(pd.read_parquet(tmp_path / "results.parquet").drop(columns=VOLATILE), rows)
+    assert dask.envelope.boundary == summary.envelope.boundary
+
+
+def test_sigkill_then_resume_loses_no_finished_run(small_inproc, tmp_path):
+    _, summary, rows = small_inproc
+    spec = _write(tmp_path, "small.toml", SMALL.format(batch=1))     # one run per stored part
+    out = tmp_path / "out"
+    env = {**os.environ, "PYTHONPATH": str(ROOT)}
+    cmd = [sys.executable, "-m", "conex_jsb.cli", "clearance", str(spec), "--out", str(out), "--workers", "0",
+           "--no-progress"]
+    proc = subprocess.Popen(cmd, cwd=ROOT, env=env, stdout=subprocess.PIPE, stderr=subprocess.PIPE)
+    deadline = time.monotonic() + 120
+    while len(list((out / "parts").glob("part-*.parquet"))) < 3 and time.monotonic() < deadline:
+        time.sleep(0.02)
+    assert proc.poll() is None, "the clearance finished before it could be killed"
+    proc.send_signal(signal.SIGKILL)
+    proc.wait()
+    finished = len(pd.read_parquet(out / "parts"))
+    assert 3 <= finished < len(rows)
+    again = run_clearance(load_clearance(spec), out, workers=0, progress=False)
+    assert again.n_resumed == finished and again.n_run == len(rows) - finished
+    resumed = pd.read_parquet(out / "results.parquet").drop(columns=VOLATILE)
+    pd.testing.assert_frame_equal(resumed, rows, check_exact=False, rtol=1e-9)
+    assert again.envelope.boundary == summary.envelope.boundary
+
+
+BAD = {
+    "an unknown criterion": ("[criteria.lco_amplitud_deg]\nlimit = 2\nunit = \"deg\"\nprovenance = \"estimate: x\"\n",
+                             "criteria.lco_amplitud_deg"),
+    "a limit without its unit": ("[criteria.lco_amplitude_deg]\nlimit = 2\nprovenance = \"estimate: x\"\n",
+                                 "criteria.lco_amplitude_deg.unit"),
+    "a unit of another quantity": ("[criteria.lco_amplitude_deg]\nlimit = 2\nunit = \"ft\"\nprovenance = \"estimate: x\"\n",
+                                   "criteria.lco_amplitude_deg.unit"),
+    "a limit without provenance": ("[criteria.lco_amplitude_deg]\nlimit = 2\nunit = \"deg\"\n",
+                                   "criteria.lco_amplitude_deg.provenance"),
+    "a distribution outside the parameter's bounds": (
+        "[criteria.lco_amplitude_deg]\nlimit = 2\nunit = \"deg\"\nprovenance = \"estimate: x\"\n"
+        "[uncertain.\"aero.cd_y\"]\ndist = \"uniform\"\nlow = 0.5\nhigh = 1.2\nprovenance = \"estimate: x\"\n",
+        "uncertain.aero.cd_y.low"),
+    "an untruncated normal on a bounded key": (
+        "[criteria.lco_amplitude_deg]\nlimit = 2\nunit = \"deg\"\nprovenance = \"estimate: x\"\n"
+        "[uncertain.\"load.weight_lb\"]\ndist = \"normal\"\nmean = 500\nstd = 100\nprovenance = \"estimate: x\"\n",
+        "uncertain.load.weight_lb.low"),
+    "a distribution without provenance": (
+        "[criteria.lco_amplitude_deg]\nlimit = 2\nunit = \"deg\"\nprovenance = \"estimate: x\"\n"
+        "[uncertain.\"aero.cd_y\"]\ndist = \"uniform\"\nlow = 0.9\nhigh = 1.2\n",
+        "uncertain.aero.cd_y.provenance"),
+    "a report of another load": ("report = \"REPORT\"\n[criteria.lco_amplitude_deg]\nlimit = 2\nunit = \"deg\"\n"
+                                 "provenance = \"estimate: x\"\n", "clearance.report"),
+}
+
+
+@pytest.mark.parametrize("case", list(BAD))
+def test_a_bad_clearance_file_is_one_line_naming_the_key(case, tmp_path, capsys):
+    body, key = BAD[case]
+    head = "[clearance]\nairspeeds_kt = [80]\n"
+    if "REPORT" in body:
+        head += body.split("\n", 1)[0].replace("REPORT", _report(tmp_path, 0.5, "conex-4k").name) + "\n"
+        body = body.split("\n", 1)[1]
+    p = tmp_path / "bad.toml"
+    p.write_text(head + body)
+    with pytest.raises(ClearanceError, match=key.replace(".", r"\.")):
+        load_clearance(p)
+    assert main(["clearance", str(p), "--out", str(tmp_path / "out"), "--no-progress"]) == 2
+    err = capsys.readouterr().err.strip()
+    assert len(err.splitlines()) == 1 and f"'{key}'" in err and err.startswith("conex-jsb clearance: error:"), err
