@@ -23,7 +23,7 @@ from ..outfile import json_safe
 from ..runfile import atomic_write
 from .envelope import Envelope
 from .run import ClearanceSummary
-from .spec import RUN_FAILED, Clearance
+from .spec import DIMENSIONLESS, RUN_FAILED, Clearance
 
 MODE_PHRASE = {"open-loop": "open loop", "ach": "with the ACH",
                "ach+cable-length": "with the ACH and the rear cable-length control"}
@@ -114,7 +114,8 @@ def markdown(cl: Clearance, doc: dict) -> str:
               f"round(s) ({doc['run_now']} flown by the last invocation, {doc['resumed']} found done).", "",
               "## Criteria", "", "| criterion | exceeded when | limit | provenance |", "| --- | --- | --- | --- |"]
     for c in doc["criteria"]:
-        lines.append(f"| {c['name']} | {c['exceeded_when']} | {c['limit']:g} {c['unit']} | {c['provenance']} |")
+        unit = "(a fraction)" if c["unit"] == DIMENSIONLESS else c["unit"]
+        lines.append(f"| {c['name']} | {c['exceeded_when']} | {c['limit']:g} {unit} | {c['provenance']} |")
     lines.append(f"| {RUN_FAILED} | the run did not finish | - | every such run exceeds every criterion |")
     lines += ["", "## Uncertain inputs", ""]
     if cl.uncertain:
@@ -201,7 +202,7 @@ def figure(cl: Clearance, env: Envelope, path: Path) -> Path:
     ax.set_ylabel("probability of exceeding any criterion")
     ax.set_ylim(-0.02, 1.02)
     ax.grid(True, alpha=0.3)
-    ax.legend(fontsize=8, loc="upper left")
+    ax.legend(fontsize=8, loc="best")
     ax.set_title(f"{cl.name}: exceedance, {100 * cl.confidence:g} % interval")
     if cl.axis_key:
         ax2 = axes[0][1]

@@ -131,6 +131,38 @@ def test_exceedance_probability_in_closed_form_lies_in_its_interval(tmp_path):
     assert np.all(pts["low"].to_numpy() <= truth) and np.all(truth <= pts["high"].to_numpy()), (
         list(zip(pts["p"], truth)))
     assert not summary.envelope.failures or all(f["status"] == "no_equilibrium" for f in summary.envelope.failures)
+    # each sample's own cleared airspeed falls as its indication error rises: the one input ranks first, negative
+    (b,) = summary.envelope.boundary
+    (sens,) = b["sensitivity"]
+    assert sens["input"] == "run.airspeed_error_kt" and sens["spearman"] < -0.9 and sens["moves_cleared_kt"] < 0
+
+
+def test_runs_that_do_not_finish_are_exceedances_and_listed(tmp_path):
+    spec = _write(tmp_path, "diverge.toml", """
+        [clearance]
+        name = "diverging"
+        airspeeds_kt = [60, 90]
+        [base]
+        "sim.max_rate_radps" = 0.02          # trips the divergence guard at once
+        [run]
+        duration_s = 4
+        perturb = { psi_deg = 2 }
+        [criteria.lco_amplitude_deg]
+        limit = 90
+        unit = "deg"
+        provenance = "choice: nothing an oscillation could exceed"
+        """)
+    cl = load_clearance(spec)
+    summary = run_clearance(cl, tmp_path / "out", workers=0, progress=False)
+    env = summary.envelope
+    assert [f["status"] for f in env.failures] == ["diverged", "diverged"]
+    assert list(env.points["decision"]) == ["refused", "refused"] and list(env.points["p"]) == [1.0, 1.0]
+    (b,) = env.boundary
+    assert np.isnan(b["cleared_kt"]) and b["binding"]["criterion"] == "run_failed"
+    write_outputs(cl, summary)
+    md = (tmp_path / "out" / "clearance.md").read_text()
+    assert md.startswith("This container, on this sling, may not be flown open loop at any tested airspeed")
+    assert md.count("| diverged |") == 2
 
 
 def _report(tmp_path: Path, rho: float, load: str = "conex-2k") -> Path:

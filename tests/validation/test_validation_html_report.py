@@ -142,6 +142,9 @@ def test_report_of_a_run_with_a_hidden_effect(tmp_path):
     table = _tables_after(doc, "Effects added")[0][2]
     lo, hi = d["ci95"]
     assert par in table and f"[{lo:.5g}, {hi:.5g}]" in table and f"{d['value']:.5g}" in table, table
+    # its joint covariance, for what carries the fit's uncertainty on (a clearance)
+    assert rep["covariance"]["effects"] == [eff["name"]] and rep["covariance"]["parameters"] == [par]
+    assert rep["covariance"]["matrix"] == [[pytest.approx(d["std"] ** 2, rel=1e-12)]]
     assert "fitted effects with their 95 % intervals" in html
     # the residual lines, sized; the channels the run does not record named as without data
     assert "Residual lines, sized" in html and "share of channel" in html
