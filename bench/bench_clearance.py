@@ -5,7 +5,7 @@ open loop (the study's batch kernel) and with the ACH (the closed loop steps the
 one run at a time), in this process (one core). Beside them, the same runs as a plain study
 (conex_jsb.study.runner), so what the clearance adds (rounds, the store, the envelope) shows as the difference.
 
-    .venv/bin/python bench/bench_clearance.py [--samples 32] [--duration 60] [--airspeed 90]
+    .venv/bin/python bench/bench_clearance.py [--samples 32] [--duration 60] [--airspeed 90] [--repeat 2]
 """
 
 from __future__ import annotations
@@ -46,6 +46,7 @@ def main() -> None:
     ap.add_argument("--samples", type=int, default=32)
     ap.add_argument("--duration", type=float, default=60.0, help="simulated seconds per run")
     ap.add_argument("--airspeed", type=float, default=90.0, help="kt")
+    ap.add_argument("--repeat", type=int, default=2, help="alternated repetitions; the best of each is printed")
     args = ap.parse_args()
     from conex_jsb.clearance.run import run_clearance
     from conex_jsb.study.runner import run_study
@@ -55,8 +56,11 @@ def main() -> None:
     print(f"{args.samples} runs of {args.duration:g} s at {args.airspeed:g} kt, one process (one core):")
     for mode in ("open-loop", "ach"):
         cl = _clearance(mode, args.samples, args.duration, args.airspeed)
-        t_cl = _timed(lambda out: run_clearance(cl, out, workers=0, progress=False))
-        t_st = _timed(lambda out: run_study(cl.study, out, workers=0, progress=False))
+        t_cl, t_st = [], []
+        for _ in range(args.repeat):       # alternated, best of each: the machine's load varies between them
+            t_cl.append(_timed(lambda out: run_clearance(cl, out, workers=0, progress=False)))
+            t_st.append(_timed(lambda out: run_study(cl.study, out, workers=0, progress=False)))
+        t_cl, t_st = min(t_cl), min(t_st)
         print(f"  {mode:10s} clearance {args.samples / t_cl:7.2f} runs/s ({t_cl:6.1f} s)   as a plain study "
               f"{args.samples / t_st:7.2f} runs/s ({t_st:6.1f} s)   clearance/study time {t_cl / t_st:.2f}")
 

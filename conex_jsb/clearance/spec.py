@@ -183,11 +183,12 @@ def _criterion(name: str, tab: Any, kind: str) -> Criterion:
     if kind not in METRICS[name][0]:
         raise ClearanceError(f"key '{where}': mode '{kind}' does not compute it; allowed in '{kind}': "
                              f"{', '.join(c for c in CRITERIA if kind in METRICS[c][0])}")
-    c = check_table(where, tab, CRITERION_FIELDS, cls=ClearanceError)
     sense, metric_unit = CRITERIA[name]
     units = ((DIMENSIONLESS,) if metric_unit == DIMENSIONLESS
              else tuple(u for u in ALLOWED_UNITS if unit_kind(u) == unit_kind(metric_unit)))
-    unit = check(f"{where}.unit", c["unit"], Field("str", choices=units), cls=ClearanceError)
+    c = check_table(where, tab, {**CRITERION_FIELDS, "unit": Field("str", required=True, choices=units)},
+                    cls=ClearanceError)
+    unit = c["unit"]
     limit = c["limit"] if unit == DIMENSIONLESS else float(from_internal(to_internal(c["limit"], unit), metric_unit))
     if metric_unit == DIMENSIONLESS:
         check(f"{where}.limit", c["limit"], Field("number", range=Range(0.0, 1.0)), cls=ClearanceError)

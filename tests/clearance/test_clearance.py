@@ -339,3 +339,29 @@ def test_a_bad_clearance_file_is_one_line_naming_the_key(case, tmp_path, capsys)
     assert main(["clearance", str(p), "--out", str(tmp_path / "out"), "--no-progress"]) == 2
     err = capsys.readouterr().err.strip()
     assert len(err.splitlines()) == 1 and f"'{key}'" in err and err.startswith("conex-jsb clearance: error:"), err
+
+
+def test_a_flight_clearance_flies_the_host_with_the_ach_in_the_loop(tmp_path):
+    spec = _write(tmp_path, "flight.toml", """
+        [clearance]
+        name = "flight"
+        mode = "flight"
+        airspeeds_kt = [60]
+        control = ["open-loop", "ach"]
+        [base]
+        "controllers.ach_lagged_roll.on_s" = 0.0
+        [run]
+        duration_s = 2
+        perturb = { psi_deg = 3 }
+        [metrics]
+        window_s = 1
+        [criteria.peak_hook_travel_ft]
+        limit = 2.5
+        unit = "ft"
+        provenance = "estimate: the test's hook travel"
+        """)
+    summary = run_clearance(load_clearance(spec), tmp_path / "out", workers=0, progress=False)
+    rows = pd.read_parquet(tmp_path / "out" / "results.parquet").set_index("run.control")
+    assert (rows["status"] == "ok").all(), rows["error"].tolist()
+    assert rows.loc["open-loop", "peak_hook_travel_ft"] == 0.0 < rows.loc["ach", "peak_hook_travel_ft"]
+    assert [b["run.control"] for b in summary.envelope.boundary] == ["open-loop", "ach"]
