@@ -104,7 +104,8 @@ def envelope(cl: Clearance, rows: pd.DataFrame) -> Envelope:
         band = cleared_to(speeds, (g["decision"] != REFUSED).to_numpy())
         beyond = g[g["decision"] != CLEARED]
         at = beyond.iloc[0] if len(beyond) else g.iloc[-1]
-        binding = max(names, key=lambda m: (at[f"{m}:p"], at[f"{m}:high"], m == RUN_FAILED))   # a tie: the failures bind
+        # the most probable; on a tie the failures bind when there are any, a criterion when there are none
+        binding = max(names, key=lambda m: (at[f"{m}:p"], at[f"{m}:high"], (m == RUN_FAILED) == (at[f"{m}:p"] > 0)))
         b = {**dict(zip(keys[:-1], combo)), "cleared_kt": cleared, "band_kt": [cleared, band],
              "tested_kt": [float(speeds[0]), float(speeds[-1])], "runs": int(g["n"].sum()),
              "binding": {"criterion": binding, "at_kt": float(at["run.airspeed_kt"]),

@@ -44,21 +44,28 @@ def cleared_by_mode(cl: Clearance, env: Envelope) -> dict[str, float]:
 
 
 def sentence(cl: Clearance, env: Envelope) -> str:
-    """'This container, on this sling, may be flown to N kt open loop and M kt with the ACH, at 95 % confidence.'"""
+    """'This container, on this sling, may be flown to N kt open loop and M kt with the ACH, at 95 % confidence.'
+    With a second axis: the lowest cleared airspeed over its values; a mode cleared at none of the tested
+    airspeeds (at some axis value) is said so, naming those values."""
+    conf = f"{100 * cl.confidence:g} %"
     parts, never = [], []
     for m, v in cleared_by_mode(cl, env).items():
-        (never if math.isnan(v) else parts).append(m if math.isnan(v) else f"{_kt(v)} {MODE_PHRASE[m]}")
-    conf = f"{100 * cl.confidence:g} %"
-    axis = ""
-    if cl.axis_key:
-        axis = f" at every {cl.axis_key} from {min(cl.axis_values):g} to {max(cl.axis_values):g}"
+        if math.isnan(v):
+            never.append(m)
+        else:
+            parts.append(f"{_kt(v)} {MODE_PHRASE[m]}")
+    axis = f" at every {cl.axis_key} from {min(cl.axis_values):g} to {max(cl.axis_values):g}" if cl.axis_key else ""
     text = "This container, on this sling,"
     if parts:
         text += " may be flown to " + (", ".join(parts[:-1]) + " and " + parts[-1] if len(parts) > 1 else parts[0])
         text += axis + f", at {conf} confidence."
-    if never:
-        text += (" It" if parts else "") + (" may not be flown " + " or ".join(MODE_PHRASE[m] for m in never) +
-                 f" at any tested airspeed (the slowest tested: {_kt(cl.airspeeds_kt[0])}){axis}, at {conf} confidence.")
+    for m in never:
+        where = ""
+        if cl.axis_key:
+            at = [b[cl.axis_key] for b in env.boundary if b["run.control"] == m and math.isnan(b["cleared_kt"])]
+            where = f" at {cl.axis_key} {', '.join(f'{a:g}' for a in at)}"
+        text += ((" It" if text.endswith(".") else "") + f" may not be flown {MODE_PHRASE[m]} at any tested "
+                 f"airspeed (the slowest tested: {_kt(cl.airspeeds_kt[0])}){where}, at {conf} confidence.")
     return text
 
 
@@ -212,6 +219,7 @@ def figure(cl: Clearance, env: Envelope, path: Path) -> Path:
             lo = [b["band_kt"][0] for b in bs]
             hi = [b["band_kt"][1] for b in bs]
             ax2.plot(x, [b["cleared_kt"] for b in bs], "o-", color=MODE_COLOUR[m], label=MODE_PHRASE[m])
+            ax2.plot(x, hi, "--", color=MODE_COLOUR[m], lw=0.8)
             ax2.fill_between(x, np.nan_to_num(lo, nan=0.0), np.nan_to_num(hi, nan=0.0), color=MODE_COLOUR[m],
                              alpha=0.15)
         ax2.set_xlabel(cl.axis_key)

@@ -41,7 +41,8 @@ class ClearanceSummary:
         return self.n_run / self.elapsed_s if self.elapsed_s > 0 else float("nan")
 
     def text(self) -> str:
-        return (f"{self.n_runs} runs in {len(self.rounds)} rounds ({self.n_run} run now, {self.rate_runs_s():.2f} "
+        rounds = f"{len(self.rounds)} round{'s' if len(self.rounds) != 1 else ''}"
+        return (f"{self.n_runs} runs in {rounds} ({self.n_run} run now, {self.rate_runs_s():.2f} "
                 f"runs/s on {self.where}; {self.n_resumed} already done); {len(self.envelope.failures)} did not "
                 f"finish; results in {self.out_dir}")
 

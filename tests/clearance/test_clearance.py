@@ -137,7 +137,7 @@ def test_exceedance_probability_in_closed_form_lies_in_its_interval(tmp_path):
     assert sens["input"] == "run.airspeed_error_kt" and sens["spearman"] < -0.9 and sens["moves_cleared_kt"] < 0
 
 
-def test_runs_that_do_not_finish_are_exceedances_and_listed(tmp_path):
+def test_runs_that_do_not_finish_are_exceedances_and_listed(tmp_path, capsys):
     spec = _write(tmp_path, "diverge.toml", """
         [clearance]
         name = "diverging"
@@ -152,14 +152,16 @@ def test_runs_that_do_not_finish_are_exceedances_and_listed(tmp_path):
         unit = "deg"
         provenance = "choice: nothing an oscillation could exceed"
         """)
-    cl = load_clearance(spec)
-    summary = run_clearance(cl, tmp_path / "out", workers=0, progress=False)
-    env = summary.envelope
-    assert [f["status"] for f in env.failures] == ["diverged", "diverged"]
-    assert list(env.points["decision"]) == ["refused", "refused"] and list(env.points["p"]) == [1.0, 1.0]
-    (b,) = env.boundary
-    assert np.isnan(b["cleared_kt"]) and b["binding"]["criterion"] == "run_failed"
-    write_outputs(cl, summary)
+    assert main(["clearance", str(spec), "--out", str(tmp_path / "out"), "--workers", "0", "--no-progress",
+                 "--json"]) == 0
+    doc = json.loads(capsys.readouterr().out)
+    assert doc["command"] == "clearance" and doc["failed_runs"] == 2 and doc["cleared_kt"] == {"open-loop": None}
+    assert all(Path(f).exists() for f in doc["files"])
+    full = json.loads((tmp_path / "out" / "clearance.json").read_text())
+    assert [f["status"] for f in full["failed_runs"]] == ["diverged", "diverged"]
+    assert [p["decision"] for p in full["points"]] == ["refused", "refused"] and [p["p"] for p in full["points"]] == [1, 1]
+    (b,) = full["boundary"]
+    assert b["cleared_kt"] is None and b["binding"]["criterion"] == "run_failed"
     md = (tmp_path / "out" / "clearance.md").read_text()
     assert md.startswith("This container, on this sling, may not be flown open loop at any tested airspeed")
     assert md.count("| diverged |") == 2
@@ -365,3 +367,41 @@ def test_a_flight_clearance_flies_the_host_with_the_ach_in_the_loop(tmp_path):
     assert (rows["status"] == "ok").all(), rows["error"].tolist()
     assert rows.loc["open-loop", "peak_hook_travel_ft"] == 0.0 < rows.loc["ach", "peak_hook_travel_ft"]
     assert [b["run.control"] for b in summary.envelope.boundary] == ["open-loop", "ach"]
+
+
+def test_a_second_axis_is_cleared_at_each_value_and_signed_at_the_lowest(tmp_path):
+    spec = _write(tmp_path, "axis.toml", f"""
+        [clearance]
+        name = "weights"
+        airspeeds_kt = {SPEEDS}
+        [axis]
+        key = "load.weight_lb"
+        values = [2000, 4000]
+        [run]
+        {SWEEP_RUN}
+        [metrics]
+        window_s = 5
+        [criteria.lco_amplitude_deg]
+        limit = {LIMIT_DEG}
+        unit = "deg"
+        provenance = "estimate: the test's limit"
+        """)
+    cl = load_clearance(spec)
+    summary = run_clearance(cl, tmp_path / "out", workers=0, progress=False)
+    by_weight = {b["load.weight_lb"]: b["cleared_kt"] for b in summary.envelope.boundary}
+    rows = pd.read_parquet(tmp_path / "out" / "results.parquet")
+    for w, v in by_weight.items():
+        g = rows[rows["load.weight_lb"] == w].sort_values("run.airspeed_kt")
+        want = stable_speed_table(g, LIMIT_DEG)["stable_to_kt"].iloc[0]
+        assert v == want or (np.isnan(v) and np.isnan(want))
+        assert g["weight_lb"].eq(w).all() and len(g) == len(SPEEDS)
+    write_outputs(cl, summary)
+    first = (tmp_path / "out" / "clearance.md").read_text().splitlines()[0]
+    if any(np.isnan(v) for v in by_weight.values()):
+        at = ", ".join(f"{w:g}" for w, v in by_weight.items() if np.isnan(v))
+        assert first == (f"This container, on this sling, may not be flown open loop at any tested airspeed (the "
+                         f"slowest tested: {SPEEDS[0]} kt) at load.weight_lb {at}, at 95 % confidence.")
+    else:
+        assert first == (f"This container, on this sling, may be flown to {min(by_weight.values()):g} kt open loop "
+                         f"at every load.weight_lb from 2000 to 4000, at 95 % confidence.")
+    assert (tmp_path / "out" / "clearance.png").stat().st_size > 10_000
