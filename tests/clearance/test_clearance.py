@@ -43,20 +43,25 @@ def _write(tmp_path: Path, name: str, text: str) -> Path:
     return p
 
 
+def _deterministic(tmp_path: Path, name: str, extra: str = "") -> Path:
+    """A clearance with no uncertain input: the sweep's runs, its speeds, an LCO limit."""
+    return _write(tmp_path, name, f"""
+[clearance]
+name = "deterministic"
+airspeeds_kt = {SPEEDS}
+{extra}[run]
+{SWEEP_RUN}
+[metrics]
+window_s = 5
+[criteria.lco_amplitude_deg]
+limit = {LIMIT_DEG}
+unit = "deg"
+provenance = "estimate: the test's limit"
+""")
+
+
 def test_no_uncertainty_gives_the_sweeps_first_exceedance(tmp_path):
-    spec = _write(tmp_path, "det.toml", f"""
-        [clearance]
-        name = "deterministic"
-        airspeeds_kt = {SPEEDS}
-        [run]
-        {SWEEP_RUN}
-        [metrics]
-        window_s = 5
-        [criteria.lco_amplitude_deg]
-        limit = {LIMIT_DEG}
-        unit = "deg"
-        provenance = "estimate: the test's limit"
-        """)
+    spec = _deterministic(tmp_path, "det.toml")
     study = _write(tmp_path, "sweep.toml", f"""
         [study]
         name = "sweep"
@@ -370,22 +375,7 @@ def test_a_flight_clearance_flies_the_host_with_the_ach_in_the_loop(tmp_path):
 
 
 def test_a_second_axis_is_cleared_at_each_value_and_signed_at_the_lowest(tmp_path):
-    spec = _write(tmp_path, "axis.toml", f"""
-        [clearance]
-        name = "weights"
-        airspeeds_kt = {SPEEDS}
-        [axis]
-        key = "load.weight_lb"
-        values = [2000, 4000]
-        [run]
-        {SWEEP_RUN}
-        [metrics]
-        window_s = 5
-        [criteria.lco_amplitude_deg]
-        limit = {LIMIT_DEG}
-        unit = "deg"
-        provenance = "estimate: the test's limit"
-        """)
+    spec = _deterministic(tmp_path, "axis.toml", '[axis]\nkey = "load.weight_lb"\nvalues = [2000, 4000]\n')
     cl = load_clearance(spec)
     summary = run_clearance(cl, tmp_path / "out", workers=0, progress=False)
     by_weight = {b["load.weight_lb"]: b["cleared_kt"] for b in summary.envelope.boundary}
