@@ -75,7 +75,7 @@ def report_uncertainty(path: Path, given: str, study: Study, how: str):
         effects.append((effect, len(uncertain), None))
         uncertain.append(Uncertain(key, {"dist": "normal", "mean": float(par["value"]), "std": float(std)},
                                    f"measured: {rep.get('run', '?')} (validate: fitted, 1-sigma of the sandwich "
-                                   f"covariance)", "report", pname.rpartition("_")[2], (p.lower, p.upper)))
+                                   f"covariance)", "report", (p.lower, p.upper)))
     corr = None
     if how == "correlated" and uncertain:
         corr = correlation_matrix(rep, [c for c in carried], given)

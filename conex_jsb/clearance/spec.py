@@ -34,7 +34,7 @@ from ..config import LOAD_PRESETS, ConfigError, key_field
 from ..schema import (FLIGHT_AIRSPEED, INF, LOAD_AIRSPEED, Field, Range, check, check_table, error,
                       read_toml, unknown)
 from ..study.spec import (CONTROL_MODES, DISTRIBUTIONS, METRICS, RUN_FIELDS, Param, Study,
-                          StudyError, _check_dist, _classify, parse_study)
+                          StudyError, _check_dist, _classify, _flatten_params, parse_study)
 from ..units import ALLOWED_UNITS, from_internal, to_internal, unit_kind
 
 MODES = ("tunnel", "flight")
@@ -127,7 +127,6 @@ class Uncertain:
     dist: dict
     provenance: str
     source: str = "spec"
-    unit: str = ""
     bounds: tuple[float, float] = (-INF, INF)
 
 
@@ -236,8 +235,7 @@ def _uncertain(key: str, d: Any, kind: str, load: str, base: Mapping[str, Any]) 
             if not inside and end not in out:
                 raise ClearanceError(f"key '{where}.{end}' is missing: a normal distribution reaches beyond "
                                      f"'{key}''s range {rng}; truncate it within the range")
-    unit = key.rpartition("_")[2] if "_" in key.rpartition(".")[2] else ""
-    return Uncertain(key, out, prov, "spec", unit, (rng.lo, rng.hi))
+    return Uncertain(key, out, prov, "spec", (rng.lo, rng.hi))
 
 
 # ----------------------------------------------------------------------------------------------------------
@@ -300,8 +298,11 @@ def parse_clearance(data: Mapping[str, Any], base_dir: Path | None = None, sourc
         return _parse(data, base_dir or Path.cwd(), source)
     except ClearanceError as err:
         raise ClearanceError(f"{source}: {err}") from None
-    except StudyError as err:   # a study key (base, run, metrics, axis): the study's message
-        raise ClearanceError(f"{source}: {str(err).split(': ', 1)[-1]}") from None
+    except StudyError as err:   # a study key (base, run, metrics, axis): the study's message, in this file's names
+        text = str(err).split(": ", 1)[-1] if str(err).startswith(source) else str(err)
+        for study_name, name in (("'study.kind'", "'clearance.mode'"), ("'study.", "'clearance."), ("grid: ", "axis.values: ")):
+            text = text.replace(study_name, name)
+        raise ClearanceError(f"{source}: {text}") from None
 
 
 def _parse(data: Mapping[str, Any], base_dir: Path, source: str) -> Clearance:
@@ -359,7 +360,6 @@ def _parse(data: Mapping[str, Any], base_dir: Path, source: str) -> Clearance:
 
     unc_tab = data.get("uncertain", {})
     check("uncertain", unc_tab, Field("table"), cls=ClearanceError)
-    from ..study.spec import _flatten_params
     uncertain = [_uncertain(k, d, kind, c["load"], base) for k, d in _flatten_params(unc_tab, leaf_tables=True).items()]
     for q in uncertain:
         if q.key == axis_key:

@@ -395,3 +395,17 @@ def test_a_second_axis_is_cleared_at_each_value_and_signed_at_the_lowest(tmp_pat
         assert first == (f"This container, on this sling, may be flown to {min(by_weight.values()):g} kt open loop "
                          f"at every load.weight_lb from 2000 to 4000, at 95 % confidence.")
     assert (tmp_path / "out" / "clearance.png").stat().st_size > 10_000
+
+
+@pytest.mark.parametrize("sampling", ["sobol", "lhs"])
+def test_sampling_is_seeded_and_stratified(tmp_path, sampling):
+    def samples(seed):
+        text = SMALL.format(batch=4).replace("seed = 3", f"seed = {seed}").replace(
+            "samples_max = 8", f'samples_max = 64\nsampling = "{sampling}"')
+        return load_clearance(_write(tmp_path, f"s{seed}.toml", text)).samples[:, 0].astype(float)
+    a, b, c = samples(1), samples(1), samples(2)
+    np.testing.assert_array_equal(a, b)
+    assert not np.array_equal(a, c)
+    # uniform on [0.9, 1.3]: each of the 64 equal strata holds one sample (both designs stratify one input)
+    strata = np.floor((a - 0.9) / 0.4 * 64).astype(int)
+    assert sorted(strata) == list(range(64))

@@ -11,11 +11,12 @@ import re
 import struct
 from html.parser import HTMLParser
 
+import numpy as np
 import pytest
 
 from synth import RECORDED, make_run
 from conex_jsb.sim.inputs import HookInput
-from conex_jsb.validation.report import validate, write_html
+from conex_jsb.validation.report import validate, write_html, write_json
 
 PNG_SIGNATURE = b"\x89PNG\r\n\x1a\n"
 
@@ -145,6 +146,21 @@ def test_report_of_a_run_with_a_hidden_effect(tmp_path):
     # its joint covariance, for what carries the fit's uncertainty on (a clearance)
     assert rep["covariance"]["effects"] == [eff["name"]] and rep["covariance"]["parameters"] == [par]
     assert rep["covariance"]["matrix"] == [[pytest.approx(d["std"] ** 2, rel=1e-12)]]
+    # the report as written carries into a clearance: the fitted effect drawn from its 1-sigma, applied by each run
+    from conex_jsb.clearance.spec import load_clearance
+    from conex_jsb.validation.synthetic import BASELINE
+    write_json(rep, tmp_path / "report.json")
+    spec = tmp_path / "clearance.toml"
+    spec.write_text('[clearance]\nairspeeds_kt = [40]\nreport = "report.json"\nsamples_min = 64\nsamples_max = 64\n'
+                    '[base]\n' + "".join(f'"{k}" = "{v}"\n' for k, v in BASELINE.items()) +
+                    '[criteria.lco_amplitude_deg]\nlimit = 2\nunit = "deg"\nprovenance = "estimate: the test\'s limit"\n')
+    cl = load_clearance(spec)
+    (q,) = cl.uncertain
+    assert q.key == f"{eff['name']}.{par}" and (q.dist["mean"], q.dist["std"]) == (d["value"], d["std"])
+    x = cl.samples[:, 0].astype(float)
+    assert abs(x.mean() - d["value"]) < 0.1 * d["std"] and abs(x.std() / d["std"] - 1) < 0.1
+    case = cl.study.cases()[int(np.argmax(x))]
+    assert cl.study.case_config(case).rig.rear_hook_raise_in != run.cfg.rig.rear_hook_raise_in
     assert "fitted effects with their 95 % intervals" in html
     # the residual lines, sized; the channels the run does not record named as without data
     assert "Residual lines, sized" in html and "share of channel" in html
