@@ -409,3 +409,9 @@ def test_sampling_is_seeded_and_stratified(tmp_path, sampling):
     # uniform on [0.9, 1.3]: each of the 64 equal strata holds one sample (both designs stratify one input)
     strata = np.floor((a - 0.9) / 0.4 * 64).astype(int)
     assert sorted(strata) == list(range(64))
+
+
+def test_the_shipped_example_is_a_valid_clearance():
+    cl = load_clearance(ROOT / "examples" / "clearance" / "conex2k_tunnel.toml")
+    assert cl.control == ["open-loop", "ach"] and len(cl.criteria) == 4 and len(cl.uncertain) == 2
+    assert cl.study.samples == cl.samples_max == 128 and cl.samples.shape == (128, 2)
