@@ -111,7 +111,8 @@ CLEARANCE_FIELDS = {
     "samples_max": _int(256, 1, 65536),
     "batch_size": _int(8, 1, 4096),
 }
-AXIS_FIELDS = {"key": Field("str", required=True), "values": Field("list", required=True, min_length=1)}
+AXIS_FIELDS = {"key": Field("str", required=True),
+               "values": Field("list", required=True, min_length=1, item=Field("number"), order="increasing")}
 CRITERION_FIELDS = {"limit": Field("number", required=True), "unit": Field("str", required=True),
                     "provenance": Field("str", required=True)}
 RUN_KEYS_OF_THE_CLEARANCE = ("airspeed_kt", "control")
@@ -369,6 +370,8 @@ def _parse(data: Mapping[str, Any], base_dir: Path, source: str) -> Clearance:
         from .report_effects import report_uncertainty
         report, rep_unc, correlation, effects = report_uncertainty(base_dir / c["report"], c["report"], study,
                                                                   c["report_uncertainty"])
+        # the report's columns follow the file's own uncertain inputs
+        effects = [(e, None if col is None else col + len(uncertain), v) for e, col, v in effects]
         uncertain += rep_unc
 
     n = 1 if not uncertain else c["samples_max"]

@@ -204,6 +204,11 @@ def _report_spec(tmp_path: Path, how: str, report: Path) -> Path:
         limit = 2
         unit = "deg"
         provenance = "estimate: the test's limit"
+        [uncertain."run.airspeed_error_kt"]
+        dist = "uniform"
+        low = -2
+        high = 2
+        provenance = "estimate: the test's indication error (the file's own input, before the report's)"
         """)
 
 
@@ -214,9 +219,12 @@ def test_a_reports_covariance_is_carried(tmp_path):
     corr = load_clearance(_report_spec(tmp_path, "correlated", rep))
     ind = load_clearance(_report_spec(tmp_path, "independent", rep))
     for cl, rho in ((corr, 0.8), (ind, 0.0)):
-        x = cl.samples.astype(float)
+        assert [q.key for q in cl.uncertain] == ["run.airspeed_error_kt", "cg_offset.cg_offset_down_ft",
+                                                 "rear_hook_height.rear_hook_raise_offset_ft"]
+        x = cl.samples[:, 1:].astype(float)
         np.testing.assert_allclose(x.std(axis=0), [0.1, 0.2], rtol=0.05)
         assert abs(np.corrcoef(x.T)[0, 1] - rho) < 0.05
+        assert abs(np.corrcoef(x[:, 0], cl.samples[:, 0].astype(float))[0, 1]) < 0.1
         np.testing.assert_allclose(x.mean(axis=0), [0.3, -0.4], atol=0.01)
         # the configuration a run flies: the effects' overrides at its sample's values
         cases = cl.study.cases()
@@ -225,8 +233,9 @@ def test_a_reports_covariance_is_carried(tmp_path):
             run_cfg = cl.study.case_config(case)
             assert run_cfg.load.cg_below_centre_ft - cfg.load.cg_below_centre_ft == pytest.approx(x[j, 0], abs=1e-12)
             assert run_cfg.rig.rear_hook_raise_in - cfg.rig.rear_hook_raise_in == pytest.approx(ft_to_in(x[j, 1]), abs=1e-9)
+            assert cl.study.case_run(case)["airspeed_error_kt"] == cl.samples[j, 0]
     # the spread of what depends on both: var(a/sa + b/sb) = 2 (1 + rho)
-    spread = {n: np.var(c.samples[:, 0].astype(float) / 0.1 + c.samples[:, 1].astype(float) / 0.2)
+    spread = {n: np.var(c.samples[:, 1].astype(float) / 0.1 + c.samples[:, 2].astype(float) / 0.2)
               for n, c in (("corr", corr), ("ind", ind))}
     assert spread["corr"] == pytest.approx(3.6, rel=0.1) and spread["ind"] == pytest.approx(2.0, rel=0.1)
 
