@@ -192,7 +192,7 @@ def figure(cl: Clearance, env: Envelope, path: Path) -> Path:
     pts = env.points
     styles = ["-", "--", ":", "-."]
     axis_vals = list(dict.fromkeys(pts[cl.axis_key])) if cl.axis_key else [None]
-    for m in cl.control:
+    for k, m in enumerate(cl.control):      # k: a cleared line drawn a hair right of the previous mode's
         for i, a in enumerate(axis_vals):
             g = pts[(pts["run.control"] == m) & ((pts[cl.axis_key] == a) if cl.axis_key else True)]
             g = g.sort_values("run.airspeed_kt")
@@ -201,16 +201,15 @@ def figure(cl: Clearance, env: Envelope, path: Path) -> Path:
             ax.fill_between(g["run.airspeed_kt"], g["low"], g["high"], color=MODE_COLOUR[m], alpha=0.15)
         v = cleared_by_mode(cl, env)[m]
         if not math.isnan(v):
-            ax.axvline(v, color=MODE_COLOUR[m], lw=1.0, ls="--")
-            ax.annotate(f"cleared {v:g} kt", (v, 0.5), rotation=90, color=MODE_COLOUR[m], fontsize=8,
-                        ha="right", va="center")
+            ax.axvline(v + 0.004 * k * np.ptp(cl.airspeeds_kt), color=MODE_COLOUR[m], lw=1.0, ls="--",
+                       label=f"{MODE_PHRASE[m]}: cleared to {v:g} kt")
     ax.axhline(cl.p_max, color="k", lw=0.8, ls=":", label=f"accepted {100 * cl.p_max:g} %")
     ax.set_xlabel("airspeed [kt]")
     ax.set_ylabel("probability of exceeding any criterion")
     ax.set_ylim(-0.02, 1.02)
     ax.grid(True, alpha=0.3)
     ax.legend(fontsize=8, loc="best")
-    ax.set_title(f"{cl.name}: exceedance, {100 * cl.confidence:g} % interval")
+    ax.set_title(f"{cl.name}\nexceedance probability, {100 * cl.confidence:g} % interval", fontsize=10)
     if cl.axis_key:
         ax2 = axes[0][1]
         for m in cl.control:
