@@ -420,7 +420,9 @@ def test_sampling_is_seeded_and_stratified(tmp_path, sampling):
     assert sorted(strata) == list(range(64))
 
 
-def test_the_shipped_example_is_a_valid_clearance():
+def test_the_shipped_examples_are_valid_clearances():
     cl = load_clearance(ROOT / "examples" / "clearance" / "conex2k_tunnel.toml")
     assert cl.control == ["open-loop", "ach"] and len(cl.criteria) == 4 and len(cl.uncertain) == 2
     assert cl.study.samples == cl.samples_max == 128 and cl.samples.shape == (128, 2)
+    fl = load_clearance(ROOT / "examples" / "clearance" / "conex2k_flight_300.toml")
+    assert fl.mode == fl.study.kind == "flight" and fl.study.n_cases() == 300
