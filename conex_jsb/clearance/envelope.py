@@ -112,6 +112,9 @@ def envelope(cl: Clearance, rows: pd.DataFrame) -> Envelope:
                          "p": float(at[f"{binding}:p"]), "low": float(at[f"{binding}:low"]),
                          "high": float(at[f"{binding}:high"]), "beyond_tested": not len(beyond)}}
         b["sensitivity"] = _sensitivity(cl, rows, ex, combo, keys)
+        # the binding input: the one that moves this mode's cleared airspeed most (None when none moves it)
+        moving = [x for x in b["sensitivity"] if x["spearman"] != 0.0]
+        b["binding"]["input"] = moving[0]["input"] if moving else None
         boundary.append(b)
     failures = [{"case_id": int(r["case_id"]), "status": r["status"], "error": r["error"],
                  **{k: r[k] for k in keys}, "sample": int(r["case_id"]) % cl.study.samples}

@@ -142,14 +142,15 @@ def markdown(cl: Clearance, doc: dict) -> str:
         lines.append("None: the runs are deterministic.")
     lines += ["", "## Cleared airspeed", "",
               "| " + (f"{cl.axis_key} | " if cl.axis_key else "") + "control | cleared | band | binding criterion "
-              "| at | its probability | runs |",
-              "| " + ("--- | " if cl.axis_key else "") + "--- | --- | --- | --- | --- | --- | --- |"]
+              "| at | its probability | binding input | runs |",
+              "| " + ("--- | " if cl.axis_key else "") + "--- | --- | --- | --- | --- | --- | --- | --- |"]
     for b in doc["boundary"]:
         c = b["binding"]
         band = f"{_num(b['band_kt'][0])} - {_num(b['band_kt'][1])}"
         lines.append("| " + (f"{b[cl.axis_key]:g} | " if cl.axis_key else "") + f"{b['run.control']} | "
                      f"{_num(b['cleared_kt'])} | {band} | {c['criterion']}{' (beyond the tested speeds)' if c['beyond_tested'] else ''} "
-                     f"| {c['at_kt']:g} kt | {_pct(c['p'])} [{_pct(c['low'])}, {_pct(c['high'])}] | {b['runs']} |")
+                     f"| {c['at_kt']:g} kt | {_pct(c['p'])} [{_pct(c['low'])}, {_pct(c['high'])}] | "
+                     f"{c['input'] or '-'} | {b['runs']} |")
     if not cl.deterministic:
         lines += ["", "## What moves the cleared airspeed", "",
                   "Spearman correlation of each sample's own cleared airspeed with the input, and the difference "

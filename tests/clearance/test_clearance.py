@@ -140,6 +140,7 @@ def test_exceedance_probability_in_closed_form_lies_in_its_interval(tmp_path):
     (b,) = summary.envelope.boundary
     (sens,) = b["sensitivity"]
     assert sens["input"] == "run.airspeed_error_kt" and sens["spearman"] < -0.9 and sens["moves_cleared_kt"] < 0
+    assert b["binding"]["input"] == "run.airspeed_error_kt"
 
 
 def test_runs_that_do_not_finish_are_exceedances_and_listed(tmp_path, capsys):
