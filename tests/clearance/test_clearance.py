@@ -273,6 +273,12 @@ SMALL = """
     """
 
 
+def _plain(doc) -> str:
+    """A document as JSON text (NaN as null), so that equal documents compare equal."""
+    from conex_jsb.outfile import json_safe
+    return json.dumps(json_safe(doc), sort_keys=True)
+
+
 @pytest.fixture(scope="module")
 def small_inproc(tmp_path_factory):
     d = tmp_path_factory.mktemp("small")
@@ -290,7 +296,7 @@ def test_dask_gives_the_rows_of_this_process(small_inproc, tmp_path):
         dask = run_clearance(cl, tmp_path, scheduler=client, progress=False)
     assert "Dask cluster" in dask.where and dask.n_run == summary.n_run
     pd.testing.assert_frame_equal(pd.read_parquet(tmp_path / "results.parquet").drop(columns=VOLATILE), rows)
-    assert dask.envelope.boundary == summary.envelope.boundary
+    assert _plain(dask.envelope.boundary) == _plain(summary.envelope.boundary)
 
 
 def test_sigkill_then_resume_loses_no_finished_run(small_inproc, tmp_path):
@@ -313,7 +319,7 @@ def test_sigkill_then_resume_loses_no_finished_run(small_inproc, tmp_path):
     assert again.n_resumed == finished and again.n_run == len(rows) - finished
     resumed = pd.read_parquet(out / "results.parquet").drop(columns=VOLATILE)
     pd.testing.assert_frame_equal(resumed, rows, check_exact=False, rtol=1e-9)
-    assert again.envelope.boundary == summary.envelope.boundary
+    assert _plain(again.envelope.boundary) == _plain(summary.envelope.boundary)
 
 
 BAD = {
