@@ -82,7 +82,7 @@ def test_no_uncertainty_gives_the_sweeps_first_exceedance(tmp_path):
     cl = load_clearance(spec)
     summary = run_clearance(cl, tmp_path / "cl", workers=0, progress=False)
     (b,) = summary.envelope.boundary
-    assert b["cleared_kt"] == stable_to
+    assert b["cleared_kt"] == stable_to or (np.isnan(b["cleared_kt"]) and np.isnan(stable_to))
     pts = summary.envelope.points.sort_values("run.airspeed_kt")
     assert list(pts["n"]) == [1] * len(SPEEDS)     # one run decides a deterministic point
     np.testing.assert_array_equal(pts["p"].to_numpy(), exceeds.to_numpy(float))
@@ -91,10 +91,14 @@ def test_no_uncertainty_gives_the_sweeps_first_exceedance(tmp_path):
     np.testing.assert_allclose(runs["lco_amplitude_deg"], sweep["lco_amplitude_deg"], rtol=1e-12)
     files = write_outputs(cl, summary)
     md = (tmp_path / "cl" / "clearance.md").read_text()
-    assert md.splitlines()[0] == (f"This container, on this sling, may be flown to {stable_to:g} kt open loop, "
-                                  f"at 95 % confidence.")
     doc = json.loads((tmp_path / "cl" / "clearance.json").read_text())
-    assert doc["cleared_kt"] == {"open-loop": stable_to}
+    if np.isnan(stable_to):
+        assert md.splitlines()[0].startswith("This container, on this sling, may not be flown open loop")
+        assert doc["cleared_kt"] == {"open-loop": None}
+    else:
+        assert md.splitlines()[0] == (f"This container, on this sling, may be flown to {stable_to:g} kt open loop, "
+                                      f"at 95 % confidence.")
+        assert doc["cleared_kt"] == {"open-loop": stable_to}
     assert all(f.exists() for f in files)
 
 
