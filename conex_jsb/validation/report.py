@@ -232,7 +232,8 @@ def build_report(run: PreparedRun, att: Attribution) -> dict[str, Any]:
         "run": str(run.source), "duration_s": run.duration_s, "notes": run.notes,
         "declared": {"load": run.cfg.load_name, "cable_model": list(run.cfg.cable.model), "aero_model": run.cfg.aero.model},
         "channels": [display_name(q) for q in channels],
-        "baseline": base_err, "effects_added": added, "effects_removed": att.removed, "final": final_err,
+        "baseline": base_err, "effects_added": added, "covariance": _covariance(added),
+        "effects_removed": att.removed, "final": final_err,
         "verdict": verdict,
         "frequency": {k: _strip_curves(v) for k, v in freq.items()},
         "residual": {"baseline": resid_before, "final": resid_after},
@@ -243,6 +244,18 @@ def build_report(run: PreparedRun, att: Attribution) -> dict[str, Any]:
         "proposal_ranking": att.proposal_ranking,
         "library_gaps": signs,
     }
+
+
+def _covariance(added: list[dict]) -> dict | None:
+    """The joint covariance of the added effects' parameters (their 1-sigmas and correlations), for what
+    carries the fit's uncertainty on (a clearance draws them jointly from it); None when nothing was added."""
+    if not added:
+        return None
+    names = [e["name"] for e in added]
+    sd = [next(iter(e["parameters"].values()))["std"] for e in added]
+    matrix = [[sd[i] * sd[j] * (1.0 if i == j else added[i]["correlation"].get(names[j], 0.0))
+               for j in range(len(added))] for i in range(len(added))]
+    return {"effects": names, "parameters": [next(iter(e["parameters"])) for e in added], "matrix": matrix}
 
 
 def _strip_curves(freq: dict) -> dict:
