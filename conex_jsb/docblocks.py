@@ -110,7 +110,11 @@ def sweep_paragraph(doc: dict) -> str:
         return " / ".join(fmt(mode_rows[v][key]) for v in speeds)
 
     def slack_text(m):
-        return f"{_kt(slack[m])} kt" if slack[m] is not None else "none up to " + _kt(max(rows[m])) + " kt"
+        if slack[m] is not None:
+            return f"{_kt(slack[m])} kt"
+        first_tumble = doc["summary"][m].get("tumbled_from_kt")
+        return (f"none before the load tumbles at {_kt(first_tumble)} kt" if first_tumble is not None
+                else "none up to " + _kt(max(rows[m])) + " kt")
 
     quiet = [v for v in taut_open if v < shown[0]]
     parts = [

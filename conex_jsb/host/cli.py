@@ -257,7 +257,7 @@ def _passes(args, cfg, controllers) -> list:
 
 def _run_sweep(args: argparse.Namespace) -> int:
     from ..cliutil import emit_json, say, wrote
-    from conex_jsb.host.sweep import RAMP_RATE, _failed, _mode, failures, fly_one, summary, write_report
+    from conex_jsb.host.sweep import RAMP_RATE, _failed, _mode, failures, fly_one, summary, tumbles, write_report
     from conex_jsb.outfile import check_output
     from conex_jsb.telemetry.cli import mcap_path, run_origin, telemetry_session
 
@@ -325,7 +325,9 @@ def _run_sweep(args: argparse.Namespace) -> int:
     failed = failures(results)
     for r in failed:
         print(f"conex-jsb sweep: {r.mode} at {r.airspeed_kt:g} kt failed ({r.status}): {r.reason}", file=sys.stderr)
-    flown = [r for r in results if r.ok]
+    for r in tumbles(results):
+        say(args, f"{r.mode} at {r.airspeed_kt:g} kt: the load {r.reason} (a result: no amplitude is read)")
+    flown = [r for r in results if r.ok or r.status == "tumbled"]
     doc = {"command": "sweep", "summary": summary(results),
            "failed": [{"mode": r.mode, "airspeed_kt": r.airspeed_kt, "status": r.status, "reason": r.reason}
                       for r in failed]}

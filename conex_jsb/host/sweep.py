@@ -364,12 +364,19 @@ def by_mode(results: Sequence[SpeedResult]) -> dict[str, list[SpeedResult]]:
 
 
 def failures(results: Sequence[SpeedResult]) -> list[SpeedResult]:
-    return [r for r in results if not r.ok]
+    """The speeds without a result ("no trim", "diverged"); a tumble is a result (:func:`tumbles`), not a failure."""
+    return [r for r in results if not r.ok and r.status != "tumbled"]
+
+
+def tumbles(results: Sequence[SpeedResult]) -> list[SpeedResult]:
+    """The speeds whose load tumbled (``status`` "tumbled", the time in ``reason``)."""
+    return [r for r in results if r.status == "tumbled"]
 
 
 def summary(results: Sequence[SpeedResult]) -> dict:
     """Per mode: the rear-cable slack speed and bracket, the largest LCO amplitudes and forward hook force
-    over the speeds flown (``None`` when no speed was), and the failed speeds with their reasons."""
+    over the speeds flown (``None`` when no speed was), the speeds whose load tumbled (the first of them and each
+    one's time) and the failed speeds with their reasons."""
     def worst(attr, rs):
         vals = [getattr(r, attr) for r in rs if r.ok and math.isfinite(getattr(r, attr))]
         return max(vals) if vals else None
@@ -378,7 +385,9 @@ def summary(results: Sequence[SpeedResult]) -> dict:
                 "max_psi_amp_deg": worst("psi_amp_deg", rs), "max_phi_amp_deg": worst("phi_amp_deg", rs),
                 "max_tau_fwd_g": worst("tau_fwd_max_g", rs), "max_hook_ft": worst("hook_max_ft", rs),
                 "speeds_flown_kt": [r.airspeed_kt for r in rs if r.ok],
-                "failed": {f"{r.airspeed_kt:g}": f"{r.status}: {r.reason}" for r in rs if not r.ok}}
+                "tumbled_from_kt": min((r.airspeed_kt for r in tumbles(rs)), default=None),
+                "tumbled": {f"{r.airspeed_kt:g}": r.reason for r in tumbles(rs)},
+                "failed": {f"{r.airspeed_kt:g}": f"{r.status}: {r.reason}" for r in failures(rs)}}
             for m, rs in by_mode(results).items()}
 
 
@@ -415,7 +424,7 @@ def tumbled(r: SpeedResult, tumble_deg: float) -> bool:
     """The load tumbled in the row's window: an attitude swung beyond ``tumble_deg`` (``sim.tumble_yaw_deg``:
     past it the inverted-V sling's cables would cross; in roll or pitch the box is on its side or end). Its
     half peak-to-peak is then no limit cycle's amplitude (it read 368 deg in roll at 150 kt with the ACH)."""
-    return r.ok and max(r.psi_amp_deg, r.phi_amp_deg, r.theta_amp_deg) > tumble_deg
+    return r.status == "tumbled" or (r.ok and max(r.psi_amp_deg, r.phi_amp_deg, r.theta_amp_deg) > tumble_deg)
 
 
 def oscillates(r: SpeedResult, resolution_deg: float, tumble_deg: float) -> bool:

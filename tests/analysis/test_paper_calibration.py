@@ -23,14 +23,16 @@ SPEC = read_spec(ROOT / "configs" / "calibration.toml")
 SHIPPED = json.loads((ROOT / "docs" / "calibration.json").read_text())
 
 
-def test_the_split_copy_is_the_reference_file_unchanged():
-    """The copy carries the reference file's sha256 in its header; the part below the header still has it (and
-    so does the team's reference file, where a checkout has it beside it)."""
-    *header, body = SPLIT_FILE.read_bytes().split(b"\n", 3)
+@pytest.mark.parametrize("name", ["calibration_split.toml", "calibration_split_revised.toml"])
+def test_the_split_copy_is_the_reference_file_unchanged(name):
+    """Each copy (the split the shipped presets were fitted on, and the 2026-12-25 revision that the revised
+    calibration specs fit on) carries the reference file's sha256 in its header; the part below the header still
+    has it (and so does the team's reference file, where a checkout has it beside it)."""
+    *header, body = (DATA_DIR / name).read_bytes().split(b"\n", 3)
     recorded = header[2].decode().lstrip("# ").strip()
     assert re.fullmatch(r"[0-9a-f]{64}", recorded), header
     assert hashlib.sha256(body).hexdigest() == recorded
-    shared = ROOT.parent / "shared" / "reference" / "calibration_split.toml"
+    shared = ROOT.parent / "shared" / "reference" / name
     assert not shared.exists() or hashlib.sha256(shared.read_bytes()).hexdigest() == recorded
 
 
