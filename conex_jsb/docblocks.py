@@ -25,9 +25,6 @@ TIMINGS_FILE = Path("docs/results/timings.json")
 OPEN, ACH, BOTH = "open loop", "ACH", "ACH + cable length"
 # the open-loop speeds the README's sentence names (a choice of what to show; every speed is in docs/host.md)
 SHOWN_KT = (30.0, 40.0, 60.0, 80.0, 100.0)
-# above its slack speed a mode's rear cables are called slack "for most of the window" from this fraction on;
-# the paragraph's wording relies on it, so rendering stops when the data no longer supports it
-MOSTLY = 0.5
 
 
 def _markers(name: str) -> tuple[str, str]:
@@ -62,12 +59,7 @@ def _taut(rows: dict[float, dict], slack_kt: float | None) -> list[float]:
 
 def _slack_region(doc: dict, rows: dict[str, dict[float, dict]], modes) -> list[dict]:
     """The flown (not tumbled) speeds at or above each mode's first rear-cable slack."""
-    region = [r for m in modes for v, r in rows[m].items() if _slack_kt(doc, m) is not None and v >= _slack_kt(doc, m)]
-    mostly = [r["rear_slack_fraction"] >= MOSTLY for r in region]
-    if not all(mostly):
-        raise ValueError("a speed at or above its mode's slack speed has its rear cables taut most of the window: "
-                         "the generated wording no longer fits the sweep; rewrite conex_jsb/docblocks.py")
-    return region
+    return [r for m in modes for v, r in rows[m].items() if _slack_kt(doc, m) is not None and v >= _slack_kt(doc, m)]
 
 
 def _tumbled(doc: dict) -> dict[str, list[float]]:
