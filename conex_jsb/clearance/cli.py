@@ -1,4 +1,5 @@
-"""The ``conex-jsb clearance`` subcommand (registered by conex_jsb/cli.py through :func:`add_clearance_parser`).
+"""Clear a load: the airspeed to which it may be flown in each control mode at the confidence asked, with the
+uncertainty of its estimates and of a validation report carried into the runs (docs/clearance.md).
 
     conex-jsb clearance SPEC.toml --out DIR [--scheduler tcp://HOST:PORT] [--workers N]
 

@@ -1,4 +1,5 @@
-"""The ``conex-jsb study`` subcommand (registered by conex_jsb/cli.py through :func:`add_study_parser`).
+"""Run a parameter study or a Monte Carlo study of the load, on a local pool or a Dask cluster, into Parquet
+results (docs/studies.md).
 
     conex-jsb study STUDY.toml --out results/ [--scheduler tcp://HOST:PORT] [--workers N] [--plot]
     conex-jsb study STUDY.toml --out results/ --plot-only      # redraw the plots of stored results
