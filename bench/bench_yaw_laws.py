@@ -1,4 +1,4 @@
-"""Measurement: the tunnel's limit cycle under MODEL.md's two rulings on the unsteady yaw moment (Table 1's time base,
+"""Measurement: the tunnel's limit cycle under docs/model.md's two rulings on the unsteady yaw moment (Table 1's time base,
 a bounded large-amplitude law), on the default 2K model. For each variant: the roll-yaw eigenvalue at 91 kt, its
 onset airspeed (the linear model: the bounded laws equal eqs. 4-5 to first order), and the nonlinear tunnel runs
 from psi + 2 deg (150 s, the last 30 s analysed) at 60, 80 and 100 kt: psi / phi amplitude, frequency and rear-cable

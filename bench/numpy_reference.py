@@ -1,6 +1,6 @@
 """A plain-numpy reference of the slung-load right-hand side (vectorised over the four cables).
 
-Written independently of the numba kernel in ``conex_jsb.load`` from MODEL.md, for two uses: the
+Written independently of the numba kernel in ``conex_jsb.load`` from docs/model.md, for two uses: the
 benchmark's side-by-side speed ratio, and a cross-check test (the two must agree to rounding).
 """
 
@@ -70,7 +70,7 @@ def rhs_numpy(x, y_cmd_ft, airspeed_fps, hook_r_e_ft, length_ft, kp: KernelParam
     b1 = ap.b1_s * k
     if ap.printed_scaling:   # eq. (5) as printed: the second-order coefficients times V_ref/V, squared
         b2, a2 = (ap.b2_s2 * k) ** 2, (ap.a2_s2_per_deg * k) ** 2
-    else:                    # MODEL.md: a_k, b_k times (V_ref/V)^k
+    else:                    # docs/model.md: a_k, b_k times (V_ref/V)^k
         b2, a2 = ap.b2_s2 * k * k, ap.a2_s2_per_deg * k * k
     dd = (a2 - ap.a0_per_deg * b2) / b2
     ee = (ap.a1_s_per_deg * k - ap.a0_per_deg * b1) - dd * b1

@@ -1,6 +1,6 @@
 """Typed configuration: TOML presets with unit-suffixed keys, overrides and validation.
 
-The schema is that of ``../shared/reference/reference_model.toml`` (same sections and keys, units in the key
+The schema is that of the reference model documented in docs/model.md (same sections and keys, units in the key
 names). The effective configuration merges (1) the shared preset files in ``conex_jsb/presets/``
 (``defaults.toml``, ``tunnel.toml``, ...), (2) the chosen load preset (``conex-2k.toml`` ...) as ``[load]``,
 (3) a partial user file (``--config FILE.toml``), (4) dotted-key overrides (``{"rig.cable_length_ft": 15.0}``).
@@ -30,7 +30,7 @@ LOAD_PRESETS = ("conex-2k", "conex-4k", "conex-2k-reference", "conex-4k-referenc
 DEFAULT_LOAD = LOAD_PRESETS[0]
 _LOAD_PRESET_PREFIX = "conex-"
 # A "<load>-reference" preset is the load with the values as they were before the calibration of the shared
-# aerodynamic and cable estimates (MODEL.md: "the uncalibrated reference values stay available"): its own
+# aerodynamic and cable estimates (docs/model.md: "the uncalibrated reference values stay available"): its own
 # ``<load>-reference.toml`` (the load section) over the shared ``conex-reference-model.toml``.
 REFERENCE_SUFFIX = "-reference"
 REFERENCE_MODEL_FILE = "conex-reference-model.toml"
@@ -47,19 +47,19 @@ _BOUNDS: dict[str, tuple[float, float, bool, bool]] = {
     "cable.bouc_wen_n": (1.0, 10.0, True, True),
     "cable.bouc_wen_beta": (0.0, 1.0, True, True),
     "cable.bouc_wen_gamma": (-1.0, 1.0, True, True),
-    "cable.curve_exponent": (1.0, 4.0, True, True),          # MODEL.md: monotone and stiffening with strain
+    "cable.curve_exponent": (1.0, 4.0, True, True),          # docs/model.md: monotone and stiffening with strain
     "cable.curve_toe_tension_lb": (0.0, 2000.0, False, True),  # the soft toe ends below the trim tensions
     "cable.curve_toe_strain_pct": (0.0, 5.0, True, True),    # 5 % of a 16 ft leg: 0.8 ft of added stretch
-    "aero.cd_x": (0.8, 2.5, True, True),                     # MODEL.md bounds of the drag coefficients
+    "aero.cd_x": (0.8, 2.5, True, True),                     # docs/model.md bounds of the drag coefficients
     "aero.cd_y": (0.8, 2.5, True, True),
     "aero.cd_z": (0.8, 2.5, True, True),
-    "aero.side_force_slope_per_rad": (-2.0, 0.0, True, True),  # MODEL.md: CY_beta in [-2, 0] per rad
+    "aero.side_force_slope_per_rad": (-2.0, 0.0, True, True),  # docs/model.md: CY_beta in [-2, 0] per rad
     "aero.unsteady_yaw.a2_s2_per_deg": (-INF, INF, False, False),
     "aero.unsteady_yaw.a1_s_per_deg": (-INF, INF, False, False),
     "aero.unsteady_yaw.a0_per_deg": (-INF, INF, False, False),
     "aero.unsteady_yaw.b0": (1.0, 1.0, True, True),
     "aero.unsteady_yaw.model_scale_n": (1.0, 100.0, True, True),
-    "aero.unsteady_yaw.increment_max_fraction": (0.0, 1.0, False, True),  # MODEL.md: within the static curve's range
+    "aero.unsteady_yaw.increment_max_fraction": (0.0, 1.0, False, True),  # docs/model.md: within the static curve's range
     "sim.dt_s": (1e-5, 0.1, True, True),
     "sim.sample_rate_hz": (0.0, 10000.0, False, True),
     "sim.tumble_yaw_deg": (0.0, 180.0, False, True),
@@ -81,7 +81,7 @@ CHOICES: dict[str, tuple[str, ...]] = {
     "aero.unsteady_yaw.filter_input": ("sideslip", "static-shape"),
     "cable.curve": ("table", "power", "power-toe"),
 }
-# MODEL.md: the plausible reference dimensions of the yaw moment bound S_ref l_ref (ft^3).
+# docs/model.md: the plausible reference dimensions of the yaw moment bound S_ref l_ref (ft^3).
 YAW_REFERENCE_PRODUCT_FT3 = (216.0, 384.0)
 # The cable table's columns: at least 2 points, strain strictly increasing, tension non-decreasing.
 TABLE_ORDER = {"cable.table_strain_pct": "increasing", "cable.table_tension_lb": "nondecreasing"}
@@ -95,7 +95,7 @@ RULES = (
     Rule("cable.table_tension_lb[0]", ("cable.table_tension_lb",), lambda t: t[0], _ORIGIN),
     Rule("aero.s_ref_ft2 * aero.l_ref_ft", ("aero.s_ref_ft2", "aero.l_ref_ft"), lambda s, l: s * l,
          Field("number", range=Range(YAW_REFERENCE_PRODUCT_FT3[0] * (1 - 1e-9), YAW_REFERENCE_PRODUCT_FT3[1] * (1 + 1e-9)),
-               note="ft^3; MODEL.md, yaw-moment reference dimensions")),
+               note="ft^3; docs/model.md, yaw-moment reference dimensions")),
     Rule("cable.bouc_wen_beta + cable.bouc_wen_gamma", ("cable.bouc_wen_beta", "cable.bouc_wen_gamma"),
          lambda b, g: b + g, Field("number", range=POSITIVE, note="a bounded hysteresis loop")),
 )
@@ -159,7 +159,7 @@ class UnsteadyYaw:
     b0: float
     min_airspeed_kt: float
     scaling: str                 # eq. (5): "consistent" (a_k, b_k (V_ref/V)^k) or "printed" ((a2 V_ref/V)^2 ...)
-    time_base: str               # Table 1's seconds: "full-scale" or "model-scale" (MODEL.md, "Time base of Table 1")
+    time_base: str               # Table 1's seconds: "full-scale" or "model-scale" (docs/model.md, "Time base of Table 1")
     model_scale_n: float         # the tunnel model's Froude scale N (model-scale time base: times sqrt(N) longer)
     law: str                     # the increment at large amplitude: "linear" (eqs. 4-5) or "saturated"
     filter_input: str            # the filter's input: "sideslip" (beta, deg) or "static-shape" (Cn_static / a0, deg)
@@ -230,7 +230,7 @@ class Config:
         return node[key]
 
     def to_dict(self) -> dict[str, Any]:
-        """The effective configuration in the schema of reference_model.toml (plain python types)."""
+        """The effective configuration in the reference model's schema (plain python types; docs/model.md)."""
         return copy.deepcopy(dict(self.tree))
 
     def replace(self, overrides: Mapping[str, Any]) -> "Config":
@@ -333,9 +333,9 @@ def ballasted_load(base: Mapping[str, Any], ballast_lb: float, thickness_ft: flo
 
 def power_curve_tension_lb(strain_pct, tension_at_ref_lb: float, reference_strain_pct: float,
                            exponent: float) -> list[float]:
-    """The stiffening cable curve family ``T = T_ref (eps / eps_ref)^n`` (n >= 1: monotone, stiffening; MODEL.md
+    """The stiffening cable curve family ``T = T_ref (eps / eps_ref)^n`` (n >= 1: monotone, stiffening; docs/model.md
     "Cables") at the strains ``strain_pct`` (%), in lb. n = 1 is a linear spring; the reference table of
-    reference_model.toml is this family with T_ref = 652 lb at 3 %, n = 1.5."""
+    the reference model (docs/model.md) is this family with T_ref = 652 lb at 3 %, n = 1.5."""
     return [float(tension_at_ref_lb * (max(e, 0.0) / reference_strain_pct) ** exponent) for e in strain_pct]
 
 
@@ -348,7 +348,7 @@ def power_toe_curve_points(base_strain_pct, tension_at_ref_lb: float, reference_
     ``T_toe (eps / eps_j)^n_toe``, above it the power curve ``T_ref ((eps - d) / eps_ref)^n`` moved by the toe
     strain ``d`` = ``toe_strain_pct``. Slope and tension are continuous at the join ``eps_j = e_p + d`` (``e_p``
     the power curve's strain at ``T_toe``) when ``n_toe = n (1 + d / e_p)``; with ``n_toe >= n >= 1`` the curve is
-    monotone and stiffens everywhere (MODEL.md "Cables"). Above the toe the slope at a given tension is the power
+    monotone and stiffens everywhere (docs/model.md "Cables"). Above the toe the slope at a given tension is the power
     curve's, so cables whose trim tensions lie above ``T_toe`` keep their trim slope; ``d`` is the stretch the toe
     adds between slack and those tensions. ``d = 0`` is the power curve. The power branch is sampled at the
     strains ``base_strain_pct`` above ``e_p`` (moved by ``d``), the toe at ``TOE_POINTS`` points."""
@@ -365,7 +365,7 @@ def power_toe_curve_points(base_strain_pct, tension_at_ref_lb: float, reference_
 
 def _derive(tree: dict[str, Any], explicit: set[str], source: str) -> None:
     """Values the configuration derives from others, written into the tree so that it shows the effective model
-    in MODEL.md's terms: with ``cable.curve = "power"`` the table's tensions come from the curve's parameters,
+    in docs/model.md's terms: with ``cable.curve = "power"`` the table's tensions come from the curve's parameters,
     with ``"power-toe"`` its strains and tensions (:func:`power_toe_curve_points`). Points given without naming
     the curve make it ``table`` (the points as given); tensions given beside an explicit ``cable.curve = "power"``
     must agree with it, and any point beside an explicit ``"power-toe"`` is an error naming the key."""
@@ -500,7 +500,7 @@ def read_config_file(path: str | Path, text: str | None = None) -> dict[str, Any
 
 
 # the tables of a measured-run sidecar that are not configuration: the run's description, its instrument
-# groups and the aircraft's hook stations (MODEL.md "Measured-run files")
+# groups and the aircraft's hook stations (docs/model.md "Measured-run files")
 SIDECAR_TABLES = ("run", "instruments", "aircraft")
 
 

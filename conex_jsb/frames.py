@@ -1,7 +1,7 @@
 """Rotations and frame changes (pure, numba-compiled).
 
 ``dcm_l_to_e(psi, theta, phi)`` is R, mapping L (load body) vectors into E
-(inertial) for standard 3-2-1 Euler angles (MODEL.md "Frames"); ``structural_to_body`` places a point of
+(inertial) for standard 3-2-1 Euler angles (docs/model.md "Frames"); ``structural_to_body`` places a point of
 JSBSim's structural frame in the aircraft's body axes.
 """
 

@@ -1,4 +1,4 @@
-"""Measured-run files (MODEL.md "Measured-run files"): a CSV (or Parquet file) of ``quantity_unit`` columns plus
+"""Measured-run files (docs/model.md "Measured-run files"): a CSV (or Parquet file) of ``quantity_unit`` columns plus
 a TOML sidecar.
 
 The writer puts both files in place atomically (temporary name, then rename), so a reader never sees a
@@ -56,7 +56,7 @@ class MeasuredRun:
     channels: dict[str, np.ndarray]
     sidecar: dict[str, Any]
     units: dict[str, str] = field(default_factory=dict)  # quantity -> unit as found in the file
-    extra: dict[str, np.ndarray] = field(default_factory=dict)  # columns outside MODEL.md's quantities
+    extra: dict[str, np.ndarray] = field(default_factory=dict)  # columns outside docs/model.md's quantities
 
     def has(self, quantity: str) -> bool:
         return quantity in self.channels

@@ -38,7 +38,7 @@ _SUFFIX: dict[str, tuple[str, float]] = {
 }
 ALLOWED_UNITS = tuple(_SUFFIX)
 
-# Froude scaling, model = full / N**power (MODEL.md "Scaling").
+# Froude scaling, model = full / N**power (docs/model.md "Scaling").
 _FROUDE_POWER: dict[str, float] = {
     "length": 1.0, "time": 0.5, "velocity": 0.5, "angular_rate": -0.5, "frequency": -0.5,
     "mass": 3.0, "force": 3.0, "moment": 4.0, "inertia": 5.0, "angle": 0.0, "force_ratio": 0.0,

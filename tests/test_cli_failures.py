@@ -220,12 +220,12 @@ def test_fly_csv_reads_back_through_the_run_reader_with_its_sidecar(tmp_path):
     assert run.sidecar["run"]["mode"] == "flight" and run.sidecar["run"]["status"] == "ok"
     assert run.sidecar["run"]["airspeed_kt"] == 80.0 and "ach" in run.sidecar["run"]["controllers"]
     assert run.sidecar["load"]["weight_lb"] == 2400.0      # the effective configuration beside the data
-    # MODEL.md's measured-run quantities under the telemetry's names, in internal units after reading
+    # docs/model.md's measured-run quantities under the telemetry's names, in internal units after reading
     for q in ("phi", "theta", "psi", "p", "q", "r", "tau_fwd", "tau_rear", "T1", "T4", "y_cmd", "y_hook_fwd",
               "airspeed"):
         assert run.has(q), q
     assert {"alt", "L1", "ach_y_cmd"} <= set(run.extra)
-    # the aircraft's motion (MODEL.md's aircraft columns) and the hook stations: a flight replays from it
+    # the aircraft's motion (docs/model.md's aircraft columns) and the hook stations: a flight replays from it
     for q in AIRCRAFT_QUANTITIES + ("x", "y", "z", "u", "v", "w"):
         assert run.has(q), q
     assert len(run.sidecar["aircraft"]["hook_fwd_b_ft"]) == 3 and len(run.sidecar["aircraft"]["hook_rear_b_ft"]) == 3

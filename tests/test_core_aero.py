@@ -12,7 +12,7 @@ UY = load_config("conex-2k").aero.unsteady_yaw
 
 
 def corrected_eq5(omega, v_kt):
-    """Paper eq. (4) at V: every coefficient of s^k scaled by (V_ref/V)^k (MODEL.md's correction of eq. 5)."""
+    """Paper eq. (4) at V: every coefficient of s^k scaled by (V_ref/V)^k (docs/model.md's correction of eq. 5)."""
     k = UY.v_ref_kt / v_kt
     s = 1j * omega
     num = UY.a2_s2_per_deg * k ** 2 * s ** 2 + UY.a1_s_per_deg * k * s + UY.a0_per_deg
@@ -87,7 +87,7 @@ def test_rate_damping_is_absent_by_default_and_opposes_rotation():
 
 
 def test_side_force_slope_is_absent_in_the_reference_preset_and_linear_in_small_sideslip():
-    """MODEL.md's cross-flow drag has zero side-force slope at beta = 0 (the reference preset keeps it absent;
+    """docs/model.md's cross-flow drag has zero side-force slope at beta = 0 (the reference preset keeps it absent;
     the calibrated default carries one); the CY_beta term adds qbar S_ref CY_beta beta for small beta (opposing
     the side velocity when negative), nothing at 90 deg, and acts at the box centre (a roll moment with the
     c.g. below it)."""

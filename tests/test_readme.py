@@ -76,11 +76,16 @@ def test_every_tour_command_has_a_measured_time():
     assert {" ".join(s.argv) for s in TOUR} | {"conex-jsb sweep"} == timed
 
 
-def test_the_readme_and_docs_cite_nothing_outside_the_repository():
+def test_the_readme_docs_and_package_cite_nothing_outside_the_repository():
+    """What a user reads (the README, docs/, and the package's help texts, messages, docstrings, presets and
+    dialect, the shipped configs, benchmarks and examples) names no file that lives outside the repository."""
     outside = re.compile(r"MODEL\.md|reference_model\.toml|ARCHITECTURE|shared/reference|\.\./shared")
-    for path in [ROOT / "README.md", *sorted((ROOT / "docs").glob("*.md"))]:
-        hits = [f"{path.name}:{n}" for n, line in enumerate(path.read_text().splitlines(), 1) if outside.search(line)]
-        assert not hits, f"cites a file outside the repository: {hits}"
+    paths = [ROOT / "README.md", *sorted((ROOT / "docs").glob("*.md"))]
+    for folder in ("conex_jsb", "configs", "bench", "examples", "scripts"):
+        paths += sorted(p for ext in ("py", "toml", "xml", "md") for p in (ROOT / folder).rglob(f"*.{ext}"))
+    hits = [f"{path.relative_to(ROOT)}:{n}" for path in paths
+            for n, line in enumerate(path.read_text().splitlines(), 1) if outside.search(line)]
+    assert not hits, f"cites a file outside the repository: {hits}"
 
 
 # The README's paper-results paragraph quotes what tour commands print: (README pattern, the tour command whose

@@ -1,4 +1,4 @@
-"""The two rulings of MODEL.md on the unsteady yaw moment as model options, in closed form: Table 1's time base
+"""The two rulings of docs/model.md on the unsteady yaw moment as model options, in closed form: Table 1's time base
 (model-scale seconds = V_ref times sqrt(N)) and the bounded large-amplitude law (the filter driven by the static
 curve's shape, the increment saturated at dCn_max): equal to eqs. (4)-(5) to first order, bounded, never larger
 than the static curve's range; ``config show --json`` names them with their parameters."""

@@ -185,7 +185,7 @@ def _fmt(v, digits: int = 3) -> str:
 
 def compute_calibration(cal: dict, out_dir: Path, quick: bool = False) -> dict:
     """Each target and held-out number on the reference presets (before), the defaults (after) and the defaults
-    with eq. (5) as printed (printed; MODEL.md: offered for comparison)."""
+    with eq. (5) as printed (printed; docs/model.md: offered for comparison)."""
     from .calibrate import measure, parse_targets
     targets = parse_targets({r["target"]: {"paper": r["paper"], "tolerance": r["tolerance"]}
                              for r in cal["targets"]}).targets

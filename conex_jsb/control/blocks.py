@@ -103,7 +103,7 @@ class _Switched:
 class LaggedFeedbackACH(_Switched):
     """The active cargo hook: ``Y_cmd = -C(s) m``, ``C`` eq. (6), ``m`` = ``settings.measurement``.
 
-    Negative feedback, as the paper's root locus and margins (``1 + C P = 0``) imply; with MODEL.md's signs
+    Negative feedback, as the paper's root locus and margins (``1 + C P = 0``) imply; with docs/model.md's signs
     (Y positive right, phi positive right side down) the paper's ``K = +23.3 ft/rad`` is stabilising.
     Switch-on is bumpless: the filter starts at rest under the current measurement (the washout then
     outputs zero). Off, the command returns to zero at the rate limit. The travel limit clips the filter's

@@ -3,12 +3,12 @@
 A real acquisition system records the load's attitude and rates from one inertial unit, the hook forces and
 cable tensions from load cells, the hook-force angles from gimbals, the hook position from its own sensor
 and the airspeed from an air-data probe, each with its own latency and calibration; on a flight the aircraft's
-motion (MODEL.md's aircraft columns) is the aircraft's GPS/INS solution, an input of the replay (it places the
+motion (docs/model.md's aircraft columns) is the aircraft's GPS/INS solution, an input of the replay (it places the
 hooks). The default groups are
 by quantity (:data:`DEFAULT_GROUPS`); a run's sidecar may declare others in an ``[instruments]`` table::
 
     [instruments]
-    rear_gimbal = ["theta_rear", "phi_rear"]     # group name = list of quantities (MODEL.md names)
+    rear_gimbal = ["theta_rear", "phi_rear"]     # group name = list of quantities (docs/model.md names)
 
 A declared group takes its quantities out of their default groups; a declared group with a default group's
 name redefines it. The command ``y_cmd`` is the rig's own output, recorded exactly, and belongs to no group.
@@ -24,7 +24,7 @@ from ..runfile import AIRCRAFT_QUANTITIES as _AIRCRAFT
 from ..runfile import QUANTITIES
 from ..units import to_internal
 
-# the instruments of a slung-load test rig, by what they record (MODEL.md quantity names)
+# the instruments of a slung-load test rig, by what they record (docs/model.md quantity names)
 DEFAULT_GROUPS: dict[str, tuple[str, ...]] = {
     "load_imu": ("phi", "theta", "psi", "p", "q", "r"),
     "load_cells": ("tau_fwd", "tau_rear", "T1", "T2", "T3", "T4"),
@@ -45,7 +45,7 @@ _RESOLUTION_UNIT = {"angle": "deg", "angular_rate": "dps", "force_ratio": "g", "
 
 
 def resolution(cfg, quantity: str) -> float:
-    """The smallest change of ``quantity`` (MODEL.md name) its instrument resolves, internal units: the
+    """The smallest change of ``quantity`` (docs/model.md name) its instrument resolves, internal units: the
     configuration's ``validation.instrument_resolution_<kind>_<unit>``. Below it a residual or an effect's
     signature is no evidence of anything."""
     kind = QUANTITIES[quantity][0]
@@ -54,7 +54,7 @@ def resolution(cfg, quantity: str) -> float:
 
 
 def is_flight(channels) -> bool:
-    """A flight record: the aircraft's motion drives the hooks (MODEL.md's aircraft columns, runfile's
+    """A flight record: the aircraft's motion drives the hooks (docs/model.md's aircraft columns, runfile's
     ``AIRCRAFT_QUANTITIES``). On a flight the load's airspeed is the hooks' speed through the air and the
     recorded airspeed drives nothing (replay.flight_hooks)."""
     return any(q in _AIRCRAFT for q in channels)

@@ -1,6 +1,6 @@
 """Aerodynamic side-force slope: ``F_y += 1/2 rho S_ref CY_beta |u_a| v_a`` at the box centre (``aero.side_force_slope_per_rad``).
 
-MODEL.md's cross-flow drag has no side force to first order in sideslip; a bluff box's axial drag turning with
+docs/model.md's cross-flow drag has no side force to first order in sideslip; a bluff box's axial drag turning with
 the relative wind gives one (docs/paper-comparison.md, "Controllers"). The added value is bounded so the total
 (declared + added) stays at or below ``validation.side_force_slope_total_max_per_rad`` (0: a quasi-steady side
 force opposes the sideslip; provenance in presets/validation.toml); :func:`conex_jsb.effects.library` sets the

@@ -70,7 +70,7 @@ def prepare_flight(airspeed_kt: float, cfg=None, controllers=None, n_sub: int = 
 def fly(airspeed_kt: float, duration_s: float, out: Path, cfg=None, controllers=None, n_sub: int = 1,
         perturb: dict[str, float] | None = None, telemetry=None, loop=None, progress=None) -> Path:
     """Fly the CH-47 host trimmed at ``airspeed_kt`` with the load attached (``prepare_flight``, or the
-    prepared ``loop``) for ``duration_s``; write the measured run ``out`` (CSV at 20 Hz, MODEL.md's columns in
+    prepared ``loop``) for ``duration_s``; write the measured run ``out`` (CSV at 20 Hz, docs/model.md's columns in
     the telemetry's names plus the aircraft's ``ac_*``, ``lat_deg``, ``lon_deg``, ``alt_ft``, the cable lengths
     ``L1_ft``..``L4_ft`` and the controllers' signals) and its sidecar through ``runfile.write_run``, and each
     row to ``telemetry`` (a telemetry Feeder) when given, the simulated time, s, to ``progress`` at each row.

@@ -345,7 +345,7 @@ class SlungLoad:
             self._hooks_dirty = False
 
     def outputs(self):
-        """The load model's measured quantities now (MODEL.md), internal units."""
+        """The load model's measured quantities now (docs/model.md), internal units."""
         self._sync_model_hooks()
         return self.model.outputs(self.x, (self.y_cmd_ft, self.airspeed_fps), self.wind_e_fps, self._length_ft)
 

@@ -105,7 +105,7 @@ def fly_with_load(airspeed_kt: float, cfg=None, altitude_ft: float = 1000.0, hea
     return fdm, res, load
 
 
-REAR_CABLES = (0, 1)   # cables 1 and 2 hang from the rear hook (MODEL.md "Rigging")
+REAR_CABLES = (0, 1)   # cables 1 and 2 hang from the rear hook (docs/model.md "Rigging")
 
 
 class FlightLoop:
@@ -191,7 +191,7 @@ class StepFailure:
 
 
 def telemetry_sample(fdm, o, loop, sl) -> dict[str, float]:
-    """One recorded flight row in the telemetry's names (MODEL.md load columns + ``ac_*`` aircraft state)."""
+    """One recorded flight row in the telemetry's names (docs/model.md load columns + ``ac_*`` aircraft state)."""
     d = rad_to_deg
     sample = {"t_s": fdm.get("sim_time_s"), "airspeed_kt": fdm.get("vtrue_kt"),
               "phi_deg": d(o["phi_rad"]), "theta_deg": d(o["theta_rad"]), "psi_deg": d(o["psi_rad"]),

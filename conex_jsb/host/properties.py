@@ -5,7 +5,7 @@ Everything else in conex_jsb talks to JSBSim through :class:`Fdm` and the logica
 in the loaded aircraft first and raises :class:`PropertyError` naming it otherwise.
 
 Frames: JSBSim body axes B (x fwd, y right, z down, origin at the c.g.); JSBSim's structural frame
-(inches, x aft, y right, z up) only for external-force locations; the inertial frame E of MODEL.md
+(inches, x aft, y right, z up) only for external-force locations; the inertial frame E of docs/model.md
 is the local NED frame, fixed to the Earth, at the point where the aircraft was when the coupling was
 attached (:meth:`Fdm.set_origin`).
 """

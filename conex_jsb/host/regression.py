@@ -26,7 +26,7 @@ from conex_jsb.sim.inputs import AirspeedSchedule
 from conex_jsb.sim.run import simulate_tunnel
 from conex_jsb.units import deg_to_rad, ft_to_in, rad_to_deg
 
-# the channels compared (MODEL.md "Measured quantities"; internal units)
+# the channels compared (docs/model.md "Measured quantities"; internal units)
 CHANNELS = ("tau_fwd_g", "tau_rear_g", "theta_fwd_rad", "phi_fwd_rad", "theta_rear_rad", "phi_rear_rad",
             "phi_rad", "theta_rad", "psi_rad", "p_radps", "q_radps", "r_radps")
 

@@ -41,7 +41,7 @@ def shipped_cg_struct_in(aircraft: str) -> tuple[float, float, float]:
 
 
 def default_hooks_struct_in(aircraft: str) -> dict[str, tuple[float, float, float]]:
-    """Two hooks on the centre line, 160 in apart about the c.g. station (a CH-47's, MODEL.md), 60 in below it,
+    """Two hooks on the centre line, 160 in apart about the c.g. station (a CH-47's, docs/model.md), 60 in below it,
     named as the project's CH-47 names them: a demonstration rig, not a real installation."""
     x, y, z = shipped_cg_struct_in(aircraft)
     fwd, aft = HOOK_FORCE_NAMES

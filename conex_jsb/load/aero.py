@@ -1,4 +1,4 @@
-"""Aerodynamics of the box (MODEL.md "Aerodynamics of the box"; paper eqs. 4-5).
+"""Aerodynamics of the box (docs/model.md "Aerodynamics of the box"; paper eqs. 4-5).
 
 * cross-flow drag on each body axis at the box centre: ``F_i = -1/2 rho A_i C_i v_i |v_i|``;
 * static yaw moment ``N = qbar S l Cn(beta)``, ``Cn = (a0/2) sin(2 beta)``;
@@ -9,7 +9,7 @@
   its coefficients scaled as ``a_k, b_k -> a_k, b_k (V_ref/V)^k`` (the corrected eq. 5; ``aero.unsteady_yaw.scaling
   = "printed"`` selects the printed form instead), V_ref times sqrt(N) when Table 1 is read in model-scale seconds
   (``time_base = "model-scale"``);
-* at large amplitude (MODEL.md, "Large-amplitude unsteady yaw"; docs/calibration.md states the formulas): the
+* at large amplitude (docs/model.md, "Large-amplitude unsteady yaw"; docs/calibration.md states the formulas): the
   filter's input ``u`` is beta (deg) or, with ``filter_input = "static-shape"``, ``Cn_static(beta) / a0`` (deg);
   the increment is ``H(s) u`` (law ``linear``) or ``dCn_max tanh(H(s) u / dCn_max)`` (law ``saturated``,
   ``dCn_max = increment_max_fraction a0/2``). Both equal eqs. (4)-(5) to first order.
@@ -52,21 +52,21 @@ class AeroParams(NamedTuple):
     v_min_fps: float            # the filter's time scaling is frozen below this airspeed
     rate_damping: np.ndarray    # (Cl_p, Cm_q, Cn_r) per rad of reduced rate omega l_ref / (2 V); 0 = absent
     side_force_slope_per_rad: float  # CY_beta on S_ref: F_y += 1/2 rho S_ref CY_beta |u_a| v_a; 0 = absent
-    printed_scaling: float = 0.0     # 1.0 = eq. (5) as printed ((a2 k)^2, (b2 k)^2); 0.0 = a_k k^k (MODEL.md)
+    printed_scaling: float = 0.0     # 1.0 = eq. (5) as printed ((a2 k)^2, (b2 k)^2); 0.0 = a_k k^k (docs/model.md)
     shape_input: float = 0.0         # 1.0 = the filter driven by Cn_static(beta) / a0 (deg); 0.0 = by beta (deg)
     increment_max: float = 0.0       # dCn_max of the saturated law, dCn_max tanh(dCn / dCn_max); 0.0 = linear
 
 
 def time_base_factor(uy) -> float:
     """How much longer Table 1's time constants are at full scale under ``uy.time_base`` (an
-    ``aero.unsteady_yaw`` view): 1 for "full-scale"; the Froude time factor sqrt(N) for "model-scale" (MODEL.md,
+    ``aero.unsteady_yaw`` view): 1 for "full-scale"; the Froude time factor sqrt(N) for "model-scale" (docs/model.md,
     "Time base of Table 1": the same as identifying the coefficients at V_ref sqrt(N))."""
     return froude_factor("time", uy.model_scale_n) if uy.time_base == "model-scale" else 1.0
 
 
 def increment_max(uy) -> float:
     """dCn_max of the saturated law: ``increment_max_fraction`` of the static curve's peak ``a0/2`` (a0 per rad),
-    so the unsteady increment never exceeds the static curve's range (MODEL.md, "Large-amplitude unsteady yaw")."""
+    so the unsteady increment never exceeds the static curve's range (docs/model.md, "Large-amplitude unsteady yaw")."""
     return float(uy.increment_max_fraction * 0.5 * abs(uy.a0_per_deg) * DEG_PER_RAD)
 
 
@@ -75,7 +75,7 @@ def yaw_filter_coefficients(airspeed_fps, ap):
     """(b2', b1', D, E) of the unsteady yaw filter H(s) = G(s) - a0 at ``airspeed_fps`` (eq. 5).
 
     G(s) = (a2' s^2 + a1' s + a0)/(b2' s^2 + b1' s + 1), k = V_ref/V, coefficients per deg of sideslip;
-    H = D + (E s - D)/(b2' s^2 + b1' s + 1), D = (a2' - a0 b2')/b2'. Scaling ``consistent`` (MODEL.md's default):
+    H = D + (E s - D)/(b2' s^2 + b1' s + 1), D = (a2' - a0 b2')/b2'. Scaling ``consistent`` (docs/model.md's default):
     a_k' = a_k k^k, b_k' = b_k k^k (D is then speed invariant). Scaling ``printed`` (the paper's eq. 5 as
     printed): a2' = (a2 k)^2, b2' = (b2 k)^2, a1' = a1 k, b1' = b1 k (dimensionally inconsistent; a2's sign is lost).
     """

@@ -1,4 +1,4 @@
-"""Tension-only elastic cables (MODEL.md "Cables"): ``linear``, ``table`` and ``hysteretic`` (Bouc-Wen).
+"""Tension-only elastic cables (docs/model.md "Cables"): ``linear``, ``table`` and ``hysteretic`` (Bouc-Wen).
 
 Every model shares one interface, :func:`cable_tension`, so a new cable law is a new ``kind`` code here and
 never an edit of the integrator. Strain ``eps = (d - L0)/L0``; tension is exactly zero while ``eps <= 0``;

@@ -1,4 +1,4 @@
-"""The sling: hooks, lift points and what the hooks measure (MODEL.md "Rigging", "Measured quantities").
+"""The sling: hooks, lift points and what the hooks measure (docs/model.md "Rigging", "Measured quantities").
 
 Cables 1, 2 hang from the rear hook (index 1), cables 3, 4 from the forward hook (index 0).
 """

@@ -37,13 +37,13 @@ class TunnelJob:
         return AirspeedSchedule(kt_to_fps(self.airspeed_kt), end, 0.0, self.duration_s)
 
 
-# (output index, MODEL.md quantity) of every output that is a measured quantity, in OUTPUT_NAMES order
+# (output index, docs/model.md quantity) of every output that is a measured quantity, in OUTPUT_NAMES order
 _QUANTITY_OUTPUTS = tuple((i, name.rpartition("_")[0]) for i, name in enumerate(OUTPUT_NAMES)
                           if name.rpartition("_")[0] in QUANTITIES)
 
 
 def channels_by_quantity(result: RunResult) -> dict:
-    """The run's channels keyed by MODEL.md quantity, internal units."""
+    """The run's channels keyed by docs/model.md quantity, internal units."""
     out = {"t": result.t_s}
     for i, quantity in _QUANTITY_OUTPUTS:
         out[quantity] = result.outputs[:, i]
@@ -51,7 +51,7 @@ def channels_by_quantity(result: RunResult) -> dict:
 
 
 def csv_columns(result: RunResult) -> dict:
-    """The CSV columns of a run: the MODEL.md quantities, then any controller signals (already unit-suffixed)."""
+    """The CSV columns of a run: the docs/model.md quantities, then any controller signals (already unit-suffixed)."""
     columns = columns_from_internal(channels_by_quantity(result))
     columns.update(getattr(result, "signals", {}) or {})
     return columns

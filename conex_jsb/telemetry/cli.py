@@ -206,7 +206,7 @@ def add_log_parser(subparsers) -> argparse.ArgumentParser:
     sub = p.add_subparsers(dest="log_command", required=True)
     for name, fn, what, args in (
             ("recover", _log_recover, "salvage every complete record of a damaged log", ("broken", "fixed")),
-            ("export", _log_export, "a log as the measured-run CSV + TOML sidecar (MODEL.md)", ("log",)),
+            ("export", _log_export, "a log as the measured-run CSV + TOML sidecar (docs/model.md)", ("log",)),
             ("info", _log_info, "channels and message counts; says where a log is damaged", ("log",))):
         q = sub.add_parser(name, help=what)
         for a in args:

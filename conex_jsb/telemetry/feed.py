@@ -1,7 +1,7 @@
 """Feeding simulation output to the telemetry sinks through one writer thread, the one writer mode.
 
 ``columns_of`` turns a run's recorded arrays (``t_s``, ``outputs`` in OUTPUT_NAMES order, internal units) into
-MODEL.md columns. ``Feeder`` hands them, chunk by chunk as the simulation produces them, optionally paced to a
+docs/model.md columns. ``Feeder`` hands them, chunk by chunk as the simulation produces them, optionally paced to a
 multiple of real time (waiting on the clock, never on the network), to a ``WriterThread`` that feeds the sinks:
 beside the tunnel's numba kernel (``nogil``) it renders (numba, ``nogil``), compresses (zstd releases the GIL)
 and writes one chunk while the next is computed. Sinks open in the caller's thread (a bad path fails at once);
@@ -32,7 +32,7 @@ LATE_S = 0.1
 
 def columns_of(t_s: np.ndarray, outputs: np.ndarray, extra: Mapping[str, np.ndarray] | None = None
                ) -> dict[str, np.ndarray]:
-    """MODEL.md columns (units in the names) of a run's recorded outputs."""
+    """docs/model.md columns (units in the names) of a run's recorded outputs."""
     from ..runfile import columns_from_internal
     from ..sim.job import channels_by_quantity
 

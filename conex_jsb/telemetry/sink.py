@@ -1,5 +1,5 @@
 """The telemetry sink interface between the simulation and its outputs: ``open(meta)`` once (the run
-configuration, a JSON-able mapping), ``write_columns(columns)`` per chunk of recorded samples (``{MODEL.md
+configuration, a JSON-able mapping), ``write_columns(columns)`` per chunk of recorded samples (``{docs/model.md
 column name: 1-d float array}``, ``t_s`` increasing; ``write(sample)`` is a chunk of one row), ``event(t_s,
 kind, text)`` at any time, ``close()`` once (safe twice). Writing never blocks on I/O another party controls
 (a ground station, the network): a sink copies what it needs and returns.
@@ -14,7 +14,7 @@ import numpy as np
 from .. import units
 from ..control.signals import SWITCHES, TELEMETRY_SIGNALS
 
-#: Columns every recorded sample carries (MODEL.md), in the order exports use.
+#: Columns every recorded sample carries (docs/model.md), in the order exports use.
 LOAD_COLUMNS = (
     "t_s", "airspeed_kt", "y_hook_fwd_ft", "y_cmd_ft", "phi_deg", "theta_deg", "psi_deg",
     "p_dps", "q_dps", "r_dps", "tau_fwd_g", "tau_rear_g", "theta_fwd_deg", "phi_fwd_deg",

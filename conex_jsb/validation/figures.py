@@ -26,7 +26,7 @@ DPI = 72
 ZOOM_S = 10.0   # choice: the zoom window of the time histories, a few cycles of the slowest load mode
 MEASURED, BEFORE, AFTER = ("k", "measured"), ("tab:red", "before: declared model"), ("tab:blue", "after: augmented model")
 
-# readable names of the load's channels (MODEL.md's quantities)
+# readable names of the load's channels (docs/model.md's quantities)
 LABELS = {"phi": "load roll angle", "theta": "load pitch angle", "psi": "load yaw angle",
           "p": "load roll rate", "q": "load pitch rate", "r": "load yaw rate",
           "tau_fwd": "forward hook force", "tau_rear": "rear hook force",

@@ -296,7 +296,7 @@ def window_bounds(n: int, t_rel: np.ndarray, window_s: float | None) -> list[tup
 
 class Replayer:
     """Replays one prepared run for any list of applied effects. Pure; caches the declared equilibrium.
-    ``hook_stations_b_ft`` (2, 3): a flight, whose recorded aircraft motion (MODEL.md's aircraft columns)
+    ``hook_stations_b_ft`` (2, 3): a flight, whose recorded aircraft motion (docs/model.md's aircraft columns)
     drives the hooks through :func:`flight_hooks`; None: the tunnel's fixed hooks. ``window_s`` (a flight only):
     replay in windows at least this long (:func:`window_bounds`), each from its own start (multiple shooting):
     the first from the estimated start plus :attr:`start_correction`, every later one from

@@ -333,7 +333,7 @@ def _img(png: bytes, alt: str) -> str:
 
 
 def missing_channels(run: PreparedRun) -> list[str]:
-    """The load's channels MODEL.md names that this run does not record (no data: not compared)."""
+    """The load's channels docs/model.md names that this run does not record (no data: not compared)."""
     from .replay import OUTPUT_OF, output_channels
     expected = output_channels(dict.fromkeys(OUTPUT_OF), False)
     return [display_name(q) for q in expected if q not in run.channels]

@@ -131,7 +131,7 @@ def test_margins_measured_are_design_ach_s():
 def test_side_force_fit_ships_what_the_calibration_gives():
     """configs/side-force-fit.toml is the joint fit of the side-force slope and cd_x to the paper's ACH margins
     and mode targets, rounded (the file says so). The margins jump where python-control's pick changes
-    crossover; the grid start finds the basin from the MODEL.md value 0."""
+    crossover; the grid start finds the basin from the docs/model.md value 0."""
     r = subprocess.run([sys.executable, "-m", "conex_jsb.cli", "calibrate", "--load", "conex-2k-reference",
                         "--param", "aero.side_force_slope_per_rad=-2:0", "--param", "aero.cd_x=1.05:2.5",
                         "--targets", str(DATA_DIR / "paper_ach_targets.toml"),

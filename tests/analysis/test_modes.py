@@ -50,7 +50,7 @@ def test_weights_follow_the_paper_normalisation(cfg, modes91):
     l_cg = l_cg_ft(lin)
     ratio = abs(y[OUTPUTS.index("p_radps")]) / math.sqrt(32.174 / l_cg) / abs(y[OUTPUTS.index("phi_rad")])
     assert m.weights["p_radps"] / m.weights["phi_rad"] == pytest.approx(ratio, rel=1e-9)
-    # the paper's lateral pendulum: roll locked to the lateral hook angles. With MODEL.md's signs (phi_h > 0
+    # the paper's lateral pendulum: roll locked to the lateral hook angles. With docs/model.md's signs (phi_h > 0
     # when the load hangs right; phi > 0 right wing down) a swing about the hook axis rolls the box right
     # while it hangs left, so here they are in anti-phase; the paper's "in phase" uses the opposite hook sign.
     assert abs(((m.phases_deg["phi_fwd_rad"] - m.phases_deg["phi_rad"] + 180) % 360) - 180) > 150

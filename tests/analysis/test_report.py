@@ -41,7 +41,7 @@ def test_report_writes_the_calibration_block_from_calibration_json(tmp_path):
     for key in cal["parameters"]:
         assert f"`{key}`" in block, key
     assert "Which targets pull against the roll-yaw growth" in block and "nan" not in block.lower()
-    # eq. (5) as printed (MODEL.md's comparison option) in its own column of both tables, every row measured
+    # eq. (5) as printed (docs/model.md's comparison option) in its own column of both tables, every row measured
     targets_table = block[block.index("### Targets (fitted)"):block.index("### Held-out checks")]
     held_table = block[block.index("### Held-out checks"):block.index("![LCO against airspeed]")]
     assert targets_table.count("eq. (5) as printed (after)") == held_table.count("eq. (5) as printed (after)") == 1

@@ -1,4 +1,4 @@
-"""Synthetic runs for the telemetry tests (MODEL.md column names)."""
+"""Synthetic runs for the telemetry tests (docs/model.md column names)."""
 from __future__ import annotations
 
 import math
@@ -7,7 +7,7 @@ import socket
 
 def synthetic_sample(t_s: float, lco_amp_deg: float = 3.0, rear_slack_after_s: float | None = None,
                      ach_on_after_s: float | None = None, aircraft: bool = False) -> dict[str, float]:
-    """A plausible sample with MODEL.md column names: a roll-yaw oscillation,
+    """A plausible sample with docs/model.md column names: a roll-yaw oscillation,
     cable tensions about a quarter of a 2000 lb load each."""
     w = 2 * math.pi * 0.4
     phi = lco_amp_deg * math.sin(w * t_s)

@@ -1,7 +1,7 @@
 <?xml version="1.0"?>
 <!--
   conex-jsb MAVLink dialect: the slung CONEX container's measured quantities
-  (see shared/reference/MODEL.md). Message ids 43100-43119 are reserved for this
+  (see docs/model.md). Message ids 43100-43119 are reserved for this
   dialect; they are clear of every dialect bundled with pymavlink (a test checks).
   Field names carry their unit as the project's column names do (phi_deg, T1_lb).
   Regenerate the committed module with:  python -m conex_jsb.telemetry.mavlink.generate

@@ -1,5 +1,5 @@
 """``conex-jsb log export``: an MCAP log as the measured-run CSV + TOML sidecar
-of MODEL.md, so a logged run can feed the validation workflow."""
+of docs/model.md, so a logged run can feed the validation workflow."""
 from __future__ import annotations
 
 import csv
@@ -17,7 +17,7 @@ _SOURCES = ("/conex/load_state", "/conex/hook_forces", "/conex/cable_tensions", 
 
 
 def _exported(name: str) -> bool:
-    """A MODEL.md load column, or a controller signal with a unit (the CSV's; the on flags have none)."""
+    """A docs/model.md load column, or a controller signal with a unit (the CSV's; the on flags have none)."""
     if name in LOAD_COLUMNS:
         return True
     try:
@@ -74,6 +74,6 @@ def _sidecar(cfg: Mapping[str, Any], data: list[dict[str, float]], description: 
            **({"airspeed_kt": sum(airspeeds) / len(airspeeds)} if airspeeds else {})}
     rig = next((t["rig"] for t in (cfg, tree) if isinstance(t.get("rig"), Mapping)), {})
     rig = {k: rig[k] for k in ("cable_length_ft", "hook_separation_in", "rear_hook_raise_in") if k in rig}
-    return ("# measured-run sidecar (MODEL.md), written by conex-jsb log export\n"
+    return ("# measured-run sidecar (docs/model.md), written by conex-jsb log export\n"
             + (f"# the log was damaged: {problem}\n" if problem else "")
             + tomli_w.dumps({"run": run, **({"rig": rig} if rig else {})}))

@@ -1,4 +1,4 @@
-"""Foxglove: the log's schemas (the conex channels', field names carrying units as in MODEL.md, and Foxglove's
+"""Foxglove: the log's schemas (the conex channels', field names carrying units as in docs/model.md, and Foxglove's
 well-known types, derived from the definitions foxglove-sdk ships), builders for the Foxglove messages this
 project draws (SceneUpdate, Log, LocationFix), and the live view: foxglove-sdk's WebSocket server, to which
 McapSink hands every message it writes (the same JSON bytes, topic and schema, stamped with simulation time)."""

@@ -31,7 +31,7 @@ from .foxglove import TOPICS, dialect_fields, schema_bytes
 from .render import NSEC, SEC, SLACK, slot
 
 NS_PER_S = 1_000_000_000
-#: Foxglove's 3D panel works in metres: the scene's lengths (MODEL.md: ft) are drawn in m.
+#: Foxglove's 3D panel works in metres: the scene's lengths (docs/model.md: ft) are drawn in m.
 M_PER_FT = units.from_internal(1.0, "m")
 _SLACK_JSON = [orjson.dumps([bool(m >> b & 1) for b in range(4)]) for m in range(16)]
 _STAMP = {"sec": SEC, "nsec": NSEC}
