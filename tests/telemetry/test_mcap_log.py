@@ -13,6 +13,7 @@ import jsonschema
 import pytest
 from mcap.reader import make_reader
 
+from conex_jsb.control.signals import ACH_COMMAND, CLC_LENGTH
 from conex_jsb.telemetry.mcap.export import export
 from conex_jsb.telemetry.mcap.reader import McapLogError, TruncatedLogError, load_log, open_log, recover
 from conex_jsb.telemetry.mcap.writer import McapSink
@@ -251,7 +252,7 @@ def test_export_writes_the_measured_run_csv_and_sidecar(tmp_path, log):
     out = tmp_path / "run.csv"
     info = export(path, out)
     header = out.read_text().splitlines()[0].split(",")
-    assert header[0] == "t_s" and set(header) <= set(LOAD_COLUMNS) | {"ach_y_cmd_ft"}   # the log's controller
+    assert header[0] == "t_s" and set(header) <= set(LOAD_COLUMNS) | {ACH_COMMAND, CLC_LENGTH}   # the log's controller
     assert {"phi_deg", "psi_deg", "tau_fwd_g", "T1_lb", "y_cmd_ft"} <= set(header)
     rows = out.read_text().splitlines()[1:]
     assert len(rows) == len(samples) == info["rows"]
