@@ -170,7 +170,7 @@ def own_run(tmp_path_factory):
 def test_validate_prints_its_verdict_and_a_table_and_nrms_means_something_on_still_channels(own_run):
     import json
     folder = own_run.parent
-    r = conex("validate", "run.csv", "--effects", "rate_damping_yaw", "--json", "report.json", "--no-progress",
+    r = conex("validate", "run.csv", "--effects", "rate_damping_yaw", "--json-file", "report.json", "--no-progress",
               cwd=folder)
     assert r.returncode == 0, r.stderr
     report = json.loads((folder / "report.json").read_text())
@@ -185,15 +185,22 @@ def test_validate_prints_its_verdict_and_a_table_and_nrms_means_something_on_sti
         assert err["theil"] < 0.01, (ch, err)                             # (was 1.0 where both sit at 0)
 
 
-def test_validate_json_bare_is_the_report_on_stdout(own_run):
+def test_validate_json_is_the_report_on_stdout_before_or_after_the_run(own_run):
+    """``--json`` is a flag as in every command: before the run's name it does not take the name for a file."""
     import json
-    r = conex("validate", "run.csv", "--effects", "rate_damping_yaw", "--json", cwd=own_run.parent)
-    assert r.returncode == 0, r.stderr
-    doc = json.loads(r.stdout)
-    assert {"verdict", "baseline", "final", "effects_added"} <= set(doc)
+    run_text = own_run.read_text()
+    after, before = conex_all(["validate", "run.csv", "--effects", "rate_damping_yaw", "--json"],
+                              ["validate", "--json", "run.csv", "--effects", "rate_damping_yaw"], cwd=own_run.parent)
+    docs = []
+    for r in (after, before):
+        assert r.returncode == 0, r.stderr
+        docs.append(json.loads(r.stdout))
+        assert {"verdict", "baseline", "final", "effects_added"} <= set(docs[-1])
+    assert docs[0]["verdict"] == docs[1]["verdict"] and docs[0]["baseline"].keys() == docs[1]["baseline"].keys()
+    assert own_run.read_text() == run_text                     # the run is read, never taken for the report's file
 
 
-LONG_COMMANDS = ("tunnel", "fly", "sweep", "study", "validate", "calibrate")
+LONG_COMMANDS = ("tunnel", "fly", "sweep", "study", "validate", "calibrate", "report")
 
 
 def test_every_long_command_takes_no_progress_and_json():

@@ -39,7 +39,7 @@ def test_tunnel_parquet_run_reads_like_its_csv_and_lco_accepts_it(tmp_path):
 
 def test_validate_accepts_a_parquet_run(tmp_path):
     run = make_run(tmp_path / "clean.parquet", duration_s=20.0, seed=7).path
-    _cli("validate", run, "--effects", "rear_hook_height", "--json", tmp_path / "report.json")
+    _cli("validate", run, "--effects", "rear_hook_height", "--json-file", tmp_path / "report.json")
     rep = json.loads((tmp_path / "report.json").read_text())
     assert rep["effects_added"] == [] and rep["verdict"].startswith("no significant")
     assert rep["baseline"]["phi_deg"]["nrms"] < 0.1      # the declared model replays its own (noisy) run

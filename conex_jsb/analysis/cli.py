@@ -179,12 +179,22 @@ def _cmd_lco(args) -> int:
 
 
 def _cmd_report(args) -> int:
+    import sys
+
+    from ..cliutil import wrote
     from ..outfile import check_output_dir
     from .report import write_report
     check_output_dir(args.out)
     cfg = config_from(args)
-    path = write_report(cfg, Path(args.out), quick=args.quick)
-    print(f"wrote {path}")
+
+    def progress(step: str) -> None:
+        if not args.no_progress:
+            print(f"report: {step}", file=sys.stderr, flush=True)
+    written = write_report(cfg, Path(args.out), quick=args.quick, progress=progress)
+    if args.json:
+        emit_json({"load": cfg.load_name, "quick": args.quick, "written": [str(p) for p in written]})
+    else:
+        print(wrote(written))
     return 0
 
 
@@ -313,5 +323,6 @@ def add_analysis_parsers(sub) -> None:
     add_config_args(p)
     p.add_argument("--out", type=Path, default=Path("docs"))
     p.add_argument("--quick", action="store_true", help="fewer and shorter nonlinear runs")
+    add_long_command_args(p)
     p.set_defaults(func=_cmd_report)
 

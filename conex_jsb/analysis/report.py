@@ -44,16 +44,24 @@ def _pct(ours: float, paper: float) -> str:
     return f"{100 * (ours - paper) / abs(paper):+.1f} %"
 
 
-def compute(cfg: Config, out_dir: Path, quick: bool = False) -> list[Row]:
-    """The isolated-load rows (paper against ours), the figures written into ``out_dir/figures``."""
+def _no_progress(step: str) -> None:
+    """The default progress callback of the report's steps: says nothing."""
+
+
+def compute(cfg: Config, out_dir: Path, quick: bool = False, progress=_no_progress,
+            written: list[Path] | None = None) -> list[Row]:
+    """The isolated-load rows (paper against ours), the figures written into ``out_dir/figures`` (their paths
+    appended to ``written``); ``progress(step)`` is told each step as it starts."""
     fig_dir = out_dir / "figures"
     rows: list[Row] = []
+    figures = written if written is not None else []
+    progress("trim against airspeed (Fig. 6)")
 
     # Fig. 6: trim against airspeed, slack airspeed
     trim = trim_sweep(cfg, np.arange(0.0, 150.0 + 1e-9, 5.0))
     slack = slack_airspeed_kt(cfg)
     recs = [p.record() for p in trim]
-    plot_trim(recs, fig_dir / "fig06_trim.png", slack)
+    figures.append(plot_trim(recs, fig_dir / "fig06_trim.png", slack))
     tested = [r for r in recs if r["airspeed_kt"] <= 105.0]  # the tunnel's range
     d_theta_f = tested[-1]["theta_fwd_deg"] - tested[0]["theta_fwd_deg"]
     preset_cd_x = load_config(cfg.load_name).aero.cd_x
@@ -76,8 +84,9 @@ def compute(cfg: Config, out_dir: Path, quick: bool = False) -> list[Row]:
                     f"{max(max(abs(r['psi_deg']), abs(r['phi_deg'])) for r in recs):.1g} deg", "same trend", "the sling is symmetric"))
 
     # Fig. 15: modes against airspeed; Table 2 at 91 kt
+    progress("modes against airspeed (Fig. 15, Table 2)")
     sweep = modal_sweep(cfg, np.arange(0.0, 200.0 + 1e-9, 5.0))
-    plot_locus(locus_table(sweep), fig_dir / "fig15_root_locus.png", slack)
+    figures.append(plot_locus(locus_table(sweep), fig_dir / "fig15_root_locus.png", slack))
     onset = onset_airspeed_kt(cfg, "roll-yaw coupled", sweep)
     rows.append(Row("roll-yaw mode turns unstable", "50 kt", f"{onset:.1f} kt" if onset else "never",
                     f"{onset - 50:+.1f} kt" if onset else "-",
@@ -88,8 +97,8 @@ def compute(cfg: Config, out_dir: Path, quick: bool = False) -> list[Row]:
                     "missed\""))
     lin91 = linearize(cfg, 91.0)
     m91 = modes(lin91)
-    plot_eigenvectors([find_mode(m91, n) for n in ("lateral pendulum", "roll-yaw coupled")],
-                      fig_dir / "fig14_eigenvectors_91kt.png")
+    figures.append(plot_eigenvectors([find_mode(m91, n) for n in ("lateral pendulum", "roll-yaw coupled")],
+                                     fig_dir / "fig14_eigenvectors_91kt.png"))
     for name, (re_p, im_p) in PAPER_TABLE2.items():
         try:
             m = find_mode(m91, name)
@@ -112,10 +121,11 @@ def compute(cfg: Config, out_dir: Path, quick: bool = False) -> list[Row]:
                     "no aerodynamic damping in hover; only cable damping, which the pendulum barely strains"))
 
     # Fig. 8: nonlinear LCO runs
+    progress("tunnel LCO runs (Fig. 8)")
     speeds = [40.0, 65.0, 80.0, 100.0] if quick else [30.0, 40.0, 50.0, 65.0, 80.0, 91.0, 100.0, 105.0]
     duration, window = (100.0, 30.0) if quick else (200.0, 40.0)
     lco_rows = [lco_run(cfg, v, duration, window) for v in speeds]
-    plot_lco(lco_rows, fig_dir / "fig08_lco.png")
+    figures.append(plot_lco(lco_rows, fig_dir / "fig08_lco.png"))
     by_v = {r["airspeed_kt"]: r for r in lco_rows}
     freqs = [r["lco_frequency_rad_s"] for r in lco_rows if r["amplitude_deg"]["psi"] > 1.0]
     rows.append(Row("LCO frequency (nonlinear runs)", "2.5-4.5 rad/s",
@@ -139,13 +149,15 @@ def compute(cfg: Config, out_dir: Path, quick: bool = False) -> list[Row]:
                     f"(ratio {r78['pitch_to_lateral_frequency_ratio']:.2f})", "", ""))
 
     # Fig. 13: frequency responses at 91 kt
+    progress("hook frequency sweep at 91 kt (Fig. 13)")
     run = sweep_run_91kt(cfg, 120.0 if quick else 200.0)
     for out_name in ("phi_rad", "psi_rad"):
         frf = frequency_response(run.t_s, run.output("y_cmd_ft"), run.output(out_name))
         hm = model_response(lin91.sys, out_name, frf.omega_rad_s)
         j = cifer_cost(frf, hm)
         q = out_name.split("_")[0]
-        plot_frf(frf, hm, fig_dir / f"fig13_{q}_over_ycmd_91kt.png", f"{q}_L / Y_cmd at 91 kt", "rad/ft")
+        figures.append(plot_frf(frf, hm, fig_dir / f"fig13_{q}_over_ycmd_91kt.png", f"{q}_L / Y_cmd at 91 kt",
+                                "rad/ft"))
         near = (frf.omega_rad_s > 1.2) & (frf.omega_rad_s < 1.6)
         coh = float(np.mean(frf.coherence[near])) if near.any() else float("nan")
         rows.append(Row(f"{q}/Y_cmd coherence near the lateral pendulum (91 kt)", "well above 0.6",
@@ -183,9 +195,11 @@ def _fmt(v, digits: int = 3) -> str:
     return f"{v:.{digits}g}" if isinstance(v, float) else str(v)
 
 
-def compute_calibration(cal: dict, out_dir: Path, quick: bool = False) -> dict:
+def compute_calibration(cal: dict, out_dir: Path, quick: bool = False, progress=_no_progress,
+                        written: list[Path] | None = None) -> dict:
     """Each target and held-out number on the reference presets (before), the defaults (after) and the defaults
-    with eq. (5) as printed (printed; docs/model.md: offered for comparison)."""
+    with eq. (5) as printed (printed; docs/model.md: offered for comparison); the figure's path appended to
+    ``written``."""
     from .calibrate import measure, parse_targets
     targets = parse_targets({r["target"]: {"paper": r["paper"], "tolerance": r["tolerance"]}
                              for r in cal["targets"]}).targets
@@ -194,14 +208,19 @@ def compute_calibration(cal: dict, out_dir: Path, quick: bool = False) -> dict:
             "printed": (printed_eq5(load_config("conex-2k")), printed_eq5(load_config("conex-4k")))}
     out: dict = {"targets": {}, "held_out": {}, "lco": {}}
     for when, (c2, c4) in cfgs.items():
+        progress(f"calibration targets and held-out checks ({when})")
         out["targets"][when] = measure(c2, targets)
         checks, lco = held_out_checks(c2, c4, {"held_out": cal["held_out"]}, quick=quick)
         out["held_out"][when] = checks
         out["lco"][when] = lco
-    plot_lco(out["lco"]["after"]["lco_2k"], out_dir / "figures" / "calibration_lco.png",
-             reference_rows=out["lco"]["before"]["lco_2k"], aim_fraction=cal["held_out"]["lco_80kt_deg"]["aim_fraction"],
-             band_rad_s=(cal["held_out"]["lco_frequency_rad_s"]["low"], cal["held_out"]["lco_frequency_rad_s"]["high"]),
-             rows_4k=out["lco"]["after"]["lco_4k"])
+    path = plot_lco(out["lco"]["after"]["lco_2k"], out_dir / "figures" / "calibration_lco.png",
+                    reference_rows=out["lco"]["before"]["lco_2k"],
+                    aim_fraction=cal["held_out"]["lco_80kt_deg"]["aim_fraction"],
+                    band_rad_s=(cal["held_out"]["lco_frequency_rad_s"]["low"],
+                                cal["held_out"]["lco_frequency_rad_s"]["high"]),
+                    rows_4k=out["lco"]["after"]["lco_4k"])
+    if written is not None:
+        written.append(path)
     return out
 
 
@@ -296,12 +315,14 @@ def _replace_block(text: str, begin: str, end: str, block: str, after: str | Non
     return "\n".join(lines[:at] + ["", block.rstrip("\n"), ""] + lines[at:])
 
 
-def write_report(cfg: Config, out_dir: Path, quick: bool = False) -> Path:
+def write_report(cfg: Config, out_dir: Path, quick: bool = False, progress=_no_progress) -> list[Path]:
     """Write the isolated-load block for ``cfg`` and, when ``out_dir`` holds ``calibration.json``, the
-    calibration block (targets and held-out checks on the reference presets and the defaults)."""
+    calibration block (targets and held-out checks on the reference presets and the defaults); ``progress(step)``
+    is told each step. Returns every file written: ``paper-comparison.md``, then the figures."""
     import json
     out_dir.mkdir(parents=True, exist_ok=True)
-    block = render(compute(cfg, out_dir, quick), cfg)
+    figures: list[Path] = []
+    block = render(compute(cfg, out_dir, quick, progress, figures), cfg)
     path = out_dir / "paper-comparison.md"
     text = path.read_text() if path.exists() else "# Paper comparison\n\n"
     text = _replace_block(text, BEGIN, END, block)
@@ -309,8 +330,9 @@ def write_report(cfg: Config, out_dir: Path, quick: bool = False) -> Path:
     if cal_path.exists():
         cal = json.loads(cal_path.read_text())
         text = _replace_block(text, CAL_BEGIN, CAL_END,
-                              render_calibration(cal, compute_calibration(cal, out_dir, quick)), after=END)
+                              render_calibration(cal, compute_calibration(cal, out_dir, quick, progress, figures)),
+                              after=END)
     tmp = path.with_suffix(".md.part")
     tmp.write_text(text)
     tmp.replace(path)
-    return path
+    return [path, *figures]

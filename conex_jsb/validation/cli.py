@@ -1,33 +1,28 @@
-"""``conex-jsb validate RUN.csv [--json report.json] [--html report.html] [--out DIR]``."""
+"""``conex-jsb validate RUN.csv [--json] [--json-file report.json] [--html report.html] [--out DIR]``."""
 
 from __future__ import annotations
 
 import argparse
-import json
 import sys
 from pathlib import Path
 
 
 def add_validate_parser(subparsers) -> argparse.ArgumentParser:
-    from ..cliutil import add_config_args
+    from ..cliutil import add_config_args, add_long_command_args
     p = subparsers.add_parser("validate", help="compare a measured run with the model; find missing effects")
     add_config_args(p)
     p.add_argument("run", type=Path, help="measured run: CSV or Parquet with its TOML sidecar, or a conex MCAP log")
-    p.add_argument("--json", nargs="?", const=STDOUT, default=None, metavar="REPORT.json",
-                   help="the JSON report: bare on stdout instead of the verdict and the table, or into REPORT.json")
+    p.add_argument("--json-file", type=Path, default=None, metavar="REPORT.json", help="write the JSON report here")
     p.add_argument("--html", type=Path, default=None, metavar="REPORT.html", help="write the HTML report here")
     p.add_argument("--out", type=Path, default=None, metavar="DIR", help="write report.json and report.html into DIR")
     p.add_argument("--effects", default=None, help="comma-separated effect names to consider (default: the library)")
-    p.add_argument("--no-progress", action="store_true", help="no progress messages (each step's best candidate)")
+    add_long_command_args(p)        # --json: the whole report on stdout instead of the verdict and the table
     p.set_defaults(func=_cmd_validate)
     return p
 
 
-STDOUT = "-"         # ``--json`` bare: the report on stdout
-
-
 def _cmd_validate(args) -> int:
-    from ..cliutil import emit_json, say, stdout_for_json, wrote
+    from ..cliutil import emit_json, say, wrote
     from .report import validate, write_html, write_json
     overrides = None
     if args.config is not None:
@@ -40,8 +35,8 @@ def _cmd_validate(args) -> int:
     from ..outfile import check_output, check_output_dir
     if args.out is not None:
         check_output_dir(args.out)
-    json_path = None if args.json in (None, STDOUT) else Path(args.json)
-    for option, path in (("--json", json_path), ("--html", args.html)):
+    json_path = args.json_file
+    for option, path in (("--json-file", json_path), ("--html", args.html)):
         if path is not None:
             check_output(path, option)
 
@@ -49,22 +44,21 @@ def _cmd_validate(args) -> int:
         best = step.candidates[0] if step.candidates else None
         if best is not None and not args.no_progress:
             print(f"step: best {best.name} ({best.reason})", file=sys.stderr)
-    with stdout_for_json(args.json == STDOUT):        # stdout: the JSON document alone
-        report, run, att = validate(args.run, overrides, effects, progress)
-        html_path = args.html
-        if args.out is not None:
-            json_path = json_path or args.out / "report.json"
-            html_path = html_path or args.out / "report.html"
-        written = []
-        if json_path:
-            written.append(write_json(report, json_path))
-        if html_path:
-            written.append(write_html(report, run, att, html_path))
-        if args.json == STDOUT:
-            emit_json(report)
-            if written:
-                print(wrote(written), file=sys.stderr)
-            return 0
+    report, run, att = validate(args.run, overrides, effects, progress)     # --json: main() keeps stdout for it
+    html_path = args.html
+    if args.out is not None:
+        json_path = json_path or args.out / "report.json"
+        html_path = html_path or args.out / "report.html"
+    written = []
+    if json_path:
+        written.append(write_json(report, json_path))
+    if html_path:
+        written.append(write_html(report, run, att, html_path))
+    if args.json:
+        emit_json(report)
+        if written:
+            say(args, wrote(written))
+        return 0
     print(report["verdict"])
     print(summary_table(report))
     if written:

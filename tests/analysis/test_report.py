@@ -4,10 +4,19 @@ from conex_jsb.analysis.report import BEGIN, END, write_report
 from conex_jsb.config import load_config
 
 
-def test_report_writes_table_and_figures_and_keeps_other_sections(tmp_path):
+def test_report_writes_table_and_figures_and_keeps_other_sections(tmp_path, capsys):
+    """Through the command line (``--json``: what it wrote; ``--no-progress``: no step messages), then again
+    through the library with its progress told."""
+    import json
+
+    from conex_jsb.cli import main
     doc = tmp_path / "paper-comparison.md"
     doc.write_text("# Paper comparison\n\n## Controllers\n\nkept text\n")
-    write_report(load_config("conex-2k"), tmp_path, quick=True)
+    assert main(["report", "--quick", "--json", "--no-progress", "--out", str(tmp_path)]) == 0
+    out, err = capsys.readouterr()
+    written = json.loads(out)["written"]
+    assert written[0] == str(doc) and err == ""
+    assert {p.name for p in (tmp_path / "figures").iterdir()} == {p.rpartition("/")[2] for p in written[1:]}
     text = doc.read_text()
     assert "kept text" in text and text.index(BEGIN) < text.index("## Controllers")
     table = text[text.index(BEGIN):text.index(END)]
@@ -17,8 +26,10 @@ def test_report_writes_table_and_figures_and_keeps_other_sections(tmp_path):
         assert quantity in table, quantity
     for fig in ("fig06_trim", "fig08_lco", "fig13_phi_over_ycmd_91kt", "fig14_eigenvectors_91kt", "fig15_root_locus"):
         assert (tmp_path / "figures" / f"{fig}.png").stat().st_size > 10000
-    write_report(load_config("conex-2k"), tmp_path, quick=True)  # regenerating replaces, never duplicates
-    assert doc.read_text().count(BEGIN) == 1 and "kept text" in doc.read_text()
+    steps = []
+    again = write_report(load_config("conex-2k"), tmp_path, quick=True, progress=steps.append)
+    assert doc.read_text().count(BEGIN) == 1 and "kept text" in doc.read_text()    # replaced, never duplicated
+    assert [str(p) for p in again] == written and len(steps) >= 4
 
 
 def test_report_writes_the_calibration_block_from_calibration_json(tmp_path):
