@@ -59,11 +59,16 @@ def _cmd_tunnel(args) -> int:
     from .control.cli import controllers_from_args
     from .outfile import check_run_output
     check_run_output(args.out, args.force)
+    declared = None
+    if args.hidden is not None:        # fly the hidden values, declare the model without them
+        from .config import read_config_file
+        from .schema import flatten
+        declared, cfg = cfg, cfg.replace(flatten(read_config_file(args.hidden)))
     job = TunnelJob(cfg, args.airspeed, args.duration, args.airspeed_end, hook_input, perturb,
-                    controllers=controllers_from_args(args, cfg))
+                    controllers=controllers_from_args(args, cfg), declared=declared)
     bar, progress = progress_bar(args.duration, not args.no_progress and args.duration >= 30)
     from .telemetry.cli import telemetry_session
-    meta = {"config": cfg.to_dict(), "load_name": cfg.load_name, "mode": "tunnel"}
+    meta = {"config": (declared or cfg).to_dict(), "load_name": cfg.load_name, "mode": "tunnel"}
     try:
         with telemetry_session(args, cfg, meta) as tel, \
                 (bar or contextlib.nullcontext()):
@@ -128,6 +133,9 @@ def build_parser() -> argparse.ArgumentParser:
                      help="initial perturbation, repeatable, e.g. --perturb psi_deg=3 --perturb y_ft=1")
     p_t.add_argument("--sample-rate", type=float, default=None, help="recording rate, Hz (default: the configuration's sim.sample_rate_hz)")
     p_t.add_argument("--dt", type=float, default=None, help="integration step, s (default: the configuration's sim.dt_s)")
+    p_t.add_argument("--hidden", type=Path, default=None, metavar="FILE.toml",
+                     help="a partial configuration the run flies but its sidecar does not declare: a measured run "
+                          "with a hidden effect, for trying `conex-jsb validate` (docs/validation.md)")
     add_force_arg(p_t)
     add_long_command_args(p_t)
     p_t.set_defaults(func=_cmd_tunnel)

@@ -31,6 +31,8 @@ class TunnelJob:
     perturb: dict[str, float] = field(default_factory=dict)
     description: str = ""
     controllers: object | None = None   # a sim.closed_loop.ControllerSet: run with controllers in the loop
+    declared: Config | None = None      # what the sidecar declares (None: cfg); less than cfg for a synthetic
+                                        # measured run with a hidden effect (``tunnel --hidden``)
 
     def schedule(self) -> AirspeedSchedule:
         end = None if self.airspeed_end_kt is None else kt_to_fps(self.airspeed_end_kt)
@@ -74,7 +76,7 @@ def sidecar_for(job: TunnelJob, result: RunResult, extra_run: dict | None = None
     if job.controllers:
         run["controllers"] = job.controllers.describe()
     run.update(extra_run or {})
-    return {"run": run, **job.cfg.to_dict()}
+    return {"run": run, **(job.declared or job.cfg).to_dict()}
 
 
 def run_tunnel_job(job: TunnelJob, out_csv: str | Path, progress: Callable[[float], None] | None = None,
