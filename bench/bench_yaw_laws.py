@@ -29,6 +29,7 @@ import time
 import numpy as np
 
 from conex_jsb.analysis.lco import lco_analysis
+from conex_jsb.analysis.lco_speed import fitted_config
 from conex_jsb.analysis.modes import find_mode, modes
 from conex_jsb.analysis.sweep import modal_sweep, onset_airspeed_kt
 from conex_jsb.config import load_config
@@ -49,19 +50,6 @@ VARIANTS = {
 }
 CHANNELS = ("psi_rad", "theta_rad", "phi_rad", "T1_lb", "T2_lb", "T3_lb", "T4_lb")
 ROLL_YAW = "roll-yaw coupled"
-
-
-def fitted_config(spec_path: str, result_path: str, load: str | None = None, config_file: str | None = None):
-    """The configuration a calibration result describes: the spec's start preset (or ``load``: then the fitted
-    ``load.*`` values are left out) with ``config_file`` (the one the calibration was run with), the spec's fixed
-    choices and the fitted values."""
-    import json
-    from conex_jsb.analysis.calibrate import _overrides, read_spec
-    spec = read_spec(spec_path)
-    fitted = {k: v["fitted"] for k, v in json.loads(open(result_path).read())["parameters"].items()
-              if load is None or not k.startswith("load.")}
-    cfg = load_config(load or spec.load, config_file, overrides=spec.fixed)
-    return cfg.replace(_overrides(cfg, list(fitted), list(fitted.values())))
 
 
 def linear_numbers(cfg) -> dict:

@@ -233,26 +233,12 @@ def measure(cfg: Config, targets: list[Target]) -> dict[str, float]:
 
 def lco_amplitudes_deg(cfg: Config, speeds_kt: list[float]) -> dict[float, dict[str, float]]:
     """The tunnel's LCO amplitude (deg) of psi and phi at each of ``speeds_kt``: one batch of tunnel runs (the
-    protocol of :data:`LCO_DURATION_S` and its neighbours); NaN for a run that tumbled, diverged or found no
-    equilibrium (a tumble is never an amplitude)."""
-    from ..sim.batch import BatchRun, run_batch
-    from ..units import deg_to_rad, kt_to_fps
-    from .lco import lco_analysis
-    dt = cfg.sim.dt_s
-    n = int(round(LCO_DURATION_S / dt))
-    names = ("psi_rad", "theta_rad", "phi_rad")
-    runs = [BatchRun(cfg, np.full(n + 1, kt_to_fps(v)), np.zeros(n + 1), {"psi_rad": deg_to_rad(LCO_PERTURB_PSI_DEG)})
-            for v in speeds_kt]
-    res = run_batch(runs, dt, LCO_DURATION_S, LCO_RECORD_EVERY, names)
-    out = {}
-    for j, v in enumerate(speeds_kt):
-        if res.status[j] != 0 or np.isfinite(res.t_tumble_s[j]):
-            out[v] = {"psi": math.nan, "phi": math.nan}
-            continue
-        amp = lco_analysis(res.t_s, {q.rpartition("_")[0]: res.outputs[j][:, i] for i, q in enumerate(names)},
-                           LCO_WINDOW_S).amplitude_deg
-        out[v] = {"psi": amp["psi"], "phi": amp["phi"]}
-    return out
+    protocol of :data:`LCO_DURATION_S` and its neighbours, :func:`.lco_speed.lco_rows`); NaN for a run that
+    tumbled, diverged or found no equilibrium (a tumble is never an amplitude)."""
+    from .lco_speed import lco_rows
+    return {v: ({q: r["amplitude_deg"][q] for q in ("psi", "phi")} if r["status"] == "ok"
+                else {"psi": math.nan, "phi": math.nan})
+            for v, r in zip(speeds_kt, lco_rows([cfg], list(speeds_kt))[0])}
 
 
 def residuals(values: dict[str, float], targets: list[Target]) -> np.ndarray:

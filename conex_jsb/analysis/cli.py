@@ -190,7 +190,11 @@ def _cmd_report(args) -> int:
     def progress(step: str) -> None:
         if not args.no_progress:
             print(f"report: {step}", file=sys.stderr, flush=True)
-    written = write_report(cfg, Path(args.out), quick=args.quick, progress=progress)
+    if args.lco_figure is not None:          # that part alone: the other blocks of the file are kept
+        from .lco_speed import write
+        written = write(args.lco_figure, Path(args.out), progress)
+    else:
+        written = write_report(cfg, Path(args.out), quick=args.quick, progress=progress)
     if args.json:
         emit_json({"load": cfg.load_name, "quick": args.quick, "written": [str(p) for p in written]})
     else:
@@ -323,6 +327,9 @@ def add_analysis_parsers(sub) -> None:
     add_config_args(p)
     p.add_argument("--out", type=Path, default=Path("docs"))
     p.add_argument("--quick", action="store_true", help="fewer and shorter nonlinear runs")
+    p.add_argument("--lco-figure", type=Path, default=None, metavar="SPEC.toml",
+                   help="only the held-out picture: the tunnel LCO amplitude against airspeed of the spec's models "
+                        "beside the paper's Fig. 2 (configs/heldout-lco.toml), its figure, data and block")
     add_long_command_args(p)
     p.set_defaults(func=_cmd_report)
 
