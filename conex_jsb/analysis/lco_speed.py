@@ -28,6 +28,8 @@ FIGURE_FIELDS = {"speeds_kt": Field("list", required=True, min_length=2, order="
                  "paper": Field("str", required=True), "split": Field("str", required=True),
                  "load": Field("str", "conex-2k", choices=LOAD_PRESETS)}
 MODEL_FIELDS = {"calibration": Field("str", None), "spec": Field("str", None), "config": Field("str", None)}
+CLOSED_LOOP_CHECKS = ("ach_acceptance_kt", "coherence_phi_ycmd_lateral_pendulum_91kt")   # the split's names
+HOOK_AT_STOP = 0.99   # choice: the ACH's hook command counts as on its stop from this fraction of its travel
 SLACK_SHOWN = 0.5     # choice: a point drawn open when a cable is slack more than this fraction of the window
 CHANNELS = ("psi_rad", "theta_rad", "phi_rad", "T1_lb", "T2_lb", "T3_lb", "T4_lb")
 
@@ -38,6 +40,7 @@ class FigureSpec:
     speeds_kt: list[float]
     load: str
     paper: dict          # the paper's Fig. 2 numbers and their aims (:func:`paper_fig2`)
+    held_out: dict       # the split's closed-loop and frequency-response checks (:data:`CLOSED_LOOP_CHECKS`)
     models: dict         # name -> {"calibration", "spec", "config"} paths (None: the preset as shipped)
 
 
@@ -51,8 +54,11 @@ def read_figure_spec(path: str | Path) -> FigureSpec:
     for name, table in tree.get("models", {}).items():
         m = check_table(f"models.{name}", table, MODEL_FIELDS, src)
         models[name] = {k: (None if v is None else path.parent / v) for k, v in m.items()}
+    import tomllib
+    split = tomllib.loads((path.parent / fig["split"]).read_text())["held_out"]
     return FigureSpec(path, [float(v) for v in fig["speeds_kt"]], fig["load"],
-                      paper_fig2(path.parent / fig["paper"], path.parent / fig["split"]), models)
+                      paper_fig2(path.parent / fig["paper"], path.parent / fig["split"]),
+                      {k: split[k] for k in CLOSED_LOOP_CHECKS}, models)
 
 
 def paper_fig2(results_path: Path, split_path: Path) -> dict:
@@ -132,12 +138,30 @@ def compute(spec: FigureSpec) -> dict:
     from .calibrate import LCO_DURATION_S, LCO_PERTURB_PSI_DEG, LCO_WINDOW_S
     cfgs = model_configs(spec)
     rows = lco_rows(list(cfgs.values()), spec.speeds_kt)
-    return {"load": spec.load, "speeds_kt": spec.speeds_kt,
+    checks = {name: {c.name: {"paper": c.paper, "measured": c.measured, "within": c.within, "detail": c.detail}
+                     for c in closed_loop_checks(cfg, spec.held_out)} for name, cfg in cfgs.items()}
+    return {"load": spec.load, "speeds_kt": spec.speeds_kt, "held_out": checks,
             "protocol": {"duration_s": LCO_DURATION_S, "perturb_psi_deg": LCO_PERTURB_PSI_DEG,
                          "window_s": LCO_WINDOW_S},
             "paper": {**spec.paper, "points": {f"{v:g}": p for v, p in spec.paper["points"].items()},
                       "aim_fraction": {f"{v:g}": f for v, f in spec.paper["aim_fraction"].items()}},
             "models": dict(zip(cfgs, rows))}
+
+
+def closed_loop_checks(cfg: Config, held_out: dict) -> list:
+    """The split's held-out ACH acceptance (the paper's lagged-roll gains, unscheduled, switched on into the
+    developed cycle at each of its speeds: :func:`.heldout.ach_cut`) and the phi/Y_cmd coherence near the lateral
+    pendulum at 91 kt (paper Fig. 13's sweep: :func:`.heldout.coherence_at_lateral_pendulum`) on ``cfg``."""
+    from .heldout import ach_acceptance, ach_cut, coherence_at_lateral_pendulum
+    from dataclasses import replace
+    ach = held_out["ach_acceptance_kt"]
+    cuts = [ach_cut(cfg, float(v)) for v in ach["speeds"]]
+    check = ach_acceptance(cuts, ach)
+    stopped = [f"{c['airspeed_kt']:g}" for c in cuts if c["y_cmd_max_ft"] >= HOOK_AT_STOP * c["travel_limit_ft"]]
+    if stopped:
+        check = replace(check, detail=f"{check.detail}; the hook reaches its {cuts[0]['travel_limit_ft']:g} ft stop "
+                                      f"at {', '.join(stopped)} kt")
+    return [check, coherence_at_lateral_pendulum(cfg, held_out["coherence_phi_ycmd_lateral_pendulum_91kt"])]
 
 
 def plot(data: dict, path: str | Path) -> Path:
@@ -241,7 +265,21 @@ def render(data: dict, spec_name: str, json_name: str, figure_name: str) -> str:
         by_v = {r["airspeed_kt"]: r for r in rows}
         lines.append(f"| {name} | " + " | ".join(row_text(by_v.get(v)) for v in shown) + " |")
     lines += ["", f"The paper's rear cables went slack at {paper['slack_kt']:g} kt in the tunnel, where the "
-              "catastrophic cycle stopped the test (shaded).", "", f"![LCO against airspeed]({figure_name})", "", END]
+              "catastrophic cycle stopped the test (shaded).", "", f"![LCO against airspeed]({figure_name})", ""]
+    checks = data.get("held_out", {})
+    if checks:
+        first = next(iter(checks.values()))
+        lines += ["Held out on the same models (never fitted): the paper's ACH gains (lagged roll, eq. 6, "
+                  "unscheduled) switched on at 90 s into the developed cycle, the cut of psi and phi 20-30 s later "
+                  "(the smaller of the two; judged only where the cycle exceeds 2 deg before); the phi/Y_cmd "
+                  "coherence near the lateral pendulum (1.2-1.6 rad/s) of paper Fig. 13's 200 s hook sweep at 91 kt.",
+                  "", "| model | " + " | ".join(f"{k} ({first[k]['paper']})" for k in first) + " |",
+                  "|---|" + "---|" * len(first)]
+        for name, by_check in checks.items():
+            lines.append(f"| {name} | " + " | ".join(f"{c['detail']}: {'within' if c['within'] else '**miss**'}"
+                                                    for c in by_check.values()) + " |")
+        lines.append("")
+    lines.append(END)
     return "\n".join(lines) + "\n"
 
 
@@ -256,7 +294,8 @@ def write(spec_path: str | Path, out_dir: Path, progress=None) -> list[Path]:
     from .report import CAL_END, _replace_block as replace_block
     spec = read_figure_spec(spec_path)
     if progress:
-        progress(f"LCO against airspeed: {len(spec.models)} models x {len(spec.speeds_kt)} speeds")
+        progress(f"LCO against airspeed: {len(spec.models)} models x {len(spec.speeds_kt)} speeds; the ACH at "
+                 f"{len(spec.held_out['ach_acceptance_kt']['speeds'])} speeds and the 91 kt sweep on each")
     data = compute(spec)
     result, figure, doc = out_dir / RESULT_FILE, out_dir / FIGURE_FILE, out_dir / "paper-comparison.md"
     result.parent.mkdir(parents=True, exist_ok=True)

@@ -67,3 +67,37 @@ def test_a_tumble_is_a_mark_without_an_amplitude(tmp_path):
         marks = [ln for ln in ax.get_lines() if ln.get_marker() == "x"]
         assert [list(m.get_xdata()) for m in marks] == [[80.0]]
     plt.close(fig)
+
+
+# ---------------------------------------------------------------- held-out closed-loop checks on the revised fit
+FIT = "revised fit, model-scale seconds"      # the time base the fitted targets choose (docs/calibration.md)
+
+
+@pytest.fixture(scope="module")
+def fit_checks():
+    """The split's ACH acceptance (four closed-loop tunnel runs) and 91 kt coherence (one sweep) on the fit."""
+    spec = lco_speed.read_figure_spec(SPEC)
+    return {c.name: c for c in lco_speed.closed_loop_checks(lco_speed.model_configs(spec)[FIT], spec.held_out)}
+
+
+def test_the_stored_closed_loop_checks_are_what_a_fresh_run_measures(fit_checks):
+    for name, c in fit_checks.items():
+        stored = STORED["held_out"][FIT][name]
+        assert c.detail == stored["detail"] and c.within == stored["within"], name
+        for key, value in c.measured.items():
+            assert value == pytest.approx(stored["measured"][key], rel=1e-3, abs=1e-3), (name, key)
+
+
+@pytest.mark.xfail(strict=True, reason="measured on the model-scale fit: cut 98 % at 65 kt (not judged: the cycle is "
+                                       "0.3 deg before, below its 66.7 kt onset), 96 % at 78, 97 % at 91 and -33 % at "
+                                       "105 kt, the hook on its 3 ft stop (paper: the same gains stabilise 65-105 kt)")
+def test_held_out_ach_acceptance_on_the_revised_fit(fit_checks):
+    c = fit_checks["ach_acceptance_kt"]
+    assert c.within, c.detail
+
+
+@pytest.mark.xfail(strict=True, reason="measured 0.36 on the model-scale fit near 1.2-1.6 rad/s (paper: well above "
+                                       "0.6; the default 0.42)")
+def test_held_out_coherence_at_91kt_on_the_revised_fit(fit_checks):
+    c = fit_checks["coherence_phi_ycmd_lateral_pendulum_91kt"]
+    assert c.within, c.detail
