@@ -44,3 +44,12 @@ def test_the_example_hides_the_rigging_from_the_sidecar_and_validate_names_it(ex
     assert list(declared.rig.cable_length_offset_ft) == list(load_config("conex-2k").rig.cable_length_offset_ft)
     hidden = load_config("conex-2k", here / "configs" / "rear-cables-0.6ft-longer.toml").rig.cable_length_offset_ft
     assert hidden[0] - hidden[2] == pytest.approx(0.6)        # what the page says the file rigs
+
+
+def test_a_bad_hidden_file_is_one_line_naming_it_and_writes_nothing(tmp_path):
+    (tmp_path / "bad.toml").write_text("[rig]\ncable_length_offset_ft = [0.3, 0.3]\n")
+    res = subprocess.run([CLI, "tunnel", "--hidden", "bad.toml", "--duration", "1", "--out", "run.csv"], cwd=tmp_path,
+                         capture_output=True, text=True)
+    assert res.returncode == 2 and res.stderr.count("\n") == 1, res.stderr
+    assert "'bad.toml'" in res.stderr and "rig.cable_length_offset_ft" in res.stderr and "4 elements" in res.stderr
+    assert {p.name for p in tmp_path.iterdir()} == {"bad.toml"}
