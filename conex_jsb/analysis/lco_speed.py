@@ -304,5 +304,7 @@ def write(spec_path: str | Path, out_dir: Path, progress=None) -> list[Path]:
     text = doc.read_text() if doc.exists() else "# Paper comparison\n\n"
     text = replace_block(text, BEGIN, END, render(data, str(spec_path), str(RESULT_FILE), str(FIGURE_FILE)),
                          after=CAL_END)
-    doc.write_text(text)
+    part = doc.with_suffix(".md.part")          # the page is replaced whole, never left half written
+    part.write_text(text)
+    part.replace(doc)
     return [doc, result, figure]
