@@ -4,16 +4,12 @@ in one run (interleaved, best of ``--repeat``), and how far apart their trajecto
     .venv/bin/python bench/bench_batch.py [--runs 16] [--duration 60] [--repeat 2]
 
 Both paths run the same cases (2K/4K CONEX, 12-20 ft sling, 40-130 kt, psi + 3 deg) from the same static
-equilibrium with the same stepper: ``run_batch`` (all runs in one compiled call, 20 Hz records of the metric
-channels) against ``simulate_tunnel`` per run (every output at 20 Hz). Goal: batch >= 3x one-by-one.
-
-Why the goal is not met (measured): both paths spend ~96 % of their time in the same RK4 steps, so the batch
-can only save the rest (1.03-1.05x). More needs the steps of several runs in one SIMD instruction (AVX2 holds
-4 doubles), and the one derivative does not vectorise across runs: stepping 16 runs in lockstep (steps outer,
-runs inner, the same ``rk4_step_inplace``) took 0.95x the time of run by run, its machine code holding 10
-packed against 461 scalar double instructions. The derivative's per-cable model branch, slack test, table
-search and scalar calls (sqrt, asin, pow) keep LLVM from vectorising the loop over runs; lanes across runs
-would need the derivative written on arrays of runs, a second implementation of the physics.
+equilibrium through the same stepping loop: ``run_batch`` (all runs at once, the run on the last axis of every
+array, 20 Hz records of the metric channels) against ``simulate_tunnel`` per run (a batch of one, every output at
+20 Hz). Their trajectories agree bit for bit. Where batching pays: the derivative's stages of plain arithmetic
+run over the runs in SIMD registers, the Python per call is shared; the stages with library calls (sin, cos,
+asin, atan2; numba has no vector versions without Intel's SVML) and the cable table's scan run one run after
+the other. bench/bench_study.py measures the rates per core by batch size, with and without the vectorisers.
 """
 
 from __future__ import annotations

@@ -13,22 +13,24 @@ import numpy as np
 from numba import njit
 
 
+@njit(cache=True, inline="always")
+def dcm_entries(cps, sps, cth, sth, cph, sph):
+    """The nine entries of R (row by row) from the cosines and sines of psi, theta, phi (3-2-1): the one
+    formula of :func:`dcm_l_to_e` and of the batch derivative (conex_jsb.load.model), which keeps R per run."""
+    return (cth * cps, sph * sth * cps - cph * sps, cph * sth * cps + sph * sps,
+            cth * sps, sph * sth * sps + cph * cps, cph * sth * sps - sph * cps,
+            -sth, sph * cth, cph * cth)
+
+
 @njit(cache=True)
 def dcm_l_to_e(psi_rad, theta_rad, phi_rad):
     """R (3x3): v_E = R @ v_L for Euler angles psi (yaw), theta (pitch), phi (roll), sequence 3-2-1."""
-    cps, sps = math.cos(psi_rad), math.sin(psi_rad)
-    cth, sth = math.cos(theta_rad), math.sin(theta_rad)
-    cph, sph = math.cos(phi_rad), math.sin(phi_rad)
+    e = dcm_entries(math.cos(psi_rad), math.sin(psi_rad), math.cos(theta_rad), math.sin(theta_rad),
+                    math.cos(phi_rad), math.sin(phi_rad))
     r = np.empty((3, 3))
-    r[0, 0] = cth * cps
-    r[0, 1] = sph * sth * cps - cph * sps
-    r[0, 2] = cph * sth * cps + sph * sps
-    r[1, 0] = cth * sps
-    r[1, 1] = sph * sth * sps + cph * cps
-    r[1, 2] = cph * sth * sps - sph * cps
-    r[2, 0] = -sth
-    r[2, 1] = sph * cth
-    r[2, 2] = cph * cth
+    r[0, 0], r[0, 1], r[0, 2] = e[0], e[1], e[2]
+    r[1, 0], r[1, 1], r[1, 2] = e[3], e[4], e[5]
+    r[2, 0], r[2, 1], r[2, 2] = e[6], e[7], e[8]
     return r
 
 
@@ -43,16 +45,21 @@ def structural_to_body(p_struct, cg_struct, out):
     return out
 
 
-@njit(cache=True)
-def euler_rates_321(p, q, r, theta_rad, phi_rad):
-    """(psi_dot, theta_dot, phi_dot) in rad/s from body rates (p, q, r) in rad/s, 3-2-1 Euler angles."""
-    cph, sph = math.cos(phi_rad), math.sin(phi_rad)
-    cth = math.cos(theta_rad)
-    tth = math.tan(theta_rad)
+@njit(cache=True, inline="always")
+def euler_rates_from_trig(p, q, r, cth, tth, cph, sph):
+    """(psi_dot, theta_dot, phi_dot) in rad/s from body rates (p, q, r) in rad/s and cos, tan of theta and cos,
+    sin of phi (3-2-1): the one formula of :func:`euler_rates_321` and of the batch derivative."""
     phi_dot = p + (q * sph + r * cph) * tth
     theta_dot = q * cph - r * sph
     psi_dot = (q * sph + r * cph) / cth
     return psi_dot, theta_dot, phi_dot
+
+
+@njit(cache=True)
+def euler_rates_321(p, q, r, theta_rad, phi_rad):
+    """(psi_dot, theta_dot, phi_dot) in rad/s from body rates (p, q, r) in rad/s, 3-2-1 Euler angles."""
+    return euler_rates_from_trig(p, q, r, math.cos(theta_rad), math.tan(theta_rad), math.cos(phi_rad),
+                                 math.sin(phi_rad))
 
 
 def euler_from_dcm(r_l_to_e: np.ndarray) -> tuple[float, float, float]:

@@ -4,7 +4,7 @@ import numpy as np
 import pytest
 
 from conex_jsb.config import load_config
-from conex_jsb.load.aero import box_aero, yaw_transfer_function
+from conex_jsb.load.aero import box_aero_one, yaw_transfer_function
 from conex_jsb.load.model import kernel_params
 from conex_jsb.units import kt_to_fps
 
@@ -25,7 +25,7 @@ def kernel_state_space(ap, v_fps):
     def run(beta_deg, x1, x2, unsteady):
         v_air = np.array([v_fps * np.cos(np.radians(beta_deg)), v_fps * np.sin(np.radians(beta_deg)), 0.0])
         f, m = np.zeros(3), np.zeros(3)
-        x1d, x2d, cn = box_aero(v_air, v_fps, x1, x2, ap._replace(unsteady=unsteady), f, m, np.zeros(3))
+        x1d, x2d, cn = box_aero_one(v_air, v_fps, x1, x2, ap._replace(unsteady=unsteady), f, m, np.zeros(3))
         return np.array([x1d, x2d]), cn
 
     beta = 1.0
@@ -65,7 +65,7 @@ def test_static_yaw_moment_is_weathercock_stable():
     v = 100.0
     v_air = np.array([v * np.cos(0.1), v * np.sin(0.1), 0.0])
     f, m = np.zeros(3), np.zeros(3)
-    _, _, cn = box_aero(v_air, v, 0.0, 0.0, ap, f, m, np.zeros(3))
+    _, _, cn = box_aero_one(v_air, v, 0.0, 0.0, ap, f, m, np.zeros(3))
     a0_rad = np.degrees(UY.a0_per_deg)
     assert cn == pytest.approx(0.5 * a0_rad * np.sin(0.2))
     assert m[2] == pytest.approx(0.5 * ap.rho_slug_ft3 * v * v * ap.s_ref_ft2 * ap.l_ref_ft * cn)
@@ -80,8 +80,8 @@ def test_rate_damping_is_absent_by_default_and_opposes_rotation():
     v_air = np.array([100.0, 0.0, 0.0])
     omega = np.array([0.0, 0.0, 0.2])
     m0, m1 = np.zeros(3), np.zeros(3)
-    box_aero(v_air, 100.0, 0.0, 0.0, ap, np.zeros(3), m0, omega)
-    box_aero(v_air, 100.0, 0.0, 0.0, damped, np.zeros(3), m1, omega)
+    box_aero_one(v_air, 100.0, 0.0, 0.0, ap, np.zeros(3), m0, omega)
+    box_aero_one(v_air, 100.0, 0.0, 0.0, damped, np.zeros(3), m1, omega)
     qsl = 0.5 * ap.rho_slug_ft3 * 100.0 ** 2 * ap.s_ref_ft2 * ap.l_ref_ft
     assert m1[2] - m0[2] == pytest.approx(qsl * -0.5 * 0.2 * ap.l_ref_ft / 200.0)
 
@@ -105,7 +105,7 @@ def test_side_force_slope_is_absent_in_the_reference_preset_and_linear_in_small_
     def forces(params, beta_rad):
         v_air = np.array([v * np.cos(beta_rad), v * np.sin(beta_rad), 0.0])
         f, m = np.zeros(3), np.zeros(3)
-        box_aero(v_air, v, 0.0, 0.0, params, f, m, np.zeros(3))
+        box_aero_one(v_air, v, 0.0, 0.0, params, f, m, np.zeros(3))
         return f, m
 
     beta = 1e-3

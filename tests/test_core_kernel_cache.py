@@ -28,7 +28,7 @@ x, *_ = run_tunnel_chunk(x0, 0, n, 0.01, 1, np.zeros(n + 1), np.zeros(n + 1), np
                          m.hooks.r0_e_ft, m.hooks.lat_axis_e, m.length_ft, m.params, np.full(3, np.inf), states, out, 0)
 print(repr(float(x[8])))
 """
-GRAVITY = "force_l[i] += kp.mass_slug * kp.g_ft_s2 * rot[2, i]"
+GRAVITY = "force[k, i] = 0.0 + mg * rot[2, k, i]"
 
 
 def _run(root: Path) -> float:

@@ -14,7 +14,7 @@ import numpy as np
 import pytest
 
 from conex_jsb.config import ConfigError, load_config
-from conex_jsb.load.aero import box_aero, unsteady_increment, yaw_transfer_function
+from conex_jsb.load.aero import box_aero_one, unsteady_increment, yaw_transfer_function
 from conex_jsb.load.model import kernel_params
 from conex_jsb.units import DEG_PER_RAD, kt_to_fps
 from helpers import ROOT
@@ -27,7 +27,7 @@ V_FPS = kt_to_fps(80.0)
 def _cn(ap, beta_rad, x1_deg, x2_dps):
     """(x1_dot, x2_dot, Cn) of the box at sideslip ``beta_rad`` with the filter states given (kernel)."""
     v_air = np.array([V_FPS * math.cos(beta_rad), V_FPS * math.sin(beta_rad), 0.0])
-    return box_aero(v_air, V_FPS, x1_deg, x2_dps, ap, np.zeros(3), np.zeros(3), np.zeros(3))
+    return box_aero_one(v_air, V_FPS, x1_deg, x2_dps, ap, np.zeros(3), np.zeros(3), np.zeros(3))
 
 
 def _static_cn(ap, beta_rad):

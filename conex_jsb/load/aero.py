@@ -29,12 +29,16 @@ import numpy as np
 from numba import njit
 
 from ..units import DEG_PER_RAD, froude_factor
-from .rigid_body import add_force_at
+from .rigid_body import RIGID_STATES, add_force_at
+
+X_RATES = RIGID_STATES.index("p_radps")   # the body rates' first row in the state (eq. 3)
 
 AERO_MODELS = {"static": 0, "unsteady": 1}
 
 
 class AeroParams(NamedTuple):
+    """A run's aerodynamic parameters; in a batch (conex_jsb.load.model.BatchParams) each field gains the run axis
+    last."""
     enabled: float              # 1.0 = on, 0.0 = no aerodynamic force or moment
     unsteady: float             # 1.0 = eqs. (4)-(5), 0.0 = static yaw moment only
     rho_slug_ft3: float
@@ -70,28 +74,38 @@ def increment_max(uy) -> float:
     return float(uy.increment_max_fraction * 0.5 * abs(uy.a0_per_deg) * DEG_PER_RAD)
 
 
+@njit(cache=True, inline="always")
+def filter_coefficients(airspeed_fps, v_min_fps, v_ref_fps, printed_scaling, a2_s2_per_deg, a1_s_per_deg, a0_per_deg,
+                        b2_s2, b1_s):
+    """(b2', b1', D, E) of the unsteady yaw filter H(s) = G(s) - a0 at ``airspeed_fps`` (eq. 5), from the
+    :class:`AeroParams` fields of one run (see :func:`yaw_filter_coefficients`)."""
+    v = airspeed_fps if airspeed_fps > v_min_fps else v_min_fps
+    k = v_ref_fps / v
+    if printed_scaling != 0.0:
+        b2 = (b2_s2 * k) ** 2
+        a2 = (a2_s2_per_deg * k) ** 2
+    else:
+        b2 = b2_s2 * k * k
+        a2 = a2_s2_per_deg * k * k
+    b1 = b1_s * k
+    a1 = a1_s_per_deg * k
+    d = (a2 - a0_per_deg * b2) / b2
+    e = (a1 - a0_per_deg * b1) - d * b1
+    return b2, b1, d, e
+
+
 @njit(cache=True)
 def yaw_filter_coefficients(airspeed_fps, ap):
-    """(b2', b1', D, E) of the unsteady yaw filter H(s) = G(s) - a0 at ``airspeed_fps`` (eq. 5).
+    """(b2', b1', D, E) of the unsteady yaw filter H(s) = G(s) - a0 at ``airspeed_fps`` (eq. 5); ``ap`` one run's
+    :class:`AeroParams`.
 
     G(s) = (a2' s^2 + a1' s + a0)/(b2' s^2 + b1' s + 1), k = V_ref/V, coefficients per deg of sideslip;
     H = D + (E s - D)/(b2' s^2 + b1' s + 1), D = (a2' - a0 b2')/b2'. Scaling ``consistent`` (docs/model.md's default):
     a_k' = a_k k^k, b_k' = b_k k^k (D is then speed invariant). Scaling ``printed`` (the paper's eq. 5 as
     printed): a2' = (a2 k)^2, b2' = (b2 k)^2, a1' = a1 k, b1' = b1 k (dimensionally inconsistent; a2's sign is lost).
     """
-    v = airspeed_fps if airspeed_fps > ap.v_min_fps else ap.v_min_fps
-    k = ap.v_ref_fps / v
-    if ap.printed_scaling != 0.0:
-        b2 = (ap.b2_s2 * k) ** 2
-        a2 = (ap.a2_s2_per_deg * k) ** 2
-    else:
-        b2 = ap.b2_s2 * k * k
-        a2 = ap.a2_s2_per_deg * k * k
-    b1 = ap.b1_s * k
-    a1 = ap.a1_s_per_deg * k
-    d = (a2 - ap.a0_per_deg * b2) / b2
-    e = (a1 - ap.a0_per_deg * b1) - d * b1
-    return b2, b1, d, e
+    return filter_coefficients(airspeed_fps, ap.v_min_fps, ap.v_ref_fps, ap.printed_scaling, ap.a2_s2_per_deg,
+                               ap.a1_s_per_deg, ap.a0_per_deg, ap.b2_s2, ap.b1_s)
 
 
 @njit(cache=True)
@@ -104,49 +118,94 @@ def unsteady_increment(dcn_linear, dcn_max):
     return dcn_max * math.tanh(dcn_linear / dcn_max)
 
 
-@njit(cache=True)
-def sideslip_rad(v_air_l_fps):
-    """beta = asin(v_a / V) in rad; 0 when the air speed is 0."""
-    vmag = math.sqrt(v_air_l_fps[0] ** 2 + v_air_l_fps[1] ** 2 + v_air_l_fps[2] ** 2)
+@njit(cache=True, inline="always")
+def sideslip_rad(vx, vy, vz):
+    """beta = asin(v_a / V) in rad of the air-relative velocity (vx, vy, vz) (L); 0 when the air speed is 0."""
+    vmag = math.sqrt(vx ** 2 + vy ** 2 + vz ** 2)
     if vmag < 1e-9:
         return 0.0
-    s = v_air_l_fps[1] / vmag
+    s = vy / vmag
     return math.asin(s if s < 1.0 else 1.0) if s > -1.0 else -math.pi / 2
 
 
-@njit(cache=True)
-def box_aero(v_air_l_fps, airspeed_fps, x1_deg, x2_dps, ap, force_l_lb, moment_l_ftlb, omega_l_radps):
-    """Add the box's aerodynamic force (L, lb) and moment about the c.g. (L, ft lb) into the output arrays.
+@njit(cache=True, inline="always")
+def box_aero(v_air_l_fps, airspeed_fps, x1_deg, x2_dps, ap, force_l_lb, moment_l_ftlb, x, i):
+    """Add the box's aerodynamic force (L, lb) and moment about the c.g. (L, ft lb) of run ``i`` of a batch into
+    ``force_l_lb`` and ``moment_l_ftlb`` (3, n); ``ap`` the batch's :class:`AeroParams` (each field with the run on
+    its last axis), ``x`` the batch state (its body rates feed the rate damping).
 
-    ``v_air_l_fps``: air-relative velocity of the box centre in L. Returns the filter state rates
+    ``v_air_l_fps`` (3, n): air-relative velocity of the box centre in L. Returns the filter state rates
     (x1_dot [deg/s], x2_dot [deg/s^2]) and the yaw-moment coefficient Cn.
     """
-    beta = sideslip_rad(v_air_l_fps)
+    vx, vy, vz = v_air_l_fps[0, i], v_air_l_fps[1, i], v_air_l_fps[2, i]
+    beta = sideslip_rad(vx, vy, vz)
     # the filter's input, deg: beta, or the static curve's shape Cn_static / a0 = sin(2 beta) / 2 (equal to first order)
-    u_deg = 0.5 * math.sin(2.0 * beta) * DEG_PER_RAD if ap.shape_input != 0.0 else beta * DEG_PER_RAD
-    b2, b1, d, e = yaw_filter_coefficients(airspeed_fps, ap)
+    u_deg = 0.5 * math.sin(2.0 * beta) * DEG_PER_RAD if ap.shape_input[i] != 0.0 else beta * DEG_PER_RAD
+    b2, b1, d, e = filter_coefficients(airspeed_fps, ap.v_min_fps[i], ap.v_ref_fps[i], ap.printed_scaling[i],
+                                       ap.a2_s2_per_deg[i], ap.a1_s_per_deg[i], ap.a0_per_deg[i], ap.b2_s2[i],
+                                       ap.b1_s[i])
     x1_dot = x2_dps
     x2_dot = (u_deg - x1_deg - b1 * x2_dps) / b2
-    if ap.enabled == 0.0:
+    if ap.enabled[i] == 0.0:
         return x1_dot, x2_dot, 0.0
-    fx = -0.5 * ap.rho_slug_ft3 * ap.area_ft2[0] * ap.cd[0] * v_air_l_fps[0] * abs(v_air_l_fps[0])
-    fy = -0.5 * ap.rho_slug_ft3 * ap.area_ft2[1] * ap.cd[1] * v_air_l_fps[1] * abs(v_air_l_fps[1])
-    fy += 0.5 * ap.rho_slug_ft3 * ap.s_ref_ft2 * ap.side_force_slope_per_rad * abs(v_air_l_fps[0]) * v_air_l_fps[1]
-    fz = -0.5 * ap.rho_slug_ft3 * ap.area_ft2[2] * ap.cd[2] * v_air_l_fps[2] * abs(v_air_l_fps[2])
-    add_force_at(force_l_lb, moment_l_ftlb, ap.r_cp_l_ft[0], ap.r_cp_l_ft[1], ap.r_cp_l_ft[2], fx, fy, fz)
-    a0_per_rad = ap.a0_per_deg * DEG_PER_RAD
+    rho = ap.rho_slug_ft3[i]
+    fx = -0.5 * rho * ap.area_ft2[0, i] * ap.cd[0, i] * vx * abs(vx)
+    fy = -0.5 * rho * ap.area_ft2[1, i] * ap.cd[1, i] * vy * abs(vy)
+    fy += 0.5 * rho * ap.s_ref_ft2[i] * ap.side_force_slope_per_rad[i] * abs(vx) * vy
+    fz = -0.5 * rho * ap.area_ft2[2, i] * ap.cd[2, i] * vz * abs(vz)
+    add_force_at(force_l_lb, moment_l_ftlb, i, ap.r_cp_l_ft[0, i], ap.r_cp_l_ft[1, i], ap.r_cp_l_ft[2, i], fx, fy, fz)
+    a0_per_rad = ap.a0_per_deg[i] * DEG_PER_RAD
     cn = 0.5 * a0_per_rad * math.sin(2.0 * beta)
-    if ap.unsteady != 0.0:
-        cn += unsteady_increment(d * u_deg - d * x1_deg + e * x2_dps, ap.increment_max)
-    qbar = 0.5 * ap.rho_slug_ft3 * (v_air_l_fps[0] ** 2 + v_air_l_fps[1] ** 2 + v_air_l_fps[2] ** 2)
-    qsl = qbar * ap.s_ref_ft2 * ap.l_ref_ft
-    moment_l_ftlb[2] += qsl * cn
-    vmag = math.sqrt(2.0 * qbar / ap.rho_slug_ft3)
-    if vmag > ap.v_min_fps:
-        half_l_over_v = 0.5 * ap.l_ref_ft / vmag
-        for i in range(3):
-            moment_l_ftlb[i] += qsl * ap.rate_damping[i] * omega_l_radps[i] * half_l_over_v
+    if ap.unsteady[i] != 0.0:
+        cn += unsteady_increment(d * u_deg - d * x1_deg + e * x2_dps, ap.increment_max[i])
+    qbar = 0.5 * rho * (vx ** 2 + vy ** 2 + vz ** 2)
+    qsl = qbar * ap.s_ref_ft2[i] * ap.l_ref_ft[i]
+    moment_l_ftlb[2, i] += qsl * cn
+    vmag = math.sqrt(2.0 * qbar / rho)
+    if vmag > ap.v_min_fps[i]:
+        half_l_over_v = 0.5 * ap.l_ref_ft[i] / vmag
+        for k in range(3):
+            moment_l_ftlb[k, i] += qsl * ap.rate_damping[k, i] * x[X_RATES + k, i] * half_l_over_v
     return x1_dot, x2_dot, cn
+
+
+@njit(cache=True)
+def aero_lanes(ap, n):
+    """Room for ``n`` runs' :class:`AeroParams` (each field with the run axis last), every lane ``ap``."""
+    e = np.empty(n)
+    ba = AeroParams(e.copy(), e.copy(), e.copy(), np.empty(ap.area_ft2.shape + (n,)), np.empty(ap.cd.shape + (n,)),
+                    e.copy(), e.copy(), np.empty(ap.r_cp_l_ft.shape + (n,)), e.copy(), e.copy(), e.copy(), e.copy(),
+                    e.copy(), e.copy(), e.copy(), np.empty(ap.rate_damping.shape + (n,)), e.copy(), e.copy(),
+                    e.copy(), e.copy())
+    for i in range(n):
+        set_aero_lane(ba, i, ap)
+    return ba
+
+
+@njit(cache=True)
+def set_aero_lane(ba, i, a):
+    """One run's :class:`AeroParams` ``a`` into lane ``i`` of the batch's ``ba``."""
+    ba.enabled[i], ba.unsteady[i], ba.rho_slug_ft3[i] = a.enabled, a.unsteady, a.rho_slug_ft3
+    ba.area_ft2[..., i] = a.area_ft2
+    ba.cd[..., i] = a.cd
+    ba.s_ref_ft2[i], ba.l_ref_ft[i] = a.s_ref_ft2, a.l_ref_ft
+    ba.r_cp_l_ft[..., i] = a.r_cp_l_ft
+    ba.a2_s2_per_deg[i], ba.a1_s_per_deg[i], ba.a0_per_deg[i] = a.a2_s2_per_deg, a.a1_s_per_deg, a.a0_per_deg
+    ba.b2_s2[i], ba.b1_s[i], ba.v_ref_fps[i], ba.v_min_fps[i] = a.b2_s2, a.b1_s, a.v_ref_fps, a.v_min_fps
+    ba.rate_damping[..., i] = a.rate_damping
+    ba.side_force_slope_per_rad[i], ba.printed_scaling[i] = a.side_force_slope_per_rad, a.printed_scaling
+    ba.shape_input[i], ba.increment_max[i] = a.shape_input, a.increment_max
+
+
+@njit(cache=True)
+def box_aero_one(v_air_l_fps, airspeed_fps, x1_deg, x2_dps, ap, force_l_lb, moment_l_ftlb, omega_l_radps):
+    """:func:`box_aero` for one run (``ap`` its :class:`AeroParams`; arrays (3,), ``force_l_lb`` and
+    ``moment_l_ftlb`` contiguous, added into): a batch of one."""
+    x = np.zeros((X_RATES + 3, 1))
+    for k in range(3):
+        x[X_RATES + k, 0] = omega_l_radps[k]
+    return box_aero(np.ascontiguousarray(v_air_l_fps).reshape((3, 1)), airspeed_fps, x1_deg, x2_dps,
+                    aero_lanes(ap, 1), force_l_lb.reshape((3, 1)), moment_l_ftlb.reshape((3, 1)), x, 0)
 
 
 def yaw_transfer_function(airspeed_fps: float, ap: AeroParams, omega_rad_s: np.ndarray) -> np.ndarray:

@@ -22,14 +22,15 @@ from dataclasses import dataclass
 from typing import NamedTuple
 
 import numpy as np
-from numba import njit
+from numba import njit, types
+from numba.extending import overload
 
 from ..config import Config
-from ..frames import dcm_l_to_e
+from ..frames import dcm_entries, dcm_l_to_e
 from ..kernel_cache import ensure_fresh
 from ..units import kt_to_fps
-from .aero import AERO_MODELS, AeroParams, box_aero, increment_max, time_base_factor
-from .cables import CABLE_KINDS, CableParams, cable_tension
+from .aero import AERO_MODELS, AeroParams, aero_lanes, box_aero, increment_max, set_aero_lane, time_base_factor
+from .cables import CABLE_KINDS, CableParams, cable_lanes, cable_tension, set_cable_lane
 from .rigid_body import RIGID_STATES, add_force_at, rigid_body_derivs
 from .suspension import CABLE_HOOK, hook_force_angles
 
@@ -206,143 +207,303 @@ def cable_lengths_ft(cfg: Config) -> np.ndarray:
     return cfg.rig.cable_length_ft + cfg.rig.cable_length_offset_ft
 
 
+# ----------------------------------------------------------------------------------------------------------
+# The kernels work on a batch of runs: every array carries the run on its LAST axis (state (N_STATES, n),
+# forces (3, n), hooks (2, 3, n), ...), and the parameters are a KernelParams whose fields each gain that axis
+# (:func:`lanes_of`). One run is a batch of one. Each stage of the derivative is a loop over the runs with the
+# laws written once per run (``..., i``): the compiler may put neighbouring runs in one SIMD register where a
+# stage is plain arithmetic; the stages with library calls (sin, cos, asin, atan2: no vector versions in
+# numba without Intel's SVML) and the cable table run one run after the other.
+
 @njit(cache=True)
-def actuator_rate(y_hook_ft, y_cmd_ft, ap):
+def lanes_of(kp, n):
+    """A batch of ``n`` runs' parameters, every run ``kp`` (a one-run KernelParams): each field gains the run
+    axis last (a float becomes (n,), a (3, 3) array (3, 3, n)); :func:`set_lane` puts another run into lane i.
+    The hook of each cable (``cable_hook``) is the sling's and stays shared."""
+    c, a, act = kp.cable, kp.aero, kp.actuator
+    bp = KernelParams(
+        np.empty(n), np.empty(n), np.empty(kp.inertia_slug_ft2.shape + (n,)), np.empty(kp.inertia_inv.shape + (n,)),
+        np.empty(kp.r_lift_l_ft.shape + (n,)), kp.cable_hook.copy(),
+        cable_lanes(c, n),
+        aero_lanes(a, n),
+        ActuatorParams(np.empty(n), np.empty(n), np.empty(n)))
+    for i in range(n):
+        set_lane(bp, i, kp)
+    return bp
+
+
+@njit(cache=True)
+def set_lane(bp, i, kp):
+    """Put one run's parameters ``kp`` into lane ``i`` of the batch ``bp`` (:func:`lanes_of`); its cable table
+    must have the batch's number of points (ValueError otherwise)."""
+    c, a, act = kp.cable, kp.aero, kp.actuator
+    bc, ba, bact = bp.cable, bp.aero, bp.actuator
+    bp.mass_slug[i], bp.g_ft_s2[i] = kp.mass_slug, kp.g_ft_s2
+    bp.inertia_slug_ft2[..., i] = kp.inertia_slug_ft2
+    bp.inertia_inv[..., i] = kp.inertia_inv
+    bp.r_lift_l_ft[..., i] = kp.r_lift_l_ft
+    set_cable_lane(bc, i, c)
+    set_aero_lane(ba, i, a)
+    bact.time_constant_s[i], bact.travel_limit_ft[i] = act.time_constant_s, act.travel_limit_ft
+    bact.rate_limit_ft_s[i] = act.rate_limit_ft_s
+
+
+def batch_params(params: list) -> KernelParams:
+    """The runs' KernelParams (``LoadModel.params``) as one batch (:func:`lanes_of`), in order."""
+    bp = lanes_of(params[0], len(params))
+    for i, kp in enumerate(params[1:], start=1):
+        set_lane(bp, i, kp)
+    return bp
+
+
+class Scratch(NamedTuple):
+    """Work arrays of the batch kernels, allocated once per call of the stepping loop (run axis last)."""
+    trig: np.ndarray       # (7, n) cos psi, sin psi, cos theta, sin theta, cos phi, sin phi, tan theta
+    rot: np.ndarray        # (3, 3, n) R, L -> E
+    force: np.ndarray      # (3, n) total force on the load, L
+    moment: np.ndarray     # (3, n) total moment about the c.g., L
+    v_air: np.ndarray      # (3, n) air-relative velocity of the box centre, L
+    cn: np.ndarray         # (n,) yaw-moment coefficient
+    y_hook_dot: np.ndarray  # (n,) forward hook rate
+    cable: np.ndarray      # (5, n) one cable's d, d_dot, hook -> lift point (E)
+    stage: np.ndarray      # (N_STATES, n) an RK4 stage's state
+    k: np.ndarray          # (4, N_STATES, n) the RK4 stages' derivatives
+    fh: np.ndarray         # (4, 2, 3, n) the RK4 stages' hook forces
+    tension: np.ndarray    # (4, n)
+    xdot: np.ndarray       # (N_STATES, n) the outputs' derivative
+    fh_out: np.ndarray     # (2, 3, n) the outputs' hook forces
+
+
+@njit(cache=True)
+def scratch(n):
+    """:class:`Scratch` for a batch of ``n`` runs."""
+    return Scratch(np.empty((7, n)), np.empty((3, 3, n)), np.empty((3, n)), np.empty((3, n)), np.empty((3, n)),
+                   np.empty(n), np.empty(n), np.empty((5, n)), np.empty((N_STATES, n)), np.empty((4, N_STATES, n)),
+                   np.empty((4, 2, 3, n)), np.empty((4, n)), np.empty((N_STATES, n)), np.empty((2, 3, n)))
+
+
+@njit(cache=True, inline="always")
+def actuator_rate(y_hook_ft, y_cmd_ft, time_constant_s, travel_limit_ft, rate_limit_ft_s):
     """First-order lag toward the command clipped to the travel limit, then the rate limit [ft/s]."""
-    lim = ap.travel_limit_ft
+    lim = travel_limit_ft
     target = y_cmd_ft if y_cmd_ft < lim else lim
     target = target if target > -lim else -lim
-    rate = (target - y_hook_ft) / ap.time_constant_s
-    rl = ap.rate_limit_ft_s
+    rate = (target - y_hook_ft) / time_constant_s
+    rl = rate_limit_ft_s
     return rate if -rl < rate < rl else (rl if rate > 0.0 else -rl)
 
 
 @njit(cache=True)
-def system_derivs(x, t_rel_s, u, kp, xdot, forces, ext_force_l=None):
-    """d/dt of every state (into ``xdot``), cable tensions and hook forces (E, lb; into ``forces``, a
-    :class:`LoadForces`) at time ``t_rel_s`` under the inputs ``u`` (:class:`LoadInputs`); ``ext_force_l`` (6,)
-    an optional external force and moment on the load (L, see the module docstring)."""
-    y_cmd_ft, airspeed_fps, wind_e_fps, lat_axis_e, length_ft = u.y_cmd_ft, u.airspeed_fps, u.wind_e_fps, \
-        u.lat_axis_e, u.length_ft
-    hook_r0_e_ft, hook_v_e_fps = u.hook_r0_e_ft, u.hook_v_e_fps
-    tension_lb, hook_force_e_lb = forces.tension_lb, forces.hook_force_e_lb
-    rot = dcm_l_to_e(x[X_PSI], x[X_THETA], x[X_PHI])
-    p, q, r = x[X_RATES], x[X_RATES + 1], x[X_RATES + 2]
-    y_hook = x[I_HOOK]
-    y_hook_dot = actuator_rate(y_hook, y_cmd_ft, kp.actuator)
-    xdot[I_HOOK] = y_hook_dot
-    force_l = np.zeros(3)
-    moment_l = np.zeros(3)
-    zero3 = np.zeros(3)
-    # gravity
-    for i in range(3):
-        force_l[i] += kp.mass_slug * kp.g_ft_s2 * rot[2, i]
-    hook_force_e_lb[:, :] = 0.0
+def derivs_batch(x, t_rel_s, u, kp, xdot, tension_lb, hook_force_e_lb, w, ext_force_l=None):
+    """d/dt of every state of every run of a batch (into ``xdot``, (N_STATES, n)), cable tensions (4, n) and hook
+    forces (E, lb; (2, 3, n)) at time ``t_rel_s`` under the inputs ``u`` (:class:`LoadInputs`, each field with the
+    run axis last), parameters ``kp`` (:func:`lanes_of`), work arrays ``w`` (:func:`scratch`); ``ext_force_l``
+    (6, n) an optional external force and moment (L, see the module docstring). Leaves Cn and the air-relative
+    velocity in ``w.cn`` and ``w.v_air``."""
+    n = x.shape[1]
+    trig, rot, force, moment, cab = w.trig, w.rot, w.force, w.moment, w.cable
+    act = kp.actuator
+    for i in range(n):               # library calls: one run after the other
+        trig[0, i], trig[1, i] = math.cos(x[X_PSI, i]), math.sin(x[X_PSI, i])
+        trig[2, i], trig[3, i] = math.cos(x[X_THETA, i]), math.sin(x[X_THETA, i])
+        trig[4, i], trig[5, i] = math.cos(x[X_PHI, i]), math.sin(x[X_PHI, i])
+        trig[6, i] = math.tan(x[X_THETA, i])
+    for i in range(n):
+        e = dcm_entries(trig[0, i], trig[1, i], trig[2, i], trig[3, i], trig[4, i], trig[5, i])
+        rot[0, 0, i], rot[0, 1, i], rot[0, 2, i] = e[0], e[1], e[2]
+        rot[1, 0, i], rot[1, 1, i], rot[1, 2, i] = e[3], e[4], e[5]
+        rot[2, 0, i], rot[2, 1, i], rot[2, 2, i] = e[6], e[7], e[8]
+        y_hook_dot = actuator_rate(x[I_HOOK, i], u.y_cmd_ft[i], act.time_constant_s[i], act.travel_limit_ft[i],
+                                   act.rate_limit_ft_s[i])
+        w.y_hook_dot[i] = y_hook_dot
+        xdot[I_HOOK, i] = y_hook_dot
+        mg = kp.mass_slug[i] * kp.g_ft_s2[i]
+        for k in range(3):           # gravity
+            force[k, i] = 0.0 + mg * rot[2, k, i]
+            moment[k, i] = 0.0
+        for h in range(2):
+            for k in range(3):
+                hook_force_e_lb[h, k, i] = 0.0
+    r0, hv, lat = u.hook_r0_e_ft, u.hook_v_e_fps, u.lat_axis_e
     for c in range(4):
         h = kp.cable_hook[c]
-        rl0, rl1, rl2 = kp.r_lift_l_ft[c, 0], kp.r_lift_l_ft[c, 1], kp.r_lift_l_ft[c, 2]
-        # lift point velocity in L: v + omega x r
-        vlx = x[X_VELOCITY] + q * rl2 - r * rl1
-        vly = x[X_VELOCITY + 1] + r * rl0 - p * rl2
-        vlz = x[X_VELOCITY + 2] + p * rl1 - q * rl0
-        lat = lat_axis_e if h == 0 else zero3
-        yh, yhd = (y_hook, y_hook_dot) if h == 0 else (0.0, 0.0)
-        # hook -> lift point (dx) and its rate (dv), in E
-        dx0 = x[X_POSITION] + rot[0, 0] * rl0 + rot[0, 1] * rl1 + rot[0, 2] * rl2 \
-            - (hook_r0_e_ft[h, 0] + hook_v_e_fps[h, 0] * t_rel_s + lat[0] * yh)
-        dx1 = x[X_POSITION + 1] + rot[1, 0] * rl0 + rot[1, 1] * rl1 + rot[1, 2] * rl2 \
-            - (hook_r0_e_ft[h, 1] + hook_v_e_fps[h, 1] * t_rel_s + lat[1] * yh)
-        dx2 = x[X_POSITION + 2] + rot[2, 0] * rl0 + rot[2, 1] * rl1 + rot[2, 2] * rl2 \
-            - (hook_r0_e_ft[h, 2] + hook_v_e_fps[h, 2] * t_rel_s + lat[2] * yh)
-        dv0 = rot[0, 0] * vlx + rot[0, 1] * vly + rot[0, 2] * vlz - (hook_v_e_fps[h, 0] + lat[0] * yhd)
-        dv1 = rot[1, 0] * vlx + rot[1, 1] * vly + rot[1, 2] * vlz - (hook_v_e_fps[h, 1] + lat[1] * yhd)
-        dv2 = rot[2, 0] * vlx + rot[2, 1] * vly + rot[2, 2] * vlz - (hook_v_e_fps[h, 2] + lat[2] * yhd)
-        d = math.sqrt(dx0 * dx0 + dx1 * dx1 + dx2 * dx2)
-        d_dot = (dx0 * dv0 + dx1 * dv1 + dx2 * dv2) / d
-        t, z_dot = cable_tension(kp.cable.kind[c], d, d_dot, length_ft[c], x[I_BW + c], kp.cable)
-        xdot[I_BW + c] = z_dot
-        tension_lb[c] = t
-        # force on the hook: +T e (hook -> lift point); on the load: -T e, rotated into L
-        fe0, fe1, fe2 = t * dx0 / d, t * dx1 / d, t * dx2 / d
-        hook_force_e_lb[h, 0] += fe0
-        hook_force_e_lb[h, 1] += fe1
-        hook_force_e_lb[h, 2] += fe2
-        fl0 = -(rot[0, 0] * fe0 + rot[1, 0] * fe1 + rot[2, 0] * fe2)
-        fl1 = -(rot[0, 1] * fe0 + rot[1, 1] * fe1 + rot[2, 1] * fe2)
-        fl2 = -(rot[0, 2] * fe0 + rot[1, 2] * fe1 + rot[2, 2] * fe2)
-        add_force_at(force_l, moment_l, rl0, rl1, rl2, fl0, fl1, fl2)
+        for i in range(n):
+            p, q, r = x[X_RATES, i], x[X_RATES + 1, i], x[X_RATES + 2, i]
+            rl0, rl1, rl2 = kp.r_lift_l_ft[c, 0, i], kp.r_lift_l_ft[c, 1, i], kp.r_lift_l_ft[c, 2, i]
+            # lift point velocity in L: v + omega x r
+            vlx = x[X_VELOCITY, i] + q * rl2 - r * rl1
+            vly = x[X_VELOCITY + 1, i] + r * rl0 - p * rl2
+            vlz = x[X_VELOCITY + 2, i] + p * rl1 - q * rl0
+            if h == 0:
+                lat0, lat1, lat2, yh, yhd = lat[0, i], lat[1, i], lat[2, i], x[I_HOOK, i], w.y_hook_dot[i]
+            else:
+                lat0, lat1, lat2, yh, yhd = 0.0, 0.0, 0.0, 0.0, 0.0
+            # hook -> lift point (dx) and its rate (dv), in E
+            dx0 = x[X_POSITION, i] + rot[0, 0, i] * rl0 + rot[0, 1, i] * rl1 + rot[0, 2, i] * rl2 \
+                - (r0[h, 0, i] + hv[h, 0, i] * t_rel_s + lat0 * yh)
+            dx1 = x[X_POSITION + 1, i] + rot[1, 0, i] * rl0 + rot[1, 1, i] * rl1 + rot[1, 2, i] * rl2 \
+                - (r0[h, 1, i] + hv[h, 1, i] * t_rel_s + lat1 * yh)
+            dx2 = x[X_POSITION + 2, i] + rot[2, 0, i] * rl0 + rot[2, 1, i] * rl1 + rot[2, 2, i] * rl2 \
+                - (r0[h, 2, i] + hv[h, 2, i] * t_rel_s + lat2 * yh)
+            dv0 = rot[0, 0, i] * vlx + rot[0, 1, i] * vly + rot[0, 2, i] * vlz - (hv[h, 0, i] + lat0 * yhd)
+            dv1 = rot[1, 0, i] * vlx + rot[1, 1, i] * vly + rot[1, 2, i] * vlz - (hv[h, 1, i] + lat1 * yhd)
+            dv2 = rot[2, 0, i] * vlx + rot[2, 1, i] * vly + rot[2, 2, i] * vlz - (hv[h, 2, i] + lat2 * yhd)
+            d = math.sqrt(dx0 * dx0 + dx1 * dx1 + dx2 * dx2)
+            cab[0, i], cab[1, i] = d, (dx0 * dv0 + dx1 * dv1 + dx2 * dv2) / d
+            cab[2, i], cab[3, i], cab[4, i] = dx0, dx1, dx2
+        for i in range(n):           # the cable law (its table scan): one run after the other
+            t, z_dot = cable_tension(kp.cable.kind[c, i], cab[0, i], cab[1, i], u.length_ft[c, i], x[I_BW + c, i],
+                                     kp.cable, i)
+            xdot[I_BW + c, i] = z_dot
+            tension_lb[c, i] = t
+        for i in range(n):
+            t, d = tension_lb[c, i], cab[0, i]
+            # force on the hook: +T e (hook -> lift point); on the load: -T e, rotated into L
+            fe0, fe1, fe2 = t * cab[2, i] / d, t * cab[3, i] / d, t * cab[4, i] / d
+            hook_force_e_lb[h, 0, i] += fe0
+            hook_force_e_lb[h, 1, i] += fe1
+            hook_force_e_lb[h, 2, i] += fe2
+            fl0 = -(rot[0, 0, i] * fe0 + rot[1, 0, i] * fe1 + rot[2, 0, i] * fe2)
+            fl1 = -(rot[0, 1, i] * fe0 + rot[1, 1, i] * fe1 + rot[2, 1, i] * fe2)
+            fl2 = -(rot[0, 2, i] * fe0 + rot[1, 2, i] * fe1 + rot[2, 2, i] * fe2)
+            add_force_at(force, moment, i, kp.r_lift_l_ft[c, 0, i], kp.r_lift_l_ft[c, 1, i], kp.r_lift_l_ft[c, 2, i],
+                         fl0, fl1, fl2)
     # air-relative velocity of the box centre, L: v + omega x r_cp - R^T w_E
-    rc = kp.aero.r_cp_l_ft
-    v_air = np.empty(3)
-    v_air[0] = x[X_VELOCITY] + q * rc[2] - r * rc[1]
-    v_air[1] = x[X_VELOCITY + 1] + r * rc[0] - p * rc[2]
-    v_air[2] = x[X_VELOCITY + 2] + p * rc[1] - q * rc[0]
-    for i in range(3):
-        v_air[i] -= rot[0, i] * wind_e_fps[0] + rot[1, i] * wind_e_fps[1] + rot[2, i] * wind_e_fps[2]
-    x1_dot, x2_dot, cn = box_aero(v_air, airspeed_fps, x[I_CN], x[I_CN + 1], kp.aero, force_l, moment_l,
-                                  x[X_RATES:X_RATES + 3])
-    xdot[I_CN] = x1_dot
-    xdot[I_CN + 1] = x2_dot
+    rc, wind, v_air = kp.aero.r_cp_l_ft, u.wind_e_fps, w.v_air
+    for i in range(n):
+        p, q, r = x[X_RATES, i], x[X_RATES + 1, i], x[X_RATES + 2, i]
+        v_air[0, i] = x[X_VELOCITY, i] + q * rc[2, i] - r * rc[1, i]
+        v_air[1, i] = x[X_VELOCITY + 1, i] + r * rc[0, i] - p * rc[2, i]
+        v_air[2, i] = x[X_VELOCITY + 2, i] + p * rc[1, i] - q * rc[0, i]
+        for k in range(3):
+            v_air[k, i] -= rot[0, k, i] * wind[0, i] + rot[1, k, i] * wind[1, i] + rot[2, k, i] * wind[2, i]
+    for i in range(n):               # asin, sin: one run after the other
+        x1_dot, x2_dot, cn = box_aero(v_air, u.airspeed_fps[i], x[I_CN, i], x[I_CN + 1, i], kp.aero, force, moment,
+                                      x, i)
+        xdot[I_CN, i] = x1_dot
+        xdot[I_CN + 1, i] = x2_dot
+        w.cn[i] = cn
     if ext_force_l is not None:
-        for i in range(3):
-            force_l[i] += ext_force_l[i]
-            moment_l[i] += ext_force_l[3 + i]
-    rigid_body_derivs(x, force_l, moment_l, kp.mass_slug, kp.inertia_slug_ft2, kp.inertia_inv, xdot)
-    return cn, v_air
+        for i in range(n):
+            for k in range(3):
+                force[k, i] += ext_force_l[k, i]
+                moment[k, i] += ext_force_l[3 + k, i]
+    for i in range(n):
+        rigid_body_derivs(x, force, moment, kp.mass_slug, kp.inertia_slug_ft2, kp.inertia_inv, trig, rot, xdot, i)
+
+
+@njit(cache=True)
+def outputs_batch(x, u, kp, out, w):
+    """Fill ``out`` (N_OUTPUTS, n; OUTPUT_NAMES order, internal units) with what a tunnel or flight test measures
+    in each run's state (batch arrays, run axis last; see :func:`derivs_batch`)."""
+    tension, fh = w.tension, w.fh_out
+    derivs_batch(x, 0.0, u, kp, w.xdot, tension, fh, w)
+    v_air = w.v_air
+    for i in range(x.shape[1]):
+        weight = kp.mass_slug[i] * kp.g_ft_s2[i]
+        out[O_AIRSPEED, i] = u.airspeed_fps[i]
+        out[O_Y_HOOK, i] = x[I_HOOK, i]
+        out[O_Y_CMD, i] = u.y_cmd_ft[i]
+        for k in range(3):
+            out[O_ATTITUDE[k], i] = x[X_ATTITUDE[k], i]
+            out[O_RATES + k, i] = x[X_RATES + k, i]
+        out[O_TAU_FWD, i] = math.sqrt(fh[0, 0, i] ** 2 + fh[0, 1, i] ** 2 + fh[0, 2, i] ** 2) / weight
+        out[O_TAU_REAR, i] = math.sqrt(fh[1, 0, i] ** 2 + fh[1, 1, i] ** 2 + fh[1, 2, i] ** 2) / weight
+        out[O_THETA_FWD, i], out[O_PHI_FWD, i] = hook_force_angles(fh[0, 0, i], fh[0, 1, i], fh[0, 2, i])
+        out[O_THETA_REAR, i], out[O_PHI_REAR, i] = hook_force_angles(fh[1, 0, i], fh[1, 1, i], fh[1, 2, i])
+        for c in range(4):
+            out[O_TENSION + c, i] = tension[c, i]
+        for k in range(3):
+            out[O_POSITION + k, i] = x[X_POSITION + k, i]
+            out[O_VELOCITY + k, i] = x[X_VELOCITY + k, i]
+        vmag = math.sqrt(v_air[0, i] ** 2 + v_air[1, i] ** 2 + v_air[2, i] ** 2)
+        out[O_BETA, i] = math.asin(max(-1.0, min(1.0, v_air[1, i] / vmag))) if vmag > 1e-9 else 0.0
+        out[O_CN, i] = w.cn[i]
+        for h in range(2):
+            for k in range(3):
+                out[O_HOOK_FORCE + 3 * h + k, i] = fh[h, k, i]
+
+
+@njit(cache=True)
+def rk4_step_batch(x, dt_s, u, kp, hook_force_sum_e_lb, w, active, ext_force_l=None):
+    """The one classical Runge-Kutta step of the load, for every run of a batch whose ``active`` flag is set:
+    ``x`` (N_STATES, n) advanced by ``dt_s`` in place, the inputs ``u`` (and the optional external force
+    ``ext_force_l``, (6, n) L) held over the step, hooks moving at their constant velocity from
+    ``u.hook_r0_e_ft``; an inactive run's state is left as it is. ``hook_force_sum_e_lb`` (2, 3, n) receives
+    f1 + 2 f2 + 2 f3 + f4 of the stages' hook forces (E, lb; times dt/6 it is the impulse the hooks gave the
+    load). Work arrays ``w`` (:func:`scratch`)."""
+    nx, n = x.shape
+    k1, k2, k3, k4 = w.k[0], w.k[1], w.k[2], w.k[3]
+    f1, f2, f3, f4 = w.fh[0], w.fh[1], w.fh[2], w.fh[3]
+    xs, tension = w.stage, w.tension
+    half = 0.5 * dt_s
+    derivs_batch(x, 0.0, u, kp, k1, tension, f1, w, ext_force_l)
+    for s in range(nx):
+        for i in range(n):
+            xs[s, i] = x[s, i] + half * k1[s, i]
+    derivs_batch(xs, half, u, kp, k2, tension, f2, w, ext_force_l)
+    for s in range(nx):
+        for i in range(n):
+            xs[s, i] = x[s, i] + half * k2[s, i]
+    derivs_batch(xs, half, u, kp, k3, tension, f3, w, ext_force_l)
+    for s in range(nx):
+        for i in range(n):
+            xs[s, i] = x[s, i] + dt_s * k3[s, i]
+    derivs_batch(xs, dt_s, u, kp, k4, tension, f4, w, ext_force_l)
+    for h in range(2):
+        for k in range(3):
+            for i in range(n):
+                hook_force_sum_e_lb[h, k, i] = f1[h, k, i] + 2.0 * f2[h, k, i] + 2.0 * f3[h, k, i] + f4[h, k, i]
+    c = dt_s / 6.0
+    for s in range(nx):
+        for i in range(n):
+            step = x[s, i] + c * (k1[s, i] + 2.0 * k2[s, i] + 2.0 * k3[s, i] + k4[s, i])
+            x[s, i] = step if active[i] else x[s, i]
+
+
+def as_lanes(a):
+    """``a`` with a run axis of one appended (a view of a C-contiguous array, a copy of another; a number becomes
+    (1,)); None stays None."""
+
+
+@overload(as_lanes)
+def _ol_as_lanes(a):
+    if isinstance(a, types.NoneType):
+        return lambda a: None
+    if isinstance(a, types.Array) and a.layout == "C":
+        return lambda a: a.reshape(a.shape + (1,))
+    if isinstance(a, types.Array):
+        return lambda a: np.ascontiguousarray(a).reshape(a.shape + (1,))   # a copy: for inputs only
+    return lambda a: np.full(1, a)
+
+
+@njit(cache=True)
+def inputs_lanes(u):
+    """One run's :class:`LoadInputs` as a batch of one."""
+    return LoadInputs(as_lanes(u.y_cmd_ft), as_lanes(u.airspeed_fps), as_lanes(u.wind_e_fps), as_lanes(u.hook_r0_e_ft),
+                      as_lanes(u.hook_v_e_fps), as_lanes(u.lat_axis_e), as_lanes(u.length_ft))
+
+
+@njit(cache=True)
+def system_derivs(x, t_rel_s, u, kp, xdot, forces, ext_force_l=None):
+    """d/dt of every state of one run (into ``xdot``), cable tensions and hook forces (E, lb; into ``forces``, a
+    :class:`LoadForces`) at time ``t_rel_s`` under the inputs ``u`` (:class:`LoadInputs`); ``ext_force_l`` (6,)
+    an optional external force and moment on the load (L, see the module docstring). The batch derivative
+    (:func:`derivs_batch`) on a batch of one; ``xdot`` and the force buffers must be contiguous.
+    Returns (Cn, the air-relative velocity of the box centre (3,), L)."""
+    w = scratch(1)
+    derivs_batch(as_lanes(x), t_rel_s, inputs_lanes(u), lanes_of(kp, 1), xdot.reshape((-1, 1)),
+                 forces.tension_lb.reshape((4, 1)), forces.hook_force_e_lb.reshape((2, 3, 1)), w,
+                 as_lanes(ext_force_l))
+    return w.cn[0], w.v_air[:, 0].copy()
 
 
 @njit(cache=True)
 def system_outputs(x, u, kp, out):
     """Fill ``out`` (OUTPUT_NAMES order, internal units) with what a tunnel or flight test measures in the
-    state ``x`` under the inputs ``u`` (:class:`LoadInputs`)."""
-    xdot = np.zeros(x.shape[0])
-    tension = np.zeros(4)
-    fh = np.zeros((2, 3))
-    cn, v_air = system_derivs(x, 0.0, u, kp, xdot, LoadForces(tension, fh))
-    y_cmd_ft, airspeed_fps = u.y_cmd_ft, u.airspeed_fps
-    weight = kp.mass_slug * kp.g_ft_s2
-    out[O_AIRSPEED] = airspeed_fps
-    out[O_Y_HOOK] = x[I_HOOK]
-    out[O_Y_CMD] = y_cmd_ft
-    for i in range(3):
-        out[O_ATTITUDE[i]] = x[X_ATTITUDE[i]]
-        out[O_RATES + i] = x[X_RATES + i]
-    out[O_TAU_FWD] = math.sqrt(fh[0, 0] ** 2 + fh[0, 1] ** 2 + fh[0, 2] ** 2) / weight
-    out[O_TAU_REAR] = math.sqrt(fh[1, 0] ** 2 + fh[1, 1] ** 2 + fh[1, 2] ** 2) / weight
-    out[O_THETA_FWD], out[O_PHI_FWD] = hook_force_angles(fh[0, 0], fh[0, 1], fh[0, 2])
-    out[O_THETA_REAR], out[O_PHI_REAR] = hook_force_angles(fh[1, 0], fh[1, 1], fh[1, 2])
-    for c in range(4):
-        out[O_TENSION + c] = tension[c]
-    for i in range(3):
-        out[O_POSITION + i] = x[X_POSITION + i]
-        out[O_VELOCITY + i] = x[X_VELOCITY + i]
-    vmag = math.sqrt(v_air[0] ** 2 + v_air[1] ** 2 + v_air[2] ** 2)
-    out[O_BETA] = math.asin(max(-1.0, min(1.0, v_air[1] / vmag))) if vmag > 1e-9 else 0.0
-    out[O_CN] = cn
-    for h in range(2):
-        for i in range(3):
-            out[O_HOOK_FORCE + 3 * h + i] = fh[h, i]
-
-
-@njit(cache=True)
-def rk4_step_inplace(x, dt_s, u, kp, hook_force_sum_e_lb, ext_force_l=None):
-    """The one classical Runge-Kutta step of the load: ``x`` advanced by ``dt_s`` in place, the inputs ``u``
-    (:class:`LoadInputs`; and the optional external force ``ext_force_l``, (6,) L, see :func:`system_derivs`)
-    held over the step, hooks moving at their constant velocity from ``u.hook_r0_e_ft``. ``hook_force_sum_e_lb``
-    (2, 3) receives f1 + 2 f2 + 2 f3 + f4 of the stages' hook forces (E, lb; times dt/6 it is the impulse the
-    hooks gave the load). Stage temporaries are array expressions: measured ~20 % faster than loops into
-    preallocated scratch (numba allocates small arrays cheaply; the loops through a scratch structure
-    defeated its optimisation)."""
-    n = x.shape[0]
-    k1, k2, k3, k4 = np.empty(n), np.empty(n), np.empty(n), np.empty(n)
-    tension = np.empty(4)
-    f1, f2, f3, f4 = np.empty((2, 3)), np.empty((2, 3)), np.empty((2, 3)), np.empty((2, 3))
-    system_derivs(x, 0.0, u, kp, k1, LoadForces(tension, f1), ext_force_l)
-    system_derivs(x + 0.5 * dt_s * k1, 0.5 * dt_s, u, kp, k2, LoadForces(tension, f2), ext_force_l)
-    system_derivs(x + 0.5 * dt_s * k2, 0.5 * dt_s, u, kp, k3, LoadForces(tension, f3), ext_force_l)
-    system_derivs(x + dt_s * k3, dt_s, u, kp, k4, LoadForces(tension, f4), ext_force_l)
-    hook_force_sum_e_lb[:, :] = f1 + 2.0 * f2 + 2.0 * f3 + f4
-    x[:] = x + (dt_s / 6.0) * (k1 + 2.0 * k2 + 2.0 * k3 + k4)
+    state ``x`` of one run under the inputs ``u`` (:class:`LoadInputs`): :func:`outputs_batch` on a batch of one
+    (``out`` contiguous)."""
+    outputs_batch(as_lanes(x), inputs_lanes(u), lanes_of(kp, 1), out.reshape((-1, 1)), scratch(1))
 
 
 @dataclass(frozen=True)

@@ -1,66 +1,62 @@
-"""Batch path: many tunnel runs advanced together in one compiled call (numba, ``prange`` over runs).
+"""Batch path: many tunnel runs advanced together, step by step, in one compiled call of the one stepping loop
+(:func:`conex_jsb.sim.integrate.advance_batch`, the run on the last axis of every array).
 
 Every run of a batch shares the step ``dt_s``, the number of steps and the recording interval; each has its
-own parameters (a ``numba.typed.List`` of :class:`~conex_jsb.load.model.KernelParams`), cable lengths,
-hook positions, airspeed and hook-command histories and initial state. Each run is the one stepping loop
-of :func:`conex_jsb.sim.integrate.advance` from :func:`conex_jsb.load.equilibrium.static_equilibrium`, so a
-batch run is the run of :func:`conex_jsb.sim.run.simulate_tunnel`, step for step; the batch saves the
-Python between chunks, records only the outputs the metrics need and may use several threads.
+own parameters (:func:`conex_jsb.load.model.batch_params`), cable lengths, hook positions, airspeed and
+hook-command histories and initial state. ``simulate_tunnel`` runs the same loop on a batch of one from the
+same :func:`conex_jsb.load.equilibrium.static_equilibrium`, so a batch run is that run, step for step
+(bit for bit: every run's arithmetic is the same whatever its companions). The batch saves the Python between
+chunks, records only the outputs the metrics need, lets the compiler put several runs' arithmetic in one SIMD
+instruction and may split the runs over threads (the loop releases the GIL).
 A run that trips the divergence guard stops there (status and step reported), the others go on; a run whose
 load tumbles (yaws beyond ``sim.tumble_yaw_deg`` from trim) goes on, its ``t_tumble_s`` reported.
 """
 
 from __future__ import annotations
 
+import os
+from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass
 
-import numba
 import numpy as np
-from numba import njit, prange
-from numba.typed import List
 
 from ..config import Config
 from ..load.equilibrium import EquilibriumError, static_equilibrium
-from ..load.model import IX, N_STATES, LoadModel
-from .integrate import REASONS, advance, guard_bounds, tumble_time_s, tumble_verdict
+from ..load.model import IX, N_STATES, LoadModel, batch_params
+from .integrate import REASONS, advance_batch, guard_bounds, tumble_time_s, tumble_verdict
 from .run import TUNNEL_WIND_DIR_E
 
 
-@njit(cache=True)
-def _run_one(i, x0, n_steps, dt, record_every, y_cmd, v_steps, wind_dir, hook_r, lat, length, params, guard, out_idx,
-             rec_out, status, failed_step):
-    """Run ``i`` of the batch from ``x0[i]`` through the one stepping loop
-    (:func:`conex_jsb.sim.integrate.advance`), in place: ``x0[i]`` ends as its final state."""
-    _, s, f = advance(x0[i], 0, n_steps, dt, record_every, y_cmd[i], v_steps[i], wind_dir, hook_r[i], lat, length[i],
-                      params[i], guard[i], out_idx, np.empty((0, 0)), rec_out[i], 0)
-    status[i] = s
-    failed_step[i] = f
+def _advance_lanes(xs, n_steps, dt, record_every, y_cmd, v_steps, hook_r, lat, length, params, guard, out_idx,
+                   rec_out, n_rec, status, failed):
+    """The runs of ``xs`` (N_STATES, n) through the one stepping loop, all at once (numba, the GIL released)."""
+    advance_batch(xs, 0, n_steps, dt, record_every, y_cmd, v_steps, TUNNEL_WIND_DIR_E, hook_r, lat, length, params,
+                  guard, out_idx, NO_STATES_BATCH, rec_out, 0, n_rec, status, failed)
 
 
-@njit(cache=True, parallel=True)
-def run_batch_kernel(x0, n_steps, dt, record_every, y_cmd, v_steps, wind_dir, hook_r, lat, length, params, guard,
-                     out_idx, rec_out, status, failed_step):
-    """Every run of the batch, ``prange`` over the runs (numba's threads)."""
-    for k in prange(x0.shape[0]):
-        _run_one(np.int64(k), x0, n_steps, dt, record_every, y_cmd, v_steps, wind_dir, hook_r, lat, length, params,
-                 guard, out_idx, rec_out, status, failed_step)
+NO_STATES_BATCH = np.empty((0, 0, 0))
+LANE_KEYS = ("y_cmd", "v", "hook_r", "lat", "length", "params", "guard")
 
 
-@njit(cache=True)
-def run_batch_serial(x0, n_steps, dt, record_every, y_cmd, v_steps, wind_dir, hook_r, lat, length, params, guard,
-                     out_idx, rec_out, status, failed_step):
-    """Every run of the batch in turn: on one thread ~14 % less CPU time than the ``prange`` kernel (measured,
-    16 x 60 s runs: 0.94 s vs 1.08 s)."""
-    for i in range(x0.shape[0]):
-        _run_one(i, x0, n_steps, dt, record_every, y_cmd, v_steps, wind_dir, hook_r, lat, length, params, guard,
-                 out_idx, rec_out, status, failed_step)
+def _lane_arrays(runs, models, ok, x_ok) -> dict:
+    """The runs ``ok`` as the batch loop's arrays, the run on the last axis."""
+    def last(arrs):
+        return np.ascontiguousarray(np.stack(arrs, axis=-1), dtype=float)
+    return {"x": last(list(x_ok)), "y_cmd": last([runs[i].y_cmd_steps_ft for i in ok]),
+            "v": last([runs[i].airspeed_steps_fps for i in ok]), "hook_r": last([models[i].hooks.r0_e_ft for i in ok]),
+            "lat": last([models[i].hooks.lat_axis_e for i in ok]), "length": last([models[i].length_ft for i in ok]),
+            "params": batch_params([models[i].params for i in ok]),
+            "guard": last([guard_bounds(models[i].cfg.sim) for i in ok])}
 
 
-def _typed_params(models: list[LoadModel]) -> List:
-    lst = List()
-    for m in models:
-        lst.append(m.params)
-    return lst
+def _lane_slice(a, p: slice):
+    """Runs ``p`` of a batch array or of batch parameters (a KernelParams of arrays; the sling's shared cable
+    hooks kept whole)."""
+    if isinstance(a, np.ndarray):
+        return np.ascontiguousarray(a[..., p])
+    if isinstance(a, tuple) and hasattr(a, "_fields"):
+        return type(a)(*(v if name == "cable_hook" else _lane_slice(v, p) for name, v in zip(a._fields, a)))
+    return a
 
 
 # ----------------------------------------------------------------------------------------------------------
@@ -95,7 +91,8 @@ def run_batch(runs: list[BatchRun], dt_s: float, duration_s: float, record_every
     """Advance ``runs`` together for ``duration_s`` from rest at each one's static equilibrium (at its first
     airspeed) plus its perturbation. Records ``output_names`` every ``record_every`` steps.
 
-    ``threads``: numba threads for this call (1 = serial; None = numba's default)."""
+    ``threads``: threads for this call, each a contiguous share of the runs (1 = this thread; None = one per
+    CPU)."""
     from ..load.model import OUTPUT_NAMES
     n = len(runs)
     n_steps = int(round(duration_s / dt_s))
@@ -130,26 +127,31 @@ def run_batch(runs: list[BatchRun], dt_s: float, duration_s: float, record_every
     failed = np.full(n, -1, dtype=np.int64)
     if ok:
         sel = np.array(ok)
-        xs = np.ascontiguousarray(x0[sel])
-        rec_ok = np.full((len(sel), n_rec, len(out_idx)), np.nan)
-        st, fs = np.zeros(len(sel), dtype=np.int64), np.full(len(sel), -1, dtype=np.int64)
-        guard = np.stack([guard_bounds(models[i].cfg.sim) for i in ok])
-        args = (xs, n_steps, dt_s, record_every, np.stack([runs[i].y_cmd_steps_ft for i in ok]).astype(float),
-                np.stack([runs[i].airspeed_steps_fps for i in ok]).astype(float), TUNNEL_WIND_DIR_E,
-                np.stack([models[i].hooks.r0_e_ft for i in ok]), models[0].hooks.lat_axis_e,
-                np.stack([models[i].length_ft for i in ok]), _typed_params([models[i] for i in ok]), guard, out_idx,
-                rec_ok, st, fs)
-        if threads == 1:
-            run_batch_serial(*args)
+        lanes = _lane_arrays(runs, models, ok, x0[sel])
+        n_ok = len(ok)
+        rec_ok = np.full((n_rec, len(out_idx), n_ok), np.nan)
+        n_rec_ok = np.zeros(n_ok, dtype=np.int64)
+        st, fs = np.zeros(n_ok, dtype=np.int64), np.full(n_ok, -1, dtype=np.int64)
+        n_threads = max(1, min(threads or os.cpu_count() or 1, n_ok))
+        # contiguous slices of the run axis, one per thread (the loop releases the GIL)
+        edges = np.linspace(0, n_ok, n_threads + 1).astype(int)
+        parts = [slice(a, b) for a, b in zip(edges[:-1], edges[1:])]
+        outs = [(np.ascontiguousarray(rec_ok[:, :, p]), n_rec_ok[p].copy(), st[p].copy(), fs[p].copy()) for p in parts]
+        xs = [np.ascontiguousarray(lanes["x"][:, p]) for p in parts]
+
+        def work(j):
+            p = parts[j]
+            _advance_lanes(xs[j], n_steps, dt_s, record_every, *(_lane_slice(lanes[k], p) for k in LANE_KEYS),
+                           out_idx, *outs[j])
+        if n_threads == 1:
+            work(0)
         else:
-            prev = numba.get_num_threads()
-            if threads is not None:
-                numba.set_num_threads(max(1, min(threads, numba.config.NUMBA_NUM_THREADS)))
-            try:
-                run_batch_kernel(*args)
-            finally:
-                numba.set_num_threads(prev)
-        x0[sel], rec[sel], status[sel], failed[sel] = xs, rec_ok, st, fs
+            with ThreadPoolExecutor(n_threads) as pool:
+                list(pool.map(work, range(n_threads)))
+        for j, p in enumerate(parts):
+            x0[sel[p]] = xs[j].T
+            rec[sel[p]] = np.moveaxis(outs[j][0], 2, 0)
+            status[sel[p]], failed[sel[p]] = outs[j][2], outs[j][3]
     t_fail = np.where(failed >= 0, failed * dt_s, np.nan)
     t_rec = np.arange(n_rec) * record_every * dt_s
     t_tumble = np.full(n, np.nan)

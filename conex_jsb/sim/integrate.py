@@ -1,5 +1,6 @@
-"""The one fixed-step loop of the load: RK4 steps (:func:`conex_jsb.load.model.rk4_step_inplace`) with
-recording and a divergence guard (numba). Tunnel runs call it in chunks, the batch once per run, the
+"""The one fixed-step loop of the load: RK4 steps (:func:`conex_jsb.load.model.rk4_step_batch`) with
+recording and a divergence guard (numba), over a batch of runs (:func:`advance_batch`; one run is a batch of one,
+:func:`advance`). Tunnel runs call it in chunks, a study's batch once per chunk of runs, the
 closed loop once per step with its controllers in between, the JSBSim coupling once per JSBSim step (its
 sub-steps, the hooks moving: conex_jsb.host.coupling.coupled_step_kernel)."""
 
@@ -10,7 +11,8 @@ import math
 import numpy as np
 from numba import njit
 
-from ..load.model import N_OUTPUTS, X_POSITION, X_RATES, X_VELOCITY, LoadInputs, rk4_step_inplace, system_outputs
+from ..load.model import (N_OUTPUTS, X_POSITION, X_RATES, X_VELOCITY, LoadInputs, as_lanes, lanes_of, outputs_batch,
+                          rk4_step_batch, scratch)
 from ..units import deg_to_rad
 
 OK, NONFINITE, OUT_OF_BOUNDS = 0, 1, 2
@@ -63,27 +65,115 @@ def first_tumble_index(psi_rad, theta_rad, phi_rad, psi_trim_rad, limit_rad):
     return -1
 
 
-@njit(cache=True)
-def guard_status(x, guard):
-    """0 if the state is sane; 1 if any state is not finite; 2 if position, rate or speed exceed ``guard``
-    (max |r_cg| ft, max |omega| rad/s, max |v| ft/s)."""
-    for i in range(x.shape[0]):
-        if not math.isfinite(x[i]):
+@njit(cache=True, inline="always")
+def _norm3(x, k, i):
+    return math.sqrt(x[k, i] ** 2 + x[k + 1, i] ** 2 + x[k + 2, i] ** 2)
+
+
+@njit(cache=True, inline="always")
+def guard_status(x, guard, i):
+    """0 if the state of run ``i`` (``x`` (N_STATES, n)) is sane; 1 if any state is not finite; 2 if position,
+    rate or speed exceed ``guard[:, i]`` (max |r_cg| ft, max |omega| rad/s, max |v| ft/s)."""
+    for k in range(x.shape[0]):
+        if not math.isfinite(x[k, i]):
             return NONFINITE
-    if _norm3(x, X_POSITION) > guard[0]:
+    if _norm3(x, X_POSITION, i) > guard[0, i]:
         return OUT_OF_BOUNDS
-    if _norm3(x, X_RATES) > guard[1]:
+    if _norm3(x, X_RATES, i) > guard[1, i]:
         return OUT_OF_BOUNDS
-    if _norm3(x, X_VELOCITY) > guard[2]:
+    if _norm3(x, X_VELOCITY, i) > guard[2, i]:
         return OUT_OF_BOUNDS
     return OK
+
+
+@njit(cache=True, nogil=True)
+def advance_batch(x, k0, n_steps, dt_s, record_every, y_cmd_steps, airspeed_steps, wind_dir_e, hook_r_e_ft,
+                  lat_axis_e, length_ft, kp, guard, out_idx, states_out, outputs_out, rec0, n_rec_out, status_out,
+                  failed_out, hook_r_steps=None, hook_v_steps=None, lat_axis_steps=None, force_steps=None,
+                  hook_v_e_fps=None, wind_e_fps=None, hook_force_mean_out=None):
+    """The one stepping loop, over a batch of runs: :func:`advance` with every per-run array carrying the run on
+    its last axis (``x`` (N_STATES, n); ``y_cmd_steps``, ``airspeed_steps`` (K, n); ``hook_r_e_ft`` (2, 3, n);
+    ``lat_axis_e`` (3, n); ``length_ft`` (4, n); ``kp`` :func:`conex_jsb.load.model.lanes_of`; ``guard``
+    (3, n); ``states_out`` (R, N_STATES, n) or no rows; ``outputs_out`` (R, len(out_idx), n); the optional
+    arrays likewise; ``wind_dir_e`` (3,) shared). A run that trips the guard stops there: its state stays the
+    offending one, it records no more, ``status_out[i]`` and ``failed_out[i]`` (the global step) say why and
+    when; the others go on. ``n_rec_out[i]``: the rows run ``i`` recorded."""
+    n = x.shape[1]
+    w = scratch(n)
+    out = np.empty((N_OUTPUTS, n))
+    y, v, wind = np.empty(n), np.empty(n), np.empty((3, n))
+    if wind_e_fps is not None:
+        wind = wind_e_fps
+    hook_r, hook_v, lat = hook_r_e_ft, np.zeros((2, 3, n)), lat_axis_e
+    if hook_v_e_fps is not None:
+        hook_r, hook_v = np.empty((2, 3, n)), hook_v_e_fps
+    hook_force_sum = np.empty((2, 3, n))
+    if hook_force_mean_out is not None:
+        hook_force_mean_out[...] = 0.0
+    active = np.ones(n, dtype=np.bool_)
+    n_active = n
+    for i in range(n):
+        status_out[i], failed_out[i] = OK, -1
+    rec = rec0
+    last = y_cmd_steps.shape[0] - 1
+    for j in range(n_steps + 1):
+        k = k0 + j
+        if hook_r_steps is not None:
+            hook_r, hook_v, lat = hook_r_steps[k], hook_v_steps[k], lat_axis_steps[k]
+        elif hook_v_e_fps is not None:
+            for h in range(2):
+                for c in range(3):
+                    for i in range(n):
+                        hook_r[h, c, i] = hook_r_e_ft[h, c, i] + hook_v_e_fps[h, c, i] * (j * dt_s)
+        for i in range(n):
+            y[i] = y_cmd_steps[k, i]
+            v[i] = airspeed_steps[k, i]
+        if wind_e_fps is None:
+            for c in range(3):
+                for i in range(n):
+                    wind[c, i] = wind_dir_e[c] * v[i]
+        u = LoadInputs(y, v, wind, hook_r, hook_v, lat, length_ft)
+        if k % record_every == 0 and rec < outputs_out.shape[0] and (j < n_steps or k == last):
+            outputs_batch(x, u, kp, out, w)
+            for i in range(n):
+                if active[i]:
+                    for m in range(out_idx.shape[0]):
+                        outputs_out[rec, m, i] = out[out_idx[m], i]
+                    if states_out.shape[0] > 0:
+                        for m in range(x.shape[0]):
+                            states_out[rec, m, i] = x[m, i]
+            rec += 1
+        if j == n_steps:
+            break
+        if force_steps is None:
+            rk4_step_batch(x, dt_s, u, kp, hook_force_sum, w, active)
+        else:
+            rk4_step_batch(x, dt_s, u, kp, hook_force_sum, w, active, force_steps[k])
+        if hook_force_mean_out is not None:
+            for h in range(2):
+                for c in range(3):
+                    for i in range(n):
+                        if active[i]:
+                            hook_force_mean_out[h, c, i] += hook_force_sum[h, c, i] / (6.0 * n_steps)
+        for i in range(n):
+            if active[i]:
+                status = guard_status(x, guard, i)
+                if status != OK:
+                    status_out[i], failed_out[i], n_rec_out[i] = status, k + 1, rec - rec0
+                    active[i] = False
+                    n_active -= 1
+        if n_active == 0:
+            return
+    for i in range(n):
+        if active[i]:
+            n_rec_out[i] = rec - rec0
 
 
 @njit(cache=True, nogil=True)
 def advance(x, k0, n_steps, dt_s, record_every, y_cmd_steps, airspeed_steps, wind_dir_e, hook_r_e_ft, lat_axis_e,
             length_ft, kp, guard, out_idx, states_out, outputs_out, rec0, hook_r_steps=None, hook_v_steps=None,
             lat_axis_steps=None, force_steps=None, hook_v_e_fps=None, wind_e_fps=None, hook_force_mean_out=None):
-    """Advance ``x`` in place by ``n_steps`` fixed steps from global step ``k0``, fixed hooks (or, when
+    """Advance one run's ``x`` in place by ``n_steps`` fixed steps from global step ``k0``, fixed hooks (or, when
     ``hook_r_steps`` / ``hook_v_steps`` (K, 2, 3) and ``lat_axis_steps`` (K, 3) are given, hooks at
     ``hook_r_steps[k]`` moving at ``hook_v_steps[k]`` over step ``k``, E: a flight's measured hooks), the air moving
     along ``wind_dir_e`` at ``airspeed_steps[k]``, hook command ``y_cmd_steps[k]`` held over step ``k``.
@@ -95,55 +185,16 @@ def advance(x, k0, n_steps, dt_s, record_every, y_cmd_steps, airspeed_steps, win
     moves the fixed hooks at that velocity (E, ft/s; at ``hook_r_e_ft + hook_v_e_fps * j * dt_s`` over the
     run's step ``j``), ``wind_e_fps`` (3,) is the wind in E (ft/s) in place of ``wind_dir_e`` times the
     airspeed, and ``hook_force_mean_out`` (2, 3) receives the RK4-weighted mean hook force over the run (E, lb:
-    (k1 + 2 k2 + 2 k3 + k4) / 6 a step, averaged over the steps). Returns (n_recorded, status, failed_step)."""
-    zero_v = np.zeros((2, 3))
-    out = np.empty(N_OUTPUTS)
-    if wind_e_fps is None:
-        wind = np.empty(3)
-    else:
-        wind = wind_e_fps
-    hook_force_sum = np.empty((2, 3))
-    rec = rec0
-    last = y_cmd_steps.shape[0] - 1
-    hook_r, hook_v, lat = hook_r_e_ft, zero_v, lat_axis_e
-    if hook_v_e_fps is not None:
-        hook_r, hook_v = np.empty((2, 3)), hook_v_e_fps
-    if hook_force_mean_out is not None:
-        hook_force_mean_out[:, :] = 0.0
-    for j in range(n_steps + 1):
-        k = k0 + j
-        if hook_r_steps is not None:
-            hook_r, hook_v, lat = hook_r_steps[k], hook_v_steps[k], lat_axis_steps[k]
-        elif hook_v_e_fps is not None:
-            for h in range(2):
-                for i in range(3):
-                    hook_r[h, i] = hook_r_e_ft[h, i] + hook_v_e_fps[h, i] * (j * dt_s)
-        v = airspeed_steps[k]
-        if wind_e_fps is None:
-            for i in range(3):
-                wind[i] = wind_dir_e[i] * v
-        u = LoadInputs(y_cmd_steps[k], v, wind, hook_r, hook_v, lat, length_ft)
-        if k % record_every == 0 and rec < outputs_out.shape[0] and (j < n_steps or k == last):
-            system_outputs(x, u, kp, out)
-            for i in range(out_idx.shape[0]):
-                outputs_out[rec, i] = out[out_idx[i]]
-            if states_out.shape[0] > 0:
-                states_out[rec, :] = x
-            rec += 1
-        if j == n_steps:
-            break
-        if force_steps is None:
-            rk4_step_inplace(x, dt_s, u, kp, hook_force_sum)
-        else:
-            rk4_step_inplace(x, dt_s, u, kp, hook_force_sum, force_steps[k])
-        if hook_force_mean_out is not None:
-            for h in range(2):
-                for i in range(3):
-                    hook_force_mean_out[h, i] += hook_force_sum[h, i] / (6.0 * n_steps)
-        status = guard_status(x, guard)
-        if status != OK:
-            return rec - rec0, status, k + 1
-    return rec - rec0, OK, -1
+    (k1 + 2 k2 + 2 k3 + k4) / 6 a step, averaged over the steps). Returns (n_recorded, status, failed_step).
+
+    The batch loop :func:`advance_batch` on a batch of one (the arrays it writes must be contiguous)."""
+    n_rec, status, failed = np.zeros(1, np.int64), np.zeros(1, np.int64), np.full(1, -1, np.int64)
+    advance_batch(as_lanes(x), k0, n_steps, dt_s, record_every, as_lanes(y_cmd_steps), as_lanes(airspeed_steps), wind_dir_e,
+                  as_lanes(hook_r_e_ft), as_lanes(lat_axis_e), as_lanes(length_ft), lanes_of(kp, 1), as_lanes(guard), out_idx,
+                  as_lanes(states_out), as_lanes(outputs_out), rec0, n_rec, status, failed, as_lanes(hook_r_steps),
+                  as_lanes(hook_v_steps), as_lanes(lat_axis_steps), as_lanes(force_steps), as_lanes(hook_v_e_fps),
+                  as_lanes(wind_e_fps), as_lanes(hook_force_mean_out))
+    return n_rec[0], status[0], failed[0]
 
 
 def run_tunnel_chunk(x0, k0, n_steps, dt_s, record_every, y_cmd_steps, airspeed_steps, wind_dir_e, hook_r_e_ft,

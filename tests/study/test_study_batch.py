@@ -1,5 +1,8 @@
-"""The batch path is the one-by-one path over many runs: the same trajectories as simulate_tunnel (to 1e-12:
-same equilibrium, same stepper), the same divergence verdicts; runs in a batch do not affect each other."""
+"""The batch path is the one-by-one path over many runs: the same trajectories as simulate_tunnel, bit for bit
+(one stepping loop, ``simulate_tunnel`` being a batch of one: each run's floating-point operations are the same
+and in the same order whatever its companions, numba compiles without fast-math, so no reassociation or fused
+multiply-add differs between a SIMD lane and a scalar run), the same divergence verdicts; runs in a batch do not
+affect each other, a diverging run is masked, split over threads changes nothing."""
 
 import numpy as np
 import pytest
@@ -10,7 +13,6 @@ from conex_jsb.sim.batch import BatchRun, run_batch
 from conex_jsb.sim.inputs import AirspeedSchedule, HookInput
 from conex_jsb.sim.run import SimulationDiverged, simulate_tunnel
 from conex_jsb.units import kt_to_fps
-from helpers import assert_channels_close
 
 DUR, DT = 8.0, 0.01
 
@@ -30,14 +32,18 @@ def test_batch_matches_one_by_one():
     n = int(round(DUR / DT))
     t = np.arange(n + 1) * DT
     runs = [BatchRun(cfg, sch(t), inp(t), pert) for cfg, sch, inp, pert in cases]
-    res = run_batch(runs, DT, DUR, 1, OUTPUT_NAMES)
-    assert list(res.status) == [0, 0, 0]
-    for k, (cfg, sch, inp, pert) in enumerate(cases):
+    # a companion that diverges early: masked, it must not disturb the others
+    bad = BatchRun(load_config("conex-2k", overrides={"sim.max_rate_radps": 0.02}), runs[0].airspeed_steps_fps,
+                   runs[0].y_cmd_steps_ft, {"psi_rad": 0.05})
+    res = run_batch(runs[:2] + [bad] + runs[2:], DT, DUR, 1, OUTPUT_NAMES)
+    assert list(res.status) == [0, 0, 2, 0]
+    for k, (cfg, sch, inp, pert) in zip((0, 1, 3), cases):
         ref = simulate_tunnel(cfg, sch, DUR, inp, pert)
-        np.testing.assert_allclose(res.t_s, ref.t_s)
-        assert_channels_close({n_: res.outputs[k][:, i] for i, n_ in enumerate(OUTPUT_NAMES)},
-                              {n_: ref.outputs[:, i] for i, n_ in enumerate(OUTPUT_NAMES)},
-                              atol=1e-12, rtol=1e-12, what=f"batch run {k} vs simulate_tunnel")
+        np.testing.assert_array_equal(res.t_s, ref.t_s)
+        np.testing.assert_array_equal(res.outputs[k], ref.outputs, err_msg=f"batch run {k} vs simulate_tunnel")
+        np.testing.assert_array_equal(res.final_states[k], ref.states[-1])
+    threaded = run_batch(runs[:2] + [bad] + runs[2:], DT, DUR, 1, OUTPUT_NAMES, threads=2)
+    np.testing.assert_array_equal(threaded.outputs, res.outputs)
     # a run's result does not depend on its batch companions
     alone = run_batch(runs[1:2], DT, DUR, 5, ("psi_rad", "T1_lb"))
     np.testing.assert_array_equal(alone.outputs[0], res.outputs[1][::5][:, [OUTPUT_NAMES.index("psi_rad"),
