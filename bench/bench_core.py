@@ -2,6 +2,11 @@
 kernel beside a plain-numpy reference of the same right-hand side, measured in one run.
 
     .venv/bin/python bench/bench_core.py [--duration 600] [--numpy-duration 20]
+
+The run is a batch of one of the stepping loop that advances a study's runs together (conex_jsb.sim.integrate.
+advance_batch). Measured 2026-12-25 (shared 2-core AMD EPYC, load 10-14, CPU time, 600 s run, best of 3, the two
+trees alternated): before the batch loop 0.71 and 0.69 s (850x and 865x real time), with it 0.57 and 0.59 s
+(1051x and 1023x; docs/studies.md "Performance").
 """
 
 from __future__ import annotations
@@ -39,11 +44,11 @@ def main() -> None:
     simulate_tunnel(cfg, schedule, 1.0, x0=x0)  # JIT compile (or load the cache): excluded
     compile_s = time.perf_counter() - t0
 
-    best = np.inf
+    best = best_cpu = np.inf
     for _ in range(args.repeat):
-        t0 = time.perf_counter()
+        t0, c0 = time.perf_counter(), time.process_time()
         simulate_tunnel(cfg, schedule, args.duration, x0=x0)
-        best = min(best, time.perf_counter() - t0)
+        best, best_cpu = min(best, time.perf_counter() - t0), min(best_cpu, time.process_time() - c0)
     rtf_numba = args.duration / best
 
     dt = cfg.sim.dt_s
@@ -60,6 +65,8 @@ def main() -> None:
     print(f"  JIT compile / cache load (excluded)     : {compile_s:8.2f} s")
     print(f"  numba kernel, {args.duration:5.0f} s run (best of {args.repeat}) : {best:8.3f} s  -> "
           f"{rtf_numba:9.0f}x real time")
+    print(f"  the same in CPU time (what load on a shared machine moves least): {best_cpu:8.3f} s  -> "
+          f"{args.duration / best_cpu:9.0f}x real time")
     print(f"  plain numpy RHS, {args.numpy_duration:5.0f} s run           : {numpy_s:8.3f} s  -> "
           f"{rtf_numpy:9.1f}x real time")
     print(f"  ratio numba / numpy                     : {rtf_numba / rtf_numpy:9.1f}x")

@@ -186,7 +186,7 @@ def _rk4_with_extra_load(x, t_s, dt_s, inputs: Callable, kp, load_fn: Callable) 
     ``load_fn(t_s, x) -> (force_l_lb (3,), moment_l_ftlb (3,))`` (load body axes about the c.g.) evaluated at
     every stage's state and time; ``inputs(k)`` (:class:`~conex_jsb.load.model.LoadInputs`) held over step k.
     The rigid body's equations are linear in the applied force: u' += F / m, omega' += J^-1 M (paper eqs. 1-2).
-    Its own loop, not the kernel's ``rk4_step_inplace``: that holds an external force over the step, this one
+    Its own loop, not the kernel's ``rk4_step_batch``: that holds an external force over the step, this one
     depends on the state."""
     from ..load.model import N_OUTPUTS, LoadForces, system_derivs, system_outputs
     tension, fh = np.empty(4), np.empty((2, 3))
