@@ -33,7 +33,7 @@ from typing import Callable
 import numpy as np
 from scipy.optimize import least_squares
 
-from ..config import LOAD_PRESETS, Config
+from ..config import DEFAULT_LOAD, LOAD_PRESETS, Config
 from ..load.linearize import linearize
 from ..schema import INF, POSITIVE, Field, Range, check, check_table, error, read_toml
 from .modes import modes
@@ -410,7 +410,7 @@ def identify_at(cfg: Config, keys: list[str], bounds: list[tuple[float, float]],
 # The calibration spec's schema (conex_jsb.schema): kind, default, range or choices of every key. The
 # defaults here are also :func:`calibrate`'s.
 CALIBRATION_FIELDS = {
-    "load": Field("str", "conex-2k", choices=LOAD_PRESETS),
+    "load": Field("str", DEFAULT_LOAD, choices=LOAD_PRESETS),
     "targets": Field("names", required=True),
     "method": Field("str", "lhs", choices=("lhs", "de")),
     "starts": Field("int", 0, range=Range(0, INF)),

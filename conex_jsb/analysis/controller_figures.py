@@ -40,7 +40,7 @@ def main(argv=None) -> int:
     plt = pyplot()
     from ..control.schedule import design_schedule
     out = Path((argv or sys.argv[1:] or ["docs"])[0])
-    cfg = load_config("conex-2k")
+    cfg = load_config()
     r = case_150kt(cfg)
     fig, ax = plt.subplots(4, 1, figsize=(8, 9), sharex=True)
     for n in ("psi_rad", "phi_rad", "theta_rad"):

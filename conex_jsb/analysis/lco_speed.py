@@ -21,12 +21,12 @@ from pathlib import Path
 
 import numpy as np
 
-from ..config import LOAD_PRESETS, Config, load_config
+from ..config import DEFAULT_LOAD, LOAD_PRESETS, Config, load_config
 from ..schema import LOAD_AIRSPEED, Field, check_table, read_toml
 
 FIGURE_FIELDS = {"speeds_kt": Field("list", required=True, min_length=2, order="increasing", item=LOAD_AIRSPEED),
                  "paper": Field("str", required=True), "split": Field("str", required=True),
-                 "load": Field("str", "conex-2k", choices=LOAD_PRESETS)}
+                 "load": Field("str", DEFAULT_LOAD, choices=LOAD_PRESETS)}
 MODEL_FIELDS = {"calibration": Field("str", None), "spec": Field("str", None), "config": Field("str", None)}
 CLOSED_LOOP_CHECKS = ("ach_acceptance_kt", "coherence_phi_ycmd_lateral_pendulum_91kt")   # the split's names
 HOOK_AT_STOP = 0.99   # choice: the ACH's hook command counts as on its stop from this fraction of its travel

@@ -60,7 +60,7 @@ def prepare_flight(airspeed_kt: float, cfg=None, controllers=None, n_sub: int = 
     from conex_jsb.host.flight import FlightLoop, fly_with_load
 
     check("--airspeed", airspeed_kt, FLIGHT_AIRSPEED)
-    cfg = cfg or load_config("conex-2k")
+    cfg = cfg or load_config()
     fdm, _, sl = fly_with_load(airspeed_kt, cfg=cfg, n_sub=n_sub, aircraft=aircraft, flightgear=flightgear,
                                origin=origin)
     sl.perturb(perturb or {})

@@ -220,7 +220,7 @@ class SlungLoad:
                n_sub: int = 4, lock_airframe: bool = False) -> "SlungLoad":
         """Hang the load from ``hooks`` of ``fdm`` (initialised, e.g. trimmed) in its static equilibrium in the
         sling at the aircraft's present velocity. ``lock_airframe``: see the module doc."""
-        return cls(fdm, tuple(hooks), cfg or load_config("conex-2k"), n_sub, lock_airframe)
+        return cls(fdm, tuple(hooks), cfg or load_config(), n_sub, lock_airframe)
 
     x = _buffer_property("_x", (len(STATE_NAMES),), lambda v: True,
                          f"x must hold {len(STATE_NAMES)} states ({', '.join(STATE_NAMES)}), got shape {{shape}}",

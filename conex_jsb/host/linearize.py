@@ -368,6 +368,6 @@ def linearize_flight(airspeed_kt: float, cfg=None, lock_airframe: bool = False) 
     """Trim the host with the load at ``airspeed_kt`` (conex_jsb.host.flight.fly_with_load), then linearize."""
     from conex_jsb.config import load_config
     from conex_jsb.host.flight import fly_with_load
-    cfg = cfg or load_config("conex-2k")
+    cfg = cfg or load_config()
     fdm, _res, load = fly_with_load(airspeed_kt, cfg)
     return linearize_coupled(fdm, load, airspeed_kt, lock_airframe)

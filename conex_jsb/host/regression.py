@@ -60,7 +60,7 @@ def compare(airspeed_kt: float, duration_s: float, perturb: dict[str, float] | N
     """Fly the coupled system (airframe locked or free) and the tunnel, from the same perturbed equilibrium."""
     from conex_jsb.host.flight import FlightLoop, fly_with_load
 
-    cfg = cfg or load_config("conex-2k")
+    cfg = cfg or load_config()
     perturb = dict(perturb or {})
     fdm, _, sl = fly_with_load(airspeed_kt, cfg=cfg, n_sub=n_sub, lock_airframe=lock_airframe)
     hs = sl.hook_state()

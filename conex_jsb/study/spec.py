@@ -24,7 +24,7 @@ from typing import Any, Mapping
 
 import numpy as np
 
-from ..config import LOAD_PRESETS, ConfigError, Config, load_config
+from ..config import DEFAULT_LOAD, LOAD_PRESETS, ConfigError, Config, load_config
 from ..schema import (FLIGHT_AIRSPEED_KT, FLIGHT_DURATION, INF, LOAD_AIRSPEED_KT, POSITIVE, Field, Range, check, check_table, error,
                       flatten, read_toml, unknown)
 from ..sim.inputs import INPUT_KINDS
@@ -58,7 +58,7 @@ STUDY_FIELDS = {
     "name": Field("str", "study"),
     "description": Field("str", ""),
     "kind": Field("str", "tunnel", choices=KINDS),
-    "load": Field("str", "conex-2k", choices=LOAD_PRESETS),
+    "load": Field("str", DEFAULT_LOAD, choices=LOAD_PRESETS),
     "config": Field("str", ""),
     "seed": _int(0, 0, 2 ** 63 - 1),
     "samples": _int(1, 1, MAX_CASES),

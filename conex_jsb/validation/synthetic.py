@@ -19,7 +19,7 @@ from typing import Callable, Mapping, Sequence
 
 import numpy as np
 
-from ..config import load_config
+from ..config import DEFAULT_LOAD, load_config
 from ..runfile import columns_from_internal, write_run
 from ..sim.inputs import AirspeedSchedule, HookInput
 from ..sim.job import channels_by_quantity
@@ -92,7 +92,7 @@ def make_run(path: Path, *, truth: Mapping = {}, declared: Mapping = BASELINE, a
     """Write ``path`` (+ sidecar). ``truth`` overrides apply on top of ``declared``; ``sensor(t, ch)`` transforms
     the true outputs into the recorded ones; ``wind(cfg, v_fps, duration, hook)`` replaces the tunnel run."""
     path = Path(path)
-    cfg = load_config("conex-2k", overrides={**declared, **truth})
+    cfg = load_config(DEFAULT_LOAD, overrides={**declared, **truth})
     hook = hook or sweep(duration_s)
     v = kt_to_fps(airspeed_kt)
     res = simulate_tunnel(cfg, AirspeedSchedule(v), duration_s, hook) if wind is None \
@@ -104,7 +104,7 @@ def make_run(path: Path, *, truth: Mapping = {}, declared: Mapping = BASELINE, a
     if sensor is not None:
         ch = sensor(t, ch)
     # the declared model, noise-free, driven by the same command and the recorded (calibrated) airspeed
-    cfg_decl = load_config("conex-2k", overrides=dict(declared))
+    cfg_decl = load_config(DEFAULT_LOAD, overrides=dict(declared))
     _, decl = _recorded(simulate_tunnel(cfg_decl, AirspeedSchedule(v * airspeed_recorded_scale), duration_s, hook),
                         recorded)
     effect_rms = {k: float(np.sqrt(np.mean((ch[k] - decl[k]) ** 2))) for k in ch if k not in INPUTS and k in decl}
@@ -117,7 +117,7 @@ def make_run(path: Path, *, truth: Mapping = {}, declared: Mapping = BASELINE, a
         noise_rms[k] = float(np.sqrt(np.mean(e * e)))
     ch.update(cmd)
     cols = {"t_s": t, **columns_from_internal(ch)}
-    side = {"run": {"description": "synthetic run", "load": "conex-2k", "scale": 1, "airspeed_kt": airspeed_kt}}
+    side = {"run": {"description": "synthetic run", "load": DEFAULT_LOAD, "scale": 1, "airspeed_kt": airspeed_kt}}
     for dotted, value in declared.items():
         sec, _, key = dotted.rpartition(".")
         node = side
