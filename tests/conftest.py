@@ -16,10 +16,12 @@ sys.path.insert(0, str(Path(__file__).resolve().parent))
 
 COST_KEY = "conex_jsb/test_file_seconds"
 
-# the costliest files' seconds on one worker, before a run has recorded its own (measured serially on the 2-core
-# machine at load average 2-3; a file split since is its parts' share)
+# the costliest files' seconds on one worker until a run has recorded its own: the serial measurement of
+# 2026-12-25 on the 2-core machine under load (the windowed 40 s flight 110, the wheel 105, the noise-free
+# flight's resolution 100, the rear hook's attribution 83, the kernel cache 83, the report's calibration
+# block 79, the released flight 137), the 20 s flight records estimated from their attributions' share
 HEAVIEST_FIRST = {
-    "tests/validation/test_flight_release.py": 140.0,
+    "tests/validation/test_flight_release.py": 137.0,
     "tests/validation/test_aircraft_ins.py": 120.0,
     "tests/validation/test_flight_attribution.py": 120.0,
     "tests/validation/test_flight_attribution_windows.py": 110.0,
