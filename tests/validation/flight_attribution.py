@@ -7,11 +7,18 @@ from conex_jsb.effects.instruments import DEFAULT_GROUPS
 from conex_jsb.validation.attribution import Settings, attribute
 from conex_jsb.validation.measured import prepare
 from conex_jsb.validation.report import build_report
+from conex_jsb.validation.synthetic import flight_run
 
 IMU = DEFAULT_GROUPS["load_imu"]
 LAG_S = 0.1
-RECORD_S = 20.0   # the three 20 s tests: 481 s together at load average 9 on 2 cores (the IMU test alone was 42 s at 1.5)
+RECORD_S = 20.0   # the 20 s records: clean 199 s, IMU lag 372 s, rear hook 729 s of CPU at load average 3-5 on 2 cores
 START_S = 3.0
+
+
+def clean_flight(tmp_path_factory):
+    """The clean flight's measured run (its flown record beside it, ``clean-flown.csv``): nothing undeclared,
+    load noise, GPS/INS-grade aircraft errors. About a second to fly: each file flies its own."""
+    return flight_run(tmp_path_factory.mktemp("flight") / "clean.csv", duration_s=RECORD_S, start_s=START_S)
 
 
 def attribute_flight(path, label, windows_count=1):
