@@ -21,7 +21,8 @@ import control
 import numpy as np
 
 from .settings import AchSettings, CableLengthSettings
-from .signals import ACH_COMMAND, ACH_ON, CLC_LENGTH, CLC_ON
+from . import ach, cable_length
+from .stage import SwitchedBlock, clip
 
 
 # ------------------------------------------------------------------------------------------------------
@@ -72,35 +73,8 @@ class DiscreteLTI:
         return self.a @ self.x + self.b * u
 
 
-def _clip(v: float, lo: float, hi: float) -> float:
-    return lo if v < lo else hi if v > hi else v
-
-
-class _Switched:
-    """A block on and off by its settings' ``on_s``/``off_s`` (``enabled`` None) or engaged by hand (True/False)."""
-
-    enabled: bool | None = None
-    _on = False
-    on_signal = ""              # the name of its on flag (control/signals.py)
-
-    def switch_signal(self) -> dict[str, float]:
-        """The on flag after the last step: ``{on_signal: 1.0 or 0.0}`` (telemetry only: no unit, no CSV column)."""
-        return {self.on_signal: 1.0 if self._on else 0.0}
-
-    @property
-    def engaged(self) -> bool:
-        """On at the next step (by hand) or at the last one (by the times)."""
-        return self._on if self.enabled is None else self.enabled
-
-    def _switch(self, t_s: float) -> bool:
-        s = self.settings
-        if self.enabled is not None:
-            return self.enabled
-        return t_s >= s.on_s - 1e-9 and (s.off_s is None or t_s < s.off_s - 1e-9)
-
-
 # ------------------------------------------------------------------------------------------------------
-class LaggedFeedbackACH(_Switched):
+class LaggedFeedbackACH(SwitchedBlock):
     """The active cargo hook: ``Y_cmd = -C(s) m``, ``C`` eq. (6), ``m`` = ``settings.measurement``.
 
     Negative feedback, as the paper's root locus and margins (``1 + C P = 0``) imply; with docs/model.md's signs
@@ -113,7 +87,7 @@ class LaggedFeedbackACH(_Switched):
     """
 
     command_name = "y_cmd_ft"
-    on_signal = ACH_ON
+    spec = ach.SPEC
 
     def __init__(self, settings: AchSettings, dt_s: float):
         self.settings = settings
@@ -150,22 +124,22 @@ class LaggedFeedbackACH(_Switched):
                 self.filter.reset_steady(u)
             raw = -self.filter.output(u)
             self.filter.x = self.filter.next_state(u)
-            target = _clip(raw, -s.travel_limit_ft, s.travel_limit_ft)
+            target = clip(raw, -s.travel_limit_ft, s.travel_limit_ft)
         else:
             target = 0.0
         self._on = on
         dy = s.rate_limit_ft_s * dt_s
-        self.y_cmd_ft = self.y_cmd_ft + _clip(target - self.y_cmd_ft, -dy, dy)
+        self.y_cmd_ft = self.y_cmd_ft + clip(target - self.y_cmd_ft, -dy, dy)
         self._last = {"u": u, "raw": raw}
         return self.y_cmd_ft
 
     def signals(self) -> dict[str, float]:
         unit = self.settings.measurement.rpartition("_")[2]
         return {f"ach_input_{unit}": self._last["u"], "ach_y_raw_ft": self._last["raw"],
-                ACH_COMMAND: self.y_cmd_ft}
+                ach.COMMAND: self.y_cmd_ft}
 
 
-class CableLengthController(_Switched):
+class CableLengthController(SwitchedBlock):
     """Paper Fig. 22: ``e = tau_fwd - tau_rear`` (lb, or g), low-pass ``1/(tau s + 1)``, PI, and the rear
     cables' unstretched length ``L = L_ref - (KP e_f + KI int e_f)`` within [min, max] at the winch rate.
 
@@ -176,7 +150,7 @@ class CableLengthController(_Switched):
     """
 
     command_name = "length_rear_ft"
-    on_signal = CLC_ON
+    spec = cable_length.SPEC
 
     def __init__(self, settings: CableLengthSettings, dt_s: float, weight_lb: float):
         self.settings = settings
@@ -218,7 +192,7 @@ class CableLengthController(_Switched):
                 self.integral_ft, self._e_prev = 0.0, ef
             shorten = s.kp * ef + self.integral_ft
             target = s.reference_length_ft - shorten
-            limited = _clip(target, s.min_length_ft, s.max_length_ft)
+            limited = clip(target, s.min_length_ft, s.max_length_ft)
             increment = s.ki * 0.5 * (ef + self._e_prev) * dt_s     # trapezoidal integral
             if not (limited != target and increment * (limited - target) > 0.0):
                 self.integral_ft += increment
@@ -227,11 +201,11 @@ class CableLengthController(_Switched):
             limited = s.reference_length_ft
         self._on = on
         dl = s.length_rate_limit_ft_s * dt_s
-        self.length_ft = self.length_ft + _clip(limited - self.length_ft, -dl, dl)
+        self.length_ft = self.length_ft + clip(limited - self.length_ft, -dl, dl)
         self._last = {"e": e, "ef": ef}
         return self.length_ft
 
     def signals(self) -> dict[str, float]:
         u = self.settings.force_unit
         return {f"clc_force_diff_{u}": self._last["e"], f"clc_force_diff_filt_{u}": self._last["ef"],
-                "clc_integral_ft": self.integral_ft, CLC_LENGTH: self.length_ft}
+                "clc_integral_ft": self.integral_ft, cable_length.COMMAND: self.length_ft}

@@ -1,9 +1,9 @@
 """Command-line pieces for the controllers, for the top-level ``conex-jsb`` parser to wire in.
 
-- :func:`add_controller_args` adds ``--ach``, ``--ach-on``, ``--ach-off``, ``--cable-length-control``,
-  ``--clc-on``, ``--clc-off`` to a run subcommand (``tunnel``, ``fly``, ``sweep``);
-  :func:`controllers_from_args` turns them into a :class:`~conex_jsb.control.settings.ControllerSet`
-  (or ``None`` when no controller is asked for).
+- :func:`add_controller_args` adds each registered controller's option (``--ach``, ``--cable-length-control``,
+  ...: control/registry.py) and its switch times ``--<prefix>-on``, ``--<prefix>-off`` to a run subcommand
+  (``tunnel``, ``fly``, ``sweep``); :func:`controllers_from_args` turns them into a
+  :class:`~conex_jsb.control.registry.ControllerSet` (or ``None`` when no controller is asked for).
 - :func:`print_analysis` prints an ACH design report (``design-ach``, registered by host/design_cli.py, the layer
   that sees both the isolated load and the coupled aircraft + load).
 """
@@ -14,7 +14,9 @@ import argparse
 
 from ..config import ConfigError
 from ..schema import check
-from .settings import ACH_FIELDS, ACH_KINDS, ach_settings, cable_length_settings
+from .ach import FLIGHT as FLIGHT_ACH
+from .registry import CONTROLLERS, ControllerSet
+from .settings import ACH_FIELDS
 
 
 def _time_s(flag: str):
@@ -29,53 +31,31 @@ def _time_s(flag: str):
     return parse
 
 
-FLIGHT_ACH = "flight"   # the gain schedule designed on the coupled aircraft + load ([controllers.ach_flight])
-
-
 def add_controller_args(parser: argparse.ArgumentParser, flight: bool = False) -> None:
-    """``flight``: the run flies the aircraft, so ``--ach`` alone means the flight schedule."""
+    """``flight``: the run flies the aircraft (a controller may then offer its flight design, as the ACH's
+    ``--ach`` alone means the flight schedule)."""
     g = parser.add_argument_group("controllers")
-    if flight:
-        g.add_argument("--ach", nargs="?", const=FLIGHT_ACH, choices=(FLIGHT_ACH,) + tuple(ACH_KINDS), default=None,
-                       metavar="KIND",
-                       help="active cargo hook in the loop; alone: the gain schedule designed on the coupled "
-                            "aircraft and load ([controllers.ach_flight]); 'lagged-roll' (paper eq. 6) or "
-                            "'cable-angle': the fixed gains of the config's [controllers.ach_*]")
-    else:
-        g.add_argument("--ach", choices=tuple(ACH_KINDS), default=None,
-                       help="active cargo hook in the loop: lagged roll-angle (paper eq. 6) or lagged cable-angle "
-                            "feedback; gains from the config's [controllers.ach_*]")
-    g.add_argument("--ach-on", type=_time_s("--ach-on"), default=None, metavar="S",
-                   help="ACH switch-on time, s (default: the config's on_s)")
-    g.add_argument("--ach-off", type=_time_s("--ach-off"), default=None, metavar="S",
-                   help="ACH switch-off time, s (default: never)")
-    g.add_argument("--cable-length-control", action="store_true",
-                   help="rear cable-length PI controller (paper Fig. 22) in the loop")
-    g.add_argument("--clc-on", type=_time_s("--clc-on"), default=None, metavar="S",
-                   help="cable-length controller switch-on time, s (default: the config's on_s)")
-    g.add_argument("--clc-off", type=_time_s("--clc-off"), default=None, metavar="S",
-                   help="cable-length controller switch-off time, s (default: never)")
+    for spec in CONTROLLERS:
+        spec.add_args(g, flight)
+        for edge, word, default in (("on", "switch-on", "the config's on_s"), ("off", "switch-off", "never")):
+            flag = f"--{spec.prefix}-{edge}"
+            g.add_argument(flag, type=_time_s(flag), default=None, metavar="S",
+                           help=f"{spec.label} {word} time, s (default: {default})")
 
 
 def controllers_from_args(args: argparse.Namespace, cfg):
-    """The ControllerSet the arguments ask for, or ``None`` (the open-loop path) if none."""
-    ach_kind = getattr(args, "ach", None)
-    clc = getattr(args, "cable_length_control", False)
-    for flag, attr, needs in (("--ach-on", "ach_on", ach_kind), ("--ach-off", "ach_off", ach_kind),
-                              ("--clc-on", "clc_on", clc), ("--clc-off", "clc_off", clc)):
-        if getattr(args, attr, None) is not None and not needs:
-            other = "--ach KIND" if flag.startswith("--ach") else "--cable-length-control"
-            raise ConfigError(f"{flag} given without {other}")
-    if not ach_kind and not clc:
-        return None
-    from .settings import ControllerSet
-    if ach_kind == FLIGHT_ACH:
-        from .schedule import flight_schedule_settings
-        ach = flight_schedule_settings(cfg, args.ach_on, args.ach_off)
-    else:
-        ach = ach_settings(cfg, ach_kind, args.ach_on, args.ach_off) if ach_kind else None
-    cl = cable_length_settings(cfg, args.clc_on, args.clc_off) if clc else None
-    return ControllerSet(ach=ach, cable_length=cl)
+    """The ControllerSet the arguments ask for, or ``None`` (the open-loop path) if none. A switch time not in
+    ``args`` is None (the config's)."""
+    times = {f"{s.prefix}_{edge}": None for s in CONTROLLERS for edge in ("on", "off")}
+    args = argparse.Namespace(**{**times, **vars(args)})
+    chosen = {}
+    for spec in CONTROLLERS:
+        settings = spec.from_args(args, cfg)
+        for edge in ("on", "off"):
+            if getattr(args, f"{spec.prefix}_{edge}") is not None and settings is None:
+                raise ConfigError(f"--{spec.prefix}-{edge} given without {spec.flag}")
+        chosen[spec.key] = settings
+    return ControllerSet(**chosen) or None
 
 
 # ------------------------------------------------------------------------------------------------------

@@ -47,7 +47,7 @@ DESIGN_FIELDS = {"gain_margin_floor_db": Field("number", range=Bounds(0.0, 60.0)
                  "airspeeds_kt": Field("list", item=LOAD_AIRSPEED)}
 
 
-def _checked(section: str, values: Mapping[str, Any], fields: Mapping[str, Field]) -> dict[str, Any]:
+def checked_section(section: str, values: Mapping[str, Any], fields: Mapping[str, Field]) -> dict[str, Any]:
     """The keys of ``fields`` in ``values`` (the section ``[controllers.<section>]``), each checked."""
     out = {}
     for key, f in fields.items():
@@ -87,12 +87,16 @@ class AchSettings:
 
     def __post_init__(self):
         s = self.name
-        _checked(s, self.__dict__, ACH_FIELDS)
+        checked_section(s, self.__dict__, ACH_FIELDS)
         from ..load.model import OUTPUT_NAMES  # on use: registering the CLI's options needs no numba
         if self.measurement not in OUTPUT_NAMES or not self.measurement.endswith("_rad"):
             raise error(f"controllers.{s}.measurement", self.measurement, "is not an angle output",
                         ", ".join(n for n in OUTPUT_NAMES if n.endswith("_rad")))
         check_times(s, self.on_s, self.off_s)
+
+    def make_block(self, dt_s: float, cfg: Config):
+        from .blocks import LaggedFeedbackACH    # on use: python-control (the blocks' filters)
+        return LaggedFeedbackACH(self, dt_s)
 
     def with_gains(self, k_ft_per_rad: float, zeta: float, omega_rad_s: float) -> "AchSettings":
         return replace(self, k_ft_per_rad=float(k_ft_per_rad), zeta=float(zeta), omega_rad_s=float(omega_rad_s))
@@ -115,12 +119,16 @@ class CableLengthSettings:
 
     def __post_init__(self):
         s = "cable_length"
-        _checked(s, self.__dict__, CABLE_LENGTH_FIELDS)
+        checked_section(s, self.__dict__, CABLE_LENGTH_FIELDS)
         lo = self.min_length_ft
         check(f"controllers.{s}.max_length_ft", self.max_length_ft, Field("number", range=Bounds(lo, 1e3, False)))
         check(f"controllers.{s}.reference_length_ft", self.reference_length_ft,
               Field("number", range=Bounds(lo, self.max_length_ft)))
         check_times(s, self.on_s, self.off_s)
+
+    def make_block(self, dt_s: float, cfg: Config):
+        from .blocks import CableLengthController    # on use: python-control (the blocks' filters)
+        return CableLengthController(self, dt_s, cfg.load.weight_lb)
 
 
 @dataclass(frozen=True)
@@ -137,57 +145,23 @@ def ach_settings(cfg: Config, kind: str = "lagged-roll", on_s: float | None = No
     if kind not in ACH_KINDS:
         raise ConfigError(f"ACH kind '{kind}' is unknown; allowed: {', '.join(ACH_KINDS)}")
     sec = ACH_KINDS[kind]
-    v = _checked(sec, cfg.section(f"controllers.{sec}"), ACH_FIELDS)
+    v = checked_section(sec, cfg.section(f"controllers.{sec}"), ACH_FIELDS)
     if on_s is not None:
         v["on_s"] = float(on_s)
     return AchSettings(sec, **v, off_s=off_s)
 
 
 def cable_length_settings(cfg: Config, on_s: float | None = None, off_s: float | None = None) -> CableLengthSettings:
-    v = _checked("cable_length", cfg.section("controllers.cable_length"), CABLE_LENGTH_FIELDS)
+    v = checked_section("cable_length", cfg.section("controllers.cable_length"), CABLE_LENGTH_FIELDS)
     if on_s is not None:
         v["on_s"] = float(on_s)
     return CableLengthSettings(**v, off_s=off_s)
 
 
 def design_settings(cfg: Config) -> DesignSettings:
-    v = _checked("design", cfg.section("controllers.design"), DESIGN_FIELDS)
+    v = checked_section("design", cfg.section("controllers.design"), DESIGN_FIELDS)
     speeds = tuple(v["airspeeds_kt"])
     if len(speeds) < 2 or any(b <= a for a, b in zip(speeds, speeds[1:])):
         raise error("controllers.design.airspeeds_kt", list(speeds), "is not allowed",
                     "at least 2 strictly increasing airspeeds")
     return DesignSettings(v["gain_margin_floor_db"], v["phase_margin_floor_deg"], v["disturbance_roll_rad"], speeds)
-
-
-@dataclass(frozen=True)
-class ControllerSet:
-    """Which controllers fly: an ACH (lagged roll or cable angle, or a scheduled one), a cable-length
-    controller, both or neither. Settings only; the blocks are built fresh for each run."""
-
-    ach: AchSettings | object | None = None     # AchSettings, or anything with make_block(dt_s, cfg)
-    cable_length: CableLengthSettings | None = None
-
-    def __bool__(self) -> bool:
-        return self.ach is not None or self.cable_length is not None
-
-    def describe(self) -> dict:
-        return {k: _settings_dict(s) for k, s in (("ach", self.ach), ("cable_length", self.cable_length))
-                if s is not None}
-
-    def blocks(self, dt_s: float, cfg: Config):
-        """Fresh controller blocks for a run of step ``dt_s`` (python-control: imported on use)."""
-        from .blocks import CableLengthController, LaggedFeedbackACH
-        ach = None
-        if isinstance(self.ach, AchSettings):
-            ach = LaggedFeedbackACH(self.ach, dt_s)
-        elif self.ach is not None:
-            ach = self.ach.make_block(dt_s, cfg)
-        clc = None if self.cable_length is None else CableLengthController(self.cable_length, dt_s,
-                                                                            cfg.load.weight_lb)
-        return ach, clc
-
-
-def _settings_dict(s) -> dict:
-    if hasattr(s, "describe"):
-        return s.describe()
-    return {k: v for k, v in s.__dict__.items() if v is not None}

@@ -115,7 +115,7 @@ def fly(airspeed_kt: float, duration_s: float, out: Path, cfg=None, controllers=
            "generator": f"conex-jsb {__version__}", "status": "ok" if failure is None else "diverged"}
     if perturb:
         run["perturb"] = dict(perturb)
-    if loop.ach is not None or loop.clc is not None:
+    if loop.stages:
         run["controllers"] = controllers.describe() if controllers else {}
     if failure is not None:
         run["t_fail_s"], run["fail_reason"] = failure
@@ -250,7 +250,8 @@ def _passes(args, cfg, controllers) -> list:
     if args.open_loop:
         return [None]
     from conex_jsb.control.schedule import flight_schedule_settings
-    from conex_jsb.control.settings import ControllerSet, cable_length_settings
+    from conex_jsb.control.registry import ControllerSet
+    from conex_jsb.control.settings import cable_length_settings
     ach = flight_schedule_settings(cfg)
     return [None, ControllerSet(ach=ach), ControllerSet(ach=ach, cable_length=cable_length_settings(cfg))]
 

@@ -7,7 +7,7 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Callable
 
-from conex_jsb.control.params import ControllerParameters
+from conex_jsb.control.stage import Stages
 from conex_jsb.host.aircraft import AIRCRAFT_NAME, HOOK_FORCE_NAMES
 from conex_jsb.host.properties import PROPERTIES, TRIM_CONTROLS, Fdm
 from conex_jsb.host.trim import TrimResult, trim
@@ -105,54 +105,47 @@ def fly_with_load(airspeed_kt: float, cfg=None, altitude_ft: float = 1000.0, hea
     return fdm, res, load
 
 
-REAR_CABLES = (0, 1)   # cables 1 and 2 hang from the rear hook (docs/model.md "Rigging")
-
-
 class FlightLoop:
     """The coupled flight loop with the controllers (conex_jsb.control blocks) between load and aircraft.
 
-    Each JSBSim step: the load's measured quantities now (plus ``t_s``) go to the blocks; the ACH command
-    moves the forward hook, the cable-length controller sets the rear cables' unstretched length; then
-    ``load.step()`` and ``fdm.run()``. ``controllers`` is a ``conex_jsb.sim.closed_loop.ControllerSet`` or
-    ``None`` (open loop)."""
+    Each JSBSim step: the load's measured quantities now (plus ``t_s``) go to the controllers, stepped in order
+    by the one closed-loop driver (conex_jsb.control.stage.Stages, as in the tunnel): the hook stages' command
+    (the ACH's) moves the forward hook, a rear-length stage (the cable-length controller) sets the rear cables'
+    unstretched length; then ``load.step()`` and ``fdm.run()``. ``controllers`` is a
+    ``conex_jsb.control.registry.ControllerSet`` or ``None`` (open loop)."""
 
     def __init__(self, fdm: Fdm, load, cfg, controllers=None):
         self.fdm, self.load, self.cfg = fdm, load, cfg
-        self.ach, self.clc = controllers.blocks(fdm.dt_s, cfg) if controllers else (None, None)
-        self._base_rear = load.length_ft[list(REAR_CABLES)] - cfg.rig.cable_length_ft   # rigging offsets
+        self.stages = controllers.stages(fdm.dt_s, cfg) if controllers else Stages()
+        self.stages.rig(load.length_ft, cfg.rig.cable_length_ft)      # rigging offsets
         self.t_s = 0.0
         self.measurements: dict[str, float] = {}
         self.y_cmd_ft = 0.0
         #: called as ``on_control_step(t_s, parameters)`` before each control step (a ground station's
         #: parameter sets act there: telemetry Feeder.control_step); ``parameters`` names the blocks' settings
         self.on_control_step = None
-        self.parameters = ControllerParameters(self.ach, self.clc)
+        self.parameters = self.stages.parameters
 
     def signals(self) -> dict[str, float]:
         """The controllers' internal signals (unit-suffixed) after the last step."""
-        out: dict[str, float] = {}
-        for block in (self.ach, self.clc):
-            if block is not None:
-                out.update(block.signals())
-        return out
+        return self.stages.signals()
 
     def step(self) -> None:
         dt = self.fdm.dt_s
-        if self.ach is not None or self.clc is not None:
+        stages = self.stages
+        if stages:
             if self.on_control_step is not None:
                 self.on_control_step(self.t_s, self.parameters)
             m = self.load.outputs().as_dict()
             m["t_s"] = self.t_s
             self.measurements = m
-            if self.ach is not None:
-                self.y_cmd_ft = self.ach.step(dt, m)
-            if self.clc is not None:
-                rear = self.clc.step(dt, m)
-                lengths = self.load.length_ft.copy()
-                for j, c in enumerate(REAR_CABLES):
-                    lengths[c] = rear + self._base_rear[j]
+            lengths = self.load.length_ft.copy() if stages.rear else None
+            hook = stages.step(dt, m, lengths)
+            if hook is not None:
+                self.y_cmd_ft = hook
+            if lengths is not None:
                 self.load.length_ft = lengths
-        self.load.step(y_cmd_ft=self.y_cmd_ft if self.ach is not None else None)
+        self.load.step(y_cmd_ft=self.y_cmd_ft if stages.hook else None)
         self.fdm.run()
         self.t_s += dt
 
@@ -224,7 +217,5 @@ def telemetry_row(fdm, o, loop, sl) -> dict[str, float]:
     row.update({f"hook_{h}_{a}_ft": float(p[i]) for h, p in (("fwd", fwd), ("rear", hs.r_e_ft[1]))
                 for i, a in enumerate("xyz")})
     row.update(loop.signals())
-    for block in (loop.ach, loop.clc):
-        if block is not None:
-            row.update(block.switch_signal())
+    row.update(loop.stages.switches())
     return row

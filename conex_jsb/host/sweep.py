@@ -115,7 +115,8 @@ def late_controllers(controllers, duration_s: float, window_s: float | None = No
         return []
     start_s = duration_s - measuring_window_s(duration_s, window_s)
     out = []
-    for name, st in (("the ACH", controllers.ach), ("the cable-length controller", controllers.cable_length)):
+    for spec, st in controllers.items():
+        name = f"the {spec.label}"
         on_s = getattr(st, "on_s", getattr(getattr(st, "base", None), "on_s", None))
         if on_s is not None and on_s > start_s:
             out.append(f"{name} switches on at {on_s:g} s, after the measuring window starts at {start_s:g} s "
@@ -126,8 +127,7 @@ def late_controllers(controllers, duration_s: float, window_s: float | None = No
 
 def _mode(controllers) -> str:
     """The mode's name in the report: "open loop", "ACH", "cable length" or "ACH + cable length"."""
-    return "open loop" if not controllers else " + ".join(
-        k for k, v in (("ACH", controllers.ach), ("cable length", controllers.cable_length)) if v is not None)
+    return "open loop" if not controllers else " + ".join(spec.mode for spec, _ in controllers.items())
 
 
 def _failed(airspeed_kt: float, mode: str, status: str, reason: str) -> SpeedResult:

@@ -1,8 +1,9 @@
 """The tunnel run with controllers in the loop: measure, command, step -- at every simulation step.
 
-Each step ``k``: the outputs at ``t_k`` (what a test measures) go to the controllers; the ACH command is
-added to the open-loop hook input and the cable-length controller sets the rear cables' unstretched
-length; both are held over the RK4 step to ``t_{k+1}``. No I/O: :func:`simulate_closed_loop` returns a
+Each step ``k``: the outputs at ``t_k`` (what a test measures) go to the controllers, stepped in order by the
+one closed-loop driver (control/stage.py Stages): a hook stage's command (the ACH's) is added to the open-loop
+hook input, a rear-length stage (the cable-length controller) sets the rear cables' unstretched length; the
+commands are held over the RK4 step to ``t_{k+1}``. No I/O: :func:`simulate_closed_loop` returns a
 :class:`ClosedLoopResult` (a :class:`RunResult` plus the controllers' internal signals at the recording
 rate) or raises :class:`SimulationDiverged` carrying what was recorded. ``on_rows`` also gets the
 controllers' signals and on flags (control/signals.py) of the rows it is handed, for the telemetry.
@@ -16,14 +17,12 @@ from typing import Callable, Mapping
 import numpy as np
 
 from ..config import Config
-from ..control.params import ControllerParameters
-from ..control.settings import ControllerSet
+from ..control.registry import ControllerSet
+from ..control.stage import REAR_CABLES, ControllerParameters
 from ..load.model import N_OUTPUTS, OUTPUT_NAMES, OX, LoadInputs, system_outputs
 from .inputs import AirspeedSchedule, HookInput
 from .integrate import NO_STATES, OK, REASONS, advance, guard_bounds
 from .run import TUNNEL_WIND_DIR_E, RunGrid, RunResult, SimulationDiverged
-
-REAR_CABLES = (0, 1)  # cables 1 and 2 hang from the rear hook
 
 
 @dataclass
@@ -48,18 +47,15 @@ def simulate_closed_loop(cfg: Config, airspeed: AirspeedSchedule, duration_s: fl
     g = RunGrid.build(cfg, airspeed, duration_s, hook_input, perturb, x0)
     model, dt, record_every, n_steps = g.model, g.dt_s, g.record_every, g.n_steps
     y_open, v_steps, x, states, outputs = g.y_cmd_steps, g.airspeed_steps, g.x0, g.states, g.outputs
-    ach, clc = controllers.blocks(dt, cfg)
-    parameters = ControllerParameters(ach, clc)
+    stages = controllers.stages(dt, cfg)
+    parameters = stages.parameters
     n_rec = states.shape[0]
-    signal_names = [*(ach.signals() if ach else {}), *(clc.signals() if clc else {})]
-    if clc is not None:
-        signal_names += ["L1_ft", "L2_ft"]
-    signals = {n: np.full(n_rec, np.nan) for n in signal_names}
-    blocks = [b for b in (ach, clc) if b is not None]
-    switches = {b.on_signal: np.zeros(n_rec) for b in blocks}     # telemetry only (no unit: not CSV columns)
+    rear_names = [f"L{c + 1}_ft" for c in REAR_CABLES] if stages.rear else []
+    signals = {n: np.full(n_rec, np.nan) for n in [*stages.signals(), *rear_names]}
+    switches = {n: np.zeros(n_rec) for n in stages.switches()}     # telemetry only (no unit: not CSV columns)
     guard = guard_bounds(cfg.sim)
     lengths = model.length_ft.copy()
-    base_rear = lengths[list(REAR_CABLES)] - cfg.rig.cable_length_ft   # per-cable rigging offsets
+    stages.rig(lengths, cfg.rig.cable_length_ft)                  # per-cable rigging offsets
     r0, lat, kp = model.hooks.r0_e_ft, model.hooks.lat_axis_e, model.params
     zero_v = np.zeros((2, 3))
     out = np.empty(N_OUTPUTS)
@@ -89,21 +85,18 @@ def simulate_closed_loop(cfg: Config, airspeed: AirspeedSchedule, duration_s: fl
         if on_control_step is not None:
             on_control_step(t, parameters)
         y_cmd = float(y_open[k])
-        if ach is not None:
-            y_cmd += ach.step(dt, meas)
-        if clc is not None:
-            rear = clc.step(dt, meas)
-            for j, c in enumerate(REAR_CABLES):
-                lengths[c] = rear + base_rear[j]
+        hook = stages.step(dt, meas, lengths)
+        if hook is not None:
+            y_cmd += hook
         if k % record_every == 0 and rec < n_rec:
             out[OX["y_cmd_ft"]] = y_cmd
             states[rec], outputs[rec] = x, out
-            for block in blocks:
-                for name, value in block.signals().items():
-                    signals[name][rec] = value
-                switches[block.on_signal][rec] = block.switch_signal()[block.on_signal]
-            if clc is not None:
-                signals["L1_ft"][rec], signals["L2_ft"][rec] = lengths[0], lengths[1]
+            for name, value in stages.signals().items():
+                signals[name][rec] = value
+            for name, value in stages.switches().items():
+                switches[name][rec] = value
+            for name, c in zip(rear_names, REAR_CABLES):
+                signals[name][rec] = lengths[c]
             rec += 1
         if k == n_steps:
             break

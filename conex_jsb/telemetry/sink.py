@@ -12,7 +12,7 @@ from typing import Any, Mapping
 import numpy as np
 
 from .. import units
-from ..control.signals import SWITCHES, TELEMETRY_SIGNALS
+from ..control.signals import PREFIXES, SWITCHES, TELEMETRY_SIGNALS
 
 #: Columns every recorded sample carries (docs/model.md), in the order exports use.
 LOAD_COLUMNS = (
@@ -23,6 +23,8 @@ LOAD_COLUMNS = (
 )
 #: The controller signals of CONEX_CONTROLLERS (control/signals.py: one list for every output).
 CONTROLLER_COLUMNS = TELEMETRY_SIGNALS
+#: The prefixes of every controller's signals (its block's other signals go to /conex/controllers too).
+CONTROLLER_PREFIXES = PREFIXES
 
 #: Event kinds the sinks know (others pass through as "other"), each with its MAVLink STATUSTEXT severity and
 #: foxglove.Log level; "param": a ground station set a controller parameter (or was refused); "link": a

@@ -9,6 +9,7 @@ import pytest
 from conex_jsb.config import ConfigError, load_config
 from conex_jsb.control.blocks import CableLengthController, LaggedFeedbackACH
 from conex_jsb.control.params import PARAMS, ControllerParameters, ParameterError
+from conex_jsb.control.registry import CONTROLLERS
 from conex_jsb.control.settings import ach_settings, cable_length_settings
 from conex_jsb.sim.closed_loop import ControllerSet, simulate_closed_loop
 from conex_jsb.sim.inputs import AirspeedSchedule
@@ -41,10 +42,11 @@ def test_names_are_ardupilot_style_and_values_are_the_settings(params, cfg):
 
 @pytest.mark.parametrize("param", [q for q in PARAMS if q.field is not None and q.allowed != "0 or 1"],
                          ids=lambda q: q.name)
-def test_the_range_is_the_settings_own(params, param):
+def test_the_range_is_the_settings_own(cfg, param):
     """Just outside the parameter's range the settings themselves refuse the value (one source of bounds)."""
-    p, ach, clc = params
-    block = ach if param.block == "ach" else clc
+    spec = next(s for s in CONTROLLERS if s.prefix == param.block)
+    block = spec.settings(cfg, on_s=1e6).make_block(DT, cfg)
+    p = ControllerParameters(block)
     b = param.bounds
     outside = b.hi * 1.5 + 1.0 if b.hi > 0 else b.hi + 1.0
     with pytest.raises(ConfigError):

@@ -64,3 +64,24 @@ def test_a_changed_xml_is_caught(tmp_path):
     xml.write_text(generate.XML_PATH.read_text().replace('name="tau_rear_g"', 'name="tau_aft_g"'))
     changed = generate.generate(tmp_path / "out.py", xml)
     assert _conex_classes(changed) != _conex_classes(generate.MODULE_PATH.read_text())
+
+
+def test_the_committed_controllers_message_is_the_registrys():
+    """CONEX_CONTROLLERS is written from the controller registry: the committed XML is what the generator
+    writes, field for field the telemetry's controller signals."""
+    from conex_jsb.control.signals import TELEMETRY_SIGNALS
+
+    text = generate.XML_PATH.read_text()
+    assert generate.with_controllers(text) == text, (
+        "conex.xml's CONEX_CONTROLLERS differs from the controller registry: run "
+        "python -m conex_jsb.telemetry.mavlink.generate")
+    assert tuple(conex_dialect.MAVLink_conex_controllers_message.fieldnames[1:]) == TELEMETRY_SIGNALS
+
+
+def test_a_registry_change_is_caught():
+    """The comparison is able to fail: a controller less changes the generated message."""
+    from conex_jsb.control.registry import CONTROLLERS
+
+    text = generate.XML_PATH.read_text()
+    fewer = generate.with_controllers(text, CONTROLLERS[:-1])
+    assert fewer != text and f'name="{CONTROLLERS[-1].on.name}"' not in fewer

@@ -13,7 +13,8 @@ import jsonschema
 import pytest
 from mcap.reader import make_reader
 
-from conex_jsb.control.signals import ACH_COMMAND, CLC_LENGTH
+from conex_jsb.control.ach import COMMAND as ACH_COMMAND
+from conex_jsb.control.cable_length import COMMAND as CLC_LENGTH
 from conex_jsb.telemetry.mcap.export import export
 from conex_jsb.telemetry.mcap.reader import McapLogError, TruncatedLogError, load_log, open_log, recover
 from conex_jsb.telemetry.mcap.writer import McapSink

@@ -7,7 +7,9 @@ import subprocess
 
 import pytest
 
-from conex_jsb.control.signals import ACH_COMMAND, CLC_LENGTH, TELEMETRY_SIGNALS
+from conex_jsb.control.ach import COMMAND as ACH_COMMAND
+from conex_jsb.control.cable_length import COMMAND as CLC_LENGTH
+from conex_jsb.control.signals import TELEMETRY_SIGNALS
 from conex_jsb.telemetry.mavlink import conex_dialect
 from conex_jsb.telemetry.mcap.reader import load_log
 

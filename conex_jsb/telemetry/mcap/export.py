@@ -10,7 +10,7 @@ from typing import Any, Mapping
 import tomli_w
 
 from ...runfile import split_column
-from ..sink import LOAD_COLUMNS
+from ..sink import CONTROLLER_PREFIXES, LOAD_COLUMNS
 from .reader import LogContents, load_log, run_config
 
 _SOURCES = ("/conex/load_state", "/conex/hook_forces", "/conex/cable_tensions", "/conex/controllers")
@@ -21,7 +21,7 @@ def _exported(name: str) -> bool:
     if name in LOAD_COLUMNS:
         return True
     try:
-        return name.startswith(("ach_", "clc_")) and bool(split_column(name))
+        return name.startswith(CONTROLLER_PREFIXES) and bool(split_column(name))
     except ValueError:
         return False
 

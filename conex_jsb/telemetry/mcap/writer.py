@@ -23,7 +23,7 @@ from ... import __version__, units
 from ...config import DEFAULT_LOAD, load_config
 from ...outfile import json_safe
 from ..settings import McapSettings, load_settings
-from ..sink import CONTROLLER_COLUMNS, EVENT_KINDS, ColumnsSink, EventDetector, has_aircraft, n_rows, place, slack_masks
+from ..sink import CONTROLLER_COLUMNS, CONTROLLER_PREFIXES, EVENT_KINDS, ColumnsSink, EventDetector, has_aircraft, n_rows, place, slack_masks
 from . import foxglove as fg
 from . import render
 from .chunkfile import McapFile
@@ -182,7 +182,7 @@ class McapSink(ColumnsSink):
         """The flat channels' layout for this column set (cached), the scene's with and without the helicopter."""
         lay = self._layouts.get(key := tuple(cols))
         if lay is None:
-            ctrl = [k for k in cols if k in CONTROLLER_COLUMNS or k.startswith(("ach_", "clc_"))]
+            ctrl = [k for k in cols if k in CONTROLLER_COLUMNS or k.startswith(CONTROLLER_PREFIXES)]
             ac = [k for k in cols if k.startswith("ac_") or k in ("lat_deg", "lon_deg", "alt_ft")]
 
             def fields(names, **tail) -> dict:
