@@ -12,6 +12,7 @@ from .stage import Stages
 CONTROLLER_MODULES = (
     "ach",
     "cable_length",
+    "yaw_damper",
 )
 
 CONTROLLERS = tuple(import_module(f"{__package__}.{m}").SPEC for m in CONTROLLER_MODULES)

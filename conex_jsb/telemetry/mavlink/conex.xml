@@ -59,12 +59,14 @@
       <field type="uint8_t" name="slack_mask" enum="CONEX_CABLE_SLACK" display="bitmask">Cables at or below the slack threshold.</field>
     </message>
     <message id="43103" name="CONEX_CONTROLLERS">
-      <description>State of the active cargo hook (ACH) and cable-length controller (CLC).</description>
+      <description>State of the active cargo hook (ACH), cable-length controller (CLC) and yaw-rate damper (YRD).</description>
       <field type="uint32_t" name="time_boot_ms" units="ms">Simulation time since the run started.</field>
       <field type="float" name="ach_y_cmd_ft">ACH lateral hook command, ft.</field>
       <field type="float" name="clc_length_rear_ft">Rear cables' unstretched length the cable-length controller commands, ft.</field>
+      <field type="float" name="yrd_y_cmd_ft">Yaw-rate damper lateral hook command, ft.</field>
       <field type="uint8_t" name="ach_on">1 when the ACH is engaged.</field>
       <field type="uint8_t" name="clc_on">1 when the cable-length controller is engaged.</field>
+      <field type="uint8_t" name="yrd_on">1 when the yaw-rate damper is engaged.</field>
     </message>
   </messages>
 </mavlink>

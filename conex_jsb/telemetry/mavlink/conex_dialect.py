@@ -6693,28 +6693,28 @@ setattr(MAVLink_conex_cable_tensions_message, "name", mavlink_msg_deprecated_nam
 
 class MAVLink_conex_controllers_message(MAVLink_message):
     """
-    State of the active cargo hook (ACH) and cable-length controller
-    (CLC).
+    State of the active cargo hook (ACH), cable-length controller
+    (CLC) and yaw-rate damper (YRD).
     """
 
     id = MAVLINK_MSG_ID_CONEX_CONTROLLERS
     msgname = "CONEX_CONTROLLERS"
-    fieldnames = ["time_boot_ms", "ach_y_cmd_ft", "clc_length_rear_ft", "ach_on", "clc_on"]
-    ordered_fieldnames = ["time_boot_ms", "ach_y_cmd_ft", "clc_length_rear_ft", "ach_on", "clc_on"]
-    fieldtypes = ["uint32_t", "float", "float", "uint8_t", "uint8_t"]
+    fieldnames = ["time_boot_ms", "ach_y_cmd_ft", "clc_length_rear_ft", "yrd_y_cmd_ft", "ach_on", "clc_on", "yrd_on"]
+    ordered_fieldnames = ["time_boot_ms", "ach_y_cmd_ft", "clc_length_rear_ft", "yrd_y_cmd_ft", "ach_on", "clc_on", "yrd_on"]
+    fieldtypes = ["uint32_t", "float", "float", "float", "uint8_t", "uint8_t", "uint8_t"]
     fielddisplays_by_name: Dict[str, str] = {}
     fieldenums_by_name: Dict[str, str] = {}
     fieldunits_by_name: Dict[str, str] = {"time_boot_ms": "ms"}
-    native_format = bytearray(b"<IffBB")
-    orders = [0, 1, 2, 3, 4]
-    lengths = [1, 1, 1, 1, 1]
-    array_lengths = [0, 0, 0, 0, 0]
-    crc_extra = 139
-    unpacker = struct.Struct("<IffBB")
+    native_format = bytearray(b"<IfffBBB")
+    orders = [0, 1, 2, 3, 4, 5, 6]
+    lengths = [1, 1, 1, 1, 1, 1, 1]
+    array_lengths = [0, 0, 0, 0, 0, 0, 0]
+    crc_extra = 113
+    unpacker = struct.Struct("<IfffBBB")
     instance_field = None
     instance_offset = -1
 
-    def __init__(self, time_boot_ms: int, ach_y_cmd_ft: float, clc_length_rear_ft: float, ach_on: int, clc_on: int):
+    def __init__(self, time_boot_ms: int, ach_y_cmd_ft: float, clc_length_rear_ft: float, yrd_y_cmd_ft: float, ach_on: int, clc_on: int, yrd_on: int):
         MAVLink_message.__init__(self, MAVLink_conex_controllers_message.id, MAVLink_conex_controllers_message.msgname)
         self._fieldnames = MAVLink_conex_controllers_message.fieldnames
         self._instance_field = MAVLink_conex_controllers_message.instance_field
@@ -6722,11 +6722,13 @@ class MAVLink_conex_controllers_message(MAVLink_message):
         self.time_boot_ms = time_boot_ms
         self.ach_y_cmd_ft = ach_y_cmd_ft
         self.clc_length_rear_ft = clc_length_rear_ft
+        self.yrd_y_cmd_ft = yrd_y_cmd_ft
         self.ach_on = ach_on
         self.clc_on = clc_on
+        self.yrd_on = yrd_on
 
     def pack(self, mav: "MAVLink", force_mavlink1: bool = False) -> bytes:
-        return self._pack(mav, self.crc_extra, self.unpacker.pack(self.time_boot_ms, self.ach_y_cmd_ft, self.clc_length_rear_ft, self.ach_on, self.clc_on), force_mavlink1=force_mavlink1)
+        return self._pack(mav, self.crc_extra, self.unpacker.pack(self.time_boot_ms, self.ach_y_cmd_ft, self.clc_length_rear_ft, self.yrd_y_cmd_ft, self.ach_on, self.clc_on, self.yrd_on), force_mavlink1=force_mavlink1)
 
 
 # Define name on the class for backwards compatibility (it is now msgname).
@@ -17533,33 +17535,37 @@ class MAVLink(object):
         """
         self.send(self.conex_cable_tensions_encode(time_boot_ms, T1_lb, T2_lb, T3_lb, T4_lb, slack_mask), force_mavlink1=force_mavlink1)
 
-    def conex_controllers_encode(self, time_boot_ms: int, ach_y_cmd_ft: float, clc_length_rear_ft: float, ach_on: int, clc_on: int) -> MAVLink_conex_controllers_message:
+    def conex_controllers_encode(self, time_boot_ms: int, ach_y_cmd_ft: float, clc_length_rear_ft: float, yrd_y_cmd_ft: float, ach_on: int, clc_on: int, yrd_on: int) -> MAVLink_conex_controllers_message:
         """
-        State of the active cargo hook (ACH) and cable-length controller
-        (CLC).
+        State of the active cargo hook (ACH), cable-length controller (CLC)
+        and yaw-rate damper (YRD).
 
         time_boot_ms              : Simulation time since the run started. [ms] (type:uint32_t)
         ach_y_cmd_ft              : ACH lateral hook command, ft. (type:float)
         clc_length_rear_ft        : Rear cables' unstretched length the cable-length controller commands, ft. (type:float)
+        yrd_y_cmd_ft              : Yaw-rate damper lateral hook command, ft. (type:float)
         ach_on                    : 1 when the ACH is engaged. (type:uint8_t)
         clc_on                    : 1 when the cable-length controller is engaged. (type:uint8_t)
+        yrd_on                    : 1 when the yaw-rate damper is engaged. (type:uint8_t)
 
         """
-        return MAVLink_conex_controllers_message(time_boot_ms, ach_y_cmd_ft, clc_length_rear_ft, ach_on, clc_on)
+        return MAVLink_conex_controllers_message(time_boot_ms, ach_y_cmd_ft, clc_length_rear_ft, yrd_y_cmd_ft, ach_on, clc_on, yrd_on)
 
-    def conex_controllers_send(self, time_boot_ms: int, ach_y_cmd_ft: float, clc_length_rear_ft: float, ach_on: int, clc_on: int, force_mavlink1: bool = False) -> None:
+    def conex_controllers_send(self, time_boot_ms: int, ach_y_cmd_ft: float, clc_length_rear_ft: float, yrd_y_cmd_ft: float, ach_on: int, clc_on: int, yrd_on: int, force_mavlink1: bool = False) -> None:
         """
-        State of the active cargo hook (ACH) and cable-length controller
-        (CLC).
+        State of the active cargo hook (ACH), cable-length controller (CLC)
+        and yaw-rate damper (YRD).
 
         time_boot_ms              : Simulation time since the run started. [ms] (type:uint32_t)
         ach_y_cmd_ft              : ACH lateral hook command, ft. (type:float)
         clc_length_rear_ft        : Rear cables' unstretched length the cable-length controller commands, ft. (type:float)
+        yrd_y_cmd_ft              : Yaw-rate damper lateral hook command, ft. (type:float)
         ach_on                    : 1 when the ACH is engaged. (type:uint8_t)
         clc_on                    : 1 when the cable-length controller is engaged. (type:uint8_t)
+        yrd_on                    : 1 when the yaw-rate damper is engaged. (type:uint8_t)
 
         """
-        self.send(self.conex_controllers_encode(time_boot_ms, ach_y_cmd_ft, clc_length_rear_ft, ach_on, clc_on), force_mavlink1=force_mavlink1)
+        self.send(self.conex_controllers_encode(time_boot_ms, ach_y_cmd_ft, clc_length_rear_ft, yrd_y_cmd_ft, ach_on, clc_on, yrd_on), force_mavlink1=force_mavlink1)
 
     def sys_status_encode(self, onboard_control_sensors_present: int, onboard_control_sensors_enabled: int, onboard_control_sensors_health: int, load: int, voltage_battery: int, current_battery: int, battery_remaining: int, drop_rate_comm: int, errors_comm: int, errors_count1: int, errors_count2: int, errors_count3: int, errors_count4: int, onboard_control_sensors_present_extended: int = 0, onboard_control_sensors_enabled_extended: int = 0, onboard_control_sensors_health_extended: int = 0) -> MAVLink_sys_status_message:
         """
