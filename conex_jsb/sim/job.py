@@ -30,7 +30,7 @@ class TunnelJob:
     hook_input: HookInput = field(default_factory=HookInput)
     perturb: dict[str, float] = field(default_factory=dict)
     description: str = ""
-    controllers: object | None = None   # a sim.closed_loop.ControllerSet: run with controllers in the loop
+    controllers: object | None = None   # a control.registry.ControllerSet: run with controllers in the loop
     declared: Config | None = None      # what the sidecar declares (None: cfg); less than cfg for a synthetic
                                         # measured run with a hidden effect (``tunnel --hidden``)
 

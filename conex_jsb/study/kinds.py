@@ -48,7 +48,7 @@ def flown_kt(run: dict, key: str = "airspeed_kt") -> float:
 
 
 def controllers_for(study: Study, cfg, run: dict):
-    """The controllers ``run.control`` puts in the loop (a control.settings.ControllerSet), or None (open loop):
+    """The controllers ``run.control`` puts in the loop (a control.registry.ControllerSet), or None (open loop):
     the ACH is the tunnel's lagged-roll ACH or, in flight, the schedule designed on the coupled aircraft."""
     mode = run.get("control", CONTROL_MODES[0])
     if mode == CONTROL_MODES[0]:
