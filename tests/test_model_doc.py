@@ -26,8 +26,9 @@ DOCUMENTED = set(re.findall(r"`([^`\s]+)`", DOC))      # every backticked name
 
 RUNS = {   # what each kind of run writes: the command's arguments after the subcommand
     "tunnel open loop": ("tunnel", "--duration", "1", "--no-progress", "--out", "{out}"),
-    "tunnel, lagged-roll ACH + cable length": ("tunnel", "--duration", "1", "--no-progress", "--ach", "lagged-roll",
-                                               "--cable-length-control", "--out", "{out}"),
+    "tunnel, lagged-roll ACH + cable length + yaw-rate damper": ("tunnel", "--duration", "1", "--no-progress", "--ach",
+                                                                 "lagged-roll", "--cable-length-control",
+                                                                 "--yaw-damper", "--out", "{out}"),
     "fly, flight ACH + cable length": ("fly", "--duration", "0.5", "--ach", "--cable-length-control",
                                        "--out", "{out}"),
 }
