@@ -61,9 +61,8 @@ def _cmd_tunnel(args) -> int:
     check_run_output(args.out, args.force)
     declared = None
     if args.hidden is not None:        # fly the hidden values, declare the model without them
-        from .config import read_config_file
+        from .config import load_config, read_config_file
         from .schema import flatten
-        from .config import load_config
         load_config(args.load, args.hidden)        # its bad key or value named with the file, before the run
         declared, cfg = cfg, cfg.replace(flatten(read_config_file(args.hidden)))
     job = TunnelJob(cfg, args.airspeed, args.duration, args.airspeed_end, hook_input, perturb,

@@ -16,22 +16,21 @@ sys.path.insert(0, str(Path(__file__).resolve().parent))
 
 COST_KEY = "conex_jsb/test_file_seconds"
 
-# the costliest files' seconds on one worker until a run has recorded its own: the serial measurements of
-# 2026-12-25 on the 2-core machine under load (the flight attributions at load average 3-5: clean + IMU lag
-# 770 s, rear hook 750 s, the windowed 40 s record 672 s; earlier, at load 5-7: the released flight 137, the
-# wheel 105, the noise-free flight's resolution 100, the rear hook's tunnel attribution 83, the kernel cache 83,
-# the report's calibration block 79), the aircraft INS file estimated from its attribution's share
+# the costliest files' seconds on one worker until a run has recorded its own: the slowest test phases of the
+# README's test command on main of 2026-12-25 (`--durations=20`, first run in a fresh checkout, load 2-3), summed
+# per file
 HEAVIEST_FIRST = {
-    "tests/validation/test_flight_attribution.py": 770.0,
-    "tests/validation/test_flight_attribution_rear_hook.py": 750.0,
-    "tests/validation/test_flight_attribution_windows.py": 672.0,
-    "tests/validation/test_aircraft_ins.py": 400.0,
-    "tests/validation/test_flight_release.py": 137.0,
-    "tests/test_wheel.py": 105.0,
-    "tests/validation/test_resolution.py": 100.0,
-    "tests/validation/test_attribution.py": 95.0,
-    "tests/test_core_kernel_cache.py": 83.0,
-    "tests/analysis/test_report.py": 80.0,
+    "tests/validation/test_flight_attribution.py": 204.0,
+    "tests/validation/test_flight_attribution_rear_hook.py": 198.0,
+    "tests/test_wheel.py": 169.0,
+    "tests/validation/test_resolution.py": 98.0,
+    "tests/validation/test_flight_attribution_windows.py": 86.0,
+    "tests/test_core_kernel_cache.py": 82.0,
+    "tests/validation/test_aircraft_ins.py": 64.0,
+    "tests/validation/test_proposal_flight.py": 58.0,
+    "tests/validation/test_attribution.py": 55.0,
+    "tests/validation/test_instruments.py": 42.0,
+    "tests/analysis/test_report.py": 42.0,
 }
 
 _seconds: dict[str, float] = defaultdict(float)

@@ -16,7 +16,8 @@ from __future__ import annotations
 
 import json
 import math
-from dataclasses import dataclass
+import tomllib
+from dataclasses import dataclass, replace
 from pathlib import Path
 
 import numpy as np
@@ -54,7 +55,6 @@ def read_figure_spec(path: str | Path) -> FigureSpec:
     for name, table in tree.get("models", {}).items():
         m = check_table(f"models.{name}", table, MODEL_FIELDS, src)
         models[name] = {k: (None if v is None else path.parent / v) for k, v in m.items()}
-    import tomllib
     split = tomllib.loads((path.parent / fig["split"]).read_text())["held_out"]
     return FigureSpec(path, [float(v) for v in fig["speeds_kt"]], fig["load"],
                       paper_fig2(path.parent / fig["paper"], path.parent / fig["split"]),
@@ -65,7 +65,6 @@ def paper_fig2(results_path: Path, split_path: Path) -> dict:
     """The paper's Fig. 2 numbers (its results file, ``[tunnel.conex_2k]``) with the split's aims: onset kt and
     its aim, the 80 and 100 kt amplitudes (deg) and their aim fraction, the tunnel's rear-cable slack speed (where
     the catastrophic cycle stopped the test) and the frequency band."""
-    import tomllib
     tunnel = tomllib.loads(results_path.read_text())["tunnel"]["conex_2k"]
     split = tomllib.loads(split_path.read_text())
     everything = {**split["targets"], **split["held_out"]}
@@ -153,7 +152,6 @@ def closed_loop_checks(cfg: Config, held_out: dict) -> list:
     developed cycle at each of its speeds: :func:`.heldout.ach_cut`) and the phi/Y_cmd coherence near the lateral
     pendulum at 91 kt (paper Fig. 13's sweep: :func:`.heldout.coherence_at_lateral_pendulum`) on ``cfg``."""
     from .heldout import ach_acceptance, ach_cut, coherence_at_lateral_pendulum
-    from dataclasses import replace
     ach = held_out["ach_acceptance_kt"]
     cuts = [ach_cut(cfg, float(v)) for v in ach["speeds"]]
     check = ach_acceptance(cuts, ach)
