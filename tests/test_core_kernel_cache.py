@@ -1,6 +1,11 @@
 """numba's disk cache follows the kernel sources across files: a developer edits a constant in the load's
 derivative (``load/model.py``) and the stepping loop compiled in another file (``sim/integrate.py``, loaded
-from the cache) runs the new code. Real processes on a copy of the package, numba's real disk cache."""
+from the cache) runs the new code. Real processes on a copy of the package, numba's real disk cache.
+
+The copy takes the checkout's own cache with it (numba's in-tree ``__pycache__`` and the kernel-source stamps):
+numba keys a cache entry on its source file's content, so the copy's first process loads the kernels the suite
+has already compiled instead of compiling them again (when the checkout has none yet, it compiles them), and the
+edit then meets exactly what a developer has: a stepping loop cached before the edit."""
 
 from __future__ import annotations
 
@@ -32,7 +37,8 @@ GRAVITY = "force[k, i] = 0.0 + mg * rot[2, k, i]"
 
 
 def _run(root: Path) -> float:
-    env = {**os.environ, "PYTHONPATH": str(root), "NUMBA_CACHE_DIR": str(root / "numba_cache")}
+    # numba's in-tree cache (the copy's __pycache__), where the checkout's cache was copied to
+    env = {**{k: v for k, v in os.environ.items() if k != "NUMBA_CACHE_DIR"}, "PYTHONPATH": str(root)}
     p = subprocess.run([sys.executable, "-c", RUN.format(root=str(root))], cwd=root, env=env, capture_output=True,
                        text=True, timeout=600)
     assert p.returncode == 0, p.stderr[-3000:]
@@ -40,10 +46,9 @@ def _run(root: Path) -> float:
 
 
 def test_editing_the_derivative_reaches_the_cached_stepping_loop(tmp_path):
-    shutil.copytree(Path(conex_jsb.__file__).parent, tmp_path / "conex_jsb",
-                    ignore=shutil.ignore_patterns("__pycache__", "*.nb[ic]"))
+    shutil.copytree(Path(conex_jsb.__file__).parent, tmp_path / "conex_jsb", ignore=shutil.ignore_patterns("*.pyc"))
     model_py = tmp_path / "conex_jsb" / "load" / "model.py"
-    w_before = _run(tmp_path)                      # compiles and fills the cache
+    w_before = _run(tmp_path)                      # the checkout's cache (else compiled and cached here)
     assert _run(tmp_path) == w_before              # loaded from the cache: the same code
     src = model_py.read_text()
     assert src.count(GRAVITY) == 1
