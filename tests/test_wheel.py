@@ -1,6 +1,12 @@
 """The wheel carries everything: built from the project's files, installed into a fresh venv (pip's cache makes
 the dependencies quick), `conex-jsb fly` and a two-speed `sweep` run from a folder outside the checkout, and a
-sweep that cannot trim (a 90,000 lb load) fails with a non-zero exit and no traceback."""
+sweep that cannot trim (a 90,000 lb load) fails with a non-zero exit and no traceback.
+
+The installed package starts with the checkout's numba cache beside it (numba's ``__pycache__`` entries and the
+kernel-source stamps, :mod:`conex_jsb.kernel_cache`; never part of the wheel): numba stamps an entry with its
+source file's content, and the wheel's sources are the checkout's, so the venv's first ``conex-jsb`` loads the
+kernels the suite has compiled instead of compiling them again for a minute and a half. Where the checkout has
+none (or another numba), the venv compiles its own, as any fresh install does."""
 
 import csv
 import json
@@ -15,6 +21,8 @@ from pathlib import Path
 import pytest
 
 ROOT = Path(__file__).resolve().parents[1]
+PACKAGE = ROOT / "conex_jsb"
+NUMBA_CACHE_FILES = ("*.nbi", "*.nbc", "*.kernel-sources")    # numba's index and code; the kernel-source stamps
 # what the wheel is built from (a copy, so the build leaves no build/ folder in the checkout)
 SOURCES = ("pyproject.toml", "setup.py", "MANIFEST.in", "README.md", "conex_jsb", "aircraft", "scripts")
 
@@ -48,6 +56,12 @@ def wheel_venv(tmp_path_factory):
     r = _run([venv / "bin" / "python", "-m", "pip", "install", "-q", "--no-compile", wheel], tmp)
     assert r.returncode == 0, r.stderr[-3000:]
     print(f"wheel built in {t_build:.1f} s, installed with its dependencies in {time.perf_counter() - t0:.1f} s")
+    (installed,) = venv.glob("lib/python*/site-packages/conex_jsb")
+    for pattern in NUMBA_CACHE_FILES:
+        for cached in PACKAGE.rglob(f"__pycache__/{pattern}"):
+            target = installed / cached.relative_to(PACKAGE)
+            target.parent.mkdir(exist_ok=True)
+            shutil.copy2(cached, target)
     work = tmp / "work"              # outside the checkout: nothing but the installed wheel to read
     work.mkdir()
     return wheel, venv / "bin" / "conex-jsb", work
