@@ -1,23 +1,47 @@
-"""`conex-jsb report`: the paper table and figures, written without disturbing other sections of the file."""
+"""`conex-jsb report`: the paper table and figures, written without disturbing other sections of the file.
 
-from conex_jsb.analysis.report import BEGIN, END, write_report
+The report is written twice into one folder (module-scoped: each writing is most of the file's time): through
+the command line, then again through the library with the shipped calibration result beside it, which replaces
+the isolated-load block and adds the calibration block."""
+
+import contextlib
+import io
+import json
+import shutil
+
+import pytest
+
+from conex_jsb.analysis.report import BEGIN, CAL_BEGIN, CAL_END, END, write_report
 from conex_jsb.config import load_config
+from helpers import ROOT
 
 
-def test_report_writes_table_and_figures_and_keeps_other_sections(tmp_path, capsys):
+@pytest.fixture(scope="module")
+def reported(tmp_path_factory):
+    """(folder, the CLI's stdout and stderr, the document and the figures after it, what the second writing
+    returned and told)."""
+    from conex_jsb.cli import main
+    folder = tmp_path_factory.mktemp("report")
+    doc = folder / "paper-comparison.md"
+    doc.write_text("# Paper comparison\n\n## Controllers\n\nkept text\n")
+    out, err = io.StringIO(), io.StringIO()
+    with contextlib.redirect_stdout(out), contextlib.redirect_stderr(err):
+        assert main(["report", "--quick", "--json", "--no-progress", "--out", str(folder)]) == 0
+    first_text, first_figures = doc.read_text(), {p.name for p in (folder / "figures").iterdir()}
+    shutil.copy(ROOT / "docs" / "calibration.json", folder / "calibration.json")
+    steps = []
+    again = write_report(load_config("conex-2k"), folder, quick=True, progress=steps.append)
+    return folder, out.getvalue(), err.getvalue(), first_text, first_figures, again, steps
+
+
+def test_report_writes_table_and_figures_and_keeps_other_sections(reported):
     """Through the command line (``--json``: what it wrote; ``--no-progress``: no step messages), then again
     through the library with its progress told."""
-    import json
-
-    from conex_jsb.cli import main
-    doc = tmp_path / "paper-comparison.md"
-    doc.write_text("# Paper comparison\n\n## Controllers\n\nkept text\n")
-    assert main(["report", "--quick", "--json", "--no-progress", "--out", str(tmp_path)]) == 0
-    out, err = capsys.readouterr()
+    folder, out, err, text, figures, again, steps = reported
+    doc = folder / "paper-comparison.md"
     written = json.loads(out)["written"]
     assert written[0] == str(doc) and err == ""
-    assert {p.name for p in (tmp_path / "figures").iterdir()} == {p.rpartition("/")[2] for p in written[1:]}
-    text = doc.read_text()
+    assert figures == {p.rpartition("/")[2] for p in written[1:]}
     assert "kept text" in text and text.index(BEGIN) < text.index("## Controllers")
     table = text[text.index(BEGIN):text.index(END)]
     for quantity in ("rear-cable slack airspeed", "roll-yaw mode turns unstable", "roll-yaw coupled, 91 kt",
@@ -25,24 +49,19 @@ def test_report_writes_table_and_figures_and_keeps_other_sections(tmp_path, caps
                      "LCO frequency", "LCO amplitude at 80 kt", "LCO amplitude at 100 kt", "hover lateral pendulum"):
         assert quantity in table, quantity
     for fig in ("fig06_trim", "fig08_lco", "fig13_phi_over_ycmd_91kt", "fig14_eigenvectors_91kt", "fig15_root_locus"):
-        assert (tmp_path / "figures" / f"{fig}.png").stat().st_size > 10000
-    steps = []
-    again = write_report(load_config("conex-2k"), tmp_path, quick=True, progress=steps.append)
+        assert (folder / "figures" / f"{fig}.png").stat().st_size > 10000
     assert doc.read_text().count(BEGIN) == 1 and "kept text" in doc.read_text()    # replaced, never duplicated
-    assert [str(p) for p in again] == written and len(steps) >= 4
+    # the same files again, the calibration block's figure after them
+    assert [str(p) for p in again] == [*written, str(folder / "figures" / "calibration_lco.png")]
+    assert len(steps) >= 4
 
 
-def test_report_writes_the_calibration_block_from_calibration_json(tmp_path):
+def test_report_writes_the_calibration_block_from_calibration_json(reported):
     """With the shipped calibration result beside it, the report adds every target and held-out number before
     (reference presets) and after (defaults), the identifiability and the front, and the LCO plot."""
-    import json
-    import shutil
-    from conex_jsb.analysis.report import CAL_BEGIN, CAL_END
-    from helpers import ROOT
-    shutil.copy(ROOT / "docs" / "calibration.json", tmp_path / "calibration.json")
-    cal = json.loads((tmp_path / "calibration.json").read_text())
-    write_report(load_config("conex-2k"), tmp_path, quick=True)
-    text = (tmp_path / "paper-comparison.md").read_text()
+    folder = reported[0]
+    cal = json.loads((folder / "calibration.json").read_text())
+    text = (folder / "paper-comparison.md").read_text()
     block = text[text.index(CAL_BEGIN):text.index(CAL_END)]
     assert text.index(END) < text.index(CAL_BEGIN)
     for row in cal["targets"]:
@@ -62,5 +81,5 @@ def test_report_writes_the_calibration_block_from_calibration_json(tmp_path):
     for name in cal["held_out"]:
         line = next(x for x in held_table.splitlines() if x.startswith(f"| {name} |"))
         assert line.endswith("(within) |") or line.endswith("(**miss**) |"), line
-    assert (tmp_path / "figures" / "calibration_lco.png").stat().st_size > 10000
+    assert (folder / "figures" / "calibration_lco.png").stat().st_size > 10000
 
