@@ -33,6 +33,7 @@ from ..load.model import (N_OUTPUTS, N_RIGID, N_STATES, OUTPUT_NAMES, STATE_TABL
                           system_derivs, system_outputs)
 from ..runfile import AIRCRAFT_QUANTITIES, QUANTITIES
 from ..sim.inputs import HookInput
+from ..sim.integrate import OK
 from ..sim.run import SimulationDiverged, simulate_tunnel
 from .residuals import dominant_line, effective_samples, periodogram
 
@@ -313,9 +314,13 @@ class Replayer:
         self.cfg = cfg
         self.outputs = output_channels(self.measured, "y_hook_fwd" in self.measured)
         self.airspeed_knot_s = float(cfg.value("validation.airspeed_min_knot_spacing_s"))
+        self.start_horizon_s = float(cfg.value("validation.flight_start_horizon_s"))
+        self._refined: dict[int, np.ndarray] = {}   # the last start refinement at each sample (_refine_start)
         dt = float(self.t_rel[1] - self.t_rel[0])
         # noise of the first-instant values: the white part a 0.25 s smoother leaves, widened 3x for colour
         self.sigma = {q: 3.0 * noise_scale(self.measured[q], dt, 0.25) for q in self.outputs}
+        # each channel's spread over the record: the weights of a flight's output-error start refinement (NRMS)
+        self.spread = {q: float(max(np.std(self.measured[q]), self.sigma[q], 1e-12)) for q in self.outputs}
         self.init_value = {}
         self.init_slope = {}
         for q in self.outputs:
@@ -402,9 +407,10 @@ class Replayer:
                flight: FlightHooks | None = None, i0: int = 0) -> tuple[np.ndarray, np.ndarray]:
         """(estimated start at sample ``i0`` (plus the start correction at 0), the rest state there)."""
         x_eq, model, (r0, hv, lat, wind, v0) = self._rest(cfg, y_cmd0, v0, flight, i0)
-        if i0:
-            return self._fit_start(x_eq, applied, y_cmd0, v0, wind, r0, hv, lat, model, i0), x_eq
-        return self._fit_start(x_eq, applied, y_cmd0, v0, wind, r0, hv, lat, model) + self.start_correction, x_eq
+        x0 = self._fit_start(x_eq, applied, y_cmd0, v0, wind, r0, hv, lat, model, i0)
+        if self.flight is not None:
+            x0 = self._refine_start(x0, cfg, applied, self.flight if flight is None else flight, i0)
+        return (x0 if i0 else x0 + self.start_correction), x_eq
 
     def _rest(self, cfg: Config, y_cmd0: float, v0: float, flight: FlightHooks | None, i0: int):
         """(rest state, the model, the hooks at sample ``i0``: (r0, hv, lat, wind, v0))."""
@@ -474,6 +480,75 @@ class Replayer:
         x0 = x_eq.copy()
         x0[:N_RIGID] += sol.x * _STATE_SCALE
         return x0
+
+    def _refine_start(self, x0: np.ndarray, cfg: Config, applied: Sequence[Applied], f: FlightHooks,
+                      i0: int = 0) -> np.ndarray:
+        """A flight's start at sample ``i0`` refined by output error over the next ``flight_start_horizon_s``
+        (presets/validation.toml): the rigid states (from ``x0``, the first-instant estimate; the other states
+        kept) whose replay under the recorded hooks, seen through the sensor effects of ``applied``, best
+        matches every measured channel there, each weighted by its spread over the record (Levenberg-Marquardt).
+        A release from an attitude perturbation snaps the cables faster than the first-instant value-and-slope
+        fit resolves at the rate a flight is recorded; the replay over the horizon resolves it."""
+        t = self.t_rel
+        i1 = max(int(np.searchsorted(t, t[i0] + self.start_horizon_s + 1e-9)), i0 + 2)
+        if i1 > t.size or self.start_horizon_s <= 0:
+            return x0
+        qs = self.outputs
+        measured = np.column_stack([self.measured[q][i0:i1] for q in qs])
+        weight = 1.0 / np.array([self.spread[q] for q in qs])
+        t_steps, y_cmd, _ = hook_command(t, self.inputs(applied), cfg)
+        dt = cfg.sim.dt_s
+        k0, k1 = int(round(t[i0] / dt)), int(round(t[i1 - 1] / dt))
+        model = LoadModel(cfg)
+        cols = np.array([OUTPUT_OF[q] for q in qs])
+        sensors = [a for a in applied if a.effect.place == "sensor"]
+        t_win = t[i0:i1]
+        failed = np.full(measured.size, 1.0 / math.sqrt(measured.size)) * 1e6   # a replay that fails: far off
+
+        def resid(dz):
+            x = x0.copy()
+            x[:N_RIGID] += dz * _STATE_SCALE
+            _, outputs, _, status, _ = self._fly_steps(model, cfg, y_cmd, x, f, k0, k1 + 1 - k0)
+            if status != OK:
+                return failed
+            pred = {q: np.interp(t_win, t_steps[k0:k1 + 1], outputs[:, c]) for q, c in zip(qs, cols)}
+            if sensors:
+                pred = apply_sensors(t_win, pred, sensors)
+            r = ((np.column_stack([pred[q] for q in qs]) - measured) * weight).ravel()
+            return r if np.all(np.isfinite(r)) else failed
+
+        # from the last refinement at this sample (the candidates of an attribution differ little: one or two
+        # Jacobians instead of ten), unless the first-instant estimate itself fits better
+        guess = self._refined.get(i0)
+        zero = resid(np.zeros(N_RIGID))
+        if guess is None or not np.sum(resid(guess) ** 2) < np.sum(zero ** 2):
+            guess = np.zeros(N_RIGID)
+        sol = least_squares(resid, guess, method="lm", xtol=1e-8, ftol=1e-8, max_nfev=400)
+        if not np.sum(sol.fun ** 2) < np.sum(zero ** 2):
+            return x0
+        self._refined[i0] = sol.x.copy()
+        out = x0.copy()
+        out[:N_RIGID] += sol.x * _STATE_SCALE
+        return out
+
+    def _fly_steps(self, model: LoadModel, cfg: Config, y_cmd: np.ndarray, x0: np.ndarray, f: FlightHooks,
+                   k0: int, n_rows: int):
+        """The load under the flight's measured hooks from state ``x0`` at step ``k0``: the core's fixed-step
+        loop (sim.integrate.advance) with per-step hook positions, velocities and lateral axes, the steps
+        ``k0 .. k0 + n_rows - 1`` recorded. Returns (states, outputs) (``n_rows`` rows, NaN past a failure),
+        the rows recorded, the status (sim.integrate.OK: every step flown) and the step it failed at."""
+        from ..sim.integrate import ALL_OUTPUTS, advance
+        # the guard: rates and speeds relative to the aircraft; positions are unbounded in E (the flight moves)
+        guard = np.array([math.inf, cfg.sim.max_rate_radps, cfg.sim.max_speed_fps + float(np.max(f.airspeed_fps))])
+        states, outputs = np.full((n_rows, N_STATES), np.nan), np.full((n_rows, N_OUTPUTS), np.nan)
+        x = np.array(x0, dtype=float)
+        y = np.ascontiguousarray(y_cmd, float)
+        # advance records the record's last step when it reaches it, any other by running one step past it
+        n_steps = n_rows - 1 if k0 + n_rows >= y.size else n_rows
+        n_rec, status, failed = advance(x, k0, n_steps, cfg.sim.dt_s, 1, y, f.airspeed_fps, np.zeros(3),
+                                        f.r_e_ft[k0], f.lat_axis_e[k0], model.length_ft, model.params, guard,
+                                        ALL_OUTPUTS, states, outputs, 0, f.r_e_ft, f.v_e_fps, f.lat_axis_e)
+        return states, outputs, n_rec, status, failed
 
     # -- the replay ----------------------------------------------------------------------------------------
     def run(self, applied: Sequence[Applied] = (), x0: np.ndarray | None = None,
@@ -608,26 +683,18 @@ class Replayer:
         ``outputs``, ``states`` on the step times, NaN where no window replayed; the time it diverged, or
         None)."""
         from types import SimpleNamespace
-        from ..sim.integrate import ALL_OUTPUTS, OK, advance
         model = LoadModel(cfg)
         dt = cfg.sim.dt_s
         k = t_steps.size
-        # the guard: rates and speeds relative to the aircraft; positions are unbounded in E (the flight moves)
-        guard = np.array([math.inf, cfg.sim.max_rate_radps, cfg.sim.max_speed_fps + float(np.max(f.airspeed_fps))])
         states, outputs = np.full((k, N_STATES), np.nan), np.full((k, N_OUTPUTS), np.nan)
-        y_cmd = np.ascontiguousarray(y_cmd, float)
         last = len(self.windows) - 1
         for w, ((i0, i1), x0) in enumerate(zip(self.windows, starts)):
             if only is not None and w not in only:
                 continue
             k0 = int(round(self.t_rel[i0] / dt))
-            # advance records a window's steps k0..k1 by running one step past k1 (the record's last step is
-            # recorded when reached)
-            n_steps = k - 1 - k0 if w == last else int(round(self.t_rel[i1 - 1] / dt)) + 1 - k0
-            x = np.array(x0, dtype=float)
-            n_rec, status, failed = advance(x, k0, n_steps, dt, 1, y_cmd, f.airspeed_fps, np.zeros(3), f.r_e_ft[k0],
-                                            f.lat_axis_e[k0], model.length_ft, model.params, guard, ALL_OUTPUTS,
-                                            states, outputs, k0, f.r_e_ft, f.v_e_fps, f.lat_axis_e)
+            k1 = k if w == last else int(round(self.t_rel[i1 - 1] / dt)) + 1   # the window's steps k0 .. k1 - 1
+            st, out, n_rec, status, failed = self._fly_steps(model, cfg, y_cmd, x0, f, k0, k1 - k0)
+            states[k0:k1], outputs[k0:k1] = st, out
             if status != OK:
                 n = k0 + n_rec
                 states[n:], outputs[n:] = np.nan, np.nan
