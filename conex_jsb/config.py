@@ -60,6 +60,11 @@ _BOUNDS: dict[str, tuple[float, float, bool, bool]] = {
     "aero.unsteady_yaw.b0": (1.0, 1.0, True, True),
     "sim.dt_s": (1e-5, 0.1, True, True),
     "sim.sample_rate_hz": (0.0, 10000.0, False, True),
+    "air.wind_from_deg": (-360.0, 360.0, True, True),
+    "air.gust_from_deg": (-360.0, 360.0, True, True),
+    "air.gust_from_above_deg": (-90.0, 90.0, True, True),
+    "air.turbulence_severity": (0, 7, True, True),   # JSBSim's MIL-F-8785C Fig. 7 curves 1..7 (0: off)
+    "air.seed": (0, 2 ** 31 - 1, True, True),        # JSBSim's seed, a non-negative int
 }
 # Suffixes of quantities that can never be negative (lengths, weights, times, areas, inertias, rates, stiffness).
 _NONNEGATIVE_SUFFIXES = ("_ft", "_in", "_lb", "_s", "_ft2", "_slug_ft2", "_slug_ft3", "_kt", "_hz",
@@ -74,6 +79,7 @@ CHOICES: dict[str, tuple[str, ...]] = {
     "aero.model": ("static", "unsteady"),
     "aero.unsteady_yaw.scaling": ("consistent", "printed"),
     "cable.curve": ("table", "power", "power-toe"),
+    "air.turbulence": ("none", "dryden", "tustin"),   # conex_jsb.host.air.TURBULENCE_TYPES
 }
 # MODEL.md: the plausible reference dimensions of the yaw moment bound S_ref l_ref (ft^3).
 YAW_REFERENCE_PRODUCT_FT3 = (216.0, 384.0)

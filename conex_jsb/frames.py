@@ -61,3 +61,11 @@ def euler_from_dcm(r_l_to_e: np.ndarray) -> tuple[float, float, float]:
     psi = math.atan2(r_l_to_e[1, 0], r_l_to_e[0, 0])
     phi = math.atan2(r_l_to_e[2, 1], r_l_to_e[2, 2])
     return psi, theta, phi
+
+
+def air_velocity_ned(speed: float, from_azimuth_rad: float, from_above_rad: float = 0.0) -> np.ndarray:
+    """The velocity (NED, ``speed``'s unit) of air coming from azimuth ``from_azimuth_rad`` (true, a pilot's
+    wind direction: pi/2 = from the east) and ``from_above_rad`` above the horizon (pi/2: straight down)."""
+    ce = math.cos(from_above_rad)
+    return -speed * np.array([ce * math.cos(from_azimuth_rad), ce * math.sin(from_azimuth_rad),
+                              -math.sin(from_above_rad)])

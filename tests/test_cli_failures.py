@@ -132,6 +132,22 @@ def test_fly_trim_that_does_not_converge_is_one_line_and_leaves_nothing(tmp_path
     assert files(tmp_path) == {"heavy.toml"}
 
 
+@pytest.mark.parametrize("command, options, words", [
+    ("fly", ["--turbulence", "karman"], ("--turbulence 'karman'", "dryden, tustin")),
+    ("fly", ["--turbulence", "dryden", "--turbulence-severity", "-1"], ("air.turbulence_severity", "= -1", "out of range")),
+    ("fly", ["--gust", "10", "--gust-start", "1.5"], ("--gust", "ends at 3.5 s", "after the flight's 2 s")),
+    ("sweep", ["--gust", "10", "--gust-start", "1.5", "--speeds", "60"], ("--gust", "ends at 3.5 s")),
+    ("fly", ["--wind", "75"], ("air.wind_speed_kt", "75", "[0, 60]"))])
+def test_bad_air_is_one_line_naming_it_and_leaves_nothing(tmp_path, command, options, words):
+    """An unknown turbulence model, a negative severity, a gust longer than the flight, a wind beyond its bound:
+    one line naming the setting, the value and what is allowed, before any trim; nothing written."""
+    r = conex(command, "--duration", "2", *options, "--out", "out.csv" if command == "fly" else "out.json",
+              cwd=tmp_path)
+    assert r.returncode == 2, r.stderr
+    one_error_line(r, f"conex-jsb {command}: error:", *words)
+    assert files(tmp_path) == set()
+
+
 def test_sweep_that_cannot_trim_at_all_exits_2_and_writes_nothing(tmp_path):
     (tmp_path / "heavy.toml").write_text(HEAVY)
     r = conex("sweep", "--config", "heavy.toml", "--speeds", "0", "60", "--duration", "1", "--no-progress",

@@ -433,7 +433,9 @@ def generate_autopilot(host: Mapping[str, Any] | None = None) -> str:
                       "autopilot.climb_rate_to_collective_deg_s_per_ft"))
     body.append(_summer(f"{A}/coll-sum-deg", f"{A}/coll-h-deg", f"{A}/coll-hdot-deg"))
     body.append('    </channel>\n    <channel name="roll and side velocity">\n')
-    body.append(_gain(f"{A}/roll-offset-deg", "velocities/v-fps", -a["side_velocity_to_roll_deg_s_per_ft"],
+    # the side velocity through the air (sideslip): the same as over the ground in still air, and in a steady
+    # wind the trimmed crab is held instead of fought
+    body.append(_gain(f"{A}/roll-offset-deg", "velocities/v-aero-fps", -a["side_velocity_to_roll_deg_s_per_ft"],
                       "autopilot.side_velocity_to_roll_deg_s_per_ft", a["roll_limit_deg"]))
     body.append(_gain(f"{A}/phi-deg", "attitude/phi-rad", r2d, "roll attitude, deg"))
     body.append(_gain(f"{A}/phi-trim-deg", f"{A}/phi-trim-rad", r2d, "trim roll, deg"))

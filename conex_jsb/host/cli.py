@@ -25,13 +25,16 @@ def _common_args(p: argparse.ArgumentParser, func) -> None:
                    help="load RK4 sub-steps per JSBSim step (default 1: within 0.013 %% of 2 sub-steps on the default load, bench/bench_host.py)")
     add_json_arg(p)
     add_telemetry_args(p)
+    from conex_jsb.host.air import add_air_args
+    add_air_args(p)
     p.set_defaults(func=func)
 
 
 def _setup(args):
     from ..cliutil import config_from
     from conex_jsb.control.cli import controllers_from_args
-    cfg = config_from(args)
+    from conex_jsb.host.air import with_air
+    cfg = with_air(config_from(args), args)
     return cfg, controllers_from_args(args, cfg)
 
 
@@ -73,12 +76,15 @@ def fly(airspeed_kt: float, duration_s: float, out: Path, cfg=None, controllers=
     row to ``telemetry`` (a telemetry Feeder) when given. Returns ``out``. A flight that diverges still writes
     what it recorded (sidecar ``run.status = "diverged"``) and raises :class:`FlightDiverged`."""
     from conex_jsb import __version__
+    from conex_jsb.host.air import AirSettings, still_columns
     from conex_jsb.host.flight import telemetry_sample
     from conex_jsb.outfile import check_output
     from conex_jsb.runfile import aircraft_columns, write_run
 
     check("--duration", duration_s, FLIGHT_DURATION)
     out = check_output(out)
+    if cfg is not None:
+        AirSettings.from_config(cfg).check_flight(duration_s, "--gust")
     if loop is None:
         loop = prepare_flight(airspeed_kt, cfg, controllers, n_sub, perturb)
     fdm, sl, cfg = loop.fdm, loop.load, loop.cfg
@@ -95,7 +101,8 @@ def fly(airspeed_kt: float, duration_s: float, out: Path, cfg=None, controllers=
             if telemetry is not None:
                 telemetry.write(sample)                      # paced with --realtime
             rows.append({**sample, **{n: o[n] for n in LOAD_CG_COLUMNS}, **aircraft_columns(sl.aircraft_state_e()),
-                         **{f"L{i}_ft": float(v) for i, v in enumerate(sl.length_ft, start=1)}, **loop.signals()})
+                         **{f"L{i}_ft": float(v) for i, v in enumerate(sl.length_ft, start=1)}, **loop.signals(),
+                         **(loop.air.columns(loop.t_s) if loop.air is not None else still_columns(fdm))})
 
     stopped = loop.run(n, record)
     failure = None if stopped is None else (stopped.t_s, stopped.reason())
@@ -128,6 +135,8 @@ def _run_fly(args: argparse.Namespace) -> int:
     cfg, controllers = _setup(args)
     perturb = perturbations(args.perturb)
     check("--duration", args.duration, FLIGHT_DURATION)
+    from conex_jsb.host.air import AirSettings
+    AirSettings.from_config(cfg).check_flight(args.duration, "--gust")
     check_output(args.out)                  # before the trim: fail at once, leave nothing behind
     if args.mcap:
         check_output(args.mcap, "--mcap")
@@ -253,6 +262,8 @@ def _run_sweep(args: argparse.Namespace) -> int:
     if args.ramp is not None:
         check("--ramp", args.ramp, RAMP_RATE)        # 0 would otherwise mean no ramp
     check("--duration", args.duration, FLIGHT_DURATION)
+    from conex_jsb.host.air import AirSettings
+    AirSettings.from_config(cfg).check_flight(args.duration, "--gust")
     passes = _passes(args, cfg, controllers)
     if not args.ramp:
         from conex_jsb.host.sweep import late_controllers

@@ -175,7 +175,8 @@ class HookState:
 class SlungLoad:
     """The CONEX hanging from two hooks of a JSBSim aircraft."""
 
-    def __init__(self, fdm: Fdm, hooks: tuple[str, str], cfg: Config, n_sub: int, lock_airframe: bool = False):
+    def __init__(self, fdm: Fdm, hooks: tuple[str, str], cfg: Config, n_sub: int, lock_airframe: bool = False,
+                 wind_e_fps=None):
         if not (isinstance(n_sub, int) and 1 <= n_sub <= 1000):
             raise ValueError(f"n_sub = {n_sub!r} is out of range; allowed: integer 1 .. 1000")
         if len(hooks) != 2:
@@ -187,7 +188,7 @@ class SlungLoad:
         r0_ecef, T_ne = fdm.set_origin()
         self._T_ne, self._r0_ecef = np.array(T_ne, dtype=float), np.array(r0_ecef, dtype=float)
         self.locked_hook_force_e_lb = np.zeros((2, 3))
-        self._wind_e_fps = np.zeros(3)
+        self._wind_e_fps = np.zeros(3) if wind_e_fps is None else np.array(wind_e_fps, dtype=float)
         self._r_hook, self._v_hook, self._lat, self._F_avg = np.zeros((2, 3)), np.zeros((2, 3)), np.zeros(3), \
             np.zeros((2, 3))
         self.impulse_on_airframe_e_lbs = np.zeros(3)     # lb s the hooks gave the airframe, E
@@ -217,10 +218,11 @@ class SlungLoad:
 
     @classmethod
     def attach(cls, fdm: Fdm, hooks: tuple[str, str] = HOOK_FORCE_NAMES, cfg: Config | None = None,
-               n_sub: int = 4, lock_airframe: bool = False) -> "SlungLoad":
+               n_sub: int = 4, lock_airframe: bool = False, wind_e_fps=None) -> "SlungLoad":
         """Hang the load from ``hooks`` of ``fdm`` (initialised, e.g. trimmed) in its static equilibrium in the
-        sling at the aircraft's present velocity. ``lock_airframe``: see the module doc."""
-        return cls(fdm, tuple(hooks), cfg or load_config("conex-2k"), n_sub, lock_airframe)
+        sling at the aircraft's present velocity, in the steady wind ``wind_e_fps`` (E, ft/s; default none).
+        ``lock_airframe``: see the module doc."""
+        return cls(fdm, tuple(hooks), cfg or load_config("conex-2k"), n_sub, lock_airframe, wind_e_fps)
 
     x = _buffer_property("_x", (len(STATE_NAMES),), lambda v: True,
                          f"x must hold {len(STATE_NAMES)} states ({', '.join(STATE_NAMES)}), got shape {{shape}}",

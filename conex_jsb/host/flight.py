@@ -16,8 +16,9 @@ from conex_jsb.units import deg_to_rad, fps_to_kt, rad_to_deg
 
 def engage_autopilot(fdm: Fdm, result: TrimResult, altitude_ft: float) -> None:
     """Hold the trimmed airspeed, the altitude and the heading about the trim attitude."""
-    # the speed loop holds the forward (body-u) airspeed; hold the trimmed one
-    fdm.set("ap_airspeed_kt", fps_to_kt(fdm.get("u_b_fps")))
+    # the speed loop holds the forward (body-u) airspeed; hold the trimmed one (relative to the air: in wind the
+    # velocity over the ground differs)
+    fdm.set("ap_airspeed_kt", fps_to_kt(fdm.get("u_aero_b_fps")))
     fdm.set("ap_altitude_ft", altitude_ft)
     fdm.set("ap_heading_rad", deg_to_rad(result.heading_deg))
     fdm.set("ap_theta_trim_rad", deg_to_rad(result.theta_deg))
@@ -74,16 +75,26 @@ def fly_with_load(airspeed_kt: float, cfg=None, altitude_ft: float = 1000.0, hea
     ``HOST:PORT`` to stream JSBSim's native FlightGear packets to (conex_jsb.host.flightgear; set before the
     trim, whose ``run_ic`` opens JSBSim's outputs).
 
+    The steady wind of ``cfg``'s ``[air]`` (conex_jsb.host.air) is in the trim and the load's equilibrium.
+
     Returns (fdm, trim result, SlungLoad)."""
+    from conex_jsb.host.air import AirSettings, set_steady_wind
     from conex_jsb.host.coupling import SlungLoad
 
     spec = aircraft or AircraftSpec()
     fdm = spec.load(dt_s)
+    air = AirSettings.from_config(cfg) if cfg is not None else None
+    if air is not None and air.wind_speed_kt > 0.0:
+        set_steady_wind(fdm, air)
     if flightgear:
         from conex_jsb.host.flightgear import add_flightgear_output
         add_flightgear_output(fdm, flightgear)
         fdm.exec.disable_output()      # FlightGear sees the trimmed flight, not the trim's evaluations
     if not _has_rotor_trim(fdm):
+        if air is not None and air.wind_speed_kt > 0.0:
+            from conex_jsb.errors import ConfigError
+            raise ConfigError(f"air.wind_speed_kt = {air.wind_speed_kt:g}: a steady wind is trimmed for aircraft with "
+                              f"the CH-47's rotor controls only; allowed: 0 with aircraft '{spec.name}'")
         from conex_jsb.host.shipped import trim_with_load
         res, load = None, trim_with_load(fdm, spec.hooks, airspeed_kt, altitude_ft, cfg, n_sub=n_sub)
     else:
@@ -91,7 +102,8 @@ def fly_with_load(airspeed_kt: float, cfg=None, altitude_ft: float = 1000.0, hea
         for i in range(iterations + 1):       # the last attach is the one flown
             res = trim(fdm, airspeed_kt, 0.0, heading_deg, altitude_ft, F_e, hooks=spec.hooks)
             load = SlungLoad.attach(fdm, hooks=spec.hooks, cfg=cfg, n_sub=n_sub,
-                                    lock_airframe=lock_airframe and i == iterations)
+                                    lock_airframe=lock_airframe and i == iterations,
+                                    wind_e_fps=None if air is None else air.wind_ned_fps())   # E: NED here
             F_e = load.last_hook_force_e_lb
         if autopilot:
             engage_autopilot(fdm, res, altitude_ft)
@@ -109,10 +121,13 @@ class FlightLoop:
     Each JSBSim step: the load's measured quantities now (plus ``t_s``) go to the blocks; the ACH command
     moves the forward hook, the cable-length controller sets the rear cables' unstretched length; then
     ``load.step()`` and ``fdm.run()``. ``controllers`` is a ``conex_jsb.sim.closed_loop.ControllerSet`` or
-    ``None`` (open loop)."""
+    ``None`` (open loop). The air of ``cfg`` (conex_jsb.host.air.FlightAir, ``None`` in still air) sets the
+    load's wind before each step."""
 
     def __init__(self, fdm: Fdm, load, cfg, controllers=None):
+        from conex_jsb.host.air import flight_air
         self.fdm, self.load, self.cfg = fdm, load, cfg
+        self.air = flight_air(fdm, load, cfg)
         self.ach, self.clc = controllers.blocks(fdm.dt_s, cfg) if controllers else (None, None)
         self._base_rear = load.length_ft[list(REAR_CABLES)] - cfg.rig.cable_length_ft   # rigging offsets
         self.t_s = 0.0
@@ -147,6 +162,8 @@ class FlightLoop:
                 for j, c in enumerate(REAR_CABLES):
                     lengths[c] = rear + self._base_rear[j]
                 self.load.length_ft = lengths
+        if self.air is not None:
+            self.air.update(self.t_s)
         self.load.step(y_cmd_ft=self.y_cmd_ft if self.ach is not None else None)
         self.fdm.run()
         self.t_s += dt
@@ -156,7 +173,9 @@ class FlightLoop:
         """The flight loop: ``n_steps`` steps, ``on_sample(k)`` at the state before step ``k`` (``k = n_steps``:
         the state after the last), ``progress(simulated_s)`` every ``progress_every_s`` of simulated time.
         Stops at the first step whose load diverges or whose JSBSim run fails, and returns it (``None`` if
-        every step was flown)."""
+        every step was flown). A gust that would not die out within the flight is a ConfigError."""
+        if self.air is not None:
+            self.air.air.check_flight(self.t_s + n_steps * self.fdm.dt_s)
         every = max(1, int(round(progress_every_s / self.fdm.dt_s)))
         for k in range(n_steps + 1):
             if on_sample is not None:

@@ -123,6 +123,34 @@ PROPERTIES: dict[str, tuple[str, str]] = {
     "ap_heading_rad": ("ap/ch47/heading-setpoint-rad", "rad"),
     "ap_theta_trim_rad": ("ap/ch47/theta-trim-rad", "rad"),
     "ap_phi_trim_rad": ("ap/ch47/phi-trim-rad", "rad"),
+    # the air (conex_jsb.host.air): the aircraft's air data, JSBSim's winds (NED, the velocity of the air)
+    "u_aero_b_fps": ("velocities/u-aero-fps", "ft/s"),
+    "alpha_rad": ("aero/alpha-rad", "rad"),
+    "beta_rad": ("aero/beta-rad", "rad"),
+    "ic_wind_speed_fps": ("ic/vw-mag-fps", "ft/s"),
+    "ic_wind_to_deg": ("ic/vw-dir-deg", "deg"),          # the direction the wind blows towards
+    "ic_wind_north_fps": ("ic/vw-north-fps", "ft/s"),
+    "ic_wind_east_fps": ("ic/vw-east-fps", "ft/s"),
+    "ic_wind_down_fps": ("ic/vw-down-fps", "ft/s"),
+    "wind_north_fps": ("atmosphere/wind-north-fps", "ft/s"),
+    "wind_east_fps": ("atmosphere/wind-east-fps", "ft/s"),
+    "wind_down_fps": ("atmosphere/wind-down-fps", "ft/s"),
+    "total_wind_north_fps": ("atmosphere/total-wind-north-fps", "ft/s"),   # steady + gusts + turbulence
+    "total_wind_east_fps": ("atmosphere/total-wind-east-fps", "ft/s"),
+    "total_wind_down_fps": ("atmosphere/total-wind-down-fps", "ft/s"),
+    "turb_type": ("atmosphere/turb-type", "-"),
+    "turb_wind_at_20ft_fps": ("atmosphere/turbulence/milspec/windspeed_at_20ft_AGL-fps", "ft/s"),
+    "turb_severity": ("atmosphere/turbulence/milspec/severity", "-"),
+    "random_seed": ("atmosphere/randomseed", "-"),
+    "gust_rise_s": ("atmosphere/cosine-gust/startup-duration-sec", "s"),
+    "gust_hold_s": ("atmosphere/cosine-gust/steady-duration-sec", "s"),
+    "gust_decay_s": ("atmosphere/cosine-gust/end-duration-sec", "s"),
+    "gust_speed_fps": ("atmosphere/cosine-gust/magnitude-ft_sec", "ft/s"),
+    "gust_frame": ("atmosphere/cosine-gust/frame", "-"),                   # 1 body, 2 wind, 3 local NED
+    "gust_dir_x": ("atmosphere/cosine-gust/X-velocity-ft_sec", "-"),
+    "gust_dir_y": ("atmosphere/cosine-gust/Y-velocity-ft_sec", "-"),
+    "gust_dir_z": ("atmosphere/cosine-gust/Z-velocity-ft_sec", "-"),
+    "gust_start": ("atmosphere/cosine-gust/start", "-"),
 }
 
 # the airframe state the coupling reads every step, in this order (conex_jsb.host.coupling's kernel layout)
@@ -287,6 +315,12 @@ class Fdm:
         """Fix the inertial frame E: the local NED frame at the aircraft's present position. Returns its
         origin (ECEF, ft) and the rotation ECEF -> E."""
         self._origin = (self.vector("ecef_x_ft", "ecef_y_ft", "ecef_z_ft"), ecef_to_ned(self.get("lat_geod_rad"), self.get("lon_rad")))
+        return self._origin
+
+    def origin(self) -> tuple[np.ndarray, np.ndarray]:
+        """E's origin (ECEF, ft) and the rotation ECEF -> E (:meth:`set_origin`; fixed here if not yet)."""
+        if self._origin is None:
+            self.set_origin()
         return self._origin
 
     def airframe_state(self) -> AirframeState:

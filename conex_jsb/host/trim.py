@@ -4,8 +4,9 @@ flight, JSBSim issue 1139).
 Unknowns: the four rotor trim controls (collective, differential collective, lateral cyclic,
 differential lateral cyclic; the longitudinal cyclic follows its airspeed schedule) and the pitch and
 roll attitude. Equations: the six body accelerations JSBSim computes (``run_ic``, which evaluates all
-models without advancing time) are zero. Sideslip is zero, the flight path is set by the commanded
-true airspeed, flight-path angle and heading (no wind). An optional constant hook force, given in the
+models without advancing time) are zero. Sideslip is zero, the flight path through the air is set by the
+commanded true airspeed, flight-path angle and heading; the velocity over the ground adds the steady wind
+of JSBSim's initial conditions (``ic/vw-*``, conex_jsb.host.air; none by default). An optional constant hook force, given in the
 inertial frame E (e.g. a load hanging in trim), is applied through the hooks' external forces.
 """
 
@@ -58,10 +59,12 @@ class TrimResult:
 
 def set_flight_condition(fdm: Fdm, airspeed_kt: float, gamma_deg: float, heading_deg: float,
                          theta_rad: float, phi_rad: float, altitude_ft: float) -> None:
-    """Initial conditions for a straight flight path at zero sideslip with the given attitude."""
+    """Initial conditions for a straight flight path through the air at zero sideslip with the given attitude
+    (the ground velocity: the air-relative one plus the initial conditions' steady wind)."""
     V = kt_to_fps(airspeed_kt)
     g, psi = deg_to_rad(gamma_deg), deg_to_rad(heading_deg)
-    v_ned = V * np.array([math.cos(g) * math.cos(psi), math.cos(g) * math.sin(psi), -math.sin(g)])
+    v_ned = V * np.array([math.cos(g) * math.cos(psi), math.cos(g) * math.sin(psi), -math.sin(g)]) \
+        + fdm.vector("ic_wind_north_fps", "ic_wind_east_fps", "ic_wind_down_fps")
     R_nb = dcm_l_to_e(psi, theta_rad, phi_rad)
     u, v, w = R_nb.T @ v_ned
     for name, val in (("ic_h_sl_ft", altitude_ft), ("ic_u_b_fps", u), ("ic_v_b_fps", v), ("ic_w_b_fps", w),

@@ -24,7 +24,7 @@ from scipy.optimize import least_squares
 from scipy.signal import savgol_filter
 
 from ..config import Config
-from ..frames import dcm_l_to_e
+from ..frames import air_velocity_ned, dcm_l_to_e
 from ..kernel_cache import ensure_fresh
 from ..effects.base import Applied, apply_inputs, apply_model_effects, apply_sensors
 from ..effects.hook_station import STATIONS
@@ -34,6 +34,7 @@ from ..load.model import (N_OUTPUTS, N_RIGID, N_STATES, OUTPUT_NAMES, STATE_TABL
 from ..runfile import AIRCRAFT_QUANTITIES, QUANTITIES
 from ..sim.inputs import HookInput
 from ..sim.integrate import OK
+from ..units import deg_to_rad, kt_to_fps
 from ..sim.run import SimulationDiverged, simulate_tunnel
 from .residuals import dominant_line, effective_samples, periodogram
 
@@ -335,6 +336,10 @@ class Replayer:
         self.start_correction = np.zeros(N_STATES)
         self.stations_b_ft = None if hook_stations_b_ft is None else np.array(hook_stations_b_ft, dtype=float)
         self._flights: dict[bytes, FlightHooks] = {}
+        # a flight's steady wind (its configuration's [air], E = the local NED frame where the record starts; the
+        # flight moves a few nautical miles at most): the load's aerodynamics see the air moving
+        self.wind_e_fps = air_velocity_ned(kt_to_fps(float(cfg.value("air.wind_speed_kt"))),
+                                           deg_to_rad(float(cfg.value("air.wind_from_deg"))))
         if self.stations_b_ft is not None:
             self.flight = self.flight_for(self.stations_b_ft)
         self.windows = window_bounds(self.t_rel.size, self.t_rel, window_s if self.flight is not None else None)
@@ -357,7 +362,7 @@ class Replayer:
                 self._flights.clear()
             dt_sim = self.cfg.sim.dt_s
             t_steps = np.arange(int(round(self.t_rel[-1] / dt_sim)) + 2) * dt_sim
-            f = self._flights[key] = flight_hooks(self.t_rel, ac, stations_b_ft, t_steps)
+            f = self._flights[key] = flight_hooks(self.t_rel, ac, stations_b_ft, t_steps, self.wind_e_fps)
         return f
 
     def driving_airspeed(self, v: np.ndarray) -> np.ndarray:
@@ -547,7 +552,8 @@ class Replayer:
         n_steps = n_rows - 1 if k0 + n_rows >= y.size else n_rows
         n_rec, status, failed = advance(x, k0, n_steps, cfg.sim.dt_s, 1, y, f.airspeed_fps, np.zeros(3),
                                         f.r_e_ft[k0], f.lat_axis_e[k0], model.length_ft, model.params, guard,
-                                        ALL_OUTPUTS, states, outputs, 0, f.r_e_ft, f.v_e_fps, f.lat_axis_e)
+                                        ALL_OUTPUTS, states, outputs, 0, f.r_e_ft, f.v_e_fps, f.lat_axis_e,
+                                        wind_e_fps=f.wind_e_fps)
         return states, outputs, n_rec, status, failed
 
     # -- the replay ----------------------------------------------------------------------------------------

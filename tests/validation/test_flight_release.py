@@ -76,3 +76,24 @@ def test_a_released_flight_validates_with_nothing_added(flown, tmp_path, noisy):
             quantity = q.rpartition("_")[0]
             floor = max(floor, 2.0 * NOISE.get(quantity, 0.0) / float(np.std(run.channels[quantity])))
         assert b["nrms"] < floor, (q, b["nrms"], floor)
+
+
+def test_a_flight_in_a_steady_wind_replays_in_its_declared_wind(tmp_path):
+    """A released flight in a 20 kt wind from 240 deg: its sidecar's [air] puts the replay in that wind (every
+    channel within 5 % NRMS); the same record declared in still air does not replay (the load's air data
+    would be the ground speed's)."""
+    from conex_jsb.config import load_config
+    from conex_jsb.host.cli import fly
+    from conex_jsb.runfile import write_run, columns_from_internal
+    cfg = load_config("conex-2k", overrides={"air.wind_speed_kt": 20.0, "air.wind_from_deg": 240.0})
+    path = fly(AIRSPEED_KT, 5.0, tmp_path / "wind.csv", cfg=cfg, perturb=PERTURB)
+    run = prepare(path)
+    rp = Replayer(run.t_s, run.channels, run.cfg, run.hook_stations_b_ft)
+    nrms = _nrms(rp, rp.run())
+    assert max(nrms.values()) < 0.05, nrms
+    flown = read_run(path)
+    side = {**flown.sidecar, "air": {**flown.sidecar["air"], "wind_speed_kt": 0.0}}
+    still = prepare(write_run(tmp_path / "declared_still.csv", {"t_s": flown.t_s, **columns_from_internal(flown.channels)},
+                              side).with_suffix(".csv"))
+    rs = Replayer(still.t_s, still.channels, still.cfg, still.hook_stations_b_ft)
+    assert max(_nrms(rs, rs.run()).values()) > 0.2

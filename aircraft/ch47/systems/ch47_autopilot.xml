@@ -62,7 +62,7 @@
     </channel>
     <channel name="roll and side velocity">
       <pure_gain name="ap/ch47/roll-offset-deg"> <!-- autopilot.side_velocity_to_roll_deg_s_per_ft -->
-        <input>velocities/v-fps</input><gain>-0.3</gain><clipto><min>-10</min><max>10</max></clipto>
+        <input>velocities/v-aero-fps</input><gain>-0.3</gain><clipto><min>-10</min><max>10</max></clipto>
       </pure_gain>
       <pure_gain name="ap/ch47/phi-deg"> <!-- roll attitude, deg -->
         <input>attitude/phi-rad</input><gain>57.2958</gain>
