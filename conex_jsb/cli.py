@@ -42,14 +42,9 @@ def _cmd_tunnel(args) -> int:
     if args.input != "csv":
         hook_input = HookInput(kind=args.input, **inp)
     else:
-        from .runfile import read_run
-        if args.input_csv is None:
-            raise ConfigError("--input csv needs --input-csv FILE.csv (columns t_s and y_cmd_ft or y_cmd_m)")
-        user = read_run(args.input_csv)
-        if not user.has("y_cmd"):
-            raise ConfigError(f"--input-csv {args.input_csv}: no y_cmd column (e.g. y_cmd_ft)")
-        hook_input = HookInput(kind="csv", start_s=inp["start_s"], table_t_s=user.t_s,
-                               table_y_cmd_ft=user.channels["y_cmd"])
+        from .cliutil import user_command
+        t_s, y_cmd_ft = user_command(args.input_csv)
+        hook_input = HookInput(kind="csv", start_s=inp["start_s"], table_t_s=t_s, table_y_cmd_ft=y_cmd_ft)
     for name, value in (("--airspeed", args.airspeed), ("--airspeed-end", args.airspeed_end)):
         if value is not None:
             check(name, value, LOAD_AIRSPEED)

@@ -137,10 +137,13 @@ def test_fly_trim_that_does_not_converge_is_one_line_and_leaves_nothing(tmp_path
     ("fly", ["--turbulence", "dryden", "--turbulence-severity", "-1"], ("air.turbulence_severity", "= -1", "out of range")),
     ("fly", ["--gust", "10", "--gust-start", "1.5"], ("--gust", "ends at 3.5 s", "after the flight's 2 s")),
     ("sweep", ["--gust", "10", "--gust-start", "1.5", "--speeds", "60"], ("--gust", "ends at 3.5 s")),
-    ("fly", ["--wind", "75"], ("air.wind_speed_kt", "75", "[0, 60]"))])
+    ("fly", ["--wind", "75"], ("air.wind_speed_kt", "75", "[0, 60]")),
+    ("fly", ["--input", "sweep"], ("--input sweep", "0.5 ft at 12 rad/s", "rate_limit_ft_s = 3 ft/s")),
+    ("fly", ["--pilot", "yaw:doublet"], ("--pilot 'yaw:doublet'", "lateral, longitudinal, pedal, collective"))])
 def test_bad_air_is_one_line_naming_it_and_leaves_nothing(tmp_path, command, options, words):
-    """An unknown turbulence model, a negative severity, a gust longer than the flight, a wind beyond its bound:
-    one line naming the setting, the value and what is allowed, before any trim; nothing written."""
+    """An unknown turbulence model, a negative severity, a gust longer than the flight, a wind beyond its bound,
+    a hook sweep beyond the actuator, an unknown pilot axis: one line naming the setting, the value and what is
+    allowed, before any trim; nothing written."""
     r = conex(command, "--duration", "2", *options, "--out", "out.csv" if command == "fly" else "out.json",
               cwd=tmp_path)
     assert r.returncode == 2, r.stderr

@@ -51,12 +51,14 @@ class FlightDiverged(RuntimeError):
 
 
 def prepare_flight(airspeed_kt: float, cfg=None, controllers=None, n_sub: int = 1,
-                   perturb: dict[str, float] | None = None, aircraft=None, flightgear: str | None = None):
+                   perturb: dict[str, float] | None = None, aircraft=None, flightgear: str | None = None,
+                   inputs=None):
     """The CH-47 host trimmed at ``airspeed_kt`` with the load attached in its equilibrium plus ``perturb``
     (state name -> value, internal units), autopilot on, ``controllers`` (a ``ControllerSet`` or ``None``)
     in the loop: a ready ``FlightLoop``. ``aircraft``: an ``AircraftSpec`` (conex_jsb.host.flight) for another
-    aircraft; ``flightgear``: ``HOST:PORT`` to stream JSBSim's native FlightGear packets to. Raises TrimError if
-    the trim does not converge."""
+    aircraft; ``flightgear``: ``HOST:PORT`` to stream JSBSim's native FlightGear packets to; ``inputs``: the
+    flight's test inputs (conex_jsb.host.flight_inputs.FlightInputs). Raises TrimError if the trim does not
+    converge."""
     from conex_jsb.config import load_config
     from conex_jsb.host.flight import FlightLoop, fly_with_load
 
@@ -64,7 +66,9 @@ def prepare_flight(airspeed_kt: float, cfg=None, controllers=None, n_sub: int = 
     cfg = cfg or load_config("conex-2k")
     fdm, _, sl = fly_with_load(airspeed_kt, cfg=cfg, n_sub=n_sub, aircraft=aircraft, flightgear=flightgear)
     sl.perturb(perturb or {})
-    return FlightLoop(fdm, sl, cfg, controllers)
+    loop = FlightLoop(fdm, sl, cfg, controllers)
+    loop.inputs = inputs
+    return loop
 
 
 def fly(airspeed_kt: float, duration_s: float, out: Path, cfg=None, controllers=None, n_sub: int = 1,
@@ -102,7 +106,8 @@ def fly(airspeed_kt: float, duration_s: float, out: Path, cfg=None, controllers=
                 telemetry.write(sample)                      # paced with --realtime
             rows.append({**sample, **{n: o[n] for n in LOAD_CG_COLUMNS}, **aircraft_columns(sl.aircraft_state_e()),
                          **{f"L{i}_ft": float(v) for i, v in enumerate(sl.length_ft, start=1)}, **loop.signals(),
-                         **(loop.air.columns(loop.t_s) if loop.air is not None else still_columns(fdm))})
+                         **(loop.air.columns(loop.t_s) if loop.air is not None else still_columns(fdm)),
+                         **(loop.inputs.columns(loop.t_s) if loop.inputs is not None else {})})
 
     stopped = loop.run(n, record)
     failure = None if stopped is None else (stopped.t_s, stopped.reason())
@@ -114,6 +119,8 @@ def fly(airspeed_kt: float, duration_s: float, out: Path, cfg=None, controllers=
            "generator": f"conex-jsb {__version__}", "status": "ok" if failure is None else "diverged"}
     if perturb:
         run["perturb"] = dict(perturb)
+    if loop.inputs is not None:
+        run["inputs"] = loop.inputs.describe()
     if loop.ach is not None or loop.clc is not None:
         run["controllers"] = controllers.describe() if controllers else {}
     if failure is not None:
@@ -132,7 +139,9 @@ def _run_fly(args: argparse.Namespace) -> int:
     from conex_jsb.outfile import check_output
     from conex_jsb.telemetry.cli import telemetry_session
 
+    from conex_jsb.host.flight_inputs import inputs_from_args
     cfg, controllers = _setup(args)
+    cfg, inputs = inputs_from_args(args, cfg)
     perturb = perturbations(args.perturb)
     check("--duration", args.duration, FLIGHT_DURATION)
     from conex_jsb.host.air import AirSettings
@@ -141,7 +150,7 @@ def _run_fly(args: argparse.Namespace) -> int:
     if args.mcap:
         check_output(args.mcap, "--mcap")
     loop = prepare_flight(args.airspeed, cfg, controllers, args.n_sub, perturb, _aircraft_spec(args),
-                          args.flightgear)
+                          args.flightgear, inputs)
     meta = {"config": cfg.to_dict(), "load_name": cfg.load_name, "mode": "flight"}
     status = "ok"
     try:
@@ -208,6 +217,8 @@ def add_fly_parser(subparsers) -> argparse.ArgumentParser:
                    help=f"stream the aircraft to FlightGear (JSBSim's native FlightGear output, UDP, "
                         f"{FLIGHTGEAR_RATE_HZ:g} Hz of simulated time; default {FLIGHTGEAR_DEFAULT}); run FlightGear "
                         f"with --fdm=null --native-fdm=socket,in,{FLIGHTGEAR_RATE_HZ:g},,PORT,udp")
+    from conex_jsb.host.flight_inputs import add_input_args
+    add_input_args(p)
     _common_args(p, _run_fly)
     return p
 

@@ -122,12 +122,14 @@ class FlightLoop:
     moves the forward hook, the cable-length controller sets the rear cables' unstretched length; then
     ``load.step()`` and ``fdm.run()``. ``controllers`` is a ``conex_jsb.sim.closed_loop.ControllerSet`` or
     ``None`` (open loop). The air of ``cfg`` (conex_jsb.host.air.FlightAir, ``None`` in still air) sets the
-    load's wind before each step."""
+    load's wind before each step; ``inputs`` (conex_jsb.host.flight_inputs.FlightInputs, or ``None``) add a
+    test input to the forward hook's command and a pilot input to a rotor control."""
 
     def __init__(self, fdm: Fdm, load, cfg, controllers=None):
         from conex_jsb.host.air import flight_air
         self.fdm, self.load, self.cfg = fdm, load, cfg
         self.air = flight_air(fdm, load, cfg)
+        self.inputs = None
         self.ach, self.clc = controllers.blocks(fdm.dt_s, cfg) if controllers else (None, None)
         self._base_rear = load.length_ft[list(REAR_CABLES)] - cfg.rig.cable_length_ft   # rigging offsets
         self.t_s = 0.0
@@ -162,9 +164,16 @@ class FlightLoop:
                 for j, c in enumerate(REAR_CABLES):
                     lengths[c] = rear + self._base_rear[j]
                 self.load.length_ft = lengths
+        commanded = self.ach is not None
+        if self.inputs is not None:
+            self.inputs.apply_pilot(self.fdm, self.t_s)
+            y_in = self.inputs.hook_command_ft(self.t_s)
+            if y_in is not None:
+                self.y_cmd_ft = (self.y_cmd_ft if commanded else 0.0) + y_in
+                commanded = True
         if self.air is not None:
             self.air.update(self.t_s)
-        self.load.step(y_cmd_ft=self.y_cmd_ft if self.ach is not None else None)
+        self.load.step(y_cmd_ft=self.y_cmd_ft if commanded else None)
         self.fdm.run()
         self.t_s += dt
 

@@ -114,6 +114,10 @@ PROPERTIES: dict[str, tuple[str, str]] = {
     "lat_cyclic_deg": ("fcs/ch47/lat-cyclic-deg", "deg"),
     "diff_lat_cyclic_deg": ("fcs/ch47/diff-lat-cyclic-deg", "deg"),
     "long_cyclic_deg": ("fcs/ch47/long-cyclic-deg", "deg"),
+    "pilot_collective_deg": ("fcs/ch47/pilot/collective-deg", "deg"),
+    "pilot_diff_collective_deg": ("fcs/ch47/pilot/diff-collective-deg", "deg"),
+    "pilot_lat_cyclic_deg": ("fcs/ch47/pilot/lat-cyclic-deg", "deg"),
+    "pilot_diff_lat_cyclic_deg": ("fcs/ch47/pilot/diff-lat-cyclic-deg", "deg"),
     "thrust_fwd_lb": ("ch47/rotor-fwd/thrust-lbs", "lb"),
     "thrust_aft_lb": ("ch47/rotor-aft/thrust-lbs", "lb"),
     # autopilot (aircraft/ch47/systems/ch47_autopilot.xml)
