@@ -341,7 +341,8 @@ def _run_sweep(args: argparse.Namespace) -> int:
     meta = {"load": cfg.load_name, "duration_s": args.duration, "ramp_kt_per_s": args.ramp, "window_s": args.window,
             "perturb_psi_deg": args.perturb_psi, "n_sub": args.n_sub, "speeds_kt": speeds,
             "modes": [_mode(c) for c in passes],
-            "controllers": {_mode(c): c.describe() for c in passes if c}, "aircraft": "ch47 (aircraft/ch47)"}
+            "controllers": {_mode(c): c.describe() for c in passes if c}, "aircraft": "ch47 (aircraft/ch47)",
+            "air": cfg.section("air")}
     paths = write_report(results, args.out, meta)
     for mode, s in summary(results).items():
         b = s["rear_cable_slack_bracket_kt"]
