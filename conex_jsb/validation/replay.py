@@ -491,7 +491,8 @@ class Replayer:
         """A flight's start at sample ``i0`` refined by output error over the next ``flight_start_horizon_s``
         (presets/validation.toml): the rigid states (from ``x0``, the first-instant estimate; the other states
         kept) whose replay under the recorded hooks, seen through the sensor effects of ``applied``, best
-        matches every measured channel there, each weighted by its spread over the record (Levenberg-Marquardt).
+        matches every measured channel there, each weighted by its spread over the record (trust-region least
+        squares).
         A release from an attitude perturbation snaps the cables faster than the first-instant value-and-slope
         fit resolves at the rate a flight is recorded; the replay over the horizon resolves it."""
         t = self.t_rel
@@ -528,7 +529,9 @@ class Replayer:
         zero = resid(np.zeros(N_RIGID))
         if guess is None or not np.sum(resid(guess) ** 2) < np.sum(zero ** 2):
             guess = np.zeros(N_RIGID)
-        sol = least_squares(resid, guess, method="lm", xtol=1e-8, ftol=1e-8, max_nfev=400)
+        # central differences and tight tolerances: two records that differ by round-off (a bias undone) start
+        # within 1e-8 of each other (forward differences left 6e-7 rad/s, more than an instrument's thousandth)
+        sol = least_squares(resid, guess, jac="3-point", xtol=1e-12, ftol=1e-12, gtol=1e-12, max_nfev=60)
         if not np.sum(sol.fun ** 2) < np.sum(zero ** 2):
             return x0
         self._refined[i0] = sol.x.copy()

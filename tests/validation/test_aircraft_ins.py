@@ -41,7 +41,8 @@ def _replay(run, applied=()):
 
 def test_an_aircraft_attitude_bias_is_undone_before_the_hooks_are_placed(flown, tmp_path):
     """No noise: a record whose aircraft pitch reads 0.2 deg high, replayed with ``sensor_bias[ac_theta]`` at
-    0.2 deg, is the exact record's replay (the hooks from the corrected attitude); without it the replayed load
+    0.2 deg, is the exact record's replay (the hooks from the corrected attitude; to the start refinement's
+    convergence); without it the replayed load
     theta moves by 1.2-1.6 times the bias, and the tensions and longitudinal gimbal angles move too (a load-IMU
     theta bias moves theta alone)."""
     exact = prepare(flight_run(tmp_path / "exact.csv", duration_s=RECORD_S, start_s=START_S, flight=flown,
@@ -54,7 +55,10 @@ def test_an_aircraft_attitude_bias_is_undone_before_the_hooks_are_placed(flown, 
     _, uncorrected = _replay(biased)
     worst = {q: float(np.max(np.abs(corrected.channels[q] - ref.channels[q]))) for q in rp.outputs}
     print("\ncorrected minus exact, worst per channel:", {q: f"{v:.2g}" for q, v in worst.items()})
-    assert all(v < 1e-9 for v in worst.values()), worst
+    # the same replay but for the start's output-error refinement, an iterative fit of two records that differ
+    # by round-off: within a thousandth of what the channel's instrument resolves
+    from conex_jsb.effects.instruments import resolution
+    assert all(v < 1e-3 * resolution(biased.cfg, q) for q, v in worst.items()), worst
     shift = {q: float(np.mean(uncorrected.channels[q] - ref.channels[q])) for q in rp.outputs}
     moved = {q: float(np.sqrt(np.mean((uncorrected.channels[q] - ref.channels[q]) ** 2)) / NOISE[q])
              for q in rp.outputs}
