@@ -500,29 +500,32 @@ class Replayer:
         if i1 > t.size or self.start_horizon_s <= 0:
             return x0
         qs = self.outputs
-        measured = np.column_stack([self.measured[q][i0:i1] for q in qs])
         weight = 1.0 / np.array([self.spread[q] for q in qs])
         t_steps, y_cmd, _ = hook_command(t, self.inputs(applied), cfg)
         dt = cfg.sim.dt_s
-        k0, k1 = int(round(t[i0] / dt)), int(round(t[i1 - 1] / dt))
+        k0 = int(round(t[i0] / dt))
         model = LoadModel(cfg)
         cols = np.array([OUTPUT_OF[q] for q in qs])
         sensors = [a for a in applied if a.effect.place == "sensor"]
-        t_win = t[i0:i1]
-        failed = np.full(measured.size, 1.0 / math.sqrt(measured.size)) * 1e6   # a replay that fails: far off
 
-        def resid(dz):
+        def residual(dz, i_end):
+            """Measured minus replayed from the start moved by ``dz`` over the samples ``i0 .. i_end - 1``."""
+            measured = np.column_stack([self.measured[q][i0:i_end] for q in qs])
+            failed = np.full(measured.size, 1e6 / math.sqrt(measured.size))   # a replay that fails: far off
             x = x0.copy()
             x[:N_RIGID] += dz * _STATE_SCALE
+            k1 = int(round(t[i_end - 1] / dt))
             _, outputs, _, status, _ = self._fly_steps(model, cfg, y_cmd, x, f, k0, k1 + 1 - k0)
             if status != OK:
                 return failed
+            t_win = t[i0:i_end]
             pred = {q: np.interp(t_win, t_steps[k0:k1 + 1], outputs[:, c]) for q, c in zip(qs, cols)}
             if sensors:
                 pred = apply_sensors(t_win, pred, sensors)
             r = ((np.column_stack([pred[q] for q in qs]) - measured) * weight).ravel()
             return r if np.all(np.isfinite(r)) else failed
 
+        resid = lambda dz: residual(dz, i1)
         # from the last refinement at this sample (the candidates of an attribution differ little: one or two
         # Jacobians instead of ten), unless the first-instant estimate itself fits better
         guess = self._refined.get(i0)
@@ -533,6 +536,12 @@ class Replayer:
         # within 1e-8 of each other (forward differences left 6e-7 rad/s, more than an instrument's thousandth)
         sol = least_squares(resid, guess, jac="3-point", xtol=1e-12, ftol=1e-12, gtol=1e-12, max_nfev=60)
         if not np.sum(sol.fun ** 2) < np.sum(zero ** 2):
+            return x0
+        # kept only when it replays the whole window better than the estimate it refines: a model the record
+        # does not fit (a hook station declared 0.5 ft off) can match one second from a start that then swings
+        # away (the baseline's theta at 605 % NRMS against the first-instant start's replay)
+        i_end = next((b for a, b in self.windows if a == i0), t.size)
+        if not np.sum(residual(sol.x, i_end) ** 2) < np.sum(residual(np.zeros(N_RIGID), i_end) ** 2):
             return x0
         self._refined[i0] = sol.x.copy()
         out = x0.copy()
