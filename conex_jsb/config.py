@@ -85,7 +85,7 @@ CHOICES: dict[str, tuple[str, ...]] = {
     "aero.unsteady_yaw.law": ("linear", "saturated"),
     "aero.unsteady_yaw.filter_input": ("sideslip", "static-shape"),
     "cable.curve": ("table", "power", "power-toe"),
-    "air.turbulence": ("none", "dryden", "tustin"),   # conex_jsb.host.air.TURBULENCE_TYPES
+    "air.turbulence": ("none", "dryden", "tustin"),   # conex_jsb.host.air_options.TURBULENCE_TYPES
 }
 # docs/model.md: the plausible reference dimensions of the yaw moment bound S_ref l_ref (ft^3).
 YAW_REFERENCE_PRODUCT_FT3 = (216.0, 384.0)

@@ -26,7 +26,7 @@ def _common_args(p: argparse.ArgumentParser, func) -> None:
                    help="load RK4 sub-steps per JSBSim step (default 1: within 0.013 %% of 2 sub-steps on the default load, bench/bench_host.py)")
     add_long_command_args(p)
     add_telemetry_args(p)
-    from conex_jsb.host.air import add_air_args
+    from conex_jsb.host.air_options import add_air_args
     add_air_args(p)
     p.set_defaults(func=func)
 
