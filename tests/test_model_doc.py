@@ -29,8 +29,8 @@ RUNS = {   # what each kind of run writes: the command's arguments after the sub
     "tunnel, lagged-roll ACH + cable length + yaw-rate damper": ("tunnel", "--duration", "1", "--no-progress", "--ach",
                                                                  "lagged-roll", "--cable-length-control",
                                                                  "--yaw-damper", "--out", "{out}"),
-    "fly, flight ACH + cable length": ("fly", "--duration", "0.5", "--ach", "--cable-length-control",
-                                       "--out", "{out}"),
+    "fly, flight ACH + cable length, a pilot doublet": ("fly", "--duration", "0.5", "--ach", "--cable-length-control",
+                                                        "--pilot", "lateral:doublet", "--out", "{out}"),
 }
 
 
