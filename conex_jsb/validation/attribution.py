@@ -141,6 +141,8 @@ class Problem:
         window_s = None if hook_stations_b_ft is None else flight_window_s(
             t - t[0], channels, self.settings.flight_window_swing_periods)
         self.replayer = Replayer(t_s, channels, cfg, hook_stations_b_ft, window_s)
+        # a flight's candidates start from the refinement of the frame's model (Frame._build refines it)
+        self.replayer.hold_refinement = True
         self.measured = self.replayer.measured
         self.channels = self.replayer.outputs
         self.n = int(len(t_s))
@@ -223,7 +225,8 @@ class Frame:
 
     def _build(self, problem: Problem, n_workers: int) -> None:
         applied = self.applied
-        self.base = problem.predict(applied)
+        with problem.replayer.refining():   # the frame's model: its own start refinement, held for its candidates
+            self.base = problem.predict(applied)
         pred0 = np.column_stack([self.base.channels[q] for q in self.channels])
         if not np.all(np.isfinite(pred0)):
             raise RuntimeError(f"the model {[a.name for a in applied] or 'declared'} cannot replay this run "

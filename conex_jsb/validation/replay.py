@@ -317,6 +317,10 @@ class Replayer:
         self.airspeed_knot_s = float(cfg.value("validation.airspeed_min_knot_spacing_s"))
         self.start_horizon_s = float(cfg.value("validation.flight_start_horizon_s"))
         self._refined: dict[int, np.ndarray] = {}   # the last start refinement at each sample (_refine_start)
+        # the attribution's candidates start from the refinement of the model they are fitted against (the
+        # frame's, held per sample in _held) instead of refining their own: see _refine_start
+        self.hold_refinement = False
+        self._held: dict[int, np.ndarray] = {}
         dt = float(self.t_rel[1] - self.t_rel[0])
         # noise of the first-instant values: the white part a 0.25 s smoother leaves, widened 3x for colour
         self.sigma = {q: 3.0 * noise_scale(self.measured[q], dt, 0.25) for q in self.outputs}
@@ -380,14 +384,25 @@ class Replayer:
     def starts_kept(self, on_error_only: bool = False):
         """Context: the fitted starts (:attr:`start_correction`, :attr:`window_starts`, :attr:`window_ref_eq`) as
         on entry restored on exit; ``on_error_only``: only when the block raises (a trial start that failed)."""
-        saved = (self.start_correction.copy(), self.window_starts, self.window_ref_eq)
+        saved = (self.start_correction.copy(), self.window_starts, self.window_ref_eq, dict(self._held))
         try:
             yield
         except BaseException:
-            self.start_correction, self.window_starts, self.window_ref_eq = saved
+            self.start_correction, self.window_starts, self.window_ref_eq, self._held = saved
             raise
         if not on_error_only:
-            self.start_correction, self.window_starts, self.window_ref_eq = saved
+            self.start_correction, self.window_starts, self.window_ref_eq, self._held = saved
+
+    @contextmanager
+    def refining(self):
+        """Context: a flight's starts refined by output error for the model replayed (:meth:`_refine_start`)
+        even while :attr:`hold_refinement` holds them (the attribution's frame build: the model a step's
+        candidates are fitted against); the refinement is then the one held."""
+        held, self.hold_refinement = self.hold_refinement, False
+        try:
+            yield
+        finally:
+            self.hold_refinement = held
 
     # -- inputs --------------------------------------------------------------------------------------------
     def inputs(self, applied: Sequence[Applied]) -> dict[str, np.ndarray]:
@@ -494,7 +509,14 @@ class Replayer:
         matches every measured channel there, each weighted by its spread over the record (trust-region least
         squares).
         A release from an attitude perturbation snaps the cables faster than the first-instant value-and-slope
-        fit resolves at the rate a flight is recorded; the replay over the horizon resolves it."""
+        fit resolves at the rate a flight is recorded; the replay over the horizon resolves it.
+        With :attr:`hold_refinement` (an attribution's candidates) the start is ``x0`` moved by the last
+        refinement at ``i0`` (the frame model's) instead: a candidate's own start differs from it by what the
+        frame's initial-state subspace projects out, and refining every candidate's start cost ~225 replays of
+        the horizon each (434 refinements, ~98,000 one-second replays in a 10 s flight's attribution)."""
+        held = self._held.get(i0) if self.hold_refinement else None
+        if held is not None:
+            return self._moved(x0, held)
         t = self.t_rel
         i1 = max(int(np.searchsorted(t, t[i0] + self.start_horizon_s + 1e-9)), i0 + 2)
         if i1 > t.size or self.start_horizon_s <= 0:
@@ -512,10 +534,8 @@ class Replayer:
             """Measured minus replayed from the start moved by ``dz`` over the samples ``i0 .. i_end - 1``."""
             measured = np.column_stack([self.measured[q][i0:i_end] for q in qs])
             failed = np.full(measured.size, 1e6 / math.sqrt(measured.size))   # a replay that fails: far off
-            x = x0.copy()
-            x[:N_RIGID] += dz * _STATE_SCALE
             k1 = int(round(t[i_end - 1] / dt))
-            _, outputs, _, status, _ = self._fly_steps(model, cfg, y_cmd, x, f, k0, k1 + 1 - k0)
+            _, outputs, _, status, _ = self._fly_steps(model, cfg, y_cmd, self._moved(x0, dz), f, k0, k1 + 1 - k0)
             if status != OK:
                 return failed
             t_win = t[i0:i_end]
@@ -535,6 +555,7 @@ class Replayer:
         # central differences and tight tolerances: two records that differ by round-off (a bias undone) start
         # within 1e-8 of each other (forward differences left 6e-7 rad/s, more than an instrument's thousandth)
         sol = least_squares(resid, guess, jac="3-point", xtol=1e-12, ftol=1e-12, gtol=1e-12, max_nfev=60)
+        self._held[i0] = np.zeros(N_RIGID)
         if not np.sum(sol.fun ** 2) < np.sum(zero ** 2):
             return x0
         # kept only when it replays the whole window better than the estimate it refines: a model the record
@@ -544,8 +565,14 @@ class Replayer:
         if not np.sum(residual(sol.x, i_end) ** 2) < np.sum(residual(np.zeros(N_RIGID), i_end) ** 2):
             return x0
         self._refined[i0] = sol.x.copy()
-        out = x0.copy()
-        out[:N_RIGID] += sol.x * _STATE_SCALE
+        self._held[i0] = sol.x.copy()
+        return self._moved(x0, sol.x)
+
+    @staticmethod
+    def _moved(x0: np.ndarray, dz: np.ndarray) -> np.ndarray:
+        """``x0`` with its rigid states moved by ``dz`` (in units of each state's STATE_TABLE scale)."""
+        out = np.array(x0, dtype=float)
+        out[:N_RIGID] += dz * _STATE_SCALE
         return out
 
     def _fly_steps(self, model: LoadModel, cfg: Config, y_cmd: np.ndarray, x0: np.ndarray, f: FlightHooks,
@@ -602,6 +629,9 @@ class Replayer:
                 return None
         parts = [repr([(a.name, tuple(float(v) for v in a.values)) for a in applied if a.effect.place != "sensor"])
                  .encode(), self.start_correction.tobytes()]
+        if self.flight is not None:   # a flight's start: refined for this model, or the held refinement
+            parts += [b"held"] + [self._held[i].tobytes() for i in sorted(self._held)] if self.hold_refinement \
+                else [b"refined"]
         if self.window_starts is not None:
             parts += [self.window_starts.tobytes(), self.window_ref_eq.tobytes()]
         return b"|".join(parts)
