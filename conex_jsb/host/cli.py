@@ -26,13 +26,16 @@ def _common_args(p: argparse.ArgumentParser, func) -> None:
                    help="load RK4 sub-steps per JSBSim step (default 1: within 0.013 %% of 2 sub-steps on the default load, bench/bench_host.py)")
     add_long_command_args(p)
     add_telemetry_args(p)
+    from conex_jsb.host.air_options import add_air_args
+    add_air_args(p)
     p.set_defaults(func=func)
 
 
 def _setup(args):
     from ..cliutil import config_from
     from conex_jsb.control.cli import controllers_from_args
-    cfg = config_from(args)
+    from conex_jsb.host.air import with_air
+    cfg = with_air(config_from(args), args)
     return cfg, controllers_from_args(args, cfg)
 
 
@@ -50,12 +53,13 @@ class FlightDiverged(RuntimeError):
 
 def prepare_flight(airspeed_kt: float, cfg=None, controllers=None, n_sub: int = 1,
                    perturb: dict[str, float] | None = None, aircraft=None, flightgear: str | None = None,
-                   origin: tuple[float, float] | None = None):
+                   origin: tuple[float, float] | None = None, inputs=None):
     """The CH-47 host trimmed at ``airspeed_kt`` with the load attached in its equilibrium plus ``perturb``
     (state name -> value, internal units), autopilot on, ``controllers`` (a ``ControllerSet`` or ``None``)
     in the loop: a ready ``FlightLoop``. ``aircraft``: an ``AircraftSpec`` (conex_jsb.host.flight) for another
     aircraft; ``flightgear``: ``HOST:PORT`` to stream JSBSim's native FlightGear packets to; ``origin``: the
-    start's (latitude, longitude), deg. Raises TrimError if the trim does not converge."""
+    start's (latitude, longitude), deg; ``inputs``: the flight's test inputs
+    (conex_jsb.host.flight_inputs.FlightInputs). Raises TrimError if the trim does not converge."""
     from conex_jsb.config import load_config
     from conex_jsb.host.flight import FlightLoop, fly_with_load
 
@@ -64,7 +68,9 @@ def prepare_flight(airspeed_kt: float, cfg=None, controllers=None, n_sub: int = 
     fdm, _, sl = fly_with_load(airspeed_kt, cfg=cfg, n_sub=n_sub, aircraft=aircraft, flightgear=flightgear,
                                origin=origin)
     sl.perturb(perturb or {})
-    return FlightLoop(fdm, sl, cfg, controllers)
+    loop = FlightLoop(fdm, sl, cfg, controllers)
+    loop.inputs = inputs
+    return loop
 
 
 def fly(airspeed_kt: float, duration_s: float, out: Path, cfg=None, controllers=None, n_sub: int = 1,
@@ -77,12 +83,15 @@ def fly(airspeed_kt: float, duration_s: float, out: Path, cfg=None, controllers=
     Returns ``out``. A flight that diverges still writes
     what it recorded (sidecar ``run.status = "diverged"``) and raises :class:`FlightDiverged`."""
     from conex_jsb import __version__
+    from conex_jsb.host.air import AirSettings, still_columns
     from conex_jsb.host.flight import telemetry_row, telemetry_sample
     from conex_jsb.outfile import check_output
     from conex_jsb.runfile import aircraft_columns, write_run
 
     check("--duration", duration_s, FLIGHT_DURATION)
     out = check_output(out)
+    if cfg is not None:
+        AirSettings.from_config(cfg).check_flight(duration_s, "--gust")
     if loop is None:
         loop = prepare_flight(airspeed_kt, cfg, controllers, n_sub, perturb)
     fdm, sl, cfg = loop.fdm, loop.load, loop.cfg
@@ -101,7 +110,9 @@ def fly(airspeed_kt: float, duration_s: float, out: Path, cfg=None, controllers=
             if telemetry is not None:
                 telemetry.write(telemetry_row(fdm, o, loop, sl))       # paced with --realtime
             rows.append({**sample, **{n: o[n] for n in LOAD_CG_COLUMNS}, **aircraft_columns(sl.aircraft_state_e()),
-                         **{f"L{i}_ft": float(v) for i, v in enumerate(sl.length_ft, start=1)}, **loop.signals()})
+                         **{f"L{i}_ft": float(v) for i, v in enumerate(sl.length_ft, start=1)}, **loop.signals(),
+                         **(loop.air.columns(loop.t_s) if loop.air is not None else still_columns(fdm)),
+                         **(loop.inputs.columns(loop.t_s) if loop.inputs is not None else {})})
             if progress is not None:
                 progress(k * fdm.dt_s)
 
@@ -115,6 +126,8 @@ def fly(airspeed_kt: float, duration_s: float, out: Path, cfg=None, controllers=
            "generator": f"conex-jsb {__version__}", "status": "ok" if failure is None else "diverged"}
     if perturb:
         run["perturb"] = dict(perturb)
+    if loop.inputs is not None:
+        run["inputs"] = loop.inputs.describe()
     if loop.stages:
         run["controllers"] = controllers.describe() if controllers else {}
     if failure is not None:
@@ -135,14 +148,18 @@ def _run_fly(args: argparse.Namespace) -> int:
     from conex_jsb.outfile import check_output, check_run_output
     from conex_jsb.telemetry.cli import run_origin, telemetry_session
 
+    from conex_jsb.host.flight_inputs import inputs_from_args
     cfg, controllers = _setup(args)
+    cfg, inputs = inputs_from_args(args, cfg)
     perturb = perturbations(args.perturb)
     check("--duration", args.duration, FLIGHT_DURATION)
+    from conex_jsb.host.air import AirSettings
+    AirSettings.from_config(cfg).check_flight(args.duration, "--gust")
     check_run_output(args.out, args.force)  # before the trim: fail at once, leave nothing behind
     if args.mcap:
         check_output(args.mcap, "--mcap")
     loop = prepare_flight(args.airspeed, cfg, controllers, args.n_sub, perturb, _aircraft_spec(args),
-                          args.flightgear, run_origin(args, cfg)[:2])
+                          args.flightgear, run_origin(args, cfg)[:2], inputs)
     meta = {"config": cfg.to_dict(), "load_name": cfg.load_name, "mode": "flight"}
     status = "ok"
     bar, progress = progress_bar(args.duration, not args.no_progress)
@@ -214,6 +231,8 @@ def add_fly_parser(subparsers) -> argparse.ArgumentParser:
                    help=f"stream the aircraft to FlightGear (JSBSim's native FlightGear output, UDP, "
                         f"{FLIGHTGEAR_RATE_HZ:g} Hz of simulated time; default {FLIGHTGEAR_DEFAULT}); run FlightGear "
                         f"with --fdm=null --native-fdm=socket,in,{FLIGHTGEAR_RATE_HZ:g},,PORT,udp")
+    from conex_jsb.host.flight_inputs import add_input_args
+    add_input_args(p)
     _common_args(p, _run_fly)
     return p
 
@@ -269,6 +288,8 @@ def _run_sweep(args: argparse.Namespace) -> int:
     if args.ramp is not None:
         check("--ramp", args.ramp, RAMP_RATE)        # 0 would otherwise mean no ramp
     check("--duration", args.duration, FLIGHT_DURATION)
+    from conex_jsb.host.air import AirSettings
+    AirSettings.from_config(cfg).check_flight(args.duration, "--gust")
     passes = _passes(args, cfg, controllers)
     if not args.ramp:
         from conex_jsb.host.sweep import late_controllers
@@ -341,7 +362,8 @@ def _run_sweep(args: argparse.Namespace) -> int:
     meta = {"load": cfg.load_name, "duration_s": args.duration, "ramp_kt_per_s": args.ramp, "window_s": args.window,
             "perturb_psi_deg": args.perturb_psi, "n_sub": args.n_sub, "speeds_kt": speeds,
             "modes": [_mode(c) for c in passes],
-            "controllers": {_mode(c): c.describe() for c in passes if c}, "aircraft": "ch47 (aircraft/ch47)"}
+            "controllers": {_mode(c): c.describe() for c in passes if c}, "aircraft": "ch47 (aircraft/ch47)",
+            "air": cfg.section("air")}
     paths = list(write_report(results, args.out, meta, cfg)) + mcaps
     for mode, s in summary(results).items():
         b = s["rear_cable_slack_bracket_kt"]
