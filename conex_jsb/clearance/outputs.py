@@ -4,6 +4,7 @@
   (probabilities and intervals per criterion, runs, decision), each (axis value, mode)'s cleared airspeed with
   its band, binding criterion and sensitivity ranking, the rounds, every run that did not finish;
 - ``clearance.md``: the report, opening with the sentence the clearance engineer signs;
+- ``clearance.html``: the same report as one self-contained page (the figure embedded), to mail or archive;
 - ``clearance.png``: the exceedance probability against airspeed with its interval, one colour per control
   mode, the cleared airspeeds marked; with a second axis, beside it the cleared airspeed against that axis with
   its band;
@@ -19,6 +20,7 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
+from ..htmlpage import markdown_html, page, png_src
 from ..outfile import json_safe
 from ..runfile import atomic_write
 from .envelope import Envelope
@@ -230,15 +232,27 @@ def figure(cl: Clearance, env: Envelope, path: Path) -> Path:
     return save_figure(fig, path)
 
 
+def html(cl: Clearance, md: str, png: bytes) -> str:
+    """The Markdown report as one page: its first paragraph, the sentence to sign, set apart; the figure
+    embedded in place of its file link."""
+    body = markdown_html(md).replace('src="clearance.png"', f'src="{png_src(png)}"')
+    body = body.replace("<p>", "<p class='verdict'>", 1)
+    return page(f"conex-jsb clearance: {cl.name}", body)
+
+
 def write_outputs(cl: Clearance, summary: ClearanceSummary) -> list[Path]:
     out = summary.out_dir
     doc = clearance_doc(cl, summary)
+    md = markdown(cl, doc)
     files = [out / "clearance.json", out / "clearance.md", out / "samples.parquet"]
     atomic_write(files[0], json.dumps(json_safe(doc), indent=2, allow_nan=False))
-    atomic_write(files[1], markdown(cl, doc))
+    atomic_write(files[1], md)
     samples = pd.DataFrame({"sample": np.arange(cl.samples.shape[0]),
                             **{q.key: list(cl.samples[:, i]) for i, q in enumerate(cl.uncertain)}})
     atomic_write(files[2], lambda tmp: samples.to_parquet(tmp, index=False))
-    files.append(figure(cl, summary.envelope, out / "clearance.png"))
+    png = figure(cl, summary.envelope, out / "clearance.png")
+    files.append(png)
+    files.append(out / "clearance.html")
+    atomic_write(files[-1], html(cl, md, png.read_bytes()))
     summary.files = [out / "results.parquet", *files]
     return summary.files

@@ -7,7 +7,6 @@ overlays and the residual spectrum, before and after.
 
 from __future__ import annotations
 
-import base64
 import json
 import math
 from pathlib import Path
@@ -16,6 +15,7 @@ from typing import Any, Mapping
 import numpy as np
 
 from ..effects.instruments import is_flight, resolution
+from ..htmlpage import esc as _esc, page, png_img as _img
 from ..outfile import json_safe
 from ..units import from_internal
 from ..runfile import QUANTITIES
@@ -287,14 +287,6 @@ def write_json(report: Mapping[str, Any], path: str | Path) -> Path:
 # ---------------------------------------------------------------------------------------------------------------
 # The HTML report: one self-contained file (figures embedded as base64 PNG, conex_jsb.validation.figures)
 
-_CSS = ("body{font-family:sans-serif;max-width:1300px;margin:1em auto;padding:0 1em;color:#222}"
-        "p.verdict{font-size:1.15em;background:#eef3fb;border-left:5px solid #2a5db0;padding:.6em .8em}"
-        "table{border-collapse:collapse;margin:.4em 0 1em}td,th{border:1px solid #bbb;padding:2px 6px;"
-        "font-size:.9em;text-align:right}td:first-child,th:first-child{text-align:left}th{background:#f0f0f0}"
-        "td.text{text-align:left}.grid{display:flex;flex-wrap:wrap;gap:6px}img{max-width:100%}"
-        "h2{border-bottom:1px solid #ccc;margin-top:1.6em}.note{color:#555;font-size:.9em}")
-
-
 def number_text(v, spec: str = ".3g", missing: str = "n/a") -> str:
     """A number for the HTML and the command's table; ``missing`` (never 'nan') when absent or not finite."""
     if v is None or isinstance(v, bool) or not isinstance(v, (int, float, np.floating, np.integer)):
@@ -315,21 +307,12 @@ def _pct(v, spec: str = ".1f", missing: str = "n/a") -> str:
     return s if s == missing else f"{s} %"
 
 
-def _esc(s) -> str:
-    import html
-    return html.escape(str(s))
-
-
 def _table(head: list[str], rows: list[list[str]], text_cols: tuple[int, ...] = ()) -> str:
     """``rows`` hold HTML already escaped (numbers from _f)."""
     h = "".join(f"<th>{_esc(c)}</th>" for c in head)
     body = "".join("<tr>" + "".join(f"<td class='text'>{c}</td>" if j in text_cols else f"<td>{c}</td>"
                                     for j, c in enumerate(r)) + "</tr>" for r in rows)
     return f"<table><tr>{h}</tr>{body}</table>"
-
-
-def _img(png: bytes, alt: str) -> str:
-    return f"<img alt='{_esc(alt)}' src='data:image/png;base64,{base64.b64encode(png).decode('ascii')}'/>"
 
 
 def missing_channels(run: PreparedRun) -> list[str]:
@@ -604,9 +587,8 @@ def html_report(report: Mapping[str, Any], run: PreparedRun, att: Attribution) -
             png = figures.spectra_figure(t, q, run.channels[q], att.baseline.channels[q], att.final.channels[q], band)
             parts.append(f"<div class='frf' id='spectrum-{_esc(display_name(q))}'>{_img(png, f'{display_name(q)} spectra')}</div>")
         parts.append("</div>")
-    return ("<!doctype html><html><head><meta charset='utf-8'><title>conex-jsb validation: "
-            f"{_esc(run.source.name)}</title><style>{_CSS}</style></head><body>"
-            f"<h1>Validation of {_esc(run.source.name)}</h1>" + "".join(parts) + "</body></html>")
+    return page(f"conex-jsb validation: {run.source.name}",
+                f"<h1>Validation of {_esc(run.source.name)}</h1>" + "".join(parts))
 
 
 def write_html(report: Mapping[str, Any], run: PreparedRun, att: Attribution, path: str | Path) -> Path:

@@ -100,6 +100,43 @@ def test_no_uncertainty_gives_the_sweeps_first_exceedance(tmp_path):
                                       f"at 95 % confidence.")
         assert doc["cleared_kt"] == {"open-loop": stable_to}
     assert all(f.exists() for f in files)
+    _check_html(tmp_path / "cl", md)
+
+
+def _check_html(out, md: str) -> None:
+    """clearance.html is the Markdown report as one page: the sentence to sign first, every table, the figure
+    embedded byte for byte."""
+    import base64
+    from html.parser import HTMLParser
+
+    class Page(HTMLParser):
+        def __init__(self):
+            super().__init__()
+            self.first_p, self.tables, self.imgs, self._in_p = None, 0, [], False
+
+        def handle_starttag(self, tag, attrs):
+            a = dict(attrs)
+            self.tables += tag == "table"
+            if tag == "img":
+                self.imgs.append(a["src"])
+            if tag == "p" and self.first_p is None:
+                self._in_p, self.first_p = True, ""
+
+        def handle_endtag(self, tag):
+            self._in_p = self._in_p and tag != "p"
+
+        def handle_data(self, data):
+            if self._in_p:
+                self.first_p += data
+
+    page = Page()
+    page.feed((out / "clearance.html").read_text(encoding="utf-8"))
+    assert page.first_p == md.splitlines()[0]
+    assert page.tables == sum(1 for a, b in zip(md.splitlines(), md.splitlines()[1:])
+                              if a.startswith("|") and b.startswith("| ---"))
+    (src,) = page.imgs
+    assert src.startswith("data:image/png;base64,")
+    assert base64.b64decode(src.split(",", 1)[1]) == (out / "clearance.png").read_bytes()
 
 
 def test_exceedance_probability_in_closed_form_lies_in_its_interval(tmp_path):
