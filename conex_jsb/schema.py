@@ -1,5 +1,5 @@
 """One schema mechanism for every settings file: the presets and ``--config`` files (conex_jsb/config.py),
-the controllers' and the telemetry's sections of them (control/settings.py, telemetry/settings.py) and the
+the controllers' and the telemetry's sections of them (control/settings.py and each controller module, telemetry/settings.py) and the
 study files (study/spec.py).
 
 A :class:`Field` says what a key holds (its kind, range or choices, default); :func:`check` returns the

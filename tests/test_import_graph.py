@@ -1,6 +1,8 @@
-"""The package's parts (its subpackages and top-level modules) import one another in one direction only:
-every import counts, at module level and inside functions. On a cycle the test prints it, with the import
-lines that close it."""
+"""The package's parts (its subpackages and top-level modules) import one another in one direction only, and
+so do the modules inside each part: every import counts, at module level and inside functions (a function-level
+import hides a cycle from Python, not from this test). A module's ``if __name__ == "__main__":`` block is its
+command-line entry point, run as another module, and does not count. On a cycle the test prints it, with the
+import lines that close it."""
 
 import ast
 from collections import defaultdict
@@ -30,27 +32,48 @@ def _part(dotted: str) -> str | None:
     return "__init__"                      # a name of the package's __init__
 
 
-def import_edges() -> dict[str, dict[str, list[str]]]:
-    """part -> imported part -> ['module:line', ...] for every import statement of every module."""
+def _module(dotted: str, modules: set[str]) -> str | None:
+    """The package's module an import names: ``conex_jsb.control.ach.SPEC`` -> ``conex_jsb.control.ach``."""
+    while dotted and dotted not in modules:
+        dotted = dotted.rpartition(".")[0]
+    return dotted or None
+
+
+def _without_entry_point(tree: ast.Module) -> ast.Module:
+    tree.body = [n for n in tree.body if not (isinstance(n, ast.If) and "__main__" in ast.unparse(n.test))]
+    return tree
+
+
+def import_edges(modules: bool = False) -> dict[str, dict[str, list[str]]]:
+    """part -> imported part -> ['module:line', ...] for every import statement of every module; ``modules``:
+    module -> imported module of the package (a module's import of its own package's ``__init__`` left out:
+    Python runs that first anyway)."""
     edges: dict[str, dict[str, list[str]]] = defaultdict(lambda: defaultdict(list))
-    for path in sorted(PACKAGE.rglob("*.py")):
+    paths = sorted(PACKAGE.rglob("*.py"))
+    names = {".".join(_module_name(p)[0]) for p in paths}
+    for path in paths:
         mod, is_pkg = _module_name(path)
-        src = _part(".".join(mod))
-        for node in ast.walk(ast.parse(path.read_text(encoding="utf-8"))):
+        here = ".".join(mod)
+        src = here if modules else _part(here)
+        tree = ast.parse(path.read_text(encoding="utf-8"))
+        for node in ast.walk(_without_entry_point(tree) if modules else tree):
             if isinstance(node, ast.Import):
                 targets = [a.name for a in node.names]
             elif isinstance(node, ast.ImportFrom):
                 if node.level:
                     base = mod if is_pkg else mod[:-1]
                     base = ".".join(base[:len(base) - (node.level - 1)])
-                    targets = ([f"{base}.{node.module}"] if node.module
-                               else [f"{base}.{a.name}" for a in node.names])
+                    head = f"{base}.{node.module}" if node.module else base
                 else:
-                    targets = [node.module or ""]
+                    head = node.module or ""
+                targets = [f"{head}.{a.name}" for a in node.names] if modules else (
+                    [head] if node.module else [f"{head}.{a.name}" for a in node.names])
             else:
                 continue
             for target in targets:
-                dst = _part(target)
+                dst = _module(target, names) if modules else _part(target)
+                if modules and dst is not None and here.startswith(dst + "."):
+                    continue
                 if dst is not None and dst != src:
                     edges[src][dst].append(f"{'.'.join(mod)}:{node.lineno}")
     return edges
@@ -90,9 +113,26 @@ def test_the_graph_sees_function_level_imports():
     assert find_cycle({"a": {"b": ["x:1"]}, "b": {"a": ["y:2"]}}) == ["a", "b", "a"]
 
 
-def test_no_import_cycle_between_the_parts_of_the_package():
-    edges = import_edges()
+def _assert_no_cycle(edges) -> None:
     cycle = find_cycle(edges)
     if cycle:
         hops = [f"  {a} -> {b}: {', '.join(edges[a][b][:3])}" for a, b in zip(cycle, cycle[1:])]
         raise AssertionError("import cycle " + " -> ".join(cycle) + "\n" + "\n".join(hops))
+
+
+def test_no_import_cycle_between_the_parts_of_the_package():
+    _assert_no_cycle(import_edges())
+
+
+def test_the_module_graph_resolves_names_to_modules():
+    """``from .ach import SPEC`` points at the module ach, ``from . import registry`` at registry; a module's
+    import of its own package is left out, and a function-level import counts."""
+    edges = import_edges(modules=True)
+    assert "conex_jsb.control.stage" in edges["conex_jsb.control.ach"]
+    assert "conex_jsb.control.ach" in edges["conex_jsb.control.design"]
+    assert "conex_jsb.host" not in edges["conex_jsb.host.flight"]
+    assert "conex_jsb.host.coupling" in edges["conex_jsb.host.flight"]    # imported inside fly_with_load
+
+
+def test_no_import_cycle_between_the_modules_of_the_package():
+    _assert_no_cycle(import_edges(modules=True))

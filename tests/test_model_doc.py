@@ -12,7 +12,7 @@ from pathlib import Path
 
 import pytest
 
-from conex_jsb.control.settings import FORCE_UNITS
+from conex_jsb.control.cable_length import FORCE_UNITS
 from conex_jsb.load.model import OUTPUT_NAMES, STATE_NAMES
 from conex_jsb.runfile import QUANTITIES
 from conex_jsb.units import ALLOWED_UNITS

@@ -10,8 +10,8 @@ import pytest
 
 from conex_jsb.analysis.calibrate import load_targets, read_spec
 from conex_jsb.config import load_config
-from conex_jsb.control.schedule import flight_schedule
-from conex_jsb.control.settings import ach_settings, cable_length_settings
+from conex_jsb.control.ach import ach_settings, flight_schedule
+from conex_jsb.control.cable_length import cable_length_settings
 from conex_jsb.errors import ConfigError
 from conex_jsb.cli import main
 from conex_jsb.schema import FLIGHT_AIRSPEED, LOAD_AIRSPEED, Field, Range, Rule, check, check_rules

@@ -36,6 +36,9 @@ from scipy.optimize import least_squares
 from ..config import DEFAULT_LOAD, LOAD_PRESETS, Config
 from ..load.linearize import linearize
 from ..schema import INF, POSITIVE, Field, Range, check, check_table, error, read_toml
+from ..sim.batch import BatchRun, run_batch
+from ..units import deg_to_rad, kt_to_fps
+from .lco import lco_analysis
 from .modes import modes
 from .trim import slack_airspeed_kt
 
@@ -52,6 +55,7 @@ LCO_DURATION_S = 150.0      # choice: the run's length
 LCO_WINDOW_S = 30.0         # choice: the last part analysed
 LCO_RECORD_EVERY = 5        # choice: steps per recorded sample (20 Hz at dt 0.01 s: the peaks of a 4 rad/s cycle
                             # within 0.3 %)
+LCO_CHANNELS = ("psi_rad", "theta_rad", "phi_rad", "T1_lb", "T2_lb", "T3_lb", "T4_lb")   # what a run records
 
 
 @dataclass(frozen=True)
@@ -233,12 +237,39 @@ def measure(cfg: Config, targets: list[Target]) -> dict[str, float]:
 
 def lco_amplitudes_deg(cfg: Config, speeds_kt: list[float]) -> dict[float, dict[str, float]]:
     """The tunnel's LCO amplitude (deg) of psi and phi at each of ``speeds_kt``: one batch of tunnel runs (the
-    protocol of :data:`LCO_DURATION_S` and its neighbours, :func:`.lco_speed.lco_rows`); NaN for a run that
+    protocol of :data:`LCO_DURATION_S` and its neighbours, :func:`lco_rows`); NaN for a run that
     tumbled, diverged or found no equilibrium (a tumble is never an amplitude)."""
-    from .lco_speed import lco_rows
     return {v: ({q: r["amplitude_deg"][q] for q in ("psi", "phi")} if r["status"] == "ok"
                 else {"psi": math.nan, "phi": math.nan})
             for v, r in zip(speeds_kt, lco_rows([cfg], list(speeds_kt))[0])}
+
+
+def lco_rows(cfgs: list[Config], speeds_kt: list[float]) -> list[list[dict]]:
+    """Per configuration, per speed: the LCO row of the calibration's protocol, one batch of tunnel runs.
+    A row: ``airspeed_kt``, ``status`` ("ok", "tumbled" with ``t_tumble_s``, or "failed" with ``reason``),
+    and for "ok" the psi, phi, theta amplitudes (deg, half peak-to-peak), the frequency (rad/s) and the
+    fraction of the window a cable is slack."""
+    dt = cfgs[0].sim.dt_s
+    n = int(round(LCO_DURATION_S / dt))
+    runs = [BatchRun(cfg, np.full(n + 1, kt_to_fps(v)), np.zeros(n + 1), {"psi_rad": deg_to_rad(LCO_PERTURB_PSI_DEG)})
+            for cfg in cfgs for v in speeds_kt]
+    res = run_batch(runs, dt, LCO_DURATION_S, LCO_RECORD_EVERY, LCO_CHANNELS)
+    out: list[list[dict]] = []
+    for j, v in enumerate(speeds_kt * len(cfgs)):
+        if j % len(speeds_kt) == 0:
+            out.append([])
+        row: dict = {"airspeed_kt": float(v)}
+        if res.status[j] != 0:
+            row.update(status="failed", reason=res.errors[j])
+        elif np.isfinite(res.t_tumble_s[j]):
+            row.update(status="tumbled", t_tumble_s=float(res.t_tumble_s[j]))
+        else:
+            lco = lco_analysis(res.t_s, {q.rpartition("_")[0]: res.outputs[j][:, i] for i, q in enumerate(LCO_CHANNELS)},
+                               LCO_WINDOW_S)
+            row.update(status="ok", amplitude_deg={q: float(lco.amplitude_deg[q]) for q in ("psi", "phi", "theta")},
+                       lco_frequency_rad_s=float(lco.lco_frequency_rad_s), slack_fraction=lco.slack_fraction)
+        out[-1].append(row)
+    return out
 
 
 def residuals(values: dict[str, float], targets: list[Target]) -> np.ndarray:

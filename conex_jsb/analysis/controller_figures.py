@@ -13,7 +13,8 @@ from ..config import load_config
 from ..sim.closed_loop import ControllerSet, simulate_closed_loop
 from ..sim.inputs import AirspeedSchedule
 from ..units import kt_to_fps, rad_to_deg
-from ..control.settings import ach_settings, cable_length_settings
+from ..control.ach import ach_settings
+from ..control.cable_length import cable_length_settings
 from .heldout import amplitude_deg
 from .plots import pyplot, save_figure
 
@@ -29,7 +30,7 @@ def case_150kt(cfg, duration_s=160.0, clc_on_s=40.0, ach_on_s=100.0):
 
 def case_91kt(cfg, schedule, duration_s=150.0, on_s=90.0):
     """The paper's gains and ``schedule`` (a GainSchedule), each switched on at ``on_s`` into the 91 kt LCO."""
-    from ..control.schedule import ScheduledAchSettings
+    from ..control.ach import ScheduledAchSettings
     base = ach_settings(cfg, "lagged-roll", on_s=on_s)
     return {label: simulate_closed_loop(cfg, AirspeedSchedule(kt_to_fps(91.0)), duration_s, ControllerSet(ach=ach),
                                         perturb={"psi_rad": 0.05})

@@ -121,7 +121,7 @@ def theta_fwd_change(cfg: Config, spec: dict) -> HeldOut:
 def ach_cut(cfg: Config, airspeed_kt: float, on_s: float = ACH_ON_S, after_s: float = 30.0) -> dict:
     """The paper's lagged-roll ACH (its gains, unscheduled) switched on at ``on_s`` into the developed LCO:
     psi and phi amplitude 10 s before switch-on, 10 s before that (settled?) and 20-30 s after."""
-    from ..control.settings import ach_settings
+    from ..control.ach import ach_settings
     from ..sim.closed_loop import ControllerSet, simulate_closed_loop
     ach = ach_settings(cfg, "lagged-roll", on_s=on_s)
     r = simulate_closed_loop(cfg, AirspeedSchedule(kt_to_fps(airspeed_kt)), on_s + after_s, ControllerSet(ach=ach),

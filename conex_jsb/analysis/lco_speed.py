@@ -20,10 +20,12 @@ import tomllib
 from dataclasses import dataclass, replace
 from pathlib import Path
 
-import numpy as np
-
 from ..config import DEFAULT_LOAD, LOAD_PRESETS, Config, load_config
+from ..outfile import json_safe
 from ..schema import LOAD_AIRSPEED, Field, check_table, read_toml
+from .calibrate import LCO_DURATION_S, LCO_PERTURB_PSI_DEG, LCO_WINDOW_S, _overrides, lco_rows, read_spec
+from .heldout import ach_acceptance, ach_cut, coherence_at_lateral_pendulum
+from .report import CAL_END, _replace_block as replace_block
 
 FIGURE_FIELDS = {"speeds_kt": Field("list", required=True, min_length=2, order="increasing", item=LOAD_AIRSPEED),
                  "paper": Field("str", required=True), "split": Field("str", required=True),
@@ -32,7 +34,6 @@ MODEL_FIELDS = {"calibration": Field("str", None), "spec": Field("str", None), "
 CLOSED_LOOP_CHECKS = ("ach_acceptance_kt", "coherence_phi_ycmd_lateral_pendulum_91kt")   # the split's names
 HOOK_AT_STOP = 0.99   # choice: the ACH's hook command counts as on its stop from this fraction of its travel
 SLACK_SHOWN = 0.5     # choice: a point drawn open when a cable is slack more than this fraction of the window
-CHANNELS = ("psi_rad", "theta_rad", "phi_rad", "T1_lb", "T2_lb", "T3_lb", "T4_lb")
 
 
 @dataclass
@@ -81,7 +82,6 @@ def fitted_config(spec_path: str | Path, result_path: str | Path, load: str | No
     """The configuration a calibration result describes: the spec's start preset (or ``load``: then the fitted
     ``load.*`` values are left out) with ``config_file`` (the one the calibration was run with), the spec's fixed
     choices and the fitted values."""
-    from .calibrate import _overrides, read_spec
     spec = read_spec(spec_path)
     fitted = {k: v["fitted"] for k, v in json.loads(Path(result_path).read_text())["parameters"].items()
               if load is None or not k.startswith("load.")}
@@ -100,41 +100,8 @@ def model_configs(spec: FigureSpec) -> dict[str, Config]:
     return out
 
 
-def lco_rows(cfgs: list[Config], speeds_kt: list[float]) -> list[list[dict]]:
-    """Per configuration, per speed: the LCO row of the calibration's protocol, one batch of tunnel runs.
-    A row: ``airspeed_kt``, ``status`` ("ok", "tumbled" with ``t_tumble_s``, or "failed" with ``reason``),
-    and for "ok" the psi, phi, theta amplitudes (deg, half peak-to-peak), the frequency (rad/s) and the
-    fraction of the window a cable is slack."""
-    from ..sim.batch import BatchRun, run_batch
-    from ..units import deg_to_rad, kt_to_fps
-    from .calibrate import LCO_DURATION_S, LCO_PERTURB_PSI_DEG, LCO_RECORD_EVERY, LCO_WINDOW_S
-    from .lco import lco_analysis
-    dt = cfgs[0].sim.dt_s
-    n = int(round(LCO_DURATION_S / dt))
-    runs = [BatchRun(cfg, np.full(n + 1, kt_to_fps(v)), np.zeros(n + 1), {"psi_rad": deg_to_rad(LCO_PERTURB_PSI_DEG)})
-            for cfg in cfgs for v in speeds_kt]
-    res = run_batch(runs, dt, LCO_DURATION_S, LCO_RECORD_EVERY, CHANNELS)
-    out: list[list[dict]] = []
-    for j, v in enumerate(speeds_kt * len(cfgs)):
-        if j % len(speeds_kt) == 0:
-            out.append([])
-        row: dict = {"airspeed_kt": float(v)}
-        if res.status[j] != 0:
-            row.update(status="failed", reason=res.errors[j])
-        elif np.isfinite(res.t_tumble_s[j]):
-            row.update(status="tumbled", t_tumble_s=float(res.t_tumble_s[j]))
-        else:
-            lco = lco_analysis(res.t_s, {q.rpartition("_")[0]: res.outputs[j][:, i] for i, q in enumerate(CHANNELS)},
-                               LCO_WINDOW_S)
-            row.update(status="ok", amplitude_deg={q: float(lco.amplitude_deg[q]) for q in ("psi", "phi", "theta")},
-                       lco_frequency_rad_s=float(lco.lco_frequency_rad_s), slack_fraction=lco.slack_fraction)
-        out[-1].append(row)
-    return out
-
-
 def compute(spec: FigureSpec) -> dict:
     """The figure's data: the spec's paper numbers and, per model, its rows over the spec's speeds."""
-    from .calibrate import LCO_DURATION_S, LCO_PERTURB_PSI_DEG, LCO_WINDOW_S
     cfgs = model_configs(spec)
     rows = lco_rows(list(cfgs.values()), spec.speeds_kt)
     checks = {name: {c.name: {"paper": c.paper, "measured": c.measured, "within": c.within, "detail": c.detail}
@@ -151,7 +118,6 @@ def closed_loop_checks(cfg: Config, held_out: dict) -> list:
     """The split's held-out ACH acceptance (the paper's lagged-roll gains, unscheduled, switched on into the
     developed cycle at each of its speeds: :func:`.heldout.ach_cut`) and the phi/Y_cmd coherence near the lateral
     pendulum at 91 kt (paper Fig. 13's sweep: :func:`.heldout.coherence_at_lateral_pendulum`) on ``cfg``."""
-    from .heldout import ach_acceptance, ach_cut, coherence_at_lateral_pendulum
     ach = held_out["ach_acceptance_kt"]
     cuts = [ach_cut(cfg, float(v)) for v in ach["speeds"]]
     check = ach_acceptance(cuts, ach)
@@ -288,8 +254,6 @@ FIGURE_FILE = Path("figures") / "heldout_lco.png"
 def write(spec_path: str | Path, out_dir: Path, progress=None) -> list[Path]:
     """Run the spec, write its JSON and figure into ``out_dir`` and its block into ``out_dir/paper-comparison.md``
     (the rest of the file kept). Returns the files written."""
-    from ..outfile import json_safe
-    from .report import CAL_END, _replace_block as replace_block
     spec = read_figure_spec(spec_path)
     if progress:
         progress(f"LCO against airspeed: {len(spec.models)} models x {len(spec.speeds_kt)} speeds; the ACH at "

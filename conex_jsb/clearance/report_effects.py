@@ -18,10 +18,10 @@ from pathlib import Path
 import numpy as np
 
 from ..study.spec import Study, _load_config_text
+from .terms import ClearanceError, Uncertain
 
 
 def _err(path: str, problem: str):
-    from .spec import ClearanceError
     return ClearanceError(f"key 'clearance.report' = {path!r} {problem}")
 
 
@@ -38,7 +38,6 @@ def report_uncertainty(path: Path, given: str, study: Study, how: str):
     """(summary, uncertain inputs, their correlation matrix or None, effects as (effect, column, fixed value)).
     Refuses a report of another load (its declared preset, cable or aero model differ from the clearance's)."""
     from ..effects import all_effects
-    from .spec import Uncertain
     rep = read_report(path, given)
     if not isinstance(rep, dict) or "effects_added" not in rep or "declared" not in rep:
         raise _err(given, "holds no 'effects_added' and 'declared'; allowed: a `conex-jsb validate --json` report")

@@ -36,6 +36,8 @@ from ..schema import (FLIGHT_AIRSPEED, INF, LOAD_AIRSPEED, Field, Range, check, 
 from ..study.spec import (CONTROL_MODES, DISTRIBUTIONS, METRICS, RUN_FIELDS, Param, Study,
                           StudyError, _check_dist, _classify, _flatten_params, parse_study)
 from ..units import ALLOWED_UNITS, from_internal, to_internal, unit_kind
+from .report_effects import report_uncertainty
+from .terms import ClearanceError, Uncertain
 
 MODES = ("tunnel", "flight")
 INTERVALS = ("clopper-pearson", "wilson")
@@ -46,10 +48,6 @@ PROVENANCE_KINDS = ("paper", "public", "estimate", "calibrated", "choice", "meas
 DIMENSIONLESS = "1"      # the unit of a fraction
 # an untruncated normal must hold this many sigmas within its key's range (beyond: 1.2e-15 of its mass)
 NORMAL_TAIL_SIGMA = 8.0
-
-
-class ClearanceError(StudyError):
-    """A clearance file is malformed: the message names the key, the value and what is allowed."""
 
 
 @dataclass(frozen=True)
@@ -116,19 +114,6 @@ AXIS_FIELDS = {"key": Field("str", required=True),
 CRITERION_FIELDS = {"limit": Field("number", required=True), "unit": Field("str", required=True),
                     "provenance": Field("str", required=True)}
 RUN_KEYS_OF_THE_CLEARANCE = ("airspeed_kt", "control")
-
-
-@dataclass(frozen=True)
-class Uncertain:
-    """One uncertain input: a study key (``source`` "spec", its distribution as given) or a fitted effect's
-    parameter from a validation report (``source`` "report": normal, its mean and 1-sigma, jointly with the
-    report's other effects)."""
-
-    key: str
-    dist: dict
-    provenance: str
-    source: str = "spec"
-    bounds: tuple[float, float] = (-INF, INF)
 
 
 @dataclass
@@ -367,7 +352,6 @@ def _parse(data: Mapping[str, Any], base_dir: Path, source: str) -> Clearance:
             raise ClearanceError(f"key 'uncertain.{q.key}' is also the second axis 'axis.key'; it is one or the other")
     report, correlation, effects = {}, None, []
     if c["report"]:
-        from .report_effects import report_uncertainty
         report, rep_unc, correlation, effects = report_uncertainty(base_dir / c["report"], c["report"], study,
                                                                   c["report_uncertainty"])
         # the report's columns follow the file's own uncertain inputs

@@ -14,9 +14,8 @@ import argparse
 
 from ..config import ConfigError
 from ..schema import check
-from .ach import FLIGHT as FLIGHT_ACH
+from .ach import ACH_FIELDS, FLIGHT as FLIGHT_ACH
 from .registry import CONTROLLERS, ControllerSet
-from .settings import ACH_FIELDS
 
 
 def _time_s(flag: str):

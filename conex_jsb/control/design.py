@@ -21,8 +21,7 @@ import control
 import numpy as np
 
 from ..config import Config
-from .blocks import ach_tf
-from .settings import AchSettings, ach_settings
+from .ach import AchSettings, ach_settings, ach_tf
 
 OSCILLATORY_IMAG_RAD_S = 1e-6
 

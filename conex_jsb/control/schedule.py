@@ -14,22 +14,20 @@ the poles come from python-control's closed loop at every trial.
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 
 import control
 import numpy as np
 from scipy.optimize import minimize
 
 from ..config import Config
-from ..schema import Field, check_table, error
 from ..units import rad_to_deg
-from .blocks import LaggedFeedbackACH, lagged_feedback_tf
+from .ach import AchSettings, GainSchedule, ach_settings
 from .design import OSCILLATORY_IMAG_RAD_S, ach_plant, min_damping
-from .settings import AchSettings, DesignSettings, ach_settings, design_settings
+from .settings import DesignSettings, design_settings
 
 _GRID_RAD_S = np.logspace(-1.5, 1.7, 1500)
 _BOUNDS = {"k": (0.5, 200.0), "zeta": (0.1, 2.0), "omega": (0.5, 15.0)}
-GAIN_NAMES = ("k_ft_per_rad", "zeta", "omega_rad_s")      # eq. (6)'s K, zeta, omega
 
 
 def _c_jw(k, zeta, omega, washout, w):
@@ -165,30 +163,6 @@ class DesignProblem:
         return best
 
 
-@dataclass
-class GainSchedule:
-    """Designs per airspeed, and the paper's fixed gains evaluated on the same plants."""
-
-    measurement: str
-    airspeeds_kt: list[float]
-    designs: list[Evaluation]
-    fixed: list[Evaluation]
-    notes: list[str] = field(default_factory=list)
-
-    def gains_at(self, airspeed_kt: float) -> tuple[float, float, float]:
-        """(K, zeta, omega) interpolated linearly in airspeed (held beyond the ends)."""
-        k, z, w = (float(np.interp(airspeed_kt, self.airspeeds_kt, [getattr(d, n) for d in self.designs]))
-                   for n in GAIN_NAMES)
-        return k, z, w
-
-    def table(self) -> list[dict]:
-        return [{"airspeed_kt": v, "paper_min_damping": f.min_damping_ratio, "paper_stable": f.stable,
-                 "schedule_min_damping": d.min_damping_ratio, "schedule_feasible": d.feasible,
-                 "k_ft_per_rad": d.k_ft_per_rad, "zeta": d.zeta, "omega_rad_s": d.omega_rad_s,
-                 "min_abs_phase_margin_deg": d.min_abs_phase_margin_deg}
-                for v, f, d in zip(self.airspeeds_kt, self.fixed, self.designs)]
-
-
 def design_schedule(cfg: Config, kind: str = "lagged-roll", airspeeds_kt=None, linear_models=None,
                     reachable_only: bool = False, progress=None) -> GainSchedule:
     """Design (K, zeta, omega) at each airspeed of ``[controllers.design].airspeeds_kt`` (or ``airspeeds_kt``).
@@ -216,102 +190,3 @@ def design_schedule(cfg: Config, kind: str = "lagged-roll", airspeeds_kt=None, l
         if progress is not None:
             progress(i + 1, len(speeds))
     return GainSchedule(base.measurement, speeds, designs, fixed)
-
-
-@dataclass(frozen=True)
-class ScheduledAchSettings:
-    """An ACH whose (K, zeta, omega) follow ``schedule`` with the measured airspeed; the rest of ``base``."""
-
-    base: AchSettings
-    schedule: GainSchedule
-
-    def describe(self) -> dict:
-        d = {k: v for k, v in self.base.__dict__.items() if v is not None and k not in GAIN_NAMES}
-        d["scheduled"] = True
-        d["airspeeds_kt"] = list(self.schedule.airspeeds_kt)
-        d.update({n: [getattr(e, n) for e in self.schedule.designs] for n in GAIN_NAMES})
-        return d
-
-    def make_block(self, dt_s: float, cfg: Config) -> "ScheduledACH":
-        return ScheduledACH(self, dt_s)
-
-
-class ScheduledACH(LaggedFeedbackACH):
-    """The lagged-feedback ACH with gains interpolated at the measured airspeed. The filter is
-    re-discretized when the airspeed has moved by ``resolution_kt`` since the last design point used;
-    its state (the same canonical realisation) carries over, so the command stays continuous. Gains a ground
-    station sets (``retune``) hold, overriding the schedule, until ``follow_schedule`` is set again."""
-
-    def __init__(self, settings: ScheduledAchSettings, dt_s: float, resolution_kt: float = 1.0):
-        self.scheduled = settings
-        self.resolution_kt = resolution_kt
-        self._v_kt: float | None = None
-        self.follow_schedule = True
-        super().__init__(settings.base, dt_s)
-
-    def retune(self, settings: AchSettings) -> None:
-        if (settings.k_ft_per_rad, settings.zeta, settings.omega_rad_s) != (
-                self.settings.k_ft_per_rad, self.settings.zeta, self.settings.omega_rad_s):
-            self.follow_schedule = False
-        super().retune(settings)
-
-    def step(self, dt_s, measurements):
-        from ..units import fps_to_kt
-        v = float(fps_to_kt(measurements["airspeed_fps"]))
-        if not self.follow_schedule:
-            self._v_kt = None                          # followed again: the schedule's gains at once
-        elif self._v_kt is None or abs(v - self._v_kt) >= self.resolution_kt:
-            k, z, w = self.scheduled.schedule.gains_at(v)
-            self.settings = self.settings.with_gains(k, z, w)     # other settings as a ground station left them
-            x = self.filter.x.copy()
-            from .blocks import DiscreteLTI
-            self.filter = DiscreteLTI(lagged_feedback_tf(k, z, w, self.settings.washout_rad_s), dt_s)
-            self.filter.x = x
-            self._v_kt = v
-        return super().step(dt_s, measurements)
-
-
-# ------------------------------------------------------------------------------------------------------
-# The flight schedule stored in the configuration ([controllers.ach_flight])
-# ------------------------------------------------------------------------------------------------------
-FLIGHT_SECTION = "ach_flight"
-
-
-@dataclass(frozen=True)
-class Gains:
-    """One breakpoint of a stored schedule (what ScheduledACH and describe() read of an Evaluation)."""
-
-    k_ft_per_rad: float
-    zeta: float
-    omega_rad_s: float
-
-
-def flight_schedule(cfg: Config) -> GainSchedule:
-    """The gain schedule designed on the coupled aircraft + load (``[controllers.ach_flight]``): eq. (6) gains
-    per airspeed, each checked against a single ACH's range, at strictly increasing airspeeds."""
-    from .settings import ACH_FIELDS, ACH_KINDS, DESIGN_FIELDS
-    where = f"controllers.{FLIGHT_SECTION}"
-    sec = cfg.section(where)
-    head = {"structure": Field("str", choices=tuple(ACH_KINDS), required=True),
-            "airspeeds_kt": DESIGN_FIELDS["airspeeds_kt"]}
-    v = check_table(where, {k: sec[k] for k in head if k in sec}, head)
-    speeds = v["airspeeds_kt"]
-    if len(speeds) < 2 or any(b <= a for a, b in zip(speeds, speeds[1:])):
-        raise error(f"{where}.airspeeds_kt", speeds, "must be at least 2 strictly increasing airspeeds",
-                    head["airspeeds_kt"].allowed())
-    gains = {n: Field("list", item=ACH_FIELDS[n], length=len(speeds), required=True) for n in GAIN_NAMES}
-    cols = check_table(where, {k: sec[k] for k in gains if k in sec}, gains)
-    designs = [Gains(*g) for g in zip(*(cols[n] for n in GAIN_NAMES))]
-    measurement = ach_settings(cfg, v["structure"]).measurement
-    return GainSchedule(measurement, speeds, designs, [], [f"structure {v['structure']}: eq. (6) on {measurement}"])
-
-
-def flight_schedule_settings(cfg: Config, on_s: float | None = None, off_s: float | None = None
-                             ) -> ScheduledAchSettings:
-    """The flight ACH: ``[controllers.ach_flight]``'s schedule on the structure and limits of its ``structure``
-    ACH (``[controllers.ach_lagged_roll]``: measurement, wash-out, travel and rate limits, on-time)."""
-    sched = flight_schedule(cfg)
-    kind = cfg.section(f"controllers.{FLIGHT_SECTION}")["structure"]
-    base = ach_settings(cfg, kind, on_s, off_s)
-    k, z, w = sched.gains_at(sched.airspeeds_kt[0])
-    return ScheduledAchSettings(base.with_gains(k, z, w), sched)

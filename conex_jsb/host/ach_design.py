@@ -24,7 +24,7 @@ def design_ach_flight(cfg: Config, airspeed_kt: float, settings=None, kind: str 
     """Margins and closed-loop poles (conex_jsb.control.design.AchAnalysis) of ``settings`` (default: the flight
     schedule's gains at ``airspeed_kt``) on the coupled model; returns (analysis, coupled model)."""
     from conex_jsb.control.design import design_ach
-    from conex_jsb.control.schedule import flight_schedule_settings
+    from conex_jsb.control.ach import flight_schedule_settings
     from conex_jsb.host.linearize import linearize_flight
     if settings is None:
         sched = flight_schedule_settings(cfg)
@@ -39,7 +39,8 @@ def design_flight_schedule(cfg: Config, airspeeds_kt: Sequence[float] | None = N
                            progress: Callable[[str, int, int], None] | None = None):
     """(K, zeta, omega) of eq. (6) per airspeed on the coupled models (default breakpoints: the stored flight
     schedule's). Returns (GainSchedule, the coupled models)."""
-    from conex_jsb.control.schedule import design_schedule, flight_schedule
+    from conex_jsb.control.ach import flight_schedule
+    from conex_jsb.control.schedule import design_schedule
     from conex_jsb.host.linearize import linearize_flight
     speeds = list(airspeeds_kt) if airspeeds_kt is not None else flight_schedule(cfg).airspeeds_kt
     models = []

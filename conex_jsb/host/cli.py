@@ -249,9 +249,9 @@ def _passes(args, cfg, controllers) -> list:
                          "open loop beside the controllers)")
     if args.open_loop:
         return [None]
-    from conex_jsb.control.schedule import flight_schedule_settings
+    from conex_jsb.control.ach import flight_schedule_settings
     from conex_jsb.control.registry import ControllerSet
-    from conex_jsb.control.settings import cable_length_settings
+    from conex_jsb.control.cable_length import cable_length_settings
     ach = flight_schedule_settings(cfg)
     return [None, ControllerSet(ach=ach), ControllerSet(ach=ach, cable_length=cable_length_settings(cfg))]
 

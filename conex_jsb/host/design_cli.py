@@ -12,7 +12,7 @@ from pathlib import Path
 from ..cliutil import add_config_args, config_from
 from ..config import ConfigError
 from ..control.cli import print_analysis
-from ..control.settings import ACH_KINDS, ach_settings
+from ..control.ach import ACH_KINDS, ach_settings
 from ..schema import FLIGHT_AIRSPEED, LOAD_AIRSPEED, Field, check
 
 
@@ -33,7 +33,7 @@ def _cmd_design_ach(args) -> int:
         return _flight_schedule(args, cfg)
     s = ach_settings(cfg, args.ach)
     if args.flight and args.ach == "lagged-roll" and not args.paper_gains:
-        from ..control.schedule import flight_schedule_settings
+        from ..control.ach import flight_schedule_settings
         fs = flight_schedule_settings(cfg)
         s = fs.base.with_gains(*fs.schedule.gains_at(args.airspeed))
     s = s.with_gains(s.k_ft_per_rad if args.k is None else args.k, s.zeta if args.zeta is None else args.zeta,

@@ -16,8 +16,8 @@ from dataclasses import asdict
 from pathlib import Path
 from typing import Callable
 
-from .mavlink.receiver import LinkReceiver
-from .mavlink.streamer import CONEX_MESSAGES, _dialect
+from .mavlink.receiver import LinkReceiver, dialect as _dialect
+from .mavlink.streamer import CONEX_MESSAGES
 from .settings import MonitorSettings, load_settings
 
 class GroundMonitor:

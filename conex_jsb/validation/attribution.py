@@ -60,7 +60,8 @@ from ..effects.instruments import resolution
 from ..load.model import I_HOOK, N_STATES, STATE_TABLE
 from .replay import Replayer, ReplayResult, flight_window_s, smooth_airspeed
 from .intervals import sandwich
-from .residuals import effective_samples, long_run_variance
+from .proposal import propose
+from .residuals import effective_samples, long_run_variance, profile_cost, robust_statistic
 
 # initial-state components treated as nuisance parameters (all but the hook actuator, which the hook input -
 # command or measured position - drives); perturbation = this fraction of the state's typical scale
@@ -343,28 +344,6 @@ class Frame:
 
     def residual(self, problem: Problem, pred: np.ndarray | None) -> np.ndarray | None:
         return None if pred is None else self.project((problem.y - pred) * np.sqrt(self.w))
-
-
-def profile_cost(r: np.ndarray) -> float:
-    """Output-error cost with an unknown noise variance per channel (profile likelihood, up to a constant):
-    ``(N/2) sum_c ln |r_c|^2``. Each channel weighs by its own residual at the fit, so a channel that the
-    null model misses badly (and the frame weights therefore discount) still pins the parameter once fitted."""
-    c = np.sum(r * r, axis=0)
-    return 0.5 * r.shape[0] * float(np.sum(np.log(np.maximum(c, 1e-300))))
-
-
-def robust_statistic(r0: np.ndarray, r1: np.ndarray, sv: np.ndarray | None = None, var_v: float = 0.0) -> float:
-    """T = (d . r0)^2 / (N LRV(sum_c d_c r1_c) + (d . sv)^2 var_v), d = r0 - r1: ~ chi2(1) when the change
-    explains nothing. ``sv``: the output signature of an airspeed-level error of variance ``var_v`` (what a
-    candidate can appear to explain when the measured airspeed's level is off by its own noise)."""
-    d = r0 - r1
-    num = float(np.sum(d * r0))
-    if num <= 0.0 or float(np.sum(r0 * r0) - np.sum(r1 * r1)) <= 0.0:
-        return 0.0
-    var = r0.shape[0] * long_run_variance(np.sum(d * r1, axis=1))
-    if sv is not None and var_v > 0:
-        var += float(np.sum(d * sv)) ** 2 * var_v
-    return num * num / var if var > 0 else math.inf
 
 
 def fit_candidate(problem: Problem, frame: Frame, effect: Effect, accepted: Sequence[Applied],
@@ -738,7 +717,6 @@ def _attribute(t_s, channels, cfg: Config, settings: Settings, effects, progress
     applied: list[Applied] = []
     steps: list[Step] = []
     n_workers = _worker_count(settings)
-    from .proposal import propose
     band = float(cfg.value("validation.spectrum_band_max_rad_s"))
     stand_in = None
     frame = Frame(problem, applied, n_workers)

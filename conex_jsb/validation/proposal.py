@@ -40,11 +40,14 @@ from scipy import stats
 from numba import njit
 
 from ..effects.base import apply_sensors
+from ..effects.hook_station import STATIONS
 from ..load.model import (I_HOOK, N_OUTPUTS, N_STATES, OUTPUT_NAMES, STATE_TABLE, LoadForces, LoadInputs, LoadModel,
                           system_derivs, system_outputs)
 from ..sim.integrate import ALL_OUTPUTS, NO_STATES, OK, advance
 from ..sim.run import TUNNEL_WIND_DIR_E as _TUNNEL_WIND_DIR_E
-from .residuals import dominant_line, periodogram
+from .intervals import sandwich
+from .replay import OUTPUT_OF, hook_command
+from .residuals import dominant_line, periodogram, profile_cost, robust_statistic
 
 AXES = ("Fx", "Fy", "Fz", "L", "M", "N")
 AXIS_UNIT = {"Fx": "lb", "Fy": "lb", "Fz": "lb", "L": "ftlb", "M": "ftlb", "N": "ftlb"}
@@ -326,8 +329,6 @@ class ForcedReplay:
     frame's start, through its sensor effects: N x C predicted channels."""
 
     def __init__(self, problem, frame):
-        from ..effects.hook_station import STATIONS
-        from .replay import OUTPUT_OF, hook_command
         rp, base = problem.replayer, frame.base
         self.problem, self.frame = problem, frame
         self.cfg = base.cfg
@@ -363,7 +364,6 @@ class ForcedReplay:
 
 
 def _robust(r0, r1, rescale):
-    from .attribution import robust_statistic
     return robust_statistic(r0 * rescale, r1 * rescale)
 
 
@@ -379,9 +379,6 @@ class _Group:
 def propose(problem, frame, settings, band_rad_s: float = 30.0, max_terms: int = MAX_TERMS) -> dict:
     """Proposed terms for the frame's residual (best first), the columns' single-term ranking (linear
     screening), and ``aic``: the first term's AIC relative to the frame's null, on the attribution's scale."""
-    from .attribution import profile_cost
-    from .intervals import sandwich
-    from .replay import OUTPUT_OF
     empty = {"terms": [], "ranking": [], "aic": math.inf}
     base = frame.base
     if base.states is None or base.drive is None:

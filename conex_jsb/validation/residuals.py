@@ -223,3 +223,25 @@ def frequency_errors(t_s: np.ndarray, u: np.ndarray | None, measured: Mapping[st
 
 def _finite(a) -> list:
     return [float(v) if np.isfinite(v) else None for v in np.asarray(a, float)]
+
+
+def profile_cost(r: np.ndarray) -> float:
+    """Output-error cost with an unknown noise variance per channel (profile likelihood, up to a constant):
+    ``(N/2) sum_c ln |r_c|^2``. Each channel weighs by its own residual at the fit, so a channel that the
+    null model misses badly (and the frame weights therefore discount) still pins the parameter once fitted."""
+    c = np.sum(r * r, axis=0)
+    return 0.5 * r.shape[0] * float(np.sum(np.log(np.maximum(c, 1e-300))))
+
+
+def robust_statistic(r0: np.ndarray, r1: np.ndarray, sv: np.ndarray | None = None, var_v: float = 0.0) -> float:
+    """T = (d . r0)^2 / (N LRV(sum_c d_c r1_c) + (d . sv)^2 var_v), d = r0 - r1: ~ chi2(1) when the change
+    explains nothing. ``sv``: the output signature of an airspeed-level error of variance ``var_v`` (what a
+    candidate can appear to explain when the measured airspeed's level is off by its own noise)."""
+    d = r0 - r1
+    num = float(np.sum(d * r0))
+    if num <= 0.0 or float(np.sum(r0 * r0) - np.sum(r1 * r1)) <= 0.0:
+        return 0.0
+    var = r0.shape[0] * long_run_variance(np.sum(d * r1, axis=1))
+    if sv is not None and var_v > 0:
+        var += float(np.sum(d * sv)) ** 2 * var_v
+    return num * num / var if var > 0 else math.inf

@@ -7,8 +7,8 @@ import numpy as np
 import pytest
 
 from conex_jsb.config import ConfigError, load_config
-from conex_jsb.control.blocks import CableLengthController, LaggedFeedbackACH, ach_tf, cable_length_tf
-from conex_jsb.control.settings import AchSettings, CableLengthSettings, ach_settings, cable_length_settings
+from conex_jsb.control.ach import AchSettings, LaggedFeedbackACH, ach_settings, ach_tf
+from conex_jsb.control.cable_length import CableLengthController, CableLengthSettings, cable_length_settings, cable_length_tf
 
 DT = 0.01          # the default loop step (cfg.sim.dt_s)
 NYQUIST = np.pi / DT

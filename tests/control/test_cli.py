@@ -6,7 +6,7 @@ import argparse
 import pytest
 
 from conex_jsb.control.cli import add_controller_args
-from conex_jsb.control.settings import ACH_FIELDS
+from conex_jsb.control.ach import ACH_FIELDS
 
 
 def _parser():

@@ -7,7 +7,8 @@ import numpy as np
 import pytest
 
 from conex_jsb.config import load_config
-from conex_jsb.control.settings import ach_settings, cable_length_settings
+from conex_jsb.control.ach import ach_settings
+from conex_jsb.control.cable_length import cable_length_settings
 from conex_jsb.runfile import read_run
 from conex_jsb.sim.closed_loop import ControllerSet, simulate_closed_loop
 from conex_jsb.sim.inputs import AirspeedSchedule
@@ -80,7 +81,8 @@ def test_with_the_side_force_slope_the_paper_gains_kill_the_lco_at_every_speed(s
 def test_scheduled_ach_kills_the_lco_where_the_paper_gains_do_not():
     """The gain schedule (beyond the paper) meets the acceptance at 105 kt on the reference preset, where the
     fixed gains fail (-21 %, measured)."""
-    from conex_jsb.control.schedule import ScheduledAchSettings, design_schedule
+    from conex_jsb.control.ach import ScheduledAchSettings
+    from conex_jsb.control.schedule import design_schedule
     cfg = load_config("conex-2k-reference")
     schedule = design_schedule(cfg, airspeeds_kt=[91.0, 105.0])
     ach = ScheduledAchSettings(ach_settings(cfg, "lagged-roll", on_s=ON_S), schedule)

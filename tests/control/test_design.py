@@ -11,7 +11,7 @@ from conex_jsb.config import load_config
 from conex_jsb.cli import main as control_main
 from conex_jsb.control.design import ach_plant, analyse_ach, root_locus
 from conex_jsb.control.schedule import design_schedule
-from conex_jsb.control.settings import ach_settings
+from conex_jsb.control.ach import ach_settings
 
 
 @pytest.fixture(scope="module")

@@ -11,8 +11,9 @@ from conex_jsb.load.linearize import linearize
 from conex_jsb.config import ConfigError, load_config
 from conex_jsb.cli import main as control_main
 from conex_jsb.control.design import ach_plant, closed_loop
-from conex_jsb.control.schedule import DesignProblem, flight_schedule, flight_schedule_settings
-from conex_jsb.control.settings import ach_settings, design_settings
+from conex_jsb.control.ach import ach_settings, flight_schedule, flight_schedule_settings
+from conex_jsb.control.schedule import DesignProblem
+from conex_jsb.control.settings import design_settings
 
 
 @pytest.fixture(scope="module")

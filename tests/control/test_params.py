@@ -7,10 +7,10 @@ import numpy as np
 import pytest
 
 from conex_jsb.config import ConfigError, load_config
-from conex_jsb.control.blocks import CableLengthController, LaggedFeedbackACH
+from conex_jsb.control.ach import LaggedFeedbackACH, ach_settings
+from conex_jsb.control.cable_length import CableLengthController, cable_length_settings
 from conex_jsb.control.params import PARAMS, ControllerParameters, ParameterError
 from conex_jsb.control.registry import CONTROLLERS
-from conex_jsb.control.settings import ach_settings, cable_length_settings
 from conex_jsb.sim.closed_loop import ControllerSet, simulate_closed_loop
 from conex_jsb.sim.inputs import AirspeedSchedule
 from conex_jsb.units import kt_to_fps

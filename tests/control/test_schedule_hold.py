@@ -3,10 +3,8 @@ moving by more than the schedule's 1 kt resolution no longer overwrites them, un
 import pytest
 
 from conex_jsb.config import load_config
-from conex_jsb.control.blocks import LaggedFeedbackACH
+from conex_jsb.control.ach import LaggedFeedbackACH, ach_settings, flight_schedule_settings
 from conex_jsb.control.params import ControllerParameters
-from conex_jsb.control.schedule import flight_schedule_settings
-from conex_jsb.control.settings import ach_settings
 from conex_jsb.units import kt_to_fps
 
 

@@ -144,9 +144,9 @@ def test_a_sweep_shorter_than_the_controllers_on_time_says_so(tmp_path, capsys):
     """A flight whose measuring window starts before a controller switches on measures the open loop (or a mix)
     under the controller's name: the sweep warns, naming the controller, its on-time and the window."""
     from conex_jsb.config import load_config
-    from conex_jsb.control.schedule import flight_schedule_settings
+    from conex_jsb.control.ach import flight_schedule_settings
     from conex_jsb.control.registry import ControllerSet
-    from conex_jsb.control.settings import cable_length_settings
+    from conex_jsb.control.cable_length import cable_length_settings
     from conex_jsb.host.sweep import late_controllers
 
     cfg = load_config("conex-2k")

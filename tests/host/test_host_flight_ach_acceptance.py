@@ -10,10 +10,10 @@ import numpy as np
 import pytest
 
 from conex_jsb.config import load_config
-from conex_jsb.control.schedule import flight_schedule_settings
+from conex_jsb.control.ach import flight_schedule_settings
 from conex_jsb.host.sweep import fly_one
 from conex_jsb.control.registry import ControllerSet
-from conex_jsb.control.settings import cable_length_settings
+from conex_jsb.control.cable_length import cable_length_settings
 
 DURATION_S, WINDOW_S, ACH_ON_S = 60.0, 15.0, 15.0
 RATIO, FLOOR_DEG = 0.20, 1.0     # the requirement: psi LCO <= 20 % of the open loop's, or below 1 deg

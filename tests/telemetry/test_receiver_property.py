@@ -5,8 +5,7 @@ import random
 
 from hypothesis import HealthCheck, given, settings, strategies as st
 
-from conex_jsb.telemetry.mavlink.receiver import LinkReceiver
-from conex_jsb.telemetry.mavlink.streamer import _dialect
+from conex_jsb.telemetry.mavlink.receiver import LinkReceiver, dialect as _dialect
 
 
 def make_packets(n: int, seed: int = 0) -> list[bytes]:

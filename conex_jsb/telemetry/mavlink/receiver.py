@@ -52,6 +52,14 @@ class LinkStats:
                 f"{self.duplicates} duplicate, {self.out_of_order} late")
 
 
+def dialect():
+    """The generated conex dialect module (conex.xml on pymavlink's common set), imported on first use: it is
+    large, and `config show` or a tunnel run without telemetry never needs it."""
+    from . import conex_dialect
+
+    return conex_dialect
+
+
 class LinkReceiver:
     """Decode MAVLink datagrams with the conex dialect (pymavlink's generated decoder, including MAVLink 2
     signature checks when a key is given)."""
@@ -61,9 +69,8 @@ class LinkReceiver:
         """``allow_unsigned`` (with a key): True, unsigned or wrongly signed messages are delivered too; a
         callable ``(mav, msg_id) -> bool`` decides per message (pymavlink's ``allow_unsigned_callback``). A
         signed stream must start within a minute of the wall clock now (an old recording replayed is refused)."""
-        from .streamer import _dialect
 
-        self.mav = _dialect().MAVLink(None, srcSystem=255, srcComponent=190)
+        self.mav = dialect().MAVLink(None, srcSystem=255, srcComponent=190)
         if signing_key is not None:
             self.mav.signing.secret_key = signing_key
             self.mav.signing.sign_outgoing = False

@@ -35,7 +35,7 @@ from ...frames import dcm_l_to_e
 from ..settings import MavlinkSettings, load_settings
 from ..sink import (CONTROLLER_COLUMNS, ColumnsSink, EventDetector, event_levels, has_aircraft, place, slack_masks,
                     value)
-from .receiver import LinkReceiver
+from .receiver import LinkReceiver, dialect as _dialect
 
 #: Columns mirrored as NAMED_VALUE_FLOAT under their own names (<= 10 characters; the ACH's command is in
 #: y_cmd_ft, the hook command, and under its own name in CONEX_CONTROLLERS).
@@ -79,12 +79,6 @@ def check_target(url: str) -> str:
         raise ValueError(f"MAVLink target {url!r}: expected SCHEME:HOST:PORT, a scheme of {', '.join(schemes)} and "
                          f"a port 1..65535 (e.g. udpout:127.0.0.1:14550)")
     return url
-
-
-def _dialect():
-    from . import conex_dialect
-
-    return conex_dialect
 
 
 def open_connection(url: str, system_id: int, component_id: int, signing_key: bytes | None = None,
