@@ -38,12 +38,8 @@ def config_from(args, overrides: dict | None = None):
 
 def perturbations(texts) -> dict[str, float]:
     """``NAME_UNIT=VALUE`` texts (:func:`conex_jsb.sim.run.parse_perturbation`) summed by state, internal units."""
-    from .sim.run import parse_perturbation
-    out: dict[str, float] = {}
-    for text in texts:
-        name, value = parse_perturbation(text)
-        out[name] = out.get(name, 0.0) + value
-    return out
+    from .sim.run import perturbation_states    # on use: the run module loads numba's kernels
+    return perturbation_states(list(texts))
 
 
 def add_long_command_args(p: argparse.ArgumentParser) -> None:

@@ -5,6 +5,7 @@ command-line entry point, run as another module, and does not count. On a cycle 
 import lines that close it."""
 
 import ast
+import functools
 from collections import defaultdict
 from pathlib import Path
 
@@ -44,6 +45,7 @@ def _without_entry_point(tree: ast.Module) -> ast.Module:
     return tree
 
 
+@functools.lru_cache(maxsize=None)
 def import_edges(modules: bool = False) -> dict[str, dict[str, list[str]]]:
     """part -> imported part -> ['module:line', ...] for every import statement of every module; ``modules``:
     module -> imported module of the package (a module's import of its own package's ``__init__`` left out:
@@ -128,7 +130,7 @@ def test_the_module_graph_resolves_names_to_modules():
     """``from .ach import SPEC`` points at the module ach, ``from . import registry`` at registry; a module's
     import of its own package is left out, and a function-level import counts."""
     edges = import_edges(modules=True)
-    assert "conex_jsb.control.stage" in edges["conex_jsb.control.ach"]
+    assert "conex_jsb.sim.stages" in edges["conex_jsb.control.ach"]
     assert "conex_jsb.control.ach" in edges["conex_jsb.control.design"]
     assert "conex_jsb.host" not in edges["conex_jsb.host.flight"]
     assert "conex_jsb.host.coupling" in edges["conex_jsb.host.flight"]    # imported inside fly_with_load
@@ -136,3 +138,44 @@ def test_the_module_graph_resolves_names_to_modules():
 
 def test_no_import_cycle_between_the_modules_of_the_package():
     _assert_no_cycle(import_edges(modules=True))
+
+
+# The layers of the package (the project's layout: configuration -> model -> simulation -> outputs), bottom up.
+# A module imports modules of its own layer or below; every part's command-line modules (``cli.py``,
+# ``*_cli.py``) and cliutil.py are the top layer, whatever part holds them.
+LAYERS = (
+    ("__init__", "units", "frames", "schema", "errors", "numfmt", "kernel_cache"),
+    ("config", "runfile", "outfile", "htmlpage"),
+    ("load",),
+    ("sim", "effects"),
+    ("analysis", "control"),
+    ("host", "telemetry", "validation", "study", "clearance", "docblocks"),
+    ("cli", "cliutil"),
+)
+LAYER_OF = {part: i for i, parts in enumerate(LAYERS) for part in parts}
+CLI_LAYER = len(LAYERS) - 1
+# Known imports against the layers, each to be removed (the test fails once one is gone, so the list shrinks):
+# the synthetic flight record flies through the fly command's library function, which lives in host/cli.py.
+KNOWN_UPWARD = {("conex_jsb.validation.synthetic", "conex_jsb.host.cli")}
+
+
+def layer(module: str) -> int:
+    name = module.rpartition(".")[2]
+    if name in ("cli", "cliutil") or name.endswith("_cli"):
+        return CLI_LAYER
+    return LAYER_OF[_part(module)]
+
+
+def test_every_part_has_a_layer():
+    parts = {_part(".".join(_module_name(p)[0])) for p in PACKAGE.rglob("*.py")}
+    assert parts <= set(LAYER_OF), f"parts without a layer: {sorted(parts - set(LAYER_OF))}"
+
+
+def test_modules_import_only_their_layer_or_below():
+    edges = import_edges(modules=True)
+    upward = {(a, b): where for a, targets in edges.items() for b, where in targets.items() if layer(b) > layer(a)}
+    new = [f"  {a} (layer {layer(a)}) -> {b} (layer {layer(b)}): {', '.join(upward[a, b][:3])}"
+           for a, b in sorted(upward) if (a, b) not in KNOWN_UPWARD]
+    assert not new, "imports against the layers:\n" + "\n".join(new)
+    gone = KNOWN_UPWARD - set(upward)
+    assert not gone, f"no longer imported, remove from KNOWN_UPWARD: {sorted(gone)}"

@@ -10,7 +10,8 @@ import sys
 from pathlib import Path
 
 from ..config import load_config
-from ..sim.closed_loop import ControllerSet, simulate_closed_loop
+from ..control.registry import ControllerSet
+from ..sim.closed_loop import simulate_closed_loop
 from ..sim.inputs import AirspeedSchedule
 from ..units import kt_to_fps, rad_to_deg
 from ..control.ach import ach_settings

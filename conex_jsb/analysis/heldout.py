@@ -122,7 +122,8 @@ def ach_cut(cfg: Config, airspeed_kt: float, on_s: float = ACH_ON_S, after_s: fl
     """The paper's lagged-roll ACH (its gains, unscheduled) switched on at ``on_s`` into the developed LCO:
     psi and phi amplitude 10 s before switch-on, 10 s before that (settled?) and 20-30 s after."""
     from ..control.ach import ach_settings
-    from ..sim.closed_loop import ControllerSet, simulate_closed_loop
+    from ..control.registry import ControllerSet
+    from ..sim.closed_loop import simulate_closed_loop
     ach = ach_settings(cfg, "lagged-roll", on_s=on_s)
     r = simulate_closed_loop(cfg, AirspeedSchedule(kt_to_fps(airspeed_kt)), on_s + after_s, ControllerSet(ach=ach),
                              perturb=ACH_PERTURB)

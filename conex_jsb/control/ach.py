@@ -16,7 +16,7 @@ from ..schema import NONNEGATIVE, Field, check_table, error
 from ..units import fps_to_kt
 from .lti import DiscreteLTI, lagged_feedback_tf
 from .settings import DESIGN_FIELDS, Bounds, check_times, checked_section
-from .stage import HOOK_LATERAL, SWITCH, ControllerSpec, Param, Signal, SwitchedBlock, clip
+from ..sim.stages import HOOK_LATERAL, SWITCH, ControllerSpec, Param, Signal, SwitchedBlock, clip
 
 ACH_KINDS = {"lagged-roll": "ach_lagged_roll", "cable-angle": "ach_cable_angle"}
 ACH_BOUNDS = {

@@ -12,7 +12,7 @@ from ..config import Config
 from ..schema import NONNEGATIVE, Field, check
 from .lti import DiscreteLTI
 from .settings import Bounds, check_times, checked_section
-from .stage import REAR_LENGTH, ControllerSpec, Param, Signal, SwitchedBlock, clip
+from ..sim.stages import REAR_LENGTH, ControllerSpec, Param, Signal, SwitchedBlock, clip
 
 FORCE_UNITS = ("lb", "g")
 CABLE_LENGTH_BOUNDS = {

@@ -1,5 +1,5 @@
 """The controllers a run can fly, in the order they step: one line per controller module (each declares its
-``SPEC``, a control.stage.ControllerSpec). Everything that lists controllers derives from :data:`CONTROLLERS`;
+``SPEC``, a sim.stages.ControllerSpec). Everything that lists controllers derives from :data:`CONTROLLERS`;
 :class:`ControllerSet` picks those that fly in a run."""
 
 from __future__ import annotations
@@ -7,7 +7,7 @@ from __future__ import annotations
 from importlib import import_module
 
 from ..config import Config, ConfigError
-from .stage import Stages
+from ..sim.stages import Stages
 
 CONTROLLER_MODULES = (
     "ach",
@@ -56,7 +56,7 @@ class ControllerSet:
         return [s.make_block(dt_s, cfg) for s in self._settings.values()]
 
     def stages(self, dt_s: float, cfg: Config):
-        """The closed-loop driver's stages (control/stage.py) of fresh blocks, with their parameters."""
+        """The closed-loop driver's stages (sim/stages.py) of fresh blocks, with their parameters."""
         return Stages(self.blocks(dt_s, cfg))
 
 

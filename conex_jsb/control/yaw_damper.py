@@ -13,7 +13,7 @@ from dataclasses import dataclass
 
 from ..schema import NONNEGATIVE, Field, Range
 from .settings import checked_section, check_times
-from .stage import HOOK_LATERAL, ControllerSpec, Param, Signal, SwitchedBlock, clip
+from ..sim.stages import HOOK_LATERAL, ControllerSpec, Param, Signal, SwitchedBlock, clip
 
 SECTION = "yaw_damper"
 COMMAND = "yrd_y_cmd_ft"        # the damper's lateral hook command, ft (added to the open-loop input)

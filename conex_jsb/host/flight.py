@@ -7,7 +7,7 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Callable
 
-from conex_jsb.control.stage import Stages
+from conex_jsb.sim.stages import Stages
 from conex_jsb.host.aircraft import AIRCRAFT_NAME, HOOK_FORCE_NAMES
 from conex_jsb.host.properties import PROPERTIES, TRIM_CONTROLS, Fdm
 from conex_jsb.host.trim import TrimResult, trim
@@ -109,7 +109,7 @@ class FlightLoop:
     """The coupled flight loop with the controllers (conex_jsb.control blocks) between load and aircraft.
 
     Each JSBSim step: the load's measured quantities now (plus ``t_s``) go to the controllers, stepped in order
-    by the one closed-loop driver (conex_jsb.control.stage.Stages, as in the tunnel): the hook stages' command
+    by the one closed-loop driver (conex_jsb.sim.stages.Stages, as in the tunnel): the hook stages' command
     (the ACH's) moves the forward hook, a rear-length stage (the cable-length controller) sets the rear cables'
     unstretched length; then ``load.step()`` and ``fdm.run()``. ``controllers`` is a
     ``conex_jsb.control.registry.ControllerSet`` or ``None`` (open loop)."""

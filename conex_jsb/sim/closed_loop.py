@@ -1,7 +1,7 @@
 """The tunnel run with controllers in the loop: measure, command, step -- at every simulation step.
 
 Each step ``k``: the outputs at ``t_k`` (what a test measures) go to the controllers, stepped in order by the
-one closed-loop driver (control/stage.py Stages): a hook stage's command (the ACH's) is added to the open-loop
+one closed-loop driver (sim/stages.py Stages): a hook stage's command (the ACH's) is added to the open-loop
 hook input, a rear-length stage (the cable-length controller) sets the rear cables' unstretched length; the
 commands are held over the RK4 step to ``t_{k+1}``. No I/O: :func:`simulate_closed_loop` returns a
 :class:`ClosedLoopResult` (a :class:`RunResult` plus the controllers' internal signals at the recording
@@ -17,12 +17,11 @@ from typing import Callable, Mapping
 import numpy as np
 
 from ..config import Config
-from ..control.registry import ControllerSet
-from ..control.stage import REAR_CABLES, ControllerParameters
 from ..load.model import N_OUTPUTS, OUTPUT_NAMES, OX, LoadInputs, system_outputs
 from .inputs import AirspeedSchedule, HookInput
 from .integrate import NO_STATES, OK, REASONS, advance, guard_bounds
 from .run import TUNNEL_WIND_DIR_E, RunGrid, RunResult, SimulationDiverged
+from .stages import REAR_CABLES, ControllerParameters, StageSource
 
 
 @dataclass
@@ -33,7 +32,7 @@ class ClosedLoopResult(RunResult):
         return self.signals[name]
 
 
-def simulate_closed_loop(cfg: Config, airspeed: AirspeedSchedule, duration_s: float, controllers: ControllerSet,
+def simulate_closed_loop(cfg: Config, airspeed: AirspeedSchedule, duration_s: float, controllers: StageSource,
                          hook_input: HookInput | None = None, perturb: Mapping[str, float] | None = None,
                          x0: np.ndarray | None = None, progress: Callable[[float], None] | None = None,
                          progress_every_s: float = 5.0,

@@ -57,13 +57,24 @@ def tumbled(t_s: float) -> dict:
 
 def parse_perturbation(text: str) -> tuple[str, float]:
     """``'psi_deg=3'`` -> (``'psi_rad'``, 0.05236): a state quantity, any allowed unit of its kind."""
+    return perturbation(*_split(text), text)
+
+
+def _split(text: str) -> tuple[str, str]:
     if "=" not in text:
         raise ValueError(f"perturbation '{text}' must read NAME_UNIT=VALUE, e.g. psi_deg=3")
     key, _, value = text.partition("=")
-    key = key.strip()
+    return key.strip(), value
+
+
+def perturbation(key: str, value, text: str | None = None) -> tuple[str, float]:
+    """(``'psi_deg'``, 3) -> (``'psi_rad'``, 0.05236): one perturbation, ``value`` a number or its text, in the
+    unit ``key`` names; ``text`` (default ``key=value``) is what an error message quotes."""
+    text = f"{key}={value}" if text is None else text
+    value = _finite(text, value)
     unitless = {s.name: s for s in STATE_TABLE if s.unit == "1"}
     if key in unitless:
-        return key, _parse_finite(text, value)
+        return key, value
     quantity, sep, unit = key.rpartition("_")
     if not sep:
         raise ValueError(f"perturbation '{text}': '{key}' has no unit; write NAME_UNIT=VALUE, e.g. psi_deg=3")
@@ -79,13 +90,26 @@ def parse_perturbation(text: str) -> tuple[str, float]:
     if kind != unit_kind(spec.unit):
         raise ValueError(f"perturbation '{text}': unit '{unit}' is a {kind}, state '{spec.name}' needs a "
                          f"{unit_kind(spec.unit)}")
-    return spec.name, float(to_internal(_parse_finite(text, value), unit))
+    return spec.name, float(to_internal(value, unit))
 
 
-def _parse_finite(text: str, value: str) -> float:
+def perturbation_states(pairs) -> dict[str, float]:
+    """Perturbations summed by state, internal units: a mapping ``{NAME_UNIT: value}`` (a study's ``run.perturb``)
+    or ``NAME_UNIT=VALUE`` texts (the command line's ``--perturb``)."""
+    out: dict[str, float] = {}
+    for item in (pairs.items() if isinstance(pairs, Mapping) else pairs):
+        key, value = _split(item) if isinstance(item, str) else item
+        name, v = perturbation(key, value, item if isinstance(item, str) else None)
+        out[name] = out.get(name, 0.0) + v
+    return out
+
+
+def _finite(text: str, value) -> float:
+    if isinstance(value, bool):
+        raise ValueError(f"perturbation '{text}': value {value!r} is not a number")
     try:
         v = float(value)
-    except ValueError:
+    except (TypeError, ValueError):
         raise ValueError(f"perturbation '{text}': value '{value}' is not a number") from None
     if not math.isfinite(v):
         raise ValueError(f"perturbation '{text}': value {value} must be finite")

@@ -14,6 +14,8 @@ from typing import Any
 import numpy as np
 
 from ..config import ConfigError
+from ..control.ach import flight_schedule_settings
+from ..control.registry import BY_KEY, ControllerSet
 from ..units import kt_to_fps
 from .metrics import CHANNELS, modal_metrics, static_slack_onset_kt, time_metrics
 from .spec import CONTROL_MODES, Case, Study
@@ -53,17 +55,14 @@ def controllers_for(study: Study, cfg, run: dict):
     mode = run.get("control", CONTROL_MODES[0])
     if mode == CONTROL_MODES[0]:
         return None
-    from argparse import Namespace
-
-    from ..control.cli import FLIGHT_ACH, controllers_from_args
-    return controllers_from_args(Namespace(ach=FLIGHT_ACH if study.kind == "flight" else "lagged-roll",
-                                           cable_length_control=mode == "ach+cable-length", ach_on=None,
-                                           ach_off=None, clc_on=None, clc_off=None), cfg)
+    ach = flight_schedule_settings(cfg) if study.kind == "flight" else BY_KEY["ach"].settings(cfg)
+    clc = BY_KEY["cable_length"].settings(cfg) if mode == "ach+cable-length" else None
+    return ControllerSet(ach=ach, cable_length=clc)
 
 
 def _perturbations(run: dict) -> dict[str, float]:
-    from ..cliutil import perturbations
-    return perturbations(f"{name}={value}" for name, value in run.get("perturb", {}).items())
+    from ..sim.run import perturbation_states    # on use: the run module loads numba's kernels
+    return perturbation_states(run.get("perturb", {}))
 
 
 # ----------------------------------------------------------------------------------------------------------

@@ -306,9 +306,9 @@ def _check_param_value(study_kind: str, key: str, target: str, name: str, value:
 
 
 def _check_perturbation(name: str, value: Any, label: str) -> None:
-    from ..sim.run import parse_perturbation
+    from ..sim.run import perturbation    # on use: the run module loads numba's kernels
     try:
-        parse_perturbation(f"{name}={value}")
+        perturbation(name, value)
     except ValueError as err:
         raise StudyError(f"{label}: {err}") from None
 

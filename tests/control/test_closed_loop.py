@@ -10,7 +10,8 @@ from conex_jsb.config import load_config
 from conex_jsb.control.ach import ach_settings
 from conex_jsb.control.cable_length import cable_length_settings
 from conex_jsb.runfile import read_run
-from conex_jsb.sim.closed_loop import ControllerSet, simulate_closed_loop
+from conex_jsb.control.registry import ControllerSet
+from conex_jsb.sim.closed_loop import simulate_closed_loop
 from conex_jsb.sim.inputs import AirspeedSchedule
 from conex_jsb.sim.job import TunnelJob, run_tunnel_job
 from conex_jsb.sim.run import simulate_tunnel

@@ -11,7 +11,8 @@ from conex_jsb.control.ach import LaggedFeedbackACH, ach_settings
 from conex_jsb.control.cable_length import CableLengthController, cable_length_settings
 from conex_jsb.control.params import PARAMS, ControllerParameters, ParameterError
 from conex_jsb.control.registry import CONTROLLERS
-from conex_jsb.sim.closed_loop import ControllerSet, simulate_closed_loop
+from conex_jsb.control.registry import ControllerSet
+from conex_jsb.sim.closed_loop import simulate_closed_loop
 from conex_jsb.sim.inputs import AirspeedSchedule
 from conex_jsb.units import kt_to_fps
 

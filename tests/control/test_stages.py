@@ -6,7 +6,7 @@ import pytest
 
 from conex_jsb.config import ConfigError, load_config
 from conex_jsb.control.registry import BY_KEY, CONTROLLERS, ControllerSet
-from conex_jsb.control.stage import HOOK_LATERAL, REAR_LENGTH, Stages
+from conex_jsb.sim.stages import HOOK_LATERAL, REAR_LENGTH, Stages
 from conex_jsb.control.signals import SWITCHES, TELEMETRY_SIGNALS
 from conex_jsb.sim.closed_loop import simulate_closed_loop
 from conex_jsb.sim.inputs import AirspeedSchedule

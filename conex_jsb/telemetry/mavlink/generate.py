@@ -32,7 +32,7 @@ CONTROLLERS_MESSAGE = re.compile(r'    <message id="43103" name="CONEX_CONTROLLE
 
 
 def controllers_message(specs=CONTROLLERS) -> str:
-    """The CONEX_CONTROLLERS message of the controllers ``specs`` (control/stage.py ControllerSpec): each one's
+    """The CONEX_CONTROLLERS message of the controllers ``specs`` (sim/stages.py ControllerSpec): each one's
     command (float), then each one's on flag (uint8_t), in their order."""
     titles = [s.title for s in specs]
     who = titles[0] if len(titles) == 1 else ", ".join(titles[:-1]) + " and " + titles[-1]

@@ -25,7 +25,7 @@ from __future__ import annotations
 import argparse
 import math
 from dataclasses import dataclass, replace
-from typing import Any, Callable, Mapping, Sequence
+from typing import Any, Callable, Mapping, Protocol, Sequence
 
 import numpy as np
 
@@ -263,3 +263,10 @@ class ControllerParameters:
         else:
             block.retune(replace(block.settings, **{p.field: v}))
         return old, self.get(name)
+
+
+class StageSource(Protocol):
+    """What a closed-loop run is given to fly: anything that builds fresh :class:`Stages` for a run
+    (control/registry.py ControllerSet: the registered controllers a run asked for)."""
+
+    def stages(self, dt_s: float, cfg) -> Stages: ...
