@@ -1,11 +1,10 @@
 """Decimal text of float matrices, fast: the rows of a CSV body as ``%.{digits}g`` would print them (numba).
 
-The measured-run writer formats 60,001 rows x 26 columns for a 600 s run. Measured on the 600 s run
-(bench/bench_output.py, shared 2-core machine): Python's f-strings per value 2.5 us a value (3-4 s a run,
-more than simulating it), one ``%`` format per row 1.0 us, ``numpy.savetxt`` (a Python loop) 1.2 us;
-``pyarrow.csv`` 0.18-0.27 us (C++) but it prints the shortest round-trip repr (17 digits,
-``77.99999999999999`` for 78 kt, a 50 % larger file) and its import adds ~0.1 s to every run; this kernel
-0.1-0.25 us, prints what ``'%.10g' % v`` prints, and is loaded from numba's cache in milliseconds.
+Why a kernel: the measured-run writer formats 60,001 rows x 26 columns for a 600 s run, and Python's own
+formatting (f-strings, ``%``, ``numpy.savetxt``) takes longer than simulating the run; ``pyarrow.csv`` is as fast
+but prints the shortest round-trip text (``77.99999999999999`` for 78 kt, a larger file) and costs an import
+on every run. This kernel prints what ``'%.10g' % v`` prints (bench/bench_output.py times the alternatives
+side by side).
 
 Rounding: the value is scaled by a power of ten in floating point and rounded to an integer of ``digits``
 digits, so a value within ~1e-16 (relative) of a rounding boundary may print one unit different in its last

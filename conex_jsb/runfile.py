@@ -188,7 +188,7 @@ def _read_csv(path: Path) -> tuple[list[str], np.ndarray]:
 
 
 def _parse_numbers(lines: list[str], n_columns: int) -> np.ndarray | None:
-    """The values of well-formed data lines, parsed in C (``numpy.loadtxt``: ~5x faster than cell by cell);
+    """The values of well-formed data lines, parsed in C (``numpy.loadtxt``, not cell by cell);
     None when any line is not ``n_columns`` finite numbers (blank lines included), so that the caller's
     cell-by-cell reading names the fault."""
     if len(lines) < 2:

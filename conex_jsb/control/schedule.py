@@ -67,8 +67,8 @@ UNREACHABLE_RESIDUE = 1e-6   # an open-loop mode whose residue in y_cmd -> measu
 
 def _eq6_realization(k: float, zeta: float, omega: float, washout: float):
     """Eq. (6) in controllable canonical form (A, B, C): ``K w^2 s / (s^3 + d2 s^2 + d1 s + d0)``, strictly
-    proper. Built directly: python-control's tf -> ss conversion and feedback cost ~6 ms per closed loop on the
-    ~30-state coupled model, this path ~1.4 ms (the poles agree: tests/control)."""
+    proper. Built directly, not by python-control's tf -> ss conversion and feedback, which cost several times
+    more per closed loop on the ~30-state coupled model (the poles agree: tests/control)."""
     d = np.polymul([1.0, washout], [1.0, 2.0 * zeta * omega, omega * omega])
     a = np.zeros((3, 3))
     a[0, :] = -d[1:]

@@ -11,8 +11,8 @@ force (6,): Fx, Fy, Fz [lb] at the c.g. and L, M, N [ft lb] about it, load axes 
 left out, the branch is pruned at compile time.
 
 The structures are NamedTuples: inside numba a value (no allocation per step, field access compiled away);
-from Python a call costs what positional arguments cost (measured 34 us against 37 us; a structref built per
-call 44 us plus a factory kernel to load at start-up).
+from Python a call costs about what positional arguments cost, less than a structref built per call
+(bench/bench_core.py).
 """
 
 from __future__ import annotations

@@ -182,8 +182,8 @@ def forced_run(x0, dt, y_cmd_steps, v_steps, force_steps, hook_r0, lat, lengths,
 
 
 def expm_batch(m: np.ndarray, order: int = 12) -> np.ndarray:
-    """Matrix exponentials of a stack (k, n, n): scaling and squaring with a Taylor series (all at once;
-    scipy's expm per matrix cost 6.5 ms each, 16 s for a 25 s run)."""
+    """Matrix exponentials of a stack (k, n, n): scaling and squaring with a Taylor series, all at once (scipy's
+    expm matrix by matrix made a 25 s run's proposal take seconds)."""
     norm = float(np.max(np.sum(np.abs(m), axis=2))) if m.size else 0.0
     sq = max(0, int(math.ceil(math.log2(norm / 0.25)))) if norm > 0.25 else 0
     a = m / (2.0 ** sq)

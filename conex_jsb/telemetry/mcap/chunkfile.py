@@ -1,9 +1,9 @@
 """An MCAP file written chunk by chunk, the open chunk's records in one reusable numpy buffer.
 
-The mcap library's Writer builds a chunk in a ``BytesIO`` and its message index number by number (31 us a
-message, docs/telemetry.md). Here render.py's ``emit`` writes the records straight into ``McapFile.buf``, the
+The mcap library's Writer builds a chunk in a ``BytesIO`` and its message index number by number (its cost a
+message: docs/telemetry.md, Cost). Here render.py's ``emit`` writes the records straight into ``McapFile.buf``, the
 message index is kept as numpy blocks, and a chunk is compressed (one reused zstd context) and checksummed
-(``fastcrc``: zlib's CRC-32, ~10x faster) from the buffer in place. Records and layout are the library's,
+(``fastcrc``: zlib's CRC-32 polynomial, in compiled code) from the buffer in place. Records and layout are the library's,
 and every record but the hot ones is serialised by its record classes: header; schemas and channels in the
 chunk that first uses them; chunks each followed by their message indexes; metadata between chunks; the
 summary (schemas, channels, statistics, chunk and metadata indexes, summary offsets) and the footer's CRC.

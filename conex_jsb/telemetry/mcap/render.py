@@ -5,9 +5,9 @@ A *layout* is the text of the messages one row makes, built once from the messag
 orjson formats every number of the value matrix in one call (the shortest text that reads back as the same
 double; NaN and infinities ``null``, as ``encode_json`` makes them), and one compiled pass (``emit``) writes
 the record headers, the constant text and the numbers straight into the open chunk's buffer (chunkfile.py),
-noting each record's channel, time and offset for the message index. Measured (docs/telemetry.md, Cost):
-~1 us a message, against 31 us for the mcap library's ``Writer.add_message``, 10 us for foxglove-sdk's MCAP
-writer and ~12 us a sample for the same formatting with bytes templates in Python.
+noting each record's channel, time and offset for the message index: a message costs a fraction of what the
+mcap library's ``Writer.add_message`` or foxglove-sdk's writer cost (docs/telemetry.md, Cost, has the
+numbers).
 """
 from __future__ import annotations
 
@@ -140,8 +140,8 @@ def _put_u(out, o, v, nbytes):  # pragma: no cover - compiled
 
 @numba.njit(cache=True, nogil=True, inline="always")
 def _copy(out, o, src, s, n):  # pragma: no cover - compiled
-    """``src[s:s+n]`` to ``out[o:]``; returns the end. Unsigned indices: no negative-index wraparound per byte
-    (6x faster); pieces are short, so a byte loop beats slicing."""
+    """``src[s:s+n]`` to ``out[o:]``; returns the end. Unsigned indices: no negative-index wraparound check per
+    byte; pieces are short, so a byte loop beats slicing."""
     d, s = numba.uint64(o), numba.uint64(s)
     for j in range(numba.uint64(n)):
         out[d + j] = src[s + j]
