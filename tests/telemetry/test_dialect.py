@@ -85,3 +85,20 @@ def test_a_registry_change_is_caught():
     text = generate.XML_PATH.read_text()
     fewer = generate.with_controllers(text, CONTROLLERS[:-1])
     assert fewer != text and f'name="{CONTROLLERS[-1].on.name}"' not in fewer
+
+
+def test_the_telemetry_docs_name_every_field_of_the_conex_messages():
+    """docs/telemetry.md's table of the conex messages names each message's every field (a controller added to
+    the registry adds its command and flag to CONEX_CONTROLLERS: the table must say so)."""
+    doc = (Path(__file__).resolve().parents[2] / "docs" / "telemetry.md").read_text()
+    rows = {m[1]: (int(m[0]), m[2]) for m in re.findall(r"^\| (\d+) \| (CONEX_\w+) \| (.*) \|$", doc, re.M)}
+    ours = set(re.findall(r'<message id="\d+" name="(\w+)"', generate.XML_PATH.read_text()))
+    assert set(rows) == ours, f"docs/telemetry.md's table lists {sorted(rows)}, the dialect {sorted(ours)}"
+    for name, (msg_id, text) in rows.items():
+        msg = getattr(conex_dialect, f"MAVLink_{name.lower()}_message")
+        assert msg_id == msg.id, f"{name}: docs say id {msg_id}, the dialect {msg.id}"
+        named = set(" ".join(re.findall(r"`([^`]+)`", text)).split())
+        for prefix, lo, unit, hi in re.findall(r"(\w+?)(\d+)_(\w+) \.\. \w+?(\d+)_\w+", text):
+            named |= {f"{prefix}{i}_{unit}" for i in range(int(lo), int(hi) + 1)}
+        missing = [f for f in msg.fieldnames if f != "time_boot_ms" and f not in named]
+        assert not missing, f"docs/telemetry.md's {name} row does not name {missing}"
