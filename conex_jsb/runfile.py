@@ -20,27 +20,10 @@ from typing import Any, Callable, Mapping
 
 import numpy as np
 
+from .channels import AIRCRAFT_QUANTITIES, QUANTITIES  # noqa: F401 (the run file's quantities)
 from .schema import to_toml
 from .units import ALLOWED_UNITS, from_internal, model_to_full, to_internal, unit_kind
 
-# quantity -> (kind, unit written by the simulation)
-QUANTITIES: dict[str, tuple[str, str]] = {
-    "t": ("time", "s"), "airspeed": ("velocity", "kt"), "y_hook_fwd": ("length", "ft"), "y_cmd": ("length", "ft"),
-    "phi": ("angle", "deg"), "theta": ("angle", "deg"), "psi": ("angle", "deg"),
-    "p": ("angular_rate", "dps"), "q": ("angular_rate", "dps"), "r": ("angular_rate", "dps"),
-    "tau_fwd": ("force_ratio", "g"), "tau_rear": ("force_ratio", "g"),
-    "theta_fwd": ("angle", "deg"), "phi_fwd": ("angle", "deg"), "theta_rear": ("angle", "deg"),
-    "phi_rear": ("angle", "deg"),
-    "T1": ("force", "lb"), "T2": ("force", "lb"), "T3": ("force", "lb"), "T4": ("force", "lb"),
-    "x": ("length", "ft"), "y": ("length", "ft"), "z": ("length", "ft"),
-    "u": ("velocity", "fps"), "v": ("velocity", "fps"), "w": ("velocity", "fps"),
-    # a flight: the aircraft (B) c.g. position and velocity in E, attitude of B relative to E, body rates
-    "ac_x": ("length", "ft"), "ac_y": ("length", "ft"), "ac_z": ("length", "ft"),
-    "ac_vx": ("velocity", "fps"), "ac_vy": ("velocity", "fps"), "ac_vz": ("velocity", "fps"),
-    "ac_phi": ("angle", "deg"), "ac_theta": ("angle", "deg"), "ac_psi": ("angle", "deg"),
-    "ac_p": ("angular_rate", "dps"), "ac_q": ("angular_rate", "dps"), "ac_r": ("angular_rate", "dps"),
-}
-AIRCRAFT_QUANTITIES = tuple(q for q in QUANTITIES if q.startswith("ac_"))
 
 
 class RunFileError(ValueError):

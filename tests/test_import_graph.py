@@ -144,7 +144,7 @@ def test_no_import_cycle_between_the_modules_of_the_package():
 # A module imports modules of its own layer or below; every part's command-line modules (``cli.py``,
 # ``*_cli.py``) and cliutil.py are the top layer, whatever part holds them.
 LAYERS = (
-    ("__init__", "units", "frames", "schema", "errors", "numfmt", "kernel_cache"),
+    ("__init__", "units", "frames", "schema", "errors", "numfmt", "kernel_cache", "channels"),
     ("config", "runfile", "outfile", "htmlpage"),
     ("load",),
     ("sim", "effects"),

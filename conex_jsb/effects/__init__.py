@@ -21,15 +21,14 @@ from .hook_station import RearHookStation
 from .inertia_scale import InertiaScale
 from .rate_damping import RateDamping
 from .instruments import DEFAULT_GROUPS, instrument_groups
-from ..runfile import AIRCRAFT_QUANTITIES
+from ..channels import AIRCRAFT_QUANTITIES, SENSOR_QUANTITIES
 from .sensor import GroupSensor, SensorBias, SensorDelay, SensorScale, group_effects
 from .side_force import SideForceSlope
 from .unsteady_yaw import UnsteadyYaw
 
-# Output channels a sensor bias/scale candidate may be fitted to (inputs and positions are excluded:
-# positions and velocities are rarely measured directly, and a bias on an input is an input error).
-SENSOR_QUANTITIES = ("phi", "theta", "psi", "p", "q", "r", "tau_fwd", "tau_rear", "theta_fwd", "phi_fwd",
-                     "theta_rear", "phi_rear", "T1", "T2", "T3", "T4")
+# The channels a sensor bias/scale candidate may be fitted to: conex_jsb/channels.py's ``sensor`` ones (inputs and
+# positions are excluded: positions and velocities are rarely measured directly, and a bias on an input is an
+# input error).
 
 
 def all_effects(channels: Iterable[str] = SENSOR_QUANTITIES, cfg=None,

@@ -12,15 +12,9 @@ from typing import Any, Mapping
 import numpy as np
 
 from .. import units
+from ..channels import LOAD_COLUMNS  # noqa: F401 (columns every recorded sample carries, in export order)
 from ..control.signals import PREFIXES, SWITCHES, TELEMETRY_SIGNALS
 
-#: Columns every recorded sample carries (docs/model.md), in the order exports use.
-LOAD_COLUMNS = (
-    "t_s", "airspeed_kt", "y_hook_fwd_ft", "y_cmd_ft", "phi_deg", "theta_deg", "psi_deg",
-    "p_dps", "q_dps", "r_dps", "tau_fwd_g", "tau_rear_g", "theta_fwd_deg", "phi_fwd_deg",
-    "theta_rear_deg", "phi_rear_deg", "T1_lb", "T2_lb", "T3_lb", "T4_lb",
-    "x_ft", "y_ft", "z_ft", "u_fps", "v_fps", "w_fps",
-)
 #: The controller signals of CONEX_CONTROLLERS (control/signals.py: one list for every output).
 CONTROLLER_COLUMNS = TELEMETRY_SIGNALS
 #: The prefixes of every controller's signals (its block's other signals go to /conex/controllers too).
