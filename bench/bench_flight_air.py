@@ -20,7 +20,7 @@ from pathlib import Path
 import numpy as np
 
 from conex_jsb.config import load_config
-from conex_jsb.host.cli import fly, prepare_flight
+from conex_jsb.host.flight_job import fly, prepare_flight
 from conex_jsb.units import deg_to_rad
 
 AIRSPEED_KT = 60.0

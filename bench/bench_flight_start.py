@@ -21,7 +21,7 @@ import tempfile
 import time
 from pathlib import Path
 
-from conex_jsb.host.cli import fly
+from conex_jsb.host.flight_job import fly
 from conex_jsb.units import deg_to_rad
 from conex_jsb.validation import replay
 from conex_jsb.validation.attribution import Settings, attribute

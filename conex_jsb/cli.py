@@ -43,8 +43,8 @@ def _cmd_tunnel(args) -> int:
     if args.input != "csv":
         hook_input = HookInput(kind=args.input, **inp)
     else:
-        from .cliutil import user_command
-        t_s, y_cmd_ft = user_command(args.input_csv)
+        from .runfile import read_hook_command
+        t_s, y_cmd_ft = read_hook_command(args.input_csv)
         hook_input = HookInput(kind="csv", start_s=inp["start_s"], table_t_s=t_s, table_y_cmd_ft=y_cmd_ft)
     for name, value in (("--airspeed", args.airspeed), ("--airspeed-end", args.airspeed_end)):
         if value is not None:

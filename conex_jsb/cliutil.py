@@ -142,16 +142,3 @@ def progress_bar(total_s: float, enabled: bool):
                    TimeRemainingColumn(), transient=True)
     task = bar.add_task("run", total=total_s)
     return bar, (lambda t: bar.update(task, completed=t))
-
-
-def user_command(path) -> tuple:
-    """A user's forward-hook command for ``--input csv``: (t_s, y_cmd_ft) from a measured-run file with a
-    ``y_cmd`` column (ConfigError naming the option otherwise)."""
-    from .errors import ConfigError
-    from .runfile import read_run
-    if path is None:
-        raise ConfigError("--input csv needs --input-csv FILE.csv (columns t_s and y_cmd_ft or y_cmd_m)")
-    user = read_run(path)
-    if not user.has("y_cmd"):
-        raise ConfigError(f"--input-csv {path}: no y_cmd column (e.g. y_cmd_ft)")
-    return user.t_s, user.channels["y_cmd"]

@@ -21,6 +21,7 @@ from typing import Any, Callable, Mapping
 import numpy as np
 
 from .channels import AIRCRAFT_QUANTITIES, QUANTITIES  # noqa: F401 (the run file's quantities)
+from .errors import ConfigError
 from .schema import to_toml
 from .units import ALLOWED_UNITS, from_internal, model_to_full, to_internal, unit_kind
 
@@ -259,3 +260,14 @@ def read_run(path: str | Path, sidecar_path: str | Path | None = None) -> Measur
         units[quantity] = unit
     t = channels.pop("t")
     return MeasuredRun(path, t, channels, sidecar, units, extra)
+
+
+def read_hook_command(path) -> tuple:
+    """A user's forward-hook command for ``--input csv``: (t_s, y_cmd_ft) from a measured-run file with a
+    ``y_cmd`` column (ConfigError naming the option otherwise)."""
+    if path is None:
+        raise ConfigError("--input csv needs --input-csv FILE.csv (columns t_s and y_cmd_ft or y_cmd_m)")
+    user = read_run(path)
+    if not user.has("y_cmd"):
+        raise ConfigError(f"--input-csv {path}: no y_cmd column (e.g. y_cmd_ft)")
+    return user.t_s, user.channels["y_cmd"]

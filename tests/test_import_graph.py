@@ -154,9 +154,6 @@ LAYERS = (
 )
 LAYER_OF = {part: i for i, parts in enumerate(LAYERS) for part in parts}
 CLI_LAYER = len(LAYERS) - 1
-# Known imports against the layers, each to be removed (the test fails once one is gone, so the list shrinks):
-# the synthetic flight record flies through the fly command's library function, which lives in host/cli.py.
-KNOWN_UPWARD = {("conex_jsb.validation.synthetic", "conex_jsb.host.cli")}
 
 
 def layer(module: str) -> int:
@@ -173,9 +170,6 @@ def test_every_part_has_a_layer():
 
 def test_modules_import_only_their_layer_or_below():
     edges = import_edges(modules=True)
-    upward = {(a, b): where for a, targets in edges.items() for b, where in targets.items() if layer(b) > layer(a)}
-    new = [f"  {a} (layer {layer(a)}) -> {b} (layer {layer(b)}): {', '.join(upward[a, b][:3])}"
-           for a, b in sorted(upward) if (a, b) not in KNOWN_UPWARD]
-    assert not new, "imports against the layers:\n" + "\n".join(new)
-    gone = KNOWN_UPWARD - set(upward)
-    assert not gone, f"no longer imported, remove from KNOWN_UPWARD: {sorted(gone)}"
+    upward = [f"  {a} (layer {layer(a)}) -> {b} (layer {layer(b)}): {', '.join(where[:3])}"
+              for a, targets in sorted(edges.items()) for b, where in sorted(targets.items()) if layer(b) > layer(a)]
+    assert not upward, "imports against the layers:\n" + "\n".join(upward)

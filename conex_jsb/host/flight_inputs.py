@@ -133,6 +133,6 @@ def inputs_from_args(args, cfg):
         cfg = cfg.replace(over)
     table = None
     if args.input == "csv":
-        from ..cliutil import user_command
-        table = user_command(args.input_csv)
+        from ..runfile import read_hook_command
+        table = read_hook_command(args.input_csv)
     return cfg, flight_inputs(cfg, args.input, table, args.pilot)

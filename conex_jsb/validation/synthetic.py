@@ -242,7 +242,7 @@ def flight_run(path: Path, *, airspeed_kt: float = 60.0, duration_s: float = 20.
     effect ``rear_hook_station`` is then minus this). ``aircraft_bias``: aircraft quantity -> a constant added
     to its recorded column (internal units, e.g. ``{"ac_theta": 0.0035}``: the GPS/INS pitch reads 0.2 deg high;
     recorded = flown + bias + its coloured error). Writes ``path`` and its sidecar."""
-    from ..host.cli import fly
+    from ..host.flight_job import fly
     from ..runfile import AIRCRAFT_QUANTITIES, read_run
     path = Path(path)
     if flight is None:

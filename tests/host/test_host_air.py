@@ -23,7 +23,7 @@ TURBULENT = {"air.turbulence": "dryden", "air.turbulence_wind_at_20ft_kt": 45.0,
 
 
 def _fly(path, **over):
-    from conex_jsb.host.cli import fly
+    from conex_jsb.host.flight_job import fly
     cfg = load_config("conex-2k", overrides={**TURBULENT, **over})
     return fly(AIRSPEED_KT, FLIGHT_S, path, cfg=cfg, perturb={"psi_rad": deg_to_rad(2.0)})
 
@@ -55,7 +55,7 @@ def test_a_turbulent_flight_repeats_bit_for_bit_with_its_seed(twice):
 def stepped():
     """A turbulent flight with a gust, step by step: the aircraft's gust, the load's, its delay, the aircraft's
     c.g. and velocity over the ground (E), the load's c.g. (E) and the load's wind as the coupled step got it."""
-    from conex_jsb.host.cli import prepare_flight
+    from conex_jsb.host.flight_job import prepare_flight
     cfg = load_config("conex-2k", overrides=TURBULENT)
     loop = prepare_flight(AIRSPEED_KT, cfg, perturb={"psi_rad": deg_to_rad(2.0)})
     air, fdm, load = loop.air, loop.fdm, loop.load
@@ -103,7 +103,7 @@ def test_a_steady_crosswind_is_trimmed_into_the_flight(tmp_path):
     """A 20 kt wind from the left is no disturbance: the aircraft trims through the air (its sideslip and
     airspeed held), its velocity over the ground is that through the air plus the wind, and the load starts in
     its equilibrium in that air (it stays at rest: rates below 0.01 deg/s)."""
-    from conex_jsb.host.cli import fly
+    from conex_jsb.host.flight_job import fly
     cfg = load_config("conex-2k", overrides={"air.wind_speed_kt": 20.0, "air.wind_from_deg": 270.0})
     run = read_run(fly(AIRSPEED_KT, FLIGHT_S, tmp_path / "wind.csv", cfg=cfg))
     beta = run.extra["ac_beta"]

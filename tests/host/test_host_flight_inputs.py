@@ -20,7 +20,7 @@ FLIGHT_S = 42.0
 
 @pytest.fixture(scope="module")
 def swept(tmp_path_factory):
-    from conex_jsb.host.cli import fly, prepare_flight
+    from conex_jsb.host.flight_job import fly, prepare_flight
     cfg = load_config("conex-2k", overrides=SWEEP)
     loop = prepare_flight(AIRSPEED_KT, cfg, inputs=flight_inputs(cfg, "sweep"))
     return read_run(fly(AIRSPEED_KT, FLIGHT_S, tmp_path_factory.mktemp("sweep") / "sweep.csv", cfg, loop=loop))
@@ -54,7 +54,7 @@ def swept_cfg():
 def test_a_pilot_doublet_rides_on_the_autopilot(tmp_path):
     """A lateral-cyclic doublet on top of the autopilot rolls the aircraft one way, then the other, and the
     autopilot brings it back; the record carries the pilot's input."""
-    from conex_jsb.host.cli import fly, prepare_flight
+    from conex_jsb.host.flight_job import fly, prepare_flight
     cfg = load_config("conex-2k", overrides={"inputs.start_s": 0.5, "inputs.doublet_width_s": 1.0})
     loop = prepare_flight(AIRSPEED_KT, cfg, inputs=flight_inputs(cfg, pilot="lateral:doublet"))
     run = read_run(fly(AIRSPEED_KT, 4.0, tmp_path / "doublet.csv", cfg, loop=loop))

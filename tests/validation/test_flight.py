@@ -21,7 +21,7 @@ RIGID = {"p": "p_radps", "q": "q_radps", "r": "r_radps", "psi": "psi_rad", "thet
 def flight(tmp_path_factory):
     """A CH-47 flight at 60 kt with the load released swinging (lateral velocity and yaw rate), written by
     ``fly`` and read back: time, channels (internal units), sidecar."""
-    from conex_jsb.host.cli import fly
+    from conex_jsb.host.flight_job import fly
     out = fly(AIRSPEED_KT, FLIGHT_S, tmp_path_factory.mktemp("flight") / "flight.csv",
               perturb={"v_fps": 4.0, "r_radps": float(np.radians(3.0))})
     run = read_run(out)

@@ -25,7 +25,7 @@ PERTURB = {"psi_rad": deg_to_rad(6.0), "phi_rad": deg_to_rad(3.0)}
 @pytest.fixture(scope="module")
 def flown(tmp_path_factory):
     """The flight as ``fly`` writes it (every column, no noise) and the load's true state at release."""
-    from conex_jsb.host.cli import fly, prepare_flight
+    from conex_jsb.host.flight_job import fly, prepare_flight
     loop = prepare_flight(AIRSPEED_KT, perturb=PERTURB)
     x_release = loop.load.x.copy()
     path = fly(AIRSPEED_KT, FLIGHT_S, tmp_path_factory.mktemp("release") / "flown.csv", perturb=PERTURB, loop=loop)
@@ -83,7 +83,7 @@ def test_a_flight_in_a_steady_wind_replays_in_its_declared_wind(tmp_path):
     channel within 5 % NRMS); the same record declared in still air does not replay (the load's air data
     would be the ground speed's)."""
     from conex_jsb.config import load_config
-    from conex_jsb.host.cli import fly
+    from conex_jsb.host.flight_job import fly
     from conex_jsb.runfile import write_run, columns_from_internal
     cfg = load_config("conex-2k", overrides={"air.wind_speed_kt": 20.0, "air.wind_from_deg": 240.0})
     path = fly(AIRSPEED_KT, 5.0, tmp_path / "wind.csv", cfg=cfg, perturb=PERTURB)

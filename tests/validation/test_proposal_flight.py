@@ -26,7 +26,7 @@ GUST = lambda t, x: (np.array([0.0, AMP * np.sin(OMEGA * t), 0.0]), np.zeros(3))
 
 @pytest.fixture(scope="module")
 def flown(tmp_path_factory):
-    from conex_jsb.host.cli import fly
+    from conex_jsb.host.flight_job import fly
     out = fly(60.0, START_S + RECORD_S + 0.1, tmp_path_factory.mktemp("flight") / "flown.csv",
               perturb={"v_fps": 4.0, "r_radps": float(np.radians(3.0))})
     return read_run(out)
