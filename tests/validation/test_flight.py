@@ -145,11 +145,12 @@ def test_the_replayers_fitted_starts_are_restored_after_a_trial():
     """``Replayer.starts_kept``: the fitted starts as on entry come back on exit (a candidate's own-start refit),
     or only when the block fails (``on_error_only``: a start-fit round that left the model's reach)."""
     rp = object.__new__(Replayer)
-    rp.start_correction, rp.window_starts, rp.window_ref_eq = np.zeros(N_STATES), None, None
+    rp.start_correction, rp.window_starts, rp.window_ref_eq, rp._held = np.zeros(N_STATES), None, None, {}
     with rp.starts_kept():
         rp.start_correction = rp.start_correction + 1.0
         rp.window_starts = np.ones((2, N_STATES))
-    assert not rp.start_correction.any() and rp.window_starts is None
+        rp._held[0] = np.ones(3)   # the held start refinement of the trial's model
+    assert not rp.start_correction.any() and rp.window_starts is None and rp._held == {}
     with rp.starts_kept(on_error_only=True):
         rp.start_correction = rp.start_correction + 2.0
     assert np.all(rp.start_correction == 2.0)
