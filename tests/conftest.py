@@ -3,7 +3,7 @@ out in.
 
 With ``--dist loadfile`` (pyproject.toml) every file runs on one worker, handed out in collection order. xdist's
 default order (most tests first) put the few-test files that cost the most (the windowed flight attribution,
-the wheel in a fresh venv, the kernel-cache processes: 1-4 tests, 80-200 s each) at the end, where one worker
+the wheel in a fresh venv, the kernel-cache processes: 1-4 tests, 40-200 s each) at the end, where one worker
 ran them alone while the other sat idle. Handed out longest first (``--no-loadscope-reorder`` keeps this order),
 the workers end together. A file's cost is what it took in the last run on this checkout (pytest's cache,
 ``.pytest_cache``), else :data:`HEAVIEST_FIRST`; the order changes which worker runs a file, never what runs."""
@@ -18,19 +18,20 @@ COST_KEY = "conex_jsb/test_file_seconds"
 
 # the costliest files' seconds on one worker until a run has recorded its own: the slowest test phases of the
 # README's test command on main of 2026-12-25 (`--durations=20`, first run in a fresh checkout, load 2-3), summed
-# per file
+# per file; the wheel's, the kernel cache's and the report's scaled by the CPU their files' speed-ups saved
+# (`-n 0`: 140 -> 62 s, 106 -> 55 s, 51 -> 44 s)
 HEAVIEST_FIRST = {
     "tests/validation/test_flight_attribution.py": 204.0,
     "tests/validation/test_flight_attribution_rear_hook.py": 198.0,
-    "tests/test_wheel.py": 169.0,
     "tests/validation/test_resolution.py": 98.0,
     "tests/validation/test_flight_attribution_windows.py": 86.0,
-    "tests/test_core_kernel_cache.py": 82.0,
+    "tests/test_wheel.py": 75.0,
     "tests/validation/test_aircraft_ins.py": 64.0,
     "tests/validation/test_proposal_flight.py": 58.0,
     "tests/validation/test_attribution.py": 55.0,
+    "tests/test_core_kernel_cache.py": 43.0,
     "tests/validation/test_instruments.py": 42.0,
-    "tests/analysis/test_report.py": 42.0,
+    "tests/analysis/test_report.py": 36.0,
 }
 
 _seconds: dict[str, float] = defaultdict(float)
