@@ -51,8 +51,10 @@ def test_a_noise_free_flight_adds_nothing_below_the_instruments_resolution(exact
 
 def test_without_the_resolution_the_numerical_residue_is_taken_for_an_effect(exact):
     """The same record with every resolution 0 (what the search did before): a sensor effect of the replay's
-    numerical residue is added."""
-    cfg = exact.cfg.replace({f"validation.instrument_resolution_{k}": 0.0 for k in RESOLUTION_KEYS})
+    numerical residue is added. The search adds an effect if and only if its first step does (each later step
+    only adds to it), so it stops after that step."""
+    cfg = exact.cfg.replace({**{f"validation.instrument_resolution_{k}": 0.0 for k in RESOLUTION_KEYS},
+                             "validation.max_effects_count": 1})
     att = _attribute(exact, cfg)
     print("\nadded:", [(a.effect.name, a.values) for a in att.applied])
     assert att.applied
