@@ -18,14 +18,14 @@ COST_KEY = "conex_jsb/test_file_seconds"
 
 # the costliest files' seconds on one worker until a run has recorded its own: the slowest test phases of the
 # README's test command on main of 2026-12-25 (`--durations=20`, first run in a fresh checkout, load 2-3), summed
-# per file; the wheel's, the kernel cache's and the report's scaled by the CPU their files' speed-ups saved
-# (`-n 0`: 140 -> 62 s, 106 -> 55 s, 51 -> 44 s)
+# per file; the wheel's, the kernel cache's, the report's and the resolution's scaled by the CPU their files'
+# speed-ups saved (`-n 0`: 140 -> 62 s, 106 -> 55 s, 51 -> 44 s, 118 -> 78 s)
 HEAVIEST_FIRST = {
     "tests/validation/test_flight_attribution.py": 204.0,
     "tests/validation/test_flight_attribution_rear_hook.py": 198.0,
-    "tests/validation/test_resolution.py": 98.0,
     "tests/validation/test_flight_attribution_windows.py": 86.0,
     "tests/test_wheel.py": 75.0,
+    "tests/validation/test_resolution.py": 65.0,
     "tests/validation/test_aircraft_ins.py": 64.0,
     "tests/validation/test_proposal_flight.py": 58.0,
     "tests/validation/test_attribution.py": 55.0,
