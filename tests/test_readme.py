@@ -18,6 +18,7 @@ from pathlib import Path
 import pytest
 
 from conex_jsb.docblocks import FILES, SWEEP_FILE, TIMINGS_FILE, parse_tour, rendered, within_last_digit
+from conex_jsb.analysis.report import CALIBRATION_FILE
 from helpers import ROOT
 
 CLI = shutil.which("conex-jsb") or str(Path(sys.executable).parent / "conex-jsb")
@@ -115,7 +116,7 @@ def test_the_readme_quotes_the_paper_results_as_a_fresh_tour_prints_them(tour, r
 
 
 def test_the_readme_quotes_the_calibration_cost_of_the_committed_calibration():
-    cal = json.loads((ROOT / "docs" / "calibration.json").read_text())
+    cal = json.loads((ROOT / "docs" / CALIBRATION_FILE).read_text())
     quoted = re.search(r"cost (\S+) -> (\S+) \(sum of squared", re.sub(r"\s+", " ", README))
     assert quoted and within_last_digit(quoted[1], cal["cost_before"]) and within_last_digit(quoted[2],
                                                                                                cal["cost_after"])

@@ -1,4 +1,5 @@
-"""The held-out checks of a calibration split file (``[held_out]`` of ``calibration_split.toml``): the paper's
+"""The held-out checks of a calibration split file (``[held_out]`` of ``calibration_split_revised.toml``, the
+split the default presets are fitted on, or of the earlier ``calibration_split.toml``): the paper's
 numbers a calibration never fits, measured on a model and judged by the file's aims.
 
 Each check returns a :class:`HeldOut` with the measured number(s), the aim and whether it is met. The nonlinear
@@ -109,6 +110,21 @@ def lco_frequency(rows: list[dict], spec: dict, min_amplitude_deg: float = 1.0) 
                    else "no LCO above 1 deg")
 
 
+def lco_growth(rows: dict[float, dict], spec: dict) -> HeldOut:
+    """The cycle's growth with speed (the revised split's ``lco_growth_with_speed``): over the split's speeds the
+    psi amplitude never falls from one speed to the next, and no run below 100 kt tumbles (a tumble is no
+    amplitude: it fails the check wherever it is)."""
+    speeds = [float(v) for v in spec["speeds"]]
+    psi = [rows[v]["amplitude_deg"]["psi"] if rows[v].get("status") != "tumbled" else float("nan") for v in speeds]
+    falls = [f"{a:.0f} -> {b:.0f} kt" for a, b, pa, pb in zip(speeds, speeds[1:], psi, psi[1:]) if not pb >= pa]
+    ok = not falls
+    text = ", ".join(_amp(rows[v], "psi") for v in speeds)
+    return HeldOut("lco_growth_with_speed", {f"psi_{v:.0f}kt_deg": a for v, a in zip(speeds, psi)},
+                   f"psi not falling over {speeds[0]:.0f}-{speeds[-1]:.0f} kt, no tumble", ok,
+                   f"psi {text} deg at {', '.join(f'{v:.0f}' for v in speeds)} kt"
+                   + (f": falls {', '.join(falls)}" if falls else ""))
+
+
 def theta_fwd_change(cfg: Config, spec: dict) -> HeldOut:
     from .trim import trim_sweep
     pts = trim_sweep(cfg, np.array([0.0, 105.0]))
@@ -182,16 +198,20 @@ LCO_SPEEDS_KT = (30.0, 40.0, 50.0, 65.0, 80.0, 91.0, 100.0, 105.0)
 
 
 def held_out_checks(cfg: Config, cfg_4k: Config, split: dict, quick: bool = False) -> tuple[list[HeldOut], dict]:
-    """Every ``[held_out]`` check of ``split`` (the parsed split file) on the 2K model ``cfg`` and the 4K model
-    ``cfg_4k`` (same aerodynamic and cable values). Returns the checks and the LCO rows (for the plot)."""
+    """Every ``[held_out]`` check of ``split`` (the parsed split file: calibration_split.toml, where both LCO
+    amplitudes are held out, or its revision, where the 80 kt one is a target and the growth with speed is held out)
+    on the 2K model ``cfg`` and the 4K model ``cfg_4k`` (same aerodynamic and cable values). Returns the checks and
+    the LCO rows (for the plot)."""
     h = split["held_out"]
     duration, window = (120.0, 30.0) if quick else (200.0, 40.0)
-    speeds = sorted(set(LCO_SPEEDS_KT) | {80.0, 100.0})
+    growth = [float(v) for v in h.get("lco_growth_with_speed", {}).get("speeds", [])]
+    speeds = sorted(set(LCO_SPEEDS_KT) | {80.0, 100.0} | set(growth))
     rows = {v: lco_run(cfg, v, duration, window) for v in speeds}
     rows_4k = {v: lco_run(cfg_4k, v, duration, window) for v in (80.0, 100.0)}
     checks = [roll_yaw_onset(cfg, h["roll_yaw_onset_kt"]),
-              lco_amplitude("lco_80kt_deg", rows[80.0], h["lco_80kt_deg"]),
-              lco_amplitude("lco_100kt_deg", rows[100.0], h["lco_100kt_deg"]),
+              *(lco_amplitude(name, rows[v], h[name]) for name, v in (("lco_80kt_deg", 80.0),
+                                                                      ("lco_100kt_deg", 100.0)) if name in h),
+              *([lco_growth(rows, h["lco_growth_with_speed"])] if growth else []),
               lco_frequency(list(rows.values()), h["lco_frequency_rad_s"]),
               theta_fwd_change(cfg, h["theta_fwd_change_0_105kt_deg"]),
               ach_acceptance([ach_cut(cfg, v) for v in h["ach_acceptance_kt"]["speeds"]], h["ach_acceptance_kt"]),

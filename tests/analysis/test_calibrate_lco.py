@@ -27,11 +27,12 @@ def test_an_lco_split_entry_is_two_targets_with_the_split_aims_and_a_held_out_on
 
 
 def test_a_tumbling_run_costs_the_penalty_and_the_bounded_law_gives_a_cycle():
-    """Model-scale seconds, linear law: the 80 kt run tumbles (measured 18.7 s), so the target has no value; the
-    saturated law at half the static curve's peak keeps a finite cycle there (measured psi 15.7, phi 11.8 deg)."""
+    """The default (model-scale seconds) with the linear law: the 80 kt run tumbles (measured 26.2 s), so the target
+    has no value; the saturated law at half the static curve's peak keeps a finite cycle there (measured psi 12.8,
+    phi 11.0 deg)."""
     targets = parse_targets(split_targets_tree(
         {"targets": {"lco_80kt_deg": {"psi": 20, "phi": 15, "aim_fraction": 0.35}}})).targets
-    values = measure(load_config("conex-2k", overrides=MODEL_SCALE), targets)
+    values = measure(load_config("conex-2k", overrides={**MODEL_SCALE, "aero.unsteady_yaw.law": "linear"}), targets)
     assert all(math.isnan(v) for v in values.values())
     np.testing.assert_array_equal(residuals(values, targets), [MISSING_PENALTY, MISSING_PENALTY])
     bounded = load_config("conex-2k", overrides={**MODEL_SCALE, "aero.unsteady_yaw.law": "saturated",
@@ -40,13 +41,17 @@ def test_a_tumbling_run_costs_the_penalty_and_the_bounded_law_gives_a_cycle():
     assert 5.0 < amp["phi"] < amp["psi"] < 90.0
 
 
-@pytest.mark.parametrize("result, config", [("calibration-revised-model-scale.json",
-                                             "unsteady-yaw-model-scale-seconds.toml"),
-                                            ("calibration-revised-full-scale.json", None)])
-def test_the_revised_joint_fits_in_the_docs_are_what_their_spec_gives(result, config):
+@pytest.mark.parametrize("result, spec, config", [
+    ("calibration-revised-model-scale.json", "calibration-revised.toml", "unsteady-yaw-model-scale-seconds.toml"),
+    ("calibration-revised-full-scale.json", "calibration-revised.toml", "unsteady-yaw-full-scale-linear.toml"),
+    ("calibration-revised-physical.json", "calibration-revised-physical.toml", "unsteady-yaw-model-scale-seconds.toml"),
+    ("calibration.json", "calibration.toml", None)])
+def test_the_joint_fits_in_the_docs_are_what_their_spec_gives(result, spec, config):
     """docs/calibration.md's joint fits: their spec's start, fixed choices and fitted values give the targets' values
-    the JSON reports (one evaluation with its tunnel run: the shipped numbers come from the command, not by hand)."""
-    spec = read_spec(ROOT / "configs" / "calibration-revised.toml")
+    the JSON reports (one evaluation, with its tunnel run where the spec has the LCO target: the shipped numbers come
+    from the command, not by hand). The full-scale fit ran on the default of its day, whose yaw model the config file
+    gives back; the first calibration starts from the reference preset, which keeps it."""
+    spec = read_spec(ROOT / "configs" / spec)
     doc = json.loads((ROOT / "docs" / result).read_text())
     cfg = load_config(spec.load, None if config is None else ROOT / "configs" / config, overrides=spec.fixed)
     keys = list(doc["parameters"])

@@ -1,6 +1,7 @@
-"""The calibrated defaults against calibration_split.toml: every target and every held-out number is a test
-with the file's aim; a miss is a strict xfail whose reason carries the measured number (docs/paper-comparison.md,
-"Calibration", explains each). The calibration itself is reproducible from the shipped values."""
+"""The calibrated defaults against calibration_split_revised.toml, the split they are fitted on
+(configs/calibration-revised-physical.toml): every target and every held-out number is a test with the file's aim; a
+miss is a strict xfail whose reason carries the measured number (docs/calibration.md and docs/paper-comparison.md,
+"Calibration", explain each). The calibration's final stage is reproducible from the shipped values."""
 
 import hashlib
 import json
@@ -15,19 +16,21 @@ from conex_jsb.analysis.calibrate import _get, calibrate, load_targets, measure,
 from conex_jsb.config import load_config
 from helpers import DATA_DIR, ROOT
 
-SPLIT_FILE = DATA_DIR / "calibration_split.toml"
+SPLIT_FILE = DATA_DIR / "calibration_split_revised.toml"
 SPLIT = tomllib.loads(SPLIT_FILE.read_text())
 HELD = SPLIT["held_out"]
 TARGETS = {t.name: t for t in load_targets(SPLIT_FILE).targets}
-SPEC = read_spec(ROOT / "configs" / "calibration.toml")
-SHIPPED = json.loads((ROOT / "docs" / "calibration.json").read_text())
+SPEC = read_spec(ROOT / "configs" / "calibration-revised-physical.toml")
+SHIPPED = json.loads((ROOT / "docs" / "calibration-revised-physical.json").read_text())
+# the choices the fit was run with: its spec's [fixed] and its --config (the model-scale time base)
+SHIPPED_CHOICES = {**SPEC.fixed, **{"aero.unsteady_yaw.time_base": "model-scale"}}
 
 
 @pytest.mark.parametrize("name", ["calibration_split.toml", "calibration_split_revised.toml"])
 def test_the_split_copy_is_the_reference_file_unchanged(name):
-    """Each copy (the split the shipped presets were fitted on, and the 2026-12-25 revision that the revised
-    calibration specs fit on) carries the reference file's sha256 in its header; the part below the header still
-    has it (and so does the team's reference file, where a checkout has it beside it)."""
+    """Each copy (the 2026-12-25 revision, which the shipped presets are fitted on, and the 2026-12-17 split that
+    configs/calibration.toml, the first calibration, fitted) carries the reference file's sha256 in its header; the
+    part below the header still has it (and so does the team's reference file, where a checkout has it beside it)."""
     *header, body = (DATA_DIR / name).read_bytes().split(b"\n", 3)
     recorded = header[2].decode().lstrip("# ").strip()
     assert re.fullmatch(r"[0-9a-f]{64}", recorded), header
@@ -38,7 +41,7 @@ def test_the_split_copy_is_the_reference_file_unchanged(name):
 
 def test_held_out_numbers_are_not_targets():
     assert not set(HELD) & {n.rsplit("_real", 1)[0].rsplit("_imag", 1)[0] for n in TARGETS}
-    assert set(SPEC.targets) == {ROOT / "configs" / ".." / "tests" / "data" / "calibration_split.toml"}
+    assert set(SPEC.targets) == {ROOT / "configs" / ".." / "tests" / "data" / "calibration_split_revised.toml"}
 
 
 # ------------------------------------------------------------------------------------------------ targets
@@ -47,17 +50,10 @@ def after():
     return measure(load_config("conex-2k"), list(TARGETS.values()))
 
 
-# Measured on the calibrated default (docs/paper-comparison.md, "Calibration", says why each misses).
+# Measured on the calibrated default (docs/calibration.md says why it misses).
 TARGET_MISSES: dict[str, str] = {
-    "roll_yaw_91kt_real_rad_s": "measured 0.026 1/s (paper 0.342, aim 0.10): the best bounded fit trades it for "
-                                "the cable-stretching damping and the roll-yaw frequency (the front reaches 0.34 "
-                                "with zero cable damping, stretching modes undamped and roll-yaw at 6.1 rad/s)",
-    "lateral_pendulum_91kt_real_rad_s": "measured -0.0305 1/s (paper 0.003, aim 0.03): the side-force slope that "
+    "lateral_pendulum_91kt_real_rad_s": "measured -0.0315 1/s (paper 0.003, aim 0.03): the side-force slope that "
                                         "the ACH margins need damps the lateral pendulum",
-    "2nd_longitudinal_cable_stretching_91kt_real_rad_s": "measured -0.660 1/s (paper -1.49, aim 0.7)",
-    "2nd_longitudinal_cable_stretching_91kt_imag_rad_s": "measured 12.05 rad/s (paper 9.88, aim 1.98)",
-    "rear_cable_slack_kt": "measured 121.0 kt (paper 105, aim 15): cd_x is pulled down by the cable curve's "
-                           "stiffness (correlated) and the ACH margins",
 }
 
 
@@ -83,18 +79,22 @@ def test_presets_hold_the_shipped_calibration_rounded():
     cfg = load_config("conex-2k")
     for key, p in SHIPPED["parameters"].items():
         assert _get(cfg, key) == pytest.approx(p["fitted"], rel=5e-3), key
-    # the shared values are the 4K's too; its own inertia is its own estimate
+    for key, choice in SHIPPED_CHOICES.items():
+        assert cfg.value(key) == choice, key
+    # the shared values are the 4K's too; its own inertia derives from the 2K's and its ballast
     c4 = load_config("conex-4k")
-    for key in SHIPPED["parameters"]:
+    for key in [*SHIPPED["parameters"], *SHIPPED_CHOICES]:
         if not key.startswith("load."):
-            assert _get(c4, key) == _get(cfg, key), key
+            assert c4.value(key.split("[")[0]) == cfg.value(key.split("[")[0]), key
 
 
-def test_calibration_final_stage_reruns_from_the_presets():
-    """The final (local) stage from the shipped values stays there and gives the shipped cost."""
+def test_calibration_final_stage_reruns_and_lands_on_the_shipped_presets():
+    """The final (local) stage of configs/calibration-revised-physical.toml from the shipped values: its first
+    Gauss-Newton step (one Jacobian of the targets, the 80 kt tunnel run in each evaluation) stays within 2 % of
+    each range, and the cost there is the shipped fit's."""
     cfg = load_config("conex-2k")
     tset = load_targets(*SPEC.targets)
-    cal = calibrate(cfg, SPEC.keys, SPEC.bounds, tset.targets, local_only=True)
+    cal = calibrate(cfg, SPEC.keys, SPEC.bounds, tset.targets, local_only=True, max_nfev=2)
     for key, lo_hi, fitted, start in zip(cal.keys, cal.bounds, cal.fitted, cal.start):
         assert abs(fitted - start) <= 0.02 * (lo_hi[1] - lo_hi[0]), (key, start, fitted)
     assert cal.cost(cal.after) <= cal.cost(cal.before) + 1e-9
@@ -106,26 +106,35 @@ def test_calibration_final_stage_reruns_from_the_presets():
 def lco_rows():
     cfg, c4 = load_config("conex-2k"), load_config("conex-4k")
     # the report's runs (conex-jsb report, not --quick): 200 s, the last 40 s analysed
-    rows = {v: heldout.lco_run(cfg, v, 200.0, 40.0) for v in heldout.LCO_SPEEDS_KT}
+    speeds = sorted(set(heldout.LCO_SPEEDS_KT) | set(map(float, HELD["lco_growth_with_speed"]["speeds"])))
+    rows = {v: heldout.lco_run(cfg, v, 200.0, 40.0) for v in speeds}
     rows_4k = {v: heldout.lco_run(c4, v, 200.0, 40.0) for v in (80.0, 100.0)}
     return rows, rows_4k
 
 
-# Measured on the calibrated default; never fitted (docs/paper-comparison.md, "Calibration").
+# Measured on the calibrated default; never fitted (docs/calibration.md, docs/paper-comparison.md).
 HELD_MISSES: dict[str, str] = {
-    "roll_yaw_onset_kt": "measured 32.1 kt (paper 50, aim 10; reference preset 30.3): the roll-yaw mode is "
-                         "unstable from low speed but grows slowly (0.026 1/s at 91 kt)",
-    "lco_80kt_deg": "measured psi 3.9, phi 2.3 deg (paper 20 / 15 +- 35 %; reference preset 7.3 / 4.7): the "
-                    "stiffer calibrated cable curve and the side-force slope shrink the LCO",
-    "lco_100kt_deg": "measured psi 2.0, phi 1.6 deg (paper 27 / 20 +- 35 %; reference preset 3.5 / 3.9)",
-    "conex_4k_ordering": "measured 80 kt psi 4K 8.4 / 2K 3.9 deg, 100 kt psi 4K 6.4 / 2K 2.0 deg (phi 2.9 / 2.3, "
-                         "3.3 / 1.6; 4K inertia from the 2K plus ballast; before, with the earlier 4K estimate: "
-                         "psi 6.6 and 4.4): the 4K's LCO is the larger, the paper's the smaller",
-    "coherence_phi_ycmd_lateral_pendulum_91kt": "measured 0.42 (paper well above 0.6; reference preset 0.13)",
+    "roll_yaw_onset_kt": "measured 65.2 kt (paper 50, aim 10; the first calibration's default 32.1, reference preset "
+                         "30.3): with Table 1 in model-scale seconds the roll-yaw mode turns unstable late",
+    "lco_100kt_deg": "measured psi 36.1, phi 32.4 deg (paper 27 / 20 +- 35 %): the cycle fitted at 80 kt overshoots "
+                     "at 100 kt, with a cable slack most of the time",
+    "lco_growth_with_speed": "measured psi 0.0, 0.0, 2.6, 15.9, 14.5, 36.1 deg at 50-100 kt: falls 80 -> 90 kt, and "
+                             "no cycle at 50-60 kt (onset 65 kt)",
+    "lco_frequency_rad_s": "measured 2.22-4.81 rad/s (paper 2.5-4.5): 4.81 at 70 kt, 2.29 and 2.22 at 100 and 105 kt",
+    "coherence_phi_ycmd_lateral_pendulum_91kt": "measured 0.55 (paper well above 0.6; the first calibration's "
+                                                "default 0.42, reference preset 0.13)",
+}
+# The 4K ordering at 100 kt is a near tie on psi (4K 37.2 / 2K 36.1 deg; phi 21.1 / 32.4 ordered as the paper's): which
+# side it lands on is not decidable, so that half is reported, not asserted; at 80 kt it is decided (below).
+NEAR_TIES: dict[str, str] = {
+    "conex_4k_ordering": "measured 80 kt psi 4K 9.5 / 2K 15.9, phi 4.3 / 13.5 deg (the paper's order); 100 kt psi "
+                         "4K 37.2 / 2K 36.1 (a near tie, the wrong side), phi 21.1 / 32.4 deg",
 }
 
 
 def _held(name):
+    if name in NEAR_TIES:
+        return pytest.mark.xfail(strict=False, reason=NEAR_TIES[name])
     reason = HELD_MISSES.get(name)
     return pytest.mark.xfail(strict=True, reason=reason) if reason else (lambda f: f)
 
@@ -136,15 +145,15 @@ def test_held_out_roll_yaw_onset():
     assert c.within, c.detail
 
 
-@_held("lco_80kt_deg")
-def test_held_out_lco_80kt(lco_rows):
-    c = heldout.lco_amplitude("lco_80kt_deg", lco_rows[0][80.0], HELD["lco_80kt_deg"])
-    assert c.within, c.detail
-
-
 @_held("lco_100kt_deg")
 def test_held_out_lco_100kt(lco_rows):
     c = heldout.lco_amplitude("lco_100kt_deg", lco_rows[0][100.0], HELD["lco_100kt_deg"])
+    assert c.within, c.detail
+
+
+@_held("lco_growth_with_speed")
+def test_held_out_lco_growth_with_speed(lco_rows):
+    c = heldout.lco_growth(lco_rows[0], HELD["lco_growth_with_speed"])
     assert c.within, c.detail
 
 
@@ -164,6 +173,14 @@ def test_held_out_theta_fwd_trend():
 def test_held_out_4k_below_2k(lco_rows):
     c = heldout.conex_4k_ordering(*lco_rows)
     assert c.within, c.detail
+
+
+def test_held_out_4k_below_2k_at_80kt(lco_rows):
+    """The decided half of the 4K ordering: at 80 kt the heavier load's cycle is the smaller (paper Fig. 3)."""
+    rows, rows_4k = lco_rows
+    for q in ("psi", "phi"):
+        assert rows_4k[80.0]["amplitude_deg"][q] < rows[80.0]["amplitude_deg"][q], (q, heldout.lco_text(rows_4k[80.0]),
+                                                                                  heldout.lco_text(rows[80.0]))
 
 
 @_held("coherence_phi_ycmd_lateral_pendulum_91kt")

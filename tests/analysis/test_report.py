@@ -34,13 +34,14 @@ def test_report_writes_table_and_figures_and_keeps_other_sections(tmp_path, caps
 
 def test_report_writes_the_calibration_block_from_calibration_json(tmp_path):
     """With the shipped calibration result beside it, the report adds every target and held-out number before
-    (reference presets) and after (defaults), the identifiability and the front, and the LCO plot."""
+    (reference presets) and after (defaults), the identifiability and, when the result has one, the front, and the
+    LCO plot."""
     import json
     import shutil
-    from conex_jsb.analysis.report import CAL_BEGIN, CAL_END
+    from conex_jsb.analysis.report import CAL_BEGIN, CAL_END, CALIBRATION_FILE
     from helpers import ROOT
-    shutil.copy(ROOT / "docs" / "calibration.json", tmp_path / "calibration.json")
-    cal = json.loads((tmp_path / "calibration.json").read_text())
+    shutil.copy(ROOT / "docs" / CALIBRATION_FILE, tmp_path / CALIBRATION_FILE)
+    cal = json.loads((tmp_path / CALIBRATION_FILE).read_text())
     write_report(load_config("conex-2k"), tmp_path, quick=True)
     text = (tmp_path / "paper-comparison.md").read_text()
     block = text[text.index(CAL_BEGIN):text.index(CAL_END)]
@@ -51,7 +52,8 @@ def test_report_writes_the_calibration_block_from_calibration_json(tmp_path):
         assert f"| {name} |" in block, name
     for key in cal["parameters"]:
         assert f"`{key}`" in block, key
-    assert "Which targets pull against the roll-yaw growth" in block and "nan" not in block.lower()
+    assert ("Which targets pull against the roll-yaw growth" in block) == bool(cal.get("front"))
+    assert "nan" not in block.lower()
     # eq. (5) as printed (docs/model.md's comparison option) in its own column of both tables, every row measured
     targets_table = block[block.index("### Targets (fitted)"):block.index("### Held-out checks")]
     held_table = block[block.index("### Held-out checks"):block.index("![LCO against airspeed]")]

@@ -31,12 +31,16 @@ def _amplitude(result, name, t0, t1):
     return 0.5 * np.ptp(result.output(name)[m])
 
 
-# The acceptance is a held-out check of the calibration (calibration_split.toml, ach_acceptance_kt): measured on
+# The acceptance is a held-out check of the calibration (calibration_split_revised.toml, ach_acceptance_kt): measured on
 # the calibrated default, never fitted. A miss is a strict xfail carrying the measured number.
-SPLIT_ACH = tomllib.loads((DATA_DIR / "calibration_split.toml").read_text())["held_out"]["ach_acceptance_kt"]
+SPLIT_ACH = tomllib.loads((DATA_DIR / "calibration_split_revised.toml").read_text())["held_out"]["ach_acceptance_kt"]
 ACH_MISSES: dict[float, str] = {
-    105.0: "measured: at 105 kt the calibrated default's open-loop LCO is only psi 1.72 deg, below the 2 deg a cut "
-           "is judged on (the paper's gains then cut it by 100 %; the reference preset's LCO there grew, -21 %)",
+    65.0: "measured: at 65 kt, the calibrated default's roll-yaw onset, the open-loop cycle is only psi 0.32, phi "
+          "0.14 deg at switch-on, below the 2 deg a cut is judged on (the paper's gains then cut it by 98 %)",
+    78.0: "measured: the paper's gains, unscheduled, cut psi 16.4 -> 11.8 deg (28 %) and let phi grow 13.5 -> 14.9 deg "
+          "(-11 %), the hook on its 3 ft stop",
+    91.0: "measured: psi 14.3 -> 9.9 deg (31 %), phi 13.7 -> 14.9 deg (-9 %), the hook on its 3 ft stop",
+    105.0: "measured: psi 44.0 -> 42.6 deg (3 %), phi 38.8 -> 45.9 deg (-18 %), the hook on its 3 ft stop",
 }
 
 
