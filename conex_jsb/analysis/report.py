@@ -245,7 +245,7 @@ def render_calibration(cal: dict, measured: dict) -> str:
              + f") in {cal['seconds']:.0f} s on one core "
              f"of the shared 2-core machine. Cost (sum of squared residuals in aims, the split file's weights): "
              f"{cal['cost_before']:.1f} at the start, {cal['cost_after']:.2f} at the optimum.", "",
-             "| parameter | bounds | reference | fitted | the targets |", "|---|---|---|---|---|"]
+             "| parameter | bounds | start | fitted | the targets |", "|---|---|---|---|---|"]
     for k, p in cal["parameters"].items():
         i = ident.get(k, {})
         verdict = i.get("verdict", "")
