@@ -110,8 +110,8 @@ def sweep_paragraph(doc: dict) -> str:
 
     quiet = [v for v in taut_open if v < shown[0]]
     parts = [
-        f"Open loop the rear cables stay taut up to {_kt(hi)} kt, and from {_kt(shown[0])} kt the load swings in the "
-        f"roll-yaw limit cycle: psi {listed(o, shown, 'psi_amp_deg')} deg at {' / '.join(_kt(v) for v in shown)} kt "
+        f"Open loop the rear cables stay taut up to {_kt(hi)} kt, and the load's roll-yaw limit cycle there is "
+        f"psi {listed(o, shown, 'psi_amp_deg')} deg at {' / '.join(_kt(v) for v in shown)} kt "
         f"(largest {_amp(o[peak_kt]['psi_amp_deg'])} deg at {_kt(peak_kt)} kt"
         + (f"; {max(o[v]['psi_amp_deg'] for v in quiet):.2f} deg or less at {_kt(quiet[0])}-{_kt(quiet[-1])} kt"
            if quiet else "")
