@@ -83,7 +83,9 @@ def rhs_numpy(x, y_cmd_ft, airspeed_fps, hook_r_e_ft, length_ft, kp: KernelParam
         moment = moment + np.cross(ap.r_cp_l_ft, f_aero)
         cn = 0.5 * np.degrees(ap.a0_per_deg) * np.sin(2 * beta)
         if ap.unsteady:
-            cn += dd * beta_deg - dd * x1 + ee * x2
+            inc = dd * beta_deg - dd * x1 + ee * x2
+            # docs/calibration.md, law "saturated": dCn_max tanh(dCn / dCn_max); increment_max 0 is the linear law
+            cn += ap.increment_max * np.tanh(inc / ap.increment_max) if ap.increment_max > 0.0 else inc
         qsl = 0.5 * ap.rho_slug_ft3 * vmag ** 2 * ap.s_ref_ft2 * ap.l_ref_ft
         moment[2] += qsl * cn
         if vmag > ap.v_min_fps:

@@ -194,8 +194,9 @@ def test_power_toe_cable_curve_keeps_the_power_curve_above_its_toe():
                                                         "curve_exponent"))
     upper = t > 100.0 + 1e-9
     np.testing.assert_allclose(t[upper], t_ref * ((e[upper] - 2.0) / e_ref) ** n, rtol=1e-12)
-    # the default's points at and above 1 % (106.8 lb: below every trim tension at 80-100 kt) reappear 2 % later
-    above = c.table_strain_pct >= 1.0
+    # the default's points above the toe tension (from 2 %, 117.3 lb: below every trim tension at 80-100 kt)
+    # reappear 2 % later
+    above = np.asarray(c.table_tension_lb) > TOE["cable.curve_toe_tension_lb"]
     np.testing.assert_allclose(t[-above.sum():], c.table_tension_lb[above], rtol=1e-12)
     np.testing.assert_allclose(e[-above.sum():], c.table_strain_pct[above] + 2.0, rtol=1e-12)
     slope = np.diff(t) / np.diff(e)

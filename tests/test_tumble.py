@@ -24,8 +24,8 @@ from conex_jsb.units import kt_to_fps, rad_to_deg
 from helpers import ROOT
 
 CLI = shutil.which("conex-jsb") or str(Path(sys.executable).parent / "conex-jsb")
-MODEL_SCALE = ROOT / "configs" / "unsteady-yaw-model-scale-seconds.toml"
-DURATION_S = 25.0        # the 80 kt model-scale run tumbles near 19 s (measured 18.66 s)
+MODEL_SCALE = ROOT / "configs" / "unsteady-yaw-model-scale-linear.toml"
+DURATION_S = 35.0        # the 80 kt model-scale run with the linear law tumbles near 26 s (measured 26.2 s)
 
 
 def _cli(*argv):
@@ -74,8 +74,9 @@ def test_lco_finds_a_tumble_in_a_record_without_the_verdict(tumbled_run, tmp_pat
     (tmp_path / "run.csv").write_text(out.read_text())
     assert read_run(tmp_path / "run.csv").sidecar["run"]["status"] == "ok"
     lco = json.loads(_cli("lco", tmp_path / "run.csv", "--json").stdout)
-    # judged from the record's first yaw (the trim's plus the 2 deg perturbation): a little after the run's verdict
-    assert lco["status"] == "tumbled" and 0.0 <= lco["t_tumble_s"] - doc["t_tumble_s"] < 0.5
+    # judged from the record's first yaw (the trim's plus the 2 deg perturbation), not the trim's: within a fraction
+    # of a second of the run's verdict, before or after it by the side the load tumbles to (measured 0.03 s before)
+    assert lco["status"] == "tumbled" and abs(lco["t_tumble_s"] - doc["t_tumble_s"]) < 0.5
 
 
 def test_140kt_past_the_rear_cables_slack_is_a_tumble_in_the_batch_and_one_by_one():

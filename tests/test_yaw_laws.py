@@ -78,12 +78,12 @@ def test_bounded_law_never_exceeds_the_static_curve_range():
     assert abs(x2d_80) < abs(x2d_45)
     assert x2d_45 * ap.b2_s2 * (ap.v_ref_fps / V_FPS) ** 2 == pytest.approx(90.0 / math.pi)
     # the linear law has no such bound
-    lin = kernel_params(load_config("conex-2k")).aero
+    lin = kernel_params(load_config("conex-2k", overrides={"aero.unsteady_yaw.law": "linear"})).aero
     assert abs(_cn(lin, 0.3, -1e3, 0.0)[2] - _static_cn(lin, 0.3)) > 10 * peak
 
 
 def test_model_scale_time_base_is_v_ref_times_sqrt_n():
-    full = load_config("conex-2k")
+    full = load_config("conex-2k", overrides={"aero.unsteady_yaw.time_base": "full-scale"})
     model = load_config("conex-2k", overrides={"aero.unsteady_yaw.time_base": "model-scale"})
     n = model.aero.unsteady_yaw.model_scale_n
     assert n == 11.0

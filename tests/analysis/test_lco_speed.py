@@ -20,7 +20,7 @@ CHECKED_KT = [80.0, 100.0]               # the paper's two points
 def fresh():
     """The default and the model-scale fit at the checked speeds: one batch of four 150 s tunnel runs."""
     cfgs = lco_speed.model_configs(lco_speed.read_figure_spec(SPEC))
-    names = ["default (full-scale, linear law)", "revised fit, model-scale seconds"]
+    names = ["default (model-scale seconds, saturated law, Ixx <= Iyy)", "revised fit, model-scale seconds"]
     return dict(zip(names, lco_speed.lco_rows([cfgs[n] for n in names], CHECKED_KT)))
 
 
@@ -48,7 +48,7 @@ def test_the_docs_block_and_figure_are_what_the_stored_data_renders_to():
 
 def test_a_tumble_is_a_mark_without_an_amplitude(tmp_path):
     """Table 1 in model-scale seconds with the linear law: the load tumbles at 80 kt (docs/calibration.md)."""
-    cfg = load_config("conex-2k", ROOT / "configs" / "unsteady-yaw-model-scale-seconds.toml")
+    cfg = load_config("conex-2k", ROOT / "configs" / "unsteady-yaw-model-scale-linear.toml")
     (row,) = lco_speed.lco_rows([cfg], [80.0])[0]
     assert row["status"] == "tumbled" and "amplitude_deg" not in row and row["t_tumble_s"] < 150.0
     taut = {"airspeed_kt": 60.0, "status": "ok", "amplitude_deg": {"psi": 5.0, "phi": 2.0, "theta": 0.1},

@@ -86,10 +86,8 @@ def test_paper_longitudinal_pendulum_91kt(modes91):
     assert _within("longitudinal_pendulum_91kt_imag_rad_s", v), v
 
 
-@pytest.mark.xfail(strict=True, reason="measured: rear cables slack at 121.0 kt on the calibrated default (paper "
-                   "105, aim 15 kt; reference preset 114.1): a target of the joint calibration that the fit trades "
-                   "for the modes and ACH margins; see docs/paper-comparison.md, Calibration")
 def test_paper_rear_cable_slack(cfg):
+    """115.4 kt on the calibrated default (paper 105, aim 15 kt; the first calibration's 121.0 missed it)."""
     v = slack_airspeed_kt(cfg)
     assert v is not None and _within("rear_cable_slack_kt", v), v
 
@@ -100,8 +98,8 @@ def test_paper_roll_yaw_frequency_91kt(modes91):
     assert _within("roll_yaw_91kt_imag_rad_s", v), v
 
 
-@pytest.mark.xfail(strict=True, reason="known gap, measured: our roll-yaw mode turns unstable at 32.1 kt on the "
-                   "calibrated default (reference preset 30.3; paper 50 kt, aim +-10 kt); a held-out number, "
+@pytest.mark.xfail(strict=True, reason="known gap, measured: our roll-yaw mode turns unstable at 65.2 kt on the "
+                   "calibrated default (the first calibration's 32.1, reference preset 30.3; paper 50 kt, aim +-10 kt); a held-out number, "
                    "see docs/paper-comparison.md, Calibration")
 def test_paper_roll_yaw_onset(cfg):
     sweep = modal_sweep(cfg, np.arange(0.0, 100.0 + 1e-9, 5.0))

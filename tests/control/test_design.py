@@ -20,11 +20,12 @@ def cfg():
 
 
 def test_gain_margins_bound_the_stable_range_of_k(cfg):
-    """At 65 kt the paper's gains are stable; just inside each gain margin the root locus is stable,
-    just outside it is not. This ties python-control's margins to the poles."""
+    """At 78 kt the paper's gains are stable with both gain margins finite (+8.3 / -14.5 dB on the default; at
+    65 kt no gain lowers it into instability); just inside each gain margin the root locus is stable, just outside
+    it is not. This ties python-control's margins to the poles."""
     s = ach_settings(cfg)
-    plant = ach_plant(linearize(cfg, 65.0).sys, s.measurement)
-    a = analyse_ach(s, plant, 65.0)
+    plant = ach_plant(linearize(cfg, 78.0).sys, s.measurement)
+    a = analyse_ach(s, plant, 78.0)
     assert a.stable and np.isfinite(a.gain_margin_up_db) and np.isfinite(a.gain_margin_down_db)
     k_up = s.k_ft_per_rad * 10 ** (a.gain_margin_up_db / 20)
     k_dn = s.k_ft_per_rad * 10 ** (a.gain_margin_down_db / 20)
