@@ -167,19 +167,19 @@ TARGETS, HELD = "### Targets (fitted), before and after", "### Held-out checks (
 # (README pattern, table, row, column index, cell pattern): targets columns are name, paper, aim, before (3), after
 # (4), within; held-out ones name, paper, before (2), after (3), within. Both patterns capture one number.
 REPORTED = [
-    (r"paper 4\.40; reference preset (\S+)\)", TARGETS, "roll_yaw_91kt_imag_rad_s", 3, r"(\S+)"),
-    (r"paper 19\.9 / 18\.4; reference (\S+) /", TARGETS, "lateral_cable_stretching_91kt_imag_rad_s", 3, r"(\S+)"),
-    (r"paper 19\.9 / 18\.4; reference \S+ / (\S+)\)", TARGETS, "longitudinal_cable_stretching_91kt_imag_rad_s", 3,
-     r"(\S+)"),
-    (r"cut the 105 kt cycle by (\S+) %", HELD, "ach_acceptance_kt", 3, r"105kt (\S+) %"),
-    (r"that cycle is only (\S+) deg", HELD, "ach_acceptance_kt", 3, r"LCO only (\S+) deg"),
+    (r"the roll-yaw frequency (\S+) rad/s \(paper 4\.40\)", TARGETS, "roll_yaw_91kt_imag_rad_s", 4, r"(\S+)"),
+    (r"the 80 kt limit cycle psi (\S+), phi \S+ deg \(paper 20", TARGETS, "lco_80kt_psi_deg", 4, r"(\S+)"),
+    (r"the 80 kt limit cycle psi \S+, phi (\S+) deg \(paper 20", TARGETS, "lco_80kt_phi_deg", 4, r"(\S+)"),
     (r"theta_F changes (\S+) deg", HELD, "theta_fwd_change_0_105kt_deg", 3, r"(\S+) deg"),
-    (r"\(80 kt psi (\S+) deg, paper 20\)", HELD, "lco_80kt_deg", 3, r"psi (\S+),"),
     (r"onset is (\S+) kt \(paper 50\)", HELD, "roll_yaw_onset_kt", 3, r"(\S+) kt"),
+    (r"the 100 kt cycle psi (\S+), phi \S+ deg", HELD, "lco_100kt_deg", 3, r"psi (\S+),"),
+    (r"the 100 kt cycle psi \S+, phi (\S+) deg", HELD, "lco_100kt_deg", 3, r"phi (\S+) deg"),
+    (r"coherence at 91 kt is (\S+) \(paper", HELD, "coherence_phi_ycmd_lateral_pendulum_91kt", 3, r"(\S+) \("),
 ]
 
 
-@pytest.mark.parametrize("readme_pattern, table, row, column, cell_pattern", REPORTED, ids=[r[2] for r in REPORTED])
+@pytest.mark.parametrize("readme_pattern, table, row, column, cell_pattern", REPORTED,
+                         ids=[f"{r[2]}-{i}" for i, r in enumerate(REPORTED)])
 def test_the_readme_quotes_the_paper_comparison_as_conex_jsb_report_generated_it(readme_pattern, table, row, column,
                                                                                   cell_pattern):
     quoted = re.search(readme_pattern, re.sub(r"\s+", " ", README))
