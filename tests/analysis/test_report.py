@@ -11,7 +11,7 @@ import shutil
 
 import pytest
 
-from conex_jsb.analysis.report import BEGIN, CAL_BEGIN, CAL_END, END, write_report
+from conex_jsb.analysis.report import BEGIN, CAL_BEGIN, CAL_END, CALIBRATION_FILE, END, write_report
 from conex_jsb.config import load_config
 from helpers import ROOT
 
@@ -28,7 +28,7 @@ def reported(tmp_path_factory):
     with contextlib.redirect_stdout(out), contextlib.redirect_stderr(err):
         assert main(["report", "--quick", "--json", "--no-progress", "--out", str(folder)]) == 0
     first_text, first_figures = doc.read_text(), {p.name for p in (folder / "figures").iterdir()}
-    shutil.copy(ROOT / "docs" / "calibration.json", folder / "calibration.json")
+    shutil.copy(ROOT / "docs" / CALIBRATION_FILE, folder / CALIBRATION_FILE)
     steps = []
     again = write_report(load_config("conex-2k"), folder, quick=True, progress=steps.append)
     return folder, out.getvalue(), err.getvalue(), first_text, first_figures, again, steps
@@ -58,9 +58,10 @@ def test_report_writes_table_and_figures_and_keeps_other_sections(reported):
 
 def test_report_writes_the_calibration_block_from_calibration_json(reported):
     """With the shipped calibration result beside it, the report adds every target and held-out number before
-    (reference presets) and after (defaults), the identifiability and the front, and the LCO plot."""
+    (reference presets) and after (defaults), the identifiability and, when the result has one, the front, and the
+    LCO plot."""
     folder = reported[0]
-    cal = json.loads((folder / "calibration.json").read_text())
+    cal = json.loads((folder / CALIBRATION_FILE).read_text())
     text = (folder / "paper-comparison.md").read_text()
     block = text[text.index(CAL_BEGIN):text.index(CAL_END)]
     assert text.index(END) < text.index(CAL_BEGIN)
@@ -70,7 +71,8 @@ def test_report_writes_the_calibration_block_from_calibration_json(reported):
         assert f"| {name} |" in block, name
     for key in cal["parameters"]:
         assert f"`{key}`" in block, key
-    assert "Which targets pull against the roll-yaw growth" in block and "nan" not in block.lower()
+    assert ("Which targets pull against the roll-yaw growth" in block) == bool(cal.get("front"))
+    assert "nan" not in block.lower()
     # eq. (5) as printed (docs/model.md's comparison option) in its own column of both tables, every row measured
     targets_table = block[block.index("### Targets (fitted)"):block.index("### Held-out checks")]
     held_table = block[block.index("### Held-out checks"):block.index("![LCO against airspeed]")]
