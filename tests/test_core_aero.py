@@ -1,4 +1,6 @@
-"""The unsteady yaw moment filter against eq. (5) with the corrected coefficient scaling."""
+"""The unsteady yaw moment filter against eq. (5) with the corrected coefficient scaling: Table 1 read in full-scale
+seconds and the linear law (:data:`EQ5`), the filter this closed form states; the default's model-scale time base
+and saturated law are checked against their own statements in tests/test_yaw_laws.py."""
 
 import numpy as np
 import pytest
@@ -8,7 +10,8 @@ from conex_jsb.load.aero import box_aero_one, yaw_transfer_function
 from conex_jsb.load.model import kernel_params
 from conex_jsb.units import kt_to_fps
 
-UY = load_config("conex-2k").aero.unsteady_yaw
+EQ5 = {"aero.unsteady_yaw.time_base": "full-scale", "aero.unsteady_yaw.law": "linear"}
+UY = load_config("conex-2k", overrides=EQ5).aero.unsteady_yaw
 
 
 def corrected_eq5(omega, v_kt):
@@ -38,7 +41,7 @@ def kernel_state_space(ap, v_fps):
 
 @pytest.mark.parametrize("v_kt", [30.0, 60.0, 105.0])
 def test_unsteady_filter_matches_corrected_eq5(v_kt):
-    ap = kernel_params(load_config("conex-2k")).aero
+    ap = kernel_params(load_config("conex-2k", overrides=EQ5)).aero
     omega = np.logspace(-2, 2, 200)
     expected = corrected_eq5(omega, v_kt)
     a, b, c, d = kernel_state_space(ap, kt_to_fps(v_kt))
@@ -55,7 +58,7 @@ def test_filter_is_not_the_printed_eq5():
     s = 1j * omega
     printed = ((UY.a2_s2_per_deg * k) ** 2 * s ** 2 + UY.a1_s_per_deg * k * s + UY.a0_per_deg) / (
         (UY.b2_s2 * k) ** 2 * s ** 2 + UY.b1_s * k * s + 1)
-    ap = kernel_params(load_config("conex-2k")).aero
+    ap = kernel_params(load_config("conex-2k", overrides=EQ5)).aero
     assert abs(yaw_transfer_function(kt_to_fps(v_kt), ap, omega)[0] - printed[0]) > 1e-4
 
 

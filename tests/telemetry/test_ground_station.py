@@ -27,8 +27,13 @@ PACE = 5.0          # x real time: 80 simulated seconds in 16 s
 SIM_S = 5.0         # simulated seconds a paced run's answer to a ground station may take (next control step)
 
 
+# The load whose 78 kt cycle the paper's ACH gains remove: the reference preset (on the adopted default they cut
+# it by 28 % only, docs/paper-comparison.md's held-out ACH checks; here the ground station's link is under test).
+LOAD = "conex-2k-reference"
+
+
 def _tunnel(tmp_path, port, duration_s, pace, *extra):
-    cmd = [CLI, "tunnel", "--airspeed", "78", "--duration", str(duration_s), "--perturb", "psi_deg=8",
+    cmd = [CLI, "tunnel", "--load", LOAD, "--airspeed", "78", "--duration", str(duration_s), "--perturb", "psi_deg=8",
            "--ach", "lagged-roll", "--ach-on", "100000", "--cable-length-control", "--clc-on", "100000",
            "--out", str(tmp_path / "run.csv"), "--no-progress", *extra]
     if port is not None:

@@ -65,6 +65,7 @@ def test_a_flight_recorded_mid_swing_starts_right_after_the_output_error_start_f
     holds it there): the attribution's frame fits the start by output error over the run, every state but the
     hook's, and the clean flight's replay then leaves each channel's residual at the noise added (aircraft
     motion exact here: its errors are an input's, not the start's), and nothing outside the library is proposed."""
+    from conex_jsb.load.model import N_RIGID
     from conex_jsb.runfile import MeasuredRun
     from conex_jsb.validation.attribution import Frame, Problem, Settings
     from conex_jsb.validation.proposal import propose
@@ -74,7 +75,11 @@ def test_a_flight_recorded_mid_swing_starts_right_after_the_output_error_start_f
     run = prepare(flight_run(tmp_path / "mid.csv", duration_s=FLIGHT_S - 3.5, start_s=3.0, flight=flown,
                              aircraft_noise_scale=0.0))
     pr = Problem(run.t_s, run.channels, run.cfg, run.hook_stations_b_ft)
-    first = pr.replayer.run()
+    rp = pr.replayer
+    with rp.starts_kept():        # the first-instant start itself: a held refinement of zero moves it nowhere
+        rp.hold_refinement, rp._held = True, {0: np.zeros(N_RIGID)}
+        first = rp.run()
+    rp.hold_refinement = False
     frame = Frame(pr, [], 2)
 
     def ratio(res):
