@@ -16,6 +16,19 @@ from test_ground_station import SIM_S, Station, _tunnel
 from test_mavlink_stream import conex_receiver
 
 REAL32 = mavutil.mavlink.MAV_PARAM_TYPE_REAL32
+LOG_WAIT_S = 20.0      # wall time the events may take to reach the MCAP file behind the run (writer queue + flush)
+
+
+def _logged_events(log, fixed) -> list[tuple[str, str]]:
+    """The link and parameter events in what is on disk of ``log`` (recovered into ``fixed``: the run may still
+    be writing it, or have been killed)."""
+    from conex_jsb.telemetry.mcap.reader import recover
+    try:
+        recover(log, fixed)
+        return [(m["kind"], m["text"]) for _, _, m in load_log(fixed).iter_json("/conex/events")
+                if m["kind"] in ("link", "param")]
+    except Exception:           # a file being written: nothing readable yet
+        return []
 
 
 def encoder(key=None):
@@ -65,14 +78,18 @@ def test_a_signed_link_refuses_unsigned_and_wrongly_signed_commands(tmp_path, ud
         st.wait_sim(lambda m: m.get_type() == "STATUSTEXT" and m.text.startswith("ACH_K = 30"), SIM_S, proc,
                     "the signed set applied")
         assert ach_k() == pytest.approx(30.0)
+        # the log is written behind the run (the writer's queue, then a flush each flush_interval_s of wall time):
+        # the events reach the file within seconds; the run is then killed and the log read from its remains
+        deadline = time.monotonic() + LOG_WAIT_S
+        while time.monotonic() < deadline:
+            if sum(k == "link" for k, _ in _logged_events(log, tmp_path / "fixed.mcap")) >= 3:
+                break
+            time.sleep(0.25)
     finally:
         proc.kill()
         proc.communicate(timeout=30)
         st.conn.close()
     time.sleep(0.1)
-    from conex_jsb.telemetry.mcap.reader import recover
-    recover(log, tmp_path / "fixed.mcap")                            # the run was ended early: the log's remains
-    events = [(m["kind"], m["text"]) for _, _, m in load_log(tmp_path / "fixed.mcap").iter_json("/conex/events")
-              if m["kind"] in ("link", "param")]
+    events = _logged_events(log, tmp_path / "fixed.mcap")
     assert events[:3] == [("link", "PARAM_SET refused: unsigned"), ("link", "PARAM_SET refused: wrong signature"),
                           ("link", "COMMAND_LONG refused: unsigned")], events
