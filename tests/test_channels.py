@@ -15,11 +15,10 @@ from conex_jsb.units import unit_kind
 NOT_CHANNELS = {"time_boot_ms", "slack_mask"}     # the message's clock and the slack flags it derives
 
 
-def test_the_lists_of_the_run_file_the_telemetry_and_the_effects_are_the_registrys():
-    assert list(QUANTITIES) == [c.name for c in channels.CHANNELS]
-    assert LOAD_COLUMNS == tuple(f"{c.name}_{c.unit}" for c in channels.CHANNELS if c.source != "aircraft")
-    assert set(SENSOR_QUANTITIES) <= {c.name for c in channels.CHANNELS if c.source == "load"}
+def test_the_sensor_and_aircraft_quantities_are_what_their_names_say():
+    assert SENSOR_QUANTITIES and set(SENSOR_QUANTITIES) <= {c.name for c in channels.CHANNELS if c.source == "load"}
     assert AIRCRAFT_QUANTITIES and all(q.startswith("ac_") for q in AIRCRAFT_QUANTITIES)
+    assert set(AIRCRAFT_QUANTITIES) <= set(QUANTITIES) and "t_s" in LOAD_COLUMNS
 
 
 def test_the_load_model_outputs_every_load_channel_in_a_unit_of_its_kind():

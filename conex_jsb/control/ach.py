@@ -16,7 +16,7 @@ from ..schema import NONNEGATIVE, Field, check_table, error
 from ..units import fps_to_kt
 from .lti import DiscreteLTI, lagged_feedback_tf
 from .settings import DESIGN_FIELDS, Bounds, check_times, checked_section
-from ..sim.stages import HOOK_LATERAL, SWITCH, ControllerSpec, Param, Signal, SwitchedBlock, clip
+from ..sim.stages import HOOK_LATERAL, SWITCH, ControllerSpec, Param, Signal, SwitchedBlock, clip, rate_limited
 
 ACH_KINDS = {"lagged-roll": "ach_lagged_roll", "cable-angle": "ach_cable_angle"}
 ACH_BOUNDS = {
@@ -189,8 +189,7 @@ class LaggedFeedbackACH(SwitchedBlock):
         else:
             target = 0.0
         self._on = on
-        dy = s.rate_limit_ft_s * dt_s
-        self.y_cmd_ft = self.y_cmd_ft + clip(target - self.y_cmd_ft, -dy, dy)
+        self.y_cmd_ft = rate_limited(self.y_cmd_ft, target, s.rate_limit_ft_s, dt_s)
         self._last = {"u": u, "raw": raw}
         return self.y_cmd_ft
 

@@ -12,7 +12,7 @@ from ..config import Config
 from ..schema import NONNEGATIVE, Field, check
 from .lti import DiscreteLTI
 from .settings import Bounds, check_times, checked_section
-from ..sim.stages import REAR_LENGTH, ControllerSpec, Param, Signal, SwitchedBlock, clip
+from ..sim.stages import REAR_LENGTH, ControllerSpec, Param, Signal, SwitchedBlock, clip, rate_limited
 
 FORCE_UNITS = ("lb", "g")
 CABLE_LENGTH_BOUNDS = {
@@ -168,8 +168,7 @@ class CableLengthController(SwitchedBlock):
         else:
             limited = s.reference_length_ft
         self._on = on
-        dl = s.length_rate_limit_ft_s * dt_s
-        self.length_ft = self.length_ft + clip(limited - self.length_ft, -dl, dl)
+        self.length_ft = rate_limited(self.length_ft, limited, s.length_rate_limit_ft_s, dt_s)
         self._last = {"e": e, "ef": ef}
         return self.length_ft
 

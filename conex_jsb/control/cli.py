@@ -14,7 +14,7 @@ import argparse
 
 from ..config import ConfigError
 from ..schema import check
-from .ach import ACH_FIELDS, FLIGHT as FLIGHT_ACH
+from .ach import ACH_FIELDS
 from .registry import CONTROLLERS, ControllerSet
 
 

@@ -13,7 +13,7 @@ from dataclasses import dataclass
 
 from ..schema import NONNEGATIVE, Field, Range
 from .settings import checked_section, check_times
-from ..sim.stages import HOOK_LATERAL, ControllerSpec, Param, Signal, SwitchedBlock, clip
+from ..sim.stages import HOOK_LATERAL, ControllerSpec, Param, Signal, SwitchedBlock, clip, rate_limited
 
 SECTION = "yaw_damper"
 COMMAND = "yrd_y_cmd_ft"        # the damper's lateral hook command, ft (added to the open-loop input)
@@ -95,8 +95,7 @@ class YawRateDamper(SwitchedBlock):
         on = self._switch(float(measurements["t_s"]))
         target = clip(-s.gain_ft_per_radps * r, -s.travel_limit_ft, s.travel_limit_ft) if on else 0.0
         self._on = on
-        dy = s.rate_limit_ft_s * dt_s
-        self.y_cmd_ft = self.y_cmd_ft + clip(target - self.y_cmd_ft, -dy, dy)
+        self.y_cmd_ft = rate_limited(self.y_cmd_ft, target, s.rate_limit_ft_s, dt_s)
         self._r_radps = r
         return self.y_cmd_ft
 

@@ -116,6 +116,12 @@ def clip(v: float, lo: float, hi: float) -> float:
     return lo if v < lo else hi if v > hi else v
 
 
+def rate_limited(current: float, target: float, rate_per_s: float, dt_s: float) -> float:
+    """``current`` moved toward ``target`` by at most ``rate_per_s * dt_s`` (an actuator's rate limit over a step)."""
+    step = rate_per_s * dt_s
+    return current + clip(target - current, -step, step)
+
+
 class SwitchedBlock:
     """A block on and off by its settings' ``on_s``/``off_s`` (``enabled`` None) or engaged by hand (True/False);
     a stage of the closed-loop driver (:class:`Stages`) as its ``spec`` declares it; the blocks' common base."""
